@@ -102,6 +102,20 @@ def static_deflection(robot: Robot, tau_j):
 
 
 @dataclass(frozen=True)
+class RotorState:
+    """The elastic gear's state between communication steps (arrays (6,)): the rotors (rad,
+    rad/s, motor side), their mean over the last step (the state whose torque the link felt
+    over it) and that step's start of the joint and size, ``(q, qd, h)`` (None before the
+    first step)."""
+
+    theta_m: np.ndarray
+    omega_m: np.ndarray
+    theta_bar: np.ndarray
+    omega_bar: np.ndarray
+    last_step: tuple | None = None
+
+
+@dataclass(frozen=True)
 class ElasticGear:
     """Per-joint data of the elastic transmission (arrays (6,)): ratio, efficiency, rotor
     inertia (kg*m^2), stiffness (N*m/rad) and damping (N*m*s/rad) on the joint side, and the
@@ -133,13 +147,72 @@ class ElasticGear:
         d_omega = -(self.d + dtau_f) / self.n * scale
         return accel, d_theta, d_omega, tau_j, tau_f
 
+    def static_balance(self, tau_m, q, qd) -> RotorState:
+        """The rotors in static balance with the motor torque (windup tau_j / k with
+        tau_j = eta n tau_m), turning with the joint (omega_m = n qd)."""
+        tau_static = self.eta * self.n * tau_m
+        theta_m = self.n * (q + tau_static / self.k)
+        omega_m = self.n * qd
+        return RotorState(theta_m, omega_m, theta_m, omega_m)
+
+    def communication_step(self, state: RotorState, tau_m, q, qd, h: float,
+                           substeps: int) -> RotorState:
+        """One communication step of the elastic drivetrain unit, which steps before the
+        mechanics (Gauss-Seidel): the joint's (q, qd) are its state at the step's start.
+
+        1. The last step moved the joint at its start speed (:meth:`step`), but the link went
+           to (q, qd): the rotors take the impulse they missed (:meth:`missed_impulse`) into
+           their momentum now, so over every step the gear's torque acts equally on rotor and
+           link (action = reaction). Without it the rotor sees the link's speed h/2 late,
+           and the spring-damper's internal torque creates momentum d h/2 per unit of the
+           link's speed change: a first-order error (twin_ctc_elastic at 0.1 ms steps,
+           where the wrist breaks away: 6.1e-3 rad without, 2.3e-4 rad with).
+        2. The rotors over [t, t + h) with tau_m held (:meth:`step`).
+        3. The link feels the spring over the whole step the mechanics takes next: the
+           outputs use the rotors' mean state over the step (trapezoid), not the end state,
+           which would lead by half a step (a negative damping k h / 2).
+
+        Assumes fresh joint inputs at every step (the mechanics steps with this unit)."""
+        omega_start = state.omega_m
+        if state.last_step is not None:
+            q0, qd0, h0 = state.last_step
+            omega_start = omega_start + self.missed_impulse(q0, qd0, q, qd, h0) / (
+                self.n * self.eta * self.J_m)
+        theta_m, omega_m = self.step(state.theta_m, omega_start, tau_m, q, qd, h, substeps)
+        return RotorState(theta_m, omega_m, 0.5 * (state.theta_m + theta_m),
+                          0.5 * (omega_start + omega_m), (q, qd, h))
+
+    def missed_impulse(self, q0, qd0, q1, qd1, h: float):
+        """The joint-side impulse (N*m*s) the rotors missed in a step of ``h`` in which
+        :meth:`step` moved the joint as q0 + qd0 (t - t0), while it really went from
+        (q0, qd0) to (q1, qd1): the integral of k (q - q_pred) + d (qd - qd_pred) over the
+        step. The damper part is exact, d ((q1 - q0) - qd0 h); the spring part takes the
+        joint's path as the cubic Hermite between the two ends,
+        integral of q - q_pred = h/2 ((q1 - q0) - qd0 h) + h^2 (qd0 - qd1) / 12.
+        The link felt the rotors' mean state over the step, so adding this to the rotors'
+        momentum makes the gear's torque act equally on both sides (action = reaction)."""
+        dq = (q1 - q0) - qd0 * h
+        return (self.k * (0.5 * h) + self.d) * dq + self.k * (h * h) * (qd0 - qd1) / 12.0
+
+    def joint_motion_rate(self, qd):
+        """d omega_m_dot / dt from the joint moving at ``qd`` (the spring's end moves): the
+        explicit time dependence of the rotor's ODE, k qd / (n eta J_m) (rad/s^3)."""
+        return self.k * qd / (self.n * self.eta * self.J_m)
+
     def step(self, theta_m, omega_m, tau_m, q, qd, h: float, substeps: int):
         """Advance the rotors over ``h`` with tau_m held and the joint moving as
         q + qd*(t - t0) (its value and speed at the step's start). ROS2 (two-stage, L-stable
-        Rosenbrock) per sub-step, the 2x2 stage systems solved per joint in closed form.
-        Returns (theta_m, omega_m)."""
+        Rosenbrock) per sub-step in its non-autonomous form: the joint's motion is an
+        explicit time dependence of the rotor's ODE, and its rate a_t (joint_motion_rate)
+        enters the stages as + g a_t and - g a_t (Verwer et al., SIAM J. Sci. Comput. 20,
+        1999; the autonomous form on (rotor, t)). Without it the step is not exact on the
+        sliding solution (joint and rotor turning together at a constant speed): it leaves
+        an O(h^3) error in the rotor's speed every step (3.3e-4 rad/s joint side for the
+        wrist sliding at 2.5 rad/s, h = 0.1 ms). The 2x2 stage systems are solved per joint
+        in closed form. Returns (theta_m, omega_m)."""
         dt = h / substeps
         g = (1.0 + 1.0 / np.sqrt(2.0)) * dt
+        g_a_t = g * self.joint_motion_rate(qd)
         for j in range(substeps):
             s0 = j * dt
             a0, a_th, a_om, _, _ = self.rotor_accel(tau_m, theta_m, omega_m, q + qd * s0, qd)
@@ -149,10 +222,10 @@ class ElasticGear:
                 k_om = (r_om + g * a_th * r_th) / det
                 return r_th + g * k_om, k_om
 
-            k1_th, k1_om = solve(omega_m, a0)
+            k1_th, k1_om = solve(omega_m, a0 + g_a_t)
             th1, om1 = theta_m + dt * k1_th, omega_m + dt * k1_om
             a1 = self.rotor_accel(tau_m, th1, om1, q + qd * (s0 + dt), qd)[0]
-            k2_th, k2_om = solve(om1 - 2.0 * k1_th, a1 - 2.0 * k1_om)
+            k2_th, k2_om = solve(om1 - 2.0 * k1_th, a1 - 2.0 * k1_om - g_a_t)
             theta_m = theta_m + dt * (1.5 * k1_th + 0.5 * k2_th)
             omega_m = omega_m + dt * (1.5 * k1_om + 0.5 * k2_om)
         return theta_m, omega_m

@@ -4,8 +4,11 @@ Two FMUs with the same signals, so a scenario swaps one for the other:
 
 - ``drivetrain`` (rigid): algebraic, ``tau_j = eta n tau_m - T_f(qd)``, theta_m = n q. The rotor
   inertia is the mechanics' armature. tau_j depends directly on tau_m and qd.
-- ``drivetrain_elastic``: owns the rotors (J_m) and integrates them inside the step;
-  ``tau_j = k (theta_m/n - q) + d (omega_m/n - qd)``; run the mechanics with armature off.
+- ``drivetrain_elastic``: owns the rotors (J_m) and integrates them inside the step
+  (:meth:`cosim.drivetrain.ElasticGear.communication_step`: it steps before the mechanics, and
+  each step first gives the rotors the impulse they missed in the last one, so the gear's
+  torque acts equally on rotor and link); ``tau_j = k (theta_m/n - q) + d (omega_m/n - qd)`` of
+  the rotors' mean state over the step; run the mechanics with armature off, at the same step.
   tau_j depends directly on q and qd, not on tau_m.
 
 Both hand the mechanics the slopes ``dtau_dq``, ``dtau_dqd`` (DESIGN section 4). Gear and
@@ -159,44 +162,37 @@ class ElasticSlave(_DrivetrainSlave):
                                 self.view("J_m").copy(), self.view("k").copy(),
                                 self.view("d").copy(), self._friction(), self.model)
         # start in static balance with the motor torque: windup tau_j / k (eta n tau_m = tau_j)
-        q, qd, n = self.view("q"), self.view("qd"), self.gear.n
-        tau_static = self.gear.eta * n * self.view("tau_m")
-        self.theta_m = n * (q + tau_static / self.gear.k)
-        self.omega_m = n * qd
-        self.theta_bar, self.omega_bar = self.theta_m.copy(), self.omega_m.copy()
+        self.state = self.gear.static_balance(self.view("tau_m").copy(), self.view("q").copy(),
+                                              self.view("qd").copy())
         self._publish()
 
     def do_step(self, t: float, h: float) -> None:
-        theta_m, omega_m = self.gear.step(
-            self.theta_m, self.omega_m, self.view("tau_m").copy(), self.view("q").copy(),
+        state = self.gear.communication_step(
+            self.state, self.view("tau_m").copy(), self.view("q").copy(),
             self.view("qd").copy(), h, self.substeps)
-        if not (np.all(np.isfinite(theta_m)) and np.all(np.isfinite(omega_m))):
+        if not (np.all(np.isfinite(state.theta_m)) and np.all(np.isfinite(state.omega_m))):
             raise FmuError(f"{self.instance_name}: rotor state became non-finite in the step "
                            f"from t = {t:.9g} s")
-        # the link feels the spring over the whole step the mechanics takes next: hand it the
-        # torque of the rotors' mean state over the step (trapezoid), not of the end state,
-        # which would lead by half a step (a negative damping k h / 2; first-order coupling)
-        self.theta_bar = 0.5 * (self.theta_m + theta_m)
-        self.omega_bar = 0.5 * (self.omega_m + omega_m)
-        self.theta_m, self.omega_m = theta_m, omega_m
+        self.state = state
         self._publish()
 
     def update_outputs(self) -> None:
         self._publish()
 
     def _publish(self) -> None:
-        g, q, qd = self.gear, self.view("q"), self.view("qd")
-        _, _, _, tau_j, tau_f = g.rotor_accel(self.view("tau_m"), self.theta_bar,
-                                              self.omega_bar, q, qd)
+        g, q, qd, state = self.gear, self.view("q"), self.view("qd"), self.state
+        # the torque of the rotors' mean state over the last step (communication_step)
+        _, _, _, tau_j, tau_f = g.rotor_accel(self.view("tau_m"), state.theta_bar,
+                                              state.omega_bar, q, qd)
         self.view("tau_j")[:] = tau_j
         self.view("dtau_dq")[:] = -g.k
         self.view("dtau_dqd")[:] = -g.d
-        self.view("theta_m")[:] = self.theta_m
-        self.view("omega_m")[:] = self.omega_m
+        self.view("theta_m")[:] = state.theta_m
+        self.view("omega_m")[:] = state.omega_m
         self.view("tau_friction")[:] = tau_f
-        self.reals[self._refs["p_friction"]] = float(tau_f @ (self.omega_bar / g.n))
-        self.reals[self._refs["e_rotor"]] = 0.5 * float(g.J_m @ self.omega_m**2)
-        windup = self.theta_m / g.n - q
+        self.reals[self._refs["p_friction"]] = float(tau_f @ (state.omega_bar / g.n))
+        self.reals[self._refs["e_rotor"]] = 0.5 * float(g.J_m @ state.omega_m**2)
+        windup = state.theta_m / g.n - q
         self.reals[self._refs["e_spring"]] = 0.5 * float(g.k @ windup**2)
 
 

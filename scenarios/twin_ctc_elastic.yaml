@@ -3,6 +3,9 @@
 # the drivetrain unit, the mechanics without armature. The controller keeps its rigid model.
 # The wrist link (0.0004 kg*m^2) on its 3000 N*m/rad gear rings at ~440 Hz, so the mechanics
 # and the drivetrain step at 0.1 ms (the coupling must resolve that mode; at 1 ms it diverges).
+# The drivetrain steps first and expects the link's state at the start of each of its steps:
+# keep the mechanics at the drivetrain's step (max |q - q_ref| 2.3e-4 rad over the run,
+# `cosim verify --scenario twin_ctc_elastic`).
 name: twin_ctc_elastic
 description: computed torque on the full twin with elastic gears
 stop_time: 2.5

@@ -19,7 +19,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from cosim.drivetrain import ElasticGear, RigidGear
+from cosim.drivetrain import ElasticGear, RigidGear, RotorState
 from cosim.friction import MODELS
 from cosim.robot import Friction
 from fmu_helpers import Driven
@@ -243,19 +243,16 @@ def motor_torque(t: float) -> np.ndarray:
     return tau if t < 0.4 else -tau
 
 
-def reference_outputs(gear: ElasticGear, theta_m, omega_m, tau_m, q, qd, theta_bar=None,
-                      omega_bar=None) -> dict:
+def reference_outputs(gear: ElasticGear, state: RotorState, tau_m, q, qd) -> dict:
     """What the outputs must be at this rotor state and these inputs (cosim.drivetrain): the
     joint torque and friction from the rotors' mean state over the last step (theta_bar,
     omega_bar; the state itself before any step), the rest from the end state."""
-    theta_bar = theta_m if theta_bar is None else theta_bar
-    omega_bar = omega_m if omega_bar is None else omega_bar
-    _, _, _, tau_j, tau_f = gear.rotor_accel(tau_m, theta_bar, omega_bar, q, qd)
-    windup = theta_m / gear.n - q
-    return {"tau_j": tau_j, "dtau_dq": -gear.k, "dtau_dqd": -gear.d, "theta_m": theta_m,
-            "omega_m": omega_m, "tau_friction": tau_f,
-            "p_friction": tau_f @ (omega_bar / gear.n), "e_rotor": 0.5 * gear.J_m @ omega_m**2,
-            "e_spring": 0.5 * gear.k @ windup**2}
+    _, _, _, tau_j, tau_f = gear.rotor_accel(tau_m, state.theta_bar, state.omega_bar, q, qd)
+    windup = state.theta_m / gear.n - q
+    return {"tau_j": tau_j, "dtau_dq": -gear.k, "dtau_dqd": -gear.d, "theta_m": state.theta_m,
+            "omega_m": state.omega_m, "tau_friction": tau_f,
+            "p_friction": tau_f @ (state.omega_bar / gear.n),
+            "e_rotor": 0.5 * gear.J_m @ state.omega_m**2, "e_spring": 0.5 * gear.k @ windup**2}
 
 
 @pytest.mark.parametrize("model, substeps", [("none", 10), ("coulomb_viscous", 10),
@@ -263,9 +260,10 @@ def reference_outputs(gear: ElasticGear, theta_m, omega_m, tau_m, q, qd, theta_b
 def test_elastic_trajectory_matches_reference(built, model, substeps):
     """1000 steps of 1 ms with the joint moving (sines, through standstill) and the motor torque
     varying and reversing: at every step, read after the new inputs are set (direct
-    feedthrough) and after the doStep, all outputs equal those of ElasticGear.step /
-    rotor_accel run alongside to 1e-10 of each signal's scale. The rotors start in static
-    balance with the motor torque (windup eta n tau_m / k, speed n qd)."""
+    feedthrough) and after the doStep, all outputs equal those of
+    ElasticGear.communication_step / rotor_accel run alongside to 1e-10 of each signal's scale.
+    The rotors start in static balance with the motor torque (windup eta n tau_m / k, speed
+    n qd)."""
     rng = np.random.default_rng(21)
     data = random_gear(rng, elastic=True)
     gear = ElasticGear(data["n"], data["eta"], data["J_m"], data["k"], data["d"],
@@ -275,10 +273,8 @@ def test_elastic_trajectory_matches_reference(built, model, substeps):
     tau_m = motor_torque(0.0)
     unit = Unit(built, "drivetrain_elastic", friction_model=model, reals=data,
                 integers={"substeps": substeps}, inputs={"tau_m": tau_m, "q": q, "qd": qd})
-    theta_m = data["n"] * (q + data["eta"] * data["n"] * tau_m / data["k"])
-    omega_m = data["n"] * qd
-    theta_bar, omega_bar = theta_m, omega_m
-    got, ref = [unit.outputs()], [reference_outputs(gear, theta_m, omega_m, tau_m, q, qd)]
+    state = gear.static_balance(tau_m, q, qd)
+    got, ref = [unit.outputs()], [reference_outputs(gear, state, tau_m, q, qd)]
     for k in range(1000):
         q, qd = joint_motion(k * h)
         tau_m = motor_torque(k * h)
@@ -286,13 +282,11 @@ def test_elastic_trajectory_matches_reference(built, model, substeps):
         unit.set("qd", qd)
         unit.set("tau_m", tau_m)
         got.append(unit.outputs())
-        ref.append(reference_outputs(gear, theta_m, omega_m, tau_m, q, qd, theta_bar, omega_bar))
+        ref.append(reference_outputs(gear, state, tau_m, q, qd))
         unit.step(h)
-        new_theta, new_omega = gear.step(theta_m, omega_m, tau_m, q, qd, h, substeps)
-        theta_bar, omega_bar = 0.5 * (theta_m + new_theta), 0.5 * (omega_m + new_omega)
-        theta_m, omega_m = new_theta, new_omega
+        state = gear.communication_step(state, tau_m, q, qd, h, substeps)
         got.append(unit.outputs())
-        ref.append(reference_outputs(gear, theta_m, omega_m, tau_m, q, qd, theta_bar, omega_bar))
+        ref.append(reference_outputs(gear, state, tau_m, q, qd))
     unit.close()
     for name in OUTPUTS + SCALARS:
         assert relative_error([g[name] for g in got], [r[name] for r in ref]) <= 1e-10, name

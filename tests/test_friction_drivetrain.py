@@ -137,3 +137,78 @@ def test_elastic_rotor_oscillates_at_its_natural_frequency():
         errors.append(np.abs(theta - theta0 * np.cos(w * t_end)).max() / theta0.max())
     assert errors[0] < 2e-2
     assert 3.0 < errors[0] / errors[1] < 5.0
+
+
+def test_elastic_step_keeps_the_sliding_balance():
+    """Joint sliding at a constant speed v with the rotor in its sliding balance (windup
+    (eta n tau_m - T_f(v)) / k, omega_m = n v) is an exact solution of the rotor's ODE; the
+    rotor step, whose ODE depends on time through the joint's motion, stays on it to rounding
+    (the non-autonomous ROS2). Stribeck friction, an efficiency below 1."""
+    import dataclasses
+
+    robot = load_robot()
+    gear = dataclasses.replace(drivetrain.ElasticGear.from_robot(robot, "stribeck"),
+                               eta=np.full(6, 0.9))
+    v = np.array([2.5, -1.0, 0.3, 2.5, -2.5, 4.0])
+    tau_m = np.array([1.0, -2.0, 0.5, 0.4, -0.3, 0.1])
+    q0 = np.linspace(-0.5, 0.5, 6)
+    tau_f, _ = friction_torque(gear.friction, v, "stribeck")
+    windup = (gear.eta * gear.n * tau_m - tau_f) / gear.k
+    for h, substeps in [(1e-4, 1), (1e-3, 3)]:
+        theta, omega = gear.step(gear.n * (q0 + windup), gear.n * v, tau_m, q0, v, h, substeps)
+        assert np.allclose(theta / gear.n - (q0 + v * h), windup, rtol=1e-9, atol=1e-15)
+        assert np.allclose(omega, gear.n * v, rtol=1e-13, atol=0)
+
+
+def two_mass_exact(gear, J_l, tau_m, t_end):
+    """Rotor - spring/damper - link, friction off, tau_m constant, from static balance at rest:
+    (q, qd) at t_end of the linear ODE, by the matrix exponential (eta = 1)."""
+    from scipy.linalg import expm
+
+    n, J_m, k, d = (float(x[0]) for x in (gear.n, gear.J_m, gear.k, gear.d))
+    A = np.zeros((5, 5))  # x = [theta_m, omega_m, q, qd, 1]
+    A[0, 1] = A[2, 3] = 1.0
+    A[1] = [-k / n**2 / J_m, -d / n**2 / J_m, k / (n * J_m), d / (n * J_m), tau_m / J_m]
+    A[3] = [k / (n * J_l), d / (n * J_l), -k / J_l, -d / J_l, 0.0]
+    x = expm(A * t_end) @ np.array([n * n * tau_m / k, 0.0, 0.0, 0.0, 1.0])
+    return x[2], x[3]
+
+
+def two_mass_cosimulation(gear, J_l, tau_m, t_end, h):
+    """The same system co-simulated like the master runs twin_ctc_elastic: each step the
+    drivetrain (communication_step) with the link's state at the step's start, then the link
+    over the step under the drivetrain's torque and slopes, tau_j + dtau_dq (q - q_s) +
+    dtau_dqd (qd - qd_s) = k (theta_bar/n - q) + d (omega_bar/n - qd), integrated exactly (the
+    mechanics' contract without its integration error)."""
+    from scipy.linalg import expm
+
+    n, k, d = float(gear.n[0]), float(gear.k[0]), float(gear.d[0])
+    state = gear.static_balance(np.array([tau_m]), np.zeros(1), np.zeros(1))
+    link = np.array([0.0, 0.0, 1.0])  # q, qd, 1
+    for _ in range(round(t_end / h)):
+        state = gear.communication_step(state, np.array([tau_m]), link[:1].copy(),
+                                        link[1:2].copy(), h, 1)
+        force = (k * state.theta_bar[0] / n + d * state.omega_bar[0] / n) / J_l
+        A = np.array([[0.0, 1.0, 0.0], [-k / J_l, -d / J_l, force], [0.0, 0.0, 0.0]])
+        link = expm(A * h) @ link
+    return link[0], link[1]
+
+
+def test_elastic_coupling_converges_at_second_order():
+    """The wrist's gear (n 30, J_m 0.486e-4, k 1e4, d 10) between a motor at 0.5 N*m and a
+    0.01 kg*m^2 link, co-simulated in the master's Gauss-Seidel order, against the exact
+    solution: halving the step cuts the error in q and qd about fourfold (second order: the
+    rotors take the impulse the linear prediction of the link missed, so the damper does not
+    see the link's speed h/2 late, which alone is first order)."""
+    one = lambda x: np.array([float(x)])  # noqa: E731
+    gear = drivetrain.ElasticGear(one(30), one(1), one(0.486e-4), one(1e4), one(10.0),
+                                  load_robot().friction, "none")
+    J_l, tau_m, t_end = 0.01, 0.5, 0.02
+    q_ref, qd_ref = two_mass_exact(gear, J_l, tau_m, t_end)
+    errors = []
+    for h in (1e-4, 5e-5, 2.5e-5):
+        q, qd = two_mass_cosimulation(gear, J_l, tau_m, t_end, h)
+        errors.append((abs(q - q_ref), abs(qd - qd_ref)))
+    errors = np.array(errors)
+    assert errors[0, 0] < 5e-3 * abs(q_ref)
+    assert np.all(errors[:-1] / errors[1:] > 3.4)

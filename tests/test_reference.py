@@ -30,6 +30,10 @@ ROOT = Path(__file__).resolve().parents[1]
 RIGID = ROOT / "scenarios" / "paper_ctc_twin.yaml"
 ELASTIC = ROOT / "scenarios" / "twin_ctc_elastic.yaml"
 HORIZON = 0.2  # s
+# The elastic twin's coupling error is below the floors the step factor cannot touch until the
+# joints move fast (on 0.2 s it is < 1e-6 rad: the drives' PWM-period torque hold, their held
+# speed, encoder counts); by 0.5 s joints 1-3 turn at 0.3-0.8 rad/s and it stands out.
+ELASTIC_HORIZON = 0.5  # s
 RNG = np.random.default_rng(20240614)
 
 
@@ -176,8 +180,8 @@ def rigid(fmu_dir, tmp_path_factory):
 @pytest.fixture(scope="module")
 def elastic(fmu_dir, tmp_path_factory):
     work = tmp_path_factory.mktemp("elastic")
-    config = config_from_scenario(ELASTIC, stop_time=HORIZON)
-    runs = {f: run_cosim(ELASTIC, f, HORIZON, work, [fmu_dir]) for f in (1, 10)}
+    config = config_from_scenario(ELASTIC, stop_time=ELASTIC_HORIZON)
+    runs = {f: run_cosim(ELASTIC, f, ELASTIC_HORIZON, work, [fmu_dir]) for f in (1, 10)}
     return config, simulate(config), runs
 
 
@@ -206,8 +210,7 @@ def test_rigid_energy_balance_within_one_percent(rigid):
 
 
 def test_elastic_error_at_default_rates_within_bound(elastic):
-    """On this horizon; over the full 2.5 s the elastic coupling's error grows past the bound
-    (see ``cosim verify`` and the README)."""
+    """On this horizon (the full 2.5 s run, with the wrist's breakaway, is ``cosim verify``)."""
     _, ref, runs = elastic
     assert joint_error(ref, runs[1].t, runs[1].q).max() <= ERROR_BOUND_RAD
 

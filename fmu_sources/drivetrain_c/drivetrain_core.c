@@ -95,11 +95,19 @@ double elastic_rotor_accel(const ElasticJoint *j, double tau_m, double theta_m, 
     return tau_m / j->J_m - (*tau_j + *tau_f) * scale;
 }
 
+/* ElasticGear.joint_motion_rate: d omega_m_dot / dt from the joint moving at qd */
+static double joint_motion_rate(const ElasticJoint *j, double qd)
+{
+    return j->k * qd / (j->n * j->eta * j->J_m);
+}
+
 void elastic_step(const ElasticJoint *j, double *theta_m, double *omega_m, double tau_m,
                   double q, double qd, double h, int substeps)
 {
     const double dt = h / (double)substeps;
     const double g = (1.0 + 1.0 / sqrt(2.0)) * dt;
+    /* the non-autonomous form: the joint's motion enters the stages as +g a_t, -g a_t */
+    const double g_a_t = g * joint_motion_rate(j, qd);
     double theta = *theta_m, omega = *omega_m;
     for (int s = 0; s < substeps; s++) {
         const double s0 = (double)s * dt;
@@ -107,14 +115,14 @@ void elastic_step(const ElasticJoint *j, double *theta_m, double *omega_m, doubl
         const double a0 = elastic_rotor_accel(j, tau_m, theta, omega, q + qd * s0, qd, &a_th,
                                               &a_om, &tau_j, &tau_f);
         const double det = 1.0 - g * a_om - g * g * a_th;
-        /* stage 1: W k1 = f(y0), W = I - g J, J = [[0, 1], [a_th, a_om]] */
-        const double k1_om = (a0 + g * a_th * omega) / det;
+        /* stage 1: W k1 = f(t0, y0) + g f_t, W = I - g J, J = [[0, 1], [a_th, a_om]] */
+        const double k1_om = ((a0 + g_a_t) + g * a_th * omega) / det;
         const double k1_th = omega + g * k1_om;
         const double th1 = theta + dt * k1_th, om1 = omega + dt * k1_om;
         const double a1 = elastic_rotor_accel(j, tau_m, th1, om1, q + qd * (s0 + dt), qd,
                                               &unused_th, &unused_om, &tau_j, &tau_f);
-        /* stage 2: W k2 = f(y1) - 2 k1 */
-        const double r_th = om1 - 2.0 * k1_th, r_om = a1 - 2.0 * k1_om;
+        /* stage 2: W k2 = f(t0 + dt, y0 + dt k1) - 2 k1 - g f_t */
+        const double r_th = om1 - 2.0 * k1_th, r_om = (a1 - 2.0 * k1_om) - g_a_t;
         const double k2_om = (r_om + g * a_th * r_th) / det;
         const double k2_th = r_th + g * k2_om;
         theta = theta + dt * (1.5 * k1_th + 0.5 * k2_th);
@@ -122,4 +130,12 @@ void elastic_step(const ElasticJoint *j, double *theta_m, double *omega_m, doubl
     }
     *theta_m = theta;
     *omega_m = omega;
+}
+
+/* ElasticGear.missed_impulse */
+double elastic_missed_impulse(const ElasticJoint *j, double q0, double qd0, double q1, double qd1,
+                              double h)
+{
+    const double dq = (q1 - q0) - qd0 * h;
+    return (j->k * (0.5 * h) + j->d) * dq + j->k * (h * h) * (qd0 - qd1) / 12.0;
 }

@@ -74,8 +74,15 @@ DRIVETRAIN_API double elastic_rotor_accel(const ElasticJoint *j, double tau_m, d
 
 /* ElasticGear.step: advance the rotor (*theta_m rad, *omega_m rad/s) over h s with tau_m held
  * and the joint moving as q + qd (t - t_0); `substeps` sub-steps of ROS2 (two-stage, L-stable
- * Rosenbrock, gamma = 1 + 1/sqrt(2)), the 2x2 stage systems solved in closed form. */
+ * Rosenbrock, gamma = 1 + 1/sqrt(2)) in its non-autonomous form (the joint's motion enters the
+ * stages as +-gamma dt k qd / (n eta J_m)), the 2x2 stage systems solved in closed form. */
 DRIVETRAIN_API void elastic_step(const ElasticJoint *j, double *theta_m, double *omega_m,
                                  double tau_m, double q, double qd, double h, int substeps);
+
+/* ElasticGear.missed_impulse: the joint-side impulse (N*m*s) the rotor missed in a step of h s
+ * that moved the joint as q0 + qd0 (t - t_0) while it went from (q0, qd0) to (q1, qd1): the
+ * damper's exactly, the spring's with the joint's path a cubic Hermite between the ends. */
+DRIVETRAIN_API double elastic_missed_impulse(const ElasticJoint *j, double q0, double qd0,
+                                             double q1, double qd1, double h);
 
 #endif /* DRIVETRAIN_CORE_H */

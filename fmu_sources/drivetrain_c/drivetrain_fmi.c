@@ -10,11 +10,14 @@
  * Rigid (drivetrain): algebraic. tau_j = eta n tau_m - T_f(qd) (n tau_m / eta - T_f when the
  * load drives the motor), theta_m = n q, omega_m = n qd; the outputs follow the inputs at once
  * (direct feedthrough).
- * Elastic (drivetrain_elastic): the rotors (J_m) are the state, integrated in fmi2DoStep over
+ * Elastic (drivetrain_elastic): the rotors (J_m) are the state; fmi2DoStep is
+ * ElasticGear.communication_step: first the rotors take the impulse they missed in the last
+ * step, when they saw the joint move at its start speed while it went to the (q, qd) now set
+ * (elastic_missed_impulse: action = reaction over every step), then they are integrated over
  * [t, t + h) with tau_m held and the joint moving as q + qd (time since t), `substeps` ROS2
- * sub-steps; tau_j = k (theta_m/n - q) + d (omega_m/n - qd). At the exit of initialization the
- * rotors start in static balance with the motor torque: theta_m = n (q + eta n tau_m / k),
- * omega_m = n qd.
+ * sub-steps; tau_j = k (theta_m/n - q) + d (omega_m/n - qd) of the rotors' mean state over
+ * the step. At the exit of initialization the rotors start in static balance with the motor
+ * torque: theta_m = n (q + eta n tau_m / k), omega_m = n qd.
  *
  * Direct feedthrough, lazily: fmi2SetReal marks the outputs stale when an input (or a tunable
  * friction parameter) changes; the next fmi2GetReal recomputes them from the inputs and the
@@ -56,6 +59,9 @@ typedef struct {
     int substeps;
     double theta_m[N_JOINTS], omega_m[N_JOINTS]; /* the rotors: rad, rad/s (motor side) */
     double theta_bar[N_JOINTS], omega_bar[N_JOINTS]; /* their mean over the last step */
+    int stepped; /* 1 after the first step: q_last, qd_last (rad, rad/s), h_last (s) hold the
+                  * joint at the last step's start and its size (RotorState.last_step) */
+    double q_last[N_JOINTS], qd_last[N_JOINTS], h_last;
 #endif
 } Data;
 
@@ -264,14 +270,22 @@ static void initialize(CUnitInstance *c)
 static fmi2Status do_step(CUnitInstance *c, double t, double h)
 {
 #if UNIT_ELASTIC
-    /* the rotors over [t, t + h): tau_m held, the joint moving as q + qd (time since t) */
+    /* ElasticGear.communication_step: the impulse missed in the last step, then the rotors
+     * over [t, t + h) with tau_m held, the joint moving as q + qd (time since t) */
     Data *d = data_of(c);
     const double *r = c->reals;
-    double theta_m[N_JOINTS], omega_m[N_JOINTS];
+    double theta_m[N_JOINTS], omega_m[N_JOINTS], omega_start[N_JOINTS];
     for (int k = 0; k < N_JOINTS; k++) {
         const ElasticJoint j = joint_of(c, k);
         theta_m[k] = d->theta_m[k];
         omega_m[k] = d->omega_m[k];
+        if (d->stepped) /* the last step's joint start against where it went: (q, qd) now */
+            omega_m[k] += elastic_missed_impulse(&j, d->q_last[k], d->qd_last[k],
+                                                 r[VR_q_1 + k], r[VR_qd_1 + k], d->h_last) /
+                          (j.n * j.eta * j.J_m);
+        omega_start[k] = omega_m[k];
+        d->q_last[k] = r[VR_q_1 + k];
+        d->qd_last[k] = r[VR_qd_1 + k];
         elastic_step(&j, &theta_m[k], &omega_m[k], r[VR_tau_m_1 + k], r[VR_q_1 + k],
                      r[VR_qd_1 + k], h, d->substeps);
         if (!(isfinite(theta_m[k]) && isfinite(omega_m[k]))) {
@@ -286,8 +300,10 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
      * half a step, a negative damping k h / 2 (first-order coupling) */
     for (int k = 0; k < N_JOINTS; k++) {
         d->theta_bar[k] = 0.5 * (d->theta_m[k] + theta_m[k]);
-        d->omega_bar[k] = 0.5 * (d->omega_m[k] + omega_m[k]);
+        d->omega_bar[k] = 0.5 * (omega_start[k] + omega_m[k]);
     }
+    d->stepped = 1;
+    d->h_last = h;
     memcpy(d->theta_m, theta_m, sizeof theta_m);
     memcpy(d->omega_m, omega_m, sizeof omega_m);
 #else
