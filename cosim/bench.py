@@ -9,11 +9,13 @@ printed and written to JSON; no test asserts them.
 2. The full twin: paper_ctc_twin (averaged inverters) and twin_ctc_switching (switching
    inverters), real-time factor = simulated time / the master's stepping-loop wall time (the
    run's own timing, :attr:`master.run.RunSummary.real_time_factor`), with each unit's share.
-3. The master's overhead per FMU call: (a) the raw calls of :class:`master.fmu.FmuUnit`
-   (one batched fmi2SetReal, fmi2DoStep, one batched fmi2GetReal) on a trivial unit, the C
-   drives FMU in ``ideal`` fidelity; (b) a scenario of that trivial unit alone, 10 kHz, run by
-   the master with recording: its stepping-loop time per FMI call (scheduling, routing,
-   finiteness checks and the MCAP recorder included).
+3. The master's overhead: (a) the raw calls of :class:`master.fmu.FmuUnit` from Python (one
+   batched fmi2SetReal, fmi2DoStep, one batched fmi2GetReal) on a trivial unit, the C drives
+   FMU in ``ideal`` fidelity; (b) a scenario of that trivial unit alone, 10 kHz, run by the
+   master with recording, by the native (C) stepping loop and by the Python one: the
+   stepping-loop time per FMI call and per step, and the master's own share per step (loop
+   wall minus the unit's fmi2DoStep time: scheduling, routing, set/get, finiteness checks and
+   the MCAP recorder). For the twin, the same share per base step is in section 2.
 """
 
 from __future__ import annotations
@@ -83,10 +85,14 @@ def twin_real_time(scenarios=TWIN_SCENARIOS, repeats: int = 3, stop_time: float 
             loop = [s.wall_loop_s for s in summaries]
             k = int(np.argsort(loop)[len(loop) // 2])  # the median run's breakdown
             s = summaries[k]
+            base_steps = max(s.steps.values())
             rows.append({"scenario": s.scenario, "simulated_s": s.simulated_s,
                          "wall_loop_s": _median(loop), "wall_loop_runs_s": loop,
                          "real_time_factor": s.simulated_s / _median(loop),
-                         "per_unit_s": s.per_unit_s, "steps": s.steps, "fmi_calls": s.fmi_calls})
+                         "per_unit_s": s.per_unit_s, "do_step_s": s.do_step_s,
+                         "master_s": s.master_s,
+                         "master_us_per_step": s.master_s / base_steps * 1e6,
+                         "steps": s.steps, "fmi_calls": s.fmi_calls})
     return rows
 
 
@@ -158,21 +164,28 @@ def _time_calls(call, calls: int) -> float:
     return (time.perf_counter() - start) / calls * 1e6
 
 
-def master_overhead(stop_time: float = 1.0, repeats: int = 3) -> dict:
-    """The master's stepping-loop time per FMI call for one trivial unit at 10 kHz, with the
-    MCAP recorder (median of ``repeats``)."""
+def master_overhead(stop_time: float = 1.0, repeats: int = 3,
+                    engines=("native", "python")) -> dict:
+    """The master's stepping-loop time for one trivial unit at 10 kHz, with the MCAP recorder
+    (median of ``repeats``), per engine."""
     from master.run import run_scenario
 
+    out = {}
     with tempfile.TemporaryDirectory(prefix="cosim_bench_") as tmp:
         path = Path(tmp) / "trivial.yaml"
         path.write_text(_TRIVIAL.format(stop_time=stop_time, fmu=_drives_fmu()))
-        summaries = [run_scenario(path, Path(tmp) / "trivial.mcap", progress=False)
-                     for _ in range(repeats)]
-    loop = _median(s.wall_loop_s for s in summaries)
-    calls = summaries[0].fmi_calls
-    steps = sum(summaries[0].steps.values())
-    return {"steps": steps, "fmi_calls": calls, "wall_loop_s": loop,
-            "us_per_call": loop / calls * 1e6, "us_per_step": loop / steps * 1e6}
+        for engine in engines:
+            summaries = [run_scenario(path, Path(tmp) / "trivial.mcap", progress=False,
+                                      engine=engine) for _ in range(repeats)]
+            loop = _median(s.wall_loop_s for s in summaries)
+            master = _median(s.master_s for s in summaries)
+            calls = summaries[0].fmi_calls
+            steps = sum(summaries[0].steps.values())
+            out[engine] = {"steps": steps, "fmi_calls": calls, "wall_loop_s": loop,
+                           "master_s": master, "us_per_call": loop / calls * 1e6,
+                           "us_per_step": loop / steps * 1e6,
+                           "master_us_per_step": master / steps * 1e6}
+    return out
 
 
 # ---- all of it ----------------------------------------------------------------------------------
@@ -213,19 +226,23 @@ def print_bench(results: dict, console) -> None:
     console.print(table)
     table = Table(title="The full twin: real-time factor (simulated time / stepping-loop wall "
                         "time)")
-    for col in ("scenario", "simulated [s]", "loop wall [s]", "real-time factor", "per unit [s]"):
+    for col in ("scenario", "simulated [s]", "loop wall [s]", "real-time factor",
+                "master [us/step]", "doStep per unit [s]"):
         table.add_column(col, justify="right")
     for r in results["twin"]:
-        units = ", ".join(f"{u} {s:.2f}" for u, s in r["per_unit_s"].items())
+        units = ", ".join(f"{u} {s:.2f}" for u, s in r["do_step_s"].items())
         table.add_row(r["scenario"], f"{r['simulated_s']:g}", f"{r['wall_loop_s']:.2f}",
-                      f"{r['real_time_factor']:.2f}x", units)
+                      f"{r['real_time_factor']:.2f}x", f"{r['master_us_per_step']:.1f}", units)
     console.print(table)
-    f, s = results["fmu_call"], results["master"]
-    console.print(f"FMU call path (C drives FMU, ideal; {f['inputs']} inputs, {f['outputs']} "
-                  f"outputs): set_inputs {f['set_inputs']:.1f} us, do_step {f['do_step']:.1f} "
-                  f"us, get_outputs {f['get_outputs']:.1f} us per call")
-    console.print(f"master loop with that one unit at 10 kHz, recording: {s['us_per_call']:.1f} "
-                  f"us per FMI call ({s['us_per_step']:.1f} us per step, {s['fmi_calls']} calls)")
+    f = results["fmu_call"]
+    console.print(f"FMU call path from Python (C drives FMU, ideal; {f['inputs']} inputs, "
+                  f"{f['outputs']} outputs): set_inputs {f['set_inputs']:.1f} us, do_step "
+                  f"{f['do_step']:.1f} us, get_outputs {f['get_outputs']:.1f} us per call")
+    for engine, s in results["master"].items():
+        console.print(f"master loop ({engine}) with that one unit at 10 kHz, recording: "
+                      f"{s['us_per_call']:.1f} us per FMI call, {s['us_per_step']:.1f} us per "
+                      f"step, of which the master's own {s['master_us_per_step']:.1f} us "
+                      f"({s['fmi_calls']} calls)")
     console.print(results["note"])
 
 

@@ -91,7 +91,8 @@ def summary_dict(summary) -> dict:
     return {"scenario": summary.scenario, "output": str(summary.output),
             "simulated_s": summary.simulated_s, "wall_loop_s": summary.wall_loop_s,
             "wall_total_s": summary.wall_total_s, "real_time_factor": summary.real_time_factor,
-            "per_unit_s": summary.per_unit_s, "steps": summary.steps,
+            "per_unit_s": summary.per_unit_s, "do_step_s": summary.do_step_s,
+            "master_s": summary.master_s, "steps": summary.steps,
             "fmi_calls": summary.fmi_calls, "max_abs": summary.max_abs}
 
 
@@ -102,14 +103,19 @@ def print_summary(summary, console) -> None:
                   f"{summary.wall_loop_s:.3f} s (stepping loop; {summary.wall_total_s:.2f} s "
                   f"with set-up) = {summary.real_time_factor:.2f}x real time, "
                   f"{summary.fmi_calls} FMI calls -> {summary.output}")
-    total = sum(summary.per_unit_s.values()) or 1.0
-    table = Table(title="time per unit")
-    for col in ("unit", "steps", "wall [s]", "share"):
+    total = summary.wall_loop_s or 1.0
+    table = Table(title="time per unit (wall: its set, doStep, get and refreshes)")
+    for col in ("unit", "steps", "wall [s]", "doStep [s]", "share of loop"):
         table.add_column(col, justify="right")
     for unit, wall in summary.per_unit_s.items():
         table.add_row(unit, str(summary.steps.get(unit, 0)), f"{wall:.3f}",
-                      f"{100 * wall / total:.0f} %")
+                      f"{summary.do_step_s.get(unit, 0.0):.3f}", f"{100 * wall / total:.0f} %")
     console.print(table)
+    base_steps = max(summary.steps.values(), default=0)
+    if base_steps:
+        console.print(f"master (loop wall minus the units' doStep): {summary.master_s:.3f} s, "
+                      f"{summary.master_s / base_steps * 1e6:.1f} us per step of the fastest "
+                      "unit")
     err = _array_max(summary.max_abs, "err")
     if err is not None:
         console.print("max |err| per joint [rad]: " + "  ".join(f"{e:.3e}" for e in err))

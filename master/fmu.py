@@ -229,6 +229,28 @@ class FmuUnit:
             if status > 1:
                 self._check("fmi2SetReal", status)
 
+    # ---- what the native stepping loop (master/stepper.py) is handed -----------------------
+
+    def raw_functions(self) -> dict:
+        """fmpy's ctypes functions of the FMU's binary, by FMI name."""
+        return self._raw
+
+    def component_address(self) -> int:
+        if self._component is None:
+            raise RuntimeError(f"{self.instance}: not instantiated")
+        return int(self._component)
+
+    def input_vrs(self):
+        """The value references set_inputs sends (a ctypes unsigned int array)."""
+        return self._in_vr
+
+    def output_vrs(self):
+        return self._out_vr
+
+    def raise_status(self, function: str, status: int) -> None:
+        """Raise FmiCallError for a call made elsewhere that returned ``status``."""
+        self._check(function, status)
+
     def do_step(self, t: float, h: float) -> None:
         self.t = t
         status = self._do_step(self._component, t, h, 1)

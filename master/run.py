@@ -31,8 +31,14 @@ class RunSummary:
     per_unit_s: dict[str, float]
     steps: dict[str, int]
     fmi_calls: int
+    do_step_s: dict[str, float] = field(default_factory=dict)  # the units' fmi2DoStep alone
     error: str | None = None
     max_abs: dict[str, dict[str, float]] = field(default_factory=dict)  # unit -> signal -> max
+
+    @property
+    def master_s(self) -> float:
+        """The master's own share of the stepping loop: loop wall minus the units' doStep."""
+        return self.wall_loop_s - sum(self.do_step_s.values())
 
     @property
     def real_time_factor(self) -> float:
@@ -63,6 +69,13 @@ class _Extremes:
         index = self._index.get(unit)
         if index is not None:
             np.maximum(self.max[unit], np.abs(outputs[index]), out=self.max[unit])
+
+    def on_batch(self, batch) -> None:
+        for unit, index in self._index.items():
+            rows = batch.rows_of(unit)
+            if len(rows):
+                largest = np.abs(batch.snapshots[:, batch.slices[unit].start + index][rows])
+                np.maximum(self.max[unit], largest.max(axis=0), out=self.max[unit])
 
     def on_progress(self, t_ns) -> None:
         pass
@@ -121,9 +134,11 @@ def _stop_on_interrupt(sim: Simulation):
 
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
                  stop_time: float | None = None, fmu_search: list[Path] = (),
-                 progress: bool | None = None, extra_channels=None) -> RunSummary:
+                 progress: bool | None = None, extra_channels=None,
+                 engine: str = "auto") -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
-    failed: the MCAP is still written, with the reason in its metadata)."""
+    failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
+    stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     scenario = load_scenario(path, overrides)
@@ -144,7 +159,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     try:
         for name in scenario.model.units:
             units[name] = FmuUnit(system.descriptions[name], name)
-        sim = Simulation(system, units, observers)
+        sim = Simulation(system, units, observers, engine)
         with _stop_on_interrupt(sim):
             try:
                 sim.initialize(scenario.model.stop_time)
@@ -173,6 +188,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         wall_total_s=time.perf_counter() - wall_start,
         per_unit_s=dict(timing.per_unit_s) if timing else {},
         steps=dict(timing.steps) if timing else {}, fmi_calls=timing.calls if timing else 0,
+        do_step_s=dict(timing.do_step_s) if timing else {},
         error=str(error) if error else None,
         max_abs={u: dict(zip(extremes.names.get(u, []), map(float, m)))
                  for u, m in extremes.max.items()})

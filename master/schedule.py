@@ -6,11 +6,18 @@ After a unit steps, units with direct feedthrough fed by it get their inputs aga
 outputs re-read, so an algebraic unit (a rigid drivetrain) always reflects its sources' newest
 values. Observers (the recorder, the progress bar) see every completed communication point;
 the scheduler itself knows nothing of files (libcosim's algorithm/observer split).
+
+Two engines run the same steps: ``native`` (default) executes batches of base steps in C
+(:mod:`master.stepper`, no Python between FMI calls) and hands observers each batch at once
+(:class:`Batch`; an observer without ``on_batch`` gets it output by output); ``python`` is the
+step-by-step loop in Python, the reference the native engine is tested against. A batch ends at
+the stop time and at every event, so events, failures and Ctrl-C act at the same steps in both.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -32,6 +39,9 @@ class SimulationError(RuntimeError):
 
 
 class Observer(Protocol):
+    """What the scheduler calls. ``on_batch(batch)`` is optional: without it the observer gets
+    each output of a batch through ``on_output``, in the order the steps completed."""
+
     def on_start(self, sim: "Simulation") -> None: ...
 
     def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None: ...
@@ -44,9 +54,52 @@ class Observer(Protocol):
 @dataclass
 class Timing:
     wall_loop_s: float = 0.0
-    per_unit_s: dict[str, float] = field(default_factory=dict)
+    per_unit_s: dict[str, float] = field(default_factory=dict)  # its set, doStep, get, refreshes
     calls: int = 0  # FMI calls in the stepping loop
     steps: dict[str, int] = field(default_factory=dict)
+    do_step_s: dict[str, float] = field(default_factory=dict)  # its fmi2DoStep calls alone
+
+    @property
+    def master_s(self) -> float:
+        """The master's own share of the loop: loop wall minus the units' doStep time."""
+        return self.wall_loop_s - sum(self.do_step_s.values())
+
+
+@dataclass
+class Batch:
+    """Consecutive base steps as observers see them. Row k is the base step from
+    ``t_start_ns[k]``: ``snapshots[k]`` holds every unit's outputs after it (unit ``name`` in
+    columns ``slices[name]``), ``reported[k, i]`` says unit ``order[i]`` stepped in it, to
+    ``t_start_ns[k] + steps_ns[name]``. The arrays are reused by the next batch: copy what you
+    keep."""
+
+    t_start_ns: np.ndarray  # (rows,) int64
+    reported: np.ndarray  # (rows, units) bool
+    snapshots: np.ndarray  # (rows, width)
+    order: list[str]
+    slices: dict[str, slice]
+    steps_ns: dict[str, int]
+
+    def rows_of(self, unit: str) -> np.ndarray:
+        """Rows in which ``unit`` stepped, in time order."""
+        return np.flatnonzero(self.reported[:, self.order.index(unit)])
+
+    def times(self, unit: str, rows: np.ndarray) -> np.ndarray:
+        """Ends of the steps ``unit`` made in those rows (ns): the times of its outputs."""
+        return self.t_start_ns[rows] + self.steps_ns[unit]
+
+    def outputs(self, unit: str, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), outputs) of ``unit`` after those rows."""
+        return self.snapshots[rows, self.slices[unit]]
+
+    def records(self):
+        """(unit, t_ns, outputs) of every reported step, in the order the steps completed
+        (base step, then Gauss-Seidel order): what ``on_output`` receives."""
+        rows, positions = np.nonzero(self.reported)
+        for k, i in zip(rows.tolist(), positions.tolist()):
+            name = self.order[i]
+            yield (name, int(self.t_start_ns[k]) + self.steps_ns[name],
+                   self.snapshots[k, self.slices[name]])
 
 
 @dataclass
@@ -60,15 +113,26 @@ class _Route:
 
 
 class Simulation:
+    ENGINES = ("auto", "native", "python")
+    BATCH_WALL_S = 0.1  # a native batch aims at this much wall time (progress, Ctrl-C)
+    BATCH_BYTES = 1 << 25  # at most this much snapshot memory per batch
+
     def __init__(self, system: System, units: dict[str, FmuUnit],
-                 observers: list[Observer] = ()):
+                 observers: list[Observer] = (), engine: str = "auto"):
+        if engine not in self.ENGINES:
+            raise ValueError(f"engine {engine!r}: expected one of {', '.join(self.ENGINES)}")
         self.system = system
         self.units = units
         self.observers = list(observers)
-        self.timing = Timing(per_unit_s={u: 0.0 for u in units}, steps={u: 0 for u in units})
+        self.engine = engine
+        self.timing = Timing(per_unit_s={u: 0.0 for u in units}, steps={u: 0 for u in units},
+                             do_step_s={u: 0.0 for u in units})
         self.t_ns = 0
-        self.stop_requested = False  # set by a signal handler (Ctrl-C): stop at the next step
+        # set by a signal handler (Ctrl-C): stop after the current step (Python loop) or batch
+        # (native loop, about BATCH_WALL_S of wall time)
+        self.stop_requested = False
         self._routes: dict[str, list[_Route]] = {}
+        self._stepper = None
         self._prepare()
 
     # ---- wiring ---------------------------------------------------------------------------
@@ -175,6 +239,111 @@ class Simulation:
                 unit.set_value(var, value)
 
     def run(self, t_stop_ns: int, progress_every_ns: int | None = None) -> Timing:
+        """Step from ``self.t_ns`` to ``t_stop_ns``. Raises SimulationError when a unit fails,
+        an output is not finite, or the run is interrupted; observers have seen every step
+        completed before that."""
+        if self.engine != "python" and self._stepper is None:
+            self._stepper = self._make_stepper() or False  # False: no compiler, use Python
+        if not self._stepper:
+            return self._run_python(t_stop_ns, progress_every_ns)
+        return self._run_native(t_stop_ns, progress_every_ns)
+
+    def _make_stepper(self):
+        from master.stepper import NativeStepper, StepperBuildError
+
+        width = sum(len(u.outputs) for u in self.units.values())
+        max_rows = int(np.clip(self.BATCH_BYTES // (8 * max(width, 1)), 16, 4096))
+        routes = {name: [(r.src, r.src_index, r.dst_index) for r in self._routes[name]]
+                  for name in self.units}
+        try:
+            return NativeStepper(self.units, self.system.order, self.system.steps_ns,
+                                 self.system.base_ns, routes, self._refresh, max_rows)
+        except StepperBuildError as exc:
+            if self.engine == "native":
+                raise
+            warnings.warn(f"stepping in Python (slower): {exc}", RuntimeWarning, stacklevel=3)
+            return None
+
+    def _run_native(self, t_stop_ns: int, progress_every_ns: int | None) -> Timing:
+        stepper, base = self._stepper, self.system.base_ns
+        event_times = sorted({e[0] for e in self.system.events})
+        batch_rows = min(16, stepper.max_rows)
+        next_progress = self.t_ns + progress_every_ns if progress_every_ns else None
+        clock = time.perf_counter
+        start = clock()
+        t_ns = self.t_ns
+        try:
+            while t_ns < t_stop_ns:
+                if self.stop_requested:
+                    raise KeyboardInterrupt
+                if t_ns in event_times:
+                    self.apply_events(t_ns)
+                limit = min([t_stop_ns] + [e for e in event_times if e > t_ns][:1]
+                            + ([next_progress] if next_progress else []))
+                n = min(batch_rows, -(-(limit - t_ns) // base))
+                t0 = clock()
+                rows = stepper.run(t_ns, n)
+                batch_rows = self._next_batch_rows(n, clock() - t0, stepper.max_rows)
+                self._account(stepper, rows)
+                if rows:
+                    self._deliver(Batch(t_ns + base * np.arange(rows, dtype=np.int64),
+                                        stepper.reported[:rows].view(bool),
+                                        stepper.snapshots[:rows], stepper.order,
+                                        stepper.slices, self.system.steps_ns))
+                t_ns += rows * base
+                self.t_ns = t_ns
+                if stepper.failure:
+                    self._raise_failure(stepper)
+                if next_progress is None or t_ns >= next_progress:
+                    if next_progress is not None:
+                        next_progress += progress_every_ns
+                    for obs in self.observers:
+                        obs.on_progress(t_ns)
+        except FmiCallError as exc:
+            raise SimulationError(str(exc), exc.unit, exc.t) from exc
+        except KeyboardInterrupt:
+            raise SimulationError(f"interrupted by the user at t = {t_ns / NS:.9g} s",
+                                  None, t_ns / NS) from None
+        finally:
+            self.t_ns = t_ns
+            self.timing.wall_loop_s += clock() - start
+        return self.timing
+
+    def _next_batch_rows(self, rows: int, wall_s: float, max_rows: int) -> int:
+        """Rows for the next batch: about BATCH_WALL_S of wall time, growing at most 4x."""
+        per_row = wall_s / rows
+        wanted = self.BATCH_WALL_S / per_row if per_row > 0 else max_rows
+        return int(np.clip(wanted, 1, min(4 * rows, max_rows)))
+
+    def _account(self, stepper, rows: int) -> None:
+        timing = self.timing
+        timing.calls += stepper.take_calls()
+        for name, (wall_s, do_step_s) in stepper.wall().items():
+            timing.per_unit_s[name] += wall_s
+            timing.do_step_s[name] += do_step_s
+        for name, count in zip(stepper.order, stepper.reported[:rows].sum(axis=0).tolist()):
+            timing.steps[name] += count
+
+    def _deliver(self, batch: Batch) -> None:
+        for obs in self.observers:
+            on_batch = getattr(obs, "on_batch", None)
+            if on_batch is not None:
+                on_batch(batch)
+                continue
+            for name, t_ns, outputs in batch.records():
+                obs.on_output(name, t_ns, outputs)
+
+    def _raise_failure(self, stepper) -> None:
+        from master.stepper import RUN_FAILED_CALL
+
+        if stepper.failure == RUN_FAILED_CALL:
+            name, function, status, _ = stepper.failed_call()
+            self.units[name].raise_status(function, status)
+        name, _, t_end_ns = stepper.failed_output()
+        self._check_finite(name, t_end_ns)  # raises: the output is still in the unit's buffer
+
+    def _run_python(self, t_stop_ns: int, progress_every_ns: int | None) -> Timing:
+        """The reference loop: one base step at a time, observers called per output."""
         sys = self.system
         base = sys.base_ns
         # per unit, in Gauss-Seidel order: everything the hot loop needs, looked up once
@@ -184,7 +353,7 @@ class Simulation:
         event_times = {e[0] for e in sys.events}
         progress_every = progress_every_ns or max(base, t_stop_ns // 200)
         next_progress = 0
-        per_unit, calls = self.timing.per_unit_s, 0
+        per_unit, do_step_s, calls = self.timing.per_unit_s, self.timing.do_step_s, 0
         clock = time.perf_counter
         start = clock()
         t_ns = self.t_ns
@@ -203,7 +372,9 @@ class Simulation:
                     t0 = clock()
                     self._gather(name)
                     unit.set_inputs()
+                    t1 = clock()
                     unit.do_step(t_ns / NS, h_s)
+                    do_step_s[name] += clock() - t1
                     unit.get_outputs()
                     for other, other_name in refresh:
                         if other_name in due_later:  # it gathers fresh inputs when it steps

@@ -106,33 +106,41 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(..., 4) Hamilton product a * b, x y z w (rotation b first, then a)."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     return np.stack([aw * bx + ax * bw + ay * bz - az * by,
                      aw * by - ax * bz + ay * bw + az * bx,
                      aw * bz + ax * by - ay * bx + az * bw,
                      aw * bw - ax * bx - ay * by - az * bz], axis=-1)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(..., 3) a x b, the products and differences np.cross forms (fewer numpy calls)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """(..., 3) vector v rotated by unit quaternion q (x y z w)."""
     u, w = q[..., :3], q[..., 3:4]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
 
 
 def relative_poses(pos: np.ndarray, quat: np.ndarray, parent_index: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
     """parent_T_child of each frame from base poses.
 
-    pos (n, 3) m and quat (n, 4) x y z w: frame poses in the base frame; parent_index (n,):
-    row of each frame's parent, -1 for the base itself. Returns translations (n, 3), rotations
-    (n, 4): ``p = R_parent^T (p_child - p_parent)``, ``q = q_parent^-1 q_child``.
+    pos (..., n, 3) m and quat (..., n, 4) x y z w: frame poses in the base frame (leading
+    axes: e.g. several instants); parent_index (n,): row of each frame's parent, -1 for the
+    base itself. Returns translations (..., n, 3), rotations (..., n, 4):
+    ``p = R_parent^T (p_child - p_parent)``, ``q = q_parent^-1 q_child``.
     """
     base = parent_index < 0
     index = np.where(base, 0, parent_index)
-    p_parent = np.where(base[:, None], 0.0, pos[index])
-    q_parent = np.where(base[:, None], np.array([0.0, 0.0, 0.0, 1.0]), quat[index])
+    p_parent = np.where(base[:, None], 0.0, pos[..., index, :])
+    q_parent = np.where(base[:, None], np.array([0.0, 0.0, 0.0, 1.0]), quat[..., index, :])
     inverse = quat_conjugate(q_parent)
     return quat_rotate(inverse, pos - p_parent), quat_multiply(inverse, quat)
 
@@ -145,6 +153,7 @@ class _Cdr:
     def __init__(self):
         self.parts = [CDR_HEADER]
         self.offset = 0
+        self.sequences: list[int] = []  # byte position (in the message) of each float64 data
 
     def _align(self, size: int) -> None:
         pad = -self.offset % size
@@ -169,6 +178,7 @@ class _Cdr:
         self.put("I", len(values))
         if len(values):
             self._align(8)
+            self.sequences.append(len(CDR_HEADER) + self.offset)
             data = np.ascontiguousarray(values, dtype="<f8").tobytes()
             self.parts.append(data)
             self.offset += len(data)
@@ -184,9 +194,8 @@ def encode_string(text: str) -> bytes:
     return cdr.bytes()
 
 
-def encode_joint_state(t_ns: int, names: list[str], position: np.ndarray,
-                       velocity: np.ndarray, effort: np.ndarray) -> bytes:
-    """sensor_msgs/msg/JointState as CDR; stamp = t_ns (simulated time), frame_id empty."""
+def _joint_state_cdr(t_ns: int, names: list[str], position: np.ndarray,
+                     velocity: np.ndarray, effort: np.ndarray) -> _Cdr:
     cdr = _Cdr()
     cdr.put("iI", t_ns // NS, t_ns % NS)
     cdr.string("")
@@ -195,7 +204,37 @@ def encode_joint_state(t_ns: int, names: list[str], position: np.ndarray,
         cdr.string(name)
     for values in (position, velocity, effort):
         cdr.float64_sequence(values)
-    return cdr.bytes()
+    return cdr
+
+
+def encode_joint_state(t_ns: int, names: list[str], position: np.ndarray,
+                       velocity: np.ndarray, effort: np.ndarray) -> bytes:
+    """sensor_msgs/msg/JointState as CDR; stamp = t_ns (simulated time), frame_id empty."""
+    return _joint_state_cdr(t_ns, names, position, velocity, effort).bytes()
+
+
+class JointStateEncoder:
+    """``encode_joint_state`` for fixed joint names and array lengths: one template message,
+    the stamp and the values written into a copy (a few us instead of ~30)."""
+
+    STAMP_AT = len(CDR_HEADER)  # int32 sec, uint32 nanosec first, aligned
+
+    def __init__(self, names: list[str], lengths: tuple[int, int, int]):
+        cdr = _joint_state_cdr(0, names, *(np.zeros(n) for n in lengths))
+        self.template, self.lengths = cdr.bytes(), tuple(lengths)
+        self.slots = [(at, n) for at, n in zip(cdr.sequences, [n for n in lengths if n])]
+
+    def encode(self, t_ns: int, position: np.ndarray, velocity: np.ndarray,
+               effort: np.ndarray) -> bytes:
+        arrays = (position, velocity, effort)
+        if tuple(len(a) for a in arrays) != self.lengths:
+            raise ValueError(f"joint state arrays of lengths {[len(a) for a in arrays]}, the "
+                             f"encoder was made for {list(self.lengths)}")
+        out = bytearray(self.template)
+        struct.pack_into("<iI", out, self.STAMP_AT, t_ns // NS, t_ns % NS)
+        for (at, n), values in zip(self.slots, [a for a in arrays if len(a)]):
+            out[at:at + 8 * n] = np.ascontiguousarray(values, dtype="<f8").tobytes()
+        return bytes(out)
 
 
 # ---- the plan: which outputs feed which channel -------------------------------------------------
@@ -387,6 +426,8 @@ class ViewerChannels:
         for frame, parent in zip(plan.frames, plan.parents):
             transform = self._message.transforms.add()
             transform.parent_frame_id, transform.child_frame_id = parent, frame
+        self._tf_fields = [(t.timestamp, t.translation, t.rotation)
+                           for t in self._message.transforms]
         tf_schema = writer.register_schema(
             name=FrameTransforms.DESCRIPTOR.full_name, encoding="protobuf",
             data=build_file_descriptor_set(FrameTransforms).SerializeToString())
@@ -411,35 +452,70 @@ class ViewerChannels:
                                data=encode_string(plan.urdf))
         self._effort_arrays = [(sim.units[src[0]], src[1]) if isinstance(src, tuple) else src
                                for src in plan.effort_sources]
+        self._joint_encoder = JointStateEncoder(
+            plan.joint_names, (len(plan.position_index), len(plan.velocity_index),
+                               len(plan.effort_sources)))
 
     def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None:
         if unit != self.plan.unit or t_ns < self._next_ns or self._writer is None:
             return
         self._next_ns = t_ns + self.plan.period_ns
-        self._write_tf(t_ns, outputs)
-        self._write_joint_states(t_ns, outputs)
-        self.published += 1
-
-    def _write_tf(self, t_ns: int, outputs: np.ndarray) -> None:
         plan = self.plan
         translation, rotation = relative_poses(outputs[plan.pos_index],
                                                outputs[plan.quat_index], plan.parent_index)
-        sec, nanos = divmod(t_ns, NS)
-        for transform, p, q in zip(self._message.transforms, translation, rotation):
-            transform.timestamp.seconds, transform.timestamp.nanos = sec, nanos
-            transform.translation.x, transform.translation.y, transform.translation.z = p
-            (transform.rotation.x, transform.rotation.y, transform.rotation.z,
-             transform.rotation.w) = q
-        self._writer.add_message(self._tf, log_time=t_ns, publish_time=t_ns,
-                                 data=self._message.SerializeToString())
-
-    def _write_joint_states(self, t_ns: int, outputs: np.ndarray) -> None:
-        plan = self.plan
         effort = np.array([src if isinstance(src, float) else src[0].outputs[src[1]]
                            for src in self._effort_arrays])
-        data = encode_joint_state(t_ns, plan.joint_names, outputs[plan.position_index],
-                                  outputs[plan.velocity_index], effort)
-        self._writer.add_message(self._joints, log_time=t_ns, publish_time=t_ns, data=data)
+        for channel_id, data in ((self._tf, self._tf_data(t_ns, translation, rotation)),
+                                 (self._joints, self._joint_data(t_ns, outputs, effort))):
+            self._writer.add_message(channel_id, log_time=t_ns, publish_time=t_ns, data=data)
+        self.published += 1
+
+    def on_batch(self, batch) -> list[tuple[int, str, int, int, bytes]]:
+        """The messages of a :class:`master.schedule.Batch` as (row, unit, channel, t_ns,
+        data), for the recorder to place before the viewer unit's own message of that row;
+        the same messages ``on_output`` writes output by output."""
+        plan = self.plan
+        if self._writer is None or plan.unit not in batch.slices:
+            return []
+        published, stamps = [], []
+        rows = batch.rows_of(plan.unit)
+        for row, t_ns in zip(rows.tolist(), batch.times(plan.unit, rows).tolist()):
+            if t_ns >= self._next_ns:
+                self._next_ns = t_ns + plan.period_ns
+                published.append(row)
+                stamps.append(t_ns)
+        if not published:
+            return []
+        outputs = batch.outputs(plan.unit, np.array(published))
+        translation, rotation = relative_poses(outputs[:, plan.pos_index],
+                                               outputs[:, plan.quat_index], plan.parent_index)
+        effort = np.array([[src if isinstance(src, float) else 0.0
+                            for src in plan.effort_sources]] * len(published), dtype=float)
+        for j, src in enumerate(plan.effort_sources):
+            if not isinstance(src, float):
+                effort[:, j] = batch.snapshots[published, batch.slices[src[0]].start + src[1]]
+        messages = []
+        for j, (row, t_ns) in enumerate(zip(published, stamps)):
+            messages.append((row, plan.unit, self._tf, t_ns,
+                             self._tf_data(t_ns, translation[j], rotation[j])))
+            messages.append((row, plan.unit, self._joints, t_ns,
+                             self._joint_data(t_ns, outputs[j], effort[j])))
+        self.published += len(published)
+        return messages
+
+    def _tf_data(self, t_ns: int, translation: np.ndarray, rotation: np.ndarray) -> bytes:
+        sec, nanos = divmod(t_ns, NS)
+        for (stamp, position, orientation), p, q in zip(self._tf_fields, translation.tolist(),
+                                                        rotation.tolist()):
+            stamp.seconds, stamp.nanos = sec, nanos
+            position.x, position.y, position.z = p
+            orientation.x, orientation.y, orientation.z, orientation.w = q
+        return self._message.SerializeToString()
+
+    def _joint_data(self, t_ns: int, outputs: np.ndarray, effort: np.ndarray) -> bytes:
+        plan = self.plan
+        return self._joint_encoder.encode(t_ns, outputs[plan.position_index],
+                                          outputs[plan.velocity_index], effort)
 
 
 def viewer_channels(system) -> ViewerChannels | None:

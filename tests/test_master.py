@@ -235,6 +235,121 @@ def test_ctrl_c_leaves_readable_mcap_and_exits_1(tmp_path, fmu_dir):
     assert 0 < float(metadata["run"]["simulated_s"]) < 100
 
 
+# ---- the native stepping loop against the Python one ---------------------------------------
+
+MULTIRATE = CHAIN.replace("""  mechanics:
+    fmu: mechanics.fmu
+    step: 1.0e-3""", """  mechanics:
+    fmu: mechanics.fmu
+    step: 5.0e-4""").replace(
+    "drives: {fmu: ideal_drives.fmu, step: 1.0e-3}",
+    "drives: {fmu: ideal_drives.fmu, step: 2.0e-3, decimation: 3}") + """\
+events:
+  - {time: 0.0125, set: "mechanics.f_ext[3]", value: -200.0}
+viewer:
+  unit: mechanics
+  frames: [link1, link2, link3, link4, link5, link6]
+  tf_rate_hz: 300
+"""
+
+
+class _OutputsOnly:
+    """A recorder hook that knows only on_output (as older hooks do): it counts what it sees."""
+
+    def __init__(self):
+        self.seen = []
+
+    def on_start(self, sim, writer) -> None:
+        pass
+
+    def on_output(self, unit, t_ns, outputs) -> None:
+        self.seen.append((unit, t_ns, outputs.copy()))
+
+
+def _file_messages(path: Path) -> list:
+    """Every message in file order: (topic, log time, publish time, data)."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as handle:
+        return [(c.topic, m.log_time, m.publish_time, m.data)
+                for _, c, m in make_reader(handle).iter_messages(log_time_order=False)]
+
+
+def _run_fields(path: Path) -> dict:
+    run = read_summary(path)[1]["run"]
+    return {k: v for k, v in run.items() if not k.startswith(("wall_", "fmi_calls"))}
+
+
+VIEWED = CHAIN + """\
+events:
+  - {time: 0.013, set: "mechanics.f_ext[3]", value: -200.0}
+viewer:
+  unit: mechanics
+  frames: [link1, link2, link3, link4, link5, link6]
+  tf_rate_hz: 300
+"""
+
+
+@pytest.mark.parametrize("text, counts", [
+    (MULTIRATE, {"/mechanics": 101, "/drives": 9}),  # t = 0 and 100 steps; every 3rd of 26
+    (VIEWED, {"/mechanics": 51, "/drives": 51, "/tf": 13})])  # 1 ms; /tf >= 3.33 ms apart
+def test_native_loop_records_what_the_python_loop_records(tmp_path, fmu_dir, monkeypatch, text,
+                                                          counts):
+    """Multi-rate (0.5, 1, 2 ms) with decimation, or one rate; a refreshed feedthrough unit,
+    an event and the viewer channels: the C loop with batches of any size writes the Python
+    loop's messages, byte for byte and in the same order, and the same summary."""
+    from master.schedule import Simulation
+
+    path = write(tmp_path, text)
+    runs = {}
+    for label, engine, batch_wall in (("python", "python", None), ("native", "native", None),
+                                      ("native, 1-step batches", "native", 1e-12)):
+        if batch_wall is not None:
+            monkeypatch.setattr(Simulation, "BATCH_WALL_S", batch_wall)
+        out = tmp_path / f"{label}.mcap"
+        summary = run_scenario(path, out, fmu_search=[fmu_dir], progress=False, engine=engine)
+        runs[label] = (summary, _file_messages(out), _run_fields(out))
+    reference, messages, fields = runs["python"]
+    assert {"/tf", "/joint_states", "/controller", "/drivetrain"} <= {m[0] for m in messages}
+    for topic, count in counts.items():
+        assert sum(m[0] == topic for m in messages) == count, topic
+    for label in ("native", "native, 1-step batches"):
+        summary, other, other_fields = runs[label]
+        assert other == messages, label
+        assert other_fields == fields and summary.steps == reference.steps
+        assert summary.fmi_calls == reference.fmi_calls and summary.max_abs == reference.max_abs
+
+
+def test_native_loop_feeds_outputs_only_hooks_in_step_order(tmp_path, fmu_dir):
+    path = write(tmp_path, MULTIRATE.split("viewer:")[0])
+    seen, messages = {}, {}
+    for engine in ("python", "native"):
+        hook = _OutputsOnly()
+        out = tmp_path / f"{engine}.mcap"
+        run_scenario(path, out, fmu_search=[fmu_dir], progress=False, engine=engine,
+                     extra_channels=hook)
+        seen[engine], messages[engine] = hook.seen, _file_messages(out)
+    assert len(seen["python"]) == 1 + 50 + 1 + 100 + 1 + 50 + 1 + 25
+    assert [(u, t) for u, t, _ in seen["native"]] == [(u, t) for u, t, _ in seen["python"]]
+    assert all(np.array_equal(a, b) for (_, _, a), (_, _, b) in zip(seen["native"],
+                                                                    seen["python"]))
+    assert messages["native"] == messages["python"]
+
+
+@pytest.mark.parametrize("params", [{"error_time": 0.03}, {"nan_time": 0.04}])
+def test_native_loop_fails_where_the_python_loop_fails(tmp_path, fmu_dir, params):
+    path = _faulty_scenario(tmp_path, **params)
+    results = {}
+    for engine in ("python", "native"):
+        out = tmp_path / f"{engine}.mcap"
+        with pytest.raises(SimulationError) as info:
+            run_scenario(path, out, fmu_search=[fmu_dir], progress=False, engine=engine)
+        error = info.value
+        results[engine] = (str(error), error.unit, error.t, error.variable,
+                           _file_messages(out), _run_fields(out))
+    assert results["native"] == results["python"]
+
+
 # ---- swapping a unit ---------------------------------------------------------------------------
 
 def test_swap_a_unit_by_one_line(tmp_path, fmu_dir):

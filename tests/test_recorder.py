@@ -1,43 +1,89 @@
-"""The recorder's fast message path writes the very bytes mcap's own Writer writes."""
+"""The recorder's fast paths (one message, many records, chunks compressed on a worker thread)
+write the very bytes mcap's own Writer writes."""
 
 import io
 
 import numpy as np
+import pytest
 from mcap.reader import make_reader
+from mcap.writer import Writer
 
-from master.recorder import CDR_HEADER, FastWriter, channel_layout
+from master.recorder import (
+    CDR_HEADER,
+    FastWriter,
+    cdr_records,
+    channel_layout,
+    message_record,
+)
 
 
-def _write(fast: bool, chunk_size: int) -> bytes:
+def _messages(count: int = 3000):
+    """(channel index, time, CDR data) of a run of interleaved messages of 3 channels."""
+    rng = np.random.default_rng(0)
+    return [(k % 3, 1000 * k + (k % 3), CDR_HEADER + rng.normal(size=3).tobytes())
+            for k in range(count)]
+
+
+def _write(mode: str, chunk_size: int) -> bytes:
+    """mode: 'mcap' (mcap's Writer.add_message), 'fast' (add_message_fast one by one),
+    'records' (add_records in uneven batches), 'mixed' (both, batch by batch). Metadata and
+    an attachment in between."""
     stream = io.BytesIO()
-    writer = FastWriter(stream, chunk_size=chunk_size)
+    writer = (Writer if mode == "mcap" else FastWriter)(stream, chunk_size=chunk_size)
     writer.start(profile="", library="test")
     schema = writer.register_schema("s", "ros2msg", b"float64[3] x\n")
     channels = [writer.register_channel(f"/c{i}", "cdr", schema) for i in range(3)]
-    rng = np.random.default_rng(0)
-    for k in range(3000):
-        channel = channels[k % 3]
-        t = 1000 * k + (k % 3)
-        data = CDR_HEADER + rng.normal(size=3).tobytes()
-        if fast:
-            writer.add_message_fast(channel, t, data)
-        else:
-            writer.add_message(channel, log_time=t, data=data, publish_time=t)
+    messages = _messages()
+    batches = np.split(np.arange(len(messages)), [1, 7, 300, 301, 1500, 2999])
+    for number, batch in enumerate(batches):
+        if number == 3:
+            writer.add_metadata("between", {"k": "v"})
+            writer.add_attachment(create_time=1, log_time=2, name="a.txt",
+                                  media_type="text/plain", data=b"attached")
+        rows = [messages[k] for k in batch]
+        if mode == "records" or (mode == "mixed" and number % 2):
+            records = [message_record(channels[c], t, d) for c, t, d in rows]
+            writer.add_records([channels[c] for c, _, _ in rows], [t for _, t, _ in rows],
+                               [len(r) for r in records], b"".join(records))
+            continue
+        for c, t, data in rows:
+            if mode in ("fast", "mixed"):
+                writer.add_message_fast(channels[c], t, data)
+            else:
+                writer.add_message(channels[c], log_time=t, data=data, publish_time=t)
     writer.finish()
     return stream.getvalue()
 
 
-def test_fast_path_writes_identical_files():
-    for chunk_size in (4096, 1 << 20):  # many chunks, and one
-        assert _write(True, chunk_size) == _write(False, chunk_size)
+@pytest.mark.parametrize("chunk_size", [4096, 1 << 20])  # many chunks, and one
+def test_fast_paths_write_identical_files(chunk_size):
+    reference = _write("mcap", chunk_size)
+    assert _write("fast", chunk_size) == reference
+    assert _write("records", chunk_size) == reference
+    assert _write("mixed", chunk_size) == reference
 
 
 def test_fast_path_file_reads_back():
-    data = _write(True, 4096)
+    data = _write("records", 4096)
     reader = make_reader(io.BytesIO(data))
     summary = reader.get_summary()
-    assert summary.statistics.message_count == 3000
-    assert sum(1 for _ in reader.iter_messages(topics=["/c1"])) == 1000
+    assert summary.statistics.message_count == 3000 and len(summary.chunk_indexes) > 10
+    got = [(m.channel_id, m.log_time, m.data) for _, _, m in
+           reader.iter_messages(log_time_order=False)]
+    assert got == [(c + 1, t, d) for c, t, d in _messages()]
+
+
+def test_cdr_records_are_the_single_message_records():
+    rng = np.random.default_rng(1)
+    values = rng.normal(size=(5, 4))
+    times = np.array([0, 10, 2**40, 2**62, 7])
+    built = cdr_records(3, times, values)
+    assert [r.tobytes() for r in built] == [
+        message_record(3, int(t), CDR_HEADER + row.tobytes()) for t, row in zip(times, values)]
+    block = np.zeros((5, 2 + built.shape[1] + 3), dtype=np.uint8)  # into columns of a block
+    cdr_records(3, times, values, out=block[:, 2:2 + built.shape[1]])
+    assert np.array_equal(block[:, 2:-3], built) and not block[:, :2].any() and \
+        not block[:, -3:].any()
 
 
 def test_channel_layout_groups_arrays():

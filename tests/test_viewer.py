@@ -170,6 +170,20 @@ def test_joint_states_are_the_recorded_signals(recording):
     assert np.abs(np.array([s.effort for _, s in messages])).max() > 1.0
 
 
+def test_joint_state_encoder_writes_what_the_cdr_writer_writes():
+    from master.viewer import JointStateEncoder, encode_joint_state
+
+    rng = np.random.default_rng(3)
+    for names, lengths in ((["a", "joint_22", "j3"], (3, 3, 3)), (["x"] * 6, (6, 6, 0)),
+                           ([], (0, 2, 5))):
+        encoder = JointStateEncoder(names, lengths)
+        for t_ns in (0, 1, 999_999_999, 2_500_000_001, 2**40):
+            arrays = [rng.normal(size=n) for n in lengths]
+            assert encoder.encode(t_ns, *arrays) == encode_joint_state(t_ns, names, *arrays)
+    with pytest.raises(ValueError, match="lengths"):
+        encoder.encode(0, np.zeros(1), np.zeros(2), np.zeros(5))
+
+
 def test_robot_description_is_the_mechanics_model(recording):
     robot = load_robot()
     urdf = decoded(recording, "/robot_description")[0][1].data

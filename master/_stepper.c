@@ -1,0 +1,177 @@
+/* The stepping loop of master/schedule.py in C: a batch of multi-rate Gauss-Seidel base steps
+ * with no Python between the FMI calls.
+ *
+ * Per base step, each unit due at t (t % step == 0), in Gauss-Seidel order: copy its sources'
+ * outputs into its input buffer (the routes), fmi2SetReal, fmi2DoStep(t, step), fmi2GetReal;
+ * then every direct-feedthrough unit it feeds that is not still due this step gets its inputs
+ * again (gather, fmi2SetReal) and its outputs re-read (fmi2GetReal). At the end of the base
+ * step every unit's outputs are copied into one snapshot row (what observers see after it; a
+ * unit that stepped there reports the outputs of its step's end t + step), and the outputs of
+ * the units that stepped must be finite.
+ *
+ * Generic over FMUs: it knows function pointers, value references and double buffers, nothing
+ * of what the units model. Python (master/stepper.py) builds the plan, reads the failure
+ * fields and raises the errors with the unit's name, the FMI function, the time and the
+ * variable. The FMI status codes are fmi2's: above fmi2Warning (1) is a failure.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+#include <time.h>
+
+typedef int (*set_real_fn)(void *, const unsigned int *, size_t, const double *);
+typedef int (*get_real_fn)(void *, const unsigned int *, size_t, double *);
+typedef int (*do_step_fn)(void *, double, double, int);
+
+enum { RUN_OK = 0, RUN_FAILED_CALL = 1, RUN_NOT_FINITE = 2 };
+enum { CALL_SET_REAL = 0, CALL_DO_STEP = 1, CALL_GET_REAL = 2 };
+
+typedef struct {
+    void *component;
+    set_real_fn set_real;
+    do_step_fn do_step;
+    get_real_fn get_real;
+    const unsigned int *in_vr;
+    double *inputs;
+    int64_t n_in;
+    const unsigned int *out_vr;
+    double *outputs;
+    int64_t n_out;
+    const double *const *gather_src; /* inputs[gather_dst[k]] = *gather_src[k] */
+    const int64_t *gather_dst;
+    int64_t n_gather;
+    const int64_t *refresh; /* units (plan positions) refreshed after this one steps */
+    int64_t n_refresh;
+    int64_t step_ns;
+    double step_s;
+    int64_t column;   /* first column of its outputs in a snapshot row */
+    double t;         /* in/out: the unit's time, as FmuUnit.t */
+    double wall_s;    /* out: accumulated wall time of its gather, set, doStep, get, refreshes */
+    double do_step_s; /* out: accumulated wall time of its fmi2DoStep calls alone */
+} Unit;
+
+typedef struct {
+    Unit *units; /* in Gauss-Seidel order */
+    int64_t n_units;
+    int64_t base_ns;
+    double *snapshots; /* (rows, width): every unit's outputs at the end of each base step */
+    int64_t width;
+    uint8_t *reported; /* (rows, n_units): 1 where the unit stepped and its outputs count */
+    uint8_t *due;      /* scratch (n_units): due at t and not stepped yet */
+    int64_t calls;     /* in/out: FMI calls made */
+    int32_t failure;   /* out: RUN_* */
+    int32_t failed_unit, failed_call, failed_status;
+    int64_t failed_t_ns, failed_output;
+} Plan;
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts); /* time.perf_counter's clock on Linux */
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void gather(Unit *u) {
+    for (int64_t k = 0; k < u->n_gather; ++k)
+        u->inputs[u->gather_dst[k]] = *u->gather_src[k];
+}
+
+static int fail_call(Plan *p, int64_t unit, int call, int status) {
+    p->failure = RUN_FAILED_CALL;
+    p->failed_unit = (int32_t)unit;
+    p->failed_call = call;
+    p->failed_status = status;
+    return 0;
+}
+
+static int set_inputs(Plan *p, int64_t i) {
+    Unit *u = &p->units[i];
+    if (u->n_in) {
+        int status = u->set_real(u->component, u->in_vr, (size_t)u->n_in, u->inputs);
+        if (status > 1) return fail_call(p, i, CALL_SET_REAL, status);
+    }
+    return 1;
+}
+
+static int get_outputs(Plan *p, int64_t i) {
+    Unit *u = &p->units[i];
+    if (u->n_out) {
+        int status = u->get_real(u->component, u->out_vr, (size_t)u->n_out, u->outputs);
+        if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
+    }
+    return 1;
+}
+
+/* One unit's step at t_ns and the refreshes it triggers; 0 on a failed call. */
+static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
+    Unit *u = &p->units[i];
+    double t_s = (double)t_ns / 1e9, t0 = now_s();
+    gather(u);
+    if (!set_inputs(p, i)) return 0;
+    u->t = t_s;
+    double t1 = now_s();
+    int status = u->do_step(u->component, t_s, u->step_s, 1);
+    u->do_step_s += now_s() - t1;
+    if (status > 1) return fail_call(p, i, CALL_DO_STEP, status);
+    u->t = t_s + u->step_s;
+    if (!get_outputs(p, i)) return 0;
+    for (int64_t r = 0; r < u->n_refresh; ++r) {
+        int64_t j = u->refresh[r];
+        if (p->due[j]) continue; /* it gathers fresh inputs when it steps */
+        gather(&p->units[j]);
+        if (!set_inputs(p, j) || !get_outputs(p, j)) return 0;
+        p->calls += 2;
+    }
+    u->wall_s += now_s() - t0;
+    p->calls += 3;
+    return 1;
+}
+
+/* First non-finite output of unit i, -1 if all are finite. */
+static int64_t first_not_finite(const Unit *u) {
+    for (int64_t k = 0; k < u->n_out; ++k)
+        if (!isfinite(u->outputs[k])) return k;
+    return -1;
+}
+
+/* Run n_steps base steps from t_ns. Returns the number of snapshot rows written; on a failed
+ * FMI call the failing step writes no row; on a non-finite output the last row holds the
+ * units reported before the failing one (as the Python loop delivers them). */
+int64_t cosim_run_steps(Plan *p, int64_t t_ns, int64_t n_steps) {
+    p->failure = RUN_OK;
+    for (int64_t row = 0; row < n_steps; ++row) {
+        uint8_t *reported = p->reported + row * p->n_units;
+        for (int64_t i = 0; i < p->n_units; ++i) {
+            p->due[i] = (t_ns % p->units[i].step_ns) == 0;
+            reported[i] = p->due[i];
+        }
+        for (int64_t i = 0; i < p->n_units; ++i) {
+            if (!p->due[i]) continue;
+            p->due[i] = 0;
+            if (!step_unit(p, i, t_ns)) {
+                p->failed_t_ns = t_ns;
+                return row;
+            }
+        }
+        double *snapshot = p->snapshots + row * p->width;
+        for (int64_t i = 0; i < p->n_units; ++i) {
+            const Unit *u = &p->units[i];
+            if (u->n_out)
+                memcpy(snapshot + u->column, u->outputs, (size_t)u->n_out * sizeof(double));
+        }
+        for (int64_t i = 0; i < p->n_units; ++i) {
+            if (!reported[i]) continue;
+            int64_t bad = first_not_finite(&p->units[i]);
+            if (bad >= 0) {
+                p->failure = RUN_NOT_FINITE;
+                p->failed_unit = (int32_t)i;
+                p->failed_output = bad;
+                p->failed_t_ns = t_ns + p->units[i].step_ns; /* the end of its step */
+                memset(reported + i, 0, (size_t)(p->n_units - i));
+                return row + 1;
+            }
+        }
+        t_ns += p->base_ns;
+    }
+    return n_steps;
+}

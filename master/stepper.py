@@ -1,0 +1,219 @@
+"""The native stepping loop: master/_stepper.c built once with the system's C compiler and driven
+through ctypes, one call per batch of base steps.
+
+:class:`NativeStepper` hands the C loop each unit's raw fmi2SetReal/fmi2DoStep/fmi2GetReal
+pointers, component, value references and the unit's own input/output buffers (the numpy views
+of :class:`master.fmu.FmuUnit`), the routes as pointer pairs, and the refresh lists of
+:mod:`master.schedule`. A batch returns snapshot rows (every unit's outputs at the end of each
+base step) and which units stepped; a failure comes back as fields that :meth:`raise_failure`
+turns into the same errors the Python loop raises.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+SOURCE = Path(__file__).with_name("_stepper.c")
+RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE = 0, 1, 2
+CALL_NAMES = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+
+class _Unit(ctypes.Structure):
+    _fields_ = [("component", ctypes.c_void_p),
+                ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("get_real", ctypes.c_void_p),
+                ("in_vr", ctypes.c_void_p), ("inputs", ctypes.c_void_p), ("n_in", ctypes.c_int64),
+                ("out_vr", ctypes.c_void_p), ("outputs", ctypes.c_void_p),
+                ("n_out", ctypes.c_int64),
+                ("gather_src", ctypes.c_void_p), ("gather_dst", ctypes.c_void_p),
+                ("n_gather", ctypes.c_int64),
+                ("refresh", ctypes.c_void_p), ("n_refresh", ctypes.c_int64),
+                ("step_ns", ctypes.c_int64), ("step_s", ctypes.c_double),
+                ("column", ctypes.c_int64),
+                ("t", ctypes.c_double), ("wall_s", ctypes.c_double),
+                ("do_step_s", ctypes.c_double)]
+
+
+class _Plan(ctypes.Structure):
+    _fields_ = [("units", ctypes.POINTER(_Unit)), ("n_units", ctypes.c_int64),
+                ("base_ns", ctypes.c_int64),
+                ("snapshots", ctypes.c_void_p), ("width", ctypes.c_int64),
+                ("reported", ctypes.c_void_p), ("due", ctypes.c_void_p),
+                ("calls", ctypes.c_int64),
+                ("failure", ctypes.c_int32), ("failed_unit", ctypes.c_int32),
+                ("failed_call", ctypes.c_int32), ("failed_status", ctypes.c_int32),
+                ("failed_t_ns", ctypes.c_int64), ("failed_output", ctypes.c_int64)]
+
+
+class StepperBuildError(RuntimeError):
+    """The C stepping loop could not be compiled (no compiler, or it failed)."""
+
+
+def _cache_dir() -> Path:
+    root = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(root) / "robot-cosim"
+
+
+def _compiler() -> str | None:
+    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or \
+        shutil.which("clang")
+
+
+def build_library() -> Path:
+    """The compiled stepping loop, built on first use into the user's cache (keyed by the
+    source's hash, so an edited _stepper.c is rebuilt)."""
+    if not SOURCE.is_file():
+        raise StepperBuildError(f"{SOURCE} is missing (an install without the package's C "
+                                "source)")
+    source = SOURCE.read_bytes()
+    tag = hashlib.sha256(source + sys.platform.encode()).hexdigest()[:16]
+    suffix = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" \
+        else ".so"
+    for folder in (_cache_dir(), Path(tempfile.gettempdir()) / "robot-cosim"):
+        target = folder / f"cosim_stepper_{tag}{suffix}"
+        if target.is_file():
+            return target
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        return _compile(target)
+    raise StepperBuildError("no writable cache folder for the compiled stepping loop")
+
+
+def _compile(target: Path) -> Path:
+    cc = _compiler()
+    if cc is None:
+        raise StepperBuildError("no C compiler found for master/_stepper.c (install gcc or "
+                                "set CC)")
+    partial = target.with_name(f"{target.name}.{os.getpid()}.part")
+    command = [cc, "-O2", "-std=c11", "-D_POSIX_C_SOURCE=199309L", "-shared", "-fPIC",
+               str(SOURCE), "-o", str(partial), "-lm"]
+    result = subprocess.run(command, capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        partial.unlink(missing_ok=True)
+        raise StepperBuildError(f"{' '.join(command)} failed:\n{result.stderr}")
+    partial.replace(target)  # atomic: parallel runs may build it at once
+    return target
+
+
+_library = None
+
+
+def load_library():
+    global _library
+    if _library is None:
+        lib = ctypes.CDLL(str(build_library()))  # CDLL: the GIL is released while it runs
+        lib.cosim_run_steps.argtypes = [ctypes.POINTER(_Plan), ctypes.c_int64, ctypes.c_int64]
+        lib.cosim_run_steps.restype = ctypes.c_int64
+        _library = lib
+    return _library
+
+
+def _address(obj) -> int:
+    return ctypes.cast(obj, ctypes.c_void_p).value or 0
+
+
+class NativeStepper:
+    """The C loop bound to one simulation's units, routes and refresh lists.
+
+    ``order``: unit names in Gauss-Seidel order; ``routes[name]``: (source unit, source
+    indices, destination indices) per source; ``refresh[name]``: names of the units refreshed
+    after ``name`` steps; ``max_rows``: the largest batch.
+    """
+
+    def __init__(self, units: dict, order: list[str], steps_ns: dict[str, int], base_ns: int,
+                 routes: dict[str, list], refresh: dict[str, list[str]], max_rows: int):
+        self._lib = load_library()
+        self.order = list(order)
+        self.units = [units[name] for name in order]
+        position = {name: i for i, name in enumerate(order)}
+        widths = [len(u.outputs) for u in self.units]
+        self.columns = np.concatenate([[0], np.cumsum(widths)]).astype(np.int64)
+        self.slices = {name: slice(int(self.columns[i]), int(self.columns[i + 1]))
+                       for i, name in enumerate(order)}
+        self.width = int(self.columns[-1])
+        self.max_rows = max_rows
+        self.snapshots = np.zeros((max_rows, max(self.width, 1)))
+        self.reported = np.zeros((max_rows, len(order)), dtype=np.uint8)
+        self._due = np.zeros(len(order), dtype=np.uint8)
+        self._keep = []  # arrays the C side points into
+        self._c_units = (_Unit * len(order))()
+        double_size = ctypes.sizeof(ctypes.c_double)
+        for i, (name, unit) in enumerate(zip(order, self.units)):
+            src_ptr, dst_idx = [], []
+            for src, src_index, dst_index in routes[name]:
+                base = src.outputs.ctypes.data
+                src_ptr.extend(base + double_size * int(k) for k in src_index)
+                dst_idx.extend(int(k) for k in dst_index)
+            gather_src = np.array(src_ptr, dtype=np.uintp)
+            gather_dst = np.array(dst_idx, dtype=np.int64)
+            refresh_idx = np.array([position[o] for o in refresh[name]], dtype=np.int64)
+            self._keep += [gather_src, gather_dst, refresh_idx]
+            raw = unit.raw_functions()
+            c = self._c_units[i]
+            c.component = unit.component_address()
+            c.set_real, c.do_step, c.get_real = (_address(raw[f]) for f in CALL_NAMES)
+            c.in_vr, c.n_in = _address(unit.input_vrs()), len(unit.inputs)
+            c.inputs = unit.inputs.ctypes.data if len(unit.inputs) else 0
+            c.out_vr, c.n_out = _address(unit.output_vrs()), len(unit.outputs)
+            c.outputs = unit.outputs.ctypes.data if len(unit.outputs) else 0
+            c.gather_src, c.gather_dst = gather_src.ctypes.data, gather_dst.ctypes.data
+            c.n_gather = len(gather_dst)
+            c.refresh, c.n_refresh = refresh_idx.ctypes.data, len(refresh_idx)
+            c.step_ns = steps_ns[name]
+            c.step_s = steps_ns[name] / 1e9
+            c.column = int(self.columns[i])
+            c.t = unit.t
+        self._plan = _Plan(units=self._c_units, n_units=len(order), base_ns=base_ns,
+                           snapshots=self.snapshots.ctypes.data, width=self.width,
+                           reported=self.reported.ctypes.data, due=self._due.ctypes.data)
+        self._plan_ref = ctypes.byref(self._plan)
+
+    def run(self, t_ns: int, n_steps: int) -> int:
+        """Run ``n_steps`` base steps from ``t_ns``; the number of snapshot rows written."""
+        if not 0 < n_steps <= self.max_rows:
+            raise ValueError(f"a batch holds 1 to {self.max_rows} base steps, got {n_steps}")
+        for c, unit in zip(self._c_units, self.units):
+            c.t = unit.t
+        rows = self._lib.cosim_run_steps(self._plan_ref, t_ns, n_steps)
+        for c, unit in zip(self._c_units, self.units):
+            unit.t = c.t
+        return rows
+
+    @property
+    def failure(self) -> int:
+        return self._plan.failure
+
+    def take_calls(self) -> int:
+        """FMI calls made since the last call."""
+        calls, self._plan.calls = self._plan.calls, 0
+        return calls
+
+    def wall(self) -> dict[str, tuple[float, float]]:
+        """name -> (wall of its steps with refreshes, wall of its fmi2DoStep calls), since
+        the last call (the counters restart)."""
+        out = {}
+        for name, c in zip(self.order, self._c_units):
+            out[name] = (c.wall_s, c.do_step_s)
+            c.wall_s = c.do_step_s = 0.0
+        return out
+
+    def failed_call(self) -> tuple[str, str, int, int]:
+        """(unit, FMI function, status, base-step time in ns) of the failed call."""
+        p = self._plan
+        return (self.order[p.failed_unit], CALL_NAMES[p.failed_call], p.failed_status,
+                p.failed_t_ns)
+
+    def failed_output(self) -> tuple[str, int, int]:
+        """(unit, output index, end of its step in ns) of the first non-finite output."""
+        p = self._plan
+        return self.order[p.failed_unit], int(p.failed_output), int(p.failed_t_ns)
