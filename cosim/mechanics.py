@@ -76,49 +76,15 @@ class Interface:
         return self._tau_0 + self.dtau_dq * q + self.dtau_dqd * qd
 
 
-class _Kernel:
-    """The compiled ROS34PW2 algebra (fmu_sources/mechanics_kernel/ros34pw2.c) and its
-    workspace; the offsets mirror the WS_* enum there."""
-
-    J, LU, K, X, Y, F, TAU, ACC, IFACE = 0, 144, 288, 336, 348, 360, 372, 378, 384
-    AQ, AV, Q0, QD0, A0, QOUT, QDOUT, SIZE = 402, 438, 474, 480, 486, 492, 498, 504
-
-    def __init__(self, path):
-        import ctypes
-
-        lib = ctypes.CDLL(str(path))
-        if lib.ros_workspace_size() != self.SIZE:
-            raise RuntimeError(f"{path}: workspace layout differs from cosim.mechanics")
-        self.ws = np.zeros(self.SIZE)
-        pointer = self.ws.ctypes.data
-        lib.ros_begin.argtypes = [ctypes.c_void_p, ctypes.c_double]
-        lib.ros_stage.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
-        lib.ros_end.argtypes = [ctypes.c_void_p]
-        self.begin = lambda h: lib.ros_begin(pointer, h)
-        self.stage = lambda i, h: lib.ros_stage(pointer, i, h)
-        self.end = lambda: lib.ros_end(pointer)
-        ws = self.ws
-        self.y_q, self.y_v = ws[self.Y:self.Y + 6], ws[self.Y + 6:self.Y + 12]
-        self.tau, self.acc, self.iface = (ws[self.TAU:self.TAU + 6], ws[self.ACC:self.ACC + 6],
-                                          ws[self.IFACE:self.IFACE + 18])
-        self.A_q = ws[self.AQ:self.AQ + 36].reshape(6, 6)
-        self.A_v = ws[self.AV:self.AV + 36].reshape(6, 6)
-        self.q0, self.qd0, self.a0 = (ws[self.Q0:self.Q0 + 6], ws[self.QD0:self.QD0 + 6],
-                                      ws[self.A0:self.A0 + 6])
-        self.q, self.qd = ws[self.QOUT:self.QOUT + 6], ws[self.QDOUT:self.QDOUT + 6]
-
-
 class Mechanics:
     """Pinocchio model + workspace of one robot; functions of the state, no stored state.
 
-    ``kernel``: path of the compiled ROS34PW2 algebra (built into the mechanics FMU); without
-    it the same steps run in numpy (slower on a 12-vector: per-call overhead).
+    This is the reference implementation; the mechanics FMU runs the same step compiled
+    (fmu_sources/mechanics_kernel/mechanics.cpp), and the tests hold the two together.
     """
 
-    def __init__(self, robot: Robot, armature: bool = True, payload: bool = True,
-                 kernel=None):
+    def __init__(self, robot: Robot, armature: bool = True, payload: bool = True):
         self.robot = robot
-        self.kernel = _Kernel(kernel) if kernel is not None else None
         self.model = pinocchio_model(robot, armature=armature, payload=payload)
         self.data = self.model.createData()
         self.flange = self.model.getFrameId("flange")
@@ -177,22 +143,6 @@ class Mechanics:
         x = x + _B4.dot(K)
         return x[:6], x[6:]
 
-    def _ros34pw2_kernel(self, q, qd, u: Interface, dt: float, a0, A_q, A_v):
-        """:meth:`_ros34pw2` with the stage algebra compiled: per stage one ABA call here."""
-        k = self.kernel
-        k.iface[:6], k.iface[6:12], k.iface[12:] = u._tau_0, u.dtau_dq, u.dtau_dqd
-        k.A_q[:], k.A_v[:], k.q0[:], k.qd0[:], k.a0[:] = A_q, A_v, q, qd, a0
-        if k.begin(dt):
-            raise FloatingPointError("singular Rosenbrock stage matrix")
-        for i in (1, 2, 3):
-            tau = k.tau
-            if u.has_wrench:
-                tau = tau + self.generalized_wrench(k.y_q, u.f_ext)
-            k.acc[:] = pin.aba(self.model, self.data, k.y_q, k.y_v, tau)
-            k.stage(i, dt)
-        k.end()
-        return k.q.copy(), k.qd.copy()
-
     def step(self, q, qd, u: Interface, h: float, solver: str = "ros34pw2", substeps: int = 1):
         """Advance (q, qd) by ``h`` seconds in ``substeps`` equal sub-steps; returns
         (q, qd, qdd at the end)."""
@@ -200,8 +150,7 @@ class Mechanics:
         for _ in range(substeps):
             a0, A_q, A_v = self._derivatives(q, qd, u)
             if solver == "ros34pw2":
-                step = self._ros34pw2_kernel if self.kernel else self._ros34pw2
-                q, qd = step(q, qd, u, dt, a0, A_q, A_v)
+                q, qd = self._ros34pw2(q, qd, u, dt, a0, A_q, A_v)
                 continue
             if solver == "linear_implicit_euler":
                 k_q, k_v = self._solve_stage(A_q, A_v, dt, qd, a0)

@@ -100,6 +100,9 @@ class _NoViewer:
     def on_output(self, unit, t_ns, outputs) -> None:
         pass
 
+    def on_batch(self, batch) -> list:
+        return []  # no extra messages; lets the recorder take its batched path
+
 
 def run_cosim(path: Path, factor: int, stop_time: float | None, workdir: Path,
               fmu_dirs: list[Path] | None = None) -> CosimRun:

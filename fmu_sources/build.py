@@ -45,7 +45,8 @@ class UnitSpec:
     capabilities: Capabilities = Capabilities()
     resource_files: dict[str, Path] = field(default_factory=dict)  # name in resources/ -> file
     resource_texts: dict[str, str] = field(default_factory=dict)  # name in resources/ -> text
-    # compiled helpers a Python unit loads with ctypes: name in resources/ -> C sources
+    # compiled helpers a Python unit loads with ctypes: name in resources/ -> C sources, or
+    # C++ sources (.cpp) built against Pinocchio's C++ library (fmu_sources/cxx.py)
     resource_libraries: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
 
@@ -84,6 +85,22 @@ def compile_shared(sources: list[Path], output: Path, include: list[Path],
     if result.returncode != 0:
         raise BuildError(f"compiling {', '.join(s.name for s in sources)} failed:\n"
                          f"{' '.join(command)}\n{result.stderr}")
+
+
+def compile_library(sources: list[Path], output: Path) -> None:
+    """A helper library of a Python unit: C sources with the C compiler, C++ sources (.cpp)
+    against Pinocchio's C++ library (fmu_sources/cxx.py, cached)."""
+    cpp = [s for s in sources if s.suffix == ".cpp"]
+    if not cpp:
+        compile_shared(sources, output, [], libs=("-lm",))
+        return
+    if len(cpp) != len(sources):
+        names = ", ".join(s.name for s in sources)
+        raise BuildError(f"{output.name}: mixed C and C++ sources ({names}); expected all .c "
+                         f"or all .cpp")
+    from fmu_sources.cxx import compile_pinocchio_library  # cxx imports BuildError from here
+
+    compile_pinocchio_library(cpp, output)
 
 
 def _guid(spec: UnitSpec, description_without_guid: str, binary: bytes) -> str:
@@ -138,7 +155,7 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
             resources["pythonpath.txt"] = "\n".join(p for p in sys.path if p) + "\n"
         libraries = {}
         for name, sources in spec.resource_libraries.items():
-            compile_shared([HERE / s for s in sources], workdir / name, [], libs=("-lm",))
+            compile_library([HERE / s for s in sources], workdir / name)
             libraries[name] = (workdir / name).read_bytes()
         target = out_dir / f"{spec.name}.fmu"
         partial = target.with_suffix(".fmu.part")
@@ -181,7 +198,7 @@ def source_files() -> list[Path]:
     import cosim
 
     roots = [HERE, Path(cosim.__file__).resolve().parent]
-    suffixes = {".py", ".c", ".h", ".yaml"}
+    suffixes = {".py", ".c", ".cpp", ".h", ".hpp", ".yaml"}
     return [p for root in roots for p in root.rglob("*") if p.suffix in suffixes
             and "__pycache__" not in p.parts]
 

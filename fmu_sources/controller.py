@@ -9,6 +9,11 @@ outputs change only in doStep (no direct feedthrough).
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import weakref
+from pathlib import Path
+
 import numpy as np
 
 from cosim.control import (FRICTION_FEEDFORWARD, MODES, ControllerModel, DifferenceVelocity,
@@ -17,12 +22,15 @@ from cosim.friction import MODELS
 from cosim.robot import Friction, RobotFileError, load_robot
 from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
 from fmu_sources.build import UnitSpec, default_robot_file
+from fmu_sources.pinocchio_common.model_arrays import model_arrays
 from fmu_sources.slave import FmuError, Slave
 from fmu_sources.variables import Capabilities, Table, Var, vector
 
 N = 6
 TRAJECTORIES = ("joint", "circle", "hold")
 VELOCITY_SOURCES = ("encoder_difference", "measured")
+KERNEL = "controller_kernel.so"  # the compiled sample in resources/
+KERNEL_SOURCE = "controller_kernel/controller.cpp"
 
 
 def _variables() -> list[Var]:
@@ -117,6 +125,56 @@ def _choice(instance: str, name: str, value: str, allowed) -> str:
     return value
 
 
+class Kernel:
+    """ctypes binding of the compiled sample (controller_kernel/controller.cpp): the options,
+    parameters and slots are laid out as the enums there (checked by count and version)."""
+
+    ABI_VERSION = 1
+    REFERENCES = {"joint": 0, "hold": 1, "circle": 2}  # circle: q_d, qd_d, qdd_d given
+    SLOTS = ("q_meas", "qd_meas", "kp", "kd", "tau_m_ref", "tau_ref", "q_ref", "qd_ref",
+             "qdd_ref", "err", "qd_est")
+
+    def __init__(self, path: Path, slave: "ControllerSlave"):
+        lib = ctypes.PyDLL(str(path))  # keeps the GIL: the kernel never waits nor calls back
+        for name in ("ctl_abi_version", "ctl_option_count", "ctl_parameter_count",
+                     "ctl_slot_count"):
+            getattr(lib, name).restype = ctypes.c_int
+        lib.ctl_new.restype = ctypes.c_void_p
+        lib.ctl_new.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p,
+                                ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char_p,
+                                ctypes.c_size_t]
+        lib.ctl_start.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.ctl_sample.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double]
+        lib.ctl_free.argtypes = [ctypes.c_void_p]
+        options = np.array([MODES.index(slave.mode), self.REFERENCES[slave.trajectory],
+                            VELOCITY_SOURCES.index(slave.velocity_source),
+                            FRICTION_FEEDFORWARD.index(slave.friction_ff),
+                            MODELS.index(slave.model.friction_model)], dtype=np.intc)
+        friction = slave.model.friction
+        params = np.concatenate([
+            [slave.Ts, slave.encoder.resolution, slave.real("T_motion"),
+             slave.real("tau_amplitude"), slave.real("tau_period")],
+            slave.n, slave.view("theta0"), slave.view("thetar"),
+            friction.T_brk, friction.w_brk, friction.T_C, friction.f_v]).astype(float)
+        slots = np.array([slave._refs[f"{base}[1]"] for base in self.SLOTS], dtype=np.intc)
+        expected = (self.ABI_VERSION, len(options), len(params), len(slots))
+        found = (lib.ctl_abi_version(), lib.ctl_option_count(), lib.ctl_parameter_count(),
+                 lib.ctl_slot_count())
+        if found != expected:
+            raise FmuError(f"{path}: layout (version, options, parameters, slots) {found}, "
+                           f"expected {expected}: rebuild the FMU")
+        arrays = model_arrays(slave.model.model)
+        error = ctypes.create_string_buffer(512)
+        handle = lib.ctl_new(arrays.ctypes.data, arrays.size, options.ctypes.data,
+                             params.ctypes.data, slots.ctypes.data, error, len(error))
+        if not handle:
+            raise FmuError(f"{slave.instance_name}: controller kernel: {error.value.decode()}")
+        self._finalizer = weakref.finalize(self, lib.ctl_free, handle)
+        reals = slave.reals.ctypes.data  # the slave's buffer is never reallocated
+        self.start = functools.partial(lib.ctl_start, handle, reals)
+        self.sample = functools.partial(lib.ctl_sample, handle, reals)  # sample(t)
+
+
 class ControllerSlave(Slave):
     table = TABLE
 
@@ -159,8 +217,14 @@ class ControllerSlave(Slave):
             raise FmuError(f"{name}: encoder_bits must be in 0..48, got {bits}")
         self.encoder = Encoder(self.n, bits)
         self.reference = self._make_reference(robot)
-        q_enc = self.encoder.joint_angle(self.view("q_meas"))
-        self.velocity = DifferenceVelocity(q_enc, self.Ts)
+        kernel = self.resources / KERNEL
+        self.kernel = Kernel(kernel, self) if kernel.exists() else None
+        if self.kernel:
+            self.kernel.start()  # its own DifferenceVelocity, from q_meas now
+            self._sample = self._sample_compiled
+        else:
+            q_enc = self.encoder.joint_angle(self.view("q_meas"))
+            self.velocity = DifferenceVelocity(q_enc, self.Ts)
         self.next_sample = t
         self._sample(t)
 
@@ -183,6 +247,17 @@ class ControllerSlave(Slave):
         except ValueError as exc:
             raise FmuError(f"{self.instance_name}: {exc}") from None
         return reference
+
+    def _sample_compiled(self, t: float) -> None:
+        """:meth:`_sample` in one call of the compiled kernel (the circle's IK stays here)."""
+        if self.trajectory == "circle":
+            try:
+                self.view("q_ref")[:], self.view("qd_ref")[:], self.view("qdd_ref")[:] = \
+                    self.reference(t)
+            except ValueError as exc:
+                raise FmuError(f"{self.instance_name}: {exc}") from None
+        self.kernel.sample(t)
+        self.next_sample = t + self.Ts
 
     def _sample(self, t: float) -> None:
         """One controller period starting at t: read the inputs, compute, hold the outputs."""
@@ -232,4 +307,5 @@ def unit_spec() -> UnitSpec:
                     "feed-forward, PD+gravity or the Eq. 22 open-loop torques; Eq. 23 or "
                     "circle references; encoder quantisation and differenced speed",
         default_step=1e-3, capabilities=Capabilities(can_handle_variable_step=True),
-        resource_files={"robot.yaml": default_robot_file()})
+        resource_files={"robot.yaml": default_robot_file()},
+        resource_libraries={KERNEL: (KERNEL_SOURCE,)})

@@ -5,6 +5,10 @@ the step and applied as a linearisation about the state at the step's start) and
 (flange wrench in base axes). Integrates with :class:`cosim.mechanics.Mechanics` (a Rosenbrock
 method implicit in the slopes). No output depends directly on an input: the state changes only
 in doStep, which is what lets a master order the units.
+
+The FMU carries the whole step compiled (``mechanics_kernel/mechanics.cpp`` on Pinocchio's C++
+library, one call per step); without it in resources/ the same step runs in numpy (the
+reference path the tests compare it with).
 """
 
 from __future__ import annotations
@@ -17,13 +21,14 @@ from cosim.kinematics import rotation_to_zyz
 from cosim.mechanics import SOLVERS, Interface, Mechanics
 from cosim.robot import Inertial, RobotFileError, load_robot, merge_inertials
 from cosim.urdf import to_urdf
+from fmu_sources import mechanics_kernel
 from fmu_sources.build import UnitSpec, default_robot_file
 from fmu_sources.slave import FmuError, Slave
 from fmu_sources.variables import Capabilities, Table, Var, vector
 
 N = 6
 DEFAULT_STEP = 1e-3
-KERNEL = "ros34pw2.so"  # the compiled Rosenbrock algebra in resources/
+KERNEL = "mechanics_kernel.so"  # the compiled step in resources/
 
 
 def _variables() -> list[Var]:
@@ -108,9 +113,7 @@ class MechanicsSlave(Slave):
         self.substeps = int(self.param("substeps"))
         if self.substeps < 1:
             raise FmuError(f"{self.instance_name}: substeps must be >= 1, got {self.substeps}")
-        kernel = self.resources / KERNEL
-        self.mech = Mechanics(robot, armature=bool(self.param("armature")),
-                              kernel=kernel if kernel.exists() else None)
+        self.mech = Mechanics(robot, armature=bool(self.param("armature")))
         first, last = self._refs["link1_pos[1]"], self._refs[f"link{N}_quat[4]"]
         self._poses = self.reals[first:last + 1]  # link<k>_pos, link<k>_quat are contiguous
         if len(self._poses) != 7 * N:
@@ -120,7 +123,24 @@ class MechanicsSlave(Slave):
         self.q = self.view("q0").copy()
         self.qd = self.view("qd0").copy()
         self.w_joint = self.w_ext = 0.0
+        self.kernel = self._load_kernel(self.resources / KERNEL)
+        if self.kernel:
+            self.kernel.start(self.q, self.qd)
+            return
         self._publish(self.q, self.qd, self.mech.acceleration(self.q, self.qd, self._inputs()))
+
+    def _load_kernel(self, path):
+        """The compiled step bound to this slave's Real array, or None without the library."""
+        if not path.exists():
+            return None
+        try:
+            kernel = mechanics_kernel.MechanicsKernel(path, self.mech.model)
+        except (mechanics_kernel.KernelError, ValueError) as exc:
+            raise FmuError(f"{self.instance_name}: {exc}") from None
+        offsets = [self._refs[name if name in self._refs else f"{name}[1]"]
+                   for name in mechanics_kernel.VARIABLES]
+        kernel.bind(self.reals, offsets, self.solver, self.substeps)
+        return kernel
 
     def _inputs(self) -> Interface:
         # views, not copies: the inputs cannot change while a step runs
@@ -128,11 +148,15 @@ class MechanicsSlave(Slave):
                          self.view("f_ext"), self.q, self.qd)
 
     def do_step(self, t: float, h: float) -> None:
+        if self.kernel:
+            status = self.kernel.step(h)
+            if status:
+                self._step_failed(status, t, h)
+            return
         u = self._inputs()
         q, qd, qdd = self.mech.step(self.q, self.qd, u, h, self.solver, self.substeps)
         if not math.isfinite(q.sum() + qd.sum()):
-            raise FmuError(f"{self.instance_name}: the state became non-finite in the step "
-                           f"from t = {t:.9g} s (h = {h:g} s)")
+            self._step_failed(mechanics_kernel.NONFINITE, t, h)
         # work of the interface torque and of the wrench, trapezoidal over the step
         self.w_joint += 0.5 * h * (u.tau_j.dot(self.qd) + u.torque(q, qd).dot(qd))
         if u.has_wrench:
@@ -141,6 +165,13 @@ class MechanicsSlave(Slave):
             self.w_ext += 0.5 * h * (p_start + p_end)
         self.q, self.qd = q, qd
         self._publish(q, qd, qdd)
+
+    def _step_failed(self, status: int, t: float, h: float):
+        what = {mechanics_kernel.NONFINITE: "the state became non-finite",
+                mechanics_kernel.SINGULAR: "singular Rosenbrock stage matrix"}.get(
+                    status, f"mechanics kernel status {status}")
+        raise FmuError(f"{self.instance_name}: {what} in the step from t = {t:.9g} s "
+                       f"(h = {h:g} s)")
 
     def _publish(self, q, qd, qdd) -> None:
         self.view("q")[:] = q
@@ -167,4 +198,4 @@ def unit_spec() -> UnitSpec:
         capabilities=Capabilities(can_handle_variable_step=True),
         resource_files={"robot.yaml": robot_file},
         resource_texts={"robot.urdf": to_urdf(load_robot(robot_file))},
-        resource_libraries={KERNEL: ("mechanics_kernel/ros34pw2.c",)})
+        resource_libraries={KERNEL: mechanics_kernel.SOURCES})

@@ -1,5 +1,5 @@
-"""cosim.mechanics: the Rosenbrock integrator against accurate integration, its order, and the
-compiled stage algebra against the numpy one."""
+"""cosim.mechanics: the Rosenbrock integrator against accurate integration and its order (the
+compiled step against this numpy path: tests/test_mechanics_kernel.py)."""
 
 import numpy as np
 import pinocchio as pin
@@ -8,7 +8,6 @@ from scipy.integrate import solve_ivp
 
 from cosim.mechanics import SOLVERS, Interface, Mechanics
 from cosim.robot import load_robot
-from fmu_sources.build import HERE, compile_shared
 
 Q0 = np.array([0.1, -0.5, 0.4, 0.2, -0.6, 0.3])
 QD0 = np.array([0.3, -0.2, 0.5, 0.4, 0.1, -0.7])
@@ -17,13 +16,6 @@ QD0 = np.array([0.3, -0.2, 0.5, 0.4, 0.1, -0.7])
 @pytest.fixture(scope="module")
 def robot():
     return load_robot()
-
-
-@pytest.fixture(scope="module")
-def kernel(tmp_path_factory):
-    path = tmp_path_factory.mktemp("kernel") / "ros34pw2.so"
-    compile_shared([HERE / "mechanics_kernel" / "ros34pw2.c"], path, [], libs=("-lm",))
-    return path
 
 
 def _interface(mech, stiff: bool):
@@ -72,22 +64,6 @@ def test_stiff_interface_is_damped_not_amplified(robot):
         wrist.append(qd[5])
     assert np.abs(qd).max() < 0.02
     assert np.all(np.diff(np.abs(wrist[:5])) < 0)  # decays, no sign-flipping limit cycle
-
-
-def test_compiled_stage_algebra_matches_numpy(robot, kernel):
-    rng = np.random.default_rng(0)
-    plain, compiled = Mechanics(robot), Mechanics(robot, kernel=kernel)
-    worst = 0.0
-    for k in range(200):
-        q, qd = rng.uniform(-1, 1, 6), rng.uniform(-2, 2, 6)
-        f_ext = rng.normal(size=6) * 10 if k % 2 else np.zeros(6)
-        u = Interface(rng.normal(size=6) * 5, -rng.uniform(0, 100, 6), -rng.uniform(0, 1000, 6),
-                      f_ext, q, qd)
-        qa, qda, _ = plain.step(q, qd, u, 1e-3)
-        qb, qdb, _ = compiled.step(q, qd, u, 1e-3)
-        worst = max(worst, np.abs(qa - qb).max() / np.abs(qa).max(),
-                    np.abs(qda - qdb).max() / np.abs(qda).max())
-    assert worst < 1e-13
 
 
 def test_solvers_listed():

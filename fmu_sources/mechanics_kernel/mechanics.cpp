@@ -1,0 +1,463 @@
+/*
+ * The mechanics unit's whole communication step in C++ on Pinocchio (DESIGN section 4):
+ * the same computation as cosim.mechanics.Mechanics.step plus MechanicsSlave.do_step/_publish
+ * (fmu_sources/mechanics.py), one call per step.
+ *
+ * Over a step the joint torque is the drivetrain's linearisation about the state at the step's
+ * start (q_s, qd_s):  tau(q, qd) = tau_j + K (q - q_s) + D (qd - qd_s),  K, D diagonal, and
+ *
+ *     M(q) qdd = tau(q, qd) - c(q, qd) - g(q) + J(q)^T f_ext                  (Eq. 5 / Eq. 30)
+ *
+ * is integrated by a Rosenbrock method whose Jacobian J_x = [[0, I], [A_q, A_v]] includes K and
+ * D (A_q = d qdd/dq + M^-1 K, A_v = d qdd/dqd + M^-1 D, Pinocchio's analytical ABA
+ * derivatives). The stage systems (I - h g J_x) k = r are solved by the n x n Schur complement
+ * S = I - h g A_v - (h g)^2 A_q, factorised once per (sub)step.
+ *
+ * The slave's Real variables are one float64 array (fmu_sources/slave.py); the kernel reads its
+ * inputs from there and writes its outputs there (offsets from mech_bind).
+ * Status codes: MECH_OK, MECH_SINGULAR (a stage matrix with a zero pivot), MECH_NONFINITE (the
+ * state became NaN/inf); on an error the state and the outputs are left as they were.
+ */
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <pinocchio/algorithm/aba-derivatives.hpp>
+#include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/energy.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+
+#include "../pinocchio_common/model_from_arrays.hpp"
+
+#define MECH_API extern "C" __attribute__((visibility("default")))
+
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+/* libpinocchio_default instantiates the algorithms for Eigen::Ref arguments: calling them with
+ * these types links to the library instead of compiling Pinocchio's templates here */
+using ConstRef = Eigen::Ref<const VectorXd>;
+
+enum Status { MECH_OK = 0, MECH_SINGULAR = 1, MECH_NONFINITE = 2 };
+enum Solver { ROS34PW2 = 0, ROS2 = 1, LINEAR_IMPLICIT_EULER = 2 };
+/* where each variable starts in the slave's Real array (the order of VARIABLES in
+ * fmu_sources/mechanics_kernel/__init__.py) */
+enum Offset {
+    OFF_TAU_J, OFF_DTAU_DQ, OFF_DTAU_DQD, OFF_F_EXT, OFF_Q, OFF_QD, OFF_QDD, OFF_EE_POS,
+    OFF_EE_ZYZ, OFF_POSES, OFF_E_KIN, OFF_E_ROTOR, OFF_E_POT, OFF_W_JOINT, OFF_W_EXT, N_OFFSETS
+};
+constexpr int ABI_VERSION = 1;
+
+/* ROS34PW2 (Rang & Angermann, BIT 45, 2005, Table 4.1), the tableau of cosim/mechanics.py:
+ * (I - h g J) K_i = h f(x + sum_j a_ij K_j) + h J sum_j g_ij K_j,  x_new = x + sum_i b_i K_i */
+constexpr double G34 = 4.3586652150845900e-01;
+constexpr double A34[4][3] = {{0.0, 0.0, 0.0},
+                              {8.7173304301691801e-01, 0.0, 0.0},
+                              {8.4457060015369423e-01, -1.1299064236484185e-01, 0.0},
+                              {0.0, 0.0, 1.0}};
+constexpr double GAMMA34[4][3] = {{0.0, 0.0, 0.0},
+                                  {-8.7173304301691801e-01, 0.0, 0.0},
+                                  {-9.0338057013044082e-01, 5.4180672388095326e-02, 0.0},
+                                  {2.4212380706095346e-01, -1.2232505839045147e+00,
+                                   5.4526025533510214e-01}};
+constexpr double B34[4] = {2.4212380706095346e-01, -1.2232505839045147e+00,
+                           1.5452602553351020e+00, 4.3586652150845900e-01};
+/* ROS2 (Verwer et al., SIAM J. Sci. Comput. 20, 1999): gamma = 1 + 1/sqrt(2) */
+const double GAMMA_ROS2 = 1.0 + 1.0 / std::sqrt(2.0);
+const double PI = std::acos(-1.0);
+constexpr double ZYZ_SINGULAR_SIN = 1e-14;  // cosim.kinematics._ZYZ_SINGULAR_SIN
+
+/* LU factorisation with partial (row) pivoting of a small dense matrix, as LAPACK's dgetrf;
+ * written out because Eigen's blocked LU costs more compile time than this whole kernel */
+struct SmallLU {
+    MatrixXd lu;
+    std::vector<Eigen::Index> pivot;
+
+    void resize(Eigen::Index n)
+    {
+        lu = MatrixXd::Zero(n, n);
+        pivot.assign(static_cast<std::size_t>(n), 0);
+    }
+
+    /* factorise a; false on an exactly zero pivot (a singular matrix) */
+    bool factor(const MatrixXd &a)
+    {
+        lu = a;
+        const Eigen::Index n = lu.rows();
+        for (Eigen::Index k = 0; k < n; k++) {
+            Eigen::Index p = k;
+            for (Eigen::Index i = k + 1; i < n; i++)
+                if (std::abs(lu(i, k)) > std::abs(lu(p, k))) p = i;
+            pivot[static_cast<std::size_t>(k)] = p;
+            if (lu(p, k) == 0.0) return false;
+            if (p != k) lu.row(k).swap(lu.row(p));
+            for (Eigen::Index i = k + 1; i < n; i++) {
+                const double m = (lu(i, k) /= lu(k, k));
+                for (Eigen::Index j = k + 1; j < n; j++) lu(i, j) -= m * lu(k, j);
+            }
+        }
+        return true;
+    }
+
+    /* b := a^-1 b */
+    void solve(VectorXd &b) const
+    {
+        const Eigen::Index n = lu.rows();
+        for (Eigen::Index k = 0; k < n; k++) std::swap(b[k], b[pivot[static_cast<std::size_t>(k)]]);
+        for (Eigen::Index i = 1; i < n; i++)
+            for (Eigen::Index j = 0; j < i; j++) b[i] -= lu(i, j) * b[j];
+        for (Eigen::Index i = n - 1; i >= 0; i--) {
+            for (Eigen::Index j = i + 1; j < n; j++) b[i] -= lu(i, j) * b[j];
+            b[i] /= lu(i, i);
+        }
+    }
+};
+
+struct Mechanics {
+    pinocchio::Model model;
+    std::unique_ptr<pinocchio::Data> data;  // by pointer: no copy/move code of Data compiled
+    pinocchio::JointIndex flange_joint = 0;  // the flange frame: its joint and placement there
+    pinocchio::SE3 flange_placement = pinocchio::SE3::Identity();
+    Eigen::Index n = 0;
+
+    // bound to the slave
+    double *reals = nullptr;
+    int off[N_OFFSETS] = {};
+    int solver = ROS34PW2;
+    int substeps = 1;
+
+    // state
+    VectorXd q, qd;
+    double w_joint = 0.0, w_ext = 0.0;
+
+    // interface of the current step: tau(q, qd) = tau_0 + K q + D qd
+    VectorXd tau_0, K, D;
+    Vector6d f_ext = Vector6d::Zero();
+    bool has_wrench = false;
+
+    // workspaces
+    pinocchio::Data::Matrix6x J_flange;
+    VectorXd tau, jtf, a, a0;
+    MatrixXd A_q, A_v, S;
+    SmallLU lu;
+    MatrixXd k_q, k_v;  // stage increments, one column per stage
+    VectorXd y_q, y_v, w_q, w_v, r_q, r_v, rhs, q_new, qd_new, jtf_start;
+
+    explicit Mechanics(pinocchio::Model m) : model(std::move(m)) {}
+
+    void allocate()
+    {
+        n = model.nv;
+        data.reset(new pinocchio::Data(model));
+        q = qd = tau_0 = K = D = tau = jtf = a = a0 = VectorXd::Zero(n);
+        y_q = y_v = w_q = w_v = r_q = r_v = rhs = q_new = qd_new = jtf_start = VectorXd::Zero(n);
+        J_flange = pinocchio::Data::Matrix6x::Zero(6, n);
+        A_q = A_v = S = MatrixXd::Zero(n, n);
+        lu.resize(n);
+        k_q = k_v = MatrixXd::Zero(n, 4);
+    }
+
+    Eigen::Map<VectorXd> var(int which, Eigen::Index size)
+    {
+        return Eigen::Map<VectorXd>(reals + off[which], size);
+    }
+
+    /* the inputs held over the step, linearised about the state at its start */
+    void read_interface()
+    {
+        const Eigen::Map<VectorXd> tau_j = var(OFF_TAU_J, n);
+        K = var(OFF_DTAU_DQ, n);
+        D = var(OFF_DTAU_DQD, n);
+        f_ext = var(OFF_F_EXT, 6);
+        has_wrench = (f_ext.array() != 0.0).any();
+        tau_0 = tau_j - K.cwiseProduct(q) - D.cwiseProduct(qd);
+    }
+
+    void torque(const VectorXd &q_, const VectorXd &qd_, VectorXd &out) const
+    {
+        out = tau_0 + K.cwiseProduct(q_) + D.cwiseProduct(qd_);
+    }
+
+    /* jtf = J(q)^T f_ext: joint torques of the flange wrench [force; moment] in base axes */
+    void generalized_wrench(const VectorXd &q_)
+    {
+        // = pinocchio::computeFrameJacobian(..., LOCAL_WORLD_ALIGNED), which is an inline
+        // template (compiled here, ~15 s); these two are in libpinocchio_default or light
+        pinocchio::computeJointJacobians(model, *data, ConstRef(q_));
+        J_flange.setZero();
+        pinocchio::getFrameJacobian(model, *data, flange_joint, flange_placement,
+                                    pinocchio::LOCAL_WORLD_ALIGNED, J_flange);
+        jtf.noalias() = J_flange.transpose() * f_ext;
+    }
+
+    /* a = qdd(q, qd) of Eq. 5 (leaves J^T f_ext at q in jtf when there is a wrench) */
+    void acceleration(const VectorXd &q_, const VectorXd &qd_)
+    {
+        torque(q_, qd_, tau);
+        if (has_wrench) {
+            generalized_wrench(q_);
+            tau += jtf;
+        }
+        // the LOCAL convention of pin.aba (WORLD is ~25 % faster, but without armature M(q) is
+        // ill-conditioned enough that its different rounding shows in qdd at 1e-10)
+        pinocchio::aba(model, *data, ConstRef(q_), ConstRef(qd_), ConstRef(tau));
+        a = data->ddq;
+    }
+
+    /* a0 and the Jacobian blocks A_q, A_v at (q, qd) including the interface slopes (J^T f_ext
+     * held constant: a W-method tolerates the inexact Jacobian) */
+    void derivatives(const VectorXd &q_, const VectorXd &qd_)
+    {
+        torque(q_, qd_, tau);
+        if (has_wrench) {
+            generalized_wrench(q_);
+            tau += jtf;
+        }
+        pinocchio::computeABADerivatives(model, *data, ConstRef(q_), ConstRef(qd_), ConstRef(tau));
+        // Minv: Pinocchio 4 fills both triangles, older versions the upper one only
+        data->Minv.triangularView<Eigen::StrictlyLower>() =
+            data->Minv.transpose().triangularView<Eigen::StrictlyLower>();
+        a0 = data->ddq;
+        A_q = data->ddq_dq + data->Minv * K.asDiagonal();
+        A_v = data->ddq_dv + data->Minv * D.asDiagonal();
+    }
+
+    /* factorise S = I - gh A_v - gh^2 A_q; false on a zero pivot */
+    bool factor(double gh)
+    {
+        S.setIdentity();
+        S -= gh * A_v;
+        S -= (gh * gh) * A_q;
+        return lu.factor(S);
+    }
+
+    /* (I - gh J_x) k = r for J_x = [[0, I], [A_q, A_v]]: k_v = S^-1 (r_v + gh A_q r_q),
+     * k_q = r_q + gh k_v (the factorised S of the same gh) */
+    template <typename Out>
+    void solve_stage(double gh, const VectorXd &rq, const VectorXd &rv, Out &&kq, Out &&kv)
+    {
+        rhs.noalias() = A_q * rq;
+        rhs = rv + gh * rhs;
+        lu.solve(rhs);
+        kv = rhs;
+        kq = rq + gh * kv;
+    }
+
+    /* one ROS34PW2 step of (q, qd) over dt (a0, A_q, A_v from derivatives()) */
+    bool ros34pw2(VectorXd &q_, VectorXd &qd_, double dt)
+    {
+        const double gh = G34 * dt;
+        if (!factor(gh)) return false;
+        r_q = dt * qd_;
+        r_v = dt * a0;
+        solve_stage(gh, r_q, r_v, k_q.col(0), k_v.col(0));
+        for (int i = 1; i < 4; i++) {
+            combine(A34[i], i, w_q, w_v);  // y = x + sum_j a_ij K_j
+            y_q = q_ + w_q;
+            y_v = qd_ + w_v;
+            acceleration(y_q, y_v);
+            combine(GAMMA34[i], i, w_q, w_v);  // w = sum_j g_ij K_j
+            // r = dt (f(y) + J_x w),  J_x w = (w_v, A_q w_q + A_v w_v)
+            r_q = dt * (y_v + w_v);
+            r_v = a;
+            r_v.noalias() += A_q * w_q;
+            r_v.noalias() += A_v * w_v;
+            r_v *= dt;
+            solve_stage(gh, r_q, r_v, k_q.col(i), k_v.col(i));
+        }
+        combine(B34, 4, w_q, w_v);
+        q_ += w_q;
+        qd_ += w_v;
+        return true;
+    }
+
+    /* (w_q, w_v) = sum_{j < count} c_j K_j */
+    void combine(const double *c, int count, VectorXd &wq, VectorXd &wv)
+    {
+        wq = c[0] * k_q.col(0);
+        wv = c[0] * k_v.col(0);
+        for (int j = 1; j < count; j++) {
+            wq += c[j] * k_q.col(j);
+            wv += c[j] * k_v.col(j);
+        }
+    }
+
+    /* one ROS2 step: k1 = S^-1 f(x), k2 = S^-1 (f(x + dt k1) - 2 k1), x += dt (3/2 k1 + 1/2 k2) */
+    bool ros2(VectorXd &q_, VectorXd &qd_, double dt)
+    {
+        const double gh = GAMMA_ROS2 * dt;
+        if (!factor(gh)) return false;
+        solve_stage(gh, qd_, a0, k_q.col(0), k_v.col(0));
+        y_q = q_ + dt * k_q.col(0);
+        y_v = qd_ + dt * k_v.col(0);
+        acceleration(y_q, y_v);
+        r_q = y_v - 2.0 * k_q.col(0);
+        r_v = a - 2.0 * k_v.col(0);
+        solve_stage(gh, r_q, r_v, k_q.col(1), k_v.col(1));
+        q_ += dt * (1.5 * k_q.col(0) + 0.5 * k_q.col(1));
+        qd_ += dt * (1.5 * k_v.col(0) + 0.5 * k_v.col(1));
+        return true;
+    }
+
+    /* one linearly implicit Euler step: x += dt S^-1 f(x) */
+    bool linear_implicit_euler(VectorXd &q_, VectorXd &qd_, double dt)
+    {
+        if (!factor(dt)) return false;
+        solve_stage(dt, qd_, a0, k_q.col(0), k_v.col(0));
+        q_ += dt * k_q.col(0);
+        qd_ += dt * k_v.col(0);
+        return true;
+    }
+
+    /* ZYZ Euler angles as cosim.kinematics.rotation_to_zyz (beta in [0, pi], alpha = 0 when
+     * sin(beta) < 1e-14, alpha and gamma wrapped to (-pi, pi]) */
+    static void rotation_to_zyz(const Eigen::Matrix3d &R, double *zyz)
+    {
+        const double s_beta = std::hypot(R(0, 2), R(1, 2));
+        const double beta = std::atan2(s_beta, R(2, 2));
+        const double alpha = s_beta >= ZYZ_SINGULAR_SIN ? std::atan2(R(1, 2), R(0, 2)) : 0.0;
+        // rest = Ry(beta)^T Rz(alpha)^T R = Rz(gamma): gamma from its first column
+        const double ca = std::cos(alpha), sa = std::sin(alpha);
+        const double cb = std::cos(beta), sb = std::sin(beta);
+        const double rest00 = (cb * ca) * R(0, 0) + (cb * sa) * R(1, 0) - sb * R(2, 0);
+        const double rest10 = -sa * R(0, 0) + ca * R(1, 0);
+        const double gamma = std::atan2(rest10, rest00);
+        zyz[0] = alpha > -PI ? alpha : alpha + 2.0 * PI;
+        zyz[1] = beta;
+        zyz[2] = gamma > -PI ? gamma : gamma + 2.0 * PI;
+    }
+
+    /* outputs at the current state; qdd in a */
+    void publish()
+    {
+        var(OFF_Q, n) = q;
+        var(OFF_QD, n) = qd;
+        var(OFF_QDD, n) = a;
+        pinocchio::forwardKinematics(model, *data, ConstRef(q), ConstRef(qd));
+        double *pose = reals + off[OFF_POSES];
+        for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)model.njoints; i++, pose += 7) {
+            Eigen::Map<Eigen::Vector3d> position(pose);
+            Eigen::Map<Eigen::Quaterniond> orientation(pose + 3);  // x y z w
+            position = data->oMi[i].translation();
+            orientation = data->oMi[i].rotation();
+        }
+        const pinocchio::SE3 flange_pose = data->oMi[flange_joint] * flange_placement;
+        var(OFF_EE_POS, 3) = flange_pose.translation();
+        rotation_to_zyz(flange_pose.rotation(), reals + off[OFF_EE_ZYZ]);
+        pinocchio::computeMechanicalEnergy(model, *data);  // kinetic includes the armature
+        const double e_rotor = 0.5 * model.armature.dot(qd.cwiseProduct(qd));  // Eq. 29
+        reals[off[OFF_E_KIN]] = data->kinetic_energy - e_rotor;
+        reals[off[OFF_E_ROTOR]] = e_rotor;
+        reals[off[OFF_E_POT]] = data->potential_energy;
+        reals[off[OFF_W_JOINT]] = w_joint;
+        reals[off[OFF_W_EXT]] = w_ext;
+    }
+
+    int start(const double *q0, const double *qd0)
+    {
+        q = Eigen::Map<const VectorXd>(q0, n);
+        qd = Eigen::Map<const VectorXd>(qd0, n);
+        w_joint = w_ext = 0.0;
+        read_interface();
+        acceleration(q, qd);
+        publish();
+        return MECH_OK;
+    }
+
+    int step(double h)
+    {
+        read_interface();
+        q_new = q;
+        qd_new = qd;
+        const double dt = h / substeps;
+        for (int s = 0; s < substeps; s++) {
+            derivatives(q_new, qd_new);
+            if (s == 0 && has_wrench) jtf_start = jtf;
+            bool ok = solver == ROS34PW2 ? ros34pw2(q_new, qd_new, dt)
+                      : solver == ROS2   ? ros2(q_new, qd_new, dt)
+                                         : linear_implicit_euler(q_new, qd_new, dt);
+            if (!ok) return MECH_SINGULAR;
+        }
+        acceleration(q_new, qd_new);  // qdd at the end; jtf = J(q_new)^T f_ext
+        if (!std::isfinite(q_new.sum() + qd_new.sum())) return MECH_NONFINITE;
+        // work of the interface torque and of the wrench, trapezoidal over the step
+        const Eigen::Map<VectorXd> tau_j = var(OFF_TAU_J, n);
+        torque(q_new, qd_new, tau);
+        w_joint += 0.5 * h * (tau_j.dot(qd) + tau.dot(qd_new));
+        if (has_wrench) w_ext += 0.5 * h * (jtf_start.dot(qd) + jtf.dot(qd_new));
+        q = q_new;
+        qd = qd_new;
+        publish();
+        return MECH_OK;
+    }
+};
+
+void set_error(char *error, int size, const std::string &text)
+{
+    if (error && size > 0) {
+        std::strncpy(error, text.c_str(), static_cast<std::size_t>(size) - 1);
+        error[size - 1] = '\0';
+    }
+}
+
+}  // namespace
+
+MECH_API int mech_abi_version(void) { return ABI_VERSION; }
+
+MECH_API int mech_n_offsets(void) { return N_OFFSETS; }
+
+/* A kernel for the model in `arrays` (fmu_sources/pinocchio_common/model_arrays.py) with the
+ * flange frame on joint `flange_joint` at `flange_placement` (rotation row-major 9,
+ * translation 3). NULL with a message in `error` on bad input. */
+MECH_API void *mech_create(const double *arrays, int size, int flange_joint,
+                           const double *flange_placement, char *error, int error_size)
+{
+    try {
+        pinocchio::Model model = pinocchio_common::model_from_arrays(arrays, (std::size_t)size);
+        if (flange_joint < 1 || flange_joint >= model.njoints)
+            throw std::invalid_argument("flange joint " + std::to_string(flange_joint)
+                                        + ": expected 1.." + std::to_string(model.njoints - 1));
+        const pinocchio::SE3 placement(pinocchio_common::matrix3_row_major(flange_placement),
+                                       Eigen::Vector3d(flange_placement[9], flange_placement[10],
+                                                       flange_placement[11]));
+        auto *m = new Mechanics(std::move(model));
+        m->flange_joint = (pinocchio::JointIndex)flange_joint;
+        m->flange_placement = placement;
+        m->allocate();
+        return m;
+    } catch (const std::exception &exc) {
+        set_error(error, error_size, exc.what());
+        return nullptr;
+    }
+}
+
+MECH_API void mech_destroy(void *handle) { delete static_cast<Mechanics *>(handle); }
+
+/* Bind the slave's Real array (it must outlive the kernel) and the variables' offsets in it
+ * (N_OFFSETS of them, in the order of the Offset enum). */
+MECH_API void mech_bind(void *handle, double *reals, const int *offsets, int solver,
+                        int substeps)
+{
+    auto *m = static_cast<Mechanics *>(handle);
+    m->reals = reals;
+    std::memcpy(m->off, offsets, sizeof m->off);
+    m->solver = solver;
+    m->substeps = substeps;
+}
+
+/* Set the state (q0, qd0), zero the work and write the outputs at t_start. */
+MECH_API int mech_start(void *handle, const double *q0, const double *qd0)
+{
+    return static_cast<Mechanics *>(handle)->start(q0, qd0);
+}
+
+/* One communication step of h seconds; MECH_OK or an error status (state left as it was). */
+MECH_API int mech_step(void *handle, double h) { return static_cast<Mechanics *>(handle)->step(h); }

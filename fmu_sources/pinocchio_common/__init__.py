@@ -1,0 +1,1 @@
+"""Shared by the compiled Pinocchio kernels: a model passed to C++ as one flat array."""

@@ -1,0 +1,198 @@
+"""The mechanics unit's compiled step (fmu_sources/mechanics_kernel/mechanics.cpp, Pinocchio's
+C++ library) against the numpy reference path (cosim.mechanics + MechanicsSlave in Python):
+two implementations of the same step, held to rounding-level agreement in the state and in
+every output, over single steps and 2000-step trajectories."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from cosim.mechanics import Interface
+from cosim.robot import load_robot, pinocchio_model
+from fmu_sources import mechanics_kernel
+from fmu_sources.build import HERE, default_robot_file
+from fmu_sources.cxx import compile_pinocchio_library
+from fmu_sources.mechanics import KERNEL, MechanicsSlave
+from fmu_sources.slave import INSTANTIATED, FmuError
+
+Q0 = np.array([0.1, -0.5, 0.4, 0.2, -0.6, 0.3])
+QD0 = np.array([0.3, -0.2, 0.5, 0.4, 0.1, -0.7])
+STATE = ("q", "qd")
+NOT_COMPARED = STATE + ("qdd",)  # qdd: see _qdd_error
+
+
+@pytest.fixture(scope="module")
+def resources(tmp_path_factory):
+    """Two resources/ directories: without the kernel (numpy path) and with it."""
+    root = tmp_path_factory.mktemp("mechanics")
+    plain, compiled = root / "plain", root / "compiled"
+    for directory in (plain, compiled):
+        directory.mkdir()
+        shutil.copy(default_robot_file(), directory / "robot.yaml")
+    compile_pinocchio_library([HERE / s for s in mechanics_kernel.SOURCES], compiled / KERNEL)
+    return plain, compiled
+
+
+def _slave(resources, parameters: dict, inputs: dict) -> MechanicsSlave:
+    """A slave through Initialization Mode, as the front end drives it."""
+    slave = MechanicsSlave("mech", str(resources))
+    for name, value in parameters.items():
+        if name in slave._kind_of:
+            slave.set_values(slave._kind_of[name], [slave._refs[name]], [value], INSTANTIATED)
+        else:
+            slave.view(name)[:] = value
+    for name, value in inputs.items():
+        slave.view(name)[:] = value
+    slave.exit_initialization_mode(0.0)
+    return slave
+
+
+def _pair(resources, parameters, inputs):
+    plain = _slave(resources[0], parameters, inputs)
+    compiled = _slave(resources[1], parameters, inputs)
+    assert plain.kernel is None and compiled.kernel is not None
+    return plain, compiled
+
+
+def _state_and_outputs(slave: MechanicsSlave) -> tuple[np.ndarray, np.ndarray]:
+    """(q, qd) and the outputs but qdd (flange pose, link poses, energies, work)."""
+    names = [v.name for v in slave.table.variables if v.causality == "output"]
+    refs = [slave._refs[n] for n in names]
+    state = [r for n, r in zip(names, refs) if n.split("[")[0] in STATE]
+    outputs = [r for n, r in zip(names, refs) if n.split("[")[0] not in NOT_COMPARED]
+    return slave.reals[state].copy(), slave.reals[outputs].copy()
+
+
+def _qdd_error(compiled: MechanicsSlave, plain: MechanicsSlave, q_s, qd_s) -> float:
+    """The compiled qdd output against the numpy acceleration at the compiled state (with the
+    interface linearised about the compiled step's start q_s, qd_s). Not against the numpy
+    path's qdd: with the stiff slopes (1000 N*m*s/rad on a wrist of 1e-4 kg*m^2 without
+    armature) d qdd / d qd ~ 1e7 s^-1, which turns the 1e-16 rounding differences of the two
+    stage solvers in qd into 1e-10 in qdd; that is conditioning, not disagreement."""
+    view = compiled.view
+    u = Interface(view("tau_j"), view("dtau_dq"), view("dtau_dqd"), view("f_ext"), q_s, qd_s)
+    reference = plain.mech.acceleration(view("q"), view("qd"), u)
+    return _relative_difference(reference, view("qdd"))
+
+
+def _relative_difference(a: np.ndarray, b: np.ndarray) -> float:
+    """max |a - b| over the scale of a (outputs mix m, rad, J and rad/s^2)."""
+    return float(np.abs(a - b).max() / max(1.0, np.abs(a).max()))
+
+
+def _held_torque_inputs(q, f_ext=np.zeros(6), slopes=(0.0, 0.0)):
+    """Gravity at q plus an offset on the main axes, held: the arm swings under gravity
+    (the wrist, which gravity hardly loads, is carried along by the coupling); optional
+    stiffness/damping slopes and wrench."""
+    model = pinocchio_model(load_robot())
+    g = pin.computeGeneralizedGravity(model, model.createData(), q)
+    return {"tau_j": g + np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]),
+            "dtau_dq": np.full(6, slopes[0]), "dtau_dqd": np.full(6, slopes[1]), "f_ext": f_ext}
+
+
+def test_one_step_agrees_over_random_states_and_inputs(resources):
+    """200 single steps from random states, torques, slopes (to the stiff 1000 N*m*s/rad of
+    the paper's stiction) and wrenches: state and outputs to rounding (1e-13)."""
+    rng = np.random.default_rng(0)
+    worst_state = worst_outputs = worst_qdd = 0.0
+    for k in range(200):
+        inputs = {"tau_j": rng.normal(size=6) * 5, "dtau_dq": -rng.uniform(0, 100, 6),
+                  "dtau_dqd": -rng.uniform(0, 1000, 6),
+                  "f_ext": rng.normal(size=6) * 10 if k % 2 else np.zeros(6)}
+        parameters = {"q0": rng.uniform(-1, 1, 6), "qd0": rng.uniform(-2, 2, 6),
+                      "armature": bool(k % 2),
+                      "solver": ("ros34pw2", "ros2", "linear_implicit_euler")[k % 3]}
+        plain, compiled = _pair(resources, parameters, inputs)
+        worst_qdd = max(worst_qdd, _relative_difference(plain.view("qdd"), compiled.view("qdd")))
+        for slave in (plain, compiled):
+            slave.do_step(0.0, 1e-3)
+        (sa, oa), (sb, ob) = _state_and_outputs(plain), _state_and_outputs(compiled)
+        worst_state = max(worst_state, _relative_difference(sa, sb))
+        worst_outputs = max(worst_outputs, _relative_difference(oa, ob))
+        worst_qdd = max(worst_qdd, _qdd_error(compiled, plain, parameters["q0"],
+                                              parameters["qd0"]))
+    print(f"one step: state {worst_state:.1e}, outputs {worst_outputs:.1e}, qdd {worst_qdd:.1e}")
+    assert worst_state < 1e-13
+    assert worst_outputs < 1e-13
+    assert worst_qdd < 1e-13
+
+
+CASES = {
+    "held torques": ({}, {}),
+    "no armature": ({"armature": False}, {}),
+    "payload": ({"payload_mass": 4.0, "payload_com": [0.0, 0.0, 0.05]}, {}),
+    "wrench": ({}, {"f_ext": np.array([20.0, -10.0, -30.0, 1.0, -0.5, 0.8])}),
+    "substeps and slopes": ({"substeps": 3}, {"slopes": (-20.0, -50.0)}),
+    "ros2": ({"solver": "ros2"}, {"slopes": (-5.0, -10.0)}),
+    "linear implicit euler": ({"solver": "linear_implicit_euler", "substeps": 2}, {}),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_2000_step_trajectory_agrees(resources, case):
+    """2 s at 1 ms with the torques held (no controller): the arm swings under gravity; the
+    two paths stay together to 1e-12 in the state and in every output at every step."""
+    parameters, options = CASES[case]
+    inputs = _held_torque_inputs(Q0, **options)
+    plain, compiled = _pair(resources, {"q0": Q0, "qd0": QD0, **parameters}, inputs)
+    worst_state = worst_outputs = worst_qdd = 0.0
+    for k in range(2000):
+        q_s, qd_s = compiled.view("q").copy(), compiled.view("qd").copy()
+        for slave in (plain, compiled):
+            slave.do_step(k * 1e-3, 1e-3)
+        (sa, oa), (sb, ob) = _state_and_outputs(plain), _state_and_outputs(compiled)
+        worst_state = max(worst_state, _relative_difference(sa, sb))
+        worst_outputs = max(worst_outputs, _relative_difference(oa, ob))
+        worst_qdd = max(worst_qdd, _qdd_error(compiled, plain, q_s, qd_s))
+    print(f"{case}: state {worst_state:.1e}, outputs {worst_outputs:.1e}, qdd {worst_qdd:.1e}, "
+          f"moved {np.abs(plain.view('q') - Q0).max():.2f} rad")
+    assert np.abs(plain.view("q") - Q0).max() > 0.3  # it moved
+    assert worst_state < 1e-12
+    assert worst_outputs < 1e-12
+    assert worst_qdd < 1e-12
+
+
+def test_non_finite_state_gives_the_same_error_on_both_paths(resources):
+    """A torque slope of 1e308 overflows the step: both paths raise the same FmuError and
+    leave the outputs as they were."""
+    inputs = {"tau_j": np.zeros(6), "dtau_dq": np.zeros(6), "dtau_dqd": np.full(6, 1e308),
+              "f_ext": np.zeros(6)}
+    messages = []
+    for slave in _pair(resources, {"q0": Q0, "qd0": QD0}, inputs):
+        before = slave.reals.copy()
+        with pytest.raises(FmuError) as error, np.errstate(over="ignore", invalid="ignore"):
+            slave.do_step(0.25, 1e-3)
+        messages.append(str(error.value))
+        assert np.array_equal(slave.reals, before)
+    assert messages[0] == messages[1]
+    assert "non-finite in the step from t = 0.25 s" in messages[0]
+
+
+def _chain(joint_3, flange: bool = True):
+    """The robot's model rebuilt with joint 3 of type ``joint_3`` (and the flange frame)."""
+    model = pinocchio_model(load_robot(), armature=True)
+    chain = pin.Model()
+    parent = 0
+    for j in range(1, model.njoints):
+        joint = joint_3 if j == 3 else pin.JointModelRZ()
+        parent = chain.addJoint(parent, joint, model.jointPlacements[j], f"joint{j}")
+        chain.appendBodyToJoint(parent, model.inertias[j], pin.SE3.Identity())
+    if flange:
+        chain.addFrame(pin.Frame("flange", parent, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    return chain
+
+
+def test_a_joint_that_is_not_revolute_z_is_refused(resources):
+    with pytest.raises(ValueError, match=r"joint 3 \(joint3\) is JointModelRX; expected "
+                                         r"JointModelRZ"):
+        mechanics_kernel.MechanicsKernel(resources[1] / KERNEL, _chain(pin.JointModelRX()))
+
+
+def test_a_model_without_the_flange_frame_is_refused(resources):
+    with pytest.raises(mechanics_kernel.KernelError, match="no frame 'flange'"):
+        mechanics_kernel.MechanicsKernel(resources[1] / KERNEL,
+                                         _chain(pin.JointModelRZ(), flange=False))
