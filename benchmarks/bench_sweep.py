@@ -4,20 +4,23 @@ running the same variants one after another in one process, and the engine's cos
 Variants: the Figure 16 scenario (computed torque on the full twin, scenarios/paper_ctc_twin.yaml,
 the C drives unit; the ideal drives when it cannot be built) with Kp stepped over N values.
 
-- serial: run_scenario + the sweep's metrics for each variant in this process (after one warm-up
-  run, so imports are not counted) - what a user does without the sweep engine;
-- dask: run_sweep on a LocalCluster started once (its start-up is printed apart), into a fresh
-  folder each repeat (else everything would be skipped), after one warm-up sweep;
-- serial and Dask repeats alternate, so both see the same load of other work on the machine;
-  besides wall time, the CPU seconds of every process involved (this one; for Dask also the
-  scheduler and the workers) are counted: CPU per variant hardly depends on that load, and
+- serial: for each variant run_scenario + the sweep's metrics, in this process (the code path of
+  `cosim run`, after one warm-up pass over the 1-step variants so imports are not counted) -
+  what a user does without the sweep engine;
+- dask: run_sweep (planning and keys, FMUs shipped, each variant's MCAP and record stored, the
+  table) on a LocalCluster started once (its start-up is printed apart), into a fresh folder
+  each repeat (else everything would be skipped), after the same warm-up on the workers;
+- each repeat runs serial then Dask back to back, so both see about the same load of other
+  work on the machine; the speed-up is the median of the repeats' ratios. Besides wall time,
+  CPU seconds are counted: serial = this thread's; Dask = every thread of this process (client,
+  scheduler, nannies) and of the workers. CPU per variant hardly depends on that load, and
   serial CPU / Dask CPU is the engine's efficiency (x cores = the speed-up on idle cores);
 - overhead: 1-step variants (stop time = one step: a run's set-up, no stepping) on a one-worker
-  LocalCluster against the same serially: (Dask - serial) / variants = what the engine adds
-  per variant (planning and keys, scheduling, shipping FMU and MCAP bytes, the worker's FMU
-  cache, the client's writes).
+  LocalCluster against the same serially: (Dask - serial) / variants = what the engine adds per
+  variant (planning and keys, scheduling, shipping the FMUs, the worker's FMU cache, storing
+  the results, Dask's housekeeping).
 
-    python benchmarks/bench_sweep.py [--variants 8] [--stop-time 0.5] [--repeats 3] [--workers N]
+    python benchmarks/bench_sweep.py [--variants 8] [--stop-time 0.5] [--repeats 5] [--workers N]
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ except ImportError:  # run from a checkout without installing
 
 import dask
 
-from cosim.sweep import dask_client, run_sweep, variant_metrics
+from cosim.sweep import dask_client, expand, load_sweep, run_sweep, variant_metrics
 from fmu_sources.build import BuildError, build_all
 from machine import machine_info
 from master.run import run_scenario
@@ -71,66 +74,64 @@ def sweep_file(folder: Path, scenario: Path, n: int, stop_time: float, tag: str)
 
 
 def _cpu_of(pids) -> float:
+    """CPU seconds (user + system, all threads) of the processes ``pids``."""
     import psutil
 
     total = 0.0
-    for pid in pids:
+    for pid in set(pids):
         times = psutil.Process(pid).cpu_times()
         total += times.user + times.system
     return total
 
 
 def serial(scenario: Path, sweep: Path, fmus: Path, folder: Path) -> tuple[float, float]:
-    """(wall s, CPU s) of the sweep's variants run one after another in this process."""
-    from cosim.sweep import expand, load_sweep
-
+    """(wall s, CPU s of this thread) of the sweep's variants run one after another here."""
     variants = expand(load_sweep(sweep), [fmus])
-    wall, cpu = time.perf_counter(), time.process_time()
+    wall, cpu = time.perf_counter(), time.thread_time()
     for v in variants:
         out = folder / f"serial_{v.index}.mcap"
         run_scenario(scenario, out, v.overrides, fmu_search=[fmus], progress=False)
         variant_metrics(out)
-    return time.perf_counter() - wall, time.process_time() - cpu
+    return time.perf_counter() - wall, time.thread_time() - cpu
 
 
 class DaskSweeps:
-    """Sweeps on one cluster, timed in wall and in CPU seconds of every process involved
-    (this client, the scheduler, the workers)."""
+    """Sweeps on one cluster, timed in wall and in CPU seconds of every process involved: this
+    one (client; a LocalCluster's scheduler and nannies run here too) and the workers."""
 
     def __init__(self, client, fmus: Path, folder: Path):
         self.client, self.fmus, self.folder, self.count = client, fmus, folder, 0
-
-    def _pids(self) -> list[int]:
-        workers = self.client.run(os.getpid)
-        return [self.client.run_on_scheduler(os.getpid), *workers.values()]
+        self.pids = {os.getpid(), *client.run(os.getpid).values()}
 
     def __call__(self, sweep: Path) -> tuple[float, float, list]:
         self.count += 1
-        pids = self._pids()
-        cpu0, own0 = _cpu_of(pids), time.process_time()
+        cpu0 = _cpu_of(self.pids)
         result = run_sweep(sweep, self.folder / f"dask_{self.count}", client=self.client,
                            fmu_search=[self.fmus], progress=False)
-        cpu = _cpu_of(pids) - cpu0 + time.process_time() - own0
+        cpu = _cpu_of(self.pids) - cpu0
         assert result.count("ok") == len(result.rows), [r["reason"] for r in result.rows]
         return result.wall_s, cpu, result.rows
+
+
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--variants", type=int, default=8)
     parser.add_argument("--stop-time", type=float, default=0.5, help="simulated s per variant")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     args = parser.parse_args()
-    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(machine_info(f"dask {dask.__version__}", f"load average {load}"))
+    print(machine_info(f"dask {dask.__version__}", f"load average {_load()}"))
     n, workers, med = args.variants, args.workers, statistics.median
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         folder = Path(tmp)
         fmus, scenario, drives = prepare(folder)
         print(f"{n} variants of paper_ctc_twin ({args.stop_time:g} s simulated each, drives: "
-              f"{drives}), {workers} workers, medians of {args.repeats} repeats, serial and "
-              "Dask interleaved")
+              f"{drives}), {workers} workers, medians of {args.repeats} repeats of serial then "
+              "Dask back to back", flush=True)
         full = sweep_file(folder, scenario, n, args.stop_time, "full")
         tiny = sweep_file(folder, scenario, n, 1e-3, "tiny")
         serial(scenario, tiny, fmus, folder)  # warm-up: imports, page cache
@@ -140,9 +141,14 @@ def main() -> None:
             sweeps = DaskSweeps(client, fmus, folder)
             sweeps(tiny)  # warm-up: each worker imports the project once
             s_full, d_full = [], []
-            for _ in range(args.repeats):
+            for i in range(args.repeats):
+                load = os.getloadavg()[0]
                 s_full.append(serial(scenario, full, fmus, folder))
                 d_full.append(sweeps(full)[:2])
+                (sw, sc), (dw, dc) = s_full[-1], d_full[-1]
+                print(f"  repeat {i + 1}: load {load:4.2f}; serial {sw:6.2f} s, Dask {dw:6.2f} s"
+                      f" = {sw / dw:4.2f}x; CPU per variant {sc / n:.3f} s / {dc / n:.3f} s",
+                      flush=True)
         with dask_client(workers=1) as client:
             sweeps = DaskSweeps(client, fmus, folder)
             sweeps(tiny)
@@ -155,12 +161,14 @@ def main() -> None:
 
     (sw, sc), (dw, dc) = [tuple(med(x[i] for x in runs) for i in (0, 1))
                           for runs in (s_full, d_full)]
+    ratios = [s[0] / d[0] for s, d in zip(s_full, d_full)]
     print(f"LocalCluster start-up ({workers} workers): {startup:8.2f} s (once per sweep)")
     print(f"serial, one process:     {sw:7.2f} s wall = {n / sw:5.2f} variants/s; "
           f"{sc / n:.3f} CPU s per variant")
     print(f"Dask, {workers} workers:         {dw:7.2f} s wall = {n / dw:5.2f} variants/s; "
           f"{dc / n:.3f} CPU s per variant (client + scheduler + workers)")
-    print(f"speed-up (wall):         {sw / dw:7.2f}x   (ideal {workers}x)")
+    print(f"speed-up (wall):         {med(ratios):7.2f}x   (median of the repeats' ratios "
+          f"{', '.join(f'{r:.2f}' for r in ratios)}; ideal {workers}x)")
     print(f"CPU efficiency of Dask:  {sc / dc:7.2f}    -> on {workers} idle cores: "
           f"{workers * sc / dc:.2f}x")
     (tw, tc), (ew, ec) = [tuple(med(x[i] for x in runs) for i in (0, 1))
@@ -172,7 +180,7 @@ def main() -> None:
     print(f"engine overhead per variant:       {(ew - tw) / n * 1e3:7.1f} ms wall, "
           f"{(ec - tc) / n * 1e3:6.1f} ms CPU (on the worker beyond run_scenario: "
           f"{med(extras) * 1e3:.1f} ms)")
-    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"load average after: {_load()}")
 
 
 if __name__ == "__main__":

@@ -37,13 +37,15 @@ Engine (DESIGN: no shared file system): the client reads each FMU once and scatt
 the workers; a worker writes them to a cache ``$TMPDIR/cosim-sweep-cache/<sha256>/`` (and the
 scenario text likewise), runs the variant into a private temporary MCAP, computes the metrics
 and returns the MCAP as bytes; the client writes it into ``DIR``. So remote workers need the
-project installed, but no files of the client's.
+project installed, but no files of the client's. The workers of a LocalCluster (this machine)
+store the MCAP and the record into ``DIR`` themselves, and the FMUs reach them directly rather
+than through the scheduler. Each variant is submitted as soon as it is planned (the workers
+start on the first while the client keys the rest).
 """
 
 from __future__ import annotations
 
 import contextlib
-import copy
 import csv
 import hashlib
 import itertools
@@ -51,6 +53,7 @@ import json
 import logging
 import math
 import os
+import pickle
 import re
 import tempfile
 import time
@@ -66,7 +69,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from master.scenario import (Problem, Scenario, ScenarioError, ScenarioModel, apply_override,
                              load_scenario)
-from master.yamlsource import YamlSourceError, dotted, line_of, load_yaml, pydantic_problems
+from master.yamlsource import (YamlSourceError, dotted, line_of, load_yaml, plain,
+                               pydantic_problems)
 
 KEY_VERSION = 1  # bump when what a record holds changes: old records are then run again
 Scalar = Union[bool, int, float, str]
@@ -74,12 +78,18 @@ Value = Union[Scalar, list[Scalar]]
 TARGET = re.compile(r"[A-Za-z_]\w*\.[A-Za-z_]\w*(\[\d+\])?|stop_time")
 CACHE_DIR_NAME = "cosim-sweep-cache"
 # A LocalCluster for variants of ~0.1-10 s: no statistical profiler sampling the task every
-# 10 ms, slower housekeeping ticks (blocked-loop checks, system and memory monitors). On an
-# idle 2-core machine these took ~9 % of a core (measured: benchmarks/bench_sweep.py).
+# 10 ms, slower housekeeping ticks (blocked-loop checks, system and memory monitors), no GIL
+# sampling thread (when gilknocker is installed). On an idle 2-core machine these took ~9 % of
+# a core (measured: benchmarks/bench_sweep.py). The workers keep Dask's single-threaded BLAS /
+# OpenMP environment but not its MALLOC_TRIM_THRESHOLD_: that hands numpy's freed buffers back
+# to the OS at once, and a variant then took ~2000 page faults instead of ~300 (+10 ms system
+# time); a variant's memory is small and freed when it ends.
 LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
                         "distributed.admin.tick.interval": "500ms",
                         "distributed.admin.system-monitor.interval": "2s",
-                        "distributed.worker.memory.monitor-interval": "1s"}
+                        "distributed.admin.system-monitor.gil.enabled": False,
+                        "distributed.worker.memory.monitor-interval": "1s",
+                        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 METRIC_GROUPS = ("err_max", "err_rms", "i_q_peak", "tau_m_peak", "e_dc")
 RUN_COLUMNS = ("simulated_s", "wall_s", "wall_loop_s", "rtf")
 TEXT_COLUMNS = ("key", "status", "reason", "reused", "worker", "mcap", "overrides")
@@ -383,6 +393,12 @@ def axis_points(sweep: Sweep, base: Scenario, fmu_search: list[Path]
 def expand(sweep: Sweep, fmu_search: list[Path] = (), stop_time: float | None = None
            ) -> list[Variant]:
     """The sweep's variants, in a stable order (a grid: the last axis varies fastest)."""
+    return _expand(sweep, fmu_search, stop_time)[1]
+
+
+def _expand(sweep: Sweep, fmu_search: list[Path], stop_time: float | None
+            ) -> tuple[Scenario, list[Variant]]:
+    """(the base scenario with the sweep's own overrides, the variants)."""
     fixed = list(sweep.model.overrides)
     stop = stop_time if stop_time is not None else sweep.model.stop_time
     if stop is not None:
@@ -412,7 +428,7 @@ def expand(sweep: Sweep, fmu_search: list[Path] = (), stop_time: float | None = 
             targets = sweep.model.axes[name].targets or [name]
             overrides += [assignment(t, v) for t, v in zip(targets, values)]
         variants.append(Variant(index, params, overrides))
-    return variants
+    return base, variants
 
 
 # ---- planning: keys and FMUs on the client -------------------------------------------------------
@@ -429,7 +445,7 @@ class _FileHashes:
 
     def __call__(self, path: Path) -> str:
         stat = path.stat()
-        key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns)
+        key = (str(path), stat.st_size, stat.st_mtime_ns)
         if key not in self._cache:
             self._cache[key] = _sha256_bytes(path.read_bytes())
         return self._cache[key]
@@ -456,18 +472,44 @@ def variant_key(model: ScenarioModel, scenario_text: str, fmu_sha: dict[str, str
     return _sha256_bytes(blob.encode())
 
 
-def plan(sweep: Sweep, variants: list[Variant], fmu_search: list[Path] = ()
-         ) -> list[PlannedVariant]:
-    """Resolve each variant's scenario and FMUs on this machine and key it."""
+def _copy(data: dict) -> dict:
+    """A deep copy of plain YAML data (pickle: ~5x faster than copy.deepcopy)."""
+    return pickle.loads(pickle.dumps(data, pickle.HIGHEST_PROTOCOL))
+
+
+def _resolved_base(data: dict, fixed: list[str]) -> dict | None:
+    """The base scenario's data with the overrides every variant shares, or None if they fail
+    (each variant then reports the failure itself)."""
+    resolved = _copy(data)
+    try:
+        for a in fixed:
+            apply_override(resolved, a)
+    except ScenarioError:
+        return None
+    return resolved
+
+
+def iter_plan(sweep: Sweep, variants: list[Variant], fmu_search: list[Path] = (),
+              base_file: Scenario | None = None):
+    """Resolve each variant's scenario and FMUs on this machine and key it, one at a time (so
+    an engine can start on the first variants while the others are planned). ``base_file``:
+    the sweep's scenario as :func:`_expand` read it (else it is read again)."""
     path = sweep.scenario_path
-    _, data = load_yaml(path)
-    text = path.read_text()
+    if base_file is not None and base_file.document is not None:
+        data, text = plain(base_file.document), base_file.text
+    else:
+        _, data = load_yaml(path)
+        text = path.read_text()
     hashes = _FileHashes()
-    planned = []
+    # the overrides all variants share (sweep overrides, stop time) are applied once
+    fixed = os.path.commonprefix([v.overrides for v in variants]) if len(variants) > 1 else []
+    base = _resolved_base(data, fixed)
+    found: dict[str, Path | None] = {}  # the FMU file of each `fmu:` entry
     for variant in variants:
         try:
-            resolved = copy.deepcopy(data)
-            for a in variant.overrides:
+            resolved, todo = ((_copy(base), variant.overrides[len(fixed):])
+                              if base is not None else (_copy(data), variant.overrides))
+            for a in todo:
                 apply_override(resolved, a)
             model = ScenarioModel.model_validate(resolved)
         except (ScenarioError, ValidationError):
@@ -478,12 +520,15 @@ def plan(sweep: Sweep, variants: list[Variant], fmu_search: list[Path] = ()
                 reason = str(exc)
             key = _sha256_bytes(json.dumps({"v": KEY_VERSION, "overrides": variant.overrides,
                                             "text": text}).encode())
-            planned.append(PlannedVariant(variant, key, status="failed", reason=reason))
+            yield PlannedVariant(variant, key, status="failed", reason=reason)
             continue
         scenario = Scenario(model, path, None, text, list(variant.overrides))
         fmus, missing = {}, []
         for unit in model.units:
-            fmu = scenario.fmu_path(unit, list(fmu_search))
+            name = model.units[unit].fmu
+            if name not in found:
+                found[name] = scenario.fmu_path(unit, list(fmu_search))
+            fmu = found[name]
             if fmu is None:
                 missing.append(f"{unit}: FMU {model.units[unit].fmu!r} not found")
             else:
@@ -492,8 +537,7 @@ def plan(sweep: Sweep, variants: list[Variant], fmu_search: list[Path] = ()
         item = PlannedVariant(variant, key, fmus)
         if missing:
             item.status, item.reason = "error", "; ".join(missing) + " (run `cosim build`)"
-        planned.append(item)
-    return planned
+        yield item
 
 
 # ---- the task: runs on a worker (or in this process) ---------------------------------------------
@@ -521,8 +565,10 @@ def _worker_name() -> str:
 
 def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, bytes]]) -> dict:
     """Run one variant; returns its record (status, reason, run figures, metrics) with the MCAP
-    as ``mcap_bytes``. ``job``: key, overrides, scenario_file (base file name), scenario_label
-    (its path on the client, for messages); ``fmus``: unit -> (sha256, file name, bytes)."""
+    as ``mcap_bytes``, or, when ``job["out_dir"]`` is set (the sweep folder, on a file system
+    this process shares with the client), with both stored there (:func:`_store`). ``job``:
+    key, overrides, scenario_file (base file name), scenario_label (its path on the client, for
+    messages), out_dir; ``fmus``: unit -> (sha256, file name, bytes)."""
     from master.run import run_scenario
     from master.schedule import SimulationError
 
@@ -551,6 +597,8 @@ def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, b
             record["metrics"] = variant_metrics(output)
         record["mcap_bytes"] = output.read_bytes() if output.is_file() else b""
     record["task_s"] = time.perf_counter() - start
+    if job.get("out_dir"):
+        return _store(Path(job["out_dir"]), job["key"][:16], record)
     return record
 
 
@@ -559,6 +607,55 @@ def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, b
 def _channel_with(channels: dict, *fields_needed: str) -> str | None:
     return next((topic for topic, fields in channels.items()
                  if all(f in fields for f in fields_needed)), None)
+
+
+def _read_channels(mcap: Path, *needs: tuple[str, ...]) -> list[dict[str, np.ndarray] | None]:
+    """For each tuple of field names in ``needs``: the arrays per field ((N,) or (N, k), laid
+    out as :func:`master.mcap_info.read_unit_channel` does) of the first unit channel that
+    records them all, or None. One pass in file order (the recorder writes each channel in
+    time order): the MCAP reader is pure Python and parses every record of a chunk, so one
+    pass instead of one per channel, and no re-ordering heap, halve the cost of the metrics
+    (~48 -> ~20 ms for a 0.5 s run)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    from master.mcap_info import McapReadError
+    from master.recorder import CDR_HEADER
+
+    try:
+        with mcap.open("rb") as handle:
+            reader = make_reader(handle)
+            summary = reader.get_summary()
+            if summary is None:
+                raise McapReadError(f"{mcap}: no summary section (an unfinished MCAP file)")
+            fields = {c.topic: json.loads(c.metadata["fields"])
+                      for c in summary.channels.values() if "fields" in c.metadata}
+            chosen = [_channel_with(fields, *need) for need in needs]
+            topics = [t for t in dict.fromkeys(chosen) if t is not None]
+            rows: dict[str, list] = {t: [] for t in topics}
+            for _, channel, message in reader.iter_messages(topics=topics,
+                                                            log_time_order=False):
+                if message.data[:4] != CDR_HEADER:
+                    raise McapReadError(f"{mcap}: {channel.topic}: unexpected encoding header")
+                rows[channel.topic].append(np.frombuffer(message.data, dtype="<f8", offset=4))
+    except OSError as exc:
+        raise McapReadError(f"{mcap}: cannot read: {exc.strerror}") from None
+    except (McapError, ValueError, KeyError, EOFError) as exc:
+        raise McapReadError(f"{mcap}: not a readable MCAP file: {exc}") from None
+    return [None if topic is None else _field_arrays(fields[topic], rows[topic])
+            for topic in chosen]
+
+
+def _field_arrays(fields: dict[str, list[str]], rows: list[np.ndarray]) -> dict[str, np.ndarray]:
+    """A channel's messages (one row of float64 each) split into its fields."""
+    width = sum(len(members) for members in fields.values())
+    data = np.array(rows) if rows else np.zeros((0, width))
+    out, col = {}, 0
+    for name, members in fields.items():
+        block = data[:, col:col + len(members)]
+        out[name] = block[:, 0] if len(members) == 1 and not members[0].endswith("]") else block
+        col += len(members)
+    return out
 
 
 def variant_metrics(mcap: str | Path) -> dict[str, float]:
@@ -570,29 +667,24 @@ def variant_metrics(mcap: str | Path) -> dict[str, float]:
       (the unit recording both);
     - ``e_dc`` [J]: the drives' DC-bus energy at the last sample.
     Signals a scenario does not record are left out."""
-    from master.mcap_info import read_summary, read_unit_channel
-
-    channels = {c.topic: json.loads(c.metadata["fields"])
-                for c in read_summary(mcap)[0] if "fields" in c.metadata}
+    control, drives = _read_channels(Path(mcap), ("err",), ("i_q", "tau_m"))
     metrics: dict[str, float] = {}
 
     def per_joint(name: str, values: np.ndarray) -> None:
         for j, v in enumerate(np.atleast_1d(values), start=1):
             metrics[f"{name}[{j}]"] = float(v)
 
-    if (topic := _channel_with(channels, "err")) is not None:
-        _, data = read_unit_channel(mcap, topic)
-        err = np.asarray(data["err"], dtype=float).reshape(len(data["err"]), -1)
+    if control is not None:
+        err = np.asarray(control["err"], dtype=float).reshape(len(control["err"]), -1)
         if len(err):
             per_joint("err_max", np.max(np.abs(err), axis=0))
             per_joint("err_rms", np.sqrt(np.mean(err ** 2, axis=0)))
-    if (topic := _channel_with(channels, "i_q", "tau_m")) is not None:
-        _, data = read_unit_channel(mcap, topic)
-        if len(data["i_q"]):
-            per_joint("i_q_peak", np.max(np.abs(data["i_q"]), axis=0))
-            per_joint("tau_m_peak", np.max(np.abs(data["tau_m"]), axis=0))
-        if "e_dc" in data and len(data["e_dc"]):
-            last = np.atleast_1d(data["e_dc"][-1])
+    if drives is not None:
+        if len(drives["i_q"]):
+            per_joint("i_q_peak", np.max(np.abs(drives["i_q"]), axis=0))
+            per_joint("tau_m_peak", np.max(np.abs(drives["tau_m"]), axis=0))
+        if "e_dc" in drives and len(drives["e_dc"]):
+            last = np.atleast_1d(drives["e_dc"][-1])
             if last.size == 1:
                 metrics["e_dc"] = float(last[0])
             else:
@@ -636,46 +728,58 @@ def _load_record(out_dir: Path, item: PlannedVariant) -> dict | None:
     return record
 
 
-def _store(out_dir: Path, item: PlannedVariant, record: dict) -> dict:
-    """Write the MCAP and the record (atomically); returns the record without the bytes."""
+def _store(out_dir: Path, short: str, record: dict) -> dict:
+    """Write the MCAP and the record of variant ``short`` (atomically); returns the record
+    without the bytes."""
     folder = _records_dir(out_dir)
     folder.mkdir(parents=True, exist_ok=True)
     data = record.pop("mcap_bytes", b"")
     if data:
-        mcap = folder / f"{item.short}.mcap"
+        mcap = folder / f"{short}.mcap"
         partial = mcap.with_name(mcap.name + ".part")
         partial.write_bytes(data)
         os.replace(partial, mcap)
         record["mcap"] = str(mcap.relative_to(out_dir))
     if record["status"] in ("ok", "failed"):  # "error" is not a result: retried next time
-        path = folder / f"{item.short}.json"
+        path = folder / f"{short}.json"
         partial = path.with_name(path.name + ".part")
         partial.write_text(json.dumps(record, indent=1))
         os.replace(partial, path)
     return record
 
 
-def _job(item: PlannedVariant, sweep: Sweep) -> dict:
+def _job(item: PlannedVariant, sweep: Sweep, out_dir: Path | None) -> dict:
+    """What a task needs of a variant; ``out_dir``: the sweep folder when the task runs on
+    this machine (it stores its results there itself), else None (it returns them)."""
     return {"key": item.key, "overrides": item.variant.overrides,
             "scenario_file": sweep.scenario_path.name,
-            "scenario_label": str(sweep.scenario_path)}
+            "scenario_label": str(sweep.scenario_path),
+            "out_dir": str(out_dir.resolve()) if out_dir is not None else None}
 
 
 class _Bar:
-    """rich progress over variants (only when asked or on a terminal, never under CI)."""
+    """rich progress over the variants to run (only when asked or on a terminal, never under
+    CI); its total grows as planning finds variants not done before."""
 
-    def __init__(self, total: int, label: str, enabled: bool):
+    def __init__(self, label: str, enabled: bool):
         self.bar = None
-        if enabled and total:
+        self.label, self.enabled = label, enabled
+        self.total = self.failed = 0
+
+    def expect(self, n: int) -> None:
+        self.total += n
+        if self.bar is None and self.enabled:
             from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                                        TimeRemainingColumn)
 
-            self.bar = Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
+            self.bar = Progress(TextColumn(f"[bold]{self.label}"), BarColumn(),
+                                MofNCompleteColumn(),
                                 TextColumn("{task.fields[failed]} failed"),
                                 TimeRemainingColumn(), transient=True)
             self.bar.start()
-            self.task = self.bar.add_task("sweep", total=total, failed=0)
-        self.failed = 0
+            self.task = self.bar.add_task("sweep", total=self.total, failed=0)
+        elif self.bar is not None:
+            self.bar.update(self.task, total=self.total)
 
     def advance(self, record: dict) -> None:
         self.failed += record["status"] != "ok"
@@ -711,44 +815,93 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         yield client
 
 
-def _run_serial(todo: list[PlannedVariant], sweep: Sweep, text: str, on_done) -> None:
-    blobs: dict[str, bytes] = {}
-    for item in todo:
+class _SerialEngine:
+    """Runs each variant in this process as it is submitted (storing its results itself)."""
+
+    def __init__(self, sweep: Sweep, text: str, on_done, out_dir: Path):
+        self.sweep, self.text, self.on_done, self.out_dir = sweep, text, on_done, out_dir
+        self.blobs: dict[str, bytes] = {}
+
+    def submit(self, item: PlannedVariant) -> None:
         fmus = {}
         for unit, (sha, path) in item.fmus.items():
-            blobs.setdefault(sha, Path(path).read_bytes())
-            fmus[unit] = (sha, Path(path).name, blobs[sha])
-        on_done(item, run_variant(_job(item, sweep), text, fmus))
+            if sha not in self.blobs:
+                self.blobs[sha] = Path(path).read_bytes()
+            fmus[unit] = (sha, Path(path).name, self.blobs[sha])
+        self.on_done(item, run_variant(_job(item, self.sweep, self.out_dir), self.text, fmus),
+                     stored=True)
+
+    def finish(self) -> None:
+        pass
+
+    def cancel(self) -> None:
+        pass
 
 
-def _run_dask(todo: list[PlannedVariant], sweep: Sweep, text: str, on_done, client) -> None:
-    from distributed import as_completed
+class _DaskEngine:
+    """Submits each variant to the cluster as it is planned; ``finish`` collects the results
+    as they complete (a failed task is recorded as an engine error, the sweep goes on)."""
 
-    shipped = {}  # sha -> Future of the FMU's bytes (each sent once, kept on the workers)
-    for item in todo:
-        for sha, path in item.fmus.values():
-            if sha not in shipped:
-                shipped[sha] = client.scatter(Path(path).read_bytes(), broadcast=True)
-    futures = {}
-    for item in todo:
-        fmus = {unit: (sha, Path(path).name, shipped[sha])
+    def __init__(self, client, sweep: Sweep, text: str, on_done, out_dir: Path):
+        from distributed import LocalCluster, as_completed
+
+        self.client, self.sweep, self.text, self.on_done = client, sweep, text, on_done
+        self.shipped = {}  # sha -> Future of the FMU's bytes (each sent once, kept on workers)
+        self.items = {}  # Future -> PlannedVariant
+        self.done = as_completed()
+        # Workers on this machine (a LocalCluster) store their results in the sweep folder
+        # themselves, and the client reads the record from there: no MCAP bytes through the
+        # sockets and no fetching of the result (two round trips: ~7 ms CPU per variant); the
+        # FMUs go straight to them, not through the scheduler. Other clusters: the task returns
+        # the MCAP bytes, fetched as Dask does by default.
+        local = isinstance(getattr(client, "cluster", None), LocalCluster)
+        self.out_dir = out_dir if local else None
+        self.direct = True if local else None
+
+    def _ship(self, item: PlannedVariant) -> None:
+        """Scatter the FMUs not on the workers yet, all in one round trip."""
+        new = {sha: path for sha, path in item.fmus.values() if sha not in self.shipped}
+        if new:
+            blobs = [Path(path).read_bytes() for path in new.values()]
+            self.shipped.update(zip(new, self.client.scatter(blobs, broadcast=True,
+                                                             direct=self.direct)))
+
+    def submit(self, item: PlannedVariant) -> None:
+        self._ship(item)
+        fmus = {unit: (sha, Path(path).name, self.shipped[sha])
                 for unit, (sha, path) in item.fmus.items()}
-        future = client.submit(run_variant, _job(item, sweep), text, fmus, pure=False,
-                               key=f"cosim-variant-{item.short}-{uuid.uuid4().hex[:8]}")
-        futures[future] = item
-    try:
-        for future in as_completed(futures):
-            item = futures.pop(future)
-            try:
-                record = future.result()
-            except Exception as exc:  # a worker died, or the task raised: record, go on
-                record = {"key": item.key, "status": "error",
-                          "reason": f"{type(exc).__name__}: {exc}"}
-            future.release()
-            on_done(item, record)
-    finally:
-        if futures:
-            client.cancel(list(futures))
+        future = self.client.submit(run_variant, _job(item, self.sweep, self.out_dir),
+                                    self.text, fmus, pure=False,
+                                    key=f"cosim-variant-{item.short}-{uuid.uuid4().hex[:8]}")
+        self.items[future] = item
+        self.done.add(future)
+
+    def finish(self) -> None:
+        try:
+            for future in self.done:
+                item = self.items.pop(future)
+                record, stored = self._result(future, item)
+                future.release()
+                self.on_done(item, record, stored=stored)
+        finally:
+            self.cancel()
+
+    def _result(self, future, item: PlannedVariant) -> tuple[dict, bool]:
+        """(the variant's record, whether it is in the sweep folder already)."""
+        if self.out_dir is not None and future.status == "finished":
+            record = _load_record(self.out_dir, item)  # the worker stored it
+            if record is not None:
+                return record, True
+        try:
+            return self.client.gather(future, direct=self.direct), False
+        except Exception as exc:  # a worker died, or the task raised: record it, go on
+            return {"key": item.key, "status": "error",
+                    "reason": f"{type(exc).__name__}: {exc}"}, False
+
+    def cancel(self) -> None:
+        if self.items:
+            self.client.cancel(list(self.items))
+            self.items.clear()
 
 
 def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
@@ -759,53 +912,100 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
 
     Engine: ``client`` (a distributed.Client to reuse), else ``scheduler`` (address of a
     running cluster), else a LocalCluster of ``workers`` processes (default: one per core);
-    ``serial=True`` runs in this process without Dask. No cluster is started when every
-    variant is already done. Raises SweepError / ScenarioError for a bad sweep."""
+    ``serial=True`` runs in this process without Dask. Variants are submitted as they are
+    planned; no cluster is started when every variant is already done. Raises SweepError /
+    ScenarioError for a bad sweep."""
     from master.run import show_progress
 
     start = time.perf_counter()
     sweep = sweep if isinstance(sweep, Sweep) else load_sweep(sweep)
     out_dir = Path(out_dir) if out_dir else Path("runs") / "sweeps" / sweep.model.name
     fmu_search = [Path(p) for p in fmu_search]
-    planned = plan(sweep, expand(sweep, fmu_search, stop_time), fmu_search)
+    base_file, variants = _expand(sweep, fmu_search, stop_time)
+    text = base_file.text
     records: dict[str, dict] = {}
-    todo, seen = [], set()
-    for item in planned:
-        if item.key in seen:
-            continue
-        seen.add(item.key)
-        old = _load_record(out_dir, item)
-        if old is not None and (old["status"] == "ok" or not retry_failed):
-            records[item.key] = {**old, "reused": True}
-        elif item.status == "failed":
-            records[item.key] = _store(out_dir, item, {"key": item.key, "status": "failed",
-                                                       "reason": item.reason})
-        elif item.status == "error":
-            records[item.key] = {"key": item.key, "status": "error", "reason": item.reason}
-        else:
-            todo.append(item)
-    bar = _Bar(len(todo), sweep.model.name, progress if progress is not None else show_progress())
+    planned, seen = [], set()
+    bar = _Bar(sweep.model.name, progress if progress is not None else show_progress())
 
-    def on_done(item: PlannedVariant, record: dict) -> None:
-        records[item.key] = _store(out_dir, item, record)
+    def on_done(item: PlannedVariant, record: dict, stored: bool = False) -> None:
+        records[item.key] = record if stored else _store(out_dir, item.short, record)
         bar.advance(record)
 
-    text = sweep.scenario_path.read_text()
+    engine = _LazyEngine(sweep, text, on_done, out_dir, serial, client, scheduler, workers)
     try:
-        if not todo:
-            pass
-        elif serial:
-            _run_serial(todo, sweep, text, on_done)
-        elif client is not None:
-            _run_dask(todo, sweep, text, on_done, client)
-        else:
-            with dask_client(scheduler, workers) as own:
-                _run_dask(todo, sweep, text, on_done, own)
+        with engine:
+            for item in iter_plan(sweep, variants, fmu_search, base_file):
+                planned.append(item)
+                if item.key in seen:
+                    continue
+                seen.add(item.key)
+                record = _known_record(out_dir, item, retry_failed)
+                if record is None:
+                    bar.expect(1)
+                    engine.submit(item)
+                else:
+                    records[item.key] = record
+            engine.finish()
     finally:
         bar.close()
-        result = _write_results(sweep, out_dir, planned, records, len(todo),
+        result = _write_results(sweep, out_dir, planned, records, engine.submitted,
                                 time.perf_counter() - start)
     return result
+
+
+def _known_record(out_dir: Path, item: PlannedVariant, retry_failed: bool) -> dict | None:
+    """The record of a variant that needs no run (done before, or failed in planning), else
+    None."""
+    old = _load_record(out_dir, item)
+    if old is not None and (old["status"] == "ok" or not retry_failed):
+        return {**old, "reused": True}
+    if item.status == "failed":
+        return _store(out_dir, item.short, {"key": item.key, "status": "failed",
+                                      "reason": item.reason})
+    if item.status == "error":
+        return {"key": item.key, "status": "error", "reason": item.reason}
+    return None
+
+
+class _LazyEngine:
+    """The sweep's engine, started at the first variant to run (no cluster when none is);
+    as a context: a LocalCluster it started is closed at the end, unfinished variants are
+    cancelled on an exception."""
+
+    def __init__(self, sweep: Sweep, text: str, on_done, out_dir: Path, serial: bool, client,
+                 scheduler: str | None, workers: int | None):
+        self.sweep, self.text, self.on_done, self.out_dir = sweep, text, on_done, out_dir
+        self.serial, self.client = serial, client
+        self.scheduler, self.workers = scheduler, workers
+        self.stack = contextlib.ExitStack()
+        self.engine = None
+        self.submitted = 0
+
+    def submit(self, item: PlannedVariant) -> None:
+        if self.engine is None:
+            if self.serial:
+                self.engine = _SerialEngine(self.sweep, self.text, self.on_done, self.out_dir)
+            else:
+                client = self.client or self.stack.enter_context(
+                    dask_client(self.scheduler, self.workers))
+                self.engine = _DaskEngine(client, self.sweep, self.text, self.on_done,
+                                          self.out_dir)
+        self.submitted += 1
+        self.engine.submit(item)
+
+    def finish(self) -> None:
+        if self.engine is not None:
+            self.engine.finish()
+
+    def __enter__(self) -> "_LazyEngine":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc_type is not None and self.engine is not None:
+                self.engine.cancel()
+        finally:
+            self.stack.close()
 
 
 # ---- the table -----------------------------------------------------------------------------------

@@ -32,8 +32,8 @@ from functools import lru_cache
 from pathlib import Path
 
 from fmu_sources.build import BuildError
+from master.stepper import CACHE_ENV, cache_root
 
-CACHE_ENV = "ROBOT_COSIM_CACHE"
 PREFIX = "cmeel.prefix"
 # Pinocchio's INTERFACE_COMPILE_DEFINITIONS (lib/cmake/pinocchio), without the collision ones
 DEFINES = ("BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
@@ -110,11 +110,7 @@ def _compiler_version(cxx: str) -> str:
 
 def cache_dir() -> Path:
     """Directory of compiled kernels (see the module docstring)."""
-    root = os.environ.get(CACHE_ENV)
-    if root:
-        return Path(root) / "cxx"
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "robot-cosim" / "cxx"
+    return cache_root() / "cxx"
 
 
 _QUOTED_INCLUDE = re.compile(rb'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)

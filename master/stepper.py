@@ -57,9 +57,16 @@ class StepperBuildError(RuntimeError):
     """The C stepping loop could not be compiled (no compiler, or it failed)."""
 
 
-def _cache_dir() -> Path:
-    root = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(root) / "robot-cosim"
+CACHE_ENV = "ROBOT_COSIM_CACHE"
+
+
+def cache_root() -> Path:
+    """The project's cache of compiled code: ``$ROBOT_COSIM_CACHE``, else
+    ``$XDG_CACHE_HOME/robot-cosim``, else ``~/.cache/robot-cosim``."""
+    root = os.environ.get(CACHE_ENV)
+    if root:
+        return Path(root)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "robot-cosim"
 
 
 def _compiler() -> str | None:
@@ -77,7 +84,7 @@ def build_library() -> Path:
     tag = hashlib.sha256(source + sys.platform.encode()).hexdigest()[:16]
     suffix = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" \
         else ".so"
-    for folder in (_cache_dir(), Path(tempfile.gettempdir()) / "robot-cosim"):
+    for folder in (cache_root(), Path(tempfile.gettempdir()) / "robot-cosim"):
         target = folder / f"cosim_stepper_{tag}{suffix}"
         if target.is_file():
             return target

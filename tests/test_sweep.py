@@ -119,6 +119,17 @@ def test_dask_sweep_gives_the_serial_runs_metrics_bit_for_bit(grid, base, fmu_di
         assert variant_metrics(mcap) == {m: row[m] for m in result.metrics}
 
 
+def test_serial_engine_gives_the_dask_engines_results(grid, fmu_dir, tmp_path):
+    sweep, on_dask = grid
+    serial = run_sweep(sweep, tmp_path / "serial", serial=True, fmu_search=[fmu_dir],
+                       progress=False)
+    assert serial.ran == 4 and serial.count("ok") == 4
+    for a, b in zip(on_dask.rows, serial.rows):
+        assert a["key"] == b["key"] and b["worker"] == "local"
+        assert all(a[m] == b[m] for m in on_dask.metrics)
+        assert _messages(on_dask.out_dir / a["mcap"]) == _messages(serial.out_dir / b["mcap"])
+
+
 def test_table_reads_back_exactly_and_an_unmodelled_payload_costs_tracking(grid):
     _, result = grid
     index, rows = read_results(result.out_dir)
