@@ -115,6 +115,26 @@ class RotorState:
     last_step: tuple | None = None
 
 
+class HeldJointError(ValueError):
+    """The elastic gear's joint inputs did not change over a step in which the joint moved."""
+
+    def __init__(self, joint: int, qd: float, h: float):
+        self.joint = joint
+        super().__init__(
+            f"q[{joint + 1}] did not change over the last step (h = {h:g} s) although "
+            f"qd[{joint + 1}] = {qd:.6g} rad/s: the joint inputs are held, so the mechanics "
+            f"steps slower than this unit; step the mechanics at this unit's rate")
+
+
+def held_joint(q0, qd0, q1, h: float) -> int | None:
+    """The first joint whose angle stayed bit-identical over a step of ``h`` although its speed
+    at the start, qd0, should have moved it by far more than rounding (|qd0| h > 1e-12 rad
+    (1 + |q0|)): the sign of inputs held by a slower source. None when every joint is fresh."""
+    moved = np.abs(qd0) * h > 1e-12 * (1.0 + np.abs(q0))
+    held = np.flatnonzero(moved & (q1 == q0))
+    return int(held[0]) if held.size else None
+
+
 @dataclass(frozen=True)
 class ElasticGear:
     """Per-joint data of the elastic transmission (arrays (6,)): ratio, efficiency, rotor
@@ -172,10 +192,15 @@ class ElasticGear:
            outputs use the rotors' mean state over the step (trapezoid), not the end state,
            which would lead by half a step (a negative damping k h / 2).
 
-        Assumes fresh joint inputs at every step (the mechanics steps with this unit)."""
+        Needs fresh joint inputs at every step (the mechanics steps with this unit): raises
+        :class:`HeldJointError` when the joint's inputs held still over the last step while
+        its speed says it moved (:func:`held_joint`)."""
         omega_start = state.omega_m
         if state.last_step is not None:
             q0, qd0, h0 = state.last_step
+            joint = held_joint(q0, qd0, q, h0)
+            if joint is not None:
+                raise HeldJointError(joint, qd0[joint], h0)
             omega_start = omega_start + self.missed_impulse(q0, qd0, q, qd, h0) / (
                 self.n * self.eta * self.J_m)
         theta_m, omega_m = self.step(state.theta_m, omega_start, tau_m, q, qd, h, substeps)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.drivetrain import ElasticGear, RigidGear
+from cosim.drivetrain import ElasticGear, HeldJointError, RigidGear
 from cosim.friction import MODELS
 from cosim.robot import Friction, load_robot
 from fmu_sources.build import UnitSpec, default_robot_file
@@ -167,9 +167,13 @@ class ElasticSlave(_DrivetrainSlave):
         self._publish()
 
     def do_step(self, t: float, h: float) -> None:
-        state = self.gear.communication_step(
-            self.state, self.view("tau_m").copy(), self.view("q").copy(),
-            self.view("qd").copy(), h, self.substeps)
+        try:
+            state = self.gear.communication_step(
+                self.state, self.view("tau_m").copy(), self.view("q").copy(),
+                self.view("qd").copy(), h, self.substeps)
+        except HeldJointError as exc:
+            raise FmuError(f"{self.instance_name}: fmi2DoStep at t = {t:.9g} s: {exc}") \
+                from None
         if not (np.all(np.isfinite(state.theta_m)) and np.all(np.isfinite(state.omega_m))):
             raise FmuError(f"{self.instance_name}: rotor state became non-finite in the step "
                            f"from t = {t:.9g} s")

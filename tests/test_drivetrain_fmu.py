@@ -454,6 +454,25 @@ def test_non_finite_values_are_rejected(built, name):
     unit.close()
 
 
+@pytest.mark.parametrize("name", ["drivetrain_elastic", "drivetrain_elastic_py"])
+def test_elastic_rejects_joint_inputs_held_by_a_slower_mechanics(built, name):
+    """The rotors' missed impulse needs the link's state at every step: a joint angle that stays
+    bit-identical over a step its speed says it moved in is a mechanics stepping slower
+    (inputs held). A creeping joint whose motion is below rounding is not."""
+    h = 1e-4
+    creeping = Unit(built, name, "creep", inputs={"qd": np.full(N, 1e-14)})
+    for _ in range(3):
+        creeping.step(h)  # q unchanged, but qd h = 1e-18 rad is below rounding: fresh
+    creeping.close()
+    unit = Unit(built, name, "held", inputs={"qd": np.full(N, 0.5)})
+    unit.step(h)
+    unit.set("q", 0.5 * h)  # the mechanics stepped with it: fresh
+    unit.step(h)
+    expect_error(unit, lambda: unit.step(h), "q[1] did not change over the last step",
+                 "qd[1] = 0.5 rad/s", "step the mechanics at this unit's rate")
+    unit.fmu.freeInstance()
+
+
 @pytest.mark.parametrize("name", ["drivetrain", "drivetrain_elastic"])
 def test_calls_out_of_sequence_and_what_cannot_be_set(built, name):
     unit = Unit(built, name, "sequence", init=False)

@@ -275,6 +275,18 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
     Data *d = data_of(c);
     const double *r = c->reals;
     double theta_m[N_JOINTS], omega_m[N_JOINTS], omega_start[N_JOINTS];
+    for (int k = 0; d->stepped && k < N_JOINTS; k++) {
+        /* held_joint (cosim/drivetrain.py): inputs held by a slower mechanics */
+        const int moved = fabs(d->qd_last[k]) * d->h_last > 1e-12 * (1.0 + fabs(d->q_last[k]));
+        if (moved && r[VR_q_1 + k] == d->q_last[k]) {
+            LOG_ERROR(c, "fmi2DoStep at t = %.9g s: q[%d] did not change over the last step "
+                      "(h = %g s) although qd[%d] = %.6g rad/s: the joint inputs are held, so "
+                      "the mechanics steps slower than this unit; step the mechanics at this "
+                      "unit's rate", t, k + 1, d->h_last, k + 1, d->qd_last[k]);
+            c->core->state = ST_STEP_FAILED;
+            return fmi2Error;
+        }
+    }
     for (int k = 0; k < N_JOINTS; k++) {
         const ElasticJoint j = joint_of(c, k);
         theta_m[k] = d->theta_m[k];
