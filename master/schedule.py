@@ -244,9 +244,18 @@ class Simulation:
         completed before that."""
         if self.engine != "python" and self._stepper is None:
             self._stepper = self._make_stepper() or False  # False: no compiler, use Python
-        if not self._stepper:
-            return self._run_python(t_stop_ns, progress_every_ns)
-        return self._run_native(t_stop_ns, progress_every_ns)
+        loop = self._run_native if self._stepper else self._run_python
+        start = time.perf_counter()
+        try:
+            loop(t_stop_ns, progress_every_ns)  # each keeps self.t_ns at the last completed step
+        except FmiCallError as exc:
+            raise SimulationError(str(exc), exc.unit, exc.t) from exc
+        except KeyboardInterrupt:
+            raise SimulationError(f"interrupted by the user at t = {self.t_ns / NS:.9g} s",
+                                  None, self.t_ns / NS) from None
+        finally:
+            self.timing.wall_loop_s += time.perf_counter() - start
+        return self.timing
 
     def _make_stepper(self):
         from master.stepper import NativeStepper, StepperBuildError
@@ -264,13 +273,13 @@ class Simulation:
             warnings.warn(f"stepping in Python (slower): {exc}", RuntimeWarning, stacklevel=3)
             return None
 
-    def _run_native(self, t_stop_ns: int, progress_every_ns: int | None) -> Timing:
+    def _run_native(self, t_stop_ns: int, progress_every_ns: int | None) -> None:
+        """Batches of base steps in the compiled loop; observers get one Batch each."""
         stepper, base = self._stepper, self.system.base_ns
         event_times = sorted({e[0] for e in self.system.events})
         batch_rows = min(16, stepper.max_rows)
         next_progress = self.t_ns + progress_every_ns if progress_every_ns else None
         clock = time.perf_counter
-        start = clock()
         t_ns = self.t_ns
         try:
             while t_ns < t_stop_ns:
@@ -299,15 +308,8 @@ class Simulation:
                         next_progress += progress_every_ns
                     for obs in self.observers:
                         obs.on_progress(t_ns)
-        except FmiCallError as exc:
-            raise SimulationError(str(exc), exc.unit, exc.t) from exc
-        except KeyboardInterrupt:
-            raise SimulationError(f"interrupted by the user at t = {t_ns / NS:.9g} s",
-                                  None, t_ns / NS) from None
         finally:
             self.t_ns = t_ns
-            self.timing.wall_loop_s += clock() - start
-        return self.timing
 
     def _next_batch_rows(self, rows: int, wall_s: float, max_rows: int) -> int:
         """Rows for the next batch: about BATCH_WALL_S of wall time, growing at most 4x."""
@@ -342,7 +344,7 @@ class Simulation:
         name, _, t_end_ns = stepper.failed_output()
         self._check_finite(name, t_end_ns)  # raises: the output is still in the unit's buffer
 
-    def _run_python(self, t_stop_ns: int, progress_every_ns: int | None) -> Timing:
+    def _run_python(self, t_stop_ns: int, progress_every_ns: int | None) -> None:
         """The reference loop: one base step at a time, observers called per output."""
         sys = self.system
         base = sys.base_ns
@@ -355,7 +357,6 @@ class Simulation:
         next_progress = 0
         per_unit, do_step_s, calls = self.timing.per_unit_s, self.timing.do_step_s, 0
         clock = time.perf_counter
-        start = clock()
         t_ns = self.t_ns
         try:
             while t_ns < t_stop_ns:
@@ -398,16 +399,9 @@ class Simulation:
                     for obs in self.observers:
                         obs.on_progress(t_ns)
                 self.t_ns = t_ns
-        except FmiCallError as exc:
-            raise SimulationError(str(exc), exc.unit, exc.t) from exc
-        except KeyboardInterrupt:
-            raise SimulationError(f"interrupted by the user at t = {t_ns / NS:.9g} s",
-                                  None, t_ns / NS) from None
         finally:
             self.t_ns = t_ns
             self.timing.calls += calls
-            self.timing.wall_loop_s += clock() - start
-        return self.timing
 
     def close(self) -> None:
         for unit in self.units.values():
