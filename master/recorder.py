@@ -165,21 +165,11 @@ class FastWriter(Writer):
             self.add_message(channel_id, log_time=t_ns, data=data, publish_time=t_ns)
             return
         stats = self._Writer__statistics
-        if stats.message_count == 0:
-            stats.message_start_time = t_ns
-        elif t_ns < stats.message_start_time:
-            stats.message_start_time = t_ns
-        if t_ns > stats.message_end_time:
-            stats.message_end_time = t_ns
+        _widen(stats, stats.message_count == 0, t_ns, t_ns)
         stats.channel_message_counts[channel_id] += 1
         stats.message_count += 1
         chunk = self._Writer__chunk_builder
-        if chunk.num_messages == 0:
-            chunk.message_start_time = t_ns
-        elif t_ns < chunk.message_start_time:
-            chunk.message_start_time = t_ns
-        if t_ns > chunk.message_end_time:
-            chunk.message_end_time = t_ns
+        _widen(chunk, chunk.num_messages == 0, t_ns, t_ns)
         index = chunk.message_indices.get(channel_id)
         if not index:
             index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
@@ -187,9 +177,7 @@ class FastWriter(Writer):
         buffer = chunk.record_writer._buffer
         index.records.append((t_ns, buffer.tell()))
         chunk.num_messages += 1
-        buffer.write(_MESSAGE_HEAD.pack(_OPCODE_MESSAGE, 22 + len(data), channel_id, 0, t_ns,
-                                        t_ns))
-        buffer.write(data)
+        buffer.write(message_record(channel_id, t_ns, data))
         if buffer.tell() > self._Writer__chunk_size:
             self._Writer__finalize_chunk()
 
@@ -229,13 +217,9 @@ class FastWriter(Writer):
         ``add_message_fast`` keeps them (dict entries in first-seen order)."""
         stats, chunk = self._Writer__statistics, self._Writer__chunk_builder
         t_min, t_max = int(ts.min()), int(ts.max())
-        stats.message_start_time = (t_min if stats.message_count == 0
-                                    else min(stats.message_start_time, t_min))
-        stats.message_end_time = max(stats.message_end_time, t_max)
+        _widen(stats, stats.message_count == 0, t_min, t_max)
         stats.message_count += len(ids)
-        chunk.message_start_time = (t_min if chunk.num_messages == 0
-                                    else min(chunk.message_start_time, t_min))
-        chunk.message_end_time = max(chunk.message_end_time, t_max)
+        _widen(chunk, chunk.num_messages == 0, t_min, t_max)
         chunk.num_messages += len(ids)
         channels, first_seen, counts = np.unique(ids, return_index=True, return_counts=True)
         for k in np.argsort(first_seen).tolist():
@@ -247,6 +231,15 @@ class FastWriter(Writer):
                                                                          records=[])
             mine = ids == channel_id
             index.records.append(np.stack([ts[mine], offsets[mine]], axis=1))  # (k, 2) at once
+
+
+def _widen(record, empty: bool, t_min: int, t_max: int) -> None:
+    """Stretch the message time range of mcap's Statistics or chunk builder over [t_min, t_max]
+    (an empty one takes t_min as its start, as mcap's Writer does)."""
+    if empty or t_min < record.message_start_time:
+        record.message_start_time = t_min
+    if t_max > record.message_end_time:
+        record.message_end_time = t_max
 
 
 def _message_index_record(channel_id: int, entries: list) -> bytes:
