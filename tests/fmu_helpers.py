@@ -103,3 +103,34 @@ def build_fmus(out: Path, specs) -> Path:
     for spec in specs:
         build_fmu(spec, out)
     return out
+
+
+def kernel_resources(root: Path, sources: list[Path], library: str) -> dict[str, Path]:
+    """Two resources/ folders of a Python unit, each with the packaged robot file: "python"
+    without its compiled kernel (the reference path) and "compiled" with ``library`` built from
+    ``sources``."""
+    from fmu_sources.build import compile_library, default_robot_file
+
+    folders = {"python": root / "python", "compiled": root / "compiled"}
+    for folder in folders.values():
+        folder.mkdir()
+        shutil.copy(default_robot_file(), folder / "robot.yaml")
+    compile_library(list(sources), folders["compiled"] / library)
+    return folders
+
+
+def initialized_slave(cls, instance: str, folder: Path, parameters: dict, inputs: dict):
+    """A Python unit's slave driven through Initialization Mode as the C front end drives it:
+    ``parameters`` set by name before, ``inputs`` written into its buffer, then exited."""
+    from fmu_sources.slave import INSTANTIATED
+
+    slave = cls(instance, str(folder))
+    for name, value in parameters.items():
+        if name in slave._kind_of:
+            slave.set_values(slave._kind_of[name], [slave._refs[name]], [value], INSTANTIATED)
+        else:
+            slave.view(name)[:] = value
+    for name, value in inputs.items():
+        slave.view(name)[:] = value
+    slave.exit_initialization_mode(0.0)
+    return slave

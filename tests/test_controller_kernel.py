@@ -15,7 +15,8 @@ import shutil
 import numpy as np
 import pytest
 
-from fmu_sources.build import HERE, compile_library, default_robot_file
+from fmu_helpers import initialized_slave, kernel_resources
+from fmu_sources.build import HERE, default_robot_file
 from fmu_sources.controller import KERNEL, KERNEL_SOURCE, ControllerSlave
 from fmu_sources.slave import FmuError
 
@@ -26,26 +27,13 @@ STEPS = 300
 
 @pytest.fixture(scope="module")
 def resources(tmp_path_factory):
-    """Two resource folders: with the compiled kernel, and without (the Python path)."""
-    root = tmp_path_factory.mktemp("controller_kernel")
-    compiled, python = root / "compiled", root / "python"
-    for folder in (compiled, python):
-        folder.mkdir()
-        shutil.copy(default_robot_file(), folder / "robot.yaml")
-    compile_library([HERE / KERNEL_SOURCE], compiled / KERNEL)
-    return {"compiled": compiled, "python": python}
+    """Two resource folders: "compiled" with the kernel, "python" without."""
+    return kernel_resources(tmp_path_factory.mktemp("controller_kernel"),
+                            [HERE / KERNEL_SOURCE], KERNEL)
 
 
 def _slave(folder, parameters: dict, q_start) -> ControllerSlave:
-    slave = ControllerSlave("ctl", str(folder))
-    for name, value in parameters.items():
-        if name in slave._kind_of:
-            slave.set_values(slave._kind_of[name], [slave._refs[name]], [value], 1)
-        else:
-            slave.view(name)[:] = value
-    slave.view("q_meas")[:] = q_start
-    slave.exit_initialization_mode(0.0)
-    return slave
+    return initialized_slave(ControllerSlave, "ctl", folder, parameters, {"q_meas": q_start})
 
 
 def _plant(k: int, q_ref, qd_ref):

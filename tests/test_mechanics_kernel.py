@@ -5,7 +5,6 @@ every output, over single steps and 2000-step trajectories."""
 
 from __future__ import annotations
 
-import shutil
 
 import numpy as np
 import pinocchio as pin
@@ -14,10 +13,10 @@ import pytest
 from cosim.mechanics import Interface
 from cosim.robot import load_robot, pinocchio_model
 from fmu_sources import mechanics_kernel
-from fmu_sources.build import HERE, default_robot_file
-from fmu_sources.cxx import compile_pinocchio_library
+from fmu_helpers import initialized_slave, kernel_resources
+from fmu_sources.build import HERE
 from fmu_sources.mechanics import KERNEL, MechanicsSlave
-from fmu_sources.slave import INSTANTIATED, FmuError
+from fmu_sources.slave import FmuError
 
 Q0 = np.array([0.1, -0.5, 0.4, 0.2, -0.6, 0.3])
 QD0 = np.array([0.3, -0.2, 0.5, 0.4, 0.1, -0.7])
@@ -27,33 +26,15 @@ NOT_COMPARED = STATE + ("qdd",)  # qdd: see _qdd_error
 
 @pytest.fixture(scope="module")
 def resources(tmp_path_factory):
-    """Two resources/ directories: without the kernel (numpy path) and with it."""
-    root = tmp_path_factory.mktemp("mechanics")
-    plain, compiled = root / "plain", root / "compiled"
-    for directory in (plain, compiled):
-        directory.mkdir()
-        shutil.copy(default_robot_file(), directory / "robot.yaml")
-    compile_pinocchio_library([HERE / s for s in mechanics_kernel.SOURCES], compiled / KERNEL)
-    return plain, compiled
-
-
-def _slave(resources, parameters: dict, inputs: dict) -> MechanicsSlave:
-    """A slave through Initialization Mode, as the front end drives it."""
-    slave = MechanicsSlave("mech", str(resources))
-    for name, value in parameters.items():
-        if name in slave._kind_of:
-            slave.set_values(slave._kind_of[name], [slave._refs[name]], [value], INSTANTIATED)
-        else:
-            slave.view(name)[:] = value
-    for name, value in inputs.items():
-        slave.view(name)[:] = value
-    slave.exit_initialization_mode(0.0)
-    return slave
+    """Two resources/ directories: "python" without the kernel (numpy path), "compiled" with."""
+    return kernel_resources(tmp_path_factory.mktemp("mechanics"),
+                            [HERE / s for s in mechanics_kernel.SOURCES], KERNEL)
 
 
 def _pair(resources, parameters, inputs):
-    plain = _slave(resources[0], parameters, inputs)
-    compiled = _slave(resources[1], parameters, inputs)
+    plain = initialized_slave(MechanicsSlave, "mech", resources["python"], parameters, inputs)
+    compiled = initialized_slave(MechanicsSlave, "mech", resources["compiled"], parameters,
+                                 inputs)
     assert plain.kernel is None and compiled.kernel is not None
     return plain, compiled
 
@@ -189,10 +170,10 @@ def _chain(joint_3, flange: bool = True):
 def test_a_joint_that_is_not_revolute_z_is_refused(resources):
     with pytest.raises(ValueError, match=r"joint 3 \(joint3\) is JointModelRX; expected "
                                          r"JointModelRZ"):
-        mechanics_kernel.MechanicsKernel(resources[1] / KERNEL, _chain(pin.JointModelRX()))
+        mechanics_kernel.MechanicsKernel(resources["compiled"] / KERNEL, _chain(pin.JointModelRX()))
 
 
 def test_a_model_without_the_flange_frame_is_refused(resources):
     with pytest.raises(mechanics_kernel.KernelError, match="no frame 'flange'"):
-        mechanics_kernel.MechanicsKernel(resources[1] / KERNEL,
+        mechanics_kernel.MechanicsKernel(resources["compiled"] / KERNEL,
                                          _chain(pin.JointModelRZ(), flange=False))
