@@ -238,6 +238,13 @@ class Simulation:
             else:
                 unit.set_value(var, value)
 
+    def _begin_step(self, t_ns: int, event_times) -> None:
+        """Before the base step at t_ns: stop if asked to (Ctrl-C), apply its events."""
+        if self.stop_requested:
+            raise KeyboardInterrupt
+        if t_ns in event_times:
+            self.apply_events(t_ns)
+
     def run(self, t_stop_ns: int, progress_every_ns: int | None = None) -> Timing:
         """Step from ``self.t_ns`` to ``t_stop_ns``. Raises SimulationError when a unit fails,
         an output is not finite, or the run is interrupted; observers have seen every step
@@ -283,10 +290,7 @@ class Simulation:
         t_ns = self.t_ns
         try:
             while t_ns < t_stop_ns:
-                if self.stop_requested:
-                    raise KeyboardInterrupt
-                if t_ns in event_times:
-                    self.apply_events(t_ns)
+                self._begin_step(t_ns, event_times)
                 limit = min([t_stop_ns] + [e for e in event_times if e > t_ns][:1]
                             + ([next_progress] if next_progress else []))
                 n = min(batch_rows, -(-(limit - t_ns) // base))
@@ -360,10 +364,7 @@ class Simulation:
         t_ns = self.t_ns
         try:
             while t_ns < t_stop_ns:
-                if self.stop_requested:
-                    raise KeyboardInterrupt
-                if t_ns in event_times:
-                    self.apply_events(t_ns)
+                self._begin_step(t_ns, event_times)
                 stepped = []
                 due_later = {name for name, _, h_ns, _, _ in plan if not t_ns % h_ns}
                 for name, unit, h_ns, h_s, refresh in plan:

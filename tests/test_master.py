@@ -237,6 +237,14 @@ def test_ctrl_c_leaves_readable_mcap_and_exits_1(tmp_path, fmu_dir):
 
 # ---- the native stepping loop against the Python one ---------------------------------------
 
+VIEWER = """\
+viewer:
+  unit: mechanics
+  frames: [link1, link2, link3, link4, link5, link6]
+  tf_rate_hz: 300
+"""
+
+
 MULTIRATE = CHAIN.replace("""  mechanics:
     fmu: mechanics.fmu
     step: 1.0e-3""", """  mechanics:
@@ -246,11 +254,7 @@ MULTIRATE = CHAIN.replace("""  mechanics:
     "drives: {fmu: ideal_drives.fmu, step: 2.0e-3, decimation: 3}") + """\
 events:
   - {time: 0.0125, set: "mechanics.f_ext[3]", value: -200.0}
-viewer:
-  unit: mechanics
-  frames: [link1, link2, link3, link4, link5, link6]
-  tf_rate_hz: 300
-"""
+""" + VIEWER
 
 
 class _OutputsOnly:
@@ -283,11 +287,7 @@ def _run_fields(path: Path) -> dict:
 VIEWED = CHAIN + """\
 events:
   - {time: 0.013, set: "mechanics.f_ext[3]", value: -200.0}
-viewer:
-  unit: mechanics
-  frames: [link1, link2, link3, link4, link5, link6]
-  tf_rate_hz: 300
-"""
+""" + VIEWER
 
 
 @pytest.mark.parametrize("text, counts", [
