@@ -40,10 +40,11 @@ except ImportError:  # run from a checkout without installing
 
 import dask
 
-from cosim.sweep import dask_client, expand, load_sweep, run_sweep, variant_metrics
+from cosim.app.sweep import dask_client, expand, load_sweep, run_sweep, variant_metrics
 from fmu_sources.build import BuildError, build_all
 from machine import machine_info
 from master.run import run_scenario
+from cosim.app.locations import SCENARIO_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON_UNITS = ["mechanics", "drivetrain", "controller", "ideal_drives"]
@@ -53,7 +54,7 @@ def prepare(folder: Path) -> tuple[Path, Path, str]:
     """(FMU folder, base scenario, drives unit used) built into ``folder``."""
     fmus = folder / "fmus"
     build_all(fmus, names=PYTHON_UNITS)
-    text = (ROOT / "scenarios" / "paper_ctc_twin.yaml").read_text()
+    text = (SCENARIO_DIR / "paper_ctc_twin.yaml").read_text()
     try:
         build_all(fmus, names=["drives"])
         drives = "drives.fmu (C, averaged inverter)"

@@ -1,5 +1,5 @@
 """The full twin's speed: co-simulation real-time factor (the master's stepping-loop time) next
-to the monolithic reference's (cosim.reference: Radau at rtol 1e-10 between the 10 kHz PWM
+to the monolithic reference's (cosim.app.reference: Radau at rtol 1e-10 between the 10 kHz PWM
 events), per scenario, median of several runs.
 
     python benchmarks/bench_twin.py [--duration 0.2] [--repeats 3] [--scenario paper_ctc_twin ...]
@@ -20,10 +20,10 @@ try:
 except ImportError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.bench import twin_real_time
-from cosim.paper import machine_info
-from cosim.reference import config_from_scenario, simulate
-from cosim.verify import scenario_path
+from cosim.app.bench import twin_real_time
+from cosim.app.paper import machine_info
+from cosim.app.reference import config_from_scenario, simulate
+from cosim.app.verify import scenario_path
 
 
 def reference_real_time(name: str, duration: float, repeats: int) -> float:
@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", action="append",
                         help="scenario name (default: paper_ctc_twin, twin_ctc_elastic)")
     args = parser.parse_args(argv)
-    from cosim.cli import build_stale_fmus
+    from cosim.app.locations import build_stale_fmus
 
     build_stale_fmus()
     names = args.scenario or ["paper_ctc_twin", "twin_ctc_elastic"]

@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
 
-from master.yamlsource import YamlSourceError, load_yaml, pydantic_problems
+from support.yamlsource import YamlSourceError, load_yaml, pydantic_problems
 
 N_JOINTS = 6
 

@@ -11,9 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import os
-import shutil
-import subprocess
 import sys
 import sysconfig
 import tempfile
@@ -23,12 +20,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmu_sources.variables import Capabilities, Table, c_header, model_description
+from support.toolchain import ToolchainError, compile_c
 
 HERE = Path(__file__).resolve().parent
 PLATFORM = "linux64"
 
 
-class BuildError(RuntimeError):
+class BuildError(ToolchainError):
     """A unit could not be built (compiler missing or failing, bad table)."""
 
 
@@ -67,38 +65,18 @@ def fmi_headers() -> Path:
     return path
 
 
-def compiler() -> str:
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-    if not cc:
-        raise BuildError("no C compiler found (install gcc or set CC)")
-    return cc
-
-
-def compile_shared(sources: list[Path], output: Path, include: list[Path],
-                   defines: dict[str, str] | None = None, libs: tuple[str, ...] = ()) -> None:
-    """cc -shared -fPIC -O2 ... (symbols left undefined are resolved at load time)."""
-    command = [compiler(), "-shared", "-fPIC", "-O2", "-std=c11", "-Wall", "-Wno-unused-function",
-               *[f"-I{p}" for p in include],
-               *[f"-D{k}={v}" for k, v in (defines or {}).items()],
-               *map(str, sources), "-o", str(output), *libs]
-    result = subprocess.run(command, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise BuildError(f"compiling {', '.join(s.name for s in sources)} failed:\n"
-                         f"{' '.join(command)}\n{result.stderr}")
-
-
 def compile_library(sources: list[Path], output: Path) -> None:
     """A helper library of a Python unit: C sources with the C compiler, C++ sources (.cpp)
     against Pinocchio's C++ library (fmu_sources/cxx.py, cached)."""
     cpp = [s for s in sources if s.suffix == ".cpp"]
     if not cpp:
-        compile_shared(sources, output, [], libs=("-lm",))
+        compile_c(sources, output, libs=("-lm",))
         return
     if len(cpp) != len(sources):
         names = ", ".join(s.name for s in sources)
         raise BuildError(f"{output.name}: mixed C and C++ sources ({names}); expected all .c "
                          f"or all .cpp")
-    from fmu_sources.cxx import compile_pinocchio_library  # cxx imports BuildError from here
+    from fmu_sources.cxx import compile_pinocchio_library
 
     compile_pinocchio_library(cpp, output)
 
@@ -112,7 +90,7 @@ def _guid(spec: UnitSpec, description_without_guid: str, binary: bytes) -> str:
 def _python_binary(workdir: Path) -> Path:
     output = workdir / "fmi2_python.so"
     include = [fmi_headers(), Path(sysconfig.get_paths()["include"])]
-    compile_shared([HERE / "shim" / "fmi2_python.c"], output, include)
+    compile_c([HERE / "shim" / "fmi2_python.c"], output, include)
     return output
 
 
@@ -122,8 +100,8 @@ def _c_binary(spec: UnitSpec, workdir: Path) -> Path:
     (header_dir / f"{spec.name}_vars.h").write_text(c_header(spec.table, spec.name))
     output = workdir / f"{spec.name}.so"
     sources = [HERE / s for s in spec.c_sources]
-    compile_shared(sources, output, [fmi_headers(), header_dir, *{s.parent for s in sources}],
-                   libs=("-lm",))
+    compile_c(sources, output, [fmi_headers(), header_dir, *{s.parent for s in sources}],
+              libs=("-lm",))
     return output
 
 
@@ -194,13 +172,16 @@ def project_units() -> list[UnitSpec]:
 
 
 def source_files() -> list[Path]:
-    """Everything an FMU is built from: fmu_sources/ and the cosim physics."""
+    """Everything an FMU is built from: fmu_sources/, the cosim physics (not the application
+    in cosim/app) and the support tools."""
     import cosim
+    import support
 
-    roots = [HERE, Path(cosim.__file__).resolve().parent]
+    physics = Path(cosim.__file__).resolve().parent
+    roots = [HERE, physics, Path(support.__file__).resolve().parent]
     suffixes = {".py", ".c", ".cpp", ".h", ".hpp", ".yaml"}
     return [p for root in roots for p in root.rglob("*") if p.suffix in suffixes
-            and "__pycache__" not in p.parts]
+            and "__pycache__" not in p.parts and (physics / "app") not in p.parents]
 
 
 def stale(fmu: Path) -> bool:

@@ -9,38 +9,30 @@ The ``pin`` wheel (through ``libpinocchio``, ``cmeel-boost``) ships Pinocchio's 
 
 No ``-march=native``: the kernel calls into the prebuilt library, so it keeps its ABI.
 
-Compiling Pinocchio code takes tens of seconds, so results are cached by content: the key is
-the bytes of the sources and of the local headers they include (``#include "..."``), the
-flags, the compiler's version and the Pinocchio and Eigen versions. Cache directory: ``$ROBOT_COSIM_CACHE``, else
-``$XDG_CACHE_HOME/robot-cosim``, else ``~/.cache/robot-cosim`` (subdirectory ``cxx``).
+Compiling Pinocchio code takes tens of seconds, so results are cached by content
+(``support.toolchain``, subdirectory ``cxx``): the key is the bytes of the sources and of the
+local headers they include (``#include "..."``), the flags, the compiler's version and the
+Pinocchio and Eigen versions.
 
 API (used by fmu_sources/build.py and the units' kernels): :func:`compile_pinocchio_library`.
 """
 
 from __future__ import annotations
 
-import hashlib
 import importlib.metadata
-import os
-import re
-import shutil
-import subprocess
 import sys
-import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from fmu_sources.build import BuildError
-from master.stepper import CACHE_ENV, cache_root
+from support.toolchain import (CXX_FLAGS, ToolchainError, cached, compiler_version,
+                               content_key, cxx_compiler, local_headers, run_compiler)
 
 PREFIX = "cmeel.prefix"
 # Pinocchio's INTERFACE_COMPILE_DEFINITIONS (lib/cmake/pinocchio), without the collision ones
 DEFINES = ("BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
            "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_FUSION_INVOKE_MAX_ARITY=12",
            "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION")
-FLAGS = ("-shared", "-fPIC", "-O2", "-std=c++17", "-DNDEBUG", "-g0", "-Wall",
-         "-fvisibility=hidden")
 
 
 @dataclass(frozen=True)
@@ -55,7 +47,7 @@ class PinocchioPaths:
 
 def _find(distribution: str, relative: str, what: str, install: str) -> tuple[Path, str]:
     """``<site-packages>/cmeel.prefix/<relative>`` of an installed distribution, and its
-    version; BuildError naming the package to install when it is not there."""
+    version; ToolchainError naming the package to install when it is not there."""
     candidates = []
     version = "unknown"
     try:
@@ -68,14 +60,14 @@ def _find(distribution: str, relative: str, what: str, install: str) -> tuple[Pa
     for path in candidates:
         if path.exists():
             return path, version
-    raise BuildError(f"{what} not found (looked for {PREFIX}/{relative} in the installed "
+    raise ToolchainError(f"{what} not found (looked for {PREFIX}/{relative} in the installed "
                      f"package {distribution!r} and on sys.path); install it with "
                      f"`{sys.executable} -m pip install {install}`")
 
 
 @lru_cache(maxsize=None)
 def pinocchio_paths() -> PinocchioPaths:
-    """Include and library directories of the installed Pinocchio (BuildError if missing)."""
+    """Include and library directories of the installed Pinocchio (ToolchainError if missing)."""
     pin_header, pin_version = _find("libpinocchio", "include/pinocchio/multibody.hpp",
                                     "Pinocchio's C++ headers", "pin")
     library, _ = _find("libpinocchio", "lib/libpinocchio_default.so",
@@ -88,57 +80,9 @@ def pinocchio_paths() -> PinocchioPaths:
                           eigen_version)
 
 
-def cxx_compiler() -> str:
-    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++")
-    if not cxx:
-        raise BuildError("no C++ compiler found (install g++, e.g. `apt-get install g++`, or "
-                         "set CXX)")
-    return cxx
-
-
-@lru_cache(maxsize=None)
-def _compiler_version(cxx: str) -> str:
-    try:
-        result = subprocess.run([cxx, "--version"], capture_output=True, text=True)
-    except OSError as exc:
-        raise BuildError(f"C++ compiler {cxx!r} cannot run ({exc}); install g++ or set "
-                         f"CXX") from None
-    if result.returncode != 0:
-        raise BuildError(f"{cxx} --version failed: {result.stderr.strip()}")
-    return result.stdout
-
-
-def cache_dir() -> Path:
-    """Directory of compiled kernels (see the module docstring)."""
-    return cache_root() / "cxx"
-
-
-_QUOTED_INCLUDE = re.compile(rb'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
-
-
-def _local_headers(sources: list[Path], include_dirs: list[Path]) -> list[Path]:
-    """The headers the sources include with ``#include "..."`` (recursively), found next to
-    the including file or in ``include_dirs``: they are part of the cache key. Headers in
-    <...> come from the installed packages, whose versions are in the key."""
-    seen: dict[Path, None] = {}
-    todo = list(sources)
-    while todo:
-        path = todo.pop()
-        for name in _QUOTED_INCLUDE.findall(path.read_bytes()):
-            name = name.decode()
-            for base in (path.parent, *include_dirs):
-                header = (base / name).resolve()
-                if header.is_file():
-                    if header not in seen and header not in sources:
-                        seen[header] = None
-                        todo.append(header)
-                    break
-    return sorted(seen)
-
-
 def _command(sources: list[Path], output: Path, paths: PinocchioPaths,
              include_dirs: list[Path]) -> list[str]:
-    return [cxx_compiler(), *FLAGS, *[f"-D{d}" for d in DEFINES],
+    return [cxx_compiler(), *CXX_FLAGS, *[f"-D{d}" for d in DEFINES],
             *[f"-I{p}" for p in include_dirs], *[f"-isystem{p}" for p in paths.include_dirs],
             *map(str, sources), "-o", str(output), f"-L{paths.lib_dir}", "-lpinocchio_default",
             f"-Wl,-rpath,{paths.lib_dir}"]
@@ -149,15 +93,11 @@ def cache_key(sources: list[Path], include_dirs: list[Path] = ()) -> str:
     file names, not their directories), the compiler's version, the Pinocchio and Eigen
     versions, and the bytes of the sources and of the local headers they include."""
     paths = pinocchio_paths()
-    digest = hashlib.sha256()
     command = _command([Path(s.name) for s in sources], Path("out.so"), paths,
                        [Path(f"include{i}") for i in range(len(include_dirs))])
-    for part in (*command, _compiler_version(cxx_compiler()), paths.pinocchio_version,
-                 paths.eigen_version):
-        digest.update(part.encode() + b"\0")
-    for path in (*sources, *_local_headers(sources, include_dirs)):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
-    return digest.hexdigest()
+    parts = (*command, compiler_version(cxx_compiler()), paths.pinocchio_version,
+             paths.eigen_version)
+    return content_key(parts, (*sources, *local_headers(sources, include_dirs)))
 
 
 def compile_pinocchio_library(sources: list[Path], output: Path,
@@ -169,31 +109,12 @@ def compile_pinocchio_library(sources: list[Path], output: Path,
     include_dirs = [Path(d).resolve() for d in include_dirs]
     missing = [str(s) for s in sources if not s.is_file()]
     if missing:
-        raise BuildError(f"C++ sources not found: {', '.join(missing)}")
-    cached = cache_dir() / f"{cache_key(sources, include_dirs)}.so"
-    if not cached.is_file():
-        _compile_into_cache(sources, cached, include_dirs)
+        raise ToolchainError(f"C++ sources not found: {', '.join(missing)}")
+
+    def build(partial: Path) -> None:
+        run_compiler(_command(sources, partial, pinocchio_paths(), include_dirs), sources)
+
+    library = cached(f"{cache_key(sources, include_dirs)}.so", build, subdir="cxx")
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(cached, output)
-
-
-def _compile_into_cache(sources: list[Path], cached: Path, include_dirs: list[Path]) -> None:
-    # compile next to the cache entry, then rename: concurrent builds never see a partial file
-    try:
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        fd, partial = tempfile.mkstemp(suffix=".so.part", dir=cached.parent)
-    except OSError as exc:
-        raise BuildError(f"cannot write the C++ build cache {cached.parent} ({exc}); set "
-                         f"{CACHE_ENV} to a writable directory") from None
-    os.close(fd)
-    try:
-        command = _command(sources, Path(partial), pinocchio_paths(), include_dirs)
-        result = subprocess.run(command, capture_output=True, text=True)
-        if result.returncode != 0:
-            raise BuildError(f"compiling {', '.join(s.name for s in sources)} failed:\n"
-                             f"{' '.join(command)}\n{result.stderr}")
-        os.replace(partial, cached)
-    finally:
-        if os.path.exists(partial):
-            os.remove(partial)
+    output.write_bytes(library.read_bytes())

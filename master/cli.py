@@ -1,14 +1,15 @@
-"""The master's commands: ``run``, ``validate``, ``inspect`` (wired into ``cosim`` by cosim.cli).
+"""The master's commands: ``run``, ``validate``, ``inspect`` (wired into ``cosim`` by cosim.app.cli).
 
 Exit codes: 0 ok, 1 the simulation failed, 2 bad usage or a bad scenario / file.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from master.fmu import FmuDescription, FmuLoadError
 from master.scenario import ScenarioError, load_scenario
@@ -18,41 +19,65 @@ from master.system import build_system
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
-def add_commands(commands, default_scenario, fmu_search, prepare_run=None) -> None:
-    """Add run/validate/inspect to an argparse subparsers object.
+@dataclass(frozen=True)
+class Application:
+    """What the application that embeds these commands tells them (the master knows no twin).
 
-    ``default_scenario()`` gives the scenario run when none is named; ``fmu_search()`` the
-    folders searched for FMUs; ``prepare_run(scenario_path)`` runs before a run (e.g. to
-    build missing FMUs).
+    ``resolve_scenario(argument)``: the scenario file a command-line argument names (None: the
+    default one); it raises ValueError with a message for an unknown one. ``fmu_search()``:
+    the folders searched for FMUs. ``prepare_run(path)``: runs before a run (e.g. builds
+    missing FMUs). ``summary_signals``: output base names whose max |value| a run reports;
+    ``report(summary, console)``: the application's own lines of the run summary.
     """
+
+    resolve_scenario: Callable[[str | None], Path]
+    fmu_search: Callable[[], list[Path]]
+    prepare_run: Callable[[Path], object] | None = None
+    summary_signals: tuple[str, ...] = ()
+    report: Callable[[object, object], None] | None = None
+
+
+def add_commands(commands, app: Application) -> None:
+    """Add run/validate/inspect to an argparse subparsers object."""
     run = commands.add_parser("run", help="run a scenario, record every signal to MCAP",
                               description="Run a scenario. Exit codes: 0 ok, 1 the simulation "
-                                          "failed (the MCAP is still written), 2 bad scenario.")
-    run.add_argument("scenario", nargs="?", help="scenario YAML (default: the full-twin "
-                                                 "computed-torque experiment)")
+                                          "failed (the MCAP is still written), 2 bad scenario.",
+                              epilog="example: cosim run paper_ctc_twin --stop-time 0.5 "
+                                     "--set controller.kp=200 -o runs/stiff.mcap")
+    run.add_argument("scenario", nargs="?", help="scenario YAML file or the name of a shipped "
+                                                 "one (default: the full-twin computed-torque "
+                                                 "experiment)")
     run.add_argument("-o", "--output", help="MCAP file (default: runs/<scenario name>.mcap)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="UNIT.NAME=VALUE", help="override a parameter (repeatable)")
     run.add_argument("--stop-time", type=float, help="simulated seconds (overrides the file)")
     run.add_argument("--json", help="also write the run summary to this JSON file")
-    run.set_defaults(handler=lambda a: _run(a, default_scenario, fmu_search, prepare_run))
+    run.set_defaults(handler=lambda a: _run(a, app))
 
     validate = commands.add_parser("validate", help="check a scenario against its FMUs",
                                    description="Report every problem of a scenario as "
                                                "file:line: key: problem. Exit 0 when none, 2 "
-                                               "otherwise.")
-    validate.add_argument("scenario")
+                                               "otherwise.",
+                                   epilog="example: cosim validate my_scenario.yaml --set "
+                                          "drives.fidelity=switching")
+    validate.add_argument("scenario", help="scenario YAML file or the name of a shipped one")
     validate.add_argument("--set", dest="overrides", action="append", default=[],
                           metavar="UNIT.NAME=VALUE")
-    validate.set_defaults(handler=lambda a: _validate(a, fmu_search))
+    validate.set_defaults(handler=lambda a: _validate(a, app))
 
-    inspect = commands.add_parser("inspect", help="describe an FMU or an MCAP recording")
+    inspect = commands.add_parser("inspect", help="describe an FMU or an MCAP recording",
+                                  epilog="example: cosim inspect runs/paper_ctc_twin.mcap")
     inspect.add_argument("file", help="an .fmu or .mcap file")
     inspect.set_defaults(handler=_inspect)
 
 
-def _scenario_path(args, default_scenario) -> Path:
-    return Path(args.scenario) if args.scenario else Path(default_scenario())
+def _scenario_path(args, app: Application) -> Path | None:
+    """The scenario file of the command line, or None after printing why there is none."""
+    try:
+        return Path(app.resolve_scenario(args.scenario))
+    except ValueError as exc:
+        print(f"cosim {args.command}: {exc}", file=sys.stderr)
+        return None
 
 
 def _print_problems(problems) -> None:
@@ -60,17 +85,20 @@ def _print_problems(problems) -> None:
         print(problem, file=sys.stderr)
 
 
-def _run(args, default_scenario, fmu_search, prepare_run) -> int:
+def _run(args, app: Application) -> int:
     from rich.console import Console
 
     from master.run import run_scenario
 
-    path = _scenario_path(args, default_scenario)
-    if prepare_run is not None:
-        prepare_run(path)
+    path = _scenario_path(args, app)
+    if path is None:
+        return EXIT_USAGE
+    if app.prepare_run is not None:
+        app.prepare_run(path)
     console = Console(stderr=False)
     try:
-        summary = run_scenario(path, args.output, args.overrides, args.stop_time, fmu_search())
+        summary = run_scenario(path, args.output, args.overrides, args.stop_time,
+                               app.fmu_search(), summary_signals=app.summary_signals)
     except ScenarioError as exc:
         _print_problems(exc.problems)
         return EXIT_USAGE
@@ -82,6 +110,8 @@ def _run(args, default_scenario, fmu_search, prepare_run) -> int:
                   f"({summary.simulated_s:.4f} s simulated)", file=sys.stderr)
         return EXIT_FAILED
     print_summary(summary, console)
+    if app.report is not None:
+        app.report(summary, console)
     if args.json:
         Path(args.json).write_text(json.dumps(summary_dict(summary), indent=2))
     return EXIT_OK
@@ -116,29 +146,18 @@ def print_summary(summary, console) -> None:
         console.print(f"master (loop wall minus the units' doStep): {summary.master_s:.3f} s, "
                       f"{summary.master_s / base_steps * 1e6:.1f} us per step of the fastest "
                       "unit")
-    err = _array_max(summary.max_abs, "err")
-    if err is not None:
-        console.print("max |err| per joint [rad]: " + "  ".join(f"{e:.3e}" for e in err))
-    for unit, signals in summary.max_abs.items():
-        if "e_dc" in signals:
-            console.print(f"energy drawn from the DC bus ({unit}): {signals['e_dc']:.2f} J")
 
 
-def _array_max(max_abs: dict, base: str):
-    for signals in max_abs.values():
-        values = [v for k, v in signals.items() if k.startswith(base + "[")]
-        if values:
-            return values
-    return None
-
-
-def _validate(args, fmu_search) -> int:
+def _validate(args, app: Application) -> int:
+    path = _scenario_path(args, app)
+    if path is None:
+        return EXIT_USAGE
     try:
-        scenario = load_scenario(args.scenario, args.overrides)
+        scenario = load_scenario(path, args.overrides)
     except ScenarioError as exc:
         _print_problems(exc.problems)
         return EXIT_USAGE
-    _, problems = build_system(scenario, fmu_search())
+    _, problems = build_system(scenario, app.fmu_search())
     if problems:
         _print_problems(problems)
         print(f"{len(problems)} problem(s) in {args.scenario}", file=sys.stderr)

@@ -45,13 +45,11 @@ class RunSummary:
         return self.simulated_s / self.wall_loop_s if self.wall_loop_s > 0 else float("inf")
 
 
-SUMMARY_SIGNALS = ("err", "e_dc")  # output base names the run summary reports
-
-
 class _Extremes:
-    """Observer keeping max |value| of the summary's signals (tracking errors, DC energy)."""
+    """Observer keeping max |value| of the outputs whose base names are ``signals``."""
 
-    def __init__(self):
+    def __init__(self, signals: tuple[str, ...]):
+        self.signals = tuple(signals)
         self.max: dict[str, np.ndarray] = {}
         self.names: dict[str, list[str]] = {}
         self._index: dict[str, np.ndarray] = {}
@@ -59,7 +57,7 @@ class _Extremes:
     def on_start(self, sim) -> None:
         for name, unit in sim.units.items():
             picked = [i for i, n in enumerate(unit.output_names)
-                      if n.split("[", 1)[0] in SUMMARY_SIGNALS]
+                      if n.split("[", 1)[0] in self.signals]
             if picked:
                 self._index[name] = np.array(picked, dtype=np.intp)
                 self.max[name] = np.zeros(len(picked))
@@ -135,10 +133,11 @@ def _stop_on_interrupt(sim: Simulation):
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
                  stop_time: float | None = None, fmu_search: list[Path] = (),
                  progress: bool | None = None, extra_channels=None,
-                 engine: str = "auto") -> RunSummary:
+                 engine: str = "auto", summary_signals: tuple[str, ...] = ()) -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
     failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
-    stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``."""
+    stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``;
+    ``summary_signals``: output base names whose max |value| the summary keeps (max_abs)."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     scenario = load_scenario(path, overrides)
@@ -148,7 +147,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     if extra_channels is None:  # /tf, /robot_description, /joint_states (scenario `viewer:`)
         extra_channels = viewer_channels(system)
     recorder = McapRecorder(output, decimation, extra_channels)
-    extremes = _Extremes()
+    extremes = _Extremes(summary_signals)
     observers = [recorder, extremes]
     stop_ns = to_ns(scenario.model.stop_time)
     if progress if progress is not None else show_progress():

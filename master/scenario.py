@@ -30,7 +30,7 @@ from typing import Any, Union
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 from ruamel.yaml import YAML
 
-from master.yamlsource import (Problem, YamlSourceError, dotted, line_of, load_yaml,
+from support.yamlsource import (Problem, YamlSourceError, dotted, line_of, load_yaml,
                                pydantic_problems)
 
 Scalar = Union[bool, int, float, str]

@@ -12,15 +12,13 @@ turns into the same errors the Python loop raises.
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import shutil
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from support.toolchain import (SHARED_SUFFIX, ToolchainError, c_compiler, cached,
+                               compiler_version, content_key, run_compiler)
 
 SOURCE = Path(__file__).with_name("_stepper.c")
 RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE = 0, 1, 2
@@ -53,63 +51,28 @@ class _Plan(ctypes.Structure):
                 ("failed_t_ns", ctypes.c_int64), ("failed_output", ctypes.c_int64)]
 
 
-class StepperBuildError(RuntimeError):
+class StepperBuildError(ToolchainError):
     """The C stepping loop could not be compiled (no compiler, or it failed)."""
 
 
-CACHE_ENV = "ROBOT_COSIM_CACHE"
-
-
-def cache_root() -> Path:
-    """The project's cache of compiled code: ``$ROBOT_COSIM_CACHE``, else
-    ``$XDG_CACHE_HOME/robot-cosim``, else ``~/.cache/robot-cosim``."""
-    root = os.environ.get(CACHE_ENV)
-    if root:
-        return Path(root)
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "robot-cosim"
-
-
-def _compiler() -> str | None:
-    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or \
-        shutil.which("clang")
+def _command(output: Path) -> list[str]:
+    return [c_compiler(), "-O2", "-std=c11", "-D_POSIX_C_SOURCE=199309L", "-shared", "-fPIC",
+            str(SOURCE), "-o", str(output), "-lm"]
 
 
 def build_library() -> Path:
     """The compiled stepping loop, built on first use into the user's cache (keyed by the
-    source's hash, so an edited _stepper.c is rebuilt)."""
+    source, the command and the compiler, so an edited _stepper.c is rebuilt)."""
     if not SOURCE.is_file():
         raise StepperBuildError(f"{SOURCE} is missing (an install without the package's C "
                                 "source)")
-    source = SOURCE.read_bytes()
-    tag = hashlib.sha256(source + sys.platform.encode()).hexdigest()[:16]
-    suffix = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" \
-        else ".so"
-    for folder in (cache_root(), Path(tempfile.gettempdir()) / "robot-cosim"):
-        target = folder / f"cosim_stepper_{tag}{suffix}"
-        if target.is_file():
-            return target
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            continue
-        return _compile(target)
-    raise StepperBuildError("no writable cache folder for the compiled stepping loop")
-
-
-def _compile(target: Path) -> Path:
-    cc = _compiler()
-    if cc is None:
-        raise StepperBuildError("no C compiler found for master/_stepper.c (install gcc or "
-                                "set CC)")
-    partial = target.with_name(f"{target.name}.{os.getpid()}.part")
-    command = [cc, "-O2", "-std=c11", "-D_POSIX_C_SOURCE=199309L", "-shared", "-fPIC",
-               str(SOURCE), "-o", str(partial), "-lm"]
-    result = subprocess.run(command, capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        partial.unlink(missing_ok=True)
-        raise StepperBuildError(f"{' '.join(command)} failed:\n{result.stderr}")
-    partial.replace(target)  # atomic: parallel runs may build it at once
-    return target
+    try:
+        command = _command(Path("out"))
+        key = content_key([*command[1:], sys.platform, compiler_version(command[0])], [SOURCE])
+        return cached(f"cosim_stepper_{key[:16]}{SHARED_SUFFIX}",
+                      lambda partial: run_compiler(_command(partial), [SOURCE]))
+    except ToolchainError as exc:
+        raise StepperBuildError(f"the compiled stepping loop: {exc}") from None
 
 
 _library = None

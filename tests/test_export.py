@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.export import export_mcap
+from cosim.app.export import export_mcap
 from fmu_sources.build import build_all
 from master.fmu import FmuDescription
 from master.run import run_scenario
+from cosim.app.locations import SCENARIO_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 UNITS = ("mechanics", "drivetrain", "controller", "ideal_drives")
@@ -31,7 +32,7 @@ def fmu_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run(tmp_path_factory, fmu_dir):
     """A short Figure 16 run (ideal drives), the mechanics recorded at every 2nd step."""
-    text = (ROOT / "scenarios" / "paper_ctc_twin.yaml").read_text()
+    text = (SCENARIO_DIR / "paper_ctc_twin.yaml").read_text()
     text = text.replace("fmu: drives.fmu", "fmu: ideal_drives.fmu").replace(
         "    parameters: {fidelity: averaged}\n", "")
     folder = tmp_path_factory.mktemp("run")
@@ -111,7 +112,7 @@ def test_parquet_equals_csv_and_signal_patterns_select_columns(run, tmp_path):
 
 
 def test_cli_export_exit_codes(run, tmp_path, capsys):
-    from cosim.cli import EXIT_OK, EXIT_USAGE, main
+    from cosim.app.cli import EXIT_OK, EXIT_USAGE, main
 
     out = tmp_path / "cli"
     assert main(["export", str(run), "--format", "csv", "--signals", "err", "-o", str(out)]) \

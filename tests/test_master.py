@@ -216,9 +216,9 @@ def test_ctrl_c_leaves_readable_mcap_and_exits_1(tmp_path, fmu_dir):
     path = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 100.0"))
     out = tmp_path / "interrupted.mcap"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
-    script = ("import sys; from pathlib import Path; from cosim import cli; "
-              f"cli.fmu_search = lambda: [Path('{fmu_dir}')]; "
-              "cli.build_stale_fmus = lambda *_: []; "  # the test's FMUs, not the project's
+    script = ("import sys; from pathlib import Path; from cosim.app import cli, locations; "
+              f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
+              "locations.build_stale_fmus = lambda *_: []; "  # the test's FMUs, not the project's
               f"sys.exit(cli.main(['run', '{path}', '-o', '{out}']))")
     proc = subprocess.Popen([sys.executable, "-c", script],
                             cwd=fmu_dir.parent, env=env, stderr=subprocess.PIPE, text=True)
@@ -376,16 +376,16 @@ def test_swap_a_unit_by_one_line(tmp_path, fmu_dir):
 # ---- CLI ---------------------------------------------------------------------------------------
 
 def test_cli_exit_codes(tmp_path, fmu_dir, capsys, monkeypatch):
-    from cosim import cli
+    from cosim.app import cli, locations
 
-    monkeypatch.setattr(cli, "fmu_search", lambda: [fmu_dir])
+    monkeypatch.setattr(locations, "fmu_search", lambda: [fmu_dir])
     good = write(tmp_path, CHAIN, "good.yaml")
     assert cli.main(["validate", str(good)]) == EXIT_OK
     bad = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: -1"), "bad.yaml")
     assert cli.main(["validate", str(bad)]) == EXIT_USAGE
     assert f"{bad}:2: stop_time" in capsys.readouterr().err
     out = tmp_path / "cli.mcap"
-    monkeypatch.setattr(cli, "build_stale_fmus", lambda *_: [])
+    monkeypatch.setattr(locations, "build_stale_fmus", lambda *_: [])
     assert cli.main(["run", str(good), "-o", str(out), "--set", "controller.mode=pd_gravity",
                      "--stop-time", "0.01"]) == EXIT_OK
     assert "real time" in capsys.readouterr().out

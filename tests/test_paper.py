@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from cosim.cli import main
-from cosim.paper import Settings, reproduce
+from cosim.app.cli import main
+from cosim.app.paper import Settings, reproduce
 from cosim.robot import load_robot
 
 

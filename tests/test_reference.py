@@ -1,4 +1,4 @@
-"""The monolithic reference (cosim.reference) and the co-simulation measured against it.
+"""The monolithic reference (cosim.app.reference) and the co-simulation measured against it.
 
 Reference self-checks: its right-hand side agrees with the library models it writes out
 (cosim.pmsm, cosim.friction, cosim.drivetrain, Pinocchio), its Jacobian with finite
@@ -22,13 +22,14 @@ import pytest
 from cosim.drivetrain import ElasticGear, elastic_joint_torque
 from cosim.friction import friction_torque
 from cosim.pmsm import air_gap_torque, drive_step, initial_state, motor_dq_derivative, park
-from cosim.reference import Plant, config_from_scenario, simulate
-from cosim.verify import (ENERGY_BOUND, ERROR_BOUND_RAD, MIN_SHRINK, energy_balance,
-                          joint_error, reference_energy, run_cosim)
+from cosim.app.reference import Plant, config_from_scenario, simulate
+from cosim.app.verify import (ENERGY_BOUND, ERROR_BOUND_RAD, MIN_SHRINK, energy_balance,
+                              joint_error, reference_energy, run_cosim)
+from cosim.app.locations import SCENARIO_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-RIGID = ROOT / "scenarios" / "paper_ctc_twin.yaml"
-ELASTIC = ROOT / "scenarios" / "twin_ctc_elastic.yaml"
+RIGID = SCENARIO_DIR / "paper_ctc_twin.yaml"
+ELASTIC = SCENARIO_DIR / "twin_ctc_elastic.yaml"
 HORIZON = 0.2  # s
 # The elastic twin's coupling error is below the floors the step factor cannot touch until the
 # joints move fast (on 0.2 s it is < 1e-6 rad: the drives' PWM-period torque hold, their held

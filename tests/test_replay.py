@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from cosim.cli import main
-from cosim.plots import plot_paper_figure
+from cosim.app.cli import main
+from cosim.app.plots import plot_paper_figure
 from fmu_helpers import build_fmus
 from fmu_sources import controller, drivetrain, ideal_drives, mechanics
 from master.compare import ChannelData, RunData, compare_runs, read_run

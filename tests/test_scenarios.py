@@ -13,9 +13,10 @@ from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
 from master.scenario import load_scenario
 from master.system import build_system
+from cosim.app.locations import SCENARIO_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
+SCENARIOS = sorted(SCENARIO_DIR.glob("*.yaml"))
 
 
 @pytest.fixture(scope="module")

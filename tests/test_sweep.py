@@ -12,13 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.sweep import (SweepError, dask_client, expand, load_sweep, read_results, run_sweep,
+from cosim.app.sweep import (SweepError, dask_client, expand, load_sweep, read_results, run_sweep,
                          variant_key, variant_metrics)
-from cosim.sweep_plots import plot_sweep
+from cosim.app.sweep_plots import plot_sweep
 from fmu_sources.build import build_all
 from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
 from master.scenario import load_scenario
+from cosim.app.locations import SCENARIO_DIR, SWEEP_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 STOP = 0.05
@@ -35,7 +36,7 @@ def fmu_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     """The Figure 16 scenario with the ideal (Python) drives in place of the C drives."""
-    text = (ROOT / "scenarios" / "paper_ctc_twin.yaml").read_text()
+    text = (SCENARIO_DIR / "paper_ctc_twin.yaml").read_text()
     swapped = text.replace("fmu: drives.fmu", "fmu: ideal_drives.fmu").replace(
         "    parameters: {fidelity: averaged}\n", "")
     assert swapped.count("ideal_drives.fmu") == 1 and "fidelity" not in swapped
@@ -94,7 +95,7 @@ def test_dask_sweep_gives_the_serial_runs_metrics_bit_for_bit(grid, base, fmu_di
     for i, row in enumerate(result.rows):
         mcap = tmp_path / f"serial_{i}.mcap"
         summary = run_scenario(base, mcap, row["overrides"], fmu_search=[fmu_dir],
-                               progress=False)
+                               progress=False, summary_signals=("err",))
         # the online extremes of the master (not read back from the MCAP) give the maxima
         for j in range(1, 7):
             assert row[f"err_max[{j}]"] == summary.max_abs["controller"][f"err[{j}]"]
@@ -170,7 +171,7 @@ def test_plot_sweep_writes_one_png_per_parameter(grid, tmp_path):
 
 
 def test_cosim_plot_of_a_sweep_folder(grid, tmp_path):
-    from cosim.cli import main
+    from cosim.app.cli import main
 
     _, result = grid
     out = tmp_path / "cli_plots"
@@ -190,11 +191,11 @@ axes:
 
 def test_failing_variants_are_recorded_with_their_reason_and_the_others_run(
         base, fmu_dir, client, tmp_path, monkeypatch, capsys):
-    import cosim.cli
-    from cosim.cli import EXIT_FAILED, main
+    from cosim.app import locations
+    from cosim.app.cli import EXIT_FAILED, main
 
-    monkeypatch.setattr(cosim.cli, "build_stale_fmus", lambda *a: [])
-    monkeypatch.setattr(cosim.cli, "fmu_search", lambda: [fmu_dir])
+    monkeypatch.setattr(locations, "build_stale_fmus", lambda *a: [])
+    monkeypatch.setattr(locations, "fmu_search", lambda: [fmu_dir])
     sweep = _write(tmp_path / "failing.yaml", FAILING.format(scenario=base, stop=STOP))
     address = client.scheduler.address
     out = tmp_path / "out"
@@ -342,7 +343,7 @@ def test_variant_key_follows_scenario_text_and_fmu_content(base):
 
 def test_the_example_sweeps_expand(fmu_dir):
     counts = {}
-    for path in sorted((ROOT / "sweeps").glob("*.yaml")):
+    for path in sorted(SWEEP_DIR.glob("*.yaml")):
         variants = expand(load_sweep(path), [fmu_dir])
         counts[path.stem] = len(variants)
         assert len({tuple(v.overrides) for v in variants}) == len(variants)

@@ -24,6 +24,7 @@ from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
 from master.scenario import ScenarioError
 from master.viewer import urdf_joints
+from cosim.app.locations import FOXGLOVE_LAYOUT
 
 ROOT = Path(__file__).resolve().parents[1]
 STOP = 0.1
@@ -219,7 +220,7 @@ def test_viewer_section_problems_are_reported_with_their_line(tmp_path, fmu_dir)
 
 
 def test_foxglove_layout_plots_recorded_signals(recording):
-    layout = json.loads((ROOT / "foxglove" / "twin_layout.json").read_text())
+    layout = json.loads((FOXGLOVE_LAYOUT).read_text())
     panels = layout["configById"]
     three_d = panels["3D!robot"]
     assert three_d["followTf"] == "base_link"

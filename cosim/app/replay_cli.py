@@ -47,11 +47,11 @@ def add_commands(commands) -> None:
 def _plot(args) -> int:
     from master.mcap_info import McapReadError
 
-    from cosim.plots import plot_run
+    from cosim.app.plots import plot_run
 
     run = Path(args.run)
     if run.is_dir():  # a sweep's folder: each metric against each swept parameter
-        from cosim.sweep_plots import plot_sweep
+        from cosim.app.sweep_plots import plot_sweep
 
         try:
             written = plot_sweep(run, Path(args.out) if args.out else None)
@@ -96,7 +96,7 @@ def _compare(args) -> int:
         result.write_json(args.json)
         print(f"wrote {args.json}")
     if args.out:
-        from cosim.plots import plot_comparison
+        from cosim.app.plots import plot_comparison
 
         for path in plot_comparison(result, args.out):
             print(f"wrote {path}")

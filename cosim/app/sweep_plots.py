@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.sweep import read_results
+from cosim.app.sweep import read_results
 
 PANELS = (("err_max", "max |tracking error| [rad]"), ("err_rms", "RMS tracking error [rad]"),
           ("i_q_peak", "peak |i_q| [A]"), ("tau_m_peak", "peak |tau_m| [N*m]"),

@@ -28,14 +28,14 @@ def _factors(text: str) -> tuple[int, ...]:
 
 def add_commands(commands) -> None:
     """Add ``verify`` and ``bench`` to an argparse subparsers object."""
-    from cosim.verify import FACTORS, SCENARIOS
+    from cosim.app.verify import FACTORS, SCENARIOS
 
     verify = commands.add_parser(
         "verify", help="co-simulation error against the monolithic reference, convergence, "
                        "energy balance",
         description="Run each scenario through the co-simulation (its own rates, then every "
                     "unit step divided by each factor) and through the monolithic reference "
-                    "(cosim.reference: one Radau solver between the PWM and controller "
+                    "(cosim.app.reference: one Radau solver between the PWM and controller "
                     "events); print max |q_cosim - q_ref| per joint, the convergence table "
                     "and the energy balance; write the results as JSON. Exit 0 when every "
                     "check passes, 1 otherwise.")
@@ -71,7 +71,7 @@ def add_commands(commands) -> None:
 def _verify(args) -> int:
     from master.scenario import ScenarioError
 
-    from cosim.verify import run_verify
+    from cosim.app.verify import run_verify
 
     try:
         return run_verify(args.scenario, args.stop_time, args.factors, args.json or None,
@@ -82,7 +82,7 @@ def _verify(args) -> int:
 
 
 def _bench(args) -> int:
-    from cosim.bench import run_bench
+    from cosim.app.bench import run_bench
 
     if args.repeats < 1:
         print(f"cosim bench: --repeats: expected >= 1, got {args.repeats}", file=sys.stderr)

@@ -69,7 +69,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from master.scenario import (Problem, Scenario, ScenarioError, ScenarioModel, apply_override,
                              load_scenario)
-from master.yamlsource import (YamlSourceError, dotted, line_of, load_yaml, plain,
+from support.yamlsource import (YamlSourceError, dotted, line_of, load_yaml, plain,
                                pydantic_problems)
 
 KEY_VERSION = 1  # bump when what a record holds changes: old records are then run again
@@ -226,8 +226,14 @@ class Sweep:
 
     @property
     def scenario_path(self) -> Path:
+        """The base scenario: a file relative to the sweep file, else a shipped one by name."""
+        from cosim.app.locations import SCENARIO_DIR, shipped
+
         path = Path(self.model.scenario)
-        return path if path.is_absolute() else self.path.parent / path
+        path = path if path.is_absolute() else self.path.parent / path
+        if not path.is_file() and self.model.scenario in shipped(SCENARIO_DIR):
+            return shipped(SCENARIO_DIR)[self.model.scenario]
+        return path
 
     def problem(self, loc: tuple, message: str) -> Problem:
         line = line_of(self.document, loc) if self.document is not None else None

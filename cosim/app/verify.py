@@ -2,7 +2,7 @@
 
 For each scenario (default: paper_ctc_twin and twin_ctc_elastic):
 
-1. the co-simulation at the scenario's own rates and the reference (:mod:`cosim.reference`,
+1. the co-simulation at the scenario's own rates and the reference (:mod:`cosim.app.reference`,
    Radau at rtol 1e-10) over the same horizon: max |q_cosim - q_ref| per joint on the
    controller's sample grid (target <= 1e-3 rad);
 2. a convergence table: the co-simulation again with every unit's communication step divided
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.reference import ReferenceResult, config_from_scenario, simulate
+from cosim.app.reference import ReferenceResult, config_from_scenario, simulate
 
 SCENARIOS = ("paper_ctc_twin", "twin_ctc_elastic")
 ERROR_BOUND_RAD = 1e-3
@@ -42,13 +42,10 @@ _GRID_NS = 1_000  # times are matched to the microsecond (they are multiples of 
 
 
 def scenario_path(name: str | Path) -> Path:
-    """A scenario by name (scenarios/<name>.yaml) or path."""
-    from cosim.cli import SCENARIO_DIR
+    """A scenario by file or by the name of a shipped one."""
+    from cosim.app.locations import resolve
 
-    path = Path(name)
-    if path.suffix in (".yaml", ".yml"):
-        return path
-    return SCENARIO_DIR / f"{name}.yaml"
+    return resolve(str(name))
 
 
 # ---- co-simulation runs ---------------------------------------------------------------------
@@ -108,7 +105,7 @@ def run_cosim(path: Path, factor: int, stop_time: float | None, workdir: Path,
               fmu_dirs: list[Path] | None = None) -> CosimRun:
     """Run the scenario through the master with its steps divided by ``factor``; FMUs from
     ``fmu_dirs`` (default: the project's fmus/)."""
-    from cosim.cli import fmu_search
+    from cosim.app.locations import fmu_search
     from master.mcap_info import read_unit_channel
     from master.run import run_scenario
 
@@ -154,7 +151,7 @@ def energy_balance(mcap: Path, config) -> dict:
     L_q i_q^2) of the recorded currents (the first and last steps' means; it matters on short
     horizons: 8 % of e_dc after 0.05 s, 0.03 % after 2.5 s) and, for the elastic gear, the
     damper's loss d (omega_m/n - qd)^2 (trapezoidal, from the drivetrain's omega_m and the
-    mechanics' qd). ``config`` (:class:`cosim.reference.ReferenceConfig`) gives L_d, L_q, n,
+    mechanics' qd). ``config`` (:class:`cosim.app.reference.ReferenceConfig`) gives L_d, L_q, n,
     d. Returns every term, the residual (e_dc minus all of them) and residual / e_dc.
     """
     from master.mcap_info import read_unit_channel
@@ -279,7 +276,7 @@ def verify(scenarios=SCENARIOS, stop_time: float | None = None, factors=FACTORS,
            progress=None) -> dict:
     """Every scenario's verification; the energy balance is checked on paper_ctc_twin (and
     reported for the others). Writes ``json_path`` when given."""
-    from cosim.paper import machine_info
+    from cosim.app.paper import machine_info
 
     results = {"machine": machine_info(), "scenarios": []}
     for name in scenarios:
@@ -377,7 +374,7 @@ def run_verify(scenarios=None, stop_time=None, factors=FACTORS, json_path="runs/
 
     from rich.console import Console
 
-    from cosim.cli import build_stale_fmus
+    from cosim.app.locations import build_stale_fmus
 
     build_stale_fmus()
     console = Console(width=150)

@@ -2,7 +2,7 @@
 the master's cost per FMU call. Medians of several runs; the machine is stated. Times are
 printed and written to JSON; no test asserts them.
 
-1. The paper's experiments (the functions of :mod:`cosim.paper`): the circle by closed-form
+1. The paper's experiments (the functions of :mod:`cosim.app.paper`): the circle by closed-form
    and by iterative IK (Table 2), the Eq. 22 forward dynamics by each method (Table 3, the
    paper's case without rotors), the Eq. 23 inverse-dynamics control by each method
    (Table 4); our wall time, the paper's (robot.paper["timings_s"]) and the ratio.
@@ -40,8 +40,8 @@ def _median(values) -> float:
 
 def paper_timings(repeats: int = 3, quick: bool = False, robot=None) -> list[dict]:
     """Median over ``repeats`` of each Table 2-4 experiment's wall time (scaled to the paper's
-    horizon when ``quick`` shortens it, as :func:`cosim.paper.timing_table` does)."""
-    from cosim.paper import (Results, Settings, circle_experiment, forward_experiment,
+    horizon when ``quick`` shortens it, as :func:`cosim.app.paper.timing_table` does)."""
+    from cosim.app.paper import (Results, Settings, circle_experiment, forward_experiment,
                              inverse_experiment, timing_table)
     from cosim.robot import load_robot
 
@@ -71,8 +71,8 @@ def paper_timings(repeats: int = 3, quick: bool = False, robot=None) -> list[dic
 def twin_real_time(scenarios=TWIN_SCENARIOS, repeats: int = 3, stop_time: float | None = None,
                    workdir: Path | None = None) -> list[dict]:
     """Real-time factor of each scenario (median over ``repeats`` runs of the master)."""
-    from cosim.cli import fmu_search
-    from cosim.verify import scenario_path
+    from cosim.app.locations import fmu_search
+    from cosim.app.verify import scenario_path
     from master.run import run_scenario
 
     rows = []
@@ -113,7 +113,7 @@ units:
 
 
 def _drives_fmu() -> Path:
-    from cosim.cli import fmu_search
+    from cosim.app.locations import fmu_search
 
     for folder in fmu_search():
         if (folder / "drives.fmu").is_file():
@@ -193,7 +193,7 @@ def master_overhead(stop_time: float = 1.0, repeats: int = 3,
 
 def bench(repeats: int = 3, quick: bool = False, stop_time: float | None = None,
           json_path: Path | None = None, progress=None) -> dict:
-    from cosim.paper import machine_info
+    from cosim.app.paper import machine_info
 
     say = progress or (lambda message: None)
     results = {"machine": machine_info(), "repeats": repeats, "quick": quick}
@@ -252,7 +252,7 @@ def run_bench(repeats: int = 3, quick: bool = False, stop_time: float | None = N
 
     from rich.console import Console
 
-    from cosim.cli import build_stale_fmus
+    from cosim.app.locations import build_stale_fmus
 
     build_stale_fmus()
     results = bench(repeats, quick, stop_time, json_path,

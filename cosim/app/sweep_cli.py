@@ -1,4 +1,4 @@
-"""The ``sweep`` and ``export`` commands (wired into ``cosim`` through cosim.cli.EXTENSIONS).
+"""The ``sweep`` and ``export`` commands (wired into ``cosim`` through cosim.app.cli.EXTENSIONS).
 
     cosim sweep SWEEP.yaml [-o DIR] [--scheduler ADDRESS] [--workers N] [--serial]
                 [--stop-time S] [--retry-failed]
@@ -23,7 +23,8 @@ def add_commands(commands) -> None:
                     "(results.csv, results.parquet) with parameters, status and metrics. "
                     "Variants already done are skipped. Exit codes: 0 all ok, 1 some variant "
                     "failed, 2 bad sweep file.")
-    sweep.add_argument("sweep", help="sweep YAML (see sweeps/)")
+    sweep.add_argument("sweep", help="sweep YAML file, or the name of a shipped one (`cosim "
+                                     "scenarios` lists them)")
     sweep.add_argument("-o", "--output", help="output folder (default: runs/sweeps/<name>)")
     engine = sweep.add_mutually_exclusive_group()
     engine.add_argument("--scheduler", metavar="ADDRESS",
@@ -54,16 +55,24 @@ def add_commands(commands) -> None:
 def _sweep(args) -> int:
     from rich.console import Console
 
-    from cosim.cli import build_stale_fmus, fmu_search
-    from cosim.sweep import run_sweep
+    from cosim.app.locations import build_stale_fmus
+    from cosim.app.locations import fmu_search
+    from cosim.app.sweep import run_sweep
     from master.scenario import ScenarioError
 
     if args.workers is not None and args.workers < 1:
         print(f"cosim sweep: --workers: expected >= 1, got {args.workers}", file=sys.stderr)
         return EXIT_USAGE
+    from cosim.app.locations import SWEEP_DIR, NotFoundError, resolve
+
+    try:
+        sweep_file = resolve(args.sweep, SWEEP_DIR, default=None, what="sweep")
+    except NotFoundError as exc:
+        print(f"cosim sweep: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     build_stale_fmus()
     try:
-        result = run_sweep(args.sweep, args.output, scheduler=args.scheduler,
+        result = run_sweep(sweep_file, args.output, scheduler=args.scheduler,
                            workers=args.workers, serial=args.serial, fmu_search=fmu_search(),
                            stop_time=args.stop_time, retry_failed=args.retry_failed)
     except ScenarioError as exc:  # SweepError too
@@ -84,7 +93,7 @@ def _sweep(args) -> int:
 
 
 def _export(args) -> int:
-    from cosim.export import export_mcap
+    from cosim.app.export import export_mcap
 
     try:
         written = export_mcap(args.mcap, args.format, args.signals, args.output)

@@ -1,0 +1,157 @@
+"""The one place that finds the C and C++ compilers, holds the compile flags and caches compiled
+code by content.
+
+Three things are compiled on the user's machine: the C units and the C front end of the Python
+units (``fmu_sources.build``), the C++ kernels against Pinocchio (``fmu_sources.cxx``) and the
+master's stepping loop (``master.stepper``). All of them come through here.
+
+Cache: ``$ROBOT_COSIM_CACHE``, else ``$XDG_CACHE_HOME/robot-cosim``, else
+``~/.cache/robot-cosim``; an entry's name is the sha256 of everything its bytes depend on
+(sources, local headers, the command, the compiler's version), so an edited source is
+rebuilt and an unchanged one never is. Entries are written to a temporary file beside their
+final name and renamed, so parallel builds never see a partial library.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable, Iterable
+
+CACHE_ENV = "ROBOT_COSIM_CACHE"
+SHARED_SUFFIX = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" \
+    else ".so"
+C_FLAGS = ("-shared", "-fPIC", "-O2", "-std=c11", "-Wall", "-Wno-unused-function")
+CXX_FLAGS = ("-shared", "-fPIC", "-O2", "-std=c++17", "-DNDEBUG", "-g0", "-Wall",
+             "-fvisibility=hidden")
+
+
+class ToolchainError(RuntimeError):
+    """Code could not be compiled: no compiler, a failing compile, or no writable cache."""
+
+
+def cache_root() -> Path:
+    """The project's cache of compiled code and built FMUs (see the module docstring)."""
+    root = os.environ.get(CACHE_ENV)
+    if root:
+        return Path(root)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "robot-cosim"
+
+
+def c_compiler() -> str:
+    """``$CC``, else cc, gcc or clang on the PATH."""
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or \
+        shutil.which("clang")
+    if not cc:
+        raise ToolchainError("no C compiler found (install gcc, e.g. `apt-get install gcc`, "
+                             "or set CC)")
+    return cc
+
+
+def cxx_compiler() -> str:
+    """``$CXX``, else c++ or g++ on the PATH."""
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++")
+    if not cxx:
+        raise ToolchainError("no C++ compiler found (install g++, e.g. `apt-get install g++`, "
+                             "or set CXX)")
+    return cxx
+
+
+@lru_cache(maxsize=None)
+def compiler_version(compiler: str) -> str:
+    """``compiler --version`` (part of every cache key)."""
+    try:
+        result = subprocess.run([compiler, "--version"], capture_output=True, text=True)
+    except OSError as exc:
+        raise ToolchainError(f"compiler {compiler!r} cannot run ({exc})") from None
+    if result.returncode != 0:
+        raise ToolchainError(f"{compiler} --version failed: {result.stderr.strip()}")
+    return result.stdout
+
+
+def run_compiler(command: list[str], sources: Iterable[Path]) -> None:
+    """Run one compile command; ToolchainError with the command and the compiler's output."""
+    try:
+        result = subprocess.run(command, capture_output=True, text=True)
+    except OSError as exc:
+        raise ToolchainError(f"{command[0]} cannot run ({exc})") from None
+    if result.returncode != 0:
+        names = ", ".join(Path(s).name for s in sources)
+        raise ToolchainError(f"compiling {names} failed:\n{' '.join(command)}\n{result.stderr}")
+
+
+def compile_c(sources: list[Path], output: Path, include_dirs: Iterable[Path] = (),
+              defines: dict[str, str] | None = None, libs: Iterable[str] = ()) -> None:
+    """cc <C_FLAGS> -I.. -D.. sources -o output libs (symbols left undefined are resolved at
+    load time); not cached: FMU binaries are cached as whole FMUs."""
+    command = [c_compiler(), *C_FLAGS, *[f"-I{p}" for p in include_dirs],
+               *[f"-D{k}={v}" for k, v in (defines or {}).items()],
+               *map(str, sources), "-o", str(output), *libs]
+    run_compiler(command, sources)
+
+
+_QUOTED_INCLUDE = re.compile(rb'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
+
+
+def local_headers(sources: list[Path], include_dirs: Iterable[Path] = ()) -> list[Path]:
+    """The headers the sources include with ``#include "..."`` (recursively), found next to
+    the including file or in ``include_dirs``: they belong in a cache key. Headers in <...>
+    come from installed packages, whose versions the caller puts in the key."""
+    include_dirs = list(include_dirs)
+    seen: dict[Path, None] = {}
+    todo = list(sources)
+    while todo:
+        path = todo.pop()
+        for name in _QUOTED_INCLUDE.findall(path.read_bytes()):
+            name = name.decode()
+            for base in (path.parent, *include_dirs):
+                header = (base / name).resolve()
+                if header.is_file():
+                    if header not in seen and header not in sources:
+                        seen[header] = None
+                        todo.append(header)
+                    break
+    return sorted(seen)
+
+
+def content_key(parts: Iterable[str], files: Iterable[Path]) -> str:
+    """sha256 of text ``parts`` (commands, versions) and of the names and bytes of ``files``."""
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(part.encode() + b"\0")
+    for path in files:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def cached(name: str, build: Callable[[Path], None], subdir: str = "") -> Path:
+    """The cache entry ``<cache>/<subdir>/<name>``, made by ``build(partial_path)`` when it is
+    missing. Falls back to the system's temporary folder when the cache is not writable."""
+    last_error = None
+    for root in (cache_root(), Path(tempfile.gettempdir()) / "robot-cosim"):
+        target = root / subdir / name
+        if target.is_file():
+            return target
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            fd, partial = tempfile.mkstemp(suffix=f"{target.suffix}.part", dir=target.parent)
+        except OSError as exc:
+            last_error = exc
+            continue
+        os.close(fd)
+        try:
+            build(Path(partial))
+            os.replace(partial, target)  # atomic: parallel builds never see a partial file
+        finally:
+            if os.path.exists(partial):
+                os.remove(partial)
+        return target
+    raise ToolchainError(f"no writable folder for compiled code ({last_error}); set "
+                         f"{CACHE_ENV} to a writable directory")
