@@ -138,11 +138,11 @@ def main(argv: list[str] | None = None) -> int:
     from cosim.robot import RobotFileError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "handler", None):
-        parser.print_help()
-        return EXIT_USAGE
     try:
+        args = parser.parse_args(argv)
+        if not getattr(args, "handler", None):
+            parser.print_help()
+            return EXIT_USAGE
         return args.handler(args)
     except RobotFileError as exc:
         print(f"cosim: {exc}", file=sys.stderr)

@@ -17,7 +17,7 @@ EXIT_OK, EXIT_USAGE = 0, 2
 def add_commands(commands) -> None:
     """Add ``plot`` and ``compare`` to an argparse subparsers object."""
     plot = commands.add_parser(
-        "plot", help="the paper's figure(s) of a recorded run, and the drives' signals",
+        "plot", epilog="example: cosim plot runs/paper_ctc_twin.mcap -o figures/", help="the paper's figure(s) of a recorded run, and the drives' signals",
         description="Write PNG figures of a run: the paper's figure the scenario mirrors "
                     "(Figures 6-7, 9, 11, 15-16) and, with a drives unit, motor currents, "
                     "voltages, torques and power. Exit 0 ok, 2 unreadable file.")
@@ -27,7 +27,7 @@ def add_commands(commands) -> None:
     plot.set_defaults(handler=_plot)
 
     compare = commands.add_parser(
-        "compare", help="differences between two recorded runs, signal by signal",
+        "compare", epilog="example: cosim compare runs/paper_ctc_model.mcap runs/paper_ctc_twin.mcap --signals controller.err", help="differences between two recorded runs, signal by signal",
         description="Match the signals of two runs by channel and name, put each channel on a "
                     "common time grid (the coarser run's times inside the overlap; the finer "
                     "run linearly interpolated onto them, or no interpolation when both share "

@@ -17,7 +17,7 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 def add_commands(commands) -> None:
     """Add ``sweep`` and ``export`` to an argparse subparsers object."""
     sweep = commands.add_parser(
-        "sweep", help="run many variants of a scenario on Dask, one results table",
+        "sweep", epilog="example: cosim sweep gains_grid --stop-time 1.0 --workers 2", help="run many variants of a scenario on Dask, one results table",
         description="Run every variant of a sweep file (a base scenario plus parameter axes) "
                     "as `cosim run` would, on a Dask cluster; write each MCAP and one table "
                     "(results.csv, results.parquet) with parameters, status and metrics. "
@@ -40,7 +40,7 @@ def add_commands(commands) -> None:
     sweep.set_defaults(handler=_sweep)
 
     export = commands.add_parser(
-        "export", help="an MCAP recording as one table per unit (CSV or Parquet)",
+        "export", epilog="example: cosim export runs/paper_ctc_twin.mcap --format csv --signals q,err*", help="an MCAP recording as one table per unit (CSV or Parquet)",
         description="Write <DIR>/<unit>.csv|parquet for each unit channel of RUN.mcap: a "
                     "column 'time' [s] and one column per output, named as in the FMU.")
     export.add_argument("mcap", help="a recording written by cosim run / cosim sweep")

@@ -31,7 +31,7 @@ def add_commands(commands) -> None:
     from cosim.app.verify import FACTORS, SCENARIOS
 
     verify = commands.add_parser(
-        "verify", help="co-simulation error against the monolithic reference, convergence, "
+        "verify", epilog="example: cosim verify --scenario twin_ctc_scaled_friction --stop-time 0.5 --factors 1,10", help="co-simulation error against the monolithic reference, convergence, "
                        "energy balance",
         description="Run each scenario through the co-simulation (its own rates, then every "
                     "unit step divided by each factor) and through the monolithic reference "
@@ -52,7 +52,7 @@ def add_commands(commands) -> None:
     verify.set_defaults(handler=_verify)
 
     bench = commands.add_parser(
-        "bench", help="wall times vs the paper's Tables 2-4, the twin's real-time factor, "
+        "bench", epilog="example: cosim bench --quick", help="wall times vs the paper's Tables 2-4, the twin's real-time factor, "
                       "the master's cost per FMU call",
         description="Median of several runs of: the paper's circle (closed-form and iterative "
                     "IK), Eq. 22 forward dynamics and Eq. 23 inverse-dynamics control by each "
