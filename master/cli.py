@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -28,6 +28,8 @@ class Application:
     the folders searched for FMUs. ``prepare_run(path)``: runs before a run (e.g. builds
     missing FMUs). ``summary_signals``: output base names whose max |value| a run reports;
     ``report(summary, console)``: the application's own lines of the run summary.
+    ``default_scenario``: what runs without a scenario argument (for the help);
+    ``examples``: command -> an example command line that ends its --help.
     """
 
     resolve_scenario: Callable[[str | None], Path]
@@ -35,6 +37,12 @@ class Application:
     prepare_run: Callable[[Path], object] | None = None
     summary_signals: tuple[str, ...] = ()
     report: Callable[[object, object], None] | None = None
+    default_scenario: str = "none"
+    examples: dict[str, str] = field(default_factory=dict)
+
+    def epilog(self, command: str) -> str | None:
+        example = self.examples.get(command)
+        return f"example: {example}" if example else None
 
 
 def add_commands(commands, app: Application) -> None:
@@ -42,11 +50,9 @@ def add_commands(commands, app: Application) -> None:
     run = commands.add_parser("run", help="run a scenario, record every signal to MCAP",
                               description="Run a scenario. Exit codes: 0 ok, 1 the simulation "
                                           "failed (the MCAP is still written), 2 bad scenario.",
-                              epilog="example: cosim run paper_ctc_twin --stop-time 0.5 "
-                                     "--set controller.kp=200 -o runs/stiff.mcap")
+                              epilog=app.epilog("run"))
     run.add_argument("scenario", nargs="?", help="scenario YAML file or the name of a shipped "
-                                                 "one (default: the full-twin computed-torque "
-                                                 "experiment)")
+                                                 f"one (default: {app.default_scenario})")
     run.add_argument("-o", "--output", help="MCAP file (default: runs/<scenario name>.mcap)")
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="UNIT.NAME=VALUE", help="override a parameter (repeatable)")
@@ -58,15 +64,14 @@ def add_commands(commands, app: Application) -> None:
                                    description="Report every problem of a scenario as "
                                                "file:line: key: problem. Exit 0 when none, 2 "
                                                "otherwise.",
-                                   epilog="example: cosim validate my_scenario.yaml --set "
-                                          "drives.fidelity=switching")
+                                   epilog=app.epilog("validate"))
     validate.add_argument("scenario", help="scenario YAML file or the name of a shipped one")
     validate.add_argument("--set", dest="overrides", action="append", default=[],
                           metavar="UNIT.NAME=VALUE")
     validate.set_defaults(handler=lambda a: _validate(a, app))
 
     inspect = commands.add_parser("inspect", help="describe an FMU or an MCAP recording",
-                                  epilog="example: cosim inspect runs/paper_ctc_twin.mcap")
+                                  epilog=app.epilog("inspect"))
     inspect.add_argument("file", help="an .fmu or .mcap file")
     inspect.set_defaults(handler=_inspect)
 

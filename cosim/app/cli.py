@@ -31,6 +31,10 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 EXTENSIONS: tuple[str, ...] = ("cosim.app.replay_cli", "cosim.app.sweep_cli",
                                "cosim.app.verify_cli")
 SUMMARY_SIGNALS = ("err", "e_dc")  # the controller's tracking error, the drives' DC energy
+EXAMPLES = {  # of the master's commands
+    "run": "cosim run paper_ctc_twin --stop-time 0.5 --set controller.kp=200 -o runs/stiff.mcap",
+    "validate": "cosim validate my_scenario.yaml --set drives.fidelity=switching",
+    "inspect": "cosim inspect runs/paper_ctc_twin.mcap"}
 
 
 def report_twin(summary, console) -> None:
@@ -51,8 +55,10 @@ def twin_application():
     return Application(resolve_scenario=locations.resolve,
                        fmu_search=lambda: locations.fmu_search(),
                        prepare_run=lambda path: locations.build_stale_fmus(path),
-                       summary_signals=SUMMARY_SIGNALS,
-                       report=report_twin)
+                       summary_signals=SUMMARY_SIGNALS, report=report_twin,
+                       default_scenario=f"{locations.DEFAULT_SCENARIO_NAME}, the full twin's "
+                                        "computed-torque experiment",
+                       examples=EXAMPLES)
 
 
 def _scenarios(args: argparse.Namespace) -> int:
