@@ -62,7 +62,11 @@ def installed(tmp_path_factory):
     _run([str(bin_dir / "python"), "-m", "pip", "install", "-q", str(wheel)], work, env)
     site = Path(_run([str(bin_dir / "python"), "-c", "import sysconfig; "
                       "print(sysconfig.get_paths()['purelib'])"], work, env).stdout.strip())
-    return bin_dir, site, env
+    fmus = Path(_run([str(bin_dir / "python"), "-c", "from cosim.app.locations import fmu_dir; "
+                      "print(fmu_dir())"], work, env).stdout.strip())
+    assert site not in fmus.parents
+    yield bin_dir, site, env
+    shutil.rmtree(fmus, ignore_errors=True)  # this venv's FMUs: no other run will use them
 
 
 def test_the_installed_tool_runs_shipped_scenarios_from_an_empty_folder(installed,
