@@ -78,13 +78,28 @@ def test_paper_fd_applies_eq22_torques(runs):
                        atol=1e-9)
 
 
-def test_twin_push_event_changes_nothing_before_it(runs, fmu_dir, tmp_path):
-    """The push starts at 1 s: over the first 30 ms twin_push equals the same scenario
-    without events (twin_ctc_scaled_friction)."""
-    _, pushed = runs["twin_push"]
-    _, plain = runs["twin_ctc_scaled_friction"]
-    assert np.array_equal(read_unit_channel(pushed, "/mechanics")[1]["q"],
-                          read_unit_channel(plain, "/mechanics")[1]["q"])
+def test_twin_push_does_the_work_of_its_force_and_nothing_else(fmu_dir, tmp_path):
+    """The 50 N push along base x acts from 1.0 s to 1.2 s: until 1.0 s twin_push is the same
+    run as its scenario without events (twin_ctc_scaled_friction), it differs from the next
+    step on, and the work its force does equals force times the flange's x displacement
+    (W = F dx for a constant force), with no work once the push has ended."""
+    channels = {}
+    for name in ("twin_push", "twin_ctc_scaled_friction"):
+        run_scenario(SCENARIO_DIR / f"{name}.yaml", tmp_path / f"{name}.mcap", stop_time=1.3,
+                     fmu_search=[fmu_dir], progress=False)
+        channels[name] = read_unit_channel(tmp_path / f"{name}.mcap", "/mechanics")
+    t, pushed = channels["twin_push"]
+    _, plain = channels["twin_ctc_scaled_friction"]
+    start, end = np.searchsorted(t, 1.0 - 1e-9), np.searchsorted(t, 1.2 - 1e-9)
+    assert t[start] == pytest.approx(1.0) and t[end] == pytest.approx(1.2)
+    assert np.array_equal(pushed["q"][:start + 1], plain["q"][:start + 1])
+    assert np.abs(pushed["qdd"][start + 1] - plain["qdd"][start + 1]).max() > 1e-3
+    work = pushed["w_ext"][end] - pushed["w_ext"][start]
+    force_times_path = 50.0 * (pushed["ee_pos"][end, 0] - pushed["ee_pos"][start, 0])
+    assert abs(force_times_path) > 1.0  # the flange moves along the push: a real check
+    # measured: 1.1e-5 J of 6.3 J (the integration of the power); bound 4.4x that
+    assert work == pytest.approx(force_times_path, abs=5e-5)
+    assert np.all(pushed["w_ext"][end:] == pushed["w_ext"][end])
 
 
 def test_twin_circle_starts_on_the_circle(runs):
