@@ -60,3 +60,20 @@ def test_an_event_acts_on_the_step_that_starts_at_its_time(tmp_path, fmu_dir):
     first = np.argmax(after)
     assert round(t[first], 6) == 0.101
     assert np.abs(pushed["qdd"][first] - free["qdd"][first]).max() > 1.0
+
+
+def test_the_gauss_seidel_order_follows_the_signal_flow(fmu_dir):
+    """paper_ctc_twin lists controller, drives, drivetrain, mechanics. Its unit graph: mechanics
+    -> controller -> drives <-> drivetrain <-> mechanics. By the rule (fewest inputs from units
+    not yet placed, ties in listed order): controller and mechanics wait on one unit each, so
+    the controller (listed first) goes first; then the drives and the mechanics wait on the
+    drivetrain only (1 each, the drivetrain on two) and the drives are listed first; then
+    drivetrain and mechanics wait on each other (1 each) and the drivetrain is listed first. So the torque command flows down the chain in
+    the step it is computed: controller, drives, drivetrain, mechanics."""
+    from master.scenario import load_scenario
+    from master.system import build_system
+
+    system, problems = build_system(load_scenario(SCENARIO_DIR / "paper_ctc_twin.yaml"),
+                                    [fmu_dir])
+    assert problems == []
+    assert system.order == ["controller", "drives", "drivetrain", "mechanics"]
