@@ -4,7 +4,7 @@ Every function takes the joint speed ``qd`` (rad/s, any shape) and per-joint par
 broadcast against it, and returns ``(tau_f, dtau_f_dqd)``: the friction torque opposing motion
 (N*m, to be subtracted from the driving torque) and its derivative with respect to speed
 (N*m*s/rad). The slope is what the drivetrain hands the mechanics for implicit coupling
-(DESIGN section 4).
+(docs/architecture.md, Coupling).
 """
 
 from __future__ import annotations

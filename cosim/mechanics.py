@@ -1,4 +1,4 @@
-"""Rigid multibody mechanics with interface-Jacobian coupling (DESIGN section 4).
+"""Rigid multibody mechanics with interface-Jacobian coupling (docs/architecture.md, Coupling).
 
 Over one communication step the drivetrain's torque is known as a linearisation about the
 state at the step's start ``(q_s, qd_s)``:

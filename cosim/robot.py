@@ -1,7 +1,7 @@
 """Robot description: load a robot file, check it, build the Pinocchio model, export a URDF.
 
 A :class:`Robot` is a frozen description in SI units (angles in rad). Nothing in it holds a
-"current" joint state: algorithms take the robot and the state as arguments (DESIGN section 7).
+"current" joint state: algorithms take both as arguments (docs/architecture.md, How the code reads).
 
 Conventions (paper Section 2.1, Table 1): modified DH (Craig),
 ``T(i-1, i) = Rx(alpha[i-1]) Dx(a[i-1]) Rz(theta[i]) Dz(d[i])`` (Eq. 1), joint i rotates link i,

@@ -1,4 +1,4 @@
-"""The signals of a drives unit: six PMSM servo drives (DESIGN section 3).
+"""The signals of a drives unit: six PMSM servo drives (docs/architecture.md, Units).
 
 Shared by the C drives FMU (``drives``: ideal, averaged or switching) and the Python
 ``ideal_drives`` FMU, so either can stand in for the other in a scenario. Motor and drive data

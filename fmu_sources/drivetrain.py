@@ -11,7 +11,7 @@ Two FMUs with the same signals, so a scenario swaps one for the other:
   the rotors' mean state over the step; run the mechanics with armature off, at the same step.
   tau_j depends directly on q and qd, not on tau_m.
 
-Both hand the mechanics the slopes ``dtau_dq``, ``dtau_dqd`` (DESIGN section 4). Gear and
+Both hand the mechanics slopes ``dtau_dq``, ``dtau_dqd`` (docs/architecture.md, Coupling). Gear and
 friction data are parameters whose start values come from the packaged robot file.
 
 The FMUs that :func:`unit_spec` and :func:`elastic_unit_spec` build are pure C

@@ -1,4 +1,4 @@
-"""The mechanics unit: Pinocchio rigid-body dynamics of the arm (DESIGN section 3).
+"""The mechanics unit: Pinocchio rigid-body dynamics of the arm (docs/architecture.md, Units).
 
 Inputs ``tau_j``, ``dtau_dq``, ``dtau_dqd`` (the drivetrain's torque and its slopes, held over
 the step and applied as a linearisation about the state at the step's start) and ``f_ext``

@@ -1,4 +1,4 @@
-"""MCAP recorder: an observer of the scheduler (DESIGN section 6).
+"""MCAP recorder: an observer of the scheduler (docs/architecture.md, MCAP contract).
 
 - One channel per unit instance, ``/<instance>``, one message per (decimated) communication
   point carrying all its Real outputs, arrays grouped (``q: [6 values]``). Encoding: ROS 2 CDR

@@ -1,4 +1,4 @@
-"""Viewer channels next to the per-unit channels (DESIGN section 6): ``/tf``,
+"""Viewer channels next to the per-unit channels (docs/architecture.md, MCAP contract): ``/tf``,
 ``/robot_description`` and ``/joint_states``, so a run opens in Foxglove with the robot moving.
 
 Generic over FMUs: the viewer unit (``viewer.unit`` in the scenario) is any unit with outputs

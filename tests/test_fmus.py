@@ -129,7 +129,7 @@ def _stick_run(fmus, robot, h, t_end):
 
 
 def test_mechanics_does_not_limit_cycle_in_stiff_friction(fmus, robot):
-    """DESIGN section 4: a friction torque frozen over 1 ms limit-cycles the light wrist. With
+    """docs/architecture.md, Coupling: a friction torque held over 1 ms limit-cycles the wrist. With
     the slopes integrated implicitly the 1 ms run creeps like the fine run: at the stiction
     slope ~1000 N*m*s/rad, 5 N*m gives ~0.005 rad/s."""
     coarse = _stick_run(fmus, robot, 1e-3, 0.3)

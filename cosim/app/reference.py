@@ -1,7 +1,7 @@
 """Monolithic reference of the twin: one stiff solver between the discrete events, no FMI.
 
 The co-simulation splits the twin into units that exchange held signals once per communication
-step (DESIGN section 4). This module simulates the same physics in one piece, so the
+step (docs/architecture.md, Coupling). This module simulates the same physics in one piece, so the
 co-simulation's coupling error can be measured against it (``cosim verify``):
 
 * continuous state ``y = [q, qd, i_d, i_q, (theta_m, omega_m), energies]``: the arm (Pinocchio

@@ -33,7 +33,7 @@ variant's key is the sha256 of its resolved scenario, the base file's text and i
 a rerun skips variants whose record exists (``ok``, and ``failed`` unless ``retry_failed``);
 ``error`` (the engine failed: a worker died, an FMU was missing) is always retried.
 
-Engine (DESIGN: no shared file system): the client reads each FMU once and scatters its bytes to
+Engine (docs/sweeps.md, Engine): the client reads each FMU once and scatters its bytes to
 the workers; a worker writes them to a cache ``$TMPDIR/cosim-sweep-cache/<sha256>/`` (and the
 scenario text likewise), runs the variant into a private temporary MCAP, computes the metrics
 and returns the MCAP as bytes; the client writes it into ``DIR``. So remote workers need the

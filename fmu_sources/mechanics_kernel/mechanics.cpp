@@ -1,5 +1,5 @@
 /*
- * The mechanics unit's whole communication step in C++ on Pinocchio (DESIGN section 4):
+ * The mechanics unit's whole step in C++ on Pinocchio (docs/architecture.md, Coupling):
  * the same computation as cosim.mechanics.Mechanics.step plus MechanicsSlave.do_step/_publish
  * (fmu_sources/mechanics.py), one call per step.
  *
