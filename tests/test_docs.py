@@ -1,5 +1,6 @@
-"""The documentation: docs/units.md is current and matches the built FMUs, the README stays a
-front door, every relative link resolves, and nothing points outside the repository."""
+"""The documentation: docs/units.md is current and matches the built FMUs, the scenario and
+sweep pages document every key of their schemas, the README stays a front door, every relative
+link resolves, and nothing points outside the repository."""
 
 from __future__ import annotations
 
@@ -61,6 +62,33 @@ def test_units_md_lists_every_variable_of_the_built_fmus(built_fmus):
         assert documented[fmu.stem] == in_fmu, (
             f"{fmu.name}: missing from docs/units.md: {sorted(in_fmu - documented[fmu.stem])}; "
             f"documented but not in the FMU: {sorted(documented[fmu.stem] - in_fmu)}")
+
+
+def _documented_keys(page: Path) -> set[str]:
+    """The keys a page's tables document: the first cell of each row, one or more `key`s."""
+    keys = set()
+    for line in page.read_text().splitlines():
+        if line.startswith("| `"):
+            keys |= set(re.findall(r"`([a-z_]+)`", line.split("|")[1]))
+    return keys
+
+
+def test_scenarios_md_documents_every_key_of_the_schema():
+    from master.scenario import EventConfig, ScenarioModel, UnitConfig, ViewerConfig
+
+    documented = _documented_keys(ROOT / "docs" / "scenarios.md")
+    for model in (ScenarioModel, UnitConfig, EventConfig, ViewerConfig):
+        missing = set(model.model_fields) - documented
+        assert not missing, f"docs/scenarios.md lacks {model.__name__} keys {sorted(missing)}"
+
+
+def test_sweeps_md_documents_every_key_of_the_schema():
+    from cosim.app.sweep import AxisModel, SweepModel
+
+    documented = _documented_keys(ROOT / "docs" / "sweeps.md")
+    for model in (SweepModel, AxisModel):
+        missing = set(model.model_fields) - documented
+        assert not missing, f"docs/sweeps.md lacks {model.__name__} keys {sorted(missing)}"
 
 
 def test_readme_is_a_front_door():
