@@ -1,0 +1,62 @@
+"""Every validation message of the system checks, each at its file:line and key: events,
+the time grid, parameters and inputs of the wrong kind, doubly driven inputs, element counts.
+(The scenario schema's own messages are in tests/test_master.py.)"""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.test_master import CHAIN, fmu_dir, line_of, problems_of, write  # noqa: F401
+
+EVENT = "events:\n  - {{time: {time}, set: {target}, value: {value}}}\n"
+
+
+def _with_event(time="0.01", target='"mechanics.f_ext[1]"', value="5.0"):
+    return lambda text: text + EVENT.format(time=time, target=target, value=value)
+
+
+CASES = {
+    "event on no unit": (_with_event(target="nowhere"), "set: nowhere",
+                         "events[0].set: expected 'unit.variable' of a unit in this scenario, "
+                         "got 'nowhere'"),
+    "event on an unknown variable": (_with_event(target="mechanics.f_xyz"), "f_xyz",
+                                     "events[0].set: no scalar variable 'f_xyz' in mechanics "
+                                     "(mechanics.fmu)"),
+    "event on an output": (_with_event(target='"mechanics.q[1]"'), "mechanics.q[1]",
+                           "events[0].set: mechanics.q[1] is a continuous output; events set "
+                           "inputs or tunable parameters"),
+    "event between communication points": (_with_event(time="0.0105"), "0.0105",
+                                           "events[0].time: t = 0.0105 s is not a "
+                                           "communication point of mechanics (step 0.001 s)"),
+    "stop time off the grid": (
+        lambda t: t.replace("stop_time: 0.05", "stop_time: 0.0505\nbase_step: 1.0e-3"),
+        "stop_time: 0.0505", "stop_time: stop_time 0.0505 s is not a multiple of the base "
+                             "step 0.001 s"),
+    "a parameter that is an output": (
+        lambda t: t.replace("parameters: {mode: computed_torque}",
+                            "parameters: {mode: computed_torque, err: 1.0}"),
+        "err: 1.0", "units.controller.parameters.err: err[1] is an output, not a parameter"),
+    "an input that is a parameter": (
+        lambda t: t.replace("inputs: {f_ext: [0, 0, 0, 0, 0, 0]}",
+                            "inputs: {f_ext: [0, 0, 0, 0, 0, 0], q0: 0.1}"),
+        "q0: 0.1", "units.mechanics.inputs.q0: q0[1] is not an input"),
+    "an input driven twice": (
+        lambda t: t + "  - mechanics.q -> controller.q_meas\n", "connections:",
+        "connections: controller.q_meas[1] is driven twice (by mechanics.q[1] and "
+        "mechanics.q[1])"),
+    "element counts that differ": (
+        lambda t: t.replace("mechanics.q -> controller.q_meas",
+                            "mechanics.ee_pos -> controller.q_meas"), "mechanics.ee_pos",
+        "connections[0]: mechanics.ee_pos has 3 elements but controller.q_meas has 6"),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_each_system_problem_names_file_line_key(tmp_path, fmu_dir, case):  # noqa: F811
+    edit, needle, expected = CASES[case]
+    text = edit(CHAIN)
+    path = write(tmp_path, text)
+    problems = problems_of(path, fmu_dir)
+    line = line_of(text, needle)
+    assert any(p == f"{path}:{line}: {expected}" or p.startswith(f"{path}:{line}: {expected}")
+               for p in problems), problems
