@@ -180,9 +180,12 @@ def test_event_changes_the_motion_only_after_its_time(tmp_path, fmu_dir):
     run_scenario(write(tmp_path, text, "b.yaml"), pushed, fmu_search=[fmu_dir], progress=False)
     t, a = read_unit_channel(base, "/mechanics")
     _, b = read_unit_channel(pushed, "/mechanics")
-    before, after = t <= 0.02 + 1e-12, t >= 0.03
+    before = t <= 0.02 + 1e-12
     assert np.array_equal(a["q"][before], b["q"][before])
-    assert np.abs(a["q"][after] - b["q"][after]).max() > 1e-6
+    # the step that starts at 0.02 s already feels the push: qdd at its end differs
+    first = np.argmin(before)
+    assert t[first] == pytest.approx(0.021)
+    assert np.abs(a["qdd"][first] - b["qdd"][first]).max() > 1.0
 
 
 def _faulty_scenario(tmp_path, **params) -> Path:
