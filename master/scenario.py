@@ -25,16 +25,36 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Union
+from typing import Annotated, Any, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
-from ruamel.yaml import YAML
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from support.yamlsource import (Problem, YamlSourceError, dotted, line_of, load_yaml,
-                               pydantic_problems)
+                               load_yaml_text, pydantic_problems)
 
 Scalar = Union[bool, int, float, str]
 NS = 1_000_000_000  # the scheduler counts time in integer nanoseconds
+MAX_TIME_S = 1.0e6  # 11.6 days: any time on the grid, in ns, fits an int64 with room to spare
+MAX_DECIMATION = 10**9
+EPS = 2.0**-52
+
+
+def _on_the_grid(seconds: float, smallest_ns: int) -> float:
+    """A time the scheduler can count: finite, at most MAX_TIME_S, a whole number of ns."""
+    if not math.isfinite(seconds):
+        raise ValueError(f"expected a finite time in s, got {seconds}")
+    if seconds > MAX_TIME_S:
+        raise ValueError(f"expected at most {MAX_TIME_S:g} s, got {seconds:g} s")
+    ns = seconds * NS
+    if ns < smallest_ns:
+        raise ValueError(f"expected at least {smallest_ns} ns, got {seconds:g} s")
+    if abs(ns - round(ns)) > 1e-6 + 4 * EPS * ns:  # beyond the rounding of seconds * 1e9
+        raise ValueError(f"{seconds!r} s is not a whole number of nanoseconds (the time grid)")
+    return seconds
+
+
+Step = Annotated[float, AfterValidator(lambda s: _on_the_grid(s, 1))]  # >= 1 ns
+Instant = Annotated[float, AfterValidator(lambda s: _on_the_grid(s, 0))]  # >= 0
 
 
 class ScenarioError(ValueError):
@@ -51,14 +71,14 @@ class _Strict(BaseModel):
 
 class UnitConfig(_Strict):
     fmu: str
-    step: float = Field(gt=0)
+    step: Step
     parameters: dict[str, Union[Scalar, list[Scalar]]] = {}
     inputs: dict[str, Union[float, list[float]]] = {}
-    decimation: int = Field(default=1, ge=1)
+    decimation: int = Field(default=1, ge=1, le=MAX_DECIMATION)
 
 
 class EventConfig(_Strict):
-    time: float = Field(ge=0)
+    time: Instant
     set: str
     value: Scalar
 
@@ -77,8 +97,8 @@ class ViewerConfig(_Strict):
 class ScenarioModel(_Strict):
     name: str
     description: str = ""
-    stop_time: float = Field(gt=0)
-    base_step: float | None = Field(default=None, gt=0)
+    stop_time: Step
+    base_step: Step | None = None
     units: dict[str, UnitConfig]
     connections: list[str] = []
     auto_connect: bool = True
@@ -127,7 +147,10 @@ def apply_override(data: dict, assignment: str) -> None:
         raise ScenarioError([Problem("--set", None, assignment,
                                      "expected KEY=VALUE, e.g. controller.kp[1]=50")])
     key, raw = assignment.split("=", 1)
-    value = YAML(typ="safe").load(raw) if raw.strip() else ""
+    try:
+        value = load_yaml_text(raw, f"--set {key}") if raw.strip() else ""
+    except YamlSourceError as exc:
+        raise ScenarioError([Problem("--set", None, key, exc.reason)]) from None
     if "." not in key:
         data[key] = value
         return
@@ -149,7 +172,7 @@ def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None 
     try:
         document, data = load_yaml(path, text)
     except YamlSourceError as exc:
-        raise ScenarioError([Problem(str(path), None, "<file>", str(exc))]) from None
+        raise ScenarioError([exc.problem()]) from None
     if not isinstance(data, dict):
         raise ScenarioError([Problem(str(path), 1, "<top>", "expected a mapping of keys")])
     for assignment in overrides:

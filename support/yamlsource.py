@@ -7,25 +7,96 @@ from pathlib import Path
 
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
+from ruamel.yaml.events import (AliasEvent, CollectionEndEvent, CollectionStartEvent,
+                                 ScalarEvent)
+
+# Limits of what a scenario, sweep or robot file may be: far above any real one (the shipped
+# files are < 10 kB, nest 6 deep and use no alias), far below what exhausts memory or the stack
+# (an alias "bomb" of nested anchors expands exponentially; 5000 nested brackets overflow a
+# recursive reader).
+MAX_BYTES = 4 * 1024 * 1024
+MAX_DEPTH = 64
+MAX_NODES = 200_000  # after aliases are expanded: the shipped files have < 1000
 
 
 class YamlSourceError(ValueError):
     """A file that is not readable YAML; the message names the file (and line)."""
 
+    def __init__(self, file: str, line: int | None, reason: str):
+        self.file, self.line, self.reason = str(file), line, reason
+        super().__init__(f"{self.file}:{line}: {reason}" if line else f"{self.file}: {reason}")
+
+    def problem(self) -> "Problem":
+        return Problem(self.file, self.line, "<file>", self.reason)
+
+
+def read_text(path: Path) -> str:
+    """A file's text (UTF-8); YamlSourceError naming the file, or the offset of a bad byte."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_BYTES:
+            raise YamlSourceError(path, None, f"{size} bytes, more than the {MAX_BYTES} a "
+                                              "YAML input may have")
+        return path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise YamlSourceError(path, None, f"cannot read: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise YamlSourceError(path, None, f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
+                                          f"at offset {exc.start})") from None
+
+
+def _check_limits(text: str, where: str) -> None:
+    """Walk the YAML events (no objects built) and refuse a nesting deeper than MAX_DEPTH or a
+    document of more than MAX_NODES nodes once its aliases are expanded."""
+    if len(text) > MAX_BYTES:
+        raise YamlSourceError(where, None, f"{len(text)} characters, more than the "
+                                           f"{MAX_BYTES} a YAML input may have")
+    open_nodes: list[list] = [[None, 0]]  # [anchor, expanded size so far] of open collections
+    anchored: dict[str, int] = {}  # anchor -> expanded size of its node
+    for event in YAML(typ="rt").parse(text):
+        line = event.start_mark.line + 1 if event.start_mark else None
+        if isinstance(event, CollectionStartEvent):
+            open_nodes.append([event.anchor, 0])
+            if len(open_nodes) - 1 > MAX_DEPTH:
+                raise YamlSourceError(where, line, f"nested more than {MAX_DEPTH} levels deep")
+            continue
+        if isinstance(event, CollectionEndEvent):
+            anchor, size = open_nodes.pop()
+            size += 1
+        elif isinstance(event, AliasEvent):
+            anchor, size = None, anchored.get(event.anchor, 1)
+        elif isinstance(event, ScalarEvent):
+            anchor, size = event.anchor, 1
+        else:
+            continue
+        if anchor:
+            anchored[anchor] = size
+        open_nodes[-1][1] += size
+        if open_nodes[-1][1] > MAX_NODES:
+            raise YamlSourceError(where, line, f"more than {MAX_NODES} values once its aliases "
+                                               "(*name) are expanded")
+
+
+def _parse(text: str, where: str):
+    """The round-trip document of ``text``, within the limits; YamlSourceError with the line."""
+    try:
+        _check_limits(text, where)
+        return YAML(typ="rt").load(text)
+    except YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        raise YamlSourceError(where, mark.line + 1 if mark else None,
+                              f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+
 
 def load_yaml(path: Path, text: str | None = None):
     """(document with line info, plain dict/list copy) of a YAML file."""
-    try:
-        text = path.read_text() if text is None else text
-    except OSError as exc:
-        raise YamlSourceError(f"{path}: cannot read: {exc.strerror}") from exc
-    try:
-        document = YAML(typ="rt").load(text)
-    except YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{path}:{mark.line + 1}" if mark else str(path)
-        raise YamlSourceError(f"{where}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    document = _parse(read_text(path) if text is None else text, str(path))
     return document, plain(document)
+
+
+def load_yaml_text(text: str, where: str):
+    """The plain value of a short YAML text (a command-line value); ``where`` names it."""
+    return plain(_parse(text, where))
 
 
 def plain(node):

@@ -247,7 +247,7 @@ def load_sweep(path: str | Path, text: str | None = None) -> Sweep:
     try:
         document, data = load_yaml(path, text)
     except YamlSourceError as exc:
-        raise SweepError([Problem(str(path), None, "<file>", str(exc))]) from None
+        raise SweepError([exc.problem()]) from None
     if not isinstance(data, dict):
         raise SweepError([Problem(str(path), 1, "<top>", "expected a mapping of keys")])
     try:

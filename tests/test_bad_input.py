@@ -1,0 +1,63 @@
+"""Bad YAML and bad numbers get a clear error before anything runs (exit 2, file:line, no
+traceback): alias bombs, deep nesting, bytes that are not UTF-8, --set values that are not
+YAML, times the integer-nanosecond grid cannot hold."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from cosim.app import locations
+from cosim.app.cli import EXIT_USAGE, main
+from support.yamlsource import MAX_DEPTH, MAX_NODES
+
+BOMB = "".join(f"{a}: &{a} [{', '.join([f'*{p}'] * 9) if p else ', '.join(['lol'] * 9)}]\n"
+               for p, a in zip(["", *"abcdefgh"], "abcdefghi"))  # 9^9 values once expanded
+
+
+@pytest.fixture
+def cosim(monkeypatch, capsys):
+    """main(args) -> (exit code, stderr); no FMU is built (every case fails before that)."""
+    monkeypatch.setattr(locations, "build_stale_fmus", lambda *_: [])
+
+    def run(*args):
+        code = main(list(args))
+        err = capsys.readouterr().err
+        assert "Traceback" not in err
+        return code, err
+    return run
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+@pytest.mark.parametrize("name, text, expected", [
+    ("bomb", BOMB, f"bomb.yaml:6: <file>: more than {MAX_NODES} values once its aliases"),
+    ("deep", "name: x\nstop_time: " + "[" * 5000 + "]" * 5000 + "\n",
+     f"deep.yaml:2: <file>: nested more than {MAX_DEPTH} levels deep"),
+    ("latin1", "name: caf\xe9\n", "latin1.yaml: <file>: not UTF-8 text (byte 0xe9 at offset 9)"),
+])
+def test_hostile_yaml_is_refused_quickly(tmp_path, cosim, command, name, text, expected):
+    path = tmp_path / f"{name}.yaml"
+    path.write_bytes(text.encode("latin-1"))
+    start = time.perf_counter()
+    code, err = cosim(command, str(path))
+    assert code == EXIT_USAGE and f"{path.parent}/{expected}" in err, err
+    assert time.perf_counter() - start < 5.0  # the bomb is never expanded (it would take GBs)
+
+
+@pytest.mark.parametrize("assignment, expected", [
+    ("controller.kp=[1, 2", "--set: controller.kp: not valid YAML: expected ',' or ']'"),
+    ("controller.step=1e-12", "units.controller.step: expected at least 1 ns, got 1e-12 s"),
+    ("controller.step=.inf", "units.controller.step: expected a finite time in s, got inf"),
+    ("controller.step=1.5e-9", "units.controller.step: 1.5e-09 s is not a whole number of "
+                               "nanoseconds"),
+    ("stop_time=1e300", "stop_time: expected at most 1e+06 s, got 1e+300 s"),
+    ("mechanics.decimation=1000000000000000000000000000000",
+     "units.mechanics.decimation: Input should be less than or equal to 1000000000"),
+])
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_bad_values_are_refused_before_the_run(tmp_path, cosim, command, assignment, expected):
+    code, err = cosim(command, "paper_ctc_twin", "--set", assignment, *(
+        ["-o", str(tmp_path / "x.mcap")] if command == "run" else []))
+    assert code == EXIT_USAGE and expected in err, err
+    assert not list(tmp_path.iterdir())  # no recording, no partial file
