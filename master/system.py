@@ -6,6 +6,7 @@ Everything here works from the FMUs' modelDescription alone (no instantiation), 
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,17 +42,27 @@ class System:
 
 def expand_name(desc: FmuDescription, name: str) -> list[str]:
     """'q' -> ['q[1]', ..., 'q[6]'] when q is an array; 'f_ext[3]' or a scalar as itself."""
-    if name in desc.variables:
+    return scalar_names(desc.variables, name)
+
+
+def scalar_names(variables: Collection[str], name: str) -> list[str]:
+    """:func:`expand_name` on a collection of an FMU's scalar variable names."""
+    if name in variables:
         return [name]
-    members = [v for v in desc.variables if v.startswith(name + "[") and
+    members = [v for v in variables if v.startswith(name + "[") and
                v[len(name) + 1:-1].isdigit()]
     return sorted(members, key=lambda v: int(v[len(name) + 1:-1]))
 
 
-def _expand_values(desc: FmuDescription, name: str, value) -> list[tuple[str, object]] | str:
-    names = expand_name(desc, name)
+def expand_values(variables: Collection[str], name: str, value, fmu: str
+                  ) -> list[tuple[str, object]] | str:
+    """A scenario's ``name: value`` as (scalar name, value) pairs, the way the master sets
+    them: a scalar sets every element of an array, a list sets each element, ``name[i]`` one
+    element. ``variables``: the scalar names of the FMU file ``fmu``. Returns a message saying
+    what is wrong instead when the name or the list's length does not fit."""
+    names = scalar_names(variables, name)
     if not names:
-        return f"no variable {name!r} in {desc.path.name}"
+        return f"no variable {name!r} in {fmu}"
     if isinstance(value, list):
         if len(value) != len(names):
             return f"{name} has {len(names)} elements, got a list of {len(value)}"
@@ -123,7 +134,7 @@ class _Builder:
                 continue
             for key, value in unit.parameters.items():
                 loc = ("units", name, "parameters", key)
-                expanded = _expand_values(desc, key, value)
+                expanded = expand_values(desc.variables, key, value, desc.path.name)
                 if isinstance(expanded, str):
                     self.problem(loc, expanded)
                     continue
@@ -137,7 +148,7 @@ class _Builder:
                         params[name][scalar] = v
             for key, value in unit.inputs.items():
                 loc = ("units", name, "inputs", key)
-                expanded = _expand_values(desc, key, value)
+                expanded = expand_values(desc.variables, key, value, desc.path.name)
                 if isinstance(expanded, str):
                     self.problem(loc, expanded)
                     continue

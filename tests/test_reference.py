@@ -22,10 +22,13 @@ import pytest
 from cosim.drivetrain import ElasticGear, elastic_joint_torque
 from cosim.friction import friction_torque
 from cosim.pmsm import air_gap_torque, drive_step, initial_state, motor_dq_derivative, park
-from cosim.app.reference import Plant, config_from_scenario, simulate
+from cosim.app import reference
+from cosim.app.reference import DiscreteController, Plant, config_from_scenario, simulate
 from cosim.app.verify import (ENERGY_BOUND, ERROR_BOUND_RAD, MIN_SHRINK, energy_balance,
                               joint_error, reference_energy, run_cosim)
 from cosim.app.locations import SCENARIO_DIR
+from master.scenario import load_scenario
+from master.system import expand_name, require_system
 
 ROOT = Path(__file__).resolve().parents[1]
 RIGID = SCENARIO_DIR / "paper_ctc_twin.yaml"
@@ -76,10 +79,93 @@ def test_scenario_parameters_reach_the_reference():
     assert np.all(config.controller.kp == 50) and np.all(config.mechanics.q0 == 0.1)
     assert config.mechanics.armature and not config.drivetrain.elastic
     assert config_from_scenario(ELASTIC).drivetrain.elastic
-    with pytest.raises(ValueError, match="does not model parameter"):
+    with pytest.raises(ValueError, match="no variable 'bogus' in mechanics.fmu"):
         config_from_scenario(RIGID, ["mechanics.bogus=1"])
-    with pytest.raises(ValueError, match="fidelity"):
+    with pytest.raises(ValueError, match="fidelity: the reference models ideal and averaged"):
         config_from_scenario(RIGID, ["drives.fidelity=switching"])
+    with pytest.raises(ValueError, match="drivetrain.parameters.T_C: T_C has 6 elements"):
+        config_from_scenario(RIGID, ["drivetrain.T_C=[1, 2]"])
+
+
+# what a unit's parameter sets in the reference's configuration (the elastic gear's J_m, k, d
+# where the unit has them); the controller's model friction as its discrete controller uses it
+def _model_friction(config):
+    return DiscreteController(config.controller, config.mechanics.q0).model.friction
+
+
+READS = {
+    "controller": {
+        "sample_time": lambda c: c.controller.sample_time,
+        "encoder_bits": lambda c: c.controller.encoder_bits,
+        "kp": lambda c: c.controller.kp, "kd": lambda c: c.controller.kd,
+        "theta0": lambda c: c.controller.theta0, "thetar": lambda c: c.controller.thetar,
+        "T_motion": lambda c: c.controller.T_motion,
+        "circle_radius": lambda c: c.controller.circle.radius,
+        "tau_amplitude": lambda c: c.controller.tau_amplitude,
+        "model_T_C": lambda c: _model_friction(c).T_C,
+        "model_T_brk": lambda c: _model_friction(c).T_brk,
+        "model_w_brk": lambda c: _model_friction(c).w_brk,
+        "model_f_v": lambda c: _model_friction(c).f_v},
+    "drives": {name: (lambda c, name=name: getattr(c.drives, name))
+               for name in ("R", "L_d", "L_q", "psi", "pole_pairs", "tau_peak", "v_dc", "f_pwm",
+                            "dead_time", "encoder_bits")},
+    "drivetrain": {
+        "n": lambda c: c.drivetrain.n, "J_m": lambda c: c.drivetrain.J_m,
+        "k": lambda c: c.drivetrain.k, "d": lambda c: c.drivetrain.d,
+        **{name: (lambda c, name=name: getattr(c.drivetrain.friction, name))
+           for name in ("T_C", "T_brk", "w_brk", "f_v")}},
+    "mechanics": {"q0": lambda c: c.mechanics.q0, "qd0": lambda c: c.mechanics.qd0},
+}
+SHIPPED = sorted(SCENARIO_DIR.glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_every_shipped_scenario_has_a_reference_configuration(path, fmu_dir):
+    """Each shipped scenario the reference can model (no events, no switching inverter) gets a
+    configuration, and it holds what the scenario's FMUs run with: the master's parameter
+    values on top of the built FMU's start values (its modelDescription.xml)."""
+    scenario = load_scenario(path)
+    fidelities = [unit.parameters.get("fidelity") for unit in scenario.model.units.values()]
+    if scenario.model.events:
+        with pytest.raises(ValueError, match="the reference does not model events"):
+            config_from_scenario(path)
+        return
+    if "switching" in fidelities:
+        with pytest.raises(ValueError, match="not 'switching'"):
+            config_from_scenario(path)
+        return
+    config = config_from_scenario(path)
+    system = require_system(scenario, [fmu_dir])
+    checked = 0
+    for unit, desc in system.descriptions.items():
+        for name, read in READS[unit].items():
+            scalars = expand_name(desc, name)
+            if not scalars:
+                continue  # not a parameter of this unit (the rigid gear's k, say)
+            runs_with = [float(system.parameters[unit].get(s, desc.variables[s].start))
+                         for s in scalars]
+            np.testing.assert_array_equal(np.atleast_1d(read(config)), runs_with,
+                                          err_msg=f"{path.stem}: {unit}.{name}")
+            checked += 1
+    assert checked >= 30
+
+
+def test_a_table_parameter_the_reference_does_not_model_is_named(monkeypatch):
+    """A unit that gains a parameter (new physics) the reference has no model of: an error
+    naming it, whether the scenario sets it or not."""
+    from fmu_sources.variables import Table, Var
+
+    tables = dict(reference._tables())
+    backlash = Var("backlash", "parameter", "fixed", start=0.0, unit="rad")
+    tables["drivetrain"] = Table(tables["drivetrain"].variables + (backlash,))
+    monkeypatch.setattr(reference, "_tables", lambda: tables)
+    with pytest.raises(ValueError, match=r"does not model parameter\(s\) backlash of "
+                                         r"drivetrain.fmu \(its start values\)"):
+        config_from_scenario(RIGID)
+    with pytest.raises(ValueError, match=r"paper_ctc_twin.yaml.*drivetrain.parameters.backlash:"
+                                         r" the reference does not model parameter\(s\) "
+                                         "backlash"):
+        config_from_scenario(RIGID, ["drivetrain.backlash=0.001"])
 
 
 @pytest.mark.parametrize("path", [RIGID, ELASTIC], ids=["rigid", "elastic"])

@@ -1,7 +1,7 @@
 """Monolithic reference of the twin: one stiff solver between the discrete events, no FMI.
 
 The co-simulation splits the twin into units that exchange held signals once per communication
-step (DESIGN section 4). This module simulates the same physics in one piece, so the
+step (docs/architecture.md). This module simulates the same physics in one piece, so the
 co-simulation's coupling error can be measured against it (``cosim verify``):
 
 * continuous state ``y = [q, qd, i_d, i_q, (theta_m, omega_m), energies]``: the arm (Pinocchio
@@ -27,45 +27,35 @@ averaged inverter or the ideal torque source), events, a non-zero ``f_ext`` and 
 efficiency below 1 (it makes the torque discontinuous in the power-flow direction).
 
 Parameters: :func:`config_from_scenario` reads the scenario YAML with
-:func:`master.scenario.load_scenario` and takes each unit's parameters from it, the rest from
-the robot file the unit would use (the packaged ``at_00011.yaml`` unless ``robot_file`` is
-set). The mapping, unit (by FMU) -> parameter -> robot-file default:
+:func:`master.scenario.load_scenario`. Each unit's parameter names, array sizes and defaults
+are those of the unit's variable table in :mod:`fmu_sources` (the FMU's start values; the
+table is found by the FMU's file stem); the scenario's ``parameters:`` are set on top as the
+master sets them (:func:`master.system.expand_values`). The ``_*_config`` functions below read
+every parameter of the table into the physics it sets; a parameter none of them reads (the
+unit's numerics aside: ``substeps``, ``solver``) is physics the reference does not model, and
+an error names it. Where each parameter goes:
 
-=====================  ===========================  ==========================================
-unit (FMU)             scenario parameter           default (robot file)
-=====================  ===========================  ==========================================
-controller             mode, trajectory             computed_torque, joint
-                       sample_time                  1e-3 s
-                       encoder_bits                 drive.encoder_bits
-                       velocity_source              encoder_difference
-                       friction_feedforward         measured
-                       model_friction               coulomb_viscous
-                       model_armature               true
-                       model_payload_mass           0 kg (point mass at the flange)
-                       kp, kd                       paper.ctc_gains
-                       theta0, thetar, T_motion     paper.ctc_motion (deg -> rad)
-                       circle_center, _radius,      paper.circle (deg -> rad)
-                       _zyz, ik_branch
-                       tau_amplitude, tau_period    paper.fd_torque
-drives / ideal_drives  fidelity                     averaged (ideal for ideal_drives.fmu)
-                       pole_pairs, R, L_d, L_q,     motors.*
-                       psi, tau_peak
-                       v_dc, f_pwm, dead_time,      drive.*
-                       bandwidth_hz, encoder_bits
-drivetrain(_elastic)   friction_model               friction.model
-                       n, eta                       gear_ratios, gear_efficiency
-                       T_brk, w_brk, T_C, f_v       friction.*
-                       J_m, k, d (elastic)          motors.rotor_inertia, gear_stiffness.*
-mechanics              armature                     true
-                       payload_mass, payload_com    0 kg (added to the file's payload)
-                       q0, qd0                      0 rad, 0 rad/s
-=====================  ===========================  ==========================================
-
-Numerical parameters of the units (steps, ``substeps``, ``solver``) do not exist here.
+=====================  ===================================================================
+unit (FMU)             parameters -> :class:`ReferenceConfig`
+=====================  ===================================================================
+controller             robot_file, model_payload_mass -> the controller's model robot;
+                       mode, trajectory, sample_time, encoder_bits, velocity_source,
+                       friction_feedforward, model_armature, kp, kd, theta0, thetar,
+                       T_motion, circle_*, ik_branch, tau_amplitude, tau_period; model_friction
+                       and model_T_brk, model_w_brk, model_T_C, model_f_v -> its friction
+drives                 fidelity (ideal, averaged), pole_pairs, R, L_d, L_q, psi, tau_peak,
+                       v_dc, f_pwm, dead_time, bandwidth_hz, encoder_bits -> DriveParams
+ideal_drives           k_t, tau_peak (the rest of DriveParams, e.g. the PWM grid the
+                       reference steps on: drives.fmu's start values)
+drivetrain(_elastic)   friction_model, T_brk, w_brk, T_C, f_v; n; eta (1 only);
+                       elastic: J_m, k, d
+mechanics              robot_file, payload_mass, payload_com -> the arm; armature; q0, qd0
+=====================  ===================================================================
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -81,12 +71,13 @@ from cosim.pmsm import (DriveParams, DriveState, clarke, current_controller, cur
                         dq_to_abc, encoder_angle, initial_state, park)
 from cosim.robot import Friction, Inertial, Robot, load_robot, merge_inertials, pinocchio_model
 from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
+from fmu_sources.controller import TRAJECTORIES, VELOCITY_SOURCES
+from master.scenario import Scenario, ScenarioError, load_scenario
+from master.system import expand_values, scalar_names
 
 N = 6
-TRAJECTORIES = ("joint", "circle", "hold")
 REFERENCE_FIDELITIES = ("ideal", "averaged")
-VELOCITY_SOURCES = ("encoder_difference", "measured")
-# unit roles by FMU file name
+# unit roles by FMU file stem (also the name of the unit's variable table in fmu_sources)
 _ROLES = {"controller": "controller", "drives": "drives", "ideal_drives": "drives",
           "drivetrain": "drivetrain", "drivetrain_elastic": "drivetrain",
           "mechanics": "mechanics"}
@@ -110,7 +101,7 @@ class ControllerConfig:
     encoder_bits: int
     velocity_source: str
     friction_feedforward: str
-    model_friction: str
+    model_friction: Friction  # the friction of the controller's model (its model and data)
     model_armature: bool
     kp: np.ndarray  # (6,)
     kd: np.ndarray  # (6,)
@@ -131,9 +122,10 @@ class DrivetrainConfig:
     n: np.ndarray
     eta: np.ndarray
     friction: Friction
-    J_m: np.ndarray  # kg*m^2 (elastic: the drivetrain's rotors)
-    k: np.ndarray  # N*m/rad, joint side (elastic)
-    d: np.ndarray  # N*m*s/rad, joint side (elastic)
+    # elastic only (the rigid gear's rotors are the mechanics' armature): NaN for the rigid one
+    J_m: np.ndarray  # kg*m^2, the drivetrain's rotors
+    k: np.ndarray  # N*m/rad, joint side
+    d: np.ndarray  # N*m*s/rad, joint side
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,172 +147,193 @@ class ReferenceConfig:
     mechanics: MechanicsConfig
 
 
+@functools.cache
+def _tables() -> dict:
+    """FMU file stem -> the unit's variable table (:class:`fmu_sources.variables.Table`)."""
+    from fmu_sources.build import project_units
+
+    return {spec.name: spec.table for spec in project_units()}
+
+
 class _UnitParameters:
-    """One unit's ``parameters:`` mapping, read like the master expands it: ``name: value``
-    (a scalar sets every element of an array), ``name: [list]`` or ``name[i]: value``."""
+    """One unit's parameters as its FMU starts with them: the start values of the unit's
+    variable table, with the scenario's ``parameters:`` set on top as the master sets them
+    (a scalar sets every element of an array, ``name: [list]`` each, ``name[i]: value`` one).
+    The configs read them by name (:meth:`scalar`, :meth:`array`); :meth:`check_all_read`
+    then names the parameters none of them read."""
 
-    def __init__(self, unit: str, values: dict):
-        self.unit, self.values = unit, dict(values)
-        self.used: set[str] = set()
+    def __init__(self, unit: str, stem: str, values: dict, scenario: Scenario | None = None):
+        self.unit, self.fmu, self.scenario = unit, f"{stem}.fmu", scenario
+        variables = _tables()[stem].variables
+        self.values = {v.name: v.start for v in variables if v.causality == "parameter"}
+        self.keys: dict[str, str] = {}  # scalar name -> the scenario key that set it
+        self.read: set[str] = set()
+        names = [v.name for v in variables]
+        for key, value in values.items():
+            expanded = expand_values(names, key, value, self.fmu)
+            if isinstance(expanded, str):
+                raise self._error(key, expanded)
+            for scalar, v in expanded:
+                self.values[scalar] = v
+                self.keys[scalar] = key
 
-    def scalar(self, name: str, default):
-        if name not in self.values:
-            return default
-        self.used.add(name)
-        value = self.values[name]
-        if isinstance(value, list):
-            raise ValueError(f"{self.unit}.{name}: expected a scalar, got a list {value}")
+    def _error(self, key: str, message: str) -> ValueError:
+        if self.scenario is None:
+            return ValueError(f"{self.unit}.{key}: {message}")
+        return ScenarioError([self.scenario.problem(("units", self.unit, "parameters", key),
+                                                    message)])
+
+    def error(self, name: str, message: str) -> ValueError:
+        """An error about parameter (or array) ``name``, at the scenario key that set it."""
+        keys = [key for scalar, key in self.keys.items() if scalar.split("[")[0] == name]
+        if keys:
+            return self._error(keys[0], message)
+        return ValueError(f"{self.unit}.{name}: {message} (the start value of {self.fmu})")
+
+    def _names(self, name: str) -> list[str]:
+        names = scalar_names(self.values, name)
+        if not names:
+            raise ValueError(f"{self.fmu}: its variable table has no parameter {name!r}, which "
+                             "the reference reads (cosim/app/reference.py)")
+        self.read.update(names)
+        return names
+
+    def scalar(self, name: str):
+        names = self._names(name)
+        if names != [name]:
+            raise ValueError(f"{self.fmu}: {name} is an array; the reference reads a scalar")
+        return self.values[name]
+
+    def array(self, name: str) -> np.ndarray:
+        names = self._names(name)
+        if names == [name]:
+            raise ValueError(f"{self.fmu}: {name} is a scalar; the reference reads an array")
+        try:
+            return np.array([self.values[n] for n in names], dtype=float)
+        except (TypeError, ValueError):
+            raise self.error(name, f"expected numbers, got {[self.values[n] for n in names]}"
+                             ) from None
+
+    def choice(self, name: str, allowed) -> str:
+        value = self.scalar(name)
+        if value not in allowed:
+            raise self.error(name, f"expected one of {', '.join(allowed)}, got {value!r}")
         return value
 
-    def array(self, name: str, default) -> np.ndarray:
-        out = np.array(default, dtype=float, copy=True)
-        if name in self.values:
-            self.used.add(name)
-            value = self.values[name]
-            if isinstance(value, list) and len(value) != out.size:
-                raise ValueError(f"{self.unit}.{name}: expected {out.size} values, got "
-                                 f"{len(value)}")
-            out[:] = np.asarray(value, dtype=float)
-        for key, value in self.values.items():
-            if key.startswith(name + "[") and key.endswith("]"):
-                index = int(key[len(name) + 1:-1])
-                if not 1 <= index <= out.size:
-                    raise ValueError(f"{self.unit}.{key}: index out of 1..{out.size}")
-                out[index - 1] = float(value)
-                self.used.add(key)
-        return out
-
-    def check_all_used(self, numerics: set[str] = frozenset()) -> None:
-        unknown = sorted(k for k in self.values if k not in self.used
-                         and k.split("[")[0] not in numerics)
-        if unknown:
-            raise ValueError(f"{self.unit}: the reference does not model parameter(s) "
-                             f"{', '.join(unknown)}")
+    def check_all_read(self, numerics: set[str] = frozenset()) -> None:
+        """Every parameter of the table went into the physics (or is numerics only)."""
+        unread = [n for n in self.values if n not in self.read
+                  and n.split("[")[0] not in numerics]
+        if not unread:
+            return
+        names = ", ".join(dict.fromkeys(n.split("[")[0] for n in unread))
+        message = f"the reference does not model parameter(s) {names} of {self.fmu}"
+        set_here = [n for n in unread if n in self.keys]
+        if set_here:
+            raise self._error(self.keys[set_here[0]], message)
+        raise ValueError(f"{self.unit}: {message} (its start values)")
 
 
-def _robot_of(params: _UnitParameters) -> Robot:
-    path = params.scalar("robot_file", "")
-    return load_robot(path or None)
-
-
-def _choice(unit: str, name: str, value, allowed) -> str:
-    if value not in allowed:
-        raise ValueError(f"{unit}.{name}: expected one of {allowed}, got {value!r}")
-    return value
+def _robot_of(p: _UnitParameters) -> Robot:
+    return load_robot(p.scalar("robot_file") or None)
 
 
 def _controller_config(p: _UnitParameters) -> ControllerConfig:
     robot = _robot_of(p)
-    paper = robot.paper
-    ctc, circle, gains, fd = (paper["ctc_motion"], paper["circle"], paper["ctc_gains"],
-                              paper["fd_torque"])
-    mass = float(p.scalar("model_payload_mass", 0.0))
+    mass = float(p.scalar("model_payload_mass"))
     if mass < 0:
-        raise ValueError(f"{p.unit}.model_payload_mass: expected >= 0 kg, got {mass}")
+        raise p.error("model_payload_mass", f"expected >= 0 kg, got {mass}")
     if mass > 0:
         robot = robot.with_payload(mass)
-    branch = p.scalar("ik_branch", "")
-    Ts = float(p.scalar("sample_time", 1e-3))
+    branch = p.scalar("ik_branch")
+    Ts = float(p.scalar("sample_time"))
     if not Ts > 0:
-        raise ValueError(f"{p.unit}.sample_time: expected > 0 s, got {Ts}")
-    T_motion = float(p.scalar("T_motion", float(ctc["T"])))
+        raise p.error("sample_time", f"expected > 0 s, got {Ts}")
+    T_motion = float(p.scalar("T_motion"))
+    model_friction = Friction(p.choice("model_friction", MODELS), p.array("model_T_brk"),
+                              p.array("model_w_brk"), p.array("model_T_C"),
+                              p.array("model_f_v"))
     config = ControllerConfig(
-        robot=robot,
-        mode=_choice(p.unit, "mode", p.scalar("mode", "computed_torque"), MODES),
-        trajectory=_choice(p.unit, "trajectory", p.scalar("trajectory", "joint"), TRAJECTORIES),
-        sample_time=Ts,
-        encoder_bits=int(p.scalar("encoder_bits", robot.drive.encoder_bits)),
-        velocity_source=_choice(p.unit, "velocity_source",
-                                p.scalar("velocity_source", "encoder_difference"),
-                                VELOCITY_SOURCES),
-        friction_feedforward=_choice(p.unit, "friction_feedforward",
-                                     p.scalar("friction_feedforward", "measured"),
-                                     FRICTION_FEEDFORWARD),
-        model_friction=_choice(p.unit, "model_friction",
-                               p.scalar("model_friction", "coulomb_viscous"), MODELS),
-        model_armature=bool(p.scalar("model_armature", True)),
-        kp=p.array("kp", np.full(N, gains["kp"])),
-        kd=p.array("kd", np.full(N, gains["kd"])),
-        theta0=p.array("theta0", np.deg2rad(ctc["theta0_deg"])),
-        thetar=p.array("thetar", np.deg2rad(ctc["thetar_deg"])),
+        robot=robot, mode=p.choice("mode", MODES),
+        trajectory=p.choice("trajectory", TRAJECTORIES), sample_time=Ts,
+        encoder_bits=int(p.scalar("encoder_bits")),
+        velocity_source=p.choice("velocity_source", VELOCITY_SOURCES),
+        friction_feedforward=p.choice("friction_feedforward", FRICTION_FEEDFORWARD),
+        model_friction=model_friction, model_armature=bool(p.scalar("model_armature")),
+        kp=p.array("kp"), kd=p.array("kd"), theta0=p.array("theta0"), thetar=p.array("thetar"),
         T_motion=T_motion,
-        circle=Circle(p.array("circle_center", circle["center"]),
-                      float(p.scalar("circle_radius", circle["radius"])),
-                      p.array("circle_zyz", np.deg2rad(circle["zyz_deg"])), T_motion),
+        circle=Circle(p.array("circle_center"), float(p.scalar("circle_radius")),
+                      p.array("circle_zyz"), T_motion),
         ik_branch=tuple(s.strip() for s in branch.split(",")) if branch else None,
-        tau_amplitude=float(p.scalar("tau_amplitude", fd["amplitude"])),
-        tau_period=float(p.scalar("tau_period", fd["period"])))
-    p.check_all_used()
+        tau_amplitude=float(p.scalar("tau_amplitude")),
+        tau_period=float(p.scalar("tau_period")))
+    p.check_all_read()
     return config
 
 
+def _drive_params(p: _UnitParameters) -> DriveParams:
+    """The drives unit's (drives.fmu) motor and drive data."""
+    try:
+        return DriveParams(
+            R=p.array("R"), L_d=p.array("L_d"), L_q=p.array("L_q"), psi=p.array("psi"),
+            pole_pairs=p.array("pole_pairs"), tau_peak=p.array("tau_peak"),
+            v_dc=float(p.scalar("v_dc")), f_pwm=float(p.scalar("f_pwm")),
+            dead_time=float(p.scalar("dead_time")),
+            current_bandwidth_hz=float(p.scalar("bandwidth_hz")),
+            encoder_bits=int(p.scalar("encoder_bits")))
+    except ValueError as exc:
+        raise ValueError(f"{p.unit} ({p.fmu}): {exc}") from None
+
+
 def _drives_config(p: _UnitParameters, ideal_unit: bool) -> tuple[DriveParams, str]:
-    robot = load_robot()  # the drives FMUs' start values: the packaged robot file
-    m, d = robot.motors, robot.drive
-    fidelity = "ideal" if ideal_unit else p.scalar("fidelity", "averaged")
-    _choice(p.unit, "fidelity", fidelity, REFERENCE_FIDELITIES)
-    tau_peak = p.array("tau_peak", m.tau_peak)
-    pole_pairs = m.pole_pairs.astype(float)
-    psi = m.psi.copy()
-    if ideal_unit:  # ideal_drives.fmu: k_t = 1.5 p psi is its only motor datum
-        psi = p.array("k_t", m.k_t) / (1.5 * pole_pairs)
-        params = DriveParams.from_robot(robot)
-        params = replace(params, psi=psi, tau_peak=tau_peak)
+    if ideal_unit:  # ideal_drives.fmu: k_t = 1.5 p psi and tau_peak are its only motor data
+        params = _drive_params(_UnitParameters("drives", "drives", {}))
+        params = replace(params, psi=p.array("k_t") / (1.5 * params.pole_pairs),
+                         tau_peak=p.array("tau_peak"))
+        fidelity = "ideal"
     else:
-        params = DriveParams(
-            R=p.array("R", m.R), L_d=p.array("L_d", m.L_d), L_q=p.array("L_q", m.L_q),
-            psi=p.array("psi", psi), pole_pairs=p.array("pole_pairs", pole_pairs),
-            tau_peak=tau_peak, v_dc=float(p.scalar("v_dc", d.v_dc)),
-            f_pwm=float(p.scalar("f_pwm", d.f_pwm)),
-            dead_time=float(p.scalar("dead_time", d.dead_time)),
-            current_bandwidth_hz=float(p.scalar("bandwidth_hz", d.current_bandwidth_hz)),
-            encoder_bits=int(p.scalar("encoder_bits", d.encoder_bits)))
-    p.check_all_used()
+        fidelity = p.scalar("fidelity")
+        if fidelity not in REFERENCE_FIDELITIES:
+            raise p.error("fidelity", f"the reference models {' and '.join(REFERENCE_FIDELITIES)}"
+                                      f" drives, not {fidelity!r}")
+        params = _drive_params(p)
+    p.check_all_read()
     return params, fidelity
 
 
 def _drivetrain_config(p: _UnitParameters, elastic: bool) -> DrivetrainConfig:
-    robot = load_robot()
-    fr = robot.friction
-    friction = Friction(_choice(p.unit, "friction_model", p.scalar("friction_model", fr.model),
-                                MODELS),
-                        p.array("T_brk", fr.T_brk), p.array("w_brk", fr.w_brk),
-                        p.array("T_C", fr.T_C), p.array("f_v", fr.f_v))
+    friction = Friction(p.choice("friction_model", MODELS), p.array("T_brk"), p.array("w_brk"),
+                        p.array("T_C"), p.array("f_v"))
+    not_rigid = np.full(N, np.nan)
     config = DrivetrainConfig(
-        elastic=elastic, n=p.array("n", robot.gear_ratio),
-        eta=p.array("eta", robot.gear_efficiency), friction=friction,
-        J_m=p.array("J_m", robot.motors.J_m) if elastic else robot.motors.J_m.copy(),
-        k=p.array("k", robot.k_gear) if elastic else robot.k_gear.copy(),
-        d=p.array("d", robot.d_gear) if elastic else robot.d_gear.copy())
+        elastic=elastic, n=p.array("n"), eta=p.array("eta"), friction=friction,
+        J_m=p.array("J_m") if elastic else not_rigid, k=p.array("k") if elastic else not_rigid,
+        d=p.array("d") if elastic else not_rigid)
     if np.any(config.eta != 1.0):
-        raise ValueError(f"{p.unit}.eta: the reference models ideal gears (eta = 1), got "
-                         f"{config.eta.tolist()}")
-    p.check_all_used(_NUMERICS["drivetrain"])
+        raise p.error("eta", f"the reference models ideal gears (eta = 1), got "
+                             f"{config.eta.tolist()}")
+    p.check_all_read(_NUMERICS["drivetrain"])
     return config
 
 
 def _mechanics_config(p: _UnitParameters) -> MechanicsConfig:
     robot = _robot_of(p)
-    mass = float(p.scalar("payload_mass", 0.0))
+    mass = float(p.scalar("payload_mass"))
+    com = p.array("payload_com")
     if mass < 0:
-        raise ValueError(f"{p.unit}.payload_mass: expected >= 0 kg, got {mass}")
+        raise p.error("payload_mass", f"expected >= 0 kg, got {mass}")
     if mass > 0:  # as the mechanics unit: a point mass merged with the file's payload
-        point = Inertial(mass, p.array("payload_com", np.zeros(3)), np.zeros((3, 3)))
+        point = Inertial(mass, com, np.zeros((3, 3)))
         merged = merge_inertials(robot.payload, point) if robot.payload.mass > 0 else point
         robot = robot.with_payload(merged.mass, merged.com, merged.inertia)
-    else:
-        p.array("payload_com", np.zeros(3))
-    config = MechanicsConfig(robot, bool(p.scalar("armature", True)),
-                             p.array("q0", np.zeros(N)), p.array("qd0", np.zeros(N)))
-    p.check_all_used(_NUMERICS["mechanics"])
+    config = MechanicsConfig(robot, bool(p.scalar("armature")), p.array("q0"), p.array("qd0"))
+    p.check_all_read(_NUMERICS["mechanics"])
     return config
 
 
 def config_from_scenario(path: str | Path, overrides=(), stop_time: float | None = None
                          ) -> ReferenceConfig:
     """The reference's parameters for a scenario file (with ``--set``-style overrides)."""
-    from master.scenario import load_scenario
-
     scenario = load_scenario(path, list(overrides))
     model = scenario.model
     if model.events:
@@ -343,7 +356,7 @@ def config_from_scenario(path: str | Path, overrides=(), stop_time: float | None
 
     def params(role):
         name, stem, unit = roles[role]
-        return _UnitParameters(name, unit.parameters), stem
+        return _UnitParameters(name, stem, unit.parameters, scenario), stem
 
     p, _ = params("controller")
     controller = _controller_config(p)
@@ -377,7 +390,8 @@ class DiscreteController:
         self.n = robot.gear_ratio.copy()
         self.gains = Gains(config.kp, config.kd)
         self.model = ControllerModel(robot, armature=config.model_armature,
-                                     friction_model=config.model_friction)
+                                     friction_model=config.model_friction.model,
+                                     friction=config.model_friction)
         self.encoder = Encoder(self.n, config.encoder_bits)
         self.velocity = DifferenceVelocity(self.encoder.joint_angle(q0), config.sample_time)
         if config.trajectory == "joint":
