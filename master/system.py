@@ -75,13 +75,15 @@ def _parse_endpoint(text: str) -> tuple[str, str] | None:
     return (unit, var) if unit and var else None
 
 
-def _check_value_type(var, value) -> str | None:
+def value_type_problem(type_: str, value) -> str | None:
+    """Why a scenario's value does not fit an FMI variable of type ``type_`` (Real, Integer,
+    Boolean, String); None when it fits."""
     kinds = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
-    allowed = kinds.get(var.type, (object,))
-    if isinstance(value, bool) and var.type != "Boolean":
-        return f"expected a {var.type} value, got {value!r}"
+    allowed = kinds.get(type_, (object,))
+    if isinstance(value, bool) and type_ != "Boolean":
+        return f"expected a {type_} value, got {value!r}"
     if not isinstance(value, allowed):
-        return f"expected a {var.type} value, got {value!r}"
+        return f"expected a {type_} value, got {value!r}"
     return None
 
 
@@ -142,7 +144,7 @@ class _Builder:
                     var = desc.variables[scalar]
                     if var.causality not in ("parameter", "input"):
                         self.problem(loc, f"{scalar} is an {var.causality}, not a parameter")
-                    elif (message := _check_value_type(var, v)) is not None:
+                    elif (message := value_type_problem(var.type, v)) is not None:
                         self.problem(loc, message)
                     else:
                         params[name][scalar] = v

@@ -1,5 +1,9 @@
 """The monolithic reference (cosim.app.reference) and the co-simulation measured against it.
 
+Its configuration: every shipped scenario it can model gets one, holding what the scenario's
+built FMUs run with (the master's parameter values over the FMUs' start values); a unit
+parameter it has no model of is an error that names it.
+
 Reference self-checks: its right-hand side agrees with the library models it writes out
 (cosim.pmsm, cosim.friction, cosim.drivetrain, Pinocchio), its Jacobian with finite
 differences, its mechanics conserves energy with no motor torque and no friction, its PMSM

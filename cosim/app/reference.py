@@ -73,7 +73,7 @@ from cosim.robot import Friction, Inertial, Robot, load_robot, merge_inertials, 
 from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
 from fmu_sources.controller import TRAJECTORIES, VELOCITY_SOURCES
 from master.scenario import Scenario, ScenarioError, load_scenario
-from master.system import expand_values, scalar_names
+from master.system import expand_values, scalar_names, value_type_problem
 
 N = 6
 REFERENCE_FIDELITIES = ("ideal", "averaged")
@@ -166,6 +166,7 @@ class _UnitParameters:
         self.unit, self.fmu, self.scenario = unit, f"{stem}.fmu", scenario
         variables = _tables()[stem].variables
         self.values = {v.name: v.start for v in variables if v.causality == "parameter"}
+        self.types = {v.name: v.type for v in variables}
         self.keys: dict[str, str] = {}  # scalar name -> the scenario key that set it
         self.read: set[str] = set()
         names = [v.name for v in variables]
@@ -174,6 +175,8 @@ class _UnitParameters:
             if isinstance(expanded, str):
                 raise self._error(key, expanded)
             for scalar, v in expanded:
+                if (message := value_type_problem(self.types[scalar], v)) is not None:
+                    raise self._error(key, message)
                 self.values[scalar] = v
                 self.keys[scalar] = key
 
@@ -199,20 +202,18 @@ class _UnitParameters:
         return names
 
     def scalar(self, name: str):
+        """The value (float for a Real, else int, bool or str as the table types it)."""
         names = self._names(name)
         if names != [name]:
             raise ValueError(f"{self.fmu}: {name} is an array; the reference reads a scalar")
-        return self.values[name]
+        value = self.values[name]
+        return float(value) if self.types[name] == "Real" else value
 
     def array(self, name: str) -> np.ndarray:
         names = self._names(name)
         if names == [name]:
             raise ValueError(f"{self.fmu}: {name} is a scalar; the reference reads an array")
-        try:
-            return np.array([self.values[n] for n in names], dtype=float)
-        except (TypeError, ValueError):
-            raise self.error(name, f"expected numbers, got {[self.values[n] for n in names]}"
-                             ) from None
+        return np.array([self.values[n] for n in names], dtype=float)
 
     def choice(self, name: str, allowed) -> str:
         value = self.scalar(name)
@@ -240,33 +241,32 @@ def _robot_of(p: _UnitParameters) -> Robot:
 
 def _controller_config(p: _UnitParameters) -> ControllerConfig:
     robot = _robot_of(p)
-    mass = float(p.scalar("model_payload_mass"))
+    mass = p.scalar("model_payload_mass")
     if mass < 0:
         raise p.error("model_payload_mass", f"expected >= 0 kg, got {mass}")
     if mass > 0:
         robot = robot.with_payload(mass)
     branch = p.scalar("ik_branch")
-    Ts = float(p.scalar("sample_time"))
+    Ts = p.scalar("sample_time")
     if not Ts > 0:
         raise p.error("sample_time", f"expected > 0 s, got {Ts}")
-    T_motion = float(p.scalar("T_motion"))
+    T_motion = p.scalar("T_motion")
     model_friction = Friction(p.choice("model_friction", MODELS), p.array("model_T_brk"),
                               p.array("model_w_brk"), p.array("model_T_C"),
                               p.array("model_f_v"))
     config = ControllerConfig(
         robot=robot, mode=p.choice("mode", MODES),
         trajectory=p.choice("trajectory", TRAJECTORIES), sample_time=Ts,
-        encoder_bits=int(p.scalar("encoder_bits")),
+        encoder_bits=p.scalar("encoder_bits"),
         velocity_source=p.choice("velocity_source", VELOCITY_SOURCES),
         friction_feedforward=p.choice("friction_feedforward", FRICTION_FEEDFORWARD),
-        model_friction=model_friction, model_armature=bool(p.scalar("model_armature")),
+        model_friction=model_friction, model_armature=p.scalar("model_armature"),
         kp=p.array("kp"), kd=p.array("kd"), theta0=p.array("theta0"), thetar=p.array("thetar"),
         T_motion=T_motion,
-        circle=Circle(p.array("circle_center"), float(p.scalar("circle_radius")),
+        circle=Circle(p.array("circle_center"), p.scalar("circle_radius"),
                       p.array("circle_zyz"), T_motion),
         ik_branch=tuple(s.strip() for s in branch.split(",")) if branch else None,
-        tau_amplitude=float(p.scalar("tau_amplitude")),
-        tau_period=float(p.scalar("tau_period")))
+        tau_amplitude=p.scalar("tau_amplitude"), tau_period=p.scalar("tau_period"))
     p.check_all_read()
     return config
 
@@ -277,10 +277,8 @@ def _drive_params(p: _UnitParameters) -> DriveParams:
         return DriveParams(
             R=p.array("R"), L_d=p.array("L_d"), L_q=p.array("L_q"), psi=p.array("psi"),
             pole_pairs=p.array("pole_pairs"), tau_peak=p.array("tau_peak"),
-            v_dc=float(p.scalar("v_dc")), f_pwm=float(p.scalar("f_pwm")),
-            dead_time=float(p.scalar("dead_time")),
-            current_bandwidth_hz=float(p.scalar("bandwidth_hz")),
-            encoder_bits=int(p.scalar("encoder_bits")))
+            v_dc=p.scalar("v_dc"), f_pwm=p.scalar("f_pwm"), dead_time=p.scalar("dead_time"),
+            current_bandwidth_hz=p.scalar("bandwidth_hz"), encoder_bits=p.scalar("encoder_bits"))
     except ValueError as exc:
         raise ValueError(f"{p.unit} ({p.fmu}): {exc}") from None
 
@@ -318,7 +316,7 @@ def _drivetrain_config(p: _UnitParameters, elastic: bool) -> DrivetrainConfig:
 
 def _mechanics_config(p: _UnitParameters) -> MechanicsConfig:
     robot = _robot_of(p)
-    mass = float(p.scalar("payload_mass"))
+    mass = p.scalar("payload_mass")
     com = p.array("payload_com")
     if mass < 0:
         raise p.error("payload_mass", f"expected >= 0 kg, got {mass}")
@@ -326,7 +324,7 @@ def _mechanics_config(p: _UnitParameters) -> MechanicsConfig:
         point = Inertial(mass, com, np.zeros((3, 3)))
         merged = merge_inertials(robot.payload, point) if robot.payload.mass > 0 else point
         robot = robot.with_payload(merged.mass, merged.com, merged.inertia)
-    config = MechanicsConfig(robot, bool(p.scalar("armature")), p.array("q0"), p.array("qd0"))
+    config = MechanicsConfig(robot, p.scalar("armature"), p.array("q0"), p.array("qd0"))
     p.check_all_read(_NUMERICS["mechanics"])
     return config
 
