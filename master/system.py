@@ -330,6 +330,9 @@ class _Builder:
                 self.problem(loc, f"{unit}.{var} is a {v.variability} {v.causality}; events set "
                              "inputs or tunable parameters")
                 continue
+            if (message := value_type_problem(v.type, event.value)) is not None:
+                self.problem(("events", i, "value"), f"{unit}.{var}: {message}")
+                continue
             t_ns = to_ns(event.time)
             if t_ns % steps[unit]:
                 self.problem(("events", i, "time"), f"t = {event.time:g} s is not a "

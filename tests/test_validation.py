@@ -28,6 +28,9 @@ CASES = {
     "event between communication points": (_with_event(time="0.0105"), "0.0105",
                                            "events[0].time: t = 0.0105 s is not a "
                                            "communication point of mechanics (step 0.001 s)"),
+    "event value of the wrong type": (_with_event(target='"controller.kp[1]"', value="high"),
+                                      "value: high", "events[0].value: controller.kp[1]: "
+                                                     "expected a Real value, got 'high'"),
     "stop time off the grid": (
         lambda t: t.replace("stop_time: 0.05", "stop_time: 0.0505\nbase_step: 1.0e-3"),
         "stop_time: 0.0505", "stop_time: stop_time 0.0505 s is not a multiple of the base "
