@@ -33,6 +33,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmu_sources.build import build_fmu  # noqa: E402
 from fmu_sources.drives import unit_spec  # noqa: E402
 from machine import machine_info  # noqa: E402
+from master.fmu import fmi2_functions  # noqa: E402
 
 N_AXES = 6
 
@@ -51,7 +52,7 @@ def run(fmu_dir: str, md, fidelity: str, duration: float, step: float) -> float:
     fmu.enterInitializationMode()
     fmu.setString([refs["fidelity"]], [fidelity])
     fmu.exitInitializationMode()
-    raw, component = fmu._functions, fmu.component
+    raw, component = fmi2_functions(fmu.dll), fmu.component
     set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]
     inputs = (vector_refs(refs, "tau_m_ref") + vector_refs(refs, "theta_m")
               + vector_refs(refs, "omega_m"))

@@ -34,6 +34,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmu_sources import drivetrain  # noqa: E402
 from fmu_sources.build import build_fmu  # noqa: E402
 from machine import machine_info  # noqa: E402
+from master.fmu import fmi2_functions  # noqa: E402
 
 N = 6
 H = 1e-3
@@ -62,7 +63,7 @@ def run(fmu_dir: str, md, n_steps: int) -> tuple[float, float, float]:
     fmu.enterInitializationMode()
     fmu.setString([refs["friction_model"]], ["stribeck"])
     fmu.exitInitializationMode()
-    raw, component = fmu._functions, fmu.component
+    raw, component = fmi2_functions(fmu.dll), fmu.component
     set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]
     in_refs = vector_refs(refs, "tau_m", "q", "qd")
     out_refs = [v.valueReference for v in md.modelVariables if v.causality == "output"]

@@ -1,9 +1,12 @@
-"""One FMI 2.0 Co-Simulation unit, driven through fmpy's raw function pointers.
+"""One FMI 2.0 Co-Simulation unit: fmpy loads and instantiates it, the master calls its C
+functions through ctypes.
 
-The hot path (one batched fmi2SetReal, one fmi2DoStep, one batched fmi2GetReal per unit per
-step) calls the ctypes functions directly with value-reference and value arrays allocated
-once, so a call costs a few microseconds; everything else goes through fmpy's checked
-wrappers. Every status above fmi2Warning raises :class:`FmiCallError` with the unit, the
+The FMI functions the master calls are bound from the FMU's shared library (fmpy's ``dll``
+handle) with their C signatures (:data:`FMI2_SIGNATURES`, as in the standard's
+fmi2FunctionTypes.h). The hot path (one batched fmi2SetReal, one fmi2DoStep, one batched
+fmi2GetReal per unit per step) calls them with value-reference and value arrays allocated
+once, so a call costs a few microseconds; the compiled stepping loop (master/stepper.py) gets
+their addresses. Every status above fmi2Warning raises :class:`FmiCallError` with the unit, the
 function, the time and the FMU's own log messages.
 """
 
@@ -19,11 +22,39 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions,
-                       fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2Boolean, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE, fmi2Component, fmi2Integer, fmi2Real, fmi2Status,
+                       fmi2String, fmi2ValueReference)
 
 STATUS_NAMES = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
                 5: "fmi2Pending"}
+
+
+_VALUES = (fmi2Component, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t)  # c, vr[], nvr
+FMI2_SIGNATURES = {  # name: (return type, argument types...)
+    "fmi2SetupExperiment": (fmi2Status, fmi2Component, fmi2Boolean, fmi2Real, fmi2Real,
+                            fmi2Boolean, fmi2Real),
+    "fmi2EnterInitializationMode": (fmi2Status, fmi2Component),
+    "fmi2ExitInitializationMode": (fmi2Status, fmi2Component),
+    "fmi2SetReal": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Real)),
+    "fmi2SetInteger": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Integer)),
+    "fmi2SetBoolean": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Boolean)),
+    "fmi2SetString": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2String)),
+    "fmi2GetReal": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Real)),
+    "fmi2GetInteger": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Integer)),
+    "fmi2GetBoolean": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Boolean)),
+    "fmi2GetString": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2String)),
+    "fmi2DoStep": (fmi2Status, fmi2Component, fmi2Real, fmi2Real, fmi2Boolean),
+    "fmi2Terminate": (fmi2Status, fmi2Component),
+    "fmi2FreeInstance": (None, fmi2Component),
+}
+
+
+def fmi2_functions(library: ctypes.CDLL) -> dict:
+    """The FMI 2.0 functions of :data:`FMI2_SIGNATURES` exported by a loaded FMU binary, as
+    ctypes functions by name (they release the GIL while they run)."""
+    return {name: ctypes.CFUNCTYPE(*signature)((name, library))
+            for name, signature in FMI2_SIGNATURES.items()}
 
 
 class FmuLoadError(RuntimeError):
@@ -129,7 +160,7 @@ class FmuUnit:
         self._callbacks.logger = self._logger
         self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
-        self._raw = self._fmu._functions
+        self._raw = fmi2_functions(self._fmu.dll)
         self._component = None
         self._out = self._in = None
 
@@ -232,7 +263,7 @@ class FmuUnit:
     # ---- what the native stepping loop (master/stepper.py) is handed -----------------------
 
     def raw_functions(self) -> dict:
-        """fmpy's ctypes functions of the FMU's binary, by FMI name."""
+        """The ctypes functions of the FMU's binary (:func:`fmi2_functions`), by FMI name."""
         return self._raw
 
     def component_address(self) -> int:
