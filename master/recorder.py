@@ -16,254 +16,16 @@ from __future__ import annotations
 import json
 import platform
 import re
-import struct
 import time
-import zlib
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
-from mcap.records import Chunk, ChunkIndex, MessageIndex
-from mcap.writer import CompressionType, IndexType, Writer
 
-try:
-    import zstandard
-except ImportError:  # mcap then cannot write zstd either
-    zstandard = None
-try:
-    import lz4.frame
-except ImportError:
-    lz4 = None
+from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
 
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, times
-_HEAD_SIZE = _MESSAGE_HEAD.size  # 31: log_time at bytes 15-22, publish_time at 23-30
-_OPCODE_MESSAGE = 0x05
-_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel, length of the entries
-_OPCODE_MESSAGE_INDEX = 0x07
-
-
-class FastWriter(Writer):
-    """mcap's Writer with quicker ways to add messages and to finish chunks.
-
-    ``Writer.add_message`` builds a record object and writes it field by field (~10 us a
-    message here); at 1 kHz for several units that is much of the stepping loop. The fast paths
-    (``add_message_fast``, ``add_records`` for many) do the same bookkeeping (statistics, chunk
-    message index, chunk size check) and write the records with one struct pack or one write.
-    A full chunk is compressed on a worker thread (zstandard and zlib release the GIL) while the
-    next one fills, and written, with its message indexes packed at once, before anything that
-    follows it in the file. It relies on the Writer's internals (mcap 1.x), so it checks for
-    them and falls back to the Writer's own code when they are not there;
-    tests/test_recorder.py checks that both write the same bytes.
-    """
-
-    MAX_SEALED = 4  # chunks compressing at once, at most (~1 MiB each)
-
-    _INTERNALS = ("_Writer__statistics", "_Writer__chunk_builder", "_Writer__chunk_size",
-                  "_Writer__stream", "_Writer__record_builder", "_Writer__flush",
-                  "_Writer__chunk_indices", "_Writer__index_types", "_Writer__enable_crcs",
-                  "_Writer__compression")
-
-    def start(self, *args, **kwargs):
-        self._fast = False  # until the internals are checked
-        super().start(*args, **kwargs)
-        self._fast = all(hasattr(self, name) for name in self._INTERNALS) and \
-            self._Writer__chunk_builder is not None
-        self._sealed: list = []  # full chunks whose compression runs, oldest first
-        self._compressor = None
-
-    # ---- chunks: compressed on a worker thread, written in order -----------------------------
-
-    def _Writer__finalize_chunk(self):  # overrides the Writer's private method (all callers)
-        if not getattr(self, "_fast", False):
-            own = getattr(Writer, "_Writer__finalize_chunk", None)
-            return own(self) if own is not None else None
-        self._write_sealed(keep=self.MAX_SEALED - 1)
-        builder = self._Writer__chunk_builder
-        if builder.num_messages == 0:
-            return None
-        self._Writer__statistics.chunk_count += 1
-        data = builder.end()
-        if self._compressor is None:
-            self._compressor = ThreadPoolExecutor(1, thread_name_prefix="mcap-chunk")
-        self._sealed.append((self._compressor.submit(self._compress, data),
-                             builder.message_start_time, builder.message_end_time,
-                             dict(builder.message_indices)))
-        builder.reset()
-        return None
-
-    def _compress(self, data: bytes) -> tuple[str, bytes, int, int]:
-        compression = self._Writer__compression
-        if compression == CompressionType.ZSTD:
-            name, packed = "zstd", zstandard.compress(data)
-        elif compression == CompressionType.LZ4:
-            name, packed = "lz4", lz4.frame.compress(data)
-        else:
-            name, packed = "", data
-        crc = zlib.crc32(data) if self._Writer__enable_crcs else 0
-        return name, packed, crc, len(data)
-
-    def _write_sealed(self, keep: int = 0) -> None:
-        """Write sealed chunks, oldest first, with their message indexes (the Writer's byte
-        layout): those compressed already, and while more than ``keep`` are left, the oldest
-        (waiting for its compression)."""
-        while self._sealed and (self._sealed[0][0].done() or len(self._sealed) > keep):
-            future, t_start, t_end, indices = self._sealed.pop(0)
-            compression, packed, crc, size = future.result()
-            stream, records = self._Writer__stream, self._Writer__record_builder
-            self._Writer__flush()
-            chunk_start = stream.tell()
-            Chunk(compression=compression, data=packed, message_start_time=t_start,
-                  message_end_time=t_end, uncompressed_crc=crc,
-                  uncompressed_size=size).write(records)
-            chunk_index = ChunkIndex(message_start_time=t_start, message_end_time=t_end,
-                                     chunk_start_offset=chunk_start, chunk_length=records.count,
-                                     message_index_offsets={}, message_index_length=0,
-                                     compression=compression, compressed_size=len(packed),
-                                     uncompressed_size=size)
-            self._Writer__flush()
-            index_start = stream.tell()
-            if self._Writer__index_types & IndexType.MESSAGE:
-                for channel_id, index in indices.items():
-                    chunk_index.message_index_offsets[channel_id] = index_start + records.count
-                    records.write(_message_index_record(channel_id, index.records))
-            chunk_index.message_index_length = records.count
-            self._Writer__flush()
-            self._Writer__chunk_indices.append(chunk_index)
-
-    def _drain(self) -> None:
-        if getattr(self, "_fast", False):
-            self._write_sealed()
-
-    def add_attachment(self, *args, **kwargs):
-        self._drain()
-        return super().add_attachment(*args, **kwargs)
-
-    def add_metadata(self, *args, **kwargs):
-        self._drain()
-        return super().add_metadata(*args, **kwargs)
-
-    def flush(self):
-        self._Writer__finalize_chunk()
-        self._drain()
-        return super().flush()
-
-    def finish(self):
-        self._Writer__finalize_chunk()
-        self._drain()
-        if self._compressor is not None:
-            self._compressor.shutdown()
-            self._compressor = None
-        return super().finish()
-
-    # ---- messages -------------------------------------------------------------------------------
-
-    def add_message_fast(self, channel_id: int, t_ns: int, data: bytes) -> None:
-        if not self._fast:
-            self.add_message(channel_id, log_time=t_ns, data=data, publish_time=t_ns)
-            return
-        stats = self._Writer__statistics
-        _widen(stats, stats.message_count == 0, t_ns, t_ns)
-        stats.channel_message_counts[channel_id] += 1
-        stats.message_count += 1
-        chunk = self._Writer__chunk_builder
-        _widen(chunk, chunk.num_messages == 0, t_ns, t_ns)
-        index = chunk.message_indices.get(channel_id)
-        if not index:
-            index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
-                                                                     records=[])
-        buffer = chunk.record_writer._buffer
-        index.records.append((t_ns, buffer.tell()))
-        chunk.num_messages += 1
-        buffer.write(message_record(channel_id, t_ns, data))
-        if buffer.tell() > self._Writer__chunk_size:
-            self._Writer__finalize_chunk()
-
-    def add_records(self, channel_ids, times, sizes, data) -> None:
-        """Add many messages given as complete Message records (``message_record`` bytes)
-        laid end to end in ``data``, ``sizes`` bytes each, in order: the same file as
-        ``add_message_fast`` called once per message, with the bookkeeping done per chunk's
-        share in numpy and one buffer write."""
-        ids = np.asarray(channel_ids, dtype=np.int64)
-        ts = np.asarray(times, dtype=np.int64)
-        ends = np.cumsum(np.asarray(sizes, dtype=np.int64))
-        data = memoryview(data).cast("B")
-        if len(ends) and ends[-1] != len(data):
-            raise ValueError(f"records of {int(ends[-1])} bytes in all, got {len(data)} bytes")
-        if not self._fast:
-            for channel_id, t_ns, end, size in zip(ids.tolist(), ts.tolist(), ends.tolist(),
-                                                   np.asarray(sizes).tolist()):
-                self.add_message(channel_id, log_time=t_ns, publish_time=t_ns,
-                                 data=bytes(data[end - size + _HEAD_SIZE:end]))
-            return
-        first, count = 0, len(ends)
-        while first < count:
-            buffer = self._Writer__chunk_builder.record_writer._buffer
-            start = int(ends[first - 1]) if first else 0
-            in_chunk = buffer.tell() - start + ends[first:]  # buffer size after each message
-            over = np.flatnonzero(in_chunk > self._Writer__chunk_size)
-            last = first + (int(over[0]) + 1 if len(over) else len(in_chunk))
-            offsets = np.concatenate([[buffer.tell()], in_chunk[:last - first - 1]])
-            self._book(ids[first:last], ts[first:last], offsets)
-            buffer.write(data[start:int(ends[last - 1])])
-            if len(over):  # as one by one: the message that overfills the chunk closes it
-                self._Writer__finalize_chunk()
-            first = last
-
-    def _book(self, ids: np.ndarray, ts: np.ndarray, offsets: np.ndarray) -> None:
-        """Statistics and chunk message index of messages going into the current chunk, as
-        ``add_message_fast`` keeps them (dict entries in first-seen order)."""
-        stats, chunk = self._Writer__statistics, self._Writer__chunk_builder
-        t_min, t_max = int(ts.min()), int(ts.max())
-        _widen(stats, stats.message_count == 0, t_min, t_max)
-        stats.message_count += len(ids)
-        _widen(chunk, chunk.num_messages == 0, t_min, t_max)
-        chunk.num_messages += len(ids)
-        channels, first_seen, counts = np.unique(ids, return_index=True, return_counts=True)
-        for k in np.argsort(first_seen).tolist():
-            channel_id = int(channels[k])
-            stats.channel_message_counts[channel_id] += int(counts[k])
-            index = chunk.message_indices.get(channel_id)
-            if not index:
-                index = chunk.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
-                                                                         records=[])
-            mine = ids == channel_id
-            index.records.append(np.stack([ts[mine], offsets[mine]], axis=1))  # (k, 2) at once
-
-
-def _widen(record, empty: bool, t_min: int, t_max: int) -> None:
-    """Stretch the message time range of mcap's Statistics or chunk builder over [t_min, t_max]
-    (an empty one takes t_min as its start, as mcap's Writer does)."""
-    if empty or t_min < record.message_start_time:
-        record.message_start_time = t_min
-    if t_max > record.message_end_time:
-        record.message_end_time = t_max
-
-
-def _message_index_record(channel_id: int, entries: list) -> bytes:
-    """A MessageIndex record: channel, then (log time, offset in the chunk) per message.
-    ``entries``: (time, offset) tuples (mcap's own) and (k, 2) arrays (``add_records``), in
-    the order the messages were added."""
-    parts, loose = [], []
-    for entry in entries:
-        if isinstance(entry, np.ndarray):
-            if loose:
-                parts.append(np.array(loose, dtype="<u8"))
-                loose = []
-            parts.append(entry.astype("<u8"))
-        else:
-            loose.append(entry)
-    if loose:
-        parts.append(np.array(loose, dtype="<u8"))
-    pairs = np.concatenate(parts).tobytes() if parts else b""
-    return _INDEX_HEAD.pack(_OPCODE_MESSAGE_INDEX, 6 + len(pairs), channel_id, len(pairs)) + pairs
-
-
-def message_record(channel_id: int, t_ns: int, data: bytes) -> bytes:
-    """One MCAP Message record (opcode, length, channel, sequence 0, log = publish time)."""
-    return _MESSAGE_HEAD.pack(_OPCODE_MESSAGE, 22 + len(data), channel_id, 0, t_ns, t_ns) + data
 
 
 def cdr_records(channel_id: int, times: np.ndarray, values: np.ndarray,
@@ -272,7 +34,7 @@ def cdr_records(channel_id: int, times: np.ndarray, values: np.ndarray,
     the rows of a (rows, 35 + 8 n) uint8 array (``out`` if given, e.g. columns of a larger
     block): the bytes ``message_record`` makes."""
     rows, n = values.shape
-    start = _HEAD_SIZE + len(CDR_HEADER)  # the doubles start here
+    start = MESSAGE_HEAD_SIZE + len(CDR_HEADER)  # the doubles start here
     if out is None:
         out = np.empty((rows, start + 8 * n), dtype=np.uint8)
     head = message_record(channel_id, 0, CDR_HEADER + bytes(8 * n))[:start]
@@ -341,7 +103,7 @@ class McapRecorder:
         self.decimation = decimation or {}
         self.extra = extra_channels  # e.g. viewer channels: an object with on_start/on_output
         self._stream = None
-        self._writer: Writer | None = None
+        self._writer: McapWriter | None = None
         self._channels: dict[str, tuple[int, ChannelLayout]] = {}
         self._count: dict[str, int] = {}
         self.messages = 0
@@ -352,8 +114,7 @@ class McapRecorder:
     def on_start(self, sim) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._stream = self.partial.open("wb")
-        self._writer = FastWriter(self._stream, compression=CompressionType.ZSTD,
-                                  chunk_size=1 << 20)
+        self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20)
         self._writer.start(profile="", library="robot-cosim master")
         scenario = sim.system.scenario
         self._write_start_metadata(sim)
@@ -387,8 +148,8 @@ class McapRecorder:
         if count % self.decimation.get(unit, 1):
             return
         channel_id, layout = self._channels[unit]
-        self._writer.add_message_fast(channel_id, t_ns,
-                                      CDR_HEADER + outputs[layout.order].tobytes())
+        self._writer.add_message(channel_id, log_time=t_ns, publish_time=t_ns,
+                                 data=CDR_HEADER + outputs[layout.order].tobytes())
         self.messages += 1
 
     def on_batch(self, batch) -> None:
@@ -437,7 +198,7 @@ class McapRecorder:
                                  np.concatenate(sizes)[order], data)
 
     def _record_size(self, unit: str) -> int:
-        return _HEAD_SIZE + len(CDR_HEADER) + 8 * len(self._channels[unit][1].order)
+        return MESSAGE_HEAD_SIZE + len(CDR_HEADER) + 8 * len(self._channels[unit][1].order)
 
     def _unit_values(self, batch, unit: str, rows: np.ndarray) -> np.ndarray:
         columns = batch.slices[unit].start + self._channels[unit][1].order

@@ -1,5 +1,5 @@
-"""The recorder's fast paths (one message, many records, chunks compressed on a worker thread)
-write the very bytes mcap's own Writer writes."""
+"""The recorder's MCAP writer (one message, many records, chunks compressed on a worker
+thread) writes the very bytes mcap's own Writer writes."""
 
 import io
 
@@ -8,13 +8,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from master.recorder import (
-    CDR_HEADER,
-    FastWriter,
-    cdr_records,
-    channel_layout,
-    message_record,
-)
+from master.mcap_writer import McapWriter, message_record
+from master.recorder import CDR_HEADER, cdr_records, channel_layout
 
 
 def _messages(count: int = 3000):
@@ -25,11 +20,11 @@ def _messages(count: int = 3000):
 
 
 def _write(mode: str, chunk_size: int) -> bytes:
-    """mode: 'mcap' (mcap's Writer.add_message), 'fast' (add_message_fast one by one),
+    """mode: 'mcap' (mcap's Writer.add_message), 'fast' (McapWriter.add_message one by one),
     'records' (add_records in uneven batches), 'mixed' (both, batch by batch). Metadata and
     an attachment in between."""
     stream = io.BytesIO()
-    writer = (Writer if mode == "mcap" else FastWriter)(stream, chunk_size=chunk_size)
+    writer = (Writer if mode == "mcap" else McapWriter)(stream, chunk_size=chunk_size)
     writer.start(profile="", library="test")
     schema = writer.register_schema("s", "ros2msg", b"float64[3] x\n")
     channels = [writer.register_channel(f"/c{i}", "cdr", schema) for i in range(3)]
@@ -47,10 +42,7 @@ def _write(mode: str, chunk_size: int) -> bytes:
                                [len(r) for r in records], b"".join(records))
             continue
         for c, t, data in rows:
-            if mode in ("fast", "mixed"):
-                writer.add_message_fast(channels[c], t, data)
-            else:
-                writer.add_message(channels[c], log_time=t, data=data, publish_time=t)
+            writer.add_message(channels[c], log_time=t, data=data, publish_time=t)
     writer.finish()
     return stream.getvalue()
 
