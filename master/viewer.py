@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from master.recorder import CDR_HEADER
 from master.scenario import NS, Problem, ScenarioError, ViewerConfig
 
 TF_TOPIC = "/tf"
@@ -56,7 +57,6 @@ MSG: builtin_interfaces/Time
 int32 sec
 uint32 nanosec
 """
-CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
 MOVABLE_JOINTS = ("revolute", "continuous", "prismatic")
 
 
@@ -98,6 +98,8 @@ def read_fmu_resource(fmu_path: str | Path, name: str) -> str | None:
 
 
 # ---- quaternions (x, y, z, w) -----------------------------------------------------------------
+# Written out rather than scipy's Rotation: scipy normalises and rounds differently in the last
+# bit, which would change the /tf bytes; tests/test_viewer.py checks them against scipy.
 
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
     """(..., 4) conjugate (= inverse of a unit quaternion), x y z w."""
@@ -146,6 +148,9 @@ def relative_poses(pos: np.ndarray, quat: np.ndarray, parent_index: np.ndarray
 
 
 # ---- CDR encoding of the two ROS 2 messages ---------------------------------------------------
+# Written out rather than mcap-ros2-support's encoder: its only public use is its own Writer
+# (a whole file), the encoder itself is private, and a JointState costs ~36 us with it against
+# ~5 us with JointStateEncoder; tests/test_viewer.py checks the bytes against the library's.
 
 class _Cdr:
     """Little-endian classic CDR (alignment counted after the 4-byte encapsulation header)."""

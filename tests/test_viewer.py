@@ -5,6 +5,7 @@ to recorded signals."""
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -14,6 +15,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
 from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
+from mcap_ros2.writer import Writer as Ros2Writer
 from scipy.spatial.transform import Rotation
 
 from cosim.kinematics import frame_poses, link_transforms
@@ -183,6 +185,75 @@ def test_joint_state_encoder_writes_what_the_cdr_writer_writes():
             assert encoder.encode(t_ns, *arrays) == encode_joint_state(t_ns, names, *arrays)
     with pytest.raises(ValueError, match="lengths"):
         encoder.encode(0, np.zeros(1), np.zeros(2), np.zeros(5))
+
+
+def _library_cdr(messages: list[tuple[str, str, dict]]) -> list[bytes]:
+    """CDR bytes of (type name, ros2msg schema, message dict) by mcap-ros2-support's public
+    writer: written to an MCAP file in memory and read back."""
+    stream = io.BytesIO()
+    writer = Ros2Writer(stream)
+    schemas = {}
+    for k, (name, schema, message) in enumerate(messages):
+        if name not in schemas:
+            schemas[name] = writer.register_msgdef(name, schema)
+        writer.write_message(f"/m{k}", schemas[name], message, log_time=k)
+    writer.finish()
+    reader = make_reader(io.BytesIO(stream.getvalue()))
+    return [m.data for _, _, m in reader.iter_messages(log_time_order=True)]
+
+
+def test_cdr_encoders_write_what_the_ros2_library_writes():
+    """The hand-written CDR of /joint_states and /robot_description (kept: mcap-ros2-support's
+    encoder is private, and ~7x slower per JointState) is byte for byte the library's."""
+    from master.viewer import (JOINT_STATE_SCHEMA, STRING_SCHEMA, JointStateEncoder,
+                               encode_joint_state, encode_string)
+
+    rng = np.random.default_rng(4)
+    cases = []
+    for names, lengths in ((["a", "joint_22", "j3"], (3, 3, 3)), (["x", "äxis"] * 3, (6, 6, 0)),
+                           ([], (0, 2, 5)), (["j"], (0, 0, 0))):
+        for t_ns in (0, 999_999_999, 2_500_000_001, 2**40):
+            arrays = [rng.normal(size=n) for n in lengths]
+            cases.append((names, t_ns, arrays))
+    texts = ["", "<robot name='r'/>", "Grüße\n" * 100]
+    library = _library_cdr(
+        [("sensor_msgs/msg/JointState", JOINT_STATE_SCHEMA,
+          {"header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": ""},
+           "name": names, "position": a[0].tolist(), "velocity": a[1].tolist(),
+           "effort": a[2].tolist()}) for names, t, a in cases]
+        + [("std_msgs/msg/String", STRING_SCHEMA, {"data": text}) for text in texts])
+    for (names, t_ns, arrays), expected in zip(cases, library):
+        assert encode_joint_state(t_ns, names, *arrays) == expected
+        encoder = JointStateEncoder(names, tuple(len(a) for a in arrays))
+        assert encoder.encode(t_ns, *arrays) == expected
+    for text, expected in zip(texts, library[len(cases):]):
+        assert encode_string(text) == expected
+
+
+def test_relative_poses_are_scipys_rotation_algebra():
+    """parent_T_child by the hand-written quaternion algebra (kept: scipy's rounds differently
+    in the last bit, which would change the /tf bytes) agrees with scipy's Rotation to a few
+    ulps: q = q_parent^-1 q_child, p = R_parent^T (p_child - p_parent)."""
+    from master.viewer import relative_poses
+
+    rng = np.random.default_rng(5)
+    rows, n = 20, 5
+    quat = rng.normal(size=(rows, n, 4))
+    quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
+    pos = rng.normal(size=(rows, n, 3))
+    parent_index = np.array([-1, 0, 1, 1, 3])
+    translation, rotation = relative_poses(pos, quat, parent_index)
+    eps = np.finfo(float).eps
+    for j, parent in enumerate(parent_index):
+        child = Rotation.from_quat(quat[:, j])
+        if parent < 0:
+            expected_q, expected_p = child.as_quat(), pos[:, j]
+        else:
+            inverse = Rotation.from_quat(quat[:, parent]).inv()
+            expected_q = (inverse * child).as_quat()
+            expected_p = inverse.apply(pos[:, j] - pos[:, parent])
+        np.testing.assert_allclose(rotation[:, j], expected_q, rtol=0, atol=8 * eps)
+        np.testing.assert_allclose(translation[:, j], expected_p, rtol=0, atol=32 * eps)
 
 
 def test_robot_description_is_the_mechanics_model(recording):
