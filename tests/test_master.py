@@ -3,7 +3,9 @@ leave a readable MCAP, events, decimation, swapping a unit, and the CLI's exit c
 
 from __future__ import annotations
 
+import ctypes
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -14,7 +16,8 @@ import numpy as np
 import pytest
 
 from fmu_sources import controller, drivetrain, ideal_drives, mechanics
-from fmu_sources.build import UnitSpec, build_fmu
+from fmu_sources.build import UnitSpec, build_fmu, fmi_headers
+from master.fmu import FMI2_SIGNATURES
 from master.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
@@ -401,3 +404,25 @@ def test_cli_exit_codes(tmp_path, fmu_dir, capsys, monkeypatch):
     truncated.write_bytes(out.read_bytes()[:200])
     assert cli.main(["inspect", str(truncated)]) == EXIT_USAGE
     assert f"{truncated}: not a readable MCAP file" in capsys.readouterr().err
+
+
+def test_fmi_functions_are_bound_with_the_standard_signatures():
+    """The C signatures the master calls the FMI functions with are those of the FMI 2.0
+    headers (fmi2FunctionTypes.h and fmi2TypesPlatform.h, as fmpy ships them)."""
+    c_types = {"void*": ctypes.c_void_p, "unsigned int": ctypes.c_uint, "double": ctypes.c_double,
+               "int": ctypes.c_int, "const fmi2Char*": ctypes.c_char_p}
+    platform = (fmi_headers() / "fmi2TypesPlatform.h").read_text()
+    types = {name: c_types[base] for base, name in
+             re.findall(r"typedef\s+(.+?)\s+(fmi2\w+)\s*;", platform) if base in c_types}
+    types.update(fmi2Status=ctypes.c_int, size_t=ctypes.c_size_t, void=None)  # an enum; C's
+    functions = (fmi_headers() / "fmi2FunctionTypes.h").read_text()
+    for name, signature in FMI2_SIGNATURES.items():
+        match = re.search(rf"typedef\s+(\w+)\s+{name}TYPE\s*\(([^)]*)\)", functions)
+        assert match, name
+        returns, arguments = match.groups()
+        expected = [types[returns]]
+        for argument in arguments.split(","):
+            words = argument.replace("const ", "").split()
+            expected.append(ctypes.POINTER(types[words[0]]) if words[-1].endswith("[]")
+                            else types[words[0]])
+        assert list(signature) == expected, name
