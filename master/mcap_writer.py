@@ -18,6 +18,7 @@ the file.
 
 from __future__ import annotations
 
+import io
 import struct
 import zlib
 from collections import defaultdict
@@ -76,7 +77,7 @@ class _OpenChunk:
     """The records of the chunk being filled, its time range and its message index."""
 
     def __init__(self):
-        self.data = bytearray()
+        self.data = io.BytesIO()
         self.message_start_time = self.message_end_time = 0
         self.num_messages = 0
         self.index: dict[int, list] = {}  # channel -> entries (first-seen channel order)
@@ -137,8 +138,8 @@ class McapWriter:
     def _add_to_chunk(self, record) -> None:
         builder = RecordBuilder()
         record.write(builder)
-        self._chunk.data += builder.end()
-        if len(self._chunk.data) > self._chunk_size:
+        self._chunk.data.write(builder.end())
+        if self._chunk.data.tell() > self._chunk_size:
             self._seal()
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
@@ -167,10 +168,10 @@ class McapWriter:
         stats.channel_message_counts[channel_id] += 1
         stats.message_count += 1
         _widen(chunk, chunk.num_messages == 0, log_time, log_time)
-        chunk.index.setdefault(channel_id, []).append((log_time, len(chunk.data)))
+        chunk.index.setdefault(channel_id, []).append((log_time, chunk.data.tell()))
         chunk.num_messages += 1
-        chunk.data += message_record(channel_id, log_time, data, publish_time, sequence)
-        if len(chunk.data) > self._chunk_size:
+        chunk.data.write(message_record(channel_id, log_time, data, publish_time, sequence))
+        if chunk.data.tell() > self._chunk_size:
             self._seal()
 
     def add_records(self, channel_ids, times, sizes, data) -> None:
@@ -186,14 +187,14 @@ class McapWriter:
             raise ValueError(f"records of {int(ends[-1])} bytes in all, got {len(data)} bytes")
         first, count = 0, len(ends)
         while first < count:
-            filled = len(self._chunk.data)
+            filled = self._chunk.data.tell()
             start = int(ends[first - 1]) if first else 0
             in_chunk = filled - start + ends[first:]  # chunk size after each message
             over = np.flatnonzero(in_chunk > self._chunk_size)
             last = first + (int(over[0]) + 1 if len(over) else len(in_chunk))
             offsets = np.concatenate([[filled], in_chunk[:last - first - 1]])
             self._book(ids[first:last], ts[first:last], offsets)
-            self._chunk.data += data[start:int(ends[last - 1])]
+            self._chunk.data.write(data[start:int(ends[last - 1])])
             if len(over):  # as one by one: the message that overfills the chunk closes it
                 self._seal()
             first = last
@@ -226,7 +227,7 @@ class McapWriter:
         self._statistics.chunk_count += 1
         if self._compressor is None:
             self._compressor = ThreadPoolExecutor(1, thread_name_prefix="mcap-chunk")
-        data = bytes(chunk.data)
+        data = chunk.data.getvalue()
         self._sealed.append((self._compressor.submit(_compress, self._compression, data),
                              len(data), chunk))
         self._chunk = _OpenChunk()
