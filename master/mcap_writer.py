@@ -1,11 +1,13 @@
 """An MCAP writer for many small messages, made of mcap's public record classes.
 
 mcap's ``Writer.add_message`` builds a record object and writes it field by field, and a
-full chunk is compressed while the caller waits: the 10507 messages of paper_ctc_twin take
-about 130 ms that way against 50 ms here, on a stepping loop of ~0.13 s
-(benchmarks/bench_recording.py). :class:`McapWriter` writes the same file (the same bytes as
-``mcap.writer.Writer`` with its default options; tests/test_recorder.py checks it) with the records serialised by ``mcap.records`` and ``mcap.data_stream`` (mcap's
-documented modules), except the two records written per message, packed here at once:
+full chunk is compressed while the caller waits: the 10507 messages of a paper_ctc_twin
+recording take about 130 ms that way against 50 ms here, next to a stepping loop of ~0.13 s
+(benchmarks/bench_recording.py compares the two per message). :class:`McapWriter` writes the
+same file (the same bytes as ``mcap.writer.Writer`` with its default options;
+tests/test_recorder.py checks it) with the records serialised by ``mcap.records`` and
+``mcap.data_stream`` (mcap's documented modules), except the two records written per message,
+packed here at once:
 
 - Message records: one struct pack per message (:func:`message_record`), or many records laid
   end to end by the caller and added in one go (:meth:`McapWriter.add_records`);
