@@ -6,7 +6,7 @@ import io
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap.writer import Writer
+from mcap.writer import CompressionType, Writer
 
 from master.mcap_writer import McapWriter, message_record
 from master.recorder import CDR_HEADER, cdr_records, channel_layout
@@ -53,6 +53,29 @@ def test_fast_paths_write_identical_files(chunk_size):
     assert _write("fast", chunk_size) == reference
     assert _write("records", chunk_size) == reference
     assert _write("mixed", chunk_size) == reference
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", ""])
+def test_messages_with_their_own_publish_times_and_sequences_as_mcap_writes_them(compression):
+    """add_message with publish time and sequence, each compression: mcap's Writer's bytes."""
+    files = []
+    for ours in (False, True):
+        stream = io.BytesIO()
+        if ours:
+            writer = McapWriter(stream, chunk_size=2048, compression=compression)
+        else:
+            writer = Writer(stream, chunk_size=2048, compression={
+                "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "": CompressionType.NONE}[compression])
+        writer.start(profile="ros2", library="test")
+        channel = writer.register_channel("/c", "cdr", writer.register_schema(
+            "s", "ros2msg", b"float64 x\n"), metadata={"unit": "m"})
+        for k, (_, t, data) in enumerate(_messages(500)):
+            writer.add_message(channel, log_time=t, data=data, publish_time=t + 3 * k,
+                               sequence=k % 7)
+        writer.finish()
+        files.append(stream.getvalue())
+    assert files[1] == files[0]
 
 
 def test_fast_path_file_reads_back():
