@@ -16,6 +16,7 @@ import numpy as np
 from master.fmu import FmiCallError, FmuUnit
 from master.recorder import McapRecorder
 from master.scenario import NS, load_scenario, to_ns
+from support.yamlsource import Problem
 from master.schedule import Simulation, SimulationError
 from master.system import require_system
 from master.viewer import viewer_channels
@@ -130,6 +131,22 @@ def _stop_on_interrupt(sim: Simulation):
         signal.signal(signal.SIGINT, previous)
 
 
+def output_problems(output: Path) -> list[str]:
+    """Why a recording cannot be written to ``output`` (checked before the run starts)."""
+    if output.is_dir():
+        return ["is a folder; expected the name of an .mcap file"]
+    folder = output.parent
+    if folder.exists() and not folder.is_dir():
+        return [f"its folder {folder} is a file"]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return [f"cannot create its folder {folder}: {exc.strerror}"]
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return [f"its folder {folder} is not writable"]
+    return []
+
+
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
                  stop_time: float | None = None, fmu_search: list[Path] = (),
                  progress: bool | None = None, extra_channels=None,
@@ -141,8 +158,9 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     scenario = load_scenario(path, overrides)
-    system = require_system(scenario, list(fmu_search))
     output = Path(output) if output else Path("runs") / f"{scenario.model.name}.mcap"
+    problems = [Problem("-o", None, str(output), p) for p in output_problems(output)]
+    system = require_system(scenario, list(fmu_search), problems)
     decimation = {name: u.decimation for name, u in scenario.model.units.items()}
     if extra_channels is None:  # /tf, /robot_description, /joint_states (scenario `viewer:`)
         extra_channels = viewer_channels(system)

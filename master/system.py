@@ -140,14 +140,15 @@ class _Builder:
                 if isinstance(expanded, str):
                     self.problem(loc, expanded)
                     continue
-                for scalar, v in expanded:
+                for scalar, v in expanded:  # one problem per key, not one per element
                     var = desc.variables[scalar]
                     if var.causality not in ("parameter", "input"):
                         self.problem(loc, f"{scalar} is an {var.causality}, not a parameter")
-                    elif (message := value_type_problem(var.type, v)) is not None:
+                        break
+                    if (message := value_type_problem(var.type, v)) is not None:
                         self.problem(loc, message)
-                    else:
-                        params[name][scalar] = v
+                        break
+                    params[name][scalar] = v
             for key, value in unit.inputs.items():
                 loc = ("units", name, "inputs", key)
                 expanded = expand_values(desc.variables, key, value, desc.path.name)
@@ -362,8 +363,10 @@ def build_system(scenario: Scenario, fmu_search: list[Path]) -> tuple[System | N
     return system, []
 
 
-def require_system(scenario: Scenario, fmu_search: list[Path]) -> System:
-    system, problems = build_system(scenario, fmu_search)
-    if problems:
-        raise ScenarioError(problems)
+def require_system(scenario: Scenario, fmu_search: list[Path], problems=()) -> System:
+    """The system of a scenario, or ScenarioError with its problems and ``problems`` (those the
+    caller found, e.g. of the output file) all at once."""
+    system, found = build_system(scenario, fmu_search)
+    if found or problems:
+        raise ScenarioError([*problems, *found])
     return system

@@ -10,6 +10,7 @@ import pytest
 
 from cosim.app import locations
 from cosim.app.cli import EXIT_USAGE, main
+from cosim.app.locations import build_stale_fmus
 from support.yamlsource import MAX_DEPTH, MAX_NODES
 
 BOMB = "".join(f"{a}: &{a} [{', '.join([f'*{p}'] * 9) if p else ', '.join(['lol'] * 9)}]\n"
@@ -61,3 +62,23 @@ def test_bad_values_are_refused_before_the_run(tmp_path, cosim, command, assignm
         ["-o", str(tmp_path / "x.mcap")] if command == "run" else []))
     assert code == EXIT_USAGE and expected in err, err
     assert not list(tmp_path.iterdir())  # no recording, no partial file
+
+
+@pytest.mark.parametrize("output, expected", [
+    ("folder", "-o: {out}: is a folder; expected the name of an .mcap file"),
+    ("a_file/run.mcap", "-o: {out}: its folder {tmp}/a_file is a file"),
+])
+def test_an_output_that_cannot_be_written_is_refused_before_the_run(tmp_path, cosim, output,
+                                                                     expected):
+    build_stale_fmus()  # the FMUs the system checks read (as `cosim run` builds them)
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "a_file").write_text("")
+    out = tmp_path / output
+    code, err = cosim("run", "paper_ctc_twin", "-o", str(out), "--set", "controller.kp=bad")
+    assert code == EXIT_USAGE
+    # all problems at once: the output's and the scenario's (kp once, not once per joint)
+    assert expected.format(out=out, tmp=tmp_path) in err.splitlines()
+    assert sum("controller.parameters.kp: expected a Real value" in line
+               for line in err.splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "folder"]
+    assert not list((tmp_path / "folder").iterdir())
