@@ -190,10 +190,12 @@ def _inspect(args) -> int:
 
 def _inspect_fmu(path: Path) -> int:
     try:
-        desc = FmuDescription(path)
+        desc = FmuDescription(path, runnable=False)
     except FmuLoadError as exc:
         print(f"cosim inspect: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if (problem := desc.archive_problem()) is not None:
+        print(f"cosim inspect: {path}: cannot run here: {problem}", file=sys.stderr)
     md = desc.md
     print(f"{path}: {desc.model_name} (FMI {md.fmiVersion} Co-Simulation, GUID {desc.guid})")
     print(f"  {md.description or ''}")

@@ -16,11 +16,13 @@ import ctypes
 import hashlib
 import shutil
 import tempfile
+import zipfile
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import fmpy
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2Boolean, fmi2CallbackFunctions,
                        fmi2CallbackLoggerTYPE, fmi2Component, fmi2Integer, fmi2Real, fmi2Status,
@@ -97,7 +99,9 @@ def _sha256(path: Path) -> str:
 class FmuDescription:
     """What the master knows of an FMU without instantiating it."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, runnable: bool = True):
+        """``runnable``: also require what instantiating needs (FmuLoadError otherwise, see
+        :meth:`archive_problem`); without it, an FMU for another platform can be described."""
         self.path = Path(path)
         if not self.path.is_file():
             raise FmuLoadError(f"{self.path}: no such FMU file")
@@ -113,6 +117,8 @@ class FmuDescription:
         self.guid = md.guid
         self.model_name = md.modelName
         self.model_identifier = md.coSimulation.modelIdentifier
+        if runnable and (problem := self.archive_problem()) is not None:
+            raise FmuLoadError(f"{self.path}: {problem}")
         step = md.defaultExperiment.stepSize if md.defaultExperiment else None
         self.default_step = float(step) if step else None
         self.sha256 = _sha256(self.path)
@@ -132,6 +138,25 @@ class FmuDescription:
             u.variable.name: ({v.name for v in inputs} if u.dependencies is None
                               else {d.name for d in u.dependencies if d.causality == "input"})
             for u in md.initialUnknowns}
+
+    def archive_problem(self) -> str | None:
+        """Why this FMU cannot be instantiated here, of what the modelDescription alone does
+        not show: no GUID, a model identifier that is no C symbol prefix, no binary for this
+        platform. None when it can."""
+        if not (self.guid or "").strip():
+            return "its modelDescription.xml has no guid"
+        identifier = self.model_identifier or ""
+        if not identifier.isidentifier():
+            return f"modelIdentifier {identifier!r} is not a C identifier"
+        binary = f"binaries/{fmpy.platform}/{identifier}{fmpy.sharedLibraryExtension}"
+        with zipfile.ZipFile(self.path) as archive:
+            names = archive.namelist()
+        if binary not in names:
+            platforms = sorted({n.split("/")[1] for n in names
+                                if n.startswith("binaries/") and n.count("/") >= 2})
+            return (f"no binary for this platform ({binary}); it has "
+                    f"{', '.join(platforms) or 'no binaries'}")
+        return None
 
     def of_causality(self, causality: str, type_: str | None = "Real") -> list[Variable]:
         return [v for v in self.variables.values()

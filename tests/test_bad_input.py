@@ -4,7 +4,9 @@ YAML, times the integer-nanosecond grid cannot hold."""
 
 from __future__ import annotations
 
+import re
 import time
+import zipfile
 
 import pytest
 
@@ -82,3 +84,43 @@ def test_an_output_that_cannot_be_written_is_refused_before_the_run(tmp_path, co
                for line in err.splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "folder"]
     assert not list((tmp_path / "folder").iterdir())
+
+
+def _rewritten(source, target, edit_description=None, drop_prefix=None):
+    """A copy of the FMU ``source`` with its modelDescription edited or members dropped."""
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as dst:
+        for name in src.namelist():
+            if drop_prefix and name.startswith(drop_prefix):
+                continue
+            data = src.read(name)
+            if name == "modelDescription.xml" and edit_description:
+                data = edit_description(data.decode()).encode()
+            dst.writestr(name, data)
+    return target
+
+
+@pytest.mark.parametrize("edit, drop, expected", [
+    (lambda t: re.sub(r'guid="[^"]*"', 'guid=""', t), None,
+     "its modelDescription.xml has no guid"),
+    (None, "binaries/", "no binary for this platform (binaries/linux64/drivetrain.so); it has "
+                        "no binaries"),
+    (lambda t: t.replace('modelIdentifier="drivetrain"', 'modelIdentifier="drive train"'), None,
+     "modelIdentifier 'drive train' is not a C identifier"),
+])
+def test_an_fmu_that_cannot_be_instantiated_is_a_validate_error(tmp_path, cosim, edit, drop,
+                                                                expected):
+    build_stale_fmus()
+    fmu = _rewritten(locations.fmu_dir() / "drivetrain.fmu", tmp_path / "broken.fmu", edit,
+                     drop)
+    text = (locations.SCENARIO_DIR / "paper_ctc_twin.yaml").read_text().replace(
+        "fmu: drivetrain.fmu", f"fmu: {fmu}")
+    (tmp_path / "s.yaml").write_text(text)
+    line = next(i for i, row in enumerate(text.splitlines(), 1) if str(fmu) in row)
+    for command in ("validate", "run"):
+        code, err = cosim(command, str(tmp_path / "s.yaml"), "-o", str(tmp_path / "r.mcap")) \
+            if command == "run" else cosim(command, str(tmp_path / "s.yaml"))
+        assert code == EXIT_USAGE
+        assert f"s.yaml:{line}: units.drivetrain.fmu: {fmu}: {expected}" in err, err
+    assert not (tmp_path / "r.mcap").exists()
+    code, err = cosim("inspect", str(fmu))  # still described, with why it cannot run here
+    assert code == 0 and f"{fmu}: cannot run here: {expected}" in err
