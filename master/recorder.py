@@ -8,12 +8,17 @@
 - Metadata: the resolved scenario, FMU GUIDs and hashes, versions, wall-clock start, and at the
   end the run's status, reason and timings. The scenario YAML is attached.
 - Written to ``<file>.part`` and renamed when finished, also when the run fails: a failed or
-  interrupted run leaves a finished, readable file with everything up to that moment.
+  interrupted run leaves a finished, readable file with everything up to that moment. The
+  ``.part`` file is locked (flock) from the recorder's creation, before the run starts, so a
+  second run to the same file is refused at once instead of mixing two runs in one file; a
+  ``.part`` left by a killed run holds no lock and is overwritten.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import platform
 import re
 import time
@@ -93,8 +98,27 @@ def _field_units(description, fields: dict[str, list[str]]) -> dict[str, str]:
     return {f: description.variables[names[0]].unit or "" for f, names in fields.items()}
 
 
+class RecordingBusyError(RuntimeError):
+    """Another run is writing the same recording."""
+
+
+def claim_partial(partial: Path):
+    """``partial`` opened for writing under an exclusive lock (RecordingBusyError when another
+    process holds it); truncated only once the lock is held."""
+    partial.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(partial, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise RecordingBusyError(f"{partial.with_suffix('')}: another run is writing this "
+                                 f"recording now ({partial} is locked)") from None
+    os.ftruncate(fd, 0)
+    return os.fdopen(fd, "wb")
+
+
 class McapRecorder:
-    """Observer that writes every unit's outputs to an MCAP file."""
+    """Observer that writes every unit's outputs to an MCAP file (claimed at creation)."""
 
     def __init__(self, path: str | Path, decimation: dict[str, int] | None = None,
                  extra_channels=None):
@@ -108,12 +132,21 @@ class McapRecorder:
         self._count: dict[str, int] = {}
         self.messages = 0
         self.wall_start = datetime.now(timezone.utc)
+        self._stream = claim_partial(self.partial)
+
+    @property
+    def started(self) -> bool:
+        return self._writer is not None
+
+    def discard(self) -> None:
+        """Give up the claimed file (the run never started)."""
+        if self._stream is not None and not self._stream.closed:
+            self.partial.unlink(missing_ok=True)
+            self._stream.close()
 
     # ---- observer interface ---------------------------------------------------------------
 
     def on_start(self, sim) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream = self.partial.open("wb")
         self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20)
         self._writer.start(profile="", library="robot-cosim master")
         scenario = sim.system.scenario
@@ -256,8 +289,9 @@ class McapRecorder:
                   "messages": str(self.messages)}
         self._writer.add_metadata("run", status)
         self._writer.finish()
+        self._stream.flush()
+        self.partial.replace(self.path)  # still locked: no other run can claim it meanwhile
         self._stream.close()
-        self.partial.replace(self.path)
         self._writer = None
 
     # ---- metadata -----------------------------------------------------------------------------

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from master.fmu import FmiCallError, FmuUnit
-from master.recorder import McapRecorder
-from master.scenario import NS, load_scenario, to_ns
+from master.recorder import McapRecorder, RecordingBusyError
+from master.scenario import NS, ScenarioError, load_scenario, to_ns
 from support.yamlsource import Problem
 from master.schedule import Simulation, SimulationError
 from master.system import require_system
@@ -164,7 +164,11 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     decimation = {name: u.decimation for name, u in scenario.model.units.items()}
     if extra_channels is None:  # /tf, /robot_description, /joint_states (scenario `viewer:`)
         extra_channels = viewer_channels(system)
-    recorder = McapRecorder(output, decimation, extra_channels)
+    try:
+        recorder = McapRecorder(output, decimation, extra_channels)
+    except RecordingBusyError as exc:
+        raise ScenarioError([Problem("-o", None, str(output), str(exc).split(": ", 1)[1])]) \
+            from None
     extremes = _Extremes(summary_signals)
     observers = [recorder, extremes]
     stop_ns = to_ns(scenario.model.stop_time)
@@ -189,12 +193,13 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         error = SimulationError("interrupted by the user during initialization")
     finally:
         if sim is not None:
-            if recorder._writer is None:  # failed before the first record: still write a file
+            if not recorder.started:  # failed before the first record: still write a file
                 recorder.on_start(sim)
             for obs in observers:
                 obs.on_finish(sim, error)
             sim.close()
         else:
+            recorder.discard()
             for unit in units.values():
                 unit.free()
     timing = sim.timing if sim is not None else None

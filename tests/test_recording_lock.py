@@ -1,0 +1,65 @@
+"""Two runs to one recording: the second is refused at once and the first finishes whole."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cosim.app.cli import EXIT_OK, EXIT_USAGE
+from master.mcap_info import read_summary, read_unit_channel
+from master.recorder import McapRecorder, RecordingBusyError
+from tests.test_master import CHAIN, fmu_dir, write  # noqa: F401
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cosim_run(path, out, fmu_dir):
+    script = ("import sys; from pathlib import Path; from cosim.app import cli, locations; "
+              f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
+              "locations.build_stale_fmus = lambda *_: []; "
+              f"sys.exit(cli.main(['run', '{path}', '-o', '{out}']))")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
+    return subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def test_a_second_recorder_on_the_same_file_is_refused(tmp_path):
+    first = McapRecorder(tmp_path / "r.mcap")
+    with pytest.raises(RecordingBusyError, match="another run is writing this recording"):
+        McapRecorder(tmp_path / "r.mcap")
+    first.discard()
+    McapRecorder(tmp_path / "r.mcap").discard()  # free again once the first let go
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_partial_file_left_by_a_killed_run_is_taken_over(tmp_path):
+    (tmp_path / "r.mcap.part").write_bytes(b"half a recording")
+    recorder = McapRecorder(tmp_path / "r.mcap")
+    assert (tmp_path / "r.mcap.part").stat().st_size == 0
+    recorder.discard()
+
+
+def test_two_runs_to_one_output(tmp_path, fmu_dir):  # noqa: F811
+    long_run = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 30.0"), "long.yaml")
+    out = tmp_path / "shared.mcap"
+    first = _cosim_run(long_run, out, fmu_dir)
+    deadline = time.time() + 60
+    while not out.with_name(out.name + ".part").exists():
+        assert time.time() < deadline and first.poll() is None, first.communicate()
+        time.sleep(0.02)
+    second = _cosim_run(write(tmp_path, CHAIN, "short.yaml"), out, fmu_dir)
+    _, err = second.communicate(timeout=60)
+    assert second.returncode == EXIT_USAGE, err
+    assert f"-o: {out}: another run is writing this recording now" in err
+    assert "Traceback" not in err
+    first.communicate(timeout=120)
+    assert first.returncode == EXIT_OK
+    _, metadata, _, _ = read_summary(out)  # whole, and the first run's
+    assert metadata["run"]["status"] == "ok" and metadata["scenario"]["file"] == str(long_run)
+    t, _ = read_unit_channel(out, "/mechanics")
+    assert t[-1] == pytest.approx(30.0)
