@@ -8,6 +8,7 @@ import signal
 import sys
 import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -114,21 +115,31 @@ def show_progress() -> bool:
 
 
 @contextlib.contextmanager
-def _stop_on_interrupt(sim: Simulation):
-    """Ctrl-C asks the run to stop after the current step (a KeyboardInterrupt raised inside
-    an FMU's Python code would only make that unit fail)."""
+def _on_interrupt(handler):
+    """Inside the block Ctrl-C (SIGINT) calls ``handler()`` instead of raising
+    KeyboardInterrupt (main thread only; elsewhere signals do not arrive)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-
-    def request_stop(signum, frame):
-        sim.stop_requested = True
-
-    previous = signal.signal(signal.SIGINT, request_stop)
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: handler())
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def _stop_on_interrupt(sim: Simulation):
+    """Ctrl-C asks the run to stop after the current step (a KeyboardInterrupt raised inside
+    an FMU's Python code would only make that unit fail)."""
+    return _on_interrupt(lambda: setattr(sim, "stop_requested", True))
+
+
+def _unexpected(exc: Exception) -> SimulationError:
+    """An error of the master's own code during a run, as a failure with where it happened
+    (the recording still closes, with status failed and this reason)."""
+    frame = traceback.extract_tb(exc.__traceback__)[-1]
+    return SimulationError(f"internal error {type(exc).__name__}: {exc} (at "
+                           f"{Path(frame.filename).name}:{frame.lineno})")
 
 
 def output_problems(output: Path) -> list[str]:
@@ -145,6 +156,20 @@ def output_problems(output: Path) -> list[str]:
     if not os.access(folder, os.W_OK | os.X_OK):
         return [f"its folder {folder} is not writable"]
     return []
+
+
+def _finish(sim, recorder, observers, units, error) -> None:
+    """Close the recording (with the run's status) and free the units."""
+    if sim is None:
+        recorder.discard()
+        for unit in units.values():
+            unit.free()
+        return
+    if not recorder.started:  # failed before the first record: still write a file
+        recorder.on_start(sim)
+    for obs in observers:
+        obs.on_finish(sim, error)
+    sim.close()
 
 
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
@@ -191,17 +216,11 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         error = exc
     except KeyboardInterrupt:
         error = SimulationError("interrupted by the user during initialization")
+    except Exception as exc:  # noqa: BLE001 - a bug must not leave the recording unfinished
+        error = _unexpected(exc)
     finally:
-        if sim is not None:
-            if not recorder.started:  # failed before the first record: still write a file
-                recorder.on_start(sim)
-            for obs in observers:
-                obs.on_finish(sim, error)
-            sim.close()
-        else:
-            recorder.discard()
-            for unit in units.values():
-                unit.free()
+        with _on_interrupt(lambda: None):  # Ctrl-C now would leave only a .part: finish first
+            _finish(sim, recorder, observers, units, error)
     timing = sim.timing if sim is not None else None
     summary = RunSummary(
         scenario=scenario.model.name, output=output,

@@ -63,3 +63,34 @@ def test_two_runs_to_one_output(tmp_path, fmu_dir):  # noqa: F811
     assert metadata["run"]["status"] == "ok" and metadata["scenario"]["file"] == str(long_run)
     t, _ = read_unit_channel(out, "/mechanics")
     assert t[-1] == pytest.approx(30.0)
+
+
+class _BrokenChannels:
+    """Extra channels whose writer fails at t = 20 ms: a bug in the master's own code."""
+
+    def on_start(self, sim, writer):
+        pass
+
+    def on_output(self, unit, t_ns, outputs):
+        if t_ns >= 20_000_000:
+            raise ZeroDivisionError("division by zero")
+
+    def on_finish(self, sim, error):
+        pass
+
+
+@pytest.mark.parametrize("engine", ["native", "python"])
+def test_an_internal_error_ends_the_run_failed_with_a_finished_recording(tmp_path, fmu_dir,
+                                                                         engine):  # noqa: F811
+    from master.run import run_scenario
+    from master.schedule import SimulationError
+
+    out = tmp_path / "broken.mcap"
+    with pytest.raises(SimulationError, match="internal error ZeroDivisionError: division by "
+                                              r"zero \(at test_recording_lock.py:\d+\)"):
+        run_scenario(write(tmp_path, CHAIN), out, fmu_search=[fmu_dir], progress=False,
+                     extra_channels=_BrokenChannels(), engine=engine)
+    _, metadata, _, _ = read_summary(out)
+    assert metadata["run"]["status"] == "failed"
+    assert "ZeroDivisionError" in metadata["run"]["reason"]
+    assert not out.with_name(out.name + ".part").exists()
