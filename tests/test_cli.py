@@ -78,3 +78,19 @@ def test_scenarios_lists_every_shipped_file(capsys):
     out = capsys.readouterr().out
     for path in [*SCENARIO_DIR.glob("*.yaml"), *SWEEP_DIR.glob("*.yaml")]:
         assert f"  {path.stem} " in out
+
+
+@pytest.mark.parametrize("delay_s", [0.2, 0.5, 0.8])  # past the interpreter's own start
+def test_ctrl_c_while_the_program_loads_ends_quietly(delay_s):
+    import signal
+    import time
+    from pathlib import Path
+
+    command = Path(sys.executable).with_name("cosim")  # the console script pip installed
+    proc = subprocess.Popen([str(command), "validate", "paper_ctc_twin"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert proc.returncode in (0, 1, 2)  # done, interrupted, or (no FMUs yet) a clear problem
