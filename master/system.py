@@ -12,6 +12,7 @@ from pathlib import Path
 
 from master.fmu import FmuDescription, FmuLoadError
 from master.scenario import Problem, Scenario, ScenarioError, base_step_ns, to_ns
+from master.viewer import plan_viewer
 
 
 @dataclass(frozen=True)
@@ -360,7 +361,8 @@ def build_system(scenario: Scenario, fmu_search: list[Path]) -> tuple[System | N
     if b.problems:
         return None, b.problems
     system = System(scenario, b.desc, links, b.order(links), steps, base, params, inputs, events)
-    return system, []
+    _, viewer_problems = plan_viewer(system)
+    return (None, viewer_problems) if viewer_problems else (system, [])
 
 
 def require_system(scenario: Scenario, fmu_search: list[Path], problems=()) -> System:

@@ -315,3 +315,15 @@ def test_foxglove_layout_plots_recorded_signals(recording):
             node["second"])
 
     assert sorted(leaves(layout["layout"])) == sorted(panels)
+
+
+def test_validate_reports_the_viewer_section_problems(tmp_path, fmu_dir):
+    """What the run would refuse, `cosim validate` says first."""
+    from master.scenario import load_scenario
+    from master.system import build_system
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(SCENARIO.format(stop=STOP, viewer="  unit: mechanics\n  frames: [link1, elbow]"))
+    system, problems = build_system(load_scenario(path), [fmu_dir])
+    assert system is None
+    assert any(p.key == "viewer.frames" and "elbow" in p.message for p in problems), problems
