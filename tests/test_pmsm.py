@@ -136,14 +136,19 @@ def test_averaged_period_matches_rk4_of_the_dq_ode():
     new, out = pmsm.drive_step(params, state, np.zeros(N_AXES), theta_m, omega_m, "averaged")
 
     p, w_e = params.pole_pairs, params.pole_pairs * omega_m
+    R, L_d, L_q, psi = params.R, params.L_d, params.L_q, params.psi
 
     def f(t, x):  # x = [i_d, i_q, integral of i_d, i_q, p_elec, tau_m]
-        v_dq = pmsm.park(v_ab, p * theta_m + w_e * t)
-        i_dq = x[:, :2]
-        p_elec = 1.5 * np.sum(v_dq * i_dq, axis=1)
-        tau = pmsm.air_gap_torque(params, i_dq[:, 0], i_dq[:, 1])
-        return np.column_stack([pmsm.motor_dq_derivative(params, i_dq, v_dq, w_e), i_dq,
-                                p_elec, tau])
+        # the dq equations written out here, not taken from cosim.pmsm
+        theta_e = p * theta_m + w_e * t
+        v_d = np.cos(theta_e) * v_ab[:, 0] + np.sin(theta_e) * v_ab[:, 1]
+        v_q = -np.sin(theta_e) * v_ab[:, 0] + np.cos(theta_e) * v_ab[:, 1]
+        i_d, i_q = x[:, 0], x[:, 1]
+        di_d = (v_d - R * i_d + w_e * L_q * i_q) / L_d
+        di_q = (v_q - R * i_q - w_e * (L_d * i_d + psi)) / L_q
+        p_elec = 1.5 * (v_d * i_d + v_q * i_q)
+        tau = 1.5 * p * (psi * i_q + (L_d - L_q) * i_d * i_q)
+        return np.column_stack([di_d, di_q, i_d, i_q, p_elec, tau])
 
     x = rk4(f, np.column_stack([i_dq0, np.zeros((N_AXES, 4))]), 0.0, T, 400)
     assert np.allclose(new.i_dq, x[:, :2], rtol=0, atol=1e-9)

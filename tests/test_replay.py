@@ -17,6 +17,7 @@ from cosim.app.plots import plot_paper_figure
 from fmu_helpers import build_fmus
 from fmu_sources import controller, drivetrain, ideal_drives, mechanics
 from master.compare import ChannelData, RunData, compare_runs, read_run
+from master.mcap_info import read_unit_channel
 from master.run import run_scenario
 
 EXIT_OK, EXIT_USAGE = 0, 2
@@ -221,15 +222,63 @@ def test_unreadable_mcap_exits_2_naming_the_file(runs, capsys, tmp_path, kind):
 
 # ---- plot ---------------------------------------------------------------------------------------
 
-def test_plot_writes_the_papers_figure_and_the_drive_signals(runs, capsys, tmp_path):
+@pytest.fixture
+def plotted(monkeypatch) -> dict[str, list[dict]]:
+    """The lines of every figure the plot functions save: file name -> one dict per axes
+    (label -> (x data, y data)), read from the matplotlib figure just before it is written."""
+    from cosim.app import plots
+
+    figures, save = {}, plots._save
+
+    def capture(fig, plt, path, *args, **kwargs):
+        figures[path.name] = [{line.get_label(): (np.asarray(line.get_xdata()),
+                                                  np.asarray(line.get_ydata()))
+                               for line in ax.get_lines()} for ax in fig.axes if ax.get_visible()]
+        return save(fig, plt, path, *args, **kwargs)
+
+    monkeypatch.setattr(plots, "_save", capture)
+    return figures
+
+
+def assert_lines(axes: list[dict], expected: list[dict]) -> None:
+    """Each axes holds exactly the expected (t, values) lines, value for value."""
+    assert len(axes) == len(expected)
+    for lines, wanted in zip(axes, expected):
+        assert set(lines) == set(wanted)
+        for label, (t, values) in wanted.items():
+            assert np.array_equal(lines[label][0], t), label
+            assert np.array_equal(lines[label][1], values), label
+
+
+def test_plot_writes_the_papers_figure_and_the_drive_signals(runs, capsys, tmp_path, plotted):
+    """Every file is a real figure, and each plots the recording's own values (as
+    master.mcap_info reads them) on the recording's own times."""
     code, stdout, _ = cli(capsys, "plot", runs["1ms"], "-o", tmp_path)
     assert code == EXIT_OK
     expected = {f"paper_ctc_model_{n}.png" for n in (
         "fig15_tracking_error", "motor_currents", "motor_voltages", "motor_torques", "power")}
-    assert {p.name for p in tmp_path.iterdir()} == expected
+    assert {p.name for p in tmp_path.iterdir()} == expected == set(plotted)
     for path in tmp_path.iterdir():
         assert_png(path)
         assert str(path) in stdout
+    t_c, ctrl = read_unit_channel(runs["1ms"], "/controller")
+    t_d, drv = read_unit_channel(runs["1ms"], "/drives")
+    joints = range(6)
+    assert_lines(plotted["paper_ctc_model_fig15_tracking_error.png"],
+                 [{f"e{j + 1} = q_ref - q": (t_c, ctrl["err"][:, j])} for j in joints])
+    assert_lines(plotted["paper_ctc_model_motor_currents.png"],
+                 [{"i_q (torque-producing)": (t_d, drv["i_q"][:, j]),
+                   "i_d (field)": (t_d, drv["i_d"][:, j])} for j in joints])
+    assert_lines(plotted["paper_ctc_model_motor_voltages.png"],
+                 [{"v_q": (t_d, drv["v_q"][:, j]), "v_d": (t_d, drv["v_d"][:, j])}
+                  for j in joints])
+    assert_lines(plotted["paper_ctc_model_motor_torques.png"],
+                 [{"tau_m (air gap)": (t_d, drv["tau_m"][:, j]),
+                   "tau_m_ref (command)": (t_c, ctrl["tau_m_ref"][:, j])} for j in joints])
+    assert_lines(plotted["paper_ctc_model_power.png"],
+                 [{f"axis {j + 1}": (t_d, drv["p_elec"][:, j]) for j in joints},
+                  {"p_dc (DC bus)": (t_d, drv["p_dc"]),
+                   "copper losses": (t_d, drv["p_copper"].sum(axis=1))}])
 
 
 @pytest.mark.parametrize("scenario, figure", [("paper_fd", "fig09_joint_motion"),
@@ -238,10 +287,22 @@ def test_plot_writes_the_papers_figure_and_the_drive_signals(runs, capsys, tmp_p
                                               ("paper_ctc_twin", "fig16_tracking_error"),
                                               ("twin_push", "fig15_16_tracking_error"),
                                               ("my_experiment", "tracking_error")])
-def test_plot_picks_the_figure_of_each_scenario(runs, tmp_path, scenario, figure):
-    """The figure follows the scenario named in the run's metadata."""
+def test_plot_picks_the_figure_of_each_scenario(runs, tmp_path, scenario, figure, plotted):
+    """The figure follows the scenario named in the run's metadata and plots the recorded
+    tracking error, or the measured joint motion over the controller's reference."""
     run = dataclasses.replace(read_run(runs["short"]), name=scenario)
     written = plot_paper_figure(run, tmp_path, f"{scenario}_")
     assert f"{scenario}_{figure}.png" in {p.name for p in written}
     for path in written:
         assert_png(path)
+    t_c, ctrl = read_unit_channel(runs["short"], "/controller")
+    t_m, mech = read_unit_channel(runs["short"], "/mechanics")
+    joints = range(6)
+    lines = {"tracking_error": [{f"e{j + 1} = q_ref - q": (t_c, ctrl["err"][:, j])}
+                                for j in joints],
+             "joint_motion": [{f"{base}{j + 1} measured": (t_m, mech[base][:, j]),
+                               f"{base}{j + 1} reference": (t_c, ctrl[f"{base}_ref"][:, j])}
+                              for j in joints for base in ("q", "qd")]}
+    for path in written:
+        kind = "joint_motion" if path.stem.endswith("joint_motion") else "tracking_error"
+        assert_lines(plotted[path.name], lines[kind])
