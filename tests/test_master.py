@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def fmu_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmus")
     for spec in (mechanics.unit_spec(), drivetrain.unit_spec(), controller.unit_spec(),
-                 ideal_drives.unit_spec(),
+                 ideal_drives.unit_spec(), drivetrain.python_unit_specs()[0],
                  UnitSpec("faulty", faulty_slave.FaultySlave.table, "fails on purpose",
                           slave="faulty_slave:FaultySlave")):
         build_fmu(spec, out)
@@ -353,24 +353,28 @@ def test_native_loop_fails_where_the_python_loop_fails(tmp_path, fmu_dir, params
 # ---- swapping a unit ---------------------------------------------------------------------------
 
 def test_swap_a_unit_by_one_line(tmp_path, fmu_dir):
-    from master.fmu import FmuDescription
-
-    first = tmp_path / "ideal.mcap"
-    run_scenario(write(tmp_path, CHAIN, "one.yaml"), first, fmu_search=[fmu_dir],
-                 progress=False)
-    # a second FMU with the same signals: the same ideal drives rebuilt under another name
-    spec = ideal_drives.unit_spec()
-    other = build_fmu(UnitSpec("other_drives", spec.table, "another build", slave=spec.slave),
-                      fmu_dir)
-    swapped = tmp_path / "swapped.mcap"
-    run_scenario(write(tmp_path, CHAIN.replace("fmu: ideal_drives.fmu", "fmu: other_drives.fmu"),
-                       "two.yaml"), swapped, fmu_search=[fmu_dir], progress=False)
+    """The C drivetrain swapped for its Python reference (drivetrain_py, the same signals) by
+    one line: the run records the other FMU, and the motion agrees to rounding (the same
+    equations in two languages; measured over 50 steps: q 5e-20 rad, allowed 1e-15 rad, a
+    few ulp of a 1 rad angle; tau_j 1.4e-14 N.m of 102 N.m, allowed 1e-15 of the peak)."""
     import json
 
-    guid = lambda path: json.loads(read_summary(path)[1]["fmus"]["drives"])["guid"]  # noqa
-    assert guid(swapped) == FmuDescription(other).guid != guid(first)
-    assert np.array_equal(read_unit_channel(first, "/mechanics")[1]["q"],
-                          read_unit_channel(swapped, "/mechanics")[1]["q"])
+    from master.fmu import FmuDescription
+
+    first = tmp_path / "c.mcap"
+    run_scenario(write(tmp_path, CHAIN, "one.yaml"), first, fmu_search=[fmu_dir],
+                 progress=False)
+    swapped = tmp_path / "python.mcap"
+    run_scenario(write(tmp_path, CHAIN.replace("fmu: drivetrain.fmu", "fmu: drivetrain_py.fmu"),
+                       "two.yaml"), swapped, fmu_search=[fmu_dir], progress=False)
+
+    guid = lambda path: json.loads(read_summary(path)[1]["fmus"]["drivetrain"])["guid"]  # noqa
+    assert guid(swapped) == FmuDescription(fmu_dir / "drivetrain_py.fmu").guid != guid(first)
+    q_c, q_py = (read_unit_channel(p, "/mechanics")[1]["q"] for p in (first, swapped))
+    tau_c, tau_py = (read_unit_channel(p, "/drivetrain")[1]["tau_j"] for p in (first, swapped))
+    assert np.abs(q_c - q_c[0]).max() > 1e-4  # the arm moves (1.4e-4 rad)
+    assert np.abs(q_py - q_c).max() <= 1e-15
+    assert np.abs(tau_py - tau_c).max() <= 1e-15 * np.abs(tau_c).max()
 
 
 # ---- CLI ---------------------------------------------------------------------------------------
@@ -387,14 +391,60 @@ def test_cli_exit_codes(tmp_path, fmu_dir, capsys, monkeypatch):
     out = tmp_path / "cli.mcap"
     monkeypatch.setattr(locations, "build_stale_fmus", lambda *_: [])
     assert cli.main(["run", str(good), "-o", str(out), "--set", "controller.mode=pd_gravity",
+                     "--set", "controller.kp=3000", "--set", "controller.kd=70",
                      "--stop-time", "0.01"]) == EXIT_OK
-    assert "real time" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "real time" in printed
+    assert_pd_gravity_ran(out, kp=3000.0, kd=70.0)
+    assert_summary_matches_recording(printed, out)
     failing = _faulty_scenario(tmp_path, error_time=0.005)
     assert cli.main(["run", str(failing), "-o", str(tmp_path / "f.mcap")]) == EXIT_FAILED
     assert cli.main(["inspect", str(out)]) == EXIT_OK
     assert "/mechanics" in capsys.readouterr().out
     assert cli.main(["inspect", str(fmu_dir / "mechanics.fmu")]) == EXIT_OK
+    assert_lists_variables(capsys.readouterr().out, fmu_dir / "mechanics.fmu")
     truncated = tmp_path / "truncated.mcap"
     truncated.write_bytes(out.read_bytes()[:200])
     assert cli.main(["inspect", str(truncated)]) == EXIT_USAGE
     assert f"{truncated}: not a readable MCAP file" in capsys.readouterr().err
+
+
+def assert_pd_gravity_ran(path: Path, kp: float, kd: float) -> None:
+    """Every recorded controller sample is tau = Kp e + Kd de + g(q): q = q_ref - err is the
+    angle it read, de = qd_ref - qd_est, g from Pinocchio on the robot model. The PD terms
+    reach 2.5e-2 N.m; the law holds to 6.6e-15 N.m measured, 5e-14 N.m allowed (a few ulp
+    of the 100 N.m gravity torque)."""
+    import pinocchio as pin
+
+    from cosim.robot import load_robot, pinocchio_model
+
+    model = pinocchio_model(load_robot())
+    data = model.createData()
+    _, c = read_unit_channel(path, "/controller")
+    q = c["q_ref"] - c["err"]
+    gravity = np.array([pin.computeGeneralizedGravity(model, data, qk) for qk in q])
+    pd = kp * c["err"] + kd * (c["qd_ref"] - c["qd_est"])
+    assert np.abs(pd).max() > 1e-2  # 2.5e-2 N.m: the PD terms count
+    assert np.abs(c["tau_ref"] - gravity - pd).max() <= 5e-14
+
+
+def assert_summary_matches_recording(printed: str, path: Path) -> None:
+    """The run summary's max |err| per joint is the max of |err| in the MCAP (as printed,
+    4 significant digits)."""
+    shown = printed.split("max |err| per joint [rad]:", 1)[1].split()[:6]  # rich may wrap
+    err = read_unit_channel(path, "/controller")[1]["err"]
+    assert shown == [f"{e:.3e}" for e in np.abs(err).max(axis=0)]
+
+
+def assert_lists_variables(printed: str, fmu: Path) -> None:
+    """`cosim inspect X.fmu` has one row per model variable, as fmpy reads the model
+    description: name, causality, variability, type, unit and start value, in order."""
+    from fmpy import read_model_description
+
+    variables = read_model_description(str(fmu)).modelVariables
+    rows = {line.split()[0]: line.split() for line in printed.splitlines()[5:] if line.strip()}
+    assert len(rows) == len(variables)
+    for v in variables:
+        expected = [v.name, v.causality, v.variability, v.type] + [
+            x for x in (v.unit, v.start) if x]
+        assert rows[v.name][:len(expected)] == expected, v.name
