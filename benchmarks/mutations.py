@@ -1,0 +1,276 @@
+"""Mutation check of the test suite: does a test fail when the physics, the units' C code, the
+master or the recorder is broken on purpose? (Not run by CI; it takes several minutes.)
+
+Each mutation below names a file, an exact text in it, its replacement and the tests that
+should catch it. The repository's files (``git ls-files``, with new files not yet committed)
+are copied once into a temporary folder; for each mutation the text is replaced there, the
+named tests run with this interpreter (``PYTHONPATH`` and the working folder set to the copy,
+so the FMUs the tests build come from the mutated sources), and the file is restored. A
+mutation is *killed* when a test fails, *survived* otherwise. The named tests are first run
+on the unmutated copy: they must pass, or a kill would mean nothing.
+
+    python benchmarks/mutations.py                  # every mutation
+    python benchmarks/mutations.py stribeck_c ...   # only these (by name)
+    python benchmarks/mutations.py --list
+
+Exit 0 when every mutation is killed, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMEOUT_S = 900
+
+
+@dataclass(frozen=True)
+class Mutation:
+    name: str
+    file: str
+    old: str
+    new: str
+    tests: tuple[str, ...]
+
+
+def _t(path: str, *names: str) -> tuple[str, ...]:
+    return tuple(f"tests/{path}::{name}" for name in names)
+
+
+MUTATIONS = (
+    # ---- the master ---------------------------------------------------------------------------
+    Mutation("event_one_step_late", "master/system.py",
+             "out.append((t_ns, unit, var, event.value))",
+             "out.append((t_ns + steps[unit], unit, var, event.value))",
+             _t("test_schedule_exact.py",
+                "test_an_event_acts_on_the_step_that_starts_at_its_time")),
+    Mutation("feedthrough_refresh_off", "master/schedule.py",
+             "other for other in sys.order if other != name and any(",
+             "other for other in sys.order if False and other != name and any(",
+             _t("test_schedule_exact.py",
+                "test_the_rigid_motor_side_is_n_times_the_link_side_on_every_step")),
+    Mutation("unit_order_reversed", "master/system.py",
+             "            remaining.remove(pick)\n        return order\n",
+             "            remaining.remove(pick)\n        return order[::-1]\n",
+             _t("test_schedule_exact.py", "test_the_gauss_seidel_order_follows_the_signal_flow")),
+    Mutation("python_loop_stamps_step_start", "master/schedule.py",
+             "stepped.append((name, unit, t_ns + h_ns))",
+             "stepped.append((name, unit, t_ns))",
+             _t("test_master.py", "test_native_loop_records_what_the_python_loop_records")),
+    Mutation("unit_mismatch_unchecked", "master/system.py",
+             "            if s_unit != d_unit:\n",
+             "            if False:\n",
+             _t("test_master.py", "test_each_validation_problem_names_file_line_key")),
+    Mutation("negative_stop_time_accepted", "master/scenario.py",
+             "    stop_time: float = Field(gt=0)\n",
+             "    stop_time: float = Field()\n",
+             _t("test_master.py", "test_cli_exit_codes")),
+    Mutation("summary_max_without_abs", "master/run.py",
+             "largest = np.abs(batch.snapshots[:, batch.slices[unit].start + index][rows])",
+             "largest = batch.snapshots[:, batch.slices[unit].start + index][rows]",
+             _t("test_master.py", "test_cli_exit_codes")),
+    Mutation("inspect_drops_units", "master/cli.py",
+             'v.type, v.unit or "", v.start or ""',
+             'v.type, "", v.start or ""',
+             _t("test_master.py", "test_cli_exit_codes")),
+    # ---- the recorder -------------------------------------------------------------------------
+    Mutation("decimation_keeps_wrong_rows", "master/recorder.py",
+             "rows = rows[(count + np.arange(len(rows))) % every == 0]",
+             "rows = rows[(count + np.arange(len(rows))) % every == 1]",
+             _t("test_master.py", "test_decimation")),
+    Mutation("publish_time_zero", "master/recorder.py",
+             "_MESSAGE_HEAD.pack(_OPCODE_MESSAGE, 22 + len(data), channel_id, 0, t_ns, t_ns)",
+             "_MESSAGE_HEAD.pack(_OPCODE_MESSAGE, 22 + len(data), channel_id, 0, t_ns, 0)",
+             _t("test_recorder.py", "test_cdr_records_are_the_single_message_records")),
+    # ---- the physics (Python) -----------------------------------------------------------------
+    Mutation("stribeck_exponent_python", "cosim/friction.py",
+             "np.exp(-(x**2))", "np.exp(-x)",
+             _t("test_closed_forms.py", "test_the_python_stribeck_law_has_the_closed_form")),
+    Mutation("armature_ignored", "fmu_sources/mechanics.py",
+             'armature=bool(self.param("armature"))', "armature=False",
+             _t("test_closed_forms.py", "test_the_armature_adds_the_reflected_rotor_inertia")),
+    Mutation("pmsm_reluctance_torque_sign", "cosim/pmsm.py",
+             "saliency = (params.L_d - params.L_q)[axis]",
+             "saliency = (params.L_q - params.L_d)[axis]",
+             _t("test_pmsm.py", "test_averaged_period_matches_rk4_of_the_dq_ode")),
+    Mutation("pmsm_encoder_rounds", "cosim/pmsm.py",
+             "return np.floor(turn * counts) / counts * 2.0 * np.pi",
+             "return np.round(turn * counts) / counts * 2.0 * np.pi",
+             _t("test_pmsm.py", "test_encoder_reads_whole_counts")),
+    Mutation("kinematics_dh_twist_sign", "cosim/kinematics.py",
+             "T[:, 1, 0], T[:, 1, 1], T[:, 1, 2], T[:, 1, 3] = st * ca, ct * ca, -sa, y_d",
+             "T[:, 1, 0], T[:, 1, 1], T[:, 1, 2], T[:, 1, 3] = st * ca, ct * ca, sa, y_d",
+             _t("test_kinematics.py", "test_fk_and_frames_match_pinocchio")),
+    Mutation("newton_euler_gyroscopic_term_dropped", "cosim/dynamics/newton_euler.py",
+             "out[13:16] = np.cross(w, inertia @ w) + mass * np.cross(com, w_w_c)",
+             "out[13:16] = mass * np.cross(com, w_w_c)",
+             _t("test_dynamics.py", "test_Mdot_minus_2S_is_skew_symmetric",
+                "test_three_methods_agree_on_1000_random_states")),
+    Mutation("eq23_velocity_not_divided_by_T", "cosim/trajectory.py",
+             "(1.0 - math.cos(angle)) / T,", "(1.0 - math.cos(angle)),",
+             ("tests/test_trajectory.py",)),
+    Mutation("gear_friction_sign", "cosim/drivetrain.py",
+             "tau_j = joint_torque_from_motor(self.n, tau_m, self.eta, omega_m) - tau_f",
+             "tau_j = joint_torque_from_motor(self.n, tau_m, self.eta, omega_m) + tau_f",
+             _t("test_master.py", "test_swap_a_unit_by_one_line")),
+    # ---- the units' C and C++ code ------------------------------------------------------------
+    Mutation("stribeck_exponent_c", "fmu_sources/drivetrain_c/drivetrain_core.c",
+             "exp(-(x * x))", "exp(-x)",
+             _t("test_closed_forms.py", "test_the_rigid_drivetrain_has_the_stribeck_closed_form")),
+    Mutation("stribeck_viscous_sign_c", "fmu_sources/drivetrain_c/drivetrain_core.c",
+             "+ f->f_v * qd; /* Eq. 25 */", "- f->f_v * qd; /* Eq. 25 */",
+             _t("test_closed_forms.py", "test_the_rigid_drivetrain_has_the_stribeck_closed_form")),
+    Mutation("drives_copper_loss_without_factor", "fmu_sources/drives/pmsm_core.c",
+             "s_pcu += w * (1.5 * ax->R", "s_pcu += w * (ax->R",
+             _t("test_drives_fmu.py", "test_energy_balance_over_100_ms")),
+    Mutation("drives_delay_compensation_half", "fmu_sources/drives/pmsm_core.c",
+             "theta_hat + 1.5 * omega_e * T", "theta_hat + 0.5 * omega_e * T",
+             _t("test_drives_fmu.py", "test_matches_reference_period_by_period_and_per_step")),
+    Mutation("pd_gravity_at_the_reference", "fmu_sources/controller_kernel/controller.cpp",
+             "    case PD_GRAVITY:\n        tau = pinocchio::computeGeneralizedGravity(c.model, "
+             "c.data, c.q);",
+             "    case PD_GRAVITY:\n        tau = pinocchio::computeGeneralizedGravity(c.model, "
+             "c.data, c.q_d);",
+             _t("test_master.py", "test_cli_exit_codes")),
+    Mutation("mechanics_rotor_energy_doubled", "fmu_sources/mechanics_kernel/mechanics.cpp",
+             "const double e_rotor = 0.5 * model.armature.dot(qd.cwiseProduct(qd));",
+             "const double e_rotor = model.armature.dot(qd.cwiseProduct(qd));",
+             ("tests/test_mechanics_kernel.py",)),
+    # ---- the application ----------------------------------------------------------------------
+    Mutation("plot_error_sign", "cosim/app/plots.py",
+             'ax.plot(controller.t, err[:, j], color=f"C{j}"',
+             'ax.plot(controller.t, -err[:, j], color=f"C{j}"',
+             _t("test_replay.py", "test_plot_writes_the_papers_figure_and_the_drive_signals")),
+    Mutation("stale_check_inverted", "fmu_sources/build.py",
+             "return any(p.stat().st_mtime > built for p in source_files())",
+             "return any(p.stat().st_mtime < built for p in source_files())",
+             _t("test_commands.py", "test_a_run_rebuilds_the_stale_fmus_first")),
+    Mutation("verify_steps_not_refined", "cosim/app/verify.py",
+             "        step = unit.step / factor\n", "        step = unit.step\n",
+             _t("test_commands.py",
+                "test_verify_writes_the_error_bound_and_a_shrinking_coupling_error")),
+    Mutation("bench_ratio_inverted", "cosim/app/bench.py",
+             '"ratio": median / row["paper_s"]', '"ratio": row["paper_s"] / median',
+             _t("test_commands.py", "test_bench_quick_times_are_finite_and_positive")),
+)
+
+
+def repository_files(root: Path) -> list[str]:
+    """Tracked files and new ones not ignored (tests written but not yet committed)."""
+    listed = subprocess.run(["git", "-C", str(root), "ls-files", "--cached", "--others",
+                             "--exclude-standard", "-z"], check=True, capture_output=True,
+                            text=True).stdout
+    return [name for name in listed.split("\0") if name and (root / name).is_file()]
+
+
+def copy_repository(root: Path, dest: Path) -> None:
+    for name in repository_files(root):
+        target = dest / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(root / name, target)
+
+
+def run_tests(copy: Path, tests: tuple[str, ...]) -> tuple[int, str, float]:
+    """pytest on ``tests`` in the copy: (exit code, first failing test or '', wall s)."""
+    env = _env(copy)
+    start = time.perf_counter()
+    try:
+        proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "--tb=no", "-rfE",
+                               "-p", "no:cacheprovider", *tests], cwd=copy, env=env,
+                              capture_output=True, text=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        return -1, f"(timeout after {TIMEOUT_S} s)", time.perf_counter() - start
+    failed = [line.split(" ", 2)[1] for line in proc.stdout.splitlines()
+              if line.startswith(("FAILED ", "ERROR "))]
+    first = failed[0].split(" - ")[0] if failed else ""
+    if proc.returncode not in (0, 1) and not first:
+        first = f"(pytest exit {proc.returncode}: {proc.stdout.strip().splitlines()[-1:]})"
+    return proc.returncode, first, time.perf_counter() - start
+
+
+def _env(copy: Path) -> dict:
+    return dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1")
+
+
+def check_imports_from(copy: Path) -> None:
+    """The project's packages must come from the copy, not from an installed checkout."""
+    code = ("import cosim, fmu_sources, master, support; "
+            "print('\\n'.join(m.__file__ for m in (cosim, fmu_sources, master, support)))")
+    files = subprocess.run([sys.executable, "-c", code], cwd=copy, env=_env(copy), check=True,
+                           capture_output=True, text=True).stdout.split()
+    outside = [f for f in files if not Path(f).resolve().is_relative_to(copy.resolve())]
+    if outside:
+        raise SystemExit(f"the copy's packages are shadowed by {outside}")
+
+
+def apply(copy: Path, mutation: Mutation) -> str:
+    """Apply the mutation in the copy; returns the original text of the file."""
+    path = copy / mutation.file
+    text = path.read_text()
+    count = text.count(mutation.old)
+    if count != 1:
+        raise SystemExit(f"mutation {mutation.name}: {mutation.file} holds its old text "
+                         f"{count} times (expected once): {mutation.old!r}")
+    path.write_text(text.replace(mutation.old, mutation.new))
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("names", nargs="*", help="mutations to run (default: all)")
+    parser.add_argument("--list", action="store_true", help="list the mutations and exit")
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="skip running the selected tests on the unmutated copy")
+    args = parser.parse_args(argv)
+    by_name = {m.name: m for m in MUTATIONS}
+    if args.list:
+        for m in MUTATIONS:
+            print(f"{m.name:40s} {m.file}")
+        return 0
+    unknown = [n for n in args.names if n not in by_name]
+    if unknown:
+        parser.error(f"unknown mutation(s) {', '.join(unknown)}; see --list")
+    chosen = [by_name[n] for n in args.names] if args.names else list(MUTATIONS)
+
+    with tempfile.TemporaryDirectory(prefix="cosim_mutations_") as tmp:
+        copy = Path(tmp) / "repo"
+        copy_repository(ROOT, copy)
+        for m in chosen:  # every mutation's text is there before anything runs
+            (copy / m.file).write_text(apply(copy, m))
+        check_imports_from(copy)
+        if not args.no_baseline:
+            tests = tuple(dict.fromkeys(t for m in chosen for t in m.tests))
+            code, first, wall = run_tests(copy, tests)
+            print(f"baseline: {len(tests)} test selections on the unmutated copy: "
+                  f"{'pass' if code == 0 else 'FAIL ' + first} ({wall:.0f} s)", flush=True)
+            if code != 0:
+                return 1
+        rows = []
+        for m in chosen:
+            original = apply(copy, m)
+            try:
+                code, first, wall = run_tests(copy, m.tests)
+            finally:
+                (copy / m.file).write_text(original)
+            verdict = "survived" if code == 0 else "killed"
+            rows.append((m.name, verdict, first or "-", wall))
+            print(f"{m.name:40s} {verdict:8s} {wall:5.0f} s  {first or '-'}", flush=True)
+    print()
+    print(f"{'mutation':40s} {'result':8s} first failing test")
+    for name, verdict, first, _ in rows:
+        print(f"{name:40s} {verdict:8s} {first}")
+    survived = [r for r in rows if r[1] == "survived"]
+    print(f"\n{len(rows) - len(survived)} of {len(rows)} mutations killed")
+    return 1 if survived else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
