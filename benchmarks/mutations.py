@@ -188,9 +188,9 @@ def run_tests(copy: Path, tests: tuple[str, ...]) -> tuple[int, str, float]:
                               capture_output=True, text=True, timeout=TIMEOUT_S)
     except subprocess.TimeoutExpired:
         return -1, f"(timeout after {TIMEOUT_S} s)", time.perf_counter() - start
-    failed = [line.split(" ", 2)[1] for line in proc.stdout.splitlines()
+    failed = [line.split(" ", 1)[1].split(" - ")[0] for line in proc.stdout.splitlines()
               if line.startswith(("FAILED ", "ERROR "))]
-    first = failed[0].split(" - ")[0] if failed else ""
+    first = failed[0] if failed else ""
     if proc.returncode not in (0, 1) and not first:
         first = f"(pytest exit {proc.returncode}: {proc.stdout.strip().splitlines()[-1:]})"
     return proc.returncode, first, time.perf_counter() - start

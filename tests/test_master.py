@@ -164,12 +164,19 @@ def test_run_records_every_output_and_metadata(tmp_path, fmu_dir):
 
 
 def test_decimation(tmp_path, fmu_dir):
+    """Decimation 5 keeps every 5th sample from t = 0: the full run's samples at 0, 5, ...,
+    50 ms, value for value; the other units keep all theirs."""
     text = CHAIN.replace("    step: 1.0e-3\n    inputs", "    step: 1.0e-3\n    decimation: 5\n"
                                                          "    inputs")
-    out = tmp_path / "decimated.mcap"
+    out, full = tmp_path / "decimated.mcap", tmp_path / "full.mcap"
     run_scenario(write(tmp_path, text), out, fmu_search=[fmu_dir], progress=False)
+    run_scenario(write(tmp_path, CHAIN, "full.yaml"), full, fmu_search=[fmu_dir],
+                 progress=False)
     counts = {c.topic: c.count for c in read_summary(out)[0]}
     assert counts["/mechanics"] == 11 and counts["/controller"] == 51
+    t, kept = read_unit_channel(out, "/mechanics")
+    t_full, every = read_unit_channel(full, "/mechanics")
+    assert np.array_equal(t, t_full[::5]) and np.array_equal(kept["q"], every["q"][::5])
 
 
 def test_event_changes_the_motion_only_after_its_time(tmp_path, fmu_dir):
