@@ -38,7 +38,8 @@ class UnitSpec:
     table: Table
     description: str
     slave: str | None = None  # "module:Class" of a Python unit
-    c_sources: tuple[str, ...] = ()  # paths relative to fmu_sources/ of a C unit
+    # paths relative to fmu_sources/ of a C unit's own sources (the build adds its front end)
+    c_sources: tuple[str, ...] = ()
     default_step: float | None = None
     capabilities: Capabilities = Capabilities()
     resource_files: dict[str, Path] = field(default_factory=dict)  # name in resources/ -> file
@@ -87,10 +88,18 @@ def _guid(spec: UnitSpec, description_without_guid: str, binary: bytes) -> str:
     return "{" + str(uuid.UUID(digest[:32])) + "}"
 
 
+# what both front ends share (the calling sequence's checks, the logging, the FMI functions
+# they define alike): compiled into every FMU binary, with its header's folder to include
+FRONT_END_COMMON = HERE / "cunit" / "fmi2_common.c"
+# the C units' front end, compiled with every C unit's own sources
+C_FRONT_END = HERE / "cunit" / "fmi2_cunit.c"
+
+
 def _python_binary(workdir: Path) -> Path:
     output = workdir / "fmi2_python.so"
-    include = [fmi_headers(), Path(sysconfig.get_paths()["include"])]
-    compile_c([HERE / "shim" / "fmi2_python.c"], output, include)
+    include = [fmi_headers(), Path(sysconfig.get_paths()["include"]), FRONT_END_COMMON.parent]
+    compile_c([HERE / "shim" / "fmi2_python.c", FRONT_END_COMMON], output, include,
+              libs=("-lm",))
     return output
 
 
@@ -99,7 +108,7 @@ def _c_binary(spec: UnitSpec, workdir: Path) -> Path:
     header_dir.mkdir()
     (header_dir / f"{spec.name}_vars.h").write_text(c_header(spec.table, spec.name))
     output = workdir / f"{spec.name}.so"
-    sources = [HERE / s for s in spec.c_sources]
+    sources = [*(HERE / s for s in spec.c_sources), C_FRONT_END, FRONT_END_COMMON]
     compile_c(sources, output, [fmi_headers(), header_dir, *{s.parent for s in sources}],
               libs=("-lm",))
     return output

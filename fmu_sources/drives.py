@@ -18,7 +18,7 @@ from fmu_sources.drives_table import motor_parameters, signals
 from fmu_sources.variables import Capabilities, Table
 
 TABLE = Table(tuple(motor_parameters() + signals()))
-C_SOURCES = ("drives/drives.c", "drives/pmsm_core.c", "cunit/fmi2_cunit.c")
+C_SOURCES = ("drives/drives.c", "drives/pmsm_core.c")
 
 
 def unit_spec() -> UnitSpec:

@@ -200,9 +200,8 @@ class ElasticSlave(_DrivetrainSlave):
         self.reals[self._refs["e_spring"]] = 0.5 * float(g.k @ windup**2)
 
 
-C_SOURCES_RIGID = ("drivetrain_c/rigid.c", "drivetrain_c/drivetrain_core.c", "cunit/fmi2_cunit.c")
-C_SOURCES_ELASTIC = ("drivetrain_c/elastic.c", "drivetrain_c/drivetrain_core.c",
-                     "cunit/fmi2_cunit.c")
+C_SOURCES_RIGID = ("drivetrain_c/rigid.c", "drivetrain_c/drivetrain_core.c")
+C_SOURCES_ELASTIC = ("drivetrain_c/elastic.c", "drivetrain_c/drivetrain_core.c")
 
 
 def unit_spec() -> UnitSpec:

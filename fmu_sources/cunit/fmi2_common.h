@@ -1,16 +1,28 @@
 /*
  * What the project's two FMI 2.0 Co-Simulation front ends have in common: cunit/fmi2_cunit.c
  * (the C units) and shim/fmi2_python.c (the Python units). The states of the calling sequence
- * as bits (for the allowed-state mask of each call), and the logger call with the message
- * escaped. Header only (static inline functions): the shim is compiled on its own.
+ * as bits (for the allowed-state mask of each call), the head every instance of either front
+ * end begins with, and the helpers of fmi2_common.c, which also defines the FMI functions both
+ * front ends define alike. The build compiles fmi2_common.c into every FMU binary.
+ *
+ * The helpers take the instance as an fmi2Component: a pointer to a front end's instance,
+ * whose first member is its Fmi2Instance (or NULL).
  */
 #ifndef FMI2_COMMON_H
 #define FMI2_COMMON_H
 
-#include <stdarg.h>
-#include <stdio.h>
+#include <stddef.h>
 
 #include "fmi2Functions.h"
+
+/* internal to the FMU's shared library: not exported */
+#if defined(__GNUC__)
+#define FMI2_INTERNAL __attribute__((visibility("hidden")))
+#define FMI2_PRINTF(fmt, first) __attribute__((format(printf, fmt, first)))
+#else
+#define FMI2_INTERNAL
+#define FMI2_PRINTF(fmt, first)
+#endif
 
 enum {
     ST_INSTANTIATED = 1 << 0,
@@ -22,24 +34,64 @@ enum {
 };
 #define ST_ANY (ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE | ST_STEP_FAILED | \
                 ST_TERMINATED | ST_ERROR)
+/* the states in which a variable may be set at all */
+#define ST_SETTABLE (ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE)
 
-/* The printf-style message (fmt, args) through the host's logger, if it gave one. The logger's
- * message is a format string itself: every '%' is doubled so the text prints verbatim. The
- * text is cut at 2047 characters. */
-static inline void fmi2_log_va(const fmi2CallbackFunctions *cb, fmi2String instance_name,
-                               fmi2Status status, fmi2String category, const char *fmt,
-                               va_list args)
-{
-    if (!cb->logger) return;
-    char text[2048], escaped[4100];
-    vsnprintf(text, sizeof text, fmt, args);
-    size_t j = 0;
-    for (size_t i = 0; text[i] && j < sizeof escaped - 2; i++) {
-        if (text[i] == '%') escaped[j++] = '%';
-        escaped[j++] = text[i];
-    }
-    escaped[j] = '\0';
-    cb->logger(cb->componentEnvironment, instance_name, status, category, escaped);
-}
+/* Where an instance stands in the calling sequence. */
+typedef struct {
+    int state;   /* ST_* */
+    double time; /* the current communication point, s */
+} Fmi2Progress;
+
+/* The first member of every instance of either front end. */
+typedef struct {
+    char *instance_name;
+    fmi2CallbackFunctions cb;
+    int logging_on;
+    /* in the instance (Python units) or in its FMU state block (C units, so that
+     * fmi2GetFMUstate copies it) */
+    Fmi2Progress *progress;
+} Fmi2Instance;
+
+/* A new instance of `size` bytes (zero but for its head, progress still NULL), or NULL (the
+ * arguments not given, not Co-Simulation (logged), out of memory). */
+FMI2_INTERNAL void *fmi2_new_instance(size_t size, fmi2String instance_name, fmi2Type fmu_type,
+                                      const fmi2CallbackFunctions *functions,
+                                      fmi2Boolean logging_on);
+
+/* Free what fmi2_new_instance allocated. */
+FMI2_INTERNAL void fmi2_free_instance(fmi2Component c);
+
+/* The printf-style message through the host's logger: always for a status other than fmi2OK,
+ * else if logging is on (fmi2Instantiate, fmi2SetDebugLogging). Nothing for c NULL. */
+FMI2_INTERNAL void fmi2_log(fmi2Component c, fmi2Status status, const char *category,
+                            const char *fmt, ...) FMI2_PRINTF(4, 5);
+
+#define LOG_ERROR(c, ...) fmi2_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
+
+/* 1 if c's state is one of `mask`; else 0, logged as an illegal call of `fn` (c not NULL). */
+FMI2_INTERNAL int fmi2_allowed(fmi2Component c, const char *fn, int mask);
+
+/* `status`, after which c is in the error state if it is fmi2Error or fmi2Fatal. */
+FMI2_INTERNAL fmi2Status fmi2_fail(fmi2Component c, fmi2Status status);
+
+/* fmi2SetupExperiment's checks (the call allowed, startTime finite), then the start time
+ * recorded: fmi2OK, or fmi2Error logged. */
+FMI2_INTERNAL fmi2Status fmi2_setup_experiment(fmi2Component c, fmi2Real start_time);
+
+/* fmi2DoStep's checks: the call allowed, h finite and > 0, t the current communication point;
+ * 1 if all hold, else 0, logged. */
+FMI2_INTERNAL int fmi2_step_allowed(fmi2Component c, fmi2Real t, fmi2Real h);
+
+/* 1 if vr is one of the n variables of this type (Real, Integer...); else 0, logged. */
+FMI2_INTERNAL int fmi2_known_vr(fmi2Component c, const char *fn, const char *type,
+                                fmi2ValueReference vr, size_t n);
+
+/* 1 if `value`, set to Real variable `name`, is finite; else 0, logged. */
+FMI2_INTERNAL int fmi2_finite_real(fmi2Component c, const char *fn, const char *name,
+                                   fmi2Real value);
+
+/* fmi2Error, logged: `fn` is not supported by this FMU. */
+FMI2_INTERNAL fmi2Status fmi2_unsupported(fmi2Component c, const char *fn);
 
 #endif /* FMI2_COMMON_H */

@@ -1,15 +1,11 @@
 /*
  * FMI 2.0 Co-Simulation front end of the project's C units (the drives, the drivetrains): the
- * calling sequence and everything else that is not a unit's physics (see fmi2_cunit.h). The
- * state machine, the allowed-state masks, the logging (messages escaped for the printf-style
- * logger; errors always logged) and the error behaviour follow the Python units' front end,
- * shim/fmi2_python.c.
+ * calling sequence and everything else that is not a unit's physics (see fmi2_cunit.h). What it
+ * shares with the Python units' front end (shim/fmi2_python.c): fmi2_common.c.
  *
  * All state lives in the instance (one block of plain memory, so fmi2GetFMUstate is a copy):
  * any number of instances coexist in a process.
  */
-#include <math.h>
-#include <stdarg.h>
 #include <stdalign.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -18,38 +14,15 @@
 #include "fmi2Functions.h"
 #include "fmi2_cunit.h"
 
-/* ---------------------------------------------------------------- logging -- */
-
-void cunit_log(CUnitInstance *c, fmi2Status status, const char *category, const char *fmt, ...)
-{
-    if (!c || (status == fmi2OK && !c->logging_on)) return;
-    va_list args;
-    va_start(args, fmt);
-    fmi2_log_va(&c->cb, c->instance_name, status, category, fmt, args);
-    va_end(args);
-}
-
-static int allowed(CUnitInstance *c, const char *fn, int mask)
-{
-    if (!c) return 0;
-    if (c->core->state & mask) return 1;
-    LOG_ERROR(c, "%s: illegal call sequence (state %d)", fn, c->core->state);
-    return 0;
-}
-
-static fmi2Status fail(CUnitInstance *c, fmi2Status status)
-{
-    if (status == fmi2Error || status == fmi2Fatal) c->core->state = ST_ERROR;
-    return status;
-}
+/* ---------------------------------------------------------------- checks -- */
 
 /* States in which a variable of this kind may be set (fmu_sources/slave.py _SETTABLE). */
 static int settable_mask(int kind)
 {
     switch (kind) {
     case CUNIT_FIXED: return ST_INSTANTIATED | ST_INIT_MODE;
-    case CUNIT_TUNABLE: return ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE;
-    case CUNIT_INPUT: return ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE;
+    case CUNIT_TUNABLE: return ST_SETTABLE;
+    case CUNIT_INPUT: return ST_SETTABLE;
     default: return 0;
     }
 }
@@ -57,7 +30,7 @@ static int settable_mask(int kind)
 /* fmi2Error for setting a variable that cannot be set now; 1 if it may be set. */
 static int may_set(CUnitInstance *c, const char *fn, const char *name, int kind)
 {
-    const int state = c->core->state;
+    const int state = c->core->progress.state;
     if (settable_mask(kind) & state) return 1;
     if (kind == CUNIT_FIXED)
         LOG_ERROR(c, "%s: %s is a fixed parameter: it can be set only before "
@@ -69,19 +42,12 @@ static int may_set(CUnitInstance *c, const char *fn, const char *name, int kind)
     return 0;
 }
 
-static int known_vr(CUnitInstance *c, const char *fn, const char *type, fmi2ValueReference vr, int n)
-{
-    if (vr < (fmi2ValueReference)n) return 1;
-    LOG_ERROR(c, "%s: unknown value reference %u (this FMU has %d %s variables)", fn, vr, n, type);
-    return 0;
-}
-
 /* 1 if every vr[i] is one of the n variables of this type; else the first unknown one logged. */
 static int all_known(CUnitInstance *c, const char *fn, const char *type,
                      const fmi2ValueReference vr[], size_t nvr, int n)
 {
     for (size_t i = 0; i < nvr; i++)
-        if (!known_vr(c, fn, type, vr[i], n)) return 0;
+        if (!fmi2_known_vr(c, fn, type, vr[i], (size_t)n)) return 0;
     return 1;
 }
 
@@ -90,7 +56,7 @@ static int all_known(CUnitInstance *c, const char *fn, const char *type,
 static int settable(CUnitInstance *c, const char *fn, const char *type, fmi2ValueReference vr,
                     int n, const char *const *names, const int *kinds)
 {
-    return known_vr(c, fn, type, vr, n) && may_set(c, fn, names[vr], kinds[vr]);
+    return fmi2_known_vr(c, fn, type, vr, (size_t)n) && may_set(c, fn, names[vr], kinds[vr]);
 }
 
 /* ------------------------------------------------------------- the state block -- */
@@ -116,6 +82,7 @@ static int allocate_state(CUnitInstance *c)
     if (!c->block || !c->scratch) return 0;
     char *base = c->block;
     c->core = (CUnitCore *)base;
+    c->fmi.progress = &c->core->progress;
     c->reals = (double *)(base + at_reals);
     c->integers = (fmi2Integer *)(base + at_integers);
     c->strings = base + at_strings;
@@ -128,7 +95,7 @@ static void reset_state(CUnitInstance *c)
 {
     const CUnitVariables *v = &c->unit->vars;
     memset(c->block, 0, c->block_size);
-    c->core->state = ST_INSTANTIATED;
+    c->core->progress.state = ST_INSTANTIATED;
     for (int i = 0; i < v->n_real; i++) c->reals[i] = v->real_start[i];
     for (int i = 0; i < v->n_integer; i++) c->integers[i] = v->integer_start[i];
     for (int i = 0; i < v->n_string; i++)
@@ -137,20 +104,11 @@ static void reset_state(CUnitInstance *c)
 
 /* ------------------------------------------------------------------ FMI API -- */
 
-static char *copy_string(const char *text)
-{
-    const size_t n = strlen(text) + 1;
-    char *copy = malloc(n);
-    if (copy) memcpy(copy, text, n);
-    return copy;
-}
-
 static void free_instance(CUnitInstance *c)
 {
     free(c->scratch);
     free(c->block);
-    free(c->instance_name);
-    free(c);
+    fmi2_free_instance(c);
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -160,22 +118,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)fmuGUID;
     (void)fmuResourceLocation;
     (void)visible;
-    if (!functions || !instanceName) return NULL;
-    CUnitInstance *c = calloc(1, sizeof(CUnitInstance));
+    CUnitInstance *c = fmi2_new_instance(sizeof(CUnitInstance), instanceName, fmuType, functions,
+                                         loggingOn);
     if (!c) return NULL;
-    c->cb = *functions;
     c->unit = &CUNIT;
-    c->instance_name = copy_string(instanceName);
-    c->logging_on = loggingOn;
-    if (!c->instance_name) {
-        free(c);
-        return NULL;
-    }
-    if (fmuType != fmi2CoSimulation) {
-        LOG_ERROR(c, "fmi2Instantiate: only Co-Simulation is supported");
-        free_instance(c);
-        return NULL;
-    }
     if (!allocate_state(c)) {
         LOG_ERROR(c, "fmi2Instantiate: out of memory");
         free_instance(c);
@@ -191,17 +137,6 @@ void fmi2FreeInstance(fmi2Component component)
     if (c) free_instance(c);
 }
 
-fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn, size_t n,
-                               const fmi2String categories[])
-{
-    (void)n;
-    (void)categories;
-    CUnitInstance *c = component;
-    if (!allowed(c, "fmi2SetDebugLogging", ST_ANY)) return fmi2Error;
-    c->logging_on = loggingOn;
-    return fmi2OK;
-}
-
 fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime, fmi2Boolean stopTimeDefined,
                                fmi2Real stopTime)
@@ -210,30 +145,23 @@ fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDef
     (void)tolerance;
     (void)stopTimeDefined;
     (void)stopTime;
-    CUnitInstance *c = component;
-    if (!allowed(c, "fmi2SetupExperiment", ST_INSTANTIATED)) return fmi2Error;
-    if (!isfinite(startTime)) {
-        LOG_ERROR(c, "fmi2SetupExperiment: startTime = %g: expected a finite time", startTime);
-        return fmi2Error;
-    }
-    c->core->time = startTime;
-    return fmi2OK;
+    return fmi2_setup_experiment(component, startTime);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component component)
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
-    c->core->state = ST_INIT_MODE;
+    if (!fmi2_allowed(c, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
+    c->core->progress.state = ST_INIT_MODE;
     return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2ExitInitializationMode", ST_INIT_MODE)) return fmi2Error;
-    if (!c->unit->load_parameters(c)) return fail(c, fmi2Error);
-    c->core->state = ST_STEP_COMPLETE;
+    if (!fmi2_allowed(c, "fmi2ExitInitializationMode", ST_INIT_MODE)) return fmi2Error;
+    if (!c->unit->load_parameters(c)) return fmi2_fail(c, fmi2Error);
+    c->core->progress.state = ST_STEP_COMPLETE;
     c->unit->initialize(c);
     c->core->stale = 0;
     return fmi2OK;
@@ -242,15 +170,16 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 fmi2Status fmi2Terminate(fmi2Component component)
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2Terminate", ST_STEP_COMPLETE | ST_STEP_FAILED | ST_ERROR)) return fmi2Error;
-    c->core->state = ST_TERMINATED;
+    if (!fmi2_allowed(c, "fmi2Terminate", ST_STEP_COMPLETE | ST_STEP_FAILED | ST_ERROR))
+        return fmi2Error;
+    c->core->progress.state = ST_TERMINATED;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component component)
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2Reset", ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2Reset", ST_ANY)) return fmi2Error;
     reset_state(c);
     return fmi2OK;
 }
@@ -259,29 +188,12 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
 {
     (void)noSetPrior;
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2DoStep", ST_STEP_COMPLETE)) return fmi2Error;
-    if (!(h > 0.0) || !isfinite(h)) {
-        LOG_ERROR(c, "fmi2DoStep: communication step size must be finite and > 0, got %g", h);
-        return fmi2Error;
-    }
-    const double now = c->core->time;
-    if (!(fabs(t - now) <= 1e-9 * (fabs(now) > 1.0 ? fabs(now) : 1.0))) {
-        LOG_ERROR(c, "fmi2DoStep: communication point %.17g does not continue from the last "
-                  "one (%.17g)", t, now);
-        return fmi2Error;
-    }
+    if (!fmi2_step_allowed(c, t, h)) return fmi2Error;
     const fmi2Status status = c->unit->do_step(c, t, h);
     if (status != fmi2OK) return status;
     c->core->stale = 0;
-    c->core->time = t + h;
+    c->core->progress.time = t + h;
     return fmi2OK;
-}
-
-fmi2Status fmi2CancelStep(fmi2Component component)
-{
-    CUnitInstance *c = component;
-    LOG_ERROR(c, "fmi2CancelStep: asynchronous steps are not supported");
-    return fmi2Error;
 }
 
 /* --------------------------------------------------------------- variables -- */
@@ -290,11 +202,12 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
                        fmi2Real value[])
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2GetReal", ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2GetReal", ST_ANY)) return fmi2Error;
     const CUnit *u = c->unit;
-    if (c->core->state == ST_INIT_MODE) {
+    if (c->core->progress.state == ST_INIT_MODE) {
         u->initial_outputs(c); /* the InitialUnknowns, up to date */
-    } else if (c->core->stale && c->core->state == ST_STEP_COMPLETE && u->update_outputs) {
+    } else if (c->core->stale && c->core->progress.state == ST_STEP_COMPLETE &&
+               u->update_outputs) {
         u->update_outputs(c); /* direct feedthrough: the outputs follow the inputs just set */
         c->core->stale = 0;
     }
@@ -307,23 +220,17 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
                        const fmi2Real value[])
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2SetReal", ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE))
-        return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2SetReal", ST_SETTABLE)) return fmi2Error;
     const CUnitVariables *v = &c->unit->vars;
     int tunable = 0;
     for (size_t i = 0; i < nvr; i++) { /* check all before changing any */
         if (!settable(c, "fmi2SetReal", "Real", vr[i], v->n_real, v->real_names, v->real_kind))
             return fmi2Error;
-        const char *name = v->real_names[vr[i]];
-        const int kind = v->real_kind[vr[i]];
-        if (!isfinite(value[i])) {
-            LOG_ERROR(c, "fmi2SetReal: %s = %g at t = %.9g s: expected a finite number", name,
-                      value[i], c->core->time);
+        if (!fmi2_finite_real(c, "fmi2SetReal", v->real_names[vr[i]], value[i]))
             return fmi2Error;
-        }
-        tunable |= kind == CUNIT_TUNABLE;
+        tunable |= v->real_kind[vr[i]] == CUNIT_TUNABLE;
     }
-    if (tunable && c->core->state == ST_STEP_COMPLETE && c->unit->check_tunable) {
+    if (tunable && c->core->progress.state == ST_STEP_COMPLETE && c->unit->check_tunable) {
         /* tunable parameters changed while stepping: the unit checks them as they will stand
          * after this call */
         memcpy(c->scratch, c->reals, (size_t)v->n_real * sizeof(double));
@@ -342,7 +249,7 @@ fmi2Status fmi2GetInteger(fmi2Component component, const fmi2ValueReference vr[]
                           fmi2Integer value[])
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2GetInteger", ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2GetInteger", ST_ANY)) return fmi2Error;
     if (!all_known(c, "fmi2GetInteger", "Integer", vr, nvr, c->unit->vars.n_integer))
         return fmi2Error;
     for (size_t i = 0; i < nvr; i++) value[i] = c->integers[vr[i]];
@@ -353,8 +260,7 @@ fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[]
                           const fmi2Integer value[])
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2SetInteger", ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE))
-        return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2SetInteger", ST_SETTABLE)) return fmi2Error;
     const CUnitVariables *v = &c->unit->vars;
     for (size_t i = 0; i < nvr; i++)
         if (!settable(c, "fmi2SetInteger", "Integer", vr[i], v->n_integer, v->integer_names,
@@ -369,7 +275,7 @@ fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[]
 {
     (void)value;
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2GetBoolean", ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2GetBoolean", ST_ANY)) return fmi2Error;
     return all_known(c, "fmi2GetBoolean", "Boolean", vr, nvr, c->unit->vars.n_boolean)
                ? fmi2OK : fmi2Error;
 }
@@ -379,8 +285,7 @@ fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[]
 {
     (void)value;
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2SetBoolean", ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE))
-        return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2SetBoolean", ST_SETTABLE)) return fmi2Error;
     return all_known(c, "fmi2SetBoolean", "Boolean", vr, nvr, c->unit->vars.n_boolean)
                ? fmi2OK : fmi2Error;
 }
@@ -389,7 +294,7 @@ fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[],
                          fmi2String value[])
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2GetString", ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2GetString", ST_ANY)) return fmi2Error;
     if (!all_known(c, "fmi2GetString", "String", vr, nvr, c->unit->vars.n_string))
         return fmi2Error;
     for (size_t i = 0; i < nvr; i++) value[i] = cunit_string(c, (int)vr[i]);
@@ -400,8 +305,7 @@ fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
                          const fmi2String value[])
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2SetString", ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE))
-        return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2SetString", ST_SETTABLE)) return fmi2Error;
     const CUnitVariables *v = &c->unit->vars;
     for (size_t i = 0; i < nvr; i++) {
         if (!settable(c, "fmi2SetString", "String", vr[i], v->n_string, v->string_names,
@@ -419,32 +323,12 @@ fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
     return fmi2OK;
 }
 
-/* --------------------------------------------------------------- status -- */
-
-fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s, fmi2Status *value)
-{
-    (void)s;
-    CUnitInstance *c = component;
-    if (!allowed(c, "fmi2GetStatus", ST_ANY)) return fmi2Error;
-    *value = (c->core->state & (ST_ERROR | ST_STEP_FAILED)) ? fmi2Error : fmi2OK;
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real *value)
-{
-    CUnitInstance *c = component;
-    if (!allowed(c, "fmi2GetRealStatus", ST_ANY)) return fmi2Error;
-    if (s != fmi2LastSuccessfulTime) return fmi2Discard;
-    *value = c->core->time;
-    return fmi2OK;
-}
-
 /* ------------------------------------------------------------ FMU state -- */
 
 fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *s)
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2GetFMUstate", ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2GetFMUstate", ST_ANY)) return fmi2Error;
     if (!s) {
         LOG_ERROR(c, "fmi2GetFMUstate: NULL state pointer");
         return fmi2Error;
@@ -462,7 +346,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *s)
 fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate s)
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2SetFMUstate", ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2SetFMUstate", ST_ANY)) return fmi2Error;
     if (!s) {
         LOG_ERROR(c, "fmi2SetFMUstate: NULL state");
         return fmi2Error;
@@ -474,21 +358,10 @@ fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate s)
 fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *s)
 {
     CUnitInstance *c = component;
-    if (!allowed(c, "fmi2FreeFMUstate", ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2FreeFMUstate", ST_ANY)) return fmi2Error;
     if (s) {
         free(*s);
         *s = NULL;
     }
     return fmi2OK;
 }
-
-/* ------------------------------------------------------- not supported -- */
-
-static fmi2Status unsupported(fmi2Component component, const char *fn)
-{
-    cunit_log(component, fmi2Error, "logStatusError", "%s is not supported by this FMU "
-              "(see its modelDescription.xml)", fn);
-    return fmi2Error;
-}
-
-#include "fmi2_stubs.h"

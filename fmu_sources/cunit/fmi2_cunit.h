@@ -4,12 +4,13 @@
  *
  * The front end holds the calling sequence (the state machine, an allowed-state mask per call),
  * the variables' values, their checks on set (known value reference, settable in this state by
- * kind, Reals finite, Strings short enough), the logging (errors always logged), the FMU state
- * (fmi2Get/SetFMUstate copy one block of plain memory) and the functions no unit supports.
+ * kind, Reals finite, Strings short enough), the FMU state (fmi2Get/SetFMUstate copy one block
+ * of plain memory); with the Python units' front end it shares fmi2_common.h (the logging,
+ * LOG_ERROR, the checks of the calling sequence, the functions no unit supports).
  * A unit keeps its physics, its parameter checks and its own data (plain memory, in the block).
  *
- * A unit's source defines `const CUnit CUNIT` (one unit per shared library) and lists
- * cunit/fmi2_cunit.c among its c_sources.
+ * A unit's source defines `const CUnit CUNIT` (one unit per shared library); the build
+ * (fmu_sources/build.py) compiles it with cunit/fmi2_cunit.c and cunit/fmi2_common.c.
  */
 #ifndef FMI2_CUNIT_H
 #define FMI2_CUNIT_H
@@ -18,15 +19,6 @@
 
 #include "fmi2Functions.h"
 #include "fmi2_common.h"
-
-/* internal to the FMU's shared library: not exported */
-#if defined(__GNUC__)
-#define CUNIT_API __attribute__((visibility("hidden")))
-#define CUNIT_PRINTF(fmt, first) __attribute__((format(printf, fmt, first)))
-#else
-#define CUNIT_API
-#define CUNIT_PRINTF(fmt, first)
-#endif
 
 /* The kinds of variable of the generated headers (fmu_sources/variables.py c_header: KIND_*). */
 enum { CUNIT_FIXED = 0, CUNIT_TUNABLE = 1, CUNIT_INPUT = 2, CUNIT_OTHER = 3 };
@@ -57,9 +49,8 @@ typedef struct {
 
 /* The part of an instance's state that the front end keeps. */
 typedef struct {
-    int state;   /* ST_* */
-    double time; /* the current communication point, s */
-    int stale;   /* an input or tunable parameter changed since the outputs were computed */
+    Fmi2Progress progress; /* state, time */
+    int stale; /* an input or tunable parameter changed since the outputs were computed */
 } CUnitCore;
 
 typedef struct CUnit CUnit;
@@ -67,9 +58,7 @@ typedef struct CUnit CUnit;
 /* One instance. Its state is one block of plain memory (core, the variables' values, the unit's
  * data), which fmi2GetFMUstate copies; the pointers below point into it. */
 typedef struct {
-    char *instance_name;
-    fmi2CallbackFunctions cb;
-    int logging_on;
+    Fmi2Instance fmi;      /* first: the name, callbacks, logging; progress = &core->progress */
     const CUnit *unit;
     void *block;
     size_t block_size;
@@ -81,7 +70,7 @@ typedef struct {
     double *scratch;       /* [n_real], not state: the Reals as a set would leave them */
 } CUnitInstance;
 
-/* What a unit gives the front end. Every callback may log (cunit_log, LOG_ERROR). */
+/* What a unit gives the front end. Every callback may log (fmi2_log, LOG_ERROR). */
 struct CUnit {
     CUnitVariables vars;
     size_t data_size;          /* of the unit's own data (plain memory) */
@@ -100,19 +89,13 @@ struct CUnit {
      * would leave them, pass the unit's checks, each problem logged (NULL: no checks) */
     int (*check_tunable)(CUnitInstance *c, const char *fn, const double *reals);
     /* fmi2DoStep over [t, t + h), t and h checked: the state and outputs at t + h. fmi2OK, or
-     * fmi2Error, logged (with core->state = ST_STEP_FAILED if the state was lost) */
+     * fmi2Error, logged (with core->progress.state = ST_STEP_FAILED if the state was
+     * lost) */
     fmi2Status (*do_step)(CUnitInstance *c, double t, double h);
 };
 
 /* The unit of this shared library, defined by its source. */
-CUNIT_API extern const CUnit CUNIT;
-
-/* The printf-style message through the host's logger: always for an error, else if logging is
- * on (fmi2Instantiate, fmi2SetDebugLogging). c may be NULL (nothing is logged). */
-CUNIT_API void cunit_log(CUnitInstance *c, fmi2Status status, const char *category,
-                         const char *fmt, ...) CUNIT_PRINTF(4, 5);
-
-#define LOG_ERROR(c, ...) cunit_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
+FMI2_INTERNAL extern const CUnit CUNIT;
 
 /* The value of String variable vr (CUNIT_STRING_CAPACITY bytes). */
 static inline char *cunit_string(const CUnitInstance *c, int vr)

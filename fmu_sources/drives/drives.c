@@ -237,8 +237,8 @@ static void initialize(CUnitInstance *c)
     Data *d = data_of(c);
     for (int i = 0; i < 3; i++) d->energy[i] = d->energy_compensation[i] = 0.0;
     initial_outputs(c);
-    cunit_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: %s drives, %d axes, "
-              "f_pwm = %g Hz", FIDELITY_NAMES[d->bank.fidelity], N_AXES, d->bank.f_pwm);
+    fmi2_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: %s drives, %d axes, "
+             "f_pwm = %g Hz", FIDELITY_NAMES[d->bank.fidelity], N_AXES, d->bank.f_pwm);
 }
 
 static fmi2Status do_step(CUnitInstance *c, double t, double h)

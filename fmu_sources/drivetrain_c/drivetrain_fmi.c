@@ -262,9 +262,9 @@ static void initialize(CUnitInstance *c)
     static_balance(c);
 #endif
     publish(c);
-    cunit_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: %s drivetrain, %d joints, "
-              "friction %s", UNIT_ELASTIC ? "elastic" : "rigid", N_JOINTS,
-              FRICTION_MODEL_NAMES[data_of(c)->model]);
+    fmi2_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: %s drivetrain, %d joints, "
+             "friction %s", UNIT_ELASTIC ? "elastic" : "rigid", N_JOINTS,
+             FRICTION_MODEL_NAMES[data_of(c)->model]);
 }
 
 static fmi2Status do_step(CUnitInstance *c, double t, double h)
@@ -283,7 +283,7 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
                       "(h = %g s) although qd[%d] = %.6g rad/s: the joint inputs are held, so "
                       "the mechanics steps slower than this unit; step the mechanics at this "
                       "unit's rate", t, k + 1, d->h_last, k + 1, d->qd_last[k]);
-            c->core->state = ST_STEP_FAILED;
+            c->core->progress.state = ST_STEP_FAILED;
             return fmi2Error;
         }
     }
@@ -303,7 +303,7 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
         if (!(isfinite(theta_m[k]) && isfinite(omega_m[k]))) {
             LOG_ERROR(c, "fmi2DoStep: rotor state of joint %d became non-finite in the step "
                       "from t = %.9g s", k + 1, t);
-            c->core->state = ST_STEP_FAILED;
+            c->core->progress.state = ST_STEP_FAILED;
             return fmi2Error;
         }
     }

@@ -28,17 +28,12 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "../cunit/fmi2_common.h" /* the states (ST_*), the logger call */
-
-#define ST_AFTER_INIT (ST_INIT_MODE | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+#include "fmi2_common.h" /* shared with the C units' front end (cunit/fmi2_common.c) */
 
 typedef struct {
-    char *instance_name;
+    Fmi2Instance fmi;      /* first: the name, callbacks, logging; progress = &progress */
+    Fmi2Progress progress; /* state, time */
     char *resources;
-    fmi2CallbackFunctions cb;
-    int logging_on;
-    int state;
-    double time;
     PyObject *module;
     PyObject *slave;
     Py_buffer reals;       /* the slave's float64 array of Real variables */
@@ -53,15 +48,6 @@ typedef struct {
 static long instance_counter = 0;
 
 /* ---------------------------------------------------------------- logging -- */
-
-static void log_message(Instance *c, fmi2Status status, const char *category, const char *fmt, ...)
-{
-    if (!c || (status == fmi2OK && !c->logging_on)) return;
-    va_list args;
-    va_start(args, fmt);
-    fmi2_log_va(&c->cb, c->instance_name, status, category, fmt, args);
-    va_end(args);
-}
 
 /* Fetch the pending Python exception as text (type: message), log it, clear it. */
 static fmi2Status python_error(Instance *c, const char *where)
@@ -85,7 +71,7 @@ static fmi2Status python_error(Instance *c, const char *where)
         if (s) { formatted = s; text = PyUnicode_AsUTF8(s); }
     }
     PyErr_Clear();
-    log_message(c, fmi2Error, "logStatusError", "%s: %s", where, text ? text : "?");
+    LOG_ERROR(c, "%s: %s", where, text ? text : "?");
     Py_XDECREF(formatted);
     Py_XDECREF(type);
     Py_XDECREF(value);
@@ -105,17 +91,9 @@ static void drain_log(Instance *c)
         long status = 0;
         const char *category = "logEvents", *text = "";
         if (!PyArg_ParseTuple(item, "lss", &status, &category, &text)) { PyErr_Clear(); continue; }
-        log_message(c, (fmi2Status)status, category, "%s", text);
+        fmi2_log(c, (fmi2Status)status, category, "%s", text);
     }
     Py_DECREF(messages);
-}
-
-static int allowed(Instance *c, const char *fn, int mask)
-{
-    if (!c) return 0;
-    if (c->state & mask) return 1;
-    log_message(c, fmi2Error, "logStatusError", "%s: illegal call sequence (state %d)", fn, c->state);
-    return 0;
 }
 
 /* ------------------------------------------------------------- the Python side -- */
@@ -171,7 +149,7 @@ static void release_slave(Instance *c)
 static fmi2Status create_slave(Instance *c)
 {
     PyObject *info = NULL, *array = NULL, *names = NULL, *masks = NULL, *feeds = NULL;
-    c->slave = PyObject_CallMethod(c->module, "create", "ss", c->instance_name, c->resources);
+    c->slave = PyObject_CallMethod(c->module, "create", "ss", c->fmi.instance_name, c->resources);
     if (!c->slave) return python_error(c, "fmi2Instantiate");
     info = PyObject_CallMethod(c->slave, "real_info", NULL);
     if (!info || !PyArg_ParseTuple(info, "OOOO", &array, &names, &masks, &feeds)) {
@@ -188,8 +166,8 @@ static fmi2Status create_slave(Instance *c)
         PyList_Size(names) != (Py_ssize_t)c->n_reals || PyList_Size(masks) != (Py_ssize_t)c->n_reals ||
         PyList_Size(feeds) != (Py_ssize_t)c->n_reals) {
         Py_DECREF(info);
-        log_message(c, fmi2Error, "logStatusError", "fmi2Instantiate: slave's Real buffer must be "
-                    "float64 with one name and one mask per element");
+        LOG_ERROR(c, "fmi2Instantiate: slave's Real buffer must be float64 with one name and "
+                  "one mask per element");
         return fmi2Error;
     }
     c->real_names = calloc(c->n_reals ? c->n_reals : 1, sizeof(char *));
@@ -242,17 +220,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 {
     (void)fmuGUID;
     (void)visible;
-    if (!functions || !instanceName || !fmuResourceLocation) return NULL;
-    Instance *c = calloc(1, sizeof(Instance));
-    c->cb = *functions;
-    c->instance_name = strdup(instanceName);
-    c->logging_on = loggingOn;
-    if (fmuType != fmi2CoSimulation) {
-        log_message(c, fmi2Error, "logStatusError", "fmi2Instantiate: only Co-Simulation is supported");
-        free(c->instance_name);
-        free(c);
-        return NULL;
-    }
+    if (!fmuResourceLocation) return NULL;
+    Instance *c = fmi2_new_instance(sizeof(Instance), instanceName, fmuType, functions, loggingOn);
+    if (!c) return NULL;
+    c->fmi.progress = &c->progress;
     const char *loc = fmuResourceLocation;
     if (strncmp(loc, "file://", 7) == 0) loc += 7;
     if (strncmp(loc, "localhost/", 10) == 0) loc += 9;
@@ -296,12 +267,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         Py_CLEAR(c->module);
         PyGILState_Release(gil);
         free(c->resources);
-        free(c->instance_name);
-        free(c);
+        fmi2_free_instance(c);
         return NULL;
     }
     PyGILState_Release(gil);
-    c->state = ST_INSTANTIATED;
+    c->progress.state = ST_INSTANTIATED;
     return c;
 }
 
@@ -310,7 +280,7 @@ void fmi2FreeInstance(fmi2Component component)
     Instance *c = component;
     if (!c) return;
     PyGILState_STATE gil = PyGILState_Ensure();
-    if (c->slave && !(c->state & ST_TERMINATED)) {
+    if (c->slave && !(c->progress.state & ST_TERMINATED)) {
         PyObject *r = PyObject_CallMethod(c->slave, "terminate", NULL);
         if (!r) PyErr_Clear();
         Py_XDECREF(r);
@@ -319,25 +289,7 @@ void fmi2FreeInstance(fmi2Component component)
     Py_CLEAR(c->module);
     PyGILState_Release(gil);
     free(c->resources);
-    free(c->instance_name);
-    free(c);
-}
-
-fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn, size_t n,
-                               const fmi2String categories[])
-{
-    (void)n;
-    (void)categories;
-    Instance *c = component;
-    if (!allowed(c, "fmi2SetDebugLogging", ST_ANY)) return fmi2Error;
-    c->logging_on = loggingOn;
-    return fmi2OK;
-}
-
-static fmi2Status fail(Instance *c, fmi2Status status)
-{
-    if (status == fmi2Error || status == fmi2Fatal) c->state = ST_ERROR;
-    return status;
+    fmi2_free_instance(c);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined,
@@ -345,52 +297,51 @@ fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDef
                                fmi2Real stopTime)
 {
     Instance *c = component;
-    if (!allowed(c, "fmi2SetupExperiment", ST_INSTANTIATED)) return fmi2Error;
-    c->time = startTime;
-    return fail(c, call_slave(c, "fmi2SetupExperiment", "setup_experiment", "(ddd)", startTime,
+    if (fmi2_setup_experiment(c, startTime) != fmi2OK) return fmi2Error;
+    return fmi2_fail(c, call_slave(c, "fmi2SetupExperiment", "setup_experiment", "(ddd)", startTime,
                               stopTimeDefined ? stopTime : NAN, toleranceDefined ? tolerance : NAN));
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component component)
 {
     Instance *c = component;
-    if (!allowed(c, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
     fmi2Status status = call_slave(c, "fmi2EnterInitializationMode", "enter_initialization_mode", NULL);
-    if (status == fmi2OK) c->state = ST_INIT_MODE;
-    return fail(c, status);
+    if (status == fmi2OK) c->progress.state = ST_INIT_MODE;
+    return fmi2_fail(c, status);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 {
     Instance *c = component;
-    if (!allowed(c, "fmi2ExitInitializationMode", ST_INIT_MODE)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2ExitInitializationMode", ST_INIT_MODE)) return fmi2Error;
     fmi2Status status = call_slave(c, "fmi2ExitInitializationMode", "exit_initialization_mode", "(d)",
-                                   c->time);
+                                   c->progress.time);
     c->dirty = 0;
-    if (status == fmi2OK) c->state = ST_STEP_COMPLETE;
-    return fail(c, status);
+    if (status == fmi2OK) c->progress.state = ST_STEP_COMPLETE;
+    return fmi2_fail(c, status);
 }
 
 fmi2Status fmi2Terminate(fmi2Component component)
 {
     Instance *c = component;
-    if (!allowed(c, "fmi2Terminate", ST_STEP_COMPLETE | ST_STEP_FAILED | ST_ERROR)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2Terminate", ST_STEP_COMPLETE | ST_STEP_FAILED | ST_ERROR)) return fmi2Error;
     fmi2Status status = call_slave(c, "fmi2Terminate", "terminate", NULL);
-    c->state = ST_TERMINATED;
+    c->progress.state = ST_TERMINATED;
     return status;
 }
 
 fmi2Status fmi2Reset(fmi2Component component)
 {
     Instance *c = component;
-    if (!allowed(c, "fmi2Reset", ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2Reset", ST_ANY)) return fmi2Error;
     PyGILState_STATE gil = PyGILState_Ensure();
     release_slave(c);
     fmi2Status status = create_slave(c);
     drain_log(c);
     PyGILState_Release(gil);
-    c->state = status == fmi2OK ? ST_INSTANTIATED : ST_ERROR;
-    c->time = 0.0;
+    c->progress.state = status == fmi2OK ? ST_INSTANTIATED : ST_ERROR;
+    c->progress.time = 0.0;
     return status;
 }
 
@@ -398,29 +349,12 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
 {
     (void)noSetPrior;
     Instance *c = component;
-    if (!allowed(c, "fmi2DoStep", ST_STEP_COMPLETE)) return fmi2Error;
-    if (!(h > 0.0)) {
-        log_message(c, fmi2Error, "logStatusError",
-                    "fmi2DoStep: communication step size must be > 0, got %g", h);
-        return fmi2Error;
-    }
-    if (fabs(t - c->time) > 1e-9 * (fabs(c->time) > 1.0 ? fabs(c->time) : 1.0)) {
-        log_message(c, fmi2Error, "logStatusError", "fmi2DoStep: communication point %.17g "
-                    "does not continue from the last one (%.17g)", t, c->time);
-        return fmi2Error;
-    }
+    if (!fmi2_step_allowed(c, t, h)) return fmi2Error;
     fmi2Status status = call_slave(c, "fmi2DoStep", "do_step", "(dd)", t, h);
     c->dirty = 0; /* do_step computed the outputs from the inputs as they are */
-    if (status == fmi2OK) c->time = t + h;
-    else c->state = ST_STEP_FAILED;
+    if (status == fmi2OK) c->progress.time = t + h;
+    else c->progress.state = ST_STEP_FAILED;
     return status;
-}
-
-fmi2Status fmi2CancelStep(fmi2Component component)
-{
-    Instance *c = component;
-    log_message(c, fmi2Error, "logStatusError", "fmi2CancelStep: asynchronous steps are not supported");
-    return fmi2Error;
 }
 
 /* --------------------------------------------------------- Real variables -- */
@@ -429,20 +363,16 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
                        fmi2Real value[])
 {
     Instance *c = component;
-    if (!allowed(c, "fmi2GetReal", ST_ANY)) return fmi2Error;
-    if (c->dirty && (c->state & (ST_INIT_MODE | ST_STEP_COMPLETE))) {
+    if (!fmi2_allowed(c, "fmi2GetReal", ST_ANY)) return fmi2Error;
+    if (c->dirty && (c->progress.state & (ST_INIT_MODE | ST_STEP_COMPLETE))) {
         /* direct feedthrough: bring the outputs up to date with the inputs just set */
         c->dirty = 0;
         fmi2Status status = call_slave(c, "fmi2GetReal", "update_outputs", NULL);
-        if (status != fmi2OK) return fail(c, status);
+        if (status != fmi2OK) return fmi2_fail(c, status);
     }
     const double *reals = c->reals.buf;
     for (size_t i = 0; i < nvr; i++) {
-        if (vr[i] >= c->n_reals) {
-            log_message(c, fmi2Error, "logStatusError", "fmi2GetReal: unknown value reference %u "
-                        "(this FMU has %zu Real variables)", vr[i], c->n_reals);
-            return fmi2Error;
-        }
+        if (!fmi2_known_vr(c, "fmi2GetReal", "Real", vr[i], c->n_reals)) return fmi2Error;
         value[i] = reals[vr[i]];
     }
     return fmi2OK;
@@ -452,24 +382,15 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
                        const fmi2Real value[])
 {
     Instance *c = component;
-    if (!allowed(c, "fmi2SetReal", ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2SetReal", ST_SETTABLE)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        if (vr[i] >= c->n_reals) {
-            log_message(c, fmi2Error, "logStatusError", "fmi2SetReal: unknown value reference %u "
-                        "(this FMU has %zu Real variables)", vr[i], c->n_reals);
+        if (!fmi2_known_vr(c, "fmi2SetReal", "Real", vr[i], c->n_reals)) return fmi2Error;
+        if (!(c->real_set_mask[vr[i]] & c->progress.state)) {
+            LOG_ERROR(c, "fmi2SetReal: %s cannot be set now (it is not an input or a parameter "
+                      "settable in state %d)", c->real_names[vr[i]], c->progress.state);
             return fmi2Error;
         }
-        if (!(c->real_set_mask[vr[i]] & c->state)) {
-            log_message(c, fmi2Error, "logStatusError", "fmi2SetReal: %s cannot be set now (it is "
-                        "not an input or a parameter settable in state %d)", c->real_names[vr[i]],
-                        c->state);
-            return fmi2Error;
-        }
-        if (!isfinite(value[i])) {
-            log_message(c, fmi2Error, "logStatusError", "fmi2SetReal: %s = %g at t = %.9g s: "
-                        "expected a finite number", c->real_names[vr[i]], value[i], c->time);
-            return fmi2Error;
-        }
+        if (!fmi2_finite_real(c, "fmi2SetReal", c->real_names[vr[i]], value[i])) return fmi2Error;
     }
     double *reals = c->reals.buf;
     for (size_t i = 0; i < nvr; i++) {
@@ -492,7 +413,7 @@ static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr)
 static fmi2Status get_values(Instance *c, const char *fn, char kind, const fmi2ValueReference vr[],
                              size_t nvr, void *out)
 {
-    if (!allowed(c, fn, ST_ANY)) return fmi2Error;
+    if (!fmi2_allowed(c, fn, ST_ANY)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *vrs = vr_list(vr, nvr);
@@ -518,7 +439,7 @@ static fmi2Status get_values(Instance *c, const char *fn, char kind, const fmi2V
 static fmi2Status set_values(Instance *c, const char *fn, char kind, const fmi2ValueReference vr[],
                              size_t nvr, const void *in)
 {
-    if (!allowed(c, fn, ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE)) return fmi2Error;
+    if (!fmi2_allowed(c, fn, ST_SETTABLE)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *vrs = vr_list(vr, nvr);
@@ -530,7 +451,7 @@ static fmi2Status set_values(Instance *c, const char *fn, char kind, const fmi2V
         else item = PyUnicode_FromString(((const fmi2String *)in)[i] ? ((const fmi2String *)in)[i] : "");
         PyList_SetItem(values, (Py_ssize_t)i, item);
     }
-    PyObject *result = PyObject_CallMethod(c->slave, "set_values", "COOi", kind, vrs, values, c->state);
+    PyObject *result = PyObject_CallMethod(c->slave, "set_values", "COOi", kind, vrs, values, c->progress.state);
     Py_DECREF(vrs);
     Py_DECREF(values);
     fmi2Status status = result ? fmi2OK : python_error(c, fn);
@@ -553,41 +474,13 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
 { return set_values(c, "fmi2SetString", 's', vr, nvr, (const void *)value); }
 
-/* --------------------------------------------------------------- status -- */
-
-fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s, fmi2Status *value)
-{
-    (void)s;
-    Instance *c = component;
-    if (!allowed(c, "fmi2GetStatus", ST_ANY)) return fmi2Error;
-    *value = (c->state & (ST_ERROR | ST_STEP_FAILED)) ? fmi2Error : fmi2OK;
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real *value)
-{
-    Instance *c = component;
-    if (!allowed(c, "fmi2GetRealStatus", ST_ANY)) return fmi2Error;
-    if (s != fmi2LastSuccessfulTime) return fmi2Discard;
-    *value = c->time;
-    return fmi2OK;
-}
-
 /* ------------------------------------------------------- not supported -- */
 
-static fmi2Status unsupported(fmi2Component component, const char *fn)
-{
-    log_message(component, fmi2Error, "logStatusError", "%s is not supported by this FMU "
-                "(see its modelDescription.xml)", fn);
-    return fmi2Error;
-}
-
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s)
-{ (void)s; return unsupported(c, "fmi2GetFMUstate"); }
+{ (void)s; return fmi2_unsupported(c, "fmi2GetFMUstate"); }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
-{ (void)s; return unsupported(c, "fmi2SetFMUstate"); }
+{ (void)s; return fmi2_unsupported(c, "fmi2SetFMUstate"); }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
-{ (void)s; return unsupported(c, "fmi2FreeFMUstate"); }
-/* fmi2GetTypesPlatform, fmi2GetVersion, the other status queries, the other functions not
- * supported: as in the C units' front end */
-#include "../cunit/fmi2_stubs.h"
+{ (void)s; return fmi2_unsupported(c, "fmi2FreeFMUstate"); }
+/* fmi2GetTypesPlatform, fmi2GetVersion, fmi2SetDebugLogging, fmi2CancelStep, the status
+ * queries, the other functions not supported: cunit/fmi2_common.c */
