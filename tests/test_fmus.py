@@ -276,6 +276,28 @@ def test_calls_out_of_sequence_are_errors(fmus):
     unit.close()
 
 
+@pytest.mark.parametrize("name", ["controller", "drives"])  # a Python unit, a C unit
+def test_non_finite_times_are_errors_in_both_front_ends(fmus, name):
+    """A start time, a communication point and a step size are finite numbers (h > 0): any
+    other is fmi2Error with a message, and leaves the instance as it was."""
+    unit = Driven(fmus[name], init=False)
+
+    def rejected(call, needle):
+        unit.messages.clear()
+        with pytest.raises(FMICallException) as info:
+            call()
+        assert info.value.status == 3 and any(needle in m for m in unit.messages), unit.messages
+
+    rejected(lambda: unit.fmu.setupExperiment(startTime=math.nan), "expected a finite time")
+    unit.fmu.enterInitializationMode()
+    unit.fmu.exitInitializationMode()
+    rejected(lambda: unit.fmu.doStep(0.0, math.inf), "step size must be finite and > 0")
+    rejected(lambda: unit.fmu.doStep(math.nan, 1e-3), "does not continue from the last one")
+    unit.step(1e-3)  # still at t = 0 and stepping
+    assert unit.fmu.getRealStatus(2) == pytest.approx(1e-3)  # fmi2LastSuccessfulTime
+    unit.close()
+
+
 def test_two_instances_and_reinstantiation_are_independent(fmus):
     a = Driven(fmus["mechanics"], "a", parameters={"q0": [0.1] * 6})
     b = Driven(fmus["mechanics"], "b", parameters={"q0": [0.1] * 6})
