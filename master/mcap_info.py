@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,38 +27,40 @@ class ChannelInfo:
     metadata: dict
 
 
-def _open(path: Path):
+@contextmanager
+def _reading(path: Path):
+    """The MCAP reader of ``path`` and its summary; any problem reading the file is a
+    McapReadError naming it."""
     try:
         handle = path.open("rb")
     except OSError as exc:
         raise McapReadError(f"{path}: cannot read: {exc.strerror}") from None
-    return handle
-
-
-def read_summary(path: str | Path):
-    """(channels, metadata, attachments, (t_start_ns, t_end_ns)) of an MCAP file."""
-    path = Path(path)
-    with _open(path) as handle:
+    with handle:
         try:
             reader = make_reader(handle)
             summary = reader.get_summary()
             if summary is None:
                 raise McapReadError(f"{path}: no summary section (truncated or unfinished "
                                     "MCAP file)")
-            stats = summary.statistics
-            counts = stats.channel_message_counts if stats else {}
-            channels = [ChannelInfo(c.topic, summary.schemas[c.schema_id].name
-                                    if c.schema_id in summary.schemas else "",
-                                    c.message_encoding, counts.get(cid, 0), dict(c.metadata))
-                        for cid, c in summary.channels.items()]
-            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-            attachments = [(a.name, a.media_type, len(a.data))
-                           for a in reader.iter_attachments()]
-            span = (stats.message_start_time, stats.message_end_time) if stats else (0, 0)
+            yield reader, summary
         except McapReadError:
             raise
         except (McapError, ValueError, KeyError, EOFError, OSError) as exc:
             raise McapReadError(f"{path}: not a readable MCAP file: {exc}") from None
+
+
+def read_summary(path: str | Path):
+    """(channels, metadata, attachments, (t_start_ns, t_end_ns)) of an MCAP file."""
+    with _reading(Path(path)) as (reader, summary):
+        stats = summary.statistics
+        counts = stats.channel_message_counts if stats else {}
+        channels = [ChannelInfo(c.topic, summary.schemas[c.schema_id].name
+                                if c.schema_id in summary.schemas else "",
+                                c.message_encoding, counts.get(cid, 0), dict(c.metadata))
+                    for cid, c in summary.channels.items()]
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        attachments = [(a.name, a.media_type, len(a.data)) for a in reader.iter_attachments()]
+        span = (stats.message_start_time, stats.message_end_time) if stats else (0, 0)
     return channels, metadata, attachments, span
 
 
@@ -79,32 +82,64 @@ def describe_mcap(path: str | Path) -> str:
     return "\n".join(lines)
 
 
-def read_unit_channel(path: str | Path, topic: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+UnitChannel = tuple[np.ndarray, dict[str, np.ndarray]]  # times (s), arrays per field
+
+
+def read_unit_channel(path: str | Path, topic: str) -> UnitChannel:
     """Times (s) and arrays per field (shape (N,) or (N, k)) of one unit channel."""
-    path = Path(path)
-    with _open(path) as handle:
-        try:
-            reader = make_reader(handle)
-            summary = reader.get_summary()
-            channel = next((c for c in summary.channels.values() if c.topic == topic), None)
-            if channel is None:
-                raise McapReadError(f"{path}: no channel {topic!r}")
-            fields = json.loads(channel.metadata["fields"])
-            times, rows = [], []
-            for _, _, message in reader.iter_messages(topics=[topic]):
-                if message.data[:4] != CDR_HEADER:
-                    raise McapReadError(f"{path}: {topic}: unexpected encoding header")
-                times.append(message.log_time)
-                rows.append(np.frombuffer(message.data, dtype="<f8", offset=4))
-        except McapReadError:
-            raise
-        except (McapError, ValueError, KeyError, EOFError, OSError) as exc:
-            raise McapReadError(f"{path}: not a readable MCAP file: {exc}") from None
+    def only_topic(fields: dict[str, dict]) -> list[str]:
+        if topic not in fields:
+            raise McapReadError(f"{path}: no unit channel {topic!r}")
+        return [topic]
+
+    return _read_unit_channels(Path(path), only_topic)[0]
+
+
+def find_unit_channels(path: str | Path, *needs: tuple[str, ...]) -> list[UnitChannel | None]:
+    """For each tuple of field names in ``needs``: the times and arrays per field (as
+    :func:`read_unit_channel`) of the first unit channel that records them all, or None. All in
+    one pass over the file."""
+    def first_with(fields: dict[str, dict]) -> list[str | None]:
+        return [next((topic for topic, names in fields.items() if all(n in names for n in need)),
+                     None) for need in needs]
+
+    return _read_unit_channels(Path(path), first_with)
+
+
+def _read_unit_channels(path: Path, choose) -> list[UnitChannel | None]:
+    """The unit channels that ``choose`` names, given every unit channel's fields by topic
+    (a list of topics, None for none), read in one pass in file order: the MCAP reader is pure
+    Python and parses every record of a chunk, so one pass instead of one per channel, and no
+    re-ordering heap, halve the cost (the recorder writes each channel in time order; a
+    channel that is not is sorted)."""
+    with _reading(path) as (reader, summary):
+        fields = {c.topic: json.loads(c.metadata["fields"])
+                  for c in summary.channels.values() if "fields" in c.metadata}
+        chosen = choose(fields)
+        topics = [t for t in dict.fromkeys(chosen) if t is not None]
+        times: dict[str, list[int]] = {t: [] for t in topics}
+        rows: dict[str, list[np.ndarray]] = {t: [] for t in topics}
+        for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
+            if message.data[:4] != CDR_HEADER:
+                raise McapReadError(f"{path}: {channel.topic}: unexpected encoding header")
+            times[channel.topic].append(message.log_time)
+            rows[channel.topic].append(np.frombuffer(message.data, dtype="<f8", offset=4))
+    read = {t: _unit_channel(fields[t], times[t], rows[t]) for t in topics}
+    return [None if t is None else read[t] for t in chosen]
+
+
+def _unit_channel(fields: dict[str, list[str]], times_ns: list[int],
+                  rows: list[np.ndarray]) -> UnitChannel:
+    """A channel's messages (one row of float64 each), in time order, split into its fields."""
+    t = np.array(times_ns, dtype=np.int64)
     data = np.array(rows) if rows else np.zeros((0, sum(len(v) for v in fields.values())))
+    if np.any(np.diff(t) < 0):
+        order = np.argsort(t, kind="stable")
+        t, data = t[order], data[order]
     out, col = {}, 0
     for name, members in fields.items():
         width = len(members)
         block = data[:, col:col + width]
         out[name] = block[:, 0] if width == 1 and not members[0].endswith("]") else block
         col += width
-    return np.array(times, dtype=np.int64) / 1e9, out
+    return t / 1e9, out

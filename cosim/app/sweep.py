@@ -610,60 +610,6 @@ def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, b
 
 # ---- metrics -------------------------------------------------------------------------------------
 
-def _channel_with(channels: dict, *fields_needed: str) -> str | None:
-    return next((topic for topic, fields in channels.items()
-                 if all(f in fields for f in fields_needed)), None)
-
-
-def _read_channels(mcap: Path, *needs: tuple[str, ...]) -> list[dict[str, np.ndarray] | None]:
-    """For each tuple of field names in ``needs``: the arrays per field ((N,) or (N, k), laid
-    out as :func:`master.mcap_info.read_unit_channel` does) of the first unit channel that
-    records them all, or None. One pass in file order (the recorder writes each channel in
-    time order): the MCAP reader is pure Python and parses every record of a chunk, so one
-    pass instead of one per channel, and no re-ordering heap, halve the cost of the metrics
-    (~48 -> ~20 ms for a 0.5 s run)."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
-    from master.mcap_info import McapReadError
-    from master.recorder import CDR_HEADER
-
-    try:
-        with mcap.open("rb") as handle:
-            reader = make_reader(handle)
-            summary = reader.get_summary()
-            if summary is None:
-                raise McapReadError(f"{mcap}: no summary section (an unfinished MCAP file)")
-            fields = {c.topic: json.loads(c.metadata["fields"])
-                      for c in summary.channels.values() if "fields" in c.metadata}
-            chosen = [_channel_with(fields, *need) for need in needs]
-            topics = [t for t in dict.fromkeys(chosen) if t is not None]
-            rows: dict[str, list] = {t: [] for t in topics}
-            for _, channel, message in reader.iter_messages(topics=topics,
-                                                            log_time_order=False):
-                if message.data[:4] != CDR_HEADER:
-                    raise McapReadError(f"{mcap}: {channel.topic}: unexpected encoding header")
-                rows[channel.topic].append(np.frombuffer(message.data, dtype="<f8", offset=4))
-    except OSError as exc:
-        raise McapReadError(f"{mcap}: cannot read: {exc.strerror}") from None
-    except (McapError, ValueError, KeyError, EOFError) as exc:
-        raise McapReadError(f"{mcap}: not a readable MCAP file: {exc}") from None
-    return [None if topic is None else _field_arrays(fields[topic], rows[topic])
-            for topic in chosen]
-
-
-def _field_arrays(fields: dict[str, list[str]], rows: list[np.ndarray]) -> dict[str, np.ndarray]:
-    """A channel's messages (one row of float64 each) split into its fields."""
-    width = sum(len(members) for members in fields.values())
-    data = np.array(rows) if rows else np.zeros((0, width))
-    out, col = {}, 0
-    for name, members in fields.items():
-        block = data[:, col:col + len(members)]
-        out[name] = block[:, 0] if len(members) == 1 and not members[0].endswith("]") else block
-        col += len(members)
-    return out
-
-
 def variant_metrics(mcap: str | Path) -> dict[str, float]:
     """Metrics of a run from its MCAP (at the recorded rate):
 
@@ -673,7 +619,10 @@ def variant_metrics(mcap: str | Path) -> dict[str, float]:
       (the unit recording both);
     - ``e_dc`` [J]: the drives' DC-bus energy at the last sample.
     Signals a scenario does not record are left out."""
-    control, drives = _read_channels(Path(mcap), ("err",), ("i_q", "tau_m"))
+    from master.mcap_info import find_unit_channels
+
+    control, drives = (None if channel is None else channel[1] for channel in
+                       find_unit_channels(mcap, ("err",), ("i_q", "tau_m")))
     metrics: dict[str, float] = {}
 
     def per_joint(name: str, values: np.ndarray) -> None:
