@@ -214,6 +214,16 @@ static fmi2Status call_slave(Instance *c, const char *fn, const char *method, co
 
 /* ------------------------------------------------------------------ FMI API -- */
 
+/* Release c's slave and module and free c; called holding the GIL (gil), which it releases. */
+static void free_instance(Instance *c, PyGILState_STATE gil)
+{
+    release_slave(c);
+    Py_CLEAR(c->module);
+    PyGILState_Release(gil);
+    free(c->resources);
+    fmi2_free_instance(c);
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
@@ -263,11 +273,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     Py_DECREF(globals);
     if (status != fmi2OK) {
-        release_slave(c);
-        Py_CLEAR(c->module);
-        PyGILState_Release(gil);
-        free(c->resources);
-        fmi2_free_instance(c);
+        free_instance(c, gil);
         return NULL;
     }
     PyGILState_Release(gil);
@@ -285,11 +291,7 @@ void fmi2FreeInstance(fmi2Component component)
         if (!r) PyErr_Clear();
         Py_XDECREF(r);
     }
-    release_slave(c);
-    Py_CLEAR(c->module);
-    PyGILState_Release(gil);
-    free(c->resources);
-    fmi2_free_instance(c);
+    free_instance(c, gil);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined,
