@@ -29,7 +29,9 @@ class Application:
     missing FMUs). ``summary_signals``: output base names whose max |value| a run reports;
     ``report(summary, console)``: the application's own lines of the run summary.
     ``default_scenario``: what runs without a scenario argument (for the help);
-    ``examples``: command -> an example command line that ends its --help.
+    ``examples``: command -> an example command line that ends its --help;
+    ``check(scenario)``: the application's own problems of a scenario (validate and run report
+    them with the master's).
     """
 
     resolve_scenario: Callable[[str | None], Path]
@@ -39,6 +41,7 @@ class Application:
     report: Callable[[object, object], None] | None = None
     default_scenario: str = "none"
     examples: dict[str, str] = field(default_factory=dict)
+    check: Callable[[object], list] | None = None
 
     def epilog(self, command: str) -> str | None:
         example = self.examples.get(command)
@@ -103,7 +106,8 @@ def _run(args, app: Application) -> int:
     console = Console(stderr=False)
     try:
         summary = run_scenario(path, args.output, args.overrides, args.stop_time,
-                               app.fmu_search(), summary_signals=app.summary_signals)
+                               app.fmu_search(), summary_signals=app.summary_signals,
+                               check=app.check)
     except ScenarioError as exc:
         _print_problems(exc.problems)
         return EXIT_USAGE
@@ -163,6 +167,7 @@ def _validate(args, app: Application) -> int:
         _print_problems(exc.problems)
         return EXIT_USAGE
     _, problems = build_system(scenario, app.fmu_search())
+    problems += app.check(scenario) if app.check is not None else []
     if problems:
         _print_problems(problems)
         print(f"{len(problems)} problem(s) in {args.scenario}", file=sys.stderr)

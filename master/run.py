@@ -175,16 +175,19 @@ def _finish(sim, recorder, observers, units, error) -> None:
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
                  stop_time: float | None = None, fmu_search: list[Path] = (),
                  progress: bool | None = None, extra_channels=None,
-                 engine: str = "auto", summary_signals: tuple[str, ...] = ()) -> RunSummary:
+                 engine: str = "auto", summary_signals: tuple[str, ...] = (),
+                 check=None) -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
     failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
     stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``;
-    ``summary_signals``: output base names whose max |value| the summary keeps (max_abs)."""
+    ``summary_signals``: output base names whose max |value| the summary keeps (max_abs);
+    ``check(scenario)``: more problems of the scenario, reported with the master's."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     scenario = load_scenario(path, overrides)
     output = Path(output) if output else Path("runs") / f"{scenario.model.name}.mcap"
     problems = [Problem("-o", None, str(output), p) for p in output_problems(output)]
+    problems += check(scenario) if check is not None else []
     system = require_system(scenario, list(fmu_search), problems)
     decimation = {name: u.decimation for name, u in scenario.model.units.items()}
     if extra_channels is None:  # /tf, /robot_description, /joint_states (scenario `viewer:`)

@@ -124,3 +124,19 @@ def test_an_fmu_that_cannot_be_instantiated_is_a_validate_error(tmp_path, cosim,
     assert not (tmp_path / "r.mcap").exists()
     code, err = cosim("inspect", str(fmu))  # still described, with why it cannot run here
     assert code == 0 and f"{fmu}: cannot run here: {expected}" in err
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_a_robot_file_named_by_a_parameter_is_checked_before_the_run(tmp_path, cosim, command):
+    build_stale_fmus()
+    (tmp_path / "robot.yaml").write_text("name: half a robot\n")
+    code, err = cosim(command, "paper_ctc_twin", "--set",
+                      f"mechanics.robot_file={tmp_path / 'robot.yaml'}", "--set",
+                      f"controller.robot_file={tmp_path / 'missing.yaml'}",
+                      *(["-o", str(tmp_path / "r.mcap")] if command == "run" else []))
+    assert code == EXIT_USAGE
+    assert (f"paper_ctc_twin.yaml:12: units.controller.parameters.robot_file: "
+            f"{tmp_path / 'missing.yaml'}: cannot read robot file") in err
+    assert "units.mechanics.parameters.robot_file: invalid robot file" in err
+    assert f"{tmp_path / 'robot.yaml'}: dh: missing key" in err
+    assert not (tmp_path / "r.mcap").exists()

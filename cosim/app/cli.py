@@ -48,6 +48,23 @@ def report_twin(summary, console) -> None:
             console.print(f"energy drawn from the DC bus ({unit}): {signals['e_dc']:.2f} J")
 
 
+def check_robot_files(scenario) -> list:
+    """Every ``robot_file`` a unit's parameters name loads as a robot file (the units would
+    refuse it at instantiation, after the run has started)."""
+    from cosim.robot import RobotFileError, load_robot
+
+    problems = []
+    for name, unit in scenario.model.units.items():
+        path = unit.parameters.get("robot_file")
+        if isinstance(path, str) and path:
+            try:
+                load_robot(path)
+            except RobotFileError as exc:
+                problems.append(scenario.problem(("units", name, "parameters", "robot_file"),
+                                                 str(exc)))
+    return problems
+
+
 def twin_application():
     """The hooks through which the master's run/validate/inspect serve the twin."""
     from master.cli import Application
@@ -58,7 +75,7 @@ def twin_application():
                        summary_signals=SUMMARY_SIGNALS, report=report_twin,
                        default_scenario=f"{locations.DEFAULT_SCENARIO_NAME}, the full twin's "
                                         "computed-torque experiment",
-                       examples=EXAMPLES)
+                       examples=EXAMPLES, check=check_robot_files)
 
 
 def _scenarios(args: argparse.Namespace) -> int:
