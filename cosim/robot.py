@@ -411,8 +411,6 @@ def load_robot(path: str | Path | None = None) -> Robot:
     except YamlSourceError as exc:
         raise RobotFileError(str(exc).replace("cannot read:", "cannot read robot file:")) \
             from None
-    if not isinstance(data, dict):
-        raise RobotFileError(f"{path}: expected a mapping at the top level")
     try:
         parsed = _RobotFile.model_validate(data)
     except ValidationError as exc:

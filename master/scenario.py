@@ -173,8 +173,6 @@ def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None 
         document, data = load_yaml(path, text)
     except YamlSourceError as exc:
         raise ScenarioError([exc.problem()]) from None
-    if not isinstance(data, dict):
-        raise ScenarioError([Problem(str(path), 1, "<top>", "expected a mapping of keys")])
     for assignment in overrides:
         apply_override(data, assignment)
     try:

@@ -88,9 +88,12 @@ def _parse(text: str, where: str):
                               f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
 
 
-def load_yaml(path: Path, text: str | None = None):
-    """(document with line info, plain dict/list copy) of a YAML file."""
+def load_yaml(path: Path, text: str | None = None, mapping: bool = True):
+    """(document with line info, plain dict/list copy) of a YAML file; with ``mapping`` its
+    top level must be a mapping of keys (as every file of the project is)."""
     document = _parse(read_text(path) if text is None else text, str(path))
+    if mapping and not isinstance(document, dict):
+        raise YamlSourceError(path, 1, "expected a mapping of keys at the top level")
     return document, plain(document)
 
 

@@ -87,7 +87,7 @@ def _scenarios(args: argparse.Namespace) -> int:
         for name, path in locations.shipped(folder).items():
             try:
                 description = load_yaml(path)[1].get("description", "")
-            except (YamlSourceError, AttributeError):
+            except YamlSourceError:
                 description = "(unreadable)"
             print(f"  {name:28s} {description}")
     return EXIT_OK

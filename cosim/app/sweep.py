@@ -248,8 +248,6 @@ def load_sweep(path: str | Path, text: str | None = None) -> Sweep:
         document, data = load_yaml(path, text)
     except YamlSourceError as exc:
         raise SweepError([exc.problem()]) from None
-    if not isinstance(data, dict):
-        raise SweepError([Problem(str(path), 1, "<top>", "expected a mapping of keys")])
     try:
         model = SweepModel.model_validate(data)
     except ValidationError as exc:
