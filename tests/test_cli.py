@@ -80,7 +80,7 @@ def test_scenarios_lists_every_shipped_file(capsys):
         assert f"  {path.stem} " in out
 
 
-@pytest.mark.parametrize("delay_s", [0.2, 0.5, 0.8])  # past the interpreter's own start
+@pytest.mark.parametrize("delay_s", [0.2, 0.5, 0.8, 1.1])  # past the interpreter's own start
 def test_ctrl_c_while_the_program_loads_ends_quietly(delay_s):
     import signal
     import time

@@ -157,10 +157,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
+    """Run one command (``argv``: default sys.argv[1:]; ``parser``: build_parser()'s, when the
+    caller built it already)."""
     from cosim.robot import RobotFileError
 
-    parser = build_parser()
+    parser = parser or build_parser()
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "handler", None):
