@@ -276,9 +276,17 @@ def elastic(fmu_dir, tmp_path_factory):
     return config, simulate(config), runs
 
 
+# Measured errors at the default rates over these horizons: rigid 1.31e-6 rad, elastic 8.15e-6
+# rad (the drives' floor, docs/verification.md). The tests hold them to 4x that, so a change
+# of the coupling that stays under the product's 1e-3 rad bound (a reversed unit order gives
+# 5.5e-4) still fails.
+RIGID_MEASURED, ELASTIC_MEASURED = 1.31e-6, 8.15e-6
+
+
 def test_rigid_error_at_default_rates_within_bound(rigid):
     _, ref, _, runs = rigid
-    assert joint_error(ref, runs[1].t, runs[1].q).max() <= ERROR_BOUND_RAD
+    error = joint_error(ref, runs[1].t, runs[1].q).max()
+    assert error <= ERROR_BOUND_RAD and error <= 4 * RIGID_MEASURED
 
 
 def test_rigid_coupling_error_shrinks_with_10x_smaller_steps(rigid):
@@ -303,7 +311,8 @@ def test_rigid_energy_balance_within_one_percent(rigid):
 def test_elastic_error_at_default_rates_within_bound(elastic):
     """On this horizon (the full 2.5 s run, with the wrist's breakaway, is ``cosim verify``)."""
     _, ref, runs = elastic
-    assert joint_error(ref, runs[1].t, runs[1].q).max() <= ERROR_BOUND_RAD
+    error = joint_error(ref, runs[1].t, runs[1].q).max()
+    assert error <= ERROR_BOUND_RAD and error <= 4 * ELASTIC_MEASURED
 
 
 def test_elastic_error_shrinks_with_10x_smaller_steps(elastic):
