@@ -93,4 +93,6 @@ def test_ctrl_c_while_the_program_loads_ends_quietly(delay_s):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
-    assert proc.returncode in (0, 1, 2)  # done, interrupted, or (no FMUs yet) a clear problem
+    # done, interrupted, a clear problem (no FMUs yet), or ended by the signal itself while
+    # the interpreter was already shutting down (Python's handler is gone by then)
+    assert proc.returncode in (0, 1, 2, -signal.SIGINT)
