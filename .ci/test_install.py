@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]  # the checkout (this file is in .ci/)
 IGNORED = shutil.ignore_patterns(".git", ".venv", "fmus", "runs", "build", "dist", "*.egg-info",
                                  "__pycache__", ".pytest_cache", "*.mcap")
 
