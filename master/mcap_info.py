@@ -8,7 +8,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from master.recorder import CDR_HEADER
@@ -37,7 +36,7 @@ def _reading(path: Path):
         raise McapReadError(f"{path}: cannot read: {exc.strerror}") from None
     with handle:
         try:
-            reader = make_reader(handle)
+            reader = make_reader(handle, validate_crcs=True)  # corrupt data is an error
             summary = reader.get_summary()
             if summary is None:
                 raise McapReadError(f"{path}: no summary section (truncated or unfinished "
@@ -45,8 +44,10 @@ def _reading(path: Path):
             yield reader, summary
         except McapReadError:
             raise
-        except (McapError, ValueError, KeyError, EOFError, OSError) as exc:
-            raise McapReadError(f"{path}: not a readable MCAP file: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 - a parser of bytes from anywhere: a short
+            # or corrupt file raises McapError, struct.error, zstd/lz4 errors, EOFError, ...
+            raise McapReadError(f"{path}: not a readable MCAP file ({type(exc).__name__}: "
+                                f"{exc})") from None
 
 
 def read_summary(path: str | Path):

@@ -4,9 +4,10 @@ import json
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from master.mcap_info import McapReadError, find_unit_channels, read_unit_channel
+from master.mcap_info import McapReadError, find_unit_channels, read_summary, read_unit_channel
 from master.recorder import CDR_HEADER
 
 # topic -> its fields (the recorder's "fields" metadata: members per field)
@@ -56,3 +57,37 @@ def test_a_missing_channel_or_file_is_an_error_naming_the_file(recording, tmp_pa
     truncated.write_bytes(recording.read_bytes()[:200])
     with pytest.raises(McapReadError, match=f"{truncated}: "):
         read_unit_channel(truncated, "/arm")
+
+
+@pytest.mark.parametrize("size", range(0, 8))
+def test_a_file_of_a_few_bytes_is_an_error_naming_it(tmp_path, recording, size):
+    stub = tmp_path / "stub.mcap"
+    stub.write_bytes(recording.read_bytes()[:size])
+    with pytest.raises(McapReadError, match=f"{stub}: "):
+        read_summary(stub)
+    with pytest.raises(McapReadError, match=f"{stub}: "):
+        read_unit_channel(stub, "/arm")
+
+
+def test_a_corrupt_compressed_chunk_is_an_error_naming_the_file(tmp_path):
+    """A zstd chunk with bytes overwritten in its middle: the decompressor's own error (or the
+    chunk's CRC) becomes a McapReadError, not a traceback."""
+    path = tmp_path / "big.mcap"
+    with path.open("wb") as stream:
+        writer = Writer(stream, chunk_size=1 << 16)
+        writer.start()
+        schema = writer.register_schema("unit", "ros2msg", b"float64[] data")
+        channel = writer.register_channel("/arm", "cdr", schema,
+                                          {"fields": json.dumps({"x": ["x"]})})
+        for k in range(20000):  # smooth values: zstd compresses them (random ones it stores)
+            writer.add_message(channel, log_time=k, publish_time=k,
+                               data=CDR_HEADER + np.float64(np.sin(k / 100)).tobytes())
+        writer.finish()
+    with path.open("rb") as stream:
+        chunk = make_reader(stream).get_summary().chunk_indexes[1]
+    data = bytearray(path.read_bytes())
+    middle = chunk.chunk_start_offset + chunk.chunk_length // 2  # inside its compressed records
+    data[middle:middle + 64] = bytes(64)
+    path.write_bytes(bytes(data))
+    with pytest.raises(McapReadError, match=f"{path}: not a readable MCAP file"):
+        read_unit_channel(path, "/arm")
