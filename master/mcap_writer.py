@@ -280,6 +280,13 @@ class McapWriter:
 
     # ---- the end: summary section and footer ------------------------------------------------
 
+    def abandon(self) -> None:
+        """Stop without finishing the file (it could not be written): the worker thread ends,
+        nothing more is written."""
+        if self._compressor is not None:
+            self._compressor.shutdown(cancel_futures=True)
+            self._compressor = None
+
     def finish(self) -> None:
         """Write the open chunk, the summary and the footer (the stream stays open)."""
         self._seal()

@@ -139,10 +139,17 @@ class McapRecorder:
         return self._writer is not None
 
     def discard(self) -> None:
-        """Give up the claimed file (the run never started)."""
+        """Give up the recording: its .part file is removed (the run never started, or the
+        file cannot be written, e.g. on a full disk, and would stay unreadable)."""
+        if self._writer is not None:
+            self._writer.abandon()
+            self._writer = None
         if self._stream is not None and not self._stream.closed:
             self.partial.unlink(missing_ok=True)
-            self._stream.close()
+            try:
+                self._stream.close()
+            except OSError:  # its buffer cannot be flushed (the disk is full): no matter
+                pass
 
     # ---- observer interface ---------------------------------------------------------------
 

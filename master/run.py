@@ -137,6 +137,8 @@ def _stop_on_interrupt(sim: Simulation):
 def _unexpected(exc: Exception) -> SimulationError:
     """An error of the master's own code during a run, as a failure with where it happened
     (the recording still closes, with status failed and this reason)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return SimulationError(f"writing failed: {exc.strerror}")
     frame = traceback.extract_tb(exc.__traceback__)[-1]
     return SimulationError(f"internal error {type(exc).__name__}: {exc} (at "
                            f"{Path(frame.filename).name}:{frame.lineno})")
@@ -159,17 +161,26 @@ def output_problems(output: Path) -> list[str]:
 
 
 def _finish(sim, recorder, observers, units, error) -> None:
-    """Close the recording (with the run's status) and free the units."""
+    """Close the recording (with the run's status) and free the units. A recording that
+    cannot be written (a full disk) is removed, not left unreadable: SimulationError."""
     if sim is None:
         recorder.discard()
         for unit in units.values():
             unit.free()
         return
-    if not recorder.started:  # failed before the first record: still write a file
-        recorder.on_start(sim)
-    for obs in observers:
-        obs.on_finish(sim, error)
-    sim.close()
+    try:
+        if not recorder.started:  # failed before the first record: still write a file
+            recorder.on_start(sim)
+        for obs in observers:
+            obs.on_finish(sim, error)
+    except OSError as exc:
+        recorder.discard()
+        raise SimulationError(f"the recording {recorder.path} could not be written "
+                              f"({exc.strerror or exc}); it was not kept"
+                              + (f"; the run had failed before: {error}" if error else ""),
+                              None, sim.t_ns / NS) from None
+    finally:
+        sim.close()
 
 
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),

@@ -1,7 +1,9 @@
-"""Two runs to one recording: the second is refused at once and the first finishes whole."""
+"""Recordings are trustworthy: one run per file (a lock), a finished file with status failed when
+the master itself errs, and no unreadable leftovers when the disk is full."""
 
 from __future__ import annotations
 
+import errno
 import os
 import subprocess
 import sys
@@ -87,10 +89,48 @@ def test_an_internal_error_ends_the_run_failed_with_a_finished_recording(tmp_pat
 
     out = tmp_path / "broken.mcap"
     with pytest.raises(SimulationError, match="internal error ZeroDivisionError: division by "
-                                              r"zero \(at test_recording_lock.py:\d+\)"):
+                                              r"zero \(at test_recording_safety.py:\d+\)"):
         run_scenario(write(tmp_path, CHAIN), out, fmu_search=[fmu_dir], progress=False,
                      extra_channels=_BrokenChannels(), engine=engine)
     _, metadata, _, _ = read_summary(out)
     assert metadata["run"]["status"] == "failed"
     assert "ZeroDivisionError" in metadata["run"]["reason"]
     assert not out.with_name(out.name + ".part").exists()
+
+
+class _FullDisk:
+    """A file that takes ``room`` bytes and then fails like a full disk (ENOSPC)."""
+
+    def __init__(self, stream, room: int):
+        self.stream, self.room = stream, room
+
+    def write(self, data) -> int:
+        if self.stream.tell() + len(data) > self.room:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return self.stream.write(data)
+
+    def __getattr__(self, name):  # tell, flush, close, closed
+        return getattr(self.stream, name)
+
+
+@pytest.mark.parametrize("short_by", ["all but 10 kB", "the last 100 bytes"])
+def test_a_full_disk_leaves_no_unreadable_file_and_says_so(tmp_path, fmu_dir, monkeypatch,
+                                                           short_by):  # noqa: F811
+    """Full during the run (room for 10 kB: the first chunks do not fit) and at its very end
+    (room for all but the last 100 bytes of the whole file: the footer does not fit)."""
+    import master.recorder
+    from master.run import run_scenario
+    from master.schedule import SimulationError
+
+    text = CHAIN.replace("stop_time: 0.05", "stop_time: 0.5")
+    whole = tmp_path / "whole.mcap"
+    run_scenario(write(tmp_path, text, "whole.yaml"), whole, fmu_search=[fmu_dir],
+                 progress=False)
+    room = 10_000 if short_by == "all but 10 kB" else whole.stat().st_size - 100
+    claim = master.recorder.claim_partial
+    monkeypatch.setattr(master.recorder, "claim_partial",
+                        lambda partial: _FullDisk(claim(partial), room))
+    out = tmp_path / "full.mcap"
+    with pytest.raises(SimulationError, match="No space left on device"):
+        run_scenario(write(tmp_path, text), out, fmu_search=[fmu_dir], progress=False)
+    assert not out.exists() and not out.with_name(out.name + ".part").exists()
