@@ -78,6 +78,16 @@ def add_commands(commands, app: Application) -> None:
     inspect.add_argument("file", help="an .fmu or .mcap file")
     inspect.set_defaults(handler=_inspect)
 
+    recover = commands.add_parser(
+        "recover", help="a readable recording from the .part file of a killed run",
+        description="Read the records of a killed run's <file>.mcap.part up to the first that "
+                    "is incomplete, and write them as a finished recording with status failed. "
+                    "Exit 0 ok, 2 nothing to recover.", epilog=app.epilog("recover"))
+    recover.add_argument("partial", help="the .mcap.part file a killed run left")
+    recover.add_argument("-o", "--output", help="recording to write (default: the name "
+                                                "without .part)")
+    recover.set_defaults(handler=_recover)
+
 
 def _scenario_path(args, app: Application) -> Path | None:
     """The scenario file of the command line, or None after printing why there is none."""
@@ -173,6 +183,19 @@ def _validate(args, app: Application) -> int:
         print(f"{len(problems)} problem(s) in {args.scenario}", file=sys.stderr)
         return EXIT_USAGE
     print(f"{args.scenario}: ok ({len(scenario.model.units)} units)")
+    return EXIT_OK
+
+
+def _recover(args) -> int:
+    from master.recover import RecoverError, recover
+
+    try:
+        done = recover(args.partial, args.output)
+    except RecoverError as exc:
+        print(f"cosim recover: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"{done.output}: {done.messages} messages up to t = {done.last_time_s:.9g} s, "
+          f"status failed (reading stopped at: {done.stopped_at})")
     return EXIT_OK
 
 

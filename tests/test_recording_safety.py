@@ -134,3 +134,57 @@ def test_a_full_disk_leaves_no_unreadable_file_and_says_so(tmp_path, fmu_dir, mo
     with pytest.raises(SimulationError, match="No space left on device"):
         run_scenario(write(tmp_path, text), out, fmu_search=[fmu_dir], progress=False)
     assert not out.exists() and not out.with_name(out.name + ".part").exists()
+
+
+def _messages(path, topic):
+    from mcap.reader import make_reader
+
+    with path.open("rb") as stream:
+        return [(m.log_time, m.data) for _, _, m in
+                make_reader(stream).iter_messages(topics=[topic])]
+
+
+def test_a_killed_runs_partial_file_is_recovered_up_to_its_last_whole_chunk(tmp_path,
+                                                                           fmu_dir):  # noqa: F811
+    """SIGKILL leaves only the .part file. `cosim recover` turns it into a recording with
+    status failed whose /mechanics messages are exactly those of a run that stops where the
+    recovered data ends (the runs are deterministic)."""
+    import signal
+
+    from cosim.app.cli import main
+    from master.run import run_scenario
+
+    scenario = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 100.0"), "k.yaml")
+    out = tmp_path / "killed.mcap"
+    partial = out.with_name(out.name + ".part")
+    run = _cosim_run(scenario, out, fmu_dir)
+    deadline = time.time() + 60
+    while not (partial.exists() and partial.stat().st_size > 3_000_000):  # a few 1 MB chunks
+        assert time.time() < deadline and run.poll() is None, run.communicate()
+        time.sleep(0.05)
+    run.send_signal(signal.SIGKILL)
+    run.communicate(timeout=60)
+    assert partial.exists() and not out.exists()
+    assert main(["recover", str(partial)]) == EXIT_OK
+    _, metadata, _, (_, t_end) = read_summary(out)
+    assert metadata["run"]["status"] == "failed" and "killed" in metadata["run"]["reason"]
+    assert metadata["scenario"]["file"] == str(scenario)  # the start metadata came along
+    recovered = _messages(out, "/mechanics")
+    last_s = recovered[-1][0] / 1e9
+    assert 0.1 < last_s < 100.0
+    fresh = tmp_path / "fresh.mcap"
+    run_scenario(scenario, fresh, stop_time=round(last_s, 3), fmu_search=[fmu_dir],
+                 progress=False)
+    assert recovered == _messages(fresh, "/mechanics")
+
+
+def test_recover_refuses_a_file_a_run_still_writes_and_one_with_nothing(tmp_path, capsys):
+    from cosim.app.cli import main
+
+    recorder = McapRecorder(tmp_path / "busy.mcap")  # holds the .part's lock
+    assert main(["recover", str(tmp_path / "busy.mcap.part")]) == EXIT_USAGE
+    assert "a run is still writing it" in capsys.readouterr().err
+    recorder.discard()
+    (tmp_path / "junk.mcap.part").write_bytes(b"\x89MCAP0\r\n" + bytes(40))
+    assert main(["recover", str(tmp_path / "junk.mcap.part")]) == EXIT_USAGE
+    assert "no MCAP records to recover" in capsys.readouterr().err

@@ -34,7 +34,8 @@ SUMMARY_SIGNALS = ("err", "e_dc")  # the controller's tracking error, the drives
 EXAMPLES = {  # of the master's commands
     "run": "cosim run paper_ctc_twin --stop-time 0.5 --set controller.kp=200 -o runs/stiff.mcap",
     "validate": "cosim validate my_scenario.yaml --set drives.fidelity=switching",
-    "inspect": "cosim inspect runs/paper_ctc_twin.mcap"}
+    "inspect": "cosim inspect runs/paper_ctc_twin.mcap",
+    "recover": "cosim recover runs/paper_ctc_twin.mcap.part"}
 
 
 def report_twin(summary, console) -> None:
