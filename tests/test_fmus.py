@@ -323,3 +323,21 @@ def test_all_units_run_in_one_process(fmus):
     assert all(np.all(np.isfinite(u.get(u.md.modelVariables[-1].name))) for u in units.values())
     for unit in units.values():
         unit.close()
+
+
+@pytest.mark.parametrize("name", ["controller", "drives"])  # a Python unit, a C unit
+def test_a_step_past_the_stop_time_is_an_error(fmus, name):
+    """FMI 2.0 (fmi2SetupExperiment): with a stop time defined, no step may end after it. A
+    step that ends on it (to rounding of the summed steps) is allowed."""
+    unit = Driven(fmus[name], init=False)
+    unit.fmu.setupExperiment(startTime=0.0, stopTime=3e-3)
+    unit.fmu.enterInitializationMode()
+    unit.fmu.exitInitializationMode()
+    for _ in range(3):
+        unit.step(1e-3)  # 0.1 + 0.1 + 0.1 style sums end on the stop time within rounding
+    unit.messages.clear()
+    with pytest.raises(FMICallException) as info:
+        unit.fmu.doStep(unit.t, 1e-3)
+    assert info.value.status == 3
+    assert any("goes past the stop time 0.003" in m for m in unit.messages), unit.messages
+    unit.close()

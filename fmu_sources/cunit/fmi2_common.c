@@ -88,7 +88,8 @@ fmi2Status fmi2_fail(fmi2Component component, fmi2Status status)
     return status;
 }
 
-fmi2Status fmi2_setup_experiment(fmi2Component component, fmi2Real start_time)
+fmi2Status fmi2_setup_experiment(fmi2Component component, fmi2Real start_time,
+                                 fmi2Boolean stop_time_defined, fmi2Real stop_time)
 {
     Fmi2Instance *c = component;
     if (!fmi2_allowed(c, "fmi2SetupExperiment", ST_INSTANTIATED)) return fmi2Error;
@@ -96,8 +97,21 @@ fmi2Status fmi2_setup_experiment(fmi2Component component, fmi2Real start_time)
         LOG_ERROR(c, "fmi2SetupExperiment: startTime = %g: expected a finite time", start_time);
         return fmi2Error;
     }
+    if (stop_time_defined && !(isfinite(stop_time) && stop_time >= start_time)) {
+        LOG_ERROR(c, "fmi2SetupExperiment: stopTime = %g: expected a finite time not before "
+                  "startTime = %g", stop_time, start_time);
+        return fmi2Error;
+    }
     c->progress->time = start_time;
+    c->progress->stop_time = stop_time_defined ? stop_time : NAN;
     return fmi2OK;
+}
+
+/* |a - b| within rounding of the times involved (communication points are sums of steps) */
+static int same_time(double a, double b)
+{
+    const double scale = fabs(b) > 1.0 ? fabs(b) : 1.0;
+    return fabs(a - b) <= 1e-9 * scale;
 }
 
 int fmi2_step_allowed(fmi2Component component, fmi2Real t, fmi2Real h)
@@ -109,9 +123,15 @@ int fmi2_step_allowed(fmi2Component component, fmi2Real t, fmi2Real h)
         return 0;
     }
     const double now = c->progress->time;
-    if (!(fabs(t - now) <= 1e-9 * (fabs(now) > 1.0 ? fabs(now) : 1.0))) {
+    if (!same_time(t, now)) {
         LOG_ERROR(c, "fmi2DoStep: communication point %.17g does not continue from the last "
                   "one (%.17g)", t, now);
+        return 0;
+    }
+    const double stop = c->progress->stop_time;
+    if (isfinite(stop) && t + h > stop && !same_time(t + h, stop)) {
+        LOG_ERROR(c, "fmi2DoStep: the step to %.17g s goes past the stop time %.17g s given to "
+                  "fmi2SetupExperiment", t + h, stop);
         return 0;
     }
     return 1;

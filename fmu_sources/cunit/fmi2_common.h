@@ -39,8 +39,9 @@ enum {
 
 /* Where an instance stands in the calling sequence. */
 typedef struct {
-    int state;   /* ST_* */
-    double time; /* the current communication point, s */
+    int state;        /* ST_* */
+    double time;      /* the current communication point, s */
+    double stop_time; /* fmi2SetupExperiment's stopTime, s; NAN when not defined */
 } Fmi2Progress;
 
 /* The first member of every instance of either front end. */
@@ -75,9 +76,10 @@ FMI2_INTERNAL int fmi2_allowed(fmi2Component c, const char *fn, int mask);
 /* `status`, after which c is in the error state if it is fmi2Error or fmi2Fatal. */
 FMI2_INTERNAL fmi2Status fmi2_fail(fmi2Component c, fmi2Status status);
 
-/* fmi2SetupExperiment's checks (the call allowed, startTime finite), then the start time
- * recorded: fmi2OK, or fmi2Error logged. */
-FMI2_INTERNAL fmi2Status fmi2_setup_experiment(fmi2Component c, fmi2Real start_time);
+/* fmi2SetupExperiment's checks (the call allowed, startTime finite, a defined stopTime finite
+ * and not before it), then the start and stop times recorded: fmi2OK, or fmi2Error logged. */
+FMI2_INTERNAL fmi2Status fmi2_setup_experiment(fmi2Component c, fmi2Real start_time,
+                                               fmi2Boolean stop_time_defined, fmi2Real stop_time);
 
 /* fmi2DoStep's checks: the call allowed, h finite and > 0, t the current communication point;
  * 1 if all hold, else 0, logged. */

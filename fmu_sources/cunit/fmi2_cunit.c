@@ -6,6 +6,7 @@
  * All state lives in the instance (one block of plain memory, so fmi2GetFMUstate is a copy):
  * any number of instances coexist in a process.
  */
+#include <math.h>
 #include <stdalign.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -83,6 +84,7 @@ static int allocate_state(CUnitInstance *c)
     char *base = c->block;
     c->core = (CUnitCore *)base;
     c->fmi.progress = &c->core->progress;
+    c->core->progress.stop_time = NAN; /* until fmi2SetupExperiment defines one */
     c->reals = (double *)(base + at_reals);
     c->integers = (fmi2Integer *)(base + at_integers);
     c->strings = base + at_strings;
@@ -143,9 +145,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDef
 {
     (void)toleranceDefined;
     (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
-    return fmi2_setup_experiment(component, startTime);
+    return fmi2_setup_experiment(component, startTime, stopTimeDefined, stopTime);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component component)

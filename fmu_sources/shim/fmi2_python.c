@@ -234,6 +234,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Instance *c = fmi2_new_instance(sizeof(Instance), instanceName, fmuType, functions, loggingOn);
     if (!c) return NULL;
     c->fmi.progress = &c->progress;
+    c->progress.stop_time = NAN; /* until fmi2SetupExperiment defines one */
     const char *loc = fmuResourceLocation;
     if (strncmp(loc, "file://", 7) == 0) loc += 7;
     if (strncmp(loc, "localhost/", 10) == 0) loc += 9;
@@ -299,7 +300,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDef
                                fmi2Real stopTime)
 {
     Instance *c = component;
-    if (fmi2_setup_experiment(c, startTime) != fmi2OK) return fmi2Error;
+    if (fmi2_setup_experiment(c, startTime, stopTimeDefined, stopTime) != fmi2OK) return fmi2Error;
     return fmi2_fail(c, call_slave(c, "fmi2SetupExperiment", "setup_experiment", "(ddd)", startTime,
                               stopTimeDefined ? stopTime : NAN, toleranceDefined ? tolerance : NAN));
 }
