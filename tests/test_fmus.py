@@ -341,3 +341,27 @@ def test_a_step_past_the_stop_time_is_an_error(fmus, name):
     assert info.value.status == 3
     assert any("goes past the stop time 0.003" in m for m in unit.messages), unit.messages
     unit.close()
+
+
+@pytest.mark.parametrize("name", ["controller", "drives"])  # a Python unit, a C unit
+@pytest.mark.parametrize("call", ["fmi2GetReal", "fmi2SetReal", "fmi2GetInteger",
+                                  "fmi2SetBoolean", "fmi2GetString"])
+def test_a_null_array_is_an_error_not_a_crash(fmus, name, call):
+    """A host that passes NULL for the value (or value reference) array of a get/set call with
+    nvr > 0 gets fmi2Error naming the call; the instance goes on (FMI 2.0 leaves this to the
+    FMU; a crash would take the host down)."""
+    import ctypes
+
+    from fmpy.fmi2 import fmi2ValueReference
+
+    unit = Driven(fmus[name])
+    refs = (fmi2ValueReference * 1)(0)
+    element = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
+               "String": ctypes.c_char_p}[call[7:]]
+    for vr, values in ((refs, None), (None, (element * 1)())):
+        unit.messages.clear()
+        with pytest.raises(FMICallException) as info:
+            getattr(unit.fmu, call)(unit.fmu.component, vr, 1, values)
+        assert info.value.status == 3 and any(f"{call}: NULL" in m for m in unit.messages)
+    unit.step(1e-3)  # still usable
+    unit.close()

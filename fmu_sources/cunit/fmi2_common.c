@@ -81,6 +81,16 @@ int fmi2_allowed(fmi2Component component, const char *fn, int mask)
     return 0;
 }
 
+int fmi2_values_allowed(fmi2Component component, const char *fn, int mask, const void *vr,
+                        const void *values, size_t nvr)
+{
+    if (!fmi2_allowed(component, fn, mask)) return 0;
+    if (nvr == 0 || (vr && values)) return 1;
+    LOG_ERROR((Fmi2Instance *)component, "%s: NULL %s array for %zu variables", fn,
+              vr ? "value" : "value reference", nvr);
+    return 0;
+}
+
 fmi2Status fmi2_fail(fmi2Component component, fmi2Status status)
 {
     Fmi2Instance *c = component;

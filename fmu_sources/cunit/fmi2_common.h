@@ -73,6 +73,11 @@ FMI2_INTERNAL void fmi2_log(fmi2Component c, fmi2Status status, const char *cate
 /* 1 if c's state is one of `mask`; else 0, logged as an illegal call of `fn` (c not NULL). */
 FMI2_INTERNAL int fmi2_allowed(fmi2Component c, const char *fn, int mask);
 
+/* fmi2_allowed, and the arrays of a get/set call given (not NULL) when nvr > 0: 1, or 0 with
+ * the error logged. */
+FMI2_INTERNAL int fmi2_values_allowed(fmi2Component c, const char *fn, int mask, const void *vr,
+                                      const void *values, size_t nvr);
+
 /* `status`, after which c is in the error state if it is fmi2Error or fmi2Fatal. */
 FMI2_INTERNAL fmi2Status fmi2_fail(fmi2Component c, fmi2Status status);
 

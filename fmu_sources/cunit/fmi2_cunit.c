@@ -202,7 +202,7 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
                        fmi2Real value[])
 {
     CUnitInstance *c = component;
-    if (!fmi2_allowed(c, "fmi2GetReal", ST_ANY)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2GetReal", ST_ANY, vr, value, nvr)) return fmi2Error;
     const CUnit *u = c->unit;
     if (c->core->progress.state == ST_INIT_MODE) {
         u->initial_outputs(c); /* the InitialUnknowns, up to date */
@@ -220,7 +220,7 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
                        const fmi2Real value[])
 {
     CUnitInstance *c = component;
-    if (!fmi2_allowed(c, "fmi2SetReal", ST_SETTABLE)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2SetReal", ST_SETTABLE, vr, value, nvr)) return fmi2Error;
     const CUnitVariables *v = &c->unit->vars;
     int tunable = 0;
     for (size_t i = 0; i < nvr; i++) { /* check all before changing any */
@@ -249,7 +249,7 @@ fmi2Status fmi2GetInteger(fmi2Component component, const fmi2ValueReference vr[]
                           fmi2Integer value[])
 {
     CUnitInstance *c = component;
-    if (!fmi2_allowed(c, "fmi2GetInteger", ST_ANY)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2GetInteger", ST_ANY, vr, value, nvr)) return fmi2Error;
     if (!all_known(c, "fmi2GetInteger", "Integer", vr, nvr, c->unit->vars.n_integer))
         return fmi2Error;
     for (size_t i = 0; i < nvr; i++) value[i] = c->integers[vr[i]];
@@ -260,7 +260,7 @@ fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[]
                           const fmi2Integer value[])
 {
     CUnitInstance *c = component;
-    if (!fmi2_allowed(c, "fmi2SetInteger", ST_SETTABLE)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2SetInteger", ST_SETTABLE, vr, value, nvr)) return fmi2Error;
     const CUnitVariables *v = &c->unit->vars;
     for (size_t i = 0; i < nvr; i++)
         if (!settable(c, "fmi2SetInteger", "Integer", vr[i], v->n_integer, v->integer_names,
@@ -275,7 +275,7 @@ fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[]
 {
     (void)value;
     CUnitInstance *c = component;
-    if (!fmi2_allowed(c, "fmi2GetBoolean", ST_ANY)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2GetBoolean", ST_ANY, vr, value, nvr)) return fmi2Error;
     return all_known(c, "fmi2GetBoolean", "Boolean", vr, nvr, c->unit->vars.n_boolean)
                ? fmi2OK : fmi2Error;
 }
@@ -285,7 +285,7 @@ fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[]
 {
     (void)value;
     CUnitInstance *c = component;
-    if (!fmi2_allowed(c, "fmi2SetBoolean", ST_SETTABLE)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2SetBoolean", ST_SETTABLE, vr, value, nvr)) return fmi2Error;
     return all_known(c, "fmi2SetBoolean", "Boolean", vr, nvr, c->unit->vars.n_boolean)
                ? fmi2OK : fmi2Error;
 }
@@ -294,7 +294,7 @@ fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[],
                          fmi2String value[])
 {
     CUnitInstance *c = component;
-    if (!fmi2_allowed(c, "fmi2GetString", ST_ANY)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2GetString", ST_ANY, vr, value, nvr)) return fmi2Error;
     if (!all_known(c, "fmi2GetString", "String", vr, nvr, c->unit->vars.n_string))
         return fmi2Error;
     for (size_t i = 0; i < nvr; i++) value[i] = cunit_string(c, (int)vr[i]);
@@ -305,7 +305,7 @@ fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
                          const fmi2String value[])
 {
     CUnitInstance *c = component;
-    if (!fmi2_allowed(c, "fmi2SetString", ST_SETTABLE)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2SetString", ST_SETTABLE, vr, value, nvr)) return fmi2Error;
     const CUnitVariables *v = &c->unit->vars;
     for (size_t i = 0; i < nvr; i++) {
         if (!settable(c, "fmi2SetString", "String", vr[i], v->n_string, v->string_names,

@@ -366,7 +366,7 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
                        fmi2Real value[])
 {
     Instance *c = component;
-    if (!fmi2_allowed(c, "fmi2GetReal", ST_ANY)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2GetReal", ST_ANY, vr, value, nvr)) return fmi2Error;
     if (c->dirty && (c->progress.state & (ST_INIT_MODE | ST_STEP_COMPLETE))) {
         /* direct feedthrough: bring the outputs up to date with the inputs just set */
         c->dirty = 0;
@@ -385,7 +385,7 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
                        const fmi2Real value[])
 {
     Instance *c = component;
-    if (!fmi2_allowed(c, "fmi2SetReal", ST_SETTABLE)) return fmi2Error;
+    if (!fmi2_values_allowed(c, "fmi2SetReal", ST_SETTABLE, vr, value, nvr)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         if (!fmi2_known_vr(c, "fmi2SetReal", "Real", vr[i], c->n_reals)) return fmi2Error;
         if (!(c->real_set_mask[vr[i]] & c->progress.state)) {
@@ -416,7 +416,7 @@ static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr)
 static fmi2Status get_values(Instance *c, const char *fn, char kind, const fmi2ValueReference vr[],
                              size_t nvr, void *out)
 {
-    if (!fmi2_allowed(c, fn, ST_ANY)) return fmi2Error;
+    if (!fmi2_values_allowed(c, fn, ST_ANY, vr, out, nvr)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *vrs = vr_list(vr, nvr);
@@ -442,7 +442,7 @@ static fmi2Status get_values(Instance *c, const char *fn, char kind, const fmi2V
 static fmi2Status set_values(Instance *c, const char *fn, char kind, const fmi2ValueReference vr[],
                              size_t nvr, const void *in)
 {
-    if (!fmi2_allowed(c, fn, ST_SETTABLE)) return fmi2Error;
+    if (!fmi2_values_allowed(c, fn, ST_SETTABLE, vr, in, nvr)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *vrs = vr_list(vr, nvr);
