@@ -71,6 +71,9 @@ def add_commands(commands, app: Application) -> None:
     validate.add_argument("scenario", help="scenario YAML file or the name of a shipped one")
     validate.add_argument("--set", dest="overrides", action="append", default=[],
                           metavar="UNIT.NAME=VALUE")
+    validate.add_argument("--strict", action="store_true",
+                          help="treat notes (an unconnected input left at the FMU's start "
+                               "value) as problems")
     validate.set_defaults(handler=lambda a: _validate(a, app))
 
     inspect = commands.add_parser("inspect", help="describe an FMU or an MCAP recording",
@@ -122,18 +125,26 @@ def _run(args, app: Application) -> int:
         _print_problems(exc.problems)
         return EXIT_USAGE
     except SimulationError as exc:
-        print(f"cosim run: the simulation failed: {exc}", file=sys.stderr)
         summary = getattr(exc, "summary", None)
+        _print_log(summary)
+        print(f"cosim run: the simulation failed: {exc}", file=sys.stderr)
         if summary is not None:
             print(f"cosim run: wrote what ran until then to {summary.output} "
                   f"({summary.simulated_s:.4f} s simulated)", file=sys.stderr)
         return EXIT_FAILED
+    _print_log(summary)
     print_summary(summary, console)
     if app.report is not None:
         app.report(summary, console)
     if args.json:
         Path(args.json).write_text(json.dumps(summary_dict(summary), indent=2))
     return EXIT_OK
+
+
+def _print_log(summary) -> None:
+    """The FMUs' log messages of a run (also stored on its /log channel)."""
+    for line in getattr(summary, "log", None) or []:
+        print(f"FMU log: {line}", file=sys.stderr)
 
 
 def summary_dict(summary) -> dict:
@@ -176,8 +187,10 @@ def _validate(args, app: Application) -> int:
     except ScenarioError as exc:
         _print_problems(exc.problems)
         return EXIT_USAGE
-    _, problems = build_system(scenario, app.fmu_search())
+    system, problems = build_system(scenario, app.fmu_search(), strict=args.strict)
     problems += app.check(scenario) if app.check is not None else []
+    for note in system.notes if system is not None else []:
+        print(f"note: {note}", file=sys.stderr)
     if problems:
         _print_problems(problems)
         print(f"{len(problems)} problem(s) in {args.scenario}", file=sys.stderr)

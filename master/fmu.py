@@ -30,6 +30,7 @@ from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2Boolean, fmi2CallbackFun
 
 STATUS_NAMES = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
                 5: "fmi2Pending"}
+NUMERIC_TYPES = ("Real", "Integer", "Enumeration", "Boolean")  # held as doubles by the master
 
 
 _VALUES = (fmi2Component, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t)  # c, vr[], nvr
@@ -88,6 +89,50 @@ class Variable:
     description: str
 
 
+def start_value(var: Variable):
+    """The start value of ``var`` as Python (float, int, bool, str); None when it has none."""
+    if var.start is None:
+        return None
+    if var.type == "Real":
+        return float(var.start)
+    if var.type in ("Integer", "Enumeration"):
+        return int(var.start)
+    if var.type == "Boolean":
+        return var.start.strip().lower() in ("true", "1")
+    return var.start
+
+
+def fits_type(src_type: str, dst_type: str) -> bool:
+    """Whether an output of ``src_type`` may drive an input of ``dst_type``: the same type,
+    or Integer and Enumeration (both fmi2Integer)."""
+    integers = {"Integer", "Enumeration"}
+    return src_type == dst_type or {src_type, dst_type} <= integers
+
+
+def numeric_order(variables: list[Variable]) -> list[Variable]:
+    """The non-String variables in the order a unit's double buffer holds them: Reals, then
+    Integers and Enumerations, then Booleans (each group in modelDescription order)."""
+    rank = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2}
+    return sorted((v for v in variables if v.type in rank), key=lambda v: rank[v.type])
+
+
+LIBRARY_MAGIC = {".so": (b"\x7fELF",), ".dylib": (b"\xcf\xfa\xed\xfe", b"\xca\xfe\xba\xbe"),
+                 ".dll": (b"MZ",)}
+
+
+def _binary_problem(name: str, data: bytes) -> str | None:
+    """Why the FMU's binary ``name`` (its bytes ``data``) is not a loadable FMI 2.0 library
+    for this platform: not a shared library of this platform's format, or a function the
+    master calls missing from its symbols. None when it looks right."""
+    magic = LIBRARY_MAGIC.get(fmpy.sharedLibraryExtension, ())
+    if magic and not data.startswith(magic):
+        return f"{name} is not a shared library for this platform (broken or another format)"
+    missing = [f for f in FMI2_SIGNATURES if f.encode() not in data]
+    if missing:
+        return f"{name} does not export {', '.join(missing)}"
+    return None
+
+
 def _sha256(path: Path) -> str:
     digest = hashlib.sha256()
     with path.open("rb") as handle:
@@ -134,6 +179,11 @@ class FmuDescription:
             self.direct[unknown.variable.name] = ({v.name for v in inputs} if deps is None
                                                   else {d.name for d in deps
                                                         if d.causality == "input"})
+        cs = md.coSimulation
+        self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
+        self.only_once = bool(cs.canBeInstantiatedOnlyOncePerProcess)
+        self.needs_tool = bool(cs.needsExecutionTool)
+        self.log_categories = [c.name for c in md.logCategories]
         self.initial_deps: dict[str, set[str]] = {
             u.variable.name: ({v.name for v in inputs} if u.dependencies is None
                               else {d.name for d in u.dependencies if d.causality == "input"})
@@ -145,26 +195,73 @@ class FmuDescription:
         platform. None when it can."""
         if not (self.guid or "").strip():
             return "its modelDescription.xml has no guid"
+        if self.md.coSimulation.needsExecutionTool:
+            return ("it needs its exporting tool to run (needsExecutionTool=\"true\"), "
+                    "which this master cannot start")
         identifier = self.model_identifier or ""
         if not identifier.isidentifier():
             return f"modelIdentifier {identifier!r} is not a C identifier"
         binary = f"binaries/{fmpy.platform}/{identifier}{fmpy.sharedLibraryExtension}"
         with zipfile.ZipFile(self.path) as archive:
             names = archive.namelist()
-        if binary not in names:
-            platforms = sorted({n.split("/")[1] for n in names
-                                if n.startswith("binaries/") and n.count("/") >= 2})
-            return (f"no binary for this platform ({binary}); it has "
-                    f"{', '.join(platforms) or 'no binaries'}")
-        return None
+            if binary not in names:
+                platforms = sorted({n.split("/")[1] for n in names
+                                    if n.startswith("binaries/") and n.count("/") >= 2})
+                return (f"no binary for this platform ({binary}); it has "
+                        f"{', '.join(platforms) or 'no binaries'}")
+            return _binary_problem(binary, archive.read(binary))
 
     def of_causality(self, causality: str, type_: str | None = "Real") -> list[Variable]:
         return [v for v in self.variables.values()
                 if v.causality == causality and (type_ is None or v.type == type_)]
 
+    def io_names(self, causality: str) -> tuple[list[str], list[str]]:
+        """(numeric names in buffer order, String names) of the inputs or outputs."""
+        every = self.of_causality(causality, None)
+        return ([v.name for v in numeric_order(every)],
+                [v.name for v in every if v.type == "String"])
+
     @property
     def has_feedthrough(self) -> bool:
         return any(self.direct.values())
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    """One message an FMU sent through the FMI logger."""
+
+    t: float  # the unit's time when it logged (the start of a doStep during one)
+    status: int  # fmi2Status of the message
+    category: str
+    message: str
+
+
+class _IntegerIo:
+    """The Integer/Enumeration and Boolean part of a unit's double buffer: moved through
+    fmi2GetInteger/fmi2SetInteger and fmi2GetBoolean/fmi2SetBoolean (fmi2Integer and
+    fmi2Boolean are C ints) and converted exactly to and from doubles."""
+
+    def __init__(self, buffer: np.ndarray, variables: list[Variable]):
+        self.buffer = buffer
+        self.groups = []
+        for kind, types in (("Integer", ("Integer", "Enumeration")), ("Boolean", ("Boolean",))):
+            index = [k for k, v in enumerate(variables) if v.type in types]
+            if index:
+                vr = (ctypes.c_uint * len(index))(*[variables[k].vr for k in index])
+                values = (ctypes.c_int * len(index))()
+                self.groups.append((kind, np.array(index, dtype=np.intp), vr, values,
+                                    np.ctypeslib.as_array(values)))
+        self.any = bool(self.groups)
+
+    def get(self, unit: "FmuUnit") -> None:
+        for kind, index, vr, values, view in self.groups:
+            unit._call(f"fmi2Get{kind}", vr, len(index), values)
+            self.buffer[index] = (view != 0) if kind == "Boolean" else view
+
+    def set(self, unit: "FmuUnit") -> None:
+        for kind, index, vr, values, view in self.groups:
+            view[:] = self.buffer[index] != 0 if kind == "Boolean" else self.buffer[index]
+            unit._call(f"fmi2Set{kind}", vr, len(index), values)
 
 
 class FmuUnit:
@@ -174,7 +271,10 @@ class FmuUnit:
         self.desc = description
         self.instance = instance
         self.messages: deque[str] = deque(maxlen=log_capacity)
+        self.log: list[LogRecord] = []  # every message, until an observer takes them
         self.t = 0.0
+        # the unit's time when it logs (the native loop points it at its own copy of t)
+        self.time_source = lambda: self.t
         self._dir = Path(tempfile.mkdtemp(prefix=f"cosim_{instance}_"))
         extract(str(description.path), str(self._dir))
         self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(self._dir),
@@ -193,7 +293,11 @@ class FmuUnit:
 
     def _on_log(self, env, instance_name, status, category, message):
         text = message.decode("utf-8", "replace") if message else ""
+        kind = category.decode("utf-8", "replace") if category else ""
         self.messages.append(f"[{STATUS_NAMES.get(status, status)}] {text}")
+        # the message is a printf format without arguments here: '%%' is one '%'
+        self.log.append(LogRecord(self.time_source(), int(status), kind,
+                                  text.replace("%%", "%")))
 
     def _check(self, function: str, status: int) -> None:
         if status > 1:
@@ -201,13 +305,22 @@ class FmuUnit:
 
     # ---- lifecycle --------------------------------------------------------------------------
 
-    def instantiate(self, logging_on: bool = False) -> None:
+    def instantiate(self, logging_on: bool = False, categories: list[str] = ()) -> None:
+        """fmi2Instantiate; ``categories``: log categories to switch on (fmi2SetDebugLogging),
+        ``logging_on`` without them: every category."""
         try:
-            self._fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+            self._fmu.instantiate(callbacks=self._callbacks,
+                                  loggingOn=logging_on or bool(categories))
         except Exception:
             raise FmiCallError(self.instance, "fmi2Instantiate", 3, None,
                                list(self.messages)) from None
         self._component = self._fmu.component
+        if categories:
+            try:
+                self._fmu.setDebugLogging(True, list(categories))
+            except Exception:  # fmpy raises on a status above fmi2Warning
+                raise FmiCallError(self.instance, "fmi2SetDebugLogging", 3, None,
+                                   list(self.messages)) from None
 
     def _call(self, function: str, *args) -> None:
         self._check(function, self._raw[function](self._component, *args))
@@ -257,10 +370,17 @@ class FmuUnit:
 
     # ---- batched Real I/O -----------------------------------------------------------------
 
-    def prepare_io(self, outputs: list[str], inputs: list[str]) -> None:
-        """Fix which Reals one get_outputs / set_inputs call moves (arrays allocated once)."""
+    def prepare_io(self, outputs: list[str], inputs: list[str],
+                   string_outputs: list[str] = (), string_inputs: list[str] = ()) -> None:
+        """Fix which variables one get_outputs / set_inputs call moves (arrays allocated once).
+
+        ``outputs``, ``inputs``: numeric names in the order of :func:`numeric_order` (Reals,
+        then Integers/Enumerations, then Booleans), held as doubles in ``self.outputs`` and
+        ``self.inputs``; Integer and Boolean values are exact in a double. String names are
+        moved through ``self.string_outputs`` / ``self.string_inputs`` (lists of str)."""
+        types = self.desc.variables
         vr = lambda names: (ctypes.c_uint * len(names))(  # noqa: E731
-            *[self.desc.variables[n].vr for n in names])
+            *[types[n].vr for n in names])
         self.output_names, self.input_names = list(outputs), list(inputs)
         self._out_vr, self._in_vr = vr(outputs), vr(inputs)
         self._out = (ctypes.c_double * len(outputs))()
@@ -269,21 +389,51 @@ class FmuUnit:
         self.inputs = np.ctypeslib.as_array(self._in) if inputs else np.zeros(0)
         self._get_real, self._set_real = self._raw["fmi2GetReal"], self._raw["fmi2SetReal"]
         self._do_step = self._raw["fmi2DoStep"]
+        self.n_real_out = sum(types[n].type == "Real" for n in outputs)
+        self.n_real_in = sum(types[n].type == "Real" for n in inputs)
+        self._other_out = _IntegerIo(self.outputs, [types[n] for n in outputs])
+        self._other_in = _IntegerIo(self.inputs, [types[n] for n in inputs])
+        self.string_output_names = list(string_outputs)
+        self.string_input_names = list(string_inputs)
+        self._str_out_vr, self._str_in_vr = vr(string_outputs), vr(string_inputs)
+        self.string_outputs = [""] * len(string_outputs)
+        self.string_inputs = [""] * len(string_inputs)
+
+    @property
+    def only_real(self) -> bool:
+        """Whether every prepared input and output is a Real (what the native loop moves)."""
+        return (self.n_real_out == len(self.output_names) and self.n_real_in ==
+                len(self.input_names) and not self.string_output_names and
+                not self.string_input_names)
 
     def get_outputs(self) -> np.ndarray:
-        """Fetch every prepared output into ``self.outputs`` (one fmi2GetReal)."""
-        if self._out_vr._length_:
-            status = self._get_real(self._component, self._out_vr, len(self._out_vr), self._out)
+        """Fetch every prepared output into ``self.outputs`` (one fmi2GetReal, and one
+        fmi2GetInteger / fmi2GetBoolean / fmi2GetString for outputs of those types)."""
+        if self.n_real_out:
+            status = self._get_real(self._component, self._out_vr, self.n_real_out, self._out)
             if status > 1:
                 self._check("fmi2GetReal", status)
+        if self._other_out.any:
+            self._other_out.get(self)
+        if self.string_output_names:
+            values = (ctypes.c_char_p * len(self.string_output_names))()
+            self._call("fmi2GetString", self._str_out_vr, len(values), values)
+            self.string_outputs[:] = [(v or b"").decode("utf-8", "replace") for v in values]
         return self.outputs
 
     def set_inputs(self) -> None:
-        """Send ``self.inputs`` (filled by the caller) in one fmi2SetReal."""
-        if self._in_vr._length_:
-            status = self._set_real(self._component, self._in_vr, len(self._in_vr), self._in)
+        """Send ``self.inputs`` (filled by the caller) in one fmi2SetReal (and one set per
+        other type)."""
+        if self.n_real_in:
+            status = self._set_real(self._component, self._in_vr, self.n_real_in, self._in)
             if status > 1:
                 self._check("fmi2SetReal", status)
+        if self._other_in.any:
+            self._other_in.set(self)
+        if self.string_input_names:
+            values = (ctypes.c_char_p * len(self.string_inputs))(
+                *[s.encode() for s in self.string_inputs])
+            self._call("fmi2SetString", self._str_in_vr, len(values), values)
 
     # ---- what the native stepping loop (master/stepper.py) is handed -----------------------
 

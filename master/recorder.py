@@ -21,6 +21,7 @@ import json
 import os
 import platform
 import re
+import struct
 import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -31,6 +32,48 @@ import numpy as np
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
 
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
+LOG_TOPIC = "/log"
+LOG_SCHEMA = """\
+builtin_interfaces/Time stamp
+uint8 level
+string name
+string msg
+string file
+string function
+uint32 line
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+# fmi2Status -> rcl_interfaces/msg/Log level (DEBUG 10, INFO 20, WARN 30, ERROR 40, FATAL 50)
+LOG_LEVELS = {"fmi2OK": 20, "fmi2Warning": 30, "fmi2Discard": 30, "fmi2Error": 40,
+              "fmi2Fatal": 50, "fmi2Pending": 20}
+
+
+def encode_log(t_ns: int, unit: str, record) -> bytes:
+    """One FMU log message as rcl_interfaces/msg/Log in CDR."""
+    from master.fmu import STATUS_NAMES
+
+    status = STATUS_NAMES.get(record.status, "fmi2OK")
+    text = f"[{record.category}] {record.message}" if record.category else record.message
+    parts, offset = [CDR_HEADER], 0
+    for kind, value in (("iI", (t_ns // 1_000_000_000, t_ns % 1_000_000_000)),
+                        ("B", (LOG_LEVELS.get(status, 20),)), ("s", unit), ("s", text),
+                        ("s", ""), ("s", ""), ("I", (0,))):
+        if kind == "s":
+            value = value.encode("utf-8") + b"\0"
+            head = len(value).to_bytes(4, "little")
+            pad = -offset % 4
+            parts += [b"\0" * pad, head, value]
+            offset += pad + 4 + len(value)
+            continue
+        size = struct.calcsize("<" + kind[0])
+        pad = -offset % size
+        data = struct.pack("<" + kind, *value)
+        parts += [b"\0" * pad, data]
+        offset += pad + len(data)
+    return b"".join(parts)
 
 
 def cdr_records(channel_id: int, times: np.ndarray, values: np.ndarray,
@@ -64,33 +107,74 @@ def field_name(name: str) -> str:
     return text if text[0].isalpha() else f"v_{text}"
 
 
+ROS_TYPES = {"Real": "float64", "Integer": "int32", "Enumeration": "int32", "Boolean": "bool",
+             "String": "string"}
+
+
 @dataclass
 class ChannelLayout:
-    """How a unit's output vector becomes one CDR message."""
+    """How a unit's outputs become one CDR message: the Real fields first (float64), then the
+    Integer and Enumeration fields (int32), the Boolean fields (bool) and the String fields
+    (string), so the doubles sit at offset 0, aligned, and a unit with Real outputs only is
+    the 4-byte header plus its doubles."""
 
     schema: str  # ros2msg text
-    order: np.ndarray  # permutation of the output vector into field order
+    order: np.ndarray  # permutation of the numeric output vector into field order
     fields: dict[str, list[str]]  # field -> FMI variable names (for readers)
+    counts: tuple[int, int, int] = (0, 0, 0)  # float64, int32, bool values in ``order``
+    string_order: np.ndarray = None  # permutation of the String outputs into field order
+
+    @property
+    def only_real(self) -> bool:
+        return self.counts[0] == len(self.order) and not len(self.string_order)
+
+    def encode(self, outputs: np.ndarray, strings: list[str]) -> bytes:
+        """The CDR message of one step's outputs (``strings``: the String outputs)."""
+        n_real, n_int, _ = self.counts
+        values = outputs[self.order]
+        parts = [CDR_HEADER, values[:n_real].tobytes(),
+                 values[n_real:n_real + n_int].astype("<i4").tobytes(),
+                 (values[n_real + n_int:] != 0).astype(np.uint8).tobytes()]
+        offset = 8 * n_real + 4 * n_int + len(values) - n_real - n_int
+        for k in self.string_order.tolist():
+            data = strings[k].encode("utf-8") + b"\0"
+            pad = -offset % 4
+            parts += [b"\0" * pad, len(data).to_bytes(4, "little"), data]
+            offset += pad + 4 + len(data)
+        return b"".join(parts)
 
 
-def channel_layout(output_names: list[str]) -> ChannelLayout:
-    groups: dict[str, list[tuple[int, int, str]]] = {}
-    for position, name in enumerate(output_names):
+def channel_layout(output_names: list[str], types: list[str] | None = None,
+                   string_names: list[str] = ()) -> ChannelLayout:
+    """``output_names``: a unit's numeric outputs (buffer order), ``types`` their FMI types
+    (all Real when None); ``string_names``: its String outputs."""
+    types = types or ["Real"] * len(output_names)
+    groups: dict[tuple[str, str], list[tuple[int, int, str]]] = {}
+    entries = list(zip(output_names, types, range(len(output_names)))) + [
+        (name, "String", k) for k, name in enumerate(string_names)]
+    for name, type_, position in entries:
         match = re.fullmatch(r"(.+)\[(\d+)\]", name)
         base, index = (match.group(1), int(match.group(2))) if match else (name, 0)
-        groups.setdefault(base, []).append((index, position, name))
-    lines, order, fields, used = [], [], {}, set()
-    for base, members in groups.items():
+        groups.setdefault((base, ROS_TYPES[type_]), []).append((index, position, name))
+    rank = {"float64": 0, "int32": 1, "bool": 2, "string": 3}
+    lines, order, strings, fields, used = [], [], [], {}, set()
+    counts = [0, 0, 0]
+    for (base, ros_type), members in sorted(groups.items(), key=lambda g: rank[g[0][1]]):
         members.sort()
         fname = field_name(base)
         while fname in used:
             fname += "_"
         used.add(fname)
         fields[fname] = [m[2] for m in members]
-        order.extend(m[1] for m in members)
+        if ros_type == "string":
+            strings.extend(m[1] for m in members)
+        else:
+            order.extend(m[1] for m in members)
+            counts[rank[ros_type]] += len(members)
         is_array = len(members) > 1 or members[0][0] > 0
-        lines.append(f"float64[{len(members)}] {fname}" if is_array else f"float64 {fname}")
-    return ChannelLayout("\n".join(lines) + "\n", np.array(order, dtype=np.intp), fields)
+        lines.append(f"{ros_type}[{len(members)}] {fname}" if is_array else f"{ros_type} {fname}")
+    return ChannelLayout("\n".join(lines) + "\n", np.array(order, dtype=np.intp), fields,
+                         tuple(counts), np.array(strings, dtype=np.intp))
 
 
 def _field_units(description, fields: dict[str, list[str]]) -> dict[str, str]:
@@ -130,6 +214,9 @@ class McapRecorder:
         self._writer: McapWriter | None = None
         self._channels: dict[str, tuple[int, ChannelLayout]] = {}
         self._count: dict[str, int] = {}
+        self._units: dict = {}
+        self._log_channel: int | None = None
+        self.logged: list = []  # (unit, LogRecord) of every FMU log message written
         self.messages = 0
         self.wall_start = datetime.now(timezone.utc)
         self._stream = claim_partial(self.partial)
@@ -161,8 +248,14 @@ class McapRecorder:
         self._writer.add_attachment(create_time=time.time_ns(), log_time=0,
                                     name=scenario.path.name, media_type="application/yaml",
                                     data=scenario.text.encode())
+        self._units = sim.units
         for name, unit in sim.units.items():
-            layout = channel_layout(unit.output_names)
+            desc = sim.system.descriptions[name]
+            if not unit.output_names and not unit.string_output_names:
+                continue  # a unit without outputs has nothing to record
+            layout = channel_layout(unit.output_names,
+                                    [desc.variables[n].type for n in unit.output_names],
+                                    unit.string_output_names)
             schema_id = self._writer.register_schema(
                 name=f"cosim/msg/{field_name(sim.system.descriptions[name].model_name).title()}"
                      .replace("_", ""),
@@ -176,21 +269,49 @@ class McapRecorder:
                           "step": repr(sim.system.steps_ns[name] / 1e9),
                           "decimation": str(self.decimation.get(name, 1))})
             self._channels[name] = (channel_id, layout)
-            self._count[name] = 0
+        self._count = {name: 0 for name in sim.units}
         if self.extra is not None:
             self.extra.on_start(sim, self._writer)
+        self._write_logs()
 
     def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None:
         count = self._count[unit]
         self._count[unit] = count + 1
         if self.extra is not None:
             self.extra.on_output(unit, t_ns, outputs)
-        if count % self.decimation.get(unit, 1):
+        if self._pending_logs():
+            self._write_logs()
+        if count % self.decimation.get(unit, 1) or unit not in self._channels:
             return
         channel_id, layout = self._channels[unit]
-        self._writer.add_message(channel_id, log_time=t_ns, publish_time=t_ns,
-                                 data=CDR_HEADER + outputs[layout.order].tobytes())
+        data = (CDR_HEADER + outputs[layout.order].tobytes() if layout.only_real else
+                layout.encode(outputs, self._units[unit].string_outputs))
+        self._writer.add_message(channel_id, log_time=t_ns, publish_time=t_ns, data=data)
         self.messages += 1
+
+    # ---- the FMUs' log messages ---------------------------------------------------------------
+
+    def _pending_logs(self) -> bool:
+        return any(unit.log for unit in self._units.values())
+
+    def _write_logs(self) -> None:
+        """Every FMU log message not written yet, on ``/log`` (rcl_interfaces/msg/Log, CDR:
+        the FMU's status as the level, the instance as the name, ``[category] message``),
+        stamped with the unit's time when it logged; the channel is made with the first."""
+        for name, unit in self._units.items():
+            records, unit.log = unit.log, []
+            for record in records:
+                if self._log_channel is None:
+                    schema = self._writer.register_schema(
+                        name="rcl_interfaces/msg/Log", encoding="ros2msg",
+                        data=LOG_SCHEMA.encode())
+                    self._log_channel = self._writer.register_channel(
+                        topic=LOG_TOPIC, message_encoding="cdr", schema_id=schema,
+                        metadata={"levels": json.dumps(LOG_LEVELS)})
+                t_ns = max(0, int(round(record.t * 1e9)))
+                self._writer.add_message(self._log_channel, log_time=t_ns, publish_time=t_ns,
+                                         data=encode_log(t_ns, name, record))
+                self.logged.append((name, record))
 
     def on_batch(self, batch) -> None:
         """A :class:`master.schedule.Batch`: the same messages, in the same order, as
@@ -203,6 +324,8 @@ class McapRecorder:
         n_units, n_rows = len(batch.order), len(batch.t_start_ns)
         extra = sorted(extra_batch(batch) if extra_batch is not None else [],
                        key=lambda m: (m[0], batch.order.index(m[1])))  # stable: step order
+        if self._pending_logs():
+            self._write_logs()
         kept = {}  # unit -> the rows it records (decimated)
         for position, unit in enumerate(batch.order):
             rows = np.flatnonzero(batch.reported[:, position])
@@ -210,7 +333,7 @@ class McapRecorder:
             self._count[unit] = count + len(rows)
             if every > 1:
                 rows = rows[(count + np.arange(len(rows))) % every == 0]
-            if len(rows):
+            if len(rows) and unit in self._channels:
                 kept[unit] = rows
         if not kept and not extra:
             return
@@ -282,6 +405,7 @@ class McapRecorder:
     def on_finish(self, sim, error: BaseException | None) -> None:
         if self._writer is None:
             return
+        self._write_logs()
         timing = sim.timing
         status = {"status": "ok" if error is None else "failed",
                   "reason": "" if error is None else str(error),

@@ -36,6 +36,7 @@ class RunSummary:
     do_step_s: dict[str, float] = field(default_factory=dict)  # the units' fmi2DoStep alone
     error: str | None = None
     max_abs: dict[str, dict[str, float]] = field(default_factory=dict)  # unit -> signal -> max
+    log: list[str] = field(default_factory=list)  # the FMUs' log messages, one line each
 
     @property
     def master_s(self) -> float:
@@ -108,6 +109,15 @@ class _Progress:
 
     def on_finish(self, sim, error) -> None:
         self.bar.stop()
+
+
+def log_line(unit: str, record) -> str:
+    """One FMU log message as the run prints it."""
+    from master.fmu import STATUS_NAMES
+
+    category = f" [{record.category}]" if record.category else ""
+    return (f"t = {record.t:.9g} s {unit} {STATUS_NAMES.get(record.status, record.status)}"
+            f"{category}: {record.message}")
 
 
 def show_progress() -> bool:
@@ -246,7 +256,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         do_step_s=dict(timing.do_step_s) if timing else {},
         error=str(error) if error else None,
         max_abs={u: dict(zip(extremes.names.get(u, []), map(float, m)))
-                 for u, m in extremes.max.items()})
+                 for u, m in extremes.max.items()},
+        log=[log_line(unit, record) for unit, record in recorder.logged])
     if error is not None:
         error.summary = summary
         raise error

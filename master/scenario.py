@@ -73,8 +73,9 @@ class UnitConfig(_Strict):
     fmu: str
     step: Step
     parameters: dict[str, Union[Scalar, list[Scalar]]] = {}
-    inputs: dict[str, Union[float, list[float]]] = {}
+    inputs: dict[str, Union[Scalar, list[Scalar]]] = {}
     decimation: int = Field(default=1, ge=1, le=MAX_DECIMATION)
+    log: Union[bool, list[str]] = False  # the FMU's log: true (every category) or categories
 
 
 class EventConfig(_Strict):
@@ -159,7 +160,7 @@ def apply_override(data: dict, assignment: str) -> None:
     if unit not in units:
         raise ScenarioError([Problem("--set", None, key, f"no unit {unit!r}; units are "
                                                        f"{', '.join(units) or 'none'}")])
-    if name in ("step", "fmu", "decimation"):
+    if name in ("step", "fmu", "decimation", "log"):
         units[unit][name] = value
     else:
         units[unit].setdefault("parameters", {})[name] = value

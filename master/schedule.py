@@ -23,7 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
-from master.fmu import FmiCallError, FmuUnit
+from master.fmu import FmiCallError, FmuUnit, start_value
 from master.system import System
 
 NS = 1_000_000_000
@@ -141,16 +141,25 @@ class Simulation:
         sys = self.system
         for name, unit in self.units.items():
             desc = sys.descriptions[name]
-            outputs = [v.name for v in desc.of_causality("output")]
-            inputs = [v.name for v in desc.of_causality("input")]
-            unit.prepare_io(outputs, inputs)
-            for var, value in sys.input_values[name].items():
-                unit.inputs[inputs.index(var)] = value
+            (outputs, string_outputs), (inputs, string_inputs) = (desc.io_names("output"),
+                                                                  desc.io_names("input"))
+            unit.prepare_io(outputs, inputs, string_outputs, string_inputs)
+            for var in inputs + string_inputs:  # unconnected inputs keep their start values
+                value = sys.input_values[name].get(var, start_value(desc.variables[var]))
+                if value is not None:
+                    self._set_input(unit, var, value)
+        self._string_routes: dict[str, list[tuple[FmuUnit, int, int]]] = {}
         for name, unit in self.units.items():
             desc = sys.descriptions[name]
             direct = {i for ins in desc.direct.values() for i in ins}
             by_source: dict[str, list] = {}
+            self._string_routes[name] = [
+                (self.units[l.src_unit], self.units[l.src_unit].string_output_names.index(
+                    l.src_var), unit.string_input_names.index(l.dst_var))
+                for l in sys.links_into(name) if l.dst_var in unit.string_input_names]
             for link in sys.links_into(name):
+                if link.dst_var in unit.string_input_names:
+                    continue
                 src = self.units[link.src_unit]
                 by_source.setdefault(link.src_unit, []).append(
                     (src.output_names.index(link.src_var), unit.input_names.index(link.dst_var),
@@ -167,10 +176,20 @@ class Simulation:
                 other for other in sys.order if other != name and any(
                     r.src is self.units[name] and r.feeds_direct for r in self._routes[other])]
 
+    @staticmethod
+    def _set_input(unit: FmuUnit, var: str, value) -> None:
+        """Put a constant or an event's value into the unit's input buffers."""
+        if var in unit.string_input_names:
+            unit.string_inputs[unit.string_input_names.index(var)] = str(value)
+        else:
+            unit.inputs[unit.input_names.index(var)] = float(value)
+
     def _gather(self, name: str) -> None:
         unit = self.units[name]
         for route in self._routes[name]:
             unit.inputs[route.dst_index] = route.src.outputs[route.src_index]
+        for src, k, j in self._string_routes[name]:
+            unit.string_inputs[j] = src.string_outputs[k]
 
     def _check_finite(self, name: str, t_ns: int) -> None:
         outputs = self.units[name].outputs
@@ -185,7 +204,8 @@ class Simulation:
     def initialize(self, t_stop: float) -> None:
         sys = self.system
         for name, unit in self.units.items():
-            unit.instantiate()
+            log = sys.scenario.model.units[name].log
+            unit.instantiate(log is True, log if isinstance(log, list) else ())
             unit.setup_experiment(0.0, t_stop)
             for var, value in sys.parameters[name].items():
                 unit.set_value(var, value)
@@ -233,8 +253,8 @@ class Simulation:
             if when != t_ns:
                 continue
             unit = self.units[unit_name]
-            if var in unit.input_names:
-                unit.inputs[unit.input_names.index(var)] = float(value)
+            if var in unit.input_names or var in unit.string_input_names:
+                self._set_input(unit, var, value)
             else:
                 unit.set_value(var, value)
 
@@ -250,7 +270,8 @@ class Simulation:
         an output is not finite, or the run is interrupted; observers have seen every step
         completed before that."""
         if self.engine != "python" and self._stepper is None:
-            self._stepper = self._make_stepper() or False  # False: no compiler, use Python
+            # False: no compiler, or variables the C loop does not move: use Python
+            self._stepper = self._make_stepper() or False
         loop = self._run_native if self._stepper else self._run_python
         start = time.perf_counter()
         try:
@@ -267,6 +288,12 @@ class Simulation:
     def _make_stepper(self):
         from master.stepper import NativeStepper, StepperBuildError
 
+        others = [name for name, unit in self.units.items() if not unit.only_real]
+        if others:
+            if self.engine == "native":
+                raise StepperBuildError(f"the compiled loop moves Real variables only; "
+                                        f"{', '.join(others)} has others")
+            return None
         width = sum(len(u.outputs) for u in self.units.values())
         max_rows = int(np.clip(self.BATCH_BYTES // (8 * max(width, 1)), 16, 4096))
         routes = {name: [(r.src, r.src_index, r.dst_index) for r in self._routes[name]]

@@ -143,6 +143,7 @@ class NativeStepper:
             c.step_s = steps_ns[name] / 1e9
             c.column = int(self.columns[i])
             c.t = unit.t
+            unit.time_source = lambda c=c: c.t  # what it logs during a batch is stamped so
         self._plan = _Plan(units=self._c_units, n_units=len(order), base_ns=base_ns,
                            snapshots=self.snapshots.ctypes.data, width=self.width,
                            reported=self.reported.ctypes.data, due=self._due.ctypes.data)

@@ -10,7 +10,7 @@ from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from master.fmu import FmuDescription, FmuLoadError
+from master.fmu import FmuDescription, FmuLoadError, fits_type
 from master.scenario import Problem, Scenario, ScenarioError, base_step_ns, to_ns
 from master.viewer import plan_viewer
 
@@ -34,8 +34,9 @@ class System:
     steps_ns: dict[str, int]
     base_ns: int
     parameters: dict[str, dict[str, object]]  # unit -> scalar name -> value
-    input_values: dict[str, dict[str, float]]  # unit -> scalar input -> constant value
+    input_values: dict[str, dict[str, object]]  # unit -> scalar input -> constant value
     events: list[tuple[int, str, str, object]] = field(default_factory=list)  # (t_ns, unit, var, v)
+    notes: list[Problem] = field(default_factory=list)  # not wrong, worth knowing (validate)
 
     def links_into(self, unit: str) -> list[Link]:
         return [link for link in self.links if link.dst_unit == unit]
@@ -76,15 +77,21 @@ def _parse_endpoint(text: str) -> tuple[str, str] | None:
     return (unit, var) if unit and var else None
 
 
+INT32 = (-2**31, 2**31 - 1)  # fmi2Integer is a C int
+
+
 def value_type_problem(type_: str, value) -> str | None:
     """Why a scenario's value does not fit an FMI variable of type ``type_`` (Real, Integer,
-    Boolean, String); None when it fits."""
-    kinds = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
+    Enumeration, Boolean, String); None when it fits."""
+    kinds = {"Real": (int, float), "Integer": (int,), "Enumeration": (int,),
+             "Boolean": (bool,), "String": (str,)}
     allowed = kinds.get(type_, (object,))
-    if isinstance(value, bool) and type_ != "Boolean":
-        return f"expected a {type_} value, got {value!r}"
-    if not isinstance(value, allowed):
-        return f"expected a {type_} value, got {value!r}"
+    expected = ("an Integer" if type_ == "Integer" else
+                "an Enumeration (integer)" if type_ == "Enumeration" else f"a {type_}")
+    if isinstance(value, bool) and type_ != "Boolean" or not isinstance(value, allowed):
+        return f"expected {expected} value, got {value!r}"
+    if type_ in ("Integer", "Enumeration") and not INT32[0] <= value <= INT32[1]:
+        return f"expected {expected} value in the 32-bit range, got {value!r}"
     return None
 
 
@@ -93,6 +100,7 @@ class _Builder:
         self.s = scenario
         self.search = fmu_search
         self.problems: list[Problem] = []
+        self.notes: list[Problem] = []
         self.desc: dict[str, FmuDescription] = {}
 
     def problem(self, loc: tuple, message: str) -> None:
@@ -149,7 +157,8 @@ class _Builder:
                     if (message := value_type_problem(var.type, v)) is not None:
                         self.problem(loc, message)
                         break
-                    params[name][scalar] = v
+                    # an input given as a parameter (--set) is that input's constant value
+                    (inputs if var.causality == "input" else params)[name][scalar] = v
             for key, value in unit.inputs.items():
                 loc = ("units", name, "inputs", key)
                 expanded = expand_values(desc.variables, key, value, desc.path.name)
@@ -157,10 +166,14 @@ class _Builder:
                     self.problem(loc, expanded)
                     continue
                 for scalar, v in expanded:
-                    if desc.variables[scalar].causality != "input":
+                    var = desc.variables[scalar]
+                    if var.causality != "input":
                         self.problem(loc, f"{scalar} is not an input")
-                    else:
-                        inputs[name][scalar] = float(v)
+                        break
+                    if (message := value_type_problem(var.type, v)) is not None:
+                        self.problem(loc, f"{scalar}: {message}")
+                        break
+                    inputs[name][scalar] = v
         return params, inputs
 
     # -- connections ---------------------------------------------------------------------------
@@ -206,6 +219,12 @@ class _Builder:
             return []
         links = []
         for s_name, d_name in zip(snames, dnames):
+            s_type, d_type = sd.variables[s_name].type, dd.variables[d_name].type
+            if not fits_type(s_type, d_type):
+                self.problem(loc, f"type mismatch: {su}.{s_name} is {s_type}, {du}.{d_name} "
+                             f"is {d_type}; a connection joins the same types (or Integer "
+                             "and Enumeration)")
+                return []
             s_unit, d_unit = sd.variables[s_name].unit, dd.variables[d_name].unit
             if s_unit != d_unit:
                 self.problem(loc, f"unit mismatch: {su}.{s_name} is in {s_unit or 'no unit'}, "
@@ -229,7 +248,7 @@ class _Builder:
                 sources = [p for p in producers.get(v.name, []) if p != unit]
                 if len(sources) == 1:
                     src_var = self.desc[sources[0]].variables[v.name]
-                    if src_var.unit == v.unit:
+                    if src_var.unit == v.unit and fits_type(src_var.type, v.type):
                         links.append(Link(sources[0], v.name, unit, v.name))
         return links
 
@@ -245,10 +264,44 @@ class _Builder:
             driven[key] = link
         for unit, desc in self.desc.items():
             for v in desc.of_causality("input", None):
-                if (unit, v.name) not in driven and v.name not in inputs.get(unit, {}):
-                    self.problem(("units", unit), f"input {v.name} is not connected; connect it "
-                                 f"under connections, or give it a value under units.{unit}."
-                                 "inputs")
+                if (unit, v.name) in driven or v.name in inputs.get(unit, {}):
+                    continue
+                if v.start is None:
+                    self.problem(("units", unit), f"input {v.name} is not connected and has no "
+                                 "start value; connect it under connections, or give it a "
+                                 f"value under units.{unit}.inputs")
+                else:
+                    self.notes.append(self.s.problem(
+                        ("units", unit), f"input {v.name} is not connected: it keeps the "
+                        f"FMU's start value {v.start}"))
+
+    def fmu_flags(self, steps: dict[str, int]) -> None:
+        """What the FMUs' capability flags ask of the master: a fixed communication step
+        (canHandleVariableCommunicationStepSize false with a declared step), one instance
+        per process, known log categories."""
+        first_of: dict[Path, str] = {}
+        for name, unit in self.s.model.units.items():
+            desc = self.desc.get(name)
+            if desc is None:
+                continue
+            if not desc.variable_step and desc.default_step and \
+                    to_ns(desc.default_step) != steps[name]:
+                self.problem(("units", name, "step"), f"{desc.path.name} cannot change its "
+                             "communication step (canHandleVariableCommunicationStepSize="
+                             f"false) and declares a step of {desc.default_step:g} s; expected "
+                             f"step: {desc.default_step:g}, got {unit.step:g}")
+            key = desc.path.resolve()
+            if desc.only_once and key in first_of:
+                self.problem(("units", name, "fmu"), f"{desc.path.name} can be instantiated "
+                             "only once per process (canBeInstantiatedOnlyOncePerProcess="
+                             f"true) and {first_of[key]} already uses it")
+            first_of.setdefault(key, name)
+            categories = unit.log if isinstance(unit.log, list) else []
+            unknown = [c for c in categories if c not in desc.log_categories]
+            if unknown:
+                self.problem(("units", name, "log"), f"no log category {unknown[0]!r} in "
+                             f"{desc.path.name}; it has "
+                             f"{', '.join(desc.log_categories) or 'none'}")
 
     # -- order and loops -----------------------------------------------------------------------
 
@@ -343,24 +396,30 @@ class _Builder:
         return sorted(out, key=lambda e: e[0])
 
 
-def build_system(scenario: Scenario, fmu_search: list[Path]) -> tuple[System | None,
-                                                                        list[Problem]]:
-    """Check a scenario against its FMUs. Returns (system or None, every problem)."""
+def build_system(scenario: Scenario, fmu_search: list[Path], strict: bool = False
+                 ) -> tuple[System | None, list[Problem]]:
+    """Check a scenario against its FMUs. Returns (system or None, every problem); the
+    system's ``notes`` say what is worth knowing (an input left at its start value), and with
+    ``strict`` every note is a problem."""
     b = _Builder(scenario, fmu_search)
     b.load_units()
     base, steps = b.steps()
+    b.fmu_flags(steps)
     params, inputs = b.parameters()
     links = b.connections()
     if len(b.desc) == len(scenario.model.units):
         b.check_inputs(links, inputs)
         b.algebraic_loops(links)
     events = b.events(steps)
+    if strict:
+        b.problems += b.notes
     if scenario.model.viewer and scenario.model.viewer.unit and \
             scenario.model.viewer.unit not in scenario.model.units:
         b.problem(("viewer", "unit"), f"no unit {scenario.model.viewer.unit!r}")
     if b.problems:
         return None, b.problems
-    system = System(scenario, b.desc, links, b.order(links), steps, base, params, inputs, events)
+    system = System(scenario, b.desc, links, b.order(links), steps, base, params, inputs, events,
+                    b.notes)
     _, viewer_problems = plan_viewer(system)
     return (None, viewer_problems) if viewer_problems else (system, [])
 

@@ -1,0 +1,366 @@
+"""FMUs that the project's builder did not make (tests/c_fmus.py: hand-written
+modelDescription.xml and C, compiled here) run through ``cosim run``: every FMI variable type
+as parameter, input, --set value, event, connection and recorded output; start values of
+unconnected inputs; what other exporters' flags ask (fixed step, one instance per process,
+outputs without dependencies, fmi2Discard, log categories, resources, needsExecutionTool).
+Recorded outputs are checked against fmpy's own ``simulate_fmu`` for the same step, exactly,
+and every channel is decoded with mcap-ros2-support and mcap-protobuf-support."""
+
+from __future__ import annotations
+
+import json
+import re
+import zipfile
+
+import fmpy
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
+from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
+
+from c_fmus import (COUNTER_C, COUNTER_XML, FEEDTHROUGH_C, FEEDTHROUGH_XML, build_fmu,
+                    counter_variant)
+from fmu_helpers import Driven
+from fmpy.fmi1 import FMICallException
+from cosim.app import locations
+from cosim.app.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, main
+
+SINK_XML = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Sink" guid="{0b5e0000-1111-4222-8333-444455556666}">
+  <CoSimulation modelIdentifier="sink"/>
+  <ModelVariables>
+    <ScalarVariable name="u" valueReference="0" causality="input" variability="discrete">
+      <Integer start="0"/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure/>
+</fmiModelDescription>
+"""
+SINK_C = r"""
+#define GUID "{0b5e0000-1111-4222-8333-444455556666}"
+#define N_REAL 0
+#define N_INT 1
+#define N_BOOL 0
+#define N_STR 0
+static const char *CATEGORIES[] = {"logAll"};
+/* PRELUDE */
+static void model_start(Inst *m) {}
+static void model_outputs(Inst *m) {}
+static fmi2Status model_step(Inst *m, double t, double h) { return fmi2OK; }
+"""
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("c_fmus")
+    built = {"counter": build_fmu(folder, "counter", COUNTER_XML, COUNTER_C),
+             "feedthrough": build_fmu(folder, "feedthrough", FEEDTHROUGH_XML, FEEDTHROUGH_C,
+                                      {"gain.txt": "1.5\n"}),
+             "sink": build_fmu(folder, "sink", SINK_XML, SINK_C)}
+    for kind in ("fixed", "discard", "once"):
+        identifier, xml, c = counter_variant(kind)
+        built[kind] = build_fmu(folder, identifier, xml, c)
+    return built
+
+
+@pytest.fixture
+def cosim(monkeypatch, capsys):
+    """main(args) -> (exit code, stdout, stderr); the twin's FMUs are not built."""
+    monkeypatch.setattr(locations, "build_stale_fmus", lambda *_: [])
+
+    def run(*args):
+        code = main([str(a) for a in args])
+        out, err = capsys.readouterr()
+        assert "Traceback" not in err
+        return code, out, err
+    return run
+
+
+def scenario(tmp_path, text: str, name: str = "s.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def decoded(path) -> dict[str, list[tuple[int, object]]]:
+    """topic -> [(log time, message)] of every message, decoded by the standard decoders
+    (any message they cannot decode raises)."""
+    out: dict[str, list] = {}
+    with open(path, "rb") as handle:
+        reader = make_reader(handle, decoder_factories=[Ros2Decoders(), ProtobufDecoders()])
+        for _, channel, message, value in reader.iter_decoded_messages(log_time_order=False):
+            out.setdefault(channel.topic, []).append((message.log_time, value))
+    return out
+
+
+def run_metadata(path) -> dict:
+    with open(path, "rb") as handle:
+        return {m.name: m.metadata for m in make_reader(handle).iter_metadata()}["run"]
+
+
+def field(messages, name: str) -> np.ndarray:
+    return np.array([getattr(value, name) for _, value in messages])
+
+
+def test_integer_and_boolean_outputs_equal_fmpy_with_parameters_from_yaml_and_set(
+        tmp_path, cosim, fmus):
+    path = scenario(tmp_path, f"""
+name: counter
+stop_time: 1.0
+units:
+  counter: {{fmu: {fmus['counter']}, step: 0.1, parameters: {{limit: 20}}}}
+""")
+    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set", "counter.increment=3")
+    assert code == EXIT_OK, err
+    topics = decoded(tmp_path / "r.mcap")
+    assert set(topics) == {"/counter"}
+    reference = fmpy.simulate_fmu(str(fmus["counter"]), stop_time=1.0, step_size=0.1,
+                                  output_interval=0.1,
+                                  start_values={"increment": 3, "limit": 20})
+    counter = topics["/counter"]
+    assert [t for t, _ in counter] == [round(t * 1e9) for t in reference["time"]]
+    assert np.array_equal(field(counter, "count"), reference["count"])
+    assert np.array_equal(field(counter, "at_limit"), reference["at_limit"])
+    assert reference["at_limit"].any() and not reference["at_limit"].all()  # both values seen
+    with open(tmp_path / "r.mcap", "rb") as handle:
+        summary = make_reader(handle).get_summary()
+    schema = next(iter(summary.schemas.values())).data.decode()
+    assert schema.splitlines() == ["int32 count", "bool at_limit"]
+
+
+def test_boolean_string_enumeration_inputs_keep_start_values_take_values_and_events(
+        tmp_path, cosim, fmus):
+    text = f"""
+name: through
+stop_time: 1.0
+units:
+  through: {{fmu: {fmus['feedthrough']}, step: 0.1, inputs: {{n_in: 4}}}}
+events:
+  - {{time: 0.5, set: through.label_in, value: hello}}
+  - {{time: 0.5, set: through.flag_in, value: false}}
+  - {{time: 0.5, set: through.mode_in, value: 3}}
+  - {{time: 0.5, set: through.n_in, value: -12}}
+"""
+    path = scenario(tmp_path, text)
+    code, _, err = cosim("validate", path)
+    assert code == EXIT_OK, err
+    notes = [line for line in err.splitlines() if line.startswith("note: ")]
+    assert [re.search(r"input (\w+) is not connected", n).group(1) for n in notes] == [
+        "flag_in", "label_in", "mode_in", "x_in"]
+    assert "keeps the FMU's start value start label" in err
+    code, _, err = cosim("validate", path, "--strict")
+    assert code == EXIT_USAGE and err.count("is not connected: it keeps") == 4
+    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set",
+                         "through.x_in=2.0", "--set", "through.mode_in=1")
+    assert code == EXIT_OK, err
+    through = decoded(tmp_path / "r.mcap")["/through"]
+    times = np.array([t for t, _ in through]) / 1e9
+    before, after = times < 0.55, times > 0.55  # the events act on the step from 0.5 s
+    reference = fmpy.simulate_fmu(str(fmus["feedthrough"]), stop_time=1.0, step_size=0.1,
+                                  output_interval=0.1,
+                                  start_values={"n_in": 4, "x_in": 2.0, "mode_in": 1})
+    for name in ("y", "gain", "mode_out", "n_out", "steps", "flag_out"):
+        assert np.array_equal(field(through, name)[before],
+                              reference[name][:before.sum()]), name
+    assert np.array_equal(field(through, "steps"), reference["steps"])
+    assert reference["gain"][0] == 1.5  # read by the FMU from its resources/ folder
+    assert reference["flag_out"].all()  # the start value true, kept
+    assert list(field(through, "label_out")[before]) == ["got start label"] * before.sum()
+    assert list(field(through, "label_out")[after]) == ["got hello"] * after.sum()
+    assert not field(through, "flag_out")[after].any()
+    assert (field(through, "mode_out")[after] == 3).all()
+    assert (field(through, "n_out")[after] == -12).all()
+
+
+def test_typed_connections_fit_or_are_errors_naming_both_ends(tmp_path, cosim, fmus):
+    path = scenario(tmp_path, f"""
+name: chain
+stop_time: 1.0
+units:
+  counter: {{fmu: {fmus['counter']}, step: 0.1, parameters: {{increment: 2}}}}
+  a: {{fmu: {fmus['feedthrough']}, step: 0.1}}
+  b: {{fmu: {fmus['feedthrough']}, step: 0.1}}
+connections:
+  - counter.count -> a.mode_in      # Integer -> Enumeration
+  - a.mode_out -> b.n_in            # Enumeration -> Integer
+  - counter.at_limit -> a.flag_in
+  - a.label_out -> b.label_in
+  - a.y -> b.x_in
+""")
+    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
+    assert code == EXIT_OK, err
+    topics = decoded(tmp_path / "r.mcap")
+    count = fmpy.simulate_fmu(str(fmus["counter"]), stop_time=1.0, step_size=0.1,
+                              output_interval=0.1, start_values={"increment": 2})["count"]
+    # outputs listed without dependencies depend on every input: a and b are refreshed after
+    # the counter steps, so they hand on its count of the same step
+    assert np.array_equal(field(topics["/a"], "mode_out"), count)
+    assert np.array_equal(field(topics["/b"], "n_out"), count)
+    assert set(field(topics["/b"], "label_out")) == {"got got start label"}
+    assert np.array_equal(field(topics["/b"], "y"), np.full(len(count), 1.5 * 1.5 * 0.25))
+
+    bad = path.read_text().replace("a.y -> b.x_in", "a.y -> b.flag_in").replace(
+        "a.label_out -> b.label_in", "a.label_out -> b.n_in").replace(
+        "a.mode_out -> b.n_in", "a.mode_out -> b.mode_in")
+    code, _, err = cosim("validate", scenario(tmp_path, bad, "bad.yaml"))
+    assert code == EXIT_USAGE
+    assert "type mismatch: a.y is Real, b.flag_in is Boolean" in err
+    assert "type mismatch: a.label_out is String, b.n_in is Integer" in err
+    loop = path.read_text().replace("a.y -> b.x_in", "a.y -> b.x_in\n  - b.y -> a.x_in")
+    code, _, err = cosim("validate", scenario(tmp_path, loop, "loop.yaml"))
+    assert code == EXIT_USAGE and "algebraic loop through a, b" in err
+
+
+def test_a_unit_without_outputs_gets_no_channel(tmp_path, cosim, fmus):
+    path = scenario(tmp_path, f"""
+name: sink
+stop_time: 0.3
+units:
+  counter: {{fmu: {fmus['counter']}, step: 0.1}}
+  sink: {{fmu: {fmus['sink']}, step: 0.1}}
+connections: [counter.count -> sink.u]
+""")
+    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
+    assert code == EXIT_OK, err
+    assert set(decoded(tmp_path / "r.mcap")) == {"/counter"}
+
+
+def test_a_declared_fixed_step_must_be_the_step(tmp_path, cosim, fmus):
+    text = f"""
+name: fixed
+stop_time: 0.5
+units:
+  counter: {{fmu: {fmus['fixed']}, step: 0.05}}
+"""
+    code, _, err = cosim("run", scenario(tmp_path, text), "-o", tmp_path / "r.mcap")
+    assert code == EXIT_OK, err
+    reference = fmpy.simulate_fmu(str(fmus["fixed"]), stop_time=0.5, step_size=0.05,
+                                  output_interval=0.05)
+    assert np.array_equal(field(decoded(tmp_path / "r.mcap")["/counter"], "count"),
+                          reference["count"])
+    unit = Driven(fmus["fixed"])
+    with pytest.raises(FMICallException):  # the FMU itself refuses another step
+        unit.step(0.1)
+    assert unit.messages == ["step 0.1 s: this FMU steps by 0.05 s only"]
+    unit.close()
+    path = scenario(tmp_path, text.replace("step: 0.05", "step: 0.1"), "other.yaml")
+    for command in ("validate", "run"):
+        code, _, err = cosim(command, path, *(["-o", tmp_path / "x.mcap"]
+                                              if command == "run" else []))
+        assert code == EXIT_USAGE
+        assert ("other.yaml:5: units.counter.step: counter_fixed.fmu cannot change its "
+                "communication step (canHandleVariableCommunicationStepSize=false) and declares "
+                "a step of 0.05 s; expected step: 0.05, got 0.1") in err, err
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_discard_from_do_step_ends_the_run_with_its_reason_and_a_finished_recording(
+        tmp_path, cosim, fmus):
+    path = scenario(tmp_path, f"""
+name: discard
+stop_time: 1.0
+units:
+  counter: {{fmu: {fmus['discard']}, step: 0.1}}
+""")
+    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
+    assert code == EXIT_FAILED
+    assert "counter: fmi2DoStep returned fmi2Discard at t = 0.3 s" in err
+    assert "cannot step past t = 0.35 s (asked for 0.4 s)" in err
+    assert not (tmp_path / "r.mcap.part").exists()
+    run = run_metadata(tmp_path / "r.mcap")
+    assert run["status"] == "failed" and "fmi2Discard" in run["reason"]
+    assert run["failed_unit"] == "counter" and run["failed_time_s"] == "0.3"
+    topics = decoded(tmp_path / "r.mcap")
+    reference = fmpy.simulate_fmu(str(fmus["discard"]), stop_time=0.3, step_size=0.1,
+                                  output_interval=0.1)
+    assert np.array_equal(field(topics["/counter"], "count"), reference["count"])
+    (t, log), = topics["/log"]  # logged with the FMU's status even with logging off
+    assert (t, log.level, log.name) == (300_000_000, 30, "counter")
+    assert log.msg == "[logStatusError] cannot step past t = 0.35 s (asked for 0.4 s)"
+
+
+def test_an_fmu_instantiable_once_per_process_refuses_a_second_instance(tmp_path, cosim, fmus):
+    one = f"""
+name: once
+stop_time: 0.5
+units:
+  first: {{fmu: {fmus['once']}, step: 0.1}}
+"""
+    code, _, err = cosim("run", scenario(tmp_path, one), "-o", tmp_path / "r.mcap")
+    assert code == EXIT_OK, err
+    reference = fmpy.simulate_fmu(str(fmus["once"]), stop_time=0.5, step_size=0.1,
+                                  output_interval=0.1)
+    assert np.array_equal(field(decoded(tmp_path / "r.mcap")["/first"], "count"),
+                          reference["count"])
+    two = one + f"  second: {{fmu: {fmus['once']}, step: 0.1}}\n"
+    code, _, err = cosim("validate", scenario(tmp_path, two, "two.yaml"))
+    assert code == EXIT_USAGE
+    assert ("two.yaml:6: units.second.fmu: counter_once.fmu can be instantiated only once per "
+            "process (canBeInstantiatedOnlyOncePerProcess=true) and first already uses it") \
+        in err
+
+
+def test_log_categories_are_shown_and_stored(tmp_path, cosim, fmus):
+    text = f"""
+name: log
+stop_time: 0.3
+units:
+  counter: {{fmu: {fmus['counter']}, step: 0.1, log: [logEvents]}}
+"""
+    code, _, err = cosim("run", scenario(tmp_path, text), "-o", tmp_path / "r.mcap")
+    assert code == EXIT_OK, err
+    lines = [line for line in err.splitlines() if line.startswith("FMU log: ")]
+    assert lines == [f"FMU log: t = {t:g} s counter fmi2OK [logEvents]: count = {k + 1} at t = "
+                     f"{(k + 1) / 10:g}" for k, t in enumerate([0, 0.1, 0.2])]
+    log = decoded(tmp_path / "r.mcap")["/log"]
+    assert [(t, m.msg, m.level) for t, m in log] == [
+        (k * 100_000_000, f"[logEvents] count = {k + 1} at t = {(k + 1) / 10:g}", 20)
+        for k in range(3)]
+    code, _, err = cosim("run", scenario(tmp_path, text.replace(", log: [logEvents]", ""),
+                                         "quiet.yaml"), "-o", tmp_path / "q.mcap")
+    assert code == EXIT_OK and "FMU log" not in err
+    assert "/log" not in decoded(tmp_path / "q.mcap")
+    code, _, err = cosim("validate", scenario(tmp_path, text.replace("logEvents", "logNothing"),
+                                              "bad.yaml"))
+    assert code == EXIT_USAGE
+    assert ("units.counter.log: no log category 'logNothing' in counter.fmu; it has "
+            "logStatusError, logEvents") in err
+
+
+def _edited(source, target, edit=None, binary=None):
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w") as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            if name == "modelDescription.xml" and edit:
+                data = edit(data.decode()).encode()
+            if name.startswith("binaries/") and binary is not None:
+                data = binary(data)
+            dst.writestr(name, data)
+    return target
+
+
+@pytest.mark.parametrize("edit, binary, expected", [
+    (lambda t: t.replace('modelIdentifier="counter"',
+                         'modelIdentifier="counter" needsExecutionTool="true"'), None,
+     'it needs its exporting tool to run (needsExecutionTool="true"), which this master '
+     "cannot start"),
+    (lambda t: t.replace('modelIdentifier="counter"', 'modelIdentifier="counter2"'), None,
+     f"no binary for this platform (binaries/{fmpy.platform}/counter2"
+     f"{fmpy.sharedLibraryExtension}); it has {fmpy.platform}"),
+    (None, lambda data: b"not a library" + data[:100],
+     f"binaries/{fmpy.platform}/counter{fmpy.sharedLibraryExtension} is not a shared library"),
+    (None, lambda data: data.replace(b"fmi2DoStep", b"fmi2DoStop"),
+     f"binaries/{fmpy.platform}/counter{fmpy.sharedLibraryExtension} does not export "
+     "fmi2DoStep"),
+])
+def test_an_fmu_that_cannot_run_is_refused_before_the_run(tmp_path, cosim, fmus, edit, binary,
+                                                          expected):
+    fmu = _edited(fmus["counter"], tmp_path / "edited.fmu", edit, binary)
+    path = scenario(tmp_path, f"name: x\nstop_time: 0.3\nunits:\n  c: {{fmu: {fmu}, step: 0.1}}\n")
+    for command in ("validate", "run"):
+        code, _, err = cosim(command, path, *(["-o", tmp_path / "r.mcap"]
+                                              if command == "run" else []))
+        assert code == EXIT_USAGE
+        assert f"s.yaml:4: units.c.fmu: {fmu}: {expected}" in err, err
+    assert not (tmp_path / "r.mcap").exists()
