@@ -272,15 +272,12 @@ class McapRecorder:
         self._count = {name: 0 for name in sim.units}
         if self.extra is not None:
             self.extra.on_start(sim, self._writer)
-        self._write_logs()
 
     def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None:
         count = self._count[unit]
         self._count[unit] = count + 1
         if self.extra is not None:
             self.extra.on_output(unit, t_ns, outputs)
-        if self._pending_logs():
-            self._write_logs()
         if count % self.decimation.get(unit, 1) or unit not in self._channels:
             return
         channel_id, layout = self._channels[unit]
@@ -291,13 +288,11 @@ class McapRecorder:
 
     # ---- the FMUs' log messages ---------------------------------------------------------------
 
-    def _pending_logs(self) -> bool:
-        return any(unit.log for unit in self._units.values())
-
     def _write_logs(self) -> None:
         """Every FMU log message not written yet, on ``/log`` (rcl_interfaces/msg/Log, CDR:
         the FMU's status as the level, the instance as the name, ``[category] message``),
-        stamped with the unit's time when it logged; the channel is made with the first."""
+        stamped with the unit's time when it logged; the channel is made with the first.
+        Written when the run ends, so both stepping loops write them at the same place."""
         for name, unit in self._units.items():
             records, unit.log = unit.log, []
             for record in records:
@@ -324,8 +319,6 @@ class McapRecorder:
         n_units, n_rows = len(batch.order), len(batch.t_start_ns)
         extra = sorted(extra_batch(batch) if extra_batch is not None else [],
                        key=lambda m: (m[0], batch.order.index(m[1])))  # stable: step order
-        if self._pending_logs():
-            self._write_logs()
         kept = {}  # unit -> the rows it records (decimated)
         for position, unit in enumerate(batch.order):
             rows = np.flatnonzero(batch.reported[:, position])

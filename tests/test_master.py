@@ -64,12 +64,12 @@ def write(tmp_path, text, name="scenario.yaml") -> Path:
     return path
 
 
-def problems_of(path, fmu_dir):
+def problems_of(path, fmu_dir, strict=False):
     try:
         scenario = load_scenario(path)
     except ScenarioError as exc:
         return [str(p) for p in exc.problems]
-    return [str(p) for p in build_system(scenario, [fmu_dir])[1]]
+    return [str(p) for p in build_system(scenario, [fmu_dir], strict)[1]]
 
 
 # ---- validation: every problem, each with file:line ---------------------------------------
@@ -109,7 +109,7 @@ def test_valid_chain_has_no_problems(tmp_path, fmu_dir):
 def test_each_validation_problem_names_file_line_key(tmp_path, fmu_dir, edit, needle, expected):
     text = edit(CHAIN)
     path = write(tmp_path, text)
-    problems = problems_of(path, fmu_dir)
+    problems = problems_of(path, fmu_dir, strict=True)
     line = line_of(text, needle)
     assert any(p.startswith(f"{path}:{line}:") and expected in p for p in problems), problems
 
