@@ -102,10 +102,13 @@ def read_run(path: str | Path) -> RunData:
 # ---- matching ----------------------------------------------------------------------------------
 
 def signal_names(run: RunData) -> dict[str, tuple[str, str, int]]:
-    """``instance.fmi_name`` -> (topic, field, column) of every signal of a run."""
+    """``instance.fmi_name`` -> (topic, field, column) of every numeric signal of a run
+    (String outputs are not compared)."""
     out = {}
     for topic, channel in run.channels.items():
         for name, members in channel.names.items():
+            if channel.fields[name].dtype.kind not in "fiub":
+                continue
             for k, fmi in enumerate(members):
                 out[f"{channel.instance}.{fmi}"] = (topic, name, k)
     return out

@@ -118,15 +118,46 @@ def _read_unit_channels(path: Path, choose) -> list[UnitChannel | None]:
                   for c in summary.channels.values() if "fields" in c.metadata}
         chosen = choose(fields)
         topics = [t for t in dict.fromkeys(chosen) if t is not None]
+        typed = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()
+                 if c.topic in topics and not _only_float64(summary.schemas[c.schema_id])}
         times: dict[str, list[int]] = {t: [] for t in topics}
-        rows: dict[str, list[np.ndarray]] = {t: [] for t in topics}
+        rows: dict[str, list] = {t: [] for t in topics}
         for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
             if message.data[:4] != CDR_HEADER:
                 raise McapReadError(f"{path}: {channel.topic}: unexpected encoding header")
             times[channel.topic].append(message.log_time)
-            rows[channel.topic].append(np.frombuffer(message.data, dtype="<f8", offset=4))
-    read = {t: _unit_channel(fields[t], times[t], rows[t]) for t in topics}
+            rows[channel.topic].append(message.data if channel.topic in typed else
+                                       np.frombuffer(message.data, dtype="<f8", offset=4))
+    read = {t: _typed_channel(fields[t], typed[t], times[t], rows[t]) if t in typed else
+            _unit_channel(fields[t], times[t], rows[t]) for t in topics}
     return [None if t is None else read[t] for t in chosen]
+
+
+def _only_float64(schema) -> bool:
+    return all(line.startswith("float64") for line in schema.data.decode().splitlines()
+               if line.strip())
+
+
+def _typed_channel(fields: dict[str, list[str]], schema, times_ns: list[int],
+                   rows: list[bytes]) -> UnitChannel:
+    """A channel with Integer, Boolean or String fields, decoded by mcap-ros2-support:
+    numbers as float64 arrays (exact for int32 and bool), strings as str arrays."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    decode = DecoderFactory().decoder_for("cdr", schema)
+    messages = [decode(data) for data in rows]
+    t = np.array(times_ns, dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    out = {}
+    for name, members in fields.items():
+        values = [getattr(messages[k], name) for k in order]
+        scalar = len(members) == 1 and not members[0].endswith("]")
+        if values and isinstance(values[0] if scalar else values[0][0], str):
+            out[name] = np.array(values, dtype=str)
+        else:
+            out[name] = np.array(values, dtype=float).reshape(len(values), -1)
+            out[name] = out[name][:, 0] if scalar else out[name]
+    return t[order] / 1e9, out
 
 
 def _unit_channel(fields: dict[str, list[str]], times_ns: list[int],

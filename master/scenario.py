@@ -76,6 +76,7 @@ class UnitConfig(_Strict):
     inputs: dict[str, Union[Scalar, list[Scalar]]] = {}
     decimation: int = Field(default=1, ge=1, le=MAX_DECIMATION)
     log: Union[bool, list[str]] = False  # the FMU's log: true (every category) or categories
+    group: str | None = None  # auto_connect joins units of the same group (one arm of several)
 
 
 class EventConfig(_Strict):
@@ -93,6 +94,12 @@ class ViewerConfig(_Strict):
     joint_efforts: str = "tau_j"  # an input (recorded from its source) or output array
     urdf_resource: str = "robot.urdf"
     tf_rate_hz: float = Field(default=100.0, gt=0)
+    # several arms in one cell: each viewer names its frames, joints and topics
+    # "<prefix>/..." and places its base at base_xyz (m), turned by base_yaw (rad) about the
+    # vertical, in the frame "world"
+    prefix: str = Field(default="", pattern=r"^([A-Za-z][A-Za-z0-9_]*)?$")
+    base_xyz: Annotated[list[float], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    base_yaw: float = 0.0
 
 
 class ScenarioModel(_Strict):
@@ -104,7 +111,14 @@ class ScenarioModel(_Strict):
     connections: list[str] = []
     auto_connect: bool = True
     events: list[EventConfig] = []
-    viewer: ViewerConfig | None = None
+    viewer: ViewerConfig | list[ViewerConfig] | None = None
+
+    @property
+    def viewers(self) -> list[ViewerConfig]:
+        """The viewer sections (one per arm), [] without any."""
+        if self.viewer is None:
+            return []
+        return self.viewer if isinstance(self.viewer, list) else [self.viewer]
 
     @field_validator("units")
     @classmethod

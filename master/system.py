@@ -234,8 +234,10 @@ class _Builder:
         return links
 
     def _auto_links(self, explicit: list[Link]) -> list[Link]:
-        """Connect each still-open input to the single output of the same name elsewhere."""
+        """Connect each still-open input to the single output of the same name elsewhere
+        (in the unit's own group, when it has one)."""
         taken = {(l.dst_unit, l.dst_var) for l in explicit}
+        group = {name: unit.group for name, unit in self.s.model.units.items()}
         producers: dict[str, list[str]] = {}
         for unit, desc in self.desc.items():
             for v in desc.of_causality("output", None):
@@ -245,7 +247,8 @@ class _Builder:
             for v in desc.of_causality("input", None):
                 if (unit, v.name) in taken or unit in producers.get(v.name, []):
                     continue
-                sources = [p for p in producers.get(v.name, []) if p != unit]
+                sources = [p for p in producers.get(v.name, []) if p != unit and
+                           (group[unit] is None or group[p] == group[unit])]
                 if len(sources) == 1:
                     src_var = self.desc[sources[0]].variables[v.name]
                     if src_var.unit == v.unit and fits_type(src_var.type, v.type):
@@ -413,9 +416,11 @@ def build_system(scenario: Scenario, fmu_search: list[Path], strict: bool = Fals
     events = b.events(steps)
     if strict:
         b.problems += b.notes
-    if scenario.model.viewer and scenario.model.viewer.unit and \
-            scenario.model.viewer.unit not in scenario.model.units:
-        b.problem(("viewer", "unit"), f"no unit {scenario.model.viewer.unit!r}")
+    single = not isinstance(scenario.model.viewer, list)
+    for i, viewer in enumerate(scenario.model.viewers):
+        if viewer.unit and viewer.unit not in scenario.model.units:
+            b.problem(("viewer", "unit") if single else ("viewer", i, "unit"),
+                      f"no unit {viewer.unit!r}")
     if b.problems:
         return None, b.problems
     system = System(scenario, b.desc, links, b.order(links), steps, base, params, inputs, events,

@@ -261,6 +261,30 @@ class ViewerPlan:
     urdf: str | None
     period_ns: int
     sources: dict  # variable names behind each channel (for the channel metadata)
+    prefix: str = ""  # one arm of several: "<prefix>/" before its frames, joints and topics
+    base_xyz: tuple = (0.0, 0.0, 0.0)  # its base in the frame "world" (m), with a prefix
+    base_quat: tuple = (0.0, 0.0, 0.0, 1.0)  # x y z w
+    root: str = "base_link"  # the frame its frames hang off (viewer.parent, prefixed)
+
+    def topic(self, name: str) -> str:
+        return f"/{self.prefix}{name}" if self.prefix else name
+
+
+WORLD_FRAME = "world"
+
+
+def prefixed_urdf(text: str, prefix: str) -> str:
+    """The URDF with ``<prefix>/`` before every link and joint name, so several copies of one
+    robot are told apart in one scene."""
+    root = ET.fromstring(text)
+    for link in root.iter("link"):
+        link.set("name", prefix + "/" + link.get("name", ""))
+    for joint in root.iter("joint"):
+        joint.set("name", prefix + "/" + joint.get("name", ""))
+        for end in ("parent", "child"):
+            element = joint.find(end)
+            element.set("link", prefix + "/" + element.get("link", ""))
+    return ET.tostring(root, encoding="unicode")
 
 
 def _array(names: list[str], base: str) -> list[str]:
@@ -311,22 +335,40 @@ def _tree(frames: list[str], joints: list[UrdfJoint], root: str) -> tuple[list[s
     return parents, names
 
 
-def plan_viewer(system) -> tuple[ViewerPlan | None, list[Problem]]:
-    """Resolve the scenario's ``viewer:`` section against the FMUs. (None, []) without one."""
+def plan_viewer(system) -> tuple[list[ViewerPlan], list[Problem]]:
+    """Resolve the scenario's ``viewer:`` section (one, or a list with one per arm) against
+    the FMUs. ([], []) without one."""
     scenario = system.scenario
-    viewer = scenario.model.viewer
-    if viewer is None:
-        return None, []
-    problems: list[Problem] = []
+    configs = scenario.model.viewers
+    plans, problems = [], []
+    single = not isinstance(scenario.model.viewer, list)
+    prefixes = [c.prefix for c in configs]
+    for i, viewer in enumerate(configs):
+        loc = ("viewer",) if single else ("viewer", i)
+        if not single and (not viewer.prefix or prefixes.count(viewer.prefix) > 1):
+            problems.append(scenario.problem(loc + ("prefix",), "several viewers need "
+                                             "distinct prefixes (one per arm), got "
+                                             f"{viewer.prefix!r}"))
+            continue
+        plan = _plan_one(system, viewer, loc, problems)
+        if plan is not None:
+            plans.append(plan)
+    return (plans, []) if not problems else ([], problems)
+
+
+def _plan_one(system, viewer: ViewerConfig, loc: tuple, problems: list) -> ViewerPlan | None:
+    scenario = system.scenario
+    found: list[Problem] = []
 
     def problem(key: str, message: str) -> None:
-        problems.append(scenario.problem(("viewer", key), message))
+        found.append(scenario.problem(loc + (key,), message))
 
     unit = _resolve_unit(system, viewer)
     if unit is None or unit not in system.descriptions:
         problem("unit", "no unit has the <frame>_pos[1..3] / <frame>_quat[1..4] outputs; name "
                         "the unit that has them under viewer.unit")
-        return None, problems
+        problems += found
+        return None
     desc = system.descriptions[unit]
     outputs = [v.name for v in desc.of_causality("output")]
     inputs = [v.name for v in desc.of_causality("input")]
@@ -387,8 +429,9 @@ def plan_viewer(system) -> tuple[ViewerPlan | None, list[Problem]]:
             value = system.input_values.get(unit, {}).get(name, 0.0)
             effort_sources.append(float(value))
             effort_origin.append(f"{unit}.{name} = {value!r}")
-    if problems:
-        return None, problems
+    if found:
+        problems += found
+        return None
     joint_names = (urdf_joint_names if len(urdf_joint_names) == n_joints
                    else [f"joint{i + 1}" for i in range(n_joints)])
     parent_index = np.array([frames.index(p) if p in frames else -1 for p in parents],
@@ -398,7 +441,18 @@ def plan_viewer(system) -> tuple[ViewerPlan | None, list[Problem]]:
                "joint_states": {"position": [f"{unit}.{n}" for n in position],
                                 "velocity": [f"{unit}.{n}" for n in velocity],
                                 "effort": effort_origin}}
+    if viewer.prefix:
+        name = lambda n: f"{viewer.prefix}/{n}"  # noqa: E731
+        sources["tf"] = {name(f): {**v, "parent": name(v["parent"])}
+                         for f, v in sources["tf"].items()}
+        frames, parents = [name(f) for f in frames], [name(p) for p in parents]
+        joint_names = [name(j) for j in joint_names]
+        urdf = prefixed_urdf(urdf, viewer.prefix) if urdf is not None else None
+    half = 0.5 * viewer.base_yaw
     return ViewerPlan(
+        prefix=viewer.prefix, base_xyz=tuple(viewer.base_xyz),
+        root=f"{viewer.prefix}/{viewer.parent}" if viewer.prefix else viewer.parent,
+        base_quat=(0.0, 0.0, math.sin(half), math.cos(half)),
         unit=unit, frames=frames, parents=parents, parent_index=parent_index,
         pos_index=np.array(pos_index, dtype=np.intp).reshape(-1, 3),
         quat_index=np.array(quat_index, dtype=np.intp).reshape(-1, 4),
@@ -406,7 +460,7 @@ def plan_viewer(system) -> tuple[ViewerPlan | None, list[Problem]]:
         position_index=np.array([outputs.index(n) for n in position], dtype=np.intp),
         velocity_index=np.array([outputs.index(n) for n in velocity], dtype=np.intp),
         effort_sources=effort_sources, urdf=urdf,
-        period_ns=int(math.ceil(NS / viewer.tf_rate_hz)), sources=sources), []
+        period_ns=int(math.ceil(NS / viewer.tf_rate_hz)), sources=sources)
 
 
 # ---- the channels: an ``extra_channels`` hook of the recorder -----------------------------------
@@ -421,37 +475,42 @@ class ViewerChannels:
         self._effort_arrays: list = []
         self.published = 0  # number of /tf messages written
 
-    def on_start(self, sim, writer) -> None:
+    def on_start(self, sim, writer, tf_channel: int | None = None) -> None:
+        """Register the channels (``tf_channel``: a /tf channel shared with other arms)."""
         from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
-        from mcap_protobuf.schema import build_file_descriptor_set
 
         plan = self.plan
         self._writer = writer
         self._message = FrameTransforms()
+        if plan.prefix:  # the arm's base in the cell: a fixed transform from "world"
+            base = self._message.transforms.add()
+            base.parent_frame_id, base.child_frame_id = WORLD_FRAME, plan.root
         for frame, parent in zip(plan.frames, plan.parents):
             transform = self._message.transforms.add()
             transform.parent_frame_id, transform.child_frame_id = parent, frame
-        self._tf_fields = [(t.timestamp, t.translation, t.rotation)
-                           for t in self._message.transforms]
-        tf_schema = writer.register_schema(
-            name=FrameTransforms.DESCRIPTOR.full_name, encoding="protobuf",
-            data=build_file_descriptor_set(FrameTransforms).SerializeToString())
-        self._tf = writer.register_channel(
-            topic=TF_TOPIC, message_encoding="protobuf", schema_id=tf_schema,
-            metadata={"unit": plan.unit, "frames": json.dumps(plan.sources["tf"]),
-                      "rate_hz_max": repr(NS / plan.period_ns)})
+        transforms = list(self._message.transforms)
+        if plan.prefix:
+            base = transforms.pop(0)
+            base.translation.x, base.translation.y, base.translation.z = plan.base_xyz
+            (base.rotation.x, base.rotation.y, base.rotation.z,
+             base.rotation.w) = plan.base_quat
+            self._base_stamp = base.timestamp
+        self._tf_fields = [(t.timestamp, t.translation, t.rotation) for t in transforms]
+        self._tf = tf_channel if tf_channel is not None else register_tf(
+            writer, {"unit": plan.unit, "frames": json.dumps(plan.sources["tf"]),
+                     "rate_hz_max": repr(NS / plan.period_ns)})
         joint_schema = writer.register_schema(name="sensor_msgs/msg/JointState",
                                               encoding="ros2msg",
                                               data=JOINT_STATE_SCHEMA.encode())
         self._joints = writer.register_channel(
-            topic=JOINT_STATES_TOPIC, message_encoding="cdr", schema_id=joint_schema,
-            metadata={"sources": json.dumps(plan.sources["joint_states"])})
+            topic=plan.topic(JOINT_STATES_TOPIC), message_encoding="cdr",
+            schema_id=joint_schema, metadata={"sources": json.dumps(plan.sources["joint_states"])})
         if plan.urdf is not None:
             string_schema = writer.register_schema(name="std_msgs/msg/String",
                                                    encoding="ros2msg",
                                                    data=STRING_SCHEMA.encode())
             description = writer.register_channel(
-                topic=ROBOT_DESCRIPTION_TOPIC, message_encoding="cdr",
+                topic=plan.topic(ROBOT_DESCRIPTION_TOPIC), message_encoding="cdr",
                 schema_id=string_schema, metadata={"unit": plan.unit})
             writer.add_message(description, log_time=0, publish_time=0,
                                data=encode_string(plan.urdf))
@@ -510,6 +569,8 @@ class ViewerChannels:
 
     def _tf_data(self, t_ns: int, translation: np.ndarray, rotation: np.ndarray) -> bytes:
         sec, nanos = divmod(t_ns, NS)
+        if self.plan.prefix:
+            self._base_stamp.seconds, self._base_stamp.nanos = sec, nanos
         for (stamp, position, orientation), p, q in zip(self._tf_fields, translation.tolist(),
                                                         rotation.tolist()):
             stamp.seconds, stamp.nanos = sec, nanos
@@ -523,10 +584,55 @@ class ViewerChannels:
                                           outputs[plan.velocity_index], effort)
 
 
-def viewer_channels(system) -> ViewerChannels | None:
+def register_tf(writer, metadata: dict) -> int:
+    """The /tf channel (foxglove.FrameTransforms, protobuf)."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+    from mcap_protobuf.schema import build_file_descriptor_set
+
+    tf_schema = writer.register_schema(
+        name=FrameTransforms.DESCRIPTOR.full_name, encoding="protobuf",
+        data=build_file_descriptor_set(FrameTransforms).SerializeToString())
+    return writer.register_channel(topic=TF_TOPIC, message_encoding="protobuf",
+                                   schema_id=tf_schema, metadata=metadata)
+
+
+class ArmsChannels:
+    """The viewer channels of several arms: one /tf channel that all of them publish on (each
+    message: the arm's base in "world" and its links), and /<prefix>/robot_description and
+    /<prefix>/joint_states per arm."""
+
+    def __init__(self, arms: list[ViewerChannels]):
+        self.arms = arms
+
+    @property
+    def published(self) -> int:
+        return sum(arm.published for arm in self.arms)
+
+    def on_start(self, sim, writer) -> None:
+        tf = register_tf(writer, {
+            "units": json.dumps([arm.plan.unit for arm in self.arms]),
+            "frames": json.dumps({k: v for arm in self.arms
+                                  for k, v in arm.plan.sources["tf"].items()}),
+            "rate_hz_max": repr(max(NS / arm.plan.period_ns for arm in self.arms))})
+        for arm in self.arms:
+            arm.on_start(sim, writer, tf)
+
+    def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None:
+        for arm in self.arms:
+            arm.on_output(unit, t_ns, outputs)
+
+    def on_batch(self, batch) -> list:
+        return [m for arm in self.arms for m in arm.on_batch(batch)]
+
+
+def viewer_channels(system) -> ViewerChannels | ArmsChannels | None:
     """The viewer channels of a system's scenario (None without a ``viewer:`` section);
     raises ScenarioError listing every problem of the section."""
-    plan, problems = plan_viewer(system)
+    plans, problems = plan_viewer(system)
     if problems:
         raise ScenarioError(problems)
-    return ViewerChannels(plan) if plan is not None else None
+    if not plans:
+        return None
+    if len(plans) == 1 and not plans[0].prefix:
+        return ViewerChannels(plans[0])
+    return ArmsChannels([ViewerChannels(plan) for plan in plans])

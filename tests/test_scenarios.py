@@ -55,7 +55,9 @@ def test_scenario_runs_and_records(runs, name):
     assert summary.error is None and summary.simulated_s == pytest.approx(0.03)
     channels, metadata, _, _ = read_summary(mcap)
     topics = {c.topic for c in channels}
-    assert {"/controller", "/drives", "/drivetrain", "/mechanics"} <= topics
+    units = load_scenario(SCENARIO_DIR / f"{name}.yaml").model.units
+    assert {f"/{unit}" for unit in units} <= topics  # one channel per unit instance
+    assert {u.fmu for u in units.values()} >= {"controller.fmu", "mechanics.fmu"}
     assert metadata["run"]["status"] == "ok"
 
 
