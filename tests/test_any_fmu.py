@@ -364,3 +364,12 @@ def test_an_fmu_that_cannot_run_is_refused_before_the_run(tmp_path, cosim, fmus,
         assert code == EXIT_USAGE
         assert f"s.yaml:4: units.c.fmu: {fmu}: {expected}" in err, err
     assert not (tmp_path / "r.mcap").exists()
+
+
+def test_the_hand_written_fmus_are_valid_fmi_2(fmus):
+    """fmpy's validator (schema, ModelStructure, start values) finds nothing in them: what the
+    tests run is what another exporter may ship."""
+    from fmpy.validation import validate_fmu
+
+    assert {name: validate_fmu(str(path)) for name, path in fmus.items()} == {
+        name: [] for name in fmus}

@@ -8,6 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
+from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
+
 from fmu_sources.build import build_all
 from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
@@ -59,6 +63,13 @@ def test_scenario_runs_and_records(runs, name):
     assert {f"/{unit}" for unit in units} <= topics  # one channel per unit instance
     assert {u.fmu for u in units.values()} >= {"controller.fmu", "mechanics.fmu"}
     assert metadata["run"]["status"] == "ok"
+    # every channel decodes with the standard decoders (ROS 2 CDR and protobuf)
+    decoded = {}
+    with open(mcap, "rb") as handle:
+        reader = make_reader(handle, decoder_factories=[Ros2Decoders(), ProtobufDecoders()])
+        for _, channel, _, _ in reader.iter_decoded_messages(log_time_order=False):
+            decoded[channel.topic] = decoded.get(channel.topic, 0) + 1
+    assert set(decoded) == topics
 
 
 def test_paper_id_tracks_the_reference(runs):

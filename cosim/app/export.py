@@ -48,8 +48,8 @@ def _selected(unit: str, name: str, patterns: list[str] | None) -> bool:
 
 def unit_tables(mcap: str | Path, signals: str | list[str] | None = None
                 ) -> dict[str, tuple[list[str], np.ndarray]]:
-    """unit -> (column names, values (N, 1 + k)): ``time`` [s] then the selected FMI outputs in
-    recording order. Units with no selected column are left out. Raises McapReadError."""
+    """unit -> (column names, values (N, 1 + k)): ``time`` [s] then the selected numeric FMI
+    outputs in recording order (Integer and Boolean as numbers; String outputs left out). Units with no selected column are left out. Raises McapReadError."""
     patterns = _patterns(signals)
     channels, _, _, _ = read_summary(mcap)
     tables = {}
@@ -61,6 +61,8 @@ def unit_tables(mcap: str | Path, signals: str | list[str] | None = None
         t, data = read_unit_channel(mcap, channel.topic)
         names, blocks = [], []
         for fname, members in fields.items():
+            if data[fname].dtype.kind not in "fiub":
+                continue  # a String output: the tables are numeric
             block = np.asarray(data[fname], dtype=float).reshape(len(t), len(members))
             for k, member in enumerate(members):
                 if _selected(unit, member, patterns):
