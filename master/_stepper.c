@@ -10,7 +10,10 @@
  * the units that stepped must be finite.
  *
  * Generic over FMUs: it knows function pointers, value references and double buffers, nothing
- * of what the units model. Python (master/stepper.py) builds the plan, reads the failure
+ * of what the units model. Integer, Enumeration and Boolean variables sit in the double
+ * buffers after the Reals (exact: a 32-bit int fits a double) and move through
+ * fmi2Set/GetInteger and fmi2Set/GetBoolean; Strings are not moved here (such a system steps in
+ * Python). Python (master/stepper.py) builds the plan, reads the failure
  * fields and raises the errors with the unit's name, the FMI function, the time and the
  * variable. The FMI status codes are fmi2's: above fmi2Warning (1) is a failure.
  */
@@ -22,10 +25,24 @@
 
 typedef int (*set_real_fn)(void *, const unsigned int *, size_t, const double *);
 typedef int (*get_real_fn)(void *, const unsigned int *, size_t, double *);
+typedef int (*set_int_fn)(void *, const unsigned int *, size_t, const int *);
+typedef int (*get_int_fn)(void *, const unsigned int *, size_t, int *);
 typedef int (*do_step_fn)(void *, double, double, int);
 
 enum { RUN_OK = 0, RUN_FAILED_CALL = 1, RUN_NOT_FINITE = 2 };
-enum { CALL_SET_REAL = 0, CALL_DO_STEP = 1, CALL_GET_REAL = 2 };
+enum { CALL_SET_REAL = 0, CALL_DO_STEP = 1, CALL_GET_REAL = 2, CALL_SET_INTEGER = 3,
+       CALL_GET_INTEGER = 4, CALL_SET_BOOLEAN = 5, CALL_GET_BOOLEAN = 6 };
+
+/* Integer (and Enumeration) or Boolean variables of a unit: they sit in its double buffer
+ * from position `at` on (after its Reals) and move through an int array. */
+typedef struct {
+    set_int_fn set;
+    get_int_fn get;
+    const unsigned int *vr;
+    int *values;
+    int64_t n;
+    int64_t at;
+} IntPart;
 
 typedef struct {
     void *component;
@@ -34,10 +51,13 @@ typedef struct {
     get_real_fn get_real;
     const unsigned int *in_vr;
     double *inputs;
-    int64_t n_in;
+    int64_t n_in;      /* every input in the buffer */
+    int64_t n_real_in; /* the Reals among them, first */
     const unsigned int *out_vr;
     double *outputs;
     int64_t n_out;
+    int64_t n_real_out;
+    IntPart in_int, in_bool, out_int, out_bool;
     const double *const *gather_src; /* inputs[gather_dst[k]] = *gather_src[k] */
     const int64_t *gather_dst;
     int64_t n_gather;
@@ -84,21 +104,45 @@ static int fail_call(Plan *p, int64_t unit, int call, int status) {
     return 0;
 }
 
+/* Integers from the double buffer (exact: they came from an int), booleans as 0/1. */
+static int set_ints(IntPart *part, void *component, const double *buffer, int boolean) {
+    for (int64_t k = 0; k < part->n; ++k)
+        part->values[k] = boolean ? buffer[part->at + k] != 0.0 : (int)buffer[part->at + k];
+    return part->set(component, part->vr, (size_t)part->n, part->values);
+}
+
+static int get_ints(IntPart *part, void *component, double *buffer, int boolean) {
+    int status = part->get(component, part->vr, (size_t)part->n, part->values);
+    for (int64_t k = 0; k < part->n; ++k)
+        buffer[part->at + k] = boolean ? (double)(part->values[k] != 0) : (double)part->values[k];
+    return status;
+}
+
 static int set_inputs(Plan *p, int64_t i) {
     Unit *u = &p->units[i];
-    if (u->n_in) {
-        int status = u->set_real(u->component, u->in_vr, (size_t)u->n_in, u->inputs);
+    int status;
+    if (u->n_real_in) {
+        status = u->set_real(u->component, u->in_vr, (size_t)u->n_real_in, u->inputs);
         if (status > 1) return fail_call(p, i, CALL_SET_REAL, status);
     }
+    if (u->in_int.n && (status = set_ints(&u->in_int, u->component, u->inputs, 0)) > 1)
+        return fail_call(p, i, CALL_SET_INTEGER, status);
+    if (u->in_bool.n && (status = set_ints(&u->in_bool, u->component, u->inputs, 1)) > 1)
+        return fail_call(p, i, CALL_SET_BOOLEAN, status);
     return 1;
 }
 
 static int get_outputs(Plan *p, int64_t i) {
     Unit *u = &p->units[i];
-    if (u->n_out) {
-        int status = u->get_real(u->component, u->out_vr, (size_t)u->n_out, u->outputs);
+    int status;
+    if (u->n_real_out) {
+        status = u->get_real(u->component, u->out_vr, (size_t)u->n_real_out, u->outputs);
         if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
     }
+    if (u->out_int.n && (status = get_ints(&u->out_int, u->component, u->outputs, 0)) > 1)
+        return fail_call(p, i, CALL_GET_INTEGER, status);
+    if (u->out_bool.n && (status = get_ints(&u->out_bool, u->component, u->outputs, 1)) > 1)
+        return fail_call(p, i, CALL_GET_BOOLEAN, status);
     return 1;
 }
 

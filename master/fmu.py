@@ -400,11 +400,20 @@ class FmuUnit:
         self.string_inputs = [""] * len(string_inputs)
 
     @property
-    def only_real(self) -> bool:
-        """Whether every prepared input and output is a Real (what the native loop moves)."""
-        return (self.n_real_out == len(self.output_names) and self.n_real_in ==
-                len(self.input_names) and not self.string_output_names and
-                not self.string_input_names)
+    def has_strings(self) -> bool:
+        """Whether it has String inputs or outputs (which the native loop does not move)."""
+        return bool(self.string_output_names or self.string_input_names)
+
+    def integer_parts(self) -> list[tuple[str, str, tuple]]:
+        """("in"/"out", "Integer"/"Boolean", (value references, C int array, count, first
+        position in the double buffer)) of the non-Real numeric variables, for the native
+        loop; each kind is contiguous in the buffer (:func:`numeric_order`)."""
+        parts = []
+        for side, io in (("in", self._other_in), ("out", self._other_out)):
+            for kind, index, vr, values, _ in io.groups:
+                assert np.array_equal(index, np.arange(index[0], index[0] + len(index)))
+                parts.append((side, kind, (vr, values, len(index), int(index[0]))))
+        return parts
 
     def get_outputs(self) -> np.ndarray:
         """Fetch every prepared output into ``self.outputs`` (one fmi2GetReal, and one

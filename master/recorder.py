@@ -77,20 +77,28 @@ def encode_log(t_ns: int, unit: str, record) -> bytes:
 
 
 def cdr_records(channel_id: int, times: np.ndarray, values: np.ndarray,
-                out: np.ndarray | None = None) -> np.ndarray:
-    """Message records of float64-only CDR messages, one per row of ``values`` (rows, n), as
-    the rows of a (rows, 35 + 8 n) uint8 array (``out`` if given, e.g. columns of a larger
-    block): the bytes ``message_record`` makes."""
+                out: np.ndarray | None = None, counts: tuple | None = None) -> np.ndarray:
+    """Message records of CDR messages of float64, then int32, then bool fields, one per row
+    of ``values`` (rows, n) (``counts``: how many of each; all float64 when None), as the rows
+    of a (rows, 35 + 8 n_real + 4 n_int + n_bool) uint8 array (``out`` if given, e.g. columns
+    of a larger block): the bytes ``message_record`` makes."""
     rows, n = values.shape
+    n_real, n_int, n_bool = counts if counts is not None else (n, 0, 0)
+    size = 8 * n_real + 4 * n_int + n_bool
     start = MESSAGE_HEAD_SIZE + len(CDR_HEADER)  # the doubles start here
     if out is None:
-        out = np.empty((rows, start + 8 * n), dtype=np.uint8)
-    head = message_record(channel_id, 0, CDR_HEADER + bytes(8 * n))[:start]
+        out = np.empty((rows, start + size), dtype=np.uint8)
+    head = message_record(channel_id, 0, CDR_HEADER + bytes(size))[:start]
     out[:, :start] = np.frombuffer(head, dtype=np.uint8)
     stamps = np.repeat(np.asarray(times, dtype="<u8")[:, None], 2, axis=1)  # log, publish
     out[:, 15:31] = stamps.view(np.uint8)
-    if n:
-        out[:, start:].view("<f8")[...] = values
+    if n_real:
+        out[:, start:start + 8 * n_real].view("<f8")[...] = values[:, :n_real]
+    at = start + 8 * n_real
+    if n_int:
+        out[:, at:at + 4 * n_int].view("<i4")[...] = values[:, n_real:n_real + n_int]
+    if n_bool:
+        out[:, at + 4 * n_int:] = values[:, n_real + n_int:] != 0
     return out
 
 
@@ -354,7 +362,8 @@ class McapRecorder:
                                  np.concatenate(sizes)[order], data)
 
     def _record_size(self, unit: str) -> int:
-        return MESSAGE_HEAD_SIZE + len(CDR_HEADER) + 8 * len(self._channels[unit][1].order)
+        n_real, n_int, n_bool = self._channels[unit][1].counts
+        return MESSAGE_HEAD_SIZE + len(CDR_HEADER) + 8 * n_real + 4 * n_int + n_bool
 
     def _unit_values(self, batch, unit: str, rows: np.ndarray) -> np.ndarray:
         columns = batch.slices[unit].start + self._channels[unit][1].order
@@ -372,7 +381,8 @@ class McapRecorder:
                 rows = kept[unit]
                 cdr_records(self._channels[unit][0], batch.times(unit, rows),
                             self._unit_values(batch, unit, rows),
-                            out=block[:, column[position]:column[position + 1]])
+                            out=block[:, column[position]:column[position + 1]],
+                            counts=self._channels[unit][1].counts)
         flat, parts, done = memoryview(block.reshape(-1)), [], 0
         for (row, unit, *_), record in zip(extra, extra_records):
             cut = row * block.shape[1] + int(column[batch.order.index(unit)])
@@ -389,7 +399,8 @@ class McapRecorder:
                 rows = kept[unit]
                 records += _record_views(cdr_records(self._channels[unit][0],
                                                      batch.times(unit, rows),
-                                                     self._unit_values(batch, unit, rows)))
+                                                     self._unit_values(batch, unit, rows),
+                                                     counts=self._channels[unit][1].counts))
         return b"".join([records[i] for i in order.tolist()])
 
     def on_progress(self, t_ns: int) -> None:

@@ -288,11 +288,11 @@ class Simulation:
     def _make_stepper(self):
         from master.stepper import NativeStepper, StepperBuildError
 
-        others = [name for name, unit in self.units.items() if not unit.only_real]
-        if others:
+        strings = [name for name, unit in self.units.items() if unit.has_strings]
+        if strings:
             if self.engine == "native":
-                raise StepperBuildError(f"the compiled loop moves Real variables only; "
-                                        f"{', '.join(others)} has others")
+                raise StepperBuildError(f"the compiled loop does not move Strings; "
+                                        f"{', '.join(strings)} has String inputs or outputs")
             return None
         width = sum(len(u.outputs) for u in self.units.values())
         max_rows = int(np.clip(self.BATCH_BYTES // (8 * max(width, 1)), 16, 4096))

@@ -22,15 +22,27 @@ from support.toolchain import (SHARED_SUFFIX, ToolchainError, c_compiler, cached
 
 SOURCE = Path(__file__).with_name("_stepper.c")
 RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE = 0, 1, 2
-CALL_NAMES = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+CALL_NAMES = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger",
+              "fmi2SetBoolean", "fmi2GetBoolean")
+
+
+class _IntPart(ctypes.Structure):
+    """Integer/Enumeration or Boolean variables at positions at.. of a unit's double buffer."""
+
+    _fields_ = [("set", ctypes.c_void_p), ("get", ctypes.c_void_p), ("vr", ctypes.c_void_p),
+                ("values", ctypes.c_void_p), ("n", ctypes.c_int64), ("at", ctypes.c_int64)]
+
 
 class _Unit(ctypes.Structure):
     _fields_ = [("component", ctypes.c_void_p),
                 ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
                 ("get_real", ctypes.c_void_p),
                 ("in_vr", ctypes.c_void_p), ("inputs", ctypes.c_void_p), ("n_in", ctypes.c_int64),
+                ("n_real_in", ctypes.c_int64),
                 ("out_vr", ctypes.c_void_p), ("outputs", ctypes.c_void_p),
-                ("n_out", ctypes.c_int64),
+                ("n_out", ctypes.c_int64), ("n_real_out", ctypes.c_int64),
+                ("in_int", _IntPart), ("in_bool", _IntPart), ("out_int", _IntPart),
+                ("out_bool", _IntPart),
                 ("gather_src", ctypes.c_void_p), ("gather_dst", ctypes.c_void_p),
                 ("n_gather", ctypes.c_int64),
                 ("refresh", ctypes.c_void_p), ("n_refresh", ctypes.c_int64),
@@ -131,11 +143,16 @@ class NativeStepper:
             raw = unit.raw_functions()
             c = self._c_units[i]
             c.component = unit.component_address()
-            c.set_real, c.do_step, c.get_real = (_address(raw[f]) for f in CALL_NAMES)
+            c.set_real, c.do_step, c.get_real = (_address(raw[f]) for f in CALL_NAMES[:3])
             c.in_vr, c.n_in = _address(unit.input_vrs()), len(unit.inputs)
             c.inputs = unit.inputs.ctypes.data if len(unit.inputs) else 0
             c.out_vr, c.n_out = _address(unit.output_vrs()), len(unit.outputs)
             c.outputs = unit.outputs.ctypes.data if len(unit.outputs) else 0
+            c.n_real_in, c.n_real_out = unit.n_real_in, unit.n_real_out
+            for side, kind, (vr, values, n, at) in unit.integer_parts():
+                part = getattr(c, f"{side}_{'int' if kind == 'Integer' else 'bool'}")
+                part.set, part.get = _address(raw[f"fmi2Set{kind}"]), _address(raw[f"fmi2Get{kind}"])
+                part.vr, part.values, part.n, part.at = _address(vr), _address(values), n, at
             c.gather_src, c.gather_dst = gather_src.ctypes.data, gather_dst.ctypes.data
             c.n_gather = len(gather_dst)
             c.refresh, c.n_refresh = refresh_idx.ctypes.data, len(refresh_idx)

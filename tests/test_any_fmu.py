@@ -373,3 +373,43 @@ def test_the_hand_written_fmus_are_valid_fmi_2(fmus):
 
     assert {name: validate_fmu(str(path)) for name, path in fmus.items()} == {
         name: [] for name in fmus}
+
+
+def _messages(path) -> list[tuple]:
+    with open(path, "rb") as handle:
+        return [(c.topic, m.log_time, m.publish_time, bytes(m.data))
+                for _, c, m in make_reader(handle).iter_messages(log_time_order=False)]
+
+
+@pytest.mark.parametrize("failing", [False, True])
+def test_the_compiled_loop_moves_integers_and_booleans_as_the_python_loop(tmp_path, fmus,
+                                                                          failing):
+    """Integer and Boolean inputs and outputs in the native loop (master/_stepper.c): the
+    same recording, byte for byte, as the Python reference loop, with several rates,
+    decimation and a connection Integer -> Integer; and the same failure."""
+    from master.run import run_scenario
+    from master.schedule import SimulationError
+
+    path = scenario(tmp_path, f"""
+name: native
+stop_time: 1.0
+units:
+  counter: {{fmu: {fmus['counter']}, step: 0.1, parameters: {{increment: 3, limit: 20}}}}
+  fast: {{fmu: {fmus['fixed']}, step: 0.05, decimation: 3}}
+  sink: {{fmu: {fmus['sink']}, step: 0.1}}
+  {"late: {fmu: " + str(fmus['discard']) + ", step: 0.05}" if failing else ""}
+connections: [counter.count -> sink.u]
+""")
+    results = {}
+    for engine in ("python", "native"):
+        out = tmp_path / f"{engine}.mcap"
+        try:
+            summary = run_scenario(path, out, engine=engine, progress=False)
+            outcome = (summary.fmi_calls, summary.steps)
+        except SimulationError as exc:
+            outcome = (str(exc), exc.unit, exc.t)
+        results[engine] = (outcome, _messages(out))
+    assert results["native"] == results["python"]
+    messages = results["python"][1]
+    assert {m[0] for m in messages} == {"/counter", "/fast"} | ({"/late", "/log"} if failing
+                                                                else set())
