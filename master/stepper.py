@@ -1,6 +1,10 @@
 """The native stepping loop: master/_stepper.c built once with the system's C compiler and driven
 through ctypes, one call per batch of base steps.
 
+Integer/Enumeration and Boolean variables sit in a unit's double buffers after its Reals
+(:func:`master.fmu.numeric_order`); the C loop moves them with fmi2Set/GetInteger and
+fmi2Set/GetBoolean through int arrays (:class:`_IntPart`). Strings are not moved here.
+
 :class:`NativeStepper` hands the C loop each unit's raw fmi2SetReal/fmi2DoStep/fmi2GetReal
 pointers, component, value references and the unit's own input/output buffers (the numpy views
 of :class:`master.fmu.FmuUnit`), the routes as pointer pairs, and the refresh lists of
