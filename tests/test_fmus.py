@@ -7,6 +7,7 @@ balance, a convergence rate) and FMI behaviour (validation, errors, sequences, i
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -365,3 +366,50 @@ def test_a_null_array_is_an_error_not_a_crash(fmus, name, call):
         assert info.value.status == 3 and any(f"{call}: NULL" in m for m in unit.messages)
     unit.step(1e-3)  # still usable
     unit.close()
+
+
+@pytest.mark.parametrize("name", ["controller", "drives"])  # a Python unit, a C unit
+def test_a_second_free_of_an_instance_is_ignored(fmus, name, tmp_path):
+    """fmi2FreeInstance twice on one instance (a host's bug) must not free its memory twice:
+    without the front ends' registry of live instances glibc aborts the process (SIGABRT). In
+    a child process, so that a crash is seen as its exit status, not the test run's end."""
+    import subprocess
+    import sys
+    import textwrap
+
+    script = tmp_path / "free_twice.py"
+    script.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from fmu_helpers import Driven
+        unit = Driven({str(fmus[name])!r})
+        unit.step(1e-3)
+        for _ in range(2):
+            unit.fmu.fmi2FreeInstance(unit.fmu.component)
+        other = Driven({str(fmus[name])!r}, "other")  # the FMU still works
+        other.step(1e-3)
+        other.fmu.fmi2FreeInstance(other.fmu.component)
+        print("done")
+        """))
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "done", done.stderr[-2000:]
+
+
+@pytest.mark.parametrize("name, var, value, output", [
+    ("controller", "q_meas", 1e308, "tau_m_ref[1]"),  # kp (q_ref - q_meas) overflows
+    ("drivetrain", "tau_m", 1e308, "tau_j[1]"),  # eta n tau_m overflows
+])
+def test_a_non_finite_output_is_an_error_naming_it(fmus, name, var, value, output):
+    """Finite inputs can still make a unit's outputs overflow (a diverging run): fmi2GetReal
+    then returns fmi2Error naming the output, never a NaN or inf with fmi2OK."""
+    unit = Driven(fmus[name])
+    unit.set(f"{var}[1]", value)
+    unit.messages.clear()
+    with pytest.raises(FMICallException) as info:
+        for _ in range(3):  # the controller differences its speed estimate over two samples
+            unit.step(1e-3)
+            unit.get(output)
+    assert info.value.status == 3
+    assert any(f"{output} = " in m and "is not finite" in m for m in unit.messages), \
+        unit.messages

@@ -210,7 +210,7 @@ units:
 
 @pytest.mark.parametrize("params, reason", [
     ({"error_time": 0.03}, "deliberate failure at t = 0.0300"),
-    ({"nan_time": 0.04}, "output y = nan at t = 0.041 s is not finite"),
+    ({"nan_time": 0.04}, "y = nan at t = 0.041 s is not finite"),  # the unit refuses it
 ])
 def test_failed_run_leaves_readable_mcap_with_reason(tmp_path, fmu_dir, params, reason):
     out = tmp_path / "failed.mcap"

@@ -7,6 +7,7 @@
  * (their modelDescription.xml says so).
  */
 #include <math.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -16,6 +17,47 @@
 #include "fmi2_common.h"
 
 /* ------------------------------------------------------------- the instance -- */
+
+/* The instances of this binary not freed yet, so that fmi2FreeInstance of a freed one (a
+ * host's double free) is ignored instead of freeing its memory again. */
+static pthread_mutex_t live_lock = PTHREAD_MUTEX_INITIALIZER;
+static void **live;
+static size_t n_live, live_capacity;
+
+/* the index of c in `live`, or n_live (the lock held) */
+static size_t live_index(const void *c)
+{
+    size_t i = 0;
+    while (i < n_live && live[i] != c) i++;
+    return i;
+}
+
+static int live_add(void *c)
+{
+    pthread_mutex_lock(&live_lock);
+    int ok = 1;
+    if (n_live == live_capacity) {
+        size_t capacity = live_capacity ? 2 * live_capacity : 8;
+        void **grown = realloc(live, capacity * sizeof *live);
+        if (grown) {
+            live = grown;
+            live_capacity = capacity;
+        } else {
+            ok = 0;
+        }
+    }
+    if (ok) live[n_live++] = c;
+    pthread_mutex_unlock(&live_lock);
+    return ok;
+}
+
+static void live_remove(const void *c)
+{
+    pthread_mutex_lock(&live_lock);
+    size_t i = live_index(c);
+    if (i < n_live) live[i] = live[--n_live];
+    pthread_mutex_unlock(&live_lock);
+}
 
 void *fmi2_new_instance(size_t size, fmi2String instance_name, fmi2Type fmu_type,
                         const fmi2CallbackFunctions *functions, fmi2Boolean logging_on)
@@ -37,14 +79,28 @@ void *fmi2_new_instance(size_t size, fmi2String instance_name, fmi2Type fmu_type
         fmi2_free_instance(c);
         return NULL;
     }
+    if (!live_add(c)) {
+        LOG_ERROR(c, "fmi2Instantiate: out of memory");
+        fmi2_free_instance(c);
+        return NULL;
+    }
     return c;
 }
 
 void fmi2_free_instance(fmi2Component component)
 {
     Fmi2Instance *c = component;
+    live_remove(c);
     free(c->instance_name);
     free(c);
+}
+
+int fmi2_is_live(fmi2Component component)
+{
+    pthread_mutex_lock(&live_lock);
+    size_t i = live_index(component);
+    pthread_mutex_unlock(&live_lock);
+    return component && i < n_live;
 }
 
 /* ----------------------------------------------------------------- logging -- */
@@ -153,6 +209,16 @@ int fmi2_known_vr(fmi2Component c, const char *fn, const char *type, fmi2ValueRe
     if (vr < n) return 1;
     LOG_ERROR(c, "%s: unknown value reference %u (this FMU has %zu %s variables)", fn, vr, n,
               type);
+    return 0;
+}
+
+int fmi2_finite_output(fmi2Component component, const char *name, fmi2Real value)
+{
+    Fmi2Instance *c = component;
+    if (isfinite(value)) return 1;
+    LOG_ERROR(c, "fmi2GetReal: %s = %g at t = %.9g s is not finite: the unit's computation "
+              "diverged", name, value, c->progress->time);
+    c->progress->state = ST_ERROR;
     return 0;
 }
 

@@ -63,6 +63,11 @@ FMI2_INTERNAL void *fmi2_new_instance(size_t size, fmi2String instance_name, fmi
 /* Free what fmi2_new_instance allocated. */
 FMI2_INTERNAL void fmi2_free_instance(fmi2Component c);
 
+/* 1 if c was made by fmi2_new_instance and not freed since: fmi2FreeInstance does nothing
+ * for any other pointer (a second fmi2FreeInstance of one instance must not crash the host;
+ * FMI 2.0's fmi2FreeInstance has no status to report it). */
+FMI2_INTERNAL int fmi2_is_live(fmi2Component c);
+
 /* The printf-style message through the host's logger: always for a status other than fmi2OK,
  * else if logging is on (fmi2Instantiate, fmi2SetDebugLogging). Nothing for c NULL. */
 FMI2_INTERNAL void fmi2_log(fmi2Component c, fmi2Status status, const char *category,
@@ -93,6 +98,10 @@ FMI2_INTERNAL int fmi2_step_allowed(fmi2Component c, fmi2Real t, fmi2Real h);
 /* 1 if vr is one of the n variables of this type (Real, Integer...); else 0, logged. */
 FMI2_INTERNAL int fmi2_known_vr(fmi2Component c, const char *fn, const char *type,
                                 fmi2ValueReference vr, size_t n);
+
+/* 1 if `value`, the value of Real variable `name` that fmi2GetReal is about to return, is
+ * finite; else 0, logged, and c in the error state (a unit never hands out NaN or inf). */
+FMI2_INTERNAL int fmi2_finite_output(fmi2Component c, const char *name, fmi2Real value);
 
 /* 1 if `value`, set to Real variable `name`, is finite; else 0, logged. */
 FMI2_INTERNAL int fmi2_finite_real(fmi2Component c, const char *fn, const char *name,

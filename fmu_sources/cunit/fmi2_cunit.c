@@ -136,7 +136,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component component)
 {
     CUnitInstance *c = component;
-    if (c) free_instance(c);
+    if (fmi2_is_live(c)) free_instance(c);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined,
@@ -212,7 +212,10 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
         c->core->stale = 0;
     }
     if (!all_known(c, "fmi2GetReal", "Real", vr, nvr, u->vars.n_real)) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) value[i] = c->reals[vr[i]];
+    for (size_t i = 0; i < nvr; i++) {
+        value[i] = c->reals[vr[i]];
+        if (!fmi2_finite_output(c, u->vars.real_names[vr[i]], value[i])) return fmi2Error;
+    }
     return fmi2OK;
 }
 

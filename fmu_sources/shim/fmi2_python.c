@@ -285,7 +285,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component component)
 {
     Instance *c = component;
-    if (!c) return;
+    if (!fmi2_is_live(c)) return; /* NULL, or freed before */
     PyGILState_STATE gil = PyGILState_Ensure();
     if (c->slave && !(c->progress.state & ST_TERMINATED)) {
         PyObject *r = PyObject_CallMethod(c->slave, "terminate", NULL);
@@ -377,6 +377,7 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
     for (size_t i = 0; i < nvr; i++) {
         if (!fmi2_known_vr(c, "fmi2GetReal", "Real", vr[i], c->n_reals)) return fmi2Error;
         value[i] = reals[vr[i]];
+        if (!fmi2_finite_output(c, c->real_names[vr[i]], value[i])) return fmi2Error;
     }
     return fmi2OK;
 }
