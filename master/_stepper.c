@@ -63,6 +63,7 @@ typedef struct {
     int32_t failure;   /* out: RUN_* */
     int32_t failed_unit, failed_call, failed_status;
     int64_t failed_t_ns, failed_output;
+    int64_t busy_unit; /* out: the unit being stepped now (read by another thread), -1 none */
 } Plan;
 
 static double now_s(void) {
@@ -106,6 +107,7 @@ static int get_outputs(Plan *p, int64_t i) {
 static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
     Unit *u = &p->units[i];
     double t_s = (double)t_ns / 1e9, t0 = now_s();
+    p->busy_unit = i;
     gather(u);
     if (!set_inputs(p, i)) return 0;
     u->t = t_s;

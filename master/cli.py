@@ -6,6 +6,7 @@ Exit codes: 0 ok, 1 the simulation failed, 2 bad usage or a bad scenario / file.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -127,6 +128,10 @@ def _run(args, app: Application) -> int:
         if summary is not None:
             print(f"cosim run: wrote what ran until then to {summary.output} "
                   f"({summary.simulated_s:.4f} s simulated)", file=sys.stderr)
+        if getattr(exc, "abandoned", False):  # a unit still runs in the stepping thread:
+            sys.stdout.flush()  # end the process without waiting for it
+            sys.stderr.flush()
+            os._exit(EXIT_FAILED)
         return EXIT_FAILED
     print_summary(summary, console)
     if app.report is not None:

@@ -128,10 +128,95 @@ def _on_interrupt(handler):
         signal.signal(signal.SIGINT, previous)
 
 
-def _stop_on_interrupt(sim: Simulation):
-    """Ctrl-C asks the run to stop after the current step (a KeyboardInterrupt raised inside
-    an FMU's Python code would only make that unit fail)."""
-    return _on_interrupt(lambda: setattr(sim, "stop_requested", True))
+# After Ctrl-C, how long a unit's step may go on before the run abandons it: the interrupt is
+# honoured within about this (plus closing the recording) even inside one long doStep.
+ABANDON_AFTER_S = 0.3
+
+
+class _Gate:
+    """Lets the stepping thread's observer calls through until the run is abandoned; then
+    none, so that the recording can be closed while a unit still holds that thread."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.closed = False
+
+    def wrap(self, observer) -> "_Gated":
+        return _Gated(observer, self)
+
+    def close(self) -> None:
+        with self.lock:  # waits for an observer call in progress
+            self.closed = True
+
+
+class _Gated:
+    """An observer whose calls pass its gate (its methods as the wrapped one has them)."""
+
+    def __init__(self, observer, gate: _Gate):
+        self._observer, self._gate = observer, gate
+
+    def __getattr__(self, name):
+        method = getattr(self._observer, name)  # AttributeError: the observer has none
+
+        def gated(*args):
+            with self._gate.lock:
+                if not self._gate.closed:
+                    return method(*args)
+            return None
+        return gated
+
+
+def _initialize_and_run(sim: Simulation, stop_time: float, stop_ns: int) -> None:
+    try:
+        sim.initialize(stop_time)
+    except FmiCallError as exc:
+        raise SimulationError(f"initialization failed: {exc}", exc.unit, 0.0) from exc
+    sim.run(stop_ns)
+
+
+def _step_guarded(sim: Simulation, gate: _Gate, stop_time: float, stop_ns: int) -> None:
+    """Initialize and run in a stepping thread while this one waits for it and takes Ctrl-C:
+    the run stops after the current step or batch, or, if a unit's step does not return within
+    ABANDON_AFTER_S, the run is abandoned (its observers see no more; SimulationError with
+    ``abandoned`` set: the units cannot be freed while that thread is inside one)."""
+    if threading.current_thread() is not threading.main_thread():  # no signals here
+        _initialize_and_run(sim, stop_time, stop_ns)
+        return
+    outcome: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            _initialize_and_run(sim, stop_time, stop_ns)
+        except BaseException as exc:  # noqa: BLE001 - handed to the waiting thread
+            outcome.append(exc)
+
+    pressed: list[float] = []
+
+    def interrupt() -> None:
+        sim.stop_requested = True
+        pressed.append(time.monotonic())
+
+    worker = threading.Thread(target=work, name="cosim-stepping", daemon=True)
+    with _on_interrupt(interrupt):
+        worker.start()
+        while worker.is_alive():
+            worker.join(0.02)
+            if pressed and worker.is_alive() and time.monotonic() - pressed[0] > ABANDON_AFTER_S:
+                _abandon(sim, gate)
+    if outcome:
+        raise outcome[0]
+
+
+def _abandon(sim: Simulation, gate: _Gate) -> None:
+    gate.close()
+    busy = sim.busy_unit()
+    where = f"unit {busy}" if busy else "a unit"
+    error = SimulationError(
+        f"interrupted by the user at t = {sim.t_ns / NS:.9g} s; {where} did not return from "
+        f"its step within {ABANDON_AFTER_S} s and was abandoned (the recording holds the steps "
+        "completed before)", busy, sim.t_ns / NS)
+    error.abandoned = True
+    raise error
 
 
 def _unexpected(exc: Exception) -> SimulationError:
@@ -161,8 +246,9 @@ def output_problems(output: Path) -> list[str]:
 
 
 def _finish(sim, recorder, observers, units, error) -> None:
-    """Close the recording (with the run's status) and free the units. A recording that
-    cannot be written (a full disk) is removed, not left unreadable: SimulationError."""
+    """Close the recording (with the run's status) and free the units (not those of an
+    abandoned run: its stepping thread is still inside one). A recording that cannot be
+    written (a full disk) is removed, not left unreadable: SimulationError."""
     if sim is None:
         recorder.discard()
         for unit in units.values():
@@ -180,7 +266,8 @@ def _finish(sim, recorder, observers, units, error) -> None:
                               + (f"; the run had failed before: {error}" if error else ""),
                               None, sim.t_ns / NS) from None
     finally:
-        sim.close()
+        if not getattr(error, "abandoned", False):
+            sim.close()
 
 
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
@@ -216,16 +303,12 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     units = {}
     error: BaseException | None = None
     sim = None
+    gate = _Gate()
     try:
         for name in scenario.model.units:
             units[name] = FmuUnit(system.descriptions[name], name)
-        sim = Simulation(system, units, observers, engine)
-        with _stop_on_interrupt(sim):
-            try:
-                sim.initialize(scenario.model.stop_time)
-            except FmiCallError as exc:
-                raise SimulationError(f"initialization failed: {exc}", exc.unit, 0.0) from exc
-            sim.run(stop_ns)
+        sim = Simulation(system, units, [gate.wrap(obs) for obs in observers], engine)
+        _step_guarded(sim, gate, scenario.model.stop_time, stop_ns)
     except SimulationError as exc:
         error = exc
     except KeyboardInterrupt:

@@ -131,6 +131,7 @@ class Simulation:
         # set by a signal handler (Ctrl-C): stop after the current step (Python loop) or batch
         # (native loop, about BATCH_WALL_S of wall time)
         self.stop_requested = False
+        self._busy: str | None = None  # the unit in a call of the Python loop
         self._routes: dict[str, list[_Route]] = {}
         self._stepper = None
         self._prepare()
@@ -375,7 +376,9 @@ class Simulation:
                     self._gather(name)
                     unit.set_inputs()
                     t1 = clock()
+                    self._busy = name
                     unit.do_step(t_ns / NS, h_s)
+                    self._busy = None
                     do_step_s[name] += clock() - t1
                     unit.get_outputs()
                     for other, other_name in refresh:
@@ -403,6 +406,12 @@ class Simulation:
         finally:
             self.t_ns = t_ns
             self.timing.calls += calls
+
+    def busy_unit(self) -> str | None:
+        """The unit whose step is running now (read from another thread), or None."""
+        if self._stepper:
+            return self._stepper.busy_unit()
+        return self._busy
 
     def close(self) -> None:
         for unit in self.units.values():

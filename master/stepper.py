@@ -48,7 +48,8 @@ class _Plan(ctypes.Structure):
                 ("calls", ctypes.c_int64),
                 ("failure", ctypes.c_int32), ("failed_unit", ctypes.c_int32),
                 ("failed_call", ctypes.c_int32), ("failed_status", ctypes.c_int32),
-                ("failed_t_ns", ctypes.c_int64), ("failed_output", ctypes.c_int64)]
+                ("failed_t_ns", ctypes.c_int64), ("failed_output", ctypes.c_int64),
+                ("busy_unit", ctypes.c_int64)]
 
 
 class StepperBuildError(ToolchainError):
@@ -154,10 +155,17 @@ class NativeStepper:
             raise ValueError(f"a batch holds 1 to {self.max_rows} base steps, got {n_steps}")
         for c, unit in zip(self._c_units, self.units):
             c.t = unit.t
+        self._plan.busy_unit = -1
         rows = self._lib.cosim_run_steps(self._plan_ref, t_ns, n_steps)
+        self._plan.busy_unit = -1
         for c, unit in zip(self._c_units, self.units):
             unit.t = c.t
         return rows
+
+    def busy_unit(self) -> str | None:
+        """The unit being stepped by a batch running in another thread, or None."""
+        index = self._plan.busy_unit
+        return self.order[index] if 0 <= index < len(self.order) else None
 
     @property
     def failure(self) -> int:

@@ -235,11 +235,11 @@ def test_ctrl_c_leaves_readable_mcap_and_exits_1(tmp_path, fmu_dir):
               f"sys.exit(cli.main(['run', '{path}', '-o', '{out}']))")
     proc = subprocess.Popen([sys.executable, "-c", script],
                             cwd=fmu_dir.parent, env=env, stderr=subprocess.PIPE, text=True)
+    part = out.with_name(out.name + ".part")
     deadline = time.time() + 60
-    while not (out.with_name(out.name + ".part").exists() or out.exists()):
+    while not part.exists() or part.stat().st_size < 100_000:  # steps are being recorded
         assert time.time() < deadline and proc.poll() is None, proc.stderr.read()
         time.sleep(0.1)
-    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == EXIT_FAILED, err
