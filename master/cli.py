@@ -15,7 +15,7 @@ from typing import Callable
 from master.fmu import FmuDescription, FmuLoadError
 from master.scenario import ScenarioError, load_scenario
 from master.schedule import SimulationError
-from master.system import build_system
+from master.system import build_system, scenario_problems
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -179,7 +179,9 @@ def _validate(args, app: Application) -> int:
     try:
         scenario = load_scenario(path, args.overrides)
     except ScenarioError as exc:
-        _print_problems(exc.problems)
+        problems = scenario_problems(exc, app.fmu_search())
+        _print_problems(problems)
+        print(f"{len(problems)} problem(s) in {args.scenario}", file=sys.stderr)
         return EXIT_USAGE
     _, problems = build_system(scenario, app.fmu_search())
     problems += app.check(scenario) if app.check is not None else []

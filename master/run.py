@@ -19,7 +19,7 @@ from master.recorder import McapRecorder, RecordingBusyError
 from master.scenario import NS, ScenarioError, load_scenario, to_ns
 from support.yamlsource import Problem
 from master.schedule import Simulation, SimulationError
-from master.system import require_system
+from master.system import require_system, scenario_problems
 from master.viewer import viewer_channels
 
 
@@ -282,7 +282,10 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     ``check(scenario)``: more problems of the scenario, reported with the master's."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
-    scenario = load_scenario(path, overrides)
+    try:
+        scenario = load_scenario(path, overrides)
+    except ScenarioError as exc:
+        raise ScenarioError(scenario_problems(exc, list(fmu_search))) from None
     output = Path(output) if output else Path("runs") / f"{scenario.model.name}.mcap"
     problems = [Problem("-o", None, str(output), p) for p in output_problems(output)]
     problems += check(scenario) if check is not None else []

@@ -29,8 +29,8 @@ from typing import Annotated, Any, Union
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from support.yamlsource import (Problem, YamlSourceError, dotted, line_of, load_yaml,
-                               load_yaml_text, pydantic_problems)
+from support.yamlsource import (Problem, YamlSourceError, dotted, in_document, line_of,
+                               load_yaml, load_yaml_text, pydantic_problems)
 
 Scalar = Union[bool, int, float, str]
 NS = 1_000_000_000  # the scheduler counts time in integer nanoseconds
@@ -58,10 +58,16 @@ Instant = Annotated[float, AfterValidator(lambda s: _on_the_grid(s, 0))]  # >= 0
 
 
 class ScenarioError(ValueError):
-    """A scenario that cannot run; ``problems`` lists every :class:`Problem`."""
+    """A scenario that cannot run; ``problems`` lists every :class:`Problem`. A schema error
+    also carries ``salvaged``: the scenario without the parts the schema refused (None when
+    too little is left), on which the checks against the FMUs still run (see
+    :func:`master.system.scenario_problems`), with ``dropped_units``, the units it lost."""
 
-    def __init__(self, problems: list["Problem"]):
+    def __init__(self, problems: list["Problem"], salvaged: "Scenario | None" = None,
+                 dropped_units: frozenset[str] = frozenset()):
         self.problems = problems
+        self.salvaged = salvaged
+        self.dropped_units = dropped_units
         super().__init__("\n".join(str(p) for p in problems))
 
 
@@ -175,12 +181,62 @@ def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None 
         raise ScenarioError([exc.problem()]) from None
     for assignment in overrides:
         apply_override(data, assignment)
+    text = text if text is not None else path.read_text()
     try:
         model = ScenarioModel.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(pydantic_problems(path, document, exc)) from None
-    return Scenario(model, path, document, text if text is not None else path.read_text(),
-                    list(overrides))
+        salvaged, dropped = _salvage(data, exc)
+        raise ScenarioError(pydantic_problems(path, document, exc),
+                            salvaged and Scenario(salvaged, path, document, text, list(overrides)),
+                            dropped) from None
+    return Scenario(model, path, document, text, list(overrides))
+
+
+# ---- what the schema accepted of a scenario it refused ------------------------------------------
+
+_UNIT_DEFAULTS = {"decimation", "parameters", "inputs"}  # keys of a unit that have a default
+_TOP_DEFAULTS = {"description", "base_step", "connections", "auto_connect", "events", "viewer"}
+
+
+def _salvage(data: dict, exc: ValidationError) -> tuple["ScenarioModel | None", frozenset]:
+    """``data`` without what the schema refused: a bad parameter, decimation, list item or
+    optional key is left out, a bad input value becomes 0 (so the input still counts as given),
+    a unit with a bad step or FMU or none is left out. (None, ...) when a required top-level
+    key (name, stop_time, units) is wrong: then nothing is left to check."""
+    import copy
+
+    data = copy.deepcopy(data)
+    dropped_units, drop_items = set(), set()
+    for error in exc.errors():
+        loc = in_document(data, error["loc"])
+        if error["type"] == "missing" and error["loc"][:1] == ("units",):
+            loc = tuple(error["loc"][:2])  # the unit lacks fmu or step
+        head = loc[:1]
+        if head == ("units",) and len(loc) >= 2 and isinstance(data["units"], dict):
+            unit = data["units"][loc[1]]
+            if len(loc) >= 4 and loc[2] == "inputs":
+                unit["inputs"][loc[3]] = 0.0
+            elif len(loc) >= 4 and loc[2] == "parameters":
+                del unit["parameters"][loc[3]]
+            elif len(loc) >= 3 and (loc[2] in _UNIT_DEFAULTS or loc[2] not in ("fmu", "step")):
+                del unit[loc[2]]
+            else:
+                dropped_units.add(loc[1])
+        elif head in (("events",), ("connections",)) and len(loc) >= 2:
+            drop_items.add(loc[:2])
+        elif len(loc) >= 1 and (loc[0] in _TOP_DEFAULTS or loc[0] not in ScenarioModel.model_fields):
+            data.pop(loc[0], None)
+        else:
+            return None, frozenset()
+    for unit in dropped_units:
+        data["units"].pop(unit, None)
+    for key, index in sorted(drop_items, reverse=True):
+        if isinstance(data.get(key), list):
+            del data[key][index]
+    try:
+        return ScenarioModel.model_validate(data), frozenset(dropped_units)
+    except ValidationError:
+        return None, frozenset()
 
 
 # ---- time grid ---------------------------------------------------------------------------------

@@ -372,3 +372,23 @@ def require_system(scenario: Scenario, fmu_search: list[Path], problems=()) -> S
     if found or problems:
         raise ScenarioError([*problems, *found])
     return system
+
+
+def scenario_problems(error: ScenarioError, fmu_search: list[Path]) -> list[Problem]:
+    """Every problem of a scenario the schema refused: the schema's, then those the checks
+    against the FMUs find in what it accepted (``error.salvaged``), so that fixing the first
+    does not reveal more. Problems that only follow from a unit left out (a connection to it,
+    an input it fed) are not repeated."""
+    problems = list(error.problems)
+    if error.salvaged is None:
+        return problems
+    _, found = build_system(error.salvaged, fmu_search)
+    lost = error.dropped_units
+
+    def follows_from_a_lost_unit(problem: Problem) -> bool:
+        text = f" {problem.message}"
+        return bool(lost) and ("is not connected" in text or any(
+            mark in text for u in lost for mark in (f"no unit {u!r}", f" {u}.", f"'{u}.")))
+
+    problems += [p for p in found if not follows_from_a_lost_unit(p)]
+    return sorted(problems, key=lambda p: (p.line is None, p.line or 0))

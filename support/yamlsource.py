@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -150,17 +151,41 @@ class Problem:
 
 
 def pydantic_problems(path: Path, document, exc) -> list[Problem]:
-    """A pydantic ValidationError of ``document`` as Problems with their lines."""
-    problems = []
+    """A pydantic ValidationError of ``document`` as Problems with their lines. The errors of
+    one value against each branch of a union (``x.float``, ``x.list[float]``) are one problem
+    saying what each branch expected."""
+    by_key: dict[str, tuple[int | None, list[str], str]] = {}
     for error in exc.errors():
-        loc = tuple(p for p in error["loc"] if not str(p).startswith("function-"))
+        loc = tuple(p for p in error["loc"] if not _SCHEMA_TAG.fullmatch(str(p)))
         message = error["msg"].removeprefix("Value error, ")
+        got = ""
         if error["type"] == "extra_forbidden":
             message = "unknown key"
         elif error["type"] == "missing":
             message = "missing key"
         elif "input" in error and error["type"] != "value_error":
-            message = f"{message} (got {error['input']!r})"
-        problems.append(Problem(str(path), line_of(document, loc), dotted(loc) or "<top>",
-                                message))
-    return problems
+            got = f" (got {error['input']!r})"
+        key = dotted(loc) or "<top>"
+        line, messages, _ = by_key.setdefault(key, (line_of(document, loc), [], got))
+        if message not in messages:
+            messages.append(message)
+    return [Problem(str(path), line, key, " or ".join(messages) + got)
+            for key, (line, messages, got) in by_key.items()]
+
+
+# what pydantic adds to an error's location besides the keys: the branch of a union
+# (``float``, ``list[float]``) or a validator (``function-after[...]``)
+_SCHEMA_TAG = re.compile(r"(float|int|str|bool|(list|dict|union|tagged-union|literal)\[.*\]"
+                         r"|function-.*)")
+
+
+def in_document(document, loc: tuple) -> tuple:
+    """The longest prefix of ``loc`` that names an element of ``document``."""
+    node, found = document, ()
+    for key in loc:
+        if isinstance(node, dict) and key in node or \
+                isinstance(node, list) and isinstance(key, int) and 0 <= key < len(node):
+            node, found = node[key], found + (key,)
+        else:
+            break
+    return found

@@ -63,3 +63,52 @@ def test_each_system_problem_names_file_line_key(tmp_path, fmu_dir, case):  # no
     line = line_of(text, needle)
     assert any(p == f"{path}:{line}: {expected}" or p.startswith(f"{path}:{line}: {expected}")
                for p in problems), problems
+
+
+# A scenario with schema errors of every kind the schema knows (a top-level key, a unit's step,
+# decimation and unknown key, an input value, a connection, an event time) and system errors
+# behind them (a parameter's length, a connection's variable, an event's variable), and the
+# same scenario with only its schema errors fixed.
+SCHEMA_AND_SYSTEM = CHAIN.replace("stop_time: 0.05", "stop_time: 0.05\ncolour: red").replace(
+    "parameters: {mode: computed_torque}", "parameters: {mode: computed_torque, kp: [1, 2]}"
+).replace("drives: {fmu: ideal_drives.fmu, step: 1.0e-3}",
+          "drives: {fmu: ideal_drives.fmu, step: fast}").replace(
+    "drivetrain: {fmu: drivetrain.fmu, step: 1.0e-3}",
+    "drivetrain: {fmu: drivetrain.fmu, step: 1.0e-3, decimation: 0, size: 3}").replace(
+    "inputs: {f_ext: [0, 0, 0, 0, 0, 0]}", "inputs: {f_ext: high}").replace(
+    "  - mechanics.qd -> controller.qd_meas\n",
+    "  - mechanics.qd -> controller.qd_meas\n  - mechanics.qd -> controller.nothing\n  - 5\n"
+) + """events:
+  - {time: 0.01, set: controller.nope, value: 3}
+  - {time: -1, set: "controller.kp[1]", value: 3}
+"""
+SCHEMA_FIXED = SCHEMA_AND_SYSTEM.replace("\ncolour: red", "").replace(
+    "step: fast", "step: 1.0e-3").replace(", decimation: 0, size: 3", "").replace(
+    "f_ext: high", "f_ext: [0, 0, 0, 0, 0, 0]").replace("  - 5\n", "").replace(
+    "time: -1", "time: 0.02")
+
+
+def test_schema_errors_do_not_hide_the_system_errors(tmp_path, fmu_dir):  # noqa: F811
+    """Every problem at once: the checks against the FMUs run on what the schema accepted, so
+    fixing the schema's problems reveals no new one (each reported problem is at its line)."""
+    from master.scenario import ScenarioError, load_scenario
+    from master.system import scenario_problems
+
+    bad = write(tmp_path, SCHEMA_AND_SYSTEM, "bad.yaml")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(bad)
+    reported = {(p.line, p.key, p.message) for p in scenario_problems(info.value, [fmu_dir])}
+    fixed = write(tmp_path, SCHEMA_FIXED, "bad.yaml")  # same lines: one file, two versions
+    assert SCHEMA_FIXED.count("\n") == SCHEMA_AND_SYSTEM.count("\n") - 2  # colour, the 5
+    remaining = problems_of(fixed, fmu_dir)
+    assert len(remaining) == 3, remaining  # kp's length, controller.nothing, controller.nope
+    shift = {"kp": 1, "nothing": 1, "nope": 2}  # lines removed above each in the fixed file
+    for text in remaining:
+        line, key, message = text.split(": ", 1)[0].rsplit(":", 1)[1], *text.split(": ", 2)[1:]
+        word = next(w for w in shift if w in message)
+        assert (int(line) + shift[word], key, message) in reported, (text, reported)
+    schema_keys = {"colour", "units.drives.step", "units.drivetrain.decimation",
+                   "units.drivetrain.size", "units.mechanics.inputs.f_ext", "connections[3]",
+                   "events[1].time"}
+    assert schema_keys <= {key for _, key, _ in reported}
+    assert len(reported) == len(schema_keys) + 3  # nothing that follows from the drives left out
