@@ -87,6 +87,7 @@ class Variable:
     unit: str | None
     start: str | None
     description: str
+    items: tuple[tuple[str, int], ...] = ()  # an Enumeration's (item name, value) pairs
 
 
 def start_value(var: Variable):
@@ -170,7 +171,9 @@ class FmuDescription:
         self.variables: dict[str, Variable] = {
             v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
                              v.unit or (v.declaredType.unit if v.declaredType else None),
-                             v.start, v.description or "")
+                             v.start, v.description or "",
+                             tuple((item.name, int(item.value)) for item in
+                                   (v.declaredType.items if v.declaredType else [])))
             for v in md.modelVariables}
         inputs = [v for v in md.modelVariables if v.causality == "input"]
         self.direct: dict[str, set[str]] = {}

@@ -80,6 +80,18 @@ def _parse_endpoint(text: str) -> tuple[str, str] | None:
 INT32 = (-2**31, 2**31 - 1)  # fmi2Integer is a C int
 
 
+def typed_value(var, value) -> tuple[object, str | None]:
+    """A scenario's value for the FMI variable ``var``: (the value to set, None), or (None,
+    why it does not fit). An Enumeration also takes the name of one of its items."""
+    items = dict(var.items)
+    if var.type == "Enumeration" and isinstance(value, str):
+        if value in items:
+            return items[value], None
+        return None, (f"expected an Enumeration item ({', '.join(items) or 'none declared'}) "
+                      f"or its value, got {value!r}")
+    return value, value_type_problem(var.type, value)
+
+
 def value_type_problem(type_: str, value) -> str | None:
     """Why a scenario's value does not fit an FMI variable of type ``type_`` (Real, Integer,
     Enumeration, Boolean, String); None when it fits."""
@@ -154,7 +166,8 @@ class _Builder:
                     if var.causality not in ("parameter", "input"):
                         self.problem(loc, f"{scalar} is an {var.causality}, not a parameter")
                         break
-                    if (message := value_type_problem(var.type, v)) is not None:
+                    v, message = typed_value(var, v)
+                    if message is not None:
                         self.problem(loc, message)
                         break
                     # an input given as a parameter (--set) is that input's constant value
@@ -170,7 +183,8 @@ class _Builder:
                     if var.causality != "input":
                         self.problem(loc, f"{scalar} is not an input")
                         break
-                    if (message := value_type_problem(var.type, v)) is not None:
+                    v, message = typed_value(var, v)
+                    if message is not None:
                         self.problem(loc, f"{scalar}: {message}")
                         break
                     inputs[name][scalar] = v
@@ -388,14 +402,15 @@ class _Builder:
                 self.problem(loc, f"{unit}.{var} is a {v.variability} {v.causality}; events set "
                              "inputs or tunable parameters")
                 continue
-            if (message := value_type_problem(v.type, event.value)) is not None:
+            value, message = typed_value(v, event.value)
+            if message is not None:
                 self.problem(("events", i, "value"), f"{unit}.{var}: {message}")
                 continue
             t_ns = to_ns(event.time)
             if t_ns % steps[unit]:
                 self.problem(("events", i, "time"), f"t = {event.time:g} s is not a "
                              f"communication point of {unit} (step {steps[unit] / 1e9:g} s)")
-            out.append((t_ns, unit, var, event.value))
+            out.append((t_ns, unit, var, value))
         return sorted(out, key=lambda e: e[0])
 
 

@@ -139,7 +139,7 @@ units:
 events:
   - {{time: 0.5, set: through.label_in, value: hello}}
   - {{time: 0.5, set: through.flag_in, value: false}}
-  - {{time: 0.5, set: through.mode_in, value: 3}}
+  - {{time: 0.5, set: through.mode_in, value: fast}}   # an Enumeration by its item
   - {{time: 0.5, set: through.n_in, value: -12}}
 """
     path = scenario(tmp_path, text)
@@ -151,6 +151,10 @@ events:
     assert "keeps the FMU's start value start label" in err
     code, _, err = cosim("validate", path, "--strict")
     assert code == EXIT_USAGE and err.count("is not connected: it keeps") == 4
+    code, _, err = cosim("validate", path, "--set", "through.mode_in=medium")
+    assert code == EXIT_USAGE
+    assert ("units.through.parameters.mode_in: expected an Enumeration item (off, slow, fast) "
+            "or its value, got 'medium'") in err
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set",
                          "through.x_in=2.0", "--set", "through.mode_in=1")
     assert code == EXIT_OK, err
