@@ -296,7 +296,7 @@ class _Builder:
         """What the FMUs' capability flags ask of the master: a fixed communication step
         (canHandleVariableCommunicationStepSize false with a declared step), one instance
         per process, known log categories."""
-        first_of: dict[Path, str] = {}
+        first_of: dict[str, str] = {}
         for name, unit in self.s.model.units.items():
             desc = self.desc.get(name)
             if desc is None:
@@ -307,7 +307,7 @@ class _Builder:
                              "communication step (canHandleVariableCommunicationStepSize="
                              f"false) and declares a step of {desc.default_step:g} s; expected "
                              f"step: {desc.default_step:g}, got {unit.step:g}")
-            key = desc.path.resolve()
+            key = desc.guid  # the same FMU, also as a copy under another name
             if desc.only_once and key in first_of:
                 self.problem(("units", name, "fmu"), f"{desc.path.name} can be instantiated "
                              "only once per process (canBeInstantiatedOnlyOncePerProcess="
