@@ -1,9 +1,12 @@
 """MCAP recorder: an observer of the scheduler (docs/architecture.md, MCAP contract).
 
-- One channel per unit instance, ``/<instance>``, one message per (decimated) communication
-  point carrying all its Real outputs, arrays grouped (``q: [6 values]``). Encoding: ROS 2 CDR
-  with a ``ros2msg`` schema of float64 fields, which Foxglove and PlotJuggler read without
-  plugins; a message is a 4-byte header plus the doubles, so recording at 10 kHz stays cheap.
+- One channel per unit instance with outputs, ``/<instance>``, one message per (decimated)
+  communication point carrying all its outputs, arrays grouped (``q: [6 values]``). Encoding:
+  ROS 2 CDR with a ``ros2msg`` schema of float64 fields (Reals), then int32 (Integers,
+  Enumerations), bool and string fields, which Foxglove and PlotJuggler read without plugins;
+  a unit with Real outputs only is a 4-byte header plus the doubles, so recording at 10 kHz
+  stays cheap.
+- ``/log``: the FMUs' log messages (rcl_interfaces/msg/Log), written when the run ends.
 - log_time = publish_time = simulated time in ns from 0.
 - Metadata: the resolved scenario, FMU GUIDs and hashes, versions, wall-clock start, and at the
   end the run's status, reason and timings. The scenario YAML is attached.
@@ -29,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from master.fmu import STATUS_NAMES
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
 
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
@@ -53,8 +57,6 @@ LOG_LEVELS = {"fmi2OK": 20, "fmi2Warning": 30, "fmi2Discard": 30, "fmi2Error": 4
 
 def encode_log(t_ns: int, unit: str, record) -> bytes:
     """One FMU log message as rcl_interfaces/msg/Log in CDR."""
-    from master.fmu import STATUS_NAMES
-
     status = STATUS_NAMES.get(record.status, "fmi2OK")
     text = f"[{record.category}] {record.message}" if record.category else record.message
     parts, offset = [CDR_HEADER], 0
