@@ -417,3 +417,20 @@ connections: [counter.count -> sink.u]
     messages = results["python"][1]
     assert {m[0] for m in messages} == {"/counter", "/fast"} | ({"/late", "/log"} if failing
                                                                 else set())
+
+
+def test_boolean_and_string_inputs_from_the_command_line(tmp_path, cosim, fmus):
+    path = scenario(tmp_path, f"""
+name: set
+stop_time: 0.3
+units:
+  through: {{fmu: {fmus['feedthrough']}, step: 0.1}}
+""")
+    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set", "through.flag_in=false",
+                         "--set", "through.label_in=from the command line")
+    assert code == EXIT_OK, err
+    through = decoded(tmp_path / "r.mcap")["/through"]
+    assert set(field(through, "label_out")) == {"got from the command line"}
+    assert not field(through, "flag_out").any()  # its start value is true
+    code, _, err = cosim("validate", path, "--set", "through.flag_in=1")
+    assert code == EXIT_USAGE and "expected a Boolean value, got 1" in err
