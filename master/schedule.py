@@ -171,11 +171,15 @@ class Simulation:
                        any(c for _, _, c in rows))
                 for src, rows in by_source.items()]
         # feedthrough units to refresh after each unit steps, in Gauss-Seidel order
+        # (those with an input of any type connected from it that reaches an output directly)
+        direct = {name: {i for ins in sys.descriptions[name].direct.values() for i in ins}
+                  for name in self.units}
         self._refresh: dict[str, list[str]] = {}
         for name in self.units:
             self._refresh[name] = [
                 other for other in sys.order if other != name and any(
-                    r.src is self.units[name] and r.feeds_direct for r in self._routes[other])]
+                    l.src_unit == name and l.dst_var in direct[other]
+                    for l in sys.links_into(other))]
 
     @staticmethod
     def _set_input(unit: FmuUnit, var: str, value) -> None:
