@@ -210,11 +210,11 @@ def _step_guarded(sim: Simulation, gate: _Gate, stop_time: float, stop_ns: int) 
 def _abandon(sim: Simulation, gate: _Gate) -> None:
     gate.close()
     busy = sim.busy_unit()
-    where = f"unit {busy}" if busy else "a unit"
+    what = f"unit {busy} did not return from its call" if busy else "the run did not stop"
     error = SimulationError(
-        f"interrupted by the user at t = {sim.t_ns / NS:.9g} s; {where} did not return from "
-        f"its step within {ABANDON_AFTER_S} s and was abandoned (the recording holds the steps "
-        "completed before)", busy, sim.t_ns / NS)
+        f"interrupted by the user at t = {sim.t_ns / NS:.9g} s; {what} within "
+        f"{ABANDON_AFTER_S} s and was abandoned (the recording holds the steps completed "
+        "before)", busy, sim.t_ns / NS, interrupted=True)
     error.abandoned = True
     raise error
 
@@ -315,7 +315,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     except SimulationError as exc:
         error = exc
     except KeyboardInterrupt:
-        error = SimulationError("interrupted by the user during initialization")
+        error = SimulationError("interrupted by the user during initialization",
+                                interrupted=True)
     except Exception as exc:  # noqa: BLE001 - a bug must not leave the recording unfinished
         error = _unexpected(exc)
     finally:

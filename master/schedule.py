@@ -33,8 +33,9 @@ class SimulationError(RuntimeError):
     """The run stopped: a unit failed, produced a non-finite output, or was interrupted."""
 
     def __init__(self, message: str, unit: str | None = None, t: float | None = None,
-                 variable: str | None = None):
+                 variable: str | None = None, interrupted: bool = False):
         self.unit, self.t, self.variable = unit, t, variable
+        self.interrupted = interrupted  # by the user (Ctrl-C), not by the units
         super().__init__(message)
 
 
@@ -131,7 +132,7 @@ class Simulation:
         # set by a signal handler (Ctrl-C): stop after the current step (Python loop) or batch
         # (native loop, about BATCH_WALL_S of wall time)
         self.stop_requested = False
-        self._busy: str | None = None  # the unit in a call of the Python loop
+        self._busy: str | None = None  # the unit in a call (initialization, Python loop)
         self._routes: dict[str, list[_Route]] = {}
         self._stepper = None
         self._prepare()
@@ -186,6 +187,7 @@ class Simulation:
     def initialize(self, t_stop: float) -> None:
         sys = self.system
         for name, unit in self.units.items():
+            self._busy = name
             unit.instantiate()
             unit.setup_experiment(0.0, t_stop)
             for var, value in sys.parameters[name].items():
@@ -194,6 +196,7 @@ class Simulation:
         ready: set[tuple[str, str]] = set()
         for name in self._init_order(ready):
             unit = self.units[name]
+            self._busy = name
             self._gather(name)
             unit.set_inputs()
             unit.exit_initialization_mode()
@@ -203,6 +206,7 @@ class Simulation:
             self._gather(name)
             self.units[name].set_inputs()
             self.units[name].get_outputs()
+        self._busy = None
         for obs in self.observers:
             obs.on_start(self)
         for name in sys.order:
@@ -260,7 +264,7 @@ class Simulation:
             raise SimulationError(str(exc), exc.unit, exc.t) from exc
         except KeyboardInterrupt:
             raise SimulationError(f"interrupted by the user at t = {self.t_ns / NS:.9g} s",
-                                  None, self.t_ns / NS) from None
+                                  None, self.t_ns / NS, interrupted=True) from None
         finally:
             self.timing.wall_loop_s += time.perf_counter() - start
         return self.timing
@@ -408,7 +412,8 @@ class Simulation:
             self.timing.calls += calls
 
     def busy_unit(self) -> str | None:
-        """The unit whose step is running now (read from another thread), or None."""
+        """The unit whose call (initialization) or step is running now, read from another
+        thread; None between calls."""
         if self._stepper:
             return self._stepper.busy_unit()
         return self._busy

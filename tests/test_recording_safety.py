@@ -191,6 +191,12 @@ def test_recover_refuses_a_file_a_run_still_writes_and_one_with_nothing(tmp_path
     assert "no MCAP records to recover" in capsys.readouterr().err
 
 
+def _cpu_s(pid: int) -> float:
+    """The CPU time a process has used (all its threads), s."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
 def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir):  # noqa: F811
     """A mechanics step of 10^8 sub-steps takes minutes; Ctrl-C during it ends the run within
     the master's grace of 0.3 s (measured: 0.37 s from the signal to the exit on an idle
@@ -205,7 +211,10 @@ def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir)
     while not part.exists():  # the run has started: the recording is open
         assert time.time() < deadline and proc.poll() is None, proc.communicate()
         time.sleep(0.05)
-    time.sleep(1.0)  # well inside the first mechanics step
+    cpu_at_start = _cpu_s(proc.pid)
+    while _cpu_s(proc.pid) < cpu_at_start + 4.0:  # more than loading and initializing take:
+        assert proc.poll() is None, proc.communicate()  # inside the first mechanics step
+        time.sleep(0.1)
     sent = time.monotonic()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

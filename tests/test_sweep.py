@@ -348,3 +348,62 @@ def test_the_example_sweeps_expand(fmu_dir):
         counts[path.stem] = len(variants)
         assert len({tuple(v.overrides) for v in variants}) == len(variants)
     assert counts == {"friction_payload": 32, "gains_grid": 9}
+
+
+INTERRUPTED = """\
+name: interrupted
+scenario: {scenario}
+stop_time: 2.0
+axes:
+  controller.kp: [40.0, 60.0, 80.0, 100.0, 120.0, 140.0, 160.0, 180.0]
+"""
+
+
+@pytest.mark.parametrize("engine", [["--workers", "2"], ["--serial"]])
+def test_ctrl_c_on_a_sweep_keeps_what_finished_and_the_rerun_completes_it(
+        base, fmu_dir, tmp_path, engine):
+    """Ctrl-C at the terminal (SIGINT to the whole process group, Dask's workers included)
+    ends the sweep in well under a second (measured 0.34 s with Dask, 0.5-0.8 s serial;
+    asserted below 2 s on a loaded machine) with no traceback; the table marks each variant
+    that finished ok, the others interrupted; the same command then runs only those, and the
+    table equals an uninterrupted sweep's metric for metric."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    sweep = _write(tmp_path / "interrupted.yaml", INTERRUPTED.format(scenario=base))
+    out = tmp_path / "out"
+    script = ("import sys; from pathlib import Path; from cosim.app import cli, locations; "
+              f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
+              "locations.build_stale_fmus = lambda *_: []; "
+              "sys.exit(cli.main(sys.argv[1:]))")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-c", script, "sweep", str(sweep), "-o", str(out),
+                             *engine], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    deadline = time.time() + 120
+    while not list((out / "runs").glob("*.json")):
+        assert time.time() < deadline and proc.poll() is None, proc.communicate()
+        time.sleep(0.02)
+    sent = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    took = time.monotonic() - sent
+    assert proc.returncode == 1 and "Traceback" not in stdout + stderr, stderr
+    assert "interrupted" in stderr and took < 2.0, (took, stderr)
+    _, rows = read_results(out)
+    finished = {p.stem for p in (out / "runs").glob("*.json")}
+    assert len(rows) == 8 and 1 <= len(finished) < 8
+    for row in rows:
+        expected = ("ok", "") if row["key"] in finished else ("error", "interrupted")
+        assert (row["status"], row["reason"]) == expected, row
+
+    rerun = run_sweep(sweep, out, serial=True, fmu_search=[fmu_dir], progress=False)
+    fresh = run_sweep(sweep, tmp_path / "fresh", serial=True, fmu_search=[fmu_dir],
+                      progress=False)
+    assert rerun.ran == 8 - len(finished) and rerun.count("ok") == 8
+    metrics = fresh.metrics
+    assert metrics and [[r[m] for m in metrics] for r in rerun.rows] == \
+        [[r[m] for m in metrics] for r in fresh.rows]

@@ -591,6 +591,8 @@ def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, b
         except ScenarioError as exc:
             record["status"], record["reason"] = "failed", str(exc)
         except SimulationError as exc:
+            if exc.interrupted:  # Ctrl-C (a serial sweep): the sweep stops, no result
+                raise KeyboardInterrupt from None
             record["status"], record["reason"] = "failed", str(exc)
             summary = getattr(exc, "summary", None)
         record["reason"] = record["reason"].replace(str(scenario), job["scenario_label"])
@@ -760,12 +762,32 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         return
     n = workers or os.cpu_count() or 1
     # no dashboard; its HTTP server (health checks) on a free port, not the usual 8787
-    with dask.config.set(LOCAL_CLUSTER_CONFIG), \
-            LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                         dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
-                         silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as client:
-        yield client
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        with _sigint_ignored():
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None,
+                                   scheduler_kwargs={"dashboard_address": ":0"},
+                                   silence_logs=logging.ERROR)
+        with cluster, Client(cluster) as client:
+            yield client
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while the LocalCluster starts its worker processes, which keep that: a
+    Ctrl-C at the terminal (sent to every process of the group) reaches the client alone,
+    which stops the sweep (see run_sweep), not the workers in the middle of a variant."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 class _SerialEngine:
@@ -885,9 +907,11 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
         bar.advance(record)
 
     engine = _LazyEngine(sweep, text, on_done, out_dir, serial, client, scheduler, workers)
+    interrupted = False
+    plan = iter_plan(sweep, variants, fmu_search, base_file)
     try:
         with engine:
-            for item in iter_plan(sweep, variants, fmu_search, base_file):
+            for item in plan:
                 planned.append(item)
                 if item.key in seen:
                     continue
@@ -899,11 +923,36 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
                 else:
                     records[item.key] = record
             engine.finish()
+    except KeyboardInterrupt:
+        interrupted = True
+        with contextlib.suppress(KeyboardInterrupt):  # the table lists every variant
+            planned.extend(plan)
     finally:
         bar.close()
+        _stored_meanwhile(out_dir, planned, records)
         result = _write_results(sweep, out_dir, planned, records, engine.submitted,
-                                time.perf_counter() - start)
+                                time.perf_counter() - start,
+                                "interrupted" if interrupted else "not run")
+    if interrupted:
+        raise SweepInterrupted(result)
     return result
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a sweep: ``result`` is its table as far as it got (the variants not
+    finished have status error, reason interrupted, and run when the sweep runs again)."""
+
+    def __init__(self, result: "SweepResult"):
+        super().__init__("sweep interrupted")
+        self.result = result
+
+
+def _stored_meanwhile(out_dir: Path, planned: list[PlannedVariant], records: dict) -> None:
+    """Add the records of variants that workers stored in the sweep folder but the client has
+    not collected (the sweep stopped before it did)."""
+    for item in planned:
+        if item.key not in records and (record := _load_record(out_dir, item)) is not None:
+            records[item.key] = record
 
 
 def _known_record(out_dir: Path, item: PlannedVariant, retry_failed: bool) -> dict | None:
@@ -933,14 +982,18 @@ class _LazyEngine:
         self.stack = contextlib.ExitStack()
         self.engine = None
         self.submitted = 0
+        self.local_pids: list[int] = []
 
     def submit(self, item: PlannedVariant) -> None:
         if self.engine is None:
             if self.serial:
                 self.engine = _SerialEngine(self.sweep, self.text, self.on_done, self.out_dir)
             else:
-                client = self.client or self.stack.enter_context(
-                    dask_client(self.scheduler, self.workers))
+                client = self.client
+                if client is None:
+                    client = self.stack.enter_context(dask_client(self.scheduler, self.workers))
+                    if self.scheduler is None:  # our LocalCluster: its worker processes
+                        self.local_pids = list(client.run(os.getpid).values())
                 self.engine = _DaskEngine(client, self.sweep, self.text, self.on_done,
                                           self.out_dir)
         self.submitted += 1
@@ -954,11 +1007,22 @@ class _LazyEngine:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+            self._stop_local_workers()  # at once: what they run now is not waited for
         try:
             if exc_type is not None and self.engine is not None:
                 self.engine.cancel()
         finally:
             self.stack.close()
+
+    def _stop_local_workers(self) -> None:
+        """Kill the worker processes of the LocalCluster this sweep started (a variant they
+        run now is not stored, and runs again next time)."""
+        import signal
+
+        for pid in self.local_pids:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
 
 
 # ---- the table -----------------------------------------------------------------------------------
@@ -970,7 +1034,8 @@ def _metric_order(name: str) -> tuple:
 
 
 def _write_results(sweep: Sweep, out_dir: Path, planned: list[PlannedVariant],
-                   records: dict[str, dict], ran: int, wall_s: float) -> SweepResult:
+                   records: dict[str, dict], ran: int, wall_s: float,
+                   missing: str = "not run") -> SweepResult:
     parameters = list(sweep.model.axes)
     metric_names = sorted({m for r in records.values() for m in r.get("metrics", {})},
                           key=_metric_order)
@@ -978,7 +1043,7 @@ def _write_results(sweep: Sweep, out_dir: Path, planned: list[PlannedVariant],
                "reused", "worker", "task_s", "mcap", "overrides"]
     rows = []
     for item in planned:
-        record = records.get(item.key, {"status": "error", "reason": "not run"})
+        record = records.get(item.key, {"status": "error", "reason": missing})
         row = {"variant": item.variant.index, "key": item.short, "status": record["status"],
                "reason": record.get("reason", ""), **item.variant.params}
         row.update({c: record.get(c) for c in (*RUN_COLUMNS, "worker", "task_s", "mcap")})

@@ -9,6 +9,7 @@ Exit codes: 0 ok, 1 a variant failed (the others ran; see the table), 2 bad usag
 
 from __future__ import annotations
 
+import os
 import sys
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -57,7 +58,7 @@ def _sweep(args) -> int:
 
     from cosim.app.locations import build_stale_fmus
     from cosim.app.locations import fmu_search
-    from cosim.app.sweep import run_sweep
+    from cosim.app.sweep import SweepInterrupted, run_sweep
     from master.scenario import ScenarioError
 
     if args.workers is not None and args.workers < 1:
@@ -79,6 +80,8 @@ def _sweep(args) -> int:
         for problem in exc.problems:
             print(problem, file=sys.stderr)
         return EXIT_USAGE
+    except SweepInterrupted as stop:
+        _interrupted(stop.result)
     console = Console()
     ok, failed, error = (result.count(s) for s in ("ok", "failed", "error"))
     console.print(f"[bold]{len(result.rows)}[/] variants: {result.ran} run now, "
@@ -90,6 +93,18 @@ def _sweep(args) -> int:
             console.print(f"  variant {row['variant']} ({row['key']}): {row['status']}: "
                           f"{row['reason']}", markup=False, highlight=False)
     return EXIT_OK if ok == len(result.rows) else EXIT_FAILED
+
+
+def _interrupted(result) -> None:
+    """Say how far an interrupted sweep got, then end the process at once (EXIT_FAILED):
+    the cluster's shutdown would take seconds, and nothing of it needs waiting for."""
+    done = sum(row["status"] in ("ok", "failed") for row in result.rows)
+    print(f"cosim sweep: interrupted after {result.wall_s:.1f} s: {done} of {len(result.rows)} "
+          f"variants done ({result.count('ok')} ok), table in {result.table_csv}; the same "
+          "command runs the rest", file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(EXIT_FAILED)
 
 
 def _export(args) -> int:
