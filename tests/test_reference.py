@@ -125,9 +125,9 @@ SHIPPED = sorted(SCENARIO_DIR.glob("*.yaml"))
 
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
 def test_every_shipped_scenario_has_a_reference_configuration(path, fmu_dir):
-    """Each shipped scenario the reference can model (no events, no switching inverter) gets a
-    configuration, and it holds what the scenario's FMUs run with: the master's parameter
-    values on top of the built FMU's start values (its modelDescription.xml)."""
+    """Each shipped scenario the reference can model (no events, no switching inverter, one
+    arm) gets a configuration, and it holds what the scenario's FMUs run with: the master's
+    parameter values on top of the built FMU's start values (its modelDescription.xml)."""
     scenario = load_scenario(path)
     fidelities = [unit.parameters.get("fidelity") for unit in scenario.model.units.values()]
     if scenario.model.events:
@@ -136,6 +136,11 @@ def test_every_shipped_scenario_has_a_reference_configuration(path, fmu_dir):
         return
     if "switching" in fidelities:
         with pytest.raises(ValueError, match="not 'switching'"):
+            config_from_scenario(path)
+        return
+    fmus = [unit.fmu for unit in scenario.model.units.values()]
+    if len(set(fmus)) < len(fmus):  # several arms (twin_two_arms): the reference is one arm
+        with pytest.raises(ValueError, match="two controller units"):
             config_from_scenario(path)
         return
     config = config_from_scenario(path)
