@@ -16,6 +16,7 @@ from master.fmu import FmuDescription, FmuLoadError
 from master.scenario import ScenarioError, load_scenario
 from master.schedule import SimulationError
 from master.system import build_system, scenario_problems
+from support.atomic import write_text
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -137,7 +138,7 @@ def _run(args, app: Application) -> int:
     if app.report is not None:
         app.report(summary, console)
     if args.json:
-        Path(args.json).write_text(json.dumps(summary_dict(summary), indent=2))
+        write_text(args.json, json.dumps(summary_dict(summary), indent=2))
     return EXIT_OK
 
 

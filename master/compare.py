@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from master.mcap_info import McapReadError, read_summary, read_unit_channel
+from support.atomic import write_text
 
 GRID_METHOD = ("per channel: the recorded times if both runs share them (no interpolation); "
                "otherwise the coarser run's sample times within the overlap of both runs, the "
@@ -207,7 +208,7 @@ class Comparison:
                 "no_time_overlap": self.no_overlap}
 
     def write_json(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.as_dict(), indent=2) + "\n")
+        write_text(path, json.dumps(self.as_dict(), indent=2) + "\n")
 
 
 def compare_runs(a: RunData, b: RunData, patterns: list[str] = ()) -> Comparison:

@@ -224,3 +224,48 @@ def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir)
     run = read_summary(out)[1]["run"]
     assert run["status"] == "failed" and run["failed_unit"] == "mechanics"
     assert "interrupted by the user" in run["reason"] and "abandoned" in run["reason"]
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory, fmu_dir):  # noqa: F811
+    from master.run import run_scenario
+
+    folder = tmp_path_factory.mktemp("small_run")
+    out = folder / "run.mcap"
+    run_scenario(write(folder, CHAIN), out, fmu_search=[fmu_dir], progress=False)
+    return out
+
+
+def _limited_files(limit_bytes: int):
+    """In the child: files may not grow past ``limit_bytes`` (writes then fail with EFBIG, as
+    on a full disk they fail with ENOSPC; SIGXFSZ ignored so the write reports it)."""
+    import resource
+
+    def apply() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return apply
+
+
+@pytest.mark.parametrize("command", [
+    ["export", "{run}", "--format", "csv", "-o", "{out}"],
+    ["export", "{run}", "--format", "parquet", "-o", "{out}"],
+    ["compare", "{run}", "{run}", "--json", "{out}/diff.json"],
+    ["compare", "{run}", "{run}", "-o", "{out}"],
+    ["plot", "{run}", "-o", "{out}"],
+])
+def test_outputs_that_cannot_be_written_leave_no_partial_file(tmp_path, small_run, command):
+    """export, compare and plot into a file system that refuses more bytes (the output tables,
+    JSON and figures are 8 kB to 100 kB; each may grow to 4 kB): exit 1 naming the file and
+    why, no traceback, and no partial or temporary file left in the output folder."""
+    out = tmp_path / "out"
+    out.mkdir()
+    args = [a.format(run=small_run, out=out) for a in command]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
+    done = subprocess.run([sys.executable, "-c", "import sys; from cosim.app.cli import main; "
+                           "sys.exit(main(sys.argv[1:]))", *args], env=env, capture_output=True,
+                          text=True, timeout=300, preexec_fn=_limited_files(4096))
+    assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
+    assert "File too large (nothing partial was kept)" in done.stderr, done.stderr
+    assert str(out) in done.stderr  # the file it could not write
+    assert [p.name for p in out.rglob("*") if p.is_file()] == []

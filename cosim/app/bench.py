@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from support.atomic import write_text
 
 TWIN_SCENARIOS = ("paper_ctc_twin", "twin_ctc_switching")
 
@@ -208,7 +209,7 @@ def bench(repeats: int = 3, quick: bool = False, stop_time: float | None = None,
                        "does not state; this machine's cores are shared, so times are noisy")
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(results, indent=2))
+        write_text(json_path, json.dumps(results, indent=2))
     return results
 
 

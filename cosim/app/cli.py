@@ -162,6 +162,7 @@ def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None =
     """Run one command (``argv``: default sys.argv[1:]; ``parser``: build_parser()'s, when the
     caller built it already)."""
     from cosim.robot import RobotFileError
+    from support.atomic import output_error
 
     parser = parser or build_parser()
     try:
@@ -178,6 +179,9 @@ def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None =
         return EXIT_FAILED
     except BrokenPipeError:  # the reader (e.g. `| head`) went away: stop quietly
         _silence_stdout()
+        return EXIT_FAILED
+    except OSError as exc:  # an output that cannot be written (a full disk): none partial
+        print(f"cosim: {output_error(exc)}", file=sys.stderr)
         return EXIT_FAILED
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from master.mcap_info import McapReadError, read_summary, read_unit_channel
+from support.atomic import atomic_path
 
 FORMATS = ("csv", "parquet")
 TIME_COLUMN = "time"
@@ -72,12 +73,10 @@ def unit_tables(mcap: str | Path, signals: str | list[str] | None = None
 
 
 def _write_csv(path: Path, columns: list[str], values: np.ndarray) -> None:
-    partial = path.with_name(path.name + ".part")
-    with partial.open("w", newline="") as handle:
+    with atomic_path(path) as partial, partial.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(columns)
         writer.writerows([repr(x) for x in row] for row in values.tolist())
-    os.replace(partial, path)
 
 
 def _write_parquet(path: Path, columns: list[str], values: np.ndarray, unit: str,
@@ -91,9 +90,8 @@ def _write_parquet(path: Path, columns: list[str], values: np.ndarray, unit: str
     table = pa.table({c: pa.array(values[:, i], pa.float64()) for i, c in enumerate(columns)})
     table = table.replace_schema_metadata({"unit": unit, "source": str(source),
                                            "time_unit": "s"})
-    partial = path.with_name(path.name + ".part")
-    pq.write_table(table, partial)
-    os.replace(partial, path)
+    with atomic_path(path) as partial:
+        pq.write_table(table, partial)
 
 
 def export_mcap(mcap: str | Path, fmt: str = "csv", signals: str | list[str] | None = None,

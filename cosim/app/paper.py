@@ -23,6 +23,7 @@ from cosim.kinematics import fk, ik, ik_iterative
 from cosim.robot import Robot, load_robot
 from cosim.simulate import simulate_forward, simulate_inverse_dynamics_control
 from cosim.trajectory import Circle, eq22_torque, eq23_profile
+from support.atomic import write_text
 
 METHOD_NAMES = {"lagrange": "Euler-Lagrange", "newton_euler": "Newton-Euler",
                 "pinocchio": "Pinocchio"}
@@ -294,5 +295,5 @@ def run_paper(robot_path=None, json_path=None, quick: bool = False) -> int:
     res = reproduce(robot, settings)
     print_results(res, Console(width=160))
     if json_path:
-        Path(json_path).write_text(json.dumps(res.__dict__, indent=2, default=float))
+        write_text(json_path, json.dumps(res.__dict__, indent=2, default=float))
     return 0

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from master.compare import ChannelData, Comparison, RunData, read_run
+from support.atomic import atomic_path
 
 N_JOINTS = 6
 DPI = 110
@@ -82,8 +83,11 @@ def _save(fig, plt, path: Path, hspace: float = 0.5) -> Path:
     height = fig.get_size_inches()[1]
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.5 / height, top=1 - 0.75 / height,
                         hspace=hspace, wspace=0.28)
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as partial:
+            fig.savefig(partial, dpi=DPI)
+    finally:
+        plt.close(fig)
     return path
 
 

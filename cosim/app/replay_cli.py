@@ -55,7 +55,7 @@ def _plot(args) -> int:
 
         try:
             written = plot_sweep(run, Path(args.out) if args.out else None)
-        except (OSError, ValueError) as exc:
+        except ValueError as exc:  # not a sweep folder
             print(f"cosim plot: {run}: {exc}", file=sys.stderr)
             return EXIT_USAGE
         for path in written:

@@ -69,6 +69,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from master.scenario import (Problem, Scenario, ScenarioError, ScenarioModel, apply_override,
                              load_scenario)
+from support.atomic import atomic_path, write_text
 from support.yamlsource import (YamlSourceError, dotted, line_of, load_yaml, plain,
                                pydantic_problems)
 
@@ -691,15 +692,11 @@ def _store(out_dir: Path, short: str, record: dict) -> dict:
     data = record.pop("mcap_bytes", b"")
     if data:
         mcap = folder / f"{short}.mcap"
-        partial = mcap.with_name(mcap.name + ".part")
-        partial.write_bytes(data)
-        os.replace(partial, mcap)
+        with atomic_path(mcap) as partial:
+            partial.write_bytes(data)
         record["mcap"] = str(mcap.relative_to(out_dir))
     if record["status"] in ("ok", "failed"):  # "error" is not a result: retried next time
-        path = folder / f"{short}.json"
-        partial = path.with_name(path.name + ".part")
-        partial.write_text(json.dumps(record, indent=1))
-        os.replace(partial, path)
+        write_text(folder / f"{short}.json", json.dumps(record, indent=1))
     return record
 
 
@@ -1060,7 +1057,7 @@ def _write_results(sweep: Sweep, out_dir: Path, planned: list[PlannedVariant],
              "variants": len(planned), "parameters": parameters,
              "relative_axes": [n for n, a in sweep.model.axes.items() if a.relative is not None],
              "metrics": [*metric_names, *RUN_COLUMNS], "columns": columns}
-    (out_dir / "sweep.json").write_text(json.dumps(index, indent=1))
+    write_text(out_dir / "sweep.json", json.dumps(index, indent=1))
     return SweepResult(out_dir, rows, columns, parameters, metric_names, ran,
                        sum(bool(r.get("reused")) for r in records.values()), wall_s, csv_path,
                        parquet_path)
@@ -1076,12 +1073,10 @@ def cell(value) -> str:
 
 
 def _write_csv(path: Path, columns: list[str], rows: list[dict]) -> None:
-    partial = path.with_name(path.name + ".part")
-    with partial.open("w", newline="") as handle:
+    with atomic_path(path) as partial, partial.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(columns)
         writer.writerows([cell(row.get(c)) for c in columns] for row in rows)
-    os.replace(partial, path)
 
 
 def _is_number(value) -> bool:
@@ -1107,9 +1102,8 @@ def _write_parquet(path: Path, columns: list[str], rows: list[dict]) -> Path | N
         else:
             arrays[column] = pa.array([None if v is None else cell(v) for v in values],
                                       pa.string())
-    partial = path.with_name(path.name + ".part")
-    pq.write_table(pa.table(arrays), partial)
-    os.replace(partial, path)
+    with atomic_path(path) as partial:
+        pq.write_table(pa.table(arrays), partial)
     return path
 
 

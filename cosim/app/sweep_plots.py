@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.app.sweep import read_results
+from support.atomic import atomic_path
 
 PANELS = (("err_max", "max |tracking error| [rad]"), ("err_rms", "RMS tracking error [rad]"),
           ("i_q_peak", "peak |i_q| [A]"), ("tau_m_peak", "peak |tau_m| [N*m]"),
@@ -75,8 +76,11 @@ def _plot_parameter(parameter, rows, columns, n_other, out: Path, title: str):
     extra = f" ({n_other} variants not ok, not drawn)" if n_other else ""
     fig.suptitle(f"{title}: metrics against {parameter}{extra}", fontsize=10)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic_path(out) as partial:
+            fig.savefig(partial, dpi=110)
+    finally:
+        plt.close(fig)
 
 
 def plot_sweep(sweep_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:

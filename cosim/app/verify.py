@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.app.reference import ReferenceResult, config_from_scenario, simulate
+from support.atomic import write_text
 
 SCENARIOS = ("paper_ctc_twin", "twin_ctc_elastic")
 ERROR_BOUND_RAD = 1e-3
@@ -290,7 +291,7 @@ def verify(scenarios=SCENARIOS, stop_time: float | None = None, factors=FACTORS,
     results["passed"] = bool(all(checks))
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(results, indent=2))
+        write_text(json_path, json.dumps(results, indent=2))
     return results
 
 
