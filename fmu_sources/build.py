@@ -38,6 +38,9 @@ class UnitSpec:
     table: Table
     description: str
     slave: str | None = None  # "module:Class" of a Python unit
+    # a user's unit file (fmu_sources/user_unit.py): packaged as resources/unit.py, and then
+    # ``slave`` is the name of its Unit class
+    slave_source: Path | None = None
     # paths relative to fmu_sources/ of a C unit's own sources (the build adds its front end)
     c_sources: tuple[str, ...] = ()
     default_step: float | None = None
@@ -114,7 +117,18 @@ def _c_binary(spec: UnitSpec, workdir: Path) -> Path:
     return output
 
 
+USER_UNIT_RESOURCE = "unit.py"  # a user's unit file inside the FMU's resources/
+
+
 def _slave_py(spec: UnitSpec) -> str:
+    if spec.slave_source is not None:  # loaded per instance under the slave module's own name
+        return (f'"""Entry point of the {spec.name} FMU: the front end calls create()."""\n'
+                f"from pathlib import Path\n\n"
+                f"from fmu_sources.user_unit import load_unit\n\n\n"
+                f"def create(instance_name, resources):\n"
+                f"    unit = load_unit(Path(resources) / {USER_UNIT_RESOURCE!r}, "
+                f"__name__ + '_unit')\n"
+                f"    return unit(instance_name, resources)\n")
     module, cls = spec.slave.split(":")
     return (f'"""Entry point of the {spec.name} FMU: the front end calls create()."""\n'
             f"from {module} import {cls}\n\n\n"
@@ -135,8 +149,11 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
         args = dict(table=spec.table, model_name=spec.name, model_identifier=spec.name,
                     description=spec.description, capabilities=spec.capabilities,
                     default_step=spec.default_step)
-        guid = _guid(spec, model_description(guid="-", **args), binary_bytes)
         resources = dict(spec.resource_texts)
+        if spec.slave_source is not None:
+            resources[USER_UNIT_RESOURCE] = spec.slave_source.read_text()
+        guid = _guid(spec, model_description(guid="-", **args),
+                     binary_bytes + resources.get(USER_UNIT_RESOURCE, "").encode())
         if spec.slave:
             resources["slave.py"] = _slave_py(spec)
             resources["pythonpath.txt"] = "\n".join(p for p in sys.path if p) + "\n"
@@ -157,6 +174,23 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
                 fmu.writestr(f"resources/{name}", data)
         partial.replace(target)
     return target
+
+
+def user_unit_spec(path: Path) -> UnitSpec:
+    """The UnitSpec of a user's unit file (fmu_sources/user_unit.py); UnitFileError when the
+    file does not define exactly one valid Unit class."""
+    from fmu_sources.user_unit import load_unit
+
+    path = Path(path).resolve()
+    unit = load_unit(path)
+    return UnitSpec(name=unit.name, table=unit.table, slave=unit.__name__, slave_source=path,
+                    description=unit.description or (unit.__doc__ or "").strip().split("\n")[0],
+                    default_step=unit.default_step)
+
+
+def build_user_unit(path: Path, out_dir: Path) -> Path:
+    """``cosim build --unit FILE``: package a user's unit file as ``out_dir/<name>.fmu``."""
+    return build_fmu(user_unit_spec(path), out_dir)
 
 
 # ---- the project's units -------------------------------------------------------------------

@@ -3,6 +3,7 @@
     cosim scenarios                 the shipped scenarios and sweeps
     cosim paper                     the paper's Sections 2-3 as tables
     cosim build [--force]           package the units as FMUs (cosim.app.locations.fmu_dir)
+    cosim build --unit FILE.py      package your own unit (fmu_sources.user_unit) as an FMU
     cosim run [SCENARIO] [...]      run a scenario (default: the full-twin computed torque)
     cosim validate SCENARIO         every problem of a scenario, as file:line: key: problem
     cosim inspect FILE              variables of an .fmu, channels and metadata of an .mcap
@@ -100,10 +101,36 @@ def _paper(args: argparse.Namespace) -> int:
     return run_paper(robot_path=args.robot, json_path=args.json, quick=args.quick)
 
 
+def _build_user_units(args: argparse.Namespace) -> int:
+    """``cosim build --unit FILE``: a user's unit (fmu_sources/user_unit.py) as an FMU, next
+    to its file unless --out says otherwise."""
+    from fmu_sources.build import build_user_unit
+    from fmu_sources.user_unit import UnitFileError
+    from support.toolchain import ToolchainError
+
+    if args.units:
+        print("cosim build: give either unit names or --unit FILE, not both", file=sys.stderr)
+        return EXIT_USAGE
+    for file in args.unit_files:
+        out = Path(args.out) if args.out else Path(file).resolve().parent
+        try:
+            path = build_user_unit(Path(file), out)
+        except UnitFileError as exc:
+            print(f"cosim build: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        except ToolchainError as exc:
+            print(f"cosim build: {exc}", file=sys.stderr)
+            return EXIT_FAILED
+        print(f"built {path}")
+    return EXIT_OK
+
+
 def _build(args: argparse.Namespace) -> int:
     from fmu_sources.build import build_all
     from support.toolchain import ToolchainError
 
+    if args.unit_files:
+        return _build_user_units(args)
     out = Path(args.out) if args.out else locations.fmu_dir()
     try:
         built = build_all(out, only_stale=not args.force, names=args.units or None)
@@ -145,8 +172,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     build = commands.add_parser(
         "build", help="package the units as FMI 2.0 FMUs",
-        epilog="example: cosim build --force mechanics drives")
+        epilog="examples: cosim build --force mechanics drives; "
+               "cosim build --unit my_controller.py")
     build.add_argument("units", nargs="*", help="only these units (default: all)")
+    build.add_argument("--unit", dest="unit_files", action="append", default=[],
+                       metavar="FILE.py", help="package your own unit, a Python file with one "
+                                               "fmu_sources.user_unit.Unit class, as an FMU "
+                                               "next to the file (repeatable)")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.add_argument("--out", help="output folder (default: ./fmus of a checkout, else the "
                                      "per-user cache)")

@@ -1,0 +1,231 @@
+"""Units written by a user in Python (fmu_sources/user_unit.py) and ``cosim build --unit``; the
+tutorial of docs/python_units.md end to end, its code taken from the page as it is."""
+
+from __future__ import annotations
+
+import json
+import re
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+
+from fmu_helpers import Driven
+from cosim.app.cli import main
+from cosim.app.locations import SCENARIO_DIR
+from cosim.mechanics import Mechanics
+from cosim.robot import load_robot
+from fmu_sources.build import build_all
+from master.mcap_info import read_unit_channel
+from master.run import run_scenario
+from master.schedule import SimulationError
+
+ROOT = Path(__file__).resolve().parents[1]
+TUTORIAL = ROOT / "docs" / "python_units.md"
+
+
+def _blocks(language: str) -> list[str]:
+    return re.findall(rf"```{language}\n(.*?)```", TUTORIAL.read_text(), flags=re.S)
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    build_all(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def tutorial(tmp_path_factory):
+    """The page's unit and scenario in a folder, the unit built with `cosim build --unit`."""
+    folder = tmp_path_factory.mktemp("tutorial")
+    (python,), (scenario,) = _blocks("python"), _blocks("yaml")
+    (folder / "impedance_controller.py").write_text(python)
+    (folder / "push_impedance.yaml").write_text(scenario)
+    assert main(["build", "--unit", str(folder / "impedance_controller.py")]) == 0
+    return folder
+
+
+def test_tutorial_fmu_passes_fmpy_validation(tutorial):
+    fmu = tutorial / "impedance_controller.fmu"
+    assert fmu.is_file()
+    assert validate_fmu(str(fmu)) == []
+
+
+def test_tutorial_runs_and_compares_with_computed_torque(tutorial, fmu_dir, tmp_path, capsys):
+    ctc, imp = tmp_path / "push_ctc.mcap", tmp_path / "push_impedance.mcap"
+    runs = {}
+    for scenario, out in ((SCENARIO_DIR / "twin_push.yaml", ctc),
+                          (tutorial / "push_impedance.yaml", imp)):
+        runs[out] = run_scenario(scenario, out, fmu_search=[fmu_dir], progress=False,
+                                 summary_signals=("err",))
+        assert runs[out].error is None and runs[out].simulated_s == pytest.approx(2.5)
+    report = tmp_path / "compare.json"
+    assert main(["compare", str(ctc), str(imp), "--signals", "controller.err",
+                 "--json", str(report)]) == 0
+    compared = json.loads(report.read_text())
+    text = json.dumps(compared)
+    for i in range(1, 7):
+        assert f"controller.err[{i}]" in text
+    # the page's claim: this impedance controller (stiffer than computed torque with the
+    # paper's Kp = 100/s^2 on every joint, friction compensated at the reference speed) keeps
+    # every joint's largest error below computed torque's over the push experiment
+    err_ctc = np.array([runs[ctc].max_abs["controller"][f"err[{i}]"] for i in range(1, 7)])
+    err_imp = np.array([runs[imp].max_abs["controller"][f"err[{i}]"] for i in range(1, 7)])
+    assert np.all(err_imp < err_ctc), (err_imp, err_ctc)
+
+
+def test_impedance_settles_where_the_spring_balances_the_wrench(tutorial, fmu_dir, tmp_path):
+    """Reference held at theta0, no friction, ideal drives, a constant flange wrench f: the
+    gravity compensation cancels g(q) exactly (same robot file), so the arm comes to rest where
+    K (q - q_d) = J(q)^T f (the plant's J^T f, cosim.mechanics), solved here by fixed-point
+    iteration."""
+    theta0 = [0.2, -0.6, 0.9, 0.3, 0.7, 0.2]
+    wrench = [40.0, -20.0, 30.0, 1.0, 2.0, 0.5]
+    scenario = tmp_path / "hold.yaml"
+    scenario.write_text(textwrap.dedent(f"""\
+        name: hold
+        stop_time: 4.0
+        units:
+          controller:
+            fmu: {tutorial / 'impedance_controller.fmu'}
+            step: 1.0e-3
+            parameters: {{theta0: {theta0}, thetar: 0.0, T_C: 0.0}}
+          drives: {{fmu: ideal_drives.fmu, step: 1.0e-3}}
+          drivetrain: {{fmu: drivetrain.fmu, step: 1.0e-3,
+                       parameters: {{friction_model: none}}}}
+          mechanics:
+            fmu: mechanics.fmu
+            step: 1.0e-3
+            parameters: {{armature: true, q0: {theta0}}}
+            inputs: {{f_ext: {wrench}}}
+        connections:
+          - mechanics.q -> controller.q_meas
+          - mechanics.qd -> controller.qd_meas
+        """))
+    out = tmp_path / "hold.mcap"
+    run_scenario(scenario, out, fmu_search=[fmu_dir], progress=False)
+    _, mech = read_unit_channel(out, "/mechanics")
+    q_end = mech["q"][-1]
+
+    K = np.array([2000.0, 2000.0, 800.0, 60.0, 60.0, 15.0])  # the unit's default stiffness
+    plant = Mechanics(load_robot(), armature=True)
+    q = np.array(theta0)
+    for _ in range(100):
+        q = np.array(theta0) + plant.generalized_wrench(q, np.array(wrench)) / K
+    deflection = q - np.array(theta0)
+    assert np.abs(deflection).min() > 1e-3  # a real deflection, not a trivial balance
+    # measured: |q_end - q| = 3.2e-15 rad (rounding; the slowest mode has decayed after 4 s);
+    # 1e-12 rad leaves a margin of 300 and is 1e-9 of the smallest deflection
+    assert np.abs(q_end - q).max() < 1e-12, (q_end - q, deflection)
+
+
+GAIN = '''
+from fmu_sources.user_unit import Unit, Var, vector
+
+
+class Counter(Unit):
+    name = "counter"
+    description = "counts its steps; a Boolean and a String output"
+    default_step = 1e-3
+    variables = [
+        Var("every", "parameter", "fixed", type="Integer", start=2),
+        Var("label", "parameter", "fixed", type="String", start="tick"),
+        *vector("u", 2, "input", start=0.0, unit="N.m"),
+        Var("count", "output", type="Integer", initial_depends=()),
+        Var("even", "output", type="Boolean"),
+        Var("text", "output", type="String"),
+        *vector("y", 2, "output", unit="N.m", initial_depends=("u",)),
+    ]
+
+    def setup(self):
+        self["count"] = 0
+        self["even"] = True
+        self["text"] = self["label"] + " 0"
+        self["y"] = 3.0 * self["u"]
+
+    def step(self, t, h):
+        self["count"] = self["count"] + 1
+        self["even"] = self["count"] % self["every"] == 0
+        self["text"] = f"{self['label']} {self['count']}"
+        self["y"] = 3.0 * self["u"]
+'''
+
+
+def _unit_file(folder: Path, text: str, name: str = "unit.py") -> Path:
+    path = folder / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_every_type_through_fmpy_simulate(tmp_path):
+    """fmpy's own simulate_fmu drives the unit: the counter is the number of steps taken,
+    Boolean and String outputs follow it, and the Real array is 3 u."""
+    assert main(["build", "--unit", str(_unit_file(tmp_path, GAIN))]) == 0
+    fmu = tmp_path / "counter.fmu"
+    assert validate_fmu(str(fmu)) == []
+    signal = np.array([(0.0, 1.5, -2.0), (1.0, 1.5, -2.0)],
+                      dtype=[("time", float), ("u[1]", float), ("u[2]", float)])
+    result = simulate_fmu(str(fmu), stop_time=0.01, step_size=1e-3, output_interval=1e-3,
+                          input=signal, start_values={"every": 3},
+                          output=["count", "even", "y[1]", "y[2]"])
+    steps = np.round(result["time"] / 1e-3).astype(int)
+    assert list(result["count"]) == list(steps)
+    assert list(result["even"]) == [s % 3 == 0 for s in steps]
+    assert np.all(result["y[1]"] == 4.5) and np.all(result["y[2]"] == -6.0)
+    # simulate_fmu records no Strings: read the String output through fmi2GetString
+    unit = Driven(fmu, parameters={"label": "tock"})
+    try:
+        text = unit.md.modelVariables[[v.name for v in unit.md.modelVariables].index("text")]
+        for k in range(1, 4):
+            unit.step(1e-3)
+            assert unit.fmu.getString([text.valueReference]) == [f"tock {k}".encode()]
+    finally:
+        unit.close()
+
+
+def test_an_error_in_the_step_stops_the_run_with_its_message(tmp_path, fmu_dir):
+    path = _unit_file(tmp_path, '''
+        from fmu_sources.user_unit import FmuError, Unit, Var
+
+        class Broken(Unit):
+            name = "broken"
+            variables = [Var("y", "output", unit="1")]
+
+            def step(self, t, h):
+                if t >= 0.005:
+                    raise FmuError(f"{self.instance_name}: gave up at t = {t:.3f} s")
+        ''')
+    assert main(["build", "--unit", str(path)]) == 0
+    scenario = tmp_path / "broken.yaml"
+    scenario.write_text("name: broken\nstop_time: 0.01\n"
+                        "units: {b: {fmu: broken.fmu, step: 1.0e-3}}\n")
+    with pytest.raises(SimulationError, match=r"b: gave up at t = 0\.005 s"):
+        run_scenario(scenario, tmp_path / "broken.mcap", progress=False)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("from fmu_sources.user_unit import Unit\nclass A(Unit)\n    pass\n",
+     r"unit\.py:2: syntax error"),
+    ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a'\n"
+     "    variables = [Var('y', 'output', unit='furlong')]\n",
+     r"unit\.py:5: ValueError: y: unit 'furlong' is not in"),
+    ("x = 1\n", r"unit\.py: expected exactly one subclass of fmu_sources\.user_unit\.Unit, "
+                r"found none"),
+    ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a b'\n"
+     "    variables = [Var('y', 'output')]\n    def step(self, t, h): pass\n",
+     r"unit\.py:3: A: name = 'a b': expected an identifier"),
+    ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a'\n"
+     "    variables = [Var('y', 'output')]\n",
+     r"unit\.py:3: A: does not implement step"),
+])
+def test_a_bad_unit_file_is_refused_with_its_line(tmp_path, capsys, text, expected):
+    path = _unit_file(tmp_path, text)
+    assert main(["build", "--unit", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(expected, err), err
+    assert "Traceback" not in err
+    assert not list(tmp_path.glob("*.fmu"))
