@@ -78,6 +78,19 @@ def add_commands(commands, app: Application) -> None:
     inspect.add_argument("file", help="an .fmu or .mcap file")
     inspect.set_defaults(handler=_inspect)
 
+    ssp = commands.add_parser(
+        "export-ssp", help="a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)",
+        description="Write the scenario as an SSP 1.0 archive: SystemStructure.ssd with its "
+                    "components, connectors, connections and default experiment, parameter "
+                    "values as parameter sets (.ssv), the FMUs in resources/. `cosim run "
+                    "SYSTEM.ssp` runs it. Exit 0 ok, 2 bad scenario.",
+        epilog=app.epilog("export-ssp"))
+    ssp.add_argument("scenario", help="scenario YAML file or the name of a shipped one")
+    ssp.add_argument("-o", "--output", help="archive to write (default: <scenario name>.ssp)")
+    ssp.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="UNIT.NAME=VALUE", help="override a parameter (repeatable)")
+    ssp.set_defaults(handler=lambda a: _export_ssp(a, app))
+
     recover = commands.add_parser(
         "recover", help="a readable recording from the .part file of a killed run",
         description="Read the records of a killed run's <file>.mcap.part up to the first that "
@@ -183,6 +196,34 @@ def _validate(args, app: Application) -> int:
         print(f"{len(problems)} problem(s) in {args.scenario}", file=sys.stderr)
         return EXIT_USAGE
     print(f"{args.scenario}: ok ({len(scenario.model.units)} units)")
+    return EXIT_OK
+
+
+def _export_ssp(args, app: Application) -> int:
+    from master.ssp import export_ssp
+    from master.system import require_system
+
+    path = _scenario_path(args, app)
+    if path is None:
+        return EXIT_USAGE
+    if app.prepare_run is not None:
+        app.prepare_run(path)
+    try:
+        scenario = load_scenario(path, args.overrides)
+        problems = app.check(scenario) if app.check is not None else []
+        system = require_system(scenario, app.fmu_search(), problems)
+    except ScenarioError as exc:
+        _print_problems(exc.problems)
+        return EXIT_USAGE
+    output = Path(args.output or f"{scenario.model.name}.ssp")
+    try:
+        export_ssp(system, output)
+    except OSError as exc:
+        print(f"cosim export-ssp: {output}: cannot write: {exc.strerror or exc}",
+              file=sys.stderr)
+        return EXIT_USAGE
+    print(f"{output}: {len(system.descriptions)} components, {len(system.links)} "
+          f"connections (SSP 1.0)")
     return EXIT_OK
 
 

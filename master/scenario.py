@@ -169,6 +169,10 @@ def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None 
                   ) -> Scenario:
     """Parse and schema-check a scenario (raises :class:`ScenarioError` with every problem)."""
     path = Path(path)
+    if path.suffix == ".ssp" and text is None:  # an SSP archive: its scenario (master/ssp.py)
+        from master.ssp import translate
+
+        path = translate(path)
     try:
         document, data = load_yaml(path, text)
     except YamlSourceError as exc:

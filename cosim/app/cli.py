@@ -6,6 +6,7 @@
     cosim build --unit FILE.py      package your own unit (fmu_sources.user_unit) as an FMU
     cosim run [SCENARIO] [...]      run a scenario (default: the full-twin computed torque)
     cosim validate SCENARIO         every problem of a scenario, as file:line: key: problem
+    cosim export-ssp SCENARIO       the scenario as an SSP 1.0 archive (cosim run X.ssp runs it)
     cosim inspect FILE              variables of an .fmu, channels and metadata of an .mcap
     cosim plot RUN.mcap|SWEEP_DIR   the paper's figures of a run / a sweep's metrics (PNG)
     cosim compare A.mcap B.mcap     max and RMS differences per signal, overlays
@@ -36,7 +37,8 @@ EXAMPLES = {  # of the master's commands
     "run": "cosim run paper_ctc_twin --stop-time 0.5 --set controller.kp=200 -o runs/stiff.mcap",
     "validate": "cosim validate my_scenario.yaml --set drives.fidelity=switching",
     "inspect": "cosim inspect runs/paper_ctc_twin.mcap",
-    "recover": "cosim recover runs/paper_ctc_twin.mcap.part"}
+    "recover": "cosim recover runs/paper_ctc_twin.mcap.part",
+    "export-ssp": "cosim export-ssp twin_push -o twin_push.ssp && cosim run twin_push.ssp"}
 
 
 def report_twin(summary, console) -> None:

@@ -1,0 +1,134 @@
+"""SSP 1.0 out and in (master/ssp.py): the archive of every shipped scenario validates against
+the SSP 1.0 XML schemas of the Modelica Association (tests/ssp1_schema, SSP 1.0.1, BSD 2-Clause)
+and runs back to the same recorded messages as the scenario file."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import pytest
+from lxml import etree
+from mcap.reader import make_reader
+
+from cosim.app.cli import main
+from cosim.app.locations import SCENARIO_DIR
+from fmu_sources.build import build_all
+from master.run import run_scenario
+from master.scenario import load_scenario
+from master.ssp import NS_SSD, NS_SSV, export_ssp
+from master.system import require_system
+
+SCHEMA_DIR = Path(__file__).resolve().parent / "ssp1_schema"
+SCENARIOS = sorted(SCENARIO_DIR.glob("*.yaml"))
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    build_all(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def schemas():
+    return {suffix: etree.XMLSchema(etree.parse(str(SCHEMA_DIR / name)))
+            for suffix, name in ((".ssd", "SystemStructureDescription.xsd"),
+                                 (".ssv", "SystemStructureParameterValues.xsd"))}
+
+
+def _export(scenario: Path, fmu_dir: Path, output: Path) -> Path:
+    system = require_system(load_scenario(scenario), [fmu_dir])
+    return export_ssp(system, output)
+
+
+def _messages(mcap: Path) -> list[tuple]:
+    with open(mcap, "rb") as f:
+        return [(channel.topic, message.log_time, message.publish_time, message.data)
+                for _, channel, message in make_reader(f).iter_messages()]
+
+
+def _stop_time(scenario: Path) -> float:
+    """Short, but past every event (so that the events run too)."""
+    events = [e.time for e in load_scenario(scenario).model.events]
+    return max([0.03] + [t + 0.01 for t in events])
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_exported_ssp_validates_and_runs_back_to_the_same_messages(scenario, fmu_dir, schemas,
+                                                                   tmp_path):
+    archive = _export(scenario, fmu_dir, tmp_path / "system.ssp")
+    with zipfile.ZipFile(archive) as zf:
+        names = zf.namelist()
+        assert "SystemStructure.ssd" in names
+        documents = [n for n in names if n.endswith((".ssd", ".ssv"))]
+        assert any(n.endswith(".ssv") for n in documents)
+        for name in documents:
+            document = etree.fromstring(zf.read(name))
+            schema = schemas[Path(name).suffix]
+            assert schema.validate(document), f"{name}: {schema.error_log}"
+        ssd = etree.fromstring(zf.read("SystemStructure.ssd"))
+        sources = ssd.xpath("//ssd:Component/@source", namespaces={"ssd": NS_SSD})
+        assert sources and all(s in names for s in sources)  # the FMUs are in resources/
+        assert all(s.startswith("resources/") for s in sources)
+        bindings = ssd.xpath("//ssd:ParameterBinding/@source", namespaces={"ssd": NS_SSD})
+        assert bindings and all(b in names for b in bindings)
+    stop = _stop_time(scenario)
+    from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
+    run_scenario(scenario, from_yaml, stop_time=stop, fmu_search=[fmu_dir], progress=False)
+    run_scenario(archive, from_ssp, stop_time=stop, fmu_search=[], progress=False)
+    expected = _messages(from_yaml)
+    assert len(expected) > 10
+    assert _messages(from_ssp) == expected
+
+
+def test_parameter_values_are_the_scenario_values(fmu_dir, tmp_path):
+    """The parameter sets hold what the YAML gives, read back with lxml: twin_push's
+    drivetrain friction and the mechanics' constant f_ext."""
+    archive = _export(SCENARIO_DIR / "twin_push.yaml", fmu_dir, tmp_path / "push.ssp")
+    ns = {"ssv": NS_SSV}
+    with zipfile.ZipFile(archive) as zf:
+        gear = etree.fromstring(zf.read("resources/drivetrain.ssv"))
+        mech = etree.fromstring(zf.read("resources/mechanics.ssv"))
+    t_c = [float(gear.xpath(f"//ssv:Parameter[@name='T_C[{i}]']/ssv:Real/@value",
+                            namespaces=ns)[0]) for i in range(1, 7)]
+    assert t_c == [10.0, 10.0, 6.0, 1.2, 1.2, 0.3]
+    assert gear.xpath("//ssv:Parameter[@name='friction_model']/ssv:String/@value",
+                      namespaces=ns) == ["stribeck"]
+    assert [float(v) for v in mech.xpath("//ssv:Parameter[starts-with(@name, 'f_ext')]"
+                                         "/ssv:Real/@value", namespaces=ns)] == [0.0] * 6
+
+
+def test_cli_export_and_validate(fmu_dir, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # ./fmus of the working folder is searched first
+    (tmp_path / "fmus").symlink_to(fmu_dir)
+    monkeypatch.setattr("cosim.app.locations.build_stale_fmus", lambda *a: [])
+    assert main(["export-ssp", "paper_id", "-o", "id.ssp"]) == 0
+    assert "4 components" in capsys.readouterr().out
+    assert main(["validate", "id.ssp"]) == 0
+
+
+def _rewrite(archive: Path, out: Path, name: str, edit) -> Path:
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.namelist():
+            data = src.read(item)
+            dst.writestr(item, edit(data) if item == name else data)
+    return out
+
+
+def test_a_broken_archive_is_a_clear_error(fmu_dir, tmp_path, capsys):
+    archive = _export(SCENARIO_DIR / "paper_id.yaml", fmu_dir, tmp_path / "id.ssp")
+    not_zip = tmp_path / "not.ssp"
+    not_zip.write_text("hello")
+    assert main(["validate", str(not_zip)]) == 2
+    assert "not a readable SSP archive" in capsys.readouterr().err
+    no_stop = _rewrite(archive, tmp_path / "no_stop.ssp", "SystemStructure.ssd",
+                       lambda d: d.replace(b'stopTime="2.0"', b""))
+    assert main(["validate", str(no_stop)]) == 2
+    assert "no DefaultExperiment stopTime" in capsys.readouterr().err
+    broken = _rewrite(archive, tmp_path / "broken.ssp", "resources/controller.ssv",
+                      lambda d: d[: len(d) // 2])
+    assert main(["validate", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert "broken.ssp:resources/controller.ssv:" in err and "not well-formed XML" in err
+    assert "Traceback" not in err
