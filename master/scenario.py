@@ -170,9 +170,12 @@ def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None 
     """Parse and schema-check a scenario (raises :class:`ScenarioError` with every problem)."""
     path = Path(path)
     if path.suffix == ".ssp" and text is None:  # an SSP archive: its scenario (master/ssp.py)
-        from master.ssp import translate
+        from master.ssp import SspError, translate
 
-        path = translate(path)
+        try:
+            path = translate(path)
+        except SspError as exc:
+            raise ScenarioError(exc.problems) from None
     try:
         document, data = load_yaml(path, text)
     except YamlSourceError as exc:

@@ -33,7 +33,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from master.scenario import Problem, ScenarioError
+from support.yamlsource import Problem
 
 NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 NS_SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -46,6 +46,14 @@ for _prefix, _uri in (("ssd", NS_SSD), ("ssc", NS_SSC), ("ssv", NS_SSV), ("cosim
 
 _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+class SspError(ValueError):
+    """An SSP archive that cannot be read as a scenario; ``problems`` lists every one."""
+
+    def __init__(self, problems: list[Problem]):
+        self.problems = problems
+        super().__init__("\n".join(str(p) for p in problems))
 
 
 def _q(ns: str, tag: str) -> str:
@@ -337,7 +345,7 @@ def scenario_data(archive: Path, zf: zipfile.ZipFile) -> tuple[dict, list[Proble
 def translate(archive: str | Path) -> Path:
     """Unpack an SSP archive into a temporary folder (removed when the process ends) and write
     the scenario file it describes there, ``scenario.yaml``, with the FMUs in ``resources/``
-    beside it; returns its path. ScenarioError with every problem of the archive."""
+    beside it; returns its path. SspError with every problem of the archive."""
     from ruamel.yaml import YAML
 
     archive = Path(archive)
@@ -345,12 +353,12 @@ def translate(archive: str | Path) -> Path:
         with zipfile.ZipFile(archive) as zf:
             data, problems = scenario_data(archive, zf)
             if problems:
-                raise ScenarioError(problems)
+                raise SspError(problems)
             folder = Path(tempfile.mkdtemp(prefix=f"cosim_ssp_{archive.stem}_"))
             atexit.register(shutil.rmtree, folder, True)
             zf.extractall(folder)
     except (zipfile.BadZipFile, OSError) as exc:
-        raise ScenarioError([Problem(str(archive), None, "", f"not a readable SSP archive "
+        raise SspError([Problem(str(archive), None, "", f"not a readable SSP archive "
                                      f"(a zip file): {exc}")]) from None
     text = io.StringIO()
     yaml = YAML()

@@ -12,7 +12,7 @@ import pytest
 from cosim.app.cli import EXIT_OK, EXIT_USAGE, main
 from cosim.app.locations import SCENARIO_DIR, SWEEP_DIR, NotFoundError, resolve
 
-COMMANDS = ("scenarios", "paper", "build", "run", "validate", "inspect", "recover", "plot",
+COMMANDS = ("scenarios", "paper", "build", "run", "validate", "inspect", "recover", "export-ssp", "plot",
             "compare",
             "sweep", "export", "verify", "bench")
 

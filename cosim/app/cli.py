@@ -174,8 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     build = commands.add_parser(
         "build", help="package the units as FMI 2.0 FMUs",
-        epilog="examples: cosim build --force mechanics drives; "
-               "cosim build --unit my_controller.py")
+        epilog="example: cosim build --force mechanics drives (your own unit: cosim build "
+               "--unit my_controller.py)")
     build.add_argument("units", nargs="*", help="only these units (default: all)")
     build.add_argument("--unit", dest="unit_files", action="append", default=[],
                        metavar="FILE.py", help="package your own unit, a Python file with one "
