@@ -168,6 +168,38 @@ MUTATIONS = (
     Mutation("bench_ratio_inverted", "cosim/app/bench.py",
              '"ratio": median / row["paper_s"]', '"ratio": row["paper_s"] / median',
              _t("test_commands.py", "test_bench_quick_times_are_finite_and_positive")),
+    # ---- SSP out and in, a user's own unit ----------------------------------------------------
+    Mutation("ssp_real_values_rounded", "master/ssp.py",
+             'ET.SubElement(element, _q(NS_SSV, type_), {"value": _text(value)})',
+             'ET.SubElement(element, _q(NS_SSV, type_), {"value": ("%.4g" % value) if type_ == '
+             '"Real" else _text(value)})',
+             _t("test_ssp.py",
+                "test_exported_ssp_validates_and_runs_back_to_the_same_messages[paper_id]")),
+    Mutation("ssp_one_connection_lost", "master/ssp.py",
+             "        for link in system.links:\n", "        for link in system.links[1:]:\n",
+             _t("test_ssp.py",
+                "test_exported_ssp_validates_and_runs_back_to_the_same_messages[paper_fd]")),
+    Mutation("ssp_units_after_the_experiment", "master/ssp.py",
+             "    _units(root, system)\n    ET.SubElement(root, _q(NS_SSD, \"DefaultExperiment\"),\n"
+             "                  {\"startTime\": \"0.0\", \"stopTime\": repr(float(model.stop_time))})\n",
+             "    ET.SubElement(root, _q(NS_SSD, \"DefaultExperiment\"),\n"
+             "                  {\"startTime\": \"0.0\", \"stopTime\": repr(float(model.stop_time))})\n"
+             "    _units(root, system)\n",
+             _t("test_ssp.py",
+                "test_exported_ssp_validates_and_runs_back_to_the_same_messages[paper_fd]")),
+    Mutation("user_unit_other_types_not_written", "fmu_sources/user_unit.py",
+             "self._others[self._kind_of[name]][self._refs[name]] = cast(value)",
+             "cast(value)",
+             _t("test_user_unit.py", "test_every_type_through_fmpy_simulate")),
+    Mutation("user_unit_step_not_called", "fmu_sources/user_unit.py",
+             "    def do_step(self, t: float, h: float) -> None:\n        self.step(t, h)\n",
+             "    def do_step(self, t: float, h: float) -> None:\n        pass\n",
+             _t("test_user_unit.py", "test_every_type_through_fmpy_simulate",
+                "test_an_error_in_the_step_stops_the_run_with_its_message")),
+    Mutation("tutorial_gravity_off_by_a_permille", "docs/python_units.md",
+             "+ self.model.bias(q, qd)", "+ 0.999 * self.model.bias(q, qd)",
+             _t("test_user_unit.py",
+                "test_impedance_settles_where_the_spring_balances_the_wrench")),
 )
 
 
