@@ -40,6 +40,7 @@ NS_SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 NS_SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 NS_COSIM = "https://github.com/robot-cosim/ssp/1.0"
 ANNOTATION = "org.robot-cosim.scenario"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSD_NAME = "SystemStructure.ssd"
 for _prefix, _uri in (("ssd", NS_SSD), ("ssc", NS_SSC), ("ssv", NS_SSV), ("cosim", NS_COSIM)):
     ET.register_namespace(_prefix, _uri)
@@ -158,7 +159,7 @@ def system_structure(system, fmu_names: dict[str, str]) -> tuple[bytes, dict[str
     for instance, unit in model.units.items():
         desc = system.descriptions[instance]
         component = ET.SubElement(elements, _q(NS_SSD, "Component"), {
-            "name": instance, "type": "application/x-fmu-sharedlibrary",
+            "name": instance, "type": FMU_TYPE,
             "source": f"resources/{fmu_names[instance]}", "implementation": "CoSimulation"})
         values = {**system.parameters[instance], **system.input_values[instance]}
         connectors = ET.SubElement(component, _q(NS_SSD, "Connectors"))
@@ -259,9 +260,11 @@ def _component(reader: _Reader, zf, component: ET.Element, driven: set) -> tuple
     where = f"{SSD_NAME}: Component {name!r}"
     unit = {"fmu": component.get("source", "")}
     unit.update(_cosim(component, "Unit"))
-    if "step" not in unit:
-        reader.problem(where, "no communication step (the robot-cosim annotation of type "
-                       f"{ANNOTATION} with a Unit step)")
+    if component.get("implementation", "any") == "ModelExchange" or \
+            component.get("type", FMU_TYPE) != FMU_TYPE:
+        reader.problem(where, f"expected an FMU for Co-Simulation (type {FMU_TYPE}), got "
+                       f"type {component.get('type')!r}, implementation "
+                       f"{component.get('implementation')!r}")
     kinds = {c.get("name"): c.get("kind") for c in
              component.iterfind(f"{{{NS_SSD}}}Connectors/{{{NS_SSD}}}Connector")}
     parameters, inputs = {}, {}
@@ -327,6 +330,15 @@ def scenario_data(archive: Path, zf: zipfile.ZipFile) -> tuple[dict, list[Proble
     driven = {(c[2], c[3]) for c in connections}
     data["units"] = dict(_component(reader, zf, c, driven) for c in
                          system.iterfind(f"{{{NS_SSD}}}Elements/{{{NS_SSD}}}Component"))
+    for tag in ("System", "SignalDictionaryReference"):
+        for nested in system.iterfind(f"{{{NS_SSD}}}Elements/{{{NS_SSD}}}{tag}"):
+            reader.problem(f"{SSD_NAME}: {tag} {nested.get('name')!r}", f"a {tag} inside the "
+                           "System is not supported (expected Components only)")
+    for a, b, c, d in connections:
+        if not (a and c):
+            reader.problem(f"{SSD_NAME}: Connection {a}.{b} -> {c}.{d}", "a connection to a "
+                           "connector of the System itself is not supported (expected "
+                           "startElement and endElement)")
     data["connections"] = [f"{a}.{b} -> {c}.{d}" for a, b, c, d in connections]
     data["auto_connect"] = False  # the archive lists every connection
     scenario = system.find(f"{{{NS_SSD}}}Annotations/{{{NS_SSC}}}Annotation"
@@ -340,6 +352,31 @@ def scenario_data(archive: Path, zf: zipfile.ZipFile) -> tuple[dict, list[Proble
         if viewer is not None:
             data["viewer"] = {k: json.loads(v) for k, v in viewer.attrib.items()}
     return data, reader.problems
+
+
+def _default_steps(archive: Path, folder: Path, units: dict) -> None:
+    """A component without the annotation's step (an archive another tool wrote) steps at
+    its FMU's DefaultExperiment stepSize; SspError when it declares none."""
+    from master.fmu import FmuDescription, FmuLoadError
+
+    problems = []
+    for name, unit in units.items():
+        if "step" in unit:
+            continue
+        try:
+            step = FmuDescription(folder / unit["fmu"], runnable=False).default_step
+        except FmuLoadError as exc:
+            step, reason = None, str(exc)
+        else:
+            reason = "its FMU declares no DefaultExperiment stepSize"
+        if step:
+            unit["step"] = step
+        else:
+            problems.append(Problem(f"{archive}:{SSD_NAME}: Component {name!r}", None, "",
+                                    f"no communication step: neither the {ANNOTATION} "
+                                    f"annotation gives one nor {reason}"))
+    if problems:
+        raise SspError(problems)
 
 
 def translate(archive: str | Path) -> Path:
@@ -360,6 +397,7 @@ def translate(archive: str | Path) -> Path:
     except (zipfile.BadZipFile, OSError) as exc:
         raise SspError([Problem(str(archive), None, "", f"not a readable SSP archive "
                                      f"(a zip file): {exc}")]) from None
+    _default_steps(archive, folder, data["units"])
     text = io.StringIO()
     yaml = YAML()
     yaml.default_flow_style = None

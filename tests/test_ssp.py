@@ -106,6 +106,35 @@ def test_cli_export_and_validate(fmu_dir, tmp_path, capsys, monkeypatch):
     assert main(["export-ssp", "paper_id", "-o", "id.ssp"]) == 0
     assert "4 components" in capsys.readouterr().out
     assert main(["validate", "id.ssp"]) == 0
+    assert main(["run", "id.ssp", "--stop-time", "0.01", "-o", "id.mcap"]) == 0
+    assert "paper_id: 0.01 s simulated" in capsys.readouterr().out
+
+
+def _without_annotations(data: bytes) -> bytes:
+    """An SSD as a tool that knows nothing of robot-cosim might leave it."""
+    root = etree.fromstring(data)
+    for annotations in root.xpath("//ssd:Annotations", namespaces={"ssd": NS_SSD}):
+        annotations.getparent().remove(annotations)
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+
+
+def test_an_archive_without_our_annotations_steps_at_the_fmus_default_steps(fmu_dir,
+                                                                            tmp_path):
+    """paper_id's units all step at 1 ms, their FMUs' DefaultExperiment stepSize: without
+    the robot-cosim annotations (no steps, no viewer) its units record the same messages."""
+    archive = _export(SCENARIO_DIR / "paper_id.yaml", fmu_dir, tmp_path / "id.ssp")
+    foreign = _rewrite(archive, tmp_path / "foreign.ssp", "SystemStructure.ssd",
+                       _without_annotations)
+    with zipfile.ZipFile(foreign) as zf:
+        assert b"robot-cosim.scenario" not in zf.read("SystemStructure.ssd")
+    from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
+    run_scenario(SCENARIO_DIR / "paper_id.yaml", from_yaml, stop_time=0.03,
+                 fmu_search=[fmu_dir], progress=False)
+    run_scenario(foreign, from_ssp, stop_time=0.03, progress=False)
+    units = {"/controller", "/drives", "/drivetrain", "/mechanics"}
+    expected = [m for m in _messages(from_yaml) if m[0] in units]
+    assert {m[0] for m in _messages(from_ssp)} == units  # no viewer channels
+    assert _messages(from_ssp) == expected
 
 
 def _rewrite(archive: Path, out: Path, name: str, edit) -> Path:
