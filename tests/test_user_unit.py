@@ -49,6 +49,20 @@ def tutorial(tmp_path_factory):
     return folder
 
 
+def test_tutorial_swaps_the_controller_by_one_line():
+    """The page's scenario is the shipped twin_push.yaml with the controller's fmu: line
+    changed, and nothing else."""
+    (scenario,) = _blocks("yaml")
+    ours, shipped = scenario.splitlines(), (SCENARIO_DIR / "twin_push.yaml").read_text(
+        ).splitlines()
+    assert len(ours) == len(shipped)
+    changed = [(a, b) for a, b in zip(shipped, ours) if a != b]
+    assert len(changed) == 1
+    assert changed[0][0].strip().startswith("fmu: controller.fmu")
+    assert changed[0][1].strip().startswith("fmu: impedance_controller.fmu")
+    assert ours[ours.index(changed[0][1]) - 1] == "  controller:"
+
+
 def test_tutorial_fmu_passes_fmpy_validation(tutorial):
     fmu = tutorial / "impedance_controller.fmu"
     assert fmu.is_file()
@@ -59,7 +73,7 @@ def test_tutorial_runs_and_compares_with_computed_torque(tutorial, fmu_dir, tmp_
     ctc, imp = tmp_path / "push_ctc.mcap", tmp_path / "push_impedance.mcap"
     runs = {}
     for scenario, out in ((SCENARIO_DIR / "twin_push.yaml", ctc),
-                          (tutorial / "push_impedance.yaml", imp)):
+                          (tutorial / "push_impedance.yaml", imp)):  # as the page runs them
         runs[out] = run_scenario(scenario, out, fmu_search=[fmu_dir], progress=False,
                                  summary_signals=("err",))
         assert runs[out].error is None and runs[out].simulated_s == pytest.approx(2.5)
@@ -93,7 +107,7 @@ def test_impedance_settles_where_the_spring_balances_the_wrench(tutorial, fmu_di
           controller:
             fmu: {tutorial / 'impedance_controller.fmu'}
             step: 1.0e-3
-            parameters: {{theta0: {theta0}, thetar: 0.0, T_C: 0.0}}
+            parameters: {{theta0: {theta0}, thetar: 0.0, model_T_C: 0.0}}
           drives: {{fmu: ideal_drives.fmu, step: 1.0e-3}}
           drivetrain: {{fmu: drivetrain.fmu, step: 1.0e-3,
                        parameters: {{friction_model: none}}}}

@@ -1,16 +1,14 @@
 # A 50 N push along base x on the flange from t = 1.0 s to 1.2 s during the Eq. 35 motion
-# (computed torque, full twin, friction sized to each joint): the disturbance an operator's
-# hand would apply in a collaborative task.
+# (full twin, friction sized to each joint): the disturbance an operator's hand would apply
+# in a collaborative task.
 name: twin_push
 description: a 50 N push on the flange during the Eq. 35 motion
 stop_time: 2.5
 units:
   controller:
-    fmu: controller.fmu
+    fmu: controller.fmu  # computed torque (Eq. 34) on the Eq. 35 motion: its defaults
     step: 1.0e-3
-    parameters: {mode: computed_torque, trajectory: joint, sample_time: 1.0e-3,
-                 model_friction: coulomb_viscous, friction_feedforward: measured,
-                 model_T_C: [10.0, 10.0, 6.0, 1.2, 1.2, 0.3]}
+    parameters: {model_T_C: [10.0, 10.0, 6.0, 1.2, 1.2, 0.3]}  # its model's Coulomb friction
   drives:
     fmu: drives.fmu
     step: 1.0e-3
