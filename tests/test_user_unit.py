@@ -243,3 +243,40 @@ def test_a_bad_unit_file_is_refused_with_its_line(tmp_path, capsys, text, expect
     assert re.search(expected, err), err
     assert "Traceback" not in err
     assert not list(tmp_path.glob("*.fmu"))
+
+
+def test_direct_feedthrough_recomputes_outputs_on_a_get(tmp_path):
+    """An output with ``depends`` follows its input between steps: fmi2GetReal after
+    fmi2SetReal returns the new y = 2 u (the front end calls outputs()); the modelDescription
+    lists the dependency, as the master needs it to order the units."""
+    path = _unit_file(tmp_path, '''
+        from fmu_sources.user_unit import Unit, Var
+
+        class Double(Unit):
+            name = "double"
+            variables = [Var("u", "input", start=1.0, unit="1"),
+                         Var("y", "output", unit="1", depends=("u",), initial_depends=("u",))]
+
+            def setup(self):
+                self.outputs()
+
+            def step(self, t, h):
+                self.outputs()
+
+            def outputs(self):
+                self["y"] = 2.0 * self["u"]
+        ''')
+    assert main(["build", "--unit", str(path)]) == 0
+    fmu = tmp_path / "double.fmu"
+    assert validate_fmu(str(fmu)) == []
+    unit = Driven(fmu)
+    try:
+        assert unit.get("y") == 2.0
+        unit.step(1e-3)
+        for u in (3.0, -0.5):
+            unit.set("u", u)
+            assert unit.get("y") == 2.0 * u
+        outputs = unit.md.outputs
+        assert [d.name for d in outputs[0].dependencies] == ["u"]
+    finally:
+        unit.close()
