@@ -70,7 +70,7 @@ def _text(value) -> str:
 
 # ---- out: a system -> an archive --------------------------------------------------------------
 
-def _annotation(parent: ET.Element, tag: str, values: dict) -> None:
+def _annotation(parent: ET.Element, tag: str, values: dict) -> ET.Element:
     """``ssd:Annotations/ssc:Annotation[type=ANNOTATION]/cosim:<tag>`` with JSON attributes."""
     annotations = ET.SubElement(parent, _q(NS_SSD, "Annotations"))
     annotation = ET.SubElement(annotations, _q(NS_SSC, "Annotation"), {"type": ANNOTATION})
@@ -78,14 +78,40 @@ def _annotation(parent: ET.Element, tag: str, values: dict) -> None:
                          {k: json.dumps(v) for k, v in values.items() if v is not None})
 
 
-def _connector_type(parent: ET.Element, variable) -> None:
+def _declared_type(desc, name: str):
+    """The FMU's declared type (fmpy SimpleType) of variable ``name``, or None."""
+    variable = next((v for v in desc.md.modelVariables if v.name == name), None)
+    return variable.declaredType if variable is not None else None
+
+
+def _connector_type(parent: ET.Element, variable, desc) -> None:
     type_ = variable.type if variable.type in _TYPES else "Real"
     attrs = {}
     if type_ == "Real" and variable.unit:
         attrs["unit"] = variable.unit
-    if type_ == "Enumeration":
-        attrs["name"] = getattr(variable, "declared_type", None) or variable.name
+    if type_ == "Enumeration":  # names an ssd:Enumerations entry (see _enumerations)
+        declared = _declared_type(desc, variable.name)
+        attrs["name"] = declared.name if declared is not None else variable.name
     ET.SubElement(parent, _q(NS_SSC, type_), attrs)
+
+
+def _enumerations(root: ET.Element, system) -> None:
+    """The FMUs' enumeration types that connectors name, with their items."""
+    found = {}
+    for desc in system.descriptions.values():
+        for variable in desc.variables.values():
+            declared = _declared_type(desc, variable.name) if variable.type == "Enumeration" \
+                else None
+            if declared is not None and declared.items and declared.name not in found:
+                found[declared.name] = declared.items
+    if not found:
+        return
+    enumerations = ET.SubElement(root, _q(NS_SSD, "Enumerations"))
+    for name, items in found.items():
+        enumeration = ET.SubElement(enumerations, _q(NS_SSC, "Enumeration"), {"name": name})
+        for item in items:
+            ET.SubElement(enumeration, _q(NS_SSC, "Item"),
+                          {"name": item.name, "value": str(int(item.value))})
 
 
 def _parameter_set(instance: str, values: dict, desc) -> bytes:
@@ -168,7 +194,7 @@ def system_structure(system, fmu_names: dict[str, str]) -> tuple[bytes, dict[str
                     variable.causality == "parameter" and variable.name in values):
                 connector = ET.SubElement(connectors, _q(NS_SSD, "Connector"),
                                           {"name": variable.name, "kind": variable.causality})
-                _connector_type(connector, variable)
+                _connector_type(connector, variable, desc)
         if not len(connectors):
             component.remove(connectors)
         if values:
@@ -190,6 +216,7 @@ def system_structure(system, fmu_names: dict[str, str]) -> tuple[bytes, dict[str
     if model.viewer is not None:
         ET.SubElement(scenario, _q(NS_COSIM, "Viewer"),
                       {k: json.dumps(v) for k, v in model.viewer.model_dump().items()})
+    _enumerations(root, system)
     _units(root, system)
     ET.SubElement(root, _q(NS_SSD, "DefaultExperiment"),
                   {"startTime": "0.0", "stopTime": repr(float(model.stop_time))})

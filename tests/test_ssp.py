@@ -161,3 +161,48 @@ def test_a_broken_archive_is_a_clear_error(fmu_dir, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "broken.ssp:resources/controller.ssv:" in err and "not well-formed XML" in err
     assert "Traceback" not in err
+
+
+ENUM_MODEL = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="selector" guid="{8c4e810f-3df3-4a00-8276-176fa3c9f000}">
+  <CoSimulation modelIdentifier="selector"/>
+  <TypeDefinitions>
+    <SimpleType name="Gear"><Enumeration><Item name="park" value="1"/><Item name="drive" value="2"/></Enumeration></SimpleType>
+  </TypeDefinitions>
+  <ModelVariables>
+    <ScalarVariable name="gear" valueReference="0" causality="output" variability="discrete" initial="exact">
+      <Enumeration declaredType="Gear" start="1"/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure><Outputs><Unknown index="1" dependencies=""/></Outputs></ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def test_an_enumeration_connector_names_its_type_with_the_items(tmp_path, schemas):
+    """An FMU's Enumeration variable (modelDescription only, written here) becomes a connector
+    of type ssc:Enumeration naming an ssd:Enumerations entry with the FMU's items."""
+    from types import SimpleNamespace
+
+    from master.fmu import FmuDescription
+    from master.scenario import ScenarioModel
+    from master.ssp import NS_SSC, system_structure
+
+    fmu = tmp_path / "selector.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.writestr("modelDescription.xml", ENUM_MODEL)
+    model = ScenarioModel.model_validate(
+        {"name": "enum", "stop_time": 1.0, "units": {"sel": {"fmu": "selector.fmu",
+                                                             "step": 0.1}}})
+    system = SimpleNamespace(scenario=SimpleNamespace(model=model), links=[],
+                             descriptions={"sel": FmuDescription(fmu, runnable=False)},
+                             parameters={"sel": {}}, input_values={"sel": {}})
+    ssd, _ = system_structure(system, {"sel": "selector.fmu"})
+    root = etree.fromstring(ssd)
+    assert schemas[".ssd"].validate(root), schemas[".ssd"].error_log
+    ns = {"ssd": NS_SSD, "ssc": NS_SSC}
+    assert root.xpath("//ssd:Connector[@name='gear']/ssc:Enumeration/@name", namespaces=ns) \
+        == ["Gear"]
+    items = root.xpath("//ssd:Enumerations/ssc:Enumeration[@name='Gear']/ssc:Item",
+                       namespaces=ns)
+    assert [(i.get("name"), i.get("value")) for i in items] == [("park", "1"), ("drive", "2")]
