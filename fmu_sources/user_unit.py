@@ -43,8 +43,6 @@ import sys
 import traceback
 from pathlib import Path
 
-import numpy as np
-
 from fmu_sources.slave import FmuError, Slave
 from fmu_sources.variables import Table, Var, vector
 
@@ -116,12 +114,7 @@ class Unit(Slave):
         self.setup()
 
     def do_step(self, t: float, h: float) -> None:
-        self.step(t, h)
-        bad = np.flatnonzero(~np.isfinite(self.reals))
-        if bad.size:
-            name = self._real_names[bad[0]]
-            raise FmuError(f"{self.instance_name}: {name} = {self.reals[bad[0]]} after the step "
-                           f"from t = {t:.9g} s: expected a finite number")
+        self.step(t, h)  # a non-finite output: the front end's fmi2GetReal refuses it
 
     def update_outputs(self) -> None:
         self.outputs()

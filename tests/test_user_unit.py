@@ -221,6 +221,25 @@ def test_an_error_in_the_step_stops_the_run_with_its_message(tmp_path, fmu_dir):
         run_scenario(scenario, tmp_path / "broken.mcap", progress=False)
 
 
+def test_a_non_finite_output_stops_the_run_naming_it(tmp_path):
+    path = _unit_file(tmp_path, '''
+        from fmu_sources.user_unit import Unit, Var
+
+        class Diverging(Unit):
+            name = "diverging"
+            variables = [Var("y", "output", unit="1")]
+
+            def step(self, t, h):
+                self["y"] = float("nan") if t >= 0.004 else t
+        ''')
+    assert main(["build", "--unit", str(path)]) == 0
+    scenario = tmp_path / "diverging.yaml"
+    scenario.write_text("name: diverging\nstop_time: 0.01\n"
+                        "units: {d: {fmu: diverging.fmu, step: 1.0e-3}}\n")
+    with pytest.raises(SimulationError, match=r"y = nan at t = 0\.005 s is not finite"):
+        run_scenario(scenario, tmp_path / "diverging.mcap", progress=False)
+
+
 @pytest.mark.parametrize("text, expected", [
     ("from fmu_sources.user_unit import Unit\nclass A(Unit)\n    pass\n",
      r"unit\.py:2: syntax error"),
