@@ -13,8 +13,9 @@ parameter sets in ``resources/``:
 - every connection, scalar by scalar (the ones ``auto_connect`` made included), as
   ``ssd:Connection``; the units of measure as ``ssd:Units``; the stop time as
   ``ssd:DefaultExperiment``;
-- what SSP 1.0 has no element for - each unit's communication step and decimation, the base
-  step, the events and the viewer - in ``ssc:Annotation`` elements of type
+- what SSP 1.0 has no element for - each unit's communication step and decimation (every unit
+  key but ``fmu``, ``parameters`` and ``inputs``), the base step (every top-level key SSP does
+  not hold), the events and the viewer - in ``ssc:Annotation`` elements of type
   ``org.robot-cosim.scenario`` (namespace :data:`NS_COSIM`), values as JSON text.
 
 :func:`translate` reads such an archive back into the scenario file the master runs (it is the
@@ -45,6 +46,10 @@ SSD_NAME = "SystemStructure.ssd"
 for _prefix, _uri in (("ssd", NS_SSD), ("ssc", NS_SSC), ("ssv", NS_SSV), ("cosim", NS_COSIM)):
     ET.register_namespace(_prefix, _uri)
 
+# the scenario keys that SSP elements hold; every other key goes into the annotations
+IN_SSP_UNIT = {"fmu", "parameters", "inputs"}
+IN_SSP_SCENARIO = {"name", "description", "stop_time", "units", "connections", "auto_connect",
+                   "events", "viewer"}
 _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -202,14 +207,14 @@ def system_structure(system, fmu_names: dict[str, str]) -> tuple[bytes, dict[str
             parameter_sets[source] = _parameter_set(instance, values, desc)
             bindings = ET.SubElement(component, _q(NS_SSD, "ParameterBindings"))
             ET.SubElement(bindings, _q(NS_SSD, "ParameterBinding"), {"source": source})
-        _annotation(component, "Unit", {"step": unit.step, "decimation": unit.decimation})
+        _annotation(component, "Unit", unit.model_dump(exclude=IN_SSP_UNIT))
     if system.links:
         connections = ET.SubElement(ssd_system, _q(NS_SSD, "Connections"))
         for link in system.links:
             ET.SubElement(connections, _q(NS_SSD, "Connection"), {
                 "startElement": link.src_unit, "startConnector": link.src_var,
                 "endElement": link.dst_unit, "endConnector": link.dst_var})
-    scenario = _annotation(ssd_system, "Scenario", {"base_step": model.base_step})
+    scenario = _annotation(ssd_system, "Scenario", model.model_dump(exclude=IN_SSP_SCENARIO))
     for event in model.events:
         ET.SubElement(scenario, _q(NS_COSIM, "Event"),
                       {k: json.dumps(v) for k, v in event.model_dump().items()})
@@ -349,8 +354,7 @@ def scenario_data(archive: Path, zf: zipfile.ZipFile) -> tuple[dict, list[Proble
         reader.problem(SSD_NAME, "no System")
         return data, reader.problems
     annotation = _cosim(system, "Scenario")
-    if annotation.get("base_step") is not None:
-        data["base_step"] = annotation["base_step"]
+    data.update({k: v for k, v in annotation.items() if v is not None})
     connections = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
                     c.get("endConnector")) for c in
                    system.iterfind(f"{{{NS_SSD}}}Connections/{{{NS_SSD}}}Connection")]
