@@ -206,3 +206,22 @@ def test_an_enumeration_connector_names_its_type_with_the_items(tmp_path, schema
     items = root.xpath("//ssd:Enumerations/ssc:Enumeration[@name='Gear']/ssc:Item",
                        namespaces=ns)
     assert [(i.get("name"), i.get("value")) for i in items] == [("park", "1"), ("drive", "2")]
+
+
+def test_base_step_and_decimation_survive_the_round_trip(fmu_dir, tmp_path):
+    """No shipped scenario sets them: paper_id with a base step of half the unit steps and
+    the mechanics recorded every 5th point, out and back, records the same messages."""
+    text = (SCENARIO_DIR / "paper_id.yaml").read_text()
+    text = text.replace("stop_time: 2.0", "stop_time: 2.0\nbase_step: 5.0e-4")
+    text = text.replace("  mechanics:\n", "  mechanics:\n    decimation: 5\n")
+    scenario = tmp_path / "paper_id_decimated.yaml"
+    scenario.write_text(text)
+    model = load_scenario(scenario).model
+    assert model.base_step == 5e-4 and model.units["mechanics"].decimation == 5
+    archive = _export(scenario, fmu_dir, tmp_path / "decimated.ssp")
+    from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
+    run_scenario(scenario, from_yaml, stop_time=0.03, fmu_search=[fmu_dir], progress=False)
+    run_scenario(archive, from_ssp, stop_time=0.03, progress=False)
+    expected = _messages(from_yaml)
+    assert sum(m[0] == "/mechanics" for m in expected) == 7  # t = 0, 5, ..., 30 ms
+    assert _messages(from_ssp) == expected
