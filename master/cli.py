@@ -217,6 +217,10 @@ def _export_ssp(args, app: Application) -> int:
         app.prepare_run(path)
     try:
         scenario = load_scenario(path, args.overrides)
+    except ScenarioError as exc:
+        _print_problems(scenario_problems(exc, app.fmu_search()))
+        return EXIT_USAGE
+    try:
         problems = app.check(scenario) if app.check is not None else []
         system = require_system(scenario, app.fmu_search(), problems)
     except ScenarioError as exc:
