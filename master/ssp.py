@@ -218,9 +218,11 @@ def system_structure(system, fmu_names: dict[str, str]) -> tuple[bytes, dict[str
     for event in model.events:
         ET.SubElement(scenario, _q(NS_COSIM, "Event"),
                       {k: json.dumps(v) for k, v in event.model_dump().items()})
-    if model.viewer is not None:
+    several = isinstance(model.viewer, list)  # one Viewer per arm, numbered
+    for i, viewer in enumerate(model.viewers):
         ET.SubElement(scenario, _q(NS_COSIM, "Viewer"),
-                      {k: json.dumps(v) for k, v in model.viewer.model_dump().items()})
+                      {**{k: json.dumps(v) for k, v in viewer.model_dump().items()},
+                       **({"index": str(i)} if several else {})})
     _enumerations(root, system)
     _units(root, system)
     ET.SubElement(root, _q(NS_SSD, "DefaultExperiment"),
@@ -379,9 +381,13 @@ def scenario_data(archive: Path, zf: zipfile.ZipFile) -> tuple[dict, list[Proble
                   for e in scenario.iterfind(_q(NS_COSIM, "Event"))]
         if events:
             data["events"] = events
-        viewer = scenario.find(_q(NS_COSIM, "Viewer"))
-        if viewer is not None:
-            data["viewer"] = {k: json.loads(v) for k, v in viewer.attrib.items()}
+        viewers = [{k: json.loads(v) for k, v in viewer.attrib.items()}
+                   for viewer in scenario.iterfind(_q(NS_COSIM, "Viewer"))]
+        if viewers and "index" in viewers[0]:  # a list of viewers, one per arm
+            data["viewer"] = [{k: v for k, v in viewer.items() if k != "index"}
+                              for viewer in sorted(viewers, key=lambda v: v["index"])]
+        elif viewers:
+            data["viewer"] = viewers[0]
     return data, reader.problems
 
 
