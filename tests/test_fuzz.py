@@ -1,0 +1,143 @@
+"""Fuzzing the commands with mutated shipped scenarios and odd ``--set`` values.
+
+Every case goes through ``cosim validate`` as it is, then ``cosim validate`` and ``cosim run``
+with a short stop time (``--set stop_time=...``, so that a case costs a fraction of a second).
+The test asserts, for each:
+
+- exit 0, 1 or 2 and nothing escaping the command (a traceback is a bug), no crash of the
+  process and no case taking longer than CASE_LIMIT_S;
+- validate and run agree: a scenario validate refuses (2) is refused by run too, before the
+  run starts; one it accepts runs (0) or fails in the run (1);
+- the recording matches the exit code: 0 -> status ok, 1 -> status failed, 2 -> no recording
+  and no partial file.
+
+The cases are reproducible (tests/fuzz_cases.py, seed COSIM_FUZZ_SEED, default 2026); the
+test prints how many ended in each class.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from fuzz_cases import cases
+
+ROOT = Path(__file__).resolve().parents[1]
+N_CASES = int(os.environ.get("COSIM_FUZZ_CASES", "320"))
+SEED = int(os.environ.get("COSIM_FUZZ_SEED", "2026"))
+CASE_LIMIT_S = 30.0  # a short run takes well under a second; this is a hang
+RUN_STOP_S = "0.003"  # three controller samples: every unit steps and records
+
+
+class Worker:
+    """tests/fuzz_worker.py in a child process, restarted after a case kills or hangs it."""
+
+    def __init__(self, cwd: Path):
+        self.cwd = cwd
+        self.proc = None
+
+    def start(self) -> None:
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
+        self.proc = subprocess.Popen([sys.executable, str(ROOT / "tests" / "fuzz_worker.py")],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                     cwd=self.cwd, env=env, bufsize=1)
+        assert json.loads(self._line(120.0)) == {"ready": True}
+
+    def _line(self, limit_s: float) -> str:
+        import selectors
+
+        with selectors.DefaultSelector() as sel:
+            sel.register(self.proc.stdout, selectors.EVENT_READ)
+            if not sel.select(limit_s):
+                raise TimeoutError
+        line = self.proc.stdout.readline()
+        if not line:
+            raise EOFError(f"the worker ended with {self.proc.wait()}")
+        return line
+
+    def ask(self, argv: list[str], recording: str | None) -> dict:
+        if self.proc is None:
+            self.start()
+        self.proc.stdin.write(json.dumps({"argv": argv, "recording": recording}) + "\n")
+        try:
+            return json.loads(self._line(CASE_LIMIT_S))
+        except (TimeoutError, EOFError) as exc:
+            self.proc.kill()
+            self.proc.wait()
+            self.proc = None
+            return {"code": None, "escaped": f"{type(exc).__name__}: {exc}"}
+
+    def close(self) -> None:
+        if self.proc is not None:
+            self.proc.stdin.close()
+            self.proc.wait(timeout=60)
+
+
+def _problems(as_given: dict, validated: dict, ran: dict) -> list[str]:
+    """What is wrong with the answers of validate (the case as given, and with the run's short
+    stop time) and of the run."""
+    bad = []
+    for what, answer in (("validate", as_given), ("validate", validated), ("run", ran)):
+        if answer.get("escaped"):
+            bad.append(f"{what}: {answer['escaped'][-1500:]}")
+        elif answer["code"] not in (0, 1, 2):
+            bad.append(f"{what}: exit {answer['code']}")
+        elif "Traceback" in answer.get("stderr", "") + answer.get("stdout", ""):
+            bad.append(f"{what}: a traceback in its output: {answer['stderr'][-1500:]}")
+    if bad:
+        return bad
+    if {as_given["code"], validated["code"]} - {0, 2}:
+        bad.append(f"validate: exit {as_given['code']}, {validated['code']}")
+    if (validated["code"] == 2) != (ran["code"] == 2):
+        bad.append(f"validate exit {validated['code']} but run exit {ran['code']}: "
+                   f"{validated['stderr'][-600:]} | {ran['stderr'][-600:]}")
+    expected = {0: "ok", 1: "failed", 2: None}[ran["code"]]
+    if ran.get("partial"):
+        bad.append("run left a partial recording")
+    if expected is None and ran.get("exists"):
+        bad.append("run refused the scenario but wrote a recording")
+    if expected is not None and ran.get("status") != expected:
+        bad.append(f"run exit {ran['code']} but the recording says {ran.get('status')!r}: "
+                   f"{ran['stderr'][-600:]}")
+    return bad
+
+
+def test_mutated_scenarios_end_cleanly(tmp_path, capsys):
+    """At least 300 cases within two minutes on this machine (about 0.1 s each)."""
+    from cosim.app.locations import build_stale_fmus
+
+    build_stale_fmus()  # the project's FMUs, once, before the clock starts
+    worker = Worker(tmp_path)
+    outcomes = collections.Counter()
+    failures = []
+    start = time.perf_counter()
+    try:
+        for case in cases(SEED, N_CASES):
+            path = tmp_path / f"{case['name']}.yaml"
+            path.write_bytes(case["text"].encode("utf-8", "surrogateescape"))
+            sets = [a for o in case["overrides"] for a in ("--set", o)]
+            out = tmp_path / f"{case['name']}.mcap"
+            as_given = worker.ask(["validate", str(path), *sets], None)
+            short = [*sets, "--set", f"stop_time={RUN_STOP_S}"]  # what the run checks
+            validated = worker.ask(["validate", str(path), *short], None)
+            ran = worker.ask(["run", str(path), *short, "-o", str(out)], str(out))
+            problems = _problems(as_given, validated, ran)
+            if problems:
+                failures.append((case["name"], case["overrides"], problems))
+            outcomes[f"validate {validated.get('code')}, run {ran.get('code')}"] += 1
+            out.unlink(missing_ok=True)
+    finally:
+        worker.close()
+    wall = time.perf_counter() - start
+    with capsys.disabled():
+        print(f"\nfuzz: {N_CASES} cases (seed {SEED}) in {wall:.1f} s: "
+              + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
+    assert not failures, "\n".join(f"{name} {sets}: {'; '.join(p)}"
+                                   for name, sets, p in failures[:10])
