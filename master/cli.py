@@ -61,6 +61,20 @@ def add_commands(commands, app: Application) -> None:
                      metavar="UNIT.NAME=VALUE", help="override a parameter (repeatable)")
     run.add_argument("--stop-time", type=float, help="simulated seconds (overrides the file)")
     run.add_argument("--json", help="also write the run summary to this JSON file")
+    run.add_argument("--realtime", action="store_true",
+                     help="pace the run to the wall clock; report late samples")
+    run.add_argument("--speed", type=float, metavar="X",
+                     help="pace at X times real time (implies --realtime; 0: as fast as it "
+                          "goes, also with --live)")
+    run.add_argument("--live", action="store_true",
+                     help="serve the run over the Foxglove WebSocket protocol while it goes "
+                          "(implies --realtime unless --speed says otherwise)")
+    run.add_argument("--host", default="127.0.0.1", help="--live: address to serve on "
+                                                         "(default 127.0.0.1)")
+    run.add_argument("--port", type=int, default=8765,
+                     help="--live: port (default 8765; 0: any free port)")
+    run.add_argument("--events-from", metavar="RUN.mcap",
+                     help="apply the changes recorded in a run's /events again")
     run.set_defaults(handler=lambda a: _run(a, app))
 
     validate = commands.add_parser("validate", help="check a scenario against its FMUs",
@@ -114,10 +128,26 @@ def _run(args, app: Application) -> int:
     if app.prepare_run is not None:
         app.prepare_run(path)
     console = Console(stderr=False)
+    speed = _speed(args)
+    if speed is not None and not speed >= 0:
+        print(f"cosim run: --speed: expected a number >= 0, got {args.speed}", file=sys.stderr)
+        return EXIT_USAGE
+    live = None
+    if args.live:
+        from master.live import LiveServer, LiveServerError
+
+        try:
+            live = LiveServer(args.host, args.port)
+        except LiveServerError as exc:
+            print(f"cosim run: --live: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        print(f"cosim run: serving {live.url} (Foxglove WebSocket protocol)", file=sys.stderr,
+              flush=True)
     try:
         summary = run_scenario(path, args.output, args.overrides, args.stop_time,
                                app.fmu_search(), summary_signals=app.summary_signals,
-                               check=app.check)
+                               check=app.check, speed=speed or None, live=live,
+                               events_from=args.events_from)
     except ScenarioError as exc:
         _print_problems(exc.problems)
         return EXIT_USAGE
@@ -128,6 +158,9 @@ def _run(args, app: Application) -> int:
             print(f"cosim run: wrote what ran until then to {summary.output} "
                   f"({summary.simulated_s:.4f} s simulated)", file=sys.stderr)
         return EXIT_FAILED
+    finally:
+        if live is not None:
+            live.close()
     print_summary(summary, console)
     if app.report is not None:
         app.report(summary, console)
@@ -136,13 +169,21 @@ def _run(args, app: Application) -> int:
     return EXIT_OK
 
 
+def _speed(args) -> float | None:
+    """Times real time to pace at: --speed, else 1 with --realtime or --live, else None."""
+    if args.speed is not None:
+        return args.speed
+    return 1.0 if args.realtime or args.live else None
+
+
 def summary_dict(summary) -> dict:
     return {"scenario": summary.scenario, "output": str(summary.output),
             "simulated_s": summary.simulated_s, "wall_loop_s": summary.wall_loop_s,
             "wall_total_s": summary.wall_total_s, "real_time_factor": summary.real_time_factor,
             "per_unit_s": summary.per_unit_s, "do_step_s": summary.do_step_s,
             "master_s": summary.master_s, "steps": summary.steps,
-            "fmi_calls": summary.fmi_calls, "max_abs": summary.max_abs}
+            "fmi_calls": summary.fmi_calls, "max_abs": summary.max_abs,
+            "realtime": summary.realtime}
 
 
 def print_summary(summary, console) -> None:
@@ -160,6 +201,12 @@ def print_summary(summary, console) -> None:
         table.add_row(unit, str(summary.steps.get(unit, 0)), f"{wall:.3f}",
                       f"{summary.do_step_s.get(unit, 0.0):.3f}", f"{100 * wall / total:.0f} %")
     console.print(table)
+    if summary.realtime is not None:
+        rt = summary.realtime
+        console.print(f"realtime at {rt['speed']:g}x: {rt['late_samples']} of {rt['samples']} "
+                      f"samples late (every {rt['sample_s'] * 1e3:g} ms simulated); lateness "
+                      f"max {rt['lateness_max_s'] * 1e3:.3f} ms, p99 "
+                      f"{rt['lateness_p99_s'] * 1e3:.3f} ms; paced wall {rt['wall_s']:.3f} s")
     base_steps = max(summary.steps.values(), default=0)
     if base_steps:
         console.print(f"master (loop wall minus the units' doStep): {summary.master_s:.3f} s, "

@@ -121,11 +121,13 @@ class McapRecorder:
     """Observer that writes every unit's outputs to an MCAP file (claimed at creation)."""
 
     def __init__(self, path: str | Path, decimation: dict[str, int] | None = None,
-                 extra_channels=None):
+                 extra_channels=None, mirror=None):
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".part")
         self.decimation = decimation or {}
         self.extra = extra_channels  # e.g. viewer channels: an object with on_start/on_output
+        self.mirror = mirror  # wraps the writer: also sends every record elsewhere (--live)
+        self._events = None  # /events: changes applied while running (master.steering)
         self._stream = None
         self._writer: McapWriter | None = None
         self._channels: dict[str, tuple[int, ChannelLayout]] = {}
@@ -156,6 +158,8 @@ class McapRecorder:
     def on_start(self, sim) -> None:
         self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20)
         self._writer.start(profile="", library="robot-cosim master")
+        if self.mirror is not None:
+            self._writer = self.mirror(self._writer)
         scenario = sim.system.scenario
         self._write_start_metadata(sim)
         self._writer.add_attachment(create_time=time.time_ns(), log_time=0,
@@ -279,9 +283,19 @@ class McapRecorder:
     def on_progress(self, t_ns: int) -> None:
         pass
 
+    def on_change(self, t_ns: int, unit: str, var: str, value) -> None:
+        from master.steering import EventsChannel
+
+        if self._events is None:
+            self._events = EventsChannel(self._writer)
+        self._events.write(t_ns, unit, var, value)
+        self.messages += 1
+
     def on_finish(self, sim, error: BaseException | None) -> None:
         if self._writer is None:
             return
+        for name, notes in getattr(sim, "notes", {}).items():  # e.g. realtime statistics
+            self._writer.add_metadata(name, notes)
         timing = sim.timing
         status = {"status": "ok" if error is None else "failed",
                   "reason": "" if error is None else str(error),

@@ -36,6 +36,7 @@ class RunSummary:
     do_step_s: dict[str, float] = field(default_factory=dict)  # the units' fmi2DoStep alone
     error: str | None = None
     max_abs: dict[str, dict[str, float]] = field(default_factory=dict)  # unit -> signal -> max
+    realtime: dict[str, float] | None = None  # pacing statistics (master.pacing) if paced
 
     @property
     def master_s(self) -> float:
@@ -160,6 +161,25 @@ def output_problems(output: Path) -> list[str]:
     return []
 
 
+def _run_hooks(system, speed, live, events_from):
+    """Observers before the recorder (pacing, replayed changes, the live server) and the
+    pacer; a recording whose /events cannot be replayed is a ScenarioError."""
+    from master.pacing import Pacer
+    from master.steering import EventsFileError, replay_from
+
+    hooks, pacer = [live] if live is not None else [], None  # listens before the pacing starts
+    if speed is not None:  # checked at every step of the slowest unit
+        pacer = Pacer(speed, max(system.steps_ns.values()))
+        hooks.append(pacer)
+    if events_from is not None:
+        try:
+            hooks.append(replay_from(events_from, system))
+        except EventsFileError as exc:
+            raise ScenarioError([Problem("--events-from", None, str(events_from),
+                                         str(exc).split(": ", 1)[1])]) from None
+    return hooks, pacer
+
+
 def _finish(sim, recorder, observers, units, error) -> None:
     """Close the recording (with the run's status) and free the units. A recording that
     cannot be written (a full disk) is removed, not left unreadable: SimulationError."""
@@ -187,12 +207,16 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                  stop_time: float | None = None, fmu_search: list[Path] = (),
                  progress: bool | None = None, extra_channels=None,
                  engine: str = "auto", summary_signals: tuple[str, ...] = (),
-                 check=None) -> RunSummary:
+                 check=None, speed: float | None = None, live=None,
+                 events_from: str | Path | None = None) -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
     failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
     stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``;
     ``summary_signals``: output base names whose max |value| the summary keeps (max_abs);
-    ``check(scenario)``: more problems of the scenario, reported with the master's."""
+    ``check(scenario)``: more problems of the scenario, reported with the master's.
+    ``speed``: pace the run to that many times real time (:mod:`master.pacing`); ``live``: a
+    started :class:`master.live.LiveServer` that streams the recording; ``events_from``: a
+    recording whose ``/events`` are applied again (:mod:`master.steering`)."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     scenario = load_scenario(path, overrides)
@@ -203,13 +227,15 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     decimation = {name: u.decimation for name, u in scenario.model.units.items()}
     if extra_channels is None:  # /tf, /robot_description, /joint_states (scenario `viewer:`)
         extra_channels = viewer_channels(system)
+    hooks, pacer = _run_hooks(system, speed, live, events_from)
     try:
-        recorder = McapRecorder(output, decimation, extra_channels)
+        recorder = McapRecorder(output, decimation, extra_channels,
+                                mirror=live.mirror if live is not None else None)
     except RecordingBusyError as exc:
         raise ScenarioError([Problem("-o", None, str(output), str(exc).split(": ", 1)[1])]) \
             from None
     extremes = _Extremes(summary_signals)
-    observers = [recorder, extremes]
+    observers = [*hooks, recorder, extremes]
     stop_ns = to_ns(scenario.model.stop_time)
     if progress if progress is not None else show_progress():
         observers.append(_Progress(stop_ns, scenario.model.name))
@@ -225,7 +251,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                 sim.initialize(scenario.model.stop_time)
             except FmiCallError as exc:
                 raise SimulationError(f"initialization failed: {exc}", exc.unit, 0.0) from exc
-            sim.run(stop_ns)
+            sim.run(stop_ns, pacer.window_ns if pacer is not None else None)
     except SimulationError as exc:
         error = exc
     except KeyboardInterrupt:
@@ -246,7 +272,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         do_step_s=dict(timing.do_step_s) if timing else {},
         error=str(error) if error else None,
         max_abs={u: dict(zip(extremes.names.get(u, []), map(float, m)))
-                 for u, m in extremes.max.items()})
+                 for u, m in extremes.max.items()},
+        realtime=pacer.statistics() if pacer is not None else None)
     if error is not None:
         error.summary = summary
         raise error

@@ -51,6 +51,16 @@ class Observer(Protocol):
     def on_finish(self, sim: "Simulation", error: BaseException | None) -> None: ...
 
 
+# Optional observer hooks (looked up with getattr, so observers without them cost nothing):
+#   on_loop_start(sim)               the stepping loop starts (after the stepper is built)
+#   changes(t_ns) -> [(unit, var, value)]  changes to apply before the base step at t_ns
+#                                    (polled at every batch start: a live client's settings)
+#   change_times() -> [t_ns]         times known in advance at which ``changes`` has some
+#                                    (a batch ends there, as at a scenario event)
+#   on_change(t_ns, unit, var, value) a change was applied before the base step at t_ns
+# ``sim.notes`` (name -> {key: text}) is what observers report for the recording's metadata.
+
+
 @dataclass
 class Timing:
     wall_loop_s: float = 0.0
@@ -133,6 +143,8 @@ class Simulation:
         self.stop_requested = False
         self._routes: dict[str, list[_Route]] = {}
         self._stepper = None
+        self.notes: dict[str, dict[str, str]] = {}
+        self._sources = [obs for obs in self.observers if hasattr(obs, "changes")]
         self._prepare()
 
     # ---- wiring ---------------------------------------------------------------------------
@@ -230,13 +242,33 @@ class Simulation:
 
     def apply_events(self, t_ns: int) -> None:
         for when, unit_name, var, value in self.system.events:
-            if when != t_ns:
-                continue
-            unit = self.units[unit_name]
-            if var in unit.input_names:
-                unit.inputs[unit.input_names.index(var)] = float(value)
-            else:
-                unit.set_value(var, value)
+            if when == t_ns:
+                self._set(unit_name, var, value)
+
+    def _set(self, unit_name: str, var: str, value) -> None:
+        """An input (taken at the unit's next step) or a tunable parameter (set now)."""
+        unit = self.units[unit_name]
+        if var in unit.input_names:
+            unit.inputs[unit.input_names.index(var)] = float(value)
+        else:
+            unit.set_value(var, value)
+
+    def _event_times(self) -> list[int]:
+        """Times at which a batch must end: the scenario's events, the changes known ahead."""
+        times = {e[0] for e in self.system.events}
+        for source in self._sources:
+            times.update(getattr(source, "change_times", list)())
+        return sorted(times)
+
+    def _apply_changes(self, t_ns: int) -> None:
+        """The observers' changes due before the base step at t_ns, announced to all."""
+        for source in self._sources:
+            for unit_name, var, value in source.changes(t_ns):
+                self._set(unit_name, var, value)
+                for obs in self.observers:
+                    on_change = getattr(obs, "on_change", None)
+                    if on_change is not None:
+                        on_change(t_ns, unit_name, var, value)
 
     def _begin_step(self, t_ns: int, event_times) -> None:
         """Before the base step at t_ns: stop if asked to (Ctrl-C), apply its events."""
@@ -244,6 +276,8 @@ class Simulation:
             raise KeyboardInterrupt
         if t_ns in event_times:
             self.apply_events(t_ns)
+        if self._sources:
+            self._apply_changes(t_ns)
 
     def run(self, t_stop_ns: int, progress_every_ns: int | None = None) -> Timing:
         """Step from ``self.t_ns`` to ``t_stop_ns``. Raises SimulationError when a unit fails,
@@ -252,6 +286,9 @@ class Simulation:
         if self.engine != "python" and self._stepper is None:
             self._stepper = self._make_stepper() or False  # False: no compiler, use Python
         loop = self._run_native if self._stepper else self._run_python
+        for obs in self.observers:
+            if hasattr(obs, "on_loop_start"):
+                obs.on_loop_start(self)
         start = time.perf_counter()
         try:
             loop(t_stop_ns, progress_every_ns)  # each keeps self.t_ns at the last completed step
@@ -283,7 +320,7 @@ class Simulation:
     def _run_native(self, t_stop_ns: int, progress_every_ns: int | None) -> None:
         """Batches of base steps in the compiled loop; observers get one Batch each."""
         stepper, base = self._stepper, self.system.base_ns
-        event_times = sorted({e[0] for e in self.system.events})
+        event_times = self._event_times()
         batch_rows = min(16, stepper.max_rows)
         next_progress = self.t_ns + progress_every_ns if progress_every_ns else None
         clock = time.perf_counter
@@ -356,7 +393,7 @@ class Simulation:
         plan = [(name, self.units[name], sys.steps_ns[name], sys.steps_ns[name] / NS,
                  [(self.units[o], o) for o in self._refresh[name]]) for name in sys.order]
         outputs_seen = [obs.on_output for obs in self.observers]
-        event_times = {e[0] for e in sys.events}
+        event_times = set(self._event_times())
         progress_every = progress_every_ns or max(base, t_stop_ns // 200)
         next_progress = 0
         per_unit, do_step_s, calls = self.timing.per_unit_s, self.timing.do_step_s, 0
