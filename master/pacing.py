@@ -7,7 +7,8 @@ exist. The loop works in windows of about ``WINDOW_S`` of wall time (a whole num
 costs more than a sample of the twin. After each window the pacer takes the lateness of each of
 its samples, then sleeps (``time.sleep``, no busy wait) until one window before the deadline of
 the window's end: the next window is computed ahead, so its samples exist before their
-deadlines and reach a live viewer at most two windows early. Late: no sleep, the run goes on at
+deadlines and reach a live viewer at most two windows early (the loop's start time is due one
+window after the loop starts, so the first window is computed ahead as well). Late: no sleep, the run goes on at
 once (no step is skipped; it catches up when the units are fast enough again). The first sample
 later than ``WARN_LATE_S`` prints one warning. At the end of a run that did not fail the pacer
 waits for the stop time's deadline, and the statistics go into ``sim.notes["realtime"]`` (the
@@ -50,7 +51,8 @@ class Pacer:
         pass
 
     def on_loop_start(self, sim) -> None:
-        self.origin = self.clock() - sim.t_ns / NS / self.speed
+        # t = sim.t_ns is due one window after now: the first window is computed ahead too
+        self.origin = self.clock() + (self.window_ns - sim.t_ns) / NS / self.speed
         self._last_ns = sim.t_ns
 
     def _deadline(self, t_ns: int) -> float:

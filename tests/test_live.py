@@ -1,0 +1,188 @@
+"""A live run (``cosim run --live``): what a Foxglove WebSocket client receives while the run goes
+is what the recording holds; a parameter set through the connection takes effect at the next
+step, is recorded in /events, and ``--events-from`` repeats the run to the last bit.
+
+The client (tests/foxglove_ws_client.py) is written from the protocol's specification on the
+``websockets`` package, not the SDK's own client; it offers both subprotocol names.
+"""
+
+from __future__ import annotations
+
+import base64
+import re
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+sys.path.insert(0, str(Path(__file__).parent))
+from foxglove_ws_client import SUBPROTOCOLS, connect_and_listen  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+COSIM = [str(Path(sys.executable).with_name("cosim"))]  # the console script pip installed
+NS = 1_000_000_000
+STOP_S = 2.0
+SET_AT_NS = 800_000_000  # the client sets the gain once it has seen this simulated time
+KP_NEW = 400.0  # controller.kp[1]: 100 in paper_ctc_twin
+UNIT_TOPICS = {"/controller", "/drives", "/drivetrain", "/mechanics"}
+
+
+def cosim(*args: str, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([*COSIM, *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300, **kwargs)
+
+
+def messages(path: Path) -> list[tuple[str, int, int, int, bytes]]:
+    """(topic, log time, publish time, sequence, data) of every message, in file order."""
+    with open(path, "rb") as stream:
+        return [(c.topic, m.log_time, m.publish_time, m.sequence, m.data)
+                for _, c, m in make_reader(stream).iter_messages(log_time_order=False)]
+
+
+def channels(path: Path) -> dict[str, tuple[str, str, str, bytes]]:
+    """topic -> (message encoding, schema name, schema encoding, schema data)."""
+    with open(path, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    return {c.topic: (c.message_encoding, summary.schemas[c.schema_id].name,
+                      summary.schemas[c.schema_id].encoding, summary.schemas[c.schema_id].data)
+            for c in summary.channels.values()}
+
+
+def decoded(path: Path, topic: str) -> list[tuple[int, object]]:
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        return [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages(topics=[topic])]
+
+
+def schema_bytes(advertised: dict) -> bytes:
+    """An advertised schema as bytes: base64 for binary schema encodings (the spec)."""
+    if advertised["schemaEncoding"] in ("protobuf", "flatbuffer"):
+        return base64.b64decode(advertised["schema"])
+    return advertised["schema"].encode()
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    """One live run of paper_ctc_twin (2 s), a client that subscribes to everything and sets
+    controller.kp[1] mid-run; and the same scenario run unpaced without the change."""
+    folder = tmp_path_factory.mktemp("live")
+    recording = folder / "live.mcap"
+    process = subprocess.Popen(
+        [*COSIM, "run", "paper_ctc_twin", "--stop-time", str(STOP_S), "--live", "--port", "0",
+         "-o", str(recording)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True)
+    line = process.stderr.readline()
+    url = re.search(r"ws://\S+", line)
+    assert url, line
+    received = connect_and_listen(url.group(0), set_at_ns=SET_AT_NS,
+                                  parameters=[{"name": "controller.kp[1]", "value": KP_NEW}])
+    stdout, stderr = process.communicate(timeout=300)
+    assert process.returncode == 0, stderr
+    reference = folder / "reference.mcap"
+    done = cosim("run", "paper_ctc_twin", "--stop-time", str(STOP_S), "-o", str(reference))
+    assert done.returncode == 0, done.stderr
+    return received, recording, reference, stdout, line + stderr
+
+
+def test_client_receives_every_channel_as_recorded(live):
+    received, recording, _, _, _ = live
+    assert received.subprotocol in SUBPROTOCOLS
+    recorded = channels(recording)
+    advertised = {c["topic"]: (c["encoding"], c["schemaName"], c["schemaEncoding"],
+                               schema_bytes(c)) for c in received.channels.values()}
+    assert advertised == recorded  # every channel, the same schemas and encodings
+    topics = {m[0] for m in received.messages}
+    assert {"/joint_states", "/tf", "/robot_description", "/events"} | UNIT_TOPICS <= topics
+    in_file = {(topic, log_time, data) for topic, log_time, _, _, data in messages(recording)}
+    assert all((topic, log_time, data) in in_file for topic, log_time, data, _ in
+               received.messages)  # same log times, same bytes
+    for topic in UNIT_TOPICS:  # the stream goes on to the end, nothing dropped after joining
+        times = [m[1] for m in received.messages if m[0] == topic]
+        assert times[-1] == STOP_S * NS
+        assert np.all(np.diff(times) == 1_000_000)
+
+
+def test_simulated_time_arrives_at_wall_clock_pace(live):
+    """2 s simulated arrive over 2 s +- 10 % of wall time (the issue's bound); the client
+    joined within the first 0.25 s."""
+    received = live[0]
+    stream = [(t, wall) for topic, t, _, wall in received.messages if topic == "/mechanics"]
+    (t0, wall0), (t1, wall1) = stream[0], stream[-1]
+    assert t0 <= 0.25 * NS
+    simulated = (t1 - t0) / NS
+    assert abs((wall1 - wall0) - simulated) <= 0.1 * simulated
+
+
+def test_parameter_set_mid_run_changes_the_run_from_that_step(live):
+    received, recording, reference, _, _ = live
+    assert received.sent_at, "the client never saw t >= 0.8 s"
+    events = decoded(recording, "/events")
+    assert len(events) == 1
+    t_event, event = events[0]
+    assert (event.target, float(event.value), event.number) == ("controller.kp[1]", KP_NEW,
+                                                                KP_NEW)
+    seen_when_sent = received.sent_at[0][1]
+    assert SET_AT_NS <= seen_when_sent <= t_event <= seen_when_sent + 0.2 * NS
+    ours = {(m[0], m[1]): m[4] for m in messages(recording) if m[0] != "/events"}
+    theirs = {(m[0], m[1]): m[4] for m in messages(reference)}
+    assert ours.keys() == theirs.keys()
+    same_until = [k for k in ours if k[1] <= t_event]
+    assert all(ours[k] == theirs[k] for k in same_until)  # identical up to the change
+    live_ctrl, ref_ctrl = dict(decoded(recording, "/controller")), dict(
+        decoded(reference, "/controller"))
+    first = t_event + 1_000_000  # the controller's next sample
+    # the tracking error there is still the same (the arm has not moved differently yet) and
+    # the torque differs by M(q)[:, 0] * dKp * e_1: on joint 1 with the sign of e_1 (M > 0)
+    assert list(live_ctrl[first].err) == list(ref_ctrl[first].err)
+    d_tau = np.array(live_ctrl[first].tau_ref) - np.array(ref_ctrl[first].tau_ref)
+    e_1 = ref_ctrl[first].err[0]
+    assert d_tau[0] * e_1 > 0
+    later = [t for t in live_ctrl if t > first]
+    assert all(live_ctrl[t].tau_ref != ref_ctrl[t].tau_ref for t in later[:10])
+
+
+def test_events_from_repeats_the_live_run_to_the_last_bit(live, tmp_path):
+    _, recording, reference, _, _ = live
+    replay = tmp_path / "replay.mcap"
+    done = cosim("run", "paper_ctc_twin", "--stop-time", str(STOP_S), "--events-from",
+                 str(recording), "-o", str(replay))
+    assert done.returncode == 0, done.stderr
+    assert messages(replay) == messages(recording)
+    assert messages(replay) != messages(reference)
+
+
+def test_live_output_says_where_it_serves_and_the_pacing(live):
+    _, recording, _, stdout, stderr = live
+    assert re.search(r"serving ws://127\.0\.0\.1:\d+", stderr)
+    assert re.search(r"realtime at 1x: \d+ of 2000 samples late", stdout.replace("\n", " "))
+
+
+def test_port_in_use_is_an_error_before_the_run(tmp_path):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        started = time.monotonic()
+        done = cosim("run", "paper_ctc_twin", "--live", "--port", str(port), "-o",
+                     str(tmp_path / "x.mcap"))
+    assert done.returncode == 2
+    assert f"127.0.0.1:{port}" in done.stderr and "in use" in done.stderr
+    assert "Traceback" not in done.stderr
+    assert not list(tmp_path.iterdir())  # nothing ran, nothing was written
+    assert time.monotonic() - started < 30
+
+
+def test_events_from_a_file_without_a_recording_is_a_usage_error(tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap file")
+    done = cosim("run", "paper_ctc_twin", "--stop-time", "0.01", "--events-from", str(bad),
+                 "-o", str(tmp_path / "x.mcap"))
+    assert done.returncode == 2
+    assert "--events-from" in done.stderr and "bad.mcap" in done.stderr
+    assert "Traceback" not in done.stderr
