@@ -75,6 +75,8 @@ def add_commands(commands, app: Application) -> None:
                      help="--live: port (default 8765; 0: any free port)")
     run.add_argument("--events-from", metavar="RUN.mcap",
                      help="apply the changes recorded in a run's /events again")
+    run.add_argument("--log-epoch", metavar="SECONDS|now",
+                     help="log times start at this Unix time instead of 0 (stamps too)")
     run.set_defaults(handler=lambda a: _run(a, app))
 
     validate = commands.add_parser("validate", help="check a scenario against its FMUs",
@@ -132,6 +134,11 @@ def _run(args, app: Application) -> int:
     if speed is not None and not speed >= 0:
         print(f"cosim run: --speed: expected a number >= 0, got {args.speed}", file=sys.stderr)
         return EXIT_USAGE
+    try:
+        log_epoch_ns = _epoch_ns(args.log_epoch)
+    except ValueError as exc:
+        print(f"cosim run: --log-epoch: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     live = None
     if args.live:
         from master.live import LiveServer, LiveServerError
@@ -147,7 +154,7 @@ def _run(args, app: Application) -> int:
         summary = run_scenario(path, args.output, args.overrides, args.stop_time,
                                app.fmu_search(), summary_signals=app.summary_signals,
                                check=app.check, speed=speed or None, live=live,
-                               events_from=args.events_from)
+                               events_from=args.events_from, log_epoch_ns=log_epoch_ns)
     except ScenarioError as exc:
         _print_problems(exc.problems)
         return EXIT_USAGE
@@ -167,6 +174,25 @@ def _run(args, app: Application) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(summary_dict(summary), indent=2))
     return EXIT_OK
+
+
+def _epoch_ns(text: str | None) -> int:
+    """--log-epoch as integer ns: 'now', or Unix seconds (decimal, read exactly)."""
+    import decimal
+    import time
+
+    if text is None:
+        return 0
+    if text == "now":
+        return time.time_ns()
+    try:
+        value = decimal.Decimal(text)
+    except decimal.InvalidOperation:
+        raise ValueError(f"expected Unix seconds (e.g. 1767225600) or 'now', got {text!r}") \
+            from None
+    if not value.is_finite() or value < 0 or value * 10**9 >= 2**63 // 2:
+        raise ValueError(f"expected Unix seconds >= 0 within the 64-bit time range, got {text}")
+    return int(value * 10**9)
 
 
 def _speed(args) -> float | None:

@@ -66,15 +66,16 @@ class _MirroredWriter:
                     sequence: int = 0) -> None:
         self._writer.add_message(channel_id, log_time=log_time, data=data,
                                  publish_time=publish_time, sequence=sequence)
-        self._server.log(channel_id, bytes(data), log_time)
+        self._server.log(channel_id, bytes(data), log_time + self._writer.time_offset_ns)
 
     def add_records(self, channel_ids, times, sizes, data) -> None:
         self._writer.add_records(channel_ids, times, sizes, data)
         view = memoryview(data).cast("B")
         ends = np.cumsum(np.asarray(sizes, dtype=np.int64)).tolist()
         start = 0
+        offset = self._writer.time_offset_ns
         for channel_id, t_ns, end in zip(np.asarray(channel_ids).tolist(),
-                                         np.asarray(times).tolist(), ends):
+                                         (np.asarray(times) + offset).tolist(), ends):
             self._server.log(channel_id, bytes(view[start + MESSAGE_HEAD_SIZE:end]), t_ns)
             start = end
 
@@ -111,6 +112,7 @@ class LiveServer:
         self.targets = {}
         self.values: dict[str, object] = {}
         self._next_time_ns = 0
+        self.time_offset_ns = 0  # the recording's epoch (log_epoch_ns), for the server's time
         self.received = 0  # changes accepted from clients
         self.closed = False
 
@@ -133,6 +135,7 @@ class LiveServer:
     # ---- the channels ---------------------------------------------------------------------
 
     def mirror(self, writer) -> _MirroredWriter:
+        self.time_offset_ns = writer.time_offset_ns
         return _MirroredWriter(writer, self)
 
     def advertise(self, channel_id: int, topic: str, encoding: str, schema, metadata) -> None:
@@ -239,7 +242,7 @@ class LiveServer:
     def on_progress(self, t_ns: int) -> None:
         if t_ns >= self._next_time_ns and self.server is not None:
             self._next_time_ns = t_ns + self.TIME_EVERY_NS
-            self.server.broadcast_time(t_ns)
+            self.server.broadcast_time(t_ns + self.time_offset_ns)
 
     def on_finish(self, sim, error) -> None:
         self.close()

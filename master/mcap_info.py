@@ -119,11 +119,13 @@ def _read_unit_channels(path: Path, choose) -> list[UnitChannel | None]:
         chosen = choose(fields)
         topics = [t for t in dict.fromkeys(chosen) if t is not None]
         times: dict[str, list[int]] = {t: [] for t in topics}
+        epochs = {c.topic: int(c.metadata.get("log_epoch_ns", 0))  # simulated time from 0
+                  for c in summary.channels.values()}
         rows: dict[str, list[np.ndarray]] = {t: [] for t in topics}
         for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
             if message.data[:4] != CDR_HEADER:
                 raise McapReadError(f"{path}: {channel.topic}: unexpected encoding header")
-            times[channel.topic].append(message.log_time)
+            times[channel.topic].append(message.log_time - epochs[channel.topic])
             rows[channel.topic].append(np.frombuffer(message.data, dtype="<f8", offset=4))
     read = {t: _unit_channel(fields[t], times[t], rows[t]) for t in topics}
     return [None if t is None else read[t] for t in chosen]

@@ -106,9 +106,13 @@ class McapWriter:
 
     MAX_SEALED = 4  # chunks compressing at once, at most (~chunk_size each)
 
-    def __init__(self, stream, chunk_size: int = 1 << 20, compression: str = "zstd"):
+    def __init__(self, stream, chunk_size: int = 1 << 20, compression: str = "zstd",
+                 time_offset_ns: int = 0):
         if compression not in ("zstd", "lz4", ""):
             raise ValueError(f"compression is 'zstd', 'lz4' or '', got {compression!r}")
+        # added to every message's log and publish time (a run's epoch); each channel's
+        # metadata says it as log_epoch_ns, so readers can take it off again
+        self.time_offset_ns = int(time_offset_ns)
         self._stream, self._chunk_size, self._compression = stream, chunk_size, compression
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
@@ -119,6 +123,7 @@ class McapWriter:
             message_count=0, schema_count=0, channel_count=0, attachment_count=0,
             metadata_count=0, chunk_count=0, message_start_time=0, message_end_time=0,
             channel_message_counts=defaultdict(int))
+        self._sequence: dict[int, int] = defaultdict(int)  # channel -> messages so far
         self._chunk = _OpenChunk()
         self._sealed: list = []  # full chunks whose compression runs, oldest first
         self._compressor: ThreadPoolExecutor | None = None
@@ -153,9 +158,12 @@ class McapWriter:
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int,
                          metadata: dict[str, str] | None = None) -> int:
+        metadata = dict(metadata or {})
+        if self.time_offset_ns:
+            metadata["log_epoch_ns"] = str(self.time_offset_ns)
         channel = Channel(id=len(self._channels) + 1, topic=topic,
                           message_encoding=message_encoding, schema_id=schema_id,
-                          metadata=dict(metadata or {}))
+                          metadata=metadata)
         self._channels.append(channel)
         self._statistics.channel_count += 1
         self._add_to_chunk(channel)
@@ -164,7 +172,13 @@ class McapWriter:
     # ---- messages -------------------------------------------------------------------------
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
-                    sequence: int = 0) -> None:
+                    sequence: int | None = None) -> None:
+        """``sequence`` None: the message's number on its channel (1, 2, ...)."""
+        self._sequence[channel_id] += 1
+        if sequence is None:
+            sequence = self._sequence[channel_id]
+        log_time += self.time_offset_ns
+        publish_time += self.time_offset_ns
         stats, chunk = self._statistics, self._chunk
         _widen(stats, stats.message_count == 0, log_time, log_time)
         stats.channel_message_counts[channel_id] += 1
@@ -179,14 +193,15 @@ class McapWriter:
     def add_records(self, channel_ids, times, sizes, data) -> None:
         """Add many messages given as complete Message records (``message_record`` bytes)
         laid end to end in ``data``, ``sizes`` bytes each, in order: the same file as
-        ``add_message`` called once per message, with the bookkeeping done per chunk's share
-        in numpy and one buffer write."""
+        ``add_message`` called once per message (their sequence numbers are set here), with
+        the bookkeeping done per chunk's share in numpy and one buffer write."""
         ids = np.asarray(channel_ids, dtype=np.int64)
-        ts = np.asarray(times, dtype=np.int64)
+        ts = np.asarray(times, dtype=np.int64) + self.time_offset_ns
         ends = np.cumsum(np.asarray(sizes, dtype=np.int64))
-        data = memoryview(data).cast("B")
-        if len(ends) and ends[-1] != len(data):
-            raise ValueError(f"records of {int(ends[-1])} bytes in all, got {len(data)} bytes")
+        if len(ends) and ends[-1] != len(memoryview(data).cast("B")):
+            raise ValueError(f"records of {int(ends[-1])} bytes in all, got "
+                             f"{len(memoryview(data).cast('B'))} bytes")
+        data = memoryview(self._numbered(ids, ends, data)).cast("B")
         first, count = 0, len(ends)
         while first < count:
             filled = self._chunk.data.tell()
@@ -200,6 +215,28 @@ class McapWriter:
             if len(over):  # as one by one: the message that overfills the chunk closes it
                 self._seal()
             first = last
+
+    def _numbered(self, ids: np.ndarray, ends: np.ndarray, data) -> np.ndarray:
+        """A copy of the records with each one's sequence number (bytes 11-14 of a Message
+        record) counting on its channel, as ``add_message`` numbers them, and the time offset
+        added to its log and publish times (bytes 15-30)."""
+        out = np.frombuffer(data, dtype=np.uint8).copy()
+        if not len(ids):
+            return out
+        sequence = np.empty(len(ids), dtype="<u4")
+        for channel_id in np.unique(ids).tolist():
+            mine = ids == channel_id
+            count = int(mine.sum())
+            first = self._sequence[channel_id]
+            sequence[mine] = np.arange(first + 1, first + count + 1)
+            self._sequence[channel_id] = first + count
+        starts = np.concatenate([[0], ends[:-1]])
+        out[starts[:, None] + 11 + np.arange(4)] = sequence.view(np.uint8).reshape(-1, 4)
+        if self.time_offset_ns:
+            stamps = out[starts[:, None] + 15 + np.arange(16)].copy().view("<u8")
+            stamps += np.uint64(self.time_offset_ns)
+            out[starts[:, None] + 15 + np.arange(16)] = stamps.view(np.uint8).reshape(-1, 16)
+        return out
 
     def _book(self, ids: np.ndarray, ts: np.ndarray, offsets: np.ndarray) -> None:
         """Statistics and chunk message index of messages going into the open chunk, as

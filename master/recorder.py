@@ -4,7 +4,8 @@
   point carrying all its Real outputs, arrays grouped (``q: [6 values]``). Encoding: ROS 2 CDR
   with a ``ros2msg`` schema of float64 fields, which Foxglove and PlotJuggler read without
   plugins; a message is a 4-byte header plus the doubles, so recording at 10 kHz stays cheap.
-- log_time = publish_time = simulated time in ns from 0.
+- log_time = publish_time = simulated time in ns from 0, or from a given epoch (then every
+  channel's metadata has ``log_epoch_ns``).
 - Metadata: the resolved scenario, FMU GUIDs and hashes, versions, wall-clock start, and at the
   end the run's status, reason and timings. The scenario YAML is attached.
 - Written to ``<file>.part`` and renamed when finished, also when the run fails: a failed or
@@ -121,13 +122,14 @@ class McapRecorder:
     """Observer that writes every unit's outputs to an MCAP file (claimed at creation)."""
 
     def __init__(self, path: str | Path, decimation: dict[str, int] | None = None,
-                 extra_channels=None, mirror=None):
+                 extra_channels=None, mirror=None, log_epoch_ns: int = 0):
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".part")
         self.decimation = decimation or {}
         self.extra = extra_channels  # e.g. viewer channels: an object with on_start/on_output
         self.mirror = mirror  # wraps the writer: also sends every record elsewhere (--live)
         self._events = None  # /events: changes applied while running (master.steering)
+        self.log_epoch_ns = int(log_epoch_ns)  # log times = this + simulated time
         self._stream = None
         self._writer: McapWriter | None = None
         self._channels: dict[str, tuple[int, ChannelLayout]] = {}
@@ -156,8 +158,9 @@ class McapRecorder:
     # ---- observer interface ---------------------------------------------------------------
 
     def on_start(self, sim) -> None:
-        self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20)
-        self._writer.start(profile="", library="robot-cosim master")
+        self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20,
+                                  time_offset_ns=self.log_epoch_ns)
+        self._writer.start(profile="ros2", library="robot-cosim master")  # ROS 2 tools read it
         if self.mirror is not None:
             self._writer = self.mirror(self._writer)
         scenario = sim.system.scenario

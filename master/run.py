@@ -208,7 +208,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                  progress: bool | None = None, extra_channels=None,
                  engine: str = "auto", summary_signals: tuple[str, ...] = (),
                  check=None, speed: float | None = None, live=None,
-                 events_from: str | Path | None = None) -> RunSummary:
+                 events_from: str | Path | None = None, log_epoch_ns: int = 0) -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
     failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
     stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``;
@@ -216,7 +216,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     ``check(scenario)``: more problems of the scenario, reported with the master's.
     ``speed``: pace the run to that many times real time (:mod:`master.pacing`); ``live``: a
     started :class:`master.live.LiveServer` that streams the recording; ``events_from``: a
-    recording whose ``/events`` are applied again (:mod:`master.steering`)."""
+    recording whose ``/events`` are applied again (:mod:`master.steering`); ``log_epoch_ns``:
+    log times start there instead of 0."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     scenario = load_scenario(path, overrides)
@@ -230,7 +231,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     hooks, pacer = _run_hooks(system, speed, live, events_from)
     try:
         recorder = McapRecorder(output, decimation, extra_channels,
-                                mirror=live.mirror if live is not None else None)
+                                mirror=live.mirror if live is not None else None,
+                                log_epoch_ns=log_epoch_ns)
     except RecordingBusyError as exc:
         raise ScenarioError([Problem("-o", None, str(output), str(exc).split(": ", 1)[1])]) \
             from None

@@ -124,8 +124,8 @@ def decode_event(data: bytes) -> tuple[str, object]:
 class EventsChannel:
     """Writes applied changes to ``/events`` of an MCAP writer (channel made at the first)."""
 
-    def __init__(self, writer, time_offset_ns: int = 0):
-        self.writer, self.offset_ns = writer, time_offset_ns
+    def __init__(self, writer):
+        self.writer = writer  # it adds the run's epoch to the log times
         self.channel_id: int | None = None
 
     def write(self, t_ns: int, unit: str, var: str, value) -> None:
@@ -136,8 +136,7 @@ class EventsChannel:
                 topic=EVENTS_TOPIC, message_encoding="cdr", schema_id=schema,
                 metadata={"what": "changes applied while the run went, before the base step "
                                   "at the log time"})
-        t = t_ns + self.offset_ns
-        self.writer.add_message(self.channel_id, log_time=t, publish_time=t,
+        self.writer.add_message(self.channel_id, log_time=t_ns, publish_time=t_ns,
                                 data=encode_event(f"{unit}.{var}", value))
 
 
@@ -146,7 +145,8 @@ class EventsFileError(ValueError):
 
 
 def read_events(path: str | Path) -> list[tuple[int, str, object]]:
-    """(log time ns, target, value) of every ``/events`` message of a recording, in order."""
+    """(simulated time ns, target, value) of every ``/events`` message of a recording, in
+    order (log time less the run's epoch, ``log_epoch_ns`` of the channel)."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -157,7 +157,8 @@ def read_events(path: str | Path) -> list[tuple[int, str, object]]:
             for _, channel, message in reader.iter_messages(topics=[EVENTS_TOPIC],
                                                             log_time_order=False):
                 target, value = decode_event(message.data)
-                events.append((message.log_time, target, value))
+                epoch = int(channel.metadata.get("log_epoch_ns", 0))
+                events.append((message.log_time - epoch, target, value))
     except OSError as exc:
         raise EventsFileError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except (McapError, struct.error, UnicodeDecodeError, ValueError) as exc:
@@ -190,7 +191,7 @@ class Replay:
         pass
 
 
-def replay_from(path: str | Path, system, time_offset_ns: int = 0) -> Replay:
+def replay_from(path: str | Path, system) -> Replay:
     """The changes recorded in ``path``, checked against ``system``; EventsFileError."""
     targets = settable(system)
     events = []
@@ -199,7 +200,7 @@ def replay_from(path: str | Path, system, time_offset_ns: int = 0) -> Replay:
             unit, var, value = check_change(targets, target, value)
         except ValueError as exc:
             raise EventsFileError(f"{path}: /events at t = {t_ns / 1e9:.9g} s: {exc}") from None
-        t = t_ns - time_offset_ns
+        t = t_ns
         if t < 0 or t % system.base_ns:
             raise EventsFileError(f"{path}: /events at t = {t / 1e9:.9g} s: not a base step "
                                   f"of this scenario (base step {system.base_ns / 1e9:g} s)")

@@ -5,15 +5,17 @@ Generic over FMUs: the viewer unit (``viewer.unit`` in the scenario) is any unit
 ``<frame>_pos[1..3]`` (m, in the base frame) and ``<frame>_quat[1..4]`` (x y z w) per frame,
 and optionally a URDF in its FMU's ``resources/`` folder. Nothing here knows robots.
 
-- ``/tf``: ``foxglove.FrameTransforms`` (protobuf, schema from foxglove-schemas-protobuf), one
-  message per published step with one transform per frame. Each transform goes from the frame's
+- ``/tf``: ``tf2_msgs/msg/TFMessage`` (ROS 2 CDR, which Foxglove's 3D panel and the ROS 2 tools
+  read), one message per published step with one ``TransformStamped`` per frame (header stamp
+  the simulated time, header frame_id the parent). Each transform goes from the frame's
   parent *in the URDF's joint tree* to the frame (what Foxglove's URDF layer needs to place its
   links: ``parent_T_child = (base_T_parent)^-1 base_T_child``); frames the URDF does not relate
   hang off ``viewer.parent``. Decimated: consecutive messages are at least ``1/tf_rate_hz``
   apart (the first at t = 0).
 - ``/robot_description``: the URDF text as ``std_msgs/msg/String`` (CDR), once at t = 0: the
   topic and type Foxglove's 3D panel loads a URDF from.
-- ``/joint_states``: ``sensor_msgs/msg/JointState`` (CDR) at the ``/tf`` times: joint names (the
+- ``/joint_states``: ``sensor_msgs/msg/JointState`` (CDR, header frame_id ``viewer.parent``) at
+  the ``/tf`` times: joint names (the
   URDF's movable joints of the frames, else ``joint1..n``), positions, velocities, efforts from
   the arrays named in ``viewer.joint_*``. An effort array may be an *input* of the viewer unit
   (``tau_j`` of the mechanics): its values are then taken from the connected source outputs
@@ -56,6 +58,37 @@ string frame_id
 MSG: builtin_interfaces/Time
 int32 sec
 uint32 nanosec
+"""
+TF_SCHEMA = """\
+geometry_msgs/TransformStamped[] transforms
+================================================================================
+MSG: geometry_msgs/TransformStamped
+std_msgs/Header header
+string child_frame_id
+Transform transform
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+================================================================================
+MSG: geometry_msgs/Transform
+Vector3 translation
+Quaternion rotation
+================================================================================
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z
+================================================================================
+MSG: geometry_msgs/Quaternion
+float64 x 0
+float64 y 0
+float64 z 0
+float64 w 1
 """
 MOVABLE_JOINTS = ("revolute", "continuous", "prismatic")
 
@@ -200,10 +233,10 @@ def encode_string(text: str) -> bytes:
 
 
 def _joint_state_cdr(t_ns: int, names: list[str], position: np.ndarray,
-                     velocity: np.ndarray, effort: np.ndarray) -> _Cdr:
+                     velocity: np.ndarray, effort: np.ndarray, frame_id: str = "") -> _Cdr:
     cdr = _Cdr()
     cdr.put("iI", t_ns // NS, t_ns % NS)
-    cdr.string("")
+    cdr.string(frame_id)
     cdr.put("I", len(names))
     for name in names:
         cdr.string(name)
@@ -213,9 +246,55 @@ def _joint_state_cdr(t_ns: int, names: list[str], position: np.ndarray,
 
 
 def encode_joint_state(t_ns: int, names: list[str], position: np.ndarray,
-                       velocity: np.ndarray, effort: np.ndarray) -> bytes:
-    """sensor_msgs/msg/JointState as CDR; stamp = t_ns (simulated time), frame_id empty."""
-    return _joint_state_cdr(t_ns, names, position, velocity, effort).bytes()
+                       velocity: np.ndarray, effort: np.ndarray, frame_id: str = "") -> bytes:
+    """sensor_msgs/msg/JointState as CDR; stamp = t_ns (simulated time)."""
+    return _joint_state_cdr(t_ns, names, position, velocity, effort, frame_id).bytes()
+
+
+def _tf_message_cdr(t_ns: int, pairs: list[tuple[str, str]], translation: np.ndarray,
+                    rotation: np.ndarray) -> _Cdr:
+    cdr = _Cdr()
+    cdr.put("I", len(pairs))
+    cdr.stamps = []  # byte positions (in the message) of each transform's stamp
+    for (parent, child), p, q in zip(pairs, translation, rotation):
+        cdr._align(4)
+        cdr.stamps.append(len(CDR_HEADER) + cdr.offset)
+        cdr.put("iI", t_ns // NS, t_ns % NS)
+        cdr.string(parent)
+        cdr.string(child)
+        cdr._align(8)
+        cdr.sequences.append(len(CDR_HEADER) + cdr.offset)
+        cdr.put("ddddddd", *np.concatenate([p, q]).tolist())
+    return cdr
+
+
+def encode_tf_message(t_ns: int, pairs: list[tuple[str, str]], translation: np.ndarray,
+                      rotation: np.ndarray) -> bytes:
+    """tf2_msgs/msg/TFMessage as CDR: one TransformStamped per (parent, child) pair, header
+    stamp t_ns (simulated time), header frame_id the parent, translation (n, 3) m and rotation
+    (n, 4) x y z w."""
+    return _tf_message_cdr(t_ns, pairs, translation, rotation).bytes()
+
+
+class TfMessageEncoder:
+    """``encode_tf_message`` for fixed frame pairs: one template, stamps and doubles written
+    into a copy."""
+
+    def __init__(self, pairs: list[tuple[str, str]]):
+        n = len(pairs)
+        cdr = _tf_message_cdr(0, pairs, np.zeros((n, 3)), np.zeros((n, 4)))
+        self.template, self.n = cdr.bytes(), n
+        self.stamps, self.values = cdr.stamps, cdr.sequences
+
+    def encode(self, t_ns: int, translation: np.ndarray, rotation: np.ndarray) -> bytes:
+        out = bytearray(self.template)
+        sec, nanos = divmod(t_ns, NS)
+        poses = np.ascontiguousarray(np.concatenate([translation, rotation], axis=-1),
+                                     dtype="<f8")
+        for k, (stamp, at) in enumerate(zip(self.stamps, self.values)):
+            struct.pack_into("<iI", out, stamp, sec, nanos)
+            out[at:at + 56] = poses[k].tobytes()
+        return bytes(out)
 
 
 class JointStateEncoder:
@@ -224,8 +303,8 @@ class JointStateEncoder:
 
     STAMP_AT = len(CDR_HEADER)  # int32 sec, uint32 nanosec first, aligned
 
-    def __init__(self, names: list[str], lengths: tuple[int, int, int]):
-        cdr = _joint_state_cdr(0, names, *(np.zeros(n) for n in lengths))
+    def __init__(self, names: list[str], lengths: tuple[int, int, int], frame_id: str = ""):
+        cdr = _joint_state_cdr(0, names, *(np.zeros(n) for n in lengths), frame_id=frame_id)
         self.template, self.lengths = cdr.bytes(), tuple(lengths)
         self.slots = [(at, n) for at, n in zip(cdr.sequences, [n for n in lengths if n])]
 
@@ -261,6 +340,7 @@ class ViewerPlan:
     urdf: str | None
     period_ns: int
     sources: dict  # variable names behind each channel (for the channel metadata)
+    root: str = "base_link"  # viewer.parent: the frame of /joint_states' header
 
 
 def _array(names: list[str], base: str) -> list[str]:
@@ -406,7 +486,8 @@ def plan_viewer(system) -> tuple[ViewerPlan | None, list[Problem]]:
         position_index=np.array([outputs.index(n) for n in position], dtype=np.intp),
         velocity_index=np.array([outputs.index(n) for n in velocity], dtype=np.intp),
         effort_sources=effort_sources, urdf=urdf,
-        period_ns=int(math.ceil(NS / viewer.tf_rate_hz)), sources=sources), []
+        period_ns=int(math.ceil(NS / viewer.tf_rate_hz)), sources=sources,
+        root=viewer.parent), []
 
 
 # ---- the channels: an ``extra_channels`` hook of the recorder -----------------------------------
@@ -422,22 +503,14 @@ class ViewerChannels:
         self.published = 0  # number of /tf messages written
 
     def on_start(self, sim, writer) -> None:
-        from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
-        from mcap_protobuf.schema import build_file_descriptor_set
-
         plan = self.plan
         self._writer = writer
-        self._message = FrameTransforms()
-        for frame, parent in zip(plan.frames, plan.parents):
-            transform = self._message.transforms.add()
-            transform.parent_frame_id, transform.child_frame_id = parent, frame
-        self._tf_fields = [(t.timestamp, t.translation, t.rotation)
-                           for t in self._message.transforms]
-        tf_schema = writer.register_schema(
-            name=FrameTransforms.DESCRIPTOR.full_name, encoding="protobuf",
-            data=build_file_descriptor_set(FrameTransforms).SerializeToString())
+        self._stamp_offset_ns = getattr(writer, "time_offset_ns", 0)  # stamps = log times
+        self._tf_encoder = TfMessageEncoder(list(zip(plan.parents, plan.frames)))
+        tf_schema = writer.register_schema(name="tf2_msgs/msg/TFMessage", encoding="ros2msg",
+                                           data=TF_SCHEMA.encode())
         self._tf = writer.register_channel(
-            topic=TF_TOPIC, message_encoding="protobuf", schema_id=tf_schema,
+            topic=TF_TOPIC, message_encoding="cdr", schema_id=tf_schema,
             metadata={"unit": plan.unit, "frames": json.dumps(plan.sources["tf"]),
                       "rate_hz_max": repr(NS / plan.period_ns)})
         joint_schema = writer.register_schema(name="sensor_msgs/msg/JointState",
@@ -459,7 +532,7 @@ class ViewerChannels:
                                for src in plan.effort_sources]
         self._joint_encoder = JointStateEncoder(
             plan.joint_names, (len(plan.position_index), len(plan.velocity_index),
-                               len(plan.effort_sources)))
+                               len(plan.effort_sources)), frame_id=plan.root)
 
     def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None:
         if unit != self.plan.unit or t_ns < self._next_ns or self._writer is None:
@@ -509,17 +582,12 @@ class ViewerChannels:
         return messages
 
     def _tf_data(self, t_ns: int, translation: np.ndarray, rotation: np.ndarray) -> bytes:
-        sec, nanos = divmod(t_ns, NS)
-        for (stamp, position, orientation), p, q in zip(self._tf_fields, translation.tolist(),
-                                                        rotation.tolist()):
-            stamp.seconds, stamp.nanos = sec, nanos
-            position.x, position.y, position.z = p
-            orientation.x, orientation.y, orientation.z, orientation.w = q
-        return self._message.SerializeToString()
+        return self._tf_encoder.encode(t_ns + self._stamp_offset_ns, translation, rotation)
 
     def _joint_data(self, t_ns: int, outputs: np.ndarray, effort: np.ndarray) -> bytes:
         plan = self.plan
-        return self._joint_encoder.encode(t_ns, outputs[plan.position_index],
+        return self._joint_encoder.encode(t_ns + self._stamp_offset_ns,
+                                          outputs[plan.position_index],
                                           outputs[plan.velocity_index], effort)
 
 

@@ -22,13 +22,15 @@ def _messages(count: int = 3000):
 def _write(mode: str, chunk_size: int) -> bytes:
     """mode: 'mcap' (mcap's Writer.add_message), 'fast' (McapWriter.add_message one by one),
     'records' (add_records in uneven batches), 'mixed' (both, batch by batch). Metadata and
-    an attachment in between."""
+    an attachment in between. mcap's Writer is given each message's number on its channel as
+    its sequence (1, 2, ...): what McapWriter numbers them by itself."""
     stream = io.BytesIO()
     writer = (Writer if mode == "mcap" else McapWriter)(stream, chunk_size=chunk_size)
     writer.start(profile="", library="test")
     schema = writer.register_schema("s", "ros2msg", b"float64[3] x\n")
     channels = [writer.register_channel(f"/c{i}", "cdr", schema) for i in range(3)]
     messages = _messages()
+    counted = {c: 0 for c in channels}
     batches = np.split(np.arange(len(messages)), [1, 7, 300, 301, 1500, 2999])
     for number, batch in enumerate(batches):
         if number == 3:
@@ -42,7 +44,12 @@ def _write(mode: str, chunk_size: int) -> bytes:
                                [len(r) for r in records], b"".join(records))
             continue
         for c, t, data in rows:
-            writer.add_message(channels[c], log_time=t, data=data, publish_time=t)
+            counted[channels[c]] += 1
+            if mode == "mcap":
+                writer.add_message(channels[c], log_time=t, data=data, publish_time=t,
+                                   sequence=counted[channels[c]])
+            else:
+                writer.add_message(channels[c], log_time=t, data=data, publish_time=t)
     writer.finish()
     return stream.getvalue()
 

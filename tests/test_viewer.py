@@ -13,7 +13,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
 from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 from mcap_ros2.writer import Writer as Ros2Writer
 from scipy.spatial.transform import Rotation
@@ -78,7 +77,7 @@ def recording(tmp_path_factory, fmu_dir) -> Path:
 def decoded(path: Path, topic: str) -> list:
     """(log_time ns, decoded message) of one channel, by the mcap reader's decoders."""
     with path.open("rb") as handle:
-        reader = make_reader(handle, decoder_factories=[Ros2Decoders(), ProtobufDecoders()])
+        reader = make_reader(handle, decoder_factories=[Ros2Decoders()])
         return [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages(topics=[topic])]
 
 
@@ -99,8 +98,8 @@ def test_every_channel_decodes_with_the_mcap_decoders(recording):
     topics = {c.topic: c for c in channels}
     assert {"/tf", "/robot_description", "/joint_states", "/controller", "/drives",
             "/drivetrain", "/mechanics"} <= set(topics)
-    assert topics["/tf"].schema == "foxglove.FrameTransforms"
-    assert topics["/tf"].encoding == "protobuf"
+    assert topics["/tf"].schema == "tf2_msgs/msg/TFMessage"  # Foxglove's 3D panel and ROS 2
+    assert topics["/tf"].encoding == "cdr"
     assert topics["/joint_states"].schema == "sensor_msgs/msg/JointState"
     assert topics["/robot_description"].schema == "std_msgs/msg/String"
     for topic, info in topics.items():
@@ -125,17 +124,17 @@ def test_tf_tree_is_the_urdf_chain_and_matches_forward_kinematics(recording):
     q = at_times(t, fields["q"], [m[0] for m in messages])
     worst_pose = worst_link = 0.0
     for (t_ns, message), q_k in zip(messages, q):
-        pairs = [(tr.parent_frame_id, tr.child_frame_id) for tr in message.transforms]
+        pairs = [(tr.header.frame_id, tr.child_frame_id) for tr in message.transforms]
         # one transform per link, parent -> child exactly as the URDF's movable joints
         assert pairs == [(j.parent, j.child) for j in movable]
-        assert all(tr.timestamp.seconds * 10**9 + tr.timestamp.nanos == t_ns
+        assert all(tr.header.stamp.sec * 10**9 + tr.header.stamp.nanosec == t_ns
                    for tr in message.transforms)
         poses = frame_poses(robot, q_k)
         steps = link_transforms(robot, q_k)
         base_T = {"base_link": np.eye(4)}
         for i, tr in enumerate(message.transforms):  # every child reachable from base_link
-            T_rel = to_matrix(tr.translation, tr.rotation)
-            base_T[tr.child_frame_id] = base_T[tr.parent_frame_id] @ T_rel
+            T_rel = to_matrix(tr.transform.translation, tr.transform.rotation)
+            base_T[tr.child_frame_id] = base_T[tr.header.frame_id] @ T_rel
             worst_link = max(worst_link, np.abs(T_rel - steps[i]).max())
             worst_pose = max(worst_pose, np.abs(base_T[tr.child_frame_id] - poses[i + 1]).max())
     assert worst_link < 1e-9 and worst_pose < 1e-9
@@ -166,6 +165,7 @@ def test_joint_states_are_the_recorded_signals(recording):
                                          at_times(t_dt, dt["tau_j"], times)):
         assert state.name == names == [f"joint{i}" for i in range(1, 7)]
         assert state.header.stamp.sec * 10**9 + state.header.stamp.nanosec == t_ns
+        assert state.header.frame_id == "base_link"  # viewer.parent
         np.testing.assert_array_equal(state.position, q)
         np.testing.assert_array_equal(state.velocity, qd)
         # effort: the mechanics' input tau_j, taken from its source, the drivetrain's output
@@ -228,6 +228,31 @@ def test_cdr_encoders_write_what_the_ros2_library_writes():
         assert encoder.encode(t_ns, *arrays) == expected
     for text, expected in zip(texts, library[len(cases):]):
         assert encode_string(text) == expected
+
+
+def test_tf_message_encoder_writes_what_the_ros2_library_writes():
+    """The hand-written CDR of /tf (tf2_msgs/msg/TFMessage) is byte for byte what
+    mcap-ros2-support's writer makes of the same message."""
+    from master.viewer import TF_SCHEMA, TfMessageEncoder, encode_tf_message
+
+    rng = np.random.default_rng(6)
+    cases = []
+    for pairs in ([("base_link", "link1"), ("link1", "link2"), ("link2", "l3")],
+                  [("w", "äx")], [("a" * k, "b" * (7 - k)) for k in range(7)]):
+        for t_ns in (0, 999_999_999, 2_500_000_001, 2**40):
+            cases.append((pairs, t_ns, rng.normal(size=(len(pairs), 3)),
+                          rng.normal(size=(len(pairs), 4))))
+    library = _library_cdr([
+        ("tf2_msgs/msg/TFMessage", TF_SCHEMA, {"transforms": [
+            {"header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": parent},
+             "child_frame_id": child,
+             "transform": {"translation": dict(zip("xyz", p.tolist())),
+                           "rotation": dict(zip("xyzw", q.tolist()))}}
+            for (parent, child), p, q in zip(pairs, translation, rotation)]})
+        for pairs, t, translation, rotation in cases])
+    for (pairs, t_ns, translation, rotation), expected in zip(cases, library):
+        assert encode_tf_message(t_ns, pairs, translation, rotation) == expected
+        assert TfMessageEncoder(pairs).encode(t_ns, translation, rotation) == expected
 
 
 def test_relative_poses_are_scipys_rotation_algebra():

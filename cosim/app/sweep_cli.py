@@ -44,7 +44,9 @@ def add_commands(commands) -> None:
         description="Write <DIR>/<unit>.csv|parquet for each unit channel of RUN.mcap: a "
                     "column 'time' [s] and one column per output, named as in the FMU.")
     export.add_argument("mcap", help="a recording written by cosim run / cosim sweep")
-    export.add_argument("--format", choices=("parquet", "csv"), default="parquet")
+    export.add_argument("--format", choices=("parquet", "csv", "rosbag2"), default="parquet",
+                        help="rosbag2: a ROS 2 bag folder (metadata.yaml and the MCAP file) "
+                             "for readers of bag folders such as rosbags")
     export.add_argument("--signals", metavar="PATTERN",
                         help="comma-separated names or globs: q,err*,drives.i_q (default: all)")
     export.add_argument("-o", "--output", help="output folder (default: beside the MCAP, named "
@@ -95,6 +97,8 @@ def _sweep(args) -> int:
 def _export(args) -> int:
     from cosim.app.export import export_mcap
 
+    if args.format == "rosbag2":
+        return _export_bag(args)
     try:
         written = export_mcap(args.mcap, args.format, args.signals, args.output)
     except ValueError as exc:  # McapReadError too
@@ -102,4 +106,22 @@ def _export(args) -> int:
         return EXIT_USAGE
     for path in written:
         print(path)
+    return EXIT_OK
+
+
+def _export_bag(args) -> int:
+    from pathlib import Path
+
+    from master.rosbag2 import BagError, write_bag
+
+    if args.signals:
+        print("cosim export: --signals does not apply to --format rosbag2 (the bag holds the "
+              "whole recording)", file=sys.stderr)
+        return EXIT_USAGE
+    mcap = Path(args.mcap)
+    try:
+        print(write_bag(mcap, args.output or mcap.with_suffix("")).parent)
+    except BagError as exc:
+        print(f"cosim export: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     return EXIT_OK

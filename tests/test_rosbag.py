@@ -1,0 +1,147 @@
+"""Recordings for the ROS 2 tools: rosbags' AnyReader reads every message of every channel
+(header profile ros2, /tf as tf2_msgs/msg/TFMessage, all CDR), and each decodes to what
+mcap-ros2-support's decoder reads (two independent CDR readers); sequence numbers count per
+channel; --log-epoch moves every log time and header stamp and nothing else."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+from cosim.app.cli import twin_application
+from master.mcap_writer import McapWriter
+from master.rosbag2 import BagError, write_bag
+from master.run import run_scenario
+from master.steering import EventsChannel
+
+APP = twin_application()
+STOP = 0.05
+EPOCH_NS = 1_767_225_600_123_456_789
+
+
+def plain(value):
+    """A decoded message as nested dicts and lists, from either decoder's objects."""
+    if dataclasses.is_dataclass(value):
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if not f.name.startswith("__")}  # rosbags' __msgtype__
+    if hasattr(value, "__slots__"):
+        return {name: plain(getattr(value, name)) for name in value.__slots__}
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    return value
+
+
+def events_file(path: Path) -> Path:
+    """A recording with only /events: one push on the flange and a gain change."""
+    with open(path, "wb") as stream:
+        writer = McapWriter(stream)
+        writer.start(profile="ros2", library="test")
+        events = EventsChannel(writer)
+        events.write(20_000_000, "mechanics", "f_ext[1]", 40.0)
+        events.write(30_000_000, "controller", "kp[2]", 150.0)
+        writer.finish()
+    return path
+
+
+def record(folder: Path, name: str, **options) -> Path:
+    scenario = APP.resolve_scenario("paper_ctc_twin")
+    APP.prepare_run(scenario)
+    out = folder / f"{name}.mcap"
+    run_scenario(scenario, out, stop_time=STOP, fmu_search=APP.fmu_search(), progress=False,
+                 **options)
+    return out
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("rosbag")
+    steering = events_file(folder / "steering.mcap")
+    return (record(folder, "plain", events_from=steering),
+            record(folder, "epoch", events_from=steering, log_epoch_ns=EPOCH_NS))
+
+
+def mcap_messages(path: Path) -> list:
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        return [(c.topic, m.log_time, m.sequence, plain(d))
+                for _, c, m, d in reader.iter_decoded_messages(log_time_order=False)]
+
+
+def test_anyreader_reads_every_message_as_the_mcap_decoder_does(recordings, tmp_path):
+    recording = recordings[0]
+    with open(recording, "rb") as stream:
+        reader = make_reader(stream)
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+    bag = write_bag(recording, tmp_path / "bag").parent
+    with AnyReader([bag]) as bag_reader:
+        topics = {c.topic for c in bag_reader.connections}
+        ours = [(c.topic, t, plain(bag_reader.deserialize(raw, c.msgtype)))
+                for c, t, raw in bag_reader.messages()]
+    assert topics == {c.topic for c in summary.channels.values()} >= {
+        "/tf", "/joint_states", "/robot_description", "/events", "/controller", "/mechanics"}
+    theirs = mcap_messages(recording)
+    assert len(ours) == len(theirs) == summary.statistics.message_count
+    key = lambda m: (m[0], m[1])  # noqa: E731 - both in (topic, time) order
+    for (topic, t, message), (topic_2, t_2, _, message_2) in zip(
+            sorted(ours, key=key), sorted(theirs, key=lambda m: (m[0], m[1], m[2]))):
+        assert (topic, t, message) == (topic_2, t_2, message_2)
+
+
+def test_sequence_numbers_count_per_channel(recordings):
+    numbers: dict[str, list[int]] = {}
+    for topic, _, sequence, _ in mcap_messages(recordings[0]):
+        numbers.setdefault(topic, []).append(sequence)
+    for topic, sequence in numbers.items():
+        assert sequence == list(range(1, len(sequence) + 1)), topic
+
+
+def test_log_epoch_moves_every_log_time_and_stamp_only(recordings):
+    plain_run, epoch_run = (mcap_messages(r) for r in recordings)
+    assert len(plain_run) == len(epoch_run)
+    for (topic, t, seq, message), (topic_2, t_2, seq_2, message_2) in zip(plain_run,
+                                                                           epoch_run):
+        assert (topic_2, t_2 - EPOCH_NS, seq_2) == (topic, t, seq)
+        if topic == "/tf":
+            for k, transform in enumerate(message_2["transforms"]):
+                stamp = transform["header"]["stamp"]
+                assert stamp["sec"] * 10**9 + stamp["nanosec"] == t_2
+                transform["header"]["stamp"] = message["transforms"][k]["header"]["stamp"]
+        if topic == "/joint_states":
+            stamp = message_2["header"]["stamp"]
+            assert stamp["sec"] * 10**9 + stamp["nanosec"] == t_2
+            message_2["header"]["stamp"] = message["header"]["stamp"]
+        assert message_2 == message, topic  # the rest is the same run
+
+
+def test_a_recording_that_is_not_ros2_is_refused(tmp_path):
+    old = tmp_path / "old.mcap"
+    with open(old, "wb") as stream:
+        writer = McapWriter(stream)
+        writer.start(profile="", library="test")
+        writer.finish()
+    with pytest.raises(BagError, match="profile ''"):
+        write_bag(old, tmp_path / "bag")
+    with pytest.raises(BagError, match="cannot read"):
+        write_bag(tmp_path / "missing.mcap", tmp_path / "bag")
+
+
+def test_events_replayed_from_a_file_are_applied_and_recorded(recordings):
+    """The two changes of the steering file are in the run's /events, at their times, and the
+    push shows in the mechanics' external work from the next step on."""
+    messages = mcap_messages(recordings[0])
+    events = [(t, m["target"], m["value"]) for topic, t, _, m in messages if topic == "/events"]
+    assert events == [(20_000_000, "mechanics.f_ext[1]", "40.0"),
+                      (30_000_000, "controller.kp[2]", "150.0")]
+    w_ext = {t: m["w_ext"] for topic, t, _, m in messages if topic == "/mechanics"}
+    assert all(w_ext[t] == 0.0 for t in w_ext if t <= 20_000_000)
+    assert w_ext[21_000_000] != 0.0
