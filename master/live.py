@@ -63,7 +63,7 @@ class _MirroredWriter:
         return channel_id
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
-                    sequence: int = 0) -> None:
+                    sequence: int | None = None) -> None:
         self._writer.add_message(channel_id, log_time=log_time, data=data,
                                  publish_time=publish_time, sequence=sequence)
         self._server.log(channel_id, bytes(data), log_time + self._writer.time_offset_ns)

@@ -9,6 +9,7 @@ The client (tests/foxglove_ws_client.py) is written from the protocol's specific
 from __future__ import annotations
 
 import base64
+import json
 import re
 import socket
 import subprocess
@@ -186,3 +187,35 @@ def test_events_from_a_file_without_a_recording_is_a_usage_error(tmp_path):
     assert done.returncode == 2
     assert "--events-from" in done.stderr and "bad.mcap" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_live_layout_shows_the_robot_recorded_signals_and_the_parameters(live):
+    """foxglove/twin_live_layout.json: the 3D robot with transform preloading, plots of
+    recorded fields (tracking errors, motor currents) titled with foxglovePanelTitle (the key
+    current Foxglove and Lichtblick read), and the Parameters panel."""
+    from cosim.app.locations import FOXGLOVE_LIVE_LAYOUT
+    from master.mcap_info import read_summary
+
+    layout = json.loads(FOXGLOVE_LIVE_LAYOUT.read_text())
+    panels = layout["configById"]
+    three_d = panels["3D!robot"]
+    assert three_d["topics"]["/robot_description"]["visible"] is True
+    assert three_d["scene"]["transforms"]["enablePreloading"] is True
+    assert any(p.startswith("Parameters!") for p in panels)
+    fields = {c.topic: json.loads(c.metadata["fields"])
+              for c in read_summary(live[1])[0] if "fields" in c.metadata}
+    plotted = set()
+    for panel_id, config in panels.items():
+        assert config["foxglovePanelTitle"]
+        for path in config.get("paths", []):
+            topic, _, rest = path["value"].partition(".")
+            field, _, index = rest.partition("[")
+            assert int(index.rstrip("]")) < len(fields[topic][field]), path["value"]
+            plotted.add(f"{topic}.{field}")
+    assert {"/controller.err", "/drives.i_q"} <= plotted
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(
+            node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)

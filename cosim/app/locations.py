@@ -20,6 +20,7 @@ APP_DIR = Path(__file__).resolve().parent
 SCENARIO_DIR = APP_DIR / "scenarios"
 SWEEP_DIR = APP_DIR / "sweeps"
 FOXGLOVE_LAYOUT = APP_DIR / "foxglove" / "twin_layout.json"
+FOXGLOVE_LIVE_LAYOUT = APP_DIR / "foxglove" / "twin_live_layout.json"  # cosim run --live
 DEFAULT_SCENARIO_NAME = "paper_ctc_twin"
 
 
