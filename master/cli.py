@@ -6,6 +6,7 @@ Exit codes: 0 ok, 1 the simulation failed, 2 bad usage or a bad scenario / file.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,7 +15,7 @@ from typing import Callable
 from master.fmu import FmuDescription, FmuLoadError
 from master.scenario import ScenarioError, load_scenario
 from master.schedule import SimulationError
-from master.system import build_system
+from master.system import build_system, scenario_problems
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -164,6 +165,10 @@ def _run(args, app: Application) -> int:
         if summary is not None:
             print(f"cosim run: wrote what ran until then to {summary.output} "
                   f"({summary.simulated_s:.4f} s simulated)", file=sys.stderr)
+        if getattr(exc, "abandoned", False):  # a unit still runs in the stepping thread:
+            sys.stdout.flush()  # end the process without waiting for it
+            sys.stderr.flush()
+            os._exit(EXIT_FAILED)
         return EXIT_FAILED
     finally:
         if live is not None:
@@ -247,7 +252,9 @@ def _validate(args, app: Application) -> int:
     try:
         scenario = load_scenario(path, args.overrides)
     except ScenarioError as exc:
-        _print_problems(exc.problems)
+        problems = scenario_problems(exc, app.fmu_search())
+        _print_problems(problems)
+        print(f"{len(problems)} problem(s) in {args.scenario}", file=sys.stderr)
         return EXIT_USAGE
     _, problems = build_system(scenario, app.fmu_search())
     problems += app.check(scenario) if app.check is not None else []

@@ -141,6 +141,7 @@ class Simulation:
         # set by a signal handler (Ctrl-C): stop after the current step (Python loop) or batch
         # (native loop, about BATCH_WALL_S of wall time)
         self.stop_requested = False
+        self._busy: str | None = None  # the unit in a call of the Python loop
         self._routes: dict[str, list[_Route]] = {}
         self._stepper = None
         self.notes: dict[str, dict[str, str]] = {}
@@ -257,13 +258,13 @@ class Simulation:
         """Times at which a batch must end: the scenario's events, the changes known ahead."""
         times = {e[0] for e in self.system.events}
         for source in self._sources:
-            times.update(getattr(source, "change_times", list)())
+            times.update(getattr(source, "change_times", list)() or ())
         return sorted(times)
 
     def _apply_changes(self, t_ns: int) -> None:
         """The observers' changes due before the base step at t_ns, announced to all."""
         for source in self._sources:
-            for unit_name, var, value in source.changes(t_ns):
+            for unit_name, var, value in source.changes(t_ns) or ():  # None: gated off
                 self._set(unit_name, var, value)
                 for obs in self.observers:
                     on_change = getattr(obs, "on_change", None)
@@ -412,7 +413,9 @@ class Simulation:
                     self._gather(name)
                     unit.set_inputs()
                     t1 = clock()
+                    self._busy = name
                     unit.do_step(t_ns / NS, h_s)
+                    self._busy = None
                     do_step_s[name] += clock() - t1
                     unit.get_outputs()
                     for other, other_name in refresh:
@@ -440,6 +443,12 @@ class Simulation:
         finally:
             self.t_ns = t_ns
             self.timing.calls += calls
+
+    def busy_unit(self) -> str | None:
+        """The unit whose step is running now (read from another thread), or None."""
+        if self._stepper:
+            return self._stepper.busy_unit()
+        return self._busy
 
     def close(self) -> None:
         for unit in self.units.values():
