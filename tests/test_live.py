@@ -78,8 +78,11 @@ def live(tmp_path_factory):
         [*COSIM, "run", "paper_ctc_twin", "--stop-time", str(STOP_S), "--live", "--port", "0",
          "-o", str(recording)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True)
-    line = process.stderr.readline()
-    url = re.search(r"ws://\S+", line)
+    line = ""
+    for _ in range(100):  # first lines: FMUs built before the run, if any were out of date
+        line = process.stderr.readline()
+        if (url := re.search(r"ws://\S+", line)) or not line:
+            break
     assert url, line
     received = connect_and_listen(url.group(0), set_at_ns=SET_AT_NS,
                                   parameters=[{"name": "controller.kp[1]", "value": KP_NEW}])

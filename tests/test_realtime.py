@@ -79,7 +79,10 @@ def test_a_machine_that_keeps_up_sleeps_and_is_never_late():
     clock = FakeClock()
     pacer = Pacer(0.5, SAMPLE_NS, clock=clock, sleep=clock.sleep)
     start = clock.now
-    drive(pacer, clock, [0.1e-3] * 1000)  # 1 s simulated
+    done_at = np.array(drive(pacer, clock, [0.1e-3] * 1000))  # 1 s simulated
+    deadlines = start + pacer.window_ns / NS / 0.5 + (np.arange(1000) + 1) * SAMPLE_NS / NS / 0.5
+    window_s = pacer.window_ns / NS / 0.5
+    assert (done_at - deadlines).min() >= -2 * window_s - 1e-12  # never more than 2 windows ahead
     pacer.on_finish(type("S", (), {"t_ns": 1000 * SAMPLE_NS, "notes": {}})(), None)
     assert pacer.statistics()["late_samples"] == 0
     lead = pacer.window_ns / NS / 0.5  # the first window's head start
