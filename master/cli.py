@@ -240,7 +240,9 @@ def print_summary(summary, console) -> None:
                       f"{rt['lateness_p99_s'] * 1e3:.3f} ms; paced wall {rt['wall_s']:.3f} s")
     base_steps = max(summary.steps.values(), default=0)
     if base_steps:
-        console.print(f"master (loop wall minus the units' doStep): {summary.master_s:.3f} s, "
+        paced = ", with the pacing's sleeps" if summary.realtime is not None else ""
+        console.print(f"master (loop wall minus the units' doStep{paced}): "
+                      f"{summary.master_s:.3f} s, "
                       f"{summary.master_s / base_steps * 1e6:.1f} us per step of the fastest "
                       "unit")
 
