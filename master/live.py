@@ -15,7 +15,8 @@ run goes, and changes from the clients applied at the next step (foxglove-sdk's 
 - The port is claimed before the run (a port in use is an error before anything runs), the
   server listens from the loop's first step, when every channel of the recording exists (a
   client then gets them all in its first advertisement; the SDK can drop a subscription that
-  follows a later advertisement too closely, so ``/events`` is made up front as well), and
+  follows a later advertisement too closely, so ``/events`` is advertised up front as well,
+  while the recording has it from the first change on), and
   stops when the run ends. A client that connects earlier is refused and retries, as
   Foxglove does.
 """
