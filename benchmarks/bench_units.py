@@ -4,6 +4,10 @@ layer (fmpy raw function pointers): one set of the inputs, one doStep, one get o
     python benchmarks/bench_units.py [--steps N] [--repeats R]
 
 Prints the machine, then the median over R repeats of the mean over N steps, per unit.
+
+Inputs are held constant, except the joint position of the drivetrains: it moves at the given
+joint speed (q = q0 + qd t, as the mechanics would feed it), because the elastic drivetrain
+refuses held joint inputs that contradict their speed (fmi2Error "q[k] did not change").
 """
 
 from __future__ import annotations
@@ -11,13 +15,13 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fmu_sources.build import build_all  # noqa: E402
+from cosim.app.locations import build_stale_fmus, fmu_dir  # noqa: E402
+from fmu_sources.build import project_units  # noqa: E402
 from machine import machine_info  # noqa: E402
 from master.fmu import FmuDescription, FmuUnit  # noqa: E402
 
@@ -31,6 +35,19 @@ INPUTS = {
     "mechanics": {"tau_j": 1.0, "dtau_dq": 0.0, "dtau_dqd": -1000.0},
 }
 PARAMETERS = {"drives_switching": ("drives", {"fidelity": "switching"})}
+# units whose position input moves with their speed input: (position, speed) variable bases
+MOVING = {"drivetrain": ("q", "qd"), "drivetrain_elastic": ("q", "qd")}
+
+
+def _moving_inputs(unit_name: str, inputs: list[str]) -> tuple[list[int], list[int]]:
+    """Indices (position, speed) of the inputs that move together, matched by joint."""
+    if unit_name not in MOVING:
+        return [], []
+    position, speed = MOVING[unit_name]
+    index = {name: i for i, name in enumerate(inputs)}
+    pairs = [(i, index[name.replace(position, speed, 1)]) for i, name in enumerate(inputs)
+             if name.split("[")[0] == position and name.replace(position, speed, 1) in index]
+    return [p for p, _ in pairs], [v for _, v in pairs]
 
 
 def time_unit(path: Path, name: str, parameters: dict, steps: int, repeats: int) -> float:
@@ -45,6 +62,8 @@ def time_unit(path: Path, name: str, parameters: dict, steps: int, repeats: int)
     unit.prepare_io([v.name for v in desc.of_causality("output")], inputs)
     for i, var in enumerate(inputs):
         unit.inputs[i] = INPUTS.get(path.stem, {}).get(var.split("[")[0], 0.0)
+    moving, speeds = _moving_inputs(path.stem, inputs)
+    q0, qd = unit.inputs[moving].copy(), unit.inputs[speeds].copy()
     unit.set_inputs()
     unit.exit_initialization_mode()
     h = desc.default_step or 1e-3
@@ -53,6 +72,8 @@ def time_unit(path: Path, name: str, parameters: dict, steps: int, repeats: int)
     for _ in range(repeats):
         start = time.perf_counter()
         for _ in range(steps):
+            if moving:
+                unit.inputs[moving] = q0 + qd * t
             unit.set_inputs()
             unit.do_step(t, h)
             unit.get_outputs()
@@ -69,15 +90,15 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     print(f"machine: {machine_info()}")
-    with tempfile.TemporaryDirectory() as tmp:
-        fmus = {p.stem: p for p in build_all(Path(tmp))}
-        rows = [(name, path, {}) for name, path in fmus.items()]
-        rows += [(label, fmus[base], params) for label, (base, params) in PARAMETERS.items()]
-        print(f"median over {args.repeats} repeats of {args.steps} steps (set + doStep + get):")
-        for label, path, params in rows:
-            us = time_unit(path, label, params, args.steps, args.repeats)
-            step = FmuDescription(path).default_step or 1e-3
-            print(f"  {label:<20} {us:8.1f} us per step of {step * 1e3:g} ms")
+    build_stale_fmus()  # the FMUs `cosim build` makes, rebuilt only when their sources changed
+    fmus = {spec.name: fmu_dir() / f"{spec.name}.fmu" for spec in project_units()}
+    rows = [(name, path, {}) for name, path in fmus.items()]
+    rows += [(label, fmus[base], params) for label, (base, params) in PARAMETERS.items()]
+    print(f"median over {args.repeats} repeats of {args.steps} steps (set + doStep + get):")
+    for label, path, params in rows:
+        us = time_unit(path, label, params, args.steps, args.repeats)
+        step = FmuDescription(path).default_step or 1e-3
+        print(f"  {label:<20} {us:8.1f} us per step of {step * 1e3:g} ms")
 
 
 if __name__ == "__main__":

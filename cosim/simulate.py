@@ -21,6 +21,11 @@ Accuracy of rk4 (global error ~ dt^4), measured on this robot, max over joints o
   2e-3 -> 1.9e-11, 1e-3 -> 1.2e-12 rad.
 
 The step must resolve the fastest joint rotation (|qd| dt << 1); choose dt for the motion at hand.
+
+``compiled=True`` uses the compiled dynamics (:mod:`cosim.dynamics.compiled`); for
+``"lagrange"`` and ``"newton_euler"`` with rk4 the whole loop then runs in C on the torques
+sampled beforehand at the same instants (t, t + dt/2, t + dt), with the arithmetic of
+:func:`_rk4` in its order.
 """
 
 from __future__ import annotations
@@ -29,8 +34,8 @@ from typing import Callable
 
 import numpy as np
 
-from cosim.dynamics import (METHODS, check_joint_vector, forward_dynamics_function,
-                            inverse_dynamics_function)
+from cosim.dynamics import (METHODS, check_joint_vector, compiled_handle,
+                            forward_dynamics_function, inverse_dynamics_function)
 from cosim.robot import N_JOINTS, Robot
 
 INTEGRATORS = ("rk4", "dop853")
@@ -78,6 +83,29 @@ def _rk4(qdd_of, tau_of_t, q, qd, dt: float, n_steps: int, output_every: int):
     return q_out, qd_out
 
 
+def _tau_samples(tau_of_t, dt: float, n_steps: int, tau_many=None) -> np.ndarray:
+    """(2 n_steps + 1, 6): tau(0), then per step k tau(k dt + dt/2), tau(k dt + dt), the
+    instants :func:`_rk4` samples (computed by the same expressions); ``tau_many(times)``
+    (n,) -> (n, 6), when given, evaluates them in one call."""
+    if tau_many is not None:
+        start = np.arange(n_steps) * dt
+        times = np.empty(2 * n_steps + 1)
+        times[0], times[1::2], times[2::2] = 0.0, start + 0.5 * dt, start + dt
+        out = np.asarray(tau_many(times), dtype=float)
+        if out.shape != (len(times), N_JOINTS):
+            raise ValueError(f"expected tau_many(times) of shape ({len(times)}, {N_JOINTS}), "
+                             f"got {out.shape}")
+        return out
+    out = np.empty((2 * n_steps + 1, N_JOINTS))
+    out[0] = tau_of_t(0.0)
+    half = 0.5 * dt
+    for k in range(n_steps):
+        t = k * dt
+        out[2 * k + 1] = tau_of_t(t + half)
+        out[2 * k + 2] = tau_of_t(t + dt)
+    return out
+
+
 def _dop853(qdd_of, tau_of_t, q, qd, t_out: np.ndarray, rtol: float, atol: float):
     from scipy.integrate import solve_ivp
 
@@ -94,13 +122,16 @@ def _dop853(qdd_of, tau_of_t, q, qd, t_out: np.ndarray, rtol: float, atol: float
 def simulate_forward(robot: Robot, tau_of_t: Callable[[float], np.ndarray], t_end: float, q0, qd0,
                      method: str = "pinocchio", armature: bool = False, payload: bool = True,
                      dt: float = 1e-4, integrator: str = "rk4", output_every: int = 1,
-                     rtol: float = 1e-12, atol: float = 1e-12):
+                     rtol: float = 1e-12, atol: float = 1e-12, compiled: bool = False,
+                     tau_many: Callable[[np.ndarray], np.ndarray] | None = None):
     """Integrate M(q) qdd + c + g = tau(t) from (q0, qd0) over [0, t_end] (Eq. 5, Section 3.3).
 
     ``tau_of_t(t)`` returns the joint torques (6,) N*m. Returns ``t`` (N,) s, ``q`` (N, 6) rad and
     ``qd`` (N, 6) rad/s at t = 0, output_every*dt, ..., t_end (t_end must be a multiple of
     dt*output_every). ``dt`` is the RK4 step; with ``integrator="dop853"`` it only sets the output
-    grid and the accuracy comes from ``rtol``/``atol``.
+    grid and the accuracy comes from ``rtol``/``atol``. ``compiled``: see the module docstring;
+    ``tau_many(times)`` (n,) -> (n, 6), optional, is ``tau_of_t`` at many times in one call, for
+    the compiled loop's samples.
     """
     if method not in METHODS:
         raise ValueError(f"expected method in {METHODS}, got {method!r}")
@@ -109,8 +140,13 @@ def simulate_forward(robot: Robot, tau_of_t: Callable[[float], np.ndarray], t_en
     n_steps = _step_count(t_end, dt, output_every)
     q0, qd0 = check_joint_vector("q0", q0), check_joint_vector("qd0", qd0)
     check_joint_vector("tau_of_t(0)", tau_of_t(0.0))
-    qdd_of = forward_dynamics_function(robot, method, armature, payload)
     t = np.arange(n_steps // output_every + 1) * (dt * output_every)
+    if compiled and integrator == "rk4" and method != "pinocchio":
+        handle = compiled_handle(robot, method, armature, payload)
+        q, qd = handle.rk4(_tau_samples(tau_of_t, dt, n_steps, tau_many), q0, qd0, dt, n_steps,
+                           int(output_every))
+        return t, q, qd
+    qdd_of = forward_dynamics_function(robot, method, armature, payload, compiled)
     if integrator == "rk4":
         q, qd = _rk4(qdd_of, tau_of_t, q0, qd0, dt, n_steps, int(output_every))
     else:
@@ -121,13 +157,15 @@ def simulate_forward(robot: Robot, tau_of_t: Callable[[float], np.ndarray], t_en
 def simulate_inverse_dynamics_control(robot: Robot, q_ref_fn, t_end: float, method_id: str,
                                       plant_method: str = "pinocchio", armature: bool = False,
                                       payload: bool = True, dt: float = 1e-3,
-                                      integrator: str = "rk4", output_every: int = 1):
+                                      integrator: str = "rk4", output_every: int = 1,
+                                      compiled: bool = False):
     """Open-loop inverse-dynamics control (Section 3.4, Figure 10).
 
     The torques tau(t) = ID_{method_id}(q_ref(t), qd_ref(t), qdd_ref(t)) drive the forward-dynamics
     plant (``plant_method``), started on the reference, q(0) = q_ref(0), qd(0) = qd_ref(0).
     ``q_ref_fn(t)`` returns (q, qd, qdd), each (6,). Model and plant share ``armature`` and
     ``payload`` (ideal conditions), so q - q_ref is the integration error alone.
+    ``compiled`` selects the compiled dynamics for both (see the module docstring).
     Returns ``t`` (N,), ``q`` (N, 6) and ``q_ref`` (N, 6).
     """
     if method_id not in METHODS:
@@ -137,7 +175,7 @@ def simulate_inverse_dynamics_control(robot: Robot, q_ref_fn, t_end: float, meth
         raise ValueError(f"expected q_ref_fn(t) to return (q, qd, qdd), got {len(reference)} values")
     names = ("q_ref(0)", "qd_ref(0)", "qdd_ref(0)")
     q0, qd0, _ = (check_joint_vector(name, x) for name, x in zip(names, reference))
-    tau_id = inverse_dynamics_function(robot, method_id, armature, payload)
+    tau_id = inverse_dynamics_function(robot, method_id, armature, payload, compiled)
 
     def tau_of_t(t: float) -> np.ndarray:
         q_r, qd_r, qdd_r = q_ref_fn(t)
@@ -145,6 +183,6 @@ def simulate_inverse_dynamics_control(robot: Robot, q_ref_fn, t_end: float, meth
 
     t, q, _ = simulate_forward(robot, tau_of_t, t_end, q0, qd0, method=plant_method,
                                armature=armature, payload=payload, dt=dt, integrator=integrator,
-                               output_every=output_every)
+                               output_every=output_every, compiled=compiled)
     q_ref = np.array([check_joint_vector("q_ref", q_ref_fn(float(ti))[0]) for ti in t])
     return t, q, q_ref

@@ -65,6 +65,12 @@ def eq22_torque(t, amplitude=5.0, period=2.0, n_joints=6):
     return np.full(n_joints, amplitude * np.sin(TWO_PI * float(t) / period))
 
 
+def eq22_torques(times, amplitude=5.0, period=2.0, n_joints=6):
+    """:func:`eq22_torque` at many times (n,) at once: (n, n_joints) N*m."""
+    tau = amplitude * np.sin(TWO_PI * np.asarray(times, dtype=float) / period)
+    return np.repeat(tau[:, None], n_joints, axis=1)
+
+
 @dataclass(frozen=True)
 class Circle:
     """Eqs. 3-4: flange position on a circle in the XY plane at constant ZYZ orientation.
@@ -100,6 +106,19 @@ class Circle:
         v = r * dth * np.array([-s, c, 0.0])
         a = r * ddth * np.array([-s, c, 0.0]) - r * dth**2 * np.array([c, s, 0.0])
         return p, v, a
+
+    def poses(self, times) -> np.ndarray:
+        """(n, 4, 4) flange poses at the times (n,), computed at once (Eqs. 3-4)."""
+        from cosim.kinematics import zyz_to_rotation
+
+        th = self.angle(np.asarray(times, dtype=float))[0]
+        T = np.zeros((len(th), 4, 4))
+        T[:, :3, :3] = zyz_to_rotation(*self.zyz)
+        T[:, 0, 3] = self.center[0] + self.radius * np.cos(th)
+        T[:, 1, 3] = self.center[1] + self.radius * np.sin(th)
+        T[:, 2, 3] = self.center[2]
+        T[:, 3, 3] = 1.0
+        return T
 
     def pose(self, t) -> np.ndarray:
         """4x4 homogeneous flange pose at ``t``."""

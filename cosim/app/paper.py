@@ -22,7 +22,7 @@ from cosim.dynamics import METHODS
 from cosim.kinematics import fk, ik, ik_iterative
 from cosim.robot import Robot, load_robot
 from cosim.simulate import simulate_forward, simulate_inverse_dynamics_control
-from cosim.trajectory import Circle, eq22_torque, eq23_profile
+from cosim.trajectory import Circle, eq22_torque, eq22_torques, eq23_profile
 
 METHOD_NAMES = {"lagrange": "Euler-Lagrange", "newton_euler": "Newton-Euler",
                 "pinocchio": "Pinocchio"}
@@ -41,6 +41,7 @@ class Settings:
     id_t_end: float = 2.0
     id_dt: float = 1e-3
     methods: tuple[str, ...] = METHODS
+    compiled: bool = True  # compiled NE, EL and closed-form IK (cosim.dynamics.compiled, ...)
 
     @classmethod
     def quick(cls) -> "Settings":
@@ -59,12 +60,21 @@ class Results:
 
 # ---- 1. kinematic control of the circle -----------------------------------------------------
 
-def _circle_closed_form(robot: Robot, circle: Circle, times: np.ndarray):
+def _circle_closed_form(robot: Robot, circle: Circle, times: np.ndarray, compiled: bool):
+    """The closed-form IK along the circle, each solution nearest the previous one; with
+    ``compiled`` the C solver (cosim.kinematics_compiled), else the numpy one."""
+    if compiled:
+        from cosim.kinematics_compiled import compiled_kinematics
+
+        nearest = compiled_kinematics(robot).ik_nearest
+    else:
+        def nearest(T, q_seed):
+            return ik(robot, T, q_seed=q_seed).q
     q = ik(robot, circle.pose(times[0])).q  # the first branch: front, up, noflip
     out = np.empty((len(times), 6))
     start = time.perf_counter()
-    for k, t in enumerate(times):
-        q = ik(robot, circle.pose(t), q_seed=q).q
+    for k, T in enumerate(circle.poses(times)):
+        q = nearest(T, q)
         out[k] = q
     return out, time.perf_counter() - start
 
@@ -75,8 +85,8 @@ def _circle_iterative(robot: Robot, circle: Circle, times: np.ndarray, q_start, 
     iterations = np.empty(len(times), dtype=int)
     converged = 0
     start = time.perf_counter()
-    for k, t in enumerate(times):
-        result = ik_iterative(robot, circle.pose(t), q, tol=tol, max_iter=200)
+    for k, T in enumerate(circle.poses(times)):
+        result = ik_iterative(robot, T, q, tol=tol, max_iter=200)
         q = result.q
         out[k], iterations[k] = q, result.iterations
         converged += result.converged
@@ -92,7 +102,7 @@ def circle_experiment(robot: Robot, s: Settings) -> dict:
     """Section 2.4: both IK solvers along the circle, sampled every ``circle_dt``."""
     circle = Circle.from_paper(robot.paper)
     times = np.arange(0.0, circle.T + s.circle_dt / 2, s.circle_dt)
-    q_cf, t_cf = _circle_closed_form(robot, circle, times)
+    q_cf, t_cf = _circle_closed_form(robot, circle, times, s.compiled)
     qd_cf = np.diff(q_cf, axis=0) / s.circle_dt
     rows = [{"solver": "closed form", "tol": None, "flange_error_m":
              _flange_error(robot, circle, times, q_cf), "max_qd_jump": 0.0, "t_jump": None,
@@ -124,6 +134,9 @@ def forward_experiment(robot: Robot, s: Settings) -> dict:
     def tau(t):
         return eq22_torque(t, fd["amplitude"], fd["period"])
 
+    def tau_many(times):
+        return eq22_torques(times, fd["amplitude"], fd["period"])
+
     out = {}
     for armature, t_end, dt in ((True, s.fd_t_end, s.fd_dt_armature),
                                 (False, s.fd_t_end_ideal, s.fd_dt_ideal)):
@@ -131,7 +144,8 @@ def forward_experiment(robot: Robot, s: Settings) -> dict:
         for method in s.methods:
             start = time.perf_counter()
             t, q, qd = simulate_forward(robot, tau, t_end, np.zeros(6), np.zeros(6), method=method,
-                                        armature=armature, dt=dt)
+                                        armature=armature, dt=dt, compiled=s.compiled,
+                                        tau_many=tau_many)
             walls[method] = time.perf_counter() - start
             runs[method] = (q, qd)
         reference = runs["pinocchio"][0]
@@ -166,7 +180,7 @@ def inverse_experiment(robot: Robot, s: Settings) -> dict:
     for method in s.methods:
         start = time.perf_counter()
         t, q, qr = simulate_inverse_dynamics_control(robot, q_ref, s.id_t_end, method,
-                                                     dt=s.id_dt)
+                                                     dt=s.id_dt, compiled=s.compiled)
         rows.append({"method": method, "max_error_rad": float(np.abs(q - qr).max()),
                      "run_s": time.perf_counter() - start})
     return {"t_end": s.id_t_end, "dt": s.id_dt, "rows": rows}

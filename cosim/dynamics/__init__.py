@@ -5,6 +5,11 @@
   :mod:`cosim.dynamics.newton_euler`;
 - ``"pinocchio"``: the library (RNEA, ABA, CRBA), :mod:`cosim.dynamics.library`.
 
+``compiled=True`` runs ``"lagrange"`` and ``"newton_euler"`` as compiled C
+(:mod:`cosim.dynamics.compiled`: the Euler-Lagrange closed form generated from the symbolic
+model, the Newton-Euler recursion); the numpy modules are their references (equal to 1e-12).
+Pinocchio is compiled C++ either way.
+
 Every function takes ``armature`` (add B_m = J_m n² to the diagonal of M, Eqs. 28-30) and
 ``payload`` (include ``robot.payload`` in link 6). Joint vectors are (6,) in rad, rad/s, rad/s²,
 N*m; inputs are checked on entry (ValueError: expected vs got). Friction and gears are not part of
@@ -20,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from cosim.dynamics import lagrange, library, newton_euler
+from cosim.dynamics import compiled, lagrange, library, newton_euler
 from cosim.robot import N_JOINTS, Robot
 
 METHODS = ("lagrange", "newton_euler", "pinocchio")
@@ -30,12 +35,15 @@ __all__ = [
     "METHODS", "inverse_dynamics", "forward_dynamics", "mass_matrix", "coriolis", "gravity",
     "coriolis_matrix", "christoffel_symbols", "mass_matrix_derivative",
     "forward_dynamics_function", "inverse_dynamics_function", "check_joint_vector",
+    "compiled_handle",
 ]
 
 
-def _backend(method: str):
+def _backend(method: str, compiled_code: bool = False):
     if method not in _BACKENDS:
         raise ValueError(f"expected method in {METHODS}, got {method!r}")
+    if compiled_code and method in compiled.BACKENDS:
+        return compiled.BACKENDS[method]
     return _BACKENDS[method]
 
 
@@ -52,48 +60,50 @@ def check_joint_vector(name: str, value) -> np.ndarray:
 _vector = check_joint_vector
 
 
-def _handle(robot: Robot, method: str, armature: bool, payload: bool):
+def _handle(robot: Robot, method: str, armature: bool, payload: bool, compiled_code=False):
     if not isinstance(robot, Robot):
         raise ValueError(f"expected a cosim.robot.Robot, got {type(robot).__name__}")
-    return _backend(method).parameters(robot, bool(armature), bool(payload))
+    return _backend(method, compiled_code).parameters(robot, bool(armature), bool(payload))
 
 
 def inverse_dynamics(robot: Robot, q, qd, qdd, method: str = "pinocchio", armature: bool = False,
-                     payload: bool = True) -> np.ndarray:
+                     payload: bool = True, compiled: bool = False) -> np.ndarray:
     """Joint torques u = M θ̈ + c + g (6,) N*m for the state (q, qd, qdd) (Eq. 5 / Eq. 30)."""
-    backend = _backend(method)
-    h = _handle(robot, method, armature, payload)
+    backend = _backend(method, compiled)
+    h = _handle(robot, method, armature, payload, compiled)
     return backend.inverse_dynamics(h, _vector("q", q), _vector("qd", qd), _vector("qdd", qdd))
 
 
 def forward_dynamics(robot: Robot, q, qd, tau, method: str = "pinocchio", armature: bool = False,
-                     payload: bool = True) -> np.ndarray:
+                     payload: bool = True, compiled: bool = False) -> np.ndarray:
     """Joint accelerations θ̈ = M⁻¹ (u - c - g) (6,) rad/s² for joint torques ``tau``."""
-    backend = _backend(method)
-    h = _handle(robot, method, armature, payload)
+    backend = _backend(method, compiled)
+    h = _handle(robot, method, armature, payload, compiled)
     return backend.forward_dynamics(h, _vector("q", q), _vector("qd", qd), _vector("tau", tau))
 
 
 def mass_matrix(robot: Robot, q, method: str = "pinocchio", armature: bool = False,
-                payload: bool = True) -> np.ndarray:
+                payload: bool = True, compiled: bool = False) -> np.ndarray:
     """Joint-space inertia matrix M(θ) (6, 6) kg*m² (+ B_m on the diagonal with armature)."""
-    backend = _backend(method)
-    return backend.mass_matrix(_handle(robot, method, armature, payload), _vector("q", q))
+    backend = _backend(method, compiled)
+    return backend.mass_matrix(_handle(robot, method, armature, payload, compiled),
+                               _vector("q", q))
 
 
 def coriolis(robot: Robot, q, qd, method: str = "pinocchio", armature: bool = False,
-             payload: bool = True) -> np.ndarray:
+             payload: bool = True, compiled: bool = False) -> np.ndarray:
     """Coriolis and centrifugal torques c(θ, θ̇) (6,) N*m (Eq. 5; Eq. 15 for Lagrange)."""
-    backend = _backend(method)
-    h = _handle(robot, method, armature, payload)
+    backend = _backend(method, compiled)
+    h = _handle(robot, method, armature, payload, compiled)
     return backend.coriolis(h, _vector("q", q), _vector("qd", qd))
 
 
 def gravity(robot: Robot, q, method: str = "pinocchio", armature: bool = False,
-            payload: bool = True) -> np.ndarray:
+            payload: bool = True, compiled: bool = False) -> np.ndarray:
     """Gravity torques g(θ) = ∇U (6,) N*m (Eq. 14)."""
-    backend = _backend(method)
-    return backend.gravity(_handle(robot, method, armature, payload), _vector("q", q))
+    backend = _backend(method, compiled)
+    return backend.gravity(_handle(robot, method, armature, payload, compiled),
+                           _vector("q", q))
 
 
 def coriolis_matrix(robot: Robot, q, qd, payload: bool = True) -> np.ndarray:
@@ -115,18 +125,27 @@ def mass_matrix_derivative(robot: Robot, q, payload: bool = True) -> np.ndarray:
 
 
 def forward_dynamics_function(robot: Robot, method: str = "pinocchio", armature: bool = False,
-                              payload: bool = True) -> Callable[[np.ndarray, np.ndarray,
-                                                                 np.ndarray], np.ndarray]:
+                              payload: bool = True, compiled: bool = False
+                              ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
     """Unchecked ``f(q, qd, tau) -> qdd`` for inner loops (arrays must be float (6,))."""
-    backend = _backend(method)
-    h = _handle(robot, method, armature, payload)
+    backend = _backend(method, compiled)
+    h = _handle(robot, method, armature, payload, compiled)
     return lambda q, qd, tau: backend.forward_dynamics(h, q, qd, tau)
 
 
 def inverse_dynamics_function(robot: Robot, method: str = "pinocchio", armature: bool = False,
-                              payload: bool = True) -> Callable[[np.ndarray, np.ndarray,
-                                                                 np.ndarray], np.ndarray]:
+                              payload: bool = True, compiled: bool = False
+                              ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
     """Unchecked ``f(q, qd, qdd) -> tau`` for inner loops (arrays must be float (6,))."""
-    backend = _backend(method)
-    h = _handle(robot, method, armature, payload)
+    backend = _backend(method, compiled)
+    h = _handle(robot, method, armature, payload, compiled)
     return lambda q, qd, qdd: backend.inverse_dynamics(h, q, qd, qdd)
+
+
+def compiled_handle(robot: Robot, method: str, armature: bool = False, payload: bool = True):
+    """The compiled code of ``method`` ("lagrange" or "newton_euler") bound to ``robot``
+    (:class:`cosim.dynamics.compiled.CompiledHandle`: its RK4 loop, M and c + g)."""
+    if method not in compiled.BACKENDS:
+        raise ValueError(f"expected a compiled method in {tuple(compiled.BACKENDS)}, "
+                         f"got {method!r}")
+    return _handle(robot, method, armature, payload, True)

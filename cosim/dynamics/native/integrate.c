@@ -1,0 +1,87 @@
+/* Forward and inverse dynamics from (M, c + g), the Cholesky solve, and the fixed-step RK4 of
+ * cosim/simulate.py (_rk4) with the same arithmetic in the same order. */
+#include <math.h>
+#include "dynamics.h"
+
+int cosim_solve_spd(const double *M, const double *b, double *x)
+{
+    double L[NJ][NJ], y[NJ];
+    for (int j = 0; j < NJ; j++) {
+        double d = M[j * NJ + j];
+        for (int k = 0; k < j; k++) d -= L[j][k] * L[j][k];
+        if (!(d > 0.0)) return 1;
+        L[j][j] = sqrt(d);
+        for (int i = j + 1; i < NJ; i++) {
+            double s = M[i * NJ + j];
+            for (int k = 0; k < j; k++) s -= L[i][k] * L[j][k];
+            L[i][j] = s / L[j][j];
+        }
+    }
+    for (int i = 0; i < NJ; i++) {
+        double s = b[i];
+        for (int k = 0; k < i; k++) s -= L[i][k] * y[k];
+        y[i] = s / L[i][i];
+    }
+    for (int i = NJ - 1; i >= 0; i--) {
+        double s = y[i];
+        for (int k = i + 1; k < NJ; k++) s -= L[k][i] * x[k];
+        x[i] = s / L[i][i];
+    }
+    return 0;
+}
+
+int cosim_forward_dynamics(const cosim_model *m, int method, const double *q,
+                           const double *qd, const double *tau, double *qdd)
+{
+    double M[NJ * NJ], bias[NJ], rhs[NJ];
+    cosim_terms(m, method, q, qd, M, bias);
+    for (int i = 0; i < NJ; i++) rhs[i] = tau[i] - bias[i];
+    return cosim_solve_spd(M, rhs, qdd);
+}
+
+void cosim_inverse_dynamics(const cosim_model *m, int method, const double *q,
+                            const double *qd, const double *qdd, double *tau)
+{
+    double M[NJ * NJ], bias[NJ];
+    cosim_terms(m, method, q, qd, M, bias);
+    for (int i = 0; i < NJ; i++) {
+        double s = 0.0;
+        for (int j = 0; j < NJ; j++) s += M[i * NJ + j] * qdd[j];
+        tau[i] = s + bias[i];
+    }
+}
+
+/* tau_samples (2 n_steps + 1, 6): tau(0), then per step k tau(k dt + dt/2), tau(k dt + dt).
+ * Writes q_out, qd_out (n_steps / every + 1, 6). Returns 0, or 1 + the step whose mass
+ * matrix was not positive definite. */
+long cosim_rk4(const cosim_model *m, int method, const double *tau_samples, const double *q0,
+               const double *qd0, double dt, long n_steps, long every, double *q_out,
+               double *qd_out)
+{
+    double q[NJ], qd[NJ], a1[NJ], a2[NJ], a3[NJ], a4[NJ], v2[NJ], v3[NJ], v4[NJ], x[NJ];
+    const double half = 0.5 * dt, sixth = dt / 6.0;
+    for (int i = 0; i < NJ; i++) {
+        q[i] = q0[i]; qd[i] = qd0[i];
+        q_out[i] = q[i]; qd_out[i] = qd[i];
+    }
+    for (long k = 0; k < n_steps; k++) {
+        const double *tau_start = tau_samples + 2 * k * NJ;
+        const double *tau_mid = tau_start + NJ, *tau_end = tau_start + 2 * NJ;
+        if (cosim_forward_dynamics(m, method, q, qd, tau_start, a1)) return k + 1;
+        for (int i = 0; i < NJ; i++) { v2[i] = qd[i] + half * a1[i]; x[i] = q[i] + half * qd[i]; }
+        if (cosim_forward_dynamics(m, method, x, v2, tau_mid, a2)) return k + 1;
+        for (int i = 0; i < NJ; i++) { v3[i] = qd[i] + half * a2[i]; x[i] = q[i] + half * v2[i]; }
+        if (cosim_forward_dynamics(m, method, x, v3, tau_mid, a3)) return k + 1;
+        for (int i = 0; i < NJ; i++) { v4[i] = qd[i] + dt * a3[i]; x[i] = q[i] + dt * v3[i]; }
+        if (cosim_forward_dynamics(m, method, x, v4, tau_end, a4)) return k + 1;
+        for (int i = 0; i < NJ; i++) {
+            q[i] = q[i] + sixth * (qd[i] + 2.0 * (v2[i] + v3[i]) + v4[i]);
+            qd[i] = qd[i] + sixth * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i]);
+        }
+        if ((k + 1) % every == 0) {
+            long j = (k + 1) / every;
+            for (int i = 0; i < NJ; i++) { q_out[j * NJ + i] = q[i]; qd_out[j * NJ + i] = qd[i]; }
+        }
+    }
+    return 0;
+}

@@ -1,0 +1,191 @@
+/* Compiled direct kinematics (Eqs. 1-2) and closed-form inverse kinematics of the PUMA-type arm,
+ * line by line the numpy reference cosim/kinematics.py (fk, ik_closed_form, ik); see its
+ * docstrings for the derivation. Angles in rad, lengths in m, matrices row-major. */
+#include <math.h>
+
+#define NJ 6
+#define PI 3.141592653589793
+#define TWO_PI 6.283185307179586
+#define SINGULAR_SIN 1e-12
+#define LIMIT_SLACK 1e-12
+
+typedef struct {
+    double cos_alpha[NJ], sin_alpha[NJ], a[NJ], y_d[NJ], z_d[NJ], theta_offset[NJ];
+    double q_lower[NJ], q_upper[NJ];
+    double a0, d1, a1, a2, d6, d_lat, L, phi;  /* _ArmGeometry */
+} cosim_arm;
+
+/* C = A B for homogeneous transforms (last row 0 0 0 1, kept) */
+static void affine_mul(const double *A, const double *B, double *C)
+{
+    for (int i = 0; i < 3; i++) {
+        for (int j = 0; j < 4; j++)
+            C[4 * i + j] = A[4 * i] * B[j] + A[4 * i + 1] * B[4 + j] + A[4 * i + 2] * B[8 + j];
+        C[4 * i + 3] += A[4 * i + 3];
+    }
+    C[12] = 0.0; C[13] = 0.0; C[14] = 0.0; C[15] = 1.0;
+}
+
+/* flange pose 0T6 = 0T1 1T2 ... 5T6 (Eq. 2), T (16) */
+void cosim_fk(const cosim_arm *g, const double *q, double *T)
+{
+    double link[16], acc[16], tmp[16];
+    for (int i = 0; i < NJ; i++) {
+        double theta = q[i] + g->theta_offset[i], ct = cos(theta), st = sin(theta);
+        double ca = g->cos_alpha[i], sa = g->sin_alpha[i];
+        double *L = (i == 0) ? acc : link;  /* Eq. 1 multiplied out */
+        L[0] = ct;      L[1] = -st;     L[2] = 0.0;  L[3] = g->a[i];
+        L[4] = st * ca; L[5] = ct * ca; L[6] = -sa;  L[7] = g->y_d[i];
+        L[8] = st * sa; L[9] = ct * sa; L[10] = ca;  L[11] = g->z_d[i];
+        L[12] = 0.0;    L[13] = 0.0;    L[14] = 0.0; L[15] = 1.0;
+        if (i > 0) {
+            affine_mul(acc, link, tmp);
+            for (int k = 0; k < 16; k++) acc[k] = tmp[k];
+        }
+    }
+    for (int k = 0; k < 16; k++) T[k] = acc[k];
+}
+
+static void rot_link(const cosim_arm *g, int i, double theta, double R[3][3])
+{
+    double c = cos(theta), s = sin(theta), ca = g->cos_alpha[i], sa = g->sin_alpha[i];
+    R[0][0] = c;      R[0][1] = -s;     R[0][2] = 0.0;
+    R[1][0] = ca * s; R[1][1] = ca * c; R[1][2] = -sa;
+    R[2][0] = sa * s; R[2][1] = sa * c; R[2][2] = ca;
+}
+
+static void mat3_mul(double A[3][3], double B[3][3], double C[3][3])
+{
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            C[i][j] = A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j];
+}
+
+/* Both wrist solutions (_wrist_angles): out[w] = {theta4, theta5, theta6}; returns singular */
+static int wrist_angles(double M[3][3], double theta4_seed, double out[2][3])
+{
+    double s5 = hypot(M[0][1], M[2][1]);
+    int singular = s5 < SINGULAR_SIN;
+    double theta4 = singular ? theta4_seed : atan2(M[2][1], -M[0][1]);
+    double theta5 = atan2(s5, M[1][1]);
+    for (int w = 0; w < 2; w++) {
+        double th4 = w ? theta4 + PI : theta4, th5 = w ? -theta5 : theta5;
+        double c4 = cos(th4), s4 = sin(th4), c5 = cos(th5), sn5 = sin(th5);
+        double n00 = c5 * (c4 * M[0][0] - s4 * M[2][0]) + sn5 * M[1][0];
+        double n02 = c5 * (c4 * M[0][2] - s4 * M[2][2]) + sn5 * M[1][2];
+        out[w][0] = th4; out[w][1] = th5; out[w][2] = atan2(n02, n00);
+    }
+    return singular;
+}
+
+/* Every closed-form solution (ik_closed_form). T (16), seed (6). Per candidate c < 8:
+ * q[6 c..], branch[c] = 4 shoulder + 2 elbow + wrist (the order of ALL_BRANCHES),
+ * flags[c] = bit 0..5: joint j has no representation within its limits; bit 8/9/10:
+ * shoulder/elbow/wrist singular. Returns the number of candidates (0: unreachable). */
+int cosim_ik(const cosim_arm *g, const double *T, const double *seed, double *q, int *branch,
+             int *flags)
+{
+    double R[3][3] = {{T[0], T[1], T[2]}, {T[4], T[5], T[6]}, {T[8], T[9], T[10]}};
+    double wx = T[3] - g->d6 * R[0][2], wy = T[7] - g->d6 * R[1][2], wz = T[11] - g->d6 * R[2][2];
+    wx = wx - g->a0;
+    double Y = g->d1 - wz;
+    double rho = hypot(wx, wy);
+    double r2 = rho * rho - g->d_lat * g->d_lat;
+    if (r2 < -1e-12) return 0;
+    double r0 = sqrt(r2 > 0.0 ? r2 : 0.0);
+    int shoulder_singular = rho < SINGULAR_SIN;
+    double theta_seed0 = seed[0] + g->theta_offset[0], theta_seed3 = seed[3] + g->theta_offset[3];
+    /* R @ Rx(+90 deg): columns (x, z, -y) of R */
+    double R_rx90[3][3];
+    for (int i = 0; i < 3; i++) {
+        R_rx90[i][0] = R[i][0]; R_rx90[i][1] = R[i][2]; R_rx90[i][2] = -R[i][1];
+    }
+    int n = 0;
+    for (int sh = 0; sh < 2; sh++) {
+        double r = sh ? -r0 : r0;
+        double theta1 = shoulder_singular ? theta_seed0 + (sh ? PI : 0.0)
+                                          : atan2(wy, wx) - atan2(g->d_lat, r);
+        double X = r - g->a1;
+        double K = (X * X + Y * Y - g->a2 * g->a2 - g->L * g->L) / (2.0 * g->a2);
+        if (fabs(K) > g->L * (1.0 + 1e-12)) continue;
+        double prod = (g->L - K) * (g->L + K);
+        double root = sqrt(prod > 0.0 ? prod : 0.0);
+        int elbow_singular = root < SINGULAR_SIN * g->L;
+        double R01[3][3];
+        rot_link(g, 0, theta1, R01);
+        for (int el = 0; el < 2; el++) {
+            double s = ((el == 0) == (sh == 0)) ? root : -root;
+            double theta3 = atan2(s, K) - g->phi;
+            double theta2 = atan2(Y, X) - atan2(s, g->a2 + K);
+            double R12[3][3], R23[3][3], R02[3][3], R03[3][3], M[3][3], wrist[2][3];
+            rot_link(g, 1, theta2, R12);
+            rot_link(g, 2, theta3, R23);
+            mat3_mul(R01, R12, R02);
+            mat3_mul(R02, R23, R03);
+            for (int i = 0; i < 3; i++)  /* M = R03^T R_rx90 */
+                for (int j = 0; j < 3; j++)
+                    M[i][j] = R03[0][i] * R_rx90[0][j] + R03[1][i] * R_rx90[1][j]
+                              + R03[2][i] * R_rx90[2][j];
+            int wrist_singular = wrist_angles(M, theta_seed3, wrist);
+            for (int w = 0; w < 2; w++) {
+                double theta[NJ] = {theta1, theta2, theta3, wrist[w][0], wrist[w][1], wrist[w][2]};
+                int f = (shoulder_singular << 8) | (elbow_singular << 9) | (wrist_singular << 10);
+                for (int j = 0; j < NJ; j++) {  /* _into_limits */
+                    double qj = theta[j] - g->theta_offset[j];
+                    double lo = g->q_lower[j], hi = g->q_upper[j];
+                    double k_lo = ceil((lo - LIMIT_SLACK - qj) / TWO_PI);
+                    double k_hi = floor((hi + LIMIT_SLACK - qj) / TWO_PI);
+                    double k = nearbyint((seed[j] - qj) / TWO_PI);
+                    k = k > k_lo ? k : k_lo;
+                    k = k < k_hi ? k : k_hi;
+                    double v = qj + TWO_PI * k;
+                    q[NJ * n + j] = v < lo ? lo : (v > hi ? hi : v);
+                    if (!(k_lo <= k_hi)) f |= 1 << j;
+                }
+                branch[n] = 4 * sh + 2 * el + w;
+                flags[n] = f;
+                n++;
+            }
+        }
+    }
+    return n;
+}
+
+/* The solution within the limits nearest the seed in plain joint distance (ik(...).q):
+ * writes q_best (6); returns its branch, or -1 when there is none. */
+int cosim_ik_nearest(const cosim_arm *g, const double *T, const double *seed, double *q_best)
+{
+    double q[8 * NJ];
+    int branch[8], flags[8];
+    int n = cosim_ik(g, T, seed, q, branch, flags), best = -1;
+    double best_d = INFINITY;
+    for (int c = 0; c < n; c++) {
+        if (flags[c] & 0xff) continue;
+        double d = 0.0;
+        for (int j = 0; j < NJ; j++) {
+            double dq = q[NJ * c + j] - seed[j];
+            d += dq * dq;
+        }
+        d = sqrt(d);
+        if (d < best_d) { best_d = d; best = c; }
+    }
+    if (best < 0) return -1;
+    for (int j = 0; j < NJ; j++) q_best[j] = q[NJ * best + j];
+    return branch[best];
+}
+
+/* n poses at once (for timing without the caller's per-call cost): T (n, 16) from q (n, 6) */
+void cosim_fk_many(const cosim_arm *g, const double *q, long n, double *T)
+{
+    for (long i = 0; i < n; i++) cosim_fk(g, q + NJ * i, T + 16 * i);
+}
+
+/* every candidate for n poses T (n, 16), seeds (n, 6): q (n, 8, 6), branch, flags (n, 8),
+ * count (n) */
+void cosim_ik_many(const cosim_arm *g, const double *T, const double *seed, long n, double *q,
+                   int *branch, int *flags, int *count)
+{
+    for (long i = 0; i < n; i++)
+        count[i] = cosim_ik(g, T + 16 * i, seed + NJ * i, q + 8 * NJ * i, branch + 8 * i,
+                            flags + 8 * i);
+}
