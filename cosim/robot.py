@@ -400,12 +400,32 @@ def default_robot_path() -> Path:
     return Path(str(resources.files("cosim") / "robots" / DEFAULT_ROBOT_FILE))
 
 
+_LOADED: dict[tuple[Path, bytes], Robot] = {}  # (resolved path, file bytes) -> its Robot
+_PARSED: dict[bytes, Robot] = {}  # file bytes -> the Robot first read from them
+
+
 def load_robot(path: str | Path | None = None) -> Robot:
     """Read and check a robot file (default: the project's at_00011.yaml).
 
     Raises :class:`RobotFileError` naming the file, the line and the key of every problem.
+    Bytes read before are not parsed again: the same file gives the same (immutable) Robot,
+    another file with the same bytes a copy with its own ``source`` (the units of a run, and
+    the runs of a sweep in one process, share the parsing).
     """
     path = Path(path) if path is not None else default_robot_path()
+    try:
+        key = (path.resolve(), path.read_bytes())
+    except OSError:
+        return _parse_robot_file(path)  # which reports it
+    if key not in _LOADED:
+        if key[1] in _PARSED:
+            _LOADED[key] = _replace(_PARSED[key[1]], source=path)
+        else:
+            _LOADED[key] = _PARSED[key[1]] = _parse_robot_file(path)
+    return _LOADED[key]
+
+
+def _parse_robot_file(path: Path) -> Robot:
     try:
         document, data = load_yaml(path)
     except YamlSourceError as exc:

@@ -209,6 +209,20 @@ class FmuUnit:
                                list(self.messages)) from None
         self._component = self._fmu.component
 
+    @property
+    def instantiated(self) -> bool:
+        return self._component is not None
+
+    def reset(self) -> None:
+        """fmi2Reset: the instance is again as fmi2Instantiate left it (FMI 2.0, 4.2.4), so it
+        can run another experiment without loading or instantiating the FMU again."""
+        self.messages.clear()
+        if "fmi2Reset" not in self._raw:  # bound on first use: only pooled runs need it
+            self._raw["fmi2Reset"] = ctypes.CFUNCTYPE(fmi2Status, fmi2Component)(
+                ("fmi2Reset", self._fmu.dll))
+        self._call("fmi2Reset")
+        self.t = 0.0
+
     def _call(self, function: str, *args) -> None:
         self._check(function, self._raw[function](self._component, *args))
 
@@ -329,3 +343,20 @@ class FmuUnit:
         except Exception:  # already unloaded
             pass
         shutil.rmtree(self._dir, ignore_errors=True)
+
+
+_DESCRIBED: dict[tuple, FmuDescription] = {}
+
+
+def describe(path: str | Path) -> FmuDescription:
+    """:class:`FmuDescription` of a runnable FMU, read once per file version (path, inode, size,
+    modification time) in this process: runs of many variants do not parse the XML again."""
+    path = Path(path)
+    try:
+        stat = path.stat()
+    except OSError:
+        return FmuDescription(path)  # which reports it
+    key = (str(path.resolve()), stat.st_ino, stat.st_size, stat.st_mtime_ns)
+    if key not in _DESCRIBED:
+        _DESCRIBED[key] = FmuDescription(path)
+    return _DESCRIBED[key]

@@ -160,9 +160,10 @@ def output_problems(output: Path) -> list[str]:
     return []
 
 
-def _finish(sim, recorder, observers, units, error) -> None:
-    """Close the recording (with the run's status) and free the units. A recording that
-    cannot be written (a full disk) is removed, not left unreadable: SimulationError."""
+def _finish(sim, recorder, observers, units, error, pool=None) -> None:
+    """Close the recording (with the run's status) and free the units (or give them back to
+    ``pool`` after a run without error). A recording that cannot be written (a full disk) is
+    removed, not left unreadable: SimulationError."""
     if sim is None:
         recorder.discard()
         for unit in units.values():
@@ -180,19 +181,23 @@ def _finish(sim, recorder, observers, units, error) -> None:
                               + (f"; the run had failed before: {error}" if error else ""),
                               None, sim.t_ns / NS) from None
     finally:
-        sim.close()
+        keep = pool is not None and error is None
+        sim.close(free=not keep)
+        for unit in units.values() if keep else ():
+            pool.give(unit)
 
 
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
                  stop_time: float | None = None, fmu_search: list[Path] = (),
                  progress: bool | None = None, extra_channels=None,
                  engine: str = "auto", summary_signals: tuple[str, ...] = (),
-                 check=None) -> RunSummary:
+                 check=None, pool=None) -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
     failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
     stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``;
     ``summary_signals``: output base names whose max |value| the summary keeps (max_abs);
-    ``check(scenario)``: more problems of the scenario, reported with the master's."""
+    ``check(scenario)``: more problems of the scenario, reported with the master's;
+    ``pool``: a :class:`master.pool.UnitPool` the units are taken from and given back to."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     scenario = load_scenario(path, overrides)
@@ -218,7 +223,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     sim = None
     try:
         for name in scenario.model.units:
-            units[name] = FmuUnit(system.descriptions[name], name)
+            desc = system.descriptions[name]
+            units[name] = pool.take(desc, name) if pool is not None else FmuUnit(desc, name)
         sim = Simulation(system, units, observers, engine)
         with _stop_on_interrupt(sim):
             try:
@@ -234,7 +240,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         error = _unexpected(exc)
     finally:
         with _on_interrupt(lambda: None):  # Ctrl-C now would leave only a .part: finish first
-            _finish(sim, recorder, observers, units, error)
+            _finish(sim, recorder, observers, units, error, pool)
     timing = sim.timing if sim is not None else None
     summary = RunSummary(
         scenario=scenario.model.name, output=output,

@@ -185,7 +185,10 @@ class Simulation:
     def initialize(self, t_stop: float) -> None:
         sys = self.system
         for name, unit in self.units.items():
-            unit.instantiate()
+            if unit.instantiated:  # kept from an earlier run (master.pool): start it afresh
+                unit.reset()
+            else:
+                unit.instantiate()
             unit.setup_experiment(0.0, t_stop)
             for var, value in sys.parameters[name].items():
                 unit.set_value(var, value)
@@ -404,9 +407,12 @@ class Simulation:
             self.t_ns = t_ns
             self.timing.calls += calls
 
-    def close(self) -> None:
+    def close(self, free: bool = True) -> None:
+        """Terminate the units and free them (``free=False``: keep them instantiated, for
+        :class:`master.pool.UnitPool`)."""
         for unit in self.units.values():
             try:
                 unit.terminate()
             finally:
-                unit.free()
+                if free:
+                    unit.free()

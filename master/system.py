@@ -10,7 +10,7 @@ from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from master.fmu import FmuDescription, FmuLoadError
+from master.fmu import FmuLoadError, describe
 from master.scenario import Problem, Scenario, ScenarioError, base_step_ns, to_ns
 from master.viewer import plan_viewer
 
@@ -110,7 +110,7 @@ class _Builder:
                              "FMUs")
                 continue
             try:
-                self.desc[name] = FmuDescription(path)
+                self.desc[name] = describe(path)
             except FmuLoadError as exc:
                 self.problem(("units", name, "fmu"), str(exc))
 

@@ -77,8 +77,23 @@ def _check_limits(text: str, where: str) -> None:
                                                "(*name) are expanded")
 
 
+_PARSED: dict[tuple[str, str], object] = {}  # (text, where) -> its document (read-only)
+_PARSED_MAX = 64
+
+
 def _parse(text: str, where: str):
-    """The round-trip document of ``text``, within the limits; YamlSourceError with the line."""
+    """The round-trip document of ``text``, within the limits; YamlSourceError with the line.
+    A text parsed before returns the same document (callers read it; they change the plain
+    copy), so a process that loads one file many times (a sweep's variants) parses it once."""
+    key = (text, where)
+    if key not in _PARSED:
+        if len(_PARSED) >= _PARSED_MAX:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[key] = _parse_new(text, where)
+    return _PARSED[key]
+
+
+def _parse_new(text: str, where: str):
     try:
         _check_limits(text, where)
         return YAML(typ="rt").load(text)

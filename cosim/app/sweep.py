@@ -567,6 +567,21 @@ def _worker_name() -> str:
         return "local"
 
 
+_UNIT_POOL = None  # this process's master.pool.UnitPool: the loaded FMUs kept between variants
+
+
+def unit_pool():
+    """The pool of loaded FMU instances that the variants run in this process (a Dask worker,
+    or the client for a serial sweep) share: each variant after the first of a scenario resets
+    the units (fmi2Reset) instead of loading and instantiating them (master.pool)."""
+    global _UNIT_POOL
+    if _UNIT_POOL is None:
+        from master.pool import UnitPool
+
+        _UNIT_POOL = UnitPool()
+    return _UNIT_POOL
+
+
 def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, bytes]]) -> dict:
     """Run one variant; returns its record (status, reason, run figures, metrics) with the MCAP
     as ``mcap_bytes``, or, when ``job["out_dir"]`` is set (the sweep folder, on a file system
@@ -587,7 +602,8 @@ def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, b
         summary = None
         try:
             summary = run_scenario(scenario, output, job["overrides"] + fmu_overrides,
-                                   progress=False)
+                                   progress=False,
+                                   pool=unit_pool() if job.get("reuse_units", True) else None)
         except ScenarioError as exc:
             record["status"], record["reason"] = "failed", str(exc)
         except SimulationError as exc:
@@ -701,10 +717,12 @@ def _store(out_dir: Path, short: str, record: dict) -> dict:
     return record
 
 
-def _job(item: PlannedVariant, sweep: Sweep, out_dir: Path | None) -> dict:
+def _job(item: PlannedVariant, sweep: Sweep, out_dir: Path | None, reuse: bool = True) -> dict:
     """What a task needs of a variant; ``out_dir``: the sweep folder when the task runs on
-    this machine (it stores its results there itself), else None (it returns them)."""
+    this machine (it stores its results there itself), else None (it returns them);
+    ``reuse``: run in the process's loaded units (:func:`unit_pool`)."""
     return {"key": item.key, "overrides": item.variant.overrides,
+            "reuse_units": reuse,
             "scenario_file": sweep.scenario_path.name,
             "scenario_label": str(sweep.scenario_path),
             "out_dir": str(out_dir.resolve()) if out_dir is not None else None}
@@ -781,7 +799,8 @@ class _SerialEngine:
             if sha not in self.blobs:
                 self.blobs[sha] = Path(path).read_bytes()
             fmus[unit] = (sha, Path(path).name, self.blobs[sha])
-        self.on_done(item, run_variant(_job(item, self.sweep, self.out_dir), self.text, fmus),
+        self.on_done(item, run_variant(_job(item, self.sweep, self.out_dir, self.reuse),
+                                       self.text, fmus),
                      stored=True)
 
     def finish(self) -> None:
@@ -823,7 +842,8 @@ class _DaskEngine:
         self._ship(item)
         fmus = {unit: (sha, Path(path).name, self.shipped[sha])
                 for unit, (sha, path) in item.fmus.items()}
-        future = self.client.submit(run_variant, _job(item, self.sweep, self.out_dir),
+        job = _job(item, self.sweep, self.out_dir, self.reuse)
+        future = self.client.submit(run_variant, job,
                                     self.text, fmus, pure=False,
                                     key=f"cosim-variant-{item.short}-{uuid.uuid4().hex[:8]}")
         self.items[future] = item
@@ -860,14 +880,16 @@ class _DaskEngine:
 def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
               scheduler: str | None = None, workers: int | None = None, client=None,
               serial: bool = False, fmu_search: list[Path] = (), stop_time: float | None = None,
-              retry_failed: bool = False, progress: bool | None = None) -> SweepResult:
+              retry_failed: bool = False, progress: bool | None = None,
+              reuse_units: bool = True) -> SweepResult:
     """Run every variant not done yet and write the results table.
 
     Engine: ``client`` (a distributed.Client to reuse), else ``scheduler`` (address of a
     running cluster), else a LocalCluster of ``workers`` processes (default: one per core);
     ``serial=True`` runs in this process without Dask. Variants are submitted as they are
-    planned; no cluster is started when every variant is already done. Raises SweepError /
-    ScenarioError for a bad sweep."""
+    planned; no cluster is started when every variant is already done. ``reuse_units``: each
+    process keeps its loaded FMUs between variants (:func:`unit_pool`; False loads them
+    afresh for every variant). Raises SweepError / ScenarioError for a bad sweep."""
     from master.run import show_progress
 
     start = time.perf_counter()
@@ -884,7 +906,8 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
         records[item.key] = record if stored else _store(out_dir, item.short, record)
         bar.advance(record)
 
-    engine = _LazyEngine(sweep, text, on_done, out_dir, serial, client, scheduler, workers)
+    engine = _LazyEngine(sweep, text, on_done, out_dir, serial, client, scheduler, workers,
+                         reuse_units)
     try:
         with engine:
             for item in iter_plan(sweep, variants, fmu_search, base_file):
@@ -926,8 +949,9 @@ class _LazyEngine:
     cancelled on an exception."""
 
     def __init__(self, sweep: Sweep, text: str, on_done, out_dir: Path, serial: bool, client,
-                 scheduler: str | None, workers: int | None):
+                 scheduler: str | None, workers: int | None, reuse: bool = True):
         self.sweep, self.text, self.on_done, self.out_dir = sweep, text, on_done, out_dir
+        self.reuse = reuse
         self.serial, self.client = serial, client
         self.scheduler, self.workers = scheduler, workers
         self.stack = contextlib.ExitStack()
@@ -938,11 +962,13 @@ class _LazyEngine:
         if self.engine is None:
             if self.serial:
                 self.engine = _SerialEngine(self.sweep, self.text, self.on_done, self.out_dir)
+                self.engine.reuse = self.reuse
             else:
                 client = self.client or self.stack.enter_context(
                     dask_client(self.scheduler, self.workers))
                 self.engine = _DaskEngine(client, self.sweep, self.text, self.on_done,
                                           self.out_dir)
+                self.engine.reuse = self.reuse
         self.submitted += 1
         self.engine.submit(item)
 
