@@ -4,7 +4,9 @@
 
 Times the public functions of :mod:`cosim.dynamics` (input checks included) on random states of
 the paper robot, and the unchecked kernels that the simulations call
-(:func:`cosim.dynamics.forward_dynamics_function`). Prints the machine first.
+(:func:`cosim.dynamics.forward_dynamics_function`), for the numpy methods and their compiled
+versions (``compiled=True``), and the compiled RK4 loop's cost per step (four forward-dynamics
+calls, no Python in between). Prints the machine first.
 """
 
 from __future__ import annotations
@@ -49,21 +51,35 @@ def main() -> None:
     states = [(rng.uniform(robot.q_lower, robot.q_upper), rng.uniform(-3, 3, 6),
                rng.uniform(-30, 30, 6)) for _ in range(args.calls)]
     print(f"\nmedian us per call ({args.calls} random states x {args.repeats} samples)")
-    header = f"{'method':<14}{'inverse':>10}{'forward':>10}{'mass':>10}{'fd kernel':>11}"
+    header = f"{'method':<18}{'inverse':>10}{'forward':>10}{'mass':>10}{'fd kernel':>11}"
     print(header)
     print("-" * len(header))
-    for method in dyn.METHODS:
-        fd_kernel = dyn.forward_dynamics_function(robot, method)
+    rows = [(m, False) for m in dyn.METHODS] + [("lagrange", True), ("newton_euler", True)]
+    for method, compiled in rows:
+        fd_kernel = dyn.forward_dynamics_function(robot, method, compiled=compiled)
+        options = {"method": method, "compiled": compiled}
         row = [
-            median_us(lambda q, qd, a: dyn.inverse_dynamics(robot, q, qd, a, method=method),
+            median_us(lambda q, qd, a: dyn.inverse_dynamics(robot, q, qd, a, **options),
                       states, args.repeats),
-            median_us(lambda q, qd, a: dyn.forward_dynamics(robot, q, qd, a, method=method),
+            median_us(lambda q, qd, a: dyn.forward_dynamics(robot, q, qd, a, **options),
                       states, args.repeats),
-            median_us(lambda q, qd, a: dyn.mass_matrix(robot, q, method=method),
+            median_us(lambda q, qd, a: dyn.mass_matrix(robot, q, **options),
                       states, args.repeats),
             median_us(fd_kernel, states, args.repeats),
         ]
-        print(f"{method:<14}" + "".join(f"{x:>10.1f}" for x in row[:3]) + f"{row[3]:>11.1f}")
+        label = method + (" (C)" if compiled else "")
+        print(f"{label:<18}" + "".join(f"{x:>10.1f}" for x in row[:3]) + f"{row[3]:>11.1f}")
+    steps = max(args.calls, 100)
+    print(f"\ncompiled RK4 loop, us per step (4 forward dynamics), {steps} steps:")
+    for method in ("lagrange", "newton_euler"):
+        handle = dyn.compiled_handle(robot, method)
+        tau = rng.uniform(-5, 5, (2 * steps + 1, 6))
+        samples = []
+        for _ in range(args.repeats):
+            start = time.process_time()
+            handle.rk4(tau, np.zeros(6), np.zeros(6), 1e-4, steps, steps)
+            samples.append((time.process_time() - start) / steps * 1e6)
+        print(f"  {method:<16}{statistics.median(samples):8.2f}")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,10 @@
 """Timing of cosim.kinematics: median microseconds per call.
 
 fk, jacobian, closed-form IK (all branches), and iterative IK along the paper's circle (Eqs. 3-4,
-1 ms steps) warm-started from the previous step's solution and from a cold seed (q = 0).
-Run: ``python benchmarks/bench_kinematics.py [--repeat N]``.
+1 ms steps) warm-started from the previous step's solution and from a cold seed (q = 0); then
+the compiled FK and closed-form IK (cosim.kinematics_compiled): per call from Python, and per
+solve in C (a batch of poses in one call, so the caller's per-call cost is not counted).
+Run: ``python benchmarks/bench_kinematics.py [--repeat N] [--samples 500] [--circle-samples 2001]``.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 
 from cosim.kinematics import (Branch, fk, ik, ik_closed_form, ik_iterative, jacobian,
                               nearest_solution)
+from cosim.kinematics_compiled import compiled_kinematics
 from cosim.robot import load_robot
 from cosim.trajectory import Circle
 from machine import machine_info
@@ -30,18 +33,49 @@ def median_us(fn, args_list, repeat: int = 1) -> float:
     return float(np.median(times)) / 1e3
 
 
+def batch_us(fn, n: int, repeat: int) -> float:
+    """Median over ``repeat`` of one batched call's time per item (us)."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter_ns()
+        fn()
+        times.append((time.perf_counter_ns() - t0) / n)
+    return float(np.median(times)) / 1e3
+
+
+def compiled_rows(robot, qs, poses, circle_poses, q_path, repeat: int) -> None:
+    ck = compiled_kinematics(robot)
+    Q, T = np.array(qs), np.array(poses)
+    seeds = np.array(qs[::-1])
+    print("\ncompiled (C):")
+    rows = [
+        ("fk, per call from Python", median_us(ck.fk, [(q,) for q in qs], repeat)),
+        ("fk, per pose in C (batch)", batch_us(lambda: ck.fk_many(Q), len(Q), repeat)),
+        ("ik, all branches, per call from Python",
+         median_us(ck.ik_all, list(zip(poses, seeds)), repeat)),
+        ("ik, all branches, per pose in C (batch)",
+         batch_us(lambda: ck.ik_many(T, seeds), len(T), repeat)),
+        ("ik nearest the previous, circle step, from Python",
+         median_us(ck.ik_nearest, list(zip(circle_poses[1:], q_path[:-1])), repeat)),
+    ]
+    for name, us in rows:
+        print(f"{name:48s} {us:9.2f} us")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="passes over the sample set")
+    parser.add_argument("--samples", type=int, default=500, help="random poses")
+    parser.add_argument("--circle-samples", type=int, default=2001, help="1 ms circle samples")
     args = parser.parse_args()
 
     robot = load_robot()
     rng = np.random.default_rng(0)
-    qs = rng.uniform(robot.q_lower, robot.q_upper, size=(500, 6))
+    qs = rng.uniform(robot.q_lower, robot.q_upper, size=(args.samples, 6))
     poses = [fk(robot, q) for q in qs]
 
     circle = Circle.from_paper(robot.paper)
-    times = np.arange(0, 2001) * 1e-3
+    times = np.arange(0, args.circle_samples) * 1e-3
     circle_poses = [circle.pose(t) for t in times]
     q_path = [ik(robot, circle_poses[0], branch=Branch("front", "up", "noflip")).q]
     for T in circle_poses[1:]:
@@ -70,6 +104,7 @@ def main() -> None:
     ]
     for name, us in rows:
         print(f"{name:48s} {us:9.1f} us")
+    compiled_rows(robot, qs, poses, circle_poses, q_path, args.repeat)
 
     for label, results in (("warm", warm), ("cold", cold)):
         iters = [r.iterations for r in results]

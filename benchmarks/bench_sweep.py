@@ -15,12 +15,17 @@ the C drives unit; the ideal drives when it cannot be built) with Kp stepped ove
   CPU seconds are counted: serial = this thread's; Dask = every thread of this process (client,
   scheduler, nannies) and of the workers. CPU per variant hardly depends on that load, and
   serial CPU / Dask CPU is the engine's efficiency (x cores = the speed-up on idle cores);
+- set-up: short variants (default 12 of 2 ms) by the serial engine, each variant loading its FMUs
+  afresh (``reuse_units=False``, before) and in the units the process keeps between variants
+  (fmi2Reset and the parameters set again, the default, after), alternating, in one run:
+  variants per second and the median ``wall_s`` (run_scenario's whole time) per variant;
 - overhead: 1-step variants (stop time = one step: a run's set-up, no stepping) on a one-worker
   LocalCluster against the same serially: (Dask - serial) / variants = what the engine adds per
   variant (planning and keys, scheduling, shipping the FMUs, the worker's FMU cache, storing
   the results, Dask's housekeeping).
 
     python benchmarks/bench_sweep.py [--variants 8] [--stop-time 0.5] [--repeats 5] [--workers N]
+        [--setup-variants 12] [--setup-stop-time 0.002]
 """
 
 from __future__ import annotations
@@ -40,7 +45,8 @@ except ImportError:  # run from a checkout without installing
 
 import dask
 
-from cosim.app.sweep import dask_client, expand, load_sweep, run_sweep, variant_metrics
+from cosim.app.sweep import (dask_client, expand, load_sweep, run_sweep, unit_pool,
+                             variant_metrics)
 from fmu_sources.build import BuildError, build_all
 from machine import machine_info
 from master.run import run_scenario
@@ -114,6 +120,34 @@ class DaskSweeps:
         return result.wall_s, cpu, result.rows
 
 
+def setup_cost(scenario: Path, fmus: Path, folder: Path, n: int, stop_time: float,
+               repeats: int) -> None:
+    """Serial sweeps of ``n`` short variants, fresh units vs kept units, alternating."""
+    sweep = sweep_file(folder, scenario, n, stop_time, "setup")
+    walls = {False: [], True: []}
+    per_variant = {False: [], True: []}
+    for i in range(repeats + 1):  # the first pair warms up (imports, page cache, the pool)
+        for reuse in (False, True):
+            unit_pool().clear()
+            if reuse:  # the pool as a sweep process has it after its first variant
+                run_sweep(sweep, folder / f"setup_warm_{i}", serial=True, fmu_search=[fmus],
+                          progress=False)
+            result = run_sweep(sweep, folder / f"setup_{reuse}_{i}", serial=True,
+                               fmu_search=[fmus], progress=False, reuse_units=reuse)
+            assert result.count("ok") == n, [r["reason"] for r in result.rows]
+            if i:
+                walls[reuse].append(result.wall_s)
+                per_variant[reuse] += [r["wall_s"] for r in result.rows]
+    unit_pool().clear()
+    print(f"set-up cost: {n} variants of {stop_time * 1e3:g} ms, serial engine, {repeats} "
+          "alternating repeats (load average " + _load() + ")")
+    for reuse, label in ((False, "before: FMUs loaded per variant"),
+                         (True, "after: units kept (fmi2Reset)")):
+        total = statistics.median(walls[reuse])
+        print(f"  {label:34s} {n / total:7.1f} variants/s, median wall_s per variant "
+              f"{statistics.median(per_variant[reuse]) * 1e3:6.1f} ms")
+
+
 def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -124,6 +158,8 @@ def main() -> None:
     parser.add_argument("--stop-time", type=float, default=0.5, help="simulated s per variant")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--workers", type=int, default=os.cpu_count())
+    parser.add_argument("--setup-variants", type=int, default=12)
+    parser.add_argument("--setup-stop-time", type=float, default=0.002)
     args = parser.parse_args()
     print(machine_info(f"dask {dask.__version__}", f"load average {_load()}"))
     n, workers, med = args.variants, args.workers, statistics.median
@@ -133,6 +169,8 @@ def main() -> None:
         print(f"{n} variants of paper_ctc_twin ({args.stop_time:g} s simulated each, drives: "
               f"{drives}), {workers} workers, medians of {args.repeats} repeats of serial then "
               "Dask back to back", flush=True)
+        setup_cost(scenario, fmus, folder, args.setup_variants, args.setup_stop_time,
+                   args.repeats)
         full = sweep_file(folder, scenario, n, args.stop_time, "full")
         tiny = sweep_file(folder, scenario, n, 1e-3, "tiny")
         serial(scenario, tiny, fmus, folder)  # warm-up: imports, page cache

@@ -55,18 +55,23 @@ def _step_count(t_end: float, dt: float, output_every: int) -> int:
     return n_steps
 
 
-def _rk4(qdd_of, tau_of_t, q, qd, dt: float, n_steps: int, output_every: int):
-    """Fixed-step RK4 on q' = qd, qd' = qdd_of(q, qd, tau(t)); returns (q, qd) at the outputs."""
+def _rk4(qdd_of, tau_of_t, q, qd, dt: float, n_steps: int, output_every: int,
+         tau_samples: np.ndarray | None = None):
+    """Fixed-step RK4 on q' = qd, qd' = qdd_of(q, qd, tau(t)); returns (q, qd) at the outputs.
+    ``tau_samples`` (:func:`_tau_samples`), when given, replaces the calls of ``tau_of_t``."""
     n_out = n_steps // output_every + 1
     q_out = np.empty((n_out, N_JOINTS))
     qd_out = np.empty((n_out, N_JOINTS))
     q_out[0], qd_out[0] = q, qd
     half, sixth = 0.5 * dt, dt / 6.0
-    tau_start = tau_of_t(0.0)
+    tau_start = tau_of_t(0.0) if tau_samples is None else tau_samples[0]
     for k in range(n_steps):
-        t = k * dt
-        tau_mid = tau_of_t(t + half)
-        tau_end = tau_of_t(t + dt)
+        if tau_samples is None:
+            t = k * dt
+            tau_mid = tau_of_t(t + half)
+            tau_end = tau_of_t(t + dt)
+        else:
+            tau_mid, tau_end = tau_samples[2 * k + 1], tau_samples[2 * k + 2]
         a1 = qdd_of(q, qd, tau_start)
         v2 = qd + half * a1
         a2 = qdd_of(q + half * qd, v2, tau_mid)
@@ -141,14 +146,16 @@ def simulate_forward(robot: Robot, tau_of_t: Callable[[float], np.ndarray], t_en
     q0, qd0 = check_joint_vector("q0", q0), check_joint_vector("qd0", qd0)
     check_joint_vector("tau_of_t(0)", tau_of_t(0.0))
     t = np.arange(n_steps // output_every + 1) * (dt * output_every)
+    samples = None
+    if integrator == "rk4" and (compiled or tau_many is not None):
+        samples = _tau_samples(tau_of_t, dt, n_steps, tau_many)
     if compiled and integrator == "rk4" and method != "pinocchio":
         handle = compiled_handle(robot, method, armature, payload)
-        q, qd = handle.rk4(_tau_samples(tau_of_t, dt, n_steps, tau_many), q0, qd0, dt, n_steps,
-                           int(output_every))
+        q, qd = handle.rk4(samples, q0, qd0, dt, n_steps, int(output_every))
         return t, q, qd
     qdd_of = forward_dynamics_function(robot, method, armature, payload, compiled)
     if integrator == "rk4":
-        q, qd = _rk4(qdd_of, tau_of_t, q0, qd0, dt, n_steps, int(output_every))
+        q, qd = _rk4(qdd_of, tau_of_t, q0, qd0, dt, n_steps, int(output_every), samples)
     else:
         q, qd = _dop853(qdd_of, tau_of_t, q0, qd0, t, rtol, atol)
     return t, q, qd
@@ -158,14 +165,16 @@ def simulate_inverse_dynamics_control(robot: Robot, q_ref_fn, t_end: float, meth
                                       plant_method: str = "pinocchio", armature: bool = False,
                                       payload: bool = True, dt: float = 1e-3,
                                       integrator: str = "rk4", output_every: int = 1,
-                                      compiled: bool = False):
+                                      compiled: bool = False, q_ref_many=None):
     """Open-loop inverse-dynamics control (Section 3.4, Figure 10).
 
     The torques tau(t) = ID_{method_id}(q_ref(t), qd_ref(t), qdd_ref(t)) drive the forward-dynamics
     plant (``plant_method``), started on the reference, q(0) = q_ref(0), qd(0) = qd_ref(0).
     ``q_ref_fn(t)`` returns (q, qd, qdd), each (6,). Model and plant share ``armature`` and
     ``payload`` (ideal conditions), so q - q_ref is the integration error alone.
-    ``compiled`` selects the compiled dynamics for both (see the module docstring).
+    ``compiled`` selects the compiled dynamics for both (see the module docstring);
+    ``q_ref_many(times)`` (n,) -> (q, qd, qdd) each (n, 6), optional, is ``q_ref_fn`` at many
+    times in one call (the torques are then computed for all RK4 instants at once).
     Returns ``t`` (N,), ``q`` (N, 6) and ``q_ref`` (N, 6).
     """
     if method_id not in METHODS:
@@ -181,8 +190,19 @@ def simulate_inverse_dynamics_control(robot: Robot, q_ref_fn, t_end: float, meth
         q_r, qd_r, qdd_r = q_ref_fn(t)
         return tau_id(np.asarray(q_r, float), np.asarray(qd_r, float), np.asarray(qdd_r, float))
 
+    tau_many = None
+    if q_ref_many is not None:
+        def tau_many(times: np.ndarray) -> np.ndarray:
+            refs = [np.asarray(x, dtype=float) for x in q_ref_many(times)]
+            if compiled and method_id != "pinocchio":
+                return compiled_handle(robot, method_id, armature, payload
+                                       ).inverse_dynamics_many(*refs)
+            return np.array([tau_id(*row) for row in zip(*refs)])
+
     t, q, _ = simulate_forward(robot, tau_of_t, t_end, q0, qd0, method=plant_method,
                                armature=armature, payload=payload, dt=dt, integrator=integrator,
-                               output_every=output_every, compiled=compiled)
+                               output_every=output_every, compiled=compiled, tau_many=tau_many)
+    if q_ref_many is not None:
+        return t, q, np.asarray(q_ref_many(t)[0], dtype=float)
     q_ref = np.array([check_joint_vector("q_ref", q_ref_fn(float(ti))[0]) for ti in t])
     return t, q, q_ref

@@ -60,6 +60,14 @@ def eq23_profile(t, theta0, thetar, T, t0=0.0):
     return theta0 + thetar * b, thetar * db, thetar * ddb
 
 
+def eq23_profiles(times, theta0, thetar, T, t0=0.0):
+    """:func:`eq23_profile` at many times (n,) at once: (q, qd, qdd), each (n, 6), rad."""
+    b, db, ddb = sine_blend(np.asarray(times, dtype=float), T, t0)
+    theta0 = np.asarray(theta0, dtype=float)
+    thetar = np.asarray(thetar, dtype=float)
+    return (theta0 + thetar * b[:, None], thetar * db[:, None], thetar * ddb[:, None])
+
+
 def eq22_torque(t, amplitude=5.0, period=2.0, n_joints=6):
     """Eq. 22: ``tau_i(t) = tau_0 sin(2 pi t / T)`` on every joint (N*m), shape (n_joints,)."""
     return np.full(n_joints, amplitude * np.sin(TWO_PI * float(t) / period))

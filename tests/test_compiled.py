@@ -162,3 +162,25 @@ def test_compiled_ik_of_an_unreachable_pose_gives_the_reason(robot):
     assert not result.ok and result.reason == K.ik_closed_form(robot, T).reason
     with pytest.raises(ValueError, match="no inverse-kinematics solution"):
         ck.ik_nearest(T, np.zeros(6))
+
+
+def test_inverse_dynamics_control_on_sampled_references_equals_the_scalar_path(robot):
+    """Eq. 23 control: references and torques computed for all RK4 instants at once (compiled
+    ID, vectorised profile) give the trajectory of the call-per-instant numpy path."""
+    from cosim.simulate import simulate_inverse_dynamics_control
+    from cosim.trajectory import eq23_profile, eq23_profiles
+
+    theta0, thetar = np.zeros(6), np.deg2rad(np.full(6, 10.0))
+
+    def q_ref(t):
+        return eq23_profile(t, theta0, thetar, 2.0)
+
+    def q_ref_many(times):
+        return eq23_profiles(times, theta0, thetar, 2.0)
+
+    for method in ("lagrange", "newton_euler", "pinocchio"):
+        t, q, qr = simulate_inverse_dynamics_control(robot, q_ref, 0.3, method)
+        t_c, q_c, qr_c = simulate_inverse_dynamics_control(robot, q_ref, 0.3, method,
+                                                           compiled=True, q_ref_many=q_ref_many)
+        assert np.array_equal(t, t_c)
+        assert np.abs(q_c - q).max() <= TOL and np.abs(qr_c - qr).max() <= TOL

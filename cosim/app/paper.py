@@ -22,7 +22,8 @@ from cosim.dynamics import METHODS
 from cosim.kinematics import fk, ik, ik_iterative
 from cosim.robot import Robot, load_robot
 from cosim.simulate import simulate_forward, simulate_inverse_dynamics_control
-from cosim.trajectory import Circle, eq22_torque, eq22_torques, eq23_profile
+from cosim.trajectory import (Circle, eq22_torque, eq22_torques, eq23_profile,
+                              eq23_profiles)
 
 METHOD_NAMES = {"lagrange": "Euler-Lagrange", "newton_euler": "Newton-Euler",
                 "pinocchio": "Pinocchio"}
@@ -176,11 +177,15 @@ def inverse_experiment(robot: Robot, s: Settings) -> dict:
     def q_ref(t):
         return eq23_profile(t, theta0, thetar, motion["T"])
 
+    def q_ref_many(times):
+        return eq23_profiles(times, theta0, thetar, motion["T"])
+
     rows = []
     for method in s.methods:
         start = time.perf_counter()
         t, q, qr = simulate_inverse_dynamics_control(robot, q_ref, s.id_t_end, method,
-                                                     dt=s.id_dt, compiled=s.compiled)
+                                                     dt=s.id_dt, compiled=s.compiled,
+                                                     q_ref_many=q_ref_many)
         rows.append({"method": method, "max_error_rad": float(np.abs(q - qr).max()),
                      "run_s": time.perf_counter() - start})
     return {"t_end": s.id_t_end, "dt": s.id_dt, "rows": rows}

@@ -96,6 +96,8 @@ def _library(robot: Robot, payload: bool):
     lib.cosim_forward_dynamics.restype = ctypes.c_int
     lib.cosim_inverse_dynamics.argtypes = [_P, ctypes.c_int, _P, _P, _P, _P]
     lib.cosim_inverse_dynamics.restype = None
+    lib.cosim_inverse_dynamics_many.argtypes = [_P, ctypes.c_int, _P, _P, _P, ctypes.c_long, _P]
+    lib.cosim_inverse_dynamics_many.restype = None
     lib.cosim_terms.argtypes = [_P, ctypes.c_int, _P, _P, _P, _P]
     lib.cosim_terms.restype = None
     lib.cosim_rk4.argtypes = [_P, ctypes.c_int, _P, _P, _P, _D, ctypes.c_long, ctypes.c_long,
@@ -154,6 +156,18 @@ class CompiledHandle:
         self.lib.cosim_inverse_dynamics(self._model_ptr, self.method, p[0], p[1], p[2],
                                         self._out_ptr)
         return self._out.copy()
+
+    def inverse_dynamics_many(self, q, qd, qdd) -> np.ndarray:
+        """τ (n, 6) for n states (each argument (n, 6)), in one call."""
+        q, qd, qdd = (np.ascontiguousarray(x, dtype=float) for x in (q, qd, qdd))
+        if not q.shape == qd.shape == qdd.shape or q.ndim != 2 or q.shape[1] != N_JOINTS:
+            raise ValueError(f"expected q, qd, qdd of one shape (n, {N_JOINTS}), got "
+                             f"{q.shape}, {qd.shape}, {qdd.shape}")
+        tau = np.empty_like(q)
+        self.lib.cosim_inverse_dynamics_many(self._model_ptr, self.method, q.ctypes.data,
+                                             qd.ctypes.data, qdd.ctypes.data, len(q),
+                                             tau.ctypes.data)
+        return tau
 
     def terms(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """(M (6, 6) with armature, c + g (6,))."""

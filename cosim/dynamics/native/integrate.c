@@ -51,6 +51,14 @@ void cosim_inverse_dynamics(const cosim_model *m, int method, const double *q,
     }
 }
 
+/* n states at once: q, qd, qdd, tau (n, 6) */
+void cosim_inverse_dynamics_many(const cosim_model *m, int method, const double *q,
+                                 const double *qd, const double *qdd, long n, double *tau)
+{
+    for (long k = 0; k < n; k++)
+        cosim_inverse_dynamics(m, method, q + NJ * k, qd + NJ * k, qdd + NJ * k, tau + NJ * k);
+}
+
 /* tau_samples (2 n_steps + 1, 6): tau(0), then per step k tau(k dt + dt/2), tau(k dt + dt).
  * Writes q_out, qd_out (n_steps / every + 1, 6). Returns 0, or 1 + the step whose mass
  * matrix was not positive definite. */
