@@ -5,7 +5,8 @@ printed and written to JSON; no test asserts them.
 1. The paper's experiments (the functions of :mod:`cosim.app.paper`): the circle by closed-form
    and by iterative IK (Table 2), the Eq. 22 forward dynamics by each method (Table 3, the
    paper's case without rotors), the Eq. 23 inverse-dynamics control by each method
-   (Table 4); our wall time, the paper's (robot.paper["timings_s"]) and the ratio.
+   (Table 4); our wall time, the paper's (robot.paper["timings_s"]) and the ratio, and the
+   same for this process's CPU time (which other jobs on a shared machine hardly change).
 2. The full twin: paper_ctc_twin (averaged inverters) and twin_ctc_switching (switching
    inverters), real-time factor = simulated time / the master's stepping-loop wall time (the
    run's own timing, :attr:`master.run.RunSummary.real_time_factor`), with each unit's share.
@@ -58,10 +59,12 @@ def paper_timings(repeats: int = 3, quick: bool = False, robot=None) -> list[dic
     rows = []
     for i, row in enumerate(runs[0]):
         ours = [run[i]["ours_s"] for run in runs]
+        cpu = _median(run[i]["ours_cpu_s"] for run in runs)
         median = _median(ours)
         rows.append({"table": row["table"], "experiment": row["experiment"], "ours_s": median,
                      "ours_runs_s": ours, "paper_s": row["paper_s"],
-                     "ratio": median / row["paper_s"]})
+                     "ratio": median / row["paper_s"], "ours_cpu_s": cpu,
+                     "cpu_ratio": cpu / row["paper_s"]})
     return rows
 
 
@@ -218,11 +221,12 @@ def print_bench(results: dict, console) -> None:
     m = results["machine"]
     table = Table(title=f"Wall times vs the paper's Tables 2-4, median of {results['repeats']} "
                         f"(here: {m['cpu']}, {m['cores']} cores, Python {m['python']})")
-    for col in ("table", "experiment", "ours [s]", "paper [s]", "ours / paper"):
+    for col in ("table", "experiment", "ours [s]", "paper [s]", "ours / paper",
+                "ours CPU [s]", "CPU / paper"):
         table.add_column(col, justify="right")
     for r in results["paper"]:
         table.add_row(r["table"], r["experiment"], f"{r['ours_s']:.3g}", f"{r['paper_s']:.2f}",
-                      f"{r['ratio']:.2g}")
+                      f"{r['ratio']:.2g}", f"{r['ours_cpu_s']:.3g}", f"{r['cpu_ratio']:.2g}")
     console.print(table)
     table = Table(title="The full twin: real-time factor (simulated time / stepping-loop wall "
                         "time)")

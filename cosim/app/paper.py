@@ -59,6 +59,17 @@ class Results:
     machine: dict = field(default_factory=dict)
 
 
+class _Clock:
+    """Wall time and this process's CPU time since it was made (the CPU time hardly depends on
+    other jobs on the machine; the wall time does)."""
+
+    def __init__(self):
+        self.wall0, self.cpu0 = time.perf_counter(), time.process_time()
+
+    def stop(self) -> tuple[float, float]:
+        return time.perf_counter() - self.wall0, time.process_time() - self.cpu0
+
+
 # ---- 1. kinematic control of the circle -----------------------------------------------------
 
 def _circle_closed_form(robot: Robot, circle: Circle, times: np.ndarray, compiled: bool):
@@ -73,11 +84,11 @@ def _circle_closed_form(robot: Robot, circle: Circle, times: np.ndarray, compile
             return ik(robot, T, q_seed=q_seed).q
     q = ik(robot, circle.pose(times[0])).q  # the first branch: front, up, noflip
     out = np.empty((len(times), 6))
-    start = time.perf_counter()
+    clock = _Clock()
     for k, T in enumerate(circle.poses(times)):
         q = nearest(T, q)
         out[k] = q
-    return out, time.perf_counter() - start
+    return out, clock.stop()
 
 
 def _circle_iterative(robot: Robot, circle: Circle, times: np.ndarray, q_start, tol: float):
@@ -85,13 +96,13 @@ def _circle_iterative(robot: Robot, circle: Circle, times: np.ndarray, q_start, 
     out = np.empty((len(times), 6))
     iterations = np.empty(len(times), dtype=int)
     converged = 0
-    start = time.perf_counter()
+    clock = _Clock()
     for k, T in enumerate(circle.poses(times)):
         result = ik_iterative(robot, T, q, tol=tol, max_iter=200)
         q = result.q
         out[k], iterations[k] = q, result.iterations
         converged += result.converged
-    return out, iterations, converged, time.perf_counter() - start
+    return out, iterations, converged, clock.stop()
 
 
 def _flange_error(robot: Robot, circle: Circle, times, qs) -> float:
@@ -103,21 +114,21 @@ def circle_experiment(robot: Robot, s: Settings) -> dict:
     """Section 2.4: both IK solvers along the circle, sampled every ``circle_dt``."""
     circle = Circle.from_paper(robot.paper)
     times = np.arange(0.0, circle.T + s.circle_dt / 2, s.circle_dt)
-    q_cf, t_cf = _circle_closed_form(robot, circle, times, s.compiled)
+    q_cf, (t_cf, cpu_cf) = _circle_closed_form(robot, circle, times, s.compiled)
     qd_cf = np.diff(q_cf, axis=0) / s.circle_dt
     rows = [{"solver": "closed form", "tol": None, "flange_error_m":
              _flange_error(robot, circle, times, q_cf), "max_qd_jump": 0.0, "t_jump": None,
              "iterations": "-", "converged": len(times), "us_per_solve": t_cf / len(times) * 1e6,
-             "run_s": t_cf}]
+             "run_s": t_cf, "cpu_s": cpu_cf}]
     for tol in s.circle_tolerances:
-        q_it, its, conv, t_it = _circle_iterative(robot, circle, times, q_cf[0], tol)
+        q_it, its, conv, (t_it, cpu_it) = _circle_iterative(robot, circle, times, q_cf[0], tol)
         jump = np.abs(np.diff(q_it, axis=0) / s.circle_dt - qd_cf).max(axis=1)
         k = int(np.argmax(jump))
         rows.append({"solver": "iterative (LM)", "tol": tol,
                      "flange_error_m": _flange_error(robot, circle, times, q_it),
                      "max_qd_jump": float(jump[k]), "t_jump": float(times[k + 1]),
                      "iterations": f"{its.min()}-{its.max()}", "converged": int(conv),
-                     "us_per_solve": t_it / len(times) * 1e6, "run_s": t_it})
+                     "us_per_solve": t_it / len(times) * 1e6, "run_s": t_it, "cpu_s": cpu_it})
     return {"samples": len(times), "dt": s.circle_dt, "rows": rows}
 
 
@@ -143,11 +154,11 @@ def forward_experiment(robot: Robot, s: Settings) -> dict:
                                 (False, s.fd_t_end_ideal, s.fd_dt_ideal)):
         runs, walls = {}, {}
         for method in s.methods:
-            start = time.perf_counter()
+            clock = _Clock()
             t, q, qd = simulate_forward(robot, tau, t_end, np.zeros(6), np.zeros(6), method=method,
                                         armature=armature, dt=dt, compiled=s.compiled,
                                         tau_many=tau_many)
-            walls[method] = time.perf_counter() - start
+            walls[method] = clock.stop()
             runs[method] = (q, qd)
         reference = runs["pinocchio"][0]
         rows = []
@@ -159,7 +170,7 @@ def forward_experiment(robot: Robot, s: Settings) -> dict:
                          "t_1e-9": _first_crossing(t, diff, 1e-9),
                          "t_1e-6": _first_crossing(t, diff, 1e-6),
                          "t_1e-3": _first_crossing(t, diff, 1e-3),
-                         "run_s": walls[method]})
+                         "run_s": walls[method][0], "cpu_s": walls[method][1]})
         key = "armature" if armature else "ideal"
         out[key] = {"t_end": t_end, "dt": dt, "rows": rows,
                     "max_wrist_speed": float(np.abs(runs["pinocchio"][1][:, 5]).max())}
@@ -182,12 +193,13 @@ def inverse_experiment(robot: Robot, s: Settings) -> dict:
 
     rows = []
     for method in s.methods:
-        start = time.perf_counter()
+        clock = _Clock()
         t, q, qr = simulate_inverse_dynamics_control(robot, q_ref, s.id_t_end, method,
                                                      dt=s.id_dt, compiled=s.compiled,
                                                      q_ref_many=q_ref_many)
+        wall, cpu = clock.stop()
         rows.append({"method": method, "max_error_rad": float(np.abs(q - qr).max()),
-                     "run_s": time.perf_counter() - start})
+                     "run_s": wall, "cpu_s": cpu})
     return {"t_end": s.id_t_end, "dt": s.id_dt, "rows": rows}
 
 
@@ -198,24 +210,25 @@ def timing_table(robot: Robot, res: Results, s: Settings) -> list[dict]:
     rows = []
     cf = res.circle["rows"][0]
     it = next(r for r in res.circle["rows"][1:] if r["tol"] == min(s.circle_tolerances))
-    rows.append(("Table 2", "circle, closed-form IK", cf["run_s"], paper["ik_closed_form"]))
-    rows.append(("Table 2", "circle, iterative IK", it["run_s"], paper["ik_toolbox"]))
+    rows.append(("Table 2", "circle, closed-form IK", cf, 1.0, paper["ik_closed_form"]))
+    rows.append(("Table 2", "circle, iterative IK", it, 1.0, paper["ik_toolbox"]))
     fd_rows = {r["method"]: r for r in res.forward["ideal"]["rows"]}  # the paper's case
     fd_scale = 4.0 / res.forward["ideal"]["t_end"]
     for method, key in (("newton_euler", "fd_newton_euler"), ("lagrange", "fd_euler_lagrange"),
                         ("pinocchio", "fd_toolbox")):
         if method in fd_rows:
             rows.append(("Table 3", f"Eq. 22 forward dynamics, {METHOD_NAMES[method]}",
-                         fd_rows[method]["run_s"] * fd_scale, paper[key]))
+                         fd_rows[method], fd_scale, paper[key]))
     id_rows = {r["method"]: r for r in res.inverse["rows"]}
     id_scale = 2.0 / res.inverse["t_end"]
     for method, key in (("newton_euler", "id_newton_euler"), ("lagrange", "id_euler_lagrange"),
                         ("pinocchio", "id_toolbox")):
         if method in id_rows:
             rows.append(("Table 4", f"inverse-dynamics control, {METHOD_NAMES[method]}",
-                         id_rows[method]["run_s"] * id_scale, paper[key]))
-    return [{"table": a, "experiment": b, "ours_s": c, "paper_s": d, "ratio": c / d}
-            for a, b, c, d in rows]
+                         id_rows[method], id_scale, paper[key]))
+    return [{"table": a, "experiment": b, "ours_s": r["run_s"] * k, "ours_cpu_s": r["cpu_s"] * k,
+             "paper_s": d, "ratio": r["run_s"] * k / d, "cpu_ratio": r["cpu_s"] * k / d}
+            for a, b, r, k, d in rows]
 
 
 def machine_info() -> dict:

@@ -75,7 +75,8 @@ def generated_lagrange_source(robot: Robot, payload: bool = True) -> Path:
 
 
 def _command(sources, output: Path) -> list[str]:
-    return [c_compiler(), *C_FLAGS, f"-I{NATIVE}", *map(str, sources), "-o", str(output), "-lm"]
+    return [c_compiler(), *C_FLAGS, "-O3", f"-I{NATIVE}", *map(str, sources), "-o", str(output),
+            "-lm"]
 
 
 def build_library(robot: Robot, payload: bool = True) -> Path:
