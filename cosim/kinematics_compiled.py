@@ -10,7 +10,10 @@ robot and keeps its argument buffers, so a call costs the C code plus one ctypes
 - ``ik_nearest(T, q_seed)`` -> q (6,): ``cosim.kinematics.ik(robot, T, q_seed).q``, the
   solution within the limits nearest the seed (ValueError when there is none);
 - ``ik_closed_form(T, q_seed)`` -> :class:`cosim.kinematics.IKResult`, as the numpy function
-  (unreachable poses and poses outside the limits take the numpy path for the reason text).
+  (unreachable poses and poses outside the limits take the numpy path for the reason text);
+- ``ik_iterative(T, q0, tol, max_iter, damping)`` -> :class:`cosim.kinematics.IterativeResult`:
+  the Levenberg-Marquardt iteration of :func:`cosim.kinematics.ik_iterative` (a Cholesky solve
+  of the damped normal equations where numpy uses LU: the iterates agree to rounding).
 
 The library is compiled on first use and cached (:mod:`support.toolchain`).
 """
@@ -66,6 +69,8 @@ def _library():
     lib.cosim_ik.restype = ctypes.c_int
     lib.cosim_ik_nearest.argtypes = [_P, _P, _P, _P]
     lib.cosim_ik_nearest.restype = ctypes.c_int
+    lib.cosim_ik_iterative.argtypes = [_P, _P, _P, _D, ctypes.c_int, _D, _P, _P, _P]
+    lib.cosim_ik_iterative.restype = ctypes.c_int
     lib.cosim_fk_many.argtypes = [_P, _P, ctypes.c_long, _P]
     lib.cosim_fk_many.restype = None
     lib.cosim_ik_many.argtypes = [_P, _P, _P, ctypes.c_long, _P, _P, _P, _P]
@@ -133,6 +138,25 @@ class CompiledKinematics:
             raise ValueError(f"no inverse-kinematics solution: "
                              f"{ref.ik_closed_form(self.robot, T, q_seed).reason}")
         return self._q.copy()
+
+    def ik_iterative(self, T, q0, tol: float = 1e-10, max_iter: int = 200,
+                     damping: float = 1e-3) -> ref.IterativeResult:
+        """:func:`cosim.kinematics.ik_iterative` in C (inputs unchecked: float (4, 4), (6,))."""
+        self._T[:] = T
+        self._seed[:] = q0
+        iterations, error = ctypes.c_int(0), ctypes.c_double(0.0)
+        status = self.lib.cosim_ik_iterative(self._arm_ptr, self._T_ptr, self._seed_ptr,
+                                             float(tol), int(max_iter), float(damping),
+                                             self._q_ptr, ctypes.byref(iterations),
+                                             ctypes.byref(error))
+        q, its, err = self._q.copy(), iterations.value, error.value
+        if status == 0:
+            return ref.IterativeResult(q, True, its, err)
+        reason = {1: f"stalled at pose error {err:.3g} (local minimum, unreachable pose or "
+                     "joint limit)",
+                  2: f"no convergence in {int(max_iter)} iterations, pose error {err:.3g}",
+                  3: f"singular damped normal equations at pose error {err:.3g}"}[status]
+        return ref.IterativeResult(q, False, its, err, reason)
 
     def fk_many(self, q: np.ndarray) -> np.ndarray:
         """Flange poses (n, 4, 4) of joint vectors ``q`` (n, 6), in one call."""

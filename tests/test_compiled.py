@@ -184,3 +184,36 @@ def test_inverse_dynamics_control_on_sampled_references_equals_the_scalar_path(r
                                                            compiled=True, q_ref_many=q_ref_many)
         assert np.array_equal(t, t_c)
         assert np.abs(q_c - q).max() <= TOL and np.abs(qr_c - qr).max() <= TOL
+
+
+def test_compiled_iterative_ik_follows_the_reference(robot):
+    """Levenberg-Marquardt in C: along the paper's circle (seeded from the previous sample, as
+    Table 2 runs it) the same iterations and q to 1e-12 (measured 9e-16); from cold seeds the
+    same outcome, and the same pose error (stalls in a local minimum may be declared an
+    iteration apart: the stall test is a rounding threshold); converged q to 1e-10 (measured
+    1.3e-12, the LU of numpy against the Cholesky here)."""
+    from cosim.trajectory import Circle
+
+    ck = compiled_kinematics(robot)
+    poses = Circle.from_paper(robot.paper).poses(np.arange(0, 2001, 10) * 1e-3)
+    q = K.ik(robot, poses[0]).q
+    for T in poses:
+        ref, ours = K.ik_iterative(robot, T, q), ck.ik_iterative(T, q)
+        assert ours.converged and ref.converged and ours.iterations == ref.iterations
+        assert np.abs(ours.q - ref.q).max() <= TOL
+        q = ref.q
+    rng = np.random.default_rng(5)
+    converged = 0
+    for _ in range(100):
+        T = K.fk(robot, rng.uniform(robot.q_lower, robot.q_upper))
+        q0 = rng.uniform(robot.q_lower, robot.q_upper)
+        ref, ours = K.ik_iterative(robot, T, q0), ck.ik_iterative(T, q0)
+        assert ours.converged == ref.converged
+        assert abs(ours.error - ref.error) <= 1e-9 * max(1.0, ref.error)
+        if ref.converged:
+            converged += 1
+            assert np.abs(ours.q - ref.q).max() <= 1e-10
+            assert np.abs(K.fk(robot, ours.q) - T).max() <= 1e-9
+        else:
+            assert ours.reason.split(" at")[0] == ref.reason.split(" at")[0]
+    assert converged > 10

@@ -42,7 +42,7 @@ class Settings:
     id_t_end: float = 2.0
     id_dt: float = 1e-3
     methods: tuple[str, ...] = METHODS
-    compiled: bool = True  # compiled NE, EL and closed-form IK (cosim.dynamics.compiled, ...)
+    compiled: bool = True  # compiled NE, EL, FK and IK (cosim.dynamics.compiled, ...)
 
     @classmethod
     def quick(cls) -> "Settings":
@@ -91,14 +91,24 @@ def _circle_closed_form(robot: Robot, circle: Circle, times: np.ndarray, compile
     return out, clock.stop()
 
 
-def _circle_iterative(robot: Robot, circle: Circle, times: np.ndarray, q_start, tol: float):
+def _circle_iterative(robot: Robot, circle: Circle, times: np.ndarray, q_start, tol: float,
+                      compiled: bool):
+    """The iterative IK along the circle from the previous sample's solution; with
+    ``compiled`` the C iteration (cosim.kinematics_compiled), else the numpy one."""
+    if compiled:
+        from cosim.kinematics_compiled import compiled_kinematics
+
+        solve = compiled_kinematics(robot).ik_iterative
+    else:
+        def solve(T, q0, tol, max_iter):
+            return ik_iterative(robot, T, q0, tol=tol, max_iter=max_iter)
     q = np.asarray(q_start, float)
     out = np.empty((len(times), 6))
     iterations = np.empty(len(times), dtype=int)
     converged = 0
     clock = _Clock()
     for k, T in enumerate(circle.poses(times)):
-        result = ik_iterative(robot, T, q, tol=tol, max_iter=200)
+        result = solve(T, q, tol=tol, max_iter=200)
         q = result.q
         out[k], iterations[k] = q, result.iterations
         converged += result.converged
@@ -121,7 +131,8 @@ def circle_experiment(robot: Robot, s: Settings) -> dict:
              "iterations": "-", "converged": len(times), "us_per_solve": t_cf / len(times) * 1e6,
              "run_s": t_cf, "cpu_s": cpu_cf}]
     for tol in s.circle_tolerances:
-        q_it, its, conv, (t_it, cpu_it) = _circle_iterative(robot, circle, times, q_cf[0], tol)
+        q_it, its, conv, (t_it, cpu_it) = _circle_iterative(robot, circle, times, q_cf[0], tol,
+                                                            s.compiled)
         jump = np.abs(np.diff(q_it, axis=0) / s.circle_dt - qd_cf).max(axis=1)
         k = int(np.argmax(jump))
         rows.append({"solver": "iterative (LM)", "tol": tol,

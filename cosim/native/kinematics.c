@@ -189,3 +189,182 @@ void cosim_ik_many(const cosim_arm *g, const double *T, const double *seed, long
         count[i] = cosim_ik(g, T + 16 * i, seed + NJ * i, q + 8 * NJ * i, branch + 8 * i,
                             flags + 8 * i);
 }
+
+/* ---- iterative IK (ik_iterative): damped least squares on the 6D pose error ---------------- */
+
+/* frames 1..6 in the base frame: z[i], o[i] (axis, origin of frame i+1) and the flange T */
+static void frames(const cosim_arm *g, const double *q, double z[NJ][3], double o[NJ][3],
+                   double *T)
+{
+    double link[16], acc[16], tmp[16];
+    for (int i = 0; i < NJ; i++) {
+        double theta = q[i] + g->theta_offset[i], ct = cos(theta), st = sin(theta);
+        double ca = g->cos_alpha[i], sa = g->sin_alpha[i];
+        double *L = (i == 0) ? acc : link;
+        L[0] = ct;      L[1] = -st;     L[2] = 0.0;  L[3] = g->a[i];
+        L[4] = st * ca; L[5] = ct * ca; L[6] = -sa;  L[7] = g->y_d[i];
+        L[8] = st * sa; L[9] = ct * sa; L[10] = ca;  L[11] = g->z_d[i];
+        L[12] = 0.0;    L[13] = 0.0;    L[14] = 0.0; L[15] = 1.0;
+        if (i > 0) {
+            affine_mul(acc, link, tmp);
+            for (int k = 0; k < 16; k++) acc[k] = tmp[k];
+        }
+        for (int k = 0; k < 3; k++) { z[i][k] = acc[4 * k + 2]; o[i][k] = acc[4 * k + 3]; }
+    }
+    for (int k = 0; k < 16; k++) T[k] = acc[k];
+}
+
+/* geometric Jacobian (6 x 6, row-major): column i = [z_i x (p - o_i); z_i] */
+static void jacobian_of(double z[NJ][3], double o[NJ][3], const double *T, double *J)
+{
+    for (int i = 0; i < NJ; i++) {
+        double r0 = T[3] - o[i][0], r1 = T[7] - o[i][1], r2 = T[11] - o[i][2];
+        J[0 * NJ + i] = z[i][1] * r2 - z[i][2] * r1;
+        J[1 * NJ + i] = z[i][2] * r0 - z[i][0] * r2;
+        J[2 * NJ + i] = z[i][0] * r1 - z[i][1] * r0;
+        J[3 * NJ + i] = z[i][0]; J[4 * NJ + i] = z[i][1]; J[5 * NJ + i] = z[i][2];
+    }
+}
+
+/* rotation_log of a 3x3 R (row-major): the rotation vector, |w| in [0, pi] */
+static void rotation_log(const double R[3][3], double *w)
+{
+    double v[3] = {0.5 * (R[2][1] - R[1][2]), 0.5 * (R[0][2] - R[2][0]), 0.5 * (R[1][0] - R[0][1])};
+    double s = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    double c = 0.5 * (R[0][0] + R[1][1] + R[2][2] - 1.0);
+    double theta = atan2(s, c);
+    if (theta < 1e-4) {
+        double f = 1.0 + theta * theta / 6.0;
+        for (int k = 0; k < 3; k++) w[k] = v[k] * f;
+        return;
+    }
+    if (c >= 0.0) {
+        for (int k = 0; k < 3; k++) w[k] = v[k] * (theta / s);
+        return;
+    }
+    double B[3][3];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) B[i][j] = 0.5 * (R[i][j] + R[j][i]) - (i == j ? c : 0.0);
+    int k = 0;
+    for (int i = 1; i < 3; i++) if (B[i][i] > B[k][k]) k = i;
+    double norm = sqrt(B[k][k] * (1.0 - c)), u[3];
+    for (int i = 0; i < 3; i++) u[i] = B[i][k] / norm;
+    if (u[0] * v[0] + u[1] * v[1] + u[2] * v[2] < 0.0)
+        for (int i = 0; i < 3; i++) u[i] = -u[i];
+    for (int i = 0; i < 3; i++) w[i] = theta * u[i];
+}
+
+/* pose_error: [p_target - p; log(R_target R^T)]; returns its norm */
+static double pose_error(const double *Tt, const double *T, double *e)
+{
+    double Re[3][3];
+    for (int i = 0; i < 3; i++) {
+        e[i] = Tt[4 * i + 3] - T[4 * i + 3];
+        for (int j = 0; j < 3; j++)
+            Re[i][j] = Tt[4 * i] * T[4 * j] + Tt[4 * i + 1] * T[4 * j + 1] + Tt[4 * i + 2] * T[4 * j + 2];
+    }
+    rotation_log(Re, e + 3);
+    double s = 0.0;
+    for (int i = 0; i < 6; i++) s += e[i] * e[i];
+    return sqrt(s);
+}
+
+static void clip_limits(const cosim_arm *g, double *q)
+{
+    for (int j = 0; j < NJ; j++)
+        q[j] = q[j] < g->q_lower[j] ? g->q_lower[j] : (q[j] > g->q_upper[j] ? g->q_upper[j] : q[j]);
+}
+
+/* x = A^-1 b for a symmetric positive definite 6x6 A (Cholesky); nonzero if not SPD */
+static int solve6(const double *A, const double *b, double *x)
+{
+    double L[NJ][NJ], y[NJ];
+    for (int j = 0; j < NJ; j++) {
+        double d = A[j * NJ + j];
+        for (int k = 0; k < j; k++) d -= L[j][k] * L[j][k];
+        if (!(d > 0.0)) return 1;
+        L[j][j] = sqrt(d);
+        for (int i = j + 1; i < NJ; i++) {
+            double s = A[i * NJ + j];
+            for (int k = 0; k < j; k++) s -= L[i][k] * L[j][k];
+            L[i][j] = s / L[j][j];
+        }
+    }
+    for (int i = 0; i < NJ; i++) {
+        double s = b[i];
+        for (int k = 0; k < i; k++) s -= L[i][k] * y[k];
+        y[i] = s / L[i][i];
+    }
+    for (int i = NJ - 1; i >= 0; i--) {
+        double s = y[i];
+        for (int k = i + 1; k < NJ; k++) s -= L[k][i] * x[k];
+        x[i] = s / L[i][i];
+    }
+    return 0;
+}
+
+/* ik_iterative from q0 (Nielsen's gain-ratio damping, iterates clipped into the limits).
+ * Writes q (6), *iterations, *error. Returns 0 converged, 1 stalled, 2 no convergence in
+ * max_iter iterations, 3 a singular normal matrix. */
+int cosim_ik_iterative(const cosim_arm *g, const double *T_target, const double *q0, double tol,
+                       int max_iter, double damping, double *q, int *iterations, double *error)
+{
+    double z[NJ][3], o[NJ][3], T[16], e[6], J[36];
+    for (int j = 0; j < NJ; j++) q[j] = q0[j];
+    clip_limits(g, q);
+    frames(g, q, z, o, T);
+    double err = pose_error(T_target, T, e);
+    jacobian_of(z, o, T, J);
+    double mu = 0.0;
+    for (int j = 0; j < NJ; j++) {
+        double s = 0.0;
+        for (int i = 0; i < 6; i++) s += J[i * NJ + j] * J[i * NJ + j];
+        if (s > mu) mu = s;
+    }
+    mu *= damping;
+    double nu = 2.0;
+    for (int it = 0; it < max_iter; it++) {
+        *iterations = it;
+        *error = err;
+        if (err <= tol) return 0;
+        double gvec[NJ], A[36], dq[NJ];
+        for (int a = 0; a < NJ; a++) {
+            double s = 0.0;
+            for (int i = 0; i < 6; i++) s += J[i * NJ + a] * e[i];
+            gvec[a] = s;
+            for (int b = 0; b < NJ; b++) {
+                double t = 0.0;
+                for (int i = 0; i < 6; i++) t += J[i * NJ + a] * J[i * NJ + b];
+                A[a * NJ + b] = t + (a == b ? mu : 0.0);
+            }
+        }
+        if (solve6(A, gvec, dq)) return 3;
+        double ndq = 0.0, nq = 0.0;
+        for (int j = 0; j < NJ; j++) { ndq += dq[j] * dq[j]; nq += q[j] * q[j]; }
+        if (sqrt(ndq) <= 1e-15 * (1.0 + sqrt(nq))) return 1;
+        double q_new[NJ], z2[NJ][3], o2[NJ][3], T2[16], e_new[6];
+        for (int j = 0; j < NJ; j++) q_new[j] = q[j] + dq[j];
+        clip_limits(g, q_new);
+        frames(g, q_new, z2, o2, T2);
+        double err_new = pose_error(T_target, T2, e_new);
+        double predicted = 0.0;
+        for (int j = 0; j < NJ; j++) predicted += dq[j] * (mu * dq[j] + gvec[j]);
+        predicted *= 0.5;
+        double gain = predicted > 0.0 ? 0.5 * (err * err - err_new * err_new) / predicted : -1.0;
+        if (gain > 0.0) {
+            for (int j = 0; j < NJ; j++) q[j] = q_new[j];
+            for (int i = 0; i < 6; i++) e[i] = e_new[i];
+            err = err_new;
+            jacobian_of(z2, o2, T2, J);
+            double f = 1.0 - pow(2.0 * gain - 1.0, 3.0);
+            mu *= f > 1.0 / 3.0 ? f : 1.0 / 3.0;
+            nu = 2.0;
+        } else {
+            mu *= nu;
+            nu *= 2.0;
+        }
+    }
+    *iterations = max_iter;
+    *error = err;
+    return err <= tol ? 0 : 2;
+}
