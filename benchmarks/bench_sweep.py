@@ -126,17 +126,21 @@ def setup_cost(scenario: Path, fmus: Path, folder: Path, n: int, stop_time: floa
     sweep = sweep_file(folder, scenario, n, stop_time, "setup")
     walls = {False: [], True: []}
     per_variant = {False: [], True: []}
+    cpus = {False: [], True: []}
     for i in range(repeats + 1):  # the first pair warms up (imports, page cache, the pool)
         for reuse in (False, True):
             unit_pool().clear()
             if reuse:  # the pool as a sweep process has it after its first variant
                 run_sweep(sweep, folder / f"setup_warm_{i}", serial=True, fmu_search=[fmus],
                           progress=False)
+            cpu = time.process_time()
             result = run_sweep(sweep, folder / f"setup_{reuse}_{i}", serial=True,
                                fmu_search=[fmus], progress=False, reuse_units=reuse)
+            cpu = time.process_time() - cpu
             assert result.count("ok") == n, [r["reason"] for r in result.rows]
             if i:
                 walls[reuse].append(result.wall_s)
+                cpus[reuse].append(cpu / n)
                 per_variant[reuse] += [r["wall_s"] for r in result.rows]
     unit_pool().clear()
     print(f"set-up cost: {n} variants of {stop_time * 1e3:g} ms, serial engine, {repeats} "
@@ -145,7 +149,8 @@ def setup_cost(scenario: Path, fmus: Path, folder: Path, n: int, stop_time: floa
                          (True, "after: units kept (fmi2Reset)")):
         total = statistics.median(walls[reuse])
         print(f"  {label:34s} {n / total:7.1f} variants/s, median wall_s per variant "
-              f"{statistics.median(per_variant[reuse]) * 1e3:6.1f} ms")
+              f"{statistics.median(per_variant[reuse]) * 1e3:6.1f} ms, CPU per variant "
+              f"{statistics.median(cpus[reuse]) * 1e3:6.1f} ms (sweep included)")
 
 
 def _load() -> str:

@@ -267,7 +267,9 @@ def _array(names: list[str], base: str) -> list[str]:
     """FMI names of array ``base`` ('q' -> q[1]..q[n] in index order), or [base] if scalar."""
     if base in names:
         return [base]
-    members = [n for n in names if re.fullmatch(re.escape(base) + r"\[\d+\]", n)]
+    start = base + "["  # base[<digits>], without a regular expression per name (cost per run)
+    members = [n for n in names if n.startswith(start) and n.endswith("]")
+               and n[len(start):-1].isascii() and n[len(start):-1].isdigit()]
     return sorted(members, key=lambda n: int(n[len(base) + 1:-1]))
 
 
