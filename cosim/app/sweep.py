@@ -69,6 +69,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from master.scenario import (Problem, Scenario, ScenarioError, ScenarioModel, apply_override,
                              load_scenario)
+from support.atomic import atomic_path, write_text
 from support.yamlsource import (YamlSourceError, dotted, line_of, load_yaml, plain,
                                pydantic_problems)
 
@@ -607,6 +608,8 @@ def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, b
         except ScenarioError as exc:
             record["status"], record["reason"] = "failed", str(exc)
         except SimulationError as exc:
+            if exc.interrupted:  # Ctrl-C (a serial sweep): the sweep stops, no result
+                raise KeyboardInterrupt from None
             record["status"], record["reason"] = "failed", str(exc)
             summary = getattr(exc, "summary", None)
         record["reason"] = record["reason"].replace(str(scenario), job["scenario_label"])
@@ -705,15 +708,11 @@ def _store(out_dir: Path, short: str, record: dict) -> dict:
     data = record.pop("mcap_bytes", b"")
     if data:
         mcap = folder / f"{short}.mcap"
-        partial = mcap.with_name(mcap.name + ".part")
-        partial.write_bytes(data)
-        os.replace(partial, mcap)
+        with atomic_path(mcap) as partial:
+            partial.write_bytes(data)
         record["mcap"] = str(mcap.relative_to(out_dir))
     if record["status"] in ("ok", "failed"):  # "error" is not a result: retried next time
-        path = folder / f"{short}.json"
-        partial = path.with_name(path.name + ".part")
-        partial.write_text(json.dumps(record, indent=1))
-        os.replace(partial, path)
+        write_text(folder / f"{short}.json", json.dumps(record, indent=1))
     return record
 
 
@@ -778,12 +777,32 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         return
     n = workers or os.cpu_count() or 1
     # no dashboard; its HTTP server (health checks) on a free port, not the usual 8787
-    with dask.config.set(LOCAL_CLUSTER_CONFIG), \
-            LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                         dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
-                         silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as client:
-        yield client
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        with _sigint_ignored():
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None,
+                                   scheduler_kwargs={"dashboard_address": ":0"},
+                                   silence_logs=logging.ERROR)
+        with cluster, Client(cluster) as client:
+            yield client
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while the LocalCluster starts its worker processes, which keep that: a
+    Ctrl-C at the terminal (sent to every process of the group) reaches the client alone,
+    which stops the sweep (see run_sweep), not the workers in the middle of a variant."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 class _SerialEngine:
@@ -908,9 +927,11 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
 
     engine = _LazyEngine(sweep, text, on_done, out_dir, serial, client, scheduler, workers,
                          reuse_units)
+    interrupted = False
+    plan = iter_plan(sweep, variants, fmu_search, base_file)
     try:
         with engine:
-            for item in iter_plan(sweep, variants, fmu_search, base_file):
+            for item in plan:
                 planned.append(item)
                 if item.key in seen:
                     continue
@@ -922,11 +943,36 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
                 else:
                     records[item.key] = record
             engine.finish()
+    except KeyboardInterrupt:
+        interrupted = True
+        with contextlib.suppress(KeyboardInterrupt):  # the table lists every variant
+            planned.extend(plan)
     finally:
         bar.close()
+        _stored_meanwhile(out_dir, planned, records)
         result = _write_results(sweep, out_dir, planned, records, engine.submitted,
-                                time.perf_counter() - start)
+                                time.perf_counter() - start,
+                                "interrupted" if interrupted else "not run")
+    if interrupted:
+        raise SweepInterrupted(result)
     return result
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a sweep: ``result`` is its table as far as it got (the variants not
+    finished have status error, reason interrupted, and run when the sweep runs again)."""
+
+    def __init__(self, result: "SweepResult"):
+        super().__init__("sweep interrupted")
+        self.result = result
+
+
+def _stored_meanwhile(out_dir: Path, planned: list[PlannedVariant], records: dict) -> None:
+    """Add the records of variants that workers stored in the sweep folder but the client has
+    not collected (the sweep stopped before it did)."""
+    for item in planned:
+        if item.key not in records and (record := _load_record(out_dir, item)) is not None:
+            records[item.key] = record
 
 
 def _known_record(out_dir: Path, item: PlannedVariant, retry_failed: bool) -> dict | None:
@@ -957,6 +1003,7 @@ class _LazyEngine:
         self.stack = contextlib.ExitStack()
         self.engine = None
         self.submitted = 0
+        self.local_pids: list[int] = []
 
     def submit(self, item: PlannedVariant) -> None:
         if self.engine is None:
@@ -964,8 +1011,11 @@ class _LazyEngine:
                 self.engine = _SerialEngine(self.sweep, self.text, self.on_done, self.out_dir)
                 self.engine.reuse = self.reuse
             else:
-                client = self.client or self.stack.enter_context(
-                    dask_client(self.scheduler, self.workers))
+                client = self.client
+                if client is None:
+                    client = self.stack.enter_context(dask_client(self.scheduler, self.workers))
+                    if self.scheduler is None:  # our LocalCluster: its worker processes
+                        self.local_pids = list(client.run(os.getpid).values())
                 self.engine = _DaskEngine(client, self.sweep, self.text, self.on_done,
                                           self.out_dir)
                 self.engine.reuse = self.reuse
@@ -980,11 +1030,22 @@ class _LazyEngine:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+            self._stop_local_workers()  # at once: what they run now is not waited for
         try:
             if exc_type is not None and self.engine is not None:
                 self.engine.cancel()
         finally:
             self.stack.close()
+
+    def _stop_local_workers(self) -> None:
+        """Kill the worker processes of the LocalCluster this sweep started (a variant they
+        run now is not stored, and runs again next time)."""
+        import signal
+
+        for pid in self.local_pids:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
 
 
 # ---- the table -----------------------------------------------------------------------------------
@@ -996,7 +1057,8 @@ def _metric_order(name: str) -> tuple:
 
 
 def _write_results(sweep: Sweep, out_dir: Path, planned: list[PlannedVariant],
-                   records: dict[str, dict], ran: int, wall_s: float) -> SweepResult:
+                   records: dict[str, dict], ran: int, wall_s: float,
+                   missing: str = "not run") -> SweepResult:
     parameters = list(sweep.model.axes)
     metric_names = sorted({m for r in records.values() for m in r.get("metrics", {})},
                           key=_metric_order)
@@ -1004,7 +1066,7 @@ def _write_results(sweep: Sweep, out_dir: Path, planned: list[PlannedVariant],
                "reused", "worker", "task_s", "mcap", "overrides"]
     rows = []
     for item in planned:
-        record = records.get(item.key, {"status": "error", "reason": "not run"})
+        record = records.get(item.key, {"status": "error", "reason": missing})
         row = {"variant": item.variant.index, "key": item.short, "status": record["status"],
                "reason": record.get("reason", ""), **item.variant.params}
         row.update({c: record.get(c) for c in (*RUN_COLUMNS, "worker", "task_s", "mcap")})
@@ -1021,7 +1083,7 @@ def _write_results(sweep: Sweep, out_dir: Path, planned: list[PlannedVariant],
              "variants": len(planned), "parameters": parameters,
              "relative_axes": [n for n, a in sweep.model.axes.items() if a.relative is not None],
              "metrics": [*metric_names, *RUN_COLUMNS], "columns": columns}
-    (out_dir / "sweep.json").write_text(json.dumps(index, indent=1))
+    write_text(out_dir / "sweep.json", json.dumps(index, indent=1))
     return SweepResult(out_dir, rows, columns, parameters, metric_names, ran,
                        sum(bool(r.get("reused")) for r in records.values()), wall_s, csv_path,
                        parquet_path)
@@ -1037,12 +1099,10 @@ def cell(value) -> str:
 
 
 def _write_csv(path: Path, columns: list[str], rows: list[dict]) -> None:
-    partial = path.with_name(path.name + ".part")
-    with partial.open("w", newline="") as handle:
+    with atomic_path(path) as partial, partial.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(columns)
         writer.writerows([cell(row.get(c)) for c in columns] for row in rows)
-    os.replace(partial, path)
 
 
 def _is_number(value) -> bool:
@@ -1068,9 +1128,8 @@ def _write_parquet(path: Path, columns: list[str], rows: list[dict]) -> Path | N
         else:
             arrays[column] = pa.array([None if v is None else cell(v) for v in values],
                                       pa.string())
-    partial = path.with_name(path.name + ".part")
-    pq.write_table(pa.table(arrays), partial)
-    os.replace(partial, path)
+    with atomic_path(path) as partial:
+        pq.write_table(pa.table(arrays), partial)
     return path
 
 
