@@ -267,10 +267,11 @@ def _run_hooks(system, speed, live, events_from):
     return hooks, pacer
 
 
-def _finish(sim, recorder, observers, units, error) -> None:
+def _finish(sim, recorder, observers, units, error, pool=None) -> None:
     """Close the recording (with the run's status) and free the units (not those of an
-    abandoned run: its stepping thread is still inside one). A recording that cannot be
-    written (a full disk) is removed, not left unreadable: SimulationError."""
+    abandoned run: its stepping thread is still inside one), or give them back to ``pool``
+    after a run without error. A recording that cannot be written (a full disk) is removed,
+    not left unreadable: SimulationError."""
     if sim is None:
         recorder.discard()
         for unit in units.values():
@@ -289,7 +290,10 @@ def _finish(sim, recorder, observers, units, error) -> None:
                               None, sim.t_ns / NS) from None
     finally:
         if not getattr(error, "abandoned", False):
-            sim.close()
+            keep = pool is not None and error is None
+            sim.close(free=not keep)
+            for unit in units.values() if keep else ():
+                pool.give(unit)
 
 
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
@@ -297,7 +301,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                  progress: bool | None = None, extra_channels=None,
                  engine: str = "auto", summary_signals: tuple[str, ...] = (),
                  check=None, speed: float | None = None, live=None,
-                 events_from: str | Path | None = None, log_epoch_ns: int = 0) -> RunSummary:
+                 events_from: str | Path | None = None, log_epoch_ns: int = 0,
+                 pool=None) -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
     failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
     stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``;
@@ -306,7 +311,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     ``speed``: pace the run to that many times real time (:mod:`master.pacing`); ``live``: a
     started :class:`master.live.LiveServer` that streams the recording; ``events_from``: a
     recording whose ``/events`` are applied again (:mod:`master.steering`); ``log_epoch_ns``:
-    log times start there instead of 0."""
+    log times start there instead of 0; ``pool``: a :class:`master.pool.UnitPool` the units
+    are taken from and given back to."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     try:
@@ -339,7 +345,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     gate = _Gate()
     try:
         for name in scenario.model.units:
-            units[name] = FmuUnit(system.descriptions[name], name)
+            desc = system.descriptions[name]
+            units[name] = pool.take(desc, name) if pool is not None else FmuUnit(desc, name)
         sim = Simulation(system, units, [gate.wrap(obs) for obs in observers], engine)
         _step_guarded(sim, gate, scenario.model.stop_time, stop_ns,
                       pacer.window_ns if pacer is not None else None)
@@ -352,7 +359,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         error = _unexpected(exc)
     finally:
         with _on_interrupt(lambda: None):  # Ctrl-C now would leave only a .part: finish first
-            _finish(sim, recorder, observers, units, error)
+            _finish(sim, recorder, observers, units, error, pool)
     timing = sim.timing if sim is not None else None
     summary = RunSummary(
         scenario=scenario.model.name, output=output,

@@ -200,7 +200,10 @@ class Simulation:
         sys = self.system
         for name, unit in self.units.items():
             self._busy = name
-            unit.instantiate()
+            if unit.instantiated:  # kept from an earlier run (master.pool): start it afresh
+                unit.reset()
+            else:
+                unit.instantiate()
             unit.setup_experiment(0.0, t_stop)
             for var, value in sys.parameters[name].items():
                 unit.set_value(var, value)
@@ -455,9 +458,12 @@ class Simulation:
             return self._stepper.busy_unit()
         return self._busy
 
-    def close(self) -> None:
+    def close(self, free: bool = True) -> None:
+        """Terminate the units and free them (``free=False``: keep them instantiated, for
+        :class:`master.pool.UnitPool`)."""
         for unit in self.units.values():
             try:
                 unit.terminate()
             finally:
-                unit.free()
+                if free:
+                    unit.free()
