@@ -129,7 +129,7 @@ class Kernel:
     """ctypes binding of the compiled sample (controller_kernel/controller.cpp): the options,
     parameters and slots are laid out as the enums there (checked by count and version)."""
 
-    ABI_VERSION = 1
+    ABI_VERSION = 2
     REFERENCES = {"joint": 0, "hold": 1, "circle": 2}  # circle: q_d, qd_d, qdd_d given
     SLOTS = ("q_meas", "qd_meas", "kp", "kd", "tau_m_ref", "tau_ref", "q_ref", "qd_ref",
              "qdd_ref", "err", "qd_est")
@@ -146,6 +146,7 @@ class Kernel:
         lib.ctl_start.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.ctl_sample.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double]
         lib.ctl_free.argtypes = [ctypes.c_void_p]
+        lib.ctl_bind_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double]
         options = np.array([MODES.index(slave.mode), self.REFERENCES[slave.trajectory],
                             VELOCITY_SOURCES.index(slave.velocity_source),
                             FRICTION_FEEDFORWARD.index(slave.friction_ff),
@@ -173,6 +174,13 @@ class Kernel:
         reals = slave.reals.ctypes.data  # the slave's buffer is never reallocated
         self.start = functools.partial(lib.ctl_start, handle, reals)
         self.sample = functools.partial(lib.ctl_sample, handle, reals)  # sample(t)
+        self._lib, self._handle, self._reals = lib, handle, reals
+
+    def native_step(self, next_sample: float) -> tuple[int, int]:
+        """(address of ``int ctl_do_step(void *, double t, double h)``, handle): the slave's
+        do_step in C from the sample instant ``next_sample`` on, for the front end to call."""
+        self._lib.ctl_bind_step(self._handle, self._reals, next_sample)
+        return ctypes.cast(self._lib.ctl_do_step, ctypes.c_void_p).value, self._handle
 
 
 class ControllerSlave(Slave):
@@ -289,6 +297,13 @@ class ControllerSlave(Slave):
             return pd_gravity(self.model, gains, q, qd, q_d, qd_d)
         speed = {"none": None, "measured": qd, "reference": qd_d}[self.friction_ff]
         return computed_torque(self.model, gains, q, qd, q_d, qd_d, qdd_d, speed)
+
+    def native_step(self):
+        """The compiled do_step for the front end (fmu_sources/slave.py), or None: without the
+        kernel, and for the circle, whose closed-form IK runs here at each sample."""
+        if not self.kernel or self.trajectory == "circle":
+            return None
+        return (*self.kernel.native_step(self.next_sample), self.kernel)
 
     def do_step(self, t: float, h: float) -> None:
         # samples fall at t0 + k*Ts; a step may cover several (or none) of them

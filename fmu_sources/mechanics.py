@@ -147,6 +147,16 @@ class MechanicsSlave(Slave):
         return Interface(self.view("tau_j"), self.view("dtau_dq"), self.view("dtau_dqd"),
                          self.view("f_ext"), self.q, self.qd)
 
+    def native_step(self):
+        """The compiled step for the front end to call without Python (fmu_sources/slave.py),
+        or None (the numpy path)."""
+        if not self.kernel:
+            return None
+        return (*self.kernel.native_step(), self.kernel)
+
+    def native_step_failed(self, status: int, t: float, h: float) -> None:
+        self._step_failed(status, t, h)
+
     def do_step(self, t: float, h: float) -> None:
         if self.kernel:
             status = self.kernel.step(h)

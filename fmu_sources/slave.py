@@ -10,6 +10,12 @@ The front end owns the FMI state machine; a slave holds the variables and the ph
 - Hooks the front end calls: ``setup_experiment``, ``enter_initialization_mode``,
   ``exit_initialization_mode``, ``do_step``, ``terminate``, and ``update_outputs`` when an input
   that some output depends on directly (ModelStructure) was set since the last get.
+- A compiled step: ``native_step()``, asked after ``exit_initialization_mode``, returns None
+  (doStep calls ``do_step``) or ``(function address, handle address, owner)`` of a C function
+  ``int step(void *handle, double t, double h)`` that does the whole step on the Real array
+  without Python (it runs without the GIL; ``owner`` keeps the handle alive). A non-zero
+  result makes the front end call ``native_step_failed(status, t, h)``, which raises the
+  error to report.
   Raising :class:`FmuError` (or any
   exception) makes the FMI call return fmi2Error with the message sent through the FMI logger.
 """
@@ -120,6 +126,14 @@ class Slave:
 
     def terminate(self) -> None:
         pass
+
+    def native_step(self):
+        """None, or the compiled step (see the module's docstring)."""
+        return None
+
+    def native_step_failed(self, status: int, t: float, h: float) -> None:
+        raise FmuError(f"{self.instance_name}: the compiled step from t = {t:.9g} s failed "
+                       f"(status {status})")
 
     def update_outputs(self) -> None:
         """Recompute outputs that depend directly on inputs (called on a get after such an

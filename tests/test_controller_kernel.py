@@ -177,3 +177,45 @@ def test_stale_kernel_layout_is_an_error(resources, tmp_path, monkeypatch):
     monkeypatch.setattr("fmu_sources.controller.Kernel.ABI_VERSION", 99)
     with pytest.raises(FmuError, match="rebuild the FMU"):
         _slave(folder, {}, np.zeros(6))
+
+
+def _native_do_step(slave: ControllerSlave):
+    """The compiled do_step the C front end calls (slave.native_step()), as a Python callable."""
+    address, handle, _owner = slave.native_step()
+    step = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)(
+        address)
+    return lambda t, h: step(handle, t, h)
+
+
+def test_front_end_step_takes_the_samples_do_step_takes(resources):
+    """The compiled do_step (no Python per step) against ControllerSlave.do_step on the same
+    kernel: steps of 5 ms (five samples each), 0.4 ms (a sample every 2-3 steps), 1 ms from a
+    start between samples, and a master that skips 7 ms (the catch-up); the same bits."""
+    schedule = ([(k * 5e-3, 5e-3) for k in range(8)] + [(0.04 + k * 4e-4, 4e-4) for k in range(20)]
+                + [(0.0483 + k * 1e-3, 1e-3) for k in range(5)] + [(0.0603, 1e-3), (0.0613, 2e-3)])
+    histories = {}
+    for kind in ("native", "python"):
+        slave = _slave(resources["compiled"], {"T_motion": T_MOTION, "encoder_bits": 20},
+                       _slave(resources["python"], {}, 0.0).view("theta0"))
+        step = _native_do_step(slave) if kind == "native" else slave.do_step
+        history = []
+        for k, (t, h) in enumerate(schedule):
+            slave.view("q_meas")[:] = slave.view("q_ref") + 1e-3 * np.sin(k + np.arange(6))
+            assert not step(t, h)
+            history.append(slave.reals.copy())
+        histories[kind] = np.array(history)
+    assert np.array_equal(histories["native"], histories["python"])
+    probe = _slave(resources["python"], {}, 0.0)
+    tau = histories["native"][:, probe._refs["tau_ref[1]"]]
+    changed = np.count_nonzero(np.diff(tau))
+    assert 10 < changed < len(schedule) - 5  # steps with samples, and 0.4 ms ones without
+
+
+def test_no_compiled_step_without_the_kernel_or_for_the_circle(resources):
+    """The Python path (no kernel) and the circle (its IK runs in Python per sample) keep
+    do_step: native_step() is None."""
+    start = _slave(resources["python"], {}, 0.0).view("theta0")
+    assert _slave(resources["python"], {}, start).native_step() is None
+    circle = _slave(resources["python"], {"trajectory": "circle"}, start).view("q_ref").copy()
+    assert _slave(resources["compiled"], {"trajectory": "circle"}, circle).native_step() is None
+    assert _slave(resources["compiled"], {}, start).native_step() is not None

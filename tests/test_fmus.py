@@ -260,6 +260,25 @@ def test_non_finite_input_is_an_error_naming_the_variable(fmus):
     unit.close()
 
 
+def test_failed_compiled_step_is_fmi2error_with_the_slaves_message(fmus):
+    """The mechanics' step runs compiled in the front end, without Python; when it fails
+    (a torque slope of 1e308 overflows the state) doStep is fmi2Error with the slave's
+    message, the instance is in the step-failed state and its outputs are as they were."""
+    unit = Driven(fmus["mechanics"], parameters={"q0": [0.1] * 6})
+    unit.step(1e-3)
+    before = unit.get("q")
+    unit.set("dtau_dqd", 1e308)
+    with pytest.raises(FMICallException) as info:
+        unit.step(1e-3)
+    assert info.value.status == 3
+    assert any("the state became non-finite in the step from t = 0.001 s" in m
+               for m in unit.messages), unit.messages
+    assert np.array_equal(unit.get("q"), before)
+    with pytest.raises(FMICallException):
+        unit.fmu.doStep(0.001, 1e-3)  # step failed: only get, terminate, free, reset
+    unit.close()
+
+
 def test_calls_out_of_sequence_are_errors(fmus):
     unit = Driven(fmus["controller"], init=False)
     with pytest.raises(FMICallException) as info:

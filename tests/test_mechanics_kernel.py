@@ -177,3 +177,50 @@ def test_a_model_without_the_flange_frame_is_refused(resources):
     with pytest.raises(mechanics_kernel.KernelError, match="no frame 'flange'"):
         mechanics_kernel.MechanicsKernel(resources["compiled"] / KERNEL,
                                          _chain(pin.JointModelRZ(), flange=False))
+
+
+def test_front_end_step_is_do_step(resources):
+    """The compiled step the C front end calls without Python (slave.native_step()) does what
+    MechanicsSlave.do_step does on the same kernel: the same bits over 200 steps; a failed
+    step returns its status, and native_step_failed raises do_step's error."""
+    import ctypes
+
+    inputs = {"tau_j": np.array([5.0, -20.0, 8.0, 1.0, -0.5, 0.2]), "dtau_dq": np.zeros(6),
+              "dtau_dqd": np.full(6, -1000.0), "f_ext": np.zeros(6)}
+    make = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
+    runs = {}
+    for kind in ("native", "python"):
+        slave = initialized_slave(MechanicsSlave, "mech", resources["compiled"],
+                                  {"q0": Q0, "qd0": QD0}, inputs)
+        address, handle, _owner = slave.native_step()
+        native = make(address)
+        history = []
+        for k in range(200):
+            slave.view("tau_j")[:] = inputs["tau_j"] * np.cos(0.05 * k)
+            if kind == "native":
+                assert native(handle, k * 1e-3, 1e-3) == mechanics_kernel.OK
+            else:
+                slave.do_step(k * 1e-3, 1e-3)
+            history.append(slave.reals.copy())
+        runs[kind] = np.array(history)
+        slave.view("dtau_dqd")[:] = 1e308
+        with np.errstate(over="ignore", invalid="ignore"):
+            if kind == "native":
+                status = native(handle, 0.2, 1e-3)
+                assert status == mechanics_kernel.NONFINITE
+                with pytest.raises(FmuError) as error:
+                    slave.native_step_failed(status, 0.2, 1e-3)
+            else:
+                with pytest.raises(FmuError) as error:
+                    slave.do_step(0.2, 1e-3)
+        runs[kind + " error"] = str(error.value)
+    assert np.array_equal(runs["native"], runs["python"])
+    q1 = runs["native"][:, slave._refs["q[1]"]]
+    assert np.ptp(q1) > 1e-3  # it moved
+    assert runs["native error"] == runs["python error"]
+    assert "non-finite in the step from t = 0.2 s" in runs["native error"]
+
+
+def test_no_compiled_step_on_the_numpy_path(resources):
+    plain = initialized_slave(MechanicsSlave, "mech", resources["python"], {}, {})
+    assert plain.native_step() is None

@@ -27,7 +27,7 @@
 namespace {
 
 constexpr int N = 6;
-constexpr int ABI_VERSION = 1;
+constexpr int ABI_VERSION = 2;
 constexpr double TWO_PI = 2.0 * M_PI;  /* cosim.trajectory.TWO_PI = 2 * numpy.pi */
 
 /* cosim.control.MODES, in that order */
@@ -64,6 +64,8 @@ struct Controller {
     Friction friction[N];
     int slot[SLOT_COUNT];
     Vector6 q_prev;  /* the last encoder sample (DifferenceVelocity.q_prev) */
+    double *reals = nullptr;   /* the slave's Real buffer, for ctl_do_step */
+    double next_sample = 0.0;  /* ControllerSlave.next_sample, for ctl_do_step */
     Eigen::VectorXd q, qd, q_d, qd_d, qdd_d, v;  /* work vectors, sized once */
 
     Controller(const pinocchio::Model &m) : model(m), data(m) {}
@@ -244,6 +246,29 @@ CTL_API void ctl_sample(void *handle, double *reals, double t)
     c.io(reals, SLOT_QDD_REF) = c.qdd_d;
     c.io(reals, SLOT_ERR) = c.q_d - c.q;
     c.io(reals, SLOT_QD_EST) = c.qd;
+}
+
+/* ControllerSlave.do_step compiled, for the front end to call without Python: bind the
+ * buffer and the next sample instant once (ctl_bind_step), then each doStep takes the samples
+ * that fall in [t, t + h) as do_step does, with the same tolerance. Returns 0. */
+CTL_API void ctl_bind_step(void *handle, double *reals, double next_sample)
+{
+    Controller &c = *static_cast<Controller *>(handle);
+    c.reals = reals;
+    c.next_sample = next_sample;
+}
+
+CTL_API int ctl_do_step(void *handle, double t, double h)
+{
+    Controller &c = *static_cast<Controller *>(handle);
+    const double end = t + h;
+    const double tolerance = 1e-9 * c.Ts;
+    while (c.next_sample < end - tolerance) {
+        if (c.next_sample < t - tolerance) c.next_sample = t;  /* a master skipped samples */
+        ctl_sample(handle, c.reals, c.next_sample);
+        c.next_sample = c.next_sample + c.Ts;
+    }
+    return 0;
 }
 
 CTL_API void ctl_free(void *handle) { delete static_cast<Controller *>(handle); }

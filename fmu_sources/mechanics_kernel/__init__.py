@@ -16,7 +16,7 @@ import numpy as np
 from fmu_sources.pinocchio_common.model_arrays import model_arrays
 
 SOURCES = ("mechanics_kernel/mechanics.cpp",)  # relative to fmu_sources/
-ABI_VERSION = 1
+ABI_VERSION = 2
 # the variables the kernel reads and writes, in the order of its Offset enum; an array by its
 # first element, and the link poses (link<k>_pos, link<k>_quat, k = 1..n) as one block
 VARIABLES = ("tau_j", "dtau_dq", "dtau_dqd", "f_ext", "q", "qd", "qdd", "ee_pos", "ee_zyz",
@@ -53,6 +53,7 @@ class MechanicsKernel:
         lib.mech_step.argtypes = [ctypes.c_void_p, ctypes.c_double]
         lib.mech_step.restype = ctypes.c_int
         self._lib = lib
+        self._do_step = ctypes.cast(lib.mech_do_step, ctypes.c_void_p).value
         if not model.existFrame(flange):
             raise KernelError(f"the Pinocchio model has no frame {flange!r}")
         frame = model.frames[model.getFrameId(flange)]
@@ -90,6 +91,14 @@ class MechanicsKernel:
                             int(substeps))
         step, handle = self._lib.mech_step, self._handle
         self.step = lambda h: step(handle, h)  # one ctypes call per step
+
+    def native_step(self) -> tuple[int, int]:
+        """(address of ``int mech_do_step(void *handle, double t, double h)``, handle) for a
+        front end that calls the step itself (after :meth:`bind`; the kernel must outlive
+        those calls)."""
+        if self._reals is None:
+            raise RuntimeError("bind() the kernel to the slave's Real array first")
+        return self._do_step, self._handle
 
     def start(self, q0: np.ndarray, qd0: np.ndarray) -> None:
         """Set the state, zero the work and write the outputs at the start time."""

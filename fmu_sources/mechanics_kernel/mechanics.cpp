@@ -54,7 +54,7 @@ enum Offset {
     OFF_TAU_J, OFF_DTAU_DQ, OFF_DTAU_DQD, OFF_F_EXT, OFF_Q, OFF_QD, OFF_QDD, OFF_EE_POS,
     OFF_EE_ZYZ, OFF_POSES, OFF_E_KIN, OFF_E_ROTOR, OFF_E_POT, OFF_W_JOINT, OFF_W_EXT, N_OFFSETS
 };
-constexpr int ABI_VERSION = 1;
+constexpr int ABI_VERSION = 2;
 
 /* ROS34PW2 (Rang & Angermann, BIT 45, 2005, Table 4.1), the tableau of cosim/mechanics.py:
  * (I - h g J) K_i = h f(x + sum_j a_ij K_j) + h J sum_j g_ij K_j,  x_new = x + sum_i b_i K_i */
@@ -461,3 +461,11 @@ MECH_API int mech_start(void *handle, const double *q0, const double *qd0)
 
 /* One communication step of h seconds; MECH_OK or an error status (state left as it was). */
 MECH_API int mech_step(void *handle, double h) { return static_cast<Mechanics *>(handle)->step(h); }
+
+/* mech_step as the Python units' front end calls a compiled step (fmu_sources/shim: the step
+ * from t, which the mechanics does not need, over h); no Python, no GIL. */
+MECH_API int mech_do_step(void *handle, double t, double h)
+{
+    (void)t;
+    return static_cast<Mechanics *>(handle)->step(h);
+}

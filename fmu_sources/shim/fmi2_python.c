@@ -12,7 +12,10 @@
  *   - a Python exception is fmi2Error, its message sent through the FMI logger;
  *   - Real variables live in one float64 numpy array owned by the slave; fmi2GetReal and
  *     fmi2SetReal read and write it directly (no Python call), and fmi2SetReal rejects
- *     NaN/inf and variables that may not be set in the current state, naming the variable.
+ *     NaN/inf and variables that may not be set in the current state, naming the variable;
+ *   - a slave whose step is compiled hands over its step function at the end of
+ *     initialization (slave.native_step()): fmi2DoStep then calls it directly, without
+ *     Python and without the GIL, and only a failed step goes back to Python for its message.
  *
  * Hosts that are not Python processes must make libpython's symbols global before loading
  * (dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)) and load this library with RTLD_LAZY; the
@@ -23,12 +26,18 @@
 
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
 #include "fmi2_common.h" /* shared with the C units' front end (cunit/fmi2_common.c) */
+
+/* A slave's compiled step: 0 when it succeeded, else a status the slave explains in Python
+ * (slave.native_step_failed). It reads and writes only the slave's Real buffer and its own
+ * memory: it runs without the GIL. */
+typedef int (*native_step_fn)(void *handle, double t, double h);
 
 typedef struct {
     Fmi2Instance fmi;      /* first: the name, callbacks, logging; progress = &progress */
@@ -43,6 +52,9 @@ typedef struct {
     int *real_set_mask;    /* states in which each Real may be set */
     int *real_feeds;       /* 1 for inputs some output depends on directly */
     int dirty;             /* such an input changed: call update_outputs before the next get */
+    native_step_fn native_step; /* the slave's compiled step, or NULL: do_step in Python */
+    void *native_handle;        /* its first argument */
+    PyObject *native_owner;     /* what keeps native_handle alive (from slave.native_step()) */
 } Instance;
 
 static long instance_counter = 0;
@@ -133,6 +145,9 @@ static void ensure_python(const char *resources)
 
 static void release_slave(Instance *c)
 {
+    c->native_step = NULL;
+    c->native_handle = NULL;
+    Py_CLEAR(c->native_owner);
     if (c->have_reals) { PyBuffer_Release(&c->reals); c->have_reals = 0; }
     for (size_t i = 0; c->real_names && i < c->n_reals; i++) free(c->real_names[i]);
     free(c->real_names);
@@ -314,12 +329,46 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component component)
     return fmi2_fail(c, status);
 }
 
+/* Take the slave's compiled step if it has one: slave.native_step() returns None or
+ * (function address, handle address, owner), the owner keeping the handle alive. */
+static fmi2Status bind_native_step(Instance *c)
+{
+    PyGILState_STATE gil = PyGILState_Ensure();
+    fmi2Status status = fmi2OK;
+    c->native_step = NULL;
+    c->native_handle = NULL;
+    Py_CLEAR(c->native_owner);
+    PyObject *result = PyObject_HasAttrString(c->slave, "native_step")
+                           ? PyObject_CallMethod(c->slave, "native_step", NULL) : Py_BuildValue("");
+    unsigned long long function = 0, handle = 0;
+    PyObject *owner = NULL;
+    if (!result) {
+        status = python_error(c, "fmi2ExitInitializationMode (native_step)");
+    } else if (result != Py_None) {
+        if (!PyArg_ParseTuple(result, "KKO", &function, &handle, &owner) || !function) {
+            PyErr_Clear();
+            LOG_ERROR(c, "fmi2ExitInitializationMode: slave.native_step() must return None or "
+                      "(function address, handle address, owner)");
+            status = fmi2Error;
+        } else {
+            c->native_step = (native_step_fn)(uintptr_t)function;
+            c->native_handle = (void *)(uintptr_t)handle;
+            Py_INCREF(owner);
+            c->native_owner = owner;
+        }
+    }
+    Py_XDECREF(result);
+    PyGILState_Release(gil);
+    return status;
+}
+
 fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 {
     Instance *c = component;
     if (!fmi2_allowed(c, "fmi2ExitInitializationMode", ST_INIT_MODE)) return fmi2Error;
     fmi2Status status = call_slave(c, "fmi2ExitInitializationMode", "exit_initialization_mode", "(d)",
                                    c->progress.time);
+    if (status == fmi2OK) status = bind_native_step(c);
     c->dirty = 0;
     if (status == fmi2OK) c->progress.state = ST_STEP_COMPLETE;
     return fmi2_fail(c, status);
@@ -353,7 +402,15 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
     (void)noSetPrior;
     Instance *c = component;
     if (!fmi2_step_allowed(c, t, h)) return fmi2Error;
-    fmi2Status status = call_slave(c, "fmi2DoStep", "do_step", "(dd)", t, h);
+    fmi2Status status = fmi2OK;
+    if (c->native_step) {
+        int failed = c->native_step(c->native_handle, t, h);
+        if (failed)  /* the slave says what went wrong (and raises: fmi2Error) */
+            status = call_slave(c, "fmi2DoStep", "native_step_failed", "(idd)", failed, t, h);
+        if (failed && status == fmi2OK) status = fmi2Error;
+    } else {
+        status = call_slave(c, "fmi2DoStep", "do_step", "(dd)", t, h);
+    }
     c->dirty = 0; /* do_step computed the outputs from the inputs as they are */
     if (status == fmi2OK) c->progress.time = t + h;
     else c->progress.state = ST_STEP_FAILED;
