@@ -85,11 +85,13 @@ class _OpenChunk:
         self.index: dict[int, list] = {}  # channel -> entries (first-seen channel order)
 
 
-def _compress(compression: str, data: bytes) -> tuple[bytes, int]:
-    """(compressed data, CRC-32 of the uncompressed data)."""
+def _compress(compression: str, data: bytes, level: int | None = None) -> tuple[bytes, int]:
+    """(compressed data, CRC-32 of the uncompressed data); ``level``: zstd's (None: its
+    default, 3, as mcap's Writer)."""
     if compression == "zstd":
         import zstandard
-        packed = zstandard.compress(data)
+        packed = (zstandard.compress(data) if level is None else
+                  zstandard.ZstdCompressor(level=level).compress(data))
     elif compression == "lz4":
         import lz4.frame
         packed = lz4.frame.compress(data)
@@ -102,14 +104,17 @@ class McapWriter:
     """Writes an MCAP file: ``start``, ``register_schema``/``register_channel``,
     ``add_message``/``add_records``, ``add_metadata``/``add_attachment``, ``finish`` (the
     methods of ``mcap.writer.Writer``, plus ``add_records``). ``compression``: "zstd",
-    "lz4" or ""; every index, the summary and the CRCs are written."""
+    "lz4" or ""; ``zstd_level``: None for zstd's default (mcap's Writer's bytes); every
+    index, the summary and the CRCs are written."""
 
     MAX_SEALED = 4  # chunks compressing at once, at most (~chunk_size each)
 
-    def __init__(self, stream, chunk_size: int = 1 << 20, compression: str = "zstd"):
+    def __init__(self, stream, chunk_size: int = 1 << 20, compression: str = "zstd",
+                 zstd_level: int | None = None):
         if compression not in ("zstd", "lz4", ""):
             raise ValueError(f"compression is 'zstd', 'lz4' or '', got {compression!r}")
         self._stream, self._chunk_size, self._compression = stream, chunk_size, compression
+        self._zstd_level = zstd_level
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
@@ -230,7 +235,8 @@ class McapWriter:
         if self._compressor is None:
             self._compressor = ThreadPoolExecutor(1, thread_name_prefix="mcap-chunk")
         data = chunk.data.getvalue()
-        self._sealed.append((self._compressor.submit(_compress, self._compression, data),
+        self._sealed.append((self._compressor.submit(_compress, self._compression, data,
+                                                      self._zstd_level),
                              len(data), chunk))
         self._chunk = _OpenChunk()
 

@@ -31,6 +31,7 @@ import numpy as np
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
 
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
+ZSTD_LEVEL = -3  # of the chunks (see on_start)
 
 
 def cdr_records(channel_id: int, times: np.ndarray, values: np.ndarray,
@@ -154,7 +155,11 @@ class McapRecorder:
     # ---- observer interface ---------------------------------------------------------------
 
     def on_start(self, sim) -> None:
-        self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20)
+        # zstd's fast level -3: simulated doubles barely compress (paper_ctc_model's 5.4 MB of
+        # messages: 3.57 MB at zstd's default level 3, 3.77 MB at -3), and -3 takes a quarter
+        # of level 3's time, which on a busy machine comes out of the stepping loop's
+        self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20,
+                                  zstd_level=ZSTD_LEVEL)
         self._writer.start(profile="", library="robot-cosim master")
         scenario = sim.system.scenario
         self._write_start_metadata(sim)
