@@ -105,3 +105,25 @@ def test_channel_layout_groups_arrays():
     layout = channel_layout(["q[2]", "e", "q[1]", "x[1]"])
     assert layout.schema == "float64[2] q\nfloat64 e\nfloat64[1] x\n"
     assert list(layout.order) == [2, 0, 1, 3]
+
+
+def test_zstd_level_changes_the_chunks_not_the_messages():
+    """The recorder's zstd level (the fast -3, and 19 for contrast) gives other chunk bytes
+    than zstd's default but the same messages, read back by mcap's reader with CRCs checked."""
+    smooth = [(k % 3, 1000 * k, CDR_HEADER + np.sin(1e-3 * k + np.arange(3)).tobytes())
+              for k in range(3000)]  # smooth values: the levels compress them differently
+    files = {}
+    for level in (None, -3, 19):
+        stream = io.BytesIO()
+        writer = McapWriter(stream, chunk_size=1 << 16, zstd_level=level)
+        writer.start(profile="", library="test")
+        schema = writer.register_schema("s", "ros2msg", b"float64[3] x\n")
+        channels = [writer.register_channel(f"/c{i}", "cdr", schema) for i in range(3)]
+        for c, t, data in smooth:
+            writer.add_message(channels[c], log_time=t, data=data, publish_time=t)
+        writer.finish()
+        files[level] = stream.getvalue()
+        reader = make_reader(io.BytesIO(files[level]), validate_crcs=True)
+        read = [(ch.topic, m.log_time, m.data) for _, ch, m in reader.iter_messages()]
+        assert read == [(f"/c{c}", t, d) for c, t, d in smooth]
+    assert len(files[19]) < len(files[None]) < len(files[-3])
