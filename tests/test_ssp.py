@@ -1,0 +1,227 @@
+"""SSP 1.0 out and in (master/ssp.py): the archive of every shipped scenario validates against
+the SSP 1.0 XML schemas of the Modelica Association (tests/ssp1_schema, SSP 1.0.1, BSD 2-Clause)
+and runs back to the same recorded messages as the scenario file."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import pytest
+from lxml import etree
+from mcap.reader import make_reader
+
+from cosim.app.cli import main
+from cosim.app.locations import SCENARIO_DIR
+from fmu_sources.build import build_all
+from master.run import run_scenario
+from master.scenario import load_scenario
+from master.ssp import NS_SSD, NS_SSV, export_ssp
+from master.system import require_system
+
+SCHEMA_DIR = Path(__file__).resolve().parent / "ssp1_schema"
+SCENARIOS = sorted(SCENARIO_DIR.glob("*.yaml"))
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    build_all(out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def schemas():
+    return {suffix: etree.XMLSchema(etree.parse(str(SCHEMA_DIR / name)))
+            for suffix, name in ((".ssd", "SystemStructureDescription.xsd"),
+                                 (".ssv", "SystemStructureParameterValues.xsd"))}
+
+
+def _export(scenario: Path, fmu_dir: Path, output: Path) -> Path:
+    system = require_system(load_scenario(scenario), [fmu_dir])
+    return export_ssp(system, output)
+
+
+def _messages(mcap: Path) -> list[tuple]:
+    with open(mcap, "rb") as f:
+        return [(channel.topic, message.log_time, message.publish_time, message.data)
+                for _, channel, message in make_reader(f).iter_messages()]
+
+
+def _stop_time(scenario: Path) -> float:
+    """Short, but past every event (so that the events run too)."""
+    events = [e.time for e in load_scenario(scenario).model.events]
+    return max([0.03] + [t + 0.01 for t in events])
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_exported_ssp_validates_and_runs_back_to_the_same_messages(scenario, fmu_dir, schemas,
+                                                                   tmp_path):
+    archive = _export(scenario, fmu_dir, tmp_path / "system.ssp")
+    with zipfile.ZipFile(archive) as zf:
+        names = zf.namelist()
+        assert "SystemStructure.ssd" in names
+        documents = [n for n in names if n.endswith((".ssd", ".ssv"))]
+        assert any(n.endswith(".ssv") for n in documents)
+        for name in documents:
+            document = etree.fromstring(zf.read(name))
+            schema = schemas[Path(name).suffix]
+            assert schema.validate(document), f"{name}: {schema.error_log}"
+        ssd = etree.fromstring(zf.read("SystemStructure.ssd"))
+        sources = ssd.xpath("//ssd:Component/@source", namespaces={"ssd": NS_SSD})
+        assert sources and all(s in names for s in sources)  # the FMUs are in resources/
+        assert all(s.startswith("resources/") for s in sources)
+        bindings = ssd.xpath("//ssd:ParameterBinding/@source", namespaces={"ssd": NS_SSD})
+        assert bindings and all(b in names for b in bindings)
+    stop = _stop_time(scenario)
+    from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
+    run_scenario(scenario, from_yaml, stop_time=stop, fmu_search=[fmu_dir], progress=False)
+    run_scenario(archive, from_ssp, stop_time=stop, fmu_search=[], progress=False)
+    expected = _messages(from_yaml)
+    assert len(expected) > 10
+    assert _messages(from_ssp) == expected
+
+
+def test_parameter_values_are_the_scenario_values(fmu_dir, tmp_path):
+    """The parameter sets hold what the YAML gives, read back with lxml: twin_push's
+    drivetrain friction and the mechanics' constant f_ext."""
+    archive = _export(SCENARIO_DIR / "twin_push.yaml", fmu_dir, tmp_path / "push.ssp")
+    ns = {"ssv": NS_SSV}
+    with zipfile.ZipFile(archive) as zf:
+        gear = etree.fromstring(zf.read("resources/drivetrain.ssv"))
+        mech = etree.fromstring(zf.read("resources/mechanics.ssv"))
+    t_c = [float(gear.xpath(f"//ssv:Parameter[@name='T_C[{i}]']/ssv:Real/@value",
+                            namespaces=ns)[0]) for i in range(1, 7)]
+    assert t_c == [10.0, 10.0, 6.0, 1.2, 1.2, 0.3]
+    assert gear.xpath("//ssv:Parameter[@name='friction_model']/ssv:String/@value",
+                      namespaces=ns) == ["stribeck"]
+    assert [float(v) for v in mech.xpath("//ssv:Parameter[starts-with(@name, 'f_ext')]"
+                                         "/ssv:Real/@value", namespaces=ns)] == [0.0] * 6
+
+
+def test_cli_export_and_validate(fmu_dir, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # ./fmus of the working folder is searched first
+    (tmp_path / "fmus").symlink_to(fmu_dir)
+    monkeypatch.setattr("cosim.app.locations.build_stale_fmus", lambda *a: [])
+    assert main(["export-ssp", "paper_id", "-o", "id.ssp"]) == 0
+    assert "4 components" in capsys.readouterr().out
+    assert main(["validate", "id.ssp"]) == 0
+    assert main(["run", "id.ssp", "--stop-time", "0.01", "-o", "id.mcap"]) == 0
+    assert "paper_id: 0.01 s simulated" in capsys.readouterr().out
+
+
+def _without_annotations(data: bytes) -> bytes:
+    """An SSD as a tool that knows nothing of robot-cosim might leave it."""
+    root = etree.fromstring(data)
+    for annotations in root.xpath("//ssd:Annotations", namespaces={"ssd": NS_SSD}):
+        annotations.getparent().remove(annotations)
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+
+
+def test_an_archive_without_our_annotations_steps_at_the_fmus_default_steps(fmu_dir,
+                                                                            tmp_path):
+    """paper_id's units all step at 1 ms, their FMUs' DefaultExperiment stepSize: without
+    the robot-cosim annotations (no steps, no viewer) its units record the same messages."""
+    archive = _export(SCENARIO_DIR / "paper_id.yaml", fmu_dir, tmp_path / "id.ssp")
+    foreign = _rewrite(archive, tmp_path / "foreign.ssp", "SystemStructure.ssd",
+                       _without_annotations)
+    with zipfile.ZipFile(foreign) as zf:
+        assert b"robot-cosim.scenario" not in zf.read("SystemStructure.ssd")
+    from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
+    run_scenario(SCENARIO_DIR / "paper_id.yaml", from_yaml, stop_time=0.03,
+                 fmu_search=[fmu_dir], progress=False)
+    run_scenario(foreign, from_ssp, stop_time=0.03, progress=False)
+    units = {"/controller", "/drives", "/drivetrain", "/mechanics"}
+    expected = [m for m in _messages(from_yaml) if m[0] in units]
+    assert {m[0] for m in _messages(from_ssp)} == units  # no viewer channels
+    assert _messages(from_ssp) == expected
+
+
+def _rewrite(archive: Path, out: Path, name: str, edit) -> Path:
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.namelist():
+            data = src.read(item)
+            dst.writestr(item, edit(data) if item == name else data)
+    return out
+
+
+def test_a_broken_archive_is_a_clear_error(fmu_dir, tmp_path, capsys):
+    archive = _export(SCENARIO_DIR / "paper_id.yaml", fmu_dir, tmp_path / "id.ssp")
+    not_zip = tmp_path / "not.ssp"
+    not_zip.write_text("hello")
+    assert main(["validate", str(not_zip)]) == 2
+    assert "not a readable SSP archive" in capsys.readouterr().err
+    no_stop = _rewrite(archive, tmp_path / "no_stop.ssp", "SystemStructure.ssd",
+                       lambda d: d.replace(b'stopTime="2.0"', b""))
+    assert main(["validate", str(no_stop)]) == 2
+    assert "no DefaultExperiment stopTime" in capsys.readouterr().err
+    broken = _rewrite(archive, tmp_path / "broken.ssp", "resources/controller.ssv",
+                      lambda d: d[: len(d) // 2])
+    assert main(["validate", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert "broken.ssp:resources/controller.ssv:" in err and "not well-formed XML" in err
+    assert "Traceback" not in err
+
+
+ENUM_MODEL = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="selector" guid="{8c4e810f-3df3-4a00-8276-176fa3c9f000}">
+  <CoSimulation modelIdentifier="selector"/>
+  <TypeDefinitions>
+    <SimpleType name="Gear"><Enumeration><Item name="park" value="1"/><Item name="drive" value="2"/></Enumeration></SimpleType>
+  </TypeDefinitions>
+  <ModelVariables>
+    <ScalarVariable name="gear" valueReference="0" causality="output" variability="discrete" initial="exact">
+      <Enumeration declaredType="Gear" start="1"/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure><Outputs><Unknown index="1" dependencies=""/></Outputs></ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def test_an_enumeration_connector_names_its_type_with_the_items(tmp_path, schemas):
+    """An FMU's Enumeration variable (modelDescription only, written here) becomes a connector
+    of type ssc:Enumeration naming an ssd:Enumerations entry with the FMU's items."""
+    from types import SimpleNamespace
+
+    from master.fmu import FmuDescription
+    from master.scenario import ScenarioModel
+    from master.ssp import NS_SSC, system_structure
+
+    fmu = tmp_path / "selector.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.writestr("modelDescription.xml", ENUM_MODEL)
+    model = ScenarioModel.model_validate(
+        {"name": "enum", "stop_time": 1.0, "units": {"sel": {"fmu": "selector.fmu",
+                                                             "step": 0.1}}})
+    system = SimpleNamespace(scenario=SimpleNamespace(model=model), links=[],
+                             descriptions={"sel": FmuDescription(fmu, runnable=False)},
+                             parameters={"sel": {}}, input_values={"sel": {}})
+    ssd, _ = system_structure(system, {"sel": "selector.fmu"})
+    root = etree.fromstring(ssd)
+    assert schemas[".ssd"].validate(root), schemas[".ssd"].error_log
+    ns = {"ssd": NS_SSD, "ssc": NS_SSC}
+    assert root.xpath("//ssd:Connector[@name='gear']/ssc:Enumeration/@name", namespaces=ns) \
+        == ["Gear"]
+    items = root.xpath("//ssd:Enumerations/ssc:Enumeration[@name='Gear']/ssc:Item",
+                       namespaces=ns)
+    assert [(i.get("name"), i.get("value")) for i in items] == [("park", "1"), ("drive", "2")]
+
+
+def test_base_step_and_decimation_survive_the_round_trip(fmu_dir, tmp_path):
+    """No shipped scenario sets them: paper_id with a base step of half the unit steps and
+    the mechanics recorded every 5th point, out and back, records the same messages."""
+    text = (SCENARIO_DIR / "paper_id.yaml").read_text()
+    text = text.replace("stop_time: 2.0", "stop_time: 2.0\nbase_step: 5.0e-4")
+    text = text.replace("  mechanics:\n", "  mechanics:\n    decimation: 5\n")
+    scenario = tmp_path / "paper_id_decimated.yaml"
+    scenario.write_text(text)
+    model = load_scenario(scenario).model
+    assert model.base_step == 5e-4 and model.units["mechanics"].decimation == 5
+    archive = _export(scenario, fmu_dir, tmp_path / "decimated.ssp")
+    from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
+    run_scenario(scenario, from_yaml, stop_time=0.03, fmu_search=[fmu_dir], progress=False)
+    run_scenario(archive, from_ssp, stop_time=0.03, progress=False)
+    expected = _messages(from_yaml)
+    assert sum(m[0] == "/mechanics" for m in expected) == 7  # t = 0, 5, ..., 30 ms
+    assert _messages(from_ssp) == expected
