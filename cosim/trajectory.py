@@ -60,9 +60,23 @@ def eq23_profile(t, theta0, thetar, T, t0=0.0):
     return theta0 + thetar * b, thetar * db, thetar * ddb
 
 
+def eq23_profiles(times, theta0, thetar, T, t0=0.0):
+    """:func:`eq23_profile` at many times (n,) at once: (q, qd, qdd), each (n, 6), rad."""
+    b, db, ddb = sine_blend(np.asarray(times, dtype=float), T, t0)
+    theta0 = np.asarray(theta0, dtype=float)
+    thetar = np.asarray(thetar, dtype=float)
+    return (theta0 + thetar * b[:, None], thetar * db[:, None], thetar * ddb[:, None])
+
+
 def eq22_torque(t, amplitude=5.0, period=2.0, n_joints=6):
     """Eq. 22: ``tau_i(t) = tau_0 sin(2 pi t / T)`` on every joint (N*m), shape (n_joints,)."""
     return np.full(n_joints, amplitude * np.sin(TWO_PI * float(t) / period))
+
+
+def eq22_torques(times, amplitude=5.0, period=2.0, n_joints=6):
+    """:func:`eq22_torque` at many times (n,) at once: (n, n_joints) N*m."""
+    tau = amplitude * np.sin(TWO_PI * np.asarray(times, dtype=float) / period)
+    return np.repeat(tau[:, None], n_joints, axis=1)
 
 
 @dataclass(frozen=True)
@@ -100,6 +114,19 @@ class Circle:
         v = r * dth * np.array([-s, c, 0.0])
         a = r * ddth * np.array([-s, c, 0.0]) - r * dth**2 * np.array([c, s, 0.0])
         return p, v, a
+
+    def poses(self, times) -> np.ndarray:
+        """(n, 4, 4) flange poses at the times (n,), computed at once (Eqs. 3-4)."""
+        from cosim.kinematics import zyz_to_rotation
+
+        th = self.angle(np.asarray(times, dtype=float))[0]
+        T = np.zeros((len(th), 4, 4))
+        T[:, :3, :3] = zyz_to_rotation(*self.zyz)
+        T[:, 0, 3] = self.center[0] + self.radius * np.cos(th)
+        T[:, 1, 3] = self.center[1] + self.radius * np.sin(th)
+        T[:, 2, 3] = self.center[2]
+        T[:, 3, 3] = 1.0
+        return T
 
     def pose(self, t) -> np.ndarray:
         """4x4 homogeneous flange pose at ``t``."""

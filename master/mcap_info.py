@@ -121,11 +121,13 @@ def _read_unit_channels(path: Path, choose) -> list[UnitChannel | None]:
         typed = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()
                  if c.topic in topics and not _only_float64(summary.schemas[c.schema_id])}
         times: dict[str, list[int]] = {t: [] for t in topics}
+        epochs = {c.topic: int(c.metadata.get("log_epoch_ns", 0))  # simulated time from 0
+                  for c in summary.channels.values()}
         rows: dict[str, list] = {t: [] for t in topics}
         for _, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
             if message.data[:4] != CDR_HEADER:
                 raise McapReadError(f"{path}: {channel.topic}: unexpected encoding header")
-            times[channel.topic].append(message.log_time)
+            times[channel.topic].append(message.log_time - epochs[channel.topic])
             rows[channel.topic].append(message.data if channel.topic in typed else
                                        np.frombuffer(message.data, dtype="<f8", offset=4))
     read = {t: _typed_channel(fields[t], typed[t], times[t], rows[t]) if t in typed else

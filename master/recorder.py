@@ -7,7 +7,8 @@
   a unit with Real outputs only is a 4-byte header plus the doubles, so recording at 10 kHz
   stays cheap.
 - ``/log``: the FMUs' log messages (rcl_interfaces/msg/Log), written when the run ends.
-- log_time = publish_time = simulated time in ns from 0.
+- log_time = publish_time = simulated time in ns from 0, or from a given epoch (then every
+  channel's metadata has ``log_epoch_ns``).
 - Metadata: the resolved scenario, FMU GUIDs and hashes, versions, wall-clock start, and at the
   end the run's status, reason and timings. The scenario YAML is attached.
 - Written to ``<file>.part`` and renamed when finished, also when the run fails: a failed or
@@ -36,6 +37,7 @@ from master.fmu import STATUS_NAMES
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
 
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
+ZSTD_LEVEL = -3  # of the chunks (see on_start)
 LOG_TOPIC = "/log"
 LOG_SCHEMA = """\
 builtin_interfaces/Time stamp
@@ -215,11 +217,14 @@ class McapRecorder:
     """Observer that writes every unit's outputs to an MCAP file (claimed at creation)."""
 
     def __init__(self, path: str | Path, decimation: dict[str, int] | None = None,
-                 extra_channels=None):
+                 extra_channels=None, mirror=None, log_epoch_ns: int = 0):
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".part")
         self.decimation = decimation or {}
         self.extra = extra_channels  # e.g. viewer channels: an object with on_start/on_output
+        self.mirror = mirror  # wraps the writer: also sends every record elsewhere (--live)
+        self._events = None  # /events: changes applied while running (master.steering)
+        self.log_epoch_ns = int(log_epoch_ns)  # log times = this + simulated time
         self._stream = None
         self._writer: McapWriter | None = None
         self._channels: dict[str, tuple[int, ChannelLayout]] = {}
@@ -251,8 +256,14 @@ class McapRecorder:
     # ---- observer interface ---------------------------------------------------------------
 
     def on_start(self, sim) -> None:
-        self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20)
-        self._writer.start(profile="", library="robot-cosim master")
+        # zstd's fast level -3: simulated doubles barely compress (paper_ctc_model's 5.4 MB of
+        # messages: 3.57 MB at zstd's default level 3, 3.77 MB at -3), and -3 takes a quarter
+        # of level 3's time, which on a busy machine comes out of the stepping loop's
+        self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20,
+                                  time_offset_ns=self.log_epoch_ns, zstd_level=ZSTD_LEVEL)
+        self._writer.start(profile="ros2", library="robot-cosim master")  # ROS 2 tools read it
+        if self.mirror is not None:
+            self._writer = self.mirror(self._writer)
         scenario = sim.system.scenario
         self._write_start_metadata(sim)
         self._writer.add_attachment(create_time=time.time_ns(), log_time=0,
@@ -408,10 +419,20 @@ class McapRecorder:
     def on_progress(self, t_ns: int) -> None:
         pass
 
+    def on_change(self, t_ns: int, unit: str, var: str, value) -> None:
+        from master.steering import EventsChannel
+
+        if self._events is None:
+            self._events = EventsChannel(self._writer)
+        self._events.write(t_ns, unit, var, value)
+        self.messages += 1
+
     def on_finish(self, sim, error: BaseException | None) -> None:
         if self._writer is None:
             return
         self._write_logs()
+        for name, notes in getattr(sim, "notes", {}).items():  # e.g. realtime statistics
+            self._writer.add_metadata(name, notes)
         timing = sim.timing
         status = {"status": "ok" if error is None else "failed",
                   "reason": "" if error is None else str(error),
