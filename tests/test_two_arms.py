@@ -66,12 +66,13 @@ def test_both_robots_are_in_the_viewer(recordings):
         urdf = two[f"/{arm}/robot_description"][0][1].data
         joints = [j for j in urdf_joints(urdf) if j.type == "revolute"]
         # every moving URDF joint's child has a transform from the same parent on /tf
-        assert all(frames[j.child].parent_frame_id == j.parent for j in joints)
+        assert all(frames[j.child].header.frame_id == j.parent for j in joints)
         assert {j.child for j in joints} == {f"{arm}/link{k}" for k in range(1, 7)}
-        base = frames[f"{arm}/base_link"]
-        assert base.parent_frame_id == "world"
-        assert (base.translation.x, base.translation.y, base.translation.z) == (0.0, y, 0.0)
-        rotation = [base.rotation.x, base.rotation.y, base.rotation.z, base.rotation.w]
+        base = frames[f"{arm}/base_link"]  # a geometry_msgs/TransformStamped
+        assert base.header.frame_id == "world"
+        shift, turn = base.transform.translation, base.transform.rotation
+        assert (shift.x, shift.y, shift.z) == (0.0, y, 0.0)
+        rotation = [turn.x, turn.y, turn.z, turn.w]
         assert np.allclose(rotation, [0, 0, math.sin(yaw / 2), math.cos(yaw / 2)], atol=1e-15)
         states = two[f"/{arm}/joint_states"]
         assert list(states[0][1].name) == [j.name for j in joints]
