@@ -16,6 +16,7 @@ TINY = {
     "bench_drivetrain.py": ["--steps", "5", "--repeats", "1"],
     "bench_dynamics.py": ["--calls", "5", "--repeats", "1"],
     "bench_kinematics.py": ["--repeat", "1", "--samples", "5", "--circle-samples", "11"],
+    "bench_peers.py": ["--repeats", "1", "--stop-time", "0.01", "--engines", "twin,twin-loop"],
     "bench_pmsm.py": ["--duration", "0.002", "--repeats", "1"],
     "bench_recording.py": ["--messages", "50", "--repeats", "1"],
     "bench_sweep.py": ["--variants", "2", "--stop-time", "0.002", "--repeats", "1",
