@@ -20,6 +20,7 @@ from cosim.control import (FRICTION_FEEDFORWARD, MODES, ControllerModel, Differe
                            Encoder, Gains, computed_torque, id_feedforward, pd_gravity)
 from cosim.friction import MODELS
 from cosim.robot import Friction, RobotFileError, load_robot
+from cosim.excitation import HARMONICS, FourierSeries
 from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
 from fmu_sources.build import UnitSpec, default_robot_file
 from fmu_sources.pinocchio_common.model_arrays import model_arrays
@@ -27,7 +28,7 @@ from fmu_sources.slave import FmuError, Slave
 from fmu_sources.variables import Capabilities, Table, Var, vector
 
 N = 6
-TRAJECTORIES = ("joint", "circle", "hold")
+TRAJECTORIES = ("joint", "circle", "hold", "fourier")
 VELOCITY_SOURCES = ("encoder_difference", "measured")
 KERNEL = "controller_kernel.so"  # the compiled sample in resources/
 KERNEL_SOURCE = "controller_kernel/controller.cpp"
@@ -46,7 +47,7 @@ def _variables() -> list[Var]:
             description=f"control law: {', '.join(MODES)}"),
         Var("trajectory", "parameter", "fixed", type="String", start="joint",
             description="reference: joint (Eq. 23), circle (Eqs. 3-4 via closed-form IK), "
-                        "hold (theta0)"),
+                        "hold (theta0), fourier (excitation series from theta0, at rest)"),
         Var("sample_time", "parameter", "fixed", start=1e-3, unit="s",
             description="controller sample period"),
         Var("encoder_bits", "parameter", "fixed", type="Integer",
@@ -83,6 +84,13 @@ def _variables() -> list[Var]:
         *vector("thetar", N, "parameter", variability="fixed",
                 start=list(np.deg2rad(ctc["thetar_deg"])), unit="rad",
                 description="Eq. 23 displacement (Eq. 35 defaults)"),
+        Var("fourier_frequency", "parameter", "fixed", start=0.1, unit="Hz",
+            description="fourier: base frequency w_f / (2 pi) of the excitation series"),
+        *vector("fourier_a", N * HARMONICS, "parameter", variability="fixed", start=0.0,
+                unit="rad/s", description="fourier: cosine coefficients of qd, joint-major "
+                                          "(joint i harmonic l at (i-1)*5 + l)"),
+        *vector("fourier_b", N * HARMONICS, "parameter", variability="fixed", start=0.0,
+                unit="rad/s", description="fourier: sine coefficients of qd, joint-major"),
         Var("T_motion", "parameter", "fixed", start=float(ctc["T"]), unit="s",
             description="Eq. 23 / Eq. 3 motion time"),
         *vector("circle_center", 3, "parameter", variability="fixed",
@@ -130,7 +138,8 @@ class Kernel:
     parameters and slots are laid out as the enums there (checked by count and version)."""
 
     ABI_VERSION = 1
-    REFERENCES = {"joint": 0, "hold": 1, "circle": 2}  # circle: q_d, qd_d, qdd_d given
+    # circle and fourier: q_d, qd_d, qdd_d computed here and given to the kernel
+    REFERENCES = {"joint": 0, "hold": 1, "circle": 2, "fourier": 2}
     SLOTS = ("q_meas", "qd_meas", "kp", "kd", "tau_m_ref", "tau_ref", "q_ref", "qd_ref",
              "qdd_ref", "err", "qd_est")
 
@@ -236,6 +245,8 @@ class ControllerSlave(Slave):
         if self.trajectory == "hold":
             zero = np.zeros(N)
             return lambda t: (theta0, zero, zero)
+        if self.trajectory == "fourier":
+            return self._fourier_series(theta0)
         circle = Circle(self.view("circle_center").copy(), self.real("circle_radius"),
                         self.view("circle_zyz").copy(), T)
         branch = self.param("ik_branch")
@@ -248,9 +259,26 @@ class ControllerSlave(Slave):
             raise FmuError(f"{self.instance_name}: {exc}") from None
         return reference
 
+    def _fourier_series(self, theta0: np.ndarray) -> FourierSeries:
+        """The excitation series of the parameters, written so that it starts at rest at theta0
+        (cosim.excitation: the first harmonic is the one the coefficients' sums fix)."""
+        f = self.real("fourier_frequency")
+        if not f > 0:
+            raise FmuError(f"{self.instance_name}: fourier_frequency must be > 0 Hz, got {f}")
+        a = self.view("fourier_a").reshape(N, HARMONICS).copy()
+        b = self.view("fourier_b").reshape(N, HARMONICS).copy()
+        l = np.arange(1, HARMONICS + 1)
+        for name, residue in (("fourier_a", a.sum(axis=1)), ("fourier_b", (l * b).sum(axis=1))):
+            bad = np.flatnonzero(np.abs(residue) > 1e-9)
+            if bad.size:
+                raise FmuError(f"{self.instance_name}: {name} of joint {bad[0] + 1} does not "
+                               f"start at rest (sum {'' if name == 'fourier_a' else 'l * '}"
+                               f"{name[-1]}_l = {residue[bad[0]]:.3g}, expected 0)")
+        return FourierSeries(2.0 * np.pi * f, theta0, a, b)
+
     def _sample_compiled(self, t: float) -> None:
         """:meth:`_sample` in one call of the compiled kernel (the circle's IK stays here)."""
-        if self.trajectory == "circle":
+        if self.trajectory in ("circle", "fourier"):
             try:
                 self.view("q_ref")[:], self.view("qd_ref")[:], self.view("qdd_ref")[:] = \
                     self.reference(t)

@@ -29,7 +29,7 @@ from cosim.app import locations
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # modules with add_commands(subparsers)
 EXTENSIONS: tuple[str, ...] = ("cosim.app.replay_cli", "cosim.app.sweep_cli",
-                               "cosim.app.verify_cli")
+                               "cosim.app.verify_cli", "cosim.app.calibration_cli")
 SUMMARY_SIGNALS = ("err", "e_dc")  # the controller's tracking error, the drives' DC energy
 EXAMPLES = {  # of the master's commands
     "run": "cosim run paper_ctc_twin --stop-time 0.5 --set controller.kp=200 -o runs/stiff.mcap",

@@ -1,0 +1,139 @@
+"""What a robot logs, as the identification needs it: joint angles from the encoders and the
+joint torque the motors deliver, both from a recording of the project's MCAP contract.
+
+- **Positions**: the motor encoders' angle ``theta_m`` (the drivetrain's output, quantised here
+  to the robot file's ``2**encoder_bits`` counts per revolution, as the encoder delivers it),
+  joint side ``q = theta_m / n``; without a ``theta_m`` channel, a channel's ``q`` (an imported
+  log's joint encoders) as recorded.
+- **Torque**: the motor currents ``i_q`` times the torque constant ``k_t = 1.5 p psi`` of the
+  motor data, else the drives' torque estimate ``tau_m``; joint side ``tau = eta n tau_m``
+  (Eq. 27). Else a channel's joint torque ``tau_j`` (an imported log's efforts) as recorded.
+
+Never the plant's internal states (link speeds, accelerations, the friction torque).
+:func:`prepare` filters both with the same zero-phase low-pass (so the filter delays neither
+against the other), differentiates the angles twice and thins the samples to the filter's
+band.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+N = 6
+
+
+class MeasurementError(ValueError):
+    """A recording that does not hold what identification needs."""
+
+
+@dataclass(frozen=True)
+class Measurements:
+    t: np.ndarray  # (T,) s, uniform
+    q: np.ndarray  # (T, 6) rad, joint side, as the encoders give it
+    tau: np.ndarray  # (T, 6) N*m, joint side torque the motors deliver through the gears
+    sources: dict  # what each came from, for the report
+
+
+TORQUE_LAG_PERIODS = 0.5  # of a sample period: see _aligned
+
+
+def quantise(theta_m: np.ndarray, bits: int) -> np.ndarray:
+    """A motor angle as an encoder of ``2**bits`` counts per revolution reports it."""
+    if bits <= 0:
+        return theta_m
+    step = 2.0 * np.pi / 2**bits
+    return np.round(theta_m / step) * step
+
+
+def load_measurements(path: str | Path, robot) -> Measurements:
+    """Encoder angles and motor torque of a recording (see the module docstring)."""
+    from master.mcap_info import find_unit_channels
+
+    encoder, joint, current, torque, effort = find_unit_channels(
+        path, ("theta_m",), ("q",), ("i_q",), ("tau_m",), ("tau_j",))
+    sources = {}
+    if encoder is not None:
+        t, q = encoder[0], quantise(encoder[1]["theta_m"], robot.drive.encoder_bits) \
+            / robot.gear_ratio
+        sources["q"] = f"theta_m / n, quantised to 2**{robot.drive.encoder_bits} counts/rev"
+    elif joint is not None:
+        t, q = joint[0], joint[1]["q"]
+        sources["q"] = "q as recorded"
+    else:
+        raise MeasurementError(f"{path}: no encoder angles (a channel with theta_m or q)")
+    if current is not None:
+        t_tau = current[0]
+        tau = current[1]["i_q"] * robot.motors.k_t * robot.gear_ratio * robot.gear_efficiency
+        sources["tau"] = "i_q * k_t * n * eta (motor currents)"
+    elif torque is not None:
+        t_tau = torque[0]
+        tau = torque[1]["tau_m"] * robot.gear_ratio * robot.gear_efficiency
+        sources["tau"] = "tau_m * n * eta (drive torque estimate)"
+    elif effort is not None:
+        t_tau, tau = effort[0], effort[1]["tau_j"]
+        sources["tau"] = "tau_j as recorded"
+    else:
+        raise MeasurementError(f"{path}: no motor currents or torques (a channel with i_q, "
+                               "tau_m or tau_j)")
+    return _aligned(path, t, np.asarray(q, float), t_tau, np.asarray(tau, float), sources)
+
+
+def _aligned(path, t, q, t_tau, tau, sources) -> Measurements:
+    for name, x in (("angles", q), ("torques", tau)):
+        if x.ndim != 2 or x.shape[1] != N:
+            raise MeasurementError(f"{path}: expected 6 joint {name}, got shape {x.shape}")
+    # a torque sample stands for the period that ends at its time (the drives step before the
+    # mechanics, which hold it over that period): it is read half a period earlier
+    if len(t_tau) > 1:
+        t_tau = t_tau - TORQUE_LAG_PERIODS * float(np.mean(np.diff(t_tau)))
+    tau = np.column_stack([np.interp(t, t_tau, tau[:, j]) for j in range(N)])
+    dt = np.diff(t)
+    if len(t) < 100:
+        raise MeasurementError(f"{path}: {len(t)} samples; identification needs >= 100")
+    if np.ptp(dt) > 1e-6 * dt.mean():
+        raise MeasurementError(f"{path}: the samples are not evenly spaced (steps "
+                               f"{dt.min():.6g} .. {dt.max():.6g} s)")
+    return Measurements(t, q, tau, sources)
+
+
+@dataclass(frozen=True)
+class Samples:
+    """The filtered, differentiated and thinned data the estimate uses."""
+
+    t: np.ndarray  # (K,)
+    q: np.ndarray  # (K, 6)
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+
+
+CUTOFF_HZ = 100.0  # low-pass of angles and torques (the encoders resolve qdd far beyond)
+FILTER_ORDER = 4  # Butterworth, run forwards and backwards (zero phase, order 8 in effect)
+EDGE_S = 0.25  # dropped at both ends, where the filter has no data on one side
+
+
+def prepare(m: Measurements, cutoff_hz: float = CUTOFF_HZ) -> Samples:
+    """Zero-phase Butterworth low-pass of q and tau (the same filter, so that the equation
+    tau = Y(q, qd, qdd) beta holds between the filtered signals for the linear terms),
+    central differences for qd and qdd, then every k-th sample so that the rate is ~4x the
+    cut-off (neighbouring samples are then nearly uncorrelated, which the standard deviations
+    of the least squares assume)."""
+    from scipy.signal import butter, sosfiltfilt
+
+    dt = float(np.mean(np.diff(m.t)))
+    nyquist = 0.5 / dt
+    if cutoff_hz >= nyquist:
+        raise MeasurementError(f"cut-off {cutoff_hz} Hz is above the Nyquist frequency "
+                               f"{nyquist:.6g} Hz of the data")
+    sos = butter(FILTER_ORDER, cutoff_hz / nyquist, output="sos")
+    q = sosfiltfilt(sos, m.q, axis=0)
+    tau = sosfiltfilt(sos, m.tau, axis=0)
+    qd = np.gradient(q, dt, axis=0)
+    qdd = np.gradient(qd, dt, axis=0)
+    edge = int(np.ceil(EDGE_S / dt))
+    step = max(1, int(round(1.0 / (4.0 * cutoff_hz * dt))))
+    keep = slice(edge, len(m.t) - edge, step)
+    return Samples(m.t[keep], q[keep], qd[keep], qdd[keep], tau[keep])

@@ -1,0 +1,142 @@
+"""Identification on ground truth (issue 12's acceptance): a "true" robot that differs from
+the shipped file (masses, centres of mass and inertias by up to 20 % and 1 cm, per-joint
+friction unlike the shipped values) runs the twin_excitation scenario on the full twin
+(encoder quantisation, averaged drives); `cosim identify`'s estimate from the recording's
+encoder angles and motor currents alone is held against the truth:
+
+- the joint torque the identified robot predicts on 300 random states that the excitation
+  never visited, within 3 % RMS per joint of the true robot's;
+- Coulomb and breakaway torques within 5 %, viscous coefficients within 0.002 N m s/rad;
+- with 1 % current noise, the true base parameters within three reported standard deviations;
+- the shipped robot's run gives the shipped values back (same bounds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ruamel.yaml import YAML
+
+from cosim.app.locations import SCENARIO_DIR, build_stale_fmus, fmu_search
+from cosim.friction import friction_torque
+from cosim.identification.data import Measurements, load_measurements
+from cosim.identification.identify import identify
+from cosim.identification.regressor import inverse_dynamics
+from cosim.robot import default_robot_path, load_robot
+from master.run import run_scenario
+
+SCENARIO = SCENARIO_DIR / "twin_excitation.yaml"
+TRUE_FRICTION = {  # per joint, unlike the shipped 10 / 13 N m, 0.1 rad/s, 0.001 N m s/rad
+    "coulomb_torque": [8.0, 12.0, 6.0, 3.0, 2.5, 1.5],
+    "breakaway_torque": [10.0, 15.0, 8.0, 4.0, 3.5, 2.0],
+    "breakaway_velocity": [0.08, 0.12, 0.1, 0.06, 0.09, 0.15],
+    "viscous_coefficient": [0.05, 0.08, 0.04, 0.02, 0.015, 0.01],
+}
+DRIVETRAIN_KEYS = {"coulomb_torque": "T_C", "breakaway_torque": "T_brk",
+                   "breakaway_velocity": "w_brk", "viscous_coefficient": "f_v"}
+
+
+def _true_robot_file(path: Path) -> Path:
+    """The shipped file with each link's mass and inertia tensor scaled by 0.8..1.2 and its
+    CoM moved by up to 1 cm per axis (seeded), and TRUE_FRICTION."""
+    yaml = YAML()
+    doc = yaml.load(default_robot_path().read_text())
+    rng = np.random.default_rng(12)
+    for link in doc["inertial"]:
+        link["mass"] = float(link["mass"] * rng.uniform(0.8, 1.2))
+        link["com"] = [float(c + rng.uniform(-0.01, 0.01)) for c in link["com"]]
+        scale = rng.uniform(0.8, 1.2)
+        link["inertia"] = [[float(v * scale) for v in row] for row in link["inertia"]]
+    doc["name"] = "at_00011_true"
+    for key, values in TRUE_FRICTION.items():
+        doc["friction"][key] = values
+    with open(path, "w") as handle:
+        yaml.dump(doc, handle)
+    return path
+
+
+def _excitation_run(robot_file: Path | None, out: Path) -> Path:
+    build_stale_fmus()
+    overrides = []
+    if robot_file is not None:
+        robot = load_robot(robot_file)
+        overrides.append(f"mechanics.robot_file={robot_file}")
+        fr = robot.friction
+        for name, values in (("T_C", fr.T_C), ("T_brk", fr.T_brk), ("w_brk", fr.w_brk),
+                             ("f_v", fr.f_v)):
+            overrides.append(f"drivetrain.{name}=[{', '.join(repr(float(v)) for v in values)}]")
+    summary = run_scenario(SCENARIO, out, overrides=overrides, fmu_search=fmu_search(),
+                           progress=False)
+    assert summary.status == "ok", summary
+    return out
+
+
+@pytest.fixture(scope="module")
+def true_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("identify")
+    robot_file = _true_robot_file(folder / "true_robot.yaml")
+    return load_robot(robot_file), _excitation_run(robot_file, folder / "true.mcap")
+
+
+@pytest.fixture(scope="module")
+def shipped_run(tmp_path_factory):
+    return load_robot(), _excitation_run(None, tmp_path_factory.mktemp("shipped") / "run.mcap")
+
+
+def _random_states(robot, count=300, seed=7):
+    """States over the whole joint range, speeds to 2 rad/s, accelerations to 10 rad/s^2: the
+    excitation keeps 10 degrees from every limit, stays below 4..10 rad/s^2, and passes any
+    one point of its 12-dimensional (q, qd) space essentially never."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(robot.q_lower, robot.q_upper, size=(count, 6))
+    qd = rng.uniform(-2.0, 2.0, size=(count, 6))
+    qdd = rng.uniform(-10.0, 10.0, size=(count, 6))
+    return q, qd, qdd
+
+
+def _joint_torque(robot, q, qd, qdd):
+    """What the joint needs: links and rotors (M(q) qdd + c + g + J_m n^2 qdd) and friction."""
+    return inverse_dynamics(robot, q, qd, qdd) + friction_torque(robot.friction, qd)[0]
+
+
+def _check_against(truth, identified):
+    q, qd, qdd = _random_states(truth)
+    tau_true = _joint_torque(truth, q, qd, qdd)
+    tau_id = _joint_torque(identified.robot, q, qd, qdd)
+    relative = np.sqrt(np.mean((tau_id - tau_true) ** 2, axis=0)) / \
+        np.sqrt(np.mean(tau_true**2, axis=0))
+    assert np.all(relative < 0.03), relative
+    fr, ft = identified.robot.friction, truth.friction
+    assert np.all(np.abs(fr.T_C - ft.T_C) < 0.05 * ft.T_C), (fr.T_C, ft.T_C)
+    assert np.all(np.abs(fr.T_brk - ft.T_brk) < 0.05 * ft.T_brk), (fr.T_brk, ft.T_brk)
+    assert np.all(np.abs(fr.f_v - ft.f_v) < 0.002), (fr.f_v, ft.f_v)
+    return relative
+
+
+def test_identifies_the_true_robot(true_run):
+    truth, run = true_run
+    prior = load_robot()  # the identification starts from the shipped file
+    identified = identify(load_measurements(run, prior), prior)
+    _check_against(truth, identified)
+
+
+def test_three_sigma_with_one_percent_current_noise(true_run):
+    truth, run = true_run
+    prior = load_robot()
+    clean = load_measurements(run, prior)
+    rng = np.random.default_rng(3)
+    rms = np.sqrt(np.mean(clean.tau**2, axis=0))  # 1 % of each joint's RMS current
+    noisy = replace(clean, tau=clean.tau + rng.normal(0.0, 0.01, clean.tau.shape) * rms)
+    identified = identify(noisy, prior)
+    beta_true = identified.base.of_robot(truth)
+    z = (identified.estimate.beta - beta_true) / identified.estimate.beta_std
+    assert np.all(np.abs(z) < 3.0), z
+
+
+def test_shipped_robot_gives_the_shipped_values_back(shipped_run):
+    shipped, run = shipped_run
+    identified = identify(load_measurements(run, shipped), shipped)
+    _check_against(shipped, identified)
