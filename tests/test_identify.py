@@ -22,7 +22,7 @@ from ruamel.yaml import YAML
 
 from cosim.app.locations import SCENARIO_DIR, build_stale_fmus, fmu_search
 from cosim.friction import friction_torque
-from cosim.identification.data import Measurements, load_measurements
+from cosim.identification.data import load_measurements
 from cosim.identification.identify import identify
 from cosim.identification.regressor import inverse_dynamics
 from cosim.robot import default_robot_path, load_robot
@@ -70,7 +70,7 @@ def _excitation_run(robot_file: Path | None, out: Path) -> Path:
             overrides.append(f"drivetrain.{name}=[{', '.join(repr(float(v)) for v in values)}]")
     summary = run_scenario(SCENARIO, out, overrides=overrides, fmu_search=fmu_search(),
                            progress=False)
-    assert summary.status == "ok", summary
+    assert summary.error is None, summary.error
     return out
 
 
@@ -102,25 +102,49 @@ def _joint_torque(robot, q, qd, qdd):
     return inverse_dynamics(robot, q, qd, qdd) + friction_torque(robot.friction, qd)[0]
 
 
-def _check_against(truth, identified):
+def _torque_error(truth, identified) -> np.ndarray:
+    """RMS per joint of the identified robot's joint torque minus the true robot's on the
+    random states, relative to the true torque's RMS."""
     q, qd, qdd = _random_states(truth)
     tau_true = _joint_torque(truth, q, qd, qdd)
     tau_id = _joint_torque(identified.robot, q, qd, qdd)
-    relative = np.sqrt(np.mean((tau_id - tau_true) ** 2, axis=0)) / \
+    return np.sqrt(np.mean((tau_id - tau_true) ** 2, axis=0)) / \
         np.sqrt(np.mean(tau_true**2, axis=0))
+
+
+@pytest.fixture(scope="module")
+def identified_true(true_run):
+    truth, run = true_run
+    prior = load_robot()  # the identification starts from the shipped file
+    return truth, identify(load_measurements(run, prior), prior)
+
+
+@pytest.fixture(scope="module")
+def identified_shipped(shipped_run):
+    shipped, run = shipped_run
+    return shipped, identify(load_measurements(run, shipped), shipped)
+
+
+@pytest.mark.parametrize("case", ["identified_true", "identified_shipped"])
+def test_predicted_joint_torque_within_3_percent(case, request):
+    truth, identified = request.getfixturevalue(case)
+    relative = _torque_error(truth, identified)
     assert np.all(relative < 0.03), relative
+
+
+@pytest.mark.parametrize("case", ["identified_true", "identified_shipped"])
+def test_coulomb_and_breakaway_within_5_percent(case, request):
+    truth, identified = request.getfixturevalue(case)
     fr, ft = identified.robot.friction, truth.friction
     assert np.all(np.abs(fr.T_C - ft.T_C) < 0.05 * ft.T_C), (fr.T_C, ft.T_C)
     assert np.all(np.abs(fr.T_brk - ft.T_brk) < 0.05 * ft.T_brk), (fr.T_brk, ft.T_brk)
-    assert np.all(np.abs(fr.f_v - ft.f_v) < 0.002), (fr.f_v, ft.f_v)
-    return relative
 
 
-def test_identifies_the_true_robot(true_run):
-    truth, run = true_run
-    prior = load_robot()  # the identification starts from the shipped file
-    identified = identify(load_measurements(run, prior), prior)
-    _check_against(truth, identified)
+@pytest.mark.parametrize("case", ["identified_true", "identified_shipped"])
+def test_viscous_within_0_002(case, request):
+    truth, identified = request.getfixturevalue(case)
+    fr, ft = identified.robot.friction, truth.friction
+    assert np.all(np.abs(fr.f_v - ft.f_v) < 0.002), fr.f_v - ft.f_v
 
 
 def test_three_sigma_with_one_percent_current_noise(true_run):
@@ -136,7 +160,19 @@ def test_three_sigma_with_one_percent_current_noise(true_run):
     assert np.all(np.abs(z) < 3.0), z
 
 
-def test_shipped_robot_gives_the_shipped_values_back(shipped_run):
-    shipped, run = shipped_run
-    identified = identify(load_measurements(run, shipped), shipped)
-    _check_against(shipped, identified)
+def test_written_file_loads_and_reproduces_the_estimate(identified_true, tmp_path):
+    """The robot file written is valid (load_robot's checks: positive masses, positive
+    definite tensors meeting the triangle inequality, friction lists of six) and its links
+    give back the identified base parameters."""
+    from cosim.identification.identify import write_robot_file
+    from cosim.identification.regressor import BaseParameters
+
+    _, identified = identified_true
+    out = tmp_path / "robot_identified.yaml"
+    write_robot_file(identified, default_robot_path(), out, "test")
+    robot = load_robot(out)
+    beta = BaseParameters.of(robot).E @ __import__(
+        "cosim.identification.regressor", fromlist=["x"]).inertial_parameters(robot)
+    e = identified.estimate
+    assert np.all(np.abs(beta - e.beta) < 3 * e.beta_std + 1e-6 * np.abs(e.beta))
+    assert np.allclose(robot.friction.T_C, identified.robot.friction.T_C, rtol=1e-6)

@@ -25,7 +25,7 @@ from cosim.identification.regressor import PARAMS_PER_LINK
 N = 6
 _LOWER = np.tril_indices(4)
 _DIAG = np.array([i == j for i, j in zip(*_LOWER)])
-PRIOR_WEIGHT = 1e-3  # of the prior's pull against the base parameters' fit
+PRIOR_WEIGHT = 3e-2  # of the prior's pull (relative) against the base parameters' fit (in std)
 MAX_EVALUATIONS = 300  # of the fit (each one costs a numerical Jacobian of 60 columns)
 
 

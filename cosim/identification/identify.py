@@ -36,7 +36,8 @@ def identify(measurements: Measurements, prior: Robot) -> Identified:
     est = estimate(prior, base, samples)
     phi_prior = inertial_parameters(prior)
     phi = consistent_parameters(base.E, est.beta, est.beta_std, phi_prior)
-    assert is_consistent(phi)
+    if not is_consistent(phi):
+        raise ValueError("no physically consistent set of link inertials found")
     links = tuple(_inertial(phi[k * PARAMS_PER_LINK:(k + 1) * PARAMS_PER_LINK]) for k in range(N))
     T_C = np.maximum(est.T_C, 0.0)
     friction = Friction("stribeck", np.maximum(est.T_brk, T_C), est.w_brk, T_C,

@@ -1,6 +1,9 @@
 # An identification experiment on the full twin: the controller tracks a finite Fourier series
 # per joint (base frequency 0.1 Hz, five harmonics, starting at rest at q = 0) under computed
-# torque, for two periods. The coefficients come from cosim.excitation.design_excitation on the
+# torque, for two periods. The wrist's gains are raised (its friction is large against its
+# inertia), friction is fed forward at the reference speed (at the measured speed it pushes a
+# moving wrist on), and the mechanics take five sub-steps per step through the wrist's
+# stick-slip. The coefficients come from cosim.excitation.design_excitation on the
 # shipped robot file (seed 0): every joint stays inside its joint limits less 10 degrees, a
 # quarter of its motor's top speed, the accelerations of cosim.excitation.QDD_MAX and 70 % of
 # its peak torque; the condition number of the base regressor over a period is 23.3
@@ -18,7 +21,9 @@ units:
       trajectory: fourier
       sample_time: 1.0e-3
       model_friction: coulomb_viscous
-      friction_feedforward: measured
+      friction_feedforward: reference
+      kp: [100, 100, 100, 2500, 2500, 2500]
+      kd: [20, 20, 20, 100, 100, 100]
       theta0: [0, 0, 0, 0, 0, 0]
       fourier_frequency: 0.1
       fourier_a: [-0.2683, 0.0332, -0.1991, 0.4074, 0.0268, 0.4064, -0.1995, -0.0749, -0.1421,
@@ -40,7 +45,7 @@ units:
   mechanics:
     fmu: mechanics.fmu
     step: 1.0e-3
-    parameters: {armature: true}
+    parameters: {armature: true, substeps: 5}
     inputs: {f_ext: [0, 0, 0, 0, 0, 0]}
 connections:
   - mechanics.q -> controller.q_meas
