@@ -85,7 +85,9 @@ def write_robot_file(identified: Identified, prior_path: Path, out: Path, note: 
     doc["name"] = f"{doc['name']}_identified"
     doc["inertial"] = links
     if "payload" in doc:
-        doc["payload"] = {"mass": 0.0, "com": row([0, 0, 0]), "inertia": row([row([0] * 3)] * 3)}
+        zero = CommentedSeq([row([0, 0, 0]) for _ in range(3)])
+        zero.fa.set_flow_style()
+        doc["payload"] = {"mass": 0.0, "com": row([0, 0, 0]), "inertia": zero}
     fr = robot.friction
     friction = CommentedMap()
     friction["model"] = "stribeck"
