@@ -22,7 +22,7 @@ from ruamel.yaml import YAML
 
 from cosim.app.locations import SCENARIO_DIR, build_stale_fmus, fmu_search
 from cosim.friction import friction_torque
-from cosim.identification.data import load_measurements
+from cosim.app.identify_report import load_measurements
 from cosim.identification.identify import identify
 from cosim.identification.regressor import inverse_dynamics
 from cosim.robot import default_robot_path, load_robot

@@ -61,7 +61,8 @@ def _identify(args) -> int:
     from master.mcap_info import McapReadError
 
     from cosim.app.identify_report import report_json, report_lines, torque_figure
-    from cosim.identification.data import MeasurementError, load_measurements
+    from cosim.app.identify_report import load_measurements
+    from cosim.identification.data import MeasurementError
     from cosim.identification.identify import identify, write_robot_file
     from cosim.robot import default_robot_path, load_robot
 

@@ -8,6 +8,16 @@ from pathlib import Path
 import numpy as np
 
 
+def load_measurements(path, robot):
+    """The encoder angles and motor torques of a recording (cosim.identification.data)."""
+    from master.mcap_info import find_unit_channels
+
+    from cosim.identification.data import measurements_of
+
+    channels = find_unit_channels(path, ("theta_m",), ("q",), ("i_q",), ("tau_m",), ("tau_j",))
+    return measurements_of(path, robot, *channels)
+
+
 def report_lines(identified, sources: dict) -> list[str]:
     e = identified.estimate
     names = identified.base.names()

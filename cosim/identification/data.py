@@ -48,12 +48,11 @@ def quantise(theta_m: np.ndarray, bits: int) -> np.ndarray:
     return np.round(theta_m / step) * step
 
 
-def load_measurements(path: str | Path, robot) -> Measurements:
-    """Encoder angles and motor torque of a recording (see the module docstring)."""
-    from master.mcap_info import find_unit_channels
-
-    encoder, joint, current, torque, effort = find_unit_channels(
-        path, ("theta_m",), ("q",), ("i_q",), ("tau_m",), ("tau_j",))
+def measurements_of(path: str | Path, robot, encoder, joint, current, torque,
+                    effort) -> Measurements:
+    """Encoder angles and motor torque (see the module docstring) from a recording's unit
+    channels, each (times, arrays per field) or None: the first channel recording theta_m,
+    q, i_q, tau_m and tau_j (the application reads them: cosim.app.identify_report)."""
     sources = {}
     if encoder is not None:
         t, q = encoder[0], quantise(encoder[1]["theta_m"], robot.drive.encoder_bits) \
@@ -118,9 +117,9 @@ EDGE_S = 0.25  # dropped at both ends, where the filter has no data on one side
 def prepare(m: Measurements, cutoff_hz: float = CUTOFF_HZ) -> Samples:
     """Zero-phase Butterworth low-pass of q and tau (the same filter, so that the equation
     tau = Y(q, qd, qdd) beta holds between the filtered signals for the linear terms),
-    central differences for qd and qdd, then every k-th sample so that the rate is ~4x the
-    cut-off (neighbouring samples are then nearly uncorrelated, which the standard deviations
-    of the least squares assume)."""
+    central differences for qd and qdd, then every k-th sample so that the rate is twice the
+    cut-off (the filtered noise of neighbouring samples is then nearly uncorrelated, which the
+    standard deviations of the least squares assume)."""
     from scipy.signal import butter, sosfiltfilt
 
     dt = float(np.mean(np.diff(m.t)))
@@ -134,6 +133,6 @@ def prepare(m: Measurements, cutoff_hz: float = CUTOFF_HZ) -> Samples:
     qd = np.gradient(q, dt, axis=0)
     qdd = np.gradient(qd, dt, axis=0)
     edge = int(np.ceil(EDGE_S / dt))
-    step = max(1, int(round(1.0 / (4.0 * cutoff_hz * dt))))
+    step = max(1, int(round(1.0 / (2.0 * cutoff_hz * dt))))
     keep = slice(edge, len(m.t) - edge, step)
     return Samples(m.t[keep], q[keep], qd[keep], qdd[keep], tau[keep])
