@@ -196,7 +196,7 @@ def build_user_unit(path: Path, out_dir: Path) -> Path:
 # ---- the project's units -------------------------------------------------------------------
 
 UNIT_MODULES = ("fmu_sources.mechanics", "fmu_sources.drivetrain", "fmu_sources.drives",
-                "fmu_sources.controller", "fmu_sources.ideal_drives")
+                "fmu_sources.controller", "fmu_sources.ideal_drives", "fmu_sources.playback")
 
 
 def project_units() -> list[UnitSpec]:
