@@ -4,14 +4,19 @@ measured commands (docs/calibration.md, Playback).
 It reads a CSV table named by the parameter ``file`` - a ``time`` column (s, strictly
 increasing) and the six columns ``<signal>[1]`` .. ``<signal>[6]`` (``signal`` a parameter,
 default ``tau_m_ref``), as ``cosim export RUN.mcap --format csv`` writes a unit's table - and
-outputs them as ``y[1..6]`` at every communication point: held from the last sample at or
+outputs them as ``tau_m_ref[1..6]`` (the controller's command, so it takes the
+controller's place in a scenario) at every communication point: held from the last sample at or
 before the time (``interpolation = hold``) or linearly interpolated between samples
 (``linear``). A step that ends past the table's last time is an error naming both times.
+With ``file`` empty it plays the packaged table: the controller's ``tau_m_ref`` of a
+``paper_ctc_twin`` run (``cosim export runs/paper_ctc_twin.mcap --format csv --signals
+controller.tau_m_ref``), which the ``twin_replay`` scenario uses.
 """
 
 from __future__ import annotations
 
 import csv
+from pathlib import Path
 
 import numpy as np
 
@@ -21,17 +26,23 @@ from fmu_sources.variables import Capabilities, Table, Var, vector
 
 N = 6
 INTERPOLATIONS = ("hold", "linear")
+DEFAULT_TABLE = "table.csv"  # in resources/: the paper_ctc_twin run's controller.tau_m_ref
+DEFAULT_TABLE_SOURCE = Path(__file__).resolve().parent / "playback_data" / \
+    "paper_ctc_twin_tau_m_ref.csv"
 
 
 def _variables() -> list[Var]:
     return [
         Var("file", "parameter", "fixed", type="String", start="",
-            description="CSV table: a time column (s) and the columns <signal>[1..6]"),
+            description="CSV table: a time column (s) and the columns <signal>[1..6]; empty: "
+                        "the packaged one (the Figure 16 run's tau_m_ref)"),
         Var("signal", "parameter", "fixed", type="String", start="tau_m_ref",
             description="base name of the six columns played back"),
         Var("interpolation", "parameter", "fixed", type="String", start="hold",
             description="hold (last sample at or before t) or linear"),
-        *vector("y", N, "output", unit="1", description="the played-back signal at t"),
+        *vector("tau_m_ref", N, "output", unit="N.m",
+                description="the played-back motor torque command at t (the controller's "
+                            "output of the same name)"),
     ]
 
 
@@ -78,9 +89,8 @@ class PlaybackSlave(Slave):
         if self.interpolation not in INTERPOLATIONS:
             raise FmuError(f"{name}: unknown interpolation {self.interpolation!r}; expected "
                            f"one of {', '.join(INTERPOLATIONS)}")
-        if not self.param("file"):
-            raise FmuError(f"{name}: file: no table named (the parameter is empty)")
-        self.t, self.values = read_table(self.param("file"), self.param("signal"))
+        path = self.param("file") or str(self.resources / DEFAULT_TABLE)
+        self.t, self.values = read_table(path, self.param("signal"))
         self._publish(t)
 
     def value_at(self, t: float) -> np.ndarray:
@@ -93,7 +103,7 @@ class PlaybackSlave(Slave):
         return self.values[max(k, 0)]
 
     def _publish(self, t: float) -> None:
-        self.view("y")[:] = self.value_at(t)
+        self.view("tau_m_ref")[:] = self.value_at(t)
 
     def do_step(self, t: float, h: float) -> None:
         self._publish(t + h)
@@ -103,4 +113,5 @@ def unit_spec() -> UnitSpec:
     return UnitSpec(name="playback", table=TABLE, slave="fmu_sources.playback:PlaybackSlave",
                     description="recorded signals played back from a CSV table, held or "
                                 "linearly interpolated",
-                    default_step=1e-3, capabilities=Capabilities(can_handle_variable_step=True))
+                    default_step=1e-3, capabilities=Capabilities(can_handle_variable_step=True),
+                    resource_files={DEFAULT_TABLE: DEFAULT_TABLE_SOURCE})

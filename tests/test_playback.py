@@ -32,13 +32,13 @@ def test_values_at_fmpys_points(fmu, table, interpolation):
     path, t, values = table
     result = simulate_fmu(fmu, start_time=0.0, stop_time=0.95, output_interval=0.025,
                           start_values={"file": str(path), "interpolation": interpolation},
-                          output=[f"y[{k}]" for k in range(1, 7)])
+                          output=[f"tau_m_ref[{k}]" for k in range(1, 7)])
     for k in range(6):
         if interpolation == "linear":
             expected = np.interp(result["time"], t, values[:, k])
         else:
             expected = values[np.searchsorted(t, result["time"] + 1e-12, side="right") - 1, k]
-        assert np.max(np.abs(result[f"y[{k + 1}]"] - expected)) < 1e-12
+        assert np.max(np.abs(result[f"tau_m_ref[{k + 1}]"] - expected)) < 1e-12
 
 
 def test_past_the_end_is_an_error(fmu, table):
@@ -46,6 +46,26 @@ def test_past_the_end_is_an_error(fmu, table):
     said = []
     with pytest.raises(Exception, match="fmi2DoStep"):
         simulate_fmu(fmu, start_time=0.0, stop_time=1.5, output_interval=0.1,
-                     start_values={"file": str(path)}, output=["y[1]"],
+                     start_values={"file": str(path)}, output=["tau_m_ref[1]"],
                      logger=lambda *args: said.append(args[-1].decode()))
     assert any("t = 1.1 s is outside the table's 0 .. 1 s" in m for m in said), said
+
+
+def test_twin_replay_reproduces_the_recorded_run(fmu, tmp_path):
+    """The packaged table is a paper_ctc_twin run's controller.tau_m_ref: replayed in place of
+    the controller, the drives, drivetrain and mechanics see the same commands at the same
+    steps, so their recordings are the same numbers (cosim compare: zero difference)."""
+    from master.compare import compare_runs, read_run
+    from master.run import run_scenario
+
+    from cosim.app.locations import SCENARIO_DIR, fmu_search
+
+    runs = {}
+    for name in ("paper_ctc_twin", "twin_replay"):
+        runs[name] = tmp_path / f"{name}.mcap"
+        run_scenario(SCENARIO_DIR / f"{name}.yaml", runs[name], fmu_search=fmu_search(),
+                     progress=False)
+    result = compare_runs(read_run(runs["paper_ctc_twin"]), read_run(runs["twin_replay"]),
+                          ["mechanics.*", "drives.i_q", "drivetrain.tau_j"])
+    assert len(result.diffs) > 30
+    assert max(d.max_abs for d in result.diffs) == 0.0
