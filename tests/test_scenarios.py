@@ -55,7 +55,8 @@ def test_scenario_runs_and_records(runs, name):
     assert summary.error is None and summary.simulated_s == pytest.approx(0.03)
     channels, metadata, _, _ = read_summary(mcap)
     topics = {c.topic for c in channels}
-    assert {"/controller", "/drives", "/drivetrain", "/mechanics"} <= topics
+    assert {"/drives", "/drivetrain", "/mechanics"} <= topics
+    assert topics & {"/controller", "/playback"}  # the commands: a controller or a recording
     assert metadata["run"]["status"] == "ok"
 
 
