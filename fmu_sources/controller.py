@@ -328,8 +328,9 @@ class ControllerSlave(Slave):
 
     def native_step(self):
         """The compiled do_step for the front end (fmu_sources/slave.py), or None: without the
-        kernel, and for the circle, whose closed-form IK runs here at each sample."""
-        if not self.kernel or self.trajectory == "circle":
+        kernel, and for the circle and the Fourier series, whose references are computed here
+        at each sample (the circle's closed-form IK; cosim.excitation.FourierSeries)."""
+        if not self.kernel or self.trajectory in ("circle", "fourier"):
             return None
         return (*self.kernel.native_step(self.next_sample), self.kernel)
 
