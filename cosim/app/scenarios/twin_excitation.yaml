@@ -4,10 +4,10 @@
 # inertia), friction is fed forward at the reference speed (at the measured speed it pushes a
 # moving wrist on), and the mechanics take five sub-steps per step through the wrist's
 # stick-slip. The coefficients come from cosim.excitation.design_excitation on the
-# shipped robot file (seed 0): every joint stays inside its joint limits less 10 degrees, a
+# shipped robot file (seed 0, 60 iterations): every joint stays inside its joint limits less 10 degrees, a
 # quarter of its motor's top speed, the accelerations of cosim.excitation.QDD_MAX and 70 % of
 # its peak torque; the condition number of the base regressor over a period is 23.3
-# (`cosim excitation` reports both). `cosim identify runs/twin_excitation.mcap` identifies
+# (`cosim excitation`, 150 iterations, reaches 14.6 and writes such a scenario). `cosim identify runs/twin_excitation.mcap` identifies
 # the robot from the encoders and motor currents of this run (docs/calibration.md).
 name: twin_excitation
 description: Fourier-series excitation on the full twin, for identification
