@@ -61,7 +61,9 @@ def test_scenario_runs_and_records(runs, name):
     topics = {c.topic for c in channels}
     units = load_scenario(SCENARIO_DIR / f"{name}.yaml").model.units
     assert {f"/{unit}" for unit in units} <= topics  # one channel per unit instance
-    assert {u.fmu for u in units.values()} >= {"controller.fmu", "mechanics.fmu"}
+    fmus = {u.fmu for u in units.values()}
+    assert "mechanics.fmu" in fmus  # and the commands: a controller or a recording
+    assert fmus & {"controller.fmu", "playback.fmu"}
     assert metadata["run"]["status"] == "ok"
     # every channel decodes with the standard decoders (ROS 2 CDR and protobuf)
     decoded = {}
