@@ -228,7 +228,7 @@ class Mechanics:
         return q, qd
 
     def step(self, q, qd, u: Interface, h: float, solver: str = "ros34pw2", substeps: int = 1,
-             tolerance: float = 1e-5):
+             tolerance: float = 3e-6):
         """Advance (q, qd) by ``h`` seconds in ``substeps`` equal sub-steps (with a friction
         law and ros34pw2: sub-steps under error control to ``tolerance``, 0 for fixed ones);
         returns (q, qd, qdd at the end)."""

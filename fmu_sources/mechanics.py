@@ -53,7 +53,7 @@ def _variables() -> list[Var]:
                         "order, L-stable) or linear_implicit_euler (1st order)"),
         Var("substeps", "parameter", "fixed", type="Integer", start=1,
             description="internal sub-steps per communication step (without a friction law)"),
-        Var("tolerance", "parameter", "fixed", start=1e-5, unit="1",
+        Var("tolerance", "parameter", "fixed", start=3e-6, unit="1",
             description="with a friction law handed over: error tolerance of the adaptive "
                         "ros34pw2 sub-steps (rad, rad/s per sub-step relative to 1 + |x|); "
                         "0: fixed sub-steps"),

@@ -180,7 +180,7 @@ struct Mechanics {
     int off[N_OFFSETS] = {};
     int solver = ROS34PW2;
     int substeps = 1;
-    double tolerance = 1e-5;  // of the adaptive sub-steps with a friction law (rad, rad/s)
+    double tolerance = 3e-6;  // of the adaptive sub-steps with a friction law (rad, rad/s)
     double dt_proposal = 0.0;  // the error control's next sub-step (0: the whole step)
     long substep_count = 0;  // ROS34PW2 sub-steps tried under error control since the start
 
