@@ -273,7 +273,7 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
         result["shrink_10x_physics"] = ten["max_shrink"] if ten else None
         result["shrink_ok"] = None if ten is None else bool(ten["held_shrink"] >= MIN_SHRINK)
         result["at_reference_accuracy"] = rows[0]["held_err_rad"] <= REFERENCE_ACCURACY_RAD
-        if ten is not None and result["at_reference_accuracy"]:
+        if ten is not None and not result["shrink_ok"] and result["at_reference_accuracy"]:
             result["shrink_ok"] = None  # no shrink to measure below the reference's own error
         result["reference_energy"] = reference_energy(ref)
         if energy:
@@ -366,7 +366,8 @@ def print_report(results: dict, console) -> None:
         for row in r["rows"]:
             for note in row["notes"]:
                 console.print(f"  steps / {row['factor']}: {note}")
-        if r.get("at_reference_accuracy") and r["shrink_10x"] is not None:
+        if r.get("at_reference_accuracy") and r["shrink_10x"] is not None \
+                and r["shrink_ok"] is None:
             shrink = (f"10x smaller steps: not checked, the error is at the reference's own "
                       f"accuracy (<= {REFERENCE_ACCURACY_RAD:g} rad)")
         elif r["shrink_ok"] is None:
