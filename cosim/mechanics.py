@@ -209,7 +209,7 @@ class Mechanics:
             this_dt = h - done if last else dt
             a0, A_q, A_v = self._derivatives(q, qd, u)
             q1, qd1 = self._ros34pw2(q, qd, u, this_dt, a0, A_q, A_v)
-            scale = tolerance * (1.0 + np.abs(np.concatenate([q, qd])))
+            scale = tolerance * h * (1.0 + np.abs(np.concatenate([q, qd])))
             err = float(np.sqrt(np.mean((self.last_error / scale) ** 2)))
             self.substep_count += 1
             if not np.isfinite(err):
@@ -228,9 +228,10 @@ class Mechanics:
         return q, qd
 
     def step(self, q, qd, u: Interface, h: float, solver: str = "ros34pw2", substeps: int = 1,
-             tolerance: float = 3e-6):
+             tolerance: float = 3e-3):
         """Advance (q, qd) by ``h`` seconds in ``substeps`` equal sub-steps (with a friction
-        law and ros34pw2: sub-steps under error control to ``tolerance``, 0 for fixed ones);
+        law and ros34pw2: sub-steps under error control to ``tolerance`` x ``h``, 0 for fixed
+        ones);
         returns (q, qd, qdd at the end)."""
         if u.law is not None and solver == "ros34pw2" and tolerance > 0:
             q, qd = self._adaptive(q, qd, u, h, tolerance)

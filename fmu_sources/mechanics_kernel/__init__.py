@@ -78,7 +78,8 @@ class MechanicsKernel:
         return int(self._lib.mech_substep_count(self._handle))
 
     def set_tolerance(self, tolerance: float) -> None:
-        """The error tolerance of the sub-steps taken with a friction law (0: fixed)."""
+        """The error tolerance of the sub-steps taken with a friction law, per second of
+        communication step (0: fixed sub-steps)."""
         self._lib.mech_set_tolerance(self._handle, float(tolerance))
 
     def bind(self, reals: np.ndarray, offsets: list[int], solver: str, substeps: int) -> None:

@@ -180,7 +180,7 @@ struct Mechanics {
     int off[N_OFFSETS] = {};
     int solver = ROS34PW2;
     int substeps = 1;
-    double tolerance = 3e-6;  // of the adaptive sub-steps with a friction law (rad, rad/s)
+    double tolerance = 3e-3;  // of the adaptive sub-steps with a friction law, per second of step
     double dt_proposal = 0.0;  // the error control's next sub-step (0: the whole step)
     long substep_count = 0;  // ROS34PW2 sub-steps tried under error control since the start
 
@@ -457,19 +457,21 @@ struct Mechanics {
      * does, hides the error of a sub-step that leaves the sticking region, since J_x is taken
      * where the friction slope is steepest: on paper_ctc_model at tolerance 1e-6, 8e-4 rad
      * instead of 1.2e-6.) */
-    double error_norm(const VectorXd &q_, const VectorXd &qd_)
+    double error_norm(const VectorXd &q_, const VectorXd &qd_, double tol)
     {
         combine(B34_ERR, 4, w_q, w_v);
         double sum = 0.0;
         for (Eigen::Index i = 0; i < n; i++) {
-            const double eq = w_q[i] / (tolerance * (1.0 + std::abs(q_[i])));
-            const double ev = w_v[i] / (tolerance * (1.0 + std::abs(qd_[i])));
+            const double eq = w_q[i] / (tol * (1.0 + std::abs(q_[i])));
+            const double ev = w_v[i] / (tol * (1.0 + std::abs(qd_[i])));
             sum += eq * eq + ev * ev;
         }
         return std::sqrt(sum / (2.0 * n));
     }
 
-    /* [0, h] in ROS34PW2 sub-steps under error control (the friction law's switches) */
+    /* [0, h] in ROS34PW2 sub-steps under error control (the friction law's switches), to
+     * tolerance * h per sub-step: error per unit of the communication step, so that the
+     * co-simulation's error shrinks with its steps */
     int adaptive(double h)
     {
         double done = 0.0;
@@ -482,7 +484,7 @@ struct Mechanics {
             derivatives(q_new, qd_new);
             if (done == 0.0 && has_wrench) jtf_start = jtf;
             if (!ros34pw2(q_new, qd_new, this_dt)) return MECH_SINGULAR;
-            const double err = error_norm(q_save, qd_save);
+            const double err = error_norm(q_save, qd_save, tolerance * h);
             substep_count++;
             if (!std::isfinite(err)) return MECH_NONFINITE;
             const double factor =
@@ -599,9 +601,9 @@ MECH_API long mech_substep_count(void *handle)
     return static_cast<Mechanics *>(handle)->substep_count;
 }
 
-/* The tolerance of the adaptive sub-steps taken when a friction law is handed over (RMS of
- * the local error estimate per sub-step, rad and rad/s relative to 1 + |x|); 0: fixed
- * sub-steps as without a law. */
+/* The tolerance of the adaptive sub-steps taken when a friction law is handed over, per second
+ * of communication step (times the step h: the RMS of the local error estimate per sub-step,
+ * rad and rad/s relative to 1 + |x|); 0: fixed sub-steps as without a law. */
 MECH_API void mech_set_tolerance(void *handle, double tolerance)
 {
     static_cast<Mechanics *>(handle)->tolerance = tolerance;
