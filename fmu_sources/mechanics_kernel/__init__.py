@@ -18,7 +18,7 @@ from fmu_sources.pinocchio_common.model_arrays import model_arrays
 SOURCES = ("mechanics_kernel/mechanics.cpp",)  # relative to fmu_sources/
 # the drivetrain's friction law handed over (cosim.mechanics.FrictionLaw), one array each
 FRICTION_LAW = ("friction_T_brk", "friction_w_brk", "friction_T_C", "friction_f_v")
-ABI_VERSION = 2
+ABI_VERSION = 3
 # the variables the kernel reads and writes, in the order of its Offset enum; an array by its
 # first element, and the link poses (link<k>_pos, link<k>_quat, k = 1..n) as one block
 VARIABLES = ("tau_j", "dtau_dq", "dtau_dqd", "f_ext", "q", "qd", "qdd", "ee_pos", "ee_zyz",
@@ -59,6 +59,7 @@ class MechanicsKernel:
         lib.mech_substep_count.argtypes = [ctypes.c_void_p]
         lib.mech_substep_count.restype = ctypes.c_long
         self._lib = lib
+        self._do_step = ctypes.cast(lib.mech_do_step, ctypes.c_void_p).value
         if not model.existFrame(flange):
             raise KernelError(f"the Pinocchio model has no frame {flange!r}")
         frame = model.frames[model.getFrameId(flange)]
@@ -105,6 +106,14 @@ class MechanicsKernel:
                             int(substeps))
         step, handle = self._lib.mech_step, self._handle
         self.step = lambda h: step(handle, h)  # one ctypes call per step
+
+    def native_step(self) -> tuple[int, int]:
+        """(address of ``int mech_do_step(void *handle, double t, double h)``, handle) for a
+        front end that calls the step itself (after :meth:`bind`; the kernel must outlive
+        those calls)."""
+        if self._reals is None:
+            raise RuntimeError("bind() the kernel to the slave's Real array first")
+        return self._do_step, self._handle
 
     def start(self, q0: np.ndarray, qd0: np.ndarray) -> None:
         """Set the state, zero the work and write the outputs at the start time."""

@@ -67,7 +67,7 @@ enum Offset {
     OFF_EE_ZYZ, OFF_POSES, OFF_E_KIN, OFF_E_ROTOR, OFF_E_POT, OFF_W_JOINT, OFF_W_EXT,
     OFF_FRICTION_T_BRK, OFF_FRICTION_W_BRK, OFF_FRICTION_T_C, OFF_FRICTION_F_V, N_OFFSETS
 };
-constexpr int ABI_VERSION = 2;
+constexpr int ABI_VERSION = 3;
 
 /* ROS34PW2 (Rang & Angermann, BIT 45, 2005, Table 4.1), the tableau of cosim/mechanics.py:
  * (I - h g J) K_i = h f(x + sum_j a_ij K_j) + h J sum_j g_ij K_j,  x_new = x + sum_i b_i K_i */
@@ -617,3 +617,11 @@ MECH_API int mech_start(void *handle, const double *q0, const double *qd0)
 
 /* One communication step of h seconds; MECH_OK or an error status (state left as it was). */
 MECH_API int mech_step(void *handle, double h) { return static_cast<Mechanics *>(handle)->step(h); }
+
+/* mech_step as the Python units' front end calls a compiled step (fmu_sources/shim: the step
+ * from t, which the mechanics does not need, over h); no Python, no GIL. */
+MECH_API int mech_do_step(void *handle, double t, double h)
+{
+    (void)t;
+    return static_cast<Mechanics *>(handle)->step(h);
+}
