@@ -2,7 +2,7 @@
 (20 s simulated), then the identification from its encoder angles and motor currents, timed
 by stage (loading the recording, the estimate and the consistent link inertials).
 
-    python benchmarks/bench_identify.py [--run RUN.mcap] [--repeats R]
+    python benchmarks/bench_identify.py [--run RUN.mcap] [--repeats R] [--stop-time T]
 
 Prints the machine, then the median over R repeats per stage. The issue's target: under a
 minute for the whole identification.
@@ -31,6 +31,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", help="an excitation recording (default: run twin_excitation)")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--stop-time", type=float, help="simulated s (default: the scenario's)")
     args = parser.parse_args()
     print(machine_info())
     if args.run:
@@ -39,9 +40,10 @@ def main() -> int:
         build_stale_fmus()
         run = Path(tempfile.mkdtemp()) / "twin_excitation.mcap"
         start = time.perf_counter()
-        run_scenario(SCENARIO_DIR / "twin_excitation.yaml", run, fmu_search=fmu_search(),
-                     progress=False)
-        print(f"excitation run (20 s simulated): {time.perf_counter() - start:.1f} s")
+        summary = run_scenario(SCENARIO_DIR / "twin_excitation.yaml", run,
+                               stop_time=args.stop_time, fmu_search=fmu_search(), progress=False)
+        print(f"excitation run ({summary.simulated_s:g} s simulated): "
+              f"{time.perf_counter() - start:.1f} s")
     robot = load_robot()
     load, total = [], []
     for _ in range(args.repeats):

@@ -15,6 +15,7 @@ TINY = {
     "bench_drives.py": ["--duration", "0.002", "--repeats", "1"],
     "bench_drivetrain.py": ["--steps", "5", "--repeats", "1"],
     "bench_dynamics.py": ["--calls", "5", "--repeats", "1"],
+    "bench_identify.py": ["--repeats", "1", "--stop-time", "2.0"],
     "bench_kinematics.py": ["--repeat", "1", "--samples", "5", "--circle-samples", "11"],
     "bench_peers.py": ["--repeats", "1", "--stop-time", "0.01", "--engines", "twin,twin-loop"],
     "bench_pmsm.py": ["--duration", "0.002", "--repeats", "1"],

@@ -12,9 +12,9 @@ import pytest
 from cosim.app.cli import EXIT_OK, EXIT_USAGE, main
 from cosim.app.locations import SCENARIO_DIR, SWEEP_DIR, NotFoundError, resolve
 
-COMMANDS = ("scenarios", "paper", "build", "run", "validate", "inspect", "recover", "export-ssp", "plot",
-            "compare",
-            "sweep", "export", "verify", "bench")
+COMMANDS = ("scenarios", "paper", "build", "run", "validate", "inspect", "recover", "export-ssp",
+            "plot", "compare", "sweep", "export", "import", "excitation", "identify", "verify",
+            "bench")
 
 
 def _cosim(*args: str, **kwargs) -> subprocess.Popen:

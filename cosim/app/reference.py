@@ -259,6 +259,11 @@ def _controller_config(p: _UnitParameters) -> ControllerConfig:
     if not Ts > 0:
         raise p.error("sample_time", f"expected > 0 s, got {Ts}")
     T_motion = p.scalar("T_motion")
+    if p.choice("trajectory", TRAJECTORIES) == "fourier":
+        raise p.error("trajectory", "the reference does not model the fourier excitation")
+    for name in ("fourier_a", "fourier_b"):  # the excitation's: unused by the others
+        p.array(name)
+    p.scalar("fourier_frequency")
     model_friction = Friction(p.choice("model_friction", MODELS), p.array("model_T_brk"),
                               p.array("model_w_brk"), p.array("model_T_C"),
                               p.array("model_f_v"))
