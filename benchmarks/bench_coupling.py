@@ -4,7 +4,7 @@ against the same units run without it (a master that ignores the friction-law va
 mechanics integrates the drivetrain's linearisation alone, the coupling before), in the same
 run, interleaved, median of several runs; with the mechanics' fmi2DoStep time.
 
-    python benchmarks/bench_coupling.py [--repeats 5] [--scenario paper_ctc_model ...]
+    python benchmarks/bench_coupling.py [--repeats 5] [--scenario paper_ctc_model ...] [--stop-time T]
 """
 
 from __future__ import annotations
@@ -24,13 +24,13 @@ from cosim.app.paper import machine_info
 from cosim.app.verify import _NoViewer, scenario_path, without_friction_law
 
 
-def measure(path: Path, work: Path) -> tuple[float, float]:
+def measure(path: Path, work: Path, stop_time: float | None) -> tuple[float, float]:
     """(real-time factor, mechanics doStep s) of one run."""
     from cosim.app.locations import fmu_search
     from master.run import run_scenario
 
-    summary = run_scenario(path, work / "run.mcap", [], fmu_search=fmu_search(),
-                           progress=False, extra_channels=_NoViewer())
+    summary = run_scenario(path, work / "run.mcap", [], stop_time=stop_time,
+                           fmu_search=fmu_search(), progress=False, extra_channels=_NoViewer())
     return summary.real_time_factor, summary.do_step_s.get("mechanics", float("nan"))
 
 
@@ -39,6 +39,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--scenario", action="append",
                         help="scenario name (default: paper_ctc_twin, paper_ctc_model)")
+    parser.add_argument("--stop-time", type=float, help="simulated s (default: the scenario's)")
     args = parser.parse_args(argv)
     from cosim.app.locations import build_stale_fmus
 
@@ -55,8 +56,8 @@ def main(argv=None) -> int:
             legacy = without_friction_law(path, work / f"{path.stem}_without_law.yaml")
             runs = {"law": [], "legacy": []}
             for _ in range(args.repeats):
-                runs["law"].append(measure(path, work))
-                runs["legacy"].append(measure(legacy, work))
+                runs["law"].append(measure(path, work, args.stop_time))
+                runs["legacy"].append(measure(legacy, work, args.stop_time))
             rtf = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}
             mech = {k: statistics.median(r[1] for r in v) for k, v in runs.items()}
             change = rtf["law"] / rtf["legacy"] - 1.0

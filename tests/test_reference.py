@@ -136,8 +136,12 @@ def test_every_shipped_scenario_has_a_reference_configuration(path, fmu_dir):
             config_from_scenario(path)
         return
     fmus = [unit.fmu for unit in scenario.model.units.values()]
-    if len(set(fmus)) < len(fmus):  # several arms (twin_two_arms): the reference is one arm
-        with pytest.raises(ValueError, match="two controller units"):
+    trajectories = [unit.parameters.get("trajectory") for unit in scenario.model.units.values()]
+    refused = ("two controller units" if len(set(fmus)) < len(fmus)  # several arms
+               else "does not model the fourier excitation" if "fourier" in trajectories
+               else "the reference models controller" if "playback.fmu" in fmus else None)
+    if refused:  # what the one-arm, controller-driven reference cannot model, by name
+        with pytest.raises(ValueError, match=refused):
             config_from_scenario(path)
         return
     config = config_from_scenario(path)
