@@ -33,6 +33,7 @@ from support.toolchain import (C_FLAGS, SHARED_SUFFIX, c_compiler, cached, compi
                                content_key, run_compiler)
 
 SOURCE = Path(__file__).with_name("native") / "kinematics.c"
+HEADER = SOURCE.with_name("spd_solve.h")  # included by it
 MAX_SOLUTIONS = 8
 _FITS_MASK = 0xFF
 _SINGULAR_BITS = (("shoulder", 8), ("elbow", 9), ("wrist", 10))
@@ -55,7 +56,8 @@ def _command(output: Path) -> list[str]:
 def build_library() -> Path:
     """The compiled kinematics (built once into the cache, keyed by source and compiler)."""
     command = _command(Path("out"))
-    key = content_key([*command[1:], sys.platform, compiler_version(command[0])], [SOURCE])
+    key = content_key([*command[1:], sys.platform, compiler_version(command[0])],
+                      [SOURCE, HEADER])
     return cached(f"cosim_kinematics_{key[:24]}{SHARED_SUFFIX}",
                   lambda partial: run_compiler(_command(partial), [SOURCE]), subdir="kinematics")
 

@@ -35,8 +35,9 @@ from support.toolchain import (C_FLAGS, SHARED_SUFFIX, c_compiler, cached, compi
                                content_key, run_compiler)
 
 NATIVE = Path(__file__).with_name("native")
+SHARED_NATIVE = Path(__file__).parents[1] / "native"  # spd_solve.h, shared with the kinematics
 SOURCES = (NATIVE / "newton_euler.c", NATIVE / "integrate.c")
-HEADERS = (NATIVE / "dynamics.h",)
+HEADERS = (NATIVE / "dynamics.h", SHARED_NATIVE / "spd_solve.h")
 GENERATOR = Path(__file__).with_name("lagrange_symbolic.py")
 _METHOD_CODE = {"newton_euler": 0, "lagrange": 1}
 _D = ctypes.c_double
@@ -75,8 +76,8 @@ def generated_lagrange_source(robot: Robot, payload: bool = True) -> Path:
 
 
 def _command(sources, output: Path) -> list[str]:
-    return [c_compiler(), *C_FLAGS, "-O3", f"-I{NATIVE}", *map(str, sources), "-o", str(output),
-            "-lm"]
+    return [c_compiler(), *C_FLAGS, "-O3", f"-I{NATIVE}", f"-I{SHARED_NATIVE}", *map(str, sources),
+            "-o", str(output), "-lm"]
 
 
 def build_library(robot: Robot, payload: bool = True) -> Path:

@@ -3,6 +3,8 @@
  * docstrings for the derivation. Angles in rad, lengths in m, matrices row-major. */
 #include <math.h>
 
+#include "spd_solve.h"
+
 #define NJ 6
 #define PI 3.141592653589793
 #define TWO_PI 6.283185307179586
@@ -275,34 +277,6 @@ static void clip_limits(const cosim_arm *g, double *q)
         q[j] = q[j] < g->q_lower[j] ? g->q_lower[j] : (q[j] > g->q_upper[j] ? g->q_upper[j] : q[j]);
 }
 
-/* x = A^-1 b for a symmetric positive definite 6x6 A (Cholesky); nonzero if not SPD */
-static int solve6(const double *A, const double *b, double *x)
-{
-    double L[NJ][NJ], y[NJ];
-    for (int j = 0; j < NJ; j++) {
-        double d = A[j * NJ + j];
-        for (int k = 0; k < j; k++) d -= L[j][k] * L[j][k];
-        if (!(d > 0.0)) return 1;
-        L[j][j] = sqrt(d);
-        for (int i = j + 1; i < NJ; i++) {
-            double s = A[i * NJ + j];
-            for (int k = 0; k < j; k++) s -= L[i][k] * L[j][k];
-            L[i][j] = s / L[j][j];
-        }
-    }
-    for (int i = 0; i < NJ; i++) {
-        double s = b[i];
-        for (int k = 0; k < i; k++) s -= L[i][k] * y[k];
-        y[i] = s / L[i][i];
-    }
-    for (int i = NJ - 1; i >= 0; i--) {
-        double s = y[i];
-        for (int k = i + 1; k < NJ; k++) s -= L[k][i] * x[k];
-        x[i] = s / L[i][i];
-    }
-    return 0;
-}
-
 /* ik_iterative from q0 (Nielsen's gain-ratio damping, iterates clipped into the limits).
  * Writes q (6), *iterations, *error. Returns 0 converged, 1 stalled, 2 no convergence in
  * max_iter iterations, 3 a singular normal matrix. */
@@ -338,7 +312,7 @@ int cosim_ik_iterative(const cosim_arm *g, const double *T_target, const double 
                 A[a * NJ + b] = t + (a == b ? mu : 0.0);
             }
         }
-        if (solve6(A, gvec, dq)) return 3;
+        if (cosim_solve_spd(A, gvec, dq)) return 3;
         double ndq = 0.0, nq = 0.0;
         for (int j = 0; j < NJ; j++) { ndq += dq[j] * dq[j]; nq += q[j] * q[j]; }
         if (sqrt(ndq) <= 1e-15 * (1.0 + sqrt(nq))) return 1;

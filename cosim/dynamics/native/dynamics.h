@@ -28,7 +28,5 @@ void el_terms(const double *q, const double *qd, double *M, double *bias);
 void ne_rnea(const cosim_model *m, const double R[NJ][3][3], const double *qd,
              const double *qdd, const double *a0, int with_velocity, int first, double *tau);
 void ne_rotations(const cosim_model *m, const double *q, double R[NJ][3][3]);
-/* x = M^-1 b by Cholesky; nonzero when M is not positive definite */
-int cosim_solve_spd(const double *M, const double *b, double *x);
 
 #endif

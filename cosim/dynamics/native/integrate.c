@@ -1,34 +1,9 @@
-/* Forward and inverse dynamics from (M, c + g), the Cholesky solve, and the fixed-step RK4 of
- * cosim/simulate.py (_rk4) with the same arithmetic in the same order. */
+/* Forward and inverse dynamics from (M, c + g) with the Cholesky solve of cosim/native/
+ * spd_solve.h, and the fixed-step RK4 of cosim/simulate.py (_rk4) with the same arithmetic in
+ * the same order. */
 #include <math.h>
 #include "dynamics.h"
-
-int cosim_solve_spd(const double *M, const double *b, double *x)
-{
-    double L[NJ][NJ], y[NJ];
-    for (int j = 0; j < NJ; j++) {
-        double d = M[j * NJ + j];
-        for (int k = 0; k < j; k++) d -= L[j][k] * L[j][k];
-        if (!(d > 0.0)) return 1;
-        L[j][j] = sqrt(d);
-        for (int i = j + 1; i < NJ; i++) {
-            double s = M[i * NJ + j];
-            for (int k = 0; k < j; k++) s -= L[i][k] * L[j][k];
-            L[i][j] = s / L[j][j];
-        }
-    }
-    for (int i = 0; i < NJ; i++) {
-        double s = b[i];
-        for (int k = 0; k < i; k++) s -= L[i][k] * y[k];
-        y[i] = s / L[i][i];
-    }
-    for (int i = NJ - 1; i >= 0; i--) {
-        double s = y[i];
-        for (int k = i + 1; k < NJ; k++) s -= L[k][i] * x[k];
-        x[i] = s / L[i][i];
-    }
-    return 0;
-}
+#include "spd_solve.h" /* cosim/native/ */
 
 int cosim_forward_dynamics(const cosim_model *m, int method, const double *q,
                            const double *qd, const double *tau, double *qdd)
