@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from mcap.reader import make_reader
 
-from master.recorder import CDR_HEADER
+from master.ros2msg import CDR_HEADER
 
 
 class McapReadError(ValueError):

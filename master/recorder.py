@@ -35,8 +35,8 @@ import numpy as np
 
 from master.fmu import STATUS_NAMES
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
+from master.ros2msg import CDR_HEADER, TIME_DEFINITION
 
-CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
 ZSTD_LEVEL = -3  # of the chunks (see on_start)
 LOG_TOPIC = "/log"
 LOG_SCHEMA = """\
@@ -47,11 +47,7 @@ string msg
 string file
 string function
 uint32 line
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
+""" + TIME_DEFINITION
 # fmi2Status -> rcl_interfaces/msg/Log level (DEBUG 10, INFO 20, WARN 30, ERROR 40, FATAL 50)
 LOG_LEVELS = {"fmi2OK": 20, "fmi2Warning": 30, "fmi2Discard": 30, "fmi2Error": 40,
               "fmi2Fatal": 50, "fmi2Pending": 20}

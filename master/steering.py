@@ -18,10 +18,11 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
+from master.ros2msg import CDR_HEADER
+
 EVENTS_TOPIC = "/events"
 EVENT_SCHEMA_NAME = "cosim/msg/Event"
 EVENT_SCHEMA = "string target\nstring value\nfloat64 number\n"
-CDR_HEADER = b"\x00\x01\x00\x00"
 
 
 @dataclass(frozen=True)

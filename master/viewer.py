@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from master.recorder import CDR_HEADER
+from master.ros2msg import CDR_HEADER, HEADER_DEFINITION
 from master.scenario import NS, Problem, ScenarioError, ViewerConfig
 
 TF_TOPIC = "/tf"
@@ -50,15 +50,7 @@ string[] name
 float64[] position
 float64[] velocity
 float64[] effort
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
+""" + HEADER_DEFINITION
 TF_SCHEMA = """\
 geometry_msgs/TransformStamped[] transforms
 ================================================================================
@@ -66,14 +58,7 @@ MSG: geometry_msgs/TransformStamped
 std_msgs/Header header
 string child_frame_id
 Transform transform
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
+""" + HEADER_DEFINITION + """\
 ================================================================================
 MSG: geometry_msgs/Transform
 Vector3 translation
