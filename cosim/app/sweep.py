@@ -1043,6 +1043,8 @@ class _LazyEngine:
         run now is not stored, and runs again next time)."""
         import signal
 
+        if self.local_pids:  # the scheduler's complaints of workers lost on purpose: silence
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)
         for pid in self.local_pids:
             with contextlib.suppress(OSError):
                 os.kill(pid, signal.SIGKILL)
