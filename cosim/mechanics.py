@@ -19,6 +19,16 @@ derivatives. Methods:
 - ``"ros2"``: the two-stage, L-stable Rosenbrock method ROS2 (Verwer et al., SIAM J. Sci.
   Comput. 20, 1999), second order for any Jacobian approximation;
 - ``"linear_implicit_euler"``: one stage, first order, L-stable.
+
+Friction inside the step: when the drivetrain also hands over its joint friction law T_f
+(:class:`FrictionLaw`, Eqs. 24-26), the torque over the step is the linearisation with the
+law's nonlinear remainder added back,
+
+    tau(q, qd) = tau_j + K (q - q_s) + D (qd - qd_s) - [T_f(qd) - T_f(qd_s) - T_f'(qd_s) (qd - qd_s)]
+
+(exact for the rigid gear, whose D is -T_f'(qd_s)), and ROS34PW2 runs in sub-steps whose size
+its embedded second-order solution controls (``tolerance``), so the switches between sticking
+and sliding inside a communication step are resolved.
 """
 
 from __future__ import annotations
@@ -29,6 +39,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg.lapack
 
+from cosim.friction import stribeck
 from cosim.robot import Robot, pinocchio_model
 
 SOLVERS = ("ros34pw2", "ros2", "linear_implicit_euler")
@@ -54,6 +65,34 @@ _dgesv = scipy.linalg.lapack.dgesv
 _dgetrf = scipy.linalg.lapack.dgetrf
 _dgetrs = scipy.linalg.lapack.dgetrs
 GAMMA_ROS2 = 1.0 + 1.0 / np.sqrt(2.0)
+# the embedded second-order solution of ROS34PW2 (same paper): error estimate sum (b - b_hat) K
+_B4_ERR = _B4 - np.array([3.7810903145819369e-01, -9.6042292212423178e-02, 0.5,
+                          2.1793326075422950e-01])
+
+
+class StepUnderflow(RuntimeError):
+    """The error control asked for a sub-step below 1e-12 of the communication step."""
+
+
+@dataclass
+class FrictionLaw:
+    """The drivetrain's joint friction law (6,) arrays: Stribeck, Eqs. 25-26 (Coulomb +
+    viscous, Eq. 24 smoothed, is T_brk = T_C). A joint with w_brk = 0 has none."""
+
+    T_brk: np.ndarray
+    w_brk: np.ndarray
+    T_C: np.ndarray
+    f_v: np.ndarray
+
+    def __post_init__(self):
+        self.on = np.asarray(self.w_brk) > 0.0
+        self.any = bool(self.on.any())
+
+    def __call__(self, w):
+        """(T_f, dT_f/dw) at joint speeds w, 0 where there is no law."""
+        w_brk = np.where(self.on, self.w_brk, 1.0)
+        tau, slope = stribeck(w, self.T_brk, w_brk, self.T_C, self.f_v)
+        return np.where(self.on, tau, 0.0), np.where(self.on, slope, 0.0)
 
 
 @dataclass
@@ -67,17 +106,32 @@ class Interface:
     f_ext: np.ndarray
     q_s: np.ndarray
     qd_s: np.ndarray
+    law: FrictionLaw | None = None  # the drivetrain's friction law in tau_j, if handed over
 
     def __post_init__(self):
         self.has_wrench = bool(self.f_ext.any())
-        self._tau_0 = self.tau_j - self.dtau_dq * self.q_s - self.dtau_dqd * self.qd_s
+        if self.law is not None and not self.law.any:
+            self.law = None
+        self.d_lin = self.dtau_dqd  # tau = tau_0 + K q + d_lin qd (- T_f(qd) with a law)
+        if self.law is None:
+            self._tau_0 = self.tau_j - self.dtau_dq * self.q_s - self.dtau_dqd * self.qd_s
+            return
+        f_s, df_s = self.law(self.qd_s)
+        self.d_lin = self.dtau_dqd + df_s
+        self._tau_0 = self.tau_j + f_s - self.dtau_dq * self.q_s - self.d_lin * self.qd_s
 
     def torque(self, q, qd) -> np.ndarray:
-        return self._tau_0 + self.dtau_dq * q + self.dtau_dqd * qd
+        tau = self._tau_0 + self.dtau_dq * q + self.d_lin * qd
+        return tau if self.law is None else tau - self.law(qd)[0]
+
+    def torque_slope_qd(self, qd) -> np.ndarray:
+        """d tau / d qd (6,) at qd."""
+        return self.d_lin if self.law is None else self.d_lin - self.law(qd)[1]
 
 
 class Mechanics:
-    """Pinocchio model + workspace of one robot; functions of the state, no stored state.
+    """Pinocchio model + workspace of one robot; functions of the state (the one thing kept
+    between steps is the error control's sub-step proposal, ``dt_proposal``).
 
     This is the reference implementation; the mechanics FMU runs the same step compiled
     (fmu_sources/mechanics_kernel/mechanics.cpp), and the tests hold the two together.
@@ -92,6 +146,8 @@ class Mechanics:
         self._J[:6, 6:] = np.eye(6)
         self._K = np.zeros((4, 12))
         self._f = np.zeros(12)
+        self.dt_proposal = 0.0  # the error control's next sub-step (0: the whole step)
+        self.substep_count = 0  # sub-steps tried under error control
 
     def generalized_wrench(self, q, f_ext) -> np.ndarray:
         """J(q)^T f_ext: joint torques of a flange wrench [force; moment] in base axes."""
@@ -113,7 +169,8 @@ class Mechanics:
         if u.has_wrench:
             tau = tau + self.generalized_wrench(q, u.f_ext)
         ddq_dq, ddq_dv, minv = pin.computeABADerivatives(self.model, self.data, q, qd, tau)
-        return self.data.ddq.copy(), ddq_dq + minv * u.dtau_dq, ddq_dv + minv * u.dtau_dqd
+        return (self.data.ddq.copy(), ddq_dq + minv * u.dtau_dq,
+                ddq_dv + minv * u.torque_slope_qd(qd))
 
     @staticmethod
     def _solve_stage(A_q, A_v, gh, r_q, r_v):
@@ -140,12 +197,45 @@ class Mechanics:
             f[:6] = y[6:]
             f[6:] = self.acceleration(y[:6], y[6:], u)
             K[i] = _dgetrs(lu, piv, dt * (f + J.dot(_GAMMA4[i, :i].dot(K[:i]))))[0]
+        self.last_error = _B4_ERR.dot(K)  # the embedded solution's difference
         x = x + _B4.dot(K)
         return x[:6], x[6:]
 
-    def step(self, q, qd, u: Interface, h: float, solver: str = "ros34pw2", substeps: int = 1):
-        """Advance (q, qd) by ``h`` seconds in ``substeps`` equal sub-steps; returns
-        (q, qd, qdd at the end)."""
+    def _adaptive(self, q, qd, u: Interface, h: float, tolerance: float):
+        """[0, h] in ROS34PW2 sub-steps under error control (the kernel's ``adaptive``)."""
+        done, dt = 0.0, min(self.dt_proposal, h) if self.dt_proposal > 0 else h
+        while done < h:
+            last = dt >= h - done
+            this_dt = h - done if last else dt
+            a0, A_q, A_v = self._derivatives(q, qd, u)
+            q1, qd1 = self._ros34pw2(q, qd, u, this_dt, a0, A_q, A_v)
+            scale = tolerance * h * (1.0 + np.abs(np.concatenate([q, qd])))
+            err = float(np.sqrt(np.mean((self.last_error / scale) ** 2)))
+            self.substep_count += 1
+            if not np.isfinite(err):
+                return q1, qd1  # the caller finds the state non-finite
+            factor = min(4.0, max(0.2, 0.9 * np.cbrt(1.0 / max(err, 1e-12))))
+            if err > 1.0:
+                dt = this_dt * factor
+                if dt < 1e-12 * h:
+                    raise StepUnderflow(f"sub-step {dt:g} s")
+                continue
+            q, qd = q1, qd1
+            done = h if last else done + this_dt
+            if not last or this_dt == dt:
+                dt = this_dt * factor
+        self.dt_proposal = dt
+        return q, qd
+
+    def step(self, q, qd, u: Interface, h: float, solver: str = "ros34pw2", substeps: int = 1,
+             tolerance: float = 3e-3):
+        """Advance (q, qd) by ``h`` seconds in ``substeps`` equal sub-steps (with a friction
+        law and ros34pw2: sub-steps under error control to ``tolerance`` x ``h``, 0 for fixed
+        ones);
+        returns (q, qd, qdd at the end)."""
+        if u.law is not None and solver == "ros34pw2" and tolerance > 0:
+            q, qd = self._adaptive(q, qd, u, h, tolerance)
+            return q, qd, self.acceleration(q, qd, u)
         dt = h / substeps
         for _ in range(substeps):
             a0, A_q, A_v = self._derivatives(q, qd, u)

@@ -11,7 +11,11 @@ Two FMUs with the same signals, so a scenario swaps one for the other:
   the rotors' mean state over the step; run the mechanics with armature off, at the same step.
   tau_j depends directly on q and qd, not on tau_m.
 
-Both hand the mechanics slopes ``dtau_dq``, ``dtau_dqd`` (docs/architecture.md, Coupling). Gear and
+Both hand the mechanics slopes ``dtau_dq``, ``dtau_dqd`` (docs/architecture.md, Coupling); the
+rigid one also hands over the friction law inside ``tau_j`` (``friction_T_brk``,
+``friction_w_brk``, ``friction_T_C``, ``friction_f_v``: Stribeck data, T_brk = T_C for Coulomb +
+viscous, all 0 for none), so the mechanics can evaluate it within its step. The elastic gear's
+friction acts on the rotors, not in tau_j: it hands over none (zeros). Gear and
 friction data are parameters whose start values come from the packaged robot file.
 
 The FMUs that :func:`unit_spec` and :func:`elastic_unit_spec` build are pure C
@@ -84,8 +88,33 @@ def _variables(elastic: bool) -> list[Var]:
           Var("e_rotor", "output", unit="J", description="rotor kinetic energy (elastic only; "
               "with the rigid gear the mechanics' armature holds it)"),
           Var("e_spring", "output", unit="J", description="energy stored in the gear spring",
-              initial_depends=("q",) if elastic else ())]
+              initial_depends=("q",) if elastic else ()),
+          *friction_law_outputs()]
     return v
+
+
+def friction_law_outputs() -> list[Var]:
+    """The friction law inside tau_j, for the mechanics to evaluate within its step."""
+    law = "the friction law inside tau_j (for the mechanics)"
+    return [*vector("friction_T_brk", N, "output", unit="N.m", depends=(),
+                    description=f"{law}: breakaway torque (T_C for coulomb_viscous)"),
+            *vector("friction_w_brk", N, "output", unit="rad/s", depends=(),
+                    description=f"{law}: breakaway speed; 0: none"),
+            *vector("friction_T_C", N, "output", unit="N.m", depends=(),
+                    description=f"{law}: Coulomb torque"),
+            *vector("friction_f_v", N, "output", unit="N.m.s/rad", depends=(),
+                    description=f"{law}: viscous coefficient")]
+
+
+def friction_law(model: str, friction: Friction, elastic: bool) -> tuple[np.ndarray, ...]:
+    """(T_brk, w_brk, T_C, f_v) (6,) of the law the unit puts in tau_j: Stribeck's data, Coulomb
+    + viscous as T_brk = T_C, zeros for none or the elastic gear (its friction is on the rotor)."""
+    zero = np.zeros(N)
+    if elastic or model == "none":
+        return zero, zero, zero, zero
+    T_brk = friction.T_C if model == "coulomb_viscous" else friction.T_brk
+    return (np.array(T_brk, float), np.array(friction.w_brk, float),
+            np.array(friction.T_C, float), np.array(friction.f_v, float))
 
 
 class _DrivetrainSlave(Slave):
@@ -140,6 +169,9 @@ class RigidSlave(_DrivetrainSlave):
         self.view("omega_m")[:] = out.omega_m
         self.view("tau_friction")[:] = out.tau_friction
         self.reals[self._refs["p_friction"]] = float(out.tau_friction @ qd)
+        for name, value in zip(("T_brk", "w_brk", "T_C", "f_v"),
+                               friction_law(self.model, self._friction(), elastic=False)):
+            self.view(f"friction_{name}")[:] = value
 
     def do_step(self, t: float, h: float) -> None:
         # algebraic: nothing to integrate; outputs follow the inputs (direct feedthrough)

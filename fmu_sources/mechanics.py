@@ -1,7 +1,9 @@
 """The mechanics unit: Pinocchio rigid-body dynamics of the arm (docs/architecture.md, Units).
 
 Inputs ``tau_j``, ``dtau_dq``, ``dtau_dqd`` (the drivetrain's torque and its slopes, held over
-the step and applied as a linearisation about the state at the step's start) and ``f_ext``
+the step and applied as a linearisation about the state at the step's start), optionally the
+drivetrain's joint friction law ``friction_T_brk``, ``friction_w_brk``, ``friction_T_C``,
+``friction_f_v`` (evaluated inside the step; 0 = none, the start values) and ``f_ext``
 (flange wrench in base axes). Integrates with :class:`cosim.mechanics.Mechanics` (a Rosenbrock
 method implicit in the slopes). No output depends directly on an input: the state changes only
 in doStep, which is what lets a master order the units.
@@ -18,7 +20,7 @@ import math
 import numpy as np
 
 from cosim.kinematics import rotation_to_zyz
-from cosim.mechanics import SOLVERS, Interface, Mechanics
+from cosim.mechanics import SOLVERS, FrictionLaw, Interface, Mechanics, StepUnderflow
 from cosim.robot import Inertial, RobotFileError, load_robot, merge_inertials
 from cosim.urdf import to_urdf
 from fmu_sources import mechanics_kernel
@@ -50,10 +52,21 @@ def _variables() -> list[Var]:
             description="internal integrator: ros34pw2 (3rd order, L-stable), ros2 (2nd "
                         "order, L-stable) or linear_implicit_euler (1st order)"),
         Var("substeps", "parameter", "fixed", type="Integer", start=1,
-            description="internal sub-steps per communication step"),
+            description="internal sub-steps per communication step (without a friction law)"),
+        Var("tolerance", "parameter", "fixed", start=3e-3, unit="Hz",
+            description="with a friction law handed over: error tolerance of the adaptive "
+                        "ros34pw2 sub-steps per second of communication step (x h: rad, "
+                        "rad/s per sub-step relative to 1 + |x|); 0: fixed sub-steps"),
         *vector("tau_j", N, "input", unit="N.m", description="joint torque from the drivetrain"),
         *vector("dtau_dq", N, "input", unit="N.m/rad", description="d tau_j / d q"),
         *vector("dtau_dqd", N, "input", unit="N.m.s/rad", description="d tau_j / d qd"),
+        *vector("friction_T_brk", N, "input", unit="N.m",
+                description="the drivetrain's joint friction law in tau_j: breakaway torque"),
+        *vector("friction_w_brk", N, "input", unit="rad/s",
+                description="its breakaway speed (Eq. 26); 0: no friction law handed over"),
+        *vector("friction_T_C", N, "input", unit="N.m", description="its Coulomb torque"),
+        *vector("friction_f_v", N, "input", unit="N.m.s/rad",
+                description="its viscous coefficient"),
         *[Var(f"f_ext[{i + 1}]", "input", start=0.0, unit=u,
               description=f"flange {kind} {axis} (base axes)")
           for i, (u, kind, axis) in enumerate([("N", "force", "x"), ("N", "force", "y"),
@@ -113,6 +126,10 @@ class MechanicsSlave(Slave):
         self.substeps = int(self.param("substeps"))
         if self.substeps < 1:
             raise FmuError(f"{self.instance_name}: substeps must be >= 1, got {self.substeps}")
+        self.tolerance = self.real("tolerance")
+        if not self.tolerance >= 0:
+            raise FmuError(f"{self.instance_name}: tolerance must be >= 0, got "
+                           f"{self.tolerance}")
         self.mech = Mechanics(robot, armature=bool(self.param("armature")))
         first, last = self._refs["link1_pos[1]"], self._refs[f"link{N}_quat[4]"]
         self._poses = self.reals[first:last + 1]  # link<k>_pos, link<k>_quat are contiguous
@@ -140,12 +157,14 @@ class MechanicsSlave(Slave):
         offsets = [self._refs[name if name in self._refs else f"{name}[1]"]
                    for name in mechanics_kernel.VARIABLES]
         kernel.bind(self.reals, offsets, self.solver, self.substeps)
+        kernel.set_tolerance(self.tolerance)
         return kernel
 
     def _inputs(self) -> Interface:
         # views, not copies: the inputs cannot change while a step runs
+        law = FrictionLaw(*(self.view(name) for name in mechanics_kernel.FRICTION_LAW))
         return Interface(self.view("tau_j"), self.view("dtau_dq"), self.view("dtau_dqd"),
-                         self.view("f_ext"), self.q, self.qd)
+                         self.view("f_ext"), self.q, self.qd, law)
 
     def native_step(self):
         """The compiled step for the front end to call without Python (fmu_sources/slave.py),
@@ -164,7 +183,11 @@ class MechanicsSlave(Slave):
                 self._step_failed(status, t, h)
             return
         u = self._inputs()
-        q, qd, qdd = self.mech.step(self.q, self.qd, u, h, self.solver, self.substeps)
+        try:
+            q, qd, qdd = self.mech.step(self.q, self.qd, u, h, self.solver, self.substeps,
+                                        self.tolerance)
+        except StepUnderflow:
+            self._step_failed(mechanics_kernel.STEP_UNDERFLOW, t, h)
         if not math.isfinite(q.sum() + qd.sum()):
             self._step_failed(mechanics_kernel.NONFINITE, t, h)
         # work of the interface torque and of the wrench, trapezoidal over the step
@@ -178,7 +201,9 @@ class MechanicsSlave(Slave):
 
     def _step_failed(self, status: int, t: float, h: float):
         what = {mechanics_kernel.NONFINITE: "the state became non-finite",
-                mechanics_kernel.SINGULAR: "singular Rosenbrock stage matrix"}.get(
+                mechanics_kernel.SINGULAR: "singular Rosenbrock stage matrix",
+                mechanics_kernel.STEP_UNDERFLOW: "the error control of the sub-steps asked "
+                                                 "for a sub-step below 1e-12 of the step"}.get(
                     status, f"mechanics kernel status {status}")
         raise FmuError(f"{self.instance_name}: {what} in the step from t = {t:.9g} s "
                        f"(h = {h:g} s)")

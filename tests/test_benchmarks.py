@@ -12,6 +12,7 @@ import pytest
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 TINY = {
+    "bench_coupling.py": ["--repeats", "1", "--stop-time", "0.01", "--scenario", "paper_ctc_model"],
     "bench_drives.py": ["--duration", "0.002", "--repeats", "1"],
     "bench_drivetrain.py": ["--steps", "5", "--repeats", "1"],
     "bench_dynamics.py": ["--calls", "5", "--repeats", "1"],

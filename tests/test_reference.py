@@ -125,15 +125,12 @@ SHIPPED = sorted(SCENARIO_DIR.glob("*.yaml"))
 
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
 def test_every_shipped_scenario_has_a_reference_configuration(path, fmu_dir):
-    """Each shipped scenario the reference can model (no events, no switching inverter, one
-    arm) gets a configuration, and it holds what the scenario's FMUs run with: the master's
-    parameter values on top of the built FMU's start values (its modelDescription.xml)."""
+    """Each shipped scenario the reference can model (no switching inverter, one arm) gets a
+    configuration, and it holds what the scenario's FMUs run with: the master's parameter
+    values on top of the built FMU's start values (its modelDescription.xml), and the events
+    that set the flange wrench."""
     scenario = load_scenario(path)
     fidelities = [unit.parameters.get("fidelity") for unit in scenario.model.units.values()]
-    if scenario.model.events:
-        with pytest.raises(ValueError, match="the reference does not model events"):
-            config_from_scenario(path)
-        return
     if "switching" in fidelities:
         with pytest.raises(ValueError, match="not 'switching'"):
             config_from_scenario(path)
@@ -149,6 +146,10 @@ def test_every_shipped_scenario_has_a_reference_configuration(path, fmu_dir):
         return
     config = config_from_scenario(path)
     system = require_system(scenario, [fmu_dir])
+    wrench = [(round(t_ns * 1e-3), int(var[len("f_ext["):-1]) - 1, float(value))
+              for t_ns, unit, var, value in system.events]  # times in microseconds
+    assert all(unit == "mechanics" for _, unit, _, _ in system.events)
+    assert [(round(t * 1e6), i, v) for t, i, v in config.wrench_events] == wrench
     checked = 0
     for unit, desc in system.descriptions.items():
         for name, read in READS[unit].items():
@@ -161,6 +162,16 @@ def test_every_shipped_scenario_has_a_reference_configuration(path, fmu_dir):
                                           err_msg=f"{path.stem}: {unit}.{name}")
             checked += 1
     assert checked >= 30
+
+
+def test_an_event_other_than_the_flange_wrench_is_refused(tmp_path):
+    text = (SCENARIO_DIR / "twin_push.yaml").read_text().replace(
+        'set: "mechanics.f_ext[1]", value: 50.0', 'set: "drivetrain.T_C[1]", value: 5.0')
+    path = tmp_path / "push_friction.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=r"events\[0\]: the reference models events that set "
+                                         r"mechanics.f_ext\[1..6\], not 'drivetrain.T_C\[1\]'"):
+        config_from_scenario(path)
 
 
 def test_a_table_parameter_the_reference_does_not_model_is_named(monkeypatch):

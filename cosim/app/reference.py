@@ -22,9 +22,14 @@ so the co-simulation's coupling error can be measured against it (``cosim verify
   At a common instant the controller samples first, then the drives (the co-simulation's
   Gauss-Seidel order), so the drives' period starting there uses the new command.
 
+The flange wrench ``f_ext`` (base axes) of the mechanics' inputs enters as J(q)^T f_ext, and
+events that set an element of it (``mechanics.f_ext[k]``, on the PWM grid) change it at their
+instant, before that period is integrated (as the master sets them before the units step).
+
 What is not modelled: the switching inverter (``fidelity: switching``; the reference is the
-averaged inverter or the ideal torque source), events, a non-zero ``f_ext`` and a gear
-efficiency below 1 (it makes the torque discontinuous in the power-flow direction).
+averaged inverter or the ideal torque source), events that set anything but the mechanics'
+``f_ext``, other non-zero inputs, and a gear efficiency below 1 (it makes the torque
+discontinuous in the power-flow direction).
 
 Parameters: :func:`config_from_scenario` reads the scenario YAML with
 :func:`master.scenario.load_scenario`. Each unit's parameter names, array sizes and defaults
@@ -82,7 +87,7 @@ _ROLES = {"controller": "controller", "drives": "drives", "ideal_drives": "drive
           "drivetrain": "drivetrain", "drivetrain_elastic": "drivetrain",
           "mechanics": "mechanics"}
 # parameters that set a unit's numerics only: no physics to model
-_NUMERICS = {"drivetrain": {"substeps"}, "mechanics": {"solver", "substeps"}}
+_NUMERICS = {"drivetrain": {"substeps"}, "mechanics": {"solver", "substeps", "tolerance"}}
 
 
 # --------------------------------------------------------------------------------------------
@@ -134,6 +139,7 @@ class MechanicsConfig:
     armature: bool
     q0: np.ndarray  # (6,) rad
     qd0: np.ndarray  # (6,) rad/s
+    f_ext0: np.ndarray = field(default_factory=lambda: np.zeros(6))  # flange wrench, base axes
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,6 +151,8 @@ class ReferenceConfig:
     fidelity: str  # "ideal" | "averaged"
     drivetrain: DrivetrainConfig
     mechanics: MechanicsConfig
+    # (time s, element 0..5 of f_ext, value N or N*m), in time order
+    wrench_events: tuple[tuple[float, int, float], ...] = ()
 
 
 @functools.cache
@@ -339,8 +347,6 @@ def config_from_scenario(path: str | Path, overrides=(), stop_time: float | None
     """The reference's parameters for a scenario file (with ``--set``-style overrides)."""
     scenario = load_scenario(path, list(overrides))
     model = scenario.model
-    if model.events:
-        raise ValueError(f"{path}: the reference does not model events")
     roles: dict[str, tuple[str, str, dict]] = {}
     for name, unit in model.units.items():
         stem = Path(unit.fmu).stem
@@ -351,8 +357,12 @@ def config_from_scenario(path: str | Path, overrides=(), stop_time: float | None
         if role in roles:
             raise ValueError(f"{path}: two {role} units ({roles[role][0]}, {name})")
         roles[role] = (name, stem, unit)
-        if any(np.any(np.asarray(v, dtype=float) != 0) for v in unit.inputs.values()):
-            raise ValueError(f"{path}: {name}.inputs: the reference models zero inputs only")
+        nonzero = [key for key, v in unit.inputs.items()
+                   if np.any(np.asarray(v, dtype=float) != 0)
+                   and not (role == "mechanics" and key.split("[")[0] == "f_ext")]
+        if nonzero:
+            raise ValueError(f"{path}: {name}.inputs.{nonzero[0]}: the reference models zero "
+                             "inputs only (and the mechanics' f_ext)")
     missing = {"controller", "drives", "drivetrain", "mechanics"} - set(roles)
     if missing:
         raise ValueError(f"{path}: no {', '.join(sorted(missing))} unit")
@@ -369,13 +379,51 @@ def config_from_scenario(path: str | Path, overrides=(), stop_time: float | None
     drivetrain = _drivetrain_config(p, stem == "drivetrain_elastic")
     p, _ = params("mechanics")
     mechanics = _mechanics_config(p)
+    mech_name, mech_stem, mech_unit = roles["mechanics"]
+    f_ext0 = _wrench_inputs(mech_name, mech_stem, mech_unit.inputs, path)
+    mechanics = replace(mechanics, f_ext0=f_ext0)
+    events = _wrench_events(model.events, mech_name, 1.0 / drives.f_pwm, path)
     ratio = controller.sample_time * drives.f_pwm
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
         raise ValueError(f"controller sample_time {controller.sample_time:g} s: expected a whole "
                          f"number of PWM periods (1/f_pwm = {1 / drives.f_pwm:g} s)")
     return ReferenceConfig(model.name, float(stop_time if stop_time is not None
                                              else model.stop_time),
-                           controller, drives, fidelity, drivetrain, mechanics)
+                           controller, drives, fidelity, drivetrain, mechanics, events)
+
+
+def _wrench_inputs(unit: str, stem: str, inputs: dict, path) -> np.ndarray:
+    """The mechanics' f_ext (6,) as the scenario's ``inputs:`` set it (0 where not set)."""
+    names = [f"f_ext[{i + 1}]" for i in range(6)]
+    f_ext = np.zeros(6)
+    for key, value in inputs.items():
+        if key.split("[")[0] != "f_ext":
+            continue
+        expanded = expand_values(names, key, value, f"{stem}.fmu")
+        if isinstance(expanded, str):
+            raise ValueError(f"{path}: {unit}.inputs.{key}: {expanded}")
+        for scalar, v in expanded:
+            f_ext[names.index(scalar)] = float(v)
+    return f_ext
+
+
+def _wrench_events(events, mechanics: str, T_pwm: float, path) -> tuple:
+    """The scenario's events as (time, f_ext element, value); each must set the mechanics'
+    f_ext at a PWM instant."""
+    out = []
+    for i, event in enumerate(events):
+        unit, _, var = event.set.partition(".")
+        index = [f"f_ext[{k + 1}]" for k in range(6)].index(var) \
+            if unit == mechanics and var in [f"f_ext[{k + 1}]" for k in range(6)] else None
+        if index is None:
+            raise ValueError(f"{path}: events[{i}]: the reference models events that set "
+                             f"{mechanics}.f_ext[1..6], not {event.set!r}")
+        periods = event.time / T_pwm
+        if abs(periods - round(periods)) > 1e-6:
+            raise ValueError(f"{path}: events[{i}]: t = {event.time:g} s is not a PWM instant "
+                             f"(a multiple of {T_pwm:g} s)")
+        out.append((float(event.time), index, float(event.value)))
+    return tuple(sorted(out, key=lambda e: e[0]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -513,7 +561,7 @@ class Plant:
     :mod:`cosim.friction` (the tests check it against them): it is evaluated ~10^5 times.
     """
 
-    ENERGIES = ("e_dc", "e_copper", "e_friction", "e_damper")
+    ENERGIES = ("e_dc", "e_copper", "e_friction", "e_damper", "e_ext")
 
     def __init__(self, config: ReferenceConfig, kinematic: bool = False):
         self.config = config
@@ -554,6 +602,8 @@ class Plant:
         self.slices, self.size = s, size
         self.v_ab = np.zeros((N, 2))
         self.tau_m_in = np.zeros(N)
+        self.f_ext = np.array(mech.f_ext0, float)  # flange wrench (6,), base axes; events set it
+        self.flange = self.model.getFrameId("flange")
         self.n_rhs = self.n_jac = 0
         self._eye = np.eye(N)
         self.held = None  # (t0, theta_e0, w_e0) in held_speed mode
@@ -651,13 +701,12 @@ class Plant:
             tau_m = self.tm_gain * i_q * (self.psi + self.saliency * i_d)
             p_dc = 1.5 * (v_d.dot(i_d) + v_q.dot(i_q))
             p_cu = self.R15.dot(i_d * i_d + i_q * i_q)
-        else:
+        else:  # the ideal torque source: lossless, the DC bus delivers the shaft power
             tau_m = self.tau_m_in
-            i_q = tau_m / self.k_t
-            p_cu = self.R15.dot(i_q * i_q)
+            p_cu = 0.0
             speed = self._angle_speed(y)[1]
             omega_m = speed if self.elastic else self.n * speed
-            p_dc = tau_m.dot(omega_m) + p_cu  # the ideal drives' steady state at i_d = 0
+            p_dc = tau_m.dot(omega_m)
         if self.elastic:
             th, om = y[s["theta_m"]], y[s["omega_m"]]
             w_out = om * self.inv_n
@@ -673,9 +722,20 @@ class Plant:
             tau_j = self.n * tau_m - tau_f
             p_fric = tau_f.dot(qd)
             p_damp = 0.0
+        p_ext = 0.0
+        if self.f_ext.any():
+            tau_ext = self.wrench_torque(q)
+            tau_j = tau_j + tau_ext
+            p_ext = tau_ext.dot(qd)
         dy[s["qd"]] = 0.0 if self.kinematic else pin.aba(self.model, self.data, q, qd, tau_j)
-        dy[s["energy"]] = (p_dc, p_cu, p_fric, p_damp)
+        dy[s["energy"]] = (p_dc, p_cu, p_fric, p_damp, p_ext)
         return dy
+
+    def wrench_torque(self, q) -> np.ndarray:
+        """J(q)^T f_ext (6,) N*m: the joint torques of the flange wrench (base axes)."""
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.flange,
+                                     pin.LOCAL_WORLD_ALIGNED)
+        return J.T @ self.f_ext
 
     def jac(self, t, y) -> np.ndarray:
         """d rhs / d y (size, size); the energy rows are left 0 (no state depends on them,
@@ -728,6 +788,8 @@ class Plant:
             dtau_dq, dtau_dqd = np.zeros(N), -dtau_f
         if self.kinematic:
             return J
+        if self.f_ext.any():  # its own slope in q is left out (Newton converges without it)
+            tau_j = tau_j + self.wrench_torque(q)
         ddq_dq, ddq_dv, minv = pin.computeABADerivatives(self.model, self.data, q, qd, tau_j)
         V = s["qd"]
         J[V, s["q"]] = ddq_dq + minv * dtau_dq
@@ -780,13 +842,14 @@ class ReferenceResult:
     stats: dict = field(default_factory=dict)
 
     def energy_residual(self) -> np.ndarray:
-        """(N,) J: DC-bus energy minus every sink and store (0 up to the solver's error):
-        e_dc - [change of kinetic + potential + rotor + spring + magnetic energy + copper +
-        friction + damper loss]."""
+        """(N,) J: DC-bus energy and the flange wrench's work minus every sink and store (0 up
+        to the solver's error): e_dc + e_ext - [change of kinetic + potential + rotor + spring
+        + magnetic energy + copper + friction + damper loss]."""
         e = self.energies
         stored = sum(e[k] - e[k][0] for k in ("e_kin", "e_pot", "e_rotor", "e_spring",
                                               "e_magnetic"))
-        return e["e_dc"] - stored - e["e_copper"] - e["e_friction"] - e["e_damper"]
+        return (e["e_dc"] + e["e_ext"] - stored - e["e_copper"] - e["e_friction"]
+                - e["e_damper"])
 
 
 def _integrate(plant: Plant, t0: float, t1: float, y: np.ndarray, rtol: float, atol,
@@ -862,8 +925,14 @@ def simulate(config: ReferenceConfig, stop_time: float | None = None, rtol: floa
 
     wall = time.perf_counter()
     first_step, total_steps = None, 0
+    events = {}
+    for t_event, index, value in config.wrench_events:
+        events.setdefault(round(t_event / T), []).append((index, value))
     for j in range(n_periods):
         t = j * T
+        for index, value in events.get(j, ()):
+            plant.f_ext[index] = value
+            first_step = None  # a jump in the forcing: let Radau pick its step anew
         if j and j % per_sample == 0:
             tau_m_ref = controller.sample(t, y[s["q"]], y[s["qd"]])
         if config.fidelity == "averaged":

@@ -38,6 +38,10 @@ SCENARIOS = ("paper_ctc_twin", "twin_ctc_elastic")
 ERROR_BOUND_RAD = 1e-3
 MIN_SHRINK = 5.0  # for a 10x smaller step
 ENERGY_BOUND = 0.01  # of the DC-bus energy
+# below this the co-simulation's error is the reference's own (1.2e-12 rad measured between
+# rtol 1e-10 and 1e-12, docs/verification.md) times margin: no convergence to measure
+REFERENCE_ACCURACY_RAD = 1e-9
+ENERGY_MIN_J = 1.0  # the balance is checked relative to e_dc when it exceeds this
 FACTORS = (1, 2, 5, 10)
 _GRID_NS = 1_000  # times are matched to the microsecond (they are multiples of 0.1 ms)
 
@@ -68,8 +72,8 @@ class CosimRun:
 
 
 def refined_steps(path: Path, factor: int) -> tuple[dict[str, float], list[str]]:
-    """Every unit's step divided by ``factor``; a drives unit with electrical dynamics keeps
-    whole PWM periods (its step >= 1/f_pwm). Returns (steps, notes on clamped units)."""
+    """Every unit's step divided by ``factor``; the drives unit (drives.fmu) keeps whole PWM
+    periods (its step >= 1/f_pwm). Returns (steps, notes on clamped units)."""
     from master.scenario import load_scenario
 
     if factor < 1:
@@ -79,7 +83,7 @@ def refined_steps(path: Path, factor: int) -> tuple[dict[str, float], list[str]]
     steps, notes = {}, []
     for name, unit in load_scenario(path).model.units.items():
         step = unit.step / factor
-        if Path(unit.fmu).stem == "drives" and config.fidelity != "ideal":
+        if Path(unit.fmu).stem == "drives":  # its every fidelity steps whole PWM periods
             periods = max(1, round(step / T_pwm))
             if periods * T_pwm > step * (1 + 1e-9):
                 notes.append(f"{name}: step {step:.3g} s is below one PWM period; "
@@ -174,6 +178,7 @@ def energy_balance(mcap: Path, config) -> dict:
         "e_copper": delta(drives["e_copper"]),
         "delta_e_magnetic": 0.0,
         "e_damper": 0.0,
+        "minus_w_ext": -delta(mechanics["w_ext"]),  # the flange wrench's work is a source
     }
     if config.fidelity != "ideal":
         magnetic = 0.75 * (drives["i_d"] ** 2 @ config.drives.L_d
@@ -200,7 +205,8 @@ def reference_energy(ref: ReferenceResult) -> dict:
     terms = {"e_dc": delta("e_dc"), "delta_e_kin": delta("e_kin"), "delta_e_pot": delta("e_pot"),
              "delta_e_rotor": delta("e_rotor"), "delta_e_spring": delta("e_spring"),
              "e_friction": delta("e_friction"), "e_copper": delta("e_copper"),
-             "delta_e_magnetic": delta("e_magnetic"), "e_damper": delta("e_damper")}
+             "delta_e_magnetic": delta("e_magnetic"), "e_damper": delta("e_damper"),
+             "minus_w_ext": -delta("e_ext")}
     residual = float(ref.energy_residual()[-1])
     return {"terms": terms, "residual_J": residual,
             "relative": residual / terms["e_dc"] if terms["e_dc"] else float("inf")}
@@ -228,12 +234,15 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
         work.mkdir(parents=True, exist_ok=True)
         config = config_from_scenario(path, stop_time=stop_time)
         refs, walls = {}, {}
-        for held in (False, True):
+        # the held speed changes only the motor's electrical model: ideal drives have none
+        for held in (False, True) if config.fidelity != "ideal" else (False,):
             say(f"{config.name}: reference{' (held speed)' if held else ''} over "
                 f"{config.stop_time:g} s ...")
             start = time.perf_counter()
             refs[held] = simulate(config, rtol=rtol, held_speed=held)
             walls[held] = time.perf_counter() - start
+        if config.fidelity == "ideal":
+            refs[True], walls[True] = refs[False], walls[False]
         ref, ref_held = refs[False], refs[True]
         rows, runs = [], {}
         for factor in factors:
@@ -264,29 +273,51 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
         result["shrink_10x"] = ten["held_shrink"] if ten else None
         result["shrink_10x_physics"] = ten["max_shrink"] if ten else None
         result["shrink_ok"] = None if ten is None else bool(ten["held_shrink"] >= MIN_SHRINK)
+        result["at_reference_accuracy"] = rows[0]["held_err_rad"] <= REFERENCE_ACCURACY_RAD
+        if ten is not None and not result["shrink_ok"] and result["at_reference_accuracy"]:
+            result["shrink_ok"] = None  # no shrink to measure below the reference's own error
         result["reference_energy"] = reference_energy(ref)
         if energy:
             balance = energy_balance(runs[1].mcap, config)
             balance["ok"] = abs(balance["relative"]) <= ENERGY_BOUND
+            # a scenario that draws (almost) nothing from the bus has no ratio to check
+            balance["checked"] = abs(balance["terms"]["e_dc"]) > ENERGY_MIN_J
             result["energy"] = balance
     return result
 
 
+def shipped_scenarios() -> tuple[list[Path], list[tuple[str, str]]]:
+    """The shipped scenarios the reference can model, and (name, why not) for the others."""
+    from cosim.app.locations import SCENARIO_DIR, shipped
+
+    modelled, skipped = [], []
+    for name, path in sorted(shipped(SCENARIO_DIR).items()):
+        try:
+            config_from_scenario(path)
+        except ValueError as exc:  # ScenarioError is one too
+            skipped.append((name, str(exc).replace(str(path), name)))
+            continue
+        modelled.append(path)
+    return modelled, skipped
+
+
 def verify(scenarios=SCENARIOS, stop_time: float | None = None, factors=FACTORS,
            json_path: Path | None = None, workdir: Path | None = None, rtol: float = 1e-10,
-           progress=None) -> dict:
-    """Every scenario's verification; the energy balance is checked on paper_ctc_twin (and
-    reported for the others). Writes ``json_path`` when given."""
+           progress=None, skipped=()) -> dict:
+    """Every scenario's verification; the energy balance is checked on every scenario with a
+    DC-bus energy. ``skipped``: (name, reason) of scenarios the reference cannot model, for the
+    report. Writes ``json_path`` when given."""
     from cosim.app.paper import machine_info
 
-    results = {"machine": machine_info(), "scenarios": []}
+    results = {"machine": machine_info(), "scenarios": [],
+               "skipped": [{"scenario": n, "reason": why} for n, why in skipped]}
     for name in scenarios:
         results["scenarios"].append(verify_scenario(name, stop_time, factors, workdir, rtol,
                                                     progress=progress))
     checks = []
     for r in results["scenarios"]:
         checks += [r["error_ok"]] + ([] if r["shrink_ok"] is None else [r["shrink_ok"]])
-        if r["scenario"] == "paper_ctc_twin":
+        if r.get("energy", {}).get("checked"):
             checks.append(r["energy"]["ok"])
     results["passed"] = bool(all(checks))
     if json_path:
@@ -336,7 +367,11 @@ def print_report(results: dict, console) -> None:
         for row in r["rows"]:
             for note in row["notes"]:
                 console.print(f"  steps / {row['factor']}: {note}")
-        if r["shrink_ok"] is None:
+        if r.get("at_reference_accuracy") and r["shrink_10x"] is not None \
+                and r["shrink_ok"] is None:
+            shrink = (f"10x smaller steps: not checked, the error is at the reference's own "
+                      f"accuracy (<= {REFERENCE_ACCURACY_RAD:g} rad)")
+        elif r["shrink_ok"] is None:
             shrink = "10x smaller steps: not run (no factor 10)"
         else:
             shrink = (f"10x smaller steps: coupling error {r['shrink_10x']:.1f}x smaller >= "
@@ -346,6 +381,13 @@ def print_report(results: dict, console) -> None:
                       f"{r['error_bound_rad']:g}: {_mark(r['error_ok'])}; {shrink}")
         if "energy" in r:
             _print_energy(console, r)
+    if results.get("skipped"):
+        table = Table(title="shipped scenarios the reference cannot model (not verified)")
+        table.add_column("scenario")
+        table.add_column("why")
+        for row in results["skipped"]:
+            table.add_row(row["scenario"], row["reason"])
+        console.print(table)
     console.print(f"[bold]verify: {'passed' if results['passed'] else 'FAILED'}[/bold] "
                   f"(machine: {results['machine']['cpu']}, {results['machine']['cores']} cores)")
 
@@ -364,13 +406,13 @@ def _print_energy(console, r: dict) -> None:
     table.add_row("residual / e_dc", f"{co['relative']:.3%}", f"{ref['relative']:.1e}")
     console.print(table)
     verdict = _mark(co["ok"])
-    if r["scenario"] != "paper_ctc_twin":
-        verdict += " (reported only)"
+    if not co.get("checked", True):
+        verdict += f" (not checked: e_dc below {ENERGY_MIN_J:g} J)"
     console.print(f"  energy balance within {ENERGY_BOUND:.0%} of the DC energy: {verdict}")
 
 
 def run_verify(scenarios=None, stop_time=None, factors=FACTORS, json_path="runs/verify.json",
-               workdir=None, rtol: float = 1e-10) -> int:
+               workdir=None, rtol: float = 1e-10, all_shipped: bool = False) -> int:
     import sys
 
     from rich.console import Console
@@ -379,9 +421,56 @@ def run_verify(scenarios=None, stop_time=None, factors=FACTORS, json_path="runs/
 
     build_stale_fmus()
     console = Console(width=150)
+    skipped = []
+    if all_shipped:
+        modelled, skipped = shipped_scenarios()
+        scenarios = [*(scenarios or []), *modelled]
     results = verify(scenarios or SCENARIOS, stop_time, factors, json_path, workdir, rtol,
-                     progress=lambda m: print(m, file=sys.stderr, flush=True))
+                     progress=lambda m: print(m, file=sys.stderr, flush=True), skipped=skipped)
     print_report(results, console)
     if json_path:
         console.print(f"results: {json_path}")
     return 0 if results["passed"] else 1
+
+
+# ---- the coupling without the friction law ---------------------------------------------------
+
+FRICTION_LAW_PREFIX = "friction_"  # the variables that hand the mechanics the friction law
+
+
+def without_friction_law(path: Path, out: Path) -> Path:
+    """A copy of scenario ``path`` at ``out`` as a master that ignores the friction-law
+    variables runs it: ``auto_connect: false`` and every connection the master would make by
+    name, except ``friction_*`` (so the mechanics integrates the drivetrain's linearisation
+    alone, the coupling before the law was handed over; the mechanics' friction-law inputs
+    keep their start values, 0). Returns ``out``."""
+    from ruamel.yaml import YAML
+
+    from cosim.app.reference import _tables
+
+    yaml = YAML()
+    scenario = yaml.load(Path(path).read_text())
+    units = {name: _tables()[Path(unit["fmu"]).stem] for name, unit in scenario["units"].items()}
+
+    def names(table, causality):
+        return {v.name.split("[")[0] for v in table.variables if v.causality == causality}
+
+    connections = list(scenario.get("connections", []))
+    taken = {c.split("->")[1].strip() for c in connections}
+    for unit, table in units.items():
+        for name in sorted(names(table, "input")):
+            sources = [u for u, t in units.items() if u != unit and name in names(t, "output")]
+            if (f"{unit}.{name}" in taken or len(sources) != 1
+                    or name.startswith(FRICTION_LAW_PREFIX)):
+                continue
+            connections.append(f"{sources[0]}.{name} -> {unit}.{name}")
+        law = sorted(n for n in names(table, "input") if n.startswith(FRICTION_LAW_PREFIX))
+        if law:  # left at their start values (0: no law), as such a master leaves them
+            inputs = scenario["units"][unit].setdefault("inputs", {})
+            for name in law:
+                inputs[name] = 0.0
+    scenario["auto_connect"] = False
+    scenario["connections"] = connections
+    with open(out, "w") as f:
+        yaml.dump(scenario, f)
+    return out

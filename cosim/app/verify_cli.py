@@ -1,7 +1,7 @@
 """``cosim verify`` and ``cosim bench``: the co-simulation against the monolithic reference,
 and wall times against the paper.
 
-    cosim verify [--scenario NAME ...] [--stop-time S] [--factors 1,2,5,10] [--json FILE]
+    cosim verify [--all] [--scenario NAME ...] [--stop-time S] [--factors 1,2,5,10] [--json FILE]
     cosim bench [--repeats N] [--quick] [--stop-time S] [--json FILE]
 
 Exit codes: 0 ok (verify: every check passed), 1 a check failed, 2 bad usage.
@@ -41,6 +41,9 @@ def add_commands(commands) -> None:
                     "check passes, 1 otherwise.")
     verify.add_argument("--scenario", action="append", metavar="NAME",
                         help=f"scenario name or file (repeatable; default: {', '.join(SCENARIOS)})")
+    verify.add_argument("--all", action="store_true", dest="all_shipped",
+                        help="every shipped scenario the reference can model (the report "
+                             "lists the others and why)")
     verify.add_argument("--stop-time", type=float, help="shorter horizon (s)")
     verify.add_argument("--factors", type=_factors, default=FACTORS,
                         help="step divisors of the convergence table (default: "
@@ -75,7 +78,7 @@ def _verify(args) -> int:
 
     try:
         return run_verify(args.scenario, args.stop_time, args.factors, args.json or None,
-                          args.keep, args.rtol)
+                          args.keep, args.rtol, args.all_shipped)
     except (ScenarioError, ValueError, FileNotFoundError) as exc:
         print(f"cosim verify: {exc}", file=sys.stderr)
         return EXIT_USAGE

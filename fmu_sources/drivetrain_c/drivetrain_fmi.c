@@ -44,7 +44,11 @@ _Static_assert(VR_n_6 == VR_n_1 + 5 && VR_eta_6 == VR_eta_1 + 5 && VR_T_brk_6 ==
                VR_q_6 == VR_q_1 + 5 && VR_qd_6 == VR_qd_1 + 5 && VR_tau_j_6 == VR_tau_j_1 + 5 &&
                VR_dtau_dq_6 == VR_dtau_dq_1 + 5 && VR_dtau_dqd_6 == VR_dtau_dqd_1 + 5 &&
                VR_theta_m_6 == VR_theta_m_1 + 5 && VR_omega_m_6 == VR_omega_m_1 + 5 &&
-               VR_tau_friction_6 == VR_tau_friction_1 + 5,
+               VR_tau_friction_6 == VR_tau_friction_1 + 5 &&
+               VR_friction_T_brk_6 == VR_friction_T_brk_1 + 5 &&
+               VR_friction_w_brk_6 == VR_friction_w_brk_1 + 5 &&
+               VR_friction_T_C_6 == VR_friction_T_C_1 + 5 &&
+               VR_friction_f_v_6 == VR_friction_f_v_1 + 5,
                "array variables must have consecutive value references");
 #if UNIT_ELASTIC
 _Static_assert(VR_J_m_6 == VR_J_m_1 + 5 && VR_k_6 == VR_k_1 + 5 && VR_d_6 == VR_d_1 + 5,
@@ -153,6 +157,12 @@ static void publish(CUnitInstance *c)
         r[VR_omega_m_1 + k] = o.omega_m;
         r[VR_tau_friction_1 + k] = o.tau_f;
         p_friction += o.tau_f * qd;
+        /* the law inside tau_j, for the mechanics (fmu_sources/drivetrain.py friction_law) */
+        const int has_law = model == FRICTION_COULOMB_VISCOUS || model == FRICTION_STRIBECK;
+        r[VR_friction_T_brk_1 + k] = !has_law ? 0.0 : model == FRICTION_STRIBECK ? f.T_brk : f.T_C;
+        r[VR_friction_w_brk_1 + k] = has_law ? f.w_brk : 0.0;
+        r[VR_friction_T_C_1 + k] = has_law ? f.T_C : 0.0;
+        r[VR_friction_f_v_1 + k] = has_law ? f.f_v : 0.0;
     }
     r[VR_p_friction] = p_friction;
 }

@@ -16,13 +16,16 @@ import numpy as np
 from fmu_sources.pinocchio_common.model_arrays import model_arrays
 
 SOURCES = ("mechanics_kernel/mechanics.cpp",)  # relative to fmu_sources/
-ABI_VERSION = 2
+# the drivetrain's friction law handed over (cosim.mechanics.FrictionLaw), one array each
+FRICTION_LAW = ("friction_T_brk", "friction_w_brk", "friction_T_C", "friction_f_v")
+ABI_VERSION = 3
 # the variables the kernel reads and writes, in the order of its Offset enum; an array by its
 # first element, and the link poses (link<k>_pos, link<k>_quat, k = 1..n) as one block
 VARIABLES = ("tau_j", "dtau_dq", "dtau_dqd", "f_ext", "q", "qd", "qdd", "ee_pos", "ee_zyz",
-             "link1_pos", "e_kin", "e_rotor", "e_pot", "w_joint", "w_ext")
+             "link1_pos", "e_kin", "e_rotor", "e_pot", "w_joint", "w_ext",
+             *FRICTION_LAW)
 SOLVER_CODES = {"ros34pw2": 0, "ros2": 1, "linear_implicit_euler": 2}
-OK, SINGULAR, NONFINITE = 0, 1, 2
+OK, SINGULAR, NONFINITE, STEP_UNDERFLOW = 0, 1, 2, 3
 
 _double_p = ctypes.POINTER(ctypes.c_double)
 
@@ -52,6 +55,9 @@ class MechanicsKernel:
         lib.mech_start.argtypes = [ctypes.c_void_p, _double_p, _double_p]
         lib.mech_step.argtypes = [ctypes.c_void_p, ctypes.c_double]
         lib.mech_step.restype = ctypes.c_int
+        lib.mech_set_tolerance.argtypes = [ctypes.c_void_p, ctypes.c_double]
+        lib.mech_substep_count.argtypes = [ctypes.c_void_p]
+        lib.mech_substep_count.restype = ctypes.c_long
         self._lib = lib
         self._do_step = ctypes.cast(lib.mech_do_step, ctypes.c_void_p).value
         if not model.existFrame(flange):
@@ -68,6 +74,15 @@ class MechanicsKernel:
         self.nv = model.nv
         self._reals = None
 
+    def substep_count(self) -> int:
+        """Sub-steps tried under error control (with a friction law) since the start."""
+        return int(self._lib.mech_substep_count(self._handle))
+
+    def set_tolerance(self, tolerance: float) -> None:
+        """The error tolerance of the sub-steps taken with a friction law, per second of
+        communication step (0: fixed sub-steps)."""
+        self._lib.mech_set_tolerance(self._handle, float(tolerance))
+
     def bind(self, reals: np.ndarray, offsets: list[int], solver: str, substeps: int) -> None:
         """Read inputs from and write outputs to ``reals`` (float64, C-contiguous; kept alive
         here) at ``offsets`` (one per name in VARIABLES)."""
@@ -77,7 +92,7 @@ class MechanicsKernel:
             raise ValueError(f"expected {len(VARIABLES)} offsets ({', '.join(VARIABLES)}), "
                              f"got {len(offsets)}")
         n = self.nv
-        sizes = (n, n, n, 6, n, n, n, 3, 3, 7 * n, 1, 1, 1, 1, 1)  # the kernel writes these
+        sizes = (n, n, n, 6, n, n, n, 3, 3, 7 * n, 1, 1, 1, 1, 1, n, n, n, n)  # it uses these
         for name, offset, size in zip(VARIABLES, offsets, sizes):
             if not 0 <= offset <= reals.size - size:
                 raise ValueError(f"{name}: offset {offset} + {size} values outside the Real "

@@ -15,8 +15,20 @@
  *
  * The slave's Real variables are one float64 array (fmu_sources/slave.py); the kernel reads its
  * inputs from there and writes its outputs there (offsets from mech_bind).
+ * Friction inside the step (docs/architecture.md, Coupling): when the drivetrain also hands over
+ * its joint friction law T_f (inputs friction_T_brk, friction_w_brk, friction_T_C, friction_f_v;
+ * Eqs. 24-26; a joint with friction_w_brk = 0 has none), the torque over the step is
+ *
+ *     tau(q, qd) = tau_j + K (q - q_s) + D (qd - qd_s) - [T_f(qd) - T_f(qd_s) - T_f'(qd_s) (qd - qd_s)]
+ *
+ * (the linearisation with the friction's nonlinear remainder added back: exact for the rigid
+ * gear, whose D is -T_f'(qd_s)), and the step is split into sub-steps of ROS34PW2 whose size
+ * its embedded second-order solution controls (tolerance from mech_set_tolerance), so the
+ * sticking/sliding switches within a 1 ms step are resolved. Without a law the step is as before.
+ *
  * Status codes: MECH_OK, MECH_SINGULAR (a stage matrix with a zero pivot), MECH_NONFINITE (the
- * state became NaN/inf); on an error the state and the outputs are left as they were.
+ * state became NaN/inf), MECH_STEP_UNDERFLOW (the error control asked for a sub-step below
+ * 1e-12 of the step); on an error the state and the outputs are left as they were.
  */
 #include <cmath>
 #include <cstring>
@@ -46,15 +58,16 @@ using Vector6d = Eigen::Matrix<double, 6, 1>;
  * these types links to the library instead of compiling Pinocchio's templates here */
 using ConstRef = Eigen::Ref<const VectorXd>;
 
-enum Status { MECH_OK = 0, MECH_SINGULAR = 1, MECH_NONFINITE = 2 };
+enum Status { MECH_OK = 0, MECH_SINGULAR = 1, MECH_NONFINITE = 2, MECH_STEP_UNDERFLOW = 3 };
 enum Solver { ROS34PW2 = 0, ROS2 = 1, LINEAR_IMPLICIT_EULER = 2 };
 /* where each variable starts in the slave's Real array (the order of VARIABLES in
  * fmu_sources/mechanics_kernel/__init__.py) */
 enum Offset {
     OFF_TAU_J, OFF_DTAU_DQ, OFF_DTAU_DQD, OFF_F_EXT, OFF_Q, OFF_QD, OFF_QDD, OFF_EE_POS,
-    OFF_EE_ZYZ, OFF_POSES, OFF_E_KIN, OFF_E_ROTOR, OFF_E_POT, OFF_W_JOINT, OFF_W_EXT, N_OFFSETS
+    OFF_EE_ZYZ, OFF_POSES, OFF_E_KIN, OFF_E_ROTOR, OFF_E_POT, OFF_W_JOINT, OFF_W_EXT,
+    OFF_FRICTION_T_BRK, OFF_FRICTION_W_BRK, OFF_FRICTION_T_C, OFF_FRICTION_F_V, N_OFFSETS
 };
-constexpr int ABI_VERSION = 2;
+constexpr int ABI_VERSION = 3;
 
 /* ROS34PW2 (Rang & Angermann, BIT 45, 2005, Table 4.1), the tableau of cosim/mechanics.py:
  * (I - h g J) K_i = h f(x + sum_j a_ij K_j) + h J sum_j g_ij K_j,  x_new = x + sum_i b_i K_i */
@@ -70,10 +83,44 @@ constexpr double GAMMA34[4][3] = {{0.0, 0.0, 0.0},
                                    5.4526025533510214e-01}};
 constexpr double B34[4] = {2.4212380706095346e-01, -1.2232505839045147e+00,
                            1.5452602553351020e+00, 4.3586652150845900e-01};
+/* its embedded second-order solution (same paper): the error estimate is sum (b - b_hat) K */
+constexpr double B34_ERR[4] = {2.4212380706095346e-01 - 3.7810903145819369e-01,
+                               -1.2232505839045147e+00 + 9.6042292212423178e-02,
+                               1.5452602553351020e+00 - 0.5,
+                               4.3586652150845900e-01 - 2.1793326075422950e-01};
+const double SQRT_2E = std::sqrt(2.0 * std::exp(1.0));
 /* ROS2 (Verwer et al., SIAM J. Sci. Comput. 20, 1999): gamma = 1 + 1/sqrt(2) */
 const double GAMMA_ROS2 = 1.0 + 1.0 / std::sqrt(2.0);
 const double PI = std::acos(-1.0);
 constexpr double ZYZ_SINGULAR_SIN = 1e-14;  // cosim.kinematics._ZYZ_SINGULAR_SIN
+
+/* The drivetrain's joint friction law T_f(w) (cosim/friction.py, Eqs. 24-26; Coulomb + viscous
+ * is the case T_brk = T_C), as the drivetrain_c port evaluates it: value and slope per joint. */
+struct FrictionLaw {
+    VectorXd T_brk, w_brk, T_C, f_v;
+    bool any = false;  // some joint has a law (friction_w_brk > 0)
+
+    void resize(Eigen::Index n) { T_brk = w_brk = T_C = f_v = VectorXd::Zero(n); }
+
+    void eval(const VectorXd &w, VectorXd &tau, VectorXd &slope) const
+    {
+        for (Eigen::Index i = 0; i < w.size(); i++) {
+            if (!(w_brk[i] > 0.0)) {
+                tau[i] = slope[i] = 0.0;
+                continue;
+            }
+            const double w_st = w_brk[i] * std::sqrt(2.0);  // Eq. 26
+            const double w_coul = w_brk[i] / 10.0;          // Eq. 26
+            const double x = w[i] / w_st;
+            const double bump = std::exp(-(x * x));
+            const double peak = SQRT_2E * (T_brk[i] - T_C[i]);
+            const double th = std::tanh(w[i] / w_coul);
+            tau[i] = peak * bump * x + T_C[i] * th + f_v[i] * w[i];  // Eq. 25
+            slope[i] = peak * bump * (1.0 - 2.0 * (x * x)) / w_st
+                       + T_C[i] * (1.0 - th * th) / w_coul + f_v[i];
+        }
+    }
+};
 
 /* LU factorisation with partial (row) pivoting of a small dense matrix, as LAPACK's dgetrf;
  * written out because Eigen's blocked LU costs more compile time than this whole kernel */
@@ -133,6 +180,9 @@ struct Mechanics {
     int off[N_OFFSETS] = {};
     int solver = ROS34PW2;
     int substeps = 1;
+    double tolerance = 3e-3;  // of the adaptive sub-steps with a friction law, per second of step
+    double dt_proposal = 0.0;  // the error control's next sub-step (0: the whole step)
+    long substep_count = 0;  // ROS34PW2 sub-steps tried under error control since the start
 
     // state
     VectorXd q, qd;
@@ -140,6 +190,8 @@ struct Mechanics {
 
     // interface of the current step: tau(q, qd) = tau_0 + K q + D qd
     VectorXd tau_0, K, D;
+    FrictionLaw law;  // with law.any: tau(q, qd) = tau_0 + K q + D qd - T_f(qd)
+    VectorXd f_law, df_law;
     Vector6d f_ext = Vector6d::Zero();
     bool has_wrench = false;
 
@@ -149,7 +201,7 @@ struct Mechanics {
     MatrixXd A_q, A_v, S;
     SmallLU lu;
     MatrixXd k_q, k_v;  // stage increments, one column per stage
-    VectorXd y_q, y_v, w_q, w_v, r_q, r_v, rhs, q_new, qd_new, jtf_start;
+    VectorXd y_q, y_v, w_q, w_v, r_q, r_v, rhs, q_new, qd_new, jtf_start, q_save, qd_save;
 
     explicit Mechanics(pinocchio::Model m) : model(std::move(m)) {}
 
@@ -163,6 +215,8 @@ struct Mechanics {
         A_q = A_v = S = MatrixXd::Zero(n, n);
         lu.resize(n);
         k_q = k_v = MatrixXd::Zero(n, 4);
+        law.resize(n);
+        f_law = df_law = q_save = qd_save = VectorXd::Zero(n);
     }
 
     Eigen::Map<VectorXd> var(int which, Eigen::Index size)
@@ -178,12 +232,33 @@ struct Mechanics {
         D = var(OFF_DTAU_DQD, n);
         f_ext = var(OFF_F_EXT, 6);
         has_wrench = (f_ext.array() != 0.0).any();
+        read_friction_law();
+        if (law.any) {  // D + T_f'(qd_s) and tau_j + T_f(qd_s): the law's part taken out
+            law.eval(qd, f_law, df_law);
+            D += df_law;
+            tau_0 = tau_j + f_law - K.cwiseProduct(q) - D.cwiseProduct(qd);
+            return;
+        }
         tau_0 = tau_j - K.cwiseProduct(q) - D.cwiseProduct(qd);
     }
 
-    void torque(const VectorXd &q_, const VectorXd &qd_, VectorXd &out) const
+    void read_friction_law()
+    {
+        law.T_brk = var(OFF_FRICTION_T_BRK, n);
+        law.w_brk = var(OFF_FRICTION_W_BRK, n);
+        law.T_C = var(OFF_FRICTION_T_C, n);
+        law.f_v = var(OFF_FRICTION_F_V, n);
+        law.any = (law.w_brk.array() > 0.0).any();
+    }
+
+    /* tau(q, qd); with a law its value and slope at qd_ are left in f_law, df_law */
+    void torque(const VectorXd &q_, const VectorXd &qd_, VectorXd &out)
     {
         out = tau_0 + K.cwiseProduct(q_) + D.cwiseProduct(qd_);
+        if (law.any) {
+            law.eval(qd_, f_law, df_law);
+            out -= f_law;
+        }
     }
 
     /* jtf = J(q)^T f_ext: joint torques of the flange wrench [force; moment] in base axes */
@@ -227,7 +302,10 @@ struct Mechanics {
             data->Minv.transpose().triangularView<Eigen::StrictlyLower>();
         a0 = data->ddq;
         A_q = data->ddq_dq + data->Minv * K.asDiagonal();
-        A_v = data->ddq_dv + data->Minv * D.asDiagonal();
+        if (law.any)
+            A_v = data->ddq_dv + data->Minv * (D - df_law).asDiagonal();
+        else
+            A_v = data->ddq_dv + data->Minv * D.asDiagonal();
     }
 
     /* factorise S = I - gh A_v - gh^2 A_q; false on a zero pivot */
@@ -366,9 +444,62 @@ struct Mechanics {
         q = Eigen::Map<const VectorXd>(q0, n);
         qd = Eigen::Map<const VectorXd>(qd0, n);
         w_joint = w_ext = 0.0;
+        dt_proposal = 0.0;
+        substep_count = 0;
         read_interface();
         acceleration(q, qd);
         publish();
+        return MECH_OK;
+    }
+
+    /* the error estimate sum (b - b_hat) K of the last ROS34PW2 step, scaled by the tolerance:
+     * RMS over q, qd, each relative to 1 + |x|. (Filtering it by (I - g dt J_x)^-1, as Radau5
+     * does, hides the error of a sub-step that leaves the sticking region, since J_x is taken
+     * where the friction slope is steepest: on paper_ctc_model at tolerance 1e-6, 8e-4 rad
+     * instead of 1.2e-6.) */
+    double error_norm(const VectorXd &q_, const VectorXd &qd_, double tol)
+    {
+        combine(B34_ERR, 4, w_q, w_v);
+        double sum = 0.0;
+        for (Eigen::Index i = 0; i < n; i++) {
+            const double eq = w_q[i] / (tol * (1.0 + std::abs(q_[i])));
+            const double ev = w_v[i] / (tol * (1.0 + std::abs(qd_[i])));
+            sum += eq * eq + ev * ev;
+        }
+        return std::sqrt(sum / (2.0 * n));
+    }
+
+    /* [0, h] in ROS34PW2 sub-steps under error control (the friction law's switches), to
+     * tolerance * h per sub-step: error per unit of the communication step, so that the
+     * co-simulation's error shrinks with its steps */
+    int adaptive(double h)
+    {
+        double done = 0.0;
+        double dt = dt_proposal > 0.0 ? std::min(dt_proposal, h) : h;
+        while (done < h) {
+            const bool last = dt >= h - done;
+            const double this_dt = last ? h - done : dt;
+            q_save = q_new;
+            qd_save = qd_new;
+            derivatives(q_new, qd_new);
+            if (done == 0.0 && has_wrench) jtf_start = jtf;
+            if (!ros34pw2(q_new, qd_new, this_dt)) return MECH_SINGULAR;
+            const double err = error_norm(q_save, qd_save, tolerance * h);
+            substep_count++;
+            if (!std::isfinite(err)) return MECH_NONFINITE;
+            const double factor =
+                std::min(4.0, std::max(0.2, 0.9 * std::cbrt(1.0 / std::max(err, 1e-12))));
+            if (err > 1.0) {  // rejected: back to the sub-step's start, smaller
+                q_new = q_save;
+                qd_new = qd_save;
+                dt = this_dt * factor;
+                if (dt < 1e-12 * h) return MECH_STEP_UNDERFLOW;
+                continue;
+            }
+            done = last ? h : done + this_dt;
+            if (!last || this_dt == dt) dt = this_dt * factor;
+        }
+        dt_proposal = dt;
         return MECH_OK;
     }
 
@@ -377,6 +508,11 @@ struct Mechanics {
         read_interface();
         q_new = q;
         qd_new = qd;
+        if (law.any && solver == ROS34PW2 && tolerance > 0.0) {
+            const int status = adaptive(h);
+            if (status != MECH_OK) return status;
+            return finish(h);
+        }
         const double dt = h / substeps;
         for (int s = 0; s < substeps; s++) {
             derivatives(q_new, qd_new);
@@ -386,6 +522,12 @@ struct Mechanics {
                                          : linear_implicit_euler(q_new, qd_new, dt);
             if (!ok) return MECH_SINGULAR;
         }
+        return finish(h);
+    }
+
+    /* the end of a step: qdd, work, state, outputs */
+    int finish(double h)
+    {
         acceleration(q_new, qd_new);  // qdd at the end; jtf = J(q_new)^T f_ext
         if (!std::isfinite(q_new.sum() + qd_new.sum())) return MECH_NONFINITE;
         // work of the interface torque and of the wrench, trapezoidal over the step
@@ -451,6 +593,20 @@ MECH_API void mech_bind(void *handle, double *reals, const int *offsets, int sol
     std::memcpy(m->off, offsets, sizeof m->off);
     m->solver = solver;
     m->substeps = substeps;
+}
+
+/* The sub-steps tried under error control since the start (accepted and rejected). */
+MECH_API long mech_substep_count(void *handle)
+{
+    return static_cast<Mechanics *>(handle)->substep_count;
+}
+
+/* The tolerance of the adaptive sub-steps taken when a friction law is handed over, per second
+ * of communication step (times the step h: the RMS of the local error estimate per sub-step,
+ * rad and rad/s relative to 1 + |x|); 0: fixed sub-steps as without a law. */
+MECH_API void mech_set_tolerance(void *handle, double tolerance)
+{
+    static_cast<Mechanics *>(handle)->tolerance = tolerance;
 }
 
 /* Set the state (q0, qd0), zero the work and write the outputs at t_start. */
