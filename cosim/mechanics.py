@@ -26,9 +26,12 @@ law's nonlinear remainder added back,
 
     tau(q, qd) = tau_j + K (q - q_s) + D (qd - qd_s) - [T_f(qd) - T_f(qd_s) - T_f'(qd_s) (qd - qd_s)]
 
-(exact for the rigid gear, whose D is -T_f'(qd_s)), and ROS34PW2 runs in sub-steps whose size
-its embedded second-order solution controls (``tolerance``), so the switches between sticking
-and sliding inside a communication step are resolved.
+(exact for the rigid gear, whose D is -T_f'(qd_s)), and the step runs in sub-steps of RODAS3
+(Sandu et al. 1997: third order, its embedded second-order solution L-stable too, so that a
+sticking joint's microsecond relaxation after its torque jumps does not show in the error
+estimate, as it does in ROS34PW2's) whose size that embedded solution controls
+(``tolerance``), so the switches between sticking and sliding inside a communication step are
+resolved.
 """
 
 from __future__ import annotations
@@ -44,19 +47,49 @@ from cosim.robot import Robot, pinocchio_model
 
 SOLVERS = ("ros34pw2", "ros2", "linear_implicit_euler")
 
-# ROS34PW2 in the form (I - h g J) K_i = h f(y + sum_j a_ij K_j) + h J sum_j g_ij K_j,
-# y_new = y + sum_i b_i K_i (Rang & Angermann 2005, Table 4.1; b = last row: stiffly accurate)
-_G = 4.3586652150845900e-01
-_A = ((), (8.7173304301691801e-01,), (8.4457060015369423e-01, -1.1299064236484185e-01),
-      (0.0, 0.0, 1.0))
-_GAMMA = ((), (-8.7173304301691801e-01,), (-9.0338057013044082e-01, 5.4180672388095326e-02),
-          (2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01))
-_B = (2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00, _G)
-_A4 = np.zeros((4, 4))
-_GAMMA4 = np.zeros((4, 4))
-for _i in range(1, 4):
-    _A4[_i, :_i], _GAMMA4[_i, :_i] = _A[_i], _GAMMA[_i]
-_B4 = np.array(_B)
+
+
+@dataclass(frozen=True)
+class Tableau:
+    """A four-stage Rosenbrock method in the form
+    (I - h g J) K_i = h f(x + sum_j a_ij K_j) + h J sum_j g_ij K_j,  x_new = x + sum_i b_i K_i,
+    with the error estimate sum_i e_i K_i (e = b - b_hat of an embedded solution)."""
+
+    g: float
+    a: np.ndarray  # (4, 4) strictly lower
+    gamma: np.ndarray  # (4, 4) strictly lower
+    b: np.ndarray
+    e: np.ndarray
+
+    @classmethod
+    def of(cls, g, a_rows, gamma_rows, b, b_hat):
+        a, gamma = np.zeros((4, 4)), np.zeros((4, 4))
+        for i in range(1, 4):
+            a[i, :i], gamma[i, :i] = a_rows[i - 1], gamma_rows[i - 1]
+        return cls(g, a, gamma, np.array(b), np.array(b) - np.array(b_hat))
+
+
+# ROS34PW2 (Rang & Angermann 2005, Table 4.1): third order, L-stable, stiffly accurate (b = the
+# last row), a W-method; its embedded second-order solution is not L-stable (R(inf) = -0.478)
+ROS34PW2 = Tableau.of(
+    4.3586652150845900e-01,
+    [(8.7173304301691801e-01,), (8.4457060015369423e-01, -1.1299064236484185e-01),
+     (0.0, 0.0, 1.0)],
+    [(-8.7173304301691801e-01,), (-9.0338057013044082e-01, 5.4180672388095326e-02),
+     (2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01)],
+    (2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00,
+     4.3586652150845900e-01),
+    (3.7810903145819369e-01, -9.6042292212423178e-02, 0.5, 2.1793326075422950e-01))
+# RODAS3 (Sandu et al., Atmos. Environ. 31, 1997), in the form above: third order with a
+# second-order embedded solution, both L-stable, so that the fast decay of a stiff mode - a
+# sticking joint after its torque jumped - does not show in the error estimate. Its second
+# stage's argument is x itself (a_2j = 0): f(x) is reused.
+RODAS3 = Tableau.of(
+    0.5,
+    [(0.0,), (1.0, 0.0), (0.75, -0.25, 0.5)],
+    [(1.0,), (-0.25, -0.25), (1.0 / 12.0, 1.0 / 12.0, -2.0 / 3.0)],
+    (5.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0, 0.5),
+    (0.75, -0.25, 0.5, 0.0))
 _EYE12 = np.eye(12)
 _EYE6 = np.eye(6)
 _ZERO6 = np.zeros(6)
@@ -65,9 +98,6 @@ _dgesv = scipy.linalg.lapack.dgesv
 _dgetrf = scipy.linalg.lapack.dgetrf
 _dgetrs = scipy.linalg.lapack.dgetrs
 GAMMA_ROS2 = 1.0 + 1.0 / np.sqrt(2.0)
-# the embedded second-order solution of ROS34PW2 (same paper): error estimate sum (b - b_hat) K
-_B4_ERR = _B4 - np.array([3.7810903145819369e-01, -9.6042292212423178e-02, 0.5,
-                          2.1793326075422950e-01])
 
 
 class StepUnderflow(RuntimeError):
@@ -179,36 +209,43 @@ class Mechanics:
         k_v = _dgesv(S, r_v + gh * A_q.dot(r_q))[2]
         return r_q + gh * k_v, k_v
 
-    def _ros34pw2(self, q, qd, u: Interface, dt: float, a0, A_q, A_v):
-        """One ROS34PW2 step of x = (q, qd): the 12x12 stage matrix I - h g J is factorised
-        once, the stage combinations are products with the tableau (few numpy calls: on this
-        6-DOF system their count, not their flops, is the cost)."""
+    def _rosenbrock(self, m: Tableau, q, qd, u: Interface, dt: float, a0, A_q, A_v):
+        """One step of the Rosenbrock method m of x = (q, qd): the 12x12 stage matrix
+        I - h g J is factorised once, the stage combinations are products with the tableau
+        (few numpy calls: on this 6-DOF system their count, not their flops, is the cost)."""
         J = self._J
         J[6:, :6] = A_q
         J[6:, 6:] = A_v
-        lu, piv, _ = _dgetrf(_EYE12 - (_G * dt) * J)
+        lu, piv, _ = _dgetrf(_EYE12 - (m.g * dt) * J)
         x = np.concatenate([q, qd])
         K = self._K
         f = self._f
         f[:6], f[6:] = qd, a0
         K[0] = _dgetrs(lu, piv, dt * f)[0]
         for i in (1, 2, 3):
-            y = x + _A4[i, :i].dot(K[:i])
-            f[:6] = y[6:]
-            f[6:] = self.acceleration(y[:6], y[6:], u)
-            K[i] = _dgetrs(lu, piv, dt * (f + J.dot(_GAMMA4[i, :i].dot(K[:i]))))[0]
-        self.last_error = _B4_ERR.dot(K)  # the embedded solution's difference
-        x = x + _B4.dot(K)
+            if m.a[i, :i].any():
+                y = x + m.a[i, :i].dot(K[:i])
+                f[:6] = y[6:]
+                f[6:] = self.acceleration(y[:6], y[6:], u)
+            else:  # the stage's argument is x: f(x)
+                f[:6], f[6:] = qd, a0
+            K[i] = _dgetrs(lu, piv, dt * (f + J.dot(m.gamma[i, :i].dot(K[:i]))))[0]
+        self.last_error = m.e.dot(K)  # the embedded solution's difference
+        x = x + m.b.dot(K)
         return x[:6], x[6:]
 
     def _adaptive(self, q, qd, u: Interface, h: float, tolerance: float):
-        """[0, h] in ROS34PW2 sub-steps under error control (the kernel's ``adaptive``)."""
+        """[0, h] in RODAS3 sub-steps under error control (the kernel's ``adaptive``): a
+        sub-step rejected a second time in a row shrinks by 10 (its error did not fall with
+        the step as third order predicts: a sticking joint's fast relaxation), and right after
+        a rejection the next sub-step does not grow."""
         done, dt = 0.0, min(self.dt_proposal, h) if self.dt_proposal > 0 else h
+        rejections = 0
         while done < h:
             last = dt >= h - done
             this_dt = h - done if last else dt
             a0, A_q, A_v = self._derivatives(q, qd, u)
-            q1, qd1 = self._ros34pw2(q, qd, u, this_dt, a0, A_q, A_v)
+            q1, qd1 = self._rosenbrock(RODAS3, q, qd, u, this_dt, a0, A_q, A_v)
             scale = tolerance * h * (1.0 + np.abs(np.concatenate([q, qd])))
             err = float(np.sqrt(np.mean((self.last_error / scale) ** 2)))
             self.substep_count += 1
@@ -216,10 +253,14 @@ class Mechanics:
                 return q1, qd1  # the caller finds the state non-finite
             factor = min(4.0, max(0.2, 0.9 * np.cbrt(1.0 / max(err, 1e-12))))
             if err > 1.0:
-                dt = this_dt * factor
+                rejections += 1
+                dt = this_dt * (0.1 if rejections >= 2 else factor)
                 if dt < 1e-12 * h:
                     raise StepUnderflow(f"sub-step {dt:g} s")
                 continue
+            if rejections:
+                factor = min(factor, 1.0)
+            rejections = 0
             q, qd = q1, qd1
             done = h if last else done + this_dt
             if not last or this_dt == dt:
@@ -228,10 +269,10 @@ class Mechanics:
         return q, qd
 
     def step(self, q, qd, u: Interface, h: float, solver: str = "ros34pw2", substeps: int = 1,
-             tolerance: float = 3e-3):
+             tolerance: float = 2e-3):
         """Advance (q, qd) by ``h`` seconds in ``substeps`` equal sub-steps (with a friction
-        law and ros34pw2: sub-steps under error control to ``tolerance`` x ``h``, 0 for fixed
-        ones);
+        law and the default solver: RODAS3 sub-steps under error control to ``tolerance`` x
+        ``h``, 0 for fixed ones);
         returns (q, qd, qdd at the end)."""
         if u.law is not None and solver == "ros34pw2" and tolerance > 0:
             q, qd = self._adaptive(q, qd, u, h, tolerance)
@@ -240,7 +281,7 @@ class Mechanics:
         for _ in range(substeps):
             a0, A_q, A_v = self._derivatives(q, qd, u)
             if solver == "ros34pw2":
-                q, qd = self._ros34pw2(q, qd, u, dt, a0, A_q, A_v)
+                q, qd = self._rosenbrock(ROS34PW2, q, qd, u, dt, a0, A_q, A_v)
                 continue
             if solver == "linear_implicit_euler":
                 k_q, k_v = self._solve_stage(A_q, A_v, dt, qd, a0)

@@ -53,9 +53,9 @@ def _variables() -> list[Var]:
                         "order, L-stable) or linear_implicit_euler (1st order)"),
         Var("substeps", "parameter", "fixed", type="Integer", start=1,
             description="internal sub-steps per communication step (without a friction law)"),
-        Var("tolerance", "parameter", "fixed", start=3e-3, unit="Hz",
+        Var("tolerance", "parameter", "fixed", start=2e-3, unit="Hz",
             description="with a friction law handed over: error tolerance of the adaptive "
-                        "ros34pw2 sub-steps per second of communication step (x h: rad, "
+                        "RODAS3 sub-steps per second of communication step (x h: rad, "
                         "rad/s per sub-step relative to 1 + |x|); 0: fixed sub-steps"),
         *vector("tau_j", N, "input", unit="N.m", description="joint torque from the drivetrain"),
         *vector("dtau_dq", N, "input", unit="N.m/rad", description="d tau_j / d q"),

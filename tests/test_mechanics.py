@@ -6,7 +6,7 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from cosim.mechanics import SOLVERS, Interface, Mechanics
+from cosim.mechanics import RODAS3, ROS34PW2, SOLVERS, Interface, Mechanics
 from cosim.robot import load_robot
 
 Q0 = np.array([0.1, -0.5, 0.4, 0.2, -0.6, 0.3])
@@ -18,11 +18,11 @@ def robot():
     return load_robot()
 
 
-def _interface(mech, stiff: bool):
+def _interface(mech, stiff: bool, wrench: bool = True):
     g = pin.computeGeneralizedGravity(mech.model, mech.data, Q0)
     slopes = (np.full(6, -50.0), np.full(6, -20.0)) if stiff else (np.zeros(6), np.zeros(6))
-    return Interface(g + np.array([3, 2, 1, 0.5, 0.3, 0.1]), *slopes,
-                     np.array([0, 0, -10.0, 0, 0, 0.5]), Q0, QD0)
+    f_ext = np.array([0, 0, -10.0, 0, 0, 0.5]) if wrench else np.zeros(6)
+    return Interface(g + np.array([3, 2, 1, 0.5, 0.3, 0.1]), *slopes, f_ext, Q0, QD0)
 
 
 def _reference(mech, u, t_end):
@@ -47,6 +47,44 @@ def test_convergence_order(robot, solver, order):
             q, qd, _ = mech.step(q, qd, u, 1e-3, solver, substeps)
         errors.append(np.abs(q - exact).max())
     assert 2 ** order * 0.8 < errors[0] / errors[1] < 2 ** order * 1.25
+
+
+def test_rodas3_convergence_order(robot):
+    """RODAS3 (the friction-law sub-steps' method): global error after 10 ms falls as h^3
+    (with the exact Jacobian: no flange wrench, whose d(J^T f)/dq the step leaves out)."""
+    mech = Mechanics(robot)
+    u = _interface(mech, stiff=False, wrench=False)
+    exact = _reference(mech, u, 0.01)
+    errors = []
+    for dt in (5e-4, 2.5e-4):
+        q, qd = Q0, QD0
+        for _ in range(round(0.01 / dt)):
+            a0, A_q, A_v = mech._derivatives(q, qd, u)
+            q, qd = mech._rosenbrock(RODAS3, q, qd, u, dt, a0, A_q, A_v)
+        errors.append(np.abs(q - exact).max())
+    assert 8 * 0.8 < errors[0] / errors[1] < 8 * 1.25
+
+
+@pytest.mark.parametrize("method, lo, hi", [(RODAS3, 0.0, 0.025), (ROS34PW2, 0.36, 0.5)])
+def test_error_estimate_of_a_stiff_decay(robot, method, lo, hi):
+    """A wrist speed of 0.5 rad/s against a viscous -1000 qd (a sticking joint's friction
+    slope) decays within microseconds; after one 1 ms step the error estimate on the wrist's
+    speed is |R(z) - R_hat(z)| x 0.5 for the mode's z = h lambda (about -170; -17 to -1700
+    bounds it): from the stability functions of the tableaus, 0.0037 (0.025 at most) for
+    RODAS3, whose embedded solution is L-stable, and 0.46 (0.36 at least, 0.48 at infinity)
+    for ROS34PW2, whose embedded solution is not: a ROS34PW2 estimate would reject every step
+    in which a sticking joint's torque changes."""
+    mech = Mechanics(robot, armature=True)
+    qd = np.zeros(6)
+    qd[5] = 0.5
+    slope = np.zeros(6)
+    slope[5] = -1000.0
+    g = pin.computeGeneralizedGravity(mech.model, mech.data, Q0)
+    u = Interface(g + slope * qd, np.zeros(6), slope, np.zeros(6), Q0, qd)
+    a0, A_q, A_v = mech._derivatives(Q0, qd, u)
+    mech._rosenbrock(method, Q0, qd, u, 1e-3, a0, A_q, A_v)
+    ratio = abs(mech.last_error[11]) / 0.5
+    assert lo <= ratio < hi, ratio
 
 
 def test_stiff_interface_is_damped_not_amplified(robot):

@@ -22,7 +22,7 @@
  *     tau(q, qd) = tau_j + K (q - q_s) + D (qd - qd_s) - [T_f(qd) - T_f(qd_s) - T_f'(qd_s) (qd - qd_s)]
  *
  * (the linearisation with the friction's nonlinear remainder added back: exact for the rigid
- * gear, whose D is -T_f'(qd_s)), and the step is split into sub-steps of ROS34PW2 whose size
+ * gear, whose D is -T_f'(qd_s)), and the step is split into sub-steps of RODAS3 whose size
  * its embedded second-order solution controls (tolerance from mech_set_tolerance), so the
  * sticking/sliding switches within a 1 ms step are resolved. Without a law the step is as before.
  *
@@ -69,25 +69,53 @@ enum Offset {
 };
 constexpr int ABI_VERSION = 3;
 
-/* ROS34PW2 (Rang & Angermann, BIT 45, 2005, Table 4.1), the tableau of cosim/mechanics.py:
- * (I - h g J) K_i = h f(x + sum_j a_ij K_j) + h J sum_j g_ij K_j,  x_new = x + sum_i b_i K_i */
-constexpr double G34 = 4.3586652150845900e-01;
-constexpr double A34[4][3] = {{0.0, 0.0, 0.0},
-                              {8.7173304301691801e-01, 0.0, 0.0},
-                              {8.4457060015369423e-01, -1.1299064236484185e-01, 0.0},
-                              {0.0, 0.0, 1.0}};
-constexpr double GAMMA34[4][3] = {{0.0, 0.0, 0.0},
-                                  {-8.7173304301691801e-01, 0.0, 0.0},
-                                  {-9.0338057013044082e-01, 5.4180672388095326e-02, 0.0},
-                                  {2.4212380706095346e-01, -1.2232505839045147e+00,
-                                   5.4526025533510214e-01}};
-constexpr double B34[4] = {2.4212380706095346e-01, -1.2232505839045147e+00,
-                           1.5452602553351020e+00, 4.3586652150845900e-01};
-/* its embedded second-order solution (same paper): the error estimate is sum (b - b_hat) K */
-constexpr double B34_ERR[4] = {2.4212380706095346e-01 - 3.7810903145819369e-01,
-                               -1.2232505839045147e+00 + 9.6042292212423178e-02,
-                               1.5452602553351020e+00 - 0.5,
-                               4.3586652150845900e-01 - 2.1793326075422950e-01};
+/* A four-stage Rosenbrock method in the form (the tableaus of cosim/mechanics.py)
+ * (I - h g J) K_i = h f(x + sum_j a_ij K_j) + h J sum_j g_ij K_j,  x_new = x + sum_i b_i K_i,
+ * with the error estimate sum_i e_i K_i (e = b - b_hat of an embedded solution). */
+struct Tableau {
+    double g;
+    double a[4][3];
+    double gamma[4][3];
+    double b[4];
+    double e[4];
+};
+
+/* stage i's argument is x itself (a_ij = 0 for all j): its f is f(x) */
+constexpr bool argument_is_x(const Tableau &m, int i)
+{
+    for (int j = 0; j < i; j++)
+        if (m.a[i][j] != 0.0) return false;
+    return true;
+}
+
+/* ROS34PW2 (Rang & Angermann, BIT 45, 2005, Table 4.1): third order, L-stable, stiffly
+ * accurate, a W-method; its embedded second-order solution is not L-stable */
+constexpr Tableau ROS34PW2_TABLEAU = {
+    4.3586652150845900e-01,
+    {{0.0, 0.0, 0.0},
+     {8.7173304301691801e-01, 0.0, 0.0},
+     {8.4457060015369423e-01, -1.1299064236484185e-01, 0.0},
+     {0.0, 0.0, 1.0}},
+    {{0.0, 0.0, 0.0},
+     {-8.7173304301691801e-01, 0.0, 0.0},
+     {-9.0338057013044082e-01, 5.4180672388095326e-02, 0.0},
+     {2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01}},
+    {2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00,
+     4.3586652150845900e-01},
+    {2.4212380706095346e-01 - 3.7810903145819369e-01,
+     -1.2232505839045147e+00 + 9.6042292212423178e-02, 1.5452602553351020e+00 - 0.5,
+     4.3586652150845900e-01 - 2.1793326075422950e-01}};
+
+/* RODAS3 (Sandu et al., Atmos. Environ. 31, 1997), in the form above: third order with a
+ * second-order embedded solution, both L-stable (stability functions 0 at infinity), so that
+ * a stiff mode's fast decay - a sticking joint after its torque jumped - does not show in
+ * the error estimate. The second stage's argument is x itself (a_2j = 0): f(x) is reused. */
+constexpr Tableau RODAS3_TABLEAU = {
+    0.5,
+    {{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {1.0, 0.0, 0.0}, {0.75, -0.25, 0.5}},
+    {{0.0, 0.0, 0.0}, {1.0, 0.0, 0.0}, {-0.25, -0.25, 0.0}, {1.0 / 12.0, 1.0 / 12.0, -2.0 / 3.0}},
+    {5.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0, 0.5},
+    {5.0 / 6.0 - 0.75, -1.0 / 6.0 + 0.25, -1.0 / 6.0 - 0.5, 0.5}};
 const double SQRT_2E = std::sqrt(2.0 * std::exp(1.0));
 /* ROS2 (Verwer et al., SIAM J. Sci. Comput. 20, 1999): gamma = 1 + 1/sqrt(2) */
 const double GAMMA_ROS2 = 1.0 + 1.0 / std::sqrt(2.0);
@@ -180,9 +208,9 @@ struct Mechanics {
     int off[N_OFFSETS] = {};
     int solver = ROS34PW2;
     int substeps = 1;
-    double tolerance = 3e-3;  // of the adaptive sub-steps with a friction law, per second of step
+    double tolerance = 2e-3;  // of the adaptive sub-steps with a friction law, per second of step (the unit sets it)
     double dt_proposal = 0.0;  // the error control's next sub-step (0: the whole step)
-    long substep_count = 0;  // ROS34PW2 sub-steps tried under error control since the start
+    long substep_count = 0;  // RODAS3 sub-steps tried under error control since the start
 
     // state
     VectorXd q, qd;
@@ -329,20 +357,24 @@ struct Mechanics {
         kq = rq + gh * kv;
     }
 
-    /* one ROS34PW2 step of (q, qd) over dt (a0, A_q, A_v from derivatives()) */
-    bool ros34pw2(VectorXd &q_, VectorXd &qd_, double dt)
+    /* one step of the Rosenbrock method m of (q, qd) over dt (a0, A_q, A_v from
+     * derivatives()) */
+    bool rosenbrock(const Tableau &m, VectorXd &q_, VectorXd &qd_, double dt)
     {
-        const double gh = G34 * dt;
+        const double gh = m.g * dt;
         if (!factor(gh)) return false;
         r_q = dt * qd_;
         r_v = dt * a0;
         solve_stage(gh, r_q, r_v, k_q.col(0), k_v.col(0));
         for (int i = 1; i < 4; i++) {
-            combine(A34[i], i, w_q, w_v);  // y = x + sum_j a_ij K_j
+            combine(m.a[i], i, w_q, w_v);  // y = x + sum_j a_ij K_j
             y_q = q_ + w_q;
             y_v = qd_ + w_v;
-            acceleration(y_q, y_v);
-            combine(GAMMA34[i], i, w_q, w_v);  // w = sum_j g_ij K_j
+            if (argument_is_x(m, i))
+                a = a0;
+            else
+                acceleration(y_q, y_v);
+            combine(m.gamma[i], i, w_q, w_v);  // w = sum_j g_ij K_j
             // r = dt (f(y) + J_x w),  J_x w = (w_v, A_q w_q + A_v w_v)
             r_q = dt * (y_v + w_v);
             r_v = a;
@@ -351,7 +383,7 @@ struct Mechanics {
             r_v *= dt;
             solve_stage(gh, r_q, r_v, k_q.col(i), k_v.col(i));
         }
-        combine(B34, 4, w_q, w_v);
+        combine(m.b, 4, w_q, w_v);
         q_ += w_q;
         qd_ += w_v;
         return true;
@@ -452,14 +484,14 @@ struct Mechanics {
         return MECH_OK;
     }
 
-    /* the error estimate sum (b - b_hat) K of the last ROS34PW2 step, scaled by the tolerance:
-     * RMS over q, qd, each relative to 1 + |x|. (Filtering it by (I - g dt J_x)^-1, as Radau5
-     * does, hides the error of a sub-step that leaves the sticking region, since J_x is taken
-     * where the friction slope is steepest: on paper_ctc_model at tolerance 1e-6, 8e-4 rad
-     * instead of 1.2e-6.) */
+    /* the error estimate sum (b - b_hat) K of the last RODAS3 step, scaled by the tolerance:
+     * RMS over q, qd, each relative to 1 + |x|. Not filtered by (I - g dt J_x)^-1 as Radau5
+     * does, nor restricted to q: a creeping joint's speed after its torque changed is off by
+     * up to 10 % after a 1 ms linearly implicit step (the friction's tanh bends within the
+     * step), a real error that either would hide (docs/architecture.md, Coupling). */
     double error_norm(const VectorXd &q_, const VectorXd &qd_, double tol)
     {
-        combine(B34_ERR, 4, w_q, w_v);
+        combine(RODAS3_TABLEAU.e, 4, w_q, w_v);
         double sum = 0.0;
         for (Eigen::Index i = 0; i < n; i++) {
             const double eq = w_q[i] / (tol * (1.0 + std::abs(q_[i])));
@@ -469,13 +501,17 @@ struct Mechanics {
         return std::sqrt(sum / (2.0 * n));
     }
 
-    /* [0, h] in ROS34PW2 sub-steps under error control (the friction law's switches), to
+    /* [0, h] in RODAS3 sub-steps under error control (the friction law's switches), to
      * tolerance * h per sub-step: error per unit of the communication step, so that the
-     * co-simulation's error shrinks with its steps */
+     * co-simulation's error shrinks with its steps. A sub-step rejected a second time in a
+     * row shrinks by 10: its error did not fall with the step as third order predicts (the
+     * fast relaxation of a sticking joint, resolved only by steps near its microseconds);
+     * right after a rejection the next sub-step does not grow. */
     int adaptive(double h)
     {
         double done = 0.0;
         double dt = dt_proposal > 0.0 ? std::min(dt_proposal, h) : h;
+        int rejections = 0;
         while (done < h) {
             const bool last = dt >= h - done;
             const double this_dt = last ? h - done : dt;
@@ -483,19 +519,22 @@ struct Mechanics {
             qd_save = qd_new;
             derivatives(q_new, qd_new);
             if (done == 0.0 && has_wrench) jtf_start = jtf;
-            if (!ros34pw2(q_new, qd_new, this_dt)) return MECH_SINGULAR;
+            if (!rosenbrock(RODAS3_TABLEAU, q_new, qd_new, this_dt)) return MECH_SINGULAR;
             const double err = error_norm(q_save, qd_save, tolerance * h);
             substep_count++;
             if (!std::isfinite(err)) return MECH_NONFINITE;
-            const double factor =
+            double factor =
                 std::min(4.0, std::max(0.2, 0.9 * std::cbrt(1.0 / std::max(err, 1e-12))));
             if (err > 1.0) {  // rejected: back to the sub-step's start, smaller
                 q_new = q_save;
                 qd_new = qd_save;
-                dt = this_dt * factor;
+                rejections++;
+                dt = this_dt * (rejections >= 2 ? 0.1 : factor);
                 if (dt < 1e-12 * h) return MECH_STEP_UNDERFLOW;
                 continue;
             }
+            if (rejections > 0) factor = std::min(factor, 1.0);  // no growth right after
+            rejections = 0;
             done = last ? h : done + this_dt;
             if (!last || this_dt == dt) dt = this_dt * factor;
         }
@@ -517,7 +556,7 @@ struct Mechanics {
         for (int s = 0; s < substeps; s++) {
             derivatives(q_new, qd_new);
             if (s == 0 && has_wrench) jtf_start = jtf;
-            bool ok = solver == ROS34PW2 ? ros34pw2(q_new, qd_new, dt)
+            bool ok = solver == ROS34PW2 ? rosenbrock(ROS34PW2_TABLEAU, q_new, qd_new, dt)
                       : solver == ROS2   ? ros2(q_new, qd_new, dt)
                                          : linear_implicit_euler(q_new, qd_new, dt);
             if (!ok) return MECH_SINGULAR;
