@@ -15,8 +15,11 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -48,6 +51,17 @@ def _moving_inputs(unit_name: str, inputs: list[str]) -> tuple[list[int], list[i
     pairs = [(i, index[name.replace(position, speed, 1)]) for i, name in enumerate(inputs)
              if name.split("[")[0] == position and name.replace(position, speed, 1) in index]
     return [p for p, _ in pairs], [v for _, v in pairs]
+
+
+def playback_table(folder: Path, seconds: float, h: float) -> Path:
+    """A playback table (tau_m_ref, a slow sine) covering the benchmark's horizon: the
+    packaged one is 2.5 s, and the playback unit refuses steps past its table's end."""
+    t = np.arange(0.0, seconds + 2 * h, h)
+    table = np.column_stack([t] + [np.sin(t + k) for k in range(6)])
+    path = folder / "playback_table.csv"
+    header = "time," + ",".join(f"tau_m_ref[{k}]" for k in range(1, 7))
+    np.savetxt(path, table, delimiter=",", header=header, comments="")
+    return path
 
 
 def time_unit(path: Path, name: str, parameters: dict, steps: int, repeats: int) -> float:
@@ -95,10 +109,14 @@ def main() -> None:
     rows = [(name, path, {}) for name, path in fmus.items()]
     rows += [(label, fmus[base], params) for label, (base, params) in PARAMETERS.items()]
     print(f"median over {args.repeats} repeats of {args.steps} steps (set + doStep + get):")
-    for label, path, params in rows:
-        us = time_unit(path, label, params, args.steps, args.repeats)
-        step = FmuDescription(path).default_step or 1e-3
-        print(f"  {label:<20} {us:8.1f} us per step of {step * 1e3:g} ms")
+    with tempfile.TemporaryDirectory() as folder:
+        for label, path, params in rows:
+            step = FmuDescription(path).default_step or 1e-3
+            if label == "playback":
+                seconds = args.steps * args.repeats * step
+                params = {"file": str(playback_table(Path(folder), seconds, step))}
+            us = time_unit(path, label, params, args.steps, args.repeats)
+            print(f"  {label:<20} {us:8.1f} us per step of {step * 1e3:g} ms")
 
 
 if __name__ == "__main__":

@@ -24,7 +24,8 @@ TINY = {
     "bench_sweep.py": ["--variants", "2", "--stop-time", "0.002", "--repeats", "1",
                        "--workers", "1", "--setup-variants", "2"],
     "bench_twin.py": ["--duration", "0.002", "--repeats", "1"],
-    "bench_units.py": ["--steps", "5", "--repeats", "1"],
+    # 2.6 s of steps: past the packaged playback table's 2.5 s, as the default arguments are
+    "bench_units.py": ["--steps", "1300", "--repeats", "2"],
     "mutations.py": ["--list"],
 }
 
