@@ -194,7 +194,9 @@ class Mechanics:
 
     def _derivatives(self, q, qd, u: Interface):
         """qdd and its Jacobian blocks d qdd/dq, d qdd/dqd including the interface slopes
-        (J^T f_ext is held constant over a step: a W-method tolerates the inexact Jacobian)."""
+        (J^T f_ext is held constant over a step: ROS34PW2, a W-method, keeps its order with
+        this inexact Jacobian; RODAS3 is first order in that term, and its error control sees
+        it)."""
         tau = u.torque(q, qd)
         if u.has_wrench:
             tau = tau + self.generalized_wrench(q, u.f_ext)

@@ -316,7 +316,8 @@ struct Mechanics {
     }
 
     /* a0 and the Jacobian blocks A_q, A_v at (q, qd) including the interface slopes (J^T f_ext
-     * held constant: a W-method tolerates the inexact Jacobian) */
+     * held constant: ROS34PW2, a W-method, keeps its order with this inexact Jacobian; RODAS3
+     * is first order in that term, and its error control sees it) */
     void derivatives(const VectorXd &q_, const VectorXd &qd_)
     {
         torque(q_, qd_, tau);
