@@ -222,7 +222,7 @@ def source_files() -> list[Path]:
 
     physics = Path(cosim.__file__).resolve().parent
     roots = [HERE, physics, Path(support.__file__).resolve().parent]
-    suffixes = {".py", ".c", ".cpp", ".h", ".hpp", ".yaml"}
+    suffixes = {".py", ".c", ".cpp", ".h", ".hpp", ".yaml", ".csv"}  # .csv: packaged tables
     return [p for root in roots for p in root.rglob("*") if p.suffix in suffixes
             and "__pycache__" not in p.parts and (physics / "app") not in p.parents]
 

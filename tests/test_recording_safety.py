@@ -198,12 +198,14 @@ def _cpu_s(pid: int) -> float:
 
 
 def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir):  # noqa: F811
-    """A mechanics step of 10^8 sub-steps takes minutes; Ctrl-C during it ends the run within
-    the master's grace of 0.3 s (measured: 0.37 s from the signal to the exit on an idle
+    """A mechanics step of 10^8 fixed sub-steps (tolerance 0: not the friction law's error
+    control, which takes only the sub-steps it needs) takes minutes; Ctrl-C during it ends the
+    run within the master's grace of 0.3 s (measured: 0.37 s from the signal to the exit on an idle
     machine; asserted below 1.5 s for a loaded one, far under the step's own length) with exit
     1 and a finished recording that says which unit was abandoned."""
     text = CHAIN.replace("    step: 1.0e-3\n    inputs:",
-                         "    step: 1.0e-3\n    parameters: {substeps: 100000000}\n    inputs:")
+                         "    step: 1.0e-3\n    parameters: {substeps: 100000000, tolerance: 0}\n"
+                         "    inputs:")
     out = tmp_path / "stuck.mcap"
     proc = _cosim_run(write(tmp_path, text), out, fmu_dir)
     part = out.with_name(out.name + ".part")
