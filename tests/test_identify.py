@@ -167,3 +167,25 @@ def test_written_file_loads_and_reproduces_the_estimate(identified_true, tmp_pat
     e = identified.estimate
     assert np.all(np.abs(beta - e.beta) < 3 * e.beta_std + 1e-6 * np.abs(e.beta))
     assert np.allclose(robot.friction.T_C, identified.robot.friction.T_C, rtol=1e-6)
+
+
+def test_inverse_dynamics_counts_the_rotor_inertia_once():
+    """M(q) qdd + c + g of the links (Pinocchio's crba and nonLinearEffects on the model
+    without armature) plus J_m n^2 qdd from the motor data: the rotors' reflected inertia
+    enters once (Pinocchio's rnea already adds the model's armature)."""
+    import pinocchio as pin
+
+    from cosim.robot import pinocchio_model
+
+    robot = load_robot()
+    links = pinocchio_model(robot, armature=False)
+    data = links.createData()
+    J_m, n = np.asarray(robot.motors.J_m, float), np.asarray(robot.gear_ratio, float)
+    q, qd, qdd = _random_states(robot, count=20, seed=5)
+    for k in range(len(q)):
+        M = pin.crba(links, data, q[k])
+        M = np.triu(M) + np.triu(M, 1).T
+        expected = M @ qdd[k] + pin.nonLinearEffects(links, data, q[k], qd[k]) \
+            + J_m * n**2 * qdd[k]
+        assert np.allclose(inverse_dynamics(robot, q[k], qd[k], qdd[k])[0], expected,
+                           rtol=1e-9, atol=1e-9)

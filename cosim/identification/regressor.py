@@ -57,7 +57,10 @@ def regressor(robot, q, qd, qdd, model=None) -> np.ndarray:
 
 
 def inverse_dynamics(robot, q, qd, qdd) -> np.ndarray:
-    """Joint torque (T, 6) the links and rotors need: M(q) qdd + c + g + B qdd (N*m)."""
+    """Joint torque (T, 6) the links and rotors need: M(q) qdd + c + g + B qdd (N*m).
+
+    Pinocchio's ``rnea`` adds the model's ``armature`` (B = J_m n^2) times qdd itself (the
+    Pinocchio 4 in use does), so it is not added again here."""
     import pinocchio as pin
 
     from cosim.robot import pinocchio_model
@@ -65,8 +68,7 @@ def inverse_dynamics(robot, q, qd, qdd) -> np.ndarray:
     model = pinocchio_model(robot, armature=True)
     data = model.createData()
     q, qd, qdd = (np.atleast_2d(np.asarray(x, float)) for x in (q, qd, qdd))
-    return np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) + model.armature * qdd[k]
-                     for k in range(len(q))])
+    return np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) for k in range(len(q))])
 
 
 @dataclass(frozen=True)
