@@ -100,26 +100,53 @@ def _aligned(path, t, q, t_tau, tau, sources) -> Measurements:
 
 @dataclass(frozen=True)
 class Samples:
-    """The filtered, differentiated and thinned data the estimate uses."""
+    """The filtered, differentiated and thinned data the estimate uses, and what the friction
+    columns need at the full rate (see :func:`prepare`)."""
 
     t: np.ndarray  # (K,)
     q: np.ndarray  # (K, 6)
     qd: np.ndarray
     qdd: np.ndarray
     tau: np.ndarray
+    resolved: np.ndarray  # (K, 6) bool: no stick-slip within the filter's reach (see prepare)
+    qd_fine: np.ndarray  # (T, 6) rad/s at the full rate: central differences of the angles
+    keep: np.ndarray  # (K,) indices of the samples into the full rate
+    sos: np.ndarray  # the low-pass (second-order sections), for the friction columns
+
+    def low_pass(self, x: np.ndarray) -> np.ndarray:
+        """A full-rate signal (T, ...) through the same zero-phase low-pass as the torque, at
+        the kept samples (K, ...)."""
+        from scipy.signal import sosfiltfilt
+
+        return sosfiltfilt(self.sos, x, axis=0)[self.keep]
 
 
 CUTOFF_HZ = 100.0  # low-pass of angles and torques (the encoders resolve qdd far beyond)
 FILTER_ORDER = 4  # Butterworth, run forwards and backwards (zero phase, order 8 in effect)
 EDGE_S = 0.25  # dropped at both ends, where the filter has no data on one side
+MIN_SPEED = 0.02  # rad/s: slower, the joint is reversing or sticking (see prepare)
+UNRESOLVED_SPEED = 0.01  # rad/s of speed above the filter's band: stick-slip (see prepare)
+REACH_PERIODS = 2.0  # of the cut-off's period: how far a sample's filtered value looks
 
 
 def prepare(m: Measurements, cutoff_hz: float = CUTOFF_HZ) -> Samples:
     """Zero-phase Butterworth low-pass of q and tau (the same filter, so that the equation
     tau = Y(q, qd, qdd) beta holds between the filtered signals for the linear terms),
     central differences for qd and qdd, then every k-th sample so that the rate is twice the
-    cut-off (the filtered noise of neighbouring samples is then nearly uncorrelated, which the
-    standard deviations of the least squares assume)."""
+    cut-off.
+
+    Friction is not linear in the speed: the filtered torque holds the filtered friction, not
+    the friction of the filtered speed, and they differ wherever the friction changes fast
+    (a reversal: 2 T_C within a few milliseconds). So the friction columns are made at the
+    full rate from the encoders' own speed ``qd_fine`` (central differences of the unfiltered
+    angles: the 20-bit encoders resolve 1e-4 rad/s at 1 kHz) and then pass the same filter
+    (``Samples.low_pass``: parallel filtering, Gautier 1997). Where even the full rate does
+    not resolve the motion - a joint reversing or sticking (``|qd_fine| < MIN_SPEED``: a
+    step's friction there depends on the speed inside the step) or in stick-slip (its speed
+    differs from the filtered one by more than ``UNRESOLVED_SPEED``: motion beyond the
+    filter's band) - the joint's samples within the filter's reach (``REACH_PERIODS`` cut-off
+    periods either side) are marked unresolved and left out of its rows."""
+    from scipy.ndimage import binary_dilation
     from scipy.signal import butter, sosfiltfilt
 
     dt = float(np.mean(np.diff(m.t)))
@@ -132,7 +159,12 @@ def prepare(m: Measurements, cutoff_hz: float = CUTOFF_HZ) -> Samples:
     tau = sosfiltfilt(sos, m.tau, axis=0)
     qd = np.gradient(q, dt, axis=0)
     qdd = np.gradient(qd, dt, axis=0)
+    qd_fine = np.gradient(m.q, dt, axis=0)
+    bad = (np.abs(qd_fine) < MIN_SPEED) | (np.abs(qd_fine - qd) > UNRESOLVED_SPEED)
+    reach = int(np.ceil(REACH_PERIODS / (cutoff_hz * dt)))
+    bad = binary_dilation(bad, structure=np.ones((2 * reach + 1, 1), bool))
     edge = int(np.ceil(EDGE_S / dt))
     step = max(1, int(round(1.0 / (2.0 * cutoff_hz * dt))))
-    keep = slice(edge, len(m.t) - edge, step)
-    return Samples(m.t[keep], q[keep], qd[keep], qdd[keep], tau[keep])
+    keep = np.arange(edge, len(m.t) - edge, step)
+    return Samples(m.t[keep], q[keep], qd[keep], qdd[keep], tau[keep], ~bad[keep], qd_fine,
+                   keep, sos)

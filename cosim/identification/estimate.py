@@ -15,8 +15,10 @@ divided by the standard deviation of its residual, estimated from an ordinary so
 joint counts by its noise; the covariance of the estimate is ``(W^T W)^-1`` of the weighted
 regressor W, its diagonal's square roots the reported standard deviations.
 
-Rows of a joint moving slower than ``MIN_SPEED`` are left out: there the friction torque
-changes by T_C over w_brk / 10 of speed, more than the differenced encoder angle resolves.
+The friction columns are built at the full rate from the encoders' speed and low-passed like
+the torque (parallel filtering); a joint's rows near a reversal, a stop or stick-slip are left
+out (``Samples.resolved``, :func:`cosim.identification.data.prepare`): there the friction
+torque changes by T_C over w_brk / 10 of speed, faster than the samples resolve.
 """
 
 from __future__ import annotations
@@ -25,11 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.identification.data import Samples
+from cosim.identification.data import MIN_SPEED, Samples
 from cosim.identification.regressor import BaseParameters, regressor
 
 N = 6
-MIN_SPEED = 0.02  # rad/s
 W_BRK_BOUNDS = (1e-3, 2.0)  # rad/s
 W_BRK_GRID = np.geomspace(0.01, 1.0, 15)
 
@@ -65,7 +66,7 @@ class _Problem:
         self.r = base.rank
         Yb = base.columns(regressor(robot, s.q, s.qd, s.qdd)).reshape(len(s.t), N, -1)
         y = s.tau - robot.armature * s.qdd  # (K, 6)
-        used = np.abs(s.qd) > MIN_SPEED  # (K, 6)
+        used = s.resolved  # (K, 6)
         self.Yb, self.y, self.used = Yb, y, used
         self.rows = [np.flatnonzero(used[:, j]) for j in range(N)]
         self.Y = [Yb[k, j] for j, k in enumerate(self.rows)]  # joint j's used rows (n_j, r)
@@ -74,11 +75,14 @@ class _Problem:
         self.g = [Y.T @ yj for Y, yj in zip(self.Y, self.yj)]
 
     def friction(self, j: int, w_brk: float, rows=None) -> np.ndarray:
-        """Joint j's friction columns (T_brk - T_C, T_C, f_v) on its used rows (n_j, 3)."""
-        qd = self.s.qd[self.rows[j] if rows is None else rows, j]
+        """Joint j's friction columns (T_brk - T_C, T_C, f_v) on its used rows (n_j, 3): made
+        at the full rate from the encoders' speed, then low-passed like the torque (parallel
+        filtering, :func:`cosim.identification.data.prepare`)."""
+        qd = self.s.qd_fine[:, j]
         x = qd / (w_brk * np.sqrt(2.0))
-        return np.column_stack([np.sqrt(2.0 * np.e) * np.exp(-x**2) * x,
+        full = np.column_stack([np.sqrt(2.0 * np.e) * np.exp(-x**2) * x,
                                 np.tanh(qd / (w_brk / 10.0)), qd])
+        return self.s.low_pass(full)[self.rows[j] if rows is None else rows]
 
     def solve(self, w_brk, sigma):
         """Weighted least squares at these breakaway speeds, by the normal equations of the
@@ -130,7 +134,7 @@ def estimate(robot, base: BaseParameters, samples: Samples) -> Estimate:
     p = _Problem(robot, base, samples)
     if min(len(k) for k in p.rows) < 10:
         raise ValueError("a joint barely moves in this recording (fewer than 10 samples above "
-                         f"{MIN_SPEED} rad/s): it cannot be identified")
+                         f"{MIN_SPEED} rad/s and clear of stick-slip): it cannot be identified")
     sigma = np.ones(N)
     w = _grid_start(p, sigma)
     bounds = np.log(W_BRK_BOUNDS)
