@@ -9,15 +9,11 @@ encoder angles and motor currents alone is held against the truth:
 - Coulomb and breakaway torques within 5 %, viscous coefficients within 0.002 N m s/rad;
 - with 1 % current noise, the true base parameters within three reported standard deviations;
 - the shipped robot's run gives the shipped values back (same bounds).
-
-Not met yet, and so not here (issue 12 stays open): the viscous bound on joints 3 and 5 of the
-true robot (errors 0.0029 and 0.0032), the three-sigma check with noise (|z| about 15 on two
-wrist base parameters: a bias), and joint 6 of the shipped robot (torque 10.8 %, T_C 11.08
-against 10: the wrist sticks and slips faster than a sample).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -129,14 +125,14 @@ def identified_shipped(shipped_run):
     return shipped, identify(load_measurements(run, shipped), shipped)
 
 
-@pytest.mark.parametrize("case", ["identified_true"])
+@pytest.mark.parametrize("case", ["identified_true", "identified_shipped"])
 def test_predicted_joint_torque_within_3_percent(case, request):
     truth, identified = request.getfixturevalue(case)
     relative = _torque_error(truth, identified)
     assert np.all(relative < 0.03), relative
 
 
-@pytest.mark.parametrize("case", ["identified_true"])
+@pytest.mark.parametrize("case", ["identified_true", "identified_shipped"])
 def test_coulomb_and_breakaway_within_5_percent(case, request):
     truth, identified = request.getfixturevalue(case)
     fr, ft = identified.robot.friction, truth.friction
@@ -144,11 +140,24 @@ def test_coulomb_and_breakaway_within_5_percent(case, request):
     assert np.all(np.abs(fr.T_brk - ft.T_brk) < 0.05 * ft.T_brk), (fr.T_brk, ft.T_brk)
 
 
-@pytest.mark.parametrize("case", ["identified_shipped"])
+@pytest.mark.parametrize("case", ["identified_true", "identified_shipped"])
 def test_viscous_within_0_002(case, request):
     truth, identified = request.getfixturevalue(case)
     fr, ft = identified.robot.friction, truth.friction
     assert np.all(np.abs(fr.f_v - ft.f_v) < 0.002), fr.f_v - ft.f_v
+
+
+def test_three_sigma_with_one_percent_current_noise(true_run):
+    truth, run = true_run
+    prior = load_robot()
+    clean = load_measurements(run, prior)
+    rng = np.random.default_rng(3)
+    rms = np.sqrt(np.mean(clean.tau**2, axis=0))  # 1 % of each joint's RMS current
+    noisy = replace(clean, tau=clean.tau + rng.normal(0.0, 0.01, clean.tau.shape) * rms)
+    identified = identify(noisy, prior)
+    beta_true = identified.base.of_robot(truth)
+    z = (identified.estimate.beta - beta_true) / identified.estimate.beta_std
+    assert np.all(np.abs(z) < 3.0), z
 
 
 def test_written_file_loads_and_reproduces_the_estimate(identified_true, tmp_path):
