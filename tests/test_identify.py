@@ -198,3 +198,18 @@ def test_inverse_dynamics_counts_the_rotor_inertia_once():
             + J_m * n**2 * qdd[k]
         assert np.allclose(inverse_dynamics(robot, q[k], qd[k], qdd[k])[0], expected,
                            rtol=1e-9, atol=1e-9)
+
+
+def test_newey_west_gives_the_long_run_variance_of_correlated_scores():
+    """For x_k = e_k + a e_(k-1) (e white, unit variance) the variance of the sum over K
+    samples is K (1 + a)^2, not the K (1 + a^2) that white residuals would give; the Bartlett
+    window over L lags takes 1/(L+1) of the lag-1 term off."""
+    from cosim.identification.estimate import newey_west
+
+    rng = np.random.default_rng(11)
+    K, a, lags = 400_000, 0.5, 20
+    e = rng.normal(size=K + 1)
+    x = (e[1:] + a * e[:-1])[:, None]
+    expected = 1.0 + a**2 + 2.0 * a * (1.0 - 1.0 / (lags + 1.0))
+    assert abs(newey_west(x, lags)[0, 0] / K - expected) < 0.02 * expected
+    assert abs(newey_west(x, 0)[0, 0] / K - (1.0 + a**2)) < 0.02 * (1.0 + a**2)

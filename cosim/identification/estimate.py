@@ -12,8 +12,13 @@ solve (variable projection, Golub and Pereyra 1973), from the best of a coarse g
 
 The linear solve is weighted least squares (Gautier and Poignet 2001): each joint's rows are
 divided by the standard deviation of its residual, estimated from an ordinary solve, so every
-joint counts by its noise; the covariance of the estimate is ``(W^T W)^-1`` of the weighted
-regressor W, its diagonal's square roots the reported standard deviations.
+joint counts by its noise. The covariance of the estimate is the sandwich
+``A^-1 S A^-1`` (``A = W^T W`` of the weighted regressor W, ``S`` the long-run covariance of
+the samples' terms ``W_k^T e_k`` by Newey and West, see :func:`newey_west`), its diagonal's
+square roots the reported standard deviations: the residual of neighbouring samples is
+correlated (the low-pass leaves 0.09 between neighbours of white noise, and what the model
+misses is smooth in time), which ``A^-1`` alone, the covariance of white residuals, ignores
+(Newey and West, Econometrica 55(3), 1987).
 
 The friction columns are built at the full rate from the encoders' speed and low-passed like
 the torque (parallel filtering); a joint's rows near a reversal, a stop or stick-slip are left
@@ -117,6 +122,20 @@ class _Problem:
             start += n
         return np.maximum(out, 1e-12)
 
+    def scores(self, theta, w_brk, sigma) -> np.ndarray:
+        """Each sample's term W_k^T e_k (K, r + 18) of the weighted normal equations at the
+        solution (W the weighted regressor, e the weighted residual; a joint's unused rows add
+        nothing): what the sandwich covariance sums over time (:func:`newey_west`)."""
+        r = self.r
+        out = np.zeros((len(self.s.t), r + 3 * N))
+        for j, k in enumerate(self.rows):
+            F = self.friction(j, w_brk[j])
+            f = slice(r + 3 * j, r + 3 * j + 3)
+            e = (self.yj[j] - self.Y[j] @ theta[:r] - F @ theta[f]) / sigma[j] ** 2
+            out[k, :r] += self.Y[j] * e[:, None]
+            out[k, f] += F * e[:, None]
+        return out
+
     def predict(self, theta, w_brk) -> np.ndarray:
         """The model's y on every sample (K, 6)."""
         r = self.r
@@ -145,10 +164,29 @@ def estimate(robot, base: BaseParameters, samples: Samples) -> Estimate:
         w = np.exp(fit.x)
     sigma = p.sigma_of(w, sigma)
     theta, _, A = p.solve(w, sigma)
-    cov = np.linalg.inv(A)  # (W^T W)^-1 of the weighted regressor
+    A_inv = np.linalg.inv(A)  # (W^T W)^-1 of the weighted regressor
+    cov = A_inv @ newey_west(p.scores(theta, w, sigma), newey_west_lags(len(samples.t))) \
+        @ A_inv
     J = fit.jac  # of the projected residual in log w, at the last fit's end
     w_std = w * np.sqrt(np.diag(np.linalg.pinv(J.T @ J)))
     return _result(p, theta, cov, w, w_std, A, sigma)
+
+
+def newey_west(scores: np.ndarray, lags: int) -> np.ndarray:
+    """Long-run covariance of a series of score vectors (K, p), Bartlett weights over ``lags``
+    lags (Newey and West 1987): positive semi-definite, and the plain sum of outer products
+    for white scores."""
+    S = scores.T @ scores
+    for lag in range(1, lags + 1):
+        G = scores[lag:].T @ scores[:-lag]
+        S += (1.0 - lag / (lags + 1.0)) * (G + G.T)
+    return S
+
+
+def newey_west_lags(samples: int) -> int:
+    """Newey and West's (1994) rule for the Bartlett window: ``floor(4 (K/100)^(2/9))`` lags
+    for K samples (9 for a 20 s run at 200 samples/s)."""
+    return int(4.0 * (samples / 100.0) ** (2.0 / 9.0))
 
 
 def _grid_start(p: _Problem, sigma) -> np.ndarray:
