@@ -27,6 +27,9 @@ _LOWER = np.tril_indices(4)
 _DIAG = np.array([i == j for i, j in zip(*_LOWER)])
 PRIOR_WEIGHT = 3e-2  # of the prior's pull (relative) against the base parameters' fit (in std)
 MAX_EVALUATIONS = 300  # of the fit (each one costs a numerical Jacobian of 60 columns)
+ROUND_EVALUATIONS = 30  # the fit runs in rounds of this many, see consistent_parameters
+COST_RESOLUTION = 1e-3  # a round's drop of the cost (squares of standard deviations) below this
+# changes no written value by a measurable amount: the fit stops
 
 
 def pseudo_inertia(phi_link: np.ndarray) -> np.ndarray:
@@ -86,6 +89,16 @@ def consistent_parameters(E: np.ndarray, beta: np.ndarray, beta_std: np.ndarray,
         return np.concatenate([(E @ phi - beta) / scale_beta,
                                PRIOR_WEIGHT * (phi - phi_prior) / scale_prior])
 
-    fit = least_squares(residual, _theta_of(phi_prior), method="trf", x_scale="jac",
-                        max_nfev=MAX_EVALUATIONS)
-    return _phi_of(fit.x)
+    # in rounds, stopping when a round gains nothing measurable: least_squares' tolerances are
+    # relative to the cost, and when the prior already meets the base parameters (a robot
+    # identified against its own file) the cost is ~1e-3 and each iteration crawls along the
+    # flat valley of what the data cannot see, to the evaluation limit
+    theta, cost, used = _theta_of(phi_prior), np.inf, 0
+    while used < MAX_EVALUATIONS:
+        fit = least_squares(residual, theta, method="trf", x_scale="jac",
+                            max_nfev=min(ROUND_EVALUATIONS, MAX_EVALUATIONS - used))
+        used, theta = used + fit.nfev, fit.x
+        if fit.status != 0 or cost - fit.cost < COST_RESOLUTION:  # converged, or no gain
+            break
+        cost = fit.cost
+    return _phi_of(theta)
