@@ -19,6 +19,8 @@ def load_measurements(path, robot):
 
 
 def report_lines(identified, sources: dict) -> list[str]:
+    from cosim.identification.estimate import newey_west_lags
+
     e = identified.estimate
     names = identified.base.names()
     lines = [f"measurements: angles {sources['q']}; torque {sources['tau']}",
@@ -28,7 +30,10 @@ def report_lines(identified, sources: dict) -> list[str]:
              f"condition number of the weighted regressor (unit-norm columns): "
              f"{e.condition_number:.1f}",
              "rotor inertia J_m n^2: from the motor data (it adds to link k's I_zz and cannot "
-             "be told apart from it)", "",
+             "be told apart from it)",
+             "standard deviations: Newey-West sandwich over "
+             f"{newey_west_lags(len(identified.samples.t))} lags (the residual of neighbouring "
+             "samples is correlated)", "",
              f"base inertial parameters ({identified.base.rank}; beta = phi_b + K phi_d, SI):",
              f"  {'parameter':<18} {'estimate':>12} {'std':>10} {'written':>12} "
              f"{'prior':>12}"]
