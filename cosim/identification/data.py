@@ -108,7 +108,7 @@ class Samples:
     qd: np.ndarray
     qdd: np.ndarray
     tau: np.ndarray
-    resolved: np.ndarray  # (K, 6) bool: no stick-slip within the filter's reach (see prepare)
+    resolved: np.ndarray  # (K, 6) bool: no reversal, stop or stick-slip within the filter's reach
     qd_fine: np.ndarray  # (T, 6) rad/s at the full rate: central differences of the angles
     keep: np.ndarray  # (K,) indices of the samples into the full rate
     sos: np.ndarray  # the low-pass (second-order sections), for the friction columns
