@@ -43,6 +43,12 @@ ENERGY_BOUND = 0.01  # of the DC-bus energy
 REFERENCE_ACCURACY_RAD = 1e-9
 ENERGY_MIN_J = 1.0  # the balance is checked relative to e_dc when it exceeds this
 FACTORS = (1, 2, 5, 10)
+# shipped scenarios verified over a shorter horizon than they run, and why
+HORIZONS_S = {
+    "paper_fd": (1.0, "chaotic: the ideal wrist spins up to 8000 rad/s and two correct models "
+                      "part after about 2 s (1e-6 rad at 2.5 s from rounding alone, "
+                      "docs/paper.md); verified over the first second"),
+}
 _GRID_NS = 1_000  # times are matched to the microsecond (they are multiples of 0.1 ms)
 
 
@@ -232,6 +238,12 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
     with tempfile.TemporaryDirectory(prefix="cosim_verify_") as tmp:
         work = Path(workdir) if workdir else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
+        horizon, why = HORIZONS_S.get(path.stem, (None, ""))
+        if stop_time is None and horizon is not None:
+            stop_time = horizon
+            say(f"{path.stem}: over {horizon:g} s: {why}")
+        else:
+            why = ""
         config = config_from_scenario(path, stop_time=stop_time)
         refs, walls = {}, {}
         # the held speed changes only the motor's electrical model: ideal drives have none
@@ -263,6 +275,7 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
                     else float("inf")
         floor = np.abs(ref.q - ref_held.q).max(axis=0)
         result = {"scenario": config.name, "stop_time_s": config.stop_time,
+                  "horizon_reason": why,
                   "reference": {**ref.stats, "wall_s": walls[False]},
                   "reference_held_speed": {**ref_held.stats, "wall_s": walls[True]},
                   "drives_floor_per_joint_rad": floor.tolist(),
@@ -343,6 +356,8 @@ def print_report(results: dict, console) -> None:
                       f"rtol {ref['rtol']:g}, {ref['periods']} PWM periods, {ref['steps']} "
                       f"steps, {ref['wall_s']:.0f} s (held speed: "
                       f"{r['reference_held_speed']['wall_s']:.0f} s)")
+        if r.get("horizon_reason"):
+            console.print(f"  over {r['stop_time_s']:g} s only: {r['horizon_reason']}")
         table = Table(title=f"{r['scenario']}: max |q_cosim - q_ref| per joint [rad] with every "
                             "co-simulation step / factor; upper line against the physics "
                             "reference, lower (held) against the reference with the drives' "
