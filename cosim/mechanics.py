@@ -48,7 +48,6 @@ from cosim.robot import Robot, pinocchio_model
 SOLVERS = ("ros34pw2", "ros2", "linear_implicit_euler")
 
 
-
 @dataclass(frozen=True)
 class Tableau:
     """A four-stage Rosenbrock method in the form

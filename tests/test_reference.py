@@ -71,6 +71,20 @@ def _random_state(plant: Plant) -> np.ndarray:
 # ---- reference self-checks --------------------------------------------------------------------
 
 
+def test_the_continuous_variant_turns_every_encoder_off(tmp_path):
+    """cosim verify's variant for the convergence check: the reference and the co-simulation
+    both run it with the controller's angles unquantised, and a scenario whose controller
+    does not quantise has none."""
+    from cosim.app.verify import without_quantisation
+
+    circle = SCENARIO_DIR / "twin_circle.yaml"
+    assert config_from_scenario(circle).controller.encoder_bits > 0
+    variant = without_quantisation(circle, tmp_path / "continuous.yaml")
+    config = config_from_scenario(variant)
+    assert config.controller.encoder_bits == 0
+    assert without_quantisation(variant, tmp_path / "again.yaml") is None
+
+
 def test_scenario_parameters_reach_the_reference():
     from cosim.robot import load_robot
 

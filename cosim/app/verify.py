@@ -289,6 +289,13 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
         result["at_reference_accuracy"] = rows[0]["held_err_rad"] <= REFERENCE_ACCURACY_RAD
         if ten is not None and not result["shrink_ok"] and result["at_reference_accuracy"]:
             result["shrink_ok"] = None  # no shrink to measure below the reference's own error
+        if ten is not None and result["shrink_ok"] is False:
+            variant = without_quantisation(path, work / f"{path.stem}_continuous.yaml")
+            if variant is not None:
+                say(f"{config.name}: convergence again without the encoders' quantisation ...")
+                result["shrink_10x_continuous"] = continuous_shrink(variant, config.stop_time,
+                                                                    work, rtol, fmu_dirs)
+                result["shrink_ok"] = bool(result["shrink_10x_continuous"] >= MIN_SHRINK)
         result["reference_energy"] = reference_energy(ref)
         if energy:
             balance = energy_balance(runs[1].mcap, config)
@@ -297,6 +304,47 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
             balance["checked"] = abs(balance["terms"]["e_dc"]) > ENERGY_MIN_J
             result["energy"] = balance
     return result
+
+
+def continuous_shrink(path: Path, stop_time: float, work: Path, rtol: float,
+                      fmu_dirs: list[Path] | None) -> float:
+    """How much smaller the coupling error (against the held-speed reference) is with every
+    step / 10 than at the default rates, for scenario ``path``."""
+    config = config_from_scenario(path, stop_time=stop_time)
+    ref = simulate(config, rtol=rtol, held_speed=config.fidelity != "ideal")
+    err = [joint_error(ref, run.t, run.q).max()
+           for run in (run_cosim(path, f, stop_time, work, fmu_dirs) for f in (1, 10))]
+    return float(err[0] / err[1]) if err[1] > 0 else float("inf")
+
+
+def without_quantisation(path: Path, out: Path) -> Path | None:
+    """A copy of scenario ``path`` at ``out`` whose controller measures the angles without
+    quantisation (``encoder_bits: 0``), or None when it does already (or has no controller).
+    A quantiser is a discontinuity: where a joint sits near a count's edge, a 1e-9 rad
+    difference flips the count, and the controller feeds that count back with its gain, so
+    with quantisation the coupling error stops shrinking at a floor that no step size removes
+    (twin_circle's sticking wrist: 2e-6 rad at every step); the convergence of the coupling
+    itself is measured on the system without it. (The drives' encoder stays: their field
+    orientation needs one.)"""
+    from ruamel.yaml import YAML
+
+    from cosim.app.reference import _tables
+
+    start = next(v.start for v in _tables()["controller"].variables if v.name == "encoder_bits")
+    yaml = YAML()
+    scenario = yaml.load(Path(path).read_text())
+    quantising = False
+    for unit in scenario["units"].values():
+        if Path(unit["fmu"]).stem != "controller":
+            continue
+        parameters = unit.setdefault("parameters", {})
+        quantising |= int(parameters.get("encoder_bits", start)) > 0
+        parameters["encoder_bits"] = 0
+    if not quantising:
+        return None
+    with open(out, "w") as f:
+        yaml.dump(scenario, f)
+    return out
 
 
 def shipped_scenarios() -> tuple[list[Path], list[tuple[str, str]]]:
@@ -392,6 +440,11 @@ def print_report(results: dict, console) -> None:
             shrink = (f"10x smaller steps: coupling error {r['shrink_10x']:.1f}x smaller >= "
                       f"{r['min_shrink_10x']:g}x: {_mark(r['shrink_ok'])} (against the physics: "
                       f"{r['shrink_10x_physics']:.1f}x)")
+        if r.get("shrink_10x_continuous") is not None:
+            shrink = (f"10x smaller steps: coupling error {r['shrink_10x']:.1f}x smaller: at the "
+                      f"encoders' quantisation floor; without quantisation "
+                      f"{r['shrink_10x_continuous']:.1f}x >= {r['min_shrink_10x']:g}x: "
+                      f"{_mark(r['shrink_ok'])}")
         console.print(f"  default rates: max error {r['rows'][0]['max_err_rad']:.2e} rad <= "
                       f"{r['error_bound_rad']:g}: {_mark(r['error_ok'])}; {shrink}")
         if "energy" in r:
