@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cosim.mechanics import Interface
+from cosim.mechanics import FrictionLaw, Interface
 from cosim.robot import load_robot, pinocchio_model
 from fmu_sources import mechanics_kernel
 from fmu_helpers import initialized_slave, kernel_resources
@@ -55,7 +55,9 @@ def _qdd_error(compiled: MechanicsSlave, plain: MechanicsSlave, q_s, qd_s) -> fl
     armature) d qdd / d qd ~ 1e7 s^-1, which turns the 1e-16 rounding differences of the two
     stage solvers in qd into 1e-10 in qdd; that is conditioning, not disagreement."""
     view = compiled.view
-    u = Interface(view("tau_j"), view("dtau_dq"), view("dtau_dqd"), view("f_ext"), q_s, qd_s)
+    law = FrictionLaw(*(view(f"friction_{name}") for name in ("T_brk", "w_brk", "T_C", "f_v")))
+    u = Interface(view("tau_j"), view("dtau_dq"), view("dtau_dqd"), view("f_ext"), q_s, qd_s,
+                  law)
     reference = plain.mech.acceleration(view("q"), view("qd"), u)
     return _relative_difference(reference, view("qdd"))
 
@@ -65,14 +67,18 @@ def _relative_difference(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).max() / max(1.0, np.abs(a).max()))
 
 
-def _held_torque_inputs(q, f_ext=np.zeros(6), slopes=(0.0, 0.0)):
+def _held_torque_inputs(q, f_ext=np.zeros(6), slopes=(0.0, 0.0), law=None):
     """Gravity at q plus an offset on the main axes, held: the arm swings under gravity
     (the wrist, which gravity hardly loads, is carried along by the coupling); optional
-    stiffness/damping slopes and wrench."""
+    stiffness/damping slopes, wrench and friction law (T_brk, w_brk, T_C, f_v per joint)."""
     model = pinocchio_model(load_robot())
     g = pin.computeGeneralizedGravity(model, model.createData(), q)
-    return {"tau_j": g + np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]),
-            "dtau_dq": np.full(6, slopes[0]), "dtau_dqd": np.full(6, slopes[1]), "f_ext": f_ext}
+    inputs = {"tau_j": g + np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]),
+              "dtau_dq": np.full(6, slopes[0]), "dtau_dqd": np.full(6, slopes[1]),
+              "f_ext": f_ext}
+    for name, value in zip(("T_brk", "w_brk", "T_C", "f_v"), law or ()):
+        inputs[f"friction_{name}"] = np.full(6, value)
+    return inputs
 
 
 def test_one_step_agrees_over_random_states_and_inputs(resources):
@@ -110,6 +116,8 @@ CASES = {
     "substeps and slopes": ({"substeps": 3}, {"slopes": (-20.0, -50.0)}),
     "ros2": ({"solver": "ros2"}, {"slopes": (-5.0, -10.0)}),
     "linear implicit euler": ({"solver": "linear_implicit_euler", "substeps": 2}, {}),
+    # the friction law inside the step: RODAS3 sub-steps under error control, the wrist stuck
+    "friction law": ({}, {"law": (3.0, 0.1, 2.0, 0.05)}),
 }
 
 
@@ -132,6 +140,8 @@ def test_2000_step_trajectory_agrees(resources, case):
     print(f"{case}: state {worst_state:.1e}, outputs {worst_outputs:.1e}, qdd {worst_qdd:.1e}, "
           f"moved {np.abs(plain.view('q') - Q0).max():.2f} rad")
     assert np.abs(plain.view("q") - Q0).max() > 0.3  # it moved
+    if "law" in options:  # both under error control, with the same sub-steps
+        assert plain.mech.substep_count == compiled.kernel.substep_count() > 2000
     assert worst_state < 1e-12
     assert worst_outputs < 1e-12
     assert worst_qdd < 1e-12
