@@ -270,10 +270,10 @@ class Mechanics:
         return q, qd
 
     def step(self, q, qd, u: Interface, h: float, solver: str = "ros34pw2", substeps: int = 1,
-             tolerance: float = 2e-3):
+             tolerance: float = 0.0):
         """Advance (q, qd) by ``h`` seconds in ``substeps`` equal sub-steps (with a friction
-        law and the default solver: RODAS3 sub-steps under error control to ``tolerance`` x
-        ``h``, 0 for fixed ones);
+        law, the default solver and ``tolerance`` > 0 - the mechanics unit's parameter: RODAS3
+        sub-steps under error control to ``tolerance`` x ``h``);
         returns (q, qd, qdd at the end)."""
         if u.law is not None and solver == "ros34pw2" and tolerance > 0:
             q, qd = self._adaptive(q, qd, u, h, tolerance)

@@ -293,8 +293,9 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
             variant = without_quantisation(path, work / f"{path.stem}_continuous.yaml")
             if variant is not None:
                 say(f"{config.name}: convergence again without the encoders' quantisation ...")
-                result["shrink_10x_continuous"] = continuous_shrink(variant, config.stop_time,
-                                                                    work, rtol, fmu_dirs)
+                result["shrink_10x_continuous"] = verify_scenario(
+                    variant, config.stop_time, (1, 10), work, rtol, energy=False,
+                    fmu_dirs=fmu_dirs)["shrink_10x"]
                 result["shrink_ok"] = bool(result["shrink_10x_continuous"] >= MIN_SHRINK)
         result["reference_energy"] = reference_energy(ref)
         if energy:
@@ -304,17 +305,6 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
             balance["checked"] = abs(balance["terms"]["e_dc"]) > ENERGY_MIN_J
             result["energy"] = balance
     return result
-
-
-def continuous_shrink(path: Path, stop_time: float, work: Path, rtol: float,
-                      fmu_dirs: list[Path] | None) -> float:
-    """How much smaller the coupling error (against the held-speed reference) is with every
-    step / 10 than at the default rates, for scenario ``path``."""
-    config = config_from_scenario(path, stop_time=stop_time)
-    ref = simulate(config, rtol=rtol, held_speed=config.fidelity != "ideal")
-    err = [joint_error(ref, run.t, run.q).max()
-           for run in (run_cosim(path, f, stop_time, work, fmu_dirs) for f in (1, 10))]
-    return float(err[0] / err[1]) if err[1] > 0 else float("inf")
 
 
 def without_quantisation(path: Path, out: Path) -> Path | None:

@@ -208,7 +208,8 @@ struct Mechanics {
     int off[N_OFFSETS] = {};
     int solver = ROS34PW2;
     int substeps = 1;
-    double tolerance = 2e-3;  // of the adaptive sub-steps with a friction law, per second of step (the unit sets it)
+    double tolerance = 0.0;  // of the sub-steps with a friction law, per second of step: the
+                             // unit sets its parameter (mech_set_tolerance); 0: fixed sub-steps
     double dt_proposal = 0.0;  // the error control's next sub-step (0: the whole step)
     long substep_count = 0;  // RODAS3 sub-steps tried under error control since the start
 
@@ -485,14 +486,14 @@ struct Mechanics {
         return MECH_OK;
     }
 
-    /* the error estimate sum (b - b_hat) K of the last RODAS3 step, scaled by the tolerance:
+    /* the error estimate sum (b - b_hat) K of the last step of m (RODAS3), scaled by the tolerance:
      * RMS over q, qd, each relative to 1 + |x|. Not filtered by (I - g dt J_x)^-1 as Radau5
      * does, nor restricted to q: a creeping joint's speed after its torque changed is off by
      * up to 10 % after a 1 ms linearly implicit step (the friction's tanh bends within the
      * step), a real error that either would hide (docs/architecture.md, Coupling). */
-    double error_norm(const VectorXd &q_, const VectorXd &qd_, double tol)
+    double error_norm(const Tableau &m, const VectorXd &q_, const VectorXd &qd_, double tol)
     {
-        combine(RODAS3_TABLEAU.e, 4, w_q, w_v);
+        combine(m.e, 4, w_q, w_v);
         double sum = 0.0;
         for (Eigen::Index i = 0; i < n; i++) {
             const double eq = w_q[i] / (tol * (1.0 + std::abs(q_[i])));
@@ -521,7 +522,7 @@ struct Mechanics {
             derivatives(q_new, qd_new);
             if (done == 0.0 && has_wrench) jtf_start = jtf;
             if (!rosenbrock(RODAS3_TABLEAU, q_new, qd_new, this_dt)) return MECH_SINGULAR;
-            const double err = error_norm(q_save, qd_save, tolerance * h);
+            const double err = error_norm(RODAS3_TABLEAU, q_save, qd_save, tolerance * h);
             substep_count++;
             if (!std::isfinite(err)) return MECH_NONFINITE;
             double factor =
