@@ -144,6 +144,9 @@ class _KeepQ:
         self.q = np.empty((steps + 1, 6))
         self.rows = 0
 
+    def reads(self, sim) -> dict[str, list[str]]:
+        return {"mechanics": [f"q[{i}]" for i in range(1, 7)]}
+
     def on_start(self, sim) -> None:
         names = sim.units["mechanics"].output_names
         self.columns = [names.index(f"q[{i}]") for i in range(1, 7)]

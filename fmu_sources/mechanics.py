@@ -167,11 +167,14 @@ class MechanicsSlave(Slave):
                          self.view("f_ext"), self.q, self.qd, law)
 
     def native_step(self):
-        """The compiled step for the front end to call without Python (fmu_sources/slave.py),
-        or None (the numpy path)."""
+        """The compiled step for the front end to call without Python, with the outputs it
+        computes when they are read (fmu_sources/slave.py), or None (the numpy path)."""
         if not self.kernel:
             return None
-        return (*self.kernel.native_step(), self.kernel)
+        step, handle, outputs = self.kernel.native_step()
+        derived = [self._refs[v.name] for v in self.table.variables
+                   if v.causality == "output" and v.base_name not in mechanics_kernel.STEP_OUTPUTS]
+        return step, handle, self.kernel, outputs, derived
 
     def native_step_failed(self, status: int, t: float, h: float) -> None:
         self._step_failed(status, t, h)

@@ -15,7 +15,10 @@ The front end owns the FMI state machine; a slave holds the variables and the ph
   ``int step(void *handle, double t, double h)`` that does the whole step on the Real array
   without Python (it runs without the GIL; ``owner`` keeps the handle alive). A non-zero
   result makes the front end call ``native_step_failed(status, t, h)``, which raises the
-  error to report.
+  error to report. It may return ``(function, handle, owner, outputs function, [value
+  references])`` instead: the step then leaves those Real outputs to ``int outputs(void
+  *handle)``, which the front end calls (without the GIL) at the first fmi2GetReal of one of
+  them after a step, so outputs no one reads are not computed.
   Raising :class:`FmuError` (or any
   exception) makes the FMI call return fmi2Error with the message sent through the FMI logger.
 """

@@ -2,7 +2,9 @@
  * with no Python between the FMI calls.
  *
  * Per base step, each unit due at t (t % step == 0), in Gauss-Seidel order: copy its sources'
- * outputs into its input buffer (the routes), fmi2SetReal, fmi2DoStep(t, step), fmi2GetReal;
+ * outputs into its input buffer (the routes), fmi2SetReal, fmi2DoStep(t, step), fmi2GetReal
+ * of the outputs read (all, or those the plan lists: routed or observed; the others keep their
+ * last value in the buffer);
  * then every direct-feedthrough unit it feeds that is not still due this step gets its inputs
  * again (gather, fmi2SetReal) and its outputs re-read (fmi2GetReal). At the end of the base
  * step every unit's outputs are copied into one snapshot row (what observers see after it; a
@@ -57,6 +59,10 @@ typedef struct {
     double *outputs;
     int64_t n_out;
     int64_t n_real_out;
+    const unsigned int *read_vr; /* the Real outputs fmi2GetReal fetches */
+    const int64_t *read_pos;     /* their positions in outputs, NULL: all of them in order */
+    double *read_values;         /* scratch for them (with read_pos) */
+    int64_t n_read;
     IntPart in_int, in_bool, out_int, out_bool;
     const double *const *gather_src; /* inputs[gather_dst[k]] = *gather_src[k] */
     const int64_t *gather_dst;
@@ -136,9 +142,12 @@ static int set_inputs(Plan *p, int64_t i) {
 static int get_outputs(Plan *p, int64_t i) {
     Unit *u = &p->units[i];
     int status;
-    if (u->n_real_out) {
-        status = u->get_real(u->component, u->out_vr, (size_t)u->n_real_out, u->outputs);
+    if (u->n_read) {
+        double *into = u->read_pos ? u->read_values : u->outputs;
+        status = u->get_real(u->component, u->read_vr, (size_t)u->n_read, into);
         if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
+        if (u->read_pos)
+            for (int64_t k = 0; k < u->n_read; ++k) u->outputs[u->read_pos[k]] = into[k];
     }
     if (u->out_int.n && (status = get_ints(&u->out_int, u->component, u->outputs, 0)) > 1)
         return fail_call(p, i, CALL_GET_INTEGER, status);

@@ -408,6 +408,7 @@ class FmuUnit:
         self._do_step = self._raw["fmi2DoStep"]
         self.n_real_out = sum(types[n].type == "Real" for n in outputs)
         self.n_real_in = sum(types[n].type == "Real" for n in inputs)
+        self.read_outputs(None)
         self._other_out = _IntegerIo(self.outputs, [types[n] for n in outputs])
         self._other_in = _IntegerIo(self.inputs, [types[n] for n in inputs])
         self.string_output_names = list(string_outputs)
@@ -432,13 +433,39 @@ class FmuUnit:
                 parts.append((side, kind, (vr, values, len(index), int(index[0]))))
         return parts
 
+    def read_outputs(self, real_positions) -> None:
+        """Which Real outputs get_outputs fetches from now on: their positions in
+        ``self.outputs`` (the others keep the value last fetched), or None for every one."""
+        if real_positions is None or len(real_positions) == self.n_real_out:
+            self.read_positions = None
+            self._read_vr, self.n_read = self._out_vr, self.n_real_out
+            return
+        positions = np.array(sorted(set(int(k) for k in real_positions)), dtype=np.int64)
+        if len(positions) and not 0 <= positions[0] <= positions[-1] < self.n_real_out:
+            raise ValueError(f"{self.instance}: Real output positions outside 0.."
+                             f"{self.n_real_out - 1}")
+        self.read_positions = positions
+        self._read_vr = (ctypes.c_uint * len(positions))(*[self._out_vr[k] for k in positions])
+        self.n_read = len(positions)
+        self._read_values = (ctypes.c_double * max(len(positions), 1))()
+        self._read_array = np.ctypeslib.as_array(self._read_values)[:len(positions)]
+
     def get_outputs(self) -> np.ndarray:
-        """Fetch every prepared output into ``self.outputs`` (one fmi2GetReal, and one
-        fmi2GetInteger / fmi2GetBoolean / fmi2GetString for outputs of those types)."""
-        if self.n_real_out:
-            status = self._get_real(self._component, self._out_vr, self.n_real_out, self._out)
+        """Fetch the prepared outputs into ``self.outputs`` (one fmi2GetReal of those
+        :meth:`read_outputs` chose, and one fmi2GetInteger / fmi2GetBoolean / fmi2GetString
+        for outputs of those types)."""
+        if self.read_positions is None:
+            if self.n_real_out:
+                status = self._get_real(self._component, self._out_vr, self.n_real_out,
+                                        self._out)
+                if status > 1:
+                    self._check("fmi2GetReal", status)
+        elif self.n_read:
+            status = self._get_real(self._component, self._read_vr, self.n_read,
+                                    self._read_values)
             if status > 1:
                 self._check("fmi2GetReal", status)
+            self.outputs[self.read_positions] = self._read_array
         if self._other_out.any:
             self._other_out.get(self)
         if self.string_output_names:
@@ -478,6 +505,11 @@ class FmuUnit:
 
     def output_vrs(self):
         return self._out_vr
+
+    def read_vrs(self):
+        """The value references get_outputs fetches (:meth:`read_outputs`), their positions
+        in ``self.outputs`` (None: all, in order) and their number."""
+        return self._read_vr, self.read_positions, self.n_read
 
     def raise_status(self, function: str, status: int) -> None:
         """Raise FmiCallError for a call made elsewhere that returned ``status``."""

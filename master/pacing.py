@@ -47,6 +47,9 @@ class Pacer:
         self.warned = False
         self.wall_s = 0.0  # from the loop's start to the last sample
 
+    def reads(self, sim) -> dict[str, list[str]]:
+        return {}
+
     def on_start(self, sim) -> None:
         pass
 

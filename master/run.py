@@ -67,6 +67,9 @@ class _Extremes:
                 self.max[name] = np.zeros(len(picked))
                 self.names[name] = [unit.output_names[i] for i in picked]
 
+    def reads(self, sim) -> dict[str, list[str]]:
+        return self.names
+
     def on_output(self, unit, t_ns, outputs) -> None:
         index = self._index.get(unit)
         if index is not None:
@@ -97,6 +100,9 @@ class _Progress:
                             TextColumn("{task.fields[t]:.3f} s"), TimeRemainingColumn(),
                             transient=True)
         self.task = None
+
+    def reads(self, sim) -> dict[str, list[str]]:
+        return {}
 
     def on_start(self, sim) -> None:
         self.bar.start()

@@ -53,6 +53,12 @@ class Observer(Protocol):
 
 
 # Optional observer hooks (looked up with getattr, so observers without them cost nothing):
+#   reads(sim) -> {unit: [output names]}  the outputs it looks at in the stepping loop (units
+#                                    left out: none); without it, every output of every unit.
+#                                    The loop fetches only outputs that are routed or read
+#                                    (the others keep their initial values in the buffers), so
+#                                    a unit that computes outputs when they are fetched does
+#                                    not compute the others
 #   on_loop_start(sim)               the stepping loop starts (after the stepper is built)
 #   changes(t_ns) -> [(unit, var, value)]  changes to apply before the base step at t_ns
 #                                    (polled at every batch start: a live client's settings)
@@ -80,7 +86,8 @@ class Timing:
 class Batch:
     """Consecutive base steps as observers see them. Row k is the base step from
     ``t_start_ns[k]``: ``snapshots[k]`` holds every unit's outputs after it (unit ``name`` in
-    columns ``slices[name]``), ``reported[k, i]`` says unit ``order[i]`` stepped in it, to
+    columns ``slices[name]``; of the outputs that are read, see the ``reads`` hook: the others
+    hold their initial values), ``reported[k, i]`` says unit ``order[i]`` stepped in it, to
     ``t_start_ns[k] + steps_ns[name]``. The arrays are reused by the next batch: copy what you
     keep."""
 
@@ -315,6 +322,8 @@ class Simulation:
         """Step from ``self.t_ns`` to ``t_stop_ns``. Raises SimulationError when a unit fails,
         an output is not finite, or the run is interrupted; observers have seen every step
         completed before that."""
+        if self._stepper is None:
+            self._choose_reads()
         if self.engine != "python" and self._stepper is None:
             # False: no compiler, or variables the C loop does not move: use Python
             self._stepper = self._make_stepper() or False
@@ -333,6 +342,28 @@ class Simulation:
         finally:
             self.timing.wall_loop_s += time.perf_counter() - start
         return self.timing
+
+    def _choose_reads(self) -> None:
+        """Fetch in the loop only the Real outputs that are routed to a unit or that the
+        observers read (all of them when an observer does not say what it reads)."""
+        wanted = [getattr(obs, "reads", None) for obs in self.observers]
+        if any(reads is None for reads in wanted):
+            return
+        name_of = {id(unit): name for name, unit in self.units.items()}
+        positions: dict[str, set[int]] = {name: set() for name in self.units}
+        for routes in self._routes.values():
+            for route in routes:
+                positions[name_of[id(route.src)]].update(int(k) for k in route.src_index)
+        for reads in wanted:
+            for name, outputs in reads(self).items():
+                index = {n: k for k, n in enumerate(self.units[name].output_names)}
+                unknown = [n for n in outputs if n not in index]
+                if unknown:
+                    raise ValueError(f"an observer reads {name}.{unknown[0]}, which is not "
+                                     f"an output of {name}")
+                positions[name].update(index[n] for n in outputs)
+        for name, unit in self.units.items():
+            unit.read_outputs(sorted(k for k in positions[name] if k < unit.n_real_out))
 
     def _make_stepper(self):
         from master.stepper import NativeStepper, StepperBuildError

@@ -179,6 +179,9 @@ class Replay:
     def changes(self, t_ns: int) -> list[tuple[str, str, object]]:
         return [(unit, var, value) for when, unit, var, value in self.events if when == t_ns]
 
+    def reads(self, sim) -> dict[str, list[str]]:
+        return {}
+
     def on_start(self, sim) -> None:
         pass
 

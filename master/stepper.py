@@ -45,6 +45,8 @@ class _Unit(ctypes.Structure):
                 ("n_real_in", ctypes.c_int64),
                 ("out_vr", ctypes.c_void_p), ("outputs", ctypes.c_void_p),
                 ("n_out", ctypes.c_int64), ("n_real_out", ctypes.c_int64),
+                ("read_vr", ctypes.c_void_p), ("read_pos", ctypes.c_void_p),
+                ("read_values", ctypes.c_void_p), ("n_read", ctypes.c_int64),
                 ("in_int", _IntPart), ("in_bool", _IntPart), ("out_int", _IntPart),
                 ("out_bool", _IntPart),
                 ("gather_src", ctypes.c_void_p), ("gather_dst", ctypes.c_void_p),
@@ -154,6 +156,12 @@ class NativeStepper:
             c.out_vr, c.n_out = _address(unit.output_vrs()), len(unit.outputs)
             c.outputs = unit.outputs.ctypes.data if len(unit.outputs) else 0
             c.n_real_in, c.n_real_out = unit.n_real_in, unit.n_real_out
+            read_vr, read_pos, c.n_read = unit.read_vrs()
+            c.read_vr = _address(read_vr)
+            if read_pos is not None:
+                read_values = np.zeros(max(len(read_pos), 1))
+                self._keep += [read_pos, read_values]
+                c.read_pos, c.read_values = read_pos.ctypes.data, read_values.ctypes.data
             for side, kind, (vr, values, n, at) in unit.integer_parts():
                 part = getattr(c, f"{side}_{'int' if kind == 'Integer' else 'bool'}")
                 part.set, part.get = _address(raw[f"fmi2Set{kind}"]), _address(raw[f"fmi2Get{kind}"])

@@ -190,28 +190,39 @@ def test_a_model_without_the_flange_frame_is_refused(resources):
 
 
 def test_front_end_step_is_do_step(resources):
-    """The compiled step the C front end calls without Python (slave.native_step()) does what
-    MechanicsSlave.do_step does on the same kernel: the same bits over 200 steps; a failed
+    """The compiled step the C front end calls without Python (slave.native_step()) and its
+    outputs function do what MechanicsSlave.do_step does on the same kernel: the same bits in
+    every output over 200 steps, also when the inputs of the next step are set before the
+    outputs are computed (they are those of the step's end, with its held inputs); a failed
     step returns its status, and native_step_failed raises do_step's error."""
     import ctypes
 
     inputs = {"tau_j": np.array([5.0, -20.0, 8.0, 1.0, -0.5, 0.2]), "dtau_dq": np.zeros(6),
-              "dtau_dqd": np.full(6, -1000.0), "f_ext": np.zeros(6)}
+              "dtau_dqd": np.full(6, -1000.0), "f_ext": np.array([3.0, 0, -5.0, 0, 0.5, 0])}
     make = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
     runs = {}
     for kind in ("native", "python"):
         slave = initialized_slave(MechanicsSlave, "mech", resources["compiled"],
                                   {"q0": Q0, "qd0": QD0}, inputs)
-        address, handle, _owner = slave.native_step()
-        native = make(address)
+        outputs = [slave._refs[v.name] for v in slave.table.variables
+                   if v.causality == "output"]
+        address, handle, _owner, outputs_address, lazy = slave.native_step()
+        native, native_outputs = make(address), ctypes.CFUNCTYPE(
+            ctypes.c_int, ctypes.c_void_p)(outputs_address)
+        assert set(lazy) == set(outputs) - {slave._refs[n] for n in (
+            *[f"{b}[{i}]" for b in ("q", "qd") for i in range(1, 7)], "w_joint", "w_ext")}
         history = []
         for k in range(200):
             slave.view("tau_j")[:] = inputs["tau_j"] * np.cos(0.05 * k)
             if kind == "native":
                 assert native(handle, k * 1e-3, 1e-3) == mechanics_kernel.OK
+                slave.view("tau_j")[:] = 0.0  # the next step's inputs, set before the get
+                slave.view("f_ext")[:] = 0.0
+                assert native_outputs(handle) == 0
+                slave.view("f_ext")[:] = inputs["f_ext"]
             else:
                 slave.do_step(k * 1e-3, 1e-3)
-            history.append(slave.reals.copy())
+            history.append(slave.reals[outputs].copy())
         runs[kind] = np.array(history)
         slave.view("dtau_dqd")[:] = 1e308
         with np.errstate(over="ignore", invalid="ignore"):
@@ -225,7 +236,7 @@ def test_front_end_step_is_do_step(resources):
                     slave.do_step(0.2, 1e-3)
         runs[kind + " error"] = str(error.value)
     assert np.array_equal(runs["native"], runs["python"])
-    q1 = runs["native"][:, slave._refs["q[1]"]]
+    q1 = runs["native"][:, outputs.index(slave._refs["q[1]"])]
     assert np.ptp(q1) > 1e-3  # it moved
     assert runs["native error"] == runs["python error"]
     assert "non-finite in the step from t = 0.2 s" in runs["native error"]

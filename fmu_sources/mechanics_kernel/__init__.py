@@ -18,12 +18,14 @@ from fmu_sources.pinocchio_common.model_arrays import model_arrays
 SOURCES = ("mechanics_kernel/mechanics.cpp",)  # relative to fmu_sources/
 # the drivetrain's friction law handed over (cosim.mechanics.FrictionLaw), one array each
 FRICTION_LAW = ("friction_T_brk", "friction_w_brk", "friction_T_C", "friction_f_v")
-ABI_VERSION = 3
+ABI_VERSION = 4
 # the variables the kernel reads and writes, in the order of its Offset enum; an array by its
 # first element, and the link poses (link<k>_pos, link<k>_quat, k = 1..n) as one block
 VARIABLES = ("tau_j", "dtau_dq", "dtau_dqd", "f_ext", "q", "qd", "qdd", "ee_pos", "ee_zyz",
              "link1_pos", "e_kin", "e_rotor", "e_pot", "w_joint", "w_ext",
              *FRICTION_LAW)
+# the outputs the front end's step (native_step) writes; mech_outputs writes the others
+STEP_OUTPUTS = ("q", "qd", "w_joint", "w_ext")
 SOLVER_CODES = {"ros34pw2": 0, "ros2": 1, "linear_implicit_euler": 2}
 OK, SINGULAR, NONFINITE, STEP_UNDERFLOW = 0, 1, 2, 3
 
@@ -60,6 +62,7 @@ class MechanicsKernel:
         lib.mech_substep_count.restype = ctypes.c_long
         self._lib = lib
         self._do_step = ctypes.cast(lib.mech_do_step, ctypes.c_void_p).value
+        self._outputs = ctypes.cast(lib.mech_outputs, ctypes.c_void_p).value
         if not model.existFrame(flange):
             raise KernelError(f"the Pinocchio model has no frame {flange!r}")
         frame = model.frames[model.getFrameId(flange)]
@@ -107,13 +110,15 @@ class MechanicsKernel:
         step, handle = self._lib.mech_step, self._handle
         self.step = lambda h: step(handle, h)  # one ctypes call per step
 
-    def native_step(self) -> tuple[int, int]:
-        """(address of ``int mech_do_step(void *handle, double t, double h)``, handle) for a
-        front end that calls the step itself (after :meth:`bind`; the kernel must outlive
-        those calls)."""
+    def native_step(self) -> tuple[int, int, int]:
+        """(address of ``int mech_do_step(void *handle, double t, double h)``, handle, address
+        of ``int mech_outputs(void *handle)``) for a front end that calls the step itself
+        (after :meth:`bind`; the kernel must outlive those calls). That step writes q, qd and
+        the work (STEP_OUTPUTS); ``mech_outputs`` writes the other outputs of the last step,
+        for when they are read."""
         if self._reals is None:
             raise RuntimeError("bind() the kernel to the slave's Real array first")
-        return self._do_step, self._handle
+        return self._do_step, self._handle, self._outputs
 
     def start(self, q0: np.ndarray, qd0: np.ndarray) -> None:
         """Set the state, zero the work and write the outputs at the start time."""
@@ -125,8 +130,9 @@ class MechanicsKernel:
         self._lib.mech_start(self._handle, _pointer(q0), _pointer(qd0))
 
     def step(self, h: float) -> int:  # replaced by bind()
-        """Advance one communication step of ``h`` s; OK, SINGULAR or NONFINITE (on an error
-        the state and the outputs stay as they were)."""
+        """Advance one communication step of ``h`` s and write every output; OK, SINGULAR,
+        NONFINITE or STEP_UNDERFLOW (on an error the state and the outputs stay as they
+        were)."""
         raise RuntimeError("bind() the kernel to the slave's Real array first")
 
     def __del__(self):

@@ -67,7 +67,7 @@ enum Offset {
     OFF_EE_ZYZ, OFF_POSES, OFF_E_KIN, OFF_E_ROTOR, OFF_E_POT, OFF_W_JOINT, OFF_W_EXT,
     OFF_FRICTION_T_BRK, OFF_FRICTION_W_BRK, OFF_FRICTION_T_C, OFF_FRICTION_F_V, N_OFFSETS
 };
-constexpr int ABI_VERSION = 3;
+constexpr int ABI_VERSION = 4;
 
 /* A four-stage Rosenbrock method in the form (the tableaus of cosim/mechanics.py)
  * (I - h g J) K_i = h f(x + sum_j a_ij K_j) + h J sum_j g_ij K_j,  x_new = x + sum_i b_i K_i,
@@ -220,7 +220,9 @@ struct Mechanics {
     // interface of the current step: tau(q, qd) = tau_0 + K q + D qd
     VectorXd tau_0, K, D;
     FrictionLaw law;  // with law.any: tau(q, qd) = tau_0 + K q + D qd - T_f(qd)
-    VectorXd f_law, df_law;
+    VectorXd f_law, df_law;  // T_f and T_f' at law_w (evaluated once per speed and law)
+    VectorXd law_w;
+    bool law_fresh = false;  // f_law, df_law hold the current law at law_w
     Vector6d f_ext = Vector6d::Zero();
     bool has_wrench = false;
 
@@ -245,7 +247,7 @@ struct Mechanics {
         lu.resize(n);
         k_q = k_v = MatrixXd::Zero(n, 4);
         law.resize(n);
-        f_law = df_law = q_save = qd_save = VectorXd::Zero(n);
+        f_law = df_law = law_w = q_save = qd_save = VectorXd::Zero(n);
     }
 
     Eigen::Map<VectorXd> var(int which, Eigen::Index size)
@@ -263,7 +265,7 @@ struct Mechanics {
         has_wrench = (f_ext.array() != 0.0).any();
         read_friction_law();
         if (law.any) {  // D + T_f'(qd_s) and tau_j + T_f(qd_s): the law's part taken out
-            law.eval(qd, f_law, df_law);
+            friction_at(qd);
             D += df_law;
             tau_0 = tau_j + f_law - K.cwiseProduct(q) - D.cwiseProduct(qd);
             return;
@@ -271,13 +273,30 @@ struct Mechanics {
         tau_0 = tau_j - K.cwiseProduct(q) - D.cwiseProduct(qd);
     }
 
+    /* the law handed over for this step (a changed law drops the values evaluated with the
+     * last one) */
     void read_friction_law()
     {
-        law.T_brk = var(OFF_FRICTION_T_BRK, n);
-        law.w_brk = var(OFF_FRICTION_W_BRK, n);
-        law.T_C = var(OFF_FRICTION_T_C, n);
-        law.f_v = var(OFF_FRICTION_F_V, n);
-        law.any = (law.w_brk.array() > 0.0).any();
+        const auto T_brk = var(OFF_FRICTION_T_BRK, n), w_brk = var(OFF_FRICTION_W_BRK, n);
+        const auto T_C = var(OFF_FRICTION_T_C, n), f_v = var(OFF_FRICTION_F_V, n);
+        if (law.T_brk != T_brk || law.w_brk != w_brk || law.T_C != T_C || law.f_v != f_v) {
+            law.T_brk = T_brk;
+            law.w_brk = w_brk;
+            law.T_C = T_C;
+            law.f_v = f_v;
+            law.any = (law.w_brk.array() > 0.0).any();
+            law_fresh = false;
+        }
+    }
+
+    /* f_law, df_law = T_f(w), T_f'(w): evaluated unless they already are at this w (a step's
+     * start is the previous step's end, a sub-step's start its stage 1) */
+    void friction_at(const VectorXd &w)
+    {
+        if (law_fresh && w == law_w) return;
+        law.eval(w, f_law, df_law);
+        law_w = w;
+        law_fresh = true;
     }
 
     /* tau(q, qd); with a law its value and slope at qd_ are left in f_law, df_law */
@@ -285,7 +304,7 @@ struct Mechanics {
     {
         out = tau_0 + K.cwiseProduct(q_) + D.cwiseProduct(qd_);
         if (law.any) {
-            law.eval(qd_, f_law, df_law);
+            friction_at(qd_);
             out -= f_law;
         }
     }
@@ -447,11 +466,21 @@ struct Mechanics {
         zyz[2] = gamma > -PI ? gamma : gamma + 2.0 * PI;
     }
 
-    /* outputs at the current state; qdd in a */
-    void publish()
+    /* the state and the work at the current state */
+    void publish_state()
     {
         var(OFF_Q, n) = q;
         var(OFF_QD, n) = qd;
+        reals[off[OFF_W_JOINT]] = w_joint;
+        reals[off[OFF_W_EXT]] = w_ext;
+    }
+
+    /* the outputs computed from the state and the step's interface (held in this object, not
+     * read from the inputs, which a master may have set for the next step): qdd, the poses,
+     * the energies */
+    void publish_derived()
+    {
+        acceleration(q, qd);
         var(OFF_QDD, n) = a;
         pinocchio::forwardKinematics(model, *data, ConstRef(q), ConstRef(qd));
         double *pose = reals + off[OFF_POSES];
@@ -469,8 +498,6 @@ struct Mechanics {
         reals[off[OFF_E_KIN]] = data->kinetic_energy - e_rotor;
         reals[off[OFF_E_ROTOR]] = e_rotor;
         reals[off[OFF_E_POT]] = data->potential_energy;
-        reals[off[OFF_W_JOINT]] = w_joint;
-        reals[off[OFF_W_EXT]] = w_ext;
     }
 
     int start(const double *q0, const double *qd0)
@@ -481,8 +508,8 @@ struct Mechanics {
         dt_proposal = 0.0;
         substep_count = 0;
         read_interface();
-        acceleration(q, qd);
-        publish();
+        publish_state();
+        publish_derived();
         return MECH_OK;
     }
 
@@ -566,19 +593,21 @@ struct Mechanics {
         return finish(h);
     }
 
-    /* the end of a step: qdd, work, state, outputs */
+    /* the end of a step: work, state and its outputs (publish_derived() writes the rest) */
     int finish(double h)
     {
-        acceleration(q_new, qd_new);  // qdd at the end; jtf = J(q_new)^T f_ext
         if (!std::isfinite(q_new.sum() + qd_new.sum())) return MECH_NONFINITE;
         // work of the interface torque and of the wrench, trapezoidal over the step
         const Eigen::Map<VectorXd> tau_j = var(OFF_TAU_J, n);
         torque(q_new, qd_new, tau);
         w_joint += 0.5 * h * (tau_j.dot(qd) + tau.dot(qd_new));
-        if (has_wrench) w_ext += 0.5 * h * (jtf_start.dot(qd) + jtf.dot(qd_new));
+        if (has_wrench) {
+            generalized_wrench(q_new);  // jtf = J(q_new)^T f_ext
+            w_ext += 0.5 * h * (jtf_start.dot(qd) + jtf.dot(qd_new));
+        }
         q = q_new;
         qd = qd_new;
-        publish();
+        publish_state();
         return MECH_OK;
     }
 };
@@ -656,13 +685,30 @@ MECH_API int mech_start(void *handle, const double *q0, const double *qd0)
     return static_cast<Mechanics *>(handle)->start(q0, qd0);
 }
 
-/* One communication step of h seconds; MECH_OK or an error status (state left as it was). */
-MECH_API int mech_step(void *handle, double h) { return static_cast<Mechanics *>(handle)->step(h); }
+/* One communication step of h seconds and all its outputs; MECH_OK or an error status (state
+ * left as it was). */
+MECH_API int mech_step(void *handle, double h)
+{
+    auto *m = static_cast<Mechanics *>(handle);
+    const int status = m->step(h);
+    if (status == MECH_OK) m->publish_derived();
+    return status;
+}
 
-/* mech_step as the Python units' front end calls a compiled step (fmu_sources/shim: the step
- * from t, which the mechanics does not need, over h); no Python, no GIL. */
+/* The step as the Python units' front end calls a compiled step (fmu_sources/shim: the step
+ * from t, which the mechanics does not need, over h; no Python, no GIL). It writes q, qd and
+ * the work; the other outputs when the front end asks for them (mech_outputs): a master that
+ * reads none of them does not pay for them. */
 MECH_API int mech_do_step(void *handle, double t, double h)
 {
     (void)t;
     return static_cast<Mechanics *>(handle)->step(h);
+}
+
+/* The outputs mech_do_step leaves out (qdd, poses, flange pose, energies), at the state of the
+ * last step with its inputs; 0 (it cannot fail on the finite state a step leaves). */
+MECH_API int mech_outputs(void *handle)
+{
+    static_cast<Mechanics *>(handle)->publish_derived();
+    return 0;
 }

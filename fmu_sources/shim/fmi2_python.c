@@ -15,7 +15,10 @@
  *     NaN/inf and variables that may not be set in the current state, naming the variable;
  *   - a slave whose step is compiled hands over its step function at the end of
  *     initialization (slave.native_step()): fmi2DoStep then calls it directly, without
- *     Python and without the GIL, and only a failed step goes back to Python for its message.
+ *     Python and without the GIL, and only a failed step goes back to Python for its message;
+ *     it may hand over an outputs function too, with the Reals it computes: those are
+ *     computed after a step only when an fmi2GetReal asks for one of them (outputs that no
+ *     one reads cost nothing).
  *
  * Hosts that are not Python processes must make libpython's symbols global before loading
  * (dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)) and load this library with RTLD_LAZY; the
@@ -38,6 +41,9 @@
  * (slave.native_step_failed). It reads and writes only the slave's Real buffer and its own
  * memory: it runs without the GIL. */
 typedef int (*native_step_fn)(void *handle, double t, double h);
+/* Its outputs function: writes the outputs the step left out (the Reals marked lazy) for the
+ * state of the last step; 0 when it succeeded. Also without the GIL. */
+typedef int (*native_outputs_fn)(void *handle);
 
 typedef struct {
     Fmi2Instance fmi;      /* first: the name, callbacks, logging; progress = &progress */
@@ -55,6 +61,9 @@ typedef struct {
     native_step_fn native_step; /* the slave's compiled step, or NULL: do_step in Python */
     void *native_handle;        /* its first argument */
     PyObject *native_owner;     /* what keeps native_handle alive (from slave.native_step()) */
+    native_outputs_fn native_outputs; /* computes the lazy Reals, or NULL */
+    char *real_lazy;            /* 1 for the Reals native_outputs writes */
+    int lazy_pending;           /* a step was taken since native_outputs last ran */
 } Instance;
 
 static long instance_counter = 0;
@@ -143,11 +152,20 @@ static void ensure_python(const char *resources)
     PyEval_SaveThread(); /* release the GIL; every call below takes it with PyGILState_Ensure */
 }
 
-static void release_slave(Instance *c)
+static void forget_native_step(Instance *c)
 {
     c->native_step = NULL;
     c->native_handle = NULL;
+    c->native_outputs = NULL;
+    c->lazy_pending = 0;
+    free(c->real_lazy);
+    c->real_lazy = NULL;
     Py_CLEAR(c->native_owner);
+}
+
+static void release_slave(Instance *c)
+{
+    forget_native_step(c);
     if (c->have_reals) { PyBuffer_Release(&c->reals); c->have_reals = 0; }
     for (size_t i = 0; c->real_names && i < c->n_reals; i++) free(c->real_names[i]);
     free(c->real_names);
@@ -329,30 +347,47 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component component)
     return fmi2_fail(c, status);
 }
 
-/* Take the slave's compiled step if it has one: slave.native_step() returns None or
- * (function address, handle address, owner), the owner keeping the handle alive. */
+/* Mark the lazy Reals from a list of value references; 0 on a bad list. */
+static int take_lazy_reals(Instance *c, PyObject *refs)
+{
+    if (!PyList_Check(refs)) return 0;
+    c->real_lazy = calloc(c->n_reals ? c->n_reals : 1, 1);
+    for (Py_ssize_t i = 0; i < PyList_Size(refs); i++) {
+        long vr = PyLong_AsLong(PyList_GetItem(refs, i));
+        if (vr < 0 || (size_t)vr >= c->n_reals) return 0;
+        c->real_lazy[vr] = 1;
+    }
+    return 1;
+}
+
+/* Take the slave's compiled step if it has one: slave.native_step() returns None,
+ * (function address, handle address, owner) or (function address, handle address, owner,
+ * outputs function address, [value references of the Reals it writes]); the owner keeps the
+ * handle alive. */
 static fmi2Status bind_native_step(Instance *c)
 {
     PyGILState_STATE gil = PyGILState_Ensure();
     fmi2Status status = fmi2OK;
-    c->native_step = NULL;
-    c->native_handle = NULL;
-    Py_CLEAR(c->native_owner);
+    forget_native_step(c);
     PyObject *result = PyObject_HasAttrString(c->slave, "native_step")
                            ? PyObject_CallMethod(c->slave, "native_step", NULL) : Py_BuildValue("");
-    unsigned long long function = 0, handle = 0;
-    PyObject *owner = NULL;
+    unsigned long long function = 0, handle = 0, outputs = 0;
+    PyObject *owner = NULL, *lazy = NULL;
     if (!result) {
         status = python_error(c, "fmi2ExitInitializationMode (native_step)");
     } else if (result != Py_None) {
-        if (!PyArg_ParseTuple(result, "KKO", &function, &handle, &owner) || !function) {
+        if (!PyArg_ParseTuple(result, "KKO|KO", &function, &handle, &owner, &outputs, &lazy)
+            || !function || (lazy && (!outputs || !take_lazy_reals(c, lazy)))) {
             PyErr_Clear();
-            LOG_ERROR(c, "fmi2ExitInitializationMode: slave.native_step() must return None or "
-                      "(function address, handle address, owner)");
+            forget_native_step(c);
+            LOG_ERROR(c, "fmi2ExitInitializationMode: slave.native_step() must return None, "
+                      "(function address, handle address, owner) or those and (outputs "
+                      "function address, [value references])");
             status = fmi2Error;
         } else {
             c->native_step = (native_step_fn)(uintptr_t)function;
             c->native_handle = (void *)(uintptr_t)handle;
+            c->native_outputs = lazy ? (native_outputs_fn)(uintptr_t)outputs : NULL;
             Py_INCREF(owner);
             c->native_owner = owner;
         }
@@ -408,6 +443,7 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
         if (failed)  /* the slave says what went wrong (and raises: fmi2Error) */
             status = call_slave(c, "fmi2DoStep", "native_step_failed", "(idd)", failed, t, h);
         if (failed && status == fmi2OK) status = fmi2Error;
+        if (!failed && c->native_outputs) c->lazy_pending = 1;
     } else {
         status = call_slave(c, "fmi2DoStep", "do_step", "(dd)", t, h);
     }
@@ -433,6 +469,14 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
     const double *reals = c->reals.buf;
     for (size_t i = 0; i < nvr; i++) {
         if (!fmi2_known_vr(c, "fmi2GetReal", "Real", vr[i], c->n_reals)) return fmi2Error;
+        if (c->lazy_pending && c->real_lazy[vr[i]]) {  /* the outputs the step left out */
+            c->lazy_pending = 0;
+            if (c->native_outputs(c->native_handle) != 0) {
+                LOG_ERROR(c, "fmi2GetReal: the compiled outputs of %s failed",
+                          c->real_names[vr[i]]);
+                return fmi2Error;
+            }
+        }
         value[i] = reals[vr[i]];
         if (!fmi2_finite_output(c, c->real_names[vr[i]], value[i])) return fmi2Error;
     }
