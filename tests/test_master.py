@@ -483,3 +483,66 @@ def assert_lists_variables(printed: str, fmu: Path) -> None:
         expected = [v.name, v.causality, v.variability, v.type] + [
             x for x in (v.unit, v.start) if x]
         assert rows[v.name][:len(expected)] == expected, v.name
+
+
+class _Keep:
+    """Observer keeping every output row it sees; ``wanted``: what its ``reads`` hook asks for
+    (None: no hook, so every output is read)."""
+
+    def __init__(self, wanted=None):
+        self.rows: dict[str, list[np.ndarray]] = {}
+        if wanted is not None:
+            self.reads = lambda sim: wanted
+
+    def on_start(self, sim):
+        pass
+
+    def on_output(self, unit, t_ns, outputs):
+        self.rows.setdefault(unit, []).append(outputs.copy())
+
+    def on_progress(self, t_ns):
+        pass
+
+    def on_finish(self, sim, error):
+        pass
+
+
+def _simulate(path, fmu_dir, observer, engine):
+    from master.fmu import FmuUnit
+    from master.schedule import Simulation
+    from master.system import require_system
+
+    scenario = load_scenario(path)
+    system = require_system(scenario, [fmu_dir], [])
+    units = {name: FmuUnit(system.descriptions[name], name) for name in scenario.model.units}
+    sim = Simulation(system, units, [observer], engine=engine)
+    try:
+        sim.initialize(scenario.model.stop_time)
+        sim.run(int(round(scenario.model.stop_time * 1e9)))
+        names = {name: unit.output_names for name, unit in units.items()}
+    finally:
+        sim.close()
+    return {unit: np.array(rows) for unit, rows in observer.rows.items()}, names
+
+
+@pytest.mark.parametrize("engine", ["python", "native"])
+def test_outputs_no_one_reads_are_not_fetched(tmp_path, fmu_dir, engine):
+    """An observer that reads only the mechanics' q: the loop fetches q and what is routed, and
+    nothing else (the mechanics' qdd, poses and energies keep their initial values, so the unit
+    never computes them); q and the controller's routed inputs come out bit for bit as in a run
+    where every output is read."""
+    path = write(tmp_path, CHAIN)
+    full, names = _simulate(path, fmu_dir, _Keep(), engine)
+    wanted = {"mechanics": [f"q[{i}]" for i in range(1, 7)]}
+    few, _ = _simulate(path, fmu_dir, _Keep(wanted), engine)
+    mech = names["mechanics"]
+    q = [mech.index(n) for n in wanted["mechanics"]]
+    assert len(few["mechanics"]) == len(full["mechanics"]) == 51
+    assert np.array_equal(few["mechanics"][:, q], full["mechanics"][:, q])
+    assert np.ptp(full["mechanics"][:, q[1]]) > 1e-4  # it moved
+    tau = [names["drivetrain"].index(f"tau_j[{i}]") for i in range(1, 7)]  # routed: fetched
+    assert np.array_equal(few["drivetrain"][:, tau], full["drivetrain"][:, tau])
+    for name in ("qdd[2]", "ee_pos[1]", "link3_quat[1]", "e_kin"):
+        column = mech.index(name)
+        assert np.all(few["mechanics"][:, column] == few["mechanics"][0, column]), name
+        assert np.ptp(full["mechanics"][:, column]) > 0, name
