@@ -38,6 +38,9 @@ class RunSummary:
     max_abs: dict[str, dict[str, float]] = field(default_factory=dict)  # unit -> signal -> max
     log: list[str] = field(default_factory=list)  # the FMUs' log messages, one line each
     realtime: dict[str, float] | None = None  # pacing statistics (master.pacing) if paced
+    # Ctrl-C came too late to stop the run (in its last batch, or while the recording was
+    # finished): the run is complete, and the press is the caller's to act on (a sweep stops)
+    interrupt_pending: bool = False
 
     @property
     def master_s(self) -> float:
@@ -191,14 +194,15 @@ def _initialize_and_run(sim: Simulation, stop_time: float, stop_ns: int,
 
 
 def _step_guarded(sim: Simulation, gate: _Gate, stop_time: float, stop_ns: int,
-                  progress_every_ns: int | None = None) -> None:
+                  progress_every_ns: int | None = None) -> bool:
     """Initialize and run in a stepping thread while this one waits for it and takes Ctrl-C:
     the run stops after the current step or batch, or, if a unit's step does not return within
     ABANDON_AFTER_S, the run is abandoned (its observers see no more; SimulationError with
-    ``abandoned`` set: the units cannot be freed while that thread is inside one)."""
+    ``abandoned`` set: the units cannot be freed while that thread is inside one). True when
+    Ctrl-C was pressed but the run completed all the same (it was in its last batch)."""
     if threading.current_thread() is not threading.main_thread():  # no signals here
         _initialize_and_run(sim, stop_time, stop_ns, progress_every_ns)
-        return
+        return False
     outcome: list[BaseException] = []
 
     def work() -> None:
@@ -222,6 +226,7 @@ def _step_guarded(sim: Simulation, gate: _Gate, stop_time: float, stop_ns: int,
                 _abandon(sim, gate)
     if outcome:
         raise outcome[0]
+    return bool(pressed)
 
 
 def _abandon(sim: Simulation, gate: _Gate) -> None:
@@ -357,13 +362,15 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     error: BaseException | None = None
     sim = None
     gate = _Gate()
+    late: list[bool] = []  # Ctrl-C after the run had done its steps
     try:
         for name in scenario.model.units:
             desc = system.descriptions[name]
             units[name] = pool.take(desc, name) if pool is not None else FmuUnit(desc, name)
         sim = Simulation(system, units, [gate.wrap(obs) for obs in observers], engine)
-        _step_guarded(sim, gate, scenario.model.stop_time, stop_ns,
-                      pacer.window_ns if pacer is not None else None)
+        if _step_guarded(sim, gate, scenario.model.stop_time, stop_ns,
+                         pacer.window_ns if pacer is not None else None):
+            late.append(True)
     except SimulationError as exc:
         error = exc
     except KeyboardInterrupt:
@@ -372,7 +379,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     except Exception as exc:  # noqa: BLE001 - a bug must not leave the recording unfinished
         error = _unexpected(exc)
     finally:
-        with _on_interrupt(lambda: None):  # Ctrl-C now would leave only a .part: finish first
+        # Ctrl-C now would leave only a .part: finish first, and say it came
+        with _on_interrupt(lambda: late.append(True)):
             _finish(sim, recorder, observers, units, error, pool)
     timing = sim.timing if sim is not None else None
     summary = RunSummary(
@@ -387,7 +395,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         max_abs={u: dict(zip(extremes.names.get(u, []), map(float, m)))
                  for u, m in extremes.max.items()},
         log=[log_line(unit, record) for unit, record in recorder.logged],
-        realtime=pacer.statistics() if pacer is not None else None)
+        realtime=pacer.statistics() if pacer is not None else None,
+        interrupt_pending=bool(late) and error is None)
     if error is not None:
         error.summary = summary
         raise error

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.app.sweep import (SweepError, dask_client, expand, load_sweep, read_results, run_sweep,
-                         variant_key, variant_metrics)
+from cosim.app.sweep import (SweepError, SweepInterrupted, dask_client, expand, load_sweep,
+                             read_results, run_sweep, variant_key, variant_metrics)
 from cosim.app.sweep_plots import plot_sweep
 from fmu_sources.build import build_all
 from master.mcap_info import read_summary, read_unit_channel
@@ -407,3 +407,81 @@ def test_ctrl_c_on_a_sweep_keeps_what_finished_and_the_rerun_completes_it(
     metrics = fresh.metrics
     assert metrics and [[r[m] for m in metrics] for r in rerun.rows] == \
         [[r[m] for m in metrics] for r in fresh.rows]
+
+
+SHORT_INTERRUPTED = INTERRUPTED.replace("stop_time: 2.0", "stop_time: 0.002")
+
+
+def test_ctrl_c_while_planning_a_variant_leaves_every_variant_in_the_table(
+        base, fmu_dir, tmp_path, monkeypatch):
+    """Ctrl-C inside the plan's generator (resolving the next variant's scenario) ends that
+    generator: the table still lists all 8 variants, the first ok and the others
+    interrupted (it listed 1 when the rest was taken from the dead generator)."""
+    import cosim.app.sweep as sweep_module
+
+    sweep = _write(tmp_path / "interrupted.yaml", SHORT_INTERRUPTED.format(scenario=base))
+    real_key, calls = sweep_module.variant_key, []
+
+    def key_then_ctrl_c(*args):
+        calls.append(1)
+        if len(calls) == 2:  # planning the second variant
+            raise KeyboardInterrupt
+        return real_key(*args)
+
+    monkeypatch.setattr(sweep_module, "variant_key", key_then_ctrl_c)
+    with pytest.raises(SweepInterrupted) as stop:
+        run_sweep(sweep, tmp_path / "out", serial=True, fmu_search=[fmu_dir], progress=False)
+    rows = stop.value.result.rows
+    assert [row["status"] for row in rows] == ["ok"] + ["error"] * 7
+    assert all(row["reason"] == "interrupted" for row in rows[1:])
+
+
+def test_ctrl_c_that_python_drops_still_stops_the_sweep(base, fmu_dir, tmp_path, monkeypatch):
+    """A KeyboardInterrupt raised where it is swallowed (as Python does in a finalizer,
+    "Exception ignored in ...") while the first variant is looked up: the sweep still stops
+    after that variant instead of running all 8."""
+    import signal
+
+    import cosim.app.sweep as sweep_module
+
+    sweep = _write(tmp_path / "interrupted.yaml", SHORT_INTERRUPTED.format(scenario=base))
+    real_known, calls = sweep_module._known_record, []
+
+    def swallowed_ctrl_c(*args):
+        calls.append(1)
+        if len(calls) == 1:
+            try:
+                signal.raise_signal(signal.SIGINT)
+            except KeyboardInterrupt:
+                pass
+        return real_known(*args)
+
+    monkeypatch.setattr(sweep_module, "_known_record", swallowed_ctrl_c)
+    with pytest.raises(SweepInterrupted) as stop:
+        run_sweep(sweep, tmp_path / "out", serial=True, fmu_search=[fmu_dir], progress=False)
+    assert [row["status"] for row in stop.value.result.rows] == ["ok"] + ["error"] * 7
+
+
+def test_ctrl_c_as_a_variant_finishes_stops_the_sweep_after_it(
+        base, fmu_dir, tmp_path, monkeypatch):
+    """Ctrl-C while the first variant's recording is being finished (where the run defers
+    it: the recording completes) stops a serial sweep after that variant, which is stored
+    ok; the press was dropped before, and the sweep ran all 8 with exit code 0."""
+    import signal
+
+    import master.run as run_module
+
+    sweep = _write(tmp_path / "interrupted.yaml", SHORT_INTERRUPTED.format(scenario=base))
+    real_finish = run_module._finish
+
+    def ctrl_c_then_finish(*args):
+        signal.raise_signal(signal.SIGINT)
+        real_finish(*args)
+
+    monkeypatch.setattr(run_module, "_finish", ctrl_c_then_finish)
+    with pytest.raises(SweepInterrupted) as stop:
+        run_sweep(sweep, tmp_path / "out", serial=True, fmu_search=[fmu_dir], progress=False)
+    rows = stop.value.result.rows
+    assert [row["status"] for row in rows] == ["ok"] + ["error"] * 7
+    _, metadata, _, _ = read_summary(tmp_path / "out" / rows[0]["mcap"])
+    assert metadata["run"]["status"] == "ok"

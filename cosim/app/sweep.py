@@ -55,7 +55,9 @@ import math
 import os
 import pickle
 import re
+import signal
 import tempfile
+import threading
 import time
 import uuid
 import zlib
@@ -621,7 +623,9 @@ def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, b
         record["mcap_bytes"] = output.read_bytes() if output.is_file() else b""
     record["task_s"] = time.perf_counter() - start
     if job.get("out_dir"):
-        return _store(Path(job["out_dir"]), job["key"][:16], record)
+        record = _store(Path(job["out_dir"]), job["key"][:16], record)
+    if summary is not None and summary.interrupt_pending:  # a serial sweep: this one is done
+        raise KeyboardInterrupt  # (and stored, when out_dir is given), the sweep stops
     return record
 
 
@@ -792,9 +796,6 @@ def _sigint_ignored():
     """SIGINT ignored while the LocalCluster starts its worker processes, which keep that: a
     Ctrl-C at the terminal (sent to every process of the group) reaches the client alone,
     which stops the sweep (see run_sweep), not the workers in the middle of a variant."""
-    import signal
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -921,17 +922,19 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
     planned, seen = [], set()
     bar = _Bar(sweep.model.name, progress if progress is not None else show_progress())
 
+    ctrl_c = _CtrlC()
+
     def on_done(item: PlannedVariant, record: dict, stored: bool = False) -> None:
         records[item.key] = record if stored else _store(out_dir, item.short, record)
         bar.advance(record)
+        ctrl_c.check()
 
     engine = _LazyEngine(sweep, text, on_done, out_dir, serial, client, scheduler, workers,
                          reuse_units)
     interrupted = False
-    plan = iter_plan(sweep, variants, fmu_search, base_file)
     try:
-        with engine:
-            for item in plan:
+        with ctrl_c, engine:
+            for item in iter_plan(sweep, variants, fmu_search, base_file):
                 planned.append(item)
                 if item.key in seen:
                     continue
@@ -942,11 +945,14 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
                     engine.submit(item)
                 else:
                     records[item.key] = record
+                ctrl_c.check()
             engine.finish()
     except KeyboardInterrupt:
         interrupted = True
-        with contextlib.suppress(KeyboardInterrupt):  # the table lists every variant
-            planned.extend(plan)
+        # the table lists every variant: those not planned yet are planned now (an interrupt
+        # inside the plan's generator ended it)
+        with contextlib.suppress(KeyboardInterrupt):
+            planned.extend(iter_plan(sweep, variants[len(planned):], fmu_search, base_file))
     finally:
         bar.close()
         _stored_meanwhile(out_dir, planned, records)
@@ -956,6 +962,34 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
     if interrupted:
         raise SweepInterrupted(result)
     return result
+
+
+class _CtrlC:
+    """Ctrl-C during a sweep, outside a variant's run (which takes it itself): the
+    KeyboardInterrupt Python raises, remembered, so that one raised where Python drops it (in
+    a finalizer: "Exception ignored in ...") still stops the sweep after the variant. A context
+    that installs it (main thread only: elsewhere signals do not arrive)."""
+
+    def __init__(self):
+        self.pressed = False
+        self.previous = None
+
+    def __call__(self, signum, frame) -> None:
+        self.pressed = True
+        raise KeyboardInterrupt
+
+    def check(self) -> None:
+        if self.pressed:
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> "_CtrlC":
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, self)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -1041,8 +1075,6 @@ class _LazyEngine:
     def _stop_local_workers(self) -> None:
         """Kill the worker processes of the LocalCluster this sweep started (a variant they
         run now is not stored, and runs again next time)."""
-        import signal
-
         if self.local_pids:  # the scheduler's complaints of workers lost on purpose: silence
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
         for pid in self.local_pids:
