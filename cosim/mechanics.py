@@ -189,7 +189,8 @@ class Mechanics:
         tau = u.torque(q, qd)
         if u.has_wrench:
             tau = tau + self.generalized_wrench(q, u.f_ext)
-        return pin.aba(self.model, self.data, q, qd, tau).copy()
+        # the WORLD convention, as the compiled kernel (mechanics.cpp): ~15 % faster
+        return pin.aba(self.model, self.data, q, qd, tau, pin.Convention.WORLD).copy()
 
     def _derivatives(self, q, qd, u: Interface):
         """qdd and its Jacobian blocks d qdd/dq, d qdd/dqd including the interface slopes

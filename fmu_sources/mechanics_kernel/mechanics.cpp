@@ -329,9 +329,11 @@ struct Mechanics {
             generalized_wrench(q_);
             tau += jtf;
         }
-        // the LOCAL convention of pin.aba (WORLD is ~25 % faster, but without armature M(q) is
-        // ill-conditioned enough that its different rounding shows in qdd at 1e-10)
-        pinocchio::aba(model, *data, ConstRef(q_), ConstRef(qd_), ConstRef(tau));
+        // the WORLD convention (as cosim.mechanics): ~15 % faster than LOCAL here; the two
+        // round differently (without armature M(q) is ill-conditioned enough that it shows in
+        // qdd at 1e-10), so both paths use the same one
+        pinocchio::aba(model, *data, ConstRef(q_), ConstRef(qd_), ConstRef(tau),
+                       pinocchio::Convention::WORLD);
         a = data->ddq;
     }
 
@@ -544,10 +546,12 @@ struct Mechanics {
         while (done < h) {
             const bool last = dt >= h - done;
             const double this_dt = last ? h - done : dt;
-            q_save = q_new;
-            qd_save = qd_new;
-            derivatives(q_new, qd_new);
-            if (done == 0.0 && has_wrench) jtf_start = jtf;
+            if (rejections == 0) {  // after a rejection a0, A_q, A_v are those of this start
+                q_save = q_new;
+                qd_save = qd_new;
+                derivatives(q_new, qd_new);
+                if (done == 0.0 && has_wrench) jtf_start = jtf;
+            }
             if (!rosenbrock(RODAS3_TABLEAU, q_new, qd_new, this_dt)) return MECH_SINGULAR;
             const double err = error_norm(RODAS3_TABLEAU, q_save, qd_save, tolerance * h);
             substep_count++;
