@@ -272,14 +272,41 @@ class TfMessageEncoder:
         self.stamps, self.values = cdr.stamps, cdr.sequences
 
     def encode(self, t_ns: int, translation: np.ndarray, rotation: np.ndarray) -> bytes:
-        out = bytearray(self.template)
-        sec, nanos = divmod(t_ns, NS)
-        poses = np.ascontiguousarray(np.concatenate([translation, rotation], axis=-1),
-                                     dtype="<f8")
+        return self.encode_many(np.array([t_ns]), np.asarray(translation)[None],
+                                np.asarray(rotation)[None])[0]
+
+    def encode_many(self, t_ns: np.ndarray, translation: np.ndarray,
+                    rotation: np.ndarray) -> list[bytes]:
+        """The messages of several instants at once: t_ns (m,), translation (m, n, 3),
+        rotation (m, n, 4)."""
+        out = _copies(self.template, len(t_ns))
+        stamps = _stamp_bytes(t_ns)
+        poses = _float64_bytes(np.concatenate([translation, rotation], axis=-1))  # (m, n, 56)
         for k, (stamp, at) in enumerate(zip(self.stamps, self.values)):
-            struct.pack_into("<iI", out, stamp, sec, nanos)
-            out[at:at + 56] = poses[k].tobytes()
-        return bytes(out)
+            out[:, stamp:stamp + 8] = stamps
+            out[:, at:at + 56] = poses[:, k]
+        return [row.tobytes() for row in out]
+
+
+def _copies(template: bytes, count: int) -> np.ndarray:
+    """(count, len(template)) uint8: the template in every row."""
+    return np.tile(np.frombuffer(template, dtype=np.uint8), (count, 1))
+
+
+def _stamp_bytes(t_ns: np.ndarray) -> np.ndarray:
+    """(m, 8) uint8: builtin_interfaces/Time (int32 sec, uint32 nanosec) of each t_ns."""
+    sec, nanosec = np.divmod(np.asarray(t_ns, dtype=np.int64), NS)
+    if len(sec) and not (0 <= sec.min() and sec.max() < 2**31):
+        raise ValueError(f"a stamp of {sec.max()} s does not fit builtin_interfaces/Time")
+    stamps = np.empty(len(t_ns), dtype=[("sec", "<i4"), ("nanosec", "<u4")])
+    stamps["sec"], stamps["nanosec"] = sec, nanosec
+    return stamps.view(np.uint8).reshape(len(t_ns), 8)
+
+
+def _float64_bytes(values: np.ndarray) -> np.ndarray:
+    """The little-endian bytes of float64 values (..., k) as uint8 (..., 8 k)."""
+    data = np.ascontiguousarray(values, dtype="<f8")
+    return data.view(np.uint8).reshape(*data.shape[:-1], 8 * data.shape[-1])
 
 
 class JointStateEncoder:
@@ -295,15 +322,22 @@ class JointStateEncoder:
 
     def encode(self, t_ns: int, position: np.ndarray, velocity: np.ndarray,
                effort: np.ndarray) -> bytes:
+        arrays = [np.asarray(a, dtype=float)[None] for a in (position, velocity, effort)]
+        return self.encode_many(np.array([t_ns]), *arrays)[0]
+
+    def encode_many(self, t_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray,
+                    effort: np.ndarray) -> list[bytes]:
+        """The messages of several instants at once: t_ns (m,), the arrays (m, length)."""
         arrays = (position, velocity, effort)
-        if tuple(len(a) for a in arrays) != self.lengths:
-            raise ValueError(f"joint state arrays of lengths {[len(a) for a in arrays]}, the "
-                             f"encoder was made for {list(self.lengths)}")
-        out = bytearray(self.template)
-        struct.pack_into("<iI", out, self.STAMP_AT, t_ns // NS, t_ns % NS)
-        for (at, n), values in zip(self.slots, [a for a in arrays if len(a)]):
-            out[at:at + 8 * n] = np.ascontiguousarray(values, dtype="<f8").tobytes()
-        return bytes(out)
+        lengths = tuple(np.shape(a)[-1] for a in arrays)
+        if lengths != self.lengths:
+            raise ValueError(f"joint state arrays of lengths {list(lengths)}, the encoder was "
+                             f"made for {list(self.lengths)}")
+        out = _copies(self.template, len(t_ns))
+        out[:, self.STAMP_AT:self.STAMP_AT + 8] = _stamp_bytes(t_ns)
+        for (at, n), values in zip(self.slots, [a for a in arrays if np.shape(a)[-1]]):
+            out[:, at:at + 8 * n] = _float64_bytes(values)
+        return [row.tobytes() for row in out]
 
 
 # ---- the plan: which outputs feed which channel -------------------------------------------------
@@ -584,8 +618,11 @@ class ViewerChannels:
                                                outputs[plan.quat_index], plan.parent_index)
         effort = np.array([src if isinstance(src, float) else src[0].outputs[src[1]]
                            for src in self._effort_arrays])
-        for channel_id, data in ((self._tf, self._tf_data(t_ns, translation, rotation)),
-                                 (self._joints, self._joint_data(t_ns, outputs, effort))):
+        times = np.array([t_ns], dtype=np.int64)
+        for channel_id, data in ((self._tf, self._tf_data(times, translation[None],
+                                                          rotation[None])[0]),
+                                 (self._joints, self._joint_data(times, outputs[None],
+                                                                 effort[None])[0])):
             self._writer.add_message(channel_id, log_time=t_ns, publish_time=t_ns, data=data)
         self.published += 1
 
@@ -613,26 +650,34 @@ class ViewerChannels:
         for j, src in enumerate(plan.effort_sources):
             if not isinstance(src, float):
                 effort[:, j] = batch.snapshots[published, batch.slices[src[0]].start + src[1]]
+        times = np.array(stamps, dtype=np.int64)
+        tf = self._tf_data(times, translation, rotation)
+        joints = self._joint_data(times, outputs, effort)
         messages = []
         for j, (row, t_ns) in enumerate(zip(published, stamps)):
-            messages.append((row, plan.unit, self._tf, t_ns,
-                             self._tf_data(t_ns, translation[j], rotation[j])))
-            messages.append((row, plan.unit, self._joints, t_ns,
-                             self._joint_data(t_ns, outputs[j], effort[j])))
+            messages.append((row, plan.unit, self._tf, t_ns, tf[j]))
+            messages.append((row, plan.unit, self._joints, t_ns, joints[j]))
         self.published += len(published)
         return messages
 
-    def _tf_data(self, t_ns: int, translation: np.ndarray, rotation: np.ndarray) -> bytes:
-        if self.plan.prefix:
-            translation = np.vstack([np.array([self.plan.base_xyz]), translation])
-            rotation = np.vstack([np.array([self.plan.base_quat]), rotation])
-        return self._tf_encoder.encode(t_ns + self._stamp_offset_ns, translation, rotation)
+    def _tf_data(self, t_ns: np.ndarray, translation: np.ndarray,
+                 rotation: np.ndarray) -> list[bytes]:
+        """/tf messages at the instants t_ns (m,) of the poses (m, frames, 3 | 4)."""
+        if self.plan.prefix:  # the arm's base in "world" first
+            base = (len(t_ns), 1)
+            translation = np.concatenate(
+                [np.broadcast_to(np.array(self.plan.base_xyz), base + (3,)), translation], axis=1)
+            rotation = np.concatenate(
+                [np.broadcast_to(np.array(self.plan.base_quat), base + (4,)), rotation], axis=1)
+        return self._tf_encoder.encode_many(t_ns + self._stamp_offset_ns, translation, rotation)
 
-    def _joint_data(self, t_ns: int, outputs: np.ndarray, effort: np.ndarray) -> bytes:
+    def _joint_data(self, t_ns: np.ndarray, outputs: np.ndarray,
+                    effort: np.ndarray) -> list[bytes]:
+        """/joint_states messages at the instants t_ns (m,) of the outputs (m, n), effort (m, j)."""
         plan = self.plan
-        return self._joint_encoder.encode(t_ns + self._stamp_offset_ns,
-                                          outputs[plan.position_index],
-                                          outputs[plan.velocity_index], effort)
+        return self._joint_encoder.encode_many(t_ns + self._stamp_offset_ns,
+                                               outputs[:, plan.position_index],
+                                               outputs[:, plan.velocity_index], effort)
 
 
 def register_tf(writer, metadata: dict) -> int:

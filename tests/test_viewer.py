@@ -226,6 +226,14 @@ def test_cdr_encoders_write_what_the_ros2_library_writes():
         assert encode_joint_state(t_ns, names, *arrays) == expected
         encoder = JointStateEncoder(names, tuple(len(a) for a in arrays))
         assert encoder.encode(t_ns, *arrays) == expected
+    for start in range(0, len(cases), 4):  # the 4 instants of each joint list at once
+        group = cases[start:start + 4]
+        names, lengths = group[0][0], tuple(len(a) for a in group[0][2])
+        many = JointStateEncoder(names, lengths).encode_many(
+            np.array([t_ns for _, t_ns, _ in group]),
+            *(np.array([arrays[i] for _, _, arrays in group]).reshape(4, lengths[i])
+              for i in range(3)))
+        assert many == library[start:start + 4]
     for text, expected in zip(texts, library[len(cases):]):
         assert encode_string(text) == expected
 
@@ -253,6 +261,12 @@ def test_tf_message_encoder_writes_what_the_ros2_library_writes():
     for (pairs, t_ns, translation, rotation), expected in zip(cases, library):
         assert encode_tf_message(t_ns, pairs, translation, rotation) == expected
         assert TfMessageEncoder(pairs).encode(t_ns, translation, rotation) == expected
+    for start in range(0, len(cases), 4):  # the 4 instants of each frame list at once
+        group = cases[start:start + 4]
+        many = TfMessageEncoder(group[0][0]).encode_many(
+            np.array([c[1] for c in group]), np.array([c[2] for c in group]),
+            np.array([c[3] for c in group]))
+        assert many == library[start:start + 4]
 
 
 def test_relative_poses_are_scipys_rotation_algebra():
