@@ -25,7 +25,9 @@ each engine as equivalent as it allows:
 Timed: the wall time of the stepping loop alone (the twin: the master's loop of ``cosim run``,
 which also records every signal to MCAP; the peers: a Python loop of controller + engine step
 that keeps q of every step), the engines one after the other in each of ``--repeats`` rounds
-(rotating which goes first), medians, and the ratios to the twin's median. Then, once, the
+(rotating which goes first), medians, and the ratios to MuJoCo's median (to the twin's
+without MuJoCo); of that, the
+plant's own steps (``mj_step``, ``AdvanceTo``, the mechanics' fmi2DoStep). Then, once, the
 trajectories with friction off (the law without its friction term): max |q - q_twin| per
 joint over the run, next to the tracking error, and with friction on the tracking error of
 each engine. The machine and the load average (before and after) are printed.
@@ -118,7 +120,8 @@ class ComputedTorque:
         return np.clip(tau / w.n, -w.tau_m_peak, w.tau_m_peak) * w.n  # ideal drives, gear
 
 
-# ---- the engines: each returns (loop wall s, q per step (steps + 1, 6), max |err| per joint) --
+# ---- the engines: each returns (loop wall s, q per step (steps + 1, 6), max |err| per joint,
+# the wall s of the plant's own steps in the loop: mj_step, AdvanceTo, the mechanics' doStep) --
 
 
 def run_twin(work: Work, friction: bool, workdir: Path):
@@ -133,7 +136,8 @@ def run_twin(work: Work, friction: bool, workdir: Path):
                            progress=False)
     _, fields = read_unit_channel(out, "/mechanics")
     _, ctl = read_unit_channel(out, "/controller")
-    return summary.wall_loop_s, fields["q"], np.abs(ctl["err"]).max(axis=0)
+    return (summary.wall_loop_s, fields["q"], np.abs(ctl["err"]).max(axis=0),
+            summary.do_step_s["mechanics"])
 
 
 class _KeepQ:
@@ -189,7 +193,7 @@ def run_twin_loop(work: Work, friction: bool):
     try:
         sim.initialize(scenario.model.stop_time)
         sim.run(to_ns(work.steps * STEP))
-        return sim.timing.wall_loop_s, keep.q, None
+        return sim.timing.wall_loop_s, keep.q, None, sim.timing.do_step_s["mechanics"]
     finally:
         sim.close()
 
@@ -233,12 +237,15 @@ def run_mujoco(work: Work, friction: bool, integrator: str = "Euler"):
     data.qpos[:] = work.theta0
     q_log = np.empty((work.steps + 1, 6))
     q_log[0] = data.qpos
+    plant_s = 0.0
     start = time.perf_counter()
     for k in range(work.steps):
         data.qfrc_applied[:] = law(k * STEP, data.qpos)
+        step_start = time.perf_counter()
         mujoco.mj_step(plant, data)
+        plant_s += time.perf_counter() - step_start
         q_log[k + 1] = data.qpos
-    return time.perf_counter() - start, q_log, law.err_max
+    return time.perf_counter() - start, q_log, law.err_max, plant_s
 
 
 def drake_plant(work: Work, friction: bool, time_step: float):
@@ -283,12 +290,15 @@ def run_drake(work: Work, friction: bool):
     simulator.Initialize()
     q_log = np.empty((work.steps + 1, 6))
     q_log[0] = plant.GetPositions(context)
+    plant_s = 0.0
     start = time.perf_counter()
     for k in range(work.steps):
         actuation.FixValue(context, law(k * STEP, plant.GetPositions(context)))
+        step_start = time.perf_counter()
         simulator.AdvanceTo((k + 1) * STEP)
+        plant_s += time.perf_counter() - step_start
         q_log[k + 1] = plant.GetPositions(context)
-    return time.perf_counter() - start, q_log, law.err_max
+    return time.perf_counter() - start, q_log, law.err_max, plant_s
 
 
 ENGINES = {"twin": None, "twin-loop": run_twin_loop, "mujoco": run_mujoco, "drake": run_drake}
@@ -347,6 +357,7 @@ def main(argv=None) -> int:
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     work = Work(args.stop_time)
     walls: dict[str, list[float]] = {e: [] for e in engines}
+    plants: dict[str, list[float]] = {e: [] for e in engines}
     with tempfile.TemporaryDirectory(prefix="bench_peers_") as tmp:
         workdir = Path(tmp)
         for engine in engines:  # warm-up: imports, FMU loading, caches
@@ -354,7 +365,9 @@ def main(argv=None) -> int:
         for r in range(args.repeats):
             order = engines[r % len(engines):] + engines[:r % len(engines)]
             for engine in order:
-                walls[engine].append(run(engine, work, True, workdir)[0])
+                wall, _, _, plant_s = run(engine, work, True, workdir)
+                walls[engine].append(wall)
+                plants[engine].append(plant_s)
         print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
         print(f"\n{SCENARIO}: {args.stop_time:g} s at 1 ms, stepping-loop wall time, "
               f"median of {args.repeats} alternating rounds")
@@ -367,6 +380,9 @@ def main(argv=None) -> int:
             print(f"{LABELS[engine]:<36} {med:9.4f} {med / work.steps * 1e6:8.1f} "
                   f"{args.stop_time / med:10.1f}x {med / statistics.median(walls[base]):9.3f}"
                   f"  ({rounds:.3f})")
+        print("of which the plant's own step (mj_step, AdvanceTo, the mechanics' doStep), us "
+              "per step: " + ", ".join(f"{e} {statistics.median(plants[e]) / work.steps * 1e6:.1f}"
+                                       for e in engines))
         print("rounds [s]: " + "; ".join(f"{e} " + " ".join(f"{w:.4f}" for w in walls[e])
                                          for e in engines))
 
