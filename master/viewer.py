@@ -272,8 +272,15 @@ class TfMessageEncoder:
         self.stamps, self.values = cdr.stamps, cdr.sequences
 
     def encode(self, t_ns: int, translation: np.ndarray, rotation: np.ndarray) -> bytes:
-        return self.encode_many(np.array([t_ns]), np.asarray(translation)[None],
-                                np.asarray(rotation)[None])[0]
+        """One message (several: ``encode_many``, faster per message, slower for one)."""
+        out = bytearray(self.template)
+        sec, nanos = divmod(t_ns, NS)
+        poses = np.ascontiguousarray(np.concatenate([translation, rotation], axis=-1),
+                                     dtype="<f8")
+        for k, (stamp, at) in enumerate(zip(self.stamps, self.values)):
+            struct.pack_into("<iI", out, stamp, sec, nanos)
+            out[at:at + 56] = poses[k].tobytes()
+        return bytes(out)
 
     def encode_many(self, t_ns: np.ndarray, translation: np.ndarray,
                     rotation: np.ndarray) -> list[bytes]:
@@ -322,8 +329,16 @@ class JointStateEncoder:
 
     def encode(self, t_ns: int, position: np.ndarray, velocity: np.ndarray,
                effort: np.ndarray) -> bytes:
-        arrays = [np.asarray(a, dtype=float)[None] for a in (position, velocity, effort)]
-        return self.encode_many(np.array([t_ns]), *arrays)[0]
+        """One message (several: ``encode_many``, faster per message, slower for one)."""
+        arrays = (position, velocity, effort)
+        if tuple(len(a) for a in arrays) != self.lengths:
+            raise ValueError(f"joint state arrays of lengths {[len(a) for a in arrays]}, the "
+                             f"encoder was made for {list(self.lengths)}")
+        out = bytearray(self.template)
+        struct.pack_into("<iI", out, self.STAMP_AT, t_ns // NS, t_ns % NS)
+        for (at, n), values in zip(self.slots, [a for a in arrays if len(a)]):
+            out[at:at + 8 * n] = np.ascontiguousarray(values, dtype="<f8").tobytes()
+        return bytes(out)
 
     def encode_many(self, t_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray,
                     effort: np.ndarray) -> list[bytes]:
@@ -669,15 +684,21 @@ class ViewerChannels:
                 [np.broadcast_to(np.array(self.plan.base_xyz), base + (3,)), translation], axis=1)
             rotation = np.concatenate(
                 [np.broadcast_to(np.array(self.plan.base_quat), base + (4,)), rotation], axis=1)
-        return self._tf_encoder.encode_many(t_ns + self._stamp_offset_ns, translation, rotation)
+        stamps = t_ns + self._stamp_offset_ns
+        if len(stamps) == 1:  # one message: the encoder's faster way for one
+            return [self._tf_encoder.encode(int(stamps[0]), translation[0], rotation[0])]
+        return self._tf_encoder.encode_many(stamps, translation, rotation)
 
     def _joint_data(self, t_ns: np.ndarray, outputs: np.ndarray,
                     effort: np.ndarray) -> list[bytes]:
         """/joint_states messages at the instants t_ns (m,) of the outputs (m, n), effort (m, j)."""
         plan = self.plan
-        return self._joint_encoder.encode_many(t_ns + self._stamp_offset_ns,
-                                               outputs[:, plan.position_index],
-                                               outputs[:, plan.velocity_index], effort)
+        stamps = t_ns + self._stamp_offset_ns
+        position, velocity = outputs[:, plan.position_index], outputs[:, plan.velocity_index]
+        if len(stamps) == 1:
+            return [self._joint_encoder.encode(int(stamps[0]), position[0], velocity[0],
+                                               effort[0])]
+        return self._joint_encoder.encode_many(stamps, position, velocity, effort)
 
 
 def register_tf(writer, metadata: dict) -> int:
