@@ -237,10 +237,11 @@ class Mechanics:
         return x[:6], x[6:]
 
     def _adaptive(self, q, qd, u: Interface, h: float, tolerance: float):
-        """[0, h] in RODAS3 sub-steps under error control (the kernel's ``adaptive``): a
-        sub-step rejected a second time in a row shrinks by 10 (its error did not fall with
-        the step as third order predicts: a sticking joint's fast relaxation), and right after
-        a rejection the next sub-step does not grow."""
+        """[0, h] in RODAS3 sub-steps under error control (the kernel's ``adaptive``): the
+        next sub-step sized as if the error were first order in it (0.9 / err, within
+        [0.2, 4]: what the estimate does where a joint creeps or sticks), and a sub-step
+        rejected a second time in a row shrinks by 10 (its error did not fall with the step
+        even so: a sticking joint's fast relaxation)."""
         done, dt = 0.0, min(self.dt_proposal, h) if self.dt_proposal > 0 else h
         rejections = 0
         while done < h:
@@ -253,15 +254,13 @@ class Mechanics:
             self.substep_count += 1
             if not np.isfinite(err):
                 return q1, qd1  # the caller finds the state non-finite
-            factor = min(4.0, max(0.2, 0.9 * np.cbrt(1.0 / max(err, 1e-12))))
+            factor = min(4.0, max(0.2, 0.9 / max(err, 1e-12)))
             if err > 1.0:
                 rejections += 1
                 dt = this_dt * (0.1 if rejections >= 2 else factor)
                 if dt < 1e-12 * h:
                     raise StepUnderflow(f"sub-step {dt:g} s")
                 continue
-            if rejections:
-                factor = min(factor, 1.0)
             rejections = 0
             q, qd = q1, qd1
             done = h if last else done + this_dt

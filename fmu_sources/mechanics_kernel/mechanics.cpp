@@ -534,10 +534,13 @@ struct Mechanics {
 
     /* [0, h] in RODAS3 sub-steps under error control (the friction law's switches), to
      * tolerance * h per sub-step: error per unit of the communication step, so that the
-     * co-simulation's error shrinks with its steps. A sub-step rejected a second time in a
-     * row shrinks by 10: its error did not fall with the step as third order predicts (the
-     * fast relaxation of a sticking joint, resolved only by steps near its microseconds);
-     * right after a rejection the next sub-step does not grow. */
+     * co-simulation's error shrinks with its steps. The next sub-step is sized as if the
+     * error were first order in it (0.9 / err, within [0.2, 4]): where the sub-steps are
+     * controlled at all - a creeping or sticking joint - the estimate falls about linearly
+     * with the sub-step, not as the third order of the smooth case (docs/architecture.md,
+     * Coupling). A sub-step rejected a second time in a row shrinks by 10: its error did not
+     * fall with the step even so (the fast relaxation of a sticking joint, resolved only by
+     * steps near its microseconds). */
     int adaptive(double h)
     {
         double done = 0.0;
@@ -556,8 +559,7 @@ struct Mechanics {
             const double err = error_norm(RODAS3_TABLEAU, q_save, qd_save, tolerance * h);
             substep_count++;
             if (!std::isfinite(err)) return MECH_NONFINITE;
-            double factor =
-                std::min(4.0, std::max(0.2, 0.9 * std::cbrt(1.0 / std::max(err, 1e-12))));
+            const double factor = std::min(4.0, std::max(0.2, 0.9 / std::max(err, 1e-12)));
             if (err > 1.0) {  // rejected: back to the sub-step's start, smaller
                 q_new = q_save;
                 qd_new = qd_save;
@@ -566,7 +568,6 @@ struct Mechanics {
                 if (dt < 1e-12 * h) return MECH_STEP_UNDERFLOW;
                 continue;
             }
-            if (rejections > 0) factor = std::min(factor, 1.0);  // no growth right after
             rejections = 0;
             done = last ? h : done + this_dt;
             if (!last || this_dt == dt) dt = this_dt * factor;
