@@ -163,7 +163,7 @@ class _KeepQ:
     def on_batch(self, batch) -> None:
         rows = batch.rows_of("mechanics")
         start = batch.slices["mechanics"].start
-        block = batch.snapshots[rows][:, [start + c for c in self.columns]]
+        block = batch.snapshots[np.ix_(rows, [start + c for c in self.columns])]
         self.q[self.rows:self.rows + len(rows)] = block
         self.rows += len(rows)
 
