@@ -508,8 +508,10 @@ class FmuUnit:
 
     def read_vrs(self):
         """The value references get_outputs fetches (:meth:`read_outputs`), their positions
-        in ``self.outputs`` (None: all, in order) and their number."""
-        return self._read_vr, self.read_positions, self.n_read
+        in ``self.outputs`` (None: all, in order, fetched in place), their number, and the
+        scratch buffer they are fetched into (None with the positions)."""
+        scratch = None if self.read_positions is None else self._read_values
+        return self._read_vr, self.read_positions, self.n_read, scratch
 
     def raise_status(self, function: str, status: int) -> None:
         """Raise FmiCallError for a call made elsewhere that returned ``status``."""

@@ -156,12 +156,11 @@ class NativeStepper:
             c.out_vr, c.n_out = _address(unit.output_vrs()), len(unit.outputs)
             c.outputs = unit.outputs.ctypes.data if len(unit.outputs) else 0
             c.n_real_in, c.n_real_out = unit.n_real_in, unit.n_real_out
-            read_vr, read_pos, c.n_read = unit.read_vrs()
+            read_vr, read_pos, c.n_read, scratch = unit.read_vrs()
             c.read_vr = _address(read_vr)
             if read_pos is not None:
-                read_values = np.zeros(max(len(read_pos), 1))
-                self._keep += [read_pos, read_values]
-                c.read_pos, c.read_values = read_pos.ctypes.data, read_values.ctypes.data
+                self._keep.append(read_pos)
+                c.read_pos, c.read_values = read_pos.ctypes.data, _address(scratch)
             for side, kind, (vr, values, n, at) in unit.integer_parts():
                 part = getattr(c, f"{side}_{'int' if kind == 'Integer' else 'bool'}")
                 part.set, part.get = _address(raw[f"fmi2Set{kind}"]), _address(raw[f"fmi2Get{kind}"])

@@ -272,7 +272,7 @@ class TfMessageEncoder:
         self.stamps, self.values = cdr.stamps, cdr.sequences
 
     def encode(self, t_ns: int, translation: np.ndarray, rotation: np.ndarray) -> bytes:
-        """One message (several: ``encode_many``, faster per message, slower for one)."""
+        """One message (several: ``encode_many``)."""
         out = bytearray(self.template)
         sec, nanos = divmod(t_ns, NS)
         poses = np.ascontiguousarray(np.concatenate([translation, rotation], axis=-1),
@@ -285,7 +285,10 @@ class TfMessageEncoder:
     def encode_many(self, t_ns: np.ndarray, translation: np.ndarray,
                     rotation: np.ndarray) -> list[bytes]:
         """The messages of several instants at once: t_ns (m,), translation (m, n, 3),
-        rotation (m, n, 4)."""
+        rotation (m, n, 4) (one instant goes through ``encode``: numpy's set-up costs more
+        than it saves for one message)."""
+        if len(t_ns) == 1:
+            return [self.encode(int(t_ns[0]), translation[0], rotation[0])]
         out = _copies(self.template, len(t_ns))
         stamps = _stamp_bytes(t_ns)
         poses = _float64_bytes(np.concatenate([translation, rotation], axis=-1))  # (m, n, 56)
@@ -329,7 +332,7 @@ class JointStateEncoder:
 
     def encode(self, t_ns: int, position: np.ndarray, velocity: np.ndarray,
                effort: np.ndarray) -> bytes:
-        """One message (several: ``encode_many``, faster per message, slower for one)."""
+        """One message (several: ``encode_many``)."""
         arrays = (position, velocity, effort)
         if tuple(len(a) for a in arrays) != self.lengths:
             raise ValueError(f"joint state arrays of lengths {[len(a) for a in arrays]}, the "
@@ -342,7 +345,10 @@ class JointStateEncoder:
 
     def encode_many(self, t_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray,
                     effort: np.ndarray) -> list[bytes]:
-        """The messages of several instants at once: t_ns (m,), the arrays (m, length)."""
+        """The messages of several instants at once: t_ns (m,), the arrays (m, length) (one
+        instant goes through ``encode``)."""
+        if len(t_ns) == 1:
+            return [self.encode(int(t_ns[0]), position[0], velocity[0], effort[0])]
         arrays = (position, velocity, effort)
         lengths = tuple(np.shape(a)[-1] for a in arrays)
         if lengths != self.lengths:
@@ -684,21 +690,15 @@ class ViewerChannels:
                 [np.broadcast_to(np.array(self.plan.base_xyz), base + (3,)), translation], axis=1)
             rotation = np.concatenate(
                 [np.broadcast_to(np.array(self.plan.base_quat), base + (4,)), rotation], axis=1)
-        stamps = t_ns + self._stamp_offset_ns
-        if len(stamps) == 1:  # one message: the encoder's faster way for one
-            return [self._tf_encoder.encode(int(stamps[0]), translation[0], rotation[0])]
-        return self._tf_encoder.encode_many(stamps, translation, rotation)
+        return self._tf_encoder.encode_many(t_ns + self._stamp_offset_ns, translation, rotation)
 
     def _joint_data(self, t_ns: np.ndarray, outputs: np.ndarray,
                     effort: np.ndarray) -> list[bytes]:
         """/joint_states messages at the instants t_ns (m,) of the outputs (m, n), effort (m, j)."""
         plan = self.plan
-        stamps = t_ns + self._stamp_offset_ns
-        position, velocity = outputs[:, plan.position_index], outputs[:, plan.velocity_index]
-        if len(stamps) == 1:
-            return [self._joint_encoder.encode(int(stamps[0]), position[0], velocity[0],
-                                               effort[0])]
-        return self._joint_encoder.encode_many(stamps, position, velocity, effort)
+        return self._joint_encoder.encode_many(t_ns + self._stamp_offset_ns,
+                                               outputs[:, plan.position_index],
+                                               outputs[:, plan.velocity_index], effort)
 
 
 def register_tf(writer, metadata: dict) -> int:
