@@ -22,6 +22,7 @@ except ImportError:  # run from a checkout without installing
 
 from cosim.app.paper import machine_info
 from cosim.app.verify import _NoViewer, scenario_path, without_friction_law
+from machine import run_main
 
 
 def measure(path: Path, work: Path, stop_time: float | None) -> tuple[float, float]:
@@ -67,4 +68,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_main(main)

@@ -33,7 +33,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 from fmu_sources import drivetrain  # noqa: E402
 from fmu_sources.build import build_fmu  # noqa: E402
-from machine import machine_info  # noqa: E402
+from machine import machine_info, run_main  # noqa: E402
 from master.fmu import fmi2_functions  # noqa: E402
 
 N = 6
@@ -130,4 +130,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_main(main)

@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cosim.dynamics as dyn  # noqa: E402
 from cosim.robot import load_robot  # noqa: E402
-from machine import machine_info  # noqa: E402
+from machine import machine_info, run_main  # noqa: E402
 
 
 def median_us(fn, states, repeats: int) -> float:
@@ -83,4 +83,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_main(main)

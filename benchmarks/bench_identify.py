@@ -23,7 +23,7 @@ from cosim.app.locations import SCENARIO_DIR, build_stale_fmus, fmu_search  # no
 from cosim.app.identify_report import load_measurements  # noqa: E402
 from cosim.identification.identify import identify  # noqa: E402
 from cosim.robot import load_robot  # noqa: E402
-from machine import machine_info  # noqa: E402
+from machine import machine_info, run_main  # noqa: E402
 from master.run import run_scenario  # noqa: E402
 
 
@@ -61,4 +61,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_main(main)

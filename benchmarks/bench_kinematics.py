@@ -19,7 +19,7 @@ from cosim.kinematics import (Branch, fk, ik, ik_closed_form, ik_iterative, jaco
 from cosim.kinematics_compiled import compiled_kinematics
 from cosim.robot import load_robot
 from cosim.trajectory import Circle
-from machine import machine_info
+from machine import machine_info, run_main
 
 
 def median_us(fn, args_list, repeat: int = 1) -> float:
@@ -121,4 +121,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_main(main)

@@ -51,7 +51,7 @@ except ImportError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from machine import machine_info  # noqa: E402
+from machine import CtrlCBetweenRuns, machine_info, run_main  # noqa: E402
 
 SCENARIO = "paper_ctc_model"
 STEP = 1e-3  # s: every unit's step and the controller's sample time in paper_ctc_model
@@ -307,7 +307,8 @@ LABELS = {"twin": "twin (cosim run, recording)", "twin-loop": "twin (master loop
           "drake": "Drake discrete + Python controller"}
 
 
-def run(engine: str, work: Work, friction: bool, workdir: Path):
+def run(engine: str, work: Work, friction: bool, workdir: Path, ctrl_c: CtrlCBetweenRuns):
+    ctrl_c.check()
     if engine == "twin":
         return run_twin(work, friction, workdir)
     return ENGINES[engine](work, friction)
@@ -337,6 +338,17 @@ def main(argv=None) -> int:
     parser.add_argument("--stop-time", type=float, default=2.5, help="simulated time (s)")
     parser.add_argument("--engines", default="twin,twin-loop,mujoco,drake")
     args = parser.parse_args(argv)
+    if not args.stop_time >= STEP:
+        parser.error(f"--stop-time {args.stop_time:g}: expected at least one step, {STEP:g} s")
+    if args.repeats < 1:
+        parser.error(f"--repeats {args.repeats}: expected at least 1")
+    with CtrlCBetweenRuns() as ctrl_c:
+        return measure(args, ctrl_c)
+
+
+def measure(args, ctrl_c: CtrlCBetweenRuns) -> int:
+    """The benchmark of main's arguments: the report on stdout, 0 (2: no twin among the
+    engines)."""
     from cosim.app.locations import build_stale_fmus
 
     build_stale_fmus()
@@ -361,11 +373,11 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench_peers_") as tmp:
         workdir = Path(tmp)
         for engine in engines:  # warm-up: imports, FMU loading, caches
-            run(engine, work, True, workdir)
+            run(engine, work, True, workdir, ctrl_c)
         for r in range(args.repeats):
             order = engines[r % len(engines):] + engines[:r % len(engines)]
             for engine in order:
-                wall, _, _, plant_s = run(engine, work, True, workdir)
+                wall, _, _, plant_s = run(engine, work, True, workdir, ctrl_c)
                 walls[engine].append(wall)
                 plants[engine].append(plant_s)
         print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
@@ -387,7 +399,7 @@ def main(argv=None) -> int:
                                          for e in engines))
 
         print("\ntrajectories, friction off (the law without its friction term), one run each:")
-        results = {e: run(e, work, False, workdir) for e in engines}
+        results = {e: run(e, work, False, workdir, ctrl_c) for e in engines}
         if "mujoco" in engines:  # MuJoCo's 4th-order integrator: the 1 ms Euler's share
             results["mujoco-rk4"] = run_mujoco(work, False, integrator="RK4")
         q_twin = results["twin"][1]
@@ -400,11 +412,11 @@ def main(argv=None) -> int:
                 print(f"{engine:<36} {fmt(result[2])}")
         print("friction on, max |err| per joint [rad] (the engines' friction differs):")
         for engine in engines:
-            err = run(engine, work, True, workdir)[2]
+            err = run(engine, work, True, workdir, ctrl_c)[2]
             if err is not None:
                 print(f"{engine:<36} {fmt(err)}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_main(main)

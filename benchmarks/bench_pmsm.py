@@ -24,7 +24,7 @@ except ImportError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from cosim import pmsm
 from cosim.robot import load_robot
-from machine import machine_info
+from machine import machine_info, run_main
 
 
 def run(params: pmsm.DriveParams, fidelity: str, n_periods: int) -> float:
@@ -61,4 +61,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_main(main)

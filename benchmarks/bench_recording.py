@@ -32,7 +32,7 @@ from mcap.writer import Writer  # noqa: E402
 from mcap_ros2.writer import Writer as Ros2Writer  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
-from machine import machine_info  # noqa: E402
+from machine import machine_info, run_main  # noqa: E402
 from master.mcap_writer import McapWriter, message_record  # noqa: E402
 from master.recorder import CDR_HEADER  # noqa: E402
 from master.viewer import JOINT_STATE_SCHEMA, JointStateEncoder, relative_poses  # noqa: E402
@@ -143,4 +143,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_main(main)

@@ -48,7 +48,7 @@ import dask
 from cosim.app.sweep import (dask_client, expand, load_sweep, run_sweep, unit_pool,
                              variant_metrics)
 from fmu_sources.build import BuildError, build_all
-from machine import machine_info
+from machine import machine_info, run_main
 from master.run import run_scenario
 from cosim.app.locations import SCENARIO_DIR
 
@@ -228,4 +228,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_main(main)

@@ -24,6 +24,7 @@ from cosim.app.bench import twin_real_time
 from cosim.app.paper import machine_info
 from cosim.app.reference import config_from_scenario, simulate
 from cosim.app.verify import scenario_path
+from machine import run_main
 
 
 def reference_real_time(name: str, duration: float, repeats: int) -> float:
@@ -60,4 +61,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_main(main)

@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim.app.locations import build_stale_fmus, fmu_dir  # noqa: E402
 from fmu_sources.build import project_units  # noqa: E402
-from machine import machine_info  # noqa: E402
+from machine import machine_info, run_main  # noqa: E402
 from master.fmu import FmuDescription, FmuUnit  # noqa: E402
 
 # inputs that keep each unit busy like in the full twin (held constant here)
@@ -120,4 +120,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_main(main)

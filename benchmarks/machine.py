@@ -1,10 +1,12 @@
-"""The machine a benchmark runs on, for the first line of its report (shared by the scripts in
-benchmarks/, which import it as ``machine``: a script's folder is on its sys.path)."""
+"""The machine a benchmark runs on, for the first line of its report, and how a benchmark's
+``main`` is run (shared by the scripts in benchmarks/, which import it as ``machine``: a
+script's folder is on its sys.path)."""
 
 from __future__ import annotations
 
 import os
 import platform
+import sys
 
 import numpy as np
 
@@ -26,3 +28,73 @@ def machine_info(*extra: str) -> str:
     packages' versions), each after a " | "."""
     return " | ".join([platform.platform(), cpu_model(), f"{os.cpu_count()} logical CPUs",
                        f"Python {platform.python_version()}", f"numpy {np.__version__}", *extra])
+
+
+def run_main(main) -> None:
+    """Run a benchmark's ``main()`` and exit with what it returns (None: 0), as the cosim
+    command ends: piped into a reader that stops early (``| head``) quietly, on Ctrl-C or a run
+    that fails with one line (exit 1), on a bad scenario with its message (exit 2); no
+    traceback."""
+    from cosim.app.cli import EXIT_FAILED, EXIT_USAGE, silence_stdout
+    from cosim.app.locations import NotFoundError
+    from master.scenario import ScenarioError
+    from master.schedule import SimulationError
+
+    script = os.path.basename(sys.argv[0])
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader is gone: nothing more to say, nowhere to say it
+        silence_stdout()
+        code = EXIT_FAILED
+    except KeyboardInterrupt:
+        code = _interrupted(script)
+    except SimulationError as exc:  # a run inside the benchmark: Ctrl-C, or a unit failed
+        if exc.interrupted:
+            code = _interrupted(script)
+        else:
+            print(f"{script}: {exc}", file=sys.stderr)
+            code = EXIT_FAILED
+    except (ScenarioError, NotFoundError) as exc:  # a bad scenario, or none of that name
+        print(f"{script}: {exc}", file=sys.stderr)
+        code = EXIT_USAGE
+    sys.exit(code)
+
+
+def _interrupted(script: str) -> int:
+    from cosim.app.cli import EXIT_FAILED
+
+    print(f"{script}: interrupted", file=sys.stderr)
+    return EXIT_FAILED
+
+
+class CtrlCBetweenRuns:
+    """Ctrl-C taken between a benchmark's runs: inside the block a press is remembered and
+    raised as KeyboardInterrupt at the next :meth:`check` (raised where it comes, inside an
+    engine's native code or a finalizer, it turns into that library's errors or is dropped);
+    a second press raises at once. A run of the twin takes Ctrl-C itself (its master stops
+    the run and the benchmark ends with it)."""
+
+    def __init__(self):
+        self.pressed = False
+        self._block = None
+
+    def check(self) -> None:
+        if self.pressed:
+            raise KeyboardInterrupt
+
+    def _press(self) -> None:
+        if self.pressed:
+            raise KeyboardInterrupt
+        self.pressed = True
+        print("Ctrl-C: stopping after this run (again: at once)", file=sys.stderr)
+
+    def __enter__(self) -> "CtrlCBetweenRuns":
+        from master.run import on_interrupt
+
+        self._block = on_interrupt(self._press)
+        self._block.__enter__()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._block.__exit__(*exc)

@@ -133,7 +133,7 @@ def show_progress() -> bool:
 
 
 @contextlib.contextmanager
-def _on_interrupt(handler):
+def on_interrupt(handler):
     """Inside the block Ctrl-C (SIGINT) calls ``handler()`` instead of raising
     KeyboardInterrupt (main thread only; elsewhere signals do not arrive)."""
     if threading.current_thread() is not threading.main_thread():
@@ -218,7 +218,7 @@ def _step_guarded(sim: Simulation, gate: _Gate, stop_time: float, stop_ns: int,
         pressed.append(time.monotonic())
 
     worker = threading.Thread(target=work, name="cosim-stepping", daemon=True)
-    with _on_interrupt(interrupt):
+    with on_interrupt(interrupt):
         worker.start()
         while worker.is_alive():
             worker.join(0.02)
@@ -380,7 +380,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         error = _unexpected(exc)
     finally:
         # Ctrl-C now would leave only a .part: finish first, and say it came
-        with _on_interrupt(lambda: late.append(True)):
+        with on_interrupt(lambda: late.append(True)):
             _finish(sim, recorder, observers, units, error, pool)
     timing = sim.timing if sim is not None else None
     summary = RunSummary(

@@ -44,3 +44,30 @@ def test_benchmark_runs_on_a_tiny_horizon(script, tmp_path):
                                    f"{result.stderr[-4000:]}"
     assert result.stdout.strip(), f"{script} printed nothing"
     assert "Traceback" not in result.stderr, result.stderr[-4000:]
+
+
+def test_a_scenario_that_does_not_exist_is_one_line_not_a_traceback(tmp_path):
+    result = subprocess.run([sys.executable, str(BENCHMARKS / "bench_twin.py"), "--scenario",
+                             "no_such_scenario", *TINY["bench_twin.py"]],
+                            cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr, result.stderr[-4000:]
+    assert "bench_twin.py: no_such_scenario: no such scenario file" in result.stderr
+
+
+def test_ctrl_c_stops_a_benchmark_with_one_line(tmp_path):
+    """bench_peers runs rounds for far longer than the wait; Ctrl-C after 1 s (in the twin's
+    warm-up, or between runs) ends it with exit 1 and one line, no traceback."""
+    import signal
+    import time
+
+    process = subprocess.Popen([sys.executable, str(BENCHMARKS / "bench_peers.py"),
+                                "--repeats", "100", "--engines", "twin,twin-loop"],
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, start_new_session=True)
+    time.sleep(1.0)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 1, stderr[-4000:]
+    assert "Traceback" not in stderr, stderr[-4000:]
+    assert stderr.strip().endswith("bench_peers.py: interrupted")

@@ -212,14 +212,14 @@ def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None =
         print("cosim: interrupted", file=sys.stderr)
         return EXIT_FAILED
     except BrokenPipeError:  # the reader (e.g. `| head`) went away: stop quietly
-        _silence_stdout()
+        silence_stdout()
         return EXIT_FAILED
     except OSError as exc:  # an output that cannot be written (a full disk): none partial
         print(f"cosim: {output_error(exc)}", file=sys.stderr)
         return EXIT_FAILED
 
 
-def _silence_stdout() -> None:
+def silence_stdout() -> None:
     """Point stdout at /dev/null, so the interpreter's final flush raises no second
     BrokenPipeError (the recipe of Python's signal documentation)."""
     devnull = os.open(os.devnull, os.O_WRONLY)
