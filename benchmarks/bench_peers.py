@@ -134,6 +134,8 @@ def run_twin(work: Work, friction: bool, workdir: Path):
     summary = run_scenario(scenario_path(SCENARIO), out, () if friction else FRICTION_OFF,
                            stop_time=work.steps * STEP, fmu_search=fmu_search(),
                            progress=False)
+    if summary.interrupt_pending:  # Ctrl-C in the run's last batch: it finished all the same
+        raise KeyboardInterrupt
     _, fields = read_unit_channel(out, "/mechanics")
     _, ctl = read_unit_channel(out, "/controller")
     return (summary.wall_loop_s, fields["q"], np.abs(ctl["err"]).max(axis=0),
