@@ -1,4 +1,4 @@
-"""Cost of one co-simulation step of the drivetrain units: the C FMUs (fmu_sources/drivetrain_c)
+"""Cost of one co-simulation step of the drivetrain units: the C FMUs (fmu_sources/drivetrain)
 against the Python slaves (fmu_sources/drivetrain.py through the Python front end), rigid and
 elastic, through fmpy's raw function pointers (as the master calls them).
 

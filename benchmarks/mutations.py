@@ -176,10 +176,10 @@ MUTATIONS = (
              "tau_j = joint_torque_from_motor(self.n, tau_m, self.eta, omega_m) + tau_f",
              _t("test_master.py", "test_swap_a_unit_by_one_line")),
     # ---- the units' C and C++ code ------------------------------------------------------------
-    Mutation("stribeck_exponent_c", "fmu_sources/drivetrain_c/drivetrain_core.c",
+    Mutation("stribeck_exponent_c", "fmu_sources/drivetrain/drivetrain_core.c",
              "exp(-(x * x))", "exp(-x)",
              _t("test_closed_forms.py", "test_the_rigid_drivetrain_has_the_stribeck_closed_form")),
-    Mutation("stribeck_viscous_sign_c", "fmu_sources/drivetrain_c/drivetrain_core.c",
+    Mutation("stribeck_viscous_sign_c", "fmu_sources/drivetrain/drivetrain_core.c",
              "+ f->f_v * qd; /* Eq. 25 */", "- f->f_v * qd; /* Eq. 25 */",
              _t("test_closed_forms.py", "test_the_rigid_drivetrain_has_the_stribeck_closed_form")),
     Mutation("drives_copper_loss_without_factor", "fmu_sources/drives/pmsm_core.c",
@@ -195,13 +195,13 @@ MUTATIONS = (
     Mutation("drives_torque_summed_not_averaged", "fmu_sources/drives/drives.c",
              "            mean.tau_m /= n;\n", "",
              _t("test_drives_fmu.py", "test_matches_reference_period_by_period_and_per_step")),
-    Mutation("pd_gravity_at_the_reference", "fmu_sources/controller_kernel/controller.cpp",
+    Mutation("pd_gravity_at_the_reference", "fmu_sources/controller/controller.cpp",
              "    case PD_GRAVITY:\n        tau = pinocchio::computeGeneralizedGravity(c.model, "
              "c.data, c.q);",
              "    case PD_GRAVITY:\n        tau = pinocchio::computeGeneralizedGravity(c.model, "
              "c.data, c.q_d);",
              _t("test_master.py", "test_cli_exit_codes")),
-    Mutation("mechanics_rotor_energy_doubled", "fmu_sources/mechanics_kernel/mechanics.cpp",
+    Mutation("mechanics_rotor_energy_doubled", "fmu_sources/mechanics/mechanics.cpp",
              "const double e_rotor = 0.5 * model.armature.dot(qd.cwiseProduct(qd));",
              "const double e_rotor = model.armature.dot(qd.cwiseProduct(qd));",
              ("tests/test_mechanics_kernel.py",)),

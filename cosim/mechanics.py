@@ -163,7 +163,7 @@ class Mechanics:
     between steps is the error control's sub-step proposal, ``dt_proposal``).
 
     This is the reference implementation; the mechanics FMU runs the same step compiled
-    (fmu_sources/mechanics_kernel/mechanics.cpp), and the tests hold the two together.
+    (fmu_sources/mechanics/mechanics.cpp), and the tests hold the two together.
     """
 
     def __init__(self, robot: Robot, armature: bool = True, payload: bool = True):

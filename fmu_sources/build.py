@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import os
 import sys
 import sysconfig
 import tempfile
@@ -20,7 +21,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmu_sources.variables import Capabilities, Table, c_header, model_description
-from support.toolchain import ToolchainError, compile_c
+from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_C_FLAGS, PORTABLE_CXX_LINK,
+                               PORTABLE_LINK, ToolchainError, c_compiler, compile_c,
+                               cxx_compiler, prefix_maps, run_compiler)
 
 HERE = Path(__file__).resolve().parent
 PLATFORM = "linux64"
@@ -93,9 +96,9 @@ def _guid(spec: UnitSpec, description_without_guid: str, binary: bytes) -> str:
 
 # what both front ends share (the calling sequence's checks, the logging, the FMI functions
 # they define alike): compiled into every FMU binary, with its header's folder to include
-FRONT_END_COMMON = HERE / "cunit" / "fmi2_common.c"
+FRONT_END_COMMON = HERE / "native" / "fmi2_common.c"
 # the C units' front end, compiled with every C unit's own sources
-C_FRONT_END = HERE / "cunit" / "fmi2_cunit.c"
+C_FRONT_END = HERE / "native" / "fmi2_cunit.c"
 
 
 def _python_binary(workdir: Path) -> Path:
@@ -107,14 +110,39 @@ def _python_binary(workdir: Path) -> Path:
 
 
 def _c_binary(spec: UnitSpec, workdir: Path) -> Path:
+    """A native unit's binary: its sources (C, or C++ on Pinocchio's headers) with the C front
+    end, linked so that it needs nothing but the base system (support/toolchain.py,
+    PORTABLE_LINK)."""
     header_dir = workdir / "include"
     header_dir.mkdir()
     (header_dir / f"{spec.name}_vars.h").write_text(c_header(spec.table, spec.name))
     output = workdir / f"{spec.name}.so"
     sources = [*(HERE / s for s in spec.c_sources), C_FRONT_END, FRONT_END_COMMON]
-    compile_c(sources, output, [fmi_headers(), header_dir, *{s.parent for s in sources}],
-              libs=("-lm",))
+    include_dirs = [fmi_headers(), header_dir, *{s.parent for s in sources}]
+    cxx = [s for s in sources if s.suffix == ".cpp"]
+    if not cxx:
+        compile_c(sources, output, include_dirs, libs=("-lm",), portable=True)
+        return output
+    objects = _cxx_objects(cxx, include_dirs)
+    for source in [s for s in sources if s.suffix == ".c"] + [GLIBC_COMPAT]:
+        objects.append(workdir / f"{source.stem}.o")
+        run_compiler([c_compiler(), *[f for f in C_FLAGS if f != "-shared"], "-c",
+                      *PORTABLE_C_FLAGS, *prefix_maps([source], include_dirs),
+                      *[f"-I{p}" for p in include_dirs], str(source), "-o", str(objects[-1])],
+                     [source])
+    run_compiler([cxx_compiler(), "-shared", *map(str, objects), "-o", str(output),
+                  *PORTABLE_CXX_LINK, *PORTABLE_LINK], cxx)
     return output
+
+
+def _cxx_objects(sources: list[Path], include_dirs: list[Path]) -> list[Path]:
+    """The cached objects of a unit's C++ sources, compiled in parallel (one per core)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from fmu_sources.cxx import compile_unit_object
+
+    with ThreadPoolExecutor(max_workers=max(1, min(len(sources), os.cpu_count() or 1))) as pool:
+        return list(pool.map(lambda s: compile_unit_object(s, include_dirs), sources))
 
 
 USER_UNIT_RESOURCE = "unit.py"  # a user's unit file inside the FMU's resources/

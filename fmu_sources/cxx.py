@@ -25,8 +25,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from support.toolchain import (CXX_FLAGS, ToolchainError, cached, compiler_version,
-                               content_key, cxx_compiler, local_headers, run_compiler)
+from support.toolchain import (CXX_FLAGS, PORTABLE_CXX_FLAGS, ToolchainError, cached,
+                               compiler_version, content_key, cxx_compiler, local_headers,
+                               prefix_maps, run_compiler)
 
 PREFIX = "cmeel.prefix"
 # Pinocchio's INTERFACE_COMPILE_DEFINITIONS (lib/cmake/pinocchio), without the collision ones
@@ -118,3 +119,38 @@ def compile_pinocchio_library(sources: list[Path], output: Path,
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     output.write_bytes(library.read_bytes())
+
+
+# ---- the C++ units' objects: Pinocchio header-only, nothing to load at run time ----------------
+
+# an FMU's C++ code is compiled against Pinocchio's headers alone (its templates instantiated
+# in the unit's own binary, hidden), so the FMU needs no libpinocchio, boost or Eigen library
+UNIT_CXX_FLAGS = ("-c", "-fPIC", "-O2", "-std=c++20", "-DNDEBUG", "-g0", "-Wall",
+                  "-fvisibility=hidden", *PORTABLE_CXX_FLAGS)
+HEADER_ONLY_DEFINES = tuple(d for d in DEFINES if d != "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION")
+
+
+def _object_command(source: Path, output: Path, include_dirs: list[Path]) -> list[str]:
+    paths = pinocchio_paths()
+    return [cxx_compiler(), *UNIT_CXX_FLAGS, *prefix_maps([source], [*include_dirs,
+                                                                     *paths.include_dirs]),
+            *[f"-D{d}" for d in HEADER_ONLY_DEFINES], *[f"-I{p}" for p in include_dirs],
+            *[f"-isystem{p}" for p in paths.include_dirs], str(source), "-o", str(output)]
+
+
+def compile_unit_object(source: Path, include_dirs: list[Path] = ()) -> Path:
+    """The object file of one C++ source of a unit (header-only Pinocchio, position
+    independent, hidden symbols), from the cache when the same inputs were compiled before
+    (the key: the command without folders, the compiler's version, the Pinocchio and Eigen
+    versions, the bytes of the source and of its local headers)."""
+    source = Path(source).resolve()
+    include_dirs = [Path(d).resolve() for d in include_dirs]
+    if not source.is_file():
+        raise ToolchainError(f"C++ source not found: {source}")
+    paths = pinocchio_paths()
+    key_command = [*UNIT_CXX_FLAGS, *HEADER_ONLY_DEFINES, source.name]
+    parts = (*key_command, compiler_version(cxx_compiler()), paths.pinocchio_version,
+             paths.eigen_version)
+    key = content_key(parts, (source, *local_headers([source], include_dirs)))
+    return cached(f"{key}.o", lambda partial: run_compiler(
+        _object_command(source, partial, include_dirs), [source]), subdir="cxx")

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu_sources.variables import Table, expand
+from fmu_sources.variables import BASE_TYPE, Table
 
 # front-end states (must match shim/fmi2_python.c)
 INSTANTIATED, INIT_MODE, STEP_COMPLETE = 1, 2, 4
@@ -74,11 +74,12 @@ class Slave:
         self._real_names = [v.name for v in reals]
         self._real_masks = [_SETTABLE.get((v.causality, v.variability), 0) for v in reals]
         fed = {d for v in self.table.variables if v.causality == "output"
-               for d in expand(v.depends, list(self.table.variables))}
+               for d in self.table.expand(v.depends)}
         self._real_feeds = [int(v.name in fed) for v in reals]
-        self._others = {kind: [v.start for v in self.table.of_type(type_)]
+        self._others = {kind: [v.start for v in self.table.of_base_type(type_)]
                         for kind, type_ in _KINDS.items()}
-        self._other_vars = {kind: self.table.of_type(type_) for kind, type_ in _KINDS.items()}
+        self._other_vars = {kind: self.table.of_base_type(type_)
+                            for kind, type_ in _KINDS.items()}
         groups: dict[str, list[int]] = {}
         for v in reals:
             groups.setdefault(v.base_name, []).append(self._refs[v.name])
@@ -87,7 +88,7 @@ class Slave:
             if max(refs) - min(refs) + 1 != len(refs):
                 raise ValueError(f"{base}: array elements must have consecutive references")
             self._views[base] = self.reals[min(refs):max(refs) + 1]
-        self._kind_of = {v.name: {t: k for k, t in _KINDS.items()}[v.type]
+        self._kind_of = {v.name: {t: k for k, t in _KINDS.items()}[BASE_TYPE[v.type]]
                          for v in self.table.variables if v.type != "Real"}
         self.t_start = 0.0
 
@@ -160,6 +161,15 @@ class Slave:
     def param(self, name: str):
         """Value of a non-Real scalar variable."""
         return self._others[self._kind_of[name]][self._refs[name]]
+
+    def choice(self, name: str) -> str:
+        """The item name of Enumeration variable ``name``; FmuError for a value that is not one
+        of its items."""
+        var, value = self.table.by_name(name), self.param(name)
+        if not 1 <= value <= len(var.items):
+            raise FmuError(f"{self.instance_name}: {name} = {value}: expected one of "
+                           + ", ".join(f"{k} ({item})" for k, item in enumerate(var.items, 1)))
+        return var.item(value)
 
     def require_finite(self, t: float, *names: str) -> None:
         """fmi2Error naming the first non-finite input (inputs are checked on set too)."""

@@ -9,18 +9,24 @@ references the Python slave uses, and for C units a header with the value-refere
 
 from __future__ import annotations
 
+import math
 import re
 import uuid
+from functools import cached_property
 from dataclasses import dataclass, field, replace
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
-TYPES = ("Real", "Integer", "Boolean", "String")
+TYPES = ("Real", "Integer", "Enumeration", "Boolean", "String")
+# the FMI 2.0 base type whose value references (and get/set functions) a type shares
+BASE_TYPE = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean",
+             "String": "String"}
 
 #: SI units used by the units, with their base-unit exponents (FMI 2.0 section 2.2.2).
 UNITS = {
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
     "rad/s2": {"rad": 1, "s": -2},
+    "m/s2": {"m": 1, "s": -2},
     "N.m": {"kg": 1, "m": 2, "s": -2},
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
     "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
@@ -63,6 +69,11 @@ class Var:
     the input changes the output without a doStep); ``()`` means no direct feedthrough.
     ``initial_depends`` names the inputs and parameters the output's initial value depends
     on in Initialization Mode.
+    ``min``/``max``: the physically meaningful range of a Real, Integer (or, for an
+    Enumeration, its items' values), emitted as FMI ``min``/``max``; the C units' front end
+    refuses a value set outside it, and ``cosim validate`` reports one at its line.
+    An Enumeration has ``items`` (item names, values 1..n) and a ``declared_type`` (the name
+    of its SimpleType); its ``start`` may be given as an item name.
     """
 
     name: str
@@ -75,15 +86,25 @@ class Var:
     depends: tuple[str, ...] = ()
     initial_depends: tuple[str, ...] = ()
     initial: str | None = field(default=None)
+    min: float | None = None
+    max: float | None = None
+    items: tuple[str, ...] = ()
+    declared_type: str | None = None
 
     def __post_init__(self):
         if self.type not in TYPES:
             raise ValueError(f"{self.name}: type must be one of {TYPES}, got {self.type!r}")
         if self.unit is not None and self.unit not in UNITS:
             raise ValueError(f"{self.name}: unit {self.unit!r} is not in fmu_sources.UNITS")
+        if self.type == "Enumeration":
+            self._enumeration_post_init()
+        elif self.items or self.declared_type:
+            raise ValueError(f"{self.name}: only an Enumeration has items and a declared type")
         if self.start is not None:  # plain Python values (numpy scalars would leak into XML)
-            cast = {"Real": float, "Integer": int, "Boolean": bool, "String": str}[self.type]
+            cast = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool,
+                    "String": str}[self.type]
             object.__setattr__(self, "start", cast(self.start))
+        self._check_range()
         if self.type != "Real" and self.variability == "continuous":
             object.__setattr__(self, "variability", "discrete")
         if self.initial is None:
@@ -94,10 +115,39 @@ class Var:
         if needs_start and self.start is None:
             raise ValueError(f"{self.name}: a {self.causality} needs a start value")
 
+    def _enumeration_post_init(self) -> None:
+        if not self.items or not self.declared_type:
+            raise ValueError(f"{self.name}: an Enumeration needs items and a declared type")
+        if len(set(self.items)) != len(self.items):
+            raise ValueError(f"{self.name}: duplicate items in {self.items}")
+        if isinstance(self.start, str):
+            if self.start not in self.items:
+                raise ValueError(f"{self.name}: start {self.start!r} is not one of its items "
+                                 f"{', '.join(self.items)}")
+            object.__setattr__(self, "start", self.items.index(self.start) + 1)
+        object.__setattr__(self, "min", 1 if self.min is None else self.min)
+        object.__setattr__(self, "max", len(self.items) if self.max is None else self.max)
+
+    def _check_range(self) -> None:
+        if self.min is None and self.max is None:
+            return
+        if self.type not in ("Real", "Integer", "Enumeration"):
+            raise ValueError(f"{self.name}: a {self.type} has no min/max")
+        low = -math.inf if self.min is None else self.min
+        high = math.inf if self.max is None else self.max
+        if not low <= high:
+            raise ValueError(f"{self.name}: min {self.min} is above max {self.max}")
+        if self.start is not None and not low <= self.start <= high:
+            raise ValueError(f"{self.name}: start {self.start} outside [{low}, {high}]")
+
     @property
     def base_name(self) -> str:
         """``q`` for ``q[3]``."""
         return self.name.split("[", 1)[0]
+
+    def item(self, value: int) -> str:
+        """An Enumeration's item name of ``value`` (1-based)."""
+        return self.items[int(value) - 1]
 
 
 def vector(name: str, n: int, causality: str, start=0.0, description: str = "",
@@ -120,57 +170,96 @@ def vector(name: str, n: int, causality: str, start=0.0, description: str = "",
 
 def expand(names: tuple[str, ...], variables: list[Var]) -> list[str]:
     """Dependency names -> variable names; a bare array name stands for all its elements."""
-    known = {v.name for v in variables}
+    return _expand(names, {v.name for v in variables}, _members(variables))
+
+
+def _members(variables) -> dict[str, list[str]]:
+    """Base name -> the names of its elements, in table order."""
+    members: dict[str, list[str]] = {}
+    for v in variables:
+        members.setdefault(v.base_name, []).append(v.name)
+    return members
+
+
+def _expand(names, known, members) -> list[str]:
     out = []
     for name in names:
         if name in known:
             out.append(name)
-            continue
-        members = [v.name for v in variables if v.base_name == name]
-        if not members:
+        elif name in members:
+            out.extend(members[name])
+        else:
             raise ValueError(f"dependency {name!r} is not a variable")
-        out.extend(members)
     return out
 
 
 @dataclass(frozen=True)
 class Table:
-    """All variables of one FMU, with value references assigned per type in table order."""
+    """All variables of one FMU, with value references assigned per base type in table order
+    (an Enumeration shares the Integer references, as FMI 2.0 says)."""
 
     variables: tuple[Var, ...]
 
     def __post_init__(self):
-        names = [v.name for v in self.variables]
-        duplicates = {n for n in names if names.count(n) > 1}
+        seen, duplicates = set(), set()
+        for v in self.variables:
+            (duplicates if v.name in seen else seen).add(v.name)
         if duplicates:
             raise ValueError(f"duplicate variable names: {sorted(duplicates)}")
         for v in self.variables:
             if v.depends and v.causality != "output":
                 raise ValueError(f"{v.name}: only outputs have dependencies")
-            for dep in expand(v.depends, list(self.variables)):
+            for dep in self.expand(v.depends):
                 if self.by_name(dep).causality != "input":
                     raise ValueError(f"{v.name}: depends on {dep}, which is not an input")
+        types: dict[str, tuple] = {}
+        for v in self.of_type("Enumeration"):
+            if types.setdefault(v.declared_type, v.items) != v.items:
+                raise ValueError(f"{v.name}: declared type {v.declared_type} has other items "
+                                 "in another variable")
+
+    @cached_property
+    def _by_name(self) -> dict[str, Var]:
+        return {v.name: v for v in self.variables}
+
+    @cached_property
+    def _positions(self) -> dict[str, int]:
+        return {v.name: k + 1 for k, v in enumerate(self.variables)}
+
+    @cached_property
+    def _members(self) -> dict[str, list[str]]:
+        return _members(self.variables)
 
     def by_name(self, name: str) -> Var:
-        for v in self.variables:
-            if v.name == name:
-                return v
-        raise KeyError(name)
+        return self._by_name[name]  # KeyError for an unknown name
+
+    def expand(self, names: tuple[str, ...]) -> list[str]:
+        """:func:`expand` over this table's variables (in time linear in the names)."""
+        return _expand(names, self._by_name, self._members)
 
     def value_references(self) -> dict[str, int]:
-        counters = dict.fromkeys(TYPES, 0)
+        counters = dict.fromkeys(BASE_TYPE.values(), 0)
         refs = {}
         for v in self.variables:
-            refs[v.name] = counters[v.type]
-            counters[v.type] += 1
+            refs[v.name] = counters[BASE_TYPE[v.type]]
+            counters[BASE_TYPE[v.type]] += 1
         return refs
 
     def of_type(self, type_: str) -> list[Var]:
         return [v for v in self.variables if v.type == type_]
 
+    def of_base_type(self, base: str) -> list[Var]:
+        """The variables of an FMI base type (Integer: Integers and Enumerations), in value
+        reference order."""
+        return [v for v in self.variables if BASE_TYPE[v.type] == base]
+
+    def enumerations(self) -> dict[str, tuple[str, ...]]:
+        """Declared type -> its items, in table order."""
+        return {v.declared_type: v.items for v in self.of_type("Enumeration")}
+
     def index(self, name: str) -> int:
         """1-based position in ModelVariables (what ModelStructure refers to)."""
-        return [v.name for v in self.variables].index(name) + 1
+        return self._positions[name]
 
 
 @dataclass(frozen=True)
@@ -220,6 +309,7 @@ def model_description(table: Table, model_name: str, model_identifier: str, desc
         for name in used_units:
             unit = SubElement(units, "Unit", {"name": name})
             SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+    _type_definitions(root, table)
     categories = SubElement(root, "LogCategories")
     for name, text in (("logStatusError", "errors"), ("logStatusWarning", "warnings"),
                        ("logEvents", "informational messages")):
@@ -237,20 +327,14 @@ def model_description(table: Table, model_name: str, model_identifier: str, desc
         if v.initial and not (v.causality in ("parameter",) and v.initial == "exact"):
             attrs["initial"] = v.initial
         element = SubElement(variables, "ScalarVariable", attrs)
-        type_attrs = {}
-        if v.unit:
-            type_attrs["unit"] = v.unit
-        if v.start is not None and v.initial != "calculated":
-            type_attrs["start"] = _format(v.start)
-        SubElement(element, v.type, type_attrs)
+        SubElement(element, v.type, _type_attributes(v))
 
-    variable_list = list(table.variables)
     structure = SubElement(root, "ModelStructure")
     outputs = [v for v in table.variables if v.causality == "output"]
     if outputs:
         node = SubElement(structure, "Outputs")
         for v in outputs:
-            deps = " ".join(str(table.index(d)) for d in expand(v.depends, variable_list))
+            deps = " ".join(str(table.index(d)) for d in table.expand(v.depends))
             SubElement(node, "Unknown", {"index": str(table.index(v.name)),
                                          "dependencies": deps})
     initial_unknowns = [v for v in table.variables
@@ -259,12 +343,41 @@ def model_description(table: Table, model_name: str, model_identifier: str, desc
     if initial_unknowns:
         node = SubElement(structure, "InitialUnknowns")
         for v in sorted(initial_unknowns, key=lambda v: table.index(v.name)):
-            names = expand(v.depends + v.initial_depends, variable_list)
+            names = table.expand(v.depends + v.initial_depends)
             deps = " ".join(str(i) for i in sorted({table.index(d) for d in names}))
             SubElement(node, "Unknown", {"index": str(table.index(v.name)),
                                          "dependencies": deps})
     indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="unicode") + "\n"
+
+
+def _type_definitions(root: Element, table: Table) -> None:
+    """One SimpleType per declared Enumeration type, its items valued 1..n."""
+    enumerations = table.enumerations()
+    if not enumerations:
+        return
+    definitions = SubElement(root, "TypeDefinitions")
+    for name, items in enumerations.items():
+        enumeration = SubElement(SubElement(definitions, "SimpleType", {"name": name}),
+                                 "Enumeration")
+        for value, item in enumerate(items, start=1):
+            SubElement(enumeration, "Item", {"name": item, "value": str(value)})
+
+
+def _type_attributes(v: Var) -> dict[str, str]:
+    """The attributes of a ScalarVariable's type element (Real, Integer, ...)."""
+    attrs = {}
+    if v.declared_type:
+        attrs["declaredType"] = v.declared_type
+    if v.unit:
+        attrs["unit"] = v.unit
+    if v.type != "Enumeration":  # an Enumeration's range is its items'
+        for key in ("min", "max"):
+            if getattr(v, key) is not None:
+                attrs[key] = _format(getattr(v, key))
+    if v.start is not None and v.initial != "calculated":
+        attrs["start"] = _format(v.start)
+    return attrs
 
 
 def c_identifier(name: str) -> str:
@@ -289,34 +402,76 @@ def _c_literal(v: Var) -> str:
     return str(int(v.start or 0))
 
 
+def _c_bound(v: Var, key: str) -> str:
+    value = getattr(v, key)
+    if value is None:
+        if v.type == "Real":
+            return "-INFINITY" if key == "min" else "INFINITY"
+        return "INT_MIN" if key == "min" else "INT_MAX"
+    return repr(float(value)) if v.type == "Real" else str(int(value))
+
+
+def _c_array(c_type: str, name: str, values) -> str:
+    return f"static {c_type} const {name}[] = {{" + ", ".join(values) + "};"
+
+
 def c_header(table: Table, prefix: str) -> str:
     """A C header generated from the table: one ``#define VR_<name>`` per value reference, and
-    per type the arrays of names, start values and kinds (fixed parameter, tunable parameter,
-    input, other) that a C unit uses for its checks and messages."""
+    per FMI base type (Real, Integer with the Enumerations, Boolean, String) the arrays of
+    names, start values, kinds (fixed parameter, tunable parameter, input, other) and, for
+    Reals and Integers, the bounds (min, max) that a C unit's front end checks on set; per
+    Enumeration type its items as ``<TYPE>_<ITEM>`` constants and a name array (item k at
+    index k, index 0 empty)."""
     refs = table.value_references()
     up = prefix.upper()
     lines = [f"/* Generated from fmu_sources (the {prefix} variable table); do not edit. */",
-             f"#ifndef {up}_VARS_H", f"#define {up}_VARS_H", "",
+             f"#ifndef {up}_VARS_H", f"#define {up}_VARS_H", "", "#include <limits.h>",
+             "#include <math.h>", "",
              "enum { KIND_FIXED = 0, KIND_TUNABLE = 1, KIND_INPUT = 2, KIND_OTHER = 3 };", ""]
-    for type_ in TYPES:
-        members = table.of_type(type_)
-        T = type_.upper()
+    for base in dict.fromkeys(BASE_TYPE.values()):
+        members = table.of_base_type(base)
+        T = base.upper()
         lines.append(f"#define {up}_N_{T} {len(members)}")
         for v in members:
             lines.append(f"#define VR_{c_identifier(v.name)} {refs[v.name]}")
         if not members:
             continue
         c_type = {"Real": "double", "Integer": "int", "Boolean": "int",
-                  "String": "const char *"}[type_]
-        lines.append(f"static const char *const {up}_{T}_NAMES[] = {{"
-                     + ", ".join(f'"{v.name}"' for v in members) + "};")
-        lines.append(f"static {c_type} const {up}_{T}_START[] = {{"
-                     + ", ".join(_c_literal(v) for v in members) + "};")
-        lines.append(f"static const int {up}_{T}_KIND[] = {{"
-                     + ", ".join(str(_kind(v)) for v in members) + "};")
+                  "String": "const char *"}[base]
+        lines.append(_c_array("const char *", f"{up}_{T}_NAMES", [f'"{v.name}"' for v in members]))
+        lines.append(_c_array(c_type, f"{up}_{T}_START", [_c_literal(v) for v in members]))
+        lines.append(_c_array("int", f"{up}_{T}_KIND", [str(_kind(v)) for v in members]))
+        if base in ("Real", "Integer"):
+            for key in ("min", "max"):
+                lines.append(_c_array(c_type, f"{up}_{T}_{key.upper()}",
+                                      [_c_bound(v, key) for v in members]))
         lines.append("")
-    lines += [f"#endif /* {up}_VARS_H */", ""]
+    for name, items in table.enumerations().items():
+        E = c_identifier(name).upper()
+        for value, item in enumerate(items, start=1):
+            lines.append(f"#define {E}_{c_identifier(item).upper()} {value}")
+        lines.append(f"#define {E}_N_ITEMS {len(items)}")
+        lines.append(_c_array("const char *", f"{E}_ITEMS", ['""', *(f'"{i}"' for i in items)]))
+        lines.append("")
+    lines += [f"/* the CUnitVariables of native/fmi2_cunit.h */",
+              f"#define {up}_CUNIT_VARIABLES {{ \\", _cunit_variables(table, up) + " }", "",
+              f"#endif /* {up}_VARS_H */", ""]
     return "\n".join(lines)
+
+
+def _cunit_variables(table: Table, up: str) -> str:
+    """The designated initializer of a CUnitVariables (its members' order, as C++20 needs)."""
+    fields = [f".n_{b.lower()} = {up}_N_{b.upper()}" for b in ("Real", "Integer", "Boolean",
+                                                                  "String")]
+    arrays = {"Real": ("names", "start", "kind", "min", "max"),
+              "Integer": ("names", "start", "kind", "min", "max"),
+              "Boolean": ("names", "start", "kind"), "String": ("names", "start", "kind")}
+    for base, members in arrays.items():
+        present = bool(table.of_base_type(base))
+        for member in members:
+            fields.append(f".{base.lower()}_{member} = "
+                          + (f"{up}_{base.upper()}_{member.upper()}" if present else "NULL"))
+    return ", \\\n    ".join(fields)
 
 
 def with_start(variables: list[Var], starts: dict[str, object]) -> list[Var]:

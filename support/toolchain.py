@@ -31,6 +31,19 @@ SHARED_SUFFIX = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform 
 C_FLAGS = ("-shared", "-fPIC", "-O2", "-std=c11", "-Wall", "-Wno-unused-function")
 CXX_FLAGS = ("-shared", "-fPIC", "-O2", "-std=c++17", "-DNDEBUG", "-g0", "-Wall",
              "-fvisibility=hidden")
+# A binary that travels (an FMU's, a shipped kernel): no symbol exported but the API, no glibc
+# symbol version above 2.28 (GLIBC_COMPAT), no library needed beyond the base system (libc,
+# libm, libpthread; C++: libstdc++ linked in, libgcc_s), no undefined symbol left (-z defs:
+# a unit that needs its host's Python or a library of the build machine fails to link), and
+# no path of the build machine inside (PORTABLE_PREFIX_MAPS).
+GLIBC_COMPAT = Path(__file__).resolve().parent / "native" / "glibc_compat.c"
+PORTABLE_C_FLAGS = ("-g0", "-fvisibility=hidden")
+PORTABLE_CXX_FLAGS = ("-fvisibility-inlines-hidden",)
+# (libpthread by its file name: on a glibc before 2.34 it holds pthread_once, which
+# GLIBC_COMPAT binds to its old version)
+PORTABLE_LINK = ("-Wl,-z,defs", "-Wl,--exclude-libs,ALL", "-lm", "-Wl,--no-as-needed",
+                 "-l:libpthread.so.0", "-Wl,--as-needed")
+PORTABLE_CXX_LINK = ("-static-libstdc++",)
 
 
 class ToolchainError(RuntimeError):
@@ -88,13 +101,30 @@ def run_compiler(command: list[str], sources: Iterable[Path]) -> None:
 
 
 def compile_c(sources: list[Path], output: Path, include_dirs: Iterable[Path] = (),
-              defines: dict[str, str] | None = None, libs: Iterable[str] = ()) -> None:
+              defines: dict[str, str] | None = None, libs: Iterable[str] = (),
+              portable: bool = False) -> None:
     """cc <C_FLAGS> -I.. -D.. sources -o output libs (symbols left undefined are resolved at
-    load time); not cached: FMU binaries are cached as whole FMUs."""
-    command = [c_compiler(), *C_FLAGS, *[f"-I{p}" for p in include_dirs],
+    load time); not cached: FMU binaries are cached as whole FMUs. ``portable``: a binary
+    that travels (see PORTABLE_LINK)."""
+    include_dirs = list(include_dirs)
+    sources = [*sources, GLIBC_COMPAT] if portable else list(sources)
+    command = [c_compiler(), *C_FLAGS,
+               *(PORTABLE_C_FLAGS + prefix_maps(sources, include_dirs) if portable else ()),
+               *[f"-I{p}" for p in include_dirs],
                *[f"-D{k}={v}" for k, v in (defines or {}).items()],
-               *map(str, sources), "-o", str(output), *libs]
+               *map(str, sources), "-o", str(output), *libs,
+               *(PORTABLE_LINK if portable else ())]
     run_compiler(command, sources)
+
+
+def prefix_maps(sources: Iterable[Path], include_dirs: Iterable[Path]) -> tuple[str, ...]:
+    """-ffile-prefix-map options that write each source's folder and each include folder as
+    its last component only (__FILE__, debug info): no path of the build machine in a binary."""
+    folders = {Path(p).resolve().parent for p in sources} | {Path(p).resolve()
+                                                            for p in include_dirs}
+    # longest first: a folder inside another is mapped by its own entry
+    return tuple(f"-ffile-prefix-map={f}={f.name}"
+                 for f in sorted(folders, key=lambda f: len(str(f)), reverse=True))
 
 
 _QUOTED_INCLUDE = re.compile(rb'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)

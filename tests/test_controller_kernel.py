@@ -1,4 +1,4 @@
-"""The controller unit's compiled sample (fmu_sources/controller_kernel/controller.cpp) against
+"""The controller unit's compiled sample (fmu_sources/controller/controller.cpp) against
 its Python reference (cosim.control, cosim.trajectory, cosim.friction through
 ControllerSlave._sample): two implementations of Eq. 34, the ID feed-forward, PD + gravity,
 Eq. 22, the Eq. 23 / circle references, the friction models of Eqs. 24-26, encoder

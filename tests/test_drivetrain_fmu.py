@@ -1,4 +1,4 @@
-"""The C drivetrain FMUs (fmu_sources/drivetrain_c) through fmpy: against the numpy reference
+"""The C drivetrain FMUs (fmu_sources/drivetrain) through fmpy: against the numpy reference
 cosim.drivetrain + cosim.friction (an independent implementation of the same physics), against
 the Python slaves of fmu_sources/drivetrain.py packaged as FMUs (same calling sequence, same
 answers), physics without a reference (gear power balance, the friction slope as a difference

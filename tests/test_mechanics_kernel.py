@@ -1,4 +1,4 @@
-"""The mechanics unit's compiled step (fmu_sources/mechanics_kernel/mechanics.cpp, Pinocchio's
+"""The mechanics unit's compiled step (fmu_sources/mechanics/mechanics.cpp, Pinocchio's
 C++ library) against the numpy reference path (cosim.mechanics + MechanicsSlave in Python):
 two implementations of the same step, held to rounding-level agreement in the state and in
 every output, over single steps and 2000-step trajectories."""
@@ -12,7 +12,7 @@ import pytest
 
 from cosim.mechanics import FrictionLaw, Interface
 from cosim.robot import load_robot, pinocchio_model
-from fmu_sources import mechanics_kernel
+from fmu_sources.mechanics import kernel as mechanics_kernel
 from fmu_helpers import initialized_slave, kernel_resources
 from fmu_sources.build import HERE
 from fmu_sources.mechanics import KERNEL, MechanicsSlave

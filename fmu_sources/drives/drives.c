@@ -1,8 +1,8 @@
 /*
  * The drives unit, six PMSM servo drives in pure C, on the C units' FMI 2.0 front end
- * (cunit/fmi2_cunit.c): its parameter checks, initial outputs and step.
+ * (native/fmi2_cunit.c): its parameter checks, initial outputs and step.
  *
- * The variables come from the generated header drives_vars.h (fmu_sources/drives_table.py);
+ * The variables come from the generated header drives_vars.h (fmu_sources/drives/table.py);
  * the physics is pmsm_core.c (a port of cosim/pmsm.py).
  *
  * A communication step [t, t + h) runs h f_pwm PWM periods with the inputs held: tau_m_ref and
@@ -257,16 +257,7 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
 }
 
 const CUnit CUNIT = {
-    .vars = {
-        .n_real = DRIVES_N_REAL, .n_integer = DRIVES_N_INTEGER, .n_boolean = DRIVES_N_BOOLEAN,
-        .n_string = DRIVES_N_STRING,
-        .real_names = DRIVES_REAL_NAMES, .real_start = DRIVES_REAL_START,
-        .real_kind = DRIVES_REAL_KIND,
-        .integer_names = DRIVES_INTEGER_NAMES, .integer_start = DRIVES_INTEGER_START,
-        .integer_kind = DRIVES_INTEGER_KIND,
-        .string_names = DRIVES_STRING_NAMES, .string_start = DRIVES_STRING_START,
-        .string_kind = DRIVES_STRING_KIND,
-    },
+    .vars = DRIVES_CUNIT_VARIABLES,
     .data_size = sizeof(Data),
     .string_values = "one of \"ideal\", \"averaged\", \"switching\"",
     .load_parameters = load_parameters,

@@ -35,7 +35,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "fmi2_common.h" /* shared with the C units' front end (cunit/fmi2_common.c) */
+#include "fmi2_common.h" /* shared with the C units' front end (native/fmi2_common.c) */
 
 /* A slave's compiled step: 0 when it succeeded, else a status the slave explains in Python
  * (slave.native_step_failed). It reads and writes only the slave's Real buffer and its own
@@ -588,4 +588,4 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
 { (void)s; return fmi2_unsupported(c, "fmi2FreeFMUstate"); }
 /* fmi2GetTypesPlatform, fmi2GetVersion, fmi2SetDebugLogging, fmi2CancelStep, the status
- * queries, the other functions not supported: cunit/fmi2_common.c */
+ * queries, the other functions not supported: native/fmi2_common.c */

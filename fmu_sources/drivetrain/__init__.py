@@ -19,8 +19,8 @@ friction acts on the rotors, not in tau_j: it hands over none (zeros). Gear and
 friction data are parameters whose start values come from the packaged robot file.
 
 The FMUs that :func:`unit_spec` and :func:`elastic_unit_spec` build are pure C
-(``fmu_sources/drivetrain_c``: ``drivetrain_core.c`` ports cosim.drivetrain and cosim.friction,
-``drivetrain_fmi.c`` is the glue to the shared C front end ``cunit/fmi2_cunit.c``,
+(``fmu_sources/drivetrain``: ``drivetrain_core.c`` ports cosim.drivetrain and cosim.friction,
+``drivetrain_fmi.c`` is the glue to the shared C front end ``native/fmi2_cunit.c``,
 ``rigid.c`` / ``elastic.c`` pick the unit) on the
 tables of the Python slaves below, which stay the readable reference and the tables' single
 source (:func:`python_unit_specs` packages them as FMUs for comparison).
@@ -232,12 +232,12 @@ class ElasticSlave(_DrivetrainSlave):
         self.reals[self._refs["e_spring"]] = 0.5 * float(g.k @ windup**2)
 
 
-C_SOURCES_RIGID = ("drivetrain_c/rigid.c", "drivetrain_c/drivetrain_core.c")
-C_SOURCES_ELASTIC = ("drivetrain_c/elastic.c", "drivetrain_c/drivetrain_core.c")
+C_SOURCES_RIGID = ("drivetrain/rigid.c", "drivetrain/drivetrain_core.c")
+C_SOURCES_ELASTIC = ("drivetrain/elastic.c", "drivetrain/drivetrain_core.c")
 
 
 def unit_spec() -> UnitSpec:
-    """The rigid unit as a pure-C FMU (fmu_sources/drivetrain_c) on RigidSlave.table."""
+    """The rigid unit as a pure-C FMU (fmu_sources/drivetrain) on RigidSlave.table."""
     return UnitSpec(
         name="drivetrain", table=RigidSlave.table, c_sources=C_SOURCES_RIGID,
         description="rigid reduction gears with joint friction (none, Coulomb+viscous Eq. 24, "
@@ -247,7 +247,7 @@ def unit_spec() -> UnitSpec:
 
 
 def elastic_unit_spec() -> UnitSpec:
-    """The elastic unit as a pure-C FMU (fmu_sources/drivetrain_c) on ElasticSlave.table."""
+    """The elastic unit as a pure-C FMU (fmu_sources/drivetrain) on ElasticSlave.table."""
     return UnitSpec(
         name="drivetrain_elastic", table=ElasticSlave.table, c_sources=C_SOURCES_ELASTIC,
         description="elastic gears (spring + damper) with rotor inertia integrated inside and "

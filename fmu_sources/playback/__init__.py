@@ -27,7 +27,7 @@ from fmu_sources.variables import Capabilities, Table, Var, vector
 N = 6
 INTERPOLATIONS = ("hold", "linear")
 DEFAULT_TABLE = "table.csv"  # in resources/: the paper_ctc_twin run's controller.tau_m_ref
-DEFAULT_TABLE_SOURCE = Path(__file__).resolve().parent / "playback_data" / \
+DEFAULT_TABLE_SOURCE = Path(__file__).resolve().parent / \
     "paper_ctc_twin_tau_m_ref.csv"
 
 

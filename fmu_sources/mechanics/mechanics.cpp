@@ -61,7 +61,7 @@ using ConstRef = Eigen::Ref<const VectorXd>;
 enum Status { MECH_OK = 0, MECH_SINGULAR = 1, MECH_NONFINITE = 2, MECH_STEP_UNDERFLOW = 3 };
 enum Solver { ROS34PW2 = 0, ROS2 = 1, LINEAR_IMPLICIT_EULER = 2 };
 /* where each variable starts in the slave's Real array (the order of VARIABLES in
- * fmu_sources/mechanics_kernel/__init__.py) */
+ * fmu_sources/mechanics/kernel.py) */
 enum Offset {
     OFF_TAU_J, OFF_DTAU_DQ, OFF_DTAU_DQD, OFF_F_EXT, OFF_Q, OFF_QD, OFF_QDD, OFF_EE_POS,
     OFF_EE_ZYZ, OFF_POSES, OFF_E_KIN, OFF_E_ROTOR, OFF_E_POT, OFF_W_JOINT, OFF_W_EXT,
@@ -123,7 +123,7 @@ const double PI = std::acos(-1.0);
 constexpr double ZYZ_SINGULAR_SIN = 1e-14;  // cosim.kinematics._ZYZ_SINGULAR_SIN
 
 /* The drivetrain's joint friction law T_f(w) (cosim/friction.py, Eqs. 24-26; Coulomb + viscous
- * is the case T_brk = T_C), as the drivetrain_c port evaluates it: value and slope per joint. */
+ * is the case T_brk = T_C), as the drivetrain port evaluates it: value and slope per joint. */
 struct FrictionLaw {
     VectorXd T_brk, w_brk, T_C, f_v;
     bool any = false;  // some joint has a law (friction_w_brk > 0)

@@ -8,7 +8,7 @@ drivetrain's joint friction law ``friction_T_brk``, ``friction_w_brk``, ``fricti
 method implicit in the slopes). No output depends directly on an input: the state changes only
 in doStep, which is what lets a master order the units.
 
-The FMU carries the whole step compiled (``mechanics_kernel/mechanics.cpp`` on Pinocchio's C++
+The FMU carries the whole step compiled (``mechanics/mechanics.cpp`` on Pinocchio's C++
 library, one call per step); without it in resources/ the same step runs in numpy (the
 reference path the tests compare it with).
 """
@@ -23,7 +23,7 @@ from cosim.kinematics import rotation_to_zyz
 from cosim.mechanics import SOLVERS, FrictionLaw, Interface, Mechanics, StepUnderflow
 from cosim.robot import Inertial, RobotFileError, load_robot, merge_inertials
 from cosim.urdf import to_urdf
-from fmu_sources import mechanics_kernel
+from fmu_sources.mechanics import kernel as mechanics_kernel
 from fmu_sources.build import UnitSpec, default_robot_file
 from fmu_sources.slave import FmuError, Slave
 from fmu_sources.variables import Capabilities, Table, Var, vector

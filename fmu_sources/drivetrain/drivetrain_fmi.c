@@ -1,6 +1,6 @@
 /*
  * The drivetrain units, rigid and elastic, on the C units' FMI 2.0 front end
- * (cunit/fmi2_cunit.c): their variables, parameter checks, initialization, outputs and step.
+ * (native/fmi2_cunit.c): their variables, parameter checks, initialization, outputs and step.
  *
  * Not compiled on its own: rigid.c and elastic.c include it after their generated variable
  * header (drivetrain_vars.h, drivetrain_elastic_vars.h from the tables of
@@ -338,17 +338,7 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
 }
 
 const CUnit CUNIT = {
-    .vars = {
-        .n_real = UNIT_N_REAL, .n_integer = UNIT_N_INTEGER, .n_boolean = UNIT_N_BOOLEAN,
-        .n_string = UNIT_N_STRING,
-        .real_names = UNIT_REAL_NAMES, .real_start = UNIT_REAL_START, .real_kind = UNIT_REAL_KIND,
-#if UNIT_N_INTEGER > 0
-        .integer_names = UNIT_INTEGER_NAMES, .integer_start = UNIT_INTEGER_START,
-        .integer_kind = UNIT_INTEGER_KIND,
-#endif
-        .string_names = UNIT_STRING_NAMES, .string_start = UNIT_STRING_START,
-        .string_kind = UNIT_STRING_KIND,
-    },
+    .vars = UNIT_CUNIT_VARIABLES,
     .data_size = sizeof(Data),
     .string_values = "one of none, coulomb_viscous, stribeck",
     .load_parameters = load_parameters,

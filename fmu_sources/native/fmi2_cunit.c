@@ -6,6 +6,8 @@
  * All state lives in the instance (one block of plain memory, so fmi2GetFMUstate is a copy):
  * any number of instances coexist in a process.
  */
+#include <ctype.h>
+#include <limits.h>
 #include <math.h>
 #include <stdalign.h>
 #include <stdio.h>
@@ -60,6 +62,33 @@ static int settable(CUnitInstance *c, const char *fn, const char *type, fmi2Valu
     return fmi2_known_vr(c, fn, type, vr, (size_t)n) && may_set(c, fn, names[vr], kinds[vr]);
 }
 
+/* 1 if `value` of Real `name` (value reference vr) is inside the table's bounds; else logged. */
+static int real_in_range(CUnitInstance *c, const char *fn, int vr, double value)
+{
+    const CUnitVariables *v = &c->unit->vars;
+    const double low = v->real_min ? v->real_min[vr] : -INFINITY;
+    const double high = v->real_max ? v->real_max[vr] : INFINITY;
+    if (value >= low && value <= high) return 1;
+    if (value < low)
+        LOG_ERROR(c, "%s: %s = %.17g: expected >= %.17g (its min)", fn, v->real_names[vr], value,
+                  low);
+    else
+        LOG_ERROR(c, "%s: %s = %.17g: expected <= %.17g (its max)", fn, v->real_names[vr], value,
+                  high);
+    return 0;
+}
+
+/* The same for an Integer or an Enumeration (whose bounds are its items' values). */
+static int integer_in_range(CUnitInstance *c, const char *fn, int vr, int value)
+{
+    const CUnitVariables *v = &c->unit->vars;
+    const int low = v->integer_min ? v->integer_min[vr] : INT_MIN;
+    const int high = v->integer_max ? v->integer_max[vr] : INT_MAX;
+    if (value >= low && value <= high) return 1;
+    LOG_ERROR(c, "%s: %s = %d: expected %d..%d", fn, v->integer_names[vr], value, low, high);
+    return 0;
+}
+
 /* ------------------------------------------------------------- the state block -- */
 
 static size_t aligned(size_t n)
@@ -75,7 +104,8 @@ static int allocate_state(CUnitInstance *c)
     const CUnitVariables *v = &c->unit->vars;
     const size_t at_reals = aligned(sizeof(CUnitCore));
     const size_t at_integers = aligned(at_reals + (size_t)v->n_real * sizeof(double));
-    const size_t at_strings = aligned(at_integers + (size_t)v->n_integer * sizeof(fmi2Integer));
+    const size_t at_booleans = aligned(at_integers + (size_t)v->n_integer * sizeof(fmi2Integer));
+    const size_t at_strings = aligned(at_booleans + (size_t)v->n_boolean * sizeof(fmi2Boolean));
     const size_t at_data = aligned(at_strings + (size_t)v->n_string * CUNIT_STRING_CAPACITY);
     c->block_size = at_data + c->unit->data_size;
     c->block = calloc(1, c->block_size);
@@ -87,6 +117,7 @@ static int allocate_state(CUnitInstance *c)
     c->core->progress.stop_time = NAN; /* until fmi2SetupExperiment defines one */
     c->reals = (double *)(base + at_reals);
     c->integers = (fmi2Integer *)(base + at_integers);
+    c->booleans = (fmi2Boolean *)(base + at_booleans);
     c->strings = base + at_strings;
     c->data = base + at_data;
     return 1;
@@ -100,14 +131,69 @@ static void reset_state(CUnitInstance *c)
     c->core->progress.state = ST_INSTANTIATED;
     for (int i = 0; i < v->n_real; i++) c->reals[i] = v->real_start[i];
     for (int i = 0; i < v->n_integer; i++) c->integers[i] = v->integer_start[i];
+    for (int i = 0; i < v->n_boolean; i++) c->booleans[i] = v->boolean_start[i];
     for (int i = 0; i < v->n_string; i++)
         snprintf(cunit_string(c, i), CUNIT_STRING_CAPACITY, "%s", v->string_start[i]);
+}
+
+/* The lazy-output flags of the unit's Reals; 0 when out of memory. */
+static int allocate_lazy(CUnitInstance *c)
+{
+    const CUnit *u = c->unit;
+    c->lazy = calloc(u->vars.n_real > 0 ? (size_t)u->vars.n_real : 1, 1);
+    if (!c->lazy) return 0;
+    for (int i = 0; i < u->n_lazy_vrs; i++)
+        if (u->lazy_vrs[i] >= 0 && u->lazy_vrs[i] < u->vars.n_real) c->lazy[u->lazy_vrs[i]] = 1;
+    return 1;
+}
+
+/* The folder of a resource location: a file URI (file:///a/b, file:/a/b, file://host/a/b is
+ * refused) with %XX escapes, or a plain absolute path; "" for NULL or anything else. */
+static char *resource_folder(const char *location)
+{
+    const char *path = "";
+    if (location && strncmp(location, "file:///", 8) == 0) path = location + 7;
+    else if (location && strncmp(location, "file:/", 6) == 0 && location[6] != '/')
+        path = location + 5;
+    else if (location && location[0] == '/') path = location;
+    char *out = malloc(strlen(path) + 1);
+    if (!out) return NULL;
+    size_t j = 0;
+    for (size_t i = 0; path[i]; i++) {
+        unsigned int byte;
+        if (path[i] == '%' && sscanf(path + i + 1, "%2x", &byte) == 1 && isxdigit(path[i + 1])
+            && isxdigit(path[i + 2])) {
+            out[j++] = (char)byte;
+            i += 2;
+        } else {
+            out[j++] = path[i];
+        }
+    }
+    while (j > 1 && out[j - 1] == '/') j--; /* no trailing slash */
+    out[j] = '\0';
+    return out;
+}
+
+static void destroy_object(CUnitInstance *c)
+{
+    if (c->object && c->unit->destroy) c->unit->destroy(c);
+    c->object = NULL;
+}
+
+/* The unit's object from the parameters in the block (none without a create callback). */
+static int create_object(CUnitInstance *c)
+{
+    destroy_object(c);
+    return c->unit->create ? c->unit->create(c) : 1;
 }
 
 /* ------------------------------------------------------------------ FMI API -- */
 
 static void free_instance(CUnitInstance *c)
 {
+    destroy_object(c);
+    free(c->lazy);
+    free(c->resources);
     free(c->scratch);
     free(c->block);
     fmi2_free_instance(c);
@@ -118,13 +204,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     (void)fmuGUID;
-    (void)fmuResourceLocation;
     (void)visible;
     CUnitInstance *c = fmi2_new_instance(sizeof(CUnitInstance), instanceName, fmuType, functions,
                                          loggingOn);
     if (!c) return NULL;
     c->unit = &CUNIT;
-    if (!allocate_state(c)) {
+    c->resources = resource_folder(fmuResourceLocation);
+    if (!c->resources || !allocate_lazy(c) || !allocate_state(c)) {
         LOG_ERROR(c, "fmi2Instantiate: out of memory");
         free_instance(c);
         return NULL;
@@ -160,10 +246,11 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 {
     CUnitInstance *c = component;
     if (!fmi2_allowed(c, "fmi2ExitInitializationMode", ST_INIT_MODE)) return fmi2Error;
-    if (!c->unit->load_parameters(c)) return fmi2_fail(c, fmi2Error);
+    if (!c->unit->load_parameters(c) || !create_object(c)) return fmi2_fail(c, fmi2Error);
     c->core->progress.state = ST_STEP_COMPLETE;
     c->unit->initialize(c);
     c->core->stale = 0;
+    c->core->lazy_pending = 0;
     return fmi2OK;
 }
 
@@ -180,6 +267,7 @@ fmi2Status fmi2Reset(fmi2Component component)
 {
     CUnitInstance *c = component;
     if (!fmi2_allowed(c, "fmi2Reset", ST_ANY)) return fmi2Error;
+    destroy_object(c);
     reset_state(c);
     return fmi2OK;
 }
@@ -190,8 +278,13 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
     CUnitInstance *c = component;
     if (!fmi2_step_allowed(c, t, h)) return fmi2Error;
     const fmi2Status status = c->unit->do_step(c, t, h);
+    if (status == fmi2Discard) { /* the state stays at t: only gets, terminate, reset */
+        c->core->progress.state = ST_STEP_FAILED;
+        return fmi2Discard;
+    }
     if (status != fmi2OK) return status;
     c->core->stale = 0;
+    c->core->lazy_pending = c->unit->lazy_outputs != NULL;
     c->core->progress.time = t + h;
     return fmi2OK;
 }
@@ -212,6 +305,11 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
         c->core->stale = 0;
     }
     if (!all_known(c, "fmi2GetReal", "Real", vr, nvr, u->vars.n_real)) return fmi2Error;
+    for (size_t i = 0; c->core->lazy_pending && i < nvr; i++)
+        if (c->lazy[vr[i]]) { /* the outputs the last step left out */
+            u->lazy_outputs(c);
+            c->core->lazy_pending = 0;
+        }
     for (size_t i = 0; i < nvr; i++) {
         value[i] = c->reals[vr[i]];
         if (!fmi2_finite_output(c, u->vars.real_names[vr[i]], value[i])) return fmi2Error;
@@ -229,7 +327,8 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
     for (size_t i = 0; i < nvr; i++) { /* check all before changing any */
         if (!settable(c, "fmi2SetReal", "Real", vr[i], v->n_real, v->real_names, v->real_kind))
             return fmi2Error;
-        if (!fmi2_finite_real(c, "fmi2SetReal", v->real_names[vr[i]], value[i]))
+        if (!fmi2_finite_real(c, "fmi2SetReal", v->real_names[vr[i]], value[i]) ||
+            !real_in_range(c, "fmi2SetReal", (int)vr[i], value[i]))
             return fmi2Error;
         tunable |= v->real_kind[vr[i]] == CUNIT_TUNABLE;
     }
@@ -267,30 +366,44 @@ fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[]
     const CUnitVariables *v = &c->unit->vars;
     for (size_t i = 0; i < nvr; i++)
         if (!settable(c, "fmi2SetInteger", "Integer", vr[i], v->n_integer, v->integer_names,
-                      v->integer_kind))
+                      v->integer_kind) ||
+            !integer_in_range(c, "fmi2SetInteger", (int)vr[i], value[i]))
             return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) c->integers[vr[i]] = value[i];
+    for (size_t i = 0; i < nvr; i++) {
+        if (c->integers[vr[i]] != value[i] && v->integer_kind[vr[i]] != CUNIT_FIXED)
+            c->core->stale = 1;
+        c->integers[vr[i]] = value[i];
+    }
     return fmi2OK;
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[])
 {
-    (void)value;
     CUnitInstance *c = component;
     if (!fmi2_values_allowed(c, "fmi2GetBoolean", ST_ANY, vr, value, nvr)) return fmi2Error;
-    return all_known(c, "fmi2GetBoolean", "Boolean", vr, nvr, c->unit->vars.n_boolean)
-               ? fmi2OK : fmi2Error;
+    if (!all_known(c, "fmi2GetBoolean", "Boolean", vr, nvr, c->unit->vars.n_boolean))
+        return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) value[i] = c->booleans[vr[i]];
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[])
 {
-    (void)value;
     CUnitInstance *c = component;
     if (!fmi2_values_allowed(c, "fmi2SetBoolean", ST_SETTABLE, vr, value, nvr)) return fmi2Error;
-    return all_known(c, "fmi2SetBoolean", "Boolean", vr, nvr, c->unit->vars.n_boolean)
-               ? fmi2OK : fmi2Error;
+    const CUnitVariables *v = &c->unit->vars;
+    for (size_t i = 0; i < nvr; i++)
+        if (!settable(c, "fmi2SetBoolean", "Boolean", vr[i], v->n_boolean, v->boolean_names,
+                      v->boolean_kind))
+            return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const fmi2Boolean b = value[i] ? fmi2True : fmi2False;
+        if (c->booleans[vr[i]] != b && v->boolean_kind[vr[i]] != CUNIT_FIXED) c->core->stale = 1;
+        c->booleans[vr[i]] = b;
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
@@ -355,6 +468,12 @@ fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate s)
         return fmi2Error;
     }
     memcpy(c->block, s, c->block_size);
+    if (c->core->progress.state & (ST_STEP_COMPLETE | ST_STEP_FAILED)) { /* after the exit of
+        * initialization: the unit's object from the parameters of that state */
+        if (!create_object(c)) return fmi2_fail(c, fmi2Error);
+    } else {
+        destroy_object(c);
+    }
     return fmi2OK;
 }
 

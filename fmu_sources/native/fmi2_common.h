@@ -1,5 +1,5 @@
 /*
- * What the project's two FMI 2.0 Co-Simulation front ends have in common: cunit/fmi2_cunit.c
+ * What the project's two FMI 2.0 Co-Simulation front ends have in common: native/fmi2_cunit.c
  * (the C units) and shim/fmi2_python.c (the Python units). The states of the calling sequence
  * as bits (for the allowed-state mask of each call), the head every instance of either front
  * end begins with, and the helpers of fmi2_common.c, which also defines the FMI functions both
@@ -14,6 +14,10 @@
 #include <stddef.h>
 
 #include "fmi2Functions.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
 
 /* internal to the FMU's shared library: not exported */
 #if defined(__GNUC__)
@@ -109,5 +113,9 @@ FMI2_INTERNAL int fmi2_finite_real(fmi2Component c, const char *fn, const char *
 
 /* fmi2Error, logged: `fn` is not supported by this FMU. */
 FMI2_INTERNAL fmi2Status fmi2_unsupported(fmi2Component c, const char *fn);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* FMI2_COMMON_H */

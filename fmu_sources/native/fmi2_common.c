@@ -1,5 +1,5 @@
 /*
- * What the two FMI 2.0 Co-Simulation front ends (cunit/fmi2_cunit.c, shim/fmi2_python.c)
+ * What the two FMI 2.0 Co-Simulation front ends (native/fmi2_cunit.c, shim/fmi2_python.c)
  * share (see fmi2_common.h): the instance's head, the logging (messages escaped for the
  * printf-style logger; errors always logged), the checks of the calling sequence and of the
  * values set, and the FMI functions both define alike: the platform and version, the debug

@@ -10,7 +10,7 @@ import numpy as np
 
 from cosim.robot import load_robot
 from fmu_sources.build import UnitSpec, default_robot_file
-from fmu_sources.drives_table import N, signals
+from fmu_sources.drives.table import N, signals
 from fmu_sources.slave import FmuError, Slave
 from fmu_sources.variables import Capabilities, Table, vector
 

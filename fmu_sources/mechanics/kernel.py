@@ -15,7 +15,7 @@ import numpy as np
 
 from fmu_sources.pinocchio_common.model_arrays import model_arrays
 
-SOURCES = ("mechanics_kernel/mechanics.cpp",)  # relative to fmu_sources/
+SOURCES = ("mechanics/mechanics.cpp",)  # relative to fmu_sources/
 # the drivetrain's friction law handed over (cosim.mechanics.FrictionLaw), one array each
 FRICTION_LAW = ("friction_T_brk", "friction_w_brk", "friction_T_C", "friction_f_v")
 ABI_VERSION = 4

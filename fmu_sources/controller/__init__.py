@@ -31,7 +31,7 @@ N = 6
 TRAJECTORIES = ("joint", "circle", "hold", "fourier")
 VELOCITY_SOURCES = ("encoder_difference", "measured")
 KERNEL = "controller_kernel.so"  # the compiled sample in resources/
-KERNEL_SOURCE = "controller_kernel/controller.cpp"
+KERNEL_SOURCE = "controller/controller.cpp"
 
 
 def _variables() -> list[Var]:
@@ -134,7 +134,7 @@ def _choice(instance: str, name: str, value: str, allowed) -> str:
 
 
 class Kernel:
-    """ctypes binding of the compiled sample (controller_kernel/controller.cpp): the options,
+    """ctypes binding of the compiled sample (controller/controller.cpp): the options,
     parameters and slots are laid out as the enums there (checked by count and version)."""
 
     ABI_VERSION = 2

@@ -21,7 +21,7 @@
 
 #include <pinocchio/algorithm/rnea.hpp>
 
-#include "../drivetrain_c/drivetrain_core.c"  /* friction_torque: Eqs. 24-26, as the drivetrain */
+#include "../drivetrain/drivetrain_core.c"  /* friction_torque: Eqs. 24-26, as the drivetrain */
 #include "../pinocchio_common/model_from_arrays.hpp"
 
 namespace {
