@@ -88,6 +88,22 @@ class Variable:
     start: str | None
     description: str
     items: tuple[tuple[str, int], ...] = ()  # an Enumeration's (item name, value) pairs
+    min: float | None = None  # the variable's range (FMI min/max), or of its declared type
+    max: float | None = None
+
+
+def _range(v) -> tuple[float | None, float | None]:
+    """(min, max) of an fmpy ModelVariable: its own, else its declared type's (Real and
+    Integer; an Enumeration's values are its items)."""
+    declared = v.declaredType
+    bounds = []
+    for key in ("min", "max"):
+        value = getattr(v, key, None)
+        if value is None and declared is not None:
+            value = getattr(declared, key, None)
+        bounds.append(float(value) if value is not None and v.type in ("Real", "Integer")
+                      else None)
+    return bounds[0], bounds[1]
 
 
 def start_value(var: Variable):
@@ -173,7 +189,8 @@ class FmuDescription:
                              v.unit or (v.declaredType.unit if v.declaredType else None),
                              v.start, v.description or "",
                              tuple((item.name, int(item.value)) for item in
-                                   (v.declaredType.items if v.declaredType else [])))
+                                   (v.declaredType.items if v.declaredType else [])),
+                             *_range(v))
             for v in md.modelVariables}
         inputs = [v for v in md.modelVariables if v.causality == "input"]
         self.direct: dict[str, set[str]] = {}

@@ -6,7 +6,7 @@ Everything here works from the FMUs' modelDescription alone (no instantiation), 
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -79,6 +79,12 @@ def _parse_endpoint(text: str) -> tuple[str, str] | None:
 
 INT32 = (-2**31, 2**31 - 1)  # fmi2Integer is a C int
 
+# Scenario parameters that are no variable of their unit's FMU but stand for several of its
+# variables, registered by the application (cosim's ``robot_file``: a robot file for the robot
+# parameters of the mechanics or the controller): name -> function(the FMU's variables, the
+# value) -> {variable: value}, or a problem (text). The unit's other parameters override them.
+PARAMETER_SOURCES: dict[str, Callable[[dict, object], dict | str]] = {}
+
 
 def typed_value(var, value) -> tuple[object, str | None]:
     """A scenario's value for the FMI variable ``var``: (the value to set, None), or (None,
@@ -89,7 +95,26 @@ def typed_value(var, value) -> tuple[object, str | None]:
             return items[value], None
         return None, (f"expected an Enumeration item ({', '.join(items) or 'none declared'}) "
                       f"or its value, got {value!r}")
-    return value, value_type_problem(var.type, value)
+    problem = value_type_problem(var.type, value) or range_problem(var, value)
+    return (None, problem) if problem else (value, None)
+
+
+def range_problem(var, value) -> str | None:
+    """Why ``value`` is outside the FMU's range for ``var`` (its min and max, or for an
+    Enumeration its items' values); None inside."""
+    if var.type == "Enumeration" and var.items:
+        values = [v for _, v in var.items]
+        if value not in values:
+            return (f"{value} is not one of its items' values "
+                    + ", ".join(f"{v} ({name})" for name, v in var.items))
+        return None
+    if var.type not in ("Real", "Integer") or isinstance(value, bool):
+        return None
+    if var.min is not None and value < var.min:
+        return f"{value!r} is below its minimum {var.min:g}"
+    if var.max is not None and value > var.max:
+        return f"{value!r} is above its maximum {var.max:g}"
+    return None
 
 
 def value_type_problem(type_: str, value) -> str | None:
@@ -155,7 +180,20 @@ class _Builder:
             params[name], inputs[name] = {}, {}
             if desc is None:
                 continue
-            for key, value in unit.parameters.items():
+            given = dict(unit.parameters)
+            for key in [k for k in given if k in PARAMETER_SOURCES and k not in desc.variables]:
+                loc = ("units", name, "parameters", key)
+                values = PARAMETER_SOURCES[key](desc.variables, given.pop(key))
+                if isinstance(values, str):
+                    self.problem(loc, values)
+                    continue
+                for scalar, v in values.items():  # what the unit's parameters say instead
+                    v, message = typed_value(desc.variables[scalar], v)
+                    if message is not None:
+                        self.problem(loc, f"{scalar}: {message}")
+                        break
+                    params[name][scalar] = v
+            for key, value in given.items():
                 loc = ("units", name, "parameters", key)
                 expanded = expand_values(desc.variables, key, value, desc.path.name)
                 if isinstance(expanded, str):
