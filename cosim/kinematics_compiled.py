@@ -33,7 +33,7 @@ from support.toolchain import (C_FLAGS, SHARED_SUFFIX, c_compiler, cached, compi
                                content_key, run_compiler)
 
 SOURCE = Path(__file__).with_name("native") / "kinematics.c"
-HEADER = SOURCE.with_name("spd_solve.h")  # included by it
+HEADERS = (SOURCE.with_name("kinematics.h"), SOURCE.with_name("spd_solve.h"))  # it includes
 MAX_SOLUTIONS = 8
 _FITS_MASK = 0xFF
 _SINGULAR_BITS = (("shoulder", 8), ("elbow", 9), ("wrist", 10))
@@ -42,7 +42,7 @@ _P = ctypes.c_void_p
 
 
 class _Arm(ctypes.Structure):
-    """``cosim_arm`` of native/kinematics.c."""
+    """``cosim_arm`` of native/kinematics.h."""
 
     _fields_ = [(name, _D * N_JOINTS) for name in ("cos_alpha", "sin_alpha", "a", "y_d", "z_d",
                                                    "theta_offset", "q_lower", "q_upper")]
@@ -57,7 +57,7 @@ def build_library() -> Path:
     """The compiled kinematics (built once into the cache, keyed by source and compiler)."""
     command = _command(Path("out"))
     key = content_key([*command[1:], sys.platform, compiler_version(command[0])],
-                      [SOURCE, HEADER])
+                      [SOURCE, *HEADERS])
     return cached(f"cosim_kinematics_{key[:24]}{SHARED_SUFFIX}",
                   lambda partial: run_compiler(_command(partial), [SOURCE]), subdir="kinematics")
 

@@ -217,3 +217,40 @@ def test_compiled_iterative_ik_follows_the_reference(robot):
         else:
             assert ours.reason.split(" at")[0] == ref.reason.split(" at")[0]
     assert converged > 10
+
+
+def test_the_arm_made_in_c_is_the_one_python_hands_over(robot):
+    """cosim_arm_init (what a native unit builds from DH parameters) gives the arm that
+    kinematics_compiled builds from cosim.kinematics' geometry, bit for bit, and refuses the
+    arms the closed form does not cover, as cosim.kinematics._arm_geometry does."""
+    import ctypes
+    from dataclasses import replace
+
+    from cosim.kinematics_compiled import _Arm, _arm, _library
+
+    lib = _library()
+    lib.cosim_arm_init.restype = ctypes.c_int
+
+    def made_in_c(r):
+        arm = _Arm()
+        arrays = [np.ascontiguousarray(x, dtype=float) for x in (
+            r.alpha, r.a, r.d, r.theta_offset, r.q_lower, r.q_upper)]
+        status = lib.cosim_arm_init(ctypes.byref(arm), *(a.ctypes.data_as(ctypes.c_void_p)
+                                                         for a in arrays))
+        return status, arm
+
+    status, arm = made_in_c(robot)
+    expected = _arm(robot)
+    assert status == 0
+    for name, _ in _Arm._fields_:
+        ours, theirs = getattr(arm, name), getattr(expected, name)
+        assert (list(ours) == list(theirs) if isinstance(theirs, ctypes.Array)
+                else ours == theirs), name
+    twisted = replace(robot, alpha=robot.alpha + np.array([0, 0, 1e-9, 0, 0, 0]))
+    offset_wrist = replace(robot, a=robot.a + np.array([0, 0, 0, 0, 0.01, 0]))
+    no_upper_arm = replace(robot, a=robot.a * np.array([1, 1, 0, 1, 1, 1]))
+    for bad, code, reason in ((twisted, 1, "twists"), (offset_wrist, 2, "spherical wrist"),
+                              (no_upper_arm, 3, "upper arm")):
+        assert made_in_c(bad)[0] == code
+        with pytest.raises(ValueError, match=reason):
+            K._arm_geometry(bad)

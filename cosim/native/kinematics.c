@@ -3,6 +3,7 @@
  * docstrings for the derivation. Angles in rad, lengths in m, matrices row-major. */
 #include <math.h>
 
+#include "kinematics.h"
 #include "spd_solve.h"
 
 #define NJ 6
@@ -11,11 +12,35 @@
 #define SINGULAR_SIN 1e-12
 #define LIMIT_SLACK 1e-12
 
-typedef struct {
-    double cos_alpha[NJ], sin_alpha[NJ], a[NJ], y_d[NJ], z_d[NJ], theta_offset[NJ];
-    double q_lower[NJ], q_upper[NJ];
-    double a0, d1, a1, a2, d6, d_lat, L, phi;  /* _ArmGeometry */
-} cosim_arm;
+_Static_assert(NJ == COSIM_NJ, "six joints");
+
+/* cosim.kinematics._ALPHA_PATTERN: the twists of the PUMA-type arm, rad */
+static const double ALPHA_PATTERN[NJ] = {0.0, -0.5 * PI, 0.0, -0.5 * PI, 0.5 * PI, -0.5 * PI};
+
+int cosim_arm_init(cosim_arm *g, const double *alpha, const double *a, const double *d,
+                   const double *theta_offset, const double *q_lower, const double *q_upper)
+{
+    for (int i = 0; i < NJ; i++) {  /* _dh_constants */
+        g->cos_alpha[i] = cos(alpha[i]);
+        g->sin_alpha[i] = sin(alpha[i]);
+        g->a[i] = a[i];
+        g->y_d[i] = -g->sin_alpha[i] * d[i];
+        g->z_d[i] = g->cos_alpha[i] * d[i];
+        g->theta_offset[i] = theta_offset[i];
+        g->q_lower[i] = q_lower[i];
+        g->q_upper[i] = q_upper[i];
+    }
+    g->a0 = a[0]; g->d1 = d[0]; g->a1 = a[1]; g->a2 = a[2]; g->d6 = d[5];  /* _arm_geometry */
+    g->d_lat = d[1] + d[2];
+    g->L = hypot(a[3], d[3]);
+    g->phi = atan2(d[3], a[3]);
+    for (int i = 0; i < NJ; i++)
+        if (!(fabs(alpha[i] - ALPHA_PATTERN[i]) <= 1e-12)) return COSIM_ARM_NOT_PUMA_TWISTS;
+    if (!(fabs(a[4]) <= 1e-12 && fabs(a[5]) <= 1e-12 && fabs(d[4]) <= 1e-12))
+        return COSIM_ARM_NOT_SPHERICAL_WRIST;
+    if (!(fabs(a[2]) > 0.0)) return COSIM_ARM_NO_UPPER_ARM;
+    return COSIM_ARM_OK;
+}
 
 /* C = A B for homogeneous transforms (last row 0 0 0 1, kept) */
 static void affine_mul(const double *A, const double *B, double *C)
