@@ -15,7 +15,7 @@
 #include <string>
 
 #include <Eigen/Eigenvalues>
-#include <pinocchio/multibody/model.hpp>
+#include <pinocchio/multibody.hpp>
 
 namespace robot_model {
 
@@ -52,14 +52,16 @@ inline Eigen::Matrix3d inertia_tensor(const double *e)
     return I;
 }
 
-/* Why a body's inertia cannot be a real body's ("" when it can): a mass > 0 (>= 0 when
- * `may_be_empty`, then a zero tensor too), a positive definite tensor whose principal moments
- * satisfy the triangle inequality I1 + I2 >= I3 (cosim/robot.py, the robot file's check). */
-inline std::string body_problem(double mass, const double *inertia, bool may_be_empty)
+/* Why a body's inertia cannot be a real body's ("" when it can): a mass > 0 and a positive
+ * definite tensor whose principal moments satisfy the triangle inequality I1 + I2 >= I3; a
+ * payload (`payload`) may also be absent or a point mass: a mass >= 0 and a zero tensor
+ * (cosim/robot.py, the robot file's checks). */
+inline std::string body_problem(double mass, const double *inertia, bool payload)
 {
     const Eigen::Matrix3d I = inertia_tensor(inertia);
-    if (may_be_empty && mass == 0.0 && I.isZero(0.0)) return "";
-    if (!(mass > 0.0)) return "mass must be > 0 kg";
+    if (payload && !(mass >= 0.0)) return "mass must be >= 0 kg";
+    if (payload && I.isZero(0.0)) return "";
+    if (!payload && !(mass > 0.0)) return "mass must be > 0 kg";
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
     eig.computeDirect(I, Eigen::EigenvaluesOnly);
     const Eigen::Vector3d m = eig.eigenvalues();  // ascending
