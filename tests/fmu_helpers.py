@@ -75,10 +75,19 @@ class Driven:
                 self.fmu.setReal(vr, [float(v)])
             elif var.type == "Integer":
                 self.fmu.setInteger(vr, [int(v)])
+            elif var.type == "Enumeration":  # an item's name, or its value
+                self.fmu.setInteger(vr, [self.item_value(n, v)])
             elif var.type == "Boolean":
                 self.fmu.setBoolean(vr, [bool(v)])
             else:
                 self.fmu.setString(vr, [str(v)])
+
+    def item_value(self, name: str, value) -> int:
+        """The value of Enumeration ``name``'s item ``value`` (a name, or a value as it is)."""
+        if not isinstance(value, str):
+            return int(value)
+        items = {item.name: int(item.value) for item in self.vars[name].declaredType.items}
+        return items[value]
 
     def get(self, name: str) -> np.ndarray:
         names = self.names(name)
@@ -119,18 +128,26 @@ def kernel_resources(root: Path, sources: list[Path], library: str) -> dict[str,
     return folders
 
 
-def initialized_slave(cls, instance: str, folder: Path, parameters: dict, inputs: dict):
+def initialized_slave(cls, instance: str, folder: Path, parameters: dict, inputs: dict,
+                      t0: float = 0.0):
     """A Python unit's slave driven through Initialization Mode as the C front end drives it:
-    ``parameters`` set by name before, ``inputs`` written into its buffer, then exited."""
+    ``parameters`` set by name before (an Enumeration's by item name or value), ``inputs``
+    written into its buffer, then exited at the start time ``t0``."""
     from fmu_sources.slave import INSTANTIATED
 
     slave = cls(instance, str(folder))
     for name, value in parameters.items():
         if name in slave._kind_of:
+            var = slave.table.by_name(name)
+            if var.type == "Enumeration" and isinstance(value, str):  # an item's name
+                value = var.items.index(value) + 1
             slave.set_values(slave._kind_of[name], [slave._refs[name]], [value], INSTANTIATED)
+        elif name in slave._refs:  # a scalar or one element of an array
+            slave.reals[slave._refs[name]] = value
         else:
             slave.view(name)[:] = value
     for name, value in inputs.items():
         slave.view(name)[:] = value
-    slave.exit_initialization_mode(0.0)
+    slave.setup_experiment(t0, None, None)
+    slave.exit_initialization_mode(t0)
     return slave

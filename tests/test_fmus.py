@@ -23,7 +23,8 @@ from fmu_sources import controller, drives, drivetrain, ideal_drives, mechanics
 from fmu_sources.build import build_fmu
 
 SPECS = [mechanics.unit_spec(), drivetrain.unit_spec(), drivetrain.elastic_unit_spec(),
-         controller.unit_spec(), drives.unit_spec(), ideal_drives.unit_spec()]
+         controller.unit_spec(), drives.unit_spec(), ideal_drives.unit_spec(),
+         drivetrain.python_unit_specs()[0]]  # drivetrain_py: a Python unit (the C one's reference)
 
 
 @pytest.fixture(scope="module")
@@ -234,8 +235,8 @@ def test_controller_on_perfect_plant(fmus, robot):
     ("drivetrain", {"n[2]": -50.0}, "n[2] = -50"),
     ("drivetrain", {"friction_model": "lugre"}, "unknown friction_model 'lugre'"),
     ("drivetrain_elastic", {"J_m[4]": 0.0}, "J_m[4] = 0"),
-    ("controller", {"mode": "fuzzy"}, "unknown mode 'fuzzy'"),
-    ("controller", {"sample_time": 0.0}, "sample_time must be > 0"),
+    ("controller", {"model_link2_mass": 0.0}, "model_link2: mass must be > 0 kg"),
+    ("controller", {"model_w_brk[3]": 0.0}, "model_w_brk[3] = 0: expected > 0 rad/s"),
     ("ideal_drives", {"k_t[1]": -1.0}, "k_t[1] = -1"),
 ])
 def test_bad_parameters_give_fmi2error_with_message(fmus, name, params, needle):
@@ -296,7 +297,7 @@ def test_calls_out_of_sequence_are_errors(fmus):
     unit.close()
 
 
-@pytest.mark.parametrize("name", ["controller", "drives"])  # a Python unit, a C unit
+@pytest.mark.parametrize("name", ["drivetrain_py", "drives"])  # a Python unit, a C unit
 def test_non_finite_times_are_errors_in_both_front_ends(fmus, name):
     """A start time, a communication point and a step size are finite numbers (h > 0): any
     other is fmi2Error with a message, and leaves the instance as it was."""
@@ -345,7 +346,7 @@ def test_all_units_run_in_one_process(fmus):
         unit.close()
 
 
-@pytest.mark.parametrize("name", ["controller", "drives"])  # a Python unit, a C unit
+@pytest.mark.parametrize("name", ["drivetrain_py", "drives"])  # a Python unit, a C unit
 def test_a_step_past_the_stop_time_is_an_error(fmus, name):
     """FMI 2.0 (fmi2SetupExperiment): with a stop time defined, no step may end after it. A
     step that ends on it (to rounding of the summed steps) is allowed."""
@@ -363,7 +364,7 @@ def test_a_step_past_the_stop_time_is_an_error(fmus, name):
     unit.close()
 
 
-@pytest.mark.parametrize("name", ["controller", "drives"])  # a Python unit, a C unit
+@pytest.mark.parametrize("name", ["drivetrain_py", "drives"])  # a Python unit, a C unit
 @pytest.mark.parametrize("call", ["fmi2GetReal", "fmi2SetReal", "fmi2GetInteger",
                                   "fmi2SetBoolean", "fmi2GetString"])
 def test_a_null_array_is_an_error_not_a_crash(fmus, name, call):
@@ -387,7 +388,7 @@ def test_a_null_array_is_an_error_not_a_crash(fmus, name, call):
     unit.close()
 
 
-@pytest.mark.parametrize("name", ["controller", "drives"])  # a Python unit, a C unit
+@pytest.mark.parametrize("name", ["drivetrain_py", "drives"])  # a Python unit, a C unit
 def test_a_second_free_of_an_instance_is_ignored(fmus, name, tmp_path):
     """fmi2FreeInstance twice on one instance (a host's bug) must not free its memory twice:
     without the front ends' registry of live instances glibc aborts the process (SIGABRT). In
@@ -416,8 +417,8 @@ def test_a_second_free_of_an_instance_is_ignored(fmus, name, tmp_path):
 
 
 @pytest.mark.parametrize("name, var, value, output", [
-    ("controller", "q_meas", 1e308, "tau_m_ref[1]"),  # kp (q_ref - q_meas) overflows
-    ("drivetrain", "tau_m", 1e308, "tau_j[1]"),  # eta n tau_m overflows
+    ("drivetrain_py", "tau_m", 1e308, "tau_j[1]"),  # eta n tau_m overflows (Python unit)
+    ("drivetrain", "tau_m", 1e308, "tau_j[1]"),  # and in the C unit
 ])
 def test_a_non_finite_output_is_an_error_naming_it(fmus, name, var, value, output):
     """Finite inputs can still make a unit's outputs overflow (a diverging run): fmi2GetReal
@@ -425,8 +426,8 @@ def test_a_non_finite_output_is_an_error_naming_it(fmus, name, var, value, outpu
     unit = Driven(fmus[name])
     unit.set(f"{var}[1]", value)
     unit.messages.clear()
-    with pytest.raises(FMICallException) as info:
-        for _ in range(3):  # the controller differences its speed estimate over two samples
+    with pytest.raises(FMICallException) as info, np.errstate(over="ignore"):  # numpy's too
+        for _ in range(3):  # a few steps: an overflow may take more than one
             unit.step(1e-3)
             unit.get(output)
     assert info.value.status == 3

@@ -43,8 +43,9 @@ an error names it. Where each parameter goes:
 =====================  ===================================================================
 unit (FMU)             parameters -> :class:`ReferenceConfig`
 =====================  ===================================================================
-controller             robot_file, model_payload_mass -> the controller's model robot;
-                       mode, trajectory, sample_time, encoder_bits, velocity_source,
+controller             the model_ robot parameters (a scenario's robot_file among them) ->
+                       the controller's model robot; mode, trajectory, sample_time,
+                       encoder_bits, velocity_source,
                        friction_feedforward, model_armature, kp, kd, theta0, thetar,
                        T_motion, circle_*, ik_branch, tau_amplitude, tau_period; model_friction
                        and model_T_brk, model_w_brk, model_T_C, model_f_v -> its friction
@@ -76,9 +77,10 @@ from cosim.pmsm import (DriveParams, DriveState, clarke, current_controller, cur
                         dq_to_abc, encoder_angle, initial_state, park)
 from cosim.robot import Friction, Inertial, Robot, load_robot, merge_inertials, pinocchio_model
 from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
-from fmu_sources.controller import TRAJECTORIES, VELOCITY_SOURCES
+from fmu_sources.controller import IK_BRANCHES, TRAJECTORIES, VELOCITY_SOURCES, ik_branch
+from fmu_sources.robot_parameters import robot_from_values
 from master.scenario import Scenario, ScenarioError, load_scenario
-from master.system import expand_values, scalar_names, value_type_problem
+from master.system import PARAMETER_SOURCES, expand_values, scalar_names, value_type_problem
 
 N = 6
 REFERENCE_FIDELITIES = ("ideal", "averaged")
@@ -166,27 +168,48 @@ def _tables() -> dict:
 class _UnitParameters:
     """One unit's parameters as its FMU starts with them: the start values of the unit's
     variable table, with the scenario's ``parameters:`` set on top as the master sets them
-    (a scalar sets every element of an array, ``name: [list]`` each, ``name[i]: value`` one).
-    The configs read them by name (:meth:`scalar`, :meth:`array`); :meth:`check_all_read`
-    then names the parameters none of them read."""
+    (a scalar sets every element of an array, ``name: [list]`` each, ``name[i]: value`` one;
+    an Enumeration by item name or value; a key of master.system.PARAMETER_SOURCES, such as
+    robot_file, for the variables it stands for, below the unit's explicit parameters).
+    The configs read them by name (:meth:`scalar`, :meth:`array`; an Enumeration as its item
+    name); :meth:`check_all_read` then names the parameters none of them read."""
 
     def __init__(self, unit: str, stem: str, values: dict, scenario: Scenario | None = None):
         self.unit, self.fmu, self.scenario = unit, f"{stem}.fmu", scenario
         variables = _tables()[stem].variables
+        self.variables = {v.name: v for v in variables}
         self.values = {v.name: v.start for v in variables if v.causality == "parameter"}
         self.types = {v.name: v.type for v in variables}
         self.keys: dict[str, str] = {}  # scalar name -> the scenario key that set it
         self.read: set[str] = set()
         names = [v.name for v in variables]
-        for key, value in values.items():
+        given = dict(values)
+        for key in [k for k in given if k in PARAMETER_SOURCES and k not in self.variables]:
+            sourced = PARAMETER_SOURCES[key](self.variables, given.pop(key))
+            if isinstance(sourced, str):
+                raise self._error(key, sourced)
+            for scalar, v in sourced.items():
+                self._set(key, scalar, v)
+        for key, value in given.items():
             expanded = expand_values(names, key, value, self.fmu)
             if isinstance(expanded, str):
                 raise self._error(key, expanded)
             for scalar, v in expanded:
-                if (message := value_type_problem(self.types[scalar], v)) is not None:
-                    raise self._error(key, message)
-                self.values[scalar] = v
-                self.keys[scalar] = key
+                self._set(key, scalar, v)
+
+    def _set(self, key: str, scalar: str, value) -> None:
+        var = self.variables[scalar]
+        if var.type == "Enumeration" and isinstance(value, str):
+            if value not in var.items:
+                raise self._error(key, f"expected an Enumeration item ({', '.join(var.items)}) "
+                                       f"or its value, got {value!r}")
+            value = var.items.index(value) + 1
+        if (message := value_type_problem(var.type, value)) is not None:
+            raise self._error(key, message)
+        if var.type == "Enumeration" and not 1 <= value <= len(var.items):
+            raise self._error(key, f"{value} is not one of its items' values 1..{len(var.items)}")
+        self.values[scalar] = value
+        self.keys[scalar] = key
 
     def _error(self, key: str, message: str) -> ValueError:
         if self.scenario is None:
@@ -215,6 +238,8 @@ class _UnitParameters:
         if names != [name]:
             raise ValueError(f"{self.fmu}: {name} is an array; the reference reads a scalar")
         value = self.values[name]
+        if self.types[name] == "Enumeration":
+            return self.variables[name].item(value)
         return float(value) if self.types[name] == "Real" else value
 
     def array(self, name: str) -> np.ndarray:
@@ -222,6 +247,10 @@ class _UnitParameters:
         if names == [name]:
             raise ValueError(f"{self.fmu}: {name} is a scalar; the reference reads an array")
         return np.array([self.values[n] for n in names], dtype=float)
+
+    def values_of(self, name: str) -> np.ndarray:
+        """An array's values, or a scalar's as shape (1,) (robot_from_values' ``value``)."""
+        return np.array([self.values[n] for n in self._names(name)], dtype=float)
 
     def choice(self, name: str, allowed) -> str:
         value = self.scalar(name)
@@ -248,13 +277,9 @@ def _robot_of(p: _UnitParameters) -> Robot:
 
 
 def _controller_config(p: _UnitParameters) -> ControllerConfig:
-    robot = _robot_of(p)
-    mass = p.scalar("model_payload_mass")
-    if mass < 0:
-        raise p.error("model_payload_mass", f"expected >= 0 kg, got {mass}")
-    if mass > 0:
-        robot = robot.with_payload(mass)
-    branch = p.scalar("ik_branch")
+    # the controller's model robot: its model_ robot parameters (the joint limits for the IK)
+    robot = robot_from_values(p.values_of, load_robot(), prefix="model_", limits=True)
+    branch = p.choice("ik_branch", IK_BRANCHES)
     Ts = p.scalar("sample_time")
     if not Ts > 0:
         raise p.error("sample_time", f"expected > 0 s, got {Ts}")
@@ -278,7 +303,7 @@ def _controller_config(p: _UnitParameters) -> ControllerConfig:
         T_motion=T_motion,
         circle=Circle(p.array("circle_center"), p.scalar("circle_radius"),
                       p.array("circle_zyz"), T_motion),
-        ik_branch=tuple(s.strip() for s in branch.split(",")) if branch else None,
+        ik_branch=ik_branch(branch),
         tau_amplitude=p.scalar("tau_amplitude"), tau_period=p.scalar("tau_period"))
     p.check_all_read()
     return config

@@ -2,36 +2,76 @@
 
 At each sample instant it reads ``q_meas`` (as the motor encoders see it: quantised to
 2**encoder_bits counts per motor revolution), estimates the speed by backward difference of the
-samples (or takes ``qd_meas`` when ``velocity_source = measured``), evaluates the reference and
-the control law of :mod:`cosim.control`, and holds ``tau_m_ref`` until the next sample. Its
-outputs change only in doStep (no direct feedthrough).
+samples (or takes ``qd_meas`` when ``velocity_source = measured``), evaluates the reference
+(Eq. 23, theta0 held, the Eq. 3-4 circle through closed-form IK, or a Fourier series) and the
+control law (computed torque Eq. 34, inverse-dynamics feed-forward, PD + gravity, Eq. 22
+open-loop torques), and holds ``tau_m_ref`` until the next sample. Its outputs change only in
+doStep (no direct feedthrough).
+
+The FMU is native C++ (``controller.cpp``, ``references.cpp``, ``circle.cpp``, ``laws.cpp`` on
+the C front end ``native/fmi2_cunit.c``; the closed-form IK of ``cosim/native/kinematics.c``);
+it runs without Python. Its model of the arm is the robot parameters with the prefix ``model_``
+(:mod:`fmu_sources.robot_parameters`, joint limits included for the IK). :mod:`.reference`
+holds the Python reference (:class:`.reference.ControllerSlave`) the tests hold it to.
 """
 
 from __future__ import annotations
 
-import ctypes
-import functools
-import weakref
-from pathlib import Path
-
 import numpy as np
 
-from cosim.control import (FRICTION_FEEDFORWARD, MODES, ControllerModel, DifferenceVelocity,
-                           Encoder, Gains, computed_torque, id_feedforward, pd_gravity)
+from cosim.control import FRICTION_FEEDFORWARD, MODES
+from cosim.excitation import HARMONICS
 from cosim.friction import MODELS
-from cosim.robot import Friction, RobotFileError, load_robot
-from cosim.excitation import HARMONICS, FourierSeries
-from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
+from cosim.kinematics import ALL_BRANCHES
+from cosim.kinematics_compiled import SOURCE as KINEMATICS_SOURCE
+from cosim.robot import load_robot
 from fmu_sources.build import UnitSpec, default_robot_file
-from fmu_sources.pinocchio_common.model_arrays import model_arrays
-from fmu_sources.slave import FmuError, Slave
+from fmu_sources.robot_parameters import LENGTH_M, robot_variables
 from fmu_sources.variables import Capabilities, Table, Var, vector
 
 N = 6
 TRAJECTORIES = ("joint", "circle", "hold", "fourier")
 VELOCITY_SOURCES = ("encoder_difference", "measured")
-KERNEL = "controller_kernel.so"  # the compiled sample in resources/
-KERNEL_SOURCE = "controller/controller.cpp"
+IK_NEAREST = "nearest"  # ik_branch: the solution nearest the previous sample's
+# ik_branch's items: nearest, then every branch 'shoulder,elbow,wrist' in ALL_BRANCHES's order
+IK_BRANCHES = (IK_NEAREST, *(",".join(branch) for branch in ALL_BRANCHES))
+SOURCES = ("controller/controller.cpp", "controller/references.cpp", "controller/circle.cpp",
+           "controller/laws.cpp", str(KINEMATICS_SOURCE))
+# physically meaningful ranges (FMI min/max; the front end refuses a value outside them)
+ANGLE_RAD = 2 * np.pi
+MEASURED_RAD = 1e6  # q_meas: a free joint may turn many times (paper_fd's wrist: 1.6e4 rad)
+SPEED_RAD_S = 1e6
+TORQUE_N_M = 1e5
+
+
+def ik_branch(item: str) -> tuple[str, str, str] | None:
+    """The branch (shoulder, elbow, wrist) of an ``ik_branch`` item; None for nearest."""
+    return None if item == IK_NEAREST else tuple(item.split(","))
+
+
+def _enumeration(name: str, declared_type: str, items, start: str, description: str) -> Var:
+    return Var(name, "parameter", "fixed", type="Enumeration", items=tuple(items),
+               declared_type=declared_type, start=start, description=description)
+
+
+def _options() -> list[Var]:
+    return [
+        _enumeration("mode", "ControlMode", MODES, "computed_torque",
+                     f"control law: {', '.join(MODES)}"),
+        _enumeration("trajectory", "Trajectory", TRAJECTORIES, "joint",
+                     "reference: joint (Eq. 23), circle (Eqs. 3-4 via closed-form IK), hold "
+                     "(theta0), fourier (excitation series from theta0, at rest)"),
+        _enumeration("velocity_source", "VelocitySource", VELOCITY_SOURCES, "encoder_difference",
+                     "encoder_difference (the paper) or measured (the qd_meas input)"),
+        _enumeration("friction_feedforward", "FrictionFeedforward", FRICTION_FEEDFORWARD,
+                     "measured", "friction term of f (Eq. 32) at the measured or the reference "
+                                 "speed, or none"),
+        _enumeration("model_friction", "FrictionModel", MODELS, "coulomb_viscous",
+                     f"friction model of the controller's model: {', '.join(MODELS)}"),
+        _enumeration("ik_branch", "IkBranch", IK_BRANCHES, IK_NEAREST,
+                     "closed-form IK branch 'shoulder,elbow,wrist' (e.g. front,up,noflip), or "
+                     "nearest: the solution nearest the previous sample's"),
+    ]
 
 
 def _variables() -> list[Var]:
@@ -40,74 +80,68 @@ def _variables() -> list[Var]:
     ctc = paper["ctc_motion"]
     circle = paper["circle"]
     gains = paper["ctc_gains"]
+    friction = robot.friction
+    torque = dict(unit="N.m", min=0.0, max=TORQUE_N_M)
+    angle = dict(unit="rad", min=-ANGLE_RAD, max=ANGLE_RAD)
     return [
-        Var("robot_file", "parameter", "fixed", type="String", start="",
-            description="robot file of the controller's model; empty: the packaged one"),
-        Var("mode", "parameter", "fixed", type="String", start="computed_torque",
-            description=f"control law: {', '.join(MODES)}"),
-        Var("trajectory", "parameter", "fixed", type="String", start="joint",
-            description="reference: joint (Eq. 23), circle (Eqs. 3-4 via closed-form IK), "
-                        "hold (theta0), fourier (excitation series from theta0, at rest)"),
-        Var("sample_time", "parameter", "fixed", start=1e-3, unit="s",
+        *_options(),
+        Var("sample_time", "parameter", "fixed", start=1e-3, unit="s", min=1e-6, max=10.0,
             description="controller sample period"),
         Var("encoder_bits", "parameter", "fixed", type="Integer",
-            start=robot.drive.encoder_bits,
+            start=robot.drive.encoder_bits, min=0, max=48,
             description="motor encoder resolution, counts per revolution = 2**bits (0: ideal)"),
-        Var("velocity_source", "parameter", "fixed", type="String", start="encoder_difference",
-            description="encoder_difference (the paper) or measured (the qd_meas input)"),
-        Var("friction_feedforward", "parameter", "fixed", type="String", start="measured",
-            description="friction term of f (Eq. 32) at the measured or the reference speed, or "
-                        "none"),
-        Var("model_friction", "parameter", "fixed", type="String", start="coulomb_viscous",
-            description=f"friction model of the controller's model: {', '.join(MODELS)}"),
-        *vector("model_T_C", N, "parameter", variability="fixed", start=list(robot.friction.T_C),
-                unit="N.m", description="Coulomb friction of the controller's model"),
-        *vector("model_T_brk", N, "parameter", variability="fixed",
-                start=list(robot.friction.T_brk), unit="N.m",
-                description="breakaway friction of the controller's model (stribeck)"),
-        *vector("model_w_brk", N, "parameter", variability="fixed",
-                start=list(robot.friction.w_brk), unit="rad/s",
-                description="breakaway velocity of the controller's model"),
-        *vector("model_f_v", N, "parameter", variability="fixed", start=list(robot.friction.f_v),
-                unit="N.m.s/rad", description="viscous friction of the controller's model"),
+        *vector("model_T_C", N, "parameter", variability="fixed", start=list(friction.T_C),
+                description="Coulomb friction of the controller's model", **torque),
+        *vector("model_T_brk", N, "parameter", variability="fixed", start=list(friction.T_brk),
+                description="breakaway friction of the controller's model (stribeck)", **torque),
+        *vector("model_w_brk", N, "parameter", variability="fixed", start=list(friction.w_brk),
+                unit="rad/s", min=0.0, max=1e3,
+                description="breakaway velocity of the controller's model (> 0)"),
+        *vector("model_f_v", N, "parameter", variability="fixed", start=list(friction.f_v),
+                unit="N.m.s/rad", min=0.0, max=TORQUE_N_M,
+                description="viscous friction of the controller's model"),
         Var("model_armature", "parameter", "fixed", type="Boolean", start=True,
             description="the controller's model includes the rotor inertia J_m n^2"),
-        Var("model_payload_mass", "parameter", "fixed", start=0.0, unit="kg",
-            description="payload the controller's model assumes (point mass at the flange)"),
+        *robot_variables(robot, prefix="model_", limits=True),
         *vector("kp", N, "parameter", variability="tunable", start=gains["kp"], unit="1",
+                min=0.0, max=1e7,
                 description="proportional gain (1/s^2 computed torque; N*m/rad pd_gravity)"),
         *vector("kd", N, "parameter", variability="tunable", start=gains["kd"], unit="1",
+                min=0.0, max=1e5,
                 description="derivative gain (1/s computed torque; N*m*s/rad pd_gravity)"),
         *vector("theta0", N, "parameter", variability="fixed",
-                start=list(np.deg2rad(ctc["theta0_deg"])), unit="rad",
-                description="Eq. 23 initial angle"),
+                start=list(np.deg2rad(ctc["theta0_deg"])), description="Eq. 23 initial angle",
+                **angle),
         *vector("thetar", N, "parameter", variability="fixed",
-                start=list(np.deg2rad(ctc["thetar_deg"])), unit="rad",
-                description="Eq. 23 displacement (Eq. 35 defaults)"),
-        Var("fourier_frequency", "parameter", "fixed", start=0.1, unit="Hz",
+                start=list(np.deg2rad(ctc["thetar_deg"])), unit="rad", min=-2 * ANGLE_RAD,
+                max=2 * ANGLE_RAD, description="Eq. 23 displacement (Eq. 35 defaults)"),
+        Var("fourier_frequency", "parameter", "fixed", start=0.1, unit="Hz", min=1e-4, max=1e3,
             description="fourier: base frequency w_f / (2 pi) of the excitation series"),
         *vector("fourier_a", N * HARMONICS, "parameter", variability="fixed", start=0.0,
-                unit="rad/s", description="fourier: cosine coefficients of qd, joint-major "
-                                          "(joint i harmonic l at (i-1)*5 + l)"),
+                unit="rad/s", min=-1e3, max=1e3,
+                description="fourier: cosine coefficients of qd, joint-major (joint i harmonic l "
+                            "at (i-1)*5 + l)"),
         *vector("fourier_b", N * HARMONICS, "parameter", variability="fixed", start=0.0,
-                unit="rad/s", description="fourier: sine coefficients of qd, joint-major"),
-        Var("T_motion", "parameter", "fixed", start=float(ctc["T"]), unit="s",
-            description="Eq. 23 / Eq. 3 motion time"),
+                unit="rad/s", min=-1e3, max=1e3,
+                description="fourier: sine coefficients of qd, joint-major"),
+        Var("T_motion", "parameter", "fixed", start=float(ctc["T"]), unit="s", min=1e-3,
+            max=1e5, description="Eq. 23 / Eq. 3 motion time"),
         *vector("circle_center", 3, "parameter", variability="fixed",
-                start=list(circle["center"]), unit="m", description="Eq. 4 centre"),
-        Var("circle_radius", "parameter", "fixed", start=float(circle["radius"]), unit="m"),
+                start=list(circle["center"]), unit="m", min=-LENGTH_M, max=LENGTH_M,
+                description="Eq. 4 centre"),
+        Var("circle_radius", "parameter", "fixed", start=float(circle["radius"]), unit="m",
+            min=0.0, max=LENGTH_M, description="Eq. 4 radius"),
         *vector("circle_zyz", 3, "parameter", variability="fixed",
-                start=list(np.deg2rad(circle["zyz_deg"])), unit="rad",
-                description="Eq. 4 flange orientation"),
-        Var("ik_branch", "parameter", "fixed", type="String", start="",
-            description="closed-form IK branch 'shoulder,elbow,wrist' (e.g. front,up,noflip); "
-                        "empty: the one nearest the previous sample"),
+                start=list(np.deg2rad(circle["zyz_deg"])), description="Eq. 4 flange orientation",
+                **angle),
         Var("tau_amplitude", "parameter", "fixed", start=float(paper["fd_torque"]["amplitude"]),
-            unit="N.m", description="Eq. 22 amplitude (open_loop_torque)"),
+            unit="N.m", min=-TORQUE_N_M, max=TORQUE_N_M,
+            description="Eq. 22 amplitude (open_loop_torque)"),
         Var("tau_period", "parameter", "fixed", start=float(paper["fd_torque"]["period"]),
-            unit="s", description="Eq. 22 period"),
-        *vector("q_meas", N, "input", unit="rad", description="measured joint angle"),
-        *vector("qd_meas", N, "input", unit="rad/s",
+            unit="s", min=1e-6, max=1e6, description="Eq. 22 period"),
+        *vector("q_meas", N, "input", unit="rad", min=-MEASURED_RAD, max=MEASURED_RAD,
+                description="measured joint angle"),
+        *vector("qd_meas", N, "input", unit="rad/s", min=-SPEED_RAD_S, max=SPEED_RAD_S,
                 description="measured joint speed (used with velocity_source = measured)"),
         *vector("tau_m_ref", N, "output", unit="N.m", initial_depends=("q_meas", "qd_meas"),
                 description="motor torque command (Eq. 34, after diag(1/n))"),
@@ -126,230 +160,11 @@ def _variables() -> list[Var]:
 TABLE = Table(tuple(_variables()))
 
 
-def _choice(instance: str, name: str, value: str, allowed) -> str:
-    if value not in allowed:
-        raise FmuError(f"{instance}: unknown {name} {value!r}; expected one of "
-                       f"{', '.join(allowed)}")
-    return value
-
-
-class Kernel:
-    """ctypes binding of the compiled sample (controller/controller.cpp): the options,
-    parameters and slots are laid out as the enums there (checked by count and version)."""
-
-    ABI_VERSION = 2
-    # circle and fourier: q_d, qd_d, qdd_d computed here and given to the kernel
-    REFERENCES = {"joint": 0, "hold": 1, "circle": 2, "fourier": 2}
-    SLOTS = ("q_meas", "qd_meas", "kp", "kd", "tau_m_ref", "tau_ref", "q_ref", "qd_ref",
-             "qdd_ref", "err", "qd_est")
-
-    def __init__(self, path: Path, slave: "ControllerSlave"):
-        lib = ctypes.PyDLL(str(path))  # keeps the GIL: the kernel never waits nor calls back
-        for name in ("ctl_abi_version", "ctl_option_count", "ctl_parameter_count",
-                     "ctl_slot_count"):
-            getattr(lib, name).restype = ctypes.c_int
-        lib.ctl_new.restype = ctypes.c_void_p
-        lib.ctl_new.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p,
-                                ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char_p,
-                                ctypes.c_size_t]
-        lib.ctl_start.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-        lib.ctl_sample.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double]
-        lib.ctl_free.argtypes = [ctypes.c_void_p]
-        lib.ctl_bind_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double]
-        options = np.array([MODES.index(slave.mode), self.REFERENCES[slave.trajectory],
-                            VELOCITY_SOURCES.index(slave.velocity_source),
-                            FRICTION_FEEDFORWARD.index(slave.friction_ff),
-                            MODELS.index(slave.model.friction_model)], dtype=np.intc)
-        friction = slave.model.friction
-        params = np.concatenate([
-            [slave.Ts, slave.encoder.resolution, slave.real("T_motion"),
-             slave.real("tau_amplitude"), slave.real("tau_period")],
-            slave.n, slave.view("theta0"), slave.view("thetar"),
-            friction.T_brk, friction.w_brk, friction.T_C, friction.f_v]).astype(float)
-        slots = np.array([slave._refs[f"{base}[1]"] for base in self.SLOTS], dtype=np.intc)
-        expected = (self.ABI_VERSION, len(options), len(params), len(slots))
-        found = (lib.ctl_abi_version(), lib.ctl_option_count(), lib.ctl_parameter_count(),
-                 lib.ctl_slot_count())
-        if found != expected:
-            raise FmuError(f"{path}: layout (version, options, parameters, slots) {found}, "
-                           f"expected {expected}: rebuild the FMU")
-        arrays = model_arrays(slave.model.model)
-        error = ctypes.create_string_buffer(512)
-        handle = lib.ctl_new(arrays.ctypes.data, arrays.size, options.ctypes.data,
-                             params.ctypes.data, slots.ctypes.data, error, len(error))
-        if not handle:
-            raise FmuError(f"{slave.instance_name}: controller kernel: {error.value.decode()}")
-        self._finalizer = weakref.finalize(self, lib.ctl_free, handle)
-        reals = slave.reals.ctypes.data  # the slave's buffer is never reallocated
-        self.start = functools.partial(lib.ctl_start, handle, reals)
-        self.sample = functools.partial(lib.ctl_sample, handle, reals)  # sample(t)
-        self._lib, self._handle, self._reals = lib, handle, reals
-
-    def native_step(self, next_sample: float) -> tuple[int, int]:
-        """(address of ``int ctl_do_step(void *, double t, double h)``, handle): the slave's
-        do_step in C from the sample instant ``next_sample`` on, for the front end to call."""
-        self._lib.ctl_bind_step(self._handle, self._reals, next_sample)
-        return ctypes.cast(self._lib.ctl_do_step, ctypes.c_void_p).value, self._handle
-
-
-class ControllerSlave(Slave):
-    table = TABLE
-
-    def exit_initialization_mode(self, t: float) -> None:
-        name = self.instance_name
-        path = self.param("robot_file") or str(self.resources / "robot.yaml")
-        try:
-            robot = load_robot(path)
-        except RobotFileError as exc:
-            raise FmuError(f"{name}: robot_file: {exc}") from None
-        self.mode = _choice(name, "mode", self.param("mode"), MODES)
-        self.trajectory = _choice(name, "trajectory", self.param("trajectory"), TRAJECTORIES)
-        self.velocity_source = _choice(name, "velocity_source", self.param("velocity_source"),
-                                       VELOCITY_SOURCES)
-        self.friction_ff = _choice(name, "friction_feedforward",
-                                   self.param("friction_feedforward"), FRICTION_FEEDFORWARD)
-        model_friction = _choice(name, "model_friction", self.param("model_friction"), MODELS)
-        self.Ts = self.real("sample_time")
-        if not self.Ts > 0:
-            raise FmuError(f"{name}: sample_time must be > 0 s, got {self.Ts}")
-        if self.real("T_motion") <= 0:
-            raise FmuError(f"{name}: T_motion must be > 0 s, got {self.real('T_motion')}")
-        mass = self.real("model_payload_mass")
-        if mass < 0:
-            raise FmuError(f"{name}: model_payload_mass must be >= 0 kg, got {mass}")
-        if mass > 0:
-            robot = robot.with_payload(mass)
-        self.n = robot.gear_ratio.copy()
-        self.gains = Gains(self.view("kp"), self.view("kd"))
-        friction = Friction(model_friction, self.view("model_T_brk").copy(),
-                            self.view("model_w_brk").copy(), self.view("model_T_C").copy(),
-                            self.view("model_f_v").copy())
-        if np.any(friction.w_brk <= 0) or np.any(friction.T_C < 0) or np.any(friction.f_v < 0):
-            raise FmuError(f"{name}: model friction needs model_w_brk > 0, model_T_C >= 0 and "
-                           "model_f_v >= 0")
-        self.model = ControllerModel(robot, armature=bool(self.param("model_armature")),
-                                     friction_model=model_friction, friction=friction)
-        bits = int(self.param("encoder_bits"))
-        if not 0 <= bits <= 48:
-            raise FmuError(f"{name}: encoder_bits must be in 0..48, got {bits}")
-        self.encoder = Encoder(self.n, bits)
-        self.reference = self._make_reference(robot)
-        kernel = self.resources / KERNEL
-        self.kernel = Kernel(kernel, self) if kernel.exists() else None
-        if self.kernel:
-            self.kernel.start()  # its own DifferenceVelocity, from q_meas now
-            self._sample = self._sample_compiled
-        else:
-            q_enc = self.encoder.joint_angle(self.view("q_meas"))
-            self.velocity = DifferenceVelocity(q_enc, self.Ts)
-        self.next_sample = t
-        self._sample(t)
-
-    def _make_reference(self, robot):
-        theta0, thetar = self.view("theta0").copy(), self.view("thetar").copy()
-        T = self.real("T_motion")
-        if self.trajectory == "joint":
-            return lambda t: eq23_profile(t, theta0, thetar, T)
-        if self.trajectory == "hold":
-            zero = np.zeros(N)
-            return lambda t: (theta0, zero, zero)
-        if self.trajectory == "fourier":
-            return self._fourier_series(theta0)
-        circle = Circle(self.view("circle_center").copy(), self.real("circle_radius"),
-                        self.view("circle_zyz").copy(), T)
-        branch = self.param("ik_branch")
-        branch = tuple(s.strip() for s in branch.split(",")) if branch else None
-        reference = CircleJointReference(robot, circle, q_seed=self.view("q_meas").copy(),
-                                         branch=branch)
-        try:
-            reference(0.0)
-        except ValueError as exc:
-            raise FmuError(f"{self.instance_name}: {exc}") from None
-        return reference
-
-    def _fourier_series(self, theta0: np.ndarray) -> FourierSeries:
-        """The excitation series of the parameters, written so that it starts at rest at theta0
-        (cosim.excitation: the first harmonic is the one the coefficients' sums fix)."""
-        f = self.real("fourier_frequency")
-        if not f > 0:
-            raise FmuError(f"{self.instance_name}: fourier_frequency must be > 0 Hz, got {f}")
-        a = self.view("fourier_a").reshape(N, HARMONICS).copy()
-        b = self.view("fourier_b").reshape(N, HARMONICS).copy()
-        l = np.arange(1, HARMONICS + 1)
-        for name, residue in (("fourier_a", a.sum(axis=1)), ("fourier_b", (l * b).sum(axis=1))):
-            bad = np.flatnonzero(np.abs(residue) > 1e-9)
-            if bad.size:
-                raise FmuError(f"{self.instance_name}: {name} of joint {bad[0] + 1} does not "
-                               f"start at rest (sum {'' if name == 'fourier_a' else 'l * '}"
-                               f"{name[-1]}_l = {residue[bad[0]]:.3g}, expected 0)")
-        return FourierSeries(2.0 * np.pi * f, theta0, a, b)
-
-    def _sample_compiled(self, t: float) -> None:
-        """:meth:`_sample` in one call of the compiled kernel (the circle's IK stays here)."""
-        if self.trajectory in ("circle", "fourier"):
-            try:
-                self.view("q_ref")[:], self.view("qd_ref")[:], self.view("qdd_ref")[:] = \
-                    self.reference(t)
-            except ValueError as exc:
-                raise FmuError(f"{self.instance_name}: {exc}") from None
-        self.kernel.sample(t)
-        self.next_sample = t + self.Ts
-
-    def _sample(self, t: float) -> None:
-        """One controller period starting at t: read the inputs, compute, hold the outputs."""
-        q = self.encoder.joint_angle(self.view("q_meas"))
-        qd_diff = self.velocity.update(q)
-        qd = self.view("qd_meas").copy() if self.velocity_source == "measured" else qd_diff
-        try:
-            q_d, qd_d, qdd_d = self.reference(t)
-        except ValueError as exc:
-            raise FmuError(f"{self.instance_name}: {exc}") from None
-        tau = self._law(t, q, qd, q_d, qd_d, qdd_d)
-        self.view("tau_ref")[:] = tau
-        self.view("tau_m_ref")[:] = tau / self.n  # Eq. 34's diag(1/n)
-        self.view("q_ref")[:] = q_d
-        self.view("qd_ref")[:] = qd_d
-        self.view("qdd_ref")[:] = qdd_d
-        self.view("err")[:] = q_d - q
-        self.view("qd_est")[:] = qd
-        self.next_sample = t + self.Ts
-
-    def _law(self, t, q, qd, q_d, qd_d, qdd_d) -> np.ndarray:
-        gains = self.gains  # views: tunable gains take effect at the next sample
-        if self.mode == "open_loop_torque":
-            return eq22_torque(t, self.real("tau_amplitude"), self.real("tau_period"))
-        if self.mode == "id_feedforward":
-            return id_feedforward(self.model, q_d, qd_d, qdd_d,
-                                  friction=self.friction_ff != "none")
-        if self.mode == "pd_gravity":
-            return pd_gravity(self.model, gains, q, qd, q_d, qd_d)
-        speed = {"none": None, "measured": qd, "reference": qd_d}[self.friction_ff]
-        return computed_torque(self.model, gains, q, qd, q_d, qd_d, qdd_d, speed)
-
-    def native_step(self):
-        """The compiled do_step for the front end (fmu_sources/slave.py), or None: without the
-        kernel, and for the circle and the Fourier series, whose references are computed here
-        at each sample (the circle's closed-form IK; cosim.excitation.FourierSeries)."""
-        if not self.kernel or self.trajectory in ("circle", "fourier"):
-            return None
-        return (*self.kernel.native_step(self.next_sample), self.kernel)
-
-    def do_step(self, t: float, h: float) -> None:
-        # samples fall at t0 + k*Ts; a step may cover several (or none) of them
-        end = t + h
-        tolerance = 1e-9 * self.Ts
-        while self.next_sample < end - tolerance:
-            if self.next_sample < t - tolerance:  # a master stepping past samples: catch up
-                self.next_sample = t
-            self._sample(self.next_sample)
-
-
 def unit_spec() -> UnitSpec:
     return UnitSpec(
-        name="controller", table=TABLE, slave="fmu_sources.controller:ControllerSlave",
+        name="controller", table=TABLE, c_sources=SOURCES,
         description="discrete joint controller: computed torque (Eq. 34), inverse-dynamics "
-                    "feed-forward, PD+gravity or the Eq. 22 open-loop torques; Eq. 23 or "
-                    "circle references; encoder quantisation and differenced speed",
-        default_step=1e-3, capabilities=Capabilities(can_handle_variable_step=True),
-        resource_files={"robot.yaml": default_robot_file()},
-        resource_libraries={KERNEL: (KERNEL_SOURCE,)})
+                    "feed-forward, PD+gravity or the Eq. 22 open-loop torques; Eq. 23, circle "
+                    "or Fourier references; encoder quantisation and differenced speed",
+        default_step=1e-3,
+        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True))
