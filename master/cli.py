@@ -285,6 +285,7 @@ def _validate(args, app: Application) -> int:
         return EXIT_USAGE
     system, problems = build_system(scenario, app.fmu_search(), strict=args.strict)
     problems += app.check(scenario) if app.check is not None else []
+    problems = list(dict.fromkeys(problems))  # the application's and the master's may meet
     for note in system.notes if system is not None else []:
         print(f"note: {note}", file=sys.stderr)
     if problems:

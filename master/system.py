@@ -484,10 +484,10 @@ def build_system(scenario: Scenario, fmu_search: list[Path], strict: bool = Fals
 
 def require_system(scenario: Scenario, fmu_search: list[Path], problems=()) -> System:
     """The system of a scenario, or ScenarioError with its problems and ``problems`` (those the
-    caller found, e.g. of the output file) all at once."""
+    caller found, e.g. of the output file) all at once, each once."""
     system, found = build_system(scenario, fmu_search)
     if found or problems:
-        raise ScenarioError([*problems, *found])
+        raise ScenarioError(list(dict.fromkeys([*problems, *found])))
     return system
 
 

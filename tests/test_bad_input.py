@@ -135,8 +135,10 @@ def test_a_robot_file_named_by_a_parameter_is_checked_before_the_run(tmp_path, c
                       f"controller.robot_file={tmp_path / 'missing.yaml'}",
                       *(["-o", str(tmp_path / "r.mcap")] if command == "run" else []))
     assert code == EXIT_USAGE
-    assert (f"paper_ctc_twin.yaml:12: units.controller.parameters.robot_file: "
-            f"{tmp_path / 'missing.yaml'}: cannot read robot file") in err
+    missing = (f"paper_ctc_twin.yaml:12: units.controller.parameters.robot_file: "
+               f"{tmp_path / 'missing.yaml'}: cannot read robot file")
+    # once: the twin's robot-file check and the controller's robot parameters both see it
+    assert err.count(missing) == 1, err
     assert "units.mechanics.parameters.robot_file: invalid robot file" in err
     assert f"{tmp_path / 'robot.yaml'}: dh: missing key" in err
     assert not (tmp_path / "r.mcap").exists()
