@@ -4,7 +4,8 @@
 
 One section per unit of :func:`fmu_sources.build.project_units`, with one table row per
 variable, or per array (``q[1..6]``) when its elements share causality, variability, type,
-unit and description. tests/test_docs.py fails when the file is out of date.
+unit, range and description; an Enumeration's start is its item's name and its range its
+items. tests/test_docs.py fails when the file is out of date.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from fmu_sources.build import project_units
 from fmu_sources.variables import Var
 
 COMMAND = "python -m fmu_sources.units_doc docs/units.md"
-COLUMNS = ("name", "causality", "variability", "type", "unit", "start", "description")
+COLUMNS = ("name", "causality", "variability", "type", "unit", "range", "start",
+           "description")
 
 _ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 
@@ -32,6 +34,7 @@ class Row:
     variability: str
     type: str
     unit: str
+    range: str
     start: str
     description: str
 
@@ -45,6 +48,8 @@ def _element_description(v: Var, index: int) -> str:
 def _format_start(v: Var) -> str:
     if v.start is None or v.initial == "calculated":
         return ""
+    if v.type == "Enumeration":
+        return f'"{v.item(v.start)}"'
     if isinstance(v.start, bool):
         return "true" if v.start else "false"
     if isinstance(v.start, str):
@@ -52,14 +57,28 @@ def _format_start(v: Var) -> str:
     return f"{v.start:g}"
 
 
+def _format_range(v: Var) -> str:
+    """min..max (or one of them), an Enumeration's items; "" for none."""
+    if v.type == "Enumeration":
+        return ", ".join(f"`{item}`" for item in v.items)
+    if v.min is None and v.max is None:
+        return ""
+    if v.max is None:
+        return f">= {v.min:g}"
+    if v.min is None:
+        return f"<= {v.max:g}"
+    return f"{v.min:g}..{v.max:g}"
+
+
 def _scalar_row(v: Var) -> Row:
-    return Row(v.name, v.causality, v.variability, v.type, v.unit or "", _format_start(v),
-               v.description)
+    return Row(v.name, v.causality, v.variability, v.type, v.unit or "", _format_range(v),
+               _format_start(v), v.description)
 
 
 def _array_key(v: Var, index: int) -> tuple:
     """What the elements of one array row must share."""
-    return v.causality, v.variability, v.type, v.unit or "", _element_description(v, index)
+    return (v.causality, v.variability, v.type, v.unit or "", _format_range(v),
+            _element_description(v, index))
 
 
 def rows(variables: tuple[Var, ...]) -> list[Row]:
@@ -83,9 +102,9 @@ def rows(variables: tuple[Var, ...]) -> list[Row]:
             continue
         starts = [_format_start(m) for m in members]
         start = starts[0] if len(set(starts)) == 1 else "[" + ", ".join(starts) + "]"
-        causality, variability, type_, unit, description = _array_key(first, 1)
+        causality, variability, type_, unit, range_, description = _array_key(first, 1)
         out.append(Row(f"{match['base']}[1..{len(members)}]", causality, variability, type_,
-                       unit, start, description))
+                       unit, range_, start, description))
     return out
 
 
@@ -97,7 +116,7 @@ def _table(table_rows: list[Row]) -> list[str]:
     lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     for r in table_rows:
         cells = [f"`{r.name}`", r.causality, r.variability, r.type,
-                 f"`{r.unit}`" if r.unit else "", f"`{r.start}`" if r.start else "",
+                 f"`{r.unit}`" if r.unit else "", r.range, f"`{r.start}`" if r.start else "",
                  r.description]
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return lines
@@ -114,7 +133,9 @@ def render() -> str:
              "(the same table the modelDescription.xml and the C headers are generated from).",
              "Arrays are written `name[1..n]`; in the FMU they are the scalars `name[1]` ..",
              "`name[n]`. Starts are shown to 6 significant digits; an empty start is a value",
-             "the unit calculates. How the units are coupled: [architecture.md](architecture.md).",
+             "the unit calculates. A range is the variable's FMI min..max (a value set outside",
+             "it is refused), or an Enumeration's items (a scenario gives an item by name).",
+             "How the units are coupled: [architecture.md](architecture.md).",
              ""]
     lines += [f"- [{spec.name}](#{spec.name})" for spec in specs]
     for spec in specs:
