@@ -14,7 +14,7 @@ import pytest
 from fmpy import extract, read_model_description
 
 from fmu_helpers import Driven
-from fmu_sources import drives, drivetrain, mechanics
+from fmu_sources import controller, drives, drivetrain, mechanics
 from fmu_sources.build import build_fmu, fmi_headers
 from support.toolchain import c_compiler
 
@@ -35,23 +35,29 @@ def _libpython() -> str:
 
 
 def _run_cmaster(exe, fmu: Path, steps: int, h: float, outputs: list[str], reals: dict,
-                 strings: dict = None) -> np.ndarray:
+                 strings: dict = None, python: bool = True) -> np.ndarray:
+    """The C master's output table; ``python=False``: without libpython, in an empty
+    environment and an empty working folder (a host that has no Python)."""
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzipped = tempfile.mkdtemp(prefix="cmaster_")
+    empty = tempfile.mkdtemp(prefix="cmaster_cwd_")
     try:
         extract(str(fmu), unzipped)
         args = [str(exe), unzipped, md.coSimulation.modelIdentifier, md.guid, str(steps),
-                repr(h), ",".join(str(vr[n]) for n in outputs), "--libpython", _libpython()]
+                repr(h), ",".join(str(vr[n]) for n in outputs),
+                *(["--libpython", _libpython()] if python else [])]
         for name, value in reals.items():
             args += ["--real", f"{vr[name]}={value!r}"]
         for name, value in (strings or {}).items():
             args += ["--string", f"{vr[name]}={value}"]
-        result = subprocess.run(args, capture_output=True, text=True, timeout=120)
+        result = subprocess.run(args, capture_output=True, text=True, timeout=120,
+                                **({} if python else {"env": {}, "cwd": empty}))
         assert result.returncode == 0, result.stderr
         return np.loadtxt(result.stdout.splitlines(), ndmin=2)
     finally:
         shutil.rmtree(unzipped, ignore_errors=True)
+        shutil.rmtree(empty, ignore_errors=True)
 
 
 def test_mechanics_in_a_c_master_matches_fmpy(cmaster, tmp_path):
@@ -96,3 +102,23 @@ def test_c_drives_in_a_c_master_match_fmpy(cmaster, tmp_path):
     unit.close()
     assert np.array_equal(table[:, 1:], np.array(rows))
     assert table[-1, 1] > 0.5  # the current rose towards tau / k_t
+
+
+def test_the_controller_runs_in_a_c_master_without_python(cmaster, tmp_path):
+    """controller.fmu in the C master with no libpython, an empty environment and an empty
+    working folder (what a host without our Python has): computed torque on the Eq. 23 motion
+    with a measured angle held, the same numbers as through fmpy, bit for bit."""
+    fmu = build_fmu(controller.unit_spec(), tmp_path)
+    inputs = {f"q_meas[{i}]": 0.01 * i for i in range(1, 7)}
+    inputs["kp[3]"] = 150.0
+    outputs = ["tau_m_ref[1]", "tau_ref[3]", "q_ref[2]", "err[6]", "qd_est[4]"]
+    table = _run_cmaster(cmaster, fmu, 300, 1e-3, outputs, inputs, python=False)
+    unit = Driven(fmu, parameters={"kp[3]": 150.0},
+                  inputs={k: v for k, v in inputs.items() if k.startswith("q_meas")})
+    rows = []
+    for _ in range(300):
+        unit.step(1e-3)
+        rows.append([unit.get(n) for n in outputs])
+    unit.close()
+    assert np.array_equal(table[:, 1:], np.array(rows))
+    assert np.ptp(table[:, 3]) > 0.01  # rad: q_ref[2] moved, the Eq. 23 reference ran
