@@ -44,7 +44,8 @@ class UnitSpec:
     # a user's unit file (fmu_sources/user_unit.py): packaged as resources/unit.py, and then
     # ``slave`` is the name of its Unit class
     slave_source: Path | None = None
-    # paths relative to fmu_sources/ of a C unit's own sources (the build adds its front end)
+    # a C unit's own sources, relative to fmu_sources/ or absolute (the controller compiles
+    # cosim/native/kinematics.c); the build adds its front end
     c_sources: tuple[str, ...] = ()
     default_step: float | None = None
     capabilities: Capabilities = Capabilities()

@@ -89,12 +89,13 @@ def _schedule(steps: int, h: float = TS, t0: float = 0.0) -> list[tuple[float, f
 
 
 def _run_both(unzipped, parameters: dict, schedule=None, retune_at: int | None = None,
-              t0: float = 0.0) -> tuple[dict, dict]:
+              t0: float = 0.0, start=None) -> tuple[dict, dict]:
     """The native FMU and the reference on the same inputs (the plant of the reference's
-    outputs) over the steps (t, h) of ``schedule``; per output the histories (steps, 6)."""
+    outputs, from ``start``, by default on the reference) over the steps (t, h) of
+    ``schedule``; per output the histories (steps, 6)."""
     params = {"T_motion": T_MOTION, "sample_time": TS, **parameters}
     schedule = schedule or _schedule(STEPS, t0=t0)
-    start = _start(params)
+    start = _start(params) if start is None else start
     python, native = _reference(params, start, t0), _native(unzipped, params, start, t0)
     histories = {"native": {b: [] for b in OUTPUTS}, "python": {b: [] for b in OUTPUTS}}
     for k, (t, h) in enumerate(schedule):
@@ -202,18 +203,22 @@ def _excitation() -> dict:
     ids=["hold", "circle-nearest", "circle-front,up,noflip", "circle-front,up,flip", "fourier"])
 def test_references(unzipped, trajectory, extra):
     """theta0 held, the circle through the closed-form IK (nearest the last sample, or on a
-    fixed branch: the flip branch starts 6.2 rad from the other on the wrist), and the Fourier
-    series (at 20 ms samples: 6 s of its 10 s period); each moves the arm by 0.1 rad or more."""
+    fixed branch, the arm starting on the nearest one: the flip branch is 6.2 rad away on the
+    wrist), and the Fourier series (at 20 ms samples: 6 s of its 10 s period); each moves the
+    arm by 0.1 rad or more."""
     parameters = {"mode": "computed_torque", "trajectory": trajectory, "encoder_bits": 20,
                   **extra}
-    schedule = None
+    schedule = start = None
     if trajectory == "circle":
         parameters["T_motion"] = 0.5
+        start = _start({**parameters, "ik_branch": "nearest"})
     if trajectory == "fourier":
         parameters["sample_time"] = 0.02
         schedule = _schedule(STEPS, 0.02)
-    native, python = _run_both(unzipped, parameters, schedule=schedule)
+    native, python = _run_both(unzipped, parameters, schedule=schedule, start=start)
     _assert_same(native, python, exact=REFERENCE_OUTPUTS if trajectory == "hold" else ())
+    if extra.get("ik_branch") == "front,up,flip":  # the wrist turned over to the branch
+        assert np.abs(python["q_ref"][0] - start).max() > 3.0
     moved = np.ptp(python["q_ref"], axis=0).max()  # rad
     assert moved == 0.0 if trajectory == "hold" else moved > 0.1
 
