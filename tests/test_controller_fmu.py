@@ -224,11 +224,12 @@ def test_references(unzipped, trajectory, extra):
 
 
 def test_the_sample_timing_follows_the_reference(unzipped):
-    """Steps of 5 ms (five samples each), 0.4 ms (a sample every 2-3 steps), 1 ms steps from
-    between two samples, a 7 ms step, from a start time that is no multiple of Ts: the same
-    samples at the same instants t0 + k Ts, bit for bit in the references."""
+    """Steps of 5 ms (five samples each), 0.4 ms (a sample every 2-3 steps), 0.63 ms (samples
+    0.04 ms before a step's end: in that step), 1 ms steps from between two samples, a 7 ms
+    step, from a start time that is no multiple of Ts: the same samples at the same instants
+    t0 + k Ts, bit for bit in the references."""
     t0 = 0.0131
-    times = [(5e-3, 8), (4e-4, 20), (1e-3, 5), (7e-3, 1), (1e-3, 3)]
+    times = [(5e-3, 8), (4e-4, 20), (6.3e-4, 40), (1e-3, 5), (7e-3, 1), (1e-3, 3)]
     schedule, t = [], t0
     for h, n in times:
         for _ in range(n):
