@@ -124,8 +124,11 @@ def compile_pinocchio_library(sources: list[Path], output: Path,
 # ---- the C++ units' objects: Pinocchio header-only, nothing to load at run time ----------------
 
 # an FMU's C++ code is compiled against Pinocchio's headers alone (its templates instantiated
-# in the unit's own binary, hidden), so the FMU needs no libpinocchio, boost or Eigen library
-UNIT_CXX_FLAGS = ("-c", "-fPIC", "-O2", "-std=c++20", "-DNDEBUG", "-g0", "-Wall",
+# in the unit's own binary, hidden), so the FMU needs no libpinocchio, boost or Eigen library;
+# -O3: at -O2 Pinocchio's small Eigen operations stay calls (the controller's RNEA: 7400
+# instructions a call instead of 5900, slower than the prebuilt library the kernels call); no
+# -ffast-math, so the same bits either way
+UNIT_CXX_FLAGS = ("-c", "-fPIC", "-O3", "-std=c++20", "-DNDEBUG", "-g0", "-Wall",
                   "-fvisibility=hidden", *PORTABLE_CXX_FLAGS)
 HEADER_ONLY_DEFINES = tuple(d for d in DEFINES if d != "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION")
 
