@@ -137,6 +137,9 @@ LIBRARY_MAGIC = {".so": (b"\x7fELF",), ".dylib": (b"\xcf\xfa\xed\xfe", b"\xca\xf
                  ".dll": (b"MZ",)}
 
 
+_CHECKED_BINARIES: dict[tuple[str, int, int], str | None] = {}  # (name, CRC-32, size) -> problem
+
+
 def _binary_problem(name: str, data: bytes) -> str | None:
     """Why the FMU's binary ``name`` (its bytes ``data``) is not a loadable FMI 2.0 library
     for this platform: not a shared library of this platform's format, or a function the
@@ -229,7 +232,11 @@ class FmuDescription:
                                     if n.startswith("binaries/") and n.count("/") >= 2})
                 return (f"no binary for this platform ({binary}); it has "
                         f"{', '.join(platforms) or 'no binaries'}")
-            return _binary_problem(binary, archive.read(binary))
+            info = archive.getinfo(binary)
+            key = (binary, info.CRC, info.file_size)  # the same bytes, the same answer
+            if key not in _CHECKED_BINARIES:  # (a native unit's binary is megabytes)
+                _CHECKED_BINARIES[key] = _binary_problem(binary, archive.read(binary))
+            return _CHECKED_BINARIES[key]
 
     def of_causality(self, causality: str, type_: str | None = "Real") -> list[Variable]:
         return [v for v in self.variables.values()

@@ -5,6 +5,7 @@ YAML, times the integer-nanosecond grid cannot hold."""
 from __future__ import annotations
 
 import re
+import shutil
 import time
 import zipfile
 
@@ -142,3 +143,21 @@ def test_a_robot_file_named_by_a_parameter_is_checked_before_the_run(tmp_path, c
     assert "units.mechanics.parameters.robot_file: invalid robot file" in err
     assert f"{tmp_path / 'robot.yaml'}: dh: missing key" in err
     assert not (tmp_path / "r.mcap").exists()
+
+
+def test_a_binary_replaced_in_place_is_checked_again(tmp_path):
+    """The master checks an FMU's binary once per content (a native unit's is megabytes to
+    read): the same file with other bytes in its binary is checked again."""
+    from master.fmu import FmuDescription
+
+    build_stale_fmus()
+    good = locations.fmu_dir() / "drivetrain.fmu"
+    path = shutil.copy(good, tmp_path / "unit.fmu")
+    assert FmuDescription(path, runnable=False).archive_problem() is None
+    with zipfile.ZipFile(good) as src, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            dst.writestr(name, data.replace(b"fmi2DoStep", b"fmi2DoStop")
+                         if name.startswith("binaries/") else data)
+    problem = FmuDescription(path, runnable=False).archive_problem()
+    assert problem is not None and "does not export fmi2DoStep" in problem, problem
