@@ -410,6 +410,10 @@ def test_a_scenario_robot_file_is_the_controllers_model(fmu_path, unzipped, tmp_
         f"name: robot_file\nstop_time: 0.01\nunits:\n  controller:\n    fmu: {fmu_path}\n"
         f"    step: 1.0e-3\n    parameters: {{robot_file: {robot_file}, encoder_bits: 0,\n"
         f"                 velocity_source: measured, model_friction: none}}\n")
+    import cosim.app
+    from fmu_sources.robot_parameters import ROBOT_FILE
+
+    assert cosim.app.ROBOT_FILE == ROBOT_FILE  # the name the application registers
     system, problems = build_system(load_scenario(scenario_file), [fmu_path.parent])
     assert not problems, problems
     given = system.parameters["controller"]
