@@ -16,7 +16,10 @@ TINY = {
     "bench_drives.py": ["--duration", "0.002", "--repeats", "1"],
     "bench_drivetrain.py": ["--steps", "5", "--repeats", "1"],
     "bench_dynamics.py": ["--calls", "5", "--repeats", "1"],
-    "bench_identify.py": ["--repeats", "1", "--stop-time", "2.0"],
+    # 4 s: over 2 s or 3 s of twin_excitation two links' consistent inertials land on the
+    # boundary of consistency (a pseudo-inertia eigenvalue of +-1e-17, its sign a rounding's);
+    # from 4 s every link's is 5e-5 or more
+    "bench_identify.py": ["--repeats", "1", "--stop-time", "4.0"],
     "bench_kinematics.py": ["--repeat", "1", "--samples", "5", "--circle-samples", "11"],
     "bench_peers.py": ["--repeats", "1", "--stop-time", "0.01", "--engines", "twin,twin-loop"],
     "bench_pmsm.py": ["--duration", "0.002", "--repeats", "1"],
