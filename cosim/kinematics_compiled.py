@@ -29,8 +29,7 @@ import numpy as np
 
 from cosim import kinematics as ref
 from cosim.robot import N_JOINTS, Robot
-from support.toolchain import (C_FLAGS, SHARED_SUFFIX, c_compiler, cached, compiler_version,
-                               content_key, run_compiler)
+from support.toolchain import C_FLAGS, SHARED_SUFFIX, artifact, c_compiler, run_compiler
 
 SOURCE = Path(__file__).with_name("native") / "kinematics.c"
 HEADER = SOURCE.with_name("spd_solve.h")  # included by it
@@ -54,12 +53,12 @@ def _command(output: Path) -> list[str]:
 
 
 def build_library() -> Path:
-    """The compiled kinematics (built once into the cache, keyed by source and compiler)."""
-    command = _command(Path("out"))
-    key = content_key([*command[1:], sys.platform, compiler_version(command[0])],
-                      [SOURCE, HEADER])
-    return cached(f"cosim_kinematics_{key[:24]}{SHARED_SUFFIX}",
-                  lambda partial: run_compiler(_command(partial), [SOURCE]), subdir="kinematics")
+    """The compiled kinematics (prebuilt in a wheel, else built once into the cache, keyed by
+    source and compiler)."""
+    return artifact("cosim_kinematics", SHARED_SUFFIX, [*C_FLAGS, SOURCE.name, "-lm",
+                                                         sys.platform],
+                    [SOURCE, HEADER], lambda partial: run_compiler(_command(partial), [SOURCE]),
+                    c_compiler, subdir="kinematics")
 
 
 @lru_cache(maxsize=1)

@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from support.toolchain import (SHARED_SUFFIX, ToolchainError, c_compiler, cached,
-                               compiler_version, content_key, run_compiler)
+from support.toolchain import SHARED_SUFFIX, ToolchainError, artifact, c_compiler, run_compiler
+
+
 
 SOURCE = Path(__file__).with_name("_stepper.c")
 RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE = 0, 1, 2
@@ -74,22 +75,24 @@ class StepperBuildError(ToolchainError):
     """The C stepping loop could not be compiled (no compiler, or it failed)."""
 
 
+STEPPER_FLAGS = ("-O2", "-std=c11", "-D_POSIX_C_SOURCE=199309L", "-shared", "-fPIC")
+
+
 def _command(output: Path) -> list[str]:
-    return [c_compiler(), "-O2", "-std=c11", "-D_POSIX_C_SOURCE=199309L", "-shared", "-fPIC",
-            str(SOURCE), "-o", str(output), "-lm"]
+    return [c_compiler(), *STEPPER_FLAGS, str(SOURCE), "-o", str(output), "-lm"]
 
 
 def build_library() -> Path:
-    """The compiled stepping loop, built on first use into the user's cache (keyed by the
-    source, the command and the compiler, so an edited _stepper.c is rebuilt)."""
+    """The compiled stepping loop: prebuilt in a wheel, else built on first use into the user's
+    cache (keyed by the source, the command and the compiler, so an edited _stepper.c is
+    rebuilt)."""
     if not SOURCE.is_file():
         raise StepperBuildError(f"{SOURCE} is missing (an install without the package's C "
                                 "source)")
     try:
-        command = _command(Path("out"))
-        key = content_key([*command[1:], sys.platform, compiler_version(command[0])], [SOURCE])
-        return cached(f"cosim_stepper_{key[:16]}{SHARED_SUFFIX}",
-                      lambda partial: run_compiler(_command(partial), [SOURCE]))
+        return artifact("cosim_stepper", SHARED_SUFFIX, [*STEPPER_FLAGS, SOURCE.name, "-lm",
+                                                          sys.platform], [SOURCE],
+                        lambda partial: run_compiler(_command(partial), [SOURCE]), c_compiler)
     except ToolchainError as exc:
         raise StepperBuildError(f"the compiled stepping loop: {exc}") from None
 

@@ -26,6 +26,11 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 CACHE_ENV = "ROBOT_COSIM_CACHE"
+# Compiled code that a binary wheel carries (support/prebuilt/<subdir>/, absent in a checkout):
+# found by the key of its sources alone, so an installed wheel needs no compiler; an artifact
+# built while $ROBOT_COSIM_PREBUILT_OUT is set is also copied there (the wheel's build).
+PREBUILT_DIR = Path(__file__).resolve().parent / "prebuilt"
+PREBUILT_OUT_ENV = "ROBOT_COSIM_PREBUILT_OUT"
 SHARED_SUFFIX = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" \
     else ".so"
 C_FLAGS = ("-shared", "-fPIC", "-O2", "-std=c11", "-Wall", "-Wno-unused-function")
@@ -185,3 +190,26 @@ def cached(name: str, build: Callable[[Path], None], subdir: str = "") -> Path:
         return target
     raise ToolchainError(f"no writable folder for compiled code ({last_error}); set "
                          f"{CACHE_ENV} to a writable directory")
+
+
+def artifact(stem: str, suffix: str, parts: Iterable[str], files: Iterable[Path],
+             build: Callable[[Path], None], compiler: Callable[[], str] | None,
+             subdir: str = "") -> Path:
+    """A compiled (or generated) file: the prebuilt one a wheel carries when the sources are the
+    same (``parts``: the flags and versions that shape it - no compiler, no folder; ``files``:
+    what it is made from) - no compiler needed then -, else the cache entry keyed also by the
+    version of ``compiler()``, made by ``build(partial_path)`` when missing (see the module
+    docstring)."""
+    files = list(files)
+    source_key = content_key(parts, files)[:24]
+    prebuilt = PREBUILT_DIR / subdir / f"{stem}_{source_key}{suffix}"
+    if prebuilt.is_file():
+        return prebuilt
+    version = compiler_version(compiler()) if compiler else ""
+    path = cached(f"{stem}_{content_key([source_key, version], [])[:24]}{suffix}", build, subdir)
+    out = os.environ.get(PREBUILT_OUT_ENV)
+    if out:
+        target = Path(out) / subdir / prebuilt.name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(path, target)
+    return path

@@ -22,7 +22,6 @@ modules: ``parameters(robot, armature, payload)`` -> handle, then ``forward_dyna
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import sys
 from dataclasses import dataclass
 from functools import lru_cache
@@ -31,14 +30,14 @@ from pathlib import Path
 import numpy as np
 
 from cosim.robot import N_JOINTS, Robot
-from support.toolchain import (C_FLAGS, SHARED_SUFFIX, c_compiler, cached, compiler_version,
-                               content_key, run_compiler)
+from support.toolchain import C_FLAGS, SHARED_SUFFIX, artifact, c_compiler, run_compiler
 
 NATIVE = Path(__file__).with_name("native")
 SHARED_NATIVE = Path(__file__).parents[1] / "native"  # spd_solve.h, shared with the kinematics
 SOURCES = (NATIVE / "newton_euler.c", NATIVE / "integrate.c")
 HEADERS = (NATIVE / "dynamics.h", SHARED_NATIVE / "spd_solve.h")
 GENERATOR = Path(__file__).with_name("lagrange_symbolic.py")
+DYNAMICS_FLAGS = (*C_FLAGS, "-O3")
 _METHOD_CODE = {"newton_euler": 0, "lagrange": 1}
 _D = ctypes.c_double
 _P = ctypes.c_void_p
@@ -61,34 +60,33 @@ def _robot_numbers(robot: Robot, payload: bool) -> str:
 
 
 def generated_lagrange_source(robot: Robot, payload: bool = True) -> Path:
-    """The C file of the Euler-Lagrange closed form for ``robot`` (generated once, cached)."""
+    """The C file of the Euler-Lagrange closed form for ``robot`` (generated once, cached;
+    prebuilt in a wheel for the packaged robot)."""
     import sympy
-
-    key = hashlib.sha256(GENERATOR.read_bytes() + sympy.__version__.encode() +
-                         _robot_numbers(robot, payload).encode()).hexdigest()
 
     def generate(partial: Path) -> None:
         from cosim.dynamics.lagrange_symbolic import c_source
 
         partial.write_text(c_source(robot, payload))
 
-    return cached(f"el_{key[:24]}.c", generate, subdir="dynamics")
+    return artifact("el", ".c", [sympy.__version__, _robot_numbers(robot, payload)],
+                    [GENERATOR], generate, None, subdir="dynamics")
 
 
 def _command(sources, output: Path) -> list[str]:
-    return [c_compiler(), *C_FLAGS, "-O3", f"-I{NATIVE}", f"-I{SHARED_NATIVE}", *map(str, sources),
-            "-o", str(output), "-lm"]
+    return [c_compiler(), *DYNAMICS_FLAGS, f"-I{NATIVE}", f"-I{SHARED_NATIVE}",
+            *map(str, sources), "-o", str(output), "-lm"]
 
 
 def build_library(robot: Robot, payload: bool = True) -> Path:
-    """The shared library of both methods for ``robot`` (compiled once, cached)."""
+    """The shared library of both methods for ``robot`` (compiled once, cached; prebuilt in a
+    wheel for the packaged robot)."""
     sources = [*SOURCES, generated_lagrange_source(robot, payload)]
-    command = _command(sources, Path("out"))
-    key = content_key([*command[1:], sys.platform, compiler_version(command[0])],
-                      [*sources, *HEADERS])
-    return cached(f"cosim_dynamics_{key[:24]}{SHARED_SUFFIX}",
-                  lambda partial: run_compiler(_command(sources, partial), sources),
-                  subdir="dynamics")
+    return artifact("cosim_dynamics", SHARED_SUFFIX,
+                    [*DYNAMICS_FLAGS, *(s.name for s in sources), "-lm", sys.platform],
+                    [*sources, *HEADERS],
+                    lambda partial: run_compiler(_command(sources, partial), sources),
+                    c_compiler, subdir="dynamics")
 
 
 @lru_cache(maxsize=16)

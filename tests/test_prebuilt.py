@@ -1,0 +1,49 @@
+"""Compiled code a wheel carries is found by its sources alone: with it in support/prebuilt/ no
+compiler is asked for (a failing one is set), without it the same call compiles (and fails)."""
+
+from __future__ import annotations
+
+import stat
+
+import pytest
+
+import support.toolchain as toolchain
+from cosim import kinematics_compiled
+from master import stepper
+
+
+@pytest.fixture
+def failing_compiler(tmp_path, monkeypatch):
+    """CC and CXX that fail loudly, and an empty cache: any compile fails."""
+    program = tmp_path / "no-compiler"
+    program.write_text("#!/bin/sh\necho 'a compiler was called' >&2\nexit 1\n")
+    program.chmod(program.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("CC", str(program))
+    monkeypatch.setenv("CXX", str(program))
+    monkeypatch.setenv(toolchain.CACHE_ENV, str(tmp_path / "empty_cache"))
+    toolchain.compiler_version.cache_clear()
+    yield
+    toolchain.compiler_version.cache_clear()
+
+
+@pytest.mark.parametrize("build", [kinematics_compiled.build_library, stepper.build_library],
+                         ids=["kinematics", "stepper"])
+def test_a_prebuilt_library_needs_no_compiler(build, tmp_path, monkeypatch, failing_compiler):
+    prebuilt = tmp_path / "prebuilt"
+    with monkeypatch.context() as build_env:  # the wheel's build: a real compiler, copied out
+        build_env.delenv("CC")
+        build_env.delenv("CXX")
+        build_env.setenv(toolchain.PREBUILT_OUT_ENV, str(prebuilt))
+        toolchain.compiler_version.cache_clear()
+        built = build()
+    copied = list(prebuilt.rglob("*"))
+    assert [p.read_bytes() for p in copied if p.is_file()] == [built.read_bytes()]
+
+    toolchain.compiler_version.cache_clear()
+    monkeypatch.setattr(toolchain, "PREBUILT_DIR", prebuilt)  # installed from that wheel
+    found = build()
+    assert prebuilt in found.parents and found.read_bytes() == built.read_bytes()
+
+    monkeypatch.setattr(toolchain, "PREBUILT_DIR", tmp_path / "none")  # a wheel without it
+    with pytest.raises(toolchain.ToolchainError, match="a compiler was called|cannot run|failed"):
+        build()
