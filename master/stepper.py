@@ -23,8 +23,6 @@ import numpy as np
 
 from support.toolchain import SHARED_SUFFIX, ToolchainError, artifact, c_compiler, run_compiler
 
-
-
 SOURCE = Path(__file__).with_name("_stepper.c")
 RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE = 0, 1, 2
 CALL_NAMES = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger",
