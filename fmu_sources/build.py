@@ -191,17 +191,28 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
             libraries[name] = (workdir / name).read_bytes()
         target = out_dir / f"{spec.name}.fmu"
         partial = target.with_suffix(".fmu.part")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
-            fmu.writestr("modelDescription.xml", model_description(guid=guid, **args))
-            fmu.writestr(f"binaries/{PLATFORM}/{spec.name}.so", binary_bytes)
-            for name, text in sorted(resources.items()):
-                fmu.writestr(f"resources/{name}", text)
-            for name, path in sorted(spec.resource_files.items()):
-                fmu.write(path, f"resources/{name}")
-            for name, data in sorted(libraries.items()):
-                fmu.writestr(f"resources/{name}", data)
+        members = {"modelDescription.xml": model_description(guid=guid, **args).encode(),
+                   f"binaries/{PLATFORM}/{spec.name}.so": binary_bytes}
+        members.update({f"resources/{name}": text.encode()
+                        for name, text in sorted(resources.items())})
+        members.update({f"resources/{name}": path.read_bytes()
+                        for name, path in sorted(spec.resource_files.items())})
+        members.update({f"resources/{name}": data for name, data in sorted(libraries.items())})
+        write_archive(partial, members)
         partial.replace(target)
     return target
+
+
+def write_archive(path: Path, members: dict[str, bytes]) -> None:
+    """A zip archive that is a function of its members alone (in this order, each with the
+    same fixed time stamp and permissions): the same sources give the same FMU, byte for byte,
+    on any machine and day."""
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
+            archive.writestr(info, data, compresslevel=9)
 
 
 def user_unit_spec(path: Path) -> UnitSpec:

@@ -47,3 +47,16 @@ def test_a_prebuilt_library_needs_no_compiler(build, tmp_path, monkeypatch, fail
     monkeypatch.setattr(toolchain, "PREBUILT_DIR", tmp_path / "none")  # a wheel without it
     with pytest.raises(toolchain.ToolchainError, match="a compiler was called|cannot run|failed"):
         build()
+
+
+def test_an_fmu_is_the_same_bytes_from_the_same_sources(tmp_path):
+    """Two builds of one unit, in other folders and seconds apart: the same archive, byte for
+    byte (what a wheel carries is what `cosim build` makes)."""
+    import time
+
+    from fmu_sources import drives
+    from fmu_sources.build import build_fmu
+
+    first = build_fmu(drives.unit_spec(), tmp_path / "one").read_bytes()
+    time.sleep(2.1)  # a zip's time stamps have a resolution of 2 s
+    assert build_fmu(drives.unit_spec(), tmp_path / "two").read_bytes() == first
