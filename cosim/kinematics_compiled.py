@@ -29,7 +29,8 @@ import numpy as np
 
 from cosim import kinematics as ref
 from cosim.robot import N_JOINTS, Robot
-from support.toolchain import C_FLAGS, SHARED_SUFFIX, artifact, c_compiler, run_compiler
+from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_LINK, SHARED_SUFFIX, artifact,
+                               c_compiler, run_compiler)
 
 SOURCE = Path(__file__).with_name("native") / "kinematics.c"
 HEADER = SOURCE.with_name("spd_solve.h")  # included by it
@@ -49,15 +50,17 @@ class _Arm(ctypes.Structure):
 
 
 def _command(output: Path) -> list[str]:
-    return [c_compiler(), *C_FLAGS, str(SOURCE), "-o", str(output), "-lm"]
+    return [c_compiler(), *C_FLAGS, str(SOURCE), str(GLIBC_COMPAT), "-o", str(output), "-lm",
+            *PORTABLE_LINK]
 
 
 def build_library() -> Path:
     """The compiled kinematics (prebuilt in a wheel, else built once into the cache, keyed by
     source and compiler)."""
-    return artifact("cosim_kinematics", SHARED_SUFFIX, [*C_FLAGS, SOURCE.name, "-lm",
-                                                         sys.platform],
-                    [SOURCE, HEADER], lambda partial: run_compiler(_command(partial), [SOURCE]),
+    return artifact("cosim_kinematics", SHARED_SUFFIX,
+                    [*C_FLAGS, SOURCE.name, GLIBC_COMPAT.name, "-lm", *PORTABLE_LINK,
+                     sys.platform], [SOURCE, HEADER, GLIBC_COMPAT],
+                    lambda partial: run_compiler(_command(partial), [SOURCE]),
                     c_compiler, subdir="kinematics")
 
 

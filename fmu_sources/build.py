@@ -23,7 +23,7 @@ from pathlib import Path
 from fmu_sources.variables import Capabilities, Table, c_header, model_description
 from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_C_FLAGS, PORTABLE_CXX_LINK,
                                PORTABLE_LINK, ToolchainError, c_compiler, compile_c,
-                               cxx_compiler, prefix_maps, run_compiler)
+                               content_key, cxx_compiler, prefix_maps, run_compiler)
 
 HERE = Path(__file__).resolve().parent
 PLATFORM = "linux64"
@@ -263,7 +263,18 @@ def source_files() -> list[Path]:
     roots = [HERE, physics, Path(support.__file__).resolve().parent]
     suffixes = {".py", ".c", ".cpp", ".h", ".hpp", ".yaml", ".csv"}  # .csv: packaged tables
     return [p for root in roots for p in root.rglob("*") if p.suffix in suffixes
-            and "__pycache__" not in p.parts and (physics / "app") not in p.parents]
+            and "__pycache__" not in p.parts and "prebuilt" not in p.relative_to(root).parts
+            and (physics / "app") not in p.parents]
+
+
+def sources_key() -> str:
+    """The sha256 of every file the FMUs are built from, by its path relative to its package
+    and its bytes (the same in a checkout, a wheel's build and an installed wheel)."""
+    files = sorted(source_files())
+    tops = [Path(__import__(top).__file__).resolve().parents[1]
+            for top in ("fmu_sources", "cosim", "support")]
+    relative = [str(next(p.relative_to(t) for t in tops if t in p.parents)) for p in files]
+    return content_key(relative, files)
 
 
 def stale(fmu: Path) -> bool:

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from support.toolchain import SHARED_SUFFIX, ToolchainError, artifact, c_compiler, run_compiler
+from support.toolchain import (GLIBC_COMPAT, PORTABLE_LINK, SHARED_SUFFIX, ToolchainError,
+                               artifact, c_compiler, run_compiler)
 
 SOURCE = Path(__file__).with_name("_stepper.c")
 RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE = 0, 1, 2
@@ -77,7 +78,8 @@ STEPPER_FLAGS = ("-O2", "-std=c11", "-D_POSIX_C_SOURCE=199309L", "-shared", "-fP
 
 
 def _command(output: Path) -> list[str]:
-    return [c_compiler(), *STEPPER_FLAGS, str(SOURCE), "-o", str(output), "-lm"]
+    return [c_compiler(), *STEPPER_FLAGS, str(SOURCE), str(GLIBC_COMPAT), "-o", str(output),
+            "-lm", *PORTABLE_LINK]
 
 
 def build_library() -> Path:
@@ -88,8 +90,9 @@ def build_library() -> Path:
         raise StepperBuildError(f"{SOURCE} is missing (an install without the package's C "
                                 "source)")
     try:
-        return artifact("cosim_stepper", SHARED_SUFFIX, [*STEPPER_FLAGS, SOURCE.name, "-lm",
-                                                          sys.platform], [SOURCE],
+        return artifact("cosim_stepper", SHARED_SUFFIX,
+                        [*STEPPER_FLAGS, SOURCE.name, GLIBC_COMPAT.name, "-lm", *PORTABLE_LINK,
+                         sys.platform], [SOURCE, GLIBC_COMPAT],
                         lambda partial: run_compiler(_command(partial), [SOURCE]), c_compiler)
     except ToolchainError as exc:
         raise StepperBuildError(f"the compiled stepping loop: {exc}") from None

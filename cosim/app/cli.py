@@ -133,7 +133,7 @@ def _build(args: argparse.Namespace) -> int:
 
     if args.unit_files:
         return _build_user_units(args)
-    out = Path(args.out) if args.out else locations.fmu_dir()
+    out = Path(args.out) if args.out else locations.built_fmu_dir()
     try:
         built = build_all(out, only_stale=not args.force, names=args.units or None)
     except ToolchainError as exc:

@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from cosim.robot import N_JOINTS, Robot
-from support.toolchain import C_FLAGS, SHARED_SUFFIX, artifact, c_compiler, run_compiler
+from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_LINK, SHARED_SUFFIX, artifact,
+                               c_compiler, run_compiler)
 
 NATIVE = Path(__file__).with_name("native")
 SHARED_NATIVE = Path(__file__).parents[1] / "native"  # spd_solve.h, shared with the kinematics
@@ -75,7 +76,7 @@ def generated_lagrange_source(robot: Robot, payload: bool = True) -> Path:
 
 def _command(sources, output: Path) -> list[str]:
     return [c_compiler(), *DYNAMICS_FLAGS, f"-I{NATIVE}", f"-I{SHARED_NATIVE}",
-            *map(str, sources), "-o", str(output), "-lm"]
+            *map(str, sources), str(GLIBC_COMPAT), "-o", str(output), "-lm", *PORTABLE_LINK]
 
 
 def build_library(robot: Robot, payload: bool = True) -> Path:
@@ -83,8 +84,8 @@ def build_library(robot: Robot, payload: bool = True) -> Path:
     wheel for the packaged robot)."""
     sources = [*SOURCES, generated_lagrange_source(robot, payload)]
     return artifact("cosim_dynamics", SHARED_SUFFIX,
-                    [*DYNAMICS_FLAGS, *(s.name for s in sources), "-lm", sys.platform],
-                    [*sources, *HEADERS],
+                    [*DYNAMICS_FLAGS, *(s.name for s in sources), GLIBC_COMPAT.name, "-lm",
+                     *PORTABLE_LINK, sys.platform], [*sources, *HEADERS, GLIBC_COMPAT],
                     lambda partial: run_compiler(_command(sources, partial), sources),
                     c_compiler, subdir="dynamics")
 
