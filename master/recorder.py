@@ -35,7 +35,7 @@ import numpy as np
 
 from master.fmu import STATUS_NAMES
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
-from master.ros2msg import CDR_HEADER, TIME_DEFINITION
+from master.ros2msg import CDR_HEADER, TIME_DEFINITION, field_name
 
 ZSTD_LEVEL = -3  # of the chunks (see on_start)
 LOG_TOPIC = "/log"
@@ -106,13 +106,6 @@ def _record_views(block: np.ndarray) -> list[memoryview]:
     """The rows of a (rows, size) uint8 block as memoryviews (bytes-like, no copies)."""
     size, view = block.shape[1], memoryview(block.reshape(-1))
     return [view[k * size:(k + 1) * size] for k in range(len(block))]
-
-
-def field_name(name: str) -> str:
-    """An FMI base name as a ROS 2 field name ([a-z][a-z0-9_]*)."""
-    text = re.sub(r"[^a-z0-9_]", "_", name.lower())
-    text = re.sub(r"_+", "_", text).strip("_") or "value"
-    return text if text[0].isalpha() else f"v_{text}"
 
 
 ROS_TYPES = {"Real": "float64", "Integer": "int32", "Enumeration": "int32", "Boolean": "bool",

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from master.fmu import FmuLoadError, describe, fits_type
+from master.ros2msg import field_collisions
 from master.scenario import Problem, Scenario, ScenarioError, base_step_ns, to_ns
 from master.viewer import plan_viewer
 
@@ -158,6 +159,14 @@ class _Builder:
                 self.desc[name] = describe(path)
             except FmuLoadError as exc:
                 self.problem(("units", name, "fmu"), str(exc))
+                continue
+            outputs = [v for v, var in self.desc[name].variables.items()
+                       if var.causality == "output"]
+            for field, bases in field_collisions(outputs):
+                self.problem(("units", name, "fmu"), f"{path.name}: outputs "
+                             f"{' and '.join(bases)} would both be the ROS 2 field {field!r} "
+                             "of the recording (field names are the FMI names lower-cased, "
+                             "other characters as _): the unit cannot be recorded")
 
     def steps(self) -> tuple[int, dict[str, int]]:
         base = base_step_ns(self.s.model)

@@ -434,3 +434,20 @@ units:
     assert not field(through, "flag_out").any()  # its start value is true
     code, _, err = cosim("validate", path, "--set", "through.flag_in=1")
     assert code == EXIT_USAGE and "expected a Boolean value, got 1" in err
+
+
+def test_outputs_that_would_share_a_ros2_field_are_refused_at_validate(tmp_path, cosim):
+    """ROS 2 field names are the FMI names lower-cased (ROS 2 requires it): an FMU with the
+    outputs `count` and `Count` cannot be recorded, and validate says so before any run."""
+    xml = COUNTER_XML.replace('name="at_limit"', 'name="Count"')
+    fmu = build_fmu(tmp_path / "fmu", "counter", xml, COUNTER_C)
+    path = scenario(tmp_path, f"""
+name: clash
+stop_time: 1.0
+units:
+  counter: {{fmu: {fmu}, step: 0.1}}
+""")
+    code, _, err = cosim("validate", path)
+    assert code == EXIT_USAGE
+    assert ("s.yaml:5: units.counter.fmu: counter.fmu: outputs count and Count would both be "
+            "the ROS 2 field 'count'") in err
