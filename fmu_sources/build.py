@@ -5,6 +5,8 @@ A Python unit's FMU holds the compiled front end ``shim/fmi2_python.c`` (as
 the installed ``fmu_sources`` and ``cosim`` packages), the robot file, ``pythonpath.txt`` (the
 build environment's sys.path, for non-Python hosts) and the generated modelDescription.xml.
 A C unit's FMU holds its compiled sources only; it needs no Python at run time.
+A user's unit (``cosim build --unit``) is packaged by ``fmu_sources.user_fmu`` as an FMU that
+carries its own code and front end.
 """
 
 from __future__ import annotations
@@ -41,9 +43,6 @@ class UnitSpec:
     table: Table
     description: str
     slave: str | None = None  # "module:Class" of a Python unit
-    # a user's unit file (fmu_sources/user_unit.py): packaged as resources/unit.py, and then
-    # ``slave`` is the name of its Unit class
-    slave_source: Path | None = None
     # paths relative to fmu_sources/ of a C unit's own sources (the build adds its front end)
     c_sources: tuple[str, ...] = ()
     default_step: float | None = None
@@ -145,18 +144,7 @@ def _cxx_objects(sources: list[Path], include_dirs: list[Path]) -> list[Path]:
         return list(pool.map(lambda s: compile_unit_object(s, include_dirs), sources))
 
 
-USER_UNIT_RESOURCE = "unit.py"  # a user's unit file inside the FMU's resources/
-
-
 def _slave_py(spec: UnitSpec) -> str:
-    if spec.slave_source is not None:  # loaded per instance under the slave module's own name
-        return (f'"""Entry point of the {spec.name} FMU: the front end calls create()."""\n'
-                f"from pathlib import Path\n\n"
-                f"from fmu_sources.user_unit import load_unit\n\n\n"
-                f"def create(instance_name, resources):\n"
-                f"    unit = load_unit(Path(resources) / {USER_UNIT_RESOURCE!r}, "
-                f"__name__ + '_unit')\n"
-                f"    return unit(instance_name, resources)\n")
     module, cls = spec.slave.split(":")
     return (f'"""Entry point of the {spec.name} FMU: the front end calls create()."""\n'
             f"from {module} import {cls}\n\n\n"
@@ -178,10 +166,7 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
                     description=spec.description, capabilities=spec.capabilities,
                     default_step=spec.default_step)
         resources = dict(spec.resource_texts)
-        if spec.slave_source is not None:
-            resources[USER_UNIT_RESOURCE] = spec.slave_source.read_text()
-        guid = _guid(spec, model_description(guid="-", **args),
-                     binary_bytes + resources.get(USER_UNIT_RESOURCE, "").encode())
+        guid = _guid(spec, model_description(guid="-", **args), binary_bytes)
         if spec.slave:
             resources["slave.py"] = _slave_py(spec)
             resources["pythonpath.txt"] = "\n".join(p for p in sys.path if p) + "\n"
@@ -215,21 +200,13 @@ def write_archive(path: Path, members: dict[str, bytes]) -> None:
             archive.writestr(info, data, compresslevel=9)
 
 
-def user_unit_spec(path: Path) -> UnitSpec:
-    """The UnitSpec of a user's unit file (fmu_sources/user_unit.py); UnitFileError when the
-    file does not define exactly one valid Unit class."""
-    from fmu_sources.user_unit import load_unit
-
-    path = Path(path).resolve()
-    unit = load_unit(path)
-    return UnitSpec(name=unit.name, table=unit.table, slave=unit.__name__, slave_source=path,
-                    description=unit.description or (unit.__doc__ or "").strip().split("\n")[0],
-                    default_step=unit.default_step)
-
-
 def build_user_unit(path: Path, out_dir: Path) -> Path:
-    """``cosim build --unit FILE``: package a user's unit file as ``out_dir/<name>.fmu``."""
-    return build_fmu(user_unit_spec(path), out_dir)
+    """``cosim build --unit FILE``: package a user's unit file as ``out_dir/<name>.fmu``
+    (fmu_sources/user_fmu.py); UnitFileError, with nothing written, when the file does not
+    define exactly one valid Unit class."""
+    from fmu_sources.user_fmu import build_user_fmu
+
+    return build_user_fmu(path, out_dir)
 
 
 # ---- the project's units -------------------------------------------------------------------

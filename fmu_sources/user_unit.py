@@ -30,25 +30,38 @@ changes with an input without a doStep lists it in ``depends`` and the unit impl
 ``self["x"]`` reads a variable: a float for a Real scalar, a writable numpy view for a Real
 array's base name (``self["q"]`` is ``q[1..n]``), the value for the other types; assigning
 writes it. Raising :class:`FmuError` (or any exception) in a hook makes that FMI call return
-fmi2Error with the message through the FMI logger, as for the project's own units: the FMU runs
-behind the same C front end (``fmu_sources/shim/fmi2_python.c``).
+fmi2Error with the message through the FMI logger: the FMU runs behind the project's C front end
+for Python units (``fmu_sources/shim/fmi2_python.c``, behind its loader).
+
+The FMU carries this module, ``slave`` and ``variables`` as a package of its own
+(``fmu_sources/user_fmu.py``): in the FMU, ``import fmu_sources...`` in the unit's file imports
+that copy, never a robot-cosim installed where the FMU runs.
 """
 
 from __future__ import annotations
 
+import ast
+import builtins
 import importlib.util
 import inspect
+import math
+import numbers
 import re
 import sys
 import traceback
 from pathlib import Path
 
 from fmu_sources.slave import FmuError, Slave
-from fmu_sources.variables import Table, Var, vector
+from fmu_sources.variables import Table, Var, VariableError, vector, xml_text_problem
 
 __all__ = ["FmuError", "Unit", "UnitFileError", "Var", "load_unit", "vector"]
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+NAME_MAX = 100  # characters of a unit's name (file names: <name>_cpython.so, <name>.fmu.part)
+# what a unit's variable may be: FMI 2.0 allows more, the front end's slaves hold these
+CAUSALITIES = {"parameter": ("fixed", "tunable"), "input": ("continuous", "discrete"),
+               "output": ("continuous", "discrete"), "local": ("continuous", "discrete")}
+_ELEMENT = re.compile(r"(.+)\[([1-9][0-9]*)\]")  # an array element, base[k]
 
 
 class UnitFileError(ValueError):
@@ -66,7 +79,10 @@ class Unit(Slave):
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if "variables" in cls.__dict__:
+            if not isinstance(cls.variables, (list, tuple)):
+                raise VariableError(f"variables = {cls.variables!r}: expected a list of Var")
             cls.table = Table(tuple(cls.variables))
+
 
     # ---- what a unit implements ---------------------------------------------------------
 
@@ -126,40 +142,189 @@ def load_unit(path: str | Path, module_name: str | None = None) -> type[Unit]:
     path = Path(path)
     if not path.is_file():
         raise UnitFileError(f"{path}: no such file (expected a Python file with a Unit class)")
+    source = _source_text(path)
     module_name = module_name or f"_cosim_user_unit_{path.stem}"
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
-    sys.modules[module_name] = module
+    own_builtins = _unit_builtins()
+    if own_builtins is not None:
+        module.__builtins__ = own_builtins
     try:
-        spec.loader.exec_module(module)
+        code = compile(source, str(path), "exec", dont_inherit=True)
     except SyntaxError as exc:
         raise UnitFileError(f"{path}:{exc.lineno}: syntax error: {exc.msg}") from None
-    except Exception as exc:  # noqa: BLE001 - any error of the user's file, with its line
+    except (ValueError, MemoryError, RecursionError) as exc:  # too deep to compile
+        raise UnitFileError(f"{path}: cannot be compiled: {type(exc).__name__}: "
+                            f"{_one_line(exc)}") from None
+    sys.modules[module_name] = module
+    try:
+        exec(code, module.__dict__)  # noqa: S102 - the user's unit file, as an import would
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - any error of the user's file
+        del sys.modules[module_name]
         line = next((f.lineno for f in reversed(traceback.extract_tb(exc.__traceback__))
-                     if Path(f.filename) == path), None)
+                     if f.filename == str(path)), None)
         where = f"{path}:{line}" if line else str(path)
-        raise UnitFileError(f"{where}: {type(exc).__name__}: {exc}") from None
-    units = [c for _, c in inspect.getmembers(module, inspect.isclass)
-             if issubclass(c, Unit) and c is not Unit and c.__module__ == module_name]
+        what = "" if isinstance(exc, VariableError) else f"{type(exc).__name__}: "
+        raise UnitFileError(f"{where}: {what}{_one_line(exc)}") from None
+    units = [c for c in vars(module).values()
+             if isinstance(c, type) and issubclass(c, Unit) and c is not Unit
+             and c.__module__ == module_name]
     if len(units) != 1:
-        found = ", ".join(c.__name__ for c in units) or "none"
+        del sys.modules[module_name]
+        found = ", ".join(sorted(c.__name__ for c in units)) or "none"
         raise UnitFileError(f"{path}: expected exactly one subclass of "
                             f"fmu_sources.user_unit.Unit, found {found}")
-    return _checked(units[0], path)
+    try:
+        return _checked(units[0], path, source)
+    except UnitFileError:
+        del sys.modules[module_name]
+        raise
 
 
-def _checked(cls: type[Unit], path: Path) -> type[Unit]:
-    line = inspect.getsourcelines(cls)[1]
-    where = f"{path}:{line}: {cls.__name__}"
-    if not isinstance(cls.name, str) or not _IDENTIFIER.fullmatch(cls.name):
-        raise UnitFileError(f"{where}: name = {cls.name!r}: expected an identifier (the FMU's "
-                            "file name and modelIdentifier), e.g. name = \"my_unit\"")
-    if not cls.variables or "variables" not in cls.__dict__:
-        raise UnitFileError(f"{where}: declares no variables (a list of Var)")
-    step = cls.default_step
-    if step is not None and not (isinstance(step, (int, float)) and step > 0):
-        raise UnitFileError(f"{where}: default_step = {step!r}: expected a step > 0 s or None")
-    if cls.step is Unit.step:
-        raise UnitFileError(f"{where}: does not implement step(self, t, h)")
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or repr(exc)
+
+
+def _source_text(path: Path) -> str:
+    """The unit file as text: UTF-8, or the encoding its first lines declare (PEP 263)."""
+    data = path.read_bytes()
+    try:
+        text = importlib.util.decode_source(data)
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = exc.start - data.rfind(b"\n", 0, exc.start)
+        raise UnitFileError(f"{path}:{line}: byte 0x{data[exc.start]:02x} (column {column}) "
+                            "is not UTF-8 text: save the file as UTF-8 (or declare its "
+                            "encoding in its first line, e.g. # -*- coding: latin-1 -*-)") \
+            from None
+    except (SyntaxError, LookupError) as exc:  # a coding declaration Python does not know
+        raise UnitFileError(f"{path}: {_one_line(exc)}") from None
+    if "\0" in text:
+        line = text.count("\n", 0, text.index("\0")) + 1
+        raise UnitFileError(f"{path}:{line}: a NUL character: expected Python source text")
+    return text
+
+
+def _unit_builtins() -> dict | None:
+    """The builtins of a unit's module inside its FMU: Python's, but with an ``__import__``
+    that takes ``fmu_sources`` and ``fmu_sources.*`` from the FMU's own copy of this package
+    (the package this module is in there); None where this module is ``fmu_sources``'s own."""
+    package = __name__.rpartition(".")[0]
+    if package == "fmu_sources":
+        return None
+
+    def __import__(name, globals=None, locals=None, fromlist=(), level=0):  # noqa: A001
+        if level == 0 and (name == "fmu_sources" or name.startswith("fmu_sources.")):
+            name = package + name[len("fmu_sources"):]
+        return builtins.__import__(name, globals, locals, fromlist, level)
+
+    return {**vars(builtins), "__import__": __import__}
+
+
+def _checked(cls: type[Unit], path: Path, source: str) -> type[Unit]:
+    """The class, or UnitFileError naming the file, line and what was expected."""
+    problem = _class_problem(cls)
+    if problem:
+        raise UnitFileError(f"{path}:{_class_line(source, cls)}: {cls.__name__}: {problem}")
+    for name, problem in _variable_problems(cls.table):
+        raise UnitFileError(f"{path}:{_variable_line(source, cls, name)}: {cls.__name__}: "
+                            f"variable {problem}")
     return cls
 
+
+def _class_problem(cls: type[Unit]) -> str | None:
+    if not isinstance(cls.name, str) or not _IDENTIFIER.fullmatch(cls.name) \
+            or len(cls.name) > NAME_MAX:
+        return (f"name = {cls.name!r}: expected an identifier of at most {NAME_MAX} "
+                "characters (the FMU's file name and modelIdentifier), e.g. name = \"my_unit\"")
+    if not isinstance(cls.description, str) or "\n" in cls.description \
+            or xml_text_problem(cls.description):
+        return f"description = {cls.description!r}: expected one line of text"
+    if not cls.variables or "variables" not in cls.__dict__:
+        return "declares no variables (a list of Var)"
+    step = cls.default_step
+    if step is not None and (isinstance(step, bool) or not isinstance(step, numbers.Real)
+                             or not math.isfinite(step) or not step > 0):
+        return f"default_step = {step!r}: expected a step > 0 s or None"
+    if cls.step is Unit.step:
+        return "does not implement step(self, t, h)"
+    for hook in ("setup", "step", "outputs"):
+        if not inspect.isfunction(getattr(cls, hook)):
+            return f"{hook} = {getattr(cls, hook)!r}: expected a method, def {hook}(self, ...)"
+    return None
+
+
+def _variable_problems(table: Table):
+    """(name, problem) for each variable a unit cannot have: the causalities and
+    variabilities of CAUSALITIES, names without quotes and with at most one index at the end,
+    arrays declared element by element as vector() does (base[1] .. base[n], one after
+    another, of one type, causality and variability; no scalar of the same name)."""
+    arrays: dict[str, list[Var]] = {}
+    scalars = set()
+    previous = None
+    for v in table.variables:
+        variabilities = CAUSALITIES.get(v.causality)
+        if variabilities is None:
+            yield v.name, (f"{v.name}: causality {v.causality!r}: expected one of "
+                           + ", ".join(CAUSALITIES))
+            return
+        if v.variability not in variabilities:
+            yield v.name, (f"{v.name}: variability {v.variability!r} for a {v.causality}: "
+                           "expected " + " or ".join(variabilities))
+            return
+        match = _ELEMENT.fullmatch(v.name)
+        base = match.group(1) if match else v.name
+        if "'" in v.name or "[" in base:
+            yield v.name, (f"{v.name}: expected a name of letters, digits, _ and '.', with at "
+                           "most one index [k] (k >= 1) at its end")
+            return
+        if not match:
+            scalars.add(v.name)
+        else:
+            elements = arrays.setdefault(base, [])
+            first = elements[0] if elements else v
+            if int(match.group(2)) != len(elements) + 1 or (elements and previous is not
+                                                              elements[-1]):
+                yield v.name, (f"{v.name}: expected {base}[{len(elements) + 1}] here: an "
+                               f"array's elements declared one after another from "
+                               f"{base}[1] (as vector() does)")
+                return
+            if (v.type, v.causality, v.variability) != (first.type, first.causality,
+                                                        first.variability):
+                yield v.name, (f"{v.name}: a {v.type} {v.causality} ({v.variability}) in an "
+                               f"array of {first.type} {first.causality}s "
+                               f"({first.variability}): expected one kind for all of "
+                               f"{base}[1..n]")
+                return
+            elements.append(v)
+        if base in scalars and base in arrays:
+            yield v.name, (f"{v.name}: {base} is declared both as a scalar and as an array: "
+                           "expected one of them")
+            return
+        previous = v
+
+
+def _class_node(source: str, cls: type) -> ast.ClassDef | None:
+    try:
+        tree = ast.parse(source)
+    except (SyntaxError, ValueError, MemoryError, RecursionError):
+        return None
+    return next((n for n in ast.walk(tree) if isinstance(n, ast.ClassDef)
+                 and n.name == cls.__name__), None)
+
+
+def _class_line(source: str, cls: type) -> int | str:
+    node = _class_node(source, cls)
+    return node.lineno if node else "?"
+
+
+def _variable_line(source: str, cls: type, name: str) -> int | str:
+    """The line that declares variable ``name`` (the first string of its name or base name in
+    the class body), else the class's."""
+    node = _class_node(source, cls)
+    if node is None:
+        return "?"
+    wanted = {name, name.split("[", 1)[0]}
+    lines = [n.lineno for n in ast.walk(node) if isinstance(n, ast.Constant)
+             and isinstance(n.value, str) and n.value in wanted]
+    return min(lines) if lines else node.lineno

@@ -10,6 +10,7 @@ references the Python slave uses, and for C units a header with the value-refere
 from __future__ import annotations
 
 import math
+import numbers
 import re
 import uuid
 from functools import cached_property
@@ -48,17 +49,94 @@ UNITS = {
     "1": {},
 }
 
-_DEFAULT_INITIAL = {  # FMI 2.0 Table "initial" defaults for the combinations we use
-    ("parameter", "fixed"): "exact",
-    ("parameter", "tunable"): "exact",
-    ("calculatedParameter", "fixed"): "calculated",
-    ("input", "continuous"): None,
-    ("input", "discrete"): None,
-    ("output", "continuous"): "calculated",
-    ("output", "discrete"): "calculated",
-    ("local", "continuous"): "calculated",
-    ("local", "discrete"): "calculated",
+# FMI 2.0 (section 2.2.7): the variabilities each causality may have ("independent" is not
+# one a Co-Simulation unit has), and per combination the values "initial" may take, its
+# default first (None: no initial attribute at all)
+VARIABILITIES = {
+    "parameter": ("fixed", "tunable"),
+    "calculatedParameter": ("fixed", "tunable"),
+    "input": ("discrete", "continuous"),
+    "output": ("constant", "discrete", "continuous"),
+    "local": ("constant", "fixed", "tunable", "discrete", "continuous"),
 }
+_INITIALS = {
+    ("parameter", "fixed"): ("exact",), ("parameter", "tunable"): ("exact",),
+    ("calculatedParameter", "fixed"): ("calculated", "approx"),
+    ("calculatedParameter", "tunable"): ("calculated", "approx"),
+    ("input", "discrete"): (None,), ("input", "continuous"): (None,),
+    ("output", "constant"): ("exact",),
+    ("output", "discrete"): ("calculated", "exact", "approx"),
+    ("output", "continuous"): ("calculated", "exact", "approx"),
+    ("local", "constant"): ("exact",),
+    ("local", "fixed"): ("calculated", "approx"), ("local", "tunable"): ("calculated", "approx"),
+    ("local", "discrete"): ("calculated", "exact", "approx"),
+    ("local", "continuous"): ("calculated", "exact", "approx"),
+}
+
+# FMI 2.0's structured variable names (section 2.2.9): identifiers (letters, digits and "_",
+# or a quoted name) joined by "." and each optionally indexed ("[1]", "[2,3]")
+_B_NAME = r"(?:[A-Za-z_][A-Za-z0-9_]*|'(?:[^'\\\x00-\x1f]|\\['\"?\\abfnrtv])+')"
+_INDICES = r"(?:\[[0-9]+(?:,[0-9]+)*\])"
+STRUCTURED_NAME = re.compile(rf"{_B_NAME}{_INDICES}?(?:\.{_B_NAME}{_INDICES}?)*")
+INT32 = (-2**31, 2**31 - 1)  # the range of an fmi2Integer
+# the characters XML 1.0 cannot hold (a modelDescription with one is not well-formed), lone
+# surrogates (not UTF-8) among them
+_NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+
+
+class VariableError(ValueError):
+    """A variable that FMI 2.0 or the table does not allow; the message begins with its name."""
+
+
+def xml_text_problem(text) -> str | None:
+    """Why ``text`` cannot be an attribute of the modelDescription, or None."""
+    if not isinstance(text, str):
+        return f"{text!r} is not text"
+    bad = _NOT_XML.search(text)
+    return f"{text[:60]!r} holds {bad.group()!r}, which XML cannot hold" if bad else None
+
+
+def _number(value, what: str, name: str) -> float:
+    """A finite Real from ``value`` (an int, float or numpy number; not a bool or text)."""
+    if isinstance(value, (bool, str, bytes)) or not isinstance(value, numbers.Real):
+        raise VariableError(f"{name}: {what} {value!r}: expected a finite number")
+    try:
+        result = float(value)
+    except OverflowError:  # an int beyond the doubles
+        result = math.inf
+    if not math.isfinite(result):
+        raise VariableError(f"{name}: {what} {value!r}: expected a finite number")
+    return result
+
+
+def _integer(value, what: str, name: str) -> int:
+    """An fmi2Integer from ``value``: an integer, or a float with an integral value."""
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        integral = isinstance(value, numbers.Integral) or (math.isfinite(float(value))
+                                                           and float(value).is_integer())
+        if integral and INT32[0] <= int(value) <= INT32[1]:
+            return int(value)
+    raise VariableError(f"{name}: {what} {value!r}: expected an integer in "
+                        f"[{INT32[0]}, {INT32[1]}]")
+
+
+def _boolean(value, name: str) -> bool:
+    """True or False from a bool, a numpy bool or the numbers 0 and 1."""
+    if not isinstance(value, (str, bytes)):
+        try:
+            if value is True or value is False or bool(value == 0 or value == 1):
+                return bool(value)
+        except (TypeError, ValueError):  # an array, or an object that does not compare
+            pass
+    raise VariableError(f"{name}: start {value!r}: expected True or False")
+
+
+def _names(value, what: str, name: str) -> tuple[str, ...]:
+    """A tuple of variable names from a tuple or list of them."""
+    if isinstance(value, (list, tuple)) and all(isinstance(n, str) for n in value):
+        return tuple(value)
+    raise VariableError(f"{name}: {what}={value!r}: expected a tuple of variable names, e.g. "
+                        f"{what}=(\"u\",)")
 
 
 @dataclass(frozen=True)
@@ -92,38 +170,92 @@ class Var:
     declared_type: str | None = None
 
     def __post_init__(self):
-        if self.type not in TYPES:
-            raise ValueError(f"{self.name}: type must be one of {TYPES}, got {self.type!r}")
-        if self.unit is not None and self.unit not in UNITS:
-            raise ValueError(f"{self.name}: unit {self.unit!r} is not in fmu_sources.UNITS")
+        self._check_declaration()
         if self.type == "Enumeration":
             self._enumeration_post_init()
-        elif self.items or self.declared_type:
-            raise ValueError(f"{self.name}: only an Enumeration has items and a declared type")
+        elif self.items or self.declared_type is not None:
+            raise VariableError(f"{self.name}: only an Enumeration has items and a declared "
+                                "type")
         if self.start is not None:  # plain Python values (numpy scalars would leak into XML)
-            cast = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool,
-                    "String": str}[self.type]
-            object.__setattr__(self, "start", cast(self.start))
+            object.__setattr__(self, "start", self._start_value(self.start))
         self._check_range()
         if self.type != "Real" and self.variability == "continuous":
             object.__setattr__(self, "variability", "discrete")
-        if self.initial is None:
-            object.__setattr__(self, "initial",
-                               _DEFAULT_INITIAL.get((self.causality, self.variability)))
+        self._check_causality()
         needs_start = self.causality in ("parameter", "input") or self.initial in ("exact",
                                                                                    "approx")
         if needs_start and self.start is None:
-            raise ValueError(f"{self.name}: a {self.causality} needs a start value")
+            raise VariableError(f"{self.name}: a {self.causality} needs a start value")
+
+    def _check_declaration(self) -> None:
+        """The name (FMI 2.0 structured), type, unit, description and dependency lists."""
+        if not isinstance(self.name, str) or not STRUCTURED_NAME.fullmatch(self.name):
+            raise VariableError(f"{self.name!r}: not an FMI 2.0 structured name: expected "
+                                "letters, digits and _ (not first a digit), parts joined by "
+                                "'.', each with an optional index, e.g. 'q[3]' or 'arm.q[3]'")
+        if not isinstance(self.type, str) or self.type not in TYPES:
+            raise VariableError(f"{self.name}: type must be one of {TYPES}, got {self.type!r}")
+        if self.unit is not None and (not isinstance(self.unit, str) or self.unit not in UNITS):
+            raise VariableError(f"{self.name}: unit {self.unit!r} is not in fmu_sources.UNITS")
+        problem = xml_text_problem(self.description)
+        if problem:
+            raise VariableError(f"{self.name}: description {problem}")
+        object.__setattr__(self, "depends", _names(self.depends, "depends", self.name))
+        object.__setattr__(self, "initial_depends",
+                           _names(self.initial_depends, "initial_depends", self.name))
+
+    def _check_causality(self) -> None:
+        """Causality, variability and initial: a combination FMI 2.0 allows; the
+        combination's default initial when none is given."""
+        variabilities = (VARIABILITIES.get(self.causality) if isinstance(self.causality, str)
+                         else None)
+        if variabilities is None:
+            raise VariableError(f"{self.name}: causality {self.causality!r}: expected one of "
+                                + ", ".join(VARIABILITIES))
+        if self.variability not in variabilities:
+            allowed = [v for v in variabilities if self.type == "Real" or v != "continuous"]
+            raise VariableError(f"{self.name}: variability {self.variability!r} for a "
+                                f"{self.type} {self.causality}: expected one of "
+                                + ", ".join(allowed))
+        initials = _INITIALS[(self.causality, self.variability)]
+        if self.initial is None:
+            object.__setattr__(self, "initial", initials[0])
+        elif self.initial not in initials:
+            expected = " or ".join(repr(i) for i in initials if i) or "none (leave it out)"
+            raise VariableError(f"{self.name}: initial {self.initial!r} for a {self.causality} "
+                                f"of variability {self.variability}: expected {expected}")
+
+    def _start_value(self, start):
+        """The start value as the plain Python value of the type; VariableError for one that
+        is not a value of the type (no lossy conversion: 2.5 is not an Integer)."""
+        if self.type == "Real":
+            return _number(start, "start", self.name)
+        if self.type in ("Integer", "Enumeration"):
+            return _integer(start, "start", self.name)
+        if self.type == "Boolean":
+            return _boolean(start, self.name)
+        problem = xml_text_problem(start)
+        if problem:
+            raise VariableError(f"{self.name}: start {problem}: expected text (a String)")
+        return start
 
     def _enumeration_post_init(self) -> None:
-        if not self.items or not self.declared_type:
-            raise ValueError(f"{self.name}: an Enumeration needs items and a declared type")
+        if not self.items or not isinstance(self.declared_type, str):
+            raise VariableError(f"{self.name}: an Enumeration needs items and a declared type")
+        if not isinstance(self.items, (list, tuple)) or not all(
+                isinstance(i, str) and i and not xml_text_problem(i) for i in self.items):
+            raise VariableError(f"{self.name}: items {self.items!r}: expected a tuple of "
+                                "non-empty names")
+        object.__setattr__(self, "items", tuple(self.items))
+        if not STRUCTURED_NAME.fullmatch(self.declared_type):
+            raise VariableError(f"{self.name}: declared type {self.declared_type!r}: expected "
+                                "a name such as 'FrictionModel'")
         if len(set(self.items)) != len(self.items):
-            raise ValueError(f"{self.name}: duplicate items in {self.items}")
+            raise VariableError(f"{self.name}: duplicate items in {self.items}")
         if isinstance(self.start, str):
             if self.start not in self.items:
-                raise ValueError(f"{self.name}: start {self.start!r} is not one of its items "
-                                 f"{', '.join(self.items)}")
+                raise VariableError(f"{self.name}: start {self.start!r} is not one of its "
+                                    f"items {', '.join(self.items)}")
             object.__setattr__(self, "start", self.items.index(self.start) + 1)
         object.__setattr__(self, "min", 1 if self.min is None else self.min)
         object.__setattr__(self, "max", len(self.items) if self.max is None else self.max)
@@ -132,13 +264,17 @@ class Var:
         if self.min is None and self.max is None:
             return
         if self.type not in ("Real", "Integer", "Enumeration"):
-            raise ValueError(f"{self.name}: a {self.type} has no min/max")
+            raise VariableError(f"{self.name}: a {self.type} has no min/max")
+        bound = _number if self.type == "Real" else _integer
+        for key in ("min", "max"):
+            if getattr(self, key) is not None:
+                object.__setattr__(self, key, bound(getattr(self, key), key, self.name))
         low = -math.inf if self.min is None else self.min
         high = math.inf if self.max is None else self.max
         if not low <= high:
-            raise ValueError(f"{self.name}: min {self.min} is above max {self.max}")
+            raise VariableError(f"{self.name}: min {self.min} is above max {self.max}")
         if self.start is not None and not low <= self.start <= high:
-            raise ValueError(f"{self.name}: start {self.start} outside [{low}, {high}]")
+            raise VariableError(f"{self.name}: start {self.start} outside [{low}, {high}]")
 
     @property
     def base_name(self) -> str:
@@ -189,7 +325,7 @@ def _expand(names, known, members) -> list[str]:
         elif name in members:
             out.extend(members[name])
         else:
-            raise ValueError(f"dependency {name!r} is not a variable")
+            raise VariableError(f"dependency {name!r} is not a variable")
     return out
 
 
@@ -201,22 +337,50 @@ class Table:
     variables: tuple[Var, ...]
 
     def __post_init__(self):
-        seen, duplicates = set(), set()
-        for v in self.variables:
-            (duplicates if v.name in seen else seen).add(v.name)
-        if duplicates:
-            raise ValueError(f"duplicate variable names: {sorted(duplicates)}")
+        for k, v in enumerate(self.variables):
+            if not isinstance(v, Var):
+                raise VariableError(f"variables[{k}] is {v!r}: expected a Var")
+        self._check_names()
         for v in self.variables:
             if v.depends and v.causality != "output":
-                raise ValueError(f"{v.name}: only outputs have dependencies")
-            for dep in self.expand(v.depends):
+                raise VariableError(f"{v.name}: only outputs have dependencies (depends)")
+            for dep in self._dependencies(v, v.depends, "depends"):
                 if self.by_name(dep).causality != "input":
-                    raise ValueError(f"{v.name}: depends on {dep}, which is not an input")
+                    raise VariableError(f"{v.name}: depends on {dep}, which is not an input")
+            if v.initial_depends and not (v.causality == "output"
+                                          or v.causality == "calculatedParameter"):
+                raise VariableError(f"{v.name}: only outputs have initial dependencies "
+                                    "(initial_depends)")
+            for dep in self._dependencies(v, v.initial_depends, "initial_depends"):
+                if self.by_name(dep).causality not in ("input", "parameter"):
+                    raise VariableError(f"{v.name}: initial_depends names {dep}, which is "
+                                        "neither an input nor a parameter")
         types: dict[str, tuple] = {}
         for v in self.of_type("Enumeration"):
             if types.setdefault(v.declared_type, v.items) != v.items:
-                raise ValueError(f"{v.name}: declared type {v.declared_type} has other items "
-                                 "in another variable")
+                raise VariableError(f"{v.name}: declared type {v.declared_type} has other "
+                                    "items in another variable")
+
+    def _check_names(self) -> None:
+        """No name twice, and no two array or scalar names that differ only in case (a
+        recording's fields are the names lower-cased, for ROS 2)."""
+        seen: set[str] = set()
+        bases: dict[str, str] = {}
+        for v in self.variables:
+            if v.name in seen:
+                raise VariableError(f"{v.name}: declared twice: expected each name once")
+            seen.add(v.name)
+            other = bases.setdefault(v.base_name.lower(), v.base_name)
+            if other != v.base_name:
+                raise VariableError(f"{v.name}: differs from {other} only in case: expected "
+                                    "names that differ otherwise too (a recording's fields "
+                                    "are lower-cased names, for ROS 2)")
+
+    def _dependencies(self, v: Var, names: tuple[str, ...], what: str) -> list[str]:
+        try:
+            return self.expand(names)
+        except ValueError as exc:
+            raise VariableError(f"{v.name}: {what}: {exc}") from None
 
     @cached_property
     def _by_name(self) -> dict[str, Var]:
@@ -283,8 +447,10 @@ def _format(value) -> str:
 def model_description(table: Table, model_name: str, model_identifier: str, description: str,
                       capabilities: Capabilities = Capabilities(), guid: str | None = None,
                       generation_tool: str = "robot-cosim fmu_sources",
-                      default_step: float | None = None, version: str = "0.1.0") -> str:
-    """The ``modelDescription.xml`` text of an FMI 2.0 Co-Simulation FMU."""
+                      default_step: float | None = None, version: str = "0.1.0",
+                      tool_annotation: Element | None = None) -> str:
+    """The ``modelDescription.xml`` text of an FMI 2.0 Co-Simulation FMU; ``tool_annotation``:
+    a ``Tool`` element for its VendorAnnotations."""
     guid = guid or "{" + str(uuid.uuid4()) + "}"
     root = Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": model_name, "guid": guid, "description": description,
@@ -316,6 +482,8 @@ def model_description(table: Table, model_name: str, model_identifier: str, desc
         SubElement(categories, "Category", {"name": name, "description": text})
     if default_step:
         SubElement(root, "DefaultExperiment", {"stepSize": _format(float(default_step))})
+    if tool_annotation is not None:
+        SubElement(root, "VendorAnnotations").append(tool_annotation)
 
     refs = table.value_references()
     variables = SubElement(root, "ModelVariables")

@@ -245,7 +245,7 @@ def test_a_non_finite_output_stops_the_run_naming_it(tmp_path):
      r"unit\.py:2: syntax error"),
     ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a'\n"
      "    variables = [Var('y', 'output', unit='furlong')]\n",
-     r"unit\.py:5: ValueError: y: unit 'furlong' is not in"),
+     r"unit\.py:5: y: unit 'furlong' is not in"),
     ("x = 1\n", r"unit\.py: expected exactly one subclass of fmu_sources\.user_unit\.Unit, "
                 r"found none"),
     ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a b'\n"

@@ -104,24 +104,39 @@ def _paper(args: argparse.Namespace) -> int:
 
 
 def _build_user_units(args: argparse.Namespace) -> int:
-    """``cosim build --unit FILE``: a user's unit (fmu_sources/user_unit.py) as an FMU, next
-    to its file unless --out says otherwise."""
-    from fmu_sources.build import build_user_unit
+    """``cosim build --unit FILE ...``: users' units (fmu_sources/user_unit.py) as FMUs, each
+    next to its file unless --out says otherwise; every file is checked before any is
+    written."""
+    from fmu_sources.user_fmu import build_user_fmu, check_unit
     from fmu_sources.user_unit import UnitFileError
     from support.toolchain import ToolchainError
 
     if args.units:
         print("cosim build: give either unit names or --unit FILE, not both", file=sys.stderr)
         return EXIT_USAGE
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        print(f"cosim build: --out {args.out}: not a folder", file=sys.stderr)
+        return EXIT_USAGE
+    checked, targets = [], {}
     for file in args.unit_files:
-        out = Path(args.out) if args.out else Path(file).resolve().parent
         try:
-            path = build_user_unit(Path(file), out)
+            unit = check_unit(Path(file))
         except UnitFileError as exc:
             print(f"cosim build: {exc}", file=sys.stderr)
             return EXIT_USAGE
-        except ToolchainError as exc:
-            print(f"cosim build: {exc}", file=sys.stderr)
+        out = Path(args.out) if args.out else unit.path.parent
+        target = (out / f"{unit.cls.name}.fmu").resolve()
+        if target in targets:
+            print(f"cosim build: {file} and {targets[target]} both make {target}: expected "
+                  "units of different names", file=sys.stderr)
+            return EXIT_USAGE
+        targets[target] = file
+        checked.append((unit, out))
+    for unit, out in checked:
+        try:
+            path = build_user_fmu(unit, out)
+        except (ToolchainError, OSError) as exc:
+            print(f"cosim build: {unit.path}: {' '.join(str(exc).split())}", file=sys.stderr)
             return EXIT_FAILED
         print(f"built {path}")
     return EXIT_OK

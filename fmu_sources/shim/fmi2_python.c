@@ -23,6 +23,13 @@
  * Hosts that are not Python processes must make libpython's symbols global before loading
  * (dlopen(libpython, RTLD_NOW | RTLD_GLOBAL)) and load this library with RTLD_LAZY; the
  * interpreter is then started here with the sys.path recorded at build time.
+ *
+ * Written against CPython's limited API (it compiles with Py_LIMITED_API=0x030B0000): a user
+ * unit's FMU (cosim build --unit, fmu_sources/user_fmu.py) builds it so, with
+ * FMI2_PYTHON_STANDALONE and an FMI2_FUNCTION_PREFIX, as the part behind its loader
+ * (fmi2_python_loader.c), which finds libpython and starts the interpreter; the same binary
+ * then runs on any CPython >= 3.11. Standalone, it imports nothing of robot-cosim: errors are
+ * formatted by the entry module's own format_error, and no pythonpath.txt is read.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -66,9 +73,25 @@ typedef struct {
     int lazy_pending;           /* a step was taken since native_outputs last ran */
 } Instance;
 
-static long instance_counter = 0;
-
 /* ---------------------------------------------------------------- logging -- */
+
+/* The function that formats an exception for the logger (a new reference, or NULL): the
+ * entry module's format_error (resources/slave.py), else - for the project's own units -
+ * fmu_sources.slave.format_error. */
+static PyObject *error_formatter(Instance *c)
+{
+    if (c->module && PyObject_HasAttrString(c->module, "format_error"))
+        return PyObject_GetAttrString(c->module, "format_error");
+#ifdef FMI2_PYTHON_STANDALONE
+    return NULL;
+#else
+    PyObject *module = PyImport_ImportModule("fmu_sources.slave");
+    PyObject *formatter = module ? PyObject_GetAttrString(module, "format_error") : NULL;
+    Py_XDECREF(module);
+    PyErr_Clear();
+    return formatter;
+#endif
+}
 
 /* Fetch the pending Python exception as text (type: message), log it, clear it. */
 static fmi2Status python_error(Instance *c, const char *where)
@@ -78,18 +101,19 @@ static fmi2Status python_error(Instance *c, const char *where)
     PyErr_NormalizeException(&type, &value, &tb);
     const char *text = "unknown Python error";
     PyObject *formatted = NULL;
-    PyObject *tbmod = PyImport_ImportModule("fmu_sources.slave");
-    if (tbmod && type) {
+    PyObject *formatter = error_formatter(c);
+    if (formatter && type) {
         PyObject *none = Py_BuildValue("");
-        formatted = PyObject_CallMethod(tbmod, "format_error", "OOO", type, value ? value : none,
-                                        tb ? tb : none);
+        formatted = PyObject_CallFunction(formatter, "OOO", type, value ? value : none,
+                                          tb ? tb : none);
         Py_DECREF(none);
     }
-    Py_XDECREF(tbmod);
-    if (formatted && PyUnicode_Check(formatted)) text = PyUnicode_AsUTF8(formatted);
+    Py_XDECREF(formatter);
+    if (formatted && PyUnicode_Check(formatted)) text = PyUnicode_AsUTF8AndSize(formatted, NULL);
     else if (value) {
-        PyObject *s = PyObject_Str(value);
-        if (s) { formatted = s; text = PyUnicode_AsUTF8(s); }
+        Py_XDECREF(formatted);
+        formatted = PyObject_Str(value);
+        if (formatted) text = PyUnicode_AsUTF8AndSize(formatted, NULL);
     }
     PyErr_Clear();
     LOG_ERROR(c, "%s: %s", where, text ? text : "?");
@@ -119,9 +143,13 @@ static void drain_log(Instance *c)
 
 /* ------------------------------------------------------------- the Python side -- */
 
+/* load(path): the file as a module of a name no other module in the process has (every copy of
+ * this front end in the process shares the interpreter, so the name is chosen there) */
 static const char *BOOTSTRAP =
-    "import importlib.util, sys\n"
-    "def load(path, name):\n"
+    "import importlib.util, itertools, sys\n"
+    "def load(path):\n"
+    "    name = next(n for n in (f'_fmu_slave_{k}' for k in itertools.count(1))\n"
+    "                if n not in sys.modules and n + '_unit' not in sys.modules)\n"
     "    spec = importlib.util.spec_from_file_location(name, path)\n"
     "    module = importlib.util.module_from_spec(spec)\n"
     "    sys.modules[name] = module\n"
@@ -130,9 +158,10 @@ static const char *BOOTSTRAP =
 
 static void ensure_python(const char *resources)
 {
-    if (Py_IsInitialized()) return;
+    if (Py_IsInitialized()) return; /* a Python host, or started by the loader */
     Py_InitializeEx(0);
-    /* a non-Python host: add the build environment's sys.path (resources/pythonpath.txt) */
+    /* a non-Python host: add the build environment's sys.path (resources/pythonpath.txt; none
+     * in a user unit's FMU, whose loader starts the interpreter itself) */
     char path[4096];
     snprintf(path, sizeof path, "%s/pythonpath.txt", resources);
     FILE *f = fopen(path, "r");
@@ -207,7 +236,9 @@ static fmi2Status create_slave(Instance *c)
     c->real_set_mask = calloc(c->n_reals ? c->n_reals : 1, sizeof(int));
     c->real_feeds = calloc(c->n_reals ? c->n_reals : 1, sizeof(int));
     for (size_t i = 0; i < c->n_reals; i++) {
-        c->real_names[i] = strdup(PyUnicode_AsUTF8(PyList_GetItem(names, (Py_ssize_t)i)));
+        const char *name = PyUnicode_AsUTF8AndSize(PyList_GetItem(names, (Py_ssize_t)i), NULL);
+        if (!name) PyErr_Clear();
+        c->real_names[i] = strdup(name ? name : "?");
         c->real_set_mask[i] = (int)PyLong_AsLong(PyList_GetItem(masks, (Py_ssize_t)i));
         c->real_feeds[i] = (int)PyLong_AsLong(PyList_GetItem(feeds, (Py_ssize_t)i));
     }
@@ -291,16 +322,17 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     fmi2Status status = fmi2Error;
     PyObject *globals = PyDict_New();
     PyDict_SetItemString(globals, "__builtins__", PyEval_GetBuiltins());
-    PyObject *ran = PyRun_String(BOOTSTRAP, Py_file_input, globals, globals);
+    PyObject *code = Py_CompileString(BOOTSTRAP, "<fmi2_python bootstrap>", Py_file_input);
+    PyObject *ran = code ? PyEval_EvalCode(code, globals, globals) : NULL;
+    Py_XDECREF(code);
     if (!ran) {
         python_error(c, "fmi2Instantiate (bootstrap)");
     } else {
         Py_DECREF(ran);
-        char path[4096], name[256];
+        char path[4096];
         snprintf(path, sizeof path, "%s/slave.py", c->resources);
-        snprintf(name, sizeof name, "_fmu_slave_%ld", ++instance_counter);
         PyObject *load = PyDict_GetItemString(globals, "load"); /* borrowed */
-        c->module = PyObject_CallFunction(load, "ss", path, name);
+        c->module = PyObject_CallFunction(load, "s", path);
         if (!c->module) python_error(c, "fmi2Instantiate (loading slave.py)");
         else status = create_slave(c);
         drain_log(c);
@@ -528,11 +560,16 @@ static fmi2Status get_values(Instance *c, const char *fn, char kind, const fmi2V
     if (!result || !PyList_Check(result) || PyList_Size(result) != (Py_ssize_t)nvr) {
         status = result ? fmi2Error : python_error(c, fn);
     } else {
-        for (size_t i = 0; i < nvr; i++) {
+        for (size_t i = 0; i < nvr && status == fmi2OK; i++) {
             PyObject *item = PyList_GetItem(result, (Py_ssize_t)i);
             if (kind == 'i') ((fmi2Integer *)out)[i] = (fmi2Integer)PyLong_AsLong(item);
             else if (kind == 'b') ((fmi2Boolean *)out)[i] = PyObject_IsTrue(item) ? fmi2True : fmi2False;
-            else ((fmi2String *)out)[i] = PyUnicode_AsUTF8(item); /* kept alive by the slave's cache */
+            else if (!PyUnicode_Check(item) ||
+                     !(((fmi2String *)out)[i] = PyUnicode_AsUTF8AndSize(item, NULL))) {
+                PyErr_Clear(); /* kept alive by the slave's cache, when it is text */
+                LOG_ERROR(c, "%s: String value reference %u is not UTF-8 text", fn, vr[i]);
+                status = fmi2Error;
+            }
         }
     }
     Py_XDECREF(result);
