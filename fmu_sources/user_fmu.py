@@ -254,7 +254,7 @@ def loader_binary(needs: Requirements) -> bytes:
     sources = [LOADER, GLIBC_COMPAT]
     include = [_fmi_headers()]
     minor = needs.python_minimum.split(".")[1]
-    newest = needs.python_newest.split(".")[1] if needs.python_newest else "40"
+    newest = needs.python_newest.split(".")[1] if needs.python_newest else "99"
     command = [c_compiler(), *C_FLAGS, *PORTABLE_C_FLAGS, *prefix_maps(sources, include),
                *[f"-I{p}" for p in include], f"-DPYTHON_MINOR={minor}",
                f"-DPYTHON_NEWEST_MINOR={newest}", f'-DPYTHON_NEEDED="{needs.python_words()}"',

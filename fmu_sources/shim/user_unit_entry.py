@@ -48,16 +48,19 @@ def _package_problem(package):
     module, distribution = package["module"], package.get("distribution")
     minimum, built = package.get("minimum"), package.get("built_with")
     wanted = f"{distribution or module}>={minimum}" if minimum else distribution or module
-    install = (f"install it into this Python (python{sys.version_info[0]}.{sys.version_info[1]}"
-               f" -m pip install '{wanted}') or add a folder that has it to PYTHONPATH"
-               if distribution else "add a folder that has it to PYTHONPATH")
-    built_with = f", built with {built}" if built else ""
+    python = f"python{sys.version_info[0]}.{sys.version_info[1]}"
+    install = (f"install it into that Python ({python} -m pip install '{wanted}') or add a "
+               "folder that has it to PYTHONPATH" if distribution
+               else "add a folder that has it to PYTHONPATH")
+    built_with = f"; built with {built}" if built else ""
+    here = f"Python {'.'.join(map(str, sys.version_info[:3]))} at {sys.prefix}"
     try:
         spec = importlib.util.find_spec(module)
     except (ImportError, ValueError):
         spec = None
     if spec is None:
-        return f"{wanted} (the module {module}{built_with}), which is not installed: {install}"
+        return (f"{wanted} (the module {module}{built_with}), which {here} does not have: "
+                f"{install}")
     if not (distribution and minimum):
         return None
     try:
@@ -65,7 +68,7 @@ def _package_problem(package):
     except importlib.metadata.PackageNotFoundError:
         return None  # importable without metadata (a source tree on PYTHONPATH): let it be
     if _release(version) < _release(minimum):
-        return f"{wanted}{built_with}; this Python has {version}: {install}"
+        return f"{wanted}{built_with}, and {here} has {version}: {install}"
     return None
 
 

@@ -7,6 +7,7 @@
  *     --libpython PATH   load libpython with global symbols first (for Python-based FMUs)
  *     --real VR=VALUE    set a Real before initialization (repeatable)
  *     --string VR=VALUE  set a String before initialization (repeatable)
+ *     --logging 1        instantiate with loggingOn (the FMU's messages at logging level)
  *
  * Prints one line per step: t, then the outputs, "%.17g" separated by spaces. Exit code 0 ok,
  * 1 an FMI call failed (its status and the FMU's messages on stderr), 2 bad usage.
@@ -46,7 +47,7 @@ int main(int argc, char **argv)
 {
     if (argc < 7) {
         fprintf(stderr, "usage: %s DIR ID GUID STEPS H OUT_VRS [--libpython P] [--real VR=V] "
-                        "[--string VR=V]\n", argv[0]);
+                        "[--string VR=V] [--logging 1]\n", argv[0]);
         return 2;
     }
     const char *dir = argv[1], *id = argv[2], *guid = argv[3];
@@ -57,7 +58,9 @@ int main(int argc, char **argv)
     for (char *tok = strtok(argv[6], ","); tok && n_out < 256; tok = strtok(NULL, ","))
         out_vr[n_out++] = (unsigned int)atoi(tok);
 
+    fmi2Boolean logging = fmi2False;
     for (int i = 7; i + 1 < argc; i += 2) {
+        if (strcmp(argv[i], "--logging") == 0) logging = atoi(argv[i + 1]) ? fmi2True : fmi2False;
         if (strcmp(argv[i], "--libpython") == 0 &&
             !dlopen(argv[i + 1], RTLD_NOW | RTLD_GLOBAL)) {
             fprintf(stderr, "cannot load %s: %s\n", argv[i + 1], dlerror());
@@ -76,7 +79,7 @@ int main(int argc, char **argv)
     char uri[4200];
     snprintf(uri, sizeof uri, "file://%s/resources", dir);
     fmi2Component c = fmi2Instantiate("cmaster", fmi2CoSimulation, guid, uri, &callbacks,
-                                      fmi2False, fmi2False);
+                                      fmi2False, logging);
     if (!c) { fprintf(stderr, "fmi2Instantiate failed\n"); return 1; }
     CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
     for (int i = 7; i + 1 < argc; i += 2) {
