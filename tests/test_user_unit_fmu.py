@@ -229,10 +229,26 @@ def test_a_c_host_finds_libpython_by_the_dynamic_linker_and_steps(cmaster, unzip
     _steps_with_gain(_c_host(cmaster, unzipped, env))
 
 
-def test_a_c_host_takes_the_libpython_the_variable_names(cmaster, unzipped):
-    env = {"COSIM_UNIT_LIBPYTHON": str(_libpython()),
+@pytest.fixture(scope="module")
+def no_libpython(fake_pythons, tmp_path_factory) -> Path:
+    """A folder in which every libpython3.<minor>.so.1.0 the loader may ask the dynamic linker
+    for (minor up to 99) is a library that says it is Python 3.10.0: put first in
+    LD_LIBRARY_PATH, it hides every real one."""
+    folder = tmp_path_factory.mktemp("no_libpython")
+    for minor in range(MINOR, 100):
+        (folder / f"libpython3.{minor}.so.1.0").symlink_to(fake_pythons / "old.so")
+    return folder
+
+
+def test_a_c_host_takes_the_libpython_the_variable_names(cmaster, unzipped, no_libpython):
+    """COSIM_UNIT_LIBPYTHON names the library: it is taken (the search would find none),
+    and said so at logging level."""
+    env = {"COSIM_UNIT_LIBPYTHON": str(_libpython()), "LD_LIBRARY_PATH": str(no_libpython),
            "PYTHONPATH": str(Path(np.__file__).parents[1])}
     _steps_with_gain(_c_host(cmaster, unzipped, env))
+    noted = _c_host(cmaster, unzipped, env, "--logging", "1").stderr
+    assert f"[cmaster 0 logEvents] Python {sys.version.split()[0]} from {_libpython()} " \
+           f"(COSIM_UNIT_LIBPYTHON)" in noted, noted
 
 
 def test_a_c_host_with_an_empty_environment(cmaster, unzipped):
@@ -270,12 +286,10 @@ def test_without_a_usable_libpython_instantiate_fails_saying_so(cmaster, unzippe
                      result.stderr), result.stderr
 
 
-def test_no_libpython_on_the_dynamic_linkers_path(cmaster, unzipped, fake_pythons, tmp_path):
+def test_no_libpython_on_the_dynamic_linkers_path(cmaster, unzipped, no_libpython):
     """Every libpython3.<minor>.so.1.0 the loader asks the dynamic linker for is found first
     in LD_LIBRARY_PATH, and is no Python of a usable version: none is taken."""
-    for minor in range(MINOR, 100):
-        (tmp_path / f"libpython3.{minor}.so.1.0").symlink_to(fake_pythons / "old.so")
-    result = _c_host(cmaster, unzipped, {"LD_LIBRARY_PATH": str(tmp_path)})
+    result = _c_host(cmaster, unzipped, {"LD_LIBRARY_PATH": str(no_libpython)})
     assert result.returncode == 1, result
     assert re.search(rf"fmi2Instantiate: this unit needs Python 3\.{MINOR} or later \(built with "
                      rf"3\.{MINOR}\.\d+\), and the dynamic linker finds no "

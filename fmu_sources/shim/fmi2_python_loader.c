@@ -99,11 +99,20 @@ typedef struct {
     char text[2048]; /* the reason a step failed */
 } Report;
 
+/* The logger's message is a format string itself (hosts that do not format it, fmpy, show it
+ * as it is): every '%' doubled, so that it prints verbatim either way. */
 static void say(const Report *r, fmi2Status status, const char *category, const char *text)
 {
-    if (r->callbacks && r->callbacks->logger)
-        r->callbacks->logger(r->callbacks->componentEnvironment, r->instance ? r->instance : "",
-                             status, category, "%s", text);
+    if (!r->callbacks || !r->callbacks->logger) return;
+    char escaped[2 * sizeof r->text + 128];
+    size_t j = 0;
+    for (size_t i = 0; text[i] && j < sizeof escaped - 2; i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    r->callbacks->logger(r->callbacks->componentEnvironment, r->instance ? r->instance : "",
+                         status, category, escaped);
 }
 
 static void note(const Report *r, const char *fmt, ...)
