@@ -37,6 +37,7 @@ import sysconfig
 import uuid
 import zipfile
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
@@ -99,6 +100,7 @@ class Requirements:
 _ABSOLUTE = re.compile(r"^from fmu_sources\.(\w+) import ", re.MULTILINE)
 
 
+@lru_cache(maxsize=1)
 def api_files() -> dict[str, bytes]:
     """resources/unit_api/: fmu_sources.user_unit and the fmu_sources modules it imports
     (recursively), each import of one of them made relative; UnitBuildError when one imports
@@ -134,10 +136,20 @@ def api_modules() -> tuple[str, ...]:
 # ---- what the unit needs -----------------------------------------------------------------
 
 
+def _statements(node: ast.AST):
+    """The statements of a module, and those nested in theirs (not the expressions: an
+    import is a statement, and a unit's table is a long expression)."""
+    for name in ("body", "orelse", "finalbody", "handlers", "cases"):
+        for child in getattr(node, name, None) or ():
+            if isinstance(child, ast.AST):
+                yield child
+                yield from _statements(child)
+
+
 def _imports(tree: ast.AST) -> list[tuple[str, int]]:
     """(module, line) of every absolute import in the tree."""
     found = []
-    for node in ast.walk(tree):
+    for node in _statements(tree):
         if isinstance(node, ast.Import):
             found.extend((a.name, node.lineno) for a in node.names)
         elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
@@ -166,12 +178,11 @@ def requirements(path: Path, source: str, package: str) -> Requirements:
     for text in api_files().values():
         for module, _ in _imports(ast.parse(text)):
             modules.setdefault(module.split(".")[0], None)
-    distributions = importlib.metadata.packages_distributions()
     packages = []
     for top, line in sorted(modules.items()):
         if top in sys.stdlib_module_names or top == "__future__":
             continue
-        needed = _package(top, line, path, distributions)
+        needed = _package(top, line, path)
         if needed:
             packages.append(needed)
     limited = sys.version_info[:2] >= LIMITED_API
@@ -182,7 +193,24 @@ def requirements(path: Path, source: str, package: str) -> Requirements:
                         packages=tuple(packages))
 
 
-def _package(top: str, line: int | None, path: Path, distributions) -> dict | None:
+@lru_cache(maxsize=1)
+def _distributions() -> dict[str, list[str]]:
+    return importlib.metadata.packages_distributions()  # reads every RECORD: a second or so
+
+
+def _distribution_names(top: str) -> list[str]:
+    """The distributions that install the top-level module ``top``: the one of its own name
+    if it has it (numpy), else from every distribution's files (cosim: robot-cosim)."""
+    try:
+        dist = importlib.metadata.distribution(top)
+        if top in (dist.read_text("top_level.txt") or top).split():
+            return [dist.metadata["Name"]]
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    return sorted(set(_distributions().get(top, ())))
+
+
+def _package(top: str, line: int | None, path: Path) -> dict | None:
     """The requirement of the top-level module ``top`` the unit imports, or None for one
     not importable here (an optional import the unit went without)."""
     try:
@@ -191,7 +219,7 @@ def _package(top: str, line: int | None, path: Path, distributions) -> dict | No
         spec = None
     if spec is None:
         return None
-    names = sorted(set(distributions.get(top, ())))
+    names = _distribution_names(top)
     if not names:
         origin = Path(spec.origin or next(iter(spec.submodule_search_locations or []), "."))
         if line is not None and path.parent.resolve() in origin.resolve().parents:

@@ -163,6 +163,9 @@ def load_unit(path: str | Path, module_name: str | None = None) -> type[Unit]:
         del sys.modules[module_name]
         line = next((f.lineno for f in reversed(traceback.extract_tb(exc.__traceback__))
                      if f.filename == str(path)), None)
+        if isinstance(exc, VariableError) and line:  # a table's check: at the class statement
+            line = _name_line(source, str(exc).split(": ", 1)[0], line,
+                              again="declared twice" in str(exc))
         where = f"{path}:{line}" if line else str(path)
         what = "" if isinstance(exc, VariableError) else f"{type(exc).__name__}: "
         raise UnitFileError(f"{where}: {what}{_one_line(exc)}") from None
@@ -191,18 +194,25 @@ def _source_text(path: Path) -> str:
     try:
         text = importlib.util.decode_source(data)
     except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        column = exc.start - data.rfind(b"\n", 0, exc.start)
-        raise UnitFileError(f"{path}:{line}: byte 0x{data[exc.start]:02x} (column {column}) "
-                            "is not UTF-8 text: save the file as UTF-8 (or declare its "
-                            "encoding in its first line, e.g. # -*- coding: latin-1 -*-)") \
-            from None
-    except (SyntaxError, LookupError) as exc:  # a coding declaration Python does not know
+        raise _not_utf8(path, data, exc.start) from None
+    except (SyntaxError, LookupError) as exc:  # a coding declaration Python does not know,
+        try:  # or bytes in the first two lines that are not UTF-8
+            data.decode("utf-8")
+        except UnicodeDecodeError as not_utf8:
+            raise _not_utf8(path, data, not_utf8.start) from None
         raise UnitFileError(f"{path}: {_one_line(exc)}") from None
     if "\0" in text:
         line = text.count("\n", 0, text.index("\0")) + 1
         raise UnitFileError(f"{path}:{line}: a NUL character: expected Python source text")
     return text
+
+
+def _not_utf8(path: Path, data: bytes, at: int) -> UnitFileError:
+    line = data.count(b"\n", 0, at) + 1
+    column = at - data.rfind(b"\n", 0, at)
+    return UnitFileError(f"{path}:{line}: byte 0x{data[at]:02x} (column {column}) is not UTF-8 "
+                         "text: save the file as UTF-8 (or declare its encoding in its first "
+                         "line, e.g. # -*- coding: latin-1 -*-)")
 
 
 def _unit_builtins() -> dict | None:
@@ -227,8 +237,8 @@ def _checked(cls: type[Unit], path: Path, source: str) -> type[Unit]:
     if problem:
         raise UnitFileError(f"{path}:{_class_line(source, cls)}: {cls.__name__}: {problem}")
     for name, problem in _variable_problems(cls.table):
-        raise UnitFileError(f"{path}:{_variable_line(source, cls, name)}: {cls.__name__}: "
-                            f"variable {problem}")
+        raise UnitFileError(f"{path}:{_name_line(source, name, _class_line(source, cls))}: "
+                            f"{problem}")
     return cls
 
 
@@ -283,15 +293,20 @@ def _variable_problems(table: Table):
         else:
             elements = arrays.setdefault(base, [])
             first = elements[0] if elements else v
-            if int(match.group(2)) != len(elements) + 1 or (elements and previous is not
-                                                              elements[-1]):
-                yield v.name, (f"{v.name}: expected {base}[{len(elements) + 1}] here: an "
-                               f"array's elements declared one after another from "
-                               f"{base}[1] (as vector() does)")
+            if int(match.group(2)) != len(elements) + 1:
+                yield v.name, (f"{v.name}: expected {base}[{len(elements) + 1}] next: an "
+                               f"array's elements are declared in order from {base}[1] (as "
+                               "vector() does)")
+                return
+            if elements and previous is not elements[-1]:
+                yield v.name, (f"{v.name}: expected right after {elements[-1].name}: an "
+                               "array's elements are declared one after another (as vector() "
+                               "does)")
                 return
             if (v.type, v.causality, v.variability) != (first.type, first.causality,
                                                         first.variability):
-                yield v.name, (f"{v.name}: a {v.type} {v.causality} ({v.variability}) in an "
+                article = "an" if v.type[0] in "AEIOU" else "a"
+                yield v.name, (f"{v.name}: {article} {v.type} {v.causality} ({v.variability}) in an "
                                f"array of {first.type} {first.causality}s "
                                f"({first.variability}): expected one kind for all of "
                                f"{base}[1..n]")
@@ -304,27 +319,27 @@ def _variable_problems(table: Table):
         previous = v
 
 
-def _class_node(source: str, cls: type) -> ast.ClassDef | None:
+def _tree(source: str) -> ast.AST | None:
     try:
-        tree = ast.parse(source)
+        return ast.parse(source)
     except (SyntaxError, ValueError, MemoryError, RecursionError):
         return None
-    return next((n for n in ast.walk(tree) if isinstance(n, ast.ClassDef)
-                 and n.name == cls.__name__), None)
 
 
-def _class_line(source: str, cls: type) -> int | str:
-    node = _class_node(source, cls)
-    return node.lineno if node else "?"
+def _class_line(source: str, cls: type) -> int:
+    tree = _tree(source)
+    lines = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.ClassDef)
+             and n.name == cls.__name__] if tree else []
+    return min(lines, default=1)
 
 
-def _variable_line(source: str, cls: type, name: str) -> int | str:
-    """The line that declares variable ``name`` (the first string of its name or base name in
-    the class body), else the class's."""
-    node = _class_node(source, cls)
-    if node is None:
-        return "?"
+def _name_line(source: str, name: str, line: int, again: bool = False) -> int:
+    """The line that declares the variable ``name`` (``again``: a second time): the first
+    (second) string of its name, or of its array's base name, from ``line`` on (the class
+    statement's, or the Var's), else ``line``."""
+    tree = _tree(source)
     wanted = {name, name.split("[", 1)[0]}
-    lines = [n.lineno for n in ast.walk(node) if isinstance(n, ast.Constant)
-             and isinstance(n.value, str) and n.value in wanted]
-    return min(lines) if lines else node.lineno
+    lines = sorted(n.lineno for n in ast.walk(tree) if isinstance(n, ast.Constant)
+                   and isinstance(n.value, str) and n.value in wanted and n.lineno >= line) \
+        if tree else []
+    return lines[1] if again and len(lines) > 1 else lines[0] if lines else line

@@ -185,7 +185,10 @@ class Var:
         needs_start = self.causality in ("parameter", "input") or self.initial in ("exact",
                                                                                    "approx")
         if needs_start and self.start is None:
-            raise VariableError(f"{self.name}: a {self.causality} needs a start value")
+            kind = (f"an {self.causality}" if self.causality[0] in "aeiou" else
+                    f"a {self.causality}")
+            initial = f" of initial {self.initial!r}" if self.causality == "output" else ""
+            raise VariableError(f"{self.name}: {kind}{initial} needs a start value (start=...)")
 
     def _check_declaration(self) -> None:
         """The name (FMI 2.0 structured), type, unit, description and dependency lists."""
@@ -196,7 +199,8 @@ class Var:
         if not isinstance(self.type, str) or self.type not in TYPES:
             raise VariableError(f"{self.name}: type must be one of {TYPES}, got {self.type!r}")
         if self.unit is not None and (not isinstance(self.unit, str) or self.unit not in UNITS):
-            raise VariableError(f"{self.name}: unit {self.unit!r} is not in fmu_sources.UNITS")
+            raise VariableError(f"{self.name}: unit {self.unit!r}: expected one of "
+                                f"fmu_sources.variables.UNITS ({', '.join(UNITS)})")
         problem = xml_text_problem(self.description)
         if problem:
             raise VariableError(f"{self.name}: description {problem}")
