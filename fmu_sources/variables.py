@@ -79,6 +79,7 @@ _B_NAME = r"(?:[A-Za-z_][A-Za-z0-9_]*|'(?:[^'\\\x00-\x1f]|\\['\"?\\abfnrtv])+')"
 _INDICES = r"(?:\[[0-9]+(?:,[0-9]+)*\])"
 STRUCTURED_NAME = re.compile(rf"{_B_NAME}{_INDICES}?(?:\.{_B_NAME}{_INDICES}?)*")
 INT32 = (-2**31, 2**31 - 1)  # the range of an fmi2Integer
+VECTOR_MAX = 1_000_000  # elements of one vector() (a table of a million takes minutes)
 # the characters XML 1.0 cannot hold (a modelDescription with one is not well-formed), lone
 # surrogates (not UTF-8) among them
 _NOT_XML = re.compile("[^\t\n\r\x20-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
@@ -298,7 +299,14 @@ def vector(name: str, n: int, causality: str, start=0.0, description: str = "",
     the element's own index, so ``depends=("tau_m[{i}]",)`` makes element i depend on
     ``tau_m[i]`` only.
     """
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or not 0 <= n <= VECTOR_MAX:
+        raise VariableError(f"{name}: vector of {n!r} elements: expected a whole number from 0 "
+                            f"to {VECTOR_MAX}")
+    n = int(n)
     starts = list(start) if isinstance(start, (list, tuple)) else [start] * n
+    if len(starts) != n:
+        raise VariableError(f"{name}: start has {len(starts)} values for {name}[1..{n}]: "
+                            f"expected {n}, or one for all")
     out = []
     for i in range(1, n + 1):
         fill = lambda names: tuple(s.replace("{i}", str(i)) for s in names)  # noqa: E731

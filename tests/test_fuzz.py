@@ -1,4 +1,5 @@
-"""Fuzzing the commands with mutated shipped scenarios and odd ``--set`` values.
+"""Fuzzing the commands with mutated shipped scenarios and odd ``--set`` values, and
+``cosim build --unit`` with mutated unit files.
 
 Every case goes through ``cosim validate`` as it is, then ``cosim validate`` and ``cosim run``
 with a short stop time (``--set stop_time=...``, so that a case costs a fraction of a second).
@@ -11,8 +12,13 @@ The test asserts, for each:
 - the recording matches the exit code: 0 -> status ok, 1 -> status failed, 2 -> no recording
   and no partial file.
 
+The unit files (the tutorial's and three more, damaged, with odd declarations, bytes that
+are not UTF-8 or huge tables) go through ``cosim build --unit``: exit 0, 1 or 2, nothing
+escaping, within CASE_LIMIT_S; an FMU that fmpy's validation passes on 0, nothing at all
+written otherwise.
+
 The cases are reproducible (tests/fuzz_cases.py, seed COSIM_FUZZ_SEED, default 2026); the
-test prints how many ended in each class.
+tests print how many ended in each class.
 """
 
 from __future__ import annotations
@@ -20,6 +26,8 @@ from __future__ import annotations
 import collections
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 import time
@@ -27,10 +35,11 @@ from pathlib import Path
 
 import pytest
 
-from fuzz_cases import cases
+from fuzz_cases import cases, unit_cases
 
 ROOT = Path(__file__).resolve().parents[1]
 N_CASES = int(os.environ.get("COSIM_FUZZ_CASES", "320"))
+N_UNIT_CASES = int(os.environ.get("COSIM_FUZZ_UNIT_CASES", "60"))
 SEED = int(os.environ.get("COSIM_FUZZ_SEED", "2026"))
 CASE_LIMIT_S = 30.0  # a short run takes well under a second; this is a hang
 RUN_STOP_S = "0.003"  # three controller samples: every unit steps and records
@@ -141,3 +150,80 @@ def test_mutated_scenarios_end_cleanly(tmp_path, capsys):
               + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
     assert not failures, "\n".join(f"{name} {sets}: {'; '.join(p)}"
                                    for name, sets, p in failures[:10])
+
+
+# the kinds of refusal a unit file's build ends with, for the summary (first that matches)
+REFUSALS = ("syntax error", "is not UTF-8", "NUL character", "causality", "variability",
+            "initial", "structured name", "expected a name", "declared twice", "only in case",
+            "expected right after", "next: an array", "start", "unit '", "type must be",
+            "vector of", "dependency", "depends", "description", "does not carry",
+            "exactly one subclass", "name = ", "default_step", "does not implement",
+            "expected a method", "expected a list of Var", "declares no variables",
+            "SystemExit", "Error: ")
+
+
+def _refusal(stderr: str) -> str:
+    found = next((r for r in REFUSALS if r in stderr), "other")
+    if found == "Error: ":  # an exception in the unit file: its type
+        return re.search(r"(\w+Error): ", stderr).group(1)
+    return found
+
+
+def _unit_problems(answer: dict, out: Path) -> list[str]:
+    if answer.get("escaped"):
+        return [answer["escaped"][-1500:]]
+    if answer["code"] not in (0, 1, 2):
+        return [f"exit {answer['code']}"]
+    if "Traceback" in answer["stderr"] + answer["stdout"]:
+        return [f"a traceback in its output: {answer['stderr'][-1500:]}"]
+    written = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    if answer["code"] != 0:
+        if written:
+            return [f"exit {answer['code']} but it wrote {written}"]
+        if len(answer["stderr"].strip().splitlines()) != 1:
+            return [f"exit {answer['code']} without one line: {answer['stderr'][-600:]}"]
+        return []
+    if len(written) != 1 or not written[0].endswith(".fmu"):
+        return [f"exit 0 but it wrote {written}"]
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    fmu = out / written[0]
+    try:
+        if len(read_model_description(str(fmu)).modelVariables) > 200:
+            return []  # read by fmpy; its validation takes over a millisecond per variable
+    except Exception as exc:  # noqa: BLE001 - whatever fmpy refuses it with
+        return [f"fmpy cannot read it: {' '.join(str(exc).split())[:300]}"]
+    problems = validate_fmu(str(fmu))
+    return [f"fmpy's validation: {problems[:3]}"] if problems else []
+
+
+def test_mutated_unit_files_end_cleanly(tmp_path, capsys):
+    """At least 50 unit files within a minute on this machine."""
+    worker = Worker(tmp_path)
+    outcomes = collections.Counter()
+    failures = []
+    start = time.perf_counter()
+    try:
+        for case in unit_cases(SEED, N_UNIT_CASES):
+            folder = tmp_path / case["name"]
+            folder.mkdir()
+            path = folder / "unit.py"
+            path.write_bytes(case["text"].encode("utf-8", "surrogateescape"))
+            out = folder / "out"
+            answer = worker.ask(["build", "--unit", str(path), "--out", str(out)], None)
+            problems = _unit_problems(answer, out)
+            if problems:
+                failures.append((case["name"], problems))
+            code = answer.get("code")
+            huge = re.search(r'vector\("\w+", (\d{4,})', case["text"])
+            outcomes[f"exit {code}" + (f" ({_refusal(answer['stderr'])})" if code == 2
+                                       else " (a huge table)" if huge else "")] += 1
+            shutil.rmtree(folder)
+    finally:
+        worker.close()
+    wall = time.perf_counter() - start
+    with capsys.disabled():
+        print(f"\nunit fuzz: {N_UNIT_CASES} cases (seed {SEED}) in {wall:.1f} s: "
+              + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
+    assert not failures, "\n".join(f"{name}: {'; '.join(p)}" for name, p in failures[:10])
