@@ -247,8 +247,8 @@ UNIT_MUTATIONS = (_lose_line, _double_line, _cut_short, _stray_character, _odd_n
 def unit_cases(seed: int, n: int) -> list[dict]:
     """``n`` unit files {name, text} from UNIT_TEMPLATES and the tutorial's unit
     (docs/python_units.md), each with one or two mutations (an eighth of them left as they
-    are; one in ten a table of thousands of variables), reproducible by seed. ``text`` holds surrogate escapes for bytes that are not
-    UTF-8."""
+    are; one in ten a table of thousands of variables, mostly not damaged otherwise),
+    reproducible by seed. ``text`` holds surrogate escapes for bytes that are not UTF-8."""
     rng = np.random.default_rng(seed)
     tutorial = (Path(__file__).resolve().parents[1] / "docs" / "python_units.md").read_text()
     sources = {**UNIT_TEMPLATES,
@@ -260,7 +260,7 @@ def unit_cases(seed: int, n: int) -> list[dict]:
         name = str(rng.choice(["gain", "feedthrough"])) if huge else names[rng.integers(len(names))]
         text = _huge_table(sources[name], rng) if huge else sources[name]
         if rng.random() >= 0.125:
-            for _ in range(rng.integers(0 if huge else 1, 3)):
+            for _ in range(int(rng.random() < 0.3) if huge else rng.integers(1, 3)):
                 text = UNIT_MUTATIONS[rng.integers(len(UNIT_MUTATIONS))](text, rng)
         out.append({"name": f"{k:03d}_{name}", "text": text})
     return out
