@@ -69,6 +69,17 @@ def test_tutorial_fmu_passes_fmpy_validation(tutorial):
     assert validate_fmu(str(fmu)) == []
 
 
+def test_tutorial_fmu_says_it_needs_numpy_and_robot_cosim(tutorial):
+    """The unit imports numpy and cosim (robot-cosim's physics): its FMU needs both where it
+    runs, and says so (the page's claim)."""
+    import zipfile
+
+    with zipfile.ZipFile(tutorial / "impedance_controller.fmu") as fmu:
+        needs = json.loads(fmu.read("resources/requirements.json"))
+    assert [(p["distribution"], p["module"]) for p in needs["packages"]] == [
+        ("robot-cosim", "cosim"), ("numpy", "numpy")]
+
+
 def test_tutorial_runs_and_compares_with_computed_torque(tutorial, fmu_dir, tmp_path, capsys):
     ctc, imp = tmp_path / "push_ctc.mcap", tmp_path / "push_impedance.mcap"
     runs = {}
@@ -245,7 +256,7 @@ def test_a_non_finite_output_stops_the_run_naming_it(tmp_path):
      r"unit\.py:2: syntax error"),
     ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a'\n"
      "    variables = [Var('y', 'output', unit='furlong')]\n",
-     r"unit\.py:5: y: unit 'furlong' is not in"),
+     r"unit\.py:5: y: unit 'furlong': expected one of fmu_sources\.variables\.UNITS"),
     ("x = 1\n", r"unit\.py: expected exactly one subclass of fmu_sources\.user_unit\.Unit, "
                 r"found none"),
     ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a b'\n"
