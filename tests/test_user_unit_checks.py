@@ -97,6 +97,11 @@ BAD_UNITS = {
     "scalar and array": (_table('Var("y", "output")', 'Var("y[1]", "output")'),
                          r"6: y\[1\]: y is declared both as a scalar and as an array"),
     "not a Var": (_table("1", "2"), r"3: variables\[0\] is 1: expected a Var"),
+    "vector size": (_table('*vector("u", 10**12, "input")'),
+                    r"6: u: vector of 1000000000000 elements: expected a whole number from 0 to "
+                    r"1000000"),
+    "vector starts": (_table('*vector("u", 3, "input", start=[1.0, 2.0])'),
+                      r"6: u: start has 2 values for u\[1\.\.3\]: expected 3, or one for all"),
     "description": (_table('Var("y", "output", description="bell\\x07")'),
                     r"6: y: description 'bell\\x07' holds '\\x07', which XML cannot hold"),
     "enumeration items": (_table('Var("e", "parameter", type="Enumeration", items=("a", "a"), '

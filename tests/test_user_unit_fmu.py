@@ -469,3 +469,36 @@ def test_fmpy_in_a_fresh_venv_runs_a_unit_copied_into_an_empty_folder(gain, fmpy
     assert found["y"] == [[K * u] * 4 for u in U]
     assert found["steps"] == [0, 1, 2, 3]
     assert sorted(p.name for p in folder.iterdir()) == ["gain.fmu"]  # fmpy unzips elsewhere
+
+
+def test_a_string_output_that_is_not_utf8_is_an_error_not_a_null(tmp_path):
+    """A String output holding a lone surrogate cannot be handed out as UTF-8: fmi2GetString
+    returns fmi2Error naming it (it handed the host a NULL pointer)."""
+    fmu_path = _build(tmp_path, """
+        from fmu_sources.user_unit import Unit, Var
+
+        class Text(Unit):
+            name = "text"
+            variables = [Var("text", "output", type="String")]
+
+            def setup(self):
+                self["text"] = "fine"
+
+            def step(self, t, h):
+                self["text"] = "\\udc80"
+        """)
+    folder = tmp_path / "unzipped"
+    extract(str(fmu_path), str(folder))
+    fmu, messages = _instantiate(folder)
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        assert fmu.getString([0]) == [b"fine"]
+        fmu.doStep(0.0, 1e-3)
+        with pytest.raises(Exception, match="fmi2GetString"):
+            fmu.getString([0])
+        assert messages[-1] == "fmi2GetString: String value reference 0 is not UTF-8 text"
+    finally:
+        fmu.freeInstance()
+        fmu.freeLibrary()
