@@ -103,6 +103,22 @@ def test_the_archive_holds_no_path_of_the_build_machine(gain):
             "resources/unit_api/user_unit.py"} <= set(members)
 
 
+def test_what_a_unit_fmu_is_made_of_ships_with_the_package():
+    """The loader, the front end and the entry point are package data of fmu_sources
+    (pyproject.toml), so that cosim build --unit works from an installed wheel."""
+    import fnmatch
+
+    from fmu_sources import user_fmu
+
+    patterns = re.search(r'^fmu_sources = \[(.*)\]$', (ROOT / "pyproject.toml").read_text(),
+                         re.M).group(1)
+    patterns = re.findall(r'"([^"]+)"', patterns)
+    for path in (user_fmu.LOADER, user_fmu.FRONT_END, user_fmu.FRONT_END_COMMON, user_fmu.ENTRY,
+                 user_fmu.FRONT_END_COMMON.with_suffix(".h")):
+        relative = path.relative_to(ROOT / "fmu_sources").as_posix()
+        assert any(fnmatch.fnmatch(relative, p) for p in patterns), relative
+
+
 def test_the_fmu_imports_nothing_of_robot_cosim(gain):
     """Its Python files import no fmu_sources or cosim module: the unit API is a package of its
     own (relative imports), the entry point uses the standard library."""
