@@ -200,15 +200,6 @@ def write_archive(path: Path, members: dict[str, bytes]) -> None:
             archive.writestr(info, data, compresslevel=9)
 
 
-def build_user_unit(path: Path, out_dir: Path) -> Path:
-    """``cosim build --unit FILE``: package a user's unit file as ``out_dir/<name>.fmu``
-    (fmu_sources/user_fmu.py); UnitFileError, with nothing written, when the file does not
-    define exactly one valid Unit class."""
-    from fmu_sources.user_fmu import build_user_fmu
-
-    return build_user_fmu(path, out_dir)
-
-
 # ---- the project's units -------------------------------------------------------------------
 
 UNIT_MODULES = ("fmu_sources.mechanics", "fmu_sources.drivetrain", "fmu_sources.drives",
