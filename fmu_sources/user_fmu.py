@@ -35,7 +35,6 @@ import re
 import sys
 import sysconfig
 import uuid
-import zipfile
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -43,9 +42,8 @@ from xml.etree.ElementTree import Element, SubElement
 
 from fmu_sources.user_unit import Unit, UnitFileError, load_unit
 from fmu_sources.variables import model_description
-from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_C_FLAGS, ToolchainError,
-                               c_compiler, cached, compiler_version, content_key, prefix_maps,
-                               run_compiler)
+from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_C_FLAGS, PORTABLE_LINK,
+                               ToolchainError, artifact, c_compiler, prefix_maps, run_compiler)
 
 HERE = Path(__file__).resolve().parent
 PLATFORM = "linux64"
@@ -81,10 +79,6 @@ class Requirements:
                                       "newest": self.python_newest,
                                       "built_with": self.python_built},
                            "packages": list(self.packages)}, indent=2) + "\n"
-
-    def python_words(self) -> str:
-        """'3.11 or later', or '3.10' alone"""
-        return self.python_newest or f"{self.python_minimum} or later"
 
     def summary(self) -> str:
         """'Python >= 3.11 with numpy >= 2.4'"""
@@ -185,10 +179,9 @@ def requirements(path: Path, source: str, package: str) -> Requirements:
         needed = _package(top, line, path)
         if needed:
             packages.append(needed)
-    limited = sys.version_info[:2] >= LIMITED_API
-    minimum = f"{sys.version_info[0]}.{sys.version_info[1]}"
-    return Requirements(package=package, python_minimum=minimum,
-                        python_newest=None if limited else minimum,
+    oldest, newest = python_range()
+    return Requirements(package=package, python_minimum=f"3.{oldest}",
+                        python_newest=None if newest > oldest else f"3.{newest}",
                         python_built=".".join(map(str, sys.version_info[:3])),
                         packages=tuple(packages))
 
@@ -262,53 +255,62 @@ def _fmi_headers() -> Path:
     return fmi_headers()
 
 
-def _compiled(name: str, command: list[str], sources: list[Path], output_flag: int) -> bytes:
-    """The library a command makes, from the cache (support/toolchain.py) keyed by the
-    command, the compiler and the sources; ``output_flag``: where ``-o`` goes in it."""
-    key = content_key([*command, sys.version, compiler_version(command[0])], sources)
-
-    def build(partial: Path) -> None:
-        run_compiler([*command[:output_flag], "-o", str(partial), *command[output_flag:]],
-                     sources)
-
-    return cached(f"{name}_{key[:20]}.so", build, subdir="user_units").read_bytes()
+def python_range() -> tuple[int, int]:
+    """The oldest and the newest Python 3 minor version that the front end compiled here runs
+    on: this one and every later one on the stable ABI, else this one alone."""
+    minor = sys.version_info[1]
+    return (minor, 99) if sys.version_info[:2] >= LIMITED_API else (minor, minor)
 
 
-def loader_binary(needs: Requirements) -> bytes:
+def _python_words() -> str:
+    """'3.11 or later', or '3.10' alone"""
+    oldest, newest = python_range()
+    return f"3.{oldest} or later" if newest > oldest else f"3.{oldest}"
+
+
+def _compiled(stem: str, parts: list[str], files: list[Path], command: list[str]) -> Path:
+    """The library ``command`` (without its ``-o OUTPUT``) makes: the one a wheel carries for
+    the same sources and flags (support.toolchain.artifact), else from the cache, compiled
+    when missing."""
+    return artifact(stem, ".so", parts, files,
+                    lambda partial: run_compiler([*command, "-o", str(partial)], files),
+                    c_compiler, subdir="user_units")
+
+
+def loader_library() -> Path:
     """binaries/linux64/<name>.so: the loader, with no Python symbol and nothing beyond the
     base system (support/toolchain.py's PORTABLE_LINK, and libdl for glibc before 2.34)."""
-    from support.toolchain import PORTABLE_LINK
-
     sources = [LOADER, GLIBC_COMPAT]
     include = [_fmi_headers()]
-    minor = needs.python_minimum.split(".")[1]
-    newest = needs.python_newest.split(".")[1] if needs.python_newest else "99"
-    command = [c_compiler(), *C_FLAGS, *PORTABLE_C_FLAGS, *prefix_maps(sources, include),
-               *[f"-I{p}" for p in include], f"-DPYTHON_MINOR={minor}",
-               f"-DPYTHON_NEWEST_MINOR={newest}", f'-DPYTHON_NEEDED="{needs.python_words()}"',
-               f'-DPYTHON_BUILT="{needs.python_built}"',
-               f"-DPYTHON_BUILT_MINOR={sys.version_info[1]}", *map(str, sources)]
+    oldest, newest = python_range()
+    flags = [*C_FLAGS, *PORTABLE_C_FLAGS, f"-DPYTHON_MINOR={oldest}",
+             f"-DPYTHON_NEWEST_MINOR={newest}", f'-DPYTHON_NEEDED="{_python_words()}"',
+             f'-DPYTHON_BUILT="3.{sys.version_info[1]}"',
+             f"-DPYTHON_BUILT_MINOR={sys.version_info[1]}"]
     link = ["-lm", *PORTABLE_LINK[:-1], "-l:libdl.so.2", PORTABLE_LINK[-1]]
-    return _compiled("loader", command + link, [*sources, *_fmi_sources()], len(command))
+    command = [c_compiler(), *flags, *prefix_maps(sources, include),
+               *[f"-I{p}" for p in include], *map(str, sources), *link]
+    return _compiled("loader", [*flags, *link], [*sources, *_fmi_sources()], command)
 
 
-def front_end_binary(needs: Requirements) -> bytes:
+def front_end_library() -> Path:
     """binaries/linux64/<name>_cpython.so: fmi2_python.c standalone, on the limited API of
     LIMITED_API (or, built on an older Python, on that Python's own API); its Python symbols
     are resolved in the libpython the loader made global."""
     sources = [FRONT_END, FRONT_END_COMMON, GLIBC_COMPAT]
-    python_include = Path(sysconfig.get_paths()["include"])
-    include = [_fmi_headers(), python_include, FRONT_END_COMMON.parent]
-    limited = [] if needs.python_newest else ["-DPy_LIMITED_API=0x%02X%02X0000" % LIMITED_API]
-    command = [c_compiler(), *C_FLAGS, *PORTABLE_C_FLAGS, *prefix_maps(sources, include),
-               *[f"-I{p}" for p in include], "-DFMI2_PYTHON_STANDALONE", *limited,
-               "-Werror=implicit-function-declaration", *map(str, sources)]
+    include = [_fmi_headers(), Path(sysconfig.get_paths()["include"]), FRONT_END_COMMON.parent]
+    limited = (["-DPy_LIMITED_API=0x%02X%02X0000" % LIMITED_API]
+               if sys.version_info[:2] >= LIMITED_API else [])
+    flags = [*C_FLAGS, *PORTABLE_C_FLAGS, "-DFMI2_PYTHON_STANDALONE", *limited,
+             "-Werror=implicit-function-declaration"]
     # -Bsymbolic: its own FMI functions are the ones it calls, whatever the host made global
     link = ["-lm", "-Wl,-Bsymbolic", "-Wl,--exclude-libs,ALL", "-Wl,--no-as-needed",
             "-l:libpthread.so.0", "-Wl,--as-needed"]
-    return _compiled("front_end", command + link,
-                     [*sources, *_fmi_sources(), HERE / "native" / "fmi2_common.h"],
-                     len(command))
+    command = [c_compiler(), *flags, *prefix_maps(sources, include),
+               *[f"-I{p}" for p in include], *map(str, sources), *link]
+    python = f"python{sys.version_info[0]}.{sys.version_info[1]}"  # its headers
+    return _compiled("front_end", [*flags, *link, python],
+                     [*sources, *_fmi_sources(), FRONT_END_COMMON.with_suffix(".h")], command)
 
 
 def _fmi_sources() -> list[Path]:
@@ -359,8 +361,8 @@ def build_user_fmu(path: Path | CheckedUnit, out_dir: Path) -> Path:
     ToolchainError) and written whole (a partial archive is removed, OSError)."""
     unit = path if isinstance(path, CheckedUnit) else check_unit(path)
     cls, needs = unit.cls, unit.needs
-    binaries = {f"{cls.name}.so": loader_binary(needs),
-                f"{cls.name}{PART_SUFFIX}": front_end_binary(needs)}
+    binaries = {f"{cls.name}.so": loader_library().read_bytes(),
+                f"{cls.name}{PART_SUFFIX}": front_end_library().read_bytes()}
     resources = {"slave.py": ENTRY.read_bytes(), UNIT_FILE: unit.unit_bytes,
                  "requirements.json": needs.as_json().encode(),
                  **{f"{API_FOLDER}/{name}": data for name, data in unit.api.items()}}
@@ -375,13 +377,13 @@ def build_user_fmu(path: Path | CheckedUnit, out_dir: Path) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{cls.name}.fmu"
     partial = target.with_name(target.name + ".part")
+    from fmu_sources.build import write_archive
+
+    members = {"modelDescription.xml": model_description(guid=guid, **args).encode(),
+               **{f"binaries/{PLATFORM}/{name}": data for name, data in binaries.items()},
+               **{f"resources/{name}": data for name, data in sorted(resources.items())}}
     try:
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
-            fmu.writestr("modelDescription.xml", model_description(guid=guid, **args))
-            for name, data in binaries.items():
-                fmu.writestr(f"binaries/{PLATFORM}/{name}", data)
-            for name, data in sorted(resources.items()):
-                fmu.writestr(f"resources/{name}", data)
+        write_archive(partial, members)
         os.replace(partial, target)
     finally:
         partial.unlink(missing_ok=True)

@@ -9,6 +9,7 @@ import pytest
 
 import support.toolchain as toolchain
 from cosim import kinematics_compiled
+from fmu_sources import user_fmu
 from master import stepper
 
 
@@ -26,8 +27,9 @@ def failing_compiler(tmp_path, monkeypatch):
     toolchain.compiler_version.cache_clear()
 
 
-@pytest.mark.parametrize("build", [kinematics_compiled.build_library, stepper.build_library],
-                         ids=["kinematics", "stepper"])
+@pytest.mark.parametrize("build", [kinematics_compiled.build_library, stepper.build_library,
+                                   user_fmu.loader_library, user_fmu.front_end_library],
+                         ids=["kinematics", "stepper", "unit loader", "unit front end"])
 def test_a_prebuilt_library_needs_no_compiler(build, tmp_path, monkeypatch, failing_compiler):
     prebuilt = tmp_path / "prebuilt"
     with monkeypatch.context() as build_env:  # the wheel's build: a real compiler, copied out

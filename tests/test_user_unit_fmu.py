@@ -119,6 +119,16 @@ def test_what_a_unit_fmu_is_made_of_ships_with_the_package():
         assert any(fnmatch.fnmatch(relative, p) for p in patterns), relative
 
 
+def test_the_same_unit_file_gives_the_same_fmu(gain, tmp_path):
+    """Built again, in another folder, seconds later: the same archive byte for byte (fixed
+    time stamps, the GUID a hash of the contents)."""
+    import time
+
+    time.sleep(2.1)  # a zip's time stamps have a resolution of 2 s
+    again = _build(tmp_path / "again", GAIN.replace("GAIN_START", "2.0"))
+    assert again.read_bytes() == gain.read_bytes()
+
+
 def test_the_fmu_imports_nothing_of_robot_cosim(gain):
     """Its Python files import no fmu_sources or cosim module: the unit API is a package of its
     own (relative imports), the entry point uses the standard library."""
@@ -290,7 +300,7 @@ def test_a_c_host_with_an_empty_environment(cmaster, unzipped):
                 r"point it at the shared library of a CPython 3\.\d+ or later"),
     ("none", r"COSIM_UNIT_LIBPYTHON=\S+/none\.so is not a libpython \(it has no Py_GetVersion\)"),
     ("old", r"COSIM_UNIT_LIBPYTHON=\S+/old\.so is Python 3\.10\.0; this unit needs Python "
-            r"3\.\d+ or later \(built with 3\.\d+\.\d+\): install CPython"),
+            r"3\.\d+ or later \(built with 3\.\d+\): install CPython"),
 ])
 def test_without_a_usable_libpython_instantiate_fails_saying_so(cmaster, unzipped, fake_pythons,
                                                                  library, expected):
@@ -308,7 +318,7 @@ def test_no_libpython_on_the_dynamic_linkers_path(cmaster, unzipped, no_libpytho
     result = _c_host(cmaster, unzipped, {"LD_LIBRARY_PATH": str(no_libpython)})
     assert result.returncode == 1, result
     assert re.search(rf"fmi2Instantiate: this unit needs Python 3\.{MINOR} or later \(built with "
-                     rf"3\.{MINOR}\.\d+\), and the dynamic linker finds no "
+                     rf"3\.{MINOR}\), and the dynamic linker finds no "
                      rf"libpython3\.{MINOR}\.so\.1\.0 to libpython3\.99\.so\.1\.0: install "
                      rf"CPython 3\.{MINOR} or later with its shared library", result.stderr), \
         result.stderr
@@ -321,7 +331,7 @@ def test_a_host_python_of_another_version_is_noted(cmaster, unzipped, fake_pytho
     result = _c_host(cmaster, unzipped, {}, "--libpython", str(fake_pythons / "new.so"),
                      "--logging", "1")
     assert re.search(rf"\[cmaster 0 logEvents\] runs in the host process's Python 3\.98\.0 \(the "
-                     rf"unit was built with Python 3\.{MINOR}\.\d+; its front end runs on Python "
+                     rf"unit was built with Python 3\.{MINOR}; its front end runs on Python "
                      rf"3\.{MINOR} or later\)", result.stderr), result.stderr
     assert result.returncode == 1 and "cannot load the unit's Python front end" in result.stderr
 

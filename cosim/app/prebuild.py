@@ -1,7 +1,8 @@
 """What a binary wheel carries, built from the sources (``python -m cosim.app.prebuild OUT``,
 which the wheel's CMake build runs): every shipped FMU into ``OUT/fmu_sources/prebuilt/``
 with the key of the sources they were built from (manifest.json), and the compiled kernels
-(the master's stepping loop, the compiled kinematics, the dynamics of the packaged robot) into
+(the master's stepping loop, the compiled kinematics, the dynamics of the packaged robot, the
+loader and front end of users' units) into
 ``OUT/support/prebuilt/``, found there by the key of their sources
 (support.toolchain.artifact). The same code paths as ``cosim build`` and a first run: the same
 bytes."""
@@ -38,10 +39,13 @@ def _kernels() -> None:
     from cosim.dynamics.compiled import build_library as dynamics
     from cosim.kinematics_compiled import build_library as kinematics
     from cosim.robot import load_robot
+    from fmu_sources.user_fmu import front_end_library, loader_library
     from master.stepper import build_library as stepper
 
     stepper()
     kinematics()
+    loader_library()  # what cosim build --unit packs into a user's unit
+    front_end_library()
     robot = load_robot()
     for payload in (True, False):
         dynamics(robot, payload)
