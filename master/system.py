@@ -6,11 +6,12 @@ Everything here works from the FMUs' modelDescription alone (no instantiation), 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Collection
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from master.fmu import FmuLoadError, describe, fits_type
+from master.parameter_sources import PARAMETER_SOURCES
 from master.ros2msg import field_collisions
 from master.scenario import Problem, Scenario, ScenarioError, base_step_ns, to_ns
 from master.viewer import plan_viewer
@@ -80,11 +81,7 @@ def _parse_endpoint(text: str) -> tuple[str, str] | None:
 
 INT32 = (-2**31, 2**31 - 1)  # fmi2Integer is a C int
 
-# Scenario parameters that are no variable of their unit's FMU but stand for several of its
-# variables, registered by the application (cosim's ``robot_file``: a robot file for the robot
-# parameters of the mechanics or the controller): name -> function(the FMU's variables, the
-# value) -> {variable: value}, or a problem (text). The unit's other parameters override them.
-PARAMETER_SOURCES: dict[str, Callable[[dict, object], dict | str]] = {}
+
 
 
 def typed_value(var, value) -> tuple[object, str | None]:
@@ -162,9 +159,10 @@ class _Builder:
                 continue
             outputs = [v for v, var in self.desc[name].variables.items()
                        if var.causality == "output"]
-            for field, bases in field_collisions(outputs):
+            for ros_field, bases in field_collisions(outputs):
                 self.problem(("units", name, "fmu"), f"{path.name}: outputs "
-                             f"{' and '.join(bases)} would both be the ROS 2 field {field!r} "
+                             f"{' and '.join(bases)} would both be the ROS 2 field "
+                             f"{ros_field!r} "
                              "of the recording (field names are the FMI names lower-cased, "
                              "other characters as _): the unit cannot be recorded")
 
