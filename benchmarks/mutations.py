@@ -222,22 +222,19 @@ MUTATIONS = (
              '"ratio": median / row["paper_s"]', '"ratio": row["paper_s"] / median',
              _t("test_commands.py", "test_bench_quick_times_are_finite_and_positive")),
     # ---- SSP out and in, a user's own unit ----------------------------------------------------
-    Mutation("ssp_real_values_rounded", "master/ssp.py",
-             'ET.SubElement(element, _q(NS_SSV, type_), {"value": _text(value)})',
-             'ET.SubElement(element, _q(NS_SSV, type_), {"value": ("%.4g" % value) if type_ == '
+    Mutation("ssp_real_values_rounded", "master/ssp_export.py",
+             'ET.SubElement(element, q(NS_SSV, type_), {"value": _text(value)})',
+             'ET.SubElement(element, q(NS_SSV, type_), {"value": ("%.4g" % value) if type_ == '
              '"Real" else _text(value)})',
              _t("test_ssp.py",
                 "test_exported_ssp_validates_and_runs_back_to_the_same_messages[paper_id]")),
-    Mutation("ssp_one_connection_lost", "master/ssp.py",
+    Mutation("ssp_one_connection_lost", "master/ssp_export.py",
              "        for link in system.links:\n", "        for link in system.links[1:]:\n",
              _t("test_ssp.py",
                 "test_exported_ssp_validates_and_runs_back_to_the_same_messages[paper_fd]")),
-    Mutation("ssp_units_after_the_experiment", "master/ssp.py",
-             "    _units(root, system)\n    ET.SubElement(root, _q(NS_SSD, \"DefaultExperiment\"),\n"
-             "                  {\"startTime\": \"0.0\", \"stopTime\": repr(float(model.stop_time))})\n",
-             "    ET.SubElement(root, _q(NS_SSD, \"DefaultExperiment\"),\n"
-             "                  {\"startTime\": \"0.0\", \"stopTime\": repr(float(model.stop_time))})\n"
-             "    _units(root, system)\n",
+    Mutation("ssp_units_after_the_experiment", "master/ssp_export.py",
+             "    _units(root, system)\n    _default_experiment(root, model, base_step_s)\n",
+             "    _default_experiment(root, model, base_step_s)\n    _units(root, system)\n",
              _t("test_ssp.py",
                 "test_exported_ssp_validates_and_runs_back_to_the_same_messages[paper_fd]")),
     Mutation("user_unit_other_types_not_written", "fmu_sources/user_unit.py",

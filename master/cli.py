@@ -5,6 +5,7 @@ Exit codes: 0 ok, 1 the simulation failed, 2 bad usage or a bad scenario / file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
@@ -79,7 +80,7 @@ def add_commands(commands, app: Application) -> None:
                      help="apply the changes recorded in a run's /events again")
     run.add_argument("--log-epoch", metavar="SECONDS|now",
                      help="log times start at this Unix time instead of 0 (stamps too)")
-    run.set_defaults(handler=lambda a: _run(a, app))
+    run.set_defaults(handler=lambda a: _on_archive(a, app, _run))
 
     validate = commands.add_parser("validate", help="check a scenario against its FMUs",
                                    description="Report every problem of a scenario as "
@@ -92,7 +93,7 @@ def add_commands(commands, app: Application) -> None:
     validate.add_argument("--strict", action="store_true",
                           help="treat notes (an unconnected input left at the FMU's start "
                                "value) as problems")
-    validate.set_defaults(handler=lambda a: _validate(a, app))
+    validate.set_defaults(handler=lambda a: _on_archive(a, app, _validate))
 
     inspect = commands.add_parser("inspect", help="describe an FMU or an MCAP recording",
                                   epilog=app.epilog("inspect"))
@@ -110,7 +111,7 @@ def add_commands(commands, app: Application) -> None:
     ssp.add_argument("-o", "--output", help="archive to write (default: <scenario name>.ssp)")
     ssp.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="UNIT.NAME=VALUE", help="override a parameter (repeatable)")
-    ssp.set_defaults(handler=lambda a: _export_ssp(a, app))
+    ssp.set_defaults(handler=lambda a: _on_archive(a, app, _export_ssp))
 
     recover = commands.add_parser(
         "recover", help="a readable recording from the .part file of a killed run",
@@ -123,6 +124,16 @@ def add_commands(commands, app: Application) -> None:
     recover.set_defaults(handler=_recover)
 
 
+def _on_archive(args, app: Application, command) -> int:
+    """``command(args, app)``, inside archive_lifetime when its scenario is an archive."""
+    try:
+        path = Path(app.resolve_scenario(args.scenario))
+    except ValueError:
+        path = None  # the command says why
+    with archive_lifetime(path):
+        return command(args, app)
+
+
 def _scenario_path(args, app: Application) -> Path | None:
     """The scenario file of the command line, or None after printing why there is none."""
     try:
@@ -130,6 +141,16 @@ def _scenario_path(args, app: Application) -> Path | None:
     except ValueError as exc:
         print(f"cosim {args.command}: {exc}", file=sys.stderr)
         return None
+
+
+def archive_lifetime(path: Path | None):
+    """Around a command on an SSP archive: its unpacked folders are removed however the
+    command ends, SIGTERM included (master.ssp_archive.temporary_folders)."""
+    if path is not None and path.suffix == ".ssp":
+        from master.ssp import temporary_folders
+
+        return temporary_folders()
+    return contextlib.nullcontext()
 
 
 def _print_problems(problems) -> None:
@@ -184,6 +205,9 @@ def _run(args, app: Application) -> int:
             print(f"cosim run: wrote what ran until then to {summary.output} "
                   f"({summary.simulated_s:.4f} s simulated)", file=sys.stderr)
         if getattr(exc, "abandoned", False):  # a unit still runs in the stepping thread:
+            from master.ssp_archive import remove_folders
+
+            remove_folders()  # os._exit skips archive_lifetime's clean-up
             sys.stdout.flush()  # end the process without waiting for it
             sys.stderr.flush()
             os._exit(EXIT_FAILED)

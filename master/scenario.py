@@ -146,11 +146,16 @@ class Scenario:
     document: Any  # ruamel document (line numbers); None for a scenario built in code
     text: str
     overrides: list[str] = field(default_factory=list)
+    # where a key came from when the file was translated from elsewhere (an SSP archive):
+    # dotted key -> (file, line, element), and the message as said there (master.ssp_import)
+    origin: Any = None
 
     def line(self, *loc) -> int | None:
         return line_of(self.document, loc) if self.document is not None else None
 
     def problem(self, loc: tuple, message: str) -> Problem:
+        if self.origin is not None:
+            return Problem(*self.origin(dotted(loc)), self.origin.message(message))
         return Problem(str(self.path), self.line(*loc), dotted(loc), message)
 
     def fmu_path(self, unit: str, search: list[Path]) -> Path | None:
@@ -190,13 +195,15 @@ def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None 
                   ) -> Scenario:
     """Parse and schema-check a scenario (raises :class:`ScenarioError` with every problem)."""
     path = Path(path)
+    origin = None
     if path.suffix == ".ssp" and text is None:  # an SSP archive: its scenario (master/ssp.py)
         from master.ssp import SspError, translate
 
         try:
-            path = translate(path)
+            translation = translate(path)
         except SspError as exc:
             raise ScenarioError(exc.problems) from None
+        path, origin = translation.path, translation.origin
     try:
         document, data = load_yaml(path, text)
     except YamlSourceError as exc:
@@ -208,10 +215,13 @@ def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None 
         model = ScenarioModel.model_validate(data)
     except ValidationError as exc:
         salvaged, dropped = _salvage(data, exc)
-        raise ScenarioError(pydantic_problems(path, document, exc),
-                            salvaged and Scenario(salvaged, path, document, text, list(overrides)),
+        problems = pydantic_problems(path, document, exc)
+        if origin is not None:
+            problems = [origin.relocate(p, path) for p in problems]
+        raise ScenarioError(problems, salvaged and Scenario(salvaged, path, document, text,
+                                                            list(overrides), origin),
                             dropped) from None
-    return Scenario(model, path, document, text, list(overrides))
+    return Scenario(model, path, document, text, list(overrides), origin)
 
 
 # ---- what the schema accepted of a scenario it refused ------------------------------------------

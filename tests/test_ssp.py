@@ -173,15 +173,34 @@ ENUM_MODEL = """<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="gear" valueReference="0" causality="output" variability="discrete" initial="exact">
       <Enumeration declaredType="Gear" start="1"/>
     </ScalarVariable>
+    <ScalarVariable name="gear_in" valueReference="1" causality="input" variability="discrete">
+      <Enumeration declaredType="Gear" start="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="spare" valueReference="2" causality="output" variability="discrete" initial="exact">
+      <Enumeration declaredType="Gear" start="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="mode" valueReference="3" causality="parameter" variability="fixed">
+      <Enumeration declaredType="Gear" start="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="label" valueReference="4" causality="parameter" variability="fixed">
+      <String start="x"/>
+    </ScalarVariable>
+    <ScalarVariable name="k" valueReference="5" causality="parameter" variability="fixed">
+      <Real start="1"/>
+    </ScalarVariable>
   </ModelVariables>
-  <ModelStructure><Outputs><Unknown index="1" dependencies=""/></Outputs></ModelStructure>
+  <ModelStructure><Outputs><Unknown index="1" dependencies=""/><Unknown index="3" dependencies=""/></Outputs></ModelStructure>
 </fmiModelDescription>
 """
 
 
-def test_an_enumeration_connector_names_its_type_with_the_items(tmp_path, schemas):
-    """An FMU's Enumeration variable (modelDescription only, written here) becomes a connector
-    of type ssc:Enumeration naming an ssd:Enumerations entry with the FMU's items."""
+def test_enumeration_and_string_connectors_only_where_connected(tmp_path, schemas):
+    """An FMU's Enumeration variables (modelDescription only, written here): the connected
+    output and input are ssc:Enumeration connectors naming an ssd:Enumerations entry with
+    the FMU's items; the unconnected output and the valued Enumeration and String parameters
+    have no connector (libcosim aborts on an Enumeration connector, OMSimulator refuses a
+    String one), their values stay in the parameter set, the Enumeration's as ssv:Integer
+    with the item's value, beside the Real parameter's connector."""
     from types import SimpleNamespace
 
     from master.fmu import FmuDescription
@@ -194,18 +213,25 @@ def test_an_enumeration_connector_names_its_type_with_the_items(tmp_path, schema
     model = ScenarioModel.model_validate(
         {"name": "enum", "stop_time": 1.0, "units": {"sel": {"fmu": "selector.fmu",
                                                              "step": 0.1}}})
-    system = SimpleNamespace(scenario=SimpleNamespace(model=model), links=[],
+    link = SimpleNamespace(src_unit="sel", src_var="gear", dst_unit="sel", dst_var="gear_in")
+    system = SimpleNamespace(scenario=SimpleNamespace(model=model), links=[link],
                              descriptions={"sel": FmuDescription(fmu, runnable=False)},
-                             parameters={"sel": {}}, input_values={"sel": {}})
-    ssd, _ = system_structure(system, {"sel": "selector.fmu"})
+                             parameters={"sel": {"mode": 2, "label": "y", "k": 3.0}},
+                             input_values={"sel": {}})
+    ssd, sets = system_structure(system, {"sel": "selector.fmu"})
     root = etree.fromstring(ssd)
     assert schemas[".ssd"].validate(root), schemas[".ssd"].error_log
-    ns = {"ssd": NS_SSD, "ssc": NS_SSC}
+    ns = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV}
+    assert root.xpath("//ssd:Connector/@name", namespaces=ns) == ["gear", "gear_in", "k"]
     assert root.xpath("//ssd:Connector[@name='gear']/ssc:Enumeration/@name", namespaces=ns) \
         == ["Gear"]
     items = root.xpath("//ssd:Enumerations/ssc:Enumeration[@name='Gear']/ssc:Item",
                        namespaces=ns)
     assert [(i.get("name"), i.get("value")) for i in items] == [("park", "1"), ("drive", "2")]
+    ssv = etree.fromstring(sets["resources/sel.ssv"])
+    assert schemas[".ssv"].validate(ssv), schemas[".ssv"].error_log
+    assert ssv.xpath("//ssv:Parameter[@name='mode']/ssv:Integer/@value", namespaces=ns) == ["2"]
+    assert ssv.xpath("//ssv:Parameter[@name='label']/ssv:String/@value", namespaces=ns) == ["y"]
 
 
 def test_base_step_and_decimation_survive_the_round_trip(fmu_dir, tmp_path):
