@@ -17,6 +17,7 @@ from fmu_sources.build import build_all
 from master.run import run_scenario
 from master.scenario import load_scenario
 from master.ssp import NS_SSD, NS_SSV, export_ssp
+from master.ssp_names import NS_OMS, NS_OSP
 from master.system import require_system
 
 SCHEMA_DIR = Path(__file__).resolve().parent / "ssp1_schema"
@@ -73,6 +74,7 @@ def test_exported_ssp_validates_and_runs_back_to_the_same_messages(scenario, fmu
         assert all(s.startswith("resources/") for s in sources)
         bindings = ssd.xpath("//ssd:ParameterBinding/@source", namespaces={"ssd": NS_SSD})
         assert bindings and all(b in names for b in bindings)
+        _assert_other_tools_read_it(ssd, load_scenario(scenario).model)
     stop = _stop_time(scenario)
     from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
     run_scenario(scenario, from_yaml, stop_time=stop, fmu_search=[fmu_dir], progress=False)
@@ -80,6 +82,34 @@ def test_exported_ssp_validates_and_runs_back_to_the_same_messages(scenario, fmu
     expected = _messages(from_yaml)
     assert len(expected) > 10
     assert _messages(from_ssp) == expected
+
+
+def _assert_other_tools_read_it(ssd, model) -> None:
+    """What OMSimulator 3.0 and libcosim need beyond the schema (docs/ssp.md, "Other tools"):
+    every ParameterBinding of the standard type; no annotations in a Component; the System's
+    first annotation OMSimulator's fixed-step master at the base step, the DefaultExperiment's
+    libcosim's fixed-step algorithm at the base step; no String connector."""
+    from master.scenario import base_step_ns
+    from master.ssp import NS_SSC
+
+    ns = {"ssd": NS_SSD, "ssc": NS_SSC, "oms": NS_OMS, "osp": NS_OSP}
+    assert set(ssd.xpath("//ssd:ParameterBinding/@type", namespaces=ns)) == {
+        "application/x-ssp-parameter-set"}
+    assert len(ssd.xpath("//ssd:ParameterBinding", namespaces=ns)) == len(
+        ssd.xpath("//ssd:ParameterBinding[@type]", namespaces=ns))
+    assert ssd.xpath("//ssd:Component/ssd:Annotations", namespaces=ns) == []
+    assert ssd.xpath("//ssd:Connector[ssc:String]", namespaces=ns) == []
+    base_step = base_step_ns(model) / 1e9
+    first = ssd.xpath("ssd:System/ssd:Annotations/ssc:Annotation[1]", namespaces=ns)[0]
+    assert first.get("type") == "org.openmodelica"
+    master = first.xpath("oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster",
+                         namespaces=ns)[0]
+    assert master.get("description") == "oms-ma"
+    assert float(master.get("stepSize")) == base_step
+    assert [float(s) for s in ssd.xpath(
+        "ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation[@type="
+        "'com.opensimulationplatform']/osp:Algorithm/osp:FixedStepAlgorithm/@baseStepSize",
+        namespaces=ns)] == [base_step]
 
 
 def test_parameter_values_are_the_scenario_values(fmu_dir, tmp_path):
