@@ -201,9 +201,12 @@ def _run(args, app: Application) -> int:
         summary = getattr(exc, "summary", None)
         _print_log(summary)
         print(f"cosim run: the simulation failed: {exc}", file=sys.stderr)
-        if summary is not None:
+        if summary is not None and Path(summary.output).exists():
             print(f"cosim run: wrote what ran until then to {summary.output} "
                   f"({summary.simulated_s:.4f} s simulated)", file=sys.stderr)
+        elif summary is not None:  # it ended while the units were being loaded
+            print(f"cosim run: no recording was written ({summary.output}): the run ended "
+                  "before it began", file=sys.stderr)
         if getattr(exc, "abandoned", False):  # a unit still runs in the stepping thread:
             from master.ssp_archive import remove_folders
 

@@ -279,10 +279,14 @@ class FmuUnit:
         # the unit's time when it logs (the native loop points it at its own copy of t)
         self.time_source = lambda: self.t
         self._dir = Path(tempfile.mkdtemp(prefix=f"cosim_{instance}_"))
-        extract(str(description.path), str(self._dir))
-        self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(self._dir),
-                              modelIdentifier=description.model_identifier,
-                              instanceName=instance)
+        try:
+            extract(str(description.path), str(self._dir))
+            self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(self._dir),
+                                  modelIdentifier=description.model_identifier,
+                                  instanceName=instance)
+        except BaseException:  # also Ctrl-C: the caller never gets a unit to free
+            shutil.rmtree(self._dir, ignore_errors=True)
+            raise
         self._logger = fmi2CallbackLoggerTYPE(self._on_log)  # keep a reference: C holds it
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = self._logger
