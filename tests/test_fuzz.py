@@ -20,6 +20,7 @@ from __future__ import annotations
 import collections
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -28,9 +29,12 @@ from pathlib import Path
 import pytest
 
 from fuzz_cases import cases
+from fuzz_ssp_cases import ssp_cases
 
 ROOT = Path(__file__).resolve().parents[1]
 N_CASES = int(os.environ.get("COSIM_FUZZ_CASES", "320"))
+N_SSP_CASES = int(os.environ.get("COSIM_FUZZ_SSP_CASES", "100"))
+SSP_SCENARIOS = ("paper_id", "twin_push", "twin_two_arms")  # 4, 4 and 8 units; events, arms
 SEED = int(os.environ.get("COSIM_FUZZ_SEED", "2026"))
 CASE_LIMIT_S = 30.0  # a short run takes well under a second; this is a hang
 RUN_STOP_S = "0.003"  # three controller samples: every unit steps and records
@@ -41,10 +45,13 @@ class Worker:
 
     def __init__(self, cwd: Path):
         self.cwd = cwd
+        self.temp = cwd / "worker_tmp"  # the worker's own temporary folder, checked per case
+        self.temp.mkdir(exist_ok=True)
         self.proc = None
 
     def start(self) -> None:
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]),
+                   TMPDIR=str(self.temp))
         self.proc = subprocess.Popen([sys.executable, str(ROOT / "tests" / "fuzz_worker.py")],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                                      cwd=self.cwd, env=env, bufsize=1)
@@ -91,6 +98,8 @@ def _problems(as_given: dict, validated: dict, ran: dict) -> list[str]:
             bad.append(f"{what}: exit {answer['code']}")
         elif "Traceback" in answer.get("stderr", "") + answer.get("stdout", ""):
             bad.append(f"{what}: a traceback in its output: {answer['stderr'][-1500:]}")
+        elif answer.get("left"):
+            bad.append(f"{what}: left in the temporary folder: {answer['left'][:5]}")
     if bad:
         return bad
     if {as_given["code"], validated["code"]} - {0, 2}:
@@ -141,3 +150,59 @@ def test_mutated_scenarios_end_cleanly(tmp_path, capsys):
               + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
     assert not failures, "\n".join(f"{name} {sets}: {'; '.join(p)}"
                                    for name, sets, p in failures[:10])
+
+
+def _archives(folder: Path) -> dict[str, bytes]:
+    from cosim.app.locations import fmu_search
+    from master.scenario import load_scenario
+    from master.ssp import export_ssp
+    from master.system import require_system
+
+    from cosim.app.locations import SCENARIO_DIR
+
+    out = {}
+    for name in SSP_SCENARIOS:
+        system = require_system(load_scenario(SCENARIO_DIR / f"{name}.yaml"), fmu_search())
+        out[name] = export_ssp(system, folder / f"{name}.ssp").read_bytes()
+    return out
+
+
+def test_damaged_archives_end_cleanly(tmp_path, capsys):
+    """Damaged SSP archives (tests/fuzz_ssp_cases.py) through the same three commands and
+    the same checks as the scenarios, and nothing left in the temporary folder."""
+    from cosim.app.locations import build_stale_fmus
+
+    build_stale_fmus()
+    archives = _archives(tmp_path)
+    worker = Worker(tmp_path)
+    outcomes = collections.Counter()
+    first_lines = collections.Counter()
+    failures = []
+    start = time.perf_counter()
+    try:
+        for case in ssp_cases(SEED, N_SSP_CASES, archives):
+            path = tmp_path / f"{case['name']}.ssp"
+            path.write_bytes(case["data"])
+            out = tmp_path / f"{case['name']}.mcap"
+            short = ["--set", f"stop_time={RUN_STOP_S}"]
+            as_given = worker.ask(["validate", str(path)], None)
+            validated = worker.ask(["validate", str(path), *short], None)
+            ran = worker.ask(["run", str(path), *short, "-o", str(out)], str(out))
+            problems = _problems(as_given, validated, ran)
+            if problems:
+                failures.append((case["name"], [], problems))
+            outcomes[f"validate {validated.get('code')}, run {ran.get('code')}"] += 1
+            if validated.get("code") == 2:  # what the refusal named, without the path
+                line = validated["stderr"].splitlines()[0] if validated["stderr"] else ""
+                first_lines[re.sub(r"^\S*?\.ssp:?(\S*?)(:\d+)?: ([^:']*).*", r"\1 \3",
+                                   line)[:60]] += 1
+            out.unlink(missing_ok=True)
+            path.unlink()
+    finally:
+        worker.close()
+    wall = time.perf_counter() - start
+    with capsys.disabled():
+        print(f"\nfuzz: {N_SSP_CASES} damaged archives (seed {SEED}) in {wall:.1f} s: "
+              + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
+        print("  refused at: " + "; ".join(f"{k} ({v})" for k, v in first_lines.most_common(12)))
+    assert not failures, "\n".join(f"{name}: {'; '.join(p)}" for name, _, p in failures[:10])
