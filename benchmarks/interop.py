@@ -2,7 +2,11 @@
 (``cosim export-ssp``), run unmodified in OMSimulator and in libcosim (libcosimpy) and by
 ``cosim run`` of the same archive, and their recorded outputs are compared: the largest
 difference per signal to ``cosim run``'s, on the times both recorded (docs/ssp.md, "Other
-tools"). Not part of the test suite: it needs the tools, and a run takes seconds to minutes.
+tools"). Beside them, the same units in two Jacobi masters of a few lines here, one that hands
+every output over once after the steps (as libcosim does) and one that reads the outputs of
+units with direct feedthrough again after their inputs were set (as OMSimulator does): they
+tell what of a tool's difference is its master's scheme. Not part of the test suite: it needs
+the tools, and a run takes seconds to minutes.
 
     python benchmarks/interop.py [--omsimulator PATH] [--scenario paper_ctc_model ...]
         [--stop-time T] [--timeout S] [--signals mechanics.q controller.err] [-o DIR]
@@ -247,6 +251,86 @@ def run_libcosim(archive: Path, stop: float, work: Path, patterns, timeout: floa
     return run
 
 
+# ---- a Jacobi master of our own ---------------------------------------------------------------
+
+def _jacobi_worker(archive: str, stop: str, result: str, refresh: str, *patterns: str) -> int:
+    """In a child process: the archive's units stepped Jacobi-wise by a few lines of this
+    script (every unit from the outputs of the previous point, at the base step), then the
+    outputs handed to the inputs: all at once (``refresh`` "0", as libcosim does), or first those
+    of the units without direct feedthrough and then those of the others, read again after
+    their inputs were set (``refresh`` "1", as OMSimulator's dependency graph does)."""
+    from master.fmu import FmuUnit
+    from master.scenario import base_step_ns, load_scenario
+    from master.ssp import temporary_folders
+    from master.system import require_system
+
+    with temporary_folders():
+        system = require_system(load_scenario(archive), [])
+        model = system.scenario.model
+        units = {name: FmuUnit(system.descriptions[name], name) for name in model.units}
+        for name, unit in units.items():
+            unit.instantiate()
+            unit.setup_experiment(0.0, float(stop))
+            for var, value in system.parameters[name].items():
+                unit.set_value(var, value)
+            unit.enter_initialization_mode()
+            for var, value in system.input_values[name].items():
+                unit.set_value(var, value)
+            unit.prepare_io([], [])
+        for unit in units.values():
+            unit.exit_initialization_mode()
+        feedthrough = {n for n in units if system.descriptions[n].has_feedthrough}
+        links = [link for link in system.links if link.src_unit not in feedthrough] + [
+            link for link in system.links if link.src_unit in feedthrough]
+
+        def transfer(again: bool) -> None:
+            if again:  # in order, each source read after its own inputs were set
+                for link in links:
+                    units[link.dst_unit].set_value(link.dst_var,
+                                                   units[link.src_unit].get_value(link.src_var))
+                return
+            values = [(link, units[link.src_unit].get_value(link.src_var)) for link in links]
+            for link, value in values:
+                units[link.dst_unit].set_value(link.dst_var, value)
+
+        for _ in units:  # the initial values through every unit
+            transfer(True)
+        h_ns = base_step_ns(model)
+        picked = [(name, var) for name, desc in system.descriptions.items()
+                  for var in desc.variables if _base(f"{name}.{var}") in patterns]
+        with open(result, "w", newline="") as f:
+            out = csv.writer(f)
+            out.writerow(["time", *[f"{n}.{v}" for n, v in picked]])
+            for k in range(int(round(float(stop) * NS)) // h_ns):
+                for unit in units.values():
+                    unit.do_step(k * h_ns / NS, h_ns / NS)
+                transfer(refresh == "1")
+                out.writerow([(k + 1) * h_ns / NS,
+                              *[units[n].get_value(v) for n, v in picked]])
+                f.flush()
+        for unit in units.values():
+            unit.free()
+    return 0
+
+
+def run_jacobi(archive: Path, stop: float, work: Path, patterns, timeout: float,
+               refresh: bool) -> ToolRun:
+    run = ToolRun("Jacobi, feedthrough read again" if refresh else "Jacobi, outputs once")
+    tag = "jacobi_refresh" if refresh else "jacobi_once"
+    result = work / f"{archive.stem}_{tag}.csv"
+    result.unlink(missing_ok=True)
+    temp = work / f"{tag}_tmp"
+    temp.mkdir(exist_ok=True)
+    run.status, run.wall_s = _child(
+        [sys.executable, __file__, "--jacobi-worker", str(archive), repr(stop), str(result),
+         "1" if refresh else "0", *patterns], timeout, work / f"{archive.stem}_{tag}.log",
+        env=dict(os.environ, TMPDIR=str(temp)))
+    if result.exists() and result.stat().st_size:
+        run.set_rows(*_read_csv(result, "", patterns))
+    shutil.rmtree(temp, ignore_errors=True)
+    return run
+
+
 # ---- comparison -------------------------------------------------------------------------------
 
 def differences(ours: ToolRun, theirs: ToolRun) -> dict[str, dict]:
@@ -280,6 +364,8 @@ def main(argv=None) -> int:
         return _oms_worker(*argv[1:])
     if argv[:1] == ["--libcosim-worker"]:
         return _libcosim_worker(*argv[1:])
+    if argv[:1] == ["--jacobi-worker"]:
+        return _jacobi_worker(*argv[1:])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--omsimulator", default=os.environ.get("OMSIMULATOR"),
                         help="OMSimulator executable or its Python package's folder")
@@ -287,6 +373,8 @@ def main(argv=None) -> int:
     parser.add_argument("--stop-time", type=float, default=2.5)
     parser.add_argument("--timeout", type=float, default=600.0, help="per tool run, s")
     parser.add_argument("--signals", nargs="+", default=list(SIGNALS))
+    parser.add_argument("--no-jacobi", action="store_true",
+                        help="leave out the two Jacobi runs of this script's own master")
     parser.add_argument("-o", "--output", default="runs/interop")
     args = parser.parse_args(argv)
     if not args.stop_time > 0 or not args.timeout > 0:
@@ -324,6 +412,9 @@ def main(argv=None) -> int:
                                               args.timeout))
         else:
             print("  libcosim: skipped (libcosimpy is not installed)")
+        for refresh in () if args.no_jacobi else (True, False):
+            tools.append(lambda refresh=refresh: run_jacobi(archive, args.stop_time, work,
+                                                            args.signals, args.timeout, refresh))
         for make in tools:
             run = make()
             diffs = differences(ours, run)
