@@ -253,3 +253,27 @@ def test_a_unit_interrupted_while_it_loads_leaves_no_folder(fmu_dir, work, monke
     with pytest.raises(KeyboardInterrupt):
         FmuUnit(FmuDescription(fmu_dir / "drives.fmu"), "drives")
     assert os.listdir(tempfile.tempdir) == []
+
+
+def test_parameter_bindings_inline_or_of_the_standard_type(archive, work, capsys):
+    """Inline ssd:ParameterValues are read like the .ssv file they replace; a binding of
+    another type than application/x-ssp-parameter-set is refused at its place."""
+    from ruamel.yaml import YAML
+
+    with zipfile.ZipFile(archive) as zf:
+        ssv = zf.read("resources/mechanics.ssv").split(b"?>", 1)[1]
+    binding = (b'<ssd:ParameterBinding type="application/x-ssp-parameter-set" '
+               b'source="resources/mechanics.ssv" />')
+    inline = _rewrite(archive, work / "inline.ssp", SSD, _replace(
+        binding, b"<ssd:ParameterBinding><ssd:ParameterValues>" + ssv +
+        b"</ssd:ParameterValues></ssd:ParameterBinding>"))
+    with temporary_folders():
+        as_file = YAML().load(translate(archive).path.read_text())["units"]["mechanics"]
+        as_inline = YAML().load(translate(inline).path.read_text())["units"]["mechanics"]
+    assert as_inline["parameters"] == as_file["parameters"]
+    assert as_inline["parameters"]["armature"] is True
+    assert as_inline["inputs"] == as_file["inputs"] == {f"f_ext[{k}]": 0.0 for k in range(1, 7)}
+    other = _rewrite(archive, work / "other.ssp", SSD, _replace(
+        binding, binding.replace(b"application/x-ssp-parameter-set", b"text/csv")))
+    _refused(work, other, f"{SSD}:", "Component 'mechanics' ParameterBinding @type: expected "
+             "application/x-ssp-parameter-set, got 'text/csv'", capsys)
