@@ -287,6 +287,8 @@ def _component(r: _Reader, doc: Document, component, driven: set, annotated: dic
 
 def _connections(r: _Reader, doc: Document, system) -> list[tuple[str, str, str, str]]:
     out = []
+    element = system.find(q(NS_SSD, "Connections"))
+    r.place("connections", doc, element if element is not None else system, "Connections")
     for i, c in enumerate(system.iterfind(f"{q(NS_SSD, 'Connections')}/"
                                           f"{q(NS_SSD, 'Connection')}")):
         a, b, d, e = (c.get(k) or "" for k in ("startElement", "startConnector", "endElement",

@@ -167,6 +167,18 @@ def _archives(folder: Path) -> dict[str, bytes]:
     return out
 
 
+def _refusal(stderr: str, path: Path) -> str:
+    """What a refusal's first line names: the kind of entry and the element (no names)."""
+    line = stderr.splitlines()[0] if stderr else ""
+    rest = line[len(str(path)):].lstrip(":")
+    m = re.match(r"([^:]*?)(?::\d+)?: (.*?): ", rest)
+    if not m:
+        return rest[:40]
+    entry = re.sub(r".*\.(ssv|fmu)$", r"*.\1", m.group(1)) or "the archive"
+    element = " ".join(re.sub(r"'[^']*'", "", m.group(2)).split())  # without the names
+    return f"{entry} {element}"
+
+
 def test_damaged_archives_end_cleanly(tmp_path, capsys):
     """Damaged SSP archives (tests/fuzz_ssp_cases.py) through the same three commands and
     the same checks as the scenarios, and nothing left in the temporary folder."""
@@ -192,10 +204,8 @@ def test_damaged_archives_end_cleanly(tmp_path, capsys):
             if problems:
                 failures.append((case["name"], [], problems))
             outcomes[f"validate {validated.get('code')}, run {ran.get('code')}"] += 1
-            if validated.get("code") == 2:  # what the refusal named, without the path
-                line = validated["stderr"].splitlines()[0] if validated["stderr"] else ""
-                first_lines[re.sub(r"^\S*?\.ssp:?(\S*?)(:\d+)?: ([^:']*).*", r"\1 \3",
-                                   line)[:60]] += 1
+            if validated.get("code") == 2:
+                first_lines[_refusal(validated["stderr"], path)] += 1
             out.unlink(missing_ok=True)
             path.unlink()
     finally:
