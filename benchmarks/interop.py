@@ -9,7 +9,8 @@ tell what of a tool's difference is its master's scheme. Not part of the test su
 the tools, and a run takes seconds to minutes.
 
     python benchmarks/interop.py [--omsimulator PATH] [--scenario paper_ctc_model ...]
-        [--stop-time T] [--timeout S] [--signals mechanics.q controller.err] [-o DIR]
+        [--stop-time T] [--timeout S] [--signals mechanics.q controller.err]
+        [--tools omsimulator,libcosim,jacobi] [-o DIR]
 
 ``--omsimulator`` (or the environment's OMSIMULATOR): an OMSimulator executable, or the folder
 of its Python package (``.../lib/x86_64-linux-gnu/OMSimulator``); without it OMSimulator is
@@ -373,12 +374,18 @@ def main(argv=None) -> int:
     parser.add_argument("--stop-time", type=float, default=2.5)
     parser.add_argument("--timeout", type=float, default=600.0, help="per tool run, s")
     parser.add_argument("--signals", nargs="+", default=list(SIGNALS))
-    parser.add_argument("--no-jacobi", action="store_true",
-                        help="leave out the two Jacobi runs of this script's own master")
+    parser.add_argument("--tools", default="omsimulator,libcosim,jacobi",
+                        help="which of omsimulator, libcosim, jacobi (this script's own two "
+                             "Jacobi masters) to run, comma-separated (default: all)")
     parser.add_argument("-o", "--output", default="runs/interop")
     args = parser.parse_args(argv)
     if not args.stop_time > 0 or not args.timeout > 0:
         print("interop.py: --stop-time and --timeout must be > 0", file=sys.stderr)
+        return 2
+    chosen = {t.strip() for t in args.tools.split(",") if t.strip()}
+    if chosen - {"omsimulator", "libcosim", "jacobi"}:
+        print(f"interop.py: --tools: unknown {sorted(chosen - {'omsimulator', 'libcosim', 'jacobi'})}"
+              " (expected omsimulator, libcosim, jacobi)", file=sys.stderr)
         return 2
     try:
         import libcosimpy  # noqa: F401
@@ -402,17 +409,21 @@ def main(argv=None) -> int:
         _print_tool(ours, {})
         entry = {"cosim run": ours.summary()}
         tools = []
-        if args.omsimulator:
+        if "omsimulator" not in chosen:
+            pass
+        elif args.omsimulator:
             tools.append(lambda: run_omsimulator(args.omsimulator, archive, args.stop_time,
                                                  work, args.signals, scenario, args.timeout))
         else:
             print("  OMSimulator: skipped (no --omsimulator or OMSIMULATOR)")
-        if has_libcosim:
+        if "libcosim" not in chosen:
+            pass
+        elif has_libcosim:
             tools.append(lambda: run_libcosim(archive, args.stop_time, work, args.signals,
                                               args.timeout))
         else:
             print("  libcosim: skipped (libcosimpy is not installed)")
-        for refresh in () if args.no_jacobi else (True, False):
+        for refresh in (True, False) if "jacobi" in chosen else ():
             tools.append(lambda refresh=refresh: run_jacobi(archive, args.stop_time, work,
                                                             args.signals, args.timeout, refresh))
         for make in tools:

@@ -21,7 +21,6 @@ import json
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from master.scenario import NS, base_step_ns
 from master.ssp_names import (ANNOTATION, FMU_TYPE, NS_COSIM, NS_OMS, NS_OSP, NS_SSC, NS_SSD,
                               NS_SSV, OMS_ANNOTATION, OSP_ANNOTATION, PARAMETER_SET_TYPE,
                               SSD_NAME, TYPES, q)
@@ -191,7 +190,7 @@ def _default_experiment(root: ET.Element, model, base_step_s: float) -> None:
 def system_structure(system, fmu_names: dict[str, str]) -> tuple[bytes, dict[str, bytes]]:
     """(SystemStructure.ssd, {resources/<instance>.ssv: parameter set}) of a checked system."""
     model = system.scenario.model
-    base_step_s = base_step_ns(model) / NS
+    base_step_s = system.base_ns / 1e9
     root = ET.Element(q(NS_SSD, "SystemStructureDescription"),
                       {"version": "1.0", "name": model.name, "generationTool": "robot-cosim"})
     ssd_system = ET.SubElement(root, q(NS_SSD, "System"), {"name": model.name})

@@ -27,6 +27,9 @@ TINY = {
     # 2.6 s of steps: past the packaged playback table's 2.5 s, as the default arguments are
     "bench_units.py": ["--steps", "1300", "--repeats", "2"],
     "mutations.py": ["--list"],
+    # the export, cosim run and the script's own Jacobi masters (not the other tools)
+    "interop.py": ["--scenario", "paper_ctc_model", "--stop-time", "0.003", "--tools", "jacobi",
+                   "-o", "interop"],
 }
 
 

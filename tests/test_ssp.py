@@ -244,7 +244,7 @@ def test_enumeration_and_string_connectors_only_where_connected(tmp_path, schema
         {"name": "enum", "stop_time": 1.0, "units": {"sel": {"fmu": "selector.fmu",
                                                              "step": 0.1}}})
     link = SimpleNamespace(src_unit="sel", src_var="gear", dst_unit="sel", dst_var="gear_in")
-    system = SimpleNamespace(scenario=SimpleNamespace(model=model), links=[link],
+    system = SimpleNamespace(scenario=SimpleNamespace(model=model), links=[link], base_ns=10**8,
                              descriptions={"sel": FmuDescription(fmu, runnable=False)},
                              parameters={"sel": {"mode": 2, "label": "y", "k": 3.0}},
                              input_values={"sel": {}})
