@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu_sources.variables import BASE_TYPE, Table
+from fmu_sources.variables import BASE_TYPE, Table, bound_problem
 
 # front-end states (must match shim/fmi2_python.c)
 INSTANTIATED, INIT_MODE, STEP_COMPLETE = 1, 2, 4
@@ -170,6 +170,17 @@ class Slave:
             raise FmuError(f"{self.instance_name}: {name} = {value}: expected one of "
                            + ", ".join(f"{k} ({item})" for k, item in enumerate(var.items, 1)))
         return var.item(value)
+
+    def check_bounds(self) -> None:
+        """FmuError naming the first parameter outside its range in the table (min, max): the
+        check the C units' front end makes on set, made here at the exit of initialization."""
+        for v in self.table.variables:
+            if v.causality != "parameter" or v.type not in ("Real", "Integer"):
+                continue
+            value = self.real(v.name) if v.type == "Real" else self.param(v.name)
+            problem = bound_problem(v, value)
+            if problem:
+                raise FmuError(f"{self.instance_name}: {problem}")
 
     def require_finite(self, t: float, *names: str) -> None:
         """fmi2Error naming the first non-finite input (inputs are checked on set too)."""

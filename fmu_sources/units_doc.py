@@ -4,7 +4,9 @@
 
 One section per unit of :func:`fmu_sources.build.project_units`, with one table row per
 variable, or per array (``q[1..6]``) when its elements share causality, variability, type,
-unit and description. tests/test_docs.py fails when the file is out of date.
+unit, range and description. The range is the table's min and max (what the C units refuse on
+set), an Enumeration's its items (its start shown by the item's name). tests/test_docs.py
+fails when the file is out of date.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from fmu_sources.build import project_units
 from fmu_sources.variables import Var
 
 COMMAND = "python -m fmu_sources.units_doc docs/units.md"
-COLUMNS = ("name", "causality", "variability", "type", "unit", "start", "description")
+COLUMNS = ("name", "causality", "variability", "type", "unit", "start", "range", "description")
 
 _ELEMENT = re.compile(r"^(?P<base>.+)\[(?P<index>\d+)\]$")
 
@@ -33,6 +35,7 @@ class Row:
     type: str
     unit: str
     start: str
+    range: str
     description: str
 
 
@@ -49,17 +52,31 @@ def _format_start(v: Var) -> str:
         return "true" if v.start else "false"
     if isinstance(v.start, str):
         return f'"{v.start}"'
+    if v.type == "Enumeration":
+        return v.item(v.start)
     return f"{v.start:g}"
+
+
+def _format_range(v: Var) -> str:
+    """``min .. max`` (one side: ``>= min``, ``<= max``), an Enumeration's items, or ""."""
+    if v.type == "Enumeration":
+        return ", ".join(v.items)
+    if v.min is not None and v.max is not None:
+        return f"{v.min:g} .. {v.max:g}"
+    if v.min is not None:
+        return f">= {v.min:g}"
+    return f"<= {v.max:g}" if v.max is not None else ""
 
 
 def _scalar_row(v: Var) -> Row:
     return Row(v.name, v.causality, v.variability, v.type, v.unit or "", _format_start(v),
-               v.description)
+               _format_range(v), v.description)
 
 
 def _array_key(v: Var, index: int) -> tuple:
     """What the elements of one array row must share."""
-    return v.causality, v.variability, v.type, v.unit or "", _element_description(v, index)
+    return (v.causality, v.variability, v.type, v.unit or "", _format_range(v),
+            _element_description(v, index))
 
 
 def rows(variables: tuple[Var, ...]) -> list[Row]:
@@ -83,9 +100,9 @@ def rows(variables: tuple[Var, ...]) -> list[Row]:
             continue
         starts = [_format_start(m) for m in members]
         start = starts[0] if len(set(starts)) == 1 else "[" + ", ".join(starts) + "]"
-        causality, variability, type_, unit, description = _array_key(first, 1)
+        causality, variability, type_, unit, range_, description = _array_key(first, 1)
         out.append(Row(f"{match['base']}[1..{len(members)}]", causality, variability, type_,
-                       unit, start, description))
+                       unit, start, range_, description))
     return out
 
 
@@ -98,7 +115,7 @@ def _table(table_rows: list[Row]) -> list[str]:
     for r in table_rows:
         cells = [f"`{r.name}`", r.causality, r.variability, r.type,
                  f"`{r.unit}`" if r.unit else "", f"`{r.start}`" if r.start else "",
-                 r.description]
+                 f"`{r.range}`" if r.range else "", r.description]
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return lines
 
@@ -114,7 +131,10 @@ def render() -> str:
              "(the same table the modelDescription.xml and the C headers are generated from).",
              "Arrays are written `name[1..n]`; in the FMU they are the scalars `name[1]` ..",
              "`name[n]`. Starts are shown to 6 significant digits; an empty start is a value",
-             "the unit calculates. How the units are coupled: [architecture.md](architecture.md).",
+             "the unit calculates. The range is the variable's FMI min and max (a C unit",
+             "refuses a value set outside it, naming the bound; `cosim validate` reports a",
+             "scenario's at its line), for an Enumeration its items, which scenarios name.",
+             "How the units are coupled: [architecture.md](architecture.md).",
              ""]
     lines += [f"- [{spec.name}](#{spec.name})" for spec in specs]
     for spec in specs:

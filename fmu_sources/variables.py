@@ -150,6 +150,20 @@ class Var:
         return self.items[int(value) - 1]
 
 
+def bound_problem(v: Var, value) -> str | None:
+    """Why ``value`` of ``v`` (a Real or Integer) is outside the table's range, in the words the
+    C units' front end logs when it refuses such a set; None inside (or without bounds)."""
+    low = -math.inf if v.min is None else v.min
+    high = math.inf if v.max is None else v.max
+    if low <= value <= high:
+        return None
+    if v.type != "Real":
+        return f"{v.name} = {value}: expected {int(low)}..{int(high)}"
+    if not value >= low:
+        return f"{v.name} = {value:.17g}: expected >= {low:.17g} (its min)"
+    return f"{v.name} = {value:.17g}: expected <= {high:.17g} (its max)"
+
+
 def vector(name: str, n: int, causality: str, start=0.0, description: str = "",
            depends=(), initial_depends=(), **kw) -> list[Var]:
     """``name[1] .. name[n]`` (FMI array notation, 1-based); ``start`` may be a sequence.

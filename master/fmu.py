@@ -371,9 +371,16 @@ class FmuUnit:
         self._call("fmi2ExitInitializationMode")
 
     def set_value(self, name: str, value) -> None:
-        """Set one variable of any type (parameters, events; not the hot path)."""
+        """Set one variable of any type (parameters, events; not the hot path); an Enumeration
+        also by the name of one of its items."""
         var = self.desc.variables[name]
         vr = (ctypes.c_uint * 1)(var.vr)
+        if var.type == "Enumeration" and isinstance(value, str):
+            items = dict(var.items)
+            if value not in items:
+                raise ValueError(f"{self.instance}.{name}: {value!r} is not one of its items "
+                                 f"({', '.join(items)})")
+            value = items[value]
         if var.type == "Real":
             self._call("fmi2SetReal", vr, 1, (ctypes.c_double * 1)(float(value)))
         elif var.type in ("Integer", "Enumeration"):

@@ -126,10 +126,11 @@ def _parameter_set(instance: str, values: dict, desc) -> bytes:
         variable = desc.variables[name]
         element = ET.SubElement(parameters, _q(NS_SSV, "Parameter"), {"name": name})
         type_ = variable.type if variable.type in _TYPES else "Real"
+        names = {v: item for item, v in variable.items}
         if type_ == "Real":
             value = float(value)
-        elif type_ == "Enumeration" and not isinstance(value, str):
-            type_ = "Integer"
+        elif type_ == "Enumeration" and not isinstance(value, str):  # by its item's name
+            value, type_ = (names[value], type_) if value in names else (value, "Integer")
         ET.SubElement(element, _q(NS_SSV, type_), {"value": _text(value)})
     return _xml(root)
 

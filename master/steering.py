@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from master.ros2msg import CDR_HEADER
+from master.system import range_problem
 
 EVENTS_TOPIC = "/events"
 EVENT_SCHEMA_NAME = "cosim/msg/Event"
@@ -32,6 +33,7 @@ class Settable:
     type: str  # FMI type: Real, Integer, Boolean, String, Enumeration
     kind: str  # "input" or "parameter"
     start: object  # the value the run starts with
+    variable: object = None  # the FMU's variable (master.fmu.Variable): its range
 
     @property
     def target(self) -> str:
@@ -66,7 +68,7 @@ def settable(system) -> dict[str, Settable]:
             if start is None:
                 start = 0.0 if var.type == "Real" else ""
             out[f"{unit}.{var.name}"] = Settable(unit, var.name, var.type, kind,
-                                                 _typed(var.type, start))
+                                                 _typed(var.type, start), var)
     return out
 
 
@@ -91,6 +93,9 @@ def check_change(targets: dict[str, Settable], target: str, value) -> tuple[str,
             raise ValueError(f"{target}: expected true or false, got {value!r}")
     else:
         value = str(value)
+    problem = range_problem(item.variable, value) if item.variable is not None else None
+    if problem:
+        raise ValueError(f"{target}: {problem}")
     return item.unit, item.var, value
 
 

@@ -62,7 +62,8 @@ class Driven:
 
     def set(self, name: str, value) -> None:
         """Set a variable, or every element of an array (one value, broadcast, or one each);
-        an array of Reals in one fmi2SetReal, so it is checked and applied as a whole."""
+        an array of Reals in one fmi2SetReal, so it is checked and applied as a whole. An
+        Enumeration takes an item name (as a scenario does) or its value."""
         names = self.names(name)
         values = list(np.broadcast_to(np.asarray(value, dtype=object), (len(names),)))
         if len(names) > 1 and all(self.vars[n].type == "Real" for n in names):
@@ -75,10 +76,19 @@ class Driven:
                 self.fmu.setReal(vr, [float(v)])
             elif var.type == "Integer":
                 self.fmu.setInteger(vr, [int(v)])
+            elif var.type == "Enumeration":
+                self.fmu.setInteger(vr, [self.item_value(n, v)])
             elif var.type == "Boolean":
                 self.fmu.setBoolean(vr, [bool(v)])
             else:
                 self.fmu.setString(vr, [str(v)])
+
+    def item_value(self, name: str, value) -> int:
+        """The value of Enumeration ``name`` for an item name (or a value, as it is)."""
+        if not isinstance(value, str):
+            return int(value)
+        items = {item.name: int(item.value) for item in self.vars[name].declaredType.items}
+        return items[value]  # KeyError for a word that is not an item
 
     def get(self, name: str) -> np.ndarray:
         names = self.names(name)

@@ -220,6 +220,119 @@ def step_reference(outs: list[pmsm.DriveOutputs]) -> dict:
     return ref
 
 
+# Steps of any size, in PWM periods: 1.5 (a period carried across the step's end), quarters
+# and tenths that complete none, steps that begin and end inside one period, one that ends
+# 1.6e-9 periods short of a period's end (OMSimulator's rounding: it completes that period),
+# a period that begins inside a step (0.4 periods after its start) and is carried, whole periods
+SHORT = 1.6e-9
+PARTIAL_STEPS = (1.5, 1.5, 0.25, 0.25, 0.5, 3.0, 0.7, 2.3, 0.05, 0.95 - SHORT, 0.3 + SHORT, 0.3,
+                 0.9, 1.5, 4.0)
+TINY_STEP = 1.6e-13  # s: OMSimulator's last step of a run to 0.1 s in 1 ms steps
+CLOCK_TOLERANCE = 1e-6  # periods: a step that ends this close to a period's end completes it
+
+
+def lossless_ideal_period(params, tau_m_ref, theta_m, omega_m) -> dict:
+    """The drives' ideal fidelity over one period (its docstring in pmsm_core.h, as
+    test_ideal_fidelity_is_a_limited_lossless_torque_source holds it): the limited torque, its
+    q current, the lossless motor's voltages, the phase currents at the period's end."""
+    tau_m = np.clip(tau_m_ref, -params.tau_peak, params.tau_peak)
+    omega_e = params.pole_pairs * omega_m
+    i_dq = np.stack([np.zeros(N), tau_m / params.k_t], axis=-1)
+    i_abc = pmsm.dq_to_abc(i_dq, params.pole_pairs * theta_m + omega_e * params.T_pwm)
+    p_elec = tau_m * omega_m
+    return {"tau_m": tau_m, "i_d": i_dq[:, 0], "i_q": i_dq[:, 1],
+            "v_d": -omega_e * params.L_q * i_dq[:, 1], "v_q": omega_e * params.psi,
+            "i_a": i_abc[:, 0], "i_b": i_abc[:, 1], "i_c": i_abc[:, 2], "p_elec": p_elec,
+            "p_copper": np.zeros(N), "p_dc": p_elec.sum()}
+
+
+def sampled_reference(params, fidelity, steps, inputs):
+    """What a sampled drive gives for steps of any size (the PWM clock, drives.c): period k
+    runs [k T, (k + 1) T) with the inputs of the step in which it begins (theta at its start;
+    both to CLOCK_TOLERANCE), through cosim.pmsm.drive_step; after each step, the means of the periods that ended in it
+    (None: none did), the phase currents of the last, and the energies of all ended so far.
+    The ideal fidelity's periods are lossless_ideal_period's."""
+    T = params.T_pwm
+    ends = np.cumsum(steps)  # in periods
+    starts = ends - np.asarray(steps)
+    state = pmsm.initial_state(params)
+    energy = np.zeros(3)
+    out, done = [], 0
+    for i, end in enumerate(ends):
+        periods = []
+        while done + 1 <= end + CLOCK_TOLERANCE:  # period `done` ends inside step i
+            # it began in the step whose span [start, end) holds its start (to the tolerance)
+            owner = int(np.searchsorted(ends - CLOCK_TOLERANCE, done, side="right"))
+            tau, theta, omega = inputs[owner]
+            offset = done - starts[owner]  # periods; a start this close is the step's start
+            theta_start = theta + omega * (offset if offset >= CLOCK_TOLERANCE else 0.0) * T
+            if fidelity == "ideal":
+                period = lossless_ideal_period(params, tau, theta_start, omega)
+            else:
+                state, o = pmsm.drive_step(params, state, tau, theta_start, omega, fidelity)
+                period = period_reference(o)
+            periods.append(period)
+            energy += T * np.array([period["p_dc"], period["p_copper"].sum(),
+                                    (period["tau_m"] * omega).sum()])
+            done += 1
+        mean = None
+        if periods:
+            mean = {name: np.mean([p[name] for p in periods], axis=0)
+                    for name in ("tau_m", "i_d", "i_q", "v_d", "v_q", "p_elec", "p_copper",
+                                 "p_dc")}
+            mean.update({name: periods[-1][name] for name in ("i_a", "i_b", "i_c")})
+        out.append((mean, energy.copy()))
+    return out
+
+
+@pytest.mark.parametrize("fidelity", ["ideal", "averaged", "switching"])
+def test_steps_of_any_size_follow_the_pwm_clock(unzipped, fidelity):
+    """canHandleVariableCommunicationStepSize, truthfully: steps of 1.5, 0.25, 0.05 ... PWM
+    periods run the periods of the drives' own clock, each with the inputs of the step in
+    which it begins, as drive_step does period by period (sampled_reference); a step that
+    completes no period leaves every output as it was, and so does a last step of 1.6e-13 s.
+    All to 1e-12 of each signal's scale (measured: 2.2e-14 ideal, 4.3e-14 averaged, 3.2e-14
+    switching; the closed-form transition matrices against the reference's Taylor series)."""
+    params = salient_params()
+    T = params.T_pwm
+    rng = np.random.default_rng(17)
+    n = len(PARTIAL_STEPS)
+    tau = rng.uniform(-0.8, 0.8, (n, N)) * params.tau_peak
+    omega = rng.uniform(-0.3, 0.3, (n, N)) * params.v_max / (params.pole_pairs * params.psi)
+    theta = np.concatenate([np.zeros((1, N)), np.cumsum(omega * np.asarray(PARTIAL_STEPS)[:, None]
+                                                         * T, axis=0)[:-1]]) + 0.4
+    inputs = list(zip(tau, theta, omega))
+    reference = sampled_reference(params, fidelity, PARTIAL_STEPS, inputs)
+    drives = Drives(unzipped, f"partial_{fidelity}", fidelity, fmu_reals(params))
+    before = drives.outputs()
+    got = []
+    for (tau_k, theta_k, omega_k), periods in zip(inputs, PARTIAL_STEPS):
+        drives.set_inputs(tau_k, theta_k, omega_k)
+        drives.step(periods * T)
+        got.append(drives.outputs())
+    drives.set_inputs(-tau[-1], theta[-1], omega[-1])
+    drives.step(TINY_STEP)
+    after_tiny = drives.outputs()
+    drives.close()
+    held = 0
+    for k, ((mean, energy), out) in enumerate(zip(reference, got)):
+        previous = got[k - 1] if k else before
+        if mean is None:  # no period ended in the step: the outputs are held
+            held += 1
+            for name in out:
+                assert np.array_equal(out[name], previous[name]), (k, name)
+            continue
+        for name, ref in mean.items():
+            scale = max(np.abs(ref).max(), 1e-300)
+            assert np.abs(out[name] - ref).max() <= 1e-12 * scale, (k, name)
+        for name, ref in zip(("e_dc", "e_copper", "e_mech"), energy):
+            assert abs(out[name] - ref) <= 1e-12 * max(abs(ref), 1e-300), (k, name)
+    assert held == 6  # two quarters, 0.7, 0.05 and two 0.3 periods
+    assert got[9]["e_dc"] != got[8]["e_dc"]  # the step 1.6e-9 periods short ended a period
+    for name in after_tiny:
+        assert np.array_equal(after_tiny[name], got[-1][name]), name
+
+
 # --------------------------------------------------------------------------------------------
 # Physics without the reference
 # --------------------------------------------------------------------------------------------
@@ -282,7 +395,7 @@ def test_ideal_fidelity_is_a_limited_lossless_torque_source(unzipped):
     expected = np.clip(tau_ref, -params.tau_peak, params.tau_peak)
     drives = Drives(unzipped, "ideal", "ideal", init=False)
     drives.fmu.enterInitializationMode()
-    drives.fmu.setString([drives.vr["fidelity"]], ["ideal"])
+    drives.set("fidelity", "ideal")
     drives.set("tau_m_ref", tau_ref)
     assert np.array_equal(drives.get("tau_m"), expected)  # an InitialUnknown, in the mode
     drives.fmu.exitInitializationMode()
@@ -315,7 +428,7 @@ def test_averaged_and_switching_start_at_rest(unzipped):
     for fidelity in ("averaged", "switching"):
         drives = Drives(unzipped, "rest", fidelity, init=False)
         drives.fmu.enterInitializationMode()
-        drives.fmu.setString([drives.vr["fidelity"]], [fidelity])
+        drives.set("fidelity", fidelity)
         drives.set("tau_m_ref", 5.0)
         drives.fmu.exitInitializationMode()
         out = drives.outputs()
@@ -340,46 +453,59 @@ def expect_error(drives: Drives, call, *fragments: str) -> None:
         assert fragment in drives.messages[-1], (fragment, drives.messages[-1])
 
 
-BAD_PARAMETERS = [
-    ("R[2]", 0.0, "R[2] = 0: expected"),
-    ("L_d[1]", -1e-3, "L_d[1] = -0.001: expected"),
-    ("L_q[6]", 0.0, "L_q[6] = 0: expected"),
-    ("psi[3]", -0.1, "psi[3] = -0.10000000000000001: expected"),
-    ("pole_pairs[4]", 0.0, "pole_pairs[4] = 0: expected"),
-    ("tau_peak[5]", -1.0, "tau_peak[5] = -1: expected"),
-    ("v_dc", 0.0, "v_dc = 0: expected"),
-    ("f_pwm", -1e4, "f_pwm = -10000: expected"),
-    ("bandwidth_hz", 0.0, "bandwidth_hz = 0: expected"),
-    ("dead_time", 5e-5, "dead_time = 5.0000000000000002e-05 s: expected 0 <= dead_time < 5"),
-    ("dead_time", -1e-9, "dead_time = -1.0000000000000001e-09 s: expected"),
+OUT_OF_RANGE = [  # a value outside the table's range: refused on set, naming the bound
+    ("R[2]", 0.0, "R[2] = 0: expected >= 9.9999999999999995e-07 (its min)"),
+    ("L_d[1]", -1e-3, "L_d[1] = -0.001: expected >= 1.0000000000000001e-09 (its min)"),
+    ("L_q[6]", 0.0, "L_q[6] = 0: expected >= 1.0000000000000001e-09 (its min)"),
+    ("psi[3]", -0.1, "psi[3] = -0.10000000000000001: expected >= 9.9999999999999995e-07"),
+    ("pole_pairs[4]", 0.0, "pole_pairs[4] = 0: expected >= 1 (its min)"),
+    ("tau_peak[5]", -1.0, "tau_peak[5] = -1: expected >= 9.9999999999999995e-07 (its min)"),
+    ("v_dc", 0.0, "v_dc = 0: expected >= 1 (its min)"),
+    ("f_pwm", -1e4, "f_pwm = -10000: expected >= 1 (its min)"),
+    ("bandwidth_hz", 0.0, "bandwidth_hz = 0: expected >= 0.001 (its min)"),
+    ("dead_time", -1e-9, "dead_time = -1.0000000000000001e-09: expected >= 0 (its min)"),
+    ("dead_time", 0.1, "dead_time = 0.10000000000000001: expected <= 0.001 (its max)"),
+    ("tau_m_ref[1]", 1e30, "tau_m_ref[1] = 1e+30: expected <= 1000000 (its max)"),
+    ("omega_m[6]", -1e8, "omega_m[6] = -100000000: expected >= -10000000 (its min)"),
 ]
 
 
-@pytest.mark.parametrize("name, value, message", BAD_PARAMETERS)
-def test_bad_parameter_is_rejected_at_exit_of_initialization(unzipped, name, value, message):
+@pytest.mark.parametrize("name, value, message", OUT_OF_RANGE)
+def test_a_value_outside_the_tables_range_is_refused_when_set(unzipped, name, value, message):
+    drives = Drives(unzipped, "bad", init=False)
+    start = drives.get(name)
+    expect_error(drives, lambda: drives.fmu.setReal([drives.vr[name]], [value]),
+                 f"fmi2SetReal: {message}")
+    assert drives.get(name) == start  # not stored
+    drives.fmu.freeInstance()
+
+
+def test_dead_time_of_half_a_period_is_rejected_at_exit_of_initialization(unzipped):
+    """What a range cannot say (dead_time < 1 / (2 f_pwm)) is checked with all parameters."""
     drives = Drives(unzipped, "bad", init=False)
     drives.fmu.enterInitializationMode()
-    drives.fmu.setReal([drives.vr[name]], [value])
+    drives.fmu.setReal([drives.vr["dead_time"]], [5e-5])
     expect_error(drives, drives.fmu.exitInitializationMode, "fmi2ExitInitializationMode",
-                 message)
+                 "dead_time = 5.0000000000000002e-05 s: expected dead_time < 5")
     drives.fmu.freeInstance()
 
 
 @pytest.mark.parametrize("bits", [0, 31])
-def test_bad_encoder_bits_and_fidelity_are_rejected(unzipped, bits):
+def test_bad_encoder_bits_and_fidelity_are_refused_when_set(unzipped, bits):
     drives = Drives(unzipped, "bad", init=False)
-    drives.fmu.enterInitializationMode()
-    drives.fmu.setInteger([drives.vr["encoder_bits"]], [bits])
-    expect_error(drives, drives.fmu.exitInitializationMode,
-                 f"encoder_bits = {bits}: expected an integer in 1..30")
+    expect_error(drives, lambda: drives.fmu.setInteger([drives.vr["encoder_bits"]], [bits]),
+                 f"fmi2SetInteger: encoder_bits = {bits}: expected 1..30")
+    expect_error(drives, lambda: drives.fmu.setInteger([drives.vr["fidelity"]], [bits * 4]),
+                 f"fmi2SetInteger: fidelity = {bits * 4}: expected 1..3")
     drives.fmu.freeInstance()
 
-    drives = Drives(unzipped, "bad", init=False)
-    drives.fmu.setString([drives.vr["fidelity"]], ["exact"])
-    drives.fmu.enterInitializationMode()
-    expect_error(drives, drives.fmu.exitInitializationMode,
-                 'fidelity = "exact": expected one of "ideal", "averaged", "switching"')
-    drives.fmu.freeInstance()
+
+def test_fidelity_is_an_enumeration(fmu_file):
+    variable = next(v for v in read_model_description(str(fmu_file)).modelVariables
+                    if v.name == "fidelity")
+    assert variable.type == "Enumeration" and variable.start == "2"  # averaged
+    assert [(i.name, int(i.value)) for i in variable.declaredType.items] == \
+        [("ideal", 1), ("averaged", 2), ("switching", 3)]
 
 
 def test_non_finite_values_are_rejected(unzipped):
@@ -401,7 +527,7 @@ def test_what_cannot_be_set(unzipped):
     drives = Drives(unzipped, "fixed")
     expect_error(drives, lambda: drives.fmu.setReal([drives.vr["R[1]"]], [0.5]),
                  "R[1] is a fixed parameter", "before fmi2ExitInitializationMode")
-    expect_error(drives, lambda: drives.fmu.setString([drives.vr["fidelity"]], ["ideal"]),
+    expect_error(drives, lambda: drives.set("fidelity", "ideal"),
                  "fidelity is a fixed parameter")
     expect_error(drives, lambda: drives.fmu.setInteger([drives.vr["encoder_bits"]], [12]),
                  "encoder_bits is a fixed parameter")
@@ -426,10 +552,8 @@ def test_do_step_checks_sequence_and_step(unzipped):
     drives.fmu.exitInitializationMode()
     expect_error(drives, lambda: drives.fmu.doStep(0.0, 0.0), "step size", "> 0")
     expect_error(drives, lambda: drives.fmu.doStep(0.0, -1e-3), "step size", "> 0")
-    expect_error(drives, lambda: drives.fmu.doStep(0.0, 1.5e-4),
-                 f"h = {1.5e-4:.17g} s is not an integer multiple of the PWM period")
-    expect_error(drives, lambda: drives.fmu.doStep(0.0, 1e-4 * (1 + 1e-7)),
-                 "not an integer multiple of the PWM period")
+    expect_error(drives, lambda: drives.fmu.doStep(0.0, 2e4 + 1e-4),
+                 "spans 200000001 PWM periods", "at most 100000000: take shorter steps")
     drives.step(1e-3)
     expect_error(drives, lambda: drives.fmu.doStep(0.0, 1e-3),
                  "communication point 0 does not continue from the last one (0.001")
@@ -439,15 +563,6 @@ def test_do_step_checks_sequence_and_step(unzipped):
     drives.fmu.terminate()
     expect_error(drives, lambda: drives.fmu.doStep(1.1e-3, 1e-4),
                  "fmi2DoStep: illegal call sequence")
-    drives.fmu.freeInstance()
-
-
-def test_percent_signs_are_escaped_for_the_logger(unzipped):
-    """The logger's message is a printf format: a '%' from a user's string arrives as '%%'."""
-    drives = Drives(unzipped, "percent", init=False)
-    drives.fmu.enterInitializationMode()
-    drives.fmu.setString([drives.vr["fidelity"]], ["100%s"])
-    expect_error(drives, drives.fmu.exitInitializationMode, 'fidelity = "100%%s"')
     drives.fmu.freeInstance()
 
 
@@ -524,7 +639,7 @@ def test_fmu_state_and_reset_restore_the_run(unzipped):
     drives.t = 0.0
     drives.fmu.setupExperiment(startTime=0.0)
     drives.fmu.enterInitializationMode()
-    drives.fmu.setString([drives.vr["fidelity"]], ["switching"])
+    drives.set("fidelity", "switching")
     drives.fmu.exitInitializationMode()
     after_reset = run_steps([drives], inputs)[0]
     drives.close()

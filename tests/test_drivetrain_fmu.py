@@ -1,9 +1,9 @@
 """The C drivetrain FMUs (fmu_sources/drivetrain) through fmpy: against the numpy reference
 cosim.drivetrain + cosim.friction (an independent implementation of the same physics), against
-the Python slaves of fmu_sources/drivetrain.py packaged as FMUs (same calling sequence, same
-answers), physics without a reference (gear power balance, the friction slope as a difference
-quotient, static balance), and the FMI contract (validation, error paths, call sequence, FMU
-state, instances side by side).
+the Python slaves of fmu_sources/drivetrain/reference.py packaged as FMUs (same calling
+sequence, same answers, the same ranges from the same table), physics without a reference (gear
+power balance, the friction slope as a difference quotient, static balance), and the FMI
+contract (validation, error paths, call sequence, FMU state, instances side by side).
 
 Gear and friction data are drawn per joint (seeded), with efficiencies below 1 (one joint at 1)
 so both power directions of the gear are exercised."""
@@ -375,47 +375,78 @@ def expect_error(unit: Unit, call, *fragments: str) -> None:
         assert fragment in text, (fragment, unit.messages)
 
 
-BAD_PARAMETERS = [
-    ("drivetrain", "n[2]", -50.0, "n[2] = -50: expected > 0"),
-    ("drivetrain", "eta[3]", 1.5, "eta[3] = 1.5: expected in (0, 1]"),
-    ("drivetrain", "eta[1]", 0.0, "eta[1] = 0: expected in (0, 1]"),
-    ("drivetrain", "T_C[6]", -1.0, "T_C[6] = -1: expected >= 0"),
-    ("drivetrain", "w_brk[5]", 0.0, "w_brk[5] = 0: expected > 0"),
-    ("drivetrain", "f_v[2]", -0.5, "f_v[2] = -0.5: expected >= 0"),
-    ("drivetrain", "T_brk[4]", 9.0, "T_brk[4] = 9 is below T_C[4] = 10"),
-    ("drivetrain_elastic", "J_m[4]", 0.0, "J_m[4] = 0: expected > 0"),
-    ("drivetrain_elastic", "k[1]", -1.0, "k[1] = -1: expected > 0"),
-    ("drivetrain_elastic", "d[2]", -2.0, "d[2] = -2: expected >= 0"),
-    ("drivetrain_elastic", "T_brk[1]", -1.0, "T_brk[1] = -1: expected >= 0"),
+OUT_OF_RANGE = [  # (unit, variable, value, what the C front end and the reference say)
+    ("drivetrain", "n[2]", -50.0, "n[2] = -50: expected >= 0.001 (its min)"),
+    ("drivetrain", "eta[3]", 1.5, "eta[3] = 1.5: expected <= 1 (its max)"),
+    ("drivetrain", "eta[1]", 0.0, "eta[1] = 0: expected >= 0.01 (its min)"),
+    ("drivetrain", "T_C[6]", -1.0, "T_C[6] = -1: expected >= 0 (its min)"),
+    ("drivetrain", "w_brk[5]", 0.0, "w_brk[5] = 0: expected >= 9.9999999999999995e-07 (its min)"),
+    ("drivetrain", "f_v[2]", -0.5, "f_v[2] = -0.5: expected >= 0 (its min)"),
+    ("drivetrain", "T_brk[2]", 1e9, "T_brk[2] = 1000000000: expected <= 100000 (its max)"),
+    ("drivetrain_elastic", "J_m[4]", 0.0, "J_m[4] = 0: expected >= 1.0000000000000001e-09 (its min)"),
+    ("drivetrain_elastic", "k[1]", -1.0, "k[1] = -1: expected >= 1 (its min)"),
+    ("drivetrain_elastic", "d[2]", -2.0, "d[2] = -2: expected >= 0 (its min)"),
+    ("drivetrain_elastic", "T_brk[1]", -1.0, "T_brk[1] = -1: expected >= 0 (its min)"),
+    ("drivetrain_elastic", "substeps", 0, "substeps = 0: expected 1..10000"),
 ]
 
 
-@pytest.mark.parametrize("name, variable, value, message", BAD_PARAMETERS)
-def test_bad_parameter_is_rejected_at_exit_of_initialization(built, name, variable, value,
-                                                             message):
+@pytest.mark.parametrize("name, variable, value, message", OUT_OF_RANGE)
+def test_a_value_outside_the_tables_range_is_refused(built, name, variable, value, message):
+    """The table's min/max: the C unit refuses the set itself (fmi2Error naming the bound,
+    the value not stored); the Python reference, whose front end stores any finite value,
+    refuses it at the exit of initialization in the same words."""
     unit = Unit(built, name, "bad", init=False)
-    unit.fmu.setReal([unit.vr[variable]], [value])
-    unit.fmu.enterInitializationMode()
-    expect_error(unit, unit.fmu.exitInitializationMode,
-                 f"fmi2ExitInitializationMode: {message}")
-    expect_error(unit, lambda: unit.fmu.doStep(0.0, 1e-3), "fmi2DoStep: illegal call sequence")
-    unit.fmu.terminate()
+    start = unit.get(variable) if unit.vars[variable].type == "Real" else None
+    expect_error(unit, lambda: unit.set(variable, value), message)
+    if start is not None:
+        assert unit.get(variable) == start
     unit.fmu.freeInstance()
+    reference = Unit(built, f"{name}_py", "bad", init=False)
+    reference.set(variable, value)
+    reference.fmu.enterInitializationMode()
+    expect_error(reference, reference.fmu.exitInitializationMode, message)
+    reference.fmu.freeInstance()
 
 
 @pytest.mark.parametrize("name", ["drivetrain", "drivetrain_elastic"])
-def test_bad_friction_model_and_substeps_are_rejected(built, name):
-    unit = Unit(built, name, "bad", friction_model="lugre", init=False)
-    unit.fmu.enterInitializationMode()
-    expect_error(unit, unit.fmu.exitInitializationMode,
-                 "unknown friction_model 'lugre'; expected one of none, coulomb_viscous, "
-                 "stribeck")
-    unit.fmu.freeInstance()
-    if name == "drivetrain_elastic":
-        unit = Unit(built, name, "bad", integers={"substeps": 0}, init=False)
+def test_breakaway_below_coulomb_is_rejected_at_exit_of_initialization(built, name):
+    """What a range cannot say stays a rule: T_brk >= T_C, in the C unit and the reference."""
+    for unit_name in (name, f"{name}_py"):
+        unit = Unit(built, unit_name, "bad", init=False)
+        unit.fmu.setReal([unit.vr["T_brk[4]"]], [9.0])
         unit.fmu.enterInitializationMode()
-        expect_error(unit, unit.fmu.exitInitializationMode, "substeps must be >= 1, got 0")
+        expect_error(unit, unit.fmu.exitInitializationMode, "T_brk[4] = 9 is below T_C[4] = 10")
+        if unit_name == name:
+            expect_error(unit, lambda: unit.fmu.doStep(0.0, 1e-3),
+                         "fmi2DoStep: illegal call sequence")
+        unit.fmu.terminate()
         unit.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("name", ["drivetrain", "drivetrain_elastic"])
+def test_friction_model_is_an_enumeration(built, name):
+    """friction_model is an FMI Enumeration (items none, coulomb_viscous, stribeck): the
+    modelDescription names them, a value that is no item is refused on set; by its word
+    (tests/fmu_helpers.py maps it, as the master does) each item sets its law (the default
+    robot's friction: T_C = 10 N m, T_brk = 13 N m, w_brk = 0.1 rad/s)."""
+    _, md, _ = built[name]
+    variable = next(v for v in md.modelVariables if v.name == "friction_model")
+    assert variable.type == "Enumeration"
+    assert [(i.name, int(i.value)) for i in variable.declaredType.items] == \
+        [("none", 1), ("coulomb_viscous", 2), ("stribeck", 3)]
+    unit = Unit(built, name, "bad", init=False)
+    expect_error(unit, lambda: unit.fmu.setInteger([unit.vr["friction_model"]], [4]),
+                 "fmi2SetInteger: friction_model = 4: expected 1..3")
+    unit.fmu.freeInstance()
+    friction = {}
+    for model in MODELS:
+        unit = Unit(built, name, model, friction_model=model, inputs={"qd": np.full(N, 0.05)})
+        friction[model] = unit.get("tau_friction")[0]
+        unit.close()
+    # at qd = w_brk / 2: none, Eq. 24 (about T_C), Eq. 25 (above it, towards T_brk)
+    assert friction["none"] == 0.0
+    assert 9.0 < friction["coulomb_viscous"] < 10.0 < friction["stribeck"] < 13.0
 
 
 @pytest.mark.parametrize("name", ["drivetrain", "drivetrain_elastic"])
@@ -427,7 +458,7 @@ def test_tunable_friction_is_checked_when_set_while_stepping(built, name):
     before = unit.get("tau_friction")
     expect_error(unit, lambda: unit.fmu.setReal([unit.vr["T_C[1]"], unit.vr["w_brk[2]"]],
                                                 [5.0, 0.0]),
-                 "fmi2SetReal: w_brk[2] = 0: expected > 0")
+                 "fmi2SetReal: w_brk[2] = 0: expected >= 9.9999999999999995e-07 (its min)")
     expect_error(unit, lambda: unit.set("T_C", 20.0), "fmi2SetReal: T_brk[1] = 13 is below "
                  "T_C[1] = 20")
     assert np.array_equal(unit.get("tau_friction"), before)
@@ -486,7 +517,7 @@ def test_calls_out_of_sequence_and_what_cannot_be_set(built, name):
                  "fmi2ExitInitializationMode: illegal call sequence")
     expect_error(unit, lambda: unit.fmu.setReal([unit.vr["n[1]"]], [50.0]),
                  "n[1] is a fixed parameter", "before fmi2ExitInitializationMode")
-    expect_error(unit, lambda: unit.fmu.setString([unit.vr["friction_model"]], ["none"]),
+    expect_error(unit, lambda: unit.set("friction_model", "none"),
                  "friction_model is a fixed parameter")
     expect_error(unit, lambda: unit.fmu.setReal([unit.vr["p_friction"]], [1.0]),
                  "p_friction is an output")
@@ -498,14 +529,6 @@ def test_calls_out_of_sequence_and_what_cannot_be_set(built, name):
     unit.fmu.doStep(1e-3 * (1 + 1e-13), 1e-3)  # within rounding of the last point
     unit.fmu.terminate()
     expect_error(unit, lambda: unit.fmu.doStep(2e-3, 1e-3), "fmi2DoStep: illegal call sequence")
-    unit.fmu.freeInstance()
-
-
-def test_percent_signs_are_escaped_for_the_logger(built):
-    """The logger's message is a printf format: a '%' from a user's string arrives as '%%'."""
-    unit = Unit(built, "drivetrain", "percent", friction_model="100%s", init=False)
-    unit.fmu.enterInitializationMode()
-    expect_error(unit, unit.fmu.exitInitializationMode, "unknown friction_model '100%%s'")
     unit.fmu.freeInstance()
 
 
@@ -562,7 +585,7 @@ def test_instances_fmu_state_and_reset(built, tmp_path):
     a.fmu.reset()
     a.t = 0.0
     a.fmu.setupExperiment(startTime=0.0)
-    a.fmu.setString([a.vr["friction_model"]], ["stribeck"])
+    a.set("friction_model", "stribeck")
     a.fmu.enterInitializationMode()
     a.fmu.exitInitializationMode()
     after_reset = run_elastic([a], 30)[0]

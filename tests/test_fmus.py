@@ -232,20 +232,23 @@ def test_controller_on_perfect_plant(fmus, robot):
     ("mechanics", {"payload_mass": -1.0}, "payload_mass"),
     ("mechanics", {"solver": "euler"}, "unknown solver 'euler'"),
     ("drivetrain", {"n[2]": -50.0}, "n[2] = -50"),
-    ("drivetrain", {"friction_model": "lugre"}, "unknown friction_model 'lugre'"),
+    ("drivetrain", {"friction_model": 4}, "friction_model = 4: expected 1..3"),
     ("drivetrain_elastic", {"J_m[4]": 0.0}, "J_m[4] = 0"),
     ("controller", {"mode": "fuzzy"}, "unknown mode 'fuzzy'"),
     ("controller", {"sample_time": 0.0}, "sample_time must be > 0"),
     ("ideal_drives", {"k_t[1]": -1.0}, "k_t[1] = -1"),
 ])
 def test_bad_parameters_give_fmi2error_with_message(fmus, name, params, needle):
-    unit = Driven(fmus[name], parameters=params, init=False)
-    unit.fmu.enterInitializationMode()
+    """fmi2Error naming the parameter: from the set itself where the table's range says so
+    (the C units' front end), else at the exit of initialization."""
+    unit = Driven(fmus[name], init=False)
     with pytest.raises(FMICallException) as info:
+        for key, value in params.items():
+            unit.set(key, value)
+        unit.fmu.enterInitializationMode()
         unit.fmu.exitInitializationMode()
     assert info.value.status == 3  # fmi2Error, not fmi2Fatal
     assert any(needle in m for m in unit.messages), unit.messages
-    unit.fmu.terminate()
     unit.fmu.freeInstance()
 
 
@@ -415,14 +418,29 @@ def test_a_second_free_of_an_instance_is_ignored(fmus, name, tmp_path):
     assert done.returncode == 0 and done.stdout.strip() == "done", done.stderr[-2000:]
 
 
+def without_input_ranges(spec):
+    """``spec`` with the min/max of its inputs taken out of its table."""
+    from dataclasses import replace
+
+    from fmu_sources.variables import Table
+
+    return replace(spec, table=Table(tuple(
+        replace(v, min=None, max=None) if v.causality == "input" else v
+        for v in spec.table.variables)))
+
+
 @pytest.mark.parametrize("name, var, value, output", [
     ("controller", "q_meas", 1e308, "tau_m_ref[1]"),  # kp (q_ref - q_meas) overflows
     ("drivetrain", "tau_m", 1e308, "tau_j[1]"),  # eta n tau_m overflows
 ])
-def test_a_non_finite_output_is_an_error_naming_it(fmus, name, var, value, output):
+def test_a_non_finite_output_is_an_error_naming_it(fmus, tmp_path, name, var, value, output):
     """Finite inputs can still make a unit's outputs overflow (a diverging run): fmi2GetReal
-    then returns fmi2Error naming the output, never a NaN or inf with fmi2OK."""
-    unit = Driven(fmus[name])
+    then returns fmi2Error naming the output, never a NaN or inf with fmi2OK. (The C
+    drivetrain's inputs have ranges that keep its outputs finite: it is built here without
+    them, so that 1e308 reaches its arithmetic.)"""
+    path = fmus[name] if name != "drivetrain" else \
+        build_fmu(without_input_ranges(drivetrain.unit_spec()), tmp_path)
+    unit = Driven(path)
     unit.set(f"{var}[1]", value)
     unit.messages.clear()
     with pytest.raises(FMICallException) as info:

@@ -45,8 +45,13 @@ def _run_cmaster(exe, fmu: Path, steps: int, h: float, outputs: list[str], reals
                 repr(h), ",".join(str(vr[n]) for n in outputs), "--libpython", _libpython()]
         for name, value in reals.items():
             args += ["--real", f"{vr[name]}={value!r}"]
-        for name, value in (strings or {}).items():
-            args += ["--string", f"{vr[name]}={value}"]
+        enumerations = {v.name: {item.name: item.value for item in v.declaredType.items}
+                        for v in md.modelVariables if v.type == "Enumeration"}
+        for name, value in (strings or {}).items():  # an Enumeration by its item's name
+            if name in enumerations:
+                args += ["--integer", f"{vr[name]}={enumerations[name][value]}"]
+            else:
+                args += ["--string", f"{vr[name]}={value}"]
         result = subprocess.run(args, capture_output=True, text=True, timeout=120)
         assert result.returncode == 0, result.stderr
         return np.loadtxt(result.stdout.splitlines(), ndmin=2)

@@ -173,8 +173,10 @@ class _UnitParameters:
     def __init__(self, unit: str, stem: str, values: dict, scenario: Scenario | None = None):
         self.unit, self.fmu, self.scenario = unit, f"{stem}.fmu", scenario
         variables = _tables()[stem].variables
-        self.values = {v.name: v.start for v in variables if v.causality == "parameter"}
+        self.values = {v.name: v.item(v.start) if v.type == "Enumeration" else v.start
+                       for v in variables if v.causality == "parameter"}
         self.types = {v.name: v.type for v in variables}
+        self.items = {v.name: v.items for v in variables if v.type == "Enumeration"}
         self.keys: dict[str, str] = {}  # scalar name -> the scenario key that set it
         self.read: set[str] = set()
         names = [v.name for v in variables]
@@ -183,10 +185,23 @@ class _UnitParameters:
             if isinstance(expanded, str):
                 raise self._error(key, expanded)
             for scalar, v in expanded:
-                if (message := value_type_problem(self.types[scalar], v)) is not None:
+                if scalar in self.items:  # an Enumeration: kept as its item's name
+                    v = self._item(key, scalar, v)
+                elif (message := value_type_problem(self.types[scalar], v)) is not None:
                     raise self._error(key, message)
                 self.values[scalar] = v
                 self.keys[scalar] = key
+
+    def _item(self, key: str, name: str, value) -> str:
+        """The item name of a scenario's value (a name or a 1-based value) for Enumeration
+        ``name``, as the master maps it."""
+        items = self.items[name]
+        if isinstance(value, str) and value in items:
+            return value
+        if not isinstance(value, bool) and isinstance(value, int) and 1 <= value <= len(items):
+            return items[value - 1]
+        raise self._error(key, f"expected one of {', '.join(items)} (or 1..{len(items)}), got "
+                               f"{value!r}")
 
     def _error(self, key: str, message: str) -> ValueError:
         if self.scenario is None:
@@ -210,7 +225,8 @@ class _UnitParameters:
         return names
 
     def scalar(self, name: str):
-        """The value (float for a Real, else int, bool or str as the table types it)."""
+        """The value (float for a Real, the item's name for an Enumeration, else int, bool or
+        str as the table types it)."""
         names = self._names(name)
         if names != [name]:
             raise ValueError(f"{self.fmu}: {name} is an array; the reference reads a scalar")

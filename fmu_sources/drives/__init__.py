@@ -5,10 +5,14 @@ ported to C: FOC current loops with delay compensation, SVPWM, averaged or switc
 with dead time, exact integration of the dq model) and ``drives.c`` (its glue to the shared
 C front end ``native/fmi2_cunit.c``). The variables are
 :func:`fmu_sources.drives.table.motor_parameters` and :func:`fmu_sources.drives.table.signals`,
-shared with the Python ``ideal_drives`` unit.
+the signals shared with the ``ideal_drives`` unit; ``fidelity`` is an Enumeration (ideal,
+averaged, switching).
 
-A communication step must be a whole number of PWM periods (1e-4 s with the robot's 10 kHz);
-inside it the inputs are held (theta_m advances at omega_m).
+The drives are sampled at f_pwm on a PWM clock of their own that runs across the communication
+steps (drives.c): a step of any size completes the PWM periods that end inside it, each with
+the inputs of the step in which it began (theta_m advancing at omega_m from the step's start),
+and a step that completes none (shorter than what is left of a period) leaves the outputs as
+they are. Steps of whole periods (1e-4 s with the robot's 10 kHz) run exactly those periods.
 """
 
 from __future__ import annotations

@@ -474,7 +474,7 @@ void pmsm_period(Bank *bank, int k, double tau_m_ref, double theta_m, double ome
     controller(bank, ax, tau_m_ref, theta_m, omega_e, v_ab_next);
     /* the inverter applies the previous command while the motor runs through the period */
     pmsm_svpwm_duty(bank, ax->v_ab_cmd, out->duty);
-    if (bank->fidelity == FIDELITY_AVERAGED) {
+    if (bank->fidelity == PMSM_AVERAGED) {
         const double times[2] = {0.0, bank->T};
         integrate_period(bank, ax, theta_e, omega_e, times, 1, ax->v_ab_cmd, out->duty, out);
     } else {

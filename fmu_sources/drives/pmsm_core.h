@@ -19,7 +19,8 @@
 #define PMSM_API
 #endif
 
-enum { FIDELITY_IDEAL = 0, FIDELITY_AVERAGED = 1, FIDELITY_SWITCHING = 2 };
+/* Bank.fidelity */
+enum { PMSM_IDEAL = 0, PMSM_AVERAGED = 1, PMSM_SWITCHING = 2 };
 
 /* Per-axis data, derived gains, the discrete state and the cache of transition matrices. */
 typedef struct {

@@ -21,57 +21,84 @@ friction data are parameters whose start values come from the packaged robot fil
 The FMUs that :func:`unit_spec` and :func:`elastic_unit_spec` build are pure C
 (``fmu_sources/drivetrain``: ``drivetrain_core.c`` ports cosim.drivetrain and cosim.friction,
 ``drivetrain_fmi.c`` is the glue to the shared C front end ``native/fmi2_cunit.c``,
-``rigid.c`` / ``elastic.c`` pick the unit) on the
-tables of the Python slaves below, which stay the readable reference and the tables' single
-source (:func:`python_unit_specs` packages them as FMUs for comparison).
+``rigid.c`` / ``elastic.c`` pick the unit) on the tables below (:data:`TABLE`,
+:data:`ELASTIC_TABLE`). The Python slaves of ``reference.py`` stay the readable reference on the
+same tables (:func:`python_unit_specs` packages them as FMUs for comparison).
+
+The tables hold the parameters' ranges (min, max): the C front end refuses a value outside them
+on set, the Python reference checks them at the exit of initialization
+(``Slave.check_bounds``), ``cosim validate`` reports one in a scenario at its line. What a
+range cannot say is a rule, written once per language (drivetrain_fmi.c ``check_friction``,
+reference.py ``_check_parameters``): the breakaway torque is not below the Coulomb torque.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
-from cosim.drivetrain import ElasticGear, HeldJointError, RigidGear
 from cosim.friction import MODELS
-from cosim.robot import Friction, load_robot
+from cosim.robot import load_robot
 from fmu_sources.build import UnitSpec, default_robot_file
-from fmu_sources.slave import FmuError, Slave
+from fmu_sources.robot_parameters import GEAR_RATIO, ROTOR_INERTIA_KG_M2
+from fmu_sources.signal_ranges import (ANGLE_RAD, JOINT_SPEED_RAD_S, MOTOR_TORQUE_N_M,
+                                       symmetric)
 from fmu_sources.variables import Capabilities, Table, Var, vector
 
 N = 6
+# physically meaningful ranges of the parameters (their FMI min/max)
+EFFICIENCY = (0.01, 1.0)  # a gear that passes less than 1 % transmits nothing
+FRICTION_TORQUE_N_M = 1e5  # breakaway and Coulomb torques, joint side
+BREAKAWAY_SPEED_RAD_S = (1e-6, 1e3)
+VISCOUS_N_M_S = 1e5
+ROTOR_INERTIA_MIN_KG_M2 = 1e-9  # the elastic gear integrates the rotors: J_m > 0
+STIFFNESS_N_M_PER_RAD = (1.0, 1e10)
+DAMPING_N_M_S = 1e7
+SUBSTEPS = (1, 10000)
 
 
 def _variables(elastic: bool) -> list[Var]:
     robot = load_robot(default_robot_file())
     fr = robot.friction
-    v = [Var("friction_model", "parameter", "fixed", type="String", start=fr.model,
+    v = [Var("friction_model", "parameter", "fixed", type="Enumeration", items=MODELS,
+             declared_type="FrictionModel", start=fr.model,
              description=f"one of {', '.join(MODELS)}"),
          *vector("n", N, "parameter", variability="fixed", start=list(robot.gear_ratio),
-                 unit="1", description="gear ratio theta_m/q (Eq. 27)"),
+                 unit="1", min=GEAR_RATIO[0], max=GEAR_RATIO[1],
+                 description="gear ratio theta_m/q (Eq. 27)"),
          *vector("eta", N, "parameter", variability="fixed", start=list(robot.gear_efficiency),
-                 unit="1", description="gear efficiency, (0, 1]"),
+                 unit="1", min=EFFICIENCY[0], max=EFFICIENCY[1], description="gear efficiency"),
          *vector("T_brk", N, "parameter", variability="tunable", start=list(fr.T_brk),
-                 unit="N.m", description="breakaway friction torque (Eq. 25)"),
+                 unit="N.m", min=0.0, max=FRICTION_TORQUE_N_M,
+                 description="breakaway friction torque (Eq. 25), >= T_C"),
          *vector("w_brk", N, "parameter", variability="tunable", start=list(fr.w_brk),
-                 unit="rad/s", description="breakaway friction velocity (Eq. 26)"),
+                 unit="rad/s", min=BREAKAWAY_SPEED_RAD_S[0], max=BREAKAWAY_SPEED_RAD_S[1],
+                 description="breakaway friction velocity (Eq. 26)"),
          *vector("T_C", N, "parameter", variability="tunable", start=list(fr.T_C), unit="N.m",
+                 min=0.0, max=FRICTION_TORQUE_N_M,
                  description="Coulomb friction torque (Eqs. 24-25)"),
          *vector("f_v", N, "parameter", variability="tunable", start=list(fr.f_v),
-                 unit="N.m.s/rad", description="viscous friction coefficient")]
+                 unit="N.m.s/rad", min=0.0, max=VISCOUS_N_M_S,
+                 description="viscous friction coefficient")]
     if elastic:
         v += [*vector("J_m", N, "parameter", variability="fixed", start=list(robot.motors.J_m),
-                      unit="kg.m2", description="rotor inertia"),
+                      unit="kg.m2", min=ROTOR_INERTIA_MIN_KG_M2, max=ROTOR_INERTIA_KG_M2,
+                      description="rotor inertia"),
               *vector("k", N, "parameter", variability="fixed", start=list(robot.k_gear),
-                      unit="N.m/rad", description="gear stiffness, joint side"),
+                      unit="N.m/rad", min=STIFFNESS_N_M_PER_RAD[0], max=STIFFNESS_N_M_PER_RAD[1],
+                      description="gear stiffness, joint side"),
               *vector("d", N, "parameter", variability="fixed", start=list(robot.d_gear),
-                      unit="N.m.s/rad", description="gear damping, joint side"),
-              Var("substeps", "parameter", "fixed", type="Integer", start=10,
-                  description="internal sub-steps of the rotor integration per step")]
+                      unit="N.m.s/rad", min=0.0, max=DAMPING_N_M_S,
+                      description="gear damping, joint side"),
+              Var("substeps", "parameter", "fixed", type="Integer", start=10, min=SUBSTEPS[0],
+                  max=SUBSTEPS[1], description="internal sub-steps of the rotor integration per "
+                                                "step")]
     tau_deps = ("q[{i}]", "qd[{i}]") if elastic else ("tau_m[{i}]", "qd[{i}]")
     motor_deps = () if elastic else ("q[{i}]",)
     speed_deps = () if elastic else ("qd[{i}]",)
-    v += [*vector("tau_m", N, "input", unit="N.m", description="motor air-gap torque"),
-          *vector("q", N, "input", unit="rad", description="joint angle"),
-          *vector("qd", N, "input", unit="rad/s", description="joint speed"),
+    v += [*vector("tau_m", N, "input", unit="N.m", **symmetric(MOTOR_TORQUE_N_M),
+                  description="motor air-gap torque"),
+          *vector("q", N, "input", unit="rad", **symmetric(ANGLE_RAD),
+                  description="joint angle"),
+          *vector("qd", N, "input", unit="rad/s", **symmetric(JOINT_SPEED_RAD_S),
+                  description="joint speed"),
           *vector("tau_j", N, "output", unit="N.m", depends=tau_deps,
                   description="torque on the joint"),
           *vector("dtau_dq", N, "output", unit="N.m/rad", description="d tau_j / d q"),
@@ -106,140 +133,17 @@ def friction_law_outputs() -> list[Var]:
                     description=f"{law}: viscous coefficient")]
 
 
-def friction_law(model: str, friction: Friction, elastic: bool) -> tuple[np.ndarray, ...]:
-    """(T_brk, w_brk, T_C, f_v) (6,) of the law the unit puts in tau_j: Stribeck's data, Coulomb
-    + viscous as T_brk = T_C, zeros for none or the elastic gear (its friction is on the rotor)."""
-    zero = np.zeros(N)
-    if elastic or model == "none":
-        return zero, zero, zero, zero
-    T_brk = friction.T_C if model == "coulomb_viscous" else friction.T_brk
-    return (np.array(T_brk, float), np.array(friction.w_brk, float),
-            np.array(friction.T_C, float), np.array(friction.f_v, float))
-
-
-class _DrivetrainSlave(Slave):
-    elastic = False
-
-    def _friction(self) -> Friction:
-        # views into the parameter buffer: tunable friction data take effect at once
-        return Friction(self.model, self.view("T_brk"), self.view("w_brk"), self.view("T_C"),
-                        self.view("f_v"))
-
-    def _check_parameters(self) -> None:
-        name = self.instance_name
-        self.model = self.param("friction_model")
-        if self.model not in MODELS:
-            raise FmuError(f"{name}: unknown friction_model {self.model!r}; expected one of "
-                           f"{', '.join(MODELS)}")
-        checks = [("n", lambda x: x > 0, "> 0"), ("eta", lambda x: (x > 0) & (x <= 1), "in (0, 1]"),
-                  ("T_brk", lambda x: x >= 0, ">= 0"), ("T_C", lambda x: x >= 0, ">= 0"),
-                  ("w_brk", lambda x: x > 0, "> 0"), ("f_v", lambda x: x >= 0, ">= 0")]
-        if self.elastic:
-            checks += [("J_m", lambda x: x > 0, "> 0"), ("k", lambda x: x > 0, "> 0"),
-                       ("d", lambda x: x >= 0, ">= 0")]
-        for base, ok, expected in checks:
-            values = self.view(base)
-            bad = np.flatnonzero(~ok(values))
-            if bad.size:
-                raise FmuError(f"{name}: {base}[{bad[0] + 1}] = {values[bad[0]]:g}: expected "
-                               f"{expected}")
-        below = np.flatnonzero(self.view("T_brk") < self.view("T_C"))
-        if below.size:
-            i = below[0]
-            raise FmuError(f"{name}: T_brk[{i + 1}] = {self.view('T_brk')[i]:g} is below "
-                           f"T_C[{i + 1}] = {self.view('T_C')[i]:g}")
-
-
-class RigidSlave(_DrivetrainSlave):
-    table = Table(tuple(_variables(elastic=False)))
-
-    def exit_initialization_mode(self, t: float) -> None:
-        self._check_parameters()
-        self.gear = RigidGear(self.view("n").copy(), self.view("eta").copy(), self._friction(),
-                              self.model)
-        self._publish()
-
-    def _publish(self) -> None:
-        qd = self.view("qd")
-        out = self.gear.output(self.view("tau_m"), self.view("q"), qd)
-        self.view("tau_j")[:] = out.tau_j
-        self.view("dtau_dq")[:] = out.dtau_dq
-        self.view("dtau_dqd")[:] = out.dtau_dqd
-        self.view("theta_m")[:] = out.theta_m
-        self.view("omega_m")[:] = out.omega_m
-        self.view("tau_friction")[:] = out.tau_friction
-        self.reals[self._refs["p_friction"]] = float(out.tau_friction @ qd)
-        for name, value in zip(("T_brk", "w_brk", "T_C", "f_v"),
-                               friction_law(self.model, self._friction(), elastic=False)):
-            self.view(f"friction_{name}")[:] = value
-
-    def do_step(self, t: float, h: float) -> None:
-        # algebraic: nothing to integrate; outputs follow the inputs (direct feedthrough)
-        self._publish()
-
-    def update_outputs(self) -> None:
-        self._publish()
-
-
-class ElasticSlave(_DrivetrainSlave):
-    table = Table(tuple(_variables(elastic=True)))
-    elastic = True
-
-    def exit_initialization_mode(self, t: float) -> None:
-        self._check_parameters()
-        self.substeps = int(self.param("substeps"))
-        if self.substeps < 1:
-            raise FmuError(f"{self.instance_name}: substeps must be >= 1, got {self.substeps}")
-        self.gear = ElasticGear(self.view("n").copy(), self.view("eta").copy(),
-                                self.view("J_m").copy(), self.view("k").copy(),
-                                self.view("d").copy(), self._friction(), self.model)
-        # start in static balance with the motor torque: windup tau_j / k (eta n tau_m = tau_j)
-        self.state = self.gear.static_balance(self.view("tau_m").copy(), self.view("q").copy(),
-                                              self.view("qd").copy())
-        self._publish()
-
-    def do_step(self, t: float, h: float) -> None:
-        try:
-            state = self.gear.communication_step(
-                self.state, self.view("tau_m").copy(), self.view("q").copy(),
-                self.view("qd").copy(), h, self.substeps)
-        except HeldJointError as exc:
-            raise FmuError(f"{self.instance_name}: fmi2DoStep at t = {t:.9g} s: {exc}") \
-                from None
-        if not (np.all(np.isfinite(state.theta_m)) and np.all(np.isfinite(state.omega_m))):
-            raise FmuError(f"{self.instance_name}: rotor state became non-finite in the step "
-                           f"from t = {t:.9g} s")
-        self.state = state
-        self._publish()
-
-    def update_outputs(self) -> None:
-        self._publish()
-
-    def _publish(self) -> None:
-        g, q, qd, state = self.gear, self.view("q"), self.view("qd"), self.state
-        # the torque of the rotors' mean state over the last step (communication_step)
-        _, _, _, tau_j, tau_f = g.rotor_accel(self.view("tau_m"), state.theta_bar,
-                                              state.omega_bar, q, qd)
-        self.view("tau_j")[:] = tau_j
-        self.view("dtau_dq")[:] = -g.k
-        self.view("dtau_dqd")[:] = -g.d
-        self.view("theta_m")[:] = state.theta_m
-        self.view("omega_m")[:] = state.omega_m
-        self.view("tau_friction")[:] = tau_f
-        self.reals[self._refs["p_friction"]] = float(tau_f @ (state.omega_bar / g.n))
-        self.reals[self._refs["e_rotor"]] = 0.5 * float(g.J_m @ state.omega_m**2)
-        windup = state.theta_m / g.n - q
-        self.reals[self._refs["e_spring"]] = 0.5 * float(g.k @ windup**2)
-
+TABLE = Table(tuple(_variables(elastic=False)))  # the rigid drivetrain
+ELASTIC_TABLE = Table(tuple(_variables(elastic=True)))
 
 C_SOURCES_RIGID = ("drivetrain/rigid.c", "drivetrain/drivetrain_core.c")
 C_SOURCES_ELASTIC = ("drivetrain/elastic.c", "drivetrain/drivetrain_core.c")
 
 
 def unit_spec() -> UnitSpec:
-    """The rigid unit as a pure-C FMU (fmu_sources/drivetrain) on RigidSlave.table."""
+    """The rigid unit as a pure-C FMU (fmu_sources/drivetrain) on :data:`TABLE`."""
     return UnitSpec(
-        name="drivetrain", table=RigidSlave.table, c_sources=C_SOURCES_RIGID,
+        name="drivetrain", table=TABLE, c_sources=C_SOURCES_RIGID,
         description="rigid reduction gears with joint friction (none, Coulomb+viscous Eq. 24, "
                     "Stribeck Eqs. 25-26), torque slopes for implicit coupling; pure C",
         default_step=1e-3,
@@ -247,9 +151,9 @@ def unit_spec() -> UnitSpec:
 
 
 def elastic_unit_spec() -> UnitSpec:
-    """The elastic unit as a pure-C FMU (fmu_sources/drivetrain) on ElasticSlave.table."""
+    """The elastic unit as a pure-C FMU (fmu_sources/drivetrain) on :data:`ELASTIC_TABLE`."""
     return UnitSpec(
-        name="drivetrain_elastic", table=ElasticSlave.table, c_sources=C_SOURCES_ELASTIC,
+        name="drivetrain_elastic", table=ELASTIC_TABLE, c_sources=C_SOURCES_ELASTIC,
         description="elastic gears (spring + damper) with rotor inertia integrated inside and "
                     "joint friction, torque slopes for implicit coupling; pure C",
         default_step=1e-3,
@@ -257,15 +161,15 @@ def elastic_unit_spec() -> UnitSpec:
 
 
 def python_unit_specs() -> list[UnitSpec]:
-    """The Python slaves above as FMUs (the readable reference; tests and benchmarks compare the
-    C units with them). Named ``drivetrain_py`` and ``drivetrain_elastic_py``."""
+    """The Python slaves of reference.py as FMUs (the readable reference; tests and benchmarks
+    compare the C units with them). Named ``drivetrain_py`` and ``drivetrain_elastic_py``."""
     return [
-        UnitSpec(name="drivetrain_py", table=RigidSlave.table,
-                 slave="fmu_sources.drivetrain:RigidSlave",
+        UnitSpec(name="drivetrain_py", table=TABLE,
+                 slave="fmu_sources.drivetrain.reference:RigidSlave",
                  description="rigid reduction gears with joint friction (Python reference)",
                  default_step=1e-3, capabilities=Capabilities(can_handle_variable_step=True)),
-        UnitSpec(name="drivetrain_elastic_py", table=ElasticSlave.table,
-                 slave="fmu_sources.drivetrain:ElasticSlave",
+        UnitSpec(name="drivetrain_elastic_py", table=ELASTIC_TABLE,
+                 slave="fmu_sources.drivetrain.reference:ElasticSlave",
                  description="elastic gears with rotor inertia and joint friction (Python "
                              "reference)",
                  default_step=1e-3, capabilities=Capabilities(can_handle_variable_step=True))]

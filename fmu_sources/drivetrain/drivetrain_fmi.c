@@ -4,8 +4,13 @@
  *
  * Not compiled on its own: rigid.c and elastic.c include it after their generated variable
  * header (drivetrain_vars.h, drivetrain_elastic_vars.h from the tables of
- * fmu_sources/drivetrain.py) with UNIT_ELASTIC and the UNIT_* names mapped onto the header's.
+ * fmu_sources/drivetrain) with UNIT_ELASTIC and UNIT_CUNIT_VARIABLES mapped onto the header's.
  * The physics is drivetrain_core.c (a port of cosim/drivetrain.py and cosim/friction.py).
+ *
+ * Parameter checks: the ranges of the table (min, max of every parameter and input) are the
+ * front end's, on set; here only what a range cannot say: T_brk >= T_C (check_friction, also
+ * for the tunable friction data set while stepping). friction_model is an Enumeration whose
+ * values (the generated FRICTIONMODEL_*) the front end keeps to its items.
  *
  * Rigid (drivetrain): algebraic. tau_j = eta n tau_m - T_f(qd) (n tau_m / eta - T_f when the
  * load drives the motor), theta_m = n q, omega_m = n qd; the outputs follow the inputs at once
@@ -54,13 +59,11 @@ _Static_assert(VR_n_6 == VR_n_1 + 5 && VR_eta_6 == VR_eta_1 + 5 && VR_T_brk_6 ==
 _Static_assert(VR_J_m_6 == VR_J_m_1 + 5 && VR_k_6 == VR_k_1 + 5 && VR_d_6 == VR_d_1 + 5,
                "array variables must have consecutive value references");
 #endif
-_Static_assert(FRICTION_NONE == 0, "the unit's data start zero: no friction until initialized");
 
 /* The unit's own data (in the instance's state block; zero at a reset). */
 typedef struct {
-    int model; /* index in FRICTION_MODEL_NAMES (checked at the exit of initialization) */
+    int model; /* the friction law (drivetrain_core.h FRICTION_*) of friction_model */
 #if UNIT_ELASTIC
-    int substeps;
     double theta_m[N_JOINTS], omega_m[N_JOINTS]; /* the rotors: rad, rad/s (motor side) */
     double theta_bar[N_JOINTS], omega_bar[N_JOINTS]; /* their mean over the last step */
     int stepped; /* 1 after the first step: q_last, qd_last (rad, rad/s), h_last (s) hold the
@@ -70,6 +73,16 @@ typedef struct {
 } Data;
 
 static Data *data_of(CUnitInstance *c) { return c->data; }
+
+/* The friction law (drivetrain_core.h) of the friction_model Enumeration's value. */
+static int friction_law_of(int friction_model)
+{
+    switch (friction_model) {
+    case FRICTIONMODEL_COULOMB_VISCOUS: return FRICTION_COULOMB_VISCOUS;
+    case FRICTIONMODEL_STRIBECK: return FRICTION_STRIBECK;
+    default: return FRICTION_NONE; /* FRICTIONMODEL_NONE: the front end sets no other value */
+    }
+}
 
 /* ------------------------------------------------------------ data and outputs -- */
 
@@ -157,7 +170,7 @@ static void publish(CUnitInstance *c)
         r[VR_omega_m_1 + k] = o.omega_m;
         r[VR_tau_friction_1 + k] = o.tau_f;
         p_friction += o.tau_f * qd;
-        /* the law inside tau_j, for the mechanics (fmu_sources/drivetrain.py friction_law) */
+        /* the law inside tau_j, for the mechanics (reference.py friction_law) */
         const int has_law = model == FRICTION_COULOMB_VISCOUS || model == FRICTION_STRIBECK;
         r[VR_friction_T_brk_1 + k] = !has_law ? 0.0 : model == FRICTION_STRIBECK ? f.T_brk : f.T_C;
         r[VR_friction_w_brk_1 + k] = has_law ? f.w_brk : 0.0;
@@ -171,8 +184,7 @@ static void publish(CUnitInstance *c)
 
 static void initial_outputs(CUnitInstance *c)
 {
-    /* unknown: no friction, for now */
-    data_of(c)->model = friction_model_index(cunit_string(c, VR_friction_model));
+    data_of(c)->model = friction_law_of(c->integers[VR_friction_model]);
 #if UNIT_ELASTIC
     static_balance(c);
 #endif
@@ -181,53 +193,11 @@ static void initial_outputs(CUnitInstance *c)
 
 /* ---------------------------------------------------------- parameter checks -- */
 
-enum { RULE_POSITIVE, RULE_NON_NEGATIVE, RULE_EFFICIENCY };
-static const char *const RULE_TEXT[] = {"> 0", ">= 0", "in (0, 1]"};
-
-typedef struct {
-    int vr; /* of element 1 of a joint array */
-    int rule;
-} Rule;
-
-static const Rule GEAR_RULES[] = {
-    {VR_n_1, RULE_POSITIVE}, {VR_eta_1, RULE_EFFICIENCY},
-#if UNIT_ELASTIC
-    {VR_J_m_1, RULE_POSITIVE}, {VR_k_1, RULE_POSITIVE}, {VR_d_1, RULE_NON_NEGATIVE},
-#endif
-};
-static const Rule FRICTION_RULES[] = {
-    {VR_T_brk_1, RULE_NON_NEGATIVE}, {VR_T_C_1, RULE_NON_NEGATIVE},
-    {VR_w_brk_1, RULE_POSITIVE}, {VR_f_v_1, RULE_NON_NEGATIVE}};
-
-static int rule_holds(int rule, double x)
-{
-    switch (rule) {
-    case RULE_POSITIVE: return x > 0.0;
-    case RULE_NON_NEGATIVE: return x >= 0.0;
-    default: return x > 0.0 && x <= 1.0;
-    }
-}
-
-/* Every element of the rules' arrays in r; 1 if all hold (every problem logged). */
-static int check_rules(CUnitInstance *c, const char *fn, const double *r, const Rule *rules,
-                       size_t n)
-{
-    int ok = 1;
-    for (size_t p = 0; p < n; p++)
-        for (int k = 0; k < N_JOINTS; k++) {
-            const int vr = rules[p].vr + k;
-            if (rule_holds(rules[p].rule, r[vr])) continue;
-            LOG_ERROR(c, "%s: %s = %.17g: expected %s", fn, UNIT_REAL_NAMES[vr], r[vr],
-                      RULE_TEXT[rules[p].rule]);
-            ok = 0;
-        }
-    return ok;
-}
-
-/* The friction data in r (the tunable parameters): signs, and breakaway above Coulomb. */
+/* The friction data in r (the tunable parameters, each inside its range): the breakaway torque
+ * not below the Coulomb torque. 1 if it holds for every joint (every problem logged). */
 static int check_friction(CUnitInstance *c, const char *fn, const double *r)
 {
-    int ok = check_rules(c, fn, r, FRICTION_RULES, sizeof FRICTION_RULES / sizeof *FRICTION_RULES);
+    int ok = 1;
     for (int k = 0; k < N_JOINTS; k++) {
         if (r[VR_T_brk_1 + k] >= r[VR_T_C_1 + k]) continue;
         LOG_ERROR(c, "%s: T_brk[%d] = %.17g is below T_C[%d] = %.17g", fn, k + 1,
@@ -237,31 +207,11 @@ static int check_friction(CUnitInstance *c, const char *fn, const double *r)
     return ok;
 }
 
-/* Check every parameter and take the friction model (and sub-steps); 1 if all are valid. */
+/* Check the rule of the friction data and take the friction law; 1 if it holds. */
 static int load_parameters(CUnitInstance *c)
 {
-    static const char *fn = "fmi2ExitInitializationMode";
-    Data *d = data_of(c);
-    const char *friction_model = cunit_string(c, VR_friction_model);
-    int ok = 1;
-    const int model = friction_model_index(friction_model);
-    if (model < 0) {
-        LOG_ERROR(c, "%s: unknown friction_model '%s'; expected one of none, coulomb_viscous, "
-                  "stribeck", fn, friction_model);
-        ok = 0;
-    }
-    ok &= check_rules(c, fn, c->reals, GEAR_RULES, sizeof GEAR_RULES / sizeof *GEAR_RULES);
-    ok &= check_friction(c, fn, c->reals);
-#if UNIT_ELASTIC
-    const int substeps = c->integers[VR_substeps];
-    if (substeps < 1) {
-        LOG_ERROR(c, "%s: substeps must be >= 1, got %d", fn, substeps);
-        ok = 0;
-    }
-    d->substeps = substeps;
-#endif
-    d->model = model;
-    return ok;
+    data_of(c)->model = friction_law_of(c->integers[VR_friction_model]);
+    return check_friction(c, "fmi2ExitInitializationMode", c->reals);
 }
 
 /* ------------------------------------------------------- the unit's callbacks -- */
@@ -274,7 +224,7 @@ static void initialize(CUnitInstance *c)
     publish(c);
     fmi2_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: %s drivetrain, %d joints, "
              "friction %s", UNIT_ELASTIC ? "elastic" : "rigid", N_JOINTS,
-             FRICTION_MODEL_NAMES[data_of(c)->model]);
+             FRICTIONMODEL_ITEMS[c->integers[VR_friction_model]]);
 }
 
 static fmi2Status do_step(CUnitInstance *c, double t, double h)
@@ -309,7 +259,7 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
         d->q_last[k] = r[VR_q_1 + k];
         d->qd_last[k] = r[VR_qd_1 + k];
         elastic_step(&j, &theta_m[k], &omega_m[k], r[VR_tau_m_1 + k], r[VR_q_1 + k],
-                     r[VR_qd_1 + k], h, d->substeps);
+                     r[VR_qd_1 + k], h, c->integers[VR_substeps]);
         if (!(isfinite(theta_m[k]) && isfinite(omega_m[k]))) {
             LOG_ERROR(c, "fmi2DoStep: rotor state of joint %d became non-finite in the step "
                       "from t = %.9g s", k + 1, t);
@@ -340,7 +290,6 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
 const CUnit CUNIT = {
     .vars = UNIT_CUNIT_VARIABLES,
     .data_size = sizeof(Data),
-    .string_values = "one of none, coulomb_viscous, stribeck",
     .load_parameters = load_parameters,
     .initialize = initialize,
     .initial_outputs = initial_outputs,

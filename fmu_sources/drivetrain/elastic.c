@@ -1,24 +1,11 @@
 /*
  * The elastic drivetrain unit (modelIdentifier "drivetrain_elastic"): drivetrain_fmi.c on the
- * variables of fmu_sources/drivetrain.py's ElasticSlave.table (the generated
+ * variables of the table ELASTIC_TABLE of fmu_sources/drivetrain (the generated
  * drivetrain_elastic_vars.h).
  */
 #include "drivetrain_elastic_vars.h"
 
 #define UNIT_CUNIT_VARIABLES DRIVETRAIN_ELASTIC_CUNIT_VARIABLES
 #define UNIT_ELASTIC 1
-#define UNIT_N_REAL DRIVETRAIN_ELASTIC_N_REAL
-#define UNIT_N_INTEGER DRIVETRAIN_ELASTIC_N_INTEGER
-#define UNIT_N_BOOLEAN DRIVETRAIN_ELASTIC_N_BOOLEAN
-#define UNIT_N_STRING DRIVETRAIN_ELASTIC_N_STRING
-#define UNIT_REAL_NAMES DRIVETRAIN_ELASTIC_REAL_NAMES
-#define UNIT_REAL_START DRIVETRAIN_ELASTIC_REAL_START
-#define UNIT_REAL_KIND DRIVETRAIN_ELASTIC_REAL_KIND
-#define UNIT_INTEGER_NAMES DRIVETRAIN_ELASTIC_INTEGER_NAMES
-#define UNIT_INTEGER_START DRIVETRAIN_ELASTIC_INTEGER_START
-#define UNIT_INTEGER_KIND DRIVETRAIN_ELASTIC_INTEGER_KIND
-#define UNIT_STRING_NAMES DRIVETRAIN_ELASTIC_STRING_NAMES
-#define UNIT_STRING_START DRIVETRAIN_ELASTIC_STRING_START
-#define UNIT_STRING_KIND DRIVETRAIN_ELASTIC_STRING_KIND
 
 #include "drivetrain_fmi.c"

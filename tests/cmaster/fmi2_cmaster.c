@@ -7,6 +7,7 @@
  *     --libpython PATH   load libpython with global symbols first (for Python-based FMUs)
  *     --real VR=VALUE    set a Real before initialization (repeatable)
  *     --string VR=VALUE  set a String before initialization (repeatable)
+ *     --integer VR=VALUE set an Integer or an Enumeration before initialization (repeatable)
  *
  * Prints one line per step: t, then the outputs, "%.17g" separated by spaces. Exit code 0 ok,
  * 1 an FMI call failed (its status and the FMU's messages on stderr), 2 bad usage.
@@ -70,7 +71,7 @@ int main(int argc, char **argv)
     if (!lib) { fprintf(stderr, "cannot load %s: %s\n", path, dlerror()); return 2; }
     LOAD(fmi2Instantiate) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
     LOAD(fmi2ExitInitializationMode) LOAD(fmi2DoStep) LOAD(fmi2GetReal) LOAD(fmi2SetReal)
-    LOAD(fmi2SetString) LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
+    LOAD(fmi2SetInteger) LOAD(fmi2SetString) LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
 
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     char uri[4200];
@@ -86,6 +87,9 @@ int main(int argc, char **argv)
         if (strcmp(argv[i], "--real") == 0) {
             double value = atof(eq + 1);
             CHECK(fmi2SetReal(c, &vr, 1, &value));
+        } else if (strcmp(argv[i], "--integer") == 0) {
+            fmi2Integer value = atoi(eq + 1);
+            CHECK(fmi2SetInteger(c, &vr, 1, &value));
         } else if (strcmp(argv[i], "--string") == 0) {
             fmi2String value = eq + 1;
             CHECK(fmi2SetString(c, &vr, 1, &value));
