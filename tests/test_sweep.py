@@ -35,7 +35,7 @@ def fmu_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
-    """The Figure 16 scenario with the ideal (Python) drives in place of the C drives."""
+    """The Figure 16 scenario with the ideal drives in place of the modelled C drives."""
     text = (SCENARIO_DIR / "paper_ctc_twin.yaml").read_text()
     swapped = text.replace("fmu: drives.fmu", "fmu: ideal_drives.fmu").replace(
         "    parameters: {fidelity: averaged}\n", "")

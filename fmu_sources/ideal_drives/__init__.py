@@ -1,59 +1,34 @@
-"""An ideal torque source with the drives unit's signals (a stand-in for the drives FMU).
+"""The ideal drives unit: an ideal torque source with the drives unit's signals (a stand-in for
+the drives FMU), in C.
 
 ``tau_m = clip(tau_m_ref, +-tau_peak)`` over each step, currents ``i_q = tau_m / k_t``, no
-losses; swap it for ``drives.fmu`` by changing one line of a scenario.
+losses: ``p_elec = tau_m omega_m``, ``p_dc`` their sum, ``e_dc = e_mech`` its integral (the
+rest of the drives' outputs stay 0); swap it for ``drives.fmu`` by changing one line of a
+scenario. ``ideal_drives.c`` on the C units' front end (native/fmi2_cunit.c); the Python
+reference ``reference.py`` (IdealDrivesSlave) on the same table gives the same bits.
 """
 
 from __future__ import annotations
 
-import numpy as np
+from fmu_sources.build import UnitSpec
+from fmu_sources.drives.table import peak_torque, signals, torque_constant
+from fmu_sources.variables import Capabilities, Table
 
-from cosim.robot import load_robot
-from fmu_sources.build import UnitSpec, default_robot_file
-from fmu_sources.drives.table import N, signals
-from fmu_sources.slave import FmuError, Slave
-from fmu_sources.variables import Capabilities, Table, vector
-
-
-def _parameters():
-    m = load_robot(default_robot_file()).motors
-    return [*vector("k_t", N, "parameter", variability="fixed", start=list(m.k_t), unit="N.m/A",
-                    description="torque constant"),
-            *vector("tau_peak", N, "parameter", variability="fixed", start=list(m.tau_peak),
-                    unit="N.m", description="peak torque")]
-
-
-class IdealDrivesSlave(Slave):
-    table = Table(tuple(_parameters() + signals()))
-
-    def exit_initialization_mode(self, t: float) -> None:
-        for base in ("k_t", "tau_peak"):
-            values = self.view(base)
-            bad = np.flatnonzero(~(values > 0))
-            if bad.size:
-                raise FmuError(f"{self.instance_name}: {base}[{bad[0] + 1}] = "
-                               f"{values[bad[0]]:g}: expected > 0")
-        self.energy = 0.0
-        self._publish(0.0)
-
-    def _publish(self, h: float) -> None:
-        peak = self.view("tau_peak")
-        tau = np.clip(self.view("tau_m_ref"), -peak, peak)
-        power = tau * self.view("omega_m")
-        self.energy += float(power.sum()) * h
-        self.view("tau_m")[:] = tau
-        self.view("i_q")[:] = tau / self.view("k_t")
-        self.view("p_elec")[:] = power
-        self.reals[self._refs["p_dc"]] = float(power.sum())
-        self.reals[self._refs["e_dc"]] = self.energy
-        self.reals[self._refs["e_mech"]] = self.energy
-
-    def do_step(self, t: float, h: float) -> None:
-        self._publish(h)
+TABLE = Table(tuple(torque_constant() + peak_torque() + signals()))
+C_SOURCES = ("ideal_drives/ideal_drives.c",)
 
 
 def unit_spec() -> UnitSpec:
-    return UnitSpec(name="ideal_drives", table=IdealDrivesSlave.table,
-                    slave="fmu_sources.ideal_drives:IdealDrivesSlave",
-                    description="ideal torque sources with the drives unit's signals",
-                    default_step=1e-3, capabilities=Capabilities())
+    return UnitSpec(name="ideal_drives", table=TABLE, c_sources=C_SOURCES,
+                    description="ideal torque sources with the drives unit's signals; pure C",
+                    default_step=1e-3,
+                    capabilities=Capabilities(can_handle_variable_step=True,
+                                              can_get_and_set_state=True))
+
+
+def python_unit_spec() -> UnitSpec:
+    """The Python reference (reference.py) as an FMU, ``ideal_drives_py``, for the tests."""
+    return UnitSpec(name="ideal_drives_py", table=TABLE,
+                    slave="fmu_sources.ideal_drives.reference:IdealDrivesSlave",
+                    description="ideal torque sources with the drives unit's signals (Python "
+                                "reference)", default_step=1e-3)
