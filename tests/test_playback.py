@@ -1,5 +1,8 @@
-"""The playback FMU under fmpy's own master (simulate_fmu): a table's values held or linearly
-interpolated at fmpy's communication points, and an error past the table's end."""
+"""The playback FMU (C, fmu_sources/playback): under fmpy's own master (simulate_fmu) a table's
+values held or linearly interpolated at fmpy's communication points and an error past the
+table's end; the same numbers as its Python reference (reference.py, packaged as playback_py)
+and every check of a table with the reference's message; bounded time and memory for a huge
+or hostile file; twin_replay reproduces the recorded run."""
 
 from __future__ import annotations
 
@@ -8,6 +11,7 @@ import pytest
 from fmpy import simulate_fmu
 
 from cosim.app.locations import build_stale_fmus, fmu_dir
+from fmu_sources.playback import INTERPOLATIONS
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +34,9 @@ def table(tmp_path):
 @pytest.mark.parametrize("interpolation", ["hold", "linear"])
 def test_values_at_fmpys_points(fmu, table, interpolation):
     path, t, values = table
+    item = INTERPOLATIONS.index(interpolation) + 1  # fmpy sets an Enumeration by its value
     result = simulate_fmu(fmu, start_time=0.0, stop_time=0.95, output_interval=0.025,
-                          start_values={"file": str(path), "interpolation": interpolation},
+                          start_values={"file": str(path), "interpolation": item},
                           output=[f"tau_m_ref[{k}]" for k in range(1, 7)])
     for k in range(6):
         if interpolation == "linear":

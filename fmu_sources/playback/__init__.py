@@ -7,28 +7,32 @@ default ``tau_m_ref``), as ``cosim export RUN.mcap --format csv`` writes a unit'
 outputs them as ``tau_m_ref[1..6]`` (the controller's command, so it takes the
 controller's place in a scenario) at every communication point: held from the last sample at or
 before the time (``interpolation = hold``) or linearly interpolated between samples
-(``linear``). A step that ends past the table's last time is an error naming both times.
-With ``file`` empty it plays the packaged table: the controller's ``tau_m_ref`` of a
-``paper_ctc_twin`` run (``cosim export runs/paper_ctc_twin.mcap --format csv --signals
-controller.tau_m_ref``), which the ``twin_replay`` scenario uses.
+(``linear``); ``interpolation`` is an Enumeration. A step that ends past the table's last time
+is an error naming both times. With ``file`` empty it plays the packaged table: the
+controller's ``tau_m_ref`` of a ``paper_ctc_twin`` run (``cosim export runs/paper_ctc_twin.mcap
+--format csv --signals controller.tau_m_ref``), which the ``twin_replay`` scenario uses.
+
+``playback.c`` on the C units' front end reads and checks the table (the format, the limits
+that bound a huge or hostile file's memory and time, the messages: its top comment); the Python
+reference ``reference.py`` (PlaybackSlave, read_table) makes the same checks in the same order
+with the same messages and gives the same numbers.
 """
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
-import numpy as np
-
 from fmu_sources.build import UnitSpec
-from fmu_sources.slave import FmuError, Slave
 from fmu_sources.variables import Capabilities, Table, Var, vector
 
 N = 6
 INTERPOLATIONS = ("hold", "linear")
 DEFAULT_TABLE = "table.csv"  # in resources/: the paper_ctc_twin run's controller.tau_m_ref
-DEFAULT_TABLE_SOURCE = Path(__file__).resolve().parent / \
-    "paper_ctc_twin_tau_m_ref.csv"
+DEFAULT_TABLE_SOURCE = Path(__file__).resolve().parent / "paper_ctc_twin_tau_m_ref.csv"
+# the bounds of a table (playback.c PLAYBACK_MAX_*): a file's bytes, its data rows, a field
+MAX_BYTES = 1 << 30
+MAX_ROWS = 1 << 22
+MAX_FIELD = 131072  # Python's csv.field_size_limit()
 
 
 def _variables() -> list[Var]:
@@ -38,7 +42,8 @@ def _variables() -> list[Var]:
                         "the packaged one (the Figure 16 run's tau_m_ref)"),
         Var("signal", "parameter", "fixed", type="String", start="tau_m_ref",
             description="base name of the six columns played back"),
-        Var("interpolation", "parameter", "fixed", type="String", start="hold",
+        Var("interpolation", "parameter", "fixed", type="Enumeration", items=INTERPOLATIONS,
+            declared_type="Interpolation", start="hold",
             description="hold (last sample at or before t) or linear"),
         *vector("tau_m_ref", N, "output", unit="N.m",
                 description="the played-back motor torque command at t (the controller's "
@@ -47,71 +52,23 @@ def _variables() -> list[Var]:
 
 
 TABLE = Table(tuple(_variables()))
-
-
-def read_table(path: str, signal: str) -> tuple[np.ndarray, np.ndarray]:
-    """(t (T,), values (T, 6)) of a playback table; FmuError naming the file and row."""
-    try:
-        with open(path, newline="") as handle:
-            rows = list(csv.reader(handle))
-    except OSError as exc:
-        raise FmuError(f"playback: file {path!r}: {exc.strerror}") from None
-    if not rows:
-        raise FmuError(f"playback: {path}: empty file")
-    header = [h.strip() for h in rows[0]]
-    names = ["time"] + [f"{signal}[{k}]" for k in range(1, N + 1)]
-    missing = [n for n in names if n not in header]
-    if missing:
-        raise FmuError(f"playback: {path}: missing column(s) {', '.join(missing)}")
-    columns = [header.index(n) for n in names]
-    data = np.empty((len(rows) - 1, N + 1))
-    for k, row in enumerate(rows[1:]):
-        try:
-            data[k] = [float(row[c]) for c in columns]
-        except (ValueError, IndexError):
-            raise FmuError(f"playback: {path}: row {k + 1}: not {N + 1} numbers") from None
-        if not np.all(np.isfinite(data[k])):
-            raise FmuError(f"playback: {path}: row {k + 1}: value is not finite")
-    if len(data) < 1:
-        raise FmuError(f"playback: {path}: no data rows")
-    bad = np.flatnonzero(np.diff(data[:, 0]) <= 0)
-    if bad.size:
-        raise FmuError(f"playback: {path}: row {bad[0] + 2}: time does not increase")
-    return data[:, 0], data[:, 1:]
-
-
-class PlaybackSlave(Slave):
-    table = TABLE
-
-    def exit_initialization_mode(self, t: float) -> None:
-        name = self.instance_name
-        self.interpolation = self.param("interpolation")
-        if self.interpolation not in INTERPOLATIONS:
-            raise FmuError(f"{name}: unknown interpolation {self.interpolation!r}; expected "
-                           f"one of {', '.join(INTERPOLATIONS)}")
-        path = self.param("file") or str(self.resources / DEFAULT_TABLE)
-        self.t, self.values = read_table(path, self.param("signal"))
-        self._publish(t)
-
-    def value_at(self, t: float) -> np.ndarray:
-        if t < self.t[0] - 1e-12 or t > self.t[-1] + 1e-12:
-            raise FmuError(f"{self.instance_name}: t = {t:.9g} s is outside the table's "
-                           f"{self.t[0]:.9g} .. {self.t[-1]:.9g} s")
-        if self.interpolation == "linear":
-            return np.array([np.interp(t, self.t, self.values[:, j]) for j in range(N)])
-        k = int(np.searchsorted(self.t, t + 1e-12, side="right")) - 1
-        return self.values[max(k, 0)]
-
-    def _publish(self, t: float) -> None:
-        self.view("tau_m_ref")[:] = self.value_at(t)
-
-    def do_step(self, t: float, h: float) -> None:
-        self._publish(t + h)
+C_SOURCES = ("playback/playback.c",)
 
 
 def unit_spec() -> UnitSpec:
-    return UnitSpec(name="playback", table=TABLE, slave="fmu_sources.playback:PlaybackSlave",
+    return UnitSpec(name="playback", table=TABLE, c_sources=C_SOURCES,
                     description="recorded signals played back from a CSV table, held or "
-                                "linearly interpolated",
-                    default_step=1e-3, capabilities=Capabilities(can_handle_variable_step=True),
+                                "linearly interpolated; pure C",
+                    default_step=1e-3,
+                    capabilities=Capabilities(can_handle_variable_step=True,
+                                              can_get_and_set_state=True),
+                    resource_files={DEFAULT_TABLE: DEFAULT_TABLE_SOURCE})
+
+
+def python_unit_spec() -> UnitSpec:
+    """The Python reference (reference.py) as an FMU, ``playback_py``, for the tests."""
+    return UnitSpec(name="playback_py", table=TABLE,
+                    slave="fmu_sources.playback.reference:PlaybackSlave",
+                    description="recorded signals played back from a CSV table (Python "
+                                "reference)", default_step=1e-3,
                     resource_files={DEFAULT_TABLE: DEFAULT_TABLE_SOURCE})
