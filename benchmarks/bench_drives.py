@@ -50,7 +50,9 @@ def run(fmu_dir: str, md, fidelity: str, duration: float, step: float) -> float:
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
-    fmu.setString([refs["fidelity"]], [fidelity])
+    items = {i.name: int(i.value) for v in md.modelVariables if v.name == "fidelity"
+             for i in v.declaredType.items}  # an Enumeration: by its item
+    fmu.setInteger([refs["fidelity"]], [items[fidelity]])
     fmu.exitInitializationMode()
     raw, component = fmi2_functions(fmu.dll), fmu.component
     set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]

@@ -61,7 +61,9 @@ def run(fmu_dir: str, md, n_steps: int) -> tuple[float, float, float]:
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
-    fmu.setString([refs["friction_model"]], ["stribeck"])
+    items = {i.name: int(i.value) for v in md.modelVariables if v.name == "friction_model"
+             for i in v.declaredType.items}  # an Enumeration: by its item
+    fmu.setInteger([refs["friction_model"]], [items["stribeck"]])
     fmu.exitInitializationMode()
     raw, component = fmi2_functions(fmu.dll), fmu.component
     set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]
