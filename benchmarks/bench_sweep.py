@@ -2,7 +2,7 @@
 running the same variants one after another in one process, and the engine's cost per variant.
 
 Variants: the Figure 16 scenario (computed torque on the full twin, scenarios/paper_ctc_twin.yaml,
-the C drives unit; the ideal drives when it cannot be built) with Kp stepped over N values.
+the C drives unit, averaged) with Kp stepped over N values.
 
 - serial: for each variant run_scenario + the sweep's metrics, in this process (the code path of
   `cosim run`, after one warm-up pass over the 1-step variants so imports are not counted) -
@@ -47,27 +47,21 @@ import dask
 
 from cosim.app.sweep import (dask_client, expand, load_sweep, run_sweep, unit_pool,
                              variant_metrics)
-from fmu_sources.build import BuildError, build_all
+from fmu_sources.build import build_all
 from machine import machine_info, run_main
 from master.run import run_scenario
 from cosim.app.locations import SCENARIO_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-PYTHON_UNITS = ["mechanics", "drivetrain", "controller", "ideal_drives"]
+UNITS = ["mechanics", "drivetrain", "controller", "drives"]
 
 
 def prepare(folder: Path) -> tuple[Path, Path, str]:
     """(FMU folder, base scenario, drives unit used) built into ``folder``."""
     fmus = folder / "fmus"
-    build_all(fmus, names=PYTHON_UNITS)
+    build_all(fmus, names=UNITS)
     text = (SCENARIO_DIR / "paper_ctc_twin.yaml").read_text()
-    try:
-        build_all(fmus, names=["drives"])
-        drives = "drives.fmu (C, averaged inverter)"
-    except BuildError:
-        text = text.replace("fmu: drives.fmu", "fmu: ideal_drives.fmu").replace(
-            "    parameters: {fidelity: averaged}\n", "")
-        drives = "ideal_drives.fmu (the C drives did not build)"
+    drives = "drives.fmu (C, averaged inverter)"
     scenario = folder / "base.yaml"
     scenario.write_text(text)
     return fmus, scenario, drives

@@ -79,7 +79,8 @@ class CosimRun:
 
 def refined_steps(path: Path, factor: int) -> tuple[dict[str, float], list[str]]:
     """Every unit's step divided by ``factor``; the drives unit (drives.fmu) keeps whole PWM
-    periods (its step >= 1/f_pwm). Returns (steps, notes on clamped units)."""
+    periods (its step >= 1/f_pwm: the drives are sampled at f_pwm, and a shorter step only
+    holds their outputs between samples). Returns (steps, notes on clamped units)."""
     from master.scenario import load_scenario
 
     if factor < 1:
@@ -89,7 +90,7 @@ def refined_steps(path: Path, factor: int) -> tuple[dict[str, float], list[str]]
     steps, notes = {}, []
     for name, unit in load_scenario(path).model.units.items():
         step = unit.step / factor
-        if Path(unit.fmu).stem == "drives":  # its every fidelity steps whole PWM periods
+        if Path(unit.fmu).stem == "drives":  # sampled at f_pwm: whole periods refine it
             periods = max(1, round(step / T_pwm))
             if periods * T_pwm > step * (1 + 1e-9):
                 notes.append(f"{name}: step {step:.3g} s is below one PWM period; "
