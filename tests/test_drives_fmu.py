@@ -249,9 +249,9 @@ def lossless_ideal_period(params, tau_m_ref, theta_m, omega_m) -> dict:
 def sampled_reference(params, fidelity, steps, inputs):
     """What a sampled drive gives for steps of any size (the PWM clock, drives.c): period k
     runs [k T, (k + 1) T) with the inputs of the step in which it begins (theta at its start;
-    both to CLOCK_TOLERANCE), through cosim.pmsm.drive_step; after each step, the means of the periods that ended in it
-    (None: none did), the phase currents of the last, and the energies of all ended so far.
-    The ideal fidelity's periods are lossless_ideal_period's."""
+    both to CLOCK_TOLERANCE), through cosim.pmsm.drive_step; after each step, the means of the
+    periods that ended in it (None: none did), the phase currents of the last, and the
+    energies of all ended so far. The ideal fidelity's periods are lossless_ideal_period's."""
     T = params.T_pwm
     ends = np.cumsum(steps)  # in periods
     starts = ends - np.asarray(steps)

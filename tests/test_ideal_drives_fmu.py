@@ -46,7 +46,8 @@ def test_fmu_is_valid_with_the_references_variables(built):
     same recorded messages); nothing in resources/ (no Python, no data)."""
     path, md, _ = built["ideal_drives"]
     assert validate_fmu(str(path)) == []
-    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canHandleVariableCommunicationStepSize
+    cs = md.coSimulation
+    assert cs.canGetAndSetFMUstate and cs.canHandleVariableCommunicationStepSize
     _, md_py, _ = built["ideal_drives_py"]
     assert [(v.name, v.valueReference, v.causality, v.start) for v in md.modelVariables] == \
         [(v.name, v.valueReference, v.causality, v.start) for v in md_py.modelVariables]

@@ -287,3 +287,19 @@ def test_a_time_outside_the_table_is_an_error_naming_both(built, tmp_path):
     assert unit.messages[-1] == ("fmi2ExitInitializationMode: t = 0 s is outside the table's "
                                  "0.5 .. 1 s")
     unit.fmu.freeInstance()
+
+
+def test_a_restored_state_reads_its_table_again(built, tmp_path):
+    """The table is not state: fmi2SetFMUstate reads it again from the parameters, and says so
+    when it is gone."""
+    path = tmp_path / "gone.csv"
+    write(path, [[0.0, 1, 2, 3, 4, 5, 6], [1.0, 0, 0, 0, 0, 0, 0]])
+    unit = start(built, "playback", {"file": str(path)})
+    unit.fmu.exitInitializationMode()
+    saved = unit.fmu.getFMUState()
+    path.unlink()
+    with pytest.raises(FMICallException):
+        unit.fmu.setFMUState(saved)
+    assert unit.messages[-1] == f"fmi2SetFMUstate: playback: {path}: No such file or directory"
+    unit.fmu.freeFMUState(saved)
+    unit.fmu.freeInstance()

@@ -184,7 +184,7 @@ name: failing
 scenario: {scenario}
 stop_time: {stop}
 axes:
-  drives.k_t[1]: [-1.0, 0.42]
+  drivetrain.T_C[1]: [20.0, 10.0]
   controller.sample_time: [1.0e-3, fast]
 """
 
@@ -201,14 +201,14 @@ def test_failing_variants_are_recorded_with_their_reason_and_the_others_run(
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "-o", str(out), "--scheduler", address]) == EXIT_FAILED
     _, rows = read_results(out)
-    status = {(r["drives.k_t[1]"], r["controller.sample_time"]): r for r in rows}
-    assert status[0.42, 1e-3]["status"] == "ok" and status[0.42, 1e-3]["err_max[1]"] >= 0
-    init = status[-1.0, 1e-3]
+    status = {(r["drivetrain.T_C[1]"], r["controller.sample_time"]): r for r in rows}
+    assert status[10.0, 1e-3]["status"] == "ok" and status[10.0, 1e-3]["err_max[1]"] >= 0
+    init = status[20.0, 1e-3]  # inside T_C's range, but above the breakaway torque (13 N m)
     assert init["status"] == "failed"
-    assert "initialization failed" in init["reason"] and "k_t[1]" in init["reason"]
-    assert "expected > 0" in init["reason"]
-    for k_t in (-1.0, 0.42):
-        bad = status[k_t, "fast"]
+    assert "initialization failed" in init["reason"]
+    assert "T_brk[1] = 13 is below T_C[1] = 20" in init["reason"]
+    for T_C in (20.0, 10.0):
+        bad = status[T_C, "fast"]
         assert bad["status"] == "failed" and "expected a Real value" in bad["reason"]
         assert f"{base}:" in bad["reason"]  # names the user's file, not the worker's copy
         assert bad["err_max[1]"] is None

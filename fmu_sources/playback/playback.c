@@ -67,7 +67,8 @@ enum { FIELD_ABSENT, FIELD_NUMBER, FIELD_NOT_NUMBER, FIELD_NOT_FINITE };
 
 typedef struct {
     CUnitInstance *c;
-    int quiet;              /* 1: problems are not logged (the outputs in Initialization Mode) */
+    const char *fn;         /* the FMI call that reads, for messages; NULL: not logged (the
+                             * outputs in Initialization Mode) */
     const char *path;
     locale_t c_locale;
     char names[N_COLUMNS][CUNIT_STRING_CAPACITY + 8];
@@ -88,16 +89,16 @@ typedef struct {
 
 static int fail_at(Reader *r, long line, const char *fmt, ...) FMI2_PRINTF(3, 4);
 
-/* Log "playback: FILE:LINE: " and the text (line 0: "playback: FILE: "); returns 0. */
+/* Log "FN: playback: FILE:LINE: " and the text (line 0: "FN: playback: FILE: "); returns 0. */
 static int fail_at(Reader *r, long line, const char *fmt, ...)
 {
-    char text[512], where[32] = "";
+    char text[2048], where[32] = "";
     va_list args;
     va_start(args, fmt);
     vsnprintf(text, sizeof text, fmt, args);
     va_end(args);
     if (line > 0) snprintf(where, sizeof where, ":%ld", line);
-    if (!r->quiet) LOG_ERROR(r->c, "fmi2ExitInitializationMode: playback: %s%s: %s", r->path, where, text);
+    if (r->fn) LOG_ERROR(r->c, "%s: playback: %s%s: %s", r->fn, r->path, where, text);
     return 0;
 }
 
@@ -195,7 +196,7 @@ static int end_record(Reader *r)
 {
     const long line = r->line;
     if (!r->header_done) {
-        char missing[1024] = "";
+        char missing[2048] = "";
         for (int k = 0; k < N_COLUMNS; k++)
             if (r->column[k] < 0)
                 snprintf(missing + strlen(missing), sizeof missing - strlen(missing), "%s%s",
@@ -319,13 +320,14 @@ static int check_file(Reader *r, int fd)
 }
 
 /* Read the table of `path` for the columns time and signal[1..6] into *table (1), or log the
- * first problem (0). */
-static int read_table(CUnitInstance *c, const char *path, const char *signal, Table *table,
-                      int quiet)
+ * first problem as a message of `fn` (NULL: not logged) (0). */
+static int read_table(CUnitInstance *c, const char *fn, const char *path, const char *signal,
+                      Table *table)
 {
-    Reader r = {.c = c, .quiet = quiet, .path = path, .line = 1, .state = START_RECORD};
+    Reader r = {.c = c, .fn = fn, .path = path, .line = 1, .state = START_RECORD};
     snprintf(r.names[0], sizeof r.names[0], "time");
-    for (int k = 1; k < N_COLUMNS; k++) snprintf(r.names[k], sizeof r.names[k], "%s[%d]", signal, k);
+    for (int k = 1; k < N_COLUMNS; k++)
+        snprintf(r.names[k], sizeof r.names[k], "%s[%d]", signal, k);
     for (int k = 0; k < N_COLUMNS; k++) r.column[k] = -1;
     const int fd = open(path, O_RDONLY | O_NONBLOCK | O_CLOEXEC);
     if (fd < 0) return fail(&r, "%s", strerror(errno));
@@ -370,18 +372,19 @@ static int read_table(CUnitInstance *c, const char *path, const char *signal, Ta
 
 /* ------------------------------------------------------------------- the table -- */
 
-/* The path of the table to read: `file`, or the packaged one in the resources folder. */
-static int table_path(CUnitInstance *c, char *path, size_t size, int quiet)
+/* The path of the table to read: `file`, or the packaged one in the resources folder; 0 when
+ * there is none (logged as a message of `fn`, unless NULL). */
+static int table_path(CUnitInstance *c, const char *fn, char *path, size_t size)
 {
     const char *file = cunit_string(c, VR_file);
     if (file[0]) return snprintf(path, size, "%s", file) < (int)size;
     if (!c->resources[0]) {
-        if (!quiet) LOG_ERROR(c, "fmi2ExitInitializationMode: file is empty, so the packaged table is "
-                  "played back, but the host gave no resources folder (fmuResourceLocation)");
+        if (fn) LOG_ERROR(c, "%s: file is empty, so the packaged table is played back, but the "
+                          "host gave no resources folder (fmuResourceLocation)", fn);
         return 0;
     }
     if (snprintf(path, size, "%s/%s", c->resources, DEFAULT_TABLE) >= (int)size) {
-        if (!quiet) LOG_ERROR(c, "fmi2ExitInitializationMode: the resources folder's path is too long");
+        if (fn) LOG_ERROR(c, "%s: the resources folder's path is too long", fn);
         return 0;
     }
     return 1;
@@ -395,20 +398,20 @@ static void free_table(Table *table)
     free(table);
 }
 
-/* The table of the parameters as they are, read into a new object (NULL: logged unless
- * quiet). */
-static Table *load_table(CUnitInstance *c, int quiet)
+/* The table of the parameters as they are, read into a new object (NULL: logged as a message
+ * of `fn`, unless NULL). */
+static Table *load_table(CUnitInstance *c, const char *fn)
 {
     char path[CUNIT_STRING_CAPACITY + 4096];
     Table *table = calloc(1, sizeof *table);
     if (!table) {
-        if (!quiet) LOG_ERROR(c, "fmi2ExitInitializationMode: out of memory");
+        if (fn) LOG_ERROR(c, "%s: out of memory", fn);
         return NULL;
     }
     snprintf(table->file, sizeof table->file, "%s", cunit_string(c, VR_file));
     snprintf(table->signal, sizeof table->signal, "%s", cunit_string(c, VR_signal));
-    if (!table_path(c, path, sizeof path, quiet) ||
-        !read_table(c, path, table->signal, table, quiet)) {
+    if (!table_path(c, fn, path, sizeof path) ||
+        !read_table(c, fn, path, table->signal, table)) {
         free_table(table);
         return NULL;
     }
@@ -489,10 +492,10 @@ static int load_parameters(CUnitInstance *c)
  * and the start time inside it. */
 static int create(CUnitInstance *c)
 {
-    c->object = load_table(c, 0);
+    const int restored = (c->core->progress.state & (ST_STEP_COMPLETE | ST_STEP_FAILED)) != 0;
+    c->object = load_table(c, restored ? "fmi2SetFMUstate" : "fmi2ExitInitializationMode");
     if (!c->object) return 0;
-    if (c->core->progress.state & (ST_STEP_COMPLETE | ST_STEP_FAILED)) return 1; /* a state */
-    return inside(c, "fmi2ExitInitializationMode", c->core->progress.time);
+    return restored || inside(c, "fmi2ExitInitializationMode", c->core->progress.time);
 }
 
 static void destroy(CUnitInstance *c)
@@ -518,7 +521,7 @@ static void initial_outputs(CUnitInstance *c)
     if (!table || strcmp(table->file, cunit_string(c, VR_file)) != 0 ||
         strcmp(table->signal, cunit_string(c, VR_signal)) != 0) {
         if (c->object) destroy(c);
-        c->object = load_table(c, 1);
+        c->object = load_table(c, NULL);
     }
     if (c->object && inside(c, NULL, c->core->progress.time))
         publish(c, NULL, c->core->progress.time);
