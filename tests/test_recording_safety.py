@@ -21,11 +21,11 @@ from tests.test_master import CHAIN, fmu_dir, write  # noqa: F401
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _cosim_run(path, out, fmu_dir):
+def _cosim_run(path, out, fmu_dir, *options: str):
     script = ("import sys; from pathlib import Path; from cosim.app import cli, locations; "
               f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
               "locations.build_stale_fmus = lambda *_: []; "
-              f"sys.exit(cli.main(['run', '{path}', '-o', '{out}']))")
+              f"sys.exit(cli.main(['run', '{path}', '-o', '{out}', *{list(options)!r}]))")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
     return subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -50,7 +50,9 @@ def test_a_partial_file_left_by_a_killed_run_is_taken_over(tmp_path):
 def test_two_runs_to_one_output(tmp_path, fmu_dir):  # noqa: F811
     long_run = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 30.0"), "long.yaml")
     out = tmp_path / "shared.mcap"
-    first = _cosim_run(long_run, out, fmu_dir)
+    # paced to 5 s of wall time: longer than the second run takes to start on a busy machine,
+    # whatever the units' speed (unpaced it took 1.6 s, about what a start takes)
+    first = _cosim_run(long_run, out, fmu_dir, "--speed", "6")
     deadline = time.time() + 60
     while not out.with_name(out.name + ".part").exists():
         assert time.time() < deadline and first.poll() is None, first.communicate()
