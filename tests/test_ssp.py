@@ -123,8 +123,9 @@ def test_parameter_values_are_the_scenario_values(fmu_dir, tmp_path):
     t_c = [float(gear.xpath(f"//ssv:Parameter[@name='T_C[{i}]']/ssv:Real/@value",
                             namespaces=ns)[0]) for i in range(1, 7)]
     assert t_c == [10.0, 10.0, 6.0, 1.2, 1.2, 0.3]
-    assert gear.xpath("//ssv:Parameter[@name='friction_model']/ssv:Enumeration/@value",
-                      namespaces=ns) == ["stribeck"]  # an Enumeration, by its item's name
+    # an Enumeration, by its item's value (as OMSimulator and libcosim set one: ssv:Integer)
+    assert gear.xpath("//ssv:Parameter[@name='friction_model']/ssv:Integer/@value",
+                      namespaces=ns) == ["3"]  # stribeck, the third item
     assert [float(v) for v in mech.xpath("//ssv:Parameter[starts-with(@name, 'f_ext')]"
                                          "/ssv:Real/@value", namespaces=ns)] == [0.0] * 6
 
