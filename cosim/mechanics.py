@@ -99,8 +99,28 @@ _dgetrs = scipy.linalg.lapack.dgetrs
 GAMMA_ROS2 = 1.0 + 1.0 / np.sqrt(2.0)
 
 
-class StepUnderflow(RuntimeError):
-    """The error control asked for a sub-step below 1e-12 of the communication step."""
+# the error control's bounds (the native unit's, fmu_sources/mechanics/mechanics.cpp): a
+# sub-step below MIN_SUBSTEP of the communication step, or more than MAX_ADAPTIVE_SUBSTEPS
+# sub-steps tried in one, fail the step (StepFailed) instead of running on
+MIN_SUBSTEP = 1e-12
+MAX_ADAPTIVE_SUBSTEPS = 10000
+
+
+def _worst(scaled, rejected) -> str:
+    return worst_component(scaled if rejected is None else rejected, rejected is not None)
+
+
+class StepFailed(RuntimeError):
+    """The error control could not complete the step within its bounds; the message names
+    the joint whose error estimate was the worst and the reason."""
+
+
+def worst_component(scaled_error: np.ndarray, rejected: bool) -> str:
+    """'joint k angle|speed error x of its tolerance' for the largest of the 12 scaled
+    error components (q then qd) of the last rejected sub-step (or of the last one)."""
+    i = int(np.argmax(np.abs(scaled_error)))
+    return (f"{'last rejected sub-step' if rejected else 'last sub-step'}: joint {i % 6 + 1} "
+            f"{'angle' if i < 6 else 'speed'} error {abs(scaled_error[i]):.3g} x its tolerance")
 
 
 @dataclass
@@ -243,23 +263,32 @@ class Mechanics:
         rejected a second time in a row shrinks by 10 (its error did not fall with the step
         even so: a sticking joint's fast relaxation)."""
         done, dt = 0.0, min(self.dt_proposal, h) if self.dt_proposal > 0 else h
-        rejections = 0
+        rejections = tried = 0
+        rejected = None  # the scaled error estimate of the last rejected sub-step
         while done < h:
+            if tried == MAX_ADAPTIVE_SUBSTEPS:
+                raise StepFailed(f"{tried} sub-steps reached only {done:.6g} s of the "
+                                 f"{h:g} s step ({_worst(scaled, rejected)})")
+            tried += 1
             last = dt >= h - done
             this_dt = h - done if last else dt
             a0, A_q, A_v = self._derivatives(q, qd, u)
             q1, qd1 = self._rosenbrock(RODAS3, q, qd, u, this_dt, a0, A_q, A_v)
             scale = tolerance * h * (1.0 + np.abs(np.concatenate([q, qd])))
-            err = float(np.sqrt(np.mean((self.last_error / scale) ** 2)))
+            scaled = self.last_error / scale
+            err = float(np.sqrt(np.mean(scaled ** 2)))
             self.substep_count += 1
             if not np.isfinite(err):
                 return q1, qd1  # the caller finds the state non-finite
             factor = min(4.0, max(0.2, 0.9 / max(err, 1e-12)))
             if err > 1.0:
+                rejected = scaled
                 rejections += 1
                 dt = this_dt * (0.1 if rejections >= 2 else factor)
-                if dt < 1e-12 * h:
-                    raise StepUnderflow(f"sub-step {dt:g} s")
+                if dt < MIN_SUBSTEP * h:
+                    raise StepFailed(f"the error control asked for a sub-step of {dt:.3g} s, "
+                                     f"below {MIN_SUBSTEP:g} of the step, at {done:.6g} s "
+                                     f"into it ({_worst(scaled, rejected)})")
                 continue
             rejections = 0
             q, qd = q1, qd1

@@ -19,6 +19,10 @@
 #define DRIVETRAIN_API
 #endif
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /* cosim.friction.MODELS, in that order */
 enum { FRICTION_NONE = 0, FRICTION_COULOMB_VISCOUS = 1, FRICTION_STRIBECK = 2, FRICTION_N = 3 };
 DRIVETRAIN_API extern const char *const FRICTION_MODEL_NAMES[FRICTION_N];
@@ -84,5 +88,9 @@ DRIVETRAIN_API void elastic_step(const ElasticJoint *j, double *theta_m, double 
  * damper's exactly, the spring's with the joint's path a cubic Hermite between the ends. */
 DRIVETRAIN_API double elastic_missed_impulse(const ElasticJoint *j, double q0, double qd0,
                                              double q1, double qd1, double h);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* DRIVETRAIN_CORE_H */

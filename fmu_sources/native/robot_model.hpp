@@ -15,7 +15,7 @@
 #include <string>
 
 #include <Eigen/Eigenvalues>
-#include <pinocchio/multibody/model.hpp>
+#include <pinocchio/multibody.hpp>
 
 namespace robot_model {
 

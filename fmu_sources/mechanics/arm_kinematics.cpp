@@ -1,0 +1,42 @@
+/* The arm's kinematics: the flange wrench's joint torques, the poses, the energies (see
+ * arm.hpp). */
+#include <pinocchio/algorithm/energy.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+
+#include "arm_impl.hpp"
+
+namespace mechanics {
+
+void arm_wrench_torque(Arm &arm, const VectorXd &q, const Vector6d &f_ext, VectorXd &jtf)
+{
+    // = pinocchio::computeFrameJacobian(..., LOCAL_WORLD_ALIGNED) at the flange
+    pinocchio::Data::Matrix6x &J_flange = arm.J_flange;
+    J_flange.setZero();
+    pinocchio::computeJointJacobians(arm.model, arm.data, q);
+    pinocchio::getFrameJacobian(arm.model, arm.data, arm.flange_joint, arm.flange_placement,
+                                pinocchio::LOCAL_WORLD_ALIGNED, J_flange);
+    jtf.noalias() = J_flange.transpose() * f_ext;
+}
+
+void arm_poses_and_energies(Arm &arm, const VectorXd &q, const VectorXd &qd, ArmPoses &out)
+{
+    pinocchio::Data &data = arm.data;
+    pinocchio::forwardKinematics(arm.model, data, q, qd);
+    double *pose = out.poses;
+    for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)arm.model.njoints; i++, pose += 7) {
+        Eigen::Map<Eigen::Vector3d> position(pose);
+        Eigen::Map<Eigen::Quaterniond> orientation(pose + 3);  // x y z w
+        position = data.oMi[i].translation();
+        orientation = data.oMi[i].rotation();
+    }
+    const pinocchio::SE3 flange_pose = data.oMi[arm.flange_joint] * arm.flange_placement;
+    Eigen::Map<Eigen::Vector3d>(out.flange_position) = flange_pose.translation();
+    out.flange_rotation = flange_pose.rotation();
+    pinocchio::computeMechanicalEnergy(arm.model, data);  // kinetic includes the armature
+    out.kinetic_energy = data.kinetic_energy;
+    out.potential_energy = data.potential_energy;
+}
+
+}  // namespace mechanics
