@@ -275,11 +275,14 @@ class Mechanics:
             a0, A_q, A_v = self._derivatives(q, qd, u)
             q1, qd1 = self._rosenbrock(RODAS3, q, qd, u, this_dt, a0, A_q, A_v)
             scale = tolerance * h * (1.0 + np.abs(np.concatenate([q, qd])))
-            scaled = self.last_error / scale
-            err = float(np.sqrt(np.mean(scaled ** 2)))
+            with np.errstate(over="ignore"):  # an estimate beyond any tolerance: inf
+                scaled = self.last_error / scale
+                err = float(np.sqrt(np.mean(scaled ** 2)))
             self.substep_count += 1
-            if not np.isfinite(err):
+            if not np.isfinite(q1.sum() + qd1.sum()):
                 return q1, qd1  # the caller finds the state non-finite
+            if not err <= np.finfo(float).max:  # a finite estimate beyond any tolerance
+                err = np.finfo(float).max
             factor = min(4.0, max(0.2, 0.9 / max(err, 1e-12)))
             if err > 1.0:
                 rejected = scaled

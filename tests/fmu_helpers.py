@@ -75,6 +75,9 @@ class Driven:
                 self.fmu.setReal(vr, [float(v)])
             elif var.type == "Integer":
                 self.fmu.setInteger(vr, [int(v)])
+            elif var.type == "Enumeration":  # an item's name or its value
+                items = {item.name: int(item.value) for item in var.declaredType.items}
+                self.fmu.setInteger(vr, [items[v] if isinstance(v, str) else int(v)])
             elif var.type == "Boolean":
                 self.fmu.setBoolean(vr, [bool(v)])
             else:
@@ -128,6 +131,8 @@ def initialized_slave(cls, instance: str, folder: Path, parameters: dict, inputs
     for name, value in parameters.items():
         if name in slave._kind_of:
             slave.set_values(slave._kind_of[name], [slave._refs[name]], [value], INSTANTIATED)
+        elif name in slave._refs:  # one Real, e.g. an array's element
+            slave.reals[slave._refs[name]] = value
         else:
             slave.view(name)[:] = value
     for name, value in inputs.items():

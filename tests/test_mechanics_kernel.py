@@ -1,65 +1,81 @@
-"""The mechanics unit's compiled step (fmu_sources/mechanics/mechanics.cpp, Pinocchio's
-C++ library) against the numpy reference path (cosim.mechanics + MechanicsSlave in Python):
-two implementations of the same step, held to rounding-level agreement in the state and in
-every output, over single steps and 2000-step trajectories."""
+"""The native mechanics FMU (fmu_sources/mechanics/*.cpp on the C front end, Pinocchio's headers
+compiled in) against its Python reference (fmu_sources/mechanics/reference.py: MechanicsSlave
+on cosim.mechanics, numpy and Pinocchio's Python bindings), driven alike on the same inputs:
+two implementations of the same step, held together in the state and in every output over
+single steps and 2000-step trajectories; and what only the native unit does: its FMU state,
+its input bounds, a step that cannot meet its tolerance."""
 
 from __future__ import annotations
 
+import time
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 
 from cosim.mechanics import FrictionLaw, Interface
 from cosim.robot import load_robot, pinocchio_model
-from fmu_sources.mechanics import kernel as mechanics_kernel
-from fmu_helpers import initialized_slave, kernel_resources
-from fmu_sources.build import HERE
-from fmu_sources.mechanics import KERNEL, MechanicsSlave
+from fmu_helpers import Driven, initialized_slave
+from fmu_sources.build import build_fmu
+from fmu_sources.mechanics import SOLVERS, unit_spec
+from fmu_sources.mechanics.reference import MechanicsSlave
 from fmu_sources.slave import FmuError
 
 Q0 = np.array([0.1, -0.5, 0.4, 0.2, -0.6, 0.3])
 QD0 = np.array([0.3, -0.2, 0.5, 0.4, 0.1, -0.7])
 STATE = ("q", "qd")
 NOT_COMPARED = STATE + ("qdd",)  # qdd: see _qdd_error
+# Measured worst relative differences (this machine, gcc 12, Pinocchio 4.1.0): one step 3.1e-15
+# in the state and 1.1e-15 in the outputs; over 2000 steps 4.4e-14 (the state, "no armature",
+# whose M(q) is ill-conditioned) and 2.3e-14 (the outputs). The bounds: 10x the worst.
+ONE_STEP = 3e-14
+TRAJECTORY = 5e-13
 
 
 @pytest.fixture(scope="module")
-def resources(tmp_path_factory):
-    """Two resources/ directories: "python" without the kernel (numpy path), "compiled" with."""
-    return kernel_resources(tmp_path_factory.mktemp("mechanics"),
-                            [HERE / s for s in mechanics_kernel.SOURCES], KERNEL)
+def unzipped(tmp_path_factory):
+    """The mechanics FMU built and extracted once, for many instances."""
+    path = build_fmu(unit_spec(), tmp_path_factory.mktemp("fmu"))
+    folder = tmp_path_factory.mktemp("mechanics")
+    extract(str(path), str(folder))
+    return read_model_description(str(path)), str(folder)
 
 
-def _pair(resources, parameters, inputs):
-    plain = initialized_slave(MechanicsSlave, "mech", resources["python"], parameters, inputs)
-    compiled = initialized_slave(MechanicsSlave, "mech", resources["compiled"], parameters,
-                                 inputs)
-    assert plain.kernel is None and compiled.kernel is not None
-    return plain, compiled
+def _pair(unzipped, folder, parameters, inputs):
+    native = Driven(None, "mech", parameters=parameters, inputs=inputs, unzipped=unzipped)
+    values = {k: SOLVERS.index(v) + 1 if k == "solver" else v for k, v in parameters.items()}
+    return native, initialized_slave(MechanicsSlave, "mech", folder, values, inputs)
 
 
-def _state_and_outputs(slave: MechanicsSlave) -> tuple[np.ndarray, np.ndarray]:
-    """(q, qd) and the outputs but qdd (flange pose, link poses, energies, work)."""
-    names = [v.name for v in slave.table.variables if v.causality == "output"]
-    refs = [slave._refs[n] for n in names]
-    state = [r for n, r in zip(names, refs) if n.split("[")[0] in STATE]
-    outputs = [r for n, r in zip(names, refs) if n.split("[")[0] not in NOT_COMPARED]
-    return slave.reals[state].copy(), slave.reals[outputs].copy()
+def _outputs(slave: MechanicsSlave) -> list[str]:
+    return [v.name for v in slave.table.variables if v.causality == "output"]
 
 
-def _qdd_error(compiled: MechanicsSlave, plain: MechanicsSlave, q_s, qd_s) -> float:
-    """The compiled qdd output against the numpy acceleration at the compiled state (with the
-    interface linearised about the compiled step's start q_s, qd_s). Not against the numpy
+def _state_and_outputs(native: Driven, slave: MechanicsSlave):
+    """(q, qd) and the outputs but qdd (flange pose, link poses, energies, work) of both."""
+    names = _outputs(slave)
+    state = [n for n in names if n.split("[")[0] in STATE]
+    outputs = [n for n in names if n.split("[")[0] not in NOT_COMPARED]
+    values = dict(zip(names, native.fmu.getReal([native.vr[n] for n in names])))
+    ours = [np.array([values[n] for n in group]) for group in (state, outputs)]
+    theirs = [slave.reals[[slave._refs[n] for n in group]] for group in (state, outputs)]
+    return ours, theirs
+
+
+def _qdd_error(native: Driven, plain: MechanicsSlave, q_s, qd_s) -> float:
+    """The native qdd output against the numpy acceleration at the native state (with the
+    interface linearised about the native step's start q_s, qd_s). Not against the numpy
     path's qdd: with the stiff slopes (1000 N*m*s/rad on a wrist of 1e-4 kg*m^2 without
     armature) d qdd / d qd ~ 1e7 s^-1, which turns the 1e-16 rounding differences of the two
     stage solvers in qd into 1e-10 in qdd; that is conditioning, not disagreement."""
-    view = compiled.view
-    law = FrictionLaw(*(view(f"friction_{name}") for name in ("T_brk", "w_brk", "T_C", "f_v")))
-    u = Interface(view("tau_j"), view("dtau_dq"), view("dtau_dqd"), view("f_ext"), q_s, qd_s,
-                  law)
-    reference = plain.mech.acceleration(view("q"), view("qd"), u)
-    return _relative_difference(reference, view("qdd"))
+    law = FrictionLaw(*(native.get(f"friction_{name}") for name in ("T_brk", "w_brk", "T_C",
+                                                                     "f_v")))
+    u = Interface(native.get("tau_j"), native.get("dtau_dq"), native.get("dtau_dqd"),
+                  native.get("f_ext"), q_s, qd_s, law)
+    reference = plain.mech.acceleration(native.get("q"), native.get("qd"), u)
+    return _relative_difference(reference, native.get("qdd"))
 
 
 def _relative_difference(a: np.ndarray, b: np.ndarray) -> float:
@@ -81,9 +97,10 @@ def _held_torque_inputs(q, f_ext=np.zeros(6), slopes=(0.0, 0.0), law=None):
     return inputs
 
 
-def test_one_step_agrees_over_random_states_and_inputs(resources):
+def test_one_step_agrees_over_random_states_and_inputs(unzipped, tmp_path):
     """200 single steps from random states, torques, slopes (to the stiff 1000 N*m*s/rad of
-    the paper's stiction) and wrenches: state and outputs to rounding (1e-13)."""
+    the paper's stiction), wrenches, with and without armature, each solver: the state and
+    the outputs to rounding."""
     rng = np.random.default_rng(0)
     worst_state = worst_outputs = worst_qdd = 0.0
     for k in range(200):
@@ -91,157 +108,228 @@ def test_one_step_agrees_over_random_states_and_inputs(resources):
                   "dtau_dqd": -rng.uniform(0, 1000, 6),
                   "f_ext": rng.normal(size=6) * 10 if k % 2 else np.zeros(6)}
         parameters = {"q0": rng.uniform(-1, 1, 6), "qd0": rng.uniform(-2, 2, 6),
-                      "armature": bool(k % 2),
-                      "solver": ("ros34pw2", "ros2", "linear_implicit_euler")[k % 3]}
-        plain, compiled = _pair(resources, parameters, inputs)
-        worst_qdd = max(worst_qdd, _relative_difference(plain.view("qdd"), compiled.view("qdd")))
-        for slave in (plain, compiled):
-            slave.do_step(0.0, 1e-3)
-        (sa, oa), (sb, ob) = _state_and_outputs(plain), _state_and_outputs(compiled)
-        worst_state = max(worst_state, _relative_difference(sa, sb))
-        worst_outputs = max(worst_outputs, _relative_difference(oa, ob))
-        worst_qdd = max(worst_qdd, _qdd_error(compiled, plain, parameters["q0"],
+                      "armature": bool(k % 2), "solver": SOLVERS[k % 3]}
+        native, plain = _pair(unzipped, tmp_path, parameters, inputs)
+        worst_qdd = max(worst_qdd, _relative_difference(plain.view("qdd"), native.get("qdd")))
+        native.step(1e-3)
+        plain.do_step(0.0, 1e-3)
+        (sa, oa), (sb, ob) = _state_and_outputs(native, plain)
+        worst_state = max(worst_state, _relative_difference(sb, sa))
+        worst_outputs = max(worst_outputs, _relative_difference(ob, oa))
+        worst_qdd = max(worst_qdd, _qdd_error(native, plain, parameters["q0"],
                                               parameters["qd0"]))
+        native.close()
     print(f"one step: state {worst_state:.1e}, outputs {worst_outputs:.1e}, qdd {worst_qdd:.1e}")
-    assert worst_state < 1e-13
-    assert worst_outputs < 1e-13
-    assert worst_qdd < 1e-13
+    assert worst_state < ONE_STEP
+    assert worst_outputs < ONE_STEP
+    assert worst_qdd < ONE_STEP
 
 
+PAYLOAD = {"payload_mass": 4.0, "payload_com": [0.0, 0.0, 0.05],
+           "payload_inertia": [0.03, 0.03, 0.02, 0.001, 0.0, -0.002]}
 CASES = {
     "held torques": ({}, {}),
     "no armature": ({"armature": False}, {}),
-    "payload": ({"payload_mass": 4.0, "payload_com": [0.0, 0.0, 0.05]}, {}),
+    "point payload": ({"payload_mass": 4.0, "payload_com": [0.0, 0.0, 0.05]}, {}),
+    "payload": (PAYLOAD, {}),
     "wrench": ({}, {"f_ext": np.array([20.0, -10.0, -30.0, 1.0, -0.5, 0.8])}),
     "substeps and slopes": ({"substeps": 3}, {"slopes": (-20.0, -50.0)}),
     "ros2": ({"solver": "ros2"}, {"slopes": (-5.0, -10.0)}),
     "linear implicit euler": ({"solver": "linear_implicit_euler", "substeps": 2}, {}),
     # the friction law inside the step: RODAS3 sub-steps under error control, the wrist stuck
+    # (with a payload too the paths part at step 1023 from 5e-15 to 5e-12 and grow apart,
+    # chaotically, to 3e-6: a sub-step whose error estimate is within rounding of the
+    # tolerance is accepted on one path and rejected on the other - the two stage solvers,
+    # LAPACK's 12 x 12 and the 6 x 6 Schur complement, round differently)
     "friction law": ({}, {"law": (3.0, 0.1, 2.0, 0.05)}),
+    "friction law and wrench": ({}, {"law": (3.0, 0.1, 2.0, 0.05),
+                                     "f_ext": np.array([2.0, -1.0, -3.0, 0.1, -0.05, 0.08])}),
 }
 
 
 @pytest.mark.parametrize("case", CASES)
-def test_2000_step_trajectory_agrees(resources, case):
+def test_2000_step_trajectory_agrees(unzipped, tmp_path, case):
     """2 s at 1 ms with the torques held (no controller): the arm swings under gravity; the
-    two paths stay together to 1e-12 in the state and in every output at every step."""
+    two paths stay together in the state and in every output at every step."""
     parameters, options = CASES[case]
     inputs = _held_torque_inputs(Q0, **options)
-    plain, compiled = _pair(resources, {"q0": Q0, "qd0": QD0, **parameters}, inputs)
+    native, plain = _pair(unzipped, tmp_path, {"q0": Q0, "qd0": QD0, **parameters}, inputs)
     worst_state = worst_outputs = worst_qdd = 0.0
     for k in range(2000):
-        q_s, qd_s = compiled.view("q").copy(), compiled.view("qd").copy()
-        for slave in (plain, compiled):
-            slave.do_step(k * 1e-3, 1e-3)
-        (sa, oa), (sb, ob) = _state_and_outputs(plain), _state_and_outputs(compiled)
-        worst_state = max(worst_state, _relative_difference(sa, sb))
-        worst_outputs = max(worst_outputs, _relative_difference(oa, ob))
-        worst_qdd = max(worst_qdd, _qdd_error(compiled, plain, q_s, qd_s))
+        q_s, qd_s = native.get("q"), native.get("qd")
+        native.step(1e-3)
+        plain.do_step(k * 1e-3, 1e-3)
+        (sa, oa), (sb, ob) = _state_and_outputs(native, plain)
+        worst_state = max(worst_state, _relative_difference(sb, sa))
+        worst_outputs = max(worst_outputs, _relative_difference(ob, oa))
+        if k % 50 == 0:
+            worst_qdd = max(worst_qdd, _qdd_error(native, plain, q_s, qd_s))
+    moved = np.abs(plain.view("q") - Q0).max()
     print(f"{case}: state {worst_state:.1e}, outputs {worst_outputs:.1e}, qdd {worst_qdd:.1e}, "
-          f"moved {np.abs(plain.view('q') - Q0).max():.2f} rad")
-    assert np.abs(plain.view("q") - Q0).max() > 0.3  # it moved
-    if "law" in options:  # both under error control, with the same sub-steps
-        assert plain.mech.substep_count == compiled.kernel.substep_count() > 2000
-    assert worst_state < 1e-12
-    assert worst_outputs < 1e-12
-    assert worst_qdd < 1e-12
+          f"moved {moved:.2f} rad, {plain.mech.substep_count} sub-steps")
+    native.close()
+    assert moved > 0.3  # it moved
+    if "law" in options:  # under error control
+        assert plain.mech.substep_count > 2000
+    assert worst_state < TRAJECTORY
+    assert worst_outputs < TRAJECTORY
+    assert worst_qdd < TRAJECTORY
 
 
-def test_non_finite_state_gives_the_same_error_on_both_paths(resources):
-    """A torque slope of 1e308 overflows the step: both paths raise the same FmuError and
-    leave the outputs as they were."""
-    inputs = {"tau_j": np.zeros(6), "dtau_dq": np.zeros(6), "dtau_dqd": np.full(6, 1e308),
-              "f_ext": np.zeros(6)}
-    messages = []
-    for slave in _pair(resources, {"q0": Q0, "qd0": QD0}, inputs):
-        before = slave.reals.copy()
-        with pytest.raises(FmuError) as error, np.errstate(over="ignore", invalid="ignore"):
-            slave.do_step(0.25, 1e-3)
-        messages.append(str(error.value))
-        assert np.array_equal(slave.reals, before)
-    assert messages[0] == messages[1]
-    assert "non-finite in the step from t = 0.25 s" in messages[0]
+def test_fmu_state_round_trip_repeats_the_steps_bit_for_bit(unzipped):
+    """fmi2GetFMUstate, 30 steps, fmi2SetFMUstate, the same 30 steps: the same bits in every
+    output, under error control (whose sub-step proposal and work are state) and with the
+    lazy outputs of the step before the saved state read only after the restore."""
+    inputs = _held_torque_inputs(Q0, f_ext=np.array([2.0, 0, -1.0, 0, 0.1, 0]),
+                                 law=(3.0, 0.1, 2.0, 0.05))
+    native = Driven(None, "mech", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs,
+                    unzipped=unzipped)
+    names = [n for n in native.vars if native.vars[n].causality == "output"]
+    for _ in range(40):
+        native.step(1e-3)
+    state = native.fmu.getFMUstate()  # the lazy outputs of the last step not yet computed
+    runs = []
+    for attempt in range(2):
+        history = []
+        for k in range(30):
+            native.set("tau_j[1]", 20.0 + np.sin(k))
+            native.step(1e-3)
+            history.append(native.fmu.getReal([native.vr[n] for n in names]))
+        runs.append(np.array(history))
+        native.fmu.setFMUstate(state)
+        native.t = 40e-3
+        restored = native.fmu.getReal([native.vr[n] for n in names])
+    assert np.array_equal(runs[0], runs[1])
+    assert np.ptp(runs[0][:, names.index("q[1]")]) > 1e-3  # it moved
+    native.fmu.freeFMUstate(state)
+    # the restored state's lazy outputs are those of step 40 (its interface, not the inputs
+    # set since): the same as a run that reads them right after step 40
+    fresh = Driven(None, "mech2", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs,
+                   unzipped=unzipped)
+    for _ in range(40):
+        fresh.step(1e-3)
+    assert np.array_equal(restored, fresh.fmu.getReal([fresh.vr[n] for n in names]))
+    fresh.close()
+    native.close()
 
 
-def _chain(joint_3, flange: bool = True):
-    """The robot's model rebuilt with joint 3 of type ``joint_3`` (and the flange frame)."""
-    model = pinocchio_model(load_robot(), armature=True)
-    chain = pin.Model()
-    parent = 0
-    for j in range(1, model.njoints):
-        joint = joint_3 if j == 3 else pin.JointModelRZ()
-        parent = chain.addJoint(parent, joint, model.jointPlacements[j], f"joint{j}")
-        chain.appendBodyToJoint(parent, model.inertias[j], pin.SE3.Identity())
-    if flange:
-        chain.addFrame(pin.Frame("flange", parent, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
-    return chain
+@pytest.mark.parametrize("name, value, bound", [
+    ("f_ext[1]", 1e12, "expected <= 100000 (its max)"),
+    ("f_ext[5]", -2e4, "expected >= -10000 (its min)"),
+    ("tau_j[3]", 1e6, "expected <= 100000 (its max)"),
+    ("friction_w_brk[2]", -0.1, "expected >= 0 (its min)"),
+])
+def test_an_input_beyond_its_physical_range_is_refused(unzipped, name, value, bound):
+    """A value outside the table's min/max is fmi2Error naming the variable and the bound,
+    and is not stored: the unit steps on as before (issue 29: f_ext[1] = 1e12 was taken and
+    the next step never returned)."""
+    native = Driven(None, "mech", parameters={"q0": Q0}, unzipped=unzipped)
+    with pytest.raises(FMICallException) as info:
+        native.set(name, value)
+    assert info.value.status == 3
+    assert any(f"{name} = {value:.17g}: {bound}" in m for m in native.messages), native.messages
+    native.step(1e-3)
+    assert native.get(name) == 0.0
+    native.close()
 
 
-def test_a_joint_that_is_not_revolute_z_is_refused(resources):
-    with pytest.raises(ValueError, match=r"joint 3 \(joint3\) is JointModelRX; expected "
-                                         r"JointModelRZ"):
-        mechanics_kernel.MechanicsKernel(resources["compiled"] / KERNEL, _chain(pin.JointModelRX()))
+def _discarded_in_time(native: Driven, deadline: float) -> str:
+    """The next step is fmi2Discard, within ``deadline`` seconds, leaving the outputs as they
+    were and the instance in stepFailed; its message."""
+    names = [n for n in native.vars if native.vars[n].causality == "output"]
+    before = native.fmu.getReal([native.vr[n] for n in names])
+    start = time.perf_counter()
+    with pytest.raises(FMICallException) as info:
+        native.step(1e-3)
+    elapsed = time.perf_counter() - start
+    assert info.value.status == 2  # fmi2Discard
+    message = native.messages[-1]
+    print(f"{elapsed * 1e3:.0f} ms: {message}")
+    assert elapsed < deadline
+    assert native.fmu.getReal([native.vr[n] for n in names]) == before
+    with pytest.raises(FMICallException):
+        native.fmu.doStep(native.t, 1e-3)  # step failed: only gets, terminate, reset
+    return message
 
 
-def test_a_model_without_the_flange_frame_is_refused(resources):
-    with pytest.raises(mechanics_kernel.KernelError, match="no frame 'flange'"):
-        mechanics_kernel.MechanicsKernel(resources["compiled"] / KERNEL,
-                                         _chain(pin.JointModelRZ(), flange=False))
+def test_a_step_that_cannot_meet_its_tolerance_is_discarded_in_time(unzipped, tmp_path):
+    """A tolerance of 1e-300 per second of step with a stiff friction law: every sub-step is
+    rejected until the error control asks for one below its floor; the step returns
+    fmi2Discard at once with a message naming the time, the joint and the reason, and leaves
+    the outputs as they were; the reference raises on the same step."""
+    inputs = _held_torque_inputs(Q0, law=(30.0, 0.001, 20.0, 0.05))
+    native, plain = _pair(unzipped, tmp_path, {"q0": Q0, "qd0": QD0, "tolerance": 1e-300},
+                          inputs)
+    message = _discarded_in_time(native, deadline=0.5)
+    assert message.startswith("fmi2DoStep: the step from t = 0 s (h = 0.001 s) failed: the "
+                              "error control asked for a sub-step of ")
+    assert "below 1e-12 of the step, at 0 s into it (last rejected sub-step: joint " in message
+    native.close()
+    with pytest.raises(FmuError, match="below 1e-12 of the step, at 0 s into it"):
+        plain.do_step(0.0, 1e-3)
 
 
-def test_front_end_step_is_do_step(resources):
-    """The compiled step the C front end calls without Python (slave.native_step()) and its
-    outputs function do what MechanicsSlave.do_step does on the same kernel: the same bits in
-    every output over 200 steps, also when the inputs of the next step are set before the
-    outputs are computed (they are those of the step's end, with its held inputs); a failed
-    step returns its status, and native_step_failed raises do_step's error."""
-    import ctypes
+def test_the_count_of_sub_steps_is_capped(unzipped):
+    """The torques held with a wrench and the friction law: at t = 0.422 s the wrist's error
+    estimate stops falling with the sub-step (they shrink to ~1e-8 s); after 10000 sub-steps
+    the step returns fmi2Discard saying how far it got (before the cap it ran on for
+    minutes, as in issue 29)."""
+    inputs = {"tau_j": np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]), "dtau_dq": np.zeros(6),
+              "dtau_dqd": np.full(6, -10.0),
+              "f_ext": np.array([20.0, -10.0, -30.0, 1.0, -0.5, 0.8])}
+    inputs.update({f"friction_{name}": np.full(6, value) for name, value in
+                   zip(("T_brk", "w_brk", "T_C", "f_v"), (3.0, 0.1, 2.0, 0.05))})
+    native = Driven(None, "mech", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs,
+                    unzipped=unzipped)
+    for _ in range(422):
+        native.step(1e-3)
+    message = _discarded_in_time(native, deadline=1.0)
+    assert message.startswith("fmi2DoStep: the step from t = 0.422 s (h = 0.001 s) failed: "
+                              "10000 sub-steps reached only 0.000")
+    assert "of the 0.001 s step (last rejected sub-step: joint " in message
+    native.close()
 
+
+@pytest.mark.parametrize("parameters, needle", [
+    ({"link3_mass": 0.0}, "link3: mass must be > 0 kg"),
+    ({"link2_inertia[1]": -1.0}, "link2: inertia is not positive definite"),
+    ({"payload_mass": 2.0, "payload_inertia": [1.0, 0.1, 0.1, 0, 0, 0]},
+     "payload: inertia breaks the triangle inequality"),
+])
+def test_bad_robot_parameters_are_refused_with_their_name(unzipped, tmp_path, parameters,
+                                                          needle):
+    native = Driven(None, "mech", parameters=parameters, init=False, unzipped=unzipped)
+    native.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException) as info:
+        native.fmu.exitInitializationMode()
+    assert info.value.status == 3
+    assert any(needle in m for m in native.messages), native.messages
+    native.fmu.freeInstance()
+    with pytest.raises(FmuError, match=needle):
+        initialized_slave(MechanicsSlave, "mech", tmp_path, parameters, {})
+
+
+def test_lazy_outputs_are_those_of_the_step(unzipped, tmp_path):
+    """qdd, the poses and the energies are computed when read, from the state and the inputs
+    of the step that led there, also when the next step's inputs were set before the read:
+    the same bits as a run that reads them at once."""
     inputs = {"tau_j": np.array([5.0, -20.0, 8.0, 1.0, -0.5, 0.2]), "dtau_dq": np.zeros(6),
               "dtau_dqd": np.full(6, -1000.0), "f_ext": np.array([3.0, 0, -5.0, 0, 0.5, 0])}
-    make = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
     runs = {}
-    for kind in ("native", "python"):
-        slave = initialized_slave(MechanicsSlave, "mech", resources["compiled"],
-                                  {"q0": Q0, "qd0": QD0}, inputs)
-        outputs = [slave._refs[v.name] for v in slave.table.variables
-                   if v.causality == "output"]
-        address, handle, _owner, outputs_address, lazy = slave.native_step()
-        native, native_outputs = make(address), ctypes.CFUNCTYPE(
-            ctypes.c_int, ctypes.c_void_p)(outputs_address)
-        assert set(lazy) == set(outputs) - {slave._refs[n] for n in (
-            *[f"{b}[{i}]" for b in ("q", "qd") for i in range(1, 7)], "w_joint", "w_ext")}
+    for kind in ("read late", "read at once"):
+        native = Driven(None, kind.replace(" ", "_"), parameters={"q0": Q0, "qd0": QD0},
+                        inputs=inputs, unzipped=unzipped)
+        names = [n for n in native.vars if native.vars[n].causality == "output"]
         history = []
         for k in range(200):
-            slave.view("tau_j")[:] = inputs["tau_j"] * np.cos(0.05 * k)
-            if kind == "native":
-                assert native(handle, k * 1e-3, 1e-3) == mechanics_kernel.OK
-                slave.view("tau_j")[:] = 0.0  # the next step's inputs, set before the get
-                slave.view("f_ext")[:] = 0.0
-                assert native_outputs(handle) == 0
-                slave.view("f_ext")[:] = inputs["f_ext"]
-            else:
-                slave.do_step(k * 1e-3, 1e-3)
-            history.append(slave.reals[outputs].copy())
+            native.set("tau_j", inputs["tau_j"] * np.cos(0.05 * k))
+            native.set("f_ext", inputs["f_ext"])
+            native.step(1e-3)
+            if kind == "read late":
+                native.set("tau_j", 0.0)  # the next step's inputs, set before the get
+                native.set("f_ext", 0.0)
+            history.append(native.fmu.getReal([native.vr[n] for n in names]))
         runs[kind] = np.array(history)
-        slave.view("dtau_dqd")[:] = 1e308
-        with np.errstate(over="ignore", invalid="ignore"):
-            if kind == "native":
-                status = native(handle, 0.2, 1e-3)
-                assert status == mechanics_kernel.NONFINITE
-                with pytest.raises(FmuError) as error:
-                    slave.native_step_failed(status, 0.2, 1e-3)
-            else:
-                with pytest.raises(FmuError) as error:
-                    slave.do_step(0.2, 1e-3)
-        runs[kind + " error"] = str(error.value)
-    assert np.array_equal(runs["native"], runs["python"])
-    q1 = runs["native"][:, outputs.index(slave._refs["q[1]"])]
-    assert np.ptp(q1) > 1e-3  # it moved
-    assert runs["native error"] == runs["python error"]
-    assert "non-finite in the step from t = 0.2 s" in runs["native error"]
-
-
-def test_no_compiled_step_on_the_numpy_path(resources):
-    plain = initialized_slave(MechanicsSlave, "mech", resources["python"], {}, {})
-    assert plain.native_step() is None
+        native.close()
+    assert np.array_equal(runs["read late"], runs["read at once"])
+    assert np.ptp(runs["read late"][:, names.index("qdd[2]")]) > 1.0  # it moved

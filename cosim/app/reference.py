@@ -54,7 +54,8 @@ ideal_drives           k_t, tau_peak (the rest of DriveParams, e.g. the PWM grid
                        reference steps on: drives.fmu's start values)
 drivetrain(_elastic)   friction_model, T_brk, w_brk, T_C, f_v; n; eta (1 only);
                        elastic: J_m, k, d
-mechanics              robot_file, payload_mass, payload_com -> the arm; armature; q0, qd0
+mechanics              the robot parameters (a robot_file for them) -> the arm; armature;
+                       q0, qd0
 =====================  ===================================================================
 """
 
@@ -74,9 +75,11 @@ from cosim.control import (FRICTION_FEEDFORWARD, MODES, ControllerModel, Differe
 from cosim.friction import MODELS
 from cosim.pmsm import (DriveParams, DriveState, clarke, current_controller, current_reference,
                         dq_to_abc, encoder_angle, initial_state, park)
-from cosim.robot import Friction, Inertial, Robot, load_robot, merge_inertials, pinocchio_model
+from cosim.robot import Friction, Robot, load_robot, pinocchio_model
 from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
 from fmu_sources.controller import TRAJECTORIES, VELOCITY_SOURCES
+from fmu_sources.mechanics.reference import robot_problem
+from fmu_sources.robot_parameters import ROBOT_FILE, robot_file_values, robot_from_values
 from master.scenario import Scenario, ScenarioError, load_scenario
 from master.system import expand_values, scalar_names, value_type_problem
 
@@ -178,11 +181,20 @@ class _UnitParameters:
         self.keys: dict[str, str] = {}  # scalar name -> the scenario key that set it
         self.read: set[str] = set()
         names = [v.name for v in variables]
+        items = {v.name: v.items for v in variables if v.type == "Enumeration"}
+        values = dict(values)
+        if ROBOT_FILE in values and ROBOT_FILE not in names:  # the robot parameters' values
+            robot = robot_file_values(set(names), values.pop(ROBOT_FILE))
+            if isinstance(robot, str):
+                raise self._error(ROBOT_FILE, robot)
+            self.values.update(robot)
         for key, value in values.items():
             expanded = expand_values(names, key, value, self.fmu)
             if isinstance(expanded, str):
                 raise self._error(key, expanded)
             for scalar, v in expanded:
+                if isinstance(v, str) and v in items.get(scalar, ()):  # an item's name
+                    v = items[scalar].index(v) + 1
                 if (message := value_type_problem(self.types[scalar], v)) is not None:
                     raise self._error(key, message)
                 self.values[scalar] = v
@@ -328,15 +340,11 @@ def _drivetrain_config(p: _UnitParameters, elastic: bool) -> DrivetrainConfig:
 
 
 def _mechanics_config(p: _UnitParameters) -> MechanicsConfig:
-    robot = _robot_of(p)
-    mass = p.scalar("payload_mass")
-    com = p.array("payload_com")
-    if mass < 0:
-        raise p.error("payload_mass", f"expected >= 0 kg, got {mass}")
-    if mass > 0:  # as the mechanics unit: a point mass merged with the file's payload
-        point = Inertial(mass, com, np.zeros((3, 3)))
-        merged = merge_inertials(robot.payload, point) if robot.payload.mass > 0 else point
-        robot = robot.with_payload(merged.mass, merged.com, merged.inertia)
+    # the arm of the robot parameters, as the mechanics unit builds it
+    robot = robot_from_values(lambda name: p.array(name) if f"{name}[1]" in p.values
+                              else np.array([p.scalar(name)]), load_robot())
+    if problem := robot_problem(robot):
+        raise ValueError(f"{p.unit} ({p.fmu}): {problem}")
     config = MechanicsConfig(robot, p.scalar("armature"), p.array("q0"), p.array("qd0"))
     p.check_all_read(_NUMERICS["mechanics"])
     return config

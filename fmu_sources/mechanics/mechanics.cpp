@@ -33,6 +33,7 @@
  */
 #include "mechanics.hpp"
 
+#include <cfloat>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
@@ -508,13 +509,14 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
                          "the step", static_cast<int>(pivot) + 1, done);
             return SINGULAR;
         }
-        const double err = error_norm(RODAS3_TABLEAU, q_save, qd_save, tolerance * h);
+        double err = error_norm(RODAS3_TABLEAU, q_save, qd_save, tolerance * h);
         d.substep_count++;
-        if (!std::isfinite(err)) {
-            why = format("the state became non-finite (joint %d) at %.6g s into the step",
-                         std::max(1, non_finite_joint(q_new, qd_new)), done);
+        if (const int joint = non_finite_joint(q_new, qd_new)) {
+            why = format("the state became non-finite (joint %d) at %.6g s into the step", joint,
+                         done);
             return NONFINITE;
         }
+        if (!(err <= DBL_MAX)) err = DBL_MAX;  // a finite estimate beyond any tolerance
         const double factor = std::min(4.0, std::max(0.2, 0.9 / std::max(err, 1e-12)));
         if (err > 1.0) {  // rejected: back to the sub-step's start, smaller
             q_new = q_save;

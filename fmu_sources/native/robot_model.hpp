@@ -52,13 +52,14 @@ inline Eigen::Matrix3d inertia_tensor(const double *e)
     return I;
 }
 
-/* Why a body's inertia cannot be a real body's ("" when it can): a mass > 0 (>= 0 when
- * `may_be_empty`, then a zero tensor too), a positive definite tensor whose principal moments
- * satisfy the triangle inequality I1 + I2 >= I3 (cosim/robot.py, the robot file's check). */
+/* Why a body's inertia cannot be a real body's ("" when it can): a mass > 0 and a positive
+ * definite tensor whose principal moments satisfy the triangle inequality I1 + I2 >= I3
+ * (cosim/robot.py, the robot file's check); when `may_be_empty` (the payload) also a zero
+ * tensor with a mass >= 0: none, or a point mass. */
 inline std::string body_problem(double mass, const double *inertia, bool may_be_empty)
 {
     const Eigen::Matrix3d I = inertia_tensor(inertia);
-    if (may_be_empty && mass == 0.0 && I.isZero(0.0)) return "";
+    if (may_be_empty && I.isZero(0.0)) return mass >= 0.0 ? "" : "mass must be >= 0 kg";
     if (!(mass > 0.0)) return "mass must be > 0 kg";
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
     eig.computeDirect(I, Eigen::EigenvaluesOnly);
