@@ -228,9 +228,9 @@ def test_controller_on_perfect_plant(fmus, robot):
 # ---- FMI behaviour -------------------------------------------------------------------------
 
 @pytest.mark.parametrize("name, params, needle", [
-    ("mechanics", {"robot_file": "/no/such/robot.yaml"}, "robot_file"),
-    ("mechanics", {"payload_mass": -1.0}, "payload_mass"),
-    ("mechanics", {"solver": "euler"}, "unknown solver 'euler'"),
+    ("mechanics", {"link2_mass": 0.0}, "link2: mass must be > 0 kg"),
+    ("mechanics", {"payload_mass": 1.0, "payload_inertia[1]": -1.0},
+     "payload: inertia is not positive definite"),
     ("drivetrain", {"n[2]": -50.0}, "n[2] = -50"),
     ("drivetrain", {"friction_model": "lugre"}, "unknown friction_model 'lugre'"),
     ("drivetrain_elastic", {"J_m[4]": 0.0}, "J_m[4] = 0"),
@@ -261,23 +261,13 @@ def test_non_finite_input_is_an_error_naming_the_variable(fmus):
     unit.close()
 
 
-def test_failed_compiled_step_is_fmi2error_with_the_slaves_message(fmus):
-    """The mechanics' step runs compiled in the front end, without Python; when it fails
-    (a torque slope of 1e308 overflows the state) doStep is fmi2Error with the slave's
-    message, the instance is in the step-failed state and its outputs are as they were."""
-    unit = Driven(fmus["mechanics"], parameters={"q0": [0.1] * 6})
-    unit.step(1e-3)
-    before = unit.get("q")
-    unit.set("dtau_dqd", 1e308)
+def test_an_input_below_its_minimum_is_refused_at_set(fmus):
+    unit = Driven(fmus["mechanics"], init=False)
     with pytest.raises(FMICallException) as info:
-        unit.step(1e-3)
+        unit.set("payload_mass", -1.0)
     assert info.value.status == 3
-    assert any("the state became non-finite in the step from t = 0.001 s" in m
-               for m in unit.messages), unit.messages
-    assert np.array_equal(unit.get("q"), before)
-    with pytest.raises(FMICallException):
-        unit.fmu.doStep(0.001, 1e-3)  # step failed: only get, terminate, free, reset
-    unit.close()
+    assert any("payload_mass = -1: expected >= 0 (its min)" in m for m in unit.messages)
+    unit.fmu.freeInstance()
 
 
 def test_calls_out_of_sequence_are_errors(fmus):

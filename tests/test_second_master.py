@@ -35,19 +35,24 @@ def _libpython() -> str:
 
 
 def _run_cmaster(exe, fmu: Path, steps: int, h: float, outputs: list[str], reals: dict,
-                 strings: dict = None) -> np.ndarray:
+                 strings: dict = None, python: bool = True) -> np.ndarray:
+    """The C master's table; ``python``: with libpython loaded first (for Python units),
+    else in an empty environment."""
     md = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzipped = tempfile.mkdtemp(prefix="cmaster_")
     try:
         extract(str(fmu), unzipped)
         args = [str(exe), unzipped, md.coSimulation.modelIdentifier, md.guid, str(steps),
-                repr(h), ",".join(str(vr[n]) for n in outputs), "--libpython", _libpython()]
+                repr(h), ",".join(str(vr[n]) for n in outputs)]
+        if python:
+            args += ["--libpython", _libpython()]
         for name, value in reals.items():
             args += ["--real", f"{vr[name]}={value!r}"]
         for name, value in (strings or {}).items():
             args += ["--string", f"{vr[name]}={value}"]
-        result = subprocess.run(args, capture_output=True, text=True, timeout=120)
+        result = subprocess.run(args, capture_output=True, text=True, timeout=120,
+                                env=None if python else {})
         assert result.returncode == 0, result.stderr
         return np.loadtxt(result.stdout.splitlines(), ndmin=2)
     finally:
@@ -55,10 +60,12 @@ def _run_cmaster(exe, fmu: Path, steps: int, h: float, outputs: list[str], reals
 
 
 def test_mechanics_in_a_c_master_matches_fmpy(cmaster, tmp_path):
+    """The native mechanics in the C master without Python, in an empty environment: the
+    same bits as through fmpy."""
     fmu = build_fmu(mechanics.unit_spec(), tmp_path)
     q0 = {f"q0[{i}]": 0.1 * i for i in range(1, 7)}
     outputs = [f"q[{i}]" for i in range(1, 7)] + ["e_pot"]
-    table = _run_cmaster(cmaster, fmu, 200, 1e-3, outputs, q0)
+    table = _run_cmaster(cmaster, fmu, 200, 1e-3, outputs, q0, python=False)
     unit = Driven(fmu, parameters=q0)
     rows = []
     for _ in range(200):
@@ -66,7 +73,7 @@ def test_mechanics_in_a_c_master_matches_fmpy(cmaster, tmp_path):
         rows.append(np.concatenate([unit.get("q"), [unit.get("e_pot")]]))
     unit.close()
     assert table.shape == (200, 8)
-    assert np.allclose(table[:, 1:], np.array(rows), rtol=1e-12, atol=1e-12)
+    assert np.array_equal(table[:, 1:], np.array(rows))
     assert np.abs(table[-1, 1:7] - table[0, 1:7]).max() > 1e-2  # it did move (it falls)
 
 

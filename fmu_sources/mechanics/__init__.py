@@ -19,7 +19,8 @@ The inputs' ranges (FMI min/max; the front end refuses a value outside with fmi2
 arm, this one's peak joint torques being ~130 N*m: joint torques and friction torques
 1e5 N*m (the base axes of the largest payload class), torque slopes 1e9 N*m/rad and
 N*m*s/rad (a friction slope T_C / (w_brk / 10) of 1e4 N*m over 1e-5 rad/s), breakaway speeds
-1e3 rad/s, flange forces 1e5 N (a 10 t load) and moments 1e4 N*m.
+1e3 rad/s, viscous coefficients 1e5 N*m*s/rad, flange forces 1e5 N (a 10 t load) and moments
+1e4 N*m; the initial state 1e3 rad and rad/s.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ SOLVERS = ("ros34pw2", "ros2", "linear_implicit_euler")  # cosim.mechanics.SOLVE
 TORQUE_N_M = 1e5
 SLOPE = 1e9  # N*m/rad and N*m*s/rad
 SPEED_RAD_S = 1e3
+VISCOUS_N_M_S = 1e5  # N*m*s/rad
+ANGLE_RAD = 1e3  # of the initial state (turns of a multi-turn joint)
 FORCE_N = 1e5
 MOMENT_N_M = 1e4
 MAX_SUBSTEPS = 1000  # the substeps parameter's max (fixed sub-steps per communication step)
@@ -52,7 +55,8 @@ def _variables() -> list[Var]:
             description="add the reflected rotor inertia J_m*n^2 (rigid gear); off for the "
                         "elastic drivetrain, which owns the rotor"),
         *robot_variables(load_robot(default_robot_file()), prefix=""),
-        *vector("q0", N, "parameter", variability="fixed", unit="rad", min=-1e3, max=1e3,
+        *vector("q0", N, "parameter", variability="fixed", unit="rad", min=-ANGLE_RAD,
+                max=ANGLE_RAD,
                 description="initial joint angle"),
         *vector("qd0", N, "parameter", variability="fixed", unit="rad/s", min=-SPEED_RAD_S,
                 max=SPEED_RAD_S, description="initial joint speed"),
@@ -77,7 +81,7 @@ def _variables() -> list[Var]:
                 description="its breakaway speed (Eq. 26); 0: no friction law handed over"),
         *vector("friction_T_C", N, "input", unit="N.m", min=0.0, max=TORQUE_N_M,
                 description="its Coulomb torque"),
-        *vector("friction_f_v", N, "input", unit="N.m.s/rad", min=0.0, max=TORQUE_N_M,
+        *vector("friction_f_v", N, "input", unit="N.m.s/rad", min=0.0, max=VISCOUS_N_M_S,
                 description="its viscous coefficient"),
         *[Var(f"f_ext[{i + 1}]", "input", start=0.0, unit=u, min=-bound, max=bound,
               description=f"flange {kind} {axis} (base axes)")
