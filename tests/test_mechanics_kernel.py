@@ -270,10 +270,12 @@ def test_a_step_that_cannot_meet_its_tolerance_is_discarded_in_time(unzipped, tm
 
 
 def test_the_count_of_sub_steps_is_capped(unzipped):
-    """The torques held with a wrench and the friction law: at t = 0.422 s the wrist's error
-    estimate stops falling with the sub-step (they shrink to ~1e-8 s); after 10000 sub-steps
-    the step returns fmi2Discard saying how far it got (before the cap it ran on for
-    minutes, as in issue 29)."""
+    """The torques held with a wrench and the friction law: the held damping slope (-10
+    N*m*s/rad) is not the law's at the step's start (-T_f'(qd_s), ~-216 near zero speed),
+    so the torque over the step anti-damps by ~200 N*m*s/rad once a joint leaves zero
+    speed; at t = 0.422 s (the wrist crossing zero) the sub-steps shrink to ~1e-8 s and after
+    10000 of them the step returns fmi2Discard saying how far it got (before the cap it ran
+    on for minutes)."""
     inputs = {"tau_j": np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]), "dtau_dq": np.zeros(6),
               "dtau_dqd": np.full(6, -10.0),
               "f_ext": np.array([20.0, -10.0, -30.0, 1.0, -0.5, 0.8])}
