@@ -124,8 +124,11 @@ def compile_pinocchio_library(sources: list[Path], output: Path,
 # ---- the C++ units' objects: Pinocchio header-only, nothing to load at run time ----------------
 
 # an FMU's C++ code is compiled against Pinocchio's headers alone (its templates instantiated
-# in the unit's own binary, hidden), so the FMU needs no libpinocchio, boost or Eigen library
-UNIT_CXX_FLAGS = ("-c", "-fPIC", "-O2", "-std=c++20", "-DNDEBUG", "-g0", "-Wall",
+# in the unit's own binary, hidden), so the FMU needs no libpinocchio, boost or Eigen library;
+# -O3: the mechanics' doStep at -O2 took 7 % more CPU time than with libpinocchio_default
+# (10.25/9.67 us against 9.57/9.05 on paper_ctc_model's steps), at -O3 9.43/8.88 (the same
+# bits: GCC reorders no floating-point operation without -ffast-math)
+UNIT_CXX_FLAGS = ("-c", "-fPIC", "-O3", "-std=c++20", "-DNDEBUG", "-g0", "-Wall",
                   "-fvisibility=hidden", *PORTABLE_CXX_FLAGS)
 HEADER_ONLY_DEFINES = tuple(d for d in DEFINES if d != "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION")
 
