@@ -176,37 +176,40 @@ def test_2000_step_trajectory_agrees(unzipped, tmp_path, case):
     assert worst_qdd < TRAJECTORY
 
 
+SAVE_AT = 1287  # a step after which the error control proposes a sub-step of 0.38 ms (< h)
+
+
 def test_fmu_state_round_trip_repeats_the_steps_bit_for_bit(unzipped):
     """fmi2GetFMUstate, 30 steps, fmi2SetFMUstate, the same 30 steps: the same bits in every
-    output, under error control (whose sub-step proposal and work are state) and with the
-    lazy outputs of the step before the saved state read only after the restore."""
-    inputs = _held_torque_inputs(Q0, f_ext=np.array([2.0, 0, -1.0, 0, 0.1, 0]),
-                                 law=(3.0, 0.1, 2.0, 0.05))
+    output, under error control (saved where its sub-step proposal, state, is below the
+    step: 0.38 ms, and 13 sub-steps follow) and with the lazy outputs of the step before the
+    saved state read only after the restore."""
+    inputs = _held_torque_inputs(Q0, law=(3.0, 0.1, 2.0, 0.05))
     native = Driven(None, "mech", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs,
                     unzipped=unzipped)
     names = [n for n in native.vars if native.vars[n].causality == "output"]
-    for _ in range(40):
+    for _ in range(SAVE_AT):
         native.step(1e-3)
     state = native.fmu.getFMUstate()  # the lazy outputs of the last step not yet computed
     runs = []
     for attempt in range(2):
         history = []
         for k in range(30):
-            native.set("tau_j[1]", 20.0 + np.sin(k))
+            native.set("tau_j[1]", inputs["tau_j"][0] + np.sin(k))
             native.step(1e-3)
             history.append(native.fmu.getReal([native.vr[n] for n in names]))
         runs.append(np.array(history))
         native.fmu.setFMUstate(state)
-        native.t = 40e-3
+        native.t = SAVE_AT * 1e-3
         restored = native.fmu.getReal([native.vr[n] for n in names])
     assert np.array_equal(runs[0], runs[1])
     assert np.ptp(runs[0][:, names.index("q[1]")]) > 1e-3  # it moved
     native.fmu.freeFMUstate(state)
-    # the restored state's lazy outputs are those of step 40 (its interface, not the inputs
-    # set since): the same as a run that reads them right after step 40
+    # the restored state's lazy outputs are those of the saved step (its interface, not the
+    # inputs set since): the same as a run that reads them right after that step
     fresh = Driven(None, "mech2", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs,
                    unzipped=unzipped)
-    for _ in range(40):
+    for _ in range(SAVE_AT):
         fresh.step(1e-3)
     assert np.array_equal(restored, fresh.fmu.getReal([fresh.vr[n] for n in names]))
     fresh.close()
