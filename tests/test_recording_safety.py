@@ -197,15 +197,40 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
 
 
+SLOW_UNIT = """
+import time
+
+from fmu_sources.user_unit import Unit, Var
+
+
+class Slow(Unit):
+    name = "slow"
+    description = "a step that takes ten minutes (busy)"
+    default_step = 1e-3
+    variables = [Var("steps", "output", type="Integer", initial_depends=())]
+
+    def setup(self):
+        self["steps"] = 0
+
+    def step(self, t, h):
+        end = time.monotonic() + 600.0
+        while time.monotonic() < end:
+            pass
+        self["steps"] = self["steps"] + 1
+"""
+
+
 def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir):  # noqa: F811
-    """A mechanics step of 10^8 fixed sub-steps (tolerance 0: not the friction law's error
-    control, which takes only the sub-steps it needs) takes minutes; Ctrl-C during it ends the
-    run within the master's grace of 0.3 s (measured: 0.37 s from the signal to the exit on an idle
-    machine; asserted below 1.5 s for a loaded one, far under the step's own length) with exit
-    1 and a finished recording that says which unit was abandoned."""
-    text = CHAIN.replace("    step: 1.0e-3\n    inputs:",
-                         "    step: 1.0e-3\n    parameters: {substeps: 100000000, tolerance: 0}\n"
-                         "    inputs:")
+    """A unit whose step takes ten minutes (a user's Python unit, busy; the project's units
+    bound their steps); Ctrl-C during it ends the run within the master's grace of 0.3 s
+    (measured: 0.37 s from the signal to the exit on an idle machine; asserted below 1.5 s
+    for a loaded one, far under the step's own length) with exit 1 and a finished recording
+    that says which unit was abandoned."""
+    from fmu_sources.build import build_user_unit
+
+    (tmp_path / "slow.py").write_text(SLOW_UNIT)
+    slow = build_user_unit(tmp_path / "slow.py", tmp_path / "fmus")
+    text = CHAIN.replace("connections:", f"  slow: {{fmu: {slow}, step: 1.0e-3}}\nconnections:")
     out = tmp_path / "stuck.mcap"
     proc = _cosim_run(write(tmp_path, text), out, fmu_dir)
     part = out.with_name(out.name + ".part")
@@ -215,7 +240,7 @@ def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir)
         time.sleep(0.05)
     cpu_at_start = _cpu_s(proc.pid)
     while _cpu_s(proc.pid) < cpu_at_start + 4.0:  # more than loading and initializing take:
-        assert proc.poll() is None, proc.communicate()  # inside the first mechanics step
+        assert proc.poll() is None, proc.communicate()  # inside the first slow step
         time.sleep(0.1)
     sent = time.monotonic()
     proc.send_signal(signal.SIGINT)
@@ -224,7 +249,7 @@ def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir)
     assert proc.returncode == 1 and "Traceback" not in err, err
     assert took < 1.5, f"the run took {took:.2f} s to end after Ctrl-C"
     run = read_summary(out)[1]["run"]
-    assert run["status"] == "failed" and run["failed_unit"] == "mechanics"
+    assert run["status"] == "failed" and run["failed_unit"] == "slow"
     assert "interrupted by the user" in run["reason"] and "abandoned" in run["reason"]
 
 
