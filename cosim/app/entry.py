@@ -23,7 +23,9 @@ def _load():
         parser = build_parser()
     finally:
         signal.signal(signal.SIGINT, previous)
-    return None if pressed else (parser, main)
+    import cosim.app
+
+    return None if pressed or cosim.app.interrupted_while_loading else (parser, main)
 
 
 def main() -> int:
