@@ -27,11 +27,12 @@ Q0 = np.array([0.1, -0.5, 0.4, 0.2, -0.6, 0.3])
 QD0 = np.array([0.3, -0.2, 0.5, 0.4, 0.1, -0.7])
 STATE = ("q", "qd")
 NOT_COMPARED = STATE + ("qdd",)  # qdd: see _qdd_error
-# Measured worst relative differences (this machine, gcc 12, Pinocchio 4.1.0): one step 3.1e-15
-# in the state and 1.1e-15 in the outputs; over 2000 steps 4.4e-14 (the state, "no armature",
-# whose M(q) is ill-conditioned) and 2.3e-14 (the outputs). The bounds: 10x the worst.
-ONE_STEP = 3e-14
-TRAJECTORY = 5e-13
+# Measured worst relative differences (this machine, gcc 12, Pinocchio 4.1.0): one step 1.9e-14
+# in the state, 1.1e-16 in the outputs, 1.5e-14 in qdd; over 2000 steps 1.8e-13 in the state
+# ("no armature", whose M(q) is ill-conditioned), 7.3e-15 in the outputs, 1.3e-14 in qdd. The
+# bounds: 10x the worst of each kind.
+ONE_STEP = 2e-13
+TRAJECTORY = 2e-12
 
 
 @pytest.fixture(scope="module")
