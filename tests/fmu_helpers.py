@@ -138,6 +138,8 @@ def initialized_slave(cls, instance: str, folder: Path, parameters: dict, inputs
     for name, value in parameters.items():
         if name in slave._kind_of:
             slave.set_values(slave._kind_of[name], [slave._refs[name]], [value], INSTANTIATED)
+        elif name in slave._refs:  # one Real, e.g. an array's element
+            slave.reals[slave._refs[name]] = value
         else:
             slave.view(name)[:] = value
     for name, value in inputs.items():
