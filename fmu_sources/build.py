@@ -5,6 +5,8 @@ A Python unit's FMU holds the compiled front end ``shim/fmi2_python.c`` (as
 the installed ``fmu_sources`` and ``cosim`` packages), the robot file, ``pythonpath.txt`` (the
 build environment's sys.path, for non-Python hosts) and the generated modelDescription.xml.
 A C unit's FMU holds its compiled sources only; it needs no Python at run time.
+A user's unit (``cosim build --unit``) is packaged by ``fmu_sources.user_fmu`` as an FMU that
+carries its own code and front end.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from pathlib import Path
 from fmu_sources.variables import Capabilities, Table, c_header, model_description
 from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_C_FLAGS, PORTABLE_CXX_LINK,
                                PORTABLE_LINK, ToolchainError, c_compiler, compile_c,
-                               cxx_compiler, prefix_maps, run_compiler)
+                               content_key, cxx_compiler, prefix_maps, run_compiler)
 
 HERE = Path(__file__).resolve().parent
 PLATFORM = "linux64"
@@ -41,9 +43,6 @@ class UnitSpec:
     table: Table
     description: str
     slave: str | None = None  # "module:Class" of a Python unit
-    # a user's unit file (fmu_sources/user_unit.py): packaged as resources/unit.py, and then
-    # ``slave`` is the name of its Unit class
-    slave_source: Path | None = None
     # a C unit's own sources, relative to fmu_sources/ or absolute (the controller compiles
     # cosim/native/kinematics.c); the build adds its front end
     c_sources: tuple[str, ...] = ()
@@ -146,18 +145,7 @@ def _cxx_objects(sources: list[Path], include_dirs: list[Path]) -> list[Path]:
         return list(pool.map(lambda s: compile_unit_object(s, include_dirs), sources))
 
 
-USER_UNIT_RESOURCE = "unit.py"  # a user's unit file inside the FMU's resources/
-
-
 def _slave_py(spec: UnitSpec) -> str:
-    if spec.slave_source is not None:  # loaded per instance under the slave module's own name
-        return (f'"""Entry point of the {spec.name} FMU: the front end calls create()."""\n'
-                f"from pathlib import Path\n\n"
-                f"from fmu_sources.user_unit import load_unit\n\n\n"
-                f"def create(instance_name, resources):\n"
-                f"    unit = load_unit(Path(resources) / {USER_UNIT_RESOURCE!r}, "
-                f"__name__ + '_unit')\n"
-                f"    return unit(instance_name, resources)\n")
     module, cls = spec.slave.split(":")
     return (f'"""Entry point of the {spec.name} FMU: the front end calls create()."""\n'
             f"from {module} import {cls}\n\n\n"
@@ -179,10 +167,7 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
                     description=spec.description, capabilities=spec.capabilities,
                     default_step=spec.default_step)
         resources = dict(spec.resource_texts)
-        if spec.slave_source is not None:
-            resources[USER_UNIT_RESOURCE] = spec.slave_source.read_text()
-        guid = _guid(spec, model_description(guid="-", **args),
-                     binary_bytes + resources.get(USER_UNIT_RESOURCE, "").encode())
+        guid = _guid(spec, model_description(guid="-", **args), binary_bytes)
         if spec.slave:
             resources["slave.py"] = _slave_py(spec)
             resources["pythonpath.txt"] = "\n".join(p for p in sys.path if p) + "\n"
@@ -192,34 +177,28 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
             libraries[name] = (workdir / name).read_bytes()
         target = out_dir / f"{spec.name}.fmu"
         partial = target.with_suffix(".fmu.part")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
-            fmu.writestr("modelDescription.xml", model_description(guid=guid, **args))
-            fmu.writestr(f"binaries/{PLATFORM}/{spec.name}.so", binary_bytes)
-            for name, text in sorted(resources.items()):
-                fmu.writestr(f"resources/{name}", text)
-            for name, path in sorted(spec.resource_files.items()):
-                fmu.write(path, f"resources/{name}")
-            for name, data in sorted(libraries.items()):
-                fmu.writestr(f"resources/{name}", data)
+        members = {"modelDescription.xml": model_description(guid=guid, **args).encode(),
+                   f"binaries/{PLATFORM}/{spec.name}.so": binary_bytes}
+        members.update({f"resources/{name}": text.encode()
+                        for name, text in sorted(resources.items())})
+        members.update({f"resources/{name}": path.read_bytes()
+                        for name, path in sorted(spec.resource_files.items())})
+        members.update({f"resources/{name}": data for name, data in sorted(libraries.items())})
+        write_archive(partial, members)
         partial.replace(target)
     return target
 
 
-def user_unit_spec(path: Path) -> UnitSpec:
-    """The UnitSpec of a user's unit file (fmu_sources/user_unit.py); UnitFileError when the
-    file does not define exactly one valid Unit class."""
-    from fmu_sources.user_unit import load_unit
-
-    path = Path(path).resolve()
-    unit = load_unit(path)
-    return UnitSpec(name=unit.name, table=unit.table, slave=unit.__name__, slave_source=path,
-                    description=unit.description or (unit.__doc__ or "").strip().split("\n")[0],
-                    default_step=unit.default_step)
-
-
-def build_user_unit(path: Path, out_dir: Path) -> Path:
-    """``cosim build --unit FILE``: package a user's unit file as ``out_dir/<name>.fmu``."""
-    return build_fmu(user_unit_spec(path), out_dir)
+def write_archive(path: Path, members: dict[str, bytes]) -> None:
+    """A zip archive that is a function of its members alone (in this order, each with the
+    same fixed time stamp and permissions): the same sources give the same FMU, byte for byte,
+    on any machine and day."""
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
+            archive.writestr(info, data, compresslevel=9)
 
 
 # ---- the project's units -------------------------------------------------------------------
@@ -253,7 +232,18 @@ def source_files() -> list[Path]:
     roots = [HERE, physics, Path(support.__file__).resolve().parent]
     suffixes = {".py", ".c", ".cpp", ".h", ".hpp", ".yaml", ".csv"}  # .csv: packaged tables
     return [p for root in roots for p in root.rglob("*") if p.suffix in suffixes
-            and "__pycache__" not in p.parts and (physics / "app") not in p.parents]
+            and "__pycache__" not in p.parts and "prebuilt" not in p.relative_to(root).parts
+            and (physics / "app") not in p.parents]
+
+
+def sources_key() -> str:
+    """The sha256 of every file the FMUs are built from, by its path relative to its package
+    and its bytes (the same in a checkout, a wheel's build and an installed wheel)."""
+    files = sorted(source_files())
+    tops = [Path(__import__(top).__file__).resolve().parents[1]
+            for top in ("fmu_sources", "cosim", "support")]
+    relative = [str(next(p.relative_to(t) for t in tops if t in p.parents)) for p in files]
+    return content_key(relative, files)
 
 
 def stale(fmu: Path) -> bool:

@@ -125,9 +125,10 @@ def compile_pinocchio_library(sources: list[Path], output: Path,
 
 # an FMU's C++ code is compiled against Pinocchio's headers alone (its templates instantiated
 # in the unit's own binary, hidden), so the FMU needs no libpinocchio, boost or Eigen library;
-# -O3: at -O2 Pinocchio's small Eigen operations stay calls (the controller's RNEA: 7400
-# instructions a call instead of 5900, slower than the prebuilt library the kernels call); no
-# -ffast-math, so the same bits either way
+# -O3: the mechanics' doStep at -O2 took 7 % more CPU time than with libpinocchio_default
+# (10.25/9.67 us against 9.57/9.05 on paper_ctc_model's steps), at -O3 9.43/8.88, and the
+# controller's RNEA 7400 instructions a call instead of 5900 (the same bits: GCC reorders no
+# floating-point operation without -ffast-math)
 UNIT_CXX_FLAGS = ("-c", "-fPIC", "-O3", "-std=c++20", "-DNDEBUG", "-g0", "-Wall",
                   "-fvisibility=hidden", *PORTABLE_CXX_FLAGS)
 HEADER_ONLY_DEFINES = tuple(d for d in DEFINES if d != "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION")

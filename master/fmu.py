@@ -303,10 +303,14 @@ class FmuUnit:
         # the unit's time when it logs (the native loop points it at its own copy of t)
         self.time_source = lambda: self.t
         self._dir = Path(tempfile.mkdtemp(prefix=f"cosim_{instance}_"))
-        extract(str(description.path), str(self._dir))
-        self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(self._dir),
-                              modelIdentifier=description.model_identifier,
-                              instanceName=instance)
+        try:
+            extract(str(description.path), str(self._dir))
+            self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(self._dir),
+                                  modelIdentifier=description.model_identifier,
+                                  instanceName=instance)
+        except BaseException:  # also Ctrl-C: the caller never gets a unit to free
+            shutil.rmtree(self._dir, ignore_errors=True)
+            raise
         self._logger = fmi2CallbackLoggerTYPE(self._on_log)  # keep a reference: C holds it
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = self._logger
@@ -378,9 +382,16 @@ class FmuUnit:
         self._call("fmi2ExitInitializationMode")
 
     def set_value(self, name: str, value) -> None:
-        """Set one variable of any type (parameters, events; not the hot path)."""
+        """Set one variable of any type (parameters, events; not the hot path); an Enumeration
+        also by the name of one of its items."""
         var = self.desc.variables[name]
         vr = (ctypes.c_uint * 1)(var.vr)
+        if var.type == "Enumeration" and isinstance(value, str):
+            items = dict(var.items)
+            if value not in items:
+                raise ValueError(f"{self.instance}.{name}: {value!r} is not one of its items "
+                                 f"({', '.join(items)})")
+            value = items[value]
         if var.type == "Real":
             self._call("fmi2SetReal", vr, 1, (ctypes.c_double * 1)(float(value)))
         elif var.type in ("Integer", "Enumeration"):

@@ -389,7 +389,7 @@ def test_a_point_mass_payload_is_a_payload(unzipped):
 
 
 def test_a_scenario_robot_file_is_the_controllers_model(fmu_path, unzipped, tmp_path):
-    """A scenario's robot_file for the controller (master.system.PARAMETER_SOURCES) sets its
+    """A scenario's robot_file for the controller (master.parameter_sources) sets its
     model_ robot parameters to the file's arm, limits included: the FMU with them computes
     Eq. 34 on that file's robot (cosim.robot.load_robot and cosim.control, not through the
     parameters), with a 2.5 kg payload and a heavier link 3 the packaged robot has not."""
@@ -410,10 +410,11 @@ def test_a_scenario_robot_file_is_the_controllers_model(fmu_path, unzipped, tmp_
         f"name: robot_file\nstop_time: 0.01\nunits:\n  controller:\n    fmu: {fmu_path}\n"
         f"    step: 1.0e-3\n    parameters: {{robot_file: {robot_file}, encoder_bits: 0,\n"
         f"                 velocity_source: measured, model_friction: none}}\n")
-    import cosim.app
+    import cosim.app  # noqa: F401  (registers the robot_file source)
     from fmu_sources.robot_parameters import ROBOT_FILE
+    from master.parameter_sources import PARAMETER_SOURCES
 
-    assert cosim.app.ROBOT_FILE == ROBOT_FILE  # the name the application registers
+    assert ROBOT_FILE in PARAMETER_SOURCES  # the name the application registers
     system, problems = build_system(load_scenario(scenario_file), [fmu_path.parent])
     assert not problems, problems
     given = system.parameters["controller"]

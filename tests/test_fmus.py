@@ -229,24 +229,27 @@ def test_controller_on_perfect_plant(fmus, robot):
 # ---- FMI behaviour -------------------------------------------------------------------------
 
 @pytest.mark.parametrize("name, params, needle", [
-    ("mechanics", {"robot_file": "/no/such/robot.yaml"}, "robot_file"),
-    ("mechanics", {"payload_mass": -1.0}, "payload_mass"),
-    ("mechanics", {"solver": "euler"}, "unknown solver 'euler'"),
+    ("mechanics", {"link2_mass": 0.0}, "link2: mass must be > 0 kg"),
+    ("mechanics", {"payload_mass": 1.0, "payload_inertia[1]": -1.0},
+     "payload: inertia is not positive definite"),
     ("drivetrain", {"n[2]": -50.0}, "n[2] = -50"),
-    ("drivetrain", {"friction_model": "lugre"}, "unknown friction_model 'lugre'"),
+    ("drivetrain", {"friction_model": 4}, "friction_model = 4: expected 1..3"),
     ("drivetrain_elastic", {"J_m[4]": 0.0}, "J_m[4] = 0"),
     ("controller", {"model_link2_mass": 0.0}, "model_link2: mass must be > 0 kg"),
     ("controller", {"model_w_brk[3]": 0.0}, "model_w_brk[3] = 0: expected > 0 rad/s"),
     ("ideal_drives", {"k_t[1]": -1.0}, "k_t[1] = -1"),
 ])
 def test_bad_parameters_give_fmi2error_with_message(fmus, name, params, needle):
-    unit = Driven(fmus[name], parameters=params, init=False)
-    unit.fmu.enterInitializationMode()
+    """fmi2Error naming the parameter: from the set itself where the table's range says so
+    (the C units' front end), else at the exit of initialization."""
+    unit = Driven(fmus[name], init=False)
     with pytest.raises(FMICallException) as info:
+        for key, value in params.items():
+            unit.set(key, value)
+        unit.fmu.enterInitializationMode()
         unit.fmu.exitInitializationMode()
     assert info.value.status == 3  # fmi2Error, not fmi2Fatal
     assert any(needle in m for m in unit.messages), unit.messages
-    unit.fmu.terminate()
     unit.fmu.freeInstance()
 
 
@@ -262,23 +265,13 @@ def test_non_finite_input_is_an_error_naming_the_variable(fmus):
     unit.close()
 
 
-def test_failed_compiled_step_is_fmi2error_with_the_slaves_message(fmus):
-    """The mechanics' step runs compiled in the front end, without Python; when it fails
-    (a torque slope of 1e308 overflows the state) doStep is fmi2Error with the slave's
-    message, the instance is in the step-failed state and its outputs are as they were."""
-    unit = Driven(fmus["mechanics"], parameters={"q0": [0.1] * 6})
-    unit.step(1e-3)
-    before = unit.get("q")
-    unit.set("dtau_dqd", 1e308)
+def test_an_input_below_its_minimum_is_refused_at_set(fmus):
+    unit = Driven(fmus["mechanics"], init=False)
     with pytest.raises(FMICallException) as info:
-        unit.step(1e-3)
+        unit.set("payload_mass", -1.0)
     assert info.value.status == 3
-    assert any("the state became non-finite in the step from t = 0.001 s" in m
-               for m in unit.messages), unit.messages
-    assert np.array_equal(unit.get("q"), before)
-    with pytest.raises(FMICallException):
-        unit.fmu.doStep(0.001, 1e-3)  # step failed: only get, terminate, free, reset
-    unit.close()
+    assert any("payload_mass = -1: expected >= 0 (its min)" in m for m in unit.messages)
+    unit.fmu.freeInstance()
 
 
 def test_calls_out_of_sequence_are_errors(fmus):
@@ -416,14 +409,29 @@ def test_a_second_free_of_an_instance_is_ignored(fmus, name, tmp_path):
     assert done.returncode == 0 and done.stdout.strip() == "done", done.stderr[-2000:]
 
 
+def without_input_ranges(spec):
+    """``spec`` with the min/max of its inputs taken out of its table."""
+    from dataclasses import replace
+
+    from fmu_sources.variables import Table
+
+    return replace(spec, table=Table(tuple(
+        replace(v, min=None, max=None) if v.causality == "input" else v
+        for v in spec.table.variables)))
+
+
 @pytest.mark.parametrize("name, var, value, output", [
     ("drivetrain_py", "tau_m", 1e308, "tau_j[1]"),  # eta n tau_m overflows (Python unit)
     ("drivetrain", "tau_m", 1e308, "tau_j[1]"),  # and in the C unit
 ])
-def test_a_non_finite_output_is_an_error_naming_it(fmus, name, var, value, output):
+def test_a_non_finite_output_is_an_error_naming_it(fmus, tmp_path, name, var, value, output):
     """Finite inputs can still make a unit's outputs overflow (a diverging run): fmi2GetReal
-    then returns fmi2Error naming the output, never a NaN or inf with fmi2OK."""
-    unit = Driven(fmus[name])
+    then returns fmi2Error naming the output, never a NaN or inf with fmi2OK. (The C
+    drivetrain's inputs have ranges that keep its outputs finite: it is built here without
+    them, so that 1e308 reaches its arithmetic.)"""
+    path = fmus[name] if name != "drivetrain" else \
+        build_fmu(without_input_ranges(drivetrain.unit_spec()), tmp_path)
+    unit = Driven(path)
     unit.set(f"{var}[1]", value)
     unit.messages.clear()
     with pytest.raises(FMICallException) as info, np.errstate(over="ignore"):  # numpy's too

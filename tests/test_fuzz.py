@@ -1,4 +1,5 @@
-"""Fuzzing the commands with mutated shipped scenarios and odd ``--set`` values.
+"""Fuzzing the commands with mutated shipped scenarios and odd ``--set`` values, and
+``cosim build --unit`` with mutated unit files.
 
 Every case goes through ``cosim validate`` as it is, then ``cosim validate`` and ``cosim run``
 with a short stop time (``--set stop_time=...``, so that a case costs a fraction of a second).
@@ -11,8 +12,13 @@ The test asserts, for each:
 - the recording matches the exit code: 0 -> status ok, 1 -> status failed, 2 -> no recording
   and no partial file.
 
+The unit files (the tutorial's and three more, damaged, with odd declarations, bytes that
+are not UTF-8 or huge tables) go through ``cosim build --unit``: exit 0, 1 or 2, nothing
+escaping, within CASE_LIMIT_S; an FMU that fmpy's validation passes on 0, nothing at all
+written otherwise.
+
 The cases are reproducible (tests/fuzz_cases.py, seed COSIM_FUZZ_SEED, default 2026); the
-test prints how many ended in each class.
+tests print how many ended in each class.
 """
 
 from __future__ import annotations
@@ -20,6 +26,8 @@ from __future__ import annotations
 import collections
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 import time
@@ -27,10 +35,14 @@ from pathlib import Path
 
 import pytest
 
-from fuzz_cases import cases
+from fuzz_cases import cases, unit_cases
+from fuzz_ssp_cases import ssp_cases
 
 ROOT = Path(__file__).resolve().parents[1]
 N_CASES = int(os.environ.get("COSIM_FUZZ_CASES", "320"))
+N_UNIT_CASES = int(os.environ.get("COSIM_FUZZ_UNIT_CASES", "60"))
+N_SSP_CASES = int(os.environ.get("COSIM_FUZZ_SSP_CASES", "100"))
+SSP_SCENARIOS = ("paper_id", "twin_push", "twin_two_arms")  # 4, 4 and 8 units; events, arms
 SEED = int(os.environ.get("COSIM_FUZZ_SEED", "2026"))
 CASE_LIMIT_S = 30.0  # a short run takes well under a second; this is a hang
 RUN_STOP_S = "0.003"  # three controller samples: every unit steps and records
@@ -41,10 +53,13 @@ class Worker:
 
     def __init__(self, cwd: Path):
         self.cwd = cwd
+        self.temp = cwd / "worker_tmp"  # the worker's own temporary folder, checked per case
+        self.temp.mkdir(exist_ok=True)
         self.proc = None
 
     def start(self) -> None:
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]),
+                   TMPDIR=str(self.temp))
         self.proc = subprocess.Popen([sys.executable, str(ROOT / "tests" / "fuzz_worker.py")],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
                                      cwd=self.cwd, env=env, bufsize=1)
@@ -91,6 +106,8 @@ def _problems(as_given: dict, validated: dict, ran: dict) -> list[str]:
             bad.append(f"{what}: exit {answer['code']}")
         elif "Traceback" in answer.get("stderr", "") + answer.get("stdout", ""):
             bad.append(f"{what}: a traceback in its output: {answer['stderr'][-1500:]}")
+        elif answer.get("left"):
+            bad.append(f"{what}: left in the temporary folder: {answer['left'][:5]}")
     if bad:
         return bad
     if {as_given["code"], validated["code"]} - {0, 2}:
@@ -141,3 +158,146 @@ def test_mutated_scenarios_end_cleanly(tmp_path, capsys):
               + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
     assert not failures, "\n".join(f"{name} {sets}: {'; '.join(p)}"
                                    for name, sets, p in failures[:10])
+
+
+# the kinds of refusal a unit file's build ends with, for the summary (first that matches)
+REFUSALS = ("syntax error", "is not UTF-8", "NUL character", "causality", "variability",
+            "initial", "structured name", "expected a name", "declared twice", "only in case",
+            "expected right after", "next: an array", "start", "unit '", "type must be",
+            "vector of", "dependency", "depends", "description", "does not carry",
+            "exactly one subclass", "name = ", "default_step", "does not implement",
+            "expected a method", "expected a list of Var", "declares no variables",
+            "SystemExit", "Error: ")
+
+
+def _refusal(stderr: str) -> str:
+    found = next((r for r in REFUSALS if r in stderr), "other")
+    if found == "Error: ":  # an exception in the unit file: its type
+        return re.search(r"(\w+Error): ", stderr).group(1)
+    return found
+
+
+def _unit_problems(answer: dict, out: Path) -> list[str]:
+    if answer.get("escaped"):
+        return [answer["escaped"][-1500:]]
+    if answer["code"] not in (0, 1, 2):
+        return [f"exit {answer['code']}"]
+    if "Traceback" in answer["stderr"] + answer["stdout"]:
+        return [f"a traceback in its output: {answer['stderr'][-1500:]}"]
+    written = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    if answer["code"] != 0:
+        if written:
+            return [f"exit {answer['code']} but it wrote {written}"]
+        if len(answer["stderr"].strip().splitlines()) != 1:
+            return [f"exit {answer['code']} without one line: {answer['stderr'][-600:]}"]
+        return []
+    if len(written) != 1 or not written[0].endswith(".fmu"):
+        return [f"exit 0 but it wrote {written}"]
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    fmu = out / written[0]
+    try:
+        if len(read_model_description(str(fmu)).modelVariables) > 200:
+            return []  # read by fmpy; its validation takes over a millisecond per variable
+    except Exception as exc:  # noqa: BLE001 - whatever fmpy refuses it with
+        return [f"fmpy cannot read it: {' '.join(str(exc).split())[:300]}"]
+    problems = validate_fmu(str(fmu))
+    return [f"fmpy's validation: {problems[:3]}"] if problems else []
+
+
+def test_mutated_unit_files_end_cleanly(tmp_path, capsys):
+    """At least 50 unit files within a minute on this machine."""
+    worker = Worker(tmp_path)
+    outcomes = collections.Counter()
+    failures = []
+    start = time.perf_counter()
+    try:
+        for case in unit_cases(SEED, N_UNIT_CASES):
+            folder = tmp_path / case["name"]
+            folder.mkdir()
+            path = folder / "unit.py"
+            path.write_bytes(case["text"].encode("utf-8", "surrogateescape"))
+            out = folder / "out"
+            answer = worker.ask(["build", "--unit", str(path), "--out", str(out)], None)
+            problems = _unit_problems(answer, out)
+            if problems:
+                failures.append((case["name"], problems))
+            code = answer.get("code")
+            huge = re.search(r'vector\("\w+", (\d{4,})', case["text"])
+            outcomes[f"exit {code}" + (f" ({_refusal(answer['stderr'])})" if code == 2
+                                       else " (a huge table)" if huge else "")] += 1
+            shutil.rmtree(folder)
+    finally:
+        worker.close()
+    wall = time.perf_counter() - start
+    with capsys.disabled():
+        print(f"\nunit fuzz: {N_UNIT_CASES} cases (seed {SEED}) in {wall:.1f} s: "
+              + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
+    assert not failures, "\n".join(f"{name}: {'; '.join(p)}" for name, p in failures[:10])
+
+
+def _archives(folder: Path) -> dict[str, bytes]:
+    from cosim.app.locations import fmu_search
+    from master.scenario import load_scenario
+    from master.ssp import export_ssp
+    from master.system import require_system
+
+    from cosim.app.locations import SCENARIO_DIR
+
+    out = {}
+    for name in SSP_SCENARIOS:
+        system = require_system(load_scenario(SCENARIO_DIR / f"{name}.yaml"), fmu_search())
+        out[name] = export_ssp(system, folder / f"{name}.ssp").read_bytes()
+    return out
+
+
+def _archive_refusal(stderr: str, path: Path) -> str:
+    """What a refusal's first line names: the kind of entry and the element (no names)."""
+    line = stderr.splitlines()[0] if stderr else ""
+    rest = line[len(str(path)):].lstrip(":")
+    m = re.match(r"([^:]*?)(?::\d+)?: (.*?): ", rest)
+    if not m:
+        return rest[:40]
+    entry = re.sub(r".*\.(ssv|fmu)$", r"*.\1", m.group(1)) or "the archive"
+    element = " ".join(re.sub(r"'[^']*'", "", m.group(2)).split())  # without the names
+    return f"{entry} {element}"
+
+
+def test_damaged_archives_end_cleanly(tmp_path, capsys):
+    """Damaged SSP archives (tests/fuzz_ssp_cases.py) through the same three commands and
+    the same checks as the scenarios, and nothing left in the temporary folder."""
+    from cosim.app.locations import build_stale_fmus
+
+    build_stale_fmus()
+    archives = _archives(tmp_path)
+    worker = Worker(tmp_path)
+    outcomes = collections.Counter()
+    first_lines = collections.Counter()
+    failures = []
+    start = time.perf_counter()
+    try:
+        for case in ssp_cases(SEED, N_SSP_CASES, archives):
+            path = tmp_path / f"{case['name']}.ssp"
+            path.write_bytes(case["data"])
+            out = tmp_path / f"{case['name']}.mcap"
+            short = ["--set", f"stop_time={RUN_STOP_S}"]
+            as_given = worker.ask(["validate", str(path)], None)
+            validated = worker.ask(["validate", str(path), *short], None)
+            ran = worker.ask(["run", str(path), *short, "-o", str(out)], str(out))
+            problems = _problems(as_given, validated, ran)
+            if problems:
+                failures.append((case["name"], [], problems))
+            outcomes[f"validate {validated.get('code')}, run {ran.get('code')}"] += 1
+            if validated.get("code") == 2:
+                first_lines[_archive_refusal(validated["stderr"], path)] += 1
+            out.unlink(missing_ok=True)
+            path.unlink()
+    finally:
+        worker.close()
+    wall = time.perf_counter() - start
+    with capsys.disabled():
+        print(f"\nfuzz: {N_SSP_CASES} damaged archives (seed {SEED}) in {wall:.1f} s: "
+              + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
+        print("  refused at: " + "; ".join(f"{k} ({v})" for k, v in first_lines.most_common(12)))
+    assert not failures, "\n".join(f"{name}: {'; '.join(p)}" for name, _, p in failures[:10])

@@ -17,6 +17,7 @@ from fmu_sources.build import build_all
 from master.run import run_scenario
 from master.scenario import load_scenario
 from master.ssp import NS_SSD, NS_SSV, export_ssp
+from master.ssp_names import NS_OMS, NS_OSP
 from master.system import require_system
 
 SCHEMA_DIR = Path(__file__).resolve().parent / "ssp1_schema"
@@ -73,6 +74,7 @@ def test_exported_ssp_validates_and_runs_back_to_the_same_messages(scenario, fmu
         assert all(s.startswith("resources/") for s in sources)
         bindings = ssd.xpath("//ssd:ParameterBinding/@source", namespaces={"ssd": NS_SSD})
         assert bindings and all(b in names for b in bindings)
+        _assert_other_tools_read_it(ssd, load_scenario(scenario).model)
     stop = _stop_time(scenario)
     from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
     run_scenario(scenario, from_yaml, stop_time=stop, fmu_search=[fmu_dir], progress=False)
@@ -80,6 +82,34 @@ def test_exported_ssp_validates_and_runs_back_to_the_same_messages(scenario, fmu
     expected = _messages(from_yaml)
     assert len(expected) > 10
     assert _messages(from_ssp) == expected
+
+
+def _assert_other_tools_read_it(ssd, model) -> None:
+    """What OMSimulator 3.0 and libcosim need beyond the schema (docs/ssp.md, "Other tools"):
+    every ParameterBinding of the standard type; no annotations in a Component; the System's
+    first annotation OMSimulator's fixed-step master at the base step, the DefaultExperiment's
+    libcosim's fixed-step algorithm at the base step; no String connector."""
+    from master.scenario import base_step_ns
+    from master.ssp import NS_SSC
+
+    ns = {"ssd": NS_SSD, "ssc": NS_SSC, "oms": NS_OMS, "osp": NS_OSP}
+    assert set(ssd.xpath("//ssd:ParameterBinding/@type", namespaces=ns)) == {
+        "application/x-ssp-parameter-set"}
+    assert len(ssd.xpath("//ssd:ParameterBinding", namespaces=ns)) == len(
+        ssd.xpath("//ssd:ParameterBinding[@type]", namespaces=ns))
+    assert ssd.xpath("//ssd:Component/ssd:Annotations", namespaces=ns) == []
+    assert ssd.xpath("//ssd:Connector[ssc:String]", namespaces=ns) == []
+    base_step = base_step_ns(model) / 1e9
+    first = ssd.xpath("ssd:System/ssd:Annotations/ssc:Annotation[1]", namespaces=ns)[0]
+    assert first.get("type") == "org.openmodelica"
+    master = first.xpath("oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster",
+                         namespaces=ns)[0]
+    assert master.get("description") == "oms-ma"
+    assert float(master.get("stepSize")) == base_step
+    assert [float(s) for s in ssd.xpath(
+        "ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation[@type="
+        "'com.opensimulationplatform']/osp:Algorithm/osp:FixedStepAlgorithm/@baseStepSize",
+        namespaces=ns)] == [base_step]
 
 
 def test_parameter_values_are_the_scenario_values(fmu_dir, tmp_path):
@@ -93,8 +123,9 @@ def test_parameter_values_are_the_scenario_values(fmu_dir, tmp_path):
     t_c = [float(gear.xpath(f"//ssv:Parameter[@name='T_C[{i}]']/ssv:Real/@value",
                             namespaces=ns)[0]) for i in range(1, 7)]
     assert t_c == [10.0, 10.0, 6.0, 1.2, 1.2, 0.3]
-    assert gear.xpath("//ssv:Parameter[@name='friction_model']/ssv:String/@value",
-                      namespaces=ns) == ["stribeck"]
+    # an Enumeration, by its item's value (as OMSimulator and libcosim set one: ssv:Integer)
+    assert gear.xpath("//ssv:Parameter[@name='friction_model']/ssv:Integer/@value",
+                      namespaces=ns) == ["3"]  # stribeck, the third item
     assert [float(v) for v in mech.xpath("//ssv:Parameter[starts-with(@name, 'f_ext')]"
                                          "/ssv:Real/@value", namespaces=ns)] == [0.0] * 6
 
@@ -173,15 +204,34 @@ ENUM_MODEL = """<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="gear" valueReference="0" causality="output" variability="discrete" initial="exact">
       <Enumeration declaredType="Gear" start="1"/>
     </ScalarVariable>
+    <ScalarVariable name="gear_in" valueReference="1" causality="input" variability="discrete">
+      <Enumeration declaredType="Gear" start="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="spare" valueReference="2" causality="output" variability="discrete" initial="exact">
+      <Enumeration declaredType="Gear" start="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="mode" valueReference="3" causality="parameter" variability="fixed">
+      <Enumeration declaredType="Gear" start="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="label" valueReference="4" causality="parameter" variability="fixed">
+      <String start="x"/>
+    </ScalarVariable>
+    <ScalarVariable name="k" valueReference="5" causality="parameter" variability="fixed">
+      <Real start="1"/>
+    </ScalarVariable>
   </ModelVariables>
-  <ModelStructure><Outputs><Unknown index="1" dependencies=""/></Outputs></ModelStructure>
+  <ModelStructure><Outputs><Unknown index="1" dependencies=""/><Unknown index="3" dependencies=""/></Outputs></ModelStructure>
 </fmiModelDescription>
 """
 
 
-def test_an_enumeration_connector_names_its_type_with_the_items(tmp_path, schemas):
-    """An FMU's Enumeration variable (modelDescription only, written here) becomes a connector
-    of type ssc:Enumeration naming an ssd:Enumerations entry with the FMU's items."""
+def test_enumeration_and_string_connectors_only_where_connected(tmp_path, schemas):
+    """An FMU's Enumeration variables (modelDescription only, written here): the connected
+    output and input are ssc:Enumeration connectors naming an ssd:Enumerations entry with
+    the FMU's items; the unconnected output and the valued Enumeration and String parameters
+    have no connector (libcosim aborts on an Enumeration connector, OMSimulator refuses a
+    String one), their values stay in the parameter set, the Enumeration's as ssv:Integer
+    with the item's value, beside the Real parameter's connector."""
     from types import SimpleNamespace
 
     from master.fmu import FmuDescription
@@ -194,18 +244,25 @@ def test_an_enumeration_connector_names_its_type_with_the_items(tmp_path, schema
     model = ScenarioModel.model_validate(
         {"name": "enum", "stop_time": 1.0, "units": {"sel": {"fmu": "selector.fmu",
                                                              "step": 0.1}}})
-    system = SimpleNamespace(scenario=SimpleNamespace(model=model), links=[],
+    link = SimpleNamespace(src_unit="sel", src_var="gear", dst_unit="sel", dst_var="gear_in")
+    system = SimpleNamespace(scenario=SimpleNamespace(model=model), links=[link], base_ns=10**8,
                              descriptions={"sel": FmuDescription(fmu, runnable=False)},
-                             parameters={"sel": {}}, input_values={"sel": {}})
-    ssd, _ = system_structure(system, {"sel": "selector.fmu"})
+                             parameters={"sel": {"mode": 2, "label": "y", "k": 3.0}},
+                             input_values={"sel": {}})
+    ssd, sets = system_structure(system, {"sel": "selector.fmu"})
     root = etree.fromstring(ssd)
     assert schemas[".ssd"].validate(root), schemas[".ssd"].error_log
-    ns = {"ssd": NS_SSD, "ssc": NS_SSC}
+    ns = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV}
+    assert root.xpath("//ssd:Connector/@name", namespaces=ns) == ["gear", "gear_in", "k"]
     assert root.xpath("//ssd:Connector[@name='gear']/ssc:Enumeration/@name", namespaces=ns) \
         == ["Gear"]
     items = root.xpath("//ssd:Enumerations/ssc:Enumeration[@name='Gear']/ssc:Item",
                        namespaces=ns)
     assert [(i.get("name"), i.get("value")) for i in items] == [("park", "1"), ("drive", "2")]
+    ssv = etree.fromstring(sets["resources/sel.ssv"])
+    assert schemas[".ssv"].validate(ssv), schemas[".ssv"].error_log
+    assert ssv.xpath("//ssv:Parameter[@name='mode']/ssv:Integer/@value", namespaces=ns) == ["2"]
+    assert ssv.xpath("//ssv:Parameter[@name='label']/ssv:String/@value", namespaces=ns) == ["y"]
 
 
 def test_base_step_and_decimation_survive_the_round_trip(fmu_dir, tmp_path):

@@ -5,16 +5,15 @@ units (``fmu_sources``) and the master (``master``); nothing below imports it.""
 
 from master.parameter_sources import PARAMETER_SOURCES
 
-ROBOT_FILE = "robot_file"  # fmu_sources.robot_parameters.ROBOT_FILE
 
-
-def _robot_file_values(variables, path):
-    """fmu_sources.robot_parameters.robot_file_values, imported at its first use: importing this
-    package stays cheap (cosim's entry point holds Ctrl-C only once it loads the commands)."""
+def _robot_file(variables, path):
+    """A scenario's robot_file as the robot parameters of the unit (loaded when used: the
+    package's import stays cheap, the cosim command holds Ctrl-C only after it)."""
     from fmu_sources.robot_parameters import robot_file_values
 
     return robot_file_values(variables, path)
 
 
-# a scenario names a robot file for the mechanics' or the controller's robot parameters
-PARAMETER_SOURCES[ROBOT_FILE] = _robot_file_values
+# fmu_sources.robot_parameters.ROBOT_FILE: a robot file for the mechanics' or the controller's
+# robot parameters
+PARAMETER_SOURCES["robot_file"] = _robot_file

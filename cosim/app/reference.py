@@ -55,7 +55,8 @@ ideal_drives           k_t, tau_peak (the rest of DriveParams, e.g. the PWM grid
                        reference steps on: drives.fmu's start values)
 drivetrain(_elastic)   friction_model, T_brk, w_brk, T_C, f_v; n; eta (1 only);
                        elastic: J_m, k, d
-mechanics              robot_file, payload_mass, payload_com -> the arm; armature; q0, qd0
+mechanics              the robot parameters (a robot_file for them) -> the arm; armature;
+                       q0, qd0
 =====================  ===================================================================
 """
 
@@ -75,12 +76,13 @@ from cosim.control import (FRICTION_FEEDFORWARD, MODES, ControllerModel, Differe
 from cosim.friction import MODELS
 from cosim.pmsm import (DriveParams, DriveState, clarke, current_controller, current_reference,
                         dq_to_abc, encoder_angle, initial_state, park)
-from cosim.robot import Friction, Inertial, Robot, load_robot, merge_inertials, pinocchio_model
+from cosim.robot import Friction, Robot, load_robot, pinocchio_model
 from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
 from fmu_sources.controller import IK_BRANCHES, TRAJECTORIES, VELOCITY_SOURCES, ik_branch
-from fmu_sources.robot_parameters import robot_from_values
+from fmu_sources.mechanics.reference import robot_problem
+from fmu_sources.robot_parameters import ROBOT_FILE, robot_file_values, robot_from_values
 from master.scenario import Scenario, ScenarioError, load_scenario
-from master.system import PARAMETER_SOURCES, expand_values, scalar_names, value_type_problem
+from master.system import expand_values, scalar_names, value_type_problem
 
 N = 6
 REFERENCE_FIDELITIES = ("ideal", "averaged")
@@ -168,48 +170,48 @@ def _tables() -> dict:
 class _UnitParameters:
     """One unit's parameters as its FMU starts with them: the start values of the unit's
     variable table, with the scenario's ``parameters:`` set on top as the master sets them
-    (a scalar sets every element of an array, ``name: [list]`` each, ``name[i]: value`` one;
-    an Enumeration by item name or value; a key of master.system.PARAMETER_SOURCES, such as
-    robot_file, for the variables it stands for, below the unit's explicit parameters).
-    The configs read them by name (:meth:`scalar`, :meth:`array`; an Enumeration as its item
-    name); :meth:`check_all_read` then names the parameters none of them read."""
+    (a scalar sets every element of an array, ``name: [list]`` each, ``name[i]: value`` one).
+    The configs read them by name (:meth:`scalar`, :meth:`array`); :meth:`check_all_read`
+    then names the parameters none of them read."""
 
     def __init__(self, unit: str, stem: str, values: dict, scenario: Scenario | None = None):
         self.unit, self.fmu, self.scenario = unit, f"{stem}.fmu", scenario
         variables = _tables()[stem].variables
-        self.variables = {v.name: v for v in variables}
-        self.values = {v.name: v.start for v in variables if v.causality == "parameter"}
+        self.values = {v.name: v.item(v.start) if v.type == "Enumeration" else v.start
+                       for v in variables if v.causality == "parameter"}
         self.types = {v.name: v.type for v in variables}
+        self.items = {v.name: v.items for v in variables if v.type == "Enumeration"}
         self.keys: dict[str, str] = {}  # scalar name -> the scenario key that set it
         self.read: set[str] = set()
         names = [v.name for v in variables]
-        given = dict(values)
-        for key in [k for k in given if k in PARAMETER_SOURCES and k not in self.variables]:
-            sourced = PARAMETER_SOURCES[key](self.variables, given.pop(key))
-            if isinstance(sourced, str):
-                raise self._error(key, sourced)
-            for scalar, v in sourced.items():
-                self._set(key, scalar, v)
-        for key, value in given.items():
+        values = dict(values)
+        if ROBOT_FILE in values and ROBOT_FILE not in names:  # the robot parameters' values
+            robot = robot_file_values(set(names), values.pop(ROBOT_FILE))
+            if isinstance(robot, str):
+                raise self._error(ROBOT_FILE, robot)
+            self.values.update(robot)
+        for key, value in values.items():
             expanded = expand_values(names, key, value, self.fmu)
             if isinstance(expanded, str):
                 raise self._error(key, expanded)
             for scalar, v in expanded:
-                self._set(key, scalar, v)
+                if scalar in self.items:  # an Enumeration: kept as its item's name
+                    v = self._item(key, scalar, v)
+                elif (message := value_type_problem(self.types[scalar], v)) is not None:
+                    raise self._error(key, message)
+                self.values[scalar] = v
+                self.keys[scalar] = key
 
-    def _set(self, key: str, scalar: str, value) -> None:
-        var = self.variables[scalar]
-        if var.type == "Enumeration" and isinstance(value, str):
-            if value not in var.items:
-                raise self._error(key, f"expected an Enumeration item ({', '.join(var.items)}) "
-                                       f"or its value, got {value!r}")
-            value = var.items.index(value) + 1
-        if (message := value_type_problem(var.type, value)) is not None:
-            raise self._error(key, message)
-        if var.type == "Enumeration" and not 1 <= value <= len(var.items):
-            raise self._error(key, f"{value} is not one of its items' values 1..{len(var.items)}")
-        self.values[scalar] = value
-        self.keys[scalar] = key
+    def _item(self, key: str, name: str, value) -> str:
+        """The item name of a scenario's value (a name or a 1-based value) for Enumeration
+        ``name``, as the master maps it."""
+        items = self.items[name]
+        if isinstance(value, str) and value in items:
+            return value
+        if not isinstance(value, bool) and isinstance(value, int) and 1 <= value <= len(items):
+            return items[value - 1]
+        raise self._error(key, f"expected one of {', '.join(items)} (or 1..{len(items)}), got "
+                               f"{value!r}")
 
     def _error(self, key: str, message: str) -> ValueError:
         if self.scenario is None:
@@ -233,13 +235,12 @@ class _UnitParameters:
         return names
 
     def scalar(self, name: str):
-        """The value (float for a Real, else int, bool or str as the table types it)."""
+        """The value (float for a Real, the item's name for an Enumeration, else int, bool or
+        str as the table types it)."""
         names = self._names(name)
         if names != [name]:
             raise ValueError(f"{self.fmu}: {name} is an array; the reference reads a scalar")
         value = self.values[name]
-        if self.types[name] == "Enumeration":
-            return self.variables[name].item(value)
         return float(value) if self.types[name] == "Real" else value
 
     def array(self, name: str) -> np.ndarray:
@@ -247,10 +248,6 @@ class _UnitParameters:
         if names == [name]:
             raise ValueError(f"{self.fmu}: {name} is a scalar; the reference reads an array")
         return np.array([self.values[n] for n in names], dtype=float)
-
-    def values_of(self, name: str) -> np.ndarray:
-        """An array's values, or a scalar's as shape (1,) (robot_from_values' ``value``)."""
-        return np.array([self.values[n] for n in self._names(name)], dtype=float)
 
     def choice(self, name: str, allowed) -> str:
         value = self.scalar(name)
@@ -272,13 +269,19 @@ class _UnitParameters:
         raise ValueError(f"{self.unit}: {message} (its start values)")
 
 
-def _robot_of(p: _UnitParameters) -> Robot:
-    return load_robot(p.scalar("robot_file") or None)
+def _robot(p: _UnitParameters, prefix: str = "", limits: bool = False) -> Robot:
+    """The arm of a unit's robot parameters, as the unit builds it (the packaged robot's other
+    data); ValueError naming a body that cannot be."""
+    robot = robot_from_values(lambda name: p.array(name) if f"{name}[1]" in p.values
+                              else np.array([p.scalar(name)]), load_robot(), prefix, limits)
+    if problem := robot_problem(robot):
+        raise ValueError(f"{p.unit} ({p.fmu}): {prefix}{problem}")
+    return robot
 
 
 def _controller_config(p: _UnitParameters) -> ControllerConfig:
     # the controller's model robot: its model_ robot parameters (the joint limits for the IK)
-    robot = robot_from_values(p.values_of, load_robot(), prefix="model_", limits=True)
+    robot = _robot(p, prefix="model_", limits=True)
     branch = p.choice("ik_branch", IK_BRANCHES)
     Ts = p.scalar("sample_time")
     if not Ts > 0:
@@ -353,15 +356,7 @@ def _drivetrain_config(p: _UnitParameters, elastic: bool) -> DrivetrainConfig:
 
 
 def _mechanics_config(p: _UnitParameters) -> MechanicsConfig:
-    robot = _robot_of(p)
-    mass = p.scalar("payload_mass")
-    com = p.array("payload_com")
-    if mass < 0:
-        raise p.error("payload_mass", f"expected >= 0 kg, got {mass}")
-    if mass > 0:  # as the mechanics unit: a point mass merged with the file's payload
-        point = Inertial(mass, com, np.zeros((3, 3)))
-        merged = merge_inertials(robot.payload, point) if robot.payload.mass > 0 else point
-        robot = robot.with_payload(merged.mass, merged.com, merged.inertia)
+    robot = _robot(p)  # the arm of the robot parameters, as the mechanics unit builds it
     config = MechanicsConfig(robot, p.scalar("armature"), p.array("q0"), p.array("qd0"))
     p.check_all_read(_NUMERICS["mechanics"])
     return config

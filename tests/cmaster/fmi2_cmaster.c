@@ -7,6 +7,8 @@
  *     --libpython PATH   load libpython with global symbols first (for Python-based FMUs)
  *     --real VR=VALUE    set a Real before initialization (repeatable)
  *     --string VR=VALUE  set a String before initialization (repeatable)
+ *     --integer VR=VALUE set an Integer or an Enumeration before initialization (repeatable)
+ *     --logging 1        instantiate with loggingOn (the FMU's messages at logging level)
  *
  * Prints one line per step: t, then the outputs, "%.17g" separated by spaces. Exit code 0 ok,
  * 1 an FMI call failed (its status and the FMU's messages on stderr), 2 bad usage.
@@ -46,7 +48,7 @@ int main(int argc, char **argv)
 {
     if (argc < 7) {
         fprintf(stderr, "usage: %s DIR ID GUID STEPS H OUT_VRS [--libpython P] [--real VR=V] "
-                        "[--string VR=V]\n", argv[0]);
+                        "[--string VR=V] [--logging 1]\n", argv[0]);
         return 2;
     }
     const char *dir = argv[1], *id = argv[2], *guid = argv[3];
@@ -57,7 +59,9 @@ int main(int argc, char **argv)
     for (char *tok = strtok(argv[6], ","); tok && n_out < 256; tok = strtok(NULL, ","))
         out_vr[n_out++] = (unsigned int)atoi(tok);
 
+    fmi2Boolean logging = fmi2False;
     for (int i = 7; i + 1 < argc; i += 2) {
+        if (strcmp(argv[i], "--logging") == 0) logging = atoi(argv[i + 1]) ? fmi2True : fmi2False;
         if (strcmp(argv[i], "--libpython") == 0 &&
             !dlopen(argv[i + 1], RTLD_NOW | RTLD_GLOBAL)) {
             fprintf(stderr, "cannot load %s: %s\n", argv[i + 1], dlerror());
@@ -70,13 +74,13 @@ int main(int argc, char **argv)
     if (!lib) { fprintf(stderr, "cannot load %s: %s\n", path, dlerror()); return 2; }
     LOAD(fmi2Instantiate) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
     LOAD(fmi2ExitInitializationMode) LOAD(fmi2DoStep) LOAD(fmi2GetReal) LOAD(fmi2SetReal)
-    LOAD(fmi2SetString) LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
+    LOAD(fmi2SetInteger) LOAD(fmi2SetString) LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
 
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     char uri[4200];
     snprintf(uri, sizeof uri, "file://%s/resources", dir);
     fmi2Component c = fmi2Instantiate("cmaster", fmi2CoSimulation, guid, uri, &callbacks,
-                                      fmi2False, fmi2False);
+                                      fmi2False, logging);
     if (!c) { fprintf(stderr, "fmi2Instantiate failed\n"); return 1; }
     CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
     for (int i = 7; i + 1 < argc; i += 2) {
@@ -86,6 +90,9 @@ int main(int argc, char **argv)
         if (strcmp(argv[i], "--real") == 0) {
             double value = atof(eq + 1);
             CHECK(fmi2SetReal(c, &vr, 1, &value));
+        } else if (strcmp(argv[i], "--integer") == 0) {
+            fmi2Integer value = atoi(eq + 1);
+            CHECK(fmi2SetInteger(c, &vr, 1, &value));
         } else if (strcmp(argv[i], "--string") == 0) {
             fmi2String value = eq + 1;
             CHECK(fmi2SetString(c, &vr, 1, &value));
