@@ -73,7 +73,7 @@ def add_commands(commands, app: Application) -> None:
                           "(implies --realtime unless --speed says otherwise)")
     run.add_argument("--host", default="127.0.0.1", help="--live: address to serve on "
                                                          "(default 127.0.0.1)")
-    run.add_argument("--port", type=int, default=8765,
+    run.add_argument("--port", type=port_number, default=8765,
                      help="--live: port (default 8765; 0: any free port)")
     run.add_argument("--events-from", metavar="RUN.mcap",
                      help="apply the changes recorded in a run's /events again")
@@ -121,6 +121,21 @@ def add_commands(commands, app: Application) -> None:
     recover.add_argument("-o", "--output", help="recording to write (default: the name "
                                                 "without .part)")
     recover.set_defaults(handler=_recover)
+
+
+def port_number(text: str) -> int:
+    """A TCP port of the command line, 0 (any free one) .. 65535 (argparse's type)."""
+    import argparse
+
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number 0..65535, got {text!r}") \
+            from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a port number 0..65535 (0: any free "
+                                         f"port), got {port}")
+    return port
 
 
 def _scenario_path(args, app: Application) -> Path | None:

@@ -4,8 +4,11 @@ A run that ends in any other way (finished, failed, interrupted) renames its own
 A run killed outright (SIGKILL, a power cut) leaves the partial file: a header, the start
 metadata and attachment, and the chunks written so far, the last one possibly cut off. This
 module reads its records in order until the first that is incomplete or corrupt, and writes
-them into a new MCAP file with mcap's own Writer, adding the ``run`` metadata a finished run has:
-status ``failed`` and the reason.
+them into a new MCAP file with mcap's own Writer, with the partial file's header profile (a
+recording's ``ros2``, so that the result exports as a ROS 2 bag like any other), adding the
+``run`` metadata a finished run has: status ``failed`` and the reason. A finished file (one
+with a footer: a run that ended, however it ended, wrote it whole) is refused: it needs no
+recovery, and rewriting it would mark a run that finished as killed.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
@@ -62,12 +65,18 @@ def recover(partial: str | Path, output: str | Path | None = None) -> Recovered:
         raise RecoverError(f"{partial}: no such file")
     if _still_written(partial):
         raise RecoverError(f"{partial}: a run is still writing it")
+    records, stopped_at = _records(partial)
+    if any(isinstance(r, Footer) for r in records):
+        status = next((r.metadata.get("status") for r in records
+                       if isinstance(r, Metadata) and r.name == "run"), None)
+        raise RecoverError(f"{partial}: a finished recording"
+                           + (f" (status {status})" if status else "")
+                           + ", not the partial file of a killed run: nothing to recover")
+    if not any(isinstance(r, (Schema, Channel)) for r in records):
+        raise RecoverError(f"{partial}: no MCAP records to recover ({stopped_at})")
     output = Path(output) if output else partial.with_name(partial.name.removesuffix(".part"))
     if output == partial:
         raise RecoverError(f"{partial}: name the recovered file with -o (it has no .part)")
-    records, stopped_at = _records(partial)
-    if not any(isinstance(r, (Schema, Channel)) for r in records):
-        raise RecoverError(f"{partial}: no MCAP records to recover ({stopped_at})")
     written = output.with_name(output.name + ".recovering")
     with written.open("wb") as stream:
         messages, last_ns = _write(records, stream, partial, stopped_at)
@@ -79,7 +88,8 @@ def _write(records: list, stream, partial: Path, stopped_at: str) -> tuple[int, 
     """The records into a new MCAP file on ``stream``, ids renumbered as mcap's Writer gives
     them; (number of messages, last log time in ns)."""
     writer = Writer(stream)
-    writer.start(profile="", library="robot-cosim recover")
+    profile = next((r.profile for r in records if isinstance(r, Header)), "")
+    writer.start(profile=profile, library="robot-cosim recover")
     schemas: dict[int, int] = {}
     channels: dict[int, int] = {}
     messages = last_ns = 0

@@ -5,7 +5,9 @@ ROS 2 CDR with a ``ros2msg`` schema, sequence numbers counting per channel); ``r
 the .mcap file alone, while readers of bag folders (rosbags' ``AnyReader``) want the folder
 layout of rosbag2, with the topic list, message counts and time range in ``metadata.yaml``
 (rosbag2 metadata version 5). The MCAP file is hard-linked into the folder (copied across file
-systems), not rewritten.
+systems), not rewritten. The folder must be new, empty, or this recording's own bag from an
+earlier export (only its ``metadata.yaml`` naming this file, and the file): anything else in
+it - another bag's ``metadata.yaml`` among them - is left alone and the export refused.
 """
 
 from __future__ import annotations
@@ -69,12 +71,48 @@ def bag_metadata(mcap: Path) -> dict:
                    "message_count": stats.message_count}]}}
 
 
+def _own_bag(folder: Path, mcap: Path) -> bool:
+    """True when ``folder`` holds only an earlier export of ``mcap``: its metadata.yaml (a
+    rosbag2 one naming only that file) and that file."""
+    from ruamel.yaml import YAML, YAMLError
+
+    entries = {p.name for p in folder.iterdir()}
+    if not entries <= {"metadata.yaml", mcap.name}:
+        return False
+    if "metadata.yaml" not in entries:  # the recording itself only, e.g. -o its own folder
+        return (folder / mcap.name).resolve() == mcap.resolve()
+    try:
+        info = YAML(typ="safe").load((folder / "metadata.yaml").read_text())
+        return info["rosbag2_bagfile_information"]["relative_file_paths"] == [mcap.name]
+    except (OSError, UnicodeDecodeError, YAMLError, KeyError, TypeError):
+        return False
+
+
+def target_problem(mcap: Path, folder: Path) -> str | None:
+    """Why ``folder`` cannot receive the bag of ``mcap`` (None: it can)."""
+    if folder.exists() and not folder.is_dir():
+        return f"{folder}: is a file; expected a folder for the bag"
+    if folder.is_dir() and any(folder.iterdir()) and not _own_bag(folder, mcap):
+        names = sorted(p.name for p in folder.iterdir())
+        shown = ", ".join(names[:5]) + (", ..." if len(names) > 5 else "")
+        return (f"{folder}: not empty ({shown}) and not an earlier export of {mcap.name}; "
+                "nothing was changed: name a new or empty folder with -o")
+    return None
+
+
 def write_bag(mcap: str | Path, folder: str | Path) -> Path:
-    """``folder`` as a ROS 2 bag of the recording ``mcap``; returns ``folder/metadata.yaml``."""
+    """``folder`` as a ROS 2 bag of the recording ``mcap``; returns ``folder/metadata.yaml``.
+    BagError for a recording that is not a ROS 2 one and for a folder that holds anything
+    but an earlier export of this recording (see the module docstring)."""
     from ruamel.yaml import YAML
+
+    from support.atomic import atomic_path
 
     mcap, folder = Path(mcap), Path(folder)
     metadata = bag_metadata(mcap)
+    problem = target_problem(mcap, folder)
+    if problem is not None:
+        raise BagError(problem)
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / mcap.name
     if target.resolve() != mcap.resolve():
@@ -86,6 +124,6 @@ def write_bag(mcap: str | Path, folder: str | Path) -> Path:
     path = folder / "metadata.yaml"
     yaml = YAML()
     yaml.default_flow_style = False
-    with open(path, "w") as stream:
+    with atomic_path(path) as partial, open(partial, "w") as stream:
         yaml.dump(metadata, stream)
     return path
