@@ -16,6 +16,12 @@ say which column is what and in which unit), or a ROS 2 bag stored as MCAP:
 optionally a second topic of motor currents or efforts (``sensor_msgs/msg/JointState`` whose
 effort field holds them, or ``std_msgs/msg/Float64MultiArray``), sampled onto the joint
 states' times (linear interpolation inside their span).
+
+Every input is checked before anything is written: a table's header (no column twice), at
+least MIN_SAMPLES samples, finite values, times that increase by at least a nanosecond (the
+recording's times are whole nanoseconds) and span at most MAX_SPAN_S (what 64-bit nanoseconds
+hold); a bag's JointState arrays as long as its names. The recording is written under a
+temporary name and renamed when whole (support.atomic): a failure leaves nothing.
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ import numpy as np
 
 N = 6
 EXIT_OK, EXIT_USAGE = 0, 2
+MIN_SAMPLES = 2  # a recording's step is the spacing of its samples: one sample has none
+MAX_SPAN_S = (2**63 - 1) / 1e9  # log times are int64 nanoseconds: about 292 years
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 UNITS = {  # quantity -> unit -> factor to SI
     "position": {"rad": 1.0, "deg": np.pi / 180.0},
@@ -71,6 +79,9 @@ def load_mapping(path: Path) -> Mapping:
         _, data = load_yaml(path)
     except YamlSourceError as exc:
         raise ImportError_(str(exc)) from None
+    if not isinstance(data, dict):
+        raise ImportError_(f"{path}: expected a mapping of time, {', '.join(UNITS)}; got "
+                           f"{type(data).__name__}")
     mapping = Mapping()
     for key, value in data.items():
         if key == "time":
@@ -115,17 +126,39 @@ def read_table(source: Path, mapping: Mapping) -> Signals:
         raise ImportError_(f"{source}: missing column(s) {', '.join(missing)}; the file has "
                            f"{', '.join(table)}")
     t = _finite(source, mapping.time, table[mapping.time]) * TIME_UNITS[mapping.time_unit]
-    bad = np.flatnonzero(np.diff(t) <= 0)
-    if bad.size:
-        k = bad[0] + 1
-        raise ImportError_(f"{source}: row {k + 1}: time {t[k]:.9g} s does not increase "
-                           f"(previous row {t[k - 1]:.9g} s)")
+    check_times(source, t, "row")
     signals = Signals(t - t[0], source=str(source))
     for quantity, names in mapping.columns.items():
         factor = UNITS[quantity][mapping.units[quantity]]
         signals.values[quantity] = np.column_stack(
             [_finite(source, c, table[c]) for c in names]) * factor
     return signals
+
+
+def check_times(source, t: np.ndarray, what: str, numbers=None) -> None:
+    """Sample times (s) a recording can hold: at least MIN_SAMPLES, each at least 1 ns after
+    the one before, spanning at most MAX_SPAN_S (``what`` and ``numbers``: how an error names
+    a sample, "row" and 1, 2, ... by default, or "message" and the messages' numbers)."""
+    numbers = range(1, len(t) + 1) if numbers is None else numbers
+    if len(t) < MIN_SAMPLES:
+        raise ImportError_(f"{source}: {len(t)} sample(s); a recording needs at least "
+                           f"{MIN_SAMPLES} (it has a step between samples)")
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        k = bad[0] + 1
+        raise ImportError_(f"{source}: {what} {numbers[k]}: time {t[k]:.9g} s does not "
+                           f"increase (previous {what} {t[k - 1]:.9g} s)")
+    span = t[-1] - t[0]
+    if not span <= MAX_SPAN_S:
+        raise ImportError_(f"{source}: the times span {span:.6g} s; a recording holds at most "
+                           f"{MAX_SPAN_S:.6g} s (64-bit nanoseconds): is the time unit right?")
+    t_ns = np.round((t - t[0]) * 1e9)
+    bad = np.flatnonzero(np.diff(t_ns) <= 0)
+    if bad.size:
+        k = bad[0] + 1
+        raise ImportError_(f"{source}: {what} {numbers[k]}: time {t[k]:.12g} s is within a "
+                           f"nanosecond of the previous {what}'s {t[k - 1]:.12g} s (a recording's "
+                           "times are whole nanoseconds)")
 
 
 def _finite(source: Path, column: str, values: np.ndarray) -> np.ndarray:
@@ -159,10 +192,15 @@ def _table_columns(source: Path) -> dict[str, np.ndarray]:
             import pyarrow.csv as pcsv
 
             table = pcsv.read_csv(source)
-    except (OSError, pa.ArrowInvalid) as exc:
+    except (OSError, pa.ArrowException) as exc:
         raise ImportError_(f"{source}: cannot read the table: {exc}") from None
-    return {name: table.column(name).to_numpy(zero_copy_only=False)
-            for name in table.column_names}
+    names = table.column_names
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ImportError_(f"{source}: column(s) {', '.join(map(repr, twice))} appear more "
+                           "than once in the header")
+    return {name: table.column(k).to_numpy(zero_copy_only=False)
+            for k, name in enumerate(names)}
 
 
 # ---- ROS 2 bags (MCAP) ----------------------------------------------------------------------
@@ -221,6 +259,7 @@ def _joint_states(source: Path, rows, joints) -> Signals:
             raise ImportError_(f"{source}: message {index}: type {schema}, expected "
                                "sensor_msgs/msg/JointState")
         where = {n: k for k, n in enumerate(msg.name)}
+        _check_lengths(source, index, msg, ("position", "velocity", "effort"))
         missing = [n for n in names if n not in where]
         if missing:
             raise ImportError_(f"{source}: message {index}: joint(s) {', '.join(missing)} "
@@ -238,10 +277,7 @@ def _joint_states(source: Path, rows, joints) -> Signals:
                 raise ImportError_(f"{source}: message {index}: {key} missing (earlier "
                                    "messages had it)")
     t = np.array(t)
-    bad = np.flatnonzero(np.diff(t) <= 0)
-    if bad.size:
-        raise ImportError_(f"{source}: message {rows[bad[0] + 1][0]}: time {t[bad[0] + 1]:.9g}"
-                           f" s does not increase (previous {t[bad[0]]:.9g} s)")
+    check_times(source, t, "message", [r[0] for r in rows])
     if not data["position"]:
         raise ImportError_(f"{source}: the joint states carry no positions")
     signals = Signals(t - t[0], source=",".join(names))
@@ -252,11 +288,21 @@ def _joint_states(source: Path, rows, joints) -> Signals:
     return signals
 
 
+def _check_lengths(source: Path, index: int, msg, fields) -> None:
+    """A JointState's arrays that are given hold one value per name."""
+    for key in fields:
+        count = len(getattr(msg, key))
+        if count and count != len(msg.name):
+            raise ImportError_(f"{source}: message {index}: {count} {key} value(s) for "
+                               f"{len(msg.name)} joint names")
+
+
 def _extra(source: Path, rows, names) -> tuple[np.ndarray, np.ndarray]:
     t, values = [], []
     for index, log_time, schema, msg in rows:
         if schema == "sensor_msgs/msg/JointState":
             where = {n: k for k, n in enumerate(msg.name)}
+            _check_lengths(source, index, msg, ("effort",))
             if any(n not in where for n in names) or not msg.effort:
                 raise ImportError_(f"{source}: message {index}: expected efforts of "
                                    f"{', '.join(names)}")
@@ -275,9 +321,7 @@ def _extra(source: Path, rows, names) -> tuple[np.ndarray, np.ndarray]:
         t.append(stamp if stamp > 0 else log_time * 1e-9)
         values.append(row)
     t = np.array(t)
-    bad = np.flatnonzero(np.diff(t) <= 0)
-    if bad.size:
-        raise ImportError_(f"{source}: message {rows[bad[0] + 1][0]}: time does not increase")
+    check_times(source, t, "message", [r[0] for r in rows])
     return t, np.array(values)
 
 
@@ -292,10 +336,11 @@ def write_recording(signals: Signals, out: Path, command: str) -> list[str]:
     for quantity, values in signals.values.items():
         unit, base, si = TARGET[quantity]
         channels.setdefault(unit, []).append((base, si, values))
+    from support.atomic import atomic_path
+
     t_ns = np.round(signals.t * 1e9).astype(np.int64)
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(out.name + ".part")
-    with open(partial, "wb") as stream:
+    with atomic_path(out) as partial, open(partial, "wb") as stream:
         writer = McapWriter(stream, compression="zstd", chunk_size=1 << 20)
         writer.start(profile="", library="robot-cosim import")
         writer.add_metadata("scenario", {"name": out.stem, "imported_from": signals.source,
@@ -317,7 +362,6 @@ def write_recording(signals: Signals, out: Path, command: str) -> list[str]:
                                np.full(len(records), records.shape[1]), records.tobytes())
         writer.add_metadata("run", {"status": "ok", "reason": "imported"})
         writer.finish()
-    partial.replace(out)
     return [f"/{u}" for u in channels]
 
 
@@ -372,6 +416,8 @@ def _mapping_of(args) -> Mapping:
 
 
 def _import(args) -> int:
+    from master.run import output_problems
+
     source = Path(args.log)
     out = Path(args.out) if args.out else Path("runs") / f"{source.stem}.mcap"
     try:
@@ -386,6 +432,8 @@ def _import(args) -> int:
                                     "current" if args.current_topic else "effort")
         else:
             signals = read_table(source, _mapping_of(args))
+        for problem in output_problems(out):  # (after the log: it may create the folder)
+            raise ImportError_(f"-o {out}: {problem}")
     except ImportError_ as exc:
         print(f"cosim import: {exc}", file=sys.stderr)
         return EXIT_USAGE
