@@ -74,6 +74,14 @@ class FourierSeries:
         return q, qd, qdd
 
 
+class ExcitationError(ValueError):
+    """No excitation can be designed inside the limits; the message names the joints."""
+
+
+def _joints(mask) -> str:
+    return ", ".join(str(j + 1) for j in np.flatnonzero(mask))
+
+
 @dataclass(frozen=True)
 class Limits:
     """What the excitation must stay inside, per joint (rad, rad/s, rad/s^2, N*m joint side)."""
@@ -121,6 +129,82 @@ def limit_usage(series: FourierSeries, robot, limits: Limits, samples: int = 400
             "torque": np.abs(tau).max(axis=0) / limits.tau_max}
 
 
+def _check_frequency(robot, limits: Limits, w_f: float) -> None:
+    """ExcitationError unless some joint motion at ``w_f`` can be excited inside the limits.
+
+    Identification needs each joint's speeds to span at least its breakaway speed w_brk
+    (cosim.identification.excited): a harmonic of speed amplitude v >= w_brk / 2 at w moves
+    the joint by v / w and accelerates it by v w, so it fits a half range h and an
+    acceleration limit a only for w_brk / (2 h) <= w <= 2 a / w_brk (for the shipped robot
+    0.0042 .. 13 Hz); the series' higher harmonics need more, not less."""
+    from cosim.identification.excited import SPAN_OF_W_BRK
+
+    v = 0.5 * SPAN_OF_W_BRK * robot.friction.w_brk
+    half = 0.5 * (limits.q_upper - limits.q_lower)
+    low, high = v / half, limits.qdd_max / v
+    bad = (w_f < low) | (w_f > high)
+    if bad.any():
+        raise ExcitationError(
+            f"at {w_f / (2 * np.pi):g} Hz joint(s) {_joints(bad)} cannot reach speeds spanning "
+            "their breakaway speed inside their position and acceleration limits (they allow "
+            + ", ".join(f"{lo / (2 * np.pi):.3g} .. {hi / (2 * np.pi):.3g} Hz"
+                        for lo, hi in zip(low[bad], high[bad])) + ")")
+
+
+def check_limits(robot, limits: Limits, q_start: np.ndarray, w_f: float) -> None:
+    """ExcitationError unless an excitation from rest at ``q_start`` can exist inside
+    ``limits``: each joint's position range not empty and holding q_start, positive speed,
+    acceleration and torque limits, and the torque that holds the start pose (gravity: the
+    series starts at rest there) inside the torque limit."""
+    from cosim.identification.regressor import inverse_dynamics
+
+    empty = ~(limits.q_lower < limits.q_upper)
+    if empty.any():
+        raise ExcitationError(
+            f"joint(s) {_joints(empty)}: the joint limits less the {np.rad2deg(POSITION_MARGIN):g}"
+            " degree margin leave no range (" + ", ".join(
+                f"{np.rad2deg(lo):.4g}..{np.rad2deg(hi):.4g} deg"
+                for lo, hi in zip(limits.q_lower[empty], limits.q_upper[empty])) + ")")
+    outside = (q_start < limits.q_lower) | (q_start > limits.q_upper)
+    if outside.any():
+        raise ExcitationError(f"joint(s) {_joints(outside)}: the start pose is outside the joint "
+                              "limits less their margin")
+    for name in ("qd_max", "qdd_max", "tau_max"):
+        bad = ~(getattr(limits, name) > 0)
+        if bad.any():
+            raise ExcitationError(f"joint(s) {_joints(bad)}: the {name} limit is not > 0")
+    _check_frequency(robot, limits, w_f)
+    hold = np.abs(inverse_dynamics(robot, q_start[None], np.zeros((1, N)),
+                                   np.zeros((1, N)))[0])
+    over = hold > SHRUNK_USAGE * limits.tau_max
+    if over.any():
+        raise ExcitationError(
+            f"joint(s) {_joints(over)}: holding the start pose takes " + ", ".join(
+                f"{h:.4g} N m" for h in hold[over]) + ", more than the torque limit (" +
+            ", ".join(f"{m:.4g} N m" for m in limits.tau_max[over]) +
+            f": {100 * TORQUE_FRACTION:g} % of the motors' peak torque): no excitation from rest "
+            "there stays inside it")
+    _check_friction(robot, limits)
+
+
+def _check_friction(robot, limits: Limits) -> None:
+    """ExcitationError for joints whose friction at half their breakaway speed (a speed an
+    excited joint reaches: its speeds, from rest, span w_brk) alone is above the torque limit,
+    gravity and inertia aside."""
+    from cosim.friction import friction_torque
+    from cosim.identification.excited import SPAN_OF_W_BRK
+
+    v = 0.5 * SPAN_OF_W_BRK * robot.friction.w_brk
+    friction = np.abs(friction_torque(robot.friction, v)[0])
+    over = friction > SHRUNK_USAGE * limits.tau_max
+    if over.any():
+        raise ExcitationError(
+            f"joint(s) {_joints(over)}: friction at half the breakaway speed takes " + ", ".join(
+                f"{f:.4g} N m" for f in friction[over]) + ", more than the torque limit (" +
+            ", ".join(f"{m:.4g} N m" for m in limits.tau_max[over]) + "): no excitation "
+            "inside it moves the joint enough to identify it")
+
+
 @dataclass(frozen=True)
 class Design:
     series: FourierSeries
@@ -145,7 +229,11 @@ def design_excitation(robot, base_frequency_hz: float = 0.1, q_start=None,
 
     limits = limits or default_limits(robot)
     q_start = np.zeros(N) if q_start is None else np.asarray(q_start, float)
+    if not (np.isfinite(base_frequency_hz) and base_frequency_hz > 0):
+        raise ExcitationError(f"the base frequency must be a finite number > 0 Hz, got "
+                              f"{base_frequency_hz}")
     w_f = 2.0 * np.pi * base_frequency_hz
+    check_limits(robot, limits, q_start, w_f)
     base = BaseParameters.of(robot)
     t = np.linspace(0.0, 1.0 / base_frequency_hz, samples, endpoint=False)
     rng = np.random.default_rng(seed)
@@ -164,18 +252,51 @@ def design_excitation(robot, base_frequency_hz: float = 0.1, q_start=None,
     x = minimize(cost, x0, method="L-BFGS-B", options={"maxiter": iterations}).x
     series = _shrink_to_limits(series_of(x), robot, limits)
     q, qd, qdd = series(t)
-    return Design(series, condition_number(base, robot, q, qd, qdd),
-                  limit_usage(series, robot, limits))
+    design = Design(series, condition_number(base, robot, q, qd, qdd),
+                    limit_usage(series, robot, limits))
+    _check_excited(design, robot)
+    return design
+
+
+def _check_excited(design: Design, robot) -> None:
+    """ExcitationError naming the joints whose speeds, inside the limits, span less than their
+    breakaway speed over a period (identification would refuse the run:
+    cosim.identification.excited), with the limit that held each back."""
+    from cosim.identification.excited import SPAN_OF_W_BRK
+
+    _, qd, _ = design.series(np.linspace(0.0, design.series.period, 400, endpoint=False))
+    span = np.ptp(qd, axis=0)
+    weak = span < SPAN_OF_W_BRK * robot.friction.w_brk
+    if weak.any() or not np.isfinite(design.condition_number):
+        names = list(design.usage)
+        usage = np.vstack([design.usage[n] for n in names])
+        raise ExcitationError(
+            "inside the limits joint(s) " + ", ".join(
+                f"{j + 1} (speeds spanning {span[j]:.3g} rad/s, below its breakaway speed "
+                f"{robot.friction.w_brk[j]:.3g} rad/s; its {names[int(np.argmax(usage[:, j]))]} "
+                f"limit {100 * usage[:, j].max():.1f} % used)" for j in np.flatnonzero(weak))
+            + " move too little to be identified; condition number "
+              f"{design.condition_number:.4g}")
+
+
+SHRUNK_USAGE = 0.98  # of every limit, at most, after _shrink_to_limits
+SHRINK_ROUNDS = 50
 
 
 def _shrink_to_limits(series: FourierSeries, robot, limits: Limits) -> FourierSeries:
     """The series with each joint's coefficients scaled down until it uses <= 98 % of every
-    limit (scaling a joint's coefficients scales its excursion, speed and acceleration)."""
-    for _ in range(50):
+    limit (scaling a joint's coefficients scales its excursion, speed and acceleration; the
+    torque keeps what gravity needs); ExcitationError naming the joints and limits still
+    exceeded after SHRINK_ROUNDS rounds."""
+    for _ in range(SHRINK_ROUNDS):
         usage = limit_usage(series, robot, limits)
         worst = np.max(np.vstack(list(usage.values())), axis=0)
-        if worst.max() <= 0.98:
+        if worst.max() <= SHRUNK_USAGE:
             return series
-        scale = np.where(worst > 0.98, 0.97 / worst, 1.0)[:, None]
+        scale = np.where(worst > SHRUNK_USAGE, 0.97 / worst, 1.0)[:, None]
         series = FourierSeries(series.w_f, series.q_start, series.a * scale, series.b * scale)
-    raise ValueError("no excitation inside the limits found (the torque limit cannot be met?)")
+    over = [f"joint {j + 1} {name} {100 * u[j]:.1f} %" for name, u in usage.items()
+            for j in np.flatnonzero(u > SHRUNK_USAGE)]
+    raise ExcitationError(f"no excitation inside the limits found: after scaling the series "
+                          f"down {SHRINK_ROUNDS} times it still uses " + ", ".join(over)
+                          + " of the limit")

@@ -213,3 +213,28 @@ def test_newey_west_gives_the_long_run_variance_of_correlated_scores():
     expected = 1.0 + a**2 + 2.0 * a * (1.0 - 1.0 / (lags + 1.0))
     assert abs(newey_west(x, lags)[0, 0] / K - expected) < 0.02 * expected
     assert abs(newey_west(x, 0)[0, 0] / K - (1.0 + a**2)) < 0.02 * (1.0 + a**2)
+
+
+def test_a_robot_file_that_would_not_load_is_not_written(identified_true, tmp_path):
+    """The last check before the outputs appear: the robot file is loaded under its temporary
+    name; one that does not load (here a link's mass made negative) leaves no robot file,
+    figure or JSON."""
+    from argparse import Namespace
+    from dataclasses import replace as swap
+
+    from cosim.app.calibration_cli import _write_identified
+    from cosim.robot import RobotFileError
+
+    _, identified = identified_true
+    links = list(identified.robot.links)
+    links[2] = swap(links[2], mass=-1.0)
+    broken = swap(identified, robot=swap(identified.robot, links=tuple(links)))
+    args = Namespace(run="run.mcap", json=str(tmp_path / "id.json"))
+    with pytest.raises(RobotFileError, match=r"robot\.yaml:\d+: inertial\[2\]\.mass"):
+        _write_identified(broken, args, default_robot_path(), tmp_path / "robot.yaml",
+                          tmp_path / "robot_torque.png")
+    assert list(tmp_path.iterdir()) == []
+    _write_identified(identified, args, default_robot_path(), tmp_path / "robot.yaml",
+                      tmp_path / "robot_torque.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["id.json", "robot.yaml",
+                                                         "robot_torque.png"]

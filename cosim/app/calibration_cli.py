@@ -48,7 +48,8 @@ def add_commands(commands) -> None:
     excitation.add_argument("--robot", help="robot file (default: the shipped one)")
     excitation.add_argument("--frequency", type=float, default=0.1,
                             help="base frequency in Hz (default 0.1: a 10 s period)")
-    excitation.add_argument("--seed", type=int, default=0, help="seed of the random start")
+    excitation.add_argument("--seed", type=_seed, default=0,
+                            help="seed of the random start (an integer >= 0)")
     excitation.add_argument("-o", "--out", help="write the scenario here")
     excitation.set_defaults(handler=_excitation)
 
@@ -57,59 +58,104 @@ def add_commands(commands) -> None:
     add_import_command(commands)
 
 
+def _seed(text: str) -> int:
+    """A seed of numpy's generators: an integer >= 0 (argparse's type)."""
+    import argparse
+
+    try:
+        seed = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {seed}")
+    return seed
+
+
 def _identify(args) -> int:
     from master.mcap_info import McapReadError
 
-    from cosim.app.identify_report import report_json, report_lines, torque_figure
-    from cosim.app.identify_report import load_measurements
+    from cosim.app.identify_report import load_measurements, report_lines
     from cosim.identification.data import MeasurementError
-    from cosim.identification.identify import identify, write_robot_file
-    from cosim.robot import default_robot_path, load_robot
+    from cosim.identification.identify import identify
+    from cosim.robot import RobotFileError, default_robot_path, load_robot
 
     prior_path = Path(args.robot) if args.robot else default_robot_path()
     prior = load_robot(prior_path)  # a RobotFileError is reported by cosim.app.cli.main
     try:
         measurements = load_measurements(args.run, prior)
-        identified = identify(measurements, prior)
+        identified = identify(measurements, prior, str(args.run))
     except (McapReadError, MeasurementError, ValueError) as exc:
         print(f"cosim identify: {exc}", file=sys.stderr)
         return EXIT_USAGE
     out = Path(args.out)
+    figure = Path(args.figure) if args.figure else out.with_name(f"{out.stem}_torque.png")
+    try:
+        _write_identified(identified, args, prior_path, out, figure)
+    except RobotFileError as exc:  # what would be written does not load: nothing was
+        detail = " ".join(line.strip() for line in str(exc).splitlines()[1:])
+        print(f"cosim identify: {args.run}: the identified robot is not a valid robot file "
+              f"({detail}); nothing was written", file=sys.stderr)
+        return EXIT_USAGE
+    for line in report_lines(identified, measurements.sources):
+        print(line)
+    for path in (out, figure) + ((Path(args.json),) if args.json else ()):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+def _write_identified(identified, args, prior_path: Path, out: Path, figure: Path) -> None:
+    """The robot file (checked by loading it), the figure and the JSON, each under a temporary
+    name, all renamed only when every one is whole (support.atomic): a failure leaves none."""
+    import contextlib
+
+    from cosim.app.identify_report import report_json, torque_figure
+    from cosim.identification.identify import write_robot_file
+    from cosim.robot import RobotFileError, load_robot
+    from support.atomic import atomic_path
+
     note = (f"Identified by `cosim identify {args.run}` from its encoder angles and motor "
             f"currents;\nprior (kinematics, gears, motors, rotor inertia J_m): {prior_path}.\n"
             "Link inertials: a physically consistent set producing the identified base "
             "parameters.\nFriction: per joint, identified (Stribeck, Eqs. 25-26).")
-    write_robot_file(identified, prior_path, out, note)
-    load_robot(out)  # what is written is a valid robot file
-    for line in report_lines(identified, measurements.sources):
-        print(line)
-    figure = Path(args.figure) if args.figure else out.with_name(f"{out.stem}_torque.png")
-    torque_figure(identified, figure)
-    print(f"wrote {out}")
-    print(f"wrote {figure}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(report_json(identified), indent=1))
-        print(f"wrote {args.json}")
-    return EXIT_OK
+    with contextlib.ExitStack() as stack:
+        robot_file = stack.enter_context(atomic_path(out))
+        write_robot_file(identified, prior_path, robot_file, note)
+        try:
+            load_robot(robot_file)  # what is written is a valid robot file
+        except RobotFileError as exc:  # named as the output, not the temporary file
+            raise RobotFileError(str(exc).replace(robot_file.name, out.name)) from None
+        torque_figure(identified, stack.enter_context(atomic_path(figure)))
+        if args.json:
+            stack.enter_context(atomic_path(args.json)).write_text(
+                json.dumps(report_json(identified), indent=1))
 
 
 def _excitation(args) -> int:
-    from cosim.excitation import design_excitation
+    import math
+
+    from cosim.excitation import ExcitationError, design_excitation
     from cosim.robot import default_robot_path, load_robot
 
-    if not args.frequency > 0:
-        print(f"cosim excitation: --frequency must be > 0 Hz, got {args.frequency}",
-              file=sys.stderr)
+    if not (math.isfinite(args.frequency) and args.frequency > 0):
+        print(f"cosim excitation: --frequency must be a finite number > 0 Hz, got "
+              f"{args.frequency}", file=sys.stderr)
         return EXIT_USAGE
-    robot = load_robot(args.robot or default_robot_path())
-    design = design_excitation(robot, base_frequency_hz=args.frequency, seed=args.seed)
+    robot_path = args.robot or default_robot_path()
+    robot = load_robot(robot_path)
+    try:
+        design = design_excitation(robot, base_frequency_hz=args.frequency, seed=args.seed)
+    except ExcitationError as exc:
+        print(f"cosim excitation: {robot_path}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     print(f"condition number of the base regressor over a period: "
           f"{design.condition_number:.1f}")
     for name, usage in design.usage.items():
         print(f"{name:>12} limit used per joint: " + "  ".join(f"{100 * u:5.1f} %"
                                                              for u in usage))
     if args.out:
-        Path(args.out).write_text(excitation_scenario(design, args.robot))
+        from support.atomic import write_text
+
+        write_text(args.out, excitation_scenario(design, args.robot))
         print(f"wrote {args.out}")
     return EXIT_OK
 

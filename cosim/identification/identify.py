@@ -11,6 +11,7 @@ import numpy as np
 from cosim.identification.consistent import consistent_parameters, is_consistent
 from cosim.identification.data import Measurements, prepare
 from cosim.identification.estimate import Estimate, estimate
+from cosim.identification.excited import check_conditioning, check_joints, check_length
 from cosim.identification.regressor import BaseParameters, PARAMS_PER_LINK, inertial_parameters
 from cosim.robot import Friction, Inertial, Robot
 
@@ -28,12 +29,17 @@ class Identified:
     samples: object  # the prepared samples (t, q, qd, qdd, tau)
 
 
-def identify(measurements: Measurements, prior: Robot) -> Identified:
+def identify(measurements: Measurements, prior: Robot, source: str = "") -> Identified:
     """Identify ``prior``'s links and friction from ``measurements`` (its kinematics, gears and
-    motors, the rotor inertia among them, are kept)."""
+    motors, the rotor inertia among them, are kept). MeasurementError (prefixed ``source``)
+    for data that cannot identify them: too short, a joint not excited, the parameters not
+    determined (:mod:`cosim.identification.excited`)."""
     base = BaseParameters.of(prior)
     samples = prepare(measurements)
+    check_length(samples, base.rank + 3 * N, measurements.t, source)
+    check_joints(samples, prior.friction.w_brk, source)
     est = estimate(prior, base, samples)
+    check_conditioning(est, source)
     phi_prior = inertial_parameters(prior)
     phi = consistent_parameters(base.E, est.beta, est.beta_std, phi_prior)
     if not is_consistent(phi):
