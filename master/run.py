@@ -132,18 +132,58 @@ def show_progress() -> bool:
     return sys.stderr.isatty() and not os.environ.get("CI")
 
 
+# The signals that stop a run as Ctrl-C does: SIGINT (Ctrl-C) and SIGTERM (kill, timeout, a
+# service manager or container stopping it): a finished recording with status failed.
+INTERRUPT_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_last_signal = [signal.SIGINT]
+
+
+def interrupt_cause() -> str:
+    """How the last interrupt came, for a run's reason: "by the user" (Ctrl-C) or "by
+    SIGTERM"."""
+    return "by SIGTERM" if _last_signal[0] == signal.SIGTERM else "by the user"
+
+
+def _noted(handler):
+    def on_signal(signum, frame):
+        _last_signal[0] = signum
+        return handler()
+    return on_signal
+
+
 @contextlib.contextmanager
 def on_interrupt(handler):
-    """Inside the block Ctrl-C (SIGINT) calls ``handler()`` instead of raising
-    KeyboardInterrupt (main thread only; elsewhere signals do not arrive)."""
+    """Inside the block Ctrl-C (SIGINT) and SIGTERM call ``handler()`` instead of raising
+    KeyboardInterrupt or ending the process (main thread only; elsewhere signals do not
+    arrive); :func:`interrupt_cause` says which came."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: handler())
+    previous = {s: signal.signal(s, _noted(handler)) for s in INTERRUPT_SIGNALS}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for number, old in previous.items():
+            signal.signal(number, old)
+
+
+def _raise_interrupt():
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """Inside the block SIGTERM raises KeyboardInterrupt, as Ctrl-C does (main thread only): a
+    command that takes Ctrl-C - a run, a sweep, an archive's temporary folders - ends the same
+    way when it is terminated. (:func:`on_interrupt` blocks inside take both themselves.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _noted(_raise_interrupt))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 # After Ctrl-C, how long a unit's step may go on before the run abandons it: the interrupt is
@@ -214,6 +254,7 @@ def _step_guarded(sim: Simulation, gate: _Gate, stop_time: float, stop_ns: int,
     pressed: list[float] = []
 
     def interrupt() -> None:
+        sim.stop_cause = interrupt_cause()
         sim.stop_requested = True
         pressed.append(time.monotonic())
 
@@ -234,7 +275,7 @@ def _abandon(sim: Simulation, gate: _Gate) -> None:
     busy = sim.busy_unit()
     what = f"unit {busy} did not return from its call" if busy else "the run did not stop"
     error = SimulationError(
-        f"interrupted by the user at t = {sim.t_ns / NS:.9g} s; {what} within "
+        f"interrupted {sim.stop_cause} at t = {sim.t_ns / NS:.9g} s; {what} within "
         f"{ABANDON_AFTER_S} s and was abandoned (the recording holds the steps completed "
         "before)", busy, sim.t_ns / NS, interrupted=True)
     error.abandoned = True
@@ -374,7 +415,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     except SimulationError as exc:
         error = exc
     except KeyboardInterrupt:
-        error = SimulationError("interrupted by the user during initialization",
+        error = SimulationError(f"interrupted {interrupt_cause()} during initialization",
                                 interrupted=True)
     except Exception as exc:  # noqa: BLE001 - a bug must not leave the recording unfinished
         error = _unexpected(exc)

@@ -149,6 +149,7 @@ class Simulation:
         # set by a signal handler (Ctrl-C): stop after the current step (Python loop) or batch
         # (native loop, about BATCH_WALL_S of wall time)
         self.stop_requested = False
+        self.stop_cause = "by the user"  # for the reason: master.run.interrupt_cause
         self._busy: str | None = None  # the unit in a call (initialization, Python loop)
         self._routes: dict[str, list[_Route]] = {}
         self._stepper = None
@@ -337,7 +338,7 @@ class Simulation:
         except FmiCallError as exc:
             raise SimulationError(str(exc), exc.unit, exc.t) from exc
         except KeyboardInterrupt:
-            raise SimulationError(f"interrupted by the user at t = {self.t_ns / NS:.9g} s",
+            raise SimulationError(f"interrupted {self.stop_cause} at t = {self.t_ns / NS:.9g} s",
                                   None, self.t_ns / NS, interrupted=True) from None
         finally:
             self.timing.wall_loop_s += time.perf_counter() - start

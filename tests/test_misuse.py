@@ -101,3 +101,29 @@ def test_export_refuses_a_folder_that_is_not_its_own_bag(recording, tmp_path, ca
     assert main(["export", str(recording), "--format", "rosbag2", "-o", str(bag)]) == EXIT_OK
     assert (bag / "metadata.yaml").read_text() == first
     assert _files(bag) == ["metadata.yaml", recording.name]
+
+
+def test_sigterm_outside_a_run_ends_a_command_as_ctrl_c_does(tmp_path):
+    """SIGTERM while `cosim excitation` designs (seconds of optimisation, no run and no
+    recording): KeyboardInterrupt as for Ctrl-C, so one line, exit 1, and no output file."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "excitation.yaml"
+    script = ("import sys; from cosim.app.cli import build_parser, main; "
+              "parser = build_parser(); print('ready', flush=True); "
+              "sys.exit(main(sys.argv[1:], parser))")
+    proc = subprocess.Popen([sys.executable, "-c", script,
+                             "excitation", "-o", str(out)], cwd=tmp_path,
+                            env=dict(os.environ, PYTHONPATH=str(root)), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline() == "ready\n"
+    time.sleep(1.0)  # inside the design (it takes several seconds after the parser)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 1 and stderr == "cosim: interrupted\n", (stdout, stderr)
+    assert list(tmp_path.iterdir()) == []

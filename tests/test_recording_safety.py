@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -271,3 +272,40 @@ def test_outputs_that_cannot_be_written_leave_no_partial_file(tmp_path, small_ru
     assert "File too large (nothing partial was kept)" in done.stderr, done.stderr
     assert str(out) in done.stderr  # the file it could not write
     assert [p.name for p in out.rglob("*") if p.is_file()] == []
+
+
+@pytest.mark.parametrize("form", ["scenario", "archive"])
+def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path, fmu_dir, form):  # noqa: F811
+    """SIGTERM (kill, timeout, a service manager) during a run: exit 1, the failure and where
+    the recording went said on stderr, no traceback, a finished recording with status failed
+    and the reason "interrupted by SIGTERM", no partial file; also for an SSP archive (the
+    same path: master.run.on_interrupt takes SIGTERM as it takes Ctrl-C)."""
+    from cosim.app import locations
+    from cosim.app.cli import main
+
+    scenario = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 100.0"), "t.yaml")
+    if form == "archive":
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(locations, "fmu_search", lambda: [fmu_dir])
+            patch.setattr(locations, "build_stale_fmus", lambda *_: [])
+            assert main(["export-ssp", str(scenario), "-o", str(tmp_path / "t.ssp")]) == 0
+        scenario = tmp_path / "t.ssp"
+    out = tmp_path / "terminated.mcap"
+    unpacked = set(Path(tempfile.gettempdir()).glob("cosim_ssp_t_*"))
+    proc = _cosim_run(scenario, out, fmu_dir)
+    partial = out.with_name(out.name + ".part")
+    deadline = time.time() + 60
+    while not (partial.exists() and partial.stat().st_size > 1_200_000):  # past a chunk
+        assert time.time() < deadline and proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    assert err.splitlines()[0].startswith("cosim run: the simulation failed: interrupted by "
+                                          "SIGTERM at t = "), err
+    run = read_summary(out)[1]["run"]
+    assert run["status"] == "failed" and run["reason"].startswith("interrupted by SIGTERM")
+    assert float(run["simulated_s"]) > 0.1
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        {scenario.name, "t.yaml", out.name})
+    assert set(Path(tempfile.gettempdir()).glob("cosim_ssp_t_*")) == unpacked  # removed

@@ -485,3 +485,77 @@ def test_ctrl_c_as_a_variant_finishes_stops_the_sweep_after_it(
     assert [row["status"] for row in rows] == ["ok"] + ["error"] * 7
     _, metadata, _, _ = read_summary(tmp_path / "out" / rows[0]["mcap"])
     assert metadata["run"]["status"] == "ok"
+
+
+def _sweep_process(sweep, out, fmu_dir, *engine):
+    """`cosim sweep` in a child process of its own session, with these FMUs."""
+    import os
+    import subprocess
+    import sys
+
+    script = ("import sys; from pathlib import Path; from cosim.app import cli, locations; "
+              f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
+              "locations.build_stale_fmus = lambda *_: []; "
+              "sys.exit(cli.main(sys.argv[1:]))")
+    return subprocess.Popen([sys.executable, "-c", script, "sweep", str(sweep), "-o", str(out),
+                             *engine], env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def _first_variant_stored(proc, out) -> None:
+    import time
+
+    deadline = time.time() + 120
+    while not list((out / "runs").glob("*.json")):
+        assert time.time() < deadline and proc.poll() is None, proc.communicate()
+        time.sleep(0.02)
+
+
+def test_a_second_sweep_into_the_same_folder_is_refused_while_the_first_runs(
+        base, fmu_dir, tmp_path, capsys):
+    """Both used to end with exit 0 and the table held one sweep's rows: the folder is locked
+    (flock on the folder itself) while a sweep writes there; the second is refused at once
+    with one line, the first finishes every variant, and the lock goes with it."""
+    from cosim.app.cli import main
+
+    sweep = _write(tmp_path / "interrupted.yaml", INTERRUPTED.format(scenario=base))
+    out = tmp_path / "out"
+    first = _sweep_process(sweep, out, fmu_dir, "--serial")
+    _first_variant_stored(first, out)
+    code = main(["sweep", str(sweep), "-o", str(out), "--serial"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.strip() == (f"-o: {out}: another sweep is writing into this "
+                                         "folder now (it is locked): wait for it, or choose "
+                                         "another -o"), err
+    stdout, stderr = first.communicate(timeout=300)
+    assert first.returncode == 0, stderr
+    _, rows = read_results(out)
+    assert [r["status"] for r in rows] == ["ok"] * 8
+    again = run_sweep(sweep, out, serial=True, fmu_search=[fmu_dir], progress=False)
+    assert again.ran == 0 and again.skipped == 8  # the lock went with the first sweep
+
+
+@pytest.mark.parametrize("engine", [["--workers", "2"], ["--serial"]])
+def test_sigterm_ends_a_sweep_as_ctrl_c_does(base, fmu_dir, tmp_path, engine):
+    """SIGTERM to the sweep's own process (not its group: a service manager's stop) ends it
+    as Ctrl-C does: exit 1, one line saying how far it got, the table with the finished
+    variants ok and the others interrupted, no traceback, no partial file."""
+    import signal
+
+    sweep = _write(tmp_path / "interrupted.yaml", INTERRUPTED.format(scenario=base))
+    out = tmp_path / "out"
+    proc = _sweep_process(sweep, out, fmu_dir, *engine)
+    _first_variant_stored(proc, out)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 1 and "Traceback" not in stdout + stderr, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cosim sweep: interrupted after "), stderr
+    _, rows = read_results(out)
+    finished = {p.stem for p in (out / "runs").glob("*.json")}
+    assert len(rows) == 8 and 1 <= len(finished) < 8
+    for row in rows:
+        expected = ("ok", "") if row["key"] in finished else ("error", "interrupted")
+        assert (row["status"], row["reason"]) == expected, row
+    assert not [p for p in out.rglob("*") if ".part" in p.name]

@@ -196,6 +196,7 @@ def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None =
     """Run one command (``argv``: default sys.argv[1:]; ``parser``: build_parser()'s, when the
     caller built it already)."""
     from cosim.robot import RobotFileError
+    from master.run import terminate_as_interrupt
     from support.atomic import output_error
 
     parser = parser or build_parser()
@@ -204,7 +205,8 @@ def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None =
         if not getattr(args, "handler", None):
             parser.print_help()
             return EXIT_USAGE
-        return args.handler(args)
+        with terminate_as_interrupt():  # SIGTERM ends a command as Ctrl-C does
+            return args.handler(args)
     except RobotFileError as exc:
         print(f"cosim: {exc}", file=sys.stderr)
         return EXIT_USAGE

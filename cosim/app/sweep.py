@@ -72,6 +72,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from master.scenario import (Problem, Scenario, ScenarioError, ScenarioModel, apply_override,
                              load_scenario)
 from support.atomic import atomic_path, write_text
+from support.folder_lock import FolderBusyError, FolderLock
 from support.yamlsource import (YamlSourceError, dotted, line_of, load_yaml, plain,
                                pydantic_problems)
 
@@ -917,55 +918,62 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
     out_dir = Path(out_dir) if out_dir else Path("runs") / "sweeps" / sweep.model.name
     fmu_search = [Path(p) for p in fmu_search]
     base_file, variants = _expand(sweep, fmu_search, stop_time)
-    text = base_file.text
-    records: dict[str, dict] = {}
-    planned, seen = [], set()
-    bar = _Bar(sweep.model.name, progress if progress is not None else show_progress())
-
-    ctrl_c = _CtrlC()
-
-    def on_done(item: PlannedVariant, record: dict, stored: bool = False) -> None:
-        records[item.key] = record if stored else _store(out_dir, item.short, record)
-        bar.advance(record)
-        ctrl_c.check()
-
-    engine = _LazyEngine(sweep, text, on_done, out_dir, serial, client, scheduler, workers,
-                         reuse_units)
-    interrupted = False
     try:
-        with ctrl_c, engine:
-            for item in iter_plan(sweep, variants, fmu_search, base_file):
-                planned.append(item)
-                if item.key in seen:
-                    continue
-                seen.add(item.key)
-                record = _known_record(out_dir, item, retry_failed)
-                if record is None:
-                    bar.expect(1)
-                    engine.submit(item)
-                else:
-                    records[item.key] = record
-                ctrl_c.check()
-            engine.finish()
-    except KeyboardInterrupt:
-        interrupted = True
-        # the table lists every variant: those not planned yet are planned now (an interrupt
-        # inside the plan's generator ended it)
-        with contextlib.suppress(KeyboardInterrupt):
-            planned.extend(iter_plan(sweep, variants[len(planned):], fmu_search, base_file))
-    finally:
-        bar.close()
-        _stored_meanwhile(out_dir, planned, records)
-        result = _write_results(sweep, out_dir, planned, records, engine.submitted,
-                                time.perf_counter() - start,
-                                "interrupted" if interrupted else "not run")
-    if interrupted:
-        raise SweepInterrupted(result)
-    return result
+        lock = FolderLock(out_dir)
+    except FolderBusyError:
+        raise SweepError([Problem("-o", None, str(out_dir), "another sweep is writing into "
+                                  "this folder now (it is locked): wait for it, or choose "
+                                  "another -o")]) from None
+    with lock:  # held until the table is written
+        text = base_file.text
+        records: dict[str, dict] = {}
+        planned, seen = [], set()
+        bar = _Bar(sweep.model.name, progress if progress is not None else show_progress())
+
+        ctrl_c = _CtrlC()
+
+        def on_done(item: PlannedVariant, record: dict, stored: bool = False) -> None:
+            records[item.key] = record if stored else _store(out_dir, item.short, record)
+            bar.advance(record)
+            ctrl_c.check()
+
+        engine = _LazyEngine(sweep, text, on_done, out_dir, serial, client, scheduler, workers,
+                             reuse_units)
+        interrupted = False
+        try:
+            with ctrl_c, engine:
+                for item in iter_plan(sweep, variants, fmu_search, base_file):
+                    planned.append(item)
+                    if item.key in seen:
+                        continue
+                    seen.add(item.key)
+                    record = _known_record(out_dir, item, retry_failed)
+                    if record is None:
+                        bar.expect(1)
+                        engine.submit(item)
+                    else:
+                        records[item.key] = record
+                    ctrl_c.check()
+                engine.finish()
+        except KeyboardInterrupt:
+            interrupted = True
+            # the table lists every variant: those not planned yet are planned now (an interrupt
+            # inside the plan's generator ended it)
+            with contextlib.suppress(KeyboardInterrupt):
+                planned.extend(iter_plan(sweep, variants[len(planned):], fmu_search, base_file))
+        finally:
+            bar.close()
+            _stored_meanwhile(out_dir, planned, records)
+            result = _write_results(sweep, out_dir, planned, records, engine.submitted,
+                                    time.perf_counter() - start,
+                                    "interrupted" if interrupted else "not run")
+        if interrupted:
+            raise SweepInterrupted(result)
+        return result
 
 
 class _CtrlC:
-    """Ctrl-C during a sweep, outside a variant's run (which takes it itself): the
+    """Ctrl-C (or SIGTERM) during a sweep, outside a variant's run (which takes it itself): the
     KeyboardInterrupt Python raises, remembered, so that one raised where Python drops it (in
     a finalizer: "Exception ignored in ...") still stops the sweep after the variant. A context
     that installs it (main thread only: elsewhere signals do not arrive)."""
@@ -983,13 +991,15 @@ class _CtrlC:
             raise KeyboardInterrupt
 
     def __enter__(self) -> "_CtrlC":
+        from master.run import INTERRUPT_SIGNALS  # SIGTERM too
+
         if threading.current_thread() is threading.main_thread():
-            self.previous = signal.signal(signal.SIGINT, self)
+            self.previous = {s: signal.signal(s, self) for s in INTERRUPT_SIGNALS}
         return self
 
     def __exit__(self, *exc) -> None:
-        if self.previous is not None:
-            signal.signal(signal.SIGINT, self.previous)
+        for number, old in (self.previous or {}).items():
+            signal.signal(number, old)
 
 
 class SweepInterrupted(KeyboardInterrupt):
