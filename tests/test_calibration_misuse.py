@@ -73,13 +73,30 @@ def write_bag(path: Path, messages: list[dict]) -> Path:
      "the times span 1e+300 s; a recording holds at most 9.22337e+09 s"),
     ("sub_ns", HEADER + "0,1,2,3,4,5,6\n1e-10,1,2,3,4,5,6\n",
      "row 2: time 1e-10 s is within a nanosecond of the previous row's 0 s"),
+    ("latin1", "t\udce9," + HEADER[2:] + "0,1,2,3,4,5,6\n1,1,2,3,4,5,6\n",
+     "cannot read the table: 'utf-8' codec can't decode byte 0xe9"),
 ])
 def test_a_csv_that_cannot_be_a_recording_is_refused(name, text, expected, tmp_path, capsys):
     log = tmp_path / f"{name}.csv"
-    log.write_text(text)
+    log.write_bytes(text.encode("utf-8", "surrogateescape"))
     line = refused(["import", str(log), *POSITION, "-o", str(tmp_path / "out.mcap")], tmp_path,
                    capsys)
     assert line.startswith(f"cosim import: {log}: {expected}"), line
+
+
+def test_a_parquet_table_with_a_column_name_twice_is_refused(tmp_path, capsys):
+    """pyarrow reads such a table but cannot select the column: its error spans the schema's
+    lines. The header is checked from the file's schema first."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    log = tmp_path / "log.parquet"
+    columns = [pa.array([0.0, 1.0])] * 8
+    pq.write_table(pa.Table.from_arrays(columns, names=["t", "q1", "q2", "q3", "q4", "q5",
+                                                        "q6", "q2"]), log)
+    line = refused(["import", str(log), *POSITION, "-o", str(tmp_path / "out.mcap")], tmp_path,
+                   capsys)
+    assert line == f"cosim import: {log}: column(s) 'q2' appear more than once in the header"
 
 
 @pytest.mark.parametrize("fields, expected", [

@@ -13,6 +13,12 @@ The test asserts, for each:
 
 The cases are reproducible (tests/fuzz_cases.py, seed COSIM_FUZZ_SEED, default 2026); the
 test prints how many ended in each class.
+
+A second test does the same for `cosim import` with damaged and odd robot logs (CSV, Parquet,
+ROS 2 MCAP bags: tests/fuzz_import_cases.py, COSIM_FUZZ_IMPORT_CASES of them, default 160):
+exit 0 (a recording with status ok and the samples it reports) or 2 (one line, nothing
+written), no traceback or warning, no other file left, within CASE_LIMIT_S; it prints the
+classes of outcome (the exit code and the kind of refusal).
 """
 
 from __future__ import annotations
@@ -141,3 +147,86 @@ def test_mutated_scenarios_end_cleanly(tmp_path, capsys):
               + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
     assert not failures, "\n".join(f"{name} {sets}: {'; '.join(p)}"
                                    for name, sets, p in failures[:10])
+
+
+# ---- robot logs for `cosim import` ---------------------------------------------------------------
+
+N_IMPORT_CASES = int(os.environ.get("COSIM_FUZZ_IMPORT_CASES", "160"))
+
+
+def _import_problems(answer: dict, folder: Path, log: Path, out: Path) -> list[str]:
+    """What is wrong with `cosim import`'s answer: an exit code other than 0 (a recording with
+    status ok and as many /mechanics messages as it says) or 2 (one line naming the log, and
+    nothing written), a traceback or a warning in the output, any other file left."""
+    from master.mcap_info import McapReadError, read_summary, read_unit_channel
+
+    if answer.get("escaped"):
+        return [f"escaped: {answer['escaped'][-1500:]}"]
+    text = answer.get("stderr", "") + answer.get("stdout", "")
+    bad = [f"exit {answer['code']}"] if answer["code"] not in (0, 2) else []
+    if "Traceback" in text or "Warning" in text:
+        bad.append(f"a traceback or warning in its output: {text[-1500:]}")
+    left = sorted(p.name for p in folder.iterdir() if p not in (log, out))
+    if left:
+        bad.append(f"left {left}")
+    if answer["code"] == 2:
+        lines = answer["stderr"].strip().splitlines()
+        if out.exists():
+            bad.append("refused the log but wrote a recording")
+        if len(lines) != 1 or not lines[0].startswith("cosim import: "):
+            bad.append(f"not one line: {answer['stderr'][-600:]}")
+    if answer["code"] == 0:
+        try:
+            status = read_summary(out)[1]["run"]["status"]
+            t, _ = read_unit_channel(out, "/mechanics")
+            if status != "ok" or f"{len(t)} samples" not in answer["stdout"]:
+                bad.append(f"exit 0 but the recording says {status!r}, {len(t)} samples: "
+                           f"{answer['stdout'][-300:]}")
+        except (McapReadError, OSError, KeyError) as exc:
+            bad.append(f"exit 0 but the recording does not read: {exc}")
+    return bad
+
+
+def _outcome(answer: dict) -> str:
+    """A case's class: its exit code and, for a refusal, the message's kind (numbers and the
+    file's name left out)."""
+    import re
+
+    if answer.get("code") != 2:
+        return f"exit {answer.get('code')}"
+    message = answer["stderr"].strip().split(": ", 2)[-1]
+    words = re.sub(r"[-+]?[\d.]+(e[-+]?\d+)?|'[^']*'|\([^)]*\)", "#", message).split()[:5]
+    return "exit 2: " + " ".join(words)
+
+
+def test_damaged_robot_logs_import_cleanly(tmp_path, capsys):
+    """At least 100 seeded damaged or odd logs (CSV, Parquet, ROS 2 MCAP bags) through `cosim
+    import`: the same assertions as the scenarios' (exit 0, 1 or 2 only, no traceback, nothing
+    left on failure, within CASE_LIMIT_S) and one line for a refusal."""
+    from fuzz_import_cases import cases as import_cases
+
+    assert N_IMPORT_CASES >= 100 or "COSIM_FUZZ_IMPORT_CASES" in os.environ
+    worker = Worker(tmp_path)
+    outcomes = collections.Counter()
+    failures = []
+    start = time.perf_counter()
+    try:
+        for case in import_cases(SEED, N_IMPORT_CASES):
+            folder = tmp_path / case["name"]
+            folder.mkdir()
+            log = folder / f"log{case['suffix']}"
+            log.write_bytes(case["data"])
+            out = folder / "imported.mcap"
+            answer = worker.ask(["import", str(log), *case["args"], "-o", str(out)], None)
+            problems = _import_problems(answer, folder, log, out)
+            if problems:
+                failures.append((case["name"], case["args"], problems))
+            outcomes[_outcome(answer)] += 1
+    finally:
+        worker.close()
+    wall = time.perf_counter() - start
+    with capsys.disabled():
+        print(f"\nimport fuzz: {N_IMPORT_CASES} cases (seed {SEED}) in {wall:.1f} s:\n  "
+              + "\n  ".join(f"{v:4d}  {k}" for k, v in outcomes.most_common()))
+    assert not failures, "\n".join(f"{name} {args}: {'; '.join(p)}"
+                                   for name, args, p in failures[:10])

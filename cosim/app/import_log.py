@@ -187,20 +187,27 @@ def _table_columns(source: Path) -> dict[str, np.ndarray]:
         if source.suffix.lower() == ".parquet":
             import pyarrow.parquet as pq
 
+            _unique_names(source, pq.read_schema(source).names)
             table = pq.read_table(source)
         else:
             import pyarrow.csv as pcsv
 
             table = pcsv.read_csv(source)
-    except (OSError, pa.ArrowException) as exc:
-        raise ImportError_(f"{source}: cannot read the table: {exc}") from None
-    names = table.column_names
+        names = table.column_names
+    except (OSError, pa.ArrowException, UnicodeDecodeError) as exc:  # the reason's first
+        lines = str(exc).strip().splitlines()  # line (the rest: a schema)
+        reason = lines[0] if lines else type(exc).__name__
+        raise ImportError_(f"{source}: cannot read the table: {reason}") from None
+    _unique_names(source, names)
+    return {name: table.column(k).to_numpy(zero_copy_only=False)
+            for k, name in enumerate(names)}
+
+
+def _unique_names(source: Path, names: list[str]) -> None:
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ImportError_(f"{source}: column(s) {', '.join(map(repr, twice))} appear more "
                            "than once in the header")
-    return {name: table.column(k).to_numpy(zero_copy_only=False)
-            for k, name in enumerate(names)}
 
 
 # ---- ROS 2 bags (MCAP) ----------------------------------------------------------------------
@@ -269,6 +276,9 @@ def _joint_states(source: Path, rows, joints) -> Signals:
         for key in data:
             values = list(getattr(msg, key))
             if values:
+                if len(data[key]) != len(t) - 1:
+                    raise ImportError_(f"{source}: message {index}: {key} given (earlier "
+                                       "messages had none)")
                 row = [values[where[n]] for n in names]
                 if not np.all(np.isfinite(row)):
                     raise ImportError_(f"{source}: message {index}: {key} is not finite")

@@ -973,8 +973,8 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
 
 
 class _CtrlC:
-    """Ctrl-C (or SIGTERM) during a sweep, outside a variant's run (which takes it itself): the
-    KeyboardInterrupt Python raises, remembered, so that one raised where Python drops it (in
+    """Ctrl-C during a sweep, outside a variant's run (which takes it itself; SIGTERM: the
+    same, by master.run.terminate_as_interrupt): the KeyboardInterrupt Python raises, remembered, so that one raised where Python drops it (in
     a finalizer: "Exception ignored in ...") still stops the sweep after the variant. A context
     that installs it (main thread only: elsewhere signals do not arrive)."""
 
@@ -991,15 +991,13 @@ class _CtrlC:
             raise KeyboardInterrupt
 
     def __enter__(self) -> "_CtrlC":
-        from master.run import INTERRUPT_SIGNALS  # SIGTERM too
-
         if threading.current_thread() is threading.main_thread():
-            self.previous = {s: signal.signal(s, self) for s in INTERRUPT_SIGNALS}
+            self.previous = signal.signal(signal.SIGINT, self)
         return self
 
     def __exit__(self, *exc) -> None:
-        for number, old in (self.previous or {}).items():
-            signal.signal(number, old)
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
 
 
 class SweepInterrupted(KeyboardInterrupt):
