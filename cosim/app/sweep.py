@@ -974,9 +974,10 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
 
 class _CtrlC:
     """Ctrl-C during a sweep, outside a variant's run (which takes it itself; SIGTERM: the
-    same, by master.run.terminate_as_interrupt): the KeyboardInterrupt Python raises, remembered, so that one raised where Python drops it (in
-    a finalizer: "Exception ignored in ...") still stops the sweep after the variant. A context
-    that installs it (main thread only: elsewhere signals do not arrive)."""
+    same, by master.run.terminate_as_interrupt): the KeyboardInterrupt Python raises,
+    remembered, so that one raised where Python drops it (in a finalizer: "Exception ignored
+    in ...") still stops the sweep after the variant. A context that installs it (main thread
+    only: elsewhere signals do not arrive)."""
 
     def __init__(self):
         self.pressed = False
