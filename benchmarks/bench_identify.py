@@ -22,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from cosim.app.locations import SCENARIO_DIR, build_stale_fmus, fmu_search  # noqa: E402
 from cosim.app.identify_report import load_measurements  # noqa: E402
 from cosim.identification.identify import identify  # noqa: E402
+from cosim.identification.data import MeasurementError  # noqa: E402
 from cosim.robot import load_robot  # noqa: E402
 from machine import machine_info, run_main  # noqa: E402
 from master.run import run_scenario  # noqa: E402
@@ -50,7 +51,11 @@ def main() -> int:
         start = time.perf_counter()
         measurements = load_measurements(run, robot)
         loaded = time.perf_counter()
-        identify(measurements, robot)
+        try:
+            identify(measurements, robot, str(run))
+        except MeasurementError as exc:  # data that cannot identify (too short a --stop-time)
+            print(f"bench_identify.py: {exc}", file=sys.stderr)
+            return 2
         end = time.perf_counter()
         load.append(loaded - start)
         total.append(end - start)

@@ -16,7 +16,9 @@ TINY = {
     "bench_drives.py": ["--duration", "0.002", "--repeats", "1"],
     "bench_drivetrain.py": ["--steps", "5", "--repeats", "1"],
     "bench_dynamics.py": ["--calls", "5", "--repeats", "1"],
-    "bench_identify.py": ["--repeats", "1", "--stop-time", "2.0"],
+    # 4 s of the excitation: shorter is refused (2 s: joint 2's speeds span 0.08 rad/s, below
+    # its breakaway speed; 3 s: condition number x misfit 2.2; cosim.identification.excited)
+    "bench_identify.py": ["--repeats", "1", "--stop-time", "4.0"],
     "bench_kinematics.py": ["--repeat", "1", "--samples", "5", "--circle-samples", "11"],
     "bench_peers.py": ["--repeats", "1", "--stop-time", "0.01", "--engines", "twin,twin-loop"],
     "bench_pmsm.py": ["--duration", "0.002", "--repeats", "1"],
