@@ -229,10 +229,10 @@ def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir)
     (measured: 0.37 s from the signal to the exit on an idle machine; asserted below 1.5 s
     for a loaded one, far under the step's own length) with exit 1 and a finished recording
     that says which unit was abandoned."""
-    from fmu_sources.build import build_user_unit
+    from fmu_sources.user_fmu import build_user_fmu
 
     (tmp_path / "slow.py").write_text(SLOW_UNIT)
-    slow = build_user_unit(tmp_path / "slow.py", tmp_path / "fmus")
+    slow = build_user_fmu(tmp_path / "slow.py", tmp_path / "fmus")
     text = CHAIN.replace("connections:", f"  slow: {{fmu: {slow}, step: 1.0e-3}}\nconnections:")
     out = tmp_path / "stuck.mcap"
     proc = _cosim_run(write(tmp_path, text), out, fmu_dir)

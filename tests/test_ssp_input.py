@@ -233,7 +233,7 @@ def test_sigterm_during_a_run_of_an_archive_leaves_no_temporary_folder(archive, 
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1, err
-    assert re.search(r"the simulation failed: interrupted by the user (at t = |during "
+    assert re.search(r"the simulation failed: interrupted by SIGTERM (at t = |during "
                      r"initialization)", err), err
     assert "Traceback" not in err
     assert os.listdir(temp) == []
