@@ -139,8 +139,9 @@ def test_an_entry_of_2_gib_of_zeros_is_refused_before_anything_is_unpacked(archi
 
     damaged = _rewrite(archive, work / "zeros.ssp", "", lambda d: d, zeros)
     with zipfile.ZipFile(damaged) as zf:
-        assert zf.getinfo("padding/zeros.bin").file_size == 2**31 > MAX_ENTRY_BYTES
-    assert damaged.stat().st_size < 3 * 2**20
+        entry = zf.getinfo("padding/zeros.bin")
+        assert entry.file_size == 2**31 > MAX_ENTRY_BYTES
+        assert entry.compress_size < 3 * 2**20  # the entry itself (the FMUs add 1.6 MB)
     _refused(work, damaged, "padding/zeros.bin:", "unpacks to 2147483648 bytes, more than the "
              f"{MAX_ENTRY_BYTES}", capsys)
 
