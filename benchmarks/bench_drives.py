@@ -33,7 +33,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmu_sources.build import build_fmu  # noqa: E402
 from fmu_sources.drives import unit_spec  # noqa: E402
 from machine import machine_info, run_main  # noqa: E402
-from master.fmu import fmi2_functions  # noqa: E402
+from master.fmi2 import fmi2_functions  # noqa: E402
 
 N_AXES = 6
 

@@ -34,7 +34,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmu_sources import drivetrain  # noqa: E402
 from fmu_sources.build import build_fmu  # noqa: E402
 from machine import machine_info, run_main  # noqa: E402
-from master.fmu import fmi2_functions  # noqa: E402
+from master.fmi2 import fmi2_functions  # noqa: E402
 
 N = 6
 H = 1e-3

@@ -15,11 +15,18 @@
  * of what the units model. Integer, Enumeration and Boolean variables sit in the double
  * buffers after the Reals (exact: a 32-bit int fits a double) and move through
  * fmi2Set/GetInteger and fmi2Set/GetBoolean; Strings are not moved here (such a system steps in
- * Python). Python (master/stepper.py) builds the plan, reads the failure
+ * Python). An FMI 3.0 unit (fmi3 set) moves its Float64 values through fmi3Get/SetFloat64 (an
+ * array's values after its value reference) and every other type through a Part: fmi3Get/Set
+ * of that type, converted exactly to and from the doubles (Int64 and UInt64 as their bits).
+ * A unit that ends the simulation itself (FMI 3.0 terminateSimulation; FMI 2.0 fmi2Discard
+ * with fmi2Terminated) ends the batch after its base step (RUN_TERMINATED): its outputs are
+ * read but not reported in the row (Python hands them over at the time it reached).
+ * Python (master/stepper.py) builds the plan, reads the failure
  * fields and raises the errors with the unit's name, the FMI function, the time and the
- * variable. The FMI status codes are fmi2's: above fmi2Warning (1) is a failure.
+ * variable. The FMI status codes are fmi2's and fmi3's: above Warning (1) is a failure.
  */
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
@@ -30,10 +37,23 @@ typedef int (*get_real_fn)(void *, const unsigned int *, size_t, double *);
 typedef int (*set_int_fn)(void *, const unsigned int *, size_t, const int *);
 typedef int (*get_int_fn)(void *, const unsigned int *, size_t, int *);
 typedef int (*do_step_fn)(void *, double, double, int);
+/* FMI 3.0: fmi3Set/Get<Type> (values, nValues after the value references), fmi3DoStep */
+typedef int (*set3_fn)(void *, const unsigned int *, size_t, const void *, size_t);
+typedef int (*get3_fn)(void *, const unsigned int *, size_t, void *, size_t);
+typedef int (*do_step3_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
+/* FMI 2.0: fmi2GetBooleanStatus, fmi2GetRealStatus */
+typedef int (*boolean_status_fn)(void *, int, int *);
+typedef int (*real_status_fn)(void *, int, double *);
 
-enum { RUN_OK = 0, RUN_FAILED_CALL = 1, RUN_NOT_FINITE = 2 };
+enum { RUN_OK = 0, RUN_FAILED_CALL = 1, RUN_NOT_FINITE = 2, RUN_TERMINATED = 3,
+       RUN_EARLY_RETURN = 4 };
 enum { CALL_SET_REAL = 0, CALL_DO_STEP = 1, CALL_GET_REAL = 2, CALL_SET_INTEGER = 3,
-       CALL_GET_INTEGER = 4, CALL_SET_BOOLEAN = 5, CALL_GET_BOOLEAN = 6 };
+       CALL_GET_INTEGER = 4, CALL_SET_BOOLEAN = 5, CALL_GET_BOOLEAN = 6, CALL_SET_PART = 7,
+       CALL_GET_PART = 8 };
+enum { FMI2_LAST_SUCCESSFUL_TIME = 2, FMI2_TERMINATED = 3 }; /* fmi2StatusKind */
+/* the C type of a Part's values (master/stepper.py PART_TYPES) */
+enum { P_FLOAT32 = 0, P_INT8, P_UINT8, P_INT16, P_UINT16, P_INT32, P_UINT32, P_ENUMERATION,
+       P_BOOLEAN, P_INT64_BITS, P_UINT64_BITS };
 
 /* Integer (and Enumeration) or Boolean variables of a unit: they sit in its double buffer
  * from position `at` on (after its Reals) and move through an int array. */
@@ -45,6 +65,18 @@ typedef struct {
     int64_t n;
     int64_t at;
 } IntPart;
+
+/* FMI 3.0: the values of one type (not Float64) of a unit, at `positions` of its double
+ * buffer, moved by one fmi3Set/Get<Type> call through `values` (n values of the C type). */
+typedef struct {
+    int64_t type; /* P_* */
+    void *set, *get;
+    const unsigned int *vr;
+    int64_t nvr;
+    void *values;
+    int64_t n;
+    const int64_t *positions;
+} Part;
 
 typedef struct {
     void *component;
@@ -75,6 +107,17 @@ typedef struct {
     double t;         /* in/out: the unit's time, as FmuUnit.t */
     double wall_s;    /* out: accumulated wall time of its gather, set, doStep, get, refreshes */
     double do_step_s; /* out: accumulated wall time of its fmi2DoStep calls alone */
+    int64_t n_float_out; /* the outputs that must be finite (the first of the buffer) */
+    /* FMI 2.0: fmi2GetBooleanStatus and fmi2GetRealStatus (after fmi2Discard), or NULL */
+    boolean_status_fn boolean_status;
+    real_status_fn real_status;
+    /* FMI 3.0: set_real, get_real, do_step are fmi3SetFloat64, fmi3GetFloat64, fmi3DoStep */
+    int64_t fmi3;
+    int64_t n_real_in_vr;  /* value references of the Float64 inputs (n_real_in values) */
+    int64_t n_read_values; /* values of the read_vr (n_read value references) */
+    Part *in_parts, *out_parts;
+    int64_t n_in_parts, n_out_parts;
+    double ended_t; /* out: the time it reached when it ended the simulation */
 } Unit;
 
 typedef struct {
@@ -90,6 +133,8 @@ typedef struct {
     int32_t failed_unit, failed_call, failed_status;
     int64_t failed_t_ns, failed_output;
     int64_t busy_unit; /* out: the unit being stepped now (read by another thread), -1 none */
+    int64_t failed_part; /* out: the Part of a failed CALL_SET_PART / CALL_GET_PART */
+    int64_t ended_unit;  /* out: the unit that ended the simulation (RUN_TERMINATED), -1 */
 } Plan;
 
 static double now_s(void) {
@@ -125,9 +170,89 @@ static int get_ints(IntPart *part, void *component, double *buffer, int boolean)
     return status;
 }
 
+/* An FMI 3.0 Part's values from the double buffer (exact: they came from the type), and back. */
+static int set_part(Part *part, void *component, const double *buffer) {
+    const int64_t *at = part->positions;
+    for (int64_t k = 0; k < part->n; ++k) {
+        const double x = buffer[at[k]];
+        switch (part->type) {
+        case P_FLOAT32: ((float *)part->values)[k] = (float)x; break;
+        case P_INT8: ((int8_t *)part->values)[k] = (int8_t)x; break;
+        case P_UINT8: ((uint8_t *)part->values)[k] = (uint8_t)x; break;
+        case P_INT16: ((int16_t *)part->values)[k] = (int16_t)x; break;
+        case P_UINT16: ((uint16_t *)part->values)[k] = (uint16_t)x; break;
+        case P_INT32: ((int32_t *)part->values)[k] = (int32_t)x; break;
+        case P_UINT32: ((uint32_t *)part->values)[k] = (uint32_t)x; break;
+        case P_ENUMERATION: ((int64_t *)part->values)[k] = (int64_t)x; break;
+        case P_BOOLEAN: ((bool *)part->values)[k] = x != 0.0; break;
+        default: memcpy((int64_t *)part->values + k, buffer + at[k], 8); /* the 64 bits */
+        }
+    }
+    return ((set3_fn)part->set)(component, part->vr, (size_t)part->nvr, part->values,
+                                (size_t)part->n);
+}
+
+static int get_part(Part *part, void *component, double *buffer) {
+    const int status = ((get3_fn)part->get)(component, part->vr, (size_t)part->nvr, part->values,
+                                            (size_t)part->n);
+    const int64_t *at = part->positions;
+    for (int64_t k = 0; k < part->n; ++k) {
+        switch (part->type) {
+        case P_FLOAT32: buffer[at[k]] = ((float *)part->values)[k]; break;
+        case P_INT8: buffer[at[k]] = ((int8_t *)part->values)[k]; break;
+        case P_UINT8: buffer[at[k]] = ((uint8_t *)part->values)[k]; break;
+        case P_INT16: buffer[at[k]] = ((int16_t *)part->values)[k]; break;
+        case P_UINT16: buffer[at[k]] = ((uint16_t *)part->values)[k]; break;
+        case P_INT32: buffer[at[k]] = ((int32_t *)part->values)[k]; break;
+        case P_UINT32: buffer[at[k]] = ((uint32_t *)part->values)[k]; break;
+        case P_ENUMERATION: buffer[at[k]] = (double)((int64_t *)part->values)[k]; break;
+        case P_BOOLEAN: buffer[at[k]] = ((bool *)part->values)[k] ? 1.0 : 0.0; break;
+        default: memcpy(buffer + at[k], (int64_t *)part->values + k, 8);
+        }
+    }
+    return status;
+}
+
+static int fail_part(Plan *p, int64_t unit, int call, int64_t part, int status) {
+    p->failed_part = part;
+    return fail_call(p, unit, call, status);
+}
+
+static int set_inputs3(Plan *p, int64_t i) {
+    Unit *u = &p->units[i];
+    int status;
+    if (u->n_real_in) {
+        status = ((set3_fn)(void *)u->set_real)(u->component, u->in_vr, (size_t)u->n_real_in_vr,
+                                                u->inputs, (size_t)u->n_real_in);
+        if (status > 1) return fail_call(p, i, CALL_SET_REAL, status);
+    }
+    for (int64_t k = 0; k < u->n_in_parts; ++k)
+        if ((status = set_part(&u->in_parts[k], u->component, u->inputs)) > 1)
+            return fail_part(p, i, CALL_SET_PART, k, status);
+    return 1;
+}
+
+static int get_outputs3(Plan *p, int64_t i) {
+    Unit *u = &p->units[i];
+    int status;
+    if (u->n_read) {
+        double *into = u->read_pos ? u->read_values : u->outputs;
+        status = ((get3_fn)(void *)u->get_real)(u->component, u->read_vr, (size_t)u->n_read, into,
+                                                (size_t)u->n_read_values);
+        if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
+        if (u->read_pos)
+            for (int64_t k = 0; k < u->n_read_values; ++k) u->outputs[u->read_pos[k]] = into[k];
+    }
+    for (int64_t k = 0; k < u->n_out_parts; ++k)
+        if ((status = get_part(&u->out_parts[k], u->component, u->outputs)) > 1)
+            return fail_part(p, i, CALL_GET_PART, k, status);
+    return 1;
+}
+
 static int set_inputs(Plan *p, int64_t i) {
     Unit *u = &p->units[i];
     int status;
+    if (u->fmi3) return set_inputs3(p, i);
     if (u->n_real_in) {
         status = u->set_real(u->component, u->in_vr, (size_t)u->n_real_in, u->inputs);
         if (status > 1) return fail_call(p, i, CALL_SET_REAL, status);
@@ -142,6 +267,7 @@ static int set_inputs(Plan *p, int64_t i) {
 static int get_outputs(Plan *p, int64_t i) {
     Unit *u = &p->units[i];
     int status;
+    if (u->fmi3) return get_outputs3(p, i);
     if (u->n_read) {
         double *into = u->read_pos ? u->read_values : u->outputs;
         status = u->get_real(u->component, u->read_vr, (size_t)u->n_read, into);
@@ -165,10 +291,43 @@ static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
     if (!set_inputs(p, i)) return 0;
     u->t = t_s;
     double t1 = now_s();
-    int status = u->do_step(u->component, t_s, u->step_s, 1);
-    u->do_step_s += now_s() - t1;
-    if (status > 1) return fail_call(p, i, CALL_DO_STEP, status);
-    u->t = t_s + u->step_s;
+    int status, ended = 0;
+    if (u->fmi3) {
+        bool event = false, terminate = false, early = false;
+        double reached = t_s + u->step_s;
+        status = ((do_step3_fn)(void *)u->do_step)(u->component, t_s, u->step_s, true, &event,
+                                                   &terminate, &early, &reached);
+        u->do_step_s += now_s() - t1;
+        if (status > 1) return fail_call(p, i, CALL_DO_STEP, status);
+        if (early) { /* not allowed (earlyReturnAllowed = false) */
+            u->ended_t = reached;
+            p->failure = RUN_EARLY_RETURN;
+            p->failed_unit = (int32_t)i;
+            return 0;
+        }
+        if (terminate) {
+            ended = 1;
+            u->ended_t = reached;
+        }
+    } else {
+        status = u->do_step(u->component, t_s, u->step_s, 1);
+        u->do_step_s += now_s() - t1;
+        if (status == 2 && u->boolean_status) { /* fmi2Discard: did it end the simulation? */
+            int terminated = 0;
+            double reached = t_s;
+            if (u->boolean_status(u->component, FMI2_TERMINATED, &terminated) <= 1 &&
+                terminated) {
+                if (u->real_status(u->component, FMI2_LAST_SUCCESSFUL_TIME, &reached) > 1)
+                    reached = t_s;
+                ended = 1;
+                u->ended_t = reached;
+                status = 0;
+            }
+        }
+        if (status > 1) return fail_call(p, i, CALL_DO_STEP, status);
+    }
+    u->t = ended ? u->ended_t : t_s + u->step_s;
+    if (ended) p->ended_unit = i;
     if (!get_outputs(p, i)) return 0;
     for (int64_t r = 0; r < u->n_refresh; ++r) {
         int64_t j = u->refresh[r];
@@ -184,7 +343,7 @@ static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
 
 /* First non-finite output of unit i, -1 if all are finite. */
 static int64_t first_not_finite(const Unit *u) {
-    for (int64_t k = 0; k < u->n_out; ++k)
+    for (int64_t k = 0; k < u->n_float_out; ++k)
         if (!isfinite(u->outputs[k])) return k;
     return -1;
 }
@@ -194,6 +353,7 @@ static int64_t first_not_finite(const Unit *u) {
  * units reported before the failing one (as the Python loop delivers them). */
 int64_t cosim_run_steps(Plan *p, int64_t t_ns, int64_t n_steps) {
     p->failure = RUN_OK;
+    p->ended_unit = -1;
     for (int64_t row = 0; row < n_steps; ++row) {
         uint8_t *reported = p->reported + row * p->n_units;
         for (int64_t i = 0; i < p->n_units; ++i) {
@@ -225,6 +385,12 @@ int64_t cosim_run_steps(Plan *p, int64_t t_ns, int64_t n_steps) {
                 memset(reported + i, 0, (size_t)(p->n_units - i));
                 return row + 1;
             }
+        }
+        if (p->ended_unit >= 0) { /* a unit ended the simulation in this base step */
+            reported[p->ended_unit] = 0;
+            p->failure = RUN_TERMINATED;
+            p->failed_t_ns = t_ns;
+            return row + 1;
         }
         t_ns += p->base_ns;
     }

@@ -281,7 +281,7 @@ def summary_dict(summary) -> dict:
             "per_unit_s": summary.per_unit_s, "do_step_s": summary.do_step_s,
             "master_s": summary.master_s, "steps": summary.steps,
             "fmi_calls": summary.fmi_calls, "max_abs": summary.max_abs,
-            "realtime": summary.realtime}
+            "realtime": summary.realtime, "ended": summary.ended}
 
 
 def print_summary(summary, console) -> None:
@@ -291,6 +291,8 @@ def print_summary(summary, console) -> None:
                   f"{summary.wall_loop_s:.3f} s (stepping loop; {summary.wall_total_s:.2f} s "
                   f"with set-up) = {summary.real_time_factor:.2f}x real time, "
                   f"{summary.fmi_calls} FMI calls -> {summary.output}")
+    if summary.ended:
+        console.print(f"the run ended before its stop time: {summary.ended}")
     total = summary.wall_loop_s or 1.0
     table = Table(title="time per unit (wall: its set, doStep, get and refreshes)")
     for col in ("unit", "steps", "wall [s]", "doStep [s]", "share of loop"):

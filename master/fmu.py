@@ -1,153 +1,27 @@
-"""One FMI 2.0 Co-Simulation unit: fmpy loads and instantiates it, the master calls its C
-functions through ctypes.
+"""What the master knows of an FMU, FMI 2.0 or FMI 3.0 Co-Simulation: its description (read
+with fmpy, no instantiation) and, by :func:`FmuUnit`, an instance of it (master/fmi2.py,
+master/fmi3.py).
 
-The FMI functions the master calls are bound from the FMU's shared library (fmpy's ``dll``
-handle) with their C signatures (:data:`FMI2_SIGNATURES`, as in the standard's
-fmi2FunctionTypes.h). The hot path (one batched fmi2SetReal, one fmi2DoStep, one batched
-fmi2GetReal per unit per step) calls them with value-reference and value arrays allocated
-once, so a call costs a few microseconds; the compiled stepping loop (master/stepper.py) gets
-their addresses. Every status above fmi2Warning raises :class:`FmiCallError` with the unit, the
-function, the time and the FMU's own log messages.
+The master names every value a unit moves by a scalar name: an FMI 2.0 variable by its name
+(``q[3]`` is one of six scalars), an FMI 3.0 array by its elements, ``u[2]``, ``A[1,3]``
+(1-based, row-major, as FMI 2.0's structured names), moved together through the array's
+value reference. :class:`Variable` is one such scalar; its ``type`` is the FMI type name of
+its FMU's version (Real, Integer, ... or Float64, Int8, ...; master/fmi_types.py).
 """
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
-import shutil
-import tempfile
 import zipfile
-from collections import deque
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import fmpy
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2Boolean, fmi2CallbackFunctions,
-                       fmi2CallbackLoggerTYPE, fmi2Component, fmi2Integer, fmi2Real, fmi2Status,
-                       fmi2String, fmi2ValueReference)
+from fmpy import read_model_description
 
-STATUS_NAMES = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
-                5: "fmi2Pending"}
-NUMERIC_TYPES = ("Real", "Integer", "Enumeration", "Boolean")  # held as doubles by the master
-
-
-_VALUES = (fmi2Component, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t)  # c, vr[], nvr
-FMI2_SIGNATURES = {  # name: (return type, argument types...)
-    "fmi2SetupExperiment": (fmi2Status, fmi2Component, fmi2Boolean, fmi2Real, fmi2Real,
-                            fmi2Boolean, fmi2Real),
-    "fmi2EnterInitializationMode": (fmi2Status, fmi2Component),
-    "fmi2ExitInitializationMode": (fmi2Status, fmi2Component),
-    "fmi2SetReal": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Real)),
-    "fmi2SetInteger": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Integer)),
-    "fmi2SetBoolean": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Boolean)),
-    "fmi2SetString": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2String)),
-    "fmi2GetReal": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Real)),
-    "fmi2GetInteger": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Integer)),
-    "fmi2GetBoolean": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Boolean)),
-    "fmi2GetString": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2String)),
-    "fmi2DoStep": (fmi2Status, fmi2Component, fmi2Real, fmi2Real, fmi2Boolean),
-    "fmi2Terminate": (fmi2Status, fmi2Component),
-    "fmi2FreeInstance": (None, fmi2Component),
-}
-
-
-def fmi2_functions(library: ctypes.CDLL) -> dict:
-    """The FMI 2.0 functions of :data:`FMI2_SIGNATURES` exported by a loaded FMU binary, as
-    ctypes functions by name (they release the GIL while they run)."""
-    return {name: ctypes.CFUNCTYPE(*signature)((name, library))
-            for name, signature in FMI2_SIGNATURES.items()}
-
-
-class FmuLoadError(RuntimeError):
-    """An FMU file that cannot be read or is not FMI 2.0 Co-Simulation."""
-
-
-class FmiCallError(RuntimeError):
-    """An FMI call returned fmi2Discard, fmi2Error or fmi2Fatal (or instantiation failed)."""
-
-    def __init__(self, unit: str, function: str, status: int, t: float | None,
-                 messages: list[str]):
-        self.unit, self.function, self.status, self.t = unit, function, status, t
-        self.messages = messages
-        when = f" at t = {t:.9g} s" if t is not None else ""
-        detail = ("; the FMU said: " + " | ".join(messages[-3:])) if messages else ""
-        super().__init__(f"{unit}: {function} returned {STATUS_NAMES.get(status, status)}"
-                         f"{when}{detail}")
-
-
-@dataclass(frozen=True)
-class Variable:
-    name: str
-    vr: int
-    type: str
-    causality: str
-    variability: str
-    unit: str | None
-    start: str | None
-    description: str
-    items: tuple[tuple[str, int], ...] = ()  # an Enumeration's (item name, value) pairs
-    min: float | None = None  # the variable's range (FMI min/max), or of its declared type
-    max: float | None = None
-
-
-def _range(v) -> tuple[float | None, float | None]:
-    """(min, max) of an fmpy ModelVariable: its own, else its declared type's (Real and
-    Integer; an Enumeration's values are its items)."""
-    declared = v.declaredType
-    bounds = []
-    for key in ("min", "max"):
-        value = getattr(v, key, None)
-        if value is None and declared is not None:
-            value = getattr(declared, key, None)
-        bounds.append(float(value) if value is not None and v.type in ("Real", "Integer")
-                      else None)
-    return bounds[0], bounds[1]
-
-
-def start_value(var: Variable):
-    """The start value of ``var`` as Python (float, int, bool, str); None when it has none."""
-    if var.start is None:
-        return None
-    if var.type == "Real":
-        return float(var.start)
-    if var.type in ("Integer", "Enumeration"):
-        return int(var.start)
-    if var.type == "Boolean":
-        return var.start.strip().lower() in ("true", "1")
-    return var.start
-
-
-def fits_type(src_type: str, dst_type: str) -> bool:
-    """Whether an output of ``src_type`` may drive an input of ``dst_type``: the same type,
-    or Integer and Enumeration (both fmi2Integer)."""
-    integers = {"Integer", "Enumeration"}
-    return src_type == dst_type or {src_type, dst_type} <= integers
-
-
-def numeric_order(variables: list[Variable]) -> list[Variable]:
-    """The non-String variables in the order a unit's double buffer holds them: Reals, then
-    Integers and Enumerations, then Booleans (each group in modelDescription order)."""
-    rank = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2}
-    return sorted((v for v in variables if v.type in rank), key=lambda v: rank[v.type])
-
-
-LIBRARY_MAGIC = {".so": (b"\x7fELF",), ".dylib": (b"\xcf\xfa\xed\xfe", b"\xca\xfe\xba\xbe"),
-                 ".dll": (b"MZ",)}
-
-
-def _binary_problem(name: str, data: bytes) -> str | None:
-    """Why the FMU's binary ``name`` (its bytes ``data``) is not a loadable FMI 2.0 library
-    for this platform: not a shared library of this platform's format, or a function the
-    master calls missing from its symbols. None when it looks right."""
-    magic = LIBRARY_MAGIC.get(fmpy.sharedLibraryExtension, ())
-    if magic and not data.startswith(magic):
-        return f"{name} is not a shared library for this platform (broken or another format)"
-    missing = [f for f in FMI2_SIGNATURES if f.encode() not in data]
-    if missing:
-        return f"{name} does not export {', '.join(missing)}"
-    return None
+from master.fmi_types import fits_type  # noqa: F401 (the system's checks take it from here)
+from master.fmu_base import (FMI3_STATUS_NAMES, NUMERIC_TYPES, STATUS_NAMES,  # noqa: F401
+                             FmiCallError, FmuLoadError, LogRecord, Variable, binary_problem,
+                             numeric_order, start_value, status_name)
 
 
 def _sha256(path: Path) -> str:
@@ -158,32 +32,70 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+def _version(md, path: Path) -> int:
+    """2 or 3 for a Co-Simulation FMU of FMI 2.0 or 3.0; FmuLoadError otherwise."""
+    version = md.fmiVersion or ""
+    major = 3 if version.startswith("3.") else 2 if version == "2.0" else None
+    if major is None:
+        raise FmuLoadError(f"{path}: expected FMI 2.0 or 3.0 Co-Simulation, got FMI {version}")
+    if md.coSimulation is None:
+        kinds = [k for k, part in (("Model Exchange", md.modelExchange),
+                                   ("Scheduled Execution",
+                                    getattr(md, "scheduledExecution", None))) if part]
+        raise FmuLoadError(f"{path}: expected an FMI {version} Co-Simulation FMU, got "
+                           f"{' and '.join(kinds) or 'no interface'} only (this master runs "
+                           "Co-Simulation)")
+    return major
+
+
 class FmuDescription:
     """What the master knows of an FMU without instantiating it."""
 
-    def __init__(self, path: str | Path, runnable: bool = True):
+    def __init__(self, path: str | Path, runnable: bool = True, md=None,
+                 structure: dict[str, int] | None = None):
         """``runnable``: also require what instantiating needs (FmuLoadError otherwise, see
-        :meth:`archive_problem`); without it, an FMU for another platform can be described."""
+        :meth:`archive_problem`); without it, an FMU for another platform can be described.
+        ``structure``: FMI 3.0 structural parameters' values (name -> int) that size its
+        arrays, instead of their start values (see :meth:`configured`)."""
         self.path = Path(path)
-        if not self.path.is_file():
-            raise FmuLoadError(f"{self.path}: no such FMU file")
-        try:
-            md = read_model_description(str(self.path), validate=False)
-        except Exception as exc:  # fmpy raises several types for broken archives
-            raise FmuLoadError(f"{self.path}: not a readable FMU: {exc}") from exc
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise FmuLoadError(f"{self.path}: expected an FMI 2.0 Co-Simulation FMU, got FMI "
-                               f"{md.fmiVersion} without Co-Simulation" if md.coSimulation is None
-                               else f"{self.path}: expected FMI 2.0, got {md.fmiVersion}")
+        if md is None:
+            if not self.path.is_file():
+                raise FmuLoadError(f"{self.path}: no such FMU file")
+            try:
+                md = read_model_description(str(self.path), validate=False)
+            except Exception as exc:  # fmpy raises several types for broken archives
+                raise FmuLoadError(f"{self.path}: not a readable FMU: {exc}") from exc
+        self.fmi_version = _version(md, self.path)
         self.md = md
-        self.guid = md.guid
+        self.guid = md.instantiationToken if self.fmi_version == 3 else md.guid
         self.model_name = md.modelName
         self.model_identifier = md.coSimulation.modelIdentifier
+        self.structure = dict(structure or {})
         if runnable and (problem := self.archive_problem()) is not None:
             raise FmuLoadError(f"{self.path}: {problem}")
         step = md.defaultExperiment.stepSize if md.defaultExperiment else None
         self.default_step = float(step) if step else None
-        self.sha256 = _sha256(self.path)
+        self.sha256 = _sha256(self.path) if self.path.is_file() else ""
+        if self.fmi_version == 3:
+            from master.fmi3_variables import Fmi3Variables
+
+            found = Fmi3Variables(md, self.path, self.structure)
+            self.problems = found.problems  # what the master cannot run (validate reports)
+            self.variables, self.direct, self.initial_deps = (found.variables, found.direct,
+                                                              found.initial_deps)
+            self.clocks, self.structural = found.clocks, found.structural
+            self.arrays = found.arrays
+        else:
+            self.problems, self.clocks, self.structural, self.arrays = [], {}, {}, {}
+            self._fmi2_variables(md)
+        cs = md.coSimulation
+        self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
+        self.only_once = bool(cs.canBeInstantiatedOnlyOncePerProcess)
+        self.needs_tool = bool(cs.needsExecutionTool)
+        self.has_event_mode = bool(getattr(cs, "hasEventMode", False))
+        self.log_categories = [c.name for c in md.logCategories]
+
+    def _fmi2_variables(self, md) -> None:
         self.variables: dict[str, Variable] = {
             v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
                              v.unit or (v.declaredType.unit if v.declaredType else None),
@@ -199,29 +111,43 @@ class FmuDescription:
             self.direct[unknown.variable.name] = ({v.name for v in inputs} if deps is None
                                                   else {d.name for d in deps
                                                         if d.causality == "input"})
-        cs = md.coSimulation
-        self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
-        self.only_once = bool(cs.canBeInstantiatedOnlyOncePerProcess)
-        self.needs_tool = bool(cs.needsExecutionTool)
-        self.log_categories = [c.name for c in md.logCategories]
         self.initial_deps: dict[str, set[str]] = {
             u.variable.name: ({v.name for v in inputs} if u.dependencies is None
                               else {d.name for d in u.dependencies if d.causality == "input"})
             for u in md.initialUnknowns}
 
+    def configured(self, structure: dict[str, int]) -> "FmuDescription":
+        """This FMU with its structural parameters at ``structure`` (FMI 3.0: the arrays they
+        size have those dimensions); itself when nothing changes."""
+        if not structure or structure == self.structure:
+            return self
+        key = tuple(sorted(structure.items()))
+        cache = self.__dict__.setdefault("_configured", {})
+        if key not in cache:
+            cache[key] = FmuDescription(self.path, runnable=False, md=self.md,
+                                        structure=structure)
+        return cache[key]
+
     def archive_problem(self) -> str | None:
         """Why this FMU cannot be instantiated here, of what the modelDescription alone does
-        not show: no GUID, a model identifier that is no C symbol prefix, no binary for this
-        platform. None when it can."""
+        not show: no GUID (instantiation token), a model identifier that is no C symbol
+        prefix, no binary for this platform. None when it can."""
+        token = "instantiationToken" if self.fmi_version == 3 else "guid"
         if not (self.guid or "").strip():
-            return "its modelDescription.xml has no guid"
+            return f"its modelDescription.xml has no {token}"
         if self.md.coSimulation.needsExecutionTool:
             return ("it needs its exporting tool to run (needsExecutionTool=\"true\"), "
                     "which this master cannot start")
         identifier = self.model_identifier or ""
         if not identifier.isidentifier():
             return f"modelIdentifier {identifier!r} is not a C identifier"
-        binary = f"binaries/{fmpy.platform}/{identifier}{fmpy.sharedLibraryExtension}"
+        if self.fmi_version == 3:
+            from master.fmi3 import FMI3_FUNCTIONS as functions
+            platform = fmpy.platform_tuple
+        else:
+            from master.fmi2 import FMI2_SIGNATURES as functions
+            platform = fmpy.platform
+        binary = f"binaries/{platform}/{identifier}{fmpy.sharedLibraryExtension}"
         with zipfile.ZipFile(self.path) as archive:
             names = archive.namelist()
             if binary not in names:
@@ -229,344 +155,53 @@ class FmuDescription:
                                     if n.startswith("binaries/") and n.count("/") >= 2})
                 return (f"no binary for this platform ({binary}); it has "
                         f"{', '.join(platforms) or 'no binaries'}")
-            return _binary_problem(binary, archive.read(binary))
+            return binary_problem(binary, archive.read(binary), functions)
 
     def of_causality(self, causality: str, type_: str | None = "Real") -> list[Variable]:
+        """Its scalars of this causality and type (None: any type; "Real": Real or
+        Float64)."""
+        types = {"Real", "Float64"} if type_ == "Real" else {type_}
         return [v for v in self.variables.values()
-                if v.causality == causality and (type_ is None or v.type == type_)]
+                if v.causality == causality and (type_ is None or v.type in types)]
 
     def io_names(self, causality: str) -> tuple[list[str], list[str]]:
-        """(numeric names in buffer order, String names) of the inputs or outputs."""
+        """(numeric names in buffer order, String and Binary names) of the inputs or
+        outputs."""
         every = self.of_causality(causality, None)
         return ([v.name for v in numeric_order(every)],
-                [v.name for v in every if v.type == "String"])
+                [v.name for v in every if v.type in ("String", "Binary")])
 
     @property
     def has_feedthrough(self) -> bool:
         return any(self.direct.values())
 
-
-@dataclass(frozen=True)
-class LogRecord:
-    """One message an FMU sent through the FMI logger."""
-
-    t: float  # the unit's time when it logged (the start of a doStep during one)
-    status: int  # fmi2Status of the message
-    category: str
-    message: str
+    def status_name(self, status: int) -> str:
+        return status_name(status, self.fmi_version)
 
 
-class _IntegerIo:
-    """The Integer/Enumeration and Boolean part of a unit's double buffer: moved through
-    fmi2GetInteger/fmi2SetInteger and fmi2GetBoolean/fmi2SetBoolean (fmi2Integer and
-    fmi2Boolean are C ints) and converted exactly to and from doubles."""
+def _range(v) -> tuple[float | None, float | None]:
+    """(min, max) of an fmpy ModelVariable: its own, else its declared type's (FMI 2.0 Real
+    and Integer; an Enumeration's values are its items)."""
+    declared = v.declaredType
+    bounds = []
+    for key in ("min", "max"):
+        value = getattr(v, key, None)
+        if value is None and declared is not None:
+            value = getattr(declared, key, None)
+        bounds.append(float(value) if value is not None and v.type in ("Real", "Integer")
+                      else None)
+    return bounds[0], bounds[1]
 
-    def __init__(self, buffer: np.ndarray, variables: list[Variable]):
-        self.buffer = buffer
-        self.groups = []
-        for kind, types in (("Integer", ("Integer", "Enumeration")), ("Boolean", ("Boolean",))):
-            index = [k for k, v in enumerate(variables) if v.type in types]
-            if index:
-                vr = (ctypes.c_uint * len(index))(*[variables[k].vr for k in index])
-                values = (ctypes.c_int * len(index))()
-                self.groups.append((kind, np.array(index, dtype=np.intp), vr, values,
-                                    np.ctypeslib.as_array(values)))
-        self.any = bool(self.groups)
+def FmuUnit(description: FmuDescription, instance: str, log_capacity: int = 50):  # noqa: N802
+    """An instance of the FMU (not instantiated yet): :class:`master.fmi2.Fmi2Unit` or
+    :class:`master.fmi3.Fmi3Unit`, by its FMI version."""
+    if description.fmi_version == 3:
+        from master.fmi3 import Fmi3Unit
 
-    def get(self, unit: "FmuUnit") -> None:
-        for kind, index, vr, values, view in self.groups:
-            unit._call(f"fmi2Get{kind}", vr, len(index), values)
-            self.buffer[index] = (view != 0) if kind == "Boolean" else view
+        return Fmi3Unit(description, instance, log_capacity)
+    from master.fmi2 import Fmi2Unit
 
-    def set(self, unit: "FmuUnit") -> None:
-        for kind, index, vr, values, view in self.groups:
-            view[:] = self.buffer[index] != 0 if kind == "Boolean" else self.buffer[index]
-            unit._call(f"fmi2Set{kind}", vr, len(index), values)
-
-
-class FmuUnit:
-    """An instance of an FMU: lifecycle calls, and batched Real I/O on preallocated arrays."""
-
-    def __init__(self, description: FmuDescription, instance: str, log_capacity: int = 50):
-        self.desc = description
-        self.instance = instance
-        self.messages: deque[str] = deque(maxlen=log_capacity)
-        self.log: list[LogRecord] = []  # every message, until an observer takes them
-        self.t = 0.0
-        # the unit's time when it logs (the native loop points it at its own copy of t)
-        self.time_source = lambda: self.t
-        self._dir = Path(tempfile.mkdtemp(prefix=f"cosim_{instance}_"))
-        try:
-            extract(str(description.path), str(self._dir))
-            self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(self._dir),
-                                  modelIdentifier=description.model_identifier,
-                                  instanceName=instance)
-        except BaseException:  # also Ctrl-C: the caller never gets a unit to free
-            shutil.rmtree(self._dir, ignore_errors=True)
-            raise
-        self._logger = fmi2CallbackLoggerTYPE(self._on_log)  # keep a reference: C holds it
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = self._logger
-        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        self._callbacks.freeMemory = defaultCallbacks.freeMemory
-        self._raw = fmi2_functions(self._fmu.dll)
-        self._component = None
-        self._out = self._in = None
-
-    # ---- logging --------------------------------------------------------------------------
-
-    def _on_log(self, env, instance_name, status, category, message):
-        text = message.decode("utf-8", "replace") if message else ""
-        kind = category.decode("utf-8", "replace") if category else ""
-        self.messages.append(f"[{STATUS_NAMES.get(status, status)}] {text}")
-        # the message is a printf format without arguments here: '%%' is one '%'
-        self.log.append(LogRecord(self.time_source(), int(status), kind,
-                                  text.replace("%%", "%")))
-
-    def _check(self, function: str, status: int) -> None:
-        if status > 1:
-            raise FmiCallError(self.instance, function, status, self.t, list(self.messages))
-
-    # ---- lifecycle --------------------------------------------------------------------------
-
-    def instantiate(self, logging_on: bool = False, categories: list[str] = ()) -> None:
-        """fmi2Instantiate; ``categories``: log categories to switch on (fmi2SetDebugLogging),
-        ``logging_on`` without them: every category."""
-        try:
-            self._fmu.instantiate(callbacks=self._callbacks,
-                                  loggingOn=logging_on or bool(categories))
-        except Exception:
-            raise FmiCallError(self.instance, "fmi2Instantiate", 3, None,
-                               list(self.messages)) from None
-        self._component = self._fmu.component
-        if categories:
-            try:
-                self._fmu.setDebugLogging(True, list(categories))
-            except Exception:  # fmpy raises on a status above fmi2Warning
-                raise FmiCallError(self.instance, "fmi2SetDebugLogging", 3, None,
-                                   list(self.messages)) from None
-
-    @property
-    def instantiated(self) -> bool:
-        return self._component is not None
-
-    def reset(self) -> None:
-        """fmi2Reset: the instance is again as fmi2Instantiate left it (FMI 2.0, 4.2.4), so it
-        can run another experiment without loading or instantiating the FMU again."""
-        self.messages.clear()
-        if "fmi2Reset" not in self._raw:  # bound on first use: only pooled runs need it
-            self._raw["fmi2Reset"] = ctypes.CFUNCTYPE(fmi2Status, fmi2Component)(
-                ("fmi2Reset", self._fmu.dll))
-        self._call("fmi2Reset")
-        self.t = 0.0
-
-    def _call(self, function: str, *args) -> None:
-        self._check(function, self._raw[function](self._component, *args))
-
-    def setup_experiment(self, t_start: float, t_stop: float | None) -> None:
-        self.t = t_start
-        self._call("fmi2SetupExperiment", 0, 0.0, t_start, t_stop is not None,
-                   t_stop if t_stop is not None else 0.0)
-
-    def enter_initialization_mode(self) -> None:
-        self._call("fmi2EnterInitializationMode")
-
-    def exit_initialization_mode(self) -> None:
-        self._call("fmi2ExitInitializationMode")
-
-    def set_value(self, name: str, value) -> None:
-        """Set one variable of any type (parameters, events; not the hot path); an Enumeration
-        also by the name of one of its items."""
-        var = self.desc.variables[name]
-        vr = (ctypes.c_uint * 1)(var.vr)
-        if var.type == "Enumeration" and isinstance(value, str):
-            items = dict(var.items)
-            if value not in items:
-                raise ValueError(f"{self.instance}.{name}: {value!r} is not one of its items "
-                                 f"({', '.join(items)})")
-            value = items[value]
-        if var.type == "Real":
-            self._call("fmi2SetReal", vr, 1, (ctypes.c_double * 1)(float(value)))
-        elif var.type in ("Integer", "Enumeration"):
-            self._call("fmi2SetInteger", vr, 1, (ctypes.c_int * 1)(int(value)))
-        elif var.type == "Boolean":
-            self._call("fmi2SetBoolean", vr, 1, (ctypes.c_int * 1)(1 if value else 0))
-        elif var.type == "String":
-            self._call("fmi2SetString", vr, 1, (ctypes.c_char_p * 1)(str(value).encode()))
-        else:
-            raise TypeError(f"{self.instance}.{name}: unsupported type {var.type}")
-
-    def get_value(self, name: str):
-        var = self.desc.variables[name]
-        vr = (ctypes.c_uint * 1)(var.vr)
-        if var.type == "Real":
-            out = (ctypes.c_double * 1)()
-            self._call("fmi2GetReal", vr, 1, out)
-        elif var.type == "String":
-            out = (ctypes.c_char_p * 1)()
-            self._call("fmi2GetString", vr, 1, out)
-            return out[0].decode()
-        else:
-            out = (ctypes.c_int * 1)()
-            self._call("fmi2GetBoolean" if var.type == "Boolean" else "fmi2GetInteger", vr, 1,
-                       out)
-            return bool(out[0]) if var.type == "Boolean" else int(out[0])
-        return out[0]
-
-    # ---- batched Real I/O -----------------------------------------------------------------
-
-    def prepare_io(self, outputs: list[str], inputs: list[str],
-                   string_outputs: list[str] = (), string_inputs: list[str] = ()) -> None:
-        """Fix which variables one get_outputs / set_inputs call moves (arrays allocated once).
-
-        ``outputs``, ``inputs``: numeric names in the order of :func:`numeric_order` (Reals,
-        then Integers/Enumerations, then Booleans), held as doubles in ``self.outputs`` and
-        ``self.inputs``; Integer and Boolean values are exact in a double. String names are
-        moved through ``self.string_outputs`` / ``self.string_inputs`` (lists of str)."""
-        types = self.desc.variables
-        vr = lambda names: (ctypes.c_uint * len(names))(  # noqa: E731
-            *[types[n].vr for n in names])
-        self.output_names, self.input_names = list(outputs), list(inputs)
-        self._out_vr, self._in_vr = vr(outputs), vr(inputs)
-        self._out = (ctypes.c_double * len(outputs))()
-        self._in = (ctypes.c_double * len(inputs))()
-        self.outputs = np.ctypeslib.as_array(self._out) if outputs else np.zeros(0)
-        self.inputs = np.ctypeslib.as_array(self._in) if inputs else np.zeros(0)
-        self._get_real, self._set_real = self._raw["fmi2GetReal"], self._raw["fmi2SetReal"]
-        self._do_step = self._raw["fmi2DoStep"]
-        self.n_real_out = sum(types[n].type == "Real" for n in outputs)
-        self.n_real_in = sum(types[n].type == "Real" for n in inputs)
-        self.read_outputs(None)
-        self._other_out = _IntegerIo(self.outputs, [types[n] for n in outputs])
-        self._other_in = _IntegerIo(self.inputs, [types[n] for n in inputs])
-        self.string_output_names = list(string_outputs)
-        self.string_input_names = list(string_inputs)
-        self._str_out_vr, self._str_in_vr = vr(string_outputs), vr(string_inputs)
-        self.string_outputs = [""] * len(string_outputs)
-        self.string_inputs = [""] * len(string_inputs)
-
-    @property
-    def has_strings(self) -> bool:
-        """Whether it has String inputs or outputs (which the native loop does not move)."""
-        return bool(self.string_output_names or self.string_input_names)
-
-    def integer_parts(self) -> list[tuple[str, str, tuple]]:
-        """("in"/"out", "Integer"/"Boolean", (value references, C int array, count, first
-        position in the double buffer)) of the non-Real numeric variables, for the native
-        loop; each kind is contiguous in the buffer (:func:`numeric_order`)."""
-        parts = []
-        for side, io in (("in", self._other_in), ("out", self._other_out)):
-            for kind, index, vr, values, _ in io.groups:
-                assert np.array_equal(index, np.arange(index[0], index[0] + len(index)))
-                parts.append((side, kind, (vr, values, len(index), int(index[0]))))
-        return parts
-
-    def read_outputs(self, real_positions) -> None:
-        """Which Real outputs get_outputs fetches from now on: their positions in
-        ``self.outputs`` (the others keep the value last fetched), or None for every one."""
-        if real_positions is None or len(real_positions) == self.n_real_out:
-            self.read_positions = None
-            self._read_vr, self.n_read = self._out_vr, self.n_real_out
-            return
-        positions = np.array(sorted(set(int(k) for k in real_positions)), dtype=np.int64)
-        if len(positions) and not 0 <= positions[0] <= positions[-1] < self.n_real_out:
-            raise ValueError(f"{self.instance}: Real output positions outside 0.."
-                             f"{self.n_real_out - 1}")
-        self.read_positions = positions
-        self._read_vr = (ctypes.c_uint * len(positions))(*[self._out_vr[k] for k in positions])
-        self.n_read = len(positions)
-        self._read_values = (ctypes.c_double * max(len(positions), 1))()
-        self._read_array = np.ctypeslib.as_array(self._read_values)[:len(positions)]
-
-    def get_outputs(self) -> np.ndarray:
-        """Fetch the prepared outputs into ``self.outputs`` (one fmi2GetReal of those
-        :meth:`read_outputs` chose, and one fmi2GetInteger / fmi2GetBoolean / fmi2GetString
-        for outputs of those types)."""
-        if self.read_positions is None:
-            if self.n_real_out:
-                status = self._get_real(self._component, self._out_vr, self.n_real_out,
-                                        self._out)
-                if status > 1:
-                    self._check("fmi2GetReal", status)
-        elif self.n_read:
-            status = self._get_real(self._component, self._read_vr, self.n_read,
-                                    self._read_values)
-            if status > 1:
-                self._check("fmi2GetReal", status)
-            self.outputs[self.read_positions] = self._read_array
-        if self._other_out.any:
-            self._other_out.get(self)
-        if self.string_output_names:
-            values = (ctypes.c_char_p * len(self.string_output_names))()
-            self._call("fmi2GetString", self._str_out_vr, len(values), values)
-            self.string_outputs[:] = [(v or b"").decode("utf-8", "replace") for v in values]
-        return self.outputs
-
-    def set_inputs(self) -> None:
-        """Send ``self.inputs`` (filled by the caller) in one fmi2SetReal (and one set per
-        other type)."""
-        if self.n_real_in:
-            status = self._set_real(self._component, self._in_vr, self.n_real_in, self._in)
-            if status > 1:
-                self._check("fmi2SetReal", status)
-        if self._other_in.any:
-            self._other_in.set(self)
-        if self.string_input_names:
-            values = (ctypes.c_char_p * len(self.string_inputs))(
-                *[s.encode() for s in self.string_inputs])
-            self._call("fmi2SetString", self._str_in_vr, len(values), values)
-
-    # ---- what the native stepping loop (master/stepper.py) is handed -----------------------
-
-    def raw_functions(self) -> dict:
-        """The ctypes functions of the FMU's binary (:func:`fmi2_functions`), by FMI name."""
-        return self._raw
-
-    def component_address(self) -> int:
-        if self._component is None:
-            raise RuntimeError(f"{self.instance}: not instantiated")
-        return int(self._component)
-
-    def input_vrs(self):
-        """The value references set_inputs sends (a ctypes unsigned int array)."""
-        return self._in_vr
-
-    def output_vrs(self):
-        return self._out_vr
-
-    def read_vrs(self):
-        """The value references get_outputs fetches (:meth:`read_outputs`), their positions
-        in ``self.outputs`` (None: all, in order, fetched in place), their number, and the
-        scratch buffer they are fetched into (None with the positions)."""
-        scratch = None if self.read_positions is None else self._read_values
-        return self._read_vr, self.read_positions, self.n_read, scratch
-
-    def raise_status(self, function: str, status: int) -> None:
-        """Raise FmiCallError for a call made elsewhere that returned ``status``."""
-        self._check(function, status)
-
-    def do_step(self, t: float, h: float) -> None:
-        self.t = t
-        status = self._do_step(self._component, t, h, 1)
-        if status > 1:
-            self._check("fmi2DoStep", status)
-        self.t = t + h
-
-    # ---- teardown ---------------------------------------------------------------------------
-
-    def terminate(self) -> None:
-        if self._component is not None:
-            self._raw["fmi2Terminate"](self._component)
-
-    def free(self) -> None:
-        if self._component is not None:
-            self._raw["fmi2FreeInstance"](self._component)
-            self._component = None
-        try:
-            self._fmu.freeLibrary()
-        except Exception:  # already unloaded
-            pass
-        shutil.rmtree(self._dir, ignore_errors=True)
+    return Fmi2Unit(description, instance, log_capacity)
 
 
 _DESCRIBED: dict[tuple, FmuDescription] = {}
@@ -584,3 +219,4 @@ def describe(path: str | Path) -> FmuDescription:
     if key not in _DESCRIBED:
         _DESCRIBED[key] = FmuDescription(path)
     return _DESCRIBED[key]
+

@@ -24,15 +24,14 @@ import fcntl
 import json
 import os
 import platform
-import re
 import struct
 import time
-from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
+from master.cdr_layout import ChannelLayout, cdr_records, channel_layout  # noqa: F401
 from master.fmu import STATUS_NAMES
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
 from master.ros2msg import CDR_HEADER, TIME_DEFINITION, field_name
@@ -76,106 +75,10 @@ def encode_log(t_ns: int, unit: str, record) -> bytes:
     return b"".join(parts)
 
 
-def cdr_records(channel_id: int, times: np.ndarray, values: np.ndarray,
-                out: np.ndarray | None = None, counts: tuple | None = None) -> np.ndarray:
-    """Message records of CDR messages of float64, then int32, then bool fields, one per row
-    of ``values`` (rows, n) (``counts``: how many of each; all float64 when None), as the rows
-    of a (rows, 35 + 8 n_real + 4 n_int + n_bool) uint8 array (``out`` if given, e.g. columns
-    of a larger block): the bytes ``message_record`` makes."""
-    rows, n = values.shape
-    n_real, n_int, n_bool = counts if counts is not None else (n, 0, 0)
-    size = 8 * n_real + 4 * n_int + n_bool
-    start = MESSAGE_HEAD_SIZE + len(CDR_HEADER)  # the doubles start here
-    if out is None:
-        out = np.empty((rows, start + size), dtype=np.uint8)
-    head = message_record(channel_id, 0, CDR_HEADER + bytes(size))[:start]
-    out[:, :start] = np.frombuffer(head, dtype=np.uint8)
-    stamps = np.repeat(np.asarray(times, dtype="<u8")[:, None], 2, axis=1)  # log, publish
-    out[:, 15:31] = stamps.view(np.uint8)
-    if n_real:
-        out[:, start:start + 8 * n_real].view("<f8")[...] = values[:, :n_real]
-    at = start + 8 * n_real
-    if n_int:
-        out[:, at:at + 4 * n_int].view("<i4")[...] = values[:, n_real:n_real + n_int]
-    if n_bool:
-        out[:, at + 4 * n_int:] = values[:, n_real + n_int:] != 0
-    return out
-
-
 def _record_views(block: np.ndarray) -> list[memoryview]:
     """The rows of a (rows, size) uint8 block as memoryviews (bytes-like, no copies)."""
     size, view = block.shape[1], memoryview(block.reshape(-1))
     return [view[k * size:(k + 1) * size] for k in range(len(block))]
-
-
-ROS_TYPES = {"Real": "float64", "Integer": "int32", "Enumeration": "int32", "Boolean": "bool",
-             "String": "string"}
-
-
-@dataclass
-class ChannelLayout:
-    """How a unit's outputs become one CDR message: the Real fields first (float64), then the
-    Integer and Enumeration fields (int32), the Boolean fields (bool) and the String fields
-    (string), so the doubles sit at offset 0, aligned, and a unit with Real outputs only is
-    the 4-byte header plus its doubles."""
-
-    schema: str  # ros2msg text
-    order: np.ndarray  # permutation of the numeric output vector into field order
-    fields: dict[str, list[str]]  # field -> FMI variable names (for readers)
-    counts: tuple[int, int, int] = (0, 0, 0)  # float64, int32, bool values in ``order``
-    string_order: np.ndarray = None  # permutation of the String outputs into field order
-
-    @property
-    def only_real(self) -> bool:
-        return self.counts[0] == len(self.order) and not len(self.string_order)
-
-    def encode(self, outputs: np.ndarray, strings: list[str]) -> bytes:
-        """The CDR message of one step's outputs (``strings``: the String outputs)."""
-        n_real, n_int, _ = self.counts
-        values = outputs[self.order]
-        parts = [CDR_HEADER, values[:n_real].tobytes(),
-                 values[n_real:n_real + n_int].astype("<i4").tobytes(),
-                 (values[n_real + n_int:] != 0).astype(np.uint8).tobytes()]
-        offset = 8 * n_real + 4 * n_int + len(values) - n_real - n_int
-        for k in self.string_order.tolist():
-            data = strings[k].encode("utf-8") + b"\0"
-            pad = -offset % 4
-            parts += [b"\0" * pad, len(data).to_bytes(4, "little"), data]
-            offset += pad + 4 + len(data)
-        return b"".join(parts)
-
-
-def channel_layout(output_names: list[str], types: list[str] | None = None,
-                   string_names: list[str] = ()) -> ChannelLayout:
-    """``output_names``: a unit's numeric outputs (buffer order), ``types`` their FMI types
-    (all Real when None); ``string_names``: its String outputs."""
-    types = types or ["Real"] * len(output_names)
-    groups: dict[tuple[str, str], list[tuple[int, int, str]]] = {}
-    entries = list(zip(output_names, types, range(len(output_names)))) + [
-        (name, "String", k) for k, name in enumerate(string_names)]
-    for name, type_, position in entries:
-        match = re.fullmatch(r"(.+)\[(\d+)\]", name)
-        base, index = (match.group(1), int(match.group(2))) if match else (name, 0)
-        groups.setdefault((base, ROS_TYPES[type_]), []).append((index, position, name))
-    rank = {"float64": 0, "int32": 1, "bool": 2, "string": 3}
-    lines, order, strings, fields, used = [], [], [], {}, set()
-    counts = [0, 0, 0]
-    for (base, ros_type), members in sorted(groups.items(), key=lambda g: rank[g[0][1]]):
-        members.sort()
-        fname = field_name(base)
-        while fname in used:
-            fname += "_"
-        used.add(fname)
-        fields[fname] = [m[2] for m in members]
-        if ros_type == "string":
-            strings.extend(m[1] for m in members)
-        else:
-            order.extend(m[1] for m in members)
-            counts[rank[ros_type]] += len(members)
-        is_array = len(members) > 1 or members[0][0] > 0
-        lines.append(f"{ros_type}[{len(members)}] {fname}" if is_array else f"{ros_type} {fname}")
-    return ChannelLayout("\n".join(lines) + "\n", np.array(order, dtype=np.intp), fields,
-                         tuple(counts), np.array(strings, dtype=np.intp))
 
 
 def _field_units(description, fields: dict[str, list[str]]) -> dict[str, str]:
@@ -264,8 +167,10 @@ class McapRecorder:
             if not unit.output_names and not unit.string_output_names:
                 continue  # a unit without outputs has nothing to record
             layout = channel_layout(unit.output_names,
-                                    [desc.variables[n].type for n in unit.output_names],
-                                    unit.string_output_names)
+                                    [desc.variables[n].info for n in unit.output_names],
+                                    unit.string_output_names,
+                                    [desc.variables[n].info for n in unit.string_output_names],
+                                    desc.fmi_version)
             schema_id = self._writer.register_schema(
                 name=f"cosim/msg/{field_name(sim.system.descriptions[name].model_name).title()}"
                      .replace("_", ""),
@@ -364,8 +269,7 @@ class McapRecorder:
                                  np.concatenate(sizes)[order], data)
 
     def _record_size(self, unit: str) -> int:
-        n_real, n_int, n_bool = self._channels[unit][1].counts
-        return MESSAGE_HEAD_SIZE + len(CDR_HEADER) + 8 * n_real + 4 * n_int + n_bool
+        return MESSAGE_HEAD_SIZE + len(CDR_HEADER) + self._channels[unit][1].fixed_size
 
     def _unit_values(self, batch, unit: str, rows: np.ndarray) -> np.ndarray:
         columns = batch.slices[unit].start + self._channels[unit][1].order
@@ -384,7 +288,7 @@ class McapRecorder:
                 cdr_records(self._channels[unit][0], batch.times(unit, rows),
                             self._unit_values(batch, unit, rows),
                             out=block[:, column[position]:column[position + 1]],
-                            counts=self._channels[unit][1].counts)
+                            segments=self._channels[unit][1].segments)
         flat, parts, done = memoryview(block.reshape(-1)), [], 0
         for (row, unit, *_), record in zip(extra, extra_records):
             cut = row * block.shape[1] + int(column[batch.order.index(unit)])
@@ -402,7 +306,7 @@ class McapRecorder:
                 records += _record_views(cdr_records(self._channels[unit][0],
                                                      batch.times(unit, rows),
                                                      self._unit_values(batch, unit, rows),
-                                                     counts=self._channels[unit][1].counts))
+                                                     segments=self._channels[unit][1].segments))
         return b"".join([records[i] for i in order.tolist()])
 
     def on_progress(self, t_ns: int) -> None:
@@ -424,7 +328,7 @@ class McapRecorder:
             self._writer.add_metadata(name, notes)
         timing = sim.timing
         status = {"status": "ok" if error is None else "failed",
-                  "reason": "" if error is None else str(error),
+                  "reason": getattr(sim, "end_reason", "") if error is None else str(error),
                   "failed_unit": getattr(error, "unit", None) or "",
                   "failed_time_s": "" if getattr(error, "t", None) is None else repr(error.t),
                   "failed_variable": getattr(error, "variable", None) or "",

@@ -41,6 +41,7 @@ class RunSummary:
     # Ctrl-C came too late to stop the run (in its last batch, or while the recording was
     # finished): the run is complete, and the press is the caller's to act on (a sweep stops)
     interrupt_pending: bool = False
+    ended: str = ""  # a unit ended the simulation before the stop time: who, when (status ok)
 
     @property
     def master_s(self) -> float:
@@ -437,7 +438,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                  for u, m in extremes.max.items()},
         log=[log_line(unit, record) for unit, record in recorder.logged],
         realtime=pacer.statistics() if pacer is not None else None,
-        interrupt_pending=bool(late) and error is None)
+        interrupt_pending=bool(late) and error is None,
+        ended=sim.end_reason if sim is not None and error is None else "")
     if error is not None:
         error.summary = summary
         raise error

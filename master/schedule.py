@@ -23,6 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
+from master.fmi_types import to_buffer
 from master.fmu import FmiCallError, FmuUnit, start_value
 from master.system import System
 
@@ -130,6 +131,12 @@ class _Route:
     feeds_direct: bool  # some of these inputs reach an output directly
 
 
+def _ended_ns(ended_s: float, t_ns: int, h_ns: int) -> int:
+    """The time (ns) of the outputs of a unit that ended the simulation in its step from t_ns
+    over h_ns, having reached ``ended_s`` (within the step)."""
+    return min(max(int(round(ended_s * NS)), t_ns), t_ns + h_ns)
+
+
 class Simulation:
     ENGINES = ("auto", "native", "python")
     BATCH_WALL_S = 0.1  # a native batch aims at this much wall time (progress, Ctrl-C)
@@ -153,6 +160,9 @@ class Simulation:
         self._busy: str | None = None  # the unit in a call (initialization, Python loop)
         self._routes: dict[str, list[_Route]] = {}
         self._stepper = None
+        # (unit, its time) once a unit ended the simulation itself (FMI 3.0
+        # terminateSimulation, FMI 2.0 fmi2Discard with fmi2Terminated): the run ends there, ok
+        self.ended: tuple[str, float] | None = None
         self.notes: dict[str, dict[str, str]] = {}
         self._sources = [obs for obs in self.observers if hasattr(obs, "changes")]
         self._prepare()
@@ -165,6 +175,7 @@ class Simulation:
             desc = sys.descriptions[name]
             (outputs, string_outputs), (inputs, string_inputs) = (desc.io_names("output"),
                                                                   desc.io_names("input"))
+            unit.step_ns = sys.steps_ns[name]  # an FMI 3.0 unit's clocks tick on its grid
             unit.prepare_io(outputs, inputs, string_outputs, string_inputs)
             for var in inputs + string_inputs:  # unconnected inputs keep their start values
                 value = sys.input_values[name].get(var, start_value(desc.variables[var]))
@@ -192,23 +203,27 @@ class Simulation:
                        any(c for _, _, c in rows))
                 for src, rows in by_source.items()]
         # feedthrough units to refresh after each unit steps, in Gauss-Seidel order
-        # (those with an input of any type connected from it that reaches an output directly)
+        # (those with an input of any type connected from it that reaches an output directly;
+        # not an FMI 3.0 unit: in Step Mode it may not be read after a set without a step)
         direct = {name: {i for ins in sys.descriptions[name].direct.values() for i in ins}
                   for name in self.units}
         self._refresh: dict[str, list[str]] = {}
         for name in self.units:
             self._refresh[name] = [
-                other for other in sys.order if other != name and any(
+                other for other in sys.order if other != name
+                and self.units[other].fmi_version == 2 and any(
                     l.src_unit == name and l.dst_var in direct[other]
                     for l in sys.links_into(other))]
 
     @staticmethod
     def _set_input(unit: FmuUnit, var: str, value) -> None:
         """Put a constant or an event's value into the unit's input buffers."""
-        if var in unit.string_input_names:
-            unit.string_inputs[unit.string_input_names.index(var)] = str(value)
+        if var in unit.string_input_names:  # a String (str) or a Binary (bytes)
+            unit.string_inputs[unit.string_input_names.index(var)] = (
+                value if isinstance(value, bytes) else str(value))
         else:
-            unit.inputs[unit.input_names.index(var)] = float(value)
+            position = unit.input_names.index(var)
+            unit.inputs[position] = to_buffer(unit.desc.variables[var].info, value)
 
     def _gather(self, name: str) -> None:
         unit = self.units[name]
@@ -218,7 +233,8 @@ class Simulation:
             unit.string_inputs[j] = src.string_outputs[k]
 
     def _check_finite(self, name: str, t_ns: int) -> None:
-        outputs = self.units[name].outputs
+        unit = self.units[name]
+        outputs = unit.outputs[:unit.n_float_out]  # the floating-point ones (Reals first)
         if not np.isfinite(outputs).all():
             bad = int(np.flatnonzero(~np.isfinite(outputs))[0])
             var = self.units[name].output_names[bad]
@@ -237,8 +253,7 @@ class Simulation:
             else:
                 unit.instantiate(log is True, log if isinstance(log, list) else ())
             unit.setup_experiment(0.0, t_stop)
-            for var, value in sys.parameters[name].items():
-                unit.set_value(var, value)
+            unit.set_parameters(sys.parameters[name])
             unit.enter_initialization_mode()
         ready: set[tuple[str, str]] = set()
         for name in self._init_order(ready):
@@ -246,13 +261,22 @@ class Simulation:
             self._busy = name
             self._gather(name)
             unit.set_inputs()
-            unit.exit_initialization_mode()
+            if not unit.late_exit:
+                unit.exit_initialization_mode()
             unit.get_outputs()
             self._check_finite(name, 0)
         for name in sys.order:  # one pass so every input holds its source's initial value
             self._gather(name)
             self.units[name].set_inputs()
             self.units[name].get_outputs()
+        for name in sys.order:  # FMI 3.0: now that its inputs hold them
+            unit = self.units[name]
+            if unit.late_exit:
+                self._busy = name
+                if unit.exit_initialization_mode():
+                    self.ended = (name, 0.0)
+                unit.get_outputs()
+                self._check_finite(name, 0)
         self._busy = None
         for obs in self.observers:
             obs.on_start(self)
@@ -323,6 +347,8 @@ class Simulation:
         """Step from ``self.t_ns`` to ``t_stop_ns``. Raises SimulationError when a unit fails,
         an output is not finite, or the run is interrupted; observers have seen every step
         completed before that."""
+        if self.ended is not None:  # a unit ended the simulation in its initialization
+            return self.timing
         if self._stepper is None:
             self._choose_reads()
         if self.engine != "python" and self._stepper is None:
@@ -370,10 +396,13 @@ class Simulation:
         from master.stepper import NativeStepper, StepperBuildError
 
         strings = [name for name, unit in self.units.items() if unit.has_strings]
-        if strings:
+        events = [name for name, unit in self.units.items()
+                  if not unit.native_ok and name not in strings]
+        if strings or events:
             if self.engine == "native":
-                raise StepperBuildError(f"the compiled loop does not move Strings; "
-                                        f"{', '.join(strings)} has String inputs or outputs")
+                what = (f"{', '.join(strings)} has String or Binary inputs or outputs"
+                        if strings else f"{', '.join(events)} uses FMI 3.0 Event Mode (clocks)")
+                raise StepperBuildError(f"the compiled loop does not step this system: {what}")
             return None
         width = sum(len(u.outputs) for u in self.units.values())
         max_rows = int(np.clip(self.BATCH_BYTES // (8 * max(width, 1)), 16, 4096))
@@ -413,6 +442,9 @@ class Simulation:
                                         stepper.slices, self.system.steps_ns))
                 t_ns += rows * base
                 self.t_ns = t_ns
+                if stepper.failure == stepper.TERMINATED:
+                    self._deliver_ended(stepper)
+                    break
                 if stepper.failure:
                     self._raise_failure(stepper)
                 if next_progress is None or t_ns >= next_progress:
@@ -447,9 +479,26 @@ class Simulation:
             for name, t_ns, outputs in batch.records():
                 obs.on_output(name, t_ns, outputs)
 
-    def _raise_failure(self, stepper) -> None:
-        from master.stepper import RUN_FAILED_CALL
+    def _deliver_ended(self, stepper) -> None:
+        """A unit ended the simulation in the batch's last base step: its outputs (read, not
+        in the batch) go to the observers at the time it reached, and the run ends there."""
+        name, reached, t_ns = stepper.ended()
+        t_end = _ended_ns(reached, t_ns, self.system.steps_ns[name])
+        self._check_finite(name, t_end)
+        self.timing.steps[name] += 1
+        for obs in self.observers:
+            obs.on_output(name, t_end, self.units[name].outputs)
+        self.ended = (name, t_end / NS)
 
+    def _raise_failure(self, stepper) -> None:
+        from master.stepper import RUN_EARLY_RETURN, RUN_FAILED_CALL
+
+        if stepper.failure == RUN_EARLY_RETURN:
+            name, reached, t_ns = stepper.ended()
+            unit = self.units[name]
+            unit.t = t_ns / NS
+            unit.after_step(t_ns / NS, self.system.steps_ns[name] / NS, False, False, True,
+                            reached)  # raises, saying so
         if stepper.failure == RUN_FAILED_CALL:
             name, function, status, _ = stepper.failed_call()
             self.units[name].raise_status(function, status)
@@ -473,7 +522,7 @@ class Simulation:
         try:
             while t_ns < t_stop_ns:
                 self._begin_step(t_ns, event_times)
-                stepped = []
+                stepped, finished = [], None
                 due_later = {name for name, _, h_ns, _, _ in plan if not t_ns % h_ns}
                 for name, unit, h_ns, h_s, refresh in plan:
                     if t_ns % h_ns:
@@ -484,7 +533,7 @@ class Simulation:
                     unit.set_inputs()
                     t1 = clock()
                     self._busy = name
-                    unit.do_step(t_ns / NS, h_s)
+                    ended = unit.do_step(t_ns / NS, h_s)
                     self._busy = None
                     do_step_s[name] += clock() - t1
                     unit.get_outputs()
@@ -497,14 +546,21 @@ class Simulation:
                         calls += 2
                     per_unit[name] += clock() - t0
                     calls += 3
-                    stepped.append((name, unit, t_ns + h_ns))
+                    if ended is None:
+                        stepped.append((name, unit, t_ns + h_ns))
+                    else:  # delivered after the others of this base step
+                        finished = (name, unit, _ended_ns(ended, t_ns, h_ns))
                 t_ns += base
-                for name, unit, t_end in stepped:
-                    if not np.isfinite(unit.outputs).all():
+                for name, unit, t_end in stepped + ([finished] if finished else []):
+                    if not np.isfinite(unit.outputs[:unit.n_float_out]).all():
                         self._check_finite(name, t_end)
                     self.timing.steps[name] += 1
                     for seen in outputs_seen:
                         seen(name, t_end, unit.outputs)
+                if finished:
+                    self.ended = (finished[0], finished[2] / NS)
+                    self.t_ns = t_ns
+                    break
                 if t_ns >= next_progress:
                     next_progress += progress_every
                     for obs in self.observers:
@@ -513,6 +569,16 @@ class Simulation:
         finally:
             self.t_ns = t_ns
             self.timing.calls += calls
+
+    @property
+    def end_reason(self) -> str:
+        """Why the run ended before its stop time without an error ("" when it did not)."""
+        if self.ended is None:
+            return ""
+        unit, t = self.ended
+        kind = ("terminateSimulation" if self.units[unit].fmi_version == 3
+                else "fmi2Discard with fmi2Terminated")
+        return f"{unit} ended the simulation at t = {t:.9g} s ({kind})"
 
     def busy_unit(self) -> str | None:
         """The unit whose call (initialization) or step is running now, read from another

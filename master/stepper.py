@@ -25,9 +25,23 @@ from support.toolchain import (GLIBC_COMPAT, PORTABLE_LINK, SHARED_SUFFIX, Toolc
                                artifact, c_compiler, run_compiler)
 
 SOURCE = Path(__file__).with_name("_stepper.c")
-RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE = 0, 1, 2
+RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE, RUN_TERMINATED, RUN_EARLY_RETURN = 0, 1, 2, 3, 4
 CALL_NAMES = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger",
-              "fmi2SetBoolean", "fmi2GetBoolean")
+              "fmi2SetBoolean", "fmi2GetBoolean", "fmi3Set", "fmi3Get")
+CALL_NAMES_3 = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64")
+# the C type of a Part (master/_stepper.c P_*), by (FMI 3.0 function suffix, held as bits)
+PART_TYPES = {("Float32", False): 0, ("Int8", False): 1, ("UInt8", False): 2,
+              ("Int16", False): 3, ("UInt16", False): 4, ("Int32", False): 5,
+              ("UInt32", False): 6, ("Int64", False): 7, ("Boolean", False): 8,
+              ("Int64", True): 9, ("UInt64", True): 10}
+
+
+class _Part(ctypes.Structure):
+    """FMI 3.0 values of one type (not Float64) of a unit (master/_stepper.c Part)."""
+
+    _fields_ = [("type", ctypes.c_int64), ("set", ctypes.c_void_p), ("get", ctypes.c_void_p),
+                ("vr", ctypes.c_void_p), ("nvr", ctypes.c_int64), ("values", ctypes.c_void_p),
+                ("n", ctypes.c_int64), ("positions", ctypes.c_void_p)]
 
 
 class _IntPart(ctypes.Structure):
@@ -55,7 +69,14 @@ class _Unit(ctypes.Structure):
                 ("step_ns", ctypes.c_int64), ("step_s", ctypes.c_double),
                 ("column", ctypes.c_int64),
                 ("t", ctypes.c_double), ("wall_s", ctypes.c_double),
-                ("do_step_s", ctypes.c_double)]
+                ("do_step_s", ctypes.c_double),
+                ("n_float_out", ctypes.c_int64),
+                ("boolean_status", ctypes.c_void_p), ("real_status", ctypes.c_void_p),
+                ("fmi3", ctypes.c_int64), ("n_real_in_vr", ctypes.c_int64),
+                ("n_read_values", ctypes.c_int64),
+                ("in_parts", ctypes.POINTER(_Part)), ("out_parts", ctypes.POINTER(_Part)),
+                ("n_in_parts", ctypes.c_int64), ("n_out_parts", ctypes.c_int64),
+                ("ended_t", ctypes.c_double)]
 
 
 class _Plan(ctypes.Structure):
@@ -67,7 +88,8 @@ class _Plan(ctypes.Structure):
                 ("failure", ctypes.c_int32), ("failed_unit", ctypes.c_int32),
                 ("failed_call", ctypes.c_int32), ("failed_status", ctypes.c_int32),
                 ("failed_t_ns", ctypes.c_int64), ("failed_output", ctypes.c_int64),
-                ("busy_unit", ctypes.c_int64)]
+                ("busy_unit", ctypes.c_int64), ("failed_part", ctypes.c_int64),
+                ("ended_unit", ctypes.c_int64)]
 
 
 class StepperBuildError(ToolchainError):
@@ -123,6 +145,8 @@ class NativeStepper:
     after ``name`` steps; ``max_rows``: the largest batch.
     """
 
+    TERMINATED = RUN_TERMINATED
+
     def __init__(self, units: dict, order: list[str], steps_ns: dict[str, int], base_ns: int,
                  routes: dict[str, list], refresh: dict[str, list[str]], max_rows: int):
         self._lib = load_library()
@@ -151,24 +175,17 @@ class NativeStepper:
             gather_dst = np.array(dst_idx, dtype=np.int64)
             refresh_idx = np.array([position[o] for o in refresh[name]], dtype=np.int64)
             self._keep += [gather_src, gather_dst, refresh_idx]
-            raw = unit.raw_functions()
             c = self._c_units[i]
             c.component = unit.component_address()
-            c.set_real, c.do_step, c.get_real = (_address(raw[f]) for f in CALL_NAMES[:3])
-            c.in_vr, c.n_in = _address(unit.input_vrs()), len(unit.inputs)
             c.inputs = unit.inputs.ctypes.data if len(unit.inputs) else 0
-            c.out_vr, c.n_out = _address(unit.output_vrs()), len(unit.outputs)
             c.outputs = unit.outputs.ctypes.data if len(unit.outputs) else 0
+            c.n_in, c.n_out = len(unit.inputs), len(unit.outputs)
             c.n_real_in, c.n_real_out = unit.n_real_in, unit.n_real_out
-            read_vr, read_pos, c.n_read, scratch = unit.read_vrs()
-            c.read_vr = _address(read_vr)
-            if read_pos is not None:
-                self._keep.append(read_pos)
-                c.read_pos, c.read_values = read_pos.ctypes.data, _address(scratch)
-            for side, kind, (vr, values, n, at) in unit.integer_parts():
-                part = getattr(c, f"{side}_{'int' if kind == 'Integer' else 'bool'}")
-                part.set, part.get = _address(raw[f"fmi2Set{kind}"]), _address(raw[f"fmi2Get{kind}"])
-                part.vr, part.values, part.n, part.at = _address(vr), _address(values), n, at
+            c.n_float_out = unit.n_float_out
+            if unit.fmi_version == 3:
+                self._bind_fmi3(c, unit)
+            else:
+                self._bind_fmi2(c, unit)
             c.gather_src, c.gather_dst = gather_src.ctypes.data, gather_dst.ctypes.data
             c.n_gather = len(gather_dst)
             c.refresh, c.n_refresh = refresh_idx.ctypes.data, len(refresh_idx)
@@ -181,6 +198,56 @@ class NativeStepper:
                            snapshots=self.snapshots.ctypes.data, width=self.width,
                            reported=self.reported.ctypes.data, due=self._due.ctypes.data)
         self._plan_ref = ctypes.byref(self._plan)
+
+    def _bind_fmi2(self, c: _Unit, unit) -> None:
+        raw = unit.raw_functions()
+        c.set_real, c.do_step, c.get_real = (_address(raw[f]) for f in CALL_NAMES[:3])
+        c.in_vr, c.out_vr = _address(unit.input_vrs()), _address(unit.output_vrs())
+        read_vr, read_pos, c.n_read, scratch = unit.read_vrs()
+        c.read_vr = _address(read_vr)
+        if read_pos is not None:
+            self._keep.append(read_pos)
+            c.read_pos, c.read_values = read_pos.ctypes.data, _address(scratch)
+        for side, kind, (vr, values, n, at) in unit.integer_parts():
+            part = getattr(c, f"{side}_{'int' if kind == 'Integer' else 'bool'}")
+            part.set, part.get = _address(raw[f"fmi2Set{kind}"]), _address(raw[f"fmi2Get{kind}"])
+            part.vr, part.values, part.n, part.at = _address(vr), _address(values), n, at
+        status = unit.status_functions()  # fmi2GetBooleanStatus, fmi2GetRealStatus
+        c.boolean_status, c.real_status = (_address(f) for f in status)
+
+    def _bind_fmi3(self, c: _Unit, unit) -> None:
+        """An FMI 3.0 unit: Float64 through fmi3Set/GetFloat64, every other type as a Part
+        (its groups, master/fmi3.py: contiguous Float64 values first in the buffer)."""
+        raw = unit.raw_functions()
+        c.fmi3 = 1
+        c.set_real, c.do_step, c.get_real = (_address(raw[f]) for f in CALL_NAMES_3)
+        groups_in, groups_out = unit.native_groups()
+        floats_in = [g for g in groups_in if g.api == "Float64"]
+        floats_out = [g for g in groups_out if g.api == "Float64"]
+        if floats_in:
+            g = floats_in[0]
+            assert g.contiguous and g.positions[0] == 0 and g.n == unit.n_real_in
+            c.in_vr, c.n_real_in_vr = _address(g.vr), g.nvr
+        if floats_out:
+            g = floats_out[0]
+            c.read_vr, c.n_read, c.n_read_values = _address(g.vr), g.nvr, g.n
+            if not (g.contiguous and g.positions[0] == 0):
+                positions = g.positions.astype(np.int64)
+                self._keep.append(positions)
+                c.read_pos, c.read_values = positions.ctypes.data, _address(g.values)
+        for side, groups in (("in", groups_in), ("out", groups_out)):
+            parts = [g for g in groups if g.api != "Float64"]
+            array = (_Part * max(len(parts), 1))()
+            for part, g in zip(array, parts):
+                positions = g.positions.astype(np.int64)
+                self._keep.append(positions)
+                part.type = PART_TYPES[(g.api, g.bits)]
+                part.set, part.get = (_address(raw[f"fmi3{way}{g.api}"]) for way in ("Set", "Get"))
+                part.vr, part.nvr, part.values, part.n = _address(g.vr), g.nvr, _address(g.values), g.n
+                part.positions = positions.ctypes.data
+            self._keep.append(array)
+            setattr(c, f"{side}_parts", array)
+            setattr(c, f"n_{side}_parts", len(parts))
 
     def run(self, t_ns: int, n_steps: int) -> int:
         """Run ``n_steps`` base steps from ``t_ns``; the number of snapshot rows written."""
@@ -221,8 +288,25 @@ class NativeStepper:
     def failed_call(self) -> tuple[str, str, int, int]:
         """(unit, FMI function, status, base-step time in ns) of the failed call."""
         p = self._plan
-        return (self.order[p.failed_unit], CALL_NAMES[p.failed_call], p.failed_status,
-                p.failed_t_ns)
+        unit = self.units[p.failed_unit]
+        if unit.fmi_version == 3:
+            if p.failed_call >= 7:  # a Part: its type's function
+                groups_in, groups_out = unit.native_groups()
+                parts = [g for g in (groups_in if p.failed_call == 7 else groups_out)
+                         if g.api != "Float64"]
+                name = f"{CALL_NAMES[p.failed_call]}{parts[p.failed_part].api}"
+            else:
+                name = CALL_NAMES_3[p.failed_call]
+        else:
+            name = CALL_NAMES[p.failed_call]
+        return self.order[p.failed_unit], name, p.failed_status, p.failed_t_ns
+
+    def ended(self) -> tuple[str, float, int]:
+        """(unit, the time it reached, base-step time in ns) of the unit that ended the
+        simulation (RUN_TERMINATED) or returned early (RUN_EARLY_RETURN)."""
+        p = self._plan
+        index = p.ended_unit if self.failure == RUN_TERMINATED else p.failed_unit
+        return self.order[index], self._c_units[index].ended_t, p.failed_t_ns
 
     def failed_output(self) -> tuple[str, int, int]:
         """(unit, output index, end of its step in ns) of the first non-finite output."""

@@ -6,11 +6,14 @@ Everything here works from the FMUs' modelDescription alone (no instantiation), 
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from master.fmu import FmuLoadError, describe, fits_type
+from master.fmi_types import FLOATS, fmi_type
+from master.fmu import FmuDescription, FmuLoadError, describe, fits_type
 from master.parameter_sources import PARAMETER_SOURCES
 from master.ros2msg import field_collisions
 from master.scenario import Problem, Scenario, ScenarioError, base_step_ns, to_ns
@@ -49,13 +52,17 @@ def expand_name(desc: FmuDescription, name: str) -> list[str]:
     return scalar_names(desc.variables, name)
 
 
+_INDEX = re.compile(r"\d+(,\d+)*")
+
+
 def scalar_names(variables: Collection[str], name: str) -> list[str]:
-    """:func:`expand_name` on a collection of an FMU's scalar variable names."""
+    """:func:`expand_name` on a collection of an FMU's scalar variable names (an FMI 3.0
+    array's elements ``A[i,j]`` in row-major order)."""
     if name in variables:
         return [name]
-    members = [v for v in variables if v.startswith(name + "[") and
-               v[len(name) + 1:-1].isdigit()]
-    return sorted(members, key=lambda v: int(v[len(name) + 1:-1]))
+    members = [v for v in variables if v.startswith(name + "[") and v.endswith("]")
+               and _INDEX.fullmatch(v[len(name) + 1:-1])]
+    return sorted(members, key=lambda v: tuple(int(i) for i in v[len(name) + 1:-1].split(",")))
 
 
 def expand_values(variables: Collection[str], name: str, value, fmu: str
@@ -74,27 +81,57 @@ def expand_values(variables: Collection[str], name: str, value, fmu: str
     return [(n, value) for n in names]
 
 
+def _shape(desc, name: str, names: list[str]) -> tuple[int, ...]:
+    """The dimensions of a connection's end: an FMI 3.0 array named whole has its own, any
+    other end (a scalar, an element, FMI 2.0's q[1..n]) is a vector of its scalars."""
+    var = desc.variables.get(names[0])
+    if var is not None and var.base == name and len(var.shape) > 1:
+        return var.shape
+    return (len(names),) if len(names) > 1 or name != names[0] else ()
+
+
+def _shape_text(shape: tuple[int, ...]) -> str:
+    return "a scalar" if not shape else "x".join(map(str, shape))
+
+
 def _parse_endpoint(text: str) -> tuple[str, str] | None:
     unit, _, var = text.strip().partition(".")
     return (unit, var) if unit and var else None
 
 
 INT32 = (-2**31, 2**31 - 1)  # fmi2Integer is a C int
-
-
+SETTABLE = ("parameter", "structuralParameter", "input")  # what a scenario gives values
 
 
 def typed_value(var, value) -> tuple[object, str | None]:
     """A scenario's value for the FMI variable ``var``: (the value to set, None), or (None,
-    why it does not fit). An Enumeration also takes the name of one of its items."""
+    why it does not fit). An Enumeration also takes the name of one of its items, a Binary
+    (FMI 3.0) its bytes as hexadecimal text."""
     items = dict(var.items)
     if var.type == "Enumeration" and isinstance(value, str):
         if value in items:
             return items[value], None
         return None, (f"expected an Enumeration item ({', '.join(items) or 'none declared'}) "
                       f"or its value, got {value!r}")
-    problem = value_type_problem(var.type, value) or range_problem(var, value)
+    if var.type == "Binary":
+        return binary_value(value)
+    problem = value_type_problem(var.type, value, var.fmi) or range_problem(var, value)
     return (None, problem) if problem else (value, None)
+
+
+def binary_value(value) -> tuple[bytes | None, str | None]:
+    """A Binary value from hexadecimal text (as a modelDescription's start value, e.g.
+    "666f6f"; a leading 0x is allowed): (bytes, None) or (None, why not)."""
+    if isinstance(value, (bytes, bytearray)):
+        return bytes(value), None
+    text = value[2:] if isinstance(value, str) and value[:2] in ("0x", "0X") else value
+    try:
+        if not isinstance(text, str):
+            raise ValueError
+        return bytes.fromhex(text), None
+    except ValueError:
+        return None, f"expected a Binary value as hexadecimal text (e.g. \"666f6f\"), got " \
+                     f"{value!r}"
 
 
 def range_problem(var, value) -> str | None:
@@ -106,7 +143,7 @@ def range_problem(var, value) -> str | None:
             return (f"{value} is not one of its items' values "
                     + ", ".join(f"{v} ({name})" for name, v in var.items))
         return None
-    if var.type not in ("Real", "Integer") or isinstance(value, bool):
+    if var.type in ("Enumeration", "Boolean", "String", "Binary") or isinstance(value, bool):
         return None
     if var.min is not None and value < var.min:
         return f"{value!r} is below its minimum {var.min:g}"
@@ -115,18 +152,30 @@ def range_problem(var, value) -> str | None:
     return None
 
 
-def value_type_problem(type_: str, value) -> str | None:
-    """Why a scenario's value does not fit an FMI variable of type ``type_`` (Real, Integer,
-    Enumeration, Boolean, String); None when it fits."""
-    kinds = {"Real": (int, float), "Integer": (int,), "Enumeration": (int,),
-             "Boolean": (bool,), "String": (str,)}
-    allowed = kinds.get(type_, (object,))
-    expected = ("an Integer" if type_ == "Integer" else
-                "an Enumeration (integer)" if type_ == "Enumeration" else f"a {type_}")
+def value_type_problem(type_: str, value, version: int = 2) -> str | None:
+    """Why a scenario's value does not fit an FMI variable of type ``type_`` of an FMU of FMI
+    ``version`` (FMI 2.0: Real, Integer, Enumeration, Boolean, String; FMI 3.0: Float32/64,
+    Int8..UInt64, Boolean, String, Enumeration); None when it fits."""
+    info = fmi_type(version, type_)
+    if info is None:
+        return f"a variable of type {type_} takes no value here"
+    if type_ in FLOATS:
+        allowed = (int, float)
+    else:
+        allowed = {"Boolean": (bool,), "String": (str,)}.get(type_, (int,))
+    article = "an" if type_[0] in "AEIOU" else "a"
+    expected = ("an Enumeration (integer)" if type_ == "Enumeration" else
+                f"{article} {type_}")
     if isinstance(value, bool) and type_ != "Boolean" or not isinstance(value, allowed):
         return f"expected {expected} value, got {value!r}"
-    if type_ in ("Integer", "Enumeration") and not INT32[0] <= value <= INT32[1]:
-        return f"expected {expected} value in the 32-bit range, got {value!r}"
+    if type_ == "Float32" and not (math.isfinite(value) and abs(value) <= info.high):
+        return f"expected a Float32 value (finite, at most {info.high:g} in magnitude), got " \
+               f"{value!r}"
+    if info.low is not None and type_ not in FLOATS and not info.low <= value <= info.high:
+        bits = ("32-bit" if version == 2 else f"{info.name}'s")
+        return f"expected {expected} value in the {bits} range " \
+               f"[{info.low}, {info.high}], got {value!r}" if version == 3 else \
+               f"expected {expected} value in the {bits} range, got {value!r}"
     return None
 
 
@@ -153,10 +202,13 @@ class _Builder:
                              "FMUs")
                 continue
             try:
-                self.desc[name] = describe(path)
+                desc = describe(path)
             except FmuLoadError as exc:
                 self.problem(("units", name, "fmu"), str(exc))
                 continue
+            self.desc[name] = self._configured(name, desc)
+            for problem in self.desc[name].problems:
+                self.problem(("units", name, "fmu"), f"{path.name}: {problem}")
             outputs = [v for v, var in self.desc[name].variables.items()
                        if var.causality == "output"]
             for ros_field, bases in field_collisions(outputs):
@@ -165,6 +217,18 @@ class _Builder:
                              f"{ros_field!r} "
                              "of the recording (field names are the FMI names lower-cased, "
                              "other characters as _): the unit cannot be recorded")
+
+    def _configured(self, name: str, desc: FmuDescription) -> FmuDescription:
+        """The FMU with the structural parameters (FMI 3.0) the scenario gives: its arrays
+        sized by them (a bad value is reported where it is given, and the start is kept)."""
+        given = self.s.model.units[name].parameters
+        structure = {}
+        for key, var in desc.structural.items():
+            if key in given:
+                value, message = typed_value(var, given[key])
+                if message is None:
+                    structure[key] = value
+        return desc.configured(structure)
 
     def steps(self) -> tuple[int, dict[str, int]]:
         base = base_step_ns(self.s.model)
@@ -208,7 +272,7 @@ class _Builder:
                     continue
                 for scalar, v in expanded:  # one problem per key, not one per element
                     var = desc.variables[scalar]
-                    if var.causality not in ("parameter", "input"):
+                    if var.causality not in SETTABLE:
                         self.problem(loc, f"{scalar} is an {var.causality}, not a parameter")
                         break
                     v, message = typed_value(var, v)
@@ -233,7 +297,19 @@ class _Builder:
                         self.problem(loc, f"{scalar}: {message}")
                         break
                     inputs[name][scalar] = v
+            self._whole_arrays(name, desc, params[name])
         return params, inputs
+
+    def _whole_arrays(self, name: str, desc: FmuDescription, given: dict) -> None:
+        """An FMI 3.0 array is set whole: elements the scenario leaves out take their start
+        values, so each must have one (an array resized by a structural parameter has none)."""
+        for fmi_name in dict.fromkeys(desc.variables[n].fmi_name for n in given):
+            missing = [n for n in desc.arrays.get(fmi_name, ())
+                       if n not in given and desc.variables[n].start is None]
+            if missing:
+                self.problem(("units", name, "parameters"), f"{fmi_name}: {missing[0]} is not "
+                             f"given and has no start value; an FMI 3.0 array is set whole: "
+                             f"give all {len(desc.arrays[fmi_name])} elements of {fmi_name}")
 
     # -- connections ---------------------------------------------------------------------------
 
@@ -261,6 +337,11 @@ class _Builder:
             desc = self.desc.get(unit)
             if desc is None:
                 return []
+            if var in desc.clocks:
+                self.problem(loc, f"{unit}.{var} is a clock: connections of clocks are not "
+                             "supported (the master activates a unit's time-based input "
+                             "clocks itself)")
+                return []
             names = expand_name(desc, var)
             if not names:
                 self.problem(loc, f"no variable {var!r} in {unit} ({desc.path.name})")
@@ -275,6 +356,12 @@ class _Builder:
         if len(snames) != len(dnames):
             self.problem(loc, f"{su}.{src[1]} has {len(snames)} elements but {du}.{dst[1]} has "
                          f"{len(dnames)}")
+            return []
+        shapes = [_shape(d, v, n) for d, v, n in ((sd, src[1], snames), (dd, dst[1], dnames))]
+        if shapes[0] != shapes[1]:
+            self.problem(loc, f"shape mismatch: {su}.{src[1]} is {_shape_text(shapes[0])}, "
+                         f"{du}.{dst[1]} is {_shape_text(shapes[1])}; a connection joins "
+                         "arrays of the same dimensions")
             return []
         links = []
         for s_name, d_name in zip(snames, dnames):
@@ -358,12 +445,29 @@ class _Builder:
                              "only once per process (canBeInstantiatedOnlyOncePerProcess="
                              f"true) and {first_of[key]} already uses it")
             first_of.setdefault(key, name)
+            self._clocks(name, desc, steps[name])
             categories = unit.log if isinstance(unit.log, list) else []
             unknown = [c for c in categories if c not in desc.log_categories]
             if unknown:
                 self.problem(("units", name, "log"), f"no log category {unknown[0]!r} in "
                              f"{desc.path.name}; it has "
                              f"{', '.join(desc.log_categories) or 'none'}")
+
+    def _clocks(self, name: str, desc: FmuDescription, step_ns: int) -> None:
+        """An FMU's input clocks (FMI 3.0) need Event Mode and tick on the unit's grid."""
+        if not desc.clocks:
+            return
+        from master.fmi3 import clock_grid_problem
+
+        if not desc.has_event_mode:
+            self.problem(("units", name, "fmu"), f"{desc.path.name} has clocks "
+                         f"({', '.join(desc.clocks)}) but no Event Mode (hasEventMode is not "
+                         "true); clocks need it")
+        for clock in desc.clocks.values():
+            if clock.interval is not None:
+                problem = clock_grid_problem(clock.name, clock.interval, clock.shift, step_ns)
+                if problem:
+                    self.problem(("units", name, "step"), f"{desc.path.name}: {problem}")
 
     # -- order and loops -----------------------------------------------------------------------
 

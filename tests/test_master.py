@@ -17,7 +17,7 @@ import pytest
 
 from fmu_sources import controller, drivetrain, ideal_drives, mechanics
 from fmu_sources.build import UnitSpec, build_fmu, fmi_headers
-from master.fmu import FMI2_SIGNATURES
+from master.fmi2 import FMI2_SIGNATURES
 from master.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario

@@ -249,7 +249,7 @@ def test_a_unit_interrupted_while_it_loads_leaves_no_folder(fmu_dir, work, monke
     def interrupted(**kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("master.fmu.FMU2Slave", interrupted)
+    monkeypatch.setattr("master.fmi2.FMU2Slave", interrupted)
     with pytest.raises(KeyboardInterrupt):
         FmuUnit(FmuDescription(fmu_dir / "drives.fmu"), "drives")
     assert os.listdir(tempfile.tempdir) == []

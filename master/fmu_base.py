@@ -1,0 +1,126 @@
+"""What the master's FMI 2.0 and FMI 3.0 units share (master/fmi2.py, master/fmi3.py) and
+what the description of either FMU is made of (master/fmu.py): the status names, the errors,
+one scalar variable, the start values, the order of a unit's double buffer, the log records.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import fmpy
+
+from master.fmi_types import FLOATS, fmi_type, numeric_rank
+
+STATUS_NAMES = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
+                5: "fmi2Pending"}
+FMI3_STATUS_NAMES = {0: "fmi3OK", 1: "fmi3Warning", 2: "fmi3Discard", 3: "fmi3Error",
+                     4: "fmi3Fatal"}
+NUMERIC_TYPES = ("Real", "Integer", "Enumeration", "Boolean")  # FMI 2.0's, held as doubles
+
+
+def status_name(status: int, version: int = 2) -> str:
+    return (FMI3_STATUS_NAMES if version == 3 else STATUS_NAMES).get(status, str(status))
+
+
+class FmuLoadError(RuntimeError):
+    """An FMU file that cannot be read or is not FMI 2.0 / 3.0 Co-Simulation."""
+
+
+class FmiCallError(RuntimeError):
+    """An FMI call returned a status above Warning (or instantiation failed)."""
+
+    def __init__(self, unit: str, function: str, status: int, t: float | None,
+                 messages: list[str], detail: str = ""):
+        self.unit, self.function, self.status, self.t = unit, function, status, t
+        self.messages = messages
+        when = f" at t = {t:.9g} s" if t is not None else ""
+        said = ("; the FMU said: " + " | ".join(messages[-3:])) if messages else ""
+        returned = (detail or f"returned "
+                    f"{status_name(status, 3 if function.startswith('fmi3') else 2)}")
+        super().__init__(f"{unit}: {function} {returned}{when}{said}")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar the master moves: an FMI 2.0 variable, or one element of an FMI 3.0
+    variable (``base`` its name, ``index`` its row-major position among ``size`` elements,
+    ``shape`` its dimensions; a scalar FMI 3.0 variable has base None, size 1)."""
+
+    name: str
+    vr: int
+    type: str
+    causality: str
+    variability: str
+    unit: str | None
+    start: str | None
+    description: str
+    items: tuple[tuple[str, int], ...] = ()  # an Enumeration's (item name, value) pairs
+    min: float | None = None  # the variable's range (FMI min/max), or of its declared type
+    max: float | None = None
+    fmi: int = 2  # the FMI version of its FMU
+    base: str | None = None
+    index: int = 0
+    size: int = 1
+    shape: tuple[int, ...] = ()
+    clocks: tuple[int, ...] = ()  # value references of the clocks it belongs to (FMI 3.0)
+
+    @property
+    def info(self):
+        """Its :class:`master.fmi_types.FmiType`."""
+        return fmi_type(self.fmi, self.type)
+
+    @property
+    def fmi_name(self) -> str:
+        """The name of the FMI variable (an array's, for one of its elements)."""
+        return self.base or self.name
+
+
+def start_value(var: Variable):
+    """The start value of ``var`` as Python (float, int, bool, str, bytes); None without."""
+    if var.start is None:
+        return None
+    if var.type in FLOATS:
+        return float(var.start)
+    if var.type == "Boolean":
+        return var.start.strip().lower() in ("true", "1")
+    if var.type == "String":
+        return var.start
+    if var.type == "Binary":
+        return bytes.fromhex(var.start)
+    return int(var.start)
+
+
+def numeric_order(variables: list[Variable]) -> list[Variable]:
+    """The variables held in a unit's double buffer, in its order: one group per type (FMI
+    2.0: Reals, then Integers and Enumerations, then Booleans; FMI 3.0: master/fmi_types.py
+    ranks), each group in modelDescription order, an array's elements together."""
+    ranked = [(numeric_rank(v.fmi, v.type), k, v) for k, v in enumerate(variables)]
+    return [v for rank, _, v in sorted((r for r in ranked if r[0] is not None),
+                                       key=lambda r: (r[0], r[1]))]
+
+
+LIBRARY_MAGIC = {".so": (b"\x7fELF",), ".dylib": (b"\xcf\xfa\xed\xfe", b"\xca\xfe\xba\xbe"),
+                 ".dll": (b"MZ",)}
+
+
+def binary_problem(name: str, data: bytes, functions) -> str | None:
+    """Why the FMU's binary ``name`` (its bytes ``data``) is not a loadable library for this
+    platform: not a shared library of this platform's format, or one of ``functions`` (the
+    FMI functions the master calls) missing from its symbols. None when it looks right."""
+    magic = LIBRARY_MAGIC.get(fmpy.sharedLibraryExtension, ())
+    if magic and not data.startswith(magic):
+        return f"{name} is not a shared library for this platform (broken or another format)"
+    missing = [f for f in functions if f.encode() not in data]
+    if missing:
+        return f"{name} does not export {', '.join(missing)}"
+    return None
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    """One message an FMU sent through the FMI logger."""
+
+    t: float  # the unit's time when it logged (the start of a doStep during one)
+    status: int  # fmi2Status / fmi3Status of the message (the same numbers)
+    category: str
+    message: str
