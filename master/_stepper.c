@@ -41,15 +41,20 @@ typedef int (*do_step_fn)(void *, double, double, int);
 typedef int (*set3_fn)(void *, const unsigned int *, size_t, const void *, size_t);
 typedef int (*get3_fn)(void *, const unsigned int *, size_t, void *, size_t);
 typedef int (*do_step3_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
+/* FMI 3.0: fmi3EnterEventMode, fmi3EnterStepMode; fmi3UpdateDiscreteStates */
+typedef int (*mode_fn)(void *);
+typedef int (*update_fn)(void *, bool *, bool *, bool *, bool *, bool *, double *);
 /* FMI 2.0: fmi2GetBooleanStatus, fmi2GetRealStatus */
 typedef int (*boolean_status_fn)(void *, int, int *);
 typedef int (*real_status_fn)(void *, int, double *);
 
 enum { RUN_OK = 0, RUN_FAILED_CALL = 1, RUN_NOT_FINITE = 2, RUN_TERMINATED = 3,
-       RUN_EARLY_RETURN = 4 };
+       RUN_EARLY_RETURN = 4, RUN_EVENT_ITERATIONS = 5, RUN_EVENT_OFF_GRID = 6 };
 enum { CALL_SET_REAL = 0, CALL_DO_STEP = 1, CALL_GET_REAL = 2, CALL_SET_INTEGER = 3,
        CALL_GET_INTEGER = 4, CALL_SET_BOOLEAN = 5, CALL_GET_BOOLEAN = 6, CALL_SET_PART = 7,
-       CALL_GET_PART = 8 };
+       CALL_GET_PART = 8, CALL_ENTER_EVENT_MODE = 9, CALL_UPDATE_DISCRETE_STATES = 10,
+       CALL_ENTER_STEP_MODE = 11 };
+enum { MAX_EVENT_ITERATIONS = 1000 }; /* fmi3UpdateDiscreteStates calls in one Event Mode */
 enum { FMI2_LAST_SUCCESSFUL_TIME = 2, FMI2_TERMINATED = 3 }; /* fmi2StatusKind */
 /* the C type of a Part's values (master/stepper.py PART_TYPES) */
 enum { P_FLOAT32 = 0, P_INT8, P_UINT8, P_INT16, P_UINT16, P_INT32, P_UINT32, P_ENUMERATION,
@@ -118,6 +123,11 @@ typedef struct {
     Part *in_parts, *out_parts;
     int64_t n_in_parts, n_out_parts;
     double ended_t; /* out: the time it reached when it ended the simulation */
+    /* FMI 3.0 with eventModeUsed: refreshes and the FMU's own events in Event Mode */
+    int64_t event_mode;
+    mode_fn enter_event_mode, enter_step_mode;
+    update_fn update_discrete_states;
+    int64_t next_event_ns; /* in/out: the FMU's next time event, -1 none */
 } Unit;
 
 typedef struct {
@@ -282,6 +292,51 @@ static int get_outputs(Plan *p, int64_t i) {
     return 1;
 }
 
+/* An Event Mode of FMI 3.0 unit i (refresh: its inputs set first): the discrete states
+ * updated until they settle, the FMU's next time event kept (a communication point of the
+ * unit), its outputs read, back to Step Mode. 0 on a failure; *ended when the FMU asks to end
+ * the simulation (it then stays in Event Mode). */
+static int event_mode(Plan *p, int64_t i, int refresh, int *ended) {
+    Unit *u = &p->units[i];
+    int status = u->enter_event_mode(u->component);
+    if (status > 1) return fail_call(p, i, CALL_ENTER_EVENT_MODE, status);
+    if (refresh && !set_inputs(p, i)) return 0;
+    bool need = true, terminate = false, nominals = false, values = false, defined = false;
+    double next = 0.0;
+    int64_t k = 0;
+    for (; k < MAX_EVENT_ITERATIONS; ++k) {
+        status = u->update_discrete_states(u->component, &need, &terminate, &nominals, &values,
+                                           &defined, &next);
+        if (status > 1) return fail_call(p, i, CALL_UPDATE_DISCRETE_STATES, status);
+        if (terminate || !need) break;
+    }
+    if (k == MAX_EVENT_ITERATIONS) {
+        p->failure = RUN_EVENT_ITERATIONS;
+        p->failed_unit = (int32_t)i;
+        return 0;
+    }
+    u->next_event_ns = -1;
+    if (defined) {
+        const double ns = next * 1e9;
+        const int64_t rounded = llround(ns);
+        if (fabs(ns - (double)rounded) > 1e-3 || rounded % u->step_ns) {
+            u->ended_t = next;
+            p->failure = RUN_EVENT_OFF_GRID;
+            p->failed_unit = (int32_t)i;
+            return 0;
+        }
+        u->next_event_ns = rounded;
+    }
+    if (!get_outputs(p, i)) return 0;
+    if (terminate) {
+        *ended = 1;
+        return 1;
+    }
+    status = u->enter_step_mode(u->component);
+    if (status > 1) return fail_call(p, i, CALL_ENTER_STEP_MODE, status);
+    return 1;
+}
+
 /* One unit's step at t_ns and the refreshes it triggers; 0 on a failed call. */
 static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
     Unit *u = &p->units[i];
@@ -308,6 +363,12 @@ static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
         if (terminate) {
             ended = 1;
             u->ended_t = reached;
+        } else if (u->event_mode &&
+                   (event || (u->next_event_ns >= 0 &&
+                              u->next_event_ns <= t_ns + u->step_ns))) {
+            u->t = t_s + u->step_s; /* the event is at the step's end */
+            if (!event_mode(p, i, 0, &ended)) return 0;
+            if (ended) u->ended_t = t_s + u->step_s;
         }
     } else {
         status = u->do_step(u->component, t_s, u->step_s, 1);
@@ -333,7 +394,16 @@ static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
         int64_t j = u->refresh[r];
         if (p->due[j]) continue; /* it gathers fresh inputs when it steps */
         gather(&p->units[j]);
-        if (!set_inputs(p, j) || !get_outputs(p, j)) return 0;
+        if (p->units[j].event_mode) { /* FMI 3.0: a get after a set in Event Mode only */
+            int refresh_ended = 0;
+            if (!event_mode(p, j, 1, &refresh_ended)) return 0;
+            if (refresh_ended) {
+                p->ended_unit = j;
+                p->units[j].ended_t = p->units[j].t;
+            }
+        } else if (!set_inputs(p, j) || !get_outputs(p, j)) {
+            return 0;
+        }
         p->calls += 2;
     }
     u->wall_s += now_s() - t0;

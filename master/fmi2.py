@@ -176,10 +176,6 @@ class Fmi2Unit:
     def exit_initialization_mode(self) -> None:
         self._call("fmi2ExitInitializationMode")
 
-    # the master exits its Initialization Mode in dependency order, each unit after its
-    # inputs hold their sources' initial values (an FMI 3.0 unit only after every unit has)
-    late_exit = False
-
     def set_parameters(self, values: dict) -> None:
         """Every parameter value (scalar name -> value) before Initialization Mode."""
         for name, value in values.items():
@@ -378,6 +374,16 @@ class Fmi2Unit:
             self._check("fmi2DoStep", status)
         self.t = t + h
         return None
+
+    def refresh(self) -> bool:
+        """Its outputs again from its inputs as they are now (a unit with direct feedthrough
+        after one of its sources stepped). False (it does not end the simulation)."""
+        self.set_inputs()
+        self.get_outputs()
+        return False
+
+    # after every unit's initialization: its inputs set to their sources' initial values
+    initial_refresh = refresh
 
     def status_functions(self) -> tuple:
         """fmi2GetBooleanStatus and fmi2GetRealStatus (bound on first use: only a step that

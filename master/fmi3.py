@@ -11,9 +11,10 @@ What differs from FMI 2.0, and how the master takes it:
 - Types: one get/set pair per type (master/fmi_types.py); Int64 and UInt64 are moved as their
   bits, Strings and Binary values as Python objects.
 - Structural parameters are set in Configuration Mode, before the others.
-- Initialization: the master exits Initialization Mode after every unit's inputs hold their
-  sources' initial values (``late_exit``); fmi3Get after fmi3Set without fmi3DoStep between
-  is not allowed in Step Mode, so a unit of FMI 3.0 is never refreshed between its steps.
+- fmi3Get after fmi3Set without fmi3DoStep between is not allowed in Step Mode: a unit with
+  direct feedthrough that the master reads again after a source stepped (a refresh) is
+  instantiated with event mode, and refreshed in Event Mode; an FMU without Event Mode is
+  not refreshed.
 - ``earlyReturnAllowed`` is false (the master's communication points are a fixed grid): an
   FMU that returns early all the same fails the run saying so.
 - ``terminateSimulation`` from fmi3DoStep (or fmi3UpdateDiscreteStates) ends the run cleanly.
@@ -166,7 +167,6 @@ class Fmi3Unit:
     :class:`master.fmi2.Fmi2Unit`)."""
 
     fmi_version = 3
-    late_exit = True  # exits Initialization Mode after every unit's inputs are set
 
     def __init__(self, description, instance: str, log_capacity: int = 50):
         self.desc = description
@@ -392,8 +392,9 @@ class Fmi3Unit:
 
     @property
     def native_ok(self) -> bool:
-        """Whether the compiled loop can step it: no Strings or Binary values, no event mode."""
-        return not self.has_strings and not self.event_mode
+        """Whether the compiled loop can step it: no Strings or Binary values, no clocks (it
+        does the Event Modes of refreshes and of the FMU's own events)."""
+        return not self.has_strings and not self.desc.clocks
 
     def read_outputs(self, real_positions) -> None:
         """Which Float64 outputs get_outputs fetches: those whose arrays hold one of these
@@ -516,21 +517,7 @@ class Fmi3Unit:
         for group in groups:
             group.from_buffer(self.inputs)
             self._call(f"fmi3Set{group.api}", group.vr, group.nvr, group.values, group.n)
-        flags = self._flags
-        terminate = False
-        for _ in range(MAX_EVENT_ITERATIONS):
-            self._call("fmi3UpdateDiscreteStates", *[C.byref(f) for f in flags],
-                       C.byref(self._last))
-            need, terminate = flags[0].value, flags[1].value
-            if terminate or not need:
-                break
-        else:
-            raise FmiCallError(self.instance, "fmi3UpdateDiscreteStates", 0, t,
-                               list(self.messages), detail=f"asked for more than "
-                               f"{MAX_EVENT_ITERATIONS} iterations in one Event Mode")
-        self.next_event_s = self._last.value if flags[4].value else None
-        if self.next_event_s is not None:
-            self._check_next_event(t)
+        terminate = self._update_discrete_states(t)
         names_out = [n for n in self.output_names if self._active(n, active)]
         for group in self._read_groups + _groups(self.desc.variables, names_out,
                                                  [self.output_names.index(n)
@@ -543,6 +530,61 @@ class Fmi3Unit:
             self._call("fmi3EnterStepMode")
         return terminate
 
+    def _update_discrete_states(self, t: float) -> bool:
+        """fmi3UpdateDiscreteStates until the discrete states settle (at most
+        MAX_EVENT_ITERATIONS calls); the FMU's next time event kept (it must be a
+        communication point). True when the FMU asks to end the simulation."""
+        flags = self._flags
+        for _ in range(MAX_EVENT_ITERATIONS):
+            self._call("fmi3UpdateDiscreteStates", *[C.byref(f) for f in flags],
+                       C.byref(self._last))
+            need, terminate = flags[0].value, flags[1].value
+            if terminate or not need:
+                break
+        else:
+            self.raise_event_failure("iterations", t)
+        self.next_event_s = self._last.value if flags[4].value else None
+        if self.next_event_s is not None:
+            self._check_next_event(t)
+        return terminate
+
+    def refresh(self) -> bool:
+        """Its outputs again from its inputs as they are now, between its steps (a unit with
+        direct feedthrough after one of its sources stepped): in Event Mode, where FMI 3.0
+        allows a get after a set (the master refreshes only an FMU with an Event Mode). True
+        when the FMU asks to end the simulation."""
+        self._call("fmi3EnterEventMode")
+        self.set_inputs()
+        terminate = self._update_discrete_states(self.t)
+        self.get_outputs()
+        if not terminate:
+            self._call("fmi3EnterStepMode")
+        return terminate
+
+    def initial_refresh(self) -> bool:
+        """After every unit's initialization: its inputs set to their sources' initial values
+        and, in Event Mode when it uses it, its outputs read again (in Step Mode a get may
+        not follow a set: an FMI 3.0 unit without Event Mode keeps the outputs it had, which
+        only a unit with direct feedthrough from those inputs would change, and the master
+        uses Event Mode for every such unit that has one)."""
+        if self.event_mode:
+            return self.refresh()
+        self.set_inputs()
+        return False
+
+    def raise_event_failure(self, kind: str, t: float, next_s: float | None = None) -> None:
+        """FmiCallError for an Event Mode that did not settle ("iterations") or a time event
+        off the unit's grid ("grid", at ``next_s``)."""
+        if kind == "iterations":
+            raise FmiCallError(self.instance, "fmi3UpdateDiscreteStates", 0, t,
+                               list(self.messages), detail=f"asked for more than "
+                               f"{MAX_EVENT_ITERATIONS} iterations in one Event Mode")
+        raise FmiCallError(self.instance, "fmi3UpdateDiscreteStates", 0, t, list(self.messages),
+                           detail=f"asks for an event at t = {next_s:.9g} s, which is not a "
+                                  f"communication point of the unit (step "
+                                  f"{self.step_ns / NS:g} s); this master enters Event Mode at "
+                                  "communication points only")
+
     def _active(self, name: str, active: list[int]) -> bool:
         clocks = self.desc.variables[name].clocks
         return bool(clocks) and any(c in active for c in clocks)
@@ -551,12 +593,7 @@ class Fmi3Unit:
         """The FMU's next time event must be a communication point of the unit."""
         t_ns = self.next_event_s * NS
         if self.step_ns and (abs(t_ns - round(t_ns)) > 1e-3 or round(t_ns) % self.step_ns):
-            raise FmiCallError(self.instance, "fmi3UpdateDiscreteStates", 0, t,
-                               list(self.messages),
-                               detail=f"asks for an event at t = {self.next_event_s:.9g} s, "
-                                      f"which is not a communication point of the unit "
-                                      f"(step {self.step_ns / NS:g} s); this master enters "
-                                      "Event Mode at communication points only")
+            self.raise_event_failure("grid", t, self.next_event_s)
 
     # ---- what the native stepping loop (master/stepper.py) is handed -----------------------
 
@@ -567,6 +604,11 @@ class Fmi3Unit:
         if self._component is None:
             raise RuntimeError(f"{self.instance}: not instantiated")
         return int(self._component)
+
+    def native_event_functions(self) -> tuple:
+        """fmi3EnterEventMode, fmi3UpdateDiscreteStates, fmi3EnterStepMode."""
+        return tuple(self._raw[f"fmi3{n}"] for n in ("EnterEventMode", "UpdateDiscreteStates",
+                                                     "EnterStepMode"))
 
     def native_groups(self):
         """(input groups, output groups as read) for the native loop: :class:`_Group`

@@ -204,16 +204,20 @@ class Simulation:
                 for src, rows in by_source.items()]
         # feedthrough units to refresh after each unit steps, in Gauss-Seidel order
         # (those with an input of any type connected from it that reaches an output directly;
-        # not an FMI 3.0 unit: in Step Mode it may not be read after a set without a step)
+        # an FMI 3.0 unit in its Event Mode, where a get may follow a set: not one without)
         direct = {name: {i for ins in sys.descriptions[name].direct.values() for i in ins}
                   for name in self.units}
+        refreshable = {name for name, unit in self.units.items()
+                       if unit.fmi_version == 2 or sys.descriptions[name].has_event_mode}
         self._refresh: dict[str, list[str]] = {}
         for name in self.units:
             self._refresh[name] = [
-                other for other in sys.order if other != name
-                and self.units[other].fmi_version == 2 and any(
-                    l.src_unit == name and l.dst_var in direct[other]
-                    for l in sys.links_into(other))]
+                other for other in sys.order if other != name and other in refreshable
+                and any(l.src_unit == name and l.dst_var in direct[other]
+                        for l in sys.links_into(other))]
+        for other in {o for targets in self._refresh.values() for o in targets}:
+            if self.units[other].fmi_version == 3:
+                self.units[other].event_mode = True  # eventModeUsed: refreshed in Event Mode
 
     @staticmethod
     def _set_input(unit: FmuUnit, var: str, value) -> None:
@@ -261,22 +265,14 @@ class Simulation:
             self._busy = name
             self._gather(name)
             unit.set_inputs()
-            if not unit.late_exit:
-                unit.exit_initialization_mode()
+            if unit.exit_initialization_mode():  # an FMI 3.0 unit asked to end there
+                self.ended = (name, 0.0)
             unit.get_outputs()
             self._check_finite(name, 0)
         for name in sys.order:  # one pass so every input holds its source's initial value
             self._gather(name)
-            self.units[name].set_inputs()
-            self.units[name].get_outputs()
-        for name in sys.order:  # FMI 3.0: now that its inputs hold them
-            unit = self.units[name]
-            if unit.late_exit:
-                self._busy = name
-                if unit.exit_initialization_mode():
-                    self.ended = (name, 0.0)
-                unit.get_outputs()
-                self._check_finite(name, 0)
+            if self.units[name].initial_refresh():
+                self.ended = (name, 0.0)
         self._busy = None
         for obs in self.observers:
             obs.on_start(self)
@@ -491,8 +487,14 @@ class Simulation:
         self.ended = (name, t_end / NS)
 
     def _raise_failure(self, stepper) -> None:
-        from master.stepper import RUN_EARLY_RETURN, RUN_FAILED_CALL
+        from master.stepper import (RUN_EARLY_RETURN, RUN_EVENT_ITERATIONS, RUN_EVENT_OFF_GRID,
+                                    RUN_FAILED_CALL)
 
+        if stepper.failure in (RUN_EVENT_ITERATIONS, RUN_EVENT_OFF_GRID):
+            name, next_s, t_ns = stepper.ended()
+            self.units[name].raise_event_failure(
+                "iterations" if stepper.failure == RUN_EVENT_ITERATIONS else "grid",
+                self.units[name].t, next_s)
         if stepper.failure == RUN_EARLY_RETURN:
             name, reached, t_ns = stepper.ended()
             unit = self.units[name]
@@ -541,8 +543,9 @@ class Simulation:
                         if other_name in due_later:  # it gathers fresh inputs when it steps
                             continue
                         self._gather(other_name)
-                        other.set_inputs()
-                        other.get_outputs()
+                        if other.refresh():  # an FMI 3.0 unit asked to end the simulation
+                            finished = (other_name, other, int(round(other.t * NS)))
+                            stepped = [s for s in stepped if s[0] != other_name]
                         calls += 2
                     per_unit[name] += clock() - t0
                     calls += 3

@@ -26,9 +26,11 @@ from support.toolchain import (GLIBC_COMPAT, PORTABLE_LINK, SHARED_SUFFIX, Toolc
 
 SOURCE = Path(__file__).with_name("_stepper.c")
 RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE, RUN_TERMINATED, RUN_EARLY_RETURN = 0, 1, 2, 3, 4
+RUN_EVENT_ITERATIONS, RUN_EVENT_OFF_GRID = 5, 6
 CALL_NAMES = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger",
               "fmi2SetBoolean", "fmi2GetBoolean", "fmi3Set", "fmi3Get")
-CALL_NAMES_3 = ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64")
+CALL_NAMES_3 = {0: "fmi3SetFloat64", 1: "fmi3DoStep", 2: "fmi3GetFloat64",
+                9: "fmi3EnterEventMode", 10: "fmi3UpdateDiscreteStates", 11: "fmi3EnterStepMode"}
 # the C type of a Part (master/_stepper.c P_*), by (FMI 3.0 function suffix, held as bits)
 PART_TYPES = {("Float32", False): 0, ("Int8", False): 1, ("UInt8", False): 2,
               ("Int16", False): 3, ("UInt16", False): 4, ("Int32", False): 5,
@@ -76,7 +78,10 @@ class _Unit(ctypes.Structure):
                 ("n_read_values", ctypes.c_int64),
                 ("in_parts", ctypes.POINTER(_Part)), ("out_parts", ctypes.POINTER(_Part)),
                 ("n_in_parts", ctypes.c_int64), ("n_out_parts", ctypes.c_int64),
-                ("ended_t", ctypes.c_double)]
+                ("ended_t", ctypes.c_double),
+                ("event_mode", ctypes.c_int64), ("enter_event_mode", ctypes.c_void_p),
+                ("enter_step_mode", ctypes.c_void_p),
+                ("update_discrete_states", ctypes.c_void_p), ("next_event_ns", ctypes.c_int64)]
 
 
 class _Plan(ctypes.Structure):
@@ -220,7 +225,13 @@ class NativeStepper:
         (its groups, master/fmi3.py: contiguous Float64 values first in the buffer)."""
         raw = unit.raw_functions()
         c.fmi3 = 1
-        c.set_real, c.do_step, c.get_real = (_address(raw[f]) for f in CALL_NAMES_3)
+        c.set_real, c.do_step, c.get_real = (_address(raw[CALL_NAMES_3[k]]) for k in range(3))
+        c.next_event_ns = -1 if unit.next_event_s is None else round(unit.next_event_s * 1e9)
+        if unit.event_mode:
+            c.event_mode = 1
+            enter, update, step = unit.native_event_functions()
+            c.enter_event_mode, c.update_discrete_states, c.enter_step_mode = (
+                _address(enter), _address(update), _address(step))
         groups_in, groups_out = unit.native_groups()
         floats_in = [g for g in groups_in if g.api == "Float64"]
         floats_out = [g for g in groups_out if g.api == "Float64"]
