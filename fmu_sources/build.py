@@ -1,4 +1,5 @@
-"""Package the units as FMI 2.0 Co-Simulation FMUs (``cosim build``).
+"""Package the units as FMI 2.0 Co-Simulation FMUs, and the native ones as FMI 3.0 too
+(``cosim build``).
 
 A Python unit's FMU holds the compiled front end ``shim/fmi2_python.c`` (as
 ``binaries/linux64/<id>.so``), ``resources/slave.py`` (which creates the unit's slave class from
@@ -96,8 +97,23 @@ def _guid(spec: UnitSpec, description_without_guid: str, binary: bytes) -> str:
 # what both front ends share (the calling sequence's checks, the logging, the FMI functions
 # they define alike): compiled into every FMU binary, with its header's folder to include
 FRONT_END_COMMON = HERE / "native" / "fmi2_common.c"
-# the C units' front end, compiled with every C unit's own sources
+# the C units' front ends (FMI 2.0, FMI 3.0) on their shared core, compiled with every C
+# unit's own sources
 C_FRONT_END = HERE / "native" / "fmi2_cunit.c"
+C_FRONT_END_3 = HERE / "native" / "fmi3_cunit.c"
+C_CORE = HERE / "native" / "cunit_core.c"
+FMI3_PLATFORM = "x86_64-linux"
+FMI_VERSIONS = (2, 3)
+
+
+def fmu_file_name(unit: str, fmi: int = 2) -> str:
+    """The file name of a unit's FMU: ``<unit>.fmu`` (FMI 2.0), ``<unit>_fmi3.fmu``."""
+    return f"{unit}.fmu" if fmi == 2 else f"{unit}_fmi3.fmu"
+
+
+def has_fmi3(spec: "UnitSpec") -> bool:
+    """Whether the unit is built as FMI 3.0 too: a native unit (C/C++ on the C front end)."""
+    return bool(spec.c_sources) and not spec.slave and not spec.resource_libraries
 
 
 def _python_binary(workdir: Path) -> Path:
@@ -108,25 +124,32 @@ def _python_binary(workdir: Path) -> Path:
     return output
 
 
-def _c_binary(spec: UnitSpec, workdir: Path) -> Path:
+def _c_binary(spec: UnitSpec, workdir: Path, fmi: int = 2) -> Path:
     """A native unit's binary: its sources (C, or C++ on Pinocchio's headers) with the C front
-    end, linked so that it needs nothing but the base system (support/toolchain.py,
-    PORTABLE_LINK)."""
+    end of FMI ``fmi`` (2 or 3), linked so that it needs nothing but the base system
+    (support/toolchain.py, PORTABLE_LINK)."""
     header_dir = workdir / "include"
     header_dir.mkdir()
     (header_dir / f"{spec.name}_vars.h").write_text(c_header(spec.table, spec.name))
+    front_end = [C_FRONT_END, C_CORE] if fmi == 2 else [C_FRONT_END_3, C_CORE]
+    defines = {} if fmi == 2 else {"CUNIT_FMI3": "1"}  # fmi2_common.c without FMI 2.0's API
+    if fmi == 3:
+        from fmu_sources.variables_fmi3 import c_header_fmi3
+
+        (header_dir / "cunit_fmi3_vars.h").write_text(c_header_fmi3(spec.table))
     output = workdir / f"{spec.name}.so"
-    sources = [*(HERE / s for s in spec.c_sources), C_FRONT_END, FRONT_END_COMMON]
+    sources = [*(HERE / s for s in spec.c_sources), *front_end, FRONT_END_COMMON]
     include_dirs = [fmi_headers(), header_dir, *{s.parent for s in sources}]
     cxx = [s for s in sources if s.suffix == ".cpp"]
     if not cxx:
-        compile_c(sources, output, include_dirs, libs=("-lm",), portable=True)
+        compile_c(sources, output, include_dirs, defines, libs=("-lm",), portable=True)
         return output
     objects = _cxx_objects(cxx, include_dirs)
     for source in [s for s in sources if s.suffix == ".c"] + [GLIBC_COMPAT]:
         objects.append(workdir / f"{source.stem}.o")
         run_compiler([c_compiler(), *[f for f in C_FLAGS if f != "-shared"], "-c",
                       *PORTABLE_C_FLAGS, *prefix_maps([source], include_dirs),
+                      *[f"-D{k}={v}" for k, v in defines.items()],
                       *[f"-I{p}" for p in include_dirs], str(source), "-o", str(objects[-1])],
                      [source])
     run_compiler([cxx_compiler(), "-shared", *map(str, objects), "-o", str(output),
@@ -152,9 +175,13 @@ def _slave_py(spec: UnitSpec) -> str:
             f"    return {cls}(instance_name, resources)\n")
 
 
-def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None) -> Path:
-    """Write ``out_dir/<name>.fmu``; returns its path. ``python_binary``: the compiled front
-    end for Python units, when already at hand (build_all compiles it once)."""
+def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None,
+              fmi: int = 2) -> Path:
+    """Write ``out_dir/<name>.fmu`` (``fmi`` 2), or ``<name>_fmi3.fmu`` (3: a native unit);
+    returns its path. ``python_binary``: the compiled front end for Python units, when
+    already at hand (build_all compiles it once)."""
+    if fmi == 3:
+        return _build_fmi3(spec, out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"fmu_{spec.name}_") as tmp:
         workdir = Path(tmp)
@@ -185,6 +212,35 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
         members.update({f"resources/{name}": data for name, data in sorted(libraries.items())})
         write_archive(partial, members)
         partial.replace(target)
+    return target
+
+
+def _build_fmi3(spec: UnitSpec, out_dir: Path) -> Path:
+    """``out_dir/<name>_fmi3.fmu``: the native unit on the FMI 3.0 front end, its
+    modelDescription from the same table (fmu_sources/variables_fmi3.py)."""
+    from fmu_sources.variables_fmi3 import model_description_fmi3
+
+    if not has_fmi3(spec):
+        raise BuildError(f"{spec.name}: only a native unit (C/C++ on the C front end) is built "
+                         "as FMI 3.0")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"fmu3_{spec.name}_") as tmp:
+        binary_bytes = _c_binary(spec, Path(tmp), fmi=3).read_bytes()
+    args = dict(table=spec.table, model_name=spec.name, model_identifier=spec.name,
+                description=spec.description, capabilities=spec.capabilities,
+                default_step=spec.default_step)
+    token = _guid(spec, model_description_fmi3(**args), binary_bytes)
+    members = {"modelDescription.xml": model_description_fmi3(instantiation_token=token,
+                                                              **args).encode(),
+               f"binaries/{FMI3_PLATFORM}/{spec.name}.so": binary_bytes}
+    members.update({f"resources/{name}": text.encode()
+                    for name, text in sorted(spec.resource_texts.items())})
+    members.update({f"resources/{name}": path.read_bytes()
+                    for name, path in sorted(spec.resource_files.items())})
+    target = out_dir / fmu_file_name(spec.name, 3)
+    partial = target.with_suffix(".fmu.part")
+    write_archive(partial, members)
+    partial.replace(target)
     return target
 
 
@@ -253,13 +309,16 @@ def stale(fmu: Path) -> bool:
     return any(p.stat().st_mtime > built for p in source_files())
 
 
-def build_all(out_dir: Path, only_stale: bool = False, names: list[str] | None = None) -> list[Path]:
-    """Build the project's FMUs into ``out_dir`` (all, or those missing or out of date)."""
-    todo = [spec for spec in project_units()
-            if (not names or spec.name in names)
-            and not (only_stale and not stale(out_dir / f"{spec.name}.fmu"))]
+def build_all(out_dir: Path, only_stale: bool = False, names: list[str] | None = None,
+              fmi: tuple[int, ...] = FMI_VERSIONS) -> list[Path]:
+    """Build the project's FMUs into ``out_dir`` (all, or those missing or out of date): as
+    FMI 2.0 (``<unit>.fmu``) and, for the native units, FMI 3.0 (``<unit>_fmi3.fmu``), of the
+    versions ``fmi`` asks for."""
+    todo = [(spec, version) for spec in project_units() for version in fmi
+            if (not names or spec.name in names) and (version == 2 or has_fmi3(spec))
+            and not (only_stale and not stale(out_dir / fmu_file_name(spec.name, version)))]
     shim = None
-    if any(spec.slave for spec in todo):
+    if any(spec.slave for spec, _ in todo):
         with tempfile.TemporaryDirectory(prefix="fmu_shim_") as tmp:
             shim = _python_binary(Path(tmp)).read_bytes()
-    return [build_fmu(spec, out_dir, shim) for spec in todo]
+    return [build_fmu(spec, out_dir, shim, version) for spec, version in todo]

@@ -169,6 +169,8 @@ class Var:
     max: float | None = None
     items: tuple[str, ...] = ()
     declared_type: str | None = None
+    # (base name, description) of the vector() it is an element of: an FMI 3.0 array
+    array: tuple[str, str] | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         self._check_declaration()
@@ -311,7 +313,7 @@ def vector(name: str, n: int, causality: str, start=0.0, description: str = "",
 
     ``depends`` / ``initial_depends`` may contain ``"x[i]"`` patterns: ``{i}`` is replaced by
     the element's own index, so ``depends=("tau_m[{i}]",)`` makes element i depend on
-    ``tau_m[i]`` only.
+    ``tau_m[i]`` only. In FMI 3.0 the elements are one array ``name`` (variables_fmi3.py).
     """
     if isinstance(n, bool) or not isinstance(n, numbers.Integral) or not 0 <= n <= VECTOR_MAX:
         raise VariableError(f"{name}: vector of {n!r} elements: expected a whole number from 0 "
@@ -326,7 +328,8 @@ def vector(name: str, n: int, causality: str, start=0.0, description: str = "",
         fill = lambda names: tuple(s.replace("{i}", str(i)) for s in names)  # noqa: E731
         out.append(Var(f"{name}[{i}]", causality, start=starts[i - 1],
                        description=f"{description} (joint {i})" if description else "",
-                       depends=fill(depends), initial_depends=fill(initial_depends), **kw))
+                       depends=fill(depends), initial_depends=fill(initial_depends),
+                       array=(name, description), **kw))
     return out
 
 

@@ -14,7 +14,7 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from cosim.app import cli, locations
-from fmu_sources.build import project_units
+from fmu_sources.build import has_fmi3, project_units
 
 EXIT_OK = 0
 
@@ -44,9 +44,16 @@ def project_fmus(built, monkeypatch) -> Path:
     return built[0]
 
 
+def _fmu_stems() -> list[str]:
+    """Every unit as FMI 2.0 (<unit>), the native ones as FMI 3.0 too (<unit>_fmi3)."""
+    return sorted([spec.name for spec in project_units()] +
+                  [f"{spec.name}_fmi3" for spec in project_units() if has_fmi3(spec)])
+
+
 def test_build_writes_every_unit_as_a_valid_fmu(built):
     out, printed = built
-    names = sorted(spec.name for spec in project_units())
+    names = _fmu_stems()
+    assert [n for n in names if n.endswith("_fmi3")]  # the native units, also as FMI 3.0
     assert sorted(p.stem for p in out.glob("*.fmu")) == names
     for name in names:
         fmu = out / f"{name}.fmu"
@@ -62,8 +69,7 @@ def test_a_run_rebuilds_the_stale_fmus_first(tmp_path, monkeypatch):
     folder = tmp_path / "fmus"
     monkeypatch.setattr(locations, "fmu_dir", lambda: folder)
     monkeypatch.setattr(locations, "fmu_search", lambda: [folder])
-    names = {spec.name for spec in project_units()}
-    assert {p.stem for p in locations.build_stale_fmus()} == names
+    assert sorted(p.stem for p in locations.build_stale_fmus()) == _fmu_stems()
     assert locations.build_stale_fmus() == []
     old = folder / "mechanics.fmu"
     os.utime(old, (1_000_000_000, 1_000_000_000))  # 2001: older than every source

@@ -2,7 +2,7 @@
 
     cosim scenarios                 the shipped scenarios and sweeps
     cosim paper                     the paper's Sections 2-3 as tables
-    cosim build [--force]           package the units as FMUs (cosim.app.locations.fmu_dir)
+    cosim build [--force] [--fmi 3] package the units as FMUs (cosim.app.locations.fmu_dir)
     cosim build --unit FILE.py      package your own unit (fmu_sources.user_unit) as an FMU
     cosim run [SCENARIO] [...]      run a scenario (default: the full-twin computed torque)
     cosim validate SCENARIO         every problem of a scenario, as file:line: key: problem
@@ -143,14 +143,15 @@ def _build_user_units(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from fmu_sources.build import build_all
+    from fmu_sources.build import FMI_VERSIONS, build_all
     from support.toolchain import ToolchainError
 
     if args.unit_files:
         return _build_user_units(args)
     out = Path(args.out) if args.out else locations.built_fmu_dir()
     try:
-        built = build_all(out, only_stale=not args.force, names=args.units or None)
+        built = build_all(out, only_stale=not args.force, names=args.units or None,
+                          fmi=tuple(args.fmi) if args.fmi else FMI_VERSIONS)
     except ToolchainError as exc:
         print(f"cosim build: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -188,9 +189,12 @@ def build_parser() -> argparse.ArgumentParser:
     scenarios.set_defaults(handler=_scenarios)
 
     build = commands.add_parser(
-        "build", help="package the units as FMI 2.0 FMUs",
-        epilog="example: cosim build --force mechanics drives (your own unit: cosim build "
-               "--unit my_controller.py)")
+        "build", help="package the units as FMI 2.0 FMUs (<unit>.fmu) and the native ones as "
+                      "FMI 3.0 FMUs too (<unit>_fmi3.fmu)",
+        epilog="example: cosim build --force mechanics drives; cosim build --fmi 3 (your own "
+               "unit: cosim build --unit my_controller.py)")
+    build.add_argument("--fmi", type=int, choices=(2, 3), action="append",
+                       help="only this FMI version (repeatable; default: 2 and 3)")
     build.add_argument("units", nargs="*", help="only these units (default: all)")
     build.add_argument("--unit", dest="unit_files", action="append", default=[],
                        metavar="FILE.py", help="package your own unit, a Python file with one "

@@ -233,6 +233,15 @@ int fmi2_finite_real(fmi2Component component, const char *fn, const char *name, 
 
 /* ------------------------------------------------------- FMI functions -- */
 
+/* fmi2_unsupported's message, for both versions' functions */
+fmi2Status fmi2_unsupported(fmi2Component c, const char *fn)
+{
+    LOG_ERROR(c, "%s is not supported by this FMU (see its modelDescription.xml)", fn);
+    return fmi2Error;
+}
+
+#ifndef CUNIT_FMI3 /* an FMI 3.0 binary (native/fmi3_cunit.c) exports none of FMI 2.0's */
+
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
@@ -285,12 +294,6 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
 
 /* ------------------------------------------------------- not supported -- */
 
-fmi2Status fmi2_unsupported(fmi2Component c, const char *fn)
-{
-    LOG_ERROR(c, "%s is not supported by this FMU (see its modelDescription.xml)", fn);
-    return fmi2Error;
-}
-
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n)
 { (void)s; (void)n; return fmi2_unsupported(c, "fmi2SerializedFMUstateSize"); }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
@@ -316,3 +319,5 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     (void)vr; (void)nvr; (void)order; (void)value;
     return fmi2_unsupported(c, "fmi2GetRealOutputDerivatives");
 }
+
+#endif /* CUNIT_FMI3 */
