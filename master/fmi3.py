@@ -201,7 +201,7 @@ class Fmi3Unit:
         text = message.decode("utf-8", "replace") if message else ""
         kind = category.decode("utf-8", "replace") if category else ""
         self.messages.append(f"[{FMI3_STATUS_NAMES.get(status, status)}] {text}")
-        self.log.append(LogRecord(self.time_source(), int(status), kind, text))
+        self.log.append(LogRecord(self.time_source(), int(status), kind, text, fmi=3))
 
     def status_name(self, status: int) -> str:
         return FMI3_STATUS_NAMES.get(status, str(status))

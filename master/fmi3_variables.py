@@ -142,8 +142,8 @@ class Fmi3Variables:
         low, high = (self._bound(v, declared, key) for key in ("min", "max"))
         names = element_names(v.name, shape)
         starts = self._starts(v, len(names))
-        clocks = tuple(int(c) for c in (v.clocks.split() if isinstance(v.clocks, str)
-                                        else v.clocks or ()))
+        clocks = tuple(int(getattr(c, "valueReference", c)) for c in
+                       (v.clocks.split() if isinstance(v.clocks, str) else v.clocks or ()))
         for index, (name, start) in enumerate(zip(names, starts)):
             self.variables[name] = Variable(
                 name, v.valueReference, v.type, v.causality, v.variability or "", unit, start,

@@ -79,7 +79,11 @@ class FmuDescription:
         if self.fmi_version == 3:
             from master.fmi3_variables import Fmi3Variables
 
-            found = Fmi3Variables(md, self.path, self.structure)
+            try:
+                found = Fmi3Variables(md, self.path, self.structure)
+            except Exception as exc:  # noqa: BLE001 - a modelDescription fmpy read oddly
+                raise FmuLoadError(f"{self.path}: its FMI 3.0 variables cannot be read: "
+                                   f"{type(exc).__name__}: {exc}") from None
             self.problems = found.problems  # what the master cannot run (validate reports)
             self.variables, self.direct, self.initial_deps = (found.variables, found.direct,
                                                               found.initial_deps)

@@ -124,3 +124,4 @@ class LogRecord:
     status: int  # fmi2Status / fmi3Status of the message (the same numbers)
     category: str
     message: str
+    fmi: int = 2  # the FMI version of the unit (the name of the status)

@@ -175,14 +175,17 @@ class McapRecorder:
                 name=f"cosim/msg/{field_name(sim.system.descriptions[name].model_name).title()}"
                      .replace("_", ""),
                 encoding="ros2msg", data=layout.schema.encode())
+            metadata = {"fields": json.dumps(layout.fields),
+                        "units": json.dumps(_field_units(desc, layout.fields)),
+                        "guid": desc.guid, "step": repr(sim.system.steps_ns[name] / 1e9),
+                        "decimation": str(self.decimation.get(name, 1))}
+            if desc.fmi_version == 3:  # FMI 3.0 arrays: their dimensions (row-major fields)
+                metadata["dimensions"] = json.dumps(
+                    {f: list(desc.variables[n[0]].shape) for f, n in layout.fields.items()
+                     if desc.variables[n[0]].shape})
             channel_id = self._writer.register_channel(
                 topic=f"/{name}", message_encoding="cdr", schema_id=schema_id,
-                metadata={"fields": json.dumps(layout.fields),
-                          "units": json.dumps(_field_units(sim.system.descriptions[name],
-                                                           layout.fields)),
-                          "guid": sim.system.descriptions[name].guid,
-                          "step": repr(sim.system.steps_ns[name] / 1e9),
-                          "decimation": str(self.decimation.get(name, 1))})
+                metadata=metadata)
             self._channels[name] = (channel_id, layout)
         self._count = {name: 0 for name in sim.units}
         if self.extra is not None:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from master.fmu import STATUS_NAMES, FmiCallError, FmuUnit
+from master.fmu import FmiCallError, FmuUnit, status_name
 from master.recorder import McapRecorder, RecordingBusyError
 from master.scenario import NS, ScenarioError, load_scenario, to_ns
 from support.yamlsource import Problem
@@ -125,7 +125,7 @@ class _Progress:
 def log_line(unit: str, record) -> str:
     """One FMU log message as the run prints it."""
     category = f" [{record.category}]" if record.category else ""
-    return (f"t = {record.t:.9g} s {unit} {STATUS_NAMES.get(record.status, record.status)}"
+    return (f"t = {record.t:.9g} s {unit} {status_name(record.status, record.fmi)}"
             f"{category}: {record.message}")
 
 

@@ -187,6 +187,10 @@ def apply_override(data: dict, assignment: str) -> None:
                                                        f"{', '.join(units) or 'none'}")])
     if name in ("step", "fmu", "decimation", "log"):
         units[unit][name] = value
+        return
+    inputs = units[unit].get("inputs")
+    if isinstance(inputs, dict) and (name in inputs or name.split("[", 1)[0] in inputs):
+        inputs[name] = value  # after the file's value of that input: the override wins
     else:
         units[unit].setdefault("parameters", {})[name] = value
 

@@ -253,8 +253,10 @@ class NativeStepper:
                 positions = g.positions.astype(np.int64)
                 self._keep.append(positions)
                 part.type = PART_TYPES[(g.api, g.bits)]
-                part.set, part.get = (_address(raw[f"fmi3{way}{g.api}"]) for way in ("Set", "Get"))
-                part.vr, part.nvr, part.values, part.n = _address(g.vr), g.nvr, _address(g.values), g.n
+                part.set, part.get = (_address(raw[f"fmi3{way}{g.api}"])
+                                      for way in ("Set", "Get"))
+                part.vr, part.nvr = _address(g.vr), g.nvr
+                part.values, part.n = _address(g.values), g.n
                 part.positions = positions.ctypes.data
             self._keep.append(array)
             setattr(c, f"{side}_parts", array)

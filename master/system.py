@@ -81,6 +81,10 @@ def expand_values(variables: Collection[str], name: str, value, fmu: str
     return [(n, value) for n in names]
 
 
+def _article(word: str) -> str:
+    return "an" if word[0] in "aeio" else "a"
+
+
 def _shape(desc, name: str, names: list[str]) -> tuple[int, ...]:
     """The dimensions of a connection's end: an FMI 3.0 array named whole has its own, any
     other end (a scalar, an element, FMI 2.0's q[1..n]) is a vector of its scalars."""
@@ -163,7 +167,7 @@ def value_type_problem(type_: str, value, version: int = 2) -> str | None:
         allowed = (int, float)
     else:
         allowed = {"Boolean": (bool,), "String": (str,)}.get(type_, (int,))
-    article = "an" if type_[0] in "AEIOU" else "a"
+    article = "an" if type_.startswith(("I", "E")) else "a"  # an Int8, a UInt8
     expected = ("an Enumeration (integer)" if type_ == "Enumeration" else
                 f"{article} {type_}")
     if isinstance(value, bool) and type_ != "Boolean" or not isinstance(value, allowed):
@@ -172,10 +176,9 @@ def value_type_problem(type_: str, value, version: int = 2) -> str | None:
         return f"expected a Float32 value (finite, at most {info.high:g} in magnitude), got " \
                f"{value!r}"
     if info.low is not None and type_ not in FLOATS and not info.low <= value <= info.high:
-        bits = ("32-bit" if version == 2 else f"{info.name}'s")
-        return f"expected {expected} value in the {bits} range " \
-               f"[{info.low}, {info.high}], got {value!r}" if version == 3 else \
-               f"expected {expected} value in the {bits} range, got {value!r}"
+        if version == 2:
+            return f"expected {expected} value in the 32-bit range, got {value!r}"
+        return f"expected {expected} value in [{info.low}, {info.high}], got {value!r}"
     return None
 
 
@@ -273,7 +276,8 @@ class _Builder:
                 for scalar, v in expanded:  # one problem per key, not one per element
                     var = desc.variables[scalar]
                     if var.causality not in SETTABLE:
-                        self.problem(loc, f"{scalar} is an {var.causality}, not a parameter")
+                        self.problem(loc, f"{scalar} is {_article(var.causality)} "
+                                          f"{var.causality}, not a parameter")
                         break
                     v, message = typed_value(var, v)
                     if message is not None:
@@ -348,8 +352,9 @@ class _Builder:
                 return []
             wrong = [n for n in names if desc.variables[n].causality != role]
             if wrong:
-                self.problem(loc, f"{unit}.{wrong[0]} is an {desc.variables[wrong[0]].causality}"
-                             f"; a connection goes from an output to an input")
+                causality = desc.variables[wrong[0]].causality
+                self.problem(loc, f"{unit}.{wrong[0]} is {_article(causality)} {causality}; a "
+                             "connection goes from an output to an input")
                 return []
             ends.append((unit, names, desc))
         (su, snames, sd), (du, dnames, dd) = ends

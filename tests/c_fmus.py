@@ -40,6 +40,7 @@ typedef struct {
     int categories; /* bit k: CATEGORIES[k] on */
     char resources[4096];
     double t;
+    int terminated; /* the model ended the simulation (fmi2GetBooleanStatus fmi2Terminated) */
 } Inst;
 
 static int instances = 0;
@@ -190,13 +191,17 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v)
     return fmi2Error;
 }
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v) {
-    return fmi2Error;
+    if (s != fmi2LastSuccessfulTime) return fmi2Error;
+    *v = ((Inst *)c)->t;
+    return fmi2OK;
 }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *v) {
     return fmi2Error;
 }
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v) {
-    return fmi2Error;
+    if (s != fmi2Terminated) return fmi2Error;
+    *v = ((Inst *)c)->terminated;
+    return fmi2OK;
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v) {
     return fmi2Error;
@@ -288,6 +293,14 @@ static fmi2Status model_step(Inst *m, double t, double h) {
 #endif
     if (m->i[0] + m->i[1] <= m->i[2]) m->i[0] += m->i[1];
     m->b[0] = m->i[0] + m->i[1] > m->i[2];
+#ifdef TERMINATE_AT_LIMIT
+    if (m->b[0]) { /* as the Reference FMUs end a run: fmi2Discard, fmi2Terminated true */
+        m->terminated = 1;
+        m->t = t + h;
+        say(m, fmi2Discard, 0, "limit %d reached: the simulation ends", m->i[2]);
+        return fmi2Discard;
+    }
+#endif
     say(m, fmi2OK, 1, "count = %d at t = %g", m->i[0], t + h);
     return fmi2OK;
 }
