@@ -310,10 +310,11 @@ def stale(fmu: Path) -> bool:
 
 
 def build_all(out_dir: Path, only_stale: bool = False, names: list[str] | None = None,
-              fmi: tuple[int, ...] = FMI_VERSIONS) -> list[Path]:
-    """Build the project's FMUs into ``out_dir`` (all, or those missing or out of date): as
-    FMI 2.0 (``<unit>.fmu``) and, for the native units, FMI 3.0 (``<unit>_fmi3.fmu``), of the
-    versions ``fmi`` asks for."""
+              fmi: tuple[int, ...] = (2,)) -> list[Path]:
+    """Build the project's FMUs into ``out_dir`` (all, or those missing or out of date), of
+    the FMI versions ``fmi``: FMI 2.0 (``<unit>.fmu``) and, for the native units, FMI 3.0
+    (``<unit>_fmi3.fmu``). ``cosim build`` and the build before ``cosim run`` ask for both
+    (FMI_VERSIONS)."""
     todo = [(spec, version) for spec in project_units() for version in fmi
             if (not names or spec.name in names) and (version == 2 or has_fmi3(spec))
             and not (only_stale and not stale(out_dir / fmu_file_name(spec.name, version)))]

@@ -87,12 +87,12 @@ def fmu_search() -> list[Path]:
 def build_stale_fmus(_scenario=None) -> list[Path]:
     """Build the project's FMUs that are missing or older than their sources into fmu_dir()
     (nothing for a wheel's prebuilt FMUs: built from these very sources)."""
-    from fmu_sources.build import build_all
+    from fmu_sources.build import FMI_VERSIONS, build_all
 
     out = fmu_dir()
     if out == prebuilt_fmus():
         return []
-    built = build_all(out, only_stale=True)
+    built = build_all(out, only_stale=True, fmi=FMI_VERSIONS)
     if built:
         print(f"cosim: built {', '.join(p.name for p in built)} in {out}", file=sys.stderr)
     return built

@@ -1,5 +1,6 @@
 """What a binary wheel carries, built from the sources (``python -m cosim.app.prebuild OUT``,
-which the wheel's CMake build runs): every shipped FMU into ``OUT/fmu_sources/prebuilt/``
+which the wheel's CMake build runs): every shipped FMU (FMI 2.0, and FMI 3.0 of the native
+units) into ``OUT/fmu_sources/prebuilt/``
 with the key of the sources they were built from (manifest.json), and the compiled kernels
 (the master's stepping loop, the compiled kinematics, the dynamics of the packaged robot, the
 loader and front end of users' units) into
@@ -17,7 +18,7 @@ from pathlib import Path
 
 def prebuild(out: Path) -> list[Path]:
     """Build everything into ``out`` (the wheel's platlib folder); returns the files made."""
-    from fmu_sources.build import build_all, sources_key
+    from fmu_sources.build import FMI_VERSIONS, build_all, sources_key
     from support.toolchain import PREBUILT_OUT_ENV
 
     fmus = out / "fmu_sources" / "prebuilt"
@@ -27,7 +28,7 @@ def prebuild(out: Path) -> list[Path]:
         _kernels()
     finally:
         del os.environ[PREBUILT_OUT_ENV]
-    built = build_all(fmus)
+    built = build_all(fmus, fmi=FMI_VERSIONS)  # FMI 2.0 and the native units' FMI 3.0
     from cosim.app.locations import PREBUILT_MANIFEST
 
     (fmus / PREBUILT_MANIFEST).write_text(json.dumps({"sources": sources_key()}) + "\n")
