@@ -12,7 +12,11 @@ tools' masters run it unmodified (docs/ssp.md, "Other tools"):
   String or Enumeration variable only where a connection uses it (OMSimulator 3.0 refuses String
   connectors, libcosim aborts on Enumeration ones); the values stay in the parameter sets;
 - an Enumeration's value as ``ssv:Integer``, the item's value (as FMI 2.0 sets it,
-  fmi2SetInteger): OMSimulator 3.0 sets no ``ssv:Enumeration`` and libcosim aborts on one.
+  fmi2SetInteger): OMSimulator 3.0 sets no ``ssv:Enumeration`` and libcosim aborts on one;
+- FMI 3.0 components as any other (SSP 1.0 names no FMI version): their connectors and
+  values by SSP 1.0's types (Float32/64 as Real, the integers as Integer, an array's elements
+  as ``q[1]`` ...), a Binary as ``ssv:Binary``; an integer beyond 32 bits, which
+  ``ssv:Integer`` cannot hold, in the unit's ``cosim:Unit`` annotation (``values``).
 """
 
 from __future__ import annotations
@@ -23,22 +27,33 @@ from xml.etree import ElementTree as ET
 
 from master.ssp_names import (ANNOTATION, FMU_TYPE, NS_COSIM, NS_OMS, NS_OSP, NS_SSC, NS_SSD,
                               NS_SSV, OMS_ANNOTATION, OSP_ANNOTATION, PARAMETER_SET_TYPE,
-                              SSD_NAME, TYPES, q)
+                              SSD_NAME, SSP_TYPE, q)
 
 # the scenario keys that SSP elements hold; every other key goes into the annotation
 IN_SSP_UNIT = {"fmu", "parameters", "inputs"}
 IN_SSP_SCENARIO = {"name", "description", "stop_time", "units", "connections", "auto_connect",
                    "events", "viewer"}
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-CONNECTED_ONLY = ("String", "Enumeration")  # connectors only where a connection uses them
+# connectors only where a connection uses them
+CONNECTED_ONLY = ("String", "Enumeration", "Binary")
+INT32 = (-2**31, 2**31 - 1)  # xs:int, ssv:Integer's values
 OMS_TOLERANCE = "0.0001"  # OMSimulator's default; its fixed-step master does not use it
 
 
 def _text(value) -> str:
-    """An attribute value of xs:double / xs:int / xs:boolean / xs:string."""
+    """An attribute value of xs:double / xs:int / xs:boolean / xs:string / xs:hexBinary."""
     if isinstance(value, bool):
         return "true" if value else "false"
+    if isinstance(value, bytes):
+        return value.hex()
     return repr(value) if isinstance(value, float) else str(value)
+
+
+def ssv_holds(variable, value) -> bool:
+    """Whether an SSP 1.0 parameter value holds ``value`` of ``variable``: not an integer
+    beyond 32 bits (FMI 3.0's Int64, UInt64, UInt32)."""
+    return SSP_TYPE.get(variable.type) != "Integer" or isinstance(value, str) or \
+        INT32[0] <= int(value) <= INT32[1]
 
 
 def _json_attributes(values: dict) -> dict[str, str]:
@@ -52,13 +67,13 @@ def _declared_type(desc, name: str):
 
 
 def _connector_type(parent: ET.Element, variable, desc) -> None:
-    type_ = variable.type if variable.type in TYPES else "Real"
+    type_ = SSP_TYPE.get(variable.type, "Real")
     attrs = {}
     if type_ == "Real" and variable.unit:
         attrs["unit"] = variable.unit
     if type_ == "Enumeration":  # names an ssd:Enumerations entry (see _enumerations)
-        declared = _declared_type(desc, variable.name)
-        attrs["name"] = declared.name if declared is not None else variable.name
+        declared = _declared_type(desc, variable.fmi_name)
+        attrs["name"] = declared.name if declared is not None else variable.fmi_name
     ET.SubElement(parent, q(NS_SSC, type_), attrs)
 
 
@@ -67,8 +82,8 @@ def _enumerations(root: ET.Element, system) -> None:
     found = {}
     for desc in system.descriptions.values():
         for variable in desc.variables.values():
-            declared = _declared_type(desc, variable.name) if variable.type == "Enumeration" \
-                else None
+            declared = _declared_type(desc, variable.fmi_name) \
+                if variable.type == "Enumeration" else None
             if declared is not None and declared.items and declared.name not in found:
                 found[declared.name] = declared.items
     if not found:
@@ -82,18 +97,29 @@ def _enumerations(root: ET.Element, system) -> None:
 
 
 def _parameter_set(instance: str, values: dict, desc) -> bytes:
+    """The ssv:ParameterSet of the values SSP 1.0 holds (see ssv_holds)."""
     root = ET.Element(q(NS_SSV, "ParameterSet"), {"version": "1.0", "name": instance})
     parameters = ET.SubElement(root, q(NS_SSV, "Parameters"))
     for name, value in values.items():
         variable = desc.variables[name]
+        if not ssv_holds(variable, value):
+            continue
         element = ET.SubElement(parameters, q(NS_SSV, "Parameter"), {"name": name})
-        type_ = variable.type if variable.type in TYPES else "Real"
+        type_ = SSP_TYPE.get(variable.type, "Real")
         if type_ == "Real":
             value = float(value)
         elif type_ == "Enumeration":  # the item's value (the system holds Enumerations so)
             type_ = "Integer"
         ET.SubElement(element, q(NS_SSV, type_), {"value": _text(value)})
     return xml_bytes(root)
+
+
+def beyond_ssv(system, instance: str) -> dict:
+    """A unit's values SSP 1.0 does not hold (FMI 3.0's 64-bit integers beyond 32 bits):
+    they go to the robot-cosim annotation (its cosim:Unit's values)."""
+    desc = system.descriptions[instance]
+    values = {**system.parameters[instance], **system.input_values[instance]}
+    return {n: v for n, v in values.items() if not ssv_holds(desc.variables[n], v)}
 
 
 def xml_bytes(root: ET.Element) -> bytes:
@@ -153,7 +179,8 @@ def _connectors(component: ET.Element, desc, values: dict, connected: set) -> No
         component.remove(connectors)
 
 
-def _system_annotations(ssd_system: ET.Element, model, base_step_s: float) -> None:
+def _system_annotations(ssd_system: ET.Element, model, base_step_s: float,
+                        beyond: dict[str, dict]) -> None:
     """OMSimulator's annotation first (the only one it reads), then this project's."""
     annotations = ET.SubElement(ssd_system, q(NS_SSD, "Annotations"))
     oms = ET.SubElement(annotations, q(NS_SSC, "Annotation"), {"type": OMS_ANNOTATION})
@@ -166,8 +193,10 @@ def _system_annotations(ssd_system: ET.Element, model, base_step_s: float) -> No
     scenario = ET.SubElement(ours, q(NS_COSIM, "Scenario"),
                              _json_attributes(model.model_dump(exclude=IN_SSP_SCENARIO)))
     for instance, unit in model.units.items():
+        extra = {"values": beyond[instance]} if beyond.get(instance) else {}
         ET.SubElement(scenario, q(NS_COSIM, "Unit"),
-                      {"name": instance, **_json_attributes(unit.model_dump(exclude=IN_SSP_UNIT))})
+                      {"name": instance,
+                       **_json_attributes({**unit.model_dump(exclude=IN_SSP_UNIT), **extra})})
     for event in model.events:
         ET.SubElement(scenario, q(NS_COSIM, "Event"), _json_attributes(event.model_dump()))
     several = isinstance(model.viewer, list)  # one Viewer per arm, numbered
@@ -220,7 +249,8 @@ def system_structure(system, fmu_names: dict[str, str]) -> tuple[bytes, dict[str
             ET.SubElement(connections, q(NS_SSD, "Connection"), {
                 "startElement": link.src_unit, "startConnector": link.src_var,
                 "endElement": link.dst_unit, "endConnector": link.dst_var})
-    _system_annotations(ssd_system, model, base_step_s)
+    _system_annotations(ssd_system, model, base_step_s,
+                        {instance: beyond_ssv(system, instance) for instance in model.units})
     _enumerations(root, system)
     _units(root, system)
     _default_experiment(root, model, base_step_s)

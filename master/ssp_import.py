@@ -51,7 +51,7 @@ def typed_value(type_: str, text: str | None):
         if text.strip() not in _BOOLEAN:
             raise ValueError(f"expected true, false, 1 or 0 (xs:boolean), got {text!r}")
         return _BOOLEAN[text.strip()]
-    return text  # String, or an Enumeration's item name
+    return text  # String, an Enumeration's item name, or a Binary's hexadecimal text
 
 
 def _depth(value) -> int:
@@ -194,7 +194,7 @@ def _parameter(r: _Reader, doc: Document, parameter, label: str):
     typed = [child for child in parameter if child.tag in {q(NS_SSV, t) for t in TYPES}]
     if len(typed) != 1:
         r.problem(doc, parameter, label, "expected one value: ssv:Real, ssv:Integer, "
-                  "ssv:Boolean, ssv:String or ssv:Enumeration")
+                  "ssv:Boolean, ssv:String, ssv:Enumeration or ssv:Binary")
         return None
     type_ = typed[0].tag.split("}")[1]
     try:
@@ -279,9 +279,15 @@ def _component(r: _Reader, doc: Document, component, driven: set, annotated: dic
         element = annotated[name]
         unit.update(r.json_attributes(doc, element, f"cosim:Unit {name!r}", key,
                                       skip=("name",)))
+    beyond = unit.pop("values", None)  # what SSP 1.0 cannot hold (FMI 3.0's big integers)
     kinds = {c.get("name"): c.get("kind") for c in
              component.iterfind(f"{q(NS_SSD, 'Connectors')}/{q(NS_SSD, 'Connector')}")}
     _bindings(r, doc, component, name, driven, kinds, unit)
+    if isinstance(beyond, dict):
+        unit.setdefault("parameters", {}).update(beyond)
+    elif beyond is not None:
+        r.problem(doc, annotated.get(name), f"cosim:Unit {name!r} @values", "expected a JSON "
+                  "object of variable names and values")
     return name, unit
 
 

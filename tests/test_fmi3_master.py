@@ -512,3 +512,60 @@ def test_the_fmus_log_messages_are_shown_and_recorded(tmp_path, cosim, fmus):
     assert logs == [(0, 20, "[logEvents] count = 1 at t = 0.1 (100% of a step)"),
                     (100_000_000, 20, "[logEvents] count = 2 at t = 0.2 (100% of a step)"),
                     (100_000_000, 30, "[logStatusWarning] limit 2 reached")]
+
+
+# ---- SSP -----------------------------------------------------------------------------------------
+
+def test_fmi3_components_go_through_ssp_and_back(tmp_path, cosim, fmus):
+    """FMI 3.0 and FMI 2.0 components in one SSP 1.0 archive (valid against the SSP 1.0
+    schemas): their connectors by SSP 1.0's types, an array's elements, a Binary parameter as
+    ssv:Binary, an integer beyond 32 bits in the robot-cosim annotation; the archive runs to
+    the same recording as the scenario it came from."""
+    from lxml import etree
+    from pathlib import Path
+    import zipfile
+
+    path = scenario(tmp_path, f"""
+name: to_ssp
+stop_time: 0.3
+units:
+  a:
+    fmu: {fmus['types']}
+    step: 0.1
+    parameters: {{u64_par: 18000000000000000000, i8_par: -7, bin_par: "ff00", f32_par: 0.5,
+                  enum_par: middle, str_par: "!"}}
+  b: {{fmu: {fmus['types']}, step: 0.1}}
+  arr: {{fmu: {fmus['arrays']}, step: 0.1, inputs: {{u: [1, 2, 3]}}}}
+  count: {{fmu: {fmus['counter2']}, step: 0.1, parameters: {{limit: 1000}}}}
+connections:
+  - a.u64_out -> b.u64_in
+  - a.bin_out -> b.bin_in
+  - a.str_out -> b.str_in
+  - "arr.m[1,2] -> arr.row[1]"
+auto_connect: false
+""")
+    code, _, err = cosim("export-ssp", path, "-o", tmp_path / "s.ssp")
+    assert code == EXIT_OK, err
+    schemas = Path(__file__).resolve().parent / "ssp1_schema"
+    with zipfile.ZipFile(tmp_path / "s.ssp") as archive:
+        for name, xsd in (("SystemStructure.ssd", "SystemStructureDescription.xsd"),
+                          ("resources/a.ssv", "SystemStructureParameterValues.xsd")):
+            schema = etree.XMLSchema(etree.parse(str(schemas / xsd)))
+            assert schema.validate(etree.fromstring(archive.read(name))), schema.error_log
+        ssd = archive.read("SystemStructure.ssd").decode()
+        ssv = archive.read("resources/a.ssv").decode()
+    assert '<ssv:Binary value="ff00" />' in ssv and '<ssv:Integer value="-7" />' in ssv
+    assert "18000000000000000000" not in ssv and "18000000000000000000" in ssd
+    assert '<ssd:Connector name="m[1,2]" kind="output">' in ssd
+    for run in ("direct", "ssp"):
+        source = path if run == "direct" else tmp_path / "s.ssp"
+        code, _, err = cosim("run", source, "-o", tmp_path / f"{run}.mcap")
+        assert code == EXIT_OK, err
+    raw = {}
+    for run in ("direct", "ssp"):
+        with open(tmp_path / f"{run}.mcap", "rb") as handle:
+            raw[run] = [(c.topic, m.log_time, m.data) for _, c, m in
+                        make_reader(handle).iter_messages(log_time_order=False)]
+    assert len(raw["direct"]) == 16 and raw["ssp"] == raw["direct"]
+    direct = decoded(tmp_path / "direct.mcap")
+    assert field(direct["/b"], "u64_out")[-1] == 18000000000000000000 + 5000000000
