@@ -23,6 +23,10 @@ from master.fmu_base import (FMI3_STATUS_NAMES, NUMERIC_TYPES, STATUS_NAMES,  # 
                              FmiCallError, FmuLoadError, LogRecord, Variable, binary_problem,
                              numeric_order, start_value, status_name)
 
+# (FMI version, binary's name, CRC-32, size) -> its problem or None: a native unit's binary is
+# megabytes, and the same bytes give the same answer
+_CHECKED_BINARIES: dict[tuple[int, str, int, int], str | None] = {}
+
 
 def _sha256(path: Path) -> str:
     digest = hashlib.sha256()
@@ -159,7 +163,12 @@ class FmuDescription:
                                     if n.startswith("binaries/") and n.count("/") >= 2})
                 return (f"no binary for this platform ({binary}); it has "
                         f"{', '.join(platforms) or 'no binaries'}")
-            return binary_problem(binary, archive.read(binary), functions)
+            info = archive.getinfo(binary)
+            key = (self.fmi_version, binary, info.CRC, info.file_size)
+            if key not in _CHECKED_BINARIES:
+                _CHECKED_BINARIES[key] = binary_problem(binary, archive.read(binary),
+                                                        functions)
+            return _CHECKED_BINARIES[key]
 
     def of_causality(self, causality: str, type_: str | None = "Real") -> list[Variable]:
         """Its scalars of this causality and type (None: any type; "Real": Real or

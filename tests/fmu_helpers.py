@@ -129,14 +129,19 @@ def kernel_resources(root: Path, sources: list[Path], library: str) -> dict[str,
     return folders
 
 
-def initialized_slave(cls, instance: str, folder: Path, parameters: dict, inputs: dict):
+def initialized_slave(cls, instance: str, folder: Path, parameters: dict, inputs: dict,
+                      t0: float = 0.0):
     """A Python unit's slave driven through Initialization Mode as the C front end drives it:
-    ``parameters`` set by name before, ``inputs`` written into its buffer, then exited."""
+    ``parameters`` set by name before (an Enumeration's by item name or value), ``inputs``
+    written into its buffer, then exited at the start time ``t0``."""
     from fmu_sources.slave import INSTANTIATED
 
     slave = cls(instance, str(folder))
     for name, value in parameters.items():
         if name in slave._kind_of:
+            var = slave.table.by_name(name)
+            if var.type == "Enumeration" and isinstance(value, str):  # an item's name
+                value = var.items.index(value) + 1
             slave.set_values(slave._kind_of[name], [slave._refs[name]], [value], INSTANTIATED)
         elif name in slave._refs:  # one Real, e.g. an array's element
             slave.reals[slave._refs[name]] = value
@@ -144,5 +149,6 @@ def initialized_slave(cls, instance: str, folder: Path, parameters: dict, inputs
             slave.view(name)[:] = value
     for name, value in inputs.items():
         slave.view(name)[:] = value
-    slave.exit_initialization_mode(0.0)
+    slave.setup_experiment(t0, None, None)
+    slave.exit_initialization_mode(t0)
     return slave
