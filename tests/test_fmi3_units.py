@@ -42,8 +42,8 @@ def fmus(tmp_path_factory) -> Path:
 
 
 def test_every_native_unit_is_built_as_fmi3():
-    assert NATIVE == sorted(["drivetrain", "drivetrain_elastic", "drives", "ideal_drives",
-                             "mechanics", "playback"])
+    assert NATIVE == sorted(["controller", "drivetrain", "drivetrain_elastic", "drives",
+                             "ideal_drives", "mechanics", "playback"])
 
 
 @pytest.mark.parametrize("unit", NATIVE)
@@ -215,21 +215,26 @@ def _messages(path) -> list[tuple]:
                 for _, c, m in make_reader(handle).iter_messages(log_time_order=False)]
 
 
-@pytest.mark.parametrize("scenario, stop, engine", [
-    ("paper_ctc_twin", 0.2, "native"), ("paper_ctc_twin", 0.05, "python"),
-    ("twin_ctc_elastic", 0.05, "native"), ("twin_replay", 0.2, "native"),
-    ("twin_ctc_switching", 0.02, "native")])
+@pytest.mark.parametrize("scenario, stop, engine, as_fmi3", [
+    ("paper_ctc_twin", 0.2, "native", "all"), ("paper_ctc_twin", 0.05, "python", "all"),
+    ("twin_ctc_elastic", 0.05, "native", "all"), ("twin_replay", 0.2, "native", "all"),
+    ("twin_ctc_switching", 0.02, "native", "all"),
+    # mixed: the FMI 3.0 mechanics among the FMI 2.0 controller, drives and drivetrain
+    ("paper_ctc_twin", 0.2, "native", "mechanics"),
+    ("paper_ctc_twin", 0.05, "python", "mechanics+drives")])
 def test_the_twin_records_the_same_messages_with_its_units_as_fmi3(fmus, tmp_path, scenario,
-                                                                   stop, engine):
-    """Every native unit as FMI 3.0 (the rigid drivetrain refreshed in Event Mode), the
-    controller as FMI 2.0: every message (topic, times, bytes) the all-FMI 2.0 run records."""
+                                                                   stop, engine, as_fmi3):
+    """Every native unit as FMI 3.0 (the rigid drivetrain refreshed in Event Mode), or those
+    of ``as_fmi3`` ("mechanics+drives") among FMI 2.0 ones: every message (topic, times,
+    bytes) the all-FMI 2.0 run records."""
     import yaml
 
     path = SCENARIO_DIR / f"{scenario}.yaml"
     units = yaml.safe_load(path.read_text())["units"]
+    chosen = NATIVE if as_fmi3 == "all" else as_fmi3.split("+")
     sets = [f"{u}.fmu={c['fmu'][:-4]}_fmi3.fmu" for u, c in units.items()
-            if c["fmu"][:-4] in NATIVE]
-    assert sets
+            if c["fmu"][:-4] in chosen]
+    assert len(sets) == (len(units) if as_fmi3 == "all" else len(chosen))
     runs = {}
     for name, overrides in (("fmi2", []), ("fmi3", sets)):
         runs[name] = tmp_path / f"{name}.mcap"
