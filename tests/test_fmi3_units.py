@@ -19,6 +19,7 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from lxml import etree
 from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 from cosim.app.locations import SCENARIO_DIR
 from fmu_sources.build import FMI3_PLATFORM, build_all, has_fmi3, project_units
@@ -242,3 +243,7 @@ def test_the_twin_records_the_same_messages_with_its_units_as_fmi3(fmus, tmp_pat
                      engine=engine, progress=False)
     two, three = _messages(runs["fmi2"]), _messages(runs["fmi3"])
     assert len(two) > 30 and three == two
+    with open(runs["fmi3"], "rb") as handle:  # every channel decodes (mcap-ros2-support)
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        decoded = sum(1 for _ in reader.iter_decoded_messages(log_time_order=False))
+    assert decoded == len(three)
