@@ -297,7 +297,11 @@ def build_reference_fmus(sources: Path, build: Path) -> dict[int, Path]:
                   "-DCMAKE_C_FLAGS=-Wno-error=stringop-truncation"],
                  ["cmake", "--build", str(folder), "--target", *models]]
         for step in steps:
-            done = subprocess.run(step, capture_output=True, text=True)
+            try:
+                done = subprocess.run(step, capture_output=True, text=True)
+            except FileNotFoundError:
+                raise SystemExit("error: cmake not found (building the Reference FMUs needs "
+                                 "CMake and Ninja)") from None
             if done.returncode != 0:
                 raise SystemExit(f"error: {' '.join(step[:2])} of the FMI {version} Reference "
                                  f"FMUs failed:\n{(done.stdout + done.stderr)[-2000:]}")
