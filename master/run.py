@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from master.fmu import STATUS_NAMES, FmiCallError, FmuUnit
+from master.fmu import FmiCallError, FmuUnit, status_name
 from master.recorder import McapRecorder, RecordingBusyError
 from master.scenario import NS, ScenarioError, load_scenario, to_ns
 from support.yamlsource import Problem
@@ -41,6 +41,7 @@ class RunSummary:
     # Ctrl-C came too late to stop the run (in its last batch, or while the recording was
     # finished): the run is complete, and the press is the caller's to act on (a sweep stops)
     interrupt_pending: bool = False
+    ended: str = ""  # a unit ended the simulation before the stop time: who, when (status ok)
 
     @property
     def master_s(self) -> float:
@@ -124,7 +125,7 @@ class _Progress:
 def log_line(unit: str, record) -> str:
     """One FMU log message as the run prints it."""
     category = f" [{record.category}]" if record.category else ""
-    return (f"t = {record.t:.9g} s {unit} {STATUS_NAMES.get(record.status, record.status)}"
+    return (f"t = {record.t:.9g} s {unit} {status_name(record.status, record.fmi)}"
             f"{category}: {record.message}")
 
 
@@ -437,7 +438,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                  for u, m in extremes.max.items()},
         log=[log_line(unit, record) for unit, record in recorder.logged],
         realtime=pacer.statistics() if pacer is not None else None,
-        interrupt_pending=bool(late) and error is None)
+        interrupt_pending=bool(late) and error is None,
+        ended=sim.end_reason if sim is not None and error is None else "")
     if error is not None:
         error.summary = summary
         raise error
