@@ -268,12 +268,13 @@ def _python_words() -> str:
     return f"3.{oldest} or later" if newest > oldest else f"3.{oldest}"
 
 
-def _compiled(stem: str, parts: list[str], files: list[Path], command: list[str]) -> Path:
-    """The library ``command`` (without its ``-o OUTPUT``) makes: the one a wheel carries for
-    the same sources and flags (support.toolchain.artifact), else from the cache, compiled
-    when missing."""
+def _compiled(stem: str, parts: list[str], files: list[Path], arguments: list[str]) -> Path:
+    """The library the C compiler makes of ``arguments`` (without ``-o OUTPUT``): the one a
+    wheel carries for the same sources and flags (support.toolchain.artifact), else from the
+    cache, compiled when missing (the compiler is looked for only then)."""
     return artifact(stem, ".so", parts, files,
-                    lambda partial: run_compiler([*command, "-o", str(partial)], files),
+                    lambda partial: run_compiler([c_compiler(), *arguments, "-o", str(partial)],
+                                                 files),
                     c_compiler, subdir="user_units")
 
 
@@ -288,9 +289,9 @@ def loader_library() -> Path:
              f'-DPYTHON_BUILT="3.{sys.version_info[1]}"',
              f"-DPYTHON_BUILT_MINOR={sys.version_info[1]}"]
     link = ["-lm", *PORTABLE_LINK[:-1], "-l:libdl.so.2", PORTABLE_LINK[-1]]
-    command = [c_compiler(), *flags, *prefix_maps(sources, include),
-               *[f"-I{p}" for p in include], *map(str, sources), *link]
-    return _compiled("loader", [*flags, *link], [*sources, *_fmi_sources()], command)
+    arguments = [*flags, *prefix_maps(sources, include), *[f"-I{p}" for p in include],
+                 *map(str, sources), *link]
+    return _compiled("loader", [*flags, *link], [*sources, *_fmi_sources()], arguments)
 
 
 def front_end_library() -> Path:
@@ -306,11 +307,11 @@ def front_end_library() -> Path:
     # -Bsymbolic: its own FMI functions are the ones it calls, whatever the host made global
     link = ["-lm", "-Wl,-Bsymbolic", "-Wl,--exclude-libs,ALL", "-Wl,--no-as-needed",
             "-l:libpthread.so.0", "-Wl,--as-needed"]
-    command = [c_compiler(), *flags, *prefix_maps(sources, include),
-               *[f"-I{p}" for p in include], *map(str, sources), *link]
+    arguments = [*flags, *prefix_maps(sources, include), *[f"-I{p}" for p in include],
+                 *map(str, sources), *link]
     python = f"python{sys.version_info[0]}.{sys.version_info[1]}"  # its headers
     return _compiled("front_end", [*flags, *link, python],
-                     [*sources, *_fmi_sources(), FRONT_END_COMMON.with_suffix(".h")], command)
+                     [*sources, *_fmi_sources(), FRONT_END_COMMON.with_suffix(".h")], arguments)
 
 
 def _fmi_sources() -> list[Path]:

@@ -64,22 +64,29 @@ def cache_root() -> Path:
 
 
 def c_compiler() -> str:
-    """``$CC``, else cc, gcc or clang on the PATH."""
+    """``$CC``, else cc, gcc or clang on the PATH; one that runs (ToolchainError in one line
+    naming what is needed, else)."""
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or \
         shutil.which("clang")
-    if not cc:
-        raise ToolchainError("no C compiler found (install gcc, e.g. `apt-get install gcc`, "
-                             "or set CC)")
-    return cc
+    return _working("C", cc, "gcc", "CC")
 
 
 def cxx_compiler() -> str:
-    """``$CXX``, else c++ or g++ on the PATH."""
+    """``$CXX``, else c++ or g++ on the PATH; one that runs (as c_compiler)."""
     cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++")
-    if not cxx:
-        raise ToolchainError("no C++ compiler found (install g++, e.g. `apt-get install g++`, "
-                             "or set CXX)")
-    return cxx
+    return _working("C++", cxx, "g++", "CXX")
+
+
+def _working(language: str, compiler: str | None, package: str, variable: str) -> str:
+    need = (f"compiling needs a {language} compiler (install {package}, e.g. "
+            f"`apt-get install {package}`, or set {variable})")
+    if not compiler:
+        raise ToolchainError(f"no {language} compiler found: {need}")
+    try:
+        compiler_version(compiler)
+    except ToolchainError as exc:
+        raise ToolchainError(f"{exc}: {need}") from None
+    return compiler
 
 
 @lru_cache(maxsize=None)
@@ -88,9 +95,11 @@ def compiler_version(compiler: str) -> str:
     try:
         result = subprocess.run([compiler, "--version"], capture_output=True, text=True)
     except OSError as exc:
-        raise ToolchainError(f"compiler {compiler!r} cannot run ({exc})") from None
+        raise ToolchainError(f"the compiler {compiler} cannot run ({exc.strerror})") from None
     if result.returncode != 0:
-        raise ToolchainError(f"{compiler} --version failed: {result.stderr.strip()}")
+        said = result.stderr.strip().splitlines()
+        raise ToolchainError(f"the compiler {compiler} does not work (`--version` exited "
+                             f"{result.returncode}{': ' + said[0] if said else ''})")
     return result.stdout
 
 

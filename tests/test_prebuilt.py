@@ -47,8 +47,20 @@ def test_a_prebuilt_library_needs_no_compiler(build, tmp_path, monkeypatch, fail
     assert prebuilt in found.parents and found.read_bytes() == built.read_bytes()
 
     monkeypatch.setattr(toolchain, "PREBUILT_DIR", tmp_path / "none")  # a wheel without it
-    with pytest.raises(toolchain.ToolchainError, match="a compiler was called|cannot run|failed"):
+    with pytest.raises(toolchain.ToolchainError, match=r"no-compiler does not work \(`--version` "
+                       r"exited 1: a compiler was called\): compiling needs a C(\+\+)? compiler"):
         build()
+
+
+@pytest.mark.parametrize("find, needed", [(toolchain.c_compiler, "C compiler (install gcc"),
+                                          (toolchain.cxx_compiler, "C++ compiler (install g++")])
+def test_no_compiler_is_one_line_naming_what_is_needed(find, needed, tmp_path, monkeypatch):
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.delenv("CXX", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # a PATH with no compiler on it
+    with pytest.raises(toolchain.ToolchainError) as raised:
+        find()
+    assert "\n" not in str(raised.value) and needed in str(raised.value), str(raised.value)
 
 
 def test_an_fmu_is_the_same_bytes_from_the_same_sources(tmp_path):
@@ -62,3 +74,12 @@ def test_an_fmu_is_the_same_bytes_from_the_same_sources(tmp_path):
     first = build_fmu(drives.unit_spec(), tmp_path / "one").read_bytes()
     time.sleep(2.1)  # a zip's time stamps have a resolution of 2 s
     assert build_fmu(drives.unit_spec(), tmp_path / "two").read_bytes() == first
+
+
+def test_cosim_build_without_a_compiler_says_so_in_one_line(tmp_path, failing_compiler, capsys):
+    from cosim.app.cli import EXIT_FAILED, main
+
+    assert main(["build", "--force", "--out", str(tmp_path / "fmus"), "drives"]) == EXIT_FAILED
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("cosim build: the compiler "), err
+    assert "compiling needs a C compiler (install gcc" in err, err

@@ -104,19 +104,20 @@ def test_the_archive_holds_no_path_of_the_build_machine(gain):
 
 
 def test_what_a_unit_fmu_is_made_of_ships_with_the_package():
-    """The loader, the front end and the entry point are package data of fmu_sources
-    (pyproject.toml), so that cosim build --unit works from an installed wheel."""
+    """The loader, the front end and the entry point are in the wheel's packages and not
+    excluded from it (pyproject.toml's [tool.scikit-build]), so that cosim build --unit works
+    from an installed wheel (.ci/test_install.py installs one)."""
     import fnmatch
+    import tomllib
 
     from fmu_sources import user_fmu
 
-    patterns = re.search(r'^fmu_sources = \[(.*)\]$', (ROOT / "pyproject.toml").read_text(),
-                         re.M).group(1)
-    patterns = re.findall(r'"([^"]+)"', patterns)
+    wheel = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["scikit-build"]["wheel"]
     for path in (user_fmu.LOADER, user_fmu.FRONT_END, user_fmu.FRONT_END_COMMON, user_fmu.ENTRY,
                  user_fmu.FRONT_END_COMMON.with_suffix(".h")):
-        relative = path.relative_to(ROOT / "fmu_sources").as_posix()
-        assert any(fnmatch.fnmatch(relative, p) for p in patterns), relative
+        relative = path.relative_to(ROOT).as_posix()
+        assert relative.split("/")[0] in wheel["packages"], relative
+        assert not any(fnmatch.fnmatch(relative, p) for p in wheel["exclude"]), relative
 
 
 def test_the_same_unit_file_gives_the_same_fmu(gain, tmp_path):

@@ -213,6 +213,7 @@ def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None =
     from cosim.robot import RobotFileError
     from master.run import terminate_as_interrupt
     from support.atomic import output_error
+    from support.toolchain import ToolchainError
 
     parser = parser or build_parser()
     try:
@@ -225,6 +226,9 @@ def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None =
     except RobotFileError as exc:
         print(f"cosim: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except ToolchainError as exc:  # FMUs or kernels to build, and no working compiler
+        print(f"cosim {args.command}: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("cosim: interrupted", file=sys.stderr)
         return EXIT_FAILED
