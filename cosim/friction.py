@@ -33,11 +33,13 @@ def coulomb_viscous(qd, T_C, f_v, w_coul=None):
     return tau, slope
 
 
-def stribeck(qd, T_brk, w_brk, T_C, f_v):
-    """Eqs. 25-26 (Simscape's Rotational Friction block).
+def stribeck_shapes(qd, w_brk):
+    """Eqs. 25-26 written as ``T = (T_brk - T_C) s_St(w) + T_C s_C(w) + f w``: the Stribeck and
+    Coulomb shapes at joint speeds ``qd`` and their slopes, ``(s_St, ds_St/dw, s_C, ds_C/dw)``.
 
-    ``T = sqrt(2e) (T_brk - T_C) exp(-(w/w_St)^2) w/w_St + T_C tanh(w/w_Coul) + f w`` with
-    ``w_St = w_brk sqrt(2)`` and ``w_Coul = w_brk / 10``.
+    ``s_St = sqrt(2e) exp(-(w/w_St)^2) w/w_St`` and ``s_C = tanh(w/w_Coul)`` with
+    ``w_St = w_brk sqrt(2)`` and ``w_Coul = w_brk / 10``. The law is linear in its torques, so
+    these shapes are also the identification's regressor columns (cosim.identification).
 
     The paper prints the exponent as ``-(w/w_St)`` without the square; Simscape's block (and
     the factor sqrt(2e), which makes the Stribeck bump peak at exactly T_brk - T_C at
@@ -47,11 +49,16 @@ def stribeck(qd, T_brk, w_brk, T_C, f_v):
     w_st = w_brk * np.sqrt(2.0)  # Eq. 26
     w_coul = w_brk / 10.0  # Eq. 26
     x = qd / w_st
-    bump = np.exp(-(x**2))
-    peak = np.sqrt(2.0 * np.e) * (T_brk - T_C)
+    bump = np.sqrt(2.0 * np.e) * np.exp(-(x**2))
     th = np.tanh(qd / w_coul)
-    tau = peak * bump * x + T_C * th + f_v * qd  # Eq. 25
-    slope = peak * bump * (1.0 - 2.0 * x**2) / w_st + T_C * (1.0 - th**2) / w_coul + f_v
+    return bump * x, bump * (1.0 - 2.0 * x**2) / w_st, th, (1.0 - th**2) / w_coul
+
+
+def stribeck(qd, T_brk, w_brk, T_C, f_v):
+    """Eq. 25 (Simscape's Rotational Friction block) on the shapes of :func:`stribeck_shapes`."""
+    s_st, ds_st, s_c, ds_c = stribeck_shapes(qd, w_brk)
+    tau = (T_brk - T_C) * s_st + T_C * s_c + f_v * np.asarray(qd, dtype=float)  # Eq. 25
+    slope = (T_brk - T_C) * ds_st + T_C * ds_c + f_v
     return tau, slope
 
 

@@ -73,7 +73,7 @@ from scipy.integrate import Radau
 
 from cosim.control import (FRICTION_FEEDFORWARD, MODES, ControllerModel, DifferenceVelocity,
                            Encoder, Gains, computed_torque, id_feedforward, pd_gravity)
-from cosim.friction import MODELS
+from cosim.friction import MODELS, friction_torque
 from cosim.pmsm import (DriveParams, DriveState, clarke, current_controller, current_reference,
                         dq_to_abc, encoder_angle, initial_state, park)
 from cosim.robot import Friction, Robot, load_robot, pinocchio_model
@@ -525,34 +525,15 @@ def foc_sample(params: DriveParams, state: DriveState, i_dq, tau_m_ref, theta_m,
 
 
 class FrictionCurve:
-    """Joint friction torque and slope of :mod:`cosim.friction` (Eqs. 24-26) with the
-    per-joint constants formed once (the solver evaluates it some 10^5 times)."""
+    """Joint friction torque and slope (Eqs. 24-26) of a robot file's friction section, as
+    :func:`cosim.friction.friction_torque` gives them, the law's one Python implementation."""
 
     def __init__(self, friction: Friction):
-        self.model = friction.model
-        w_coul = friction.w_brk / 10.0  # Eq. 26 (also the smoothing of Eq. 24's sign)
-        self.inv_w_coul = 1.0 / w_coul
-        self.T_C, self.f_v = friction.T_C, friction.f_v
-        self.slope_coul = friction.T_C / w_coul
-        w_st = friction.w_brk * np.sqrt(2.0)  # Eq. 26
-        self.inv_w_st = 1.0 / w_st
-        self.peak = np.sqrt(2.0 * np.e) * (friction.T_brk - friction.T_C)
-        self.slope_st = self.peak / w_st
+        self.friction = friction
 
     def __call__(self, w) -> tuple[np.ndarray, np.ndarray]:
         """(tau_f, d tau_f / d w) at joint-side speed w (6,) rad/s."""
-        if self.model == "none":
-            return np.zeros(N), np.zeros(N)
-        th = np.tanh(w * self.inv_w_coul)
-        tau = self.T_C * th + self.f_v * w
-        slope = self.slope_coul * (1.0 - th * th) + self.f_v
-        if self.model == "stribeck":  # Eq. 25
-            x = w * self.inv_w_st
-            x2 = x * x
-            bump = np.exp(-x2)
-            tau = tau + self.peak * bump * x
-            slope = slope + self.slope_st * bump * (1.0 - 2.0 * x2)
-        return tau, slope
+        return friction_torque(self.friction, w)
 
 
 class Plant:

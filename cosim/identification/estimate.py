@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.friction import stribeck_shapes
 from cosim.identification.data import MIN_SPEED, Samples
 from cosim.identification.regressor import BaseParameters, regressor
 
@@ -84,9 +85,8 @@ class _Problem:
         at the full rate from the encoders' speed, then low-passed like the torque (parallel
         filtering, :func:`cosim.identification.data.prepare`)."""
         qd = self.s.qd_fine[:, j]
-        x = qd / (w_brk * np.sqrt(2.0))
-        full = np.column_stack([np.sqrt(2.0 * np.e) * np.exp(-x**2) * x,
-                                np.tanh(qd / (w_brk / 10.0)), qd])
+        s_st, _, s_c, _ = stribeck_shapes(qd, w_brk)
+        full = np.column_stack([s_st, s_c, qd])
         return self.s.low_pass(full)[self.rows[j] if rows is None else rows]
 
     def solve(self, w_brk, sigma):

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.friction import stribeck_shapes
+
 N = 6
 PARAMS_PER_LINK = 10
 PARAM_NAMES = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
@@ -130,11 +132,11 @@ def friction_columns(qd: np.ndarray, w_brk: np.ndarray) -> np.ndarray:
     """
     qd = np.atleast_2d(qd)
     T = len(qd)
-    x = qd / (w_brk * np.sqrt(2.0))
+    s_st, _, s_c, _ = stribeck_shapes(qd, w_brk)
     cols = np.zeros((T, N, 3 * N))
     for j in range(N):
-        cols[:, j, 3 * j] = np.sqrt(2.0 * np.e) * np.exp(-x[:, j] ** 2) * x[:, j]
-        cols[:, j, 3 * j + 1] = np.tanh(qd[:, j] / (w_brk[j] / 10.0))
+        cols[:, j, 3 * j] = s_st[:, j]
+        cols[:, j, 3 * j + 1] = s_c[:, j]
         cols[:, j, 3 * j + 2] = qd[:, j]
     return cols.reshape(T * N, 3 * N)
 
