@@ -16,9 +16,9 @@ the tools, and a run takes seconds to minutes.
 of its Python package (``.../lib/x86_64-linux-gnu/OMSimulator``); without it OMSimulator is
 skipped. libcosim is ``libcosimpy`` (``pip install -e ".[interop]"``); without it libcosim is
 skipped. Each tool's run is a child process ended after ``--timeout`` seconds (a unit step
-that never returns ends its run, reported as such, and the rest goes on). The Python units
-(mechanics, controller) need libpython's symbols in a host that is no Python process: the
-OMSimulator executable runs with libpython preloaded and this checkout on PYTHONPATH.
+that never returns ends its run, reported as such, and the rest goes on). The OMSimulator
+executable runs in an environment of its own (PATH, HOME and TMPDIR only): the units are native
+and need nothing of this checkout or its Python.
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ import os
 import shutil
 import subprocess
 import sys
-import sysconfig
 import time
 from pathlib import Path
 
@@ -131,13 +130,8 @@ def run_ours(archive: Path, stop: float, work: Path, patterns, timeout: float) -
 # ---- OMSimulator ------------------------------------------------------------------------------
 
 def _oms_env(work: Path) -> dict:
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]), TMPDIR=str(work))
-    libpython = Path(sysconfig.get_config_var("LIBDIR") or "") / \
-        (sysconfig.get_config_var("LDLIBRARY") or "")
-    if libpython.is_file():  # the Python units' symbols, for a host that is no Python
-        env["LD_PRELOAD"] = str(libpython)
-    return env
+    """A bare environment: nothing of this checkout, its Python or its virtual environment."""
+    return {"PATH": "/usr/bin:/bin", "HOME": str(work), "TMPDIR": str(work)}
 
 
 def _oms_worker(package: str, archive: str, stop: str, result: str) -> int:
