@@ -164,11 +164,12 @@ def test_the_installed_tool_runs_from_an_empty_folder_without_a_compiler(install
 
 
 def test_the_wheels_fmus_are_the_bytes_cosim_build_makes(wheel, tmp_path):
-    """The checkout's builder (the code path of `cosim build`) gives the same archives."""
-    from fmu_sources.build import build_all
+    """The checkout's builder (the code path of `cosim build` and `cosim build --fmi 3`) gives
+    the same archives, FMI 2.0 and 3.0."""
+    from fmu_sources.build import FMI_VERSIONS, build_all
 
     built = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
-             for p in build_all(tmp_path / "built")}
+             for p in build_all(tmp_path / "built", fmi=FMI_VERSIONS)}
     with zipfile.ZipFile(wheel) as archive:
         carried = {Path(n).name: hashlib.sha256(archive.read(n)).hexdigest()
                    for n in archive.namelist()

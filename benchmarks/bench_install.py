@@ -39,19 +39,23 @@ def _timed(command: list, cwd: Path, env: dict) -> float:
     return time.monotonic() - started
 
 
+def install_commands(installer: str, wheel: Path, venv: Path) -> list[list]:
+    """A fresh venv and the wheel installed into it, with its dependencies."""
+    if installer == "uv":
+        uv = shutil.which("uv") or str(Path(sys.executable).parent / "uv")
+        return [[uv, "venv", "-q", "--seed", "--python", sys.executable, venv],
+                [uv, "pip", "install", "-q", "--python", venv / "bin" / "python", wheel]]
+    return [[sys.executable, "-m", "venv", venv],
+            [venv / "bin" / "python", "-m", "pip", "install", "-q", wheel]]
+
+
 def one_round(installer: str, wheel: Path, work: Path) -> tuple[float, float]:
     """(install s, first-run s) in a fresh venv under ``work``."""
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env["XDG_CACHE_HOME"] = str(work / "cache")  # no compiled code of earlier runs
     venv = work / "venv"
-    if installer == "uv":
-        uv = shutil.which("uv") or str(Path(sys.executable).parent / "uv")
-        install = [[uv, "venv", "-q", "--seed", "--python", sys.executable, venv],
-                   [uv, "pip", "install", "-q", "--python", venv / "bin" / "python", wheel]]
-    else:
-        install = [[sys.executable, "-m", "venv", venv],
-                   [venv / "bin" / "python", "-m", "pip", "install", "-q", wheel]]
-    install_s = sum(_timed(command, work, env) for command in install)
+    install_s = sum(_timed(command, work, env)
+                    for command in install_commands(installer, wheel, venv))
     (work / "empty").mkdir()
     run_s = _timed([venv / "bin" / "cosim", "run", "paper_ctc_twin", "--stop-time", "0.5"],
                    work / "empty", env)
@@ -62,12 +66,19 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--wheel", type=Path, help="the wheel (default: build one)")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--plan", action="store_true",
+                        help="print the installers found and a round's commands, run nothing")
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error("--repeats must be at least 1")
     installers = ["pip"] + (["uv"] if shutil.which("uv") or
                             (Path(sys.executable).parent / "uv").exists() else [])
     print(machine.machine_info(), flush=True)
+    if args.plan:
+        for name in installers:
+            print(f"{name}: " + "; ".join(" ".join(map(str, c)) for c in
+                                          install_commands(name, Path("WHEEL"), Path("VENV"))))
+        return 0
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     with tempfile.TemporaryDirectory(prefix="bench_install_") as tmp:
         wheel = args.wheel or build_wheel(Path(tmp) / "wheel")
