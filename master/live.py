@@ -87,6 +87,7 @@ class LiveServer:
     TIME_EVERY_NS = 10_000_000  # the server's time is broadcast every 10 ms simulated
     BACKLOG = 1 << 14  # messages buffered per client before the oldest are dropped
     LINGER_S = 0.3  # after the run, before the server closes: the last messages go out
+    STOP_WITHIN_S = 2.0  # the server's stop is waited for this long, then abandoned
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8765, name: str = "robot-cosim",
                  log=None):
@@ -255,7 +256,15 @@ class LiveServer:
         if self.server is None:
             self._claim.close()
             return
+        import threading
         import time
 
         time.sleep(self.LINGER_S)
-        self.server.stop()
+        # the SDK's stop waits for every client to take what is queued for it: a client that
+        # stopped reading would hold it, and the process, for ever
+        stopper = threading.Thread(target=self.server.stop, name="live-stop", daemon=True)
+        stopper.start()
+        stopper.join(self.STOP_WITHIN_S)
+        if stopper.is_alive():
+            self.log_line(f"live: a client did not take the stream's end within "
+                          f"{self.STOP_WITHIN_S:g} s; the server stops without it")

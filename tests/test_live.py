@@ -71,7 +71,8 @@ def schema_bytes(advertised: dict) -> bytes:
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
     """One live run of paper_ctc_twin (2 s), a client that subscribes to everything and sets
-    controller.kp[1] mid-run; and the same scenario run unpaced without the change."""
+    controller.kp[1] mid-run (and, in the same request, mechanics.f_ext[1] to 1e12 N, beyond
+    the table's 1e5 N); and the same scenario run unpaced without the change."""
     folder = tmp_path_factory.mktemp("live")
     recording = folder / "live.mcap"
     process = subprocess.Popen(
@@ -85,7 +86,8 @@ def live(tmp_path_factory):
             break
     assert url, line
     received = connect_and_listen(url.group(0), set_at_ns=SET_AT_NS,
-                                  parameters=[{"name": "controller.kp[1]", "value": KP_NEW}])
+                                  parameters=[{"name": "controller.kp[1]", "value": KP_NEW},
+                                              {"name": "mechanics.f_ext[1]", "value": 1e12}])
     stdout, stderr = process.communicate(timeout=300)
     assert process.returncode == 0, stderr
     reference = folder / "reference.mcap"
@@ -151,6 +153,18 @@ def test_parameter_set_mid_run_changes_the_run_from_that_step(live):
     assert all(live_ctrl[t].tau_ref != ref_ctrl[t].tau_ref for t in later[:10])
 
 
+def test_a_live_change_beyond_the_tables_range_is_refused_and_the_run_goes_on(live):
+    """Issue 29: a live f_ext[1] of 1e12 N was taken and the mechanics' step, and the stream,
+    stalled. Refused by the mechanics' table bound (1e5 N) with one line; the kp change of the
+    same request is applied (the only event), and the stream runs to the end
+    (test_client_receives_every_channel_as_recorded)."""
+    _, recording, _, _, stderr = live
+    assert ("live: refused: mechanics.f_ext[1]: 1000000000000.0 is above its maximum 100000"
+            in stderr.splitlines()), stderr
+    assert [e.target for _, e in decoded(recording, "/events")] == ["controller.kp[1]"]
+    assert "Traceback" not in stderr
+
+
 def test_events_from_repeats_the_live_run_to_the_last_bit(live, tmp_path):
     _, recording, reference, _, _ = live
     replay = tmp_path / "replay.mcap"
@@ -165,6 +179,71 @@ def test_live_output_says_where_it_serves_and_the_pacing(live):
     _, recording, _, stdout, stderr = live
     assert re.search(r"serving ws://127\.0\.0\.1:\d+", stderr)
     assert re.search(r"realtime at 1x: \d+ of 2000 samples late", stdout.replace("\n", " "))
+
+
+def _connected(port: int) -> socket.socket:
+    """A TCP connection to the live server with a 4 KiB receive buffer, retried while the
+    server comes up (it listens from the run loop's first step)."""
+    for _ in range(100):
+        client = socket.socket()
+        client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        try:
+            client.connect(("127.0.0.1", port))
+            return client
+        except OSError:
+            client.close()
+            time.sleep(0.1)
+    raise AssertionError(f"nothing listens on port {port}")
+
+
+def test_a_client_that_stops_reading_does_not_keep_the_run_alive(tmp_path):
+    """A real WebSocket client (the ``websockets`` package's) subscribes to every channel and
+    then reads nothing more, its socket open and its receive buffer 4 KiB: the SDK's stop
+    would wait for it for ever (issue 29: not exited 45 s after a 5 s run). The run ends
+    within the server's bounded stop of its end, its recording finished with status ok."""
+    from websockets.sync.client import connect
+
+    from master.mcap_info import read_summary
+
+    recording = tmp_path / "stalled.mcap"
+    started = time.monotonic()
+    process = subprocess.Popen(
+        [*COSIM, "run", "paper_ctc_twin", "--stop-time", str(STOP_S), "--live", "--port", "0",
+         "-o", str(recording)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True)
+    try:
+        url = None
+        for _ in range(100):  # FMUs built before the run, if any were out of date
+            line = process.stderr.readline()
+            if (url := re.search(r"ws://127.0.0.1:(\d+)", line)) or not line:
+                break
+        assert url, line
+        client = _connected(int(url.group(1)))
+        with connect(url.group(0), sock=client, subprotocols=SUBPROTOCOLS, max_queue=1,
+                     max_size=None, ping_interval=None, close_timeout=0) as ws:
+            while (message := json.loads(ws.recv(timeout=30)))["op"] != "advertise":
+                pass
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                {"id": k, "channelId": c["id"]}
+                for k, c in enumerate(message["channels"], 1)]}))
+            subscribed = time.monotonic()
+            stdout, stderr = process.communicate(timeout=60)  # not reading from here on
+            ended = time.monotonic()
+            client.shutdown(socket.SHUT_RDWR)
+    finally:
+        process.kill()
+        process.wait()
+    assert process.returncode == 0, stderr
+    # the run's 2 s paced, 0.3 s of linger, 2 s of waiting for the server: 4.6-6.5 s in 20
+    # runs (the slower ones with a second test run alongside); 12 s leaves room for a loaded
+    # machine, and without the bound it never ends
+    assert ended - subscribed < 12.0, ended - subscribed
+    assert "live: a client did not take the stream's end within 2 s; the server stops " \
+           "without it" in stderr and "Traceback" not in stderr
+    assert read_summary(recording)[1]["run"]["status"] == "ok"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["stalled.mcap"]
+    print(f"stalled client: exit {ended - subscribed:.2f} s after subscribing, "
+          f"{ended - started:.2f} s after start")
 
 
 def test_port_in_use_is_an_error_before_the_run(tmp_path):
