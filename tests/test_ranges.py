@@ -129,3 +129,36 @@ def test_a_live_or_replayed_change_outside_the_range_is_refused(shipped, tmp_pat
         check_change(targets, "drivetrain.T_C[1]", -1.0)
     with pytest.raises(ValueError, match=r"w_brk\[3\]: 5000.0 is above its maximum 1000"):
         check_change(targets, "drivetrain.w_brk[3]", 5000.0)
+
+
+def test_a_flange_force_of_1e12_newton_is_refused_before_any_step(shipped, tmp_path, capsys):
+    """Issue 29: mechanics.f_ext[1] = 1e12 N by --set, by an event or by a live client was
+    taken as finite and the mechanics' next step never returned. The mechanics' table bounds
+    the flange forces at 1e5 N (docs/architecture.md, Bounded steps): validate and run refuse
+    the --set and the event at their line with exit 2 and write nothing; a live change is
+    refused with the same bound."""
+    out = tmp_path / "out.mcap"
+    expected = "f_ext[1]: 1000000000000.0 is above its maximum 100000"
+    for command in (["validate", "paper_ctc_twin"], ["run", "paper_ctc_twin", "-o", str(out)]):
+        assert main([*command, "--set", "mechanics.f_ext[1]=1e12"]) == 2
+        err = capsys.readouterr().err
+        assert f"paper_ctc_twin.yaml:25: units.mechanics.parameters.{expected}" in err, err
+        assert "Traceback" not in err
+    assert not out.exists()
+    path, text = scenario_with(tmp_path, lambda t: t + "events:\n  - {time: 0.5, set: "
+                                                       '"mechanics.f_ext[1]", value: 1.0e12}\n')
+    for command in (["validate", str(path)], ["run", str(path), "-o", str(out)]):
+        assert main(command) == 2
+        err = capsys.readouterr().err
+        assert f"{path}:{line_of(text, '1.0e12')}: events[0].value: mechanics.{expected}" \
+            in err, err
+        assert "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scenario.yaml"]
+    system, problems = build_system(load_scenario(SCENARIO_DIR / "paper_ctc_twin.yaml"),
+                                    [shipped])
+    assert not problems
+    targets = settable(system)
+    assert check_change(targets, "mechanics.f_ext[1]", 5e4) == ("mechanics", "f_ext[1]", 5e4)
+    with pytest.raises(ValueError, match=r"mechanics.f_ext\[1\]: 1000000000000.0 is above its "
+                                         r"maximum 100000"):
+        check_change(targets, "mechanics.f_ext[1]", 1e12)
