@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmu_sources.variables import Capabilities, Table, c_header, model_description
+from support.atomic import atomic_path
 from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_C_FLAGS, PORTABLE_CXX_LINK,
                                PORTABLE_LINK, ToolchainError, c_compiler, compile_c,
                                content_key, cxx_compiler, prefix_maps, run_compiler)
@@ -176,7 +177,6 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
             compile_library([HERE / s for s in sources], workdir / name)
             libraries[name] = (workdir / name).read_bytes()
         target = out_dir / f"{spec.name}.fmu"
-        partial = target.with_suffix(".fmu.part")
         members = {"modelDescription.xml": model_description(guid=guid, **args).encode(),
                    f"binaries/{PLATFORM}/{spec.name}.so": binary_bytes}
         members.update({f"resources/{name}": text.encode()
@@ -184,8 +184,8 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None)
         members.update({f"resources/{name}": path.read_bytes()
                         for name, path in sorted(spec.resource_files.items())})
         members.update({f"resources/{name}": data for name, data in sorted(libraries.items())})
-        write_archive(partial, members)
-        partial.replace(target)
+        with atomic_path(target) as partial:  # another command may build the same FMU now
+            write_archive(partial, members)
     return target
 
 

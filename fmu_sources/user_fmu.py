@@ -30,7 +30,6 @@ import hashlib
 import importlib.metadata
 import importlib.util
 import json
-import os
 import re
 import sys
 import sysconfig
@@ -42,6 +41,7 @@ from xml.etree.ElementTree import Element, SubElement
 
 from fmu_sources.user_unit import Unit, UnitFileError, load_unit
 from fmu_sources.variables import model_description
+from support.atomic import atomic_path
 from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_C_FLAGS, PORTABLE_LINK,
                                ToolchainError, artifact, c_compiler, prefix_maps, run_compiler)
 
@@ -376,15 +376,11 @@ def build_user_fmu(path: Path | CheckedUnit, out_dir: Path) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{cls.name}.fmu"
-    partial = target.with_name(target.name + ".part")
     from fmu_sources.build import write_archive
 
     members = {"modelDescription.xml": model_description(guid=guid, **args).encode(),
                **{f"binaries/{PLATFORM}/{name}": data for name, data in binaries.items()},
                **{f"resources/{name}": data for name, data in sorted(resources.items())}}
-    try:
+    with atomic_path(target) as partial:  # whole or not at all, also with two builds at once
         write_archive(partial, members)
-        os.replace(partial, target)
-    finally:
-        partial.unlink(missing_ok=True)
     return target

@@ -57,7 +57,7 @@ from fmu_sources.variables import Table, Var, VariableError, vector, xml_text_pr
 __all__ = ["FmuError", "Unit", "UnitFileError", "Var", "load_unit", "vector"]
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-NAME_MAX = 100  # characters of a unit's name (file names: <name>_cpython.so, <name>.fmu.part)
+NAME_MAX = 100  # characters of a unit name (its files: <name>_cpython.so, .<name>.*.part.fmu)
 # what a unit's variable may be: FMI 2.0 allows more, the front end's slaves hold these
 CAUSALITIES = {"parameter": ("fixed", "tunable"), "input": ("continuous", "discrete"),
                "output": ("continuous", "discrete"), "local": ("continuous", "discrete")}

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import uuid
 from pathlib import Path
 
 
@@ -19,7 +20,10 @@ def atomic_path(path: str | Path):
     choosing its format by the suffix still does); on success it becomes ``path``, on any
     exception it is removed and the exception goes on."""
     path = Path(path)
-    partial = path.with_name(f".{path.stem}.{os.getpid()}.part{path.suffix}")
+    # unique to this writer: two processes (or threads) writing one file at once each write
+    # their own and the last rename wins, whole
+    partial = path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
+                             f".part{path.suffix}")
     try:
         yield partial
         os.replace(partial, path)

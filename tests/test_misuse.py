@@ -127,3 +127,31 @@ def test_sigterm_outside_a_run_ends_a_command_as_ctrl_c_does(tmp_path):
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 1 and stderr == "cosim: interrupted\n", (stdout, stderr)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_two_builds_of_one_fmu_into_one_folder_at_once_both_succeed(tmp_path, monkeypatch):
+    """Two commands that find an FMU stale build it at once (two `cosim sweep` started
+    together after a source changed): both wrote `<name>.fmu.part`, the first renamed the
+    second's half-written file and the second failed with "writing .../mechanics.fmu.part: No
+    such file or directory", exit 1. Here the second build runs inside the first, between its
+    write and its rename: each writes its own partial file, both end with the whole FMU."""
+    from fmpy.validation import validate_fmu
+
+    import fmu_sources.build as build
+    from fmu_sources import ideal_drives
+
+    spec = ideal_drives.unit_spec()
+    write_archive = build.write_archive
+    inner = []
+
+    def write_then_let_the_other_build(path, members):
+        write_archive(path, members)
+        if not inner:
+            inner.append(None)
+            inner[0] = build.build_fmu(spec, tmp_path)
+
+    monkeypatch.setattr(build, "write_archive", write_then_let_the_other_build)
+    outer = build.build_fmu(spec, tmp_path)
+    assert outer == inner[0] == tmp_path / "ideal_drives.fmu"
+    assert _files(tmp_path) == ["ideal_drives.fmu"]
+    assert validate_fmu(str(outer)) == []
