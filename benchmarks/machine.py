@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import platform
+import signal
 import sys
 
 import numpy as np
@@ -35,12 +36,12 @@ def run_main(main) -> None:
     command ends: piped into a reader that stops early (``| head``) quietly, on Ctrl-C or a run
     that fails with one line (exit 1), on a bad scenario with its message (exit 2); no
     traceback."""
-    from cosim.app.cli import EXIT_FAILED, EXIT_USAGE, silence_stdout
-    from cosim.app.locations import NotFoundError
-    from master.scenario import ScenarioError
-    from master.schedule import SimulationError
-
     script = os.path.basename(sys.argv[0])
+    errors = _load_command_errors()
+    if errors is None:  # Ctrl-C while they loaded
+        sys.exit(_interrupted(script))
+    EXIT_FAILED, EXIT_USAGE, silence_stdout, NotFoundError, ScenarioError, SimulationError = \
+        errors
     try:
         code = main()
         sys.stdout.flush()
@@ -59,6 +60,27 @@ def run_main(main) -> None:
         print(f"{script}: {exc}", file=sys.stderr)
         code = EXIT_USAGE
     sys.exit(code)
+
+
+def _load_command_errors():
+    """What run_main catches, from the modules that define it (pydantic's models: a second or
+    more on a loaded machine), loaded with SIGINT held as the cosim command loads
+    (cosim/app/entry.py): a Ctrl-C meanwhile would surface inside an import as a traceback.
+    None if Ctrl-C came meanwhile."""
+    pressed = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
+    try:
+        from cosim.app.cli import EXIT_FAILED, EXIT_USAGE, silence_stdout
+        from cosim.app.locations import NotFoundError
+        from master.scenario import ScenarioError
+        from master.schedule import SimulationError
+    except KeyboardInterrupt:  # before the handler was in place
+        return None
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pressed:
+        return None
+    return EXIT_FAILED, EXIT_USAGE, silence_stdout, NotFoundError, ScenarioError, SimulationError
 
 
 def _interrupted(script: str) -> int:
