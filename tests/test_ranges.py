@@ -118,8 +118,9 @@ def test_an_out_of_range_value_is_reported_at_its_line(shipped, tmp_path, capsys
 
 def test_a_live_or_replayed_change_outside_the_range_is_refused(shipped, tmp_path):
     """The changes a live client or an --events-from file sends are checked against the same
-    ranges before they reach a unit (a tunable friction torque, the mechanics' f_ext has
-    none of ours): a clear refusal, the run goes on."""
+    ranges before they reach a unit (a tunable friction torque here; the mechanics' f_ext in
+    test_a_flange_force_of_1e12_newton_is_refused_before_any_step): a clear refusal, the run
+    goes on."""
     path, _ = scenario_with(tmp_path, lambda t: t)
     system, problems = build_system(load_scenario(path), [shipped])
     assert not problems
