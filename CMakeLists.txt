@@ -14,8 +14,9 @@ find_package(Python COMPONENTS Interpreter REQUIRED)
 set(PREBUILT "${CMAKE_CURRENT_BINARY_DIR}/prebuilt")
 add_custom_target(prebuilt ALL
   COMMAND "${CMAKE_COMMAND}" -E rm -rf "${PREBUILT}"
-  COMMAND "${CMAKE_COMMAND}" -E env "PYTHONPATH=${CMAKE_CURRENT_SOURCE_DIR}"
-          "${Python_EXECUTABLE}" -m cosim.app.prebuild "${PREBUILT}"
+  # -m from the source folder puts it first on sys.path; PYTHONPATH stays as the installer set
+  # it (pip's isolated build environment is on it)
+  COMMAND "${Python_EXECUTABLE}" -m cosim.app.prebuild "${PREBUILT}"
   WORKING_DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}"
   COMMENT "Building the shipped FMUs and the compiled kernels"
   VERBATIM USES_TERMINAL)

@@ -95,8 +95,10 @@ def wheel(tmp_path_factory) -> Path:
     work = tmp_path_factory.mktemp("wheel")
     source = _source_copy(work / "source")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", work / "raw", source],
-         work, env)
+    # built by the pip of an empty venv: the build sees only what the backend asks for
+    _run([sys.executable, "-m", "venv", work / "builder"], work, env)
+    _run([work / "builder" / "bin" / "python", "-m", "pip", "wheel", "-q", "--no-deps", "-w",
+          work / "raw", source], work, env)
     raw = next((work / "raw").glob("robot_cosim-*.whl"))
     _run([sys.executable, "-m", "auditwheel", "repair", "--plat", PLATFORM, "-w", work / "repaired",
           raw], work, _auditwheel_env())
