@@ -33,6 +33,7 @@ import json
 import re
 import sys
 import sysconfig
+import urllib.parse
 import uuid
 from dataclasses import dataclass
 from functools import lru_cache
@@ -203,6 +204,23 @@ def _distribution_names(top: str) -> list[str]:
     return sorted(set(_distributions().get(top, ())))
 
 
+def _editable_owner(origin: Path) -> list[str]:
+    """The distribution installed editable (PEP 660: its direct_url.json) whose source folder
+    holds ``origin``: an editable install's file list names its import hook, not the modules
+    (robot-cosim from a checkout)."""
+    for dist in importlib.metadata.distributions():
+        try:
+            info = json.loads(dist.read_text("direct_url.json") or "{}")
+        except ValueError:
+            continue
+        url = info.get("url", "") if isinstance(info, dict) else ""
+        if info.get("dir_info", {}).get("editable") and url.startswith("file://"):
+            root = Path(urllib.parse.unquote(urllib.parse.urlparse(url).path)).resolve()
+            if root in origin.resolve().parents:
+                return [dist.metadata["Name"]]
+    return []
+
+
 def _package(top: str, line: int | None, path: Path) -> dict | None:
     """The requirement of the top-level module ``top`` the unit imports, or None for one
     not importable here (an optional import the unit went without)."""
@@ -212,9 +230,9 @@ def _package(top: str, line: int | None, path: Path) -> dict | None:
         spec = None
     if spec is None:
         return None
-    names = _distribution_names(top)
+    origin = Path(spec.origin or next(iter(spec.submodule_search_locations or []), "."))
+    names = _distribution_names(top) or _editable_owner(origin)
     if not names:
-        origin = Path(spec.origin or next(iter(spec.submodule_search_locations or []), "."))
         if line is not None and path.parent.resolve() in origin.resolve().parents:
             raise UnitFileError(f"{path}:{line}: imports {top} from {origin}, beside the unit "
                                 "file: its FMU carries only the unit's file (put that code "
