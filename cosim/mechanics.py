@@ -1,7 +1,9 @@
 """Rigid multibody mechanics with interface-Jacobian coupling (docs/architecture.md, Coupling).
 
 Over one communication step the drivetrain's torque is known as a linearisation about the
-state at the step's start ``(q_s, qd_s)``:
+joint state the drivetrain took it at ``(q_s, qd_s)`` (its ``q_lin``, ``qd_lin`` outputs; under
+Gauss-Seidel the mechanics' state at the step's start, under a Jacobi master the previous
+communication point's):
 
     tau(q, qd) = tau_j + K (q - q_s) + D (qd - qd_s),   K = diag(dtau_dq), D = diag(dtau_dqd)
 
@@ -147,7 +149,8 @@ class FrictionLaw:
 @dataclass
 class Interface:
     """Inputs held over a step: joint torque and its slopes (6,), flange wrench (6,) [f; m]
-    in the base frame, and the state the slopes were taken about."""
+    in the base frame, and the state the drivetrain took them about (its q_lin, qd_lin;
+    the law is added back there, so the torque is the drivetrain's at any state)."""
 
     tau_j: np.ndarray
     dtau_dq: np.ndarray

@@ -116,8 +116,23 @@ def _variables(elastic: bool) -> list[Var]:
               "with the rigid gear the mechanics' armature holds it)"),
           Var("e_spring", "output", unit="J", description="energy stored in the gear spring",
               initial_depends=("q",) if elastic else ()),
-          *friction_law_outputs()]
+          *friction_law_outputs(),
+          *linearisation_point_outputs()]
     return v
+
+
+def linearisation_point_outputs() -> list[Var]:
+    """The joint state tau_j and its slopes were taken about (the q, qd inputs as they are),
+    for the mechanics to linearise about the same point (docs/architecture.md, Coupling):
+    under a Jacobi master it differs from the mechanics' state at its step's start."""
+    point = "the joint state tau_j and its slopes were taken about (for the mechanics)"
+    return [*vector("q_lin", N, "output", unit="rad", depends=("q[{i}]",),
+                    initial_depends=("q[{i}]",), description=f"{point}: angle"),
+            *vector("qd_lin", N, "output", unit="rad/s", depends=("qd[{i}]",),
+                    initial_depends=("qd[{i}]",), description=f"{point}: speed"),
+            Var("lin_given", "output", unit="1", depends=(), initial_depends=(),
+                description="1: q_lin, qd_lin are handed over (the mechanics linearises about "
+                            "them)")]
 
 
 def friction_law_outputs() -> list[Var]:

@@ -24,6 +24,10 @@
  * the step. At the exit of initialization the rotors start in static balance with the motor
  * torque: theta_m = n (q + eta n tau_m / k), omega_m = n qd.
  *
+ * Both hand over the joint state they took tau_j and its slopes about (q_lin, qd_lin: the q,
+ * qd inputs; lin_given = 1), so that the mechanics linearises about the same point under any
+ * master.
+ *
  * Direct feedthrough, lazily: fmi2SetReal marks the outputs stale when an input (or a tunable
  * friction parameter) changes; the next fmi2GetReal recomputes them from the inputs and the
  * rotor state as they are (update_outputs), like the Python units' update_outputs. In
@@ -53,7 +57,8 @@ _Static_assert(VR_n_6 == VR_n_1 + 5 && VR_eta_6 == VR_eta_1 + 5 && VR_T_brk_6 ==
                VR_friction_T_brk_6 == VR_friction_T_brk_1 + 5 &&
                VR_friction_w_brk_6 == VR_friction_w_brk_1 + 5 &&
                VR_friction_T_C_6 == VR_friction_T_C_1 + 5 &&
-               VR_friction_f_v_6 == VR_friction_f_v_1 + 5,
+               VR_friction_f_v_6 == VR_friction_f_v_1 + 5 && VR_q_lin_6 == VR_q_lin_1 + 5 &&
+               VR_qd_lin_6 == VR_qd_lin_1 + 5,
                "array variables must have consecutive value references");
 #if UNIT_ELASTIC
 _Static_assert(VR_J_m_6 == VR_J_m_1 + 5 && VR_k_6 == VR_k_1 + 5 && VR_d_6 == VR_d_1 + 5,
@@ -93,6 +98,17 @@ static Friction friction_of(const double *r, int k)
     return f;
 }
 
+/* The joint state the outputs were taken about (the q, qd inputs as they are), for the
+ * mechanics to linearise tau_j about the same point (docs/architecture.md, Coupling). */
+static void publish_linearisation_point(double *r)
+{
+    for (int k = 0; k < N_JOINTS; k++) {
+        r[VR_q_lin_1 + k] = r[VR_q_1 + k];
+        r[VR_qd_lin_1 + k] = r[VR_qd_1 + k];
+    }
+    r[VR_lin_given] = 1.0;
+}
+
 #if UNIT_ELASTIC
 
 static ElasticJoint joint_of(CUnitInstance *c, int k)
@@ -130,6 +146,7 @@ static void publish(CUnitInstance *c)
     r[VR_p_friction] = p_friction;
     r[VR_e_rotor] = 0.5 * e_rotor;
     r[VR_e_spring] = 0.5 * e_spring;
+    publish_linearisation_point(r);
 }
 
 /* The rotors in static balance with the motor torque: windup eta n tau_m / k, at the joint's
@@ -178,6 +195,7 @@ static void publish(CUnitInstance *c)
         r[VR_friction_f_v_1 + k] = has_law ? f.f_v : 0.0;
     }
     r[VR_p_friction] = p_friction;
+    publish_linearisation_point(r);
 }
 
 #endif

@@ -36,6 +36,13 @@ class _DrivetrainSlave(Slave):
         return Friction(self.model, self.view("T_brk"), self.view("w_brk"), self.view("T_C"),
                         self.view("f_v"))
 
+    def _publish_linearisation_point(self) -> None:
+        """The joint state the outputs were taken about (the q, qd inputs), for the mechanics
+        to linearise tau_j about the same point (drivetrain_fmi.c publish_linearisation_point)."""
+        self.view("q_lin")[:] = self.view("q")
+        self.view("qd_lin")[:] = self.view("qd")
+        self.reals[self._refs["lin_given"]] = 1.0
+
     def _check_parameters(self) -> None:
         """The ranges of the table (as the C front end on set), then the rule a range cannot
         say: T_brk >= T_C (drivetrain_fmi.c check_friction)."""
@@ -71,6 +78,7 @@ class RigidSlave(_DrivetrainSlave):
         for name, value in zip(("T_brk", "w_brk", "T_C", "f_v"),
                                friction_law(self.model, self._friction(), elastic=False)):
             self.view(f"friction_{name}")[:] = value
+        self._publish_linearisation_point()
 
     def do_step(self, t: float, h: float) -> None:
         # algebraic: nothing to integrate; outputs follow the inputs (direct feedthrough)
@@ -127,3 +135,4 @@ class ElasticSlave(_DrivetrainSlave):
         self.reals[self._refs["e_rotor"]] = 0.5 * float(g.J_m @ state.omega_m**2)
         windup = state.theta_m / g.n - q
         self.reals[self._refs["e_spring"]] = 0.5 * float(g.k @ windup**2)
+        self._publish_linearisation_point()

@@ -3,8 +3,10 @@
 Inputs ``tau_j``, ``dtau_dq``, ``dtau_dqd`` (the drivetrain's torque and its slopes, held over
 the step and applied as a linearisation about the state at the step's start), optionally the
 drivetrain's joint friction law ``friction_T_brk``, ``friction_w_brk``, ``friction_T_C``,
-``friction_f_v`` (evaluated inside the step; 0 = none, the start values) and ``f_ext``
-(flange wrench in base axes). The arm is the robot parameters
+``friction_f_v`` (evaluated inside the step; 0 = none, the start values), optionally the joint
+state the drivetrain took them about, ``q_lin``, ``qd_lin`` with ``lin_given`` = 1 (else, the
+start value 0, the linearisation is about this unit's state at the step's start: the same
+under Gauss-Seidel, not under a Jacobi master) and ``f_ext`` (flange wrench in base axes). The arm is the robot parameters
 (fmu_sources/robot_parameters.py, start values from the packaged robot file). No output
 depends directly on an input: the state changes only in doStep, which is what lets a master
 order the units.
@@ -29,6 +31,9 @@ from cosim.robot import load_robot
 from cosim.urdf import to_urdf
 from fmu_sources.build import UnitSpec, default_robot_file
 from fmu_sources.robot_parameters import robot_variables
+from fmu_sources.signal_ranges import ANGLE_RAD as LIN_ANGLE_RAD
+from fmu_sources.signal_ranges import JOINT_SPEED_RAD_S as LIN_SPEED_RAD_S
+from fmu_sources.signal_ranges import symmetric
 from fmu_sources.variables import Capabilities, Table, Var, vector
 
 N = 6
@@ -83,6 +88,15 @@ def _variables() -> list[Var]:
                 description="its Coulomb torque"),
         *vector("friction_f_v", N, "input", unit="N.m.s/rad", min=0.0, max=VISCOUS_N_M_S,
                 description="its viscous coefficient"),
+        *vector("q_lin", N, "input", unit="rad", **symmetric(LIN_ANGLE_RAD),
+                description="the joint angle tau_j and its slopes were taken about (with "
+                            "lin_given = 1)"),
+        *vector("qd_lin", N, "input", unit="rad/s", **symmetric(LIN_SPEED_RAD_S),
+                description="the joint speed tau_j and its slopes were taken about (with "
+                            "lin_given = 1)"),
+        Var("lin_given", "input", start=0.0, unit="1", min=0.0, max=1.0,
+            description="1: linearise tau_j about q_lin, qd_lin (the drivetrain's); 0: about "
+                        "this unit's state at the step's start"),
         *[Var(f"f_ext[{i + 1}]", "input", start=0.0, unit=u, min=-bound, max=bound,
               description=f"flange {kind} {axis} (base axes)")
           for i, (u, bound, kind, axis) in enumerate([

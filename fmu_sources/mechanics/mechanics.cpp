@@ -3,8 +3,10 @@
  * cosim.mechanics.Mechanics.step plus the work and the outputs of
  * fmu_sources/mechanics/reference.py (MechanicsSlave), on the arm of arm.hpp.
  *
- * Over a step the joint torque is the drivetrain's linearisation about the state at the step's
- * start (q_s, qd_s):  tau(q, qd) = tau_j + K (q - q_s) + D (qd - qd_s),  K, D diagonal, and
+ * Over a step the joint torque is the drivetrain's linearisation about the joint state it took
+ * it at (q_s, qd_s: the inputs q_lin, qd_lin when lin_given = 1, else the state at the step's
+ * start; the same under Gauss-Seidel):
+ * tau(q, qd) = tau_j + K (q - q_s) + D (qd - qd_s),  K, D diagonal, and
  *
  *     M(q) qdd = tau(q, qd) - c(q, qd) - g(q) + J(q)^T f_ext                  (Eq. 5 / Eq. 30)
  *
@@ -49,6 +51,7 @@ static_assert(VR_tau_j_6 == VR_tau_j_1 + 5 && VR_dtau_dq_6 == VR_dtau_dq_1 + 5 &
                   VR_friction_w_brk_6 == VR_friction_w_brk_1 + 5 &&
                   VR_friction_T_C_6 == VR_friction_T_C_1 + 5 &&
                   VR_friction_f_v_6 == VR_friction_f_v_1 + 5 && VR_q_6 == VR_q_1 + 5 &&
+                  VR_q_lin_6 == VR_q_lin_1 + 5 && VR_qd_lin_6 == VR_qd_lin_1 + 5 &&
                   VR_qd_6 == VR_qd_1 + 5 && VR_qdd_6 == VR_qdd_1 + 5 &&
                   VR_ee_pos_3 == VR_ee_pos_1 + 2 && VR_ee_zyz_3 == VR_ee_zyz_1 + 2 &&
                   VR_link6_quat_4 == VR_link1_pos_1 + 7 * N - 1,
@@ -261,7 +264,11 @@ void Stepper::store_interface(StepData &d) const
     Eigen::Map<VectorXd>(d.f_v, n) = law.f_v;
 }
 
-/* the inputs held over the step, linearised about the state (q, qd) at its start */
+/* the inputs held over the step, linearised about the joint state the drivetrain took them
+ * about (q_lin, qd_lin, with lin_given = 1), else about the state (q, qd) at the step's start:
+ * the same under Gauss-Seidel, but a Jacobi master hands over tau_j of the previous
+ * communication point, and adding the friction law back at another speed than the one it was
+ * taken out at leaves an explicit friction term that diverges (docs/architecture.md, Coupling) */
 void Stepper::read_interface(const double *reals)
 {
     const auto tau_j = var(reals, VR_tau_j_1, n);
@@ -270,13 +277,20 @@ void Stepper::read_interface(const double *reals)
     f_ext = var(reals, VR_f_ext_1, 6);
     has_wrench = (f_ext.array() != 0.0).any();
     read_friction_law(reals);
-    if (law.any) {  // D + T_f'(qd_s) and tau_j + T_f(qd_s): the law's part taken out
-        friction_at(qd);
+    if (reals[VR_lin_given] >= 0.5) {
+        q_lin = var(reals, VR_q_lin_1, n);
+        qd_lin = var(reals, VR_qd_lin_1, n);
+    } else {
+        q_lin = q;
+        qd_lin = qd;
+    }
+    if (law.any) {  // D + T_f'(qd_lin) and tau_j + T_f(qd_lin): the law's part taken out
+        friction_at(qd_lin);
         D += df_law;
-        tau_0 = tau_j + f_law - K.cwiseProduct(q) - D.cwiseProduct(qd);
+        tau_0 = tau_j + f_law - K.cwiseProduct(q_lin) - D.cwiseProduct(qd_lin);
         return;
     }
-    tau_0 = tau_j - K.cwiseProduct(q) - D.cwiseProduct(qd);
+    tau_0 = tau_j - K.cwiseProduct(q_lin) - D.cwiseProduct(qd_lin);
 }
 
 /* the law handed over for this step (a changed law drops the values evaluated with the

@@ -116,6 +116,7 @@ private:
 
     // interface of the current step: tau(q, qd) = tau_0 + K q + D qd
     VectorXd tau_0, K, D;
+    VectorXd q_lin, qd_lin;  // the joint state the interface was taken about
     FrictionLaw law;  // with law.any: tau(q, qd) = tau_0 + K q + D qd - T_f(qd)
     VectorXd f_law, df_law;  // T_f and T_f' at law_w (evaluated once per speed and law)
     VectorXd law_w;

@@ -78,8 +78,11 @@ class MechanicsSlave(Slave):
     def _inputs(self) -> Interface:
         # views, not copies: the inputs cannot change while a step runs
         law = FrictionLaw(*(self.view(name) for name in FRICTION_LAW))
+        # linearised about the drivetrain's point when it hands it over, else the state's
+        given = self.real("lin_given") >= 0.5
+        q_s, qd_s = (self.view("q_lin"), self.view("qd_lin")) if given else (self.q, self.qd)
         return Interface(self.view("tau_j"), self.view("dtau_dq"), self.view("dtau_dqd"),
-                         self.view("f_ext"), self.q, self.qd, law)
+                         self.view("f_ext"), q_s, qd_s, law)
 
     def do_step(self, t: float, h: float) -> None:
         u = self._inputs()
