@@ -411,6 +411,32 @@ static fmi2Status model_step(Inst *m, double t, double h) {
 """
 
 
+# An Integer input and nothing else (an FMU that only consumes).
+SINK_XML = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Sink" guid="{0b5e0000-1111-4222-8333-444455556666}">
+  <CoSimulation modelIdentifier="sink"/>
+  <ModelVariables>
+    <ScalarVariable name="u" valueReference="0" causality="input" variability="discrete">
+      <Integer start="0"/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure/>
+</fmiModelDescription>
+"""
+SINK_C = r"""
+#define GUID "{0b5e0000-1111-4222-8333-444455556666}"
+#define N_REAL 0
+#define N_INT 1
+#define N_BOOL 0
+#define N_STR 0
+static const char *CATEGORIES[] = {"logAll"};
+/* PRELUDE */
+static void model_start(Inst *m) {}
+static void model_outputs(Inst *m) {}
+static fmi2Status model_step(Inst *m, double t, double h) { return fmi2OK; }
+"""
+
+
 def counter_variant(kind: str) -> tuple[str, str, str]:
     """(identifier, modelDescription.xml, C) of the counter as another exporter's variant:
     ``fixed`` cannot change its step (canHandleVariableCommunicationStepSize false, step

@@ -8,7 +8,6 @@ and every channel is decoded with mcap-ros2-support and mcap-protobuf-support.""
 
 from __future__ import annotations
 
-import json
 import re
 import zipfile
 
@@ -19,50 +18,11 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
 from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 
-from c_fmus import (COUNTER_C, COUNTER_XML, FEEDTHROUGH_C, FEEDTHROUGH_XML, build_fmu,
-                    counter_variant)
+from c_fmus import COUNTER_C, COUNTER_XML, build_fmu
 from fmu_helpers import Driven
 from fmpy.fmi1 import FMICallException
 from cosim.app import locations
 from cosim.app.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, main
-
-SINK_XML = """<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="Sink" guid="{0b5e0000-1111-4222-8333-444455556666}">
-  <CoSimulation modelIdentifier="sink"/>
-  <ModelVariables>
-    <ScalarVariable name="u" valueReference="0" causality="input" variability="discrete">
-      <Integer start="0"/>
-    </ScalarVariable>
-  </ModelVariables>
-  <ModelStructure/>
-</fmiModelDescription>
-"""
-SINK_C = r"""
-#define GUID "{0b5e0000-1111-4222-8333-444455556666}"
-#define N_REAL 0
-#define N_INT 1
-#define N_BOOL 0
-#define N_STR 0
-static const char *CATEGORIES[] = {"logAll"};
-/* PRELUDE */
-static void model_start(Inst *m) {}
-static void model_outputs(Inst *m) {}
-static fmi2Status model_step(Inst *m, double t, double h) { return fmi2OK; }
-"""
-
-
-@pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("c_fmus")
-    built = {"counter": build_fmu(folder, "counter", COUNTER_XML, COUNTER_C),
-             "feedthrough": build_fmu(folder, "feedthrough", FEEDTHROUGH_XML, FEEDTHROUGH_C,
-                                      {"gain.txt": "1.5\n"}),
-             "sink": build_fmu(folder, "sink", SINK_XML, SINK_C)}
-    for kind in ("fixed", "discard", "once"):
-        identifier, xml, c = counter_variant(kind)
-        built[kind] = build_fmu(folder, identifier, xml, c)
-    return built
-
 
 @pytest.fixture
 def cosim(monkeypatch, capsys):
@@ -104,18 +64,18 @@ def field(messages, name: str) -> np.ndarray:
 
 
 def test_integer_and_boolean_outputs_equal_fmpy_with_parameters_from_yaml_and_set(
-        tmp_path, cosim, fmus):
+        tmp_path, cosim, small_fmus):
     path = scenario(tmp_path, f"""
 name: counter
 stop_time: 1.0
 units:
-  counter: {{fmu: {fmus['counter']}, step: 0.1, parameters: {{limit: 20}}}}
+  counter: {{fmu: {small_fmus['counter']}, step: 0.1, parameters: {{limit: 20}}}}
 """)
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set", "counter.increment=3")
     assert code == EXIT_OK, err
     topics = decoded(tmp_path / "r.mcap")
     assert set(topics) == {"/counter"}
-    reference = fmpy.simulate_fmu(str(fmus["counter"]), stop_time=1.0, step_size=0.1,
+    reference = fmpy.simulate_fmu(str(small_fmus["counter"]), stop_time=1.0, step_size=0.1,
                                   output_interval=0.1,
                                   start_values={"increment": 3, "limit": 20})
     counter = topics["/counter"]
@@ -130,12 +90,12 @@ units:
 
 
 def test_boolean_string_enumeration_inputs_keep_start_values_take_values_and_events(
-        tmp_path, cosim, fmus):
+        tmp_path, cosim, small_fmus):
     text = f"""
 name: through
 stop_time: 1.0
 units:
-  through: {{fmu: {fmus['feedthrough']}, step: 0.1, inputs: {{n_in: 4}}}}
+  through: {{fmu: {small_fmus['feedthrough']}, step: 0.1, inputs: {{n_in: 4}}}}
 events:
   - {{time: 0.5, set: through.label_in, value: hello}}
   - {{time: 0.5, set: through.flag_in, value: false}}
@@ -161,7 +121,7 @@ events:
     through = decoded(tmp_path / "r.mcap")["/through"]
     times = np.array([t for t, _ in through]) / 1e9
     before, after = times < 0.55, times > 0.55  # the events act on the step from 0.5 s
-    reference = fmpy.simulate_fmu(str(fmus["feedthrough"]), stop_time=1.0, step_size=0.1,
+    reference = fmpy.simulate_fmu(str(small_fmus["feedthrough"]), stop_time=1.0, step_size=0.1,
                                   output_interval=0.1,
                                   start_values={"n_in": 4, "x_in": 2.0, "mode_in": 1})
     for name in ("y", "gain", "mode_out", "n_out", "steps", "flag_out"):
@@ -177,14 +137,14 @@ events:
     assert (field(through, "n_out")[after] == -12).all()
 
 
-def test_typed_connections_fit_or_are_errors_naming_both_ends(tmp_path, cosim, fmus):
+def test_typed_connections_fit_or_are_errors_naming_both_ends(tmp_path, cosim, small_fmus):
     path = scenario(tmp_path, f"""
 name: chain
 stop_time: 1.0
 units:
-  counter: {{fmu: {fmus['counter']}, step: 0.1, parameters: {{increment: 2}}}}
-  a: {{fmu: {fmus['feedthrough']}, step: 0.1}}
-  b: {{fmu: {fmus['feedthrough']}, step: 0.1}}
+  counter: {{fmu: {small_fmus['counter']}, step: 0.1, parameters: {{increment: 2}}}}
+  a: {{fmu: {small_fmus['feedthrough']}, step: 0.1}}
+  b: {{fmu: {small_fmus['feedthrough']}, step: 0.1}}
 connections:
   - counter.count -> a.mode_in      # Integer -> Enumeration
   - a.mode_out -> b.n_in            # Enumeration -> Integer
@@ -195,7 +155,7 @@ connections:
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
     topics = decoded(tmp_path / "r.mcap")
-    count = fmpy.simulate_fmu(str(fmus["counter"]), stop_time=1.0, step_size=0.1,
+    count = fmpy.simulate_fmu(str(small_fmus["counter"]), stop_time=1.0, step_size=0.1,
                               output_interval=0.1, start_values={"increment": 2})["count"]
     # outputs listed without dependencies depend on every input: a and b are refreshed after
     # the counter steps, so they hand on its count of the same step
@@ -216,13 +176,13 @@ connections:
     assert code == EXIT_USAGE and "algebraic loop through a, b" in err
 
 
-def test_a_unit_without_outputs_gets_no_channel(tmp_path, cosim, fmus):
+def test_a_unit_without_outputs_gets_no_channel(tmp_path, cosim, small_fmus):
     path = scenario(tmp_path, f"""
 name: sink
 stop_time: 0.3
 units:
-  counter: {{fmu: {fmus['counter']}, step: 0.1}}
-  sink: {{fmu: {fmus['sink']}, step: 0.1}}
+  counter: {{fmu: {small_fmus['counter']}, step: 0.1}}
+  sink: {{fmu: {small_fmus['sink']}, step: 0.1}}
 connections: [counter.count -> sink.u]
 """)
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
@@ -230,20 +190,20 @@ connections: [counter.count -> sink.u]
     assert set(decoded(tmp_path / "r.mcap")) == {"/counter"}
 
 
-def test_a_declared_fixed_step_must_be_the_step(tmp_path, cosim, fmus):
+def test_a_declared_fixed_step_must_be_the_step(tmp_path, cosim, small_fmus):
     text = f"""
 name: fixed
 stop_time: 0.5
 units:
-  counter: {{fmu: {fmus['fixed']}, step: 0.05}}
+  counter: {{fmu: {small_fmus['fixed']}, step: 0.05}}
 """
     code, _, err = cosim("run", scenario(tmp_path, text), "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
-    reference = fmpy.simulate_fmu(str(fmus["fixed"]), stop_time=0.5, step_size=0.05,
+    reference = fmpy.simulate_fmu(str(small_fmus["fixed"]), stop_time=0.5, step_size=0.05,
                                   output_interval=0.05)
     assert np.array_equal(field(decoded(tmp_path / "r.mcap")["/counter"], "count"),
                           reference["count"])
-    unit = Driven(fmus["fixed"])
+    unit = Driven(small_fmus["fixed"])
     with pytest.raises(FMICallException):  # the FMU itself refuses another step
         unit.step(0.1)
     assert unit.messages == ["step 0.1 s: this FMU steps by 0.05 s only"]
@@ -260,12 +220,12 @@ units:
 
 
 def test_discard_from_do_step_ends_the_run_with_its_reason_and_a_finished_recording(
-        tmp_path, cosim, fmus):
+        tmp_path, cosim, small_fmus):
     path = scenario(tmp_path, f"""
 name: discard
 stop_time: 1.0
 units:
-  counter: {{fmu: {fmus['discard']}, step: 0.1}}
+  counter: {{fmu: {small_fmus['discard']}, step: 0.1}}
 """)
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
     assert code == EXIT_FAILED
@@ -276,7 +236,7 @@ units:
     assert run["status"] == "failed" and "fmi2Discard" in run["reason"]
     assert run["failed_unit"] == "counter" and run["failed_time_s"] == "0.3"
     topics = decoded(tmp_path / "r.mcap")
-    reference = fmpy.simulate_fmu(str(fmus["discard"]), stop_time=0.3, step_size=0.1,
+    reference = fmpy.simulate_fmu(str(small_fmus["discard"]), stop_time=0.3, step_size=0.1,
                                   output_interval=0.1)
     assert np.array_equal(field(topics["/counter"], "count"), reference["count"])
     (t, log), = topics["/log"]  # logged with the FMU's status even with logging off
@@ -284,20 +244,20 @@ units:
     assert log.msg == "[logStatusError] cannot step past t = 0.35 s (asked for 0.4 s)"
 
 
-def test_an_fmu_instantiable_once_per_process_refuses_a_second_instance(tmp_path, cosim, fmus):
+def test_an_fmu_instantiable_once_per_process_refuses_a_second_instance(tmp_path, cosim, small_fmus):
     one = f"""
 name: once
 stop_time: 0.5
 units:
-  first: {{fmu: {fmus['once']}, step: 0.1}}
+  first: {{fmu: {small_fmus['once']}, step: 0.1}}
 """
     code, _, err = cosim("run", scenario(tmp_path, one), "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
-    reference = fmpy.simulate_fmu(str(fmus["once"]), stop_time=0.5, step_size=0.1,
+    reference = fmpy.simulate_fmu(str(small_fmus["once"]), stop_time=0.5, step_size=0.1,
                                   output_interval=0.1)
     assert np.array_equal(field(decoded(tmp_path / "r.mcap")["/first"], "count"),
                           reference["count"])
-    two = one + f"  second: {{fmu: {fmus['once']}, step: 0.1}}\n"
+    two = one + f"  second: {{fmu: {small_fmus['once']}, step: 0.1}}\n"
     code, _, err = cosim("validate", scenario(tmp_path, two, "two.yaml"))
     assert code == EXIT_USAGE
     assert ("two.yaml:6: units.second.fmu: counter_once.fmu can be instantiated only once per "
@@ -305,12 +265,12 @@ units:
         in err
 
 
-def test_log_categories_are_shown_and_stored(tmp_path, cosim, fmus):
+def test_log_categories_are_shown_and_stored(tmp_path, cosim, small_fmus):
     text = f"""
 name: log
 stop_time: 0.3
 units:
-  counter: {{fmu: {fmus['counter']}, step: 0.1, log: [logEvents]}}
+  counter: {{fmu: {small_fmus['counter']}, step: 0.1, log: [logEvents]}}
 """
     code, _, err = cosim("run", scenario(tmp_path, text), "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
@@ -358,9 +318,9 @@ def _edited(source, target, edit=None, binary=None):
      f"binaries/{fmpy.platform}/counter{fmpy.sharedLibraryExtension} does not export "
      "fmi2DoStep"),
 ])
-def test_an_fmu_that_cannot_run_is_refused_before_the_run(tmp_path, cosim, fmus, edit, binary,
+def test_an_fmu_that_cannot_run_is_refused_before_the_run(tmp_path, cosim, small_fmus, edit, binary,
                                                           expected):
-    fmu = _edited(fmus["counter"], tmp_path / "edited.fmu", edit, binary)
+    fmu = _edited(small_fmus["counter"], tmp_path / "edited.fmu", edit, binary)
     path = scenario(tmp_path, f"name: x\nstop_time: 0.3\nunits:\n  c: {{fmu: {fmu}, step: 0.1}}\n")
     for command in ("validate", "run"):
         code, _, err = cosim(command, path, *(["-o", tmp_path / "r.mcap"]
@@ -370,13 +330,13 @@ def test_an_fmu_that_cannot_run_is_refused_before_the_run(tmp_path, cosim, fmus,
     assert not (tmp_path / "r.mcap").exists()
 
 
-def test_the_hand_written_fmus_are_valid_fmi_2(fmus):
+def test_the_hand_written_fmus_are_valid_fmi_2(small_fmus):
     """fmpy's validator (schema, ModelStructure, start values) finds nothing in them: what the
     tests run is what another exporter may ship."""
     from fmpy.validation import validate_fmu
 
-    assert {name: validate_fmu(str(path)) for name, path in fmus.items()} == {
-        name: [] for name in fmus}
+    assert {name: validate_fmu(str(path)) for name, path in small_fmus.items()} == {
+        name: [] for name in small_fmus}
 
 
 def _messages(path) -> list[tuple]:
@@ -386,7 +346,7 @@ def _messages(path) -> list[tuple]:
 
 
 @pytest.mark.parametrize("failing", [False, True])
-def test_the_compiled_loop_moves_integers_and_booleans_as_the_python_loop(tmp_path, fmus,
+def test_the_compiled_loop_moves_integers_and_booleans_as_the_python_loop(tmp_path, small_fmus,
                                                                           failing):
     """Integer and Boolean inputs and outputs in the native loop (master/_stepper.c): the
     same recording, byte for byte, as the Python reference loop, with several rates,
@@ -398,10 +358,10 @@ def test_the_compiled_loop_moves_integers_and_booleans_as_the_python_loop(tmp_pa
 name: native
 stop_time: 1.0
 units:
-  counter: {{fmu: {fmus['counter']}, step: 0.1, parameters: {{increment: 3, limit: 20}}}}
-  fast: {{fmu: {fmus['fixed']}, step: 0.05, decimation: 3}}
-  sink: {{fmu: {fmus['sink']}, step: 0.1}}
-  {"late: {fmu: " + str(fmus['discard']) + ", step: 0.05}" if failing else ""}
+  counter: {{fmu: {small_fmus['counter']}, step: 0.1, parameters: {{increment: 3, limit: 20}}}}
+  fast: {{fmu: {small_fmus['fixed']}, step: 0.05, decimation: 3}}
+  sink: {{fmu: {small_fmus['sink']}, step: 0.1}}
+  {"late: {fmu: " + str(small_fmus['discard']) + ", step: 0.05}" if failing else ""}
 connections: [counter.count -> sink.u]
 """)
     results = {}
@@ -419,12 +379,12 @@ connections: [counter.count -> sink.u]
                                                                 else set())
 
 
-def test_boolean_and_string_inputs_from_the_command_line(tmp_path, cosim, fmus):
+def test_boolean_and_string_inputs_from_the_command_line(tmp_path, cosim, small_fmus):
     path = scenario(tmp_path, f"""
 name: set
 stop_time: 0.3
 units:
-  through: {{fmu: {fmus['feedthrough']}, step: 0.1}}
+  through: {{fmu: {small_fmus['feedthrough']}, step: 0.1}}
 """)
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set", "through.flag_in=false",
                          "--set", "through.label_in=from the command line")

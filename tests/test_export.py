@@ -12,21 +12,12 @@ import numpy as np
 import pytest
 
 from cosim.app.export import export_mcap
-from fmu_sources.build import build_all
 from master.fmu import FmuDescription
 from master.run import run_scenario
 from cosim.app.locations import SCENARIO_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-UNITS = ("mechanics", "drivetrain", "controller", "ideal_drives")
 STEP, STOP, DECIMATION = 1e-3, 0.02, 2
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=list(UNITS))
-    return out
 
 
 @pytest.fixture(scope="module")

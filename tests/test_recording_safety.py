@@ -17,7 +17,7 @@ import pytest
 from cosim.app.cli import EXIT_OK, EXIT_USAGE
 from master.mcap_info import read_summary, read_unit_channel
 from master.recorder import McapRecorder, RecordingBusyError
-from tests.test_master import CHAIN, fmu_dir, write  # noqa: F401
+from tests.test_master import CHAIN, write
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,7 +48,7 @@ def test_a_partial_file_left_by_a_killed_run_is_taken_over(tmp_path):
     recorder.discard()
 
 
-def test_two_runs_to_one_output(tmp_path, fmu_dir):  # noqa: F811
+def test_two_runs_to_one_output(tmp_path, fmu_dir):
     long_run = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 30.0"), "long.yaml")
     out = tmp_path / "shared.mcap"
     # paced to 5 s of wall time: longer than the second run takes to start on a busy machine,
@@ -87,7 +87,7 @@ class _BrokenChannels:
 
 @pytest.mark.parametrize("engine", ["native", "python"])
 def test_an_internal_error_ends_the_run_failed_with_a_finished_recording(tmp_path, fmu_dir,
-                                                                         engine):  # noqa: F811
+                                                                         engine):
     from master.run import run_scenario
     from master.schedule import SimulationError
 
@@ -119,7 +119,7 @@ class _FullDisk:
 
 @pytest.mark.parametrize("short_by", ["all but 10 kB", "the last 100 bytes"])
 def test_a_full_disk_leaves_no_unreadable_file_and_says_so(tmp_path, fmu_dir, monkeypatch,
-                                                           short_by):  # noqa: F811
+                                                           short_by):
     """Full during the run (room for 10 kB: the first chunks do not fit) and at its very end
     (room for all but the last 100 bytes of the whole file: the footer does not fit)."""
     import master.recorder
@@ -149,7 +149,7 @@ def _messages(path, topic):
 
 
 def test_a_killed_runs_partial_file_is_recovered_up_to_its_last_whole_chunk(tmp_path,
-                                                                           fmu_dir):  # noqa: F811
+                                                                           fmu_dir):
     """SIGKILL leaves only the .part file. `cosim recover` turns it into a recording with
     status failed whose /mechanics messages are exactly those of a run that stops where the
     recovered data ends (the runs are deterministic)."""
@@ -223,7 +223,7 @@ class Slow(Unit):
 """
 
 
-def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir):  # noqa: F811
+def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir):
     """A unit whose step takes ten minutes (a user's Python unit, busy; the project's units
     bound their steps); Ctrl-C during it ends the run within the master's grace of 0.3 s
     (measured: 0.37 s from the signal to the exit on an idle machine; asserted below 1.5 s
@@ -257,7 +257,7 @@ def test_ctrl_c_inside_one_long_unit_step_is_honoured_at_once(tmp_path, fmu_dir)
 
 
 @pytest.fixture(scope="module")
-def small_run(tmp_path_factory, fmu_dir):  # noqa: F811
+def small_run(tmp_path_factory, fmu_dir):
     from master.run import run_scenario
 
     folder = tmp_path_factory.mktemp("small_run")
@@ -302,7 +302,7 @@ def test_outputs_that_cannot_be_written_leave_no_partial_file(tmp_path, small_ru
 
 
 @pytest.mark.parametrize("form", ["scenario", "archive"])
-def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path, fmu_dir, form):  # noqa: F811
+def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path, fmu_dir, form):
     """SIGTERM (kill, timeout, a service manager) during a run: exit 1, the failure and where
     the recording went said on stderr, no traceback, a finished recording with status failed
     and the reason "interrupted by SIGTERM", no partial file; also for an SSP archive (the

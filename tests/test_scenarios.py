@@ -12,7 +12,6 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
 from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 
-from fmu_sources.build import build_all
 from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
 from master.scenario import load_scenario
@@ -21,13 +20,6 @@ from cosim.app.locations import SCENARIO_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted(SCENARIO_DIR.glob("*.yaml"))
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
 
 
 @pytest.fixture(scope="module")

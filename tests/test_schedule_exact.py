@@ -11,22 +11,13 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from cosim.app.locations import SCENARIO_DIR
 from cosim.robot import load_robot
-from fmu_sources.build import build_all
 from master.mcap_info import read_unit_channel
 from master.run import run_scenario
 
 EPS = np.finfo(float).eps
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=["mechanics", "drivetrain", "drives", "controller"])
-    return out
 
 
 def _run(path, out, fmu_dir, stop_time):

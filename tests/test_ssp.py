@@ -13,7 +13,6 @@ from mcap.reader import make_reader
 
 from cosim.app.cli import main
 from cosim.app.locations import SCENARIO_DIR
-from fmu_sources.build import build_all
 from master.run import run_scenario
 from master.scenario import load_scenario
 from master.ssp import NS_SSD, NS_SSV, export_ssp
@@ -22,13 +21,6 @@ from master.system import require_system
 
 SCHEMA_DIR = Path(__file__).resolve().parent / "ssp1_schema"
 SCENARIOS = sorted(SCENARIO_DIR.glob("*.yaml"))
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
 
 
 @pytest.fixture(scope="module")

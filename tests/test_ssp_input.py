@@ -22,7 +22,6 @@ import pytest
 
 from cosim.app.cli import main
 from cosim.app.locations import SCENARIO_DIR
-from fmu_sources.build import build_all
 from master.scenario import load_scenario
 from master.ssp import export_ssp, translate
 from master.ssp_archive import MAX_ENTRY_BYTES, TEMP_PREFIX, temporary_folders
@@ -30,13 +29,6 @@ from master.system import require_system
 
 ROOT = Path(__file__).resolve().parents[1]
 SSD = "SystemStructure.ssd"
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
 
 
 @pytest.fixture(scope="module")

@@ -32,15 +32,6 @@ MEASURED_LEGACY_FINE_RAD = 2.4e-6  # joint 6, without it, at 0.1 ms
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    from fmu_sources.build import build_all
-
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=["controller", "drives", "drivetrain", "mechanics"])
-    return out
-
-
-@pytest.fixture(scope="module")
 def reference():
     return simulate(config_from_scenario(SCENARIO))
 

@@ -15,7 +15,6 @@ import pytest
 from cosim.app.sweep import (SweepError, SweepInterrupted, dask_client, expand, load_sweep,
                              read_results, run_sweep, variant_key, variant_metrics)
 from cosim.app.sweep_plots import plot_sweep
-from fmu_sources.build import build_all
 from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
 from master.scenario import load_scenario
@@ -23,14 +22,6 @@ from cosim.app.locations import SCENARIO_DIR, SWEEP_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 STOP = 0.05
-UNITS = ("mechanics", "drivetrain", "controller", "ideal_drives")
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=list(UNITS))
-    return out
 
 
 @pytest.fixture(scope="module")

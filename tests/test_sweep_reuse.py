@@ -12,20 +12,12 @@ import pytest
 
 from cosim.app.locations import SCENARIO_DIR
 from cosim.app.sweep import run_sweep, unit_pool, variant_metrics
-from fmu_sources.build import build_all
 from master.pool import UnitPool
 from master.run import run_scenario
 
 STOP = 0.02
 UNITS = ("mechanics", "drivetrain", "controller", "drives")
 SCENARIO = SCENARIO_DIR / "paper_ctc_twin.yaml"
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=list(UNITS))
-    return out
 
 
 def _messages(mcap: Path) -> list[tuple[str, int, bytes]]:

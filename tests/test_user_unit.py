@@ -18,7 +18,6 @@ from cosim.app.cli import main
 from cosim.app.locations import SCENARIO_DIR
 from cosim.mechanics import Mechanics
 from cosim.robot import load_robot
-from fmu_sources.build import build_all
 from master.mcap_info import read_unit_channel
 from master.run import run_scenario
 from master.schedule import SimulationError
@@ -29,13 +28,6 @@ TUTORIAL = ROOT / "docs" / "python_units.md"
 
 def _blocks(language: str) -> list[str]:
     return re.findall(rf"```{language}\n(.*?)```", TUTORIAL.read_text(), flags=re.S)
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,38 @@
+"""Fixtures shared by the test modules: FMUs built once a session.
+
+``fmu_dir``: the shipped FMUs (what `cosim build` makes), in one folder that no test writes
+into; a module that needs other FMUs beside them (a Python variant, a faulty unit) defines its
+own ``fmu_dir``, which takes precedence in that module.
+``small_fmus``: the hand-written FMUs of tests/c_fmus.py (another exporter's units), for the
+master's generic behaviour without the robot's units.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from c_fmus import (COUNTER_C, COUNTER_XML, FEEDTHROUGH_C, FEEDTHROUGH_XML, SINK_C, SINK_XML,
+                    build_fmu, counter_variant)
+from fmu_sources.build import build_all
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    build_all(out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def small_fmus(tmp_path_factory) -> dict:
+    """name -> path: counter, feedthrough (gain 1.5 from its resources), sink, and the
+    counter's variants fixed, discard and once (c_fmus.counter_variant)."""
+    folder = tmp_path_factory.mktemp("c_fmus")
+    built = {"counter": build_fmu(folder, "counter", COUNTER_XML, COUNTER_C),
+             "feedthrough": build_fmu(folder, "feedthrough", FEEDTHROUGH_XML, FEEDTHROUGH_C,
+                                      {"gain.txt": "1.5\n"}),
+             "sink": build_fmu(folder, "sink", SINK_XML, SINK_C)}
+    for kind in ("fixed", "discard", "once"):
+        identifier, xml, c = counter_variant(kind)
+        built[kind] = build_fmu(folder, identifier, xml, c)
+    return built
