@@ -264,6 +264,7 @@ class Mechanics:
         even so: a sticking joint's fast relaxation)."""
         done, dt = 0.0, min(self.dt_proposal, h) if self.dt_proposal > 0 else h
         rejections = tried = 0
+        scaled = None  # the scaled error estimate of the last sub-step
         rejected = None  # the scaled error estimate of the last rejected sub-step
         while done < h:
             if tried == MAX_ADAPTIVE_SUBSTEPS:

@@ -647,7 +647,7 @@ def c_header(table: Table, prefix: str) -> str:
         lines.append(f"#define {E}_N_ITEMS {len(items)}")
         lines.append(_c_array("const char *", f"{E}_ITEMS", ['""', *(f'"{i}"' for i in items)]))
         lines.append("")
-    lines += [f"/* the CUnitVariables of native/fmi2_cunit.h */",
+    lines += ["/* the CUnitVariables of native/fmi2_cunit.h */",
               f"#define {up}_CUNIT_VARIABLES {{ \\", _cunit_variables(table, up) + " }", "",
               f"#endif /* {up}_VARS_H */", ""]
     return "\n".join(lines)

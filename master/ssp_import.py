@@ -16,7 +16,6 @@ import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from xml.etree import ElementTree as ET
 
 from master.ssp_archive import Archive, Document, member_name, new_folder
 from master.ssp_names import (ANNOTATION, FMU_TYPE, NS_COSIM, NS_SSC, NS_SSD, NS_SSV,

@@ -10,7 +10,7 @@ from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from master.fmu import FmuLoadError, describe, fits_type
+from master.fmu import FmuDescription, FmuLoadError, describe, fits_type
 from master.parameter_sources import PARAMETER_SOURCES
 from master.ros2msg import field_collisions
 from master.scenario import Problem, Scenario, ScenarioError, base_step_ns, to_ns

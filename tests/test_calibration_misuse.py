@@ -229,7 +229,7 @@ def test_excitation_refuses_a_frequency_no_joint_motion_fits(frequency, joints, 
     1.876 rad = 0.0267 rad/s = 0.00424 Hz; joints 1 and 2 (a = 4 rad/s^2): 4 / 0.05 = 80 rad/s
     = 12.7 Hz."""
     line = refused(["excitation", "--frequency", frequency], tmp_path, capsys)
-    assert line.startswith(f"cosim excitation: ") and f"Hz joint(s) {joints} cannot reach" in line
+    assert line.startswith("cosim excitation: ") and f"Hz joint(s) {joints} cannot reach" in line
     assert "0.00424 .. 12.7 Hz" in line
 
 

@@ -191,7 +191,7 @@ def test_matches_reference_far_beyond_base_speed(unzipped, fidelity):
     theta = np.linspace(0.0, 3.0, N)
     tau = 0.3 * params.tau_peak
     got, ref = [], []
-    for k in range(60):
+    for _ in range(60):
         drives.set_inputs(tau, theta, omega)
         drives.step(T)
         state, out = pmsm.drive_step(params, state, tau, theta, omega, fidelity)
@@ -258,9 +258,9 @@ def sampled_reference(params, fidelity, steps, inputs):
     state = pmsm.initial_state(params)
     energy = np.zeros(3)
     out, done = [], 0
-    for i, end in enumerate(ends):
+    for end in ends:
         periods = []
-        while done + 1 <= end + CLOCK_TOLERANCE:  # period `done` ends inside step i
+        while done + 1 <= end + CLOCK_TOLERANCE:  # period `done` ends inside this step
             # it began in the step whose span [start, end) holds its start (to the tolerance)
             owner = int(np.searchsorted(ends - CLOCK_TOLERANCE, done, side="right"))
             tau, theta, omega = inputs[owner]

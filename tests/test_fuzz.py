@@ -39,7 +39,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 
 from fuzz_cases import cases, unit_cases
 from fuzz_ssp_cases import ssp_cases

@@ -6,7 +6,6 @@ logs are refused naming the row or message."""
 from __future__ import annotations
 
 import csv
-import json
 
 import numpy as np
 import pytest

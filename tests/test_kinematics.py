@@ -1,7 +1,6 @@
 """Kinematics: FK and Jacobian against Pinocchio and finite differences, ZYZ against scipy,
 closed-form IK against FK (every branch) and against the iterative solver, the paper's circle."""
 
-import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -268,7 +267,7 @@ def test_unreachable_pose_gives_a_reason(robot):
     assert not result.ok and len(result) == 0 and not result and result.n_candidates == 0
     assert "from the shoulder" in result.reason and "reach is 0.9492 m" in result.reason
     with pytest.raises(ValueError, match="reach"):
-        result.q
+        _ = result.q
     assert not ik(robot, far, q_seed=np.zeros(6)).ok
     # reachable by the arm, but every solution needs joint 1 outside a narrowed range
     from dataclasses import replace

@@ -208,7 +208,7 @@ def test_live_layout_shows_the_robot_recorded_signals_and_the_parameters(live):
     fields = {c.topic: json.loads(c.metadata["fields"])
               for c in read_summary(live[1])[0] if "fields" in c.metadata}
     plotted = set()
-    for panel_id, config in panels.items():
+    for config in panels.values():
         assert config["foxglovePanelTitle"]
         for path in config.get("paths", []):
             topic, _, rest = path["value"].partition(".")

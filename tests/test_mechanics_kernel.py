@@ -84,7 +84,7 @@ def _relative_difference(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).max() / max(1.0, np.abs(a).max()))
 
 
-def _held_torque_inputs(q, f_ext=np.zeros(6), slopes=(0.0, 0.0), law=None):
+def _held_torque_inputs(q, f_ext=None, slopes=(0.0, 0.0), law=None):
     """Gravity at q plus an offset on the main axes, held: the arm swings under gravity
     (the wrist, which gravity hardly loads, is carried along by the coupling); optional
     stiffness/damping slopes, wrench and friction law (T_brk, w_brk, T_C, f_v per joint)."""
@@ -92,7 +92,7 @@ def _held_torque_inputs(q, f_ext=np.zeros(6), slopes=(0.0, 0.0), law=None):
     g = pin.computeGeneralizedGravity(model, model.createData(), q)
     inputs = {"tau_j": g + np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]),
               "dtau_dq": np.full(6, slopes[0]), "dtau_dqd": np.full(6, slopes[1]),
-              "f_ext": f_ext}
+              "f_ext": np.zeros(6) if f_ext is None else f_ext}
     for name, value in zip(("T_brk", "w_brk", "T_C", "f_v"), law or ()):
         inputs[f"friction_{name}"] = np.full(6, value)
     return inputs
@@ -193,7 +193,7 @@ def test_fmu_state_round_trip_repeats_the_steps_bit_for_bit(unzipped):
         native.step(1e-3)
     state = native.fmu.getFMUstate()  # the lazy outputs of the last step not yet computed
     runs = []
-    for attempt in range(2):
+    for _ in range(2):
         history = []
         for k in range(30):
             native.set("tau_j[1]", inputs["tau_j"][0] + np.sin(k))

@@ -6,7 +6,6 @@ channel; --log-epoch moves every log time and header stamp and nothing else."""
 from __future__ import annotations
 
 import dataclasses
-import io
 from pathlib import Path
 
 import numpy as np

@@ -136,8 +136,8 @@ def test_cli_export_and_validate(fmu_dir, tmp_path, capsys, monkeypatch):
 def _without_annotations(data: bytes) -> bytes:
     """An SSD as a tool that knows nothing of robot-cosim might leave it."""
     root = etree.fromstring(data)
-    for annotations in root.xpath("//ssd:Annotations", namespaces={"ssd": NS_SSD}):
-        annotations.getparent().remove(annotations)
+    for annotation in root.xpath("//ssd:Annotations", namespaces={"ssd": NS_SSD}):
+        annotation.getparent().remove(annotation)
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
 
 

@@ -14,6 +14,7 @@ from cosim.app.locations import SCENARIO_DIR
 from cosim.app.sweep import run_sweep, unit_pool, variant_metrics
 from master.pool import UnitPool
 from master.run import run_scenario
+from master.scenario import ScenarioError
 
 STOP = 0.02
 UNITS = ("mechanics", "drivetrain", "controller", "drives")
@@ -71,7 +72,7 @@ def test_a_serial_sweep_reuses_its_units_and_gives_the_fresh_results(fmu_dir, tm
 
 def test_a_failed_run_does_not_keep_its_units(fmu_dir, tmp_path):
     pool = UnitPool()
-    with pytest.raises(Exception):
+    with pytest.raises(ScenarioError, match="cannot read robot file"):
         run_scenario(SCENARIO, tmp_path / "bad.mcap",
                      [f"stop_time={STOP}", "controller.robot_file=/no/such/robot.yaml"],
                      fmu_search=[fmu_dir], progress=False, pool=pool)

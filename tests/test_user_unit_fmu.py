@@ -289,8 +289,8 @@ def test_a_c_host_with_an_empty_environment(cmaster, unzipped):
     assert result.returncode == 1 and "fmi2Instantiate failed" in result.stderr, result.stderr
     (message,) = [line for line in result.stderr.splitlines() if "logStatusError" in line]
     assert "undefined symbol" not in message
-    assert re.search(rf"needs numpy>=\S+ .* Python 3\.\d+\.\d+ at \S+ does not have: install it "
-                     rf"into that Python \(python3\.\d+ -m pip install 'numpy>=\S+'\)", message) \
+    assert re.search(r"needs numpy>=\S+ .* Python 3\.\d+\.\d+ at \S+ does not have: install it "
+                     r"into that Python \(python3\.\d+ -m pip install 'numpy>=\S+'\)", message) \
         or re.search(rf"needs Python 3\.{MINOR} or later .* finds no libpython3\.{MINOR}\.so\.1\.0",
                      message), message
 

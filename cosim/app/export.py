@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import fnmatch
 import json
-import os
 from pathlib import Path
 
 import numpy as np

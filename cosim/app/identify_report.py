@@ -5,8 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 
 def load_measurements(path, robot):
     """The encoder angles and motor torques of a recording (cosim.identification.data)."""

@@ -20,7 +20,8 @@ def _factors(text: str) -> tuple[int, ...]:
     try:
         values = tuple(int(v) for v in text.split(",") if v.strip())
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected integers like 1,2,5,10, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected integers like 1,2,5,10, got {text!r}") from None
     if not values or min(values) < 1:
         raise argparse.ArgumentTypeError(f"expected integers >= 1, got {text!r}")
     return values
