@@ -52,6 +52,7 @@ except ImportError:  # run from a checkout without installing
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from machine import CtrlCBetweenRuns, machine_info, run_main  # noqa: E402
+from master.observer import Observer  # noqa: E402
 
 SCENARIO = "paper_ctc_model"
 STEP = 1e-3  # s: every unit's step and the controller's sample time in paper_ctc_model
@@ -142,7 +143,7 @@ def run_twin(work: Work, friction: bool, workdir: Path):
             summary.do_step_s["mechanics"])
 
 
-class _KeepQ:
+class _KeepQ(Observer):
     """Observer of the master that keeps the mechanics' q of every step (as the peers' loops
     do), in numpy per batch."""
 

@@ -29,7 +29,9 @@ import sys
 
 import numpy as np
 
+from master.manipulator import Manipulator
 from master.mcap_writer import MESSAGE_HEAD_SIZE
+from master.observer import Observer
 from master.steering import EVENT_SCHEMA, EVENT_SCHEMA_NAME, EVENTS_TOPIC, check_change, settable
 
 NS = 1_000_000_000
@@ -81,7 +83,7 @@ class _MirroredWriter:
             start = end
 
 
-class LiveServer:
+class LiveServer(Observer, Manipulator):
     """A Foxglove WebSocket server fed by a run (observer of its stepping loop)."""
 
     TIME_EVERY_NS = 10_000_000  # the server's time is broadcast every 10 ms simulated

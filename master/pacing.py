@@ -23,10 +23,12 @@ import time
 
 import numpy as np
 
+from master.observer import Observer
+
 NS = 1_000_000_000
 
 
-class Pacer:
+class Pacer(Observer):
     """Observer pacing a run to ``speed`` times real time, one check per ``sample_ns``."""
 
     WARN_LATE_S = 0.1  # later than this at a sample: the machine does not keep up, say so once

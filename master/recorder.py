@@ -35,6 +35,7 @@ import numpy as np
 
 from master.fmu import STATUS_NAMES
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
+from master.observer import Observer
 from master.ros2msg import CDR_HEADER, TIME_DEFINITION, field_name
 
 ZSTD_LEVEL = -3  # of the chunks (see on_start)
@@ -202,7 +203,7 @@ def claim_partial(partial: Path):
     return os.fdopen(fd, "wb")
 
 
-class McapRecorder:
+class McapRecorder(Observer):
     """Observer that writes every unit's outputs to an MCAP file (claimed at creation)."""
 
     def __init__(self, path: str | Path, decimation: dict[str, int] | None = None,

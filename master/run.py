@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from master.fmu import STATUS_NAMES, FmiCallError, FmuUnit
+from master.manipulator import Manipulator
+from master.observer import Observer
 from master.recorder import McapRecorder, RecordingBusyError
 from master.scenario import NS, ScenarioError, load_scenario, to_ns
 from support.yamlsource import Problem
@@ -52,7 +54,7 @@ class RunSummary:
         return self.simulated_s / self.wall_loop_s if self.wall_loop_s > 0 else float("inf")
 
 
-class _Extremes:
+class _Extremes(Observer):
     """Observer keeping max |value| of the outputs whose base names are ``signals``."""
 
     def __init__(self, signals: tuple[str, ...]):
@@ -92,7 +94,7 @@ class _Extremes:
         pass
 
 
-class _Progress:
+class _Progress(Observer):
     """rich progress bar over simulated time (only on a terminal, never under CI)."""
 
     def __init__(self, stop_ns: int, label: str):
@@ -199,29 +201,60 @@ class _Gate:
         self.lock = threading.Lock()
         self.closed = False
 
-    def wrap(self, observer) -> "_Gated":
-        return _Gated(observer, self)
+    def call(self, method, *args):
+        """``method(*args)``, or None once the gate is closed."""
+        with self.lock:
+            if not self.closed:
+                return method(*args)
+        return None
 
     def close(self) -> None:
         with self.lock:  # waits for an observer call in progress
             self.closed = True
 
 
-class _Gated:
-    """An observer whose calls pass its gate (its methods as the wrapped one has them)."""
+class _GatedObserver(Observer):
+    """An observer whose calls pass the gate."""
 
-    def __init__(self, observer, gate: _Gate):
+    def __init__(self, observer: Observer, gate: _Gate):
         self._observer, self._gate = observer, gate
 
-    def __getattr__(self, name):
-        method = getattr(self._observer, name)  # AttributeError: the observer has none
+    def reads(self, sim):
+        return self._gate.call(self._observer.reads, sim)
 
-        def gated(*args):
-            with self._gate.lock:
-                if not self._gate.closed:
-                    return method(*args)
-            return None
-        return gated
+    def on_start(self, sim):
+        self._gate.call(self._observer.on_start, sim)
+
+    def on_loop_start(self, sim):
+        self._gate.call(self._observer.on_loop_start, sim)
+
+    def on_output(self, unit, t_ns, outputs):
+        self._gate.call(self._observer.on_output, unit, t_ns, outputs)
+
+    def on_batch(self, batch):
+        self._gate.call(self._observer.on_batch, batch)
+
+    def on_progress(self, t_ns):
+        self._gate.call(self._observer.on_progress, t_ns)
+
+    def on_change(self, t_ns, unit, var, value):
+        self._gate.call(self._observer.on_change, t_ns, unit, var, value)
+
+    def on_finish(self, sim, error):
+        self._gate.call(self._observer.on_finish, sim, error)
+
+
+class _GatedManipulator(Manipulator):
+    """A manipulator whose calls pass the gate (no changes once it is closed)."""
+
+    def __init__(self, manipulator: Manipulator, gate: _Gate):
+        self._manipulator, self._gate = manipulator, gate
+
+    def change_times(self):
+        return self._gate.call(self._manipulator.change_times)
+
+    def changes(self, t_ns):
+        return self._gate.call(self._manipulator.changes, t_ns)
 
 
 def _initialize_and_run(sim: Simulation, stop_time: float, stop_ns: int,
@@ -309,8 +342,8 @@ def output_problems(output: Path) -> list[str]:
 
 
 def _run_hooks(system, speed, live, events_from):
-    """Observers before the recorder (pacing, replayed changes, the live server) and the
-    pacer; a recording whose /events cannot be replayed is a ScenarioError."""
+    """Observers and manipulators before the recorder (the live server, pacing, replayed
+    changes) and the pacer; a recording whose /events cannot be replayed is a ScenarioError."""
     from master.pacing import Pacer
     from master.steering import EventsFileError, replay_from
 
@@ -395,7 +428,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         raise ScenarioError([Problem("-o", None, str(output), str(exc).split(": ", 1)[1])]) \
             from None
     extremes = _Extremes(summary_signals)
-    observers = [*hooks, recorder, extremes]
+    manipulators = [hook for hook in hooks if isinstance(hook, Manipulator)]
+    observers = [*(hook for hook in hooks if isinstance(hook, Observer)), recorder, extremes]
     stop_ns = to_ns(scenario.model.stop_time)
     if progress if progress is not None else show_progress():
         observers.append(_Progress(stop_ns, scenario.model.name))
@@ -408,7 +442,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         for name in scenario.model.units:
             desc = system.descriptions[name]
             units[name] = pool.take(desc, name) if pool is not None else FmuUnit(desc, name)
-        sim = Simulation(system, units, [gate.wrap(obs) for obs in observers], engine)
+        sim = Simulation(system, units, [_GatedObserver(obs, gate) for obs in observers], engine,
+                         [_GatedManipulator(m, gate) for m in manipulators])
         if _step_guarded(sim, gate, scenario.model.stop_time, stop_ns,
                          pacer.window_ns if pacer is not None else None):
             late.append(True)

@@ -4,12 +4,14 @@ Time is integer nanoseconds. Each base step, the units due at that time step in 
 Gauss-Seidel order; each reads the latest outputs of its sources (held between their steps).
 After a unit steps, units with direct feedthrough fed by it get their inputs again and their
 outputs re-read, so an algebraic unit (a rigid drivetrain) always reflects its sources' newest
-values. Observers (the recorder, the progress bar) see every completed communication point;
-the scheduler itself knows nothing of files (libcosim's algorithm/observer split).
+values. Observers (:class:`master.observer.Observer`: the recorder, the progress bar) see every
+completed communication point; manipulators (:class:`master.manipulator.Manipulator`: the live
+server, a replay of recorded changes) change inputs and parameters before a base step; the
+scheduler itself knows nothing of files (libcosim's algorithm/observer/manipulator split).
 
 Two engines run the same steps: ``native`` (default) executes batches of base steps in C
 (:mod:`master.stepper`, no Python between FMI calls) and hands observers each batch at once
-(:class:`Batch`; an observer without ``on_batch`` gets it output by output); ``python`` is the
+(:class:`Batch`; by default an observer gets it output by output); ``python`` is the
 step-by-step loop in Python, the reference the native engine is tested against. A batch ends at
 the stop time and at every event, so events, failures and Ctrl-C act at the same steps in both.
 """
@@ -19,11 +21,11 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Protocol
-
 import numpy as np
 
 from master.fmu import FmiCallError, FmuUnit, start_value
+from master.manipulator import Manipulator
+from master.observer import Observer
 from master.system import System
 
 NS = 1_000_000_000
@@ -39,32 +41,6 @@ class SimulationError(RuntimeError):
         super().__init__(message)
 
 
-class Observer(Protocol):
-    """What the scheduler calls. ``on_batch(batch)`` is optional: without it the observer gets
-    each output of a batch through ``on_output``, in the order the steps completed."""
-
-    def on_start(self, sim: "Simulation") -> None: ...
-
-    def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None: ...
-
-    def on_progress(self, t_ns: int) -> None: ...
-
-    def on_finish(self, sim: "Simulation", error: BaseException | None) -> None: ...
-
-
-# Optional observer hooks (looked up with getattr, so observers without them cost nothing):
-#   reads(sim) -> {unit: [output names]}  the outputs it looks at in the stepping loop (units
-#                                    left out: none); without it, every output of every unit.
-#                                    The loop fetches only outputs that are routed or read
-#                                    (the others keep their initial values in the buffers), so
-#                                    a unit that computes outputs when they are fetched does
-#                                    not compute the others
-#   on_loop_start(sim)               the stepping loop starts (after the stepper is built)
-#   changes(t_ns) -> [(unit, var, value)]  changes to apply before the base step at t_ns
-#                                    (polled at every batch start: a live client's settings)
-#   change_times() -> [t_ns]         times known in advance at which ``changes`` has some
-#                                    (a batch ends there, as at a scenario event)
-#   on_change(t_ns, unit, var, value) a change was applied before the base step at t_ns
 # ``sim.notes`` (name -> {key: text}) is what observers report for the recording's metadata.
 
 
@@ -136,9 +112,15 @@ class Simulation:
     BATCH_BYTES = 1 << 25  # at most this much snapshot memory per batch
 
     def __init__(self, system: System, units: dict[str, FmuUnit],
-                 observers: list[Observer] = (), engine: str = "auto"):
+                 observers: list[Observer] = (), engine: str = "auto",
+                 manipulators: list[Manipulator] = ()):
         if engine not in self.ENGINES:
             raise ValueError(f"engine {engine!r}: expected one of {', '.join(self.ENGINES)}")
+        for hook, kind in [*((o, Observer) for o in observers),
+                           *((m, Manipulator) for m in manipulators)]:
+            if not isinstance(hook, kind):
+                raise TypeError(f"{type(hook).__name__} is not a {kind.__module__}."
+                                f"{kind.__name__}")
         self.system = system
         self.units = units
         self.observers = list(observers)
@@ -154,7 +136,7 @@ class Simulation:
         self._routes: dict[str, list[_Route]] = {}
         self._stepper = None
         self.notes: dict[str, dict[str, str]] = {}
-        self._sources = [obs for obs in self.observers if hasattr(obs, "changes")]
+        self.manipulators = list(manipulators)
         self._prepare()
 
     # ---- wiring ---------------------------------------------------------------------------
@@ -296,19 +278,18 @@ class Simulation:
     def _event_times(self) -> list[int]:
         """Times at which a batch must end: the scenario's events, the changes known ahead."""
         times = {e[0] for e in self.system.events}
-        for source in self._sources:
-            times.update(getattr(source, "change_times", list)() or ())
+        for manipulator in self.manipulators:
+            times.update(manipulator.change_times() or ())
         return sorted(times)
 
     def _apply_changes(self, t_ns: int) -> None:
-        """The observers' changes due before the base step at t_ns, announced to all."""
-        for source in self._sources:
-            for unit_name, var, value in source.changes(t_ns) or ():  # None: gated off
+        """The manipulators' changes due before the base step at t_ns, announced to the
+        observers."""
+        for manipulator in self.manipulators:
+            for unit_name, var, value in manipulator.changes(t_ns) or ():  # None: gated off
                 self._set(unit_name, var, value)
                 for obs in self.observers:
-                    on_change = getattr(obs, "on_change", None)
-                    if on_change is not None:
-                        on_change(t_ns, unit_name, var, value)
+                    obs.on_change(t_ns, unit_name, var, value)
 
     def _begin_step(self, t_ns: int, event_times) -> None:
         """Before the base step at t_ns: stop if asked to (Ctrl-C), apply its events."""
@@ -316,7 +297,7 @@ class Simulation:
             raise KeyboardInterrupt
         if t_ns in event_times:
             self.apply_events(t_ns)
-        if self._sources:
+        if self.manipulators:
             self._apply_changes(t_ns)
 
     def run(self, t_stop_ns: int, progress_every_ns: int | None = None) -> Timing:
@@ -330,8 +311,7 @@ class Simulation:
             self._stepper = self._make_stepper() or False
         loop = self._run_native if self._stepper else self._run_python
         for obs in self.observers:
-            if hasattr(obs, "on_loop_start"):
-                obs.on_loop_start(self)
+            obs.on_loop_start(self)
         start = time.perf_counter()
         try:
             loop(t_stop_ns, progress_every_ns)  # each keeps self.t_ns at the last completed step
@@ -347,7 +327,7 @@ class Simulation:
     def _choose_reads(self) -> None:
         """Fetch in the loop only the Real outputs that are routed to a unit or that the
         observers read (all of them when an observer does not say what it reads)."""
-        wanted = [getattr(obs, "reads", None) for obs in self.observers]
+        wanted = [obs.reads(self) for obs in self.observers]
         if any(reads is None for reads in wanted):
             return
         name_of = {id(unit): name for name, unit in self.units.items()}
@@ -356,7 +336,7 @@ class Simulation:
             for route in routes:
                 positions[name_of[id(route.src)]].update(int(k) for k in route.src_index)
         for reads in wanted:
-            for name, outputs in reads(self).items():
+            for name, outputs in reads.items():
                 index = {n: k for k, n in enumerate(self.units[name].output_names)}
                 unknown = [n for n in outputs if n not in index]
                 if unknown:
@@ -440,12 +420,7 @@ class Simulation:
 
     def _deliver(self, batch: Batch) -> None:
         for obs in self.observers:
-            on_batch = getattr(obs, "on_batch", None)
-            if on_batch is not None:
-                on_batch(batch)
-                continue
-            for name, t_ns, outputs in batch.records():
-                obs.on_output(name, t_ns, outputs)
+            obs.on_batch(batch)
 
     def _raise_failure(self, stepper) -> None:
         from master.stepper import RUN_FAILED_CALL

@@ -18,6 +18,7 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
+from master.manipulator import Manipulator
 from master.ros2msg import CDR_HEADER
 from master.system import range_problem
 
@@ -172,8 +173,8 @@ def read_events(path: str | Path) -> list[tuple[int, str, object]]:
     return events
 
 
-class Replay:
-    """Observer that applies a recording's changes again at the same base steps."""
+class Replay(Manipulator):
+    """Applies a recording's changes again at the same base steps."""
 
     def __init__(self, events: list[tuple[int, str, str, object]]):
         self.events = list(events)  # (t_ns, unit, var, value), time order
@@ -183,21 +184,6 @@ class Replay:
 
     def changes(self, t_ns: int) -> list[tuple[str, str, object]]:
         return [(unit, var, value) for when, unit, var, value in self.events if when == t_ns]
-
-    def reads(self, sim) -> dict[str, list[str]]:
-        return {}
-
-    def on_start(self, sim) -> None:
-        pass
-
-    def on_output(self, unit, t_ns, outputs) -> None:
-        pass
-
-    def on_progress(self, t_ns) -> None:
-        pass
-
-    def on_finish(self, sim, error) -> None:
-        pass
 
 
 def replay_from(path: str | Path, system) -> Replay:

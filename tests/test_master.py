@@ -20,6 +20,7 @@ from fmu_sources.build import UnitSpec, build_fmu, fmi_headers
 from master.fmu import FMI2_SIGNATURES
 from master.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from master.mcap_info import read_summary, read_unit_channel
+from master.observer import Observer
 from master.run import run_scenario
 from master.scenario import ScenarioError, load_scenario
 from master.schedule import SimulationError
@@ -485,7 +486,7 @@ def assert_lists_variables(printed: str, fmu: Path) -> None:
         assert rows[v.name][:len(expected)] == expected, v.name
 
 
-class _Keep:
+class _Keep(Observer):
     """Observer keeping every output row it sees; ``wanted``: what its ``reads`` hook asks for
     (None: no hook, so every output is read)."""
 
