@@ -8,35 +8,31 @@ object that does both, the live server, is both). docs/architecture.md, "Extensi
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
-
-if TYPE_CHECKING:
-    from master.schedule import Batch, Simulation
 
 
 class Observer:
-    """A base class: the scheduler takes only its instances. Called by the scheduler, in the order the observers were given, all from the thread
-    that steps the units."""
+    """A base class: the scheduler takes only its instances. Called in the order the
+    observers were given, all from the thread that steps the units; ``sim`` is the
+    :class:`master.schedule.Simulation`, ``batch`` a :class:`master.schedule.Batch`."""
 
-    def reads(self, sim: Simulation) -> dict[str, list[str]] | None:
+    def reads(self, sim) -> dict[str, list[str]] | None:
         """The outputs it looks at in the stepping loop, ``{unit: [output names]}`` (units
         left out: none of theirs); None: every output of every unit. The loop fetches only
         the outputs that are routed to a unit or read by an observer."""
         return None
 
-    def on_start(self, sim: Simulation) -> None:
+    def on_start(self, sim) -> None:
         """The units are initialized; the outputs at t = 0 follow through ``on_output``."""
 
-    def on_loop_start(self, sim: Simulation) -> None:
+    def on_loop_start(self, sim) -> None:
         """The stepping loop starts (after the native stepper is built)."""
 
     def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None:
         """``unit`` completed a step at ``t_ns``: its Real outputs (a buffer reused after the
         call: copy what is kept)."""
 
-    def on_batch(self, batch: Batch) -> None:
+    def on_batch(self, batch) -> None:
         """A native batch of steps completed; by default each of its outputs goes to
         :meth:`on_output` in the order the steps completed."""
         for unit, t_ns, outputs in batch.records():
@@ -48,5 +44,5 @@ class Observer:
     def on_change(self, t_ns: int, unit: str, var: str, value) -> None:
         """A manipulator's change was applied before the base step at ``t_ns``."""
 
-    def on_finish(self, sim: Simulation, error: BaseException | None) -> None:
+    def on_finish(self, sim, error: BaseException | None) -> None:
         """The run ended, completed (``error`` None) or not."""
