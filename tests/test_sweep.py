@@ -408,10 +408,10 @@ def test_ctrl_c_while_planning_a_variant_leaves_every_variant_in_the_table(
     """Ctrl-C inside the plan's generator (resolving the next variant's scenario) ends that
     generator: the table still lists all 8 variants, the first ok and the others
     interrupted (it listed 1 when the rest was taken from the dead generator)."""
-    import cosim.app.sweep as sweep_module
+    import cosim.app.sweep_plan as plan_module
 
     sweep = _write(tmp_path / "interrupted.yaml", SHORT_INTERRUPTED.format(scenario=base))
-    real_key, calls = sweep_module.variant_key, []
+    real_key, calls = plan_module.variant_key, []
 
     def key_then_ctrl_c(*args):
         calls.append(1)
@@ -419,7 +419,7 @@ def test_ctrl_c_while_planning_a_variant_leaves_every_variant_in_the_table(
             raise KeyboardInterrupt
         return real_key(*args)
 
-    monkeypatch.setattr(sweep_module, "variant_key", key_then_ctrl_c)
+    monkeypatch.setattr(plan_module, "variant_key", key_then_ctrl_c)
     with pytest.raises(SweepInterrupted) as stop:
         run_sweep(sweep, tmp_path / "out", serial=True, fmu_search=[fmu_dir], progress=False)
     rows = stop.value.result.rows
