@@ -26,7 +26,7 @@ import pytest
 from cosim.drivetrain import ElasticGear, elastic_joint_torque
 from cosim.friction import friction_torque
 from cosim.pmsm import air_gap_torque, drive_step, initial_state, motor_dq_derivative, park
-from cosim.app import reference
+from cosim.app import reference_config
 from cosim.app.reference import DiscreteController, Plant, config_from_scenario, simulate
 from cosim.app.verify import (ENERGY_BOUND, ERROR_BOUND_RAD, MIN_SHRINK, energy_balance,
                               joint_error, reference_energy, run_cosim)
@@ -193,10 +193,10 @@ def test_a_table_parameter_the_reference_does_not_model_is_named(monkeypatch):
     naming it, whether the scenario sets it or not."""
     from fmu_sources.variables import Table, Var
 
-    tables = dict(reference._tables())
+    tables = dict(reference_config._tables())
     backlash = Var("backlash", "parameter", "fixed", start=0.0, unit="rad")
     tables["drivetrain"] = Table(tables["drivetrain"].variables + (backlash,))
-    monkeypatch.setattr(reference, "_tables", lambda: tables)
+    monkeypatch.setattr(reference_config, "_tables", lambda: tables)
     with pytest.raises(ValueError, match=r"does not model parameter\(s\) backlash of "
                                          r"drivetrain.fmu \(its start values\)"):
         config_from_scenario(RIGID)

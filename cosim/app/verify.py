@@ -319,7 +319,7 @@ def without_quantisation(path: Path, out: Path) -> Path | None:
     orientation needs one.)"""
     from ruamel.yaml import YAML
 
-    from cosim.app.reference import _tables
+    from cosim.app.reference_config import _tables
 
     start = next(v.start for v in _tables()["controller"].variables if v.name == "encoder_bits")
     yaml = YAML()
@@ -505,7 +505,7 @@ def without_friction_law(path: Path, out: Path) -> Path:
     keep their start values, 0). Returns ``out``."""
     from ruamel.yaml import YAML
 
-    from cosim.app.reference import _tables
+    from cosim.app.reference_config import _tables
 
     yaml = YAML()
     scenario = yaml.load(Path(path).read_text())
