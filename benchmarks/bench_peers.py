@@ -83,8 +83,10 @@ class Work:
         self.theta0 = np.deg2rad(motion["theta0_deg"])
         self.thetar = np.deg2rad(motion["thetar_deg"])
         self.T_motion = float(motion["T"])
-        self.kp = np.full(6, float(paper["ctc_gains"]["kp"]))
-        self.kd = np.full(6, float(paper["ctc_gains"]["kd"]))
+        from fmu_sources.controller import KD_1_S, KP_1_S2  # the controller's start values
+
+        self.kp = np.full(6, KP_1_S2)
+        self.kd = np.full(6, KD_1_S)
 
 
 class ComputedTorque:

@@ -39,6 +39,8 @@ UNITS = {
     "kg.m2": {"kg": 1, "m": 2},
     "s": {"s": 1},
     "Hz": {"s": -1},
+    "1/s": {"s": -1},  # a rate: the computed-torque law's derivative gain
+    "1/s2": {"s": -2},  # its proportional gain
     "A": {"A": 1},
     "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
     "W": {"kg": 1, "m": 2, "s": -3},

@@ -422,9 +422,8 @@ def test_a_scenario_robot_file_is_the_controllers_model(fmu_path, unzipped, tmp_
     assert given["model_link3_mass"] == 14.25 and given["model_payload_mass"] == 2.5
     assert given["model_q_upper[1]"] == robot.q_upper[0] != load_robot().q_upper[0]
     model = ControllerModel(robot, armature=True, friction_model="none")
-    paper = load_robot().paper  # the FMU's start values: the gains and motion of the paper
-    gains = Gains(np.array(paper["ctc_gains"]["kp"], float),
-                  np.array(paper["ctc_gains"]["kd"], float))
+    paper = load_robot().paper  # the FMU's start values: the paper's gains and motion
+    gains = Gains(np.full(6, 100.0), np.full(6, 20.0))  # Eq. 36
     theta0 = np.deg2rad(paper["ctc_motion"]["theta0_deg"])
     thetar = np.deg2rad(paper["ctc_motion"]["thetar_deg"])
     unit = _native(unzipped, given, theta0)

@@ -42,6 +42,10 @@ ANGLE_RAD = 2 * np.pi
 MEASURED_RAD = 1e6  # q_meas: a free joint may turn many times (paper_fd's wrist: 1.6e4 rad)
 SPEED_RAD_S = 1e6
 TORQUE_N_M = 1e5
+# the default gains: the paper's computed-torque gains (Eq. 36), kp = w^2 and kd = 2 w for a
+# critically damped error of natural frequency w = 10 rad/s
+KP_1_S2 = 100.0
+KD_1_S = 20.0
 
 
 def ik_branch(item: str) -> tuple[str, str, str] | None:
@@ -79,7 +83,6 @@ def _variables() -> list[Var]:
     paper = robot.paper
     ctc = paper["ctc_motion"]
     circle = paper["circle"]
-    gains = paper["ctc_gains"]
     friction = robot.friction
     torque = dict(unit="N.m", min=0.0, max=TORQUE_N_M)
     angle = dict(unit="rad", min=-ANGLE_RAD, max=ANGLE_RAD)
@@ -103,12 +106,12 @@ def _variables() -> list[Var]:
         Var("model_armature", "parameter", "fixed", type="Boolean", start=True,
             description="the controller's model includes the rotor inertia J_m n^2"),
         *robot_variables(robot, prefix="model_", limits=True),
-        *vector("kp", N, "parameter", variability="tunable", start=gains["kp"], unit="1",
+        *vector("kp", N, "parameter", variability="tunable", start=KP_1_S2, unit="1/s2",
                 min=0.0, max=1e7,
-                description="proportional gain (1/s^2 computed torque; N*m/rad pd_gravity)"),
-        *vector("kd", N, "parameter", variability="tunable", start=gains["kd"], unit="1",
+                description="proportional gain (Eq. 34; in pd_gravity it is read as N*m/rad)"),
+        *vector("kd", N, "parameter", variability="tunable", start=KD_1_S, unit="1/s",
                 min=0.0, max=1e5,
-                description="derivative gain (1/s computed torque; N*m*s/rad pd_gravity)"),
+                description="derivative gain (Eq. 34; in pd_gravity it is read as N*m*s/rad)"),
         *vector("theta0", N, "parameter", variability="fixed",
                 start=list(np.deg2rad(ctc["theta0_deg"])), description="Eq. 23 initial angle",
                 **angle),
