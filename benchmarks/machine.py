@@ -35,12 +35,14 @@ def run_main(main) -> None:
     command ends: piped into a reader that stops early (``| head``) quietly, on Ctrl-C or a run
     that fails with one line (exit 1), on a bad scenario with its message (exit 2); no
     traceback."""
-    from cosim.app.cli import EXIT_FAILED, EXIT_USAGE, silence_stdout
-    from cosim.app.locations import NotFoundError
-    from master.scenario import ScenarioError
-    from master.schedule import SimulationError
-
     script = os.path.basename(sys.argv[0])
+    try:  # Ctrl-C while these load ends as one during the run
+        from cosim.app.cli import EXIT_FAILED, EXIT_USAGE, silence_stdout
+        from cosim.app.locations import NotFoundError
+        from master.scenario import ScenarioError
+        from master.schedule import SimulationError
+    except KeyboardInterrupt:
+        sys.exit(_interrupted(script))
     try:
         code = main()
         sys.stdout.flush()
