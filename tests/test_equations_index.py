@@ -11,6 +11,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 INDEX = ROOT / "docs" / "equations.md"
+SELF = "tests/test_equations_index.py"  # its examples of citations are not citations
 UNIT = r"(?!\d)(?!\s*(?:deg|mm|ms|s|rad|N|%)\b)"  # "Eq. 23, 10 deg": 10 is not an equation
 CITATION = re.compile(rf"\bEqs?\.\s?(\d+(?:\s*(?:-|–|,|/|and)\s*\d+{UNIT})*)")
 ENTRY = re.compile(r"^## Eq\. (\d+)\b.*?^Cited in: (.*?)$", re.M | re.S)
@@ -31,7 +32,7 @@ def cited() -> dict[int, set[str]]:
                            check=True).stdout.split()
     out: dict[int, set[str]] = {}
     for name in files:
-        if name.startswith("docs/") or name.endswith((".md", ".png", ".xsd")):
+        if name.startswith("docs/") or name.endswith((".md", ".png", ".xsd")) or name == SELF:
             continue
         try:
             text = (ROOT / name).read_text()
