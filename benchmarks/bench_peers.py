@@ -52,6 +52,7 @@ except ImportError:  # run from a checkout without installing
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from machine import CtrlCBetweenRuns, machine_info, run_main  # noqa: E402
+from master.observer import Observer  # noqa: E402
 
 SCENARIO = "paper_ctc_model"
 STEP = 1e-3  # s: every unit's step and the controller's sample time in paper_ctc_model
@@ -82,8 +83,10 @@ class Work:
         self.theta0 = np.deg2rad(motion["theta0_deg"])
         self.thetar = np.deg2rad(motion["thetar_deg"])
         self.T_motion = float(motion["T"])
-        self.kp = np.full(6, float(paper["ctc_gains"]["kp"]))
-        self.kd = np.full(6, float(paper["ctc_gains"]["kd"]))
+        from fmu_sources.controller import KD_1_S, KP_1_S2  # the controller's start values
+
+        self.kp = np.full(6, KP_1_S2)
+        self.kd = np.full(6, KD_1_S)
 
 
 class ComputedTorque:
@@ -142,7 +145,7 @@ def run_twin(work: Work, friction: bool, workdir: Path):
             summary.do_step_s["mechanics"])
 
 
-class _KeepQ:
+class _KeepQ(Observer):
     """Observer of the master that keeps the mechanics' q of every step (as the peers' loops
     do), in numpy per batch."""
 

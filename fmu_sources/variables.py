@@ -39,6 +39,8 @@ UNITS = {
     "kg.m2": {"kg": 1, "m": 2},
     "s": {"s": 1},
     "Hz": {"s": -1},
+    "1/s": {"s": -1},  # a rate: the computed-torque law's derivative gain
+    "1/s2": {"s": -2},  # its proportional gain
     "A": {"A": 1},
     "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
     "W": {"kg": 1, "m": 2, "s": -3},
@@ -465,6 +467,9 @@ class Capabilities:
     can_be_instantiated_only_once: bool = False
 
 
+NO_SPECIAL_CAPABILITIES = Capabilities()  # the defaults (frozen: one instance serves all)
+
+
 def _format(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -474,7 +479,7 @@ def _format(value) -> str:
 
 
 def model_description(table: Table, model_name: str, model_identifier: str, description: str,
-                      capabilities: Capabilities = Capabilities(), guid: str | None = None,
+                      capabilities: Capabilities = NO_SPECIAL_CAPABILITIES, guid: str | None = None,
                       generation_tool: str = "robot-cosim fmu_sources",
                       default_step: float | None = None, version: str = "0.1.0",
                       tool_annotation: Element | None = None) -> str:
@@ -650,7 +655,7 @@ def c_header(table: Table, prefix: str) -> str:
         lines.append(f"#define {E}_N_ITEMS {len(items)}")
         lines.append(_c_array("const char *", f"{E}_ITEMS", ['""', *(f'"{i}"' for i in items)]))
         lines.append("")
-    lines += [f"/* the CUnitVariables of native/fmi2_cunit.h */",
+    lines += ["/* the CUnitVariables of native/fmi2_cunit.h */",
               f"#define {up}_CUNIT_VARIABLES {{ \\", _cunit_variables(table, up) + " }", "",
               f"#endif /* {up}_VARS_H */", ""]
     return "\n".join(lines)

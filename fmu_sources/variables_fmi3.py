@@ -16,7 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
-from fmu_sources.variables import BASE_TYPE, UNITS, Capabilities, Table, Var, VariableError
+from fmu_sources.variables import (BASE_TYPE, NO_SPECIAL_CAPABILITIES, UNITS, Capabilities, Table,
+                                    Var, VariableError)
 
 FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration",
              "Boolean": "Boolean", "String": "String"}
@@ -134,7 +135,7 @@ def _structure(root: Element, table: Table, variables: list[Variable3]) -> None:
 
 
 def model_description_fmi3(table: Table, model_name: str, model_identifier: str,
-                           description: str, capabilities: Capabilities = Capabilities(),
+                           description: str, capabilities: Capabilities = NO_SPECIAL_CAPABILITIES,
                            instantiation_token: str = "-",
                            generation_tool: str = "robot-cosim fmu_sources",
                            default_step: float | None = None, version: str = "0.1.0") -> str:

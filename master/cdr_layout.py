@@ -91,7 +91,7 @@ class ChannelLayout:
         offset = self.fixed_size
         objects = [strings[k] for k in self.string_order.tolist()]
         at = 0
-        for binary, count, is_array in self.object_fields:
+        for binary, count, _is_array in self.object_fields:
             for value in objects[at:at + count]:
                 data = bytes(value) if binary else value.encode("utf-8") + b"\0"
                 pad = -offset % 4

@@ -34,6 +34,7 @@ import numpy as np
 from master.cdr_layout import ChannelLayout, cdr_records, channel_layout  # noqa: F401
 from master.fmu import STATUS_NAMES
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
+from master.observer import Observer
 from master.ros2msg import CDR_HEADER, TIME_DEFINITION, field_name
 
 ZSTD_LEVEL = -3  # of the chunks (see on_start)
@@ -105,7 +106,7 @@ def claim_partial(partial: Path):
     return os.fdopen(fd, "wb")
 
 
-class McapRecorder:
+class McapRecorder(Observer):
     """Observer that writes every unit's outputs to an MCAP file (claimed at creation)."""
 
     def __init__(self, path: str | Path, decimation: dict[str, int] | None = None,

@@ -15,7 +15,6 @@ import pytest
 from cosim.app.sweep import (SweepError, SweepInterrupted, dask_client, expand, load_sweep,
                              read_results, run_sweep, variant_key, variant_metrics)
 from cosim.app.sweep_plots import plot_sweep
-from fmu_sources.build import build_all
 from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
 from master.scenario import load_scenario
@@ -23,14 +22,6 @@ from cosim.app.locations import SCENARIO_DIR, SWEEP_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 STOP = 0.05
-UNITS = ("mechanics", "drivetrain", "controller", "ideal_drives")
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=list(UNITS))
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -417,10 +408,10 @@ def test_ctrl_c_while_planning_a_variant_leaves_every_variant_in_the_table(
     """Ctrl-C inside the plan's generator (resolving the next variant's scenario) ends that
     generator: the table still lists all 8 variants, the first ok and the others
     interrupted (it listed 1 when the rest was taken from the dead generator)."""
-    import cosim.app.sweep as sweep_module
+    import cosim.app.sweep_plan as plan_module
 
     sweep = _write(tmp_path / "interrupted.yaml", SHORT_INTERRUPTED.format(scenario=base))
-    real_key, calls = sweep_module.variant_key, []
+    real_key, calls = plan_module.variant_key, []
 
     def key_then_ctrl_c(*args):
         calls.append(1)
@@ -428,7 +419,7 @@ def test_ctrl_c_while_planning_a_variant_leaves_every_variant_in_the_table(
             raise KeyboardInterrupt
         return real_key(*args)
 
-    monkeypatch.setattr(sweep_module, "variant_key", key_then_ctrl_c)
+    monkeypatch.setattr(plan_module, "variant_key", key_then_ctrl_c)
     with pytest.raises(SweepInterrupted) as stop:
         run_sweep(sweep, tmp_path / "out", serial=True, fmu_search=[fmu_dir], progress=False)
     rows = stop.value.result.rows

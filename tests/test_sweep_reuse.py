@@ -12,20 +12,13 @@ import pytest
 
 from cosim.app.locations import SCENARIO_DIR
 from cosim.app.sweep import run_sweep, unit_pool, variant_metrics
-from fmu_sources.build import build_all
 from master.pool import UnitPool
 from master.run import run_scenario
+from master.scenario import ScenarioError
 
 STOP = 0.02
 UNITS = ("mechanics", "drivetrain", "controller", "drives")
 SCENARIO = SCENARIO_DIR / "paper_ctc_twin.yaml"
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=list(UNITS))
-    return out
 
 
 def _messages(mcap: Path) -> list[tuple[str, int, bytes]]:
@@ -79,7 +72,7 @@ def test_a_serial_sweep_reuses_its_units_and_gives_the_fresh_results(fmu_dir, tm
 
 def test_a_failed_run_does_not_keep_its_units(fmu_dir, tmp_path):
     pool = UnitPool()
-    with pytest.raises(Exception):
+    with pytest.raises(ScenarioError, match="cannot read robot file"):
         run_scenario(SCENARIO, tmp_path / "bad.mcap",
                      [f"stop_time={STOP}", "controller.robot_file=/no/such/robot.yaml"],
                      fmu_search=[fmu_dir], progress=False, pool=pool)
