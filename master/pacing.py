@@ -12,7 +12,11 @@ window after the loop starts, so the first window is computed ahead as well). La
 once (no step is skipped; it catches up when the units are fast enough again). The first sample
 later than ``WARN_LATE_S`` prints one warning. At the end of a run that did not fail the pacer
 waits for the stop time's deadline, and the statistics go into ``sim.notes["realtime"]`` (the
-recording's metadata) and :meth:`Pacer.statistics`.
+recording's metadata) and :meth:`Pacer.statistics`; they take bounded memory
+(:class:`master.distribution.Distribution`), so a run may go on until it is stopped.
+
+``window_ns`` overrides the window: a run with an external unit paces every step of it (its
+client gets one datagram per step on the wall clock, not a window's worth at once).
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import sys
 import time
 
 import numpy as np
+
+from master.distribution import Distribution
 
 NS = 1_000_000_000
 
@@ -33,17 +39,17 @@ class Pacer:
     WINDOW_S = 0.01  # wall time of one window of samples
 
     def __init__(self, speed: float, sample_ns: int, warn=None, clock=time.perf_counter,
-                 sleep=time.sleep):
+                 sleep=time.sleep, window_ns: int | None = None):
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
         self.speed, self.sample_ns = float(speed), int(sample_ns)
         samples = max(1, math.ceil(self.WINDOW_S * self.speed * NS / self.sample_ns))
-        self.window_ns = samples * self.sample_ns
+        self.window_ns = int(window_ns) if window_ns else samples * self.sample_ns
         self._last_ns = 0
         self.warn = warn or (lambda text: print(text, file=sys.stderr))
         self.clock, self.sleep = clock, sleep
         self.origin: float | None = None
-        self.lateness_s: list[float] = []  # one per sample: wall clock past its deadline, >= 0
+        self.lateness = Distribution()  # per sample: the wall clock past its deadline, >= 0
         self.warned = False
         self.wall_s = 0.0  # from the loop's start to the last sample
 
@@ -72,7 +78,7 @@ class Pacer:
         times = np.arange(first, t_ns // self.sample_ns + 1) * self.sample_ns
         self._last_ns = t_ns
         late = np.maximum(now - (self.origin + times / NS / self.speed), 0.0)
-        self.lateness_s.extend(late.tolist())
+        self.lateness.add(late)
         if len(late) and late.max() > self.WARN_LATE_S and not self.warned:
             self.warned = True
             self.warn(f"realtime: {late.max() * 1e3:.0f} ms behind the wall clock at t = "
@@ -83,13 +89,17 @@ class Pacer:
             self.sleep(ahead)
         self.wall_s = self.clock() - self.origin
 
+    @property
+    def lateness_s(self) -> list[float]:
+        """The lateness of each sample (s), of the first Distribution.EXACT samples."""
+        return self.lateness.kept
+
     def statistics(self) -> dict[str, float]:
         """Samples, late samples, max and 99th percentile of the lateness (s)."""
-        late = np.array(self.lateness_s)
+        late = self.lateness
         return {"speed": self.speed, "sample_s": self.sample_ns / NS,
-                "samples": int(len(late)), "late_samples": int((late > 0).sum()),
-                "lateness_max_s": float(late.max()) if len(late) else 0.0,
-                "lateness_p99_s": float(np.percentile(late, 99)) if len(late) else 0.0,
+                "samples": late.count, "late_samples": late.positive,
+                "lateness_max_s": late.max, "lateness_p99_s": late.percentile(99),
                 "wall_s": self.wall_s}
 
     def on_finish(self, sim, error) -> None:
