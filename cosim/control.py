@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from cosim.friction import friction_torque
+from cosim.friction import friction_torque, friction_torque_libm
 from cosim.robot import Friction, Robot, pinocchio_model
 
 _LOWER = np.tril_indices(6, -1)
@@ -72,6 +72,20 @@ def computed_torque(model: ControllerModel, gains: Gains, q, qd, q_d, qd_d, qdd_
     tau = model.mass_matrix(q) @ v + model.bias(q, qd)
     if friction_speed is not None:
         tau = tau + model.friction_torque(friction_speed)
+    return tau
+
+
+def computed_torque_rnea(model: ControllerModel, gains: Gains, q, qd, q_d, qd_d, qdd_d,
+                         friction_speed=None) -> np.ndarray:
+    """Eq. 34 as the controller unit computes it: ``M(q) v + c(q, qd) + g(q)`` is the inverse
+    dynamics at the acceleration ``v = qdd_d + Kp (q_d - q) + Kd (qd_d - qd)``, one RNEA pass
+    (:func:`computed_torque` forms ``M v + b``: the same torque to rounding), and the friction
+    term through libm (:func:`cosim.friction.friction_torque_libm`): the unit's numbers to the
+    bit, for a controller outside the twin that must reproduce it (cosim.ctc_client)."""
+    v = qdd_d + gains.kp * (q_d - q) + gains.kd * (qd_d - qd)
+    tau = pin.rnea(model.model, model.data, q, qd, v).copy()
+    if friction_speed is not None:
+        tau = tau + friction_torque_libm(model.friction, friction_speed, model.friction_model)
     return tau
 
 

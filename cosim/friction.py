@@ -9,6 +9,8 @@ broadcast against it, and returns ``(tau_f, dtau_f_dqd)``: the friction torque o
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cosim.robot import Friction
@@ -72,3 +74,23 @@ def friction_torque(friction: Friction, qd, model: str | None = None):
     if model == "stribeck":
         return stribeck(qd, friction.T_brk, friction.w_brk, friction.T_C, friction.f_v)
     raise ValueError(f"unknown friction model {model!r}; expected one of {MODELS}")
+
+
+def friction_torque_libm(friction: Friction, qd, model: str | None = None) -> np.ndarray:
+    """:func:`friction_torque`'s torque, joint by joint in Python floats through libm (``math``)
+    in the order of operations of the units' C friction law (the drivetrain's, which the
+    controller unit includes): the same bits as those units, where numpy's vectorised
+    ``tanh`` and ``exp`` may differ from libm in the last bit."""
+    model = friction.model if model is None else model
+    if model not in MODELS:
+        raise ValueError(f"unknown friction model {model!r}; expected one of {MODELS}")
+    tau = np.zeros(len(qd))
+    for i, w in enumerate(np.asarray(qd, dtype=float).tolist()):
+        T_C, f_v, w_brk = float(friction.T_C[i]), float(friction.f_v[i]), float(friction.w_brk[i])
+        if model == "coulomb_viscous":
+            tau[i] = T_C * math.tanh(w / (w_brk / 10.0)) + f_v * w
+        elif model == "stribeck":
+            x = w / (w_brk * math.sqrt(2.0))
+            peak = math.sqrt(2.0 * 2.718281828459045) * (float(friction.T_brk[i]) - T_C)
+            tau[i] = peak * math.exp(-(x * x)) * x + T_C * math.tanh(w / (w_brk / 10.0)) + f_v * w
+    return tau

@@ -158,7 +158,32 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-class FmuDescription:
+class UnitDescription:
+    """What the master knows of a unit before it runs: its ``variables`` (name ->
+    :class:`Variable`), ``direct`` (output -> the inputs it depends on directly),
+    ``initial_deps``, ``label`` (how messages name it). An FMU (:class:`FmuDescription`) or an
+    external unit (master.external.ExternalDescription)."""
+
+    variables: dict[str, Variable]
+    direct: dict[str, set[str]]
+    label: str
+
+    def of_causality(self, causality: str, type_: str | None = "Real") -> list[Variable]:
+        return [v for v in self.variables.values()
+                if v.causality == causality and (type_ is None or v.type == type_)]
+
+    def io_names(self, causality: str) -> tuple[list[str], list[str]]:
+        """(numeric names in buffer order, String names) of the inputs or outputs."""
+        every = self.of_causality(causality, None)
+        return ([v.name for v in numeric_order(every)],
+                [v.name for v in every if v.type == "String"])
+
+    @property
+    def has_feedthrough(self) -> bool:
+        return any(self.direct.values())
+
+
+class FmuDescription(UnitDescription):
     """What the master knows of an FMU without instantiating it."""
 
     def __init__(self, path: str | Path, runnable: bool = True):
@@ -231,19 +256,14 @@ class FmuDescription:
                         f"{', '.join(platforms) or 'no binaries'}")
             return _binary_problem(binary, archive.read(binary))
 
-    def of_causality(self, causality: str, type_: str | None = "Real") -> list[Variable]:
-        return [v for v in self.variables.values()
-                if v.causality == causality and (type_ is None or v.type == type_)]
-
-    def io_names(self, causality: str) -> tuple[list[str], list[str]]:
-        """(numeric names in buffer order, String names) of the inputs or outputs."""
-        every = self.of_causality(causality, None)
-        return ([v.name for v in numeric_order(every)],
-                [v.name for v in every if v.type == "String"])
-
     @property
-    def has_feedthrough(self) -> bool:
-        return any(self.direct.values())
+    def label(self) -> str:
+        return self.path.name
+
+    def metadata(self) -> dict:
+        """What the recording's ``fmus`` metadata says of it."""
+        return {"path": str(self.path), "guid": self.guid, "sha256": self.sha256,
+                "model_name": self.model_name, "generation_tool": self.md.generationTool or ""}
 
 
 @dataclass(frozen=True)

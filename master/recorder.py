@@ -452,10 +452,7 @@ class McapRecorder:
             "resolved_json": json.dumps(resolved), "overrides": json.dumps(scenario.overrides),
             "order": json.dumps(system.order), "base_step_s": repr(system.base_ns / 1e9)})
         self._writer.add_metadata("fmus", {
-            name: json.dumps({"path": str(d.path), "guid": d.guid, "sha256": d.sha256,
-                              "model_name": d.model_name,
-                              "generation_tool": d.md.generationTool or ""})
-            for name, d in system.descriptions.items()})
+            name: json.dumps(d.metadata()) for name, d in system.descriptions.items()})
         import fmpy
         import mcap
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from master.external import ExternalNotes, ExternalUnit, ExternalUnitError
 from master.fmu import STATUS_NAMES, FmiCallError, FmuUnit
 from master.recorder import McapRecorder, RecordingBusyError
 from master.scenario import NS, ScenarioError, load_scenario, to_ns
@@ -38,6 +39,7 @@ class RunSummary:
     max_abs: dict[str, dict[str, float]] = field(default_factory=dict)  # unit -> signal -> max
     log: list[str] = field(default_factory=list)  # the FMUs' log messages, one line each
     realtime: dict[str, float] | None = None  # pacing statistics (master.pacing) if paced
+    external: dict[str, dict] = field(default_factory=dict)  # per external unit: misses, ...
     # Ctrl-C came too late to stop the run (in its last batch, or while the recording was
     # finished): the run is complete, and the press is the caller's to act on (a sweep stops)
     interrupt_pending: bool = False
@@ -228,7 +230,7 @@ def _initialize_and_run(sim: Simulation, stop_time: float, stop_ns: int,
                         progress_every_ns: int | None = None) -> None:
     try:
         sim.initialize(stop_time)
-    except FmiCallError as exc:
+    except (FmiCallError, ExternalUnitError) as exc:
         raise SimulationError(f"initialization failed: {exc}", exc.unit, 0.0) from exc
     sim.run(stop_ns, progress_every_ns)
 
@@ -254,8 +256,7 @@ def _step_guarded(sim: Simulation, gate: _Gate, stop_time: float, stop_ns: int,
     pressed: list[float] = []
 
     def interrupt() -> None:
-        sim.stop_cause = interrupt_cause()
-        sim.stop_requested = True
+        sim.request_stop(interrupt_cause())
         pressed.append(time.monotonic())
 
     worker = threading.Thread(target=work, name="cosim-stepping", daemon=True)
@@ -308,6 +309,11 @@ def output_problems(output: Path) -> list[str]:
     return []
 
 
+def _external(system) -> list[str]:
+    """The external units of a system (docs/external.md)."""
+    return [name for name, unit in system.scenario.model.units.items() if unit.is_external]
+
+
 def _run_hooks(system, speed, live, events_from):
     """Observers before the recorder (pacing, replayed changes, the live server) and the
     pacer; a recording whose /events cannot be replayed is a ScenarioError."""
@@ -316,7 +322,9 @@ def _run_hooks(system, speed, live, events_from):
 
     hooks, pacer = [live] if live is not None else [], None  # listens before the pacing starts
     if speed is not None:  # checked at every step of the slowest unit
-        pacer = Pacer(speed, max(system.steps_ns.values()))
+        external = _external(system)  # its client gets each step on the wall clock
+        window = min(system.steps_ns[n] for n in external) if external else None
+        pacer = Pacer(speed, max(system.steps_ns.values()), window_ns=window)
         hooks.append(pacer)
     if events_from is not None:
         try:
@@ -353,7 +361,10 @@ def _finish(sim, recorder, observers, units, error, pool=None) -> None:
             keep = pool is not None and error is None
             sim.close(free=not keep)
             for unit in units.values() if keep else ():
-                pool.give(unit)
+                if isinstance(unit, ExternalUnit):
+                    unit.free()  # its client's session ended: nothing to keep
+                else:
+                    pool.give(unit)
 
 
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
@@ -407,7 +418,13 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     try:
         for name in scenario.model.units:
             desc = system.descriptions[name]
-            units[name] = pool.take(desc, name) if pool is not None else FmuUnit(desc, name)
+            if scenario.model.units[name].is_external:
+                units[name] = ExternalUnit(desc, name, speed)
+            else:
+                units[name] = pool.take(desc, name) if pool is not None else FmuUnit(desc, name)
+        external = {name: units[name] for name in _external(system)}
+        if external:  # their statistics go into the recording's metadata
+            observers.insert(observers.index(recorder), ExternalNotes(external))
         sim = Simulation(system, units, [gate.wrap(obs) for obs in observers], engine)
         if _step_guarded(sim, gate, scenario.model.stop_time, stop_ns,
                          pacer.window_ns if pacer is not None else None):
@@ -437,6 +454,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                  for u, m in extremes.max.items()},
         log=[log_line(unit, record) for unit, record in recorder.logged],
         realtime=pacer.statistics() if pacer is not None else None,
+        external={name: unit.statistics() for name, unit in units.items()
+                  if isinstance(unit, ExternalUnit)},
         interrupt_pending=bool(late) and error is None)
     if error is not None:
         error.summary = summary

@@ -25,10 +25,12 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Union
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationError,
+                      field_validator, model_validator)
 
+from support.external_protocol import MAX_SIGNALS, parse_address
 from support.yamlsource import (Problem, YamlSourceError, dotted, in_document, line_of,
                                load_yaml, load_yaml_text, pydantic_problems)
 
@@ -75,14 +77,105 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+MISSED = "missed"  # the Boolean output every external unit has: this step's reply was missed
+SIGNAL_NAME = r"[A-Za-z_][A-Za-z0-9_]*"
+
+
+class SignalConfig(_Strict):
+    """One input or output an external unit declares: a scalar, or an array of ``size``
+    elements named ``name[1]`` .. ``name[size]``; every value travels as a float64."""
+
+    type: Literal["Real", "Integer", "Boolean"] = "Real"
+    size: int = Field(default=1, ge=1, le=MAX_SIGNALS)
+    unit: str | None = Field(default=None, pattern=r"^\S+$")  # of measure, as FMI units
+
+
+class OutputConfig(SignalConfig):
+    # the value on_miss: safe puts out when a reply is missed (one for every element, or a list)
+    safe: Union[float, list[float]] = 0.0
+
+
+def _signal_names(signals: dict) -> dict:
+    for name in signals:
+        if not re.fullmatch(SIGNAL_NAME, name):
+            raise ValueError(f"signal name {name!r} must be an identifier")
+        if name == MISSED:
+            raise ValueError(f"{MISSED!r} is the output the master adds to every external unit "
+                             "(1 where a reply was missed); choose another name")
+    return signals
+
+
+class InterfaceConfig(_Strict):
+    """The signals of an external unit, in the order its datagrams carry them."""
+
+    inputs: dict[str, SignalConfig] = {}
+    outputs: dict[str, OutputConfig] = {}
+
+    _names = field_validator("inputs", "outputs")(_signal_names)
+
+    @model_validator(mode="after")
+    def _fits(self):
+        both = set(self.inputs) & set(self.outputs)
+        if both:
+            raise ValueError(f"{sorted(both)[0]!r} is both an input and an output")
+        for signals in (self.inputs, self.outputs):
+            if sum(s.size for s in signals.values()) > MAX_SIGNALS:
+                raise ValueError(f"more than {MAX_SIGNALS} values do not fit one datagram")
+        for name, signal in self.outputs.items():
+            if isinstance(signal.safe, list) and len(signal.safe) != signal.size:
+                raise ValueError(f"outputs.{name}.safe: {signal.size} elements, got a list of "
+                                 f"{len(signal.safe)}")
+        return self
+
+
+EXTERNAL_KEYS = ("interface", "timeout", "connect_timeout", "on_miss")
+
+
 class UnitConfig(_Strict):
-    fmu: str
+    fmu: str | None = None  # an FMU file, or
+    external: str | None = None  # an external unit's address, udp://HOST:PORT (docs/external.md)
     step: Step
     parameters: dict[str, Union[Scalar, list[Scalar]]] = {}
     inputs: dict[str, Union[Scalar, list[Scalar]]] = {}
     decimation: int = Field(default=1, ge=1, le=MAX_DECIMATION)
     log: Union[bool, list[str]] = False  # the FMU's log: true (every category) or categories
     group: str | None = None  # auto_connect joins units of the same group (one arm of several)
+    # an external unit's: its signals, how long the master waits for a reply (s of wall time;
+    # None: 10 s in lock-step, the step at --realtime), for the client at the start (s), and
+    # what a missed reply gets
+    interface: InterfaceConfig | None = None
+    timeout: float | None = Field(default=None, gt=0, le=3600)
+    connect_timeout: float = Field(default=10.0, gt=0, le=3600)
+    on_miss: Literal["hold", "safe", "stop"] = "stop"
+
+    @field_validator("external")
+    @classmethod
+    def _address(cls, text):
+        if text is not None:
+            parse_address(text)
+        return text
+
+    @model_validator(mode="after")
+    def _kind(self):
+        if (self.fmu is None) == (self.external is None):
+            raise ValueError("a unit is an FMU or an external unit: give `fmu: FILE` or "
+                             "`external: udp://HOST:PORT`" + (", not both" if self.fmu else ""))
+        given = self.model_fields_set
+        if self.fmu is not None:
+            extra = [k for k in EXTERNAL_KEYS if k in given]
+            if extra:
+                raise ValueError(f"{extra[0]} is a key of an external unit; this unit is an FMU")
+            return self
+        if self.interface is None:
+            raise ValueError("an external unit needs `interface:` with its inputs and outputs")
+        for key in ("parameters", "log"):
+            if key in given and getattr(self, key):
+                raise ValueError(f"an external unit has no {key}; its client holds its own")
+        return self
+
+    @property
+    def is_external(self) -> bool:
+        return self.external is not None
 
 
 class EventConfig(_Strict):
@@ -159,7 +252,10 @@ class Scenario:
         return Problem(str(self.path), self.line(*loc), dotted(loc), message)
 
     def fmu_path(self, unit: str, search: list[Path]) -> Path | None:
-        """The unit's FMU: relative to the scenario's folder, then each search folder."""
+        """The unit's FMU: relative to the scenario's folder, then each search folder (None
+        for an external unit)."""
+        if self.model.units[unit].fmu is None:
+            return None
         name = Path(self.model.units[unit].fmu)
         candidates = [name] if name.is_absolute() else [self.path.parent / name] + [
             folder / name for folder in search]
@@ -185,7 +281,8 @@ def apply_override(data: dict, assignment: str) -> None:
     if unit not in units:
         raise ScenarioError([Problem("--set", None, key, f"no unit {unit!r}; units are "
                                                        f"{', '.join(units) or 'none'}")])
-    if name in ("step", "fmu", "decimation", "log"):
+    if name in ("step", "fmu", "decimation", "log", "external", "timeout", "connect_timeout",
+                "on_miss"):
         units[unit][name] = value
     else:
         units[unit].setdefault("parameters", {})[name] = value
@@ -226,7 +323,8 @@ def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None 
 
 # ---- what the schema accepted of a scenario it refused ------------------------------------------
 
-_UNIT_DEFAULTS = {"decimation", "parameters", "inputs"}  # keys of a unit that have a default
+_UNIT_DEFAULTS = {"decimation", "parameters", "inputs", "timeout", "connect_timeout",
+                  "on_miss"}  # keys of a unit that have a default
 _TOP_DEFAULTS = {"description", "base_step", "connections", "auto_connect", "events", "viewer"}
 
 
@@ -250,7 +348,8 @@ def _salvage(data: dict, exc: ValidationError) -> tuple["ScenarioModel | None", 
                 unit["inputs"][loc[3]] = 0.0
             elif len(loc) >= 4 and loc[2] == "parameters":
                 del unit["parameters"][loc[3]]
-            elif len(loc) >= 3 and (loc[2] in _UNIT_DEFAULTS or loc[2] not in ("fmu", "step")):
+            elif len(loc) >= 3 and (loc[2] in _UNIT_DEFAULTS or loc[2] not in (
+                    "fmu", "external", "interface", "step")):
                 del unit[loc[2]]
             else:
                 dropped_units.add(loc[1])

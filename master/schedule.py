@@ -23,6 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
+from master.external import ExternalUnitError
 from master.fmu import FmiCallError, FmuUnit, start_value
 from master.system import System
 
@@ -329,13 +330,14 @@ class Simulation:
             # False: no compiler, or variables the C loop does not move: use Python
             self._stepper = self._make_stepper() or False
         loop = self._run_native if self._stepper else self._run_python
-        for obs in self.observers:
-            if hasattr(obs, "on_loop_start"):
-                obs.on_loop_start(self)
         start = time.perf_counter()
         try:
+            for obs in self.observers:  # (one may wait: a live server for its first viewer)
+                if hasattr(obs, "on_loop_start"):
+                    obs.on_loop_start(self)
+            start = time.perf_counter()
             loop(t_stop_ns, progress_every_ns)  # each keeps self.t_ns at the last completed step
-        except FmiCallError as exc:
+        except (FmiCallError, ExternalUnitError) as exc:
             raise SimulationError(str(exc), exc.unit, exc.t) from exc
         except KeyboardInterrupt:
             raise SimulationError(f"interrupted {self.stop_cause} at t = {self.t_ns / NS:.9g} s",
@@ -513,6 +515,16 @@ class Simulation:
         finally:
             self.t_ns = t_ns
             self.timing.calls += calls
+
+    def request_stop(self, cause: str) -> None:
+        """Stop after the current step or batch (a signal handler calls it: Ctrl-C); a unit
+        that waits on something outside (an external unit's client) stops waiting."""
+        self.stop_cause = cause
+        self.stop_requested = True
+        for unit in self.units.values():
+            cancel = getattr(unit, "cancel", None)
+            if cancel is not None:
+                cancel()
 
     def busy_unit(self) -> str | None:
         """The unit whose call (initialization) or step is running now, read from another

@@ -10,7 +10,8 @@ from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from master.fmu import FmuLoadError, describe, fits_type
+from master.external import ExternalDescription
+from master.fmu import FmuLoadError, UnitDescription, describe, fits_type
 from master.parameter_sources import PARAMETER_SOURCES
 from master.ros2msg import field_collisions
 from master.scenario import Problem, Scenario, ScenarioError, base_step_ns, to_ns
@@ -30,7 +31,7 @@ class Link:
 @dataclass
 class System:
     scenario: Scenario
-    descriptions: dict[str, FmuDescription]
+    descriptions: dict[str, UnitDescription]  # FMUs and external units
     links: list[Link]
     order: list[str]  # Gauss-Seidel order of the units
     steps_ns: dict[str, int]
@@ -44,7 +45,7 @@ class System:
         return [link for link in self.links if link.dst_unit == unit]
 
 
-def expand_name(desc: FmuDescription, name: str) -> list[str]:
+def expand_name(desc: UnitDescription, name: str) -> list[str]:
     """'q' -> ['q[1]', ..., 'q[6]'] when q is an array; 'f_ext[3]' or a scalar as itself."""
     return scalar_names(desc.variables, name)
 
@@ -136,7 +137,7 @@ class _Builder:
         self.search = fmu_search
         self.problems: list[Problem] = []
         self.notes: list[Problem] = []
-        self.desc: dict[str, FmuDescription] = {}
+        self.desc: dict[str, UnitDescription] = {}
 
     def problem(self, loc: tuple, message: str) -> None:
         self.problems.append(self.s.problem(loc, message))
@@ -145,6 +146,9 @@ class _Builder:
 
     def load_units(self) -> None:
         for name, unit in self.s.model.units.items():
+            if unit.is_external:  # its declared signals (docs/external.md)
+                self.desc[name] = ExternalDescription(name, unit)
+                continue
             path = self.s.fmu_path(name, self.search)
             if path is None:
                 looked = [str(self.s.path.parent)] + [str(p) for p in self.search]
@@ -202,7 +206,7 @@ class _Builder:
                     params[name][scalar] = v
             for key, value in given.items():
                 loc = ("units", name, "parameters", key)
-                expanded = expand_values(desc.variables, key, value, desc.path.name)
+                expanded = expand_values(desc.variables, key, value, desc.label)
                 if isinstance(expanded, str):
                     self.problem(loc, expanded)
                     continue
@@ -219,7 +223,7 @@ class _Builder:
                     (inputs if var.causality == "input" else params)[name][scalar] = v
             for key, value in unit.inputs.items():
                 loc = ("units", name, "inputs", key)
-                expanded = expand_values(desc.variables, key, value, desc.path.name)
+                expanded = expand_values(desc.variables, key, value, desc.label)
                 if isinstance(expanded, str):
                     self.problem(loc, expanded)
                     continue
@@ -263,7 +267,7 @@ class _Builder:
                 return []
             names = expand_name(desc, var)
             if not names:
-                self.problem(loc, f"no variable {var!r} in {unit} ({desc.path.name})")
+                self.problem(loc, f"no variable {var!r} in {unit} ({desc.label})")
                 return []
             wrong = [n for n in names if desc.variables[n].causality != role]
             if wrong:
@@ -344,17 +348,17 @@ class _Builder:
         first_of: dict[str, str] = {}
         for name, unit in self.s.model.units.items():
             desc = self.desc.get(name)
-            if desc is None:
+            if desc is None or unit.is_external:
                 continue
             if not desc.variable_step and desc.default_step and \
                     to_ns(desc.default_step) != steps[name]:
-                self.problem(("units", name, "step"), f"{desc.path.name} cannot change its "
+                self.problem(("units", name, "step"), f"{desc.label} cannot change its "
                              "communication step (canHandleVariableCommunicationStepSize="
                              f"false) and declares a step of {desc.default_step:g} s; expected "
                              f"step: {desc.default_step:g}, got {unit.step:g}")
             key = desc.guid  # the same FMU, also as a copy under another name
             if desc.only_once and key in first_of:
-                self.problem(("units", name, "fmu"), f"{desc.path.name} can be instantiated "
+                self.problem(("units", name, "fmu"), f"{desc.label} can be instantiated "
                              "only once per process (canBeInstantiatedOnlyOncePerProcess="
                              f"true) and {first_of[key]} already uses it")
             first_of.setdefault(key, name)
@@ -362,7 +366,7 @@ class _Builder:
             unknown = [c for c in categories if c not in desc.log_categories]
             if unknown:
                 self.problem(("units", name, "log"), f"no log category {unknown[0]!r} in "
-                             f"{desc.path.name}; it has "
+                             f"{desc.label}; it has "
                              f"{', '.join(desc.log_categories) or 'none'}")
 
     # -- order and loops -----------------------------------------------------------------------
@@ -439,7 +443,7 @@ class _Builder:
             if desc is None:
                 continue
             if var not in desc.variables:
-                self.problem(loc, f"no scalar variable {var!r} in {unit} ({desc.path.name})")
+                self.problem(loc, f"no scalar variable {var!r} in {unit} ({desc.label})")
                 continue
             v = desc.variables[var]
             if v.causality not in ("input", "parameter") or (
