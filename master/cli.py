@@ -76,6 +76,14 @@ def add_commands(commands, app: Application) -> None:
                                                          "(default 127.0.0.1)")
     run.add_argument("--port", type=port_number, default=8765,
                      help="--live: port (default 8765; 0: any free port)")
+    run.add_argument("--live-rate", type=float, metavar="HZ",
+                     help="--live: messages a second per channel to the viewers (default "
+                          "30; the recording keeps every sample)")
+    run.add_argument("--wait-for-viewer", action="store_true",
+                     help="--live: start the clock when the first viewer subscribes")
+    run.add_argument("--until-stopped", action="store_true",
+                     help="run on past the stop time until Ctrl-C (or SIGTERM), which ends "
+                          "the run normally")
     run.add_argument("--events-from", metavar="RUN.mcap",
                      help="apply the changes recorded in a run's /events again")
     run.add_argument("--log-epoch", metavar="SECONDS|now",
@@ -193,12 +201,19 @@ def _run(args, app: Application) -> int:
     except ValueError as exc:
         print(f"cosim run: --log-epoch: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    for flag, given in (("--live-rate", args.live_rate is not None),
+                        ("--wait-for-viewer", args.wait_for_viewer)):
+        if given and not args.live:
+            print(f"cosim run: {flag} goes with --live", file=sys.stderr)
+            return EXIT_USAGE
     live = None
     if args.live:
         from master.live import LiveServer, LiveServerError
 
         try:
-            live = LiveServer(args.host, args.port)
+            live = LiveServer(args.host, args.port, wait_for_viewer=args.wait_for_viewer,
+                              rate_hz=LiveServer.RATE_HZ if args.live_rate is None
+                              else args.live_rate)
         except LiveServerError as exc:
             print(f"cosim run: --live: {exc}", file=sys.stderr)
             return EXIT_USAGE
@@ -208,7 +223,8 @@ def _run(args, app: Application) -> int:
         summary = run_scenario(path, args.output, args.overrides, args.stop_time,
                                app.fmu_search(), summary_signals=app.summary_signals,
                                check=app.check, speed=speed or None, live=live,
-                               events_from=args.events_from, log_epoch_ns=log_epoch_ns)
+                               events_from=args.events_from, log_epoch_ns=log_epoch_ns,
+                               until_stopped=args.until_stopped)
     except ScenarioError as exc:
         _print_problems(exc.problems)
         return EXIT_USAGE
@@ -281,12 +297,16 @@ def summary_dict(summary) -> dict:
             "per_unit_s": summary.per_unit_s, "do_step_s": summary.do_step_s,
             "master_s": summary.master_s, "steps": summary.steps,
             "fmi_calls": summary.fmi_calls, "max_abs": summary.max_abs,
-            "realtime": summary.realtime}
+            "realtime": summary.realtime, "external": summary.external,
+            "stopped_by": summary.stopped_by}
 
 
 def print_summary(summary, console) -> None:
     from rich.table import Table
 
+    if summary.stopped_by:
+        console.print(f"stopped {summary.stopped_by} at t = {summary.simulated_s:.9g} s "
+                      "(--until-stopped)")
     console.print(f"[bold]{summary.scenario}[/]: {summary.simulated_s:g} s simulated in "
                   f"{summary.wall_loop_s:.3f} s (stepping loop; {summary.wall_total_s:.2f} s "
                   f"with set-up) = {summary.real_time_factor:.2f}x real time, "
@@ -305,6 +325,8 @@ def print_summary(summary, console) -> None:
                       f"samples late (every {rt['sample_s'] * 1e3:g} ms simulated); lateness "
                       f"max {rt['lateness_max_s'] * 1e3:.3f} ms, p99 "
                       f"{rt['lateness_p99_s'] * 1e3:.3f} ms; paced wall {rt['wall_s']:.3f} s")
+    for unit, ext in summary.external.items():
+        console.print(external_line(unit, ext))
     base_steps = max(summary.steps.values(), default=0)
     if base_steps:
         paced = ", with the pacing's sleeps" if summary.realtime is not None else ""
@@ -312,6 +334,22 @@ def print_summary(summary, console) -> None:
                       f"{summary.master_s:.3f} s, "
                       f"{summary.master_s / base_steps * 1e6:.1f} us per step of the fastest "
                       "unit")
+
+
+def _ms(seconds: float) -> str:
+    return f"{seconds * 1e3:.3f} ms"
+
+
+def external_line(unit: str, ext: dict) -> str:
+    """An external unit's line of the summary: misses, late replies, round trips."""
+    mode = "paced" if ext["paced"] else "lock-step"
+    line = (f"external {unit} ({ext['address']}, {mode}, timeout {_ms(ext['timeout_s'])}, "
+            f"on_miss {ext['on_miss']}): {ext['misses']} of {ext['steps']} replies missed")
+    if ext["misses"]:
+        line += f" (t = {ext['first_miss_t_s']:.9g} .. {ext['last_miss_t_s']:.9g} s)"
+    return (line + f", {ext['late_replies']} late replies dropped; round trip median "
+            f"{_ms(ext['round_trip_median_s'])}, p99 {_ms(ext['round_trip_p99_s'])}, max "
+            f"{_ms(ext['round_trip_max_s'])}")
 
 
 def _validate(args, app: Application) -> int:

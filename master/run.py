@@ -17,7 +17,7 @@ import numpy as np
 from master.external import ExternalNotes, ExternalUnit, ExternalUnitError
 from master.fmu import STATUS_NAMES, FmiCallError, FmuUnit
 from master.recorder import McapRecorder, RecordingBusyError
-from master.scenario import NS, ScenarioError, load_scenario, to_ns
+from master.scenario import MAX_TIME_S, NS, ScenarioError, load_scenario, to_ns
 from support.yamlsource import Problem
 from master.schedule import Simulation, SimulationError
 from master.system import require_system, scenario_problems
@@ -43,6 +43,7 @@ class RunSummary:
     # Ctrl-C came too late to stop the run (in its last batch, or while the recording was
     # finished): the run is complete, and the press is the caller's to act on (a sweep stops)
     interrupt_pending: bool = False
+    stopped_by: str | None = None  # --until-stopped: "by the user" (Ctrl-C) or "by SIGTERM"
 
     @property
     def master_s(self) -> float:
@@ -373,7 +374,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                  engine: str = "auto", summary_signals: tuple[str, ...] = (),
                  check=None, speed: float | None = None, live=None,
                  events_from: str | Path | None = None, log_epoch_ns: int = 0,
-                 pool=None) -> RunSummary:
+                 pool=None, until_stopped: bool = False) -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
     failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
     stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``;
@@ -383,7 +384,9 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     started :class:`master.live.LiveServer` that streams the recording; ``events_from``: a
     recording whose ``/events`` are applied again (:mod:`master.steering`); ``log_epoch_ns``:
     log times start there instead of 0; ``pool``: a :class:`master.pool.UnitPool` the units
-    are taken from and given back to."""
+    are taken from and given back to; ``until_stopped``: run on past the stop time (to
+    MAX_TIME_S) until Ctrl-C or SIGTERM, which then end the run normally (status ok, the
+    summary's ``stopped_by`` says who)."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     try:
@@ -407,8 +410,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
             from None
     extremes = _Extremes(summary_signals)
     observers = [*hooks, recorder, extremes]
-    stop_ns = to_ns(scenario.model.stop_time)
-    if progress if progress is not None else show_progress():
+    stop_ns = to_ns(MAX_TIME_S if until_stopped else scenario.model.stop_time)
+    if (progress if progress is not None else show_progress()) and not until_stopped:
         observers.append(_Progress(stop_ns, scenario.model.name))
     units = {}
     error: BaseException | None = None
@@ -426,8 +429,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         if external:  # their statistics go into the recording's metadata
             observers.insert(observers.index(recorder), ExternalNotes(external))
         sim = Simulation(system, units, [gate.wrap(obs) for obs in observers], engine)
-        if _step_guarded(sim, gate, scenario.model.stop_time, stop_ns,
-                         pacer.window_ns if pacer is not None else None):
+        if _step_guarded(sim, gate, None if until_stopped else scenario.model.stop_time,
+                         stop_ns, pacer.window_ns if pacer is not None else None):
             late.append(True)
     except SimulationError as exc:
         error = exc
@@ -437,6 +440,12 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     except Exception as exc:  # noqa: BLE001 - a bug must not leave the recording unfinished
         error = _unexpected(exc)
     finally:
+        stopped_by = None
+        if until_stopped and getattr(error, "interrupted", False) and \
+                not getattr(error, "abandoned", False):  # the way such a run ends
+            stopped_by, error = interrupt_cause(), None
+            if sim is not None:
+                sim.notes["stopped"] = {"by": stopped_by, "t_s": repr(sim.t_ns / NS)}
         # Ctrl-C now would leave only a .part: finish first, and say it came
         with on_interrupt(lambda: late.append(True)):
             _finish(sim, recorder, observers, units, error, pool)
@@ -456,7 +465,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         realtime=pacer.statistics() if pacer is not None else None,
         external={name: unit.statistics() for name, unit in units.items()
                   if isinstance(unit, ExternalUnit)},
-        interrupt_pending=bool(late) and error is None)
+        interrupt_pending=bool(late) and error is None, stopped_by=stopped_by)
     if error is not None:
         error.summary = summary
         raise error

@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import base64
 import json
+import queue
 import re
+import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -24,6 +27,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 sys.path.insert(0, str(Path(__file__).parent))
 from foxglove_ws_client import SUBPROTOCOLS, connect_and_listen  # noqa: E402
+from master.live import LiveServer  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 COSIM = [str(Path(sys.executable).with_name("cosim"))]  # the console script pip installed
@@ -106,10 +110,15 @@ def test_client_receives_every_channel_as_recorded(live):
     in_file = {(topic, log_time, data) for topic, log_time, _, _, data in messages(recording)}
     assert all((topic, log_time, data) in in_file for topic, log_time, data, _ in
                received.messages)  # same log times, same bytes
-    for topic in UNIT_TOPICS:  # the stream goes on to the end, nothing dropped after joining
-        times = [m[1] for m in received.messages if m[0] == topic]
+    for topic in UNIT_TOPICS:  # at the display rate to the end, the run's last state last
+        times = np.array([m[1] for m in received.messages if m[0] == topic])
+        walls = np.array([m[3] for m in received.messages if m[0] == topic])
         assert times[-1] == STOP_S * NS
-        assert np.all(np.diff(times) == 1_000_000)
+        # at most RATE_HZ a second of log time and of wall time (the first message, and the
+        # last one that the end of the run sends, come besides)
+        assert np.diff(times[1:-1]).min() >= NS / LiveServer.RATE_HZ
+        assert len(times) <= LiveServer.RATE_HZ * (walls[-2] - walls[1]) + 3
+        assert len(times) >= LiveServer.RATE_HZ * STOP_S / 2  # a display rate, not a trickle
 
 
 def test_simulated_time_arrives_at_wall_clock_pace(live):
@@ -195,7 +204,7 @@ def test_events_from_a_file_without_a_recording_is_a_usage_error(tmp_path):
 def test_live_layout_shows_the_robot_recorded_signals_and_the_parameters(live):
     """foxglove/twin_live_layout.json: the 3D robot with transform preloading, plots of
     recorded fields (tracking errors, motor currents) titled with foxglovePanelTitle (the key
-    current Foxglove and Lichtblick read), and the Parameters panel."""
+    Foxglove reads) and lichtblickPanelTitle (Lichtblick's), and the Parameters panel."""
     from cosim.app.locations import FOXGLOVE_LIVE_LAYOUT
     from master.mcap_info import read_summary
 
@@ -209,7 +218,7 @@ def test_live_layout_shows_the_robot_recorded_signals_and_the_parameters(live):
               for c in read_summary(live[1])[0] if "fields" in c.metadata}
     plotted = set()
     for panel_id, config in panels.items():
-        assert config["foxglovePanelTitle"]
+        assert config["foxglovePanelTitle"] == config["lichtblickPanelTitle"] != ""
         for path in config.get("paths", []):
             topic, _, rest = path["value"].partition(".")
             field, _, index = rest.partition("[")
@@ -222,3 +231,85 @@ def test_live_layout_shows_the_robot_recorded_signals_and_the_parameters(live):
             node["second"])
 
     assert sorted(leaves(layout["layout"])) == sorted(panels)
+
+
+def _metadata(path: Path) -> dict[str, dict[str, str]]:
+    with open(path, "rb") as stream:
+        return {m.name: m.metadata for m in make_reader(stream).iter_metadata()}
+
+
+def _stderr_until(process, marker: str, timeout_s: float = 120.0) -> str:
+    """The process's stderr up to the line with ``marker``; the process is killed and the
+    test fails when it does not come within ``timeout_s`` (FMUs may be built first)."""
+    lines: queue.SimpleQueue = queue.SimpleQueue()
+    threading.Thread(target=lambda: [lines.put(line) for line in process.stderr],
+                     daemon=True).start()
+    seen, deadline = [], time.monotonic() + timeout_s
+    while not any(marker in line for line in seen):
+        try:
+            seen.append(lines.get(timeout=max(deadline - time.monotonic(), 0.01)))
+        except queue.Empty:
+            process.kill()
+            pytest.fail(f"no {marker!r} within {timeout_s:g} s; stderr: {''.join(seen)}")
+    return "".join(seen)
+
+
+def test_wait_for_viewer_then_run_until_stopped(tmp_path):
+    """--wait-for-viewer: no step before a client subscribes (the run's simulated time is at
+    most the wall time from the client's connection to Ctrl-C, though the server listened
+    1.5 s before); the client gets every unit's t = 0 message; --until-stopped: the run goes
+    past its stop time (paper_ctc_twin: 2.5 s) until SIGINT, which ends it normally: exit 0,
+    a finished recording with status ok and who stopped it."""
+    recording = tmp_path / "until.mcap"
+    process = subprocess.Popen(
+        [*COSIM, "run", "paper_ctc_twin", "--live", "--port", "0", "--wait-for-viewer",
+         "--until-stopped", "-o", str(recording)], cwd=ROOT, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    text = _stderr_until(process, "the clock starts when a viewer subscribes")
+    url = re.search(r"ws://\S+", text).group(0)
+    time.sleep(1.5)  # listening, no viewer: the clock must not run
+    connected = time.monotonic()
+    stopper = threading.Timer(3.5, process.send_signal, (signal.SIGINT,))
+    stopper.start()
+    received = connect_and_listen(url, timeout_s=60)
+    stopped = stopper.interval + connected
+    stdout, _ = process.communicate(timeout=60)
+    assert process.returncode == 0, stdout
+    assert recording.is_file() and not recording.with_name(recording.name + ".part").exists()
+    meta = _metadata(recording)
+    assert meta["run"]["status"] == "ok"
+    assert meta["stopped"]["by"] == "by the user"
+    simulated = float(meta["run"]["simulated_s"])
+    assert 2.5 < simulated <= stopped - connected  # past the stop time; none before the client
+    first = {topic: min(t for m_topic, t, _, _ in received.messages if m_topic == topic)
+             for topic in UNIT_TOPICS}
+    assert set(first.values()) == {0}
+    assert "/robot_description" in {m[0] for m in received.messages}
+    assert f"stopped by the user at t = {simulated:.9g} s" in stdout.replace("\n", " ")
+
+
+class _StuckServer:
+    """The SDK's server as a client that never reads leaves it: stop() does not return."""
+
+    def __init__(self):
+        self.stopping = threading.Event()
+
+    def stop(self):
+        self.stopping.set()
+        threading.Event().wait()
+
+
+def test_the_run_does_not_wait_for_a_viewer_that_never_takes_the_close():
+    """The SDK's stop waits for every client to take its close frame; LiveServer.close
+    returns after LINGER_S + STOP_WAIT_S all the same and says why (issue 29)."""
+    lines = []
+    server = LiveServer(port=0, log=lines.append)
+    server._claim.close()
+    server.server = _StuckServer()
+    started = time.monotonic()
+    server.on_finish(None, None)
+    server.close()
+    waited = time.monotonic() - started
+    assert server.server.stopping.is_set()  # it was asked to stop
+    assert waited <= LiveServer.LINGER_S + LiveServer.STOP_WAIT_S + 0.5
+    assert any("did not take the server's close" in line for line in lines)

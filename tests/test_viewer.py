@@ -335,6 +335,9 @@ def test_foxglove_layout_plots_recorded_signals(recording):
     three_d = panels["3D!robot"]
     assert three_d["followTf"] == "base_link"
     assert three_d["topics"]["/robot_description"]["visible"] is True
+    assert three_d["scene"]["transforms"]["enablePreloading"] is True  # /tf preloaded
+    for config in panels.values():  # titled for Foxglove and for Lichtblick
+        assert config["foxglovePanelTitle"] == config["lichtblickPanelTitle"] != ""
     channels = {c.topic: json.loads(c.metadata["fields"])
                 for c in read_summary(recording)[0] if "fields" in c.metadata}
     plotted = set()
