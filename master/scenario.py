@@ -94,6 +94,12 @@ class OutputConfig(SignalConfig):
     # the value on_miss: safe puts out when a reply is missed (one for every element, or a list)
     safe: Union[float, list[float]] = 0.0
 
+    @model_validator(mode="after")
+    def _safe_fits(self):
+        if isinstance(self.safe, list) and len(self.safe) != self.size:
+            raise ValueError(f"safe: {self.size} elements, got a list of {len(self.safe)}")
+        return self
+
 
 def _signal_names(signals: dict) -> dict:
     for name in signals:
@@ -121,10 +127,6 @@ class InterfaceConfig(_Strict):
         for signals in (self.inputs, self.outputs):
             if sum(s.size for s in signals.values()) > MAX_SIGNALS:
                 raise ValueError(f"more than {MAX_SIGNALS} values do not fit one datagram")
-        for name, signal in self.outputs.items():
-            if isinstance(signal.safe, list) and len(signal.safe) != signal.size:
-                raise ValueError(f"outputs.{name}.safe: {signal.size} elements, got a list of "
-                                 f"{len(signal.safe)}")
         return self
 
 
