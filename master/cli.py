@@ -391,6 +391,9 @@ def _export_ssp(args, app: Application) -> int:
         return EXIT_USAGE
     try:
         problems = app.check(scenario) if app.check is not None else []
+        problems += [scenario.problem(("units", name, "external"), "an external unit cannot "
+                                      "go into an SSP archive (its components are FMUs)")
+                     for name, unit in scenario.model.units.items() if unit.is_external]
         system = require_system(scenario, app.fmu_search(), problems)
     except ScenarioError as exc:
         _print_problems(exc.problems)

@@ -84,9 +84,8 @@ class Client(threading.Thread):
         inputs = np.frombuffer(data, dtype="<f8", offset=HEADER.size)
         reply = self._reply(seq, t_ns, echo(seq, t_ns, inputs, len(self.layout[1])))
         due = kind == STEP and seq >= self.at
-        if self.behaviour == "close" and kind == STEP and seq == self.at - 1:
-            self.sock.sendto(reply, peer)
-            return False  # the socket closes before step `at` comes: the port is shut
+        if self.behaviour == "close" and kind == STEP and seq == self.at:
+            return False  # it leaves without a reply: the port is shut from now on
         if not due or self.behaviour == "echo":
             self.sock.sendto(reply, peer)
         elif self.behaviour == "silent":

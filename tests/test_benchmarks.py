@@ -16,10 +16,12 @@ TINY = {
     "bench_drives.py": ["--duration", "0.002", "--repeats", "1"],
     "bench_drivetrain.py": ["--steps", "5", "--repeats", "1"],
     "bench_dynamics.py": ["--calls", "5", "--repeats", "1"],
+    "bench_external.py": ["--stop-time", "0.05", "--repeats", "1"],
     # 4 s of the excitation: shorter is refused (2 s: joint 2's speeds span 0.08 rad/s, below
     # its breakaway speed; 3 s: condition number x misfit 2.2; cosim.identification.excited)
     "bench_identify.py": ["--repeats", "1", "--stop-time", "4.0"],
     "bench_kinematics.py": ["--repeat", "1", "--samples", "5", "--circle-samples", "11"],
+    "bench_live_stall.py": ["--seconds", "2"],
     "bench_peers.py": ["--repeats", "1", "--stop-time", "0.01", "--engines", "twin,twin-loop"],
     "bench_pmsm.py": ["--duration", "0.002", "--repeats", "1"],
     "bench_recording.py": ["--messages", "50", "--repeats", "1"],

@@ -313,3 +313,26 @@ def _pd_gains(source: str) -> tuple[float, float]:
     kp = float(re.search(r"#define KP ([0-9.e+-]+)", source).group(1))
     kd = float(re.search(r"#define KD ([0-9.e+-]+)", source).group(1))
     return kp, kd
+
+
+@pytest.mark.parametrize("command", ["export-ssp", "sweep", "verify"])
+def test_what_cannot_take_an_external_unit_says_so_in_one_line(tmp_path, command):
+    """An SSP archive holds FMUs only; a sweep runs variants side by side, which one client
+    cannot serve; the monolithic reference models the project's units: each refuses the
+    external unit (exit 2), naming it, and writes nothing."""
+    scenario = SCENARIOS / "paper_ctc_external.yaml"
+    says = f"{scenario}:10: units.controller.external: "
+    if command == "sweep":
+        sweep = tmp_path / "sweep.yaml"
+        sweep.write_text(f"name: s\nscenario: {scenario}\nstop_time: 0.1\naxes:\n"
+                         "  drives.fidelity: [averaged, ideal]\n")
+        args = ["sweep", str(sweep), "-o", str(tmp_path / "out")]
+    elif command == "verify":
+        args = ["verify", "--scenario", str(scenario), "--json", str(tmp_path / "out")]
+        says = f"{scenario}: unit controller is external (udp://127.0.0.1:47000)"
+    else:
+        args = ["export-ssp", str(scenario), "-o", str(tmp_path / "x.ssp")]
+    done = subprocess.run([*COSIM, *args], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert says in done.stderr, done.stderr
+    assert not (tmp_path / "x.ssp").exists() and not (tmp_path / "out").exists()

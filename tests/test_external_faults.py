@@ -124,7 +124,6 @@ def test_late_replies_are_misses_and_are_dropped_when_they_come(tmp_path):
               "and 3 float64 outputs)"),
     ("disorder", "the client replied out of order: an OUTPUT for step 31 where the OUTPUT of "
                  "step 30 was due"),
-    ("close", "the client is gone: its host refuses the datagrams"),
     ("bye", "the client closed the session while step 30 was due: 'the client was told to "
             "stop'"),
 ])
@@ -132,6 +131,19 @@ def test_a_client_that_breaks_the_protocol_stops_the_run_naming_it(tmp_path, beh
     error, out, _ = run(tmp_path, behaviour, policy="hold", at=30)
     assert_finished_and_failed_at(out, error, 30)
     assert says in str(error), str(error)
+
+
+def test_a_client_that_is_gone_stops_the_run_at_the_next_step(tmp_path):
+    """The client leaves at step 30 without replying: that step is missed (hold), and the
+    next datagram finds nothing at the port (refused): the run stops at step 31."""
+    error, out, _ = run(tmp_path, "close", policy="hold", at=30)
+    assert "the client is gone: its host refuses the datagrams" in str(error), error
+    records = decoded(out, "/ext")
+    assert [t for t, _ in records] == [k * STEP_NS for k in range(31)]  # to step 30's end
+    last, missed = records[29][1], records[30][1]
+    assert missed.missed and (list(missed.y), missed.k) == (list(last.y), last.k)
+    assert not any(m.missed for _, m in records[:30])
+    assert float(metadata(out)["run"]["failed_time_s"]) == 0.030
 
 
 @pytest.mark.parametrize("behaviour, says", [

@@ -370,6 +370,9 @@ def config_from_scenario(path: str | Path, overrides=(), stop_time: float | None
     model = scenario.model
     roles: dict[str, tuple[str, str, dict]] = {}
     for name, unit in model.units.items():
+        if unit.is_external:
+            raise ValueError(f"{path}: unit {name} is external ({unit.external}): the "
+                             "reference models the project's units only")
         stem = Path(unit.fmu).stem
         role = _ROLES.get(stem)
         if role is None:

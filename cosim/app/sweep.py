@@ -412,6 +412,11 @@ def _expand(sweep: Sweep, fmu_search: list[Path], stop_time: float | None
     if stop is not None:
         fixed.append(assignment("stop_time", float(stop)))
     base = load_scenario(sweep.scenario_path, fixed)
+    external = [name for name, unit in base.model.units.items() if unit.is_external]
+    if external:
+        raise ScenarioError([base.problem(("units", external[0], "external"), "a sweep runs "
+                                          "its variants side by side; an external unit's "
+                                          "client serves one run at a time")])
     points = axis_points(sweep, base, list(fmu_search))
     names = list(points)
     if sweep.model.combine == "grid":
