@@ -33,7 +33,7 @@ from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_LINK, SHARED_SUFF
                                c_compiler, run_compiler)
 
 SOURCE = Path(__file__).with_name("native") / "kinematics.c"
-HEADER = SOURCE.with_name("spd_solve.h")  # included by it
+HEADERS = (SOURCE.with_name("kinematics.h"), SOURCE.with_name("spd_solve.h"))  # it includes
 MAX_SOLUTIONS = 8
 _FITS_MASK = 0xFF
 _SINGULAR_BITS = (("shoulder", 8), ("elbow", 9), ("wrist", 10))
@@ -42,7 +42,7 @@ _P = ctypes.c_void_p
 
 
 class _Arm(ctypes.Structure):
-    """``cosim_arm`` of native/kinematics.c."""
+    """``cosim_arm`` of native/kinematics.h."""
 
     _fields_ = [(name, _D * N_JOINTS) for name in ("cos_alpha", "sin_alpha", "a", "y_d", "z_d",
                                                    "theta_offset", "q_lower", "q_upper")]
@@ -59,7 +59,7 @@ def build_library() -> Path:
     source and compiler)."""
     return artifact("cosim_kinematics", SHARED_SUFFIX,
                     [*C_FLAGS, SOURCE.name, GLIBC_COMPAT.name, "-lm", *PORTABLE_LINK,
-                     sys.platform], [SOURCE, HEADER, GLIBC_COMPAT],
+                     sys.platform], [SOURCE, *HEADERS, GLIBC_COMPAT],
                     lambda partial: run_compiler(_command(partial), [SOURCE]),
                     c_compiler, subdir="kinematics")
 

@@ -43,8 +43,9 @@ an error names it. Where each parameter goes:
 =====================  ===================================================================
 unit (FMU)             parameters -> :class:`ReferenceConfig`
 =====================  ===================================================================
-controller             robot_file, model_payload_mass -> the controller's model robot;
-                       mode, trajectory, sample_time, encoder_bits, velocity_source,
+controller             the model_ robot parameters (a scenario's robot_file among them) ->
+                       the controller's model robot; mode, trajectory, sample_time,
+                       encoder_bits, velocity_source,
                        friction_feedforward, model_armature, kp, kd, theta0, thetar,
                        T_motion, circle_*, ik_branch, tau_amplitude, tau_period; model_friction
                        and model_T_brk, model_w_brk, model_T_C, model_f_v -> its friction
@@ -77,7 +78,7 @@ from cosim.pmsm import (DriveParams, DriveState, clarke, current_controller, cur
                         dq_to_abc, encoder_angle, initial_state, park)
 from cosim.robot import Friction, Robot, load_robot, pinocchio_model
 from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
-from fmu_sources.controller import TRAJECTORIES, VELOCITY_SOURCES
+from fmu_sources.controller import IK_BRANCHES, TRAJECTORIES, VELOCITY_SOURCES, ik_branch
 from fmu_sources.mechanics.reference import robot_problem
 from fmu_sources.robot_parameters import ROBOT_FILE, robot_file_values, robot_from_values
 from master.scenario import Scenario, ScenarioError, load_scenario
@@ -268,18 +269,20 @@ class _UnitParameters:
         raise ValueError(f"{self.unit}: {message} (its start values)")
 
 
-def _robot_of(p: _UnitParameters) -> Robot:
-    return load_robot(p.scalar("robot_file") or None)
+def _robot(p: _UnitParameters, prefix: str = "", limits: bool = False) -> Robot:
+    """The arm of a unit's robot parameters, as the unit builds it (the packaged robot's other
+    data); ValueError naming a body that cannot be."""
+    robot = robot_from_values(lambda name: p.array(name) if f"{name}[1]" in p.values
+                              else np.array([p.scalar(name)]), load_robot(), prefix, limits)
+    if problem := robot_problem(robot):
+        raise ValueError(f"{p.unit} ({p.fmu}): {prefix}{problem}")
+    return robot
 
 
 def _controller_config(p: _UnitParameters) -> ControllerConfig:
-    robot = _robot_of(p)
-    mass = p.scalar("model_payload_mass")
-    if mass < 0:
-        raise p.error("model_payload_mass", f"expected >= 0 kg, got {mass}")
-    if mass > 0:
-        robot = robot.with_payload(mass)
-    branch = p.scalar("ik_branch")
+    # the controller's model robot: its model_ robot parameters (the joint limits for the IK)
+    robot = _robot(p, prefix="model_", limits=True)
+    branch = p.choice("ik_branch", IK_BRANCHES)
     Ts = p.scalar("sample_time")
     if not Ts > 0:
         raise p.error("sample_time", f"expected > 0 s, got {Ts}")
@@ -303,7 +306,7 @@ def _controller_config(p: _UnitParameters) -> ControllerConfig:
         T_motion=T_motion,
         circle=Circle(p.array("circle_center"), p.scalar("circle_radius"),
                       p.array("circle_zyz"), T_motion),
-        ik_branch=tuple(s.strip() for s in branch.split(",")) if branch else None,
+        ik_branch=ik_branch(branch),
         tau_amplitude=p.scalar("tau_amplitude"), tau_period=p.scalar("tau_period"))
     p.check_all_read()
     return config
@@ -353,11 +356,7 @@ def _drivetrain_config(p: _UnitParameters, elastic: bool) -> DrivetrainConfig:
 
 
 def _mechanics_config(p: _UnitParameters) -> MechanicsConfig:
-    # the arm of the robot parameters, as the mechanics unit builds it
-    robot = robot_from_values(lambda name: p.array(name) if f"{name}[1]" in p.values
-                              else np.array([p.scalar(name)]), load_robot())
-    if problem := robot_problem(robot):
-        raise ValueError(f"{p.unit} ({p.fmu}): {problem}")
+    robot = _robot(p)  # the arm of the robot parameters, as the mechanics unit builds it
     config = MechanicsConfig(robot, p.scalar("armature"), p.array("q0"), p.array("qd0"))
     p.check_all_read(_NUMERICS["mechanics"])
     return config
