@@ -10,7 +10,10 @@ and at real time.
   bytes as controller.fmu's;
 - real time: the same at ``--realtime`` (1x) with ``on_miss: hold`` and the default timeout
   (the step, 1 ms): the misses and the round trips (median, p99, max), ``--realtime-runs``
-  runs, and the same with the C client of docs/external.md (its PD law, tau_m_ref only).
+  runs, and the same with the C client of docs/external.md (its PD law, tau_m_ref only);
+- the floor: the C client alone, no simulation: STEP datagrams of the twin's size sent at 1 kHz
+  on the wall clock (a sleep between them, as the paced loop sleeps) and their replies, to tell
+  what the loopback and the scheduler of this machine cost from what the run adds.
 
 Prints the machine and its load first.
 """
@@ -24,6 +27,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -123,6 +127,52 @@ def c_client(folder: Path) -> tuple[list[str], Path]:
     return [str(binary)], scenario
 
 
+def floor(command: list[str], steps: int) -> dict:
+    """Round trips of the C client alone: HELLO, INIT, then ``steps`` STEPs (12 inputs) at
+    1 kHz of wall time, each waited for up to 1 s; the round trips (s) and how many took longer
+    than the step (1 ms)."""
+    from support.external_protocol import (HEADER, HELLO, INIT, MAGIC, STEP, VERSION, bye,
+                                           hello)
+    port = free_port()
+    client = subprocess.Popen(command + [str(port)], stdout=subprocess.DEVNULL)
+    trips = []
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.connect(("127.0.0.1", port))
+            sock.settimeout(1.0)
+            names = [f"q_meas[{i}]" for i in range(1, 7)] + [f"qd_meas[{i}]" for i in
+                                                             range(1, 7)]
+            layout = hello(1, 0, 1_000_000, [(n, "Real", "rad") for n in names],
+                           [(f"tau_m_ref[{i}]", "Real", "N.m") for i in range(1, 7)])
+            for _ in range(100):  # the client may not listen yet
+                try:
+                    sock.send(layout)
+                    sock.recv(65536)
+                    break
+                except (socket.timeout, ConnectionRefusedError):
+                    time.sleep(0.05)
+            values = bytes(8 * 12)
+            sock.send(HEADER.pack(MAGIC, VERSION, INIT, 0, 0) + values)
+            sock.recv(65536)
+            due = time.perf_counter()
+            for seq in range(1, steps + 1):
+                due += 1e-3
+                time.sleep(max(due - time.perf_counter(), 0.0))
+                sent = time.perf_counter()
+                sock.send(HEADER.pack(MAGIC, VERSION, STEP, seq, seq * 1_000_000) + values)
+                sock.recv(65536)
+                trips.append(time.perf_counter() - sent)
+            sock.send(bye(1, steps * 1_000_000, "done"))
+    finally:
+        try:
+            client.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            client.kill()
+    trips.sort()
+    return {"median": statistics.median(trips), "p99": trips[int(0.99 * (len(trips) - 1))],
+            "max": trips[-1], "over_step": sum(t > 1e-3 for t in trips), "steps": len(trips)}
+
+
 def real_time(folder: Path, stop: float, runs: int) -> None:
     print(f"\nat --realtime (1x), {stop:g} s simulated, on_miss hold, timeout = the step "
           "(1 ms):")
@@ -141,6 +191,12 @@ def real_time(folder: Path, stop: float, runs: int) -> None:
             print(f"{label:28s} {ext['misses']:>4d}/{ext['steps']:<4d}{ext['late_replies']:>6d}"
                   f" {ms(ext['round_trip_median_s']):>12s} {ms(ext['round_trip_p99_s']):>9s} "
                   f"{ms(ext['round_trip_max_s']):>9s} {rt['late_samples']:>8d}/{rt['samples']}")
+    steps = round(stop * 1e3)
+    for _ in range(runs):
+        f = floor(c_command, steps)
+        print(f"{'C client alone (floor)':28s} {f['over_step']:>4d}/{f['steps']:<4d}{'-':>6s}"
+              f" {ms(f['median']):>12s} {ms(f['p99']):>9s} {ms(f['max']):>9s} {'-':>13s}")
+    print("(missed: replies not within the timeout; for the floor: round trips over 1 ms)")
 
 
 def main() -> int:

@@ -2,7 +2,8 @@
 behind a UDP socket. The protocol's datagrams; the scenario's checks of an external unit; a
 client that answers each step closes the loop in lock-step in both stepping loops, its every
 output recorded as the answer to that step's inputs and time; the controller unit's law in an
-external process (cosim.ctc_client) records paper_ctc_twin to the last bit; the C client of
+external process (cosim.ctc_client in Python, and the C client of docs/external.md serving
+controller.fmu's binary) records paper_ctc_twin to the last bit; the C PD client of
 docs/external.md, compiled here, closes the loop of the twin.
 """
 
@@ -230,25 +231,32 @@ def _client_process(command: list[str]) -> subprocess.Popen:
                             text=True)
 
 
-def test_the_controllers_law_in_another_process_records_the_twin_to_the_bit(tmp_path):
-    """paper_ctc_twin with controller.fmu, and paper_ctc_external with python -m
-    cosim.ctc_client (the same law in another process) in lock-step: every message of the
-    mechanics, drives, drivetrain and viewer channels the same bytes, every controller output
-    the same doubles, no reply missed."""
-    fmu_run, ext_run = tmp_path / "fmu.mcap", tmp_path / "external.mcap"
+@pytest.fixture(scope="module")
+def fmu_twin(tmp_path_factory) -> Path:
+    """paper_ctc_twin with controller.fmu, recorded."""
+    out = tmp_path_factory.mktemp("fmu_twin") / "fmu.mcap"
     APP.prepare_run(SCENARIOS / "paper_ctc_external.yaml")
-    run_scenario(APP.resolve_scenario("paper_ctc_twin"), fmu_run, fmu_search=APP.fmu_search(),
+    run_scenario(APP.resolve_scenario("paper_ctc_twin"), out, fmu_search=APP.fmu_search(),
                  progress=False)
-    address = f"udp://127.0.0.1:{_free_udp_port()}"
-    client = _client_process([sys.executable, "-m", "cosim.ctc_client", "--address", address])
+    return out
+
+
+def _closes_the_twin_to_the_bit(fmu_run: Path, command: list[str], port: int, folder: Path):
+    """paper_ctc_external with ``command`` (a client listening at ``port``) in lock-step
+    records what paper_ctc_twin with controller.fmu recorded: every message of the mechanics,
+    drives, drivetrain and viewer channels the same bytes, every controller output the same
+    doubles, no reply missed; the client ends with 0 after the run's BYE."""
+    ext_run = folder / "external.mcap"
+    address = f"udp://127.0.0.1:{port}"
+    client = _client_process(command)
     try:
         summary = run_scenario(SCENARIOS / "paper_ctc_external.yaml", ext_run,
                                overrides=[f"controller.external={address}"],
                                fmu_search=APP.fmu_search(), progress=False)
-        client.communicate(timeout=30)
+        _, err = client.communicate(timeout=30)
     finally:
         client.kill()
-    assert client.returncode == 0
+    assert client.returncode == 0, err
     ours, theirs = _messages(ext_run), _messages(fmu_run)
     assert set(ours) == set(theirs)
     for topic in set(theirs) - {"/controller"}:
@@ -263,12 +271,48 @@ def test_the_controllers_law_in_another_process_records_the_twin_to_the_bit(tmp_
     assert summary.external["controller"]["misses"] == 0
 
 
+def test_the_controllers_law_in_another_process_records_the_twin_to_the_bit(fmu_twin,
+                                                                           tmp_path):
+    """python -m cosim.ctc_client: the same law, written again in Python against the
+    protocol (cosim.client)."""
+    port = _free_udp_port()
+    _closes_the_twin_to_the_bit(fmu_twin, [sys.executable, "-m", "cosim.ctc_client",
+                                           "--address", f"udp://127.0.0.1:{port}"],
+                                port, tmp_path)
+
+
+def test_the_c_client_hosting_controller_fmu_records_the_twin_to_the_bit(fmu_twin, tmp_path):
+    """The C client of docs/external.md that serves an FMU's binary, compiled as the docs
+    say, with controller.fmu's library: the unit's own law in a C process of its own."""
+    from fmpy import extract, read_model_description
+
+    source = tmp_path / "fmu_client.c"
+    source.write_text(c_example("c-fmu-client"))
+    binary = tmp_path / "fmu_client"
+    subprocess.run([c_compiler(), "-std=c11", "-O2", "-Wall", "-Werror", str(source), "-o",
+                    str(binary), "-ldl"], check=True, capture_output=True, text=True)
+    fmu = APP.fmu_search()[0] / "controller.fmu"
+    unzipped = Path(extract(str(fmu), unzipdir=str(tmp_path / "controller")))
+    description = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in description.modelVariables}
+    scenario = load_scenario(SCENARIOS / "paper_ctc_external.yaml")
+    interface = scenario.model.units["controller"].interface
+    inputs, outputs = ([n if s.size == 1 else f"{n}[{i}]" for n, s in signals.items()
+                        for i in range(1, s.size + 1)]
+                       for signals in (interface.inputs, interface.outputs))
+    port = _free_udp_port()
+    command = [str(binary), str(port),
+               str(unzipped / "binaries" / "linux64" / "controller.so"), description.guid,
+               ",".join(str(vr[n]) for n in inputs), ",".join(str(vr[n]) for n in outputs)]
+    _closes_the_twin_to_the_bit(fmu_twin, command, port, tmp_path)
+
+
 # ---- the C client of docs/external.md --------------------------------------------------------
 
-def c_example() -> str:
-    """The C client in docs/external.md (the code block after its marker)."""
+def c_example(marker: str = "c-client") -> str:
+    """A C client in docs/external.md (the code block after its marker)."""
     text = (ROOT / "docs" / "external.md").read_text()
-    block = text.split("<!-- test:c-client -->", 1)[1]
+    block = text.split(f"<!-- test:{marker} -->", 1)[1]
     return block.split("```c\n", 1)[1].split("```", 1)[0]
 
 
