@@ -10,7 +10,8 @@ and at real time.
   bytes as controller.fmu's;
 - real time: the same at ``--realtime`` (1x) with ``on_miss: hold`` and the default timeout
   (the step, 1 ms): the misses and the round trips (median, p99, max), ``--realtime-runs``
-  runs, and the same with the C client of docs/external.md (its PD law, tau_m_ref only);
+  runs, and the same with the C clients of docs/external.md: the one serving controller.fmu's
+  binary (the same law), the PD one (its own law, tau_m_ref only);
 - the floor: the C client alone, no simulation: STEP datagrams of the twin's size sent at 1 kHz
   on the wall clock (a sleep between them, as the paced loop sleeps) and their replies, to tell
   what the loopback and the scheduler of this machine cost from what the run adds.
@@ -131,8 +132,7 @@ def floor(command: list[str], steps: int) -> dict:
     """Round trips of the C client alone: HELLO, INIT, then ``steps`` STEPs (12 inputs) at
     1 kHz of wall time, each waited for up to 1 s; the round trips (s) and how many took longer
     than the step (1 ms)."""
-    from support.external_protocol import (HEADER, HELLO, INIT, MAGIC, STEP, VERSION, bye,
-                                           hello)
+    from support.external_protocol import (HEADER, INIT, MAGIC, STEP, VERSION, bye, hello)
     port = free_port()
     client = subprocess.Popen(command + [str(port)], stdout=subprocess.DEVNULL)
     trips = []
@@ -178,13 +178,18 @@ def real_time(folder: Path, stop: float, runs: int) -> None:
           "(1 ms):")
     print(f"{'client':28s} {'missed':>8s} {'late':>6s} {'median [ms]':>12s} {'p99 [ms]':>9s} "
           f"{'max [ms]':>9s} {'late samples':>13s}")
+    from test_external import fmu_client
+
     c_command, c_scenario = c_client(folder)
-    for label, command, scenario in (("python -m cosim.ctc_client", None, SCENARIO),
-                                     ("C PD client (docs)", c_command, c_scenario)):
+    c_ctc = fmu_client(folder)
+    clients = (("python -m cosim.ctc_client", python_client, SCENARIO),
+               ("C client, controller.fmu",
+                lambda port: [a.replace("{port}", str(port)) for a in c_ctc], SCENARIO),
+               ("C PD client (docs)", lambda port: c_command + [str(port)], c_scenario))
+    for label, command, scenario in clients:
         for _ in range(runs):
             port = free_port()
-            summary = with_client(command + [str(port)] if command else python_client(port),
-                                  scenario, folder / "rt.mcap",
+            summary = with_client(command(port), scenario, folder / "rt.mcap",
                                   [f"controller.external=udp://127.0.0.1:{port}",
                                    "controller.on_miss=hold"], stop_time=stop, speed=1.0)
             ext, rt = summary.external["controller"], summary.realtime

@@ -1,4 +1,4 @@
-"""A live run with a viewer that connects and never reads (issue 29): the real-time factor of
+"""A live run with a viewer that connects and never reads (docs/live.md): the real-time factor of
 an unpaced run and the process's memory over a long session.
 
     python benchmarks/bench_live_stall.py [--seconds 60] [--scenario paper_ctc_twin]
@@ -9,8 +9,9 @@ with ``--live`` and a viewer that subscribes to every channel and then stops rea
 process stopped with SIGSTOP, its socket's receive buffer 4 KiB, so the server's queue for it
 fills at once). For each: the real-time factor (simulated s / stepping-loop wall s), the
 resident memory (VmRSS) after 10 s, at the end and its largest, its growth over the second
-half (MB a minute), and how long the process took to end after SIGINT. The recordings are
-written to a temporary folder and removed.
+half (MB a minute: the least-squares slope of the samples, one a second), and how long the
+process took to end after SIGINT. The recordings are written to a temporary folder and
+removed.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
 from machine import machine_info, run_main  # noqa: E402
 
 COSIM = str(Path(sys.executable).with_name("cosim"))
@@ -104,9 +106,9 @@ def one_run(scenario: str, seconds: float, live: bool, viewer: bool, folder: Pat
         client.wait()
     result = json.loads(summary.read_text())
     out.unlink(missing_ok=True)
-    half = [(t, m) for t, m in samples if t >= seconds / 2]
-    growth = ((half[-1][1] - half[0][1]) / (half[-1][0] - half[0][0]) * 60
-              if len(half) > 1 and half[-1][0] > half[0][0] else 0.0)
+    half = np.array([(t, m) for t, m in samples if t >= seconds / 2])
+    # the least-squares slope of the second half: a trend, not two samples' noise
+    growth = float(np.polyfit(half[:, 0], half[:, 1], 1)[0]) * 60 if len(half) > 2 else 0.0
     at_10 = next((m for t, m in samples if t >= 10), samples[-1][1])
     return {"rtf": result["real_time_factor"], "simulated_s": result["simulated_s"],
             "rss_10": at_10, "rss_end": samples[-1][1], "rss_max": max(m for _, m in samples),

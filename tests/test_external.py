@@ -281,29 +281,35 @@ def test_the_controllers_law_in_another_process_records_the_twin_to_the_bit(fmu_
                                 port, tmp_path)
 
 
-def test_the_c_client_hosting_controller_fmu_records_the_twin_to_the_bit(fmu_twin, tmp_path):
-    """The C client of docs/external.md that serves an FMU's binary, compiled as the docs
-    say, with controller.fmu's library: the unit's own law in a C process of its own."""
+def fmu_client(folder: Path) -> list[str]:
+    """The C client of docs/external.md that serves an FMU's binary, compiled as the docs say,
+    and its command for controller.fmu and paper_ctc_external's layout (the port to append)."""
     from fmpy import extract, read_model_description
 
-    source = tmp_path / "fmu_client.c"
+    source = folder / "fmu_client.c"
     source.write_text(c_example("c-fmu-client"))
-    binary = tmp_path / "fmu_client"
+    binary = folder / "fmu_client"
     subprocess.run([c_compiler(), "-std=c11", "-O2", "-Wall", "-Werror", str(source), "-o",
                     str(binary), "-ldl"], check=True, capture_output=True, text=True)
     fmu = APP.fmu_search()[0] / "controller.fmu"
-    unzipped = Path(extract(str(fmu), unzipdir=str(tmp_path / "controller")))
+    unzipped = Path(extract(str(fmu), unzipdir=str(folder / "controller")))
     description = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in description.modelVariables}
-    scenario = load_scenario(SCENARIOS / "paper_ctc_external.yaml")
-    interface = scenario.model.units["controller"].interface
+    interface = load_scenario(SCENARIOS / "paper_ctc_external.yaml").model.units[
+        "controller"].interface
     inputs, outputs = ([n if s.size == 1 else f"{n}[{i}]" for n, s in signals.items()
                         for i in range(1, s.size + 1)]
                        for signals in (interface.inputs, interface.outputs))
+    library = unzipped / "binaries" / "linux64" / "controller.so"
+    return [str(binary), "{port}", str(library), description.guid,
+            ",".join(str(vr[n]) for n in inputs), ",".join(str(vr[n]) for n in outputs)]
+
+
+def test_the_c_client_hosting_controller_fmu_records_the_twin_to_the_bit(fmu_twin, tmp_path):
+    """The C client of docs/external.md that serves an FMU's binary, with controller.fmu's
+    library: the unit's own law in a C process of its own."""
     port = _free_udp_port()
-    command = [str(binary), str(port),
-               str(unzipped / "binaries" / "linux64" / "controller.so"), description.guid,
-               ",".join(str(vr[n]) for n in inputs), ",".join(str(vr[n]) for n in outputs)]
+    command = [part.replace("{port}", str(port)) for part in fmu_client(tmp_path)]
     _closes_the_twin_to_the_bit(fmu_twin, command, port, tmp_path)
 
 

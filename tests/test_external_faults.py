@@ -159,14 +159,38 @@ def test_a_client_that_cannot_serve_the_layout_fails_the_run_at_its_start(tmp_pa
     assert metadata(out)["run"]["status"] == "failed"
 
 
-def test_the_command_exits_1_with_the_reason_and_no_traceback(tmp_path):
-    peer = started("garbage", at=30)
-    out = tmp_path / "garbage.mcap"
-    done = subprocess.run([*COSIM, "run", str(echo_scenario(tmp_path, peer.address)), "-o",
-                           str(out)], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 1 and "Traceback" not in done.stderr
-    assert "cosim run: the simulation failed: ext (external, udp://127.0.0.1:" in done.stderr
-    assert f"wrote what ran until then to {out} (0.0290 s simulated)" in done.stderr
+@pytest.mark.parametrize("behaviour, policy, client, code, says", [
+    ("silent", "stop", {"at": 50}, 1, "no reply to step 50 within the timeout of 20 ms "
+                                      "(on_miss: stop)"),
+    ("silent", "hold", {"at": 150}, 0, "on_miss hold): 51 of 200 replies missed "
+                                       "(t = 0.149 .. 0.199 s)"),
+    ("late", "safe", {"at": 20, "every": 30, "delay_s": 0.05}, 0,
+     "on_miss safe): 7 of 200 replies missed (t = 0.019 .. 0.199 s)"),
+    ("garbage", "hold", {"at": 30}, 1, "the client sent a datagram that does not start with "
+                                       "b'COSX'"),
+    ("close", "hold", {"at": 30}, 1, "the client is gone: its host refuses the datagrams"),
+])
+def test_the_command_ends_each_fault_with_its_exit_code_and_no_traceback(
+        tmp_path, behaviour, policy, client, code, says):
+    """`cosim run` against each fault: a run its policy carries to the end exits 0 and its
+    summary counts the misses with their times; a stopped one exits 1 with the unit, the
+    time and the reason in one line and says what it wrote."""
+    peer = started(behaviour, **client)
+    out = tmp_path / f"{behaviour}.mcap"
+    scenario = echo_scenario(tmp_path, peer.address, timeout=TIMEOUT_S, policy=policy)
+    done = subprocess.run([*COSIM, "run", str(scenario), "-o", str(out)], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == code and "Traceback" not in done.stderr, done.stderr
+    assert says in " ".join((done.stdout + done.stderr).split())  # the summary is wrapped
+    assert out.is_file() and not out.with_name(out.name + ".part").exists()
+    if code:
+        failed = [line for line in done.stderr.splitlines() if "the simulation failed" in line]
+        assert len(failed) == 1 and says in failed[0], done.stderr
+        assert failed[0].startswith("cosim run: the simulation failed: ext (external, "
+                                    "udp://127.0.0.1:")
+        assert f"wrote what ran until then to {out}" in done.stderr
+    else:
+        assert metadata(out)["run"]["status"] == "ok"
 
 
 def test_ctrl_c_while_waiting_for_a_reply_ends_the_run_at_once(tmp_path):

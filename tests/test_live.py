@@ -301,7 +301,7 @@ class _StuckServer:
 
 def test_the_run_does_not_wait_for_a_viewer_that_never_takes_the_close():
     """The SDK's stop waits for every client to take its close frame; LiveServer.close
-    returns after LINGER_S + STOP_WAIT_S all the same and says why (issue 29)."""
+    returns after LINGER_S + STOP_WAIT_S all the same and says why."""
     lines = []
     server = LiveServer(port=0, log=lines.append)
     server._claim.close()
