@@ -176,6 +176,38 @@ def test_live_output_says_where_it_serves_and_the_pacing(live):
     assert re.search(r"realtime at 1x: \d+ of 2000 samples late", stdout.replace("\n", " "))
 
 
+def test_live_rate_sets_each_channels_display_rate(tmp_path):
+    """--live-rate 5: a viewer gets each unit's channel at most 5 times a second of log time
+    (besides the first message and the last), the recording every sample (1 kHz)."""
+    recording = tmp_path / "slow.mcap"
+    process = subprocess.Popen(
+        [*COSIM, "run", "paper_ctc_twin", "--stop-time", "1", "--live", "--port", "0",
+         "--live-rate", "5", "-o", str(recording)], cwd=ROOT, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    url = re.search(r"ws://\S+", _stderr_until(process, "serving ws://")).group(0)
+    received = connect_and_listen(url, timeout_s=60)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 0, stderr
+    in_file = [(topic, t) for topic, t, _, _, _ in messages(recording)]
+    for topic in UNIT_TOPICS:
+        times = np.array([m[1] for m in received.messages if m[0] == topic])
+        assert np.diff(times[1:-1]).min() >= NS / 5, topic
+        assert 3 <= len(times) <= 5 * 1 + 3, (topic, len(times))
+        assert sum(1 for t, _ in in_file if t == topic) == 1001, topic
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--live", "--live-rate", "0"], "--live: the display rate (--live-rate) must be > 0 Hz"),
+    (["--live-rate", "10"], "--live-rate goes with --live"),
+    (["--wait-for-viewer"], "--wait-for-viewer goes with --live"),
+])
+def test_live_options_without_sense_are_refused_before_the_run(tmp_path, args, says):
+    done = cosim("run", "paper_ctc_twin", "--port", "0", *args, "-o", str(tmp_path / "x.mcap"))
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert says in done.stderr and len(done.stderr.splitlines()) == 1, done.stderr
+    assert not list(tmp_path.iterdir())
+
+
 def test_port_in_use_is_an_error_before_the_run(tmp_path):
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
