@@ -1,16 +1,16 @@
 """A live run with a viewer that connects and never reads (docs/live.md): the real-time factor of
 an unpaced run and the process's memory over a long session.
 
-    python benchmarks/bench_live_stall.py [--seconds 60] [--scenario paper_ctc_twin]
+    python benchmarks/bench_live_stall.py [--seconds 60] [--rounds 1] [--scenario paper_ctc_twin]
 
-Three runs of ``cosim run SCENARIO --speed 0 --until-stopped`` (as fast as they go, stopped
-by SIGINT after ``--seconds`` of stepping): without ``--live``; with ``--live`` and no viewer;
-with ``--live`` and a viewer that subscribes to every channel and then stops reading (its
-process stopped with SIGSTOP, its socket's receive buffer 4 KiB, so the server's queue for it
-fills at once). For each: the real-time factor (simulated s / stepping-loop wall s), the
-resident memory (VmRSS) after 10 s, at the end and its largest, its growth over the second
-half (MB a minute: the least-squares slope of the samples, one a second), and how long the
-process took to end after SIGINT. The recordings are written to a temporary folder and
+Rounds of three runs of ``cosim run SCENARIO --speed 0 --until-stopped`` (as fast as they go,
+stopped by SIGINT after ``--seconds`` of stepping), in turn: without ``--live``; with ``--live``
+and no viewer; with ``--live`` and a viewer that subscribes to every channel and then stops
+reading (its process stopped with SIGSTOP, its socket's receive buffer 4 KiB, so the server's
+queue for it fills at once). For each: the real-time factor (simulated s / stepping-loop wall
+s), the resident memory (VmRSS) after 10 s, at the end and its largest, its growth over the
+second half (MB a minute: the least-squares slope of the samples, one a second), and how long
+the process took to end after SIGINT. The recordings are written to a temporary folder and
 removed.
 """
 
@@ -119,6 +119,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--scenario", default="paper_ctc_twin")
+    parser.add_argument("--rounds", type=int, default=1, help="rounds of the three runs")
     parser.add_argument("--stall-client", metavar="URL", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.stall_client:
@@ -130,13 +131,15 @@ def main() -> int:
     print(f"{'run':34s} {'x real time':>11s} {'simulated s':>11s} {'RSS 10 s':>9s} "
           f"{'RSS end':>8s} {'RSS max':>8s} {'MB/min':>7s} {'exit after':>10s}")
     with tempfile.TemporaryDirectory(prefix="bench_live_stall_") as folder:
-        for label, live, viewer in (("without --live", False, False),
-                                    ("--live, no viewer", True, False),
-                                    ("--live, a viewer that never reads", True, True)):
-            r = one_run(args.scenario, args.seconds, live, viewer, Path(folder))
-            print(f"{label:34s} {r['rtf']:11.2f} {r['simulated_s']:11.1f} {r['rss_10']:9.1f} "
-                  f"{r['rss_end']:8.1f} {r['rss_max']:8.1f} {r['growth']:7.2f} "
-                  f"{r['ended_s']:8.2f} s" + ("" if r["code"] == 0 else f" (exit {r['code']})"))
+        for _ in range(args.rounds):  # alternating: the machine's drift hits each alike
+            for label, live, viewer in (("without --live", False, False),
+                                        ("--live, no viewer", True, False),
+                                        ("--live, a viewer that never reads", True, True)):
+                r = one_run(args.scenario, args.seconds, live, viewer, Path(folder))
+                print(f"{label:34s} {r['rtf']:11.2f} {r['simulated_s']:11.1f} "
+                      f"{r['rss_10']:9.1f} {r['rss_end']:8.1f} {r['rss_max']:8.1f} "
+                      f"{r['growth']:7.2f} {r['ended_s']:8.2f} s"
+                      + ("" if r["code"] == 0 else f" (exit {r['code']})"), flush=True)
     return 0
 
 
