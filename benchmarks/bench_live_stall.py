@@ -8,10 +8,12 @@ stopped by SIGINT after ``--seconds`` of stepping), in turn: without ``--live``;
 and no viewer; with ``--live`` and a viewer that subscribes to every channel and then stops
 reading (its process stopped with SIGSTOP, its socket's receive buffer 4 KiB, so the server's
 queue for it fills at once). For each: the real-time factor (simulated s / stepping-loop wall
-s), the resident memory (VmRSS) after 10 s, at the end and its largest, its growth over the
-second half (MB a minute: the least-squares slope of the samples, one a second), and how long
-the process took to end after SIGINT. The recordings are written to a temporary folder and
-removed.
+s); the simulated seconds per CPU second of the process (all its threads, the live server's too;
+other jobs on the machine change the wall time, hardly the CPU time) and its voluntary context
+switches (waits) per simulated second; the resident memory (VmRSS) after 10 s, at the end and
+its largest, its growth over the second half (MB a minute: the least-squares slope of the
+samples, one a second), and how long the process took to end after SIGINT. The recordings are
+written to a temporary folder and removed.
 """
 
 from __future__ import annotations
@@ -99,7 +101,8 @@ def one_run(scenario: str, seconds: float, live: bool, viewer: bool, folder: Pat
         time.sleep(1.0)
     sent = time.monotonic()
     run.send_signal(signal.SIGINT)
-    run.wait(timeout=120)
+    _, status, usage = os.wait4(run.pid, 0)  # its CPU time: what other jobs do not change
+    run.returncode = os.waitstatus_to_exitcode(status)
     ended_s = time.monotonic() - sent
     if client is not None:
         client.kill()
@@ -111,6 +114,8 @@ def one_run(scenario: str, seconds: float, live: bool, viewer: bool, folder: Pat
     growth = float(np.polyfit(half[:, 0], half[:, 1], 1)[0]) * 60 if len(half) > 2 else 0.0
     at_10 = next((m for t, m in samples if t >= 10), samples[-1][1])
     return {"rtf": result["real_time_factor"], "simulated_s": result["simulated_s"],
+            "per_cpu": result["simulated_s"] / (usage.ru_utime + usage.ru_stime),
+            "waits": usage.ru_nvcsw / result["simulated_s"],
             "rss_10": at_10, "rss_end": samples[-1][1], "rss_max": max(m for _, m in samples),
             "growth": growth, "ended_s": ended_s, "code": run.returncode}
 
@@ -128,7 +133,8 @@ def main() -> int:
     print(machine_info(f"load average {os.getloadavg()[0]:.2f}"))
     print(f"{args.scenario}, --speed 0 --until-stopped, SIGINT after {args.seconds:g} s of "
           "stepping")
-    print(f"{'run':34s} {'x real time':>11s} {'simulated s':>11s} {'RSS 10 s':>9s} "
+    print(f"{'run':34s} {'x real time':>11s} {'sim s/CPU s':>11s} {'waits/sim s':>11s} "
+          f"{'simulated s':>11s} {'RSS 10 s':>9s} "
           f"{'RSS end':>8s} {'RSS max':>8s} {'MB/min':>7s} {'exit after':>10s}")
     with tempfile.TemporaryDirectory(prefix="bench_live_stall_") as folder:
         for _ in range(args.rounds):  # alternating: the machine's drift hits each alike
@@ -136,7 +142,8 @@ def main() -> int:
                                         ("--live, no viewer", True, False),
                                         ("--live, a viewer that never reads", True, True)):
                 r = one_run(args.scenario, args.seconds, live, viewer, Path(folder))
-                print(f"{label:34s} {r['rtf']:11.2f} {r['simulated_s']:11.1f} "
+                print(f"{label:34s} {r['rtf']:11.2f} {r['per_cpu']:11.2f} {r['waits']:11.0f} "
+                      f"{r['simulated_s']:11.1f} "
                       f"{r['rss_10']:9.1f} {r['rss_end']:8.1f} {r['rss_max']:8.1f} "
                       f"{r['growth']:7.2f} {r['ended_s']:8.2f} s"
                       + ("" if r["code"] == 0 else f" (exit {r['code']})"), flush=True)
