@@ -291,7 +291,9 @@ def fmu_client(folder: Path) -> list[str]:
     binary = folder / "fmu_client"
     subprocess.run([c_compiler(), "-std=c11", "-O2", "-Wall", "-Werror", str(source), "-o",
                     str(binary), "-ldl"], check=True, capture_output=True, text=True)
-    fmu = APP.fmu_search()[0] / "controller.fmu"
+    APP.prepare_run(APP.resolve_scenario("paper_ctc_twin"))  # controller.fmu built
+    fmu = next(place / "controller.fmu" for place in APP.fmu_search()
+               if (place / "controller.fmu").is_file())  # the one a scenario would take
     unzipped = Path(extract(str(fmu), unzipdir=str(folder / "controller")))
     description = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in description.modelVariables}
