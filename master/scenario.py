@@ -157,6 +157,11 @@ class UnitConfig(_Strict):
             parse_address(text)
         return text
 
+    @staticmethod
+    def external_only_keys() -> set[str]:
+        """The keys that only an external unit has."""
+        return {"external", *EXTERNAL_KEYS}
+
     @model_validator(mode="after")
     def _kind(self):
         if (self.fmu is None) == (self.external is None):

@@ -167,7 +167,11 @@ def _system_annotations(ssd_system: ET.Element, model, base_step_s: float) -> No
                              _json_attributes(model.model_dump(exclude=IN_SSP_SCENARIO)))
     for instance, unit in model.units.items():
         ET.SubElement(scenario, q(NS_COSIM, "Unit"),
-                      {"name": instance, **_json_attributes(unit.model_dump(exclude=IN_SSP_UNIT))})
+                      {"name": instance,
+                       # an archive holds FMUs only (external units are refused): none of an
+                       # external unit's keys, which an FMU's unit may not have, defaults too
+                       **_json_attributes(unit.model_dump(
+                           exclude=IN_SSP_UNIT | unit.external_only_keys()))})
     for event in model.events:
         ET.SubElement(scenario, q(NS_COSIM, "Event"), _json_attributes(event.model_dump()))
     several = isinstance(model.viewer, list)  # one Viewer per arm, numbered
