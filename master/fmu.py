@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import hashlib
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 
 import fmpy
 from fmpy import read_model_description
@@ -52,7 +54,43 @@ def _version(md, path: Path) -> int:
     return major
 
 
-class FmuDescription:
+class UnitDescription:
+    """What the master knows of a unit before it runs: its ``variables`` (name ->
+    :class:`Variable`), ``direct`` (output -> the inputs it depends on directly),
+    ``initial_deps``, ``label`` (how messages name it). An FMU (:class:`FmuDescription`) or an
+    external unit (master.external.ExternalDescription)."""
+
+    variables: dict[str, Variable]
+    direct: dict[str, set[str]]
+    label: str
+    # what only an FMU may have; a unit without them (an external one) is as an FMI 2.0 FMU
+    fmi_version = 2
+    clocks: Mapping[str, object] = MappingProxyType({})  # FMI 3.0 clocks by name
+    structural: Mapping[str, object] = MappingProxyType({})  # FMI 3.0 structural parameters
+    arrays: Mapping[str, object] = MappingProxyType({})  # FMI 3.0 arrays by name
+    has_event_mode = False
+    log_categories: tuple[str, ...] = ()
+
+    def of_causality(self, causality: str, type_: str | None = "Real") -> list[Variable]:
+        """Its scalars of this causality and type (None: any type; "Real": Real or
+        Float64)."""
+        types = {"Real", "Float64"} if type_ == "Real" else {type_}
+        return [v for v in self.variables.values()
+                if v.causality == causality and (type_ is None or v.type in types)]
+
+    def io_names(self, causality: str) -> tuple[list[str], list[str]]:
+        """(numeric names in buffer order, String and Binary names) of the inputs or
+        outputs."""
+        every = self.of_causality(causality, None)
+        return ([v.name for v in numeric_order(every)],
+                [v.name for v in every if v.type in ("String", "Binary")])
+
+    @property
+    def has_feedthrough(self) -> bool:
+        return any(self.direct.values())
+
+
+class FmuDescription(UnitDescription):
     """What the master knows of an FMU without instantiating it."""
 
     def __init__(self, path: str | Path, runnable: bool = True, md=None,
@@ -170,23 +208,14 @@ class FmuDescription:
                                                         functions)
             return _CHECKED_BINARIES[key]
 
-    def of_causality(self, causality: str, type_: str | None = "Real") -> list[Variable]:
-        """Its scalars of this causality and type (None: any type; "Real": Real or
-        Float64)."""
-        types = {"Real", "Float64"} if type_ == "Real" else {type_}
-        return [v for v in self.variables.values()
-                if v.causality == causality and (type_ is None or v.type in types)]
-
-    def io_names(self, causality: str) -> tuple[list[str], list[str]]:
-        """(numeric names in buffer order, String and Binary names) of the inputs or
-        outputs."""
-        every = self.of_causality(causality, None)
-        return ([v.name for v in numeric_order(every)],
-                [v.name for v in every if v.type in ("String", "Binary")])
-
     @property
-    def has_feedthrough(self) -> bool:
-        return any(self.direct.values())
+    def label(self) -> str:
+        return self.path.name
+
+    def metadata(self) -> dict:
+        """What the recording's ``fmus`` metadata says of it."""
+        return {"path": str(self.path), "guid": self.guid, "sha256": self.sha256,
+                "model_name": self.model_name, "generation_tool": self.md.generationTool or ""}
 
     def status_name(self, status: int) -> str:
         return status_name(status, self.fmi_version)

@@ -14,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from master.external import ExternalNotes, ExternalUnit, ExternalUnitError
 from master.fmu import FmiCallError, FmuUnit, status_name
 from master.manipulator import Manipulator
 from master.observer import Observer
 from master.recorder import McapRecorder, RecordingBusyError
-from master.scenario import NS, ScenarioError, load_scenario, to_ns
+from master.scenario import MAX_TIME_S, NS, ScenarioError, load_scenario, to_ns
 from support.yamlsource import Problem
 from master.schedule import Simulation, SimulationError
 from master.system import require_system, scenario_problems
@@ -40,10 +41,12 @@ class RunSummary:
     max_abs: dict[str, dict[str, float]] = field(default_factory=dict)  # unit -> signal -> max
     log: list[str] = field(default_factory=list)  # the FMUs' log messages, one line each
     realtime: dict[str, float] | None = None  # pacing statistics (master.pacing) if paced
+    external: dict[str, dict] = field(default_factory=dict)  # per external unit: misses, ...
     # Ctrl-C came too late to stop the run (in its last batch, or while the recording was
     # finished): the run is complete, and the press is the caller's to act on (a sweep stops)
     interrupt_pending: bool = False
     ended: str = ""  # a unit ended the simulation before the stop time: who, when (status ok)
+    stopped_by: str | None = None  # --until-stopped: "by the user" (Ctrl-C) or "by SIGTERM"
 
     @property
     def master_s(self) -> float:
@@ -262,7 +265,7 @@ def _initialize_and_run(sim: Simulation, stop_time: float, stop_ns: int,
                         progress_every_ns: int | None = None) -> None:
     try:
         sim.initialize(stop_time)
-    except FmiCallError as exc:
+    except (FmiCallError, ExternalUnitError) as exc:
         raise SimulationError(f"initialization failed: {exc}", exc.unit, 0.0) from exc
     sim.run(stop_ns, progress_every_ns)
 
@@ -288,8 +291,7 @@ def _step_guarded(sim: Simulation, gate: _Gate, stop_time: float, stop_ns: int,
     pressed: list[float] = []
 
     def interrupt() -> None:
-        sim.stop_cause = interrupt_cause()
-        sim.stop_requested = True
+        sim.request_stop(interrupt_cause())
         pressed.append(time.monotonic())
 
     worker = threading.Thread(target=work, name="cosim-stepping", daemon=True)
@@ -342,6 +344,11 @@ def output_problems(output: Path) -> list[str]:
     return []
 
 
+def _external(system) -> list[str]:
+    """The external units of a system (docs/external.md)."""
+    return [name for name, unit in system.scenario.model.units.items() if unit.is_external]
+
+
 def _run_hooks(system, speed, live, events_from):
     """Observers and manipulators before the recorder (the live server, pacing, replayed
     changes) and the pacer; a recording whose /events cannot be replayed is a ScenarioError."""
@@ -350,7 +357,9 @@ def _run_hooks(system, speed, live, events_from):
 
     hooks, pacer = [live] if live is not None else [], None  # listens before the pacing starts
     if speed is not None:  # checked at every step of the slowest unit
-        pacer = Pacer(speed, max(system.steps_ns.values()))
+        external = _external(system)  # its client gets each step on the wall clock
+        window = min(system.steps_ns[n] for n in external) if external else None
+        pacer = Pacer(speed, max(system.steps_ns.values()), window_ns=window)
         hooks.append(pacer)
     if events_from is not None:
         try:
@@ -387,7 +396,10 @@ def _finish(sim, recorder, observers, units, error, pool=None) -> None:
             keep = pool is not None and error is None
             sim.close(free=not keep)
             for unit in units.values() if keep else ():
-                pool.give(unit)
+                if isinstance(unit, ExternalUnit):
+                    unit.free()  # its client's session ended: nothing to keep
+                else:
+                    pool.give(unit)
 
 
 def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
@@ -396,7 +408,7 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                  engine: str = "auto", summary_signals: tuple[str, ...] = (),
                  check=None, speed: float | None = None, live=None,
                  events_from: str | Path | None = None, log_epoch_ns: int = 0,
-                 pool=None) -> RunSummary:
+                 pool=None, until_stopped: bool = False) -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
     failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
     stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``;
@@ -406,7 +418,9 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     started :class:`master.live.LiveServer` that streams the recording; ``events_from``: a
     recording whose ``/events`` are applied again (:mod:`master.steering`); ``log_epoch_ns``:
     log times start there instead of 0; ``pool``: a :class:`master.pool.UnitPool` the units
-    are taken from and given back to."""
+    are taken from and given back to; ``until_stopped``: run on past the stop time (to
+    MAX_TIME_S) until Ctrl-C or SIGTERM, which then end the run normally (status ok, the
+    summary's ``stopped_by`` says who)."""
     wall_start = time.perf_counter()
     overrides = list(overrides) + ([f"stop_time={stop_time!r}"] if stop_time is not None else [])
     try:
@@ -431,8 +445,8 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     extremes = _Extremes(summary_signals)
     manipulators = [hook for hook in hooks if isinstance(hook, Manipulator)]
     observers = [*(hook for hook in hooks if isinstance(hook, Observer)), recorder, extremes]
-    stop_ns = to_ns(scenario.model.stop_time)
-    if progress if progress is not None else show_progress():
+    stop_ns = to_ns(MAX_TIME_S if until_stopped else scenario.model.stop_time)
+    if (progress if progress is not None else show_progress()) and not until_stopped:
         observers.append(_Progress(stop_ns, scenario.model.name))
     units = {}
     error: BaseException | None = None
@@ -442,11 +456,17 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     try:
         for name in scenario.model.units:
             desc = system.descriptions[name]
-            units[name] = pool.take(desc, name) if pool is not None else FmuUnit(desc, name)
+            if scenario.model.units[name].is_external:
+                units[name] = ExternalUnit(desc, name, speed)
+            else:
+                units[name] = pool.take(desc, name) if pool is not None else FmuUnit(desc, name)
+        external = {name: units[name] for name in _external(system)}
+        if external:  # their statistics go into the recording's metadata
+            observers.insert(observers.index(recorder), ExternalNotes(external))
         sim = Simulation(system, units, [_GatedObserver(obs, gate) for obs in observers], engine,
                          [_GatedManipulator(m, gate) for m in manipulators])
-        if _step_guarded(sim, gate, scenario.model.stop_time, stop_ns,
-                         pacer.window_ns if pacer is not None else None):
+        if _step_guarded(sim, gate, None if until_stopped else scenario.model.stop_time,
+                         stop_ns, pacer.window_ns if pacer is not None else None):
             late.append(True)
     except SimulationError as exc:
         error = exc
@@ -456,6 +476,12 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
     except Exception as exc:  # noqa: BLE001 - a bug must not leave the recording unfinished
         error = _unexpected(exc)
     finally:
+        stopped_by = None
+        if until_stopped and getattr(error, "interrupted", False) and \
+                not getattr(error, "abandoned", False):  # the way such a run ends
+            stopped_by, error = interrupt_cause(), None
+            if sim is not None:
+                sim.notes["stopped"] = {"by": stopped_by, "t_s": repr(sim.t_ns / NS)}
         # Ctrl-C now would leave only a .part: finish first, and say it came
         with on_interrupt(lambda: late.append(True)):
             _finish(sim, recorder, observers, units, error, pool)
@@ -473,7 +499,9 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
                  for u, m in extremes.max.items()},
         log=[log_line(unit, record) for unit, record in recorder.logged],
         realtime=pacer.statistics() if pacer is not None else None,
-        interrupt_pending=bool(late) and error is None,
+        external={name: unit.statistics() for name, unit in units.items()
+                  if isinstance(unit, ExternalUnit)},
+        interrupt_pending=bool(late) and error is None, stopped_by=stopped_by,
         ended=sim.end_reason if sim is not None and error is None else "")
     if error is not None:
         error.summary = summary

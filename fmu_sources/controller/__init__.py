@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.control import FRICTION_FEEDFORWARD, MODES
+from cosim.control import FRICTION_FEEDFORWARD, KD_EQ36_1_S, KP_EQ36_1_S2, MODES
 from cosim.excitation import HARMONICS
 from cosim.friction import MODELS
 from cosim.kinematics import ALL_BRANCHES
@@ -42,10 +42,8 @@ ANGLE_RAD = 2 * np.pi
 MEASURED_RAD = 1e6  # q_meas: a free joint may turn many times (paper_fd's wrist: 1.6e4 rad)
 SPEED_RAD_S = 1e6
 TORQUE_N_M = 1e5
-# the default gains: the paper's computed-torque gains (Eq. 36), kp = w^2 and kd = 2 w for a
-# critically damped error of natural frequency w = 10 rad/s
-KP_1_S2 = 100.0
-KD_1_S = 20.0
+# the default gains: the paper's computed-torque gains (Eq. 36)
+KP_1_S2, KD_1_S = KP_EQ36_1_S2, KD_EQ36_1_S
 
 
 def ik_branch(item: str) -> tuple[str, str, str] | None:
