@@ -301,8 +301,8 @@ class _Builder:
                         self.problem(loc, f"{scalar} is not an input")
                         break
                     v, message = typed_value(var, v)
-                    if message is not None:
-                        self.problem(loc, f"{scalar}: {message}")
+                    if message is not None:  # (an array's key: which element)
+                        self.problem(loc, message if scalar == key else f"{scalar}: {message}")
                         break
                     inputs[name][scalar] = v
             self._whole_arrays(name, desc, params[name])

@@ -143,7 +143,8 @@ def test_a_flange_force_of_1e12_newton_is_refused_before_any_step(shipped, tmp_p
     for command in (["validate", "paper_ctc_twin"], ["run", "paper_ctc_twin", "-o", str(out)]):
         assert main([*command, "--set", "mechanics.f_ext[1]=1e12"]) == 2
         err = capsys.readouterr().err
-        assert f"paper_ctc_twin.yaml:25: units.mechanics.parameters.{expected}" in err, err
+        # at the unit's inputs: line, where f_ext is given (a --set of an input sets it there)
+        assert f"paper_ctc_twin.yaml:26: units.mechanics.inputs.{expected}" in err, err
         assert "Traceback" not in err
     assert not out.exists()
     path, text = scenario_with(tmp_path, lambda t: t + "events:\n  - {time: 0.5, set: "
