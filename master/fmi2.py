@@ -24,7 +24,7 @@ from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2Boolean, fmi2CallbackFun
                        fmi2CallbackLoggerTYPE, fmi2Component, fmi2Integer, fmi2Real, fmi2Status,
                        fmi2String, fmi2ValueReference)
 
-from master.fmu_base import STATUS_NAMES, FmiCallError, LogRecord, Variable
+from master.fmu_base import STATUS_NAMES, FmiCallError, InstanceEnd, LogRecord, Variable
 
 _VALUES = (fmi2Component, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t)  # c, vr[], nvr
 FMI2_SIGNATURES = {  # name: (return type, argument types...)
@@ -84,10 +84,11 @@ class _IntegerIo:
             unit._call(f"fmi2Set{kind}", vr, len(index), values)
 
 
-class Fmi2Unit:
+class Fmi2Unit(InstanceEnd):
     """An instance of an FMI 2.0 FMU: lifecycle calls, and batched I/O on preallocated arrays."""
 
     fmi_version = 2
+    API = "fmi2"
 
     def __init__(self, description, instance: str, log_capacity: int = 50):
         self.desc = description
@@ -412,16 +413,4 @@ class Fmi2Unit:
 
     # ---- teardown ---------------------------------------------------------------------------
 
-    def terminate(self) -> None:
-        if self._component is not None:
-            self._raw["fmi2Terminate"](self._component)
-
-    def free(self) -> None:
-        if self._component is not None:
-            self._raw["fmi2FreeInstance"](self._component)
-            self._component = None
-        try:
-            self._fmu.freeLibrary()
-        except Exception:  # already unloaded
-            pass
-        shutil.rmtree(self._dir, ignore_errors=True)
+    # terminate() and free(): master.fmu_base.InstanceEnd

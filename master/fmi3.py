@@ -38,7 +38,8 @@ from fmpy import extract
 from fmpy.fmi3 import FMU3Slave
 
 from master.fmi_types import FMI3_TYPES
-from master.fmu_base import FMI3_STATUS_NAMES, FmiCallError, LogRecord, start_value
+from master.fmu_base import (FMI3_STATUS_NAMES, FmiCallError, InstanceEnd, LogRecord,
+                             start_value)
 
 NS = 1_000_000_000
 MAX_EVENT_ITERATIONS = 1000  # fmi3UpdateDiscreteStates calls in one Event Mode
@@ -162,11 +163,12 @@ class _Objects:
                            (C.c_void_p * n)(*[C.addressof(b) for b in buffers]), n)
 
 
-class Fmi3Unit:
+class Fmi3Unit(InstanceEnd):
     """An instance of an FMI 3.0 Co-Simulation FMU (the interface of
     :class:`master.fmi2.Fmi2Unit`)."""
 
     fmi_version = 3
+    API = "fmi3"
 
     def __init__(self, description, instance: str, log_capacity: int = 50):
         self.desc = description
@@ -260,19 +262,7 @@ class Fmi3Unit:
         self._call("fmi3ExitInitializationMode")
         return self._event(self.t, entered=True) if self.event_mode else False
 
-    def terminate(self) -> None:
-        if self._component is not None:
-            self._raw["fmi3Terminate"](self._component)
-
-    def free(self) -> None:
-        if self._component is not None:
-            self._raw["fmi3FreeInstance"](self._component)
-            self._component = None
-        try:
-            self._fmu.freeLibrary()
-        except Exception:  # already unloaded
-            pass
-        shutil.rmtree(self._dir, ignore_errors=True)
+    # terminate() and free(): master.fmu_base.InstanceEnd
 
     # ---- parameters and single values -----------------------------------------------------
 

@@ -5,6 +5,7 @@ one scalar variable, the start values, the order of a unit's double buffer, the 
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import dataclass
 
 import fmpy
@@ -20,6 +21,28 @@ NUMERIC_TYPES = ("Real", "Integer", "Enumeration", "Boolean")  # FMI 2.0's, held
 
 def status_name(status: int, version: int = 2) -> str:
     return (FMI3_STATUS_NAMES if version == 3 else STATUS_NAMES).get(status, str(status))
+
+
+class InstanceEnd:
+    """The end of an FMU instance, alike in FMI 2.0 and 3.0 (the units' ``_raw`` functions by
+    name, ``_component``, fmpy's ``_fmu`` and the unzipped ``_dir``; ``API``: the functions'
+    prefix, "fmi2" or "fmi3")."""
+
+    API = ""
+
+    def terminate(self) -> None:
+        if self._component is not None:
+            self._raw[f"{self.API}Terminate"](self._component)
+
+    def free(self) -> None:
+        if self._component is not None:
+            self._raw[f"{self.API}FreeInstance"](self._component)
+            self._component = None
+        try:
+            self._fmu.freeLibrary()
+        except Exception:  # already unloaded
+            pass
+        shutil.rmtree(self._dir, ignore_errors=True)
 
 
 class FmuLoadError(RuntimeError):
