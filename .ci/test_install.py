@@ -27,18 +27,31 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]  # the checkout (this file is in .ci/)
-IGNORED = shutil.ignore_patterns(".git", ".venv", "fmus", "runs", "build", "dist", "*.egg-info",
-                                 "__pycache__", ".pytest_cache", "*.mcap")
+IGNORED = shutil.ignore_patterns(
+    ".git",
+    ".venv",
+    "fmus",
+    "runs",
+    "build",
+    "dist",
+    "*.egg-info",
+    "__pycache__",
+    ".pytest_cache",
+    "*.mcap",
+)
 PLATFORM = "manylinux_2_28_x86_64"
-COMPILERS = re.compile(r"^(cc|c\+\+|cpp|gcc|g\+\+|clang|clang\+\+|x86_64-linux-gnu-(gcc|g\+\+|cpp)"
-                       r"|[a-z0-9_]*-?(gcc|g\+\+|clang)(-[0-9.]+)?)$")
+COMPILERS = re.compile(
+    r"^(cc|c\+\+|cpp|gcc|g\+\+|clang|clang\+\+|x86_64-linux-gnu-(gcc|g\+\+|cpp)"
+    r"|[a-z0-9_]*-?(gcc|g\+\+|clang)(-[0-9.]+)?)$"
+)
 PREBUILT = ("fmu_sources/prebuilt/", "support/prebuilt/")
 
 
 def _source_copy(target: Path) -> Path:
     """The files a clean checkout has (tracked or new, not ignored), copied to ``target``."""
-    listing = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT,
-                             capture_output=True)
+    listing = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, capture_output=True
+    )
     if listing.returncode != 0:  # not a git checkout: copy the tree without generated files
         shutil.copytree(ROOT, target, ignore=IGNORED)
         return target
@@ -51,16 +64,22 @@ def _source_copy(target: Path) -> Path:
 
 
 def _run(command: list, cwd: Path, env: dict) -> subprocess.CompletedProcess:
-    result = subprocess.run([str(c) for c in command], cwd=cwd, env=env, capture_output=True,
-                            text=True)
-    assert result.returncode == 0, (f"{' '.join(map(str, command))} exited "
-                                    f"{result.returncode}:\n{result.stdout}\n{result.stderr}")
+    result = subprocess.run(
+        [str(c) for c in command], cwd=cwd, env=env, capture_output=True, text=True
+    )
+    assert result.returncode == 0, (
+        f"{' '.join(map(str, command))} exited "
+        f"{result.returncode}:\n{result.stdout}\n{result.stderr}"
+    )
     return result
 
 
 def _files(folder: Path) -> dict[str, tuple[int, int]]:
-    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
-            for p in folder.rglob("*") if p.is_file()}
+    return {
+        str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in folder.rglob("*")
+        if p.is_file()
+    }
 
 
 def _no_compiler_bin(folder: Path) -> tuple[Path, Path]:
@@ -75,9 +94,11 @@ def _no_compiler_bin(folder: Path) -> tuple[Path, Path]:
             if not COMPILERS.match(program.name) and not (folder / program.name).exists():
                 (folder / program.name).symlink_to(program)
     failing = folder.parent / "failing-compiler"
-    failing.write_text(f"#!/bin/sh\necho \"$0 $*\" >> {mark}\n"
-                       "echo 'no compiler on this machine (CI: the wheel must not compile)' >&2\n"
-                       "exit 97\n")
+    failing.write_text(
+        f'#!/bin/sh\necho "$0 $*" >> {mark}\n'
+        "echo 'no compiler on this machine (CI: the wheel must not compile)' >&2\n"
+        "exit 97\n"
+    )
     failing.chmod(0o755)
     return folder, mark
 
@@ -97,11 +118,37 @@ def wheel(tmp_path_factory) -> Path:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     # built by the pip of an empty venv: the build sees only what the backend asks for
     _run([sys.executable, "-m", "venv", work / "builder"], work, env)
-    _run([work / "builder" / "bin" / "python", "-m", "pip", "wheel", "-q", "--no-deps", "-w",
-          work / "raw", source], work, env)
+    _run(
+        [
+            work / "builder" / "bin" / "python",
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "-w",
+            work / "raw",
+            source,
+        ],
+        work,
+        env,
+    )
     raw = next((work / "raw").glob("robot_cosim-*.whl"))
-    _run([sys.executable, "-m", "auditwheel", "repair", "--plat", PLATFORM, "-w", work / "repaired",
-          raw], work, _auditwheel_env())
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "auditwheel",
+            "repair",
+            "--plat",
+            PLATFORM,
+            "-w",
+            work / "repaired",
+            raw,
+        ],
+        work,
+        _auditwheel_env(),
+    )
     return next((work / "repaired").glob("robot_cosim-*.whl"))
 
 
@@ -112,9 +159,13 @@ def installed(wheel, tmp_path_factory):
     work = tmp_path_factory.mktemp("install")
     bin_path, mark = _no_compiler_bin(work / "bin")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    env.update(PATH=str(bin_path), CC=str(work / "failing-compiler"),
-               CXX=str(work / "failing-compiler"), XDG_CACHE_HOME=str(work / "cache"),
-               HOME=str(work / "home"))
+    env.update(
+        PATH=str(bin_path),
+        CC=str(work / "failing-compiler"),
+        CXX=str(work / "failing-compiler"),
+        XDG_CACHE_HOME=str(work / "cache"),
+        HOME=str(work / "home"),
+    )
     (work / "home").mkdir()
     started = time.monotonic()
     _run([sys.executable, "-m", "venv", work / "venv"], work, env)
@@ -122,18 +173,30 @@ def installed(wheel, tmp_path_factory):
     _run([venv_bin / "python", "-m", "pip", "install", "-q", wheel], work, env)
     install_s = time.monotonic() - started
     env["PATH"] = f"{venv_bin}{os.pathsep}{bin_path}"
-    site = Path(_run([venv_bin / "python", "-c", "import sysconfig; "
-                      "print(sysconfig.get_paths()['purelib'])"], work, env).stdout.strip())
+    site = Path(
+        _run(
+            [
+                venv_bin / "python",
+                "-c",
+                "import sysconfig; print(sysconfig.get_paths()['purelib'])",
+            ],
+            work,
+            env,
+        ).stdout.strip()
+    )
     return venv_bin, site, env, mark, install_s
 
 
 def test_auditwheel_accepts_the_wheel_with_no_outside_library(wheel, tmp_path):
-    shown = subprocess.run([sys.executable, "-m", "auditwheel", "show", str(wheel)],
-                           capture_output=True, text=True, env=_auditwheel_env())
+    shown = subprocess.run(
+        [sys.executable, "-m", "auditwheel", "show", str(wheel)],
+        capture_output=True,
+        text=True,
+        env=_auditwheel_env(),
+    )
     assert shown.returncode == 0, shown.stderr
     text = " ".join(shown.stdout.split())
-    tag = re.search(r'consistent with the following platform tag: "manylinux_2_(\d+)_x86_64"',
-                    text)
+    tag = re.search(r'consistent with the following platform tag: "manylinux_2_(\d+)_x86_64"', text)
     assert tag and int(tag.group(1)) <= 28, text
     assert "external shared libraries" not in text, text  # what it says of an outside library
     assert wheel.name.endswith(f"{PLATFORM}.whl"), wheel.name
@@ -151,11 +214,27 @@ def test_the_installed_tool_runs_from_an_empty_folder_without_a_compiler(install
     started = time.monotonic()
     _run([cosim, "run", "paper_ctc_twin", "--stop-time", "0.5"], tmp_path, env)
     first_run_s = time.monotonic() - started
-    print(f"\npip install of the wheel into a fresh venv: {install_s:.1f} s; first "
-          f"0.5 s run: {first_run_s:.1f} s; together {install_s + first_run_s:.1f} s")
+    print(
+        f"\npip install of the wheel into a fresh venv: {install_s:.1f} s; first "
+        f"0.5 s run: {first_run_s:.1f} s; together {install_s + first_run_s:.1f} s"
+    )
     _run([cosim, "validate", "twin_push"], tmp_path, env)
-    _run([cosim, "verify", "--scenario", "paper_ctc_model", "--stop-time", "0.05", "--factors",
-          "1", "--json", "verify.json"], tmp_path, env)
+    _run(
+        [
+            cosim,
+            "verify",
+            "--scenario",
+            "paper_ctc_model",
+            "--stop-time",
+            "0.05",
+            "--factors",
+            "1",
+            "--json",
+            "verify.json",
+        ],
+        tmp_path,
+        env,
+    )
     _run([cosim, "export-ssp", "paper_ctc_twin", "-o", "paper_ctc_twin.ssp"], tmp_path, env)
     assert (tmp_path / "runs" / "paper_ctc_twin.mcap").is_file()
     assert zipfile.is_zipfile(tmp_path / "paper_ctc_twin.ssp")
@@ -170,12 +249,16 @@ def test_the_wheels_fmus_are_the_bytes_cosim_build_makes(wheel, tmp_path):
     the same archives, FMI 2.0 and 3.0."""
     from fmu_sources.build import FMI_VERSIONS, build_all
 
-    built = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
-             for p in build_all(tmp_path / "built", fmi=FMI_VERSIONS)}
+    built = {
+        p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in build_all(tmp_path / "built", fmi=FMI_VERSIONS)
+    }
     with zipfile.ZipFile(wheel) as archive:
-        carried = {Path(n).name: hashlib.sha256(archive.read(n)).hexdigest()
-                   for n in archive.namelist()
-                   if n.startswith(PREBUILT[0]) and n.endswith(".fmu")}
+        carried = {
+            Path(n).name: hashlib.sha256(archive.read(n)).hexdigest()
+            for n in archive.namelist()
+            if n.startswith(PREBUILT[0]) and n.endswith(".fmu")
+        }
     assert carried == built
 
 
@@ -199,12 +282,28 @@ def test_without_its_prebuilt_parts_the_same_run_needs_the_compiler(wheel, insta
         for info in source.infolist():
             if not info.filename.startswith(PREBUILT):
                 target.writestr(info, source.read(info))
-    _run([venv_bin / "python", "-m", "pip", "install", "-q", "--no-deps", "--force-reinstall",
-          stripped], tmp_path, env)
+    _run(
+        [
+            venv_bin / "python",
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--force-reinstall",
+            stripped,
+        ],
+        tmp_path,
+        env,
+    )
     (tmp_path / "run").mkdir()
-    result = subprocess.run([str(venv_bin / "cosim"), "run", "paper_ctc_twin", "--stop-time",
-                             "0.5"], cwd=tmp_path / "run", env=env, capture_output=True,
-                            text=True)
+    result = subprocess.run(
+        [str(venv_bin / "cosim"), "run", "paper_ctc_twin", "--stop-time", "0.5"],
+        cwd=tmp_path / "run",
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode != 0
     message = result.stderr.strip()
     assert "Traceback" not in message and len(message.splitlines()) == 1, message

@@ -30,16 +30,26 @@ def measure(path: Path, work: Path, stop_time: float | None) -> tuple[float, flo
     from cosim.app.locations import fmu_search
     from master.run import run_scenario
 
-    summary = run_scenario(path, work / "run.mcap", [], stop_time=stop_time,
-                           fmu_search=fmu_search(), progress=False, extra_channels=_NoViewer())
+    summary = run_scenario(
+        path,
+        work / "run.mcap",
+        [],
+        stop_time=stop_time,
+        fmu_search=fmu_search(),
+        progress=False,
+        extra_channels=_NoViewer(),
+    )
     return summary.real_time_factor, summary.do_step_s.get("mechanics", float("nan"))
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--scenario", action="append",
-                        help="scenario name (default: paper_ctc_twin, paper_ctc_model)")
+    parser.add_argument(
+        "--scenario",
+        action="append",
+        help="scenario name (default: paper_ctc_twin, paper_ctc_model)",
+    )
     parser.add_argument("--stop-time", type=float, help="simulated s (default: the scenario's)")
     args = parser.parse_args(argv)
     from cosim.app.locations import build_stale_fmus
@@ -47,9 +57,11 @@ def main(argv=None) -> int:
     build_stale_fmus()
     m = machine_info()
     print(f"machine: {m['platform']} | {m['cpu']} | {m['cores']} cores | Python {m['python']}")
-    print(f"{'scenario':<18} {'with law':>10} {'without':>10} {'change':>8} "
-          f"{'mech with':>10} {'mech w/o':>10}   (real-time factor and mechanics doStep s, "
-          f"median of {args.repeats}, interleaved)")
+    print(
+        f"{'scenario':<18} {'with law':>10} {'without':>10} {'change':>8} "
+        f"{'mech with':>10} {'mech w/o':>10}   (real-time factor and mechanics doStep s, "
+        f"median of {args.repeats}, interleaved)"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         for name in args.scenario or ["paper_ctc_twin", "paper_ctc_model"]:
@@ -62,8 +74,10 @@ def main(argv=None) -> int:
             rtf = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}
             mech = {k: statistics.median(r[1] for r in v) for k, v in runs.items()}
             change = rtf["law"] / rtf["legacy"] - 1.0
-            print(f"{name:<18} {rtf['law']:>9.3g}x {rtf['legacy']:>9.3g}x {change:>+8.1%} "
-                  f"{mech['law']:>10.3f} {mech['legacy']:>10.3f}")
+            print(
+                f"{name:<18} {rtf['law']:>9.3g}x {rtf['legacy']:>9.3g}x {change:>+8.1%} "
+                f"{mech['law']:>10.3f} {mech['legacy']:>10.3f}"
+            )
     return 0
 
 

@@ -45,19 +45,28 @@ def vector_refs(refs: dict[str, int], base: str) -> list[int]:
 def run(fmu_dir: str, md, fidelity: str, duration: float, step: float) -> float:
     """Simulate ``duration`` s at communication step ``step``; returns the loop's wall time, s."""
     refs = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmu_dir, modelIdentifier="drives",
-                    instanceName=f"bench_{fidelity}")
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=fmu_dir,
+        modelIdentifier="drives",
+        instanceName=f"bench_{fidelity}",
+    )
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
-    items = {i.name: int(i.value) for v in md.modelVariables if v.name == "fidelity"
-             for i in v.declaredType.items}  # an Enumeration: by its item
+    items = {
+        i.name: int(i.value)
+        for v in md.modelVariables
+        if v.name == "fidelity"
+        for i in v.declaredType.items
+    }  # an Enumeration: by its item
     fmu.setInteger([refs["fidelity"]], [items[fidelity]])
     fmu.exitInitializationMode()
     raw, component = fmi2_functions(fmu.dll), fmu.component
     set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]
-    inputs = (vector_refs(refs, "tau_m_ref") + vector_refs(refs, "theta_m")
-              + vector_refs(refs, "omega_m"))
+    inputs = (
+        vector_refs(refs, "tau_m_ref") + vector_refs(refs, "theta_m") + vector_refs(refs, "omega_m")
+    )
     outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
     in_vr = (ctypes.c_uint * len(inputs))(*inputs)
     out_vr = (ctypes.c_uint * len(outputs))(*outputs)
@@ -67,8 +76,13 @@ def run(fmu_dir: str, md, fidelity: str, duration: float, step: float) -> float:
     omega_m = np.linspace(20.0, 120.0, N_AXES)  # rad/s, motor side
     n_steps = int(round(duration / step))
     t = np.arange(n_steps)[:, None] * step
-    u = np.hstack([0.5 * tau_peak * np.sin(2 * np.pi * 5.0 * t + np.arange(N_AXES)),
-                   0.3 + omega_m * t, np.broadcast_to(omega_m, (n_steps, N_AXES))])
+    u = np.hstack(
+        [
+            0.5 * tau_peak * np.sin(2 * np.pi * 5.0 * t + np.arange(N_AXES)),
+            0.3 + omega_m * t,
+            np.broadcast_to(omega_m, (n_steps, N_AXES)),
+        ]
+    )
     # the inputs of every step made beforehand: the loop times the FMU and the calls only
     in_values = [(ctypes.c_double * len(inputs))(*row) for row in u]
     n_in, n_out = len(inputs), len(outputs)
@@ -91,8 +105,12 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=1.0, help="simulated time, s")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--step", type=float, default=1e-3, help="communication step, s")
-    parser.add_argument("--fidelity", nargs="+", default=["averaged", "switching"],
-                        choices=["ideal", "averaged", "switching"])
+    parser.add_argument(
+        "--fidelity",
+        nargs="+",
+        default=["averaged", "switching"],
+        choices=["ideal", "averaged", "switching"],
+    )
     parser.add_argument("--fmu", type=Path, help="a built drives.fmu (default: build one)")
     args = parser.parse_args()
 
@@ -101,14 +119,19 @@ def main() -> None:
         md = read_model_description(str(path))
         fmu_dir = extract(str(path), os.path.join(tmp, "unzipped"))
         print(machine_info())
-        print(f"{N_AXES} axes, 10 kHz PWM, simulated {args.duration} s at a {args.step} s "
-              f"communication step, median of {args.repeats}")
+        print(
+            f"{N_AXES} axes, 10 kHz PWM, simulated {args.duration} s at a {args.step} s "
+            f"communication step, median of {args.repeats}"
+        )
         for fidelity in args.fidelity:
-            times = [run(fmu_dir, md, fidelity, args.duration, args.step)
-                     for _ in range(args.repeats)]
+            times = [
+                run(fmu_dir, md, fidelity, args.duration, args.step) for _ in range(args.repeats)
+            ]
             median = statistics.median(times)
-            print(f"  {fidelity:9s}: {median:8.4f} s wall  ({median / args.duration:7.4f} x real "
-                  f"time; min {min(times):.4f} s, max {max(times):.4f} s)")
+            print(
+                f"  {fidelity:9s}: {median:8.4f} s wall  ({median / args.duration:7.4f} x real "
+                f"time; min {min(times):.4f} s, max {max(times):.4f} s)"
+            )
 
 
 if __name__ == "__main__":

@@ -56,21 +56,31 @@ def run(fmu_dir: str, md, n_steps: int) -> tuple[float, float, float]:
     """Seconds per (set inputs + doStep + get outputs), per (set q, qd + get slopes) and per
     three fmi2GetReal calls of one value (the floor)."""
     refs = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=fmu_dir,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=fmu_dir,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="bench",
+    )
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
-    items = {i.name: int(i.value) for v in md.modelVariables if v.name == "friction_model"
-             for i in v.declaredType.items}  # an Enumeration: by its item
+    items = {
+        i.name: int(i.value)
+        for v in md.modelVariables
+        if v.name == "friction_model"
+        for i in v.declaredType.items
+    }  # an Enumeration: by its item
     fmu.setInteger([refs["friction_model"]], [items["stribeck"]])
     fmu.exitInitializationMode()
     raw, component = fmi2_functions(fmu.dll), fmu.component
     set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]
     in_refs = vector_refs(refs, "tau_m", "q", "qd")
     out_refs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
-    refresh_in, refresh_out = vector_refs(refs, "q", "qd"), vector_refs(refs, "tau_j", "dtau_dq",
-                                                                        "dtau_dqd")
+    refresh_in, refresh_out = (
+        vector_refs(refs, "q", "qd"),
+        vector_refs(refs, "tau_j", "dtau_dq", "dtau_dqd"),
+    )
     in_vr = (ctypes.c_uint * len(in_refs))(*in_refs)
     out_vr = (ctypes.c_uint * len(out_refs))(*out_refs)
     out_values = (ctypes.c_double * len(out_refs))()
@@ -113,8 +123,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     print(machine_info())
-    print(f"{args.steps} steps of {H} s, Stribeck friction, median of {args.repeats}; "
-          "microseconds per call")
+    print(
+        f"{args.steps} steps of {H} s, Stribeck friction, median of {args.repeats}; "
+        "microseconds per call"
+    )
     print(f"  {'unit':32s} {'step':>9s} {'refresh':>9s} {'per 1 ms':>9s} {'floor':>9s}")
     with tempfile.TemporaryDirectory(prefix="bench_drivetrain_") as tmp:
         specs = drivetrain.unit_specs() + drivetrain.python_unit_specs()
@@ -127,8 +139,10 @@ def main() -> None:
             refresh = statistics.median(t[1] for t in times) * 1e6
             floor = statistics.median(t[2] for t in times) * 1e6
             kind = "Python" if spec.slave else "C"
-            print(f"  {spec.name + ' (' + kind + ')':32s} {step:9.2f} {refresh:9.2f} "
-                  f"{step + refresh:9.2f} {floor:9.2f}")
+            print(
+                f"  {spec.name + ' (' + kind + ')':32s} {step:9.2f} {refresh:9.2f} "
+                f"{step + refresh:9.2f} {floor:9.2f}"
+            )
 
 
 if __name__ == "__main__":

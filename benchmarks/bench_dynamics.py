@@ -48,8 +48,10 @@ def main() -> None:
     print(machine_info(f"pinocchio {pinocchio.__version__}"))
     robot = load_robot()
     rng = np.random.default_rng(0)
-    states = [(rng.uniform(robot.q_lower, robot.q_upper), rng.uniform(-3, 3, 6),
-               rng.uniform(-30, 30, 6)) for _ in range(args.calls)]
+    states = [
+        (rng.uniform(robot.q_lower, robot.q_upper), rng.uniform(-3, 3, 6), rng.uniform(-30, 30, 6))
+        for _ in range(args.calls)
+    ]
     print(f"\nmedian us per call ({args.calls} random states x {args.repeats} samples)")
     header = f"{'method':<18}{'inverse':>10}{'forward':>10}{'mass':>10}{'fd kernel':>11}"
     print(header)
@@ -59,12 +61,17 @@ def main() -> None:
         fd_kernel = dyn.forward_dynamics_function(robot, method, compiled=compiled)
         options = {"method": method, "compiled": compiled}
         row = [
-            median_us(lambda q, qd, a: dyn.inverse_dynamics(robot, q, qd, a, **options),
-                      states, args.repeats),
-            median_us(lambda q, qd, a: dyn.forward_dynamics(robot, q, qd, a, **options),
-                      states, args.repeats),
-            median_us(lambda q, qd, a: dyn.mass_matrix(robot, q, **options),
-                      states, args.repeats),
+            median_us(
+                lambda q, qd, a: dyn.inverse_dynamics(robot, q, qd, a, **options),
+                states,
+                args.repeats,
+            ),
+            median_us(
+                lambda q, qd, a: dyn.forward_dynamics(robot, q, qd, a, **options),
+                states,
+                args.repeats,
+            ),
+            median_us(lambda q, qd, a: dyn.mass_matrix(robot, q, **options), states, args.repeats),
             median_us(fd_kernel, states, args.repeats),
         ]
         label = method + (" (C)" if compiled else "")

@@ -41,10 +41,17 @@ def main() -> int:
         build_stale_fmus()
         run = Path(tempfile.mkdtemp()) / "twin_excitation.mcap"
         start = time.perf_counter()
-        summary = run_scenario(SCENARIO_DIR / "twin_excitation.yaml", run,
-                               stop_time=args.stop_time, fmu_search=fmu_search(), progress=False)
-        print(f"excitation run ({summary.simulated_s:g} s simulated): "
-              f"{time.perf_counter() - start:.1f} s")
+        summary = run_scenario(
+            SCENARIO_DIR / "twin_excitation.yaml",
+            run,
+            stop_time=args.stop_time,
+            fmu_search=fmu_search(),
+            progress=False,
+        )
+        print(
+            f"excitation run ({summary.simulated_s:g} s simulated): "
+            f"{time.perf_counter() - start:.1f} s"
+        )
     robot = load_robot()
     load, total = [], []
     for _ in range(args.repeats):
@@ -60,8 +67,10 @@ def main() -> int:
         load.append(loaded - start)
         total.append(end - start)
     print(f"load recording: {statistics.median(load):.2f} s")
-    print(f"identification, all six joints (load included): {statistics.median(total):.2f} s "
-          f"(target < 60 s)")
+    print(
+        f"identification, all six joints (load included): {statistics.median(total):.2f} s "
+        f"(target < 60 s)"
+    )
     return 0
 
 

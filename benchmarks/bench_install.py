@@ -27,15 +27,23 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def build_wheel(out: Path) -> Path:
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out),
-                    str(ROOT)], check=True)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out), str(ROOT)],
+        check=True,
+    )
     return next(out.glob("robot_cosim-*.whl"))
 
 
 def _timed(command: list, cwd: Path, env: dict) -> float:
     started = time.monotonic()
-    subprocess.run([str(c) for c in command], cwd=cwd, env=env, check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    subprocess.run(
+        [str(c) for c in command],
+        cwd=cwd,
+        env=env,
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     return time.monotonic() - started
 
 
@@ -43,10 +51,14 @@ def install_commands(installer: str, wheel: Path, venv: Path) -> list[list]:
     """A fresh venv and the wheel installed into it, with its dependencies."""
     if installer == "uv":
         uv = shutil.which("uv") or str(Path(sys.executable).parent / "uv")
-        return [[uv, "venv", "-q", "--seed", "--python", sys.executable, venv],
-                [uv, "pip", "install", "-q", "--python", venv / "bin" / "python", wheel]]
-    return [[sys.executable, "-m", "venv", venv],
-            [venv / "bin" / "python", "-m", "pip", "install", "-q", wheel]]
+        return [
+            [uv, "venv", "-q", "--seed", "--python", sys.executable, venv],
+            [uv, "pip", "install", "-q", "--python", venv / "bin" / "python", wheel],
+        ]
+    return [
+        [sys.executable, "-m", "venv", venv],
+        [venv / "bin" / "python", "-m", "pip", "install", "-q", wheel],
+    ]
 
 
 def one_round(installer: str, wheel: Path, work: Path) -> tuple[float, float]:
@@ -54,11 +66,13 @@ def one_round(installer: str, wheel: Path, work: Path) -> tuple[float, float]:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env["XDG_CACHE_HOME"] = str(work / "cache")  # no compiled code of earlier runs
     venv = work / "venv"
-    install_s = sum(_timed(command, work, env)
-                    for command in install_commands(installer, wheel, venv))
+    install_s = sum(
+        _timed(command, work, env) for command in install_commands(installer, wheel, venv)
+    )
     (work / "empty").mkdir()
-    run_s = _timed([venv / "bin" / "cosim", "run", "paper_ctc_twin", "--stop-time", "0.5"],
-                   work / "empty", env)
+    run_s = _timed(
+        [venv / "bin" / "cosim", "run", "paper_ctc_twin", "--stop-time", "0.5"], work / "empty", env
+    )
     return install_s, run_s
 
 
@@ -66,18 +80,27 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--wheel", type=Path, help="the wheel (default: build one)")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--plan", action="store_true",
-                        help="print the installers found and a round's commands, run nothing")
+    parser.add_argument(
+        "--plan",
+        action="store_true",
+        help="print the installers found and a round's commands, run nothing",
+    )
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error("--repeats must be at least 1")
-    installers = ["pip"] + (["uv"] if shutil.which("uv") or
-                            (Path(sys.executable).parent / "uv").exists() else [])
+    installers = ["pip"] + (
+        ["uv"] if shutil.which("uv") or (Path(sys.executable).parent / "uv").exists() else []
+    )
     print(machine.machine_info(), flush=True)
     if args.plan:
         for name in installers:
-            print(f"{name}: " + "; ".join(" ".join(map(str, c)) for c in
-                                          install_commands(name, Path("WHEEL"), Path("VENV"))))
+            print(
+                f"{name}: "
+                + "; ".join(
+                    " ".join(map(str, c))
+                    for c in install_commands(name, Path("WHEEL"), Path("VENV"))
+                )
+            )
         return 0
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     with tempfile.TemporaryDirectory(prefix="bench_install_") as tmp:
@@ -90,8 +113,11 @@ def main() -> int:
                 work.mkdir()
                 install_s, run_s = one_round(name, wheel, work)
                 times[name].append((install_s, run_s))
-                print(f"round {repeat + 1} {name:>3}: install {install_s:6.1f} s, first 0.5 s "
-                      f"run {run_s:5.1f} s, together {install_s + run_s:6.1f} s", flush=True)
+                print(
+                    f"round {repeat + 1} {name:>3}: install {install_s:6.1f} s, first 0.5 s "
+                    f"run {run_s:5.1f} s, together {install_s + run_s:6.1f} s",
+                    flush=True,
+                )
                 shutil.rmtree(work)
     print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print("installer  install s  first run s  together s   (medians)")

@@ -14,8 +14,15 @@ import time
 
 import numpy as np
 
-from cosim.kinematics import (Branch, fk, ik, ik_closed_form, ik_iterative, jacobian,
-                              nearest_solution)
+from cosim.kinematics import (
+    Branch,
+    fk,
+    ik,
+    ik_closed_form,
+    ik_iterative,
+    jacobian,
+    nearest_solution,
+)
 from cosim.kinematics_compiled import compiled_kinematics
 from cosim.robot import load_robot
 from cosim.trajectory import Circle
@@ -51,12 +58,18 @@ def compiled_rows(robot, qs, poses, circle_poses, q_path, repeat: int) -> None:
     rows = [
         ("fk, per call from Python", median_us(ck.fk, [(q,) for q in qs], repeat)),
         ("fk, per pose in C (batch)", batch_us(lambda: ck.fk_many(Q), len(Q), repeat)),
-        ("ik, all branches, per call from Python",
-         median_us(ck.ik_all, list(zip(poses, seeds)), repeat)),
-        ("ik, all branches, per pose in C (batch)",
-         batch_us(lambda: ck.ik_many(T, seeds), len(T), repeat)),
-        ("ik nearest the previous, circle step, from Python",
-         median_us(ck.ik_nearest, list(zip(circle_poses[1:], q_path[:-1])), repeat)),
+        (
+            "ik, all branches, per call from Python",
+            median_us(ck.ik_all, list(zip(poses, seeds)), repeat),
+        ),
+        (
+            "ik, all branches, per pose in C (batch)",
+            batch_us(lambda: ck.ik_many(T, seeds), len(T), repeat),
+        ),
+        (
+            "ik nearest the previous, circle step, from Python",
+            median_us(ck.ik_nearest, list(zip(circle_poses[1:], q_path[:-1])), repeat),
+        ),
     ]
     for name, us in rows:
         print(f"{name:48s} {us:9.2f} us")
@@ -86,21 +99,34 @@ def main() -> None:
     rows = [
         ("fk", median_us(lambda q: fk(robot, q), [(q,) for q in qs], args.repeat)),
         ("jacobian", median_us(lambda q: jacobian(robot, q), [(q,) for q in qs], args.repeat)),
-        ("ik_closed_form, random poses (all branches)",
-         median_us(lambda T: ik_closed_form(robot, T), [(T,) for T in poses], args.repeat)),
-        ("ik_closed_form + nearest, circle step",
-         median_us(lambda T, q: nearest_solution(ik_closed_form(robot, T, q_seed=q), q),
-                   list(zip(circle_poses[1:], q_path[:-1])), args.repeat)),
+        (
+            "ik_closed_form, random poses (all branches)",
+            median_us(lambda T: ik_closed_form(robot, T), [(T,) for T in poses], args.repeat),
+        ),
+        (
+            "ik_closed_form + nearest, circle step",
+            median_us(
+                lambda T, q: nearest_solution(ik_closed_form(robot, T, q_seed=q), q),
+                list(zip(circle_poses[1:], q_path[:-1])),
+                args.repeat,
+            ),
+        ),
     ]
     warm = [ik_iterative(robot, T, q) for T, q in zip(circle_poses[1:], q_path[:-1])]
     cold = [ik_iterative(robot, T, np.zeros(6)) for T in circle_poses[::10]]
     rows += [
-        ("ik_iterative, circle, seed = previous step",
-         median_us(lambda T, q: ik_iterative(robot, T, q),
-                   list(zip(circle_poses[1:], q_path[:-1])), 1)),
-        ("ik_iterative, circle, cold seed q = 0",
-         median_us(lambda T: ik_iterative(robot, T, np.zeros(6)),
-                   [(T,) for T in circle_poses[::10]], 1)),
+        (
+            "ik_iterative, circle, seed = previous step",
+            median_us(
+                lambda T, q: ik_iterative(robot, T, q), list(zip(circle_poses[1:], q_path[:-1])), 1
+            ),
+        ),
+        (
+            "ik_iterative, circle, cold seed q = 0",
+            median_us(
+                lambda T: ik_iterative(robot, T, np.zeros(6)), [(T,) for T in circle_poses[::10]], 1
+            ),
+        ),
     ]
     for name, us in rows:
         print(f"{name:48s} {us:9.1f} us")
@@ -108,16 +134,20 @@ def main() -> None:
 
     for label, results in (("warm", warm), ("cold", cold)):
         iters = [r.iterations for r in results]
-        print(f"\niterative ({label}): {sum(r.converged for r in results)}/{len(results)} "
-              f"converged, iterations median {np.median(iters):.0f}, max {max(iters)}, "
-              f"max error {max(r.error for r in results):.2e}")
+        print(
+            f"\niterative ({label}): {sum(r.converged for r in results)}/{len(results)} "
+            f"converged, iterations median {np.median(iters):.0f}, max {max(iters)}, "
+            f"max error {max(r.error for r in results):.2e}"
+        )
     n_steps = len(circle_poses) - 1
     closed_total = rows[3][1] * n_steps * 1e-6
     warm_total = rows[4][1] * n_steps * 1e-6
     timings = robot.paper.get("timings_s", {})
-    print(f"\ncircle, {n_steps} steps of 1 ms: closed form {closed_total:.3f} s, iterative (warm) "
-          f"{warm_total:.3f} s of IK time; the paper's Table 2 (whole Simulink run): closed form "
-          f"{timings.get('ik_closed_form', '?')} s, toolbox {timings.get('ik_toolbox', '?')} s")
+    print(
+        f"\ncircle, {n_steps} steps of 1 ms: closed form {closed_total:.3f} s, iterative (warm) "
+        f"{warm_total:.3f} s of IK time; the paper's Table 2 (whole Simulink run): closed form "
+        f"{timings.get('ik_closed_form', '?')} s, toolbox {timings.get('ik_toolbox', '?')} s"
+    )
 
 
 if __name__ == "__main__":

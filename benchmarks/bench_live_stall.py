@@ -60,8 +60,16 @@ def stall(url: str) -> None:
             message = ws.recv()
             if isinstance(message, str) and json.loads(message).get("op") == "advertise":
                 channels = json.loads(message)["channels"]
-                ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                    {"id": k + 1, "channelId": c["id"]} for k, c in enumerate(channels)]}))
+                ws.send(
+                    json.dumps(
+                        {
+                            "op": "subscribe",
+                            "subscriptions": [
+                                {"id": k + 1, "channelId": c["id"]} for k, c in enumerate(channels)
+                            ],
+                        }
+                    )
+                )
                 break
         print("subscribed", flush=True)
         os.kill(os.getpid(), signal.SIGSTOP)  # killed by the benchmark when it is done
@@ -77,10 +85,21 @@ def rss_mb(pid: int) -> float:
 
 def one_run(scenario: str, seconds: float, live: bool, viewer: bool, folder: Path) -> dict:
     out, summary = folder / "run.mcap", folder / "run.json"
-    command = [COSIM, "run", scenario, "--speed", "0", "--until-stopped", "-o", str(out),
-               "--json", str(summary)] + (["--live", "--port", "0"] if live else [])
-    run = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL,
-                           stderr=subprocess.PIPE, text=True)
+    command = [
+        COSIM,
+        "run",
+        scenario,
+        "--speed",
+        "0",
+        "--until-stopped",
+        "-o",
+        str(out),
+        "--json",
+        str(summary),
+    ] + (["--live", "--port", "0"] if live else [])
+    run = subprocess.Popen(
+        command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(run.stderr), daemon=True)
     reader.start()
@@ -92,8 +111,9 @@ def one_run(scenario: str, seconds: float, live: bool, viewer: bool, folder: Pat
     client = None
     if viewer:
         url = re.search(r"ws://\S+", "".join(lines)).group(0)
-        client = subprocess.Popen([sys.executable, __file__, "--stall-client", url],
-                                  stdout=subprocess.PIPE, text=True)
+        client = subprocess.Popen(
+            [sys.executable, __file__, "--stall-client", url], stdout=subprocess.PIPE, text=True
+        )
         client.stdout.readline()
     started, samples = time.monotonic(), []
     while time.monotonic() - started < seconds:
@@ -113,11 +133,18 @@ def one_run(scenario: str, seconds: float, live: bool, viewer: bool, folder: Pat
     # the least-squares slope of the second half: a trend, not two samples' noise
     growth = float(np.polyfit(half[:, 0], half[:, 1], 1)[0]) * 60 if len(half) > 2 else 0.0
     at_10 = next((m for t, m in samples if t >= 10), samples[-1][1])
-    return {"rtf": result["real_time_factor"], "simulated_s": result["simulated_s"],
-            "per_cpu": result["simulated_s"] / (usage.ru_utime + usage.ru_stime),
-            "waits": usage.ru_nvcsw / result["simulated_s"],
-            "rss_10": at_10, "rss_end": samples[-1][1], "rss_max": max(m for _, m in samples),
-            "growth": growth, "ended_s": ended_s, "code": run.returncode}
+    return {
+        "rtf": result["real_time_factor"],
+        "simulated_s": result["simulated_s"],
+        "per_cpu": result["simulated_s"] / (usage.ru_utime + usage.ru_stime),
+        "waits": usage.ru_nvcsw / result["simulated_s"],
+        "rss_10": at_10,
+        "rss_end": samples[-1][1],
+        "rss_max": max(m for _, m in samples),
+        "growth": growth,
+        "ended_s": ended_s,
+        "code": run.returncode,
+    }
 
 
 def main() -> int:
@@ -131,22 +158,30 @@ def main() -> int:
         stall(args.stall_client)
         return 0
     print(machine_info(f"load average {os.getloadavg()[0]:.2f}"))
-    print(f"{args.scenario}, --speed 0 --until-stopped, SIGINT after {args.seconds:g} s of "
-          "stepping")
-    print(f"{'run':34s} {'x real time':>11s} {'sim s/CPU s':>11s} {'waits/sim s':>11s} "
-          f"{'simulated s':>11s} {'RSS 10 s':>9s} "
-          f"{'RSS end':>8s} {'RSS max':>8s} {'MB/min':>7s} {'exit after':>10s}")
+    print(
+        f"{args.scenario}, --speed 0 --until-stopped, SIGINT after {args.seconds:g} s of stepping"
+    )
+    print(
+        f"{'run':34s} {'x real time':>11s} {'sim s/CPU s':>11s} {'waits/sim s':>11s} "
+        f"{'simulated s':>11s} {'RSS 10 s':>9s} "
+        f"{'RSS end':>8s} {'RSS max':>8s} {'MB/min':>7s} {'exit after':>10s}"
+    )
     with tempfile.TemporaryDirectory(prefix="bench_live_stall_") as folder:
         for _ in range(args.rounds):  # alternating: the machine's drift hits each alike
-            for label, live, viewer in (("without --live", False, False),
-                                        ("--live, no viewer", True, False),
-                                        ("--live, a viewer that never reads", True, True)):
+            for label, live, viewer in (
+                ("without --live", False, False),
+                ("--live, no viewer", True, False),
+                ("--live, a viewer that never reads", True, True),
+            ):
                 r = one_run(args.scenario, args.seconds, live, viewer, Path(folder))
-                print(f"{label:34s} {r['rtf']:11.2f} {r['per_cpu']:11.2f} {r['waits']:11.0f} "
-                      f"{r['simulated_s']:11.1f} "
-                      f"{r['rss_10']:9.1f} {r['rss_end']:8.1f} {r['rss_max']:8.1f} "
-                      f"{r['growth']:7.2f} {r['ended_s']:8.2f} s"
-                      + ("" if r["code"] == 0 else f" (exit {r['code']})"), flush=True)
+                print(
+                    f"{label:34s} {r['rtf']:11.2f} {r['per_cpu']:11.2f} {r['waits']:11.0f} "
+                    f"{r['simulated_s']:11.1f} "
+                    f"{r['rss_10']:9.1f} {r['rss_end']:8.1f} {r['rss_max']:8.1f} "
+                    f"{r['growth']:7.2f} {r['ended_s']:8.2f} s"
+                    + ("" if r["code"] == 0 else f" (exit {r['code']})"),
+                    flush=True,
+                )
     return 0
 
 

@@ -134,15 +134,24 @@ def run_twin(work: Work, friction: bool, workdir: Path):
     from master.run import run_scenario
 
     out = workdir / f"twin_{int(friction)}.mcap"
-    summary = run_scenario(scenario_path(SCENARIO), out, () if friction else FRICTION_OFF,
-                           stop_time=work.steps * STEP, fmu_search=fmu_search(),
-                           progress=False)
+    summary = run_scenario(
+        scenario_path(SCENARIO),
+        out,
+        () if friction else FRICTION_OFF,
+        stop_time=work.steps * STEP,
+        fmu_search=fmu_search(),
+        progress=False,
+    )
     if summary.interrupt_pending:  # Ctrl-C in the run's last batch: it finished all the same
         raise KeyboardInterrupt
     _, fields = read_unit_channel(out, "/mechanics")
     _, ctl = read_unit_channel(out, "/controller")
-    return (summary.wall_loop_s, fields["q"], np.abs(ctl["err"]).max(axis=0),
-            summary.do_step_s["mechanics"])
+    return (
+        summary.wall_loop_s,
+        fields["q"],
+        np.abs(ctl["err"]).max(axis=0),
+        summary.do_step_s["mechanics"],
+    )
 
 
 class _KeepQ(Observer):
@@ -169,7 +178,7 @@ class _KeepQ(Observer):
         rows = batch.rows_of("mechanics")
         start = batch.slices["mechanics"].start
         block = batch.snapshots[np.ix_(rows, [start + c for c in self.columns])]
-        self.q[self.rows:self.rows + len(rows)] = block
+        self.q[self.rows : self.rows + len(rows)] = block
         self.rows += len(rows)
 
     def on_progress(self, t_ns) -> None:
@@ -189,8 +198,10 @@ def run_twin_loop(work: Work, friction: bool):
     from master.schedule import Simulation
     from master.system import require_system
 
-    scenario = load_scenario(scenario_path(SCENARIO), [] if friction else list(FRICTION_OFF)
-                             + [f"stop_time={work.steps * STEP!r}"])
+    scenario = load_scenario(
+        scenario_path(SCENARIO),
+        [] if friction else list(FRICTION_OFF) + [f"stop_time={work.steps * STEP!r}"],
+    )
     system = require_system(scenario, list(fmu_search()), [])
     units = {name: FmuUnit(system.descriptions[name], name) for name in scenario.model.units}
     keep = _KeepQ(work.steps)
@@ -209,8 +220,10 @@ def mujoco_model(work: Work, friction: bool):
     # MuJoCo's options for a URDF: no geoms from the visuals, keep every body
     head, sep, rest = work.urdf.partition("<robot ")
     tag, close, body = rest.partition(">")
-    urdf = (head + sep + tag + close + '<mujoco><compiler discardvisual="true" '
-            'fusestatic="false" balanceinertia="false"/></mujoco>' + body)
+    urdf = (
+        head + sep + tag + close + '<mujoco><compiler discardvisual="true" '
+        'fusestatic="false" balanceinertia="false"/></mujoco>' + body
+    )
     model = mujoco.MjModel.from_xml_string(urdf)
     model.opt.timestep = STEP
     model.jnt_limited[:] = 0
@@ -307,9 +320,12 @@ def run_drake(work: Work, friction: bool):
 
 
 ENGINES = {"twin": None, "twin-loop": run_twin_loop, "mujoco": run_mujoco, "drake": run_drake}
-LABELS = {"twin": "twin (cosim run, recording)", "twin-loop": "twin (master loop, no recorder)",
-          "mujoco": "MuJoCo + Python controller",
-          "drake": "Drake discrete + Python controller"}
+LABELS = {
+    "twin": "twin (cosim run, recording)",
+    "twin-loop": "twin (master loop, no recorder)",
+    "mujoco": "MuJoCo + Python controller",
+    "drake": "Drake discrete + Python controller",
+}
 
 
 def run(engine: str, work: Work, friction: bool, workdir: Path, ctrl_c: CtrlCBetweenRuns):
@@ -329,7 +345,7 @@ def available(engines: list[str]) -> list[str]:
                 __import__(modules[engine])
             found.append(engine)
         except ImportError:
-            print(f"{engine}: not installed (pip install -e \".[bench]\"); left out")
+            print(f'{engine}: not installed (pip install -e ".[bench]"); left out')
     return found
 
 
@@ -364,11 +380,14 @@ def measure(args, ctrl_c: CtrlCBetweenRuns) -> int:
     versions = []
     if "mujoco" in engines:
         import mujoco
+
         versions.append(f"mujoco {mujoco.__version__}")
     if "drake" in engines:
         from importlib.metadata import version
+
         versions.append(f"drake {version('drake')}")
     import pinocchio
+
     versions.append(f"pinocchio {pinocchio.__version__}")
     print(f"machine: {machine_info(*versions)}")
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
@@ -380,28 +399,40 @@ def measure(args, ctrl_c: CtrlCBetweenRuns) -> int:
         for engine in engines:  # warm-up: imports, FMU loading, caches
             run(engine, work, True, workdir, ctrl_c)
         for r in range(args.repeats):
-            order = engines[r % len(engines):] + engines[:r % len(engines)]
+            order = engines[r % len(engines) :] + engines[: r % len(engines)]
             for engine in order:
                 wall, _, _, plant_s = run(engine, work, True, workdir, ctrl_c)
                 walls[engine].append(wall)
                 plants[engine].append(plant_s)
         print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-        print(f"\n{SCENARIO}: {args.stop_time:g} s at 1 ms, stepping-loop wall time, "
-              f"median of {args.repeats} alternating rounds")
+        print(
+            f"\n{SCENARIO}: {args.stop_time:g} s at 1 ms, stepping-loop wall time, "
+            f"median of {args.repeats} alternating rounds"
+        )
         base = "mujoco" if "mujoco" in engines else "twin"
-        print(f"{'engine':<36} {'median s':>9} {'us/step':>8} {'x real time':>11} "
-              f"{'/ ' + base:>9}  (median of the rounds' ratios)")
+        print(
+            f"{'engine':<36} {'median s':>9} {'us/step':>8} {'x real time':>11} "
+            f"{'/ ' + base:>9}  (median of the rounds' ratios)"
+        )
         for engine in engines:
             med = statistics.median(walls[engine])
             rounds = statistics.median(e / b for e, b in zip(walls[engine], walls[base]))
-            print(f"{LABELS[engine]:<36} {med:9.4f} {med / work.steps * 1e6:8.1f} "
-                  f"{args.stop_time / med:10.1f}x {med / statistics.median(walls[base]):9.3f}"
-                  f"  ({rounds:.3f})")
-        print("of which the plant's own step (mj_step, AdvanceTo, the mechanics' doStep), us "
-              "per step: " + ", ".join(f"{e} {statistics.median(plants[e]) / work.steps * 1e6:.1f}"
-                                       for e in engines))
-        print("rounds [s]: " + "; ".join(f"{e} " + " ".join(f"{w:.4f}" for w in walls[e])
-                                         for e in engines))
+            print(
+                f"{LABELS[engine]:<36} {med:9.4f} {med / work.steps * 1e6:8.1f} "
+                f"{args.stop_time / med:10.1f}x {med / statistics.median(walls[base]):9.3f}"
+                f"  ({rounds:.3f})"
+            )
+        print(
+            "of which the plant's own step (mj_step, AdvanceTo, the mechanics' doStep), us "
+            "per step: "
+            + ", ".join(
+                f"{e} {statistics.median(plants[e]) / work.steps * 1e6:.1f}" for e in engines
+            )
+        )
+        print(
+            "rounds [s]: "
+            + "; ".join(f"{e} " + " ".join(f"{w:.4f}" for w in walls[e]) for e in engines)
+        )
 
         print("\ntrajectories, friction off (the law without its friction term), one run each:")
         results = {e: run(e, work, False, workdir, ctrl_c) for e in engines}

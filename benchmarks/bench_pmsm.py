@@ -44,20 +44,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=1.0, help="simulated time, s")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--fidelity", nargs="+", default=["averaged", "switching"],
-                        choices=pmsm.FIDELITIES)
+    parser.add_argument(
+        "--fidelity", nargs="+", default=["averaged", "switching"], choices=pmsm.FIDELITIES
+    )
     args = parser.parse_args()
 
     params = pmsm.DriveParams.from_robot(load_robot())
     n_periods = int(round(args.duration * params.f_pwm))
     print(machine_info())
-    print(f"{params.n_axes} axes, f_pwm = {params.f_pwm:.0f} Hz, simulated {args.duration} s "
-          f"= {n_periods} PWM periods, median of {args.repeats}")
+    print(
+        f"{params.n_axes} axes, f_pwm = {params.f_pwm:.0f} Hz, simulated {args.duration} s "
+        f"= {n_periods} PWM periods, median of {args.repeats}"
+    )
     for fidelity in args.fidelity:
         times = [run(params, fidelity, n_periods) for _ in range(args.repeats)]
         median = statistics.median(times)
-        print(f"  {fidelity:9s}: {median:8.2f} s wall  ({median / args.duration:7.2f} x real time, "
-              f"{1e6 * median / n_periods:7.1f} us per PWM period)")
+        print(
+            f"  {fidelity:9s}: {median:8.2f} s wall  ({median / args.duration:7.2f} x real time, "
+            f"{1e6 * median / n_periods:7.1f} us per PWM period)"
+        )
 
 
 if __name__ == "__main__":

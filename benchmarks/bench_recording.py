@@ -51,8 +51,10 @@ def unit_messages(count: int) -> list[tuple[int, int, bytes]]:
     """(channel, t_ns, CDR data) round robin over 6 channels of 4 to 120 doubles."""
     rng = np.random.default_rng(0)
     widths = [4, 12, 30, 60, 90, 120]
-    return [(1 + k % 6, 1_000_000 * (k // 6), CDR_HEADER + rng.normal(size=widths[k % 6])
-             .tobytes()) for k in range(count)]
+    return [
+        (1 + k % 6, 1_000_000 * (k // 6), CDR_HEADER + rng.normal(size=widths[k % 6]).tobytes())
+        for k in range(count)
+    ]
 
 
 def write_file(writer_class, messages, batched: bool) -> None:
@@ -63,8 +65,12 @@ def write_file(writer_class, messages, batched: bool) -> None:
         writer.register_channel(f"/c{k}", "cdr", schema)
     if batched:
         records = [message_record(c, t, d) for c, t, d in messages]
-        writer.add_records([c for c, _, _ in messages], [t for _, t, _ in messages],
-                           [len(r) for r in records], b"".join(records))
+        writer.add_records(
+            [c for c, _, _ in messages],
+            [t for _, t, _ in messages],
+            [len(r) for r in records],
+            b"".join(records),
+        )
     else:
         for c, t, d in messages:
             writer.add_message(c, log_time=t, data=d, publish_time=t)
@@ -79,21 +85,40 @@ def joint_states(count: int, library: bool) -> None:
         writer = Ros2Writer(io.BytesIO())
         schema = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE_SCHEMA)
         for k, (p, v, e) in enumerate(values):
-            writer.write_message("/joint_states", schema, {
-                "header": {"stamp": {"sec": k // 1000, "nanosec": k % 1000 * 10**6},
-                           "frame_id": ""},
-                "name": names, "position": p.tolist(), "velocity": v.tolist(),
-                "effort": e.tolist()}, log_time=k * 10**6)
+            writer.write_message(
+                "/joint_states",
+                schema,
+                {
+                    "header": {
+                        "stamp": {"sec": k // 1000, "nanosec": k % 1000 * 10**6},
+                        "frame_id": "",
+                    },
+                    "name": names,
+                    "position": p.tolist(),
+                    "velocity": v.tolist(),
+                    "effort": e.tolist(),
+                },
+                log_time=k * 10**6,
+            )
         writer.finish()
         return
     writer = McapWriter(io.BytesIO())
     writer.start()
-    channel = writer.register_channel("/joint_states", "cdr", writer.register_schema(
-        "sensor_msgs/msg/JointState", "ros2msg", JOINT_STATE_SCHEMA.encode()))
+    channel = writer.register_channel(
+        "/joint_states",
+        "cdr",
+        writer.register_schema(
+            "sensor_msgs/msg/JointState", "ros2msg", JOINT_STATE_SCHEMA.encode()
+        ),
+    )
     encoder = JointStateEncoder(names, (6, 6, 6))
     for k, (p, v, e) in enumerate(values):
-        writer.add_message(channel, log_time=k * 10**6, publish_time=k * 10**6,
-                           data=encoder.encode(k * 10**6, p, v, e))
+        writer.add_message(
+            channel,
+            log_time=k * 10**6,
+            publish_time=k * 10**6,
+            data=encoder.encode(k * 10**6, p, v, e),
+        )
     writer.finish()
 
 
@@ -114,19 +139,33 @@ def main() -> None:
     parser.add_argument("--messages", type=int, default=10000)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    print(machine_info(f"mcap {mcap.__version__ if hasattr(mcap, '__version__') else '?'}",
-                       f"scipy {scipy.__version__}"))
+    print(
+        machine_info(
+            f"mcap {mcap.__version__ if hasattr(mcap, '__version__') else '?'}",
+            f"scipy {scipy.__version__}",
+        )
+    )
     count, repeats = args.messages, args.repeats
     messages = unit_messages(count)
     print(f"\nmedian us per message ({count} messages, {repeats} runs)")
-    rows = [("unit channels: mcap Writer.add_message",
-             median_s(lambda: write_file(Writer, messages, False), repeats) / count),
-            ("unit channels: McapWriter.add_records",
-             median_s(lambda: write_file(McapWriter, messages, True), repeats) / count),
-            ("/joint_states: mcap_ros2 Writer.write_message",
-             median_s(lambda: joint_states(count // 10, True), repeats) / (count // 10)),
-            ("/joint_states: JointStateEncoder + McapWriter",
-             median_s(lambda: joint_states(count // 10, False), repeats) / (count // 10))]
+    rows = [
+        (
+            "unit channels: mcap Writer.add_message",
+            median_s(lambda: write_file(Writer, messages, False), repeats) / count,
+        ),
+        (
+            "unit channels: McapWriter.add_records",
+            median_s(lambda: write_file(McapWriter, messages, True), repeats) / count,
+        ),
+        (
+            "/joint_states: mcap_ros2 Writer.write_message",
+            median_s(lambda: joint_states(count // 10, True), repeats) / (count // 10),
+        ),
+        (
+            "/joint_states: JointStateEncoder + McapWriter",
+            median_s(lambda: joint_states(count // 10, False), repeats) / (count // 10),
+        ),
+    ]
     rng = np.random.default_rng(2)
     parent_index = np.arange(-1, 6)
     for batch in (1, 25):
@@ -135,8 +174,7 @@ def main() -> None:
         pos = rng.normal(size=(batch, 7, 3))
         calls = 2000 // batch
         for name, fn in (("scipy Rotation", scipy_poses), ("relative_poses", relative_poses)):
-            total = median_s(lambda: [fn(pos, quat, parent_index) for _ in range(calls)],
-                             repeats)
+            total = median_s(lambda: [fn(pos, quat, parent_index) for _ in range(calls)], repeats)
             rows.append((f"/tf poses, batch of {batch}: {name}", total / calls / batch))
     for name, seconds in rows:
         print(f"  {name:<50}{seconds * 1e6:>8.2f}")

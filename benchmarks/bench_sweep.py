@@ -45,8 +45,7 @@ except ImportError:  # run from a checkout without installing
 
 import dask
 
-from cosim.app.sweep import (dask_client, expand, load_sweep, run_sweep, unit_pool,
-                             variant_metrics)
+from cosim.app.sweep import dask_client, expand, load_sweep, run_sweep, unit_pool, variant_metrics
 from fmu_sources.build import build_all
 from machine import machine_info, run_main
 from master.run import run_scenario
@@ -69,8 +68,10 @@ def prepare(folder: Path) -> tuple[Path, Path, str]:
 
 def sweep_file(folder: Path, scenario: Path, n: int, stop_time: float, tag: str) -> Path:
     path = folder / f"sweep_{tag}.yaml"
-    path.write_text(f"name: bench_{tag}\nscenario: {scenario}\nstop_time: {stop_time!r}\n"
-                    f"axes:\n  controller.kp: {{range: [50.0, 200.0], num: {n}}}\n")
+    path.write_text(
+        f"name: bench_{tag}\nscenario: {scenario}\nstop_time: {stop_time!r}\n"
+        f"axes:\n  controller.kp: {{range: [50.0, 200.0], num: {n}}}\n"
+    )
     return path
 
 
@@ -107,15 +108,21 @@ class DaskSweeps:
     def __call__(self, sweep: Path) -> tuple[float, float, list]:
         self.count += 1
         cpu0 = _cpu_of(self.pids)
-        result = run_sweep(sweep, self.folder / f"dask_{self.count}", client=self.client,
-                           fmu_search=[self.fmus], progress=False)
+        result = run_sweep(
+            sweep,
+            self.folder / f"dask_{self.count}",
+            client=self.client,
+            fmu_search=[self.fmus],
+            progress=False,
+        )
         cpu = _cpu_of(self.pids) - cpu0
         assert result.count("ok") == len(result.rows), [r["reason"] for r in result.rows]
         return result.wall_s, cpu, result.rows
 
 
-def setup_cost(scenario: Path, fmus: Path, folder: Path, n: int, stop_time: float,
-               repeats: int) -> None:
+def setup_cost(
+    scenario: Path, fmus: Path, folder: Path, n: int, stop_time: float, repeats: int
+) -> None:
     """Serial sweeps of ``n`` short variants, fresh units vs kept units, alternating."""
     sweep = sweep_file(folder, scenario, n, stop_time, "setup")
     walls = {False: [], True: []}
@@ -125,11 +132,22 @@ def setup_cost(scenario: Path, fmus: Path, folder: Path, n: int, stop_time: floa
         for reuse in (False, True):
             unit_pool().clear()
             if reuse:  # the pool as a sweep process has it after its first variant
-                run_sweep(sweep, folder / f"setup_warm_{i}", serial=True, fmu_search=[fmus],
-                          progress=False)
+                run_sweep(
+                    sweep,
+                    folder / f"setup_warm_{i}",
+                    serial=True,
+                    fmu_search=[fmus],
+                    progress=False,
+                )
             cpu = time.process_time()
-            result = run_sweep(sweep, folder / f"setup_{reuse}_{i}", serial=True,
-                               fmu_search=[fmus], progress=False, reuse_units=reuse)
+            result = run_sweep(
+                sweep,
+                folder / f"setup_{reuse}_{i}",
+                serial=True,
+                fmu_search=[fmus],
+                progress=False,
+                reuse_units=reuse,
+            )
             cpu = time.process_time() - cpu
             assert result.count("ok") == n, [r["reason"] for r in result.rows]
             if i:
@@ -137,14 +155,20 @@ def setup_cost(scenario: Path, fmus: Path, folder: Path, n: int, stop_time: floa
                 cpus[reuse].append(cpu / n)
                 per_variant[reuse] += [r["wall_s"] for r in result.rows]
     unit_pool().clear()
-    print(f"set-up cost: {n} variants of {stop_time * 1e3:g} ms, serial engine, {repeats} "
-          "alternating repeats (load average " + _load() + ")")
-    for reuse, label in ((False, "before: FMUs loaded per variant"),
-                         (True, "after: units kept (fmi2Reset)")):
+    print(
+        f"set-up cost: {n} variants of {stop_time * 1e3:g} ms, serial engine, {repeats} "
+        "alternating repeats (load average " + _load() + ")"
+    )
+    for reuse, label in (
+        (False, "before: FMUs loaded per variant"),
+        (True, "after: units kept (fmi2Reset)"),
+    ):
         total = statistics.median(walls[reuse])
-        print(f"  {label:34s} {n / total:7.1f} variants/s, median wall_s per variant "
-              f"{statistics.median(per_variant[reuse]) * 1e3:6.1f} ms, CPU per variant "
-              f"{statistics.median(cpus[reuse]) * 1e3:6.1f} ms (sweep included)")
+        print(
+            f"  {label:34s} {n / total:7.1f} variants/s, median wall_s per variant "
+            f"{statistics.median(per_variant[reuse]) * 1e3:6.1f} ms, CPU per variant "
+            f"{statistics.median(cpus[reuse]) * 1e3:6.1f} ms (sweep included)"
+        )
 
 
 def _load() -> str:
@@ -165,11 +189,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         folder = Path(tmp)
         fmus, scenario, drives = prepare(folder)
-        print(f"{n} variants of paper_ctc_twin ({args.stop_time:g} s simulated each, drives: "
-              f"{drives}), {workers} workers, medians of {args.repeats} repeats of serial then "
-              "Dask back to back", flush=True)
-        setup_cost(scenario, fmus, folder, args.setup_variants, args.setup_stop_time,
-                   args.repeats)
+        print(
+            f"{n} variants of paper_ctc_twin ({args.stop_time:g} s simulated each, drives: "
+            f"{drives}), {workers} workers, medians of {args.repeats} repeats of serial then "
+            "Dask back to back",
+            flush=True,
+        )
+        setup_cost(scenario, fmus, folder, args.setup_variants, args.setup_stop_time, args.repeats)
         full = sweep_file(folder, scenario, n, args.stop_time, "full")
         tiny = sweep_file(folder, scenario, n, 1e-3, "tiny")
         serial(scenario, tiny, fmus, folder)  # warm-up: imports, page cache
@@ -184,9 +210,11 @@ def main() -> None:
                 s_full.append(serial(scenario, full, fmus, folder))
                 d_full.append(sweeps(full)[:2])
                 (sw, sc), (dw, dc) = s_full[-1], d_full[-1]
-                print(f"  repeat {i + 1}: load {load:4.2f}; serial {sw:6.2f} s, Dask {dw:6.2f} s"
-                      f" = {sw / dw:4.2f}x; CPU per variant {sc / n:.3f} s / {dc / n:.3f} s",
-                      flush=True)
+                print(
+                    f"  repeat {i + 1}: load {load:4.2f}; serial {sw:6.2f} s, Dask {dw:6.2f} s"
+                    f" = {sw / dw:4.2f}x; CPU per variant {sc / n:.3f} s / {dc / n:.3f} s",
+                    flush=True,
+                )
         with dask_client(workers=1) as client:
             sweeps = DaskSweeps(client, fmus, folder)
             sweeps(tiny)
@@ -197,27 +225,43 @@ def main() -> None:
                 d_tiny.append((wall, cpu))
                 extras += [row["task_s"] - row["wall_s"] for row in rows]
 
-    (sw, sc), (dw, dc) = [tuple(med(x[i] for x in runs) for i in (0, 1))
-                          for runs in (s_full, d_full)]
+    (sw, sc), (dw, dc) = [
+        tuple(med(x[i] for x in runs) for i in (0, 1)) for runs in (s_full, d_full)
+    ]
     ratios = [s[0] / d[0] for s, d in zip(s_full, d_full)]
     print(f"LocalCluster start-up ({workers} workers): {startup:8.2f} s (once per sweep)")
-    print(f"serial, one process:     {sw:7.2f} s wall = {n / sw:5.2f} variants/s; "
-          f"{sc / n:.3f} CPU s per variant")
-    print(f"Dask, {workers} workers:         {dw:7.2f} s wall = {n / dw:5.2f} variants/s; "
-          f"{dc / n:.3f} CPU s per variant (client + scheduler + workers)")
-    print(f"speed-up (wall):         {med(ratios):7.2f}x   (median of the repeats' ratios "
-          f"{', '.join(f'{r:.2f}' for r in ratios)}; ideal {workers}x)")
-    print(f"CPU efficiency of Dask:  {sc / dc:7.2f}    -> on {workers} idle cores: "
-          f"{workers * sc / dc:.2f}x")
-    (tw, tc), (ew, ec) = [tuple(med(x[i] for x in runs) for i in (0, 1))
-                          for runs in (s_tiny, d_tiny)]
-    print(f"1-step variants, serial:           {tw / n * 1e3:7.1f} ms wall, "
-          f"{tc / n * 1e3:6.1f} ms CPU per variant")
-    print(f"1-step variants, Dask, 1 worker:   {ew / n * 1e3:7.1f} ms wall, "
-          f"{ec / n * 1e3:6.1f} ms CPU per variant")
-    print(f"engine overhead per variant:       {(ew - tw) / n * 1e3:7.1f} ms wall, "
-          f"{(ec - tc) / n * 1e3:6.1f} ms CPU (on the worker beyond run_scenario: "
-          f"{med(extras) * 1e3:.1f} ms)")
+    print(
+        f"serial, one process:     {sw:7.2f} s wall = {n / sw:5.2f} variants/s; "
+        f"{sc / n:.3f} CPU s per variant"
+    )
+    print(
+        f"Dask, {workers} workers:         {dw:7.2f} s wall = {n / dw:5.2f} variants/s; "
+        f"{dc / n:.3f} CPU s per variant (client + scheduler + workers)"
+    )
+    print(
+        f"speed-up (wall):         {med(ratios):7.2f}x   (median of the repeats' ratios "
+        f"{', '.join(f'{r:.2f}' for r in ratios)}; ideal {workers}x)"
+    )
+    print(
+        f"CPU efficiency of Dask:  {sc / dc:7.2f}    -> on {workers} idle cores: "
+        f"{workers * sc / dc:.2f}x"
+    )
+    (tw, tc), (ew, ec) = [
+        tuple(med(x[i] for x in runs) for i in (0, 1)) for runs in (s_tiny, d_tiny)
+    ]
+    print(
+        f"1-step variants, serial:           {tw / n * 1e3:7.1f} ms wall, "
+        f"{tc / n * 1e3:6.1f} ms CPU per variant"
+    )
+    print(
+        f"1-step variants, Dask, 1 worker:   {ew / n * 1e3:7.1f} ms wall, "
+        f"{ec / n * 1e3:6.1f} ms CPU per variant"
+    )
+    print(
+        f"engine overhead per variant:       {(ew - tw) / n * 1e3:7.1f} ms wall, "
+        f"{(ec - tc) / n * 1e3:6.1f} ms CPU (on the worker beyond run_scenario: "
+        f"{med(extras) * 1e3:.1f} ms)"
+    )
     print(f"load average after: {_load()}")
 
 

@@ -42,8 +42,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=0.2, help="simulated time (s)")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--scenario", action="append",
-                        help="scenario name (default: paper_ctc_twin, twin_ctc_elastic)")
+    parser.add_argument(
+        "--scenario",
+        action="append",
+        help="scenario name (default: paper_ctc_twin, twin_ctc_elastic)",
+    )
     args = parser.parse_args(argv)
     from cosim.app.locations import build_stale_fmus
 
@@ -51,8 +54,10 @@ def main(argv=None) -> int:
     names = args.scenario or ["paper_ctc_twin", "twin_ctc_elastic"]
     m = machine_info()
     print(f"machine: {m['platform']} | {m['cpu']} | {m['cores']} cores | Python {m['python']}")
-    print(f"{'scenario':<22} {'co-simulation':>16} {'reference':>16}   (real-time factor, "
-          f"median of {args.repeats}, {args.duration:g} s simulated)")
+    print(
+        f"{'scenario':<22} {'co-simulation':>16} {'reference':>16}   (real-time factor, "
+        f"median of {args.repeats}, {args.duration:g} s simulated)"
+    )
     for name in names:
         cosim_rtf = twin_real_time([name], args.repeats, args.duration)[0]["real_time_factor"]
         ref_rtf = reference_real_time(name, args.duration, args.repeats)

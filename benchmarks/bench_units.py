@@ -48,8 +48,11 @@ def _moving_inputs(unit_name: str, inputs: list[str]) -> tuple[list[int], list[i
         return [], []
     position, speed = MOVING[unit_name]
     index = {name: i for i, name in enumerate(inputs)}
-    pairs = [(i, index[name.replace(position, speed, 1)]) for i, name in enumerate(inputs)
-             if name.split("[")[0] == position and name.replace(position, speed, 1) in index]
+    pairs = [
+        (i, index[name.replace(position, speed, 1)])
+        for i, name in enumerate(inputs)
+        if name.split("[")[0] == position and name.replace(position, speed, 1) in index
+    ]
     return [p for p, _ in pairs], [v for _, v in pairs]
 
 

@@ -49,8 +49,7 @@ NS = 1_000_000_000
 
 
 def _cosim() -> list[str]:
-    return [sys.executable, "-c", "import sys; from cosim.app.entry import main; "
-            "sys.exit(main())"]
+    return [sys.executable, "-c", "import sys; from cosim.app.entry import main; sys.exit(main())"]
 
 
 def _base(name: str) -> str:
@@ -81,17 +80,23 @@ class ToolRun:
 
     def summary(self) -> dict:
         reached = self.t_ns[-1] / NS if len(self.t_ns) else None
-        return {"tool": self.tool, "status": self.status, "wall_s": round(self.wall_s, 3),
-                "reached_s": reached, "errors": self.errors[:20],
-                "n_errors": len(self.errors)}
+        return {
+            "tool": self.tool,
+            "status": self.status,
+            "wall_s": round(self.wall_s, 3),
+            "reached_s": reached,
+            "errors": self.errors[:20],
+            "n_errors": len(self.errors),
+        }
 
 
 def _child(cmd: list[str], timeout: float, log: Path, env=None, cwd=None) -> tuple[str, float]:
     """Run a child process with its output to ``log``; ('ok' | 'exit N' | 'timed out')."""
     start = time.perf_counter()
     with open(log, "w") as out:
-        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            cmd, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd, start_new_session=True
+        )
         try:
             code = proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -107,13 +112,17 @@ def _child(cmd: list[str], timeout: float, log: Path, env=None, cwd=None) -> tup
 
 # ---- ours -------------------------------------------------------------------------------------
 
+
 def run_ours(archive: Path, stop: float, work: Path, patterns, timeout: float) -> ToolRun:
     from master.compare import read_run, signal_names
 
     run = ToolRun("cosim run")
     out = work / f"{archive.stem}_cosim.mcap"
-    run.status, run.wall_s = _child([*_cosim(), "run", str(archive), "--stop-time", repr(stop),
-                                     "-o", str(out)], timeout, work / f"{archive.stem}_cosim.log")
+    run.status, run.wall_s = _child(
+        [*_cosim(), "run", str(archive), "--stop-time", repr(stop), "-o", str(out)],
+        timeout,
+        work / f"{archive.stem}_cosim.log",
+    )
     if out.exists():
         data = read_run(out)
         names = signal_names(data)
@@ -128,6 +137,7 @@ def run_ours(archive: Path, stop: float, work: Path, patterns, timeout: float) -
 
 
 # ---- OMSimulator ------------------------------------------------------------------------------
+
 
 def _oms_env(work: Path) -> dict:
     """A bare environment: nothing of this checkout, its Python or its virtual environment."""
@@ -144,9 +154,14 @@ def _oms_worker(package: str, archive: str, stop: str, result: str) -> int:
     if status != oms.status_ok:
         print(f"error: importFile: status {status}")
         return 1
-    for call, args in (("setResultFile", (result,)), ("setStopTime", (float(stop),)),
-                       ("instantiate", ()), ("initialize", ()), ("simulate", ()),
-                       ("terminate", ())):
+    for call, args in (
+        ("setResultFile", (result,)),
+        ("setStopTime", (float(stop),)),
+        ("instantiate", ()),
+        ("initialize", ()),
+        ("simulate", ()),
+        ("terminate", ()),
+    ):
         status = getattr(oms, call)(model, *args)
         if status not in (oms.status_ok, oms.status_warning):
             print(f"error: {call}: status {status}")
@@ -159,15 +174,20 @@ def _read_csv(path: Path, prefix: str, patterns) -> tuple[list[float], dict[str,
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
     header = [h.strip().strip('"') for h in rows[0]]
-    picked = {i: h[len(prefix):] for i, h in enumerate(header) if h.startswith(prefix)
-              and _base(h[len(prefix):]) in patterns}
+    picked = {
+        i: h[len(prefix) :]
+        for i, h in enumerate(header)
+        if h.startswith(prefix) and _base(h[len(prefix) :]) in patterns
+    }
     data = [r for r in rows[1:] if r]
-    return [float(r[0]) for r in data], {name: [float(r[i]) for r in data]
-                                         for i, name in picked.items()}
+    return [float(r[0]) for r in data], {
+        name: [float(r[i]) for r in data] for i, name in picked.items()
+    }
 
 
-def run_omsimulator(tool: str, archive: Path, stop: float, work: Path, patterns, name: str,
-                    timeout: float) -> ToolRun:
+def run_omsimulator(
+    tool: str, archive: Path, stop: float, work: Path, patterns, name: str, timeout: float
+) -> ToolRun:
     run = ToolRun("OMSimulator")
     result = work / f"{archive.stem}_oms.csv"
     result.unlink(missing_ok=True)
@@ -175,17 +195,33 @@ def run_omsimulator(tool: str, archive: Path, stop: float, work: Path, patterns,
     temp.mkdir(exist_ok=True)
     env = _oms_env(work)
     if Path(tool).is_dir():
-        env["LD_LIBRARY_PATH"] = os.pathsep.join(filter(None, [str(Path(tool).parent),
-                                                               os.environ.get("LD_LIBRARY_PATH")]))
-        cmd = [sys.executable, __file__, "--oms-worker", tool, str(archive), repr(stop),
-               str(result)]
+        env["LD_LIBRARY_PATH"] = os.pathsep.join(
+            filter(None, [str(Path(tool).parent), os.environ.get("LD_LIBRARY_PATH")])
+        )
+        cmd = [
+            sys.executable,
+            __file__,
+            "--oms-worker",
+            tool,
+            str(archive),
+            repr(stop),
+            str(result),
+        ]
     else:
-        cmd = [tool, str(archive), f"--stopTime={stop!r}", f"--resultFile={result}",
-               f"--tempDir={temp}"]
+        cmd = [
+            tool,
+            str(archive),
+            f"--stopTime={stop!r}",
+            f"--resultFile={result}",
+            f"--tempDir={temp}",
+        ]
     log = work / f"{archive.stem}_oms.log"
     run.status, run.wall_s = _child(cmd, timeout, log, env=env, cwd=temp)
-    run.errors = [line.strip() for line in log.read_text(errors="replace").splitlines()
-                  if line.startswith("error:")]
+    run.errors = [
+        line.strip()
+        for line in log.read_text(errors="replace").splitlines()
+        if line.startswith("error:")
+    ]
     if result.exists() and result.stat().st_size:
         run.set_rows(*_read_csv(result, f"{name}.{name}.", patterns))
     shutil.rmtree(temp, ignore_errors=True)
@@ -193,6 +229,7 @@ def run_omsimulator(tool: str, archive: Path, stop: float, work: Path, patterns,
 
 
 # ---- libcosim ---------------------------------------------------------------------------------
+
 
 def _libcosim_worker(archive: str, stop: str, result: str, *patterns: str) -> int:
     """In a child process: libcosim runs the archive at its own algorithm's step (the SSD's
@@ -236,10 +273,25 @@ def run_libcosim(archive: Path, stop: float, work: Path, patterns, timeout: floa
     temp.mkdir(exist_ok=True)
     env = dict(os.environ, TMPDIR=str(temp))
     log = work / f"{archive.stem}_libcosim.log"
-    run.status, run.wall_s = _child([sys.executable, __file__, "--libcosim-worker", str(archive),
-                                     repr(stop), str(result), *patterns], timeout, log, env=env)
-    run.errors = [line.strip() for line in log.read_text(errors="replace").splitlines()
-                  if "error" in line.lower()]
+    run.status, run.wall_s = _child(
+        [
+            sys.executable,
+            __file__,
+            "--libcosim-worker",
+            str(archive),
+            repr(stop),
+            str(result),
+            *patterns,
+        ],
+        timeout,
+        log,
+        env=env,
+    )
+    run.errors = [
+        line.strip()
+        for line in log.read_text(errors="replace").splitlines()
+        if "error" in line.lower()
+    ]
     if result.exists() and result.stat().st_size:
         run.set_rows(*_read_csv(result, "", patterns))
     shutil.rmtree(temp, ignore_errors=True)
@@ -247,6 +299,7 @@ def run_libcosim(archive: Path, stop: float, work: Path, patterns, timeout: floa
 
 
 # ---- a Jacobi master of our own ---------------------------------------------------------------
+
 
 def _jacobi_worker(archive: str, stop: str, result: str, refresh: str, *patterns: str) -> int:
     """In a child process: the archive's units stepped Jacobi-wise by a few lines of this
@@ -276,13 +329,15 @@ def _jacobi_worker(archive: str, stop: str, result: str, refresh: str, *patterns
             unit.exit_initialization_mode()
         feedthrough = {n for n in units if system.descriptions[n].has_feedthrough}
         links = [link for link in system.links if link.src_unit not in feedthrough] + [
-            link for link in system.links if link.src_unit in feedthrough]
+            link for link in system.links if link.src_unit in feedthrough
+        ]
 
         def transfer(again: bool) -> None:
             if again:  # in order, each source read after its own inputs were set
                 for link in links:
-                    units[link.dst_unit].set_value(link.dst_var,
-                                                   units[link.src_unit].get_value(link.src_var))
+                    units[link.dst_unit].set_value(
+                        link.dst_var, units[link.src_unit].get_value(link.src_var)
+                    )
                 return
             values = [(link, units[link.src_unit].get_value(link.src_var)) for link in links]
             for link, value in values:
@@ -291,8 +346,12 @@ def _jacobi_worker(archive: str, stop: str, result: str, refresh: str, *patterns
         for _ in units:  # the initial values through every unit
             transfer(True)
         h_ns = base_step_ns(model)
-        picked = [(name, var) for name, desc in system.descriptions.items()
-                  for var in desc.variables if _base(f"{name}.{var}") in patterns]
+        picked = [
+            (name, var)
+            for name, desc in system.descriptions.items()
+            for var in desc.variables
+            if _base(f"{name}.{var}") in patterns
+        ]
         with open(result, "w", newline="") as f:
             out = csv.writer(f)
             out.writerow(["time", *[f"{n}.{v}" for n, v in picked]])
@@ -300,16 +359,16 @@ def _jacobi_worker(archive: str, stop: str, result: str, refresh: str, *patterns
                 for unit in units.values():
                     unit.do_step(k * h_ns / NS, h_ns / NS)
                 transfer(refresh == "1")
-                out.writerow([(k + 1) * h_ns / NS,
-                              *[units[n].get_value(v) for n, v in picked]])
+                out.writerow([(k + 1) * h_ns / NS, *[units[n].get_value(v) for n, v in picked]])
                 f.flush()
         for unit in units.values():
             unit.free()
     return 0
 
 
-def run_jacobi(archive: Path, stop: float, work: Path, patterns, timeout: float,
-               refresh: bool) -> ToolRun:
+def run_jacobi(
+    archive: Path, stop: float, work: Path, patterns, timeout: float, refresh: bool
+) -> ToolRun:
     run = ToolRun("Jacobi, feedthrough read again" if refresh else "Jacobi, outputs once")
     tag = "jacobi_refresh" if refresh else "jacobi_once"
     result = work / f"{archive.stem}_{tag}.csv"
@@ -317,9 +376,20 @@ def run_jacobi(archive: Path, stop: float, work: Path, patterns, timeout: float,
     temp = work / f"{tag}_tmp"
     temp.mkdir(exist_ok=True)
     run.status, run.wall_s = _child(
-        [sys.executable, __file__, "--jacobi-worker", str(archive), repr(stop), str(result),
-         "1" if refresh else "0", *patterns], timeout, work / f"{archive.stem}_{tag}.log",
-        env=dict(os.environ, TMPDIR=str(temp)))
+        [
+            sys.executable,
+            __file__,
+            "--jacobi-worker",
+            str(archive),
+            repr(stop),
+            str(result),
+            "1" if refresh else "0",
+            *patterns,
+        ],
+        timeout,
+        work / f"{archive.stem}_{tag}.log",
+        env=dict(os.environ, TMPDIR=str(temp)),
+    )
     if result.exists() and result.stat().st_size:
         run.set_rows(*_read_csv(result, "", patterns))
     shutil.rmtree(temp, ignore_errors=True)
@@ -327,6 +397,7 @@ def run_jacobi(archive: Path, stop: float, work: Path, patterns, timeout: float,
 
 
 # ---- comparison -------------------------------------------------------------------------------
+
 
 def differences(ours: ToolRun, theirs: ToolRun) -> dict[str, dict]:
     """Per signal: the largest |theirs - ours| on the times both recorded, and where."""
@@ -337,20 +408,26 @@ def differences(ours: ToolRun, theirs: ToolRun) -> dict[str, dict]:
             continue
         diff = np.abs(theirs.values[name][i_theirs] - values[i_ours])
         k = int(np.nanargmax(diff)) if np.isfinite(diff).any() else 0
-        out[name] = {"max_abs_diff": float(np.nanmax(diff)) if np.isfinite(diff).any()
-                     else float("nan"), "at_s": common[k] / NS,
-                     "max_abs_ours": float(np.max(np.abs(values[i_ours]))), "points": len(common)}
+        out[name] = {
+            "max_abs_diff": float(np.nanmax(diff)) if np.isfinite(diff).any() else float("nan"),
+            "at_s": common[k] / NS,
+            "max_abs_ours": float(np.max(np.abs(values[i_ours]))),
+            "points": len(common),
+        }
     return out
 
 
 def _print_tool(run: ToolRun, diffs: dict) -> None:
     reached = f"{run.t_ns[-1] / NS:.4g} s" if len(run.t_ns) else "nothing"
-    print(f"  {run.tool}: {run.status} in {run.wall_s:.1f} s, recorded up to {reached}"
-          + (f", {len(run.errors)} error message(s), first: {run.errors[0]}" if run.errors
-             else ""))
+    print(
+        f"  {run.tool}: {run.status} in {run.wall_s:.1f} s, recorded up to {reached}"
+        + (f", {len(run.errors)} error message(s), first: {run.errors[0]}" if run.errors else "")
+    )
     for name, d in diffs.items():
-        print(f"    {name:24s} max |diff| {d['max_abs_diff']:.3e} at t = {d['at_s']:.4g} s "
-              f"(max |{name}| {d['max_abs_ours']:.3e}, {d['points']} points)")
+        print(
+            f"    {name:24s} max |diff| {d['max_abs_diff']:.3e} at t = {d['at_s']:.4g} s "
+            f"(max |{name}| {d['max_abs_ours']:.3e}, {d['points']} points)"
+        )
 
 
 def main(argv=None) -> int:
@@ -362,15 +439,21 @@ def main(argv=None) -> int:
     if argv[:1] == ["--jacobi-worker"]:
         return _jacobi_worker(*argv[1:])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--omsimulator", default=os.environ.get("OMSIMULATOR"),
-                        help="OMSimulator executable or its Python package's folder")
+    parser.add_argument(
+        "--omsimulator",
+        default=os.environ.get("OMSIMULATOR"),
+        help="OMSimulator executable or its Python package's folder",
+    )
     parser.add_argument("--scenario", nargs="+", default=list(SCENARIOS))
     parser.add_argument("--stop-time", type=float, default=2.5)
     parser.add_argument("--timeout", type=float, default=600.0, help="per tool run, s")
     parser.add_argument("--signals", nargs="+", default=list(SIGNALS))
-    parser.add_argument("--tools", default="omsimulator,libcosim,jacobi",
-                        help="which of omsimulator, libcosim, jacobi (this script's own two "
-                             "Jacobi masters) to run, comma-separated (default: all)")
+    parser.add_argument(
+        "--tools",
+        default="omsimulator,libcosim,jacobi",
+        help="which of omsimulator, libcosim, jacobi (this script's own two "
+        "Jacobi masters) to run, comma-separated (default: all)",
+    )
     parser.add_argument("-o", "--output", default="runs/interop")
     args = parser.parse_args(argv)
     if not args.stop_time > 0 or not args.timeout > 0:
@@ -378,11 +461,15 @@ def main(argv=None) -> int:
         return 2
     chosen = {t.strip() for t in args.tools.split(",") if t.strip()}
     if chosen - {"omsimulator", "libcosim", "jacobi"}:
-        print(f"interop.py: --tools: unknown {sorted(chosen - {'omsimulator', 'libcosim', 'jacobi'})}"
-              " (expected omsimulator, libcosim, jacobi)", file=sys.stderr)
+        print(
+            f"interop.py: --tools: unknown {sorted(chosen - {'omsimulator', 'libcosim', 'jacobi'})}"
+            " (expected omsimulator, libcosim, jacobi)",
+            file=sys.stderr,
+        )
         return 2
     try:
         import libcosimpy  # noqa: F401
+
         has_libcosim = True
     except ImportError:
         has_libcosim = False
@@ -392,11 +479,17 @@ def main(argv=None) -> int:
     report = {}
     for scenario in args.scenario:
         archive = work / f"{scenario}.ssp"
-        status, _ = _child([*_cosim(), "export-ssp", scenario, "-o", str(archive)], 600,
-                           work / f"{scenario}_export.log")
+        status, _ = _child(
+            [*_cosim(), "export-ssp", scenario, "-o", str(archive)],
+            600,
+            work / f"{scenario}_export.log",
+        )
         if status != "ok":
-            print(f"interop.py: cosim export-ssp {scenario}: {status} (see "
-                  f"{work / f'{scenario}_export.log'})", file=sys.stderr)
+            print(
+                f"interop.py: cosim export-ssp {scenario}: {status} (see "
+                f"{work / f'{scenario}_export.log'})",
+                file=sys.stderr,
+            )
             return 2
         print(f"{scenario}: {archive} to {args.stop_time:g} s")
         ours = run_ours(archive, args.stop_time, work, args.signals, args.timeout)
@@ -406,20 +499,33 @@ def main(argv=None) -> int:
         if "omsimulator" not in chosen:
             pass
         elif args.omsimulator:
-            tools.append(lambda: run_omsimulator(args.omsimulator, archive, args.stop_time,
-                                                 work, args.signals, scenario, args.timeout))
+            tools.append(
+                lambda: run_omsimulator(
+                    args.omsimulator,
+                    archive,
+                    args.stop_time,
+                    work,
+                    args.signals,
+                    scenario,
+                    args.timeout,
+                )
+            )
         else:
             print("  OMSimulator: skipped (no --omsimulator or OMSIMULATOR)")
         if "libcosim" not in chosen:
             pass
         elif has_libcosim:
-            tools.append(lambda: run_libcosim(archive, args.stop_time, work, args.signals,
-                                              args.timeout))
+            tools.append(
+                lambda: run_libcosim(archive, args.stop_time, work, args.signals, args.timeout)
+            )
         else:
             print("  libcosim: skipped (libcosimpy is not installed)")
         for refresh in (True, False) if "jacobi" in chosen else ():
-            tools.append(lambda refresh=refresh: run_jacobi(archive, args.stop_time, work,
-                                                            args.signals, args.timeout, refresh))
+            tools.append(
+                lambda refresh=refresh: run_jacobi(
+                    archive, args.stop_time, work, args.signals, args.timeout, refresh
+                )
+            )
         for make in tools:
             run = make()
             diffs = differences(ours, run)

@@ -27,8 +27,16 @@ def cpu_model() -> str:
 def machine_info(*extra: str) -> str:
     """One line: platform | CPU | logical CPUs | Python | numpy, then ``extra`` (e.g. other
     packages' versions), each after a " | "."""
-    return " | ".join([platform.platform(), cpu_model(), f"{os.cpu_count()} logical CPUs",
-                       f"Python {platform.python_version()}", f"numpy {np.__version__}", *extra])
+    return " | ".join(
+        [
+            platform.platform(),
+            cpu_model(),
+            f"{os.cpu_count()} logical CPUs",
+            f"Python {platform.python_version()}",
+            f"numpy {np.__version__}",
+            *extra,
+        ]
+    )
 
 
 def run_main(main) -> None:
@@ -40,8 +48,7 @@ def run_main(main) -> None:
     errors = _load_command_errors()
     if errors is None:  # Ctrl-C while they loaded
         sys.exit(_interrupted(script))
-    EXIT_FAILED, EXIT_USAGE, silence_stdout, NotFoundError, ScenarioError, SimulationError = \
-        errors
+    EXIT_FAILED, EXIT_USAGE, silence_stdout, NotFoundError, ScenarioError, SimulationError = errors
     try:
         code = main()
         sys.stdout.flush()

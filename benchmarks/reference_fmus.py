@@ -54,19 +54,36 @@ LONGEST_S = 10.0  # a longer stop time (Roberts: 1e8 s) is cut to this
 NS = 1_000_000_000
 # Feedthrough's inputs: each type near the ends of its range (FMI 3.0 Reference FMU names)
 FEEDTHROUGH_INPUTS = {
-    "Float32_continuous_input": 3.4e38, "Float32_discrete_input": -1.5e-38,
-    "Float64_continuous_input": -1.7976931348623157e308, "Float64_discrete_input": 5e-324,
-    "Int8_input": -128, "UInt8_input": 255, "Int16_input": -32768, "UInt16_input": 65535,
-    "Int32_input": -2147483648, "UInt32_input": 4294967295,
-    "Int64_input": -9223372036854775808, "UInt64_input": 18446744073709551615,
-    "Boolean_input": True, "String_input": "every type, connected", "Binary_input": "00ff7f80",
-    "Enumeration_input": 2}
+    "Float32_continuous_input": 3.4e38,
+    "Float32_discrete_input": -1.5e-38,
+    "Float64_continuous_input": -1.7976931348623157e308,
+    "Float64_discrete_input": 5e-324,
+    "Int8_input": -128,
+    "UInt8_input": 255,
+    "Int16_input": -32768,
+    "UInt16_input": 65535,
+    "Int32_input": -2147483648,
+    "UInt32_input": 4294967295,
+    "Int64_input": -9223372036854775808,
+    "UInt64_input": 18446744073709551615,
+    "Boolean_input": True,
+    "String_input": "every type, connected",
+    "Binary_input": "00ff7f80",
+    "Enumeration_input": 2,
+}
 
 
 def _cosim(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", "import sys; from cosim.app.entry import "
-                           "main; sys.exit(main())", *map(str, args)], capture_output=True,
-                          text=True)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from cosim.app.entry import main; sys.exit(main())",
+            *map(str, args),
+        ],
+        capture_output=True,
+        text=True,
+    )
 
 
 def _yaml(value) -> str:
@@ -88,8 +105,9 @@ def _plan(fmu: Path, stop_override: float | None):
         return "; ".join(desc.problems)
     experiment = desc.md.defaultExperiment
     step = desc.default_step or DEFAULT_STEP
-    stop = stop_override or (float(experiment.stopTime) if experiment and
-                             experiment.stopTime else 1.0)
+    stop = stop_override or (
+        float(experiment.stopTime) if experiment and experiment.stopTime else 1.0
+    )
     stop = round(min(stop, LONGEST_S) / step) * step
     outputs = [v for v in desc.md.modelVariables if v.causality == "output"]
     numeric = [v.name for v in outputs if v.type not in ("String", "Binary", "Clock")]
@@ -127,8 +145,11 @@ def _compare(rows, reference, numeric, objects, expected_objects) -> tuple[int, 
         ours = np.array([np.asarray(getattr(m, _field(name))).reshape(-1) for _, m in rows])
         theirs = np.array([np.asarray(r[name]).reshape(-1) for r in reference])
         compared += ours.size
-        same = (ours == theirs) | (np.isnan(ours) & np.isnan(theirs)) \
-            if ours.dtype.kind == "f" else ours == theirs
+        same = (
+            (ours == theirs) | (np.isnan(ours) & np.isnan(theirs))
+            if ours.dtype.kind == "f"
+            else ours == theirs
+        )
         if not same.all():
             differing += int((~same).sum())
             largest = np.nanmax(np.abs(ours.astype(float) - theirs.astype(float)))
@@ -168,8 +189,11 @@ def _run_one(name: str, fmu: Path, folder: Path, stop_override: float | None) ->
     lines = [f"name: {name.lower()}", f"stop_time: {stop!r}", "auto_connect: false", "units:"]
     for unit, config in units.items():
         inputs = ", ".join(f"{k}: {_yaml(v)}" for k, v in config.get("inputs", {}).items())
-        lines.append(f"  {unit}: {{fmu: {json.dumps(config['fmu'])}, step: {step!r}"
-                     + (f", inputs: {{{inputs}}}" if inputs else "") + "}")
+        lines.append(
+            f"  {unit}: {{fmu: {json.dumps(config['fmu'])}, step: {step!r}"
+            + (f", inputs: {{{inputs}}}" if inputs else "")
+            + "}"
+        )
     if connections:
         lines += ["connections:", *[f"  - {c}" for c in connections]]
     scenario = folder / f"{name}.yaml"
@@ -177,12 +201,23 @@ def _run_one(name: str, fmu: Path, folder: Path, stop_override: float | None) ->
     recording = folder / f"{name}.mcap"
     result = _cosim("run", scenario, "-o", recording)
     if result.returncode != 0:
-        return {"fmu": name, "runs": False, "reason": (result.stderr.strip().splitlines()
-                                                       or ["cosim run failed"])[-1]}
-    fmpy_start = {k: (v.removeprefix("0x") if isinstance(v, str) and k.startswith("Binary")
-                      else v) for k, v in start.items()}
-    reference = simulate_fmu(str(fmu), start_time=0.0, stop_time=stop, output_interval=step,
-                             start_values=fmpy_start, output=numeric)
+        return {
+            "fmu": name,
+            "runs": False,
+            "reason": (result.stderr.strip().splitlines() or ["cosim run failed"])[-1],
+        }
+    fmpy_start = {
+        k: (v.removeprefix("0x") if isinstance(v, str) and k.startswith("Binary") else v)
+        for k, v in start.items()
+    }
+    reference = simulate_fmu(
+        str(fmu),
+        start_time=0.0,
+        stop_time=stop,
+        output_interval=step,
+        start_values=fmpy_start,
+        output=numeric,
+    )
     recorded = _recorded(recording)
     expected = {}
     if "String_input" in start:
@@ -191,8 +226,7 @@ def _run_one(name: str, fmu: Path, folder: Path, stop_override: float | None) ->
         expected["Binary_output"] = bytes.fromhex(start["Binary_input"])
     total, differing, notes = 0, 0, []
     for unit in units:
-        compared, bad, why = _compare(recorded[f"/{unit}"], reference, numeric, objects,
-                                      expected)
+        compared, bad, why = _compare(recorded[f"/{unit}"], reference, numeric, objects, expected)
         total, differing = total + compared, differing + bad
         notes += [f"{unit}: {n}" for n in why]
     replay = None
@@ -200,14 +234,26 @@ def _run_one(name: str, fmu: Path, folder: Path, stop_override: float | None) ->
         replay = _replay_differing(fmu, recorded, list(units), numeric, start, step)
     run = json.loads(_metadata(recording)["run"]["simulated_s"])
     ended = _metadata(recording)["run"]["reason"]
-    return {"fmu": name, "runs": True, "step_s": step, "stop_s": stop, "simulated_s": run,
-            "units": list(units), "outputs": len(numeric) + len(objects),
-            "steps": len(reference), "values_compared": total, "values_differing": differing,
-            "notes": notes, "ended": ended, "replay_differing": replay}
+    return {
+        "fmu": name,
+        "runs": True,
+        "step_s": step,
+        "stop_s": stop,
+        "simulated_s": run,
+        "units": list(units),
+        "outputs": len(numeric) + len(objects),
+        "steps": len(reference),
+        "values_compared": total,
+        "values_differing": differing,
+        "notes": notes,
+        "ended": ended,
+        "replay_differing": replay,
+    }
 
 
-def _replay_differing(fmu: Path, recorded: dict, units: list[str], numeric: list[str],
-                      start: dict, step: float) -> int:
+def _replay_differing(
+    fmu: Path, recorded: dict, units: list[str], numeric: list[str], start: dict, step: float
+) -> int:
     """The values of the recording that differ from the same FMU driven by fmpy's FMU classes
     (its public API) at the master's communication points, t = n h_ns / 1e9 and h = h_ns / 1e9
     (simulate_fmu steps from start + n h, whose last bits may differ)."""
@@ -286,46 +332,76 @@ def build_reference_fmus(sources: Path, build: Path) -> dict[int, Path]:
     """The Reference FMUs built from ``sources`` with CMake, FMI 3.0 and FMI 2.0, each in its
     own folder under ``build``: {version: folder of the .fmu files}."""
     if not (sources / "CMakeLists.txt").is_file() or not (sources / "Stair").is_dir():
-        raise SystemExit(f"error: {sources}: not a checkout of the Reference FMUs' sources "
-                         "(no CMakeLists.txt and Stair/)")
+        raise SystemExit(
+            f"error: {sources}: not a checkout of the Reference FMUs' sources "
+            "(no CMakeLists.txt and Stair/)"
+        )
     folders = {}
     for version, models in ((3, MODELS_FMI3), (2, MODELS)):
         folder = build / f"fmi{version}"
-        steps = [["cmake", "-S", str(sources), "-B", str(folder), "-G", "Ninja",
-                  f"-DFMI_VERSION={version}", "-DCMAKE_BUILD_TYPE=Release",
-                  # GCC 12 warns on Resource's strncpy, which their -Werror makes an error
-                  "-DCMAKE_C_FLAGS=-Wno-error=stringop-truncation"],
-                 ["cmake", "--build", str(folder), "--target", *models]]
+        steps = [
+            [
+                "cmake",
+                "-S",
+                str(sources),
+                "-B",
+                str(folder),
+                "-G",
+                "Ninja",
+                f"-DFMI_VERSION={version}",
+                "-DCMAKE_BUILD_TYPE=Release",
+                # GCC 12 warns on Resource's strncpy, which their -Werror makes an error
+                "-DCMAKE_C_FLAGS=-Wno-error=stringop-truncation",
+            ],
+            ["cmake", "--build", str(folder), "--target", *models],
+        ]
         for step in steps:
             try:
                 done = subprocess.run(step, capture_output=True, text=True)
             except FileNotFoundError:
-                raise SystemExit("error: cmake not found (building the Reference FMUs needs "
-                                 "CMake and Ninja)") from None
+                raise SystemExit(
+                    "error: cmake not found (building the Reference FMUs needs CMake and Ninja)"
+                ) from None
             if done.returncode != 0:
-                raise SystemExit(f"error: {' '.join(step[:2])} of the FMI {version} Reference "
-                                 f"FMUs failed:\n{(done.stdout + done.stderr)[-2000:]}")
+                raise SystemExit(
+                    f"error: {' '.join(step[:2])} of the FMI {version} Reference "
+                    f"FMUs failed:\n{(done.stdout + done.stderr)[-2000:]}"
+                )
         folders[version] = folder / "fmus"
     return folders
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--sources", type=Path, help="the Reference FMUs' sources: build them "
-                                                     "(FMI 3.0 and 2.0) into --build")
+    parser.add_argument(
+        "--sources",
+        type=Path,
+        help="the Reference FMUs' sources: build them (FMI 3.0 and 2.0) into --build",
+    )
     parser.add_argument("--build", type=Path, help="where --sources are built")
     parser.add_argument("--fmus", type=Path, help="folder of the FMI 3.0 Reference FMUs (.fmu)")
     parser.add_argument("--fmi2-fmus", type=Path, help="folder of the FMI 2.0 Reference FMUs")
     parser.add_argument("--only", nargs="*", default=[], help="only these FMUs (file stems)")
-    parser.add_argument("--project-unit", nargs="*", default=[], metavar="UNIT",
-                        help="also the project's native UNIT as an FMI 3.0 FMU")
+    parser.add_argument(
+        "--project-unit",
+        nargs="*",
+        default=[],
+        metavar="UNIT",
+        help="also the project's native UNIT as an FMI 3.0 FMU",
+    )
     parser.add_argument("--stop-time", type=float, help="instead of each FMU's stop time")
-    parser.add_argument("-o", "--out", type=Path, help="folder for scenarios, recordings and "
-                                                       "reference_fmus.json (default: temporary)")
+    parser.add_argument(
+        "-o",
+        "--out",
+        type=Path,
+        help="folder for scenarios, recordings and reference_fmus.json (default: temporary)",
+    )
     args = parser.parse_args()
     if not (args.sources or args.fmus or args.fmi2_fmus or args.project_unit):
-        parser.error("give --sources SRC --build DIR (the Reference FMUs' sources), --fmus DIR "
-                     "(built ones), --fmi2-fmus DIR or --project-unit")
+        parser.error(
+            "give --sources SRC --build DIR (the Reference FMUs' sources), --fmus DIR "
+            "(built ones), --fmi2-fmus DIR or --project-unit"
+        )
     if args.sources is not None:
         if args.build is None:
             parser.error("--sources needs --build DIR (a folder outside this repository)")
@@ -353,20 +429,33 @@ def main() -> int:
             print(f"{name:<24} not run: {result['reason']}")
             continue
         ended = f"; {result['ended']}" if result["ended"] else ""
-        print(f"{name:<24} {result['outputs']:>3} outputs x {result['steps']:>4} steps "
-              f"(step {result['step_s']:g} s, to {result['simulated_s']:g} s, "
-              f"{'+'.join(result['units'])}): {result['values_compared']} values compared, "
-              f"{result['values_differing']} differ{ended}")
+        print(
+            f"{name:<24} {result['outputs']:>3} outputs x {result['steps']:>4} steps "
+            f"(step {result['step_s']:g} s, to {result['simulated_s']:g} s, "
+            f"{'+'.join(result['units'])}): {result['values_compared']} values compared, "
+            f"{result['values_differing']} differ{ended}"
+        )
         for note in result["notes"]:
             print(f"    {note}")
         if result.get("replay_differing") is not None:
-            print(f"    fmpy's FMU classes at the master's communication points: "
-                  f"{result['replay_differing']} values differ")
+            print(
+                f"    fmpy's FMU classes at the master's communication points: "
+                f"{result['replay_differing']} values differ"
+            )
     (out / "reference_fmus.json").write_text(json.dumps(results, indent=2) + "\n")
     print(f"-> {out / 'reference_fmus.json'}")
     project = {f"{n}_fmi3" for n in args.project_unit}
-    return 1 if any(r["runs"] and r["values_differing"] and r["fmu"] not in project
-                    and r["replay_differing"] != 0 for r in results) else 0
+    return (
+        1
+        if any(
+            r["runs"]
+            and r["values_differing"]
+            and r["fmu"] not in project
+            and r["replay_differing"] != 0
+            for r in results
+        )
+        else 0
+    )
 
 
 if __name__ == "__main__":

@@ -9,8 +9,16 @@ editable install and an sdist build nothing, so they need scikit-build-core alon
 from scikit_build_core import build as _scikit_build
 from scikit_build_core.build import *  # noqa: F401,F403  (the PEP 517 hooks)
 
-WHEEL_BUILD_REQUIRES = ["numpy>=1.24", "scipy>=1.10", "pin>=4.1", "cmeel-eigen>=3.4",
-                        "fmpy>=0.3.20", "pydantic>=2.5", "ruamel.yaml>=0.18", "sympy>=1.12"]
+WHEEL_BUILD_REQUIRES = [
+    "numpy>=1.24",
+    "scipy>=1.10",
+    "pin>=4.1",
+    "cmeel-eigen>=3.4",
+    "fmpy>=0.3.20",
+    "pydantic>=2.5",
+    "ruamel.yaml>=0.18",
+    "sympy>=1.12",
+]
 
 
 def get_requires_for_build_wheel(config_settings=None):

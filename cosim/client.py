@@ -28,9 +28,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from support.external_protocol import (BYE, HEADER, HELLO, INIT, MAGIC, MAX_DATAGRAM, OUTPUT,
-                                       STEP, VERSION, ProtocolError, bye, parse_address,
-                                       read_header, read_hello, values_size, welcome)
+from support.external_protocol import (
+    BYE,
+    HEADER,
+    HELLO,
+    INIT,
+    MAGIC,
+    MAX_DATAGRAM,
+    OUTPUT,
+    STEP,
+    VERSION,
+    ProtocolError,
+    bye,
+    parse_address,
+    read_header,
+    read_hello,
+    values_size,
+    welcome,
+)
 
 NS = 1_000_000_000
 
@@ -74,14 +89,16 @@ class _Session:
         self.values = np.frombuffer(self.reply, dtype="<f8", offset=HEADER.size)
 
 
-def serve(address, controller, runs: int | None = 1, name: str = "cosim.client",
-          log=None) -> int:
+def serve(address, controller, runs: int | None = 1, name: str = "cosim.client", log=None) -> int:
     """Answer the master at ``address`` (``udp://HOST:PORT`` or a port on 127.0.0.1) for
     ``runs`` runs (None: until stopped); returns the runs served to their end. ``log(text)``:
     where notes go (stderr)."""
     log = log or (lambda text: print(f"{name}: {text}", file=sys.stderr, flush=True))
-    host, port = (("127.0.0.1", int(address)) if isinstance(address, int) or str(address)
-                  .isdigit() else parse_address(address))
+    host, port = (
+        ("127.0.0.1", int(address))
+        if isinstance(address, int) or str(address).isdigit()
+        else parse_address(address)
+    )
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     served, session = 0, None
     with socket.socket(family, socket.SOCK_DGRAM) as sock:
@@ -110,8 +127,9 @@ def serve(address, controller, runs: int | None = 1, name: str = "cosim.client",
 def _hello(sock, data, seq, t_ns, peer, session, controller, name, log):
     """A run starts (or its HELLO came again): the controller's step function, WELCOME."""
     if session is not None and session.id == seq and session.peer == peer:
-        sock.sendto(welcome(seq, t_ns, len(session.layout.inputs),
-                            len(session.layout.outputs), name), peer)
+        sock.sendto(
+            welcome(seq, t_ns, len(session.layout.inputs), len(session.layout.outputs), name), peer
+        )
         return session
     try:
         step_ns, inputs, outputs = read_hello(data)
@@ -122,8 +140,7 @@ def _hello(sock, data, seq, t_ns, peer, session, controller, name, log):
         log(f"refused the run of {peer}: {reason}")
         sock.sendto(bye(seq, t_ns, f"{name} cannot serve this layout: {reason}"), peer)
         return None
-    log(f"a run from {peer}: {len(inputs)} inputs, {len(outputs)} outputs, step "
-        f"{step_ns / NS:g} s")
+    log(f"a run from {peer}: {len(inputs)} inputs, {len(outputs)} outputs, step {step_ns / NS:g} s")
     sock.sendto(welcome(seq, t_ns, len(inputs), len(outputs), name), peer)
     return _Session(seq, peer, layout, step)
 
@@ -132,19 +149,28 @@ def _answer(sock, session: _Session, data, kind: int, seq: int, t_ns: int) -> No
     """The OUTPUT of an INIT or STEP: the controller's outputs at the datagram's time."""
     layout = session.layout
     if len(data) != values_size(len(layout.inputs)):
-        reason = (f"a datagram of {len(data)} bytes for {len(layout.inputs)} inputs; expected "
-                  f"{values_size(len(layout.inputs))}")
+        reason = (
+            f"a datagram of {len(data)} bytes for {len(layout.inputs)} inputs; expected "
+            f"{values_size(len(layout.inputs))}"
+        )
         sock.sendto(bye(session.id, t_ns, reason), session.peer)
         raise ProtocolError(reason)
     inputs = np.frombuffer(data, dtype="<f8", offset=HEADER.size)
     try:
         outputs = np.asarray(session.step(t_ns / NS, inputs), dtype=float).ravel()
         if outputs.size != len(layout.outputs):
-            raise ValueError(f"the controller gave {outputs.size} outputs; the layout has "
-                             f"{len(layout.outputs)}")
+            raise ValueError(
+                f"the controller gave {outputs.size} outputs; the layout has {len(layout.outputs)}"
+            )
     except Exception as exc:
-        sock.sendto(bye(session.id, t_ns, f"the controller failed at t = {t_ns / NS:.9g} s: "
-                                          f"{type(exc).__name__}: {exc}"), session.peer)
+        sock.sendto(
+            bye(
+                session.id,
+                t_ns,
+                f"the controller failed at t = {t_ns / NS:.9g} s: {type(exc).__name__}: {exc}",
+            ),
+            session.peer,
+        )
         raise
     HEADER.pack_into(session.reply, 0, MAGIC, VERSION, OUTPUT, seq, t_ns)
     session.values[:] = outputs

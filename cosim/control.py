@@ -38,8 +38,13 @@ KD_EQ36_1_S = 20.0
 class ControllerModel:
     """The controller's own dynamic model: M(q), f(q, qd) of Eqs. 30-32."""
 
-    def __init__(self, robot: Robot, armature: bool = True, friction_model: str = "none",
-                 friction: Friction | None = None):
+    def __init__(
+        self,
+        robot: Robot,
+        armature: bool = True,
+        friction_model: str = "none",
+        friction: Friction | None = None,
+    ):
         self.model = pinocchio_model(robot, armature=armature)
         self.data = self.model.createData()
         self.n = robot.gear_ratio.copy()
@@ -68,8 +73,9 @@ class Gains:
     kd: np.ndarray  # 1/s for computed torque, N*m*s/rad for PD+gravity
 
 
-def computed_torque(model: ControllerModel, gains: Gains, q, qd, q_d, qd_d, qdd_d,
-                    friction_speed=None) -> np.ndarray:
+def computed_torque(
+    model: ControllerModel, gains: Gains, q, qd, q_d, qd_d, qdd_d, friction_speed=None
+) -> np.ndarray:
     """Eq. 34 (joint side before the division by n); ``friction_speed`` is the speed the
     friction term of f is evaluated at (the measured one in Eq. 32; None: no friction)."""
     v = qdd_d + gains.kp * (q_d - q) + gains.kd * (qd_d - qd)
@@ -79,8 +85,9 @@ def computed_torque(model: ControllerModel, gains: Gains, q, qd, q_d, qd_d, qdd_
     return tau
 
 
-def computed_torque_rnea(model: ControllerModel, gains: Gains, q, qd, q_d, qd_d, qdd_d,
-                         friction_speed=None) -> np.ndarray:
+def computed_torque_rnea(
+    model: ControllerModel, gains: Gains, q, qd, q_d, qd_d, qdd_d, friction_speed=None
+) -> np.ndarray:
     """Eq. 34 as the controller unit computes it: ``M(q) v + c(q, qd) + g(q)`` is the inverse
     dynamics at the acceleration ``v = qdd_d + Kp (q_d - q) + Kd (qd_d - qd)``, one RNEA pass
     (:func:`computed_torque` forms ``M v + b``: the same torque to rounding), and the friction

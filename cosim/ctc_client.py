@@ -25,9 +25,15 @@ import sys
 import numpy as np
 
 from cosim.client import Layout, serve
-from cosim.control import (KD_EQ36_1_S, KP_EQ36_1_S2, ControllerModel, DifferenceVelocity,
-                           Encoder, Gains,
-                           computed_torque_rnea)
+from cosim.control import (
+    KD_EQ36_1_S,
+    KP_EQ36_1_S2,
+    ControllerModel,
+    DifferenceVelocity,
+    Encoder,
+    Gains,
+    computed_torque_rnea,
+)
 from cosim.robot import Robot, RobotFileError, load_robot
 from cosim.trajectory import eq23_profile
 
@@ -62,8 +68,10 @@ class ComputedTorque:
         match = re.fullmatch(r"(\w+)\[(\d)\]", name)
         base, index = (match.group(1), int(match.group(2))) if match else (name, 0)
         if base not in OUTPUTS or not 1 <= index <= N:
-            raise ValueError(f"output {name!r} is not one of the controller's ("
-                             f"{', '.join(f'{o}[1..{N}]' for o in OUTPUTS)})")
+            raise ValueError(
+                f"output {name!r} is not one of the controller's ("
+                f"{', '.join(f'{o}[1..{N}]' for o in OUTPUTS)})"
+            )
         return OUTPUTS.index(base) * N + index - 1
 
     def _sample(self, t: float, q_meas: np.ndarray) -> None:
@@ -73,8 +81,9 @@ class ComputedTorque:
             self.velocity = DifferenceVelocity(q, self.Ts)
         qd = self.velocity.update(q)
         q_d, qd_d, qdd_d = eq23_profile(t, self.theta0, self.thetar, self.T)
-        tau = computed_torque_rnea(self.model, self.gains, q, qd, q_d, qd_d, qdd_d,
-                                   friction_speed=qd)
+        tau = computed_torque_rnea(
+            self.model, self.gains, q, qd, q_d, qd_d, qdd_d, friction_speed=qd
+        )
         self.held[:] = np.concatenate([tau / self.n, tau, q_d, qd_d, qdd_d, q_d - q, qd])
         self.next_sample = t + self.Ts
 
@@ -94,14 +103,23 @@ class ComputedTorque:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cosim.ctc_client",
-                                     description="controller.fmu's computed-torque law as an "
-                                                 "external unit's client (docs/external.md)")
-    parser.add_argument("--address", default="udp://127.0.0.1:47000",
-                        help="where to answer the master (default udp://127.0.0.1:47000)")
+    parser = argparse.ArgumentParser(
+        prog="python -m cosim.ctc_client",
+        description="controller.fmu's computed-torque law as an "
+        "external unit's client (docs/external.md)",
+    )
+    parser.add_argument(
+        "--address",
+        default="udp://127.0.0.1:47000",
+        help="where to answer the master (default udp://127.0.0.1:47000)",
+    )
     parser.add_argument("--robot", help="robot file (default: the packaged one)")
-    parser.add_argument("--runs", type=int, default=1,
-                        help="runs to serve before exiting (0: until stopped; default 1)")
+    parser.add_argument(
+        "--runs",
+        type=int,
+        default=1,
+        help="runs to serve before exiting (0: until stopped; default 1)",
+    )
     args = parser.parse_args(argv)
     try:
         robot = load_robot(args.robot) if args.robot else load_robot()
@@ -109,8 +127,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cosim.ctc_client: {exc}", file=sys.stderr)
         return 2
     try:
-        serve(args.address, lambda layout: ComputedTorque(robot, layout).step,
-              runs=args.runs or None, name="cosim.ctc_client")
+        serve(
+            args.address,
+            lambda layout: ComputedTorque(robot, layout).step,
+            runs=args.runs or None,
+            name="cosim.ctc_client",
+        )
     except ValueError as exc:  # the address
         print(f"cosim.ctc_client: {exc}", file=sys.stderr)
         return 2

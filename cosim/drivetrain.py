@@ -72,8 +72,12 @@ class RigidGear:
 
     @classmethod
     def from_robot(cls, robot: Robot, friction_model: str | None = None) -> "RigidGear":
-        return cls(robot.gear_ratio, robot.gear_efficiency, robot.friction,
-                   friction_model or robot.friction.model)
+        return cls(
+            robot.gear_ratio,
+            robot.gear_efficiency,
+            robot.friction,
+            friction_model or robot.friction.model,
+        )
 
     def output(self, tau_m, q, qd) -> RigidOutput:
         """Rigid gear (the paper, Section 4.2): ``tau_j = eta n tau_m - T_f(qd)``,
@@ -82,8 +86,9 @@ class RigidGear:
         tau_f, dtau_f = friction_torque(self.friction, qd, self.friction_model)
         omega_m = self.n * qd
         tau_j = joint_torque_from_motor(self.n, tau_m, self.eta, omega_m) - tau_f
-        return RigidOutput(tau_j, np.zeros_like(tau_j), -dtau_f, motor_angle(self.n, q),
-                           omega_m, tau_f)
+        return RigidOutput(
+            tau_j, np.zeros_like(tau_j), -dtau_f, motor_angle(self.n, q), omega_m, tau_f
+        )
 
 
 def rigid(robot: Robot, tau_m, q, qd, friction_model: str | None = None) -> RigidOutput:
@@ -123,7 +128,8 @@ class HeldJointError(ValueError):
         super().__init__(
             f"q[{joint + 1}] did not change over the last step (h = {h:g} s) although "
             f"qd[{joint + 1}] = {qd:.6g} rad/s: the joint inputs are held, so the mechanics "
-            f"steps slower than this unit; step the mechanics at this unit's rate")
+            f"steps slower than this unit; step the mechanics at this unit's rate"
+        )
 
 
 def held_joint(q0, qd0, q1, h: float) -> int | None:
@@ -151,8 +157,15 @@ class ElasticGear:
 
     @classmethod
     def from_robot(cls, robot: Robot, friction_model: str | None = None) -> "ElasticGear":
-        return cls(robot.gear_ratio, robot.gear_efficiency, robot.motors.J_m, robot.k_gear,
-                   robot.d_gear, robot.friction, friction_model or robot.friction.model)
+        return cls(
+            robot.gear_ratio,
+            robot.gear_efficiency,
+            robot.motors.J_m,
+            robot.k_gear,
+            robot.d_gear,
+            robot.friction,
+            friction_model or robot.friction.model,
+        )
 
     def joint_torque(self, theta_m, omega_m, q, qd):
         return elastic_joint_torque(self.k, self.d, self.n, theta_m, omega_m, q, qd)
@@ -175,8 +188,9 @@ class ElasticGear:
         omega_m = self.n * qd
         return RotorState(theta_m, omega_m, theta_m, omega_m)
 
-    def communication_step(self, state: RotorState, tau_m, q, qd, h: float,
-                           substeps: int) -> RotorState:
+    def communication_step(
+        self, state: RotorState, tau_m, q, qd, h: float, substeps: int
+    ) -> RotorState:
         """One communication step of the elastic drivetrain unit, which steps before the
         mechanics (Gauss-Seidel): the joint's (q, qd) are its state at the step's start.
 
@@ -202,10 +216,16 @@ class ElasticGear:
             if joint is not None:
                 raise HeldJointError(joint, qd0[joint], h0)
             omega_start = omega_start + self.missed_impulse(q0, qd0, q, qd, h0) / (
-                self.n * self.eta * self.J_m)
+                self.n * self.eta * self.J_m
+            )
         theta_m, omega_m = self.step(state.theta_m, omega_start, tau_m, q, qd, h, substeps)
-        return RotorState(theta_m, omega_m, 0.5 * (state.theta_m + theta_m),
-                          0.5 * (omega_start + omega_m), (q, qd, h))
+        return RotorState(
+            theta_m,
+            omega_m,
+            0.5 * (state.theta_m + theta_m),
+            0.5 * (omega_start + omega_m),
+            (q, qd, h),
+        )
 
     def missed_impulse(self, q0, qd0, q1, qd1, h: float):
         """The joint-side impulse (N*m*s) the rotors missed in a step of ``h`` in which

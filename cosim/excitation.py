@@ -104,9 +104,13 @@ TORQUE_FRACTION = 0.7  # of the motor's peak torque * n, friction included
 def default_limits(robot) -> Limits:
     """The robot file's joint limits less 10 degrees, a quarter of the motors' top speed, the
     accelerations of :data:`QDD_MAX` and 70 % of the motors' peak torque (joint side)."""
-    return Limits(robot.q_lower + POSITION_MARGIN, robot.q_upper - POSITION_MARGIN,
-                  SPEED_FRACTION * robot.motors.omega_max / robot.gear_ratio, QDD_MAX.copy(),
-                  TORQUE_FRACTION * robot.motors.tau_peak * robot.gear_ratio)
+    return Limits(
+        robot.q_lower + POSITION_MARGIN,
+        robot.q_upper - POSITION_MARGIN,
+        SPEED_FRACTION * robot.motors.omega_max / robot.gear_ratio,
+        QDD_MAX.copy(),
+        TORQUE_FRACTION * robot.motors.tau_peak * robot.gear_ratio,
+    )
 
 
 def limit_usage(series: FourierSeries, robot, limits: Limits, samples: int = 400) -> dict:
@@ -123,10 +127,12 @@ def limit_usage(series: FourierSeries, robot, limits: Limits, samples: int = 400
     mid = 0.5 * (limits.q_upper + limits.q_lower)
     half = 0.5 * (limits.q_upper - limits.q_lower)
     tau = inverse_dynamics(robot, q, qd, qdd) + friction_torque(robot.friction, qd)[0]
-    return {"position": np.abs(q - mid).max(axis=0) / half,
-            "speed": np.abs(qd).max(axis=0) / limits.qd_max,
-            "acceleration": np.abs(qdd).max(axis=0) / limits.qdd_max,
-            "torque": np.abs(tau).max(axis=0) / limits.tau_max}
+    return {
+        "position": np.abs(q - mid).max(axis=0) / half,
+        "speed": np.abs(qd).max(axis=0) / limits.qd_max,
+        "acceleration": np.abs(qdd).max(axis=0) / limits.qdd_max,
+        "torque": np.abs(tau).max(axis=0) / limits.tau_max,
+    }
 
 
 def _check_frequency(robot, limits: Limits, w_f: float) -> None:
@@ -147,8 +153,12 @@ def _check_frequency(robot, limits: Limits, w_f: float) -> None:
         raise ExcitationError(
             f"at {w_f / (2 * np.pi):g} Hz joint(s) {_joints(bad)} cannot reach speeds spanning "
             "their breakaway speed inside their position and acceleration limits (they allow "
-            + ", ".join(f"{lo / (2 * np.pi):.3g} .. {hi / (2 * np.pi):.3g} Hz"
-                        for lo, hi in zip(low[bad], high[bad])) + ")")
+            + ", ".join(
+                f"{lo / (2 * np.pi):.3g} .. {hi / (2 * np.pi):.3g} Hz"
+                for lo, hi in zip(low[bad], high[bad])
+            )
+            + ")"
+        )
 
 
 def check_limits(robot, limits: Limits, q_start: np.ndarray, w_f: float) -> None:
@@ -162,28 +172,35 @@ def check_limits(robot, limits: Limits, q_start: np.ndarray, w_f: float) -> None
     if empty.any():
         raise ExcitationError(
             f"joint(s) {_joints(empty)}: the joint limits less the {np.rad2deg(POSITION_MARGIN):g}"
-            " degree margin leave no range (" + ", ".join(
+            " degree margin leave no range ("
+            + ", ".join(
                 f"{np.rad2deg(lo):.4g}..{np.rad2deg(hi):.4g} deg"
-                for lo, hi in zip(limits.q_lower[empty], limits.q_upper[empty])) + ")")
+                for lo, hi in zip(limits.q_lower[empty], limits.q_upper[empty])
+            )
+            + ")"
+        )
     outside = (q_start < limits.q_lower) | (q_start > limits.q_upper)
     if outside.any():
-        raise ExcitationError(f"joint(s) {_joints(outside)}: the start pose is outside the joint "
-                              "limits less their margin")
+        raise ExcitationError(
+            f"joint(s) {_joints(outside)}: the start pose is outside the joint "
+            "limits less their margin"
+        )
     for name in ("qd_max", "qdd_max", "tau_max"):
         bad = ~(getattr(limits, name) > 0)
         if bad.any():
             raise ExcitationError(f"joint(s) {_joints(bad)}: the {name} limit is not > 0")
     _check_frequency(robot, limits, w_f)
-    hold = np.abs(inverse_dynamics(robot, q_start[None], np.zeros((1, N)),
-                                   np.zeros((1, N)))[0])
+    hold = np.abs(inverse_dynamics(robot, q_start[None], np.zeros((1, N)), np.zeros((1, N)))[0])
     over = hold > SHRUNK_USAGE * limits.tau_max
     if over.any():
         raise ExcitationError(
-            f"joint(s) {_joints(over)}: holding the start pose takes " + ", ".join(
-                f"{h:.4g} N m" for h in hold[over]) + ", more than the torque limit (" +
-            ", ".join(f"{m:.4g} N m" for m in limits.tau_max[over]) +
-            f": {100 * TORQUE_FRACTION:g} % of the motors' peak torque): no excitation from rest "
-            "there stays inside it")
+            f"joint(s) {_joints(over)}: holding the start pose takes "
+            + ", ".join(f"{h:.4g} N m" for h in hold[over])
+            + ", more than the torque limit ("
+            + ", ".join(f"{m:.4g} N m" for m in limits.tau_max[over])
+            + f": {100 * TORQUE_FRACTION:g} % of the motors' peak torque): no excitation from rest "
+            "there stays inside it"
+        )
     _check_friction(robot, limits)
 
 
@@ -199,10 +216,13 @@ def _check_friction(robot, limits: Limits) -> None:
     over = friction > SHRUNK_USAGE * limits.tau_max
     if over.any():
         raise ExcitationError(
-            f"joint(s) {_joints(over)}: friction at half the breakaway speed takes " + ", ".join(
-                f"{f:.4g} N m" for f in friction[over]) + ", more than the torque limit (" +
-            ", ".join(f"{m:.4g} N m" for m in limits.tau_max[over]) + "): no excitation "
-            "inside it moves the joint enough to identify it")
+            f"joint(s) {_joints(over)}: friction at half the breakaway speed takes "
+            + ", ".join(f"{f:.4g} N m" for f in friction[over])
+            + ", more than the torque limit ("
+            + ", ".join(f"{m:.4g} N m" for m in limits.tau_max[over])
+            + "): no excitation "
+            "inside it moves the joint enough to identify it"
+        )
 
 
 @dataclass(frozen=True)
@@ -212,9 +232,15 @@ class Design:
     usage: dict  # limit_usage of the series
 
 
-def design_excitation(robot, base_frequency_hz: float = 0.1, q_start=None,
-                      limits: Limits | None = None, seed: int = 0, iterations: int = 150,
-                      samples: int = 200) -> Design:
+def design_excitation(
+    robot,
+    base_frequency_hz: float = 0.1,
+    q_start=None,
+    limits: Limits | None = None,
+    seed: int = 0,
+    iterations: int = 150,
+    samples: int = 200,
+) -> Design:
     """Fourier coefficients that keep every joint inside ``limits`` (default
     :func:`default_limits`) and make the identification regressor well conditioned.
 
@@ -230,8 +256,9 @@ def design_excitation(robot, base_frequency_hz: float = 0.1, q_start=None,
     limits = limits or default_limits(robot)
     q_start = np.zeros(N) if q_start is None else np.asarray(q_start, float)
     if not (np.isfinite(base_frequency_hz) and base_frequency_hz > 0):
-        raise ExcitationError(f"the base frequency must be a finite number > 0 Hz, got "
-                              f"{base_frequency_hz}")
+        raise ExcitationError(
+            f"the base frequency must be a finite number > 0 Hz, got {base_frequency_hz}"
+        )
     w_f = 2.0 * np.pi * base_frequency_hz
     check_limits(robot, limits, q_start, w_f)
     base = BaseParameters.of(robot)
@@ -252,8 +279,9 @@ def design_excitation(robot, base_frequency_hz: float = 0.1, q_start=None,
     x = minimize(cost, x0, method="L-BFGS-B", options={"maxiter": iterations}).x
     series = _shrink_to_limits(series_of(x), robot, limits)
     q, qd, qdd = series(t)
-    design = Design(series, condition_number(base, robot, q, qd, qdd),
-                    limit_usage(series, robot, limits))
+    design = Design(
+        series, condition_number(base, robot, q, qd, qdd), limit_usage(series, robot, limits)
+    )
     _check_excited(design, robot)
     return design
 
@@ -271,12 +299,16 @@ def _check_excited(design: Design, robot) -> None:
         names = list(design.usage)
         usage = np.vstack([design.usage[n] for n in names])
         raise ExcitationError(
-            "inside the limits joint(s) " + ", ".join(
+            "inside the limits joint(s) "
+            + ", ".join(
                 f"{j + 1} (speeds spanning {span[j]:.3g} rad/s, below its breakaway speed "
                 f"{robot.friction.w_brk[j]:.3g} rad/s; its {names[int(np.argmax(usage[:, j]))]} "
-                f"limit {100 * usage[:, j].max():.1f} % used)" for j in np.flatnonzero(weak))
+                f"limit {100 * usage[:, j].max():.1f} % used)"
+                for j in np.flatnonzero(weak)
+            )
             + " move too little to be identified; condition number "
-              f"{design.condition_number:.4g}")
+            f"{design.condition_number:.4g}"
+        )
 
 
 SHRUNK_USAGE = 0.98  # of every limit, at most, after _shrink_to_limits
@@ -295,8 +327,12 @@ def _shrink_to_limits(series: FourierSeries, robot, limits: Limits) -> FourierSe
             return series
         scale = np.where(worst > SHRUNK_USAGE, 0.97 / worst, 1.0)[:, None]
         series = FourierSeries(series.w_f, series.q_start, series.a * scale, series.b * scale)
-    over = [f"joint {j + 1} {name} {100 * u[j]:.1f} %" for name, u in usage.items()
-            for j in np.flatnonzero(u > SHRUNK_USAGE)]
-    raise ExcitationError(f"no excitation inside the limits found: after scaling the series "
-                          f"down {SHRINK_ROUNDS} times it still uses " + ", ".join(over)
-                          + " of the limit")
+    over = [
+        f"joint {j + 1} {name} {100 * u[j]:.1f} %"
+        for name, u in usage.items()
+        for j in np.flatnonzero(u > SHRUNK_USAGE)
+    ]
+    raise ExcitationError(
+        f"no excitation inside the limits found: after scaling the series "
+        f"down {SHRINK_ROUNDS} times it still uses " + ", ".join(over) + " of the limit"
+    )

@@ -57,11 +57,16 @@ def _as_rotation(R, name: str = "R", tol: float = 1e-6) -> np.ndarray:
         raise ValueError(f"expected a finite rotation matrix {name}, got {arr.tolist()}")
     ortho = float(np.abs(arr.T @ arr - _EYE3).max())
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = arr.tolist()
-    det = (r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20)
-           + r02 * (r10 * r21 - r11 * r20))
+    det = (
+        r00 * (r11 * r22 - r12 * r21)
+        - r01 * (r10 * r22 - r12 * r20)
+        + r02 * (r10 * r21 - r11 * r20)
+    )
     if ortho > tol or det < 0:
-        raise ValueError(f"expected {name} to be a rotation matrix (R^T R = I to {tol}, "
-                         f"det +1), got |R^T R - I| = {ortho:.3g}, det {det:.6g}")
+        raise ValueError(
+            f"expected {name} to be a rotation matrix (R^T R = I to {tol}, "
+            f"det +1), got |R^T R - I| = {ortho:.3g}, det {det:.6g}"
+        )
     return arr
 
 
@@ -71,8 +76,9 @@ def _as_pose(T, name: str = "T") -> np.ndarray:
         raise ValueError(f"expected {name} of shape (4, 4), got shape {arr.shape}")
     x, y, z, one = arr[3].tolist()
     if max(abs(x), abs(y), abs(z), abs(one - 1.0)) > 1e-12:
-        raise ValueError(f"expected the last row of {name} to be [0, 0, 0, 1], "
-                         f"got {arr[3].tolist()}")
+        raise ValueError(
+            f"expected the last row of {name} to be [0, 0, 0, 1], got {arr[3].tolist()}"
+        )
     if not np.isfinite(arr[:3, 3]).all():
         raise ValueError(f"expected a finite position in {name}, got {arr[:3, 3].tolist()}")
     _as_rotation(arr[:3, :3], f"{name}[:3, :3]")
@@ -359,16 +365,30 @@ _ALPHA_PATTERN = np.array([0.0, -0.5, 0.0, -0.5, 0.5, -0.5]) * math.pi
 @lru_cache(maxsize=32)
 def _arm_geometry(robot: Robot) -> _ArmGeometry:
     if np.abs(robot.alpha - _ALPHA_PATTERN).max() > 1e-12:
-        raise ValueError("closed-form IK expects the PUMA-type twists alpha = [0, -90, 0, -90, "
-                         f"90, -90] deg, got {np.rad2deg(robot.alpha).round(6).tolist()} deg")
+        raise ValueError(
+            "closed-form IK expects the PUMA-type twists alpha = [0, -90, 0, -90, "
+            f"90, -90] deg, got {np.rad2deg(robot.alpha).round(6).tolist()} deg"
+        )
     if abs(robot.a[4]) > 1e-12 or abs(robot.a[5]) > 1e-12 or abs(robot.d[4]) > 1e-12:
-        raise ValueError("closed-form IK expects a spherical wrist (a4 = a5 = d5 = 0), got "
-                         f"a4 = {robot.a[4]}, a5 = {robot.a[5]}, d5 = {robot.d[4]} m")
+        raise ValueError(
+            "closed-form IK expects a spherical wrist (a4 = a5 = d5 = 0), got "
+            f"a4 = {robot.a[4]}, a5 = {robot.a[5]}, d5 = {robot.d[4]} m"
+        )
     if not abs(robot.a[2]) > 0:
         raise ValueError(f"closed-form IK expects an upper arm a2 != 0, got {robot.a[2]} m")
     a, d = robot.a, robot.d
-    return _ArmGeometry(a0=a[0], d1=d[0], a1=a[1], a2=a[2], a3=a[3], d4=d[3], d6=d[5],
-                        d_lat=d[1] + d[2], L=math.hypot(a[3], d[3]), phi=math.atan2(d[3], a[3]))
+    return _ArmGeometry(
+        a0=a[0],
+        d1=d[0],
+        a1=a[1],
+        a2=a[2],
+        a3=a[3],
+        d4=d[3],
+        d6=d[5],
+        d_lat=d[1] + d[2],
+        L=math.hypot(a[3], d[3]),
+        phi=math.atan2(d[3], a[3]),
+    )
 
 
 def _rot_link(robot: Robot, i: int, theta: float) -> np.ndarray:
@@ -405,8 +425,9 @@ def _wrist_angles(M: np.ndarray, theta4_seed: float) -> list[tuple[float, float,
     return out
 
 
-def _into_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                 seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _into_limits(
+    q: np.ndarray, lower: np.ndarray, upper: np.ndarray, seed: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Shift each angle of ``q`` (n, 6) by a multiple of 2 pi into [lower, upper], nearest ``seed``.
 
     Returns (q shifted (n, 6), fits (n, 6) bool: False where no representation is in the limits).
@@ -420,14 +441,20 @@ def _into_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
 def _reach_reason(geo: _ArmGeometry, distances: list[float], rho: float) -> str:
     """Why no shoulder branch reaches the wrist centre (distances: front, back; m)."""
     if rho < abs(geo.d_lat):
-        return (f"wrist centre {rho:.4g} m from the joint-1 axis, closer than the lateral "
-                f"offset {abs(geo.d_lat):.4g} m")
+        return (
+            f"wrist centre {rho:.4g} m from the joint-1 axis, closer than the lateral "
+            f"offset {abs(geo.d_lat):.4g} m"
+        )
     reach_max, reach_min = abs(geo.a2) + geo.L, abs(abs(geo.a2) - geo.L)
     if min(distances) > reach_max:
-        return (f"wrist centre {min(distances):.4g} m from the shoulder (joint-2 axis), "
-                f"reach is {reach_max:.4g} m")
-    return (f"wrist centre {distances[0]:.4g} m (front) and {distances[1]:.4g} m (back) from the "
-            f"shoulder (joint-2 axis), outside the arm's {reach_min:.4g}..{reach_max:.4g} m")
+        return (
+            f"wrist centre {min(distances):.4g} m from the shoulder (joint-2 axis), "
+            f"reach is {reach_max:.4g} m"
+        )
+    return (
+        f"wrist centre {distances[0]:.4g} m (front) and {distances[1]:.4g} m (back) from the "
+        f"shoulder (joint-2 axis), outside the arm's {reach_min:.4g}..{reach_max:.4g} m"
+    )
 
 
 def ik_closed_form(robot: Robot, T, q_seed=None) -> IKResult:
@@ -491,11 +518,18 @@ def ik_closed_form(robot: Robot, T, q_seed=None) -> IKResult:
             R03 = R01 @ _rot_link(robot, 1, theta2) @ _rot_link(robot, 2, theta3)
             M = R03.T @ R_rx90
             for wrist, (th4, th5, th6, wrist_singular) in zip(
-                    WRISTS, _wrist_angles(M, theta_seed[3])):
+                WRISTS, _wrist_angles(M, theta_seed[3])
+            ):
                 theta = (theta1, theta2, theta3, th4, th5, th6)
-                flags = tuple(name for name, on in (("shoulder", shoulder_singular),
-                                                    ("elbow", elbow_singular),
-                                                    ("wrist", wrist_singular)) if on)
+                flags = tuple(
+                    name
+                    for name, on in (
+                        ("shoulder", shoulder_singular),
+                        ("elbow", elbow_singular),
+                        ("wrist", wrist_singular),
+                    )
+                    if on
+                )
                 candidates.append((theta, Branch(shoulder, elbow, wrist), flags))
     if not candidates:
         return IKResult((), _reach_reason(geo, distances, rho), 0)
@@ -503,15 +537,22 @@ def ik_closed_form(robot: Robot, T, q_seed=None) -> IKResult:
     thetas = np.array([theta for theta, _, _ in candidates])
     q_all, fits = _into_limits(thetas - robot.theta_offset, robot.q_lower, robot.q_upper, seed)
     keep = fits.all(axis=1)
-    solutions = tuple(IKSolution(q, branch, flags)
-                      for (_, branch, flags), q, ok in zip(candidates, q_all, keep) if ok)
+    solutions = tuple(
+        IKSolution(q, branch, flags)
+        for (_, branch, flags), q, ok in zip(candidates, q_all, keep)
+        if ok
+    )
     if solutions:
         return IKResult(solutions, "", len(candidates))
-    rejected = "; ".join(f"{'/'.join(branch)}: joint "
-                         + ", ".join(str(j + 1) for j in np.flatnonzero(~ok))
-                         for (_, branch, _), ok in zip(candidates, fits))
-    return IKResult((), f"all {len(candidates)} solutions violate the joint limits ({rejected})",
-                    len(candidates))
+    rejected = "; ".join(
+        f"{'/'.join(branch)}: joint " + ", ".join(str(j + 1) for j in np.flatnonzero(~ok))
+        for (_, branch, _), ok in zip(candidates, fits)
+    )
+    return IKResult(
+        (),
+        f"all {len(candidates)} solutions violate the joint limits ({rejected})",
+        len(candidates),
+    )
 
 
 def _check_choice(name: str, value, allowed: tuple[str, ...]) -> None:
@@ -519,8 +560,12 @@ def _check_choice(name: str, value, allowed: tuple[str, ...]) -> None:
         raise ValueError(f"expected {name} in {allowed} or None, got {value!r}")
 
 
-def select_branch(solutions: Iterable[IKSolution], shoulder: str | None = None,
-                  elbow: str | None = None, wrist: str | None = None) -> IKResult:
+def select_branch(
+    solutions: Iterable[IKSolution],
+    shoulder: str | None = None,
+    elbow: str | None = None,
+    wrist: str | None = None,
+) -> IKResult:
     """The solutions on the given branch (None = any), as an :class:`IKResult`.
 
     ``select_branch(ik_closed_form(robot, T), "front", "up", "noflip").q`` is that branch's q.
@@ -529,8 +574,11 @@ def select_branch(solutions: Iterable[IKSolution], shoulder: str | None = None,
     _check_choice("elbow", elbow, ELBOWS)
     _check_choice("wrist", wrist, WRISTS)
     wanted = {"shoulder": shoulder, "elbow": elbow, "wrist": wrist}
-    chosen = tuple(sol for sol in solutions
-                   if all(v is None or getattr(sol, k) == v for k, v in wanted.items()))
+    chosen = tuple(
+        sol
+        for sol in solutions
+        if all(v is None or getattr(sol, k) == v for k, v in wanted.items())
+    )
     n_candidates = getattr(solutions, "n_candidates", len(chosen))
     if chosen:
         return IKResult(chosen, "", n_candidates)
@@ -548,8 +596,9 @@ def _joint_distance(q: np.ndarray, q_seed: np.ndarray, wrap: bool) -> float:
     return float(np.sqrt(dq @ dq))
 
 
-def nearest_solution(solutions: Iterable[IKSolution], q_seed, wrap: bool = True
-                     ) -> IKSolution | None:
+def nearest_solution(
+    solutions: Iterable[IKSolution], q_seed, wrap: bool = True
+) -> IKSolution | None:
     """The solution nearest ``q_seed`` (6,) in joint space (Euclidean, rad); None if empty.
 
     ``wrap=True`` measures each joint difference modulo 2 pi (in [-pi, pi)); ``wrap=False``
@@ -564,8 +613,9 @@ def nearest_solution(solutions: Iterable[IKSolution], q_seed, wrap: bool = True
     return best
 
 
-def ik(robot: Robot, T, q_seed=None, branch: Branch | tuple[str, str, str] | None = None
-       ) -> IKResult:
+def ik(
+    robot: Robot, T, q_seed=None, branch: Branch | tuple[str, str, str] | None = None
+) -> IKResult:
     """Closed-form IK, optionally on one ``branch``, nearest to ``q_seed`` first.
 
     With a seed, each angle takes its representation nearest the seed (see ``ik_closed_form``),
@@ -604,8 +654,9 @@ class IterativeResult:
     reason: str = ""
 
 
-def ik_iterative(robot: Robot, T, q0, tol: float = 1e-10, max_iter: int = 200,
-                 damping: float = 1e-3) -> IterativeResult:
+def ik_iterative(
+    robot: Robot, T, q0, tol: float = 1e-10, max_iter: int = 200, damping: float = 1e-3
+) -> IterativeResult:
     """Damped least squares (Levenberg-Marquardt) on the 6D pose error, from ``q0`` (6,), rad.
 
     Step ``(J^T J + mu I) dq = J^T e`` with e = ``pose_error(T, fk(q))`` and J the geometric
@@ -617,8 +668,10 @@ def ik_iterative(robot: Robot, T, q0, tol: float = 1e-10, max_iter: int = 200,
     """
     T = _as_pose(T)
     if not tol > 0 or not damping > 0 or int(max_iter) < 1:
-        raise ValueError(f"expected tol > 0, damping > 0, max_iter >= 1, got tol={tol}, "
-                         f"damping={damping}, max_iter={max_iter}")
+        raise ValueError(
+            f"expected tol > 0, damping > 0, max_iter >= 1, got tol={tol}, "
+            f"damping={damping}, max_iter={max_iter}"
+        )
     lower, upper = robot.q_lower, robot.q_upper
     q = np.clip(_as_q(q0, "q0"), lower, upper)
     poses = frame_poses(robot, q)
@@ -633,9 +686,13 @@ def ik_iterative(robot: Robot, T, q0, tol: float = 1e-10, max_iter: int = 200,
         g = J.T @ e
         dq = np.linalg.solve(J.T @ J + mu * np.eye(N_JOINTS), g)
         if float(np.linalg.norm(dq)) <= 1e-15 * (1.0 + float(np.linalg.norm(q))):
-            return IterativeResult(q, False, it, err,
-                                   f"stalled at pose error {err:.3g} (local minimum, unreachable "
-                                   "pose or joint limit)")
+            return IterativeResult(
+                q,
+                False,
+                it,
+                err,
+                f"stalled at pose error {err:.3g} (local minimum, unreachable pose or joint limit)",
+            )
         q_new = np.clip(q + dq, lower, upper)
         poses = frame_poses(robot, q_new)
         e_new = pose_error(T, poses[-1])
@@ -652,5 +709,10 @@ def ik_iterative(robot: Robot, T, q0, tol: float = 1e-10, max_iter: int = 200,
             nu *= 2.0
     if err <= tol:
         return IterativeResult(q, True, int(max_iter), err)
-    return IterativeResult(q, False, int(max_iter), err,
-                           f"no convergence in {int(max_iter)} iterations, pose error {err:.3g}")
+    return IterativeResult(
+        q,
+        False,
+        int(max_iter),
+        err,
+        f"no convergence in {int(max_iter)} iterations, pose error {err:.3g}",
+    )

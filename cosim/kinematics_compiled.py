@@ -29,8 +29,15 @@ import numpy as np
 
 from cosim import kinematics as ref
 from cosim.robot import N_JOINTS, Robot
-from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_LINK, SHARED_SUFFIX, artifact,
-                               c_compiler, run_compiler)
+from support.toolchain import (
+    C_FLAGS,
+    GLIBC_COMPAT,
+    PORTABLE_LINK,
+    SHARED_SUFFIX,
+    artifact,
+    c_compiler,
+    run_compiler,
+)
 
 SOURCE = Path(__file__).with_name("native") / "kinematics.c"
 HEADERS = (SOURCE.with_name("kinematics.h"), SOURCE.with_name("spd_solve.h"))  # it includes
@@ -44,24 +51,47 @@ _P = ctypes.c_void_p
 class _Arm(ctypes.Structure):
     """``cosim_arm`` of native/kinematics.h."""
 
-    _fields_ = [(name, _D * N_JOINTS) for name in ("cos_alpha", "sin_alpha", "a", "y_d", "z_d",
-                                                   "theta_offset", "q_lower", "q_upper")]
+    _fields_ = [
+        (name, _D * N_JOINTS)
+        for name in (
+            "cos_alpha",
+            "sin_alpha",
+            "a",
+            "y_d",
+            "z_d",
+            "theta_offset",
+            "q_lower",
+            "q_upper",
+        )
+    ]
     _fields_ += [(name, _D) for name in ("a0", "d1", "a1", "a2", "d6", "d_lat", "L", "phi")]
 
 
 def _command(output: Path) -> list[str]:
-    return [c_compiler(), *C_FLAGS, str(SOURCE), str(GLIBC_COMPAT), "-o", str(output), "-lm",
-            *PORTABLE_LINK]
+    return [
+        c_compiler(),
+        *C_FLAGS,
+        str(SOURCE),
+        str(GLIBC_COMPAT),
+        "-o",
+        str(output),
+        "-lm",
+        *PORTABLE_LINK,
+    ]
 
 
 def build_library() -> Path:
     """The compiled kinematics (prebuilt in a wheel, else built once into the cache, keyed by
     source and compiler)."""
-    return artifact("cosim_kinematics", SHARED_SUFFIX,
-                    [*C_FLAGS, SOURCE.name, GLIBC_COMPAT.name, "-lm", *PORTABLE_LINK,
-                     sys.platform], [SOURCE, *HEADERS, GLIBC_COMPAT],
-                    lambda partial: run_compiler(_command(partial), [SOURCE]),
-                    c_compiler, subdir="kinematics")
+    return artifact(
+        "cosim_kinematics",
+        SHARED_SUFFIX,
+        [*C_FLAGS, SOURCE.name, GLIBC_COMPAT.name, "-lm", *PORTABLE_LINK, sys.platform],
+        [SOURCE, *HEADERS, GLIBC_COMPAT],
+        lambda partial: run_compiler(_command(partial), [SOURCE]),
+        c_compiler,
+        subdir="kinematics",
+    )
 
 
 @lru_cache(maxsize=1)
@@ -86,9 +116,16 @@ def _arm(robot: Robot) -> _Arm:
     ca, sa, a, y_d, z_d = ref._dh_constants(robot)
     geo = ref._arm_geometry(robot)  # checks the PUMA-type structure
     arm = _Arm()
-    for name, value in (("cos_alpha", ca), ("sin_alpha", sa), ("a", a), ("y_d", y_d),
-                        ("z_d", z_d), ("theta_offset", robot.theta_offset),
-                        ("q_lower", robot.q_lower), ("q_upper", robot.q_upper)):
+    for name, value in (
+        ("cos_alpha", ca),
+        ("sin_alpha", sa),
+        ("a", a),
+        ("y_d", y_d),
+        ("z_d", z_d),
+        ("theta_offset", robot.theta_offset),
+        ("q_lower", robot.q_lower),
+        ("q_upper", robot.q_upper),
+    ):
         getattr(arm, name)[:] = np.asarray(value, dtype=float).tolist()
     for name in ("a0", "d1", "a1", "a2", "d6", "d_lat", "L", "phi"):
         setattr(arm, name, float(getattr(geo, name)))
@@ -124,42 +161,61 @@ class CompiledKinematics:
     def _solve(self, T, q_seed) -> int:
         self._T[:] = T
         self._seed[:] = 0.0 if q_seed is None else q_seed
-        return self.lib.cosim_ik(self._arm_ptr, self._T_ptr, self._seed_ptr, self._q_all_ptr,
-                                 self._branch_ptr, self._flags_ptr)
+        return self.lib.cosim_ik(
+            self._arm_ptr,
+            self._T_ptr,
+            self._seed_ptr,
+            self._q_all_ptr,
+            self._branch_ptr,
+            self._flags_ptr,
+        )
 
     def ik_all(self, T, q_seed=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every candidate: (q (n, 6), branch index (n,), fits the limits (n,) bool)."""
         n = self._solve(T, q_seed)
-        return (self._q_all[:n].copy(), self._branch[:n].copy(),
-                (self._flags[:n] & _FITS_MASK) == 0)
+        return (
+            self._q_all[:n].copy(),
+            self._branch[:n].copy(),
+            (self._flags[:n] & _FITS_MASK) == 0,
+        )
 
     def ik_nearest(self, T, q_seed) -> np.ndarray:
         """The solution within the limits nearest ``q_seed`` (plain joint distance), (6,)."""
         self._T[:] = T
         self._seed[:] = q_seed
-        if self.lib.cosim_ik_nearest(self._arm_ptr, self._T_ptr, self._seed_ptr,
-                                     self._q_ptr) < 0:
-            raise ValueError(f"no inverse-kinematics solution: "
-                             f"{ref.ik_closed_form(self.robot, T, q_seed).reason}")
+        if self.lib.cosim_ik_nearest(self._arm_ptr, self._T_ptr, self._seed_ptr, self._q_ptr) < 0:
+            raise ValueError(
+                f"no inverse-kinematics solution: "
+                f"{ref.ik_closed_form(self.robot, T, q_seed).reason}"
+            )
         return self._q.copy()
 
-    def ik_iterative(self, T, q0, tol: float = 1e-10, max_iter: int = 200,
-                     damping: float = 1e-3) -> ref.IterativeResult:
+    def ik_iterative(
+        self, T, q0, tol: float = 1e-10, max_iter: int = 200, damping: float = 1e-3
+    ) -> ref.IterativeResult:
         """:func:`cosim.kinematics.ik_iterative` in C (inputs unchecked: float (4, 4), (6,))."""
         self._T[:] = T
         self._seed[:] = q0
         iterations, error = ctypes.c_int(0), ctypes.c_double(0.0)
-        status = self.lib.cosim_ik_iterative(self._arm_ptr, self._T_ptr, self._seed_ptr,
-                                             float(tol), int(max_iter), float(damping),
-                                             self._q_ptr, ctypes.byref(iterations),
-                                             ctypes.byref(error))
+        status = self.lib.cosim_ik_iterative(
+            self._arm_ptr,
+            self._T_ptr,
+            self._seed_ptr,
+            float(tol),
+            int(max_iter),
+            float(damping),
+            self._q_ptr,
+            ctypes.byref(iterations),
+            ctypes.byref(error),
+        )
         q, its, err = self._q.copy(), iterations.value, error.value
         if status == 0:
             return ref.IterativeResult(q, True, its, err)
-        reason = {1: f"stalled at pose error {err:.3g} (local minimum, unreachable pose or "
-                     "joint limit)",
-                  2: f"no convergence in {int(max_iter)} iterations, pose error {err:.3g}",
-                  3: f"singular damped normal equations at pose error {err:.3g}"}[status]
+        reason = {
+            1: f"stalled at pose error {err:.3g} (local minimum, unreachable pose or joint limit)",
+            2: f"no convergence in {int(max_iter)} iterations, pose error {err:.3g}",
+            3: f"singular damped normal equations at pose error {err:.3g}",
+        }[status]
         return ref.IterativeResult(q, False, its, err, reason)
 
     def fk_many(self, q: np.ndarray) -> np.ndarray:
@@ -179,8 +235,16 @@ class CompiledKinematics:
         branch = np.zeros((n, MAX_SOLUTIONS), dtype=np.intc)
         flags = np.zeros((n, MAX_SOLUTIONS), dtype=np.intc)
         count = np.zeros(n, dtype=np.intc)
-        self.lib.cosim_ik_many(self._arm_ptr, T.ctypes.data, seed.ctypes.data, n, q.ctypes.data,
-                               branch.ctypes.data, flags.ctypes.data, count.ctypes.data)
+        self.lib.cosim_ik_many(
+            self._arm_ptr,
+            T.ctypes.data,
+            seed.ctypes.data,
+            n,
+            q.ctypes.data,
+            branch.ctypes.data,
+            flags.ctypes.data,
+            count.ctypes.data,
+        )
         return q, branch, (flags & _FITS_MASK) == 0, count
 
     def ik_closed_form(self, T, q_seed=None) -> ref.IKResult:
@@ -193,9 +257,14 @@ class CompiledKinematics:
         if n == 0 or not keep.any():
             return ref.ik_closed_form(self.robot, T, seed)  # the reason, from the reference
         solutions = tuple(
-            ref.IKSolution(self._q_all[c].copy(), ref.ALL_BRANCHES[self._branch[c]],
-                           tuple(name for name, bit in _SINGULAR_BITS if flags[c] >> bit & 1))
-            for c in range(n) if keep[c])
+            ref.IKSolution(
+                self._q_all[c].copy(),
+                ref.ALL_BRANCHES[self._branch[c]],
+                tuple(name for name, bit in _SINGULAR_BITS if flags[c] >> bit & 1),
+            )
+            for c in range(n)
+            if keep[c]
+        )
         return ref.IKResult(solutions, "", n)
 
 

@@ -74,13 +74,15 @@ class Tableau:
 # last row), a W-method; its embedded second-order solution is not L-stable (R(inf) = -0.478)
 ROS34PW2 = Tableau.of(
     4.3586652150845900e-01,
-    [(8.7173304301691801e-01,), (8.4457060015369423e-01, -1.1299064236484185e-01),
-     (0.0, 0.0, 1.0)],
-    [(-8.7173304301691801e-01,), (-9.0338057013044082e-01, 5.4180672388095326e-02),
-     (2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01)],
-    (2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00,
-     4.3586652150845900e-01),
-    (3.7810903145819369e-01, -9.6042292212423178e-02, 0.5, 2.1793326075422950e-01))
+    [(8.7173304301691801e-01,), (8.4457060015369423e-01, -1.1299064236484185e-01), (0.0, 0.0, 1.0)],
+    [
+        (-8.7173304301691801e-01,),
+        (-9.0338057013044082e-01, 5.4180672388095326e-02),
+        (2.4212380706095346e-01, -1.2232505839045147e00, 5.4526025533510214e-01),
+    ],
+    (2.4212380706095346e-01, -1.2232505839045147e00, 1.5452602553351020e00, 4.3586652150845900e-01),
+    (3.7810903145819369e-01, -9.6042292212423178e-02, 0.5, 2.1793326075422950e-01),
+)
 # RODAS3 (Sandu et al., Atmos. Environ. 31, 1997), in the form above: third order with a
 # second-order embedded solution, both L-stable, so that the fast decay of a stiff mode - a
 # sticking joint after its torque jumped - does not show in the error estimate. Its second
@@ -90,7 +92,8 @@ RODAS3 = Tableau.of(
     [(0.0,), (1.0, 0.0), (0.75, -0.25, 0.5)],
     [(1.0,), (-0.25, -0.25), (1.0 / 12.0, 1.0 / 12.0, -2.0 / 3.0)],
     (5.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0, 0.5),
-    (0.75, -0.25, 0.5, 0.0))
+    (0.75, -0.25, 0.5, 0.0),
+)
 _EYE12 = np.eye(12)
 _EYE6 = np.eye(6)
 _ZERO6 = np.zeros(6)
@@ -121,8 +124,10 @@ def worst_component(scaled_error: np.ndarray, rejected: bool) -> str:
     """'joint k angle|speed error x of its tolerance' for the largest of the 12 scaled
     error components (q then qd) of the last rejected sub-step (or of the last one)."""
     i = int(np.argmax(np.abs(scaled_error)))
-    return (f"{'last rejected sub-step' if rejected else 'last sub-step'}: joint {i % 6 + 1} "
-            f"{'angle' if i < 6 else 'speed'} error {abs(scaled_error[i]):.3g} x its tolerance")
+    return (
+        f"{'last rejected sub-step' if rejected else 'last sub-step'}: joint {i % 6 + 1} "
+        f"{'angle' if i < 6 else 'speed'} error {abs(scaled_error[i]):.3g} x its tolerance"
+    )
 
 
 @dataclass
@@ -203,8 +208,7 @@ class Mechanics:
 
     def generalized_wrench(self, q, f_ext) -> np.ndarray:
         """J(q)^T f_ext: joint torques of a flange wrench [force; moment] in base axes."""
-        J = pin.computeFrameJacobian(self.model, self.data, q, self.flange,
-                                     pin.LOCAL_WORLD_ALIGNED)
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.flange, pin.LOCAL_WORLD_ALIGNED)
         return J.T @ f_ext
 
     def acceleration(self, q, qd, u: Interface) -> np.ndarray:
@@ -224,8 +228,11 @@ class Mechanics:
         if u.has_wrench:
             tau = tau + self.generalized_wrench(q, u.f_ext)
         ddq_dq, ddq_dv, minv = pin.computeABADerivatives(self.model, self.data, q, qd, tau)
-        return (self.data.ddq.copy(), ddq_dq + minv * u.dtau_dq,
-                ddq_dv + minv * u.torque_slope_qd(qd))
+        return (
+            self.data.ddq.copy(),
+            ddq_dq + minv * u.dtau_dq,
+            ddq_dv + minv * u.torque_slope_qd(qd),
+        )
 
     @staticmethod
     def _solve_stage(A_q, A_v, gh, r_q, r_v):
@@ -271,8 +278,10 @@ class Mechanics:
         rejected = None  # the scaled error estimate of the last rejected sub-step
         while done < h:
             if tried == MAX_ADAPTIVE_SUBSTEPS:
-                raise StepFailed(f"{tried} sub-steps reached only {done:.6g} s of the "
-                                 f"{h:g} s step ({_worst(scaled, rejected)})")
+                raise StepFailed(
+                    f"{tried} sub-steps reached only {done:.6g} s of the "
+                    f"{h:g} s step ({_worst(scaled, rejected)})"
+                )
             tried += 1
             last = dt >= h - done
             this_dt = h - done if last else dt
@@ -281,7 +290,7 @@ class Mechanics:
             scale = tolerance * h * (1.0 + np.abs(np.concatenate([q, qd])))
             with np.errstate(over="ignore"):  # an estimate beyond any tolerance: inf
                 scaled = self.last_error / scale
-                err = float(np.sqrt(np.mean(scaled ** 2)))
+                err = float(np.sqrt(np.mean(scaled**2)))
             self.substep_count += 1
             if not np.isfinite(q1.sum() + qd1.sum()):
                 return q1, qd1  # the caller finds the state non-finite
@@ -293,9 +302,11 @@ class Mechanics:
                 rejections += 1
                 dt = this_dt * (0.1 if rejections >= 2 else factor)
                 if dt < MIN_SUBSTEP * h:
-                    raise StepFailed(f"the error control asked for a sub-step of {dt:.3g} s, "
-                                     f"below {MIN_SUBSTEP:g} of the step, at {done:.6g} s "
-                                     f"into it ({_worst(scaled, rejected)})")
+                    raise StepFailed(
+                        f"the error control asked for a sub-step of {dt:.3g} s, "
+                        f"below {MIN_SUBSTEP:g} of the step, at {done:.6g} s "
+                        f"into it ({_worst(scaled, rejected)})"
+                    )
                 continue
             rejections = 0
             q, qd = q1, qd1
@@ -305,8 +316,16 @@ class Mechanics:
         self.dt_proposal = dt
         return q, qd
 
-    def step(self, q, qd, u: Interface, h: float, solver: str = "ros34pw2", substeps: int = 1,
-             tolerance: float = 0.0):
+    def step(
+        self,
+        q,
+        qd,
+        u: Interface,
+        h: float,
+        solver: str = "ros34pw2",
+        substeps: int = 1,
+        tolerance: float = 0.0,
+    ):
         """Advance (q, qd) by ``h`` seconds in ``substeps`` equal sub-steps (with a friction
         law, the default solver and ``tolerance`` > 0 - the mechanics unit's parameter: RODAS3
         sub-steps under error control to ``tolerance`` x ``h``);
@@ -350,6 +369,8 @@ class Mechanics:
         """(link kinetic, rotor kinetic, potential) energy in J; rotor = 1/2 B_m qd^2 (Eq. 29)."""
         e_total = float(pin.computeKineticEnergy(self.model, self.data, q, qd))  # with armature
         e_rotor = 0.5 * float(self.model.armature @ (qd * qd))
-        return e_total - e_rotor, e_rotor, float(pin.computePotentialEnergy(self.model, self.data,
-                                                                            q))
-
+        return (
+            e_total - e_rotor,
+            e_rotor,
+            float(pin.computePotentialEnergy(self.model, self.data, q)),
+        )

@@ -80,8 +80,9 @@ def inverse_clarke(x_ab):
     """alpha-beta (..., 2) -> abc (..., 3) with zero sum."""
     x_ab = np.asarray(x_ab, dtype=float)
     alpha, beta = x_ab[..., 0], x_ab[..., 1]
-    return np.stack([alpha, -0.5 * alpha + 0.5 * _SQRT3 * beta,
-                     -0.5 * alpha - 0.5 * _SQRT3 * beta], axis=-1)
+    return np.stack(
+        [alpha, -0.5 * alpha + 0.5 * _SQRT3 * beta, -0.5 * alpha - 0.5 * _SQRT3 * beta], axis=-1
+    )
 
 
 def park(x_ab, theta_e):
@@ -146,8 +147,10 @@ class DriveParams:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
         if not 0 <= self.dead_time < 0.5 / self.f_pwm:
-            raise ValueError(f"dead_time: expected in [0, {0.5 / self.f_pwm}) s "
-                             f"(half a PWM period), got {self.dead_time}")
+            raise ValueError(
+                f"dead_time: expected in [0, {0.5 / self.f_pwm}) s "
+                f"(half a PWM period), got {self.dead_time}"
+            )
 
     @classmethod
     def from_robot(cls, robot: Robot, axes=None) -> "DriveParams":
@@ -155,10 +158,19 @@ class DriveParams:
         (indices 0..5), default all six."""
         idx = np.arange(robot.n_joints) if axes is None else np.atleast_1d(axes)
         m, d = robot.motors, robot.drive
-        return cls(R=m.R[idx], L_d=m.L_d[idx], L_q=m.L_q[idx], psi=m.psi[idx],
-                   pole_pairs=m.pole_pairs[idx], tau_peak=m.tau_peak[idx], v_dc=d.v_dc,
-                   f_pwm=d.f_pwm, dead_time=d.dead_time,
-                   current_bandwidth_hz=d.current_bandwidth_hz, encoder_bits=d.encoder_bits)
+        return cls(
+            R=m.R[idx],
+            L_d=m.L_d[idx],
+            L_q=m.L_q[idx],
+            psi=m.psi[idx],
+            pole_pairs=m.pole_pairs[idx],
+            tau_peak=m.tau_peak[idx],
+            v_dc=d.v_dc,
+            f_pwm=d.f_pwm,
+            dead_time=d.dead_time,
+            current_bandwidth_hz=d.current_bandwidth_hz,
+            encoder_bits=d.encoder_bits,
+        )
 
     @property
     def n_axes(self) -> int:
@@ -267,8 +279,12 @@ def phase_current_derivative(params: DriveParams, i_abc, v_abc, theta_e, omega_e
     dL_dtheta = -D * (4.0 / 3.0) * np.sin(sum_xy)
     dpsi_dtheta = -params.psi[:, None] * np.sin(theta_x)
     w = np.asarray(omega_e, dtype=float)[:, None]
-    rhs = (np.einsum("xy,ny->nx", P, v_abc) - params.R[:, None] * i_abc
-           - w * np.einsum("nxy,ny->nx", dL_dtheta, i_abc) - w * dpsi_dtheta)
+    rhs = (
+        np.einsum("xy,ny->nx", P, v_abc)
+        - params.R[:, None] * i_abc
+        - w * np.einsum("nxy,ny->nx", dL_dtheta, i_abc)
+        - w * dpsi_dtheta
+    )
     # L_abc is singular along (1,1,1); adding S 1 1^T / 3 makes it invertible without
     # changing it on the zero-sum currents.
     return np.linalg.solve(L_abc + S * np.ones((n, 3, 3)) / 3.0, rhs[..., None])[..., 0]
@@ -323,8 +339,13 @@ def transition_matrices(A: np.ndarray, T: float, tau: np.ndarray) -> np.ndarray:
 def steady_state_voltage(params: DriveParams, i_dq, omega_e):
     """v_dq (n, 2) that holds the currents i_dq (n, 2) constant at electrical speed omega_e."""
     i_d, i_q = i_dq[..., 0], i_dq[..., 1]
-    return np.stack([params.R * i_d - omega_e * params.L_q * i_q,
-                     params.R * i_q + omega_e * (params.L_d * i_d + params.psi)], axis=-1)
+    return np.stack(
+        [
+            params.R * i_d - omega_e * params.L_q * i_q,
+            params.R * i_q + omega_e * (params.L_d * i_d + params.psi),
+        ],
+        axis=-1,
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -369,8 +390,16 @@ class ControllerOutput:
     i_dq_ref: np.ndarray  # (n, 2) A
 
 
-def current_controller(params: DriveParams, integrator, i_dq_model_prev, i_dq_meas, v_ab_now,
-                       i_dq_ref, theta_e_hat, omega_e) -> ControllerOutput:
+def current_controller(
+    params: DriveParams,
+    integrator,
+    i_dq_model_prev,
+    i_dq_meas,
+    v_ab_now,
+    i_dq_ref,
+    theta_e_hat,
+    omega_e,
+) -> ControllerOutput:
     """One sample (at t_k) of the two PI current loops; the result is applied in
     [t_k + T, t_k + 2T).
 
@@ -405,8 +434,10 @@ def current_controller(params: DriveParams, integrator, i_dq_model_prev, i_dq_me
     phi = transition_matrices(electrical_matrix(params, omega_e), T, np.full((len(xi), 1), T))
     i_model = np.einsum("nij,nj->ni", phi[:, 0], xi)[:, :2]
     i_fb = i_model + (i_dq_meas - i_dq_model_prev)
-    v_ff = np.stack([-omega_e * params.L_q * i_fb[:, 1],
-                     omega_e * (params.L_d * i_fb[:, 0] + params.psi)], axis=-1)
+    v_ff = np.stack(
+        [-omega_e * params.L_q * i_fb[:, 1], omega_e * (params.L_d * i_fb[:, 0] + params.psi)],
+        axis=-1,
+    )
     error = i_dq_ref - i_fb
     v_unlimited = v_ff + kp * error + integrator
     v_dq, saturated = limit_voltage(v_unlimited, params.v_max)
@@ -456,8 +487,10 @@ def segment_boundaries(params: DriveParams, duty):
     t_on, t_off = switching_times(params, duty)
     td = params.dead_time
     n = params.n_axes
-    times = np.concatenate([np.zeros((n, 1)), np.full((n, 1), params.T_pwm),
-                            t_on, t_on + td, t_off, t_off + td], axis=1)
+    times = np.concatenate(
+        [np.zeros((n, 1)), np.full((n, 1), params.T_pwm), t_on, t_on + td, t_off, t_off + td],
+        axis=1,
+    )
     return np.sort(np.clip(times, 0.0, params.T_pwm), axis=1)
 
 
@@ -552,8 +585,9 @@ def _check_state(state: DriveState, n: int):
             raise ValueError(f"state.{name}: expected shape ({n}, 2), got {shape}")
 
 
-def drive_step(params: DriveParams, state: DriveState, tau_m_ref, theta_m, omega_m,
-               fidelity: str = "averaged") -> tuple[DriveState, DriveOutputs]:
+def drive_step(
+    params: DriveParams, state: DriveState, tau_m_ref, theta_m, omega_m, fidelity: str = "averaged"
+) -> tuple[DriveState, DriveOutputs]:
     """Advance the n drives by exactly one PWM period [t_k, t_k + T).
 
     tau_m_ref (n,) N*m: torque command; theta_m (n,) rad: motor shaft angle at t_k;
@@ -579,19 +613,34 @@ def drive_step(params: DriveParams, state: DriveState, tau_m_ref, theta_m, omega
     i_abc_sample = dq_to_abc(state.i_dq, theta_e)
     theta_e_hat = params.pole_pairs * encoder_angle(params, theta_m)
     i_dq_meas = park(clarke(i_abc_sample), theta_e_hat)
-    ctrl = current_controller(params, state.integrator, state.i_dq_model, i_dq_meas,
-                              state.v_ab_cmd, current_reference(params, tau_m_ref),
-                              theta_e_hat, omega_e)
+    ctrl = current_controller(
+        params,
+        state.integrator,
+        state.i_dq_model,
+        i_dq_meas,
+        state.v_ab_cmd,
+        current_reference(params, tau_m_ref),
+        theta_e_hat,
+        omega_e,
+    )
     # 3. the inverter applies the previous command while the motor runs through the period
     duty = svpwm_duty(params, state.v_ab_cmd)
     if fidelity == "averaged":
         times = np.array([[0.0, params.T_pwm]]).repeat(n, axis=0)
     else:
         times = segment_boundaries(params, duty)
-    path = _integrate_period(params, state.i_dq, theta_e, omega_e, times,
-                             state.v_ab_cmd if fidelity == "averaged" else None, duty)
-    new_state = DriveState(path.xi_end[:, :2].copy(), ctrl.integrator, ctrl.v_ab_next,
-                           ctrl.i_dq_model)
+    path = _integrate_period(
+        params,
+        state.i_dq,
+        theta_e,
+        omega_e,
+        times,
+        state.v_ab_cmd if fidelity == "averaged" else None,
+        duty,
+    )
+    new_state = DriveState(
+        path.xi_end[:, :2].copy(), ctrl.integrator, ctrl.v_ab_next, ctrl.i_dq_model
+    )
     return new_state, _period_outputs(params, path, state.v_ab_cmd, duty, ctrl.i_dq_ref[:, 1])
 
 
@@ -663,15 +712,27 @@ def _period_outputs(params: DriveParams, path: _PeriodPath, v_ab_cmd, duty, i_q_
     else:
         i_dc = np.einsum("nmx,nmkx->nmk", path.legs, i_abc[:, :, :3])
         p_dc = params.v_dc * mean(i_dc)
-    all_i_abc = np.concatenate([dq_to_abc(path.i_dq0, path.theta_e0)[:, None],
-                                i_abc.reshape(params.n_axes, -1, 3)], axis=1)
+    all_i_abc = np.concatenate(
+        [dq_to_abc(path.i_dq0, path.theta_e0)[:, None], i_abc.reshape(params.n_axes, -1, 3)], axis=1
+    )
     half_turn = 0.5 * path.omega_e * T  # mean of the held command in the rotor frame
     v_cmd = np.sinc(half_turn / np.pi)[:, None] * park(v_ab_cmd, path.theta_e0 + half_turn)
     return DriveOutputs(
-        tau_m=mean(air_gap_torque(params, i_d, i_q)), i_d=mean(i_d), i_q=mean(i_q), i_q_ref=i_q_ref,
-        i_abc=i_abc[:, -1, -1], i_abc_pp=np.ptp(all_i_abc, axis=1),
-        v_d=mean(v_d), v_q=mean(v_q), v_d_cmd=v_cmd[:, 0], v_q_cmd=v_cmd[:, 1], duty=duty,
-        p_elec=mean(p_elec), p_cu=mean(1.5 * R * (i_d**2 + i_q**2)), p_dc=p_dc)
+        tau_m=mean(air_gap_torque(params, i_d, i_q)),
+        i_d=mean(i_d),
+        i_q=mean(i_q),
+        i_q_ref=i_q_ref,
+        i_abc=i_abc[:, -1, -1],
+        i_abc_pp=np.ptp(all_i_abc, axis=1),
+        v_d=mean(v_d),
+        v_q=mean(v_q),
+        v_d_cmd=v_cmd[:, 0],
+        v_q_cmd=v_cmd[:, 1],
+        duty=duty,
+        p_elec=mean(p_elec),
+        p_cu=mean(1.5 * R * (i_d**2 + i_q**2)),
+        p_dc=p_dc,
+    )
 
 
 def _ideal_outputs(params: DriveParams, tau_m_ref, theta_e, omega_e) -> DriveOutputs:
@@ -684,8 +745,18 @@ def _ideal_outputs(params: DriveParams, tau_m_ref, theta_e, omega_e) -> DriveOut
     T = params.T_pwm
     v_ab = inverse_park(v_dq, theta_e + 0.5 * omega_e * T)
     return DriveOutputs(
-        tau_m=tau_m, i_d=i_dq[:, 0], i_q=i_dq[:, 1], i_q_ref=i_dq[:, 1],
-        i_abc=dq_to_abc(i_dq, theta_e + omega_e * T), i_abc_pp=np.zeros((params.n_axes, 3)),
-        v_d=v_dq[:, 0], v_q=v_dq[:, 1], v_d_cmd=v_dq[:, 0], v_q_cmd=v_dq[:, 1],
-        duty=svpwm_duty(params, v_ab), p_elec=p_elec, p_cu=1.5 * params.R * i_dq[:, 1]**2,
-        p_dc=p_elec)
+        tau_m=tau_m,
+        i_d=i_dq[:, 0],
+        i_q=i_dq[:, 1],
+        i_q_ref=i_dq[:, 1],
+        i_abc=dq_to_abc(i_dq, theta_e + omega_e * T),
+        i_abc_pp=np.zeros((params.n_axes, 3)),
+        v_d=v_dq[:, 0],
+        v_q=v_dq[:, 1],
+        v_d_cmd=v_dq[:, 0],
+        v_q_cmd=v_dq[:, 1],
+        duty=svpwm_duty(params, v_ab),
+        p_elec=p_elec,
+        p_cu=1.5 * params.R * i_dq[:, 1] ** 2,
+        p_dc=p_elec,
+    )

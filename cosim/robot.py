@@ -140,8 +140,9 @@ class _FrictionFile(_Strict):
     coulomb_torque: float | list[float]
     viscous_coefficient: float | list[float]
 
-    @field_validator("breakaway_torque", "breakaway_velocity", "coulomb_torque",
-                     "viscous_coefficient")
+    @field_validator(
+        "breakaway_torque", "breakaway_velocity", "coulomb_torque", "viscous_coefficient"
+    )
     @classmethod
     def _non_negative(cls, value: float | list[float]) -> list[float]:
         values = _per_joint(value)
@@ -191,8 +192,17 @@ class _MotorsFile(_Strict):
             raise ValueError(f"expected {N_JOINTS} values (one per joint), got {len(values)}")
         return values
 
-    @field_validator("pole_pairs", "resistance", "inductance_d", "inductance_q", "flux_linkage",
-                     "rotor_inertia", "rated_torque", "peak_torque", "max_speed_rpm")
+    @field_validator(
+        "pole_pairs",
+        "resistance",
+        "inductance_d",
+        "inductance_q",
+        "flux_linkage",
+        "rotor_inertia",
+        "rated_torque",
+        "peak_torque",
+        "max_speed_rpm",
+    )
     @classmethod
     def _positive(cls, values: list[float]) -> list[float]:
         _six(values)
@@ -429,8 +439,7 @@ def _parse_robot_file(path: Path) -> Robot:
     try:
         document, data = load_yaml(path)
     except YamlSourceError as exc:
-        raise RobotFileError(str(exc).replace("cannot read:", "cannot read robot file:")) \
-            from None
+        raise RobotFileError(str(exc).replace("cannot read:", "cannot read robot file:")) from None
     try:
         parsed = _RobotFile.model_validate(data)
     except ValidationError as exc:
@@ -440,7 +449,8 @@ def _parse_robot_file(path: Path) -> Robot:
 
 def _describe(path: Path, document, exc: ValidationError) -> str:
     return "invalid robot file\n  " + "\n  ".join(
-        str(p) for p in pydantic_problems(path, document, exc))
+        str(p) for p in pydantic_problems(path, document, exc)
+    )
 
 
 def _inertial(link: _InertialFile) -> Inertial:
@@ -465,16 +475,34 @@ def _from_file(f: _RobotFile, path: Path) -> Robot:
         q_upper=np.deg2rad(arr(f.joint_limits_deg.upper)),
         gear_ratio=arr(f.gear_ratios),
         gear_efficiency=arr(f.gear_efficiency),
-        friction=Friction(fr.model, arr(fr.breakaway_torque), arr(fr.breakaway_velocity),
-                          arr(fr.coulomb_torque), arr(fr.viscous_coefficient)),
+        friction=Friction(
+            fr.model,
+            arr(fr.breakaway_torque),
+            arr(fr.breakaway_velocity),
+            arr(fr.coulomb_torque),
+            arr(fr.viscous_coefficient),
+        ),
         k_gear=arr(f.gear_stiffness.stiffness),
         d_gear=arr(f.gear_stiffness.damping),
-        motors=Motors(tuple(m.model), np.array(m.pole_pairs, dtype=int), arr(m.resistance),
-                      arr(m.inductance_d), arr(m.inductance_q), arr(m.flux_linkage),
-                      arr(m.rotor_inertia), arr(m.rated_torque), arr(m.peak_torque),
-                      arr(m.max_speed_rpm) * 2 * np.pi / 60),
-        drive=Drive(f.drive.dc_bus_voltage, f.drive.pwm_frequency, f.drive.dead_time,
-                    f.drive.current_loop_bandwidth_hz, f.drive.encoder_bits),
+        motors=Motors(
+            tuple(m.model),
+            np.array(m.pole_pairs, dtype=int),
+            arr(m.resistance),
+            arr(m.inductance_d),
+            arr(m.inductance_q),
+            arr(m.flux_linkage),
+            arr(m.rotor_inertia),
+            arr(m.rated_torque),
+            arr(m.peak_torque),
+            arr(m.max_speed_rpm) * 2 * np.pi / 60,
+        ),
+        drive=Drive(
+            f.drive.dc_bus_voltage,
+            f.drive.pwm_frequency,
+            f.drive.dead_time,
+            f.drive.current_loop_bandwidth_hz,
+            f.drive.encoder_bits,
+        ),
         paper=f.paper,
         source=path,
     )
@@ -512,17 +540,22 @@ def pinocchio_model(robot: Robot, armature: bool = False, payload: bool = True):
     for i, link in enumerate(robot.links):
         T = dh_placement(robot, i)
         placement = pin.SE3(T[:3, :3], T[:3, 3])
-        joint = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i + 1}",
-                               max_effort=np.full(1, np.inf), max_velocity=np.full(1, np.inf),
-                               min_config=np.full(1, robot.q_lower[i]),
-                               max_config=np.full(1, robot.q_upper[i]))
+        joint = model.addJoint(
+            parent,
+            pin.JointModelRZ(),
+            placement,
+            f"joint{i + 1}",
+            max_effort=np.full(1, np.inf),
+            max_velocity=np.full(1, np.inf),
+            min_config=np.full(1, robot.q_lower[i]),
+            max_config=np.full(1, robot.q_upper[i]),
+        )
         inertia = pin.Inertia(link.mass, link.com, link.inertia)
         if i == N_JOINTS - 1 and payload and robot.payload.mass > 0:
             p = robot.payload
             inertia = inertia + pin.Inertia(p.mass, p.com, p.inertia)
         model.appendBodyToJoint(joint, inertia, pin.SE3.Identity())
-        model.addFrame(pin.Frame(f"link{i + 1}", joint, pin.SE3.Identity(),
-                                 pin.FrameType.BODY))
+        model.addFrame(pin.Frame(f"link{i + 1}", joint, pin.SE3.Identity(), pin.FrameType.BODY))
         parent = joint
     model.addFrame(pin.Frame("flange", parent, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
     model.gravity = pin.Motion(robot.gravity, np.zeros(3))

@@ -34,8 +34,13 @@ from typing import Callable
 
 import numpy as np
 
-from cosim.dynamics import (METHODS, check_joint_vector, compiled_handle,
-                            forward_dynamics_function, inverse_dynamics_function)
+from cosim.dynamics import (
+    METHODS,
+    check_joint_vector,
+    compiled_handle,
+    forward_dynamics_function,
+    inverse_dynamics_function,
+)
 from cosim.robot import N_JOINTS, Robot
 
 INTEGRATORS = ("rk4", "dop853")
@@ -50,13 +55,23 @@ def _step_count(t_end: float, dt: float, output_every: int) -> int:
         raise ValueError(f"expected output_every a positive integer, got {output_every}")
     n_steps = int(round(t_end / dt))
     if abs(n_steps * dt - t_end) > 1e-9 * t_end or n_steps % output_every:
-        raise ValueError(f"expected t_end a multiple of dt * output_every, got t_end = {t_end}, "
-                         f"dt = {dt}, output_every = {output_every}")
+        raise ValueError(
+            f"expected t_end a multiple of dt * output_every, got t_end = {t_end}, "
+            f"dt = {dt}, output_every = {output_every}"
+        )
     return n_steps
 
 
-def _rk4(qdd_of, tau_of_t, q, qd, dt: float, n_steps: int, output_every: int,
-         tau_samples: np.ndarray | None = None):
+def _rk4(
+    qdd_of,
+    tau_of_t,
+    q,
+    qd,
+    dt: float,
+    n_steps: int,
+    output_every: int,
+    tau_samples: np.ndarray | None = None,
+):
     """Fixed-step RK4 on q' = qd, qd' = qdd_of(q, qd, tau(t)); returns (q, qd) at the outputs.
     ``tau_samples`` (:func:`_tau_samples`), when given, replaces the calls of ``tau_of_t``."""
     n_out = n_steps // output_every + 1
@@ -98,8 +113,9 @@ def _tau_samples(tau_of_t, dt: float, n_steps: int, tau_many=None) -> np.ndarray
         times[0], times[1::2], times[2::2] = 0.0, start + 0.5 * dt, start + dt
         out = np.asarray(tau_many(times), dtype=float)
         if out.shape != (len(times), N_JOINTS):
-            raise ValueError(f"expected tau_many(times) of shape ({len(times)}, {N_JOINTS}), "
-                             f"got {out.shape}")
+            raise ValueError(
+                f"expected tau_many(times) of shape ({len(times)}, {N_JOINTS}), got {out.shape}"
+            )
         return out
     out = np.empty((2 * n_steps + 1, N_JOINTS))
     out[0] = tau_of_t(0.0)
@@ -117,18 +133,37 @@ def _dop853(qdd_of, tau_of_t, q, qd, t_out: np.ndarray, rtol: float, atol: float
     def rhs(t, x):
         return np.concatenate((x[N_JOINTS:], qdd_of(x[:N_JOINTS], x[N_JOINTS:], tau_of_t(t))))
 
-    sol = solve_ivp(rhs, (0.0, t_out[-1]), np.concatenate((q, qd)), method="DOP853",
-                    t_eval=t_out, rtol=rtol, atol=atol)
+    sol = solve_ivp(
+        rhs,
+        (0.0, t_out[-1]),
+        np.concatenate((q, qd)),
+        method="DOP853",
+        t_eval=t_out,
+        rtol=rtol,
+        atol=atol,
+    )
     if not sol.success:
         raise RuntimeError(f"DOP853 failed: {sol.message}")
     return sol.y[:N_JOINTS].T.copy(), sol.y[N_JOINTS:].T.copy()
 
 
-def simulate_forward(robot: Robot, tau_of_t: Callable[[float], np.ndarray], t_end: float, q0, qd0,
-                     method: str = "pinocchio", armature: bool = False, payload: bool = True,
-                     dt: float = 1e-4, integrator: str = "rk4", output_every: int = 1,
-                     rtol: float = 1e-12, atol: float = 1e-12, compiled: bool = False,
-                     tau_many: Callable[[np.ndarray], np.ndarray] | None = None):
+def simulate_forward(
+    robot: Robot,
+    tau_of_t: Callable[[float], np.ndarray],
+    t_end: float,
+    q0,
+    qd0,
+    method: str = "pinocchio",
+    armature: bool = False,
+    payload: bool = True,
+    dt: float = 1e-4,
+    integrator: str = "rk4",
+    output_every: int = 1,
+    rtol: float = 1e-12,
+    atol: float = 1e-12,
+    compiled: bool = False,
+    tau_many: Callable[[np.ndarray], np.ndarray] | None = None,
+):
     """Integrate M(q) qdd + c + g = tau(t) from (q0, qd0) over [0, t_end] (Eq. 5, Section 3.3).
 
     ``tau_of_t(t)`` returns the joint torques (6,) N*m. Returns ``t`` (N,) s, ``q`` (N, 6) rad and
@@ -161,11 +196,20 @@ def simulate_forward(robot: Robot, tau_of_t: Callable[[float], np.ndarray], t_en
     return t, q, qd
 
 
-def simulate_inverse_dynamics_control(robot: Robot, q_ref_fn, t_end: float, method_id: str,
-                                      plant_method: str = "pinocchio", armature: bool = False,
-                                      payload: bool = True, dt: float = 1e-3,
-                                      integrator: str = "rk4", output_every: int = 1,
-                                      compiled: bool = False, q_ref_many=None):
+def simulate_inverse_dynamics_control(
+    robot: Robot,
+    q_ref_fn,
+    t_end: float,
+    method_id: str,
+    plant_method: str = "pinocchio",
+    armature: bool = False,
+    payload: bool = True,
+    dt: float = 1e-3,
+    integrator: str = "rk4",
+    output_every: int = 1,
+    compiled: bool = False,
+    q_ref_many=None,
+):
     """Open-loop inverse-dynamics control (Section 3.4, Figure 10).
 
     The torques tau(t) = ID_{method_id}(q_ref(t), qd_ref(t), qdd_ref(t)) drive the forward-dynamics
@@ -181,7 +225,9 @@ def simulate_inverse_dynamics_control(robot: Robot, q_ref_fn, t_end: float, meth
         raise ValueError(f"expected method_id in {METHODS}, got {method_id!r}")
     reference = tuple(q_ref_fn(0.0))
     if len(reference) != 3:
-        raise ValueError(f"expected q_ref_fn(t) to return (q, qd, qdd), got {len(reference)} values")
+        raise ValueError(
+            f"expected q_ref_fn(t) to return (q, qd, qdd), got {len(reference)} values"
+        )
     names = ("q_ref(0)", "qd_ref(0)", "qdd_ref(0)")
     q0, qd0, _ = (check_joint_vector(name, x) for name, x in zip(names, reference))
     tau_id = inverse_dynamics_function(robot, method_id, armature, payload, compiled)
@@ -192,16 +238,30 @@ def simulate_inverse_dynamics_control(robot: Robot, q_ref_fn, t_end: float, meth
 
     tau_many = None
     if q_ref_many is not None:
+
         def tau_many(times: np.ndarray) -> np.ndarray:
             refs = [np.asarray(x, dtype=float) for x in q_ref_many(times)]
             if compiled and method_id != "pinocchio":
-                return compiled_handle(robot, method_id, armature, payload
-                                       ).inverse_dynamics_many(*refs)
+                return compiled_handle(robot, method_id, armature, payload).inverse_dynamics_many(
+                    *refs
+                )
             return np.array([tau_id(*row) for row in zip(*refs)])
 
-    t, q, _ = simulate_forward(robot, tau_of_t, t_end, q0, qd0, method=plant_method,
-                               armature=armature, payload=payload, dt=dt, integrator=integrator,
-                               output_every=output_every, compiled=compiled, tau_many=tau_many)
+    t, q, _ = simulate_forward(
+        robot,
+        tau_of_t,
+        t_end,
+        q0,
+        qd0,
+        method=plant_method,
+        armature=armature,
+        payload=payload,
+        dt=dt,
+        integrator=integrator,
+        output_every=output_every,
+        compiled=compiled,
+        tau_many=tau_many,
+    )
     if q_ref_many is not None:
         return t, q, np.asarray(q_ref_many(t)[0], dtype=float)
     q_ref = np.array([check_joint_vector("q_ref", q_ref_fn(float(ti))[0]) for ti in t])

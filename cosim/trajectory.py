@@ -44,7 +44,11 @@ def _sine_blend_scalar(t: float, T: float, t0: float) -> tuple[float, float, flo
     if s >= 1.0:
         return 1.0, 0.0, 0.0
     angle = TWO_PI * s
-    return s - math.sin(angle) / TWO_PI, (1.0 - math.cos(angle)) / T, TWO_PI * math.sin(angle) / T**2
+    return (
+        s - math.sin(angle) / TWO_PI,
+        (1.0 - math.cos(angle)) / T,
+        TWO_PI * math.sin(angle) / T**2,
+    )
 
 
 def eq23_profile(t, theta0, thetar, T, t0=0.0):
@@ -97,8 +101,12 @@ class Circle:
     def from_paper(cls, paper: dict) -> "Circle":
         """The circle of the robot file's ``paper.circle`` section (degrees -> rad)."""
         c = paper["circle"]
-        return cls(np.asarray(c["center"], float), float(c["radius"]),
-                   np.deg2rad(np.asarray(c["zyz_deg"], float)), float(c["T"]))
+        return cls(
+            np.asarray(c["center"], float),
+            float(c["radius"]),
+            np.deg2rad(np.asarray(c["zyz_deg"], float)),
+            float(c["T"]),
+        )
 
     def angle(self, t):
         """theta(t) of Eq. 3 and its first two derivatives (rad, rad/s, rad/s^2)."""
@@ -169,12 +177,12 @@ class CircleJointReference:
         if not result.ok:
             raise ValueError(f"circle at t = {t:.6g} s unreachable: {result.reason}")
         q = result.q
-        J = pin.computeFrameJacobian(self.model, self.data, q, self.flange,
-                                     pin.LOCAL_WORLD_ALIGNED)
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.flange, pin.LOCAL_WORLD_ALIGNED)
         qd = np.linalg.solve(J, np.concatenate([v, np.zeros(3)]))
         pin.forwardKinematics(self.model, self.data, q, qd, np.zeros(6))
-        bias = pin.getFrameClassicalAcceleration(self.model, self.data, self.flange,
-                                                 pin.LOCAL_WORLD_ALIGNED).vector
+        bias = pin.getFrameClassicalAcceleration(
+            self.model, self.data, self.flange, pin.LOCAL_WORLD_ALIGNED
+        ).vector
         qdd = np.linalg.solve(J, np.concatenate([a, np.zeros(3)]) - bias)
         self.q_prev = q
         return q, qd, qdd

@@ -48,17 +48,20 @@ def _cylinder_along(vector: np.ndarray, start: np.ndarray, radius: float, color:
         K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
         R = np.eye(3) + s * K + (1 - c) * K @ K
     middle = start + vector / 2
-    return (f'    <visual><origin xyz="{_vec(middle)}" rpy="{_vec(rotation_to_rpy(R))}"/>'
-            f'<geometry><cylinder radius="{_num(radius)}" length="{_num(length)}"/></geometry>'
-            f'<material name="c{color.replace(" ", "_")}"><color rgba="{color}"/></material>'
-            f"</visual>\n")
+    return (
+        f'    <visual><origin xyz="{_vec(middle)}" rpy="{_vec(rotation_to_rpy(R))}"/>'
+        f'<geometry><cylinder radius="{_num(radius)}" length="{_num(length)}"/></geometry>'
+        f'<material name="c{color.replace(" ", "_")}"><color rgba="{color}"/></material>'
+        f"</visual>\n"
+    )
 
 
 def _link_visuals(robot: Robot, i: int) -> str:
     """Cylinders of link i (0-based): its joint axis, then the DH offsets to the next frame."""
     color = COLORS[i % 2]
-    xml = _cylinder_along(np.array([0, 0, 0.12]), np.array([0, 0, -0.06]), LINK_RADIUS * 1.2,
-                          COLORS[0])
+    xml = _cylinder_along(
+        np.array([0, 0, 0.12]), np.array([0, 0, -0.06]), LINK_RADIUS * 1.2, COLORS[0]
+    )
     if i + 1 < N_JOINTS:
         T_next = dh_placement(robot, i + 1)
         # Eq. 1: a[i] along x_i first, then d[i+1] along z_{i+1}
@@ -76,18 +79,23 @@ def _link_visuals(robot: Robot, i: int) -> str:
 
 def _inertial(mass: float, com, inertia) -> str:
     I = np.asarray(inertia)  # noqa: E741
-    return (f'    <inertial><origin xyz="{_vec(com)}" rpy="0 0 0"/><mass value="{_num(mass)}"/>'
-            f'<inertia ixx="{_num(I[0, 0])}" ixy="{_num(I[0, 1])}" ixz="{_num(I[0, 2])}" '
-            f'iyy="{_num(I[1, 1])}" iyz="{_num(I[1, 2])}" izz="{_num(I[2, 2])}"/></inertial>\n')
+    return (
+        f'    <inertial><origin xyz="{_vec(com)}" rpy="0 0 0"/><mass value="{_num(mass)}"/>'
+        f'<inertia ixx="{_num(I[0, 0])}" ixy="{_num(I[0, 1])}" ixz="{_num(I[0, 2])}" '
+        f'iyy="{_num(I[1, 1])}" iyz="{_num(I[1, 2])}" izz="{_num(I[2, 2])}"/></inertial>\n'
+    )
 
 
 def to_urdf(robot: Robot, payload: bool = True) -> str:
     """URDF text of ``robot`` (payload merged into link 6 when ``payload``)."""
     links = robot.link_inertials(payload)
-    base_visual = _cylinder_along(np.array([0, 0, robot.d[0] - 0.06]), np.zeros(3), 0.08,
-                                  "0.3 0.3 0.3 1")
-    parts = [f'<?xml version="1.0"?>\n<robot name="{escape(robot.name)}">\n',
-             f'  <link name="base_link">\n{base_visual}  </link>\n']
+    base_visual = _cylinder_along(
+        np.array([0, 0, robot.d[0] - 0.06]), np.zeros(3), 0.08, "0.3 0.3 0.3 1"
+    )
+    parts = [
+        f'<?xml version="1.0"?>\n<robot name="{escape(robot.name)}">\n',
+        f'  <link name="base_link">\n{base_visual}  </link>\n',
+    ]
     parent = "base_link"
     for i, link in enumerate(links):
         T = dh_placement(robot, i)
@@ -101,10 +109,13 @@ def to_urdf(robot: Robot, payload: bool = True) -> str:
             f'<origin xyz="{_vec(T[:3, 3])}" rpy="{_vec(rotation_to_rpy(T[:3, :3]))}"/>'
             f'<axis xyz="0 0 1"/><limit lower="{_num(robot.q_lower[i])}" '
             f'upper="{_num(robot.q_upper[i])}" effort="{_num(effort)}" '
-            f'velocity="{_num(velocity)}"/></joint>\n')
+            f'velocity="{_num(velocity)}"/></joint>\n'
+        )
         parent = f"link{i + 1}"
-    parts.append('  <link name="flange"/>\n'
-                 '  <joint name="flange_joint" type="fixed"><parent link="link6"/>'
-                 '<child link="flange"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>\n'
-                 "</robot>\n")
+    parts.append(
+        '  <link name="flange"/>\n'
+        '  <joint name="flange_joint" type="fixed"><parent link="link6"/>'
+        '<child link="flange"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>\n'
+        "</robot>\n"
+    )
     return "".join(parts)

@@ -25,9 +25,20 @@ from pathlib import Path
 
 from fmu_sources.variables import Capabilities, Table, c_header, model_description
 from support.atomic import atomic_path
-from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_C_FLAGS, PORTABLE_CXX_LINK,
-                               PORTABLE_LINK, ToolchainError, c_compiler, compile_c,
-                               content_key, cxx_compiler, prefix_maps, run_compiler)
+from support.toolchain import (
+    C_FLAGS,
+    GLIBC_COMPAT,
+    PORTABLE_C_FLAGS,
+    PORTABLE_CXX_LINK,
+    PORTABLE_LINK,
+    ToolchainError,
+    c_compiler,
+    compile_c,
+    content_key,
+    cxx_compiler,
+    prefix_maps,
+    run_compiler,
+)
 
 HERE = Path(__file__).resolve().parent
 PLATFORM = "linux64"
@@ -83,8 +94,9 @@ def compile_library(sources: list[Path], output: Path) -> None:
         return
     if len(cpp) != len(sources):
         names = ", ".join(s.name for s in sources)
-        raise BuildError(f"{output.name}: mixed C and C++ sources ({names}); expected all .c "
-                         f"or all .cpp")
+        raise BuildError(
+            f"{output.name}: mixed C and C++ sources ({names}); expected all .c or all .cpp"
+        )
     from fmu_sources.cxx import compile_pinocchio_library
 
     compile_pinocchio_library(cpp, output)
@@ -121,8 +133,7 @@ def has_fmi3(spec: "UnitSpec") -> bool:
 def _python_binary(workdir: Path) -> Path:
     output = workdir / "fmi2_python.so"
     include = [fmi_headers(), Path(sysconfig.get_paths()["include"]), FRONT_END_COMMON.parent]
-    compile_c([HERE / "shim" / "fmi2_python.c", FRONT_END_COMMON], output, include,
-              libs=("-lm",))
+    compile_c([HERE / "shim" / "fmi2_python.c", FRONT_END_COMMON], output, include, libs=("-lm",))
     return output
 
 
@@ -149,13 +160,33 @@ def _c_binary(spec: UnitSpec, workdir: Path, fmi: int = 2) -> Path:
     objects = _cxx_objects(cxx, include_dirs)
     for source in [s for s in sources if s.suffix == ".c"] + [GLIBC_COMPAT]:
         objects.append(workdir / f"{source.stem}.o")
-        run_compiler([c_compiler(), *[f for f in C_FLAGS if f != "-shared"], "-c",
-                      *PORTABLE_C_FLAGS, *prefix_maps([source], include_dirs),
-                      *[f"-D{k}={v}" for k, v in defines.items()],
-                      *[f"-I{p}" for p in include_dirs], str(source), "-o", str(objects[-1])],
-                     [source])
-    run_compiler([cxx_compiler(), "-shared", *map(str, objects), "-o", str(output),
-                  *PORTABLE_CXX_LINK, *PORTABLE_LINK], cxx)
+        run_compiler(
+            [
+                c_compiler(),
+                *[f for f in C_FLAGS if f != "-shared"],
+                "-c",
+                *PORTABLE_C_FLAGS,
+                *prefix_maps([source], include_dirs),
+                *[f"-D{k}={v}" for k, v in defines.items()],
+                *[f"-I{p}" for p in include_dirs],
+                str(source),
+                "-o",
+                str(objects[-1]),
+            ],
+            [source],
+        )
+    run_compiler(
+        [
+            cxx_compiler(),
+            "-shared",
+            *map(str, objects),
+            "-o",
+            str(output),
+            *PORTABLE_CXX_LINK,
+            *PORTABLE_LINK,
+        ],
+        cxx,
+    )
     return output
 
 
@@ -171,14 +202,17 @@ def _cxx_objects(sources: list[Path], include_dirs: list[Path]) -> list[Path]:
 
 def _slave_py(spec: UnitSpec) -> str:
     module, cls = spec.slave.split(":")
-    return (f'"""Entry point of the {spec.name} FMU: the front end calls create()."""\n'
-            f"from {module} import {cls}\n\n\n"
-            f"def create(instance_name, resources):\n"
-            f"    return {cls}(instance_name, resources)\n")
+    return (
+        f'"""Entry point of the {spec.name} FMU: the front end calls create()."""\n'
+        f"from {module} import {cls}\n\n\n"
+        f"def create(instance_name, resources):\n"
+        f"    return {cls}(instance_name, resources)\n"
+    )
 
 
-def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None,
-              fmi: int = 2) -> Path:
+def build_fmu(
+    spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None, fmi: int = 2
+) -> Path:
     """Write ``out_dir/<name>.fmu`` (``fmi`` 2), or ``<name>_fmi3.fmu`` (3: a native unit);
     returns its path. ``python_binary``: the compiled front end for Python units, when
     already at hand (build_all compiles it once)."""
@@ -191,9 +225,14 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None,
             binary_bytes = python_binary or _python_binary(workdir).read_bytes()
         else:
             binary_bytes = _c_binary(spec, workdir).read_bytes()
-        args = dict(table=spec.table, model_name=spec.name, model_identifier=spec.name,
-                    description=spec.description, capabilities=spec.capabilities,
-                    default_step=spec.default_step)
+        args = dict(
+            table=spec.table,
+            model_name=spec.name,
+            model_identifier=spec.name,
+            description=spec.description,
+            capabilities=spec.capabilities,
+            default_step=spec.default_step,
+        )
         resources = dict(spec.resource_texts)
         guid = _guid(spec, model_description(guid="-", **args), binary_bytes)
         if spec.slave:
@@ -204,12 +243,19 @@ def build_fmu(spec: UnitSpec, out_dir: Path, python_binary: bytes | None = None,
             compile_library([HERE / s for s in sources], workdir / name)
             libraries[name] = (workdir / name).read_bytes()
         target = out_dir / f"{spec.name}.fmu"
-        members = {"modelDescription.xml": model_description(guid=guid, **args).encode(),
-                   f"binaries/{PLATFORM}/{spec.name}.so": binary_bytes}
-        members.update({f"resources/{name}": text.encode()
-                        for name, text in sorted(resources.items())})
-        members.update({f"resources/{name}": path.read_bytes()
-                        for name, path in sorted(spec.resource_files.items())})
+        members = {
+            "modelDescription.xml": model_description(guid=guid, **args).encode(),
+            f"binaries/{PLATFORM}/{spec.name}.so": binary_bytes,
+        }
+        members.update(
+            {f"resources/{name}": text.encode() for name, text in sorted(resources.items())}
+        )
+        members.update(
+            {
+                f"resources/{name}": path.read_bytes()
+                for name, path in sorted(spec.resource_files.items())
+            }
+        )
         members.update({f"resources/{name}": data for name, data in sorted(libraries.items())})
         with atomic_path(target) as partial:  # another command may build the same FMU now
             write_archive(partial, members)
@@ -222,22 +268,34 @@ def _build_fmi3(spec: UnitSpec, out_dir: Path) -> Path:
     from fmu_sources.variables_fmi3 import model_description_fmi3
 
     if not has_fmi3(spec):
-        raise BuildError(f"{spec.name}: only a native unit (C/C++ on the C front end) is built "
-                         "as FMI 3.0")
+        raise BuildError(
+            f"{spec.name}: only a native unit (C/C++ on the C front end) is built as FMI 3.0"
+        )
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"fmu3_{spec.name}_") as tmp:
         binary_bytes = _c_binary(spec, Path(tmp), fmi=3).read_bytes()
-    args = dict(table=spec.table, model_name=spec.name, model_identifier=spec.name,
-                description=spec.description, capabilities=spec.capabilities,
-                default_step=spec.default_step)
+    args = dict(
+        table=spec.table,
+        model_name=spec.name,
+        model_identifier=spec.name,
+        description=spec.description,
+        capabilities=spec.capabilities,
+        default_step=spec.default_step,
+    )
     token = _guid(spec, model_description_fmi3(**args), binary_bytes)
-    members = {"modelDescription.xml": model_description_fmi3(instantiation_token=token,
-                                                              **args).encode(),
-               f"binaries/{FMI3_PLATFORM}/{spec.name}.so": binary_bytes}
-    members.update({f"resources/{name}": text.encode()
-                    for name, text in sorted(spec.resource_texts.items())})
-    members.update({f"resources/{name}": path.read_bytes()
-                    for name, path in sorted(spec.resource_files.items())})
+    members = {
+        "modelDescription.xml": model_description_fmi3(instantiation_token=token, **args).encode(),
+        f"binaries/{FMI3_PLATFORM}/{spec.name}.so": binary_bytes,
+    }
+    members.update(
+        {f"resources/{name}": text.encode() for name, text in sorted(spec.resource_texts.items())}
+    )
+    members.update(
+        {
+            f"resources/{name}": path.read_bytes()
+            for name, path in sorted(spec.resource_files.items())
+        }
+    )
     target = out_dir / fmu_file_name(spec.name, 3)
     partial = target.with_suffix(".fmu.part")
     write_archive(partial, members)
@@ -259,8 +317,14 @@ def write_archive(path: Path, members: dict[str, bytes]) -> None:
 
 # ---- the project's units -------------------------------------------------------------------
 
-UNIT_MODULES = ("fmu_sources.mechanics", "fmu_sources.drivetrain", "fmu_sources.drives",
-                "fmu_sources.controller", "fmu_sources.ideal_drives", "fmu_sources.playback")
+UNIT_MODULES = (
+    "fmu_sources.mechanics",
+    "fmu_sources.drivetrain",
+    "fmu_sources.drives",
+    "fmu_sources.controller",
+    "fmu_sources.ideal_drives",
+    "fmu_sources.playback",
+)
 
 
 def project_units() -> list[UnitSpec]:
@@ -273,8 +337,7 @@ def project_units() -> list[UnitSpec]:
             if exc.name == name:
                 continue
             raise
-        specs.extend(module.unit_specs() if hasattr(module, "unit_specs")
-                     else [module.unit_spec()])
+        specs.extend(module.unit_specs() if hasattr(module, "unit_specs") else [module.unit_spec()])
     return specs
 
 
@@ -287,17 +350,25 @@ def source_files() -> list[Path]:
     physics = Path(cosim.__file__).resolve().parent
     roots = [HERE, physics, Path(support.__file__).resolve().parent]
     suffixes = {".py", ".c", ".cpp", ".h", ".hpp", ".yaml", ".csv"}  # .csv: packaged tables
-    return [p for root in roots for p in root.rglob("*") if p.suffix in suffixes
-            and "__pycache__" not in p.parts and "prebuilt" not in p.relative_to(root).parts
-            and (physics / "app") not in p.parents]
+    return [
+        p
+        for root in roots
+        for p in root.rglob("*")
+        if p.suffix in suffixes
+        and "__pycache__" not in p.parts
+        and "prebuilt" not in p.relative_to(root).parts
+        and (physics / "app") not in p.parents
+    ]
 
 
 def sources_key() -> str:
     """The sha256 of every file the FMUs are built from, by its path relative to its package
     and its bytes (the same in a checkout, a wheel's build and an installed wheel)."""
     files = sorted(source_files())
-    tops = [Path(__import__(top).__file__).resolve().parents[1]
-            for top in ("fmu_sources", "cosim", "support")]
+    tops = [
+        Path(__import__(top).__file__).resolve().parents[1]
+        for top in ("fmu_sources", "cosim", "support")
+    ]
     relative = [str(next(p.relative_to(t) for t in tops if t in p.parents)) for p in files]
     return content_key(relative, files)
 
@@ -310,15 +381,24 @@ def stale(fmu: Path) -> bool:
     return any(p.stat().st_mtime > built for p in source_files())
 
 
-def build_all(out_dir: Path, only_stale: bool = False, names: list[str] | None = None,
-              fmi: tuple[int, ...] = (2,)) -> list[Path]:
+def build_all(
+    out_dir: Path,
+    only_stale: bool = False,
+    names: list[str] | None = None,
+    fmi: tuple[int, ...] = (2,),
+) -> list[Path]:
     """Build the project's FMUs into ``out_dir`` (all, or those missing or out of date), of
     the FMI versions ``fmi``: FMI 2.0 (``<unit>.fmu``) and, for the native units, FMI 3.0
     (``<unit>_fmi3.fmu``). ``cosim build`` and the build before ``cosim run`` ask for both
     (FMI_VERSIONS)."""
-    todo = [(spec, version) for spec in project_units() for version in fmi
-            if (not names or spec.name in names) and (version == 2 or has_fmi3(spec))
-            and not (only_stale and not stale(out_dir / fmu_file_name(spec.name, version)))]
+    todo = [
+        (spec, version)
+        for spec in project_units()
+        for version in fmi
+        if (not names or spec.name in names)
+        and (version == 2 or has_fmi3(spec))
+        and not (only_stale and not stale(out_dir / fmu_file_name(spec.name, version)))
+    ]
     shim = None
     if any(spec.slave for spec, _ in todo):
         with tempfile.TemporaryDirectory(prefix="fmu_shim_") as tmp:

@@ -25,15 +25,28 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from support.toolchain import (CXX_FLAGS, PORTABLE_CXX_FLAGS, ToolchainError, cached,
-                               compiler_version, content_key, cxx_compiler, local_headers,
-                               prefix_maps, run_compiler)
+from support.toolchain import (
+    CXX_FLAGS,
+    PORTABLE_CXX_FLAGS,
+    ToolchainError,
+    cached,
+    compiler_version,
+    content_key,
+    cxx_compiler,
+    local_headers,
+    prefix_maps,
+    run_compiler,
+)
 
 PREFIX = "cmeel.prefix"
 # Pinocchio's INTERFACE_COMPILE_DEFINITIONS (lib/cmake/pinocchio), without the collision ones
-DEFINES = ("BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
-           "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_FUSION_INVOKE_MAX_ARITY=12",
-           "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION")
+DEFINES = (
+    "BOOST_MPL_LIMIT_LIST_SIZE=30",
+    "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
+    "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+    "BOOST_FUSION_INVOKE_MAX_ARITY=12",
+    "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
+)
 
 
 @dataclass(frozen=True)
@@ -61,32 +74,51 @@ def _find(distribution: str, relative: str, what: str, install: str) -> tuple[Pa
     for path in candidates:
         if path.exists():
             return path, version
-    raise ToolchainError(f"{what} not found (looked for {PREFIX}/{relative} in the installed "
-                     f"package {distribution!r} and on sys.path); install it with "
-                     f"`{sys.executable} -m pip install {install}`")
+    raise ToolchainError(
+        f"{what} not found (looked for {PREFIX}/{relative} in the installed "
+        f"package {distribution!r} and on sys.path); install it with "
+        f"`{sys.executable} -m pip install {install}`"
+    )
 
 
 @lru_cache(maxsize=None)
 def pinocchio_paths() -> PinocchioPaths:
     """Include and library directories of the installed Pinocchio (ToolchainError if missing)."""
-    pin_header, pin_version = _find("libpinocchio", "include/pinocchio/multibody.hpp",
-                                    "Pinocchio's C++ headers", "pin")
-    library, _ = _find("libpinocchio", "lib/libpinocchio_default.so",
-                       "Pinocchio's C++ library libpinocchio_default.so", "pin")
-    eigen, eigen_version = _find("cmeel-eigen", "include/eigen3/Eigen/Core",
-                                 "Eigen's headers", "cmeel-eigen")
+    pin_header, pin_version = _find(
+        "libpinocchio", "include/pinocchio/multibody.hpp", "Pinocchio's C++ headers", "pin"
+    )
+    library, _ = _find(
+        "libpinocchio",
+        "lib/libpinocchio_default.so",
+        "Pinocchio's C++ library libpinocchio_default.so",
+        "pin",
+    )
+    eigen, eigen_version = _find(
+        "cmeel-eigen", "include/eigen3/Eigen/Core", "Eigen's headers", "cmeel-eigen"
+    )
     boost, _ = _find("cmeel-boost", "include/boost/version.hpp", "boost's headers", "pin")
     include_dirs = (eigen.parents[1], pin_header.parents[1], boost.parents[1])
-    return PinocchioPaths(tuple(dict.fromkeys(include_dirs)), library.parent, pin_version,
-                          eigen_version)
+    return PinocchioPaths(
+        tuple(dict.fromkeys(include_dirs)), library.parent, pin_version, eigen_version
+    )
 
 
-def _command(sources: list[Path], output: Path, paths: PinocchioPaths,
-             include_dirs: list[Path]) -> list[str]:
-    return [cxx_compiler(), *CXX_FLAGS, *[f"-D{d}" for d in DEFINES],
-            *[f"-I{p}" for p in include_dirs], *[f"-isystem{p}" for p in paths.include_dirs],
-            *map(str, sources), "-o", str(output), f"-L{paths.lib_dir}", "-lpinocchio_default",
-            f"-Wl,-rpath,{paths.lib_dir}"]
+def _command(
+    sources: list[Path], output: Path, paths: PinocchioPaths, include_dirs: list[Path]
+) -> list[str]:
+    return [
+        cxx_compiler(),
+        *CXX_FLAGS,
+        *[f"-D{d}" for d in DEFINES],
+        *[f"-I{p}" for p in include_dirs],
+        *[f"-isystem{p}" for p in paths.include_dirs],
+        *map(str, sources),
+        "-o",
+        str(output),
+        f"-L{paths.lib_dir}",
+        "-lpinocchio_default",
+        f"-Wl,-rpath,{paths.lib_dir}",
+    ]
 
 
 def cache_key(sources: list[Path], include_dirs: list[Path] = ()) -> str:
@@ -94,15 +126,24 @@ def cache_key(sources: list[Path], include_dirs: list[Path] = ()) -> str:
     file names, not their directories), the compiler's version, the Pinocchio and Eigen
     versions, and the bytes of the sources and of the local headers they include."""
     paths = pinocchio_paths()
-    command = _command([Path(s.name) for s in sources], Path("out.so"), paths,
-                       [Path(f"include{i}") for i in range(len(include_dirs))])
-    parts = (*command, compiler_version(cxx_compiler()), paths.pinocchio_version,
-             paths.eigen_version)
+    command = _command(
+        [Path(s.name) for s in sources],
+        Path("out.so"),
+        paths,
+        [Path(f"include{i}") for i in range(len(include_dirs))],
+    )
+    parts = (
+        *command,
+        compiler_version(cxx_compiler()),
+        paths.pinocchio_version,
+        paths.eigen_version,
+    )
     return content_key(parts, (*sources, *local_headers(sources, include_dirs)))
 
 
-def compile_pinocchio_library(sources: list[Path], output: Path,
-                              include_dirs: list[Path] = ()) -> None:
+def compile_pinocchio_library(
+    sources: list[Path], output: Path, include_dirs: list[Path] = ()
+) -> None:
     """Compile C++ ``sources`` (and link them with libpinocchio_default) into the shared
     library ``output``, from the cache when the same inputs were compiled before.
     ``include_dirs``: extra -I directories for local headers (``#include "..."``)."""
@@ -129,17 +170,33 @@ def compile_pinocchio_library(sources: list[Path], output: Path,
 # (10.25/9.67 us against 9.57/9.05 on paper_ctc_model's steps), at -O3 9.43/8.88, and the
 # controller's RNEA 7400 instructions a call instead of 5900 (the same bits: GCC reorders no
 # floating-point operation without -ffast-math)
-UNIT_CXX_FLAGS = ("-c", "-fPIC", "-O3", "-std=c++20", "-DNDEBUG", "-g0", "-Wall",
-                  "-fvisibility=hidden", *PORTABLE_CXX_FLAGS)
+UNIT_CXX_FLAGS = (
+    "-c",
+    "-fPIC",
+    "-O3",
+    "-std=c++20",
+    "-DNDEBUG",
+    "-g0",
+    "-Wall",
+    "-fvisibility=hidden",
+    *PORTABLE_CXX_FLAGS,
+)
 HEADER_ONLY_DEFINES = tuple(d for d in DEFINES if d != "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION")
 
 
 def _object_command(source: Path, output: Path, include_dirs: list[Path]) -> list[str]:
     paths = pinocchio_paths()
-    return [cxx_compiler(), *UNIT_CXX_FLAGS, *prefix_maps([source], [*include_dirs,
-                                                                     *paths.include_dirs]),
-            *[f"-D{d}" for d in HEADER_ONLY_DEFINES], *[f"-I{p}" for p in include_dirs],
-            *[f"-isystem{p}" for p in paths.include_dirs], str(source), "-o", str(output)]
+    return [
+        cxx_compiler(),
+        *UNIT_CXX_FLAGS,
+        *prefix_maps([source], [*include_dirs, *paths.include_dirs]),
+        *[f"-D{d}" for d in HEADER_ONLY_DEFINES],
+        *[f"-I{p}" for p in include_dirs],
+        *[f"-isystem{p}" for p in paths.include_dirs],
+        str(source),
+        "-o",
+        str(output),
+    ]
 
 
 def compile_unit_object(source: Path, include_dirs: list[Path] = ()) -> Path:
@@ -153,8 +210,15 @@ def compile_unit_object(source: Path, include_dirs: list[Path] = ()) -> Path:
         raise ToolchainError(f"C++ source not found: {source}")
     paths = pinocchio_paths()
     key_command = [*UNIT_CXX_FLAGS, *HEADER_ONLY_DEFINES, source.name]
-    parts = (*key_command, compiler_version(cxx_compiler()), paths.pinocchio_version,
-             paths.eigen_version)
+    parts = (
+        *key_command,
+        compiler_version(cxx_compiler()),
+        paths.pinocchio_version,
+        paths.eigen_version,
+    )
     key = content_key(parts, (source, *local_headers([source], include_dirs)))
-    return cached(f"{key}.o", lambda partial: run_compiler(
-        _object_command(source, partial, include_dirs), [source]), subdir="cxx")
+    return cached(
+        f"{key}.o",
+        lambda partial: run_compiler(_object_command(source, partial, include_dirs), [source]),
+        subdir="cxx",
+    )

@@ -58,16 +58,39 @@ def inertia_tensor(entries) -> np.ndarray:
 
 def _body(prefix: str, what: str, inertial: Inertial, mass_min: float) -> list[Var]:
     return [
-        Var(f"{prefix}{what}_mass", "parameter", "fixed", start=float(inertial.mass), unit="kg",
-            min=mass_min, max=MASS_KG, description=f"{what.replace('_', ' ')} mass"),
-        *vector(f"{prefix}{what}_com", 3, "parameter", variability="fixed",
-                start=[float(x) for x in inertial.com], unit="m", min=-LENGTH_M, max=LENGTH_M,
-                description=f"{what.replace('_', ' ')} centre of mass (x, y, z)"),
-        *vector(f"{prefix}{what}_inertia", 6, "parameter", variability="fixed",
-                start=inertia_entries(inertial.inertia), unit="kg.m2", min=-INERTIA_KG_M2,
-                max=INERTIA_KG_M2,
-                description=f"{what.replace('_', ' ')} inertia about its centre of mass "
-                            "(xx, yy, zz, xy, xz, yz)"),
+        Var(
+            f"{prefix}{what}_mass",
+            "parameter",
+            "fixed",
+            start=float(inertial.mass),
+            unit="kg",
+            min=mass_min,
+            max=MASS_KG,
+            description=f"{what.replace('_', ' ')} mass",
+        ),
+        *vector(
+            f"{prefix}{what}_com",
+            3,
+            "parameter",
+            variability="fixed",
+            start=[float(x) for x in inertial.com],
+            unit="m",
+            min=-LENGTH_M,
+            max=LENGTH_M,
+            description=f"{what.replace('_', ' ')} centre of mass (x, y, z)",
+        ),
+        *vector(
+            f"{prefix}{what}_inertia",
+            6,
+            "parameter",
+            variability="fixed",
+            start=inertia_entries(inertial.inertia),
+            unit="kg.m2",
+            min=-INERTIA_KG_M2,
+            max=INERTIA_KG_M2,
+            description=f"{what.replace('_', ' ')} inertia about its centre of mass "
+            "(xx, yy, zz, xy, xz, yz)",
+        ),
     ]
 
 
@@ -75,32 +98,103 @@ def robot_variables(robot: Robot, prefix: str = "", limits: bool = False) -> lis
     """The robot's parameters (see the module docstring), start values from ``robot``."""
     angle = dict(unit="rad", min=-2 * np.pi, max=2 * np.pi)
     length = dict(unit="m", min=-LENGTH_M, max=LENGTH_M)
-    v = [*vector(f"{prefix}dh_alpha", N, "parameter", variability="fixed",
-                 start=list(robot.alpha), description="DH alpha[i-1]", **angle),
-         *vector(f"{prefix}dh_a", N, "parameter", variability="fixed", start=list(robot.a),
-                 description="DH a[i-1]", **length),
-         *vector(f"{prefix}dh_d", N, "parameter", variability="fixed", start=list(robot.d),
-                 description="DH d[i]", **length),
-         *vector(f"{prefix}dh_theta_offset", N, "parameter", variability="fixed",
-                 start=list(robot.theta_offset), description="DH joint angle offset",
-                 **angle),
-         *vector(f"{prefix}gravity", 3, "parameter", variability="fixed",
-                 start=list(robot.gravity), unit="m/s2", min=-GRAVITY_M_S2, max=GRAVITY_M_S2,
-                 description="gravity in the base frame (x, y, z)")]
+    v = [
+        *vector(
+            f"{prefix}dh_alpha",
+            N,
+            "parameter",
+            variability="fixed",
+            start=list(robot.alpha),
+            description="DH alpha[i-1]",
+            **angle,
+        ),
+        *vector(
+            f"{prefix}dh_a",
+            N,
+            "parameter",
+            variability="fixed",
+            start=list(robot.a),
+            description="DH a[i-1]",
+            **length,
+        ),
+        *vector(
+            f"{prefix}dh_d",
+            N,
+            "parameter",
+            variability="fixed",
+            start=list(robot.d),
+            description="DH d[i]",
+            **length,
+        ),
+        *vector(
+            f"{prefix}dh_theta_offset",
+            N,
+            "parameter",
+            variability="fixed",
+            start=list(robot.theta_offset),
+            description="DH joint angle offset",
+            **angle,
+        ),
+        *vector(
+            f"{prefix}gravity",
+            3,
+            "parameter",
+            variability="fixed",
+            start=list(robot.gravity),
+            unit="m/s2",
+            min=-GRAVITY_M_S2,
+            max=GRAVITY_M_S2,
+            description="gravity in the base frame (x, y, z)",
+        ),
+    ]
     for k, link in enumerate(robot.links, start=1):
         v += _body(prefix, f"link{k}", link, mass_min=0.0)
     v += _body(prefix, "payload", robot.payload, mass_min=0.0)
-    v += [*vector(f"{prefix}n", N, "parameter", variability="fixed",
-                  start=list(robot.gear_ratio), unit="1", min=GEAR_RATIO[0], max=GEAR_RATIO[1],
-                  description="gear ratio theta_m / q (Eq. 27)"),
-          *vector(f"{prefix}J_m", N, "parameter", variability="fixed",
-                  start=list(robot.motors.J_m), unit="kg.m2", min=0.0,
-                  max=ROTOR_INERTIA_KG_M2, description="rotor inertia (armature J_m n^2)")]
+    v += [
+        *vector(
+            f"{prefix}n",
+            N,
+            "parameter",
+            variability="fixed",
+            start=list(robot.gear_ratio),
+            unit="1",
+            min=GEAR_RATIO[0],
+            max=GEAR_RATIO[1],
+            description="gear ratio theta_m / q (Eq. 27)",
+        ),
+        *vector(
+            f"{prefix}J_m",
+            N,
+            "parameter",
+            variability="fixed",
+            start=list(robot.motors.J_m),
+            unit="kg.m2",
+            min=0.0,
+            max=ROTOR_INERTIA_KG_M2,
+            description="rotor inertia (armature J_m n^2)",
+        ),
+    ]
     if limits:
-        v += [*vector(f"{prefix}q_lower", N, "parameter", variability="fixed",
-                      start=list(robot.q_lower), description="lower joint limit", **angle),
-              *vector(f"{prefix}q_upper", N, "parameter", variability="fixed",
-                      start=list(robot.q_upper), description="upper joint limit", **angle)]
+        v += [
+            *vector(
+                f"{prefix}q_lower",
+                N,
+                "parameter",
+                variability="fixed",
+                start=list(robot.q_lower),
+                description="lower joint limit",
+                **angle,
+            ),
+            *vector(
+                f"{prefix}q_upper",
+                N,
+                "parameter",
+                variability="fixed",
+                start=list(robot.q_upper),
+                description="upper joint limit",
+                **angle,
+            ),
+        ]
     return v
 
 
@@ -110,26 +204,35 @@ def robot_values(robot: Robot, prefix: str = "", limits: bool = False) -> dict[s
     return {v.name: v.start for v in robot_variables(robot, prefix, limits)}
 
 
-def robot_from_values(value: Callable[[str], np.ndarray], base: Robot, prefix: str = "",
-                      limits: bool = False) -> Robot:
+def robot_from_values(
+    value: Callable[[str], np.ndarray], base: Robot, prefix: str = "", limits: bool = False
+) -> Robot:
     """``base`` with the arm of the parameters (the Python reference units' path):
     ``value(name)`` gives an array variable's values (or a scalar's, as shape (1,))."""
-    def body(what: str) -> Inertial:
-        return Inertial(float(value(f"{prefix}{what}_mass")[0]),
-                        np.array(value(f"{prefix}{what}_com"), float),
-                        inertia_tensor(value(f"{prefix}{what}_inertia")))
 
-    arm = dict(alpha=np.array(value(f"{prefix}dh_alpha"), float),
-               a=np.array(value(f"{prefix}dh_a"), float),
-               d=np.array(value(f"{prefix}dh_d"), float),
-               theta_offset=np.array(value(f"{prefix}dh_theta_offset"), float),
-               gravity=np.array(value(f"{prefix}gravity"), float),
-               links=tuple(body(f"link{k}") for k in range(1, N + 1)), payload=body("payload"),
-               gear_ratio=np.array(value(f"{prefix}n"), float),
-               motors=replace(base.motors, J_m=np.array(value(f"{prefix}J_m"), float)))
+    def body(what: str) -> Inertial:
+        return Inertial(
+            float(value(f"{prefix}{what}_mass")[0]),
+            np.array(value(f"{prefix}{what}_com"), float),
+            inertia_tensor(value(f"{prefix}{what}_inertia")),
+        )
+
+    arm = dict(
+        alpha=np.array(value(f"{prefix}dh_alpha"), float),
+        a=np.array(value(f"{prefix}dh_a"), float),
+        d=np.array(value(f"{prefix}dh_d"), float),
+        theta_offset=np.array(value(f"{prefix}dh_theta_offset"), float),
+        gravity=np.array(value(f"{prefix}gravity"), float),
+        links=tuple(body(f"link{k}") for k in range(1, N + 1)),
+        payload=body("payload"),
+        gear_ratio=np.array(value(f"{prefix}n"), float),
+        motors=replace(base.motors, J_m=np.array(value(f"{prefix}J_m"), float)),
+    )
     if limits:
-        arm.update(q_lower=np.array(value(f"{prefix}q_lower"), float),
-                   q_upper=np.array(value(f"{prefix}q_upper"), float))
+        arm.update(
+            q_lower=np.array(value(f"{prefix}q_lower"), float),
+            q_upper=np.array(value(f"{prefix}q_upper"), float),
+        )
     return replace(base, **arm)
 
 
@@ -141,8 +244,7 @@ def robot_file_values(variables, path) -> dict[str, float] | str:
 
     prefix = next((p for p in ("", "model_") if f"{p}dh_alpha[1]" in variables), None)
     if prefix is None:
-        return ("this unit has no robot parameters (dh_alpha, link1_mass, ...) for a robot "
-                "file")
+        return "this unit has no robot parameters (dh_alpha, link1_mass, ...) for a robot file"
     if not isinstance(path, str) or not path:
         return f"expected the path of a robot file, got {path!r}"
     try:

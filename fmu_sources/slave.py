@@ -54,8 +54,11 @@ def format_error(exc_type, value, tb) -> str:
     if isinstance(value, FmuError):
         return str(value)
     frames = traceback.extract_tb(tb) if tb is not None else []
-    where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno} in {frames[-1].name})" \
-        if frames else ""
+    where = (
+        f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno} in {frames[-1].name})"
+        if frames
+        else ""
+    )
     return f"{exc_type.__name__}: {value}{where}"
 
 
@@ -73,13 +76,18 @@ class Slave:
         self.reals = np.array([float(v.start) if v.start is not None else 0.0 for v in reals])
         self._real_names = [v.name for v in reals]
         self._real_masks = [_SETTABLE.get((v.causality, v.variability), 0) for v in reals]
-        fed = {d for v in self.table.variables if v.causality == "output"
-               for d in self.table.expand(v.depends)}
+        fed = {
+            d
+            for v in self.table.variables
+            if v.causality == "output"
+            for d in self.table.expand(v.depends)
+        }
         self._real_feeds = [int(v.name in fed) for v in reals]
-        self._others = {kind: [v.start for v in self.table.of_base_type(type_)]
-                        for kind, type_ in _KINDS.items()}
-        self._other_vars = {kind: self.table.of_base_type(type_)
-                            for kind, type_ in _KINDS.items()}
+        self._others = {
+            kind: [v.start for v in self.table.of_base_type(type_)]
+            for kind, type_ in _KINDS.items()
+        }
+        self._other_vars = {kind: self.table.of_base_type(type_) for kind, type_ in _KINDS.items()}
         groups: dict[str, list[int]] = {}
         for v in reals:
             groups.setdefault(v.base_name, []).append(self._refs[v.name])
@@ -87,9 +95,12 @@ class Slave:
         for base, refs in groups.items():  # vector() keeps an array's elements contiguous
             if max(refs) - min(refs) + 1 != len(refs):
                 raise ValueError(f"{base}: array elements must have consecutive references")
-            self._views[base] = self.reals[min(refs):max(refs) + 1]
-        self._kind_of = {v.name: {t: k for k, t in _KINDS.items()}[BASE_TYPE[v.type]]
-                         for v in self.table.variables if v.type != "Real"}
+            self._views[base] = self.reals[min(refs) : max(refs) + 1]
+        self._kind_of = {
+            v.name: {t: k for k, t in _KINDS.items()}[BASE_TYPE[v.type]]
+            for v in self.table.variables
+            if v.type != "Real"
+        }
         self.t_start = 0.0
 
     # ---- used by the front end -------------------------------------------------------------
@@ -112,8 +123,10 @@ class Slave:
                 raise FmuError(f"unknown {_KINDS[kind]} value reference {vr}")
             var = self._other_vars[kind][vr]
             if not _SETTABLE.get((var.causality, var.variability), 0) & state:
-                raise FmuError(f"{var.name} cannot be set now (causality {var.causality}, "
-                               f"variability {var.variability})")
+                raise FmuError(
+                    f"{var.name} cannot be set now (causality {var.causality}, "
+                    f"variability {var.variability})"
+                )
             variables[vr] = value
 
     def setup_experiment(self, t_start: float, t_stop: float, tolerance: float) -> None:
@@ -136,8 +149,9 @@ class Slave:
         return None
 
     def native_step_failed(self, status: int, t: float, h: float) -> None:
-        raise FmuError(f"{self.instance_name}: the compiled step from t = {t:.9g} s failed "
-                       f"(status {status})")
+        raise FmuError(
+            f"{self.instance_name}: the compiled step from t = {t:.9g} s failed (status {status})"
+        )
 
     def update_outputs(self) -> None:
         """Recompute outputs that depend directly on inputs (called on a get after such an
@@ -167,8 +181,10 @@ class Slave:
         of its items."""
         var, value = self.table.by_name(name), self.param(name)
         if not 1 <= value <= len(var.items):
-            raise FmuError(f"{self.instance_name}: {name} = {value}: expected one of "
-                           + ", ".join(f"{k} ({item})" for k, item in enumerate(var.items, 1)))
+            raise FmuError(
+                f"{self.instance_name}: {name} = {value}: expected one of "
+                + ", ".join(f"{k} ({item})" for k, item in enumerate(var.items, 1))
+            )
         return var.item(value)
 
     def check_bounds(self) -> None:
@@ -188,5 +204,7 @@ class Slave:
             values = self.view(base)
             bad = np.flatnonzero(~np.isfinite(values))
             if bad.size:
-                raise FmuError(f"{self.instance_name}: {base}[{bad[0] + 1}] = {values[bad[0]]} at "
-                               f"t = {t:.9g} s: expected a finite number")
+                raise FmuError(
+                    f"{self.instance_name}: {base}[{bad[0] + 1}] = {values[bad[0]]} at "
+                    f"t = {t:.9g} s: expected a finite number"
+                )

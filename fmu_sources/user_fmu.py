@@ -43,8 +43,17 @@ from xml.etree.ElementTree import Element, SubElement
 from fmu_sources.user_unit import Unit, UnitFileError, load_unit
 from fmu_sources.variables import model_description
 from support.atomic import atomic_path
-from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_C_FLAGS, PORTABLE_LINK,
-                               ToolchainError, artifact, c_compiler, prefix_maps, run_compiler)
+from support.toolchain import (
+    C_FLAGS,
+    GLIBC_COMPAT,
+    PORTABLE_C_FLAGS,
+    PORTABLE_LINK,
+    ToolchainError,
+    artifact,
+    c_compiler,
+    prefix_maps,
+    run_compiler,
+)
 
 HERE = Path(__file__).resolve().parent
 PLATFORM = "linux64"
@@ -75,18 +84,35 @@ class Requirements:
     packages: tuple[dict, ...]  # {distribution, module, minimum, built_with}
 
     def as_json(self) -> str:
-        return json.dumps({"package": self.package,
-                           "python": {"minimum": self.python_minimum,
-                                      "newest": self.python_newest,
-                                      "built_with": self.python_built},
-                           "packages": list(self.packages)}, indent=2) + "\n"
+        return (
+            json.dumps(
+                {
+                    "package": self.package,
+                    "python": {
+                        "minimum": self.python_minimum,
+                        "newest": self.python_newest,
+                        "built_with": self.python_built,
+                    },
+                    "packages": list(self.packages),
+                },
+                indent=2,
+            )
+            + "\n"
+        )
 
     def summary(self) -> str:
         """'Python >= 3.11 with numpy >= 2.4'"""
-        python = (f"Python {self.python_minimum}" if self.python_newest
-                  else f"Python >= {self.python_minimum}")
-        packages = [f"{p['distribution'] or p['module']} >= {p['minimum']}" if p["minimum"]
-                    else p["distribution"] or p["module"] for p in self.packages]
+        python = (
+            f"Python {self.python_minimum}"
+            if self.python_newest
+            else f"Python >= {self.python_minimum}"
+        )
+        packages = [
+            f"{p['distribution'] or p['module']} >= {p['minimum']}"
+            if p["minimum"]
+            else p["distribution"] or p["module"]
+            for p in self.packages
+        ]
         return python + (" with " + ", ".join(packages) if packages else "")
 
 
@@ -109,23 +135,33 @@ def api_files() -> dict[str, bytes]:
         todo.extend(m.group(1) for m in _ABSOLUTE.finditer(text))
         relative = _ABSOLUTE.sub(r"from .\1 import ", text)
         for node in ast.walk(ast.parse(relative)):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                     [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level
-                     else [])
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom) and not node.level
+                else []
+            )
             if any(n == "fmu_sources" or n.startswith("fmu_sources.") for n in names):
-                raise UnitBuildError(f"fmu_sources/{name}.py:{node.lineno}: imports "
-                                     "fmu_sources other than by 'from fmu_sources.X import': "
-                                     "a unit's FMU cannot carry it")
+                raise UnitBuildError(
+                    f"fmu_sources/{name}.py:{node.lineno}: imports "
+                    "fmu_sources other than by 'from fmu_sources.X import': "
+                    "a unit's FMU cannot carry it"
+                )
         files[f"{name}.py"] = relative.encode("utf-8")
-    files["__init__.py"] = (b'"""robot-cosim\'s unit API (fmu_sources.user_unit and what it '
-                            b'imports), this FMU\'s own copy."""\n')
+    files["__init__.py"] = (
+        b'"""robot-cosim\'s unit API (fmu_sources.user_unit and what it '
+        b'imports), this FMU\'s own copy."""\n'
+    )
     return dict(sorted(files.items()))
 
 
 def api_modules() -> tuple[str, ...]:
     """The fmu_sources modules a unit's file may import: those its FMU carries."""
-    return ("fmu_sources", *(f"fmu_sources.{name[:-3]}" for name in api_files()
-                             if name != "__init__.py"))
+    return (
+        "fmu_sources",
+        *(f"fmu_sources.{name[:-3]}" for name in api_files() if name != "__init__.py"),
+    )
 
 
 # ---- what the unit needs -----------------------------------------------------------------
@@ -166,8 +202,10 @@ def requirements(path: Path, source: str, package: str) -> Requirements:
         top = module.split(".")[0]
         if top == "fmu_sources":
             if module not in allowed:
-                raise UnitFileError(f"{path}:{line}: imports {module}, which a unit's FMU does "
-                                    "not carry: expected one of " + ", ".join(sorted(allowed)))
+                raise UnitFileError(
+                    f"{path}:{line}: imports {module}, which a unit's FMU does "
+                    "not carry: expected one of " + ", ".join(sorted(allowed))
+                )
             continue
         modules.setdefault(top, line)
     for text in api_files().values():
@@ -181,10 +219,13 @@ def requirements(path: Path, source: str, package: str) -> Requirements:
         if needed:
             packages.append(needed)
     oldest, newest = python_range()
-    return Requirements(package=package, python_minimum=f"3.{oldest}",
-                        python_newest=None if newest > oldest else f"3.{newest}",
-                        python_built=".".join(map(str, sys.version_info[:3])),
-                        packages=tuple(packages))
+    return Requirements(
+        package=package,
+        python_minimum=f"3.{oldest}",
+        python_newest=None if newest > oldest else f"3.{newest}",
+        python_built=".".join(map(str, sys.version_info[:3])),
+        packages=tuple(packages),
+    )
 
 
 @lru_cache(maxsize=1)
@@ -234,30 +275,45 @@ def _package(top: str, line: int | None, path: Path) -> dict | None:
     names = _distribution_names(top) or _editable_owner(origin)
     if not names:
         if line is not None and path.parent.resolve() in origin.resolve().parents:
-            raise UnitFileError(f"{path}:{line}: imports {top} from {origin}, beside the unit "
-                                "file: its FMU carries only the unit's file (put that code "
-                                "into it, or install it as a package)")
+            raise UnitFileError(
+                f"{path}:{line}: imports {top} from {origin}, beside the unit "
+                "file: its FMU carries only the unit's file (put that code "
+                "into it, or install it as a package)"
+            )
         return {"distribution": None, "module": top, "minimum": None, "built_with": None}
     version = importlib.metadata.version(names[0])
     release = re.match(r"\d+(\.\d+)?", version)
-    return {"distribution": names[0], "module": top,
-            "minimum": release.group() if release else None, "built_with": version}
+    return {
+        "distribution": names[0],
+        "module": top,
+        "minimum": release.group() if release else None,
+        "built_with": version,
+    }
 
 
 def tool_annotation(needs: Requirements) -> Element:
     """<Tool name="robot-cosim"><Python .../><Package .../>...</Tool> of VendorAnnotations."""
     tool = Element("Tool", {"name": TOOL})
-    python = SubElement(tool, "Python", {"minimum": needs.python_minimum,
-                                         "builtWith": needs.python_built,
-                                         "libpython": "COSIM_UNIT_LIBPYTHON, else "
-                                                      "libpython3.<minor>.so.1.0 of the "
-                                                      "dynamic linker's search"})
+    python = SubElement(
+        tool,
+        "Python",
+        {
+            "minimum": needs.python_minimum,
+            "builtWith": needs.python_built,
+            "libpython": "COSIM_UNIT_LIBPYTHON, else "
+            "libpython3.<minor>.so.1.0 of the "
+            "dynamic linker's search",
+        },
+    )
     if needs.python_newest:
         python.set("newest", needs.python_newest)
     for p in needs.packages:
         attrs = {"module": p["module"]}
-        for key, name in (("distribution", "name"), ("minimum", "minimum"),
-                          ("built_with", "builtWith")):
+        for key, name in (
+            ("distribution", "name"),
+            ("minimum", "minimum"),
+            ("built_with", "builtWith"),
+        ):
             if p[key]:
                 attrs[name] = p[key]
         SubElement(python, "Package", attrs)
@@ -290,10 +346,15 @@ def _compiled(stem: str, parts: list[str], files: list[Path], arguments: list[st
     """The library the C compiler makes of ``arguments`` (without ``-o OUTPUT``): the one a
     wheel carries for the same sources and flags (support.toolchain.artifact), else from the
     cache, compiled when missing (the compiler is looked for only then)."""
-    return artifact(stem, ".so", parts, files,
-                    lambda partial: run_compiler([c_compiler(), *arguments, "-o", str(partial)],
-                                                 files),
-                    c_compiler, subdir="user_units")
+    return artifact(
+        stem,
+        ".so",
+        parts,
+        files,
+        lambda partial: run_compiler([c_compiler(), *arguments, "-o", str(partial)], files),
+        c_compiler,
+        subdir="user_units",
+    )
 
 
 def loader_library() -> Path:
@@ -302,13 +363,23 @@ def loader_library() -> Path:
     sources = [LOADER, GLIBC_COMPAT]
     include = [_fmi_headers()]
     oldest, newest = python_range()
-    flags = [*C_FLAGS, *PORTABLE_C_FLAGS, f"-DPYTHON_MINOR={oldest}",
-             f"-DPYTHON_NEWEST_MINOR={newest}", f'-DPYTHON_NEEDED="{_python_words()}"',
-             f'-DPYTHON_BUILT="3.{sys.version_info[1]}"',
-             f"-DPYTHON_BUILT_MINOR={sys.version_info[1]}"]
+    flags = [
+        *C_FLAGS,
+        *PORTABLE_C_FLAGS,
+        f"-DPYTHON_MINOR={oldest}",
+        f"-DPYTHON_NEWEST_MINOR={newest}",
+        f'-DPYTHON_NEEDED="{_python_words()}"',
+        f'-DPYTHON_BUILT="3.{sys.version_info[1]}"',
+        f"-DPYTHON_BUILT_MINOR={sys.version_info[1]}",
+    ]
     link = ["-lm", *PORTABLE_LINK[:-1], "-l:libdl.so.2", PORTABLE_LINK[-1]]
-    arguments = [*flags, *prefix_maps(sources, include), *[f"-I{p}" for p in include],
-                 *map(str, sources), *link]
+    arguments = [
+        *flags,
+        *prefix_maps(sources, include),
+        *[f"-I{p}" for p in include],
+        *map(str, sources),
+        *link,
+    ]
     return _compiled("loader", [*flags, *link], [*sources, *_fmi_sources()], arguments)
 
 
@@ -318,18 +389,41 @@ def front_end_library() -> Path:
     are resolved in the libpython the loader made global."""
     sources = [FRONT_END, FRONT_END_COMMON, GLIBC_COMPAT]
     include = [_fmi_headers(), Path(sysconfig.get_paths()["include"]), FRONT_END_COMMON.parent]
-    limited = (["-DPy_LIMITED_API=0x%02X%02X0000" % LIMITED_API]
-               if sys.version_info[:2] >= LIMITED_API else [])
-    flags = [*C_FLAGS, *PORTABLE_C_FLAGS, "-DFMI2_PYTHON_STANDALONE", *limited,
-             "-Werror=implicit-function-declaration"]
+    limited = (
+        ["-DPy_LIMITED_API=0x%02X%02X0000" % LIMITED_API]
+        if sys.version_info[:2] >= LIMITED_API
+        else []
+    )
+    flags = [
+        *C_FLAGS,
+        *PORTABLE_C_FLAGS,
+        "-DFMI2_PYTHON_STANDALONE",
+        *limited,
+        "-Werror=implicit-function-declaration",
+    ]
     # -Bsymbolic: its own FMI functions are the ones it calls, whatever the host made global
-    link = ["-lm", "-Wl,-Bsymbolic", "-Wl,--exclude-libs,ALL", "-Wl,--no-as-needed",
-            "-l:libpthread.so.0", "-Wl,--as-needed"]
-    arguments = [*flags, *prefix_maps(sources, include), *[f"-I{p}" for p in include],
-                 *map(str, sources), *link]
+    link = [
+        "-lm",
+        "-Wl,-Bsymbolic",
+        "-Wl,--exclude-libs,ALL",
+        "-Wl,--no-as-needed",
+        "-l:libpthread.so.0",
+        "-Wl,--as-needed",
+    ]
+    arguments = [
+        *flags,
+        *prefix_maps(sources, include),
+        *[f"-I{p}" for p in include],
+        *map(str, sources),
+        *link,
+    ]
     python = f"python{sys.version_info[0]}.{sys.version_info[1]}"  # its headers
-    return _compiled("front_end", [*flags, *link, python],
-                     [*sources, *_fmi_sources(), FRONT_END_COMMON.with_suffix(".h")], arguments)
+    return _compiled(
+        "front_end",
+        [*flags, *link, python],
+        [*sources, *_fmi_sources(), FRONT_END_COMMON.with_suffix(".h")],
+        arguments,
+    )
 
 
 def _fmi_sources() -> list[Path]:
@@ -369,8 +463,9 @@ def check_unit(path: Path) -> CheckedUnit:
     cls = load_unit(path)
     unit_bytes = path.read_bytes()
     api = api_files()
-    needs = requirements(path, importlib.util.decode_source(unit_bytes),
-                         _package_name(cls, unit_bytes, api))
+    needs = requirements(
+        path, importlib.util.decode_source(unit_bytes), _package_name(cls, unit_bytes, api)
+    )
     return CheckedUnit(path, cls, unit_bytes, api, needs)
 
 
@@ -380,14 +475,24 @@ def build_user_fmu(path: Path | CheckedUnit, out_dir: Path) -> Path:
     ToolchainError) and written whole (a partial archive is removed, OSError)."""
     unit = path if isinstance(path, CheckedUnit) else check_unit(path)
     cls, needs = unit.cls, unit.needs
-    binaries = {f"{cls.name}.so": loader_library().read_bytes(),
-                f"{cls.name}{PART_SUFFIX}": front_end_library().read_bytes()}
-    resources = {"slave.py": ENTRY.read_bytes(), UNIT_FILE: unit.unit_bytes,
-                 "requirements.json": needs.as_json().encode(),
-                 **{f"{API_FOLDER}/{name}": data for name, data in unit.api.items()}}
-    args = dict(table=cls.table, model_name=cls.name, model_identifier=cls.name,
-                description=_description(cls, needs), default_step=cls.default_step,
-                tool_annotation=tool_annotation(needs))
+    binaries = {
+        f"{cls.name}.so": loader_library().read_bytes(),
+        f"{cls.name}{PART_SUFFIX}": front_end_library().read_bytes(),
+    }
+    resources = {
+        "slave.py": ENTRY.read_bytes(),
+        UNIT_FILE: unit.unit_bytes,
+        "requirements.json": needs.as_json().encode(),
+        **{f"{API_FOLDER}/{name}": data for name, data in unit.api.items()},
+    }
+    args = dict(
+        table=cls.table,
+        model_name=cls.name,
+        model_identifier=cls.name,
+        description=_description(cls, needs),
+        default_step=cls.default_step,
+        tool_annotation=tool_annotation(needs),
+    )
     digest = hashlib.sha256(model_description(guid="-", **args).encode())
     for name, data in sorted({**binaries, **resources}.items()):
         digest.update(name.encode() + b"\0" + data)
@@ -397,9 +502,11 @@ def build_user_fmu(path: Path | CheckedUnit, out_dir: Path) -> Path:
     target = out_dir / f"{cls.name}.fmu"
     from fmu_sources.build import write_archive
 
-    members = {"modelDescription.xml": model_description(guid=guid, **args).encode(),
-               **{f"binaries/{PLATFORM}/{name}": data for name, data in binaries.items()},
-               **{f"resources/{name}": data for name, data in sorted(resources.items())}}
+    members = {
+        "modelDescription.xml": model_description(guid=guid, **args).encode(),
+        **{f"binaries/{PLATFORM}/{name}": data for name, data in binaries.items()},
+        **{f"resources/{name}": data for name, data in sorted(resources.items())},
+    }
     with atomic_path(target) as partial:  # whole or not at all, also with two builds at once
         write_archive(partial, members)
     return target

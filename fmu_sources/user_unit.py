@@ -59,8 +59,12 @@ __all__ = ["FmuError", "Unit", "UnitFileError", "Var", "load_unit", "vector"]
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 NAME_MAX = 100  # characters of a unit name (its files: <name>_cpython.so, .<name>.*.part.fmu)
 # what a unit's variable may be: FMI 2.0 allows more, the front end's slaves hold these
-CAUSALITIES = {"parameter": ("fixed", "tunable"), "input": ("continuous", "discrete"),
-               "output": ("continuous", "discrete"), "local": ("continuous", "discrete")}
+CAUSALITIES = {
+    "parameter": ("fixed", "tunable"),
+    "input": ("continuous", "discrete"),
+    "output": ("continuous", "discrete"),
+    "local": ("continuous", "discrete"),
+}
 _ELEMENT = re.compile(r"(.+)\[([1-9][0-9]*)\]")  # an array element, base[k]
 
 
@@ -82,7 +86,6 @@ class Unit(Slave):
             if not isinstance(cls.variables, (list, tuple)):
                 raise VariableError(f"variables = {cls.variables!r}: expected a list of Var")
             cls.table = Table(tuple(cls.variables))
-
 
     # ---- what a unit implements ---------------------------------------------------------
 
@@ -121,8 +124,9 @@ class Unit(Slave):
         try:
             return self.table.by_name(name)
         except KeyError:
-            raise FmuError(f"{self.instance_name}: no variable {name!r} in "
-                           f"{type(self).__name__}") from None
+            raise FmuError(
+                f"{self.instance_name}: no variable {name!r} in {type(self).__name__}"
+            ) from None
 
     # ---- the front end's hooks, mapped onto the unit's methods ------------------------------
 
@@ -154,29 +158,43 @@ def load_unit(path: str | Path, module_name: str | None = None) -> type[Unit]:
     except SyntaxError as exc:
         raise UnitFileError(f"{path}:{exc.lineno}: syntax error: {exc.msg}") from None
     except (ValueError, MemoryError, RecursionError) as exc:  # too deep to compile
-        raise UnitFileError(f"{path}: cannot be compiled: {type(exc).__name__}: "
-                            f"{_one_line(exc)}") from None
+        raise UnitFileError(
+            f"{path}: cannot be compiled: {type(exc).__name__}: {_one_line(exc)}"
+        ) from None
     sys.modules[module_name] = module
     try:
         exec(code, module.__dict__)  # noqa: S102 - the user's unit file, as an import would
     except (Exception, SystemExit) as exc:  # noqa: BLE001 - any error of the user's file
         del sys.modules[module_name]
-        line = next((f.lineno for f in reversed(traceback.extract_tb(exc.__traceback__))
-                     if f.filename == str(path)), None)
+        line = next(
+            (
+                f.lineno
+                for f in reversed(traceback.extract_tb(exc.__traceback__))
+                if f.filename == str(path)
+            ),
+            None,
+        )
         if isinstance(exc, VariableError) and line:  # a table's check: at the class statement
-            line = _name_line(source, str(exc).split(": ", 1)[0], line,
-                              again="declared twice" in str(exc))
+            line = _name_line(
+                source, str(exc).split(": ", 1)[0], line, again="declared twice" in str(exc)
+            )
         where = f"{path}:{line}" if line else str(path)
         what = "" if isinstance(exc, VariableError) else f"{type(exc).__name__}: "
         raise UnitFileError(f"{where}: {what}{_one_line(exc)}") from None
-    units = [c for c in vars(module).values()
-             if isinstance(c, type) and issubclass(c, Unit) and c is not Unit
-             and c.__module__ == module_name]
+    units = [
+        c
+        for c in vars(module).values()
+        if isinstance(c, type)
+        and issubclass(c, Unit)
+        and c is not Unit
+        and c.__module__ == module_name
+    ]
     if len(units) != 1:
         del sys.modules[module_name]
         found = ", ".join(sorted(c.__name__ for c in units)) or "none"
-        raise UnitFileError(f"{path}: expected exactly one subclass of "
-                            f"fmu_sources.user_unit.Unit, found {found}")
+        raise UnitFileError(
+            f"{path}: expected exactly one subclass of fmu_sources.user_unit.Unit, found {found}"
+        )
     try:
         return _checked(units[0], path, source)
     except UnitFileError:
@@ -210,9 +228,11 @@ def _source_text(path: Path) -> str:
 def _not_utf8(path: Path, data: bytes, at: int) -> UnitFileError:
     line = data.count(b"\n", 0, at) + 1
     column = at - data.rfind(b"\n", 0, at)
-    return UnitFileError(f"{path}:{line}: byte 0x{data[at]:02x} (column {column}) is not UTF-8 "
-                         "text: save the file as UTF-8 (or declare its encoding in its first "
-                         "line, e.g. # -*- coding: latin-1 -*-)")
+    return UnitFileError(
+        f"{path}:{line}: byte 0x{data[at]:02x} (column {column}) is not UTF-8 "
+        "text: save the file as UTF-8 (or declare its encoding in its first "
+        "line, e.g. # -*- coding: latin-1 -*-)"
+    )
 
 
 def _unit_builtins() -> dict | None:
@@ -225,7 +245,7 @@ def _unit_builtins() -> dict | None:
 
     def __import__(name, globals=None, locals=None, fromlist=(), level=0):  # noqa: A001
         if level == 0 and (name == "fmu_sources" or name.startswith("fmu_sources.")):
-            name = package + name[len("fmu_sources"):]
+            name = package + name[len("fmu_sources") :]
         return builtins.__import__(name, globals, locals, fromlist, level)
 
     return {**vars(builtins), "__import__": __import__}
@@ -237,24 +257,37 @@ def _checked(cls: type[Unit], path: Path, source: str) -> type[Unit]:
     if problem:
         raise UnitFileError(f"{path}:{_class_line(source, cls)}: {cls.__name__}: {problem}")
     for name, problem in _variable_problems(cls.table):
-        raise UnitFileError(f"{path}:{_name_line(source, name, _class_line(source, cls))}: "
-                            f"{problem}")
+        raise UnitFileError(
+            f"{path}:{_name_line(source, name, _class_line(source, cls))}: {problem}"
+        )
     return cls
 
 
 def _class_problem(cls: type[Unit]) -> str | None:
-    if not isinstance(cls.name, str) or not _IDENTIFIER.fullmatch(cls.name) \
-            or len(cls.name) > NAME_MAX:
-        return (f"name = {cls.name!r}: expected an identifier of at most {NAME_MAX} "
-                "characters (the FMU's file name and modelIdentifier), e.g. name = \"my_unit\"")
-    if not isinstance(cls.description, str) or "\n" in cls.description \
-            or xml_text_problem(cls.description):
+    if (
+        not isinstance(cls.name, str)
+        or not _IDENTIFIER.fullmatch(cls.name)
+        or len(cls.name) > NAME_MAX
+    ):
+        return (
+            f"name = {cls.name!r}: expected an identifier of at most {NAME_MAX} "
+            'characters (the FMU\'s file name and modelIdentifier), e.g. name = "my_unit"'
+        )
+    if (
+        not isinstance(cls.description, str)
+        or "\n" in cls.description
+        or xml_text_problem(cls.description)
+    ):
         return f"description = {cls.description!r}: expected one line of text"
     if not cls.variables or "variables" not in cls.__dict__:
         return "declares no variables (a list of Var)"
     step = cls.default_step
-    if step is not None and (isinstance(step, bool) or not isinstance(step, numbers.Real)
-                             or not math.isfinite(step) or not step > 0):
+    if step is not None and (
+        isinstance(step, bool)
+        or not isinstance(step, numbers.Real)
+        or not math.isfinite(step)
+        or not step > 0
+    ):
         return f"default_step = {step!r}: expected a step > 0 s or None"
     if cls.step is Unit.step:
         return "does not implement step(self, t, h)"
@@ -275,18 +308,30 @@ def _variable_problems(table: Table):
     for v in table.variables:
         variabilities = CAUSALITIES.get(v.causality)
         if variabilities is None:
-            yield v.name, (f"{v.name}: causality {v.causality!r}: expected one of "
-                           + ", ".join(CAUSALITIES))
+            yield (
+                v.name,
+                (f"{v.name}: causality {v.causality!r}: expected one of " + ", ".join(CAUSALITIES)),
+            )
             return
         if v.variability not in variabilities:
-            yield v.name, (f"{v.name}: variability {v.variability!r} for a {v.causality}: "
-                           "expected " + " or ".join(variabilities))
+            yield (
+                v.name,
+                (
+                    f"{v.name}: variability {v.variability!r} for a {v.causality}: "
+                    "expected " + " or ".join(variabilities)
+                ),
+            )
             return
         match = _ELEMENT.fullmatch(v.name)
         base = match.group(1) if match else v.name
         if "'" in v.name or "[" in base:
-            yield v.name, (f"{v.name}: expected a name of letters, digits, _ and '.', with at "
-                           "most one index [k] (k >= 1) at its end")
+            yield (
+                v.name,
+                (
+                    f"{v.name}: expected a name of letters, digits, _ and '.', with at "
+                    "most one index [k] (k >= 1) at its end"
+                ),
+            )
             return
         if not match:
             scalars.add(v.name)
@@ -294,27 +339,50 @@ def _variable_problems(table: Table):
             elements = arrays.setdefault(base, [])
             first = elements[0] if elements else v
             if int(match.group(2)) != len(elements) + 1:
-                yield v.name, (f"{v.name}: expected {base}[{len(elements) + 1}] next: an "
-                               f"array's elements are declared in order from {base}[1] (as "
-                               "vector() does)")
+                yield (
+                    v.name,
+                    (
+                        f"{v.name}: expected {base}[{len(elements) + 1}] next: an "
+                        f"array's elements are declared in order from {base}[1] (as "
+                        "vector() does)"
+                    ),
+                )
                 return
             if elements and previous is not elements[-1]:
-                yield v.name, (f"{v.name}: expected right after {elements[-1].name}: an "
-                               "array's elements are declared one after another (as vector() "
-                               "does)")
+                yield (
+                    v.name,
+                    (
+                        f"{v.name}: expected right after {elements[-1].name}: an "
+                        "array's elements are declared one after another (as vector() "
+                        "does)"
+                    ),
+                )
                 return
-            if (v.type, v.causality, v.variability) != (first.type, first.causality,
-                                                        first.variability):
+            if (v.type, v.causality, v.variability) != (
+                first.type,
+                first.causality,
+                first.variability,
+            ):
                 article = "an" if v.type[0] in "AEIOU" else "a"
-                yield v.name, (f"{v.name}: {article} {v.type} {v.causality} ({v.variability}) in an "
-                               f"array of {first.type} {first.causality}s "
-                               f"({first.variability}): expected one kind for all of "
-                               f"{base}[1..n]")
+                yield (
+                    v.name,
+                    (
+                        f"{v.name}: {article} {v.type} {v.causality} ({v.variability}) in an "
+                        f"array of {first.type} {first.causality}s "
+                        f"({first.variability}): expected one kind for all of "
+                        f"{base}[1..n]"
+                    ),
+                )
                 return
             elements.append(v)
         if base in scalars and base in arrays:
-            yield v.name, (f"{v.name}: {base} is declared both as a scalar and as an array: "
-                           "expected one of them")
+            yield (
+                v.name,
+                (
+                    f"{v.name}: {base} is declared both as a scalar and as an array: "
+                    "expected one of them"
+                ),
+            )
             return
         previous = v
 
@@ -328,8 +396,11 @@ def _tree(source: str) -> ast.AST | None:
 
 def _class_line(source: str, cls: type) -> int:
     tree = _tree(source)
-    lines = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.ClassDef)
-             and n.name == cls.__name__] if tree else []
+    lines = (
+        [n.lineno for n in ast.walk(tree) if isinstance(n, ast.ClassDef) and n.name == cls.__name__]
+        if tree
+        else []
+    )
     return min(lines, default=1)
 
 
@@ -339,7 +410,16 @@ def _name_line(source: str, name: str, line: int, again: bool = False) -> int:
     statement's, or the Var's), else ``line``."""
     tree = _tree(source)
     wanted = {name, name.split("[", 1)[0]}
-    lines = sorted(n.lineno for n in ast.walk(tree) if isinstance(n, ast.Constant)
-                   and isinstance(n.value, str) and n.value in wanted and n.lineno >= line) \
-        if tree else []
+    lines = (
+        sorted(
+            n.lineno
+            for n in ast.walk(tree)
+            if isinstance(n, ast.Constant)
+            and isinstance(n.value, str)
+            and n.value in wanted
+            and n.lineno >= line
+        )
+        if tree
+        else []
+    )
     return lines[1] if again and len(lines) > 1 else lines[0] if lines else line

@@ -19,8 +19,13 @@ from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
 TYPES = ("Real", "Integer", "Enumeration", "Boolean", "String")
 # the FMI 2.0 base type whose value references (and get/set functions) a type shares
-BASE_TYPE = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean",
-             "String": "String"}
+BASE_TYPE = {
+    "Real": "Real",
+    "Integer": "Integer",
+    "Enumeration": "Integer",
+    "Boolean": "Boolean",
+    "String": "String",
+}
 
 #: SI units used by the units, with their base-unit exponents (FMI 2.0 section 2.2.2).
 UNITS = {
@@ -62,15 +67,18 @@ VARIABILITIES = {
     "local": ("constant", "fixed", "tunable", "discrete", "continuous"),
 }
 _INITIALS = {
-    ("parameter", "fixed"): ("exact",), ("parameter", "tunable"): ("exact",),
+    ("parameter", "fixed"): ("exact",),
+    ("parameter", "tunable"): ("exact",),
     ("calculatedParameter", "fixed"): ("calculated", "approx"),
     ("calculatedParameter", "tunable"): ("calculated", "approx"),
-    ("input", "discrete"): (None,), ("input", "continuous"): (None,),
+    ("input", "discrete"): (None,),
+    ("input", "continuous"): (None,),
     ("output", "constant"): ("exact",),
     ("output", "discrete"): ("calculated", "exact", "approx"),
     ("output", "continuous"): ("calculated", "exact", "approx"),
     ("local", "constant"): ("exact",),
-    ("local", "fixed"): ("calculated", "approx"), ("local", "tunable"): ("calculated", "approx"),
+    ("local", "fixed"): ("calculated", "approx"),
+    ("local", "tunable"): ("calculated", "approx"),
     ("local", "discrete"): ("calculated", "exact", "approx"),
     ("local", "continuous"): ("calculated", "exact", "approx"),
 }
@@ -80,7 +88,7 @@ _INITIALS = {
 _B_NAME = r"(?:[A-Za-z_][A-Za-z0-9_]*|'(?:[^'\\\x00-\x1f]|\\['\"?\\abfnrtv])+')"
 _INDICES = r"(?:\[[0-9]+(?:,[0-9]+)*\])"
 STRUCTURED_NAME = re.compile(rf"{_B_NAME}{_INDICES}?(?:\.{_B_NAME}{_INDICES}?)*")
-INT32 = (-2**31, 2**31 - 1)  # the range of an fmi2Integer
+INT32 = (-(2**31), 2**31 - 1)  # the range of an fmi2Integer
 VECTOR_MAX = 1_000_000  # elements of one vector() (a table of a million takes minutes)
 # the characters XML 1.0 cannot hold (a modelDescription with one is not well-formed), lone
 # surrogates (not UTF-8) among them
@@ -115,12 +123,14 @@ def _number(value, what: str, name: str) -> float:
 def _integer(value, what: str, name: str) -> int:
     """An fmi2Integer from ``value``: an integer, or a float with an integral value."""
     if isinstance(value, numbers.Real) and not isinstance(value, bool):
-        integral = isinstance(value, numbers.Integral) or (math.isfinite(float(value))
-                                                           and float(value).is_integer())
+        integral = isinstance(value, numbers.Integral) or (
+            math.isfinite(float(value)) and float(value).is_integer()
+        )
         if integral and INT32[0] <= int(value) <= INT32[1]:
             return int(value)
-    raise VariableError(f"{name}: {what} {value!r}: expected an integer in "
-                        f"[{INT32[0]}, {INT32[1]}]")
+    raise VariableError(
+        f"{name}: {what} {value!r}: expected an integer in [{INT32[0]}, {INT32[1]}]"
+    )
 
 
 def _boolean(value, name: str) -> bool:
@@ -138,8 +148,9 @@ def _names(value, what: str, name: str) -> tuple[str, ...]:
     """A tuple of variable names from a tuple or list of them."""
     if isinstance(value, (list, tuple)) and all(isinstance(n, str) for n in value):
         return tuple(value)
-    raise VariableError(f"{name}: {what}={value!r}: expected a tuple of variable names, e.g. "
-                        f"{what}=(\"u\",)")
+    raise VariableError(
+        f'{name}: {what}={value!r}: expected a tuple of variable names, e.g. {what}=("u",)'
+    )
 
 
 @dataclass(frozen=True)
@@ -179,60 +190,71 @@ class Var:
         if self.type == "Enumeration":
             self._enumeration_post_init()
         elif self.items or self.declared_type is not None:
-            raise VariableError(f"{self.name}: only an Enumeration has items and a declared "
-                                "type")
+            raise VariableError(f"{self.name}: only an Enumeration has items and a declared type")
         if self.start is not None:  # plain Python values (numpy scalars would leak into XML)
             object.__setattr__(self, "start", self._start_value(self.start))
         self._check_range()
         if self.type != "Real" and self.variability == "continuous":
             object.__setattr__(self, "variability", "discrete")
         self._check_causality()
-        needs_start = self.causality in ("parameter", "input") or self.initial in ("exact",
-                                                                                   "approx")
+        needs_start = self.causality in ("parameter", "input") or self.initial in (
+            "exact",
+            "approx",
+        )
         if needs_start and self.start is None:
-            kind = (f"an {self.causality}" if self.causality[0] in "aeiou" else
-                    f"a {self.causality}")
+            kind = f"an {self.causality}" if self.causality[0] in "aeiou" else f"a {self.causality}"
             initial = f" of initial {self.initial!r}" if self.causality == "output" else ""
             raise VariableError(f"{self.name}: {kind}{initial} needs a start value (start=...)")
 
     def _check_declaration(self) -> None:
         """The name (FMI 2.0 structured), type, unit, description and dependency lists."""
         if not isinstance(self.name, str) or not STRUCTURED_NAME.fullmatch(self.name):
-            raise VariableError(f"{self.name!r}: not an FMI 2.0 structured name: expected "
-                                "letters, digits and _ (not first a digit), parts joined by "
-                                "'.', each with an optional index, e.g. 'q[3]' or 'arm.q[3]'")
+            raise VariableError(
+                f"{self.name!r}: not an FMI 2.0 structured name: expected "
+                "letters, digits and _ (not first a digit), parts joined by "
+                "'.', each with an optional index, e.g. 'q[3]' or 'arm.q[3]'"
+            )
         if not isinstance(self.type, str) or self.type not in TYPES:
             raise VariableError(f"{self.name}: type must be one of {TYPES}, got {self.type!r}")
         if self.unit is not None and (not isinstance(self.unit, str) or self.unit not in UNITS):
-            raise VariableError(f"{self.name}: unit {self.unit!r}: expected one of "
-                                f"fmu_sources.variables.UNITS ({', '.join(UNITS)})")
+            raise VariableError(
+                f"{self.name}: unit {self.unit!r}: expected one of "
+                f"fmu_sources.variables.UNITS ({', '.join(UNITS)})"
+            )
         problem = xml_text_problem(self.description)
         if problem:
             raise VariableError(f"{self.name}: description {problem}")
         object.__setattr__(self, "depends", _names(self.depends, "depends", self.name))
-        object.__setattr__(self, "initial_depends",
-                           _names(self.initial_depends, "initial_depends", self.name))
+        object.__setattr__(
+            self, "initial_depends", _names(self.initial_depends, "initial_depends", self.name)
+        )
 
     def _check_causality(self) -> None:
         """Causality, variability and initial: a combination FMI 2.0 allows; the
         combination's default initial when none is given."""
-        variabilities = (VARIABILITIES.get(self.causality) if isinstance(self.causality, str)
-                         else None)
+        variabilities = (
+            VARIABILITIES.get(self.causality) if isinstance(self.causality, str) else None
+        )
         if variabilities is None:
-            raise VariableError(f"{self.name}: causality {self.causality!r}: expected one of "
-                                + ", ".join(VARIABILITIES))
+            raise VariableError(
+                f"{self.name}: causality {self.causality!r}: expected one of "
+                + ", ".join(VARIABILITIES)
+            )
         if self.variability not in variabilities:
             allowed = [v for v in variabilities if self.type == "Real" or v != "continuous"]
-            raise VariableError(f"{self.name}: variability {self.variability!r} for a "
-                                f"{self.type} {self.causality}: expected one of "
-                                + ", ".join(allowed))
+            raise VariableError(
+                f"{self.name}: variability {self.variability!r} for a "
+                f"{self.type} {self.causality}: expected one of " + ", ".join(allowed)
+            )
         initials = _INITIALS[(self.causality, self.variability)]
         if self.initial is None:
             object.__setattr__(self, "initial", initials[0])
         elif self.initial not in initials:
             expected = " or ".join(repr(i) for i in initials if i) or "none (leave it out)"
-            raise VariableError(f"{self.name}: initial {self.initial!r} for a {self.causality} "
-                                f"of variability {self.variability}: expected {expected}")
+            raise VariableError(
+                f"{self.name}: initial {self.initial!r} for a {self.causality} "
+                f"of variability {self.variability}: expected {expected}"
+            )
 
     def _start_value(self, start):
         """The start value as the plain Python value of the type; VariableError for one that
@@ -252,19 +274,25 @@ class Var:
         if not self.items or not isinstance(self.declared_type, str):
             raise VariableError(f"{self.name}: an Enumeration needs items and a declared type")
         if not isinstance(self.items, (list, tuple)) or not all(
-                isinstance(i, str) and i and not xml_text_problem(i) for i in self.items):
-            raise VariableError(f"{self.name}: items {self.items!r}: expected a tuple of "
-                                "non-empty names")
+            isinstance(i, str) and i and not xml_text_problem(i) for i in self.items
+        ):
+            raise VariableError(
+                f"{self.name}: items {self.items!r}: expected a tuple of non-empty names"
+            )
         object.__setattr__(self, "items", tuple(self.items))
         if not STRUCTURED_NAME.fullmatch(self.declared_type):
-            raise VariableError(f"{self.name}: declared type {self.declared_type!r}: expected "
-                                "a name such as 'FrictionModel'")
+            raise VariableError(
+                f"{self.name}: declared type {self.declared_type!r}: expected "
+                "a name such as 'FrictionModel'"
+            )
         if len(set(self.items)) != len(self.items):
             raise VariableError(f"{self.name}: duplicate items in {self.items}")
         if isinstance(self.start, str):
             if self.start not in self.items:
-                raise VariableError(f"{self.name}: start {self.start!r} is not one of its "
-                                    f"items {', '.join(self.items)}")
+                raise VariableError(
+                    f"{self.name}: start {self.start!r} is not one of its "
+                    f"items {', '.join(self.items)}"
+                )
             object.__setattr__(self, "start", self.items.index(self.start) + 1)
         object.__setattr__(self, "min", 1 if self.min is None else self.min)
         object.__setattr__(self, "max", len(self.items) if self.max is None else self.max)
@@ -309,8 +337,16 @@ def bound_problem(v: Var, value) -> str | None:
     return f"{v.name} = {value:.17g}: expected <= {high:.17g} (its max)"
 
 
-def vector(name: str, n: int, causality: str, start=0.0, description: str = "",
-           depends=(), initial_depends=(), **kw) -> list[Var]:
+def vector(
+    name: str,
+    n: int,
+    causality: str,
+    start=0.0,
+    description: str = "",
+    depends=(),
+    initial_depends=(),
+    **kw,
+) -> list[Var]:
     """``name[1] .. name[n]`` (FMI array notation, 1-based); ``start`` may be a sequence.
 
     ``depends`` / ``initial_depends`` may contain ``"x[i]"`` patterns: ``{i}`` is replaced by
@@ -318,20 +354,31 @@ def vector(name: str, n: int, causality: str, start=0.0, description: str = "",
     ``tau_m[i]`` only. In FMI 3.0 the elements are one array ``name`` (variables_fmi3.py).
     """
     if isinstance(n, bool) or not isinstance(n, numbers.Integral) or not 0 <= n <= VECTOR_MAX:
-        raise VariableError(f"{name}: vector of {n!r} elements: expected a whole number from 0 "
-                            f"to {VECTOR_MAX}")
+        raise VariableError(
+            f"{name}: vector of {n!r} elements: expected a whole number from 0 to {VECTOR_MAX}"
+        )
     n = int(n)
     starts = list(start) if isinstance(start, (list, tuple)) else [start] * n
     if len(starts) != n:
-        raise VariableError(f"{name}: start has {len(starts)} values for {name}[1..{n}]: "
-                            f"expected {n}, or one for all")
+        raise VariableError(
+            f"{name}: start has {len(starts)} values for {name}[1..{n}]: "
+            f"expected {n}, or one for all"
+        )
     out = []
     for i in range(1, n + 1):
         fill = lambda names: tuple(s.replace("{i}", str(i)) for s in names)  # noqa: E731
-        out.append(Var(f"{name}[{i}]", causality, start=starts[i - 1],
-                       description=f"{description} (joint {i})" if description else "",
-                       depends=fill(depends), initial_depends=fill(initial_depends),
-                       array=(name, description), **kw))
+        out.append(
+            Var(
+                f"{name}[{i}]",
+                causality,
+                start=starts[i - 1],
+                description=f"{description} (joint {i})" if description else "",
+                depends=fill(depends),
+                initial_depends=fill(initial_depends),
+                array=(name, description),
+                **kw,
+            )
+        )
     return out
 
 
@@ -378,19 +425,24 @@ class Table:
             for dep in self._dependencies(v, v.depends, "depends"):
                 if self.by_name(dep).causality != "input":
                     raise VariableError(f"{v.name}: depends on {dep}, which is not an input")
-            if v.initial_depends and not (v.causality == "output"
-                                          or v.causality == "calculatedParameter"):
-                raise VariableError(f"{v.name}: only outputs have initial dependencies "
-                                    "(initial_depends)")
+            if v.initial_depends and not (
+                v.causality == "output" or v.causality == "calculatedParameter"
+            ):
+                raise VariableError(
+                    f"{v.name}: only outputs have initial dependencies (initial_depends)"
+                )
             for dep in self._dependencies(v, v.initial_depends, "initial_depends"):
                 if self.by_name(dep).causality not in ("input", "parameter"):
-                    raise VariableError(f"{v.name}: initial_depends names {dep}, which is "
-                                        "neither an input nor a parameter")
+                    raise VariableError(
+                        f"{v.name}: initial_depends names {dep}, which is "
+                        "neither an input nor a parameter"
+                    )
         types: dict[str, tuple] = {}
         for v in self.of_type("Enumeration"):
             if types.setdefault(v.declared_type, v.items) != v.items:
-                raise VariableError(f"{v.name}: declared type {v.declared_type} has other "
-                                    "items in another variable")
+                raise VariableError(
+                    f"{v.name}: declared type {v.declared_type} has other items in another variable"
+                )
 
     def _check_names(self) -> None:
         """No name twice, and no two array or scalar names that differ only in case (a
@@ -403,9 +455,11 @@ class Table:
             seen.add(v.name)
             other = bases.setdefault(v.base_name.lower(), v.base_name)
             if other != v.base_name:
-                raise VariableError(f"{v.name}: differs from {other} only in case: expected "
-                                    "names that differ otherwise too (a recording's fields "
-                                    "are lower-cased names, for ROS 2)")
+                raise VariableError(
+                    f"{v.name}: differs from {other} only in case: expected "
+                    "names that differ otherwise too (a recording's fields "
+                    "are lower-cased names, for ROS 2)"
+                )
 
     def _dependencies(self, v: Var, names: tuple[str, ...], what: str) -> list[str]:
         try:
@@ -478,31 +532,55 @@ def _format(value) -> str:
     return str(value)
 
 
-def model_description(table: Table, model_name: str, model_identifier: str, description: str,
-                      capabilities: Capabilities = NO_SPECIAL_CAPABILITIES, guid: str | None = None,
-                      generation_tool: str = "robot-cosim fmu_sources",
-                      default_step: float | None = None, version: str = "0.1.0",
-                      tool_annotation: Element | None = None) -> str:
+def model_description(
+    table: Table,
+    model_name: str,
+    model_identifier: str,
+    description: str,
+    capabilities: Capabilities = NO_SPECIAL_CAPABILITIES,
+    guid: str | None = None,
+    generation_tool: str = "robot-cosim fmu_sources",
+    default_step: float | None = None,
+    version: str = "0.1.0",
+    tool_annotation: Element | None = None,
+) -> str:
     """The ``modelDescription.xml`` text of an FMI 2.0 Co-Simulation FMU; ``tool_annotation``:
     a ``Tool`` element for its VendorAnnotations."""
     guid = guid or "{" + str(uuid.uuid4()) + "}"
-    root = Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": model_name, "guid": guid, "description": description,
-        "generationTool": generation_tool, "version": version,
-        "variableNamingConvention": "structured",
-        "numberOfEventIndicators": "0"})
-    SubElement(root, "CoSimulation", {
-        "modelIdentifier": model_identifier,
-        "needsExecutionTool": _format(capabilities.needs_execution_tool),
-        "canHandleVariableCommunicationStepSize": _format(capabilities.can_handle_variable_step),
-        "canInterpolateInputs": "false",
-        "maxOutputDerivativeOrder": "0",
-        "canRunAsynchronuously": "false",
-        "canBeInstantiatedOnlyOncePerProcess": _format(capabilities.can_be_instantiated_only_once),
-        "canNotUseMemoryManagementFunctions": "true",
-        "canGetAndSetFMUstate": _format(capabilities.can_get_and_set_state),
-        "canSerializeFMUstate": "false",
-        "providesDirectionalDerivative": "false"})
+    root = Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "2.0",
+            "modelName": model_name,
+            "guid": guid,
+            "description": description,
+            "generationTool": generation_tool,
+            "version": version,
+            "variableNamingConvention": "structured",
+            "numberOfEventIndicators": "0",
+        },
+    )
+    SubElement(
+        root,
+        "CoSimulation",
+        {
+            "modelIdentifier": model_identifier,
+            "needsExecutionTool": _format(capabilities.needs_execution_tool),
+            "canHandleVariableCommunicationStepSize": _format(
+                capabilities.can_handle_variable_step
+            ),
+            "canInterpolateInputs": "false",
+            "maxOutputDerivativeOrder": "0",
+            "canRunAsynchronuously": "false",
+            "canBeInstantiatedOnlyOncePerProcess": _format(
+                capabilities.can_be_instantiated_only_once
+            ),
+            "canNotUseMemoryManagementFunctions": "true",
+            "canGetAndSetFMUstate": _format(capabilities.can_get_and_set_state),
+            "canSerializeFMUstate": "false",
+            "providesDirectionalDerivative": "false",
+        },
+    )
     used_units = sorted({v.unit for v in table.variables if v.unit})
     if used_units:
         units = SubElement(root, "UnitDefinitions")
@@ -511,8 +589,11 @@ def model_description(table: Table, model_name: str, model_identifier: str, desc
             SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
     _type_definitions(root, table)
     categories = SubElement(root, "LogCategories")
-    for name, text in (("logStatusError", "errors"), ("logStatusWarning", "warnings"),
-                       ("logEvents", "informational messages")):
+    for name, text in (
+        ("logStatusError", "errors"),
+        ("logStatusWarning", "warnings"),
+        ("logEvents", "informational messages"),
+    ):
         SubElement(categories, "Category", {"name": name, "description": text})
     if default_step:
         SubElement(root, "DefaultExperiment", {"stepSize": _format(float(default_step))})
@@ -522,8 +603,12 @@ def model_description(table: Table, model_name: str, model_identifier: str, desc
     refs = table.value_references()
     variables = SubElement(root, "ModelVariables")
     for v in table.variables:
-        attrs = {"name": v.name, "valueReference": str(refs[v.name]),
-                 "causality": v.causality, "variability": v.variability}
+        attrs = {
+            "name": v.name,
+            "valueReference": str(refs[v.name]),
+            "causality": v.causality,
+            "variability": v.variability,
+        }
         if v.description:
             attrs["description"] = v.description
         if v.initial and not (v.causality in ("parameter",) and v.initial == "exact"):
@@ -537,18 +622,19 @@ def model_description(table: Table, model_name: str, model_identifier: str, desc
         node = SubElement(structure, "Outputs")
         for v in outputs:
             deps = " ".join(str(table.index(d)) for d in table.expand(v.depends))
-            SubElement(node, "Unknown", {"index": str(table.index(v.name)),
-                                         "dependencies": deps})
-    initial_unknowns = [v for v in table.variables
-                        if (v.causality == "output" and v.initial in ("approx", "calculated"))
-                        or v.causality == "calculatedParameter"]
+            SubElement(node, "Unknown", {"index": str(table.index(v.name)), "dependencies": deps})
+    initial_unknowns = [
+        v
+        for v in table.variables
+        if (v.causality == "output" and v.initial in ("approx", "calculated"))
+        or v.causality == "calculatedParameter"
+    ]
     if initial_unknowns:
         node = SubElement(structure, "InitialUnknowns")
         for v in sorted(initial_unknowns, key=lambda v: table.index(v.name)):
             names = table.expand(v.depends + v.initial_depends)
             deps = " ".join(str(i) for i in sorted({table.index(d) for d in names}))
-            SubElement(node, "Unknown", {"index": str(table.index(v.name)),
-                                         "dependencies": deps})
+            SubElement(node, "Unknown", {"index": str(table.index(v.name)), "dependencies": deps})
     indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="unicode") + "\n"
 
@@ -560,8 +646,9 @@ def _type_definitions(root: Element, table: Table) -> None:
         return
     definitions = SubElement(root, "TypeDefinitions")
     for name, items in enumerations.items():
-        enumeration = SubElement(SubElement(definitions, "SimpleType", {"name": name}),
-                                 "Enumeration")
+        enumeration = SubElement(
+            SubElement(definitions, "SimpleType", {"name": name}), "Enumeration"
+        )
         for value, item in enumerate(items, start=1):
             SubElement(enumeration, "Item", {"name": item, "value": str(value)})
 
@@ -626,10 +713,17 @@ def c_header(table: Table, prefix: str) -> str:
     index k, index 0 empty)."""
     refs = table.value_references()
     up = prefix.upper()
-    lines = [f"/* Generated from fmu_sources (the {prefix} variable table); do not edit. */",
-             f"#ifndef {up}_VARS_H", f"#define {up}_VARS_H", "", "#include <limits.h>",
-             "#include <math.h>", "",
-             "enum { KIND_FIXED = 0, KIND_TUNABLE = 1, KIND_INPUT = 2, KIND_OTHER = 3 };", ""]
+    lines = [
+        f"/* Generated from fmu_sources (the {prefix} variable table); do not edit. */",
+        f"#ifndef {up}_VARS_H",
+        f"#define {up}_VARS_H",
+        "",
+        "#include <limits.h>",
+        "#include <math.h>",
+        "",
+        "enum { KIND_FIXED = 0, KIND_TUNABLE = 1, KIND_INPUT = 2, KIND_OTHER = 3 };",
+        "",
+    ]
     for base in dict.fromkeys(BASE_TYPE.values()):
         members = table.of_base_type(base)
         T = base.upper()
@@ -638,15 +732,17 @@ def c_header(table: Table, prefix: str) -> str:
             lines.append(f"#define VR_{c_identifier(v.name)} {refs[v.name]}")
         if not members:
             continue
-        c_type = {"Real": "double", "Integer": "int", "Boolean": "int",
-                  "String": "const char *"}[base]
+        c_type = {"Real": "double", "Integer": "int", "Boolean": "int", "String": "const char *"}[
+            base
+        ]
         lines.append(_c_array("const char *", f"{up}_{T}_NAMES", [f'"{v.name}"' for v in members]))
         lines.append(_c_array(c_type, f"{up}_{T}_START", [_c_literal(v) for v in members]))
         lines.append(_c_array("int", f"{up}_{T}_KIND", [str(_kind(v)) for v in members]))
         if base in ("Real", "Integer"):
             for key in ("min", "max"):
-                lines.append(_c_array(c_type, f"{up}_{T}_{key.upper()}",
-                                      [_c_bound(v, key) for v in members]))
+                lines.append(
+                    _c_array(c_type, f"{up}_{T}_{key.upper()}", [_c_bound(v, key) for v in members])
+                )
         lines.append("")
     for name, items in table.enumerations().items():
         E = c_identifier(name).upper()
@@ -655,24 +751,35 @@ def c_header(table: Table, prefix: str) -> str:
         lines.append(f"#define {E}_N_ITEMS {len(items)}")
         lines.append(_c_array("const char *", f"{E}_ITEMS", ['""', *(f'"{i}"' for i in items)]))
         lines.append("")
-    lines += ["/* the CUnitVariables of native/fmi2_cunit.h */",
-              f"#define {up}_CUNIT_VARIABLES {{ \\", _cunit_variables(table, up) + " }", "",
-              f"#endif /* {up}_VARS_H */", ""]
+    lines += [
+        "/* the CUnitVariables of native/fmi2_cunit.h */",
+        f"#define {up}_CUNIT_VARIABLES {{ \\",
+        _cunit_variables(table, up) + " }",
+        "",
+        f"#endif /* {up}_VARS_H */",
+        "",
+    ]
     return "\n".join(lines)
 
 
 def _cunit_variables(table: Table, up: str) -> str:
     """The designated initializer of a CUnitVariables (its members' order, as C++20 needs)."""
-    fields = [f".n_{b.lower()} = {up}_N_{b.upper()}" for b in ("Real", "Integer", "Boolean",
-                                                                  "String")]
-    arrays = {"Real": ("names", "start", "kind", "min", "max"),
-              "Integer": ("names", "start", "kind", "min", "max"),
-              "Boolean": ("names", "start", "kind"), "String": ("names", "start", "kind")}
+    fields = [
+        f".n_{b.lower()} = {up}_N_{b.upper()}" for b in ("Real", "Integer", "Boolean", "String")
+    ]
+    arrays = {
+        "Real": ("names", "start", "kind", "min", "max"),
+        "Integer": ("names", "start", "kind", "min", "max"),
+        "Boolean": ("names", "start", "kind"),
+        "String": ("names", "start", "kind"),
+    }
     for base, members in arrays.items():
         present = bool(table.of_base_type(base))
         for member in members:
-            fields.append(f".{base.lower()}_{member} = "
-                          + (f"{up}_{base.upper()}_{member.upper()}" if present else "NULL"))
+            fields.append(
+                f".{base.lower()}_{member} = "
+                + (f"{up}_{base.upper()}_{member.upper()}" if present else "NULL")
+            )
     return ", \\\n    ".join(fields)
 
 

@@ -16,18 +16,48 @@ from __future__ import annotations
 from dataclasses import dataclass
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
-from fmu_sources.variables import (BASE_TYPE, NO_SPECIAL_CAPABILITIES, UNITS, Capabilities, Table,
-                                    Var, VariableError)
+from fmu_sources.variables import (
+    BASE_TYPE,
+    NO_SPECIAL_CAPABILITIES,
+    UNITS,
+    Capabilities,
+    Table,
+    Var,
+    VariableError,
+)
 
-FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration",
-             "Boolean": "Boolean", "String": "String"}
-_C_BASE = {"Real": "BASE_REAL", "Integer": "BASE_INTEGER", "Boolean": "BASE_BOOLEAN",
-           "String": "BASE_STRING"}
-_C_TYPE = {"Float64": "T_FLOAT64", "Int32": "T_INT32", "Enumeration": "T_ENUMERATION",
-           "Boolean": "T_BOOLEAN", "String": "T_STRING"}
+FMI3_TYPE = {
+    "Real": "Float64",
+    "Integer": "Int32",
+    "Enumeration": "Enumeration",
+    "Boolean": "Boolean",
+    "String": "String",
+}
+_C_BASE = {
+    "Real": "BASE_REAL",
+    "Integer": "BASE_INTEGER",
+    "Boolean": "BASE_BOOLEAN",
+    "String": "BASE_STRING",
+}
+_C_TYPE = {
+    "Float64": "T_FLOAT64",
+    "Int32": "T_INT32",
+    "Enumeration": "T_ENUMERATION",
+    "Boolean": "T_BOOLEAN",
+    "String": "T_STRING",
+}
 # what every element of one array has alike
-_SHARED = ("type", "causality", "variability", "unit", "min", "max", "initial", "items",
-           "declared_type")
+_SHARED = (
+    "type",
+    "causality",
+    "variability",
+    "unit",
+    "min",
+    "max",
+    "initial",
+    "items",
+    "declared_type",
+)
 
 
 @dataclass(frozen=True)
@@ -61,21 +91,24 @@ def fmi3_variables(table: Table) -> list[Variable3]:
             continue
         base, description = v.array
         members = [v]
-        while k + len(members) < len(variables) and \
-                variables[k + len(members)].array == v.array:
+        while k + len(members) < len(variables) and variables[k + len(members)].array == v.array:
             members.append(variables[k + len(members)])
         for m in members:
             if any(getattr(m, a) != getattr(v, a) for a in _SHARED):
                 differs = next(a for a in _SHARED if getattr(m, a) != getattr(v, a))
-                raise VariableError(f"{m.name}: its {differs} differs from {v.name}'s; the "
-                                    f"elements of an FMI 3.0 array {base} share it")
+                raise VariableError(
+                    f"{m.name}: its {differs} differs from {v.name}'s; the "
+                    f"elements of an FMI 3.0 array {base} share it"
+                )
         out.append(Variable3(base, len(out) + 1, tuple(members), True, description))
         k += len(members)
     names = [x.name for x in out]
     if len(set(names)) != len(names):
         twice = next(n for n in names if names.count(n) > 1)
-        raise VariableError(f"{twice}: an FMI 3.0 variable of this name twice (a vector() and "
-                            "another variable, or a vector() split by others)")
+        raise VariableError(
+            f"{twice}: an FMI 3.0 variable of this name twice (a vector() and "
+            "another variable, or a vector() split by others)"
+        )
     return out
 
 
@@ -93,8 +126,11 @@ def _variable_element(parent: Element, x: Variable3) -> None:
     attrs.update({"causality": v.causality, "variability": v.variability})
     if v.declared_type:
         attrs["declaredType"] = v.declared_type
-    if v.initial and not (v.causality == "parameter" and v.initial == "exact") and \
-            v.causality != "input":
+    if (
+        v.initial
+        and not (v.causality == "parameter" and v.initial == "exact")
+        and v.causality != "input"
+    ):
         attrs["initial"] = v.initial
     if v.unit:
         attrs["unit"] = v.unit
@@ -124,45 +160,78 @@ def _structure(root: Element, table: Table, variables: list[Variable3]) -> None:
 
     for x in variables:
         if x.first.causality == "output":
-            SubElement(structure, "Output", {"valueReference": str(x.vr),
-                                             "dependencies": dependencies(x, False)})
+            SubElement(
+                structure,
+                "Output",
+                {"valueReference": str(x.vr), "dependencies": dependencies(x, False)},
+            )
     for x in variables:
         v = x.first
-        if (v.causality == "output" and v.initial in ("approx", "calculated")) or \
-                v.causality == "calculatedParameter":
-            SubElement(structure, "InitialUnknown", {"valueReference": str(x.vr),
-                                                     "dependencies": dependencies(x, True)})
+        if (
+            v.causality == "output" and v.initial in ("approx", "calculated")
+        ) or v.causality == "calculatedParameter":
+            SubElement(
+                structure,
+                "InitialUnknown",
+                {"valueReference": str(x.vr), "dependencies": dependencies(x, True)},
+            )
 
 
-def model_description_fmi3(table: Table, model_name: str, model_identifier: str,
-                           description: str, capabilities: Capabilities = NO_SPECIAL_CAPABILITIES,
-                           instantiation_token: str = "-",
-                           generation_tool: str = "robot-cosim fmu_sources",
-                           default_step: float | None = None, version: str = "0.1.0") -> str:
+def model_description_fmi3(
+    table: Table,
+    model_name: str,
+    model_identifier: str,
+    description: str,
+    capabilities: Capabilities = NO_SPECIAL_CAPABILITIES,
+    instantiation_token: str = "-",
+    generation_tool: str = "robot-cosim fmu_sources",
+    default_step: float | None = None,
+    version: str = "0.1.0",
+) -> str:
     """The ``modelDescription.xml`` text of the table's FMI 3.0 Co-Simulation FMU."""
     variables = fmi3_variables(table)
-    root = Element("fmiModelDescription", {
-        "fmiVersion": "3.0", "modelName": model_name, "instantiationToken": instantiation_token,
-        "description": description, "generationTool": generation_tool, "version": version,
-        "variableNamingConvention": "structured"})
-    SubElement(root, "CoSimulation", {
-        "modelIdentifier": model_identifier,
-        "needsExecutionTool": _format(capabilities.needs_execution_tool),
-        "canBeInstantiatedOnlyOncePerProcess": _format(capabilities.can_be_instantiated_only_once),
-        "canGetAndSetFMUState": _format(capabilities.can_get_and_set_state),
-        "canSerializeFMUState": "false",
-        "canHandleVariableCommunicationStepSize": _format(capabilities.can_handle_variable_step),
-        "providesIntermediateUpdate": "false",
-        "canReturnEarlyAfterIntermediateUpdate": "false",
-        # no events of its own; a master may use Event Mode to read its outputs again after
-        # it set inputs between steps (a unit with direct feedthrough), which Step Mode forbids
-        "hasEventMode": "true"})
+    root = Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "3.0",
+            "modelName": model_name,
+            "instantiationToken": instantiation_token,
+            "description": description,
+            "generationTool": generation_tool,
+            "version": version,
+            "variableNamingConvention": "structured",
+        },
+    )
+    SubElement(
+        root,
+        "CoSimulation",
+        {
+            "modelIdentifier": model_identifier,
+            "needsExecutionTool": _format(capabilities.needs_execution_tool),
+            "canBeInstantiatedOnlyOncePerProcess": _format(
+                capabilities.can_be_instantiated_only_once
+            ),
+            "canGetAndSetFMUState": _format(capabilities.can_get_and_set_state),
+            "canSerializeFMUState": "false",
+            "canHandleVariableCommunicationStepSize": _format(
+                capabilities.can_handle_variable_step
+            ),
+            "providesIntermediateUpdate": "false",
+            "canReturnEarlyAfterIntermediateUpdate": "false",
+            # no events of its own; a master may use Event Mode to read its outputs again after
+            # it set inputs between steps (a unit with direct feedthrough), which Step Mode forbids
+            "hasEventMode": "true",
+        },
+    )
     used_units = sorted({v.unit for v in table.variables if v.unit})
     if used_units:
         units = SubElement(root, "UnitDefinitions")
         for name in used_units:
-            SubElement(SubElement(units, "Unit", {"name": name}), "BaseUnit",
-                       {k: str(e) for k, e in UNITS[name].items()})
+            SubElement(
+                SubElement(units, "Unit", {"name": name}),
+                "BaseUnit",
+                {k: str(e) for k, e in UNITS[name].items()},
+            )
     enumerations = table.enumerations()
     if enumerations:
         definitions = SubElement(root, "TypeDefinitions")
@@ -171,16 +240,26 @@ def model_description_fmi3(table: Table, model_name: str, model_identifier: str,
             for value, item in enumerate(items, start=1):
                 SubElement(enumeration, "Item", {"name": item, "value": str(value)})
     categories = SubElement(root, "LogCategories")
-    for name, text in (("logStatusError", "errors"), ("logStatusWarning", "warnings"),
-                       ("logEvents", "informational messages")):
+    for name, text in (
+        ("logStatusError", "errors"),
+        ("logStatusWarning", "warnings"),
+        ("logEvents", "informational messages"),
+    ):
         SubElement(categories, "Category", {"name": name, "description": text})
     if default_step:
         SubElement(root, "DefaultExperiment", {"stepSize": _format(float(default_step))})
     model_variables = SubElement(root, "ModelVariables")
-    SubElement(model_variables, "Float64", {"name": "time", "valueReference": "0",
-                                            "causality": "independent",
-                                            "variability": "continuous",
-                                            "description": "simulation time"})
+    SubElement(
+        model_variables,
+        "Float64",
+        {
+            "name": "time",
+            "valueReference": "0",
+            "causality": "independent",
+            "variability": "continuous",
+            "description": "simulation time",
+        },
+    )
     for x in variables:
         _variable_element(model_variables, x)
     _structure(root, table, variables)
@@ -197,13 +276,24 @@ def c_header_fmi3(table: Table) -> str:
     rows, index = [], []
     for x in variables:
         base = BASE_TYPE[x.first.type]
-        rows.append(f"    {{{_C_BASE[base]}, {_C_TYPE[x.type]}, {len(x.members)}, "
-                    f"{len(index)}}}, /* {x.vr}: {x.name} */")
+        rows.append(
+            f"    {{{_C_BASE[base]}, {_C_TYPE[x.type]}, {len(x.members)}, "
+            f"{len(index)}}}, /* {x.vr}: {x.name} */"
+        )
         index.extend(refs[m.name] for m in x.members)
-    return "\n".join([
-        "/* Generated from fmu_sources (the unit's variable table, FMI 3.0); do not edit. */",
-        "#ifndef CUNIT_FMI3_VARS_H", "#define CUNIT_FMI3_VARS_H", "",
-        f"#define CUNIT3_N_VARS {len(variables)}u",
-        "static const CUnit3Var CUNIT3_VARS[] = {", *rows, "};",
-        "static const int CUNIT3_INDEX[] = {" + ", ".join(map(str, index or [0])) + "};", "",
-        "#endif /* CUNIT_FMI3_VARS_H */", ""])
+    return "\n".join(
+        [
+            "/* Generated from fmu_sources (the unit's variable table, FMI 3.0); do not edit. */",
+            "#ifndef CUNIT_FMI3_VARS_H",
+            "#define CUNIT_FMI3_VARS_H",
+            "",
+            f"#define CUNIT3_N_VARS {len(variables)}u",
+            "static const CUnit3Var CUNIT3_VARS[] = {",
+            *rows,
+            "};",
+            "static const int CUNIT3_INDEX[] = {" + ", ".join(map(str, index or [0])) + "};",
+            "",
+            "#endif /* CUNIT_FMI3_VARS_H */",
+            "",
+        ]
+    )

@@ -22,10 +22,19 @@ from master.mcap_writer import MESSAGE_HEAD_SIZE, message_record
 from master.ros2msg import CDR_HEADER, SEPARATOR, field_name
 
 # ROS 2 type -> (rank in the message, numpy dtype of the CDR value, its size)
-ROS_FIXED = {"float64": (0, "<f8"), "int64": (1, "<i8"), "uint64": (2, "<u8"),
-             "float32": (3, "<f4"), "int32": (4, "<i4"), "uint32": (5, "<u4"),
-             "int16": (6, "<i2"), "uint16": (7, "<u2"), "int8": (8, "<i1"), "uint8": (9, "<u1"),
-             "bool": (10, "<u1")}
+ROS_FIXED = {
+    "float64": (0, "<f8"),
+    "int64": (1, "<i8"),
+    "uint64": (2, "<u8"),
+    "float32": (3, "<f4"),
+    "int32": (4, "<i4"),
+    "uint32": (5, "<u4"),
+    "int16": (6, "<i2"),
+    "uint16": (7, "<u2"),
+    "int8": (8, "<i1"),
+    "uint8": (9, "<u1"),
+    "bool": (10, "<u1"),
+}
 RANK_STRING, RANK_BYTES = 11, 12
 BYTES_TYPE = "cosim/Bytes"  # an element of an array of Binary values
 BYTES_DEFINITION = SEPARATOR + f"MSG: {BYTES_TYPE}\nuint8[] data\n"
@@ -53,7 +62,7 @@ class Segment:
 
     def values(self, values: np.ndarray) -> np.ndarray:
         """Its values of ``values`` (..., n) (field order) as the CDR dtype."""
-        part = values[..., self.start:self.start + self.count]
+        part = values[..., self.start : self.start + self.count]
         if self.bits:
             return np.ascontiguousarray(part).view(self.dtype)
         if self.ros == "bool":
@@ -75,9 +84,11 @@ class ChannelLayout:
 
     @property
     def only_real(self) -> bool:
-        return (len(self.segments) <= 1 and all(s.ros == "float64" and not s.bits
-                                                for s in self.segments)
-                and not len(self.string_order))
+        return (
+            len(self.segments) <= 1
+            and all(s.ros == "float64" and not s.bits for s in self.segments)
+            and not len(self.string_order)
+        )
 
     @property
     def fixed_size(self) -> int:
@@ -92,7 +103,7 @@ class ChannelLayout:
         objects = [strings[k] for k in self.string_order.tolist()]
         at = 0
         for binary, count, _is_array in self.object_fields:
-            for value in objects[at:at + count]:
+            for value in objects[at : at + count]:
                 data = bytes(value) if binary else value.encode("utf-8") + b"\0"
                 pad = -offset % 4
                 parts += [b"\0" * pad, len(data).to_bytes(4, "little"), data]
@@ -115,28 +126,36 @@ def _split(name: str, multi: bool) -> tuple[str, tuple[int, ...]]:
     return match.group(1), tuple(int(i) for i in match.group(2).split(","))
 
 
-def channel_layout(output_names: list[str], types: list | None = None,
-                   string_names: list[str] = (), string_types: list | None = None,
-                   version: int = 2) -> ChannelLayout:
+def channel_layout(
+    output_names: list[str],
+    types: list | None = None,
+    string_names: list[str] = (),
+    string_types: list | None = None,
+    version: int = 2,
+) -> ChannelLayout:
     """``output_names``: a unit's numeric outputs (buffer order), ``types`` their FMI types
     (names of FMI ``version``'s types, or :class:`master.fmi_types.FmiType`; all Real when
     None); ``string_names``: its String (and Binary, ``string_types``) outputs."""
     types = [_info(t, version) for t in (types or ["Real"] * len(output_names))]
-    string_types = [_info(t, version) for t in (string_types or
-                                                ["String"] * len(string_names))]
+    string_types = [_info(t, version) for t in (string_types or ["String"] * len(string_names))]
     multi = version == 3
     groups: dict[tuple[str, str], list] = {}
     entries = [(n, t, k) for k, (n, t) in enumerate(zip(output_names, types))] + [
-        (n, t, k) for k, (n, t) in enumerate(zip(string_names, string_types))]
+        (n, t, k) for k, (n, t) in enumerate(zip(string_names, string_types))
+    ]
     for name, info, position in entries:
         base, index = _split(name, multi)
         groups.setdefault((base, info.ros + ("#bits" if info.bits else "")), []).append(
-            (index, position, name, info))
+            (index, position, name, info)
+        )
 
     def rank(key):
         ros = key[1].split("#")[0]
-        return ROS_FIXED[ros][0] if ros in ROS_FIXED else (
-            RANK_STRING if ros == "string" else RANK_BYTES)
+        return (
+            ROS_FIXED[ros][0]
+            if ros in ROS_FIXED
+            else (RANK_STRING if ros == "string" else RANK_BYTES)
+        )
 
     lines, order, strings, fields, used = [], [], [], {}, set()
     segments: list[Segment] = []
@@ -165,7 +184,7 @@ def channel_layout(output_names: list[str], types: list | None = None,
             strings.extend(m[1] for m in members)
             binary = ros == "uint8[]"
             objects.append((binary, count, is_array))
-            line_type = (BYTES_TYPE if binary and is_array else ros)
+            line_type = BYTES_TYPE if binary and is_array else ros
         if line_type == "uint8[]":
             lines.append(f"uint8[] {fname}")
         else:
@@ -173,13 +192,23 @@ def channel_layout(output_names: list[str], types: list | None = None,
     schema = "\n".join(lines) + "\n"
     if any(binary and is_array for binary, _, is_array in objects):
         schema += BYTES_DEFINITION
-    return ChannelLayout(schema, np.array(order, dtype=np.intp), fields, segments,
-                         np.array(strings, dtype=np.intp), objects)
+    return ChannelLayout(
+        schema,
+        np.array(order, dtype=np.intp),
+        fields,
+        segments,
+        np.array(strings, dtype=np.intp),
+        objects,
+    )
 
 
-def cdr_records(channel_id: int, times: np.ndarray, values: np.ndarray,
-                out: np.ndarray | None = None, segments: list[Segment] | None = None
-                ) -> np.ndarray:
+def cdr_records(
+    channel_id: int,
+    times: np.ndarray,
+    values: np.ndarray,
+    out: np.ndarray | None = None,
+    segments: list[Segment] | None = None,
+) -> np.ndarray:
     """Message records of CDR messages of fixed-size fields, one per row of ``values``
     (rows, n) in field order (``segments``: their types; all float64 when None), as the rows
     of a (rows, 35 + fixed size) uint8 array (``out`` if given, e.g. columns of a larger
@@ -198,9 +227,10 @@ def cdr_records(channel_id: int, times: np.ndarray, values: np.ndarray,
     for segment in segments:
         width = segment.size
         if segment.ros == "float64" and not segment.bits:
-            out[:, at:at + width].view("<f8")[...] = values[:, segment.start:
-                                                           segment.start + segment.count]
+            out[:, at : at + width].view("<f8")[...] = values[
+                :, segment.start : segment.start + segment.count
+            ]
         else:
-            out[:, at:at + width].view(segment.dtype)[...] = segment.values(values)
+            out[:, at : at + width].view(segment.dtype)[...] = segment.values(values)
         at += width
     return out

@@ -53,82 +53,143 @@ class Application:
 
 def add_commands(commands, app: Application) -> None:
     """Add run/validate/inspect to an argparse subparsers object."""
-    run = commands.add_parser("run", help="run a scenario, record every signal to MCAP",
-                              description="Run a scenario. Exit codes: 0 ok, 1 the simulation "
-                                          "failed (the MCAP is still written), 2 bad scenario.",
-                              epilog=app.epilog("run"))
-    run.add_argument("scenario", nargs="?", help="scenario YAML file or the name of a shipped "
-                                                 f"one (default: {app.default_scenario})")
+    run = commands.add_parser(
+        "run",
+        help="run a scenario, record every signal to MCAP",
+        description="Run a scenario. Exit codes: 0 ok, 1 the simulation "
+        "failed (the MCAP is still written), 2 bad scenario.",
+        epilog=app.epilog("run"),
+    )
+    run.add_argument(
+        "scenario",
+        nargs="?",
+        help=f"scenario YAML file or the name of a shipped one (default: {app.default_scenario})",
+    )
     run.add_argument("-o", "--output", help="MCAP file (default: runs/<scenario name>.mcap)")
-    run.add_argument("--set", dest="overrides", action="append", default=[],
-                     metavar="UNIT.NAME=VALUE", help="override a parameter (repeatable)")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="UNIT.NAME=VALUE",
+        help="override a parameter (repeatable)",
+    )
     run.add_argument("--stop-time", type=float, help="simulated seconds (overrides the file)")
     run.add_argument("--json", help="also write the run summary to this JSON file")
-    run.add_argument("--realtime", action="store_true",
-                     help="pace the run to the wall clock; report late samples")
-    run.add_argument("--speed", type=float, metavar="X",
-                     help="pace at X times real time (implies --realtime; 0: as fast as it "
-                          "goes, also with --live)")
-    run.add_argument("--live", action="store_true",
-                     help="serve the run over the Foxglove WebSocket protocol while it goes "
-                          "(implies --realtime unless --speed says otherwise)")
-    run.add_argument("--host", default="127.0.0.1", help="--live: address to serve on "
-                                                         "(default 127.0.0.1)")
-    run.add_argument("--port", type=port_number, default=8765,
-                     help="--live: port (default 8765; 0: any free port)")
-    run.add_argument("--live-rate", type=float, metavar="HZ",
-                     help="--live: messages a second per channel to the viewers (default "
-                          "30; the recording keeps every sample)")
-    run.add_argument("--wait-for-viewer", action="store_true",
-                     help="--live: start the clock when the first viewer subscribes")
-    run.add_argument("--until-stopped", action="store_true",
-                     help="run on past the stop time until Ctrl-C (or SIGTERM), which ends "
-                          "the run normally")
-    run.add_argument("--events-from", metavar="RUN.mcap",
-                     help="apply the changes recorded in a run's /events again")
-    run.add_argument("--log-epoch", metavar="SECONDS|now",
-                     help="log times start at this Unix time instead of 0 (stamps too)")
+    run.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the run to the wall clock; report late samples",
+    )
+    run.add_argument(
+        "--speed",
+        type=float,
+        metavar="X",
+        help="pace at X times real time (implies --realtime; 0: as fast as it "
+        "goes, also with --live)",
+    )
+    run.add_argument(
+        "--live",
+        action="store_true",
+        help="serve the run over the Foxglove WebSocket protocol while it goes "
+        "(implies --realtime unless --speed says otherwise)",
+    )
+    run.add_argument(
+        "--host", default="127.0.0.1", help="--live: address to serve on (default 127.0.0.1)"
+    )
+    run.add_argument(
+        "--port",
+        type=port_number,
+        default=8765,
+        help="--live: port (default 8765; 0: any free port)",
+    )
+    run.add_argument(
+        "--live-rate",
+        type=float,
+        metavar="HZ",
+        help="--live: messages a second per channel to the viewers (default "
+        "30; the recording keeps every sample)",
+    )
+    run.add_argument(
+        "--wait-for-viewer",
+        action="store_true",
+        help="--live: start the clock when the first viewer subscribes",
+    )
+    run.add_argument(
+        "--until-stopped",
+        action="store_true",
+        help="run on past the stop time until Ctrl-C (or SIGTERM), which ends the run normally",
+    )
+    run.add_argument(
+        "--events-from",
+        metavar="RUN.mcap",
+        help="apply the changes recorded in a run's /events again",
+    )
+    run.add_argument(
+        "--log-epoch",
+        metavar="SECONDS|now",
+        help="log times start at this Unix time instead of 0 (stamps too)",
+    )
     run.set_defaults(handler=lambda a: _on_archive(a, app, _run))
 
-    validate = commands.add_parser("validate", help="check a scenario against its FMUs",
-                                   description="Report every problem of a scenario as "
-                                               "file:line: key: problem. Exit 0 when none, 2 "
-                                               "otherwise.",
-                                   epilog=app.epilog("validate"))
+    validate = commands.add_parser(
+        "validate",
+        help="check a scenario against its FMUs",
+        description="Report every problem of a scenario as "
+        "file:line: key: problem. Exit 0 when none, 2 "
+        "otherwise.",
+        epilog=app.epilog("validate"),
+    )
     validate.add_argument("scenario", help="scenario YAML file or the name of a shipped one")
-    validate.add_argument("--set", dest="overrides", action="append", default=[],
-                          metavar="UNIT.NAME=VALUE")
-    validate.add_argument("--strict", action="store_true",
-                          help="treat notes (an unconnected input left at the FMU's start "
-                               "value) as problems")
+    validate.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="UNIT.NAME=VALUE"
+    )
+    validate.add_argument(
+        "--strict",
+        action="store_true",
+        help="treat notes (an unconnected input left at the FMU's start value) as problems",
+    )
     validate.set_defaults(handler=lambda a: _on_archive(a, app, _validate))
 
-    inspect = commands.add_parser("inspect", help="describe an FMU or an MCAP recording",
-                                  epilog=app.epilog("inspect"))
+    inspect = commands.add_parser(
+        "inspect", help="describe an FMU or an MCAP recording", epilog=app.epilog("inspect")
+    )
     inspect.add_argument("file", help="an .fmu or .mcap file")
     inspect.set_defaults(handler=_inspect)
 
     ssp = commands.add_parser(
-        "export-ssp", help="a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)",
+        "export-ssp",
+        help="a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)",
         description="Write the scenario as an SSP 1.0 archive: SystemStructure.ssd with its "
-                    "components, connectors, connections and default experiment, parameter "
-                    "values as parameter sets (.ssv), the FMUs in resources/. `cosim run "
-                    "SYSTEM.ssp` runs it. Exit 0 ok, 2 bad scenario.",
-        epilog=app.epilog("export-ssp"))
+        "components, connectors, connections and default experiment, parameter "
+        "values as parameter sets (.ssv), the FMUs in resources/. `cosim run "
+        "SYSTEM.ssp` runs it. Exit 0 ok, 2 bad scenario.",
+        epilog=app.epilog("export-ssp"),
+    )
     ssp.add_argument("scenario", help="scenario YAML file or the name of a shipped one")
     ssp.add_argument("-o", "--output", help="archive to write (default: <scenario name>.ssp)")
-    ssp.add_argument("--set", dest="overrides", action="append", default=[],
-                     metavar="UNIT.NAME=VALUE", help="override a parameter (repeatable)")
+    ssp.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="UNIT.NAME=VALUE",
+        help="override a parameter (repeatable)",
+    )
     ssp.set_defaults(handler=lambda a: _on_archive(a, app, _export_ssp))
 
     recover = commands.add_parser(
-        "recover", help="a readable recording from the .part file of a killed run",
+        "recover",
+        help="a readable recording from the .part file of a killed run",
         description="Read the records of a killed run's <file>.mcap.part up to the first that "
-                    "is incomplete, and write them as a finished recording with status failed. "
-                    "Exit 0 ok, 2 nothing to recover.", epilog=app.epilog("recover"))
+        "is incomplete, and write them as a finished recording with status failed. "
+        "Exit 0 ok, 2 nothing to recover.",
+        epilog=app.epilog("recover"),
+    )
     recover.add_argument("partial", help="the .mcap.part file a killed run left")
-    recover.add_argument("-o", "--output", help="recording to write (default: the name "
-                                                "without .part)")
+    recover.add_argument(
+        "-o", "--output", help="recording to write (default: the name without .part)"
+    )
     recover.set_defaults(handler=_recover)
 
 
@@ -149,11 +210,11 @@ def port_number(text: str) -> int:
     try:
         port = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a port number 0..65535, got {text!r}") \
-            from None
+        raise argparse.ArgumentTypeError(f"expected a port number 0..65535, got {text!r}") from None
     if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"expected a port number 0..65535 (0: any free "
-                                         f"port), got {port}")
+        raise argparse.ArgumentTypeError(
+            f"expected a port number 0..65535 (0: any free port), got {port}"
+        )
     return port
 
 
@@ -201,8 +262,10 @@ def _run(args, app: Application) -> int:
     except ValueError as exc:
         print(f"cosim run: --log-epoch: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    for flag, given in (("--live-rate", args.live_rate is not None),
-                        ("--wait-for-viewer", args.wait_for_viewer)):
+    for flag, given in (
+        ("--live-rate", args.live_rate is not None),
+        ("--wait-for-viewer", args.wait_for_viewer),
+    ):
         if given and not args.live:
             print(f"cosim run: {flag} goes with --live", file=sys.stderr)
             return EXIT_USAGE
@@ -211,20 +274,35 @@ def _run(args, app: Application) -> int:
         from master.live import LiveServer, LiveServerError
 
         try:
-            live = LiveServer(args.host, args.port, wait_for_viewer=args.wait_for_viewer,
-                              rate_hz=LiveServer.RATE_HZ if args.live_rate is None
-                              else args.live_rate)
+            live = LiveServer(
+                args.host,
+                args.port,
+                wait_for_viewer=args.wait_for_viewer,
+                rate_hz=LiveServer.RATE_HZ if args.live_rate is None else args.live_rate,
+            )
         except LiveServerError as exc:
             print(f"cosim run: --live: {exc}", file=sys.stderr)
             return EXIT_USAGE
-        print(f"cosim run: serving {live.url} (Foxglove WebSocket protocol)", file=sys.stderr,
-              flush=True)
+        print(
+            f"cosim run: serving {live.url} (Foxglove WebSocket protocol)",
+            file=sys.stderr,
+            flush=True,
+        )
     try:
-        summary = run_scenario(path, args.output, args.overrides, args.stop_time,
-                               app.fmu_search(), summary_signals=app.summary_signals,
-                               check=app.check, speed=speed or None, live=live,
-                               events_from=args.events_from, log_epoch_ns=log_epoch_ns,
-                               until_stopped=args.until_stopped)
+        summary = run_scenario(
+            path,
+            args.output,
+            args.overrides,
+            args.stop_time,
+            app.fmu_search(),
+            summary_signals=app.summary_signals,
+            check=app.check,
+            speed=speed or None,
+            live=live,
+            events_from=args.events_from,
+            log_epoch_ns=log_epoch_ns,
+            until_stopped=args.until_stopped,
+        )
     except ScenarioError as exc:
         _print_problems(exc.problems)
         return EXIT_USAGE
@@ -233,11 +311,17 @@ def _run(args, app: Application) -> int:
         _print_log(summary)
         print(f"cosim run: the simulation failed: {exc}", file=sys.stderr)
         if summary is not None and Path(summary.output).exists():
-            print(f"cosim run: wrote what ran until then to {summary.output} "
-                  f"({summary.simulated_s:.4f} s simulated)", file=sys.stderr)
+            print(
+                f"cosim run: wrote what ran until then to {summary.output} "
+                f"({summary.simulated_s:.4f} s simulated)",
+                file=sys.stderr,
+            )
         elif summary is not None:  # it ended while the units were being loaded
-            print(f"cosim run: no recording was written ({summary.output}): the run ended "
-                  "before it began", file=sys.stderr)
+            print(
+                f"cosim run: no recording was written ({summary.output}): the run ended "
+                "before it began",
+                file=sys.stderr,
+            )
         if getattr(exc, "abandoned", False):  # a unit still runs in the stepping thread:
             from master.ssp_archive import remove_folders
 
@@ -276,8 +360,9 @@ def _epoch_ns(text: str | None) -> int:
     try:
         value = decimal.Decimal(text)
     except decimal.InvalidOperation:
-        raise ValueError(f"expected Unix seconds (e.g. 1767225600) or 'now', got {text!r}") \
-            from None
+        raise ValueError(
+            f"expected Unix seconds (e.g. 1767225600) or 'now', got {text!r}"
+        ) from None
     if not value.is_finite() or value < 0 or value * 10**9 >= 2**63 // 2:
         raise ValueError(f"expected Unix seconds >= 0 within the 64-bit time range, got {text}")
     return int(value * 10**9)
@@ -291,26 +376,39 @@ def _speed(args) -> float | None:
 
 
 def summary_dict(summary) -> dict:
-    return {"scenario": summary.scenario, "output": str(summary.output),
-            "simulated_s": summary.simulated_s, "wall_loop_s": summary.wall_loop_s,
-            "wall_total_s": summary.wall_total_s, "real_time_factor": summary.real_time_factor,
-            "per_unit_s": summary.per_unit_s, "do_step_s": summary.do_step_s,
-            "master_s": summary.master_s, "steps": summary.steps,
-            "fmi_calls": summary.fmi_calls, "max_abs": summary.max_abs,
-            "realtime": summary.realtime, "ended": summary.ended,
-            "external": summary.external, "stopped_by": summary.stopped_by}
+    return {
+        "scenario": summary.scenario,
+        "output": str(summary.output),
+        "simulated_s": summary.simulated_s,
+        "wall_loop_s": summary.wall_loop_s,
+        "wall_total_s": summary.wall_total_s,
+        "real_time_factor": summary.real_time_factor,
+        "per_unit_s": summary.per_unit_s,
+        "do_step_s": summary.do_step_s,
+        "master_s": summary.master_s,
+        "steps": summary.steps,
+        "fmi_calls": summary.fmi_calls,
+        "max_abs": summary.max_abs,
+        "realtime": summary.realtime,
+        "ended": summary.ended,
+        "external": summary.external,
+        "stopped_by": summary.stopped_by,
+    }
 
 
 def print_summary(summary, console) -> None:
     from rich.table import Table
 
     if summary.stopped_by:
-        console.print(f"stopped {summary.stopped_by} at t = {summary.simulated_s:.9g} s "
-                      "(--until-stopped)")
-    console.print(f"[bold]{summary.scenario}[/]: {summary.simulated_s:g} s simulated in "
-                  f"{summary.wall_loop_s:.3f} s (stepping loop; {summary.wall_total_s:.2f} s "
-                  f"with set-up) = {summary.real_time_factor:.2f}x real time, "
-                  f"{summary.fmi_calls} FMI calls -> {summary.output}")
+        console.print(
+            f"stopped {summary.stopped_by} at t = {summary.simulated_s:.9g} s (--until-stopped)"
+        )
+    console.print(
+        f"[bold]{summary.scenario}[/]: {summary.simulated_s:g} s simulated in "
+        f"{summary.wall_loop_s:.3f} s (stepping loop; {summary.wall_total_s:.2f} s "
+        f"with set-up) = {summary.real_time_factor:.2f}x real time, "
+        f"{summary.fmi_calls} FMI calls -> {summary.output}"
+    )
     if summary.ended:
         console.print(f"the run ended before its stop time: {summary.ended}")
     total = summary.wall_loop_s or 1.0
@@ -318,24 +416,33 @@ def print_summary(summary, console) -> None:
     for col in ("unit", "steps", "wall [s]", "doStep [s]", "share of loop"):
         table.add_column(col, justify="right")
     for unit, wall in summary.per_unit_s.items():
-        table.add_row(unit, str(summary.steps.get(unit, 0)), f"{wall:.3f}",
-                      f"{summary.do_step_s.get(unit, 0.0):.3f}", f"{100 * wall / total:.0f} %")
+        table.add_row(
+            unit,
+            str(summary.steps.get(unit, 0)),
+            f"{wall:.3f}",
+            f"{summary.do_step_s.get(unit, 0.0):.3f}",
+            f"{100 * wall / total:.0f} %",
+        )
     console.print(table)
     if summary.realtime is not None:
         rt = summary.realtime
-        console.print(f"realtime at {rt['speed']:g}x: {rt['late_samples']} of {rt['samples']} "
-                      f"samples late (every {rt['sample_s'] * 1e3:g} ms simulated); lateness "
-                      f"max {rt['lateness_max_s'] * 1e3:.3f} ms, p99 "
-                      f"{rt['lateness_p99_s'] * 1e3:.3f} ms; paced wall {rt['wall_s']:.3f} s")
+        console.print(
+            f"realtime at {rt['speed']:g}x: {rt['late_samples']} of {rt['samples']} "
+            f"samples late (every {rt['sample_s'] * 1e3:g} ms simulated); lateness "
+            f"max {rt['lateness_max_s'] * 1e3:.3f} ms, p99 "
+            f"{rt['lateness_p99_s'] * 1e3:.3f} ms; paced wall {rt['wall_s']:.3f} s"
+        )
     for unit, ext in summary.external.items():
         console.print(external_line(unit, ext))
     base_steps = max(summary.steps.values(), default=0)
     if base_steps:
         paced = ", with the pacing's sleeps" if summary.realtime is not None else ""
-        console.print(f"master (loop wall minus the units' doStep{paced}): "
-                      f"{summary.master_s:.3f} s, "
-                      f"{summary.master_s / base_steps * 1e6:.1f} us per step of the fastest "
-                      "unit")
+        console.print(
+            f"master (loop wall minus the units' doStep{paced}): "
+            f"{summary.master_s:.3f} s, "
+            f"{summary.master_s / base_steps * 1e6:.1f} us per step of the fastest "
+            "unit"
+        )
 
 
 def _ms(seconds: float) -> str:
@@ -345,13 +452,17 @@ def _ms(seconds: float) -> str:
 def external_line(unit: str, ext: dict) -> str:
     """An external unit's line of the summary: misses, late replies, round trips."""
     mode = "paced" if ext["paced"] else "lock-step"
-    line = (f"external {unit} ({ext['address']}, {mode}, timeout {_ms(ext['timeout_s'])}, "
-            f"on_miss {ext['on_miss']}): {ext['misses']} of {ext['steps']} replies missed")
+    line = (
+        f"external {unit} ({ext['address']}, {mode}, timeout {_ms(ext['timeout_s'])}, "
+        f"on_miss {ext['on_miss']}): {ext['misses']} of {ext['steps']} replies missed"
+    )
     if ext["misses"]:
         line += f" (t = {ext['first_miss_t_s']:.9g} .. {ext['last_miss_t_s']:.9g} s)"
-    return (line + f", {ext['late_replies']} late replies dropped; round trip median "
-            f"{_ms(ext['round_trip_median_s'])}, p99 {_ms(ext['round_trip_p99_s'])}, max "
-            f"{_ms(ext['round_trip_max_s'])}")
+    return (
+        line + f", {ext['late_replies']} late replies dropped; round trip median "
+        f"{_ms(ext['round_trip_median_s'])}, p99 {_ms(ext['round_trip_p99_s'])}, max "
+        f"{_ms(ext['round_trip_max_s'])}"
+    )
 
 
 def _validate(args, app: Application) -> int:
@@ -394,9 +505,14 @@ def _export_ssp(args, app: Application) -> int:
         return EXIT_USAGE
     try:
         problems = app.check(scenario) if app.check is not None else []
-        problems += [scenario.problem(("units", name, "external"), "an external unit cannot "
-                                      "go into an SSP archive (its components are FMUs)")
-                     for name, unit in scenario.model.units.items() if unit.is_external]
+        problems += [
+            scenario.problem(
+                ("units", name, "external"),
+                "an external unit cannot go into an SSP archive (its components are FMUs)",
+            )
+            for name, unit in scenario.model.units.items()
+            if unit.is_external
+        ]
         system = require_system(scenario, app.fmu_search(), problems)
     except ScenarioError as exc:
         _print_problems(exc.problems)
@@ -405,11 +521,12 @@ def _export_ssp(args, app: Application) -> int:
     try:
         export_ssp(system, output)
     except OSError as exc:
-        print(f"cosim export-ssp: {output}: cannot write: {exc.strerror or exc}",
-              file=sys.stderr)
+        print(f"cosim export-ssp: {output}: cannot write: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
-    print(f"{output}: {len(system.descriptions)} components, {len(system.links)} "
-          f"connections (SSP 1.0)")
+    print(
+        f"{output}: {len(system.descriptions)} components, {len(system.links)} "
+        f"connections (SSP 1.0)"
+    )
     return EXIT_OK
 
 
@@ -421,8 +538,10 @@ def _recover(args) -> int:
     except RecoverError as exc:
         print(f"cosim recover: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    print(f"{done.output}: {done.messages} messages up to t = {done.last_time_s:.9g} s, "
-          f"status failed (reading stopped at: {done.stopped_at})")
+    print(
+        f"{done.output}: {done.messages} messages up to t = {done.last_time_s:.9g} s, "
+        f"status failed (reading stopped at: {done.stopped_at})"
+    )
     return EXIT_OK
 
 
@@ -454,17 +573,35 @@ def _inspect_fmu(path: Path) -> int:
     md = desc.md
     print(f"{path}: {desc.model_name} (FMI {md.fmiVersion} Co-Simulation, GUID {desc.guid})")
     print(f"  {md.description or ''}")
-    print(f"  generated by {md.generationTool}; default step "
-          f"{desc.default_step if desc.default_step else '-'} s; sha256 {desc.sha256[:16]}...")
+    print(
+        f"  generated by {md.generationTool}; default step "
+        f"{desc.default_step if desc.default_step else '-'} s; sha256 {desc.sha256[:16]}..."
+    )
     cs = md.coSimulation
-    print(f"  variable step: {cs.canHandleVariableCommunicationStepSize}; get/set state: "
-          f"{cs.canGetAndSetFMUstate}")
-    rows = [(v.name, v.causality, v.variability, v.type, v.unit or "", v.start or "",
-             ",".join(sorted(desc.direct.get(v.name, ()))) if v.causality == "output" else "")
-            for v in desc.variables.values()]
-    widths = [max(len(str(r[i])) for r in rows + [("name", "causality", "variability", "type",
-                                                    "unit", "start", "depends on")])
-              for i in range(7)]
+    print(
+        f"  variable step: {cs.canHandleVariableCommunicationStepSize}; get/set state: "
+        f"{cs.canGetAndSetFMUstate}"
+    )
+    rows = [
+        (
+            v.name,
+            v.causality,
+            v.variability,
+            v.type,
+            v.unit or "",
+            v.start or "",
+            ",".join(sorted(desc.direct.get(v.name, ()))) if v.causality == "output" else "",
+        )
+        for v in desc.variables.values()
+    ]
+    widths = [
+        max(
+            len(str(r[i]))
+            for r in rows
+            + [("name", "causality", "variability", "type", "unit", "start", "depends on")]
+        )
+        for i in range(7)
+    ]
     header = ("name", "causality", "variability", "type", "unit", "start", "depends on")
     for row in [header] + rows:
         print("  " + "  ".join(str(c)[:60].ljust(min(w, 60)) for c, w in zip(row, widths)))

@@ -29,9 +29,11 @@ import numpy as np
 from master.mcap_info import McapReadError, read_summary, read_unit_channel
 from support.atomic import write_text
 
-GRID_METHOD = ("per channel: the recorded times if both runs share them (no interpolation); "
-               "otherwise the coarser run's sample times within the overlap of both runs, the "
-               "finer run linearly interpolated onto them")
+GRID_METHOD = (
+    "per channel: the recorded times if both runs share them (no interpolation); "
+    "otherwise the coarser run's sample times within the overlap of both runs, the "
+    "finer run linearly interpolated onto them"
+)
 
 
 @dataclass
@@ -91,16 +93,19 @@ def read_run(path: str | Path) -> RunData:
             names = json.loads(info.metadata["fields"])
             units = json.loads(info.metadata.get("units", "{}"))
         except json.JSONDecodeError as exc:
-            raise McapReadError(f"{path}: {info.topic}: unreadable channel metadata: "
-                                f"{exc}") from None
+            raise McapReadError(
+                f"{path}: {info.topic}: unreadable channel metadata: {exc}"
+            ) from None
         t, fields = read_unit_channel(path, info.topic)
-        channels[info.topic] = ChannelData(info.topic, t, fields, names,
-                                           {f: units.get(f, "") for f in names})
+        channels[info.topic] = ChannelData(
+            info.topic, t, fields, names, {f: units.get(f, "") for f in names}
+        )
     name = metadata.get("scenario", {}).get("name") or path.stem
     return RunData(path, name, channels, metadata)
 
 
 # ---- matching ----------------------------------------------------------------------------------
+
 
 def signal_names(run: RunData) -> dict[str, tuple[str, str, int]]:
     """``instance.fmi_name`` -> (topic, field, column) of every numeric signal of a run
@@ -131,6 +136,7 @@ def matches(signal: str, patterns: list[str]) -> bool:
 
 
 # ---- the common grid and the differences ---------------------------------------------------------
+
 
 def common_grid(t_a: np.ndarray, t_b: np.ndarray) -> tuple[np.ndarray, str] | None:
     """(grid times (M,) s, which run's times they are: 'both', 'a' or 'b'), or None when the
@@ -176,20 +182,26 @@ class SignalDiff:
 
     @property
     def rms(self) -> float:
-        return float(np.sqrt(np.mean(self.diff ** 2))) if len(self.t) else 0.0
+        return float(np.sqrt(np.mean(self.diff**2))) if len(self.t) else 0.0
 
     @property
     def t_max(self) -> float:
         return float(self.t[np.argmax(np.abs(self.diff))]) if len(self.t) else 0.0
 
     def as_dict(self) -> dict:
-        return {"signal": self.name, "unit": self.unit, "max_abs_diff": self.max_abs,
-                "rms_diff": self.rms, "t_max_diff_s": self.t_max,
-                "max_abs_a": float(np.max(np.abs(self.a))) if len(self.a) else 0.0,
-                "max_abs_b": float(np.max(np.abs(self.b))) if len(self.b) else 0.0,
-                "samples": int(len(self.t)), "grid": self.grid,
-                "t_start_s": float(self.t[0]) if len(self.t) else None,
-                "t_end_s": float(self.t[-1]) if len(self.t) else None}
+        return {
+            "signal": self.name,
+            "unit": self.unit,
+            "max_abs_diff": self.max_abs,
+            "rms_diff": self.rms,
+            "t_max_diff_s": self.t_max,
+            "max_abs_a": float(np.max(np.abs(self.a))) if len(self.a) else 0.0,
+            "max_abs_b": float(np.max(np.abs(self.b))) if len(self.b) else 0.0,
+            "samples": int(len(self.t)),
+            "grid": self.grid,
+            "t_start_s": float(self.t[0]) if len(self.t) else None,
+            "t_end_s": float(self.t[-1]) if len(self.t) else None,
+        }
 
 
 @dataclass
@@ -203,12 +215,17 @@ class Comparison:
     no_overlap: list[str]
 
     def as_dict(self) -> dict:
-        return {"a": {"file": str(self.a.path), "scenario": self.a.name},
-                "b": {"file": str(self.b.path), "scenario": self.b.name},
-                "signals_pattern": self.patterns, "difference": "B - A",
-                "time_grid": GRID_METHOD, "signals": [d.as_dict() for d in self.diffs],
-                "only_in_a": self.only_a, "only_in_b": self.only_b,
-                "no_time_overlap": self.no_overlap}
+        return {
+            "a": {"file": str(self.a.path), "scenario": self.a.name},
+            "b": {"file": str(self.b.path), "scenario": self.b.name},
+            "signals_pattern": self.patterns,
+            "difference": "B - A",
+            "time_grid": GRID_METHOD,
+            "signals": [d.as_dict() for d in self.diffs],
+            "only_in_a": self.only_a,
+            "only_in_b": self.only_b,
+            "no_time_overlap": self.no_overlap,
+        }
 
     def write_json(self, path: str | Path) -> None:
         write_text(path, json.dumps(self.as_dict(), indent=2) + "\n")
@@ -234,9 +251,16 @@ def compare_runs(a: RunData, b: RunData, patterns: list[str] = ()) -> Comparison
             no_overlap.append(name)
             continue
         t, which = grid
-        diffs.append(SignalDiff(name, ch_a.units.get(fname, "") or ch_b.units.get(fname_b, ""),
-                                which, t, on_grid(ch_a.t, ch_a.column(fname, k), t),
-                                on_grid(ch_b.t, ch_b.column(fname_b, k_b), t)))
+        diffs.append(
+            SignalDiff(
+                name,
+                ch_a.units.get(fname, "") or ch_b.units.get(fname_b, ""),
+                which,
+                t,
+                on_grid(ch_a.t, ch_a.column(fname, k), t),
+                on_grid(ch_b.t, ch_b.column(fname_b, k_b), t),
+            )
+        )
     only_a = [n for n in names_a if n not in names_b]
     only_b = [n for n in names_b if n not in names_a]
     return Comparison(a, b, patterns, diffs, only_a, only_b, no_overlap)

@@ -23,7 +23,8 @@ class Distribution:
     def __init__(self):
         self._kept: list[float] = []
         self._edges = self.LOW_S * self.RATIO ** np.arange(
-            math.ceil(math.log(self.HIGH_S / self.LOW_S) / math.log(self.RATIO)) + 1)
+            math.ceil(math.log(self.HIGH_S / self.LOW_S) / math.log(self.RATIO)) + 1
+        )
         self._edge_list = self._edges.tolist()
         self._bins = np.zeros(len(self._edges) + 1, dtype=np.int64)  # [0] below LOW_S
         self._zeros_binned = 0
@@ -80,8 +81,7 @@ class Distribution:
         if rank < zeros:
             return 0.0
         counts = self._bins.copy()
-        counts += np.bincount(np.searchsorted(self._edges, kept[kept > 0]),
-                              minlength=len(counts))
+        counts += np.bincount(np.searchsorted(self._edges, kept[kept > 0]), minlength=len(counts))
         at = int(np.searchsorted(np.cumsum(counts), rank - zeros, side="right"))
         edge = self._edges[min(at, len(self._edges) - 1)]
         return float(min(edge, self.max))

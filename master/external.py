@@ -42,10 +42,26 @@ from master.distribution import Distribution
 from master.fmu import LogRecord, UnitDescription, Variable
 from master.observer import Observer
 from master.scenario import MISSED
-from support.external_protocol import (BYE, HEADER, INIT, KIND_NAMES, MAGIC, MAX_DATAGRAM,
-                                       OUTPUT, STEP, VERSION, WELCOME, ProtocolError, bye, hello,
-                                       parse_address, read_bye, read_header, read_welcome,
-                                       values_size)
+from support.external_protocol import (
+    BYE,
+    HEADER,
+    INIT,
+    KIND_NAMES,
+    MAGIC,
+    MAX_DATAGRAM,
+    OUTPUT,
+    STEP,
+    VERSION,
+    WELCOME,
+    ProtocolError,
+    bye,
+    hello,
+    parse_address,
+    read_bye,
+    read_header,
+    read_welcome,
+    values_size,
+)
 
 NS = 1_000_000_000
 LOCKSTEP_TIMEOUT_S = 10.0  # the default timeout of a run that is not paced
@@ -85,8 +101,10 @@ class ExternalDescription(UnitDescription):
         self.wire_outputs: list[tuple[str, str, str | None]] = []
         safe: list[float] = []
         self.variables: dict[str, Variable] = {}
-        for causality, signals, wire in (("input", config.interface.inputs, self.wire_inputs),
-                                         ("output", config.interface.outputs, self.wire_outputs)):
+        for causality, signals, wire in (
+            ("input", config.interface.inputs, self.wire_inputs),
+            ("output", config.interface.outputs, self.wire_outputs),
+        ):
             for base, signal in signals.items():
                 names = _scalars(base, signal.size)
                 for name in names:
@@ -95,34 +113,52 @@ class ExternalDescription(UnitDescription):
                 if causality == "output":
                     value = signal.safe
                     safe += value if isinstance(value, list) else [value] * len(names)
-        self._add(MISSED, "Boolean", "output", None,
-                  "1 at a step whose reply was missed (its outputs are on_miss's)")
+        self._add(
+            MISSED,
+            "Boolean",
+            "output",
+            None,
+            "1 at a step whose reply was missed (its outputs are on_miss's)",
+        )
         self.safe = np.array(safe, dtype=float)
         inputs = {name for name, _, _ in self.wire_inputs}
-        self.direct = {name: set() for name, v in self.variables.items()
-                       if v.causality == "output"}
+        self.direct = {name: set() for name, v in self.variables.items() if v.causality == "output"}
         self.initial_deps = {name: set(inputs) for name, _, _ in self.wire_outputs}
 
-    def _add(self, name: str, type_: str, causality: str, unit: str | None,
-             description: str = "") -> None:
+    def _add(
+        self, name: str, type_: str, causality: str, unit: str | None, description: str = ""
+    ) -> None:
         start = "false" if type_ == "Boolean" else "0"
-        self.variables[name] = Variable(name, len(self.variables), type_, causality, "discrete",
-                                        unit, start, description or f"{causality} of the "
-                                        f"external unit {self.instance}")
+        self.variables[name] = Variable(
+            name,
+            len(self.variables),
+            type_,
+            causality,
+            "discrete",
+            unit,
+            start,
+            description or f"{causality} of the external unit {self.instance}",
+        )
 
     def metadata(self) -> dict:
         config = self.config
-        return {"external": self.address, "protocol_version": VERSION,
-                "timeout_s": config.timeout, "connect_timeout_s": config.connect_timeout,
-                "on_miss": config.on_miss,
-                "inputs": [n for n, _, _ in self.wire_inputs],
-                "outputs": [n for n, _, _ in self.wire_outputs]}
+        return {
+            "external": self.address,
+            "protocol_version": VERSION,
+            "timeout_s": config.timeout,
+            "connect_timeout_s": config.connect_timeout,
+            "on_miss": config.on_miss,
+            "inputs": [n for n, _, _ in self.wire_inputs],
+            "outputs": [n for n, _, _ in self.wire_outputs],
+        }
 
 
-_DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                            ctypes.c_int)
-_VALUES = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
-                           ctypes.c_void_p)
+_DO_STEP = ctypes.CFUNCTYPE(
+    ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int
+)
+_VALUES = ctypes.CFUNCTYPE(
+    ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p
+)
 
 
 class ExternalUnit:
@@ -139,14 +175,16 @@ class ExternalUnit:
     event_mode = False  # no FMI 3.0 Event Mode, no clocks
     next_event_s = None
 
-    def __init__(self, description: ExternalDescription, instance: str,
-                 speed: float | None = None, warn=None):
+    def __init__(
+        self, description: ExternalDescription, instance: str, speed: float | None = None, warn=None
+    ):
         self.desc, self.instance = description, instance
         config = description.config
         self.step_s = config.step
         self.paced = speed is not None
-        self.timeout_s = float(config.timeout or (config.step / speed if self.paced
-                                                  else LOCKSTEP_TIMEOUT_S))
+        self.timeout_s = float(
+            config.timeout or (config.step / speed if self.paced else LOCKSTEP_TIMEOUT_S)
+        )
         self.policy = config.on_miss
         self.messages: deque[str] = deque(maxlen=50)
         self.log: list[LogRecord] = []  # the recorder writes them on /log
@@ -178,8 +216,11 @@ class ExternalUnit:
 
     def _error(self, what: str, t_ns: int | None) -> ExternalUnitError:
         when = f" at t = {t_ns / NS:.9g} s" if t_ns is not None else ""
-        return ExternalUnitError(f"{self.instance} (external, {self.desc.address}){when}: {what}",
-                                 self.instance, None if t_ns is None else t_ns / NS)
+        return ExternalUnitError(
+            f"{self.instance} (external, {self.desc.address}){when}: {what}",
+            self.instance,
+            None if t_ns is None else t_ns / NS,
+        )
 
     def raise_status(self, function: str, status: int) -> None:
         """The error of a call the compiled loop made (its callback kept it)."""
@@ -195,12 +236,12 @@ class ExternalUnit:
         host, port = self.desc.host, self.desc.port
         try:
             family, kind, proto, _, address = socket.getaddrinfo(
-                host, port, type=socket.SOCK_DGRAM)[0]
+                host, port, type=socket.SOCK_DGRAM
+            )[0]
             self._sock = socket.socket(family, kind, proto)
             self._sock.connect(address)  # its replies only; ICMP errors are reported
         except OSError as exc:
-            raise self._error(f"cannot reach {host}:{port}: {exc.strerror or exc}", None) \
-                from None
+            raise self._error(f"cannot reach {host}:{port}: {exc.strerror or exc}", None) from None
         self._session = secrets.randbits(63) | 1
         self._handshake()
 
@@ -219,9 +260,11 @@ class ExternalUnit:
         """INIT: the inputs at the start; the reply holds the initial outputs."""
         values = self._exchange(INIT, 0, self._t0_ns, self.desc.config.connect_timeout)
         if values is None:
-            raise self._error("no reply to INIT (the inputs at the start) within "
-                              f"connect_timeout = {self.desc.config.connect_timeout:g} s",
-                              self._t0_ns)
+            raise self._error(
+                "no reply to INIT (the inputs at the start) within "
+                f"connect_timeout = {self.desc.config.connect_timeout:g} s",
+                self._t0_ns,
+            )
         self.outputs[self._out_at] = values
 
     def set_value(self, name: str, value) -> None:
@@ -235,8 +278,9 @@ class ExternalUnit:
     def terminate(self) -> None:
         if self._sock is not None:
             try:
-                self._sock.send(bye(self._session, round(self.t * NS),
-                                    f"the run ended at t = {self.t:.9g} s"))
+                self._sock.send(
+                    bye(self._session, round(self.t * NS), f"the run ended at t = {self.t:.9g} s")
+                )
             except OSError:
                 pass  # the client is gone already
 
@@ -252,17 +296,20 @@ class ExternalUnit:
         self.output_names, self.input_names = list(outputs), list(inputs)
         self.outputs = np.zeros(len(outputs))
         self.inputs = np.zeros(len(inputs))
-        self._in_from = np.array([self.input_names.index(n) for n, _, _ in self.desc.wire_inputs],
-                                 dtype=np.intp)
-        self._out_at = np.array([self.output_names.index(n)
-                                 for n, _, _ in self.desc.wire_outputs], dtype=np.intp)
+        self._in_from = np.array(
+            [self.input_names.index(n) for n, _, _ in self.desc.wire_inputs], dtype=np.intp
+        )
+        self._out_at = np.array(
+            [self.output_names.index(n) for n, _, _ in self.desc.wire_outputs], dtype=np.intp
+        )
         self._missed_at = self.output_names.index(MISSED)
         self._send = bytearray(values_size(len(self._in_from)))
         self._send_values = np.frombuffer(self._send, dtype="<f8", offset=HEADER.size)
         self._receive = bytearray(MAX_DATAGRAM + 1)
         self._reply_size = values_size(len(self._out_at))
-        self._reply_values = np.frombuffer(self._receive, dtype="<f8", count=len(self._out_at),
-                                           offset=HEADER.size)
+        self._reply_values = np.frombuffer(
+            self._receive, dtype="<f8", count=len(self._out_at), offset=HEADER.size
+        )
 
     def read_outputs(self, real_positions) -> None:
         pass  # every output comes with each reply
@@ -290,26 +337,37 @@ class ExternalUnit:
 
     def _handshake(self) -> None:
         config = self.desc.config
-        datagram = hello(self._session, self._t0_ns, round(config.step * NS),
-                         self.desc.wire_inputs, self.desc.wire_outputs)
+        datagram = hello(
+            self._session,
+            self._t0_ns,
+            round(config.step * NS),
+            self.desc.wire_inputs,
+            self.desc.wire_outputs,
+        )
         start = time.monotonic()
         announced = False
         while True:
             waited = time.monotonic() - start
             if waited >= config.connect_timeout:
-                raise self._error(f"no client answered within connect_timeout = "
-                                  f"{config.connect_timeout:g} s; start it first "
-                                  "(docs/external.md)", None)
+                raise self._error(
+                    f"no client answered within connect_timeout = "
+                    f"{config.connect_timeout:g} s; start it first "
+                    "(docs/external.md)",
+                    None,
+                )
             if waited >= ANNOUNCE_AFTER_S and not announced:
                 announced = True
-                self.warn(f"cosim run: waiting for the client of {self.instance} at "
-                          f"{self.desc.address} (up to {config.connect_timeout:g} s)")
+                self.warn(
+                    f"cosim run: waiting for the client of {self.instance} at "
+                    f"{self.desc.address} (up to {config.connect_timeout:g} s)"
+                )
             try:
                 self._sock.send(datagram)
             except ConnectionRefusedError:
                 pass  # nothing listens there yet
-            answer = self._wait(min(HELLO_EVERY_S, config.connect_timeout - waited),
-                                refused_ok=True)
+            answer = self._wait(
+                min(HELLO_EVERY_S, config.connect_timeout - waited), refused_ok=True
+            )
             if answer is None:
                 continue
             data, kind, seq = answer
@@ -327,9 +385,12 @@ class ExternalUnit:
             raise self._error(f"the client sent {exc}", None) from None
         expected = (len(self.desc.wire_inputs), len(self.desc.wire_outputs))
         if (n_in, n_out) != expected:
-            raise self._error(f"the client {name + ' ' if name else ''}takes {n_in} inputs "
-                              f"and gives {n_out} outputs; the scenario declares {expected[0]} "
-                              f"and {expected[1]}", None)
+            raise self._error(
+                f"the client {name + ' ' if name else ''}takes {n_in} inputs "
+                f"and gives {n_out} outputs; the scenario declares {expected[0]} "
+                f"and {expected[1]}",
+                None,
+            )
 
     def _wait(self, timeout_s: float, refused_ok: bool = False, t_ns: int | None = None):
         """The next datagram within ``timeout_s`` as (bytes, kind, seq), None without one."""
@@ -350,8 +411,11 @@ class ExternalUnit:
                     if self._cancel.wait(max(deadline - time.perf_counter(), 0.0)):
                         raise KeyboardInterrupt from None
                     return None
-                raise self._error("the client is gone: its host refuses the datagrams "
-                                  "(nothing listens at that port any more)", t_ns) from None
+                raise self._error(
+                    "the client is gone: its host refuses the datagrams "
+                    "(nothing listens at that port any more)",
+                    t_ns,
+                ) from None
             except OSError as exc:
                 raise self._error(f"receiving failed: {exc.strerror or exc}", t_ns) from None
             data = memoryview(self._receive)[:size]
@@ -370,8 +434,11 @@ class ExternalUnit:
         try:
             self._sock.send(self._send)
         except ConnectionRefusedError:
-            raise self._error("the client is gone: its host refuses the datagrams (nothing "
-                              "listens at that port any more)", t_ns) from None
+            raise self._error(
+                "the client is gone: its host refuses the datagrams (nothing "
+                "listens at that port any more)",
+                t_ns,
+            ) from None
         except OSError as exc:
             raise self._error(f"sending failed: {exc.strerror or exc}", t_ns) from None
         while True:
@@ -388,27 +455,37 @@ class ExternalUnit:
         data, kind, got = answer
         what = "INIT" if seq == 0 else f"step {seq}"
         if kind == BYE:
-            raise self._error(f"the client closed the session while {what} was due: "
-                              f"{read_bye(data)!r}", t_ns)
+            raise self._error(
+                f"the client closed the session while {what} was due: {read_bye(data)!r}", t_ns
+            )
         if kind == WELCOME and got == self._session:
             return False  # it answered a HELLO that was sent twice
         if kind != OUTPUT:
-            raise self._error(f"the client sent {KIND_NAMES[kind]} where the OUTPUT of {what} "
-                              "was due", t_ns)
+            raise self._error(
+                f"the client sent {KIND_NAMES[kind]} where the OUTPUT of {what} was due", t_ns
+            )
         if got != seq:
             if got in self._missed_seqs:
                 self.late_replies += 1
                 return False
-            raise self._error(f"the client replied out of order: an OUTPUT for step {got} "
-                              f"where the OUTPUT of {what} was due", t_ns)
+            raise self._error(
+                f"the client replied out of order: an OUTPUT for step {got} "
+                f"where the OUTPUT of {what} was due",
+                t_ns,
+            )
         if len(data) != self._reply_size:
-            raise self._error(f"the client's OUTPUT of {what} has {len(data)} bytes; expected "
-                              f"{self._reply_size} (the {HEADER.size}-byte header and "
-                              f"{len(self._out_at)} float64 outputs)", t_ns)
+            raise self._error(
+                f"the client's OUTPUT of {what} has {len(data)} bytes; expected "
+                f"{self._reply_size} (the {HEADER.size}-byte header and "
+                f"{len(self._out_at)} float64 outputs)",
+                t_ns,
+            )
         echoed = HEADER.unpack_from(data)[4]
         if echoed != t_ns:
-            raise self._error(f"the client's OUTPUT of {what} says t_ns = {echoed}; expected "
-                              f"{t_ns} (the step's)", t_ns)
+            raise self._error(
+                f"the client's OUTPUT of {what} says t_ns = {echoed}; expected {t_ns} (the step's)",
+                t_ns,
+            )
         return True
 
     def _on_miss(self, seq: int, t_ns: int) -> None:
@@ -426,8 +503,9 @@ class ExternalUnit:
             self.outputs[self._out_at] = self.desc.safe
         self.outputs[self._missed_at] = 1.0
         if self.misses == 1:
-            action = ("its outputs held" if self.policy == "hold" else
-                      "its outputs at their safe values")
+            action = (
+                "its outputs held" if self.policy == "hold" else "its outputs at their safe values"
+            )
             text = f"{wait}: {action} (on_miss: {self.policy}); each miss is counted"
             self.log.append(LogRecord(t_s, 1, "external", text))
             self.warn(f"cosim run: {self.instance} at t = {t_s:.9g} s: {text}")
@@ -459,8 +537,11 @@ class ExternalUnit:
     def raw_functions(self) -> dict:
         if self._callbacks is None:
             nothing = _VALUES(lambda *args: 0)
-            self._callbacks = {"fmi2DoStep": _DO_STEP(self._do_step_c),
-                               "fmi2SetReal": nothing, "fmi2GetReal": nothing}
+            self._callbacks = {
+                "fmi2DoStep": _DO_STEP(self._do_step_c),
+                "fmi2SetReal": nothing,
+                "fmi2GetReal": nothing,
+            }
         return self._callbacks
 
     def component_address(self) -> int:
@@ -484,12 +565,21 @@ class ExternalUnit:
         """Steps exchanged, misses (and when), late replies, round trips (s)."""
         rt = self.round_trip
         first, last = self.miss_times_s or (None, None)
-        return {"address": self.desc.address, "paced": self.paced, "steps": self._seq,
-                "timeout_s": self.timeout_s, "on_miss": self.policy, "misses": self.misses,
-                "first_miss_t_s": first, "last_miss_t_s": last,
-                "late_replies": self.late_replies, "round_trips": rt.count,
-                "round_trip_median_s": rt.median(), "round_trip_p99_s": rt.percentile(99),
-                "round_trip_max_s": rt.max}
+        return {
+            "address": self.desc.address,
+            "paced": self.paced,
+            "steps": self._seq,
+            "timeout_s": self.timeout_s,
+            "on_miss": self.policy,
+            "misses": self.misses,
+            "first_miss_t_s": first,
+            "last_miss_t_s": last,
+            "late_replies": self.late_replies,
+            "round_trips": rt.count,
+            "round_trip_median_s": rt.median(),
+            "round_trip_p99_s": rt.percentile(99),
+            "round_trip_max_s": rt.max,
+        }
 
 
 class ExternalNotes(Observer):
@@ -500,5 +590,6 @@ class ExternalNotes(Observer):
         self.units = units
 
     def on_finish(self, sim, error) -> None:
-        sim.notes["external"] = {name: json.dumps(unit.statistics())
-                                 for name, unit in self.units.items()}
+        sim.notes["external"] = {
+            name: json.dumps(unit.statistics()) for name, unit in self.units.items()
+        }

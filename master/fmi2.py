@@ -20,16 +20,33 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract
-from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2Boolean, fmi2CallbackFunctions,
-                       fmi2CallbackLoggerTYPE, fmi2Component, fmi2Integer, fmi2Real, fmi2Status,
-                       fmi2String, fmi2ValueReference)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    defaultCallbacks,
+    fmi2Boolean,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Component,
+    fmi2Integer,
+    fmi2Real,
+    fmi2Status,
+    fmi2String,
+    fmi2ValueReference,
+)
 
 from master.fmu_base import STATUS_NAMES, FmiCallError, InstanceEnd, LogRecord, Variable
 
 _VALUES = (fmi2Component, ctypes.POINTER(fmi2ValueReference), ctypes.c_size_t)  # c, vr[], nvr
 FMI2_SIGNATURES = {  # name: (return type, argument types...)
-    "fmi2SetupExperiment": (fmi2Status, fmi2Component, fmi2Boolean, fmi2Real, fmi2Real,
-                            fmi2Boolean, fmi2Real),
+    "fmi2SetupExperiment": (
+        fmi2Status,
+        fmi2Component,
+        fmi2Boolean,
+        fmi2Real,
+        fmi2Real,
+        fmi2Boolean,
+        fmi2Real,
+    ),
     "fmi2EnterInitializationMode": (fmi2Status, fmi2Component),
     "fmi2ExitInitializationMode": (fmi2Status, fmi2Component),
     "fmi2SetReal": (fmi2Status, *_VALUES, ctypes.POINTER(fmi2Real)),
@@ -52,8 +69,10 @@ FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3  # fmi2StatusKind
 def fmi2_functions(library: ctypes.CDLL) -> dict:
     """The FMI 2.0 functions of :data:`FMI2_SIGNATURES` exported by a loaded FMU binary, as
     ctypes functions by name (they release the GIL while they run)."""
-    return {name: ctypes.CFUNCTYPE(*signature)((name, library))
-            for name, signature in FMI2_SIGNATURES.items()}
+    return {
+        name: ctypes.CFUNCTYPE(*signature)((name, library))
+        for name, signature in FMI2_SIGNATURES.items()
+    }
 
 
 class _IntegerIo:
@@ -69,8 +88,15 @@ class _IntegerIo:
             if index:
                 vr = (ctypes.c_uint * len(index))(*[variables[k].vr for k in index])
                 values = (ctypes.c_int * len(index))()
-                self.groups.append((kind, np.array(index, dtype=np.intp), vr, values,
-                                    np.ctypeslib.as_array(values)))
+                self.groups.append(
+                    (
+                        kind,
+                        np.array(index, dtype=np.intp),
+                        vr,
+                        values,
+                        np.ctypeslib.as_array(values),
+                    )
+                )
         self.any = bool(self.groups)
 
     def get(self, unit: "Fmi2Unit") -> None:
@@ -101,9 +127,12 @@ class Fmi2Unit(InstanceEnd):
         self._dir = Path(tempfile.mkdtemp(prefix=f"cosim_{instance}_"))
         try:
             extract(str(description.path), str(self._dir))
-            self._fmu = FMU2Slave(guid=description.guid, unzipDirectory=str(self._dir),
-                                  modelIdentifier=description.model_identifier,
-                                  instanceName=instance)
+            self._fmu = FMU2Slave(
+                guid=description.guid,
+                unzipDirectory=str(self._dir),
+                modelIdentifier=description.model_identifier,
+                instanceName=instance,
+            )
         except BaseException:  # also Ctrl-C: the caller never gets a unit to free
             shutil.rmtree(self._dir, ignore_errors=True)
             raise
@@ -123,8 +152,7 @@ class Fmi2Unit(InstanceEnd):
         kind = category.decode("utf-8", "replace") if category else ""
         self.messages.append(f"[{STATUS_NAMES.get(status, status)}] {text}")
         # the message is a printf format without arguments here: '%%' is one '%'
-        self.log.append(LogRecord(self.time_source(), int(status), kind,
-                                  text.replace("%%", "%")))
+        self.log.append(LogRecord(self.time_source(), int(status), kind, text.replace("%%", "%")))
 
     def _check(self, function: str, status: int) -> None:
         if status > 1:
@@ -136,18 +164,21 @@ class Fmi2Unit(InstanceEnd):
         """fmi2Instantiate; ``categories``: log categories to switch on (fmi2SetDebugLogging),
         ``logging_on`` without them: every category."""
         try:
-            self._fmu.instantiate(callbacks=self._callbacks,
-                                  loggingOn=logging_on or bool(categories))
+            self._fmu.instantiate(
+                callbacks=self._callbacks, loggingOn=logging_on or bool(categories)
+            )
         except Exception:
-            raise FmiCallError(self.instance, "fmi2Instantiate", 3, None,
-                               list(self.messages)) from None
+            raise FmiCallError(
+                self.instance, "fmi2Instantiate", 3, None, list(self.messages)
+            ) from None
         self._component = self._fmu.component
         if categories:
             try:
                 self._fmu.setDebugLogging(True, list(categories))
             except Exception:  # fmpy raises on a status above fmi2Warning
-                raise FmiCallError(self.instance, "fmi2SetDebugLogging", 3, None,
-                                   list(self.messages)) from None
+                raise FmiCallError(
+                    self.instance, "fmi2SetDebugLogging", 3, None, list(self.messages)
+                ) from None
 
     @property
     def instantiated(self) -> bool:
@@ -159,7 +190,8 @@ class Fmi2Unit(InstanceEnd):
         self.messages.clear()
         if "fmi2Reset" not in self._raw:  # bound on first use: only pooled runs need it
             self._raw["fmi2Reset"] = ctypes.CFUNCTYPE(fmi2Status, fmi2Component)(
-                ("fmi2Reset", self._fmu.dll))
+                ("fmi2Reset", self._fmu.dll)
+            )
         self._call("fmi2Reset")
         self.t = 0.0
 
@@ -168,8 +200,14 @@ class Fmi2Unit(InstanceEnd):
 
     def setup_experiment(self, t_start: float, t_stop: float | None) -> None:
         self.t = t_start
-        self._call("fmi2SetupExperiment", 0, 0.0, t_start, t_stop is not None,
-                   t_stop if t_stop is not None else 0.0)
+        self._call(
+            "fmi2SetupExperiment",
+            0,
+            0.0,
+            t_start,
+            t_stop is not None,
+            t_stop if t_stop is not None else 0.0,
+        )
 
     def enter_initialization_mode(self) -> None:
         self._call("fmi2EnterInitializationMode")
@@ -193,8 +231,10 @@ class Fmi2Unit(InstanceEnd):
         if var.type == "Enumeration" and isinstance(value, str):
             items = dict(var.items)
             if value not in items:
-                raise ValueError(f"{self.instance}.{name}: {value!r} is not one of its items "
-                                 f"({', '.join(items)})")
+                raise ValueError(
+                    f"{self.instance}.{name}: {value!r} is not one of its items "
+                    f"({', '.join(items)})"
+                )
             value = items[value]
         if var.type == "Real":
             self._call("fmi2SetReal", vr, 1, (ctypes.c_double * 1)(float(value)))
@@ -219,15 +259,19 @@ class Fmi2Unit(InstanceEnd):
             return out[0].decode()
         else:
             out = (ctypes.c_int * 1)()
-            self._call("fmi2GetBoolean" if var.type == "Boolean" else "fmi2GetInteger", vr, 1,
-                       out)
+            self._call("fmi2GetBoolean" if var.type == "Boolean" else "fmi2GetInteger", vr, 1, out)
             return bool(out[0]) if var.type == "Boolean" else int(out[0])
         return out[0]
 
     # ---- batched Real I/O -----------------------------------------------------------------
 
-    def prepare_io(self, outputs: list[str], inputs: list[str],
-                   string_outputs: list[str] = (), string_inputs: list[str] = ()) -> None:
+    def prepare_io(
+        self,
+        outputs: list[str],
+        inputs: list[str],
+        string_outputs: list[str] = (),
+        string_inputs: list[str] = (),
+    ) -> None:
         """Fix which variables one get_outputs / set_inputs call moves (arrays allocated once).
 
         ``outputs``, ``inputs``: numeric names in the order of :func:`numeric_order` (Reals,
@@ -236,7 +280,8 @@ class Fmi2Unit(InstanceEnd):
         moved through ``self.string_outputs`` / ``self.string_inputs`` (lists of str)."""
         types = self.desc.variables
         vr = lambda names: (ctypes.c_uint * len(names))(  # noqa: E731
-            *[types[n].vr for n in names])
+            *[types[n].vr for n in names]
+        )
         self.output_names, self.input_names = list(outputs), list(inputs)
         self._out_vr, self._in_vr = vr(outputs), vr(inputs)
         self._out = (ctypes.c_double * len(outputs))()
@@ -287,13 +332,14 @@ class Fmi2Unit(InstanceEnd):
             return
         positions = np.array(sorted(set(int(k) for k in real_positions)), dtype=np.int64)
         if len(positions) and not 0 <= positions[0] <= positions[-1] < self.n_real_out:
-            raise ValueError(f"{self.instance}: Real output positions outside 0.."
-                             f"{self.n_real_out - 1}")
+            raise ValueError(
+                f"{self.instance}: Real output positions outside 0..{self.n_real_out - 1}"
+            )
         self.read_positions = positions
         self._read_vr = (ctypes.c_uint * len(positions))(*[self._out_vr[k] for k in positions])
         self.n_read = len(positions)
         self._read_values = (ctypes.c_double * max(len(positions), 1))()
-        self._read_array = np.ctypeslib.as_array(self._read_values)[:len(positions)]
+        self._read_array = np.ctypeslib.as_array(self._read_values)[: len(positions)]
 
     def get_outputs(self) -> np.ndarray:
         """Fetch the prepared outputs into ``self.outputs`` (one fmi2GetReal of those
@@ -301,13 +347,11 @@ class Fmi2Unit(InstanceEnd):
         for outputs of those types)."""
         if self.read_positions is None:
             if self.n_real_out:
-                status = self._get_real(self._component, self._out_vr, self.n_real_out,
-                                        self._out)
+                status = self._get_real(self._component, self._out_vr, self.n_real_out, self._out)
                 if status > 1:
                     self._check("fmi2GetReal", status)
         elif self.n_read:
-            status = self._get_real(self._component, self._read_vr, self.n_read,
-                                    self._read_values)
+            status = self._get_real(self._component, self._read_vr, self.n_read, self._read_values)
             if status > 1:
                 self._check("fmi2GetReal", status)
             self.outputs[self.read_positions] = self._read_array
@@ -330,7 +374,8 @@ class Fmi2Unit(InstanceEnd):
             self._other_in.set(self)
         if self.string_input_names:
             values = (ctypes.c_char_p * len(self.string_inputs))(
-                *[s.encode() for s in self.string_inputs])
+                *[s.encode() for s in self.string_inputs]
+            )
             self._call("fmi2SetString", self._str_in_vr, len(values), values)
 
     # ---- what the native stepping loop (master/stepper.py) is handed -----------------------
@@ -390,10 +435,13 @@ class Fmi2Unit(InstanceEnd):
         """fmi2GetBooleanStatus and fmi2GetRealStatus (bound on first use: only a step that
         returns fmi2Discard needs them)."""
         if "fmi2GetBooleanStatus" not in self._raw:
-            for name, kind in (("fmi2GetBooleanStatus", fmi2Boolean),
-                               ("fmi2GetRealStatus", fmi2Real)):
-                self._raw[name] = ctypes.CFUNCTYPE(fmi2Status, fmi2Component, ctypes.c_int,
-                                                   ctypes.POINTER(kind))((name, self._fmu.dll))
+            for name, kind in (
+                ("fmi2GetBooleanStatus", fmi2Boolean),
+                ("fmi2GetRealStatus", fmi2Real),
+            ):
+                self._raw[name] = ctypes.CFUNCTYPE(
+                    fmi2Status, fmi2Component, ctypes.c_int, ctypes.POINTER(kind)
+                )((name, self._fmu.dll))
         return self._raw["fmi2GetBooleanStatus"], self._raw["fmi2GetRealStatus"]
 
     def terminated_at(self, t: float) -> float | None:
@@ -402,12 +450,19 @@ class Fmi2Unit(InstanceEnd):
         fmi2GetRealStatus(fmi2LastSuccessfulTime), else t), or None (a failed step)."""
         self.status_functions()
         ended = fmi2Boolean(0)
-        if self._raw["fmi2GetBooleanStatus"](self._component, FMI2_TERMINATED,
-                                              ctypes.byref(ended)) > 1 or not ended.value:
+        if (
+            self._raw["fmi2GetBooleanStatus"](self._component, FMI2_TERMINATED, ctypes.byref(ended))
+            > 1
+            or not ended.value
+        ):
             return None
         reached = fmi2Real(t)
-        if self._raw["fmi2GetRealStatus"](self._component, FMI2_LAST_SUCCESSFUL_TIME,
-                                          ctypes.byref(reached)) > 1:
+        if (
+            self._raw["fmi2GetRealStatus"](
+                self._component, FMI2_LAST_SUCCESSFUL_TIME, ctypes.byref(reached)
+            )
+            > 1
+        ):
             reached = fmi2Real(t)
         return float(reached.value)
 

@@ -38,8 +38,7 @@ from fmpy import extract
 from fmpy.fmi3 import FMU3Slave
 
 from master.fmi_types import FMI3_TYPES
-from master.fmu_base import (FMI3_STATUS_NAMES, FmiCallError, InstanceEnd, LogRecord,
-                             start_value)
+from master.fmu_base import FMI3_STATUS_NAMES, FmiCallError, InstanceEnd, LogRecord, start_value
 
 NS = 1_000_000_000
 MAX_EVENT_ITERATIONS = 1000  # fmi3UpdateDiscreteStates calls in one Event Mode
@@ -48,14 +47,33 @@ FMI3_FUNCTIONS = tuple(sorted(n for n in dir(FMU3Slave) if n.startswith("fmi3"))
 
 _I, _VR, _N, _B, _F = C.c_void_p, C.POINTER(C.c_uint), C.c_size_t, C.c_bool, C.c_double
 _P = C.POINTER
-CTYPES = {"Float64": C.c_double, "Float32": C.c_float, "Int8": C.c_int8, "UInt8": C.c_uint8,
-          "Int16": C.c_int16, "UInt16": C.c_uint16, "Int32": C.c_int32, "UInt32": C.c_uint32,
-          "Int64": C.c_int64, "UInt64": C.c_uint64, "Boolean": C.c_bool}
+CTYPES = {
+    "Float64": C.c_double,
+    "Float32": C.c_float,
+    "Int8": C.c_int8,
+    "UInt8": C.c_uint8,
+    "Int16": C.c_int16,
+    "UInt16": C.c_uint16,
+    "Int32": C.c_int32,
+    "UInt32": C.c_uint32,
+    "Int64": C.c_int64,
+    "UInt64": C.c_uint64,
+    "Boolean": C.c_bool,
+}
 SIGNATURES = {
     "fmi3EnterInitializationMode": (C.c_int, _I, _B, _F, _F, _B, _F),
-    **{f"fmi3{name}": (C.c_int, _I) for name in (
-        "ExitInitializationMode", "EnterEventMode", "EnterStepMode", "EnterConfigurationMode",
-        "ExitConfigurationMode", "Terminate", "Reset")},
+    **{
+        f"fmi3{name}": (C.c_int, _I)
+        for name in (
+            "ExitInitializationMode",
+            "EnterEventMode",
+            "EnterStepMode",
+            "EnterConfigurationMode",
+            "ExitConfigurationMode",
+            "Terminate",
+            "Reset",
+        )
+    },
     "fmi3FreeInstance": (None, _I),
     "fmi3DoStep": (C.c_int, _I, _F, _F, _B, _P(_B), _P(_B), _P(_B), _P(_F)),
     "fmi3UpdateDiscreteStates": (C.c_int, _I, *[_P(_B)] * 5, _P(_F)),
@@ -67,16 +85,20 @@ SIGNATURES = {
     "fmi3SetString": (C.c_int, _I, _VR, _N, _P(C.c_char_p), _N),
     "fmi3GetBinary": (C.c_int, _I, _VR, _N, _P(_N), _P(C.c_void_p), _N),
     "fmi3SetBinary": (C.c_int, _I, _VR, _N, _P(_N), _P(C.c_void_p), _N),
-    **{f"fmi3{way}{api}": (C.c_int, _I, _VR, _N, _P(ctype), _N)
-       for api, ctype in CTYPES.items() for way in ("Get", "Set")},
+    **{
+        f"fmi3{way}{api}": (C.c_int, _I, _VR, _N, _P(ctype), _N)
+        for api, ctype in CTYPES.items()
+        for way in ("Get", "Set")
+    },
 }
 
 
 def fmi3_functions(library) -> dict:
     """The FMI 3.0 functions of :data:`SIGNATURES` of a loaded binary, as ctypes functions by
     name (they release the GIL while they run)."""
-    return {name: C.CFUNCTYPE(*signature)((name, library))
-            for name, signature in SIGNATURES.items()}
+    return {
+        name: C.CFUNCTYPE(*signature)((name, library)) for name, signature in SIGNATURES.items()
+    }
 
 
 class _Group:
@@ -89,10 +111,11 @@ class _Group:
         self.vr = (C.c_uint * len(vrs))(*vrs)
         self.nvr, self.n = len(vrs), len(positions)
         self.values = (CTYPES[api] * max(self.n, 1))()
-        self.view = np.ctypeslib.as_array(self.values)[:self.n]
+        self.view = np.ctypeslib.as_array(self.values)[: self.n]
         self.positions = np.array(positions, dtype=np.intp)
-        self.contiguous = (self.n > 0 and positions == list(range(positions[0],
-                                                                  positions[0] + self.n)))
+        self.contiguous = self.n > 0 and positions == list(
+            range(positions[0], positions[0] + self.n)
+        )
 
     def to_buffer(self, buffer: np.ndarray) -> None:
         if self.bits:
@@ -120,8 +143,9 @@ def _groups(variables: list, names: list[str], positions: list[int]) -> list[_Gr
         if var.index == 0:
             vrs.append(var.vr)
         places.append(position)
-    return [_Group(api, bits, vrs, places) for (api, bits), (vrs, places) in by_kind.items()
-            if places]
+    return [
+        _Group(api, bits, vrs, places) for (api, bits), (vrs, places) in by_kind.items() if places
+    ]
 
 
 class _Objects:
@@ -154,13 +178,24 @@ class _Objects:
         for type_, vr, nvr, index in self.calls:
             n = len(index)
             if type_ == "String":
-                unit._call("fmi3SetString", vr, nvr,
-                           (C.c_char_p * n)(*[str(values[k]).encode() for k in index]), n)
+                unit._call(
+                    "fmi3SetString",
+                    vr,
+                    nvr,
+                    (C.c_char_p * n)(*[str(values[k]).encode() for k in index]),
+                    n,
+                )
             else:
                 data = [bytes(values[k]) for k in index]
                 buffers = [C.create_string_buffer(d, max(len(d), 1)) for d in data]
-                unit._call("fmi3SetBinary", vr, nvr, (C.c_size_t * n)(*map(len, data)),
-                           (C.c_void_p * n)(*[C.addressof(b) for b in buffers]), n)
+                unit._call(
+                    "fmi3SetBinary",
+                    vr,
+                    nvr,
+                    (C.c_size_t * n)(*map(len, data)),
+                    (C.c_void_p * n)(*[C.addressof(b) for b in buffers]),
+                    n,
+                )
 
 
 class Fmi3Unit(InstanceEnd):
@@ -182,9 +217,12 @@ class Fmi3Unit(InstanceEnd):
         self._dir = Path(tempfile.mkdtemp(prefix=f"cosim_{instance}_"))
         try:
             extract(str(description.path), str(self._dir))
-            self._fmu = FMU3Slave(guid=description.guid, unzipDirectory=str(self._dir),
-                                  modelIdentifier=description.model_identifier,
-                                  instanceName=instance)
+            self._fmu = FMU3Slave(
+                guid=description.guid,
+                unzipDirectory=str(self._dir),
+                modelIdentifier=description.model_identifier,
+                instanceName=instance,
+            )
         except BaseException:  # also Ctrl-C: the caller never gets a unit to free
             shutil.rmtree(self._dir, ignore_errors=True)
             raise
@@ -224,12 +262,16 @@ class Fmi3Unit(InstanceEnd):
         """fmi3InstantiateCoSimulation (event mode when the FMU has input clocks, no early
         return); ``categories``: log categories to switch on (fmi3SetDebugLogging)."""
         try:
-            self._fmu.instantiate(loggingOn=logging_on or bool(categories),
-                                  eventModeUsed=self.event_mode, earlyReturnAllowed=False,
-                                  logMessage=self._on_log)
+            self._fmu.instantiate(
+                loggingOn=logging_on or bool(categories),
+                eventModeUsed=self.event_mode,
+                earlyReturnAllowed=False,
+                logMessage=self._on_log,
+            )
         except Exception:
-            raise FmiCallError(self.instance, "fmi3InstantiateCoSimulation", 3, None,
-                               list(self.messages)) from None
+            raise FmiCallError(
+                self.instance, "fmi3InstantiateCoSimulation", 3, None, list(self.messages)
+            ) from None
         self._component = self._fmu.component
         if categories:
             names = (C.c_char_p * len(categories))(*[c.encode() for c in categories])
@@ -250,8 +292,14 @@ class Fmi3Unit(InstanceEnd):
         self.t, self._start, self._stop = t_start, t_start, t_stop
 
     def enter_initialization_mode(self) -> None:
-        self._call("fmi3EnterInitializationMode", False, 0.0, self._start,
-                   self._stop is not None, self._stop if self._stop is not None else 0.0)
+        self._call(
+            "fmi3EnterInitializationMode",
+            False,
+            0.0,
+            self._start,
+            self._stop is not None,
+            self._stop if self._stop is not None else 0.0,
+        )
 
     def exit_initialization_mode(self) -> bool:
         """fmi3ExitInitializationMode; with event mode, the clocks' schedule and the Event
@@ -278,8 +326,10 @@ class Fmi3Unit(InstanceEnd):
         var = self.desc.variables[names[0]]
         missing = [n for n, v in zip(names, values) if v is None]
         if missing:
-            raise ValueError(f"{self.instance}.{missing[0]}: no value (the FMU gives no start "
-                             f"value for it); give every element of {fmi_name}")
+            raise ValueError(
+                f"{self.instance}.{missing[0]}: no value (the FMU gives no start "
+                f"value for it); give every element of {fmi_name}"
+            )
         vr, n = (C.c_uint * 1)(var.vr), len(values)
         if var.type in ("String", "Binary"):
             holder = _Objects(self.desc.variables, names)
@@ -296,8 +346,9 @@ class Fmi3Unit(InstanceEnd):
         """Every parameter value (scalar name -> value) before Initialization Mode: the
         structural ones in Configuration Mode, then each array whole."""
         variables = self.desc.variables
-        structural = {n: v for n, v in values.items()
-                      if variables[n].causality == "structuralParameter"}
+        structural = {
+            n: v for n, v in values.items() if variables[n].causality == "structuralParameter"
+        }
         if structural:
             self._call("fmi3EnterConfigurationMode")
             self._set_values(structural)
@@ -337,8 +388,13 @@ class Fmi3Unit(InstanceEnd):
 
     # ---- batched I/O ----------------------------------------------------------------------
 
-    def prepare_io(self, outputs: list[str], inputs: list[str],
-                   string_outputs: list[str] = (), string_inputs: list[str] = ()) -> None:
+    def prepare_io(
+        self,
+        outputs: list[str],
+        inputs: list[str],
+        string_outputs: list[str] = (),
+        string_inputs: list[str] = (),
+    ) -> None:
         """As :meth:`master.fmi2.Fmi2Unit.prepare_io`: numeric scalars in buffer order
         (master/fmu.py numeric_order), held as doubles in ``self.outputs``/``self.inputs``;
         String and Binary scalars in ``self.string_outputs``/``self.string_inputs``."""
@@ -356,18 +412,22 @@ class Fmi3Unit(InstanceEnd):
         self.string_input_names = list(string_inputs)
         self.string_outputs = [""] * len(string_outputs)
         self.string_inputs = [""] * len(string_inputs)
-        for values, names in ((self.string_outputs, string_outputs),
-                              (self.string_inputs, string_inputs)):
+        for values, names in (
+            (self.string_outputs, string_outputs),
+            (self.string_inputs, string_inputs),
+        ):
             for k, name in enumerate(names):
                 values[k] = b"" if variables[name].type == "Binary" else ""
         clocked = lambda names: [n for n in names if variables[n].clocks]  # noqa: E731
         self._clocked_out, self._clocked_in = set(clocked(outputs)), set(clocked(inputs))
         self._in_groups = self._io(inputs, lambda n: not variables[n].clocks)
         self._out_groups = self._io(outputs, lambda n: not variables[n].clocks)
-        self._objects_out = _Objects(variables, [n for n in string_outputs
-                                                 if not variables[n].clocks])
-        self._objects_in = _Objects(variables, [n for n in string_inputs
-                                                if not variables[n].clocks])
+        self._objects_out = _Objects(
+            variables, [n for n in string_outputs if not variables[n].clocks]
+        )
+        self._objects_in = _Objects(
+            variables, [n for n in string_inputs if not variables[n].clocks]
+        )
         self._do_step = self._raw["fmi3DoStep"]
         self.read_outputs(None)
 
@@ -394,10 +454,14 @@ class Fmi3Unit(InstanceEnd):
         if real_positions is not None and floats is not None:
             wanted = {int(k) for k in real_positions}
             names = [self.output_names[k] for k in floats.positions]
-            keep_vr = {self.desc.variables[n].vr for n, k in zip(names, floats.positions)
-                       if k in wanted}
-            kept = [(n, int(k)) for n, k in zip(names, floats.positions)
-                    if self.desc.variables[n].vr in keep_vr]
+            keep_vr = {
+                self.desc.variables[n].vr for n, k in zip(names, floats.positions) if k in wanted
+            }
+            kept = [
+                (n, int(k))
+                for n, k in zip(names, floats.positions)
+                if self.desc.variables[n].vr in keep_vr
+            ]
             groups.remove(floats)
             reduced = _groups(self.desc.variables, [n for n, _ in kept], [k for _, k in kept])
             groups = reduced + groups
@@ -407,8 +471,9 @@ class Fmi3Unit(InstanceEnd):
         """Fetch the outputs (those :meth:`read_outputs` chose; clocked ones only in Event
         Mode) into ``self.outputs`` and ``self.string_outputs``."""
         for group in self._read_groups:
-            status = self._raw[f"fmi3Get{group.api}"](self._component, group.vr, group.nvr,
-                                                       group.values, group.n)
+            status = self._raw[f"fmi3Get{group.api}"](
+                self._component, group.vr, group.nvr, group.values, group.n
+            )
             if status > 1:
                 self._check(f"fmi3Get{group.api}", status)
             group.to_buffer(self.outputs)
@@ -420,8 +485,9 @@ class Fmi3Unit(InstanceEnd):
         """Send ``self.inputs`` and ``self.string_inputs`` (the non-clocked ones)."""
         for group in self._in_groups:
             group.from_buffer(self.inputs)
-            status = self._raw[f"fmi3Set{group.api}"](self._component, group.vr, group.nvr,
-                                                       group.values, group.n)
+            status = self._raw[f"fmi3Set{group.api}"](
+                self._component, group.vr, group.nvr, group.values, group.n
+            )
             if status > 1:
                 self._check(f"fmi3Set{group.api}", status)
         if self._objects_in.calls:
@@ -435,23 +501,37 @@ class Fmi3Unit(InstanceEnd):
         (terminateSimulation), the time it reached."""
         self.t = t
         event, terminate, early = self._flags[:3]
-        status = self._do_step(self._component, t, h, True, C.byref(event),
-                               C.byref(terminate), C.byref(early), C.byref(self._last))
+        status = self._do_step(
+            self._component,
+            t,
+            h,
+            True,
+            C.byref(event),
+            C.byref(terminate),
+            C.byref(early),
+            C.byref(self._last),
+        )
         if status > 1:
             self._check("fmi3DoStep", status)
-        return self.after_step(t, h, event.value, terminate.value, early.value,
-                               self._last.value)
+        return self.after_step(t, h, event.value, terminate.value, early.value, self._last.value)
 
-    def after_step(self, t: float, h: float, event: bool, terminate: bool, early: bool,
-                   last: float) -> float | None:
+    def after_step(
+        self, t: float, h: float, event: bool, terminate: bool, early: bool, last: float
+    ) -> float | None:
         """What the flags of a fmi3DoStep from t over h call for (the native loop hands them
         over too)."""
         end = t + h
         if early:
-            raise FmiCallError(self.instance, "fmi3DoStep", 0, t, list(self.messages),
-                               detail=f"returned early (earlyReturn, at t = {last:.9g} s), "
-                                      "which this master does not allow "
-                                      "(earlyReturnAllowed = false)")
+            raise FmiCallError(
+                self.instance,
+                "fmi3DoStep",
+                0,
+                t,
+                list(self.messages),
+                detail=f"returned early (earlyReturn, at t = {last:.9g} s), "
+                "which this master does not allow "
+                "(earlyReturnAllowed = false)",
+            )
         if terminate:
             self.t = min(max(last, t), end)
             return self.t
@@ -481,15 +561,24 @@ class Fmi3Unit(InstanceEnd):
                 interval, shift = got.value, moved.value
             problem = clock_grid_problem(clock.name, interval, shift, self.step_ns)
             if problem:
-                raise FmiCallError(self.instance, "fmi3GetIntervalDecimal", 0, self.t,
-                                   list(self.messages), detail=f"says {problem}")
+                raise FmiCallError(
+                    self.instance,
+                    "fmi3GetIntervalDecimal",
+                    0,
+                    self.t,
+                    list(self.messages),
+                    detail=f"says {problem}",
+                )
             self.ticks[clock.vr] = (round(shift * NS), round(interval * NS))
 
     def _ticking(self, t: float) -> list[int]:
         """The value references of the clocks that tick at t."""
         t_ns = round(t * NS)
-        return [vr for vr, (shift, interval) in self.ticks.items()
-                if t_ns >= shift and (t_ns - shift) % interval == 0]
+        return [
+            vr
+            for vr, (shift, interval) in self.ticks.items()
+            if t_ns >= shift and (t_ns - shift) % interval == 0
+        ]
 
     def _event(self, t: float, entered: bool = False) -> bool:
         """Event Mode at t: the clocks that tick activated, their clocked inputs set, the
@@ -499,19 +588,24 @@ class Fmi3Unit(InstanceEnd):
             self._call("fmi3EnterEventMode")
         active = self._ticking(t)
         if active:
-            self._call("fmi3SetClock", (C.c_uint * len(active))(*active), len(active),
-                       (C.c_bool * len(active))(*[True] * len(active)))
+            self._call(
+                "fmi3SetClock",
+                (C.c_uint * len(active))(*active),
+                len(active),
+                (C.c_bool * len(active))(*[True] * len(active)),
+            )
         names_in = [n for n in self.input_names if self._active(n, active)]
-        groups = _groups(self.desc.variables, names_in,
-                         [self.input_names.index(n) for n in names_in])
+        groups = _groups(
+            self.desc.variables, names_in, [self.input_names.index(n) for n in names_in]
+        )
         for group in groups:
             group.from_buffer(self.inputs)
             self._call(f"fmi3Set{group.api}", group.vr, group.nvr, group.values, group.n)
         terminate = self._update_discrete_states(t)
         names_out = [n for n in self.output_names if self._active(n, active)]
-        for group in self._read_groups + _groups(self.desc.variables, names_out,
-                                                 [self.output_names.index(n)
-                                                  for n in names_out]):
+        for group in self._read_groups + _groups(
+            self.desc.variables, names_out, [self.output_names.index(n) for n in names_out]
+        ):
             self._call(f"fmi3Get{group.api}", group.vr, group.nvr, group.values, group.n)
             group.to_buffer(self.outputs)
         if self._objects_out.calls:
@@ -526,8 +620,9 @@ class Fmi3Unit(InstanceEnd):
         communication point). True when the FMU asks to end the simulation."""
         flags = self._flags
         for _ in range(MAX_EVENT_ITERATIONS):
-            self._call("fmi3UpdateDiscreteStates", *[C.byref(f) for f in flags],
-                       C.byref(self._last))
+            self._call(
+                "fmi3UpdateDiscreteStates", *[C.byref(f) for f in flags], C.byref(self._last)
+            )
             need, terminate = flags[0].value, flags[1].value
             if terminate or not need:
                 break
@@ -566,14 +661,25 @@ class Fmi3Unit(InstanceEnd):
         """FmiCallError for an Event Mode that did not settle ("iterations") or a time event
         off the unit's grid ("grid", at ``next_s``)."""
         if kind == "iterations":
-            raise FmiCallError(self.instance, "fmi3UpdateDiscreteStates", 0, t,
-                               list(self.messages), detail=f"asked for more than "
-                               f"{MAX_EVENT_ITERATIONS} iterations in one Event Mode")
-        raise FmiCallError(self.instance, "fmi3UpdateDiscreteStates", 0, t, list(self.messages),
-                           detail=f"asks for an event at t = {next_s:.9g} s, which is not a "
-                                  f"communication point of the unit (step "
-                                  f"{self.step_ns / NS:g} s); this master enters Event Mode at "
-                                  "communication points only")
+            raise FmiCallError(
+                self.instance,
+                "fmi3UpdateDiscreteStates",
+                0,
+                t,
+                list(self.messages),
+                detail=f"asked for more than {MAX_EVENT_ITERATIONS} iterations in one Event Mode",
+            )
+        raise FmiCallError(
+            self.instance,
+            "fmi3UpdateDiscreteStates",
+            0,
+            t,
+            list(self.messages),
+            detail=f"asks for an event at t = {next_s:.9g} s, which is not a "
+            f"communication point of the unit (step "
+            f"{self.step_ns / NS:g} s); this master enters Event Mode at "
+            "communication points only",
+        )
 
     def _active(self, name: str, active: list[int]) -> bool:
         clocks = self.desc.variables[name].clocks
@@ -597,8 +703,10 @@ class Fmi3Unit(InstanceEnd):
 
     def native_event_functions(self) -> tuple:
         """fmi3EnterEventMode, fmi3UpdateDiscreteStates, fmi3EnterStepMode."""
-        return tuple(self._raw[f"fmi3{n}"] for n in ("EnterEventMode", "UpdateDiscreteStates",
-                                                     "EnterStepMode"))
+        return tuple(
+            self._raw[f"fmi3{n}"]
+            for n in ("EnterEventMode", "UpdateDiscreteStates", "EnterStepMode")
+        )
 
     def native_groups(self):
         """(input groups, output groups as read) for the native loop: :class:`_Group`
@@ -614,9 +722,11 @@ def clock_grid_problem(name: str, interval: float, shift: float, step_ns: int) -
     for what, seconds in (("interval", interval), ("shift", shift)):
         ns = seconds * NS
         if abs(ns - round(ns)) > 1e-6 or (step_ns and round(ns) % step_ns):
-            return (f"clock {name} ticks with {what} {seconds:.9g} s, which is not a multiple "
-                    f"of the unit's step {step_ns / NS:g} s: its ticks must be communication "
-                    "points")
+            return (
+                f"clock {name} ticks with {what} {seconds:.9g} s, which is not a multiple "
+                f"of the unit's step {step_ns / NS:g} s: its ticks must be communication "
+                "points"
+            )
     return None
 
 

@@ -21,7 +21,7 @@ from master.fmi_types import FMI3_TYPES
 from master.fmu_base import Variable
 
 MAX_ELEMENTS = 1_000_000  # of one array (a scenario names each element)
-EXACT_IN_DOUBLE = 2 ** 53  # an Enumeration item's value must fit a double exactly
+EXACT_IN_DOUBLE = 2**53  # an Enumeration item's value must fit a double exactly
 SUPPORTED_CLOCKS = ("constant", "fixed", "tunable")  # periodic, time-based input clocks
 
 
@@ -41,8 +41,10 @@ def element_names(name: str, shape: tuple[int, ...]) -> list[str]:
     """``name`` for a scalar, else its elements in row-major order, 1-based."""
     if not shape:
         return [name]
-    return [f"{name}[{','.join(str(i + 1) for i in index)}]"
-            for index in itertools.product(*(range(n) for n in shape))]
+    return [
+        f"{name}[{','.join(str(i + 1) for i in index)}]"
+        for index in itertools.product(*(range(n) for n in shape))
+    ]
 
 
 def _xml_variables(path: Path) -> dict[str, ET.Element]:
@@ -98,19 +100,24 @@ class Fmi3Variables:
                 continue
             sizer = by_vr.get(dimension.valueReference)
             if sizer is None:
-                self.problems.append(f"variable {v.name}: its dimension names value reference "
-                                     f"{dimension.valueReference}, which no variable has")
+                self.problems.append(
+                    f"variable {v.name}: its dimension names value reference "
+                    f"{dimension.valueReference}, which no variable has"
+                )
                 return None
             value = structure.get(sizer.name, sizer.start)
             try:
                 shape.append(int(value))
             except (TypeError, ValueError):
-                self.problems.append(f"variable {v.name}: its dimension {sizer.name} has no "
-                                     "integer value")
+                self.problems.append(
+                    f"variable {v.name}: its dimension {sizer.name} has no integer value"
+                )
                 return None
         if math.prod(shape) > MAX_ELEMENTS:
-            self.problems.append(f"variable {v.name}: {math.prod(shape)} elements "
-                                 f"(dimensions {shape}); expected at most {MAX_ELEMENTS}")
+            self.problems.append(
+                f"variable {v.name}: {math.prod(shape)} elements "
+                f"(dimensions {shape}); expected at most {MAX_ELEMENTS}"
+            )
             return None
         return tuple(shape)
 
@@ -119,8 +126,9 @@ class Fmi3Variables:
         none, or not one per element: an array resized by a structural parameter)."""
         if v.type in ("String", "Binary"):
             element = self._xml.get(v.name)
-            starts = ([s.get("value") for s in element.findall("Start")]
-                      if element is not None else [])
+            starts = (
+                [s.get("value") for s in element.findall("Start")] if element is not None else []
+            )
             if not starts and v.start is not None:
                 starts = [v.start]
         else:
@@ -134,22 +142,41 @@ class Fmi3Variables:
     def _add(self, v, shape: tuple[int, ...]) -> None:
         declared = v.declaredType
         unit = v.unit or (declared.unit if declared is not None else None)
-        items = tuple((item.name, int(item.value)) for item in
-                      (declared.items if declared is not None else []))
+        items = tuple(
+            (item.name, int(item.value))
+            for item in (declared.items if declared is not None else [])
+        )
         if any(abs(value) > EXACT_IN_DOUBLE for _, value in items):
-            self.problems.append(f"variable {v.name}: an Enumeration item's value beyond "
-                                 f"2**53 is not supported")
+            self.problems.append(
+                f"variable {v.name}: an Enumeration item's value beyond 2**53 is not supported"
+            )
         low, high = (self._bound(v, declared, key) for key in ("min", "max"))
         names = element_names(v.name, shape)
         starts = self._starts(v, len(names))
-        clocks = tuple(int(getattr(c, "valueReference", c)) for c in
-                       (v.clocks.split() if isinstance(v.clocks, str) else v.clocks or ()))
+        clocks = tuple(
+            int(getattr(c, "valueReference", c))
+            for c in (v.clocks.split() if isinstance(v.clocks, str) else v.clocks or ())
+        )
         for index, (name, start) in enumerate(zip(names, starts)):
             self.variables[name] = Variable(
-                name, v.valueReference, v.type, v.causality, v.variability or "", unit, start,
-                v.description or "", items, low, high, fmi=3,
-                base=v.name if shape else None, index=index, size=len(names), shape=shape,
-                clocks=clocks)
+                name,
+                v.valueReference,
+                v.type,
+                v.causality,
+                v.variability or "",
+                unit,
+                start,
+                v.description or "",
+                items,
+                low,
+                high,
+                fmi=3,
+                base=v.name if shape else None,
+                index=index,
+                size=len(names),
+                shape=shape,
+                clocks=clocks,
+            )
         self.arrays[v.name] = names
         if v.causality == "structuralParameter" and not shape:
             self.structural[v.name] = self.variables[v.name]
@@ -171,13 +198,17 @@ class Fmi3Variables:
         variability = attrs.get("intervalVariability", v.intervalVariability)
         if v.causality != "input":
             if v.causality == "output":
-                self.problems.append(f"clock {v.name}: output clocks are not supported (this "
-                                     "master activates time-based periodic input clocks only)")
+                self.problems.append(
+                    f"clock {v.name}: output clocks are not supported (this "
+                    "master activates time-based periodic input clocks only)"
+                )
             return
         if variability not in SUPPORTED_CLOCKS:
-            self.problems.append(f"clock {v.name}: intervalVariability {variability!r} is not "
-                                 "supported (this master activates time-based periodic input "
-                                 f"clocks: {', '.join(SUPPORTED_CLOCKS)})")
+            self.problems.append(
+                f"clock {v.name}: intervalVariability {variability!r} is not "
+                "supported (this master activates time-based periodic input "
+                f"clocks: {', '.join(SUPPORTED_CLOCKS)})"
+            )
             return
         interval = _number(attrs.get("intervalDecimal"))
         shift = _number(attrs.get("shiftDecimal"), float) or 0.0
@@ -195,8 +226,12 @@ class Fmi3Variables:
     def _dependencies(self, unknowns, md) -> dict[str, set[str]]:
         """Element name of each listed unknown -> the input elements it depends on (all
         inputs when the modelDescription lists no dependencies)."""
-        inputs = [n for name, names in self.arrays.items() for n in names
-                  if self.variables[n].causality == "input"]
+        inputs = [
+            n
+            for name, names in self.arrays.items()
+            for n in names
+            if self.variables[n].causality == "input"
+        ]
         out: dict[str, set[str]] = {}
         for unknown in unknowns:
             variable = unknown.variable
@@ -205,8 +240,12 @@ class Fmi3Variables:
             if unknown.dependencies is None:
                 deps = set(inputs)
             else:
-                deps = {n for d in unknown.dependencies if d.causality == "input"
-                        for n in self.arrays.get(d.name, ())}
+                deps = {
+                    n
+                    for d in unknown.dependencies
+                    if d.causality == "input"
+                    for n in self.arrays.get(d.name, ())
+                }
             for name in self.arrays[variable.name]:
                 out[name] = deps
         return out

@@ -31,15 +31,15 @@ class FmiType:
 
 
 def _int(name: str, bits: int, signed: bool, rank: int, api: str | None = None) -> FmiType:
-    low, high = (-2 ** (bits - 1), 2 ** (bits - 1) - 1) if signed else (0, 2 ** bits - 1)
+    low, high = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if signed else (0, 2**bits - 1)
     return FmiType(name, name.lower(), rank, low, high, bits == 64, True, api or name)
 
 
 FMI2_TYPES = {
     # ranks: Reals, then Integers and Enumerations together (both fmi2Integer), Booleans
     "Real": FmiType("Real", "float64", 0, api="Real"),
-    "Integer": FmiType("Integer", "int32", 6, -2 ** 31, 2 ** 31 - 1, api="Integer"),
-    "Enumeration": FmiType("Enumeration", "int32", 6, -2 ** 31, 2 ** 31 - 1, api="Integer"),
+    "Integer": FmiType("Integer", "int32", 6, -(2**31), 2**31 - 1, api="Integer"),
+    "Enumeration": FmiType("Enumeration", "int32", 6, -(2**31), 2**31 - 1, api="Integer"),
     "Boolean": FmiType("Boolean", "bool", 9, api="Boolean"),
     "String": FmiType("String", "string", 12, numeric=False, api="String"),
 }
@@ -47,14 +47,18 @@ FMI3_TYPES = {
     # ranks: one group per FMI function that moves it, the 64-bit integers last
     "Float64": FmiType("Float64", "float64", 0, api="Float64"),
     "Float32": FmiType("Float32", "float32", 1, -FLOAT32_MAX, FLOAT32_MAX, api="Float32"),
-    "Int8": _int("Int8", 8, True, 2), "UInt8": _int("UInt8", 8, False, 3),
-    "Int16": _int("Int16", 16, True, 4), "UInt16": _int("UInt16", 16, False, 5),
-    "Int32": _int("Int32", 32, True, 6), "UInt32": _int("UInt32", 32, False, 7),
+    "Int8": _int("Int8", 8, True, 2),
+    "UInt8": _int("UInt8", 8, False, 3),
+    "Int16": _int("Int16", 16, True, 4),
+    "UInt16": _int("UInt16", 16, False, 5),
+    "Int32": _int("Int32", 32, True, 6),
+    "UInt32": _int("UInt32", 32, False, 7),
     # an FMI 3.0 Enumeration moves through fmi3Get/SetInt64; its items' values are held as
     # numbers (master.fmi3 refuses an item beyond 2**53)
-    "Enumeration": FmiType("Enumeration", "int64", 8, -2 ** 63, 2 ** 63 - 1, api="Int64"),
+    "Enumeration": FmiType("Enumeration", "int64", 8, -(2**63), 2**63 - 1, api="Int64"),
     "Boolean": FmiType("Boolean", "bool", 9, api="Boolean"),
-    "Int64": _int("Int64", 64, True, 10), "UInt64": _int("UInt64", 64, False, 11),
+    "Int64": _int("Int64", 64, True, 10),
+    "UInt64": _int("UInt64", 64, False, 11),
     "String": FmiType("String", "string", 12, numeric=False, api="String"),
     "Binary": FmiType("Binary", "uint8[]", 13, numeric=False, api="Binary"),
     "Clock": FmiType("Clock", "bool", 14, numeric=False, api="Clock"),
@@ -93,8 +97,9 @@ def numeric_rank(version: int, name: str) -> int | None:
 def to_buffer(info: FmiType, value) -> float:
     """A scenario's value as the double that stands for it in a buffer."""
     if info.bits:
-        return float(np.array(int(value), dtype=np.int64 if info.low < 0 else np.uint64)
-                     .view(np.float64))
+        return float(
+            np.array(int(value), dtype=np.int64 if info.low < 0 else np.uint64).view(np.float64)
+        )
     if info.name == "Boolean":
         return 1.0 if value else 0.0
     if info.name == "Float32":
@@ -105,8 +110,7 @@ def to_buffer(info: FmiType, value) -> float:
 def from_buffer(info: FmiType, value: float):
     """A buffer's double as the Python value of the type (int, bool, float)."""
     if info.bits:
-        return int(np.array(value, dtype=np.float64).view(np.int64 if info.low < 0
-                                                          else np.uint64))
+        return int(np.array(value, dtype=np.float64).view(np.int64 if info.low < 0 else np.uint64))
     if info.name == "Boolean":
         return value != 0
     if info.name in FLOATS:

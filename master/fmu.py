@@ -21,9 +21,19 @@ import fmpy
 from fmpy import read_model_description
 
 from master.fmi_types import fits_type  # noqa: F401 (the system's checks take it from here)
-from master.fmu_base import (FMI3_STATUS_NAMES, NUMERIC_TYPES, STATUS_NAMES,  # noqa: F401
-                             FmiCallError, FmuLoadError, LogRecord, Variable, binary_problem,
-                             numeric_order, start_value, status_name)
+from master.fmu_base import (  # noqa: F401 (re-exported)
+    FMI3_STATUS_NAMES,
+    NUMERIC_TYPES,
+    STATUS_NAMES,
+    FmiCallError,
+    FmuLoadError,
+    LogRecord,
+    Variable,
+    binary_problem,
+    numeric_order,
+    start_value,
+    status_name,
+)
 
 # (FMI version, binary's name, CRC-32, size) -> its problem or None: a native unit's binary is
 # megabytes, and the same bytes give the same answer
@@ -45,12 +55,19 @@ def _version(md, path: Path) -> int:
     if major is None:
         raise FmuLoadError(f"{path}: expected FMI 2.0 or 3.0 Co-Simulation, got FMI {version}")
     if md.coSimulation is None:
-        kinds = [k for k, part in (("Model Exchange", md.modelExchange),
-                                   ("Scheduled Execution",
-                                    getattr(md, "scheduledExecution", None))) if part]
-        raise FmuLoadError(f"{path}: expected an FMI {version} Co-Simulation FMU, got "
-                           f"{' and '.join(kinds) or 'no interface'} only (this master runs "
-                           "Co-Simulation)")
+        kinds = [
+            k
+            for k, part in (
+                ("Model Exchange", md.modelExchange),
+                ("Scheduled Execution", getattr(md, "scheduledExecution", None)),
+            )
+            if part
+        ]
+        raise FmuLoadError(
+            f"{path}: expected an FMI {version} Co-Simulation FMU, got "
+            f"{' and '.join(kinds) or 'no interface'} only (this master runs "
+            "Co-Simulation)"
+        )
     return major
 
 
@@ -75,15 +92,20 @@ class UnitDescription:
         """Its scalars of this causality and type (None: any type; "Real": Real or
         Float64)."""
         types = {"Real", "Float64"} if type_ == "Real" else {type_}
-        return [v for v in self.variables.values()
-                if v.causality == causality and (type_ is None or v.type in types)]
+        return [
+            v
+            for v in self.variables.values()
+            if v.causality == causality and (type_ is None or v.type in types)
+        ]
 
     def io_names(self, causality: str) -> tuple[list[str], list[str]]:
         """(numeric names in buffer order, String and Binary names) of the inputs or
         outputs."""
         every = self.of_causality(causality, None)
-        return ([v.name for v in numeric_order(every)],
-                [v.name for v in every if v.type in ("String", "Binary")])
+        return (
+            [v.name for v in numeric_order(every)],
+            [v.name for v in every if v.type in ("String", "Binary")],
+        )
 
     @property
     def has_feedthrough(self) -> bool:
@@ -93,8 +115,13 @@ class UnitDescription:
 class FmuDescription(UnitDescription):
     """What the master knows of an FMU without instantiating it."""
 
-    def __init__(self, path: str | Path, runnable: bool = True, md=None,
-                 structure: dict[str, int] | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        runnable: bool = True,
+        md=None,
+        structure: dict[str, int] | None = None,
+    ):
         """``runnable``: also require what instantiating needs (FmuLoadError otherwise, see
         :meth:`archive_problem`); without it, an FMU for another platform can be described.
         ``structure``: FMI 3.0 structural parameters' values (name -> int) that size its
@@ -124,11 +151,16 @@ class FmuDescription(UnitDescription):
             try:
                 found = Fmi3Variables(md, self.path, self.structure)
             except Exception as exc:  # noqa: BLE001 - a modelDescription fmpy read oddly
-                raise FmuLoadError(f"{self.path}: its FMI 3.0 variables cannot be read: "
-                                   f"{type(exc).__name__}: {exc}") from None
+                raise FmuLoadError(
+                    f"{self.path}: its FMI 3.0 variables cannot be read: "
+                    f"{type(exc).__name__}: {exc}"
+                ) from None
             self.problems = found.problems  # what the master cannot run (validate reports)
-            self.variables, self.direct, self.initial_deps = (found.variables, found.direct,
-                                                              found.initial_deps)
+            self.variables, self.direct, self.initial_deps = (
+                found.variables,
+                found.direct,
+                found.initial_deps,
+            )
             self.clocks, self.structural = found.clocks, found.structural
             self.arrays = found.arrays
         else:
@@ -143,24 +175,40 @@ class FmuDescription(UnitDescription):
 
     def _fmi2_variables(self, md) -> None:
         self.variables: dict[str, Variable] = {
-            v.name: Variable(v.name, v.valueReference, v.type, v.causality, v.variability,
-                             v.unit or (v.declaredType.unit if v.declaredType else None),
-                             v.start, v.description or "",
-                             tuple((item.name, int(item.value)) for item in
-                                   (v.declaredType.items if v.declaredType else [])),
-                             *_range(v))
-            for v in md.modelVariables}
+            v.name: Variable(
+                v.name,
+                v.valueReference,
+                v.type,
+                v.causality,
+                v.variability,
+                v.unit or (v.declaredType.unit if v.declaredType else None),
+                v.start,
+                v.description or "",
+                tuple(
+                    (item.name, int(item.value))
+                    for item in (v.declaredType.items if v.declaredType else [])
+                ),
+                *_range(v),
+            )
+            for v in md.modelVariables
+        }
         inputs = [v for v in md.modelVariables if v.causality == "input"]
         self.direct: dict[str, set[str]] = {}
         for unknown in md.outputs:
             deps = unknown.dependencies
-            self.direct[unknown.variable.name] = ({v.name for v in inputs} if deps is None
-                                                  else {d.name for d in deps
-                                                        if d.causality == "input"})
+            self.direct[unknown.variable.name] = (
+                {v.name for v in inputs}
+                if deps is None
+                else {d.name for d in deps if d.causality == "input"}
+            )
         self.initial_deps: dict[str, set[str]] = {
-            u.variable.name: ({v.name for v in inputs} if u.dependencies is None
-                              else {d.name for d in u.dependencies if d.causality == "input"})
-            for u in md.initialUnknowns}
+            u.variable.name: (
+                {v.name for v in inputs}
+                if u.dependencies is None
+                else {d.name for d in u.dependencies if d.causality == "input"}
+            )
+            for u in md.initialUnknowns
+        }
 
     def configured(self, structure: dict[str, int]) -> "FmuDescription":
         """This FMU with its structural parameters at ``structure`` (FMI 3.0: the arrays they
@@ -170,8 +218,7 @@ class FmuDescription(UnitDescription):
         key = tuple(sorted(structure.items()))
         cache = self.__dict__.setdefault("_configured", {})
         if key not in cache:
-            cache[key] = FmuDescription(self.path, runnable=False, md=self.md,
-                                        structure=structure)
+            cache[key] = FmuDescription(self.path, runnable=False, md=self.md, structure=structure)
         return cache[key]
 
     def archive_problem(self) -> str | None:
@@ -182,30 +229,40 @@ class FmuDescription(UnitDescription):
         if not (self.guid or "").strip():
             return f"its modelDescription.xml has no {token}"
         if self.md.coSimulation.needsExecutionTool:
-            return ("it needs its exporting tool to run (needsExecutionTool=\"true\"), "
-                    "which this master cannot start")
+            return (
+                'it needs its exporting tool to run (needsExecutionTool="true"), '
+                "which this master cannot start"
+            )
         identifier = self.model_identifier or ""
         if not identifier.isidentifier():
             return f"modelIdentifier {identifier!r} is not a C identifier"
         if self.fmi_version == 3:
             from master.fmi3 import FMI3_FUNCTIONS as functions
+
             platform = fmpy.platform_tuple
         else:
             from master.fmi2 import FMI2_SIGNATURES as functions
+
             platform = fmpy.platform
         binary = f"binaries/{platform}/{identifier}{fmpy.sharedLibraryExtension}"
         with zipfile.ZipFile(self.path) as archive:
             names = archive.namelist()
             if binary not in names:
-                platforms = sorted({n.split("/")[1] for n in names
-                                    if n.startswith("binaries/") and n.count("/") >= 2})
-                return (f"no binary for this platform ({binary}); it has "
-                        f"{', '.join(platforms) or 'no binaries'}")
+                platforms = sorted(
+                    {
+                        n.split("/")[1]
+                        for n in names
+                        if n.startswith("binaries/") and n.count("/") >= 2
+                    }
+                )
+                return (
+                    f"no binary for this platform ({binary}); it has "
+                    f"{', '.join(platforms) or 'no binaries'}"
+                )
             info = archive.getinfo(binary)
             key = (self.fmi_version, binary, info.CRC, info.file_size)
             if key not in _CHECKED_BINARIES:
-                _CHECKED_BINARIES[key] = binary_problem(binary, archive.read(binary),
-                                                        functions)
+                _CHECKED_BINARIES[key] = binary_problem(binary, archive.read(binary), functions)
             return _CHECKED_BINARIES[key]
 
     @property
@@ -214,8 +271,13 @@ class FmuDescription(UnitDescription):
 
     def metadata(self) -> dict:
         """What the recording's ``fmus`` metadata says of it."""
-        return {"path": str(self.path), "guid": self.guid, "sha256": self.sha256,
-                "model_name": self.model_name, "generation_tool": self.md.generationTool or ""}
+        return {
+            "path": str(self.path),
+            "guid": self.guid,
+            "sha256": self.sha256,
+            "model_name": self.model_name,
+            "generation_tool": self.md.generationTool or "",
+        }
 
     def status_name(self, status: int) -> str:
         return status_name(status, self.fmi_version)
@@ -230,9 +292,9 @@ def _range(v) -> tuple[float | None, float | None]:
         value = getattr(v, key, None)
         if value is None and declared is not None:
             value = getattr(declared, key, None)
-        bounds.append(float(value) if value is not None and v.type in ("Real", "Integer")
-                      else None)
+        bounds.append(float(value) if value is not None and v.type in ("Real", "Integer") else None)
     return bounds[0], bounds[1]
+
 
 def FmuUnit(description: FmuDescription, instance: str, log_capacity: int = 50):  # noqa: N802
     """An instance of the FMU (not instantiated yet): :class:`master.fmi2.Fmi2Unit` or
@@ -261,4 +323,3 @@ def describe(path: str | Path) -> FmuDescription:
     if key not in _DESCRIBED:
         _DESCRIBED[key] = FmuDescription(path)
     return _DESCRIBED[key]
-

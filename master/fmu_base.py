@@ -12,10 +12,21 @@ import fmpy
 
 from master.fmi_types import FLOATS, fmi_type, numeric_rank
 
-STATUS_NAMES = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal",
-                5: "fmi2Pending"}
-FMI3_STATUS_NAMES = {0: "fmi3OK", 1: "fmi3Warning", 2: "fmi3Discard", 3: "fmi3Error",
-                     4: "fmi3Fatal"}
+STATUS_NAMES = {
+    0: "fmi2OK",
+    1: "fmi2Warning",
+    2: "fmi2Discard",
+    3: "fmi2Error",
+    4: "fmi2Fatal",
+    5: "fmi2Pending",
+}
+FMI3_STATUS_NAMES = {
+    0: "fmi3OK",
+    1: "fmi3Warning",
+    2: "fmi3Discard",
+    3: "fmi3Error",
+    4: "fmi3Fatal",
+}
 NUMERIC_TYPES = ("Real", "Integer", "Enumeration", "Boolean")  # FMI 2.0's, held as doubles
 
 
@@ -52,14 +63,22 @@ class FmuLoadError(RuntimeError):
 class FmiCallError(RuntimeError):
     """An FMI call returned a status above Warning (or instantiation failed)."""
 
-    def __init__(self, unit: str, function: str, status: int, t: float | None,
-                 messages: list[str], detail: str = ""):
+    def __init__(
+        self,
+        unit: str,
+        function: str,
+        status: int,
+        t: float | None,
+        messages: list[str],
+        detail: str = "",
+    ):
         self.unit, self.function, self.status, self.t = unit, function, status, t
         self.messages = messages
         when = f" at t = {t:.9g} s" if t is not None else ""
         said = ("; the FMU said: " + " | ".join(messages[-3:])) if messages else ""
-        returned = (detail or f"returned "
-                    f"{status_name(status, 3 if function.startswith('fmi3') else 2)}")
+        returned = (
+            detail or f"returned {status_name(status, 3 if function.startswith('fmi3') else 2)}"
+        )
         super().__init__(f"{unit}: {function} {returned}{when}{said}")
 
 
@@ -118,12 +137,19 @@ def numeric_order(variables: list[Variable]) -> list[Variable]:
     2.0: Reals, then Integers and Enumerations, then Booleans; FMI 3.0: master/fmi_types.py
     ranks), each group in modelDescription order, an array's elements together."""
     ranked = [(numeric_rank(v.fmi, v.type), k, v) for k, v in enumerate(variables)]
-    return [v for rank, _, v in sorted((r for r in ranked if r[0] is not None),
-                                       key=lambda r: (r[0], r[1]))]
+    return [
+        v
+        for rank, _, v in sorted(
+            (r for r in ranked if r[0] is not None), key=lambda r: (r[0], r[1])
+        )
+    ]
 
 
-LIBRARY_MAGIC = {".so": (b"\x7fELF",), ".dylib": (b"\xcf\xfa\xed\xfe", b"\xca\xfe\xba\xbe"),
-                 ".dll": (b"MZ",)}
+LIBRARY_MAGIC = {
+    ".so": (b"\x7fELF",),
+    ".dylib": (b"\xcf\xfa\xed\xfe", b"\xca\xfe\xba\xbe"),
+    ".dll": (b"MZ",),
+}
 
 
 def binary_problem(name: str, data: bytes, functions) -> str | None:

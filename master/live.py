@@ -68,19 +68,28 @@ class _MirroredWriter:
         self._schemas[schema_id] = (name, encoding, data)
         return schema_id
 
-    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
-                         metadata=None) -> int:
-        channel_id = self._writer.register_channel(topic=topic,
-                                                   message_encoding=message_encoding,
-                                                   schema_id=schema_id, metadata=metadata)
-        self._server.advertise(channel_id, topic, message_encoding, self._schemas[schema_id],
-                               metadata or {})
+    def register_channel(
+        self, topic: str, message_encoding: str, schema_id: int, metadata=None
+    ) -> int:
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding=message_encoding, schema_id=schema_id, metadata=metadata
+        )
+        self._server.advertise(
+            channel_id, topic, message_encoding, self._schemas[schema_id], metadata or {}
+        )
         return channel_id
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
-                    sequence: int | None = None) -> None:
-        self._writer.add_message(channel_id, log_time=log_time, data=data,
-                                 publish_time=publish_time, sequence=sequence)
+    def add_message(
+        self,
+        channel_id: int,
+        log_time: int,
+        data: bytes,
+        publish_time: int,
+        sequence: int | None = None,
+    ) -> None:
+        self._writer.add_message(
+            channel_id, log_time=log_time, data=data, publish_time=publish_time, sequence=sequence
+        )
         self._server.offer(channel_id, 1, bytes(data), log_time + self._writer.time_offset_ns)
 
     def add_records(self, channel_ids, times, sizes, data) -> None:
@@ -92,15 +101,19 @@ class _MirroredWriter:
             return
         sizes = np.asarray(sizes, dtype=np.int64)
         ends = np.cumsum(sizes)
-        channels, newest_back, counts = np.unique(ids[::-1], return_index=True,
-                                                  return_counts=True)
+        channels, newest_back, counts = np.unique(ids[::-1], return_index=True, return_counts=True)
         view = memoryview(data).cast("B")
-        for channel_id, back, count in zip(channels.tolist(), newest_back.tolist(),
-                                           counts.tolist()):
+        for channel_id, back, count in zip(
+            channels.tolist(), newest_back.tolist(), counts.tolist()
+        ):
             k = len(ids) - 1 - back
             start, end = int(ends[k] - sizes[k]) + MESSAGE_HEAD_SIZE, int(ends[k])
-            self._server.offer(channel_id, count, bytes(view[start:end]),
-                               int(times[k]) + self._writer.time_offset_ns)
+            self._server.offer(
+                channel_id,
+                count,
+                bytes(view[start:end]),
+                int(times[k]) + self._writer.time_offset_ns,
+            )
 
 
 class LiveServer(Observer, Manipulator):
@@ -112,9 +125,16 @@ class LiveServer(Observer, Manipulator):
     STOP_WAIT_S = 1.0  # after that, how long the run waits for the SDK's stop
     SETTLE_S = 0.5  # wait_for_viewer: after the first subscription, for the viewer's others
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8765, name: str = "robot-cosim",
-                 log=None, rate_hz: float = RATE_HZ, wait_for_viewer: bool = False,
-                 clock=time.monotonic):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8765,
+        name: str = "robot-cosim",
+        log=None,
+        rate_hz: float = RATE_HZ,
+        wait_for_viewer: bool = False,
+        clock=time.monotonic,
+    ):
         import foxglove
 
         if not rate_hz > 0:
@@ -132,8 +152,7 @@ class LiveServer(Observer, Manipulator):
             self._claim.bind((host, port))
         except OSError as exc:
             self._claim.close()
-            raise LiveServerError(f"cannot serve on {host}:{port}: "
-                                  f"{exc.strerror or exc}") from None
+            raise LiveServerError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
         self.host, self.port = host, self._claim.getsockname()[1]
         self.server = None
         self._channels: dict[int, object] = {}
@@ -162,9 +181,14 @@ class LiveServer(Observer, Manipulator):
         self._claim.close()
         try:
             self.server = self._foxglove.start_server(
-                name=self.name, host=self.host, port=self.port, context=self.context,
+                name=self.name,
+                host=self.host,
+                port=self.port,
+                context=self.context,
                 capabilities=[Capability.Parameters, Capability.Time],
-                server_listener=self, message_backlog_size=self.BACKLOG)
+                server_listener=self,
+                message_backlog_size=self.BACKLOG,
+            )
         except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types
             raise LiveServerError(f"cannot serve on {self.host}:{self.port}: {exc}") from None
 
@@ -189,9 +213,12 @@ class LiveServer(Observer, Manipulator):
     def _make_channel(self, topic: str, encoding: str, schema, metadata):
         name, schema_encoding, data = schema
         channel = self._foxglove.Channel(
-            topic, message_encoding=encoding, context=self.context,
+            topic,
+            message_encoding=encoding,
+            context=self.context,
             schema=self._foxglove.Schema(name=name, encoding=schema_encoding, data=data),
-            metadata={k: str(v) for k, v in metadata.items()})
+            metadata={k: str(v) for k, v in metadata.items()},
+        )
         self._by_topic[topic] = channel
         return channel
 
@@ -209,8 +236,10 @@ class LiveServer(Observer, Manipulator):
         # the next a period of wall time after this one was due (the rate holds on average
         # when the messages come in windows; late or idle: a period from now), and a period
         # of simulated time after this one (a slowed run: viewers count log times)
-        self._due[channel_id] = (due + self.period_s if now - due < self.period_s else
-                                 now + self.period_s, t_ns + self.period_ns)
+        self._due[channel_id] = (
+            due + self.period_s if now - due < self.period_s else now + self.period_s,
+            t_ns + self.period_ns,
+        )
         self._pending.pop(channel_id, None)
         self.log(channel_id, bytes(newest), t_ns)
 
@@ -259,8 +288,7 @@ class LiveServer(Observer, Manipulator):
     def on_set_parameters(self, client, parameters, request_id=None):
         for parameter in parameters:
             try:
-                unit, var, value = check_change(self.targets, parameter.name,
-                                                parameter.get_value())
+                unit, var, value = check_change(self.targets, parameter.name, parameter.get_value())
             except ValueError as exc:
                 self.log_line(f"live: refused: {exc}")
                 continue
@@ -277,16 +305,19 @@ class LiveServer(Observer, Manipulator):
     def on_start(self, sim) -> None:
         self.targets = settable(sim.system)
         self.values = {name: item.start for name, item in self.targets.items()}
-        self._make_channel(EVENTS_TOPIC, "cdr", (EVENT_SCHEMA_NAME, "ros2msg",
-                                                 EVENT_SCHEMA.encode()), {})
+        self._make_channel(
+            EVENTS_TOPIC, "cdr", (EVENT_SCHEMA_NAME, "ros2msg", EVENT_SCHEMA.encode()), {}
+        )
 
     def on_loop_start(self, sim) -> None:
         self._listen()
         if not self.wait_for_viewer:
             self.log_line(f"live: listening on {self.url} from t = {sim.t_ns / NS:g} s")
             return
-        self.log_line(f"live: listening on {self.url}; the clock starts when a viewer "
-                      "subscribes (Ctrl-C to stop)")
+        self.log_line(
+            f"live: listening on {self.url}; the clock starts when a viewer "
+            "subscribes (Ctrl-C to stop)"
+        )
         self._wait(sim, self._viewer)
         self._wait(sim, threading.Event(), self.SETTLE_S)  # its other subscriptions
         self.log_line(f"live: a viewer subscribed; the clock starts at t = {sim.t_ns / NS:g} s")
@@ -307,8 +338,11 @@ class LiveServer(Observer, Manipulator):
             topic = self._resend.get()
             for channel_id, channel in self._channels.items():
                 first = self._latched.get(channel_id)
-                if channel.topic() == topic and first is not None and \
-                        self._recorded.get(channel_id) == 1:
+                if (
+                    channel.topic() == topic
+                    and first is not None
+                    and self._recorded.get(channel_id) == 1
+                ):
                     channel.log(first[0], log_time=first[1])
         out = []
         while not self._requests.empty():
@@ -360,5 +394,7 @@ class LiveServer(Observer, Manipulator):
         self.closed = True
         self._stop_soon()
         if not self._stopped.wait(self.LINGER_S + self.STOP_WAIT_S):
-            self.log_line(f"live: a viewer did not take the server's close within "
-                          f"{self.STOP_WAIT_S:g} s (it does not read); not waiting for it")
+            self.log_line(
+                f"live: a viewer did not take the server's close within "
+                f"{self.STOP_WAIT_S:g} s (it does not read); not waiting for it"
+            )

@@ -29,9 +29,21 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd,
-                          Footer, Header, Metadata, MetadataIndex, Schema, Statistics,
-                          SummaryOffset)
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 
 MAGIC = b"\x89MCAP0\r\n"  # the MCAP format's magic, at both ends of a file
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, times
@@ -39,12 +51,15 @@ MESSAGE_HEAD_SIZE = _MESSAGE_HEAD.size  # 31: log_time at bytes 15-22, publish_t
 _INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel, length of the entries
 
 
-def message_record(channel_id: int, t_ns: int, data: bytes, publish_time: int | None = None,
-                   sequence: int = 0) -> bytes:
+def message_record(
+    channel_id: int, t_ns: int, data: bytes, publish_time: int | None = None, sequence: int = 0
+) -> bytes:
     """One MCAP Message record (log time ``t_ns``; publish time the same unless given)."""
     publish = t_ns if publish_time is None else publish_time
-    return _MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence, t_ns,
-                              publish) + data
+    return (
+        _MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence, t_ns, publish)
+        + data
+    )
 
 
 def _message_index_record(channel_id: int, entries: list) -> bytes:
@@ -90,10 +105,15 @@ def _compress(compression: str, data: bytes, level: int | None = None) -> tuple[
     default, 3, as mcap's Writer)."""
     if compression == "zstd":
         import zstandard
-        packed = (zstandard.compress(data) if level is None else
-                  zstandard.ZstdCompressor(level=level).compress(data))
+
+        packed = (
+            zstandard.compress(data)
+            if level is None
+            else zstandard.ZstdCompressor(level=level).compress(data)
+        )
     elif compression == "lz4":
         import lz4.frame
+
         packed = lz4.frame.compress(data)
     else:
         packed = data
@@ -109,8 +129,14 @@ class McapWriter:
 
     MAX_SEALED = 4  # chunks compressing at once, at most (~chunk_size each)
 
-    def __init__(self, stream, chunk_size: int = 1 << 20, compression: str = "zstd",
-                 time_offset_ns: int = 0, zstd_level: int | None = None):
+    def __init__(
+        self,
+        stream,
+        chunk_size: int = 1 << 20,
+        compression: str = "zstd",
+        time_offset_ns: int = 0,
+        zstd_level: int | None = None,
+    ):
         if compression not in ("zstd", "lz4", ""):
             raise ValueError(f"compression is 'zstd', 'lz4' or '', got {compression!r}")
         # added to every message's log and publish time (a run's epoch); each channel's
@@ -124,9 +150,16 @@ class McapWriter:
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._statistics = Statistics(
-            message_count=0, schema_count=0, channel_count=0, attachment_count=0,
-            metadata_count=0, chunk_count=0, message_start_time=0, message_end_time=0,
-            channel_message_counts=defaultdict(int))
+            message_count=0,
+            schema_count=0,
+            channel_count=0,
+            attachment_count=0,
+            metadata_count=0,
+            chunk_count=0,
+            message_start_time=0,
+            message_end_time=0,
+            channel_message_counts=defaultdict(int),
+        )
         self._sequence: dict[int, int] = defaultdict(int)  # channel -> messages so far
         self._chunk = _OpenChunk()
         self._sealed: list = []  # full chunks whose compression runs, oldest first
@@ -160,14 +193,23 @@ class McapWriter:
         self._add_to_chunk(schema)
         return schema.id
 
-    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
-                         metadata: dict[str, str] | None = None) -> int:
+    def register_channel(
+        self,
+        topic: str,
+        message_encoding: str,
+        schema_id: int,
+        metadata: dict[str, str] | None = None,
+    ) -> int:
         metadata = dict(metadata or {})
         if self.time_offset_ns:
             metadata["log_epoch_ns"] = str(self.time_offset_ns)
-        channel = Channel(id=len(self._channels) + 1, topic=topic,
-                          message_encoding=message_encoding, schema_id=schema_id,
-                          metadata=metadata)
+        channel = Channel(
+            id=len(self._channels) + 1,
+            topic=topic,
+            message_encoding=message_encoding,
+            schema_id=schema_id,
+            metadata=metadata,
+        )
         self._channels.append(channel)
         self._statistics.channel_count += 1
         self._add_to_chunk(channel)
@@ -175,8 +217,14 @@ class McapWriter:
 
     # ---- messages -------------------------------------------------------------------------
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
-                    sequence: int | None = None) -> None:
+    def add_message(
+        self,
+        channel_id: int,
+        log_time: int,
+        data: bytes,
+        publish_time: int,
+        sequence: int | None = None,
+    ) -> None:
         """``sequence`` None: the message's number on its channel (1, 2, ...)."""
         self._sequence[channel_id] += 1
         if sequence is None:
@@ -203,8 +251,10 @@ class McapWriter:
         ts = np.asarray(times, dtype=np.int64) + self.time_offset_ns
         ends = np.cumsum(np.asarray(sizes, dtype=np.int64))
         if len(ends) and ends[-1] != len(memoryview(data).cast("B")):
-            raise ValueError(f"records of {int(ends[-1])} bytes in all, got "
-                             f"{len(memoryview(data).cast('B'))} bytes")
+            raise ValueError(
+                f"records of {int(ends[-1])} bytes in all, got "
+                f"{len(memoryview(data).cast('B'))} bytes"
+            )
         data = memoryview(self._numbered(ids, ends, data)).cast("B")
         first, count = 0, len(ends)
         while first < count:
@@ -213,9 +263,9 @@ class McapWriter:
             in_chunk = filled - start + ends[first:]  # chunk size after each message
             over = np.flatnonzero(in_chunk > self._chunk_size)
             last = first + (int(over[0]) + 1 if len(over) else len(in_chunk))
-            offsets = np.concatenate([[filled], in_chunk[:last - first - 1]])
+            offsets = np.concatenate([[filled], in_chunk[: last - first - 1]])
             self._book(ids[first:last], ts[first:last], offsets)
-            self._chunk.data.write(data[start:int(ends[last - 1])])
+            self._chunk.data.write(data[start : int(ends[last - 1])])
             if len(over):  # as one by one: the message that overfills the chunk closes it
                 self._seal()
             first = last
@@ -257,7 +307,8 @@ class McapWriter:
             stats.channel_message_counts[channel_id] += int(counts[k])
             mine = ids == channel_id
             chunk.index.setdefault(channel_id, []).append(
-                np.stack([ts[mine], offsets[mine]], axis=1))  # (k, 2) at once
+                np.stack([ts[mine], offsets[mine]], axis=1)
+            )  # (k, 2) at once
 
     # ---- chunks: compressed on a worker thread, written in order -----------------------------
 
@@ -271,9 +322,13 @@ class McapWriter:
         if self._compressor is None:
             self._compressor = ThreadPoolExecutor(1, thread_name_prefix="mcap-chunk")
         data = chunk.data.getvalue()
-        self._sealed.append((self._compressor.submit(_compress, self._compression, data,
-                                                      self._zstd_level),
-                             len(data), chunk))
+        self._sealed.append(
+            (
+                self._compressor.submit(_compress, self._compression, data, self._zstd_level),
+                len(data),
+                chunk,
+            )
+        )
         self._chunk = _OpenChunk()
 
     def _write_sealed(self, keep: int = 0) -> None:
@@ -282,23 +337,39 @@ class McapWriter:
         while self._sealed and (self._sealed[0][0].done() or len(self._sealed) > keep):
             future, size, chunk = self._sealed.pop(0)
             packed, crc = future.result()
-            chunk_start = self._write(Chunk(
-                compression=self._compression, data=packed, uncompressed_crc=crc,
-                uncompressed_size=size, message_start_time=chunk.message_start_time,
-                message_end_time=chunk.message_end_time))
+            chunk_start = self._write(
+                Chunk(
+                    compression=self._compression,
+                    data=packed,
+                    uncompressed_crc=crc,
+                    uncompressed_size=size,
+                    message_start_time=chunk.message_start_time,
+                    message_end_time=chunk.message_end_time,
+                )
+            )
             index_start = self._stream.tell()
-            indexes = [_message_index_record(channel_id, entries)
-                       for channel_id, entries in chunk.index.items()]
+            indexes = [
+                _message_index_record(channel_id, entries)
+                for channel_id, entries in chunk.index.items()
+            ]
             offsets = np.concatenate([[0], np.cumsum([len(r) for r in indexes])]).tolist()
             self._stream.write(b"".join(indexes))
-            self._chunk_indexes.append(ChunkIndex(
-                message_start_time=chunk.message_start_time,
-                message_end_time=chunk.message_end_time, chunk_start_offset=chunk_start,
-                chunk_length=index_start - chunk_start,
-                message_index_offsets={channel_id: index_start + offset for channel_id, offset
-                                       in zip(chunk.index, offsets)},
-                message_index_length=int(offsets[-1]), compression=self._compression,
-                compressed_size=len(packed), uncompressed_size=size))
+            self._chunk_indexes.append(
+                ChunkIndex(
+                    message_start_time=chunk.message_start_time,
+                    message_end_time=chunk.message_end_time,
+                    chunk_start_offset=chunk_start,
+                    chunk_length=index_start - chunk_start,
+                    message_index_offsets={
+                        channel_id: index_start + offset
+                        for channel_id, offset in zip(chunk.index, offsets)
+                    },
+                    message_index_length=int(offsets[-1]),
+                    compression=self._compression,
+                    compressed_size=len(packed),
+                    uncompressed_size=size,
+                )
+            )
 
     # ---- metadata and attachments: at once, after the chunks closed before them ------------
 
@@ -307,18 +378,35 @@ class McapWriter:
         metadata = Metadata(name=name, metadata=data)
         offset = self._write(metadata)
         self._statistics.metadata_count += 1
-        self._metadata_indexes.append(MetadataIndex(
-            offset=offset, length=self._stream.tell() - offset, name=name))
+        self._metadata_indexes.append(
+            MetadataIndex(offset=offset, length=self._stream.tell() - offset, name=name)
+        )
 
-    def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str,
-                       data: bytes) -> None:
+    def add_attachment(
+        self, create_time: int, log_time: int, name: str, media_type: str, data: bytes
+    ) -> None:
         self._write_sealed()
-        offset = self._write(Attachment(create_time=create_time, log_time=log_time, name=name,
-                                        media_type=media_type, data=data))
+        offset = self._write(
+            Attachment(
+                create_time=create_time,
+                log_time=log_time,
+                name=name,
+                media_type=media_type,
+                data=data,
+            )
+        )
         self._statistics.attachment_count += 1
-        self._attachment_indexes.append(AttachmentIndex(
-            offset=offset, length=self._stream.tell() - offset, create_time=create_time,
-            log_time=log_time, data_size=len(data), name=name, media_type=media_type))
+        self._attachment_indexes.append(
+            AttachmentIndex(
+                offset=offset,
+                length=self._stream.tell() - offset,
+                create_time=create_time,
+                log_time=log_time,
+                data_size=len(data),
+                name=name,
+                media_type=media_type,
+            )
+        )
 
     # ---- the end: summary section and footer ------------------------------------------------
 
@@ -339,23 +427,31 @@ class McapWriter:
         self._write(DataEnd(data_section_crc=0))
         summary_start = self._stream.tell()
         summary, offsets = RecordBuilder(), []
-        groups = ((Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
-                  (Opcode.STATISTICS, [self._statistics]),
-                  (Opcode.CHUNK_INDEX, self._chunk_indexes),
-                  (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
-                  (Opcode.METADATA_INDEX, self._metadata_indexes))
+        groups = (
+            (Opcode.SCHEMA, self._schemas),
+            (Opcode.CHANNEL, self._channels),
+            (Opcode.STATISTICS, [self._statistics]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        )
         for opcode, records in groups:
             group_start = summary.count
             for record in records:
                 record.write(summary)
-            offsets.append(SummaryOffset(group_opcode=opcode,
-                                         group_start=summary_start + group_start,
-                                         group_length=summary.count - group_start))
+            offsets.append(
+                SummaryOffset(
+                    group_opcode=opcode,
+                    group_start=summary_start + group_start,
+                    group_length=summary.count - group_start,
+                )
+            )
         summary_offset_start = summary_start + summary.count
         for offset in offsets:
             offset.write(summary)
-        footer = Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
-                        summary_crc=0)
+        footer = Footer(
+            summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=0
+        )
         unsigned = RecordBuilder()
         footer.write(unsigned)  # the CRC covers the summary and the footer up to the CRC
         summary_data = summary.end()

@@ -39,8 +39,15 @@ class Pacer(Observer):
     WARN_LATE_S = 0.1  # later than this at a sample: the machine does not keep up, say so once
     WINDOW_S = 0.01  # wall time of one window of samples
 
-    def __init__(self, speed: float, sample_ns: int, warn=None, clock=time.perf_counter,
-                 sleep=time.sleep, window_ns: int | None = None):
+    def __init__(
+        self,
+        speed: float,
+        sample_ns: int,
+        warn=None,
+        clock=time.perf_counter,
+        sleep=time.sleep,
+        window_ns: int | None = None,
+    ):
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
         self.speed, self.sample_ns = float(speed), int(sample_ns)
@@ -82,9 +89,11 @@ class Pacer(Observer):
         self.lateness.add(late)
         if len(late) and late.max() > self.WARN_LATE_S and not self.warned:
             self.warned = True
-            self.warn(f"realtime: {late.max() * 1e3:.0f} ms behind the wall clock at t = "
-                      f"{t_ns / NS:.3f} s: this machine does not keep up with "
-                      f"{self.speed:g}x real time; the run goes on")
+            self.warn(
+                f"realtime: {late.max() * 1e3:.0f} ms behind the wall clock at t = "
+                f"{t_ns / NS:.3f} s: this machine does not keep up with "
+                f"{self.speed:g}x real time; the run goes on"
+            )
         ahead = self._deadline(t_ns) - self.window_ns / NS / self.speed - now
         if ahead > 0:
             self.sleep(ahead)
@@ -98,10 +107,15 @@ class Pacer(Observer):
     def statistics(self) -> dict[str, float]:
         """Samples, late samples, max and 99th percentile of the lateness (s)."""
         late = self.lateness
-        return {"speed": self.speed, "sample_s": self.sample_ns / NS,
-                "samples": late.count, "late_samples": late.positive,
-                "lateness_max_s": late.max, "lateness_p99_s": late.percentile(99),
-                "wall_s": self.wall_s}
+        return {
+            "speed": self.speed,
+            "sample_s": self.sample_ns / NS,
+            "samples": late.count,
+            "late_samples": late.positive,
+            "lateness_max_s": late.max,
+            "lateness_p99_s": late.percentile(99),
+            "wall_s": self.wall_s,
+        }
 
     def on_finish(self, sim, error) -> None:
         if self.origin is not None and error is None:

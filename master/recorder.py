@@ -39,7 +39,8 @@ from master.ros2msg import CDR_HEADER, TIME_DEFINITION, field_name
 
 ZSTD_LEVEL = -3  # of the chunks (see on_start)
 LOG_TOPIC = "/log"
-LOG_SCHEMA = """\
+LOG_SCHEMA = (
+    """\
 builtin_interfaces/Time stamp
 uint8 level
 string name
@@ -47,10 +48,18 @@ string msg
 string file
 string function
 uint32 line
-""" + TIME_DEFINITION
+"""
+    + TIME_DEFINITION
+)
 # fmi2Status -> rcl_interfaces/msg/Log level (DEBUG 10, INFO 20, WARN 30, ERROR 40, FATAL 50)
-LOG_LEVELS = {"fmi2OK": 20, "fmi2Warning": 30, "fmi2Discard": 30, "fmi2Error": 40,
-              "fmi2Fatal": 50, "fmi2Pending": 20}
+LOG_LEVELS = {
+    "fmi2OK": 20,
+    "fmi2Warning": 30,
+    "fmi2Discard": 30,
+    "fmi2Error": 40,
+    "fmi2Fatal": 50,
+    "fmi2Pending": 20,
+}
 
 
 def encode_log(t_ns: int, unit: str, record) -> bytes:
@@ -58,9 +67,15 @@ def encode_log(t_ns: int, unit: str, record) -> bytes:
     status = STATUS_NAMES.get(record.status, "fmi2OK")
     text = f"[{record.category}] {record.message}" if record.category else record.message
     parts, offset = [CDR_HEADER], 0
-    for kind, value in (("iI", (t_ns // 1_000_000_000, t_ns % 1_000_000_000)),
-                        ("B", (LOG_LEVELS.get(status, 20),)), ("s", unit), ("s", text),
-                        ("s", ""), ("s", ""), ("I", (0,))):
+    for kind, value in (
+        ("iI", (t_ns // 1_000_000_000, t_ns % 1_000_000_000)),
+        ("B", (LOG_LEVELS.get(status, 20),)),
+        ("s", unit),
+        ("s", text),
+        ("s", ""),
+        ("s", ""),
+        ("I", (0,)),
+    ):
         if kind == "s":
             value = value.encode("utf-8") + b"\0"
             head = len(value).to_bytes(4, "little")
@@ -79,7 +94,7 @@ def encode_log(t_ns: int, unit: str, record) -> bytes:
 def _record_views(block: np.ndarray) -> list[memoryview]:
     """The rows of a (rows, size) uint8 block as memoryviews (bytes-like, no copies)."""
     size, view = block.shape[1], memoryview(block.reshape(-1))
-    return [view[k * size:(k + 1) * size] for k in range(len(block))]
+    return [view[k * size : (k + 1) * size] for k in range(len(block))]
 
 
 def _field_units(description, fields: dict[str, list[str]]) -> dict[str, str]:
@@ -100,8 +115,10 @@ def claim_partial(partial: Path):
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
-        raise RecordingBusyError(f"{partial.with_suffix('')}: another run is writing this "
-                                 f"recording now ({partial} is locked)") from None
+        raise RecordingBusyError(
+            f"{partial.with_suffix('')}: another run is writing this "
+            f"recording now ({partial} is locked)"
+        ) from None
     os.ftruncate(fd, 0)
     return os.fdopen(fd, "wb")
 
@@ -109,8 +126,14 @@ def claim_partial(partial: Path):
 class McapRecorder(Observer):
     """Observer that writes every unit's outputs to an MCAP file (claimed at creation)."""
 
-    def __init__(self, path: str | Path, decimation: dict[str, int] | None = None,
-                 extra_channels=None, mirror=None, log_epoch_ns: int = 0):
+    def __init__(
+        self,
+        path: str | Path,
+        decimation: dict[str, int] | None = None,
+        extra_channels=None,
+        mirror=None,
+        log_epoch_ns: int = 0,
+    ):
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".part")
         self.decimation = decimation or {}
@@ -152,41 +175,62 @@ class McapRecorder(Observer):
         # zstd's fast level -3: simulated doubles barely compress (paper_ctc_model's 5.4 MB of
         # messages: 3.57 MB at zstd's default level 3, 3.77 MB at -3), and -3 takes a quarter
         # of level 3's time, which on a busy machine comes out of the stepping loop's
-        self._writer = McapWriter(self._stream, compression="zstd", chunk_size=1 << 20,
-                                  time_offset_ns=self.log_epoch_ns, zstd_level=ZSTD_LEVEL)
+        self._writer = McapWriter(
+            self._stream,
+            compression="zstd",
+            chunk_size=1 << 20,
+            time_offset_ns=self.log_epoch_ns,
+            zstd_level=ZSTD_LEVEL,
+        )
         self._writer.start(profile="ros2", library="robot-cosim master")  # ROS 2 tools read it
         if self.mirror is not None:
             self._writer = self.mirror(self._writer)
         scenario = sim.system.scenario
         self._write_start_metadata(sim)
-        self._writer.add_attachment(create_time=time.time_ns(), log_time=0,
-                                    name=scenario.path.name, media_type="application/yaml",
-                                    data=scenario.text.encode())
+        self._writer.add_attachment(
+            create_time=time.time_ns(),
+            log_time=0,
+            name=scenario.path.name,
+            media_type="application/yaml",
+            data=scenario.text.encode(),
+        )
         self._units = sim.units
         for name, unit in sim.units.items():
             desc = sim.system.descriptions[name]
             if not unit.output_names and not unit.string_output_names:
                 continue  # a unit without outputs has nothing to record
-            layout = channel_layout(unit.output_names,
-                                    [desc.variables[n].info for n in unit.output_names],
-                                    unit.string_output_names,
-                                    [desc.variables[n].info for n in unit.string_output_names],
-                                    desc.fmi_version)
+            layout = channel_layout(
+                unit.output_names,
+                [desc.variables[n].info for n in unit.output_names],
+                unit.string_output_names,
+                [desc.variables[n].info for n in unit.string_output_names],
+                desc.fmi_version,
+            )
             schema_id = self._writer.register_schema(
-                name=f"cosim/msg/{field_name(sim.system.descriptions[name].model_name).title()}"
-                     .replace("_", ""),
-                encoding="ros2msg", data=layout.schema.encode())
-            metadata = {"fields": json.dumps(layout.fields),
-                        "units": json.dumps(_field_units(desc, layout.fields)),
-                        "guid": desc.guid, "step": repr(sim.system.steps_ns[name] / 1e9),
-                        "decimation": str(self.decimation.get(name, 1))}
+                name=f"cosim/msg/{field_name(sim.system.descriptions[name].model_name).title()}".replace(
+                    "_", ""
+                ),
+                encoding="ros2msg",
+                data=layout.schema.encode(),
+            )
+            metadata = {
+                "fields": json.dumps(layout.fields),
+                "units": json.dumps(_field_units(desc, layout.fields)),
+                "guid": desc.guid,
+                "step": repr(sim.system.steps_ns[name] / 1e9),
+                "decimation": str(self.decimation.get(name, 1)),
+            }
             if desc.fmi_version == 3:  # FMI 3.0 arrays: their dimensions (row-major fields)
                 metadata["dimensions"] = json.dumps(
-                    {f: list(desc.variables[n[0]].shape) for f, n in layout.fields.items()
-                     if desc.variables[n[0]].shape})
+                    {
+                        f: list(desc.variables[n[0]].shape)
+                        for f, n in layout.fields.items()
+                        if desc.variables[n[0]].shape
+                    }
+                )
             channel_id = self._writer.register_channel(
-                topic=f"/{name}", message_encoding="cdr", schema_id=schema_id,
-                metadata=metadata)
+                topic=f"/{name}", message_encoding="cdr", schema_id=schema_id, metadata=metadata
+            )
             self._channels[name] = (channel_id, layout)
         self._count = {name: 0 for name in sim.units}
         if self.extra is not None:
@@ -200,8 +244,11 @@ class McapRecorder(Observer):
         if count % self.decimation.get(unit, 1) or unit not in self._channels:
             return
         channel_id, layout = self._channels[unit]
-        data = (CDR_HEADER + outputs[layout.order].tobytes() if layout.only_real else
-                layout.encode(outputs, self._units[unit].string_outputs))
+        data = (
+            CDR_HEADER + outputs[layout.order].tobytes()
+            if layout.only_real
+            else layout.encode(outputs, self._units[unit].string_outputs)
+        )
         self._writer.add_message(channel_id, log_time=t_ns, publish_time=t_ns, data=data)
         self.messages += 1
 
@@ -217,14 +264,21 @@ class McapRecorder(Observer):
             for record in records:
                 if self._log_channel is None:
                     schema = self._writer.register_schema(
-                        name="rcl_interfaces/msg/Log", encoding="ros2msg",
-                        data=LOG_SCHEMA.encode())
+                        name="rcl_interfaces/msg/Log", encoding="ros2msg", data=LOG_SCHEMA.encode()
+                    )
                     self._log_channel = self._writer.register_channel(
-                        topic=LOG_TOPIC, message_encoding="cdr", schema_id=schema,
-                        metadata={"levels": json.dumps(LOG_LEVELS)})
+                        topic=LOG_TOPIC,
+                        message_encoding="cdr",
+                        schema_id=schema,
+                        metadata={"levels": json.dumps(LOG_LEVELS)},
+                    )
                 t_ns = max(0, int(round(record.t * 1e9)))
-                self._writer.add_message(self._log_channel, log_time=t_ns, publish_time=t_ns,
-                                         data=encode_log(t_ns, name, record))
+                self._writer.add_message(
+                    self._log_channel,
+                    log_time=t_ns,
+                    publish_time=t_ns,
+                    data=encode_log(t_ns, name, record),
+                )
                 self.logged.append((name, record))
 
     def on_batch(self, batch) -> None:
@@ -236,8 +290,10 @@ class McapRecorder(Observer):
                 self.on_output(unit, t_ns, outputs)
             return
         n_units, n_rows = len(batch.order), len(batch.t_start_ns)
-        extra = sorted(extra_batch(batch) if extra_batch is not None else [],
-                       key=lambda m: (m[0], batch.order.index(m[1])))  # stable: step order
+        extra = sorted(
+            extra_batch(batch) if extra_batch is not None else [],
+            key=lambda m: (m[0], batch.order.index(m[1])),
+        )  # stable: step order
         kept = {}  # unit -> the rows it records (decimated)
         for position, unit in enumerate(batch.order):
             rows = np.flatnonzero(batch.reported[:, position])
@@ -250,12 +306,17 @@ class McapRecorder(Observer):
         if not kept and not extra:
             return
         # the messages in file order: a step's hook messages, then the unit's own
-        keys = [np.array([2 * (row * n_units + batch.order.index(unit))
-                          for row, unit, *_ in extra], dtype=np.int64)]
+        keys = [
+            np.array(
+                [2 * (row * n_units + batch.order.index(unit)) for row, unit, *_ in extra],
+                dtype=np.int64,
+            )
+        ]
         channels = [np.array([m[2] for m in extra], dtype=np.int64)]
         times = [np.array([m[3] for m in extra], dtype=np.int64)]
-        extra_records = [message_record(channel_id, t_ns, data)
-                         for _, _, channel_id, t_ns, data in extra]
+        extra_records = [
+            message_record(channel_id, t_ns, data) for _, _, channel_id, t_ns, data in extra
+        ]
         sizes = [np.array([len(r) for r in extra_records], dtype=np.int64)]
         for position, unit in enumerate(batch.order):
             if unit in kept:
@@ -267,10 +328,17 @@ class McapRecorder(Observer):
                 self.messages += len(rows)
         order = np.argsort(np.concatenate(keys), kind="stable")
         regular = all(len(rows) == n_rows for rows in kept.values())
-        data = (self._regular_records(batch, kept, extra, extra_records) if regular else
-                self._any_records(batch, kept, extra_records, order))
-        self._writer.add_records(np.concatenate(channels)[order], np.concatenate(times)[order],
-                                 np.concatenate(sizes)[order], data)
+        data = (
+            self._regular_records(batch, kept, extra, extra_records)
+            if regular
+            else self._any_records(batch, kept, extra_records, order)
+        )
+        self._writer.add_records(
+            np.concatenate(channels)[order],
+            np.concatenate(times)[order],
+            np.concatenate(sizes)[order],
+            data,
+        )
 
     def _record_size(self, unit: str) -> int:
         return MESSAGE_HEAD_SIZE + len(CDR_HEADER) + self._channels[unit][1].fixed_size
@@ -289,10 +357,13 @@ class McapRecorder(Observer):
         for position, unit in enumerate(batch.order):
             if unit in kept:
                 rows = kept[unit]
-                cdr_records(self._channels[unit][0], batch.times(unit, rows),
-                            self._unit_values(batch, unit, rows),
-                            out=block[:, column[position]:column[position + 1]],
-                            segments=self._channels[unit][1].segments)
+                cdr_records(
+                    self._channels[unit][0],
+                    batch.times(unit, rows),
+                    self._unit_values(batch, unit, rows),
+                    out=block[:, column[position] : column[position + 1]],
+                    segments=self._channels[unit][1].segments,
+                )
         flat, parts, done = memoryview(block.reshape(-1)), [], 0
         for (row, unit, *_), record in zip(extra, extra_records):
             cut = row * block.shape[1] + int(column[batch.order.index(unit)])
@@ -307,10 +378,14 @@ class McapRecorder(Observer):
         for unit in batch.order:
             if unit in kept:
                 rows = kept[unit]
-                records += _record_views(cdr_records(self._channels[unit][0],
-                                                     batch.times(unit, rows),
-                                                     self._unit_values(batch, unit, rows),
-                                                     segments=self._channels[unit][1].segments))
+                records += _record_views(
+                    cdr_records(
+                        self._channels[unit][0],
+                        batch.times(unit, rows),
+                        self._unit_values(batch, unit, rows),
+                        segments=self._channels[unit][1].segments,
+                    )
+                )
         return b"".join([records[i] for i in order.tolist()])
 
     def on_progress(self, t_ns: int) -> None:
@@ -331,17 +406,19 @@ class McapRecorder(Observer):
         for name, notes in getattr(sim, "notes", {}).items():  # e.g. realtime statistics
             self._writer.add_metadata(name, notes)
         timing = sim.timing
-        status = {"status": "ok" if error is None else "failed",
-                  "reason": getattr(sim, "end_reason", "") if error is None else str(error),
-                  "failed_unit": getattr(error, "unit", None) or "",
-                  "failed_time_s": "" if getattr(error, "t", None) is None else repr(error.t),
-                  "failed_variable": getattr(error, "variable", None) or "",
-                  "simulated_s": repr(sim.t_ns / 1e9),
-                  "wall_loop_s": repr(timing.wall_loop_s),
-                  "wall_per_unit_s": json.dumps(timing.per_unit_s),
-                  "wall_do_step_s": json.dumps(timing.do_step_s),
-                  "fmi_calls": str(timing.calls),
-                  "messages": str(self.messages)}
+        status = {
+            "status": "ok" if error is None else "failed",
+            "reason": getattr(sim, "end_reason", "") if error is None else str(error),
+            "failed_unit": getattr(error, "unit", None) or "",
+            "failed_time_s": "" if getattr(error, "t", None) is None else repr(error.t),
+            "failed_variable": getattr(error, "variable", None) or "",
+            "simulated_s": repr(sim.t_ns / 1e9),
+            "wall_loop_s": repr(timing.wall_loop_s),
+            "wall_per_unit_s": json.dumps(timing.per_unit_s),
+            "wall_do_step_s": json.dumps(timing.do_step_s),
+            "fmi_calls": str(timing.calls),
+            "messages": str(self.messages),
+        }
         self._writer.add_metadata("run", status)
         self._writer.finish()
         self._stream.flush()
@@ -355,17 +432,31 @@ class McapRecorder(Observer):
         system = sim.system
         scenario = system.scenario
         resolved = scenario.model.model_dump(mode="json")
-        self._writer.add_metadata("scenario", {
-            "name": scenario.model.name, "file": str(scenario.path),
-            "resolved_json": json.dumps(resolved), "overrides": json.dumps(scenario.overrides),
-            "order": json.dumps(system.order), "base_step_s": repr(system.base_ns / 1e9)})
-        self._writer.add_metadata("fmus", {
-            name: json.dumps(d.metadata()) for name, d in system.descriptions.items()})
+        self._writer.add_metadata(
+            "scenario",
+            {
+                "name": scenario.model.name,
+                "file": str(scenario.path),
+                "resolved_json": json.dumps(resolved),
+                "overrides": json.dumps(scenario.overrides),
+                "order": json.dumps(system.order),
+                "base_step_s": repr(system.base_ns / 1e9),
+            },
+        )
+        self._writer.add_metadata(
+            "fmus", {name: json.dumps(d.metadata()) for name, d in system.descriptions.items()}
+        )
         import fmpy
         import mcap
 
-        self._writer.add_metadata("versions", {
-            "python": platform.python_version(), "fmpy": fmpy.__version__,
-            "mcap": getattr(mcap, "__version__", "?"), "numpy": np.__version__,
-            "platform": platform.platform()})
+        self._writer.add_metadata(
+            "versions",
+            {
+                "python": platform.python_version(),
+                "fmpy": fmpy.__version__,
+                "mcap": getattr(mcap, "__version__", "?"),
+                "numpy": np.__version__,
+                "platform": platform.platform(),
+            },
+        )
         self._writer.add_metadata("wall_clock", {"start_utc": self.wall_start.isoformat()})

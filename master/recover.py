@@ -67,11 +67,19 @@ def recover(partial: str | Path, output: str | Path | None = None) -> Recovered:
         raise RecoverError(f"{partial}: a run is still writing it")
     records, stopped_at = _records(partial)
     if any(isinstance(r, Footer) for r in records):
-        status = next((r.metadata.get("status") for r in records
-                       if isinstance(r, Metadata) and r.name == "run"), None)
-        raise RecoverError(f"{partial}: a finished recording"
-                           + (f" (status {status})" if status else "")
-                           + ", not the partial file of a killed run: nothing to recover")
+        status = next(
+            (
+                r.metadata.get("status")
+                for r in records
+                if isinstance(r, Metadata) and r.name == "run"
+            ),
+            None,
+        )
+        raise RecoverError(
+            f"{partial}: a finished recording"
+            + (f" (status {status})" if status else "")
+            + ", not the partial file of a killed run: nothing to recover"
+        )
     if not any(isinstance(r, (Schema, Channel)) for r in records):
         raise RecoverError(f"{partial}: no MCAP records to recover ({stopped_at})")
     output = Path(output) if output else partial.with_name(partial.name.removesuffix(".part"))
@@ -95,26 +103,39 @@ def _write(records: list, stream, partial: Path, stopped_at: str) -> tuple[int, 
     messages = last_ns = 0
     for record in records:
         if isinstance(record, Schema):
-            schemas[record.id] = writer.register_schema(record.name, record.encoding,
-                                                        record.data)
+            schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
         elif isinstance(record, Channel):
             channels[record.id] = writer.register_channel(
-                record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
-                dict(record.metadata))
+                record.topic,
+                record.message_encoding,
+                schemas.get(record.schema_id, 0),
+                dict(record.metadata),
+            )
         elif isinstance(record, Message) and record.channel_id in channels:
-            writer.add_message(channels[record.channel_id], record.log_time, record.data,
-                               record.publish_time, record.sequence)
+            writer.add_message(
+                channels[record.channel_id],
+                record.log_time,
+                record.data,
+                record.publish_time,
+                record.sequence,
+            )
             messages += 1
             last_ns = max(last_ns, record.log_time)
         elif isinstance(record, Metadata) and record.name != "run":
             writer.add_metadata(record.name, dict(record.metadata))
         elif isinstance(record, Attachment):
-            writer.add_attachment(record.create_time, record.log_time, record.name,
-                                  record.media_type, record.data)
-    writer.add_metadata("run", {
-        "status": "failed",
-        "reason": f"the run was killed; recovered from {partial.name}: {messages} messages up "
-                  f"to t = {last_ns / 1e9:.9g} s (reading stopped at: {stopped_at})",
-        "simulated_s": repr(last_ns / 1e9), "messages": str(messages)})
+            writer.add_attachment(
+                record.create_time, record.log_time, record.name, record.media_type, record.data
+            )
+    writer.add_metadata(
+        "run",
+        {
+            "status": "failed",
+            "reason": f"the run was killed; recovered from {partial.name}: {messages} messages up "
+            f"to t = {last_ns / 1e9:.9g} s (reading stopped at: {stopped_at})",
+            "simulated_s": repr(last_ns / 1e9),
+            "messages": str(messages),
+        },
+    )
     writer.finish()
     return messages, last_ns

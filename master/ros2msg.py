@@ -8,8 +8,10 @@ import re
 CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
 SEPARATOR = "=" * 80 + "\n"
 TIME_DEFINITION = SEPARATOR + "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
-HEADER_DEFINITION = (SEPARATOR + "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\n"
-                     "string frame_id\n" + TIME_DEFINITION)
+HEADER_DEFINITION = (
+    SEPARATOR + "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\n"
+    "string frame_id\n" + TIME_DEFINITION
+)
 
 
 def field_name(name: str) -> str:

@@ -43,32 +43,58 @@ def bag_metadata(mcap: Path) -> dict:
     if summary is None or summary.statistics is None:
         raise BagError(f"{mcap}: has no summary (an unfinished recording? try cosim recover)")
     if header.profile != "ros2":
-        raise BagError(f"{mcap}: profile {header.profile!r}, expected 'ros2' (written by an "
-                       "older version: run it again)")
+        raise BagError(
+            f"{mcap}: profile {header.profile!r}, expected 'ros2' (written by an "
+            "older version: run it again)"
+        )
     stats = summary.statistics
     topics = []
     for channel in sorted(summary.channels.values(), key=lambda c: c.id):
         schema = summary.schemas.get(channel.schema_id)
         if channel.message_encoding != "cdr" or schema is None or schema.encoding != "ros2msg":
-            raise BagError(f"{mcap}: channel {channel.topic} is {channel.message_encoding} "
-                           "without a ros2msg schema, not ROS 2 CDR")
-        topics.append({"topic_metadata": {"name": channel.topic, "type": schema.name,
-                                          "serialization_format": "cdr",
-                                          "offered_qos_profiles": ""},
-                       "message_count": stats.channel_message_counts.get(channel.id, 0)})
+            raise BagError(
+                f"{mcap}: channel {channel.topic} is {channel.message_encoding} "
+                "without a ros2msg schema, not ROS 2 CDR"
+            )
+        topics.append(
+            {
+                "topic_metadata": {
+                    "name": channel.topic,
+                    "type": schema.name,
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": "",
+                },
+                "message_count": stats.channel_message_counts.get(channel.id, 0),
+            }
+        )
     start = stats.message_start_time if stats.message_count else 0
-    return {"rosbag2_bagfile_information": {
-        "version": BAG_VERSION, "storage_identifier": "mcap",
-        "relative_file_paths": [mcap.name],
-        "duration": {"nanoseconds": (stats.message_end_time - start)
-                     if stats.message_count else 0},
-        "starting_time": {"nanoseconds_since_epoch": start},
-        "message_count": stats.message_count, "topics_with_message_count": topics,
-        "compression_format": "", "compression_mode": "",
-        "files": [{"path": mcap.name, "starting_time": {"nanoseconds_since_epoch": start},
-                   "duration": {"nanoseconds": (stats.message_end_time - start)
-                                if stats.message_count else 0},
-                   "message_count": stats.message_count}]}}
+    return {
+        "rosbag2_bagfile_information": {
+            "version": BAG_VERSION,
+            "storage_identifier": "mcap",
+            "relative_file_paths": [mcap.name],
+            "duration": {
+                "nanoseconds": (stats.message_end_time - start) if stats.message_count else 0
+            },
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": stats.message_count,
+            "topics_with_message_count": topics,
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [
+                {
+                    "path": mcap.name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {
+                        "nanoseconds": (stats.message_end_time - start)
+                        if stats.message_count
+                        else 0
+                    },
+                    "message_count": stats.message_count,
+                }
+            ],
+        }
+    }
 
 
 def _own_bag(folder: Path, mcap: Path) -> bool:
@@ -95,8 +121,10 @@ def target_problem(mcap: Path, folder: Path) -> str | None:
     if folder.is_dir() and any(folder.iterdir()) and not _own_bag(folder, mcap):
         names = sorted(p.name for p in folder.iterdir())
         shown = ", ".join(names[:5]) + (", ..." if len(names) > 5 else "")
-        return (f"{folder}: not empty ({shown}) and not an earlier export of {mcap.name}; "
-                "nothing was changed: name a new or empty folder with -o")
+        return (
+            f"{folder}: not empty ({shown}) and not an earlier export of {mcap.name}; "
+            "nothing was changed: name a new or empty folder with -o"
+        )
     return None
 
 

@@ -69,8 +69,9 @@ class _Extremes(Observer):
 
     def on_start(self, sim) -> None:
         for name, unit in sim.units.items():
-            picked = [i for i, n in enumerate(unit.output_names)
-                      if n.split("[", 1)[0] in self.signals]
+            picked = [
+                i for i, n in enumerate(unit.output_names) if n.split("[", 1)[0] in self.signals
+            ]
             if picked:
                 self._index[name] = np.array(picked, dtype=np.intp)
                 self.max[name] = np.zeros(len(picked))
@@ -105,9 +106,13 @@ class _Progress(Observer):
         from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
         self.stop_ns = stop_ns
-        self.bar = Progress(TextColumn(f"[bold]{label}"), BarColumn(),
-                            TextColumn("{task.fields[t]:.3f} s"), TimeRemainingColumn(),
-                            transient=True)
+        self.bar = Progress(
+            TextColumn(f"[bold]{label}"),
+            BarColumn(),
+            TextColumn("{task.fields[t]:.3f} s"),
+            TimeRemainingColumn(),
+            transient=True,
+        )
         self.task = None
 
     def reads(self, sim) -> dict[str, list[str]]:
@@ -130,8 +135,10 @@ class _Progress(Observer):
 def log_line(unit: str, record) -> str:
     """One FMU log message as the run prints it."""
     category = f" [{record.category}]" if record.category else ""
-    return (f"t = {record.t:.9g} s {unit} {status_name(record.status, record.fmi)}"
-            f"{category}: {record.message}")
+    return (
+        f"t = {record.t:.9g} s {unit} {status_name(record.status, record.fmi)}"
+        f"{category}: {record.message}"
+    )
 
 
 def show_progress() -> bool:
@@ -154,6 +161,7 @@ def _noted(handler):
     def on_signal(signum, frame):
         _last_signal[0] = signum
         return handler()
+
     return on_signal
 
 
@@ -261,8 +269,9 @@ class _GatedManipulator(Manipulator):
         return self._gate.call(self._manipulator.changes, t_ns)
 
 
-def _initialize_and_run(sim: Simulation, stop_time: float, stop_ns: int,
-                        progress_every_ns: int | None = None) -> None:
+def _initialize_and_run(
+    sim: Simulation, stop_time: float, stop_ns: int, progress_every_ns: int | None = None
+) -> None:
     try:
         sim.initialize(stop_time)
     except (FmiCallError, ExternalUnitError) as exc:
@@ -270,8 +279,13 @@ def _initialize_and_run(sim: Simulation, stop_time: float, stop_ns: int,
     sim.run(stop_ns, progress_every_ns)
 
 
-def _step_guarded(sim: Simulation, gate: _Gate, stop_time: float, stop_ns: int,
-                  progress_every_ns: int | None = None) -> bool:
+def _step_guarded(
+    sim: Simulation,
+    gate: _Gate,
+    stop_time: float,
+    stop_ns: int,
+    progress_every_ns: int | None = None,
+) -> bool:
     """Initialize and run in a stepping thread while this one waits for it and takes Ctrl-C:
     the run stops after the current step or batch, or, if a unit's step does not return within
     ABANDON_AFTER_S, the run is abandoned (its observers see no more; SimulationError with
@@ -313,7 +327,11 @@ def _abandon(sim: Simulation, gate: _Gate) -> None:
     error = SimulationError(
         f"interrupted {sim.stop_cause} at t = {sim.t_ns / NS:.9g} s; {what} within "
         f"{ABANDON_AFTER_S} s and was abandoned (the recording holds the steps completed "
-        "before)", busy, sim.t_ns / NS, interrupted=True)
+        "before)",
+        busy,
+        sim.t_ns / NS,
+        interrupted=True,
+    )
     error.abandoned = True
     raise error
 
@@ -324,8 +342,10 @@ def _unexpected(exc: Exception) -> SimulationError:
     if isinstance(exc, OSError) and exc.strerror:
         return SimulationError(f"writing failed: {exc.strerror}")
     frame = traceback.extract_tb(exc.__traceback__)[-1]
-    return SimulationError(f"internal error {type(exc).__name__}: {exc} (at "
-                           f"{Path(frame.filename).name}:{frame.lineno})")
+    return SimulationError(
+        f"internal error {type(exc).__name__}: {exc} (at "
+        f"{Path(frame.filename).name}:{frame.lineno})"
+    )
 
 
 def output_problems(output: Path) -> list[str]:
@@ -365,8 +385,9 @@ def _run_hooks(system, speed, live, events_from):
         try:
             hooks.append(replay_from(events_from, system))
         except EventsFileError as exc:
-            raise ScenarioError([Problem("--events-from", None, str(events_from),
-                                         str(exc).split(": ", 1)[1])]) from None
+            raise ScenarioError(
+                [Problem("--events-from", None, str(events_from), str(exc).split(": ", 1)[1])]
+            ) from None
     return hooks, pacer
 
 
@@ -387,10 +408,13 @@ def _finish(sim, recorder, observers, units, error, pool=None) -> None:
             obs.on_finish(sim, error)
     except OSError as exc:
         recorder.discard()
-        raise SimulationError(f"the recording {recorder.path} could not be written "
-                              f"({exc.strerror or exc}); it was not kept"
-                              + (f"; the run had failed before: {error}" if error else ""),
-                              None, sim.t_ns / NS) from None
+        raise SimulationError(
+            f"the recording {recorder.path} could not be written "
+            f"({exc.strerror or exc}); it was not kept"
+            + (f"; the run had failed before: {error}" if error else ""),
+            None,
+            sim.t_ns / NS,
+        ) from None
     finally:
         if not getattr(error, "abandoned", False):
             keep = pool is not None and error is None
@@ -402,13 +426,24 @@ def _finish(sim, recorder, observers, units, error, pool=None) -> None:
                     pool.give(unit)
 
 
-def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(),
-                 stop_time: float | None = None, fmu_search: list[Path] = (),
-                 progress: bool | None = None, extra_channels=None,
-                 engine: str = "auto", summary_signals: tuple[str, ...] = (),
-                 check=None, speed: float | None = None, live=None,
-                 events_from: str | Path | None = None, log_epoch_ns: int = 0,
-                 pool=None, until_stopped: bool = False) -> RunSummary:
+def run_scenario(
+    path: str | Path,
+    output: str | Path | None = None,
+    overrides=(),
+    stop_time: float | None = None,
+    fmu_search: list[Path] = (),
+    progress: bool | None = None,
+    extra_channels=None,
+    engine: str = "auto",
+    summary_signals: tuple[str, ...] = (),
+    check=None,
+    speed: float | None = None,
+    live=None,
+    events_from: str | Path | None = None,
+    log_epoch_ns: int = 0,
+    pool=None,
+    until_stopped: bool = False,
+) -> RunSummary:
     """Run a scenario file; raises ScenarioError (bad scenario) or SimulationError (the run
     failed: the MCAP is still written, with the reason in its metadata). ``engine``: the
     stepping loop (:class:`master.schedule.Simulation`), ``native`` C or ``python``;
@@ -436,12 +471,17 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         extra_channels = viewer_channels(system)
     hooks, pacer = _run_hooks(system, speed, live, events_from)
     try:
-        recorder = McapRecorder(output, decimation, extra_channels,
-                                mirror=live.mirror if live is not None else None,
-                                log_epoch_ns=log_epoch_ns)
+        recorder = McapRecorder(
+            output,
+            decimation,
+            extra_channels,
+            mirror=live.mirror if live is not None else None,
+            log_epoch_ns=log_epoch_ns,
+        )
     except RecordingBusyError as exc:
-        raise ScenarioError([Problem("-o", None, str(output), str(exc).split(": ", 1)[1])]) \
-            from None
+        raise ScenarioError(
+            [Problem("-o", None, str(output), str(exc).split(": ", 1)[1])]
+        ) from None
     extremes = _Extremes(summary_signals)
     manipulators = [hook for hook in hooks if isinstance(hook, Manipulator)]
     observers = [*(hook for hook in hooks if isinstance(hook, Observer)), recorder, extremes]
@@ -463,22 +503,36 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
         external = {name: units[name] for name in _external(system)}
         if external:  # their statistics go into the recording's metadata
             observers.insert(observers.index(recorder), ExternalNotes(external))
-        sim = Simulation(system, units, [_GatedObserver(obs, gate) for obs in observers], engine,
-                         [_GatedManipulator(m, gate) for m in manipulators])
-        if _step_guarded(sim, gate, None if until_stopped else scenario.model.stop_time,
-                         stop_ns, pacer.window_ns if pacer is not None else None):
+        sim = Simulation(
+            system,
+            units,
+            [_GatedObserver(obs, gate) for obs in observers],
+            engine,
+            [_GatedManipulator(m, gate) for m in manipulators],
+        )
+        if _step_guarded(
+            sim,
+            gate,
+            None if until_stopped else scenario.model.stop_time,
+            stop_ns,
+            pacer.window_ns if pacer is not None else None,
+        ):
             late.append(True)
     except SimulationError as exc:
         error = exc
     except KeyboardInterrupt:
-        error = SimulationError(f"interrupted {interrupt_cause()} during initialization",
-                                interrupted=True)
+        error = SimulationError(
+            f"interrupted {interrupt_cause()} during initialization", interrupted=True
+        )
     except Exception as exc:  # noqa: BLE001 - a bug must not leave the recording unfinished
         error = _unexpected(exc)
     finally:
         stopped_by = None
-        if until_stopped and getattr(error, "interrupted", False) and \
-                not getattr(error, "abandoned", False):  # the way such a run ends
+        if (
+            until_stopped
+            and getattr(error, "interrupted", False)
+            and not getattr(error, "abandoned", False)
+        ):  # the way such a run ends
             stopped_by, error = interrupt_cause(), None
             if sim is not None:
                 sim.notes["stopped"] = {"by": stopped_by, "t_s": repr(sim.t_ns / NS)}
@@ -487,22 +541,30 @@ def run_scenario(path: str | Path, output: str | Path | None = None, overrides=(
             _finish(sim, recorder, observers, units, error, pool)
     timing = sim.timing if sim is not None else None
     summary = RunSummary(
-        scenario=scenario.model.name, output=output,
+        scenario=scenario.model.name,
+        output=output,
         simulated_s=(sim.t_ns / NS) if sim else 0.0,
         wall_loop_s=timing.wall_loop_s if timing else 0.0,
         wall_total_s=time.perf_counter() - wall_start,
         per_unit_s=dict(timing.per_unit_s) if timing else {},
-        steps=dict(timing.steps) if timing else {}, fmi_calls=timing.calls if timing else 0,
+        steps=dict(timing.steps) if timing else {},
+        fmi_calls=timing.calls if timing else 0,
         do_step_s=dict(timing.do_step_s) if timing else {},
         error=str(error) if error else None,
-        max_abs={u: dict(zip(extremes.names.get(u, []), map(float, m)))
-                 for u, m in extremes.max.items()},
+        max_abs={
+            u: dict(zip(extremes.names.get(u, []), map(float, m))) for u, m in extremes.max.items()
+        },
         log=[log_line(unit, record) for unit, record in recorder.logged],
         realtime=pacer.statistics() if pacer is not None else None,
-        external={name: unit.statistics() for name, unit in units.items()
-                  if isinstance(unit, ExternalUnit)},
-        interrupt_pending=bool(late) and error is None, stopped_by=stopped_by,
-        ended=sim.end_reason if sim is not None and error is None else "")
+        external={
+            name: unit.statistics()
+            for name, unit in units.items()
+            if isinstance(unit, ExternalUnit)
+        },
+        interrupt_pending=bool(late) and error is None,
+        stopped_by=stopped_by,
+        ended=sim.end_reason if sim is not None and error is None else "",
+    )
     if error is not None:
         error.summary = summary
         raise error

@@ -27,12 +27,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationError,
-                      field_validator, model_validator)
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from support.external_protocol import MAX_SIGNALS, parse_address
-from support.yamlsource import (Problem, YamlSourceError, dotted, in_document, line_of,
-                               load_yaml, load_yaml_text, pydantic_problems)
+from support.yamlsource import (
+    Problem,
+    YamlSourceError,
+    dotted,
+    in_document,
+    line_of,
+    load_yaml,
+    load_yaml_text,
+    pydantic_problems,
+)
 
 Scalar = Union[bool, int, float, str]
 NS = 1_000_000_000  # the scheduler counts time in integer nanoseconds
@@ -65,8 +80,12 @@ class ScenarioError(ValueError):
     too little is left), on which the checks against the FMUs still run (see
     :func:`master.system.scenario_problems`), with ``dropped_units``, the units it lost."""
 
-    def __init__(self, problems: list["Problem"], salvaged: "Scenario | None" = None,
-                 dropped_units: frozenset[str] = frozenset()):
+    def __init__(
+        self,
+        problems: list["Problem"],
+        salvaged: "Scenario | None" = None,
+        dropped_units: frozenset[str] = frozenset(),
+    ):
         self.problems = problems
         self.salvaged = salvaged
         self.dropped_units = dropped_units
@@ -106,8 +125,10 @@ def _signal_names(signals: dict) -> dict:
         if not re.fullmatch(SIGNAL_NAME, name):
             raise ValueError(f"signal name {name!r} must be an identifier")
         if name == MISSED:
-            raise ValueError(f"{MISSED!r} is the output the master adds to every external unit "
-                             "(1 where a reply was missed); choose another name")
+            raise ValueError(
+                f"{MISSED!r} is the output the master adds to every external unit "
+                "(1 where a reply was missed); choose another name"
+            )
     return signals
 
 
@@ -165,8 +186,10 @@ class UnitConfig(_Strict):
     @model_validator(mode="after")
     def _kind(self):
         if (self.fmu is None) == (self.external is None):
-            raise ValueError("a unit is an FMU or an external unit: give `fmu: FILE` or "
-                             "`external: udp://HOST:PORT`" + (", not both" if self.fmu else ""))
+            raise ValueError(
+                "a unit is an FMU or an external unit: give `fmu: FILE` or "
+                "`external: udp://HOST:PORT`" + (", not both" if self.fmu else "")
+            )
         given = self.model_fields_set
         if self.fmu is not None:
             extra = [k for k in EXTERNAL_KEYS if k in given]
@@ -264,8 +287,11 @@ class Scenario:
         if self.model.units[unit].fmu is None:
             return None
         name = Path(self.model.units[unit].fmu)
-        candidates = [name] if name.is_absolute() else [self.path.parent / name] + [
-            folder / name for folder in search]
+        candidates = (
+            [name]
+            if name.is_absolute()
+            else [self.path.parent / name] + [folder / name for folder in search]
+        )
         return next((c for c in candidates if c.is_file()), None)
 
 
@@ -273,8 +299,9 @@ def apply_override(data: dict, assignment: str) -> None:
     """``--set instance.name=value`` (a parameter) or ``--set stop_time=2`` (a top-level key).
     The value is read as YAML (numbers, true/false, strings, [lists])."""
     if "=" not in assignment:
-        raise ScenarioError([Problem("--set", None, assignment,
-                                     "expected KEY=VALUE, e.g. controller.kp[1]=50")])
+        raise ScenarioError(
+            [Problem("--set", None, assignment, "expected KEY=VALUE, e.g. controller.kp[1]=50")]
+        )
     key, raw = assignment.split("=", 1)
     try:
         value = load_yaml_text(raw, f"--set {key}") if raw.strip() else ""
@@ -286,10 +313,23 @@ def apply_override(data: dict, assignment: str) -> None:
     unit, name = key.split(".", 1)
     units = data.setdefault("units", {})
     if unit not in units:
-        raise ScenarioError([Problem("--set", None, key, f"no unit {unit!r}; units are "
-                                                       f"{', '.join(units) or 'none'}")])
-    if name in ("step", "fmu", "decimation", "log", "external", "timeout", "connect_timeout",
-                "on_miss"):
+        raise ScenarioError(
+            [
+                Problem(
+                    "--set", None, key, f"no unit {unit!r}; units are {', '.join(units) or 'none'}"
+                )
+            ]
+        )
+    if name in (
+        "step",
+        "fmu",
+        "decimation",
+        "log",
+        "external",
+        "timeout",
+        "connect_timeout",
+        "on_miss",
+    ):
         units[unit][name] = value
         return
     inputs = units[unit].get("inputs")
@@ -299,8 +339,7 @@ def apply_override(data: dict, assignment: str) -> None:
         units[unit].setdefault("parameters", {})[name] = value
 
 
-def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None = None
-                  ) -> Scenario:
+def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None = None) -> Scenario:
     """Parse and schema-check a scenario (raises :class:`ScenarioError` with every problem)."""
     path = Path(path)
     origin = None
@@ -326,16 +365,24 @@ def load_scenario(path: str | Path, overrides: list[str] = (), text: str | None 
         problems = pydantic_problems(path, document, exc)
         if origin is not None:
             problems = [origin.relocate(p, path) for p in problems]
-        raise ScenarioError(problems, salvaged and Scenario(salvaged, path, document, text,
-                                                            list(overrides), origin),
-                            dropped) from None
+        raise ScenarioError(
+            problems,
+            salvaged and Scenario(salvaged, path, document, text, list(overrides), origin),
+            dropped,
+        ) from None
     return Scenario(model, path, document, text, list(overrides), origin)
 
 
 # ---- what the schema accepted of a scenario it refused ------------------------------------------
 
-_UNIT_DEFAULTS = {"decimation", "parameters", "inputs", "timeout", "connect_timeout",
-                  "on_miss"}  # keys of a unit that have a default
+_UNIT_DEFAULTS = {
+    "decimation",
+    "parameters",
+    "inputs",
+    "timeout",
+    "connect_timeout",
+    "on_miss",
+}  # keys of a unit that have a default
 _TOP_DEFAULTS = {"description", "base_step", "connections", "auto_connect", "events", "viewer"}
 
 
@@ -359,14 +406,17 @@ def _salvage(data: dict, exc: ValidationError) -> tuple["ScenarioModel | None", 
                 unit["inputs"][loc[3]] = 0.0
             elif len(loc) >= 4 and loc[2] == "parameters":
                 del unit["parameters"][loc[3]]
-            elif len(loc) >= 3 and (loc[2] in _UNIT_DEFAULTS or loc[2] not in (
-                    "fmu", "external", "interface", "step")):
+            elif len(loc) >= 3 and (
+                loc[2] in _UNIT_DEFAULTS or loc[2] not in ("fmu", "external", "interface", "step")
+            ):
                 del unit[loc[2]]
             else:
                 dropped_units.add(loc[1])
         elif head in (("events",), ("connections",)) and len(loc) >= 2:
             drop_items.add(loc[:2])
-        elif len(loc) >= 1 and (loc[0] in _TOP_DEFAULTS or loc[0] not in ScenarioModel.model_fields):
+        elif len(loc) >= 1 and (
+            loc[0] in _TOP_DEFAULTS or loc[0] not in ScenarioModel.model_fields
+        ):
             data.pop(loc[0], None)
         else:
             return None, frozenset()
@@ -382,6 +432,7 @@ def _salvage(data: dict, exc: ValidationError) -> tuple["ScenarioModel | None", 
 
 
 # ---- time grid ---------------------------------------------------------------------------------
+
 
 def to_ns(seconds: float) -> int:
     return int(round(seconds * NS))

@@ -36,8 +36,14 @@ NS = 1_000_000_000
 class SimulationError(RuntimeError):
     """The run stopped: a unit failed, produced a non-finite output, or was interrupted."""
 
-    def __init__(self, message: str, unit: str | None = None, t: float | None = None,
-                 variable: str | None = None, interrupted: bool = False):
+    def __init__(
+        self,
+        message: str,
+        unit: str | None = None,
+        t: float | None = None,
+        variable: str | None = None,
+        interrupted: bool = False,
+    ):
         self.unit, self.t, self.variable = unit, t, variable
         self.interrupted = interrupted  # by the user (Ctrl-C), not by the units
         super().__init__(message)
@@ -94,8 +100,11 @@ class Batch:
         rows, positions = np.nonzero(self.reported)
         for k, i in zip(rows.tolist(), positions.tolist()):
             name = self.order[i]
-            yield (name, int(self.t_start_ns[k]) + self.steps_ns[name],
-                   self.snapshots[k, self.slices[name]])
+            yield (
+                name,
+                int(self.t_start_ns[k]) + self.steps_ns[name],
+                self.snapshots[k, self.slices[name]],
+            )
 
 
 @dataclass
@@ -119,22 +128,31 @@ class Simulation:
     BATCH_WALL_S = 0.1  # a native batch aims at this much wall time (progress, Ctrl-C)
     BATCH_BYTES = 1 << 25  # at most this much snapshot memory per batch
 
-    def __init__(self, system: System, units: dict[str, FmuUnit],
-                 observers: list[Observer] = (), engine: str = "auto",
-                 manipulators: list[Manipulator] = ()):
+    def __init__(
+        self,
+        system: System,
+        units: dict[str, FmuUnit],
+        observers: list[Observer] = (),
+        engine: str = "auto",
+        manipulators: list[Manipulator] = (),
+    ):
         if engine not in self.ENGINES:
             raise ValueError(f"engine {engine!r}: expected one of {', '.join(self.ENGINES)}")
-        for hook, kind in [*((o, Observer) for o in observers),
-                           *((m, Manipulator) for m in manipulators)]:
+        for hook, kind in [
+            *((o, Observer) for o in observers),
+            *((m, Manipulator) for m in manipulators),
+        ]:
             if not isinstance(hook, kind):
-                raise TypeError(f"{type(hook).__name__} is not a {kind.__module__}."
-                                f"{kind.__name__}")
+                raise TypeError(f"{type(hook).__name__} is not a {kind.__module__}.{kind.__name__}")
         self.system = system
         self.units = units
         self.observers = list(observers)
         self.engine = engine
-        self.timing = Timing(per_unit_s={u: 0.0 for u in units}, steps={u: 0 for u in units},
-                             do_step_s={u: 0.0 for u in units})
+        self.timing = Timing(
+            per_unit_s={u: 0.0 for u in units},
+            steps={u: 0 for u in units},
+            do_step_s={u: 0.0 for u in units},
+        )
         self.t_ns = 0
         # set by a signal handler (Ctrl-C): stop after the current step (Python loop) or batch
         # (native loop, about BATCH_WALL_S of wall time)
@@ -156,8 +174,10 @@ class Simulation:
         sys = self.system
         for name, unit in self.units.items():
             desc = sys.descriptions[name]
-            (outputs, string_outputs), (inputs, string_inputs) = (desc.io_names("output"),
-                                                                  desc.io_names("input"))
+            (outputs, string_outputs), (inputs, string_inputs) = (
+                desc.io_names("output"),
+                desc.io_names("input"),
+            )
             unit.step_ns = sys.steps_ns[name]  # an FMI 3.0 unit's clocks tick on its grid
             unit.prepare_io(outputs, inputs, string_outputs, string_inputs)
             for var in inputs + string_inputs:  # unconnected inputs keep their start values
@@ -170,34 +190,57 @@ class Simulation:
             direct = {i for ins in desc.direct.values() for i in ins}
             by_source: dict[str, list] = {}
             self._string_routes[name] = [
-                (self.units[l.src_unit], self.units[l.src_unit].string_output_names.index(
-                    l.src_var), unit.string_input_names.index(l.dst_var))
-                for l in sys.links_into(name) if l.dst_var in unit.string_input_names]
+                (
+                    self.units[l.src_unit],
+                    self.units[l.src_unit].string_output_names.index(l.src_var),
+                    unit.string_input_names.index(l.dst_var),
+                )
+                for l in sys.links_into(name)
+                if l.dst_var in unit.string_input_names
+            ]
             for link in sys.links_into(name):
                 if link.dst_var in unit.string_input_names:
                     continue
                 src = self.units[link.src_unit]
                 by_source.setdefault(link.src_unit, []).append(
-                    (src.output_names.index(link.src_var), unit.input_names.index(link.dst_var),
-                     link.dst_var in direct))
+                    (
+                        src.output_names.index(link.src_var),
+                        unit.input_names.index(link.dst_var),
+                        link.dst_var in direct,
+                    )
+                )
             self._routes[name] = [
-                _Route(self.units[src], np.array([a for a, _, _ in rows], dtype=np.intp),
-                       np.array([b for _, b, _ in rows], dtype=np.intp),
-                       any(c for _, _, c in rows))
-                for src, rows in by_source.items()]
+                _Route(
+                    self.units[src],
+                    np.array([a for a, _, _ in rows], dtype=np.intp),
+                    np.array([b for _, b, _ in rows], dtype=np.intp),
+                    any(c for _, _, c in rows),
+                )
+                for src, rows in by_source.items()
+            ]
         # feedthrough units to refresh after each unit steps, in Gauss-Seidel order
         # (those with an input of any type connected from it that reaches an output directly;
         # an FMI 3.0 unit in its Event Mode, where a get may follow a set: not one without)
-        direct = {name: {i for ins in sys.descriptions[name].direct.values() for i in ins}
-                  for name in self.units}
-        refreshable = {name for name, unit in self.units.items()
-                       if unit.fmi_version == 2 or sys.descriptions[name].has_event_mode}
+        direct = {
+            name: {i for ins in sys.descriptions[name].direct.values() for i in ins}
+            for name in self.units
+        }
+        refreshable = {
+            name
+            for name, unit in self.units.items()
+            if unit.fmi_version == 2 or sys.descriptions[name].has_event_mode
+        }
         self._refresh: dict[str, list[str]] = {}
         for name in self.units:
             self._refresh[name] = [
-                other for other in sys.order if other != name and other in refreshable
-                and any(l.src_unit == name and l.dst_var in direct[other]
-                        for l in sys.links_into(other))]
+                other
+                for other in sys.order
+                if other != name
+                and other in refreshable
+                and any(
+                    l.src_unit == name and l.dst_var in direct[other] for l in sys.links_into(other)
+                )
+            ]
         for other in {o for targets in self._refresh.values() for o in targets}:
             if self.units[other].fmi_version == 3:
                 self.units[other].event_mode = True  # eventModeUsed: refreshed in Event Mode
@@ -207,7 +250,8 @@ class Simulation:
         """Put a constant or an event's value into the unit's input buffers."""
         if var in unit.string_input_names:  # a String (str) or a Binary (bytes)
             unit.string_inputs[unit.string_input_names.index(var)] = (
-                value if isinstance(value, bytes) else str(value))
+                value if isinstance(value, bytes) else str(value)
+            )
         else:
             position = unit.input_names.index(var)
             unit.inputs[position] = to_buffer(unit.desc.variables[var].info, value)
@@ -221,12 +265,16 @@ class Simulation:
 
     def _check_finite(self, name: str, t_ns: int) -> None:
         unit = self.units[name]
-        outputs = unit.outputs[:unit.n_float_out]  # the floating-point ones (Reals first)
+        outputs = unit.outputs[: unit.n_float_out]  # the floating-point ones (Reals first)
         if not np.isfinite(outputs).all():
             bad = int(np.flatnonzero(~np.isfinite(outputs))[0])
             var = self.units[name].output_names[bad]
-            raise SimulationError(f"{name}: output {var} = {outputs[bad]} at t = "
-                                  f"{t_ns / NS:.9g} s is not finite", name, t_ns / NS, var)
+            raise SimulationError(
+                f"{name}: output {var} = {outputs[bad]} at t = {t_ns / NS:.9g} s is not finite",
+                name,
+                t_ns / NS,
+                var,
+            )
 
     # ---- initialization ---------------------------------------------------------------------
 
@@ -342,8 +390,12 @@ class Simulation:
         except (FmiCallError, ExternalUnitError) as exc:
             raise SimulationError(str(exc), exc.unit, exc.t) from exc
         except KeyboardInterrupt:
-            raise SimulationError(f"interrupted {self.stop_cause} at t = {self.t_ns / NS:.9g} s",
-                                  None, self.t_ns / NS, interrupted=True) from None
+            raise SimulationError(
+                f"interrupted {self.stop_cause} at t = {self.t_ns / NS:.9g} s",
+                None,
+                self.t_ns / NS,
+                interrupted=True,
+            ) from None
         finally:
             self.timing.wall_loop_s += time.perf_counter() - start
         return self.timing
@@ -364,8 +416,9 @@ class Simulation:
                 index = {n: k for k, n in enumerate(self.units[name].output_names)}
                 unknown = [n for n in outputs if n not in index]
                 if unknown:
-                    raise ValueError(f"an observer reads {name}.{unknown[0]}, which is not "
-                                     f"an output of {name}")
+                    raise ValueError(
+                        f"an observer reads {name}.{unknown[0]}, which is not an output of {name}"
+                    )
                 positions[name].update(index[n] for n in outputs)
         for name, unit in self.units.items():
             unit.read_outputs(sorted(k for k in positions[name] if k < unit.n_real_out))
@@ -374,21 +427,34 @@ class Simulation:
         from master.stepper import NativeStepper, StepperBuildError
 
         strings = [name for name, unit in self.units.items() if unit.has_strings]
-        events = [name for name, unit in self.units.items()
-                  if not unit.native_ok and name not in strings]
+        events = [
+            name for name, unit in self.units.items() if not unit.native_ok and name not in strings
+        ]
         if strings or events:
             if self.engine == "native":
-                what = (f"{', '.join(strings)} has String or Binary inputs or outputs"
-                        if strings else f"{', '.join(events)} uses FMI 3.0 Event Mode (clocks)")
+                what = (
+                    f"{', '.join(strings)} has String or Binary inputs or outputs"
+                    if strings
+                    else f"{', '.join(events)} uses FMI 3.0 Event Mode (clocks)"
+                )
                 raise StepperBuildError(f"the compiled loop does not step this system: {what}")
             return None
         width = sum(len(u.outputs) for u in self.units.values())
         max_rows = int(np.clip(self.BATCH_BYTES // (8 * max(width, 1)), 16, 4096))
-        routes = {name: [(r.src, r.src_index, r.dst_index) for r in self._routes[name]]
-                  for name in self.units}
+        routes = {
+            name: [(r.src, r.src_index, r.dst_index) for r in self._routes[name]]
+            for name in self.units
+        }
         try:
-            return NativeStepper(self.units, self.system.order, self.system.steps_ns,
-                                 self.system.base_ns, routes, self._refresh, max_rows)
+            return NativeStepper(
+                self.units,
+                self.system.order,
+                self.system.steps_ns,
+                self.system.base_ns,
+                routes,
+                self._refresh,
+                max_rows,
+            )
         except StepperBuildError as exc:
             if self.engine == "native":
                 raise
@@ -406,18 +472,27 @@ class Simulation:
         try:
             while t_ns < t_stop_ns:
                 self._begin_step(t_ns, event_times)
-                limit = min([t_stop_ns] + [e for e in event_times if e > t_ns][:1]
-                            + ([next_progress] if next_progress else []))
+                limit = min(
+                    [t_stop_ns]
+                    + [e for e in event_times if e > t_ns][:1]
+                    + ([next_progress] if next_progress else [])
+                )
                 n = min(batch_rows, -(-(limit - t_ns) // base))
                 t0 = clock()
                 rows = stepper.run(t_ns, n)
                 batch_rows = self._next_batch_rows(n, clock() - t0, stepper.max_rows)
                 self._account(stepper, rows)
                 if rows:
-                    self._deliver(Batch(t_ns + base * np.arange(rows, dtype=np.int64),
-                                        stepper.reported[:rows].view(bool),
-                                        stepper.snapshots[:rows], stepper.order,
-                                        stepper.slices, self.system.steps_ns))
+                    self._deliver(
+                        Batch(
+                            t_ns + base * np.arange(rows, dtype=np.int64),
+                            stepper.reported[:rows].view(bool),
+                            stepper.snapshots[:rows],
+                            stepper.order,
+                            stepper.slices,
+                            self.system.steps_ns,
+                        )
+                    )
                 t_ns += rows * base
                 self.t_ns = t_ns
                 if stepper.failure == stepper.TERMINATED:
@@ -464,20 +539,27 @@ class Simulation:
         self.ended = (name, t_end / NS)
 
     def _raise_failure(self, stepper) -> None:
-        from master.stepper import (RUN_EARLY_RETURN, RUN_EVENT_ITERATIONS, RUN_EVENT_OFF_GRID,
-                                    RUN_FAILED_CALL)
+        from master.stepper import (
+            RUN_EARLY_RETURN,
+            RUN_EVENT_ITERATIONS,
+            RUN_EVENT_OFF_GRID,
+            RUN_FAILED_CALL,
+        )
 
         if stepper.failure in (RUN_EVENT_ITERATIONS, RUN_EVENT_OFF_GRID):
             name, next_s, t_ns = stepper.ended()
             self.units[name].raise_event_failure(
                 "iterations" if stepper.failure == RUN_EVENT_ITERATIONS else "grid",
-                self.units[name].t, next_s)
+                self.units[name].t,
+                next_s,
+            )
         if stepper.failure == RUN_EARLY_RETURN:
             name, reached, t_ns = stepper.ended()
             unit = self.units[name]
             unit.t = t_ns / NS
-            unit.after_step(t_ns / NS, self.system.steps_ns[name] / NS, False, False, True,
-                            reached)  # raises, saying so
+            unit.after_step(
+                t_ns / NS, self.system.steps_ns[name] / NS, False, False, True, reached
+            )  # raises, saying so
         if stepper.failure == RUN_FAILED_CALL:
             name, function, status, _ = stepper.failed_call()
             self.units[name].raise_status(function, status)
@@ -489,8 +571,16 @@ class Simulation:
         sys = self.system
         base = sys.base_ns
         # per unit, in Gauss-Seidel order: everything the hot loop needs, looked up once
-        plan = [(name, self.units[name], sys.steps_ns[name], sys.steps_ns[name] / NS,
-                 [(self.units[o], o) for o in self._refresh[name]]) for name in sys.order]
+        plan = [
+            (
+                name,
+                self.units[name],
+                sys.steps_ns[name],
+                sys.steps_ns[name] / NS,
+                [(self.units[o], o) for o in self._refresh[name]],
+            )
+            for name in sys.order
+        ]
         outputs_seen = [obs.on_output for obs in self.observers]
         event_times = set(self._event_times())
         progress_every = progress_every_ns or max(base, t_stop_ns // 200)
@@ -532,7 +622,7 @@ class Simulation:
                         finished = (name, unit, _ended_ns(ended, t_ns, h_ns))
                 t_ns += base
                 for name, unit, t_end in stepped + ([finished] if finished else []):
-                    if not np.isfinite(unit.outputs[:unit.n_float_out]).all():
+                    if not np.isfinite(unit.outputs[: unit.n_float_out]).all():
                         self._check_finite(name, t_end)
                     self.timing.steps[name] += 1
                     for seen in outputs_seen:
@@ -556,8 +646,11 @@ class Simulation:
         if self.ended is None:
             return ""
         unit, t = self.ended
-        kind = ("terminateSimulation" if self.units[unit].fmi_version == 3
-                else "fmi2Discard with fmi2Terminated")
+        kind = (
+            "terminateSimulation"
+            if self.units[unit].fmi_version == 3
+            else "fmi2Discard with fmi2Terminated"
+        )
         return f"{unit} ended the simulation at t = {t:.9g} s ({kind})"
 
     def request_stop(self, cause: str) -> None:

@@ -26,5 +26,14 @@ master/ssp_archive.py reads the zip file itself, with limits, into temporary fol
 from master.ssp_archive import temporary_folders  # noqa: F401
 from master.ssp_export import export_ssp, system_structure  # noqa: F401
 from master.ssp_import import Translation, scenario_data, translate  # noqa: F401
-from master.ssp_names import (ANNOTATION, FMU_TYPE, NS_COSIM, NS_SSC, NS_SSD,  # noqa: F401
-                              NS_SSV, PARAMETER_SET_TYPE, SSD_NAME, SspError)
+from master.ssp_names import (  # noqa: F401 (re-exported)
+    ANNOTATION,
+    FMU_TYPE,
+    NS_COSIM,
+    NS_SSC,
+    NS_SSD,
+    NS_SSV,
+    PARAMETER_SET_TYPE,
+    SSD_NAME,
+    SspError,
+)

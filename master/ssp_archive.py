@@ -31,8 +31,16 @@ MAX_ENTRY_BYTES = 256 * 2**20
 MAX_TOTAL_BYTES = 2**30
 MAX_DOCUMENT_BYTES = 16 * 2**20
 TEMP_PREFIX = "cosim_ssp_"
-_ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, OSError, EOFError,
-               ValueError, NotImplementedError, RuntimeError)  # RuntimeError: encrypted
+_ZIP_ERRORS = (
+    zipfile.BadZipFile,
+    zipfile.LargeZipFile,
+    zlib.error,
+    OSError,
+    EOFError,
+    ValueError,
+    NotImplementedError,
+    RuntimeError,
+)  # RuntimeError: encrypted
 
 
 class Document:
@@ -76,11 +84,13 @@ def parse_xml(data: bytes, name: str) -> Document:
     try:
         parser.Parse(data, True)
     except _NoDoctype:
-        raise ValueError(f"{parser.CurrentLineNumber}: a DTD (<!DOCTYPE>) is not allowed in an "
-                         "SSP document") from None
+        raise ValueError(
+            f"{parser.CurrentLineNumber}: a DTD (<!DOCTYPE>) is not allowed in an SSP document"
+        ) from None
     except expat.ExpatError as exc:
-        raise ValueError(f"{exc.lineno}: not well-formed XML: "
-                         f"{expat.ErrorString(exc.code)}") from None
+        raise ValueError(
+            f"{exc.lineno}: not well-formed XML: {expat.ErrorString(exc.code)}"
+        ) from None
     return Document(name, roots[0], lines)
 
 
@@ -115,8 +125,16 @@ class Archive:
             self.zip = zipfile.ZipFile(path)
             infos = self.zip.infolist()
         except _ZIP_ERRORS as exc:
-            raise SspError([Problem(str(path), None, "archive", "not a readable SSP archive "
-                                    f"(a zip file): {exc}")]) from None
+            raise SspError(
+                [
+                    Problem(
+                        str(path),
+                        None,
+                        "archive",
+                        f"not a readable SSP archive (a zip file): {exc}",
+                    )
+                ]
+            ) from None
         self.infos = {info.filename: info for info in infos}
         problems = self._limits(infos)
         if problems:
@@ -128,16 +146,32 @@ class Archive:
             return Problem(f"{self.path}:{where}", None, "entry", message)
 
         if len(infos) > MAX_ENTRIES:
-            return [problem("", f"{len(infos)} entries, more than the {MAX_ENTRIES} an SSP "
-                            "archive may hold (docs/ssp.md)")]
+            return [
+                problem(
+                    "",
+                    f"{len(infos)} entries, more than the {MAX_ENTRIES} an SSP "
+                    "archive may hold (docs/ssp.md)",
+                )
+            ]
         large = [i for i in infos if i.file_size > MAX_ENTRY_BYTES]
         if large:
-            return [problem(i.filename, f"unpacks to {i.file_size} bytes, more than the "
-                            f"{MAX_ENTRY_BYTES} an entry may (docs/ssp.md)") for i in large[:3]]
+            return [
+                problem(
+                    i.filename,
+                    f"unpacks to {i.file_size} bytes, more than the "
+                    f"{MAX_ENTRY_BYTES} an entry may (docs/ssp.md)",
+                )
+                for i in large[:3]
+            ]
         total = sum(i.file_size for i in infos)
         if total > MAX_TOTAL_BYTES:
-            return [problem("", f"unpacks to {total} bytes, more than the {MAX_TOTAL_BYTES} an "
-                            "SSP archive may (docs/ssp.md)")]
+            return [
+                problem(
+                    "",
+                    f"unpacks to {total} bytes, more than the {MAX_TOTAL_BYTES} an "
+                    "SSP archive may (docs/ssp.md)",
+                )
+            ]
         return []
 
     def close(self) -> None:
@@ -155,8 +189,10 @@ class Archive:
         if name not in self.infos:
             raise ValueError("no such file in the archive")
         if self.infos[name].file_size > limit:
-            raise ValueError(f"{self.infos[name].file_size} bytes, more than the {limit} an SSP "
-                             "document may (docs/ssp.md)")
+            raise ValueError(
+                f"{self.infos[name].file_size} bytes, more than the {limit} an SSP "
+                "document may (docs/ssp.md)"
+            )
         try:
             with self._open(name) as f:
                 return f.read(limit + 1)[:limit]

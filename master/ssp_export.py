@@ -25,18 +25,39 @@ import json
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from master.ssp_names import (ANNOTATION, FMU_TYPE, NS_COSIM, NS_OMS, NS_OSP, NS_SSC, NS_SSD,
-                              NS_SSV, OMS_ANNOTATION, OSP_ANNOTATION, PARAMETER_SET_TYPE,
-                              SSD_NAME, SSP_TYPE, q)
+from master.ssp_names import (
+    ANNOTATION,
+    FMU_TYPE,
+    NS_COSIM,
+    NS_OMS,
+    NS_OSP,
+    NS_SSC,
+    NS_SSD,
+    NS_SSV,
+    OMS_ANNOTATION,
+    OSP_ANNOTATION,
+    PARAMETER_SET_TYPE,
+    SSD_NAME,
+    SSP_TYPE,
+    q,
+)
 
 # the scenario keys that SSP elements hold; every other key goes into the annotation
 IN_SSP_UNIT = {"fmu", "parameters", "inputs"}
-IN_SSP_SCENARIO = {"name", "description", "stop_time", "units", "connections", "auto_connect",
-                   "events", "viewer"}
+IN_SSP_SCENARIO = {
+    "name",
+    "description",
+    "stop_time",
+    "units",
+    "connections",
+    "auto_connect",
+    "events",
+    "viewer",
+}
 _BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 # connectors only where a connection uses them
 CONNECTED_ONLY = ("String", "Enumeration", "Binary")
-INT32 = (-2**31, 2**31 - 1)  # xs:int, ssv:Integer's values
+INT32 = (-(2**31), 2**31 - 1)  # xs:int, ssv:Integer's values
 OMS_TOLERANCE = "0.0001"  # OMSimulator's default; its fixed-step master does not use it
 
 
@@ -52,8 +73,11 @@ def _text(value) -> str:
 def ssv_holds(variable, value) -> bool:
     """Whether an SSP 1.0 parameter value holds ``value`` of ``variable``: not an integer
     beyond 32 bits (FMI 3.0's Int64, UInt64, UInt32)."""
-    return SSP_TYPE.get(variable.type) != "Integer" or isinstance(value, str) or \
-        INT32[0] <= int(value) <= INT32[1]
+    return (
+        SSP_TYPE.get(variable.type) != "Integer"
+        or isinstance(value, str)
+        or INT32[0] <= int(value) <= INT32[1]
+    )
 
 
 def _json_attributes(values: dict) -> dict[str, str]:
@@ -82,8 +106,9 @@ def _enumerations(root: ET.Element, system) -> None:
     found = {}
     for desc in system.descriptions.values():
         for variable in desc.variables.values():
-            declared = _declared_type(desc, variable.fmi_name) \
-                if variable.type == "Enumeration" else None
+            declared = (
+                _declared_type(desc, variable.fmi_name) if variable.type == "Enumeration" else None
+            )
             if declared is not None and declared.items and declared.name not in found:
                 found[declared.name] = declared.items
     if not found:
@@ -92,8 +117,9 @@ def _enumerations(root: ET.Element, system) -> None:
     for name, items in found.items():
         enumeration = ET.SubElement(enumerations, q(NS_SSC, "Enumeration"), {"name": name})
         for item in items:
-            ET.SubElement(enumeration, q(NS_SSC, "Item"),
-                          {"name": item.name, "value": str(int(item.value))})
+            ET.SubElement(
+                enumeration, q(NS_SSC, "Item"), {"name": item.name, "value": str(int(item.value))}
+            )
 
 
 def _parameter_set(instance: str, values: dict, desc) -> bytes:
@@ -143,8 +169,7 @@ def _fmu_names(system) -> dict[str, str]:
 
 
 def _units(root: ET.Element, system) -> None:
-    used = {v.unit for d in system.descriptions.values() for v in d.variables.values()
-            if v.unit}
+    used = {v.unit for d in system.descriptions.values() for v in d.variables.values() if v.unit}
     definitions = {}
     for desc in system.descriptions.values():
         for unit in desc.md.unitDefinitions:
@@ -171,89 +196,143 @@ def _connectors(component: ET.Element, desc, values: dict, connected: set) -> No
         if variable.type in CONNECTED_ONLY and variable.name not in connected:
             continue
         if variable.causality in ("input", "output") or (
-                variable.causality == "parameter" and variable.name in values):
-            connector = ET.SubElement(connectors, q(NS_SSD, "Connector"),
-                                      {"name": variable.name, "kind": variable.causality})
+            variable.causality == "parameter" and variable.name in values
+        ):
+            connector = ET.SubElement(
+                connectors,
+                q(NS_SSD, "Connector"),
+                {"name": variable.name, "kind": variable.causality},
+            )
             _connector_type(connector, variable, desc)
     if not len(connectors):
         component.remove(connectors)
 
 
-def _system_annotations(ssd_system: ET.Element, model, base_step_s: float,
-                        beyond: dict[str, dict]) -> None:
+def _system_annotations(
+    ssd_system: ET.Element, model, base_step_s: float, beyond: dict[str, dict]
+) -> None:
     """OMSimulator's annotation first (the only one it reads), then this project's."""
     annotations = ET.SubElement(ssd_system, q(NS_SSD, "Annotations"))
     oms = ET.SubElement(annotations, q(NS_SSC, "Annotation"), {"type": OMS_ANNOTATION})
-    information = ET.SubElement(ET.SubElement(oms, q(NS_OMS, "Annotations")),
-                                q(NS_OMS, "SimulationInformation"))
-    ET.SubElement(information, q(NS_OMS, "FixedStepMaster"), {
-        "description": "oms-ma", "stepSize": repr(base_step_s),
-        "absoluteTolerance": OMS_TOLERANCE, "relativeTolerance": OMS_TOLERANCE})
+    information = ET.SubElement(
+        ET.SubElement(oms, q(NS_OMS, "Annotations")), q(NS_OMS, "SimulationInformation")
+    )
+    ET.SubElement(
+        information,
+        q(NS_OMS, "FixedStepMaster"),
+        {
+            "description": "oms-ma",
+            "stepSize": repr(base_step_s),
+            "absoluteTolerance": OMS_TOLERANCE,
+            "relativeTolerance": OMS_TOLERANCE,
+        },
+    )
     ours = ET.SubElement(annotations, q(NS_SSC, "Annotation"), {"type": ANNOTATION})
-    scenario = ET.SubElement(ours, q(NS_COSIM, "Scenario"),
-                             _json_attributes(model.model_dump(exclude=IN_SSP_SCENARIO)))
+    scenario = ET.SubElement(
+        ours, q(NS_COSIM, "Scenario"), _json_attributes(model.model_dump(exclude=IN_SSP_SCENARIO))
+    )
     for instance, unit in model.units.items():
         extra = {"values": beyond[instance]} if beyond.get(instance) else {}
-        ET.SubElement(scenario, q(NS_COSIM, "Unit"),
-                      {"name": instance,
-                       # an archive holds FMUs only (external units are refused): none of an
-                       # external unit's keys, which an FMU's unit may not have, defaults too
-                       **_json_attributes({**unit.model_dump(
-                           exclude=IN_SSP_UNIT | unit.external_only_keys()), **extra})})
+        ET.SubElement(
+            scenario,
+            q(NS_COSIM, "Unit"),
+            {
+                "name": instance,
+                # an archive holds FMUs only (external units are refused): none of an
+                # external unit's keys, which an FMU's unit may not have, defaults too
+                **_json_attributes(
+                    {**unit.model_dump(exclude=IN_SSP_UNIT | unit.external_only_keys()), **extra}
+                ),
+            },
+        )
     for event in model.events:
         ET.SubElement(scenario, q(NS_COSIM, "Event"), _json_attributes(event.model_dump()))
     several = isinstance(model.viewer, list)  # one Viewer per arm, numbered
     for i, viewer in enumerate(model.viewers):
-        ET.SubElement(scenario, q(NS_COSIM, "Viewer"),
-                      {**_json_attributes(viewer.model_dump()),
-                       **({"index": str(i)} if several else {})})
+        ET.SubElement(
+            scenario,
+            q(NS_COSIM, "Viewer"),
+            {**_json_attributes(viewer.model_dump()), **({"index": str(i)} if several else {})},
+        )
 
 
 def _default_experiment(root: ET.Element, model, base_step_s: float) -> None:
     """The stop time, and libcosim's fixed-step algorithm at the base step."""
-    experiment = ET.SubElement(root, q(NS_SSD, "DefaultExperiment"),
-                               {"startTime": "0.0", "stopTime": repr(float(model.stop_time))})
-    annotation = ET.SubElement(ET.SubElement(experiment, q(NS_SSD, "Annotations")),
-                               q(NS_SSC, "Annotation"), {"type": OSP_ANNOTATION})
-    ET.SubElement(ET.SubElement(annotation, q(NS_OSP, "Algorithm")),
-                  q(NS_OSP, "FixedStepAlgorithm"), {"baseStepSize": repr(base_step_s)})
+    experiment = ET.SubElement(
+        root,
+        q(NS_SSD, "DefaultExperiment"),
+        {"startTime": "0.0", "stopTime": repr(float(model.stop_time))},
+    )
+    annotation = ET.SubElement(
+        ET.SubElement(experiment, q(NS_SSD, "Annotations")),
+        q(NS_SSC, "Annotation"),
+        {"type": OSP_ANNOTATION},
+    )
+    ET.SubElement(
+        ET.SubElement(annotation, q(NS_OSP, "Algorithm")),
+        q(NS_OSP, "FixedStepAlgorithm"),
+        {"baseStepSize": repr(base_step_s)},
+    )
 
 
 def system_structure(system, fmu_names: dict[str, str]) -> tuple[bytes, dict[str, bytes]]:
     """(SystemStructure.ssd, {resources/<instance>.ssv: parameter set}) of a checked system."""
     model = system.scenario.model
     base_step_s = system.base_ns / 1e9
-    root = ET.Element(q(NS_SSD, "SystemStructureDescription"),
-                      {"version": "1.0", "name": model.name, "generationTool": "robot-cosim"})
+    root = ET.Element(
+        q(NS_SSD, "SystemStructureDescription"),
+        {"version": "1.0", "name": model.name, "generationTool": "robot-cosim"},
+    )
     ssd_system = ET.SubElement(root, q(NS_SSD, "System"), {"name": model.name})
     if model.description:
         ssd_system.set("description", model.description)
     elements = ET.SubElement(ssd_system, q(NS_SSD, "Elements"))
     connected = {(link.src_unit, link.src_var) for link in system.links} | {
-        (link.dst_unit, link.dst_var) for link in system.links}
+        (link.dst_unit, link.dst_var) for link in system.links
+    }
     parameter_sets = {}
     for instance in model.units:
         desc = system.descriptions[instance]
-        component = ET.SubElement(elements, q(NS_SSD, "Component"), {
-            "name": instance, "type": FMU_TYPE,
-            "source": f"resources/{fmu_names[instance]}", "implementation": "CoSimulation"})
+        component = ET.SubElement(
+            elements,
+            q(NS_SSD, "Component"),
+            {
+                "name": instance,
+                "type": FMU_TYPE,
+                "source": f"resources/{fmu_names[instance]}",
+                "implementation": "CoSimulation",
+            },
+        )
         values = {**system.parameters[instance], **system.input_values[instance]}
-        _connectors(component, desc, values,
-                    {var for unit, var in connected if unit == instance})
+        _connectors(component, desc, values, {var for unit, var in connected if unit == instance})
         if values:
             source = f"resources/{instance}.ssv"
             parameter_sets[source] = _parameter_set(instance, values, desc)
             bindings = ET.SubElement(component, q(NS_SSD, "ParameterBindings"))
-            ET.SubElement(bindings, q(NS_SSD, "ParameterBinding"),
-                          {"type": PARAMETER_SET_TYPE, "source": source})
+            ET.SubElement(
+                bindings,
+                q(NS_SSD, "ParameterBinding"),
+                {"type": PARAMETER_SET_TYPE, "source": source},
+            )
     if system.links:
         connections = ET.SubElement(ssd_system, q(NS_SSD, "Connections"))
         for link in system.links:
-            ET.SubElement(connections, q(NS_SSD, "Connection"), {
-                "startElement": link.src_unit, "startConnector": link.src_var,
-                "endElement": link.dst_unit, "endConnector": link.dst_var})
-    _system_annotations(ssd_system, model, base_step_s,
-                        {instance: beyond_ssv(system, instance) for instance in model.units})
+            ET.SubElement(
+                connections,
+                q(NS_SSD, "Connection"),
+                {
+                    "startElement": link.src_unit,
+                    "startConnector": link.src_var,
+                    "endElement": link.dst_unit,
+                    "endConnector": link.dst_var,
+                },
+            )
+    _system_annotations(
+        ssd_system,
+        model,
+        base_step_s,
+        {instance: beyond_ssv(system, instance) for instance in model.units},
+    )
     _enumerations(root, system)
     _units(root, system)
     _default_experiment(root, model, base_step_s)

@@ -18,8 +18,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from master.ssp_archive import Archive, Document, member_name, new_folder
-from master.ssp_names import (ANNOTATION, FMU_TYPE, NS_COSIM, NS_SSC, NS_SSD, NS_SSV,
-                              PARAMETER_SET_TYPE, SSD_NAME, TYPES, SspError, q)
+from master.ssp_names import (
+    ANNOTATION,
+    FMU_TYPE,
+    NS_COSIM,
+    NS_SSC,
+    NS_SSD,
+    NS_SSV,
+    PARAMETER_SET_TYPE,
+    SSD_NAME,
+    TYPES,
+    SspError,
+    q,
+)
 from support.yamlsource import Problem
 
 _DOUBLE = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|-?INF|NaN")
@@ -43,7 +54,7 @@ def typed_value(type_: str, text: str | None):
     if type_ == "Real":
         return parse_double(text)
     if type_ == "Integer":
-        if not _INT.fullmatch(text.strip()) or not -2**31 <= int(text) < 2**31:
+        if not _INT.fullmatch(text.strip()) or not -(2**31) <= int(text) < 2**31:
             raise ValueError(f"expected a 32-bit integer (xs:int), got {text!r}")
         return int(text)
     if type_ == "Boolean":
@@ -101,7 +112,7 @@ class SourceMap:
                 return f"{self.archive}:{SSD_NAME}", None, key
             found = found[:cut]
         file, line, label = self.places[found]
-        rest = key[len(found):].lstrip(".")
+        rest = key[len(found) :].lstrip(".")
         return file, line, f"{label} ({rest})" if rest else label
 
     def message(self, text: str) -> str:
@@ -136,15 +147,17 @@ class _Reader:
     def place(self, key: str, doc: Document, element, label: str) -> None:
         self.places.add(key, doc.name, doc.line(element), label)
 
-    def document(self, name: str, where: Document | None = None, element=None,
-                 label: str = "") -> Document | None:
+    def document(
+        self, name: str, where: Document | None = None, element=None, label: str = ""
+    ) -> Document | None:
         try:
             return self.archive.document(name)
         except ValueError as exc:
             line, _, reason = str(exc).partition(": ")
             if line.isdigit():
-                self.problems.append(Problem(f"{self.archive.path}:{name}", int(line),
-                                             "document", reason))
+                self.problems.append(
+                    Problem(f"{self.archive.path}:{name}", int(line), "document", reason)
+                )
             elif where is not None:
                 self.problem(where, element, label, f"{name}: {exc}")
             else:
@@ -155,8 +168,12 @@ class _Reader:
         """The archive entry that ``element``'s attribute names (a problem when none)."""
         reference = element.get(attribute)
         if not reference:
-            self.problem(doc, element, f"{label} @{attribute}", "missing: expected the path of "
-                         "a file inside the archive")
+            self.problem(
+                doc,
+                element,
+                f"{label} @{attribute}",
+                "missing: expected the path of a file inside the archive",
+            )
             return None
         name, why = member_name(reference)
         if name is not None and name not in self.archive.infos:
@@ -166,8 +183,9 @@ class _Reader:
             return None
         return name
 
-    def json_attributes(self, doc: Document, element, label: str, key: str = "",
-                        skip: tuple = ()) -> dict:
+    def json_attributes(
+        self, doc: Document, element, label: str, key: str = "", skip: tuple = ()
+    ) -> dict:
         values = {}
         for name, text in element.attrib.items():
             if name in skip:
@@ -178,22 +196,30 @@ class _Reader:
                 self.problem(doc, element, f"{label} @{name}", str(exc))
                 continue
             if key:
-                self.place(f"{key}.{name}" if key != "." else name, doc, element,
-                           f"{label} @{name}")
+                self.place(
+                    f"{key}.{name}" if key != "." else name, doc, element, f"{label} @{name}"
+                )
         return values
 
 
 def _annotation(element, tag: str):
     """``element``'s robot-cosim annotation child ``tag`` (any position among annotations)."""
-    return element.find(f"{q(NS_SSD, 'Annotations')}/{q(NS_SSC, 'Annotation')}"
-                        f"[@type='{ANNOTATION}']/{q(NS_COSIM, tag)}")
+    return element.find(
+        f"{q(NS_SSD, 'Annotations')}/{q(NS_SSC, 'Annotation')}"
+        f"[@type='{ANNOTATION}']/{q(NS_COSIM, tag)}"
+    )
 
 
 def _parameter(r: _Reader, doc: Document, parameter, label: str):
     typed = [child for child in parameter if child.tag in {q(NS_SSV, t) for t in TYPES}]
     if len(typed) != 1:
-        r.problem(doc, parameter, label, "expected one value: ssv:Real, ssv:Integer, "
-                  "ssv:Boolean, ssv:String, ssv:Enumeration or ssv:Binary")
+        r.problem(
+            doc,
+            parameter,
+            label,
+            "expected one value: ssv:Real, ssv:Integer, "
+            "ssv:Boolean, ssv:String, ssv:Enumeration or ssv:Binary",
+        )
         return None
     type_ = typed[0].tag.split("}")[1]
     try:
@@ -206,16 +232,28 @@ def _parameter(r: _Reader, doc: Document, parameter, label: str):
 def _parameter_set(r: _Reader, doc: Document, binding, label: str):
     """(the document, the ssv:ParameterSet element) a ParameterBinding binds, or None."""
     if binding.get("type", PARAMETER_SET_TYPE) != PARAMETER_SET_TYPE:
-        r.problem(doc, binding, f"{label} @type", f"expected {PARAMETER_SET_TYPE}, got "
-                  f"{binding.get('type')!r}")
+        r.problem(
+            doc,
+            binding,
+            f"{label} @type",
+            f"expected {PARAMETER_SET_TYPE}, got {binding.get('type')!r}",
+        )
         return None
     if binding.find(q(NS_SSD, "ParameterMapping")) is not None:
-        r.problem(doc, binding, label, "a ParameterMapping is not supported (expected the "
-                  "parameter set's names as they are)")
+        r.problem(
+            doc,
+            binding,
+            label,
+            "a ParameterMapping is not supported (expected the parameter set's names as they are)",
+        )
         return None
     if binding.get("sourceBase", "SSD") != "SSD":
-        r.problem(doc, binding, f"{label} @sourceBase", "expected SSD (a source inside the "
-                  "component is not supported)")
+        r.problem(
+            doc,
+            binding,
+            f"{label} @sourceBase",
+            "expected SSD (a source inside the component is not supported)",
+        )
         return None
     if binding.get("source") is None:  # the values inline
         found = binding.find(f"{q(NS_SSD, 'ParameterValues')}/{q(NS_SSV, 'ParameterSet')}")
@@ -228,23 +266,30 @@ def _parameter_set(r: _Reader, doc: Document, binding, label: str):
     if parameter_set is None:
         return None
     if parameter_set.root.tag != q(NS_SSV, "ParameterSet"):
-        r.problem(parameter_set, parameter_set.root, "document", "expected an "
-                  f"ssv:ParameterSet (namespace {NS_SSV}), got {parameter_set.root.tag}")
+        r.problem(
+            parameter_set,
+            parameter_set.root,
+            "document",
+            f"expected an ssv:ParameterSet (namespace {NS_SSV}), got {parameter_set.root.tag}",
+        )
         return None
     return parameter_set, parameter_set.root
 
 
-def _bindings(r: _Reader, doc: Document, component, name: str, driven: set, kinds: dict,
-              unit: dict) -> None:
+def _bindings(
+    r: _Reader, doc: Document, component, name: str, driven: set, kinds: dict, unit: dict
+) -> None:
     key = f"units.{name}"
-    for binding in component.iterfind(f"{q(NS_SSD, 'ParameterBindings')}/"
-                                      f"{q(NS_SSD, 'ParameterBinding')}"):
+    for binding in component.iterfind(
+        f"{q(NS_SSD, 'ParameterBindings')}/{q(NS_SSD, 'ParameterBinding')}"
+    ):
         found = _parameter_set(r, doc, binding, f"Component {name!r} ParameterBinding")
         if found is None:
             continue
         ssv, parameter_set = found
-        for parameter in parameter_set.iterfind(f"{q(NS_SSV, 'Parameters')}/"
-                                                f"{q(NS_SSV, 'Parameter')}"):
+        for parameter in parameter_set.iterfind(
+            f"{q(NS_SSV, 'Parameters')}/{q(NS_SSV, 'Parameter')}"
+        ):
             label = f"Parameter {parameter.get('name')!r}"
             if not parameter.get("name"):
                 r.problem(ssv, parameter, label, "missing name")
@@ -253,8 +298,11 @@ def _bindings(r: _Reader, doc: Document, component, name: str, driven: set, kind
             if value is None:
                 continue
             scalar = binding.get("prefix", "") + parameter.get("name")
-            kind = "inputs" if kinds.get(scalar) == "input" and (name, scalar) not in driven \
+            kind = (
+                "inputs"
+                if kinds.get(scalar) == "input" and (name, scalar) not in driven
                 else "parameters"
+            )
             unit.setdefault(kind, {})[scalar] = value
             r.place(f"{key}.{kind}.{scalar}", ssv, parameter, label)
 
@@ -264,11 +312,18 @@ def _component(r: _Reader, doc: Document, component, driven: set, annotated: dic
     label = f"Component {name!r}"
     key = f"units.{name}"
     r.place(key, doc, component, label)
-    if component.get("implementation", "any") == "ModelExchange" or \
-            component.get("type", FMU_TYPE) != FMU_TYPE:
-        r.problem(doc, component, label, f"expected an FMU for Co-Simulation (type {FMU_TYPE}),"
-                  f" got type {component.get('type')!r}, implementation "
-                  f"{component.get('implementation')!r}")
+    if (
+        component.get("implementation", "any") == "ModelExchange"
+        or component.get("type", FMU_TYPE) != FMU_TYPE
+    ):
+        r.problem(
+            doc,
+            component,
+            label,
+            f"expected an FMU for Co-Simulation (type {FMU_TYPE}),"
+            f" got type {component.get('type')!r}, implementation "
+            f"{component.get('implementation')!r}",
+        )
     unit = {"fmu": r.member(doc, component, "source", label)}
     r.place(f"{key}.fmu", doc, component, f"{label} @source")
     legacy = _annotation(component, "Unit")  # archives written before the move
@@ -276,17 +331,22 @@ def _component(r: _Reader, doc: Document, component, driven: set, annotated: dic
         unit.update(r.json_attributes(doc, legacy, f"{label} cosim:Unit", key))
     if name in annotated:
         element = annotated[name]
-        unit.update(r.json_attributes(doc, element, f"cosim:Unit {name!r}", key,
-                                      skip=("name",)))
+        unit.update(r.json_attributes(doc, element, f"cosim:Unit {name!r}", key, skip=("name",)))
     beyond = unit.pop("values", None)  # what SSP 1.0 cannot hold (FMI 3.0's big integers)
-    kinds = {c.get("name"): c.get("kind") for c in
-             component.iterfind(f"{q(NS_SSD, 'Connectors')}/{q(NS_SSD, 'Connector')}")}
+    kinds = {
+        c.get("name"): c.get("kind")
+        for c in component.iterfind(f"{q(NS_SSD, 'Connectors')}/{q(NS_SSD, 'Connector')}")
+    }
     _bindings(r, doc, component, name, driven, kinds, unit)
     if isinstance(beyond, dict):
         unit.setdefault("parameters", {}).update(beyond)
     elif beyond is not None:
-        r.problem(doc, annotated.get(name), f"cosim:Unit {name!r} @values", "expected a JSON "
-                  "object of variable names and values")
+        r.problem(
+            doc,
+            annotated.get(name),
+            f"cosim:Unit {name!r} @values",
+            "expected a JSON object of variable names and values",
+        )
     return name, unit
 
 
@@ -294,14 +354,19 @@ def _connections(r: _Reader, doc: Document, system) -> list[tuple[str, str, str,
     out = []
     element = system.find(q(NS_SSD, "Connections"))
     r.place("connections", doc, element if element is not None else system, "Connections")
-    for i, c in enumerate(system.iterfind(f"{q(NS_SSD, 'Connections')}/"
-                                          f"{q(NS_SSD, 'Connection')}")):
-        a, b, d, e = (c.get(k) or "" for k in ("startElement", "startConnector", "endElement",
-                                               "endConnector"))
+    for i, c in enumerate(system.iterfind(f"{q(NS_SSD, 'Connections')}/{q(NS_SSD, 'Connection')}")):
+        a, b, d, e = (
+            c.get(k) or "" for k in ("startElement", "startConnector", "endElement", "endConnector")
+        )
         label = f"Connection {a}.{b} -> {d}.{e}"
         if not (a and d):
-            r.problem(doc, c, label, "a connection to a connector of the System itself is not "
-                      "supported (expected startElement and endElement)")
+            r.problem(
+                doc,
+                c,
+                label,
+                "a connection to a connector of the System itself is not "
+                "supported (expected startElement and endElement)",
+            )
         r.place(f"connections[{i}]", doc, c, label)
         out.append((a, b, d, e))
     return out
@@ -310,8 +375,12 @@ def _connections(r: _Reader, doc: Document, system) -> list[tuple[str, str, str,
 def _experiment(r: _Reader, doc: Document, root, data: dict) -> None:
     experiment = root.find(q(NS_SSD, "DefaultExperiment"))
     if experiment is None or experiment.get("stopTime") is None:
-        r.problem(doc, experiment if experiment is not None else root, "DefaultExperiment",
-                  "no DefaultExperiment stopTime (the run's stop time)")
+        r.problem(
+            doc,
+            experiment if experiment is not None else root,
+            "DefaultExperiment",
+            "no DefaultExperiment stopTime (the run's stop time)",
+        )
         return
     r.place("stop_time", doc, experiment, "DefaultExperiment @stopTime")
     try:
@@ -324,8 +393,12 @@ def _experiment(r: _Reader, doc: Document, root, data: dict) -> None:
         r.problem(doc, experiment, "DefaultExperiment @startTime", str(exc))
         return
     if start != 0.0:
-        r.problem(doc, experiment, "DefaultExperiment @startTime", f"expected 0 (runs start "
-                  f"at t = 0), got {start!r}")
+        r.problem(
+            doc,
+            experiment,
+            "DefaultExperiment @startTime",
+            f"expected 0 (runs start at t = 0), got {start!r}",
+        )
 
 
 def _scenario_annotation(r: _Reader, doc: Document, system, data: dict) -> dict:
@@ -344,8 +417,9 @@ def _scenario_annotation(r: _Reader, doc: Document, system, data: dict) -> dict:
     viewers = list(scenario.iterfind(q(NS_COSIM, "Viewer")))
     if viewers and viewers[0].get("index") is not None:  # a list of viewers, one per arm
         ordered = sorted(viewers, key=lambda v: v.get("index", ""))
-        data["viewer"] = [r.json_attributes(doc, v, "cosim:Viewer", skip=("index",))
-                          for v in ordered]
+        data["viewer"] = [
+            r.json_attributes(doc, v, "cosim:Viewer", skip=("index",)) for v in ordered
+        ]
         for i, viewer in enumerate(ordered):
             r.place(f"viewer[{i}]", doc, viewer, f"cosim:Viewer #{i + 1}")
     elif viewers:
@@ -354,8 +428,9 @@ def _scenario_annotation(r: _Reader, doc: Document, system, data: dict) -> dict:
     units = {}
     for unit in scenario.iterfind(q(NS_COSIM, "Unit")):
         if unit.get("name") in units:
-            r.problem(doc, unit, f"cosim:Unit {unit.get('name')!r}", "a second cosim:Unit of "
-                      "this name")
+            r.problem(
+                doc, unit, f"cosim:Unit {unit.get('name')!r}", "a second cosim:Unit of this name"
+            )
         units[unit.get("name")] = unit
     return units
 
@@ -366,8 +441,12 @@ def _elements(r: _Reader, doc: Document, system, driven: set, annotated: dict) -
     for element in elements if elements is not None else ():
         tag = element.tag.split("}")[-1]
         if element.tag != q(NS_SSD, "Component"):
-            r.problem(doc, element, f"{tag} {element.get('name')!r}", f"a {tag} inside the "
-                      "System is not supported (expected Components only)")
+            r.problem(
+                doc,
+                element,
+                f"{tag} {element.get('name')!r}",
+                f"a {tag} inside the System is not supported (expected Components only)",
+            )
             continue
         name, unit = _component(r, doc, element, driven, annotated)
         if name in units:
@@ -384,11 +463,17 @@ def scenario_data(archive: Archive) -> tuple[dict, list[Problem], SourceMap]:
     if doc is None:
         return {}, r.problems, r.places
     root = doc.root
-    if root.tag != q(NS_SSD, "SystemStructureDescription") or \
-            not root.get("version", "").startswith("1."):
-        r.problem(doc, root, "document", f"expected an SSP 1.0 SystemStructureDescription "
-                  f"(namespace {NS_SSD}, version 1.x), got {root.tag} version "
-                  f"{root.get('version')}")
+    if root.tag != q(NS_SSD, "SystemStructureDescription") or not root.get(
+        "version", ""
+    ).startswith("1."):
+        r.problem(
+            doc,
+            root,
+            "document",
+            f"expected an SSP 1.0 SystemStructureDescription "
+            f"(namespace {NS_SSD}, version 1.x), got {root.tag} version "
+            f"{root.get('version')}",
+        )
         return {}, r.problems, r.places
     data = {"name": root.get("name", "")}
     r.place("name", doc, root, "SystemStructureDescription @name")
@@ -430,8 +515,15 @@ def _default_steps(archive: Path, units: dict, places: SourceMap) -> None:
             unit["step"] = step
         else:
             file, line, label = places(f"units.{name}")
-            problems.append(Problem(file, line, label, f"no communication step: neither the "
-                                    f"{ANNOTATION} annotation gives one nor {reason}"))
+            problems.append(
+                Problem(
+                    file,
+                    line,
+                    label,
+                    f"no communication step: neither the "
+                    f"{ANNOTATION} annotation gives one nor {reason}",
+                )
+            )
     if problems:
         raise SspError(problems)
 

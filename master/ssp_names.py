@@ -23,13 +23,28 @@ SSD_NAME = "SystemStructure.ssd"
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")  # SSP 1.0's
 # an FMI type as SSP 1.0 types a connector or a parameter value (FMI 3.0's numbers as Real or
 # Integer; a value SSP 1.0 cannot hold, an integer beyond 32 bits, goes to the annotation)
-SSP_TYPE = {"Real": "Real", "Float64": "Real", "Float32": "Real", "Integer": "Integer",
-            **{t: "Integer" for t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32",
-                                      "Int64", "UInt64")},
-            "Boolean": "Boolean", "String": "String", "Enumeration": "Enumeration",
-            "Binary": "Binary"}
-for _prefix, _uri in (("ssd", NS_SSD), ("ssc", NS_SSC), ("ssv", NS_SSV), ("cosim", NS_COSIM),
-                      ("oms", NS_OMS), ("osp", NS_OSP)):
+SSP_TYPE = {
+    "Real": "Real",
+    "Float64": "Real",
+    "Float32": "Real",
+    "Integer": "Integer",
+    **{
+        t: "Integer"
+        for t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+    },
+    "Boolean": "Boolean",
+    "String": "String",
+    "Enumeration": "Enumeration",
+    "Binary": "Binary",
+}
+for _prefix, _uri in (
+    ("ssd", NS_SSD),
+    ("ssc", NS_SSC),
+    ("ssv", NS_SSV),
+    ("cosim", NS_COSIM),
+    ("oms", NS_OMS),
+    ("osp", NS_OSP),
+):
     ET.register_namespace(_prefix, _uri)
 
 

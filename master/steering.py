@@ -68,8 +68,9 @@ def settable(system) -> dict[str, Settable]:
                 continue
             if start is None:
                 start = 0.0 if var.type == "Real" else ""
-            out[f"{unit}.{var.name}"] = Settable(unit, var.name, var.type, kind,
-                                                 _typed(var.type, start), var)
+            out[f"{unit}.{var.name}"] = Settable(
+                unit, var.name, var.type, kind, _typed(var.type, start), var
+            )
     return out
 
 
@@ -77,12 +78,17 @@ def check_change(targets: dict[str, Settable], target: str, value) -> tuple[str,
     """(unit, var, value of the variable's type) of a requested change; ValueError saying
     what was expected."""
     if target not in targets:
-        raise ValueError(f"{target!r} cannot be set while running: expected an unconnected "
-                         "input or a tunable parameter as unit.variable")
+        raise ValueError(
+            f"{target!r} cannot be set while running: expected an unconnected "
+            "input or a tunable parameter as unit.variable"
+        )
     item = targets[target]
     if item.type == "Real":
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(value):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not math.isfinite(value)
+        ):
             raise ValueError(f"{target}: expected a finite number, got {value!r}")
         value = float(value)
     elif item.type in ("Integer", "Enumeration"):
@@ -102,6 +108,7 @@ def check_change(targets: dict[str, Settable], target: str, value) -> tuple[str,
 
 # ---- the /events channel ------------------------------------------------------------------------
 
+
 def _cdr_string(text: str, offset: int) -> tuple[bytes, int]:
     data = text.encode() + b"\0"
     pad = b"\0" * (-offset % 4)
@@ -119,11 +126,11 @@ def encode_event(target: str, value) -> bytes:
 
 def decode_event(data: bytes) -> tuple[str, object]:
     """(target, value) of a ``cosim/msg/Event`` CDR message."""
-    body, offset, texts = data[len(CDR_HEADER):], 0, []
+    body, offset, texts = data[len(CDR_HEADER) :], 0, []
     for _ in range(2):
         offset += -offset % 4
         (size,) = struct.unpack_from("<I", body, offset)
-        texts.append(body[offset + 4:offset + 4 + size - 1].decode())
+        texts.append(body[offset + 4 : offset + 4 + size - 1].decode())
         offset += 4 + size
     return texts[0], json.loads(texts[1])
 
@@ -137,14 +144,24 @@ class EventsChannel:
 
     def write(self, t_ns: int, unit: str, var: str, value) -> None:
         if self.channel_id is None:
-            schema = self.writer.register_schema(name=EVENT_SCHEMA_NAME, encoding="ros2msg",
-                                                 data=EVENT_SCHEMA.encode())
+            schema = self.writer.register_schema(
+                name=EVENT_SCHEMA_NAME, encoding="ros2msg", data=EVENT_SCHEMA.encode()
+            )
             self.channel_id = self.writer.register_channel(
-                topic=EVENTS_TOPIC, message_encoding="cdr", schema_id=schema,
-                metadata={"what": "changes applied while the run went, before the base step "
-                                  "at the log time"})
-        self.writer.add_message(self.channel_id, log_time=t_ns, publish_time=t_ns,
-                                data=encode_event(f"{unit}.{var}", value))
+                topic=EVENTS_TOPIC,
+                message_encoding="cdr",
+                schema_id=schema,
+                metadata={
+                    "what": "changes applied while the run went, before the base step "
+                    "at the log time"
+                },
+            )
+        self.writer.add_message(
+            self.channel_id,
+            log_time=t_ns,
+            publish_time=t_ns,
+            data=encode_event(f"{unit}.{var}", value),
+        )
 
 
 class EventsFileError(ValueError):
@@ -161,8 +178,9 @@ def read_events(path: str | Path) -> list[tuple[int, str, object]]:
     try:
         with open(path, "rb") as stream:
             reader = make_reader(stream)
-            for _, channel, message in reader.iter_messages(topics=[EVENTS_TOPIC],
-                                                            log_time_order=False):
+            for _, channel, message in reader.iter_messages(
+                topics=[EVENTS_TOPIC], log_time_order=False
+            ):
                 target, value = decode_event(message.data)
                 epoch = int(channel.metadata.get("log_epoch_ns", 0))
                 events.append((message.log_time - epoch, target, value))
@@ -197,7 +215,9 @@ def replay_from(path: str | Path, system) -> Replay:
             raise EventsFileError(f"{path}: /events at t = {t_ns / 1e9:.9g} s: {exc}") from None
         t = t_ns
         if t < 0 or t % system.base_ns:
-            raise EventsFileError(f"{path}: /events at t = {t / 1e9:.9g} s: not a base step "
-                                  f"of this scenario (base step {system.base_ns / 1e9:g} s)")
+            raise EventsFileError(
+                f"{path}: /events at t = {t / 1e9:.9g} s: not a base step "
+                f"of this scenario (base step {system.base_ns / 1e9:g} s)"
+            )
         events.append((t, unit, var, value))
     return Replay(events)

@@ -21,80 +21,154 @@ from pathlib import Path
 
 import numpy as np
 
-from support.toolchain import (GLIBC_COMPAT, PORTABLE_LINK, SHARED_SUFFIX, ToolchainError,
-                               artifact, c_compiler, run_compiler)
+from support.toolchain import (
+    GLIBC_COMPAT,
+    PORTABLE_LINK,
+    SHARED_SUFFIX,
+    ToolchainError,
+    artifact,
+    c_compiler,
+    run_compiler,
+)
 
 SOURCE = Path(__file__).with_name("_stepper.c")
 RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE, RUN_TERMINATED, RUN_EARLY_RETURN = 0, 1, 2, 3, 4
 RUN_EVENT_ITERATIONS, RUN_EVENT_OFF_GRID = 5, 6
-CALL_NAMES = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger",
-              "fmi2SetBoolean", "fmi2GetBoolean", "fmi3Set", "fmi3Get")
-CALL_NAMES_3 = {0: "fmi3SetFloat64", 1: "fmi3DoStep", 2: "fmi3GetFloat64",
-                9: "fmi3EnterEventMode", 10: "fmi3UpdateDiscreteStates", 11: "fmi3EnterStepMode"}
+CALL_NAMES = (
+    "fmi2SetReal",
+    "fmi2DoStep",
+    "fmi2GetReal",
+    "fmi2SetInteger",
+    "fmi2GetInteger",
+    "fmi2SetBoolean",
+    "fmi2GetBoolean",
+    "fmi3Set",
+    "fmi3Get",
+)
+CALL_NAMES_3 = {
+    0: "fmi3SetFloat64",
+    1: "fmi3DoStep",
+    2: "fmi3GetFloat64",
+    9: "fmi3EnterEventMode",
+    10: "fmi3UpdateDiscreteStates",
+    11: "fmi3EnterStepMode",
+}
 # the C type of a Part (master/_stepper.c P_*), by (FMI 3.0 function suffix, held as bits)
-PART_TYPES = {("Float32", False): 0, ("Int8", False): 1, ("UInt8", False): 2,
-              ("Int16", False): 3, ("UInt16", False): 4, ("Int32", False): 5,
-              ("UInt32", False): 6, ("Int64", False): 7, ("Boolean", False): 8,
-              ("Int64", True): 9, ("UInt64", True): 10}
+PART_TYPES = {
+    ("Float32", False): 0,
+    ("Int8", False): 1,
+    ("UInt8", False): 2,
+    ("Int16", False): 3,
+    ("UInt16", False): 4,
+    ("Int32", False): 5,
+    ("UInt32", False): 6,
+    ("Int64", False): 7,
+    ("Boolean", False): 8,
+    ("Int64", True): 9,
+    ("UInt64", True): 10,
+}
 
 
 class _Part(ctypes.Structure):
     """FMI 3.0 values of one type (not Float64) of a unit (master/_stepper.c Part)."""
 
-    _fields_ = [("type", ctypes.c_int64), ("set", ctypes.c_void_p), ("get", ctypes.c_void_p),
-                ("vr", ctypes.c_void_p), ("nvr", ctypes.c_int64), ("values", ctypes.c_void_p),
-                ("n", ctypes.c_int64), ("positions", ctypes.c_void_p)]
+    _fields_ = [
+        ("type", ctypes.c_int64),
+        ("set", ctypes.c_void_p),
+        ("get", ctypes.c_void_p),
+        ("vr", ctypes.c_void_p),
+        ("nvr", ctypes.c_int64),
+        ("values", ctypes.c_void_p),
+        ("n", ctypes.c_int64),
+        ("positions", ctypes.c_void_p),
+    ]
 
 
 class _IntPart(ctypes.Structure):
     """Integer/Enumeration or Boolean variables at positions at.. of a unit's double buffer."""
 
-    _fields_ = [("set", ctypes.c_void_p), ("get", ctypes.c_void_p), ("vr", ctypes.c_void_p),
-                ("values", ctypes.c_void_p), ("n", ctypes.c_int64), ("at", ctypes.c_int64)]
+    _fields_ = [
+        ("set", ctypes.c_void_p),
+        ("get", ctypes.c_void_p),
+        ("vr", ctypes.c_void_p),
+        ("values", ctypes.c_void_p),
+        ("n", ctypes.c_int64),
+        ("at", ctypes.c_int64),
+    ]
 
 
 class _Unit(ctypes.Structure):
-    _fields_ = [("component", ctypes.c_void_p),
-                ("set_real", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
-                ("get_real", ctypes.c_void_p),
-                ("in_vr", ctypes.c_void_p), ("inputs", ctypes.c_void_p), ("n_in", ctypes.c_int64),
-                ("n_real_in", ctypes.c_int64),
-                ("out_vr", ctypes.c_void_p), ("outputs", ctypes.c_void_p),
-                ("n_out", ctypes.c_int64), ("n_real_out", ctypes.c_int64),
-                ("read_vr", ctypes.c_void_p), ("read_pos", ctypes.c_void_p),
-                ("read_values", ctypes.c_void_p), ("n_read", ctypes.c_int64),
-                ("in_int", _IntPart), ("in_bool", _IntPart), ("out_int", _IntPart),
-                ("out_bool", _IntPart),
-                ("gather_src", ctypes.c_void_p), ("gather_dst", ctypes.c_void_p),
-                ("n_gather", ctypes.c_int64),
-                ("refresh", ctypes.c_void_p), ("n_refresh", ctypes.c_int64),
-                ("step_ns", ctypes.c_int64), ("step_s", ctypes.c_double),
-                ("column", ctypes.c_int64),
-                ("t", ctypes.c_double), ("wall_s", ctypes.c_double),
-                ("do_step_s", ctypes.c_double),
-                ("n_float_out", ctypes.c_int64),
-                ("boolean_status", ctypes.c_void_p), ("real_status", ctypes.c_void_p),
-                ("fmi3", ctypes.c_int64), ("n_real_in_vr", ctypes.c_int64),
-                ("n_read_values", ctypes.c_int64),
-                ("in_parts", ctypes.POINTER(_Part)), ("out_parts", ctypes.POINTER(_Part)),
-                ("n_in_parts", ctypes.c_int64), ("n_out_parts", ctypes.c_int64),
-                ("ended_t", ctypes.c_double),
-                ("event_mode", ctypes.c_int64), ("enter_event_mode", ctypes.c_void_p),
-                ("enter_step_mode", ctypes.c_void_p),
-                ("update_discrete_states", ctypes.c_void_p), ("next_event_ns", ctypes.c_int64)]
+    _fields_ = [
+        ("component", ctypes.c_void_p),
+        ("set_real", ctypes.c_void_p),
+        ("do_step", ctypes.c_void_p),
+        ("get_real", ctypes.c_void_p),
+        ("in_vr", ctypes.c_void_p),
+        ("inputs", ctypes.c_void_p),
+        ("n_in", ctypes.c_int64),
+        ("n_real_in", ctypes.c_int64),
+        ("out_vr", ctypes.c_void_p),
+        ("outputs", ctypes.c_void_p),
+        ("n_out", ctypes.c_int64),
+        ("n_real_out", ctypes.c_int64),
+        ("read_vr", ctypes.c_void_p),
+        ("read_pos", ctypes.c_void_p),
+        ("read_values", ctypes.c_void_p),
+        ("n_read", ctypes.c_int64),
+        ("in_int", _IntPart),
+        ("in_bool", _IntPart),
+        ("out_int", _IntPart),
+        ("out_bool", _IntPart),
+        ("gather_src", ctypes.c_void_p),
+        ("gather_dst", ctypes.c_void_p),
+        ("n_gather", ctypes.c_int64),
+        ("refresh", ctypes.c_void_p),
+        ("n_refresh", ctypes.c_int64),
+        ("step_ns", ctypes.c_int64),
+        ("step_s", ctypes.c_double),
+        ("column", ctypes.c_int64),
+        ("t", ctypes.c_double),
+        ("wall_s", ctypes.c_double),
+        ("do_step_s", ctypes.c_double),
+        ("n_float_out", ctypes.c_int64),
+        ("boolean_status", ctypes.c_void_p),
+        ("real_status", ctypes.c_void_p),
+        ("fmi3", ctypes.c_int64),
+        ("n_real_in_vr", ctypes.c_int64),
+        ("n_read_values", ctypes.c_int64),
+        ("in_parts", ctypes.POINTER(_Part)),
+        ("out_parts", ctypes.POINTER(_Part)),
+        ("n_in_parts", ctypes.c_int64),
+        ("n_out_parts", ctypes.c_int64),
+        ("ended_t", ctypes.c_double),
+        ("event_mode", ctypes.c_int64),
+        ("enter_event_mode", ctypes.c_void_p),
+        ("enter_step_mode", ctypes.c_void_p),
+        ("update_discrete_states", ctypes.c_void_p),
+        ("next_event_ns", ctypes.c_int64),
+    ]
 
 
 class _Plan(ctypes.Structure):
-    _fields_ = [("units", ctypes.POINTER(_Unit)), ("n_units", ctypes.c_int64),
-                ("base_ns", ctypes.c_int64),
-                ("snapshots", ctypes.c_void_p), ("width", ctypes.c_int64),
-                ("reported", ctypes.c_void_p), ("due", ctypes.c_void_p),
-                ("calls", ctypes.c_int64),
-                ("failure", ctypes.c_int32), ("failed_unit", ctypes.c_int32),
-                ("failed_call", ctypes.c_int32), ("failed_status", ctypes.c_int32),
-                ("failed_t_ns", ctypes.c_int64), ("failed_output", ctypes.c_int64),
-                ("busy_unit", ctypes.c_int64), ("failed_part", ctypes.c_int64),
-                ("ended_unit", ctypes.c_int64)]
+    _fields_ = [
+        ("units", ctypes.POINTER(_Unit)),
+        ("n_units", ctypes.c_int64),
+        ("base_ns", ctypes.c_int64),
+        ("snapshots", ctypes.c_void_p),
+        ("width", ctypes.c_int64),
+        ("reported", ctypes.c_void_p),
+        ("due", ctypes.c_void_p),
+        ("calls", ctypes.c_int64),
+        ("failure", ctypes.c_int32),
+        ("failed_unit", ctypes.c_int32),
+        ("failed_call", ctypes.c_int32),
+        ("failed_status", ctypes.c_int32),
+        ("failed_t_ns", ctypes.c_int64),
+        ("failed_output", ctypes.c_int64),
+        ("busy_unit", ctypes.c_int64),
+        ("failed_part", ctypes.c_int64),
+        ("ended_unit", ctypes.c_int64),
+    ]
 
 
 class StepperBuildError(ToolchainError):
@@ -105,8 +179,16 @@ STEPPER_FLAGS = ("-O2", "-std=c11", "-D_POSIX_C_SOURCE=199309L", "-shared", "-fP
 
 
 def _command(output: Path) -> list[str]:
-    return [c_compiler(), *STEPPER_FLAGS, str(SOURCE), str(GLIBC_COMPAT), "-o", str(output),
-            "-lm", *PORTABLE_LINK]
+    return [
+        c_compiler(),
+        *STEPPER_FLAGS,
+        str(SOURCE),
+        str(GLIBC_COMPAT),
+        "-o",
+        str(output),
+        "-lm",
+        *PORTABLE_LINK,
+    ]
 
 
 def build_library() -> Path:
@@ -114,13 +196,16 @@ def build_library() -> Path:
     cache (keyed by the source, the command and the compiler, so an edited _stepper.c is
     rebuilt)."""
     if not SOURCE.is_file():
-        raise StepperBuildError(f"{SOURCE} is missing (an install without the package's C "
-                                "source)")
+        raise StepperBuildError(f"{SOURCE} is missing (an install without the package's C source)")
     try:
-        return artifact("cosim_stepper", SHARED_SUFFIX,
-                        [*STEPPER_FLAGS, SOURCE.name, GLIBC_COMPAT.name, "-lm", *PORTABLE_LINK,
-                         sys.platform], [SOURCE, GLIBC_COMPAT],
-                        lambda partial: run_compiler(_command(partial), [SOURCE]), c_compiler)
+        return artifact(
+            "cosim_stepper",
+            SHARED_SUFFIX,
+            [*STEPPER_FLAGS, SOURCE.name, GLIBC_COMPAT.name, "-lm", *PORTABLE_LINK, sys.platform],
+            [SOURCE, GLIBC_COMPAT],
+            lambda partial: run_compiler(_command(partial), [SOURCE]),
+            c_compiler,
+        )
     except ToolchainError as exc:
         raise StepperBuildError(f"the compiled stepping loop: {exc}") from None
 
@@ -152,16 +237,26 @@ class NativeStepper:
 
     TERMINATED = RUN_TERMINATED
 
-    def __init__(self, units: dict, order: list[str], steps_ns: dict[str, int], base_ns: int,
-                 routes: dict[str, list], refresh: dict[str, list[str]], max_rows: int):
+    def __init__(
+        self,
+        units: dict,
+        order: list[str],
+        steps_ns: dict[str, int],
+        base_ns: int,
+        routes: dict[str, list],
+        refresh: dict[str, list[str]],
+        max_rows: int,
+    ):
         self._lib = load_library()
         self.order = list(order)
         self.units = [units[name] for name in order]
         position = {name: i for i, name in enumerate(order)}
         widths = [len(u.outputs) for u in self.units]
         self.columns = np.concatenate([[0], np.cumsum(widths)]).astype(np.int64)
-        self.slices = {name: slice(int(self.columns[i]), int(self.columns[i + 1]))
-                       for i, name in enumerate(order)}
+        self.slices = {
+            name: slice(int(self.columns[i]), int(self.columns[i + 1]))
+            for i, name in enumerate(order)
+        }
         self.width = int(self.columns[-1])
         self.max_rows = max_rows
         self.snapshots = np.zeros((max_rows, max(self.width, 1)))
@@ -199,9 +294,15 @@ class NativeStepper:
             c.column = int(self.columns[i])
             c.t = unit.t
             unit.time_source = lambda c=c: c.t  # what it logs during a batch is stamped so
-        self._plan = _Plan(units=self._c_units, n_units=len(order), base_ns=base_ns,
-                           snapshots=self.snapshots.ctypes.data, width=self.width,
-                           reported=self.reported.ctypes.data, due=self._due.ctypes.data)
+        self._plan = _Plan(
+            units=self._c_units,
+            n_units=len(order),
+            base_ns=base_ns,
+            snapshots=self.snapshots.ctypes.data,
+            width=self.width,
+            reported=self.reported.ctypes.data,
+            due=self._due.ctypes.data,
+        )
         self._plan_ref = ctypes.byref(self._plan)
 
     def _bind_fmi2(self, c: _Unit, unit) -> None:
@@ -231,7 +332,10 @@ class NativeStepper:
             c.event_mode = 1
             enter, update, step = unit.native_event_functions()
             c.enter_event_mode, c.update_discrete_states, c.enter_step_mode = (
-                _address(enter), _address(update), _address(step))
+                _address(enter),
+                _address(update),
+                _address(step),
+            )
         groups_in, groups_out = unit.native_groups()
         floats_in = [g for g in groups_in if g.api == "Float64"]
         floats_out = [g for g in groups_out if g.api == "Float64"]
@@ -253,8 +357,7 @@ class NativeStepper:
                 positions = g.positions.astype(np.int64)
                 self._keep.append(positions)
                 part.type = PART_TYPES[(g.api, g.bits)]
-                part.set, part.get = (_address(raw[f"fmi3{way}{g.api}"])
-                                      for way in ("Set", "Get"))
+                part.set, part.get = (_address(raw[f"fmi3{way}{g.api}"]) for way in ("Set", "Get"))
                 part.vr, part.nvr = _address(g.vr), g.nvr
                 part.values, part.n = _address(g.values), g.n
                 part.positions = positions.ctypes.data
@@ -305,8 +408,11 @@ class NativeStepper:
         if unit.fmi_version == 3:
             if p.failed_call >= 7:  # a Part: its type's function
                 groups_in, groups_out = unit.native_groups()
-                parts = [g for g in (groups_in if p.failed_call == 7 else groups_out)
-                         if g.api != "Float64"]
+                parts = [
+                    g
+                    for g in (groups_in if p.failed_call == 7 else groups_out)
+                    if g.api != "Float64"
+                ]
                 name = f"{CALL_NAMES[p.failed_call]}{parts[p.failed_part].api}"
             else:
                 name = CALL_NAMES_3[p.failed_call]

@@ -61,13 +61,17 @@ def scalar_names(variables: Collection[str], name: str) -> list[str]:
     array's elements ``A[i,j]`` in row-major order)."""
     if name in variables:
         return [name]
-    members = [v for v in variables if v.startswith(name + "[") and v.endswith("]")
-               and _INDEX.fullmatch(v[len(name) + 1:-1])]
-    return sorted(members, key=lambda v: tuple(int(i) for i in v[len(name) + 1:-1].split(",")))
+    members = [
+        v
+        for v in variables
+        if v.startswith(name + "[") and v.endswith("]") and _INDEX.fullmatch(v[len(name) + 1 : -1])
+    ]
+    return sorted(members, key=lambda v: tuple(int(i) for i in v[len(name) + 1 : -1].split(",")))
 
 
-def expand_values(variables: Collection[str], name: str, value, fmu: str
-                  ) -> list[tuple[str, object]] | str:
+def expand_values(
+    variables: Collection[str], name: str, value, fmu: str
+) -> list[tuple[str, object]] | str:
     """A scenario's ``name: value`` as (scalar name, value) pairs, the way the master sets
     them: a scalar sets every element of an array, a list sets each element, ``name[i]`` one
     element. ``variables``: the scalar names of the FMU file ``fmu``. Returns a message saying
@@ -104,7 +108,7 @@ def _parse_endpoint(text: str) -> tuple[str, str] | None:
     return (unit, var) if unit and var else None
 
 
-INT32 = (-2**31, 2**31 - 1)  # fmi2Integer is a C int
+INT32 = (-(2**31), 2**31 - 1)  # fmi2Integer is a C int
 SETTABLE = ("parameter", "structuralParameter", "input")  # what a scenario gives values
 
 
@@ -116,8 +120,10 @@ def typed_value(var, value) -> tuple[object, str | None]:
     if var.type == "Enumeration" and isinstance(value, str):
         if value in items:
             return items[value], None
-        return None, (f"expected an Enumeration item ({', '.join(items) or 'none declared'}) "
-                      f"or its value, got {value!r}")
+        return None, (
+            f"expected an Enumeration item ({', '.join(items) or 'none declared'}) "
+            f"or its value, got {value!r}"
+        )
     if var.type == "Binary":
         return binary_value(value)
     problem = value_type_problem(var.type, value, var.fmi) or range_problem(var, value)
@@ -135,8 +141,7 @@ def binary_value(value) -> tuple[bytes | None, str | None]:
             raise ValueError
         return bytes.fromhex(text), None
     except ValueError:
-        return None, f"expected a Binary value as hexadecimal text (e.g. \"666f6f\"), got " \
-                     f"{value!r}"
+        return None, f'expected a Binary value as hexadecimal text (e.g. "666f6f"), got {value!r}'
 
 
 def range_problem(var, value) -> str | None:
@@ -145,8 +150,9 @@ def range_problem(var, value) -> str | None:
     if var.type == "Enumeration" and var.items:
         values = [v for _, v in var.items]
         if value not in values:
-            return (f"{value} is not one of its items' values "
-                    + ", ".join(f"{v} ({name})" for name, v in var.items))
+            return f"{value} is not one of its items' values " + ", ".join(
+                f"{v} ({name})" for name, v in var.items
+            )
         return None
     if var.type in ("Enumeration", "Boolean", "String", "Binary") or isinstance(value, bool):
         return None
@@ -169,13 +175,13 @@ def value_type_problem(type_: str, value, version: int = 2) -> str | None:
     else:
         allowed = {"Boolean": (bool,), "String": (str,)}.get(type_, (int,))
     article = "an" if type_.startswith(("I", "E")) else "a"  # an Int8, a UInt8
-    expected = ("an Enumeration (integer)" if type_ == "Enumeration" else
-                f"{article} {type_}")
+    expected = "an Enumeration (integer)" if type_ == "Enumeration" else f"{article} {type_}"
     if isinstance(value, bool) and type_ != "Boolean" or not isinstance(value, allowed):
         return f"expected {expected} value, got {value!r}"
     if type_ == "Float32" and not (math.isfinite(value) and abs(value) <= info.high):
-        return f"expected a Float32 value (finite, at most {info.high:g} in magnitude), got " \
-               f"{value!r}"
+        return (
+            f"expected a Float32 value (finite, at most {info.high:g} in magnitude), got {value!r}"
+        )
     if info.low is not None and type_ not in FLOATS and not info.low <= value <= info.high:
         if version == 2:
             return f"expected {expected} value in the 32-bit range, got {value!r}"
@@ -204,9 +210,12 @@ class _Builder:
             path = self.s.fmu_path(name, self.search)
             if path is None:
                 looked = [str(self.s.path.parent)] + [str(p) for p in self.search]
-                self.problem(("units", name, "fmu"), f"FMU {unit.fmu!r} not found (looked in "
-                             f"{', '.join(looked)}); run `cosim build` to build the project's "
-                             "FMUs")
+                self.problem(
+                    ("units", name, "fmu"),
+                    f"FMU {unit.fmu!r} not found (looked in "
+                    f"{', '.join(looked)}); run `cosim build` to build the project's "
+                    "FMUs",
+                )
                 continue
             try:
                 desc = describe(path)
@@ -216,14 +225,18 @@ class _Builder:
             self.desc[name] = self._configured(name, desc)
             for problem in self.desc[name].problems:
                 self.problem(("units", name, "fmu"), f"{path.name}: {problem}")
-            outputs = [v for v, var in self.desc[name].variables.items()
-                       if var.causality == "output"]
+            outputs = [
+                v for v, var in self.desc[name].variables.items() if var.causality == "output"
+            ]
             for ros_field, bases in field_collisions(outputs):
-                self.problem(("units", name, "fmu"), f"{path.name}: outputs "
-                             f"{' and '.join(bases)} would both be the ROS 2 field "
-                             f"{ros_field!r} "
-                             "of the recording (field names are the FMI names lower-cased, "
-                             "other characters as _): the unit cannot be recorded")
+                self.problem(
+                    ("units", name, "fmu"),
+                    f"{path.name}: outputs "
+                    f"{' and '.join(bases)} would both be the ROS 2 field "
+                    f"{ros_field!r} "
+                    "of the recording (field names are the FMI names lower-cased, "
+                    "other characters as _): the unit cannot be recorded",
+                )
 
     def _configured(self, name: str, desc: FmuDescription) -> FmuDescription:
         """The FMU with the structural parameters (FMI 3.0) the scenario gives: its arrays
@@ -244,11 +257,17 @@ class _Builder:
             ns = to_ns(unit.step)
             steps[name] = ns
             if ns % base:
-                self.problem(("units", name, "step"), f"step {unit.step:g} s is not an integer "
-                             f"multiple of the base step {base / 1e9:g} s")
+                self.problem(
+                    ("units", name, "step"),
+                    f"step {unit.step:g} s is not an integer "
+                    f"multiple of the base step {base / 1e9:g} s",
+                )
         if self.s.model.base_step is not None and to_ns(self.s.model.stop_time) % base:
-            self.problem(("stop_time",), f"stop_time {self.s.model.stop_time:g} s is not a "
-                         f"multiple of the base step {base / 1e9:g} s")
+            self.problem(
+                ("stop_time",),
+                f"stop_time {self.s.model.stop_time:g} s is not a "
+                f"multiple of the base step {base / 1e9:g} s",
+            )
         return base, steps
 
     def parameters(self) -> tuple[dict, dict]:
@@ -280,8 +299,11 @@ class _Builder:
                 for scalar, v in expanded:  # one problem per key, not one per element
                     var = desc.variables[scalar]
                     if var.causality not in SETTABLE:
-                        self.problem(loc, f"{scalar} is {_article(var.causality)} "
-                                          f"{var.causality}, not a parameter")
+                        self.problem(
+                            loc,
+                            f"{scalar} is {_article(var.causality)} "
+                            f"{var.causality}, not a parameter",
+                        )
                         break
                     v, message = typed_value(var, v)
                     if message is not None:
@@ -312,12 +334,18 @@ class _Builder:
         """An FMI 3.0 array is set whole: elements the scenario leaves out take their start
         values, so each must have one (an array resized by a structural parameter has none)."""
         for fmi_name in dict.fromkeys(desc.variables[n].fmi_name for n in given):
-            missing = [n for n in desc.arrays.get(fmi_name, ())
-                       if n not in given and desc.variables[n].start is None]
+            missing = [
+                n
+                for n in desc.arrays.get(fmi_name, ())
+                if n not in given and desc.variables[n].start is None
+            ]
             if missing:
-                self.problem(("units", name, "parameters"), f"{fmi_name}: {missing[0]} is not "
-                             f"given and has no start value; an FMI 3.0 array is set whole: "
-                             f"give all {len(desc.arrays[fmi_name])} elements of {fmi_name}")
+                self.problem(
+                    ("units", name, "parameters"),
+                    f"{fmi_name}: {missing[0]} is not "
+                    f"given and has no start value; an FMI 3.0 array is set whole: "
+                    f"give all {len(desc.arrays[fmi_name])} elements of {fmi_name}",
+                )
 
     # -- connections ---------------------------------------------------------------------------
 
@@ -346,9 +374,12 @@ class _Builder:
             if desc is None:
                 return []
             if var in desc.clocks:
-                self.problem(loc, f"{unit}.{var} is a clock: connections of clocks are not "
-                             "supported (the master activates a unit's time-based input "
-                             "clocks itself)")
+                self.problem(
+                    loc,
+                    f"{unit}.{var} is a clock: connections of clocks are not "
+                    "supported (the master activates a unit's time-based input "
+                    "clocks itself)",
+                )
                 return []
             names = expand_name(desc, var)
             if not names:
@@ -357,33 +388,46 @@ class _Builder:
             wrong = [n for n in names if desc.variables[n].causality != role]
             if wrong:
                 causality = desc.variables[wrong[0]].causality
-                self.problem(loc, f"{unit}.{wrong[0]} is {_article(causality)} {causality}; a "
-                             "connection goes from an output to an input")
+                self.problem(
+                    loc,
+                    f"{unit}.{wrong[0]} is {_article(causality)} {causality}; a "
+                    "connection goes from an output to an input",
+                )
                 return []
             ends.append((unit, names, desc))
         (su, snames, sd), (du, dnames, dd) = ends
         if len(snames) != len(dnames):
-            self.problem(loc, f"{su}.{src[1]} has {len(snames)} elements but {du}.{dst[1]} has "
-                         f"{len(dnames)}")
+            self.problem(
+                loc, f"{su}.{src[1]} has {len(snames)} elements but {du}.{dst[1]} has {len(dnames)}"
+            )
             return []
         shapes = [_shape(d, v, n) for d, v, n in ((sd, src[1], snames), (dd, dst[1], dnames))]
         if shapes[0] != shapes[1]:
-            self.problem(loc, f"shape mismatch: {su}.{src[1]} is {_shape_text(shapes[0])}, "
-                         f"{du}.{dst[1]} is {_shape_text(shapes[1])}; a connection joins "
-                         "arrays of the same dimensions")
+            self.problem(
+                loc,
+                f"shape mismatch: {su}.{src[1]} is {_shape_text(shapes[0])}, "
+                f"{du}.{dst[1]} is {_shape_text(shapes[1])}; a connection joins "
+                "arrays of the same dimensions",
+            )
             return []
         links = []
         for s_name, d_name in zip(snames, dnames):
             s_type, d_type = sd.variables[s_name].type, dd.variables[d_name].type
             if not fits_type(s_type, d_type):
-                self.problem(loc, f"type mismatch: {su}.{s_name} is {s_type}, {du}.{d_name} "
-                             f"is {d_type}; a connection joins the same types (or Integer "
-                             "and Enumeration)")
+                self.problem(
+                    loc,
+                    f"type mismatch: {su}.{s_name} is {s_type}, {du}.{d_name} "
+                    f"is {d_type}; a connection joins the same types (or Integer "
+                    "and Enumeration)",
+                )
                 return []
             s_unit, d_unit = sd.variables[s_name].unit, dd.variables[d_name].unit
             if s_unit != d_unit:
-                self.problem(loc, f"unit mismatch: {su}.{s_name} is in {s_unit or 'no unit'}, "
-                             f"{du}.{d_name} expects {d_unit or 'no unit'}")
+                self.problem(
+                    loc,
+                    f"unit mismatch: {su}.{s_name} is in {s_unit or 'no unit'}, "
+                    f"{du}.{d_name} expects {d_unit or 'no unit'}",
+                )
                 return []
             links.append(Link(su, s_name, du, d_name))
         return links
@@ -402,8 +446,11 @@ class _Builder:
             for v in desc.of_causality("input", None):
                 if (unit, v.name) in taken or unit in producers.get(v.name, []):
                     continue
-                sources = [p for p in producers.get(v.name, []) if p != unit and
-                           (group[unit] is None or group[p] == group[unit])]
+                sources = [
+                    p
+                    for p in producers.get(v.name, [])
+                    if p != unit and (group[unit] is None or group[p] == group[unit])
+                ]
                 if len(sources) == 1:
                     src_var = self.desc[sources[0]].variables[v.name]
                     if src_var.unit == v.unit and fits_type(src_var.type, v.type):
@@ -416,22 +463,32 @@ class _Builder:
             key = (link.dst_unit, link.dst_var)
             if key in driven:
                 first = driven[key]
-                self.problem(("connections",), f"{link.dst_unit}.{link.dst_var} is driven twice "
-                             f"(by {first.src_unit}.{first.src_var} and {link.src_unit}."
-                             f"{link.src_var})")
+                self.problem(
+                    ("connections",),
+                    f"{link.dst_unit}.{link.dst_var} is driven twice "
+                    f"(by {first.src_unit}.{first.src_var} and {link.src_unit}."
+                    f"{link.src_var})",
+                )
             driven[key] = link
         for unit, desc in self.desc.items():
             for v in desc.of_causality("input", None):
                 if (unit, v.name) in driven or v.name in inputs.get(unit, {}):
                     continue
                 if v.start is None:
-                    self.problem(("units", unit), f"input {v.name} is not connected and has no "
-                                 "start value; connect it under connections, or give it a "
-                                 f"value under units.{unit}.inputs")
+                    self.problem(
+                        ("units", unit),
+                        f"input {v.name} is not connected and has no "
+                        "start value; connect it under connections, or give it a "
+                        f"value under units.{unit}.inputs",
+                    )
                 else:
-                    self.notes.append(self.s.problem(
-                        ("units", unit), f"input {v.name} is not connected: it keeps the "
-                        f"FMU's start value {v.start}"))
+                    self.notes.append(
+                        self.s.problem(
+                            ("units", unit),
+                            f"input {v.name} is not connected: it keeps the "
+                            f"FMU's start value {v.start}",
+                        )
+                    )
 
     def fmu_flags(self, steps: dict[str, int]) -> None:
         """What the FMUs' capability flags ask of the master: a fixed communication step
@@ -442,25 +499,37 @@ class _Builder:
             desc = self.desc.get(name)
             if desc is None or unit.is_external:
                 continue
-            if not desc.variable_step and desc.default_step and \
-                    to_ns(desc.default_step) != steps[name]:
-                self.problem(("units", name, "step"), f"{desc.label} cannot change its "
-                             "communication step (canHandleVariableCommunicationStepSize="
-                             f"false) and declares a step of {desc.default_step:g} s; expected "
-                             f"step: {desc.default_step:g}, got {unit.step:g}")
+            if (
+                not desc.variable_step
+                and desc.default_step
+                and to_ns(desc.default_step) != steps[name]
+            ):
+                self.problem(
+                    ("units", name, "step"),
+                    f"{desc.label} cannot change its "
+                    "communication step (canHandleVariableCommunicationStepSize="
+                    f"false) and declares a step of {desc.default_step:g} s; expected "
+                    f"step: {desc.default_step:g}, got {unit.step:g}",
+                )
             key = desc.guid  # the same FMU, also as a copy under another name
             if desc.only_once and key in first_of:
-                self.problem(("units", name, "fmu"), f"{desc.label} can be instantiated "
-                             "only once per process (canBeInstantiatedOnlyOncePerProcess="
-                             f"true) and {first_of[key]} already uses it")
+                self.problem(
+                    ("units", name, "fmu"),
+                    f"{desc.label} can be instantiated "
+                    "only once per process (canBeInstantiatedOnlyOncePerProcess="
+                    f"true) and {first_of[key]} already uses it",
+                )
             first_of.setdefault(key, name)
             self._clocks(name, desc, steps[name])
             categories = unit.log if isinstance(unit.log, list) else []
             unknown = [c for c in categories if c not in desc.log_categories]
             if unknown:
-                self.problem(("units", name, "log"), f"no log category {unknown[0]!r} in "
-                             f"{desc.label}; it has "
-                             f"{', '.join(desc.log_categories) or 'none'}")
+                self.problem(
+                    ("units", name, "log"),
+                    f"no log category {unknown[0]!r} in "
+                    f"{desc.label}; it has "
+                    f"{', '.join(desc.log_categories) or 'none'}",
+                )
 
     def _clocks(self, name: str, desc: FmuDescription, step_ns: int) -> None:
         """An FMU's input clocks (FMI 3.0) need Event Mode and tick on the unit's grid."""
@@ -469,9 +538,12 @@ class _Builder:
         from master.fmi3 import clock_grid_problem
 
         if not desc.has_event_mode:
-            self.problem(("units", name, "fmu"), f"{desc.path.name} has clocks "
-                         f"({', '.join(desc.clocks)}) but no Event Mode (hasEventMode is not "
-                         "true); clocks need it")
+            self.problem(
+                ("units", name, "fmu"),
+                f"{desc.path.name} has clocks "
+                f"({', '.join(desc.clocks)}) but no Event Mode (hasEventMode is not "
+                "true); clocks need it",
+            )
         for clock in desc.clocks.values():
             if clock.interval is not None:
                 problem = clock_grid_problem(clock.name, clock.interval, clock.shift, step_ns)
@@ -486,7 +558,8 @@ class _Builder:
         graph: dict[tuple[str, str], list[tuple[str, str]]] = {}
         for link in links:
             graph.setdefault((link.src_unit, link.src_var), []).append(
-                (link.dst_unit, link.dst_var))
+                (link.dst_unit, link.dst_var)
+            )
         for unit, desc in self.desc.items():
             for out, ins in desc.direct.items():
                 for i in ins:
@@ -499,7 +572,7 @@ class _Builder:
             stack.append(node)
             for nxt in graph.get(node, []):
                 if state.get(nxt) == 1:
-                    return stack[stack.index(nxt):] + [nxt]
+                    return stack[stack.index(nxt) :] + [nxt]
                 if nxt not in state:
                     cycle = visit(nxt)
                     if cycle:
@@ -514,9 +587,12 @@ class _Builder:
                 if cycle:
                     path = " -> ".join(f"{u}.{v}" for u, v in cycle)
                     units = sorted({u for u, _ in cycle})
-                    self.problem(("connections",), f"algebraic loop through {', '.join(units)}: "
-                                 f"{path} (every step of it is direct feedthrough); break it "
-                                 "with a unit that has no direct feedthrough")
+                    self.problem(
+                        ("connections",),
+                        f"algebraic loop through {', '.join(units)}: "
+                        f"{path} (every step of it is direct feedthrough); break it "
+                        "with a unit that has no direct feedthrough",
+                    )
                     return
 
     def order(self, links: list[Link]) -> list[str]:
@@ -531,8 +607,10 @@ class _Builder:
         edges = {(l.src_unit, l.dst_unit) for l in links if l.src_unit != l.dst_unit}
         remaining, order = list(listed), []
         while remaining:
-            waiting = {u: sum(1 for s, d in edges if d == u and s in remaining and s != u)
-                       for u in remaining}
+            waiting = {
+                u: sum(1 for s, d in edges if d == u and s in remaining and s != u)
+                for u in remaining
+            }
             pick = min(remaining, key=lambda u: (waiting[u], remaining.index(u)))
             order.append(pick)
             remaining.remove(pick)
@@ -544,8 +622,9 @@ class _Builder:
             loc = ("events", i, "set")
             target = _parse_endpoint(event.set)
             if target is None or target[0] not in self.s.model.units:
-                self.problem(loc, f"expected 'unit.variable' of a unit in this scenario, got "
-                             f"{event.set!r}")
+                self.problem(
+                    loc, f"expected 'unit.variable' of a unit in this scenario, got {event.set!r}"
+                )
                 continue
             unit, var = target
             desc = self.desc.get(unit)
@@ -556,9 +635,13 @@ class _Builder:
                 continue
             v = desc.variables[var]
             if v.causality not in ("input", "parameter") or (
-                    v.causality == "parameter" and v.variability != "tunable"):
-                self.problem(loc, f"{unit}.{var} is a {v.variability} {v.causality}; events set "
-                             "inputs or tunable parameters")
+                v.causality == "parameter" and v.variability != "tunable"
+            ):
+                self.problem(
+                    loc,
+                    f"{unit}.{var} is a {v.variability} {v.causality}; events set "
+                    "inputs or tunable parameters",
+                )
                 continue
             value, message = typed_value(v, event.value)
             if message is not None:
@@ -566,14 +649,18 @@ class _Builder:
                 continue
             t_ns = to_ns(event.time)
             if t_ns % steps[unit]:
-                self.problem(("events", i, "time"), f"t = {event.time:g} s is not a "
-                             f"communication point of {unit} (step {steps[unit] / 1e9:g} s)")
+                self.problem(
+                    ("events", i, "time"),
+                    f"t = {event.time:g} s is not a "
+                    f"communication point of {unit} (step {steps[unit] / 1e9:g} s)",
+                )
             out.append((t_ns, unit, var, value))
         return sorted(out, key=lambda e: e[0])
 
 
-def build_system(scenario: Scenario, fmu_search: list[Path], strict: bool = False
-                 ) -> tuple[System | None, list[Problem]]:
+def build_system(
+    scenario: Scenario, fmu_search: list[Path], strict: bool = False
+) -> tuple[System | None, list[Problem]]:
     """Check a scenario against its FMUs. Returns (system or None, every problem); the
     system's ``notes`` say what is worth knowing (an input left at its start value), and with
     ``strict`` every note is a problem."""
@@ -592,12 +679,14 @@ def build_system(scenario: Scenario, fmu_search: list[Path], strict: bool = Fals
     single = not isinstance(scenario.model.viewer, list)
     for i, viewer in enumerate(scenario.model.viewers):
         if viewer.unit and viewer.unit not in scenario.model.units:
-            b.problem(("viewer", "unit") if single else ("viewer", i, "unit"),
-                      f"no unit {viewer.unit!r}")
+            b.problem(
+                ("viewer", "unit") if single else ("viewer", i, "unit"), f"no unit {viewer.unit!r}"
+            )
     if b.problems:
         return None, b.problems
-    system = System(scenario, b.desc, links, b.order(links), steps, base, params, inputs, events,
-                    b.notes)
+    system = System(
+        scenario, b.desc, links, b.order(links), steps, base, params, inputs, events, b.notes
+    )
     _, viewer_problems = plan_viewer(system)
     return (None, viewer_problems) if viewer_problems else (system, [])
 
@@ -624,8 +713,10 @@ def scenario_problems(error: ScenarioError, fmu_search: list[Path]) -> list[Prob
 
     def follows_from_a_lost_unit(problem: Problem) -> bool:
         text = f" {problem.message}"
-        return bool(lost) and ("is not connected" in text or any(
-            mark in text for u in lost for mark in (f"no unit {u!r}", f" {u}.", f"'{u}.")))
+        return bool(lost) and (
+            "is not connected" in text
+            or any(mark in text for u in lost for mark in (f"no unit {u!r}", f" {u}.", f"'{u}."))
+        )
 
     problems += [p for p in found if not follows_from_a_lost_unit(p)]
     return sorted(problems, key=lambda p: (p.line is None, p.line or 0))

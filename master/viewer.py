@@ -44,21 +44,27 @@ ROBOT_DESCRIPTION_TOPIC = "/robot_description"
 JOINT_STATES_TOPIC = "/joint_states"
 
 STRING_SCHEMA = "string data\n"
-JOINT_STATE_SCHEMA = """\
+JOINT_STATE_SCHEMA = (
+    """\
 std_msgs/Header header
 string[] name
 float64[] position
 float64[] velocity
 float64[] effort
-""" + HEADER_DEFINITION
-TF_SCHEMA = """\
+"""
+    + HEADER_DEFINITION
+)
+TF_SCHEMA = (
+    """\
 geometry_msgs/TransformStamped[] transforms
 ================================================================================
 MSG: geometry_msgs/TransformStamped
 std_msgs/Header header
 string child_frame_id
 Transform transform
-""" + HEADER_DEFINITION + """\
+"""
+    + HEADER_DEFINITION
+    + """\
 ================================================================================
 MSG: geometry_msgs/Transform
 Vector3 translation
@@ -75,10 +81,12 @@ float64 y 0
 float64 z 0
 float64 w 1
 """
+)
 MOVABLE_JOINTS = ("revolute", "continuous", "prismatic")
 
 
 # ---- URDF ---------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class UrdfJoint:
@@ -101,8 +109,14 @@ def urdf_joints(text: str) -> list[UrdfJoint]:
         parent, child = joint.find("parent"), joint.find("child")
         if parent is None or child is None:
             raise ValueError(f"joint {joint.get('name')!r} lacks <parent> or <child>")
-        joints.append(UrdfJoint(joint.get("name", ""), joint.get("type", ""),
-                                parent.get("link", ""), child.get("link", "")))
+        joints.append(
+            UrdfJoint(
+                joint.get("name", ""),
+                joint.get("type", ""),
+                parent.get("link", ""),
+                child.get("link", ""),
+            )
+        )
     return joints
 
 
@@ -119,6 +133,7 @@ def read_fmu_resource(fmu_path: str | Path, name: str) -> str | None:
 # Written out rather than scipy's Rotation: scipy normalises and rounds differently in the last
 # bit, which would change the /tf bytes; tests/test_viewer.py checks them against scipy.
 
+
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
     """(..., 4) conjugate (= inverse of a unit quaternion), x y z w."""
     return q * np.array([-1.0, -1.0, -1.0, 1.0])
@@ -128,10 +143,15 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(..., 4) Hamilton product a * b, x y z w (rotation b first, then a)."""
     ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -148,8 +168,9 @@ def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + _cross(u, t)
 
 
-def relative_poses(pos: np.ndarray, quat: np.ndarray, parent_index: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def relative_poses(
+    pos: np.ndarray, quat: np.ndarray, parent_index: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """parent_T_child of each frame from base poses.
 
     pos (..., n, 3) m and quat (..., n, 4) x y z w: frame poses in the base frame (leading
@@ -169,6 +190,7 @@ def relative_poses(pos: np.ndarray, quat: np.ndarray, parent_index: np.ndarray
 # Written out rather than mcap-ros2-support's encoder: its only public use is its own Writer
 # (a whole file), the encoder itself is private, and a JointState costs ~36 us with it against
 # ~5 us with JointStateEncoder; tests/test_viewer.py checks the bytes against the library's.
+
 
 class _Cdr:
     """Little-endian classic CDR (alignment counted after the 4-byte encapsulation header)."""
@@ -217,8 +239,14 @@ def encode_string(text: str) -> bytes:
     return cdr.bytes()
 
 
-def _joint_state_cdr(t_ns: int, names: list[str], position: np.ndarray,
-                     velocity: np.ndarray, effort: np.ndarray, frame_id: str = "") -> _Cdr:
+def _joint_state_cdr(
+    t_ns: int,
+    names: list[str],
+    position: np.ndarray,
+    velocity: np.ndarray,
+    effort: np.ndarray,
+    frame_id: str = "",
+) -> _Cdr:
     cdr = _Cdr()
     cdr.put("iI", t_ns // NS, t_ns % NS)
     cdr.string(frame_id)
@@ -230,14 +258,21 @@ def _joint_state_cdr(t_ns: int, names: list[str], position: np.ndarray,
     return cdr
 
 
-def encode_joint_state(t_ns: int, names: list[str], position: np.ndarray,
-                       velocity: np.ndarray, effort: np.ndarray, frame_id: str = "") -> bytes:
+def encode_joint_state(
+    t_ns: int,
+    names: list[str],
+    position: np.ndarray,
+    velocity: np.ndarray,
+    effort: np.ndarray,
+    frame_id: str = "",
+) -> bytes:
     """sensor_msgs/msg/JointState as CDR; stamp = t_ns (simulated time)."""
     return _joint_state_cdr(t_ns, names, position, velocity, effort, frame_id).bytes()
 
 
-def _tf_message_cdr(t_ns: int, pairs: list[tuple[str, str]], translation: np.ndarray,
-                    rotation: np.ndarray) -> _Cdr:
+def _tf_message_cdr(
+    t_ns: int, pairs: list[tuple[str, str]], translation: np.ndarray, rotation: np.ndarray
+) -> _Cdr:
     cdr = _Cdr()
     cdr.put("I", len(pairs))
     cdr.stamps = []  # byte positions (in the message) of each transform's stamp
@@ -253,8 +288,9 @@ def _tf_message_cdr(t_ns: int, pairs: list[tuple[str, str]], translation: np.nda
     return cdr
 
 
-def encode_tf_message(t_ns: int, pairs: list[tuple[str, str]], translation: np.ndarray,
-                      rotation: np.ndarray) -> bytes:
+def encode_tf_message(
+    t_ns: int, pairs: list[tuple[str, str]], translation: np.ndarray, rotation: np.ndarray
+) -> bytes:
     """tf2_msgs/msg/TFMessage as CDR: one TransformStamped per (parent, child) pair, header
     stamp t_ns (simulated time), header frame_id the parent, translation (n, 3) m and rotation
     (n, 4) x y z w."""
@@ -275,15 +311,15 @@ class TfMessageEncoder:
         """One message (several: ``encode_many``)."""
         out = bytearray(self.template)
         sec, nanos = divmod(t_ns, NS)
-        poses = np.ascontiguousarray(np.concatenate([translation, rotation], axis=-1),
-                                     dtype="<f8")
+        poses = np.ascontiguousarray(np.concatenate([translation, rotation], axis=-1), dtype="<f8")
         for k, (stamp, at) in enumerate(zip(self.stamps, self.values)):
             struct.pack_into("<iI", out, stamp, sec, nanos)
-            out[at:at + 56] = poses[k].tobytes()
+            out[at : at + 56] = poses[k].tobytes()
         return bytes(out)
 
-    def encode_many(self, t_ns: np.ndarray, translation: np.ndarray,
-                    rotation: np.ndarray) -> list[bytes]:
+    def encode_many(
+        self, t_ns: np.ndarray, translation: np.ndarray, rotation: np.ndarray
+    ) -> list[bytes]:
         """The messages of several instants at once: t_ns (m,), translation (m, n, 3),
         rotation (m, n, 4) (one instant goes through ``encode``: numpy's set-up costs more
         than it saves for one message)."""
@@ -293,8 +329,8 @@ class TfMessageEncoder:
         stamps = _stamp_bytes(t_ns)
         poses = _float64_bytes(np.concatenate([translation, rotation], axis=-1))  # (m, n, 56)
         for k, (stamp, at) in enumerate(zip(self.stamps, self.values)):
-            out[:, stamp:stamp + 8] = stamps
-            out[:, at:at + 56] = poses[:, k]
+            out[:, stamp : stamp + 8] = stamps
+            out[:, at : at + 56] = poses[:, k]
         return [row.tobytes() for row in out]
 
 
@@ -330,21 +366,25 @@ class JointStateEncoder:
         self.template, self.lengths = cdr.bytes(), tuple(lengths)
         self.slots = [(at, n) for at, n in zip(cdr.sequences, [n for n in lengths if n])]
 
-    def encode(self, t_ns: int, position: np.ndarray, velocity: np.ndarray,
-               effort: np.ndarray) -> bytes:
+    def encode(
+        self, t_ns: int, position: np.ndarray, velocity: np.ndarray, effort: np.ndarray
+    ) -> bytes:
         """One message (several: ``encode_many``)."""
         arrays = (position, velocity, effort)
         if tuple(len(a) for a in arrays) != self.lengths:
-            raise ValueError(f"joint state arrays of lengths {[len(a) for a in arrays]}, the "
-                             f"encoder was made for {list(self.lengths)}")
+            raise ValueError(
+                f"joint state arrays of lengths {[len(a) for a in arrays]}, the "
+                f"encoder was made for {list(self.lengths)}"
+            )
         out = bytearray(self.template)
         struct.pack_into("<iI", out, self.STAMP_AT, t_ns // NS, t_ns % NS)
         for (at, n), values in zip(self.slots, [a for a in arrays if len(a)]):
-            out[at:at + 8 * n] = np.ascontiguousarray(values, dtype="<f8").tobytes()
+            out[at : at + 8 * n] = np.ascontiguousarray(values, dtype="<f8").tobytes()
         return bytes(out)
 
-    def encode_many(self, t_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray,
-                    effort: np.ndarray) -> list[bytes]:
+    def encode_many(
+        self, t_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray, effort: np.ndarray
+    ) -> list[bytes]:
         """The messages of several instants at once: t_ns (m,), the arrays (m, length) (one
         instant goes through ``encode``)."""
         if len(t_ns) == 1:
@@ -352,16 +392,19 @@ class JointStateEncoder:
         arrays = (position, velocity, effort)
         lengths = tuple(np.shape(a)[-1] for a in arrays)
         if lengths != self.lengths:
-            raise ValueError(f"joint state arrays of lengths {list(lengths)}, the encoder was "
-                             f"made for {list(self.lengths)}")
+            raise ValueError(
+                f"joint state arrays of lengths {list(lengths)}, the encoder was "
+                f"made for {list(self.lengths)}"
+            )
         out = _copies(self.template, len(t_ns))
-        out[:, self.STAMP_AT:self.STAMP_AT + 8] = _stamp_bytes(t_ns)
+        out[:, self.STAMP_AT : self.STAMP_AT + 8] = _stamp_bytes(t_ns)
         for (at, n), values in zip(self.slots, [a for a in arrays if np.shape(a)[-1]]):
-            out[:, at:at + 8 * n] = _float64_bytes(values)
+            out[:, at : at + 8 * n] = _float64_bytes(values)
         return [row.tobytes() for row in out]
 
 
 # ---- the plan: which outputs feed which channel -------------------------------------------------
+
 
 @dataclass
 class ViewerPlan:
@@ -412,9 +455,15 @@ def _array(names: list[str], base: str) -> list[str]:
     if base in names:
         return [base]
     start = base + "["  # base[<digits>], without a regular expression per name (cost per run)
-    members = [n for n in names if n.startswith(start) and n.endswith("]")
-               and n[len(start):-1].isascii() and n[len(start):-1].isdigit()]
-    return sorted(members, key=lambda n: int(n[len(base) + 1:-1]))
+    members = [
+        n
+        for n in names
+        if n.startswith(start)
+        and n.endswith("]")
+        and n[len(start) : -1].isascii()
+        and n[len(start) : -1].isdigit()
+    ]
+    return sorted(members, key=lambda n: int(n[len(base) + 1 : -1]))
 
 
 def _frame_names(outputs: list[str]) -> list[str]:
@@ -422,8 +471,11 @@ def _frame_names(outputs: list[str]) -> list[str]:
     frames = []
     for name in outputs:
         match = re.fullmatch(r"(.+)_pos\[1\]", name)
-        if match and len(_array(outputs, f"{match.group(1)}_quat")) == 4 \
-                and len(_array(outputs, f"{match.group(1)}_pos")) == 3:
+        if (
+            match
+            and len(_array(outputs, f"{match.group(1)}_quat")) == 4
+            and len(_array(outputs, f"{match.group(1)}_pos")) == 3
+        ):
             frames.append(match.group(1))
     return frames
 
@@ -452,8 +504,9 @@ def _tree(frames: list[str], joints: list[UrdfJoint], root: str) -> tuple[list[s
             seen.add(link)
             link = parent_of.get(link)
         parents.append(link if link in known and link != frame else root)
-    names = [joint_of[f].name for f in frames
-             if f in joint_of and joint_of[f].type in MOVABLE_JOINTS]
+    names = [
+        joint_of[f].name for f in frames if f in joint_of and joint_of[f].type in MOVABLE_JOINTS
+    ]
     return parents, names
 
 
@@ -468,9 +521,12 @@ def plan_viewer(system) -> tuple[list[ViewerPlan], list[Problem]]:
     for i, viewer in enumerate(configs):
         loc = ("viewer",) if single else ("viewer", i)
         if not single and (not viewer.prefix or prefixes.count(viewer.prefix) > 1):
-            problems.append(scenario.problem(loc + ("prefix",), "several viewers need "
-                                             "distinct prefixes (one per arm), got "
-                                             f"{viewer.prefix!r}"))
+            problems.append(
+                scenario.problem(
+                    loc + ("prefix",),
+                    f"several viewers need distinct prefixes (one per arm), got {viewer.prefix!r}",
+                )
+            )
             continue
         plan = _plan_one(system, viewer, loc, problems)
         if plan is not None:
@@ -487,8 +543,11 @@ def _plan_one(system, viewer: ViewerConfig, loc: tuple, problems: list) -> Viewe
 
     unit = _resolve_unit(system, viewer)
     if unit is None or unit not in system.descriptions:
-        problem("unit", "no unit has the <frame>_pos[1..3] / <frame>_quat[1..4] outputs; name "
-                        "the unit that has them under viewer.unit")
+        problem(
+            "unit",
+            "no unit has the <frame>_pos[1..3] / <frame>_quat[1..4] outputs; name "
+            "the unit that has them under viewer.unit",
+        )
         problems += found
         return None
     desc = system.descriptions[unit]
@@ -499,8 +558,11 @@ def _plan_one(system, viewer: ViewerConfig, loc: tuple, problems: list) -> Viewe
     for frame in frames:
         pos, quat = _array(outputs, f"{frame}_pos"), _array(outputs, f"{frame}_quat")
         if len(pos) != 3 or len(quat) != 4:
-            problem("frames", f"frame {frame!r}: {unit} needs outputs {frame}_pos[1..3] and "
-                              f"{frame}_quat[1..4] (x y z w), got {len(pos)} and {len(quat)}")
+            problem(
+                "frames",
+                f"frame {frame!r}: {unit} needs outputs {frame}_pos[1..3] and "
+                f"{frame}_quat[1..4] (x y z w), got {len(pos)} and {len(quat)}",
+            )
             continue
         pos_index.append([outputs.index(n) for n in pos])
         quat_index.append([outputs.index(n) for n in quat])
@@ -511,8 +573,7 @@ def _plan_one(system, viewer: ViewerConfig, loc: tuple, problems: list) -> Viewe
         try:
             joints = urdf_joints(urdf)
         except ValueError as exc:
-            problem("urdf_resource", f"resources/{viewer.urdf_resource} of {desc.path.name}: "
-                                     f"{exc}")
+            problem("urdf_resource", f"resources/{viewer.urdf_resource} of {desc.path.name}: {exc}")
     parents, urdf_joint_names = _tree(frames, joints, viewer.parent)
 
     def joint_array(key: str, base: str, allow_input: bool) -> list[str]:
@@ -522,8 +583,11 @@ def _plan_one(system, viewer: ViewerConfig, loc: tuple, problems: list) -> Viewe
         if not names and allow_input:
             names = _array(inputs, base)
         if not names:
-            problem(key, f"no {'output or input' if allow_input else 'output'} {base!r} in "
-                         f"{unit} ({desc.path.name})")
+            problem(
+                key,
+                f"no {'output or input' if allow_input else 'output'} {base!r} in "
+                f"{unit} ({desc.path.name})",
+            )
         return names
 
     position = joint_array("joint_positions", viewer.joint_positions, False)
@@ -532,8 +596,7 @@ def _plan_one(system, viewer: ViewerConfig, loc: tuple, problems: list) -> Viewe
     n_joints = len(position) or len(velocity) or len(effort)
     for key, names in (("joint_velocities", velocity), ("joint_efforts", effort)):
         if names and len(names) != n_joints:
-            problem(key, f"expected {n_joints} elements like the joint positions, got "
-                         f"{len(names)}")
+            problem(key, f"expected {n_joints} elements like the joint positions, got {len(names)}")
     effort_sources: list = []
     effort_origin: list[str] = []
     for name in effort:
@@ -543,8 +606,9 @@ def _plan_one(system, viewer: ViewerConfig, loc: tuple, problems: list) -> Viewe
             continue
         link = next((l for l in system.links if l.dst_unit == unit and l.dst_var == name), None)
         if link is not None:
-            src_outputs = [v.name for v in system.descriptions[link.src_unit]
-                           .of_causality("output")]
+            src_outputs = [
+                v.name for v in system.descriptions[link.src_unit].of_causality("output")
+            ]
             effort_sources.append((link.src_unit, src_outputs.index(link.src_var)))
             effort_origin.append(f"{link.src_unit}.{link.src_var}")
         else:
@@ -554,38 +618,57 @@ def _plan_one(system, viewer: ViewerConfig, loc: tuple, problems: list) -> Viewe
     if found:
         problems += found
         return None
-    joint_names = (urdf_joint_names if len(urdf_joint_names) == n_joints
-                   else [f"joint{i + 1}" for i in range(n_joints)])
-    parent_index = np.array([frames.index(p) if p in frames else -1 for p in parents],
-                            dtype=np.intp)
-    sources = {"tf": {f: {"parent": p, "pose": f"{unit}.{f}_pos, {unit}.{f}_quat"}
-                      for f, p in zip(frames, parents)},
-               "joint_states": {"position": [f"{unit}.{n}" for n in position],
-                                "velocity": [f"{unit}.{n}" for n in velocity],
-                                "effort": effort_origin}}
+    joint_names = (
+        urdf_joint_names
+        if len(urdf_joint_names) == n_joints
+        else [f"joint{i + 1}" for i in range(n_joints)]
+    )
+    parent_index = np.array(
+        [frames.index(p) if p in frames else -1 for p in parents], dtype=np.intp
+    )
+    sources = {
+        "tf": {
+            f: {"parent": p, "pose": f"{unit}.{f}_pos, {unit}.{f}_quat"}
+            for f, p in zip(frames, parents)
+        },
+        "joint_states": {
+            "position": [f"{unit}.{n}" for n in position],
+            "velocity": [f"{unit}.{n}" for n in velocity],
+            "effort": effort_origin,
+        },
+    }
     if viewer.prefix:
         name = lambda n: f"{viewer.prefix}/{n}"  # noqa: E731
-        sources["tf"] = {name(f): {**v, "parent": name(v["parent"])}
-                         for f, v in sources["tf"].items()}
+        sources["tf"] = {
+            name(f): {**v, "parent": name(v["parent"])} for f, v in sources["tf"].items()
+        }
         frames, parents = [name(f) for f in frames], [name(p) for p in parents]
         joint_names = [name(j) for j in joint_names]
         urdf = prefixed_urdf(urdf, viewer.prefix) if urdf is not None else None
     half = 0.5 * viewer.base_yaw
     return ViewerPlan(
-        prefix=viewer.prefix, base_xyz=tuple(viewer.base_xyz),
+        prefix=viewer.prefix,
+        base_xyz=tuple(viewer.base_xyz),
         root=f"{viewer.prefix}/{viewer.parent}" if viewer.prefix else viewer.parent,
         base_quat=(0.0, 0.0, math.sin(half), math.cos(half)),
-        unit=unit, frames=frames, parents=parents, parent_index=parent_index,
+        unit=unit,
+        frames=frames,
+        parents=parents,
+        parent_index=parent_index,
         pos_index=np.array(pos_index, dtype=np.intp).reshape(-1, 3),
         quat_index=np.array(quat_index, dtype=np.intp).reshape(-1, 4),
         joint_names=joint_names,
         position_index=np.array([outputs.index(n) for n in position], dtype=np.intp),
         velocity_index=np.array([outputs.index(n) for n in velocity], dtype=np.intp),
-        effort_sources=effort_sources, urdf=urdf,
-        period_ns=int(math.ceil(NS / viewer.tf_rate_hz)), sources=sources)
+        effort_sources=effort_sources,
+        urdf=urdf,
+        period_ns=int(math.ceil(NS / viewer.tf_rate_hz)),
+        sources=sources,
+    )
 
 
 # ---- the channels: an ``extra_channels`` hook of the recorder -----------------------------------
+
 
 class ViewerChannels:
     """Writes /tf, /robot_description and /joint_states (hook: on_start, on_output)."""
@@ -606,44 +689,69 @@ class ViewerChannels:
         if plan.prefix:  # the arm's base in the cell: a fixed transform from "world" first
             pairs.insert(0, (WORLD_FRAME, plan.root))
         self._tf_encoder = TfMessageEncoder(pairs)
-        self._tf = tf_channel if tf_channel is not None else register_tf(
-            writer, {"unit": plan.unit, "frames": json.dumps(plan.sources["tf"]),
-                     "rate_hz_max": repr(NS / plan.period_ns)})
-        joint_schema = writer.register_schema(name="sensor_msgs/msg/JointState",
-                                              encoding="ros2msg",
-                                              data=JOINT_STATE_SCHEMA.encode())
+        self._tf = (
+            tf_channel
+            if tf_channel is not None
+            else register_tf(
+                writer,
+                {
+                    "unit": plan.unit,
+                    "frames": json.dumps(plan.sources["tf"]),
+                    "rate_hz_max": repr(NS / plan.period_ns),
+                },
+            )
+        )
+        joint_schema = writer.register_schema(
+            name="sensor_msgs/msg/JointState", encoding="ros2msg", data=JOINT_STATE_SCHEMA.encode()
+        )
         self._joints = writer.register_channel(
-            topic=plan.topic(JOINT_STATES_TOPIC), message_encoding="cdr",
-            schema_id=joint_schema, metadata={"sources": json.dumps(plan.sources["joint_states"])})
+            topic=plan.topic(JOINT_STATES_TOPIC),
+            message_encoding="cdr",
+            schema_id=joint_schema,
+            metadata={"sources": json.dumps(plan.sources["joint_states"])},
+        )
         if plan.urdf is not None:
-            string_schema = writer.register_schema(name="std_msgs/msg/String",
-                                                   encoding="ros2msg",
-                                                   data=STRING_SCHEMA.encode())
+            string_schema = writer.register_schema(
+                name="std_msgs/msg/String", encoding="ros2msg", data=STRING_SCHEMA.encode()
+            )
             description = writer.register_channel(
-                topic=plan.topic(ROBOT_DESCRIPTION_TOPIC), message_encoding="cdr",
-                schema_id=string_schema, metadata={"unit": plan.unit})
-            writer.add_message(description, log_time=0, publish_time=0,
-                               data=encode_string(plan.urdf))
-        self._effort_arrays = [(sim.units[src[0]], src[1]) if isinstance(src, tuple) else src
-                               for src in plan.effort_sources]
+                topic=plan.topic(ROBOT_DESCRIPTION_TOPIC),
+                message_encoding="cdr",
+                schema_id=string_schema,
+                metadata={"unit": plan.unit},
+            )
+            writer.add_message(
+                description, log_time=0, publish_time=0, data=encode_string(plan.urdf)
+            )
+        self._effort_arrays = [
+            (sim.units[src[0]], src[1]) if isinstance(src, tuple) else src
+            for src in plan.effort_sources
+        ]
         self._joint_encoder = JointStateEncoder(
-            plan.joint_names, (len(plan.position_index), len(plan.velocity_index),
-                               len(plan.effort_sources)), frame_id=plan.root)
+            plan.joint_names,
+            (len(plan.position_index), len(plan.velocity_index), len(plan.effort_sources)),
+            frame_id=plan.root,
+        )
 
     def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None:
         if unit != self.plan.unit or t_ns < self._next_ns or self._writer is None:
             return
         self._next_ns = t_ns + self.plan.period_ns
         plan = self.plan
-        translation, rotation = relative_poses(outputs[plan.pos_index],
-                                               outputs[plan.quat_index], plan.parent_index)
-        effort = np.array([src if isinstance(src, float) else src[0].outputs[src[1]]
-                           for src in self._effort_arrays])
+        translation, rotation = relative_poses(
+            outputs[plan.pos_index], outputs[plan.quat_index], plan.parent_index
+        )
+        effort = np.array(
+            [
+                src if isinstance(src, float) else src[0].outputs[src[1]]
+                for src in self._effort_arrays
+            ]
+        )
         times = np.array([t_ns], dtype=np.int64)
-        for channel_id, data in ((self._tf, self._tf_data(times, translation[None],
-                                                          rotation[None])[0]),
-                                 (self._joints, self._joint_data(times, outputs[None],
-                                                                 effort[None])[0])):
+        for channel_id, data in (
+            (self._tf, self._tf_data(times, translation[None], rotation[None])[0]),
+            (self._joints, self._joint_data(times, outputs[None], effort[None])[0]),
+        ):
             self._writer.add_message(channel_id, log_time=t_ns, publish_time=t_ns, data=data)
         self.published += 1
 
@@ -664,10 +772,14 @@ class ViewerChannels:
         if not published:
             return []
         outputs = batch.outputs(plan.unit, np.array(published))
-        translation, rotation = relative_poses(outputs[:, plan.pos_index],
-                                               outputs[:, plan.quat_index], plan.parent_index)
-        effort = np.array([[src if isinstance(src, float) else 0.0
-                            for src in plan.effort_sources]] * len(published), dtype=float)
+        translation, rotation = relative_poses(
+            outputs[:, plan.pos_index], outputs[:, plan.quat_index], plan.parent_index
+        )
+        effort = np.array(
+            [[src if isinstance(src, float) else 0.0 for src in plan.effort_sources]]
+            * len(published),
+            dtype=float,
+        )
         for j, src in enumerate(plan.effort_sources):
             if not isinstance(src, float):
                 effort[:, j] = batch.snapshots[published, batch.slices[src[0]].start + src[1]]
@@ -681,32 +793,39 @@ class ViewerChannels:
         self.published += len(published)
         return messages
 
-    def _tf_data(self, t_ns: np.ndarray, translation: np.ndarray,
-                 rotation: np.ndarray) -> list[bytes]:
+    def _tf_data(
+        self, t_ns: np.ndarray, translation: np.ndarray, rotation: np.ndarray
+    ) -> list[bytes]:
         """/tf messages at the instants t_ns (m,) of the poses (m, frames, 3 | 4)."""
         if self.plan.prefix:  # the arm's base in "world" first
             base = (len(t_ns), 1)
             translation = np.concatenate(
-                [np.broadcast_to(np.array(self.plan.base_xyz), base + (3,)), translation], axis=1)
+                [np.broadcast_to(np.array(self.plan.base_xyz), base + (3,)), translation], axis=1
+            )
             rotation = np.concatenate(
-                [np.broadcast_to(np.array(self.plan.base_quat), base + (4,)), rotation], axis=1)
+                [np.broadcast_to(np.array(self.plan.base_quat), base + (4,)), rotation], axis=1
+            )
         return self._tf_encoder.encode_many(t_ns + self._stamp_offset_ns, translation, rotation)
 
-    def _joint_data(self, t_ns: np.ndarray, outputs: np.ndarray,
-                    effort: np.ndarray) -> list[bytes]:
+    def _joint_data(self, t_ns: np.ndarray, outputs: np.ndarray, effort: np.ndarray) -> list[bytes]:
         """/joint_states messages at the instants t_ns (m,) of the outputs (m, n), effort (m, j)."""
         plan = self.plan
-        return self._joint_encoder.encode_many(t_ns + self._stamp_offset_ns,
-                                               outputs[:, plan.position_index],
-                                               outputs[:, plan.velocity_index], effort)
+        return self._joint_encoder.encode_many(
+            t_ns + self._stamp_offset_ns,
+            outputs[:, plan.position_index],
+            outputs[:, plan.velocity_index],
+            effort,
+        )
 
 
 def register_tf(writer, metadata: dict) -> int:
     """The /tf channel (tf2_msgs/msg/TFMessage, CDR)."""
-    tf_schema = writer.register_schema(name="tf2_msgs/msg/TFMessage", encoding="ros2msg",
-                                       data=TF_SCHEMA.encode())
-    return writer.register_channel(topic=TF_TOPIC, message_encoding="cdr", schema_id=tf_schema,
-                                   metadata=metadata)
+    tf_schema = writer.register_schema(
+        name="tf2_msgs/msg/TFMessage", encoding="ros2msg", data=TF_SCHEMA.encode()
+    )
+    return writer.register_channel(
+        topic=TF_TOPIC, message_encoding="cdr", schema_id=tf_schema, metadata=metadata
+    )
 
 
 class ArmsChannels:
@@ -722,11 +841,16 @@ class ArmsChannels:
         return sum(arm.published for arm in self.arms)
 
     def on_start(self, sim, writer) -> None:
-        tf = register_tf(writer, {
-            "units": json.dumps([arm.plan.unit for arm in self.arms]),
-            "frames": json.dumps({k: v for arm in self.arms
-                                  for k, v in arm.plan.sources["tf"].items()}),
-            "rate_hz_max": repr(max(NS / arm.plan.period_ns for arm in self.arms))})
+        tf = register_tf(
+            writer,
+            {
+                "units": json.dumps([arm.plan.unit for arm in self.arms]),
+                "frames": json.dumps(
+                    {k: v for arm in self.arms for k, v in arm.plan.sources["tf"].items()}
+                ),
+                "rate_hz_max": repr(max(NS / arm.plan.period_ns for arm in self.arms)),
+            },
+        )
         for arm in self.arms:
             arm.on_start(sim, writer, tf)
 

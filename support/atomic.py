@@ -22,8 +22,7 @@ def atomic_path(path: str | Path):
     path = Path(path)
     # unique to this writer: two processes (or threads) writing one file at once each write
     # their own and the last rename wins, whole
-    partial = path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
-                             f".part{path.suffix}")
+    partial = path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.part{path.suffix}")
     try:
         yield partial
         os.replace(partial, path)

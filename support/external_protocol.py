@@ -34,8 +34,14 @@ import urllib.parse
 MAGIC = b"COSX"
 VERSION = 1
 HELLO, WELCOME, INIT, STEP, OUTPUT, BYE = 1, 2, 3, 4, 5, 6
-KIND_NAMES = {HELLO: "HELLO", WELCOME: "WELCOME", INIT: "INIT", STEP: "STEP", OUTPUT: "OUTPUT",
-              BYE: "BYE"}
+KIND_NAMES = {
+    HELLO: "HELLO",
+    WELCOME: "WELCOME",
+    INIT: "INIT",
+    STEP: "STEP",
+    OUTPUT: "OUTPUT",
+    BYE: "BYE",
+}
 HEADER = struct.Struct("<4sHHQq")  # magic, version, kind, seq, t_ns
 COUNTS = struct.Struct("<II")  # n_in, n_out
 STEP_NS = struct.Struct("<q")
@@ -55,8 +61,9 @@ def header(kind: int, seq: int, t_ns: int) -> bytes:
 def read_header(data) -> tuple[int, int, int]:
     """(kind, seq, t_ns) of a datagram; ProtocolError saying what is wrong with it."""
     if len(data) < HEADER.size:
-        raise ProtocolError(f"a datagram of {len(data)} bytes, shorter than the "
-                            f"{HEADER.size}-byte header")
+        raise ProtocolError(
+            f"a datagram of {len(data)} bytes, shorter than the {HEADER.size}-byte header"
+        )
     magic, version, kind, seq, t_ns = HEADER.unpack_from(data)
     if magic != MAGIC:
         raise ProtocolError(f"a datagram that does not start with {MAGIC!r} (got {magic!r})")
@@ -70,19 +77,27 @@ def read_header(data) -> tuple[int, int, int]:
 def hello(session: int, t_ns: int, step_ns: int, inputs, outputs) -> bytes:
     """HELLO: ``inputs``, ``outputs``: (name, type, unit or None) in the order of the values."""
     lines = [f"in {n} {t} {u or '-'}" for n, t, u in inputs] + [
-        f"out {n} {t} {u or '-'}" for n, t, u in outputs]
+        f"out {n} {t} {u or '-'}" for n, t, u in outputs
+    ]
     body = "".join(line + "\n" for line in lines).encode()
-    data = (header(HELLO, session, t_ns) + COUNTS.pack(len(inputs), len(outputs))
-            + STEP_NS.pack(step_ns) + body)
+    data = (
+        header(HELLO, session, t_ns)
+        + COUNTS.pack(len(inputs), len(outputs))
+        + STEP_NS.pack(step_ns)
+        + body
+    )
     if len(data) > MAX_DATAGRAM:
-        raise ProtocolError(f"the layout needs a HELLO of {len(data)} bytes, more than a UDP "
-                            f"datagram holds ({MAX_DATAGRAM}); use shorter names or fewer "
-                            "signals")
+        raise ProtocolError(
+            f"the layout needs a HELLO of {len(data)} bytes, more than a UDP "
+            f"datagram holds ({MAX_DATAGRAM}); use shorter names or fewer "
+            "signals"
+        )
     return data
 
 
-def read_hello(data) -> tuple[int, list[tuple[str, str, str | None]],
-                              list[tuple[str, str, str | None]]]:
+def read_hello(
+    data,
+) -> tuple[int, list[tuple[str, str, str | None]], list[tuple[str, str, str | None]]]:
     """(step_ns, inputs, outputs) of a HELLO datagram (its header already read)."""
     start = HEADER.size + COUNTS.size + STEP_NS.size
     if len(data) < start:
@@ -100,8 +115,10 @@ def read_hello(data) -> tuple[int, list[tuple[str, str, str | None]],
             raise ProtocolError(f"a HELLO layout line {line!r}; expected 'in|out NAME TYPE UNIT'")
         signals[words[0]].append((words[1], words[2], None if words[3] == "-" else words[3]))
     if (len(signals["in"]), len(signals["out"])) != (n_in, n_out):
-        raise ProtocolError(f"a HELLO announcing {n_in} inputs and {n_out} outputs with "
-                            f"{len(signals['in'])} and {len(signals['out'])} layout lines")
+        raise ProtocolError(
+            f"a HELLO announcing {n_in} inputs and {n_out} outputs with "
+            f"{len(signals['in'])} and {len(signals['out'])} layout lines"
+        )
     return step_ns, signals["in"], signals["out"]
 
 
@@ -112,10 +129,11 @@ def welcome(session: int, t_ns: int, n_in: int, n_out: int, name: str = "") -> b
 def read_welcome(data) -> tuple[int, int, str]:
     """(n_in, n_out, client name) of a WELCOME datagram."""
     if len(data) < HEADER.size + COUNTS.size:
-        raise ProtocolError(f"a WELCOME of {len(data)} bytes; expected at least "
-                            f"{HEADER.size + COUNTS.size}")
+        raise ProtocolError(
+            f"a WELCOME of {len(data)} bytes; expected at least {HEADER.size + COUNTS.size}"
+        )
     n_in, n_out = COUNTS.unpack_from(data, HEADER.size)
-    return n_in, n_out, bytes(data[HEADER.size + COUNTS.size:]).decode("utf-8", "replace")
+    return n_in, n_out, bytes(data[HEADER.size + COUNTS.size :]).decode("utf-8", "replace")
 
 
 def values_size(count: int) -> int:
@@ -124,11 +142,11 @@ def values_size(count: int) -> int:
 
 
 def bye(session: int, t_ns: int, reason: str) -> bytes:
-    return header(BYE, session, t_ns) + reason.encode()[:MAX_DATAGRAM - HEADER.size]
+    return header(BYE, session, t_ns) + reason.encode()[: MAX_DATAGRAM - HEADER.size]
 
 
 def read_bye(data) -> str:
-    return bytes(data[HEADER.size:]).decode("utf-8", "replace")
+    return bytes(data[HEADER.size :]).decode("utf-8", "replace")
 
 
 def parse_address(text: str) -> tuple[str, int]:

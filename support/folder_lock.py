@@ -27,8 +27,9 @@ class FolderLock:
             fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(self._fd)
-            raise FolderBusyError(f"{self.path}: another command is writing into this folder "
-                                  "now (it is locked)") from None
+            raise FolderBusyError(
+                f"{self.path}: another command is writing into this folder now (it is locked)"
+            ) from None
 
     def close(self) -> None:
         if self._fd is not None:

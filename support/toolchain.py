@@ -31,11 +31,20 @@ CACHE_ENV = "ROBOT_COSIM_CACHE"
 # built while $ROBOT_COSIM_PREBUILT_OUT is set is also copied there (the wheel's build).
 PREBUILT_DIR = Path(__file__).resolve().parent / "prebuilt"
 PREBUILT_OUT_ENV = "ROBOT_COSIM_PREBUILT_OUT"
-SHARED_SUFFIX = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" \
-    else ".so"
+SHARED_SUFFIX = (
+    ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
+)
 C_FLAGS = ("-shared", "-fPIC", "-O2", "-std=c11", "-Wall", "-Wno-unused-function")
-CXX_FLAGS = ("-shared", "-fPIC", "-O2", "-std=c++17", "-DNDEBUG", "-g0", "-Wall",
-             "-fvisibility=hidden")
+CXX_FLAGS = (
+    "-shared",
+    "-fPIC",
+    "-O2",
+    "-std=c++17",
+    "-DNDEBUG",
+    "-g0",
+    "-Wall",
+    "-fvisibility=hidden",
+)
 # A binary that travels (an FMU's, a shipped kernel): no symbol exported but the API, no glibc
 # symbol version above 2.28 (GLIBC_COMPAT), no library needed beyond the base system (libc,
 # libm, libpthread; C++: libstdc++ linked in, libgcc_s), no undefined symbol left (-z defs:
@@ -46,8 +55,14 @@ PORTABLE_C_FLAGS = ("-g0", "-fvisibility=hidden")
 PORTABLE_CXX_FLAGS = ("-fvisibility-inlines-hidden",)
 # (libpthread by its file name: on a glibc before 2.34 it holds pthread_once, which
 # GLIBC_COMPAT binds to its old version)
-PORTABLE_LINK = ("-Wl,-z,defs", "-Wl,--exclude-libs,ALL", "-lm", "-Wl,--no-as-needed",
-                 "-l:libpthread.so.0", "-Wl,--as-needed")
+PORTABLE_LINK = (
+    "-Wl,-z,defs",
+    "-Wl,--exclude-libs,ALL",
+    "-lm",
+    "-Wl,--no-as-needed",
+    "-l:libpthread.so.0",
+    "-Wl,--as-needed",
+)
 PORTABLE_CXX_LINK = ("-static-libstdc++",)
 
 
@@ -66,8 +81,7 @@ def cache_root() -> Path:
 def c_compiler() -> str:
     """``$CC``, else cc, gcc or clang on the PATH; one that runs (ToolchainError in one line
     naming what is needed, else)."""
-    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or \
-        shutil.which("clang")
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
     return _working("C", cc, "gcc", "CC")
 
 
@@ -78,8 +92,10 @@ def cxx_compiler() -> str:
 
 
 def _working(language: str, compiler: str | None, package: str, variable: str) -> str:
-    need = (f"compiling needs a {language} compiler (install {package}, e.g. "
-            f"`apt-get install {package}`, or set {variable})")
+    need = (
+        f"compiling needs a {language} compiler (install {package}, e.g. "
+        f"`apt-get install {package}`, or set {variable})"
+    )
     if not compiler:
         raise ToolchainError(f"no {language} compiler found: {need}")
     try:
@@ -98,8 +114,10 @@ def compiler_version(compiler: str) -> str:
         raise ToolchainError(f"the compiler {compiler} cannot run ({exc.strerror})") from None
     if result.returncode != 0:
         said = result.stderr.strip().splitlines()
-        raise ToolchainError(f"the compiler {compiler} does not work (`--version` exited "
-                             f"{result.returncode}{': ' + said[0] if said else ''})")
+        raise ToolchainError(
+            f"the compiler {compiler} does not work (`--version` exited "
+            f"{result.returncode}{': ' + said[0] if said else ''})"
+        )
     return result.stdout
 
 
@@ -114,31 +132,45 @@ def run_compiler(command: list[str], sources: Iterable[Path]) -> None:
         raise ToolchainError(f"compiling {names} failed:\n{' '.join(command)}\n{result.stderr}")
 
 
-def compile_c(sources: list[Path], output: Path, include_dirs: Iterable[Path] = (),
-              defines: dict[str, str] | None = None, libs: Iterable[str] = (),
-              portable: bool = False) -> None:
+def compile_c(
+    sources: list[Path],
+    output: Path,
+    include_dirs: Iterable[Path] = (),
+    defines: dict[str, str] | None = None,
+    libs: Iterable[str] = (),
+    portable: bool = False,
+) -> None:
     """cc <C_FLAGS> -I.. -D.. sources -o output libs (symbols left undefined are resolved at
     load time); not cached: FMU binaries are cached as whole FMUs. ``portable``: a binary
     that travels (see PORTABLE_LINK)."""
     include_dirs = list(include_dirs)
     sources = [*sources, GLIBC_COMPAT] if portable else list(sources)
-    command = [c_compiler(), *C_FLAGS,
-               *(PORTABLE_C_FLAGS + prefix_maps(sources, include_dirs) if portable else ()),
-               *[f"-I{p}" for p in include_dirs],
-               *[f"-D{k}={v}" for k, v in (defines or {}).items()],
-               *map(str, sources), "-o", str(output), *libs,
-               *(PORTABLE_LINK if portable else ())]
+    command = [
+        c_compiler(),
+        *C_FLAGS,
+        *(PORTABLE_C_FLAGS + prefix_maps(sources, include_dirs) if portable else ()),
+        *[f"-I{p}" for p in include_dirs],
+        *[f"-D{k}={v}" for k, v in (defines or {}).items()],
+        *map(str, sources),
+        "-o",
+        str(output),
+        *libs,
+        *(PORTABLE_LINK if portable else ()),
+    ]
     run_compiler(command, sources)
 
 
 def prefix_maps(sources: Iterable[Path], include_dirs: Iterable[Path]) -> tuple[str, ...]:
     """-ffile-prefix-map options that write each source's folder and each include folder as
     its last component only (__FILE__, debug info): no path of the build machine in a binary."""
-    folders = {Path(p).resolve().parent for p in sources} | {Path(p).resolve()
-                                                            for p in include_dirs}
+    folders = {Path(p).resolve().parent for p in sources} | {
+        Path(p).resolve() for p in include_dirs
+    }
     # longest first: a folder inside another is mapped by its own entry
-    return tuple(f"-ffile-prefix-map={f}={f.name}"
-                 for f in sorted(folders, key=lambda f: len(str(f)), reverse=True))
+    return tuple(
+        f"-ffile-prefix-map={f}={f.name}"
+        for f in sorted(folders, key=lambda f: len(str(f)), reverse=True)
+    )
 
 
 _QUOTED_INCLUDE = re.compile(rb'^\s*#\s*include\s*"([^"]+)"', re.MULTILINE)
@@ -197,13 +229,21 @@ def cached(name: str, build: Callable[[Path], None], subdir: str = "") -> Path:
             if os.path.exists(partial):
                 os.remove(partial)
         return target
-    raise ToolchainError(f"no writable folder for compiled code ({last_error}); set "
-                         f"{CACHE_ENV} to a writable directory")
+    raise ToolchainError(
+        f"no writable folder for compiled code ({last_error}); set "
+        f"{CACHE_ENV} to a writable directory"
+    )
 
 
-def artifact(stem: str, suffix: str, parts: Iterable[str], files: Iterable[Path],
-             build: Callable[[Path], None], compiler: Callable[[], str] | None,
-             subdir: str = "") -> Path:
+def artifact(
+    stem: str,
+    suffix: str,
+    parts: Iterable[str],
+    files: Iterable[Path],
+    build: Callable[[Path], None],
+    compiler: Callable[[], str] | None,
+    subdir: str = "",
+) -> Path:
     """A compiled (or generated) file: the prebuilt one a wheel carries when the sources are the
     same (``parts``: the flags and versions that shape it - no compiler, no folder; ``files``:
     what it is made from) - no compiler needed then -, else the cache entry keyed also by the

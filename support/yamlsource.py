@@ -8,8 +8,7 @@ from pathlib import Path
 
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
-from ruamel.yaml.events import (AliasEvent, CollectionEndEvent, CollectionStartEvent,
-                                 ScalarEvent)
+from ruamel.yaml.events import AliasEvent, CollectionEndEvent, CollectionStartEvent, ScalarEvent
 
 # Limits of what a scenario, sweep or robot file may be: far above any real one (the shipped
 # files are < 10 kB, nest 6 deep and use no alias), far below what exhausts memory or the stack
@@ -36,22 +35,25 @@ def read_text(path: Path) -> str:
     try:
         size = path.stat().st_size
         if size > MAX_BYTES:
-            raise YamlSourceError(path, None, f"{size} bytes, more than the {MAX_BYTES} a "
-                                              "YAML input may have")
+            raise YamlSourceError(
+                path, None, f"{size} bytes, more than the {MAX_BYTES} a YAML input may have"
+            )
         return path.read_bytes().decode("utf-8")
     except OSError as exc:
         raise YamlSourceError(path, None, f"cannot read: {exc.strerror}") from exc
     except UnicodeDecodeError as exc:
-        raise YamlSourceError(path, None, f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
-                                          f"at offset {exc.start})") from None
+        raise YamlSourceError(
+            path, None, f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"
+        ) from None
 
 
 def _check_limits(text: str, where: str) -> None:
     """Walk the YAML events (no objects built) and refuse a nesting deeper than MAX_DEPTH or a
     document of more than MAX_NODES nodes once its aliases are expanded."""
     if len(text) > MAX_BYTES:
-        raise YamlSourceError(where, None, f"{len(text)} characters, more than the "
-                                           f"{MAX_BYTES} a YAML input may have")
+        raise YamlSourceError(
+            where, None, f"{len(text)} characters, more than the {MAX_BYTES} a YAML input may have"
+        )
     open_nodes: list[list] = [[None, 0]]  # [anchor, expanded size so far] of open collections
     anchored: dict[str, int] = {}  # anchor -> expanded size of its node
     for event in YAML(typ="rt").parse(text):
@@ -74,8 +76,9 @@ def _check_limits(text: str, where: str) -> None:
             anchored[anchor] = size
         open_nodes[-1][1] += size
         if open_nodes[-1][1] > MAX_NODES:
-            raise YamlSourceError(where, line, f"more than {MAX_NODES} values once its aliases "
-                                               "(*name) are expanded")
+            raise YamlSourceError(
+                where, line, f"more than {MAX_NODES} values once its aliases (*name) are expanded"
+            )
 
 
 _PARSED: dict[tuple[str, str], object] = {}  # (text, where) -> its document (read-only)
@@ -100,8 +103,11 @@ def _parse_new(text: str, where: str):
         return YAML(typ="rt").load(text)
     except YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        raise YamlSourceError(where, mark.line + 1 if mark else None,
-                              f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+        raise YamlSourceError(
+            where,
+            mark.line + 1 if mark else None,
+            f"not valid YAML: {getattr(exc, 'problem', exc)}",
+        ) from None
 
 
 def load_yaml(path: Path, text: str | None = None, mapping: bool = True):
@@ -184,22 +190,31 @@ def pydantic_problems(path: Path, document, exc) -> list[Problem]:
         line, messages, _ = by_key.setdefault(key, (line_of(document, loc), [], got))
         if message not in messages:
             messages.append(message)
-    return [Problem(str(path), line, key, " or ".join(messages) + got)
-            for key, (line, messages, got) in by_key.items()]
+    return [
+        Problem(str(path), line, key, " or ".join(messages) + got)
+        for key, (line, messages, got) in by_key.items()
+    ]
 
 
 # what pydantic adds to an error's location besides the keys: the branch of a union
 # (``float``, ``list[float]``) or a validator (``function-after[...]``)
-_SCHEMA_TAG = re.compile(r"(float|int|str|bool|(list|dict|union|tagged-union|literal)\[.*\]"
-                         r"|function-.*)")
+_SCHEMA_TAG = re.compile(
+    r"(float|int|str|bool|(list|dict|union|tagged-union|literal)\[.*\]"
+    r"|function-.*)"
+)
 
 
 def in_document(document, loc: tuple) -> tuple:
     """The longest prefix of ``loc`` that names an element of ``document``."""
     node, found = document, ()
     for key in loc:
-        if isinstance(node, dict) and key in node or \
-                isinstance(node, list) and isinstance(key, int) and 0 <= key < len(node):
+        if (
+            isinstance(node, dict)
+            and key in node
+            or isinstance(node, list)
+            and isinstance(key, int)
+            and 0 <= key < len(node)
+        ):
             node, found = node[key], found + (key,)
         else:
             break

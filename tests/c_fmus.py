@@ -209,8 +209,13 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
 """
 
 
-def build_fmu(folder: Path, identifier: str, model_description: str, model_c: str,
-              resources: dict[str, str] | None = None) -> Path:
+def build_fmu(
+    folder: Path,
+    identifier: str,
+    model_description: str,
+    model_c: str,
+    resources: dict[str, str] | None = None,
+) -> Path:
     """``folder/<identifier>.fmu`` from a modelDescription.xml text and the model's C part
     (defines, then the model functions; :data:`PRELUDE` goes between them at the line
     ``/* PRELUDE */``), compiled for this platform with the system's C compiler."""
@@ -218,9 +223,24 @@ def build_fmu(folder: Path, identifier: str, model_description: str, model_c: st
     source = folder / f"{identifier}.c"
     source.write_text(model_c.replace("/* PRELUDE */", PRELUDE))
     library = folder / f"{identifier}{fmpy.sharedLibraryExtension}"
-    subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-Wno-unused-parameter",
-                    "-Wno-unused-function", "-shared", "-fPIC", "-I", str(HEADERS),
-                    str(source), "-o", str(library)], check=True)
+    subprocess.run(
+        [
+            "cc",
+            "-std=c99",
+            "-Wall",
+            "-Werror",
+            "-Wno-unused-parameter",
+            "-Wno-unused-function",
+            "-shared",
+            "-fPIC",
+            "-I",
+            str(HEADERS),
+            str(source),
+            "-o",
+            str(library),
+        ],
+        check=True,
+    )
     fmu = folder / f"{identifier}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("modelDescription.xml", model_description)
@@ -455,23 +475,29 @@ def counter_variant(kind: str) -> tuple[str, str, str]:
     ``fixed`` cannot change its step (canHandleVariableCommunicationStepSize false, step
     0.05 s declared, any other step is fmi2Error); ``discard`` returns fmi2Discard from a step
     past t = 0.35 s; ``once`` may be instantiated only once per process."""
-    guid = {"fixed": "{1f0c6b1e-0000-4000-8000-00000000f1xd}",
-            "discard": "{2d15ca4d-0000-4000-8000-00000000d15c}",
-            "once": "{3a11c0de-0000-4000-8000-0000000000ce}"}[kind]
+    guid = {
+        "fixed": "{1f0c6b1e-0000-4000-8000-00000000f1xd}",
+        "discard": "{2d15ca4d-0000-4000-8000-00000000d15c}",
+        "once": "{3a11c0de-0000-4000-8000-0000000000ce}",
+    }[kind]
     identifier = f"counter_{kind}"
     xml = COUNTER_XML.replace("{8c4e810f-3df3-4a00-8276-176fa3c9f000}", guid).replace(
-        'modelIdentifier="counter"', f'modelIdentifier="{identifier}"')
+        'modelIdentifier="counter"', f'modelIdentifier="{identifier}"'
+    )
     c = COUNTER_C.replace("{8c4e810f-3df3-4a00-8276-176fa3c9f000}", guid)
     if kind == "fixed":
-        xml = xml.replace('canHandleVariableCommunicationStepSize="true"',
-                          'canHandleVariableCommunicationStepSize="false"').replace(
-            'stepSize="0.1"', 'stepSize="0.05"')
+        xml = xml.replace(
+            'canHandleVariableCommunicationStepSize="true"',
+            'canHandleVariableCommunicationStepSize="false"',
+        ).replace('stepSize="0.1"', 'stepSize="0.05"')
         c = "#define FIXED_STEP 0.05\n" + c
     elif kind == "discard":
         c = "#define DISCARD_AFTER 0.35\n" + c
     else:
-        xml = xml.replace('canHandleVariableCommunicationStepSize="true"',
-                          'canHandleVariableCommunicationStepSize="true" '
-                          'canBeInstantiatedOnlyOncePerProcess="true"')
+        xml = xml.replace(
+            'canHandleVariableCommunicationStepSize="true"',
+            'canHandleVariableCommunicationStepSize="true" '
+            'canBeInstantiatedOnlyOncePerProcess="true"',
+        )
         c = "#define ONLY_ONCE 1\n" + c
     return identifier, xml, c

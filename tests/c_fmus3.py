@@ -461,8 +461,13 @@ UNSUPPORTED(fmi3ActivateModelPartition, fmi3ValueReference vr, fmi3Float64 t)
 """
 
 
-def build_fmu3(folder: Path, identifier: str, model_description: str, model_c: str,
-               defines: dict[str, str] | None = None) -> Path:
+def build_fmu3(
+    folder: Path,
+    identifier: str,
+    model_description: str,
+    model_c: str,
+    defines: dict[str, str] | None = None,
+) -> Path:
     """``folder/<identifier>.fmu`` from a modelDescription.xml text and the model's C part
     (its variables, then ``/* PRELUDE */`` where :data:`PRELUDE` goes, then the model
     functions), compiled for this platform with the system's C compiler (``defines``: -D)."""
@@ -470,10 +475,26 @@ def build_fmu3(folder: Path, identifier: str, model_description: str, model_c: s
     source = folder / f"{identifier}.c"
     source.write_text(HEAD + model_c.replace("/* PRELUDE */", PRELUDE))
     library = folder / f"{identifier}{fmpy.sharedLibraryExtension}"
-    subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-Wno-unused-parameter",
-                    "-Wno-unused-function", "-shared", "-fPIC", "-I", str(HEADERS),
-                    *[f"-D{k}={v}" for k, v in (defines or {}).items()],
-                    str(source), "-o", str(library), "-lm"], check=True)
+    subprocess.run(
+        [
+            "cc",
+            "-std=c99",
+            "-Wall",
+            "-Werror",
+            "-Wno-unused-parameter",
+            "-Wno-unused-function",
+            "-shared",
+            "-fPIC",
+            "-I",
+            str(HEADERS),
+            *[f"-D{k}={v}" for k, v in (defines or {}).items()],
+            str(source),
+            "-o",
+            str(library),
+            "-lm",
+        ],
+        check=True,
+    )
     fmu = folder / f"{identifier}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("modelDescription.xml", model_description)
@@ -839,7 +860,7 @@ static void model_event(Inst *m) {
 
 def clock_variant(xml: str, **attributes: str) -> str:
     """CLOCK_XML with other attributes of the clock (e.g. intervalVariability="triggered")."""
-    old = ('intervalVariability="constant"\n        intervalDecimal="0.01" shiftDecimal="0"')
+    old = 'intervalVariability="constant"\n        intervalDecimal="0.01" shiftDecimal="0"'
     new = " ".join(f'{k}="{v}"' for k, v in attributes.items())
     assert old in xml
     return xml.replace(old, new)

@@ -11,8 +11,16 @@ from __future__ import annotations
 
 import pytest
 
-from c_fmus import (COUNTER_C, COUNTER_XML, FEEDTHROUGH_C, FEEDTHROUGH_XML, SINK_C, SINK_XML,
-                    build_fmu, counter_variant)
+from c_fmus import (
+    COUNTER_C,
+    COUNTER_XML,
+    FEEDTHROUGH_C,
+    FEEDTHROUGH_XML,
+    SINK_C,
+    SINK_XML,
+    build_fmu,
+    counter_variant,
+)
 from fmu_sources.build import build_all
 
 
@@ -28,10 +36,13 @@ def small_fmus(tmp_path_factory) -> dict:
     """name -> path: counter, feedthrough (gain 1.5 from its resources), sink, and the
     counter's variants fixed, discard and once (c_fmus.counter_variant)."""
     folder = tmp_path_factory.mktemp("c_fmus")
-    built = {"counter": build_fmu(folder, "counter", COUNTER_XML, COUNTER_C),
-             "feedthrough": build_fmu(folder, "feedthrough", FEEDTHROUGH_XML, FEEDTHROUGH_C,
-                                      {"gain.txt": "1.5\n"}),
-             "sink": build_fmu(folder, "sink", SINK_XML, SINK_C)}
+    built = {
+        "counter": build_fmu(folder, "counter", COUNTER_XML, COUNTER_C),
+        "feedthrough": build_fmu(
+            folder, "feedthrough", FEEDTHROUGH_XML, FEEDTHROUGH_C, {"gain.txt": "1.5\n"}
+        ),
+        "sink": build_fmu(folder, "sink", SINK_XML, SINK_C),
+    }
     for kind in ("fixed", "discard", "once"):
         identifier, xml, c = counter_variant(kind)
         built[kind] = build_fmu(folder, identifier, xml, c)

@@ -14,17 +14,39 @@ import time
 
 import numpy as np
 
-from support.external_protocol import (BYE, HEADER, HELLO, INIT, MAGIC, OUTPUT, STEP, VERSION,
-                                       bye, read_header, read_hello, welcome)
+from support.external_protocol import (
+    BYE,
+    HEADER,
+    HELLO,
+    INIT,
+    MAGIC,
+    OUTPUT,
+    STEP,
+    VERSION,
+    bye,
+    read_header,
+    read_hello,
+    welcome,
+)
 
 NS = 1_000_000_000
-BEHAVIOURS = ("echo", "silent", "late", "garbage", "short", "disorder", "close", "bye",
-              "wrong_layout", "refuse")
+BEHAVIOURS = (
+    "echo",
+    "silent",
+    "late",
+    "garbage",
+    "short",
+    "disorder",
+    "close",
+    "bye",
+    "wrong_layout",
+    "refuse",
+)
 
 
 def echo(seq: int, t_ns: int, inputs: np.ndarray, n_out: int) -> np.ndarray:
     """The echo law: y = 2 u + t for the first n_out - 1 outputs, then seq."""
-    y = 2.0 * inputs[:n_out - 1] + t_ns / NS
+    y = 2.0 * inputs[: n_out - 1] + t_ns / NS
     return np.concatenate([y, [float(seq)]])
 
 
@@ -33,8 +55,14 @@ class Client(threading.Thread):
     ``at`` (and, for "silent", every step after; for "late", every ``every``-th step from
     ``at`` on, whose reply comes ``delay_s`` late)."""
 
-    def __init__(self, behaviour: str = "echo", at: int = 1, every: int = 1,
-                 delay_s: float = 0.0, idle_s: float = 60.0):
+    def __init__(
+        self,
+        behaviour: str = "echo",
+        at: int = 1,
+        every: int = 1,
+        delay_s: float = 0.0,
+        idle_s: float = 60.0,
+    ):
         super().__init__(daemon=True)
         assert behaviour in BEHAVIOURS
         self.behaviour, self.at, self.every, self.delay_s = behaviour, at, every, delay_s
@@ -69,7 +97,7 @@ class Client(threading.Thread):
                 n_out = len(outputs) + (self.behaviour == "wrong_layout")
                 self.sock.sendto(welcome(seq, t_ns, len(inputs), n_out, "test client"), peer)
             elif kind == BYE:
-                self.byes.append(data[HEADER.size:].decode())
+                self.byes.append(data[HEADER.size :].decode())
                 return
             elif kind in (INIT, STEP):
                 self.steps += 1
@@ -77,8 +105,10 @@ class Client(threading.Thread):
                     return
 
     def _reply(self, seq: int, t_ns: int, values) -> bytes:
-        return HEADER.pack(MAGIC, VERSION, OUTPUT, seq, t_ns) + \
-            np.asarray(values, dtype="<f8").tobytes()
+        return (
+            HEADER.pack(MAGIC, VERSION, OUTPUT, seq, t_ns)
+            + np.asarray(values, dtype="<f8").tobytes()
+        )
 
     def _answer(self, kind, seq, t_ns, data, peer):
         inputs = np.frombuffer(data, dtype="<f8", offset=HEADER.size)
@@ -103,8 +133,10 @@ class Client(threading.Thread):
         elif self.behaviour == "short":
             self.sock.sendto(reply[:-8], peer)
         elif self.behaviour == "disorder":
-            self.sock.sendto(self._reply(seq + 1, t_ns, np.frombuffer(
-                reply, dtype="<f8", offset=HEADER.size)), peer)
+            self.sock.sendto(
+                self._reply(seq + 1, t_ns, np.frombuffer(reply, dtype="<f8", offset=HEADER.size)),
+                peer,
+            )
         elif self.behaviour == "bye":
             self.sock.sendto(bye(0, t_ns, "the client was told to stop"), peer)
         return True

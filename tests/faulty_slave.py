@@ -7,10 +7,14 @@ from fmu_sources.variables import Table, Var
 class FaultySlave(Slave):
     """y = u + t; fmi2Error from t >= error_time, NaN output from t >= nan_time."""
 
-    table = Table((Var("error_time", "parameter", "fixed", start=1e9, unit="s"),
-                   Var("nan_time", "parameter", "fixed", start=1e9, unit="s"),
-                   Var("u", "input", start=0.0, unit="1"),
-                   Var("y", "output", unit="1", initial_depends=("u",))))
+    table = Table(
+        (
+            Var("error_time", "parameter", "fixed", start=1e9, unit="s"),
+            Var("nan_time", "parameter", "fixed", start=1e9, unit="s"),
+            Var("u", "input", start=0.0, unit="1"),
+            Var("y", "output", unit="1", initial_depends=("u",)),
+        )
+    )
 
     def exit_initialization_mode(self, t):
         self.reals[self._refs["y"]] = self.real("u")

@@ -14,9 +14,16 @@ from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2Ca
 class Driven:
     """A started FMU instance with name-based access; ``messages`` holds its log lines."""
 
-    def __init__(self, path: Path | None, instance: str = "unit", parameters: dict | None = None,
-                 inputs: dict | None = None, t0: float = 0.0, init: bool = True,
-                 unzipped: tuple | None = None):
+    def __init__(
+        self,
+        path: Path | None,
+        instance: str = "unit",
+        parameters: dict | None = None,
+        inputs: dict | None = None,
+        t0: float = 0.0,
+        init: bool = True,
+        unzipped: tuple | None = None,
+    ):
         """``parameters`` are set before Initialization Mode, ``inputs`` in it (with ``init``).
         ``unzipped``: (model description, directory) of the FMU extracted once for several
         instances (``path`` is then unused and the directory stays at close)."""
@@ -29,13 +36,18 @@ class Driven:
         self._owns_dir = unzipped is None
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.vr = {name: v.valueReference for name, v in self.vars.items()}
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=instance)
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance,
+        )
         self.messages: list[str] = []
         self._logger = fmi2CallbackLoggerTYPE(
-            lambda env, name, status, category, message:
-            self.messages.append(message.decode() if message else ""))
+            lambda env, name, status, category, message: self.messages.append(
+                message.decode() if message else ""
+            )
+        )
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = self._logger
         callbacks.allocateMemory = defaultCallbacks.allocateMemory
@@ -129,8 +141,9 @@ def kernel_resources(root: Path, sources: list[Path], library: str) -> dict[str,
     return folders
 
 
-def initialized_slave(cls, instance: str, folder: Path, parameters: dict, inputs: dict,
-                      t0: float = 0.0):
+def initialized_slave(
+    cls, instance: str, folder: Path, parameters: dict, inputs: dict, t0: float = 0.0
+):
     """A Python unit's slave driven through Initialization Mode as the C front end drives it:
     ``parameters`` set by name before (an Enumeration's by item name or value), ``inputs``
     written into its buffer, then exited at the start time ``t0``."""

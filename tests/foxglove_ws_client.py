@@ -33,8 +33,9 @@ class Received:
     sent_at: list[tuple[float, int]] = field(default_factory=list)  # (wall, newest log time)
 
 
-async def _session(url: str, out: Received, set_at_ns: int | None, parameters: list[dict],
-                   timeout_s: float) -> None:
+async def _session(
+    url: str, out: Received, set_at_ns: int | None, parameters: list[dict], timeout_s: float
+) -> None:
     import websockets
 
     async with websockets.connect(url, subprotocols=SUBPROTOCOLS, max_size=None) as ws:
@@ -59,27 +60,38 @@ async def _session(url: str, out: Received, set_at_ns: int | None, parameters: l
                         subscription_topic[next_id] = channel["topic"]
                         subscriptions.append({"id": next_id, "channelId": channel["id"]})
                         next_id += 1
-                    await ws.send(json.dumps({"op": "subscribe",
-                                              "subscriptions": subscriptions}))
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
                 elif op == "parameterValues":
                     out.parameter_values.append(message)
                 continue
             if frame[0] == MESSAGE_DATA:
                 subscription, log_time = struct.unpack_from("<IQ", frame, 1)
-                out.messages.append((subscription_topic[subscription], log_time,
-                                     bytes(frame[13:]), time.monotonic()))
+                out.messages.append(
+                    (
+                        subscription_topic[subscription],
+                        log_time,
+                        bytes(frame[13:]),
+                        time.monotonic(),
+                    )
+                )
                 newest = max(newest, log_time)
             elif frame[0] == TIME:
                 out.times.append(struct.unpack_from("<Q", frame, 1)[0])
             if not sent and newest >= set_at_ns:
-                await ws.send(json.dumps({"op": "setParameters", "parameters": parameters,
-                                          "id": "steer-1"}))
+                await ws.send(
+                    json.dumps({"op": "setParameters", "parameters": parameters, "id": "steer-1"})
+                )
                 out.sent_at.append((time.monotonic(), newest))
                 sent = True
 
 
-def connect_and_listen(url: str, set_at_ns: int | None = None, parameters=(),
-                       timeout_s: float = 60.0, attempts: int = 50) -> Received:
+def connect_and_listen(
+    url: str,
+    set_at_ns: int | None = None,
+    parameters=(),
+    timeout_s: float = 60.0,
+    attempts: int = 50,
+) -> Received:
     """Connect (retrying while the server comes up), subscribe to every channel, collect all
     until the server closes; once a message with log time >= ``set_at_ns`` arrived, send
     ``setParameters`` with ``parameters``."""

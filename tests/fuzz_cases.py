@@ -16,17 +16,63 @@ import numpy as np
 from cosim.app.locations import SCENARIO_DIR
 
 # values a user might type where a number, a name or a list belongs
-ODD_VALUES = ("0", "-1", "-0.001", ".inf", "-.inf", ".nan", "1e300", "1e-12", "1.5e-9", "1e30",
-              "2147483648", "99999999999999999999999", "abc", "''", "null", "true", "[]",
-              "[1, 2]", "{a: 1}", "0x10", "1_000", "'1.0'", "&a 1", "*nope", "[[[[1]]]]",
-              "\"\\u0000\"", "é", "2.5e-3", "0.0005", "3")
+ODD_VALUES = (
+    "0",
+    "-1",
+    "-0.001",
+    ".inf",
+    "-.inf",
+    ".nan",
+    "1e300",
+    "1e-12",
+    "1.5e-9",
+    "1e30",
+    "2147483648",
+    "99999999999999999999999",
+    "abc",
+    "''",
+    "null",
+    "true",
+    "[]",
+    "[1, 2]",
+    "{a: 1}",
+    "0x10",
+    "1_000",
+    "'1.0'",
+    "&a 1",
+    "*nope",
+    "[[[[1]]]]",
+    '"\\u0000"',
+    "é",
+    "2.5e-3",
+    "0.0005",
+    "3",
+)
 ODD_KEYS = ("colour", "step_size", "fmu_path", "Parameters", "inputs", "events", "", "123")
-SET_TARGETS = ("controller.kp[1]", "controller.kd", "controller.mode", "controller.step",
-               "controller.sample_time", "controller.trajectory", "drives.fidelity",
-               "drives.step", "drives.decimation", "drivetrain.friction_model",
-               "mechanics.substeps", "mechanics.payload_mass", "mechanics.solver",
-               "mechanics.q0", "mechanics.armature", "mechanics.nothing", "nounit.kp",
-               "stop_time", "base_step", "name", "controller", "mechanics.fmu")
+SET_TARGETS = (
+    "controller.kp[1]",
+    "controller.kd",
+    "controller.mode",
+    "controller.step",
+    "controller.sample_time",
+    "controller.trajectory",
+    "drives.fidelity",
+    "drives.step",
+    "drives.decimation",
+    "drivetrain.friction_model",
+    "mechanics.substeps",
+    "mechanics.payload_mass",
+    "mechanics.solver",
+    "mechanics.q0",
+    "mechanics.armature",
+    "mechanics.nothing",
+    "nounit.kp",
+    "stop_time",
+    "base_step",
+    "name",
+    "controller",
+    "mechanics.fmu",
+)
 NUMBER = re.compile(r"(?<![\w.])-?\d+(\.\d+)?(e-?\d+)?(?![\w.])")
 
 
@@ -43,11 +89,11 @@ def _lose_line(text, rng):
 def _double_line(text, rng):
     lines = text.splitlines(keepends=True)
     i = rng.integers(len(lines))
-    return "".join(lines[:i + 1] + [lines[i]] + lines[i + 1:])
+    return "".join(lines[: i + 1] + [lines[i]] + lines[i + 1 :])
 
 
 def _cut_short(text, rng):
-    return text[:rng.integers(len(text))]
+    return text[: rng.integers(len(text))]
 
 
 def _stray_character(text, rng):
@@ -60,7 +106,7 @@ def _odd_number(text, rng):
     if not numbers:
         return text
     m = numbers[rng.integers(len(numbers))]
-    return text[:m.start()] + str(rng.choice(ODD_VALUES)) + text[m.end():]
+    return text[: m.start()] + str(rng.choice(ODD_VALUES)) + text[m.end() :]
 
 
 def _odd_value(text, rng):
@@ -69,17 +115,25 @@ def _odd_value(text, rng):
     if not keys:
         return text
     m = keys[rng.integers(len(keys))]
-    return text[:m.start(2)] + str(rng.choice(ODD_VALUES)) + text[m.end(2):]
+    return text[: m.start(2)] + str(rng.choice(ODD_VALUES)) + text[m.end(2) :]
 
 
 def _odd_key(text, rng):
     keys = list(re.finditer(r"(\w+):", text))
     m = keys[rng.integers(len(keys))]
-    return text[:m.start(1)] + str(rng.choice(ODD_KEYS)) + text[m.end(1):]
+    return text[: m.start(1)] + str(rng.choice(ODD_KEYS)) + text[m.end(1) :]
 
 
-MUTATIONS = (_lose_line, _double_line, _cut_short, _stray_character, _odd_number, _odd_value,
-             _odd_value, _odd_key)
+MUTATIONS = (
+    _lose_line,
+    _double_line,
+    _cut_short,
+    _stray_character,
+    _odd_number,
+    _odd_value,
+    _odd_value,
+    _odd_key,
+)
 
 
 def cases(seed: int, n: int) -> list[dict]:
@@ -134,7 +188,7 @@ class Gain(Unit):
         self["y"] = self["k"] * np.asarray(self["u"])
         self["steps"] = self["steps"] + 1
 ''',
-    "kinds": '''
+    "kinds": """
 from fmu_sources.user_unit import Unit, Var, vector
 
 
@@ -158,8 +212,8 @@ class Kinds(Unit):
     def step(self, t, h):
         self["count"] = self["count"] + 1
         self["text"] = f"{self['label']} {self['count']} {self.choice('mode')}"
-''',
-    "feedthrough": '''
+""",
+    "feedthrough": """
 from fmu_sources.user_unit import Unit, Var, vector
 
 
@@ -178,16 +232,49 @@ class Double(Unit):
 
     def outputs(self):
         self["y"] = 2.0 * self["u"]
-''',
+""",
 }
 # what a user might write where a name, a causality, a type or a unit goes
-ODD_WORDS = ("sideways", "", "1x", "a b", "q[0]", "q[1,2]", "'q'", "Q", "K", "continuous",
-             "constant", "calculatedParameter", "Float", "furlong", "exact", "approx", "é",
-             "\\x00", "\\x07", "\\udc80", "x" * 300, "fmu_sources.cxx", "u[7]", "y", "k")
-ODD_CODE = ("raise SystemExit(3)", "import fmu_sources.cxx", "import no_such_module_xyz",
-            "variables = 5", "name = 'a-b'", "default_step = float('nan')", "step = 5",
-            "description = 'two\\nlines'", "x = " + "(" * 120 + "1" + ")" * 120,
-            "class Other(Unit):\n    pass", "import sys; sys.exit(0)")
+ODD_WORDS = (
+    "sideways",
+    "",
+    "1x",
+    "a b",
+    "q[0]",
+    "q[1,2]",
+    "'q'",
+    "Q",
+    "K",
+    "continuous",
+    "constant",
+    "calculatedParameter",
+    "Float",
+    "furlong",
+    "exact",
+    "approx",
+    "é",
+    "\\x00",
+    "\\x07",
+    "\\udc80",
+    "x" * 300,
+    "fmu_sources.cxx",
+    "u[7]",
+    "y",
+    "k",
+)
+ODD_CODE = (
+    "raise SystemExit(3)",
+    "import fmu_sources.cxx",
+    "import no_such_module_xyz",
+    "variables = 5",
+    "name = 'a-b'",
+    "default_step = float('nan')",
+    "step = 5",
+    "description = 'two\\nlines'",
+    "x = " + "(" * 120 + "1" + ")" * 120,
+    "class Other(Unit):\n    pass",
+    "import sys; sys.exit(0)",
+)
 STRING = re.compile(r"\"([^\"\n]*)\"|'([^'\n]*)'")
 
 
@@ -198,13 +285,13 @@ def _odd_string(text, rng):
         return text
     m = strings[rng.integers(len(strings))]
     group = 1 if m.group(1) is not None else 2
-    return text[:m.start(group)] + str(rng.choice(ODD_WORDS)) + text[m.end(group):]
+    return text[: m.start(group)] + str(rng.choice(ODD_WORDS)) + text[m.end(group) :]
 
 
 def _not_utf8(text, rng):
     """A byte that is not UTF-8 (as a surrogate escape, written back as the byte)."""
     i = rng.integers(len(text))
-    return text[:i] + chr(0xdc00 + int(rng.choice([0x80, 0xe9, 0xff, 0xc3]))) + text[i:]
+    return text[:i] + chr(0xDC00 + int(rng.choice([0x80, 0xE9, 0xFF, 0xC3]))) + text[i:]
 
 
 def _nul(text, rng):
@@ -214,8 +301,12 @@ def _nul(text, rng):
 
 def _huge_table(text, rng):
     """The first vector grown to thousands of elements."""
-    return re.sub(r"vector\(\"(\w+)\", \d+", lambda m: f"vector(\"{m.group(1)}\", "
-                  f"{rng.choice([1500, 4000, 8000, 20000])}", text, count=1)
+    return re.sub(
+        r"vector\(\"(\w+)\", \d+",
+        lambda m: f'vector("{m.group(1)}", {rng.choice([1500, 4000, 8000, 20000])}',
+        text,
+        count=1,
+    )
 
 
 def _twin_variable(text, rng):
@@ -225,9 +316,12 @@ def _twin_variable(text, rng):
     if not declarations:
         return text
     k = declarations[rng.integers(len(declarations))]
-    twin = re.sub(r"Var\(\"(\w+)", lambda m: f"Var(\"{m.group(1).upper()}", lines[k]) \
-        if rng.random() < 0.5 else lines[k]
-    return "".join(lines[:k + 1] + [twin] + lines[k + 1:])
+    twin = (
+        re.sub(r"Var\(\"(\w+)", lambda m: f'Var("{m.group(1).upper()}', lines[k])
+        if rng.random() < 0.5
+        else lines[k]
+    )
+    return "".join(lines[: k + 1] + [twin] + lines[k + 1 :])
 
 
 def _odd_code(text, rng):
@@ -239,9 +333,21 @@ def _odd_code(text, rng):
     return text[:at] + textwrap.indent(code, "    ") + "\n" + text[at:]
 
 
-UNIT_MUTATIONS = (_lose_line, _double_line, _cut_short, _stray_character, _odd_number,
-                  _odd_string, _odd_string, _not_utf8, _nul, _huge_table, _twin_variable,
-                  _odd_code, _odd_code)
+UNIT_MUTATIONS = (
+    _lose_line,
+    _double_line,
+    _cut_short,
+    _stray_character,
+    _odd_number,
+    _odd_string,
+    _odd_string,
+    _not_utf8,
+    _nul,
+    _huge_table,
+    _twin_variable,
+    _odd_code,
+    _odd_code,
+)
 
 
 def unit_cases(seed: int, n: int) -> list[dict]:
@@ -251,8 +357,10 @@ def unit_cases(seed: int, n: int) -> list[dict]:
     reproducible by seed. ``text`` holds surrogate escapes for bytes that are not UTF-8."""
     rng = np.random.default_rng(seed)
     tutorial = (Path(__file__).resolve().parents[1] / "docs" / "python_units.md").read_text()
-    sources = {**UNIT_TEMPLATES,
-               "tutorial": re.search(r"```python\n(.*?)```", tutorial, re.S).group(1)}
+    sources = {
+        **UNIT_TEMPLATES,
+        "tutorial": re.search(r"```python\n(.*?)```", tutorial, re.S).group(1),
+    }
     names = sorted(sources)
     out = []
     for k in range(n):

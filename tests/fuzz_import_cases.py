@@ -14,8 +14,28 @@ import numpy as np
 
 N = 6
 NAMES = [f"joint_{k}" for k in range(1, N + 1)]
-ODD_CELLS = ("nan", "inf", "-inf", "1e300", "-1e308", "1e-320", "", " ", "abc", "0x10", "1,5",
-             "--1", "1e", "true", "null", "'1'", "\"2\"", "é", "\t", "9" * 40)
+ODD_CELLS = (
+    "nan",
+    "inf",
+    "-inf",
+    "1e300",
+    "-1e308",
+    "1e-320",
+    "",
+    " ",
+    "abc",
+    "0x10",
+    "1,5",
+    "--1",
+    "1e",
+    "true",
+    "null",
+    "'1'",
+    '"2"',
+    "é",
+    "\t",
+    "9" * 40,
+)
 TIME_UNITS = ("s", "ms", "us", "ns", "min", "", "S")
 POSITION_UNITS = ("rad", "deg", "grad", "", "DEG")
 JOINT_STATE = """std_msgs/Header header
@@ -70,8 +90,9 @@ def _table_args(values: dict, rng) -> list[str]:
     if rng.random() < 0.2:
         args += ["--position-unit", str(rng.choice(POSITION_UNITS))]
     if rng.random() < 0.1:  # a column named that the file lacks, or five of six
-        args[args.index("--position") + 1] = str(rng.choice(["q1,q2,q3,q4,q5", "q1,q2,q3,q4,q5,qX",
-                                                             "q1,,q3,q4,q5,q6", "t,t,t,t,t,t"]))
+        args[args.index("--position") + 1] = str(
+            rng.choice(["q1,q2,q3,q4,q5", "q1,q2,q3,q4,q5,qX", "q1,,q3,q4,q5,q6", "t,t,t,t,t,t"])
+        )
     return args
 
 
@@ -80,12 +101,14 @@ def _csv_text(t, values) -> str:
     writer = csv.writer(out)
     writer.writerow(["t"] + [c for q in values for c in _columns(q)])
     for k in range(len(t)):
-        writer.writerow([repr(float(t[k]))] + [repr(float(v)) for q in values
-                                               for v in values[q][k]])
+        writer.writerow(
+            [repr(float(t[k]))] + [repr(float(v)) for q in values for v in values[q][k]]
+        )
     return out.getvalue()
 
 
 # ---- damages of a CSV text ---------------------------------------------------------------------
+
 
 def _lines(text):
     return text.splitlines(keepends=True)
@@ -100,7 +123,7 @@ def _lose_line(text, rng):
 def _double_line(text, rng):
     lines = _lines(text)
     i = rng.integers(len(lines))
-    return "".join(lines[:i + 1] + [lines[i]] + lines[i + 1:])
+    return "".join(lines[: i + 1] + [lines[i]] + lines[i + 1 :])
 
 
 def _swap_lines(text, rng):
@@ -112,7 +135,7 @@ def _swap_lines(text, rng):
 
 
 def _cut_short(text, rng):
-    return text[:rng.integers(len(text) + 1)]
+    return text[: rng.integers(len(text) + 1)]
 
 
 def _odd_cell(text, rng):
@@ -136,7 +159,7 @@ def _odd_header(text, rng):
 def _lose_column(text, rng):
     lines = [line.rstrip("\n").split(",") for line in _lines(text)]
     k = rng.integers(len(lines[0]))
-    return "".join(",".join(c[:k] + c[k + 1:]) + "\n" for c in lines)
+    return "".join(",".join(c[:k] + c[k + 1 :]) + "\n" for c in lines)
 
 
 def _separator(text, rng):
@@ -158,11 +181,23 @@ def _only_header(text, rng):
     return _lines(text)[0]
 
 
-CSV_DAMAGES = (_lose_line, _double_line, _swap_lines, _cut_short, _odd_cell, _odd_cell,
-               _odd_header, _lose_column, _separator, _encoding, _only_header)
+CSV_DAMAGES = (
+    _lose_line,
+    _double_line,
+    _swap_lines,
+    _cut_short,
+    _odd_cell,
+    _odd_cell,
+    _odd_header,
+    _lose_column,
+    _separator,
+    _encoding,
+    _only_header,
+)
 
 
 # ---- Parquet -----------------------------------------------------------------------------------
+
 
 def _parquet(t, values, rng) -> bytes:
     import pyarrow as pa
@@ -176,8 +211,7 @@ def _parquet(t, values, rng) -> bytes:
     names, arrays = list(columns), list(columns.values())
     if damage == 1:  # a column as text
         k = rng.integers(len(arrays))
-        arrays[k] = pa.array([str(v) if rng.random() < 0.8 else "x" for v in arrays[k]
-                              .to_pylist()])
+        arrays[k] = pa.array([str(v) if rng.random() < 0.8 else "x" for v in arrays[k].to_pylist()])
     elif damage == 2:  # nulls
         k = rng.integers(len(arrays))
         cells = arrays[k].to_pylist()
@@ -196,11 +230,12 @@ def _parquet(t, values, rng) -> bytes:
     pq.write_table(pa.Table.from_arrays(arrays, names=names), out)
     data = out.getvalue()
     if damage == 7:  # cut short
-        data = data[:rng.integers(len(data))]
+        data = data[: rng.integers(len(data))]
     return data
 
 
 # ---- ROS 2 bags ----------------------------------------------------------------------------------
+
 
 def _bag(t, values, rng) -> tuple[bytes, list[str]]:
     from mcap_ros2.writer import Writer
@@ -220,7 +255,7 @@ def _bag(t, values, rng) -> tuple[bytes, list[str]]:
         velocity = list(values.get("velocity", np.zeros((len(t), 0)))[k])
         effort = list(values.get("effort", np.zeros((len(t), 0)))[k])
         if damage == 2 and k == bad_row:
-            position = position[:int(rng.integers(0, N))]
+            position = position[: int(rng.integers(0, N))]
         if damage == 3 and k == bad_row:
             names = names[:4]
         if damage == 4:
@@ -232,24 +267,48 @@ def _bag(t, values, rng) -> tuple[bytes, list[str]]:
         stamp = {"sec": ns // 10**9, "nanosec": ns % 10**9}
         if damage == 7:
             stamp = {"sec": 0, "nanosec": 0}  # no stamps: the log times count
-        writer.write_message("/joint_states", states, {
-            "header": {"stamp": stamp, "frame_id": ""}, "name": names, "position": position,
-            "velocity": velocity, "effort": effort}, log_time=ns, publish_time=ns)
+        writer.write_message(
+            "/joint_states",
+            states,
+            {
+                "header": {"stamp": stamp, "frame_id": ""},
+                "name": names,
+                "position": position,
+                "velocity": velocity,
+                "effort": effort,
+            },
+            log_time=ns,
+            publish_time=ns,
+        )
         if damage in (8, 9):
             count = N if damage == 8 else int(rng.integers(0, 12))
-            writer.write_message("/currents", arrays, {
-                "layout": {"dim": [], "data_offset": 0},
-                "data": list(rng.normal(0.0, 1.0, count))}, log_time=ns, publish_time=ns)
+            writer.write_message(
+                "/currents",
+                arrays,
+                {
+                    "layout": {"dim": [], "data_offset": 0},
+                    "data": list(rng.normal(0.0, 1.0, count)),
+                },
+                log_time=ns,
+                publish_time=ns,
+            )
     writer.finish()
     data = out.getvalue()
     if damage in (8, 9):
         args += ["--current-topic", "/currents"]
     if damage == 10:
-        data = data[:rng.integers(len(data))]
+        data = data[: rng.integers(len(data))]
     if damage == 11:
-        args += str(rng.choice(["--joints joint_1,joint_2", "--joint-topic /nothing",
-                                "--joints joint_6,joint_5,joint_4,joint_3,joint_2,joint_1",
-                                "--effort-topic /joint_states"])).split()
+        args += str(
+            rng.choice(
+                [
+                    "--joints joint_1,joint_2",
+                    "--joint-topic /nothing",
+                    "--joints joint_6,joint_5,joint_4,joint_3,joint_2,joint_1",
+                    "--effort-topic /joint_states",
+                ]
+            )
+        ).split()
     return data, args
 
 
@@ -269,6 +328,5 @@ def cases(seed: int, n: int) -> list[dict]:
             data, args = _parquet(t, values, rng), _table_args(values, rng)
         else:
             data, args = _bag(t, values, rng)
-        out.append({"name": f"{k:03d}_{kind}", "suffix": f".{kind}", "data": data,
-                    "args": args})
+        out.append({"name": f"{k:03d}_{kind}", "suffix": f".{kind}", "data": data, "args": args})
     return out

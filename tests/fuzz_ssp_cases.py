@@ -18,13 +18,50 @@ import numpy as np
 from fuzz_cases import _cut_short, _double_line, _lose_line, _stray_character
 
 # what a careless or hostile hand puts into an attribute
-ODD_ATTRIBUTES = ("", " ", "abc", "-1", "0", "1e400", "NaN", "INF", "-INF", "maybe", "TRUE",
-                  "2147483648", "0x10", "1_000", "../../elsewhere/drives.fmu", "/etc/passwd",
-                  "drives.fmu", "file:///tmp/x.fmu", "resources/none.fmu", "resources/",
-                  "resources/%2e%2e/%2e%2e/x.fmu", "{", "[[[[[[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]]]]]]",
-                  '"abc"', "null", "true", "[]", "{}", '{"a": 1}', "1e-12", "3", "é",
-                  '"\\ud800"', "application/x-other", "ModelExchange", "2.0",
-                  "input", "output", "parameter", "q[1]", "nothing", "controller")
+ODD_ATTRIBUTES = (
+    "",
+    " ",
+    "abc",
+    "-1",
+    "0",
+    "1e400",
+    "NaN",
+    "INF",
+    "-INF",
+    "maybe",
+    "TRUE",
+    "2147483648",
+    "0x10",
+    "1_000",
+    "../../elsewhere/drives.fmu",
+    "/etc/passwd",
+    "drives.fmu",
+    "file:///tmp/x.fmu",
+    "resources/none.fmu",
+    "resources/",
+    "resources/%2e%2e/%2e%2e/x.fmu",
+    "{",
+    "[[[[[[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]]]]]]",
+    '"abc"',
+    "null",
+    "true",
+    "[]",
+    "{}",
+    '{"a": 1}',
+    "1e-12",
+    "3",
+    "é",
+    '"\\ud800"',
+    "application/x-other",
+    "ModelExchange",
+    "2.0",
+    "input",
+    "output",
+    "parameter",
+    "q[1]",
+    "nothing",
+    "controller",
+)
 ATTRIBUTE = re.compile(rb'(\w+(?::\w+)?)="([^"]*)"')
 DOCUMENT = re.compile(r".*\.(ssd|ssv)$")
 
@@ -36,7 +73,7 @@ def _odd_attribute(text: bytes, rng) -> bytes:
     m = found[rng.integers(len(found))]
     value = str(rng.choice(ODD_ATTRIBUTES))
     value = value if rng.random() < 0.1 else escape(value, {'"': "&quot;"})  # raw: bad XML
-    return text[:m.start(2)] + value.encode("utf-8") + text[m.end(2):]
+    return text[: m.start(2)] + value.encode("utf-8") + text[m.end(2) :]
 
 
 def _text_mutation(rng):
@@ -46,7 +83,8 @@ def _text_mutation(rng):
         return lambda data: _odd_attribute(data, rng)
     edit = (_lose_line, _double_line, _cut_short, _stray_character)[rng.integers(4)]
     return lambda data: edit(data.decode("utf-8", "surrogateescape"), rng).encode(
-        "utf-8", "surrogateescape")
+        "utf-8", "surrogateescape"
+    )
 
 
 def _entries(data: bytes) -> list[tuple[zipfile.ZipInfo, bytes]]:
@@ -69,8 +107,8 @@ def _declare_size(data: bytes, name: str, size: int) -> bytes:
     at = data.find(marker)
     while at >= 0:
         n = struct.unpack_from("<H", data, at + 28)[0]
-        if data[at + 46:at + 46 + n] == name.encode():
-            return data[:at + 24] + struct.pack("<I", size) + data[at + 28:]
+        if data[at + 46 : at + 46 + n] == name.encode():
+            return data[: at + 24] + struct.pack("<I", size) + data[at + 28 :]
         at = data.find(marker, at + 4)
     return data
 
@@ -98,15 +136,24 @@ def damage(data: bytes, rng) -> bytes:
         return _zip(entries)
     if kind == 7:  # an FMU replaced by garbage, or cut short
         fmu = str(rng.choice(fmus))
-        return _zip([(i, (p[:rng.integers(len(p))] if rng.random() < 0.5 else b"garbage")
-                      if i.filename == fmu else p) for i, p in entries])
+        return _zip(
+            [
+                (
+                    i,
+                    (p[: rng.integers(len(p))] if rng.random() < 0.5 else b"garbage")
+                    if i.filename == fmu
+                    else p,
+                )
+                for i, p in entries
+            ]
+        )
     if kind == 8:  # bytes flipped in the zip file itself
         out = bytearray(data)
         for _ in range(rng.integers(1, 8)):
             out[rng.integers(len(out))] ^= 1 << int(rng.integers(8))
         return bytes(out)
     if kind == 9:  # the zip file cut short
-        return data[:rng.integers(len(data))]
+        return data[: rng.integers(len(data))]
     if kind == 10:  # an entry that declares gigabytes
         return _declare_size(data, str(rng.choice(names)), int(rng.choice([2**31, 2**32 - 1])))
     return _zip(entries + [(zipfile.ZipInfo(str(rng.choice(names))), b"a second entry")])

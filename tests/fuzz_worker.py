@@ -57,9 +57,14 @@ def main() -> None:
                 code = cosim(case["argv"])
             except BaseException:  # noqa: BLE001 - what the test looks for
                 code, escaped = None, traceback.format_exc()
-        answer = {"code": code, "stdout": stdout.getvalue()[-4000:],
-                  "stderr": stderr.getvalue()[-4000:], "escaped": escaped,
-                  "left": _left_behind(), **_recording(case.get("recording"))}
+        answer = {
+            "code": code,
+            "stdout": stdout.getvalue()[-4000:],
+            "stderr": stderr.getvalue()[-4000:],
+            "escaped": escaped,
+            "left": _left_behind(),
+            **_recording(case.get("recording")),
+        }
         print(json.dumps(answer), flush=True)
 
 

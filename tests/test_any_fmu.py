@@ -24,6 +24,7 @@ from fmpy.fmi1 import FMICallException
 from cosim.app import locations
 from cosim.app.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, main
 
+
 @pytest.fixture
 def cosim(monkeypatch, capsys):
     """main(args) -> (exit code, stdout, stderr); the twin's FMUs are not built."""
@@ -34,6 +35,7 @@ def cosim(monkeypatch, capsys):
         out, err = capsys.readouterr()
         assert "Traceback" not in err
         return code, out, err
+
     return run
 
 
@@ -64,20 +66,28 @@ def field(messages, name: str) -> np.ndarray:
 
 
 def test_integer_and_boolean_outputs_equal_fmpy_with_parameters_from_yaml_and_set(
-        tmp_path, cosim, small_fmus):
-    path = scenario(tmp_path, f"""
+    tmp_path, cosim, small_fmus
+):
+    path = scenario(
+        tmp_path,
+        f"""
 name: counter
 stop_time: 1.0
 units:
-  counter: {{fmu: {small_fmus['counter']}, step: 0.1, parameters: {{limit: 20}}}}
-""")
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.1, parameters: {{limit: 20}}}}
+""",
+    )
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set", "counter.increment=3")
     assert code == EXIT_OK, err
     topics = decoded(tmp_path / "r.mcap")
     assert set(topics) == {"/counter"}
-    reference = fmpy.simulate_fmu(str(small_fmus["counter"]), stop_time=1.0, step_size=0.1,
-                                  output_interval=0.1,
-                                  start_values={"increment": 3, "limit": 20})
+    reference = fmpy.simulate_fmu(
+        str(small_fmus["counter"]),
+        stop_time=1.0,
+        step_size=0.1,
+        output_interval=0.1,
+        start_values={"increment": 3, "limit": 20},
+    )
     counter = topics["/counter"]
     assert [t for t, _ in counter] == [round(t * 1e9) for t in reference["time"]]
     assert np.array_equal(field(counter, "count"), reference["count"])
@@ -90,12 +100,13 @@ units:
 
 
 def test_boolean_string_enumeration_inputs_keep_start_values_take_values_and_events(
-        tmp_path, cosim, small_fmus):
+    tmp_path, cosim, small_fmus
+):
     text = f"""
 name: through
 stop_time: 1.0
 units:
-  through: {{fmu: {small_fmus['feedthrough']}, step: 0.1, inputs: {{n_in: 4}}}}
+  through: {{fmu: {small_fmus["feedthrough"]}, step: 0.1, inputs: {{n_in: 4}}}}
 events:
   - {{time: 0.5, set: through.label_in, value: hello}}
   - {{time: 0.5, set: through.flag_in, value: false}}
@@ -107,26 +118,43 @@ events:
     assert code == EXIT_OK, err
     notes = [line for line in err.splitlines() if line.startswith("note: ")]
     assert [re.search(r"input (\w+) is not connected", n).group(1) for n in notes] == [
-        "flag_in", "label_in", "mode_in", "x_in"]
+        "flag_in",
+        "label_in",
+        "mode_in",
+        "x_in",
+    ]
     assert "keeps the FMU's start value start label" in err
     code, _, err = cosim("validate", path, "--strict")
     assert code == EXIT_USAGE and err.count("is not connected: it keeps") == 4
     code, _, err = cosim("validate", path, "--set", "through.mode_in=medium")
     assert code == EXIT_USAGE
-    assert ("units.through.parameters.mode_in: expected an Enumeration item (off, slow, fast) "
-            "or its value, got 'medium'") in err
-    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set",
-                         "through.x_in=2.0", "--set", "through.mode_in=1")
+    assert (
+        "units.through.parameters.mode_in: expected an Enumeration item (off, slow, fast) "
+        "or its value, got 'medium'"
+    ) in err
+    code, _, err = cosim(
+        "run",
+        path,
+        "-o",
+        tmp_path / "r.mcap",
+        "--set",
+        "through.x_in=2.0",
+        "--set",
+        "through.mode_in=1",
+    )
     assert code == EXIT_OK, err
     through = decoded(tmp_path / "r.mcap")["/through"]
     times = np.array([t for t, _ in through]) / 1e9
     before, after = times < 0.55, times > 0.55  # the events act on the step from 0.5 s
-    reference = fmpy.simulate_fmu(str(small_fmus["feedthrough"]), stop_time=1.0, step_size=0.1,
-                                  output_interval=0.1,
-                                  start_values={"n_in": 4, "x_in": 2.0, "mode_in": 1})
+    reference = fmpy.simulate_fmu(
+        str(small_fmus["feedthrough"]),
+        stop_time=1.0,
+        step_size=0.1,
+        output_interval=0.1,
+        start_values={"n_in": 4, "x_in": 2.0, "mode_in": 1},
+    )
     for name in ("y", "gain", "mode_out", "n_out", "steps", "flag_out"):
-        assert np.array_equal(field(through, name)[before],
-                              reference[name][:before.sum()]), name
+        assert np.array_equal(field(through, name)[before], reference[name][: before.sum()]), name
     assert np.array_equal(field(through, "steps"), reference["steps"])
     assert reference["gain"][0] == 1.5  # read by the FMU from its resources/ folder
     assert reference["flag_out"].all()  # the start value true, kept
@@ -138,25 +166,33 @@ events:
 
 
 def test_typed_connections_fit_or_are_errors_naming_both_ends(tmp_path, cosim, small_fmus):
-    path = scenario(tmp_path, f"""
+    path = scenario(
+        tmp_path,
+        f"""
 name: chain
 stop_time: 1.0
 units:
-  counter: {{fmu: {small_fmus['counter']}, step: 0.1, parameters: {{increment: 2}}}}
-  a: {{fmu: {small_fmus['feedthrough']}, step: 0.1}}
-  b: {{fmu: {small_fmus['feedthrough']}, step: 0.1}}
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.1, parameters: {{increment: 2}}}}
+  a: {{fmu: {small_fmus["feedthrough"]}, step: 0.1}}
+  b: {{fmu: {small_fmus["feedthrough"]}, step: 0.1}}
 connections:
   - counter.count -> a.mode_in      # Integer -> Enumeration
   - a.mode_out -> b.n_in            # Enumeration -> Integer
   - counter.at_limit -> a.flag_in
   - a.label_out -> b.label_in
   - a.y -> b.x_in
-""")
+""",
+    )
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
     topics = decoded(tmp_path / "r.mcap")
-    count = fmpy.simulate_fmu(str(small_fmus["counter"]), stop_time=1.0, step_size=0.1,
-                              output_interval=0.1, start_values={"increment": 2})["count"]
+    count = fmpy.simulate_fmu(
+        str(small_fmus["counter"]),
+        stop_time=1.0,
+        step_size=0.1,
+        output_interval=0.1,
+        start_values={"increment": 2},
+    )["count"]
     # outputs listed without dependencies depend on every input: a and b are refreshed after
     # the counter steps, so they hand on its count of the same step
     assert np.array_equal(field(topics["/a"], "mode_out"), count)
@@ -164,9 +200,12 @@ connections:
     assert set(field(topics["/b"], "label_out")) == {"got got start label"}
     assert np.array_equal(field(topics["/b"], "y"), np.full(len(count), 1.5 * 1.5 * 0.25))
 
-    bad = path.read_text().replace("a.y -> b.x_in", "a.y -> b.flag_in").replace(
-        "a.label_out -> b.label_in", "a.label_out -> b.n_in").replace(
-        "a.mode_out -> b.n_in", "a.mode_out -> b.mode_in")
+    bad = (
+        path.read_text()
+        .replace("a.y -> b.x_in", "a.y -> b.flag_in")
+        .replace("a.label_out -> b.label_in", "a.label_out -> b.n_in")
+        .replace("a.mode_out -> b.n_in", "a.mode_out -> b.mode_in")
+    )
     code, _, err = cosim("validate", scenario(tmp_path, bad, "bad.yaml"))
     assert code == EXIT_USAGE
     assert "type mismatch: a.y is Real, b.flag_in is Boolean" in err
@@ -177,14 +216,17 @@ connections:
 
 
 def test_a_unit_without_outputs_gets_no_channel(tmp_path, cosim, small_fmus):
-    path = scenario(tmp_path, f"""
+    path = scenario(
+        tmp_path,
+        f"""
 name: sink
 stop_time: 0.3
 units:
-  counter: {{fmu: {small_fmus['counter']}, step: 0.1}}
-  sink: {{fmu: {small_fmus['sink']}, step: 0.1}}
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.1}}
+  sink: {{fmu: {small_fmus["sink"]}, step: 0.1}}
 connections: [counter.count -> sink.u]
-""")
+""",
+    )
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
     assert set(decoded(tmp_path / "r.mcap")) == {"/counter"}
@@ -195,14 +237,16 @@ def test_a_declared_fixed_step_must_be_the_step(tmp_path, cosim, small_fmus):
 name: fixed
 stop_time: 0.5
 units:
-  counter: {{fmu: {small_fmus['fixed']}, step: 0.05}}
+  counter: {{fmu: {small_fmus["fixed"]}, step: 0.05}}
 """
     code, _, err = cosim("run", scenario(tmp_path, text), "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
-    reference = fmpy.simulate_fmu(str(small_fmus["fixed"]), stop_time=0.5, step_size=0.05,
-                                  output_interval=0.05)
-    assert np.array_equal(field(decoded(tmp_path / "r.mcap")["/counter"], "count"),
-                          reference["count"])
+    reference = fmpy.simulate_fmu(
+        str(small_fmus["fixed"]), stop_time=0.5, step_size=0.05, output_interval=0.05
+    )
+    assert np.array_equal(
+        field(decoded(tmp_path / "r.mcap")["/counter"], "count"), reference["count"]
+    )
     unit = Driven(small_fmus["fixed"])
     with pytest.raises(FMICallException):  # the FMU itself refuses another step
         unit.step(0.1)
@@ -210,23 +254,30 @@ units:
     unit.close()
     path = scenario(tmp_path, text.replace("step: 0.05", "step: 0.1"), "other.yaml")
     for command in ("validate", "run"):
-        code, _, err = cosim(command, path, *(["-o", tmp_path / "x.mcap"]
-                                              if command == "run" else []))
+        code, _, err = cosim(
+            command, path, *(["-o", tmp_path / "x.mcap"] if command == "run" else [])
+        )
         assert code == EXIT_USAGE
-        assert ("other.yaml:5: units.counter.step: counter_fixed.fmu cannot change its "
-                "communication step (canHandleVariableCommunicationStepSize=false) and declares "
-                "a step of 0.05 s; expected step: 0.05, got 0.1") in err, err
+        assert (
+            "other.yaml:5: units.counter.step: counter_fixed.fmu cannot change its "
+            "communication step (canHandleVariableCommunicationStepSize=false) and declares "
+            "a step of 0.05 s; expected step: 0.05, got 0.1"
+        ) in err, err
     assert not (tmp_path / "x.mcap").exists()
 
 
 def test_discard_from_do_step_ends_the_run_with_its_reason_and_a_finished_recording(
-        tmp_path, cosim, small_fmus):
-    path = scenario(tmp_path, f"""
+    tmp_path, cosim, small_fmus
+):
+    path = scenario(
+        tmp_path,
+        f"""
 name: discard
 stop_time: 1.0
 units:
-  counter: {{fmu: {small_fmus['discard']}, step: 0.1}}
-""")
+  counter: {{fmu: {small_fmus["discard"]}, step: 0.1}}
+""",
+    )
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
     assert code == EXIT_FAILED
     assert "counter: fmi2DoStep returned fmi2Discard at t = 0.3 s" in err
@@ -236,33 +287,39 @@ units:
     assert run["status"] == "failed" and "fmi2Discard" in run["reason"]
     assert run["failed_unit"] == "counter" and run["failed_time_s"] == "0.3"
     topics = decoded(tmp_path / "r.mcap")
-    reference = fmpy.simulate_fmu(str(small_fmus["discard"]), stop_time=0.3, step_size=0.1,
-                                  output_interval=0.1)
+    reference = fmpy.simulate_fmu(
+        str(small_fmus["discard"]), stop_time=0.3, step_size=0.1, output_interval=0.1
+    )
     assert np.array_equal(field(topics["/counter"], "count"), reference["count"])
-    (t, log), = topics["/log"]  # logged with the FMU's status even with logging off
+    ((t, log),) = topics["/log"]  # logged with the FMU's status even with logging off
     assert (t, log.level, log.name) == (300_000_000, 30, "counter")
     assert log.msg == "[logStatusError] cannot step past t = 0.35 s (asked for 0.4 s)"
 
 
-def test_an_fmu_instantiable_once_per_process_refuses_a_second_instance(tmp_path, cosim, small_fmus):
+def test_an_fmu_instantiable_once_per_process_refuses_a_second_instance(
+    tmp_path, cosim, small_fmus
+):
     one = f"""
 name: once
 stop_time: 0.5
 units:
-  first: {{fmu: {small_fmus['once']}, step: 0.1}}
+  first: {{fmu: {small_fmus["once"]}, step: 0.1}}
 """
     code, _, err = cosim("run", scenario(tmp_path, one), "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
-    reference = fmpy.simulate_fmu(str(small_fmus["once"]), stop_time=0.5, step_size=0.1,
-                                  output_interval=0.1)
-    assert np.array_equal(field(decoded(tmp_path / "r.mcap")["/first"], "count"),
-                          reference["count"])
+    reference = fmpy.simulate_fmu(
+        str(small_fmus["once"]), stop_time=0.5, step_size=0.1, output_interval=0.1
+    )
+    assert np.array_equal(
+        field(decoded(tmp_path / "r.mcap")["/first"], "count"), reference["count"]
+    )
     two = one + f"  second: {{fmu: {small_fmus['once']}, step: 0.1}}\n"
     code, _, err = cosim("validate", scenario(tmp_path, two, "two.yaml"))
     assert code == EXIT_USAGE
-    assert ("two.yaml:6: units.second.fmu: counter_once.fmu can be instantiated only once per "
-            "process (canBeInstantiatedOnlyOncePerProcess=true) and first already uses it") \
-        in err
+    assert (
+        "two.yaml:6: units.second.fmu: counter_once.fmu can be instantiated only once per "
+        "process (canBeInstantiatedOnlyOncePerProcess=true) and first already uses it"
+    ) in err
 
 
 def test_log_categories_are_shown_and_stored(tmp_path, cosim, small_fmus):
@@ -270,26 +327,36 @@ def test_log_categories_are_shown_and_stored(tmp_path, cosim, small_fmus):
 name: log
 stop_time: 0.3
 units:
-  counter: {{fmu: {small_fmus['counter']}, step: 0.1, log: [logEvents]}}
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.1, log: [logEvents]}}
 """
     code, _, err = cosim("run", scenario(tmp_path, text), "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
     lines = [line for line in err.splitlines() if line.startswith("FMU log: ")]
-    assert lines == [f"FMU log: t = {t:g} s counter fmi2OK [logEvents]: count = {k + 1} at t = "
-                     f"{(k + 1) / 10:g}" for k, t in enumerate([0, 0.1, 0.2])]
+    assert lines == [
+        f"FMU log: t = {t:g} s counter fmi2OK [logEvents]: count = {k + 1} at t = {(k + 1) / 10:g}"
+        for k, t in enumerate([0, 0.1, 0.2])
+    ]
     log = decoded(tmp_path / "r.mcap")["/log"]
     assert [(t, m.msg, m.level) for t, m in log] == [
         (k * 100_000_000, f"[logEvents] count = {k + 1} at t = {(k + 1) / 10:g}", 20)
-        for k in range(3)]
-    code, _, err = cosim("run", scenario(tmp_path, text.replace(", log: [logEvents]", ""),
-                                         "quiet.yaml"), "-o", tmp_path / "q.mcap")
+        for k in range(3)
+    ]
+    code, _, err = cosim(
+        "run",
+        scenario(tmp_path, text.replace(", log: [logEvents]", ""), "quiet.yaml"),
+        "-o",
+        tmp_path / "q.mcap",
+    )
     assert code == EXIT_OK and "FMU log" not in err
     assert "/log" not in decoded(tmp_path / "q.mcap")
-    code, _, err = cosim("validate", scenario(tmp_path, text.replace("logEvents", "logNothing"),
-                                              "bad.yaml"))
+    code, _, err = cosim(
+        "validate", scenario(tmp_path, text.replace("logEvents", "logNothing"), "bad.yaml")
+    )
     assert code == EXIT_USAGE
-    assert ("units.counter.log: no log category 'logNothing' in counter.fmu; it has "
-            "logStatusError, logEvents") in err
+    assert (
+        "units.counter.log: no log category 'logNothing' in counter.fmu; it has "
+        "logStatusError, logEvents"
+    ) in err
 
 
 def _edited(source, target, edit=None, binary=None):
@@ -304,27 +371,45 @@ def _edited(source, target, edit=None, binary=None):
     return target
 
 
-@pytest.mark.parametrize("edit, binary, expected", [
-    (lambda t: t.replace('modelIdentifier="counter"',
-                         'modelIdentifier="counter" needsExecutionTool="true"'), None,
-     'it needs its exporting tool to run (needsExecutionTool="true"), which this master '
-     "cannot start"),
-    (lambda t: t.replace('modelIdentifier="counter"', 'modelIdentifier="counter2"'), None,
-     f"no binary for this platform (binaries/{fmpy.platform}/counter2"
-     f"{fmpy.sharedLibraryExtension}); it has {fmpy.platform}"),
-    (None, lambda data: b"not a library" + data[:100],
-     f"binaries/{fmpy.platform}/counter{fmpy.sharedLibraryExtension} is not a shared library"),
-    (None, lambda data: data.replace(b"fmi2DoStep", b"fmi2DoStop"),
-     f"binaries/{fmpy.platform}/counter{fmpy.sharedLibraryExtension} does not export "
-     "fmi2DoStep"),
-])
-def test_an_fmu_that_cannot_run_is_refused_before_the_run(tmp_path, cosim, small_fmus, edit, binary,
-                                                          expected):
+@pytest.mark.parametrize(
+    "edit, binary, expected",
+    [
+        (
+            lambda t: t.replace(
+                'modelIdentifier="counter"', 'modelIdentifier="counter" needsExecutionTool="true"'
+            ),
+            None,
+            'it needs its exporting tool to run (needsExecutionTool="true"), which this master '
+            "cannot start",
+        ),
+        (
+            lambda t: t.replace('modelIdentifier="counter"', 'modelIdentifier="counter2"'),
+            None,
+            f"no binary for this platform (binaries/{fmpy.platform}/counter2"
+            f"{fmpy.sharedLibraryExtension}); it has {fmpy.platform}",
+        ),
+        (
+            None,
+            lambda data: b"not a library" + data[:100],
+            f"binaries/{fmpy.platform}/counter{fmpy.sharedLibraryExtension} is not a shared library",
+        ),
+        (
+            None,
+            lambda data: data.replace(b"fmi2DoStep", b"fmi2DoStop"),
+            f"binaries/{fmpy.platform}/counter{fmpy.sharedLibraryExtension} does not export "
+            "fmi2DoStep",
+        ),
+    ],
+)
+def test_an_fmu_that_cannot_run_is_refused_before_the_run(
+    tmp_path, cosim, small_fmus, edit, binary, expected
+):
     fmu = _edited(small_fmus["counter"], tmp_path / "edited.fmu", edit, binary)
     path = scenario(tmp_path, f"name: x\nstop_time: 0.3\nunits:\n  c: {{fmu: {fmu}, step: 0.1}}\n")
     for command in ("validate", "run"):
-        code, _, err = cosim(command, path, *(["-o", tmp_path / "r.mcap"]
-                                              if command == "run" else []))
+        code, _, err = cosim(
+            command, path, *(["-o", tmp_path / "r.mcap"] if command == "run" else [])
+        )
         assert code == EXIT_USAGE
         assert f"s.yaml:4: units.c.fmu: {fmu}: {expected}" in err, err
     assert not (tmp_path / "r.mcap").exists()
@@ -336,34 +421,41 @@ def test_the_hand_written_fmus_are_valid_fmi_2(small_fmus):
     from fmpy.validation import validate_fmu
 
     assert {name: validate_fmu(str(path)) for name, path in small_fmus.items()} == {
-        name: [] for name in small_fmus}
+        name: [] for name in small_fmus
+    }
 
 
 def _messages(path) -> list[tuple]:
     with open(path, "rb") as handle:
-        return [(c.topic, m.log_time, m.publish_time, bytes(m.data))
-                for _, c, m in make_reader(handle).iter_messages(log_time_order=False)]
+        return [
+            (c.topic, m.log_time, m.publish_time, bytes(m.data))
+            for _, c, m in make_reader(handle).iter_messages(log_time_order=False)
+        ]
 
 
 @pytest.mark.parametrize("failing", [False, True])
-def test_the_compiled_loop_moves_integers_and_booleans_as_the_python_loop(tmp_path, small_fmus,
-                                                                          failing):
+def test_the_compiled_loop_moves_integers_and_booleans_as_the_python_loop(
+    tmp_path, small_fmus, failing
+):
     """Integer and Boolean inputs and outputs in the native loop (master/_stepper.c): the
     same recording, byte for byte, as the Python reference loop, with several rates,
     decimation and a connection Integer -> Integer; and the same failure."""
     from master.run import run_scenario
     from master.schedule import SimulationError
 
-    path = scenario(tmp_path, f"""
+    path = scenario(
+        tmp_path,
+        f"""
 name: native
 stop_time: 1.0
 units:
-  counter: {{fmu: {small_fmus['counter']}, step: 0.1, parameters: {{increment: 3, limit: 20}}}}
-  fast: {{fmu: {small_fmus['fixed']}, step: 0.05, decimation: 3}}
-  sink: {{fmu: {small_fmus['sink']}, step: 0.1}}
-  {"late: {fmu: " + str(small_fmus['discard']) + ", step: 0.05}" if failing else ""}
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.1, parameters: {{increment: 3, limit: 20}}}}
+  fast: {{fmu: {small_fmus["fixed"]}, step: 0.05, decimation: 3}}
+  sink: {{fmu: {small_fmus["sink"]}, step: 0.1}}
+  {"late: {fmu: " + str(small_fmus["discard"]) + ", step: 0.05}" if failing else ""}
 connections: [counter.count -> sink.u]
-""")
+""",
+    )
     results = {}
     for engine in ("python", "native"):
         out = tmp_path / f"{engine}.mcap"
@@ -375,19 +467,31 @@ connections: [counter.count -> sink.u]
         results[engine] = (outcome, _messages(out))
     assert results["native"] == results["python"]
     messages = results["python"][1]
-    assert {m[0] for m in messages} == {"/counter", "/fast"} | ({"/late", "/log"} if failing
-                                                                else set())
+    assert {m[0] for m in messages} == {"/counter", "/fast"} | (
+        {"/late", "/log"} if failing else set()
+    )
 
 
 def test_boolean_and_string_inputs_from_the_command_line(tmp_path, cosim, small_fmus):
-    path = scenario(tmp_path, f"""
+    path = scenario(
+        tmp_path,
+        f"""
 name: set
 stop_time: 0.3
 units:
-  through: {{fmu: {small_fmus['feedthrough']}, step: 0.1}}
-""")
-    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set", "through.flag_in=false",
-                         "--set", "through.label_in=from the command line")
+  through: {{fmu: {small_fmus["feedthrough"]}, step: 0.1}}
+""",
+    )
+    code, _, err = cosim(
+        "run",
+        path,
+        "-o",
+        tmp_path / "r.mcap",
+        "--set",
+        "through.flag_in=false",
+        "--set",
+        "through.label_in=from the command line",
+    )
     assert code == EXIT_OK, err
     through = decoded(tmp_path / "r.mcap")["/through"]
     assert set(field(through, "label_out")) == {"got from the command line"}
@@ -401,13 +505,18 @@ def test_outputs_that_would_share_a_ros2_field_are_refused_at_validate(tmp_path,
     outputs `count` and `Count` cannot be recorded, and validate says so before any run."""
     xml = COUNTER_XML.replace('name="at_limit"', 'name="Count"')
     fmu = build_fmu(tmp_path / "fmu", "counter", xml, COUNTER_C)
-    path = scenario(tmp_path, f"""
+    path = scenario(
+        tmp_path,
+        f"""
 name: clash
 stop_time: 1.0
 units:
   counter: {{fmu: {fmu}, step: 0.1}}
-""")
+""",
+    )
     code, _, err = cosim("validate", path)
     assert code == EXIT_USAGE
-    assert ("s.yaml:5: units.counter.fmu: counter.fmu: outputs count and Count would both be "
-            "the ROS 2 field 'count'") in err
+    assert (
+        "s.yaml:5: units.counter.fmu: counter.fmu: outputs count and Count would both be "
+        "the ROS 2 field 'count'"
+    ) in err

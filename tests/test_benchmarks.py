@@ -25,8 +25,18 @@ TINY = {
     "bench_peers.py": ["--repeats", "1", "--stop-time", "0.01", "--engines", "twin,twin-loop"],
     "bench_pmsm.py": ["--duration", "0.002", "--repeats", "1"],
     "bench_recording.py": ["--messages", "50", "--repeats", "1"],
-    "bench_sweep.py": ["--variants", "2", "--stop-time", "0.002", "--repeats", "1",
-                       "--workers", "1", "--setup-variants", "2"],
+    "bench_sweep.py": [
+        "--variants",
+        "2",
+        "--stop-time",
+        "0.002",
+        "--repeats",
+        "1",
+        "--workers",
+        "1",
+        "--setup-variants",
+        "2",
+    ],
     "bench_twin.py": ["--duration", "0.002", "--repeats", "1"],
     # 2.6 s of steps: past the packaged playback table's 2.5 s, as the default arguments are
     "bench_units.py": ["--steps", "1300", "--repeats", "2"],
@@ -36,31 +46,57 @@ TINY = {
     # the Reference FMUs are not at hand in the suite: the project's own ideal drives as FMI 3.0
     "reference_fmus.py": ["--project-unit", "ideal_drives", "--stop-time", "0.01", "-o", "ref"],
     # the export, cosim run and the script's own Jacobi masters (not the other tools)
-    "interop.py": ["--scenario", "paper_ctc_model", "--stop-time", "0.003", "--tools", "jacobi",
-                   "-o", "interop"],
+    "interop.py": [
+        "--scenario",
+        "paper_ctc_model",
+        "--stop-time",
+        "0.003",
+        "--tools",
+        "jacobi",
+        "-o",
+        "interop",
+    ],
 }
 
 
 def test_every_script_has_tiny_arguments():
     scripts = {p.name for p in BENCHMARKS.glob("*.py") if p.name != "machine.py"}
-    assert scripts == set(TINY), "benchmarks without tiny arguments in TINY: " \
+    assert scripts == set(TINY), (
+        "benchmarks without tiny arguments in TINY: "
         f"{sorted(scripts - set(TINY))}; entries without a script: {sorted(set(TINY) - scripts)}"
+    )
 
 
 @pytest.mark.parametrize("script", sorted(TINY))
 def test_benchmark_runs_on_a_tiny_horizon(script, tmp_path):
-    result = subprocess.run([sys.executable, str(BENCHMARKS / script), *TINY[script]],
-                            cwd=tmp_path, capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, f"{script} failed:\n{result.stdout[-2000:]}\n" \
-                                   f"{result.stderr[-4000:]}"
+    result = subprocess.run(
+        [sys.executable, str(BENCHMARKS / script), *TINY[script]],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert result.returncode == 0, (
+        f"{script} failed:\n{result.stdout[-2000:]}\n{result.stderr[-4000:]}"
+    )
     assert result.stdout.strip(), f"{script} printed nothing"
     assert "Traceback" not in result.stderr, result.stderr[-4000:]
 
 
 def test_a_scenario_that_does_not_exist_is_one_line_not_a_traceback(tmp_path):
-    result = subprocess.run([sys.executable, str(BENCHMARKS / "bench_twin.py"), "--scenario",
-                             "no_such_scenario", *TINY["bench_twin.py"]],
-                            cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(BENCHMARKS / "bench_twin.py"),
+            "--scenario",
+            "no_such_scenario",
+            *TINY["bench_twin.py"],
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 2
     assert "Traceback" not in result.stderr, result.stderr[-4000:]
     assert "bench_twin.py: no_such_scenario: no such scenario file" in result.stderr
@@ -72,10 +108,21 @@ def test_ctrl_c_stops_a_benchmark_with_one_line(tmp_path):
     import signal
     import time
 
-    process = subprocess.Popen([sys.executable, str(BENCHMARKS / "bench_peers.py"),
-                                "--repeats", "100", "--engines", "twin,twin-loop"],
-                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               text=True, start_new_session=True)
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            str(BENCHMARKS / "bench_peers.py"),
+            "--repeats",
+            "100",
+            "--engines",
+            "twin,twin-loop",
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     time.sleep(1.0)
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=120)

@@ -34,8 +34,11 @@ units:
 def _narrowed(bound: float) -> UnitSpec:
     """The rigid drivetrain with the T_C entries' maximum set to ``bound`` in its table."""
     spec = drivetrain.unit_spec()
-    table = Table(tuple(replace(v, max=bound) if v.name.startswith("T_C[") else v
-                        for v in spec.table.variables))
+    table = Table(
+        tuple(
+            replace(v, max=bound) if v.name.startswith("T_C[") else v for v in spec.table.variables
+        )
+    )
     return replace(spec, table=table)
 
 
@@ -49,8 +52,7 @@ def _validate(tmp_path, fmu, value, capsys) -> tuple[int, str]:
 @pytest.fixture(scope="module")
 def narrowed(tmp_path_factory):
     """(the FMU built with T_C's maximum at 2x its largest start, that bound)."""
-    starts = [v.start for v in drivetrain.unit_spec().table.variables
-              if v.name.startswith("T_C[")]
+    starts = [v.start for v in drivetrain.unit_spec().table.variables if v.name.startswith("T_C[")]
     bound = 2.0 * max(starts)
     assert bound < FRICTION_TORQUE_N_M  # a bound of this test's own, not the shipped one
     out = tmp_path_factory.mktemp("narrowed")
@@ -68,8 +70,12 @@ def test_the_native_unit_refuses_a_value_beyond_the_tables_bound(narrowed, tmp_p
     fmu, bound = narrowed
     md = read_model_description(str(fmu))
     vr = next(v.valueReference for v in md.modelVariables if v.name == "T_C[1]")
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), str(tmp_path / "x")),
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="d")
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=extract(str(fmu), str(tmp_path / "x")),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="d",
+    )
     slave.instantiate()
     try:
         slave.setReal([vr], [0.9 * bound])  # inside: taken
@@ -79,8 +85,7 @@ def test_the_native_unit_refuses_a_value_beyond_the_tables_bound(narrowed, tmp_p
         slave.freeInstance()
 
 
-def test_validate_reports_a_value_beyond_the_tables_bound_at_its_line(narrowed, tmp_path,
-                                                                      capsys):
+def test_validate_reports_a_value_beyond_the_tables_bound_at_its_line(narrowed, tmp_path, capsys):
     fmu, bound = narrowed
     code, err = _validate(tmp_path, fmu, 1.1 * bound, capsys)
     assert code == EXIT_USAGE, err
@@ -90,8 +95,7 @@ def test_validate_reports_a_value_beyond_the_tables_bound_at_its_line(narrowed, 
 
 
 def test_an_out_of_range_coulomb_torque_is_reported_at_its_line(fmu_dir, tmp_path, capsys):
-    code, err = _validate(tmp_path, fmu_dir / "drivetrain.fmu", 2.0 * FRICTION_TORQUE_N_M,
-                          capsys)
+    code, err = _validate(tmp_path, fmu_dir / "drivetrain.fmu", 2.0 * FRICTION_TORQUE_N_M, capsys)
     assert code == EXIT_USAGE, err
     assert ":9: units.drivetrain.parameters.T_C[1]: " in err, err
     assert f"is above its maximum {FRICTION_TORQUE_N_M:g}" in err, err

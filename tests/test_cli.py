@@ -12,14 +12,37 @@ import pytest
 from cosim.app.cli import EXIT_OK, EXIT_USAGE, main
 from cosim.app.locations import SCENARIO_DIR, SWEEP_DIR, NotFoundError, resolve
 
-COMMANDS = ("scenarios", "paper", "build", "run", "validate", "inspect", "recover", "export-ssp",
-            "plot", "compare", "sweep", "export", "import", "excitation", "identify", "verify",
-            "bench")
+COMMANDS = (
+    "scenarios",
+    "paper",
+    "build",
+    "run",
+    "validate",
+    "inspect",
+    "recover",
+    "export-ssp",
+    "plot",
+    "compare",
+    "sweep",
+    "export",
+    "import",
+    "excitation",
+    "identify",
+    "verify",
+    "bench",
+)
 
 
 def _cosim(*args: str, **kwargs) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", "import sys; from cosim.app.cli import main; "
-                             "sys.exit(main(sys.argv[1:]))", *args], **kwargs)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from cosim.app.cli import main; sys.exit(main(sys.argv[1:]))",
+            *args,
+        ],
+        **kwargs,
+    )
 
 
 def test_version_is_the_installed_distributions(capsys):
@@ -88,8 +111,12 @@ def test_ctrl_c_while_the_program_loads_ends_quietly(delay_s):
     from pathlib import Path
 
     command = Path(sys.executable).with_name("cosim")  # the console script pip installed
-    proc = subprocess.Popen([str(command), "validate", "paper_ctc_twin"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [str(command), "validate", "paper_ctc_twin"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(delay_s)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

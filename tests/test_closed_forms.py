@@ -40,8 +40,11 @@ N = np.array(ROBOT["gear_ratios"], dtype=float)
 J_M = np.array(ROBOT["motors"]["rotor_inertia"], dtype=float)
 
 CASES = {  # joint speed -> (friction torque, its slope), from the closed forms above
-    "breakaway": (W_BRK, T_BRK - T_C + T_C * math.tanh(10.0) + F_V * W_BRK,
-                  T_C * (1.0 - math.tanh(10.0) ** 2) / W_COUL + F_V),
+    "breakaway": (
+        W_BRK,
+        T_BRK - T_C + T_C * math.tanh(10.0) + F_V * W_BRK,
+        T_C * (1.0 - math.tanh(10.0) ** 2) / W_COUL + F_V,
+    ),
     "rest": (0.0, 0.0, math.sqrt(2.0 * math.e) * (T_BRK - T_C) / W_ST + T_C / W_COUL + F_V),
     "sliding": (100 * W_BRK, T_C + F_V * 100 * W_BRK, F_V),
 }
@@ -49,24 +52,30 @@ CASES = {  # joint speed -> (friction torque, its slope), from the closed forms 
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    return build_fmus(tmp_path_factory.mktemp("fmus"),
-                      [drivetrain.unit_spec(), mechanics.unit_spec()])
+    return build_fmus(
+        tmp_path_factory.mktemp("fmus"), [drivetrain.unit_spec(), mechanics.unit_spec()]
+    )
 
 
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_the_rigid_drivetrain_has_the_stribeck_closed_form(fmus, case, sign):
     w, friction, slope = CASES[case]
-    unit = Driven(fmus / "drivetrain.fmu", parameters={"friction_model": "stribeck"},
-                  inputs={"tau_m": 0.0, "q": 0.0, "qd": sign * w})
+    unit = Driven(
+        fmus / "drivetrain.fmu",
+        parameters={"friction_model": "stribeck"},
+        inputs={"tau_m": 0.0, "q": 0.0, "qd": sign * w},
+    )
     try:
         unit.step(1e-3)
         # measured: torque exact, slope 6.7e-15 N m s/rad off (1 - tanh^2 cancels); bounds
         # a few ulp of the ~13 N m torque, and 7x the slope's measured error
-        np.testing.assert_allclose(unit.get("tau_j"), np.full(6, -sign * friction),
-                                   rtol=4 * EPS, atol=1e-14)
-        np.testing.assert_allclose(unit.get("dtau_dqd"), np.full(6, -slope), rtol=4 * EPS,
-                                   atol=5e-14)
+        np.testing.assert_allclose(
+            unit.get("tau_j"), np.full(6, -sign * friction), rtol=4 * EPS, atol=1e-14
+        )
+        np.testing.assert_allclose(
+            unit.get("dtau_dqd"), np.full(6, -slope), rtol=4 * EPS, atol=5e-14
+        )
     finally:
         unit.close()
 
@@ -97,14 +106,18 @@ def test_the_armature_adds_the_reflected_rotor_inertia(fmus, joint):
     tau[joint] += 1.0
     h = 1e-7  # from rest: the speed-dependent terms stay ~h, so qdd(h) = qdd(0) + O(h)
     for armature, inertia in ((False, M), (True, M + np.diag(J_M * N**2))):
-        unit = Driven(fmus / "mechanics.fmu", parameters={"armature": armature, "q0": q0},
-                      inputs={"tau_j": tau, "dtau_dq": 0.0, "dtau_dqd": 0.0, "f_ext": 0.0})
+        unit = Driven(
+            fmus / "mechanics.fmu",
+            parameters={"armature": armature, "q0": q0},
+            inputs={"tau_j": tau, "dtau_dq": 0.0, "dtau_dqd": 0.0, "f_ext": 0.0},
+        )
         try:
             unit.step(h)
             expected = np.linalg.solve(inertia, np.eye(6)[joint])
             # measured: 6e-14 of the largest element at most; bound 1e-12 (16x), far below
             # the armature's effect (it raises M_jj by 26 % on joint 1 and 16x on joint 6)
-            np.testing.assert_allclose(unit.get("qdd"), expected, rtol=0,
-                                       atol=1e-12 * np.abs(expected).max())
+            np.testing.assert_allclose(
+                unit.get("qdd"), expected, rtol=0, atol=1e-12 * np.abs(expected).max()
+            )
         finally:
             unit.close()

@@ -46,8 +46,10 @@ def project_fmus(built, monkeypatch) -> Path:
 
 def _fmu_stems() -> list[str]:
     """Every unit as FMI 2.0 (<unit>), the native ones as FMI 3.0 too (<unit>_fmi3)."""
-    return sorted([spec.name for spec in project_units()] +
-                  [f"{spec.name}_fmi3" for spec in project_units() if has_fmi3(spec)])
+    return sorted(
+        [spec.name for spec in project_units()]
+        + [f"{spec.name}_fmi3" for spec in project_units() if has_fmi3(spec)]
+    )
 
 
 def test_build_writes_every_unit_as_a_valid_fmu(built):
@@ -74,10 +76,12 @@ def test_a_run_rebuilds_the_stale_fmus_first(tmp_path, monkeypatch):
     old = folder / "mechanics.fmu"
     os.utime(old, (1_000_000_000, 1_000_000_000))  # 2001: older than every source
     scenario = tmp_path / "falling.yaml"
-    scenario.write_text("name: falling\nstop_time: 0.01\nunits:\n  mechanics:\n"
-                        "    fmu: mechanics.fmu\n    step: 1.0e-3\n"
-                        "    inputs: {tau_j: 0, dtau_dq: 0, dtau_dqd: 0, "
-                        "f_ext: [0, 0, 0, 0, 0, 0]}\n")
+    scenario.write_text(
+        "name: falling\nstop_time: 0.01\nunits:\n  mechanics:\n"
+        "    fmu: mechanics.fmu\n    step: 1.0e-3\n"
+        "    inputs: {tau_j: 0, dtau_dq: 0, dtau_dqd: 0, "
+        "f_ext: [0, 0, 0, 0, 0, 0]}\n"
+    )
     code, _, err = _cosim("run", scenario, "-o", tmp_path / "falling.mcap")
     assert code == EXIT_OK, err
     assert f"cosim: built mechanics.fmu in {folder}" in err
@@ -91,8 +95,17 @@ def test_verify_writes_the_error_bound_and_a_shrinking_coupling_error(project_fm
     (measured against the held-speed reference over 0.05 s: 1.31e-6 -> 3.71e-7 rad, 3.5x; a
     first-order coupling gives 2x)."""
     out = tmp_path / "verify.json"
-    code, printed, err = _cosim("verify", "--scenario", "paper_ctc_twin", "--stop-time", "0.05",
-                                "--factors", "1,2", "--json", out)
+    code, printed, err = _cosim(
+        "verify",
+        "--scenario",
+        "paper_ctc_twin",
+        "--stop-time",
+        "0.05",
+        "--factors",
+        "1,2",
+        "--json",
+        out,
+    )
     assert code == EXIT_OK, err
     (result,) = json.loads(out.read_text())["scenarios"]
     one, two = result["rows"]
@@ -121,8 +134,9 @@ def _numbers(value, path=""):
 
 def test_bench_quick_times_are_finite_and_positive(project_fmus, tmp_path):
     out = tmp_path / "bench.json"
-    code, _, err = _cosim("bench", "--quick", "--repeats", "1", "--stop-time", "0.05",
-                          "--json", out)
+    code, _, err = _cosim(
+        "bench", "--quick", "--repeats", "1", "--stop-time", "0.05", "--json", out
+    )
     assert code == EXIT_OK, err
     results = json.loads(out.read_text())
     numbers = dict(_numbers(results))
@@ -132,5 +146,6 @@ def test_bench_quick_times_are_finite_and_positive(project_fmus, tmp_path):
     for row in results["paper"]:
         assert row["ratio"] == pytest.approx(row["ours_s"] / row["paper_s"], rel=1e-12)
     for run in results["twin"]:
-        assert run["real_time_factor"] == pytest.approx(run["simulated_s"] / run["wall_loop_s"],
-                                                        rel=1e-12)
+        assert run["real_time_factor"] == pytest.approx(
+            run["simulated_s"] / run["wall_loop_s"], rel=1e-12
+        )

@@ -30,8 +30,15 @@ def robot():
 
 def _states(n, seed=0):
     rng = np.random.default_rng(seed)
-    return [(rng.uniform(-3, 3, 6), rng.uniform(-5, 5, 6), rng.uniform(-10, 10, 6),
-             rng.uniform(-50, 50, 6)) for _ in range(n)]
+    return [
+        (
+            rng.uniform(-3, 3, 6),
+            rng.uniform(-5, 5, 6),
+            rng.uniform(-10, 10, 6),
+            rng.uniform(-50, 50, 6),
+        )
+        for _ in range(n)
+    ]
 
 
 def _rel(a, b) -> float:
@@ -43,11 +50,17 @@ def _rel(a, b) -> float:
 def test_compiled_dynamics_equal_the_numpy_reference(robot, method, armature, payload):
     worst = 0.0
     for q, qd, qdd, tau in _states(60):
-        for name, args in (("forward_dynamics", (q, qd, tau)), ("inverse_dynamics", (q, qd, qdd)),
-                           ("mass_matrix", (q,)), ("gravity", (q,)), ("coriolis", (q, qd))):
+        for name, args in (
+            ("forward_dynamics", (q, qd, tau)),
+            ("inverse_dynamics", (q, qd, qdd)),
+            ("mass_matrix", (q,)),
+            ("gravity", (q,)),
+            ("coriolis", (q, qd)),
+        ):
             fn = getattr(dyn, name)
-            ours = fn(robot, *args, method=method, armature=armature, payload=payload,
-                      compiled=True)
+            ours = fn(
+                robot, *args, method=method, armature=armature, payload=payload, compiled=True
+            )
             ref = fn(robot, *args, method=method, armature=armature, payload=payload)
             worst = max(worst, _rel(ours, ref))
     assert worst <= TOL
@@ -59,10 +72,14 @@ def test_the_two_compiled_methods_agree_with_pinocchio(robot):
         ref_fd = dyn.forward_dynamics(robot, q, qd, tau, armature=True)
         ref_id = dyn.inverse_dynamics(robot, q, qd, qdd, armature=True)
         for method in ("lagrange", "newton_euler"):
-            assert _rel(dyn.forward_dynamics(robot, q, qd, tau, method, True, compiled=True),
-                        ref_fd) <= 1e-10  # ABA vs a Cholesky solve: measured 2e-13
-            assert _rel(dyn.inverse_dynamics(robot, q, qd, qdd, method, True, compiled=True),
-                        ref_id) <= TOL
+            assert (
+                _rel(dyn.forward_dynamics(robot, q, qd, tau, method, True, compiled=True), ref_fd)
+                <= 1e-10
+            )  # ABA vs a Cholesky solve: measured 2e-13
+            assert (
+                _rel(dyn.inverse_dynamics(robot, q, qd, qdd, method, True, compiled=True), ref_id)
+                <= TOL
+            )
 
 
 @pytest.mark.parametrize("method", ["lagrange", "newton_euler"])
@@ -74,13 +91,15 @@ def test_the_c_rk4_loop_is_the_python_loop(robot, method):
     def tau(t):
         return eq22_torque(t, 5.0, 2.0)
 
-    t, q_c, qd_c = simulate_forward(robot, tau, n * dt, np.zeros(6), np.zeros(6), method,
-                                    armature=True, dt=dt, compiled=True)
+    t, q_c, qd_c = simulate_forward(
+        robot, tau, n * dt, np.zeros(6), np.zeros(6), method, armature=True, dt=dt, compiled=True
+    )
     qdd_c = dyn.forward_dynamics_function(robot, method, True, compiled=True)
     q_py, qd_py = _rk4(qdd_c, tau, np.zeros(6), np.zeros(6), dt, n, 1)
     assert np.array_equal(q_c, q_py) and np.array_equal(qd_c, qd_py)
-    _, q_ref, _ = simulate_forward(robot, tau, n * dt, np.zeros(6), np.zeros(6), method,
-                                   armature=True, dt=dt)
+    _, q_ref, _ = simulate_forward(
+        robot, tau, n * dt, np.zeros(6), np.zeros(6), method, armature=True, dt=dt
+    )
     assert np.abs(q_c - q_ref).max() <= TOL
 
 
@@ -149,9 +168,9 @@ def test_compiled_ik_many_is_ik_all(robot):
     for i in range(len(qs)):
         q_all, branch, fits = ck.ik_all(T[i], seeds[i])
         assert count[i] == len(q_all)
-        assert np.array_equal(q_many[i, :count[i]], q_all)
-        assert np.array_equal(branch_many[i, :count[i]], branch)
-        assert np.array_equal(fits_many[i, :count[i]], fits)
+        assert np.array_equal(q_many[i, : count[i]], q_all)
+        assert np.array_equal(branch_many[i, : count[i]], branch)
+        assert np.array_equal(fits_many[i, : count[i]], fits)
 
 
 def test_compiled_ik_of_an_unreachable_pose_gives_the_reason(robot):
@@ -180,8 +199,9 @@ def test_inverse_dynamics_control_on_sampled_references_equals_the_scalar_path(r
 
     for method in ("lagrange", "newton_euler", "pinocchio"):
         t, q, qr = simulate_inverse_dynamics_control(robot, q_ref, 0.3, method)
-        t_c, q_c, qr_c = simulate_inverse_dynamics_control(robot, q_ref, 0.3, method,
-                                                           compiled=True, q_ref_many=q_ref_many)
+        t_c, q_c, qr_c = simulate_inverse_dynamics_control(
+            robot, q_ref, 0.3, method, compiled=True, q_ref_many=q_ref_many
+        )
         assert np.array_equal(t, t_c)
         assert np.abs(q_c - q).max() <= TOL and np.abs(qr_c - qr).max() <= TOL
 
@@ -233,10 +253,13 @@ def test_the_arm_made_in_c_is_the_one_python_hands_over(robot):
 
     def made_in_c(r):
         arm = _Arm()
-        arrays = [np.ascontiguousarray(x, dtype=float) for x in (
-            r.alpha, r.a, r.d, r.theta_offset, r.q_lower, r.q_upper)]
-        status = lib.cosim_arm_init(ctypes.byref(arm), *(a.ctypes.data_as(ctypes.c_void_p)
-                                                         for a in arrays))
+        arrays = [
+            np.ascontiguousarray(x, dtype=float)
+            for x in (r.alpha, r.a, r.d, r.theta_offset, r.q_lower, r.q_upper)
+        ]
+        status = lib.cosim_arm_init(
+            ctypes.byref(arm), *(a.ctypes.data_as(ctypes.c_void_p) for a in arrays)
+        )
         return status, arm
 
     status, arm = made_in_c(robot)
@@ -244,13 +267,17 @@ def test_the_arm_made_in_c_is_the_one_python_hands_over(robot):
     assert status == 0
     for name, _ in _Arm._fields_:
         ours, theirs = getattr(arm, name), getattr(expected, name)
-        assert (list(ours) == list(theirs) if isinstance(theirs, ctypes.Array)
-                else ours == theirs), name
+        assert list(ours) == list(theirs) if isinstance(theirs, ctypes.Array) else ours == theirs, (
+            name
+        )
     twisted = replace(robot, alpha=robot.alpha + np.array([0, 0, 1e-9, 0, 0, 0]))
     offset_wrist = replace(robot, a=robot.a + np.array([0, 0, 0, 0, 0.01, 0]))
     no_upper_arm = replace(robot, a=robot.a * np.array([1, 1, 0, 1, 1, 1]))
-    for bad, code, reason in ((twisted, 1, "twists"), (offset_wrist, 2, "spherical wrist"),
-                              (no_upper_arm, 3, "upper arm")):
+    for bad, code, reason in (
+        (twisted, 1, "twists"),
+        (offset_wrist, 2, "spherical wrist"),
+        (no_upper_arm, 3, "upper arm"),
+    ):
         assert made_in_c(bad)[0] == code
         with pytest.raises(ValueError, match=reason):
             K._arm_geometry(bad)

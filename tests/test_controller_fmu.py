@@ -62,13 +62,15 @@ def unzipped(fmu_path):
 
 
 def _reference(parameters: dict, q_start, t0: float = 0.0) -> ControllerSlave:
-    return initialized_slave(ControllerSlave, "ctl", default_robot_file().parent, parameters,
-                             {"q_meas": q_start}, t0=t0)
+    return initialized_slave(
+        ControllerSlave, "ctl", default_robot_file().parent, parameters, {"q_meas": q_start}, t0=t0
+    )
 
 
 def _native(unzipped, parameters: dict, q_start, t0: float = 0.0) -> Driven:
-    return Driven(None, "ctl", parameters=parameters, inputs={"q_meas": q_start}, t0=t0,
-                  unzipped=unzipped)
+    return Driven(
+        None, "ctl", parameters=parameters, inputs={"q_meas": q_start}, t0=t0, unzipped=unzipped
+    )
 
 
 def _start(parameters: dict) -> np.ndarray:
@@ -88,8 +90,14 @@ def _schedule(steps: int, h: float = TS, t0: float = 0.0) -> list[tuple[float, f
     return [(t0 + k * h, h) for k in range(steps)]
 
 
-def _run_both(unzipped, parameters: dict, schedule=None, retune_at: int | None = None,
-              t0: float = 0.0, start=None) -> tuple[dict, dict]:
+def _run_both(
+    unzipped,
+    parameters: dict,
+    schedule=None,
+    retune_at: int | None = None,
+    t0: float = 0.0,
+    start=None,
+) -> tuple[dict, dict]:
     """The native FMU and the reference on the same inputs (the plant of the reference's
     outputs, from ``start``, by default on the reference) over the steps (t, h) of
     ``schedule``; per output the histories (steps, 6)."""
@@ -114,8 +122,10 @@ def _run_both(unzipped, parameters: dict, schedule=None, retune_at: int | None =
             histories["python"][base].append(python.view(base).copy())
             histories["native"][base].append(native.get(base))
     native.close()
-    return ({b: np.array(v) for b, v in histories["native"].items()},
-            {b: np.array(v) for b, v in histories["python"].items()})
+    return (
+        {b: np.array(v) for b, v in histories["native"].items()},
+        {b: np.array(v) for b, v in histories["python"].items()},
+    )
 
 
 def _gap(native: np.ndarray, python: np.ndarray) -> float:
@@ -139,16 +149,19 @@ PD_GAINS = {"kp": 800.0, "kd": 40.0}  # N*m/rad, N*m*s/rad for pd_gravity
 
 def _varied(index: int) -> dict:
     """The other options, cycled so every value meets several modes."""
-    return {"encoder_bits": (0, 20)[index % 2],
-            "velocity_source": ("encoder_difference", "measured")[index // 2 % 2],
-            "model_friction": ("coulomb_viscous", "stribeck", "none")[index % 3],
-            "model_armature": (True, False)[index // 3 % 2],
-            "model_payload_mass": (0.0, 3.0)[index // 4 % 2]}
+    return {
+        "encoder_bits": (0, 20)[index % 2],
+        "velocity_source": ("encoder_difference", "measured")[index // 2 % 2],
+        "model_friction": ("coulomb_viscous", "stribeck", "none")[index % 3],
+        "model_armature": (True, False)[index // 3 % 2],
+        "model_payload_mass": (0.0, 3.0)[index // 4 % 2],
+    }
 
 
-@pytest.mark.parametrize("index, mode, feedforward",
-                         [(i, m, f) for i, (m, f) in
-                          enumerate(itertools.product(MODES, FEEDFORWARD))])
+@pytest.mark.parametrize(
+    "index, mode, feedforward",
+    [(i, m, f) for i, (m, f) in enumerate(itertools.product(MODES, FEEDFORWARD))],
+)
 def test_every_law_equals_the_reference(unzipped, index, mode, feedforward):
     parameters = {"mode": mode, "friction_feedforward": feedforward, **_varied(index)}
     if mode == "pd_gravity":
@@ -162,18 +175,33 @@ def test_every_law_equals_the_reference(unzipped, index, mode, feedforward):
 def test_computed_torque_friction_and_encoder(unzipped, model_friction, bits):
     """Eq. 34 with every friction model at the measured speed, ideal and 20-bit encoders
     (the differenced speed of a quantised angle is the roughest input the friction sees)."""
-    _assert_same(*_run_both(unzipped, {"mode": "computed_torque", "encoder_bits": bits,
-                                       "model_friction": model_friction,
-                                       "friction_feedforward": "measured"}),
-                 exact=REFERENCE_OUTPUTS)
+    _assert_same(
+        *_run_both(
+            unzipped,
+            {
+                "mode": "computed_torque",
+                "encoder_bits": bits,
+                "model_friction": model_friction,
+                "friction_feedforward": "measured",
+            },
+        ),
+        exact=REFERENCE_OUTPUTS,
+    )
 
 
 DETUNED = {  # the controller's model of the arm, not the packaged robot's
-    "model_link3_mass": 21.5, "model_link5_com": [0.002, -0.01, 0.03],
-    "model_link2_inertia": [0.9, 1.3, 0.8, 0.01, -0.02, 0.03], "model_payload_mass": 4.0,
-    "model_payload_com": [0.01, 0.0, 0.08], "model_payload_inertia": [0.02, 0.02, 0.01, 0, 0, 0],
-    "model_J_m": 3e-4, "model_gravity": [0.2, -0.1, -9.78], "model_dh_d[4]": 0.55,
-    "model_T_C": [9.0, 11.0, 5.0, 1.0, 1.4, 0.4], "model_f_v": 0.3}
+    "model_link3_mass": 21.5,
+    "model_link5_com": [0.002, -0.01, 0.03],
+    "model_link2_inertia": [0.9, 1.3, 0.8, 0.01, -0.02, 0.03],
+    "model_payload_mass": 4.0,
+    "model_payload_com": [0.01, 0.0, 0.08],
+    "model_payload_inertia": [0.02, 0.02, 0.01, 0, 0, 0],
+    "model_J_m": 3e-4,
+    "model_gravity": [0.2, -0.1, -9.78],
+    "model_dh_d[4]": 0.55,
+    "model_T_C": [9.0, 11.0, 5.0, 1.0, 1.4, 0.4],
+    "model_f_v": 0.3,
+}
 
 
 @pytest.mark.parametrize("armature", [True, False])
@@ -182,8 +210,13 @@ def test_detuned_model(unzipped, armature, mode):
     """The model built in C++ from the model_ robot parameters (robot_model.hpp) is the one
     cosim.robot.pinocchio_model builds from robot_from_values: masses, centres, tensors, the
     payload merged into link 6, the rotors' armature, gravity and the DH table."""
-    parameters = {"mode": mode, "model_armature": armature, "friction_feedforward": "reference",
-                  **DETUNED, **(PD_GAINS if mode == "pd_gravity" else {})}
+    parameters = {
+        "mode": mode,
+        "model_armature": armature,
+        "friction_feedforward": "reference",
+        **DETUNED,
+        **(PD_GAINS if mode == "pd_gravity" else {}),
+    }
     _assert_same(*_run_both(unzipped, parameters), exact=REFERENCE_OUTPUTS)
 
 
@@ -196,18 +229,23 @@ def _excitation() -> dict:
     return {k: p[k] for k in ("fourier_frequency", "fourier_a", "fourier_b", "theta0")}
 
 
-@pytest.mark.parametrize("trajectory, extra", [
-    ("hold", {}), ("circle", {"ik_branch": "nearest"}),
-    ("circle", {"ik_branch": "front,up,noflip"}), ("circle", {"ik_branch": "front,up,flip"}),
-    ("fourier", _excitation())],
-    ids=["hold", "circle-nearest", "circle-front,up,noflip", "circle-front,up,flip", "fourier"])
+@pytest.mark.parametrize(
+    "trajectory, extra",
+    [
+        ("hold", {}),
+        ("circle", {"ik_branch": "nearest"}),
+        ("circle", {"ik_branch": "front,up,noflip"}),
+        ("circle", {"ik_branch": "front,up,flip"}),
+        ("fourier", _excitation()),
+    ],
+    ids=["hold", "circle-nearest", "circle-front,up,noflip", "circle-front,up,flip", "fourier"],
+)
 def test_references(unzipped, trajectory, extra):
     """theta0 held, the circle through the closed-form IK (nearest the last sample, or on a
     fixed branch, the arm starting on the nearest one: the flip branch is 6.2 rad away on the
     wrist), and the Fourier series (at 20 ms samples: 6 s of its 10 s period); each moves the
     arm by 0.1 rad or more."""
-    parameters = {"mode": "computed_torque", "trajectory": trajectory, "encoder_bits": 20,
-                  **extra}
+    parameters = {"mode": "computed_torque", "trajectory": trajectory, "encoder_bits": 20, **extra}
     schedule = start = None
     if trajectory == "circle":
         parameters["T_motion"] = 0.5
@@ -284,19 +322,34 @@ def test_circle_out_of_reach_at_the_start_is_an_error_at_initialization(unzipped
         unit.fmu.exitInitializationMode()
     assert info.value.status == 3  # fmi2Error
     assert str(python.value) in unit.messages, (str(python.value), unit.messages)
-    assert "circle at t = 0 s unreachable: wrist centre 0.9552 m from the shoulder" \
-        in str(python.value)
+    assert "circle at t = 0 s unreachable: wrist centre 0.9552 m from the shoulder" in str(
+        python.value
+    )
     unit.fmu.freeInstance()
 
 
-@pytest.mark.parametrize("circle, branch, t_first, words", [
-    ({"circle_center": [0.2, 0.0, 0.5], "circle_radius": 0.5}, "nearest", 0.98,
-     "unreachable: all 8 solutions violate the joint limits (front/up/noflip: joint 1;"),
-    ({"circle_center": [0.3, 0.0, 0.5], "circle_radius": 0.4}, "front,up,noflip", 0.87,
-     "unreachable: no solution with shoulder=front, elbow=up, wrist=noflip within the joint "
-     "limits")], ids=["limits", "branch"])
-def test_circle_leaving_the_reach_fails_the_step_naming_the_time(unzipped, circle, branch,
-                                                                 t_first, words):
+@pytest.mark.parametrize(
+    "circle, branch, t_first, words",
+    [
+        (
+            {"circle_center": [0.2, 0.0, 0.5], "circle_radius": 0.5},
+            "nearest",
+            0.98,
+            "unreachable: all 8 solutions violate the joint limits (front/up/noflip: joint 1;",
+        ),
+        (
+            {"circle_center": [0.3, 0.0, 0.5], "circle_radius": 0.4},
+            "front,up,noflip",
+            0.87,
+            "unreachable: no solution with shoulder=front, elbow=up, wrist=noflip within the joint "
+            "limits",
+        ),
+    ],
+    ids=["limits", "branch"],
+)
+def test_circle_leaving_the_reach_fails_the_step_naming_the_time(
+    unzipped, circle, branch, t_first, words
+):
     """A circle that leaves the joint limits (every branch, or the fixed one) part way: the
     step that meets it is fmi2Error naming the sample's time and the reason as the reference
     words it; the outputs stay those of the last step (the samples before it in that step
@@ -333,27 +386,33 @@ def test_a_step_over_too_many_samples_is_discarded(unzipped):
     with pytest.raises(FMICallException) as info:
         unit.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=2.0)
     assert info.value.status == 2  # fmi2Discard
-    assert any("spans 2e+06 samples of 1e-06 s; at most 1000000 per doStep" in m
-               for m in unit.messages), unit.messages
+    assert any(
+        "spans 2e+06 samples of 1e-06 s; at most 1000000 per doStep" in m for m in unit.messages
+    ), unit.messages
     assert np.array_equal(unit.get("tau_ref"), before)
     unit.fmu.freeInstance()
     unit = _native(unzipped, {"sample_time": 1e-6}, np.zeros(6))
     unit.step(0.5)
-    assert unit.get("q_ref") == pytest.approx(_reference({}, np.zeros(6)).view("theta0") +
-                                              _reference({}, np.zeros(6)).view("thetar") * (
-                                                  0.5 / 2.0 - math.sin(math.pi * 0.5) /
-                                                  (2 * math.pi)), abs=1e-5)
+    assert unit.get("q_ref") == pytest.approx(
+        _reference({}, np.zeros(6)).view("theta0")
+        + _reference({}, np.zeros(6)).view("thetar")
+        * (0.5 / 2.0 - math.sin(math.pi * 0.5) / (2 * math.pi)),
+        abs=1e-5,
+    )
     unit.close()
 
 
-@pytest.mark.parametrize("name, value, needle", [
-    ("kp[2]", -1.0, "kp[2] = -1: expected >= 0 (its min)"),
-    ("kd", 2e5, "kd[1] = 200000: expected <= 100000 (its max)"),
-    ("q_meas[6]", 2e6, "q_meas[6] = 2000000: expected <= 1000000 (its max)"),
-    ("sample_time", 0.0, "sample_time = 0: expected >= 9.9999999999999995e-07 (its min)"),
-    ("mode", 5, "mode = 5: expected 1..4"),
-    ("ik_branch", 0, "ik_branch = 0: expected 1..9"),
-])
+@pytest.mark.parametrize(
+    "name, value, needle",
+    [
+        ("kp[2]", -1.0, "kp[2] = -1: expected >= 0 (its min)"),
+        ("kd", 2e5, "kd[1] = 200000: expected <= 100000 (its max)"),
+        ("q_meas[6]", 2e6, "q_meas[6] = 2000000: expected <= 1000000 (its max)"),
+        ("sample_time", 0.0, "sample_time = 0: expected >= 9.9999999999999995e-07 (its min)"),
+        ("mode", 5, "mode = 5: expected 1..4"),
+        ("ik_branch", 0, "ik_branch = 0: expected 1..9"),
+    ],
+)
 def test_values_outside_the_table_ranges_are_refused(unzipped, name, value, needle):
     unit = Driven(None, "ctl", init=False, unzipped=unzipped)
     with pytest.raises(FMICallException) as info:
@@ -362,14 +421,21 @@ def test_values_outside_the_table_ranges_are_refused(unzipped, name, value, need
     unit.fmu.freeInstance()
 
 
-@pytest.mark.parametrize("parameters, needle", [
-    ({"model_link3_mass": 0.0}, "ctl: model_link3: mass must be > 0 kg"),
-    ({"model_w_brk[2]": 0.0}, "ctl: model_w_brk[2] = 0: expected > 0 rad/s"),
-    ({"trajectory": "fourier", "fourier_b[7]": 0.2},
-     "ctl: fourier_b of joint 2 does not start at rest (sum l * b_l = 0.4, expected 0)"),
-    ({"trajectory": "circle", "model_dh_alpha[2]": 0.0},
-     "ctl: closed-form IK expects the PUMA-type twists model_dh_alpha"),
-])
+@pytest.mark.parametrize(
+    "parameters, needle",
+    [
+        ({"model_link3_mass": 0.0}, "ctl: model_link3: mass must be > 0 kg"),
+        ({"model_w_brk[2]": 0.0}, "ctl: model_w_brk[2] = 0: expected > 0 rad/s"),
+        (
+            {"trajectory": "fourier", "fourier_b[7]": 0.2},
+            "ctl: fourier_b of joint 2 does not start at rest (sum l * b_l = 0.4, expected 0)",
+        ),
+        (
+            {"trajectory": "circle", "model_dh_alpha[2]": 0.0},
+            "ctl: closed-form IK expects the PUMA-type twists model_dh_alpha",
+        ),
+    ],
+)
 def test_bad_parameters_fail_the_initialization_naming_them(unzipped, parameters, needle):
     unit = Driven(None, "ctl", parameters=parameters, init=False, unzipped=unzipped)
     unit.fmu.enterInitializationMode()
@@ -399,9 +465,11 @@ def test_a_scenario_robot_file_is_the_controllers_model(fmu_path, unzipped, tmp_
     from master.system import build_system
 
     text = default_robot_file().read_text()
-    edited = text.replace("  - mass: 12.0\n", "  - mass: 14.25\n", 1).replace(
-        "  mass: 0.0\n  com: [0.0, 0.0, 0.0]", "  mass: 2.5\n  com: [0.0, 0.01, 0.05]", 1).replace(
-        "upper: [ 170,   45,", "upper: [ 165,   45,", 1)
+    edited = (
+        text.replace("  - mass: 12.0\n", "  - mass: 14.25\n", 1)
+        .replace("  mass: 0.0\n  com: [0.0, 0.0, 0.0]", "  mass: 2.5\n  com: [0.0, 0.01, 0.05]", 1)
+        .replace("upper: [ 170,   45,", "upper: [ 165,   45,", 1)
+    )
     assert edited.count("14.25") == 1 and "mass: 2.5" in edited and "[ 165," in edited
     robot_file = tmp_path / "robot.yaml"
     robot_file.write_text(edited)
@@ -409,7 +477,8 @@ def test_a_scenario_robot_file_is_the_controllers_model(fmu_path, unzipped, tmp_
     scenario_file.write_text(
         f"name: robot_file\nstop_time: 0.01\nunits:\n  controller:\n    fmu: {fmu_path}\n"
         f"    step: 1.0e-3\n    parameters: {{robot_file: {robot_file}, encoder_bits: 0,\n"
-        f"                 velocity_source: measured, model_friction: none}}\n")
+        f"                 velocity_source: measured, model_friction: none}}\n"
+    )
     import cosim.app  # noqa: F401  (registers the robot_file source)
     from fmu_sources.robot_parameters import ROBOT_FILE
     from master.parameter_sources import PARAMETER_SOURCES

@@ -10,8 +10,10 @@ from fmu_sources import cxx
 from support import toolchain
 from support.toolchain import ToolchainError
 
-SOURCE = '#include "answer.h"\nextern "C" __attribute__((visibility("default"))) int answer() ' \
-         '{ return ANSWER; }\n'
+SOURCE = (
+    '#include "answer.h"\nextern "C" __attribute__((visibility("default"))) int answer() '
+    "{ return ANSWER; }\n"
+)
 
 
 @pytest.fixture

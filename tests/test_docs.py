@@ -50,7 +50,8 @@ def built_fmus(tmp_path_factory) -> Path:
 
 def test_units_md_is_generated_from_the_tables():
     assert UNITS_MD.read_text() == units_doc.render(), (
-        f"docs/units.md is out of date with the variable tables; run `{units_doc.COMMAND}`")
+        f"docs/units.md is out of date with the variable tables; run `{units_doc.COMMAND}`"
+    )
 
 
 def test_units_md_lists_every_variable_of_the_built_fmus(built_fmus):
@@ -61,7 +62,8 @@ def test_units_md_lists_every_variable_of_the_built_fmus(built_fmus):
         in_fmu = {v.name for v in read_model_description(str(fmu)).modelVariables}
         assert documented[fmu.stem] == in_fmu, (
             f"{fmu.name}: missing from docs/units.md: {sorted(in_fmu - documented[fmu.stem])}; "
-            f"documented but not in the FMU: {sorted(documented[fmu.stem] - in_fmu)}")
+            f"documented but not in the FMU: {sorted(documented[fmu.stem] - in_fmu)}"
+        )
 
 
 def _documented_keys(page: Path) -> set[str]:
@@ -94,12 +96,16 @@ def test_sweeps_md_documents_every_key_of_the_schema():
 def test_readme_is_a_front_door():
     size = (ROOT / "README.md").stat().st_size
     assert size <= README_MAX_BYTES, (
-        f"README.md is {size} bytes, more than {README_MAX_BYTES}: move details to docs/")
+        f"README.md is {size} bytes, more than {README_MAX_BYTES}: move details to docs/"
+    )
 
 
 def _tracked_text_files() -> list[Path]:
-    listed = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True,
-                            check=True).stdout.decode().split("\0")
+    listed = (
+        subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True)
+        .stdout.decode()
+        .split("\0")
+    )
     files = []
     for name in filter(None, listed):
         path = ROOT / name
@@ -111,12 +117,16 @@ def _tracked_text_files() -> list[Path]:
 def test_no_file_refers_outside_the_repository():
     files = _tracked_text_files()
     assert ROOT / "README.md" in files
-    offenders = [f"{path.relative_to(ROOT)}:{i}: {line.strip()}"
-                 for path in files
-                 for i, line in enumerate(path.read_text(errors="replace").splitlines(), 1)
-                 if _OUTSIDE.search(line)]
-    assert not offenders, "references to files outside the repository (cite " \
-                          "docs/architecture.md instead):\n" + "\n".join(offenders)
+    offenders = [
+        f"{path.relative_to(ROOT)}:{i}: {line.strip()}"
+        for path in files
+        for i, line in enumerate(path.read_text(errors="replace").splitlines(), 1)
+        if _OUTSIDE.search(line)
+    ]
+    assert not offenders, (
+        "references to files outside the repository (cite "
+        "docs/architecture.md instead):\n" + "\n".join(offenders)
+    )
 
 
 def test_relative_links_of_the_docs_resolve():

@@ -27,8 +27,21 @@ from fmu_sources.drives import unit_spec
 N = 6
 T = 1.0 / load_robot().drive.f_pwm  # the PWM period, 1e-4 s
 SALIENT = (1, 4)  # axes (0-based) given L_q = 1.4 L_d
-OUTPUTS = ("tau_m", "i_d", "i_q", "v_d", "v_q", "i_a", "i_b", "i_c", "duty_a", "duty_b", "duty_c",
-           "p_elec", "p_copper")
+OUTPUTS = (
+    "tau_m",
+    "i_d",
+    "i_q",
+    "v_d",
+    "v_q",
+    "i_a",
+    "i_b",
+    "i_c",
+    "duty_a",
+    "duty_b",
+    "duty_c",
+    "p_elec",
+    "p_copper",
+)
 
 
 @pytest.fixture(scope="module")
@@ -56,15 +69,22 @@ class Drives(Driven):
     ``integers`` set in Initialization Mode; ``messages`` holds every logged line (the FMU logs
     errors even with logging off)."""
 
-    def __init__(self, unzipped, name="drives", fidelity="averaged", reals=None, integers=None,
-                 init=True):
-        super().__init__(None, name, inputs={"fidelity": fidelity, **(reals or {}),
-                                             **(integers or {})},
-                         init=init, unzipped=unzipped)
+    def __init__(
+        self, unzipped, name="drives", fidelity="averaged", reals=None, integers=None, init=True
+    ):
+        super().__init__(
+            None,
+            name,
+            inputs={"fidelity": fidelity, **(reals or {}), **(integers or {})},
+            init=init,
+            unzipped=unzipped,
+        )
 
     def set_inputs(self, tau_m_ref, theta_m, omega_m) -> None:
-        self.fmu.setReal(self.refs("tau_m_ref") + self.refs("theta_m") + self.refs("omega_m"),
-                         [*map(float, tau_m_ref), *map(float, theta_m), *map(float, omega_m)])
+        self.fmu.setReal(
+            self.refs("tau_m_ref") + self.refs("theta_m") + self.refs("omega_m"),
+            [*map(float, tau_m_ref), *map(float, theta_m), *map(float, omega_m)],
+        )
 
     def outputs(self) -> dict[str, np.ndarray]:
         out = {base: self.get(base) for base in OUTPUTS}
@@ -74,10 +94,18 @@ class Drives(Driven):
 
 
 def fmu_reals(params: pmsm.DriveParams) -> dict:
-    return {"R": params.R, "L_d": params.L_d, "L_q": params.L_q, "psi": params.psi,
-            "pole_pairs": params.pole_pairs, "tau_peak": params.tau_peak, "v_dc": params.v_dc,
-            "f_pwm": params.f_pwm, "dead_time": params.dead_time,
-            "bandwidth_hz": params.current_bandwidth_hz}
+    return {
+        "R": params.R,
+        "L_d": params.L_d,
+        "L_q": params.L_q,
+        "psi": params.psi,
+        "pole_pairs": params.pole_pairs,
+        "tau_peak": params.tau_peak,
+        "v_dc": params.v_dc,
+        "f_pwm": params.f_pwm,
+        "dead_time": params.dead_time,
+        "bandwidth_hz": params.current_bandwidth_hz,
+    }
 
 
 def scenario(params, n_steps: int, periods_per_step: int = 10):
@@ -93,8 +121,9 @@ def scenario(params, n_steps: int, periods_per_step: int = 10):
     no_load = params.v_max / (params.pole_pairs * params.psi)
     final = np.array([0.85, -0.3, 0.5, 0.2, -0.1, 0.05]) * no_load
     omega = final * np.minimum(1.0, s / 15.0)
-    theta = np.linspace(0.2, 5.0, N) + np.concatenate([np.zeros((1, N)),
-                                                       np.cumsum(omega * h, axis=0)[:-1]])
+    theta = np.linspace(0.2, 5.0, N) + np.concatenate(
+        [np.zeros((1, N)), np.cumsum(omega * h, axis=0)[:-1]]
+    )
     return tau, theta, omega
 
 
@@ -150,8 +179,9 @@ def test_matches_reference_period_by_period_and_per_step(unzipped, fidelity):
             theta_j = theta[s] + omega[s] * (j * params.T_pwm)
             state, out = pmsm.drive_step(params, state, tau[s], theta_j, omega[s], fidelity)
             period_outputs.append(out)
-            e_ref += params.T_pwm * np.array([out.p_dc_total, out.p_cu.sum(),
-                                              (out.tau_m * omega[s]).sum()])
+            e_ref += params.T_pwm * np.array(
+                [out.p_dc_total, out.p_cu.sum(), (out.tau_m * omega[s]).sum()]
+            )
             fine.set_inputs(tau[s], theta_j, omega[s])
             fine.step(T)
             fmu_periods.append(fine.outputs())
@@ -163,18 +193,21 @@ def test_matches_reference_period_by_period_and_per_step(unzipped, fidelity):
 
     ref_each = [period_reference(out) for out in ref_periods]
     for name in OUTPUTS + ("p_dc",):
-        assert relative_error([o[name] for o in fmu_periods],
-                              [r[name] for r in ref_each]) <= 1e-9, name
-        assert relative_error([o[name] for o in fmu_steps],
-                              [r[name] for r in ref_steps]) <= 1e-9, name
+        assert (
+            relative_error([o[name] for o in fmu_periods], [r[name] for r in ref_each]) <= 1e-9
+        ), name
+        assert relative_error([o[name] for o in fmu_steps], [r[name] for r in ref_steps]) <= 1e-9, (
+            name
+        )
     for k, name in enumerate(("e_dc", "e_copper", "e_mech")):
         for final in (final_fine, final_coarse):
             assert abs(final[name] - e_ref[k]) <= 1e-9 * abs(e_ref[k]), name
     # the scenario reaches the current limit (i_q_ref clipped) and, on axis 1, the voltage limit
     assert np.all(np.abs(ref_periods[-1].i_q_ref) == params.i_max)
     v_cmd = np.hypot(ref_periods[-1].v_d_cmd, ref_periods[-1].v_q_cmd)
-    assert v_cmd[0] > 0.99 * params.v_max * np.sinc(params.pole_pairs[0] * omega[-1, 0] * T / 2
-                                                    / np.pi)
+    assert v_cmd[0] > 0.99 * params.v_max * np.sinc(
+        params.pole_pairs[0] * omega[-1, 0] * T / 2 / np.pi
+    )
 
 
 @pytest.mark.parametrize("fidelity", ["averaged", "switching"])
@@ -184,8 +217,12 @@ def test_matches_reference_far_beyond_base_speed(unzipped, fidelity):
     drive_step period by period, currents and torques to 1e-9."""
     params = salient_params()
     omega = np.array([2500.0, -2000.0, 1800.0, 3000.0, -2600.0, 2200.0])
-    assert np.abs(pmsm.electrical_matrix(params, params.pole_pairs * omega)
-                  * params.T_pwm).sum(axis=-2).max() > 1.0
+    assert (
+        np.abs(pmsm.electrical_matrix(params, params.pole_pairs * omega) * params.T_pwm)
+        .sum(axis=-2)
+        .max()
+        > 1.0
+    )
     drives = Drives(unzipped, "fast", fidelity, fmu_reals(params))
     state = pmsm.initial_state(params)
     theta = np.linspace(0.0, 3.0, N)
@@ -205,16 +242,30 @@ def test_matches_reference_far_beyond_base_speed(unzipped, fidelity):
 
 
 def period_reference(out: pmsm.DriveOutputs) -> dict:
-    return {"tau_m": out.tau_m, "i_d": out.i_d, "i_q": out.i_q, "v_d": out.v_d, "v_q": out.v_q,
-            "i_a": out.i_abc[:, 0], "i_b": out.i_abc[:, 1], "i_c": out.i_abc[:, 2],
-            "duty_a": out.duty[:, 0], "duty_b": out.duty[:, 1], "duty_c": out.duty[:, 2],
-            "p_elec": out.p_elec, "p_copper": out.p_cu, "p_dc": out.p_dc_total}
+    return {
+        "tau_m": out.tau_m,
+        "i_d": out.i_d,
+        "i_q": out.i_q,
+        "v_d": out.v_d,
+        "v_q": out.v_q,
+        "i_a": out.i_abc[:, 0],
+        "i_b": out.i_abc[:, 1],
+        "i_c": out.i_abc[:, 2],
+        "duty_a": out.duty[:, 0],
+        "duty_b": out.duty[:, 1],
+        "duty_c": out.duty[:, 2],
+        "p_elec": out.p_elec,
+        "p_copper": out.p_cu,
+        "p_dc": out.p_dc_total,
+    }
 
 
 def step_reference(outs: list[pmsm.DriveOutputs]) -> dict:
     each = [period_reference(o) for o in outs]
-    ref = {name: np.mean([e[name] for e in each], axis=0)
-           for name in ("tau_m", "i_d", "i_q", "v_d", "v_q", "p_elec", "p_copper", "p_dc")}
+    ref = {
+        name: np.mean([e[name] for e in each], axis=0)
+        for name in ("tau_m", "i_d", "i_q", "v_d", "v_q", "p_elec", "p_copper", "p_dc")
+    }
     for name in ("i_a", "i_b", "i_c", "duty_a", "duty_b", "duty_c"):
         ref[name] = each[-1][name]
     return ref
@@ -225,8 +276,23 @@ def step_reference(outs: list[pmsm.DriveOutputs]) -> dict:
 # 1.6e-9 periods short of a period's end (OMSimulator's rounding: it completes that period),
 # a period that begins inside a step (0.4 periods after its start) and is carried, whole periods
 SHORT = 1.6e-9
-PARTIAL_STEPS = (1.5, 1.5, 0.25, 0.25, 0.5, 3.0, 0.7, 2.3, 0.05, 0.95 - SHORT, 0.3 + SHORT, 0.3,
-                 0.9, 1.5, 4.0)
+PARTIAL_STEPS = (
+    1.5,
+    1.5,
+    0.25,
+    0.25,
+    0.5,
+    3.0,
+    0.7,
+    2.3,
+    0.05,
+    0.95 - SHORT,
+    0.3 + SHORT,
+    0.3,
+    0.9,
+    1.5,
+    4.0,
+)
 TINY_STEP = 1.6e-13  # s: OMSimulator's last step of a run to 0.1 s in 1 ms steps
 CLOCK_TOLERANCE = 1e-6  # periods: a step that ends this close to a period's end completes it
 
@@ -240,10 +306,19 @@ def lossless_ideal_period(params, tau_m_ref, theta_m, omega_m) -> dict:
     i_dq = np.stack([np.zeros(N), tau_m / params.k_t], axis=-1)
     i_abc = pmsm.dq_to_abc(i_dq, params.pole_pairs * theta_m + omega_e * params.T_pwm)
     p_elec = tau_m * omega_m
-    return {"tau_m": tau_m, "i_d": i_dq[:, 0], "i_q": i_dq[:, 1],
-            "v_d": -omega_e * params.L_q * i_dq[:, 1], "v_q": omega_e * params.psi,
-            "i_a": i_abc[:, 0], "i_b": i_abc[:, 1], "i_c": i_abc[:, 2], "p_elec": p_elec,
-            "p_copper": np.zeros(N), "p_dc": p_elec.sum()}
+    return {
+        "tau_m": tau_m,
+        "i_d": i_dq[:, 0],
+        "i_q": i_dq[:, 1],
+        "v_d": -omega_e * params.L_q * i_dq[:, 1],
+        "v_q": omega_e * params.psi,
+        "i_a": i_abc[:, 0],
+        "i_b": i_abc[:, 1],
+        "i_c": i_abc[:, 2],
+        "p_elec": p_elec,
+        "p_copper": np.zeros(N),
+        "p_dc": p_elec.sum(),
+    }
 
 
 def sampled_reference(params, fidelity, steps, inputs):
@@ -272,14 +347,16 @@ def sampled_reference(params, fidelity, steps, inputs):
                 state, o = pmsm.drive_step(params, state, tau, theta_start, omega, fidelity)
                 period = period_reference(o)
             periods.append(period)
-            energy += T * np.array([period["p_dc"], period["p_copper"].sum(),
-                                    (period["tau_m"] * omega).sum()])
+            energy += T * np.array(
+                [period["p_dc"], period["p_copper"].sum(), (period["tau_m"] * omega).sum()]
+            )
             done += 1
         mean = None
         if periods:
-            mean = {name: np.mean([p[name] for p in periods], axis=0)
-                    for name in ("tau_m", "i_d", "i_q", "v_d", "v_q", "p_elec", "p_copper",
-                                 "p_dc")}
+            mean = {
+                name: np.mean([p[name] for p in periods], axis=0)
+                for name in ("tau_m", "i_d", "i_q", "v_d", "v_q", "p_elec", "p_copper", "p_dc")
+            }
             mean.update({name: periods[-1][name] for name in ("i_a", "i_b", "i_c")})
         out.append((mean, energy.copy()))
     return out
@@ -299,8 +376,15 @@ def test_steps_of_any_size_follow_the_pwm_clock(unzipped, fidelity):
     n = len(PARTIAL_STEPS)
     tau = rng.uniform(-0.8, 0.8, (n, N)) * params.tau_peak
     omega = rng.uniform(-0.3, 0.3, (n, N)) * params.v_max / (params.pole_pairs * params.psi)
-    theta = np.concatenate([np.zeros((1, N)), np.cumsum(omega * np.asarray(PARTIAL_STEPS)[:, None]
-                                                         * T, axis=0)[:-1]]) + 0.4
+    theta = (
+        np.concatenate(
+            [
+                np.zeros((1, N)),
+                np.cumsum(omega * np.asarray(PARTIAL_STEPS)[:, None] * T, axis=0)[:-1],
+            ]
+        )
+        + 0.4
+    )
     inputs = list(zip(tau, theta, omega))
     reference = sampled_reference(params, fidelity, PARTIAL_STEPS, inputs)
     drives = Drives(unzipped, f"partial_{fidelity}", fidelity, fmu_reals(params))
@@ -365,8 +449,9 @@ def test_energy_balance_over_100_ms(unzipped, fidelity):
     theta = np.zeros(N)
     t = 0.0
     for h in steps:
-        tau = amplitude * (sign * np.cos(2 * np.pi * 10.0 * t + phase)
-                           + 0.3 * np.sin(2 * np.pi * 70.0 * t))
+        tau = amplitude * (
+            sign * np.cos(2 * np.pi * 10.0 * t + phase) + 0.3 * np.sin(2 * np.pi * 70.0 * t)
+        )
         omega = omega_top * np.cos(2 * np.pi * 10.0 * t)
         drives.set_inputs(tau, theta, omega)
         drives.step(h)
@@ -474,8 +559,9 @@ OUT_OF_RANGE = [  # a value outside the table's range: refused on set, naming th
 def test_a_value_outside_the_tables_range_is_refused_when_set(unzipped, name, value, message):
     drives = Drives(unzipped, "bad", init=False)
     start = drives.get(name)
-    expect_error(drives, lambda: drives.fmu.setReal([drives.vr[name]], [value]),
-                 f"fmi2SetReal: {message}")
+    expect_error(
+        drives, lambda: drives.fmu.setReal([drives.vr[name]], [value]), f"fmi2SetReal: {message}"
+    )
     assert drives.get(name) == start  # not stored
     drives.fmu.freeInstance()
 
@@ -485,84 +571,131 @@ def test_dead_time_of_half_a_period_is_rejected_at_exit_of_initialization(unzipp
     drives = Drives(unzipped, "bad", init=False)
     drives.fmu.enterInitializationMode()
     drives.fmu.setReal([drives.vr["dead_time"]], [5e-5])
-    expect_error(drives, drives.fmu.exitInitializationMode, "fmi2ExitInitializationMode",
-                 "dead_time = 5.0000000000000002e-05 s: expected dead_time < 5")
+    expect_error(
+        drives,
+        drives.fmu.exitInitializationMode,
+        "fmi2ExitInitializationMode",
+        "dead_time = 5.0000000000000002e-05 s: expected dead_time < 5",
+    )
     drives.fmu.freeInstance()
 
 
 @pytest.mark.parametrize("bits", [0, 31])
 def test_bad_encoder_bits_and_fidelity_are_refused_when_set(unzipped, bits):
     drives = Drives(unzipped, "bad", init=False)
-    expect_error(drives, lambda: drives.fmu.setInteger([drives.vr["encoder_bits"]], [bits]),
-                 f"fmi2SetInteger: encoder_bits = {bits}: expected 1..30")
-    expect_error(drives, lambda: drives.fmu.setInteger([drives.vr["fidelity"]], [bits * 4]),
-                 f"fmi2SetInteger: fidelity = {bits * 4}: expected 1..3")
+    expect_error(
+        drives,
+        lambda: drives.fmu.setInteger([drives.vr["encoder_bits"]], [bits]),
+        f"fmi2SetInteger: encoder_bits = {bits}: expected 1..30",
+    )
+    expect_error(
+        drives,
+        lambda: drives.fmu.setInteger([drives.vr["fidelity"]], [bits * 4]),
+        f"fmi2SetInteger: fidelity = {bits * 4}: expected 1..3",
+    )
     drives.fmu.freeInstance()
 
 
 def test_fidelity_is_an_enumeration(fmu_file):
-    variable = next(v for v in read_model_description(str(fmu_file)).modelVariables
-                    if v.name == "fidelity")
+    variable = next(
+        v for v in read_model_description(str(fmu_file)).modelVariables if v.name == "fidelity"
+    )
     assert variable.type == "Enumeration" and variable.start == "2"  # averaged
-    assert [(i.name, int(i.value)) for i in variable.declaredType.items] == \
-        [("ideal", 1), ("averaged", 2), ("switching", 3)]
+    assert [(i.name, int(i.value)) for i in variable.declaredType.items] == [
+        ("ideal", 1),
+        ("averaged", 2),
+        ("switching", 3),
+    ]
 
 
 def test_non_finite_values_are_rejected(unzipped):
     drives = Drives(unzipped, "nan", init=False)
-    expect_error(drives, lambda: drives.fmu.setReal([drives.vr["R[1]"]], [math.inf]),
-                 "fmi2SetReal: R[1] = inf", "expected a finite number")
+    expect_error(
+        drives,
+        lambda: drives.fmu.setReal([drives.vr["R[1]"]], [math.inf]),
+        "fmi2SetReal: R[1] = inf",
+        "expected a finite number",
+    )
     drives.fmu.enterInitializationMode()
     drives.fmu.exitInitializationMode()
-    expect_error(drives, lambda: drives.fmu.setReal([drives.vr["tau_m_ref[3]"]], [math.nan]),
-                 "fmi2SetReal: tau_m_ref[3] = nan", "expected a finite number")
+    expect_error(
+        drives,
+        lambda: drives.fmu.setReal([drives.vr["tau_m_ref[3]"]], [math.nan]),
+        "fmi2SetReal: tau_m_ref[3] = nan",
+        "expected a finite number",
+    )
     # nothing of a rejected batch is applied
-    expect_error(drives, lambda: drives.fmu.setReal(
-        [drives.vr["omega_m[1]"], drives.vr["omega_m[2]"]], [5.0, -math.inf]), "omega_m[2]")
+    expect_error(
+        drives,
+        lambda: drives.fmu.setReal(
+            [drives.vr["omega_m[1]"], drives.vr["omega_m[2]"]], [5.0, -math.inf]
+        ),
+        "omega_m[2]",
+    )
     assert drives.get("omega_m")[0] == 0.0
     drives.close()
 
 
 def test_what_cannot_be_set(unzipped):
     drives = Drives(unzipped, "fixed")
-    expect_error(drives, lambda: drives.fmu.setReal([drives.vr["R[1]"]], [0.5]),
-                 "R[1] is a fixed parameter", "before fmi2ExitInitializationMode")
-    expect_error(drives, lambda: drives.set("fidelity", "ideal"),
-                 "fidelity is a fixed parameter")
-    expect_error(drives, lambda: drives.fmu.setInteger([drives.vr["encoder_bits"]], [12]),
-                 "encoder_bits is a fixed parameter")
-    expect_error(drives, lambda: drives.fmu.setReal([drives.vr["tau_m[2]"]], [1.0]),
-                 "tau_m[2] is an output: it cannot be set")
-    expect_error(drives, lambda: drives.fmu.setReal([drives.vr["e_dc"]], [1.0]),
-                 "e_dc is an output")
+    expect_error(
+        drives,
+        lambda: drives.fmu.setReal([drives.vr["R[1]"]], [0.5]),
+        "R[1] is a fixed parameter",
+        "before fmi2ExitInitializationMode",
+    )
+    expect_error(drives, lambda: drives.set("fidelity", "ideal"), "fidelity is a fixed parameter")
+    expect_error(
+        drives,
+        lambda: drives.fmu.setInteger([drives.vr["encoder_bits"]], [12]),
+        "encoder_bits is a fixed parameter",
+    )
+    expect_error(
+        drives,
+        lambda: drives.fmu.setReal([drives.vr["tau_m[2]"]], [1.0]),
+        "tau_m[2] is an output: it cannot be set",
+    )
+    expect_error(
+        drives, lambda: drives.fmu.setReal([drives.vr["e_dc"]], [1.0]), "e_dc is an output"
+    )
     drives.close()
     fresh = Drives(unzipped, "fresh", init=False)  # outputs are never settable
-    expect_error(fresh, lambda: fresh.fmu.setReal([fresh.vr["i_q[1]"]], [1.0]),
-                 "i_q[1] is an output")
+    expect_error(
+        fresh, lambda: fresh.fmu.setReal([fresh.vr["i_q[1]"]], [1.0]), "i_q[1] is an output"
+    )
     fresh.fmu.freeInstance()
 
 
 def test_do_step_checks_sequence_and_step(unzipped):
     drives = Drives(unzipped, "sequence", init=False)
-    expect_error(drives, lambda: drives.fmu.doStep(0.0, 1e-3),
-                 "fmi2DoStep: illegal call sequence")
+    expect_error(drives, lambda: drives.fmu.doStep(0.0, 1e-3), "fmi2DoStep: illegal call sequence")
     drives.fmu.enterInitializationMode()
-    expect_error(drives, lambda: drives.fmu.doStep(0.0, 1e-3),
-                 "fmi2DoStep: illegal call sequence")
+    expect_error(drives, lambda: drives.fmu.doStep(0.0, 1e-3), "fmi2DoStep: illegal call sequence")
     drives.fmu.exitInitializationMode()
     expect_error(drives, lambda: drives.fmu.doStep(0.0, 0.0), "step size", "> 0")
     expect_error(drives, lambda: drives.fmu.doStep(0.0, -1e-3), "step size", "> 0")
-    expect_error(drives, lambda: drives.fmu.doStep(0.0, 2e4 + 1e-4),
-                 "spans 200000001 PWM periods", "at most 100000000: take shorter steps")
+    expect_error(
+        drives,
+        lambda: drives.fmu.doStep(0.0, 2e4 + 1e-4),
+        "spans 200000001 PWM periods",
+        "at most 100000000: take shorter steps",
+    )
     drives.step(1e-3)
-    expect_error(drives, lambda: drives.fmu.doStep(0.0, 1e-3),
-                 "communication point 0 does not continue from the last one (0.001")
+    expect_error(
+        drives,
+        lambda: drives.fmu.doStep(0.0, 1e-3),
+        "communication point 0 does not continue from the last one (0.001",
+    )
     drives.fmu.doStep(1e-3 * (1 + 1e-13), 1e-4)  # within rounding of the last point
-    expect_error(drives, drives.fmu.exitInitializationMode,
-                 "fmi2ExitInitializationMode: illegal call sequence")
+    expect_error(
+        drives,
+        drives.fmu.exitInitializationMode,
+        "fmi2ExitInitializationMode: illegal call sequence",
+    )
     drives.fmu.terminate()
-    expect_error(drives, lambda: drives.fmu.doStep(1.1e-3, 1e-4),
-                 "fmi2DoStep: illegal call sequence")
+    expect_error(
+        drives, lambda: drives.fmu.doStep(1.1e-3, 1e-4), "fmi2DoStep: illegal call sequence"
+    )
     drives.fmu.freeInstance()
 
 

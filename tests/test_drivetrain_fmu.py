@@ -51,12 +51,27 @@ class Unit(Driven):
     ``reals`` and ``integers`` set before Initialization Mode, ``inputs`` in it; ``messages``
     holds every logged line (the C units log errors even with logging off)."""
 
-    def __init__(self, built, name, instance="unit", friction_model=None, reals=None,
-                 integers=None, inputs=None, init=True):
+    def __init__(
+        self,
+        built,
+        name,
+        instance="unit",
+        friction_model=None,
+        reals=None,
+        integers=None,
+        inputs=None,
+        init=True,
+    ):
         _, md, directory = built[name]
         model = {} if friction_model is None else {"friction_model": friction_model}
-        super().__init__(None, instance, parameters={**model, **(reals or {}), **(integers or {})},
-                         inputs=inputs, init=init, unzipped=(md, directory))
+        super().__init__(
+            None,
+            instance,
+            parameters={**model, **(reals or {}), **(integers or {})},
+            inputs=inputs,
+            init=init,
+            unzipped=(md, directory),
+        )
 
     def outputs(self) -> dict[str, np.ndarray]:
         """All outputs in one fmi2GetReal (arrays (6,), scalars as floats)."""
@@ -65,7 +80,7 @@ class Unit(Driven):
         values = np.array(self.fmu.getReal(refs))
         out, i = {}, 0
         for base in OUTPUTS:
-            out[base], i = values[i:i + N], i + N
+            out[base], i = values[i : i + N], i + N
         for base in SCALARS:
             out[base], i = float(values[i]), i + 1
         return out
@@ -84,12 +99,18 @@ def relative_error(got, ref) -> float:
 def random_gear(rng, elastic: bool) -> dict[str, np.ndarray]:
     """Per-joint gear and friction data; eta < 1 except on joint 6 (the ideal gear)."""
     T_C = rng.uniform(0.5, 15.0, N)
-    data = {"n": rng.uniform(10.0, 120.0, N), "eta": np.append(rng.uniform(0.6, 0.98, N - 1), 1.0),
-            "T_C": T_C, "T_brk": T_C * rng.uniform(1.0, 1.5, N),
-            "w_brk": rng.uniform(0.02, 0.3, N), "f_v": rng.uniform(1e-3, 0.5, N)}
+    data = {
+        "n": rng.uniform(10.0, 120.0, N),
+        "eta": np.append(rng.uniform(0.6, 0.98, N - 1), 1.0),
+        "T_C": T_C,
+        "T_brk": T_C * rng.uniform(1.0, 1.5, N),
+        "w_brk": rng.uniform(0.02, 0.3, N),
+        "f_v": rng.uniform(1e-3, 0.5, N),
+    }
     if elastic:
-        data.update(J_m=rng.uniform(2e-5, 4e-4, N), k=rng.uniform(3e3, 1e5, N),
-                    d=rng.uniform(1.0, 100.0, N))
+        data.update(
+            J_m=rng.uniform(2e-5, 4e-4, N), k=rng.uniform(3e3, 1e5, N), d=rng.uniform(1.0, 100.0, N)
+        )
     return data
 
 
@@ -102,8 +123,9 @@ def random_inputs(rng, gear: dict, count: int):
     standstill (some exactly 0) through the Stribeck range to 10 w_brk, both signs."""
     tau_m = rng.uniform(-3.0, 3.0, (count, N))
     tau_m[rng.uniform(size=(count, N)) < 0.05] = 0.0
-    qd = gear["w_brk"] * rng.choice([-1.0, 1.0], (count, N)) * 10.0 ** rng.uniform(-3, 1,
-                                                                                  (count, N))
+    qd = (
+        gear["w_brk"] * rng.choice([-1.0, 1.0], (count, N)) * 10.0 ** rng.uniform(-3, 1, (count, N))
+    )
     qd[rng.uniform(size=(count, N)) < 0.05] = 0.0
     q = rng.uniform(-3.0, 3.0, (count, N))
     return tau_m, q, qd
@@ -126,13 +148,25 @@ def test_fmu_is_valid_and_has_the_python_table(built, name):
     _, md_py, _ = built[f"{name}_py"]
 
     def describe(m):
-        return [(v.name, v.type, v.valueReference, v.causality, v.variability, v.initial,
-                 v.unit, v.start) for v in m.modelVariables]
+        return [
+            (
+                v.name,
+                v.type,
+                v.valueReference,
+                v.causality,
+                v.variability,
+                v.initial,
+                v.unit,
+                v.start,
+            )
+            for v in m.modelVariables
+        ]
 
     def structure(m):
-        return ([(u.variable.name, sorted(d.name for d in u.dependencies)) for u in m.outputs],
-                [(u.variable.name, sorted(d.name for d in u.dependencies))
-                 for u in m.initialUnknowns])
+        return (
+            [(u.variable.name, sorted(d.name for d in u.dependencies)) for u in m.outputs],
+            [(u.variable.name, sorted(d.name for d in u.dependencies)) for u in m.initialUnknowns],
+        )
 
     assert describe(md) == describe(md_py)
     assert structure(md) == structure(md_py)
@@ -165,10 +199,19 @@ def test_rigid_matches_reference_over_random_inputs(built, model):
         unit.step(1e-3)
         got_stepped.append(unit.outputs())
         out = reference.output(tau_m[k], q[k], qd[k])
-        ref.append({"tau_j": out.tau_j, "dtau_dq": out.dtau_dq, "dtau_dqd": out.dtau_dqd,
-                    "theta_m": out.theta_m, "omega_m": out.omega_m,
-                    "tau_friction": out.tau_friction, "p_friction": out.tau_friction @ qd[k],
-                    "e_rotor": 0.0, "e_spring": 0.0})
+        ref.append(
+            {
+                "tau_j": out.tau_j,
+                "dtau_dq": out.dtau_dq,
+                "dtau_dqd": out.dtau_dqd,
+                "theta_m": out.theta_m,
+                "omega_m": out.omega_m,
+                "tau_friction": out.tau_friction,
+                "p_friction": out.tau_friction @ qd[k],
+                "e_rotor": 0.0,
+                "e_spring": 0.0,
+            }
+        )
     unit.close()
     for name in OUTPUTS + SCALARS:
         for run in (got, got_stepped):
@@ -194,8 +237,9 @@ def test_rigid_gear_loses_power_in_both_directions(built):
         p_motor, p_joint = tau_m * out["omega_m"], out["tau_j"] * qd
         driving = p_motor > 0
         assert np.allclose(p_joint[driving], eta[driving] * p_motor[driving], rtol=1e-14, atol=0)
-        assert np.allclose(p_motor[~driving], eta[~driving] * p_joint[~driving], rtol=1e-14,
-                           atol=1e-300)
+        assert np.allclose(
+            p_motor[~driving], eta[~driving] * p_joint[~driving], rtol=1e-14, atol=1e-300
+        )
         assert np.allclose(out["theta_m"], gear["n"] * q, rtol=1e-15, atol=0)
         assert np.allclose(out["omega_m"], gear["n"] * qd, rtol=1e-15, atol=0)
         assert np.all(out["dtau_dq"] == 0.0) and np.all(out["dtau_dqd"] == 0.0)
@@ -249,14 +293,22 @@ def reference_outputs(gear: ElasticGear, state: RotorState, tau_m, q, qd) -> dic
     omega_bar; the state itself before any step), the rest from the end state."""
     _, _, _, tau_j, tau_f = gear.rotor_accel(tau_m, state.theta_bar, state.omega_bar, q, qd)
     windup = state.theta_m / gear.n - q
-    return {"tau_j": tau_j, "dtau_dq": -gear.k, "dtau_dqd": -gear.d, "theta_m": state.theta_m,
-            "omega_m": state.omega_m, "tau_friction": tau_f,
-            "p_friction": tau_f @ (state.omega_bar / gear.n),
-            "e_rotor": 0.5 * gear.J_m @ state.omega_m**2, "e_spring": 0.5 * gear.k @ windup**2}
+    return {
+        "tau_j": tau_j,
+        "dtau_dq": -gear.k,
+        "dtau_dqd": -gear.d,
+        "theta_m": state.theta_m,
+        "omega_m": state.omega_m,
+        "tau_friction": tau_f,
+        "p_friction": tau_f @ (state.omega_bar / gear.n),
+        "e_rotor": 0.5 * gear.J_m @ state.omega_m**2,
+        "e_spring": 0.5 * gear.k @ windup**2,
+    }
 
 
-@pytest.mark.parametrize("model, substeps", [("none", 10), ("coulomb_viscous", 10),
-                                             ("stribeck", 10), ("stribeck", 3)])
+@pytest.mark.parametrize(
+    "model, substeps", [("none", 10), ("coulomb_viscous", 10), ("stribeck", 10), ("stribeck", 3)]
+)
 def test_elastic_trajectory_matches_reference(built, model, substeps):
     """1000 steps of 1 ms with the joint moving (sines, through standstill) and the motor torque
     varying and reversing: at every step, read after the new inputs are set (direct
@@ -266,13 +318,20 @@ def test_elastic_trajectory_matches_reference(built, model, substeps):
     n qd)."""
     rng = np.random.default_rng(21)
     data = random_gear(rng, elastic=True)
-    gear = ElasticGear(data["n"], data["eta"], data["J_m"], data["k"], data["d"],
-                       friction_of(data, model), model)
+    gear = ElasticGear(
+        data["n"], data["eta"], data["J_m"], data["k"], data["d"], friction_of(data, model), model
+    )
     h = 1e-3
     q, qd = joint_motion(0.0)
     tau_m = motor_torque(0.0)
-    unit = Unit(built, "drivetrain_elastic", friction_model=model, reals=data,
-                integers={"substeps": substeps}, inputs={"tau_m": tau_m, "q": q, "qd": qd})
+    unit = Unit(
+        built,
+        "drivetrain_elastic",
+        friction_model=model,
+        reals=data,
+        integers={"substeps": substeps},
+        inputs={"tau_m": tau_m, "q": q, "qd": qd},
+    )
     state = gear.static_balance(tau_m, q, qd)
     got, ref = [unit.outputs()], [reference_outputs(gear, state, tau_m, q, qd)]
     for k in range(1000):
@@ -314,8 +373,7 @@ def test_elastic_starts_in_static_balance(built):
     unit.fmu.exitInitializationMode()
     for out in (in_mode, unit.outputs()):
         assert np.allclose(out["tau_j"], tau_static, rtol=1e-9, atol=0)
-        assert math.isclose(out["e_spring"], 0.5 * np.sum(tau_static**2 / data["k"]),
-                            rel_tol=1e-9)
+        assert math.isclose(out["e_spring"], 0.5 * np.sum(tau_static**2 / data["k"]), rel_tol=1e-9)
         assert np.all(out["omega_m"] == 0.0) and out["e_rotor"] == 0.0
     for _ in range(20):
         unit.step(1e-3)
@@ -338,8 +396,10 @@ def test_same_answers_as_the_python_slave_in_a_master_like_sequence(built, name)
     elastic = name == "drivetrain_elastic"
     data = random_gear(rng, elastic)
     start = {"tau_m": np.full(N, 0.5), "q": np.full(N, 0.1), "qd": np.zeros(N)}
-    units = [Unit(built, n, n, friction_model="stribeck", reals=data, inputs=start)
-             for n in (name, f"{name}_py")]
+    units = [
+        Unit(built, n, n, friction_model="stribeck", reals=data, inputs=start)
+        for n in (name, f"{name}_py")
+    ]
     reads = [[], []]
     tau_m, q, qd = random_inputs(rng, data, 60)
     for k in range(60):
@@ -356,8 +416,9 @@ def test_same_answers_as_the_python_slave_in_a_master_like_sequence(built, name)
     for unit in units:
         unit.close()
     for base in OUTPUTS + SCALARS:
-        assert relative_error([r[base] for r in reads[0]],
-                              [r[base] for r in reads[1]]) <= 1e-12, base
+        assert relative_error([r[base] for r in reads[0]], [r[base] for r in reads[1]]) <= 1e-12, (
+            base
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -383,8 +444,12 @@ OUT_OF_RANGE = [  # (unit, variable, value, what the C front end and the referen
     ("drivetrain", "w_brk[5]", 0.0, "w_brk[5] = 0: expected >= 9.9999999999999995e-07 (its min)"),
     ("drivetrain", "f_v[2]", -0.5, "f_v[2] = -0.5: expected >= 0 (its min)"),
     ("drivetrain", "T_brk[2]", 1e9, "T_brk[2] = 1000000000: expected <= 100000 (its max)"),
-    ("drivetrain_elastic", "J_m[4]", 0.0,
-     "J_m[4] = 0: expected >= 1.0000000000000001e-09 (its min)"),
+    (
+        "drivetrain_elastic",
+        "J_m[4]",
+        0.0,
+        "J_m[4] = 0: expected >= 1.0000000000000001e-09 (its min)",
+    ),
     ("drivetrain_elastic", "k[1]", -1.0, "k[1] = -1: expected >= 1 (its min)"),
     ("drivetrain_elastic", "d[2]", -2.0, "d[2] = -2: expected >= 0 (its min)"),
     ("drivetrain_elastic", "T_brk[1]", -1.0, "T_brk[1] = -1: expected >= 0 (its min)"),
@@ -419,8 +484,9 @@ def test_breakaway_below_coulomb_is_rejected_at_exit_of_initialization(built, na
         unit.fmu.enterInitializationMode()
         expect_error(unit, unit.fmu.exitInitializationMode, "T_brk[4] = 9 is below T_C[4] = 10")
         if unit_name == name:
-            expect_error(unit, lambda: unit.fmu.doStep(0.0, 1e-3),
-                         "fmi2DoStep: illegal call sequence")
+            expect_error(
+                unit, lambda: unit.fmu.doStep(0.0, 1e-3), "fmi2DoStep: illegal call sequence"
+            )
         unit.fmu.terminate()
         unit.fmu.freeInstance()
 
@@ -434,11 +500,17 @@ def test_friction_model_is_an_enumeration(built, name):
     _, md, _ = built[name]
     variable = next(v for v in md.modelVariables if v.name == "friction_model")
     assert variable.type == "Enumeration"
-    assert [(i.name, int(i.value)) for i in variable.declaredType.items] == \
-        [("none", 1), ("coulomb_viscous", 2), ("stribeck", 3)]
+    assert [(i.name, int(i.value)) for i in variable.declaredType.items] == [
+        ("none", 1),
+        ("coulomb_viscous", 2),
+        ("stribeck", 3),
+    ]
     unit = Unit(built, name, "bad", init=False)
-    expect_error(unit, lambda: unit.fmu.setInteger([unit.vr["friction_model"]], [4]),
-                 "fmi2SetInteger: friction_model = 4: expected 1..3")
+    expect_error(
+        unit,
+        lambda: unit.fmu.setInteger([unit.vr["friction_model"]], [4]),
+        "fmi2SetInteger: friction_model = 4: expected 1..3",
+    )
     unit.fmu.freeInstance()
     friction = {}
     for model in MODELS:
@@ -454,14 +526,18 @@ def test_friction_model_is_an_enumeration(built, name):
 def test_tunable_friction_is_checked_when_set_while_stepping(built, name):
     """The friction data are tunable: a valid change takes effect at the next read; an invalid
     one is rejected naming the variable, and nothing of its batch is applied."""
-    unit = Unit(built, name, "tune", friction_model="coulomb_viscous",
-                inputs={"qd": np.full(N, 0.05)})
+    unit = Unit(
+        built, name, "tune", friction_model="coulomb_viscous", inputs={"qd": np.full(N, 0.05)}
+    )
     before = unit.get("tau_friction")
-    expect_error(unit, lambda: unit.fmu.setReal([unit.vr["T_C[1]"], unit.vr["w_brk[2]"]],
-                                                [5.0, 0.0]),
-                 "fmi2SetReal: w_brk[2] = 0: expected >= 9.9999999999999995e-07 (its min)")
-    expect_error(unit, lambda: unit.set("T_C", 20.0), "fmi2SetReal: T_brk[1] = 13 is below "
-                 "T_C[1] = 20")
+    expect_error(
+        unit,
+        lambda: unit.fmu.setReal([unit.vr["T_C[1]"], unit.vr["w_brk[2]"]], [5.0, 0.0]),
+        "fmi2SetReal: w_brk[2] = 0: expected >= 9.9999999999999995e-07 (its min)",
+    )
+    expect_error(
+        unit, lambda: unit.set("T_C", 20.0), "fmi2SetReal: T_brk[1] = 13 is below T_C[1] = 20"
+    )
     assert np.array_equal(unit.get("tau_friction"), before)
     unit.set("T_C", 5.0)  # half the Coulomb torque: the friction follows without a step
     assert np.allclose(unit.get("tau_friction"), before / 2, rtol=0.01)
@@ -471,15 +547,26 @@ def test_tunable_friction_is_checked_when_set_while_stepping(built, name):
 @pytest.mark.parametrize("name", ["drivetrain", "drivetrain_elastic"])
 def test_non_finite_values_are_rejected(built, name):
     unit = Unit(built, name, "nan", init=False)
-    expect_error(unit, lambda: unit.fmu.setReal([unit.vr["n[1]"]], [math.inf]),
-                 "fmi2SetReal: n[1] = inf", "expected a finite number")
+    expect_error(
+        unit,
+        lambda: unit.fmu.setReal([unit.vr["n[1]"]], [math.inf]),
+        "fmi2SetReal: n[1] = inf",
+        "expected a finite number",
+    )
     unit.fmu.enterInitializationMode()
     unit.fmu.exitInitializationMode()
-    expect_error(unit, lambda: unit.fmu.setReal([unit.vr["qd[3]"]], [math.nan]),
-                 "fmi2SetReal: qd[3] = nan", "expected a finite number")
+    expect_error(
+        unit,
+        lambda: unit.fmu.setReal([unit.vr["qd[3]"]], [math.nan]),
+        "fmi2SetReal: qd[3] = nan",
+        "expected a finite number",
+    )
     # nothing of a rejected batch is applied
-    expect_error(unit, lambda: unit.fmu.setReal([unit.vr["tau_m[1]"], unit.vr["q[2]"]],
-                                                [5.0, -math.inf]), "q[2] = -inf")
+    expect_error(
+        unit,
+        lambda: unit.fmu.setReal([unit.vr["tau_m[1]"], unit.vr["q[2]"]], [5.0, -math.inf]),
+        "q[2] = -inf",
+    )
     assert unit.get("tau_m")[0] == 0.0
     unit.step(1e-3)
     assert np.all(np.isfinite(unit.get("tau_j")))
@@ -500,8 +587,13 @@ def test_elastic_rejects_joint_inputs_held_by_a_slower_mechanics(built, name):
     unit.step(h)
     unit.set("q", 0.5 * h)  # the mechanics stepped with it: fresh
     unit.step(h)
-    expect_error(unit, lambda: unit.step(h), "q[1] did not change over the last step",
-                 "qd[1] = 0.5 rad/s", "step the mechanics at this unit's rate")
+    expect_error(
+        unit,
+        lambda: unit.step(h),
+        "q[1] did not change over the last step",
+        "qd[1] = 0.5 rad/s",
+        "step the mechanics at this unit's rate",
+    )
     unit.fmu.freeInstance()
 
 
@@ -511,22 +603,35 @@ def test_calls_out_of_sequence_and_what_cannot_be_set(built, name):
     expect_error(unit, lambda: unit.fmu.doStep(0.0, 1e-3), "fmi2DoStep: illegal call sequence")
     unit.fmu.enterInitializationMode()
     expect_error(unit, lambda: unit.fmu.doStep(0.0, 1e-3), "fmi2DoStep: illegal call sequence")
-    expect_error(unit, lambda: unit.fmu.setReal([unit.vr["tau_j[2]"]], [1.0]),
-                 "tau_j[2] is an output: it cannot be set")
+    expect_error(
+        unit,
+        lambda: unit.fmu.setReal([unit.vr["tau_j[2]"]], [1.0]),
+        "tau_j[2] is an output: it cannot be set",
+    )
     unit.fmu.exitInitializationMode()
-    expect_error(unit, unit.fmu.exitInitializationMode,
-                 "fmi2ExitInitializationMode: illegal call sequence")
-    expect_error(unit, lambda: unit.fmu.setReal([unit.vr["n[1]"]], [50.0]),
-                 "n[1] is a fixed parameter", "before fmi2ExitInitializationMode")
-    expect_error(unit, lambda: unit.set("friction_model", "none"),
-                 "friction_model is a fixed parameter")
-    expect_error(unit, lambda: unit.fmu.setReal([unit.vr["p_friction"]], [1.0]),
-                 "p_friction is an output")
+    expect_error(
+        unit, unit.fmu.exitInitializationMode, "fmi2ExitInitializationMode: illegal call sequence"
+    )
+    expect_error(
+        unit,
+        lambda: unit.fmu.setReal([unit.vr["n[1]"]], [50.0]),
+        "n[1] is a fixed parameter",
+        "before fmi2ExitInitializationMode",
+    )
+    expect_error(
+        unit, lambda: unit.set("friction_model", "none"), "friction_model is a fixed parameter"
+    )
+    expect_error(
+        unit, lambda: unit.fmu.setReal([unit.vr["p_friction"]], [1.0]), "p_friction is an output"
+    )
     expect_error(unit, lambda: unit.fmu.doStep(0.0, 0.0), "step size", "> 0")
     expect_error(unit, lambda: unit.fmu.doStep(0.0, -1e-3), "step size", "> 0")
     unit.step(1e-3)
-    expect_error(unit, lambda: unit.fmu.doStep(0.0, 1e-3),
-                 "communication point 0 does not continue from the last one (0.001")
+    expect_error(
+        unit,
+        lambda: unit.fmu.doStep(0.0, 1e-3),
+        "communication point 0 does not continue from the last one (0.001",
+    )
     unit.fmu.doStep(1e-3 * (1 + 1e-13), 1e-3)  # within rounding of the last point
     unit.fmu.terminate()
     expect_error(unit, lambda: unit.fmu.doStep(2e-3, 1e-3), "fmi2DoStep: illegal call sequence")

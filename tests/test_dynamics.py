@@ -23,16 +23,21 @@ def robot():
 
 @pytest.fixture(scope="module")
 def robots(robot):
-    return {"no payload": robot,
-            "5 kg payload": robot.with_payload(5.0, [0.01, 0.02, 0.05], PAYLOAD_INERTIA)}
+    return {
+        "no payload": robot,
+        "5 kg payload": robot.with_payload(5.0, [0.01, 0.02, 0.05], PAYLOAD_INERTIA),
+    }
 
 
 def random_states(robot, n, seed):
     """q within the joint limits, qd in +-3 rad/s, qdd in +-30 rad/s^2."""
     rng = np.random.default_rng(seed)
     for _ in range(n):
-        yield (rng.uniform(robot.q_lower, robot.q_upper), rng.uniform(-3.0, 3.0, 6),
-               rng.uniform(-30.0, 30.0, 6))
+        yield (
+            rng.uniform(robot.q_lower, robot.q_upper),
+            rng.uniform(-3.0, 3.0, 6),
+            rng.uniform(-30.0, 30.0, 6),
+        )
 
 
 def rel(value, reference):
@@ -51,15 +56,22 @@ def test_three_methods_agree_on_1000_random_states(robots, case, armature):
         for m in METHODS:
             kw = dict(method=m, armature=armature)
             tau = dyn.inverse_dynamics(robot, q, qd, qdd, **kw)
-            values[m] = {"M": dyn.mass_matrix(robot, q, **kw),
-                         "c": dyn.coriolis(robot, q, qd, **kw),
-                         "g": dyn.gravity(robot, q, **kw), "tau": tau}
+            values[m] = {
+                "M": dyn.mass_matrix(robot, q, **kw),
+                "c": dyn.coriolis(robot, q, qd, **kw),
+                "g": dyn.gravity(robot, q, **kw),
+                "tau": tau,
+            }
         tau_ref = values["pinocchio"]["tau"]
         for m in METHODS:
-            values[m]["qdd"] = dyn.forward_dynamics(robot, q, qd, tau_ref, method=m,
-                                                    armature=armature)
-        for a, b in (("lagrange", "pinocchio"), ("newton_euler", "pinocchio"),
-                     ("lagrange", "newton_euler")):
+            values[m]["qdd"] = dyn.forward_dynamics(
+                robot, q, qd, tau_ref, method=m, armature=armature
+            )
+        for a, b in (
+            ("lagrange", "pinocchio"),
+            ("newton_euler", "pinocchio"),
+            ("lagrange", "newton_euler"),
+        ):
             for key in values[a]:
                 err = rel(values[a][key], values[b][key])
                 worst[(a, b, key)] = max(worst.get((a, b, key), 0.0), err)
@@ -85,11 +97,20 @@ def planar_two_link(robot, m1, m2, l1, lc1, lc2, I1, I2, g0):
         return tensor
 
     zero = Inertial(0.0, np.zeros(3), np.zeros((3, 3)))
-    links = (Inertial(m1, np.array([lc1, 0.0, 0.0]), tilted(I1)),
-             Inertial(m2, np.array([lc2, 0.0, 0.0]), tilted(I2))) + (zero,) * 4
-    return replace(robot, alpha=np.zeros(6), a=np.array([0.0, l1, 0.3, 0.2, 0.1, 0.1]),
-                   d=np.zeros(6), theta_offset=np.zeros(6), gravity=np.array([0.0, -g0, 0.0]),
-                   links=links, payload=zero)
+    links = (
+        Inertial(m1, np.array([lc1, 0.0, 0.0]), tilted(I1)),
+        Inertial(m2, np.array([lc2, 0.0, 0.0]), tilted(I2)),
+    ) + (zero,) * 4
+    return replace(
+        robot,
+        alpha=np.zeros(6),
+        a=np.array([0.0, l1, 0.3, 0.2, 0.1, 0.1]),
+        d=np.zeros(6),
+        theta_offset=np.zeros(6),
+        gravity=np.array([0.0, -g0, 0.0]),
+        links=links,
+        payload=zero,
+    )
 
 
 def test_planar_two_link_matches_closed_form(robot):
@@ -98,13 +119,23 @@ def test_planar_two_link_matches_closed_form(robot):
     arm = planar_two_link(robot, m1, m2, l1, lc1, lc2, I1, I2, g0)
     for q, qd, qdd in random_states(robot, 50, seed=3):
         c2, s2 = np.cos(q[1]), np.sin(q[1])
-        M = np.array([[I1 + I2 + m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2),
-                       I2 + m2 * (lc2**2 + l1 * lc2 * c2)],
-                      [I2 + m2 * (lc2**2 + l1 * lc2 * c2), I2 + m2 * lc2**2]])
+        M = np.array(
+            [
+                [
+                    I1 + I2 + m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * c2),
+                    I2 + m2 * (lc2**2 + l1 * lc2 * c2),
+                ],
+                [I2 + m2 * (lc2**2 + l1 * lc2 * c2), I2 + m2 * lc2**2],
+            ]
+        )
         h = m2 * l1 * lc2 * s2
         c = np.array([-h * (2 * qd[0] * qd[1] + qd[1] ** 2), h * qd[0] ** 2])
-        g = g0 * np.array([(m1 * lc1 + m2 * l1) * np.cos(q[0]) + m2 * lc2 * np.cos(q[0] + q[1]),
-                           m2 * lc2 * np.cos(q[0] + q[1])])
+        g = g0 * np.array(
+            [
+                (m1 * lc1 + m2 * l1) * np.cos(q[0]) + m2 * lc2 * np.cos(q[0] + q[1]),
+                m2 * lc2 * np.cos(q[0] + q[1]),
+            ]
+        )
         tau = M @ qdd[:2] + c + g
         for m in METHODS:
             M_m = dyn.mass_matrix(arm, q, method=m)
@@ -156,8 +187,9 @@ def test_Mdot_minus_2S_is_skew_symmetric(robots):
     step = 1e-6
     for q, qd, _ in random_states(robot, 50, seed=13):
         S = dyn.coriolis_matrix(robot, q, qd)
-        M_dot = (pinocchio_M(model, data, q + step * qd)
-                 - pinocchio_M(model, data, q - step * qd)) / (2 * step)
+        M_dot = (
+            pinocchio_M(model, data, q + step * qd) - pinocchio_M(model, data, q - step * qd)
+        ) / (2 * step)
         N = M_dot - 2 * S
         assert np.abs(N + N.T).max() <= 1e-7 * np.abs(M_dot).max()
         assert rel(S @ qd, dyn.coriolis(robot, q, qd, method="pinocchio")) <= TOL
@@ -177,9 +209,16 @@ def test_gravity_is_gradient_of_potential_and_M_is_hessian_of_kinetic_energy(rob
     p = lagrange.parameters(robot)
     step = 1e-6
     for q, qd, _ in random_states(robot, 20, seed=23):
-        grad_U = np.array([(pin.computePotentialEnergy(model, data, q + step * e)
-                            - pin.computePotentialEnergy(model, data, q - step * e)) / (2 * step)
-                           for e in np.eye(6)])
+        grad_U = np.array(
+            [
+                (
+                    pin.computePotentialEnergy(model, data, q + step * e)
+                    - pin.computePotentialEnergy(model, data, q - step * e)
+                )
+                / (2 * step)
+                for e in np.eye(6)
+            ]
+        )
         for m in METHODS:
             g = dyn.gravity(robot, q, method=m)
             assert np.abs(g - grad_U).max() <= 1e-7 * np.abs(grad_U).max()
@@ -200,10 +239,20 @@ def test_armature_adds_reflected_rotor_inertia(robot, method):
         tau0 = dyn.inverse_dynamics(robot, q, qd, qdd, method=method)
         tau1 = dyn.inverse_dynamics(robot, q, qd, qdd, method=method, armature=True)
         assert rel(tau1 - tau0, B_m * qdd) <= 1e-11
-        assert rel(dyn.coriolis(robot, q, qd, method=method, armature=True),
-                   dyn.coriolis(robot, q, qd, method=method)) <= 1e-14
-        assert rel(dyn.gravity(robot, q, method=method, armature=True),
-                   dyn.gravity(robot, q, method=method)) <= 1e-14
+        assert (
+            rel(
+                dyn.coriolis(robot, q, qd, method=method, armature=True),
+                dyn.coriolis(robot, q, qd, method=method),
+            )
+            <= 1e-14
+        )
+        assert (
+            rel(
+                dyn.gravity(robot, q, method=method, armature=True),
+                dyn.gravity(robot, q, method=method),
+            )
+            <= 1e-14
+        )
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -221,12 +270,18 @@ def test_point_payload_gravity_is_virtual_work_of_its_weight(robot, method):
 
     step = 1e-6
     for q, _, _ in random_states(robot, 10, seed=19):
-        J = np.column_stack([(position(q + step * e) - position(q - step * e)) / (2 * step)
-                             for e in np.eye(6)])
+        J = np.column_stack(
+            [(position(q + step * e) - position(q - step * e)) / (2 * step) for e in np.eye(6)]
+        )
         dg = dyn.gravity(loaded, q, method=method) - dyn.gravity(robot, q, method=method)
         assert np.abs(dg - (-mass * J.T @ robot.gravity)).max() <= 1e-7 * np.abs(dg).max()
-        assert rel(dyn.gravity(loaded, q, method=method, payload=False),
-                   dyn.gravity(robot, q, method=method)) <= 1e-15
+        assert (
+            rel(
+                dyn.gravity(loaded, q, method=method, payload=False),
+                dyn.gravity(robot, q, method=method),
+            )
+            <= 1e-15
+        )
 
 
 # --- input checks ---------------------------------------------------------------------------

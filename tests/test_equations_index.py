@@ -28,8 +28,9 @@ def numbers(text: str) -> set[int]:
 
 def cited() -> dict[int, set[str]]:
     """Equation number -> the tracked files (docs and Markdown aside) that cite it."""
-    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
-                           check=True).stdout.split()
+    files = subprocess.run(
+        ["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
     out: dict[int, set[str]] = {}
     for name in files:
         if name.startswith("docs/") or name.endswith((".md", ".png", ".xsd")) or name == SELF:
@@ -45,8 +46,10 @@ def cited() -> dict[int, set[str]]:
 
 
 def indexed() -> dict[int, set[str]]:
-    return {int(n): set(re.findall(r"`([^`]+)`", files))
-            for n, files in ENTRY.findall(INDEX.read_text())}
+    return {
+        int(n): set(re.findall(r"`([^`]+)`", files))
+        for n, files in ENTRY.findall(INDEX.read_text())
+    }
 
 
 def test_the_citation_forms_are_read_as_the_equations_they_name():
@@ -62,9 +65,13 @@ def test_every_cited_equation_has_an_entry_listing_the_files_that_cite_it():
     assert code, "no citation found: the pattern or the file list is wrong"
     missing = sorted(set(code) - set(index))
     assert not missing, f"docs/equations.md has no entry for Eq. {missing}"
-    wrong = {n: (sorted(code[n] - index[n]), sorted(index[n] - code[n]))
-             for n in code if code[n] != index[n]}
-    assert not wrong, ("docs/equations.md's 'Cited in' lines differ (not listed, listed but "
-                       f"not citing): {wrong}")
+    wrong = {
+        n: (sorted(code[n] - index[n]), sorted(index[n] - code[n]))
+        for n in code
+        if code[n] != index[n]
+    }
+    assert not wrong, (
+        f"docs/equations.md's 'Cited in' lines differ (not listed, listed but not citing): {wrong}"
+    )
     stale = sorted(set(index) - set(code))
     assert not stale, f"docs/equations.md has entries no file cites: Eq. {stale}"

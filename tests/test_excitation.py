@@ -20,14 +20,16 @@ def _shipped_series() -> FourierSeries:
     params = load_yaml(SCENARIO)[1]["units"]["controller"]["parameters"]
     a = np.array(params["fourier_a"], float).reshape(6, HARMONICS)
     b = np.array(params["fourier_b"], float).reshape(6, HARMONICS)
-    return FourierSeries(2 * np.pi * params["fourier_frequency"],
-                         np.array(params["theta0"], float), a, b)
+    return FourierSeries(
+        2 * np.pi * params["fourier_frequency"], np.array(params["theta0"], float), a, b
+    )
 
 
 def test_derivatives_match_finite_differences_and_start_at_rest():
     rng = np.random.default_rng(0)
-    series = FourierSeries.from_free(2 * np.pi * 0.2, rng.normal(size=6),
-                                     rng.normal(0, 0.2, size=6 * 2 * (HARMONICS - 1)))
+    series = FourierSeries.from_free(
+        2 * np.pi * 0.2, rng.normal(size=6), rng.normal(0, 0.2, size=6 * 2 * (HARMONICS - 1))
+    )
     t = np.linspace(0.0, 5.0, 2001)
     q, qd, qdd = series(t)
     h = 1e-5
@@ -72,5 +74,11 @@ def test_controller_refuses_a_series_that_does_not_start_at_rest(tmp_path):
     from master.schedule import SimulationError
 
     with pytest.raises(SimulationError, match="fourier_a of joint 1 does not start at rest"):
-        run_scenario(SCENARIO, tmp_path / "bad.mcap", overrides=["controller.fourier_a[1]=0.5"],
-                     stop_time=0.01, fmu_search=fmu_search(), progress=False)
+        run_scenario(
+            SCENARIO,
+            tmp_path / "bad.mcap",
+            overrides=["controller.fourier_a[1]=0.5"],
+            stop_time=0.01,
+            fmu_search=fmu_search(),
+            progress=False,
+        )

@@ -25,13 +25,20 @@ def run(tmp_path_factory, fmu_dir):
     """A short Figure 16 run (ideal drives), the mechanics recorded at every 2nd step."""
     text = (SCENARIO_DIR / "paper_ctc_twin.yaml").read_text()
     text = text.replace("fmu: drives.fmu", "fmu: ideal_drives.fmu").replace(
-        "    parameters: {fidelity: averaged}\n", "")
+        "    parameters: {fidelity: averaged}\n", ""
+    )
     folder = tmp_path_factory.mktemp("run")
     scenario = folder / "twin.yaml"
     scenario.write_text(text)
     mcap = folder / "run.mcap"
-    run_scenario(scenario, mcap, [f"mechanics.decimation={DECIMATION}"], stop_time=STOP,
-                 fmu_search=[fmu_dir], progress=False)
+    run_scenario(
+        scenario,
+        mcap,
+        [f"mechanics.decimation={DECIMATION}"],
+        stop_time=STOP,
+        fmu_search=[fmu_dir],
+        progress=False,
+    )
     return mcap
 
 
@@ -45,8 +52,9 @@ def _raw_channels(mcap: Path) -> dict[str, tuple[list[str], np.ndarray, np.ndarr
         for channel in reader.get_summary().channels.values():
             if "fields" not in channel.metadata:
                 continue
-            names = [n for members in json.loads(channel.metadata["fields"]).values()
-                     for n in members]
+            names = [
+                n for members in json.loads(channel.metadata["fields"]).values() for n in members
+            ]
             times, rows = [], []
             for _, _, message in reader.iter_messages(topics=[channel.topic]):
                 assert message.data[:4] == b"\x00\x01\x00\x00"  # CDR little endian
@@ -70,8 +78,11 @@ def test_csv_has_one_table_per_unit_with_time_in_seconds_and_fmi_names(run, fmu_
     fmu_of = {"drives": "ideal_drives"}
     for unit, (names, log_ns, values) in raw.items():
         columns, table = _read_csv(tmp_path / f"{unit}.csv")
-        outputs = [v.name for v in FmuDescription(fmu_dir / f"{fmu_of.get(unit, unit)}.fmu")
-                   .variables.values() if v.causality == "output" and v.type == "Real"]
+        outputs = [
+            v.name
+            for v in FmuDescription(fmu_dir / f"{fmu_of.get(unit, unit)}.fmu").variables.values()
+            if v.causality == "output" and v.type == "Real"
+        ]
         assert columns[0] == "time" and sorted(columns[1:]) == sorted(outputs)
         # time in seconds: the recorded steps, every DECIMATION-th for the mechanics
         every = DECIMATION if unit == "mechanics" else 1
@@ -95,9 +106,11 @@ def test_parquet_equals_csv_and_signal_patterns_select_columns(run, tmp_path):
     picked = export_mcap(run, "csv", signals="q, drives.i_q*", out_dir=tmp_path / "some")
     assert sorted(p.name for p in picked) == ["drives.csv", "mechanics.csv"]
     assert _read_csv(tmp_path / "some" / "mechanics.csv")[0] == ["time"] + [
-        f"q[{j}]" for j in range(1, 7)]
+        f"q[{j}]" for j in range(1, 7)
+    ]
     assert _read_csv(tmp_path / "some" / "drives.csv")[0] == ["time"] + [
-        f"i_q[{j}]" for j in range(1, 7)]
+        f"i_q[{j}]" for j in range(1, 7)
+    ]
     literal = export_mcap(run, "csv", signals="mechanics.q[3]", out_dir=tmp_path / "one")
     assert _read_csv(literal[0])[0] == ["time", "q[3]"]
 
@@ -106,8 +119,9 @@ def test_cli_export_exit_codes(run, tmp_path, capsys):
     from cosim.app.cli import EXIT_OK, EXIT_USAGE, main
 
     out = tmp_path / "cli"
-    assert main(["export", str(run), "--format", "csv", "--signals", "err", "-o", str(out)]) \
-        == EXIT_OK
+    assert (
+        main(["export", str(run), "--format", "csv", "--signals", "err", "-o", str(out)]) == EXIT_OK
+    )
     assert [p.name for p in out.iterdir()] == ["controller.csv"]
     assert main(["export", str(run), "--signals", "no_such_signal", "-o", str(out)]) == EXIT_USAGE
     assert "no recorded signal matches" in capsys.readouterr().err

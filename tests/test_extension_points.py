@@ -48,8 +48,10 @@ class _Watch(Observer):
 
 def _simulate(tmp_path, small_fmus, observers, manipulators):
     path = tmp_path / "feed.yaml"
-    path.write_text(f"name: feed\nstop_time: 0.5\nunits:\n"
-                    f"  feed: {{fmu: {small_fmus['feedthrough']}, step: 0.1}}\n")
+    path.write_text(
+        f"name: feed\nstop_time: 0.5\nunits:\n"
+        f"  feed: {{fmu: {small_fmus['feedthrough']}, step: 0.1}}\n"
+    )
     scenario = load_scenario(path)
     system = require_system(scenario, [], [])
     units = {"feed": FmuUnit(system.descriptions["feed"], "feed")}
@@ -61,8 +63,7 @@ def _simulate(tmp_path, small_fmus, observers, manipulators):
         sim.close()
 
 
-def test_a_manipulators_change_acts_at_its_step_and_the_observers_hear_of_it(tmp_path,
-                                                                             small_fmus):
+def test_a_manipulators_change_acts_at_its_step_and_the_observers_hear_of_it(tmp_path, small_fmus):
     """(The Python loop: the compiled one does not move the unit's Strings; the live and
     replay tests run manipulators in the compiled loop.)"""
     watch, other = _Watch(), _Watch()

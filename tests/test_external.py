@@ -57,11 +57,20 @@ events:
 """
 
 
-def echo_scenario(folder: Path, address: str, timeout: float = 2.0, policy: str = "stop",
-                  connect_timeout: float = 5.0, name: str = "echo.yaml") -> Path:
+def echo_scenario(
+    folder: Path,
+    address: str,
+    timeout: float = 2.0,
+    policy: str = "stop",
+    connect_timeout: float = 5.0,
+    name: str = "echo.yaml",
+) -> Path:
     path = folder / name
-    path.write_text(ECHO.format(address=address, timeout=timeout, policy=policy,
-                                connect_timeout=connect_timeout))
+    path.write_text(
+        ECHO.format(
+            address=address, timeout=timeout, policy=policy, connect_timeout=connect_timeout
+        )
+    )
     return path
 
 
@@ -87,6 +96,7 @@ def expected_echo(t_ns: int) -> tuple[list[float], int]:
 
 # ---- the protocol -------------------------------------------------------------------------
 
+
 def test_hello_carries_the_layout_and_reads_back():
     inputs = [("q[1]", "Real", "rad"), ("on", "Boolean", None)]
     outputs = [("tau", "Real", "N.m"), ("n", "Integer", None)]
@@ -95,20 +105,31 @@ def test_hello_carries_the_layout_and_reads_back():
     assert protocol.read_hello(data) == (1_000_000, inputs, outputs)
 
 
-@pytest.mark.parametrize("data, says", [
-    (b"COSX", "shorter than the 24-byte header"),
-    (b"XXXX" + bytes(20), "does not start with b'COSX'"),
-    (protocol.HEADER.pack(b"COSX", 2, protocol.STEP, 1, 0), "protocol version 2"),
-    (protocol.HEADER.pack(b"COSX", 1, 99, 1, 0), "unknown kind 99"),
-])
+@pytest.mark.parametrize(
+    "data, says",
+    [
+        (b"COSX", "shorter than the 24-byte header"),
+        (b"XXXX" + bytes(20), "does not start with b'COSX'"),
+        (protocol.HEADER.pack(b"COSX", 2, protocol.STEP, 1, 0), "protocol version 2"),
+        (protocol.HEADER.pack(b"COSX", 1, 99, 1, 0), "unknown kind 99"),
+    ],
+)
 def test_a_datagram_that_is_not_the_protocol_is_refused_saying_why(data, says):
     with pytest.raises(protocol.ProtocolError, match=re.escape(says)):
         protocol.read_header(data)
 
 
-@pytest.mark.parametrize("text", ["tcp://127.0.0.1:5", "udp://127.0.0.1", "udp://:5",
-                                  "udp://127.0.0.1:0", "udp://127.0.0.1:70000",
-                                  "udp://127.0.0.1:5/x"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "tcp://127.0.0.1:5",
+        "udp://127.0.0.1",
+        "udp://:5",
+        "udp://127.0.0.1:0",
+        "udp://127.0.0.1:70000",
+        "udp://127.0.0.1:5/x",
+    ],
+)
 def test_an_address_that_is_not_udp_host_port_is_refused(text):
     with pytest.raises(ValueError, match="expected udp://HOST:PORT"):
         protocol.parse_address(text)
@@ -116,19 +137,41 @@ def test_an_address_that_is_not_udp_host_port_is_refused(text):
 
 # ---- the scenario's checks ------------------------------------------------------------------
 
-@pytest.mark.parametrize("edit, key, says", [
-    (("    external: udp://127.0.0.1:1\n", "    fmu: x.fmu\n    external: udp://127.0.0.1:1\n"),
-     "units.ext", "not both"),
-    (("    external: udp://127.0.0.1:1\n", "    external: tcp://127.0.0.1:1\n"),
-     "units.ext.external", "expected udp://HOST:PORT"),
-    (("{y: {size: 2", "{missed: {size: 2"), "units.ext.interface.outputs",
-     "the output the master adds"),
-    (("    on_miss: stop\n", "    on_miss: stop\n    parameters: {gain: 2}\n"), "units.ext",
-     "an external unit has no parameters"),
-    (("size: 2, unit: m, safe: [-1.0, -2.0]", "size: 2, unit: m, safe: [-1.0]"),
-     "units.ext.interface.outputs", "2 elements, got a list of 1"),
-    (("    on_miss: stop\n", "    on_miss: retry\n"), "units.ext.on_miss", "hold"),
-])
+
+@pytest.mark.parametrize(
+    "edit, key, says",
+    [
+        (
+            (
+                "    external: udp://127.0.0.1:1\n",
+                "    fmu: x.fmu\n    external: udp://127.0.0.1:1\n",
+            ),
+            "units.ext",
+            "not both",
+        ),
+        (
+            ("    external: udp://127.0.0.1:1\n", "    external: tcp://127.0.0.1:1\n"),
+            "units.ext.external",
+            "expected udp://HOST:PORT",
+        ),
+        (
+            ("{y: {size: 2", "{missed: {size: 2"),
+            "units.ext.interface.outputs",
+            "the output the master adds",
+        ),
+        (
+            ("    on_miss: stop\n", "    on_miss: stop\n    parameters: {gain: 2}\n"),
+            "units.ext",
+            "an external unit has no parameters",
+        ),
+        (
+            ("size: 2, unit: m, safe: [-1.0, -2.0]", "size: 2, unit: m, safe: [-1.0]"),
+            "units.ext.interface.outputs",
+            "2 elements, got a list of 1",
+        ),
+        (("    on_miss: stop\n", "    on_miss: retry\n"), "units.ext.on_miss", "hold"),
+    ],
+)
 def test_a_wrong_external_unit_is_refused_with_its_line(tmp_path, edit, key, says):
     text = echo_scenario(tmp_path, "udp://127.0.0.1:1").read_text().replace(*edit)
     assert text.count(edit[1].splitlines()[0])
@@ -142,23 +185,29 @@ def test_connections_to_an_external_unit_are_checked_like_an_fmus(tmp_path):
     """Its declared units of measure and sizes meet the FMUs' (paper_ctc_external's
     controller takes q_meas in rad; declared in deg it is refused, naming both ends)."""
     text = (SCENARIOS / "paper_ctc_external.yaml").read_text()
-    assert build_system(load_scenario(SCENARIOS / "paper_ctc_external.yaml"),
-                        APP.fmu_search())[1] == []
+    assert (
+        build_system(load_scenario(SCENARIOS / "paper_ctc_external.yaml"), APP.fmu_search())[1]
+        == []
+    )
     wrong = text.replace("q_meas: {size: 6, unit: rad}", "q_meas: {size: 6, unit: deg}")
     (tmp_path / "wrong.yaml").write_text(wrong)
     _, problems = build_system(load_scenario(tmp_path / "wrong.yaml"), APP.fmu_search())
-    assert any("unit mismatch: mechanics.q[1] is in rad, controller.q_meas[1] expects deg"
-               in p.message for p in problems), problems
+    assert any(
+        "unit mismatch: mechanics.q[1] is in rad, controller.q_meas[1] expects deg" in p.message
+        for p in problems
+    ), problems
 
 
 # ---- lock-step with a client that answers ---------------------------------------------------
+
 
 @pytest.mark.parametrize("engine", ["native", "python"])
 def test_each_recorded_output_is_the_clients_answer_to_that_step(tmp_path, engine):
     client = started("echo")
     out = tmp_path / "echo.mcap"
-    summary = run_scenario(echo_scenario(tmp_path, client.address), out, engine=engine,
-                           progress=False)
+    summary = run_scenario(
+        echo_scenario(tmp_path, client.address), out, engine=engine, progress=False
+    )
     client.join(5)
     records = decoded(out, "/ext")
     assert [t for t, _ in records] == list(range(0, 201 * STEP_NS, STEP_NS))
@@ -182,9 +231,12 @@ def test_a_run_without_its_client_fails_naming_the_address(tmp_path):
         address = f"udp://127.0.0.1:{free.getsockname()[1]}"
     out = tmp_path / "none.mcap"
     started_at = time.monotonic()
-    done = subprocess.run([*COSIM, "run", str(echo_scenario(tmp_path, address,
-                                                            connect_timeout=0.5)),
-                           "-o", str(out)], capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [*COSIM, "run", str(echo_scenario(tmp_path, address, connect_timeout=0.5)), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 1 and "Traceback" not in done.stderr
     assert f"ext (external, {address})" in done.stderr
     assert "no client answered within connect_timeout = 0.5 s" in done.stderr
@@ -210,6 +262,7 @@ def test_the_master_waits_for_its_client_connect_timeout_long(tmp_path):
 
 # ---- the controller's law outside the twin ---------------------------------------------------
 
+
 def _messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
     out: dict[str, list] = {}
     with open(path, "rb") as stream:
@@ -227,8 +280,9 @@ def _free_udp_port() -> int:
 
 
 def _client_process(command: list[str]) -> subprocess.Popen:
-    return subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    return subprocess.Popen(
+        command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 @pytest.fixture(scope="module")
@@ -236,8 +290,9 @@ def fmu_twin(tmp_path_factory) -> Path:
     """paper_ctc_twin with controller.fmu, recorded."""
     out = tmp_path_factory.mktemp("fmu_twin") / "fmu.mcap"
     APP.prepare_run(SCENARIOS / "paper_ctc_external.yaml")
-    run_scenario(APP.resolve_scenario("paper_ctc_twin"), out, fmu_search=APP.fmu_search(),
-                 progress=False)
+    run_scenario(
+        APP.resolve_scenario("paper_ctc_twin"), out, fmu_search=APP.fmu_search(), progress=False
+    )
     return out
 
 
@@ -250,9 +305,13 @@ def _closes_the_twin_to_the_bit(fmu_run: Path, command: list[str], port: int, fo
     address = f"udp://127.0.0.1:{port}"
     client = _client_process(command)
     try:
-        summary = run_scenario(SCENARIOS / "paper_ctc_external.yaml", ext_run,
-                               overrides=[f"controller.external={address}"],
-                               fmu_search=APP.fmu_search(), progress=False)
+        summary = run_scenario(
+            SCENARIOS / "paper_ctc_external.yaml",
+            ext_run,
+            overrides=[f"controller.external={address}"],
+            fmu_search=APP.fmu_search(),
+            progress=False,
+        )
         _, err = client.communicate(timeout=30)
     finally:
         client.kill()
@@ -271,14 +330,16 @@ def _closes_the_twin_to_the_bit(fmu_run: Path, command: list[str], port: int, fo
     assert summary.external["controller"]["misses"] == 0
 
 
-def test_the_controllers_law_in_another_process_records_the_twin_to_the_bit(fmu_twin,
-                                                                           tmp_path):
+def test_the_controllers_law_in_another_process_records_the_twin_to_the_bit(fmu_twin, tmp_path):
     """python -m cosim.ctc_client: the same law, written again in Python against the
     protocol (cosim.client)."""
     port = _free_udp_port()
-    _closes_the_twin_to_the_bit(fmu_twin, [sys.executable, "-m", "cosim.ctc_client",
-                                           "--address", f"udp://127.0.0.1:{port}"],
-                                port, tmp_path)
+    _closes_the_twin_to_the_bit(
+        fmu_twin,
+        [sys.executable, "-m", "cosim.ctc_client", "--address", f"udp://127.0.0.1:{port}"],
+        port,
+        tmp_path,
+    )
 
 
 def fmu_client(folder: Path) -> list[str]:
@@ -289,22 +350,51 @@ def fmu_client(folder: Path) -> list[str]:
     source = folder / "fmu_client.c"
     source.write_text(c_example("c-fmu-client"))
     binary = folder / "fmu_client"
-    subprocess.run([c_compiler(), "-std=c11", "-O2", "-Wall", "-Werror", str(source), "-o",
-                    str(binary), "-ldl"], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            c_compiler(),
+            "-std=c11",
+            "-O2",
+            "-Wall",
+            "-Werror",
+            str(source),
+            "-o",
+            str(binary),
+            "-ldl",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     APP.prepare_run(APP.resolve_scenario("paper_ctc_twin"))  # controller.fmu built
-    fmu = next(place / "controller.fmu" for place in APP.fmu_search()
-               if (place / "controller.fmu").is_file())  # the one a scenario would take
+    fmu = next(
+        place / "controller.fmu"
+        for place in APP.fmu_search()
+        if (place / "controller.fmu").is_file()
+    )  # the one a scenario would take
     unzipped = Path(extract(str(fmu), unzipdir=str(folder / "controller")))
     description = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in description.modelVariables}
-    interface = load_scenario(SCENARIOS / "paper_ctc_external.yaml").model.units[
-        "controller"].interface
-    inputs, outputs = ([n if s.size == 1 else f"{n}[{i}]" for n, s in signals.items()
-                        for i in range(1, s.size + 1)]
-                       for signals in (interface.inputs, interface.outputs))
+    interface = (
+        load_scenario(SCENARIOS / "paper_ctc_external.yaml").model.units["controller"].interface
+    )
+    inputs, outputs = (
+        [
+            n if s.size == 1 else f"{n}[{i}]"
+            for n, s in signals.items()
+            for i in range(1, s.size + 1)
+        ]
+        for signals in (interface.inputs, interface.outputs)
+    )
     library = unzipped / "binaries" / "linux64" / "controller.so"
-    return [str(binary), "{port}", str(library), description.guid,
-            ",".join(str(vr[n]) for n in inputs), ",".join(str(vr[n]) for n in outputs)]
+    return [
+        str(binary),
+        "{port}",
+        str(library),
+        description.guid,
+        ",".join(str(vr[n]) for n in inputs),
+        ",".join(str(vr[n]) for n in outputs),
+    ]
 
 
 def test_the_c_client_hosting_controller_fmu_records_the_twin_to_the_bit(fmu_twin, tmp_path):
@@ -316,6 +406,7 @@ def test_the_c_client_hosting_controller_fmu_records_the_twin_to_the_bit(fmu_twi
 
 
 # ---- the C client of docs/external.md --------------------------------------------------------
+
 
 def c_example(marker: str = "c-client") -> str:
     """A C client in docs/external.md (the code block after its marker)."""
@@ -332,19 +423,30 @@ def test_the_c_client_of_the_docs_closes_the_loop_of_the_twin(tmp_path):
     source = tmp_path / "pd_client.c"
     source.write_text(c_example())
     binary = tmp_path / "pd_client"
-    subprocess.run([c_compiler(), "-std=c11", "-O2", "-Wall", "-Werror", str(source), "-o",
-                    str(binary)], check=True, capture_output=True, text=True)
+    subprocess.run(
+        [c_compiler(), "-std=c11", "-O2", "-Wall", "-Werror", str(source), "-o", str(binary)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     port = _free_udp_port()
     scenario = (SCENARIOS / "paper_ctc_external.yaml").read_text()
-    scenario = scenario.split("        tau_ref:", 1)[0] + "    on_miss: stop\n" + \
-        scenario.split("    on_miss: stop\n", 1)[1]
+    scenario = (
+        scenario.split("        tau_ref:", 1)[0]
+        + "    on_miss: stop\n"
+        + scenario.split("    on_miss: stop\n", 1)[1]
+    )
     (tmp_path / "hold.yaml").write_text(scenario.replace("stop_time: 2.5", "stop_time: 0.5"))
     out = tmp_path / "hold.mcap"
     client = _client_process([str(binary), str(port)])
     try:
-        summary = run_scenario(tmp_path / "hold.yaml", out, fmu_search=APP.fmu_search(),
-                               overrides=[f"controller.external=udp://127.0.0.1:{port}"],
-                               progress=False)
+        summary = run_scenario(
+            tmp_path / "hold.yaml",
+            out,
+            fmu_search=APP.fmu_search(),
+            overrides=[f"controller.external=udp://127.0.0.1:{port}"],
+            progress=False,
+        )
         _, err = client.communicate(timeout=30)
     finally:
         client.kill()
@@ -376,8 +478,10 @@ def test_what_cannot_take_an_external_unit_says_so_in_one_line(tmp_path, command
     says = f"{scenario}:10: units.controller.external: "
     if command == "sweep":
         sweep = tmp_path / "sweep.yaml"
-        sweep.write_text(f"name: s\nscenario: {scenario}\nstop_time: 0.1\naxes:\n"
-                         "  drives.fidelity: [averaged, ideal]\n")
+        sweep.write_text(
+            f"name: s\nscenario: {scenario}\nstop_time: 0.1\naxes:\n"
+            "  drives.fidelity: [averaged, ideal]\n"
+        )
         args = ["sweep", str(sweep), "-o", str(tmp_path / "out")]
     elif command == "verify":
         args = ["verify", "--scenario", str(scenario), "--json", str(tmp_path / "out")]

@@ -25,8 +25,14 @@ from master.schedule import SimulationError
 
 sys.path.insert(0, str(Path(__file__).parent))
 from external_clients import started  # noqa: E402
-from test_external import (COSIM, STEP_NS, decoded, echo_scenario, expected_echo,  # noqa: E402
-                           metadata)
+from test_external import (
+    COSIM,
+    STEP_NS,
+    decoded,
+    echo_scenario,
+    expected_echo,  # noqa: E402
+    metadata,
+)
 
 TIMEOUT_S = 0.02  # the misses' timeout: answers in lock-step take about 0.1 ms
 
@@ -54,8 +60,9 @@ def assert_finished_and_failed_at(out: Path, error, step: int) -> None:
     t_fail = (step - 1) * STEP_NS / 1e9
     assert (run_meta["status"], run_meta["failed_unit"]) == ("failed", "ext")
     assert float(run_meta["failed_time_s"]) == t_fail
-    assert "ext (external, udp://127.0.0.1:" in str(error) and f"at t = {t_fail:.9g} s" in \
-        str(error)
+    assert "ext (external, udp://127.0.0.1:" in str(error) and f"at t = {t_fail:.9g} s" in str(
+        error
+    )
     records = decoded(out, "/ext")
     assert [t for t, _ in records] == [k * STEP_NS for k in range(step)]
     for t_ns, message in records:
@@ -63,6 +70,7 @@ def assert_finished_and_failed_at(out: Path, error, step: int) -> None:
 
 
 # ---- misses and the policies ----------------------------------------------------------------
+
 
 def test_a_client_that_stops_answering_stops_the_run_with_on_miss_stop(tmp_path):
     error, out, _ = run(tmp_path, "silent", at=50)
@@ -85,11 +93,11 @@ def test_a_client_that_stops_answering_gets_its_policy_at_every_step(tmp_path, p
         if t_ns < 150 * STEP_NS:
             assert got == (*expected_echo(t_ns), False), t_ns
         else:
-            assert got == ((*last_answer, True) if policy == "hold" else
-                           ([-1.0, -2.0], 0, True)), t_ns
+            assert got == ((*last_answer, True) if policy == "hold" else ([-1.0, -2.0], 0, True)), (
+                t_ns
+            )
     stats = summary.external["ext"]
-    assert (stats["misses"], stats["first_miss_t_s"], stats["last_miss_t_s"]) == \
-        (51, 0.149, 0.199)
+    assert (stats["misses"], stats["first_miss_t_s"], stats["last_miss_t_s"]) == (51, 0.149, 0.199)
     assert stats["steps"] == 200 and stats["on_miss"] == policy
     assert metadata(out)["run"]["status"] == "ok"
 
@@ -118,15 +126,27 @@ def test_late_replies_are_misses_and_are_dropped_when_they_come(tmp_path):
 
 # ---- clients that break the protocol --------------------------------------------------------
 
-@pytest.mark.parametrize("behaviour, says", [
-    ("garbage", "the client sent a datagram that does not start with b'COSX'"),
-    ("short", "the client's OUTPUT of step 30 has 40 bytes; expected 48 (the 24-byte header "
-              "and 3 float64 outputs)"),
-    ("disorder", "the client replied out of order: an OUTPUT for step 31 where the OUTPUT of "
-                 "step 30 was due"),
-    ("bye", "the client closed the session while step 30 was due: 'the client was told to "
-            "stop'"),
-])
+
+@pytest.mark.parametrize(
+    "behaviour, says",
+    [
+        ("garbage", "the client sent a datagram that does not start with b'COSX'"),
+        (
+            "short",
+            "the client's OUTPUT of step 30 has 40 bytes; expected 48 (the 24-byte header "
+            "and 3 float64 outputs)",
+        ),
+        (
+            "disorder",
+            "the client replied out of order: an OUTPUT for step 31 where the OUTPUT of "
+            "step 30 was due",
+        ),
+        (
+            "bye",
+            "the client closed the session while step 30 was due: 'the client was told to stop'",
+        ),
+    ],
+)
 def test_a_client_that_breaks_the_protocol_stops_the_run_naming_it(tmp_path, behaviour, says):
     error, out, _ = run(tmp_path, behaviour, policy="hold", at=30)
     assert_finished_and_failed_at(out, error, 30)
@@ -146,48 +166,81 @@ def test_a_client_that_is_gone_stops_the_run_at_the_next_step(tmp_path):
     assert float(metadata(out)["run"]["failed_time_s"]) == 0.030
 
 
-@pytest.mark.parametrize("behaviour, says", [
-    ("wrong_layout", "the client test client takes 2 inputs and gives 4 outputs; the scenario "
-                     "declares 2 and 3"),
-    ("refuse", "the client refused the run: not this layout"),
-])
-def test_a_client_that_cannot_serve_the_layout_fails_the_run_at_its_start(tmp_path, behaviour,
-                                                                          says):
+@pytest.mark.parametrize(
+    "behaviour, says",
+    [
+        (
+            "wrong_layout",
+            "the client test client takes 2 inputs and gives 4 outputs; the scenario "
+            "declares 2 and 3",
+        ),
+        ("refuse", "the client refused the run: not this layout"),
+    ],
+)
+def test_a_client_that_cannot_serve_the_layout_fails_the_run_at_its_start(
+    tmp_path, behaviour, says
+):
     error, out, _ = run(tmp_path, behaviour)
     assert isinstance(error, SimulationError) and says in str(error), error
     assert str(error).startswith("initialization failed: ext (external, udp://127.0.0.1:")
     assert metadata(out)["run"]["status"] == "failed"
 
 
-@pytest.mark.parametrize("behaviour, policy, client, code, says", [
-    ("silent", "stop", {"at": 50}, 1, "no reply to step 50 within the timeout of 20 ms "
-                                      "(on_miss: stop)"),
-    ("silent", "hold", {"at": 150}, 0, "on_miss hold): 51 of 200 replies missed "
-                                       "(t = 0.149 .. 0.199 s)"),
-    ("late", "safe", {"at": 20, "every": 30, "delay_s": 0.05}, 0,
-     "on_miss safe): 7 of 200 replies missed (t = 0.019 .. 0.199 s)"),
-    ("garbage", "hold", {"at": 30}, 1, "the client sent a datagram that does not start with "
-                                       "b'COSX'"),
-    ("close", "hold", {"at": 30}, 1, "the client is gone: its host refuses the datagrams"),
-])
+@pytest.mark.parametrize(
+    "behaviour, policy, client, code, says",
+    [
+        (
+            "silent",
+            "stop",
+            {"at": 50},
+            1,
+            "no reply to step 50 within the timeout of 20 ms (on_miss: stop)",
+        ),
+        (
+            "silent",
+            "hold",
+            {"at": 150},
+            0,
+            "on_miss hold): 51 of 200 replies missed (t = 0.149 .. 0.199 s)",
+        ),
+        (
+            "late",
+            "safe",
+            {"at": 20, "every": 30, "delay_s": 0.05},
+            0,
+            "on_miss safe): 7 of 200 replies missed (t = 0.019 .. 0.199 s)",
+        ),
+        (
+            "garbage",
+            "hold",
+            {"at": 30},
+            1,
+            "the client sent a datagram that does not start with b'COSX'",
+        ),
+        ("close", "hold", {"at": 30}, 1, "the client is gone: its host refuses the datagrams"),
+    ],
+)
 def test_the_command_ends_each_fault_with_its_exit_code_and_no_traceback(
-        tmp_path, behaviour, policy, client, code, says):
+    tmp_path, behaviour, policy, client, code, says
+):
     """`cosim run` against each fault: a run its policy carries to the end exits 0 and its
     summary counts the misses with their times; a stopped one exits 1 with the unit, the
     time and the reason in one line and says what it wrote."""
     peer = started(behaviour, **client)
     out = tmp_path / f"{behaviour}.mcap"
     scenario = echo_scenario(tmp_path, peer.address, timeout=TIMEOUT_S, policy=policy)
-    done = subprocess.run([*COSIM, "run", str(scenario), "-o", str(out)], capture_output=True,
-                          text=True, timeout=120)
+    done = subprocess.run(
+        [*COSIM, "run", str(scenario), "-o", str(out)], capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == code and "Traceback" not in done.stderr, done.stderr
     assert says in " ".join((done.stdout + done.stderr).split())  # the summary is wrapped
     assert out.is_file() and not out.with_name(out.name + ".part").exists()
     if code:
         failed = [line for line in done.stderr.splitlines() if "the simulation failed" in line]
         assert len(failed) == 1 and says in failed[0], done.stderr
-        assert failed[0].startswith("cosim run: the simulation failed: ext (external, "
-                                    "udp://127.0.0.1:")
+        assert failed[0].startswith(
+            "cosim run: the simulation failed: ext (external, udp://127.0.0.1:"
+        )
         assert f"wrote what ran until then to {out}" in done.stderr
     else:
         assert metadata(out)["run"]["status"] == "ok"

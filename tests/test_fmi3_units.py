@@ -29,10 +29,22 @@ from master.run import run_scenario
 
 SCHEMA = Path(__file__).resolve().parent / "fmi3_schema" / "fmi3ModelDescription.xsd"
 NATIVE = sorted(spec.name for spec in project_units() if has_fmi3(spec))
-BASE_SYSTEM = {"libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "librt.so.1",
-               "libgcc_s.so.1", "ld-linux-x86-64.so.2"}
-TYPE_OF = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration",
-           "Boolean": "Boolean", "String": "String"}
+BASE_SYSTEM = {
+    "libc.so.6",
+    "libm.so.6",
+    "libpthread.so.0",
+    "libdl.so.2",
+    "librt.so.1",
+    "libgcc_s.so.1",
+    "ld-linux-x86-64.so.2",
+}
+TYPE_OF = {
+    "Real": "Float64",
+    "Integer": "Int32",
+    "Enumeration": "Enumeration",
+    "Boolean": "Boolean",
+    "String": "String",
+}
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +55,17 @@ def fmus(tmp_path_factory) -> Path:
 
 
 def test_every_native_unit_is_built_as_fmi3():
-    assert NATIVE == sorted(["controller", "drivetrain", "drivetrain_elastic", "drives",
-                             "ideal_drives", "mechanics", "playback"])
+    assert NATIVE == sorted(
+        [
+            "controller",
+            "drivetrain",
+            "drivetrain_elastic",
+            "drives",
+            "ideal_drives",
+            "mechanics",
+            "playback",
+        ]
+    )
 
 
 @pytest.mark.parametrize("unit", NATIVE)
@@ -68,19 +89,29 @@ def test_the_master_sees_the_fmi2_units_scalars(fmus, unit):
     assert list(three.variables) == list(two.variables)
     for name, v2 in two.variables.items():
         v3 = three.variables[name]
-        assert (TYPE_OF[v2.type], v2.causality, v2.variability, v2.unit, v2.start,
-                v2.items) == (v3.type, v3.causality, v3.variability, v3.unit, v3.start,
-                              v3.items), name
+        assert (TYPE_OF[v2.type], v2.causality, v2.variability, v2.unit, v2.start, v2.items) == (
+            v3.type,
+            v3.causality,
+            v3.variability,
+            v3.unit,
+            v3.start,
+            v3.items,
+        ), name
         if v2.type in ("Real", "Integer"):
             assert (v2.min, v2.max) == (v3.min, v3.max), name
     # direct dependencies: FMI 3.0 lists them per array (tau_j depends on qd), the elements'
     # of FMI 2.0 (tau_j[1] on qd[1]) are among them
     assert set(three.direct) == set(two.direct)
-    whole = lambda names: {e for n in names  # noqa: E731
-                           for e in three.arrays[three.variables[n].fmi_name]}
+    whole = lambda names: {
+        e
+        for n in names  # noqa: E731
+        for e in three.arrays[three.variables[n].fmi_name]
+    }
     for output, inputs in two.direct.items():
-        assert three.direct[output] == whole(inputs | {
-            d for o in three.arrays[three.variables[output].fmi_name] for d in two.direct[o]})
+        assert three.direct[output] == whole(
+            inputs
+            | {d for o in three.arrays[three.variables[output].fmi_name] for d in two.direct[o]}
+        )
 
 
 def test_a_joint_vector_is_one_float64_array_of_six(fmus):
@@ -91,16 +122,21 @@ def test_a_joint_vector_is_one_float64_array_of_six(fmus):
     assert by_name["time"].causality == "independent" and by_name["time"].valueReference == 0
     assert "q[1]" not in by_name and "f_ext[1]" in by_name  # f_ext: N and N.m, six scalars
     assert len({v.valueReference for v in md.modelVariables}) == len(md.modelVariables)
-    drives = {v.name: v for v in read_model_description(
-        str(fmus / "drives_fmi3.fmu")).modelVariables}
+    drives = {
+        v.name: v for v in read_model_description(str(fmus / "drives_fmi3.fmu")).modelVariables
+    }
     assert drives["fidelity"].type == "Enumeration"
-    assert [i.name for i in drives["fidelity"].declaredType.items] == ["ideal", "averaged",
-                                                                       "switching"]
+    assert [i.name for i in drives["fidelity"].declaredType.items] == [
+        "ideal",
+        "averaged",
+        "switching",
+    ]
 
 
 def _elf(binary: Path, *options: str) -> str:
-    return subprocess.run(["readelf", "--wide", *options, str(binary)], capture_output=True,
-                          text=True, check=True).stdout
+    return subprocess.run(
+        ["readelf", "--wide", *options, str(binary)], capture_output=True, text=True, check=True
+    ).stdout
 
 
 @pytest.mark.parametrize("unit", NATIVE)
@@ -114,17 +150,23 @@ def test_the_binary_needs_only_the_base_system_and_exports_fmi3_only(fmus, unit,
     binary.write_bytes(data)
     needed = set(re.findall(r"\(NEEDED\)\s+Shared library: \[(.+?)\]", _elf(binary, "-d")))
     assert needed <= BASE_SYSTEM, needed - BASE_SYSTEM
-    versions = {tuple(map(int, v.split("."))) for v in
-                re.findall(r"@GLIBC_([0-9.]+)", _elf(binary, "--dyn-syms"))}
+    versions = {
+        tuple(map(int, v.split(".")))
+        for v in re.findall(r"@GLIBC_([0-9.]+)", _elf(binary, "--dyn-syms"))
+    }
     assert max(versions) <= (2, 28)
-    exported = {line.split()[-1] for line in _elf(binary, "--dyn-syms").splitlines()
-                if " FUNC " in line and " GLOBAL " in line and " UND " not in line}
+    exported = {
+        line.split()[-1]
+        for line in _elf(binary, "--dyn-syms").splitlines()
+        if " FUNC " in line and " GLOBAL " in line and " UND " not in line
+    }
     assert exported == set(FMI3_FUNCTIONS)
     root = str(Path(__file__).resolve().parents[1]).encode()
     assert root not in data and str(tmp_path).encode() not in data
 
 
 # ---- the front end -------------------------------------------------------------------------------
+
 
 class _Unit:
     """An FMI 3.0 FMU driven by fmpy's FMU3Slave: its log collected."""
@@ -133,12 +175,16 @@ class _Unit:
         md = read_model_description(str(fmu))
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         extract(str(fmu), str(folder))
-        self.fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=str(folder),
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName="unit")
+        self.fmu = FMU3Slave(
+            guid=md.instantiationToken,
+            unzipDirectory=str(folder),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="unit",
+        )
         self.log = []
-        self.fmu.instantiate(loggingOn=True, logMessage=lambda e, s, c, m: self.log.append(
-            m.decode()))
+        self.fmu.instantiate(
+            loggingOn=True, logMessage=lambda e, s, c, m: self.log.append(m.decode())
+        )
 
     def close(self):
         self.fmu.terminate()
@@ -155,20 +201,23 @@ def test_the_front_end_checks_values_types_and_counts(fmus, tmp_path):
         unit.fmu.enterInitializationMode(startTime=0.0, stopTime=1.0)
         with pytest.raises(FMICallException):
             unit.fmu.setFloat64([vr["tau_j"]], [0.0] * 5)  # an array of 6
-        assert unit.log[-1] == "fmi3SetFloat64: the 1 value references hold 6 values, got " \
-                               "nValues = 5"
+        assert (
+            unit.log[-1] == "fmi3SetFloat64: the 1 value references hold 6 values, got nValues = 5"
+        )
         with pytest.raises(FMICallException):
             unit.fmu.setFloat64([vr["tau_j"]], [1e6] * 6)
         assert unit.log[-1].startswith("fmi3SetFloat64: tau_j[1] = 1000000: expected <= 100000")
         with pytest.raises(FMICallException):
             unit.fmu.getInt32([vr["q"]])
-        assert unit.log[-1] == f"fmi3GetInt32: value reference {vr['q']} is not a Int32 " \
-                               "variable of this FMU"
+        assert (
+            unit.log[-1] == f"fmi3GetInt32: value reference {vr['q']} is not a Int32 "
+            "variable of this FMU"
+        )
         assert unit.fmu.getBoolean([vr["armature"]]) == [True]
         assert unit.fmu.getInt64([vr["solver"]]) == [1]  # ros34pw2
         unit.fmu.setInt64([vr["solver"]], [2])
         with pytest.raises(FMICallException):
-            unit.fmu.setInt64([vr["solver"]], [2 ** 40])
+            unit.fmu.setInt64([vr["solver"]], [2**40])
         assert unit.log[-1] == "fmi3SetInt64: solver = 1099511627776: expected 1..3"
         unit.fmu.exitInitializationMode()
         assert unit.fmu.getFloat64([0]) == [0.0]
@@ -210,21 +259,31 @@ def test_the_fmu_state_repeats_a_step_bit_for_bit(fmus, tmp_path):
 
 # ---- the same recordings -------------------------------------------------------------------------
 
+
 def _messages(path) -> list[tuple]:
     with open(path, "rb") as handle:
-        return [(c.topic, m.log_time, m.publish_time, m.data)
-                for _, c, m in make_reader(handle).iter_messages(log_time_order=False)]
+        return [
+            (c.topic, m.log_time, m.publish_time, m.data)
+            for _, c, m in make_reader(handle).iter_messages(log_time_order=False)
+        ]
 
 
-@pytest.mark.parametrize("scenario, stop, engine, as_fmi3", [
-    ("paper_ctc_twin", 0.2, "native", "all"), ("paper_ctc_twin", 0.05, "python", "all"),
-    ("twin_ctc_elastic", 0.05, "native", "all"), ("twin_replay", 0.2, "native", "all"),
-    ("twin_ctc_switching", 0.02, "native", "all"),
-    # mixed: the FMI 3.0 mechanics among the FMI 2.0 controller, drives and drivetrain
-    ("paper_ctc_twin", 0.2, "native", "mechanics"),
-    ("paper_ctc_twin", 0.05, "python", "mechanics+drives")])
-def test_the_twin_records_the_same_messages_with_its_units_as_fmi3(fmus, tmp_path, scenario,
-                                                                   stop, engine, as_fmi3):
+@pytest.mark.parametrize(
+    "scenario, stop, engine, as_fmi3",
+    [
+        ("paper_ctc_twin", 0.2, "native", "all"),
+        ("paper_ctc_twin", 0.05, "python", "all"),
+        ("twin_ctc_elastic", 0.05, "native", "all"),
+        ("twin_replay", 0.2, "native", "all"),
+        ("twin_ctc_switching", 0.02, "native", "all"),
+        # mixed: the FMI 3.0 mechanics among the FMI 2.0 controller, drives and drivetrain
+        ("paper_ctc_twin", 0.2, "native", "mechanics"),
+        ("paper_ctc_twin", 0.05, "python", "mechanics+drives"),
+    ],
+)
+def test_the_twin_records_the_same_messages_with_its_units_as_fmi3(
+    fmus, tmp_path, scenario, stop, engine, as_fmi3
+):
     """Every native unit as FMI 3.0 (the rigid drivetrain refreshed in Event Mode), or those
     of ``as_fmi3`` ("mechanics+drives") among FMI 2.0 ones: every message (topic, times,
     bytes) the all-FMI 2.0 run records."""
@@ -233,14 +292,22 @@ def test_the_twin_records_the_same_messages_with_its_units_as_fmi3(fmus, tmp_pat
     path = SCENARIO_DIR / f"{scenario}.yaml"
     units = yaml.safe_load(path.read_text())["units"]
     chosen = NATIVE if as_fmi3 == "all" else as_fmi3.split("+")
-    sets = [f"{u}.fmu={c['fmu'][:-4]}_fmi3.fmu" for u, c in units.items()
-            if c["fmu"][:-4] in chosen]
+    sets = [
+        f"{u}.fmu={c['fmu'][:-4]}_fmi3.fmu" for u, c in units.items() if c["fmu"][:-4] in chosen
+    ]
     assert len(sets) == (len(units) if as_fmi3 == "all" else len(chosen))
     runs = {}
     for name, overrides in (("fmi2", []), ("fmi3", sets)):
         runs[name] = tmp_path / f"{name}.mcap"
-        run_scenario(path, runs[name], overrides, stop_time=stop, fmu_search=[fmus],
-                     engine=engine, progress=False)
+        run_scenario(
+            path,
+            runs[name],
+            overrides,
+            stop_time=stop,
+            fmu_search=[fmus],
+            engine=engine,
+            progress=False,
+        )
     two, three = _messages(runs["fmi2"]), _messages(runs["fmi3"])
     assert len(two) > 30 and three == two
     with open(runs["fmi3"], "rb") as handle:  # every channel decodes (mcap-ros2-support)

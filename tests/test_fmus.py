@@ -22,9 +22,15 @@ from fmu_helpers import Driven
 from fmu_sources import controller, drives, drivetrain, ideal_drives, mechanics
 from fmu_sources.build import build_fmu
 
-SPECS = [mechanics.unit_spec(), drivetrain.unit_spec(), drivetrain.elastic_unit_spec(),
-         controller.unit_spec(), drives.unit_spec(), ideal_drives.unit_spec(),
-         drivetrain.python_unit_specs()[0]]  # drivetrain_py: a Python unit (the C one's reference)
+SPECS = [
+    mechanics.unit_spec(),
+    drivetrain.unit_spec(),
+    drivetrain.elastic_unit_spec(),
+    controller.unit_spec(),
+    drives.unit_spec(),
+    ideal_drives.unit_spec(),
+    drivetrain.python_unit_specs()[0],
+]  # drivetrain_py: a Python unit (the C one's reference)
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +64,7 @@ def test_model_structure_declares_true_dependencies(fmus):
 
 # ---- mechanics -------------------------------------------------------------------------------
 
+
 def test_mechanics_matches_accurate_integration_of_held_torques(fmus, robot):
     """The paper_id torques (Eq. 23, 10 deg, 2 s, ideal robot) sampled every 1 ms and held:
     the FMU at its default step against DOP853 (rtol 1e-12) of the same held inputs."""
@@ -73,9 +80,14 @@ def test_mechanics_matches_accurate_integration_of_held_torques(fmus, robot):
         tau = pin.rnea(model, data, qr, qdr, qddr).copy()
         unit.set("tau_j", tau)
         unit.step(h)
-        sol = solve_ivp(lambda _, s: np.concatenate([s[6:], pin.aba(model, data, s[:6], s[6:],
-                                                                     tau)]),
-                        (0.0, h), x, method="DOP853", rtol=1e-12, atol=1e-12)
+        sol = solve_ivp(
+            lambda _, s: np.concatenate([s[6:], pin.aba(model, data, s[:6], s[6:], tau)]),
+            (0.0, h),
+            x,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-12,
+        )
         x = sol.y[:, -1]
         worst = max(worst, float(np.abs(unit.get("q") - x[:6]).max()))
     unit.close()
@@ -87,8 +99,14 @@ def test_mechanics_free_fall_conserves_energy(fmus):
     (ROS34PW2) is not symplectic, so the energy drifts as h^3: check the level and the rate."""
     drift = []
     for substeps in (1, 2):
-        unit = Driven(fmus["mechanics"], parameters={"armature": True, "substeps": substeps,
-                                                     "q0": [0.3, -0.8, 0.6, 0.2, 0.5, 0.1]})
+        unit = Driven(
+            fmus["mechanics"],
+            parameters={
+                "armature": True,
+                "substeps": substeps,
+                "q0": [0.3, -0.8, 0.6, 0.2, 0.5, 0.1],
+            },
+        )
         energy = lambda: unit.get("e_kin") + unit.get("e_rotor") + unit.get("e_pot")  # noqa
         e0 = energy()
         for _ in range(500):
@@ -102,8 +120,11 @@ def test_mechanics_free_fall_conserves_energy(fmus):
 def _stribeck(w, T_brk=13.0, w_brk=0.1, T_C=10.0, f=0.001):
     """Eq. 25 written out (with the Simscape square), independent of cosim.friction."""
     w_st, w_coul = w_brk * math.sqrt(2), w_brk / 10
-    return (math.sqrt(2 * math.e) * (T_brk - T_C) * math.exp(-(w / w_st) ** 2) * w / w_st
-            + T_C * math.tanh(w / w_coul) + f * w)
+    return (
+        math.sqrt(2 * math.e) * (T_brk - T_C) * math.exp(-((w / w_st) ** 2)) * w / w_st
+        + T_C * math.tanh(w / w_coul)
+        + f * w
+    )
 
 
 def _stick_run(fmus, robot, h, t_end):
@@ -114,8 +135,11 @@ def _stick_run(fmus, robot, h, t_end):
     g = pin.computeGeneralizedGravity(model, model.createData(), q0)
     tau_m = (g + np.array([0, 0, 0, 0, 0, 5.0])) / robot.gear_ratio
     mech = Driven(fmus["mechanics"], parameters={"armature": True, "q0": q0})
-    gear = Driven(fmus["drivetrain"], parameters={"friction_model": "stribeck"},
-                  inputs={"tau_m": tau_m, "q": q0, "qd": np.zeros(6)})
+    gear = Driven(
+        fmus["drivetrain"],
+        parameters={"friction_model": "stribeck"},
+        inputs={"tau_m": tau_m, "q": q0, "qd": np.zeros(6)},
+    )
     speeds = []
     for _ in range(int(round(t_end / h))):
         gear.set("q", mech.get("q"))
@@ -136,7 +160,7 @@ def test_mechanics_does_not_limit_cycle_in_stiff_friction(fmus, robot):
     slope ~1000 N*m*s/rad, 5 N*m gives ~0.005 rad/s."""
     coarse = _stick_run(fmus, robot, 1e-3, 0.3)
     fine = _stick_run(fmus, robot, 5e-5, 0.3)
-    tail_coarse, tail_fine = coarse[len(coarse) // 2:], fine[len(fine) // 2:]
+    tail_coarse, tail_fine = coarse[len(coarse) // 2 :], fine[len(fine) // 2 :]
     slope = (_stribeck(1e-6) - _stribeck(-1e-6)) / 2e-6
     assert abs(np.mean(tail_fine) - 5.0 / slope) < 0.2 * 5.0 / slope
     assert abs(np.mean(tail_coarse) - np.mean(tail_fine)) < 0.05 * abs(np.mean(tail_fine))
@@ -145,12 +169,16 @@ def test_mechanics_does_not_limit_cycle_in_stiff_friction(fmus, robot):
 
 # ---- drivetrain ------------------------------------------------------------------------------
 
+
 def test_rigid_drivetrain_is_eq27_minus_friction(fmus, robot):
     n = robot.gear_ratio
     tau_m = np.array([1.0, -2.0, 0.5, 0.3, -0.2, 0.1])
     qd = np.array([0.5, -0.2, 0.05, 1.0, -1e-3, 0.0])
-    unit = Driven(fmus["drivetrain"], parameters={"friction_model": "stribeck"},
-                  inputs={"tau_m": tau_m, "q": np.zeros(6), "qd": qd})
+    unit = Driven(
+        fmus["drivetrain"],
+        parameters={"friction_model": "stribeck"},
+        inputs={"tau_m": tau_m, "q": np.zeros(6), "qd": qd},
+    )
     expected = n * tau_m - np.array([_stribeck(w) for w in qd])
     assert np.allclose(unit.get("tau_j"), expected, rtol=1e-12, atol=1e-12)
     unit.set("tau_m", 2 * tau_m)  # direct feedthrough: the output follows without a step
@@ -164,8 +192,11 @@ def test_elastic_drivetrain_static_deflection(fmus, robot):
     n*tau_m, i.e. windup theta_m/n - q = n*tau_m/k (friction off)."""
     tau_m = np.array([2.0, -3.0, 1.0, 0.5, -0.4, 0.2])
     q = np.linspace(-0.4, 0.4, 6)
-    unit = Driven(fmus["drivetrain_elastic"], parameters={"friction_model": "none"},
-                  inputs={"tau_m": np.zeros(6), "q": q, "qd": np.zeros(6)})
+    unit = Driven(
+        fmus["drivetrain_elastic"],
+        parameters={"friction_model": "none"},
+        inputs={"tau_m": np.zeros(6), "q": q, "qd": np.zeros(6)},
+    )
     unit.set("tau_m", tau_m)
     for _ in range(3000):
         unit.step(1e-3)
@@ -178,6 +209,7 @@ def test_elastic_drivetrain_static_deflection(fmus, robot):
 
 # ---- controller ------------------------------------------------------------------------------
 
+
 def _closed_loop(fmus, robot, Ts, payload=0.0, t_end=2.0):
     """Controller FMU (computed torque, measured speed, ideal encoder) on a perfect plant (its
     own model, integrated by DOP853 with the torque held over each sample). Returns the
@@ -185,10 +217,18 @@ def _closed_loop(fmus, robot, Ts, payload=0.0, t_end=2.0):
     here by hand at the same sampled states."""
     model = pinocchio_model(robot, armature=True)
     data = model.createData()
-    ctl = Driven(fmus["controller"], parameters={
-        "sample_time": Ts, "encoder_bits": 0, "velocity_source": "measured",
-        "model_friction": "none", "friction_feedforward": "none",
-        "model_payload_mass": payload}, inputs={"q_meas": np.zeros(6), "qd_meas": np.zeros(6)})
+    ctl = Driven(
+        fmus["controller"],
+        parameters={
+            "sample_time": Ts,
+            "encoder_bits": 0,
+            "velocity_source": "measured",
+            "model_friction": "none",
+            "friction_feedforward": "none",
+            "model_payload_mass": payload,
+        },
+        inputs={"q_meas": np.zeros(6), "qd_meas": np.zeros(6)},
+    )
     theta0, thetar = np.zeros(6), np.deg2rad(robot.paper["ctc_motion"]["thetar_deg"])
     x, worst, torque_gap = np.zeros(12), 0.0, 0.0
     for k in range(int(round(t_end / Ts))):
@@ -204,9 +244,14 @@ def _closed_loop(fmus, robot, Ts, payload=0.0, t_end=2.0):
             v = qdd_d + 100.0 * (q_d - x[:6]) + 20.0 * (qd_d - x[6:])
             by_hand = M @ v + pin.nonLinearEffects(model, data, x[:6], x[6:])
             torque_gap = max(torque_gap, float(np.abs(tau - by_hand).max()))
-        sol = solve_ivp(lambda _, s: np.concatenate([s[6:], pin.aba(model, data, s[:6], s[6:],
-                                                                     tau)]),
-                        (0, Ts), x, method="DOP853", rtol=1e-11, atol=1e-12)
+        sol = solve_ivp(
+            lambda _, s: np.concatenate([s[6:], pin.aba(model, data, s[:6], s[6:], tau)]),
+            (0, Ts),
+            x,
+            method="DOP853",
+            rtol=1e-11,
+            atol=1e-12,
+        )
         x = sol.y[:, -1]
     ctl.close()
     return worst, torque_gap
@@ -228,17 +273,24 @@ def test_controller_on_perfect_plant(fmus, robot):
 
 # ---- FMI behaviour -------------------------------------------------------------------------
 
-@pytest.mark.parametrize("name, params, needle", [
-    ("mechanics", {"link2_mass": 0.0}, "link2: mass must be > 0 kg"),
-    ("mechanics", {"payload_mass": 1.0, "payload_inertia[1]": -1.0},
-     "payload: inertia is not positive definite"),
-    ("drivetrain", {"n[2]": -50.0}, "n[2] = -50"),
-    ("drivetrain", {"friction_model": 4}, "friction_model = 4: expected 1..3"),
-    ("drivetrain_elastic", {"J_m[4]": 0.0}, "J_m[4] = 0"),
-    ("controller", {"model_link2_mass": 0.0}, "model_link2: mass must be > 0 kg"),
-    ("controller", {"model_w_brk[3]": 0.0}, "model_w_brk[3] = 0: expected > 0 rad/s"),
-    ("ideal_drives", {"k_t[1]": -1.0}, "k_t[1] = -1"),
-])
+
+@pytest.mark.parametrize(
+    "name, params, needle",
+    [
+        ("mechanics", {"link2_mass": 0.0}, "link2: mass must be > 0 kg"),
+        (
+            "mechanics",
+            {"payload_mass": 1.0, "payload_inertia[1]": -1.0},
+            "payload: inertia is not positive definite",
+        ),
+        ("drivetrain", {"n[2]": -50.0}, "n[2] = -50"),
+        ("drivetrain", {"friction_model": 4}, "friction_model = 4: expected 1..3"),
+        ("drivetrain_elastic", {"J_m[4]": 0.0}, "J_m[4] = 0"),
+        ("controller", {"model_link2_mass": 0.0}, "model_link2: mass must be > 0 kg"),
+        ("controller", {"model_w_brk[3]": 0.0}, "model_w_brk[3] = 0: expected > 0 rad/s"),
+        ("ideal_drives", {"k_t[1]": -1.0}, "k_t[1] = -1"),
+    ],
+)
 def test_bad_parameters_give_fmi2error_with_message(fmus, name, params, needle):
     """fmi2Error naming the parameter: from the set itself where the table's range says so
     (the C units' front end), else at the exit of initialization."""
@@ -358,8 +410,9 @@ def test_a_step_past_the_stop_time_is_an_error(fmus, name):
 
 
 @pytest.mark.parametrize("name", ["drivetrain_py", "drives"])  # a Python unit, a C unit
-@pytest.mark.parametrize("call", ["fmi2GetReal", "fmi2SetReal", "fmi2GetInteger",
-                                  "fmi2SetBoolean", "fmi2GetString"])
+@pytest.mark.parametrize(
+    "call", ["fmi2GetReal", "fmi2SetReal", "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetString"]
+)
 def test_a_null_array_is_an_error_not_a_crash(fmus, name, call):
     """A host that passes NULL for the value (or value reference) array of a get/set call with
     nvr > 0 gets fmi2Error naming the call; the instance goes on (FMI 2.0 leaves this to the
@@ -370,8 +423,12 @@ def test_a_null_array_is_an_error_not_a_crash(fmus, name, call):
 
     unit = Driven(fmus[name])
     refs = (fmi2ValueReference * 1)(0)
-    element = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int,
-               "String": ctypes.c_char_p}[call[7:]]
+    element = {
+        "Real": ctypes.c_double,
+        "Integer": ctypes.c_int,
+        "Boolean": ctypes.c_int,
+        "String": ctypes.c_char_p,
+    }[call[7:]]
     for vr, values in ((refs, None), (None, (element * 1)())):
         unit.messages.clear()
         with pytest.raises(FMICallException) as info:
@@ -391,7 +448,8 @@ def test_a_second_free_of_an_instance_is_ignored(fmus, name, tmp_path):
     import textwrap
 
     script = tmp_path / "free_twice.py"
-    script.write_text(textwrap.dedent(f"""
+    script.write_text(
+        textwrap.dedent(f"""
         import sys
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from fmu_helpers import Driven
@@ -403,9 +461,11 @@ def test_a_second_free_of_an_instance_is_ignored(fmus, name, tmp_path):
         other.step(1e-3)
         other.fmu.fmi2FreeInstance(other.fmu.component)
         print("done")
-        """))
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                          timeout=120)
+        """)
+    )
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == 0 and done.stdout.strip() == "done", done.stderr[-2000:]
 
 
@@ -415,22 +475,34 @@ def without_input_ranges(spec):
 
     from fmu_sources.variables import Table
 
-    return replace(spec, table=Table(tuple(
-        replace(v, min=None, max=None) if v.causality == "input" else v
-        for v in spec.table.variables)))
+    return replace(
+        spec,
+        table=Table(
+            tuple(
+                replace(v, min=None, max=None) if v.causality == "input" else v
+                for v in spec.table.variables
+            )
+        ),
+    )
 
 
-@pytest.mark.parametrize("name, var, value, output", [
-    ("drivetrain_py", "tau_m", 1e308, "tau_j[1]"),  # eta n tau_m overflows (Python unit)
-    ("drivetrain", "tau_m", 1e308, "tau_j[1]"),  # and in the C unit
-])
+@pytest.mark.parametrize(
+    "name, var, value, output",
+    [
+        ("drivetrain_py", "tau_m", 1e308, "tau_j[1]"),  # eta n tau_m overflows (Python unit)
+        ("drivetrain", "tau_m", 1e308, "tau_j[1]"),  # and in the C unit
+    ],
+)
 def test_a_non_finite_output_is_an_error_naming_it(fmus, tmp_path, name, var, value, output):
     """Finite inputs can still make a unit's outputs overflow (a diverging run): fmi2GetReal
     then returns fmi2Error naming the output, never a NaN or inf with fmi2OK. (The C
     drivetrain's inputs have ranges that keep its outputs finite: it is built here without
     them, so that 1e308 reaches its arithmetic.)"""
-    path = fmus[name] if name != "drivetrain" else \
-        build_fmu(without_input_ranges(drivetrain.unit_spec()), tmp_path)
+    path = (
+        fmus[name]
+        if name != "drivetrain"
+        else build_fmu(without_input_ranges(drivetrain.unit_spec()), tmp_path)
+    )
     unit = Driven(path)
     unit.set(f"{var}[1]", value)
     unit.messages.clear()
@@ -439,5 +511,4 @@ def test_a_non_finite_output_is_an_error_naming_it(fmus, tmp_path, name, var, va
             unit.step(1e-3)
             unit.get(output)
     assert info.value.status == 3
-    assert any(f"{output} = " in m and "is not finite" in m for m in unit.messages), \
-        unit.messages
+    assert any(f"{output} = " in m and "is not finite" in m for m in unit.messages), unit.messages

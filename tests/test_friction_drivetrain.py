@@ -84,8 +84,9 @@ def test_rigid_gear_power_balance():
     q = np.linspace(-1, 1, 6)
     qd = np.array([0.5, -0.2, 0.05, 1.0, -1.0, 0.001])
     out = drivetrain.rigid(robot, tau_m, q, qd)
-    assert np.allclose(out.theta_m, robot.gear_ratio * q) and np.allclose(out.omega_m,
-                                                                          robot.gear_ratio * qd)
+    assert np.allclose(out.theta_m, robot.gear_ratio * q) and np.allclose(
+        out.omega_m, robot.gear_ratio * qd
+    )
     assert np.allclose(tau_m * out.omega_m, out.tau_j * qd + out.tau_friction * qd, rtol=1e-13)
     _, slope = friction_torque(robot.friction, qd)
     assert np.array_equal(out.dtau_dqd, -slope) and not out.dtau_dq.any()
@@ -123,8 +124,7 @@ def test_elastic_rotor_oscillates_at_its_natural_frequency():
     import dataclasses
 
     robot = load_robot()
-    gear = dataclasses.replace(drivetrain.ElasticGear.from_robot(robot, "none"),
-                               d=np.zeros(6))
+    gear = dataclasses.replace(drivetrain.ElasticGear.from_robot(robot, "none"), d=np.zeros(6))
     w = np.sqrt(gear.k / (gear.n**2 * gear.J_m))
     theta0 = gear.n * 1e-3
     t_end = 0.01
@@ -132,8 +132,9 @@ def test_elastic_rotor_oscillates_at_its_natural_frequency():
     for substeps in (40, 80):
         theta, omega = theta0.copy(), np.zeros(6)
         for _ in range(10):
-            theta, omega = gear.step(theta, omega, np.zeros(6), np.zeros(6), np.zeros(6),
-                                     t_end / 10, substeps)
+            theta, omega = gear.step(
+                theta, omega, np.zeros(6), np.zeros(6), np.zeros(6), t_end / 10, substeps
+            )
         errors.append(np.abs(theta - theta0 * np.cos(w * t_end)).max() / theta0.max())
     assert errors[0] < 2e-2
     assert 3.0 < errors[0] / errors[1] < 5.0
@@ -147,8 +148,9 @@ def test_elastic_step_keeps_the_sliding_balance():
     import dataclasses
 
     robot = load_robot()
-    gear = dataclasses.replace(drivetrain.ElasticGear.from_robot(robot, "stribeck"),
-                               eta=np.full(6, 0.9))
+    gear = dataclasses.replace(
+        drivetrain.ElasticGear.from_robot(robot, "stribeck"), eta=np.full(6, 0.9)
+    )
     v = np.array([2.5, -1.0, 0.3, 2.5, -2.5, 4.0])
     tau_m = np.array([1.0, -2.0, 0.5, 0.4, -0.3, 0.1])
     q0 = np.linspace(-0.5, 0.5, 6)
@@ -186,8 +188,9 @@ def two_mass_cosimulation(gear, J_l, tau_m, t_end, h):
     state = gear.static_balance(np.array([tau_m]), np.zeros(1), np.zeros(1))
     link = np.array([0.0, 0.0, 1.0])  # q, qd, 1
     for _ in range(round(t_end / h)):
-        state = gear.communication_step(state, np.array([tau_m]), link[:1].copy(),
-                                        link[1:2].copy(), h, 1)
+        state = gear.communication_step(
+            state, np.array([tau_m]), link[:1].copy(), link[1:2].copy(), h, 1
+        )
         force = (k * state.theta_bar[0] / n + d * state.omega_bar[0] / n) / J_l
         A = np.array([[0.0, 1.0, 0.0], [-k / J_l, -d / J_l, force], [0.0, 0.0, 0.0]])
         link = expm(A * h) @ link
@@ -201,8 +204,9 @@ def test_elastic_coupling_converges_at_second_order():
     rotors take the impulse the linear prediction of the link missed, so the damper does not
     see the link's speed h/2 late, which alone is first order)."""
     one = lambda x: np.array([float(x)])  # noqa: E731
-    gear = drivetrain.ElasticGear(one(30), one(1), one(0.486e-4), one(1e4), one(10.0),
-                                  load_robot().friction, "none")
+    gear = drivetrain.ElasticGear(
+        one(30), one(1), one(0.486e-4), one(1e4), one(10.0), load_robot().friction, "none"
+    )
     J_l, tau_m, t_end = 0.01, 0.5, 0.02
     q_ref, qd_ref = two_mass_exact(gear, J_l, tau_m, t_end)
     errors = []

@@ -63,11 +63,20 @@ class Worker:
         self.proc = None
 
     def start(self) -> None:
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]),
-                   TMPDIR=str(self.temp))
-        self.proc = subprocess.Popen([sys.executable, str(ROOT / "tests" / "fuzz_worker.py")],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                                     cwd=self.cwd, env=env, bufsize=1)
+        env = dict(
+            os.environ,
+            PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]),
+            TMPDIR=str(self.temp),
+        )
+        self.proc = subprocess.Popen(
+            [sys.executable, str(ROOT / "tests" / "fuzz_worker.py")],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            cwd=self.cwd,
+            env=env,
+            bufsize=1,
+        )
         assert json.loads(self._line(120.0)) == {"ready": True}
 
     def _line(self, limit_s: float) -> str:
@@ -118,16 +127,20 @@ def _problems(as_given: dict, validated: dict, ran: dict) -> list[str]:
     if {as_given["code"], validated["code"]} - {0, 2}:
         bad.append(f"validate: exit {as_given['code']}, {validated['code']}")
     if (validated["code"] == 2) != (ran["code"] == 2):
-        bad.append(f"validate exit {validated['code']} but run exit {ran['code']}: "
-                   f"{validated['stderr'][-600:]} | {ran['stderr'][-600:]}")
+        bad.append(
+            f"validate exit {validated['code']} but run exit {ran['code']}: "
+            f"{validated['stderr'][-600:]} | {ran['stderr'][-600:]}"
+        )
     expected = {0: "ok", 1: "failed", 2: None}[ran["code"]]
     if ran.get("partial"):
         bad.append("run left a partial recording")
     if expected is None and ran.get("exists"):
         bad.append("run refused the scenario but wrote a recording")
     if expected is not None and ran.get("status") != expected:
-        bad.append(f"run exit {ran['code']} but the recording says {ran.get('status')!r}: "
-                   f"{ran['stderr'][-600:]}")
+        bad.append(
+            f"run exit {ran['code']} but the recording says {ran.get('status')!r}: "
+            f"{ran['stderr'][-600:]}"
+        )
     return bad
 
 
@@ -159,20 +172,47 @@ def test_mutated_scenarios_end_cleanly(tmp_path, capsys):
         worker.close()
     wall = time.perf_counter() - start
     with capsys.disabled():
-        print(f"\nfuzz: {N_CASES} cases (seed {SEED}) in {wall:.1f} s: "
-              + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
-    assert not failures, "\n".join(f"{name} {sets}: {'; '.join(p)}"
-                                   for name, sets, p in failures[:10])
+        print(
+            f"\nfuzz: {N_CASES} cases (seed {SEED}) in {wall:.1f} s: "
+            + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items()))
+        )
+    assert not failures, "\n".join(
+        f"{name} {sets}: {'; '.join(p)}" for name, sets, p in failures[:10]
+    )
 
 
 # the kinds of refusal a unit file's build ends with, for the summary (first that matches)
-REFUSALS = ("syntax error", "is not UTF-8", "NUL character", "causality", "variability",
-            "initial", "structured name", "expected a name", "declared twice", "only in case",
-            "expected right after", "next: an array", "start", "unit '", "type must be",
-            "vector of", "dependency", "depends", "description", "does not carry",
-            "exactly one subclass", "name = ", "default_step", "does not implement",
-            "expected a method", "expected a list of Var", "declares no variables",
-            "SystemExit", "Error: ")
+REFUSALS = (
+    "syntax error",
+    "is not UTF-8",
+    "NUL character",
+    "causality",
+    "variability",
+    "initial",
+    "structured name",
+    "expected a name",
+    "declared twice",
+    "only in case",
+    "expected right after",
+    "next: an array",
+    "start",
+    "unit '",
+    "type must be",
+    "vector of",
+    "dependency",
+    "depends",
+    "description",
+    "does not carry",
+    "exactly one subclass",
+    "name = ",
+    "default_step",
+    "does not implement",
+    "expected a method",
+    "expected a list of Var",
+    "declares no variables",
+    "SystemExit",
+    "Error: ",
+)
 
 
 def _refusal(stderr: str) -> str:
@@ -230,15 +270,25 @@ def test_mutated_unit_files_end_cleanly(tmp_path, capsys):
                 failures.append((case["name"], problems))
             code = answer.get("code")
             huge = re.search(r'vector\("\w+", (\d{4,})', case["text"])
-            outcomes[f"exit {code}" + (f" ({_refusal(answer['stderr'])})" if code == 2
-                                       else " (a huge table)" if huge else "")] += 1
+            outcomes[
+                f"exit {code}"
+                + (
+                    f" ({_refusal(answer['stderr'])})"
+                    if code == 2
+                    else " (a huge table)"
+                    if huge
+                    else ""
+                )
+            ] += 1
             shutil.rmtree(folder)
     finally:
         worker.close()
     wall = time.perf_counter() - start
     with capsys.disabled():
-        print(f"\nunit fuzz: {N_UNIT_CASES} cases (seed {SEED}) in {wall:.1f} s: "
-              + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
+        print(
+            f"\nunit fuzz: {N_UNIT_CASES} cases (seed {SEED}) in {wall:.1f} s: "
+            + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items()))
+        )
     assert not failures, "\n".join(f"{name}: {'; '.join(p)}" for name, p in failures[:10])
 
 
@@ -260,7 +310,7 @@ def _archives(folder: Path) -> dict[str, bytes]:
 def _archive_refusal(stderr: str, path: Path) -> str:
     """What a refusal's first line names: the kind of entry and the element (no names)."""
     line = stderr.splitlines()[0] if stderr else ""
-    rest = line[len(str(path)):].lstrip(":")
+    rest = line[len(str(path)) :].lstrip(":")
     m = re.match(r"([^:]*?)(?::\d+)?: (.*?): ", rest)
     if not m:
         return rest[:40]
@@ -302,8 +352,10 @@ def test_damaged_archives_end_cleanly(tmp_path, capsys):
         worker.close()
     wall = time.perf_counter() - start
     with capsys.disabled():
-        print(f"\nfuzz: {N_SSP_CASES} damaged archives (seed {SEED}) in {wall:.1f} s: "
-              + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items())))
+        print(
+            f"\nfuzz: {N_SSP_CASES} damaged archives (seed {SEED}) in {wall:.1f} s: "
+            + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items()))
+        )
         print("  refused at: " + "; ".join(f"{k} ({v})" for k, v in first_lines.most_common(12)))
     assert not failures, "\n".join(f"{name}: {'; '.join(p)}" for name, _, p in failures[:10])
 
@@ -339,8 +391,10 @@ def _import_problems(answer: dict, folder: Path, log: Path, out: Path) -> list[s
             status = read_summary(out)[1]["run"]["status"]
             t, _ = read_unit_channel(out, "/mechanics")
             if status != "ok" or f"{len(t)} samples" not in answer["stdout"]:
-                bad.append(f"exit 0 but the recording says {status!r}, {len(t)} samples: "
-                           f"{answer['stdout'][-300:]}")
+                bad.append(
+                    f"exit 0 but the recording says {status!r}, {len(t)} samples: "
+                    f"{answer['stdout'][-300:]}"
+                )
         except (McapReadError, OSError, KeyError) as exc:
             bad.append(f"exit 0 but the recording does not read: {exc}")
     return bad
@@ -385,7 +439,10 @@ def test_damaged_robot_logs_import_cleanly(tmp_path, capsys):
         worker.close()
     wall = time.perf_counter() - start
     with capsys.disabled():
-        print(f"\nimport fuzz: {N_IMPORT_CASES} cases (seed {SEED}) in {wall:.1f} s:\n  "
-              + "\n  ".join(f"{v:4d}  {k}" for k, v in outcomes.most_common()))
-    assert not failures, "\n".join(f"{name} {args}: {'; '.join(p)}"
-                                   for name, args, p in failures[:10])
+        print(
+            f"\nimport fuzz: {N_IMPORT_CASES} cases (seed {SEED}) in {wall:.1f} s:\n  "
+            + "\n  ".join(f"{v:4d}  {k}" for k, v in outcomes.most_common())
+        )
+    assert not failures, "\n".join(
+        f"{name} {args}: {'; '.join(p)}" for name, args, p in failures[:10]
+    )

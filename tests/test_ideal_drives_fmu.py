@@ -15,8 +15,25 @@ from fmu_sources import ideal_drives
 from fmu_sources.build import build_fmu
 
 N = 6
-OUTPUTS = ("tau_m", "i_d", "i_q", "v_d", "v_q", "i_a", "i_b", "i_c", "duty_a", "duty_b",
-           "duty_c", "p_elec", "p_copper", "p_dc", "e_dc", "e_copper", "e_mech")
+OUTPUTS = (
+    "tau_m",
+    "i_d",
+    "i_q",
+    "v_d",
+    "v_q",
+    "i_a",
+    "i_b",
+    "i_c",
+    "duty_a",
+    "duty_b",
+    "duty_c",
+    "p_elec",
+    "p_copper",
+    "p_dc",
+    "e_dc",
+    "e_copper",
+    "e_mech",
+)
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +66,11 @@ def test_fmu_is_valid_with_the_references_variables(built):
     cs = md.coSimulation
     assert cs.canGetAndSetFMUstate and cs.canHandleVariableCommunicationStepSize
     _, md_py, _ = built["ideal_drives_py"]
-    assert [(v.name, v.valueReference, v.causality, v.start) for v in md.modelVariables] == \
-        [(v.name, v.valueReference, v.causality, v.start) for v in md_py.modelVariables]
+    assert [(v.name, v.valueReference, v.causality, v.start) for v in md.modelVariables] == [
+        (v.name, v.valueReference, v.causality, v.start) for v in md_py.modelVariables
+    ]
     import zipfile
+
     assert not [n for n in zipfile.ZipFile(path).namelist() if n.startswith("resources/")]
 
 
@@ -105,10 +124,13 @@ def test_an_ideal_source_written_out(built):
     u.close()
 
 
-@pytest.mark.parametrize("name, value, message", [
-    ("k_t[1]", -1.0, "k_t[1] = -1: expected >= 9.9999999999999995e-07 (its min)"),
-    ("tau_peak[6]", 2e6, "tau_peak[6] = 2000000: expected <= 1000000 (its max)"),
-])
+@pytest.mark.parametrize(
+    "name, value, message",
+    [
+        ("k_t[1]", -1.0, "k_t[1] = -1: expected >= 9.9999999999999995e-07 (its min)"),
+        ("tau_peak[6]", 2e6, "tau_peak[6] = 2000000: expected <= 1000000 (its max)"),
+    ],
+)
 def test_a_parameter_outside_its_range_is_refused(built, name, value, message):
     """The C unit refuses the set; the reference the exit of initialization, in the same words."""
     c = unit(built, "ideal_drives", "bad", init=False)

@@ -35,8 +35,12 @@ TRUE_FRICTION = {  # per joint, unlike the shipped 10 / 13 N m, 0.1 rad/s, 0.001
     "breakaway_velocity": [0.08, 0.12, 0.1, 0.06, 0.09, 0.15],
     "viscous_coefficient": [0.05, 0.08, 0.04, 0.02, 0.015, 0.01],
 }
-DRIVETRAIN_KEYS = {"coulomb_torque": "T_C", "breakaway_torque": "T_brk",
-                   "breakaway_velocity": "w_brk", "viscous_coefficient": "f_v"}
+DRIVETRAIN_KEYS = {
+    "coulomb_torque": "T_C",
+    "breakaway_torque": "T_brk",
+    "breakaway_velocity": "w_brk",
+    "viscous_coefficient": "f_v",
+}
 
 
 def _true_robot_file(path: Path) -> Path:
@@ -65,11 +69,16 @@ def _excitation_run(robot_file: Path | None, out: Path) -> Path:
         robot = load_robot(robot_file)
         overrides.append(f"mechanics.robot_file={robot_file}")
         fr = robot.friction
-        for name, values in (("T_C", fr.T_C), ("T_brk", fr.T_brk), ("w_brk", fr.w_brk),
-                             ("f_v", fr.f_v)):
+        for name, values in (
+            ("T_C", fr.T_C),
+            ("T_brk", fr.T_brk),
+            ("w_brk", fr.w_brk),
+            ("f_v", fr.f_v),
+        ):
             overrides.append(f"drivetrain.{name}=[{', '.join(repr(float(v)) for v in values)}]")
-    summary = run_scenario(SCENARIO, out, overrides=overrides, fmu_search=fmu_search(),
-                           progress=False)
+    summary = run_scenario(
+        SCENARIO, out, overrides=overrides, fmu_search=fmu_search(), progress=False
+    )
     assert summary.error is None, summary.error
     return out
 
@@ -108,8 +117,9 @@ def _torque_error(truth, identified) -> np.ndarray:
     q, qd, qdd = _random_states(truth)
     tau_true = _joint_torque(truth, q, qd, qdd)
     tau_id = _joint_torque(identified.robot, q, qd, qdd)
-    return np.sqrt(np.mean((tau_id - tau_true) ** 2, axis=0)) / \
-        np.sqrt(np.mean(tau_true**2, axis=0))
+    return np.sqrt(np.mean((tau_id - tau_true) ** 2, axis=0)) / np.sqrt(
+        np.mean(tau_true**2, axis=0)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -172,7 +182,8 @@ def test_written_file_loads_and_reproduces_the_estimate(identified_true, tmp_pat
     write_robot_file(identified, default_robot_path(), out, "test")
     robot = load_robot(out)
     beta = BaseParameters.of(robot).E @ __import__(
-        "cosim.identification.regressor", fromlist=["x"]).inertial_parameters(robot)
+        "cosim.identification.regressor", fromlist=["x"]
+    ).inertial_parameters(robot)
     e = identified.estimate
     assert np.all(np.abs(beta - e.beta) < 3 * e.beta_std + 1e-6 * np.abs(e.beta))
     assert np.allclose(robot.friction.T_C, identified.robot.friction.T_C, rtol=1e-6)
@@ -194,10 +205,10 @@ def test_inverse_dynamics_counts_the_rotor_inertia_once():
     for k in range(len(q)):
         M = pin.crba(links, data, q[k])
         M = np.triu(M) + np.triu(M, 1).T
-        expected = M @ qdd[k] + pin.nonLinearEffects(links, data, q[k], qd[k]) \
-            + J_m * n**2 * qdd[k]
-        assert np.allclose(inverse_dynamics(robot, q[k], qd[k], qdd[k])[0], expected,
-                           rtol=1e-9, atol=1e-9)
+        expected = M @ qdd[k] + pin.nonLinearEffects(links, data, q[k], qd[k]) + J_m * n**2 * qdd[k]
+        assert np.allclose(
+            inverse_dynamics(robot, q[k], qd[k], qdd[k])[0], expected, rtol=1e-9, atol=1e-9
+        )
 
 
 def test_newey_west_gives_the_long_run_variance_of_correlated_scores():
@@ -231,10 +242,23 @@ def test_a_robot_file_that_would_not_load_is_not_written(identified_true, tmp_pa
     broken = swap(identified, robot=swap(identified.robot, links=tuple(links)))
     args = Namespace(run="run.mcap", json=str(tmp_path / "id.json"))
     with pytest.raises(RobotFileError, match=r"robot\.yaml:\d+: inertial\[2\]\.mass"):
-        _write_identified(broken, args, default_robot_path(), tmp_path / "robot.yaml",
-                          tmp_path / "robot_torque.png")
+        _write_identified(
+            broken,
+            args,
+            default_robot_path(),
+            tmp_path / "robot.yaml",
+            tmp_path / "robot_torque.png",
+        )
     assert list(tmp_path.iterdir()) == []
-    _write_identified(identified, args, default_robot_path(), tmp_path / "robot.yaml",
-                      tmp_path / "robot_torque.png")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["id.json", "robot.yaml",
-                                                         "robot_torque.png"]
+    _write_identified(
+        identified,
+        args,
+        default_robot_path(),
+        tmp_path / "robot.yaml",
+        tmp_path / "robot_torque.png",
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "id.json",
+        "robot.yaml",
+        "robot_torque.png",
+    ]

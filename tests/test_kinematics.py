@@ -1,16 +1,28 @@
 """Kinematics: FK and Jacobian against Pinocchio and finite differences, ZYZ against scipy,
 closed-form IK against FK (every branch) and against the iterative solver, the paper's circle."""
 
-
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.spatial.transform import Rotation
 
-from cosim.kinematics import (ALL_BRANCHES, Branch, fk, frame_poses, ik, ik_closed_form,
-                              ik_iterative, jacobian, nearest_solution, pose_from_xyz_zyz,
-                              pose_to_xyz_zyz, rotation_log, rotation_to_zyz, select_branch,
-                              zyz_to_rotation)
+from cosim.kinematics import (
+    ALL_BRANCHES,
+    Branch,
+    fk,
+    frame_poses,
+    ik,
+    ik_closed_form,
+    ik_iterative,
+    jacobian,
+    nearest_solution,
+    pose_from_xyz_zyz,
+    pose_to_xyz_zyz,
+    rotation_log,
+    rotation_to_zyz,
+    select_branch,
+    zyz_to_rotation,
+)
 from cosim.robot import load_robot, pinocchio_model
 from cosim.trajectory import Circle
 
@@ -195,8 +207,9 @@ def test_branch_flags_match_the_geometry(robot, random_q):
             cross = (w - s)[0] * (el - s)[1] - (w - s)[1] * (el - s)[0]
             assert (sol.elbow == "up") == (cross > 0)
             assert (sol.wrist == "noflip") == (np.sin(sol.q[4]) >= 0)
-            partner = by_branch.get(sol.branch._replace(
-                wrist="flip" if sol.wrist == "noflip" else "noflip"))
+            partner = by_branch.get(
+                sol.branch._replace(wrist="flip" if sol.wrist == "noflip" else "noflip")
+            )
             if partner is not None:  # Ry(a + pi) Rz(-b) Ry(c + pi) = Ry(a) Rz(b) Ry(c)
                 flipped = sol.q + np.array([0, 0, 0, np.pi, 0, np.pi])
                 flipped[4] = -sol.q[4]
@@ -214,7 +227,8 @@ def test_select_branch_nearest_and_ik(robot, random_q):
         chosen = select_branch(result, *best.branch)
         assert len(chosen) == 1 and chosen[0] is best
         assert len(select_branch(result, shoulder=best.shoulder)) == sum(
-            sol.shoulder == best.shoulder for sol in result)
+            sol.shoulder == best.shoulder for sol in result
+        )
         nearest = ik(robot, T, q_seed=seed)
         assert np.abs(nearest.q - q).max() <= ANGLE_TOL  # representation nearest the seed
         assert np.abs(ik(robot, T, branch=best.branch).q - best.q).max() == 0.0
@@ -272,8 +286,9 @@ def test_unreachable_pose_gives_a_reason(robot):
     # reachable by the arm, but every solution needs joint 1 outside a narrowed range
     from dataclasses import replace
 
-    narrow = replace(robot, q_lower=np.r_[-0.1, robot.q_lower[1:]],
-                     q_upper=np.r_[0.1, robot.q_upper[1:]])
+    narrow = replace(
+        robot, q_lower=np.r_[-0.1, robot.q_lower[1:]], q_upper=np.r_[0.1, robot.q_upper[1:]]
+    )
     T = fk(robot, np.array([1.5, -1.0, 0.5, 0.3, 0.8, 0.1]))
     blocked = ik_closed_form(narrow, T)
     assert not blocked.ok and blocked.n_candidates == 8 and "joint limits" in blocked.reason
@@ -349,8 +364,9 @@ def test_iterative_converges_from_nearby_seed(robot, random_q):
 
 @pytest.mark.filterwarnings("error")
 def test_iterative_reports_failure_for_unreachable_pose(robot):
-    res = ik_iterative(robot, pose_from_xyz_zyz([2.0, 0.0, 0.5], [0, np.pi, 0]), np.zeros(6),
-                       max_iter=100)
+    res = ik_iterative(
+        robot, pose_from_xyz_zyz([2.0, 0.0, 0.5], [0, np.pi, 0]), np.zeros(6), max_iter=100
+    )
     assert not res.converged and res.reason and res.iterations <= 100
     assert res.error > 2.0 - 1.3  # at least the distance beyond the reach (~1.05 m from base)
     assert np.all(np.isfinite(res.q))

@@ -59,7 +59,7 @@ def imports_of(path: Path, module: str, modules: dict[str, Path]) -> dict[str, i
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
-                anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
                 base = ".".join(anchor + ([node.module] if node.module else []))
             for alias in node.names:  # `from a import b` imports module a.b when it is one
                 submodule = f"{base}.{alias.name}"
@@ -79,8 +79,9 @@ def wrong_arrows(graph: dict[str, dict[str, int]]) -> list[str]:
         for target, line in targets.items():
             if layer(target) not in ALLOWED[layer(source)]:
                 where = modules[source].relative_to(ROOT)
-                wrong.append(f"{where}:{line}: {source} ({layer(source)}) imports {target} "
-                             f"({layer(target)})")
+                wrong.append(
+                    f"{where}:{line}: {source} ({layer(source)}) imports {target} ({layer(target)})"
+                )
     return wrong
 
 
@@ -97,7 +98,7 @@ def cycles(graph: dict[str, dict[str, int]]) -> list[list[str]]:
             if target not in graph:
                 continue
             if state.get(target) == 1:
-                found.append(path[path.index(target):] + [target])
+                found.append(path[path.index(target) :] + [target])
             elif target not in state:
                 visit(target)
         path.pop()
@@ -122,10 +123,15 @@ def test_no_import_cycles():
     assert cycles(import_graph()) == []
 
 
-@pytest.mark.parametrize("source, target", [("cosim.robot", "master.scenario"),
-                                            ("master.run", "cosim.app.cli"),
-                                            ("fmu_sources.build", "cosim.app.locations"),
-                                            ("support.toolchain", "fmu_sources.build")])
+@pytest.mark.parametrize(
+    "source, target",
+    [
+        ("cosim.robot", "master.scenario"),
+        ("master.run", "cosim.app.cli"),
+        ("fmu_sources.build", "cosim.app.locations"),
+        ("support.toolchain", "fmu_sources.build"),
+    ],
+)
 def test_a_wrong_arrow_is_reported(source, target):
     graph = import_graph()
     graph[source] = {**graph[source], target: 1}

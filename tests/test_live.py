@@ -39,24 +39,33 @@ UNIT_TOPICS = {"/controller", "/drives", "/drivetrain", "/mechanics"}
 
 
 def cosim(*args: str, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run([*COSIM, *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=300, **kwargs)
+    return subprocess.run(
+        [*COSIM, *args], cwd=ROOT, capture_output=True, text=True, timeout=300, **kwargs
+    )
 
 
 def messages(path: Path) -> list[tuple[str, int, int, int, bytes]]:
     """(topic, log time, publish time, sequence, data) of every message, in file order."""
     with open(path, "rb") as stream:
-        return [(c.topic, m.log_time, m.publish_time, m.sequence, m.data)
-                for _, c, m in make_reader(stream).iter_messages(log_time_order=False)]
+        return [
+            (c.topic, m.log_time, m.publish_time, m.sequence, m.data)
+            for _, c, m in make_reader(stream).iter_messages(log_time_order=False)
+        ]
 
 
 def channels(path: Path) -> dict[str, tuple[str, str, str, bytes]]:
     """topic -> (message encoding, schema name, schema encoding, schema data)."""
     with open(path, "rb") as stream:
         summary = make_reader(stream).get_summary()
-    return {c.topic: (c.message_encoding, summary.schemas[c.schema_id].name,
-                      summary.schemas[c.schema_id].encoding, summary.schemas[c.schema_id].data)
-            for c in summary.channels.values()}
+    return {
+        c.topic: (
+            c.message_encoding,
+            summary.schemas[c.schema_id].name,
+            summary.schemas[c.schema_id].encoding,
+            summary.schemas[c.schema_id].data,
+        )
+        for c in summary.channels.values()
+    }
 
 
 def decoded(path: Path, topic: str) -> list[tuple[int, object]]:
@@ -80,18 +89,37 @@ def live(tmp_path_factory):
     folder = tmp_path_factory.mktemp("live")
     recording = folder / "live.mcap"
     process = subprocess.Popen(
-        [*COSIM, "run", "paper_ctc_twin", "--stop-time", str(STOP_S), "--live", "--port", "0",
-         "-o", str(recording)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True)
+        [
+            *COSIM,
+            "run",
+            "paper_ctc_twin",
+            "--stop-time",
+            str(STOP_S),
+            "--live",
+            "--port",
+            "0",
+            "-o",
+            str(recording),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     line = ""
     for _ in range(100):  # first lines: FMUs built before the run, if any were out of date
         line = process.stderr.readline()
         if (url := re.search(r"ws://\S+", line)) or not line:
             break
     assert url, line
-    received = connect_and_listen(url.group(0), set_at_ns=SET_AT_NS,
-                                  parameters=[{"name": "controller.kp[1]", "value": KP_NEW},
-                                              {"name": "mechanics.f_ext[1]", "value": 1e12}])
+    received = connect_and_listen(
+        url.group(0),
+        set_at_ns=SET_AT_NS,
+        parameters=[
+            {"name": "controller.kp[1]", "value": KP_NEW},
+            {"name": "mechanics.f_ext[1]", "value": 1e12},
+        ],
+    )
     stdout, stderr = process.communicate(timeout=300)
     assert process.returncode == 0, stderr
     reference = folder / "reference.mcap"
@@ -104,14 +132,17 @@ def test_client_receives_every_channel_as_recorded(live):
     received, recording, _, _, _ = live
     assert received.subprotocol in SUBPROTOCOLS
     recorded = channels(recording)
-    advertised = {c["topic"]: (c["encoding"], c["schemaName"], c["schemaEncoding"],
-                               schema_bytes(c)) for c in received.channels.values()}
+    advertised = {
+        c["topic"]: (c["encoding"], c["schemaName"], c["schemaEncoding"], schema_bytes(c))
+        for c in received.channels.values()
+    }
     assert advertised == recorded  # every channel, the same schemas and encodings
     topics = {m[0] for m in received.messages}
     assert {"/joint_states", "/tf", "/robot_description", "/events"} | UNIT_TOPICS <= topics
     in_file = {(topic, log_time, data) for topic, log_time, _, _, data in messages(recording)}
-    assert all((topic, log_time, data) in in_file for topic, log_time, data, _ in
-               received.messages)  # same log times, same bytes
+    assert all(
+        (topic, log_time, data) in in_file for topic, log_time, data, _ in received.messages
+    )  # same log times, same bytes
     for topic in UNIT_TOPICS:  # at the display rate to the end, the run's last state last
         times = np.array([m[1] for m in received.messages if m[0] == topic])
         walls = np.array([m[3] for m in received.messages if m[0] == topic])
@@ -140,8 +171,7 @@ def test_parameter_set_mid_run_changes_the_run_from_that_step(live):
     events = decoded(recording, "/events")
     assert len(events) == 1
     t_event, event = events[0]
-    assert (event.target, float(event.value), event.number) == ("controller.kp[1]", KP_NEW,
-                                                                KP_NEW)
+    assert (event.target, float(event.value), event.number) == ("controller.kp[1]", KP_NEW, KP_NEW)
     seen_when_sent = received.sent_at[0][1]
     assert SET_AT_NS <= seen_when_sent <= t_event <= seen_when_sent + 0.2 * NS
     ours = {(m[0], m[1]): m[4] for m in messages(recording) if m[0] != "/events"}
@@ -149,8 +179,10 @@ def test_parameter_set_mid_run_changes_the_run_from_that_step(live):
     assert ours.keys() == theirs.keys()
     same_until = [k for k in ours if k[1] <= t_event]
     assert all(ours[k] == theirs[k] for k in same_until)  # identical up to the change
-    live_ctrl, ref_ctrl = dict(decoded(recording, "/controller")), dict(
-        decoded(reference, "/controller"))
+    live_ctrl, ref_ctrl = (
+        dict(decoded(recording, "/controller")),
+        dict(decoded(reference, "/controller")),
+    )
     first = t_event + 1_000_000  # the controller's next sample
     # the tracking error there is still the same (the arm has not moved differently yet) and
     # the torque differs by M(q)[:, 0] * dKp * e_1: on joint 1 with the sign of e_1 (M > 0)
@@ -168,8 +200,10 @@ def test_a_live_change_beyond_the_tables_range_is_refused_and_the_run_goes_on(li
     same request is applied (the only event), and the stream runs to the end
     (test_client_receives_every_channel_as_recorded)."""
     _, recording, _, _, stderr = live
-    assert ("live: refused: mechanics.f_ext[1]: 1000000000000.0 is above its maximum 100000"
-            in stderr.splitlines()), stderr
+    assert (
+        "live: refused: mechanics.f_ext[1]: 1000000000000.0 is above its maximum 100000"
+        in stderr.splitlines()
+    ), stderr
     assert [e.target for _, e in decoded(recording, "/events")] == ["controller.kp[1]"]
     assert "Traceback" not in stderr
 
@@ -177,8 +211,16 @@ def test_a_live_change_beyond_the_tables_range_is_refused_and_the_run_goes_on(li
 def test_events_from_repeats_the_live_run_to_the_last_bit(live, tmp_path):
     _, recording, reference, _, _ = live
     replay = tmp_path / "replay.mcap"
-    done = cosim("run", "paper_ctc_twin", "--stop-time", str(STOP_S), "--events-from",
-                 str(recording), "-o", str(replay))
+    done = cosim(
+        "run",
+        "paper_ctc_twin",
+        "--stop-time",
+        str(STOP_S),
+        "--events-from",
+        str(recording),
+        "-o",
+        str(replay),
+    )
     assert done.returncode == 0, done.stderr
     assert messages(replay) == messages(recording)
     assert messages(replay) != messages(reference)
@@ -217,9 +259,23 @@ def test_a_client_that_stops_reading_does_not_keep_the_run_alive(tmp_path):
     recording = tmp_path / "stalled.mcap"
     started = time.monotonic()
     process = subprocess.Popen(
-        [*COSIM, "run", "paper_ctc_twin", "--stop-time", str(STOP_S), "--live", "--port", "0",
-         "-o", str(recording)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True)
+        [
+            *COSIM,
+            "run",
+            "paper_ctc_twin",
+            "--stop-time",
+            str(STOP_S),
+            "--live",
+            "--port",
+            "0",
+            "-o",
+            str(recording),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         url = None
         for _ in range(100):  # FMUs built before the run, if any were out of date
@@ -228,13 +284,28 @@ def test_a_client_that_stops_reading_does_not_keep_the_run_alive(tmp_path):
                 break
         assert url, line
         client = _connected(int(url.group(1)))
-        with connect(url.group(0), sock=client, subprotocols=SUBPROTOCOLS, max_queue=1,
-                     max_size=None, ping_interval=None, close_timeout=0) as ws:
+        with connect(
+            url.group(0),
+            sock=client,
+            subprotocols=SUBPROTOCOLS,
+            max_queue=1,
+            max_size=None,
+            ping_interval=None,
+            close_timeout=0,
+        ) as ws:
             while (message := json.loads(ws.recv(timeout=30)))["op"] != "advertise":
                 pass
-            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                {"id": k, "channelId": c["id"]}
-                for k, c in enumerate(message["channels"], 1)]}))
+            ws.send(
+                json.dumps(
+                    {
+                        "op": "subscribe",
+                        "subscriptions": [
+                            {"id": k, "channelId": c["id"]}
+                            for k, c in enumerate(message["channels"], 1)
+                        ],
+                    }
+                )
+            )
             subscribed = time.monotonic()
             stdout, stderr = process.communicate(timeout=60)  # not reading from here on
             ended = time.monotonic()
@@ -251,8 +322,10 @@ def test_a_client_that_stops_reading_does_not_keep_the_run_alive(tmp_path):
     # then "live: a viewer did not take the server's close ..."; this client may take it)
     assert read_summary(recording)[1]["run"]["status"] == "ok"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["stalled.mcap"]
-    print(f"stalled client: exit {ended - subscribed:.2f} s after subscribing, "
-          f"{ended - started:.2f} s after start")
+    print(
+        f"stalled client: exit {ended - subscribed:.2f} s after subscribing, "
+        f"{ended - started:.2f} s after start"
+    )
 
 
 def test_live_rate_sets_each_channels_display_rate(tmp_path):
@@ -260,9 +333,25 @@ def test_live_rate_sets_each_channels_display_rate(tmp_path):
     (besides the first message and the last), the recording every sample (1 kHz)."""
     recording = tmp_path / "slow.mcap"
     process = subprocess.Popen(
-        [*COSIM, "run", "paper_ctc_twin", "--stop-time", "1", "--live", "--port", "0",
-         "--live-rate", "5", "-o", str(recording)], cwd=ROOT, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
+        [
+            *COSIM,
+            "run",
+            "paper_ctc_twin",
+            "--stop-time",
+            "1",
+            "--live",
+            "--port",
+            "0",
+            "--live-rate",
+            "5",
+            "-o",
+            str(recording),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     url = re.search(r"ws://\S+", _stderr_until(process, "serving ws://")).group(0)
     received = connect_and_listen(url, timeout_s=60)
     _, stderr = process.communicate(timeout=60)
@@ -275,11 +364,14 @@ def test_live_rate_sets_each_channels_display_rate(tmp_path):
         assert sum(1 for t, _ in in_file if t == topic) == 1001, topic
 
 
-@pytest.mark.parametrize("args, says", [
-    (["--live", "--live-rate", "0"], "--live: the display rate (--live-rate) must be > 0 Hz"),
-    (["--live-rate", "10"], "--live-rate goes with --live"),
-    (["--wait-for-viewer"], "--wait-for-viewer goes with --live"),
-])
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["--live", "--live-rate", "0"], "--live: the display rate (--live-rate) must be > 0 Hz"),
+        (["--live-rate", "10"], "--live-rate goes with --live"),
+        (["--wait-for-viewer"], "--wait-for-viewer goes with --live"),
+    ],
+)
 def test_live_options_without_sense_are_refused_before_the_run(tmp_path, args, says):
     done = cosim("run", "paper_ctc_twin", "--port", "0", *args, "-o", str(tmp_path / "x.mcap"))
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
@@ -293,8 +385,9 @@ def test_port_in_use_is_an_error_before_the_run(tmp_path):
         busy.listen()
         port = busy.getsockname()[1]
         started = time.monotonic()
-        done = cosim("run", "paper_ctc_twin", "--live", "--port", str(port), "-o",
-                     str(tmp_path / "x.mcap"))
+        done = cosim(
+            "run", "paper_ctc_twin", "--live", "--port", str(port), "-o", str(tmp_path / "x.mcap")
+        )
     assert done.returncode == 2
     assert f"127.0.0.1:{port}" in done.stderr and "in use" in done.stderr
     assert "Traceback" not in done.stderr
@@ -305,8 +398,16 @@ def test_port_in_use_is_an_error_before_the_run(tmp_path):
 def test_events_from_a_file_without_a_recording_is_a_usage_error(tmp_path):
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"not an mcap file")
-    done = cosim("run", "paper_ctc_twin", "--stop-time", "0.01", "--events-from", str(bad),
-                 "-o", str(tmp_path / "x.mcap"))
+    done = cosim(
+        "run",
+        "paper_ctc_twin",
+        "--stop-time",
+        "0.01",
+        "--events-from",
+        str(bad),
+        "-o",
+        str(tmp_path / "x.mcap"),
+    )
     assert done.returncode == 2
     assert "--events-from" in done.stderr and "bad.mcap" in done.stderr
     assert "Traceback" not in done.stderr
@@ -325,8 +426,11 @@ def test_live_layout_shows_the_robot_recorded_signals_and_the_parameters(live):
     assert three_d["topics"]["/robot_description"]["visible"] is True
     assert three_d["scene"]["transforms"]["enablePreloading"] is True
     assert any(p.startswith("Parameters!") for p in panels)
-    fields = {c.topic: json.loads(c.metadata["fields"])
-              for c in read_summary(live[1])[0] if "fields" in c.metadata}
+    fields = {
+        c.topic: json.loads(c.metadata["fields"])
+        for c in read_summary(live[1])[0]
+        if "fields" in c.metadata
+    }
     plotted = set()
     for config in panels.values():
         assert config["foxglovePanelTitle"] == config["lichtblickPanelTitle"] != ""
@@ -338,8 +442,7 @@ def test_live_layout_shows_the_robot_recorded_signals_and_the_parameters(live):
     assert {"/controller.err", "/drives.i_q"} <= plotted
 
     def leaves(node):
-        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(
-            node["second"])
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
 
     assert sorted(leaves(layout["layout"])) == sorted(panels)
 
@@ -353,8 +456,9 @@ def _stderr_until(process, marker: str, timeout_s: float = 120.0) -> str:
     """The process's stderr up to the line with ``marker``; the process is killed and the
     test fails when it does not come within ``timeout_s`` (FMUs may be built first)."""
     lines: queue.SimpleQueue = queue.SimpleQueue()
-    threading.Thread(target=lambda: [lines.put(line) for line in process.stderr],
-                     daemon=True).start()
+    threading.Thread(
+        target=lambda: [lines.put(line) for line in process.stderr], daemon=True
+    ).start()
     seen, deadline = [], time.monotonic() + timeout_s
     while not any(marker in line for line in seen):
         try:
@@ -373,9 +477,23 @@ def test_wait_for_viewer_then_run_until_stopped(tmp_path):
     a finished recording with status ok and who stopped it."""
     recording = tmp_path / "until.mcap"
     process = subprocess.Popen(
-        [*COSIM, "run", "paper_ctc_twin", "--live", "--port", "0", "--wait-for-viewer",
-         "--until-stopped", "-o", str(recording)], cwd=ROOT, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
+        [
+            *COSIM,
+            "run",
+            "paper_ctc_twin",
+            "--live",
+            "--port",
+            "0",
+            "--wait-for-viewer",
+            "--until-stopped",
+            "-o",
+            str(recording),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     text = _stderr_until(process, "the clock starts when a viewer subscribes")
     url = re.search(r"ws://\S+", text).group(0)
     time.sleep(1.5)  # listening, no viewer: the clock must not run
@@ -392,8 +510,10 @@ def test_wait_for_viewer_then_run_until_stopped(tmp_path):
     assert meta["stopped"]["by"] == "by the user"
     simulated = float(meta["run"]["simulated_s"])
     assert 2.5 < simulated <= stopped - connected  # past the stop time; none before the client
-    first = {topic: min(t for m_topic, t, _, _ in received.messages if m_topic == topic)
-             for topic in UNIT_TOPICS}
+    first = {
+        topic: min(t for m_topic, t, _, _ in received.messages if m_topic == topic)
+        for topic in UNIT_TOPICS
+    }
     assert set(first.values()) == {0}
     assert "/robot_description" in {m[0] for m in received.messages}
     assert f"stopped by the user at t = {simulated:.9g} s" in stdout.replace("\n", " ")

@@ -34,10 +34,19 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def fmu_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmus")
-    for spec in (mechanics.unit_spec(), drivetrain.unit_spec(), controller.unit_spec(),
-                 ideal_drives.unit_spec(), drivetrain.python_unit_specs()[0],
-                 UnitSpec("faulty", faulty_slave.FaultySlave.table, "fails on purpose",
-                          slave="faulty_slave:FaultySlave")):
+    for spec in (
+        mechanics.unit_spec(),
+        drivetrain.unit_spec(),
+        controller.unit_spec(),
+        ideal_drives.unit_spec(),
+        drivetrain.python_unit_specs()[0],
+        UnitSpec(
+            "faulty",
+            faulty_slave.FaultySlave.table,
+            "fails on purpose",
+            slave="faulty_slave:FaultySlave",
+        ),
+    ):
         build_fmu(spec, out)
     return out
 
@@ -75,6 +84,7 @@ def problems_of(path, fmu_dir, strict=False):
 
 # ---- validation: every problem, each with file:line ---------------------------------------
 
+
 def line_of(text: str, needle: str) -> int:
     return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
 
@@ -83,30 +93,59 @@ def test_valid_chain_has_no_problems(tmp_path, fmu_dir):
     assert problems_of(write(tmp_path, CHAIN), fmu_dir) == []
 
 
-@pytest.mark.parametrize("edit, needle, expected", [
-    (lambda t: t.replace("stop_time: 0.05", "stop_time: 0.05\nstop_tme: 1"), "stop_tme",
-     "stop_tme: unknown key"),
-    (lambda t: t.replace("step: 1.0e-3, parameters: {mode", "step: fast, parameters: {mode"),
-     "step: fast", "units.controller.step: Input should be a valid number"),
-    (lambda t: t.replace("ideal_drives.fmu", "missing_drives.fmu"), "missing_drives",
-     "units.drives.fmu: FMU 'missing_drives.fmu' not found"),
-    (lambda t: t.replace("mechanics.qd -> controller.qd_meas", "mechanics.qdot -> "
-                                                              "controller.qd_meas"),
-     "mechanics.qdot", "no variable 'qdot' in mechanics"),
-    (lambda t: t.replace("mechanics.qd -> controller.qd_meas", "controller.qd_meas -> "
-                                                              "mechanics.qd"),
-     "controller.qd_meas ->", "controller.qd_meas[1] is an input; a connection goes from an "
-                              "output to an input"),
-    (lambda t: t.replace("mechanics.qd -> controller.qd_meas", "mechanics.qdd -> "
-                                                              "controller.qd_meas"),
-     "mechanics.qdd", "unit mismatch: mechanics.qdd[1] is in rad/s2, controller.qd_meas[1] "
-                      "expects rad/s"),
-    (lambda t: t.replace("  - mechanics.qd -> controller.qd_meas\n", ""), "  controller:",
-     "input qd_meas[1] is not connected"),
-    (lambda t: t.replace("parameters: {mode: computed_torque}",
-                         "parameters: {mdoe: computed_torque}"),
-     "mdoe", "no variable 'mdoe' in controller.fmu"),
-])
+@pytest.mark.parametrize(
+    "edit, needle, expected",
+    [
+        (
+            lambda t: t.replace("stop_time: 0.05", "stop_time: 0.05\nstop_tme: 1"),
+            "stop_tme",
+            "stop_tme: unknown key",
+        ),
+        (
+            lambda t: t.replace("step: 1.0e-3, parameters: {mode", "step: fast, parameters: {mode"),
+            "step: fast",
+            "units.controller.step: Input should be a valid number",
+        ),
+        (
+            lambda t: t.replace("ideal_drives.fmu", "missing_drives.fmu"),
+            "missing_drives",
+            "units.drives.fmu: FMU 'missing_drives.fmu' not found",
+        ),
+        (
+            lambda t: t.replace(
+                "mechanics.qd -> controller.qd_meas", "mechanics.qdot -> controller.qd_meas"
+            ),
+            "mechanics.qdot",
+            "no variable 'qdot' in mechanics",
+        ),
+        (
+            lambda t: t.replace(
+                "mechanics.qd -> controller.qd_meas", "controller.qd_meas -> mechanics.qd"
+            ),
+            "controller.qd_meas ->",
+            "controller.qd_meas[1] is an input; a connection goes from an output to an input",
+        ),
+        (
+            lambda t: t.replace(
+                "mechanics.qd -> controller.qd_meas", "mechanics.qdd -> controller.qd_meas"
+            ),
+            "mechanics.qdd",
+            "unit mismatch: mechanics.qdd[1] is in rad/s2, controller.qd_meas[1] expects rad/s",
+        ),
+        (
+            lambda t: t.replace("  - mechanics.qd -> controller.qd_meas\n", ""),
+            "  controller:",
+            "input qd_meas[1] is not connected",
+        ),
+        (
+            lambda t: t.replace(
+                "parameters: {mode: computed_torque}", "parameters: {mdoe: computed_torque}"
+            ),
+            "mdoe",
+            "no variable 'mdoe' in controller.fmu",
+        ),
+    ],
+)
 def test_each_validation_problem_names_file_line_key(tmp_path, fmu_dir, edit, needle, expected):
     text = edit(CHAIN)
     path = write(tmp_path, text)
@@ -118,17 +157,23 @@ def test_each_validation_problem_names_file_line_key(tmp_path, fmu_dir, edit, ne
 def test_step_not_multiple_of_explicit_base_step(tmp_path, fmu_dir):
     text = CHAIN.replace("stop_time: 0.05", "stop_time: 0.05\nbase_step: 1.0e-3").replace(
         "drives: {fmu: ideal_drives.fmu, step: 1.0e-3}",
-        "drives: {fmu: ideal_drives.fmu, step: 2.5e-3}")
+        "drives: {fmu: ideal_drives.fmu, step: 2.5e-3}",
+    )
     path = write(tmp_path, text)
     line = line_of(text, "step: 2.5e-3")
-    assert any(p.startswith(f"{path}:{line}: units.drives.step: step 0.0025 s is not an "
-                            "integer multiple of the base step 0.001 s") for p in
-               problems_of(path, fmu_dir))
+    assert any(
+        p.startswith(
+            f"{path}:{line}: units.drives.step: step 0.0025 s is not an "
+            "integer multiple of the base step 0.001 s"
+        )
+        for p in problems_of(path, fmu_dir)
+    )
 
 
 def test_all_problems_reported_at_once(tmp_path, fmu_dir):
-    text = CHAIN.replace("mechanics.qd -> controller.qd_meas", "mechanics.qdot -> "
-                         "controller.qd_meas").replace("ideal_drives.fmu", "nope.fmu")
+    text = CHAIN.replace(
+        "mechanics.qd -> controller.qd_meas", "mechanics.qdot -> controller.qd_meas"
+    ).replace("ideal_drives.fmu", "nope.fmu")
     assert len(problems_of(write(tmp_path, text), fmu_dir)) >= 2
 
 
@@ -151,6 +196,7 @@ connections:
 
 # ---- running, recording, failures -------------------------------------------------------------
 
+
 def test_run_records_every_output_and_metadata(tmp_path, fmu_dir):
     path = write(tmp_path, CHAIN)
     out = tmp_path / "chain.mcap"
@@ -170,12 +216,12 @@ def test_run_records_every_output_and_metadata(tmp_path, fmu_dir):
 def test_decimation(tmp_path, fmu_dir):
     """Decimation 5 keeps every 5th sample from t = 0: the full run's samples at 0, 5, ...,
     50 ms, value for value; the other units keep all theirs."""
-    text = CHAIN.replace("    step: 1.0e-3\n    inputs", "    step: 1.0e-3\n    decimation: 5\n"
-                                                         "    inputs")
+    text = CHAIN.replace(
+        "    step: 1.0e-3\n    inputs", "    step: 1.0e-3\n    decimation: 5\n    inputs"
+    )
     out, full = tmp_path / "decimated.mcap", tmp_path / "full.mcap"
     run_scenario(write(tmp_path, text), out, fmu_search=[fmu_dir], progress=False)
-    run_scenario(write(tmp_path, CHAIN, "full.yaml"), full, fmu_search=[fmu_dir],
-                 progress=False)
+    run_scenario(write(tmp_path, CHAIN, "full.yaml"), full, fmu_search=[fmu_dir], progress=False)
     counts = {c.topic: c.count for c in read_summary(out)[0]}
     assert counts["/mechanics"] == 11 and counts["/controller"] == 51
     t, kept = read_unit_channel(out, "/mechanics")
@@ -187,7 +233,7 @@ def test_event_changes_the_motion_only_after_its_time(tmp_path, fmu_dir):
     base = tmp_path / "base.mcap"
     run_scenario(write(tmp_path, CHAIN, "a.yaml"), base, fmu_search=[fmu_dir], progress=False)
     pushed = tmp_path / "pushed.mcap"
-    text = CHAIN + "events:\n  - {time: 0.02, set: \"mechanics.f_ext[3]\", value: -200.0}\n"
+    text = CHAIN + 'events:\n  - {time: 0.02, set: "mechanics.f_ext[3]", value: -200.0}\n'
     run_scenario(write(tmp_path, text, "b.yaml"), pushed, fmu_search=[fmu_dir], progress=False)
     t, a = read_unit_channel(base, "/mechanics")
     _, b = read_unit_channel(pushed, "/mechanics")
@@ -201,23 +247,30 @@ def test_event_changes_the_motion_only_after_its_time(tmp_path, fmu_dir):
 
 def _faulty_scenario(tmp_path, **params) -> Path:
     values = ", ".join(f"{k}: {v}" for k, v in params.items())
-    return write(tmp_path, f"""\
+    return write(
+        tmp_path,
+        f"""\
 name: faulty
 stop_time: 0.1
 units:
   f: {{fmu: faulty.fmu, step: 1.0e-3, parameters: {{{values}}}, inputs: {{u: 1.0}}}}
-""")
+""",
+    )
 
 
-@pytest.mark.parametrize("params, reason", [
-    ({"error_time": 0.03}, "deliberate failure at t = 0.0300"),
-    ({"nan_time": 0.04}, "y = nan at t = 0.041 s is not finite"),  # the unit refuses it
-])
+@pytest.mark.parametrize(
+    "params, reason",
+    [
+        ({"error_time": 0.03}, "deliberate failure at t = 0.0300"),
+        ({"nan_time": 0.04}, "y = nan at t = 0.041 s is not finite"),  # the unit refuses it
+    ],
+)
 def test_failed_run_leaves_readable_mcap_with_reason(tmp_path, fmu_dir, params, reason):
     out = tmp_path / "failed.mcap"
     with pytest.raises(SimulationError) as info:
-        run_scenario(_faulty_scenario(tmp_path, **params), out, fmu_search=[fmu_dir],
-                     progress=False)
+        run_scenario(
+            _faulty_scenario(tmp_path, **params), out, fmu_search=[fmu_dir], progress=False
+        )
     assert reason in str(info.value) and info.value.unit == "f"
     channels, metadata, _, (_, t_end) = read_summary(out)
     assert metadata["run"]["status"] == "failed" and reason in metadata["run"]["reason"]
@@ -230,12 +283,19 @@ def test_ctrl_c_leaves_readable_mcap_and_exits_1(tmp_path, fmu_dir):
     path = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 100.0"))
     out = tmp_path / "interrupted.mcap"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
-    script = ("import sys; from pathlib import Path; from cosim.app import cli, locations; "
-              f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
-              "locations.build_stale_fmus = lambda *_: []; "  # the test's FMUs, not the project's
-              f"sys.exit(cli.main(['run', '{path}', '-o', '{out}']))")
-    proc = subprocess.Popen([sys.executable, "-c", script],
-                            cwd=fmu_dir.parent, env=env, stderr=subprocess.PIPE, text=True)
+    script = (
+        "import sys; from pathlib import Path; from cosim.app import cli, locations; "
+        f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
+        "locations.build_stale_fmus = lambda *_: []; "  # the test's FMUs, not the project's
+        f"sys.exit(cli.main(['run', '{path}', '-o', '{out}']))"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script],
+        cwd=fmu_dir.parent,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     part = out.with_name(out.name + ".part")
     deadline = time.time() + 60
     while not part.exists() or part.stat().st_size < 100_000:  # steps are being recorded
@@ -259,16 +319,24 @@ viewer:
 """
 
 
-MULTIRATE = CHAIN.replace("""  mechanics:
+MULTIRATE = (
+    CHAIN.replace(
+        """  mechanics:
     fmu: mechanics.fmu
-    step: 1.0e-3""", """  mechanics:
+    step: 1.0e-3""",
+        """  mechanics:
     fmu: mechanics.fmu
-    step: 5.0e-4""").replace(
-    "drives: {fmu: ideal_drives.fmu, step: 1.0e-3}",
-    "drives: {fmu: ideal_drives.fmu, step: 2.0e-3, decimation: 3}") + """\
+    step: 5.0e-4""",
+    ).replace(
+        "drives: {fmu: ideal_drives.fmu, step: 1.0e-3}",
+        "drives: {fmu: ideal_drives.fmu, step: 2.0e-3, decimation: 3}",
+    )
+    + """\
 events:
   - {time: 0.0125, set: "mechanics.f_ext[3]", value: -200.0}
-""" + VIEWER
+"""
+    + VIEWER
+)
 
 
 class _OutputsOnly:
@@ -289,8 +357,10 @@ def _file_messages(path: Path) -> list:
     from mcap.reader import make_reader
 
     with path.open("rb") as handle:
-        return [(c.topic, m.log_time, m.publish_time, m.data)
-                for _, c, m in make_reader(handle).iter_messages(log_time_order=False)]
+        return [
+            (c.topic, m.log_time, m.publish_time, m.data)
+            for _, c, m in make_reader(handle).iter_messages(log_time_order=False)
+        ]
 
 
 def _run_fields(path: Path) -> dict:
@@ -298,17 +368,26 @@ def _run_fields(path: Path) -> dict:
     return {k: v for k, v in run.items() if not k.startswith(("wall_", "fmi_calls"))}
 
 
-VIEWED = CHAIN + """\
+VIEWED = (
+    CHAIN
+    + """\
 events:
   - {time: 0.013, set: "mechanics.f_ext[3]", value: -200.0}
-""" + VIEWER
+"""
+    + VIEWER
+)
 
 
-@pytest.mark.parametrize("text, counts", [
-    (MULTIRATE, {"/mechanics": 101, "/drives": 9}),  # t = 0 and 100 steps; every 3rd of 26
-    (VIEWED, {"/mechanics": 51, "/drives": 51, "/tf": 13})])  # 1 ms; /tf >= 3.33 ms apart
-def test_native_loop_records_what_the_python_loop_records(tmp_path, fmu_dir, monkeypatch, text,
-                                                          counts):
+@pytest.mark.parametrize(
+    "text, counts",
+    [
+        (MULTIRATE, {"/mechanics": 101, "/drives": 9}),  # t = 0 and 100 steps; every 3rd of 26
+        (VIEWED, {"/mechanics": 51, "/drives": 51, "/tf": 13}),
+    ],
+)  # 1 ms; /tf >= 3.33 ms apart
+def test_native_loop_records_what_the_python_loop_records(
+    tmp_path, fmu_dir, monkeypatch, text, counts
+):
     """Multi-rate (0.5, 1, 2 ms) with decimation, or one rate; a refreshed feedthrough unit,
     an event and the viewer channels: the C loop with batches of any size writes the Python
     loop's messages, byte for byte and in the same order, and the same summary."""
@@ -316,8 +395,11 @@ def test_native_loop_records_what_the_python_loop_records(tmp_path, fmu_dir, mon
 
     path = write(tmp_path, text)
     runs = {}
-    for label, engine, batch_wall in (("python", "python", None), ("native", "native", None),
-                                      ("native, 1-step batches", "native", 1e-12)):
+    for label, engine, batch_wall in (
+        ("python", "python", None),
+        ("native", "native", None),
+        ("native, 1-step batches", "native", 1e-12),
+    ):
         if batch_wall is not None:
             monkeypatch.setattr(Simulation, "BATCH_WALL_S", batch_wall)
         out = tmp_path / f"{label}.mcap"
@@ -340,13 +422,13 @@ def test_native_loop_feeds_outputs_only_hooks_in_step_order(tmp_path, fmu_dir):
     for engine in ("python", "native"):
         hook = _OutputsOnly()
         out = tmp_path / f"{engine}.mcap"
-        run_scenario(path, out, fmu_search=[fmu_dir], progress=False, engine=engine,
-                     extra_channels=hook)
+        run_scenario(
+            path, out, fmu_search=[fmu_dir], progress=False, engine=engine, extra_channels=hook
+        )
         seen[engine], messages[engine] = hook.seen, _file_messages(out)
     assert len(seen["python"]) == 1 + 50 + 1 + 100 + 1 + 50 + 1 + 25
     assert [(u, t) for u, t, _ in seen["native"]] == [(u, t) for u, t, _ in seen["python"]]
-    assert all(np.array_equal(a, b) for (_, _, a), (_, _, b) in zip(seen["native"],
-                                                                    seen["python"]))
+    assert all(np.array_equal(a, b) for (_, _, a), (_, _, b) in zip(seen["native"], seen["python"]))
     assert messages["native"] == messages["python"]
 
 
@@ -359,12 +441,19 @@ def test_native_loop_fails_where_the_python_loop_fails(tmp_path, fmu_dir, params
         with pytest.raises(SimulationError) as info:
             run_scenario(path, out, fmu_search=[fmu_dir], progress=False, engine=engine)
         error = info.value
-        results[engine] = (str(error), error.unit, error.t, error.variable,
-                           _file_messages(out), _run_fields(out))
+        results[engine] = (
+            str(error),
+            error.unit,
+            error.t,
+            error.variable,
+            _file_messages(out),
+            _run_fields(out),
+        )
     assert results["native"] == results["python"]
 
 
 # ---- swapping a unit ---------------------------------------------------------------------------
+
 
 def test_swap_a_unit_by_one_line(tmp_path, fmu_dir):
     """The C drivetrain swapped for its Python reference (drivetrain_py, the same signals) by
@@ -376,11 +465,14 @@ def test_swap_a_unit_by_one_line(tmp_path, fmu_dir):
     from master.fmu import FmuDescription
 
     first = tmp_path / "c.mcap"
-    run_scenario(write(tmp_path, CHAIN, "one.yaml"), first, fmu_search=[fmu_dir],
-                 progress=False)
+    run_scenario(write(tmp_path, CHAIN, "one.yaml"), first, fmu_search=[fmu_dir], progress=False)
     swapped = tmp_path / "python.mcap"
-    run_scenario(write(tmp_path, CHAIN.replace("fmu: drivetrain.fmu", "fmu: drivetrain_py.fmu"),
-                       "two.yaml"), swapped, fmu_search=[fmu_dir], progress=False)
+    run_scenario(
+        write(tmp_path, CHAIN.replace("fmu: drivetrain.fmu", "fmu: drivetrain_py.fmu"), "two.yaml"),
+        swapped,
+        fmu_search=[fmu_dir],
+        progress=False,
+    )
 
     guid = lambda path: json.loads(read_summary(path)[1]["fmus"]["drivetrain"])["guid"]  # noqa
     assert guid(swapped) == FmuDescription(fmu_dir / "drivetrain_py.fmu").guid != guid(first)
@@ -393,6 +485,7 @@ def test_swap_a_unit_by_one_line(tmp_path, fmu_dir):
 
 # ---- CLI ---------------------------------------------------------------------------------------
 
+
 def test_cli_exit_codes(tmp_path, fmu_dir, capsys, monkeypatch):
     from cosim.app import cli, locations
 
@@ -404,9 +497,25 @@ def test_cli_exit_codes(tmp_path, fmu_dir, capsys, monkeypatch):
     assert f"{bad}:2: stop_time" in capsys.readouterr().err
     out = tmp_path / "cli.mcap"
     monkeypatch.setattr(locations, "build_stale_fmus", lambda *_: [])
-    assert cli.main(["run", str(good), "-o", str(out), "--set", "controller.mode=pd_gravity",
-                     "--set", "controller.kp=3000", "--set", "controller.kd=70",
-                     "--stop-time", "0.01"]) == EXIT_OK
+    assert (
+        cli.main(
+            [
+                "run",
+                str(good),
+                "-o",
+                str(out),
+                "--set",
+                "controller.mode=pd_gravity",
+                "--set",
+                "controller.kp=3000",
+                "--set",
+                "controller.kd=70",
+                "--stop-time",
+                "0.01",
+            ]
+        )
+        == EXIT_OK
+    )
     printed = capsys.readouterr().out
     assert "real time" in printed
     assert_pd_gravity_ran(out, kp=3000.0, kd=70.0)
@@ -426,11 +535,19 @@ def test_cli_exit_codes(tmp_path, fmu_dir, capsys, monkeypatch):
 def test_fmi_functions_are_bound_with_the_standard_signatures():
     """The C signatures the master calls the FMI functions with are those of the FMI 2.0
     headers (fmi2FunctionTypes.h and fmi2TypesPlatform.h, as fmpy ships them)."""
-    c_types = {"void*": ctypes.c_void_p, "unsigned int": ctypes.c_uint, "double": ctypes.c_double,
-               "int": ctypes.c_int, "const fmi2Char*": ctypes.c_char_p}
+    c_types = {
+        "void*": ctypes.c_void_p,
+        "unsigned int": ctypes.c_uint,
+        "double": ctypes.c_double,
+        "int": ctypes.c_int,
+        "const fmi2Char*": ctypes.c_char_p,
+    }
     platform = (fmi_headers() / "fmi2TypesPlatform.h").read_text()
-    types = {name: c_types[base] for base, name in
-             re.findall(r"typedef\s+(.+?)\s+(fmi2\w+)\s*;", platform) if base in c_types}
+    types = {
+        name: c_types[base]
+        for base, name in re.findall(r"typedef\s+(.+?)\s+(fmi2\w+)\s*;", platform)
+        if base in c_types
+    }
     types.update(fmi2Status=ctypes.c_int, size_t=ctypes.c_size_t, void=None)  # an enum; C's
     functions = (fmi_headers() / "fmi2FunctionTypes.h").read_text()
     for name, signature in FMI2_SIGNATURES.items():
@@ -440,8 +557,9 @@ def test_fmi_functions_are_bound_with_the_standard_signatures():
         expected = [types[returns]]
         for argument in arguments.split(","):
             words = argument.replace("const ", "").split()
-            expected.append(ctypes.POINTER(types[words[0]]) if words[-1].endswith("[]")
-                            else types[words[0]])
+            expected.append(
+                ctypes.POINTER(types[words[0]]) if words[-1].endswith("[]") else types[words[0]]
+            )
         assert list(signature) == expected, name
 
 
@@ -482,8 +600,9 @@ def assert_lists_variables(printed: str, fmu: Path) -> None:
     assert len(rows) == len(variables)
     for v in variables:
         expected = [v.name, v.causality, v.variability, v.type] + [
-            x for x in (v.unit, v.start) if x]
-        assert rows[v.name][:len(expected)] == expected, v.name
+            x for x in (v.unit, v.start) if x
+        ]
+        assert rows[v.name][: len(expected)] == expected, v.name
 
 
 class _Keep(Observer):

@@ -13,8 +13,13 @@ from master.recorder import CDR_HEADER
 # topic -> its fields (the recorder's "fields" metadata: members per field)
 FIELDS = {"/arm": {"x": ["x"], "v": ["v[1]", "v[2]"]}, "/bus": {"y": ["y"]}}
 # (topic, log time in ns, row); /arm's third message is written before its second
-MESSAGES = [("/arm", 0, [1.0, 2.0, 3.0]), ("/bus", 0, [7.0]), ("/arm", 2000, [5.0, 6.0, 7.0]),
-            ("/bus", 1000, [8.0]), ("/arm", 1000, [4.0, 5.0, 6.0])]
+MESSAGES = [
+    ("/arm", 0, [1.0, 2.0, 3.0]),
+    ("/bus", 0, [7.0]),
+    ("/arm", 2000, [5.0, 6.0, 7.0]),
+    ("/bus", 1000, [8.0]),
+    ("/arm", 1000, [4.0, 5.0, 6.0]),
+]
 
 
 @pytest.fixture
@@ -24,9 +29,10 @@ def recording(tmp_path):
         writer = Writer(stream)
         writer.start()
         schema = writer.register_schema("unit", "ros2msg", b"float64[] data")
-        ids = {topic: writer.register_channel(topic, "cdr", schema,
-                                              {"fields": json.dumps(fields)})
-               for topic, fields in FIELDS.items()}
+        ids = {
+            topic: writer.register_channel(topic, "cdr", schema, {"fields": json.dumps(fields)})
+            for topic, fields in FIELDS.items()
+        }
         for topic, t_ns, row in MESSAGES:
             data = CDR_HEADER + np.asarray(row, dtype="<f8").tobytes()
             writer.add_message(ids[topic], log_time=t_ns, data=data, publish_time=t_ns)
@@ -77,17 +83,22 @@ def test_a_corrupt_compressed_chunk_is_an_error_naming_the_file(tmp_path):
         writer = Writer(stream, chunk_size=1 << 16)
         writer.start()
         schema = writer.register_schema("unit", "ros2msg", b"float64[] data")
-        channel = writer.register_channel("/arm", "cdr", schema,
-                                          {"fields": json.dumps({"x": ["x"]})})
+        channel = writer.register_channel(
+            "/arm", "cdr", schema, {"fields": json.dumps({"x": ["x"]})}
+        )
         for k in range(20000):  # smooth values: zstd compresses them (random ones it stores)
-            writer.add_message(channel, log_time=k, publish_time=k,
-                               data=CDR_HEADER + np.float64(np.sin(k / 100)).tobytes())
+            writer.add_message(
+                channel,
+                log_time=k,
+                publish_time=k,
+                data=CDR_HEADER + np.float64(np.sin(k / 100)).tobytes(),
+            )
         writer.finish()
     with path.open("rb") as stream:
         chunk = make_reader(stream).get_summary().chunk_indexes[1]
     data = bytearray(path.read_bytes())
     middle = chunk.chunk_start_offset + chunk.chunk_length // 2  # inside its compressed records
-    data[middle:middle + 64] = bytes(64)
+    data[middle : middle + 64] = bytes(64)
     path.write_bytes(bytes(data))
     with pytest.raises(McapReadError, match=f"{path}: not a readable MCAP file"):
         read_unit_channel(path, "/arm")

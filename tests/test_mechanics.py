@@ -28,13 +28,16 @@ def _interface(mech, stiff: bool, wrench: bool = True):
 def _reference(mech, u, t_end):
     def rhs(_, x):
         return np.concatenate([x[6:], mech.acceleration(x[:6], x[6:], u)])
-    sol = solve_ivp(rhs, (0, t_end), np.concatenate([Q0, QD0]), method="DOP853", rtol=1e-13,
-                    atol=1e-13)
+
+    sol = solve_ivp(
+        rhs, (0, t_end), np.concatenate([Q0, QD0]), method="DOP853", rtol=1e-13, atol=1e-13
+    )
     return sol.y[:6, -1]
 
 
-@pytest.mark.parametrize("solver, order", [("ros34pw2", 3), ("ros2", 2),
-                                           ("linear_implicit_euler", 1)])
+@pytest.mark.parametrize(
+    "solver, order", [("ros34pw2", 3), ("ros2", 2), ("linear_implicit_euler", 1)]
+)
 def test_convergence_order(robot, solver, order):
     """Global error after 10 ms falls as h^order (non-stiff interface: the classical order)."""
     mech = Mechanics(robot)
@@ -46,7 +49,7 @@ def test_convergence_order(robot, solver, order):
         for _ in range(10):
             q, qd, _ = mech.step(q, qd, u, 1e-3, solver, substeps)
         errors.append(np.abs(q - exact).max())
-    assert 2 ** order * 0.8 < errors[0] / errors[1] < 2 ** order * 1.25
+    assert 2**order * 0.8 < errors[0] / errors[1] < 2**order * 1.25
 
 
 def test_rodas3_convergence_order(robot):

@@ -71,10 +71,18 @@ def _qdd_error(native: Driven, plain: MechanicsSlave, q_s, qd_s) -> float:
     path's qdd: with the stiff slopes (1000 N*m*s/rad on a wrist of 1e-4 kg*m^2 without
     armature) d qdd / d qd ~ 1e7 s^-1, which turns the 1e-16 rounding differences of the two
     stage solvers in qd into 1e-10 in qdd; that is conditioning, not disagreement."""
-    law = FrictionLaw(*(native.get(f"friction_{name}") for name in ("T_brk", "w_brk", "T_C",
-                                                                     "f_v")))
-    u = Interface(native.get("tau_j"), native.get("dtau_dq"), native.get("dtau_dqd"),
-                  native.get("f_ext"), q_s, qd_s, law)
+    law = FrictionLaw(
+        *(native.get(f"friction_{name}") for name in ("T_brk", "w_brk", "T_C", "f_v"))
+    )
+    u = Interface(
+        native.get("tau_j"),
+        native.get("dtau_dq"),
+        native.get("dtau_dqd"),
+        native.get("f_ext"),
+        q_s,
+        qd_s,
+        law,
+    )
     reference = plain.mech.acceleration(native.get("q"), native.get("qd"), u)
     return _relative_difference(reference, native.get("qdd"))
 
@@ -90,9 +98,12 @@ def _held_torque_inputs(q, f_ext=None, slopes=(0.0, 0.0), law=None):
     stiffness/damping slopes, wrench and friction law (T_brk, w_brk, T_C, f_v per joint)."""
     model = pinocchio_model(load_robot())
     g = pin.computeGeneralizedGravity(model, model.createData(), q)
-    inputs = {"tau_j": g + np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]),
-              "dtau_dq": np.full(6, slopes[0]), "dtau_dqd": np.full(6, slopes[1]),
-              "f_ext": np.zeros(6) if f_ext is None else f_ext}
+    inputs = {
+        "tau_j": g + np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]),
+        "dtau_dq": np.full(6, slopes[0]),
+        "dtau_dqd": np.full(6, slopes[1]),
+        "f_ext": np.zeros(6) if f_ext is None else f_ext,
+    }
     for name, value in zip(("T_brk", "w_brk", "T_C", "f_v"), law or ()):
         inputs[f"friction_{name}"] = np.full(6, value)
     return inputs
@@ -105,11 +116,18 @@ def test_one_step_agrees_over_random_states_and_inputs(unzipped, tmp_path):
     rng = np.random.default_rng(0)
     worst_state = worst_outputs = worst_qdd = 0.0
     for k in range(200):
-        inputs = {"tau_j": rng.normal(size=6) * 5, "dtau_dq": -rng.uniform(0, 100, 6),
-                  "dtau_dqd": -rng.uniform(0, 1000, 6),
-                  "f_ext": rng.normal(size=6) * 10 if k % 2 else np.zeros(6)}
-        parameters = {"q0": rng.uniform(-1, 1, 6), "qd0": rng.uniform(-2, 2, 6),
-                      "armature": bool(k % 2), "solver": SOLVERS[k % 3]}
+        inputs = {
+            "tau_j": rng.normal(size=6) * 5,
+            "dtau_dq": -rng.uniform(0, 100, 6),
+            "dtau_dqd": -rng.uniform(0, 1000, 6),
+            "f_ext": rng.normal(size=6) * 10 if k % 2 else np.zeros(6),
+        }
+        parameters = {
+            "q0": rng.uniform(-1, 1, 6),
+            "qd0": rng.uniform(-2, 2, 6),
+            "armature": bool(k % 2),
+            "solver": SOLVERS[k % 3],
+        }
         native, plain = _pair(unzipped, tmp_path, parameters, inputs)
         worst_qdd = max(worst_qdd, _relative_difference(plain.view("qdd"), native.get("qdd")))
         native.step(1e-3)
@@ -117,8 +135,7 @@ def test_one_step_agrees_over_random_states_and_inputs(unzipped, tmp_path):
         (sa, oa), (sb, ob) = _state_and_outputs(native, plain)
         worst_state = max(worst_state, _relative_difference(sb, sa))
         worst_outputs = max(worst_outputs, _relative_difference(ob, oa))
-        worst_qdd = max(worst_qdd, _qdd_error(native, plain, parameters["q0"],
-                                              parameters["qd0"]))
+        worst_qdd = max(worst_qdd, _qdd_error(native, plain, parameters["q0"], parameters["qd0"]))
         native.close()
     print(f"one step: state {worst_state:.1e}, outputs {worst_outputs:.1e}, qdd {worst_qdd:.1e}")
     assert worst_state < ONE_STEP
@@ -126,8 +143,11 @@ def test_one_step_agrees_over_random_states_and_inputs(unzipped, tmp_path):
     assert worst_qdd < ONE_STEP
 
 
-PAYLOAD = {"payload_mass": 4.0, "payload_com": [0.0, 0.0, 0.05],
-           "payload_inertia": [0.03, 0.03, 0.02, 0.001, 0.0, -0.002]}
+PAYLOAD = {
+    "payload_mass": 4.0,
+    "payload_com": [0.0, 0.0, 0.05],
+    "payload_inertia": [0.03, 0.03, 0.02, 0.001, 0.0, -0.002],
+}
 CASES = {
     "held torques": ({}, {}),
     "no armature": ({"armature": False}, {}),
@@ -143,8 +163,10 @@ CASES = {
     # tolerance is accepted on one path and rejected on the other - the two stage solvers,
     # LAPACK's 12 x 12 and the 6 x 6 Schur complement, round differently)
     "friction law": ({}, {"law": (3.0, 0.1, 2.0, 0.05)}),
-    "friction law and wrench": ({}, {"law": (3.0, 0.1, 2.0, 0.05),
-                                     "f_ext": np.array([2.0, -1.0, -3.0, 0.1, -0.05, 0.08])}),
+    "friction law and wrench": (
+        {},
+        {"law": (3.0, 0.1, 2.0, 0.05), "f_ext": np.array([2.0, -1.0, -3.0, 0.1, -0.05, 0.08])},
+    ),
 }
 
 
@@ -166,8 +188,10 @@ def test_2000_step_trajectory_agrees(unzipped, tmp_path, case):
         if k % 50 == 0:
             worst_qdd = max(worst_qdd, _qdd_error(native, plain, q_s, qd_s))
     moved = np.abs(plain.view("q") - Q0).max()
-    print(f"{case}: state {worst_state:.1e}, outputs {worst_outputs:.1e}, qdd {worst_qdd:.1e}, "
-          f"moved {moved:.2f} rad, {plain.mech.substep_count} sub-steps")
+    print(
+        f"{case}: state {worst_state:.1e}, outputs {worst_outputs:.1e}, qdd {worst_qdd:.1e}, "
+        f"moved {moved:.2f} rad, {plain.mech.substep_count} sub-steps"
+    )
     native.close()
     assert moved > 0.3  # it moved
     if "law" in options:  # under error control
@@ -186,8 +210,9 @@ def test_fmu_state_round_trip_repeats_the_steps_bit_for_bit(unzipped):
     step: 0.38 ms, and 13 sub-steps follow) and with the lazy outputs of the step before the
     saved state read only after the restore."""
     inputs = _held_torque_inputs(Q0, law=(3.0, 0.1, 2.0, 0.05))
-    native = Driven(None, "mech", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs,
-                    unzipped=unzipped)
+    native = Driven(
+        None, "mech", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs, unzipped=unzipped
+    )
     names = [n for n in native.vars if native.vars[n].causality == "output"]
     for _ in range(SAVE_AT):
         native.step(1e-3)
@@ -208,8 +233,9 @@ def test_fmu_state_round_trip_repeats_the_steps_bit_for_bit(unzipped):
     native.fmu.freeFMUstate(state)
     # the restored state's lazy outputs are those of the saved step (its interface, not the
     # inputs set since): the same as a run that reads them right after that step
-    fresh = Driven(None, "mech2", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs,
-                   unzipped=unzipped)
+    fresh = Driven(
+        None, "mech2", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs, unzipped=unzipped
+    )
     for _ in range(SAVE_AT):
         fresh.step(1e-3)
     assert np.array_equal(restored, fresh.fmu.getReal([fresh.vr[n] for n in names]))
@@ -217,12 +243,15 @@ def test_fmu_state_round_trip_repeats_the_steps_bit_for_bit(unzipped):
     native.close()
 
 
-@pytest.mark.parametrize("name, value, bound", [
-    ("f_ext[1]", 1e12, "expected <= 100000 (its max)"),
-    ("f_ext[5]", -2e4, "expected >= -10000 (its min)"),
-    ("tau_j[3]", 1e6, "expected <= 100000 (its max)"),
-    ("friction_w_brk[2]", -0.1, "expected >= 0 (its min)"),
-])
+@pytest.mark.parametrize(
+    "name, value, bound",
+    [
+        ("f_ext[1]", 1e12, "expected <= 100000 (its max)"),
+        ("f_ext[5]", -2e4, "expected >= -10000 (its min)"),
+        ("tau_j[3]", 1e6, "expected <= 100000 (its max)"),
+        ("friction_w_brk[2]", -0.1, "expected >= 0 (its min)"),
+    ],
+)
 def test_an_input_beyond_its_physical_range_is_refused(unzipped, name, value, bound):
     """A value outside the table's min/max is fmi2Error naming the variable and the bound,
     and is not stored: the unit steps on as before (issue 29: f_ext[1] = 1e12 was taken and
@@ -262,11 +291,12 @@ def test_a_step_that_cannot_meet_its_tolerance_is_discarded_in_time(unzipped, tm
     fmi2Discard at once with a message naming the time, the joint and the reason, and leaves
     the outputs as they were; the reference raises on the same step."""
     inputs = _held_torque_inputs(Q0, law=(30.0, 0.001, 20.0, 0.05))
-    native, plain = _pair(unzipped, tmp_path, {"q0": Q0, "qd0": QD0, "tolerance": 1e-300},
-                          inputs)
+    native, plain = _pair(unzipped, tmp_path, {"q0": Q0, "qd0": QD0, "tolerance": 1e-300}, inputs)
     message = _discarded_in_time(native, deadline=0.5)
-    assert message.startswith("fmi2DoStep: the step from t = 0 s (h = 0.001 s) failed: the "
-                              "error control asked for a sub-step of ")
+    assert message.startswith(
+        "fmi2DoStep: the step from t = 0 s (h = 0.001 s) failed: the "
+        "error control asked for a sub-step of "
+    )
     assert "below 1e-12 of the step, at 0 s into it (last rejected sub-step: joint " in message
     native.close()
     with pytest.raises(FmuError, match="below 1e-12 of the step, at 0 s into it"):
@@ -280,30 +310,44 @@ def test_the_count_of_sub_steps_is_capped(unzipped):
     speed; at t = 0.422 s (the wrist crossing zero) the sub-steps shrink to ~1e-8 s and after
     10000 of them the step returns fmi2Discard saying how far it got (before the cap it ran
     on for minutes)."""
-    inputs = {"tau_j": np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]), "dtau_dq": np.zeros(6),
-              "dtau_dqd": np.full(6, -10.0),
-              "f_ext": np.array([20.0, -10.0, -30.0, 1.0, -0.5, 0.8])}
-    inputs.update({f"friction_{name}": np.full(6, value) for name, value in
-                   zip(("T_brk", "w_brk", "T_C", "f_v"), (3.0, 0.1, 2.0, 0.05))})
-    native = Driven(None, "mech", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs,
-                    unzipped=unzipped)
+    inputs = {
+        "tau_j": np.array([20.0, 10.0, 5.0, 0.0, 0.0, 0.0]),
+        "dtau_dq": np.zeros(6),
+        "dtau_dqd": np.full(6, -10.0),
+        "f_ext": np.array([20.0, -10.0, -30.0, 1.0, -0.5, 0.8]),
+    }
+    inputs.update(
+        {
+            f"friction_{name}": np.full(6, value)
+            for name, value in zip(("T_brk", "w_brk", "T_C", "f_v"), (3.0, 0.1, 2.0, 0.05))
+        }
+    )
+    native = Driven(
+        None, "mech", parameters={"q0": Q0, "qd0": QD0}, inputs=inputs, unzipped=unzipped
+    )
     for _ in range(422):
         native.step(1e-3)
     message = _discarded_in_time(native, deadline=1.0)
-    assert message.startswith("fmi2DoStep: the step from t = 0.422 s (h = 0.001 s) failed: "
-                              "10000 sub-steps reached only 0.000")
+    assert message.startswith(
+        "fmi2DoStep: the step from t = 0.422 s (h = 0.001 s) failed: "
+        "10000 sub-steps reached only 0.000"
+    )
     assert "of the 0.001 s step (last rejected sub-step: joint " in message
     native.close()
 
 
-@pytest.mark.parametrize("parameters, needle", [
-    ({"link3_mass": 0.0}, "link3: mass must be > 0 kg"),
-    ({"link2_inertia[1]": -1.0}, "link2: inertia is not positive definite"),
-    ({"payload_mass": 2.0, "payload_inertia": [1.0, 0.1, 0.1, 0, 0, 0]},
-     "payload: inertia breaks the triangle inequality"),
-])
-def test_bad_robot_parameters_are_refused_with_their_name(unzipped, tmp_path, parameters,
-                                                          needle):
+@pytest.mark.parametrize(
+    "parameters, needle",
+    [
+        ({"link3_mass": 0.0}, "link3: mass must be > 0 kg"),
+        ({"link2_inertia[1]": -1.0}, "link2: inertia is not positive definite"),
+        (
+            {"payload_mass": 2.0, "payload_inertia": [1.0, 0.1, 0.1, 0, 0, 0]},
+            "payload: inertia breaks the triangle inequality",
+        ),
+    ],
+)
+def test_bad_robot_parameters_are_refused_with_their_name(unzipped, tmp_path, parameters, needle):
     native = Driven(None, "mech", parameters=parameters, init=False, unzipped=unzipped)
     native.fmu.enterInitializationMode()
     with pytest.raises(FMICallException) as info:
@@ -319,12 +363,21 @@ def test_lazy_outputs_are_those_of_the_step(unzipped, tmp_path):
     """qdd, the poses and the energies are computed when read, from the state and the inputs
     of the step that led there, also when the next step's inputs were set before the read:
     the same bits as a run that reads them at once."""
-    inputs = {"tau_j": np.array([5.0, -20.0, 8.0, 1.0, -0.5, 0.2]), "dtau_dq": np.zeros(6),
-              "dtau_dqd": np.full(6, -1000.0), "f_ext": np.array([3.0, 0, -5.0, 0, 0.5, 0])}
+    inputs = {
+        "tau_j": np.array([5.0, -20.0, 8.0, 1.0, -0.5, 0.2]),
+        "dtau_dq": np.zeros(6),
+        "dtau_dqd": np.full(6, -1000.0),
+        "f_ext": np.array([3.0, 0, -5.0, 0, 0.5, 0]),
+    }
     runs = {}
     for kind in ("read late", "read at once"):
-        native = Driven(None, kind.replace(" ", "_"), parameters={"q0": Q0, "qd0": QD0},
-                        inputs=inputs, unzipped=unzipped)
+        native = Driven(
+            None,
+            kind.replace(" ", "_"),
+            parameters={"q0": Q0, "qd0": QD0},
+            inputs=inputs,
+            unzipped=unzipped,
+        )
         names = [n for n in native.vars if native.vars[n].causality == "output"]
         history = []
         for k in range(200):

@@ -29,38 +29,43 @@ def recording(tmp_path_factory):
     """paper_ctc_twin over 1 s: about 1.7 MB, so more than one 1 MB chunk."""
     build_stale_fmus()
     out = tmp_path_factory.mktemp("misuse") / "twin.mcap"
-    run_scenario(SCENARIO_DIR / "paper_ctc_twin.yaml", out, stop_time=1.0,
-                 fmu_search=fmu_search(), progress=False)
+    run_scenario(
+        SCENARIO_DIR / "paper_ctc_twin.yaml",
+        out,
+        stop_time=1.0,
+        fmu_search=fmu_search(),
+        progress=False,
+    )
     return out
 
 
 @pytest.mark.parametrize("port", ["70000", "-1", "65536", "http"])
 def test_a_port_out_of_range_is_refused_at_the_command_line(port, tmp_path, capsys):
     with pytest.raises(SystemExit) as done:
-        main(["run", "paper_ctc_twin", "--live", "--port", port, "-o",
-              str(tmp_path / "x.mcap")])
+        main(["run", "paper_ctc_twin", "--live", "--port", port, "-o", str(tmp_path / "x.mcap")])
     assert done.value.code == EXIT_USAGE
     err = capsys.readouterr().err
-    assert err.splitlines()[-1].startswith("cosim run: error: argument --port: expected a "
-                                           "port number 0..65535")
+    assert err.splitlines()[-1].startswith(
+        "cosim run: error: argument --port: expected a port number 0..65535"
+    )
     assert "Traceback" not in err and not list(tmp_path.iterdir())
 
 
-def test_recover_refuses_a_finished_recording_and_leaves_it_as_it_was(recording, tmp_path,
-                                                                     capsys):
+def test_recover_refuses_a_finished_recording_and_leaves_it_as_it_was(recording, tmp_path, capsys):
     copy = tmp_path / "done.mcap"
     copy.write_bytes(recording.read_bytes())
     for argv in (["recover", str(copy)], ["recover", str(copy), "-o", str(tmp_path / "r.mcap")]):
         assert main(argv) == EXIT_USAGE
         err = capsys.readouterr().err
-        assert err.strip() == (f"cosim recover: {copy}: a finished recording (status ok), not "
-                               "the partial file of a killed run: nothing to recover")
+        assert err.strip() == (
+            f"cosim recover: {copy}: a finished recording (status ok), not "
+            "the partial file of a killed run: nothing to recover"
+        )
     assert copy.read_bytes() == recording.read_bytes()
     assert _files(tmp_path) == ["done.mcap"]
 
 
-def test_a_recovered_recording_exports_as_a_bag_that_rosbags_reads(recording, tmp_path,
-                                                                 capsys):
+def test_a_recovered_recording_exports_as_a_bag_that_rosbags_reads(recording, tmp_path, capsys):
     """What a killed run leaves (the file cut inside its second chunk) is recovered, exported
     with --format rosbag2, and read back by rosbags: every recovered message, decoded."""
     partial = tmp_path / "killed.mcap.part"
@@ -72,8 +77,9 @@ def test_a_recovered_recording_exports_as_a_bag_that_rosbags_reads(recording, tm
     recovered = int(metadata["run"]["messages"])
     assert recovered > 1000
     capsys.readouterr()
-    assert main(["export", str(out), "--format", "rosbag2", "-o", str(tmp_path / "bag")]) \
-        == EXIT_OK, capsys.readouterr().err
+    assert (
+        main(["export", str(out), "--format", "rosbag2", "-o", str(tmp_path / "bag")]) == EXIT_OK
+    ), capsys.readouterr().err
     with AnyReader([tmp_path / "bag"]) as reader:
         decoded = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()]
         topics = {c.topic for c in reader.connections}
@@ -87,12 +93,13 @@ def test_export_refuses_a_folder_that_is_not_its_own_bag(recording, tmp_path, ca
     (other / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 5}\n")
     (other / "notes.txt").write_text("mine\n")
     before = {p: p.read_bytes() for p in other.iterdir()}
-    assert main(["export", str(recording), "--format", "rosbag2", "-o", str(other)]) \
-        == EXIT_USAGE
+    assert main(["export", str(recording), "--format", "rosbag2", "-o", str(other)]) == EXIT_USAGE
     err = capsys.readouterr().err
-    assert err.strip() == (f"cosim export: {other}: not empty (metadata.yaml, notes.txt) and "
-                           f"not an earlier export of {recording.name}; nothing was changed: "
-                           "name a new or empty folder with -o")
+    assert err.strip() == (
+        f"cosim export: {other}: not empty (metadata.yaml, notes.txt) and "
+        f"not an earlier export of {recording.name}; nothing was changed: "
+        "name a new or empty folder with -o"
+    )
     assert {p: p.read_bytes() for p in other.iterdir()} == before
     # a bag of this recording may be written again (its own earlier output), and is the same
     bag = tmp_path / "bag"
@@ -114,13 +121,19 @@ def test_sigterm_outside_a_run_ends_a_command_as_ctrl_c_does(tmp_path):
 
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "excitation.yaml"
-    script = ("import sys; from cosim.app.cli import build_parser, main; "
-              "parser = build_parser(); print('ready', flush=True); "
-              "sys.exit(main(sys.argv[1:], parser))")
-    proc = subprocess.Popen([sys.executable, "-c", script,
-                             "excitation", "-o", str(out)], cwd=tmp_path,
-                            env=dict(os.environ, PYTHONPATH=str(root)), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    script = (
+        "import sys; from cosim.app.cli import build_parser, main; "
+        "parser = build_parser(); print('ready', flush=True); "
+        "sys.exit(main(sys.argv[1:], parser))"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script, "excitation", "-o", str(out)],
+        cwd=tmp_path,
+        env=dict(os.environ, PYTHONPATH=str(root)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert proc.stdout.readline() == "ready\n"
     time.sleep(1.0)  # inside the design (it takes several seconds after the parser)
     proc.send_signal(signal.SIGTERM)

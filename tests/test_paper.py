@@ -42,13 +42,21 @@ def test_inverse_dynamics_control_tracks(results):
 def test_timing_table_covers_tables_2_to_4(results):
     tables = {r["table"] for r in results.timings["rows"]}
     assert tables == {"Table 2", "Table 3", "Table 4"}
-    assert all(r["ours_s"] > 0 and r["ratio"] == r["ours_s"] / r["paper_s"]
-               for r in results.timings["rows"])
+    assert all(
+        r["ours_s"] > 0 and r["ratio"] == r["ours_s"] / r["paper_s"]
+        for r in results.timings["rows"]
+    )
 
 
 def test_cli_writes_json(tmp_path, capsys, monkeypatch):
-    tiny = Settings(circle_dt=0.05, circle_tolerances=(1e-10,), fd_t_end=0.1, fd_dt_ideal=1e-3,
-                    fd_t_end_ideal=0.1, id_t_end=0.1)
+    tiny = Settings(
+        circle_dt=0.05,
+        circle_tolerances=(1e-10,),
+        fd_t_end=0.1,
+        fd_dt_ideal=1e-3,
+        fd_t_end_ideal=0.1,
+        id_t_end=0.1,
+    )
     monkeypatch.setattr(Settings, "quick", classmethod(lambda cls: tiny))
     out = tmp_path / "paper.json"
     assert main(["paper", "--quick", "--json", str(out)]) == 0

@@ -35,9 +35,14 @@ def table(tmp_path):
 def test_values_at_fmpys_points(fmu, table, interpolation):
     path, t, values = table
     item = INTERPOLATIONS.index(interpolation) + 1  # fmpy sets an Enumeration by its value
-    result = simulate_fmu(fmu, start_time=0.0, stop_time=0.95, output_interval=0.025,
-                          start_values={"file": str(path), "interpolation": item},
-                          output=[f"tau_m_ref[{k}]" for k in range(1, 7)])
+    result = simulate_fmu(
+        fmu,
+        start_time=0.0,
+        stop_time=0.95,
+        output_interval=0.025,
+        start_values={"file": str(path), "interpolation": item},
+        output=[f"tau_m_ref[{k}]" for k in range(1, 7)],
+    )
     for k in range(6):
         if interpolation == "linear":
             expected = np.interp(result["time"], t, values[:, k])
@@ -50,9 +55,15 @@ def test_past_the_end_is_an_error(fmu, table):
     path, _, _ = table
     said = []
     with pytest.raises(Exception, match="fmi2DoStep"):
-        simulate_fmu(fmu, start_time=0.0, stop_time=1.5, output_interval=0.1,
-                     start_values={"file": str(path)}, output=["tau_m_ref[1]"],
-                     logger=lambda *args: said.append(args[-1].decode()))
+        simulate_fmu(
+            fmu,
+            start_time=0.0,
+            stop_time=1.5,
+            output_interval=0.1,
+            start_values={"file": str(path)},
+            output=["tau_m_ref[1]"],
+            logger=lambda *args: said.append(args[-1].decode()),
+        )
     assert any("t = 1.1 s is outside the table's 0 .. 1 s" in m for m in said), said
 
 
@@ -68,9 +79,13 @@ def test_twin_replay_reproduces_the_recorded_run(fmu, tmp_path):
     runs = {}
     for name in ("paper_ctc_twin", "twin_replay"):
         runs[name] = tmp_path / f"{name}.mcap"
-        run_scenario(SCENARIO_DIR / f"{name}.yaml", runs[name], fmu_search=fmu_search(),
-                     progress=False)
-    result = compare_runs(read_run(runs["paper_ctc_twin"]), read_run(runs["twin_replay"]),
-                          ["mechanics.*", "drives.i_q", "drivetrain.tau_j"])
+        run_scenario(
+            SCENARIO_DIR / f"{name}.yaml", runs[name], fmu_search=fmu_search(), progress=False
+        )
+    result = compare_runs(
+        read_run(runs["paper_ctc_twin"]),
+        read_run(runs["twin_replay"]),
+        ["mechanics.*", "drives.i_q", "drivetrain.tau_j"],
+    )
     assert len(result.diffs) > 30
     assert max(d.max_abs for d in result.diffs) == 0.0

@@ -55,8 +55,10 @@ def test_fmu_is_valid_and_interpolation_is_an_enumeration(built):
     assert validate_fmu(str(path)) == []
     variable = next(v for v in md.modelVariables if v.name == "interpolation")
     assert variable.type == "Enumeration" and variable.start == "1"
-    assert [(i.name, int(i.value)) for i in variable.declaredType.items] == [("hold", 1),
-                                                                              ("linear", 2)]
+    assert [(i.name, int(i.value)) for i in variable.declaredType.items] == [
+        ("hold", 1),
+        ("linear", 2),
+    ]
 
 
 @pytest.mark.parametrize("interpolation", ["hold", "linear"])
@@ -67,11 +69,15 @@ def test_same_numbers_as_the_reference(built, tmp_path, interpolation):
     rng = np.random.default_rng(9)
     t = np.concatenate([[0.0], np.cumsum(rng.integers(1, 30, 300)) * 1e-4])  # a 0.1 ms grid
     values = rng.normal(size=(len(t), N)) * 10.0 ** rng.uniform(-3, 3, (len(t), N))
-    values[::7, 2] = values[1::7, 2][:len(values[::7, 2])]  # equal neighbours (flat segments)
-    path = write(tmp_path / "table.csv", [[repr(float(x)) for x in row]
-                                          for row in np.column_stack([t, values])])
-    units = [start(built, name, {"file": path, "interpolation": interpolation}, name)
-             for name in ("playback", "playback_py")]
+    values[::7, 2] = values[1::7, 2][: len(values[::7, 2])]  # equal neighbours (flat segments)
+    path = write(
+        tmp_path / "table.csv",
+        [[repr(float(x)) for x in row] for row in np.column_stack([t, values])],
+    )
+    units = [
+        start(built, name, {"file": path, "interpolation": interpolation}, name)
+        for name in ("playback", "playback_py")
+    ]
     for u in units:
         u.fmu.exitInitializationMode()
     steps = rng.choice([1e-4, 7e-4, 1.3e-3, 2e-3], 400)
@@ -100,11 +106,15 @@ def test_linear_on_the_samples_gives_their_values(built, tmp_path):
     1.7e308 to -1.7e308 (whose slope overflows) gives its ends' values, subnormals and flat
     segments theirs, the last sample its own: bit for bit as the reference."""
     t = [0.0, 0.5, 1.0, 1.5, 2.0]
-    columns = [[-0.0, 0.0, -0.0, 1.0, -0.0], [1.7e308, -1.7e308, 1.7e308, -1.7e308, 1.7e308],
-               [5e-324, -5e-324, 1e-310, 0.0, 5e-324], [3.0] * 5, [-0.0] * 5,
-               [0.1, 0.2, 0.3, 0.4, 0.5]]
-    path = write(tmp_path / "edges.csv", [[t[k], *(repr(c[k]) for c in columns)]
-                                          for k in range(5)])
+    columns = [
+        [-0.0, 0.0, -0.0, 1.0, -0.0],
+        [1.7e308, -1.7e308, 1.7e308, -1.7e308, 1.7e308],
+        [5e-324, -5e-324, 1e-310, 0.0, 5e-324],
+        [3.0] * 5,
+        [-0.0] * 5,
+        [0.1, 0.2, 0.3, 0.4, 0.5],
+    ]
+    path = write(tmp_path / "edges.csv", [[t[k], *(repr(c[k]) for c in columns)] for k in range(5)])
     got = []
     for name in ("playback", "playback_py"):
         unit = start(built, name, {"file": path, "interpolation": "linear"}, name)
@@ -117,8 +127,9 @@ def test_linear_on_the_samples_gives_their_values(built, tmp_path):
         got.append(np.array(values))
     expected = np.array(columns).T
     for values in got:
-        assert np.array_equal(values, expected) and np.array_equal(np.signbit(values),
-                                                                   np.signbit(expected))
+        assert np.array_equal(values, expected) and np.array_equal(
+            np.signbit(values), np.signbit(expected)
+        )
 
 
 def test_numbers_are_parsed_as_pythons_float(built, tmp_path):
@@ -133,10 +144,21 @@ def test_numbers_are_parsed_as_pythons_float(built, tmp_path):
         mantissa = digits[:point] + "." + digits[point:] if rng.uniform() < 0.8 else digits
         exponent = f"e{rng.integers(-345, 283)}" if rng.uniform() < 0.6 else ""
         texts.append(rng.choice(["", "-", "+", " "]) + mantissa + exponent)
-    texts += ["4.9406564584124654e-324", "2.2250738585072011e-308", "1.7976931348623157e308",
-              "0.1", ".5", "5.", "1e-400", "  -0.0  ", "123456789012345678901234567890"]
-    rows = [[k, *(texts[(6 * k + j) % len(texts)] for j in range(N))]
-            for k in range(len(texts) // N + 1)]
+    texts += [
+        "4.9406564584124654e-324",
+        "2.2250738585072011e-308",
+        "1.7976931348623157e308",
+        "0.1",
+        ".5",
+        "5.",
+        "1e-400",
+        "  -0.0  ",
+        "123456789012345678901234567890",
+    ]
+    rows = [
+        [k, *(texts[(6 * k + j) % len(texts)] for j in range(N))]
+        for k in range(len(texts) // N + 1)
+    ]
     path = write(tmp_path / "numbers.csv", rows)
     unit = start(built, "playback", {"file": path})
     unit.fmu.exitInitializationMode()
@@ -177,12 +199,21 @@ def cases(tmp_path):
 
     case("empty", "", ": empty file")
     case("header_only", HEADER + "\n", ": no data rows")
-    case("missing_columns", "time,tau_m_ref[1],x\n0,1,2\n",
-         ":1: missing column(s) " + ", ".join(f"tau_m_ref[{k}]" for k in range(2, 7)))
-    case("short_row", HEADER + "\n0,1,2,3,4,5,6\n0.1,1,2\n",
-         ":3: no tau_m_ref[3] (the row has 3 fields)")
-    case("blank_line", HEADER + "\n0,1,2,3,4,5,6\n\n0.1,1,2,3,4,5,6\n",
-         ":3: no time (the row has 0 fields)")
+    case(
+        "missing_columns",
+        "time,tau_m_ref[1],x\n0,1,2\n",
+        ":1: missing column(s) " + ", ".join(f"tau_m_ref[{k}]" for k in range(2, 7)),
+    )
+    case(
+        "short_row",
+        HEADER + "\n0,1,2,3,4,5,6\n0.1,1,2\n",
+        ":3: no tau_m_ref[3] (the row has 3 fields)",
+    )
+    case(
+        "blank_line",
+        HEADER + "\n0,1,2,3,4,5,6\n\n0.1,1,2,3,4,5,6\n",
+        ":3: no time (the row has 0 fields)",
+    )
     case("word", HEADER + "\n0,1,2,abc,4,5,6\n", ":2: tau_m_ref[3] is not a number")
     case("hex", HEADER + "\n0x10,1,2,3,4,5,6\n", ":2: time is not a number")
     case("underscore", HEADER + "\n0,1_000,2,3,4,5,6\n", ":2: tau_m_ref[1] is not a number")
@@ -190,18 +221,33 @@ def cases(tmp_path):
     case("overflow", HEADER + "\n0,1,2,3,-1e999,5,6\n", ":2: tau_m_ref[4] is not finite")
     case("word_before_nan", HEADER + "\n0,inf,2,x,4,5,6\n", ":2: tau_m_ref[3] is not a number")
     case("nul", HEADER + "\n0,1,2\x00,3,4,5,6\n", ":2: tau_m_ref[2] is not a number")
-    case("time_equal", HEADER + "\n0,1,2,3,4,5,6\n0.1,1,2,3,4,5,6\n0.1,1,2,3,4,5,6\n",
-         ":4: time does not increase")
-    case("time_then_word", HEADER + "\n0.2,1,2,3,4,5,6\n0.1,1,2,3,4,5,6\n0.3,1,2,3,4,5,x\n",
-         ":4: tau_m_ref[6] is not a number")
-    case("long_field", HEADER + "\n0,1,2,3,4,5," + "7" * (MAX_FIELD + 1) + "\n",
-         f":2: a field longer than {MAX_FIELD} characters")
+    case(
+        "time_equal",
+        HEADER + "\n0,1,2,3,4,5,6\n0.1,1,2,3,4,5,6\n0.1,1,2,3,4,5,6\n",
+        ":4: time does not increase",
+    )
+    case(
+        "time_then_word",
+        HEADER + "\n0.2,1,2,3,4,5,6\n0.1,1,2,3,4,5,6\n0.3,1,2,3,4,5,x\n",
+        ":4: tau_m_ref[6] is not a number",
+    )
+    case(
+        "long_field",
+        HEADER + "\n0,1,2,3,4,5," + "7" * (MAX_FIELD + 1) + "\n",
+        f":2: a field longer than {MAX_FIELD} characters",
+    )
     case("field_at_limit", HEADER + ",x\n0,1,2,3,4,5,6," + "7" * MAX_FIELD + "\n", None)
     # quoted fields (commas and a line end inside), \r\n and \r line ends: the line counts on
-    case("quoted", 'x,"a,b",' + HEADER + '\r\n1,"multi\nline",0,1,2,3,4,5,6\r'
-         '2,"y",0.1,1,2,3,"4",5,"z"\n', ":4: tau_m_ref[6] is not a number")
-    case("no_space_stripping_but_ascii", '\xa0time,' + HEADER[5:] + "\n",
-         ":1: missing column(s) time")
+    case(
+        "quoted",
+        'x,"a,b",' + HEADER + '\r\n1,"multi\nline",0,1,2,3,4,5,6\r2,"y",0.1,1,2,3,"4",5,"z"\n',
+        ":4: tau_m_ref[6] is not a number",
+    )
+    case(
+        "no_space_stripping_but_ascii",
+        "\xa0time," + HEADER[5:] + "\n",
+        ":1: missing column(s) time",
+    )
     case("duplicate_name", HEADER + ",time\n0,1,2,3,4,5,6,x\n0.1,1,2,3,4,5,6,y\n", None)
     case("good", HEADER + "\n" + "".join(",".join(map(str, r)) + "\n" for r in good), None)
     out["missing"] = (str(tmp_path / "no" / "such.csv"), ": No such file or directory")
@@ -270,13 +316,16 @@ def test_more_rows_than_the_limit_are_refused(built, tmp_path, monkeypatch):
     reference (with its limit set to 3 here, for speed)."""
     path = tmp_path / "rows.csv"
     path.write_bytes((HEADER + "\n").encode() + b"0,0,0,0,0,0,0\n" * (MAX_ROWS + 1))
-    assert c_message(built, str(path)) == (f"fmi2ExitInitializationMode: playback: {path}: "
-                                           f"more than {MAX_ROWS} data rows")
+    assert c_message(built, str(path)) == (
+        f"fmi2ExitInitializationMode: playback: {path}: more than {MAX_ROWS} data rows"
+    )
     monkeypatch.setattr(reference, "MAX_ROWS", 3)
     small = write(tmp_path / "small.csv", [[k, 0, 0, 0, 0, 0, 0] for k in range(4)])
     assert reference_message(small) == f"playback: {small}: more than 3 data rows"
-    assert reference_message(write(tmp_path / "three.csv", [[k, 0, 0, 0, 0, 0, 0]
-                                                            for k in range(3)])) is None
+    assert (
+        reference_message(write(tmp_path / "three.csv", [[k, 0, 0, 0, 0, 0, 0] for k in range(3)]))
+        is None
+    )
 
 
 def test_a_time_outside_the_table_is_an_error_naming_both(built, tmp_path):
@@ -284,8 +333,9 @@ def test_a_time_outside_the_table_is_an_error_naming_both(built, tmp_path):
     unit = start(built, "playback", {"file": path})
     with pytest.raises(FMICallException):
         unit.fmu.exitInitializationMode()
-    assert unit.messages[-1] == ("fmi2ExitInitializationMode: t = 0 s is outside the table's "
-                                 "0.5 .. 1 s")
+    assert unit.messages[-1] == (
+        "fmi2ExitInitializationMode: t = 0 s is outside the table's 0.5 .. 1 s"
+    )
     unit.fmu.freeInstance()
 
 

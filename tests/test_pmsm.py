@@ -34,8 +34,10 @@ def simulate(params, fidelity, tau_m_ref, omega_m, n_periods, theta0=0.3, state=
         theta_m = theta0 + omega_m * k * params.T_pwm
         state, out = pmsm.drive_step(params, state, refs[k], theta_m, omega_m, fidelity)
         outputs.append(out)
-    stacked = {name: np.array([getattr(o, name) for o in outputs])
-               for name in outputs[0].__dataclass_fields__}
+    stacked = {
+        name: np.array([getattr(o, name) for o in outputs])
+        for name in outputs[0].__dataclass_fields__
+    }
     return {k: np.array(v) for k, v in samples.items()}, stacked, state
 
 
@@ -71,8 +73,9 @@ def test_park_clarke_are_amplitude_invariant():
     phases = theta_e[:, None] + phi[:, None] - 2 * np.pi / 3 * np.arange(3)
     i_abc = amplitude[:, None] * np.cos(phases)
     i_dq = pmsm.park(pmsm.clarke(i_abc + 7.0), theta_e)  # + common mode
-    assert np.allclose(i_dq, amplitude[:, None] * np.stack([np.cos(phi), np.sin(phi)], -1),
-                       atol=1e-12)
+    assert np.allclose(
+        i_dq, amplitude[:, None] * np.stack([np.cos(phi), np.sin(phi)], -1), atol=1e-12
+    )
     assert np.allclose(pmsm.dq_to_abc(i_dq, theta_e), i_abc, atol=1e-12)
 
 
@@ -85,8 +88,9 @@ def test_transition_matrices_equal_scipy_expm():
         for n in range(N_AXES):
             for m in range(7):
                 reference = expm(A[n] * tau[n, m])
-                assert np.allclose(phi[n, m], reference, rtol=1e-12,
-                                   atol=1e-12 * np.abs(reference).max())
+                assert np.allclose(
+                    phi[n, m], reference, rtol=1e-12, atol=1e-12 * np.abs(reference).max()
+                )
 
 
 def test_pi_gains_tend_to_the_continuous_design():
@@ -115,11 +119,13 @@ def test_phase_model_equals_dq_model_with_saliency():
     i_dq, v_dq = rng.normal(0, 10, (N_AXES, 2)), rng.normal(0, 100, (N_AXES, 2))
     theta_e, omega_e = rng.uniform(-7, 7, N_AXES), rng.uniform(-3000, 3000, N_AXES)
     v_abc = pmsm.dq_to_abc(v_dq, theta_e) + rng.normal(0, 50, (N_AXES, 1))  # + common mode
-    di_abc = pmsm.phase_current_derivative(params, pmsm.dq_to_abc(i_dq, theta_e), v_abc,
-                                           theta_e, omega_e)
+    di_abc = pmsm.phase_current_derivative(
+        params, pmsm.dq_to_abc(i_dq, theta_e), v_abc, theta_e, omega_e
+    )
     assert np.allclose(di_abc.sum(axis=1), 0.0, atol=1e-9 * np.abs(di_abc).max())
-    di_dq = (pmsm.park(pmsm.clarke(di_abc), theta_e)
-             + omega_e[:, None] * np.stack([i_dq[:, 1], -i_dq[:, 0]], -1))
+    di_dq = pmsm.park(pmsm.clarke(di_abc), theta_e) + omega_e[:, None] * np.stack(
+        [i_dq[:, 1], -i_dq[:, 0]], -1
+    )
     expected = pmsm.motor_dq_derivative(params, i_dq, v_dq, omega_e)
     assert np.allclose(di_dq, expected, rtol=1e-10, atol=1e-9 * np.abs(expected).max())
 
@@ -170,8 +176,7 @@ def test_switching_period_matches_time_stepped_phase_model():
     params = replace(PARAMS, L_q=1.5 * PARAMS.L_d)
     rng = np.random.default_rng(5)
     i_dq0 = rng.normal(0, 4, (N_AXES, 2))
-    v_ab = 0.8 * params.v_max * np.stack([np.cos(a := rng.uniform(0, 6.3, N_AXES)),
-                                          np.sin(a)], -1)
+    v_ab = 0.8 * params.v_max * np.stack([np.cos(a := rng.uniform(0, 6.3, N_AXES)), np.sin(a)], -1)
     theta_m, omega_m = rng.uniform(0, 6, N_AXES), np.full(N_AXES, 100.0)
     state = replace(pmsm.initial_state(params), i_dq=i_dq0, v_ab_cmd=v_ab)
     _, out = pmsm.drive_step(params, state, np.zeros(N_AXES), theta_m, omega_m, "switching")
@@ -180,8 +185,9 @@ def test_switching_period_matches_time_stepped_phase_model():
     p, td, v_dc = params.pole_pairs, params.dead_time, params.v_dc
     # the SVPWM duties reproduce the commanded phase voltages on average
     v_leg_mean = duty * v_dc
-    assert np.allclose(v_leg_mean - v_leg_mean.mean(1, keepdims=True),
-                       pmsm.inverse_clarke(v_ab), atol=1e-9)
+    assert np.allclose(
+        v_leg_mean - v_leg_mean.mean(1, keepdims=True), pmsm.inverse_clarke(v_ab), atol=1e-9
+    )
 
     def ideal_gate(t):  # triangle carrier: 1 at t = 0 and T, 0 at T/2; high below the duty
         carrier = np.abs(1.0 - 2.0 * t / T)
@@ -200,8 +206,9 @@ def test_switching_period_matches_time_stepped_phase_model():
         v_legs = legs * v_dc
 
         def f(t, i):
-            return pmsm.phase_current_derivative(params, i, v_legs,
-                                                 p * (theta_m + omega_m * t), p * omega_m)
+            return pmsm.phase_current_derivative(
+                params, i, v_legs, p * (theta_m + omega_m * t), p * omega_m
+            )
 
         i_new = rk4(f, i_abc, k * dt, (k + 1) * dt, 1)
         energy_dc += np.sum(v_legs * 0.5 * (i_abc + i_new), axis=1) * dt
@@ -327,13 +334,15 @@ def test_dead_time_voltage_error():
     i_abc = out["i_abc"][-1]
     assert np.all(np.abs(i_abc) > 5 * out["i_abc_pp"][-1])  # no sign change within a period
     expected = pmsm.park(pmsm.clarke(-V0 * np.sign(i_abc)), theta_e)
-    error = np.stack([out["v_d"][-1] - out["v_d_cmd"][-1], out["v_q"][-1] - out["v_q_cmd"][-1]],
-                     axis=-1)
+    error = np.stack(
+        [out["v_d"][-1] - out["v_d_cmd"][-1], out["v_q"][-1] - out["v_q_cmd"][-1]], axis=-1
+    )
     assert np.allclose(np.linalg.norm(expected, axis=1), 4 / 3 * V0, rtol=1e-9)
     assert np.all(np.linalg.norm(error - expected, axis=1) < 1e-6 * 4 / 3 * V0)
 
-    _, ideal, _ = simulate(replace(PARAMS, dead_time=0.0), "switching", tau_ref, 0.0, 3,
-                           theta0=theta_m)
+    _, ideal, _ = simulate(
+        replace(PARAMS, dead_time=0.0), "switching", tau_ref, 0.0, 3, theta0=theta_m
+    )
     assert np.allclose(ideal["v_d"], ideal["v_d_cmd"], atol=1e-9 * PARAMS.v_dc)
     assert np.allclose(ideal["v_q"], ideal["v_q_cmd"], atol=1e-9 * PARAMS.v_dc)
 

@@ -26,8 +26,16 @@ from support.toolchain import c_compiler
 HERE = Path(__file__).parent
 UNITS = [spec.name for spec in project_units()]
 # what every Linux has (manylinux_2_28's libraries; libstdc++ and libgcc_s included)
-BASE_SYSTEM = {"libc.so.6", "libm.so.6", "libpthread.so.0", "libdl.so.2", "librt.so.1",
-               "libstdc++.so.6", "libgcc_s.so.1", "ld-linux-x86-64.so.2"}
+BASE_SYSTEM = {
+    "libc.so.6",
+    "libm.so.6",
+    "libpthread.so.0",
+    "libdl.so.2",
+    "librt.so.1",
+    "libstdc++.so.6",
+    "libgcc_s.so.1",
+    "ld-linux-x86-64.so.2",
+}
 # the newest symbol versions manylinux_2_28 allows (auditwheel's policy: glibc 2.28, gcc 8)
 NEWEST = {"GLIBC": (2, 28), "GLIBCXX": (3, 4, 24), "CXXABI": (1, 3, 11), "GCC": (7, 0, 0)}
 SIMULATED_S = 1.0  # of each FMU's default experiment
@@ -43,9 +51,20 @@ def shipped(tmp_path_factory) -> dict[str, Path]:
 @pytest.fixture(scope="module")
 def cmaster(tmp_path_factory) -> Path:
     exe = tmp_path_factory.mktemp("cmaster") / "fmi2_cmaster"
-    subprocess.run([c_compiler(), "-O1", "-std=c11", f"-I{fmi_headers()}",
-                    str(HERE / "cmaster" / "fmi2_cmaster.c"), "-o", str(exe), "-ldl"],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [
+            c_compiler(),
+            "-O1",
+            "-std=c11",
+            f"-I{fmi_headers()}",
+            str(HERE / "cmaster" / "fmi2_cmaster.c"),
+            "-o",
+            str(exe),
+            "-ldl",
+        ],
+        check=True,
+        capture_output=True,
+    )
     return exe
 
 
@@ -66,8 +85,9 @@ def _binaries(fmu: Path, into: Path) -> list[Path]:
 def _versions(binary: Path) -> dict[str, tuple[int, ...]]:
     """The newest version of each versioned namespace (GLIBC, GLIBCXX, CXXABI, GCC) that the
     binary's dynamic symbols need (objdump -T)."""
-    text = subprocess.run(["objdump", "-T", str(binary)], capture_output=True, text=True,
-                          check=True).stdout
+    text = subprocess.run(
+        ["objdump", "-T", str(binary)], capture_output=True, text=True, check=True
+    ).stdout
     newest: dict[str, tuple[int, ...]] = {}
     for space, version in re.findall(r"\b(GLIBC|GLIBCXX|CXXABI|GCC)_([0-9][0-9.]*)", text):
         numbers = tuple(int(p) for p in version.split("."))
@@ -88,12 +108,25 @@ def test_an_fmu_runs_in_an_empty_environment(unit, shipped, cmaster, tmp_path):
     md = read_model_description(str(fmu))
     step = md.defaultExperiment.stepSize if md.defaultExperiment else None
     h = float(step) if step else 1e-3
-    outputs = [v.valueReference for v in md.modelVariables
-               if v.causality == "output" and v.type == "Real"][:4]
+    outputs = [
+        v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"
+    ][:4]
     result = subprocess.run(
-        [str(cmaster), str(alone / "unzipped"), md.coSimulation.modelIdentifier, md.guid,
-         str(round(SIMULATED_S / h)), repr(h), ",".join(map(str, outputs))],
-        capture_output=True, text=True, timeout=120, env={}, cwd=alone)
+        [
+            str(cmaster),
+            str(alone / "unzipped"),
+            md.coSimulation.modelIdentifier,
+            md.guid,
+            str(round(SIMULATED_S / h)),
+            repr(h),
+            ",".join(map(str, outputs)),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={},
+        cwd=alone,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     last = result.stdout.splitlines()[-1].split()
     assert float(last[0]) == pytest.approx(SIMULATED_S)
@@ -108,8 +141,9 @@ def test_an_fmu_needs_only_the_base_system(unit, shipped, tmp_path):
     assert binaries, "no binary in the archive"
     carried = {b.name for b in binaries}
     for binary in binaries:
-        dynamic = subprocess.run(["readelf", "-d", str(binary)], capture_output=True,
-                                 text=True, check=True).stdout
+        dynamic = subprocess.run(
+            ["readelf", "-d", str(binary)], capture_output=True, text=True, check=True
+        ).stdout
         needed = set(re.findall(r"\(NEEDED\).*\[(.+)\]", dynamic))
         assert needed <= BASE_SYSTEM | carried, (binary.name, needed - BASE_SYSTEM - carried)
         for path in re.findall(r"\((?:RPATH|RUNPATH)\).*\[(.+)\]", dynamic):
@@ -122,8 +156,13 @@ def _build_paths() -> set[bytes]:
     """Paths of this machine that a build could leave in an archive: the checkout, the Python
     environment, the home and temporary folders."""
     checkout = Path(__file__).resolve().parents[1]
-    paths = {checkout, Path(sys.prefix), Path(sysconfig.get_paths()["purelib"]), Path.home(),
-             Path(tempfile.gettempdir())}
+    paths = {
+        checkout,
+        Path(sys.prefix),
+        Path(sysconfig.get_paths()["purelib"]),
+        Path.home(),
+        Path(tempfile.gettempdir()),
+    }
     return {str(p).encode() for p in paths if len(str(p)) > 1}
 
 

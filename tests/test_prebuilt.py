@@ -27,9 +27,16 @@ def failing_compiler(tmp_path, monkeypatch):
     toolchain.compiler_version.cache_clear()
 
 
-@pytest.mark.parametrize("build", [kinematics_compiled.build_library, stepper.build_library,
-                                   user_fmu.loader_library, user_fmu.front_end_library],
-                         ids=["kinematics", "stepper", "unit loader", "unit front end"])
+@pytest.mark.parametrize(
+    "build",
+    [
+        kinematics_compiled.build_library,
+        stepper.build_library,
+        user_fmu.loader_library,
+        user_fmu.front_end_library,
+    ],
+    ids=["kinematics", "stepper", "unit loader", "unit front end"],
+)
 def test_a_prebuilt_library_needs_no_compiler(build, tmp_path, monkeypatch, failing_compiler):
     prebuilt = tmp_path / "prebuilt"
     with monkeypatch.context() as build_env:  # the wheel's build: a real compiler, copied out
@@ -47,13 +54,21 @@ def test_a_prebuilt_library_needs_no_compiler(build, tmp_path, monkeypatch, fail
     assert prebuilt in found.parents and found.read_bytes() == built.read_bytes()
 
     monkeypatch.setattr(toolchain, "PREBUILT_DIR", tmp_path / "none")  # a wheel without it
-    with pytest.raises(toolchain.ToolchainError, match=r"no-compiler does not work \(`--version` "
-                       r"exited 1: a compiler was called\): compiling needs a C(\+\+)? compiler"):
+    with pytest.raises(
+        toolchain.ToolchainError,
+        match=r"no-compiler does not work \(`--version` "
+        r"exited 1: a compiler was called\): compiling needs a C(\+\+)? compiler",
+    ):
         build()
 
 
-@pytest.mark.parametrize("find, needed", [(toolchain.c_compiler, "C compiler (install gcc"),
-                                          (toolchain.cxx_compiler, "C++ compiler (install g++")])
+@pytest.mark.parametrize(
+    "find, needed",
+    [
+        (toolchain.c_compiler, "C compiler (install gcc"),
+        (toolchain.cxx_compiler, "C++ compiler (install g++"),
+    ],
+)
 def test_no_compiler_is_one_line_naming_what_is_needed(find, needed, tmp_path, monkeypatch):
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.delenv("CXX", raising=False)

@@ -29,8 +29,9 @@ NARROW_T_C = 10.0  # N m: the test's own bound for the Coulomb torques (their st
 
 def narrowed(table: Table) -> Table:
     """The rigid drivetrain's table with T_C[1..6] at most NARROW_T_C."""
-    return Table(tuple(replace(v, max=NARROW_T_C) if v.base_name == "T_C" else v
-                       for v in table.variables))
+    return Table(
+        tuple(replace(v, max=NARROW_T_C) if v.base_name == "T_C" else v for v in table.variables)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -55,8 +56,10 @@ def set_t_c(value: str):
     def edit(text: str) -> str:
         old = "    parameters: {friction_model: stribeck}"
         assert text.count(old) == 1
-        return text.replace(old, "    parameters: {friction_model: stribeck,\n"
-                                 f"                 T_C: {value}}}")
+        return text.replace(
+            old, f"    parameters: {{friction_model: stribeck,\n                 T_C: {value}}}"
+        )
+
     return edit
 
 
@@ -90,8 +93,10 @@ def test_a_bound_changed_in_the_table_is_followed_everywhere(shipped, tmp_path, 
     path, text = scenario_with(tmp_path, set_t_c("[10.5, 6.0, 6.0, 1.2, 1.2, 0.3]"))
     assert main(["validate", str(path)]) == 2  # drivetrain.fmu found next to the scenario
     err = capsys.readouterr().err
-    assert (f"{path}:{line_of(text, 'T_C:')}: units.drivetrain.parameters.T_C: 10.5 is above "
-            "its maximum 10") in err, err
+    assert (
+        f"{path}:{line_of(text, 'T_C:')}: units.drivetrain.parameters.T_C: 10.5 is above "
+        "its maximum 10"
+    ) in err, err
     (tmp_path / "drivetrain.fmu").unlink()
     assert main(["validate", str(path)]) == 0  # the shipped one
 
@@ -102,18 +107,26 @@ def test_an_out_of_range_value_is_reported_at_its_line(shipped, tmp_path, capsys
     path, text = scenario_with(tmp_path, set_t_c("1.0e9"))
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err
-    assert (f"{path}:{line_of(text, 'T_C:')}: units.drivetrain.parameters.T_C: 1000000000.0 "
-            "is above its maximum 100000") in err, err
+    assert (
+        f"{path}:{line_of(text, 'T_C:')}: units.drivetrain.parameters.T_C: 1000000000.0 "
+        "is above its maximum 100000"
+    ) in err, err
     assert "Traceback" not in err
     assert main(["validate", "paper_ctc_twin", "--set", "drivetrain.eta=0.001"]) == 2
-    assert "units.drivetrain.parameters.eta: 0.001 is below its minimum 0.01" in \
-        capsys.readouterr().err
-    path, text = scenario_with(tmp_path, lambda t: t + "events:\n  - {time: 0.5, set: "
-                                                       '"drivetrain.T_C[1]", value: 1.0e30}\n')
+    assert (
+        "units.drivetrain.parameters.eta: 0.001 is below its minimum 0.01"
+        in capsys.readouterr().err
+    )
+    path, text = scenario_with(
+        tmp_path,
+        lambda t: t + 'events:\n  - {time: 0.5, set: "drivetrain.T_C[1]", value: 1.0e30}\n',
+    )
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err
-    assert (f"{path}:{line_of(text, '1.0e30')}: events[0].value: drivetrain.T_C[1]: 1e+30 is "
-            "above its maximum 100000") in err, err
+    assert (
+        f"{path}:{line_of(text, '1.0e30')}: events[0].value: drivetrain.T_C[1]: 1e+30 is "
+        "above its maximum 100000"
+    ) in err, err
 
 
 def test_a_live_or_replayed_change_outside_the_range_is_refused(shipped, tmp_path):
@@ -147,20 +160,25 @@ def test_a_flange_force_of_1e12_newton_is_refused_before_any_step(shipped, tmp_p
         assert f"paper_ctc_twin.yaml:26: units.mechanics.inputs.{expected}" in err, err
         assert "Traceback" not in err
     assert not out.exists()
-    path, text = scenario_with(tmp_path, lambda t: t + "events:\n  - {time: 0.5, set: "
-                                                       '"mechanics.f_ext[1]", value: 1.0e12}\n')
+    path, text = scenario_with(
+        tmp_path,
+        lambda t: t + 'events:\n  - {time: 0.5, set: "mechanics.f_ext[1]", value: 1.0e12}\n',
+    )
     for command in (["validate", str(path)], ["run", str(path), "-o", str(out)]):
         assert main(command) == 2
         err = capsys.readouterr().err
-        assert f"{path}:{line_of(text, '1.0e12')}: events[0].value: mechanics.{expected}" \
-            in err, err
+        assert f"{path}:{line_of(text, '1.0e12')}: events[0].value: mechanics.{expected}" in err, (
+            err
+        )
         assert "Traceback" not in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scenario.yaml"]
-    system, problems = build_system(load_scenario(SCENARIO_DIR / "paper_ctc_twin.yaml"),
-                                    [shipped])
+    system, problems = build_system(load_scenario(SCENARIO_DIR / "paper_ctc_twin.yaml"), [shipped])
     assert not problems
     targets = settable(system)
     assert check_change(targets, "mechanics.f_ext[1]", 5e4) == ("mechanics", "f_ext[1]", 5e4)
-    with pytest.raises(ValueError, match=r"mechanics.f_ext\[1\]: 1000000000000.0 is above its "
-                                         r"maximum 100000"):
+    with pytest.raises(
+        ValueError,
+        match=r"mechanics.f_ext\[1\]: 1000000000000.0 is above its "
+        r"maximum 100000",
+    ):
         check_change(targets, "mechanics.f_ext[1]", 1e12)

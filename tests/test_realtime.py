@@ -46,7 +46,7 @@ def drive(pacer: Pacer, clock: FakeClock, compute_s) -> list[float]:
     per_window = pacer.window_ns // SAMPLE_NS
     done_at, t_ns = [], 0
     for start in range(0, len(compute_s), per_window):
-        costs = compute_s[start:start + per_window]
+        costs = compute_s[start : start + per_window]
         clock.now += sum(costs)
         t_ns += len(costs) * SAMPLE_NS
         done_at += [clock.now] * len(costs)
@@ -96,8 +96,14 @@ def test_speed_half_makes_a_one_second_run_take_two_seconds(tmp_path):
     output = tmp_path / "paced.mcap"
     APP.prepare_run(APP.resolve_scenario("paper_ctc_twin"))
     started = time.monotonic()
-    summary = run_scenario(APP.resolve_scenario("paper_ctc_twin"), output, stop_time=1.0,
-                           fmu_search=APP.fmu_search(), speed=0.5, progress=False)
+    summary = run_scenario(
+        APP.resolve_scenario("paper_ctc_twin"),
+        output,
+        stop_time=1.0,
+        fmu_search=APP.fmu_search(),
+        speed=0.5,
+        progress=False,
+    )
     elapsed = time.monotonic() - started
     assert abs(summary.wall_loop_s - 2.0) <= 0.05 * 2.0
     assert elapsed >= 0.95 * 2.0  # measured outside the master too
@@ -106,6 +112,7 @@ def test_speed_half_makes_a_one_second_run_take_two_seconds(tmp_path):
     assert 0 <= stats["lateness_p99_s"] <= stats["lateness_max_s"]
     with open(output, "rb") as stream:
         metadata = {m.name: m.metadata for m in make_reader(stream).iter_metadata()}
-    assert {k: float(v) for k, v in metadata["realtime"].items()} == \
-        {k: float(v) for k, v in stats.items()}
+    assert {k: float(v) for k, v in metadata["realtime"].items()} == {
+        k: float(v) for k, v in stats.items()
+    }
     assert json.loads(metadata["run"]["simulated_s"]) == 1.0

@@ -15,8 +15,9 @@ from master.recorder import CDR_HEADER, cdr_records, channel_layout
 def _messages(count: int = 3000):
     """(channel index, time, CDR data) of a run of interleaved messages of 3 channels."""
     rng = np.random.default_rng(0)
-    return [(k % 3, 1000 * k + (k % 3), CDR_HEADER + rng.normal(size=3).tobytes())
-            for k in range(count)]
+    return [
+        (k % 3, 1000 * k + (k % 3), CDR_HEADER + rng.normal(size=3).tobytes()) for k in range(count)
+    ]
 
 
 def _write(mode: str, chunk_size: int) -> bytes:
@@ -35,19 +36,29 @@ def _write(mode: str, chunk_size: int) -> bytes:
     for number, batch in enumerate(batches):
         if number == 3:
             writer.add_metadata("between", {"k": "v"})
-            writer.add_attachment(create_time=1, log_time=2, name="a.txt",
-                                  media_type="text/plain", data=b"attached")
+            writer.add_attachment(
+                create_time=1, log_time=2, name="a.txt", media_type="text/plain", data=b"attached"
+            )
         rows = [messages[k] for k in batch]
         if mode == "records" or (mode == "mixed" and number % 2):
             records = [message_record(channels[c], t, d) for c, t, d in rows]
-            writer.add_records([channels[c] for c, _, _ in rows], [t for _, t, _ in rows],
-                               [len(r) for r in records], b"".join(records))
+            writer.add_records(
+                [channels[c] for c, _, _ in rows],
+                [t for _, t, _ in rows],
+                [len(r) for r in records],
+                b"".join(records),
+            )
             continue
         for c, t, data in rows:
             counted[channels[c]] += 1
             if mode == "mcap":
-                writer.add_message(channels[c], log_time=t, data=data, publish_time=t,
-                                   sequence=counted[channels[c]])
+                writer.add_message(
+                    channels[c],
+                    log_time=t,
+                    data=data,
+                    publish_time=t,
+                    sequence=counted[channels[c]],
+                )
             else:
                 writer.add_message(channels[c], log_time=t, data=data, publish_time=t)
     writer.finish()
@@ -71,15 +82,26 @@ def test_messages_with_their_own_publish_times_and_sequences_as_mcap_writes_them
         if ours:
             writer = McapWriter(stream, chunk_size=2048, compression=compression)
         else:
-            writer = Writer(stream, chunk_size=2048, compression={
-                "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "": CompressionType.NONE}[compression])
+            writer = Writer(
+                stream,
+                chunk_size=2048,
+                compression={
+                    "zstd": CompressionType.ZSTD,
+                    "lz4": CompressionType.LZ4,
+                    "": CompressionType.NONE,
+                }[compression],
+            )
         writer.start(profile="ros2", library="test")
-        channel = writer.register_channel("/c", "cdr", writer.register_schema(
-            "s", "ros2msg", b"float64 x\n"), metadata={"unit": "m"})
+        channel = writer.register_channel(
+            "/c",
+            "cdr",
+            writer.register_schema("s", "ros2msg", b"float64 x\n"),
+            metadata={"unit": "m"},
+        )
         for k, (_, t, data) in enumerate(_messages(500)):
-            writer.add_message(channel, log_time=t, data=data, publish_time=t + 3 * k,
-                               sequence=k % 7)
+            writer.add_message(
+                channel, log_time=t, data=data, publish_time=t + 3 * k, sequence=k % 7
+            )
         writer.finish()
         files.append(stream.getvalue())
     assert files[1] == files[0]
@@ -90,8 +112,9 @@ def test_fast_path_file_reads_back():
     reader = make_reader(io.BytesIO(data))
     summary = reader.get_summary()
     assert summary.statistics.message_count == 3000 and len(summary.chunk_indexes) > 10
-    got = [(m.channel_id, m.log_time, m.data) for _, _, m in
-           reader.iter_messages(log_time_order=False)]
+    got = [
+        (m.channel_id, m.log_time, m.data) for _, _, m in reader.iter_messages(log_time_order=False)
+    ]
     assert got == [(c + 1, t, d) for c, t, d in _messages()]
 
 
@@ -101,11 +124,13 @@ def test_cdr_records_are_the_single_message_records():
     times = np.array([0, 10, 2**40, 2**62, 7])
     built = cdr_records(3, times, values)
     assert [r.tobytes() for r in built] == [
-        message_record(3, int(t), CDR_HEADER + row.tobytes()) for t, row in zip(times, values)]
+        message_record(3, int(t), CDR_HEADER + row.tobytes()) for t, row in zip(times, values)
+    ]
     block = np.zeros((5, 2 + built.shape[1] + 3), dtype=np.uint8)  # into columns of a block
-    cdr_records(3, times, values, out=block[:, 2:2 + built.shape[1]])
-    assert np.array_equal(block[:, 2:-3], built) and not block[:, :2].any() and \
-        not block[:, -3:].any()
+    cdr_records(3, times, values, out=block[:, 2 : 2 + built.shape[1]])
+    assert (
+        np.array_equal(block[:, 2:-3], built) and not block[:, :2].any() and not block[:, -3:].any()
+    )
 
 
 def test_channel_layout_groups_arrays():
@@ -117,8 +142,10 @@ def test_channel_layout_groups_arrays():
 def test_zstd_level_changes_the_chunks_not_the_messages():
     """The recorder's zstd level (the fast -3, and 19 for contrast) gives other chunk bytes
     than zstd's default but the same messages, read back by mcap's reader with CRCs checked."""
-    smooth = [(k % 3, 1000 * k, CDR_HEADER + np.sin(1e-3 * k + np.arange(3)).tobytes())
-              for k in range(3000)]  # smooth values: the levels compress them differently
+    smooth = [
+        (k % 3, 1000 * k, CDR_HEADER + np.sin(1e-3 * k + np.arange(3)).tobytes())
+        for k in range(3000)
+    ]  # smooth values: the levels compress them differently
     files = {}
     for level in (None, -3, 19):
         stream = io.BytesIO()

@@ -23,13 +23,20 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _cosim_run(path, out, fmu_dir, *options: str):
-    script = ("import sys; from pathlib import Path; from cosim.app import cli, locations; "
-              f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
-              "locations.build_stale_fmus = lambda *_: []; "
-              f"sys.exit(cli.main(['run', '{path}', '-o', '{out}', *{list(options)!r}]))")
+    script = (
+        "import sys; from pathlib import Path; from cosim.app import cli, locations; "
+        f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
+        "locations.build_stale_fmus = lambda *_: []; "
+        f"sys.exit(cli.main(['run', '{path}', '-o', '{out}', *{list(options)!r}]))"
+    )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
-    return subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-c", script],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def test_a_second_recorder_on_the_same_file_is_refused(tmp_path):
@@ -86,16 +93,24 @@ class _BrokenChannels:
 
 
 @pytest.mark.parametrize("engine", ["native", "python"])
-def test_an_internal_error_ends_the_run_failed_with_a_finished_recording(tmp_path, fmu_dir,
-                                                                         engine):
+def test_an_internal_error_ends_the_run_failed_with_a_finished_recording(tmp_path, fmu_dir, engine):
     from master.run import run_scenario
     from master.schedule import SimulationError
 
     out = tmp_path / "broken.mcap"
-    with pytest.raises(SimulationError, match="internal error ZeroDivisionError: division by "
-                                              r"zero \(at test_recording_safety.py:\d+\)"):
-        run_scenario(write(tmp_path, CHAIN), out, fmu_search=[fmu_dir], progress=False,
-                     extra_channels=_BrokenChannels(), engine=engine)
+    with pytest.raises(
+        SimulationError,
+        match="internal error ZeroDivisionError: division by "
+        r"zero \(at test_recording_safety.py:\d+\)",
+    ):
+        run_scenario(
+            write(tmp_path, CHAIN),
+            out,
+            fmu_search=[fmu_dir],
+            progress=False,
+            extra_channels=_BrokenChannels(),
+            engine=engine,
+        )
     _, metadata, _, _ = read_summary(out)
     assert metadata["run"]["status"] == "failed"
     assert "ZeroDivisionError" in metadata["run"]["reason"]
@@ -118,8 +133,9 @@ class _FullDisk:
 
 
 @pytest.mark.parametrize("short_by", ["all but 10 kB", "the last 100 bytes"])
-def test_a_full_disk_leaves_no_unreadable_file_and_says_so(tmp_path, fmu_dir, monkeypatch,
-                                                           short_by):
+def test_a_full_disk_leaves_no_unreadable_file_and_says_so(
+    tmp_path, fmu_dir, monkeypatch, short_by
+):
     """Full during the run (room for 10 kB: the first chunks do not fit) and at its very end
     (room for all but the last 100 bytes of the whole file: the footer does not fit)."""
     import master.recorder
@@ -128,12 +144,12 @@ def test_a_full_disk_leaves_no_unreadable_file_and_says_so(tmp_path, fmu_dir, mo
 
     text = CHAIN.replace("stop_time: 0.05", "stop_time: 0.5")
     whole = tmp_path / "whole.mcap"
-    run_scenario(write(tmp_path, text, "whole.yaml"), whole, fmu_search=[fmu_dir],
-                 progress=False)
+    run_scenario(write(tmp_path, text, "whole.yaml"), whole, fmu_search=[fmu_dir], progress=False)
     room = 10_000 if short_by == "all but 10 kB" else whole.stat().st_size - 100
     claim = master.recorder.claim_partial
-    monkeypatch.setattr(master.recorder, "claim_partial",
-                        lambda partial: _FullDisk(claim(partial), room))
+    monkeypatch.setattr(
+        master.recorder, "claim_partial", lambda partial: _FullDisk(claim(partial), room)
+    )
     out = tmp_path / "full.mcap"
     with pytest.raises(SimulationError, match="No space left on device"):
         run_scenario(write(tmp_path, text), out, fmu_search=[fmu_dir], progress=False)
@@ -144,12 +160,12 @@ def _messages(path, topic):
     from mcap.reader import make_reader
 
     with path.open("rb") as stream:
-        return [(m.log_time, m.data) for _, _, m in
-                make_reader(stream).iter_messages(topics=[topic])]
+        return [
+            (m.log_time, m.data) for _, _, m in make_reader(stream).iter_messages(topics=[topic])
+        ]
 
 
-def test_a_killed_runs_partial_file_is_recovered_up_to_its_last_whole_chunk(tmp_path,
-                                                                           fmu_dir):
+def test_a_killed_runs_partial_file_is_recovered_up_to_its_last_whole_chunk(tmp_path, fmu_dir):
     """SIGKILL leaves only the .part file. `cosim recover` turns it into a recording with
     status failed whose /mechanics messages are exactly those of a run that stops where the
     recovered data ends (the runs are deterministic)."""
@@ -177,8 +193,7 @@ def test_a_killed_runs_partial_file_is_recovered_up_to_its_last_whole_chunk(tmp_
     last_s = recovered[-1][0] / 1e9
     assert 0.1 < last_s < 100.0
     fresh = tmp_path / "fresh.mcap"
-    run_scenario(scenario, fresh, stop_time=round(last_s, 3), fmu_search=[fmu_dir],
-                 progress=False)
+    run_scenario(scenario, fresh, stop_time=round(last_s, 3), fmu_search=[fmu_dir], progress=False)
     assert recovered == _messages(fresh, "/mechanics")
 
 
@@ -274,16 +289,20 @@ def _limited_files(limit_bytes: int):
     def apply() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
     return apply
 
 
-@pytest.mark.parametrize("command", [
-    ["export", "{run}", "--format", "csv", "-o", "{out}"],
-    ["export", "{run}", "--format", "parquet", "-o", "{out}"],
-    ["compare", "{run}", "{run}", "--json", "{out}/diff.json"],
-    ["compare", "{run}", "{run}", "-o", "{out}"],
-    ["plot", "{run}", "-o", "{out}"],
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["export", "{run}", "--format", "csv", "-o", "{out}"],
+        ["export", "{run}", "--format", "parquet", "-o", "{out}"],
+        ["compare", "{run}", "{run}", "--json", "{out}/diff.json"],
+        ["compare", "{run}", "{run}", "-o", "{out}"],
+        ["plot", "{run}", "-o", "{out}"],
+    ],
+)
 def test_outputs_that_cannot_be_written_leave_no_partial_file(tmp_path, small_run, command):
     """export, compare and plot into a file system that refuses more bytes (the output tables,
     JSON and figures are 8 kB to 100 kB; each may grow to 4 kB): exit 1 naming the file and
@@ -292,9 +311,19 @@ def test_outputs_that_cannot_be_written_leave_no_partial_file(tmp_path, small_ru
     out.mkdir()
     args = [a.format(run=small_run, out=out) for a in command]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
-    done = subprocess.run([sys.executable, "-c", "import sys; from cosim.app.cli import main; "
-                           "sys.exit(main(sys.argv[1:]))", *args], env=env, capture_output=True,
-                          text=True, timeout=300, preexec_fn=_limited_files(4096))
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from cosim.app.cli import main; sys.exit(main(sys.argv[1:]))",
+            *args,
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=_limited_files(4096),
+    )
     assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
     assert "File too large (nothing partial was kept)" in done.stderr, done.stderr
     assert str(out) in done.stderr  # the file it could not write
@@ -328,11 +357,11 @@ def test_sigterm_ends_a_run_as_ctrl_c_does(tmp_path, fmu_dir, form):
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1 and "Traceback" not in err, err
-    assert err.splitlines()[0].startswith("cosim run: the simulation failed: interrupted by "
-                                          "SIGTERM at t = "), err
+    assert err.splitlines()[0].startswith(
+        "cosim run: the simulation failed: interrupted by SIGTERM at t = "
+    ), err
     run = read_summary(out)[1]["run"]
     assert run["status"] == "failed" and run["reason"].startswith("interrupted by SIGTERM")
     assert float(run["simulated_s"]) > 0.1
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        {scenario.name, "t.yaml", out.name})
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted({scenario.name, "t.yaml", out.name})
     assert set(Path(tempfile.gettempdir()).glob("cosim_ssp_t_*")) == unpacked  # removed

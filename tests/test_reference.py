@@ -28,8 +28,15 @@ from cosim.friction import friction_torque
 from cosim.pmsm import air_gap_torque, drive_step, initial_state, motor_dq_derivative, park
 from cosim.app import reference_config
 from cosim.app.reference import DiscreteController, Plant, config_from_scenario, simulate
-from cosim.app.verify import (ENERGY_BOUND, ERROR_BOUND_RAD, MIN_SHRINK, energy_balance,
-                              joint_error, reference_energy, run_cosim)
+from cosim.app.verify import (
+    ENERGY_BOUND,
+    ERROR_BOUND_RAD,
+    MIN_SHRINK,
+    energy_balance,
+    joint_error,
+    reference_energy,
+    run_cosim,
+)
 from cosim.app.locations import SCENARIO_DIR
 from master.scenario import load_scenario
 from master.system import expand_name, require_system
@@ -50,8 +57,7 @@ def fmu_dir(tmp_path_factory):
     from fmu_sources.build import build_all
 
     out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=["controller", "drives", "drivetrain", "drivetrain_elastic",
-                          "mechanics"])
+    build_all(out, names=["controller", "drives", "drivetrain", "drivetrain_elastic", "mechanics"])
     return out
 
 
@@ -89,8 +95,15 @@ def test_scenario_parameters_reach_the_reference():
     from cosim.robot import load_robot
 
     robot = load_robot()
-    config = config_from_scenario(RIGID, ["drives.R[2]=0.7", "drivetrain.T_C=[1, 2, 3, 4, 5, 6]",
-                                          "controller.kp=50", "mechanics.q0=0.1"])
+    config = config_from_scenario(
+        RIGID,
+        [
+            "drives.R[2]=0.7",
+            "drivetrain.T_C=[1, 2, 3, 4, 5, 6]",
+            "controller.kp=50",
+            "mechanics.q0=0.1",
+        ],
+    )
     assert config.drives.R[1] == 0.7 and config.drives.R[0] == robot.motors.R[0]
     assert config.drivetrain.friction.T_C.tolist() == [1, 2, 3, 4, 5, 6]
     assert config.drivetrain.friction.model == "stribeck"  # the scenario's choice
@@ -115,23 +128,43 @@ READS = {
     "controller": {
         "sample_time": lambda c: c.controller.sample_time,
         "encoder_bits": lambda c: c.controller.encoder_bits,
-        "kp": lambda c: c.controller.kp, "kd": lambda c: c.controller.kd,
-        "theta0": lambda c: c.controller.theta0, "thetar": lambda c: c.controller.thetar,
+        "kp": lambda c: c.controller.kp,
+        "kd": lambda c: c.controller.kd,
+        "theta0": lambda c: c.controller.theta0,
+        "thetar": lambda c: c.controller.thetar,
         "T_motion": lambda c: c.controller.T_motion,
         "circle_radius": lambda c: c.controller.circle.radius,
         "tau_amplitude": lambda c: c.controller.tau_amplitude,
         "model_T_C": lambda c: _model_friction(c).T_C,
         "model_T_brk": lambda c: _model_friction(c).T_brk,
         "model_w_brk": lambda c: _model_friction(c).w_brk,
-        "model_f_v": lambda c: _model_friction(c).f_v},
-    "drives": {name: (lambda c, name=name: getattr(c.drives, name))
-               for name in ("R", "L_d", "L_q", "psi", "pole_pairs", "tau_peak", "v_dc", "f_pwm",
-                            "dead_time", "encoder_bits")},
+        "model_f_v": lambda c: _model_friction(c).f_v,
+    },
+    "drives": {
+        name: (lambda c, name=name: getattr(c.drives, name))
+        for name in (
+            "R",
+            "L_d",
+            "L_q",
+            "psi",
+            "pole_pairs",
+            "tau_peak",
+            "v_dc",
+            "f_pwm",
+            "dead_time",
+            "encoder_bits",
+        )
+    },
     "drivetrain": {
-        "n": lambda c: c.drivetrain.n, "J_m": lambda c: c.drivetrain.J_m,
-        "k": lambda c: c.drivetrain.k, "d": lambda c: c.drivetrain.d,
-        **{name: (lambda c, name=name: getattr(c.drivetrain.friction, name))
-           for name in ("T_C", "T_brk", "w_brk", "f_v")}},
+        "n": lambda c: c.drivetrain.n,
+        "J_m": lambda c: c.drivetrain.J_m,
+        "k": lambda c: c.drivetrain.k,
+        "d": lambda c: c.drivetrain.d,
+        **{
+            name: (lambda c, name=name: getattr(c.drivetrain.friction, name))
+            for name in ("T_C", "T_brk", "w_brk", "f_v")
+        },
+    },
     "mechanics": {"q0": lambda c: c.mechanics.q0, "qd0": lambda c: c.mechanics.qd0},
 }
 SHIPPED = sorted(SCENARIO_DIR.glob("*.yaml"))
@@ -151,17 +184,25 @@ def test_every_shipped_scenario_has_a_reference_configuration(path, fmu_dir):
         return
     fmus = [unit.fmu for unit in scenario.model.units.values()]
     trajectories = [unit.parameters.get("trajectory") for unit in scenario.model.units.values()]
-    refused = ("two controller units" if len(set(fmus)) < len(fmus)  # several arms
-               else "does not model the fourier excitation" if "fourier" in trajectories
-               else "the reference models controller" if "playback.fmu" in fmus else None)
+    refused = (
+        "two controller units"
+        if len(set(fmus)) < len(fmus)  # several arms
+        else "does not model the fourier excitation"
+        if "fourier" in trajectories
+        else "the reference models controller"
+        if "playback.fmu" in fmus
+        else None
+    )
     if refused:  # what the one-arm, controller-driven reference cannot model, by name
         with pytest.raises(ValueError, match=refused):
             config_from_scenario(path)
         return
     config = config_from_scenario(path)
     system = require_system(scenario, [fmu_dir])
-    wrench = [(round(t_ns * 1e-3), int(var[len("f_ext["):-1]) - 1, float(value))
-              for t_ns, unit, var, value in system.events]  # times in microseconds
+    wrench = [
+        (round(t_ns * 1e-3), int(var[len("f_ext[") : -1]) - 1, float(value))
+        for t_ns, unit, var, value in system.events
+    ]  # times in microseconds
     assert all(unit == "mechanics" for _, unit, _, _ in system.events)
     assert [(round(t * 1e6), i, v) for t, i, v in config.wrench_events] == wrench
     checked = 0
@@ -170,21 +211,29 @@ def test_every_shipped_scenario_has_a_reference_configuration(path, fmu_dir):
             scalars = expand_name(desc, name)
             if not scalars:
                 continue  # not a parameter of this unit (the rigid gear's k, say)
-            runs_with = [float(system.parameters[unit].get(s, desc.variables[s].start))
-                         for s in scalars]
-            np.testing.assert_array_equal(np.atleast_1d(read(config)), runs_with,
-                                          err_msg=f"{path.stem}: {unit}.{name}")
+            runs_with = [
+                float(system.parameters[unit].get(s, desc.variables[s].start)) for s in scalars
+            ]
+            np.testing.assert_array_equal(
+                np.atleast_1d(read(config)), runs_with, err_msg=f"{path.stem}: {unit}.{name}"
+            )
             checked += 1
     assert checked >= 30
 
 
 def test_an_event_other_than_the_flange_wrench_is_refused(tmp_path):
-    text = (SCENARIO_DIR / "twin_push.yaml").read_text().replace(
-        'set: "mechanics.f_ext[1]", value: 50.0', 'set: "drivetrain.T_C[1]", value: 5.0')
+    text = (
+        (SCENARIO_DIR / "twin_push.yaml")
+        .read_text()
+        .replace('set: "mechanics.f_ext[1]", value: 50.0', 'set: "drivetrain.T_C[1]", value: 5.0')
+    )
     path = tmp_path / "push_friction.yaml"
     path.write_text(text)
-    with pytest.raises(ValueError, match=r"events\[0\]: the reference models events that set "
-                                         r"mechanics.f_ext\[1..6\], not 'drivetrain.T_C\[1\]'"):
+    with pytest.raises(
+        ValueError,
+        match=r"events\[0\]: the reference models events that set "
+        r"mechanics.f_ext\[1..6\], not 'drivetrain.T_C\[1\]'",
+    ):
         config_from_scenario(path)
 
 
@@ -197,12 +246,18 @@ def test_a_table_parameter_the_reference_does_not_model_is_named(monkeypatch):
     backlash = Var("backlash", "parameter", "fixed", start=0.0, unit="rad")
     tables["drivetrain"] = Table(tables["drivetrain"].variables + (backlash,))
     monkeypatch.setattr(reference_config, "_tables", lambda: tables)
-    with pytest.raises(ValueError, match=r"does not model parameter\(s\) backlash of "
-                                         r"drivetrain.fmu \(its start values\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"does not model parameter\(s\) backlash of "
+        r"drivetrain.fmu \(its start values\)",
+    ):
         config_from_scenario(RIGID)
-    with pytest.raises(ValueError, match=r"paper_ctc_twin.yaml.*drivetrain.parameters.backlash:"
-                                         r" the reference does not model parameter\(s\) "
-                                         "backlash"):
+    with pytest.raises(
+        ValueError,
+        match=r"paper_ctc_twin.yaml.*drivetrain.parameters.backlash:"
+        r" the reference does not model parameter\(s\) "
+        "backlash",
+    ):
         config_from_scenario(RIGID, ["drivetrain.backlash=0.001"])
 
 
@@ -216,8 +271,9 @@ def test_rhs_agrees_with_the_library_models(path):
     dy = plant.rhs(0.0, y)
     q, qd = y[s["q"]], y[s["qd"]]
     params, gear = config.drives, config.drivetrain
-    theta_m, omega_m = (y[s["theta_m"]], y[s["omega_m"]]) if plant.elastic else \
-        (gear.n * q, gear.n * qd)
+    theta_m, omega_m = (
+        (y[s["theta_m"]], y[s["omega_m"]]) if plant.elastic else (gear.n * q, gear.n * qd)
+    )
     i_dq = np.stack([y[s["i_d"]], y[s["i_q"]]], axis=-1)
     theta_e, omega_e = params.pole_pairs * theta_m, params.pole_pairs * omega_m
     di = motor_dq_derivative(params, i_dq, park(plant.v_ab, theta_e), omega_e)
@@ -225,8 +281,9 @@ def test_rhs_agrees_with_the_library_models(path):
     np.testing.assert_allclose(dy[s["i_q"]], di[:, 1], rtol=1e-12, atol=1e-9)
     tau_m = air_gap_torque(params, i_dq[:, 0], i_dq[:, 1])
     if plant.elastic:
-        g = ElasticGear(gear.n, gear.eta, gear.J_m, gear.k, gear.d, gear.friction,
-                        gear.friction.model)
+        g = ElasticGear(
+            gear.n, gear.eta, gear.J_m, gear.k, gear.d, gear.friction, gear.friction.model
+        )
         accel = g.rotor_accel(tau_m, theta_m, omega_m, q, qd)[0]
         np.testing.assert_allclose(dy[s["omega_m"]], accel, rtol=1e-10, atol=1e-8)
         tau_j = elastic_joint_torque(gear.k, gear.d, gear.n, theta_m, omega_m, q, qd)
@@ -253,13 +310,21 @@ def test_jacobian_matches_finite_differences(path):
     assert np.max(np.abs(J[states] - fd[states]) / scale) < 1e-5
 
 
-@pytest.mark.parametrize("path, extra", [(RIGID, []), (ELASTIC, ["drivetrain.d=0"])],
-                         ids=["rigid with armature", "elastic undamped"])
+@pytest.mark.parametrize(
+    "path, extra",
+    [(RIGID, []), (ELASTIC, ["drivetrain.d=0"])],
+    ids=["rigid with armature", "elastic undamped"],
+)
 def test_mechanics_conserves_energy_without_torque_and_friction(path, extra):
-    overrides = ["drives.fidelity=ideal", "controller.mode=open_loop_torque",
-                 "controller.tau_amplitude=0", "drivetrain.friction_model=none",
-                 "mechanics.q0=[0.3, -0.6, 0.5, 0.4, -0.8, 0.2]",
-                 "mechanics.qd0=[0.8, -0.5, 1.0, 2.0, -1.5, 3.0]", *extra]
+    overrides = [
+        "drives.fidelity=ideal",
+        "controller.mode=open_loop_torque",
+        "controller.tau_amplitude=0",
+        "drivetrain.friction_model=none",
+        "mechanics.q0=[0.3, -0.6, 0.5, 0.4, -0.8, 0.2]",
+        "mechanics.qd0=[0.8, -0.5, 1.0, 2.0, -1.5, 3.0]",
+        *extra,
+    ]
     result = simulate(config_from_scenario(path, overrides, stop_time=0.05))
     e = result.energies
     total = e["e_kin"] + e["e_pot"] + e["e_rotor"] + e["e_spring"]
@@ -274,17 +339,22 @@ def test_pmsm_with_a_prescribed_rotor_matches_drive_step(qd0):
     """Locked (or constant-speed) joints: the reference's Radau integration of the PMSM with
     the drives' discrete FOC against cosim.pmsm.drive_step's exact per-period integration."""
     q0 = np.array([0.3, -0.2, 0.5, 1.0, -0.7, 0.4])
-    overrides = ["controller.mode=open_loop_torque", "controller.tau_amplitude=150",
-                 "controller.tau_period=0.004", f"mechanics.q0={q0.tolist()}",
-                 f"mechanics.qd0={[qd0] * 6}"]
+    overrides = [
+        "controller.mode=open_loop_torque",
+        "controller.tau_amplitude=150",
+        "controller.tau_period=0.004",
+        f"mechanics.q0={q0.tolist()}",
+        f"mechanics.qd0={[qd0] * 6}",
+    ]
     config = config_from_scenario(RIGID, overrides, stop_time=0.006)
     ref = simulate(config, kinematic=True, record_every=1)
     params, n = config.drives, config.drivetrain.n
     state = initial_state(params)
     currents = [state.i_dq]
     for k in range(len(ref.t) - 1):
-        state, _ = drive_step(params, state, ref.tau_m_ref[k], n * (q0 + qd0 * ref.t[k]),
-                              n * qd0, "averaged")
+        state, _ = drive_step(
+            params, state, ref.tau_m_ref[k], n * (q0 + qd0 * ref.t[k]), n * qd0, "averaged"
+        )
         currents.append(state.i_dq)
     currents = np.array(currents)
     assert np.abs(currents).max() > 1.0  # the loops drive real currents
@@ -327,8 +397,12 @@ def test_rigid_coupling_error_shrinks_with_10x_smaller_steps(rigid):
     """Against the reference with the drives' own held speed per PWM period: what remains is
     the coupling error, and it must shrink (the step is 1 ms -> 0.1 ms for every unit)."""
     _, _, held, runs = rigid
-    assert runs[10].steps == {"controller": 1e-4, "drives": 1e-4, "drivetrain": 1e-4,
-                              "mechanics": 1e-4}
+    assert runs[10].steps == {
+        "controller": 1e-4,
+        "drives": 1e-4,
+        "drivetrain": 1e-4,
+        "mechanics": 1e-4,
+    }
     coarse = joint_error(held, runs[1].t, runs[1].q).max()
     fine = joint_error(held, runs[10].t, runs[10].q).max()
     assert coarse / fine >= MIN_SHRINK

@@ -56,9 +56,15 @@ units:
 
 @pytest.fixture(scope="module")
 def fmu_dir(tmp_path_factory):
-    return build_fmus(tmp_path_factory.mktemp("fmus"), (
-        mechanics.unit_spec(), drivetrain.unit_spec(), controller.unit_spec(),
-        ideal_drives.unit_spec()))
+    return build_fmus(
+        tmp_path_factory.mktemp("fmus"),
+        (
+            mechanics.unit_spec(),
+            drivetrain.unit_spec(),
+            controller.unit_spec(),
+            ideal_drives.unit_spec(),
+        ),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +72,12 @@ def runs(tmp_path_factory, fmu_dir) -> dict[str, Path]:
     """paper_ctc_model-like runs with the plant at 1, 0.5 and 0.25 ms, and a falling arm."""
     folder = tmp_path_factory.mktemp("runs")
     out = {}
-    for label, h, stop in (("1ms", 1e-3, STOP), ("0.5ms", 5e-4, STOP), ("0.25ms", 2.5e-4, STOP),
-                           ("short", 1e-3, 0.03)):
+    for label, h, stop in (
+        ("1ms", 1e-3, STOP),
+        ("0.5ms", 5e-4, STOP),
+        ("0.25ms", 2.5e-4, STOP),
+        ("short", 1e-3, 0.03),
+    ):
         scenario = folder / f"{label}.yaml"
         scenario.write_text(CHAIN.format(name="paper_ctc_model", stop=stop, h=h))
         out[label] = folder / f"{label}.mcap"
@@ -102,6 +112,7 @@ def assert_png(path: Path, min_bytes: int = 20_000) -> None:
 
 # ---- the time grid, analytic cases --------------------------------------------------------------
 
+
 def test_linear_signal_at_unrelated_rates_compares_to_zero():
     """Linear interpolation is exact on a linear signal: 1 ms vs 0.3 ms samples of 2 t + 1 agree
     to rounding on the coarser grid, which lies inside the overlap."""
@@ -120,8 +131,10 @@ def test_interpolation_error_of_a_sine_is_within_the_bound():
     w, h = 2 * np.pi * 5, 1e-3
     t_fine = np.arange(0, 1.0 + 1e-12, h)
     t_coarse = np.arange(0.00037, 1.0, 7.3e-3)
-    result = compare_runs(synthetic("coarse", t_coarse, np.sin(w * t_coarse)),
-                          synthetic("fine", t_fine, np.sin(w * t_fine)))
+    result = compare_runs(
+        synthetic("coarse", t_coarse, np.sin(w * t_coarse)),
+        synthetic("fine", t_fine, np.sin(w * t_fine)),
+    )
     (diff,) = result.diffs
     bound = h**2 * w**2 / 8
     assert diff.grid == "a" and diff.max_abs <= bound
@@ -130,14 +143,17 @@ def test_interpolation_error_of_a_sine_is_within_the_bound():
 
 # ---- compare on recorded runs -------------------------------------------------------------------
 
+
 def test_a_run_compared_with_itself_is_exactly_zero(runs, capsys, tmp_path):
     out = tmp_path / "self.json"
     code, stdout, _ = cli(capsys, "compare", runs["1ms"], runs["1ms"], "--json", out)
     assert code == EXIT_OK
     result = json.loads(out.read_text())
     assert len(result["signals"]) > 200
-    assert all(s["max_abs_diff"] == 0.0 and s["rms_diff"] == 0.0 and s["grid"] == "both"
-               for s in result["signals"])
+    assert all(
+        s["max_abs_diff"] == 0.0 and s["rms_diff"] == 0.0 and s["grid"] == "both"
+        for s in result["signals"]
+    )
     assert result["only_in_a"] == result["only_in_b"] == result["no_time_overlap"] == []
     assert "controller.err[6]" in stdout and "max |B-A|" in stdout
 
@@ -179,19 +195,29 @@ def test_signals_in_one_run_only_are_listed(runs, capsys, tmp_path):
     assert result["only_in_b"] == []
     assert "only in A" in stdout
     # a shorter run: compared over the overlap only
-    code, _, _ = cli(capsys, "compare", runs["1ms"], runs["short"], "--signals",
-                     "mechanics.q", "--json", out)
+    code, _, _ = cli(
+        capsys, "compare", runs["1ms"], runs["short"], "--signals", "mechanics.q", "--json", out
+    )
     result = json.loads(out.read_text())
-    assert code == EXIT_OK and all(s["t_end_s"] == pytest.approx(0.03) for s in
-                                   result["signals"])
+    assert code == EXIT_OK and all(s["t_end_s"] == pytest.approx(0.03) for s in result["signals"])
 
 
 def test_compare_writes_overlay_and_difference_plots(runs, capsys, tmp_path):
-    code, stdout, _ = cli(capsys, "compare", runs["1ms"], runs["0.5ms"], "--signals",
-                          "controller.err,drives.p_dc", "-o", tmp_path)
+    code, stdout, _ = cli(
+        capsys,
+        "compare",
+        runs["1ms"],
+        runs["0.5ms"],
+        "--signals",
+        "controller.err,drives.p_dc",
+        "-o",
+        tmp_path,
+    )
     assert code == EXIT_OK
     assert sorted(p.name for p in tmp_path.glob("*.png")) == [
-        "compare_controller.err.png", "compare_drives.p_dc.png"]
+        "compare_controller.err.png",
+        "compare_drives.p_dc.png",
+    ]
     for path in tmp_path.glob("*.png"):
         assert_png(path)
     assert "mechanics.q[1]" not in stdout
@@ -204,6 +230,7 @@ def test_unmatched_pattern_is_a_usage_error(runs, capsys):
 
 # ---- unreadable files ---------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("kind", ["malformed", "truncated", "missing"])
 def test_unreadable_mcap_exits_2_naming_the_file(runs, capsys, tmp_path, kind):
     bad = tmp_path / f"{kind}.mcap"
@@ -212,8 +239,11 @@ def test_unreadable_mcap_exits_2_naming_the_file(runs, capsys, tmp_path, kind):
     elif kind == "truncated":
         data = runs["1ms"].read_bytes()
         bad.write_bytes(data[: len(data) // 2])
-    for argv in (("compare", runs["1ms"], bad), ("compare", bad, runs["1ms"]),
-                 ("plot", bad, "-o", tmp_path / "plots")):
+    for argv in (
+        ("compare", runs["1ms"], bad),
+        ("compare", bad, runs["1ms"]),
+        ("plot", bad, "-o", tmp_path / "plots"),
+    ):
         code, _, err = cli(capsys, *argv)
         assert code == EXIT_USAGE, argv
         assert str(bad) in err and err.startswith(f"cosim {argv[0]}: ")
@@ -221,6 +251,7 @@ def test_unreadable_mcap_exits_2_naming_the_file(runs, capsys, tmp_path, kind):
 
 
 # ---- plot ---------------------------------------------------------------------------------------
+
 
 @pytest.fixture
 def plotted(monkeypatch) -> dict[str, list[dict]]:
@@ -231,9 +262,14 @@ def plotted(monkeypatch) -> dict[str, list[dict]]:
     figures, save = {}, plots._save
 
     def capture(fig, plt, path, *args, **kwargs):
-        figures[path.name] = [{line.get_label(): (np.asarray(line.get_xdata()),
-                                                  np.asarray(line.get_ydata()))
-                               for line in ax.get_lines()} for ax in fig.axes if ax.get_visible()]
+        figures[path.name] = [
+            {
+                line.get_label(): (np.asarray(line.get_xdata()), np.asarray(line.get_ydata()))
+                for line in ax.get_lines()
+            }
+            for ax in fig.axes
+            if ax.get_visible()
+        ]
         return save(fig, plt, path, *args, **kwargs)
 
     monkeypatch.setattr(plots, "_save", capture)
@@ -255,8 +291,16 @@ def test_plot_writes_the_papers_figure_and_the_drive_signals(runs, capsys, tmp_p
     master.mcap_info reads them) on the recording's own times."""
     code, stdout, _ = cli(capsys, "plot", runs["1ms"], "-o", tmp_path)
     assert code == EXIT_OK
-    expected = {f"paper_ctc_model_{n}.png" for n in (
-        "fig15_tracking_error", "motor_currents", "motor_voltages", "motor_torques", "power")}
+    expected = {
+        f"paper_ctc_model_{n}.png"
+        for n in (
+            "fig15_tracking_error",
+            "motor_currents",
+            "motor_voltages",
+            "motor_torques",
+            "power",
+        )
+    }
     assert {p.name for p in tmp_path.iterdir()} == expected == set(plotted)
     for path in tmp_path.iterdir():
         assert_png(path)
@@ -264,29 +308,57 @@ def test_plot_writes_the_papers_figure_and_the_drive_signals(runs, capsys, tmp_p
     t_c, ctrl = read_unit_channel(runs["1ms"], "/controller")
     t_d, drv = read_unit_channel(runs["1ms"], "/drives")
     joints = range(6)
-    assert_lines(plotted["paper_ctc_model_fig15_tracking_error.png"],
-                 [{f"e{j + 1} = q_ref - q": (t_c, ctrl["err"][:, j])} for j in joints])
-    assert_lines(plotted["paper_ctc_model_motor_currents.png"],
-                 [{"i_q (torque-producing)": (t_d, drv["i_q"][:, j]),
-                   "i_d (field)": (t_d, drv["i_d"][:, j])} for j in joints])
-    assert_lines(plotted["paper_ctc_model_motor_voltages.png"],
-                 [{"v_q": (t_d, drv["v_q"][:, j]), "v_d": (t_d, drv["v_d"][:, j])}
-                  for j in joints])
-    assert_lines(plotted["paper_ctc_model_motor_torques.png"],
-                 [{"tau_m (air gap)": (t_d, drv["tau_m"][:, j]),
-                   "tau_m_ref (command)": (t_c, ctrl["tau_m_ref"][:, j])} for j in joints])
-    assert_lines(plotted["paper_ctc_model_power.png"],
-                 [{f"axis {j + 1}": (t_d, drv["p_elec"][:, j]) for j in joints},
-                  {"p_dc (DC bus)": (t_d, drv["p_dc"]),
-                   "copper losses": (t_d, drv["p_copper"].sum(axis=1))}])
+    assert_lines(
+        plotted["paper_ctc_model_fig15_tracking_error.png"],
+        [{f"e{j + 1} = q_ref - q": (t_c, ctrl["err"][:, j])} for j in joints],
+    )
+    assert_lines(
+        plotted["paper_ctc_model_motor_currents.png"],
+        [
+            {
+                "i_q (torque-producing)": (t_d, drv["i_q"][:, j]),
+                "i_d (field)": (t_d, drv["i_d"][:, j]),
+            }
+            for j in joints
+        ],
+    )
+    assert_lines(
+        plotted["paper_ctc_model_motor_voltages.png"],
+        [{"v_q": (t_d, drv["v_q"][:, j]), "v_d": (t_d, drv["v_d"][:, j])} for j in joints],
+    )
+    assert_lines(
+        plotted["paper_ctc_model_motor_torques.png"],
+        [
+            {
+                "tau_m (air gap)": (t_d, drv["tau_m"][:, j]),
+                "tau_m_ref (command)": (t_c, ctrl["tau_m_ref"][:, j]),
+            }
+            for j in joints
+        ],
+    )
+    assert_lines(
+        plotted["paper_ctc_model_power.png"],
+        [
+            {f"axis {j + 1}": (t_d, drv["p_elec"][:, j]) for j in joints},
+            {
+                "p_dc (DC bus)": (t_d, drv["p_dc"]),
+                "copper losses": (t_d, drv["p_copper"].sum(axis=1)),
+            },
+        ],
+    )
 
 
-@pytest.mark.parametrize("scenario, figure", [("paper_fd", "fig09_joint_motion"),
-                                              ("paper_id", "fig11_tracking_error"),
-                                              ("twin_circle", "fig06_07_joint_motion"),
-                                              ("paper_ctc_twin", "fig16_tracking_error"),
-                                              ("twin_push", "fig15_16_tracking_error"),
-                                              ("my_experiment", "tracking_error")])
+@pytest.mark.parametrize(
+    "scenario, figure",
+    [
+        ("paper_fd", "fig09_joint_motion"),
+        ("paper_id", "fig11_tracking_error"),
+        ("twin_circle", "fig06_07_joint_motion"),
+        ("paper_ctc_twin", "fig16_tracking_error"),
+        ("twin_push", "fig15_16_tracking_error"),
+        ("my_experiment", "tracking_error"),
+    ],
+)
 def test_plot_picks_the_figure_of_each_scenario(runs, tmp_path, scenario, figure, plotted):
     """The figure follows the scenario named in the run's metadata and plots the recorded
     tracking error, or the measured joint motion over the controller's reference."""
@@ -298,11 +370,17 @@ def test_plot_picks_the_figure_of_each_scenario(runs, tmp_path, scenario, figure
     t_c, ctrl = read_unit_channel(runs["short"], "/controller")
     t_m, mech = read_unit_channel(runs["short"], "/mechanics")
     joints = range(6)
-    lines = {"tracking_error": [{f"e{j + 1} = q_ref - q": (t_c, ctrl["err"][:, j])}
-                                for j in joints],
-             "joint_motion": [{f"{base}{j + 1} measured": (t_m, mech[base][:, j]),
-                               f"{base}{j + 1} reference": (t_c, ctrl[f"{base}_ref"][:, j])}
-                              for j in joints for base in ("q", "qd")]}
+    lines = {
+        "tracking_error": [{f"e{j + 1} = q_ref - q": (t_c, ctrl["err"][:, j])} for j in joints],
+        "joint_motion": [
+            {
+                f"{base}{j + 1} measured": (t_m, mech[base][:, j]),
+                f"{base}{j + 1} reference": (t_c, ctrl[f"{base}_ref"][:, j]),
+            }
+            for j in joints
+            for base in ("q", "qd")
+        ],
+    }
     for path in written:
         kind = "joint_motion" if path.stem.endswith("joint_motion") else "tracking_error"
         assert_lines(plotted[path.name], lines[kind])

@@ -83,6 +83,7 @@ def test_urdf_flange_frame_matches(robot):
 
 # ---- bad robot files: one test per kind, the message names the file, line and key ----------
 
+
 def _write_modified(tmp_path, edit):
     yaml = YAML(typ="rt")
     document = yaml.load(default_robot_path().read_text())
@@ -115,6 +116,7 @@ def test_wrong_gear_ratio_count(tmp_path):
 def test_non_positive_mass(tmp_path):
     def edit(doc):
         doc["inertial"][2]["mass"] = 0.0
+
     message = _error_for(tmp_path, edit)
     assert re.search(r"inertial\[2\]\.mass: mass must be > 0", message)
 
@@ -122,6 +124,7 @@ def test_non_positive_mass(tmp_path):
 def test_inertia_not_positive_definite(tmp_path):
     def edit(doc):
         doc["inertial"][1]["inertia"][0][0] = -0.01
+
     message = _error_for(tmp_path, edit)
     assert "inertial[1].inertia: inertia tensor is not positive definite" in message
 
@@ -129,6 +132,7 @@ def test_inertia_not_positive_definite(tmp_path):
 def test_inertia_breaks_triangle_inequality(tmp_path):
     def edit(doc):
         doc["inertial"][4]["inertia"] = [[0.001, 0, 0], [0, 0.001, 0], [0, 0, 0.005]]
+
     message = _error_for(tmp_path, edit)
     assert "inertial[4].inertia: inertia tensor breaks the triangle inequality" in message
 
@@ -136,6 +140,7 @@ def test_inertia_breaks_triangle_inequality(tmp_path):
 def test_unknown_key(tmp_path):
     def edit(doc):
         doc["motors"]["rotor_inertai"] = [1e-4] * 6
+
     message = _error_for(tmp_path, edit)
     assert re.search(r"bad_robot\.yaml:\d+: motors\.rotor_inertai: unknown key", message)
 
@@ -157,6 +162,7 @@ def test_missing_key(tmp_path):
 def test_non_positive_gear_ratio(tmp_path):
     def edit(doc):
         doc["gear_ratios"][3] = 0
+
     assert "gear_ratios: gear ratios must be > 0" in _error_for(tmp_path, edit)
 
 

@@ -28,8 +28,11 @@ EPOCH_NS = 1_767_225_600_123_456_789
 def plain(value):
     """A decoded message as nested dicts and lists, from either decoder's objects."""
     if dataclasses.is_dataclass(value):
-        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)
-                if not f.name.startswith("__")}  # rosbags' __msgtype__
+        return {
+            f.name: plain(getattr(value, f.name))
+            for f in dataclasses.fields(value)
+            if not f.name.startswith("__")
+        }  # rosbags' __msgtype__
     if hasattr(value, "__slots__"):
         return {name: plain(getattr(value, name)) for name in value.__slots__}
     if isinstance(value, np.ndarray):
@@ -55,8 +58,9 @@ def record(folder: Path, name: str, **options) -> Path:
     scenario = APP.resolve_scenario("paper_ctc_twin")
     APP.prepare_run(scenario)
     out = folder / f"{name}.mcap"
-    run_scenario(scenario, out, stop_time=STOP, fmu_search=APP.fmu_search(), progress=False,
-                 **options)
+    run_scenario(
+        scenario, out, stop_time=STOP, fmu_search=APP.fmu_search(), progress=False, **options
+    )
     return out
 
 
@@ -64,15 +68,19 @@ def record(folder: Path, name: str, **options) -> Path:
 def recordings(tmp_path_factory):
     folder = tmp_path_factory.mktemp("rosbag")
     steering = events_file(folder / "steering.mcap")
-    return (record(folder, "plain", events_from=steering),
-            record(folder, "epoch", events_from=steering, log_epoch_ns=EPOCH_NS))
+    return (
+        record(folder, "plain", events_from=steering),
+        record(folder, "epoch", events_from=steering, log_epoch_ns=EPOCH_NS),
+    )
 
 
 def mcap_messages(path: Path) -> list:
     with open(path, "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        return [(c.topic, m.log_time, m.sequence, plain(d))
-                for _, c, m, d in reader.iter_decoded_messages(log_time_order=False)]
+        return [
+            (c.topic, m.log_time, m.sequence, plain(d))
+            for _, c, m, d in reader.iter_decoded_messages(log_time_order=False)
+        ]
 
 
 def test_anyreader_reads_every_message_as_the_mcap_decoder_does(recordings, tmp_path):
@@ -84,15 +92,21 @@ def test_anyreader_reads_every_message_as_the_mcap_decoder_does(recordings, tmp_
     bag = write_bag(recording, tmp_path / "bag").parent
     with AnyReader([bag]) as bag_reader:
         topics = {c.topic for c in bag_reader.connections}
-        ours = [(c.topic, t, plain(bag_reader.deserialize(raw, c.msgtype)))
-                for c, t, raw in bag_reader.messages()]
-    assert topics == {c.topic for c in summary.channels.values()} >= {
-        "/tf", "/joint_states", "/robot_description", "/events", "/controller", "/mechanics"}
+        ours = [
+            (c.topic, t, plain(bag_reader.deserialize(raw, c.msgtype)))
+            for c, t, raw in bag_reader.messages()
+        ]
+    assert (
+        topics
+        == {c.topic for c in summary.channels.values()}
+        >= {"/tf", "/joint_states", "/robot_description", "/events", "/controller", "/mechanics"}
+    )
     theirs = mcap_messages(recording)
     assert len(ours) == len(theirs) == summary.statistics.message_count
     key = lambda m: (m[0], m[1])  # noqa: E731 - both in (topic, time) order
     for (topic, t, message), (topic_2, t_2, _, message_2) in zip(
-            sorted(ours, key=key), sorted(theirs, key=lambda m: (m[0], m[1], m[2]))):
+        sorted(ours, key=key), sorted(theirs, key=lambda m: (m[0], m[1], m[2]))
+    ):
         assert (topic, t, message) == (topic_2, t_2, message_2)
 
 
@@ -107,8 +121,7 @@ def test_sequence_numbers_count_per_channel(recordings):
 def test_log_epoch_moves_every_log_time_and_stamp_only(recordings):
     plain_run, epoch_run = (mcap_messages(r) for r in recordings)
     assert len(plain_run) == len(epoch_run)
-    for (topic, t, seq, message), (topic_2, t_2, seq_2, message_2) in zip(plain_run,
-                                                                           epoch_run):
+    for (topic, t, seq, message), (topic_2, t_2, seq_2, message_2) in zip(plain_run, epoch_run):
         assert (topic_2, t_2 - EPOCH_NS, seq_2) == (topic, t, seq)
         if topic == "/tf":
             for k, transform in enumerate(message_2["transforms"]):
@@ -139,8 +152,10 @@ def test_events_replayed_from_a_file_are_applied_and_recorded(recordings):
     push shows in the mechanics' external work from the next step on."""
     messages = mcap_messages(recordings[0])
     events = [(t, m["target"], m["value"]) for topic, t, _, m in messages if topic == "/events"]
-    assert events == [(20_000_000, "mechanics.f_ext[1]", "40.0"),
-                      (30_000_000, "controller.kp[2]", "150.0")]
+    assert events == [
+        (20_000_000, "mechanics.f_ext[1]", "40.0"),
+        (30_000_000, "controller.kp[2]", "150.0"),
+    ]
     w_ext = {t: m["w_ext"] for topic, t, _, m in messages if topic == "/mechanics"}
     assert all(w_ext[t] == 0.0 for t in w_ext if t <= 20_000_000)
     assert w_ext[21_000_000] != 0.0

@@ -29,15 +29,25 @@ def runs(fmu_dir, tmp_path_factory):
     results = {}
     for path in SCENARIOS:
         mcap = out / f"{path.stem}.mcap"
-        results[path.stem] = (run_scenario(path, mcap, stop_time=0.03, fmu_search=[fmu_dir],
-                                           progress=False), mcap)
+        results[path.stem] = (
+            run_scenario(path, mcap, stop_time=0.03, fmu_search=[fmu_dir], progress=False),
+            mcap,
+        )
     return results
 
 
 def test_there_are_the_issue_scenarios():
     names = {p.stem for p in SCENARIOS}
-    assert names >= {"paper_fd", "paper_id", "paper_ctc_model", "paper_ctc_twin",
-                     "twin_ctc_switching", "twin_ctc_elastic", "twin_circle", "twin_push"}
+    assert names >= {
+        "paper_fd",
+        "paper_id",
+        "paper_ctc_model",
+        "paper_ctc_twin",
+        "twin_ctc_switching",
+        "twin_ctc_elastic",
+        "twin_circle",
+        "twin_push",
+    }
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
@@ -81,8 +91,7 @@ def test_paper_fd_applies_eq22_torques(runs):
     t, gear = read_unit_channel(mcap, "/drivetrain")
     _, ctl = read_unit_channel(mcap, "/controller")
     assert np.allclose(gear["tau_j"], ctl["tau_ref"], atol=1e-12)
-    assert np.allclose(ctl["tau_ref"][-1], 5 * np.sin(2 * np.pi * (t[-1] - 1e-4) / 2.0),
-                       atol=1e-9)
+    assert np.allclose(ctl["tau_ref"][-1], 5 * np.sin(2 * np.pi * (t[-1] - 1e-4) / 2.0), atol=1e-9)
 
 
 def test_twin_push_does_the_work_of_its_force_and_nothing_else(fmu_dir, tmp_path):
@@ -92,14 +101,19 @@ def test_twin_push_does_the_work_of_its_force_and_nothing_else(fmu_dir, tmp_path
     (W = F dx for a constant force), with no work once the push has ended."""
     channels = {}
     for name in ("twin_push", "twin_ctc_scaled_friction"):
-        run_scenario(SCENARIO_DIR / f"{name}.yaml", tmp_path / f"{name}.mcap", stop_time=1.3,
-                     fmu_search=[fmu_dir], progress=False)
+        run_scenario(
+            SCENARIO_DIR / f"{name}.yaml",
+            tmp_path / f"{name}.mcap",
+            stop_time=1.3,
+            fmu_search=[fmu_dir],
+            progress=False,
+        )
         channels[name] = read_unit_channel(tmp_path / f"{name}.mcap", "/mechanics")
     t, pushed = channels["twin_push"]
     _, plain = channels["twin_ctc_scaled_friction"]
     start, end = np.searchsorted(t, 1.0 - 1e-9), np.searchsorted(t, 1.2 - 1e-9)
     assert t[start] == pytest.approx(1.0) and t[end] == pytest.approx(1.2)
-    assert np.array_equal(pushed["q"][:start + 1], plain["q"][:start + 1])
+    assert np.array_equal(pushed["q"][: start + 1], plain["q"][: start + 1])
     assert np.abs(pushed["qdd"][start + 1] - plain["qdd"][start + 1]).max() > 1e-3
     work = pushed["w_ext"][end] - pushed["w_ext"][start]
     force_times_path = 50.0 * (pushed["ee_pos"][end, 0] - pushed["ee_pos"][start, 0])

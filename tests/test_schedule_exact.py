@@ -26,8 +26,9 @@ def _run(path, out, fmu_dir, stop_time):
 
 
 def test_the_rigid_motor_side_is_n_times_the_link_side_on_every_step(tmp_path, fmu_dir):
-    (t_m, mech), (t_d, drive) = _run(SCENARIO_DIR / "paper_ctc_twin.yaml", tmp_path / "r.mcap",
-                                     fmu_dir, 0.3)
+    (t_m, mech), (t_d, drive) = _run(
+        SCENARIO_DIR / "paper_ctc_twin.yaml", tmp_path / "r.mcap", fmu_dir, 0.3
+    )
     assert np.array_equal(t_m, t_d) and len(t_m) == 301
     n = load_robot().gear_ratio
     # one rounded product each side: a bound of 2 ulp of n q (measured: 0 exactly)
@@ -41,7 +42,8 @@ def test_an_event_acts_on_the_step_that_starts_at_its_time(tmp_path, fmu_dir):
     text = (SCENARIO_DIR / "paper_ctc_twin.yaml").read_text()
     (tmp_path / "free.yaml").write_text(text)
     (tmp_path / "pushed.yaml").write_text(
-        text + 'events:\n  - {time: 0.1, set: "mechanics.f_ext[3]", value: -50.0}\n')
+        text + 'events:\n  - {time: 0.1, set: "mechanics.f_ext[3]", value: -50.0}\n'
+    )
     (t, free), _ = _run(tmp_path / "free.yaml", tmp_path / "free.mcap", fmu_dir, 0.105)
     (t_p, pushed), _ = _run(tmp_path / "pushed.yaml", tmp_path / "pushed.mcap", fmu_dir, 0.105)
     assert np.array_equal(t, t_p)
@@ -64,7 +66,6 @@ def test_the_gauss_seidel_order_follows_the_signal_flow(fmu_dir):
     from master.scenario import load_scenario
     from master.system import build_system
 
-    system, problems = build_system(load_scenario(SCENARIO_DIR / "paper_ctc_twin.yaml"),
-                                    [fmu_dir])
+    system, problems = build_system(load_scenario(SCENARIO_DIR / "paper_ctc_twin.yaml"), [fmu_dir])
     assert problems == []
     assert system.order == ["controller", "drives", "drivetrain", "mechanics"]

@@ -24,9 +24,20 @@ HERE = Path(__file__).parent
 @pytest.fixture(scope="module")
 def cmaster(tmp_path_factory):
     exe = tmp_path_factory.mktemp("cmaster") / "fmi2_cmaster"
-    subprocess.run([c_compiler(), "-O1", "-std=c11", f"-I{fmi_headers()}",
-                    str(HERE / "cmaster" / "fmi2_cmaster.c"), "-o", str(exe), "-ldl"],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [
+            c_compiler(),
+            "-O1",
+            "-std=c11",
+            f"-I{fmi_headers()}",
+            str(HERE / "cmaster" / "fmi2_cmaster.c"),
+            "-o",
+            str(exe),
+            "-ldl",
+        ],
+        check=True,
+        capture_output=True,
+    )
     return exe
 
 
@@ -34,8 +45,16 @@ def _libpython() -> str:
     return str(Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY"))
 
 
-def _run_cmaster(exe, fmu: Path, steps: int, h: float, outputs: list[str], reals: dict,
-                 strings: dict = None, python: bool = True) -> np.ndarray:
+def _run_cmaster(
+    exe,
+    fmu: Path,
+    steps: int,
+    h: float,
+    outputs: list[str],
+    reals: dict,
+    strings: dict = None,
+    python: bool = True,
+) -> np.ndarray:
     """The C master's table; ``python``: with libpython loaded first (for Python units),
     else in an empty environment and an empty working folder."""
     md = read_model_description(str(fmu))
@@ -44,21 +63,37 @@ def _run_cmaster(exe, fmu: Path, steps: int, h: float, outputs: list[str], reals
     empty = tempfile.mkdtemp(prefix="cmaster_cwd_")
     try:
         extract(str(fmu), unzipped)
-        args = [str(exe), unzipped, md.coSimulation.modelIdentifier, md.guid, str(steps),
-                repr(h), ",".join(str(vr[n]) for n in outputs)]
+        args = [
+            str(exe),
+            unzipped,
+            md.coSimulation.modelIdentifier,
+            md.guid,
+            str(steps),
+            repr(h),
+            ",".join(str(vr[n]) for n in outputs),
+        ]
         if python:
             args += ["--libpython", _libpython()]
         for name, value in reals.items():
             args += ["--real", f"{vr[name]}={value!r}"]
-        enumerations = {v.name: {item.name: item.value for item in v.declaredType.items}
-                        for v in md.modelVariables if v.type == "Enumeration"}
+        enumerations = {
+            v.name: {item.name: item.value for item in v.declaredType.items}
+            for v in md.modelVariables
+            if v.type == "Enumeration"
+        }
         for name, value in (strings or {}).items():  # an Enumeration by its item's name
             if name in enumerations:
                 args += ["--integer", f"{vr[name]}={enumerations[name][value]}"]
             else:
                 args += ["--string", f"{vr[name]}={value}"]
-        result = subprocess.run(args, capture_output=True, text=True, timeout=120,
-                                env=None if python else {}, cwd=None if python else empty)
+        result = subprocess.run(
+            args,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=None if python else {},
+            cwd=None if python else empty,
+        )
         assert result.returncode == 0, result.stderr
         return np.loadtxt(result.stdout.splitlines(), ndmin=2)
     finally:
@@ -121,8 +156,11 @@ def test_the_controller_runs_in_a_c_master_without_python(cmaster, tmp_path):
     inputs["kp[3]"] = 150.0
     outputs = ["tau_m_ref[1]", "tau_ref[3]", "q_ref[2]", "err[6]", "qd_est[4]"]
     table = _run_cmaster(cmaster, fmu, 300, 1e-3, outputs, inputs, python=False)
-    unit = Driven(fmu, parameters={"kp[3]": 150.0},
-                  inputs={k: v for k, v in inputs.items() if k.startswith("q_meas")})
+    unit = Driven(
+        fmu,
+        parameters={"kp[3]": 150.0},
+        inputs={k: v for k, v in inputs.items() if k.startswith("q_meas")},
+    )
     rows = []
     for _ in range(300):
         unit.step(1e-3)

@@ -20,14 +20,17 @@ def robot():
 def eq22_runs(robot, armature, t_end, dt):
     """Eq. 22 (5 N*m sine, period 2 s on every joint) from rest, one run per method."""
     zero = np.zeros(6)
-    return {m: simulate_forward(robot, eq22_torque, t_end, zero, zero, method=m,
-                                armature=armature, dt=dt)
-            for m in METHODS}
+    return {
+        m: simulate_forward(
+            robot, eq22_torque, t_end, zero, zero, method=m, armature=armature, dt=dt
+        )
+        for m in METHODS
+    }
 
 
 def max_pairwise_difference(runs):
     qs = [q for _, q, _ in runs.values()]
-    return max(np.abs(a - b).max() for i, a in enumerate(qs) for b in qs[i + 1:])
+    return max(np.abs(a - b).max() for i, a in enumerate(qs) for b in qs[i + 1 :])
 
 
 def test_eq22_with_armature_three_methods_agree_over_4_s(robot):
@@ -50,8 +53,18 @@ def test_eq22_ideal_three_methods_agree_over_first_second(robot):
 def test_rk4_converges_at_fourth_order(robot):
     """Global error against a tight DOP853 run falls as dt^4 (Eq. 22 with armature, 1 s)."""
     zero = np.zeros(6)
-    _, q_ref, _ = simulate_forward(robot, eq22_torque, 1.0, zero, zero, armature=True, dt=1e-3,
-                                   integrator="dop853", rtol=1e-13, atol=1e-13)
+    _, q_ref, _ = simulate_forward(
+        robot,
+        eq22_torque,
+        1.0,
+        zero,
+        zero,
+        armature=True,
+        dt=1e-3,
+        integrator="dop853",
+        rtol=1e-13,
+        atol=1e-13,
+    )
     errors = []
     for dt in (1e-3, 5e-4):
         _, q, _ = simulate_forward(robot, eq22_torque, 1.0, zero, zero, armature=True, dt=dt)
@@ -68,8 +81,11 @@ def total_energy(robot, armature):
     B_m = robot.armature if armature else np.zeros(6)
 
     def energy(q, qd):
-        return (pin.computeKineticEnergy(model, data, q, qd)
-                + pin.computePotentialEnergy(model, data, q) + 0.5 * B_m @ qd**2)
+        return (
+            pin.computeKineticEnergy(model, data, q, qd)
+            + pin.computePotentialEnergy(model, data, q)
+            + 0.5 * B_m @ qd**2
+        )
 
     return energy
 
@@ -80,8 +96,9 @@ def test_free_motion_conserves_energy(robot, method, armature):
     """No torque, gravity on, no friction: T + U constant (up to the RK4 error, ~dt^4)."""
     q0 = np.array([0.3, -0.8, 0.6, 0.4, -0.7, 0.2])
     qd0 = np.array([1.0, -1.0, 1.5, 2.0, -2.0, 3.0])
-    _, q, qd = simulate_forward(robot, lambda t: np.zeros(6), 0.5, q0, qd0, method=method,
-                                armature=armature, dt=1e-3)
+    _, q, qd = simulate_forward(
+        robot, lambda t: np.zeros(6), 0.5, q0, qd0, method=method, armature=armature, dt=1e-3
+    )
     energy = total_energy(robot, armature)
     E = np.array([energy(a, b) for a, b in zip(q, qd)])
     assert np.abs(E - E[0]).max() <= 1e-7 * abs(E[0])
@@ -97,8 +114,9 @@ def test_inverse_dynamics_control_tracks_eq23(robot, method_id):
     def q_ref(t):
         return eq23_profile(t, np.zeros(6), thetar, 2.0)
 
-    t, q, q_r = simulate_inverse_dynamics_control(robot, q_ref, 2.0, method_id,
-                                                  plant_method="pinocchio", dt=1e-3)
+    t, q, q_r = simulate_inverse_dynamics_control(
+        robot, q_ref, 2.0, method_id, plant_method="pinocchio", dt=1e-3
+    )
     assert np.abs(q - q_r).max() <= 1e-10
     assert np.allclose(q_r[-1], thetar) and t.shape == (2001,)
 

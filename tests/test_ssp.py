@@ -25,9 +25,13 @@ SCENARIOS = sorted(SCENARIO_DIR.glob("*.yaml"))
 
 @pytest.fixture(scope="module")
 def schemas():
-    return {suffix: etree.XMLSchema(etree.parse(str(SCHEMA_DIR / name)))
-            for suffix, name in ((".ssd", "SystemStructureDescription.xsd"),
-                                 (".ssv", "SystemStructureParameterValues.xsd"))}
+    return {
+        suffix: etree.XMLSchema(etree.parse(str(SCHEMA_DIR / name)))
+        for suffix, name in (
+            (".ssd", "SystemStructureDescription.xsd"),
+            (".ssv", "SystemStructureParameterValues.xsd"),
+        )
+    }
 
 
 def _export(scenario: Path, fmu_dir: Path, output: Path) -> Path:
@@ -37,8 +41,10 @@ def _export(scenario: Path, fmu_dir: Path, output: Path) -> Path:
 
 def _messages(mcap: Path) -> list[tuple]:
     with open(mcap, "rb") as f:
-        return [(channel.topic, message.log_time, message.publish_time, message.data)
-                for _, channel, message in make_reader(f).iter_messages()]
+        return [
+            (channel.topic, message.log_time, message.publish_time, message.data)
+            for _, channel, message in make_reader(f).iter_messages()
+        ]
 
 
 def _stop_time(scenario: Path) -> float:
@@ -48,8 +54,9 @@ def _stop_time(scenario: Path) -> float:
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS, ids=[p.stem for p in SCENARIOS])
-def test_exported_ssp_validates_and_runs_back_to_the_same_messages(scenario, fmu_dir, schemas,
-                                                                   tmp_path):
+def test_exported_ssp_validates_and_runs_back_to_the_same_messages(
+    scenario, fmu_dir, schemas, tmp_path
+):
     archive = _export(scenario, fmu_dir, tmp_path / "system.ssp")
     with zipfile.ZipFile(archive) as zf:
         names = zf.namelist()
@@ -86,22 +93,29 @@ def _assert_other_tools_read_it(ssd, model) -> None:
 
     ns = {"ssd": NS_SSD, "ssc": NS_SSC, "oms": NS_OMS, "osp": NS_OSP}
     assert set(ssd.xpath("//ssd:ParameterBinding/@type", namespaces=ns)) == {
-        "application/x-ssp-parameter-set"}
+        "application/x-ssp-parameter-set"
+    }
     assert len(ssd.xpath("//ssd:ParameterBinding", namespaces=ns)) == len(
-        ssd.xpath("//ssd:ParameterBinding[@type]", namespaces=ns))
+        ssd.xpath("//ssd:ParameterBinding[@type]", namespaces=ns)
+    )
     assert ssd.xpath("//ssd:Component/ssd:Annotations", namespaces=ns) == []
     assert ssd.xpath("//ssd:Connector[ssc:String]", namespaces=ns) == []
     base_step = base_step_ns(model) / 1e9
     first = ssd.xpath("ssd:System/ssd:Annotations/ssc:Annotation[1]", namespaces=ns)[0]
     assert first.get("type") == "org.openmodelica"
-    master = first.xpath("oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster",
-                         namespaces=ns)[0]
+    master = first.xpath(
+        "oms:Annotations/oms:SimulationInformation/oms:FixedStepMaster", namespaces=ns
+    )[0]
     assert master.get("description") == "oms-ma"
     assert float(master.get("stepSize")) == base_step
-    assert [float(s) for s in ssd.xpath(
-        "ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation[@type="
-        "'com.opensimulationplatform']/osp:Algorithm/osp:FixedStepAlgorithm/@baseStepSize",
-        namespaces=ns)] == [base_step]
+    assert [
+        float(s)
+        for s in ssd.xpath(
+            "ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation[@type="
+            "'com.opensimulationplatform']/osp:Algorithm/osp:FixedStepAlgorithm/@baseStepSize",
+            namespaces=ns,
+        )
+    ] == [base_step]
 
 
 def test_parameter_values_are_the_scenario_values(fmu_dir, tmp_path):
@@ -112,14 +126,21 @@ def test_parameter_values_are_the_scenario_values(fmu_dir, tmp_path):
     with zipfile.ZipFile(archive) as zf:
         gear = etree.fromstring(zf.read("resources/drivetrain.ssv"))
         mech = etree.fromstring(zf.read("resources/mechanics.ssv"))
-    t_c = [float(gear.xpath(f"//ssv:Parameter[@name='T_C[{i}]']/ssv:Real/@value",
-                            namespaces=ns)[0]) for i in range(1, 7)]
+    t_c = [
+        float(gear.xpath(f"//ssv:Parameter[@name='T_C[{i}]']/ssv:Real/@value", namespaces=ns)[0])
+        for i in range(1, 7)
+    ]
     assert t_c == [10.0, 10.0, 6.0, 1.2, 1.2, 0.3]
     # an Enumeration, by its item's value (as OMSimulator and libcosim set one: ssv:Integer)
-    assert gear.xpath("//ssv:Parameter[@name='friction_model']/ssv:Integer/@value",
-                      namespaces=ns) == ["3"]  # stribeck, the third item
-    assert [float(v) for v in mech.xpath("//ssv:Parameter[starts-with(@name, 'f_ext')]"
-                                         "/ssv:Real/@value", namespaces=ns)] == [0.0] * 6
+    assert gear.xpath(
+        "//ssv:Parameter[@name='friction_model']/ssv:Integer/@value", namespaces=ns
+    ) == ["3"]  # stribeck, the third item
+    assert [
+        float(v)
+        for v in mech.xpath(
+            "//ssv:Parameter[starts-with(@name, 'f_ext')]/ssv:Real/@value", namespaces=ns
+        )
+    ] == [0.0] * 6
 
 
 def test_cli_export_and_validate(fmu_dir, tmp_path, capsys, monkeypatch):
@@ -141,18 +162,23 @@ def _without_annotations(data: bytes) -> bytes:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
 
 
-def test_an_archive_without_our_annotations_steps_at_the_fmus_default_steps(fmu_dir,
-                                                                            tmp_path):
+def test_an_archive_without_our_annotations_steps_at_the_fmus_default_steps(fmu_dir, tmp_path):
     """paper_id's units all step at 1 ms, their FMUs' DefaultExperiment stepSize: without
     the robot-cosim annotations (no steps, no viewer) its units record the same messages."""
     archive = _export(SCENARIO_DIR / "paper_id.yaml", fmu_dir, tmp_path / "id.ssp")
-    foreign = _rewrite(archive, tmp_path / "foreign.ssp", "SystemStructure.ssd",
-                       _without_annotations)
+    foreign = _rewrite(
+        archive, tmp_path / "foreign.ssp", "SystemStructure.ssd", _without_annotations
+    )
     with zipfile.ZipFile(foreign) as zf:
         assert b"robot-cosim.scenario" not in zf.read("SystemStructure.ssd")
     from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
-    run_scenario(SCENARIO_DIR / "paper_id.yaml", from_yaml, stop_time=0.03,
-                 fmu_search=[fmu_dir], progress=False)
+    run_scenario(
+        SCENARIO_DIR / "paper_id.yaml",
+        from_yaml,
+        stop_time=0.03,
+        fmu_search=[fmu_dir],
+        progress=False,
+    )
     run_scenario(foreign, from_ssp, stop_time=0.03, progress=False)
     units = {"/controller", "/drives", "/drivetrain", "/mechanics"}
     expected = [m for m in _messages(from_yaml) if m[0] in units]
@@ -174,12 +200,17 @@ def test_a_broken_archive_is_a_clear_error(fmu_dir, tmp_path, capsys):
     not_zip.write_text("hello")
     assert main(["validate", str(not_zip)]) == 2
     assert "not a readable SSP archive" in capsys.readouterr().err
-    no_stop = _rewrite(archive, tmp_path / "no_stop.ssp", "SystemStructure.ssd",
-                       lambda d: d.replace(b'stopTime="2.0"', b""))
+    no_stop = _rewrite(
+        archive,
+        tmp_path / "no_stop.ssp",
+        "SystemStructure.ssd",
+        lambda d: d.replace(b'stopTime="2.0"', b""),
+    )
     assert main(["validate", str(no_stop)]) == 2
     assert "no DefaultExperiment stopTime" in capsys.readouterr().err
-    broken = _rewrite(archive, tmp_path / "broken.ssp", "resources/controller.ssv",
-                      lambda d: d[: len(d) // 2])
+    broken = _rewrite(
+        archive, tmp_path / "broken.ssp", "resources/controller.ssv", lambda d: d[: len(d) // 2]
+    )
     assert main(["validate", str(broken)]) == 2
     err = capsys.readouterr().err
     assert "broken.ssp:resources/controller.ssv:" in err and "not well-formed XML" in err
@@ -234,22 +265,26 @@ def test_enumeration_and_string_connectors_only_where_connected(tmp_path, schema
     with zipfile.ZipFile(fmu, "w") as zf:
         zf.writestr("modelDescription.xml", ENUM_MODEL)
     model = ScenarioModel.model_validate(
-        {"name": "enum", "stop_time": 1.0, "units": {"sel": {"fmu": "selector.fmu",
-                                                             "step": 0.1}}})
+        {"name": "enum", "stop_time": 1.0, "units": {"sel": {"fmu": "selector.fmu", "step": 0.1}}}
+    )
     link = SimpleNamespace(src_unit="sel", src_var="gear", dst_unit="sel", dst_var="gear_in")
-    system = SimpleNamespace(scenario=SimpleNamespace(model=model), links=[link], base_ns=10**8,
-                             descriptions={"sel": FmuDescription(fmu, runnable=False)},
-                             parameters={"sel": {"mode": 2, "label": "y", "k": 3.0}},
-                             input_values={"sel": {}})
+    system = SimpleNamespace(
+        scenario=SimpleNamespace(model=model),
+        links=[link],
+        base_ns=10**8,
+        descriptions={"sel": FmuDescription(fmu, runnable=False)},
+        parameters={"sel": {"mode": 2, "label": "y", "k": 3.0}},
+        input_values={"sel": {}},
+    )
     ssd, sets = system_structure(system, {"sel": "selector.fmu"})
     root = etree.fromstring(ssd)
     assert schemas[".ssd"].validate(root), schemas[".ssd"].error_log
     ns = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV}
     assert root.xpath("//ssd:Connector/@name", namespaces=ns) == ["gear", "gear_in", "k"]
-    assert root.xpath("//ssd:Connector[@name='gear']/ssc:Enumeration/@name", namespaces=ns) \
-        == ["Gear"]
-    items = root.xpath("//ssd:Enumerations/ssc:Enumeration[@name='Gear']/ssc:Item",
-                       namespaces=ns)
+    assert root.xpath("//ssd:Connector[@name='gear']/ssc:Enumeration/@name", namespaces=ns) == [
+        "Gear"
+    ]
+    items = root.xpath("//ssd:Enumerations/ssc:Enumeration[@name='Gear']/ssc:Item", namespaces=ns)
     assert [(i.get("name"), i.get("value")) for i in items] == [("park", "1"), ("drive", "2")]
     ssv = etree.fromstring(sets["resources/sel.ssv"])
     assert schemas[".ssv"].validate(ssv), schemas[".ssv"].error_log

@@ -66,6 +66,7 @@ def _replace(old: bytes, new: bytes):
     def edit(data: bytes) -> bytes:
         assert old in data, old
         return data.replace(old, new, 1)
+
     return edit
 
 
@@ -86,17 +87,23 @@ def _refused(work: Path, damaged: Path, where: str, what: str, capsys) -> None:
 
 
 def test_bad_json_in_the_annotation(archive, work, capsys):
-    damaged = _rewrite(archive, work / "json.ssp", SSD,
-                       _replace(b'step="0.001"', b'step="0.0{01"'))
-    _refused(work, damaged, f"{SSD}:", "cosim:Unit 'controller' @step: expected a JSON value",
-             capsys)
+    damaged = _rewrite(archive, work / "json.ssp", SSD, _replace(b'step="0.001"', b'step="0.0{01"'))
+    _refused(
+        work, damaged, f"{SSD}:", "cosim:Unit 'controller' @step: expected a JSON value", capsys
+    )
 
 
 def test_a_stop_time_that_is_no_number(archive, work, capsys):
-    damaged = _rewrite(archive, work / "stop.ssp", SSD,
-                       _replace(b'stopTime="2.0"', b'stopTime="abc"'))
-    _refused(work, damaged, f"{SSD}:", "DefaultExperiment @stopTime: expected a number "
-             "(xs:double), got 'abc'", capsys)
+    damaged = _rewrite(
+        archive, work / "stop.ssp", SSD, _replace(b'stopTime="2.0"', b'stopTime="abc"')
+    )
+    _refused(
+        work,
+        damaged,
+        f"{SSD}:",
+        "DefaultExperiment @stopTime: expected a number (xs:double), got 'abc'",
+        capsys,
+    )
 
 
 class _ZeroBlocks:
@@ -115,8 +122,7 @@ class _ZeroBlocks:
         return self.end
 
 
-def test_an_entry_of_2_gib_of_zeros_is_refused_before_anything_is_unpacked(archive, work,
-                                                                           capsys):
+def test_an_entry_of_2_gib_of_zeros_is_refused_before_anything_is_unpacked(archive, work, capsys):
     """A real 2 GiB entry (deflated to 2 MB; written in 0.6 s with its true CRC): today's
     reader would unpack it into the temporary folder and say ok."""
     chunk = bytes(2**24)
@@ -124,8 +130,10 @@ def test_an_entry_of_2_gib_of_zeros_is_refused_before_anything_is_unpacked(archi
     def zeros(dst: zipfile.ZipFile) -> None:
         info = zipfile.ZipInfo("padding/zeros.bin")
         info.compress_type = zipfile.ZIP_DEFLATED
-        with mock.patch("zipfile._get_compressor", lambda *a: _ZeroBlocks(chunk)), \
-                dst.open(info, "w", force_zip64=True) as f:
+        with (
+            mock.patch("zipfile._get_compressor", lambda *a: _ZeroBlocks(chunk)),
+            dst.open(info, "w", force_zip64=True) as f,
+        ):
             for _ in range(128):
                 f.write(chunk)
 
@@ -134,71 +142,121 @@ def test_an_entry_of_2_gib_of_zeros_is_refused_before_anything_is_unpacked(archi
         entry = zf.getinfo("padding/zeros.bin")
         assert entry.file_size == 2**31 > MAX_ENTRY_BYTES
         assert entry.compress_size < 3 * 2**20  # the entry itself (the FMUs add 1.6 MB)
-    _refused(work, damaged, "padding/zeros.bin:", "unpacks to 2147483648 bytes, more than the "
-             f"{MAX_ENTRY_BYTES}", capsys)
+    _refused(
+        work,
+        damaged,
+        "padding/zeros.bin:",
+        f"unpacks to 2147483648 bytes, more than the {MAX_ENTRY_BYTES}",
+        capsys,
+    )
 
 
-@pytest.mark.parametrize("source, why", [
-    ("{fmus}/drives.fmu", "expected a relative path inside the archive"),
-    ("../../elsewhere/drives.fmu", "'../../elsewhere/drives.fmu' leads outside the archive"),
-    ("drives.fmu", "no file 'drives.fmu' in the archive"),
-    ("file:///tmp/drives.fmu", "expected a path inside the archive, got the URI")],
-    ids=["absolute", "up", "bare", "uri"])
+@pytest.mark.parametrize(
+    "source, why",
+    [
+        ("{fmus}/drives.fmu", "expected a relative path inside the archive"),
+        ("../../elsewhere/drives.fmu", "'../../elsewhere/drives.fmu' leads outside the archive"),
+        ("drives.fmu", "no file 'drives.fmu' in the archive"),
+        ("file:///tmp/drives.fmu", "expected a path inside the archive, got the URI"),
+    ],
+    ids=["absolute", "up", "bare", "uri"],
+)
 def test_a_component_source_outside_the_archive(archive, work, capsys, source, why):
     """The bare name and the absolute path name FMUs that exist (./fmus/drives.fmu): the
     reader used to run them."""
     source = source.format(fmus=work / "fmus")
     (work / "elsewhere").mkdir()
     (work / "elsewhere" / "drives.fmu").symlink_to(work / "fmus" / "drives.fmu")
-    damaged = _rewrite(archive, work / "source.ssp", SSD,
-                       _replace(b'source="resources/drives.fmu"',
-                                f'source="{source}"'.encode()))
+    damaged = _rewrite(
+        archive,
+        work / "source.ssp",
+        SSD,
+        _replace(b'source="resources/drives.fmu"', f'source="{source}"'.encode()),
+    )
     _refused(work, damaged, f"{SSD}:", f"Component 'drives' @source: {why}", capsys)
 
 
 def test_a_boolean_that_is_not_one(archive, work, capsys):
-    damaged = _rewrite(archive, work / "maybe.ssp", "resources/mechanics.ssv",
-                       _replace(b'<ssv:Boolean value="true"', b'<ssv:Boolean value="maybe"'))
-    _refused(work, damaged, "resources/mechanics.ssv:", "Parameter 'armature' ssv:Boolean "
-             "@value: expected true, false, 1 or 0 (xs:boolean), got 'maybe'", capsys)
+    damaged = _rewrite(
+        archive,
+        work / "maybe.ssp",
+        "resources/mechanics.ssv",
+        _replace(b'<ssv:Boolean value="true"', b'<ssv:Boolean value="maybe"'),
+    )
+    _refused(
+        work,
+        damaged,
+        "resources/mechanics.ssv:",
+        "Parameter 'armature' ssv:Boolean "
+        "@value: expected true, false, 1 or 0 (xs:boolean), got 'maybe'",
+        capsys,
+    )
 
 
 def _line_of(archive: Path, name: str, text: bytes) -> int:
     with zipfile.ZipFile(archive) as zf:
         data = zf.read(name)
-    return data[:data.index(text)].count(b"\n") + 1
+    return data[: data.index(text)].count(b"\n") + 1
 
 
 def test_the_scenario_checks_name_the_archive_entry_and_element(archive, work, capsys):
     """Problems the translated scenario's checks find (the schema, the FMUs) are said at the
     archive's element and its line, not at the temporary scenario.yaml."""
-    damaged = _rewrite(archive, work / "step.ssp", SSD,
-                       _replace(b'step="0.001"', b'step="&quot;fast&quot;"'))
+    damaged = _rewrite(
+        archive, work / "step.ssp", SSD, _replace(b'step="0.001"', b'step="&quot;fast&quot;"')
+    )
     line = _line_of(damaged, SSD, b'step="&quot;fast&quot;"')
-    _refused(work, damaged, f"{SSD}:{line}: cosim:Unit 'controller' @step:", "got 'fast'",
-             capsys)
-    damaged = _rewrite(archive, work / "conn.ssp", SSD,
-                       _replace(b'endConnector="q_meas[1]"', b'endConnector="q_nothing"'))
+    _refused(work, damaged, f"{SSD}:{line}: cosim:Unit 'controller' @step:", "got 'fast'", capsys)
+    damaged = _rewrite(
+        archive,
+        work / "conn.ssp",
+        SSD,
+        _replace(b'endConnector="q_meas[1]"', b'endConnector="q_nothing"'),
+    )
     line = _line_of(damaged, SSD, b'endConnector="q_nothing"')
-    _refused(work, damaged, f"{SSD}:{line}: Connection mechanics.q[1] -> "
-             "controller.q_nothing:", "no variable 'q_nothing' in controller", capsys)
-    damaged = _rewrite(archive, work / "value.ssp", "resources/mechanics.ssv",
-                       _replace(b'<ssv:Boolean value="true"', b'<ssv:Real value="2.5"'))
+    _refused(
+        work,
+        damaged,
+        f"{SSD}:{line}: Connection mechanics.q[1] -> controller.q_nothing:",
+        "no variable 'q_nothing' in controller",
+        capsys,
+    )
+    damaged = _rewrite(
+        archive,
+        work / "value.ssp",
+        "resources/mechanics.ssv",
+        _replace(b'<ssv:Boolean value="true"', b'<ssv:Real value="2.5"'),
+    )
     line = _line_of(damaged, "resources/mechanics.ssv", b'name="armature"')
-    _refused(work, damaged, f"resources/mechanics.ssv:{line}: Parameter 'armature':",
-             "expected a Boolean value, got 2.5", capsys)
+    _refused(
+        work,
+        damaged,
+        f"resources/mechanics.ssv:{line}: Parameter 'armature':",
+        "expected a Boolean value, got 2.5",
+        capsys,
+    )
 
 
 def test_only_the_referenced_fmus_are_unpacked(archive, work):
     """Not the parameter sets (read from the archive) nor an entry nobody references."""
-    padded = _rewrite(archive, work / "padded.ssp", "", lambda d: d,
-                      lambda dst: dst.writestr("notes/readme.txt", "x" * 1000))
+    padded = _rewrite(
+        archive,
+        work / "padded.ssp",
+        "",
+        lambda d: d,
+        lambda dst: dst.writestr("notes/readme.txt", "x" * 1000),
+    )
     with temporary_folders():
         translation = translate(padded)
         folder = translation.path.parent
         found = sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file())
-        assert found == ["resources/controller.fmu", "resources/drives.fmu",
-                         "resources/drivetrain.fmu", "resources/mechanics.fmu", "scenario.yaml"]
+        assert found == [
+            "resources/controller.fmu",
+            "resources/drives.fmu",
+            "resources/drivetrain.fmu",
+            "resources/mechanics.fmu",
+            "scenario.yaml",
+        ]
     assert not folder.exists()
 
 
@@ -214,9 +272,14 @@ def test_sigterm_during_a_run_of_an_archive_leaves_no_temporary_folder(archive, 
     out = tmp_path / "run.mcap"
     env = dict(os.environ, TMPDIR=str(temp), PYTHONPATH=str(ROOT))
     cosim = Path(sys.executable).with_name("cosim")
-    proc = subprocess.Popen([str(cosim), "run", str(archive),
-                             "--stop-time", "60", "-o", str(out)], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [str(cosim), "run", str(archive), "--stop-time", "60", "-o", str(out)],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 60
     partial = out.with_name("run.mcap.part")
     while not (partial.exists() and partial.stat().st_size) and proc.poll() is None:
@@ -226,8 +289,11 @@ def test_sigterm_during_a_run_of_an_archive_leaves_no_temporary_folder(archive, 
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1, err
-    assert re.search(r"the simulation failed: interrupted by SIGTERM (at t = |during "
-                     r"initialization)", err), err
+    assert re.search(
+        r"the simulation failed: interrupted by SIGTERM (at t = |during "
+        r"initialization)",
+        err,
+    ), err
     assert "Traceback" not in err
     assert os.listdir(temp) == []
     assert out.exists(), err
@@ -255,18 +321,38 @@ def test_parameter_bindings_inline_or_of_the_standard_type(archive, work, capsys
 
     with zipfile.ZipFile(archive) as zf:
         ssv = zf.read("resources/mechanics.ssv").split(b"?>", 1)[1]
-    binding = (b'<ssd:ParameterBinding type="application/x-ssp-parameter-set" '
-               b'source="resources/mechanics.ssv" />')
-    inline = _rewrite(archive, work / "inline.ssp", SSD, _replace(
-        binding, b"<ssd:ParameterBinding><ssd:ParameterValues>" + ssv +
-        b"</ssd:ParameterValues></ssd:ParameterBinding>"))
+    binding = (
+        b'<ssd:ParameterBinding type="application/x-ssp-parameter-set" '
+        b'source="resources/mechanics.ssv" />'
+    )
+    inline = _rewrite(
+        archive,
+        work / "inline.ssp",
+        SSD,
+        _replace(
+            binding,
+            b"<ssd:ParameterBinding><ssd:ParameterValues>"
+            + ssv
+            + b"</ssd:ParameterValues></ssd:ParameterBinding>",
+        ),
+    )
     with temporary_folders():
         as_file = YAML().load(translate(archive).path.read_text())["units"]["mechanics"]
         as_inline = YAML().load(translate(inline).path.read_text())["units"]["mechanics"]
     assert as_inline["parameters"] == as_file["parameters"]
     assert as_inline["parameters"]["armature"] is True
     assert as_inline["inputs"] == as_file["inputs"] == {f"f_ext[{k}]": 0.0 for k in range(1, 7)}
-    other = _rewrite(archive, work / "other.ssp", SSD, _replace(
-        binding, binding.replace(b"application/x-ssp-parameter-set", b"text/csv")))
-    _refused(work, other, f"{SSD}:", "Component 'mechanics' ParameterBinding @type: expected "
-             "application/x-ssp-parameter-set, got 'text/csv'", capsys)
+    other = _rewrite(
+        archive,
+        work / "other.ssp",
+        SSD,
+        _replace(binding, binding.replace(b"application/x-ssp-parameter-set", b"text/csv")),
+    )
+    _refused(
+        work,
+        other,
+        f"{SSD}:",
+        "Component 'mechanics' ParameterBinding @type: expected "
+        "application/x-ssp-parameter-set, got 'text/csv'",
+        capsys,
+    )

@@ -51,8 +51,7 @@ def test_wrist_breakaway_is_resolved_at_1ms(reference, tmp_path, fmu_dir):
     assert err.max() < 4 * MEASURED_LAW_RAD
 
 
-def test_without_the_friction_law_1ms_fails_and_small_steps_converge(reference, tmp_path,
-                                                                      fmu_dir):
+def test_without_the_friction_law_1ms_fails_and_small_steps_converge(reference, tmp_path, fmu_dir):
     """The same units run by a master that ignores the friction-law variables: at 1 ms the
     linearised friction overshoots the breakaway (more than 1e-4 rad off: the coupling before
     the law was handed over); with 10x smaller steps it converges (>= 100x smaller error)."""

@@ -12,8 +12,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.app.sweep import (SweepError, SweepInterrupted, dask_client, expand, load_sweep,
-                             read_results, run_sweep, variant_key, variant_metrics)
+from cosim.app.sweep import (
+    SweepError,
+    SweepInterrupted,
+    dask_client,
+    expand,
+    load_sweep,
+    read_results,
+    run_sweep,
+    variant_key,
+    variant_metrics,
+)
 from cosim.app.sweep_plots import plot_sweep
 from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
@@ -29,7 +38,8 @@ def base(tmp_path_factory):
     """The Figure 16 scenario with the ideal drives in place of the modelled C drives."""
     text = (SCENARIO_DIR / "paper_ctc_twin.yaml").read_text()
     swapped = text.replace("fmu: drives.fmu", "fmu: ideal_drives.fmu").replace(
-        "    parameters: {fidelity: averaged}\n", "")
+        "    parameters: {fidelity: averaged}\n", ""
+    )
     assert swapped.count("ideal_drives.fmu") == 1 and "fidelity" not in swapped
     path = tmp_path_factory.mktemp("scenario") / "twin_ideal_drives.yaml"
     path.write_text(swapped)
@@ -51,8 +61,10 @@ def _messages(mcap: Path) -> list[tuple[str, int, bytes]]:
     from mcap.reader import make_reader
 
     with mcap.open("rb") as handle:
-        return [(channel.topic, message.log_time, message.data)
-                for _, channel, message in make_reader(handle).iter_messages()]
+        return [
+            (channel.topic, message.log_time, message.data)
+            for _, channel, message in make_reader(handle).iter_messages()
+        ]
 
 
 GRID = """\
@@ -71,8 +83,7 @@ axes:
 def grid(tmp_path_factory, base, fmu_dir, client):
     folder = tmp_path_factory.mktemp("grid")
     sweep = _write(folder / "grid.yaml", GRID.format(scenario=base, stop=STOP))
-    result = run_sweep(sweep, folder / "out", client=client, fmu_search=[fmu_dir],
-                       progress=False)
+    result = run_sweep(sweep, folder / "out", client=client, fmu_search=[fmu_dir], progress=False)
     return sweep, result
 
 
@@ -81,12 +92,22 @@ def test_dask_sweep_gives_the_serial_runs_metrics_bit_for_bit(grid, base, fmu_di
     assert [r["status"] for r in result.rows] == ["ok"] * 4, [r["reason"] for r in result.rows]
     assert result.ran == 4 and result.skipped == 0
     assert [(r["controller.kp"], r["payload"]) for r in result.rows] == [
-        (50.0, 0.0), (50.0, 5.0), (200.0, 0.0), (200.0, 5.0)]
+        (50.0, 0.0),
+        (50.0, 5.0),
+        (200.0, 0.0),
+        (200.0, 5.0),
+    ]
     assert all(r["worker"].startswith("tcp://") for r in result.rows)  # ran on the workers
     for i, row in enumerate(result.rows):
         mcap = tmp_path / f"serial_{i}.mcap"
-        summary = run_scenario(base, mcap, row["overrides"], fmu_search=[fmu_dir],
-                               progress=False, summary_signals=("err",))
+        summary = run_scenario(
+            base,
+            mcap,
+            row["overrides"],
+            fmu_search=[fmu_dir],
+            progress=False,
+            summary_signals=("err",),
+        )
         # the online extremes of the master (not read back from the MCAP) give the maxima
         for j in range(1, 7):
             assert row[f"err_max[{j}]"] == summary.max_abs["controller"][f"err[{j}]"]
@@ -95,9 +116,11 @@ def test_dask_sweep_gives_the_serial_runs_metrics_bit_for_bit(grid, base, fmu_di
         rms = np.sqrt(np.mean(ctrl["err"] ** 2, axis=0))
         assert [row[f"err_rms[{j}]"] for j in range(1, 7)] == rms.tolist()
         assert [row[f"i_q_peak[{j}]"] for j in range(1, 7)] == np.abs(drives["i_q"]).max(
-            axis=0).tolist()
+            axis=0
+        ).tolist()
         assert [row[f"tau_m_peak[{j}]"] for j in range(1, 7)] == np.abs(drives["tau_m"]).max(
-            axis=0).tolist()
+            axis=0
+        ).tolist()
         assert row["e_dc"] == drives["e_dc"][-1]
         assert row["simulated_s"] == summary.simulated_s == STOP
         # every message of the sweep's MCAP equals the serial run's, byte for byte
@@ -113,8 +136,9 @@ def test_dask_sweep_gives_the_serial_runs_metrics_bit_for_bit(grid, base, fmu_di
 
 def test_serial_engine_gives_the_dask_engines_results(grid, fmu_dir, tmp_path):
     sweep, on_dask = grid
-    serial = run_sweep(sweep, tmp_path / "serial", serial=True, fmu_search=[fmu_dir],
-                       progress=False)
+    serial = run_sweep(
+        sweep, tmp_path / "serial", serial=True, fmu_search=[fmu_dir], progress=False
+    )
     assert serial.ran == 4 and serial.count("ok") == 4
     for a, b in zip(on_dask.rows, serial.rows):
         assert a["key"] == b["key"] and b["worker"] == "local"
@@ -144,8 +168,9 @@ def test_table_reads_back_exactly_and_an_unmodelled_payload_costs_tracking(grid)
 def test_second_run_does_no_work(grid, fmu_dir):
     sweep, first = grid
     # an unreachable scheduler: any attempt to use an engine would fail
-    again = run_sweep(sweep, first.out_dir, scheduler="tcp://127.0.0.1:9", fmu_search=[fmu_dir],
-                      progress=False)
+    again = run_sweep(
+        sweep, first.out_dir, scheduler="tcp://127.0.0.1:9", fmu_search=[fmu_dir], progress=False
+    )
     assert again.ran == 0 and again.skipped == 4
     assert all(r["reused"] for r in again.rows)
     for a, b in zip(first.rows, again.rows):
@@ -181,7 +206,8 @@ axes:
 
 
 def test_failing_variants_are_recorded_with_their_reason_and_the_others_run(
-        base, fmu_dir, client, tmp_path, monkeypatch, capsys):
+    base, fmu_dir, client, tmp_path, monkeypatch, capsys
+):
     from cosim.app import locations
     from cosim.app.cli import EXIT_FAILED, main
 
@@ -205,12 +231,14 @@ def test_failing_variants_are_recorded_with_their_reason_and_the_others_run(
         assert bad["err_max[1]"] is None
     assert "failed" in capsys.readouterr().out
     # the failures are results too: a second run keeps them and runs nothing
-    again = run_sweep(sweep, out, scheduler="tcp://127.0.0.1:9", fmu_search=[fmu_dir],
-                      progress=False)
+    again = run_sweep(
+        sweep, out, scheduler="tcp://127.0.0.1:9", fmu_search=[fmu_dir], progress=False
+    )
     assert again.ran == 0 and again.count("failed") == 3 and again.count("ok") == 1
 
 
 # ---- the sweep file and the axes (no runs) ---------------------------------------------------
+
 
 def test_bad_sweep_files_are_reported_with_file_and_line(base, tmp_path):
     text = f"""\
@@ -229,20 +257,29 @@ colour: red
         load_sweep(path)
     found = {(p.line, p.key): p.message for p in info.value.problems}
     assert any(line == 9 and key == "colour" for line, key in found), found
-    assert any(line == 8 and key.startswith("axes.wrong") and "unknown" in m
-               for (line, key), m in found.items()), found
+    assert any(
+        line == 8 and key.startswith("axes.wrong") and "unknown" in m
+        for (line, key), m in found.items()
+    ), found
     assert any(line == 7 and "not both" in m for (line, key), m in found.items()), found
     # once the schema holds: the checks across keys (a random axis in a grid needs num)
-    path = _write(tmp_path / "num.yaml", "\n".join(
-        line for line in text.splitlines() if not line.startswith(("  drivetrain.f_v", "  wrong",
-                                                                   "colour"))) + "\n")
+    path = _write(
+        tmp_path / "num.yaml",
+        "\n".join(
+            line
+            for line in text.splitlines()
+            if not line.startswith(("  drivetrain.f_v", "  wrong", "colour"))
+        )
+        + "\n",
+    )
     with pytest.raises(SweepError) as info:
         load_sweep(path)
     [problem] = info.value.problems
     assert (problem.line, problem.key) == (6, "axes.drivetrain.T_C")
     assert "needs num" in problem.message and str(path) in str(problem)
-    unknown_unit = _write(tmp_path / "unit.yaml", f"name: u\nscenario: {base}\naxes:\n"
-                                                  "  gripper.force: [1, 2]\n")
+    unknown_unit = _write(
+        tmp_path / "unit.yaml", f"name: u\nscenario: {base}\naxes:\n  gripper.force: [1, 2]\n"
+    )
     with pytest.raises(SweepError) as info:
         expand(load_sweep(unknown_unit))
     [problem] = info.value.problems
@@ -250,21 +287,28 @@ colour: red
 
 
 def _sweep(tmp_path, base, axes: str, extra: str = "") -> object:
-    return load_sweep(_write(tmp_path / "s.yaml",
-                             f"name: s\nscenario: {base}\n{extra}axes:\n{axes}"))
+    return load_sweep(
+        _write(tmp_path / "s.yaml", f"name: s\nscenario: {base}\n{extra}axes:\n{axes}")
+    )
 
 
 def _values(variants, target):
     prefix = target + "="
-    return [json.loads(next(o for o in v.overrides if o.startswith(prefix))[len(prefix):])
-            for v in variants]
+    return [
+        json.loads(next(o for o in v.overrides if o.startswith(prefix))[len(prefix) :])
+        for v in variants
+    ]
 
 
 def test_grid_of_lists_and_ranges(base, tmp_path, fmu_dir):
-    sweep = _sweep(tmp_path, base, "  controller.kp: [50, 100, 200]\n"
-                                   "  mechanics.payload_mass: {range: [0, 10], num: 5}\n"
-                                   "  controller.sample_time: {range: [1.0e-4, 1.0e-2], num: 3,"
-                                   " scale: log}\n")
+    sweep = _sweep(
+        tmp_path,
+        base,
+        "  controller.kp: [50, 100, 200]\n"
+        "  mechanics.payload_mass: {range: [0, 10], num: 5}\n"
+        "  controller.sample_time: {range: [1.0e-4, 1.0e-2], num: 3,"
+        " scale: log}\n",
+    )
     variants = expand(sweep, [fmu_dir], stop_time=0.1)
     assert len(variants) == 3 * 5 * 3
     assert all("stop_time=0.1" in v.overrides for v in variants)
@@ -280,13 +324,17 @@ def test_grid_of_lists_and_ranges(base, tmp_path, fmu_dir):
 
 
 def test_relative_draws_scale_the_fmu_start_values_with_one_factor(base, tmp_path, fmu_dir):
-    axes = ("  friction:\n    targets: [drivetrain.T_C, drivetrain.T_brk]\n"
-            "    random: uniform\n    relative: 0.2\n")
+    axes = (
+        "  friction:\n    targets: [drivetrain.T_C, drivetrain.T_brk]\n"
+        "    random: uniform\n    relative: 0.2\n"
+    )
     sweep = _sweep(tmp_path, base, axes, "combine: sample\nsamples: 4000\nseed: 7\n")
     variants = expand(sweep, [fmu_dir])
     factors = np.array([v.params["friction"] for v in variants])
-    t_c, t_brk = np.array(_values(variants, "drivetrain.T_C")), np.array(
-        _values(variants, "drivetrain.T_brk"))
+    t_c, t_brk = (
+        np.array(_values(variants, "drivetrain.T_C")),
+        np.array(_values(variants, "drivetrain.T_brk")),
+    )
     # the drivetrain FMU's start values: T_C = 10, T_brk = 13 N*m on every joint (Eqs. 25-26)
     assert np.allclose(t_c, 10.0 * factors[:, None], rtol=1e-15)
     assert np.allclose(t_brk, 13.0 * factors[:, None], rtol=1e-15)
@@ -294,7 +342,7 @@ def test_relative_draws_scale_the_fmu_start_values_with_one_factor(base, tmp_pat
     # U(0.8, 1.2): mean 1, variance 0.4^2/12; four standard errors
     n = len(factors)
     assert abs(factors.mean() - 1.0) < 4 * 0.4 / math.sqrt(12 * n)
-    assert abs(factors.var() - 0.4 ** 2 / 12) < 4 * 0.4 ** 2 / 12 * math.sqrt(0.8 / n)
+    assert abs(factors.var() - 0.4**2 / 12) < 4 * 0.4**2 / 12 * math.sqrt(0.8 / n)
     # seeded: the same file gives the same draws, another seed other draws
     assert [v.overrides for v in expand(sweep, [fmu_dir])] == [v.overrides for v in variants]
     other = _sweep(tmp_path, base, axes, "combine: sample\nsamples: 4000\nseed: 8\n")
@@ -303,9 +351,11 @@ def test_relative_draws_scale_the_fmu_start_values_with_one_factor(base, tmp_pat
 
 def test_normal_and_loguniform_draws_and_independent_axes(base, tmp_path, fmu_dir):
     n = 4000
-    axes = ("  drivetrain.f_v: {random: normal, mean: 1.0e-3, std: 2.0e-4}\n"
-            "  controller.kp: {random: loguniform, low: 10, high: 1000}\n"
-            "  drives.k_t[1]: [0.40, 0.42]\n")
+    axes = (
+        "  drivetrain.f_v: {random: normal, mean: 1.0e-3, std: 2.0e-4}\n"
+        "  controller.kp: {random: loguniform, low: 10, high: 1000}\n"
+        "  drives.k_t[1]: [0.40, 0.42]\n"
+    )
     sweep = _sweep(tmp_path, base, axes, f"combine: sample\nsamples: {n}\n")
     variants = expand(sweep, [fmu_dir])
     f_v = np.array([v.params["drivetrain.f_v"] for v in variants])
@@ -315,7 +365,7 @@ def test_normal_and_loguniform_draws_and_independent_axes(base, tmp_path, fmu_di
     assert log_kp.min() >= 1 and log_kp.max() <= 3
     assert abs(log_kp.mean() - 2.0) < 4 * (2 / math.sqrt(12)) / math.sqrt(n)
     picks = [v.params["drives.k_t[1]"] for v in variants]
-    assert set(picks) == {0.40, 0.42} and abs(picks.count(0.40) / n - 0.5) < 4 * 0.5 / n ** 0.5
+    assert set(picks) == {0.40, 0.42} and abs(picks.count(0.40) / n - 0.5) < 4 * 0.5 / n**0.5
     # an axis's draws depend on the seed and its name only: dropping another axis keeps them
     alone = _sweep(tmp_path, base, axes.split("\n")[0] + "\n", f"combine: sample\nsamples: {n}\n")
     assert [v.params["drivetrain.f_v"] for v in expand(alone, [fmu_dir])] == f_v.tolist()
@@ -352,7 +402,8 @@ axes:
 
 @pytest.mark.parametrize("engine", [["--workers", "2"], ["--serial"]])
 def test_ctrl_c_on_a_sweep_keeps_what_finished_and_the_rerun_completes_it(
-        base, fmu_dir, tmp_path, engine):
+    base, fmu_dir, tmp_path, engine
+):
     """Ctrl-C at the terminal (SIGINT to the whole process group, Dask's workers included)
     ends the sweep in well under a second (measured 0.34 s with Dask, 0.5-0.8 s serial;
     asserted below 2 s on a loaded machine) with no traceback; the table marks each variant
@@ -366,14 +417,21 @@ def test_ctrl_c_on_a_sweep_keeps_what_finished_and_the_rerun_completes_it(
 
     sweep = _write(tmp_path / "interrupted.yaml", INTERRUPTED.format(scenario=base))
     out = tmp_path / "out"
-    script = ("import sys; from pathlib import Path; from cosim.app import cli, locations; "
-              f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
-              "locations.build_stale_fmus = lambda *_: []; "
-              "sys.exit(cli.main(sys.argv[1:]))")
+    script = (
+        "import sys; from pathlib import Path; from cosim.app import cli, locations; "
+        f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
+        "locations.build_stale_fmus = lambda *_: []; "
+        "sys.exit(cli.main(sys.argv[1:]))"
+    )
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-c", script, "sweep", str(sweep), "-o", str(out),
-                             *engine], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script, "sweep", str(sweep), "-o", str(out), *engine],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     deadline = time.time() + 120
     while not list((out / "runs").glob("*.json")):
         assert time.time() < deadline and proc.poll() is None, proc.communicate()
@@ -392,19 +450,20 @@ def test_ctrl_c_on_a_sweep_keeps_what_finished_and_the_rerun_completes_it(
         assert (row["status"], row["reason"]) == expected, row
 
     rerun = run_sweep(sweep, out, serial=True, fmu_search=[fmu_dir], progress=False)
-    fresh = run_sweep(sweep, tmp_path / "fresh", serial=True, fmu_search=[fmu_dir],
-                      progress=False)
+    fresh = run_sweep(sweep, tmp_path / "fresh", serial=True, fmu_search=[fmu_dir], progress=False)
     assert rerun.ran == 8 - len(finished) and rerun.count("ok") == 8
     metrics = fresh.metrics
-    assert metrics and [[r[m] for m in metrics] for r in rerun.rows] == \
-        [[r[m] for m in metrics] for r in fresh.rows]
+    assert metrics and [[r[m] for m in metrics] for r in rerun.rows] == [
+        [r[m] for m in metrics] for r in fresh.rows
+    ]
 
 
 SHORT_INTERRUPTED = INTERRUPTED.replace("stop_time: 2.0", "stop_time: 0.002")
 
 
 def test_ctrl_c_while_planning_a_variant_leaves_every_variant_in_the_table(
-        base, fmu_dir, tmp_path, monkeypatch):
+    base, fmu_dir, tmp_path, monkeypatch
+):
     """Ctrl-C inside the plan's generator (resolving the next variant's scenario) ends that
     generator: the table still lists all 8 variants, the first ok and the others
     interrupted (it listed 1 when the rest was taken from the dead generator)."""
@@ -454,7 +513,8 @@ def test_ctrl_c_that_python_drops_still_stops_the_sweep(base, fmu_dir, tmp_path,
 
 
 def test_ctrl_c_as_a_variant_finishes_stops_the_sweep_after_it(
-        base, fmu_dir, tmp_path, monkeypatch):
+    base, fmu_dir, tmp_path, monkeypatch
+):
     """Ctrl-C while the first variant's recording is being finished (where the run defers
     it: the recording completes) stops a serial sweep after that variant, which is stored
     ok; the press was dropped before, and the sweep ran all 8 with exit code 0."""
@@ -484,14 +544,20 @@ def _sweep_process(sweep, out, fmu_dir, *engine):
     import subprocess
     import sys
 
-    script = ("import sys; from pathlib import Path; from cosim.app import cli, locations; "
-              f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
-              "locations.build_stale_fmus = lambda *_: []; "
-              "sys.exit(cli.main(sys.argv[1:]))")
-    return subprocess.Popen([sys.executable, "-c", script, "sweep", str(sweep), "-o", str(out),
-                             *engine], env=dict(os.environ, PYTHONPATH=str(ROOT)),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    script = (
+        "import sys; from pathlib import Path; from cosim.app import cli, locations; "
+        f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
+        "locations.build_stale_fmus = lambda *_: []; "
+        "sys.exit(cli.main(sys.argv[1:]))"
+    )
+    return subprocess.Popen(
+        [sys.executable, "-c", script, "sweep", str(sweep), "-o", str(out), *engine],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def _first_variant_stored(proc, out) -> None:
@@ -504,7 +570,8 @@ def _first_variant_stored(proc, out) -> None:
 
 
 def test_a_second_sweep_into_the_same_folder_is_refused_while_the_first_runs(
-        base, fmu_dir, tmp_path, capsys):
+    base, fmu_dir, tmp_path, capsys
+):
     """Both used to end with exit 0 and the table held one sweep's rows: the folder is locked
     (flock on the folder itself) while a sweep writes there; the second is refused at once
     with one line, the first finishes every variant, and the lock goes with it."""
@@ -516,9 +583,11 @@ def test_a_second_sweep_into_the_same_folder_is_refused_while_the_first_runs(
     _first_variant_stored(first, out)
     code = main(["sweep", str(sweep), "-o", str(out), "--serial"])
     err = capsys.readouterr().err
-    assert code == 2 and err.strip() == (f"-o: {out}: another sweep is writing into this "
-                                         "folder now (it is locked): wait for it, or choose "
-                                         "another -o"), err
+    assert code == 2 and err.strip() == (
+        f"-o: {out}: another sweep is writing into this "
+        "folder now (it is locked): wait for it, or choose "
+        "another -o"
+    ), err
     stdout, stderr = first.communicate(timeout=300)
     assert first.returncode == 0, stderr
     _, rows = read_results(out)

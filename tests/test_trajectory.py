@@ -40,7 +40,9 @@ def test_circle_eq4():
     assert np.allclose(circle.position(2.0)[0], circle.position(0.0)[0])  # closed
     t = np.linspace(0.1, 1.9, 7)
     for ti in t:
-        assert np.allclose(circle.position(ti)[1],
-                           _central(lambda x: circle.position(x)[0], ti), atol=1e-7)
-        assert np.allclose(circle.position(ti)[2],
-                           _central(lambda x: circle.position(x)[1], ti), atol=1e-6)
+        assert np.allclose(
+            circle.position(ti)[1], _central(lambda x: circle.position(x)[0], ti), atol=1e-7
+        )
+        assert np.allclose(
+            circle.position(ti)[2], _central(lambda x: circle.position(x)[1], ti), atol=1e-6
+        )

@@ -34,11 +34,20 @@ def topics(path) -> dict[str, list]:
 def recordings(tmp_path_factory):
     build_stale_fmus()
     out = tmp_path_factory.mktemp("arms")
-    runs = {"two": ("twin_two_arms", []), "left": ("paper_ctc_twin", []),
-            "right": ("paper_ctc_twin", ["mechanics.payload_mass=5.0"])}
+    runs = {
+        "two": ("twin_two_arms", []),
+        "left": ("paper_ctc_twin", []),
+        "right": ("paper_ctc_twin", ["mechanics.payload_mass=5.0"]),
+    }
     for label, (name, overrides) in runs.items():
-        run_scenario(SCENARIO_DIR / f"{name}.yaml", out / f"{label}.mcap", overrides,
-                     stop_time=STOP_S, fmu_search=[fmu_dir()], progress=False)
+        run_scenario(
+            SCENARIO_DIR / f"{name}.yaml",
+            out / f"{label}.mcap",
+            overrides,
+            stop_time=STOP_S,
+            fmu_search=[fmu_dir()],
+            progress=False,
+        )
     return {label: topics(out / f"{label}.mcap") for label in runs}
 
 

@@ -41,20 +41,28 @@ def test_hostile_calls_end_with_a_status(unit, shipped, tmp_path):
     folder = tmp_path / "unzipped"
     with zipfile.ZipFile(shipped[unit]) as archive:
         archive.extractall(folder)
-    process = subprocess.Popen([sys.executable, str(HERE / "unit_fuzz_worker.py"), str(folder),
-                                str(SEED), str(CASES)], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [sys.executable, str(HERE / "unit_fuzz_worker.py"), str(folder), str(SEED), str(CASES)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     events: list = []
     reader = threading.Thread(target=_lines, args=(process, events), daemon=True)
     reader.start()
     started = time.monotonic()
     while reader.is_alive():
         reader.join(0.1)
-        if events and "call" in events[-1][1] and \
-                time.monotonic() - events[-1][0] > CALL_DEADLINE_S:
+        if (
+            events
+            and "call" in events[-1][1]
+            and time.monotonic() - events[-1][0] > CALL_DEADLINE_S
+        ):
             process.kill()
-            pytest.fail(f"{unit}: case {events[-1][1]['case']}: {events[-1][1]['call']} did not "
-                        f"return within {CALL_DEADLINE_S} s")
+            pytest.fail(
+                f"{unit}: case {events[-1][1]['case']}: {events[-1][1]['call']} did not "
+                f"return within {CALL_DEADLINE_S} s"
+            )
     process.wait(timeout=30)
     stderr = process.stderr.read()
     assert process.returncode == 0, f"{unit}: worker ended {process.returncode}: {stderr[-3000:]}"
@@ -67,5 +75,7 @@ def test_hostile_calls_end_with_a_status(unit, shipped, tmp_path):
         slowest = max(slowest, t_done - t_call)
         assert status["status"] in ALLOWED, (unit, call, status)
         outcomes[status["status"]] = outcomes.get(status["status"], 0) + 1
-    print(f"{unit}: {len(calls)} calls in {time.monotonic() - started:.1f} s, slowest "
-          f"{slowest:.3f} s: {outcomes}")
+    print(
+        f"{unit}: {len(calls)} calls in {time.monotonic() - started:.1f} s, slowest "
+        f"{slowest:.3f} s: {outcomes}"
+    )

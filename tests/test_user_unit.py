@@ -45,8 +45,10 @@ def test_tutorial_swaps_the_controller_by_one_line():
     """The page's scenario is the shipped twin_push.yaml with the controller's fmu: line
     changed, and nothing else."""
     (scenario,) = _blocks("yaml")
-    ours, shipped = scenario.splitlines(), (SCENARIO_DIR / "twin_push.yaml").read_text(
-        ).splitlines()
+    ours, shipped = (
+        scenario.splitlines(),
+        (SCENARIO_DIR / "twin_push.yaml").read_text().splitlines(),
+    )
     assert len(ours) == len(shipped)
     changed = [(a, b) for a, b in zip(shipped, ours) if a != b]
     assert len(changed) == 1
@@ -69,20 +71,27 @@ def test_tutorial_fmu_says_it_needs_numpy_and_robot_cosim(tutorial):
     with zipfile.ZipFile(tutorial / "impedance_controller.fmu") as fmu:
         needs = json.loads(fmu.read("resources/requirements.json"))
     assert [(p["distribution"], p["module"]) for p in needs["packages"]] == [
-        ("robot-cosim", "cosim"), ("numpy", "numpy")]
+        ("robot-cosim", "cosim"),
+        ("numpy", "numpy"),
+    ]
 
 
 def test_tutorial_runs_and_compares_with_computed_torque(tutorial, fmu_dir, tmp_path, capsys):
     ctc, imp = tmp_path / "push_ctc.mcap", tmp_path / "push_impedance.mcap"
     runs = {}
-    for scenario, out in ((SCENARIO_DIR / "twin_push.yaml", ctc),
-                          (tutorial / "push_impedance.yaml", imp)):  # as the page runs them
-        runs[out] = run_scenario(scenario, out, fmu_search=[fmu_dir], progress=False,
-                                 summary_signals=("err",))
+    for scenario, out in (
+        (SCENARIO_DIR / "twin_push.yaml", ctc),
+        (tutorial / "push_impedance.yaml", imp),
+    ):  # as the page runs them
+        runs[out] = run_scenario(
+            scenario, out, fmu_search=[fmu_dir], progress=False, summary_signals=("err",)
+        )
         assert runs[out].error is None and runs[out].simulated_s == pytest.approx(2.5)
     report = tmp_path / "compare.json"
-    assert main(["compare", str(ctc), str(imp), "--signals", "controller.err",
-                 "--json", str(report)]) == 0
+    assert (
+        main(["compare", str(ctc), str(imp), "--signals", "controller.err", "--json", str(report)])
+        == 0
+    )
     compared = json.loads(report.read_text())
     text = json.dumps(compared)
     for i in range(1, 7):
@@ -103,12 +112,13 @@ def test_impedance_settles_where_the_spring_balances_the_wrench(tutorial, fmu_di
     theta0 = [0.2, -0.6, 0.9, 0.3, 0.7, 0.2]
     wrench = [40.0, -20.0, 30.0, 1.0, 2.0, 0.5]
     scenario = tmp_path / "hold.yaml"
-    scenario.write_text(textwrap.dedent(f"""\
+    scenario.write_text(
+        textwrap.dedent(f"""\
         name: hold
         stop_time: 4.0
         units:
           controller:
-            fmu: {tutorial / 'impedance_controller.fmu'}
+            fmu: {tutorial / "impedance_controller.fmu"}
             step: 1.0e-3
             parameters: {{theta0: {theta0}, thetar: 0.0, model_T_C: 0.0}}
           drives: {{fmu: ideal_drives.fmu, step: 1.0e-3}}
@@ -122,7 +132,8 @@ def test_impedance_settles_where_the_spring_balances_the_wrench(tutorial, fmu_di
         connections:
           - mechanics.q -> controller.q_meas
           - mechanics.qd -> controller.qd_meas
-        """))
+        """)
+    )
     out = tmp_path / "hold.mcap"
     run_scenario(scenario, out, fmu_search=[fmu_dir], progress=False)
     _, mech = read_unit_channel(out, "/mechanics")
@@ -140,7 +151,7 @@ def test_impedance_settles_where_the_spring_balances_the_wrench(tutorial, fmu_di
     assert np.abs(q_end - q).max() < 1e-12, (q_end - q, deflection)
 
 
-GAIN = '''
+GAIN = """
 from fmu_sources.user_unit import Unit, Var, vector
 
 
@@ -169,7 +180,7 @@ class Counter(Unit):
         self["even"] = self["count"] % self["every"] == 0
         self["text"] = f"{self['label']} {self['count']}"
         self["y"] = 3.0 * self["u"]
-'''
+"""
 
 
 def _unit_file(folder: Path, text: str, name: str = "unit.py") -> Path:
@@ -184,11 +195,19 @@ def test_every_type_through_fmpy_simulate(tmp_path):
     assert main(["build", "--unit", str(_unit_file(tmp_path, GAIN))]) == 0
     fmu = tmp_path / "counter.fmu"
     assert validate_fmu(str(fmu)) == []
-    signal = np.array([(0.0, 1.5, -2.0), (1.0, 1.5, -2.0)],
-                      dtype=[("time", float), ("u[1]", float), ("u[2]", float)])
-    result = simulate_fmu(str(fmu), stop_time=0.01, step_size=1e-3, output_interval=1e-3,
-                          input=signal, start_values={"every": 3},
-                          output=["count", "even", "y[1]", "y[2]"])
+    signal = np.array(
+        [(0.0, 1.5, -2.0), (1.0, 1.5, -2.0)],
+        dtype=[("time", float), ("u[1]", float), ("u[2]", float)],
+    )
+    result = simulate_fmu(
+        str(fmu),
+        stop_time=0.01,
+        step_size=1e-3,
+        output_interval=1e-3,
+        input=signal,
+        start_values={"every": 3},
+        output=["count", "even", "y[1]", "y[2]"],
+    )
     steps = np.round(result["time"] / 1e-3).astype(int)
     assert list(result["count"]) == list(steps)
     assert list(result["even"]) == [s % 3 == 0 for s in steps]
@@ -205,7 +224,9 @@ def test_every_type_through_fmpy_simulate(tmp_path):
 
 
 def test_an_error_in_the_step_stops_the_run_with_its_message(tmp_path, fmu_dir):
-    path = _unit_file(tmp_path, '''
+    path = _unit_file(
+        tmp_path,
+        """
         from fmu_sources.user_unit import FmuError, Unit, Var
 
         class Broken(Unit):
@@ -215,17 +236,21 @@ def test_an_error_in_the_step_stops_the_run_with_its_message(tmp_path, fmu_dir):
             def step(self, t, h):
                 if t >= 0.005:
                     raise FmuError(f"{self.instance_name}: gave up at t = {t:.3f} s")
-        ''')
+        """,
+    )
     assert main(["build", "--unit", str(path)]) == 0
     scenario = tmp_path / "broken.yaml"
-    scenario.write_text("name: broken\nstop_time: 0.01\n"
-                        "units: {b: {fmu: broken.fmu, step: 1.0e-3}}\n")
+    scenario.write_text(
+        "name: broken\nstop_time: 0.01\nunits: {b: {fmu: broken.fmu, step: 1.0e-3}}\n"
+    )
     with pytest.raises(SimulationError, match=r"b: gave up at t = 0\.005 s"):
         run_scenario(scenario, tmp_path / "broken.mcap", progress=False)
 
 
 def test_a_non_finite_output_stops_the_run_naming_it(tmp_path):
-    path = _unit_file(tmp_path, '''
+    path = _unit_file(
+        tmp_path,
+        """
         from fmu_sources.user_unit import Unit, Var
 
         class Diverging(Unit):
@@ -234,30 +259,46 @@ def test_a_non_finite_output_stops_the_run_naming_it(tmp_path):
 
             def step(self, t, h):
                 self["y"] = float("nan") if t >= 0.004 else t
-        ''')
+        """,
+    )
     assert main(["build", "--unit", str(path)]) == 0
     scenario = tmp_path / "diverging.yaml"
-    scenario.write_text("name: diverging\nstop_time: 0.01\n"
-                        "units: {d: {fmu: diverging.fmu, step: 1.0e-3}}\n")
+    scenario.write_text(
+        "name: diverging\nstop_time: 0.01\nunits: {d: {fmu: diverging.fmu, step: 1.0e-3}}\n"
+    )
     with pytest.raises(SimulationError, match=r"y = nan at t = 0\.005 s is not finite"):
         run_scenario(scenario, tmp_path / "diverging.mcap", progress=False)
 
 
-@pytest.mark.parametrize("text, expected", [
-    ("from fmu_sources.user_unit import Unit\nclass A(Unit)\n    pass\n",
-     r"unit\.py:2: syntax error"),
-    ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a'\n"
-     "    variables = [Var('y', 'output', unit='furlong')]\n",
-     r"unit\.py:5: y: unit 'furlong': expected one of fmu_sources\.variables\.UNITS"),
-    ("x = 1\n", r"unit\.py: expected exactly one subclass of fmu_sources\.user_unit\.Unit, "
-                r"found none"),
-    ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a b'\n"
-     "    variables = [Var('y', 'output')]\n    def step(self, t, h): pass\n",
-     r"unit\.py:3: A: name = 'a b': expected an identifier"),
-    ("from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a'\n"
-     "    variables = [Var('y', 'output')]\n",
-     r"unit\.py:3: A: does not implement step"),
-])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        (
+            "from fmu_sources.user_unit import Unit\nclass A(Unit)\n    pass\n",
+            r"unit\.py:2: syntax error",
+        ),
+        (
+            "from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a'\n"
+            "    variables = [Var('y', 'output', unit='furlong')]\n",
+            r"unit\.py:5: y: unit 'furlong': expected one of fmu_sources\.variables\.UNITS",
+        ),
+        (
+            "x = 1\n",
+            r"unit\.py: expected exactly one subclass of fmu_sources\.user_unit\.Unit, "
+            r"found none",
+        ),
+        (
+            "from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a b'\n"
+            "    variables = [Var('y', 'output')]\n    def step(self, t, h): pass\n",
+            r"unit\.py:3: A: name = 'a b': expected an identifier",
+        ),
+        (
+            "from fmu_sources.user_unit import Unit, Var\n\nclass A(Unit):\n    name = 'a'\n"
+            "    variables = [Var('y', 'output')]\n",
+            r"unit\.py:3: A: does not implement step",
+        ),
+    ],
+)
 def test_a_bad_unit_file_is_refused_with_its_line(tmp_path, capsys, text, expected):
     path = _unit_file(tmp_path, text)
     assert main(["build", "--unit", str(path)]) == 2
@@ -271,7 +312,9 @@ def test_direct_feedthrough_recomputes_outputs_on_a_get(tmp_path):
     """An output with ``depends`` follows its input between steps: fmi2GetReal after
     fmi2SetReal returns the new y = 2 u (the front end calls outputs()); the modelDescription
     lists the dependency, as the master needs it to order the units."""
-    path = _unit_file(tmp_path, '''
+    path = _unit_file(
+        tmp_path,
+        """
         from fmu_sources.user_unit import Unit, Var
 
         class Double(Unit):
@@ -287,7 +330,8 @@ def test_direct_feedthrough_recomputes_outputs_on_a_get(tmp_path):
 
             def outputs(self):
                 self["y"] = 2.0 * self["u"]
-        ''')
+        """,
+    )
     assert main(["build", "--unit", str(path)]) == 0
     fmu = tmp_path / "double.fmu"
     assert validate_fmu(str(fmu)) == []

@@ -18,131 +18,228 @@ STEP = "    def step(self, t, h):\n        pass\n"
 
 def _table(*declarations: str) -> str:
     """A unit file whose variables are ``declarations``, one a line from line 6."""
-    return (HEAD + "    variables = [\n" + "".join(f"        {d},\n" for d in declarations)
-            + "    ]\n" + STEP)
+    return (
+        HEAD
+        + "    variables = [\n"
+        + "".join(f"        {d},\n" for d in declarations)
+        + "    ]\n"
+        + STEP
+    )
 
 
 # (unit file text or bytes, what the one line says after "cosim build: <path>:")
 BAD_UNITS = {
-    "causality": (_table('Var("y", "sideways")'),
-                  r"6: y: causality 'sideways': expected one of parameter, calculatedParameter, "
-                  r"input, output, local"),
-    "unit causality": (_table('Var("p", "calculatedParameter", "fixed")'),
-                       r"6: p: causality 'calculatedParameter': expected one of parameter, "
-                       r"input, output, local"),
-    "variability": (_table('Var("u", "input", "constant", start=1.0)'),
-                    r"6: u: variability 'constant' for a Real input: expected one of discrete, "
-                    r"continuous"),
-    "parameter variability": (_table('Var("p", "parameter", "continuous", start=1.0)'),
-                              r"6: p: variability 'continuous' for a Real parameter: expected "
-                              r"one of fixed, tunable"),
-    "initial": (_table('Var("p", "parameter", "fixed", start=1.0, initial="calculated")'),
-                r"6: p: initial 'calculated' for a parameter of variability fixed: expected "
-                r"'exact'"),
-    "start needed": (_table('Var("y", "output", initial="exact")'),
-                     r"6: y: an output of initial 'exact' needs a start value \(start=\.\.\.\)"),
-    "digit first": (_table('Var("1x", "output")'),
-                    r"6: '1x': not an FMI 2\.0 structured name: expected letters, digits and _"),
+    "causality": (
+        _table('Var("y", "sideways")'),
+        r"6: y: causality 'sideways': expected one of parameter, calculatedParameter, "
+        r"input, output, local",
+    ),
+    "unit causality": (
+        _table('Var("p", "calculatedParameter", "fixed")'),
+        r"6: p: causality 'calculatedParameter': expected one of parameter, "
+        r"input, output, local",
+    ),
+    "variability": (
+        _table('Var("u", "input", "constant", start=1.0)'),
+        r"6: u: variability 'constant' for a Real input: expected one of discrete, "
+        r"continuous",
+    ),
+    "parameter variability": (
+        _table('Var("p", "parameter", "continuous", start=1.0)'),
+        r"6: p: variability 'continuous' for a Real parameter: expected "
+        r"one of fixed, tunable",
+    ),
+    "initial": (
+        _table('Var("p", "parameter", "fixed", start=1.0, initial="calculated")'),
+        r"6: p: initial 'calculated' for a parameter of variability fixed: expected "
+        r"'exact'",
+    ),
+    "start needed": (
+        _table('Var("y", "output", initial="exact")'),
+        r"6: y: an output of initial 'exact' needs a start value \(start=\.\.\.\)",
+    ),
+    "digit first": (
+        _table('Var("1x", "output")'),
+        r"6: '1x': not an FMI 2\.0 structured name: expected letters, digits and _",
+    ),
     "space": (_table('Var("a b", "output")'), r"6: 'a b': not an FMI 2\.0 structured name"),
-    "quoted": (_table('''Var("'q'", "output")'''),
-               r"6: 'q': expected a name of letters, digits, _ and '\.', with at most one index "
-               r"\[k\] \(k >= 1\) at its end"),
+    "quoted": (
+        _table("""Var("'q'", "output")"""),
+        r"6: 'q': expected a name of letters, digits, _ and '\.', with at most one index "
+        r"\[k\] \(k >= 1\) at its end",
+    ),
     "index 0": (_table('Var("q[0]", "output")'), r"6: q\[0\]: expected a name of letters"),
     "two indices": (_table('Var("q[1,2]", "output")'), r"6: q\[1,2\]: expected a name"),
-    "twice": (_table('Var("u", "input", start=0.0)', 'Var("y", "output")', 'Var("y", "output")'),
-              r"8: y: declared twice: expected each name once"),
-    "case": (_table('Var("Speed", "output")', 'Var("speed", "output")'),
-             r"7: speed: differs from Speed only in case: expected names that differ otherwise "
-             r"too \(a recording's fields are lower-cased names, for ROS 2\)"),
-    "array case": (_table('*vector("Q", 2, "output")', '*vector("q", 2, "output")'),
-                   r"7: q\[1\]: differs from Q only in case"),
-    "type": (_table('Var("y", "output", type="Float")'),
-             r"6: y: type must be one of \('Real', 'Integer', 'Enumeration', 'Boolean', "
-             r"'String'\), got 'Float'"),
-    "Real start text": (_table('Var("p", "parameter", start="abc")'),
-                        r"6: p: start 'abc': expected a finite number"),
-    "Real start inf": (_table('Var("p", "parameter", start=float("inf"))'),
-                       r"6: p: start inf: expected a finite number"),
-    "Integer start 2.5": (_table('Var("n", "parameter", type="Integer", start=2.5)'),
-                          r"6: n: start 2\.5: expected an integer in \[-2147483648, 2147483647\]"),
-    "Integer start 2**40": (_table('Var("n", "parameter", type="Integer", start=2**40)'),
-                            r"6: n: start 1099511627776: expected an integer in"),
-    "Boolean start": (_table('Var("b", "parameter", type="Boolean", start="yes")'),
-                      r"6: b: start 'yes': expected True or False"),
-    "String start": (_table('Var("s", "parameter", type="String", start=5)'),
-                     r"6: s: start 5 is not text: expected text \(a String\)"),
-    "String start NUL": (_table(r'Var("s", "parameter", type="String", start="a\x00b")'),
-                         r"6: s: start 'a\\x00b' holds '\\x00', which XML cannot hold"),
-    "min above start": (_table('Var("p", "parameter", start=1.0, min=2.0)'),
-                        r"6: p: start 1\.0 outside \[2\.0, inf\]"),
-    "max nan": (_table('Var("p", "parameter", start=1.0, max=float("nan"))'),
-                r"6: p: max nan: expected a finite number"),
-    "unit": (_table('Var("y", "output", unit="furlong")'),
-             r"6: y: unit 'furlong': expected one of fmu_sources\.variables\.UNITS \(rad, "),
-    "depends text": (_table('Var("u", "input", start=0.0)', 'Var("y", "output", depends="u")'),
-                     r"7: y: depends='u': expected a tuple of variable names"),
-    "depends unknown": (_table('Var("y", "output", depends=("nope",))'),
-                        r"6: y: depends: dependency 'nope' is not a variable"),
-    "depends on output": (_table('Var("x", "output")', 'Var("y", "output", depends=("x",))'),
-                          r"7: y: depends on x, which is not an input"),
-    "initial_depends": (_table('Var("u", "input", start=0.0, initial_depends=("u",))'),
-                        r"6: u: only outputs have initial dependencies"),
-    "array order": (_table('Var("y[2]", "output")', 'Var("y[1]", "output")'),
-                    r"6: y\[2\]: expected y\[1\] next: an array's elements are declared in order"),
-    "array apart": (_table('Var("y[1]", "output")', 'Var("z", "output")', 'Var("y[2]", "output")'),
-                    r"8: y\[2\]: expected right after y\[1\]"),
-    "array kinds": (_table('Var("y[1]", "output")', 'Var("y[2]", "output", type="Integer")'),
-                    r"7: y\[2\]: an Integer output \(discrete\) in an array of Real outputs"),
-    "scalar and array": (_table('Var("y", "output")', 'Var("y[1]", "output")'),
-                         r"6: y\[1\]: y is declared both as a scalar and as an array"),
+    "twice": (
+        _table('Var("u", "input", start=0.0)', 'Var("y", "output")', 'Var("y", "output")'),
+        r"8: y: declared twice: expected each name once",
+    ),
+    "case": (
+        _table('Var("Speed", "output")', 'Var("speed", "output")'),
+        r"7: speed: differs from Speed only in case: expected names that differ otherwise "
+        r"too \(a recording's fields are lower-cased names, for ROS 2\)",
+    ),
+    "array case": (
+        _table('*vector("Q", 2, "output")', '*vector("q", 2, "output")'),
+        r"7: q\[1\]: differs from Q only in case",
+    ),
+    "type": (
+        _table('Var("y", "output", type="Float")'),
+        r"6: y: type must be one of \('Real', 'Integer', 'Enumeration', 'Boolean', "
+        r"'String'\), got 'Float'",
+    ),
+    "Real start text": (
+        _table('Var("p", "parameter", start="abc")'),
+        r"6: p: start 'abc': expected a finite number",
+    ),
+    "Real start inf": (
+        _table('Var("p", "parameter", start=float("inf"))'),
+        r"6: p: start inf: expected a finite number",
+    ),
+    "Integer start 2.5": (
+        _table('Var("n", "parameter", type="Integer", start=2.5)'),
+        r"6: n: start 2\.5: expected an integer in \[-2147483648, 2147483647\]",
+    ),
+    "Integer start 2**40": (
+        _table('Var("n", "parameter", type="Integer", start=2**40)'),
+        r"6: n: start 1099511627776: expected an integer in",
+    ),
+    "Boolean start": (
+        _table('Var("b", "parameter", type="Boolean", start="yes")'),
+        r"6: b: start 'yes': expected True or False",
+    ),
+    "String start": (
+        _table('Var("s", "parameter", type="String", start=5)'),
+        r"6: s: start 5 is not text: expected text \(a String\)",
+    ),
+    "String start NUL": (
+        _table(r'Var("s", "parameter", type="String", start="a\x00b")'),
+        r"6: s: start 'a\\x00b' holds '\\x00', which XML cannot hold",
+    ),
+    "min above start": (
+        _table('Var("p", "parameter", start=1.0, min=2.0)'),
+        r"6: p: start 1\.0 outside \[2\.0, inf\]",
+    ),
+    "max nan": (
+        _table('Var("p", "parameter", start=1.0, max=float("nan"))'),
+        r"6: p: max nan: expected a finite number",
+    ),
+    "unit": (
+        _table('Var("y", "output", unit="furlong")'),
+        r"6: y: unit 'furlong': expected one of fmu_sources\.variables\.UNITS \(rad, ",
+    ),
+    "depends text": (
+        _table('Var("u", "input", start=0.0)', 'Var("y", "output", depends="u")'),
+        r"7: y: depends='u': expected a tuple of variable names",
+    ),
+    "depends unknown": (
+        _table('Var("y", "output", depends=("nope",))'),
+        r"6: y: depends: dependency 'nope' is not a variable",
+    ),
+    "depends on output": (
+        _table('Var("x", "output")', 'Var("y", "output", depends=("x",))'),
+        r"7: y: depends on x, which is not an input",
+    ),
+    "initial_depends": (
+        _table('Var("u", "input", start=0.0, initial_depends=("u",))'),
+        r"6: u: only outputs have initial dependencies",
+    ),
+    "array order": (
+        _table('Var("y[2]", "output")', 'Var("y[1]", "output")'),
+        r"6: y\[2\]: expected y\[1\] next: an array's elements are declared in order",
+    ),
+    "array apart": (
+        _table('Var("y[1]", "output")', 'Var("z", "output")', 'Var("y[2]", "output")'),
+        r"8: y\[2\]: expected right after y\[1\]",
+    ),
+    "array kinds": (
+        _table('Var("y[1]", "output")', 'Var("y[2]", "output", type="Integer")'),
+        r"7: y\[2\]: an Integer output \(discrete\) in an array of Real outputs",
+    ),
+    "scalar and array": (
+        _table('Var("y", "output")', 'Var("y[1]", "output")'),
+        r"6: y\[1\]: y is declared both as a scalar and as an array",
+    ),
     "not a Var": (_table("1", "2"), r"3: variables\[0\] is 1: expected a Var"),
-    "vector size": (_table('*vector("u", 10**12, "input")'),
-                    r"6: u: vector of 1000000000000 elements: expected a whole number from 0 to "
-                    r"1000000"),
-    "vector starts": (_table('*vector("u", 3, "input", start=[1.0, 2.0])'),
-                      r"6: u: start has 2 values for u\[1\.\.3\]: expected 3, or one for all"),
-    "description": (_table('Var("y", "output", description="bell\\x07")'),
-                    r"6: y: description 'bell\\x07' holds '\\x07', which XML cannot hold"),
-    "enumeration items": (_table('Var("e", "parameter", type="Enumeration", items=("a", "a"), '
-                                 'declared_type="E", start=1)'),
-                          r"6: e: duplicate items in \('a', 'a'\)"),
-    "enumeration start": (_table('Var("e", "parameter", type="Enumeration", items=("a", "b"), '
-                                 'declared_type="E", start="c")'),
-                          r"6: e: start 'c' is not one of its items a, b"),
+    "vector size": (
+        _table('*vector("u", 10**12, "input")'),
+        r"6: u: vector of 1000000000000 elements: expected a whole number from 0 to "
+        r"1000000",
+    ),
+    "vector starts": (
+        _table('*vector("u", 3, "input", start=[1.0, 2.0])'),
+        r"6: u: start has 2 values for u\[1\.\.3\]: expected 3, or one for all",
+    ),
+    "description": (
+        _table('Var("y", "output", description="bell\\x07")'),
+        r"6: y: description 'bell\\x07' holds '\\x07', which XML cannot hold",
+    ),
+    "enumeration items": (
+        _table(
+            'Var("e", "parameter", type="Enumeration", items=("a", "a"), '
+            'declared_type="E", start=1)'
+        ),
+        r"6: e: duplicate items in \('a', 'a'\)",
+    ),
+    "enumeration start": (
+        _table(
+            'Var("e", "parameter", type="Enumeration", items=("a", "b"), '
+            'declared_type="E", start="c")'
+        ),
+        r"6: e: start 'c' is not one of its items a, b",
+    ),
     # the class and the file
-    "name": (HEAD.replace("'a'", "'a-b'") + "    variables = [Var('y', 'output')]\n" + STEP,
-             r"3: A: name = 'a-b': expected an identifier of at most 100 characters"),
-    "long name": (HEAD.replace("'a'", repr("a" * 101)) + "    variables = [Var('y', 'output')]\n"
-                  + STEP, r"3: A: name = 'a{101}': expected an identifier of at most 100"),
-    "description lines": (HEAD + "    description = 'two\\nlines'\n"
-                          "    variables = [Var('y', 'output')]\n" + STEP,
-                          r"3: A: description = 'two\\nlines': expected one line of text"),
-    "default_step": (HEAD + "    default_step = float('inf')\n    variables = [Var('y', 'output')]\n"
-                     + STEP, r"3: A: default_step = inf: expected a step > 0 s or None"),
+    "name": (
+        HEAD.replace("'a'", "'a-b'") + "    variables = [Var('y', 'output')]\n" + STEP,
+        r"3: A: name = 'a-b': expected an identifier of at most 100 characters",
+    ),
+    "long name": (
+        HEAD.replace("'a'", repr("a" * 101)) + "    variables = [Var('y', 'output')]\n" + STEP,
+        r"3: A: name = 'a{101}': expected an identifier of at most 100",
+    ),
+    "description lines": (
+        HEAD + "    description = 'two\\nlines'\n    variables = [Var('y', 'output')]\n" + STEP,
+        r"3: A: description = 'two\\nlines': expected one line of text",
+    ),
+    "default_step": (
+        HEAD + "    default_step = float('inf')\n    variables = [Var('y', 'output')]\n" + STEP,
+        r"3: A: default_step = inf: expected a step > 0 s or None",
+    ),
     "variables": (HEAD + "    variables = 5\n" + STEP, r"3: variables = 5: expected a list of Var"),
-    "step": (HEAD + "    variables = [Var('y', 'output')]\n    step = 5\n",
-             r"3: A: step = 5: expected a method, def step\(self, \.\.\.\)"),
-    "not UTF-8": (("# caf\xe9\n" + _table('Var("y", "output")')).encode("latin-1"),
-                  r"1: byte 0xe9 \(column 6\) is not UTF-8 text: save the file as UTF-8 \(or "
-                  r"declare its encoding in its first line, e\.g\. # -\*- coding: latin-1 -\*-\)"),
-    "not UTF-8 later": (_table('Var("y", "output", description="caf\xe9")').encode("latin-1"),
-                        r"6: byte 0xe9 \(column 44\) is not UTF-8 text"),
-    "NUL": (_table('Var("y", "output")').replace("pass", "pass\0"),
-            r"9: a NUL character: expected Python source text"),
-    "unknown coding": ("# -*- coding: klingon -*-\n" + _table('Var("y", "output")'),
-                       r" unknown encoding: klingon"),
+    "step": (
+        HEAD + "    variables = [Var('y', 'output')]\n    step = 5\n",
+        r"3: A: step = 5: expected a method, def step\(self, \.\.\.\)",
+    ),
+    "not UTF-8": (
+        ("# caf\xe9\n" + _table('Var("y", "output")')).encode("latin-1"),
+        r"1: byte 0xe9 \(column 6\) is not UTF-8 text: save the file as UTF-8 \(or "
+        r"declare its encoding in its first line, e\.g\. # -\*- coding: latin-1 -\*-\)",
+    ),
+    "not UTF-8 later": (
+        _table('Var("y", "output", description="caf\xe9")').encode("latin-1"),
+        r"6: byte 0xe9 \(column 44\) is not UTF-8 text",
+    ),
+    "NUL": (
+        _table('Var("y", "output")').replace("pass", "pass\0"),
+        r"9: a NUL character: expected Python source text",
+    ),
+    "unknown coding": (
+        "# -*- coding: klingon -*-\n" + _table('Var("y", "output")'),
+        r" unknown encoding: klingon",
+    ),
     "syntax": (_table('Var("y", "output"'), r"\d+: syntax error: "),
     "exit": ("import sys\nsys.exit(0)\n" + _table('Var("y", "output")'), r"2: SystemExit: 0"),
-    "uncarried import": ("import fmu_sources.cxx\n" + _table('Var("y", "output")'),
-                         r"1: imports fmu_sources\.cxx, which a unit's FMU does not carry: "
-                         r"expected one of fmu_sources, fmu_sources\.slave, "
-                         r"fmu_sources\.user_unit, fmu_sources\.variables"),
+    "uncarried import": (
+        "import fmu_sources.cxx\n" + _table('Var("y", "output")'),
+        r"1: imports fmu_sources\.cxx, which a unit's FMU does not carry: "
+        r"expected one of fmu_sources, fmu_sources\.slave, "
+        r"fmu_sources\.user_unit, fmu_sources\.variables",
+    ),
 }
 
 
 @pytest.mark.parametrize("name", BAD_UNITS)
-def test_a_bad_unit_file_is_refused_in_one_line_before_anything_is_written(name, tmp_path,
-                                                                           capsys):
+def test_a_bad_unit_file_is_refused_in_one_line_before_anything_is_written(name, tmp_path, capsys):
     text, expected = BAD_UNITS[name]
     path = tmp_path / "unit.py"
     path.write_bytes(text if isinstance(text, bytes) else text.encode())
@@ -193,10 +290,18 @@ def test_two_files_of_one_unit_name_are_refused(tmp_path, capsys):
 def _big_unit(n: int) -> str:
     """n variables: an input array of n/2 and n/2 outputs, each depending on one input."""
     half = n // 2
-    outputs = "".join(f"        Var('y{i}', 'output', unit='1', depends=('u[{i % half + 1}]',), "
-                      f"initial_depends=('u[{i % half + 1}]',)),\n" for i in range(n - half))
-    return (HEAD + f"    variables = [\n        *vector('u', {half}, 'input', unit='1'),\n"
-            + outputs + "    ]\n" + STEP)
+    outputs = "".join(
+        f"        Var('y{i}', 'output', unit='1', depends=('u[{i % half + 1}]',), "
+        f"initial_depends=('u[{i % half + 1}]',)),\n"
+        for i in range(n - half)
+    )
+    return (
+        HEAD
+        + f"    variables = [\n        *vector('u', {half}, 'input', unit='1'),\n"
+        + outputs
+        + "    ]\n"
+        + STEP
+    )
 
 
 def _python_lines_run(n: int, folder: Path) -> int:
@@ -217,8 +322,7 @@ def _python_lines_run(n: int, folder: Path) -> int:
     sys.settrace(tracer)
     try:
         unit = check_unit(path)
-        model_description(unit.cls.table, "a", "a", "", tool_annotation=tool_annotation(
-            unit.needs))
+        model_description(unit.cls.table, "a", "a", "", tool_annotation=tool_annotation(unit.needs))
         unit.cls("a", str(folder))
     finally:
         sys.settrace(None)

@@ -91,16 +91,28 @@ def unzipped(gain, tmp_path_factory) -> Path:
 def test_the_archive_holds_no_path_of_the_build_machine(gain):
     """Neither the checkout, the venv, the base Python, the home folder nor /tmp (where the
     test builds it) in any member, compressed or not, nor in its names."""
-    paths = {str(ROOT), sys.prefix, sys.base_prefix, str(Path.home()), "/root", "/tmp",
-             str(gain.parent)}
+    paths = {
+        str(ROOT),
+        sys.prefix,
+        sys.base_prefix,
+        str(Path.home()),
+        "/root",
+        "/tmp",
+        str(gain.parent),
+    }
     with zipfile.ZipFile(gain) as fmu:
         members = {info.filename: fmu.read(info) for info in fmu.infolist()}
     for blob in [gain.read_bytes(), *members.values(), "\n".join(members).encode()]:
         for path in paths:
             assert path.encode() not in blob, path
-    assert {"binaries/linux64/gain.so", "binaries/linux64/gain_cpython.so", "resources/unit.py",
-            "resources/slave.py", "resources/requirements.json",
-            "resources/unit_api/user_unit.py"} <= set(members)
+    assert {
+        "binaries/linux64/gain.so",
+        "binaries/linux64/gain_cpython.so",
+        "resources/unit.py",
+        "resources/slave.py",
+        "resources/requirements.json",
+        "resources/unit_api/user_unit.py",
+    } <= set(members)
 
 
 def test_what_a_unit_fmu_is_made_of_ships_with_the_package():
@@ -113,8 +125,13 @@ def test_what_a_unit_fmu_is_made_of_ships_with_the_package():
     from fmu_sources import user_fmu
 
     wheel = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["scikit-build"]["wheel"]
-    for path in (user_fmu.LOADER, user_fmu.FRONT_END, user_fmu.FRONT_END_COMMON, user_fmu.ENTRY,
-                 user_fmu.FRONT_END_COMMON.with_suffix(".h")):
+    for path in (
+        user_fmu.LOADER,
+        user_fmu.FRONT_END,
+        user_fmu.FRONT_END_COMMON,
+        user_fmu.ENTRY,
+        user_fmu.FRONT_END_COMMON.with_suffix(".h"),
+    ):
         relative = path.relative_to(ROOT).as_posix()
         assert relative.split("/")[0] in wheel["packages"], relative
         assert not any(fnmatch.fnmatch(relative, p) for p in wheel["exclude"]), relative
@@ -134,21 +151,31 @@ def test_the_fmu_imports_nothing_of_robot_cosim(gain):
     """Its Python files import no fmu_sources or cosim module: the unit API is a package of its
     own (relative imports), the entry point uses the standard library."""
     with zipfile.ZipFile(gain) as fmu:
-        sources = {n: fmu.read(n).decode() for n in fmu.namelist()
-                   if n.endswith(".py") and n != "resources/unit.py"}
+        sources = {
+            n: fmu.read(n).decode()
+            for n in fmu.namelist()
+            if n.endswith(".py") and n != "resources/unit.py"
+        }
     assert len(sources) == 5
     for name, text in sources.items():
         for node in ast.walk(ast.parse(text)):
-            modules = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                       [node.module] if isinstance(node, ast.ImportFrom) and not node.level
-                       else [])
-            assert not [m for m in modules if m.split(".")[0] in ("fmu_sources", "cosim")], \
-                (name, node.lineno)
+            modules = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module]
+                if isinstance(node, ast.ImportFrom) and not node.level
+                else []
+            )
+            assert not [m for m in modules if m.split(".")[0] in ("fmu_sources", "cosim")], (
+                name,
+                node.lineno,
+            )
 
 
 def _elf(binary: Path, *options: str) -> str:
-    return subprocess.run(["readelf", "--wide", *options, str(binary)], capture_output=True,
-                          text=True, check=True).stdout
+    return subprocess.run(
+        ["readelf", "--wide", *options, str(binary)], capture_output=True, text=True, check=True
+    ).stdout
 
 
 def test_the_loader_needs_no_python_and_only_the_base_system(unzipped):
@@ -161,12 +188,16 @@ def test_the_loader_needs_no_python_and_only_the_base_system(unzipped):
     for binary in (loader, front_end):
         needed = set(re.findall(r"\(NEEDED\)\s+Shared library: \[(.+?)\]", _elf(binary, "-d")))
         assert needed <= base, (binary.name, needed - base)
-        versions = {tuple(map(int, v.split("."))) for v in
-                    re.findall(r"@GLIBC_([0-9.]+)", _elf(binary, "--dyn-syms"))}
+        versions = {
+            tuple(map(int, v.split(".")))
+            for v in re.findall(r"@GLIBC_([0-9.]+)", _elf(binary, "--dyn-syms"))
+        }
         assert max(versions) <= (2, 28), (binary.name, max(versions))
-    undefined = lambda b: {line.split()[-1].split("@")[0] for line in  # noqa: E731
-                           _elf(b, "--dyn-syms").splitlines() if " UND " in line
-                           and line.split()[-1] != "UND"}
+    undefined = lambda b: {
+        line.split()[-1].split("@")[0]
+        for line in _elf(b, "--dyn-syms").splitlines()  # noqa: E731
+        if " UND " in line and line.split()[-1] != "UND"
+    }
     assert not {s for s in undefined(loader) if s.startswith(("Py", "_Py"))}
     c_api = {s for s in undefined(front_end) if s.startswith(("Py", "_Py"))}
     assert "PyGILState_Ensure" in c_api and "PyObject_GetBuffer" in c_api
@@ -181,16 +212,27 @@ def test_the_model_description_says_which_python_and_packages(gain):
         root = ElementTree.fromstring(fmu.read("modelDescription.xml"))
         needs = json.loads(fmu.read("resources/requirements.json"))
     numpy_minimum = ".".join(np.__version__.split(".")[:2])
-    assert root.get("description") == (f"y = k u (needs Python >= 3.{MINOR} with numpy >= "
-                                       f"{numpy_minimum})")
+    assert root.get("description") == (
+        f"y = k u (needs Python >= 3.{MINOR} with numpy >= {numpy_minimum})"
+    )
     python = root.find("VendorAnnotations/Tool[@name='robot-cosim']/Python")
     assert python.get("minimum") == f"3.{MINOR}" == needs["python"]["minimum"]
     assert python.get("builtWith") == ".".join(map(str, sys.version_info[:3]))
     (package,) = python.findall("Package")
-    assert package.attrib == {"module": "numpy", "name": "numpy", "minimum": numpy_minimum,
-                              "builtWith": np.__version__}
-    assert needs["packages"] == [{"distribution": "numpy", "module": "numpy",
-                                  "minimum": numpy_minimum, "built_with": np.__version__}]
+    assert package.attrib == {
+        "module": "numpy",
+        "name": "numpy",
+        "minimum": numpy_minimum,
+        "builtWith": np.__version__,
+    }
+    assert needs["packages"] == [
+        {
+            "distribution": "numpy",
+            "module": "numpy",
+            "minimum": numpy_minimum,
+            "built_with": np.__version__,
+        }
+    ]
 
 
 # ---- in a C host -------------------------------------------------------------------------
@@ -199,9 +241,20 @@ def test_the_model_description_says_which_python_and_packages(gain):
 @pytest.fixture(scope="module")
 def cmaster(tmp_path_factory) -> Path:
     exe = tmp_path_factory.mktemp("cmaster") / "fmi2_cmaster"
-    subprocess.run([c_compiler(), "-O1", "-std=c11", f"-I{fmi_headers()}",
-                    str(ROOT / "tests" / "cmaster" / "fmi2_cmaster.c"), "-o", str(exe), "-ldl"],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [
+            c_compiler(),
+            "-O1",
+            "-std=c11",
+            f"-I{fmi_headers()}",
+            str(ROOT / "tests" / "cmaster" / "fmi2_cmaster.c"),
+            "-o",
+            str(exe),
+            "-ldl",
+        ],
+        check=True,
+        capture_output=True,
+    )
     return exe
 
 
@@ -211,14 +264,30 @@ def fake_pythons(tmp_path_factory) -> Path:
     Python 3.98.0 (and that it is initialized), none.so has no Py_GetVersion."""
     folder = tmp_path_factory.mktemp("fake_pythons")
     source = folder / "fake.c"
-    source.write_text("const char *Py_GetVersion(void) { return VERSION; }\n"
-                      "int Py_IsInitialized(void) { return 1; }\n")
+    source.write_text(
+        "const char *Py_GetVersion(void) { return VERSION; }\n"
+        "int Py_IsInitialized(void) { return 1; }\n"
+    )
     for name, version in (("old", "3.10.0 (fake)"), ("new", "3.98.0 (fake)")):
-        subprocess.run([c_compiler(), "-shared", "-fPIC", f'-DVERSION="{version}"', str(source),
-                        "-o", str(folder / f"{name}.so")], check=True, capture_output=True)
+        subprocess.run(
+            [
+                c_compiler(),
+                "-shared",
+                "-fPIC",
+                f'-DVERSION="{version}"',
+                str(source),
+                "-o",
+                str(folder / f"{name}.so"),
+            ],
+            check=True,
+            capture_output=True,
+        )
     (folder / "none.c").write_text("int not_python(void) { return 0; }\n")
-    subprocess.run([c_compiler(), "-shared", "-fPIC", str(folder / "none.c"), "-o",
-                    str(folder / "none.so")], check=True, capture_output=True)
+    subprocess.run(
+        [c_compiler(), "-shared", "-fPIC", str(folder / "none.c"), "-o", str(folder / "none.so")],
+        check=True,
+        capture_output=True,
+    )
     return folder
 
 
@@ -235,9 +304,24 @@ def _c_host(cmaster, unzipped, env: dict, *options: str):
     md = read_model_description(str(unzipped / "modelDescription.xml"))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     outputs = ",".join(str(vr[f"y[{i}]"]) for i in (1, 2, 3))
-    return subprocess.run([str(cmaster), str(unzipped), "gain", md.guid, "3", "0.001", outputs,
-                           "--real", f"{vr['k']}={K}", *options],
-                          capture_output=True, text=True, env=env, timeout=120)
+    return subprocess.run(
+        [
+            str(cmaster),
+            str(unzipped),
+            "gain",
+            md.guid,
+            "3",
+            "0.001",
+            outputs,
+            "--real",
+            f"{vr['k']}={K}",
+            *options,
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
 
 
 def _steps_with_gain(result) -> None:
@@ -251,8 +335,10 @@ def test_a_c_host_finds_libpython_by_the_dynamic_linker_and_steps(cmaster, unzip
     """Nothing in the environment but where the dynamic linker finds this Python's library
     and where numpy is: the loader loads libpython3.<minor>.so.1.0 itself (no --libpython),
     starts Python and the unit steps: y = k u with the k the host set."""
-    env = {"LD_LIBRARY_PATH": str(_libpython().parent),
-           "PYTHONPATH": str(Path(np.__file__).parents[1])}
+    env = {
+        "LD_LIBRARY_PATH": str(_libpython().parent),
+        "PYTHONPATH": str(Path(np.__file__).parents[1]),
+    }
     _steps_with_gain(_c_host(cmaster, unzipped, env))
 
 
@@ -270,12 +356,17 @@ def no_libpython(fake_pythons, tmp_path_factory) -> Path:
 def test_a_c_host_takes_the_libpython_the_variable_names(cmaster, unzipped, no_libpython):
     """COSIM_UNIT_LIBPYTHON names the library: it is taken (the search would find none),
     and said so at logging level."""
-    env = {"COSIM_UNIT_LIBPYTHON": str(_libpython()), "LD_LIBRARY_PATH": str(no_libpython),
-           "PYTHONPATH": str(Path(np.__file__).parents[1])}
+    env = {
+        "COSIM_UNIT_LIBPYTHON": str(_libpython()),
+        "LD_LIBRARY_PATH": str(no_libpython),
+        "PYTHONPATH": str(Path(np.__file__).parents[1]),
+    }
     _steps_with_gain(_c_host(cmaster, unzipped, env))
     noted = _c_host(cmaster, unzipped, env, "--logging", "1").stderr
-    assert f"[cmaster 0 logEvents] Python {sys.version.split()[0]} from {_libpython()} " \
-           f"(COSIM_UNIT_LIBPYTHON)" in noted, noted
+    assert (
+        f"[cmaster 0 logEvents] Python {sys.version.split()[0]} from {_libpython()} "
+        f"(COSIM_UNIT_LIBPYTHON)" in noted
+    ), noted
 
 
 def test_a_c_host_with_an_empty_environment(cmaster, unzipped):
@@ -290,27 +381,45 @@ def test_a_c_host_with_an_empty_environment(cmaster, unzipped):
     assert result.returncode == 1 and "fmi2Instantiate failed" in result.stderr, result.stderr
     (message,) = [line for line in result.stderr.splitlines() if "logStatusError" in line]
     assert "undefined symbol" not in message
-    assert re.search(r"needs numpy>=\S+ .* Python 3\.\d+\.\d+ at \S+ does not have: install it "
-                     r"into that Python \(python3\.\d+ -m pip install 'numpy>=\S+'\)", message) \
-        or re.search(rf"needs Python 3\.{MINOR} or later .* finds no libpython3\.{MINOR}\.so\.1\.0",
-                     message), message
+    assert re.search(
+        r"needs numpy>=\S+ .* Python 3\.\d+\.\d+ at \S+ does not have: install it "
+        r"into that Python \(python3\.\d+ -m pip install 'numpy>=\S+'\)",
+        message,
+    ) or re.search(
+        rf"needs Python 3\.{MINOR} or later .* finds no libpython3\.{MINOR}\.so\.1\.0", message
+    ), message
 
 
-@pytest.mark.parametrize("library, expected", [
-    ("missing", r"COSIM_UNIT_LIBPYTHON=\S+/missing\.so cannot be loaded \(.*No such file.*\): "
-                r"point it at the shared library of a CPython 3\.\d+ or later"),
-    ("none", r"COSIM_UNIT_LIBPYTHON=\S+/none\.so is not a libpython \(it has no Py_GetVersion\)"),
-    ("old", r"COSIM_UNIT_LIBPYTHON=\S+/old\.so is Python 3\.10\.0; this unit needs Python "
-            r"3\.\d+ or later \(built with 3\.\d+\): install CPython"),
-])
-def test_without_a_usable_libpython_instantiate_fails_saying_so(cmaster, unzipped, fake_pythons,
-                                                                 library, expected):
-    result = _c_host(cmaster, unzipped, {"COSIM_UNIT_LIBPYTHON": str(fake_pythons /
-                                                                     f"{library}.so")})
+@pytest.mark.parametrize(
+    "library, expected",
+    [
+        (
+            "missing",
+            r"COSIM_UNIT_LIBPYTHON=\S+/missing\.so cannot be loaded \(.*No such file.*\): "
+            r"point it at the shared library of a CPython 3\.\d+ or later",
+        ),
+        (
+            "none",
+            r"COSIM_UNIT_LIBPYTHON=\S+/none\.so is not a libpython \(it has no Py_GetVersion\)",
+        ),
+        (
+            "old",
+            r"COSIM_UNIT_LIBPYTHON=\S+/old\.so is Python 3\.10\.0; this unit needs Python "
+            r"3\.\d+ or later \(built with 3\.\d+\): install CPython",
+        ),
+    ],
+)
+def test_without_a_usable_libpython_instantiate_fails_saying_so(
+    cmaster, unzipped, fake_pythons, library, expected
+):
+    result = _c_host(
+        cmaster, unzipped, {"COSIM_UNIT_LIBPYTHON": str(fake_pythons / f"{library}.so")}
+    )
     assert result.returncode == 1, result
     assert "fmi2Instantiate failed" in result.stderr
-    assert re.search(r"\[cmaster 3 logStatusError\] fmi2Instantiate: " + expected,
-                     result.stderr), result.stderr
+    assert re.search(r"\[cmaster 3 logStatusError\] fmi2Instantiate: " + expected, result.stderr), (
+        result.stderr
+    )
 
 
 def test_no_libpython_on_the_dynamic_linkers_path(cmaster, unzipped, no_libpython):
@@ -318,22 +427,28 @@ def test_no_libpython_on_the_dynamic_linkers_path(cmaster, unzipped, no_libpytho
     in LD_LIBRARY_PATH, and is no Python of a usable version: none is taken."""
     result = _c_host(cmaster, unzipped, {"LD_LIBRARY_PATH": str(no_libpython)})
     assert result.returncode == 1, result
-    assert re.search(rf"fmi2Instantiate: this unit needs Python 3\.{MINOR} or later \(built with "
-                     rf"3\.{MINOR}\), and the dynamic linker finds no "
-                     rf"libpython3\.{MINOR}\.so\.1\.0 to libpython3\.99\.so\.1\.0: install "
-                     rf"CPython 3\.{MINOR} or later with its shared library", result.stderr), \
-        result.stderr
+    assert re.search(
+        rf"fmi2Instantiate: this unit needs Python 3\.{MINOR} or later \(built with "
+        rf"3\.{MINOR}\), and the dynamic linker finds no "
+        rf"libpython3\.{MINOR}\.so\.1\.0 to libpython3\.99\.so\.1\.0: install "
+        rf"CPython 3\.{MINOR} or later with its shared library",
+        result.stderr,
+    ), result.stderr
 
 
 def test_a_host_python_of_another_version_is_noted(cmaster, unzipped, fake_pythons):
     """A host whose own Python is of another minor version than the build's: a message at
     logging level says the unit runs in it (here a fake one, which then cannot run the front
     end: fmi2Instantiate fails cleanly)."""
-    result = _c_host(cmaster, unzipped, {}, "--libpython", str(fake_pythons / "new.so"),
-                     "--logging", "1")
-    assert re.search(rf"\[cmaster 0 logEvents\] runs in the host process's Python 3\.98\.0 \(the "
-                     rf"unit was built with Python 3\.{MINOR}; its front end runs on Python "
-                     rf"3\.{MINOR} or later\)", result.stderr), result.stderr
+    result = _c_host(
+        cmaster, unzipped, {}, "--libpython", str(fake_pythons / "new.so"), "--logging", "1"
+    )
+    assert re.search(
+        rf"\[cmaster 0 logEvents\] runs in the host process's Python 3\.98\.0 \(the "
+        rf"unit was built with Python 3\.{MINOR}; its front end runs on Python "
+        rf"3\.{MINOR} or later\)",
+        result.stderr,
+    ), result.stderr
     assert result.returncode == 1 and "cannot load the unit's Python front end" in result.stderr
 
 
@@ -345,13 +460,20 @@ def _instantiate(folder: Path, logging: bool = False) -> tuple[FMU2Slave | None,
     and the messages it logged."""
     md = read_model_description(str(folder / "modelDescription.xml"))
     messages: list[str] = []
-    logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message:
-                                    messages.append(message.decode()))
-    callbacks = fmi2CallbackFunctions(logger=logger,
-                                      allocateMemory=defaultCallbacks.allocateMemory,
-                                      freeMemory=defaultCallbacks.freeMemory)
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(folder),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="unit")
+    logger = fmi2CallbackLoggerTYPE(
+        lambda env, name, status, category, message: messages.append(message.decode())
+    )
+    callbacks = fmi2CallbackFunctions(
+        logger=logger,
+        allocateMemory=defaultCallbacks.allocateMemory,
+        freeMemory=defaultCallbacks.freeMemory,
+    )
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=str(folder),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="unit",
+    )
     fmu._callbacks = callbacks  # kept alive with the instance
     try:
         fmu.instantiate(callbacks=callbacks, loggingOn=logging)
@@ -369,8 +491,14 @@ def test_a_missing_or_old_package_fails_instantiate_saying_how_to_get_it(unzippe
     shutil.copytree(unzipped, folder)
     needs = json.loads((folder / "resources" / "requirements.json").read_text())
     needs["packages"][0]["minimum"] = "999.0"
-    needs["packages"].append({"distribution": "no-such-dist", "module": "no_such_module_xyz",
-                              "minimum": "1.0", "built_with": "1.0.2"})
+    needs["packages"].append(
+        {
+            "distribution": "no-such-dist",
+            "module": "no_such_module_xyz",
+            "minimum": "1.0",
+            "built_with": "1.0.2",
+        }
+    )
     (folder / "resources" / "requirements.json").write_text(json.dumps(needs))
     fmu, messages = _instantiate(folder)
     assert fmu is None
@@ -383,7 +511,9 @@ def test_a_missing_or_old_package_fails_instantiate_saying_how_to_get_it(unzippe
         rf"has it to PYTHONPATH; and no-such-dist>=1\.0 \(the module no_such_module_xyz; built "
         rf"with 1\.0\.2\), which Python .* does not have: install it into that Python "
         rf"\({python} -m pip install 'no-such-dist>=1\.0'\) or add a folder that has it to "
-        rf"PYTHONPATH", message), message
+        rf"PYTHONPATH",
+        message,
+    ), message
 
 
 def test_the_same_python_in_the_host_is_not_noted(unzipped):
@@ -421,8 +551,9 @@ def test_units_and_the_installed_api_never_share_a_module(tmp_path):
             "packages": sorted(n for n in sys.modules if n.startswith("_cosim_unit_gain_")
                                and n.count(".") == 0)}}))
         """)
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                            cwd=tmp_path, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, cwd=tmp_path, timeout=120
+    )
     assert result.returncode == 0, result.stderr
     found = json.loads(result.stdout.splitlines()[-1])
     assert found["y"] == [[2.0, 2.0, 2.0], [3.0, 3.0, 3.0]]  # y[1] = k u[1], u[1] = 1
@@ -455,9 +586,18 @@ def fmpy_venv(tmp_path_factory) -> Path:
     installed files linked into its site-packages, nothing of robot-cosim."""
     venv = tmp_path_factory.mktemp("fmpy_venv")
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    site = Path(subprocess.run([str(venv / "bin" / "python"), "-c",
-                                "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                               capture_output=True, text=True, check=True).stdout.strip())
+    site = Path(
+        subprocess.run(
+            [
+                str(venv / "bin" / "python"),
+                "-c",
+                "import sysconfig; print(sysconfig.get_paths()['purelib'])",
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    )
     for dist in _distributions(["fmpy", "numpy"]):
         tops = {Path(f).parts[0] for f in dist.files if not str(f).startswith("..")}
         for top in tops:
@@ -467,8 +607,7 @@ def fmpy_venv(tmp_path_factory) -> Path:
     return venv / "bin" / "python"
 
 
-def test_fmpy_in_a_fresh_venv_runs_a_unit_copied_into_an_empty_folder(gain, fmpy_venv,
-                                                                       tmp_path):
+def test_fmpy_in_a_fresh_venv_runs_a_unit_copied_into_an_empty_folder(gain, fmpy_venv, tmp_path):
     """fmpy.simulate_fmu in a venv that has no robot-cosim, in a folder that has nothing but
     the FMU: y = k u with the k it sets, the step count, and the venv indeed without
     fmu_sources or cosim."""
@@ -487,8 +626,14 @@ def test_fmpy_in_a_fresh_venv_runs_a_unit_copied_into_an_empty_folder(gain, fmpy
                           "steps": result["steps"].tolist()}}))
         """)
     env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin")}
-    result = subprocess.run([str(fmpy_venv), "-c", script], capture_output=True, text=True,
-                            cwd=folder, env=env, timeout=120)
+    result = subprocess.run(
+        [str(fmpy_venv), "-c", script],
+        capture_output=True,
+        text=True,
+        cwd=folder,
+        env=env,
+        timeout=120,
+    )
     assert result.returncode == 0, result.stderr
     found = json.loads(result.stdout.splitlines()[-1])
     assert found["missing"] == ["fmu_sources", "cosim"]
@@ -501,7 +646,9 @@ def test_fmpy_in_a_fresh_venv_runs_a_unit_copied_into_an_empty_folder(gain, fmpy
 def test_a_string_output_that_is_not_utf8_is_an_error_not_a_null(tmp_path):
     """A String output holding a lone surrogate cannot be handed out as UTF-8: fmi2GetString
     returns fmi2Error naming it (it handed the host a NULL pointer)."""
-    fmu_path = _build(tmp_path, """
+    fmu_path = _build(
+        tmp_path,
+        """
         from fmu_sources.user_unit import Unit, Var
 
         class Text(Unit):
@@ -513,7 +660,8 @@ def test_a_string_output_that_is_not_utf8_is_an_error_not_a_null(tmp_path):
 
             def step(self, t, h):
                 self["text"] = "\\udc80"
-        """)
+        """,
+    )
     folder = tmp_path / "unzipped"
     extract(str(fmu_path), str(folder))
     fmu, messages = _instantiate(folder)

@@ -16,41 +16,63 @@ def _with_event(time="0.01", target='"mechanics.f_ext[1]"', value="5.0"):
 
 
 CASES = {
-    "event on no unit": (_with_event(target="nowhere"), "set: nowhere",
-                         "events[0].set: expected 'unit.variable' of a unit in this scenario, "
-                         "got 'nowhere'"),
-    "event on an unknown variable": (_with_event(target="mechanics.f_xyz"), "f_xyz",
-                                     "events[0].set: no scalar variable 'f_xyz' in mechanics "
-                                     "(mechanics.fmu)"),
-    "event on an output": (_with_event(target='"mechanics.q[1]"'), "mechanics.q[1]",
-                           "events[0].set: mechanics.q[1] is a continuous output; events set "
-                           "inputs or tunable parameters"),
-    "event between communication points": (_with_event(time="0.0105"), "0.0105",
-                                           "events[0].time: t = 0.0105 s is not a "
-                                           "communication point of mechanics (step 0.001 s)"),
-    "event value of the wrong type": (_with_event(target='"controller.kp[1]"', value="high"),
-                                      "value: high", "events[0].value: controller.kp[1]: "
-                                                     "expected a Real value, got 'high'"),
+    "event on no unit": (
+        _with_event(target="nowhere"),
+        "set: nowhere",
+        "events[0].set: expected 'unit.variable' of a unit in this scenario, got 'nowhere'",
+    ),
+    "event on an unknown variable": (
+        _with_event(target="mechanics.f_xyz"),
+        "f_xyz",
+        "events[0].set: no scalar variable 'f_xyz' in mechanics (mechanics.fmu)",
+    ),
+    "event on an output": (
+        _with_event(target='"mechanics.q[1]"'),
+        "mechanics.q[1]",
+        "events[0].set: mechanics.q[1] is a continuous output; events set "
+        "inputs or tunable parameters",
+    ),
+    "event between communication points": (
+        _with_event(time="0.0105"),
+        "0.0105",
+        "events[0].time: t = 0.0105 s is not a communication point of mechanics (step 0.001 s)",
+    ),
+    "event value of the wrong type": (
+        _with_event(target='"controller.kp[1]"', value="high"),
+        "value: high",
+        "events[0].value: controller.kp[1]: expected a Real value, got 'high'",
+    ),
     "stop time off the grid": (
         lambda t: t.replace("stop_time: 0.05", "stop_time: 0.0505\nbase_step: 1.0e-3"),
-        "stop_time: 0.0505", "stop_time: stop_time 0.0505 s is not a multiple of the base "
-                             "step 0.001 s"),
+        "stop_time: 0.0505",
+        "stop_time: stop_time 0.0505 s is not a multiple of the base step 0.001 s",
+    ),
     "a parameter that is an output": (
-        lambda t: t.replace("parameters: {mode: computed_torque}",
-                            "parameters: {mode: computed_torque, err: 1.0}"),
-        "err: 1.0", "units.controller.parameters.err: err[1] is an output, not a parameter"),
+        lambda t: t.replace(
+            "parameters: {mode: computed_torque}", "parameters: {mode: computed_torque, err: 1.0}"
+        ),
+        "err: 1.0",
+        "units.controller.parameters.err: err[1] is an output, not a parameter",
+    ),
     "an input that is a parameter": (
-        lambda t: t.replace("inputs: {f_ext: [0, 0, 0, 0, 0, 0]}",
-                            "inputs: {f_ext: [0, 0, 0, 0, 0, 0], q0: 0.1}"),
-        "q0: 0.1", "units.mechanics.inputs.q0: q0[1] is not an input"),
+        lambda t: t.replace(
+            "inputs: {f_ext: [0, 0, 0, 0, 0, 0]}", "inputs: {f_ext: [0, 0, 0, 0, 0, 0], q0: 0.1}"
+        ),
+        "q0: 0.1",
+        "units.mechanics.inputs.q0: q0[1] is not an input",
+    ),
     "an input driven twice": (
-        lambda t: t + "  - mechanics.q -> controller.q_meas\n", "connections:",
-        "connections: controller.q_meas[1] is driven twice (by mechanics.q[1] and "
-        "mechanics.q[1])"),
+        lambda t: t + "  - mechanics.q -> controller.q_meas\n",
+        "connections:",
+        "connections: controller.q_meas[1] is driven twice (by mechanics.q[1] and mechanics.q[1])",
+    ),
     "element counts that differ": (
-        lambda t: t.replace("mechanics.q -> controller.q_meas",
-                            "mechanics.ee_pos -> controller.q_meas"), "mechanics.ee_pos",
-        "connections[0]: mechanics.ee_pos has 3 elements but controller.q_meas has 6"),
+        lambda t: t.replace(
+            "mechanics.q -> controller.q_meas", "mechanics.ee_pos -> controller.q_meas"
+        ),
+        "mechanics.ee_pos",
+        "connections[0]: mechanics.ee_pos has 3 elements but controller.q_meas has 6",
+    ),
 }
 
 
@@ -61,31 +83,47 @@ def test_each_system_problem_names_file_line_key(tmp_path, fmu_dir, case):  # no
     path = write(tmp_path, text)
     problems = problems_of(path, fmu_dir)
     line = line_of(text, needle)
-    assert any(p == f"{path}:{line}: {expected}" or p.startswith(f"{path}:{line}: {expected}")
-               for p in problems), problems
+    assert any(
+        p == f"{path}:{line}: {expected}" or p.startswith(f"{path}:{line}: {expected}")
+        for p in problems
+    ), problems
 
 
 # A scenario with schema errors of every kind the schema knows (a top-level key, a unit's step,
 # decimation and unknown key, an input value, a connection, an event time) and system errors
 # behind them (a parameter's length, a connection's variable, an event's variable), and the
 # same scenario with only its schema errors fixed.
-SCHEMA_AND_SYSTEM = CHAIN.replace("stop_time: 0.05", "stop_time: 0.05\ncolour: red").replace(
-    "parameters: {mode: computed_torque}", "parameters: {mode: computed_torque, kp: [1, 2]}"
-).replace("drives: {fmu: ideal_drives.fmu, step: 1.0e-3}",
-          "drives: {fmu: ideal_drives.fmu, step: fast}").replace(
-    "drivetrain: {fmu: drivetrain.fmu, step: 1.0e-3}",
-    "drivetrain: {fmu: drivetrain.fmu, step: 1.0e-3, decimation: 0, size: 3}").replace(
-    "inputs: {f_ext: [0, 0, 0, 0, 0, 0]}", "inputs: {f_ext: high}").replace(
-    "  - mechanics.qd -> controller.qd_meas\n",
-    "  - mechanics.qd -> controller.qd_meas\n  - mechanics.qd -> controller.nothing\n  - 5\n"
-) + """events:
+SCHEMA_AND_SYSTEM = (
+    CHAIN.replace("stop_time: 0.05", "stop_time: 0.05\ncolour: red")
+    .replace(
+        "parameters: {mode: computed_torque}", "parameters: {mode: computed_torque, kp: [1, 2]}"
+    )
+    .replace(
+        "drives: {fmu: ideal_drives.fmu, step: 1.0e-3}",
+        "drives: {fmu: ideal_drives.fmu, step: fast}",
+    )
+    .replace(
+        "drivetrain: {fmu: drivetrain.fmu, step: 1.0e-3}",
+        "drivetrain: {fmu: drivetrain.fmu, step: 1.0e-3, decimation: 0, size: 3}",
+    )
+    .replace("inputs: {f_ext: [0, 0, 0, 0, 0, 0]}", "inputs: {f_ext: high}")
+    .replace(
+        "  - mechanics.qd -> controller.qd_meas\n",
+        "  - mechanics.qd -> controller.qd_meas\n  - mechanics.qd -> controller.nothing\n  - 5\n",
+    )
+    + """events:
   - {time: 0.01, set: controller.nope, value: 3}
   - {time: -1, set: "controller.kp[1]", value: 3}
 """
-SCHEMA_FIXED = SCHEMA_AND_SYSTEM.replace("\ncolour: red", "").replace(
-    "step: fast", "step: 1.0e-3").replace(", decimation: 0, size: 3", "").replace(
-    "f_ext: high", "f_ext: [0, 0, 0, 0, 0, 0]").replace("  - 5\n", "").replace(
-    "time: -1", "time: 0.02")
+)
+SCHEMA_FIXED = (
+    SCHEMA_AND_SYSTEM.replace("\ncolour: red", "")
+    .replace("step: fast", "step: 1.0e-3")
+    .replace(", decimation: 0, size: 3", "")
+    .replace("f_ext: high", "f_ext: [0, 0, 0, 0, 0, 0]")
+    .replace("  - 5\n", "")
+    .replace("time: -1", "time: 0.02")
+)
 
 
 def test_schema_errors_do_not_hide_the_system_errors(tmp_path, fmu_dir):  # noqa: F811
@@ -107,8 +145,14 @@ def test_schema_errors_do_not_hide_the_system_errors(tmp_path, fmu_dir):  # noqa
         line, key, message = text.split(": ", 1)[0].rsplit(":", 1)[1], *text.split(": ", 2)[1:]
         word = next(w for w in shift if w in message)
         assert (int(line) + shift[word], key, message) in reported, (text, reported)
-    schema_keys = {"colour", "units.drives.step", "units.drivetrain.decimation",
-                   "units.drivetrain.size", "units.mechanics.inputs.f_ext", "connections[3]",
-                   "events[1].time"}
+    schema_keys = {
+        "colour",
+        "units.drives.step",
+        "units.drivetrain.decimation",
+        "units.drivetrain.size",
+        "units.mechanics.inputs.f_ext",
+        "connections[3]",
+        "events[1].time",
+    }
     assert schema_keys <= {key for _, key, _ in reported}
     assert len(reported) == len(schema_keys) + 3  # nothing that follows from the drives left out

@@ -56,9 +56,15 @@ VIEWER = "  unit: mechanics\n  frames: [link1, link2, link3, link4, link5, link6
 
 @pytest.fixture(scope="module")
 def fmu_dir(tmp_path_factory):
-    return build_fmus(tmp_path_factory.mktemp("fmus"), (
-        mechanics.unit_spec(), drivetrain.unit_spec(), controller.unit_spec(),
-        ideal_drives.unit_spec()))
+    return build_fmus(
+        tmp_path_factory.mktemp("fmus"),
+        (
+            mechanics.unit_spec(),
+            drivetrain.unit_spec(),
+            controller.unit_spec(),
+            ideal_drives.unit_spec(),
+        ),
+    )
 
 
 def run(tmp_path: Path, fmu_dir: Path, viewer: str = VIEWER, name: str = "run") -> Path:
@@ -96,8 +102,15 @@ def to_matrix(translation, rotation) -> np.ndarray:
 def test_every_channel_decodes_with_the_mcap_decoders(recording):
     channels, _, _, _ = read_summary(recording)
     topics = {c.topic: c for c in channels}
-    assert {"/tf", "/robot_description", "/joint_states", "/controller", "/drives",
-            "/drivetrain", "/mechanics"} <= set(topics)
+    assert {
+        "/tf",
+        "/robot_description",
+        "/joint_states",
+        "/controller",
+        "/drives",
+        "/drivetrain",
+        "/mechanics",
+    } <= set(topics)
     assert topics["/tf"].schema == "tf2_msgs/msg/TFMessage"  # Foxglove's 3D panel and ROS 2
     assert topics["/tf"].encoding == "cdr"
     assert topics["/joint_states"].schema == "sensor_msgs/msg/JointState"
@@ -127,8 +140,10 @@ def test_tf_tree_is_the_urdf_chain_and_matches_forward_kinematics(recording):
         pairs = [(tr.header.frame_id, tr.child_frame_id) for tr in message.transforms]
         # one transform per link, parent -> child exactly as the URDF's movable joints
         assert pairs == [(j.parent, j.child) for j in movable]
-        assert all(tr.header.stamp.sec * 10**9 + tr.header.stamp.nanosec == t_ns
-                   for tr in message.transforms)
+        assert all(
+            tr.header.stamp.sec * 10**9 + tr.header.stamp.nanosec == t_ns
+            for tr in message.transforms
+        )
         poses = frame_poses(robot, q_k)
         steps = link_transforms(robot, q_k)
         base_T = {"base_link": np.eye(4)}
@@ -160,9 +175,12 @@ def test_joint_states_are_the_recorded_signals(recording):
     t_dt, dt = read_unit_channel(recording, "/drivetrain")
     times = [m[0] for m in messages]
     names = [j.name for j in urdf_joints(urdf) if j.type == "revolute"]
-    for (t_ns, state), q, qd, tau in zip(messages, at_times(t_mech, mech["q"], times),
-                                         at_times(t_mech, mech["qd"], times),
-                                         at_times(t_dt, dt["tau_j"], times)):
+    for (t_ns, state), q, qd, tau in zip(
+        messages,
+        at_times(t_mech, mech["q"], times),
+        at_times(t_mech, mech["qd"], times),
+        at_times(t_dt, dt["tau_j"], times),
+    ):
         assert state.name == names == [f"joint{i}" for i in range(1, 7)]
         assert state.header.stamp.sec * 10**9 + state.header.stamp.nanosec == t_ns
         assert state.header.frame_id == "base_link"  # viewer.parent
@@ -177,8 +195,11 @@ def test_joint_state_encoder_writes_what_the_cdr_writer_writes():
     from master.viewer import JointStateEncoder, encode_joint_state
 
     rng = np.random.default_rng(3)
-    for names, lengths in ((["a", "joint_22", "j3"], (3, 3, 3)), (["x"] * 6, (6, 6, 0)),
-                           ([], (0, 2, 5))):
+    for names, lengths in (
+        (["a", "joint_22", "j3"], (3, 3, 3)),
+        (["x"] * 6, (6, 6, 0)),
+        ([], (0, 2, 5)),
+    ):
         encoder = JointStateEncoder(names, lengths)
         for t_ns in (0, 1, 999_999_999, 2_500_000_001, 2**40):
             arrays = [rng.normal(size=n) for n in lengths]
@@ -205,36 +226,59 @@ def _library_cdr(messages: list[tuple[str, str, dict]]) -> list[bytes]:
 def test_cdr_encoders_write_what_the_ros2_library_writes():
     """The hand-written CDR of /joint_states and /robot_description (kept: mcap-ros2-support's
     encoder is private, and ~7x slower per JointState) is byte for byte the library's."""
-    from master.viewer import (JOINT_STATE_SCHEMA, STRING_SCHEMA, JointStateEncoder,
-                               encode_joint_state, encode_string)
+    from master.viewer import (
+        JOINT_STATE_SCHEMA,
+        STRING_SCHEMA,
+        JointStateEncoder,
+        encode_joint_state,
+        encode_string,
+    )
 
     rng = np.random.default_rng(4)
     cases = []
-    for names, lengths in ((["a", "joint_22", "j3"], (3, 3, 3)), (["x", "äxis"] * 3, (6, 6, 0)),
-                           ([], (0, 2, 5)), (["j"], (0, 0, 0))):
+    for names, lengths in (
+        (["a", "joint_22", "j3"], (3, 3, 3)),
+        (["x", "äxis"] * 3, (6, 6, 0)),
+        ([], (0, 2, 5)),
+        (["j"], (0, 0, 0)),
+    ):
         for t_ns in (0, 999_999_999, 2_500_000_001, 2**40):
             arrays = [rng.normal(size=n) for n in lengths]
             cases.append((names, t_ns, arrays))
     texts = ["", "<robot name='r'/>", "Grüße\n" * 100]
     library = _library_cdr(
-        [("sensor_msgs/msg/JointState", JOINT_STATE_SCHEMA,
-          {"header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": ""},
-           "name": names, "position": a[0].tolist(), "velocity": a[1].tolist(),
-           "effort": a[2].tolist()}) for names, t, a in cases]
-        + [("std_msgs/msg/String", STRING_SCHEMA, {"data": text}) for text in texts])
+        [
+            (
+                "sensor_msgs/msg/JointState",
+                JOINT_STATE_SCHEMA,
+                {
+                    "header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": ""},
+                    "name": names,
+                    "position": a[0].tolist(),
+                    "velocity": a[1].tolist(),
+                    "effort": a[2].tolist(),
+                },
+            )
+            for names, t, a in cases
+        ]
+        + [("std_msgs/msg/String", STRING_SCHEMA, {"data": text}) for text in texts]
+    )
     for (names, t_ns, arrays), expected in zip(cases, library):
         assert encode_joint_state(t_ns, names, *arrays) == expected
         encoder = JointStateEncoder(names, tuple(len(a) for a in arrays))
         assert encoder.encode(t_ns, *arrays) == expected
     for start in range(0, len(cases), 4):  # the 4 instants of each joint list at once
-        group = cases[start:start + 4]
+        group = cases[start : start + 4]
         names, lengths = group[0][0], tuple(len(a) for a in group[0][2])
         many = JointStateEncoder(names, lengths).encode_many(
             np.array([t_ns for _, t_ns, _ in group]),
-            *(np.array([arrays[i] for _, _, arrays in group]).reshape(4, lengths[i])
-              for i in range(3)))
-        assert many == library[start:start + 4]
-    for text, expected in zip(texts, library[len(cases):]):
+            *(
+                np.array([arrays[i] for _, _, arrays in group]).reshape(4, lengths[i])
+                for i in range(3)
+            ),
+        )
+        assert many == library[start : start + 4]
+    for text, expected in zip(texts, library[len(cases) :]):
         assert encode_string(text) == expected
 
 
@@ -245,28 +289,51 @@ def test_tf_message_encoder_writes_what_the_ros2_library_writes():
 
     rng = np.random.default_rng(6)
     cases = []
-    for pairs in ([("base_link", "link1"), ("link1", "link2"), ("link2", "l3")],
-                  [("w", "äx")], [("a" * k, "b" * (7 - k)) for k in range(7)]):
+    for pairs in (
+        [("base_link", "link1"), ("link1", "link2"), ("link2", "l3")],
+        [("w", "äx")],
+        [("a" * k, "b" * (7 - k)) for k in range(7)],
+    ):
         for t_ns in (0, 999_999_999, 2_500_000_001, 2**40):
-            cases.append((pairs, t_ns, rng.normal(size=(len(pairs), 3)),
-                          rng.normal(size=(len(pairs), 4))))
-    library = _library_cdr([
-        ("tf2_msgs/msg/TFMessage", TF_SCHEMA, {"transforms": [
-            {"header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": parent},
-             "child_frame_id": child,
-             "transform": {"translation": dict(zip("xyz", p.tolist())),
-                           "rotation": dict(zip("xyzw", q.tolist()))}}
-            for (parent, child), p, q in zip(pairs, translation, rotation)]})
-        for pairs, t, translation, rotation in cases])
+            cases.append(
+                (pairs, t_ns, rng.normal(size=(len(pairs), 3)), rng.normal(size=(len(pairs), 4)))
+            )
+    library = _library_cdr(
+        [
+            (
+                "tf2_msgs/msg/TFMessage",
+                TF_SCHEMA,
+                {
+                    "transforms": [
+                        {
+                            "header": {
+                                "stamp": {"sec": t // 10**9, "nanosec": t % 10**9},
+                                "frame_id": parent,
+                            },
+                            "child_frame_id": child,
+                            "transform": {
+                                "translation": dict(zip("xyz", p.tolist())),
+                                "rotation": dict(zip("xyzw", q.tolist())),
+                            },
+                        }
+                        for (parent, child), p, q in zip(pairs, translation, rotation)
+                    ]
+                },
+            )
+            for pairs, t, translation, rotation in cases
+        ]
+    )
     for (pairs, t_ns, translation, rotation), expected in zip(cases, library):
         assert encode_tf_message(t_ns, pairs, translation, rotation) == expected
         assert TfMessageEncoder(pairs).encode(t_ns, translation, rotation) == expected
     for start in range(0, len(cases), 4):  # the 4 instants of each frame list at once
-        group = cases[start:start + 4]
+        group = cases[start : start + 4]
         many = TfMessageEncoder(group[0][0]).encode_many(
-            np.array([c[1] for c in group]), np.array([c[2] for c in group]),
-            np.array([c[3] for c in group]))
-        assert many == library[start:start + 4]
+            np.array([c[1] for c in group]),
+            np.array([c[2] for c in group]),
+            np.array([c[3] for c in group]),
+        )
+        assert many == library[start : start + 4]
 
 
 def test_relative_poses_are_scipys_rotation_algebra():
@@ -310,8 +377,9 @@ def test_robot_description_is_the_mechanics_model(recording):
         M = pin.crba(model, data, q)
         np.testing.assert_allclose(M, pin.crba(reference, ref_data, q), rtol=0, atol=1e-12)
         # the FMU's mechanics adds the rotors' reflected inertia (armature) on the diagonal
-        np.testing.assert_allclose(M + np.diag(robot.armature), pin.crba(rotor, rotor_data, q),
-                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            M + np.diag(robot.armature), pin.crba(rotor, rotor_data, q), rtol=0, atol=1e-12
+        )
         pin.framesForwardKinematics(model, data, q)
         poses = frame_poses(robot, q)
         for i in range(6):
@@ -320,7 +388,7 @@ def test_robot_description_is_the_mechanics_model(recording):
 
 
 def test_viewer_section_problems_are_reported_with_their_line(tmp_path, fmu_dir):
-    bad = ("  unit: mechanics\n  frames: [link1, elbow]\n  joint_efforts: torque\n")
+    bad = "  unit: mechanics\n  frames: [link1, elbow]\n  joint_efforts: torque\n"
     with pytest.raises(ScenarioError) as info:
         run(tmp_path, fmu_dir, bad, "bad")
     text = str(info.value)
@@ -338,8 +406,11 @@ def test_foxglove_layout_plots_recorded_signals(recording):
     assert three_d["scene"]["transforms"]["enablePreloading"] is True  # /tf preloaded
     for config in panels.values():  # titled for Foxglove and for Lichtblick
         assert config["foxglovePanelTitle"] == config["lichtblickPanelTitle"] != ""
-    channels = {c.topic: json.loads(c.metadata["fields"])
-                for c in read_summary(recording)[0] if "fields" in c.metadata}
+    channels = {
+        c.topic: json.loads(c.metadata["fields"])
+        for c in read_summary(recording)[0]
+        if "fields" in c.metadata
+    }
     plotted = set()
     for panel_id, config in panels.items():
         if not panel_id.startswith("Plot!"):
@@ -353,8 +424,7 @@ def test_foxglove_layout_plots_recorded_signals(recording):
     assert {"/controller.err", "/drives.i_q", "/drives.tau_m"} <= plotted
 
     def leaves(node):
-        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(
-            node["second"])
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
 
     assert sorted(leaves(layout["layout"])) == sorted(panels)
 
@@ -365,7 +435,9 @@ def test_validate_reports_the_viewer_section_problems(tmp_path, fmu_dir):
     from master.system import build_system
 
     path = tmp_path / "bad.yaml"
-    path.write_text(SCENARIO.format(stop=STOP, viewer="  unit: mechanics\n  frames: [link1, elbow]"))
+    path.write_text(
+        SCENARIO.format(stop=STOP, viewer="  unit: mechanics\n  frames: [link1, elbow]")
+    )
     system, problems = build_system(load_scenario(path), [fmu_dir])
     assert system is None
     assert any(p.key == "viewer.frames" and "elbow" in p.message for p in problems), problems

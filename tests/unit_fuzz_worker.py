@@ -26,33 +26,68 @@ def real_value(rng: random.Random, var) -> float:
     """A hostile Real for ``var``: near its start, its bounds and beyond, huge, tiny, NaN, inf."""
     start = float(var.start) if var.start not in (None, "") else 0.0
     bounds = [float(b) for b in (var.min, var.max) if b is not None]
-    choices = [start, start * rng.uniform(-3, 3), rng.uniform(-1, 1) * 10 ** rng.uniform(-12, 12),
-               1e300, -1e300, 5e-324, math.nan, math.inf, -math.inf, 0.0]
+    choices = [
+        start,
+        start * rng.uniform(-3, 3),
+        rng.uniform(-1, 1) * 10 ** rng.uniform(-12, 12),
+        1e300,
+        -1e300,
+        5e-324,
+        math.nan,
+        math.inf,
+        -math.inf,
+        0.0,
+    ]
     choices += [b + d for b in bounds for d in (0.0, -1e-9 * (1 + abs(b)), 1e-9 * (1 + abs(b)))]
     return rng.choice(choices)
 
 
 def integer_value(rng: random.Random, var) -> int:
     start = int(var.start) if var.start not in (None, "") else 0
-    return rng.choice([start, start + 1, start - 1, 0, -1, 2**31 - 1, -2**31, rng.randint(-9, 9)])
+    return rng.choice([start, start + 1, start - 1, 0, -1, 2**31 - 1, -(2**31), rng.randint(-9, 9)])
 
 
 def string_value(rng: random.Random, var) -> str:
-    return rng.choice(["", str(var.start or ""), "nonsense", "x" * 5000, "/no/such/file.csv",
-                       "\u00e9\u4e2d", "1e3"])
+    return rng.choice(
+        [
+            "",
+            str(var.start or ""),
+            "nonsense",
+            "x" * 5000,
+            "/no/such/file.csv",
+            "\u00e9\u4e2d",
+            "1e3",
+        ]
+    )
 
 
 def step_size(rng: random.Random, default: float) -> float:
-    return rng.choice([default, default, default * rng.uniform(0.1, 3.0), 1.6e-13, 1e-15,
-                       default * 1000, 5.0, 0.0, -default, math.nan, math.inf])
+    return rng.choice(
+        [
+            default,
+            default,
+            default * rng.uniform(0.1, 3.0),
+            1.6e-13,
+            1e-15,
+            default * 1000,
+            5.0,
+            0.0,
+            -default,
+            math.nan,
+            math.inf,
+        ]
+    )
 
 
 class Case:
     def __init__(self, md, folder: str, rng: random.Random, number: int):
         self.md, self.rng, self.number = md, rng, number
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=f"fuzz{number}")
+        self.fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=folder,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=f"fuzz{number}",
+        )
         self._logger = fmi2CallbackLoggerTYPE(lambda *args: None)
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = self._logger
@@ -82,8 +117,9 @@ class Case:
                 value = integer_value(self.rng, var)
                 self.call(f"setInteger {var.name}={value}", self.fmu.setInteger, vr, [value])
             elif var.type == "Boolean":
-                self.call(f"setBoolean {var.name}", self.fmu.setBoolean, vr,
-                          [self.rng.random() < 0.5])
+                self.call(
+                    f"setBoolean {var.name}", self.fmu.setBoolean, vr, [self.rng.random() < 0.5]
+                )
             else:
                 value = string_value(self.rng, var)
                 self.call(f"setString {var.name}={value[:40]!r}", self.fmu.setString, vr, [value])
@@ -93,8 +129,11 @@ class Case:
         parameters = [v for v in md.modelVariables if v.causality == "parameter"]
         inputs = [v for v in md.modelVariables if v.causality == "input"]
         reals = [v.valueReference for v in md.modelVariables if v.type == "Real"]
-        default = float(md.defaultExperiment.stepSize) if md.defaultExperiment and \
-            md.defaultExperiment.stepSize else 1e-3
+        default = (
+            float(md.defaultExperiment.stepSize)
+            if md.defaultExperiment and md.defaultExperiment.stepSize
+            else 1e-3
+        )
         self.call("instantiate", self.fmu.instantiate, False, self.callbacks, False)
         try:
             if self.call("setupExperiment", self.fmu.setupExperiment, None, 0.0) > 1:

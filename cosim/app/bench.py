@@ -43,8 +43,14 @@ def _median(values) -> float:
 def paper_timings(repeats: int = 3, quick: bool = False, robot=None) -> list[dict]:
     """Median over ``repeats`` of each Table 2-4 experiment's wall time (scaled to the paper's
     horizon when ``quick`` shortens it, as :func:`cosim.app.paper.timing_table` does)."""
-    from cosim.app.paper import (Results, Settings, circle_experiment, forward_experiment,
-                             inverse_experiment, timing_table)
+    from cosim.app.paper import (
+        Results,
+        Settings,
+        circle_experiment,
+        forward_experiment,
+        inverse_experiment,
+        timing_table,
+    )
     from cosim.robot import load_robot
 
     robot = robot or load_robot()
@@ -62,18 +68,30 @@ def paper_timings(repeats: int = 3, quick: bool = False, robot=None) -> list[dic
         ours = [run[i]["ours_s"] for run in runs]
         cpu = _median(run[i]["ours_cpu_s"] for run in runs)
         median = _median(ours)
-        rows.append({"table": row["table"], "experiment": row["experiment"], "ours_s": median,
-                     "ours_runs_s": ours, "paper_s": row["paper_s"],
-                     "ratio": median / row["paper_s"], "ours_cpu_s": cpu,
-                     "cpu_ratio": cpu / row["paper_s"]})
+        rows.append(
+            {
+                "table": row["table"],
+                "experiment": row["experiment"],
+                "ours_s": median,
+                "ours_runs_s": ours,
+                "paper_s": row["paper_s"],
+                "ratio": median / row["paper_s"],
+                "ours_cpu_s": cpu,
+                "cpu_ratio": cpu / row["paper_s"],
+            }
+        )
     return rows
 
 
 # ---- 2. the full twin -------------------------------------------------------------------------
 
 
-def twin_real_time(scenarios=TWIN_SCENARIOS, repeats: int = 3, stop_time: float | None = None,
-                   workdir: Path | None = None) -> list[dict]:
+def twin_real_time(
+    scenarios=TWIN_SCENARIOS,
+    repeats: int = 3,
+    stop_time: float | None = None,
+    workdir: Path | None = None,
+) -> list[dict]:
     """Real-time factor of each scenario (median over ``repeats`` runs of the master)."""
     from cosim.app.locations import fmu_search
     from cosim.app.verify import scenario_path
@@ -83,20 +101,35 @@ def twin_real_time(scenarios=TWIN_SCENARIOS, repeats: int = 3, stop_time: float 
     with tempfile.TemporaryDirectory(prefix="cosim_bench_") as tmp:
         work = Path(workdir) if workdir else Path(tmp)
         for name in scenarios:
-            summaries = [run_scenario(scenario_path(name), work / f"{name}.mcap",
-                                      stop_time=stop_time, fmu_search=fmu_search(),
-                                      progress=False) for _ in range(repeats)]
+            summaries = [
+                run_scenario(
+                    scenario_path(name),
+                    work / f"{name}.mcap",
+                    stop_time=stop_time,
+                    fmu_search=fmu_search(),
+                    progress=False,
+                )
+                for _ in range(repeats)
+            ]
             loop = [s.wall_loop_s for s in summaries]
             k = int(np.argsort(loop)[len(loop) // 2])  # the median run's breakdown
             s = summaries[k]
             base_steps = max(s.steps.values())
-            rows.append({"scenario": s.scenario, "simulated_s": s.simulated_s,
-                         "wall_loop_s": _median(loop), "wall_loop_runs_s": loop,
-                         "real_time_factor": s.simulated_s / _median(loop),
-                         "per_unit_s": s.per_unit_s, "do_step_s": s.do_step_s,
-                         "master_s": s.master_s,
-                         "master_us_per_step": s.master_s / base_steps * 1e6,
-                         "steps": s.steps, "fmi_calls": s.fmi_calls})
+            rows.append(
+                {
+                    "scenario": s.scenario,
+                    "simulated_s": s.simulated_s,
+                    "wall_loop_s": _median(loop),
+                    "wall_loop_runs_s": loop,
+                    "real_time_factor": s.simulated_s / _median(loop),
+                    "per_unit_s": s.per_unit_s,
+                    "do_step_s": s.do_step_s,
+                    "master_s": s.master_s,
+                    "master_us_per_step": s.master_s / base_steps * 1e6,
+                    "steps": s.steps,
+                    "fmi_calls": s.fmi_calls,
+                }
+            )
     return rows
 
 
@@ -139,13 +172,14 @@ def raw_call_overhead(calls: int = 20000, repeats: int = 5) -> dict:
         unit.enter_initialization_mode()
         unit.exit_initialization_mode()
         desc = unit.desc
-        unit.prepare_io([v.name for v in desc.of_causality("output")],
-                        [v.name for v in desc.of_causality("input")])
+        unit.prepare_io(
+            [v.name for v in desc.of_causality("output")],
+            [v.name for v in desc.of_causality("input")],
+        )
         unit.inputs[:] = 0.1
         out = {}
         h = 1e-4
-        for name, call in (("set_inputs", unit.set_inputs),
-                           ("get_outputs", unit.get_outputs)):
+        for name, call in (("set_inputs", unit.set_inputs), ("get_outputs", unit.get_outputs)):
             out[name] = _median(_time_calls(call, calls) for _ in range(repeats))
         t = [0.0]
 
@@ -168,8 +202,7 @@ def _time_calls(call, calls: int) -> float:
     return (time.perf_counter() - start) / calls * 1e6
 
 
-def master_overhead(stop_time: float = 1.0, repeats: int = 3,
-                    engines=("native", "python")) -> dict:
+def master_overhead(stop_time: float = 1.0, repeats: int = 3, engines=("native", "python")) -> dict:
     """The master's stepping-loop time for one trivial unit at 10 kHz, with the MCAP recorder
     (median of ``repeats``), per engine."""
     from master.run import run_scenario
@@ -179,24 +212,36 @@ def master_overhead(stop_time: float = 1.0, repeats: int = 3,
         path = Path(tmp) / "trivial.yaml"
         path.write_text(_TRIVIAL.format(stop_time=stop_time, fmu=_drives_fmu()))
         for engine in engines:
-            summaries = [run_scenario(path, Path(tmp) / "trivial.mcap", progress=False,
-                                      engine=engine) for _ in range(repeats)]
+            summaries = [
+                run_scenario(path, Path(tmp) / "trivial.mcap", progress=False, engine=engine)
+                for _ in range(repeats)
+            ]
             loop = _median(s.wall_loop_s for s in summaries)
             master = _median(s.master_s for s in summaries)
             calls = summaries[0].fmi_calls
             steps = sum(summaries[0].steps.values())
-            out[engine] = {"steps": steps, "fmi_calls": calls, "wall_loop_s": loop,
-                           "master_s": master, "us_per_call": loop / calls * 1e6,
-                           "us_per_step": loop / steps * 1e6,
-                           "master_us_per_step": master / steps * 1e6}
+            out[engine] = {
+                "steps": steps,
+                "fmi_calls": calls,
+                "wall_loop_s": loop,
+                "master_s": master,
+                "us_per_call": loop / calls * 1e6,
+                "us_per_step": loop / steps * 1e6,
+                "master_us_per_step": master / steps * 1e6,
+            }
     return out
 
 
 # ---- all of it ----------------------------------------------------------------------------------
 
 
-def bench(repeats: int = 3, quick: bool = False, stop_time: float | None = None,
-          json_path: Path | None = None, progress=None) -> dict:
+def bench(
+    repeats: int = 3,
+    quick: bool = False,
+    stop_time: float | None = None,
+    json_path: Path | None = None,
+    progress=None,
+) -> dict:
     from cosim.app.paper import machine_info
 
     say = progress or (lambda message: None)
@@ -208,8 +253,10 @@ def bench(repeats: int = 3, quick: bool = False, stop_time: float | None = None,
     say("master overhead ...")
     results["fmu_call"] = raw_call_overhead()
     results["master"] = master_overhead(stop_time=0.2 if quick else 1.0, repeats=repeats)
-    results["note"] = ("medians of the repeats; the paper's times are Simulink on a machine it "
-                       "does not state; this machine's cores are shared, so times are noisy")
+    results["note"] = (
+        "medians of the repeats; the paper's times are Simulink on a machine it "
+        "does not state; this machine's cores are shared, so times are noisy"
+    )
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         write_text(json_path, json.dumps(results, indent=2))
@@ -220,39 +267,76 @@ def print_bench(results: dict, console) -> None:
     from rich.table import Table
 
     m = results["machine"]
-    table = Table(title=f"Wall times vs the paper's Tables 2-4, median of {results['repeats']} "
-                        f"(here: {m['cpu']}, {m['cores']} cores, Python {m['python']})")
-    for col in ("table", "experiment", "ours [s]", "paper [s]", "ours / paper",
-                "ours CPU [s]", "CPU / paper"):
+    table = Table(
+        title=f"Wall times vs the paper's Tables 2-4, median of {results['repeats']} "
+        f"(here: {m['cpu']}, {m['cores']} cores, Python {m['python']})"
+    )
+    for col in (
+        "table",
+        "experiment",
+        "ours [s]",
+        "paper [s]",
+        "ours / paper",
+        "ours CPU [s]",
+        "CPU / paper",
+    ):
         table.add_column(col, justify="right")
     for r in results["paper"]:
-        table.add_row(r["table"], r["experiment"], f"{r['ours_s']:.3g}", f"{r['paper_s']:.2f}",
-                      f"{r['ratio']:.2g}", f"{r['ours_cpu_s']:.3g}", f"{r['cpu_ratio']:.2g}")
+        table.add_row(
+            r["table"],
+            r["experiment"],
+            f"{r['ours_s']:.3g}",
+            f"{r['paper_s']:.2f}",
+            f"{r['ratio']:.2g}",
+            f"{r['ours_cpu_s']:.3g}",
+            f"{r['cpu_ratio']:.2g}",
+        )
     console.print(table)
-    table = Table(title="The full twin: real-time factor (simulated time / stepping-loop wall "
-                        "time)")
-    for col in ("scenario", "simulated [s]", "loop wall [s]", "real-time factor",
-                "master [us/step]", "doStep per unit [s]"):
+    table = Table(
+        title="The full twin: real-time factor (simulated time / stepping-loop wall time)"
+    )
+    for col in (
+        "scenario",
+        "simulated [s]",
+        "loop wall [s]",
+        "real-time factor",
+        "master [us/step]",
+        "doStep per unit [s]",
+    ):
         table.add_column(col, justify="right")
     for r in results["twin"]:
         units = ", ".join(f"{u} {s:.2f}" for u, s in r["do_step_s"].items())
-        table.add_row(r["scenario"], f"{r['simulated_s']:g}", f"{r['wall_loop_s']:.2f}",
-                      f"{r['real_time_factor']:.2f}x", f"{r['master_us_per_step']:.1f}", units)
+        table.add_row(
+            r["scenario"],
+            f"{r['simulated_s']:g}",
+            f"{r['wall_loop_s']:.2f}",
+            f"{r['real_time_factor']:.2f}x",
+            f"{r['master_us_per_step']:.1f}",
+            units,
+        )
     console.print(table)
     f = results["fmu_call"]
-    console.print(f"FMU call path from Python (C drives FMU, ideal; {f['inputs']} inputs, "
-                  f"{f['outputs']} outputs): set_inputs {f['set_inputs']:.1f} us, do_step "
-                  f"{f['do_step']:.1f} us, get_outputs {f['get_outputs']:.1f} us per call")
+    console.print(
+        f"FMU call path from Python (C drives FMU, ideal; {f['inputs']} inputs, "
+        f"{f['outputs']} outputs): set_inputs {f['set_inputs']:.1f} us, do_step "
+        f"{f['do_step']:.1f} us, get_outputs {f['get_outputs']:.1f} us per call"
+    )
     for engine, s in results["master"].items():
-        console.print(f"master loop ({engine}) with that one unit at 10 kHz, recording: "
-                      f"{s['us_per_call']:.1f} us per FMI call, {s['us_per_step']:.1f} us per "
-                      f"step, of which the master's own {s['master_us_per_step']:.1f} us "
-                      f"({s['fmi_calls']} calls)")
+        console.print(
+            f"master loop ({engine}) with that one unit at 10 kHz, recording: "
+            f"{s['us_per_call']:.1f} us per FMI call, {s['us_per_step']:.1f} us per "
+            f"step, of which the master's own {s['master_us_per_step']:.1f} us "
+            f"({s['fmi_calls']} calls)"
+        )
     console.print(results["note"])
 
 
-def run_bench(repeats: int = 3, quick: bool = False, stop_time: float | None = None,
-              json_path: str | None = "runs/bench.json") -> int:
+def run_bench(
+    repeats: int = 3,
+    quick: bool = False,
+    stop_time: float | None = None,
+    json_path: str | None = "runs/bench.json",
+) -> int:
     import sys
 
     from rich.console import Console
@@ -260,8 +344,13 @@ def run_bench(repeats: int = 3, quick: bool = False, stop_time: float | None = N
     from cosim.app.locations import build_stale_fmus
 
     build_stale_fmus()
-    results = bench(repeats, quick, stop_time, json_path,
-                    progress=lambda m: print(m, file=sys.stderr, flush=True))
+    results = bench(
+        repeats,
+        quick,
+        stop_time,
+        json_path,
+        progress=lambda m: print(m, file=sys.stderr, flush=True),
+    )
     print_bench(results, Console(width=150))
     if json_path:
         print(f"results: {json_path}")

@@ -19,37 +19,53 @@ EXIT_OK, EXIT_USAGE = 0, 2
 
 def add_commands(commands) -> None:
     identify = commands.add_parser(
-        "identify", help="identify a robot's inertial parameters and friction from a run",
+        "identify",
+        help="identify a robot's inertial parameters and friction from a run",
         epilog="example: cosim identify runs/twin_excitation.mcap -o robot_identified.yaml",
         description="From the encoder angles and motor currents (or drive torques) of a "
-                    "recording: base inertial parameters by weighted least squares on "
-                    "Pinocchio's joint-torque regressor, per-joint Stribeck friction by "
-                    "nonlinear least squares, a physically consistent set of link inertials; "
-                    "writes a robot file, prints the parameters with their standard deviations "
-                    "and the residual RMS per joint, and a PNG of measured against predicted "
-                    "torque. Exit 0 ok, 2 bad input.")
+        "recording: base inertial parameters by weighted least squares on "
+        "Pinocchio's joint-torque regressor, per-joint Stribeck friction by "
+        "nonlinear least squares, a physically consistent set of link inertials; "
+        "writes a robot file, prints the parameters with their standard deviations "
+        "and the residual RMS per joint, and a PNG of measured against predicted "
+        "torque. Exit 0 ok, 2 bad input.",
+    )
     identify.add_argument("run", help="a recording (MCAP) of an excitation run")
-    identify.add_argument("-o", "--out", default="robot_identified.yaml",
-                          help="robot file to write (default: robot_identified.yaml)")
-    identify.add_argument("--robot", help="the prior robot file: kinematics, gears, motors, "
-                                          "and the start of the fit (default: the shipped one)")
+    identify.add_argument(
+        "-o",
+        "--out",
+        default="robot_identified.yaml",
+        help="robot file to write (default: robot_identified.yaml)",
+    )
+    identify.add_argument(
+        "--robot",
+        help="the prior robot file: kinematics, gears, motors, "
+        "and the start of the fit (default: the shipped one)",
+    )
     identify.add_argument("--json", help="also write the estimate as JSON to this file")
     identify.add_argument("--figure", help="the torque figure (default: <out>_torque.png)")
     identify.set_defaults(handler=_identify)
 
     excitation = commands.add_parser(
-        "excitation", help="design a Fourier-series excitation inside the robot's limits",
+        "excitation",
+        help="design a Fourier-series excitation inside the robot's limits",
         epilog="example: cosim excitation --frequency 0.1 -o my_excitation.yaml",
         description="Choose the Fourier coefficients of an excitation trajectory that keep "
-                    "every joint inside its position, speed, acceleration and torque limits "
-                    "and make the identification regressor well conditioned; print the "
-                    "condition number and the share of each limit used, and write the "
-                    "twin_excitation scenario with these coefficients. Exit 0 ok, 2 bad input.")
+        "every joint inside its position, speed, acceleration and torque limits "
+        "and make the identification regressor well conditioned; print the "
+        "condition number and the share of each limit used, and write the "
+        "twin_excitation scenario with these coefficients. Exit 0 ok, 2 bad input.",
+    )
     excitation.add_argument("--robot", help="robot file (default: the shipped one)")
-    excitation.add_argument("--frequency", type=float, default=0.1,
-                            help="base frequency in Hz (default 0.1: a 10 s period)")
-    excitation.add_argument("--seed", type=_seed, default=0,
-                            help="seed of the random start (an integer >= 0)")
+    excitation.add_argument(
+        "--frequency",
+        type=float,
+        default=0.1,
+        help="base frequency in Hz (default 0.1: a 10 s period)",
+    )
+    excitation.add_argument(
+        "--seed", type=_seed, default=0, help="seed of the random start (an integer >= 0)"
+    )
     excitation.add_argument("-o", "--out", help="write the scenario here")
     excitation.set_defaults(handler=_excitation)
 
@@ -93,8 +109,11 @@ def _identify(args) -> int:
         _write_identified(identified, args, prior_path, out, figure)
     except RobotFileError as exc:  # what would be written does not load: nothing was
         detail = " ".join(line.strip() for line in str(exc).splitlines()[1:])
-        print(f"cosim identify: {args.run}: the identified robot is not a valid robot file "
-              f"({detail}); nothing was written", file=sys.stderr)
+        print(
+            f"cosim identify: {args.run}: the identified robot is not a valid robot file "
+            f"({detail}); nothing was written",
+            file=sys.stderr,
+        )
         return EXIT_USAGE
     for line in report_lines(identified, measurements.sources):
         print(line)
@@ -113,10 +132,12 @@ def _write_identified(identified, args, prior_path: Path, out: Path, figure: Pat
     from cosim.robot import RobotFileError, load_robot
     from support.atomic import atomic_path
 
-    note = (f"Identified by `cosim identify {args.run}` from its encoder angles and motor "
-            f"currents;\nprior (kinematics, gears, motors, rotor inertia J_m): {prior_path}.\n"
-            "Link inertials: a physically consistent set producing the identified base "
-            "parameters.\nFriction: per joint, identified (Stribeck, Eqs. 25-26).")
+    note = (
+        f"Identified by `cosim identify {args.run}` from its encoder angles and motor "
+        f"currents;\nprior (kinematics, gears, motors, rotor inertia J_m): {prior_path}.\n"
+        "Link inertials: a physically consistent set producing the identified base "
+        "parameters.\nFriction: per joint, identified (Stribeck, Eqs. 25-26)."
+    )
     with contextlib.ExitStack() as stack:
         robot_file = stack.enter_context(atomic_path(out))
         write_robot_file(identified, prior_path, robot_file, note)
@@ -127,7 +148,8 @@ def _write_identified(identified, args, prior_path: Path, out: Path, figure: Pat
         torque_figure(identified, stack.enter_context(atomic_path(figure)))
         if args.json:
             stack.enter_context(atomic_path(args.json)).write_text(
-                json.dumps(report_json(identified), indent=1))
+                json.dumps(report_json(identified), indent=1)
+            )
 
 
 def _excitation(args) -> int:
@@ -137,8 +159,10 @@ def _excitation(args) -> int:
     from cosim.robot import default_robot_path, load_robot
 
     if not (math.isfinite(args.frequency) and args.frequency > 0):
-        print(f"cosim excitation: --frequency must be a finite number > 0 Hz, got "
-              f"{args.frequency}", file=sys.stderr)
+        print(
+            f"cosim excitation: --frequency must be a finite number > 0 Hz, got {args.frequency}",
+            file=sys.stderr,
+        )
         return EXIT_USAGE
     robot_path = args.robot or default_robot_path()
     robot = load_robot(robot_path)
@@ -147,11 +171,9 @@ def _excitation(args) -> int:
     except ExcitationError as exc:
         print(f"cosim excitation: {robot_path}: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    print(f"condition number of the base regressor over a period: "
-          f"{design.condition_number:.1f}")
+    print(f"condition number of the base regressor over a period: {design.condition_number:.1f}")
     for name, usage in design.usage.items():
-        print(f"{name:>12} limit used per joint: " + "  ".join(f"{100 * u:5.1f} %"
-                                                             for u in usage))
+        print(f"{name:>12} limit used per joint: " + "  ".join(f"{100 * u:5.1f} %" for u in usage))
     if args.out:
         from support.atomic import write_text
 
@@ -196,6 +218,7 @@ def excitation_scenario(design, robot_file: str | None) -> str:
             out.append(line)
     text = "\n".join(out) + "\n"
     if robot_file:
-        text = text.replace("parameters: {armature: true", f"parameters: {{robot_file: "
-                                                           f"{robot_file}, armature: true")
+        text = text.replace(
+            "parameters: {armature: true", f"parameters: {{robot_file: {robot_file}, armature: true"
+        )
     return text

@@ -30,15 +30,20 @@ from cosim.app import locations
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # modules with add_commands(subparsers)
-EXTENSIONS: tuple[str, ...] = ("cosim.app.replay_cli", "cosim.app.sweep_cli",
-                               "cosim.app.verify_cli", "cosim.app.calibration_cli")
+EXTENSIONS: tuple[str, ...] = (
+    "cosim.app.replay_cli",
+    "cosim.app.sweep_cli",
+    "cosim.app.verify_cli",
+    "cosim.app.calibration_cli",
+)
 SUMMARY_SIGNALS = ("err", "e_dc")  # the controller's tracking error, the drives' DC energy
 EXAMPLES = {  # of the master's commands
     "run": "cosim run paper_ctc_twin --stop-time 0.5 --set controller.kp=200 -o runs/stiff.mcap",
     "validate": "cosim validate my_scenario.yaml --set drives.fidelity=switching",
     "inspect": "cosim inspect runs/paper_ctc_twin.mcap",
     "recover": "cosim recover runs/paper_ctc_twin.mcap.part",
-    "export-ssp": "cosim export-ssp twin_push -o twin_push.ssp && cosim run twin_push.ssp"}
+    "export-ssp": "cosim export-ssp twin_push -o twin_push.ssp && cosim run twin_push.ssp",
+}
 
 
 def report_twin(summary, console) -> None:
@@ -64,8 +69,9 @@ def check_robot_files(scenario) -> list:
             try:
                 load_robot(path)
             except RobotFileError as exc:
-                problems.append(scenario.problem(("units", name, "parameters", "robot_file"),
-                                                 str(exc)))
+                problems.append(
+                    scenario.problem(("units", name, "parameters", "robot_file"), str(exc))
+                )
     return problems
 
 
@@ -73,20 +79,23 @@ def twin_application():
     """The hooks through which the master's run/validate/inspect serve the twin."""
     from master.cli import Application
 
-    return Application(resolve_scenario=locations.resolve,
-                       fmu_search=lambda: locations.fmu_search(),
-                       prepare_run=lambda path: locations.build_stale_fmus(path),
-                       summary_signals=SUMMARY_SIGNALS, report=report_twin,
-                       default_scenario=f"{locations.DEFAULT_SCENARIO_NAME}, the full twin's "
-                                        "computed-torque experiment",
-                       examples=EXAMPLES, check=check_robot_files)
+    return Application(
+        resolve_scenario=locations.resolve,
+        fmu_search=lambda: locations.fmu_search(),
+        prepare_run=lambda path: locations.build_stale_fmus(path),
+        summary_signals=SUMMARY_SIGNALS,
+        report=report_twin,
+        default_scenario=f"{locations.DEFAULT_SCENARIO_NAME}, the full twin's "
+        "computed-torque experiment",
+        examples=EXAMPLES,
+        check=check_robot_files,
+    )
 
 
 def _scenarios(args: argparse.Namespace) -> int:
     from support.yamlsource import YamlSourceError, load_yaml
 
-    for title, folder in (("scenarios", locations.SCENARIO_DIR),
-                          ("sweeps", locations.SWEEP_DIR)):
+    for title, folder in (("scenarios", locations.SCENARIO_DIR), ("sweeps", locations.SWEEP_DIR)):
         print(f"{title} (in {folder}):")
         for name, path in locations.shipped(folder).items():
             try:
@@ -127,8 +136,11 @@ def _build_user_units(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else unit.path.parent
         target = (out / f"{unit.cls.name}.fmu").resolve()
         if target in targets:
-            print(f"cosim build: {file} and {targets[target]} both make {target}: expected "
-                  "units of different names", file=sys.stderr)
+            print(
+                f"cosim build: {file} and {targets[target]} both make {target}: expected "
+                "units of different names",
+                file=sys.stderr,
+            )
             return EXIT_USAGE
         targets[target] = file
         checked.append((unit, out))
@@ -150,8 +162,12 @@ def _build(args: argparse.Namespace) -> int:
         return _build_user_units(args)
     out = Path(args.out) if args.out else locations.built_fmu_dir()
     try:
-        built = build_all(out, only_stale=not args.force, names=args.units or None,
-                          fmi=tuple(args.fmi) if args.fmi else FMI_VERSIONS)
+        built = build_all(
+            out,
+            only_stale=not args.force,
+            names=args.units or None,
+            fmi=tuple(args.fmi) if args.fmi else FMI_VERSIONS,
+        )
     except ToolchainError as exc:
         print(f"cosim build: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -166,43 +182,63 @@ def build_parser() -> argparse.ArgumentParser:
     from master.cli import add_commands
 
     parser = argparse.ArgumentParser(
-        prog="cosim", description="Co-simulated digital twin of a 6-DOF industrial robot.",
+        prog="cosim",
+        description="Co-simulated digital twin of a 6-DOF industrial robot.",
         epilog="exit codes: 0 ok, 1 simulation or check failed, 2 bad usage or input\n"
-               "example: cosim run paper_ctc_twin",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--version", action="version",
-                        version=f"%(prog)s {cosim.__version__}")
+        "example: cosim run paper_ctc_twin",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {cosim.__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     paper = commands.add_parser(
-        "paper", help="reproduce the paper's Sections 2-3 (kinematics, dynamics, timings)",
-        epilog="example: cosim paper --quick --json paper.json")
+        "paper",
+        help="reproduce the paper's Sections 2-3 (kinematics, dynamics, timings)",
+        epilog="example: cosim paper --quick --json paper.json",
+    )
     paper.add_argument("--robot", help="robot file (default: the project's at_00011.yaml)")
     paper.add_argument("--json", help="also write the results to this JSON file")
-    paper.add_argument("--quick", action="store_true",
-                       help="shorter horizons and fewer tolerances (for tests)")
+    paper.add_argument(
+        "--quick", action="store_true", help="shorter horizons and fewer tolerances (for tests)"
+    )
     paper.set_defaults(handler=_paper)
 
     scenarios = commands.add_parser(
-        "scenarios", help="list the shipped scenarios and sweeps (run them by name)",
-        epilog="example: cosim scenarios")
+        "scenarios",
+        help="list the shipped scenarios and sweeps (run them by name)",
+        epilog="example: cosim scenarios",
+    )
     scenarios.set_defaults(handler=_scenarios)
 
     build = commands.add_parser(
-        "build", help="package the units as FMI 2.0 FMUs (<unit>.fmu) and the native ones as "
-                      "FMI 3.0 FMUs too (<unit>_fmi3.fmu)",
+        "build",
+        help="package the units as FMI 2.0 FMUs (<unit>.fmu) and the native ones as "
+        "FMI 3.0 FMUs too (<unit>_fmi3.fmu)",
         epilog="example: cosim build --force mechanics drives; cosim build --fmi 3 (your own "
-               "unit: cosim build --unit my_controller.py)")
-    build.add_argument("--fmi", type=int, choices=(2, 3), action="append",
-                       help="only this FMI version (repeatable; default: 2 and 3)")
+        "unit: cosim build --unit my_controller.py)",
+    )
+    build.add_argument(
+        "--fmi",
+        type=int,
+        choices=(2, 3),
+        action="append",
+        help="only this FMI version (repeatable; default: 2 and 3)",
+    )
     build.add_argument("units", nargs="*", help="only these units (default: all)")
-    build.add_argument("--unit", dest="unit_files", action="append", default=[],
-                       metavar="FILE.py", help="package your own unit, a Python file with one "
-                                               "fmu_sources.user_unit.Unit class, as an FMU "
-                                               "next to the file (repeatable)")
+    build.add_argument(
+        "--unit",
+        dest="unit_files",
+        action="append",
+        default=[],
+        metavar="FILE.py",
+        help="package your own unit, a Python file with one "
+        "fmu_sources.user_unit.Unit class, as an FMU "
+        "next to the file (repeatable)",
+    )
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
-    build.add_argument("--out", help="output folder (default: ./fmus of a checkout, else the "
-                                     "per-user cache)")
+    build.add_argument(
+        "--out", help="output folder (default: ./fmus of a checkout, else the per-user cache)"
+    )
     build.set_defaults(handler=_build)
 
     add_commands(commands, twin_application())

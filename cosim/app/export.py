@@ -42,12 +42,14 @@ def _selected(unit: str, name: str, patterns: list[str] | None) -> bool:
         return True
     base = name.split("[", 1)[0]
     candidates = (name, base, f"{unit}.{name}", f"{unit}.{base}")
-    return any(p in candidates or any(fnmatch.fnmatchcase(c, p) for c in candidates)
-               for p in patterns)
+    return any(
+        p in candidates or any(fnmatch.fnmatchcase(c, p) for c in candidates) for p in patterns
+    )
 
 
-def unit_tables(mcap: str | Path, signals: str | list[str] | None = None
-                ) -> dict[str, tuple[list[str], np.ndarray]]:
+def unit_tables(
+    mcap: str | Path, signals: str | list[str] | None = None
+) -> dict[str, tuple[list[str], np.ndarray]]:
     """unit -> (column names, values (N, 1 + k)): ``time`` [s] then the selected numeric FMI
     outputs in recording order (Integer and Boolean as numbers; String outputs left out). Units with no selected column are left out. Raises McapReadError."""
     patterns = _patterns(signals)
@@ -80,23 +82,28 @@ def _write_csv(path: Path, columns: list[str], values: np.ndarray) -> None:
         writer.writerows([repr(x) for x in row] for row in values.tolist())
 
 
-def _write_parquet(path: Path, columns: list[str], values: np.ndarray, unit: str,
-                   source: Path) -> None:
+def _write_parquet(
+    path: Path, columns: list[str], values: np.ndarray, unit: str, source: Path
+) -> None:
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
-        raise ValueError("Parquet export needs pyarrow (pip install pyarrow); "
-                         "or use --format csv") from None
+        raise ValueError(
+            "Parquet export needs pyarrow (pip install pyarrow); or use --format csv"
+        ) from None
     table = pa.table({c: pa.array(values[:, i], pa.float64()) for i, c in enumerate(columns)})
-    table = table.replace_schema_metadata({"unit": unit, "source": str(source),
-                                           "time_unit": "s"})
+    table = table.replace_schema_metadata({"unit": unit, "source": str(source), "time_unit": "s"})
     with atomic_path(path) as partial:
         pq.write_table(table, partial)
 
 
-def export_mcap(mcap: str | Path, fmt: str = "csv", signals: str | list[str] | None = None,
-                out_dir: str | Path | None = None) -> list[Path]:
+def export_mcap(
+    mcap: str | Path,
+    fmt: str = "csv",
+    signals: str | list[str] | None = None,
+    out_dir: str | Path | None = None,
+) -> list[Path]:
     """Write one table per unit; returns the files. ``out_dir`` defaults to the MCAP's folder /
     its stem (runs/x.mcap -> runs/x/). Raises ValueError (McapReadError) for bad input."""
     if fmt not in FORMATS:
@@ -104,8 +111,11 @@ def export_mcap(mcap: str | Path, fmt: str = "csv", signals: str | list[str] | N
     mcap = Path(mcap)
     tables = unit_tables(mcap, signals)
     if not tables:
-        raise ValueError(f"{mcap}: no recorded signal matches {signals!r}" if signals
-                         else f"{mcap}: no unit channels")
+        raise ValueError(
+            f"{mcap}: no recorded signal matches {signals!r}"
+            if signals
+            else f"{mcap}: no unit channels"
+        )
     out = Path(out_dir) if out_dir else mcap.with_suffix("")
     out.mkdir(parents=True, exist_ok=True)
     written = []

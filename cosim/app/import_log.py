@@ -44,8 +44,12 @@ UNITS = {  # quantity -> unit -> factor to SI
     "effort": {"N.m": 1.0, "N*m": 1.0, "Nm": 1.0, "mN.m": 1e-3},
     "current": {"A": 1.0, "mA": 1e-3},
 }
-TARGET = {"position": ("mechanics", "q", "rad"), "velocity": ("mechanics", "qd", "rad/s"),
-          "effort": ("drivetrain", "tau_j", "N.m"), "current": ("drives", "i_q", "A")}
+TARGET = {
+    "position": ("mechanics", "q", "rad"),
+    "velocity": ("mechanics", "qd", "rad/s"),
+    "effort": ("drivetrain", "tau_j", "N.m"),
+    "current": ("drives", "i_q", "A"),
+}
 
 
 class ImportError_(ValueError):
@@ -62,6 +66,7 @@ class Signals:
 
 
 # ---- tables (CSV, Parquet) ------------------------------------------------------------------
+
 
 @dataclass
 class Mapping:
@@ -80,8 +85,9 @@ def load_mapping(path: Path) -> Mapping:
     except YamlSourceError as exc:
         raise ImportError_(str(exc)) from None
     if not isinstance(data, dict):
-        raise ImportError_(f"{path}: expected a mapping of time, {', '.join(UNITS)}; got "
-                           f"{type(data).__name__}")
+        raise ImportError_(
+            f"{path}: expected a mapping of time, {', '.join(UNITS)}; got {type(data).__name__}"
+        )
     mapping = Mapping()
     for key, value in data.items():
         if key == "time":
@@ -94,25 +100,30 @@ def load_mapping(path: Path) -> Mapping:
             mapping.columns[key] = [str(c) for c in value["columns"]]
             mapping.units[key] = str(value.get("unit", next(iter(UNITS[key]))))
         else:
-            raise ImportError_(f"{path}: {key}: unknown key; expected time, "
-                               f"{', '.join(UNITS)}")
+            raise ImportError_(f"{path}: {key}: unknown key; expected time, {', '.join(UNITS)}")
     return mapping
 
 
 def _check_mapping(source: Path, mapping: Mapping) -> None:
     if mapping.time_unit not in TIME_UNITS:
-        raise ImportError_(f"{source}: time unit {mapping.time_unit!r} unknown; expected one "
-                           f"of {', '.join(TIME_UNITS)}")
+        raise ImportError_(
+            f"{source}: time unit {mapping.time_unit!r} unknown; expected one "
+            f"of {', '.join(TIME_UNITS)}"
+        )
     if "position" not in mapping.columns:
-        raise ImportError_(f"{source}: no joint position columns given (--position or the "
-                           "mapping's position: columns)")
+        raise ImportError_(
+            f"{source}: no joint position columns given (--position or the "
+            "mapping's position: columns)"
+        )
     for quantity, names in mapping.columns.items():
         if len(names) != N:
             raise ImportError_(f"{source}: {quantity}: expected {N} columns, got {len(names)}")
         unit = mapping.units[quantity]
         if unit not in UNITS[quantity]:
-            raise ImportError_(f"{source}: {quantity}: unit {unit!r} unknown; expected one of "
-                               f"{', '.join(UNITS[quantity])}")
+            raise ImportError_(
+                f"{source}: {quantity}: unit {unit!r} unknown; expected one of "
+                f"{', '.join(UNITS[quantity])}"
+            )
 
 
 def read_table(source: Path, mapping: Mapping) -> Signals:
@@ -123,15 +134,17 @@ def read_table(source: Path, mapping: Mapping) -> Signals:
     needed = [mapping.time] + [c for names in mapping.columns.values() for c in names]
     missing = [c for c in needed if c not in table]
     if missing:
-        raise ImportError_(f"{source}: missing column(s) {', '.join(missing)}; the file has "
-                           f"{', '.join(table)}")
+        raise ImportError_(
+            f"{source}: missing column(s) {', '.join(missing)}; the file has {', '.join(table)}"
+        )
     t = _finite(source, mapping.time, table[mapping.time]) * TIME_UNITS[mapping.time_unit]
     check_times(source, t, "row")
     signals = Signals(t - t[0], source=str(source))
     for quantity, names in mapping.columns.items():
         factor = UNITS[quantity][mapping.units[quantity]]
-        signals.values[quantity] = np.column_stack(
-            [_finite(source, c, table[c]) for c in names]) * factor
+        signals.values[quantity] = (
+            np.column_stack([_finite(source, c, table[c]) for c in names]) * factor
+        )
     return signals
 
 
@@ -141,24 +154,32 @@ def check_times(source, t: np.ndarray, what: str, numbers=None) -> None:
     a sample, "row" and 1, 2, ... by default, or "message" and the messages' numbers)."""
     numbers = range(1, len(t) + 1) if numbers is None else numbers
     if len(t) < MIN_SAMPLES:
-        raise ImportError_(f"{source}: {len(t)} sample(s); a recording needs at least "
-                           f"{MIN_SAMPLES} (it has a step between samples)")
+        raise ImportError_(
+            f"{source}: {len(t)} sample(s); a recording needs at least "
+            f"{MIN_SAMPLES} (it has a step between samples)"
+        )
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
         k = bad[0] + 1
-        raise ImportError_(f"{source}: {what} {numbers[k]}: time {t[k]:.9g} s does not "
-                           f"increase (previous {what} {t[k - 1]:.9g} s)")
+        raise ImportError_(
+            f"{source}: {what} {numbers[k]}: time {t[k]:.9g} s does not "
+            f"increase (previous {what} {t[k - 1]:.9g} s)"
+        )
     span = t[-1] - t[0]
     if not span <= MAX_SPAN_S:
-        raise ImportError_(f"{source}: the times span {span:.6g} s; a recording holds at most "
-                           f"{MAX_SPAN_S:.6g} s (64-bit nanoseconds): is the time unit right?")
+        raise ImportError_(
+            f"{source}: the times span {span:.6g} s; a recording holds at most "
+            f"{MAX_SPAN_S:.6g} s (64-bit nanoseconds): is the time unit right?"
+        )
     t_ns = np.round((t - t[0]) * 1e9)
     bad = np.flatnonzero(np.diff(t_ns) <= 0)
     if bad.size:
         k = bad[0] + 1
-        raise ImportError_(f"{source}: {what} {numbers[k]}: time {t[k]:.12g} s is within a "
-                           f"nanosecond of the previous {what}'s {t[k - 1]:.12g} s (a recording's "
-                           "times are whole nanoseconds)")
+        raise ImportError_(
+            f"{source}: {what} {numbers[k]}: time {t[k]:.12g} s is within a "
+            f"nanosecond of the previous {what}'s {t[k - 1]:.12g} s (a recording's "
+            "times are whole nanoseconds)"
+        )
 
 
 def _finite(source: Path, column: str, values: np.ndarray) -> np.ndarray:
@@ -168,8 +189,9 @@ def _finite(source: Path, column: str, values: np.ndarray) -> np.ndarray:
         values = np.array([_number(v) for v in values])
     bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
-        raise ImportError_(f"{source}: row {bad[0] + 1}: column {column}: value is not a "
-                           f"finite number")
+        raise ImportError_(
+            f"{source}: row {bad[0] + 1}: column {column}: value is not a finite number"
+        )
     return values
 
 
@@ -199,21 +221,27 @@ def _table_columns(source: Path) -> dict[str, np.ndarray]:
         reason = lines[0] if lines else type(exc).__name__
         raise ImportError_(f"{source}: cannot read the table: {reason}") from None
     _unique_names(source, names)
-    return {name: table.column(k).to_numpy(zero_copy_only=False)
-            for k, name in enumerate(names)}
+    return {name: table.column(k).to_numpy(zero_copy_only=False) for k, name in enumerate(names)}
 
 
 def _unique_names(source: Path, names: list[str]) -> None:
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
-        raise ImportError_(f"{source}: column(s) {', '.join(map(repr, twice))} appear more "
-                           "than once in the header")
+        raise ImportError_(
+            f"{source}: column(s) {', '.join(map(repr, twice))} appear more than once in the header"
+        )
 
 
 # ---- ROS 2 bags (MCAP) ----------------------------------------------------------------------
 
-def read_ros2_bag(source: Path, joints: list[str] | None, joint_topic: str,
-                  extra_topic: str | None, extra_quantity: str) -> Signals:
+
+def read_ros2_bag(
+    source: Path,
+    joints: list[str] | None,
+    joint_topic: str,
+    extra_topic: str | None,
+    extra_quantity: str,
+) -> Signals:
     """JointState messages of ``joint_topic`` (positions, velocities and efforts of the named
     joints, in that order; default: the first message's names) and optionally the motor
     currents or efforts of ``extra_topic``, decoded by mcap's ROS 2 decoder."""
@@ -230,11 +258,13 @@ def read_ros2_bag(source: Path, joints: list[str] | None, joint_topic: str,
             reader = make_reader(handle, decoder_factories=[DecoderFactory()])
             topics = [joint_topic] + ([extra_topic] if extra_topic else [])
             for index, (schema, channel, message, ros) in enumerate(
-                    reader.iter_decoded_messages(topics=topics)):
+                reader.iter_decoded_messages(topics=topics)
+            ):
                 rows[channel.topic].append((index, message.log_time, schema.name, ros))
         except Exception as exc:  # noqa: BLE001 - any parser failure of a foreign file
-            raise ImportError_(f"{source}: not a readable ROS 2 MCAP bag ({type(exc).__name__}:"
-                               f" {exc})") from None
+            raise ImportError_(
+                f"{source}: not a readable ROS 2 MCAP bag ({type(exc).__name__}: {exc})"
+            ) from None
     if not rows[joint_topic]:
         raise ImportError_(f"{source}: no messages on {joint_topic}")
     signals = _joint_states(source, rows[joint_topic], joints)
@@ -242,15 +272,19 @@ def read_ros2_bag(source: Path, joints: list[str] | None, joint_topic: str,
         if not rows[extra_topic]:
             raise ImportError_(f"{source}: no messages on {extra_topic}")
         t_extra, values = _extra(source, rows[extra_topic], joints or signals.source.split(","))
-        inside = (signals.t + signals.t0 >= t_extra[0] - 1e-12) & \
-                 (signals.t + signals.t0 <= t_extra[-1] + 1e-12)
+        inside = (signals.t + signals.t0 >= t_extra[0] - 1e-12) & (
+            signals.t + signals.t0 <= t_extra[-1] + 1e-12
+        )
         if not inside.all():
-            raise ImportError_(f"{source}: {extra_topic} covers {t_extra[0]:.6g} .. "
-                               f"{t_extra[-1]:.6g} s, the joint states "
-                               f"{signals.t[0] + signals.t0:.6g} .. "
-                               f"{signals.t[-1] + signals.t0:.6g} s")
+            raise ImportError_(
+                f"{source}: {extra_topic} covers {t_extra[0]:.6g} .. "
+                f"{t_extra[-1]:.6g} s, the joint states "
+                f"{signals.t[0] + signals.t0:.6g} .. "
+                f"{signals.t[-1] + signals.t0:.6g} s"
+            )
         signals.values[extra_quantity] = np.column_stack(
-            [np.interp(signals.t + signals.t0, t_extra, values[:, j]) for j in range(N)])
+            [np.interp(signals.t + signals.t0, t_extra, values[:, j]) for j in range(N)]
+        )
     signals.source = str(source)
     return signals
 
@@ -258,34 +292,38 @@ def read_ros2_bag(source: Path, joints: list[str] | None, joint_topic: str,
 def _joint_states(source: Path, rows, joints) -> Signals:
     names = joints or list(rows[0][3].name)
     if len(names) != N:
-        raise ImportError_(f"{source}: message {rows[0][0]}: expected {N} joints, got "
-                           f"{len(names)} ({', '.join(names)}); name them with --joints")
+        raise ImportError_(
+            f"{source}: message {rows[0][0]}: expected {N} joints, got "
+            f"{len(names)} ({', '.join(names)}); name them with --joints"
+        )
     t, data = [], {"position": [], "velocity": [], "effort": []}
     for index, log_time, schema, msg in rows:
         if schema != "sensor_msgs/msg/JointState":
-            raise ImportError_(f"{source}: message {index}: type {schema}, expected "
-                               "sensor_msgs/msg/JointState")
+            raise ImportError_(
+                f"{source}: message {index}: type {schema}, expected sensor_msgs/msg/JointState"
+            )
         where = {n: k for k, n in enumerate(msg.name)}
         _check_lengths(source, index, msg, ("position", "velocity", "effort"))
         missing = [n for n in names if n not in where]
         if missing:
-            raise ImportError_(f"{source}: message {index}: joint(s) {', '.join(missing)} "
-                               "missing")
+            raise ImportError_(f"{source}: message {index}: joint(s) {', '.join(missing)} missing")
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         t.append(stamp if stamp > 0 else log_time * 1e-9)
         for key in data:
             values = list(getattr(msg, key))
             if values:
                 if len(data[key]) != len(t) - 1:
-                    raise ImportError_(f"{source}: message {index}: {key} given (earlier "
-                                       "messages had none)")
+                    raise ImportError_(
+                        f"{source}: message {index}: {key} given (earlier messages had none)"
+                    )
                 row = [values[where[n]] for n in names]
                 if not np.all(np.isfinite(row)):
                     raise ImportError_(f"{source}: message {index}: {key} is not finite")
                 data[key].append(row)
             elif data[key]:
-                raise ImportError_(f"{source}: message {index}: {key} missing (earlier "
-                                   "messages had it)")
+                raise ImportError_(
+                    f"{source}: message {index}: {key} missing (earlier messages had it)"
+                )
     t = np.array(t)
     check_times(source, t, "message", [r[0] for r in rows])
     if not data["position"]:
@@ -303,8 +341,9 @@ def _check_lengths(source: Path, index: int, msg, fields) -> None:
     for key in fields:
         count = len(getattr(msg, key))
         if count and count != len(msg.name):
-            raise ImportError_(f"{source}: message {index}: {count} {key} value(s) for "
-                               f"{len(msg.name)} joint names")
+            raise ImportError_(
+                f"{source}: message {index}: {count} {key} value(s) for {len(msg.name)} joint names"
+            )
 
 
 def _extra(source: Path, rows, names) -> tuple[np.ndarray, np.ndarray]:
@@ -314,18 +353,22 @@ def _extra(source: Path, rows, names) -> tuple[np.ndarray, np.ndarray]:
             where = {n: k for k, n in enumerate(msg.name)}
             _check_lengths(source, index, msg, ("effort",))
             if any(n not in where for n in names) or not msg.effort:
-                raise ImportError_(f"{source}: message {index}: expected efforts of "
-                                   f"{', '.join(names)}")
+                raise ImportError_(
+                    f"{source}: message {index}: expected efforts of {', '.join(names)}"
+                )
             row = [msg.effort[where[n]] for n in names]
             stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         elif schema == "std_msgs/msg/Float64MultiArray":
             row, stamp = list(msg.data), 0.0
             if len(row) != N:
-                raise ImportError_(f"{source}: message {index}: expected {N} values, got "
-                                   f"{len(row)}")
+                raise ImportError_(
+                    f"{source}: message {index}: expected {N} values, got {len(row)}"
+                )
         else:
-            raise ImportError_(f"{source}: message {index}: type {schema}, expected "
-                               "sensor_msgs/msg/JointState or std_msgs/msg/Float64MultiArray")
+            raise ImportError_(
+                f"{source}: message {index}: type {schema}, expected "
+                "sensor_msgs/msg/JointState or std_msgs/msg/Float64MultiArray"
+            )
         if not np.all(np.isfinite(row)):
             raise ImportError_(f"{source}: message {index}: value is not finite")
         t.append(stamp if stamp > 0 else log_time * 1e-9)
@@ -336,6 +379,7 @@ def _extra(source: Path, rows, names) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ---- the recording ----------------------------------------------------------------------------
+
 
 def write_recording(signals: Signals, out: Path, command: str) -> list[str]:
     """The signals as unit channels (module docstring), one message per sample."""
@@ -353,23 +397,36 @@ def write_recording(signals: Signals, out: Path, command: str) -> list[str]:
     with atomic_path(out) as partial, open(partial, "wb") as stream:
         writer = McapWriter(stream, compression="zstd", chunk_size=1 << 20)
         writer.start(profile="", library="robot-cosim import")
-        writer.add_metadata("scenario", {"name": out.stem, "imported_from": signals.source,
-                                         "command": command})
+        writer.add_metadata(
+            "scenario", {"name": out.stem, "imported_from": signals.source, "command": command}
+        )
         for unit, members in channels.items():
             schema = "".join(f"float64[{N}] {base}\n" for base, _, _ in members)
             fields = {base: [f"{base}[{k + 1}]" for k in range(N)] for base, _, _ in members}
-            schema_id = writer.register_schema(name=f"cosim/msg/{unit.title()}",
-                                               encoding="ros2msg", data=schema.encode())
+            schema_id = writer.register_schema(
+                name=f"cosim/msg/{unit.title()}", encoding="ros2msg", data=schema.encode()
+            )
             channel_id = writer.register_channel(
-                topic=f"/{unit}", message_encoding="cdr", schema_id=schema_id,
-                metadata={"fields": json.dumps(fields),
-                          "units": json.dumps({base: si for base, si, _ in members}),
-                          "guid": "", "step": repr(float(np.median(np.diff(signals.t)))),
-                          "decimation": "1", "imported": "true"})
+                topic=f"/{unit}",
+                message_encoding="cdr",
+                schema_id=schema_id,
+                metadata={
+                    "fields": json.dumps(fields),
+                    "units": json.dumps({base: si for base, si, _ in members}),
+                    "guid": "",
+                    "step": repr(float(np.median(np.diff(signals.t)))),
+                    "decimation": "1",
+                    "imported": "true",
+                },
+            )
             values = np.hstack([v for _, _, v in members])
             records = cdr_records(channel_id, t_ns, values)
-            writer.add_records(np.full(len(records), channel_id), t_ns,
-                               np.full(len(records), records.shape[1]), records.tobytes())
+            writer.add_records(
+                np.full(len(records), channel_id),
+                t_ns,
+                np.full(len(records), records.shape[1]),
+                records.tobytes(),
+            )
         writer.add_metadata("run", {"status": "ok", "reason": "imported"})
         writer.finish()
     return [f"/{u}" for u in channels]
@@ -377,33 +434,44 @@ def write_recording(signals: Signals, out: Path, command: str) -> list[str]:
 
 # ---- the command ------------------------------------------------------------------------------
 
+
 def add_import_command(commands) -> None:
     p = commands.add_parser(
-        "import", help="a robot's log (CSV, Parquet, ROS 2 MCAP bag) as a recording",
+        "import",
+        help="a robot's log (CSV, Parquet, ROS 2 MCAP bag) as a recording",
         epilog="example: cosim import log.csv --time t --position q1,q2,q3,q4,q5,q6 "
-               "--position-unit deg --current i1,i2,i3,i4,i5,i6 -o runs/measured.mcap",
+        "--position-unit deg --current i1,i2,i3,i4,i5,i6 -o runs/measured.mcap",
         description="Write a robot's measured joint positions (and velocities, efforts, "
-                    "motor currents) as a recording of the project's MCAP contract: "
-                    "/mechanics q, qd; /drivetrain tau_j; /drives i_q. Tables name their "
-                    "columns by a mapping file (--map) or flags; ROS 2 bags give "
-                    "sensor_msgs/msg/JointState on --joint-topic and optionally currents or "
-                    "efforts on --current-topic / --effort-topic. Exit 0 ok, 2 bad log.")
+        "motor currents) as a recording of the project's MCAP contract: "
+        "/mechanics q, qd; /drivetrain tau_j; /drives i_q. Tables name their "
+        "columns by a mapping file (--map) or flags; ROS 2 bags give "
+        "sensor_msgs/msg/JointState on --joint-topic and optionally currents or "
+        "efforts on --current-topic / --effort-topic. Exit 0 ok, 2 bad log.",
+    )
     p.add_argument("log", help="a .csv, .parquet or ROS 2 .mcap file")
     p.add_argument("-o", "--out", help="recording to write (default: runs/<log name>.mcap)")
-    p.add_argument("--map", help="mapping file (YAML): time: {column, unit}; position / "
-                                 "velocity / effort / current: {columns: [6], unit}")
+    p.add_argument(
+        "--map",
+        help="mapping file (YAML): time: {column, unit}; position / "
+        "velocity / effort / current: {columns: [6], unit}",
+    )
     p.add_argument("--time", help="time column (default t)")
     p.add_argument("--time-unit", help="s, ms, us or ns (default s)")
     for quantity in UNITS:
         p.add_argument(f"--{quantity}", help=f"six {quantity} columns, comma-separated")
         p.add_argument(f"--{quantity}-unit", help=f"{' | '.join(UNITS[quantity])}")
-    p.add_argument("--joint-topic", default="/joint_states",
-                   help="bag: topic of sensor_msgs/msg/JointState (default /joint_states)")
-    p.add_argument("--joints", help="bag: the six joint names in order (default: the first "
-                                    "message's)")
+    p.add_argument(
+        "--joint-topic",
+        default="/joint_states",
+        help="bag: topic of sensor_msgs/msg/JointState (default /joint_states)",
+    )
+    p.add_argument(
+        "--joints", help="bag: the six joint names in order (default: the first message's)"
+    )
     p.add_argument("--current-topic", help="bag: topic of the motor currents")
-    p.add_argument("--effort-topic", help="bag: topic of the joint efforts (if not in the "
-                                          "joint states)")
+    p.add_argument(
+        "--effort-topic", help="bag: topic of the joint efforts (if not in the joint states)"
+    )
     p.set_defaults(handler=_import)
 
 
@@ -438,8 +506,13 @@ def _import(args) -> int:
                 raise ImportError_("give --current-topic or --effort-topic, not both")
             extra = args.current_topic or args.effort_topic
             joints = [j.strip() for j in args.joints.split(",")] if args.joints else None
-            signals = read_ros2_bag(source, joints, args.joint_topic, extra,
-                                    "current" if args.current_topic else "effort")
+            signals = read_ros2_bag(
+                source,
+                joints,
+                args.joint_topic,
+                extra,
+                "current" if args.current_topic else "effort",
+            )
         else:
             signals = read_table(source, _mapping_of(args))
         for problem in output_problems(out):  # (after the log: it may create the folder)
@@ -448,6 +521,8 @@ def _import(args) -> int:
         print(f"cosim import: {exc}", file=sys.stderr)
         return EXIT_USAGE
     topics = write_recording(signals, out, "cosim import " + " ".join(sys.argv[2:]))
-    print(f"wrote {out}: {len(signals.t)} samples, t = 0 .. {signals.t[-1]:.6g} s, "
-          f"channels {', '.join(topics)}")
+    print(
+        f"wrote {out}: {len(signals.t)} samples, t = 0 .. {signals.t[-1]:.6g} s, "
+        f"channels {', '.join(topics)}"
+    )
     return EXIT_OK

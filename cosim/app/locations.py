@@ -103,8 +103,12 @@ def shipped(folder: Path) -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.glob("*.yaml"))}
 
 
-def resolve(argument: str | None, folder: Path = SCENARIO_DIR,
-            default: str = DEFAULT_SCENARIO_NAME, what: str = "scenario") -> Path:
+def resolve(
+    argument: str | None,
+    folder: Path = SCENARIO_DIR,
+    default: str = DEFAULT_SCENARIO_NAME,
+    what: str = "scenario",
+) -> Path:
     """A command-line scenario (or sweep): an existing file, else a shipped one by name (with
     or without .yaml); NotFoundError listing the shipped ones otherwise."""
     argument = argument or default
@@ -114,5 +118,7 @@ def resolve(argument: str | None, folder: Path = SCENARIO_DIR,
     names = shipped(folder)
     if path.name == argument and path.stem in names and path.suffix in ("", ".yaml"):
         return names[path.stem]
-    raise NotFoundError(f"{argument}: no such {what} file, and no shipped {what} of that name "
-                        f"(shipped: {', '.join(names)}; `cosim scenarios` lists them)")
+    raise NotFoundError(
+        f"{argument}: no such {what} file, and no shipped {what} of that name "
+        f"(shipped: {', '.join(names)}; `cosim scenarios` lists them)"
+    )

@@ -22,12 +22,14 @@ from cosim.dynamics import METHODS
 from cosim.kinematics import fk, ik, ik_iterative
 from cosim.robot import Robot, load_robot
 from cosim.simulate import simulate_forward, simulate_inverse_dynamics_control
-from cosim.trajectory import (Circle, eq22_torque, eq22_torques, eq23_profile,
-                              eq23_profiles)
+from cosim.trajectory import Circle, eq22_torque, eq22_torques, eq23_profile, eq23_profiles
 from support.atomic import write_text
 
-METHOD_NAMES = {"lagrange": "Euler-Lagrange", "newton_euler": "Newton-Euler",
-                "pinocchio": "Pinocchio"}
+METHOD_NAMES = {
+    "lagrange": "Euler-Lagrange",
+    "newton_euler": "Newton-Euler",
+    "pinocchio": "Pinocchio",
+}
 
 
 @dataclass
@@ -47,8 +49,14 @@ class Settings:
 
     @classmethod
     def quick(cls) -> "Settings":
-        return cls(circle_dt=4e-3, circle_tolerances=(1e-10, 1e-4), fd_t_end=1.0,
-                   fd_dt_ideal=2e-4, fd_t_end_ideal=1.0, id_t_end=0.5)
+        return cls(
+            circle_dt=4e-3,
+            circle_tolerances=(1e-10, 1e-4),
+            fd_t_end=1.0,
+            fd_dt_ideal=2e-4,
+            fd_t_end_ideal=1.0,
+            id_t_end=0.5,
+        )
 
 
 @dataclass
@@ -73,6 +81,7 @@ class _Clock:
 
 # ---- 1. kinematic control of the circle -----------------------------------------------------
 
+
 def _circle_closed_form(robot: Robot, circle: Circle, times: np.ndarray, compiled: bool):
     """The closed-form IK along the circle, each solution nearest the previous one; with
     ``compiled`` the C solver (cosim.kinematics_compiled), else the numpy one."""
@@ -81,8 +90,10 @@ def _circle_closed_form(robot: Robot, circle: Circle, times: np.ndarray, compile
 
         nearest = compiled_kinematics(robot).ik_nearest
     else:
+
         def nearest(T, q_seed):
             return ik(robot, T, q_seed=q_seed).q
+
     q = ik(robot, circle.pose(times[0])).q  # the first branch: front, up, noflip
     out = np.empty((len(times), 6))
     clock = _Clock()
@@ -92,8 +103,9 @@ def _circle_closed_form(robot: Robot, circle: Circle, times: np.ndarray, compile
     return out, clock.stop()
 
 
-def _circle_iterative(robot: Robot, circle: Circle, times: np.ndarray, q_start, tol: float,
-                      compiled: bool):
+def _circle_iterative(
+    robot: Robot, circle: Circle, times: np.ndarray, q_start, tol: float, compiled: bool
+):
     """The iterative IK along the circle from the previous sample's solution; with
     ``compiled`` the C iteration (cosim.kinematics_compiled), else the numpy one."""
     if compiled:
@@ -101,8 +113,10 @@ def _circle_iterative(robot: Robot, circle: Circle, times: np.ndarray, q_start, 
 
         solve = compiled_kinematics(robot).ik_iterative
     else:
+
         def solve(T, q0, tol, max_iter):
             return ik_iterative(robot, T, q0, tol=tol, max_iter=max_iter)
+
     q = np.asarray(q_start, float)
     out = np.empty((len(times), 6))
     iterations = np.empty(len(times), dtype=int)
@@ -117,8 +131,10 @@ def _circle_iterative(robot: Robot, circle: Circle, times: np.ndarray, q_start, 
 
 
 def _flange_error(robot: Robot, circle: Circle, times, qs) -> float:
-    return max(float(np.linalg.norm(fk(robot, q)[:3, 3] - circle.position(t)[0]))
-               for t, q in zip(times, qs))
+    return max(
+        float(np.linalg.norm(fk(robot, q)[:3, 3] - circle.position(t)[0]))
+        for t, q in zip(times, qs)
+    )
 
 
 def circle_experiment(robot: Robot, s: Settings) -> dict:
@@ -127,24 +143,45 @@ def circle_experiment(robot: Robot, s: Settings) -> dict:
     times = np.arange(0.0, circle.T + s.circle_dt / 2, s.circle_dt)
     q_cf, (t_cf, cpu_cf) = _circle_closed_form(robot, circle, times, s.compiled)
     qd_cf = np.diff(q_cf, axis=0) / s.circle_dt
-    rows = [{"solver": "closed form", "tol": None, "flange_error_m":
-             _flange_error(robot, circle, times, q_cf), "max_qd_jump": 0.0, "t_jump": None,
-             "iterations": "-", "converged": len(times), "us_per_solve": t_cf / len(times) * 1e6,
-             "run_s": t_cf, "cpu_s": cpu_cf}]
+    rows = [
+        {
+            "solver": "closed form",
+            "tol": None,
+            "flange_error_m": _flange_error(robot, circle, times, q_cf),
+            "max_qd_jump": 0.0,
+            "t_jump": None,
+            "iterations": "-",
+            "converged": len(times),
+            "us_per_solve": t_cf / len(times) * 1e6,
+            "run_s": t_cf,
+            "cpu_s": cpu_cf,
+        }
+    ]
     for tol in s.circle_tolerances:
-        q_it, its, conv, (t_it, cpu_it) = _circle_iterative(robot, circle, times, q_cf[0], tol,
-                                                            s.compiled)
+        q_it, its, conv, (t_it, cpu_it) = _circle_iterative(
+            robot, circle, times, q_cf[0], tol, s.compiled
+        )
         jump = np.abs(np.diff(q_it, axis=0) / s.circle_dt - qd_cf).max(axis=1)
         k = int(np.argmax(jump))
-        rows.append({"solver": "iterative (LM)", "tol": tol,
-                     "flange_error_m": _flange_error(robot, circle, times, q_it),
-                     "max_qd_jump": float(jump[k]), "t_jump": float(times[k + 1]),
-                     "iterations": f"{its.min()}-{its.max()}", "converged": int(conv),
-                     "us_per_solve": t_it / len(times) * 1e6, "run_s": t_it, "cpu_s": cpu_it})
+        rows.append(
+            {
+                "solver": "iterative (LM)",
+                "tol": tol,
+                "flange_error_m": _flange_error(robot, circle, times, q_it),
+                "max_qd_jump": float(jump[k]),
+                "t_jump": float(times[k + 1]),
+                "iterations": f"{its.min()}-{its.max()}",
+                "converged": int(conv),
+                "us_per_solve": t_it / len(times) * 1e6,
+                "run_s": t_it,
+                "cpu_s": cpu_it,
+            }
+        )
     return {"samples": len(times), "dt": s.circle_dt, "rows": rows}
 
 
 # ---- 2. forward dynamics of the Eq. 22 test ------------------------------------------------
+
 
 def _first_crossing(t, diff, level) -> float | None:
     above = np.flatnonzero(diff > level)
@@ -162,14 +199,25 @@ def forward_experiment(robot: Robot, s: Settings) -> dict:
         return eq22_torques(times, fd["amplitude"], fd["period"])
 
     out = {}
-    for armature, t_end, dt in ((True, s.fd_t_end, s.fd_dt_armature),
-                                (False, s.fd_t_end_ideal, s.fd_dt_ideal)):
+    for armature, t_end, dt in (
+        (True, s.fd_t_end, s.fd_dt_armature),
+        (False, s.fd_t_end_ideal, s.fd_dt_ideal),
+    ):
         runs, walls = {}, {}
         for method in s.methods:
             clock = _Clock()
-            t, q, qd = simulate_forward(robot, tau, t_end, np.zeros(6), np.zeros(6), method=method,
-                                        armature=armature, dt=dt, compiled=s.compiled,
-                                        tau_many=tau_many)
+            t, q, qd = simulate_forward(
+                robot,
+                tau,
+                t_end,
+                np.zeros(6),
+                np.zeros(6),
+                method=method,
+                armature=armature,
+                dt=dt,
+                compiled=s.compiled,
+                tau_many=tau_many,
+            )
             walls[method] = clock.stop()
             runs[method] = (q, qd)
         reference = runs["pinocchio"][0]
@@ -177,19 +225,30 @@ def forward_experiment(robot: Robot, s: Settings) -> dict:
         for method in s.methods:
             diff = np.abs(runs[method][0] - reference).max(axis=1)
             in_first = t <= 1.0 + 1e-12
-            rows.append({"method": method, "max_diff_rad": float(diff.max()),
-                         "max_diff_first_s_rad": float(diff[in_first].max()),
-                         "t_1e-9": _first_crossing(t, diff, 1e-9),
-                         "t_1e-6": _first_crossing(t, diff, 1e-6),
-                         "t_1e-3": _first_crossing(t, diff, 1e-3),
-                         "run_s": walls[method][0], "cpu_s": walls[method][1]})
+            rows.append(
+                {
+                    "method": method,
+                    "max_diff_rad": float(diff.max()),
+                    "max_diff_first_s_rad": float(diff[in_first].max()),
+                    "t_1e-9": _first_crossing(t, diff, 1e-9),
+                    "t_1e-6": _first_crossing(t, diff, 1e-6),
+                    "t_1e-3": _first_crossing(t, diff, 1e-3),
+                    "run_s": walls[method][0],
+                    "cpu_s": walls[method][1],
+                }
+            )
         key = "armature" if armature else "ideal"
-        out[key] = {"t_end": t_end, "dt": dt, "rows": rows,
-                    "max_wrist_speed": float(np.abs(runs["pinocchio"][1][:, 5]).max())}
+        out[key] = {
+            "t_end": t_end,
+            "dt": dt,
+            "rows": rows,
+            "max_wrist_speed": float(np.abs(runs["pinocchio"][1][:, 5]).max()),
+        }
     return out
 
 
 # ---- 3. inverse-dynamics control ------------------------------------------------------------
+
 
 def inverse_experiment(robot: Robot, s: Settings) -> dict:
     """Section 3.4: Eq. 23 (theta_r = 10 deg) through each inverse-dynamics method."""
@@ -206,16 +265,23 @@ def inverse_experiment(robot: Robot, s: Settings) -> dict:
     rows = []
     for method in s.methods:
         clock = _Clock()
-        t, q, qr = simulate_inverse_dynamics_control(robot, q_ref, s.id_t_end, method,
-                                                     dt=s.id_dt, compiled=s.compiled,
-                                                     q_ref_many=q_ref_many)
+        t, q, qr = simulate_inverse_dynamics_control(
+            robot, q_ref, s.id_t_end, method, dt=s.id_dt, compiled=s.compiled, q_ref_many=q_ref_many
+        )
         wall, cpu = clock.stop()
-        rows.append({"method": method, "max_error_rad": float(np.abs(q - qr).max()),
-                     "run_s": wall, "cpu_s": cpu})
+        rows.append(
+            {
+                "method": method,
+                "max_error_rad": float(np.abs(q - qr).max()),
+                "run_s": wall,
+                "cpu_s": cpu,
+            }
+        )
     return {"t_end": s.id_t_end, "dt": s.id_dt, "rows": rows}
 
 
 # ---- 4. timings against Tables 2-4 -----------------------------------------------------------
+
 
 def timing_table(robot: Robot, res: Results, s: Settings) -> list[dict]:
     paper = robot.paper["timings_s"]
@@ -226,21 +292,50 @@ def timing_table(robot: Robot, res: Results, s: Settings) -> list[dict]:
     rows.append(("Table 2", "circle, iterative IK", it, 1.0, paper["ik_toolbox"]))
     fd_rows = {r["method"]: r for r in res.forward["ideal"]["rows"]}  # the paper's case
     fd_scale = 4.0 / res.forward["ideal"]["t_end"]
-    for method, key in (("newton_euler", "fd_newton_euler"), ("lagrange", "fd_euler_lagrange"),
-                        ("pinocchio", "fd_toolbox")):
+    for method, key in (
+        ("newton_euler", "fd_newton_euler"),
+        ("lagrange", "fd_euler_lagrange"),
+        ("pinocchio", "fd_toolbox"),
+    ):
         if method in fd_rows:
-            rows.append(("Table 3", f"Eq. 22 forward dynamics, {METHOD_NAMES[method]}",
-                         fd_rows[method], fd_scale, paper[key]))
+            rows.append(
+                (
+                    "Table 3",
+                    f"Eq. 22 forward dynamics, {METHOD_NAMES[method]}",
+                    fd_rows[method],
+                    fd_scale,
+                    paper[key],
+                )
+            )
     id_rows = {r["method"]: r for r in res.inverse["rows"]}
     id_scale = 2.0 / res.inverse["t_end"]
-    for method, key in (("newton_euler", "id_newton_euler"), ("lagrange", "id_euler_lagrange"),
-                        ("pinocchio", "id_toolbox")):
+    for method, key in (
+        ("newton_euler", "id_newton_euler"),
+        ("lagrange", "id_euler_lagrange"),
+        ("pinocchio", "id_toolbox"),
+    ):
         if method in id_rows:
-            rows.append(("Table 4", f"inverse-dynamics control, {METHOD_NAMES[method]}",
-                         id_rows[method], id_scale, paper[key]))
-    return [{"table": a, "experiment": b, "ours_s": r["run_s"] * k, "ours_cpu_s": r["cpu_s"] * k,
-             "paper_s": d, "ratio": r["run_s"] * k / d, "cpu_ratio": r["cpu_s"] * k / d}
-            for a, b, r, k, d in rows]
+            rows.append(
+                (
+                    "Table 4",
+                    f"inverse-dynamics control, {METHOD_NAMES[method]}",
+                    id_rows[method],
+                    id_scale,
+                    paper[key],
+                )
+            )
+    return [
+        {
+            "table": a,
+            "experiment": b,
+            "ours_s": r["run_s"] * k,
+            "ours_cpu_s": r["cpu_s"] * k,
+            "paper_s": d,
+            "ratio": r["run_s"] * k / d,
+            "cpu_ratio": r["cpu_s"] * k / d,
+        }
+        for a, b, r, k, d in rows
+    ]
 
 
 def machine_info() -> dict:
@@ -254,8 +349,13 @@ def machine_info() -> dict:
         pass
     import os
 
-    return {"platform": platform.platform(), "cpu": cpu, "cores": os.cpu_count(),
-            "python": platform.python_version(), "numpy": np.__version__}
+    return {
+        "platform": platform.platform(),
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
 
 
 def reproduce(robot: Robot, settings: Settings) -> Results:
@@ -263,13 +363,16 @@ def reproduce(robot: Robot, settings: Settings) -> Results:
     res.circle = circle_experiment(robot, settings)
     res.forward = forward_experiment(robot, settings)
     res.inverse = inverse_experiment(robot, settings)
-    res.timings = {"rows": timing_table(robot, res, settings),
-                   "note": "ours: wall time of the same experiment here (scaled to the paper's "
-                           "horizon when shortened); paper: Simulink, machine not stated"}
+    res.timings = {
+        "rows": timing_table(robot, res, settings),
+        "note": "ours: wall time of the same experiment here (scaled to the paper's "
+        "horizon when shortened); paper: Simulink, machine not stated",
+    }
     return res
 
 
 # ---- printing --------------------------------------------------------------------------------
+
 
 def _fmt(x, spec=".2e") -> str:
     if x is None:
@@ -283,50 +386,93 @@ def print_results(res: Results, console) -> None:
     from rich.table import Table
 
     c = res.circle
-    table = Table(title=f"Section 2.4 - kinematic control of the circle ({c['samples']} samples, "
-                        f"every {c['dt'] * 1e3:g} ms)")
-    for col in ("solver", "tol", "flange error [m]", "max |dqd| vs closed form [rad/s]",
-                "at t [s]", "iterations", "converged", "us/solve", "run [s]"):
+    table = Table(
+        title=f"Section 2.4 - kinematic control of the circle ({c['samples']} samples, "
+        f"every {c['dt'] * 1e3:g} ms)"
+    )
+    for col in (
+        "solver",
+        "tol",
+        "flange error [m]",
+        "max |dqd| vs closed form [rad/s]",
+        "at t [s]",
+        "iterations",
+        "converged",
+        "us/solve",
+        "run [s]",
+    ):
         table.add_column(col, justify="right")
     for r in c["rows"]:
-        table.add_row(r["solver"], _fmt(r["tol"], ".0e"), _fmt(r["flange_error_m"]),
-                      _fmt(r["max_qd_jump"]), _fmt(r["t_jump"], ".3f"), r["iterations"],
-                      str(r["converged"]), _fmt(r["us_per_solve"], ".0f"),
-                      _fmt(r["run_s"], ".2f"))
+        table.add_row(
+            r["solver"],
+            _fmt(r["tol"], ".0e"),
+            _fmt(r["flange_error_m"]),
+            _fmt(r["max_qd_jump"]),
+            _fmt(r["t_jump"], ".3f"),
+            r["iterations"],
+            str(r["converged"]),
+            _fmt(r["us_per_solve"], ".0f"),
+            _fmt(r["run_s"], ".2f"),
+        )
     console.print(table)
 
-    for key, title in (("armature", "with rotor armature J_m n^2"),
-                       ("ideal", "ideal: no gears, no rotors (the paper's case)")):
+    for key, title in (
+        ("armature", "with rotor armature J_m n^2"),
+        ("ideal", "ideal: no gears, no rotors (the paper's case)"),
+    ):
         f = res.forward[key]
-        table = Table(title=f"Section 3.3 - Eq. 22 forward dynamics, {title}: |q - q_pinocchio|, "
-                            f"{f['t_end']:g} s, RK4 dt = {f['dt']:g} s (max wrist speed "
-                            f"{f['max_wrist_speed']:.0f} rad/s)")
-        for col in ("method", "max [rad]", "max over 0-1 s [rad]", "> 1e-9 at [s]",
-                    "> 1e-6 at [s]", "> 1e-3 at [s]", "run [s]"):
+        table = Table(
+            title=f"Section 3.3 - Eq. 22 forward dynamics, {title}: |q - q_pinocchio|, "
+            f"{f['t_end']:g} s, RK4 dt = {f['dt']:g} s (max wrist speed "
+            f"{f['max_wrist_speed']:.0f} rad/s)"
+        )
+        for col in (
+            "method",
+            "max [rad]",
+            "max over 0-1 s [rad]",
+            "> 1e-9 at [s]",
+            "> 1e-6 at [s]",
+            "> 1e-3 at [s]",
+            "run [s]",
+        ):
             table.add_column(col, justify="right")
         for r in f["rows"]:
-            table.add_row(METHOD_NAMES[r["method"]], _fmt(r["max_diff_rad"]),
-                          _fmt(r["max_diff_first_s_rad"]), _fmt(r["t_1e-9"], ".3f"),
-                          _fmt(r["t_1e-6"], ".3f"), _fmt(r["t_1e-3"], ".3f"),
-                          _fmt(r["run_s"], ".2f"))
+            table.add_row(
+                METHOD_NAMES[r["method"]],
+                _fmt(r["max_diff_rad"]),
+                _fmt(r["max_diff_first_s_rad"]),
+                _fmt(r["t_1e-9"], ".3f"),
+                _fmt(r["t_1e-6"], ".3f"),
+                _fmt(r["t_1e-3"], ".3f"),
+                _fmt(r["run_s"], ".2f"),
+            )
         console.print(table)
 
     i = res.inverse
-    table = Table(title=f"Section 3.4 - inverse-dynamics control, Eq. 23 (10 deg), {i['t_end']:g} "
-                        f"s, Pinocchio plant, RK4 dt = {i['dt']:g} s")
+    table = Table(
+        title=f"Section 3.4 - inverse-dynamics control, Eq. 23 (10 deg), {i['t_end']:g} "
+        f"s, Pinocchio plant, RK4 dt = {i['dt']:g} s"
+    )
     for col in ("inverse dynamics", "max |q - q_ref| [rad]", "run [s]"):
         table.add_column(col, justify="right")
     for r in i["rows"]:
         table.add_row(METHOD_NAMES[r["method"]], _fmt(r["max_error_rad"]), _fmt(r["run_s"], ".2f"))
     console.print(table)
 
-    table = Table(title=f"Wall times vs the paper's Tables 2-4 (here: {res.machine['cpu']}, "
-                        f"{res.machine['cores']} cores)")
+    table = Table(
+        title=f"Wall times vs the paper's Tables 2-4 (here: {res.machine['cpu']}, "
+        f"{res.machine['cores']} cores)"
+    )
     for col in ("table", "experiment", "ours [s]", "paper [s]", "ours / paper"):
         table.add_column(col, justify="right")
     for r in res.timings["rows"]:
-        table.add_row(r["table"], r["experiment"], _fmt(r["ours_s"], ".3g"),
-                      _fmt(r["paper_s"], ".2f"), _fmt(r["ratio"], ".2g"))
+        table.add_row(
+            r["table"],
+            r["experiment"],
+            _fmt(r["ours_s"], ".3g"),
+            _fmt(r["paper_s"], ".2f"),
+            _fmt(r["ratio"], ".2g"),
+        )
     console.print(table)
 
 

@@ -65,8 +65,7 @@ def _joint_grid(plt, title: str, n: int = N_JOINTS):
     """A figure with one subplot per joint, two per row (joints 1, 2 on top); time on the
     x axis of the bottom row."""
     rows = (n + 1) // 2
-    fig, grid = plt.subplots(rows, 2, figsize=(11, 2.3 * rows + 0.8), sharex=True,
-                             squeeze=False)
+    fig, grid = plt.subplots(rows, 2, figsize=(11, 2.3 * rows + 0.8), sharex=True, squeeze=False)
     fig.suptitle(title)
     axes = grid.ravel()
     for ax in axes[n:]:
@@ -81,8 +80,14 @@ def _joint_grid(plt, title: str, n: int = N_JOINTS):
 def _save(fig, plt, path: Path, hspace: float = 0.5) -> Path:
     """Fixed margins (tight_layout would double the drawing time of a 12-axes figure)."""
     height = fig.get_size_inches()[1]
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.5 / height, top=1 - 0.75 / height,
-                        hspace=hspace, wspace=0.28)
+    fig.subplots_adjust(
+        left=0.08,
+        right=0.98,
+        bottom=0.5 / height,
+        top=1 - 0.75 / height,
+        hspace=hspace,
+        wspace=0.28,
+    )
     try:
         with atomic_path(path) as partial:
             fig.savefig(partial, dpi=DPI)
@@ -107,6 +112,7 @@ def _unit(channel: ChannelData, fmi_base: str, default: str) -> str:
 
 # ---- the paper's figures ------------------------------------------------------------------------
 
+
 def plot_tracking_error(run: RunData, path: Path, figure: str) -> Path | None:
     """Tracking error e = q_ref - q (rad) per joint over time (Figures 11, 15, 16)."""
     controller = run.channel_with("err")
@@ -114,13 +120,11 @@ def plot_tracking_error(run: RunData, path: Path, figure: str) -> Path | None:
         return None
     err = _columns(controller, "err")
     plt = _pyplot()
-    fig, axes = _joint_grid(plt, f"{figure}: tracking error per joint - {run.name}",
-                            err.shape[1])
+    fig, axes = _joint_grid(plt, f"{figure}: tracking error per joint - {run.name}", err.shape[1])
     unit = _unit(controller, "err", "rad")
     for j, ax in enumerate(axes):
         ax.plot(controller.t, err[:, j], color=f"C{j}", label=f"e{j + 1} = q_ref - q")
-        ax.set_title(f"joint {j + 1}: max |e| = {np.max(np.abs(err[:, j])):.3g} {unit}",
-                     fontsize=9)
+        ax.set_title(f"joint {j + 1}: max |e| = {np.max(np.abs(err[:, j])):.3g} {unit}", fontsize=9)
         ax.set_ylabel(f"error [{unit}]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
@@ -141,7 +145,8 @@ def plot_joint_motion(run: RunData, path: Path, figure: str) -> Path | None:
     fig, axes = plt.subplots(n, 2, figsize=(11, 1.7 * n + 0.9), sharex=True, squeeze=False)
     fig.suptitle(f"{figure}: joint positions and velocities - {run.name}")
     for col, (values, base, label, unit) in enumerate(
-            ((q, "q", "positions", "rad"), (qd, "qd", "velocities", "rad/s"))):
+        ((q, "q", "positions", "rad"), (qd, "qd", "velocities", "rad/s"))
+    ):
         unit = _unit(mechanics, base, unit)
         ref = _columns(reference, f"{base}_ref") if reference is not None else None
         for j in range(n):
@@ -159,8 +164,10 @@ def plot_joint_motion(run: RunData, path: Path, figure: str) -> Path | None:
 
 # ---- the drives ---------------------------------------------------------------------------------
 
-def _pair_plot(plt, run: RunData, channel: ChannelData, series, title: str, ylabel: str,
-               path: Path, extra=None) -> Path:
+
+def _pair_plot(
+    plt, run: RunData, channel: ChannelData, series, title: str, ylabel: str, path: Path, extra=None
+) -> Path:
     """Per-joint subplots with several (label, (N, 6) array, style) series of one channel."""
     n = next(v.shape[1] for _, v, _ in series)
     fig, axes = _joint_grid(plt, f"{title} - {run.name}", n)
@@ -185,25 +192,50 @@ def plot_drives(run: RunData, out_dir: Path, prefix: str) -> list[Path]:
     plt = _pyplot()
     written = []
     i_q, i_d = _columns(drives, "i_q"), _columns(drives, "i_d")
-    written.append(_pair_plot(
-        plt, run, drives, [("i_q (torque-producing)", i_q, "C0-"), ("i_d (field)", i_d, "C1-")],
-        "Motor currents (dq frame)", f"current [{_unit(drives, 'i_q', 'A')}]",
-        out_dir / f"{prefix}motor_currents.png"))
+    written.append(
+        _pair_plot(
+            plt,
+            run,
+            drives,
+            [("i_q (torque-producing)", i_q, "C0-"), ("i_d (field)", i_d, "C1-")],
+            "Motor currents (dq frame)",
+            f"current [{_unit(drives, 'i_q', 'A')}]",
+            out_dir / f"{prefix}motor_currents.png",
+        )
+    )
     v_q, v_d = _columns(drives, "v_q"), _columns(drives, "v_d")
     if v_q is not None and v_d is not None:
-        written.append(_pair_plot(
-            plt, run, drives, [("v_q", v_q, "C0-"), ("v_d", v_d, "C1-")],
-            "Motor voltages (dq frame)", f"voltage [{_unit(drives, 'v_q', 'V')}]",
-            out_dir / f"{prefix}motor_voltages.png"))
+        written.append(
+            _pair_plot(
+                plt,
+                run,
+                drives,
+                [("v_q", v_q, "C0-"), ("v_d", v_d, "C1-")],
+                "Motor voltages (dq frame)",
+                f"voltage [{_unit(drives, 'v_q', 'V')}]",
+                out_dir / f"{prefix}motor_voltages.png",
+            )
+        )
     tau_m = _columns(drives, "tau_m")
     if tau_m is not None:
         controller = run.channel_with("tau_m_ref")
-        extra = (("tau_m_ref (command)", controller.t, _columns(controller, "tau_m_ref"), "k--")
-                 if controller is not None else None)
-        written.append(_pair_plot(
-            plt, run, drives, [("tau_m (air gap)", tau_m, "C2-")], "Motor torques",
-            f"torque [{_unit(drives, 'tau_m', 'N.m')}]", out_dir / f"{prefix}motor_torques.png",
-            extra))
+        extra = (
+            ("tau_m_ref (command)", controller.t, _columns(controller, "tau_m_ref"), "k--")
+            if controller is not None
+            else None
+        )
+        written.append(
+            _pair_plot(
+                plt,
+                run,
+                drives,
+                [("tau_m (air gap)", tau_m, "C2-")],
+                "Motor torques",
+                f"torque [{_unit(drives, 'tau_m', 'N.m')}]",
+                out_dir / f"{prefix}motor_torques.png",
+                extra,
+            )
+        )
     p_elec = _columns(drives, "p_elec")
     if p_elec is not None:
         written.append(_plot_power(plt, run, drives, p_elec, out_dir / f"{prefix}power.png"))
@@ -221,8 +253,13 @@ def _plot_power(plt, run: RunData, drives: ChannelData, p_elec: np.ndarray, path
     ax_axes.grid(True, alpha=0.3)
     p_dc = _columns(drives, "p_dc")
     total = p_dc[:, 0] if p_dc is not None else p_elec.sum(axis=1)
-    ax_bus.plot(drives.t, total, "k-", lw=1.0,
-                label="p_dc (DC bus)" if p_dc is not None else "sum of p_elec")
+    ax_bus.plot(
+        drives.t,
+        total,
+        "k-",
+        lw=1.0,
+        label="p_dc (DC bus)" if p_dc is not None else "sum of p_elec",
+    )
     p_copper = _columns(drives, "p_copper")
     if p_copper is not None:
         ax_bus.plot(drives.t, p_copper.sum(axis=1), "C3--", lw=1.0, label="copper losses")
@@ -235,14 +272,16 @@ def _plot_power(plt, run: RunData, drives: ChannelData, p_elec: np.ndarray, path
 
 # ---- a whole run --------------------------------------------------------------------------------
 
+
 def plot_paper_figure(run: RunData, out_dir: Path, prefix: str = "") -> list[Path]:
     """The paper's figure the run's scenario mirrors (module table); for an unknown scenario
     the tracking-error and joint-motion figures its signals allow. Returns the files written."""
     choice = _figure_name(run.name)
     if choice is None:
-        figures = [plot_tracking_error(run, out_dir / f"{prefix}tracking_error.png",
-                                       "Tracking error"),
-                   plot_joint_motion(run, out_dir / f"{prefix}joint_motion.png", "Joint motion")]
+        figures = [
+            plot_tracking_error(run, out_dir / f"{prefix}tracking_error.png", "Tracking error"),
+            plot_joint_motion(run, out_dir / f"{prefix}joint_motion.png", "Joint motion"),
+        ]
     else:
         label, stem = choice
         plot = plot_joint_motion if stem.endswith("joint_motion") else plot_tracking_error
@@ -265,6 +304,7 @@ def _slug(text: str) -> str:
 
 
 # ---- comparisons --------------------------------------------------------------------------------
+
 
 def plot_comparison(comparison: Comparison, out_dir: str | Path) -> list[Path]:
     """One PNG per compared array (``<instance>.<array>``): left the two runs overlaid, right
@@ -289,8 +329,7 @@ def plot_comparison(comparison: Comparison, out_dir: str | Path) -> list[Path]:
             row[0].legend(loc="best", fontsize=7)
             row[1].plot(diff.t, diff.diff, "k-", lw=1.0, label="B - A")
             row[1].set_ylabel(f"B - A{unit}")
-            row[1].set_title(f"max |B - A| = {diff.max_abs:.3g}, RMS = {diff.rms:.3g}",
-                             fontsize=8)
+            row[1].set_title(f"max |B - A| = {diff.max_abs:.3g}, RMS = {diff.rms:.3g}", fontsize=8)
             row[1].legend(loc="best", fontsize=7)
             for ax in row:
                 ax.grid(True, alpha=0.3)

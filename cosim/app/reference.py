@@ -76,8 +76,14 @@ from cosim.pmsm import initial_state
 # the reference's API, from the modules of its parts
 from cosim.app.reference_config import config_from_scenario
 
-__all__ = ["DiscreteController", "Plant", "ReferenceConfig", "ReferenceResult",
-           "config_from_scenario", "simulate"]
+__all__ = [
+    "DiscreteController",
+    "Plant",
+    "ReferenceConfig",
+    "ReferenceResult",
+    "config_from_scenario",
+    "simulate",
+]
 
 
 @dataclass
@@ -104,20 +110,20 @@ class ReferenceResult:
         to the solver's error): e_dc + e_ext - [change of kinetic + potential + rotor + spring
         + magnetic energy + copper + friction + damper loss]."""
         e = self.energies
-        stored = sum(e[k] - e[k][0] for k in ("e_kin", "e_pot", "e_rotor", "e_spring",
-                                              "e_magnetic"))
-        return (e["e_dc"] + e["e_ext"] - stored - e["e_copper"] - e["e_friction"]
-                - e["e_damper"])
+        stored = sum(
+            e[k] - e[k][0] for k in ("e_kin", "e_pot", "e_rotor", "e_spring", "e_magnetic")
+        )
+        return e["e_dc"] + e["e_ext"] - stored - e["e_copper"] - e["e_friction"] - e["e_damper"]
 
 
-def _integrate(plant: Plant, t0: float, t1: float, y: np.ndarray, rtol: float, atol,
-               first_step: float | None) -> tuple[np.ndarray, float, int]:
+def _integrate(
+    plant: Plant, t0: float, t1: float, y: np.ndarray, rtol: float, atol, first_step: float | None
+) -> tuple[np.ndarray, float, int]:
     """Radau IIA from t0 to t1; returns (y(t1), a step size to start the next interval with,
     the number of steps)."""
     if first_step is not None:
         first_step = min(first_step, t1 - t0)
-    solver = Radau(plant.rhs, t0, y, t1, first_step=first_step, rtol=rtol, atol=atol,
-                   jac=plant.jac)
+    solver = Radau(plant.rhs, t0, y, t1, first_step=first_step, rtol=rtol, atol=atol, jac=plant.jac)
     steps, proposal = 0, first_step
     while solver.status == "running":
         message = solver.step()
@@ -129,9 +135,14 @@ def _integrate(plant: Plant, t0: float, t1: float, y: np.ndarray, rtol: float, a
     return solver.y, min(proposal or (t1 - t0), t1 - t0), steps
 
 
-def simulate(config: ReferenceConfig, stop_time: float | None = None, rtol: float = 1e-10,
-             kinematic: bool = False, record_every: int | None = None,
-             held_speed: bool = False) -> ReferenceResult:
+def simulate(
+    config: ReferenceConfig,
+    stop_time: float | None = None,
+    rtol: float = 1e-10,
+    kinematic: bool = False,
+    record_every: int | None = None,
+    held_speed: bool = False,
+) -> ReferenceResult:
     """Run the monolithic reference from 0 to ``stop_time`` (default: the scenario's).
 
     Events at every PWM instant j T (T = 1/f_pwm): first, when j T is a controller sample,
@@ -160,16 +171,18 @@ def simulate(config: ReferenceConfig, stop_time: float | None = None, rtol: floa
         raise ValueError(f"record_every: expected >= 1 PWM period, got {record_every}")
     n_periods = round(stop / T)
     if abs(n_periods * T - stop) > 1e-9 * stop:
-        raise ValueError(f"stop_time {stop:g} s: expected a whole number of PWM periods "
-                         f"({T:g} s)")
+        raise ValueError(f"stop_time {stop:g} s: expected a whole number of PWM periods ({T:g} s)")
     plant = Plant(config, kinematic=kinematic)
     mech = config.mechanics
     controller = DiscreteController(config.controller, mech.q0)
     tau_m_ref = controller.sample(0.0, mech.q0, mech.qd0)
     # the elastic drivetrain starts in balance with the drives' initial torque: 0 for the
     # averaged drives (at rest), the limited command for the ideal ones
-    tau_m0 = np.clip(tau_m_ref, -params.tau_peak, params.tau_peak) \
-        if config.fidelity == "ideal" else np.zeros(N)
+    tau_m0 = (
+        np.clip(tau_m_ref, -params.tau_peak, params.tau_peak)
+        if config.fidelity == "ideal"
+        else np.zeros(N)
+    )
     y = plant.initial_state(tau_m0)
     drive = initial_state(params)
     atol = plant.atol()
@@ -178,8 +191,18 @@ def simulate(config: ReferenceConfig, stop_time: float | None = None, rtol: floa
 
     def record(t, y, tau_ref):
         theta_m, omega_m = plant.rotor(y)
-        rows.append((t, y[s["q"]].copy(), y[s["qd"]].copy(), tau_ref.copy(), theta_m, omega_m,
-                     plant.currents(y), plant.energies(y)))
+        rows.append(
+            (
+                t,
+                y[s["q"]].copy(),
+                y[s["qd"]].copy(),
+                tau_ref.copy(),
+                theta_m,
+                omega_m,
+                plant.currents(y),
+                plant.energies(y),
+            )
+        )
 
     wall = time.perf_counter()
     first_step, total_steps = None, 0
@@ -209,8 +232,22 @@ def simulate(config: ReferenceConfig, stop_time: float | None = None, rtol: floa
     wall = time.perf_counter() - wall
     t, q, qd, tau_ref, theta_m, omega_m, i_dq, energies = zip(*rows)
     return ReferenceResult(
-        config.name, np.array(t), np.array(q), np.array(qd), np.array(tau_ref),
-        np.array(theta_m), np.array(omega_m), np.array(i_dq),
+        config.name,
+        np.array(t),
+        np.array(q),
+        np.array(qd),
+        np.array(tau_ref),
+        np.array(theta_m),
+        np.array(omega_m),
+        np.array(i_dq),
         {k: np.array([e[k] for e in energies]) for k in energies[0]},
-        {"wall_s": wall, "rhs_calls": plant.n_rhs, "jacobians": plant.n_jac,
-         "steps": total_steps, "periods": n_periods, "rtol": rtol, "held_speed": held_speed})
+        {
+            "wall_s": wall,
+            "rhs_calls": plant.n_rhs,
+            "jacobians": plant.n_jac,
+            "steps": total_steps,
+            "periods": n_periods,
+            "rtol": rtol,
+            "held_speed": held_speed,
+        },
+    )

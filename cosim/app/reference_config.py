@@ -23,9 +23,14 @@ from master.system import expand_values, scalar_names, value_type_problem
 N = 6
 REFERENCE_FIDELITIES = ("ideal", "averaged")
 # unit roles by FMU file stem (also the name of the unit's variable table in fmu_sources)
-_ROLES = {"controller": "controller", "drives": "drives", "ideal_drives": "drives",
-          "drivetrain": "drivetrain", "drivetrain_elastic": "drivetrain",
-          "mechanics": "mechanics"}
+_ROLES = {
+    "controller": "controller",
+    "drives": "drives",
+    "ideal_drives": "drives",
+    "drivetrain": "drivetrain",
+    "drivetrain_elastic": "drivetrain",
+    "mechanics": "mechanics",
+}
 # parameters that set a unit's numerics only: no physics to model
 _NUMERICS = {"drivetrain": {"substeps"}, "mechanics": {"solver", "substeps", "tolerance"}}
 
@@ -108,8 +113,11 @@ class _UnitParameters:
     def __init__(self, unit: str, stem: str, values: dict, scenario: Scenario | None = None):
         self.unit, self.fmu, self.scenario = unit, f"{stem}.fmu", scenario
         variables = _tables()[stem].variables
-        self.values = {v.name: v.item(v.start) if v.type == "Enumeration" else v.start
-                       for v in variables if v.causality == "parameter"}
+        self.values = {
+            v.name: v.item(v.start) if v.type == "Enumeration" else v.start
+            for v in variables
+            if v.causality == "parameter"
+        }
         self.types = {v.name: v.type for v in variables}
         self.items = {v.name: v.items for v in variables if v.type == "Enumeration"}
         self.keys: dict[str, str] = {}  # scalar name -> the scenario key that set it
@@ -141,14 +149,16 @@ class _UnitParameters:
             return value
         if not isinstance(value, bool) and isinstance(value, int) and 1 <= value <= len(items):
             return items[value - 1]
-        raise self._error(key, f"expected one of {', '.join(items)} (or 1..{len(items)}), got "
-                               f"{value!r}")
+        raise self._error(
+            key, f"expected one of {', '.join(items)} (or 1..{len(items)}), got {value!r}"
+        )
 
     def _error(self, key: str, message: str) -> ValueError:
         if self.scenario is None:
             return ValueError(f"{self.unit}.{key}: {message}")
-        return ScenarioError([self.scenario.problem(("units", self.unit, "parameters", key),
-                                                    message)])
+        return ScenarioError(
+            [self.scenario.problem(("units", self.unit, "parameters", key), message)]
+        )
 
     def error(self, name: str, message: str) -> ValueError:
         """An error about parameter (or array) ``name``, at the scenario key that set it."""
@@ -160,8 +170,10 @@ class _UnitParameters:
     def _names(self, name: str) -> list[str]:
         names = scalar_names(self.values, name)
         if not names:
-            raise ValueError(f"{self.fmu}: its variable table has no parameter {name!r}, which "
-                             "the reference reads (cosim/app/reference.py)")
+            raise ValueError(
+                f"{self.fmu}: its variable table has no parameter {name!r}, which "
+                "the reference reads (cosim/app/reference.py)"
+            )
         self.read.update(names)
         return names
 
@@ -188,8 +200,7 @@ class _UnitParameters:
 
     def check_all_read(self, numerics: set[str] = frozenset()) -> None:
         """Every parameter of the table went into the physics (or is numerics only)."""
-        unread = [n for n in self.values if n not in self.read
-                  and n.split("[")[0] not in numerics]
+        unread = [n for n in self.values if n not in self.read and n.split("[")[0] not in numerics]
         if not unread:
             return
         names = ", ".join(dict.fromkeys(n.split("[")[0] for n in unread))
@@ -203,8 +214,12 @@ class _UnitParameters:
 def _robot(p: _UnitParameters, prefix: str = "", limits: bool = False) -> Robot:
     """The arm of a unit's robot parameters, as the unit builds it (the packaged robot's other
     data); ValueError naming a body that cannot be."""
-    robot = robot_from_values(lambda name: p.array(name) if f"{name}[1]" in p.values
-                              else np.array([p.scalar(name)]), load_robot(), prefix, limits)
+    robot = robot_from_values(
+        lambda name: p.array(name) if f"{name}[1]" in p.values else np.array([p.scalar(name)]),
+        load_robot(),
+        prefix,
+        limits,
+    )
     if problem := robot_problem(robot):
         raise ValueError(f"{p.unit} ({p.fmu}): {prefix}{problem}")
     return robot
@@ -223,22 +238,35 @@ def _controller_config(p: _UnitParameters) -> ControllerConfig:
     for name in ("fourier_a", "fourier_b"):  # the excitation's: unused by the others
         p.array(name)
     p.scalar("fourier_frequency")
-    model_friction = Friction(p.choice("model_friction", MODELS), p.array("model_T_brk"),
-                              p.array("model_w_brk"), p.array("model_T_C"),
-                              p.array("model_f_v"))
+    model_friction = Friction(
+        p.choice("model_friction", MODELS),
+        p.array("model_T_brk"),
+        p.array("model_w_brk"),
+        p.array("model_T_C"),
+        p.array("model_f_v"),
+    )
     config = ControllerConfig(
-        robot=robot, mode=p.choice("mode", MODES),
-        trajectory=p.choice("trajectory", TRAJECTORIES), sample_time=Ts,
+        robot=robot,
+        mode=p.choice("mode", MODES),
+        trajectory=p.choice("trajectory", TRAJECTORIES),
+        sample_time=Ts,
         encoder_bits=p.scalar("encoder_bits"),
         velocity_source=p.choice("velocity_source", VELOCITY_SOURCES),
         friction_feedforward=p.choice("friction_feedforward", FRICTION_FEEDFORWARD),
-        model_friction=model_friction, model_armature=p.scalar("model_armature"),
-        kp=p.array("kp"), kd=p.array("kd"), theta0=p.array("theta0"), thetar=p.array("thetar"),
+        model_friction=model_friction,
+        model_armature=p.scalar("model_armature"),
+        kp=p.array("kp"),
+        kd=p.array("kd"),
+        theta0=p.array("theta0"),
+        thetar=p.array("thetar"),
         T_motion=T_motion,
-        circle=Circle(p.array("circle_center"), p.scalar("circle_radius"),
-                      p.array("circle_zyz"), T_motion),
+        circle=Circle(
+            p.array("circle_center"), p.scalar("circle_radius"), p.array("circle_zyz"), T_motion
+        ),
         ik_branch=ik_branch(branch),
-        tau_amplitude=p.scalar("tau_amplitude"), tau_period=p.scalar("tau_period"))
+        tau_amplitude=p.scalar("tau_amplitude"),
+        tau_period=p.scalar("tau_period"),
+    )
     p.check_all_read()
     return config
 
@@ -247,10 +275,18 @@ def _drive_params(p: _UnitParameters) -> DriveParams:
     """The drives unit's (drives.fmu) motor and drive data."""
     try:
         return DriveParams(
-            R=p.array("R"), L_d=p.array("L_d"), L_q=p.array("L_q"), psi=p.array("psi"),
-            pole_pairs=p.array("pole_pairs"), tau_peak=p.array("tau_peak"),
-            v_dc=p.scalar("v_dc"), f_pwm=p.scalar("f_pwm"), dead_time=p.scalar("dead_time"),
-            current_bandwidth_hz=p.scalar("bandwidth_hz"), encoder_bits=p.scalar("encoder_bits"))
+            R=p.array("R"),
+            L_d=p.array("L_d"),
+            L_q=p.array("L_q"),
+            psi=p.array("psi"),
+            pole_pairs=p.array("pole_pairs"),
+            tau_peak=p.array("tau_peak"),
+            v_dc=p.scalar("v_dc"),
+            f_pwm=p.scalar("f_pwm"),
+            dead_time=p.scalar("dead_time"),
+            current_bandwidth_hz=p.scalar("bandwidth_hz"),
+            encoder_bits=p.scalar("encoder_bits"),
+        )
     except ValueError as exc:
         raise ValueError(f"{p.unit} ({p.fmu}): {exc}") from None
 
@@ -258,30 +294,45 @@ def _drive_params(p: _UnitParameters) -> DriveParams:
 def _drives_config(p: _UnitParameters, ideal_unit: bool) -> tuple[DriveParams, str]:
     if ideal_unit:  # ideal_drives.fmu: k_t = 1.5 p psi and tau_peak are its only motor data
         params = _drive_params(_UnitParameters("drives", "drives", {}))
-        params = replace(params, psi=p.array("k_t") / (1.5 * params.pole_pairs),
-                         tau_peak=p.array("tau_peak"))
+        params = replace(
+            params, psi=p.array("k_t") / (1.5 * params.pole_pairs), tau_peak=p.array("tau_peak")
+        )
         fidelity = "ideal"
     else:
         fidelity = p.scalar("fidelity")
         if fidelity not in REFERENCE_FIDELITIES:
-            raise p.error("fidelity", f"the reference models {' and '.join(REFERENCE_FIDELITIES)}"
-                                      f" drives, not {fidelity!r}")
+            raise p.error(
+                "fidelity",
+                f"the reference models {' and '.join(REFERENCE_FIDELITIES)}"
+                f" drives, not {fidelity!r}",
+            )
         params = _drive_params(p)
     p.check_all_read()
     return params, fidelity
 
 
 def _drivetrain_config(p: _UnitParameters, elastic: bool) -> DrivetrainConfig:
-    friction = Friction(p.choice("friction_model", MODELS), p.array("T_brk"), p.array("w_brk"),
-                        p.array("T_C"), p.array("f_v"))
+    friction = Friction(
+        p.choice("friction_model", MODELS),
+        p.array("T_brk"),
+        p.array("w_brk"),
+        p.array("T_C"),
+        p.array("f_v"),
+    )
     not_rigid = np.full(N, np.nan)
     config = DrivetrainConfig(
-        elastic=elastic, n=p.array("n"), eta=p.array("eta"), friction=friction,
-        J_m=p.array("J_m") if elastic else not_rigid, k=p.array("k") if elastic else not_rigid,
-        d=p.array("d") if elastic else not_rigid)
+        elastic=elastic,
+        n=p.array("n"),
+        eta=p.array("eta"),
+        friction=friction,
+        J_m=p.array("J_m") if elastic else not_rigid,
+        k=p.array("k") if elastic else not_rigid,
+        d=p.array("d") if elastic else not_rigid,
+    )
     if np.any(config.eta != 1.0):
-        raise p.error("eta", f"the reference models ideal gears (eta = 1), got "
-                             f"{config.eta.tolist()}")
+        raise p.error(
+            "eta", f"the reference models ideal gears (eta = 1), got {config.eta.tolist()}"
+        )
     p.check_all_read(_NUMERICS["drivetrain"])
     return config
 
@@ -293,30 +344,40 @@ def _mechanics_config(p: _UnitParameters) -> MechanicsConfig:
     return config
 
 
-def config_from_scenario(path: str | Path, overrides=(), stop_time: float | None = None
-                         ) -> ReferenceConfig:
+def config_from_scenario(
+    path: str | Path, overrides=(), stop_time: float | None = None
+) -> ReferenceConfig:
     """The reference's parameters for a scenario file (with ``--set``-style overrides)."""
     scenario = load_scenario(path, list(overrides))
     model = scenario.model
     roles: dict[str, tuple[str, str, dict]] = {}
     for name, unit in model.units.items():
         if unit.is_external:
-            raise ValueError(f"{path}: unit {name} is external ({unit.external}): the "
-                             "reference models the project's units only")
+            raise ValueError(
+                f"{path}: unit {name} is external ({unit.external}): the "
+                "reference models the project's units only"
+            )
         stem = Path(unit.fmu).stem
         role = _ROLES.get(stem)
         if role is None:
-            raise ValueError(f"{path}: unit {name} ({unit.fmu}): the reference models "
-                             f"{', '.join(sorted(_ROLES))}")
+            raise ValueError(
+                f"{path}: unit {name} ({unit.fmu}): the reference models "
+                f"{', '.join(sorted(_ROLES))}"
+            )
         if role in roles:
             raise ValueError(f"{path}: two {role} units ({roles[role][0]}, {name})")
         roles[role] = (name, stem, unit)
-        nonzero = [key for key, v in unit.inputs.items()
-                   if np.any(np.asarray(v, dtype=float) != 0)
-                   and not (role == "mechanics" and key.split("[")[0] == "f_ext")]
+        nonzero = [
+            key
+            for key, v in unit.inputs.items()
+            if np.any(np.asarray(v, dtype=float) != 0)
+            and not (role == "mechanics" and key.split("[")[0] == "f_ext")
+        ]
         if nonzero:
-            raise ValueError(f"{path}: {name}.inputs.{nonzero[0]}: the reference models zero "
-                             "inputs only (and the mechanics' f_ext)")
+            raise ValueError(
+                f"{path}: {name}.inputs.{nonzero[0]}: the reference models zero "
+                "inputs only (and the mechanics' f_ext)"
+            )
     missing = {"controller", "drives", "drivetrain", "mechanics"} - set(roles)
     if missing:
         raise ValueError(f"{path}: no {', '.join(sorted(missing))} unit")
@@ -339,11 +400,20 @@ def config_from_scenario(path: str | Path, overrides=(), stop_time: float | None
     events = _wrench_events(model.events, mech_name, 1.0 / drives.f_pwm, path)
     ratio = controller.sample_time * drives.f_pwm
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-        raise ValueError(f"controller sample_time {controller.sample_time:g} s: expected a whole "
-                         f"number of PWM periods (1/f_pwm = {1 / drives.f_pwm:g} s)")
-    return ReferenceConfig(model.name, float(stop_time if stop_time is not None
-                                             else model.stop_time),
-                           controller, drives, fidelity, drivetrain, mechanics, events)
+        raise ValueError(
+            f"controller sample_time {controller.sample_time:g} s: expected a whole "
+            f"number of PWM periods (1/f_pwm = {1 / drives.f_pwm:g} s)"
+        )
+    return ReferenceConfig(
+        model.name,
+        float(stop_time if stop_time is not None else model.stop_time),
+        controller,
+        drives,
+        fidelity,
+        drivetrain,
+        mechanics,
+        events,
+    )
 
 
 def _wrench_inputs(unit: str, stem: str, inputs: dict, path) -> np.ndarray:
@@ -367,14 +437,21 @@ def _wrench_events(events, mechanics: str, T_pwm: float, path) -> tuple:
     out = []
     for i, event in enumerate(events):
         unit, _, var = event.set.partition(".")
-        index = [f"f_ext[{k + 1}]" for k in range(6)].index(var) \
-            if unit == mechanics and var in [f"f_ext[{k + 1}]" for k in range(6)] else None
+        index = (
+            [f"f_ext[{k + 1}]" for k in range(6)].index(var)
+            if unit == mechanics and var in [f"f_ext[{k + 1}]" for k in range(6)]
+            else None
+        )
         if index is None:
-            raise ValueError(f"{path}: events[{i}]: the reference models events that set "
-                             f"{mechanics}.f_ext[1..6], not {event.set!r}")
+            raise ValueError(
+                f"{path}: events[{i}]: the reference models events that set "
+                f"{mechanics}.f_ext[1..6], not {event.set!r}"
+            )
         periods = event.time / T_pwm
         if abs(periods - round(periods)) > 1e-6:
-            raise ValueError(f"{path}: events[{i}]: t = {event.time:g} s is not a PWM instant "
-                             f"(a multiple of {T_pwm:g} s)")
+            raise ValueError(
+                f"{path}: events[{i}]: t = {event.time:g} s is not a PWM instant "
+                f"(a multiple of {T_pwm:g} s)"
+            )
         out.append((float(event.time), index, float(event.value)))
     return tuple(sorted(out, key=lambda e: e[0]))

@@ -6,10 +6,25 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.app.reference_config import ControllerConfig, N
-from cosim.control import (ControllerModel, DifferenceVelocity, Encoder, Gains, computed_torque,
-                           id_feedforward, pd_gravity)
-from cosim.pmsm import (DriveParams, DriveState, clarke, current_controller, current_reference,
-                        dq_to_abc, encoder_angle, park)
+from cosim.control import (
+    ControllerModel,
+    DifferenceVelocity,
+    Encoder,
+    Gains,
+    computed_torque,
+    id_feedforward,
+    pd_gravity,
+)
+from cosim.pmsm import (
+    DriveParams,
+    DriveState,
+    clarke,
+    current_controller,
+    current_reference,
+    dq_to_abc,
+    encoder_angle,
+    park,
+)
 from cosim.trajectory import CircleJointReference, eq22_torque, eq23_profile
 
 
@@ -22,21 +37,25 @@ class DiscreteController:
         robot = config.robot
         self.n = robot.gear_ratio.copy()
         self.gains = Gains(config.kp, config.kd)
-        self.model = ControllerModel(robot, armature=config.model_armature,
-                                     friction_model=config.model_friction.model,
-                                     friction=config.model_friction)
+        self.model = ControllerModel(
+            robot,
+            armature=config.model_armature,
+            friction_model=config.model_friction.model,
+            friction=config.model_friction,
+        )
         self.encoder = Encoder(self.n, config.encoder_bits)
         self.velocity = DifferenceVelocity(self.encoder.joint_angle(q0), config.sample_time)
         if config.trajectory == "joint":
-            self.reference = lambda t: eq23_profile(t, config.theta0, config.thetar,
-                                                    config.T_motion)
+            self.reference = lambda t: eq23_profile(
+                t, config.theta0, config.thetar, config.T_motion
+            )
         elif config.trajectory == "hold":
             zero = np.zeros(N)
             self.reference = lambda t: (config.theta0, zero, zero)
         else:
-            self.reference = CircleJointReference(robot, config.circle,
-                                                  q_seed=np.asarray(q0, float).copy(),
-                                                  branch=config.ik_branch)
+            self.reference = CircleJointReference(
+                robot, config.circle, q_seed=np.asarray(q0, float).copy(), branch=config.ik_branch
+            )
             self.reference(0.0)
 
     def sample(self, t: float, q, qd) -> np.ndarray:
@@ -49,20 +68,20 @@ class DiscreteController:
         if c.mode == "open_loop_torque":
             tau = eq22_torque(t, c.tau_amplitude, c.tau_period)
         elif c.mode == "id_feedforward":
-            tau = id_feedforward(self.model, q_d, qd_d, qdd_d,
-                                 friction=c.friction_feedforward != "none")
+            tau = id_feedforward(
+                self.model, q_d, qd_d, qdd_d, friction=c.friction_feedforward != "none"
+            )
         elif c.mode == "pd_gravity":
             tau = pd_gravity(self.model, self.gains, q_enc, qd_used, q_d, qd_d)
         else:
-            speed = {"none": None, "measured": qd_used, "reference": qd_d}[
-                c.friction_feedforward]
-            tau = computed_torque(self.model, self.gains, q_enc, qd_used, q_d, qd_d, qdd_d,
-                                  speed)
+            speed = {"none": None, "measured": qd_used, "reference": qd_d}[c.friction_feedforward]
+            tau = computed_torque(self.model, self.gains, q_enc, qd_used, q_d, qd_d, qdd_d, speed)
         return tau / self.n  # Eq. 34's diag(1/n)
 
 
-def foc_sample(params: DriveParams, state: DriveState, i_dq, tau_m_ref, theta_m, omega_m
-               ) -> DriveState:
+def foc_sample(
+    params: DriveParams, state: DriveState, i_dq, tau_m_ref, theta_m, omega_m
+) -> DriveState:
     """The drives' sample at a PWM instant t_k (steps 1-2 of :func:`cosim.pmsm.drive_step`):
     phase currents from the true i_dq (6, 2) A at the true theta_m (6,) rad, the encoder
     reading, the FOC with omega_m (6,) rad/s as its speed. Returns the new discrete state; its
@@ -74,8 +93,16 @@ def foc_sample(params: DriveParams, state: DriveState, i_dq, tau_m_ref, theta_m,
     i_abc_sample = dq_to_abc(i_dq, theta_e)
     theta_e_hat = params.pole_pairs * encoder_angle(params, theta_m)
     i_dq_meas = park(clarke(i_abc_sample), theta_e_hat)
-    ctrl = current_controller(params, state.integrator, state.i_dq_model, i_dq_meas,
-                              state.v_ab_cmd, current_reference(params, tau_m_ref),
-                              theta_e_hat, omega_e)
-    return DriveState(np.asarray(i_dq, float).copy(), ctrl.integrator, ctrl.v_ab_next,
-                      ctrl.i_dq_model)
+    ctrl = current_controller(
+        params,
+        state.integrator,
+        state.i_dq_model,
+        i_dq_meas,
+        state.v_ab_cmd,
+        current_reference(params, tau_m_ref),
+        theta_e_hat,
+        omega_e,
+    )
+    return DriveState(
+        np.asarray(i_dq, float).copy(), ctrl.integrator, ctrl.v_ab_next, ctrl.i_dq_model
+    )

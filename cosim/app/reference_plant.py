@@ -59,8 +59,9 @@ class Plant:
         self.kinematic = kinematic
         self.model = pinocchio_model(mech.robot, armature=mech.armature)
         self.data = self.model.createData()
-        self.armature = np.asarray(self.model.armature, float).copy() if mech.armature \
-            else np.zeros(N)
+        self.armature = (
+            np.asarray(self.model.armature, float).copy() if mech.armature else np.zeros(N)
+        )
         self.params = drv
         self.n, self.friction = gear.n, FrictionCurve(gear.friction)
         self.J_m, self.k, self.d = gear.J_m, gear.k, gear.d
@@ -131,15 +132,22 @@ class Plant:
         q, qd = y[s["q"]], y[s["qd"]]
         e_total = float(pin.computeKineticEnergy(self.model, self.data, q, qd))
         e_arm = 0.5 * float(self.armature @ (qd * qd))
-        out = {"e_kin": e_total - e_arm, "e_pot": float(pin.computePotentialEnergy(
-            self.model, self.data, q)), "e_rotor": e_arm, "e_spring": 0.0}
+        out = {
+            "e_kin": e_total - e_arm,
+            "e_pot": float(pin.computePotentialEnergy(self.model, self.data, q)),
+            "e_rotor": e_arm,
+            "e_spring": 0.0,
+        }
         if self.elastic:
             th, om = y[s["theta_m"]], y[s["omega_m"]]
             out["e_rotor"] = e_arm + 0.5 * float(self.J_m @ (om * om))
             out["e_spring"] = 0.5 * float(self.k @ (th / self.n - q) ** 2)
         i_dq = self.currents(y)
-        out["e_magnetic"] = 0.75 * float(self.L_d @ i_dq[:, 0] ** 2 + self.L_q @ i_dq[:, 1] ** 2) \
-            if self.electrical else 0.0
+        out["e_magnetic"] = (
+            0.75 * float(self.L_d @ i_dq[:, 0] ** 2 + self.L_q @ i_dq[:, 1] ** 2)
+            if self.electrical
+            else 0.0
+        )
         for name, value in zip(self.ENERGIES, y[s["energy"]]):
             out[name] = float(value)
         return out
@@ -184,8 +192,11 @@ class Plant:
             theta_e, w_e = self._electrical_angle_speed(t, y)
             v_d, v_q = self._voltage(theta_e)
             dy[s["i_d"]] = v_d * self.inv_Ld - self.R_Ld * i_d + w_e * self.Lq_Ld * i_q
-            dy[s["i_q"]] = v_q * self.inv_Lq - self.R_Lq * i_q - w_e * (self.Ld_Lq * i_d
-                                                                        + self.psi * self.inv_Lq)
+            dy[s["i_q"]] = (
+                v_q * self.inv_Lq
+                - self.R_Lq * i_q
+                - w_e * (self.Ld_Lq * i_d + self.psi * self.inv_Lq)
+            )
             tau_m = self.tm_gain * i_q * (self.psi + self.saliency * i_d)
             p_dc = 1.5 * (v_d.dot(i_d) + v_q.dot(i_q))
             p_cu = self.R15.dot(i_d * i_d + i_q * i_q)
@@ -221,8 +232,7 @@ class Plant:
 
     def wrench_torque(self, q) -> np.ndarray:
         """J(q)^T f_ext (6,) N*m: the joint torques of the flange wrench (base axes)."""
-        J = pin.computeFrameJacobian(self.model, self.data, q, self.flange,
-                                     pin.LOCAL_WORLD_ALIGNED)
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.flange, pin.LOCAL_WORLD_ALIGNED)
         return J.T @ self.f_ext
 
     def jac(self, t, y) -> np.ndarray:
@@ -248,8 +258,7 @@ class Plant:
                 J[ID, s[angle_key]] = np.diag(ratio * v_q * self.inv_Ld)
                 J[IQ, s[angle_key]] = np.diag(-ratio * v_d * self.inv_Lq)
                 J[ID, s[speed_key]] = np.diag(ratio * self.Lq_Ld * i_q)
-                J[IQ, s[speed_key]] = np.diag(-ratio * (self.Ld_Lq * i_d
-                                                        + self.psi * self.inv_Lq))
+                J[IQ, s[speed_key]] = np.diag(-ratio * (self.Ld_Lq * i_d + self.psi * self.inv_Lq))
             dtm_did = self.tm_gain * self.saliency * i_q
             dtm_diq = self.tm_gain * (self.psi + self.saliency * i_d)
             tau_m = self.tm_gain * i_q * (self.psi + self.saliency * i_d)

@@ -68,17 +68,42 @@ from cosim.app.sweep_schema import AxisModel, SweepModel
 from cosim.app.sweep_table import read_results
 from cosim.app.sweep_task import run_variant, unit_pool, variant_metrics
 
-__all__ = ["AxisModel", "Sweep", "SweepError", "SweepInterrupted", "SweepModel", "SweepResult",
-           "Variant", "assignment", "axis_points", "dask_client", "expand", "load_sweep",
-           "read_results", "run_sweep", "run_variant", "unit_pool", "variant_key",
-           "variant_metrics"]
+__all__ = [
+    "AxisModel",
+    "Sweep",
+    "SweepError",
+    "SweepInterrupted",
+    "SweepModel",
+    "SweepResult",
+    "Variant",
+    "assignment",
+    "axis_points",
+    "dask_client",
+    "expand",
+    "load_sweep",
+    "read_results",
+    "run_sweep",
+    "run_variant",
+    "unit_pool",
+    "variant_key",
+    "variant_metrics",
+]
 
 
-def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
-              scheduler: str | None = None, workers: int | None = None, client=None,
-              serial: bool = False, fmu_search: list[Path] = (), stop_time: float | None = None,
-              retry_failed: bool = False, progress: bool | None = None,
-              reuse_units: bool = True) -> SweepResult:
+def run_sweep(
+    sweep: Sweep | str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    client=None,
+    serial: bool = False,
+    fmu_search: list[Path] = (),
+    stop_time: float | None = None,
+    retry_failed: bool = False,
+    progress: bool | None = None,
+    reuse_units: bool = True,
+) -> SweepResult:
     """Run every variant not done yet and write the results table.
 
     Engine: ``client`` (a distributed.Client to reuse), else ``scheduler`` (address of a
@@ -97,9 +122,18 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
     try:
         lock = FolderLock(out_dir)
     except FolderBusyError:
-        raise SweepError([Problem("-o", None, str(out_dir), "another sweep is writing into "
-                                  "this folder now (it is locked): wait for it, or choose "
-                                  "another -o")]) from None
+        raise SweepError(
+            [
+                Problem(
+                    "-o",
+                    None,
+                    str(out_dir),
+                    "another sweep is writing into "
+                    "this folder now (it is locked): wait for it, or choose "
+                    "another -o",
+                )
+            ]
+        ) from None
     with lock:  # held until the table is written
         text = base_file.text
         records: dict[str, dict] = {}
@@ -113,8 +147,9 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
             bar.advance(record)
             ctrl_c.check()
 
-        engine = _LazyEngine(sweep, text, on_done, out_dir, serial, client, scheduler, workers,
-                             reuse_units)
+        engine = _LazyEngine(
+            sweep, text, on_done, out_dir, serial, client, scheduler, workers, reuse_units
+        )
         interrupted = False
         try:
             with ctrl_c, engine:
@@ -136,13 +171,19 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, *,
             # the table lists every variant: those not planned yet are planned now (an interrupt
             # inside the plan's generator ended it)
             with contextlib.suppress(KeyboardInterrupt):
-                planned.extend(iter_plan(sweep, variants[len(planned):], fmu_search, base_file))
+                planned.extend(iter_plan(sweep, variants[len(planned) :], fmu_search, base_file))
         finally:
             bar.close()
             _stored_meanwhile(out_dir, planned, records)
-            result = _write_results(sweep, out_dir, planned, records, engine.submitted,
-                                    time.perf_counter() - start,
-                                    "interrupted" if interrupted else "not run")
+            result = _write_results(
+                sweep,
+                out_dir,
+                planned,
+                records,
+                engine.submitted,
+                time.perf_counter() - start,
+                "interrupted" if interrupted else "not run",
+            )
         if interrupted:
             raise SweepInterrupted(result)
         return result
@@ -201,8 +242,9 @@ def _known_record(out_dir: Path, item: PlannedVariant, retry_failed: bool) -> di
     if old is not None and (old["status"] == "ok" or not retry_failed):
         return {**old, "reused": True}
     if item.status == "failed":
-        return _store(out_dir, item.short, {"key": item.key, "status": "failed",
-                                      "reason": item.reason})
+        return _store(
+            out_dir, item.short, {"key": item.key, "status": "failed", "reason": item.reason}
+        )
     if item.status == "error":
         return {"key": item.key, "status": "error", "reason": item.reason}
     return None

@@ -29,13 +29,22 @@ class _Bar:
     def expect(self, n: int) -> None:
         self.total += n
         if self.bar is None and self.enabled:
-            from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                       TimeRemainingColumn)
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeRemainingColumn,
+            )
 
-            self.bar = Progress(TextColumn(f"[bold]{self.label}"), BarColumn(),
-                                MofNCompleteColumn(),
-                                TextColumn("{task.fields[failed]} failed"),
-                                TimeRemainingColumn(), transient=True)
+            self.bar = Progress(
+                TextColumn(f"[bold]{self.label}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[failed]} failed"),
+                TimeRemainingColumn(),
+                transient=True,
+            )
             self.bar.start()
             self.task = self.bar.add_task("sweep", total=self.total, failed=0)
         elif self.bar is not None:
@@ -69,10 +78,14 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
     # no dashboard; its HTTP server (health checks) on a free port, not the usual 8787
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
         with _sigint_ignored():
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=None,
-                                   scheduler_kwargs={"dashboard_address": ":0"},
-                                   silence_logs=logging.ERROR)
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                scheduler_kwargs={"dashboard_address": ":0"},
+                silence_logs=logging.ERROR,
+            )
         with cluster, Client(cluster) as client:
             yield client
 
@@ -105,9 +118,11 @@ class _SerialEngine:
             if sha not in self.blobs:
                 self.blobs[sha] = Path(path).read_bytes()
             fmus[unit] = (sha, Path(path).name, self.blobs[sha])
-        self.on_done(item, run_variant(_job(item, self.sweep, self.out_dir, self.reuse),
-                                       self.text, fmus),
-                     stored=True)
+        self.on_done(
+            item,
+            run_variant(_job(item, self.sweep, self.out_dir, self.reuse), self.text, fmus),
+            stored=True,
+        )
 
     def finish(self) -> None:
         pass
@@ -141,17 +156,25 @@ class _DaskEngine:
         new = {sha: path for sha, path in item.fmus.values() if sha not in self.shipped}
         if new:
             blobs = [Path(path).read_bytes() for path in new.values()]
-            self.shipped.update(zip(new, self.client.scatter(blobs, broadcast=True,
-                                                             direct=self.direct)))
+            self.shipped.update(
+                zip(new, self.client.scatter(blobs, broadcast=True, direct=self.direct))
+            )
 
     def submit(self, item: PlannedVariant) -> None:
         self._ship(item)
-        fmus = {unit: (sha, Path(path).name, self.shipped[sha])
-                for unit, (sha, path) in item.fmus.items()}
+        fmus = {
+            unit: (sha, Path(path).name, self.shipped[sha])
+            for unit, (sha, path) in item.fmus.items()
+        }
         job = _job(item, self.sweep, self.out_dir, self.reuse)
-        future = self.client.submit(run_variant, job,
-                                    self.text, fmus, pure=False,
-                                    key=f"cosim-variant-{item.short}-{uuid.uuid4().hex[:8]}")
+        future = self.client.submit(
+            run_variant,
+            job,
+            self.text,
+            fmus,
+            pure=False,
+            key=f"cosim-variant-{item.short}-{uuid.uuid4().hex[:8]}",
+        )
         self.items[future] = item
         self.done.add(future)
 
@@ -174,8 +197,11 @@ class _DaskEngine:
         try:
             return self.client.gather(future, direct=self.direct), False
         except Exception as exc:  # a worker died, or the task raised: record it, go on
-            return {"key": item.key, "status": "error",
-                    "reason": f"{type(exc).__name__}: {exc}"}, False
+            return {
+                "key": item.key,
+                "status": "error",
+                "reason": f"{type(exc).__name__}: {exc}",
+            }, False
 
     def cancel(self) -> None:
         if self.items:
@@ -188,8 +214,18 @@ class _LazyEngine:
     as a context: a LocalCluster it started is closed at the end, unfinished variants are
     cancelled on an exception."""
 
-    def __init__(self, sweep: Sweep, text: str, on_done, out_dir: Path, serial: bool, client,
-                 scheduler: str | None, workers: int | None, reuse: bool = True):
+    def __init__(
+        self,
+        sweep: Sweep,
+        text: str,
+        on_done,
+        out_dir: Path,
+        serial: bool,
+        client,
+        scheduler: str | None,
+        workers: int | None,
+        reuse: bool = True,
+    ):
         self.sweep, self.text, self.on_done, self.out_dir = sweep, text, on_done, out_dir
         self.reuse = reuse
         self.serial, self.client = serial, client
@@ -210,8 +246,7 @@ class _LazyEngine:
                     client = self.stack.enter_context(dask_client(self.scheduler, self.workers))
                     if self.scheduler is None:  # our LocalCluster: its worker processes
                         self.local_pids = list(client.run(os.getpid).values())
-                self.engine = _DaskEngine(client, self.sweep, self.text, self.on_done,
-                                          self.out_dir)
+                self.engine = _DaskEngine(client, self.sweep, self.text, self.on_done, self.out_dir)
                 self.engine.reuse = self.reuse
         self.submitted += 1
         self.engine.submit(item)

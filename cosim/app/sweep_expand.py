@@ -56,8 +56,9 @@ def _base_value(scenario: Scenario, target: str, fmu_search: list[Path]):
         return config.parameters[name]
     path = scenario.fmu_path(unit, fmu_search)
     if path is None:
-        raise ValueError(f"FMU {config.fmu!r} of unit {unit!r} not found (for the base value); "
-                         "give base:")
+        raise ValueError(
+            f"FMU {config.fmu!r} of unit {unit!r} not found (for the base value); give base:"
+        )
     try:
         desc = FmuDescription(path)
     except FmuLoadError as exc:
@@ -80,8 +81,9 @@ def _axis_rng(seed: int, name: str, stream: int = 0) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(name.encode()), stream])
 
 
-def _random_values(name: str, axis: AxisModel, model: SweepModel, bases: list
-                   ) -> list[tuple[Any, list]]:
+def _random_values(
+    name: str, axis: AxisModel, model: SweepModel, bases: list
+) -> list[tuple[Any, list]]:
     """[(recorded value, [value per target])] of a random axis."""
     n = _draw_count(axis, model)
     rng = _axis_rng(model.seed, name)
@@ -95,13 +97,15 @@ def _random_values(name: str, axis: AxisModel, model: SweepModel, bases: list
         return [(float(v), [float(v)] * len(bases)) for v in draws]
     width = max(np.size(b) for b in bases) if axis.per_element else 1
     r = axis.relative
-    unit = rng.uniform(-1.0, 1.0, (n, width)) if axis.random == "uniform" else \
-        rng.standard_normal((n, width))
+    unit = (
+        rng.uniform(-1.0, 1.0, (n, width))
+        if axis.random == "uniform"
+        else rng.standard_normal((n, width))
+    )
     factors = 1.0 + r * unit  # Uniform: base * (1 + U(-r, r)); normal: std = r * |base|
     out = []
     for f in factors:
-        values = [_plain(np.asarray(b, dtype=float) * (f if np.ndim(b) else f[0]))
-                  for b in bases]
+        values = [_plain(np.asarray(b, dtype=float) * (f if np.ndim(b) else f[0])) for b in bases]
         out.append((f.tolist() if axis.per_element else float(f[0]), values))
     return out
 
@@ -116,8 +120,9 @@ def _discrete_values(axis: AxisModel, n_targets: int) -> list[tuple[Any, list]]:
     return [(v, [v] * n_targets) for v in values]
 
 
-def axis_points(sweep: Sweep, base: Scenario, fmu_search: list[Path]
-                ) -> dict[str, list[tuple[Any, list]]]:
+def axis_points(
+    sweep: Sweep, base: Scenario, fmu_search: list[Path]
+) -> dict[str, list[tuple[Any, list]]]:
     """For each axis, its points [(recorded value, [value per target])]; raises SweepError."""
     problems, points = [], {}
     for name, axis in sweep.model.axes.items():
@@ -125,19 +130,32 @@ def axis_points(sweep: Sweep, base: Scenario, fmu_search: list[Path]
         loc = ("axes", name)
         bad = [t for t in targets if "." in t and t.split(".")[0] not in base.model.units]
         if bad:
-            problems.append(sweep.problem(loc, f"no unit {bad[0].split('.')[0]!r} in "
-                                               f"{base.path.name}; units are "
-                                               f"{', '.join(base.model.units)}"))
+            problems.append(
+                sweep.problem(
+                    loc,
+                    f"no unit {bad[0].split('.')[0]!r} in "
+                    f"{base.path.name}; units are "
+                    f"{', '.join(base.model.units)}",
+                )
+            )
             continue
         if axis.random is None:
             points[name] = _discrete_values(axis, len(targets))
             continue
         try:
-            bases = [axis.base if axis.base is not None else _base_value(base, t, fmu_search)
-                     for t in targets] if axis.relative is not None else [0.0] * len(targets)
+            bases = (
+                [
+                    axis.base if axis.base is not None else _base_value(base, t, fmu_search)
+                    for t in targets
+                ]
+                if axis.relative is not None
+                else [0.0] * len(targets)
+            )
             for b in bases:
-                if not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                           for x in np.ravel(np.asarray(b, dtype=object))):
+                if not all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool)
+                    for x in np.ravel(np.asarray(b, dtype=object))
+                ):
                     raise ValueError(f"expected a numeric base value, got {b!r}")
         except ValueError as exc:
             problems.append(sweep.problem(loc, str(exc)))
@@ -148,14 +166,16 @@ def axis_points(sweep: Sweep, base: Scenario, fmu_search: list[Path]
     return points
 
 
-def expand(sweep: Sweep, fmu_search: list[Path] = (), stop_time: float | None = None
-           ) -> list[Variant]:
+def expand(
+    sweep: Sweep, fmu_search: list[Path] = (), stop_time: float | None = None
+) -> list[Variant]:
     """The sweep's variants, in a stable order (a grid: the last axis varies fastest)."""
     return _expand(sweep, fmu_search, stop_time)[1]
 
 
-def _expand(sweep: Sweep, fmu_search: list[Path], stop_time: float | None
-            ) -> tuple[Scenario, list[Variant]]:
+def _expand(
+    sweep: Sweep, fmu_search: list[Path], stop_time: float | None
+) -> tuple[Scenario, list[Variant]]:
     """(the base scenario with the sweep's own overrides, the variants)."""
     fixed = list(sweep.model.overrides)
     stop = stop_time if stop_time is not None else sweep.model.stop_time
@@ -164,9 +184,16 @@ def _expand(sweep: Sweep, fmu_search: list[Path], stop_time: float | None
     base = load_scenario(sweep.scenario_path, fixed)
     external = [name for name, unit in base.model.units.items() if unit.is_external]
     if external:
-        raise ScenarioError([base.problem(("units", external[0], "external"), "a sweep runs "
-                                          "its variants side by side; an external unit's "
-                                          "client serves one run at a time")])
+        raise ScenarioError(
+            [
+                base.problem(
+                    ("units", external[0], "external"),
+                    "a sweep runs "
+                    "its variants side by side; an external unit's "
+                    "client serves one run at a time",
+                )
+            ]
+        )
     points = axis_points(sweep, base, list(fmu_search))
     names = list(points)
     if sweep.model.combine == "grid":
@@ -179,7 +206,8 @@ def _expand(sweep: Sweep, fmu_search: list[Path], stop_time: float | None
                 picks[name] = points[name]
             else:
                 index = _axis_rng(sweep.model.seed, name, 1).integers(
-                    len(points[name]), size=sweep.model.samples)
+                    len(points[name]), size=sweep.model.samples
+                )
                 picks[name] = [points[name][i] for i in index]
         combos = list(zip(*(picks[n] for n in names)))
     variants = []

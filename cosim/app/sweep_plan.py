@@ -51,9 +51,15 @@ class PlannedVariant:
 
 def variant_key(model: ScenarioModel, scenario_text: str, fmu_sha: dict[str, str]) -> str:
     """sha256 of what determines a run: resolved scenario, base file text, FMU contents."""
-    blob = json.dumps({"v": KEY_VERSION, "scenario": model.model_dump(mode="json"),
-                       "text": _sha256_bytes(scenario_text.encode()), "fmus": fmu_sha},
-                      sort_keys=True)
+    blob = json.dumps(
+        {
+            "v": KEY_VERSION,
+            "scenario": model.model_dump(mode="json"),
+            "text": _sha256_bytes(scenario_text.encode()),
+            "fmus": fmu_sha,
+        },
+        sort_keys=True,
+    )
     return _sha256_bytes(blob.encode())
 
 
@@ -74,8 +80,12 @@ def _resolved_base(data: dict, fixed: list[str]) -> dict | None:
     return resolved
 
 
-def iter_plan(sweep: Sweep, variants: list[Variant], fmu_search: list[Path] = (),
-              base_file: Scenario | None = None):
+def iter_plan(
+    sweep: Sweep,
+    variants: list[Variant],
+    fmu_search: list[Path] = (),
+    base_file: Scenario | None = None,
+):
     """Resolve each variant's scenario and FMUs on this machine and key it, one at a time (so
     an engine can start on the first variants while the others are planned). ``base_file``:
     the sweep's scenario as :func:`_expand` read it (else it is read again)."""
@@ -92,8 +102,11 @@ def iter_plan(sweep: Sweep, variants: list[Variant], fmu_search: list[Path] = ()
     found: dict[str, Path | None] = {}  # the FMU file of each `fmu:` entry
     for variant in variants:
         try:
-            resolved, todo = ((_copy(base), variant.overrides[len(fixed):])
-                              if base is not None else (_copy(data), variant.overrides))
+            resolved, todo = (
+                (_copy(base), variant.overrides[len(fixed) :])
+                if base is not None
+                else (_copy(data), variant.overrides)
+            )
             for a in todo:
                 apply_override(resolved, a)
             model = ScenarioModel.model_validate(resolved)
@@ -103,8 +116,11 @@ def iter_plan(sweep: Sweep, variants: list[Variant], fmu_search: list[Path] = ()
                 reason = "invalid scenario"
             except ScenarioError as exc:
                 reason = str(exc)
-            key = _sha256_bytes(json.dumps({"v": KEY_VERSION, "overrides": variant.overrides,
-                                            "text": text}).encode())
+            key = _sha256_bytes(
+                json.dumps(
+                    {"v": KEY_VERSION, "overrides": variant.overrides, "text": text}
+                ).encode()
+            )
             yield PlannedVariant(variant, key, status="failed", reason=reason)
             continue
         scenario = Scenario(model, path, None, text, list(variant.overrides))

@@ -20,10 +20,15 @@ import numpy as np
 from cosim.app.sweep import read_results
 from support.atomic import atomic_path
 
-PANELS = (("err_max", "max |tracking error| [rad]"), ("err_rms", "RMS tracking error [rad]"),
-          ("i_q_peak", "peak |i_q| [A]"), ("tau_m_peak", "peak |tau_m| [N*m]"),
-          ("e_dc", "DC energy [J]"), ("wall_s", "wall time per variant [s]"),
-          ("rtf", "real-time factor (loop)"))
+PANELS = (
+    ("err_max", "max |tracking error| [rad]"),
+    ("err_rms", "RMS tracking error [rad]"),
+    ("i_q_peak", "peak |i_q| [A]"),
+    ("tau_m_peak", "peak |tau_m| [N*m]"),
+    ("e_dc", "DC energy [J]"),
+    ("wall_s", "wall time per variant [s]"),
+    ("rtf", "real-time factor (loop)"),
+)
 
 
 def _file_name(parameter: str) -> str:
@@ -60,8 +65,16 @@ def _plot_parameter(parameter, rows, columns, n_other, out: Path, title: str):
     for ax, (group, label, cols) in zip(axes.flat, panels):
         for col in cols:
             y = np.array([np.nan if row.get(col) is None else row[col] for row in rows], float)
-            ax.plot(x, y, "o", ms=4, alpha=0.8, label=col.replace(group, "joint ")
-                    .replace("[", "").replace("]", "") if col != group else None)
+            ax.plot(
+                x,
+                y,
+                "o",
+                ms=4,
+                alpha=0.8,
+                label=col.replace(group, "joint ").replace("[", "").replace("]", "")
+                if col != group
+                else None,
+            )
         ax.set_ylabel(label, fontsize=8)
         ax.set_xlabel(parameter, fontsize=8)
         ax.grid(True, alpha=0.3)
@@ -71,7 +84,7 @@ def _plot_parameter(parameter, rows, columns, n_other, out: Path, title: str):
             ax.set_xscale("log")
         if len(cols) > 1:
             ax.legend(fontsize=6, ncol=3)
-    for ax in list(axes.flat)[len(panels):]:
+    for ax in list(axes.flat)[len(panels) :]:
         ax.axis("off")
     extra = f" ({n_other} variants not ok, not drawn)" if n_other else ""
     fig.suptitle(f"{title}: metrics against {parameter}{extra}", fontsize=10)

@@ -48,8 +48,11 @@ def _job(item: PlannedVariant, sweep: Sweep, out_dir: Path | None, reuse: bool =
     """What a task needs of a variant; ``out_dir``: the sweep folder when the task runs on
     this machine (it stores its results there itself), else None (it returns them);
     ``reuse``: run in the process's loaded units (:func:`unit_pool`)."""
-    return {"key": item.key, "overrides": item.variant.overrides,
-            "reuse_units": reuse,
-            "scenario_file": sweep.scenario_path.name,
-            "scenario_label": str(sweep.scenario_path),
-            "out_dir": str(out_dir.resolve()) if out_dir is not None else None}
+    return {
+        "key": item.key,
+        "overrides": item.variant.overrides,
+        "reuse_units": reuse,
+        "scenario_file": sweep.scenario_path.name,
+        "scenario_label": str(sweep.scenario_path),
+        "out_dir": str(out_dir.resolve()) if out_dir is not None else None,
+    }

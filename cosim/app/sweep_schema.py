@@ -25,12 +25,14 @@ CACHE_DIR_NAME = "cosim-sweep-cache"
 # OpenMP environment but not its MALLOC_TRIM_THRESHOLD_: that hands numpy's freed buffers back
 # to the OS at once, and a variant then took ~2000 page faults instead of ~300 (+10 ms system
 # time); a variant's memory is small and freed when it ends.
-LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
-                        "distributed.admin.tick.interval": "500ms",
-                        "distributed.admin.system-monitor.interval": "2s",
-                        "distributed.admin.system-monitor.gil.enabled": False,
-                        "distributed.worker.memory.monitor-interval": "1s",
-                        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+}
 METRIC_GROUPS = ("err_max", "err_rms", "i_q_peak", "tau_m_peak", "e_dc")
 RUN_COLUMNS = ("simulated_s", "wall_s", "wall_loop_s", "rtf")
 TEXT_COLUMNS = ("key", "status", "reason", "reused", "worker", "mcap", "overrides")
@@ -65,8 +67,9 @@ class AxisModel(_Strict):
     def _one_kind(self) -> "AxisModel":
         kinds = [k for k in ("values", "range", "random") if getattr(self, k) is not None]
         if len(kinds) != 1:
-            raise ValueError(f"expected exactly one of values, range, random; got "
-                             f"{', '.join(kinds) or 'none'}")
+            raise ValueError(
+                f"expected exactly one of values, range, random; got {', '.join(kinds) or 'none'}"
+            )
         if self.values is not None and not self.values:
             raise ValueError("expected at least one value")
         if self.range is not None:
@@ -75,17 +78,22 @@ class AxisModel(_Strict):
             if self.scale == "log" and min(self.range) <= 0:
                 raise ValueError(f"a log range needs positive ends, got {list(self.range)}")
         if self.random is None:
-            extra = [k for k in ("low", "high", "mean", "std", "relative", "base")
-                     if getattr(self, k) is not None] + (["per_element"] if self.per_element
-                                                         else [])
+            extra = [
+                k
+                for k in ("low", "high", "mean", "std", "relative", "base")
+                if getattr(self, k) is not None
+            ] + (["per_element"] if self.per_element else [])
             if extra:
                 raise ValueError(f"{', '.join(extra)}: only for random axes")
             return self
         return self._check_random()
 
     def _check_random(self) -> "AxisModel":
-        absolute = {"uniform": ("low", "high"), "normal": ("mean", "std"),
-                    "loguniform": ("low", "high")}[self.random]
+        absolute = {
+            "uniform": ("low", "high"),
+            "normal": ("mean", "std"),
+            "loguniform": ("low", "high"),
+        }[self.random]
         given = [k for k in ("low", "high", "mean", "std") if getattr(self, k) is not None]
         if self.relative is not None:
             if self.random == "loguniform":
@@ -94,8 +102,10 @@ class AxisModel(_Strict):
                 raise ValueError(f"expected relative or {'/'.join(absolute)}, not both")
         else:
             if sorted(given) != sorted(absolute):
-                raise ValueError(f"a {self.random} draw needs {' and '.join(absolute)} "
-                                 f"(or relative), got {', '.join(given) or 'none'}")
+                raise ValueError(
+                    f"a {self.random} draw needs {' and '.join(absolute)} "
+                    f"(or relative), got {', '.join(given) or 'none'}"
+                )
             if self.base is not None or self.per_element:
                 raise ValueError("base and per_element go with relative")
             if self.random != "normal" and not self.low < self.high:
@@ -137,20 +147,25 @@ def _cross_checks(model: SweepModel) -> list[tuple[tuple, str]]:
     if model.combine == "sample" and model.samples is None:
         found.append((("combine",), "combine: sample needs samples (the number of variants)"))
     if model.combine == "grid" and model.samples is not None:
-        found.append((("samples",), "samples is for combine: sample (a grid has every "
-                                    "combination)"))
+        found.append(
+            (("samples",), "samples is for combine: sample (a grid has every combination)")
+        )
     for name, axis in model.axes.items():
         loc = ("axes", name)
         for target in axis.targets or [name]:
             if not TARGET.fullmatch(target):
-                found.append((loc, f"target {target!r}: expected UNIT.PARAMETER (e.g. "
-                                   "controller.kp or controller.kp[1]) or stop_time"
-                                   + ("" if axis.targets else "; or give targets:")))
+                found.append(
+                    (
+                        loc,
+                        f"target {target!r}: expected UNIT.PARAMETER (e.g. "
+                        "controller.kp or controller.kp[1]) or stop_time"
+                        + ("" if axis.targets else "; or give targets:"),
+                    )
+                )
         if axis.random and model.combine == "grid" and axis.num is None:
             found.append((loc, "a random axis in a grid needs num (the number of draws)"))
         if axis.random and model.combine == "sample" and axis.num is not None:
-            found.append((loc, "num has no meaning in a sample (samples sets the number of "
-                               "draws)"))
+            found.append((loc, "num has no meaning in a sample (samples sets the number of draws)"))
     return found
 
 

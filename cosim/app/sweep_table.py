@@ -37,19 +37,43 @@ def _metric_order(name: str) -> tuple:
     return group, base, int(index.rstrip("]") or 0)
 
 
-def _write_results(sweep: Sweep, out_dir: Path, planned: list[PlannedVariant],
-                   records: dict[str, dict], ran: int, wall_s: float,
-                   missing: str = "not run") -> SweepResult:
+def _write_results(
+    sweep: Sweep,
+    out_dir: Path,
+    planned: list[PlannedVariant],
+    records: dict[str, dict],
+    ran: int,
+    wall_s: float,
+    missing: str = "not run",
+) -> SweepResult:
     parameters = list(sweep.model.axes)
-    metric_names = sorted({m for r in records.values() for m in r.get("metrics", {})},
-                          key=_metric_order)
-    columns = ["variant", "key", "status", "reason", *parameters, *RUN_COLUMNS, *metric_names,
-               "reused", "worker", "task_s", "mcap", "overrides"]
+    metric_names = sorted(
+        {m for r in records.values() for m in r.get("metrics", {})}, key=_metric_order
+    )
+    columns = [
+        "variant",
+        "key",
+        "status",
+        "reason",
+        *parameters,
+        *RUN_COLUMNS,
+        *metric_names,
+        "reused",
+        "worker",
+        "task_s",
+        "mcap",
+        "overrides",
+    ]
     rows = []
     for item in planned:
         record = records.get(item.key, {"status": "error", "reason": missing})
-        row = {"variant": item.variant.index, "key": item.short, "status": record["status"],
-               "reason": record.get("reason", ""), **item.variant.params}
+        row = {
+            "variant": item.variant.index,
+            "key": item.short,
+            "status": record["status"],
+            "reason": record.get("reason", ""),
+            **item.variant.params,
+        }
         row.update({c: record.get(c) for c in (*RUN_COLUMNS, "worker", "task_s", "mcap")})
         row.update({m: record.get("metrics", {}).get(m) for m in metric_names})
         row["reused"] = bool(record.get("reused"))
@@ -59,15 +83,30 @@ def _write_results(sweep: Sweep, out_dir: Path, planned: list[PlannedVariant],
     csv_path = out_dir / "results.csv"
     _write_csv(csv_path, columns, rows)
     parquet_path = _write_parquet(out_dir / "results.parquet", columns, rows)
-    index = {"name": sweep.model.name, "sweep_file": str(sweep.path),
-             "scenario": str(sweep.scenario_path), "combine": sweep.model.combine,
-             "variants": len(planned), "parameters": parameters,
-             "relative_axes": [n for n, a in sweep.model.axes.items() if a.relative is not None],
-             "metrics": [*metric_names, *RUN_COLUMNS], "columns": columns}
+    index = {
+        "name": sweep.model.name,
+        "sweep_file": str(sweep.path),
+        "scenario": str(sweep.scenario_path),
+        "combine": sweep.model.combine,
+        "variants": len(planned),
+        "parameters": parameters,
+        "relative_axes": [n for n, a in sweep.model.axes.items() if a.relative is not None],
+        "metrics": [*metric_names, *RUN_COLUMNS],
+        "columns": columns,
+    }
     write_text(out_dir / "sweep.json", json.dumps(index, indent=1))
-    return SweepResult(out_dir, rows, columns, parameters, metric_names, ran,
-                       sum(bool(r.get("reused")) for r in records.values()), wall_s, csv_path,
-                       parquet_path)
+    return SweepResult(
+        out_dir,
+        rows,
+        columns,
+        parameters,
+        metric_names,
+        ran,
+        sum(bool(r.get("reused")) for r in records.values()),
+        wall_s,
+        csv_path,
+        parquet_path,
+    )
 
 
 def cell(value) -> str:
@@ -104,11 +143,11 @@ def _write_parquet(path: Path, columns: list[str], rows: list[dict]) -> Path | N
         if column == "variant":
             arrays[column] = pa.array(values, pa.int64())
         elif present and all(_is_number(v) for v in present):
-            arrays[column] = pa.array([None if v is None else float(v) for v in values],
-                                      pa.float64())
+            arrays[column] = pa.array(
+                [None if v is None else float(v) for v in values], pa.float64()
+            )
         else:
-            arrays[column] = pa.array([None if v is None else cell(v) for v in values],
-                                      pa.string())
+            arrays[column] = pa.array([None if v is None else cell(v) for v in values], pa.string())
     with atomic_path(path) as partial:
         pq.write_table(pa.table(arrays), partial)
     return path
@@ -122,8 +161,9 @@ def read_results(sweep_dir: str | Path) -> tuple[dict, list[dict]]:
         with (sweep_dir / "results.csv").open(newline="") as handle:
             raw = list(csv.DictReader(handle))
     except (OSError, ValueError) as exc:
-        raise ValueError(f"{sweep_dir}: expected a sweep folder (sweep.json, results.csv): "
-                         f"{exc}") from None
+        raise ValueError(
+            f"{sweep_dir}: expected a sweep folder (sweep.json, results.csv): {exc}"
+        ) from None
     rows = []
     for row in raw:
         parsed = {}

@@ -64,18 +64,25 @@ def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, b
     from master.schedule import SimulationError
 
     start = time.perf_counter()
-    scenario = _cache_file(_sha256_bytes(scenario_text.encode()), job["scenario_file"],
-                           scenario_text.encode())
-    fmu_overrides = [assignment(f"{unit}.fmu", str(_cache_file(sha, name, data)))
-                     for unit, (sha, name, data) in fmus.items()]
+    scenario = _cache_file(
+        _sha256_bytes(scenario_text.encode()), job["scenario_file"], scenario_text.encode()
+    )
+    fmu_overrides = [
+        assignment(f"{unit}.fmu", str(_cache_file(sha, name, data)))
+        for unit, (sha, name, data) in fmus.items()
+    ]
     record = {"key": job["key"], "status": "ok", "reason": "", "worker": _worker_name()}
     with tempfile.TemporaryDirectory(prefix="cosim-variant-") as tmp:
         output = Path(tmp) / "run.mcap"
         summary = None
         try:
-            summary = run_scenario(scenario, output, job["overrides"] + fmu_overrides,
-                                   progress=False,
-                                   pool=unit_pool() if job.get("reuse_units", True) else None)
+            summary = run_scenario(
+                scenario,
+                output,
+                job["overrides"] + fmu_overrides,
+                progress=False,
+                pool=unit_pool() if job.get("reuse_units", True) else None,
+            )
         except ScenarioError as exc:
             record["status"], record["reason"] = "failed", str(exc)
         except SimulationError as exc:
@@ -85,8 +92,12 @@ def run_variant(job: dict, scenario_text: str, fmus: dict[str, tuple[str, str, b
             summary = getattr(exc, "summary", None)
         record["reason"] = record["reason"].replace(str(scenario), job["scenario_label"])
         if summary is not None:
-            record.update(simulated_s=summary.simulated_s, wall_s=summary.wall_total_s,
-                          wall_loop_s=summary.wall_loop_s, rtf=summary.real_time_factor)
+            record.update(
+                simulated_s=summary.simulated_s,
+                wall_s=summary.wall_total_s,
+                wall_loop_s=summary.wall_loop_s,
+                rtf=summary.real_time_factor,
+            )
         if record["status"] == "ok":
             record["metrics"] = variant_metrics(output)
         record["mcap_bytes"] = output.read_bytes() if output.is_file() else b""
@@ -109,8 +120,10 @@ def variant_metrics(mcap: str | Path) -> dict[str, float]:
     Signals a scenario does not record are left out."""
     from master.mcap_info import find_unit_channels
 
-    control, drives = (None if channel is None else channel[1] for channel in
-                       find_unit_channels(mcap, ("err",), ("i_q", "tau_m")))
+    control, drives = (
+        None if channel is None else channel[1]
+        for channel in find_unit_channels(mcap, ("err",), ("i_q", "tau_m"))
+    )
     metrics: dict[str, float] = {}
 
     def per_joint(name: str, values: np.ndarray) -> None:
@@ -121,7 +134,7 @@ def variant_metrics(mcap: str | Path) -> dict[str, float]:
         err = np.asarray(control["err"], dtype=float).reshape(len(control["err"]), -1)
         if len(err):
             per_joint("err_max", np.max(np.abs(err), axis=0))
-            per_joint("err_rms", np.sqrt(np.mean(err ** 2, axis=0)))
+            per_joint("err_rms", np.sqrt(np.mean(err**2, axis=0)))
     if drives is not None:
         if len(drives["i_q"]):
             per_joint("i_q_peak", np.max(np.abs(drives["i_q"]), axis=0))

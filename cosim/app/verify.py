@@ -45,9 +45,12 @@ ENERGY_MIN_J = 1.0  # the balance is checked relative to e_dc when it exceeds th
 FACTORS = (1, 2, 5, 10)
 # shipped scenarios verified over a shorter horizon than they run, and why
 HORIZONS_S = {
-    "paper_fd": (1.0, "chaotic: the ideal wrist spins up to 8000 rad/s and two correct models "
-                      "part after about 2 s (1e-6 rad at 2.5 s from rounding alone, "
-                      "docs/paper.md); verified over the first second"),
+    "paper_fd": (
+        1.0,
+        "chaotic: the ideal wrist spins up to 8000 rad/s and two correct models "
+        "part after about 2 s (1e-6 rad at 2.5 s from rounding alone, "
+        "docs/paper.md); verified over the first second",
+    ),
 }
 _GRID_NS = 1_000  # times are matched to the microsecond (they are multiples of 0.1 ms)
 
@@ -93,8 +96,10 @@ def refined_steps(path: Path, factor: int) -> tuple[dict[str, float], list[str]]
         if Path(unit.fmu).stem == "drives":  # sampled at f_pwm: whole periods refine it
             periods = max(1, round(step / T_pwm))
             if periods * T_pwm > step * (1 + 1e-9):
-                notes.append(f"{name}: step {step:.3g} s is below one PWM period; "
-                             f"{periods * T_pwm:.3g} s used")
+                notes.append(
+                    f"{name}: step {step:.3g} s is below one PWM period; "
+                    f"{periods * T_pwm:.3g} s used"
+                )
             step = periods * T_pwm
         steps[name] = float(f"{step:.12g}")
     return steps, notes
@@ -113,8 +118,13 @@ class _NoViewer:
         return []  # no extra messages; lets the recorder take its batched path
 
 
-def run_cosim(path: Path, factor: int, stop_time: float | None, workdir: Path,
-              fmu_dirs: list[Path] | None = None) -> CosimRun:
+def run_cosim(
+    path: Path,
+    factor: int,
+    stop_time: float | None,
+    workdir: Path,
+    fmu_dirs: list[Path] | None = None,
+) -> CosimRun:
     """Run the scenario through the master with its steps divided by ``factor``; FMUs from
     ``fmu_dirs`` (default: the project's fmus/)."""
     from cosim.app.locations import fmu_search
@@ -124,12 +134,19 @@ def run_cosim(path: Path, factor: int, stop_time: float | None, workdir: Path,
     steps, notes = refined_steps(path, factor)
     overrides = [f"{name}.step={step!r}" for name, step in steps.items()]
     mcap = workdir / f"{path.stem}_x{factor}.mcap"
-    summary = run_scenario(path, mcap, overrides, stop_time=stop_time,
-                           fmu_search=list(fmu_dirs) if fmu_dirs else fmu_search(),
-                           progress=False, extra_channels=_NoViewer())
+    summary = run_scenario(
+        path,
+        mcap,
+        overrides,
+        stop_time=stop_time,
+        fmu_search=list(fmu_dirs) if fmu_dirs else fmu_search(),
+        progress=False,
+        extra_channels=_NoViewer(),
+    )
     t, fields = read_unit_channel(mcap, "/mechanics")
-    return CosimRun(factor, steps, notes, t, fields["q"], mcap, summary.wall_loop_s,
-                    summary.real_time_factor)
+    return CosimRun(
+        factor, steps, notes, t, fields["q"], mcap, summary.wall_loop_s, summary.real_time_factor
+    )
 
 
 def _ticks(t) -> np.ndarray:
@@ -188,8 +205,9 @@ def energy_balance(mcap: Path, config) -> dict:
         "minus_w_ext": -delta(mechanics["w_ext"]),  # the flange wrench's work is a source
     }
     if config.fidelity != "ideal":
-        magnetic = 0.75 * (drives["i_d"] ** 2 @ config.drives.L_d
-                           + drives["i_q"] ** 2 @ config.drives.L_q)
+        magnetic = 0.75 * (
+            drives["i_d"] ** 2 @ config.drives.L_d + drives["i_q"] ** 2 @ config.drives.L_q
+        )
         terms["delta_e_magnetic"] = delta(magnetic)
     if config.drivetrain.elastic:
         gear = config.drivetrain
@@ -197,8 +215,11 @@ def energy_balance(mcap: Path, config) -> dict:
         twist = drivetrain["omega_m"][i_dt] / gear.n - mechanics["qd"][i_me]
         terms["e_damper"] = _trapezoid(t_dt[i_dt], (twist * twist) @ gear.d)
     residual = terms["e_dc"] - sum(v for k, v in terms.items() if k != "e_dc")
-    return {"terms": terms, "residual_J": residual,
-            "relative": residual / terms["e_dc"] if terms["e_dc"] else float("inf")}
+    return {
+        "terms": terms,
+        "residual_J": residual,
+        "relative": residual / terms["e_dc"] if terms["e_dc"] else float("inf"),
+    }
 
 
 def reference_energy(ref: ReferenceResult) -> dict:
@@ -209,22 +230,39 @@ def reference_energy(ref: ReferenceResult) -> dict:
     def delta(k):
         return float(e[k][-1] - e[k][0])
 
-    terms = {"e_dc": delta("e_dc"), "delta_e_kin": delta("e_kin"), "delta_e_pot": delta("e_pot"),
-             "delta_e_rotor": delta("e_rotor"), "delta_e_spring": delta("e_spring"),
-             "e_friction": delta("e_friction"), "e_copper": delta("e_copper"),
-             "delta_e_magnetic": delta("e_magnetic"), "e_damper": delta("e_damper"),
-             "minus_w_ext": -delta("e_ext")}
+    terms = {
+        "e_dc": delta("e_dc"),
+        "delta_e_kin": delta("e_kin"),
+        "delta_e_pot": delta("e_pot"),
+        "delta_e_rotor": delta("e_rotor"),
+        "delta_e_spring": delta("e_spring"),
+        "e_friction": delta("e_friction"),
+        "e_copper": delta("e_copper"),
+        "delta_e_magnetic": delta("e_magnetic"),
+        "e_damper": delta("e_damper"),
+        "minus_w_ext": -delta("e_ext"),
+    }
     residual = float(ref.energy_residual()[-1])
-    return {"terms": terms, "residual_J": residual,
-            "relative": residual / terms["e_dc"] if terms["e_dc"] else float("inf")}
+    return {
+        "terms": terms,
+        "residual_J": residual,
+        "relative": residual / terms["e_dc"] if terms["e_dc"] else float("inf"),
+    }
 
 
 # ---- the verification -----------------------------------------------------------------------
 
 
-def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FACTORS,
-                    workdir: Path | None = None, rtol: float = 1e-10, energy: bool = True,
-                    progress=None, fmu_dirs: list[Path] | None = None) -> dict:
+def verify_scenario(
+    name: str | Path,
+    stop_time: float | None = None,
+    factors=FACTORS,
+    workdir: Path | None = None,
+    rtol: float = 1e-10,
+    energy: bool = True,
+    progress=None,
+    fmu_dirs: list[Path] | None = None,
+) -> dict:
     """Reference vs co-simulation at each step factor for one scenario (a JSON-able dict).
 
     Two references: the physics (the motor model sees the true rotor angle and speed), and
@@ -249,8 +287,10 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
         refs, walls = {}, {}
         # the held speed changes only the motor's electrical model: ideal drives have none
         for held in (False, True) if config.fidelity != "ideal" else (False,):
-            say(f"{config.name}: reference{' (held speed)' if held else ''} over "
-                f"{config.stop_time:g} s ...")
+            say(
+                f"{config.name}: reference{' (held speed)' if held else ''} over "
+                f"{config.stop_time:g} s ..."
+            )
             start = time.perf_counter()
             refs[held] = simulate(config, rtol=rtol, held_speed=held)
             walls[held] = time.perf_counter() - start
@@ -263,25 +303,37 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
             run = run_cosim(path, factor, config.stop_time, work, fmu_dirs)
             runs[factor] = run
             err, err_held = joint_error(ref, run.t, run.q), joint_error(ref_held, run.t, run.q)
-            rows.append({"factor": factor, "steps_s": run.steps, "notes": run.notes,
-                         "max_err_per_joint_rad": err.tolist(), "max_err_rad": float(err.max()),
-                         "held_err_per_joint_rad": err_held.tolist(),
-                         "held_err_rad": float(err_held.max()),
-                         "wall_loop_s": run.wall_loop_s,
-                         "real_time_factor": run.real_time_factor})
+            rows.append(
+                {
+                    "factor": factor,
+                    "steps_s": run.steps,
+                    "notes": run.notes,
+                    "max_err_per_joint_rad": err.tolist(),
+                    "max_err_rad": float(err.max()),
+                    "held_err_per_joint_rad": err_held.tolist(),
+                    "held_err_rad": float(err_held.max()),
+                    "wall_loop_s": run.wall_loop_s,
+                    "real_time_factor": run.real_time_factor,
+                }
+            )
         for key in ("max_err_rad", "held_err_rad"):
             base = rows[0][key]
             for row in rows:
-                row[key.replace("err_rad", "shrink")] = base / row[key] if row[key] > 0 \
-                    else float("inf")
+                row[key.replace("err_rad", "shrink")] = (
+                    base / row[key] if row[key] > 0 else float("inf")
+                )
         floor = np.abs(ref.q - ref_held.q).max(axis=0)
-        result = {"scenario": config.name, "stop_time_s": config.stop_time,
-                  "horizon_reason": why,
-                  "reference": {**ref.stats, "wall_s": walls[False]},
-                  "reference_held_speed": {**ref_held.stats, "wall_s": walls[True]},
-                  "drives_floor_per_joint_rad": floor.tolist(),
-                  "rows": rows,
-                  "error_bound_rad": ERROR_BOUND_RAD, "min_shrink_10x": MIN_SHRINK}
+        result = {
+            "scenario": config.name,
+            "stop_time_s": config.stop_time,
+            "horizon_reason": why,
+            "reference": {**ref.stats, "wall_s": walls[False]},
+            "reference_held_speed": {**ref_held.stats, "wall_s": walls[True]},
+            "drives_floor_per_joint_rad": floor.tolist(),
+            "rows": rows,
+            "error_bound_rad": ERROR_BOUND_RAD,
+            "min_shrink_10x": MIN_SHRINK,
+        }
         result["error_ok"] = rows[0]["max_err_rad"] <= ERROR_BOUND_RAD
         ten = next((r for r in rows if r["factor"] == 10), None)
         result["shrink_10x"] = ten["held_shrink"] if ten else None
@@ -295,8 +347,8 @@ def verify_scenario(name: str | Path, stop_time: float | None = None, factors=FA
             if variant is not None:
                 say(f"{config.name}: convergence again without the encoders' quantisation ...")
                 result["shrink_10x_continuous"] = verify_scenario(
-                    variant, config.stop_time, (1, 10), work, rtol, energy=False,
-                    fmu_dirs=fmu_dirs)["shrink_10x"]
+                    variant, config.stop_time, (1, 10), work, rtol, energy=False, fmu_dirs=fmu_dirs
+                )["shrink_10x"]
                 result["shrink_ok"] = bool(result["shrink_10x_continuous"] >= MIN_SHRINK)
         result["reference_energy"] = reference_energy(ref)
         if energy:
@@ -353,19 +405,30 @@ def shipped_scenarios() -> tuple[list[Path], list[tuple[str, str]]]:
     return modelled, skipped
 
 
-def verify(scenarios=SCENARIOS, stop_time: float | None = None, factors=FACTORS,
-           json_path: Path | None = None, workdir: Path | None = None, rtol: float = 1e-10,
-           progress=None, skipped=()) -> dict:
+def verify(
+    scenarios=SCENARIOS,
+    stop_time: float | None = None,
+    factors=FACTORS,
+    json_path: Path | None = None,
+    workdir: Path | None = None,
+    rtol: float = 1e-10,
+    progress=None,
+    skipped=(),
+) -> dict:
     """Every scenario's verification; the energy balance is checked on every scenario with a
     DC-bus energy. ``skipped``: (name, reason) of scenarios the reference cannot model, for the
     report. Writes ``json_path`` when given."""
     from cosim.app.paper import machine_info
 
-    results = {"machine": machine_info(), "scenarios": [],
-               "skipped": [{"scenario": n, "reason": why} for n, why in skipped]}
+    results = {
+        "machine": machine_info(),
+        "scenarios": [],
+        "skipped": [{"scenario": n, "reason": why} for n, why in skipped],
+    }
     for name in scenarios:
-        results["scenarios"].append(verify_scenario(name, stop_time, factors, workdir, rtol,
-                                                    progress=progress))
+        results["scenarios"].append(
+            verify_scenario(name, stop_time, factors, workdir, rtol, progress=progress)
+        )
     checks = []
     for r in results["scenarios"]:
         checks += [r["error_ok"]] + ([] if r["shrink_ok"] is None else [r["shrink_ok"]])
@@ -391,53 +454,82 @@ def print_report(results: dict, console) -> None:
     units = ("controller", "drives", "drivetrain", "mechanics")
     for r in results["scenarios"]:
         ref = r["reference"]
-        console.print(f"[bold]{r['scenario']}[/bold]: {r['stop_time_s']:g} s; reference: Radau "
-                      f"rtol {ref['rtol']:g}, {ref['periods']} PWM periods, {ref['steps']} "
-                      f"steps, {ref['wall_s']:.0f} s (held speed: "
-                      f"{r['reference_held_speed']['wall_s']:.0f} s)")
+        console.print(
+            f"[bold]{r['scenario']}[/bold]: {r['stop_time_s']:g} s; reference: Radau "
+            f"rtol {ref['rtol']:g}, {ref['periods']} PWM periods, {ref['steps']} "
+            f"steps, {ref['wall_s']:.0f} s (held speed: "
+            f"{r['reference_held_speed']['wall_s']:.0f} s)"
+        )
         if r.get("horizon_reason"):
             console.print(f"  over {r['stop_time_s']:g} s only: {r['horizon_reason']}")
-        table = Table(title=f"{r['scenario']}: max |q_cosim - q_ref| per joint [rad] with every "
-                            "co-simulation step / factor; upper line against the physics "
-                            "reference, lower (held) against the reference with the drives' "
-                            "held speed per PWM period (the coupling error alone); floor: "
-                            "physics - held, the drives' approximation")
-        for col in ("steps /", "ref", *units, "joint 1", "2", "3", "4", "5", "6", "max",
-                    "shrink"):
+        table = Table(
+            title=f"{r['scenario']}: max |q_cosim - q_ref| per joint [rad] with every "
+            "co-simulation step / factor; upper line against the physics "
+            "reference, lower (held) against the reference with the drives' "
+            "held speed per PWM period (the coupling error alone); floor: "
+            "physics - held, the drives' approximation"
+        )
+        for col in ("steps /", "ref", *units, "joint 1", "2", "3", "4", "5", "6", "max", "shrink"):
             table.add_column(col, justify="right")
         for row in r["rows"]:
             steps = row["steps_s"]
             step_cells = [f"{steps[u]:.3g}" if u in steps else "-" for u in units]
-            table.add_row(str(row["factor"]), "physics", *step_cells,
-                          *(f"{e:.2e}" for e in row["max_err_per_joint_rad"]),
-                          f"{row['max_err_rad']:.2e}", f"{row['max_shrink']:.1f}x")
-            table.add_row("", "held", *([""] * len(units)),
-                          *(f"{e:.2e}" for e in row["held_err_per_joint_rad"]),
-                          f"{row['held_err_rad']:.2e}", f"{row['held_shrink']:.1f}x")
-        table.add_row("", "floor", *([""] * len(units)),
-                      *(f"{e:.2e}" for e in r["drives_floor_per_joint_rad"]),
-                      f"{max(r['drives_floor_per_joint_rad']):.2e}", "")
+            table.add_row(
+                str(row["factor"]),
+                "physics",
+                *step_cells,
+                *(f"{e:.2e}" for e in row["max_err_per_joint_rad"]),
+                f"{row['max_err_rad']:.2e}",
+                f"{row['max_shrink']:.1f}x",
+            )
+            table.add_row(
+                "",
+                "held",
+                *([""] * len(units)),
+                *(f"{e:.2e}" for e in row["held_err_per_joint_rad"]),
+                f"{row['held_err_rad']:.2e}",
+                f"{row['held_shrink']:.1f}x",
+            )
+        table.add_row(
+            "",
+            "floor",
+            *([""] * len(units)),
+            *(f"{e:.2e}" for e in r["drives_floor_per_joint_rad"]),
+            f"{max(r['drives_floor_per_joint_rad']):.2e}",
+            "",
+        )
         console.print(table)
         for row in r["rows"]:
             for note in row["notes"]:
                 console.print(f"  steps / {row['factor']}: {note}")
-        if r.get("at_reference_accuracy") and r["shrink_10x"] is not None \
-                and r["shrink_ok"] is None:
-            shrink = (f"10x smaller steps: not checked, the error is at the reference's own "
-                      f"accuracy (<= {REFERENCE_ACCURACY_RAD:g} rad)")
+        if (
+            r.get("at_reference_accuracy")
+            and r["shrink_10x"] is not None
+            and r["shrink_ok"] is None
+        ):
+            shrink = (
+                f"10x smaller steps: not checked, the error is at the reference's own "
+                f"accuracy (<= {REFERENCE_ACCURACY_RAD:g} rad)"
+            )
         elif r["shrink_ok"] is None:
             shrink = "10x smaller steps: not run (no factor 10)"
         else:
-            shrink = (f"10x smaller steps: coupling error {r['shrink_10x']:.1f}x smaller >= "
-                      f"{r['min_shrink_10x']:g}x: {_mark(r['shrink_ok'])} (against the physics: "
-                      f"{r['shrink_10x_physics']:.1f}x)")
+            shrink = (
+                f"10x smaller steps: coupling error {r['shrink_10x']:.1f}x smaller >= "
+                f"{r['min_shrink_10x']:g}x: {_mark(r['shrink_ok'])} (against the physics: "
+                f"{r['shrink_10x_physics']:.1f}x)"
+            )
         if r.get("shrink_10x_continuous") is not None:
-            shrink = (f"10x smaller steps: coupling error {r['shrink_10x']:.1f}x smaller: at the "
-                      f"encoders' quantisation floor; without quantisation "
-                      f"{r['shrink_10x_continuous']:.1f}x >= {r['min_shrink_10x']:g}x: "
-                      f"{_mark(r['shrink_ok'])}")
-        console.print(f"  default rates: max error {r['rows'][0]['max_err_rad']:.2e} rad <= "
-                      f"{r['error_bound_rad']:g}: {_mark(r['error_ok'])}; {shrink}")
+            shrink = (
+                f"10x smaller steps: coupling error {r['shrink_10x']:.1f}x smaller: at the "
+                f"encoders' quantisation floor; without quantisation "
+                f"{r['shrink_10x_continuous']:.1f}x >= {r['min_shrink_10x']:g}x: "
+                f"{_mark(r['shrink_ok'])}"
+            )
+        console.print(
+            f"  default rates: max error {r['rows'][0]['max_err_rad']:.2e} rad <= "
+            f"{r['error_bound_rad']:g}: {_mark(r['error_ok'])}; {shrink}"
+        )
         if "energy" in r:
             _print_energy(console, r)
     if results.get("skipped"):
@@ -447,16 +539,20 @@ def print_report(results: dict, console) -> None:
         for row in results["skipped"]:
             table.add_row(row["scenario"], row["reason"])
         console.print(table)
-    console.print(f"[bold]verify: {'passed' if results['passed'] else 'FAILED'}[/bold] "
-                  f"(machine: {results['machine']['cpu']}, {results['machine']['cores']} cores)")
+    console.print(
+        f"[bold]verify: {'passed' if results['passed'] else 'FAILED'}[/bold] "
+        f"(machine: {results['machine']['cpu']}, {results['machine']['cores']} cores)"
+    )
 
 
 def _print_energy(console, r: dict) -> None:
     from rich.table import Table
 
     co, ref = r["energy"], r["reference_energy"]
-    table = Table(title=f"{r['scenario']}: energy balance over {r['stop_time_s']:g} s [J] "
-                        "(co-simulation at default rates, from its recorded signals)")
+    table = Table(
+        title=f"{r['scenario']}: energy balance over {r['stop_time_s']:g} s [J] "
+        "(co-simulation at default rates, from its recorded signals)"
+    )
     for col in ("term", "co-simulation", "reference"):
         table.add_column(col, justify="right")
     for key, value in co["terms"].items():
@@ -470,8 +566,15 @@ def _print_energy(console, r: dict) -> None:
     console.print(f"  energy balance within {ENERGY_BOUND:.0%} of the DC energy: {verdict}")
 
 
-def run_verify(scenarios=None, stop_time=None, factors=FACTORS, json_path="runs/verify.json",
-               workdir=None, rtol: float = 1e-10, all_shipped: bool = False) -> int:
+def run_verify(
+    scenarios=None,
+    stop_time=None,
+    factors=FACTORS,
+    json_path="runs/verify.json",
+    workdir=None,
+    rtol: float = 1e-10,
+    all_shipped: bool = False,
+) -> int:
     import sys
 
     from rich.console import Console
@@ -484,8 +587,16 @@ def run_verify(scenarios=None, stop_time=None, factors=FACTORS, json_path="runs/
     if all_shipped:
         modelled, skipped = shipped_scenarios()
         scenarios = [*(scenarios or []), *modelled]
-    results = verify(scenarios or SCENARIOS, stop_time, factors, json_path, workdir, rtol,
-                     progress=lambda m: print(m, file=sys.stderr, flush=True), skipped=skipped)
+    results = verify(
+        scenarios or SCENARIOS,
+        stop_time,
+        factors,
+        json_path,
+        workdir,
+        rtol,
+        progress=lambda m: print(m, file=sys.stderr, flush=True),
+        skipped=skipped,
+    )
     print_report(results, console)
     if json_path:
         console.print(f"results: {json_path}")
@@ -519,8 +630,11 @@ def without_friction_law(path: Path, out: Path) -> Path:
     for unit, table in units.items():
         for name in sorted(names(table, "input")):
             sources = [u for u, t in units.items() if u != unit and name in names(t, "output")]
-            if (f"{unit}.{name}" in taken or len(sources) != 1
-                    or name.startswith(FRICTION_LAW_PREFIX)):
+            if (
+                f"{unit}.{name}" in taken
+                or len(sources) != 1
+                or name.startswith(FRICTION_LAW_PREFIX)
+            ):
                 continue
             connections.append(f"{sources[0]}.{name} -> {unit}.{name}")
         law = sorted(n for n in names(table, "input") if n.startswith(FRICTION_LAW_PREFIX))

@@ -32,9 +32,18 @@ METHODS = ("lagrange", "newton_euler", "pinocchio")
 _BACKENDS = {"lagrange": lagrange, "newton_euler": newton_euler, "pinocchio": library}
 
 __all__ = [
-    "METHODS", "inverse_dynamics", "forward_dynamics", "mass_matrix", "coriolis", "gravity",
-    "coriolis_matrix", "christoffel_symbols", "mass_matrix_derivative",
-    "forward_dynamics_function", "inverse_dynamics_function", "check_joint_vector",
+    "METHODS",
+    "inverse_dynamics",
+    "forward_dynamics",
+    "mass_matrix",
+    "coriolis",
+    "gravity",
+    "coriolis_matrix",
+    "christoffel_symbols",
+    "mass_matrix_derivative",
+    "forward_dynamics_function",
+    "inverse_dynamics_function",
+    "check_joint_vector",
     "compiled_handle",
 ]
 
@@ -66,44 +75,77 @@ def _handle(robot: Robot, method: str, armature: bool, payload: bool, compiled_c
     return _backend(method, compiled_code).parameters(robot, bool(armature), bool(payload))
 
 
-def inverse_dynamics(robot: Robot, q, qd, qdd, method: str = "pinocchio", armature: bool = False,
-                     payload: bool = True, compiled: bool = False) -> np.ndarray:
+def inverse_dynamics(
+    robot: Robot,
+    q,
+    qd,
+    qdd,
+    method: str = "pinocchio",
+    armature: bool = False,
+    payload: bool = True,
+    compiled: bool = False,
+) -> np.ndarray:
     """Joint torques u = M θ̈ + c + g (6,) N*m for the state (q, qd, qdd) (Eq. 5 / Eq. 30)."""
     backend = _backend(method, compiled)
     h = _handle(robot, method, armature, payload, compiled)
     return backend.inverse_dynamics(h, _vector("q", q), _vector("qd", qd), _vector("qdd", qdd))
 
 
-def forward_dynamics(robot: Robot, q, qd, tau, method: str = "pinocchio", armature: bool = False,
-                     payload: bool = True, compiled: bool = False) -> np.ndarray:
+def forward_dynamics(
+    robot: Robot,
+    q,
+    qd,
+    tau,
+    method: str = "pinocchio",
+    armature: bool = False,
+    payload: bool = True,
+    compiled: bool = False,
+) -> np.ndarray:
     """Joint accelerations θ̈ = M⁻¹ (u - c - g) (6,) rad/s² for joint torques ``tau``."""
     backend = _backend(method, compiled)
     h = _handle(robot, method, armature, payload, compiled)
     return backend.forward_dynamics(h, _vector("q", q), _vector("qd", qd), _vector("tau", tau))
 
 
-def mass_matrix(robot: Robot, q, method: str = "pinocchio", armature: bool = False,
-                payload: bool = True, compiled: bool = False) -> np.ndarray:
+def mass_matrix(
+    robot: Robot,
+    q,
+    method: str = "pinocchio",
+    armature: bool = False,
+    payload: bool = True,
+    compiled: bool = False,
+) -> np.ndarray:
     """Joint-space inertia matrix M(θ) (6, 6) kg*m² (+ B_m on the diagonal with armature)."""
     backend = _backend(method, compiled)
-    return backend.mass_matrix(_handle(robot, method, armature, payload, compiled),
-                               _vector("q", q))
+    return backend.mass_matrix(_handle(robot, method, armature, payload, compiled), _vector("q", q))
 
 
-def coriolis(robot: Robot, q, qd, method: str = "pinocchio", armature: bool = False,
-             payload: bool = True, compiled: bool = False) -> np.ndarray:
+def coriolis(
+    robot: Robot,
+    q,
+    qd,
+    method: str = "pinocchio",
+    armature: bool = False,
+    payload: bool = True,
+    compiled: bool = False,
+) -> np.ndarray:
     """Coriolis and centrifugal torques c(θ, θ̇) (6,) N*m (Eq. 5; Eq. 15 for Lagrange)."""
     backend = _backend(method, compiled)
     h = _handle(robot, method, armature, payload, compiled)
     return backend.coriolis(h, _vector("q", q), _vector("qd", qd))
 
 
-def gravity(robot: Robot, q, method: str = "pinocchio", armature: bool = False,
-            payload: bool = True, compiled: bool = False) -> np.ndarray:
+def gravity(
+    robot: Robot,
+    q,
+    method: str = "pinocchio",
+    armature: bool = False,
+    payload: bool = True,
+    compiled: bool = False,
+) -> np.ndarray:
     """Gravity torques g(θ) = ∇U (6,) N*m (Eq. 14)."""
     backend = _backend(method, compiled)
-    return backend.gravity(_handle(robot, method, armature, payload, compiled),
-                           _vector("q", q))
+    return backend.gravity(_handle(robot, method, armature, payload, compiled), _vector("q", q))
 
 
 def coriolis_matrix(robot: Robot, q, qd, payload: bool = True) -> np.ndarray:
@@ -114,28 +156,36 @@ def coriolis_matrix(robot: Robot, q, qd, payload: bool = True) -> np.ndarray:
 
 def christoffel_symbols(robot: Robot, q, payload: bool = True) -> np.ndarray:
     """Christoffel symbols c_ijk (6, 6, 6) of M(θ), indexed [i, j, k] (Eq. 16)."""
-    return lagrange.christoffel_symbols(_handle(robot, "lagrange", False, payload),
-                                        _vector("q", q))
+    return lagrange.christoffel_symbols(_handle(robot, "lagrange", False, payload), _vector("q", q))
 
 
 def mass_matrix_derivative(robot: Robot, q, payload: bool = True) -> np.ndarray:
     """Analytic ∂M/∂θ (6, 6, 6), indexed [k, i, j] = ∂M_ij/∂θ_k (Lagrange)."""
-    return lagrange.mass_matrix_derivative(_handle(robot, "lagrange", False, payload),
-                                           _vector("q", q))
+    return lagrange.mass_matrix_derivative(
+        _handle(robot, "lagrange", False, payload), _vector("q", q)
+    )
 
 
-def forward_dynamics_function(robot: Robot, method: str = "pinocchio", armature: bool = False,
-                              payload: bool = True, compiled: bool = False
-                              ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+def forward_dynamics_function(
+    robot: Robot,
+    method: str = "pinocchio",
+    armature: bool = False,
+    payload: bool = True,
+    compiled: bool = False,
+) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
     """Unchecked ``f(q, qd, tau) -> qdd`` for inner loops (arrays must be float (6,))."""
     backend = _backend(method, compiled)
     h = _handle(robot, method, armature, payload, compiled)
     return lambda q, qd, tau: backend.forward_dynamics(h, q, qd, tau)
 
 
-def inverse_dynamics_function(robot: Robot, method: str = "pinocchio", armature: bool = False,
-                              payload: bool = True, compiled: bool = False
-                              ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+def inverse_dynamics_function(
+    robot: Robot,
+    method: str = "pinocchio",
+    armature: bool = False,
+    payload: bool = True,
+    compiled: bool = False,
+) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
     """Unchecked ``f(q, qd, qdd) -> tau`` for inner loops (arrays must be float (6,))."""
     backend = _backend(method, compiled)
     h = _handle(robot, method, armature, payload, compiled)
@@ -146,6 +196,7 @@ def compiled_handle(robot: Robot, method: str, armature: bool = False, payload: 
     """The compiled code of ``method`` ("lagrange" or "newton_euler") bound to ``robot``
     (:class:`cosim.dynamics.compiled.CompiledHandle`: its RK4 loop, M and c + g)."""
     if method not in compiled.BACKENDS:
-        raise ValueError(f"expected a compiled method in {tuple(compiled.BACKENDS)}, "
-                         f"got {method!r}")
+        raise ValueError(
+            f"expected a compiled method in {tuple(compiled.BACKENDS)}, got {method!r}"
+        )
     return _handle(robot, method, armature, payload, True)

@@ -30,8 +30,15 @@ from pathlib import Path
 import numpy as np
 
 from cosim.robot import N_JOINTS, Robot
-from support.toolchain import (C_FLAGS, GLIBC_COMPAT, PORTABLE_LINK, SHARED_SUFFIX, artifact,
-                               c_compiler, run_compiler)
+from support.toolchain import (
+    C_FLAGS,
+    GLIBC_COMPAT,
+    PORTABLE_LINK,
+    SHARED_SUFFIX,
+    artifact,
+    c_compiler,
+    run_compiler,
+)
 
 NATIVE = Path(__file__).with_name("native")
 SHARED_NATIVE = Path(__file__).parents[1] / "native"  # spd_solve.h, shared with the kinematics
@@ -47,9 +54,17 @@ _P = ctypes.c_void_p
 class _Model(ctypes.Structure):
     """``cosim_model`` of native/dynamics.h."""
 
-    _fields_ = [("cos_alpha", _D * 6), ("sin_alpha", _D * 6), ("theta_offset", _D * 6),
-                ("r_prev", _D * 18), ("mass", _D * 6), ("com", _D * 18), ("inertia", _D * 54),
-                ("armature", _D * 6), ("base_acceleration", _D * 3)]
+    _fields_ = [
+        ("cos_alpha", _D * 6),
+        ("sin_alpha", _D * 6),
+        ("theta_offset", _D * 6),
+        ("r_prev", _D * 18),
+        ("mass", _D * 6),
+        ("com", _D * 18),
+        ("inertia", _D * 54),
+        ("armature", _D * 6),
+        ("base_acceleration", _D * 3),
+    ]
 
 
 def _robot_numbers(robot: Robot, payload: bool) -> str:
@@ -70,24 +85,52 @@ def generated_lagrange_source(robot: Robot, payload: bool = True) -> Path:
 
         partial.write_text(c_source(robot, payload))
 
-    return artifact("el", ".c", [sympy.__version__, _robot_numbers(robot, payload)],
-                    [GENERATOR], generate, None, subdir="dynamics")
+    return artifact(
+        "el",
+        ".c",
+        [sympy.__version__, _robot_numbers(robot, payload)],
+        [GENERATOR],
+        generate,
+        None,
+        subdir="dynamics",
+    )
 
 
 def _command(sources, output: Path) -> list[str]:
-    return [c_compiler(), *DYNAMICS_FLAGS, f"-I{NATIVE}", f"-I{SHARED_NATIVE}",
-            *map(str, sources), str(GLIBC_COMPAT), "-o", str(output), "-lm", *PORTABLE_LINK]
+    return [
+        c_compiler(),
+        *DYNAMICS_FLAGS,
+        f"-I{NATIVE}",
+        f"-I{SHARED_NATIVE}",
+        *map(str, sources),
+        str(GLIBC_COMPAT),
+        "-o",
+        str(output),
+        "-lm",
+        *PORTABLE_LINK,
+    ]
 
 
 def build_library(robot: Robot, payload: bool = True) -> Path:
     """The shared library of both methods for ``robot`` (compiled once, cached; prebuilt in a
     wheel for the packaged robot)."""
     sources = [*SOURCES, generated_lagrange_source(robot, payload)]
-    return artifact("cosim_dynamics", SHARED_SUFFIX,
-                    [*DYNAMICS_FLAGS, *(s.name for s in sources), GLIBC_COMPAT.name, "-lm",
-                     *PORTABLE_LINK, sys.platform], [*sources, *HEADERS, GLIBC_COMPAT],
-                    lambda partial: run_compiler(_command(sources, partial), sources),
-                    c_compiler, subdir="dynamics")
+    return artifact(
+        "cosim_dynamics",
+        SHARED_SUFFIX,
+        [
+            *DYNAMICS_FLAGS,
+            *(s.name for s in sources),
+            GLIBC_COMPAT.name,
+            "-lm",
+            *PORTABLE_LINK,
+            sys.platform,
+        ],
+        [*sources, *HEADERS, GLIBC_COMPAT],
+        lambda partial: run_compiler(_command(sources, partial), sources),
+        c_compiler,
+        subdir="dynamics",
+    )
 
 
 @lru_cache(maxsize=16)
@@ -101,8 +144,18 @@ def _library(robot: Robot, payload: bool):
     lib.cosim_inverse_dynamics_many.restype = None
     lib.cosim_terms.argtypes = [_P, ctypes.c_int, _P, _P, _P, _P]
     lib.cosim_terms.restype = None
-    lib.cosim_rk4.argtypes = [_P, ctypes.c_int, _P, _P, _P, _D, ctypes.c_long, ctypes.c_long,
-                              _P, _P]
+    lib.cosim_rk4.argtypes = [
+        _P,
+        ctypes.c_int,
+        _P,
+        _P,
+        _P,
+        _D,
+        ctypes.c_long,
+        ctypes.c_long,
+        _P,
+        _P,
+    ]
     lib.cosim_rk4.restype = ctypes.c_long
     return lib
 
@@ -112,12 +165,17 @@ def _model(robot: Robot, armature: bool, payload: bool) -> _Model:
     ca, sa = np.cos(robot.alpha), np.sin(robot.alpha)
     r_prev = np.stack([robot.a, -sa * robot.d, ca * robot.d], axis=1)
     model = _Model()
-    fields = {"cos_alpha": ca, "sin_alpha": sa, "theta_offset": robot.theta_offset,
-              "r_prev": r_prev, "mass": [link.mass for link in links],
-              "com": [link.com for link in links],
-              "inertia": [link.inertia for link in links],
-              "armature": robot.armature if armature else np.zeros(N_JOINTS),
-              "base_acceleration": -np.asarray(robot.gravity, float)}
+    fields = {
+        "cos_alpha": ca,
+        "sin_alpha": sa,
+        "theta_offset": robot.theta_offset,
+        "r_prev": r_prev,
+        "mass": [link.mass for link in links],
+        "com": [link.com for link in links],
+        "inertia": [link.inertia for link in links],
+        "armature": robot.armature if armature else np.zeros(N_JOINTS),
+        "base_acceleration": -np.asarray(robot.gravity, float),
+    }
     for name, value in fields.items():
         getattr(model, name)[:] = np.ravel(np.asarray(value, dtype=float)).tolist()
     return model
@@ -145,56 +203,82 @@ class CompiledHandle:
     def forward_dynamics(self, q, qd, tau) -> np.ndarray:
         self._load(q, qd, tau)
         p = self._ptr
-        if self.lib.cosim_forward_dynamics(self._model_ptr, self.method, p[0], p[1], p[2],
-                                           self._out_ptr):
-            raise ValueError(f"expected a positive definite mass matrix at q = "
-                             f"{self._in[0].tolist()}, Cholesky failed")
+        if self.lib.cosim_forward_dynamics(
+            self._model_ptr, self.method, p[0], p[1], p[2], self._out_ptr
+        ):
+            raise ValueError(
+                f"expected a positive definite mass matrix at q = "
+                f"{self._in[0].tolist()}, Cholesky failed"
+            )
         return self._out.copy()
 
     def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
         self._load(q, qd, qdd)
         p = self._ptr
-        self.lib.cosim_inverse_dynamics(self._model_ptr, self.method, p[0], p[1], p[2],
-                                        self._out_ptr)
+        self.lib.cosim_inverse_dynamics(
+            self._model_ptr, self.method, p[0], p[1], p[2], self._out_ptr
+        )
         return self._out.copy()
 
     def inverse_dynamics_many(self, q, qd, qdd) -> np.ndarray:
         """τ (n, 6) for n states (each argument (n, 6)), in one call."""
         q, qd, qdd = (np.ascontiguousarray(x, dtype=float) for x in (q, qd, qdd))
         if not q.shape == qd.shape == qdd.shape or q.ndim != 2 or q.shape[1] != N_JOINTS:
-            raise ValueError(f"expected q, qd, qdd of one shape (n, {N_JOINTS}), got "
-                             f"{q.shape}, {qd.shape}, {qdd.shape}")
+            raise ValueError(
+                f"expected q, qd, qdd of one shape (n, {N_JOINTS}), got "
+                f"{q.shape}, {qd.shape}, {qdd.shape}"
+            )
         tau = np.empty_like(q)
-        self.lib.cosim_inverse_dynamics_many(self._model_ptr, self.method, q.ctypes.data,
-                                             qd.ctypes.data, qdd.ctypes.data, len(q),
-                                             tau.ctypes.data)
+        self.lib.cosim_inverse_dynamics_many(
+            self._model_ptr,
+            self.method,
+            q.ctypes.data,
+            qd.ctypes.data,
+            qdd.ctypes.data,
+            len(q),
+            tau.ctypes.data,
+        )
         return tau
 
     def terms(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """(M (6, 6) with armature, c + g (6,))."""
         self._load(q, qd)
-        self.lib.cosim_terms(self._model_ptr, self.method, self._ptr[0], self._ptr[1],
-                             self._M_ptr, self._out_ptr)
+        self.lib.cosim_terms(
+            self._model_ptr, self.method, self._ptr[0], self._ptr[1], self._M_ptr, self._out_ptr
+        )
         return self._M.copy(), self._out.copy()
 
-    def rk4(self, tau_samples: np.ndarray, q0, qd0, dt: float, n_steps: int,
-            output_every: int) -> tuple[np.ndarray, np.ndarray]:
+    def rk4(
+        self, tau_samples: np.ndarray, q0, qd0, dt: float, n_steps: int, output_every: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """:func:`cosim.simulate._rk4` in C on ``tau_samples`` (2 n_steps + 1, 6): tau(0), then
         per step k tau(k dt + dt/2), tau(k dt + dt). Returns (q, qd) at the outputs."""
         tau = np.ascontiguousarray(tau_samples, dtype=float)
         if tau.shape != (2 * n_steps + 1, N_JOINTS):
-            raise ValueError(f"expected tau samples of shape ({2 * n_steps + 1}, {N_JOINTS}), "
-                             f"got {tau.shape}")
+            raise ValueError(
+                f"expected tau samples of shape ({2 * n_steps + 1}, {N_JOINTS}), got {tau.shape}"
+            )
         q0 = np.ascontiguousarray(q0, dtype=float)
         qd0 = np.ascontiguousarray(qd0, dtype=float)
         n_out = n_steps // output_every + 1
         q_out, qd_out = np.empty((n_out, N_JOINTS)), np.empty((n_out, N_JOINTS))
-        failed = self.lib.cosim_rk4(self._model_ptr, self.method, tau.ctypes.data,
-                                    q0.ctypes.data, qd0.ctypes.data, float(dt), int(n_steps),
-                                    int(output_every), q_out.ctypes.data, qd_out.ctypes.data)
+        failed = self.lib.cosim_rk4(
+            self._model_ptr,
+            self.method,
+            tau.ctypes.data,
+            q0.ctypes.data,
+            qd0.ctypes.data,
+            float(dt),
+            int(n_steps),
+            int(output_every),
+            q_out.ctypes.data,
+            qd_out.ctypes.data,
+        )
         if failed:
-            raise ValueError(f"expected a positive definite mass matrix, Cholesky failed in "
-                             f"RK4 step {failed - 1} (t = {(failed - 1) * dt:g} s)")
+            raise ValueError(
+                f"expected a positive definite mass matrix, Cholesky failed in "
+                f"RK4 step {failed - 1} (t = {(failed - 1) * dt:g} s)"
+            )
         return q_out, qd_out
 
 
@@ -204,8 +288,9 @@ class _Backend:
 
     method: str
 
-    def parameters(self, robot: Robot, armature: bool = False,
-                   payload: bool = True) -> CompiledHandle:
+    def parameters(
+        self, robot: Robot, armature: bool = False, payload: bool = True
+    ) -> CompiledHandle:
         return _handle(robot, self.method, bool(armature), bool(payload))
 
     @staticmethod

@@ -99,8 +99,9 @@ def _link_map(mass, com, inertia, r_next) -> np.ndarray:
         if a == b:
             L[:, _N_STATE + col] = quadratic(unit[a])
         else:
-            L[:, _N_STATE + col] = (quadratic(unit[a] + unit[b]) - quadratic(unit[a])
-                                    - quadratic(unit[b]))
+            L[:, _N_STATE + col] = (
+                quadratic(unit[a] + unit[b]) - quadratic(unit[a]) - quadratic(unit[b])
+            )
     L[:, _N_STATE + 6] = -L[:, 4]  # ω_x θ̇ enters ω̇_y with a minus sign
     L[:, _N_STATE + 7] = L[:, 3]  # ω_y θ̇ enters ω̇_x
     return L
@@ -113,10 +114,14 @@ def parameters(robot: Robot, armature: bool = False, payload: bool = True) -> Ne
     ca, sa = np.cos(robot.alpha), np.sin(robot.alpha)
     r_prev = np.stack([robot.a, -sa * robot.d, ca * robot.d], axis=1)
     r_next = np.vstack([r_prev[1:], np.zeros((1, 3))])
-    link_map = np.array([
-        _link_map(link.mass, np.asarray(link.com, float), np.asarray(link.inertia, float),
-                  r_next[i])
-        for i, link in enumerate(links)])
+    link_map = np.array(
+        [
+            _link_map(
+                link.mass, np.asarray(link.com, float), np.asarray(link.inertia, float), r_next[i]
+            )
+            for i, link in enumerate(links)
+        ]
+    )
     return NewtonEulerParameters(
         cos_alpha=ca,
         sin_alpha=sa,
@@ -133,8 +138,9 @@ def _local_rotations(p, q: np.ndarray) -> np.ndarray:
     return _rotations(q, p.theta_offset, p.cos_alpha, p.sin_alpha)
 
 
-def rnea(p: NewtonEulerParameters, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-         a0: np.ndarray) -> np.ndarray:
+def rnea(
+    p: NewtonEulerParameters, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, a0: np.ndarray
+) -> np.ndarray:
     """Eqs. 17-21 on a batch: q (6,), qd and qdd (6, B), a0 (3, B) base accelerations -> u (6, B).
 
     Armature is not included (see :func:`inverse_dynamics`).

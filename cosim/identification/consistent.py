@@ -46,14 +46,15 @@ def pseudo_inertia(phi_link: np.ndarray) -> np.ndarray:
 def parameters_of(J: np.ndarray) -> np.ndarray:
     Sigma = J[:3, :3]
     I_o = np.trace(Sigma) * np.eye(3) - Sigma
-    return np.array([J[3, 3], *J[:3, 3], I_o[0, 0], I_o[0, 1], I_o[1, 1], I_o[0, 2],
-                     I_o[1, 2], I_o[2, 2]])
+    return np.array(
+        [J[3, 3], *J[:3, 3], I_o[0, 0], I_o[0, 1], I_o[1, 1], I_o[0, 2], I_o[1, 2], I_o[2, 2]]
+    )
 
 
 def _theta_of(phi: np.ndarray) -> np.ndarray:
     out = []
     for k in range(N):
-        L = np.linalg.cholesky(pseudo_inertia(phi[k * PARAMS_PER_LINK:(k + 1) * PARAMS_PER_LINK]))
+        L = np.linalg.cholesky(pseudo_inertia(phi[k * PARAMS_PER_LINK : (k + 1) * PARAMS_PER_LINK]))
         values = L[_LOWER].copy()
         values[_DIAG] = np.log(values[_DIAG])
         out.append(values)
@@ -72,12 +73,14 @@ def _phi_of(theta: np.ndarray) -> np.ndarray:
 
 
 def is_consistent(phi: np.ndarray) -> bool:
-    return all(np.linalg.eigvalsh(pseudo_inertia(phi[k * 10:(k + 1) * 10]))[0] > 0
-               for k in range(N))
+    return all(
+        np.linalg.eigvalsh(pseudo_inertia(phi[k * 10 : (k + 1) * 10]))[0] > 0 for k in range(N)
+    )
 
 
-def consistent_parameters(E: np.ndarray, beta: np.ndarray, beta_std: np.ndarray,
-                          phi_prior: np.ndarray) -> np.ndarray:
+def consistent_parameters(
+    E: np.ndarray, beta: np.ndarray, beta_std: np.ndarray, phi_prior: np.ndarray
+) -> np.ndarray:
     """Full parameters phi (60,), every link physically consistent, with ``E phi`` ~ beta."""
     from scipy.optimize import least_squares
 
@@ -86,8 +89,9 @@ def consistent_parameters(E: np.ndarray, beta: np.ndarray, beta_std: np.ndarray,
 
     def residual(theta):
         phi = _phi_of(theta)
-        return np.concatenate([(E @ phi - beta) / scale_beta,
-                               PRIOR_WEIGHT * (phi - phi_prior) / scale_prior])
+        return np.concatenate(
+            [(E @ phi - beta) / scale_beta, PRIOR_WEIGHT * (phi - phi_prior) / scale_prior]
+        )
 
     # in rounds, stopping when a round gains nothing measurable: least_squares' tolerances are
     # relative to the cost, and when the prior already meets the base parameters (a robot
@@ -95,8 +99,13 @@ def consistent_parameters(E: np.ndarray, beta: np.ndarray, beta_std: np.ndarray,
     # flat valley of what the data cannot see, to the evaluation limit
     theta, cost, used = _theta_of(phi_prior), np.inf, 0
     while used < MAX_EVALUATIONS:
-        fit = least_squares(residual, theta, method="trf", x_scale="jac",
-                            max_nfev=min(ROUND_EVALUATIONS, MAX_EVALUATIONS - used))
+        fit = least_squares(
+            residual,
+            theta,
+            method="trf",
+            x_scale="jac",
+            max_nfev=min(ROUND_EVALUATIONS, MAX_EVALUATIONS - used),
+        )
         used, theta = used + fit.nfev, fit.x
         if fit.status != 0 or cost - fit.cost < COST_RESOLUTION:  # converged, or no gain
             break

@@ -48,15 +48,18 @@ def quantise(theta_m: np.ndarray, bits: int) -> np.ndarray:
     return np.round(theta_m / step) * step
 
 
-def measurements_of(path: str | Path, robot, encoder, joint, current, torque,
-                    effort) -> Measurements:
+def measurements_of(
+    path: str | Path, robot, encoder, joint, current, torque, effort
+) -> Measurements:
     """Encoder angles and motor torque (see the module docstring) from a recording's unit
     channels, each (times, arrays per field) or None: the first channel recording theta_m,
     q, i_q, tau_m and tau_j (the application reads them: cosim.app.identify_report)."""
     sources = {}
     if encoder is not None:
-        t, q = encoder[0], quantise(encoder[1]["theta_m"], robot.drive.encoder_bits) \
-            / robot.gear_ratio
+        t, q = (
+            encoder[0],
+            quantise(encoder[1]["theta_m"], robot.drive.encoder_bits) / robot.gear_ratio,
+        )
         sources["q"] = f"theta_m / n, quantised to 2**{robot.drive.encoder_bits} counts/rev"
     elif joint is not None:
         t, q = joint[0], joint[1]["q"]
@@ -75,8 +78,9 @@ def measurements_of(path: str | Path, robot, encoder, joint, current, torque,
         t_tau, tau = effort[0], effort[1]["tau_j"]
         sources["tau"] = "tau_j as recorded"
     else:
-        raise MeasurementError(f"{path}: no motor currents or torques (a channel with i_q, "
-                               "tau_m or tau_j)")
+        raise MeasurementError(
+            f"{path}: no motor currents or torques (a channel with i_q, tau_m or tau_j)"
+        )
     return _aligned(path, t, np.asarray(q, float), t_tau, np.asarray(tau, float), sources)
 
 
@@ -93,8 +97,9 @@ def _aligned(path, t, q, t_tau, tau, sources) -> Measurements:
     if len(t) < 100:
         raise MeasurementError(f"{path}: {len(t)} samples; identification needs >= 100")
     if np.ptp(dt) > 1e-6 * dt.mean():
-        raise MeasurementError(f"{path}: the samples are not evenly spaced (steps "
-                               f"{dt.min():.6g} .. {dt.max():.6g} s)")
+        raise MeasurementError(
+            f"{path}: the samples are not evenly spaced (steps {dt.min():.6g} .. {dt.max():.6g} s)"
+        )
     return Measurements(t, q, tau, sources)
 
 
@@ -152,8 +157,9 @@ def prepare(m: Measurements, cutoff_hz: float = CUTOFF_HZ) -> Samples:
     dt = float(np.mean(np.diff(m.t)))
     nyquist = 0.5 / dt
     if cutoff_hz >= nyquist:
-        raise MeasurementError(f"cut-off {cutoff_hz} Hz is above the Nyquist frequency "
-                               f"{nyquist:.6g} Hz of the data")
+        raise MeasurementError(
+            f"cut-off {cutoff_hz} Hz is above the Nyquist frequency {nyquist:.6g} Hz of the data"
+        )
     sos = butter(FILTER_ORDER, cutoff_hz / nyquist, output="sos")
     q = sosfiltfilt(sos, m.q, axis=0)
     tau = sosfiltfilt(sos, m.tau, axis=0)
@@ -166,5 +172,6 @@ def prepare(m: Measurements, cutoff_hz: float = CUTOFF_HZ) -> Samples:
     edge = int(np.ceil(EDGE_S / dt))
     step = max(1, int(round(1.0 / (2.0 * cutoff_hz * dt))))
     keep = np.arange(edge, len(m.t) - edge, step)
-    return Samples(m.t[keep], q[keep], qd[keep], qdd[keep], tau[keep], ~bad[keep], qd_fine,
-                   keep, sos)
+    return Samples(
+        m.t[keep], q[keep], qd[keep], qdd[keep], tau[keep], ~bad[keep], qd_fine, keep, sos
+    )

@@ -106,8 +106,11 @@ class _Problem:
             b[:r] += wt * self.g[j]
             b[f] = wt * (F[j].T @ self.yj[j])
         theta = np.linalg.solve(A, b)
-        res = [(self.yj[j] - self.Y[j] @ theta[:r] - F[j] @ theta[r + 3 * j:r + 3 * j + 3])
-               / sigma[j] for j in range(N)]
+        res = [
+            (self.yj[j] - self.Y[j] @ theta[:r] - F[j] @ theta[r + 3 * j : r + 3 * j + 3])
+            / sigma[j]
+            for j in range(N)
+        ]
         return theta, np.concatenate(res), A
 
     def sigma_of(self, w_brk, sigma) -> np.ndarray:
@@ -117,7 +120,7 @@ class _Problem:
         out, start = np.empty(N), 0
         for j in range(N):
             n = len(self.rows[j])
-            part = res[start:start + n] * sigma[j]
+            part = res[start : start + n] * sigma[j]
             out[j] = np.sqrt(np.sum(part**2) / max(n - p, 1.0))
             start += n
         return np.maximum(out, 1e-12)
@@ -142,7 +145,7 @@ class _Problem:
         out = self.Yb @ theta[:r]
         every = np.arange(len(self.s.t))
         for j in range(N):
-            out[:, j] += self.friction(j, w_brk[j], every) @ theta[r + 3 * j:r + 3 * j + 3]
+            out[:, j] += self.friction(j, w_brk[j], every) @ theta[r + 3 * j : r + 3 * j + 3]
         return out
 
 
@@ -152,21 +155,27 @@ def estimate(robot, base: BaseParameters, samples: Samples) -> Estimate:
 
     p = _Problem(robot, base, samples)
     if min(len(k) for k in p.rows) < 10:
-        raise ValueError("a joint barely moves in this recording (fewer than 10 samples above "
-                         f"{MIN_SPEED} rad/s and clear of stick-slip): it cannot be identified")
+        raise ValueError(
+            "a joint barely moves in this recording (fewer than 10 samples above "
+            f"{MIN_SPEED} rad/s and clear of stick-slip): it cannot be identified"
+        )
     sigma = np.ones(N)
     w = _grid_start(p, sigma)
     bounds = np.log(W_BRK_BOUNDS)
     for _ in range(2):  # weights from the residual, then the speeds with those weights
         sigma = p.sigma_of(w, sigma)
-        fit = least_squares(lambda x: p.solve(np.exp(x), sigma)[1], np.log(w),
-                            bounds=bounds, method="trf", x_scale=1.0)
+        fit = least_squares(
+            lambda x: p.solve(np.exp(x), sigma)[1],
+            np.log(w),
+            bounds=bounds,
+            method="trf",
+            x_scale=1.0,
+        )
         w = np.exp(fit.x)
     sigma = p.sigma_of(w, sigma)
     theta, _, A = p.solve(w, sigma)
     A_inv = np.linalg.inv(A)  # (W^T W)^-1 of the weighted regressor
-    cov = A_inv @ newey_west(p.scores(theta, w, sigma), newey_west_lags(len(samples.t))) \
-        @ A_inv
+    cov = A_inv @ newey_west(p.scores(theta, w, sigma), newey_west_lags(len(samples.t))) @ A_inv
     J = fit.jac  # of the projected residual in log w, at the last fit's end
     w_std = w * np.sqrt(np.diag(np.linalg.pinv(J.T @ J)))
     return _result(p, theta, cov, w, w_std, A, sigma)
@@ -197,7 +206,7 @@ def _grid_start(p: _Problem, sigma) -> np.ndarray:
     sizes = np.cumsum([0] + [len(k) for k in p.rows])
     for value in W_BRK_GRID:
         res = p.solve(np.full(N, value), sigma)[1]
-        per_joint = np.array([np.sum(res[sizes[j]:sizes[j + 1]] ** 2) for j in range(N)])
+        per_joint = np.array([np.sum(res[sizes[j] : sizes[j + 1]] ** 2) for j in range(N)])
         better = per_joint < best
         best[better], w[better] = per_joint[better], value
     return w
@@ -208,16 +217,32 @@ def _result(p: _Problem, theta, cov, w, w_std, A, sigma) -> Estimate:
     std = np.sqrt(np.diag(cov))
     fr = theta[r:].reshape(N, 3)  # (T_brk - T_C, T_C, f_v) per joint
     fr_std = std[r:].reshape(N, 3)
-    T_brk_std = np.array([np.sqrt(cov[r + 3 * j:r + 3 * j + 2, r + 3 * j:r + 3 * j + 2].sum())
-                          for j in range(N)])  # var(d + T_C)
+    T_brk_std = np.array(
+        [np.sqrt(cov[r + 3 * j : r + 3 * j + 2, r + 3 * j : r + 3 * j + 2].sum()) for j in range(N)]
+    )  # var(d + T_C)
     y_model = p.predict(theta, w)
     predicted = y_model + (p.s.tau - p.y)  # + B qdd
-    rms = np.array([np.sqrt(np.mean((p.y[k, j] - y_model[k, j]) ** 2))
-                    for j, k in enumerate(p.rows)])
+    rms = np.array(
+        [np.sqrt(np.mean((p.y[k, j] - y_model[k, j]) ** 2)) for j, k in enumerate(p.rows)]
+    )
     tau_rms = np.array([np.sqrt(np.mean(p.s.tau[k, j] ** 2)) for j, k in enumerate(p.rows)])
     scale = np.sqrt(np.diag(A))
     eig = np.linalg.eigvalsh(A / np.outer(scale, scale))
-    return Estimate(theta[:r], std[:r], fr[:, 1], fr_std[:, 1], fr[:, 0] + fr[:, 1], T_brk_std,
-                    fr[:, 2], fr_std[:, 2], w, w_std, sigma, rms, tau_rms,
-                    float(np.sqrt(eig[-1] / eig[0])),
-                    np.array([len(k) for k in p.rows]), predicted)
+    return Estimate(
+        theta[:r],
+        std[:r],
+        fr[:, 1],
+        fr_std[:, 1],
+        fr[:, 0] + fr[:, 1],
+        T_brk_std,
+        fr[:, 2],
+        fr_std[:, 2],
+        w,
+        w_std,
+        sigma,
+        rms,
+        tau_rms,
+        float(np.sqrt(eig[-1] / eig[0])),
+        np.array([len(k) for k in p.rows]),
+        predicted,
+    )

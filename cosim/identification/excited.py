@@ -44,8 +44,13 @@ def _where(source: str) -> str:
     return f"{source}: " if source else ""
 
 
-def check_length(samples: Samples, unknowns: int, t_full: np.ndarray, source: str = "",
-                 cutoff_hz: float = CUTOFF_HZ) -> None:
+def check_length(
+    samples: Samples,
+    unknowns: int,
+    t_full: np.ndarray,
+    source: str = "",
+    cutoff_hz: float = CUTOFF_HZ,
+) -> None:
     """At least ``unknowns`` samples left after the filter's edges are dropped."""
     if len(samples.t) >= unknowns:
         return
@@ -55,7 +60,8 @@ def check_length(samples: Samples, unknowns: int, t_full: np.ndarray, source: st
         f"{_where(source)}{t_full[-1] - t_full[0]:.3g} s of data leave {len(samples.t)} samples "
         f"after dropping {EDGE_S} s at each end (the filter's edges); identification has "
         f"{unknowns} unknowns and needs as many samples, {unknowns / rate:.3g} s at "
-        f"{rate:.4g} samples/s: record at least {2 * EDGE_S + unknowns / rate:.3g} s")
+        f"{rate:.4g} samples/s: record at least {2 * EDGE_S + unknowns / rate:.3g} s"
+    )
 
 
 def joint_speed_spans(samples: Samples) -> list[tuple[int, float, float]]:
@@ -65,8 +71,13 @@ def joint_speed_spans(samples: Samples) -> list[tuple[int, float, float]]:
     out = []
     for j in range(N):
         used = qd[samples.resolved[:, j], j]
-        out.append((len(used), float(used.min()) if len(used) else 0.0,
-                    float(used.max()) if len(used) else 0.0))
+        out.append(
+            (
+                len(used),
+                float(used.min()) if len(used) else 0.0,
+                float(used.max()) if len(used) else 0.0,
+            )
+        )
     return out
 
 
@@ -77,16 +88,22 @@ def check_joints(samples: Samples, w_brk: np.ndarray, source: str = "") -> None:
     lines = []
     for j, (rows, low, high) in enumerate(joint_speed_spans(samples)):
         if rows < MIN_ROWS:
-            lines.append(f"joint {j + 1} moves faster than {MIN_SPEED} rad/s clear of reversals "
-                         f"and stick-slip in {rows} samples (needs >= {MIN_ROWS})")
+            lines.append(
+                f"joint {j + 1} moves faster than {MIN_SPEED} rad/s clear of reversals "
+                f"and stick-slip in {rows} samples (needs >= {MIN_ROWS})"
+            )
         elif high - low < SPAN_OF_W_BRK * w_brk[j]:
-            lines.append(f"joint {j + 1}'s usable speeds span {low:.4g} .. {high:.4g} rad/s, "
-                         f"less than its breakaway speed {w_brk[j]:.4g} rad/s")
+            lines.append(
+                f"joint {j + 1}'s usable speeds span {low:.4g} .. {high:.4g} rad/s, "
+                f"less than its breakaway speed {w_brk[j]:.4g} rad/s"
+            )
     if lines:
         raise MeasurementError(
-            f"{_where(source)}the data do not excite every joint: " + "; ".join(lines)
+            f"{_where(source)}the data do not excite every joint: "
+            + "; ".join(lines)
             + " (its friction terms cannot be told apart; an excitation designed by "
-            "`cosim excitation` moves each joint through a range of speeds)")
+            "`cosim excitation` moves each joint through a range of speeds)"
+        )
 
 
 def check_conditioning(estimate, source: str = "") -> None:
@@ -102,4 +119,5 @@ def check_conditioning(estimate, source: str = "") -> None:
         f"condition number {kappa:.4g} times the relative torque misfit {rho[worst]:.2g} (joint "
         f"{worst + 1}) is {product:.2g}, not below {MAX_KAPPA_RHO:g}: its weakest combination of "
         "parameters may be off by as much as itself (a motion that excites every parameter: "
-        "`cosim excitation`)")
+        "`cosim excitation`)"
+    )

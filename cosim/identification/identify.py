@@ -44,10 +44,11 @@ def identify(measurements: Measurements, prior: Robot, source: str = "") -> Iden
     phi = consistent_parameters(base.E, est.beta, est.beta_std, phi_prior)
     if not is_consistent(phi):
         raise ValueError("no physically consistent set of link inertials found")
-    links = tuple(_inertial(phi[k * PARAMS_PER_LINK:(k + 1) * PARAMS_PER_LINK]) for k in range(N))
+    links = tuple(_inertial(phi[k * PARAMS_PER_LINK : (k + 1) * PARAMS_PER_LINK]) for k in range(N))
     T_C = np.maximum(est.T_C, 0.0)
-    friction = Friction("stribeck", np.maximum(est.T_brk, T_C), est.w_brk, T_C,
-                        np.maximum(est.f_v, 0.0))
+    friction = Friction(
+        "stribeck", np.maximum(est.T_brk, T_C), est.w_brk, T_C, np.maximum(est.f_v, 0.0)
+    )
     zero = Inertial(0.0, np.zeros(3), np.zeros((3, 3)))  # the payload is in link 6 now
     robot = replace(prior, links=links, payload=zero, friction=friction)
     return Identified(robot, base, est, base.E @ phi_prior, phi, base.E @ phi, samples)

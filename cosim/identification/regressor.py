@@ -53,8 +53,9 @@ def regressor(robot, q, qd, qdd, model=None) -> np.ndarray:
     q, qd, qdd = (np.atleast_2d(np.asarray(x, float)) for x in (q, qd, qdd))
     rows = np.empty((len(q) * N, N * PARAMS_PER_LINK))
     for k in range(len(q)):
-        rows[k * N:(k + 1) * N] = pin.computeJointTorqueRegressor(model, data, q[k], qd[k],
-                                                                   qdd[k])
+        rows[k * N : (k + 1) * N] = pin.computeJointTorqueRegressor(
+            model, data, q[k], qd[k], qdd[k]
+        )
     return rows
 
 

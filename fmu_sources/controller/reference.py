@@ -11,8 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.control import (ControllerModel, DifferenceVelocity, Encoder, Gains, computed_torque,
-                           id_feedforward, pd_gravity)
+from cosim.control import (
+    ControllerModel,
+    DifferenceVelocity,
+    Encoder,
+    Gains,
+    computed_torque,
+    id_feedforward,
+    pd_gravity,
+)
 from cosim.excitation import HARMONICS, FourierSeries
 from cosim.robot import Friction, load_robot
 from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
@@ -37,18 +44,28 @@ class ControllerSlave(Slave):
             raise FmuError(f"{name}: sample_time must be > 0 s, got {self.Ts}")
         if self.real("T_motion") <= 0:
             raise FmuError(f"{name}: T_motion must be > 0 s, got {self.real('T_motion')}")
-        robot = robot_from_values(self.view, load_robot(default_robot_file()), prefix="model_",
-                                  limits=True)
+        robot = robot_from_values(
+            self.view, load_robot(default_robot_file()), prefix="model_", limits=True
+        )
         self.n = robot.gear_ratio.copy()
         self.gains = Gains(self.view("kp"), self.view("kd"))
-        friction = Friction(model_friction, self.view("model_T_brk").copy(),
-                            self.view("model_w_brk").copy(), self.view("model_T_C").copy(),
-                            self.view("model_f_v").copy())
+        friction = Friction(
+            model_friction,
+            self.view("model_T_brk").copy(),
+            self.view("model_w_brk").copy(),
+            self.view("model_T_C").copy(),
+            self.view("model_f_v").copy(),
+        )
         if np.any(friction.w_brk <= 0) or np.any(friction.T_C < 0) or np.any(friction.f_v < 0):
-            raise FmuError(f"{name}: model friction needs model_w_brk > 0, model_T_C >= 0 and "
-                           "model_f_v >= 0")
-        self.model = ControllerModel(robot, armature=bool(self.param("model_armature")),
-                                     friction_model=model_friction, friction=friction)
+            raise FmuError(
+                f"{name}: model friction needs model_w_brk > 0, model_T_C >= 0 and model_f_v >= 0"
+            )
+        self.model = ControllerModel(
+            robot,
+            armature=bool(self.param("model_armature")),
+            friction_model=model_friction,
+            friction=friction,
+        )
         bits = int(self.param("encoder_bits"))
         if not 0 <= bits <= 48:
             raise FmuError(f"{name}: encoder_bits must be in 0..48, got {bits}")
@@ -69,10 +86,18 @@ class ControllerSlave(Slave):
             return lambda t: (theta0, zero, zero)
         if self.trajectory == "fourier":
             return self._fourier_series(theta0)
-        circle = Circle(self.view("circle_center").copy(), self.real("circle_radius"),
-                        self.view("circle_zyz").copy(), T)
-        reference = CircleJointReference(robot, circle, q_seed=self.view("q_meas").copy(),
-                                         branch=ik_branch(self.choice("ik_branch")))
+        circle = Circle(
+            self.view("circle_center").copy(),
+            self.real("circle_radius"),
+            self.view("circle_zyz").copy(),
+            T,
+        )
+        reference = CircleJointReference(
+            robot,
+            circle,
+            q_seed=self.view("q_meas").copy(),
+            branch=ik_branch(self.choice("ik_branch")),
+        )
         self._reference_at(reference, 0.0)
         return reference
 
@@ -88,9 +113,11 @@ class ControllerSlave(Slave):
         for name, residue in (("fourier_a", a.sum(axis=1)), ("fourier_b", (l * b).sum(axis=1))):
             bad = np.flatnonzero(np.abs(residue) > 1e-9)
             if bad.size:
-                raise FmuError(f"{self.instance_name}: {name} of joint {bad[0] + 1} does not "
-                               f"start at rest (sum {'' if name == 'fourier_a' else 'l * '}"
-                               f"{name[-1]}_l = {residue[bad[0]]:.3g}, expected 0)")
+                raise FmuError(
+                    f"{self.instance_name}: {name} of joint {bad[0] + 1} does not "
+                    f"start at rest (sum {'' if name == 'fourier_a' else 'l * '}"
+                    f"{name[-1]}_l = {residue[bad[0]]:.3g}, expected 0)"
+                )
         return FourierSeries(2.0 * np.pi * f, theta0, a, b)
 
     def _reference_at(self, reference, t: float):
@@ -101,8 +128,9 @@ class ControllerSlave(Slave):
         except ValueError as exc:
             raise FmuError(f"{self.instance_name}: {exc}") from None
         except np.linalg.LinAlgError:
-            raise FmuError(f"{self.instance_name}: circle at t = {t:.6g} s: the flange "
-                           "Jacobian is singular") from None
+            raise FmuError(
+                f"{self.instance_name}: circle at t = {t:.6g} s: the flange Jacobian is singular"
+            ) from None
 
     def _sample(self, t: float) -> None:
         """One controller period starting at t: read the inputs, compute, hold the outputs."""
@@ -125,8 +153,7 @@ class ControllerSlave(Slave):
         if self.mode == "open_loop_torque":
             return eq22_torque(t, self.real("tau_amplitude"), self.real("tau_period"))
         if self.mode == "id_feedforward":
-            return id_feedforward(self.model, q_d, qd_d, qdd_d,
-                                  friction=self.friction_ff != "none")
+            return id_feedforward(self.model, q_d, qd_d, qdd_d, friction=self.friction_ff != "none")
         if self.mode == "pd_gravity":
             return pd_gravity(self.model, gains, q, qd, q_d, qd_d)
         speed = {"none": None, "measured": qd, "reference": qd_d}[self.friction_ff]

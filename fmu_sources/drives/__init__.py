@@ -27,9 +27,12 @@ C_SOURCES = ("drives/drives.c", "drives/pmsm_core.c")
 
 def unit_spec() -> UnitSpec:
     return UnitSpec(
-        name="drives", table=TABLE, c_sources=C_SOURCES,
+        name="drives",
+        table=TABLE,
+        c_sources=C_SOURCES,
         description="six PMSM servo drives: FOC current loops (delay-compensated PI, "
-                    "pole-zero cancellation), SVPWM inverter ideal / averaged / switching with "
-                    "dead time, exact dq integration; pure C",
+        "pole-zero cancellation), SVPWM inverter ideal / averaged / switching with "
+        "dead time, exact dq integration; pure C",
         default_step=1e-3,
-        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True))
+        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
+    )

@@ -24,8 +24,12 @@ def friction_law(model: str, friction: Friction, elastic: bool) -> tuple[np.ndar
     if elastic or model == "none":
         return zero, zero, zero, zero
     T_brk = friction.T_C if model == "coulomb_viscous" else friction.T_brk
-    return (np.array(T_brk, float), np.array(friction.w_brk, float),
-            np.array(friction.T_C, float), np.array(friction.f_v, float))
+    return (
+        np.array(T_brk, float),
+        np.array(friction.w_brk, float),
+        np.array(friction.T_C, float),
+        np.array(friction.f_v, float),
+    )
 
 
 class _DrivetrainSlave(Slave):
@@ -33,8 +37,9 @@ class _DrivetrainSlave(Slave):
 
     def _friction(self) -> Friction:
         # views into the parameter buffer: tunable friction data take effect at once
-        return Friction(self.model, self.view("T_brk"), self.view("w_brk"), self.view("T_C"),
-                        self.view("f_v"))
+        return Friction(
+            self.model, self.view("T_brk"), self.view("w_brk"), self.view("T_C"), self.view("f_v")
+        )
 
     def _publish_linearisation_point(self) -> None:
         """The joint state the outputs were taken about (the q, qd inputs), for the mechanics
@@ -52,8 +57,10 @@ class _DrivetrainSlave(Slave):
         below = np.flatnonzero(self.view("T_brk") < self.view("T_C"))
         if below.size:
             i = below[0]
-            raise FmuError(f"{name}: T_brk[{i + 1}] = {self.view('T_brk')[i]:g} is below "
-                           f"T_C[{i + 1}] = {self.view('T_C')[i]:g}")
+            raise FmuError(
+                f"{name}: T_brk[{i + 1}] = {self.view('T_brk')[i]:g} is below "
+                f"T_C[{i + 1}] = {self.view('T_C')[i]:g}"
+            )
 
 
 class RigidSlave(_DrivetrainSlave):
@@ -61,8 +68,9 @@ class RigidSlave(_DrivetrainSlave):
 
     def exit_initialization_mode(self, t: float) -> None:
         self._check_parameters()
-        self.gear = RigidGear(self.view("n").copy(), self.view("eta").copy(), self._friction(),
-                              self.model)
+        self.gear = RigidGear(
+            self.view("n").copy(), self.view("eta").copy(), self._friction(), self.model
+        )
         self._publish()
 
     def _publish(self) -> None:
@@ -75,8 +83,10 @@ class RigidSlave(_DrivetrainSlave):
         self.view("omega_m")[:] = out.omega_m
         self.view("tau_friction")[:] = out.tau_friction
         self.reals[self._refs["p_friction"]] = float(out.tau_friction @ qd)
-        for name, value in zip(("T_brk", "w_brk", "T_C", "f_v"),
-                               friction_law(self.model, self._friction(), elastic=False)):
+        for name, value in zip(
+            ("T_brk", "w_brk", "T_C", "f_v"),
+            friction_law(self.model, self._friction(), elastic=False),
+        ):
             self.view(f"friction_{name}")[:] = value
         self._publish_linearisation_point()
 
@@ -95,25 +105,38 @@ class ElasticSlave(_DrivetrainSlave):
     def exit_initialization_mode(self, t: float) -> None:
         self._check_parameters()
         self.substeps = int(self.param("substeps"))
-        self.gear = ElasticGear(self.view("n").copy(), self.view("eta").copy(),
-                                self.view("J_m").copy(), self.view("k").copy(),
-                                self.view("d").copy(), self._friction(), self.model)
+        self.gear = ElasticGear(
+            self.view("n").copy(),
+            self.view("eta").copy(),
+            self.view("J_m").copy(),
+            self.view("k").copy(),
+            self.view("d").copy(),
+            self._friction(),
+            self.model,
+        )
         # start in static balance with the motor torque: windup tau_j / k (eta n tau_m = tau_j)
-        self.state = self.gear.static_balance(self.view("tau_m").copy(), self.view("q").copy(),
-                                              self.view("qd").copy())
+        self.state = self.gear.static_balance(
+            self.view("tau_m").copy(), self.view("q").copy(), self.view("qd").copy()
+        )
         self._publish()
 
     def do_step(self, t: float, h: float) -> None:
         try:
             state = self.gear.communication_step(
-                self.state, self.view("tau_m").copy(), self.view("q").copy(),
-                self.view("qd").copy(), h, self.substeps)
+                self.state,
+                self.view("tau_m").copy(),
+                self.view("q").copy(),
+                self.view("qd").copy(),
+                h,
+                self.substeps,
+            )
         except HeldJointError as exc:
-            raise FmuError(f"{self.instance_name}: fmi2DoStep at t = {t:.9g} s: {exc}") \
-                from None
+            raise FmuError(f"{self.instance_name}: fmi2DoStep at t = {t:.9g} s: {exc}") from None
         if not (np.all(np.isfinite(state.theta_m)) and np.all(np.isfinite(state.omega_m))):
-            raise FmuError(f"{self.instance_name}: rotor state became non-finite in the step "
-                           f"from t = {t:.9g} s")
+            raise FmuError(
+                f"{self.instance_name}: rotor state became non-finite in the step "
+                f"from t = {t:.9g} s"
+            )
         self.state = state
         self._publish()
 
@@ -123,8 +146,9 @@ class ElasticSlave(_DrivetrainSlave):
     def _publish(self) -> None:
         g, q, qd, state = self.gear, self.view("q"), self.view("qd"), self.state
         # the torque of the rotors' mean state over the last step (communication_step)
-        _, _, _, tau_j, tau_f = g.rotor_accel(self.view("tau_m"), state.theta_bar,
-                                              state.omega_bar, q, qd)
+        _, _, _, tau_j, tau_f = g.rotor_accel(
+            self.view("tau_m"), state.theta_bar, state.omega_bar, q, qd
+        )
         self.view("tau_j")[:] = tau_j
         self.view("dtau_dq")[:] = -g.k
         self.view("dtau_dqd")[:] = -g.d

@@ -19,16 +19,22 @@ C_SOURCES = ("ideal_drives/ideal_drives.c",)
 
 
 def unit_spec() -> UnitSpec:
-    return UnitSpec(name="ideal_drives", table=TABLE, c_sources=C_SOURCES,
-                    description="ideal torque sources with the drives unit's signals; pure C",
-                    default_step=1e-3,
-                    capabilities=Capabilities(can_handle_variable_step=True,
-                                              can_get_and_set_state=True))
+    return UnitSpec(
+        name="ideal_drives",
+        table=TABLE,
+        c_sources=C_SOURCES,
+        description="ideal torque sources with the drives unit's signals; pure C",
+        default_step=1e-3,
+        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
+    )
 
 
 def python_unit_spec() -> UnitSpec:
     """The Python reference (reference.py) as an FMU, ``ideal_drives_py``, for the tests."""
-    return UnitSpec(name="ideal_drives_py", table=TABLE,
-                    slave="fmu_sources.ideal_drives.reference:IdealDrivesSlave",
-                    description="ideal torque sources with the drives unit's signals (Python "
-                                "reference)", default_step=1e-3)
+    return UnitSpec(
+        name="ideal_drives_py",
+        table=TABLE,
+        slave="fmu_sources.ideal_drives.reference:IdealDrivesSlave",
+        description="ideal torque sources with the drives unit's signals (Python reference)",
+        default_step=1e-3,
+    )

@@ -61,15 +61,15 @@ class MechanicsSlave(Slave):
             raise FmuError(f"{self.instance_name}: substeps must be >= 1, got {self.substeps}")
         self.tolerance = self.real("tolerance")
         if not self.tolerance >= 0:
-            raise FmuError(f"{self.instance_name}: tolerance must be >= 0, got "
-                           f"{self.tolerance}")
+            raise FmuError(f"{self.instance_name}: tolerance must be >= 0, got {self.tolerance}")
         self.mech = Mechanics(robot, armature=bool(self.param("armature")))
         first, last = self._refs["link1_pos[1]"], self._refs[f"link{N}_quat[4]"]
-        self._poses = self.reals[first:last + 1]  # link<k>_pos, link<k>_quat are contiguous
+        self._poses = self.reals[first : last + 1]  # link<k>_pos, link<k>_quat are contiguous
         if len(self._poses) != 7 * N:
             raise FmuError("internal: link pose outputs are not contiguous")
-        self._energy_refs = [self._refs[n] for n in ("e_kin", "e_rotor", "e_pot", "w_joint",
-                                                     "w_ext")]
+        self._energy_refs = [
+            self._refs[n] for n in ("e_kin", "e_rotor", "e_pot", "w_joint", "w_ext")
+        ]
         self.q = self.view("q0").copy()
         self.qd = self.view("qd0").copy()
         self.w_joint = self.w_ext = 0.0
@@ -81,20 +81,32 @@ class MechanicsSlave(Slave):
         # linearised about the drivetrain's point when it hands it over, else the state's
         given = self.real("lin_given") >= 0.5
         q_s, qd_s = (self.view("q_lin"), self.view("qd_lin")) if given else (self.q, self.qd)
-        return Interface(self.view("tau_j"), self.view("dtau_dq"), self.view("dtau_dqd"),
-                         self.view("f_ext"), q_s, qd_s, law)
+        return Interface(
+            self.view("tau_j"),
+            self.view("dtau_dq"),
+            self.view("dtau_dqd"),
+            self.view("f_ext"),
+            q_s,
+            qd_s,
+            law,
+        )
 
     def do_step(self, t: float, h: float) -> None:
         u = self._inputs()
         try:
-            q, qd, qdd = self.mech.step(self.q, self.qd, u, h, self.solver, self.substeps,
-                                        self.tolerance)
+            q, qd, qdd = self.mech.step(
+                self.q, self.qd, u, h, self.solver, self.substeps, self.tolerance
+            )
         except StepFailed as exc:
-            raise FmuError(f"{self.instance_name}: the step from t = {t:.9g} s (h = {h:g} s) "
-                           f"cannot meet its tolerance: {exc}") from None
+            raise FmuError(
+                f"{self.instance_name}: the step from t = {t:.9g} s (h = {h:g} s) "
+                f"cannot meet its tolerance: {exc}"
+            ) from None
         if not math.isfinite(q.sum() + qd.sum()):
-            raise FmuError(f"{self.instance_name}: the state became non-finite in the step "
-                           f"from t = {t:.9g} s (h = {h:g} s)")
+            raise FmuError(
+                f"{self.instance_name}: the state became non-finite in the step "
+                f"from t = {t:.9g} s (h = {h:g} s)"
+            )
         # work of the interface torque and of the wrench, trapezoidal over the step
         self.w_joint += 0.5 * h * (u.tau_j.dot(self.qd) + u.torque(q, qd).dot(qd))
         if u.has_wrench:

@@ -37,17 +37,41 @@ MAX_FIELD = 131072  # Python's csv.field_size_limit()
 
 def _variables() -> list[Var]:
     return [
-        Var("file", "parameter", "fixed", type="String", start="",
+        Var(
+            "file",
+            "parameter",
+            "fixed",
+            type="String",
+            start="",
             description="CSV table: a time column (s) and the columns <signal>[1..6]; empty: "
-                        "the packaged one (the Figure 16 run's tau_m_ref)"),
-        Var("signal", "parameter", "fixed", type="String", start="tau_m_ref",
-            description="base name of the six columns played back"),
-        Var("interpolation", "parameter", "fixed", type="Enumeration", items=INTERPOLATIONS,
-            declared_type="Interpolation", start="hold",
-            description="hold (last sample at or before t) or linear"),
-        *vector("tau_m_ref", N, "output", unit="N.m",
-                description="the played-back motor torque command at t (the controller's "
-                            "output of the same name)"),
+            "the packaged one (the Figure 16 run's tau_m_ref)",
+        ),
+        Var(
+            "signal",
+            "parameter",
+            "fixed",
+            type="String",
+            start="tau_m_ref",
+            description="base name of the six columns played back",
+        ),
+        Var(
+            "interpolation",
+            "parameter",
+            "fixed",
+            type="Enumeration",
+            items=INTERPOLATIONS,
+            declared_type="Interpolation",
+            start="hold",
+            description="hold (last sample at or before t) or linear",
+        ),
+        *vector(
+            "tau_m_ref",
+            N,
+            "output",
+            unit="N.m",
+            description="the played-back motor torque command at t (the controller's "
+            "output of the same name)",
+        ),
     ]
 
 
@@ -56,19 +80,25 @@ C_SOURCES = ("playback/playback.c",)
 
 
 def unit_spec() -> UnitSpec:
-    return UnitSpec(name="playback", table=TABLE, c_sources=C_SOURCES,
-                    description="recorded signals played back from a CSV table, held or "
-                                "linearly interpolated; pure C",
-                    default_step=1e-3,
-                    capabilities=Capabilities(can_handle_variable_step=True,
-                                              can_get_and_set_state=True),
-                    resource_files={DEFAULT_TABLE: DEFAULT_TABLE_SOURCE})
+    return UnitSpec(
+        name="playback",
+        table=TABLE,
+        c_sources=C_SOURCES,
+        description="recorded signals played back from a CSV table, held or "
+        "linearly interpolated; pure C",
+        default_step=1e-3,
+        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
+        resource_files={DEFAULT_TABLE: DEFAULT_TABLE_SOURCE},
+    )
 
 
 def python_unit_spec() -> UnitSpec:
     """The Python reference (reference.py) as an FMU, ``playback_py``, for the tests."""
-    return UnitSpec(name="playback_py", table=TABLE,
-                    slave="fmu_sources.playback.reference:PlaybackSlave",
-                    description="recorded signals played back from a CSV table (Python "
-                                "reference)", default_step=1e-3,
-                    resource_files={DEFAULT_TABLE: DEFAULT_TABLE_SOURCE})
+    return UnitSpec(
+        name="playback_py",
+        table=TABLE,
+        slave="fmu_sources.playback.reference:PlaybackSlave",
+        description="recorded signals played back from a CSV table (Python reference)",
+        default_step=1e-3,
+        resource_files={DEFAULT_TABLE: DEFAULT_TABLE_SOURCE},
+    )

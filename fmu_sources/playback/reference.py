@@ -39,8 +39,11 @@ def _open(path: str, where: str):
     info = os.fstat(fd)
     if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_BYTES:
         os.close(fd)
-        raise FmuError(f"{where}: not a regular file" if not stat.S_ISREG(info.st_mode)
-                       else f"{where}: larger than {MAX_BYTES} bytes")
+        raise FmuError(
+            f"{where}: not a regular file"
+            if not stat.S_ISREG(info.st_mode)
+            else f"{where}: larger than {MAX_BYTES} bytes"
+        )
     return os.fdopen(fd, newline="", encoding="latin-1")
 
 
@@ -83,8 +86,11 @@ def read_table(path: str, signal: str) -> tuple[np.ndarray, np.ndarray]:
                     bad_time = line
                 rows.append(values)
         except csv.Error as exc:  # the field limit
-            text = f"a field longer than {MAX_FIELD} characters" if "field limit" in str(exc) \
+            text = (
+                f"a field longer than {MAX_FIELD} characters"
+                if "field limit" in str(exc)
                 else str(exc)
+            )
             raise FmuError(f"{where}:{reader.line_num}: {text}") from None
         except OSError as exc:
             raise FmuError(f"{where}: {exc.strerror}") from None
@@ -109,8 +115,10 @@ class PlaybackSlave(Slave):
 
     def value_at(self, t: float) -> np.ndarray:
         if t < self.t[0] - 1e-12 or t > self.t[-1] + 1e-12:
-            raise FmuError(f"{self.instance_name}: t = {t:.9g} s is outside the table's "
-                           f"{self.t[0]:.9g} .. {self.t[-1]:.9g} s")
+            raise FmuError(
+                f"{self.instance_name}: t = {t:.9g} s is outside the table's "
+                f"{self.t[0]:.9g} .. {self.t[-1]:.9g} s"
+            )
         if self.interpolation == "linear":
             return np.array([np.interp(t, self.t, self.values[:, j]) for j in range(N)])
         k = int(np.searchsorted(self.t, t + 1e-12, side="right")) - 1

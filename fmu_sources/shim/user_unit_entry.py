@@ -34,9 +34,11 @@ def problems(requirements, python=sys.version_info):
     found = []
     needed = _release(requirements["python"]["minimum"])
     here = f"Python {python[0]}.{python[1]}.{python[2]} ({sys.prefix})"
-    if tuple(python[:len(needed)]) < needed:
-        found.append(f"Python {requirements['python']['minimum']} or later (built with "
-                     f"{requirements['python']['built_with']}); this is {here}")
+    if tuple(python[: len(needed)]) < needed:
+        found.append(
+            f"Python {requirements['python']['minimum']} or later (built with "
+            f"{requirements['python']['built_with']}); this is {here}"
+        )
     for package in requirements["packages"]:
         problem = _package_problem(package)
         if problem:
@@ -49,9 +51,12 @@ def _package_problem(package):
     minimum, built = package.get("minimum"), package.get("built_with")
     wanted = f"{distribution or module}>={minimum}" if minimum else distribution or module
     python = f"python{sys.version_info[0]}.{sys.version_info[1]}"
-    install = (f"install it into that Python ({python} -m pip install '{wanted}') or add a "
-               "folder that has it to PYTHONPATH" if distribution
-               else "add a folder that has it to PYTHONPATH")
+    install = (
+        f"install it into that Python ({python} -m pip install '{wanted}') or add a "
+        "folder that has it to PYTHONPATH"
+        if distribution
+        else "add a folder that has it to PYTHONPATH"
+    )
     built_with = f"; built with {built}" if built else ""
     here = f"Python {'.'.join(map(str, sys.version_info[:3]))} at {sys.prefix}"
     try:
@@ -59,8 +64,7 @@ def _package_problem(package):
     except (ImportError, ValueError):
         spec = None
     if spec is None:
-        return (f"{wanted} (the module {module}{built_with}), which {here} does not have: "
-                f"{install}")
+        return f"{wanted} (the module {module}{built_with}), which {here} does not have: {install}"
     if not (distribution and minimum):
         return None
     try:
@@ -81,7 +85,8 @@ def api(resources, package):
     if package not in sys.modules:
         folder = Path(resources) / "unit_api"
         spec = importlib.util.spec_from_file_location(
-            package, folder / "__init__.py", submodule_search_locations=[str(folder)])
+            package, folder / "__init__.py", submodule_search_locations=[str(folder)]
+        )
         module = importlib.util.module_from_spec(spec)
         sys.modules[package] = module
         try:
@@ -109,6 +114,7 @@ def create(instance_name, resources):
 def format_error(exc_type, value, tb):
     """The message of an exception for the FMI logger (the front end asks this module)."""
     if isinstance(value, MissingRequirement) or _formatter is None:
-        return str(value) if isinstance(value, MissingRequirement) else \
-            f"{exc_type.__name__}: {value}"
+        return (
+            str(value) if isinstance(value, MissingRequirement) else f"{exc_type.__name__}: {value}"
+        )
     return _formatter(exc_type, value, tb)
