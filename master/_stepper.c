@@ -48,17 +48,45 @@ typedef int (*update_fn)(void *, bool *, bool *, bool *, bool *, bool *, double 
 typedef int (*boolean_status_fn)(void *, int, int *);
 typedef int (*real_status_fn)(void *, int, double *);
 
-enum { RUN_OK = 0, RUN_FAILED_CALL = 1, RUN_NOT_FINITE = 2, RUN_TERMINATED = 3,
-       RUN_EARLY_RETURN = 4, RUN_EVENT_ITERATIONS = 5, RUN_EVENT_OFF_GRID = 6 };
-enum { CALL_SET_REAL = 0, CALL_DO_STEP = 1, CALL_GET_REAL = 2, CALL_SET_INTEGER = 3,
-       CALL_GET_INTEGER = 4, CALL_SET_BOOLEAN = 5, CALL_GET_BOOLEAN = 6, CALL_SET_PART = 7,
-       CALL_GET_PART = 8, CALL_ENTER_EVENT_MODE = 9, CALL_UPDATE_DISCRETE_STATES = 10,
-       CALL_ENTER_STEP_MODE = 11 };
+enum {
+    RUN_OK = 0,
+    RUN_FAILED_CALL = 1,
+    RUN_NOT_FINITE = 2,
+    RUN_TERMINATED = 3,
+    RUN_EARLY_RETURN = 4,
+    RUN_EVENT_ITERATIONS = 5,
+    RUN_EVENT_OFF_GRID = 6
+};
+enum {
+    CALL_SET_REAL = 0,
+    CALL_DO_STEP = 1,
+    CALL_GET_REAL = 2,
+    CALL_SET_INTEGER = 3,
+    CALL_GET_INTEGER = 4,
+    CALL_SET_BOOLEAN = 5,
+    CALL_GET_BOOLEAN = 6,
+    CALL_SET_PART = 7,
+    CALL_GET_PART = 8,
+    CALL_ENTER_EVENT_MODE = 9,
+    CALL_UPDATE_DISCRETE_STATES = 10,
+    CALL_ENTER_STEP_MODE = 11
+};
 enum { MAX_EVENT_ITERATIONS = 1000 }; /* fmi3UpdateDiscreteStates calls in one Event Mode */
 enum { FMI2_LAST_SUCCESSFUL_TIME = 2, FMI2_TERMINATED = 3 }; /* fmi2StatusKind */
 /* the C type of a Part's values (master/stepper.py PART_TYPES) */
-enum { P_FLOAT32 = 0, P_INT8, P_UINT8, P_INT16, P_UINT16, P_INT32, P_UINT32, P_ENUMERATION,
-       P_BOOLEAN, P_INT64_BITS, P_UINT64_BITS };
+enum {
+    P_FLOAT32 = 0,
+    P_INT8,
+    P_UINT8,
+    P_INT16,
+    P_UINT16,
+    P_INT32,
+    P_UINT32,
+    P_ENUMERATION,
+    P_BOOLEAN,
+    P_INT64_BITS,
+    P_UINT64_BITS
+};
 
 /* Integer (and Enumeration) or Boolean variables of a unit: they sit in its double buffer
  * from position `at` on (after its Reals) and move through an int array. */
@@ -108,10 +136,10 @@ typedef struct {
     int64_t n_refresh;
     int64_t step_ns;
     double step_s;
-    int64_t column;   /* first column of its outputs in a snapshot row */
-    double t;         /* in/out: the unit's time, as FmuUnit.t */
-    double wall_s;    /* out: accumulated wall time of its gather, set, doStep, get, refreshes */
-    double do_step_s; /* out: accumulated wall time of its fmi2DoStep calls alone */
+    int64_t column;      /* first column of its outputs in a snapshot row */
+    double t;            /* in/out: the unit's time, as FmuUnit.t */
+    double wall_s;       /* out: accumulated wall time of its gather, set, doStep, get, refreshes */
+    double do_step_s;    /* out: accumulated wall time of its fmi2DoStep calls alone */
     int64_t n_float_out; /* the outputs that must be finite (the first of the buffer) */
     /* FMI 2.0: fmi2GetBooleanStatus and fmi2GetRealStatus (after fmi2Discard), or NULL */
     boolean_status_fn boolean_status;
@@ -142,23 +170,25 @@ typedef struct {
     int32_t failure;   /* out: RUN_* */
     int32_t failed_unit, failed_call, failed_status;
     int64_t failed_t_ns, failed_output;
-    int64_t busy_unit; /* out: the unit being stepped now (read by another thread), -1 none */
+    int64_t busy_unit;   /* out: the unit being stepped now (read by another thread), -1 none */
     int64_t failed_part; /* out: the Part of a failed CALL_SET_PART / CALL_GET_PART */
     int64_t ended_unit;  /* out: the unit that ended the simulation (RUN_TERMINATED), -1 */
 } Plan;
 
-static double now_s(void) {
+static double now_s(void)
+{
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts); /* time.perf_counter's clock on Linux */
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static void gather(Unit *u) {
-    for (int64_t k = 0; k < u->n_gather; ++k)
-        u->inputs[u->gather_dst[k]] = *u->gather_src[k];
+static void gather(Unit *u)
+{
+    for (int64_t k = 0; k < u->n_gather; ++k) u->inputs[u->gather_dst[k]] = *u->gather_src[k];
 }
 
-static int fail_call(Plan *p, int64_t unit, int call, int status) {
+static int fail_call(Plan *p, int64_t unit, int call, int status)
+{
     p->failure = RUN_FAILED_CALL;
     p->failed_unit = (int32_t)unit;
     p->failed_call = call;
@@ -167,13 +197,15 @@ static int fail_call(Plan *p, int64_t unit, int call, int status) {
 }
 
 /* Integers from the double buffer (exact: they came from an int), booleans as 0/1. */
-static int set_ints(IntPart *part, void *component, const double *buffer, int boolean) {
+static int set_ints(IntPart *part, void *component, const double *buffer, int boolean)
+{
     for (int64_t k = 0; k < part->n; ++k)
         part->values[k] = boolean ? buffer[part->at + k] != 0.0 : (int)buffer[part->at + k];
     return part->set(component, part->vr, (size_t)part->n, part->values);
 }
 
-static int get_ints(IntPart *part, void *component, double *buffer, int boolean) {
+static int get_ints(IntPart *part, void *component, double *buffer, int boolean)
+{
     int status = part->get(component, part->vr, (size_t)part->n, part->values);
     for (int64_t k = 0; k < part->n; ++k)
         buffer[part->at + k] = boolean ? (double)(part->values[k] != 0) : (double)part->values[k];
@@ -181,54 +213,96 @@ static int get_ints(IntPart *part, void *component, double *buffer, int boolean)
 }
 
 /* An FMI 3.0 Part's values from the double buffer (exact: they came from the type), and back. */
-static int set_part(Part *part, void *component, const double *buffer) {
+static int set_part(Part *part, void *component, const double *buffer)
+{
     const int64_t *at = part->positions;
     for (int64_t k = 0; k < part->n; ++k) {
         const double x = buffer[at[k]];
         switch (part->type) {
-        case P_FLOAT32: ((float *)part->values)[k] = (float)x; break;
-        case P_INT8: ((int8_t *)part->values)[k] = (int8_t)x; break;
-        case P_UINT8: ((uint8_t *)part->values)[k] = (uint8_t)x; break;
-        case P_INT16: ((int16_t *)part->values)[k] = (int16_t)x; break;
-        case P_UINT16: ((uint16_t *)part->values)[k] = (uint16_t)x; break;
-        case P_INT32: ((int32_t *)part->values)[k] = (int32_t)x; break;
-        case P_UINT32: ((uint32_t *)part->values)[k] = (uint32_t)x; break;
-        case P_ENUMERATION: ((int64_t *)part->values)[k] = (int64_t)x; break;
-        case P_BOOLEAN: ((bool *)part->values)[k] = x != 0.0; break;
-        default: memcpy((int64_t *)part->values + k, buffer + at[k], 8); /* the 64 bits */
+        case P_FLOAT32:
+            ((float *)part->values)[k] = (float)x;
+            break;
+        case P_INT8:
+            ((int8_t *)part->values)[k] = (int8_t)x;
+            break;
+        case P_UINT8:
+            ((uint8_t *)part->values)[k] = (uint8_t)x;
+            break;
+        case P_INT16:
+            ((int16_t *)part->values)[k] = (int16_t)x;
+            break;
+        case P_UINT16:
+            ((uint16_t *)part->values)[k] = (uint16_t)x;
+            break;
+        case P_INT32:
+            ((int32_t *)part->values)[k] = (int32_t)x;
+            break;
+        case P_UINT32:
+            ((uint32_t *)part->values)[k] = (uint32_t)x;
+            break;
+        case P_ENUMERATION:
+            ((int64_t *)part->values)[k] = (int64_t)x;
+            break;
+        case P_BOOLEAN:
+            ((bool *)part->values)[k] = x != 0.0;
+            break;
+        default:
+            memcpy((int64_t *)part->values + k, buffer + at[k], 8); /* the 64 bits */
         }
     }
     return ((set3_fn)part->set)(component, part->vr, (size_t)part->nvr, part->values,
                                 (size_t)part->n);
 }
 
-static int get_part(Part *part, void *component, double *buffer) {
-    const int status = ((get3_fn)part->get)(component, part->vr, (size_t)part->nvr, part->values,
-                                            (size_t)part->n);
+static int get_part(Part *part, void *component, double *buffer)
+{
+    const int status =
+        ((get3_fn)part->get)(component, part->vr, (size_t)part->nvr, part->values, (size_t)part->n);
     const int64_t *at = part->positions;
     for (int64_t k = 0; k < part->n; ++k) {
         switch (part->type) {
-        case P_FLOAT32: buffer[at[k]] = ((float *)part->values)[k]; break;
-        case P_INT8: buffer[at[k]] = ((int8_t *)part->values)[k]; break;
-        case P_UINT8: buffer[at[k]] = ((uint8_t *)part->values)[k]; break;
-        case P_INT16: buffer[at[k]] = ((int16_t *)part->values)[k]; break;
-        case P_UINT16: buffer[at[k]] = ((uint16_t *)part->values)[k]; break;
-        case P_INT32: buffer[at[k]] = ((int32_t *)part->values)[k]; break;
-        case P_UINT32: buffer[at[k]] = ((uint32_t *)part->values)[k]; break;
-        case P_ENUMERATION: buffer[at[k]] = (double)((int64_t *)part->values)[k]; break;
-        case P_BOOLEAN: buffer[at[k]] = ((bool *)part->values)[k] ? 1.0 : 0.0; break;
-        default: memcpy(buffer + at[k], (int64_t *)part->values + k, 8);
+        case P_FLOAT32:
+            buffer[at[k]] = ((float *)part->values)[k];
+            break;
+        case P_INT8:
+            buffer[at[k]] = ((int8_t *)part->values)[k];
+            break;
+        case P_UINT8:
+            buffer[at[k]] = ((uint8_t *)part->values)[k];
+            break;
+        case P_INT16:
+            buffer[at[k]] = ((int16_t *)part->values)[k];
+            break;
+        case P_UINT16:
+            buffer[at[k]] = ((uint16_t *)part->values)[k];
+            break;
+        case P_INT32:
+            buffer[at[k]] = ((int32_t *)part->values)[k];
+            break;
+        case P_UINT32:
+            buffer[at[k]] = ((uint32_t *)part->values)[k];
+            break;
+        case P_ENUMERATION:
+            buffer[at[k]] = (double)((int64_t *)part->values)[k];
+            break;
+        case P_BOOLEAN:
+            buffer[at[k]] = ((bool *)part->values)[k] ? 1.0 : 0.0;
+            break;
+        default:
+            memcpy(buffer + at[k], (int64_t *)part->values + k, 8);
         }
     }
     return status;
 }
 
-static int fail_part(Plan *p, int64_t unit, int call, int64_t part, int status) {
+static int fail_part(Plan *p, int64_t unit, int call, int64_t part, int status)
+{
     p->failed_part = part;
     return fail_call(p, unit, call, status);
 }
 
-static int set_inputs3(Plan *p, int64_t i) {
+static int set_inputs3(Plan *p, int64_t i)
+{
     Unit *u = &p->units[i];
     int status;
     if (u->n_real_in) {
@@ -242,7 +316,8 @@ static int set_inputs3(Plan *p, int64_t i) {
     return 1;
 }
 
-static int get_outputs3(Plan *p, int64_t i) {
+static int get_outputs3(Plan *p, int64_t i)
+{
     Unit *u = &p->units[i];
     int status;
     if (u->n_read) {
@@ -259,7 +334,8 @@ static int get_outputs3(Plan *p, int64_t i) {
     return 1;
 }
 
-static int set_inputs(Plan *p, int64_t i) {
+static int set_inputs(Plan *p, int64_t i)
+{
     Unit *u = &p->units[i];
     int status;
     if (u->fmi3) return set_inputs3(p, i);
@@ -274,7 +350,8 @@ static int set_inputs(Plan *p, int64_t i) {
     return 1;
 }
 
-static int get_outputs(Plan *p, int64_t i) {
+static int get_outputs(Plan *p, int64_t i)
+{
     Unit *u = &p->units[i];
     int status;
     if (u->fmi3) return get_outputs3(p, i);
@@ -296,7 +373,8 @@ static int get_outputs(Plan *p, int64_t i) {
  * updated until they settle, the FMU's next time event kept (a communication point of the
  * unit), its outputs read, back to Step Mode. 0 on a failure; *ended when the FMU asks to end
  * the simulation (it then stays in Event Mode). */
-static int event_mode(Plan *p, int64_t i, int refresh, int *ended) {
+static int event_mode(Plan *p, int64_t i, int refresh, int *ended)
+{
     Unit *u = &p->units[i];
     int status = u->enter_event_mode(u->component);
     if (status > 1) return fail_call(p, i, CALL_ENTER_EVENT_MODE, status);
@@ -338,7 +416,8 @@ static int event_mode(Plan *p, int64_t i, int refresh, int *ended) {
 }
 
 /* One unit's step at t_ns and the refreshes it triggers; 0 on a failed call. */
-static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
+static int step_unit(Plan *p, int64_t i, int64_t t_ns)
+{
     Unit *u = &p->units[i];
     double t_s = (double)t_ns / 1e9, t0 = now_s();
     p->busy_unit = i;
@@ -364,8 +443,7 @@ static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
             ended = 1;
             u->ended_t = reached;
         } else if (u->event_mode &&
-                   (event || (u->next_event_ns >= 0 &&
-                              u->next_event_ns <= t_ns + u->step_ns))) {
+                   (event || (u->next_event_ns >= 0 && u->next_event_ns <= t_ns + u->step_ns))) {
             u->t = t_s + u->step_s; /* the event is at the step's end */
             if (!event_mode(p, i, 0, &ended)) return 0;
             if (ended) u->ended_t = t_s + u->step_s;
@@ -376,8 +454,7 @@ static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
         if (status == 2 && u->boolean_status) { /* fmi2Discard: did it end the simulation? */
             int terminated = 0;
             double reached = t_s;
-            if (u->boolean_status(u->component, FMI2_TERMINATED, &terminated) <= 1 &&
-                terminated) {
+            if (u->boolean_status(u->component, FMI2_TERMINATED, &terminated) <= 1 && terminated) {
                 if (u->real_status(u->component, FMI2_LAST_SUCCESSFUL_TIME, &reached) > 1)
                     reached = t_s;
                 ended = 1;
@@ -412,7 +489,8 @@ static int step_unit(Plan *p, int64_t i, int64_t t_ns) {
 }
 
 /* First non-finite output of unit i, -1 if all are finite. */
-static int64_t first_not_finite(const Unit *u) {
+static int64_t first_not_finite(const Unit *u)
+{
     for (int64_t k = 0; k < u->n_float_out; ++k)
         if (!isfinite(u->outputs[k])) return k;
     return -1;
@@ -421,7 +499,8 @@ static int64_t first_not_finite(const Unit *u) {
 /* Run n_steps base steps from t_ns. Returns the number of snapshot rows written; on a failed
  * FMI call the failing step writes no row; on a non-finite output the last row holds the
  * units reported before the failing one (as the Python loop delivers them). */
-int64_t cosim_run_steps(Plan *p, int64_t t_ns, int64_t n_steps) {
+int64_t cosim_run_steps(Plan *p, int64_t t_ns, int64_t n_steps)
+{
     p->failure = RUN_OK;
     p->ended_unit = -1;
     for (int64_t row = 0; row < n_steps; ++row) {

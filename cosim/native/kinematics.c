@@ -20,7 +20,7 @@ static const double ALPHA_PATTERN[NJ] = {0.0, -0.5 * PI, 0.0, -0.5 * PI, 0.5 * P
 int cosim_arm_init(cosim_arm *g, const double *alpha, const double *a, const double *d,
                    const double *theta_offset, const double *q_lower, const double *q_upper)
 {
-    for (int i = 0; i < NJ; i++) {  /* _dh_constants */
+    for (int i = 0; i < NJ; i++) { /* _dh_constants */
         g->cos_alpha[i] = cos(alpha[i]);
         g->sin_alpha[i] = sin(alpha[i]);
         g->a[i] = a[i];
@@ -30,7 +30,11 @@ int cosim_arm_init(cosim_arm *g, const double *alpha, const double *a, const dou
         g->q_lower[i] = q_lower[i];
         g->q_upper[i] = q_upper[i];
     }
-    g->a0 = a[0]; g->d1 = d[0]; g->a1 = a[1]; g->a2 = a[2]; g->d6 = d[5];  /* _arm_geometry */
+    g->a0 = a[0];
+    g->d1 = d[0];
+    g->a1 = a[1];
+    g->a2 = a[2];
+    g->d6 = d[5]; /* _arm_geometry */
     g->d_lat = d[1] + d[2];
     g->L = hypot(a[3], d[3]);
     g->phi = atan2(d[3], a[3]);
@@ -50,7 +54,10 @@ static void affine_mul(const double *A, const double *B, double *C)
             C[4 * i + j] = A[4 * i] * B[j] + A[4 * i + 1] * B[4 + j] + A[4 * i + 2] * B[8 + j];
         C[4 * i + 3] += A[4 * i + 3];
     }
-    C[12] = 0.0; C[13] = 0.0; C[14] = 0.0; C[15] = 1.0;
+    C[12] = 0.0;
+    C[13] = 0.0;
+    C[14] = 0.0;
+    C[15] = 1.0;
 }
 
 /* flange pose 0T6 = 0T1 1T2 ... 5T6 (Eq. 2), T (16) */
@@ -60,11 +67,23 @@ void cosim_fk(const cosim_arm *g, const double *q, double *T)
     for (int i = 0; i < NJ; i++) {
         double theta = q[i] + g->theta_offset[i], ct = cos(theta), st = sin(theta);
         double ca = g->cos_alpha[i], sa = g->sin_alpha[i];
-        double *L = (i == 0) ? acc : link;  /* Eq. 1 multiplied out */
-        L[0] = ct;      L[1] = -st;     L[2] = 0.0;  L[3] = g->a[i];
-        L[4] = st * ca; L[5] = ct * ca; L[6] = -sa;  L[7] = g->y_d[i];
-        L[8] = st * sa; L[9] = ct * sa; L[10] = ca;  L[11] = g->z_d[i];
-        L[12] = 0.0;    L[13] = 0.0;    L[14] = 0.0; L[15] = 1.0;
+        double *L = (i == 0) ? acc : link; /* Eq. 1 multiplied out */
+        L[0] = ct;
+        L[1] = -st;
+        L[2] = 0.0;
+        L[3] = g->a[i];
+        L[4] = st * ca;
+        L[5] = ct * ca;
+        L[6] = -sa;
+        L[7] = g->y_d[i];
+        L[8] = st * sa;
+        L[9] = ct * sa;
+        L[10] = ca;
+        L[11] = g->z_d[i];
+        L[12] = 0.0;
+        L[13] = 0.0;
+        L[14] = 0.0;
+        L[15] = 1.0;
         if (i > 0) {
             affine_mul(acc, link, tmp);
             for (int k = 0; k < 16; k++) acc[k] = tmp[k];
@@ -76,9 +95,15 @@ void cosim_fk(const cosim_arm *g, const double *q, double *T)
 static void rot_link(const cosim_arm *g, int i, double theta, double R[3][3])
 {
     double c = cos(theta), s = sin(theta), ca = g->cos_alpha[i], sa = g->sin_alpha[i];
-    R[0][0] = c;      R[0][1] = -s;     R[0][2] = 0.0;
-    R[1][0] = ca * s; R[1][1] = ca * c; R[1][2] = -sa;
-    R[2][0] = sa * s; R[2][1] = sa * c; R[2][2] = ca;
+    R[0][0] = c;
+    R[0][1] = -s;
+    R[0][2] = 0.0;
+    R[1][0] = ca * s;
+    R[1][1] = ca * c;
+    R[1][2] = -sa;
+    R[2][0] = sa * s;
+    R[2][1] = sa * c;
+    R[2][2] = ca;
 }
 
 static void mat3_mul(double A[3][3], double B[3][3], double C[3][3])
@@ -100,7 +125,9 @@ static int wrist_angles(double M[3][3], double theta4_seed, double out[2][3])
         double c4 = cos(th4), s4 = sin(th4), c5 = cos(th5), sn5 = sin(th5);
         double n00 = c5 * (c4 * M[0][0] - s4 * M[2][0]) + sn5 * M[1][0];
         double n02 = c5 * (c4 * M[0][2] - s4 * M[2][2]) + sn5 * M[1][2];
-        out[w][0] = th4; out[w][1] = th5; out[w][2] = atan2(n02, n00);
+        out[w][0] = th4;
+        out[w][1] = th5;
+        out[w][2] = atan2(n02, n00);
     }
     return singular;
 }
@@ -125,13 +152,15 @@ int cosim_ik(const cosim_arm *g, const double *T, const double *seed, double *q,
     /* R @ Rx(+90 deg): columns (x, z, -y) of R */
     double R_rx90[3][3];
     for (int i = 0; i < 3; i++) {
-        R_rx90[i][0] = R[i][0]; R_rx90[i][1] = R[i][2]; R_rx90[i][2] = -R[i][1];
+        R_rx90[i][0] = R[i][0];
+        R_rx90[i][1] = R[i][2];
+        R_rx90[i][2] = -R[i][1];
     }
     int n = 0;
     for (int sh = 0; sh < 2; sh++) {
         double r = sh ? -r0 : r0;
-        double theta1 = shoulder_singular ? theta_seed0 + (sh ? PI : 0.0)
-                                          : atan2(wy, wx) - atan2(g->d_lat, r);
+        double theta1 =
+            shoulder_singular ? theta_seed0 + (sh ? PI : 0.0) : atan2(wy, wx) - atan2(g->d_lat, r);
         double X = r - g->a1;
         double K = (X * X + Y * Y - g->a2 * g->a2 - g->L * g->L) / (2.0 * g->a2);
         if (fabs(K) > g->L * (1.0 + 1e-12)) continue;
@@ -149,15 +178,15 @@ int cosim_ik(const cosim_arm *g, const double *T, const double *seed, double *q,
             rot_link(g, 2, theta3, R23);
             mat3_mul(R01, R12, R02);
             mat3_mul(R02, R23, R03);
-            for (int i = 0; i < 3; i++)  /* M = R03^T R_rx90 */
+            for (int i = 0; i < 3; i++) /* M = R03^T R_rx90 */
                 for (int j = 0; j < 3; j++)
-                    M[i][j] = R03[0][i] * R_rx90[0][j] + R03[1][i] * R_rx90[1][j]
-                              + R03[2][i] * R_rx90[2][j];
+                    M[i][j] = R03[0][i] * R_rx90[0][j] + R03[1][i] * R_rx90[1][j] +
+                              R03[2][i] * R_rx90[2][j];
             int wrist_singular = wrist_angles(M, theta_seed3, wrist);
             for (int w = 0; w < 2; w++) {
                 double theta[NJ] = {theta1, theta2, theta3, wrist[w][0], wrist[w][1], wrist[w][2]};
                 int f = (shoulder_singular << 8) | (elbow_singular << 9) | (wrist_singular << 10);
-                for (int j = 0; j < NJ; j++) {  /* _into_limits */
+                for (int j = 0; j < NJ; j++) { /* _into_limits */
                     double qj = theta[j] - g->theta_offset[j];
                     double lo = g->q_lower[j], hi = g->q_upper[j];
                     double k_lo = ceil((lo - LIMIT_SLACK - qj) / TWO_PI);
@@ -194,7 +223,10 @@ int cosim_ik_nearest(const cosim_arm *g, const double *T, const double *seed, do
             d += dq * dq;
         }
         d = sqrt(d);
-        if (d < best_d) { best_d = d; best = c; }
+        if (d < best_d) {
+            best_d = d;
+            best = c;
+        }
     }
     if (best < 0) return -1;
     for (int j = 0; j < NJ; j++) q_best[j] = q[NJ * best + j];
@@ -213,30 +245,44 @@ void cosim_ik_many(const cosim_arm *g, const double *T, const double *seed, long
                    int *branch, int *flags, int *count)
 {
     for (long i = 0; i < n; i++)
-        count[i] = cosim_ik(g, T + 16 * i, seed + NJ * i, q + 8 * NJ * i, branch + 8 * i,
-                            flags + 8 * i);
+        count[i] =
+            cosim_ik(g, T + 16 * i, seed + NJ * i, q + 8 * NJ * i, branch + 8 * i, flags + 8 * i);
 }
 
 /* ---- iterative IK (ik_iterative): damped least squares on the 6D pose error ---------------- */
 
 /* frames 1..6 in the base frame: z[i], o[i] (axis, origin of frame i+1) and the flange T */
-static void frames(const cosim_arm *g, const double *q, double z[NJ][3], double o[NJ][3],
-                   double *T)
+static void frames(const cosim_arm *g, const double *q, double z[NJ][3], double o[NJ][3], double *T)
 {
     double link[16], acc[16], tmp[16];
     for (int i = 0; i < NJ; i++) {
         double theta = q[i] + g->theta_offset[i], ct = cos(theta), st = sin(theta);
         double ca = g->cos_alpha[i], sa = g->sin_alpha[i];
         double *L = (i == 0) ? acc : link;
-        L[0] = ct;      L[1] = -st;     L[2] = 0.0;  L[3] = g->a[i];
-        L[4] = st * ca; L[5] = ct * ca; L[6] = -sa;  L[7] = g->y_d[i];
-        L[8] = st * sa; L[9] = ct * sa; L[10] = ca;  L[11] = g->z_d[i];
-        L[12] = 0.0;    L[13] = 0.0;    L[14] = 0.0; L[15] = 1.0;
+        L[0] = ct;
+        L[1] = -st;
+        L[2] = 0.0;
+        L[3] = g->a[i];
+        L[4] = st * ca;
+        L[5] = ct * ca;
+        L[6] = -sa;
+        L[7] = g->y_d[i];
+        L[8] = st * sa;
+        L[9] = ct * sa;
+        L[10] = ca;
+        L[11] = g->z_d[i];
+        L[12] = 0.0;
+        L[13] = 0.0;
+        L[14] = 0.0;
+        L[15] = 1.0;
         if (i > 0) {
             affine_mul(acc, link, tmp);
             for (int k = 0; k < 16; k++) acc[k] = tmp[k];
         }
-        for (int k = 0; k < 3; k++) { z[i][k] = acc[4 * k + 2]; o[i][k] = acc[4 * k + 3]; }
+        for (int k = 0; k < 3; k++) {
+            z[i][k] = acc[4 * k + 2];
+            o[i][k] = acc[4 * k + 3];
+        }
     }
     for (int k = 0; k < 16; k++) T[k] = acc[k];
 }
@@ -249,7 +295,9 @@ static void jacobian_of(double z[NJ][3], double o[NJ][3], const double *T, doubl
         J[0 * NJ + i] = z[i][1] * r2 - z[i][2] * r1;
         J[1 * NJ + i] = z[i][2] * r0 - z[i][0] * r2;
         J[2 * NJ + i] = z[i][0] * r1 - z[i][1] * r0;
-        J[3 * NJ + i] = z[i][0]; J[4 * NJ + i] = z[i][1]; J[5 * NJ + i] = z[i][2];
+        J[3 * NJ + i] = z[i][0];
+        J[4 * NJ + i] = z[i][1];
+        J[5 * NJ + i] = z[i][2];
     }
 }
 
@@ -273,7 +321,8 @@ static void rotation_log(const double R[3][3], double *w)
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) B[i][j] = 0.5 * (R[i][j] + R[j][i]) - (i == j ? c : 0.0);
     int k = 0;
-    for (int i = 1; i < 3; i++) if (B[i][i] > B[k][k]) k = i;
+    for (int i = 1; i < 3; i++)
+        if (B[i][i] > B[k][k]) k = i;
     double norm = sqrt(B[k][k] * (1.0 - c)), u[3];
     for (int i = 0; i < 3; i++) u[i] = B[i][k] / norm;
     if (u[0] * v[0] + u[1] * v[1] + u[2] * v[2] < 0.0)
@@ -288,7 +337,8 @@ static double pose_error(const double *Tt, const double *T, double *e)
     for (int i = 0; i < 3; i++) {
         e[i] = Tt[4 * i + 3] - T[4 * i + 3];
         for (int j = 0; j < 3; j++)
-            Re[i][j] = Tt[4 * i] * T[4 * j] + Tt[4 * i + 1] * T[4 * j + 1] + Tt[4 * i + 2] * T[4 * j + 2];
+            Re[i][j] =
+                Tt[4 * i] * T[4 * j] + Tt[4 * i + 1] * T[4 * j + 1] + Tt[4 * i + 2] * T[4 * j + 2];
     }
     rotation_log(Re, e + 3);
     double s = 0.0;
@@ -339,7 +389,10 @@ int cosim_ik_iterative(const cosim_arm *g, const double *T_target, const double 
         }
         if (cosim_solve_spd(A, gvec, dq)) return 3;
         double ndq = 0.0, nq = 0.0;
-        for (int j = 0; j < NJ; j++) { ndq += dq[j] * dq[j]; nq += q[j] * q[j]; }
+        for (int j = 0; j < NJ; j++) {
+            ndq += dq[j] * dq[j];
+            nq += q[j] * q[j];
+        }
         if (sqrt(ndq) <= 1e-15 * (1.0 + sqrt(nq))) return 1;
         double q_new[NJ], z2[NJ][3], o2[NJ][3], T2[16], e_new[6];
         for (int j = 0; j < NJ; j++) q_new[j] = q[j] + dq[j];

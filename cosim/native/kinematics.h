@@ -26,9 +26,9 @@ typedef struct {
 /* Why an arm has no closed form (cosim_arm_init's results). */
 enum {
     COSIM_ARM_OK = 0,
-    COSIM_ARM_NOT_PUMA_TWISTS = 1,  /* alpha is not [0, -90, 0, -90, 90, -90] deg (1e-12) */
+    COSIM_ARM_NOT_PUMA_TWISTS = 1,     /* alpha is not [0, -90, 0, -90, 90, -90] deg (1e-12) */
     COSIM_ARM_NOT_SPHERICAL_WRIST = 2, /* a4, a5 or d5 is not 0 (1e-12 m) */
-    COSIM_ARM_NO_UPPER_ARM = 3,     /* a2 is 0 */
+    COSIM_ARM_NO_UPPER_ARM = 3,        /* a2 is 0 */
 };
 
 /* The arm of a modified DH table (alpha, a, d, theta_offset: 6 each) and joint limits

@@ -105,8 +105,10 @@ void reach_reason(const cosim_arm &g, const double *T, char *out)
         distances[1] = std::hypot(-r0 - g.a1, Y);
     }
     if (rho < std::fabs(g.d_lat)) {
-        append(out, "wrist centre %.4g m from the joint-1 axis, closer than the lateral "
-                    "offset %.4g m", rho, std::fabs(g.d_lat));
+        append(out,
+               "wrist centre %.4g m from the joint-1 axis, closer than the lateral "
+               "offset %.4g m",
+               rho, std::fabs(g.d_lat));
         return;
     }
     const double reach_max = std::fabs(g.a2) + g.L, reach_min = std::fabs(std::fabs(g.a2) - g.L);
@@ -115,9 +117,10 @@ void reach_reason(const cosim_arm &g, const double *T, char *out)
         append(out, "wrist centre %.4g m from the shoulder (joint-2 axis), reach is %.4g m",
                nearest, reach_max);
     else
-        append(out, "wrist centre %.4g m (front) and %.4g m (back) from the shoulder (joint-2 "
-                    "axis), outside the arm's %.4g..%.4g m", distances[0], distances[1],
-               reach_min, reach_max);
+        append(out,
+               "wrist centre %.4g m (front) and %.4g m (back) from the shoulder (joint-2 "
+               "axis), outside the arm's %.4g..%.4g m",
+               distances[0], distances[1], reach_min, reach_max);
 }
 
 /* ik_closed_form's reason when no candidate fits the limits: the joints each one violates */
@@ -185,13 +188,17 @@ bool circle_ik(const Model &m, double t, const double *seed, double *q, char *re
     append(reason, "circle at t = %.6g s unreachable: ", t);
     if (s.ik_branch != IK_NEAREST) {
         const int b = s.ik_branch;
-        append(reason, "no solution with shoulder=%s, elbow=%s, wrist=%s within the joint "
-                       "limits", SHOULDERS[b / 4], ELBOWS[b / 2 % 2], WRISTS[b % 2]);
+        append(reason,
+               "no solution with shoulder=%s, elbow=%s, wrist=%s within the joint "
+               "limits",
+               SHOULDERS[b / 4], ELBOWS[b / 2 % 2], WRISTS[b % 2]);
         if (fitting) return false;
         append(reason, " (");
     }
-    if (n == 0) reach_reason(m.arm, T, reason);
-    else limits_reason(n, branch, flags, reason);
+    if (n == 0)
+        reach_reason(m.arm, T, reason);
+    else
+        limits_reason(n, branch, flags, reason);
     if (s.ik_branch != IK_NEAREST) append(reason, ")");
     return false;
 }
@@ -211,14 +218,18 @@ bool circle_reference(Model &m, double t, const double *seed, Reference &r, char
     twist << v[0], v[1], v[2], 0.0, 0.0, 0.0; /* the orientation is constant */
     const Eigen::VectorXd qd = lu.solve(twist);
     pinocchio::forwardKinematics(m.model, m.data, q, qd, Eigen::VectorXd::Zero(N));
-    const Eigen::Matrix<double, 6, 1> bias = pinocchio::getFrameClassicalAcceleration(
-        m.model, m.data, m.flange, pinocchio::LOCAL_WORLD_ALIGNED).toVector();
+    const Eigen::Matrix<double, 6, 1> bias =
+        pinocchio::getFrameClassicalAcceleration(m.model, m.data, m.flange,
+                                                 pinocchio::LOCAL_WORLD_ALIGNED)
+            .toVector();
     Eigen::VectorXd accel(6);
     accel << a[0], a[1], a[2], 0.0, 0.0, 0.0;
     const Eigen::VectorXd qdd = lu.solve(accel - bias);
     if (!qd.allFinite() || !qdd.allFinite()) {
-        std::snprintf(reason, REASON_CAPACITY, "circle at t = %.6g s: the flange Jacobian is "
-                                                "singular", t);
+        std::snprintf(reason, REASON_CAPACITY,
+                      "circle at t = %.6g s: the flange Jacobian is "
+                      "singular",
+                      t);
         return false;
     }
     for (int i = 0; i < N; i++) {

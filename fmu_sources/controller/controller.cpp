@@ -31,35 +31,40 @@ CUNIT_CHECK_KINDS();
 
 #define CONSECUTIVE(name, n) (VR_##name##_##n == VR_##name##_1 + (n) - 1)
 static_assert(CONSECUTIVE(q_meas, 6) && CONSECUTIVE(qd_meas, 6) && CONSECUTIVE(kp, 6) &&
-              CONSECUTIVE(kd, 6) && CONSECUTIVE(theta0, 6) && CONSECUTIVE(thetar, 6) &&
-              CONSECUTIVE(model_T_C, 6) && CONSECUTIVE(model_T_brk, 6) &&
-              CONSECUTIVE(model_w_brk, 6) && CONSECUTIVE(model_f_v, 6) &&
-              CONSECUTIVE(model_n, 6) && CONSECUTIVE(model_dh_alpha, 6) &&
-              CONSECUTIVE(model_dh_a, 6) && CONSECUTIVE(model_dh_d, 6) &&
-              CONSECUTIVE(model_dh_theta_offset, 6) && CONSECUTIVE(model_q_lower, 6) &&
-              CONSECUTIVE(model_q_upper, 6) && CONSECUTIVE(fourier_a, 30) &&
-              CONSECUTIVE(fourier_b, 30) && CONSECUTIVE(circle_center, 3) &&
-              CONSECUTIVE(circle_zyz, 3) && CONSECUTIVE(tau_m_ref, 6) &&
-              CONSECUTIVE(tau_ref, 6) && CONSECUTIVE(q_ref, 6) && CONSECUTIVE(qd_ref, 6) &&
-              CONSECUTIVE(qdd_ref, 6) && CONSECUTIVE(err, 6) && CONSECUTIVE(qd_est, 6),
+                  CONSECUTIVE(kd, 6) && CONSECUTIVE(theta0, 6) && CONSECUTIVE(thetar, 6) &&
+                  CONSECUTIVE(model_T_C, 6) && CONSECUTIVE(model_T_brk, 6) &&
+                  CONSECUTIVE(model_w_brk, 6) && CONSECUTIVE(model_f_v, 6) &&
+                  CONSECUTIVE(model_n, 6) && CONSECUTIVE(model_dh_alpha, 6) &&
+                  CONSECUTIVE(model_dh_a, 6) && CONSECUTIVE(model_dh_d, 6) &&
+                  CONSECUTIVE(model_dh_theta_offset, 6) && CONSECUTIVE(model_q_lower, 6) &&
+                  CONSECUTIVE(model_q_upper, 6) && CONSECUTIVE(fourier_a, 30) &&
+                  CONSECUTIVE(fourier_b, 30) && CONSECUTIVE(circle_center, 3) &&
+                  CONSECUTIVE(circle_zyz, 3) && CONSECUTIVE(tau_m_ref, 6) &&
+                  CONSECUTIVE(tau_ref, 6) && CONSECUTIVE(q_ref, 6) && CONSECUTIVE(qd_ref, 6) &&
+                  CONSECUTIVE(qdd_ref, 6) && CONSECUTIVE(err, 6) && CONSECUTIVE(qd_est, 6),
               "array variables must have consecutive value references");
 /* the Enumerations' items are the orders of controller.hpp and drivetrain_core.h, from 1 */
 static_assert(CONTROLMODE_COMPUTED_TORQUE - 1 == COMPUTED_TORQUE &&
-              CONTROLMODE_ID_FEEDFORWARD - 1 == ID_FEEDFORWARD &&
-              CONTROLMODE_PD_GRAVITY - 1 == PD_GRAVITY &&
-              CONTROLMODE_OPEN_LOOP_TORQUE - 1 == OPEN_LOOP_TORQUE, "mode items");
+                  CONTROLMODE_ID_FEEDFORWARD - 1 == ID_FEEDFORWARD &&
+                  CONTROLMODE_PD_GRAVITY - 1 == PD_GRAVITY &&
+                  CONTROLMODE_OPEN_LOOP_TORQUE - 1 == OPEN_LOOP_TORQUE,
+              "mode items");
 static_assert(TRAJECTORY_JOINT - 1 == JOINT && TRAJECTORY_CIRCLE - 1 == CIRCLE &&
-              TRAJECTORY_HOLD - 1 == HOLD && TRAJECTORY_FOURIER - 1 == FOURIER, "trajectories");
+                  TRAJECTORY_HOLD - 1 == HOLD && TRAJECTORY_FOURIER - 1 == FOURIER,
+              "trajectories");
 static_assert(FRICTIONFEEDFORWARD_NONE - 1 == FF_NONE &&
-              FRICTIONFEEDFORWARD_MEASURED - 1 == FF_MEASURED &&
-              FRICTIONFEEDFORWARD_REFERENCE - 1 == FF_REFERENCE, "friction_feedforward items");
+                  FRICTIONFEEDFORWARD_MEASURED - 1 == FF_MEASURED &&
+                  FRICTIONFEEDFORWARD_REFERENCE - 1 == FF_REFERENCE,
+              "friction_feedforward items");
 static_assert(FRICTIONMODEL_NONE - 1 == FRICTION_NONE &&
-              FRICTIONMODEL_COULOMB_VISCOUS - 1 == FRICTION_COULOMB_VISCOUS &&
-              FRICTIONMODEL_STRIBECK - 1 == FRICTION_STRIBECK, "model_friction items");
+                  FRICTIONMODEL_COULOMB_VISCOUS - 1 == FRICTION_COULOMB_VISCOUS &&
+                  FRICTIONMODEL_STRIBECK - 1 == FRICTION_STRIBECK,
+              "model_friction items");
 /* nearest, then cosim_ik's branches 4 shoulder + 2 elbow + wrist */
 static_assert(IKBRANCH_NEAREST == 1 && IKBRANCH_FRONT_UP_NOFLIP == 2 &&
-              IKBRANCH_FRONT_DOWN_NOFLIP == 4 && IKBRANCH_BACK_UP_NOFLIP == 6 &&
-              IKBRANCH_BACK_DOWN_FLIP == 9 && IKBRANCH_N_ITEMS == 9, "ik_branch items");
+                  IKBRANCH_FRONT_DOWN_NOFLIP == 4 && IKBRANCH_BACK_UP_NOFLIP == 6 &&
+                  IKBRANCH_BACK_DOWN_FLIP == 9 && IKBRANCH_N_ITEMS == 9,
+              "ik_branch items");
 static_assert(HARMONICS * N == 30, "fourier_a holds 6 x 5 coefficients");
 
 namespace {
@@ -137,7 +142,8 @@ int check_arm(CUnitInstance *c)
     const double *r = c->reals;
     switch (arm_of(c, &arm)) {
     case COSIM_ARM_NOT_PUMA_TWISTS:
-        LOG_ERROR(c, "%s: closed-form IK expects the PUMA-type twists model_dh_alpha = [0, -90, "
+        LOG_ERROR(c,
+                  "%s: closed-form IK expects the PUMA-type twists model_dh_alpha = [0, -90, "
                   "0, -90, 90, -90] deg, got [%.6g, %.6g, %.6g, %.6g, %.6g, %.6g] deg",
                   name_of(c), r[VR_model_dh_alpha_1] * 180 / M_PI,
                   r[VR_model_dh_alpha_2] * 180 / M_PI, r[VR_model_dh_alpha_3] * 180 / M_PI,
@@ -145,9 +151,10 @@ int check_arm(CUnitInstance *c)
                   r[VR_model_dh_alpha_6] * 180 / M_PI);
         return 0;
     case COSIM_ARM_NOT_SPHERICAL_WRIST:
-        LOG_ERROR(c, "%s: closed-form IK expects a spherical wrist (model_dh_a[5] = "
-                  "model_dh_a[6] = model_dh_d[5] = 0), got %g, %g, %g m", name_of(c),
-                  r[VR_model_dh_a_5], r[VR_model_dh_a_6], r[VR_model_dh_d_5]);
+        LOG_ERROR(c,
+                  "%s: closed-form IK expects a spherical wrist (model_dh_a[5] = "
+                  "model_dh_a[6] = model_dh_d[5] = 0), got %g, %g, %g m",
+                  name_of(c), r[VR_model_dh_a_5], r[VR_model_dh_a_6], r[VR_model_dh_d_5]);
         return 0;
     case COSIM_ARM_NO_UPPER_ARM:
         LOG_ERROR(c, "%s: closed-form IK expects an upper arm model_dh_a[3] != 0", name_of(c));
@@ -169,9 +176,10 @@ int check_fourier(CUnitInstance *c)
             for (int l = 0; l < HARMONICS; l++)
                 sum += (k == 0 ? 1.0 : l + 1.0) * r[first + HARMONICS * i + l];
             if (std::fabs(sum) > 1e-9) {
-                LOG_ERROR(c, "%s: %s of joint %d does not start at rest (sum %s%c_l = %.3g, "
-                          "expected 0)", name_of(c), name, i + 1, k == 0 ? "" : "l * ",
-                          name[8], sum);
+                LOG_ERROR(c,
+                          "%s: %s of joint %d does not start at rest (sum %s%c_l = %.3g, "
+                          "expected 0)",
+                          name_of(c), name, i + 1, k == 0 ? "" : "l * ", name[8], sum);
                 return 0;
             }
         }
@@ -185,8 +193,10 @@ int load_parameters(CUnitInstance *c)
     int ok = 1;
     for (int i = 0; i < N; i++)
         if (!(r[VR_model_w_brk_1 + i] > 0.0)) {
-            LOG_ERROR(c, "%s: model_w_brk[%d] = %g: expected > 0 rad/s (the breakaway speed of "
-                      "the controller's friction model)", name_of(c), i + 1, r[VR_model_w_brk_1 + i]);
+            LOG_ERROR(c,
+                      "%s: model_w_brk[%d] = %g: expected > 0 rad/s (the breakaway speed of "
+                      "the controller's friction model)",
+                      name_of(c), i + 1, r[VR_model_w_brk_1 + i]);
             ok = 0;
         }
     const std::string robot = robot_model::problem(r, ROBOT_OFFSETS(model_), "model_");
@@ -309,7 +319,8 @@ void initialize(CUnitInstance *c)
     Model &m = model_of(c);
     Data &d = data_of(c);
     char reason[REASON_CAPACITY];
-    for (int i = 0; i < N; i++) d.q_prev[i] = encoder_angle(m.settings, i, c->reals[VR_q_meas_1 + i]);
+    for (int i = 0; i < N; i++)
+        d.q_prev[i] = encoder_angle(m.settings, i, c->reals[VR_q_meas_1 + i]);
     if (m.settings.trajectory == CIRCLE) circle_ik(m, 0.0, c->reals + VR_q_meas_1, d.q_ik, reason);
     sample(c, c->core->progress.time, reason);
 }
@@ -326,8 +337,8 @@ fmi2Status do_step(CUnitInstance *c, double t, double h)
     if ((end - tolerance - first) / Ts >= MAX_SAMPLES_PER_STEP) {
         fmi2_log(c, fmi2Discard, "logStatusWarning",
                  "%s: the step from t = %.9g s of %g s spans %.3g samples of %g s; at most %.0f "
-                 "per doStep: take smaller steps", name_of(c), t, h, (end - first) / Ts, Ts,
-                 MAX_SAMPLES_PER_STEP);
+                 "per doStep: take smaller steps",
+                 name_of(c), t, h, (end - first) / Ts, Ts, MAX_SAMPLES_PER_STEP);
         return fmi2Discard;
     }
     const Data start = d; /* a failed step leaves the state and outputs as they were */
@@ -335,7 +346,7 @@ fmi2Status do_step(CUnitInstance *c, double t, double h)
     std::memcpy(outputs, c->reals + VR_tau_m_ref_1, sizeof outputs);
     static_assert(VR_qd_est_6 - VR_tau_m_ref_1 + 1 == 7 * N, "the outputs are one block");
     char reason[REASON_CAPACITY];
-    while (d.next_sample < end - tolerance) { /* samples at t0 + k Ts */
+    while (d.next_sample < end - tolerance) {                 /* samples at t0 + k Ts */
         if (d.next_sample < t - tolerance) d.next_sample = t; /* a master skipped samples */
         if (!sample(c, d.next_sample, reason)) {
             d = start;

@@ -25,9 +25,9 @@ extern "C" {
 namespace controller {
 
 constexpr int N = 6;
-constexpr int HARMONICS = 5;                /* cosim.excitation.HARMONICS */
-constexpr double TWO_PI = 2.0 * M_PI;       /* cosim.trajectory.TWO_PI = 2 * numpy.pi */
-constexpr int IK_NEAREST = -1;              /* Settings::ik_branch: no fixed branch */
+constexpr int HARMONICS = 5;                 /* cosim.excitation.HARMONICS */
+constexpr double TWO_PI = 2.0 * M_PI;        /* cosim.trajectory.TWO_PI = 2 * numpy.pi */
+constexpr int IK_NEAREST = -1;               /* Settings::ik_branch: no fixed branch */
 constexpr std::size_t REASON_CAPACITY = 512; /* bytes of a failure's reason */
 
 /* cosim.control.MODES, cosim.control.FRICTION_FEEDFORWARD and the trajectories, in their
@@ -44,17 +44,17 @@ struct Circle {
 /* The Fourier series of cosim.excitation.FourierSeries: qd_i = sum_l a_il cos(w_l t) +
  * b_il sin(w_l t), w_l = w_f l, about q_offset. */
 struct Fourier {
-    double w_f;                           /* rad/s */
-    double q_offset[N];                   /* rad */
+    double w_f;                              /* rad/s */
+    double q_offset[N];                      /* rad */
     double a[N][HARMONICS], b[N][HARMONICS]; /* rad/s */
 };
 
 /* What the parameters fix for the whole run. */
 struct Settings {
     int mode, trajectory, friction_ff, friction_model; /* the enums above, FRICTION_* */
-    bool measured_speed;         /* velocity_source = measured */
-    int ik_branch;               /* IK_NEAREST, or the branch 0..7 (cosim_ik's numbering) */
-    double Ts, resolution;       /* s; rad per encoder count (motor side), 0: ideal */
+    bool measured_speed;                               /* velocity_source = measured */
+    int ik_branch;         /* IK_NEAREST, or the branch 0..7 (cosim_ik's numbering) */
+    double Ts, resolution; /* s; rad per encoder count (motor side), 0: ideal */
     double T_motion, tau_amplitude, tau_period; /* s, N*m, s */
     double n[N], theta0[N], thetar[N];          /* gear ratio, rad, rad */
     Friction friction[N];
@@ -69,10 +69,10 @@ struct Reference {
 
 /* The unit's object: the model robot and what is computed from the parameters. */
 struct Model {
-    pinocchio::Model model;   /* the controller's model of the arm (robot_model.hpp) */
+    pinocchio::Model model; /* the controller's model of the arm (robot_model.hpp) */
     pinocchio::Data data;
     pinocchio::FrameIndex flange;
-    cosim_arm arm;            /* the closed-form IK's view of the same arm */
+    cosim_arm arm; /* the closed-form IK's view of the same arm */
     Settings settings;
     Eigen::VectorXd q, qd, q_d, qd_d, qdd_d, v; /* work vectors of the laws, sized N */
 

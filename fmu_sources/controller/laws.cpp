@@ -64,8 +64,10 @@ void joint_torque(Model &m, const double *kp, const double *kd, double t, const 
          * included in both): one RNEA pass instead of CRBA + nonLinearEffects, the same torque
          * to rounding (cosim.control.computed_torque forms M v + b; the tests compare) */
         copy_to(pinocchio::rnea(m.model, m.data, m.q, m.qd, m.v), tau);
-        if (s.friction_ff == FF_MEASURED) add_friction(s, m.qd, tau);
-        else if (s.friction_ff == FF_REFERENCE) add_friction(s, m.qd_d, tau);
+        if (s.friction_ff == FF_MEASURED)
+            add_friction(s, m.qd, tau);
+        else if (s.friction_ff == FF_REFERENCE)
+            add_friction(s, m.qd_d, tau);
         return;
     }
 }

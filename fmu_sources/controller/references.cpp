@@ -15,8 +15,15 @@ namespace {
 void sine_blend(double t, double T, double *b, double *db, double *ddb)
 {
     const double s = t / T;
-    if (s <= 0.0) { *b = *db = *ddb = 0.0; return; }
-    if (s >= 1.0) { *b = 1.0; *db = *ddb = 0.0; return; }
+    if (s <= 0.0) {
+        *b = *db = *ddb = 0.0;
+        return;
+    }
+    if (s >= 1.0) {
+        *b = 1.0;
+        *db = *ddb = 0.0;
+        return;
+    }
     const double angle = TWO_PI * s;
     *b = s - std::sin(angle) / TWO_PI;
     *db = (1.0 - std::cos(angle)) / T;

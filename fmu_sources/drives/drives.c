@@ -47,10 +47,10 @@
 
 CUNIT_CHECK_KINDS();
 _Static_assert(VR_pole_pairs_6 == VR_pole_pairs_1 + 5 && VR_R_6 == VR_R_1 + 5 &&
-               VR_L_d_6 == VR_L_d_1 + 5 && VR_L_q_6 == VR_L_q_1 + 5 &&
-               VR_psi_6 == VR_psi_1 + 5 && VR_tau_peak_6 == VR_tau_peak_1 + 5 &&
-               VR_tau_m_ref_6 == VR_tau_m_ref_1 + 5 && VR_theta_m_6 == VR_theta_m_1 + 5 &&
-               VR_omega_m_6 == VR_omega_m_1 + 5 && VR_p_copper_6 == VR_p_copper_1 + 5,
+                   VR_L_d_6 == VR_L_d_1 + 5 && VR_L_q_6 == VR_L_q_1 + 5 &&
+                   VR_psi_6 == VR_psi_1 + 5 && VR_tau_peak_6 == VR_tau_peak_1 + 5 &&
+                   VR_tau_m_ref_6 == VR_tau_m_ref_1 + 5 && VR_theta_m_6 == VR_theta_m_1 + 5 &&
+                   VR_omega_m_6 == VR_omega_m_1 + 5 && VR_p_copper_6 == VR_p_copper_1 + 5,
                "array variables must have consecutive value references");
 
 /* The unit's own data (in the instance's state block; zero at a reset). */
@@ -73,9 +73,12 @@ static Data *data_of(CUnitInstance *c) { return c->data; }
 static int pmsm_fidelity(int fidelity)
 {
     switch (fidelity) {
-    case FIDELITY_IDEAL: return PMSM_IDEAL;
-    case FIDELITY_SWITCHING: return PMSM_SWITCHING;
-    default: return PMSM_AVERAGED; /* FIDELITY_AVERAGED: the front end sets no other value */
+    case FIDELITY_IDEAL:
+        return PMSM_IDEAL;
+    case FIDELITY_SWITCHING:
+        return PMSM_SWITCHING;
+    default:
+        return PMSM_AVERAGED; /* FIDELITY_AVERAGED: the front end sets no other value */
     }
 }
 
@@ -83,8 +86,10 @@ static void add_energy(Data *d, int which, double value)
 {
     /* Neumaier's compensated sum: energies accumulate over many steps */
     const double sum = d->energy[which], total = sum + value;
-    if (fabs(sum) >= fabs(value)) d->energy_compensation[which] += (sum - total) + value;
-    else d->energy_compensation[which] += (value - total) + sum;
+    if (fabs(sum) >= fabs(value))
+        d->energy_compensation[which] += (sum - total) + value;
+    else
+        d->energy_compensation[which] += (value - total) + sum;
     d->energy[which] = total;
 }
 
@@ -145,9 +150,10 @@ static int load_parameters(CUnitInstance *c)
     Bank *b = &data_of(c)->bank;
     const double *r = c->reals;
     if (!(r[VR_dead_time] < 0.5 / r[VR_f_pwm])) {
-        LOG_ERROR(c, "fmi2ExitInitializationMode: dead_time = %.17g s: expected dead_time "
-                  "< %.17g s (half the PWM period at f_pwm = %.17g Hz)", r[VR_dead_time],
-                  0.5 / r[VR_f_pwm], r[VR_f_pwm]);
+        LOG_ERROR(c,
+                  "fmi2ExitInitializationMode: dead_time = %.17g s: expected dead_time "
+                  "< %.17g s (half the PWM period at f_pwm = %.17g Hz)",
+                  r[VR_dead_time], 0.5 / r[VR_f_pwm], r[VR_f_pwm]);
         return 0;
     }
     b->n_axes = N_AXES;
@@ -217,8 +223,8 @@ static void ideal_periods(const Data *d, int k, const StepPeriods *sp, double ta
                           &carried);
     if (sp->n_new > 0)
         pmsm_ideal_period(b, k, tau_ref,
-                          theta_m + omega_m * ((sp->phase + (double)(sp->n_new - 1)) * T),
-                          omega_m, &o);
+                          theta_m + omega_m * ((sp->phase + (double)(sp->n_new - 1)) * T), omega_m,
+                          &o);
     if (!sp->with_carried) {
         *mean = o;
         *work = o.tau_m * omega_m * ((double)sp->n_new * T);
@@ -242,8 +248,8 @@ static void ideal_periods(const Data *d, int k, const StepPeriods *sp, double ta
 /* The averaged or switching drives over the step's periods of axis k, in time order: the
  * outputs' means in *mean (phase currents and duties of the last), tau_m omega_m over the
  * periods' time in *work. */
-static void modelled_periods(Data *d, int k, const StepPeriods *sp, double tau_ref,
-                             double theta_m, double omega_m, PeriodOut *mean, double *work)
+static void modelled_periods(Data *d, int k, const StepPeriods *sp, double tau_ref, double theta_m,
+                             double omega_m, PeriodOut *mean, double *work)
 {
     Bank *b = &d->bank;
     const double T = b->T;
@@ -256,8 +262,7 @@ static void modelled_periods(Data *d, int k, const StepPeriods *sp, double tau_r
         *work = o.tau_m * d->carried_omega[k] * T;
     }
     for (long long j = 0; j < sp->n_new; j++) {
-        pmsm_period(b, k, tau_ref, theta_m + omega_m * ((sp->phase + (double)j) * T), omega_m,
-                    &o);
+        pmsm_period(b, k, tau_ref, theta_m + omega_m * ((sp->phase + (double)j) * T), omega_m, &o);
         add_outputs(&sum, &o, 1.0);
         tau_new += o.tau_m;
     }
@@ -326,8 +331,10 @@ static void initialize(CUnitInstance *c)
     d->periods_done = 0;
     d->carried = 0;
     initial_outputs(c);
-    fmi2_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: %s drives, %d axes, "
-             "f_pwm = %g Hz", FIDELITY_ITEMS[c->integers[VR_fidelity]], N_AXES, d->bank.f_pwm);
+    fmi2_log(c, fmi2OK, "logEvents",
+             "fmi2ExitInitializationMode: %s drives, %d axes, "
+             "f_pwm = %g Hz",
+             FIDELITY_ITEMS[c->integers[VR_fidelity]], N_AXES, d->bank.f_pwm);
 }
 
 /* The step [t, t + h) on the PWM clock: the periods it completes, the one it begins and
@@ -338,17 +345,20 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
     const double f = d->bank.f_pwm;
     const double start = (t - d->t0) * f, end = (t + h - d->t0) * f; /* in periods */
     if (!(end < 0x1p53)) {
-        LOG_ERROR(c, "fmi2DoStep: t + h = %.17g s is %.17g PWM periods after the start: beyond "
-                  "what the PWM clock counts (2^53)", t + h, end);
+        LOG_ERROR(c,
+                  "fmi2DoStep: t + h = %.17g s is %.17g PWM periods after the start: beyond "
+                  "what the PWM clock counts (2^53)",
+                  t + h, end);
         return fmi2Error;
     }
     const double tolerance = CLOCK_TOLERANCE + 4.0 * DBL_EPSILON * end;
     const long long n_end = (long long)floor(end + tolerance); /* completed by the step's end */
     const long long n_done = n_end > d->periods_done ? n_end : d->periods_done;
     if (n_done - d->periods_done > MAX_PERIODS_PER_STEP) {
-        LOG_ERROR(c, "fmi2DoStep: the step h = %.17g s spans %lld PWM periods (f_pwm = %.17g "
-                  "Hz); one step may complete at most %lld: take shorter steps", h,
-                  n_done - d->periods_done, f, MAX_PERIODS_PER_STEP);
+        LOG_ERROR(c,
+                  "fmi2DoStep: the step h = %.17g s spans %lld PWM periods (f_pwm = %.17g "
+                  "Hz); one step may complete at most %lld: take shorter steps",
+                  h, n_done - d->periods_done, f, MAX_PERIODS_PER_STEP);
         return fmi2Error;
     }
     StepPeriods sp = {0, 0, 0.0};

@@ -80,7 +80,7 @@ void pmsm_reset_state(Bank *bank)
 
 void pmsm_prepare(Bank *bank)
 {
-    const double T = 1.0 / bank->f_pwm;                       /* DriveParams.T_pwm */
+    const double T = 1.0 / bank->f_pwm; /* DriveParams.T_pwm */
     bank->T = T;
     bank->v_max = bank->v_dc / sqrt3();
     bank->duty_max = 1.0 - 2.0 * bank->dead_time * bank->f_pwm;
@@ -102,7 +102,7 @@ void pmsm_prepare(Bank *bank)
         ax->k_t = 1.5 * ax->p * ax->psi;
         ax->i_max = ax->tau_peak / ax->k_t;
         const double L[2] = {ax->L_d, ax->L_q};
-        for (int c = 0; c < 2; c++) {                          /* current_pi_gains */
+        for (int c = 0; c < 2; c++) { /* current_pi_gains */
             ax->a[c] = exp(-ax->R * T / L[c]);
             ax->kp[c] = ax->R * (1.0 - pole) / (1.0 - ax->a[c]);
             ax->ki[c] = ax->R * (1.0 - pole) / T;
@@ -145,8 +145,10 @@ static void solve_particular(Axis *ax, const double M[4], double w)
         for (int j = 0; j < 2; j++) {
             double *row = S[2 * i + j];
             for (int l = 0; l < 2; l++) row[2 * l + j] += M[2 * i + l];
-            if (j == 0) row[2 * i + 1] += w;
-            else row[2 * i + 0] -= w;
+            if (j == 0)
+                row[2 * i + 1] += w;
+            else
+                row[2 * i + 0] -= w;
             row[4] = (i == j) ? -1.0 / (i == 0 ? ax->L_d : ax->L_q) : 0.0;
         }
     for (int col = 0; col < 4; col++) {
@@ -188,7 +190,7 @@ static void phi_at(const Axis *ax, double tau, double phi[PMSM_PHI])
     const double c = cos(w * tau), s = sin(w * tau);
     const double cm1 = cos_minus_1(c, -s * s);
     const double gm1 = expm1(ax->m_mean * tau), g = 1.0 + gm1;
-    double Em1[4]; /* exp(M tau) - I */
+    double Em1[4];       /* exp(M tau) - I */
     if (ax->isotropic) { /* L_d = L_q: M = -R/L I + w J, exp(M tau) = e^(-R tau/L) rotation */
         const double diagonal = gm1 * c + cm1;
         Em1[0] = diagonal;
@@ -252,8 +254,8 @@ static void ensure_cache(const Bank *bank, Axis *ax, double w)
 {
     if (ax->cache_valid && ax->cache_omega_e == w) return;
     const double T = bank->T;
-    const double M[4] = {-ax->R / ax->L_d, w * ax->L_q / ax->L_d,
-                         -w * ax->L_d / ax->L_q, -ax->R / ax->L_q};
+    const double M[4] = {-ax->R / ax->L_d, w * ax->L_q / ax->L_d, -w * ax->L_d / ax->L_q,
+                         -ax->R / ax->L_q};
     ax->isotropic = ax->L_d == ax->L_q;
     ax->m_mean = 0.5 * (M[0] + M[3]);
     ax->K[0] = M[0] - ax->m_mean;
@@ -297,8 +299,8 @@ static void limit_voltage(const double v[2], double v_max, double out[2], int sa
 
 /* Sampling at t_k and current_controller: updates the integrators and the prediction, and
  * returns the command for the next period in v_ab_next. */
-static void controller(const Bank *bank, Axis *ax, double tau_m_ref, double theta_m,
-                       double omega_e, double v_ab_next[2])
+static void controller(const Bank *bank, Axis *ax, double tau_m_ref, double theta_m, double omega_e,
+                       double v_ab_next[2])
 {
     const double T = bank->T;
     /* 1. the phase currents sampled at t_k and the encoder reading */
@@ -317,8 +319,7 @@ static void controller(const Bank *bank, Axis *ax, double tau_m_ref, double thet
     const double i_fb[2] = {i_model[0] + (i_meas[0] - ax->i_dq_model[0]),
                             i_model[1] + (i_meas[1] - ax->i_dq_model[1])};
     /* 3. feed-forward, PI, limit, anti-windup by integrator tracking */
-    const double v_ff[2] = {-omega_e * ax->L_q * i_fb[1],
-                            omega_e * (ax->L_d * i_fb[0] + ax->psi)};
+    const double v_ff[2] = {-omega_e * ax->L_q * i_fb[1], omega_e * (ax->L_d * i_fb[0] + ax->psi)};
     const double i_ref[2] = {0.0, pmsm_clip(tau_m_ref / ax->k_t, -ax->i_max, ax->i_max)};
     double error[2], v_unlimited[2], v_dq[2];
     int saturated[2];
@@ -370,7 +371,10 @@ static void segment_boundaries(const Bank *bank, const double duty[3], double ti
     for (int i = 1; i < 14; i++) { /* insertion sort */
         const double v = times[i];
         int j = i - 1;
-        while (j >= 0 && times[j] > v) { times[j + 1] = times[j]; j--; }
+        while (j >= 0 && times[j] > v) {
+            times[j + 1] = times[j];
+            j--;
+        }
         times[j + 1] = v;
     }
 }
@@ -395,8 +399,8 @@ static void leg_states(const Bank *bank, const double duty[3], double t, const d
  * with its Gauss nodes (period means) and its end. v_ab != NULL: the averaged inverter's
  * stationary-frame voltage held over the period (times = {0, T}); NULL: switching. */
 static void integrate_period(const Bank *bank, Axis *ax, double theta_e0, double omega_e,
-                             const double *times, int m, const double *v_ab,
-                             const double duty[3], PeriodOut *out)
+                             const double *times, int m, const double *v_ab, const double duty[3],
+                             PeriodOut *out)
 {
     const double T = bank->T, v_dc = bank->v_dc;
     const double saliency = ax->L_d - ax->L_q;
@@ -486,8 +490,8 @@ void pmsm_period(Bank *bank, int k, double tau_m_ref, double theta_m, double ome
     ax->v_ab_cmd[1] = v_ab_next[1];
 }
 
-void pmsm_ideal_period(const Bank *bank, int k, double tau_m_ref, double theta_m,
-                       double omega_m, PeriodOut *out)
+void pmsm_ideal_period(const Bank *bank, int k, double tau_m_ref, double theta_m, double omega_m,
+                       PeriodOut *out)
 {
     const Axis *ax = &bank->axis[k];
     const double T = bank->T;

@@ -10,7 +10,7 @@
 #define PMSM_CORE_H
 
 #define PMSM_MAX_AXES 6
-#define PMSM_PHI 14     /* entries of exp(A tau) that matter: rows 0-1, and the u block */
+#define PMSM_PHI 14 /* entries of exp(A tau) that matter: rows 0-1, and the u block */
 
 /* internal to the FMU's shared library: not exported, so calls inside it can be inlined */
 #if defined(__GNUC__)
@@ -27,17 +27,17 @@ typedef struct {
     /* motor data */
     double R, L_d, L_q, psi, p, tau_peak;
     /* derived (pmsm_prepare) */
-    double k_t, i_max;           /* N*m/A, A */
-    double kp[2], ki[2], a[2];   /* PI gains (d, q) and exp(-R T / L) */
+    double k_t, i_max;         /* N*m/A, A */
+    double kp[2], ki[2], a[2]; /* PI gains (d, q) and exp(-R T / L) */
     /* state (DriveState): currents at t_k, integrators, command being applied, prediction */
     double i_dq[2], integrator[2], v_ab_cmd[2], i_dq_model[2];
     /* transition matrices exp(A tau) for the cached electrical speed (pmsm_core.c) */
     int cache_valid;
     double cache_omega_e;
-    int isotropic;                   /* L_d == L_q */
-    double m_mean, K[4], delta;      /* M = m_mean I + K, K^2 = delta I */
-    double y_u[4], y_e[2];           /* the particular solution i_p = Y z (2x2 and 2x1) */
-    double phi_fixed[4][PMSM_PHI];   /* at tau = c_1 T, c_2 T, c_3 T (Gauss nodes) and T */
+    int isotropic;                 /* L_d == L_q */
+    double m_mean, K[4], delta;    /* M = m_mean I + K, K^2 = delta I */
+    double y_u[4], y_e[2];         /* the particular solution i_p = Y z (2x2 and 2x1) */
+    double phi_fixed[4][PMSM_PHI]; /* at tau = c_1 T, c_2 T, c_3 T (Gauss nodes) and T */
 } Axis;
 
 typedef struct {
@@ -54,8 +54,8 @@ typedef struct {
 /* One PWM period's outputs of one axis (DriveOutputs): means over the period unless stated. */
 typedef struct {
     double tau_m, i_d, i_q, v_d, v_q, p_elec, p_cu;
-    double i_abc[3];   /* at the period's end */
-    double duty[3];    /* duties applied in the period */
+    double i_abc[3]; /* at the period's end */
+    double duty[3];  /* duties applied in the period */
 } PeriodOut;
 
 /* Derived quantities (gains, limits) from the parameters; resets the state and the cache. */
@@ -67,12 +67,12 @@ PMSM_API void pmsm_reset_state(Bank *bank);
 /* One period [t_k, t_k + T) of axis k, fidelity averaged or switching (drive_step):
  * tau_m_ref N*m, theta_m rad at t_k, omega_m rad/s held. */
 PMSM_API void pmsm_period(Bank *bank, int k, double tau_m_ref, double theta_m, double omega_m,
-                 PeriodOut *out);
+                          PeriodOut *out);
 
 /* Ideal torque source: tau_m = tau_m_ref within +-tau_peak, i_d = 0, lossless motor voltages
  * (v_d = -w_e L_q i_q, v_q = w_e psi), so p_elec = tau_m omega_m. theta_m at the period start. */
 PMSM_API void pmsm_ideal_period(const Bank *bank, int k, double tau_m_ref, double theta_m,
-                       double omega_m, PeriodOut *out);
+                                double omega_m, PeriodOut *out);
 
 /* Helpers shared with the front end. */
 PMSM_API double pmsm_clip(double x, double lo, double hi);

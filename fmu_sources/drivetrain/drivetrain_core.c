@@ -38,8 +38,8 @@ static void stribeck(double qd, const Friction *f, double *tau, double *slope)
     const double peak = sqrt(2.0 * E_NUMBER) * (f->T_brk - f->T_C);
     const double th = tanh(qd / w_coul);
     *tau = peak * bump * x + f->T_C * th + f->f_v * qd; /* Eq. 25 */
-    *slope = peak * bump * (1.0 - 2.0 * (x * x)) / w_st + f->T_C * (1.0 - th * th) / w_coul
-             + f->f_v;
+    *slope =
+        peak * bump * (1.0 - 2.0 * (x * x)) / w_st + f->T_C * (1.0 - th * th) / w_coul + f->f_v;
 }
 
 void friction_torque(int model, const Friction *f, double qd, double *tau_f, double *dtau_f)
@@ -101,8 +101,8 @@ static double joint_motion_rate(const ElasticJoint *j, double qd)
     return j->k * qd / (j->n * j->eta * j->J_m);
 }
 
-void elastic_step(const ElasticJoint *j, double *theta_m, double *omega_m, double tau_m,
-                  double q, double qd, double h, int substeps)
+void elastic_step(const ElasticJoint *j, double *theta_m, double *omega_m, double tau_m, double q,
+                  double qd, double h, int substeps)
 {
     const double dt = h / (double)substeps;
     const double g = (1.0 + 1.0 / sqrt(2.0)) * dt;
@@ -112,8 +112,8 @@ void elastic_step(const ElasticJoint *j, double *theta_m, double *omega_m, doubl
     for (int s = 0; s < substeps; s++) {
         const double s0 = (double)s * dt;
         double a_th, a_om, tau_j, tau_f, unused_th, unused_om;
-        const double a0 = elastic_rotor_accel(j, tau_m, theta, omega, q + qd * s0, qd, &a_th,
-                                              &a_om, &tau_j, &tau_f);
+        const double a0 = elastic_rotor_accel(j, tau_m, theta, omega, q + qd * s0, qd, &a_th, &a_om,
+                                              &tau_j, &tau_f);
         const double det = 1.0 - g * a_om - g * g * a_th;
         /* stage 1: W k1 = f(t0, y0) + g f_t, W = I - g J, J = [[0, 1], [a_th, a_om]] */
         const double k1_om = ((a0 + g_a_t) + g * a_th * omega) / det;

@@ -54,8 +54,8 @@ typedef struct {
  * (tau_m omega_m >= 0), n tau_m / eta - T_f(qd) when the load drives the motor (Eq. 27 with a
  * gear efficiency); theta_m = n q (Eq. 27), omega_m = n qd; dtau_dq = 0, dtau_dqd = -T_f'(qd).
  * n gear ratio, eta efficiency in (0, 1]. */
-DRIVETRAIN_API void rigid_output(double n, double eta, int model, const Friction *f,
-                                 double tau_m, double q, double qd, RigidOut *out);
+DRIVETRAIN_API void rigid_output(double n, double eta, int model, const Friction *f, double tau_m,
+                                 double q, double qd, RigidOut *out);
 
 /* One joint of the elastic gear (ElasticGear): ratio n, efficiency eta, rotor inertia J_m
  * kg*m^2, stiffness k N*m/rad and damping d N*m*s/rad (joint side), friction at the output. */

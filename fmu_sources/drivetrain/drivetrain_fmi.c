@@ -48,17 +48,17 @@
 
 CUNIT_CHECK_KINDS();
 _Static_assert(VR_n_6 == VR_n_1 + 5 && VR_eta_6 == VR_eta_1 + 5 && VR_T_brk_6 == VR_T_brk_1 + 5 &&
-               VR_w_brk_6 == VR_w_brk_1 + 5 && VR_T_C_6 == VR_T_C_1 + 5 &&
-               VR_f_v_6 == VR_f_v_1 + 5 && VR_tau_m_6 == VR_tau_m_1 + 5 &&
-               VR_q_6 == VR_q_1 + 5 && VR_qd_6 == VR_qd_1 + 5 && VR_tau_j_6 == VR_tau_j_1 + 5 &&
-               VR_dtau_dq_6 == VR_dtau_dq_1 + 5 && VR_dtau_dqd_6 == VR_dtau_dqd_1 + 5 &&
-               VR_theta_m_6 == VR_theta_m_1 + 5 && VR_omega_m_6 == VR_omega_m_1 + 5 &&
-               VR_tau_friction_6 == VR_tau_friction_1 + 5 &&
-               VR_friction_T_brk_6 == VR_friction_T_brk_1 + 5 &&
-               VR_friction_w_brk_6 == VR_friction_w_brk_1 + 5 &&
-               VR_friction_T_C_6 == VR_friction_T_C_1 + 5 &&
-               VR_friction_f_v_6 == VR_friction_f_v_1 + 5 && VR_q_lin_6 == VR_q_lin_1 + 5 &&
-               VR_qd_lin_6 == VR_qd_lin_1 + 5,
+                   VR_w_brk_6 == VR_w_brk_1 + 5 && VR_T_C_6 == VR_T_C_1 + 5 &&
+                   VR_f_v_6 == VR_f_v_1 + 5 && VR_tau_m_6 == VR_tau_m_1 + 5 &&
+                   VR_q_6 == VR_q_1 + 5 && VR_qd_6 == VR_qd_1 + 5 && VR_tau_j_6 == VR_tau_j_1 + 5 &&
+                   VR_dtau_dq_6 == VR_dtau_dq_1 + 5 && VR_dtau_dqd_6 == VR_dtau_dqd_1 + 5 &&
+                   VR_theta_m_6 == VR_theta_m_1 + 5 && VR_omega_m_6 == VR_omega_m_1 + 5 &&
+                   VR_tau_friction_6 == VR_tau_friction_1 + 5 &&
+                   VR_friction_T_brk_6 == VR_friction_T_brk_1 + 5 &&
+                   VR_friction_w_brk_6 == VR_friction_w_brk_1 + 5 &&
+                   VR_friction_T_C_6 == VR_friction_T_C_1 + 5 &&
+                   VR_friction_f_v_6 == VR_friction_f_v_1 + 5 && VR_q_lin_6 == VR_q_lin_1 + 5 &&
+                   VR_qd_lin_6 == VR_qd_lin_1 + 5,
                "array variables must have consecutive value references");
 #if UNIT_ELASTIC
 _Static_assert(VR_J_m_6 == VR_J_m_1 + 5 && VR_k_6 == VR_k_1 + 5 && VR_d_6 == VR_d_1 + 5,
@@ -69,7 +69,7 @@ _Static_assert(VR_J_m_6 == VR_J_m_1 + 5 && VR_k_6 == VR_k_1 + 5 && VR_d_6 == VR_
 typedef struct {
     int model; /* the friction law (drivetrain_core.h FRICTION_*) of friction_model */
 #if UNIT_ELASTIC
-    double theta_m[N_JOINTS], omega_m[N_JOINTS]; /* the rotors: rad, rad/s (motor side) */
+    double theta_m[N_JOINTS], omega_m[N_JOINTS];     /* the rotors: rad, rad/s (motor side) */
     double theta_bar[N_JOINTS], omega_bar[N_JOINTS]; /* their mean over the last step */
     int stepped; /* 1 after the first step: q_last, qd_last (rad, rad/s), h_last (s) hold the
                   * joint at the last step's start and its size (RotorState.last_step) */
@@ -83,9 +83,12 @@ static Data *data_of(CUnitInstance *c) { return c->data; }
 static int friction_law_of(int friction_model)
 {
     switch (friction_model) {
-    case FRICTIONMODEL_COULOMB_VISCOUS: return FRICTION_COULOMB_VISCOUS;
-    case FRICTIONMODEL_STRIBECK: return FRICTION_STRIBECK;
-    default: return FRICTION_NONE; /* FRICTIONMODEL_NONE: the front end sets no other value */
+    case FRICTIONMODEL_COULOMB_VISCOUS:
+        return FRICTION_COULOMB_VISCOUS;
+    case FRICTIONMODEL_STRIBECK:
+        return FRICTION_STRIBECK;
+    default:
+        return FRICTION_NONE; /* FRICTIONMODEL_NONE: the front end sets no other value */
     }
 }
 
@@ -114,7 +117,7 @@ static void publish_linearisation_point(double *r)
 static ElasticJoint joint_of(CUnitInstance *c, int k)
 {
     const double *r = c->reals;
-    ElasticJoint j = {r[VR_n_1 + k], r[VR_eta_1 + k], r[VR_J_m_1 + k], r[VR_k_1 + k],
+    ElasticJoint j = {r[VR_n_1 + k], r[VR_eta_1 + k],   r[VR_J_m_1 + k],  r[VR_k_1 + k],
                       r[VR_d_1 + k], data_of(c)->model, friction_of(r, k)};
     return j;
 }
@@ -178,8 +181,8 @@ static void publish(CUnitInstance *c)
         const Friction f = friction_of(r, k);
         const double qd = r[VR_qd_1 + k];
         RigidOut o;
-        rigid_output(r[VR_n_1 + k], r[VR_eta_1 + k], model, &f, r[VR_tau_m_1 + k],
-                     r[VR_q_1 + k], qd, &o);
+        rigid_output(r[VR_n_1 + k], r[VR_eta_1 + k], model, &f, r[VR_tau_m_1 + k], r[VR_q_1 + k],
+                     qd, &o);
         r[VR_tau_j_1 + k] = o.tau_j;
         r[VR_dtau_dq_1 + k] = o.dtau_dq;
         r[VR_dtau_dqd_1 + k] = o.dtau_dqd;
@@ -218,8 +221,8 @@ static int check_friction(CUnitInstance *c, const char *fn, const double *r)
     int ok = 1;
     for (int k = 0; k < N_JOINTS; k++) {
         if (r[VR_T_brk_1 + k] >= r[VR_T_C_1 + k]) continue;
-        LOG_ERROR(c, "%s: T_brk[%d] = %.17g is below T_C[%d] = %.17g", fn, k + 1,
-                  r[VR_T_brk_1 + k], k + 1, r[VR_T_C_1 + k]);
+        LOG_ERROR(c, "%s: T_brk[%d] = %.17g is below T_C[%d] = %.17g", fn, k + 1, r[VR_T_brk_1 + k],
+                  k + 1, r[VR_T_C_1 + k]);
         ok = 0;
     }
     return ok;
@@ -240,8 +243,10 @@ static void initialize(CUnitInstance *c)
     static_balance(c);
 #endif
     publish(c);
-    fmi2_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: %s drivetrain, %d joints, "
-             "friction %s", UNIT_ELASTIC ? "elastic" : "rigid", N_JOINTS,
+    fmi2_log(c, fmi2OK, "logEvents",
+             "fmi2ExitInitializationMode: %s drivetrain, %d joints, "
+             "friction %s",
+             UNIT_ELASTIC ? "elastic" : "rigid", N_JOINTS,
              FRICTIONMODEL_ITEMS[c->integers[VR_friction_model]]);
 }
 
@@ -257,10 +262,12 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
         /* held_joint (cosim/drivetrain.py): inputs held by a slower mechanics */
         const int moved = fabs(d->qd_last[k]) * d->h_last > 1e-12 * (1.0 + fabs(d->q_last[k]));
         if (moved && r[VR_q_1 + k] == d->q_last[k]) {
-            LOG_ERROR(c, "fmi2DoStep at t = %.9g s: q[%d] did not change over the last step "
+            LOG_ERROR(c,
+                      "fmi2DoStep at t = %.9g s: q[%d] did not change over the last step "
                       "(h = %g s) although qd[%d] = %.6g rad/s: the joint inputs are held, so "
                       "the mechanics steps slower than this unit; step the mechanics at this "
-                      "unit's rate", t, k + 1, d->h_last, k + 1, d->qd_last[k]);
+                      "unit's rate",
+                      t, k + 1, d->h_last, k + 1, d->qd_last[k]);
             c->core->progress.state = ST_STEP_FAILED;
             return fmi2Error;
         }
@@ -270,17 +277,19 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
         theta_m[k] = d->theta_m[k];
         omega_m[k] = d->omega_m[k];
         if (d->stepped) /* the last step's joint start against where it went: (q, qd) now */
-            omega_m[k] += elastic_missed_impulse(&j, d->q_last[k], d->qd_last[k],
-                                                 r[VR_q_1 + k], r[VR_qd_1 + k], d->h_last) /
+            omega_m[k] += elastic_missed_impulse(&j, d->q_last[k], d->qd_last[k], r[VR_q_1 + k],
+                                                 r[VR_qd_1 + k], d->h_last) /
                           (j.n * j.eta * j.J_m);
         omega_start[k] = omega_m[k];
         d->q_last[k] = r[VR_q_1 + k];
         d->qd_last[k] = r[VR_qd_1 + k];
-        elastic_step(&j, &theta_m[k], &omega_m[k], r[VR_tau_m_1 + k], r[VR_q_1 + k],
-                     r[VR_qd_1 + k], h, c->integers[VR_substeps]);
+        elastic_step(&j, &theta_m[k], &omega_m[k], r[VR_tau_m_1 + k], r[VR_q_1 + k], r[VR_qd_1 + k],
+                     h, c->integers[VR_substeps]);
         if (!(isfinite(theta_m[k]) && isfinite(omega_m[k]))) {
-            LOG_ERROR(c, "fmi2DoStep: rotor state of joint %d became non-finite in the step "
-                      "from t = %.9g s", k + 1, t);
+            LOG_ERROR(c,
+                      "fmi2DoStep: rotor state of joint %d became non-finite in the step "
+                      "from t = %.9g s",
+                      k + 1, t);
             c->core->progress.state = ST_STEP_FAILED;
             return fmi2Error;
         }

@@ -18,9 +18,9 @@
 
 CUNIT_CHECK_KINDS();
 _Static_assert(VR_k_t_6 == VR_k_t_1 + 5 && VR_tau_peak_6 == VR_tau_peak_1 + 5 &&
-               VR_tau_m_ref_6 == VR_tau_m_ref_1 + 5 && VR_omega_m_6 == VR_omega_m_1 + 5 &&
-               VR_tau_m_6 == VR_tau_m_1 + 5 && VR_i_q_6 == VR_i_q_1 + 5 &&
-               VR_p_elec_6 == VR_p_elec_1 + 5,
+                   VR_tau_m_ref_6 == VR_tau_m_ref_1 + 5 && VR_omega_m_6 == VR_omega_m_1 + 5 &&
+                   VR_tau_m_6 == VR_tau_m_1 + 5 && VR_i_q_6 == VR_i_q_1 + 5 &&
+                   VR_p_elec_6 == VR_p_elec_1 + 5,
                "array variables must have consecutive value references");
 
 /* The unit's own data (in the instance's state block; zero at a reset). */
@@ -65,8 +65,7 @@ static void initialize(CUnitInstance *c)
 {
     ((Data *)c->data)->energy = 0.0;
     publish(c, 0.0);
-    fmi2_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: ideal drives, %d axes",
-             N_AXES);
+    fmi2_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: ideal drives, %d axes", N_AXES);
 }
 
 static void initial_outputs(CUnitInstance *c)

@@ -25,7 +25,8 @@ void arm_poses_and_energies(Arm &arm, const VectorXd &q, const VectorXd &qd, Arm
     pinocchio::Data &data = arm.data;
     pinocchio::forwardKinematics(arm.model, data, q, qd);
     double *pose = out.poses;
-    for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)arm.model.njoints; i++, pose += 7) {
+    for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)arm.model.njoints;
+         i++, pose += 7) {
         Eigen::Map<Eigen::Vector3d> position(pose);
         Eigen::Map<Eigen::Quaterniond> orientation(pose + 3);  // x y z w
         position = data.oMi[i].translation();

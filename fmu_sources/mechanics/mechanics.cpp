@@ -217,8 +217,7 @@ void SmallLU::solve(VectorXd &b) const
 /* ---------------------------------------------------------------- the step -- */
 
 Stepper::Stepper(Arm *arm_, const StepData &d)
-    : arm(arm_, arm_destroy), n(N), solver(d.solver), substeps(d.substeps),
-      tolerance(d.tolerance)
+    : arm(arm_, arm_destroy), n(N), solver(d.solver), substeps(d.substeps), tolerance(d.tolerance)
 {
     q = qd = tau_0 = K = D = tau = jtf = a = a0 = VectorXd::Zero(n);
     y_q = y_v = w_q = w_v = r_q = r_v = rhs = q_new = qd_new = jtf_start = VectorXd::Zero(n);
@@ -297,7 +296,8 @@ void Stepper::read_interface(const double *reals)
  * last one) */
 void Stepper::read_friction_law(const double *reals)
 {
-    const auto T_brk = var(reals, VR_friction_T_brk_1, n), w_brk = var(reals, VR_friction_w_brk_1, n);
+    const auto T_brk = var(reals, VR_friction_T_brk_1, n),
+               w_brk = var(reals, VR_friction_w_brk_1, n);
     const auto T_C = var(reals, VR_friction_T_C_1, n), f_v = var(reals, VR_friction_f_v_1, n);
     if (law.T_brk != T_brk || law.w_brk != w_brk || law.T_C != T_C || law.f_v != f_v) {
         law.T_brk = T_brk;
@@ -520,7 +520,8 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
         if (const Eigen::Index pivot = rosenbrock(RODAS3_TABLEAU, q_new, qd_new, this_dt);
             pivot >= 0) {
             why = format("the stage matrix is singular (zero pivot at joint %d) at %.6g s into "
-                         "the step", static_cast<int>(pivot) + 1, done);
+                         "the step",
+                         static_cast<int>(pivot) + 1, done);
             return SINGULAR;
         }
         double err = error_norm(RODAS3_TABLEAU, q_save, qd_save, tolerance * h);
@@ -541,8 +542,8 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
             dt = this_dt * (rejections >= 2 ? 0.1 : factor);
             if (dt < MIN_SUBSTEP * h) {
                 why = format("the error control asked for a sub-step of %.3g s, below %g of "
-                             "the step, at %.6g s into it (%s)", dt, MIN_SUBSTEP, done,
-                             worst_component().c_str());
+                             "the step, at %.6g s into it (%s)",
+                             dt, MIN_SUBSTEP, done, worst_component().c_str());
                 return STEP_UNDERFLOW;
             }
             continue;
@@ -588,13 +589,14 @@ int Stepper::step(StepData &d, double *reals, double h, std::string &why)
         for (int s = 0; s < substeps && status == OK; s++) {
             derivatives(q_new, qd_new);
             if (s == 0 && has_wrench) jtf_start = jtf;
-            const Eigen::Index pivot =
-                solver == ROS34PW2 ? rosenbrock(ROS34PW2_TABLEAU, q_new, qd_new, dt)
-                : solver == ROS2   ? ros2(q_new, qd_new, dt)
-                                   : linear_implicit_euler(q_new, qd_new, dt);
+            const Eigen::Index pivot = solver == ROS34PW2
+                                           ? rosenbrock(ROS34PW2_TABLEAU, q_new, qd_new, dt)
+                                       : solver == ROS2 ? ros2(q_new, qd_new, dt)
+                                                        : linear_implicit_euler(q_new, qd_new, dt);
             if (pivot >= 0) {
                 why = format("the stage matrix is singular (zero pivot at joint %d) in sub-step "
-                             "%d of %d", static_cast<int>(pivot) + 1, s + 1, substeps);
+                             "%d of %d",
+                             static_cast<int>(pivot) + 1, s + 1, substeps);
                 status = SINGULAR;
             }
         }

@@ -67,7 +67,7 @@ struct SmallLU {
 struct Tableau;
 
 class Stepper {
-public:
+  public:
     Stepper(Arm *arm, const StepData &d);
     ~Stepper();
     Stepper(const Stepper &) = delete;
@@ -84,7 +84,7 @@ public:
      * state in `reals` with the interface of the last step (in d) */
     void publish_derived(const StepData &d, double *reals);
 
-private:
+  private:
     void load_interface(const StepData &d);
     void store_interface(StepData &d) const;
     void read_interface(const double *reals);
@@ -117,7 +117,7 @@ private:
     // interface of the current step: tau(q, qd) = tau_0 + K q + D qd
     VectorXd tau_0, K, D;
     VectorXd q_lin, qd_lin;  // the joint state the interface was taken about
-    FrictionLaw law;  // with law.any: tau(q, qd) = tau_0 + K q + D qd - T_f(qd)
+    FrictionLaw law;         // with law.any: tau(q, qd) = tau_0 + K q + D qd - T_f(qd)
     VectorXd f_law, df_law;  // T_f and T_f' at law_w (evaluated once per speed and law)
     VectorXd law_w;
     bool law_fresh = false;  // f_law, df_law hold the current law at law_w
@@ -131,8 +131,8 @@ private:
     SmallLU lu;
     MatrixXd k_q, k_v;  // stage increments, one column per stage
     VectorXd y_q, y_v, w_q, w_v, r_q, r_v, rhs, q_new, qd_new, jtf_start, q_save, qd_save;
-    Eigen::Index worst_index = 0;  // the error estimate's largest component (q then qd)
-    double worst_value = 0.0;      // and its size relative to the tolerance
+    Eigen::Index worst_index = 0;     // the error estimate's largest component (q then qd)
+    double worst_value = 0.0;         // and its size relative to the tolerance
     Eigen::Index rejected_index = 0;  // the same of the last rejected sub-step of this step
     double rejected_value = -1.0;     // (< 0: none rejected)
 };

@@ -61,8 +61,10 @@ int check_parameters(CUnitInstance *c, const char *fn, bool log)
     const int solver = c->integers[VR_solver];
     if (solver < 1 || solver > SOLVER_N_ITEMS) {
         if (log)
-            LOG_ERROR(c, "%s: solver = %d: expected 1 (ros34pw2), 2 (ros2) or 3 "
-                      "(linear_implicit_euler)", fn, solver);
+            LOG_ERROR(c,
+                      "%s: solver = %d: expected 1 (ros34pw2), 2 (ros2) or 3 "
+                      "(linear_implicit_euler)",
+                      fn, solver);
         ok = 0;
     }
     const int substeps = c->integers[VR_substeps];
@@ -117,7 +119,8 @@ void destroy(CUnitInstance *c) { delete stepper_of(c); }
 void initialize(CUnitInstance *c)
 {
     stepper_of(c)->start(*data_of(c), c->reals);
-    fmi2_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: mechanics, 6 joints, "
+    fmi2_log(c, fmi2OK, "logEvents",
+             "fmi2ExitInitializationMode: mechanics, 6 joints, "
              "armature %s, solver %s, %d sub-steps, tolerance %g Hz",
              c->booleans[VR_armature] ? "on" : "off", SOLVER_ITEMS[data_of(c)->solver],
              data_of(c)->substeps, data_of(c)->tolerance);
@@ -144,8 +147,10 @@ fmi2Status do_step(CUnitInstance *c, double t, double h)
 {
     std::string why;
     if (stepper_of(c)->step(*data_of(c), c->reals, h, why) == mechanics::OK) return fmi2OK;
-    fmi2_log(c, fmi2Discard, "logStatusDiscard", "fmi2DoStep: the step from t = %.9g s (h = %g "
-             "s) failed: %s", t, h, why.c_str());
+    fmi2_log(c, fmi2Discard, "logStatusDiscard",
+             "fmi2DoStep: the step from t = %.9g s (h = %g "
+             "s) failed: %s",
+             t, h, why.c_str());
     return fmi2Discard;
 }
 

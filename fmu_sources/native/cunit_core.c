@@ -23,10 +23,14 @@
 static int settable_mask(int kind)
 {
     switch (kind) {
-    case CUNIT_FIXED: return ST_INSTANTIATED | ST_INIT_MODE;
-    case CUNIT_TUNABLE: return ST_SETTABLE;
-    case CUNIT_INPUT: return ST_SETTABLE;
-    default: return 0;
+    case CUNIT_FIXED:
+        return ST_INSTANTIATED | ST_INIT_MODE;
+    case CUNIT_TUNABLE:
+        return ST_SETTABLE;
+    case CUNIT_INPUT:
+        return ST_SETTABLE;
+    default:
+        return 0;
     }
 }
 
@@ -36,8 +40,10 @@ static int may_set(CUnitInstance *c, const char *fn, const char *name, int kind)
     const int state = c->core->progress.state;
     if (settable_mask(kind) & state) return 1;
     if (kind == CUNIT_FIXED)
-        LOG_ERROR(c, "%s: %s is a fixed parameter: it can be set only before "
-                  "fmi2ExitInitializationMode (state %d)", fn, name, state);
+        LOG_ERROR(c,
+                  "%s: %s is a fixed parameter: it can be set only before "
+                  "fmi2ExitInitializationMode (state %d)",
+                  fn, name, state);
     else if (kind == CUNIT_OTHER)
         LOG_ERROR(c, "%s: %s is an output: it cannot be set", fn, name);
     else
@@ -152,17 +158,19 @@ static int allocate_lazy(CUnitInstance *c)
 static char *resource_folder(const char *location)
 {
     const char *path = "";
-    if (location && strncmp(location, "file:///", 8) == 0) path = location + 7;
+    if (location && strncmp(location, "file:///", 8) == 0)
+        path = location + 7;
     else if (location && strncmp(location, "file:/", 6) == 0 && location[6] != '/')
         path = location + 5;
-    else if (location && location[0] == '/') path = location;
+    else if (location && location[0] == '/')
+        path = location;
     char *out = malloc(strlen(path) + 1);
     if (!out) return NULL;
     size_t j = 0;
     for (size_t i = 0; path[i]; i++) {
         unsigned int byte;
-        if (path[i] == '%' && sscanf(path + i + 1, "%2x", &byte) == 1 && isxdigit(path[i + 1])
-            && isxdigit(path[i + 2])) {
+        if (path[i] == '%' && sscanf(path + i + 1, "%2x", &byte) == 1 && isxdigit(path[i + 1]) &&
+            isxdigit(path[i + 2])) {
             out[j++] = (char)byte;
             i += 2;
         } else {
@@ -187,12 +195,11 @@ static int create_object(CUnitInstance *c)
     return c->unit->create ? c->unit->create(c) : 1;
 }
 
-
 /* ------------------------------------------------------------- the instance -- */
 
-CUnitInstance *cunit_new(size_t size, const char *fn, fmi2String instance_name,
-                         fmi2Type fmu_type, const fmi2CallbackFunctions *functions,
-                         fmi2Boolean logging_on, fmi2String resource_location)
+CUnitInstance *cunit_new(size_t size, const char *fn, fmi2String instance_name, fmi2Type fmu_type,
+                         const fmi2CallbackFunctions *functions, fmi2Boolean logging_on,
+                         fmi2String resource_location)
 {
     CUnitInstance *c = fmi2_new_instance(size, instance_name, fmu_type, functions, logging_on);
     if (!c) return NULL;
@@ -275,8 +282,7 @@ fmi2Status cunit_get_reals(CUnitInstance *c, const char *fn, const fmi2ValueRefe
     const CUnit *u = c->unit;
     if (c->core->progress.state == ST_INIT_MODE) {
         u->initial_outputs(c); /* the InitialUnknowns, up to date */
-    } else if (c->core->stale && c->core->progress.state == ST_STEP_COMPLETE &&
-               u->update_outputs) {
+    } else if (c->core->stale && c->core->progress.state == ST_STEP_COMPLETE && u->update_outputs) {
         u->update_outputs(c); /* direct feedthrough: the outputs follow the inputs just set */
         c->core->stale = 0;
     }

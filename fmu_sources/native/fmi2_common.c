@@ -107,8 +107,8 @@ int fmi2_is_live(fmi2Component component)
 
 /* The logger's message is a format string itself: every '%' is doubled so the text prints
  * verbatim. The text is cut at 2047 characters. */
-void fmi2_log(fmi2Component component, fmi2Status status, const char *category,
-              const char *fmt, ...)
+void fmi2_log(fmi2Component component, fmi2Status status, const char *category, const char *fmt,
+              ...)
 {
     Fmi2Instance *c = component;
     if (!c || (status == fmi2OK && !c->logging_on) || !c->cb.logger) return;
@@ -164,8 +164,10 @@ fmi2Status fmi2_setup_experiment(fmi2Component component, fmi2Real start_time,
         return fmi2Error;
     }
     if (stop_time_defined && !(isfinite(stop_time) && stop_time >= start_time)) {
-        LOG_ERROR(c, "fmi2SetupExperiment: stopTime = %g: expected a finite time not before "
-                  "startTime = %g", stop_time, start_time);
+        LOG_ERROR(c,
+                  "fmi2SetupExperiment: stopTime = %g: expected a finite time not before "
+                  "startTime = %g",
+                  stop_time, start_time);
         return fmi2Error;
     }
     c->progress->time = start_time;
@@ -190,14 +192,18 @@ int fmi2_step_allowed(fmi2Component component, fmi2Real t, fmi2Real h)
     }
     const double now = c->progress->time;
     if (!same_time(t, now)) {
-        LOG_ERROR(c, "fmi2DoStep: communication point %.17g does not continue from the last "
-                  "one (%.17g)", t, now);
+        LOG_ERROR(c,
+                  "fmi2DoStep: communication point %.17g does not continue from the last "
+                  "one (%.17g)",
+                  t, now);
         return 0;
     }
     const double stop = c->progress->stop_time;
     if (isfinite(stop) && t + h > stop && !same_time(t + h, stop)) {
-        LOG_ERROR(c, "fmi2DoStep: the step to %.17g s goes past the stop time %.17g s given to "
-                  "fmi2SetupExperiment", t + h, stop);
+        LOG_ERROR(c,
+                  "fmi2DoStep: the step to %.17g s goes past the stop time %.17g s given to "
+                  "fmi2SetupExperiment",
+                  t + h, stop);
         return 0;
     }
     return 1;
@@ -207,8 +213,7 @@ int fmi2_known_vr(fmi2Component c, const char *fn, const char *type, fmi2ValueRe
                   size_t n)
 {
     if (vr < n) return 1;
-    LOG_ERROR(c, "%s: unknown value reference %u (this FMU has %zu %s variables)", fn, vr, n,
-              type);
+    LOG_ERROR(c, "%s: unknown value reference %u (this FMU has %zu %s variables)", fn, vr, n, type);
     return 0;
 }
 
@@ -216,8 +221,10 @@ int fmi2_finite_output(fmi2Component component, const char *name, fmi2Real value
 {
     Fmi2Instance *c = component;
     if (isfinite(value)) return 1;
-    LOG_ERROR(c, "fmi2GetReal: %s = %g at t = %.9g s is not finite: the unit's computation "
-              "diverged", name, value, c->progress->time);
+    LOG_ERROR(c,
+              "fmi2GetReal: %s = %g at t = %.9g s is not finite: the unit's computation "
+              "diverged",
+              name, value, c->progress->time);
     c->progress->state = ST_ERROR;
     return 0;
 }
@@ -281,7 +288,12 @@ fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fm
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{ (void)c; (void)s; (void)value; return fmi2Discard; }
+{
+    (void)c;
+    (void)s;
+    (void)value;
+    return fmi2Discard;
+}
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     (void)c;
@@ -290,33 +302,63 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     return fmi2OK;
 }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{ (void)c; (void)s; (void)value; return fmi2Discard; }
+{
+    (void)c;
+    (void)s;
+    (void)value;
+    return fmi2Discard;
+}
 
 /* ------------------------------------------------------- not supported -- */
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n)
-{ (void)s; (void)n; return fmi2_unsupported(c, "fmi2SerializedFMUstateSize"); }
+{
+    (void)s;
+    (void)n;
+    return fmi2_unsupported(c, "fmi2SerializedFMUstateSize");
+}
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
-{ (void)s; (void)b; (void)n; return fmi2_unsupported(c, "fmi2SerializeFMUstate"); }
+{
+    (void)s;
+    (void)b;
+    (void)n;
+    return fmi2_unsupported(c, "fmi2SerializeFMUstate");
+}
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
-{ (void)s; (void)b; (void)n; return fmi2_unsupported(c, "fmi2DeSerializeFMUstate"); }
+{
+    (void)s;
+    (void)b;
+    (void)n;
+    return fmi2_unsupported(c, "fmi2DeSerializeFMUstate");
+}
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                         const fmi2ValueReference z[], size_t nz,
                                         const fmi2Real dv[], fmi2Real dz[])
 {
-    (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
+    (void)u;
+    (void)nu;
+    (void)z;
+    (void)nz;
+    (void)dv;
+    (void)dz;
     return fmi2_unsupported(c, "fmi2GetDirectionalDerivative");
 }
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[])
 {
-    (void)vr; (void)nvr; (void)order; (void)value;
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
     return fmi2_unsupported(c, "fmi2SetRealInputDerivatives");
 }
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[])
 {
-    (void)vr; (void)nvr; (void)order; (void)value;
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
     return fmi2_unsupported(c, "fmi2GetRealOutputDerivatives");
 }
 

@@ -36,8 +36,8 @@ enum {
     ST_TERMINATED = 1 << 4,
     ST_ERROR = 1 << 5,
 };
-#define ST_ANY (ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE | ST_STEP_FAILED | \
-                ST_TERMINATED | ST_ERROR)
+#define ST_ANY                                                                                     \
+    (ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
 /* the states in which a variable may be set at all */
 #define ST_SETTABLE (ST_INSTANTIATED | ST_INIT_MODE | ST_STEP_COMPLETE)
 

@@ -34,10 +34,10 @@ extern "C" {
 enum { CUNIT_FIXED = 0, CUNIT_TUNABLE = 1, CUNIT_INPUT = 2, CUNIT_OTHER = 3 };
 
 /* In a unit's source, after its generated header: its kinds are the front end's. */
-#define CUNIT_CHECK_KINDS()                                                                    \
+#define CUNIT_CHECK_KINDS()                                                                        \
     CUNIT_STATIC_ASSERT((int)KIND_FIXED == CUNIT_FIXED && (int)KIND_TUNABLE == CUNIT_TUNABLE &&    \
-                   (int)KIND_INPUT == CUNIT_INPUT && (int)KIND_OTHER == CUNIT_OTHER,            \
-                   "the generated header's variable kinds are the front end's")
+                            (int)KIND_INPUT == CUNIT_INPUT && (int)KIND_OTHER == CUNIT_OTHER,      \
+                        "the generated header's variable kinds are the front end's")
 
 /* Bytes of a String variable's value, its terminating NUL included (a file path fits). */
 #define CUNIT_STRING_CAPACITY 1024
@@ -67,7 +67,7 @@ typedef struct {
 /* The part of an instance's state that the front end keeps. */
 typedef struct {
     Fmi2Progress progress; /* state, time */
-    int stale; /* an input or tunable parameter changed since the outputs were computed */
+    int stale;        /* an input or tunable parameter changed since the outputs were computed */
     int lazy_pending; /* the unit's lazy outputs are not yet computed for the last step */
 } CUnitCore;
 
@@ -76,7 +76,7 @@ typedef struct CUnit CUnit;
 /* One instance. Its state is one block of plain memory (core, the variables' values, the unit's
  * data), which fmi2GetFMUstate copies; the pointers below point into it. */
 typedef struct {
-    Fmi2Instance fmi;      /* first: the name, callbacks, logging; progress = &core->progress */
+    Fmi2Instance fmi; /* first: the name, callbacks, logging; progress = &core->progress */
     const CUnit *unit;
     void *block;
     size_t block_size;
@@ -88,9 +88,9 @@ typedef struct {
     void *data;            /* the unit's own data, unit->data_size bytes, zero at a reset */
     double *scratch;       /* [n_real], not state: the Reals as a set would leave them */
     /* not state: */
-    char *resources;       /* the FMU's resources folder (a path; "" when not given) */
-    void *object;          /* the unit's own object (create/destroy), or NULL */
-    unsigned char *lazy;   /* [n_real]: 1 for the outputs lazy_outputs computes */
+    char *resources;     /* the FMU's resources folder (a path; "" when not given) */
+    void *object;        /* the unit's own object (create/destroy), or NULL */
+    unsigned char *lazy; /* [n_real]: 1 for the outputs lazy_outputs computes */
 } CUnitInstance;
 
 /* What a unit gives the front end. Every callback may log (fmi2_log, LOG_ERROR). */

@@ -61,11 +61,16 @@ static const char *const RENAMED[][2] = {
     {"fmi2ExitInitializationMode", "fmi3ExitInitializationMode"},
     {"fmi2EnterInitializationMode", "fmi3EnterInitializationMode"},
     {"fmi2SetupExperiment", "fmi3EnterInitializationMode"},
-    {"fmi2GetReal", "fmi3GetFloat64"}, {"fmi2SetReal", "fmi3SetFloat64"},
-    {"fmi2GetInteger", "fmi3GetInt32"}, {"fmi2SetInteger", "fmi3SetInt32"},
-    {"fmi2GetBoolean", "fmi3GetBoolean"}, {"fmi2SetBoolean", "fmi3SetBoolean"},
-    {"fmi2GetString", "fmi3GetString"}, {"fmi2SetString", "fmi3SetString"},
-    {"fmi2GetFMUstate", "fmi3GetFMUState"}, {"fmi2SetFMUstate", "fmi3SetFMUState"},
+    {"fmi2GetReal", "fmi3GetFloat64"},
+    {"fmi2SetReal", "fmi3SetFloat64"},
+    {"fmi2GetInteger", "fmi3GetInt32"},
+    {"fmi2SetInteger", "fmi3SetInt32"},
+    {"fmi2GetBoolean", "fmi3GetBoolean"},
+    {"fmi2SetBoolean", "fmi3SetBoolean"},
+    {"fmi2GetString", "fmi3GetString"},
+    {"fmi2SetString", "fmi3SetString"},
+    {"fmi2GetFMUstate", "fmi3GetFMUState"},
+    {"fmi2SetFMUstate", "fmi3SetFMUState"},
 };
 
 /* The FMI 2.0 logger the core calls: `message` has every '%' doubled (it is a printf format
@@ -118,8 +123,8 @@ static int ensure_capacity(Instance *c, size_t n)
 
 /* The FMI 2.0 value references of the FMI 3.0 variables vr[] (all of FMI 3.0 type `type`) in
  * c->index; their number (nValues must be it), or -1, logged. */
-static long expand(Instance *c, const char *fn, int type, const fmi3ValueReference vr[],
-                   size_t nvr, size_t n_values)
+static long expand(Instance *c, const char *fn, int type, const fmi3ValueReference vr[], size_t nvr,
+                   size_t n_values)
 {
     if (nvr && !vr) {
         LOG_ERROR(c, "%s: NULL value reference array for %zu variables", fn, nvr);
@@ -143,7 +148,8 @@ static long expand(Instance *c, const char *fn, int type, const fmi3ValueReferen
     size_t at = 0;
     for (size_t i = 0; i < nvr; i++) {
         const CUnit3Var *v = &CUNIT3_VARS[vr[i] - 1];
-        for (int k = 0; k < v->count; k++) c->index[at++] = (fmi2ValueReference)CUNIT3_INDEX[v->first + k];
+        for (int k = 0; k < v->count; k++)
+            c->index[at++] = (fmi2ValueReference)CUNIT3_INDEX[v->first + k];
     }
     return (long)total;
 }
@@ -171,15 +177,12 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
     return fmi3OK;
 }
 
-fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
-                                         fmi3String resourcePath, fmi3Boolean visible,
-                                         fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
-                                         fmi3Boolean earlyReturnAllowed,
-                                         const fmi3ValueReference requiredIntermediateVariables[],
-                                         size_t nRequiredIntermediateVariables,
-                                         fmi3InstanceEnvironment instanceEnvironment,
-                                         fmi3LogMessageCallback logMessage,
-                                         fmi3IntermediateUpdateCallback intermediateUpdate)
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
 {
     (void)instantiationToken, (void)visible, (void)eventModeUsed, (void)earlyReturnAllowed;
     (void)requiredIntermediateVariables, (void)nRequiredIntermediateVariables;
@@ -188,11 +191,10 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     if (!logger) return NULL;
     logger->log = logMessage;
     logger->environment = instanceEnvironment;
-    const fmi2CallbackFunctions callbacks = {.logger = log_message,
-                                             .componentEnvironment = logger};
-    Instance *c = (Instance *)cunit_new(sizeof(Instance), "fmi3InstantiateCoSimulation",
-                                        instanceName, fmi2CoSimulation, &callbacks, loggingOn,
-                                        resourcePath);
+    const fmi2CallbackFunctions callbacks = {.logger = log_message, .componentEnvironment = logger};
+    Instance *c =
+        (Instance *)cunit_new(sizeof(Instance), "fmi3InstantiateCoSimulation", instanceName,
+                              fmi2CoSimulation, &callbacks, loggingOn, resourcePath);
     if (!c) {
         free(logger);
         return NULL;
@@ -244,10 +246,8 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
     (void)toleranceDefined, (void)tolerance;
-    if (!fmi2_allowed(instance, "fmi3EnterInitializationMode", ST_INSTANTIATED))
-        return fmi3Error;
-    const fmi2Status status = fmi2_setup_experiment(instance, startTime, stopTimeDefined,
-                                                    stopTime);
+    if (!fmi2_allowed(instance, "fmi3EnterInitializationMode", ST_INSTANTIATED)) return fmi3Error;
+    const fmi2Status status = fmi2_setup_experiment(instance, startTime, stopTimeDefined, stopTime);
     if (status != fmi2OK) return (fmi3Status)status;
     return (fmi3Status)cunit_enter_initialization(instance, "fmi3EnterInitializationMode");
 }
@@ -268,7 +268,8 @@ fmi3Status fmi3Reset(fmi3Instance instance)
 }
 
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
-                      fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Float64 communicationStepSize,
+                      fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
 {
@@ -279,8 +280,8 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         return fmi3Error;
     }
     *eventHandlingNeeded = *terminateSimulation = *earlyReturn = fmi3False;
-    const fmi2Status status = cunit_do_step(instance, "fmi3DoStep", currentCommunicationPoint,
-                                            communicationStepSize);
+    const fmi2Status status =
+        cunit_do_step(instance, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
     *lastSuccessfulTime = ((CUnitInstance *)instance)->core->progress.time;
     return (fmi3Status)status;
 }
@@ -396,11 +397,12 @@ fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], si
     Instance *c = instance;
     const long n = expand(c, "fmi3GetInt64", T_ENUMERATION, vr, nvr, nValues);
     if (n < 0) return fmi3Error;
-    if (n && !values) return (fmi3Status)cunit_get_integers(instance, "fmi3GetInt64", c->index,
-                                                            1, NULL); /* logs it */
+    if (n && !values)
+        return (fmi3Status)cunit_get_integers(instance, "fmi3GetInt64", c->index, 1,
+                                              NULL); /* logs it */
     fmi2Integer *got = c->values;
-    const fmi2Status status = cunit_get_integers(instance, "fmi3GetInt64", c->index, (size_t)n,
-                                                 got);
+    const fmi2Status status =
+        cunit_get_integers(instance, "fmi3GetInt64", c->index, (size_t)n, got);
     for (long k = 0; status <= fmi2Warning && k < n; k++) values[k] = got[k];
     return (fmi3Status)status;
 }
@@ -434,11 +436,12 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     Instance *c = instance;
     const long n = expand(c, "fmi3GetBoolean", T_BOOLEAN, vr, nvr, nValues);
     if (n < 0) return fmi3Error;
-    if (n && !values) return (fmi3Status)cunit_get_booleans(instance, "fmi3GetBoolean",
-                                                            c->index, 1, NULL); /* logs it */
+    if (n && !values)
+        return (fmi3Status)cunit_get_booleans(instance, "fmi3GetBoolean", c->index, 1,
+                                              NULL); /* logs it */
     fmi2Boolean *got = c->values;
-    const fmi2Status status = cunit_get_booleans(instance, "fmi3GetBoolean", c->index, (size_t)n,
-                                                 got);
+    const fmi2Status status =
+        cunit_get_booleans(instance, "fmi3GetBoolean", c->index, (size_t)n, got);
     for (long k = 0; status <= fmi2Warning && k < n; k++) values[k] = got[k] != fmi2False;
     return (fmi3Status)status;
 }
@@ -475,18 +478,18 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], s
 }
 
 /* The types of which the units have no variables. */
-#define NO_VARIABLES(TYPE, CTYPE)                                                               \
-    fmi3Status fmi3Get##TYPE(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, \
-                             CTYPE values[], size_t nValues)                                   \
-    {                                                                                          \
-        (void)vr, (void)values, (void)nValues;                                                 \
-        return no_variables(instance, "fmi3Get" #TYPE, nvr);                                   \
-    }                                                                                          \
-    fmi3Status fmi3Set##TYPE(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, \
-                             const CTYPE values[], size_t nValues)                             \
-    {                                                                                          \
-        (void)vr, (void)values, (void)nValues;                                                 \
-        return no_variables(instance, "fmi3Set" #TYPE, nvr);                                   \
+#define NO_VARIABLES(TYPE, CTYPE)                                                                  \
+    fmi3Status fmi3Get##TYPE(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,     \
+                             CTYPE values[], size_t nValues)                                       \
+    {                                                                                              \
+        (void)vr, (void)values, (void)nValues;                                                     \
+        return no_variables(instance, "fmi3Get" #TYPE, nvr);                                       \
+    }                                                                                              \
+    fmi3Status fmi3Set##TYPE(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,     \
+                             const CTYPE values[], size_t nValues)                                 \
+    {                                                                                              \
+        (void)vr, (void)values, (void)nValues;                                                     \
+        return no_variables(instance, "fmi3Set" #TYPE, nvr);                                       \
     }
 NO_VARIABLES(Float32, fmi3Float32)
 NO_VARIABLES(Int8, fmi3Int8)
@@ -543,16 +546,13 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state)
 
 /* ------------------------------------------------------- not supported -- */
 
-#define UNSUPPORTED(NAME, ...)                                                                 \
-    fmi3Status NAME(fmi3Instance instance, __VA_ARGS__)                                        \
-    {                                                                                          \
-        return (fmi3Status)fmi2_unsupported(instance, #NAME);                                  \
+#define UNSUPPORTED(NAME, ...)                                                                     \
+    fmi3Status NAME(fmi3Instance instance, __VA_ARGS__)                                            \
+    {                                                                                              \
+        return (fmi3Status)fmi2_unsupported(instance, #NAME);                                      \
     }
-#define UNSUPPORTED_0(NAME)                                                                    \
-    fmi3Status NAME(fmi3Instance instance)                                                     \
-    {                                                                                          \
-        return (fmi3Status)fmi2_unsupported(instance, #NAME);                                  \
-    }
+#define UNSUPPORTED_0(NAME)                                                                        \
+    fmi3Status NAME(fmi3Instance instance) { return (fmi3Status)fmi2_unsupported(instance, #NAME); }
 
 #if defined(__GNUC__)
 #pragma GCC diagnostic push
@@ -575,11 +575,11 @@ UNSUPPORTED_0(fmi3EnterConfigurationMode)
 UNSUPPORTED_0(fmi3ExitConfigurationMode)
 UNSUPPORTED(fmi3GetIntervalDecimal, const fmi3ValueReference vr[], size_t n,
             fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
-UNSUPPORTED(fmi3GetIntervalFraction, const fmi3ValueReference vr[], size_t n,
-            fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
+UNSUPPORTED(fmi3GetIntervalFraction, const fmi3ValueReference vr[], size_t n, fmi3UInt64 counters[],
+            fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
 UNSUPPORTED(fmi3GetShiftDecimal, const fmi3ValueReference vr[], size_t n, fmi3Float64 shifts[])
-UNSUPPORTED(fmi3GetShiftFraction, const fmi3ValueReference vr[], size_t n,
-            fmi3UInt64 counters[], fmi3UInt64 resolutions[])
+UNSUPPORTED(fmi3GetShiftFraction, const fmi3ValueReference vr[], size_t n, fmi3UInt64 counters[],
+            fmi3UInt64 resolutions[])
 UNSUPPORTED(fmi3SetIntervalDecimal, const fmi3ValueReference vr[], size_t n,
             const fmi3Float64 intervals[])
 UNSUPPORTED(fmi3SetIntervalFraction, const fmi3ValueReference vr[], size_t n,

@@ -29,19 +29,18 @@ struct Offsets {
     int n, J_m;
 };
 
-#define ROBOT_OFFSETS(P)                                                                      \
-    robot_model::Offsets                                                                      \
-    {                                                                                         \
-        VR_##P##dh_alpha_1, VR_##P##dh_a_1, VR_##P##dh_d_1, VR_##P##dh_theta_offset_1,        \
-            VR_##P##gravity_1,                                                                \
-            {VR_##P##link1_mass, VR_##P##link2_mass, VR_##P##link3_mass, VR_##P##link4_mass,  \
-             VR_##P##link5_mass, VR_##P##link6_mass},                                         \
-            {VR_##P##link1_com_1, VR_##P##link2_com_1, VR_##P##link3_com_1,                   \
-             VR_##P##link4_com_1, VR_##P##link5_com_1, VR_##P##link6_com_1},                  \
-            {VR_##P##link1_inertia_1, VR_##P##link2_inertia_1, VR_##P##link3_inertia_1,       \
-             VR_##P##link4_inertia_1, VR_##P##link5_inertia_1, VR_##P##link6_inertia_1},      \
-            VR_##P##payload_mass, VR_##P##payload_com_1, VR_##P##payload_inertia_1,           \
-            VR_##P##n_1, VR_##P##J_m_1                                                        \
+#define ROBOT_OFFSETS(P)                                                                           \
+    robot_model::Offsets                                                                           \
+    {                                                                                              \
+        VR_##P##dh_alpha_1, VR_##P##dh_a_1, VR_##P##dh_d_1, VR_##P##dh_theta_offset_1,             \
+            VR_##P##gravity_1, {VR_##P##link1_mass, VR_##P##link2_mass, VR_##P##link3_mass,        \
+                                VR_##P##link4_mass, VR_##P##link5_mass, VR_##P##link6_mass},       \
+            {VR_##P##link1_com_1, VR_##P##link2_com_1, VR_##P##link3_com_1,                        \
+             VR_##P##link4_com_1, VR_##P##link5_com_1, VR_##P##link6_com_1},                       \
+            {VR_##P##link1_inertia_1, VR_##P##link2_inertia_1, VR_##P##link3_inertia_1,            \
+             VR_##P##link4_inertia_1, VR_##P##link5_inertia_1, VR_##P##link6_inertia_1},           \
+            VR_##P##payload_mass, VR_##P##payload_com_1, VR_##P##payload_inertia_1, VR_##P##n_1,   \
+            VR_##P##J_m_1                                                                          \
     }
 
 /* The 3x3 tensor of the six parameters xx, yy, zz, xy, xz, yz. */
@@ -74,8 +73,7 @@ inline std::string problem(const double *r, const Offsets &o, const char *prefix
 {
     for (int k = 0; k < N; k++) {
         const std::string why = body_problem(r[o.link_mass[k]], r + o.link_inertia[k], false);
-        if (!why.empty())
-            return std::string(prefix) + "link" + std::to_string(k + 1) + ": " + why;
+        if (!why.empty()) return std::string(prefix) + "link" + std::to_string(k + 1) + ": " + why;
     }
     const std::string why = body_problem(r[o.payload_mass], r + o.payload_inertia, true);
     return why.empty() ? why : std::string(prefix) + "payload: " + why;
@@ -103,22 +101,21 @@ inline pinocchio::Model model(const double *r, const Offsets &o, bool armature)
     for (int i = 0; i < N; i++) {
         const pinocchio::SE3 placement =
             dh_placement(r[o.dh_alpha + i], r[o.dh_a + i], r[o.dh_d + i], r[o.dh_theta_offset + i]);
-        const pinocchio::JointIndex joint = m.addJoint(
-            parent, pinocchio::JointModelRZ(), placement, "joint" + std::to_string(i + 1));
+        const pinocchio::JointIndex joint = m.addJoint(parent, pinocchio::JointModelRZ(), placement,
+                                                       "joint" + std::to_string(i + 1));
         const double *com = r + o.link_com[i];
         pinocchio::Inertia inertia(r[o.link_mass[i]], Eigen::Vector3d(com[0], com[1], com[2]),
                                    inertia_tensor(r + o.link_inertia[i]));
         if (i == N - 1 && r[o.payload_mass] > 0.0) {
             const double *p = r + o.payload_com;
-            inertia = inertia + pinocchio::Inertia(r[o.payload_mass],
-                                                   Eigen::Vector3d(p[0], p[1], p[2]),
-                                                   inertia_tensor(r + o.payload_inertia));
+            inertia =
+                inertia + pinocchio::Inertia(r[o.payload_mass], Eigen::Vector3d(p[0], p[1], p[2]),
+                                             inertia_tensor(r + o.payload_inertia));
         }
         m.appendBodyToJoint(joint, inertia, pinocchio::SE3::Identity());
         parent = joint;
     }
-    m.addFrame(pinocchio::Frame("flange", parent, pinocchio::SE3::Identity(),
-                                pinocchio::OP_FRAME));
+    m.addFrame(pinocchio::Frame("flange", parent, pinocchio::SE3::Identity(), pinocchio::OP_FRAME));
     m.gravity = pinocchio::Motion(Eigen::Vector3d(r[o.gravity], r[o.gravity + 1], r[o.gravity + 2]),
                                   Eigen::Vector3d::Zero());
     if (armature)

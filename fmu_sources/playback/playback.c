@@ -55,9 +55,9 @@ static const char DEFAULT_TABLE[] = "table.csv"; /* in resources/ */
 /* The unit's object: the table read from the parameters `file` and `signal`. */
 typedef struct {
     char file[CUNIT_STRING_CAPACITY], signal[CUNIT_STRING_CAPACITY]; /* what it was read for */
-    size_t n;   /* rows */
-    double *t;  /* [n] s, strictly increasing */
-    double *v;  /* [n][N_SIGNALS] */
+    size_t n;                                                        /* rows */
+    double *t; /* [n] s, strictly increasing */
+    double *v; /* [n][N_SIGNALS] */
 } Table;
 
 /* ------------------------------------------------------------------ the reader -- */
@@ -67,7 +67,7 @@ enum { FIELD_ABSENT, FIELD_NUMBER, FIELD_NOT_NUMBER, FIELD_NOT_FINITE };
 
 typedef struct {
     CUnitInstance *c;
-    const char *fn;         /* the FMI call that reads, for messages; NULL: not logged (the
+    const char *fn; /* the FMI call that reads, for messages; NULL: not logged (the
                              * outputs in Initialization Mode) */
     const char *path;
     locale_t c_locale;
@@ -77,14 +77,14 @@ typedef struct {
     /* the current record */
     int state, after_cr;
     long line, fields;
-    char *field;            /* [PLAYBACK_MAX_FIELD + 1] */
+    char *field; /* [PLAYBACK_MAX_FIELD + 1] */
     long field_len;
-    int status[N_COLUMNS];  /* FIELD_* of each name's field */
+    int status[N_COLUMNS]; /* FIELD_* of each name's field */
     double value[N_COLUMNS];
     /* the rows */
     size_t rows, capacity;
     double *t, *v;
-    long bad_time_line;     /* the first row whose time does not increase, 0: none */
+    long bad_time_line; /* the first row whose time does not increase, 0: none */
 } Reader;
 
 static int fail_at(Reader *r, long line, const char *fmt, ...) FMI2_PRINTF(3, 4);
@@ -168,8 +168,8 @@ static int end_field(Reader *r)
             r->value[k] = strtod_l(r->field, NULL, r->c_locale);
             r->status[k] = isfinite(r->value[k]) ? FIELD_NUMBER : FIELD_NOT_FINITE;
         } else {
-            r->status[k] = is_non_finite_word(r->field, r->field_len) ? FIELD_NOT_FINITE
-                                                                        : FIELD_NOT_NUMBER;
+            r->status[k] =
+                is_non_finite_word(r->field, r->field_len) ? FIELD_NOT_FINITE : FIELD_NOT_NUMBER;
         }
     }
     return 1;
@@ -284,8 +284,10 @@ static int feed(Reader *r, char ch)
         }
         break;
     case IN_QUOTED:
-        if (ch == '"') r->state = QUOTE_IN_QUOTED;
-        else ok = add_char(r, ch);
+        if (ch == '"')
+            r->state = QUOTE_IN_QUOTED;
+        else
+            ok = add_char(r, ch);
         break;
     case QUOTE_IN_QUOTED:
         if (ch == '"') {
@@ -379,8 +381,11 @@ static int table_path(CUnitInstance *c, const char *fn, char *path, size_t size)
     const char *file = cunit_string(c, VR_file);
     if (file[0]) return snprintf(path, size, "%s", file) < (int)size;
     if (!c->resources[0]) {
-        if (fn) LOG_ERROR(c, "%s: file is empty, so the packaged table is played back, but the "
-                          "host gave no resources folder (fmuResourceLocation)", fn);
+        if (fn)
+            LOG_ERROR(c,
+                      "%s: file is empty, so the packaged table is played back, but the "
+                      "host gave no resources folder (fmuResourceLocation)",
+                      fn);
         return 0;
     }
     if (snprintf(path, size, "%s/%s", c->resources, DEFAULT_TABLE) >= (int)size) {
@@ -410,8 +415,7 @@ static Table *load_table(CUnitInstance *c, const char *fn)
     }
     snprintf(table->file, sizeof table->file, "%s", cunit_string(c, VR_file));
     snprintf(table->signal, sizeof table->signal, "%s", cunit_string(c, VR_signal));
-    if (!table_path(c, fn, path, sizeof path) ||
-        !read_table(c, fn, path, table->signal, table)) {
+    if (!table_path(c, fn, path, sizeof path) || !read_table(c, fn, path, table->signal, table)) {
         free_table(table);
         return NULL;
     }
@@ -425,8 +429,10 @@ static size_t held_row(const Table *table, double t)
     size_t lo = 0, hi = table->n; /* numpy.searchsorted(t, key, side="right"): first > key */
     while (lo < hi) {
         const size_t mid = lo + (hi - lo) / 2;
-        if (table->t[mid] <= key) lo = mid + 1;
-        else hi = mid;
+        if (table->t[mid] <= key)
+            lo = mid + 1;
+        else
+            hi = mid;
     }
     return lo > 0 ? lo - 1 : 0;
 }
@@ -437,13 +443,15 @@ static double interpolate(const Table *table, size_t j, double x)
     const double *xp = table->t;
     const size_t n = table->n;
 #define FP(k) (table->v[(k) * N_SIGNALS + j])
-    if (n == 1 || x <= xp[0]) return FP(0);   /* before: the left value; at xp[0]: fp[0] */
-    if (x >= xp[n - 1]) return FP(n - 1);     /* after: the right value; at the end: fp[-1] */
-    size_t lo = 0, hi = n - 1; /* xp[lo] <= x < xp[hi] */
+    if (n == 1 || x <= xp[0]) return FP(0); /* before: the left value; at xp[0]: fp[0] */
+    if (x >= xp[n - 1]) return FP(n - 1);   /* after: the right value; at the end: fp[-1] */
+    size_t lo = 0, hi = n - 1;              /* xp[lo] <= x < xp[hi] */
     while (hi - lo > 1) {
         const size_t mid = lo + (hi - lo) / 2;
-        if (xp[mid] <= x) lo = mid;
-        else hi = mid;
+        if (xp[mid] <= x)
+            lo = mid;
+        else
+            hi = mid;
     }
     if (xp[lo] == x) return FP(lo); /* on a sample: its value (numpy: no 0 * inf) */
     /* numpy retries a NaN from the other end: with finite values and strictly increasing
@@ -460,8 +468,8 @@ static int inside(CUnitInstance *c, const char *fn, double t)
     const Table *table = c->object;
     const double first = table->t[0], last = table->t[table->n - 1];
     if (t >= first - TIME_TOLERANCE && t <= last + TIME_TOLERANCE) return 1;
-    if (fn) LOG_ERROR(c, "%s: t = %.9g s is outside the table's %.9g .. %.9g s", fn, t, first,
-                      last);
+    if (fn)
+        LOG_ERROR(c, "%s: t = %.9g s is outside the table's %.9g .. %.9g s", fn, t, first, last);
     return 0;
 }
 
@@ -498,17 +506,16 @@ static int create(CUnitInstance *c)
     return restored || inside(c, "fmi2ExitInitializationMode", c->core->progress.time);
 }
 
-static void destroy(CUnitInstance *c)
-{
-    free_table(c->object);
-}
+static void destroy(CUnitInstance *c) { free_table(c->object); }
 
 static void initialize(CUnitInstance *c)
 {
     const Table *table = c->object;
     publish(c, "fmi2ExitInitializationMode", c->core->progress.time); /* inside: create */
-    fmi2_log(c, fmi2OK, "logEvents", "fmi2ExitInitializationMode: %zu rows of %s[1..6], "
-             "%.9g .. %.9g s, %s", table->n, table->signal, table->t[0], table->t[table->n - 1],
+    fmi2_log(c, fmi2OK, "logEvents",
+             "fmi2ExitInitializationMode: %zu rows of %s[1..6], "
+             "%.9g .. %.9g s, %s",
+             table->n, table->signal, table->t[0], table->t[table->n - 1],
              INTERPOLATION_ITEMS[c->integers[VR_interpolation]]);
 }
 

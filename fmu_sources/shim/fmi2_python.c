@@ -58,19 +58,19 @@ typedef struct {
     char *resources;
     PyObject *module;
     PyObject *slave;
-    Py_buffer reals;       /* the slave's float64 array of Real variables */
+    Py_buffer reals; /* the slave's float64 array of Real variables */
     int have_reals;
     size_t n_reals;
-    char **real_names;     /* for messages */
-    int *real_set_mask;    /* states in which each Real may be set */
-    int *real_feeds;       /* 1 for inputs some output depends on directly */
-    int dirty;             /* such an input changed: call update_outputs before the next get */
+    char **real_names;          /* for messages */
+    int *real_set_mask;         /* states in which each Real may be set */
+    int *real_feeds;            /* 1 for inputs some output depends on directly */
+    int dirty;                  /* such an input changed: call update_outputs before the next get */
     native_step_fn native_step; /* the slave's compiled step, or NULL: do_step in Python */
     void *native_handle;        /* its first argument */
     PyObject *native_owner;     /* what keeps native_handle alive (from slave.native_step()) */
     native_outputs_fn native_outputs; /* computes the lazy Reals, or NULL */
-    char *real_lazy;            /* 1 for the Reals native_outputs writes */
-    int lazy_pending;           /* a step was taken since native_outputs last ran */
+    char *real_lazy;                  /* 1 for the Reals native_outputs writes */
+    int lazy_pending;                 /* a step was taken since native_outputs last ran */
 } Instance;
 
 /* ---------------------------------------------------------------- logging -- */
@@ -104,12 +104,13 @@ static fmi2Status python_error(Instance *c, const char *where)
     PyObject *formatter = error_formatter(c);
     if (formatter && type) {
         PyObject *none = Py_BuildValue("");
-        formatted = PyObject_CallFunction(formatter, "OOO", type, value ? value : none,
-                                          tb ? tb : none);
+        formatted =
+            PyObject_CallFunction(formatter, "OOO", type, value ? value : none, tb ? tb : none);
         Py_DECREF(none);
     }
     Py_XDECREF(formatter);
-    if (formatted && PyUnicode_Check(formatted)) text = PyUnicode_AsUTF8AndSize(formatted, NULL);
+    if (formatted && PyUnicode_Check(formatted))
+        text = PyUnicode_AsUTF8AndSize(formatted, NULL);
     else if (value) {
         Py_XDECREF(formatted);
         formatted = PyObject_Str(value);
@@ -129,13 +130,19 @@ static void drain_log(Instance *c)
 {
     if (!c->slave) return;
     PyObject *messages = PyObject_CallMethod(c->slave, "drain_log", NULL);
-    if (!messages) { PyErr_Clear(); return; }
+    if (!messages) {
+        PyErr_Clear();
+        return;
+    }
     Py_ssize_t n = PyList_Check(messages) ? PyList_Size(messages) : 0;
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *item = PyList_GetItem(messages, i);
         long status = 0;
         const char *category = "logEvents", *text = "";
-        if (!PyArg_ParseTuple(item, "lss", &status, &category, &text)) { PyErr_Clear(); continue; }
+        if (!PyArg_ParseTuple(item, "lss", &status, &category, &text)) {
+            PyErr_Clear();
+            continue;
+        }
         fmi2_log(c, (fmi2Status)status, category, "%s", text);
     }
     Py_DECREF(messages);
@@ -195,7 +202,10 @@ static void forget_native_step(Instance *c)
 static void release_slave(Instance *c)
 {
     forget_native_step(c);
-    if (c->have_reals) { PyBuffer_Release(&c->reals); c->have_reals = 0; }
+    if (c->have_reals) {
+        PyBuffer_Release(&c->reals);
+        c->have_reals = 0;
+    }
     for (size_t i = 0; c->real_names && i < c->n_reals; i++) free(c->real_names[i]);
     free(c->real_names);
     free(c->real_set_mask);
@@ -218,18 +228,20 @@ static fmi2Status create_slave(Instance *c)
         Py_XDECREF(info);
         return python_error(c, "fmi2Instantiate (real_info)");
     }
-    if (PyObject_GetBuffer(array, &c->reals, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0) {
+    if (PyObject_GetBuffer(array, &c->reals, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) !=
+        0) {
         Py_DECREF(info);
         return python_error(c, "fmi2Instantiate (Real buffer)");
     }
     c->have_reals = 1;
     c->n_reals = (size_t)(c->reals.len / (Py_ssize_t)sizeof(double));
     if (c->reals.itemsize != sizeof(double) || strcmp(c->reals.format, "d") != 0 ||
-        PyList_Size(names) != (Py_ssize_t)c->n_reals || PyList_Size(masks) != (Py_ssize_t)c->n_reals ||
+        PyList_Size(names) != (Py_ssize_t)c->n_reals ||
+        PyList_Size(masks) != (Py_ssize_t)c->n_reals ||
         PyList_Size(feeds) != (Py_ssize_t)c->n_reals) {
         Py_DECREF(info);
         LOG_ERROR(c, "fmi2Instantiate: slave's Real buffer must be float64 with one name and "
-                  "one mask per element");
+                     "one mask per element");
         return fmi2Error;
     }
     c->real_names = calloc(c->n_reals ? c->n_reals : 1, sizeof(char *));
@@ -247,7 +259,8 @@ static fmi2Status create_slave(Instance *c)
 }
 
 /* Call slave.<method>(*args); a Python exception becomes fmi2Error. */
-static fmi2Status call_slave(Instance *c, const char *fn, const char *method, const char *format, ...)
+static fmi2Status call_slave(Instance *c, const char *fn, const char *method, const char *format,
+                             ...)
 {
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *callable = PyObject_GetAttrString(c->slave, method);
@@ -289,8 +302,9 @@ static void free_instance(Instance *c, PyGILState_STATE gil)
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
-                              fmi2Boolean visible, fmi2Boolean loggingOn)
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
 {
     (void)fmuGUID;
     (void)visible;
@@ -306,7 +320,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     size_t n = strlen(c->resources);
     if (n > 1 && c->resources[n - 1] == '/') c->resources[n - 1] = '\0';
     /* undo %20 etc. in the URI */
-    for (char *r = c->resources, *w = c->resources; ; r++, w++) {
+    for (char *r = c->resources, *w = c->resources;; r++, w++) {
         if (r[0] == '%' && r[1] && r[2]) {
             char hex[3] = {r[1], r[2], 0};
             *w = (char)strtol(hex, NULL, 16);
@@ -333,8 +347,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         snprintf(path, sizeof path, "%s/slave.py", c->resources);
         PyObject *load = PyDict_GetItemString(globals, "load"); /* borrowed */
         c->module = PyObject_CallFunction(load, "s", path);
-        if (!c->module) python_error(c, "fmi2Instantiate (loading slave.py)");
-        else status = create_slave(c);
+        if (!c->module)
+            python_error(c, "fmi2Instantiate (loading slave.py)");
+        else
+            status = create_slave(c);
         drain_log(c);
     }
     Py_DECREF(globals);
@@ -367,14 +383,16 @@ fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDef
     Instance *c = component;
     if (fmi2_setup_experiment(c, startTime, stopTimeDefined, stopTime) != fmi2OK) return fmi2Error;
     return fmi2_fail(c, call_slave(c, "fmi2SetupExperiment", "setup_experiment", "(ddd)", startTime,
-                              stopTimeDefined ? stopTime : NAN, toleranceDefined ? tolerance : NAN));
+                                   stopTimeDefined ? stopTime : NAN,
+                                   toleranceDefined ? tolerance : NAN));
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component component)
 {
     Instance *c = component;
     if (!fmi2_allowed(c, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
-    fmi2Status status = call_slave(c, "fmi2EnterInitializationMode", "enter_initialization_mode", NULL);
+    fmi2Status status =
+        call_slave(c, "fmi2EnterInitializationMode", "enter_initialization_mode", NULL);
     if (status == fmi2OK) c->progress.state = ST_INIT_MODE;
     return fmi2_fail(c, status);
 }
@@ -402,19 +420,20 @@ static fmi2Status bind_native_step(Instance *c)
     fmi2Status status = fmi2OK;
     forget_native_step(c);
     PyObject *result = PyObject_HasAttrString(c->slave, "native_step")
-                           ? PyObject_CallMethod(c->slave, "native_step", NULL) : Py_BuildValue("");
+                           ? PyObject_CallMethod(c->slave, "native_step", NULL)
+                           : Py_BuildValue("");
     unsigned long long function = 0, handle = 0, outputs = 0;
     PyObject *owner = NULL, *lazy = NULL;
     if (!result) {
         status = python_error(c, "fmi2ExitInitializationMode (native_step)");
     } else if (result != Py_None) {
-        if (!PyArg_ParseTuple(result, "KKO|KO", &function, &handle, &owner, &outputs, &lazy)
-            || !function || (lazy && (!outputs || !take_lazy_reals(c, lazy)))) {
+        if (!PyArg_ParseTuple(result, "KKO|KO", &function, &handle, &owner, &outputs, &lazy) ||
+            !function || (lazy && (!outputs || !take_lazy_reals(c, lazy)))) {
             PyErr_Clear();
             forget_native_step(c);
             LOG_ERROR(c, "fmi2ExitInitializationMode: slave.native_step() must return None, "
-                      "(function address, handle address, owner) or those and (outputs "
-                      "function address, [value references])");
+                         "(function address, handle address, owner) or those and (outputs "
+                         "function address, [value references])");
             status = fmi2Error;
         } else {
             c->native_step = (native_step_fn)(uintptr_t)function;
@@ -433,8 +452,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 {
     Instance *c = component;
     if (!fmi2_allowed(c, "fmi2ExitInitializationMode", ST_INIT_MODE)) return fmi2Error;
-    fmi2Status status = call_slave(c, "fmi2ExitInitializationMode", "exit_initialization_mode", "(d)",
-                                   c->progress.time);
+    fmi2Status status = call_slave(c, "fmi2ExitInitializationMode", "exit_initialization_mode",
+                                   "(d)", c->progress.time);
     if (status == fmi2OK) status = bind_native_step(c);
     c->dirty = 0;
     if (status == fmi2OK) c->progress.state = ST_STEP_COMPLETE;
@@ -444,7 +463,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
 fmi2Status fmi2Terminate(fmi2Component component)
 {
     Instance *c = component;
-    if (!fmi2_allowed(c, "fmi2Terminate", ST_STEP_COMPLETE | ST_STEP_FAILED | ST_ERROR)) return fmi2Error;
+    if (!fmi2_allowed(c, "fmi2Terminate", ST_STEP_COMPLETE | ST_STEP_FAILED | ST_ERROR))
+        return fmi2Error;
     fmi2Status status = call_slave(c, "fmi2Terminate", "terminate", NULL);
     c->progress.state = ST_TERMINATED;
     return status;
@@ -472,7 +492,7 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
     fmi2Status status = fmi2OK;
     if (c->native_step) {
         int failed = c->native_step(c->native_handle, t, h);
-        if (failed)  /* the slave says what went wrong (and raises: fmi2Error) */
+        if (failed) /* the slave says what went wrong (and raises: fmi2Error) */
             status = call_slave(c, "fmi2DoStep", "native_step_failed", "(idd)", failed, t, h);
         if (failed && status == fmi2OK) status = fmi2Error;
         if (!failed && c->native_outputs) c->lazy_pending = 1;
@@ -480,8 +500,10 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
         status = call_slave(c, "fmi2DoStep", "do_step", "(dd)", t, h);
     }
     c->dirty = 0; /* do_step computed the outputs from the inputs as they are */
-    if (status == fmi2OK) c->progress.time = t + h;
-    else c->progress.state = ST_STEP_FAILED;
+    if (status == fmi2OK)
+        c->progress.time = t + h;
+    else
+        c->progress.state = ST_STEP_FAILED;
     return status;
 }
 
@@ -501,7 +523,7 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
     const double *reals = c->reals.buf;
     for (size_t i = 0; i < nvr; i++) {
         if (!fmi2_known_vr(c, "fmi2GetReal", "Real", vr[i], c->n_reals)) return fmi2Error;
-        if (c->lazy_pending && c->real_lazy[vr[i]]) {  /* the outputs the step left out */
+        if (c->lazy_pending && c->real_lazy[vr[i]]) { /* the outputs the step left out */
             c->lazy_pending = 0;
             if (c->native_outputs(c->native_handle) != 0) {
                 LOG_ERROR(c, "fmi2GetReal: the compiled outputs of %s failed",
@@ -523,8 +545,10 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
     for (size_t i = 0; i < nvr; i++) {
         if (!fmi2_known_vr(c, "fmi2SetReal", "Real", vr[i], c->n_reals)) return fmi2Error;
         if (!(c->real_set_mask[vr[i]] & c->progress.state)) {
-            LOG_ERROR(c, "fmi2SetReal: %s cannot be set now (it is not an input or a parameter "
-                      "settable in state %d)", c->real_names[vr[i]], c->progress.state);
+            LOG_ERROR(c,
+                      "fmi2SetReal: %s cannot be set now (it is not an input or a parameter "
+                      "settable in state %d)",
+                      c->real_names[vr[i]], c->progress.state);
             return fmi2Error;
         }
         if (!fmi2_finite_real(c, "fmi2SetReal", c->real_names[vr[i]], value[i])) return fmi2Error;
@@ -542,7 +566,8 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
 static PyObject *vr_list(const fmi2ValueReference vr[], size_t nvr)
 {
     PyObject *list = PyList_New((Py_ssize_t)nvr);
-    for (size_t i = 0; i < nvr; i++) PyList_SetItem(list, (Py_ssize_t)i, PyLong_FromUnsignedLong(vr[i]));
+    for (size_t i = 0; i < nvr; i++)
+        PyList_SetItem(list, (Py_ssize_t)i, PyLong_FromUnsignedLong(vr[i]));
     return list;
 }
 
@@ -562,8 +587,10 @@ static fmi2Status get_values(Instance *c, const char *fn, char kind, const fmi2V
     } else {
         for (size_t i = 0; i < nvr && status == fmi2OK; i++) {
             PyObject *item = PyList_GetItem(result, (Py_ssize_t)i);
-            if (kind == 'i') ((fmi2Integer *)out)[i] = (fmi2Integer)PyLong_AsLong(item);
-            else if (kind == 'b') ((fmi2Boolean *)out)[i] = PyObject_IsTrue(item) ? fmi2True : fmi2False;
+            if (kind == 'i')
+                ((fmi2Integer *)out)[i] = (fmi2Integer)PyLong_AsLong(item);
+            else if (kind == 'b')
+                ((fmi2Boolean *)out)[i] = PyObject_IsTrue(item) ? fmi2True : fmi2False;
             else if (!PyUnicode_Check(item) ||
                      !(((fmi2String *)out)[i] = PyUnicode_AsUTF8AndSize(item, NULL))) {
                 PyErr_Clear(); /* kept alive by the slave's cache, when it is text */
@@ -588,12 +615,17 @@ static fmi2Status set_values(Instance *c, const char *fn, char kind, const fmi2V
     PyObject *values = PyList_New((Py_ssize_t)nvr);
     for (size_t i = 0; i < nvr; i++) {
         PyObject *item;
-        if (kind == 'i') item = PyLong_FromLong(((const fmi2Integer *)in)[i]);
-        else if (kind == 'b') item = PyBool_FromLong(((const fmi2Boolean *)in)[i]);
-        else item = PyUnicode_FromString(((const fmi2String *)in)[i] ? ((const fmi2String *)in)[i] : "");
+        if (kind == 'i')
+            item = PyLong_FromLong(((const fmi2Integer *)in)[i]);
+        else if (kind == 'b')
+            item = PyBool_FromLong(((const fmi2Boolean *)in)[i]);
+        else
+            item = PyUnicode_FromString(((const fmi2String *)in)[i] ? ((const fmi2String *)in)[i]
+                                                                    : "");
         PyList_SetItem(values, (Py_ssize_t)i, item);
     }
-    PyObject *result = PyObject_CallMethod(c->slave, "set_values", "COOi", kind, vrs, values, c->progress.state);
+    PyObject *result =
+        PyObject_CallMethod(c->slave, "set_values", "COOi", kind, vrs, values, c->progress.state);
     Py_DECREF(vrs);
     Py_DECREF(values);
     fmi2Status status = result ? fmi2OK : python_error(c, fn);
@@ -603,26 +635,53 @@ static fmi2Status set_values(Instance *c, const char *fn, char kind, const fmi2V
     return status;
 }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
-{ return get_values(c, "fmi2GetInteger", 'i', vr, nvr, value); }
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
-{ return get_values(c, "fmi2GetBoolean", 'b', vr, nvr, value); }
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
-{ return get_values(c, "fmi2GetString", 's', vr, nvr, (void *)value); }
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
-{ return set_values(c, "fmi2SetInteger", 'i', vr, nvr, value); }
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
-{ return set_values(c, "fmi2SetBoolean", 'b', vr, nvr, value); }
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
-{ return set_values(c, "fmi2SetString", 's', vr, nvr, (const void *)value); }
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[])
+{
+    return get_values(c, "fmi2GetInteger", 'i', vr, nvr, value);
+}
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[])
+{
+    return get_values(c, "fmi2GetBoolean", 'b', vr, nvr, value);
+}
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[])
+{
+    return get_values(c, "fmi2GetString", 's', vr, nvr, (void *)value);
+}
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[])
+{
+    return set_values(c, "fmi2SetInteger", 'i', vr, nvr, value);
+}
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[])
+{
+    return set_values(c, "fmi2SetBoolean", 'b', vr, nvr, value);
+}
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[])
+{
+    return set_values(c, "fmi2SetString", 's', vr, nvr, (const void *)value);
+}
 
 /* ------------------------------------------------------- not supported -- */
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s)
-{ (void)s; return fmi2_unsupported(c, "fmi2GetFMUstate"); }
+{
+    (void)s;
+    return fmi2_unsupported(c, "fmi2GetFMUstate");
+}
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
-{ (void)s; return fmi2_unsupported(c, "fmi2SetFMUstate"); }
+{
+    (void)s;
+    return fmi2_unsupported(c, "fmi2SetFMUstate");
+}
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s)
-{ (void)s; return fmi2_unsupported(c, "fmi2FreeFMUstate"); }
+{
+    (void)s;
+    return fmi2_unsupported(c, "fmi2FreeFMUstate");
+}
 /* fmi2GetTypesPlatform, fmi2GetVersion, fmi2SetDebugLogging, fmi2CancelStep, the status
  * queries, the other functions not supported: native/fmi2_common.c */

@@ -48,32 +48,58 @@ __asm__(".symver dlerror, dlerror@GLIBC_2.2.5");
 __asm__(".symver dladdr, dladdr@GLIBC_2.2.5");
 #endif
 
-#if !defined(PYTHON_MINOR) || !defined(PYTHON_NEWEST_MINOR) || !defined(PYTHON_NEEDED) || \
+#if !defined(PYTHON_MINOR) || !defined(PYTHON_NEWEST_MINOR) || !defined(PYTHON_NEEDED) ||          \
     !defined(PYTHON_BUILT) || !defined(PYTHON_BUILT_MINOR)
-#error "the build defines PYTHON_MINOR and PYTHON_NEWEST_MINOR (the Python 3 minors the unit runs on), PYTHON_NEEDED (the same in words: \"3.11 or later\"), PYTHON_BUILT (the version it was built with, a string) and PYTHON_BUILT_MINOR"
+#error                                                                                             \
+    "the build defines PYTHON_MINOR and PYTHON_NEWEST_MINOR (the Python 3 minors the unit runs on), PYTHON_NEEDED (the same in words: \"3.11 or later\"), PYTHON_BUILT (the version it was built with, a string) and PYTHON_BUILT_MINOR"
 #endif
 
 #define LIBPYTHON_ENV "COSIM_UNIT_LIBPYTHON"
 #define PART_SUFFIX "_cpython.so"
 
 /* The FMI functions of the part, filled once it is loaded. */
-#define PART_FUNCTIONS(X)                                                                   \
-    X(fmi2SetDebugLogging) X(fmi2Instantiate) X(fmi2FreeInstance) X(fmi2SetupExperiment)    \
-    X(fmi2EnterInitializationMode) X(fmi2ExitInitializationMode) X(fmi2Terminate)           \
-    X(fmi2Reset) X(fmi2GetReal) X(fmi2GetInteger) X(fmi2GetBoolean) X(fmi2GetString)       \
-    X(fmi2SetReal) X(fmi2SetInteger) X(fmi2SetBoolean) X(fmi2SetString) X(fmi2GetFMUstate) \
-    X(fmi2SetFMUstate) X(fmi2FreeFMUstate) X(fmi2SerializedFMUstateSize)                    \
-    X(fmi2SerializeFMUstate) X(fmi2DeSerializeFMUstate) X(fmi2GetDirectionalDerivative)     \
-    X(fmi2SetRealInputDerivatives) X(fmi2GetRealOutputDerivatives) X(fmi2DoStep)            \
-    X(fmi2CancelStep) X(fmi2GetStatus) X(fmi2GetRealStatus) X(fmi2GetIntegerStatus)         \
-    X(fmi2GetBooleanStatus) X(fmi2GetStringStatus)
+#define PART_FUNCTIONS(X)                                                                          \
+    X(fmi2SetDebugLogging)                                                                         \
+    X(fmi2Instantiate)                                                                             \
+    X(fmi2FreeInstance)                                                                            \
+    X(fmi2SetupExperiment)                                                                         \
+    X(fmi2EnterInitializationMode)                                                                 \
+    X(fmi2ExitInitializationMode)                                                                  \
+    X(fmi2Terminate)                                                                               \
+    X(fmi2Reset)                                                                                   \
+    X(fmi2GetReal)                                                                                 \
+    X(fmi2GetInteger)                                                                              \
+    X(fmi2GetBoolean)                                                                              \
+    X(fmi2GetString)                                                                               \
+    X(fmi2SetReal)                                                                                 \
+    X(fmi2SetInteger)                                                                              \
+    X(fmi2SetBoolean)                                                                              \
+    X(fmi2SetString)                                                                               \
+    X(fmi2GetFMUstate)                                                                             \
+    X(fmi2SetFMUstate)                                                                             \
+    X(fmi2FreeFMUstate)                                                                            \
+    X(fmi2SerializedFMUstateSize)                                                                  \
+    X(fmi2SerializeFMUstate)                                                                       \
+    X(fmi2DeSerializeFMUstate)                                                                     \
+    X(fmi2GetDirectionalDerivative)                                                                \
+    X(fmi2SetRealInputDerivatives)                                                                 \
+    X(fmi2GetRealOutputDerivatives)                                                                \
+    X(fmi2DoStep)                                                                                  \
+    X(fmi2CancelStep)                                                                              \
+    X(fmi2GetStatus)                                                                               \
+    X(fmi2GetRealStatus)                                                                           \
+    X(fmi2GetIntegerStatus)                                                                        \
+    X(fmi2GetBooleanStatus)                                                                        \
+    X(fmi2GetStringStatus)
 
 #define MEMBER(name) name##TYPE *name;
-static struct { PART_FUNCTIONS(MEMBER) } part;
+static struct {
+    PART_FUNCTIONS(MEMBER)
+} part;
 #undef MEMBER
 
 static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
-static int part_loaded;      /* 1 once `part` is filled */
+static int part_loaded;         /* 1 once `part` is filled */
 static char start_failed[1024]; /* why the interpreter could not start: for good, in a process */
 
 /* CPython's PyStatus (cpython/initconfig.h, the same layout from 3.8 on) */
@@ -111,8 +137,8 @@ static void say(const Report *r, fmi2Status status, const char *category, const 
         escaped[j++] = text[i];
     }
     escaped[j] = '\0';
-    r->callbacks->logger(r->callbacks->componentEnvironment, r->instance ? r->instance : "",
-                         status, category, escaped);
+    r->callbacks->logger(r->callbacks->componentEnvironment, r->instance ? r->instance : "", status,
+                         category, escaped);
 }
 
 static void note(const Report *r, const char *fmt, ...)
@@ -135,10 +161,10 @@ static int fail(Report *r, const char *fmt, ...)
     return 0;
 }
 
-#define HOW_TO_GET                                                                          \
-    "install CPython " PYTHON_NEEDED " with its shared library (Debian, Ubuntu: apt-get "    \
-    "install libpython3.<minor>; python.org and pyenv builds have it when configured with "  \
-    "--enable-shared), or set " LIBPYTHON_ENV " to the path of one (a Python prints it with "\
+#define HOW_TO_GET                                                                                 \
+    "install CPython " PYTHON_NEEDED " with its shared library (Debian, Ubuntu: apt-get "          \
+    "install libpython3.<minor>; python.org and pyenv builds have it when configured with "        \
+    "--enable-shared), or set " LIBPYTHON_ENV " to the path of one (a Python prints it with "      \
     "python3 -c \"import sysconfig as s; print(s.get_config_var('LIBDIR'))\")"
 
 /* --------------------------------------------------------------- finding Python -- */
@@ -165,21 +191,27 @@ static int load_named_libpython(Report *r, const char *path)
 {
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib)
-        return fail(r, LIBPYTHON_ENV "=%s cannot be loaded (%s): point it at the shared "
-                    "library of a CPython " PYTHON_NEEDED ", or unset it to search for one",
+        return fail(r,
+                    LIBPYTHON_ENV "=%s cannot be loaded (%s): point it at the shared "
+                                  "library of a CPython " PYTHON_NEEDED
+                                  ", or unset it to search for one",
                     path, dlerror());
     int major = 0, minor = 0;
     char text[64];
     if (!python_version((version_fn *)dlsym(lib, "Py_GetVersion"), &major, &minor, text,
                         sizeof text)) {
         dlclose(lib);
-        return fail(r, LIBPYTHON_ENV "=%s is not a libpython (it has no Py_GetVersion): point "
-                    "it at the shared library of a CPython " PYTHON_NEEDED, path);
+        return fail(r,
+                    LIBPYTHON_ENV "=%s is not a libpython (it has no Py_GetVersion): point "
+                                  "it at the shared library of a CPython " PYTHON_NEEDED,
+                    path);
     }
     if (!new_enough(major, minor)) {
         dlclose(lib);
-        return fail(r, LIBPYTHON_ENV "=%s is Python %s; this unit needs Python " PYTHON_NEEDED
-                    " (built with " PYTHON_BUILT "): " HOW_TO_GET, path, text);
+        return fail(r,
+                    LIBPYTHON_ENV "=%s is Python %s; this unit needs Python " PYTHON_NEEDED
+                                  " (built with " PYTHON_BUILT "): " HOW_TO_GET,
+                    path, text);
     }
     if (!dlopen(path, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD)) /* its symbols made global */
         return fail(r, "%s: %s", path, dlerror());
@@ -197,17 +229,19 @@ static int search_libpython(Report *r)
         void *lib = dlopen(name, RTLD_NOW | RTLD_LOCAL);
         if (!lib) continue;
         int major = 0, found_minor = 0;
-        if (python_version((version_fn *)dlsym(lib, "Py_GetVersion"), &major, &found_minor,
-                           text, sizeof text)
-            && new_enough(major, found_minor) && dlopen(name, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD)) {
+        if (python_version((version_fn *)dlsym(lib, "Py_GetVersion"), &major, &found_minor, text,
+                           sizeof text) &&
+            new_enough(major, found_minor) && dlopen(name, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD)) {
             note(r, "Python %s from %s (found by the dynamic linker)", text, name);
             return 1;
         }
         dlclose(lib);
     }
-    return fail(r, "this unit needs Python " PYTHON_NEEDED " (built with " PYTHON_BUILT "), and "
-                "the dynamic linker finds no libpython3.%d.so.1.0 to libpython3.%d.so.1.0: "
-                HOW_TO_GET, PYTHON_MINOR, PYTHON_NEWEST_MINOR);
+    return fail(
+        r,
+        "this unit needs Python " PYTHON_NEEDED " (built with " PYTHON_BUILT "), and "
+        "the dynamic linker finds no libpython3.%d.so.1.0 to libpython3.%d.so.1.0: " HOW_TO_GET,
+        PYTHON_MINOR, PYTHON_NEWEST_MINOR);
 }
 
 /* A Python in the process: the host's (a Python host), one loaded before, or one found now. */
@@ -223,11 +257,15 @@ static int find_python(Report *r)
     if (!python_version(version, &major, &minor, text, sizeof text))
         return fail(r, "the process has a Py_GetVersion that gives no version");
     if (!new_enough(major, minor))
-        return fail(r, "this process runs Python %s; this unit needs Python " PYTHON_NEEDED
-                    " (built with " PYTHON_BUILT "): run the host with such a Python", text);
+        return fail(r,
+                    "this process runs Python %s; this unit needs Python " PYTHON_NEEDED
+                    " (built with " PYTHON_BUILT "): run the host with such a Python",
+                    text);
     if (minor != PYTHON_BUILT_MINOR)
-        note(r, "runs in the host process's Python %s (the unit was built with Python "
-             PYTHON_BUILT "; its front end runs on Python " PYTHON_NEEDED ")", text);
+        note(r,
+             "runs in the host process's Python %s (the unit was built with Python " PYTHON_BUILT
+             "; its front end runs on Python " PYTHON_NEEDED ")",
+             text);
     return 1;
 }
 
@@ -240,7 +278,8 @@ static const int KEPT_SIGNALS[] = {SIGINT, SIGPIPE, SIGXFSZ};
 
 static int start_python(Report *r)
 {
-    is_initialized_fn *is_initialized = (is_initialized_fn *)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    is_initialized_fn *is_initialized =
+        (is_initialized_fn *)dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     if (!is_initialized) return fail(r, "the process's Python has no Py_IsInitialized");
     if (is_initialized()) return 1;
     if (start_failed[0]) return fail(r, "%s", start_failed);
@@ -250,7 +289,7 @@ static int start_python(Report *r)
     save_thread_fn *save_thread = (save_thread_fn *)dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
     if (!init_config || !clear_config || !initialize || !save_thread)
         return fail(r, "the process's Python lacks PyConfig_InitPythonConfig, PyConfig_Clear, "
-                    "Py_InitializeFromConfig or PyEval_SaveThread");
+                       "Py_InitializeFromConfig or PyEval_SaveThread");
     /* a PyConfig is a few hundred bytes in every version; its size is not part of the ABI */
     void *config = calloc(1, 1 << 16);
     if (!config) return fail(r, "out of memory");
@@ -262,7 +301,8 @@ static int start_python(Report *r)
     free(config);
     for (size_t i = 0; i < N_KEPT; i++) sigaction(KEPT_SIGNALS[i], &kept[i], NULL);
     if (status.type != 0) {
-        snprintf(start_failed, sizeof start_failed, "Python could not start: %s%s%s (is "
+        snprintf(start_failed, sizeof start_failed,
+                 "Python could not start: %s%s%s (is "
                  "PYTHONHOME or PYTHONPATH set to another Python's folders?)",
                  status.func ? status.func : "", status.func ? ": " : "",
                  status.err_msg ? status.err_msg : "exit requested");
@@ -286,9 +326,8 @@ static int load_part(Report *r)
     snprintf(path, sizeof path, "%.*s%s", (int)n, self.dli_fname, PART_SUFFIX);
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) return fail(r, "cannot load the unit's Python front end %s: %s", path, dlerror());
-#define FILL(name)                                                                          \
-    if (!(part.name = (name##TYPE *)dlsym(lib, #name)))                                      \
-        return fail(r, "%s has no %s", path, #name);
+#define FILL(name)                                                                                 \
+    if (!(part.name = (name##TYPE *)dlsym(lib, #name))) return fail(r, "%s has no %s", path, #name);
     PART_FUNCTIONS(FILL)
 #undef FILL
     return 1;
@@ -310,8 +349,9 @@ const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
-                              fmi2Boolean visible, fmi2Boolean loggingOn)
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
 {
     Report r = {functions, instanceName, loggingOn, ""};
     if (!ready(&r)) {
@@ -325,60 +365,66 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 }
 
 /* Every other call goes to the part; without it there is no instance to call with. */
-#define FORWARD(name, params, args) \
+#define FORWARD(name, params, args)                                                                \
     fmi2Status name params { return part_loaded ? part.name args : fmi2Error; }
 
-void fmi2FreeInstance(fmi2Component c) { if (part_loaded) part.fmi2FreeInstance(c); }
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (part_loaded) part.fmi2FreeInstance(c);
+}
 FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String k[]),
         (c, on, n, k))
-FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0,
-                              fmi2Boolean sd, fmi2Real t1), (c, td, tol, t0, sd, t1))
+FORWARD(fmi2SetupExperiment,
+        (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1),
+        (c, td, tol, t0, sd, t1))
 FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (c))
 FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (c))
 FORWARD(fmi2Terminate, (fmi2Component c), (c))
 FORWARD(fmi2Reset, (fmi2Component c), (c))
 FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]),
         (c, vr, n, v))
-FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                         fmi2Integer v[]), (c, vr, n, v))
-FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                         fmi2Boolean v[]), (c, vr, n, v))
-FORWARD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                        fmi2String v[]), (c, vr, n, v))
-FORWARD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                      const fmi2Real v[]), (c, vr, n, v))
-FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                         const fmi2Integer v[]), (c, vr, n, v))
-FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                         const fmi2Boolean v[]), (c, vr, n, v))
-FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                        const fmi2String v[]), (c, vr, n, v))
+FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]),
+        (c, vr, n, v))
+FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]),
+        (c, vr, n, v))
+FORWARD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]),
+        (c, vr, n, v))
+FORWARD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]),
+        (c, vr, n, v))
+FORWARD(fmi2SetInteger,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]),
+        (c, vr, n, v))
+FORWARD(fmi2SetBoolean,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
+        (c, vr, n, v))
+FORWARD(fmi2SetString,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
+        (c, vr, n, v))
 FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
 FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
 FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
 FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *n), (c, s, n))
 FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n),
         (c, s, b, n))
-FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n,
-                                  fmi2FMUstate *s), (c, b, n, s))
-FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[],
-                                       size_t nu, const fmi2ValueReference z[], size_t nz,
-                                       const fmi2Real dv[], fmi2Real dz[]),
+FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s),
+        (c, b, n, s))
+FORWARD(fmi2GetDirectionalDerivative,
+        (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
+         size_t nz, const fmi2Real dv[], fmi2Real dz[]),
         (c, u, nu, z, nz, dv, dz))
-FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                      const fmi2Integer order[], const fmi2Real v[]),
+FORWARD(fmi2SetRealInputDerivatives,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
+         const fmi2Real v[]),
         (c, vr, n, order, v))
-FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[],
-                                       size_t n, const fmi2Integer order[], fmi2Real v[]),
+FORWARD(fmi2GetRealOutputDerivatives,
+        (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
+         fmi2Real v[]),
         (c, vr, n, order, v))
 FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_set_prior),
         (c, t, h, no_set_prior))
 FORWARD(fmi2CancelStep, (fmi2Component c), (c))
 FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Status *v), (c, s, v))
 FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Real *v), (c, s, v))
-FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer *v),
-        (c, s, v))
-FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v),
-        (c, s, v))
-FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String *v),
-        (c, s, v))
+FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer *v), (c, s, v))
+FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v), (c, s, v))
+FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String *v), (c, s, v))

@@ -36,7 +36,10 @@ HIDDEN double exp(double x) { return exp_old(x); }
 HIDDEN double log(double x) { return log_old(x); }
 HIDDEN double pow(double x, double y) { return pow_old(x, y); }
 HIDDEN double hypot(double x, double y) { return hypot_old(x, y); }
-HIDDEN int pthread_once(pthread_once_t *once, void (*init)(void)) { return pthread_once_old(once, init); }
+HIDDEN int pthread_once(pthread_once_t *once, void (*init)(void))
+{
+    return pthread_once_old(once, init);
+}
 
 /* 0: "not known to be single-threaded", so reference counts always use atomics (correct in
  * every host) */

@@ -33,22 +33,29 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
     fprintf(stderr, "[%s %d %s] %s\n", instance, (int)status, category ? category : "", text);
 }
 
-#define LOAD(name)                                                                  \
-    name##TYPE *name = (name##TYPE *)dlsym(lib, #name);                             \
-    if (!name) { fprintf(stderr, "missing symbol %s\n", #name); return 2; }
+#define LOAD(name)                                                                                 \
+    name##TYPE *name = (name##TYPE *)dlsym(lib, #name);                                            \
+    if (!name) {                                                                                   \
+        fprintf(stderr, "missing symbol %s\n", #name);                                             \
+        return 2;                                                                                  \
+    }
 
-#define CHECK(call)                                                                 \
-    do {                                                                            \
-        fmi2Status s_ = (call);                                                     \
-        if (s_ > fmi2Warning) { fprintf(stderr, "%s failed: %d\n", #call, (int)s_); \
-                                return 1; }                                         \
+#define CHECK(call)                                                                                \
+    do {                                                                                           \
+        fmi2Status s_ = (call);                                                                    \
+        if (s_ > fmi2Warning) {                                                                    \
+            fprintf(stderr, "%s failed: %d\n", #call, (int)s_);                                    \
+            return 1;                                                                              \
+        }                                                                                          \
     } while (0)
 
 int main(int argc, char **argv)
 {
     if (argc < 7) {
-        fprintf(stderr, "usage: %s DIR ID GUID STEPS H OUT_VRS [--libpython P] [--real VR=V] "
-                        "[--string VR=V] [--logging 1]\n", argv[0]);
+        fprintf(stderr,
+                "usage: %s DIR ID GUID STEPS H OUT_VRS [--libpython P] [--real VR=V] "
+                "[--string VR=V] [--logging 1]\n",
+                argv[0]);
         return 2;
     }
     const char *dir = argv[1], *id = argv[2], *guid = argv[3];
@@ -62,8 +69,7 @@ int main(int argc, char **argv)
     fmi2Boolean logging = fmi2False;
     for (int i = 7; i + 1 < argc; i += 2) {
         if (strcmp(argv[i], "--logging") == 0) logging = atoi(argv[i + 1]) ? fmi2True : fmi2False;
-        if (strcmp(argv[i], "--libpython") == 0 &&
-            !dlopen(argv[i + 1], RTLD_NOW | RTLD_GLOBAL)) {
+        if (strcmp(argv[i], "--libpython") == 0 && !dlopen(argv[i + 1], RTLD_NOW | RTLD_GLOBAL)) {
             fprintf(stderr, "cannot load %s: %s\n", argv[i + 1], dlerror());
             return 2;
         }
@@ -71,17 +77,31 @@ int main(int argc, char **argv)
     char path[4096];
     snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, id);
     void *lib = dlopen(path, RTLD_LAZY | RTLD_LOCAL);
-    if (!lib) { fprintf(stderr, "cannot load %s: %s\n", path, dlerror()); return 2; }
-    LOAD(fmi2Instantiate) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
-    LOAD(fmi2ExitInitializationMode) LOAD(fmi2DoStep) LOAD(fmi2GetReal) LOAD(fmi2SetReal)
-    LOAD(fmi2SetInteger) LOAD(fmi2SetString) LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
+    if (!lib) {
+        fprintf(stderr, "cannot load %s: %s\n", path, dlerror());
+        return 2;
+    }
+    LOAD(fmi2Instantiate)
+    LOAD(fmi2SetupExperiment)
+    LOAD(fmi2EnterInitializationMode)
+    LOAD(fmi2ExitInitializationMode)
+    LOAD(fmi2DoStep)
+    LOAD(fmi2GetReal)
+    LOAD(fmi2SetReal)
+    LOAD(fmi2SetInteger)
+    LOAD(fmi2SetString)
+    LOAD(fmi2Terminate)
+    LOAD(fmi2FreeInstance)
 
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     char uri[4200];
     snprintf(uri, sizeof uri, "file://%s/resources", dir);
-    fmi2Component c = fmi2Instantiate("cmaster", fmi2CoSimulation, guid, uri, &callbacks,
-                                      fmi2False, logging);
-    if (!c) { fprintf(stderr, "fmi2Instantiate failed\n"); return 1; }
+    fmi2Component c =
+        fmi2Instantiate("cmaster", fmi2CoSimulation, guid, uri, &callbacks, fmi2False, logging);
+    if (!c) {
+        fprintf(stderr, "fmi2Instantiate failed\n");
+        return 1;
+    }
     CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
     for (int i = 7; i + 1 < argc; i += 2) {
         char *eq = strchr(argv[i + 1], '=');

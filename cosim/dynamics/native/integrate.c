@@ -5,8 +5,8 @@
 #include "dynamics.h"
 #include "spd_solve.h" /* cosim/native/ */
 
-int cosim_forward_dynamics(const cosim_model *m, int method, const double *q,
-                           const double *qd, const double *tau, double *qdd)
+int cosim_forward_dynamics(const cosim_model *m, int method, const double *q, const double *qd,
+                           const double *tau, double *qdd)
 {
     double M[NJ * NJ], bias[NJ], rhs[NJ];
     cosim_terms(m, method, q, qd, M, bias);
@@ -14,8 +14,8 @@ int cosim_forward_dynamics(const cosim_model *m, int method, const double *q,
     return cosim_solve_spd(M, rhs, qdd);
 }
 
-void cosim_inverse_dynamics(const cosim_model *m, int method, const double *q,
-                            const double *qd, const double *qdd, double *tau)
+void cosim_inverse_dynamics(const cosim_model *m, int method, const double *q, const double *qd,
+                            const double *qdd, double *tau)
 {
     double M[NJ * NJ], bias[NJ];
     cosim_terms(m, method, q, qd, M, bias);
@@ -44,18 +44,29 @@ long cosim_rk4(const cosim_model *m, int method, const double *tau_samples, cons
     double q[NJ], qd[NJ], a1[NJ], a2[NJ], a3[NJ], a4[NJ], v2[NJ], v3[NJ], v4[NJ], x[NJ];
     const double half = 0.5 * dt, sixth = dt / 6.0;
     for (int i = 0; i < NJ; i++) {
-        q[i] = q0[i]; qd[i] = qd0[i];
-        q_out[i] = q[i]; qd_out[i] = qd[i];
+        q[i] = q0[i];
+        qd[i] = qd0[i];
+        q_out[i] = q[i];
+        qd_out[i] = qd[i];
     }
     for (long k = 0; k < n_steps; k++) {
         const double *tau_start = tau_samples + 2 * k * NJ;
         const double *tau_mid = tau_start + NJ, *tau_end = tau_start + 2 * NJ;
         if (cosim_forward_dynamics(m, method, q, qd, tau_start, a1)) return k + 1;
-        for (int i = 0; i < NJ; i++) { v2[i] = qd[i] + half * a1[i]; x[i] = q[i] + half * qd[i]; }
+        for (int i = 0; i < NJ; i++) {
+            v2[i] = qd[i] + half * a1[i];
+            x[i] = q[i] + half * qd[i];
+        }
         if (cosim_forward_dynamics(m, method, x, v2, tau_mid, a2)) return k + 1;
-        for (int i = 0; i < NJ; i++) { v3[i] = qd[i] + half * a2[i]; x[i] = q[i] + half * v2[i]; }
+        for (int i = 0; i < NJ; i++) {
+            v3[i] = qd[i] + half * a2[i];
+            x[i] = q[i] + half * v2[i];
+        }
         if (cosim_forward_dynamics(m, method, x, v3, tau_mid, a3)) return k + 1;
-        for (int i = 0; i < NJ; i++) { v4[i] = qd[i] + dt * a3[i]; x[i] = q[i] + dt * v3[i]; }
+        for (int i = 0; i < NJ; i++) {
+            v4[i] = qd[i] + dt * a3[i];
+            x[i] = q[i] + dt * v3[i];
+        }
         if (cosim_forward_dynamics(m, method, x, v4, tau_end, a4)) return k + 1;
         for (int i = 0; i < NJ; i++) {
             q[i] = q[i] + sixth * (qd[i] + 2.0 * (v2[i] + v3[i]) + v4[i]);
@@ -63,7 +74,10 @@ long cosim_rk4(const cosim_model *m, int method, const double *tau_samples, cons
         }
         if ((k + 1) % every == 0) {
             long j = (k + 1) / every;
-            for (int i = 0; i < NJ; i++) { q_out[j * NJ + i] = q[i]; qd_out[j * NJ + i] = qd[i]; }
+            for (int i = 0; i < NJ; i++) {
+                q_out[j * NJ + i] = q[i];
+                qd_out[j * NJ + i] = qd[i];
+            }
         }
     }
     return 0;

@@ -19,44 +19,45 @@ static void cross(const double *a, const double *b, double *out)
     out[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-static void rot_t(const double R[3][3], const double *v, double *out)  /* R^T v */
+static void rot_t(const double R[3][3], const double *v, double *out) /* R^T v */
 {
-    for (int k = 0; k < 3; k++)
-        out[k] = R[0][k] * v[0] + R[1][k] * v[1] + R[2][k] * v[2];
+    for (int k = 0; k < 3; k++) out[k] = R[0][k] * v[0] + R[1][k] * v[1] + R[2][k] * v[2];
 }
 
-static void rot(const double R[3][3], const double *v, double *out)  /* R v */
+static void rot(const double R[3][3], const double *v, double *out) /* R v */
 {
-    for (int k = 0; k < 3; k++)
-        out[k] = R[k][0] * v[0] + R[k][1] * v[1] + R[k][2] * v[2];
+    for (int k = 0; k < 3; k++) out[k] = R[k][0] * v[0] + R[k][1] * v[1] + R[k][2] * v[2];
 }
 
-static void mat_vec(const double A[3][3], const double *v, double *out)
-{
-    rot(A, v, out);
-}
+static void mat_vec(const double A[3][3], const double *v, double *out) { rot(A, v, out); }
 
 void ne_rotations(const cosim_model *m, const double *q, double R[NJ][3][3])
 {
-    for (int i = 0; i < NJ; i++) {  /* Rx(alpha_{i-1}) Rz(theta_i), Eq. 1 */
+    for (int i = 0; i < NJ; i++) { /* Rx(alpha_{i-1}) Rz(theta_i), Eq. 1 */
         double theta = q[i] + m->theta_offset[i];
         double ct = cos(theta), st = sin(theta), ca = m->cos_alpha[i], sa = m->sin_alpha[i];
-        R[i][0][0] = ct;       R[i][0][1] = -st;      R[i][0][2] = 0.0;
-        R[i][1][0] = ca * st;  R[i][1][1] = ca * ct;  R[i][1][2] = -sa;
-        R[i][2][0] = sa * st;  R[i][2][1] = sa * ct;  R[i][2][2] = ca;
+        R[i][0][0] = ct;
+        R[i][0][1] = -st;
+        R[i][0][2] = 0.0;
+        R[i][1][0] = ca * st;
+        R[i][1][1] = ca * ct;
+        R[i][1][2] = -sa;
+        R[i][2][0] = sa * st;
+        R[i][2][1] = sa * ct;
+        R[i][2][2] = ca;
     }
 }
 
-void ne_rnea(const cosim_model *m, const double R[NJ][3][3], const double *qd,
-             const double *qdd, const double *a0, int with_velocity, int first, double *tau)
+void ne_rnea(const cosim_model *m, const double R[NJ][3][3], const double *qd, const double *qdd,
+             const double *a0, int with_velocity, int first, double *tau)
 {
     double w[NJ][3], dw[NJ][3], f[NJ][3], n[NJ][3];
     double w_prev[3] = {0, 0, 0}, dw_prev[3] = {0, 0, 0};
     double a_prev[3] = {a0[0], a0[1], a0[2]};
     double t1[3], t2[3], t3[3];
-    for (int i = 0; i < first; i++)  /* links that do not move: no wrench of their own */
+    for (int i = 0; i < first; i++) /* links that do not move: no wrench of their own */
         for (int k = 0; k < 3; k++) f[i][k] = n[i][k] = 0.0;
-    for (int i = first; i < NJ; i++) {  /* forward recursion, Eq. 18 */
+    for (int i = first; i < NJ; i++) { /* forward recursion, Eq. 18 */
         const double *r = m->r_prev[i];
         double acc[3];
         cross(dw_prev, r, t1);
@@ -71,8 +72,10 @@ void ne_rnea(const cosim_model *m, const double R[NJ][3][3], const double *qd,
         rot_t(R[i], w_prev, wr);
         rot_t(R[i], dw_prev, dw[i]);
         double qdi = with_velocity ? qd[i] : 0.0;
-        w[i][0] = wr[0]; w[i][1] = wr[1]; w[i][2] = wr[2] + qdi;
-        dw[i][0] += wr[1] * qdi;  /* (R^T w_{i-1}) x qd_i z = qd_i [w_y, -w_x, 0] */
+        w[i][0] = wr[0];
+        w[i][1] = wr[1];
+        w[i][2] = wr[2] + qdi;
+        dw[i][0] += wr[1] * qdi; /* (R^T w_{i-1}) x qd_i z = qd_i [w_y, -w_x, 0] */
         dw[i][1] -= wr[0] * qdi;
         dw[i][2] += qdd[i];
         /* CoM acceleration and the link's force and moment about its CoM (Eq. 19) */
@@ -94,19 +97,23 @@ void ne_rnea(const cosim_model *m, const double R[NJ][3][3], const double *qd,
         }
         cross(c, f[i], t1);
         for (int k = 0; k < 3; k++) n[i][k] += t1[k];
-        for (int k = 0; k < 3; k++) { w_prev[k] = w[i][k]; dw_prev[k] = dw[i][k]; a_prev[k] = a[k]; }
+        for (int k = 0; k < 3; k++) {
+            w_prev[k] = w[i][k];
+            dw_prev[k] = dw[i][k];
+            a_prev[k] = a[k];
+        }
     }
-    for (int i = NJ - 1; i >= 0; i--) {  /* backward recursion, Eq. 20 */
+    for (int i = NJ - 1; i >= 0; i--) { /* backward recursion, Eq. 20 */
         if (i < NJ - 1) {
-            rot(R[i + 1], f[i + 1], t1);   /* R' f_{i+1} */
-            rot(R[i + 1], n[i + 1], t2);   /* R' n_{i+1} */
+            rot(R[i + 1], f[i + 1], t1); /* R' f_{i+1} */
+            rot(R[i + 1], n[i + 1], t2); /* R' n_{i+1} */
             cross(m->r_prev[i + 1], t1, t3);
             for (int k = 0; k < 3; k++) {
                 f[i][k] += t1[k];
                 n[i][k] += t2[k] + t3[k];
             }
         }
-        tau[i] = n[i][2];  /* Eq. 21 */
+        tau[i] = n[i][2]; /* Eq. 21 */
     }
 }
 
@@ -127,10 +134,12 @@ static void ne_terms(const cosim_model *m, const double *q, const double *qd, do
     ne_rnea(m, R, qd, e, m->base_acceleration, 1, 0, bias);
 }
 
-void cosim_terms(const cosim_model *m, int method, const double *q, const double *qd,
-                 double *M, double *bias)
+void cosim_terms(const cosim_model *m, int method, const double *q, const double *qd, double *M,
+                 double *bias)
 {
-    if (method == COSIM_LAGRANGE) el_terms(q, qd, M, bias);
-    else ne_terms(m, q, qd, M, bias);
-    for (int i = 0; i < NJ; i++) M[i * NJ + i] += m->armature[i];  /* Eq. 30 */
+    if (method == COSIM_LAGRANGE)
+        el_terms(q, qd, M, bias);
+    else
+        ne_terms(m, q, qd, M, bias);
+    for (int i = 0; i < NJ; i++) M[i * NJ + i] += m->armature[i]; /* Eq. 30 */
 }
