@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -82,7 +83,7 @@ class ChannelLayout:
     # per String/Binary field: (is Binary, number of values, whether a ROS array)
     object_fields: list[tuple[bool, int, bool]] = field(default_factory=list)
 
-    @property
+    @cached_property  # read per message: computed once (the layout does not change)
     def only_real(self) -> bool:
         return (
             len(self.segments) <= 1

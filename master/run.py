@@ -240,8 +240,11 @@ class _GatedObserver(Observer):
     def on_loop_start(self, sim):
         self._gate.call(self._observer.on_loop_start, sim)
 
-    def on_output(self, unit, t_ns, outputs):
-        self._gate.call(self._observer.on_output, unit, t_ns, outputs)
+    def on_output(self, unit, t_ns, outputs):  # per step and unit: the gate's call inlined
+        gate = self._gate
+        with gate.lock:
+            if not gate.closed:
+                self._observer.on_output(unit, t_ns, outputs)
 
     def on_batch(self, batch):
         self._gate.call(self._observer.on_batch, batch)

@@ -18,6 +18,7 @@ the stop time and at every event, so events, failures and Ctrl-C act at the same
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -582,6 +583,9 @@ class Simulation:
             for name in sys.order
         ]
         outputs_seen = [obs.on_output for obs in self.observers]
+        # the floating-point outputs (Reals first), as views: checked finite after each step
+        floats = {name: unit.outputs[: unit.n_float_out] for name, unit in self.units.items()}
+        add_reduce, isfinite = np.add.reduce, math.isfinite  # (a large sum re-checks each)
         event_times = set(self._event_times())
         progress_every = progress_every_ns or max(base, t_stop_ns // 200)
         next_progress = 0
@@ -621,8 +625,10 @@ class Simulation:
                     else:  # delivered after the others of this base step
                         finished = (name, unit, _ended_ns(ended, t_ns, h_ns))
                 t_ns += base
-                for name, unit, t_end in stepped + ([finished] if finished else []):
-                    if not np.isfinite(unit.outputs[: unit.n_float_out]).all():
+                if finished:
+                    stepped.append(finished)
+                for name, unit, t_end in stepped:
+                    if not isfinite(add_reduce(floats[name])):  # any NaN or inf makes it so
                         self._check_finite(name, t_end)
                     self.timing.steps[name] += 1
                     for seen in outputs_seen:

@@ -472,6 +472,35 @@ connections: [counter.count -> sink.u]
     )
 
 
+def test_an_output_that_overflows_with_fmi2ok_stops_the_run_naming_it(tmp_path, small_fmus):
+    """A unit that does not check its own outputs (the feedthrough's y = 1.5 x_in, fmi2OK):
+    x_in = 1.5e308 from t = 0.5 s gives y = 2.25e308 = inf (above DBL_MAX = 1.8e308) on the
+    step 0.5 -> 0.6 s. The Python loop (the feedthrough's Strings keep it off the compiled
+    one) must stop there naming the unit, the output, its value and the time, with a failed
+    recording that holds the steps before."""
+    from master.run import run_scenario
+    from master.schedule import SimulationError
+
+    path = scenario(
+        tmp_path,
+        f"""
+name: overflow
+stop_time: 1.0
+units:
+  through: {{fmu: {small_fmus["feedthrough"]}, step: 0.1}}
+events:
+  - {{time: 0.5, set: through.x_in, value: 1.5e+308}}
+""",
+    )
+    out = tmp_path / "overflow.mcap"
+    with pytest.raises(SimulationError) as info:
+        run_scenario(path, out, progress=False)
+    assert "through: output y = inf at t = 0.6 s is not finite" in str(info.value)
+    assert (info.value.unit, info.value.t) == ("through", pytest.approx(0.6))
+    times = [t for topic, t, _, _ in _messages(out) if topic == "/through"]
+    assert max(times) == pytest.approx(0.5e9)  # the steps before the overflow, not after
+
+
 def test_boolean_and_string_inputs_from_the_command_line(tmp_path, cosim, small_fmus):
     path = scenario(
         tmp_path,
