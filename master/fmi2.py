@@ -13,13 +13,9 @@ function, the time and the FMU's own log messages.
 from __future__ import annotations
 
 import ctypes
-import shutil
-import tempfile
 from collections import deque
-from pathlib import Path
 
 import numpy as np
-from fmpy import extract
 from fmpy.fmi2 import (
     FMU2Slave,
     defaultCallbacks,
@@ -124,18 +120,7 @@ class Fmi2Unit(InstanceEnd):
         self.t = 0.0
         # the unit's time when it logs (the native loop points it at its own copy of t)
         self.time_source = lambda: self.t
-        self._dir = Path(tempfile.mkdtemp(prefix=f"cosim_{instance}_"))
-        try:
-            extract(str(description.path), str(self._dir))
-            self._fmu = FMU2Slave(
-                guid=description.guid,
-                unzipDirectory=str(self._dir),
-                modelIdentifier=description.model_identifier,
-                instanceName=instance,
-            )
-        except BaseException:  # also Ctrl-C: the caller never gets a unit to free
-            shutil.rmtree(self._dir, ignore_errors=True)
-            raise
+        self._unpack(description, instance, FMU2Slave)
         self._logger = fmi2CallbackLoggerTYPE(self._on_log)  # keep a reference: C holds it
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = self._logger

@@ -28,13 +28,9 @@ What differs from FMI 2.0, and how the master takes it:
 from __future__ import annotations
 
 import ctypes as C
-import shutil
-import tempfile
 from collections import deque
-from pathlib import Path
 
 import numpy as np
-from fmpy import extract
 from fmpy.fmi3 import FMU3Slave
 
 from master.fmi_types import FMI3_TYPES
@@ -214,18 +210,7 @@ class Fmi3Unit(InstanceEnd):
         self.time_source = lambda: self.t
         self.step_ns = 0  # the unit's communication step (master.schedule sets it)
         self.event_mode = bool(description.clocks)  # eventModeUsed
-        self._dir = Path(tempfile.mkdtemp(prefix=f"cosim_{instance}_"))
-        try:
-            extract(str(description.path), str(self._dir))
-            self._fmu = FMU3Slave(
-                guid=description.guid,
-                unzipDirectory=str(self._dir),
-                modelIdentifier=description.model_identifier,
-                instanceName=instance,
-            )
-        except BaseException:  # also Ctrl-C: the caller never gets a unit to free
-            shutil.rmtree(self._dir, ignore_errors=True)
-            raise
+        self._unpack(description, instance, FMU3Slave)
         self._raw = fmi3_functions(self._fmu.dll)
         self._component = None
         self._flags = [C.c_bool() for _ in range(5)]

@@ -6,7 +6,9 @@ one scalar variable, the start values, the order of a unit's double buffer, the 
 from __future__ import annotations
 
 import shutil
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import fmpy
 
@@ -35,11 +37,27 @@ def status_name(status: int, version: int = 2) -> str:
 
 
 class InstanceEnd:
-    """The end of an FMU instance, alike in FMI 2.0 and 3.0 (the units' ``_raw`` functions by
-    name, ``_component``, fmpy's ``_fmu`` and the unzipped ``_dir``; ``API``: the functions'
-    prefix, "fmi2" or "fmi3")."""
+    """The start and end of an FMU instance, alike in FMI 2.0 and 3.0 (the units' ``_raw``
+    functions by name, ``_component``, fmpy's ``_fmu`` and the unzipped ``_dir``; ``API``: the
+    functions' prefix, "fmi2" or "fmi3")."""
 
     API = ""
+
+    def _unpack(self, description, instance: str, slave_class) -> None:
+        """Unzip the FMU into its own temporary folder (``_dir``) and load its binary as
+        fmpy's ``slave_class`` (``_fmu``); nothing is left behind if that fails."""
+        self._dir = Path(tempfile.mkdtemp(prefix=f"cosim_{instance}_"))
+        try:
+            fmpy.extract(str(description.path), str(self._dir))
+            self._fmu = slave_class(
+                guid=description.guid,
+                unzipDirectory=str(self._dir),
+                modelIdentifier=description.model_identifier,
+                instanceName=instance,
+            )
+        except BaseException:  # also Ctrl-C: the caller never gets a unit to free
+            shutil.rmtree(self._dir, ignore_errors=True)
+            raise
 
     def terminate(self) -> None:
         if self._component is not None:
