@@ -11,10 +11,8 @@ coupling diverges within 31 ms of paper_ctc_model (the mechanics' step fails, fm
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from cosim.app.locations import SCENARIO_DIR
-from fmu_sources.build import build_all
 from master.fmu import FmuUnit
 from master.mcap_info import read_unit_channel
 from master.run import run_scenario
@@ -30,13 +28,6 @@ N = 6
 # coupling leaves it by orders of magnitude or fails the mechanics' step (at 31 ms, when the
 # law is added back at the mechanics' own speed).
 MAX_Q_DIFFERENCE_RAD = 5e-3
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=["controller", "drives", "drivetrain", "mechanics"])
-    return out
 
 
 def jacobi_joint_angles(fmu_dir) -> np.ndarray:

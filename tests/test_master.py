@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmu_sources import controller, drivetrain, ideal_drives, mechanics
+from fmu_sources import drivetrain
 from fmu_sources.build import UnitSpec, build_fmu, fmi_headers
 from master.fmi2 import FMI2_SIGNATURES
 from master.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
@@ -32,13 +32,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
+def fmu_dir(fmu_dir, tmp_path_factory):
+    """The session's shipped FMUs (linked, not built again) beside a Python drivetrain and a
+    unit that fails on purpose."""
     out = tmp_path_factory.mktemp("fmus")
+    for shipped in fmu_dir.glob("*.fmu"):
+        (out / shipped.name).symlink_to(shipped)
     for spec in (
-        mechanics.unit_spec(),
-        drivetrain.unit_spec(),
-        controller.unit_spec(),
-        ideal_drives.unit_spec(),
         drivetrain.python_unit_specs()[0],
         UnitSpec(
             "faulty",

@@ -52,15 +52,6 @@ ELASTIC_HORIZON = 0.5  # s
 RNG = np.random.default_rng(20240614)
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    from fmu_sources.build import build_all
-
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out, names=["controller", "drives", "drivetrain", "drivetrain_elastic", "mechanics"])
-    return out
-
-
 def _random_state(plant: Plant) -> np.ndarray:
     y = np.zeros(plant.size)
     s = plant.slices

@@ -14,8 +14,6 @@ from matplotlib.image import imread
 
 from cosim.app.cli import main
 from cosim.app.plots import plot_paper_figure
-from fmu_helpers import build_fmus
-from fmu_sources import controller, drivetrain, ideal_drives, mechanics
 from master.compare import ChannelData, RunData, compare_runs, read_run
 from master.mcap_info import read_unit_channel
 from master.run import run_scenario
@@ -52,19 +50,6 @@ units:
     step: 1.0e-3
     inputs: {{tau_j: 0, dtau_dq: 0, dtau_dqd: 0, f_ext: [0, 0, 0, 0, 0, 0]}}
 """
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    return build_fmus(
-        tmp_path_factory.mktemp("fmus"),
-        (
-            mechanics.unit_spec(),
-            drivetrain.unit_spec(),
-            controller.unit_spec(),
-            ideal_drives.unit_spec(),
-        ),
-    )
 
 
 @pytest.fixture(scope="module")

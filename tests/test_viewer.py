@@ -19,8 +19,6 @@ from scipy.spatial.transform import Rotation
 
 from cosim.kinematics import frame_poses, link_transforms
 from cosim.robot import load_robot, pinocchio_model
-from fmu_helpers import build_fmus
-from fmu_sources import controller, drivetrain, ideal_drives, mechanics
 from master.mcap_info import read_summary, read_unit_channel
 from master.run import run_scenario
 from master.scenario import ScenarioError
@@ -52,19 +50,6 @@ viewer:
 {viewer}
 """
 VIEWER = "  unit: mechanics\n  frames: [link1, link2, link3, link4, link5, link6]\n"
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    return build_fmus(
-        tmp_path_factory.mktemp("fmus"),
-        (
-            mechanics.unit_spec(),
-            drivetrain.unit_spec(),
-            controller.unit_spec(),
-            ideal_drives.unit_spec(),
-        ),
-    )
 
 
 def run(tmp_path: Path, fmu_dir: Path, viewer: str = VIEWER, name: str = "run") -> Path:
