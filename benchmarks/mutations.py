@@ -13,7 +13,8 @@ on the unmutated copy: they must pass, or a kill would mean nothing.
     python benchmarks/mutations.py stribeck_c ...   # only these (by name)
     python benchmarks/mutations.py --list
 
-Exit 0 when every mutation is killed, 1 otherwise.
+Exit 0 when every mutation is killed, 1 otherwise, 2 (before anything runs) when any
+mutation's ``old`` text does not occur exactly once in its file.
 """
 
 from __future__ import annotations
@@ -50,15 +51,15 @@ MUTATIONS = (
     Mutation(
         "event_one_step_late",
         "master/system.py",
-        "out.append((t_ns, unit, var, event.value))",
-        "out.append((t_ns + steps[unit], unit, var, event.value))",
+        "            out.append((t_ns, unit, var, value))\n",
+        "            out.append((t_ns + steps[unit], unit, var, value))\n",
         _t("test_schedule_exact.py", "test_an_event_acts_on_the_step_that_starts_at_its_time"),
     ),
     Mutation(
         "feedthrough_refresh_off",
         "master/schedule.py",
-        "other for other in sys.order if other != name and any(",
-        "other for other in sys.order if False and other != name and any(",
+        "                if other != name\n                and other in refreshable\n",
+        "                if False\n                and other in refreshable\n",
         _t(
             "test_schedule_exact.py",
             "test_the_rigid_motor_side_is_n_times_the_link_side_on_every_step",
@@ -88,9 +89,9 @@ MUTATIONS = (
     # ---- any FMI 2.0 unit (tests/test_any_fmu.py: hand-written C FMUs against fmpy) -----------
     Mutation(
         "any_types_connect",
-        "master/fmu.py",
-        "return src_type == dst_type or {src_type, dst_type} <= integers",
-        "return True",
+        "master/fmi_types.py",
+        "    if src == dst:\n        return True\n    pair = {src_type, dst_type}\n",
+        "    if True:\n        return True\n    pair = {src_type, dst_type}\n",
         _t("test_any_fmu.py", "test_typed_connections_fit_or_are_errors_naming_both_ends"),
     ),
     Mutation(
@@ -129,15 +130,15 @@ MUTATIONS = (
     Mutation(
         "fmu_log_not_stored",
         "master/recorder.py",
-        "        self._write_logs()\n        timing = sim.timing",
-        "        timing = sim.timing",
+        '        self._write_logs()\n        for name, notes in getattr(sim, "notes", {}).items():',
+        '        for name, notes in getattr(sim, "notes", {}).items():',
         _t("test_any_fmu.py", "test_log_categories_are_shown_and_stored"),
     ),
     Mutation(
         "integers_recorded_as_int64",
-        "master/recorder.py",
-        'values[n_real:n_real + n_int].astype("<i4").tobytes()',
-        'values[n_real:n_real + n_int].astype("<i8").tobytes()',
+        "master/cdr_layout.py",
+        '    "int32": (4, "<i4"),\n',
+        '    "int32": (4, "<i8"),\n',
         _t(
             "test_any_fmu.py",
             "test_integer_and_boolean_outputs_equal_fmpy_with_parameters_from_yaml_and_set",
@@ -603,8 +604,8 @@ MUTATIONS = (
     Mutation(
         "user_unit_step_not_called",
         "fmu_sources/user_unit.py",
-        "    def do_step(self, t: float, h: float) -> None:\n        self.step(t, h)\n",
-        "    def do_step(self, t: float, h: float) -> None:\n        pass\n",
+        "    def do_step(self, t: float, h: float) -> None:\n        self.step(t, h)  #",
+        "    def do_step(self, t: float, h: float) -> None:\n        pass  #",
         _t(
             "test_user_unit.py",
             "test_every_type_through_fmpy_simulate",
@@ -677,7 +678,23 @@ def run_tests(copy: Path, tests: tuple[str, ...]) -> tuple[int, str, float]:
 
 
 def _env(copy: Path) -> dict:
-    return dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1")
+    return dict(
+        os.environ,
+        PYTHONPATH=str(copy),
+        PYTHONDONTWRITEBYTECODE="1",
+        SKBUILD_EDITABLE_SKIP=os.pathsep.join(_editable_builds()),
+    )
+
+
+def _editable_builds() -> list[str]:
+    """The build folders of this interpreter's editable installs by scikit-build-core: its
+    import finder comes before ``PYTHONPATH`` and would import the checkout, not the copy,
+    unless the folder is named in ``SKBUILD_EDITABLE_SKIP`` (then the finder steps aside)."""
+    return [
+        finder.path
+        for finder in sys.meta_path
+        if type(finder).__name__.startswith("ScikitBuild") and getattr(finder, "path", None)
+    ]
 
 
 def check_imports_from(copy: Path) -> None:
@@ -697,6 +714,19 @@ def check_imports_from(copy: Path) -> None:
     outside = [f for f in files if not Path(f).resolve().is_relative_to(copy.resolve())]
     if outside:
         raise SystemExit(f"the copy's packages are shadowed by {outside}")
+
+
+def stale(root: Path) -> list[str]:
+    """One line per mutation whose ``old`` text does not occur exactly once in its file of
+    ``root`` (the code moved or changed: the mutation would test nothing or the wrong place)."""
+    problems = []
+    for m in MUTATIONS:
+        path = root / m.file
+        count = path.read_text().count(m.old) if path.is_file() else 0
+        if count != 1:
+            where = f"holds its old text {count} times" if path.is_file() else "does not exist"
+            problems.append(f"mutation {m.name}: {m.file} {where} (expected once): {m.old!r}")
+    return problems
 
 
 def apply(copy: Path, mutation: Mutation) -> str:
@@ -732,6 +762,11 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown mutation(s) {', '.join(unknown)}; see --list")
     chosen = [by_name[n] for n in args.names] if args.names else list(MUTATIONS)
+    problems = stale(ROOT)
+    if problems:  # every mutation, not only the chosen: a stale one is a bug of this list
+        print("\n".join(problems), file=sys.stderr)
+        print(f"{len(problems)} stale mutation(s): retarget them first", file=sys.stderr)
+        return 2
 
     with tempfile.TemporaryDirectory(prefix="cosim_mutations_") as tmp:
         copy = Path(tmp) / "repo"
