@@ -205,6 +205,54 @@ MUTATIONS = (
         "        cdr.string(child)\n        cdr.string(parent)\n",
         _t("test_viewer.py", "test_tf_message_encoder_writes_what_the_ros2_library_writes"),
     ),
+    Mutation(
+        "recover_profile_dropped",
+        "master/recover.py",
+        "    writer.start(profile=profile,",
+        '    writer.start(profile="",',
+        _t("test_misuse.py", "test_a_recovered_recording_exports_as_a_bag_that_rosbags_reads"),
+    ),
+    # ---- the compiled stepping loop (master/_stepper.c): Integer and Boolean inputs ----------
+    Mutation(
+        "stepper_integer_inputs_not_set",
+        "master/_stepper.c",
+        "    if (u->in_int.n && (status = set_ints(&u->in_int, u->component, u->inputs, 0)) > 1)",
+        "    if (0 && (status = set_ints(&u->in_int, u->component, u->inputs, 0)) > 1)",
+        _t(
+            "test_any_fmu.py",
+            "test_a_receiving_unit_shows_the_integers_and_booleans_it_was_given[native]",
+        ),
+    ),
+    Mutation(
+        "stepper_integer_inputs_as_booleans",
+        "master/_stepper.c",
+        "set_ints(&u->in_int, u->component, u->inputs, 0)",
+        "set_ints(&u->in_int, u->component, u->inputs, 1)",
+        _t(
+            "test_any_fmu.py",
+            "test_a_receiving_unit_shows_the_integers_and_booleans_it_was_given[native]",
+        ),
+    ),
+    Mutation(
+        "stepper_integers_through_a_float",
+        "master/_stepper.c",
+        ": (int)buffer[part->at + k];",
+        ": (int)(float)buffer[part->at + k];",
+        _t(
+            "test_any_fmu.py",
+            "test_a_receiving_unit_shows_the_integers_and_booleans_it_was_given[native]",
+        ),
+    ),
+    Mutation(
+        "stepper_boolean_inputs_not_set",
+        "master/_stepper.c",
+        "    if (u->in_bool.n && (status = set_ints(&u->in_bool, u->component, u->inputs, 1)) > 1)",
+        "    if (0 && (status = set_ints(&u->in_bool, u->component, u->inputs, 1)) > 1)",
+        _t(
+            "test_any_fmu.py",
+            "test_a_receiving_unit_shows_the_integers_and_booleans_it_was_given[native]",
+        ),
+    ),
     # ---- pacing, live serving, steering --------------------------------------------------------
     Mutation(
         "pacer_never_sleeps",
@@ -227,6 +275,16 @@ MUTATIONS = (
         "for when, unit, var, value in self.events if when == t_ns]",
         "for when, unit, var, value in self.events if when == t_ns + 1_000_000]",
         _t("test_live.py", "test_events_from_repeats_the_live_run_to_the_last_bit"),
+    ),
+    Mutation(
+        "replay_ignores_the_log_epoch",
+        "master/steering.py",
+        '                epoch = int(channel.metadata.get("log_epoch_ns", 0))\n',
+        "                epoch = 0\n",
+        _t(
+            "test_rosbag.py",
+            "test_events_from_a_log_epoch_recording_act_at_their_simulated_times",
+        ),
     ),
     # ---- the physics (Python) -----------------------------------------------------------------
     Mutation(
@@ -611,6 +669,20 @@ MUTATIONS = (
             "test_every_type_through_fmpy_simulate",
             "test_an_error_in_the_step_stops_the_run_with_its_message",
         ),
+    ),
+    Mutation(
+        "user_unit_c_integer_input_as_boolean",
+        "fmu_sources/shim/fmi2_python.c",
+        "item = PyLong_FromLong(((const fmi2Integer *)in)[i]);",
+        "item = PyBool_FromLong(((const fmi2Integer *)in)[i]);",
+        _t("test_user_unit.py", "test_every_type_through_fmpy_simulate"),
+    ),
+    Mutation(
+        "user_unit_c_integer_output_as_boolean",
+        "fmu_sources/shim/fmi2_python.c",
+        "((fmi2Integer *)out)[i] = (fmi2Integer)PyLong_AsLong(item);",
+        "((fmi2Integer *)out)[i] = (fmi2Integer)PyObject_IsTrue(item);",
+        _t("test_user_unit.py", "test_every_type_through_fmpy_simulate"),
     ),
     Mutation(
         "tutorial_gravity_off_by_a_permille",

@@ -469,6 +469,58 @@ static void model_outputs(Inst *m) {}
 static fmi2Status model_step(Inst *m, double t, double h) { return fmi2OK; }
 """
 
+# Integer and Boolean inputs whose values each step copies to outputs: what the unit received
+# (the step's inputs, set before fmi2DoStep; at initialization the start or scenario values).
+ECHO_XML = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Echo" guid="{ec40ec40-1111-4222-8333-444455556666}">
+  <CoSimulation modelIdentifier="echo" canHandleVariableCommunicationStepSize="true"/>
+  <ModelVariables>
+    <ScalarVariable name="u" valueReference="0" causality="input" variability="discrete">
+      <Integer start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="v" valueReference="1" causality="input" variability="discrete">
+      <Integer start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="flag" valueReference="0" causality="input" variability="discrete">
+      <Boolean start="false"/>
+    </ScalarVariable>
+    <ScalarVariable name="seen_u" valueReference="2" causality="output" variability="discrete" initial="exact">
+      <Integer start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="seen_v" valueReference="3" causality="output" variability="discrete" initial="exact">
+      <Integer start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="seen_flag" valueReference="1" causality="output" variability="discrete" initial="exact">
+      <Boolean start="false"/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+      <Unknown index="4" dependencies=""/>
+      <Unknown index="5" dependencies=""/>
+      <Unknown index="6" dependencies=""/>
+    </Outputs>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+ECHO_C = r"""
+#define GUID "{ec40ec40-1111-4222-8333-444455556666}"
+#define N_REAL 0
+#define N_INT 4
+#define N_BOOL 2
+#define N_STR 0
+static const char *CATEGORIES[] = {"logAll"};
+/* PRELUDE */
+static void model_start(Inst *m) {}
+static void model_outputs(Inst *m) {}
+static fmi2Status model_step(Inst *m, double t, double h) {
+    m->i[2] = m->i[0];
+    m->i[3] = m->i[1];
+    m->b[1] = m->b[0];
+    return fmi2OK;
+}
+"""
+
 
 def counter_variant(kind: str) -> tuple[str, str, str]:
     """(identifier, modelDescription.xml, C) of the counter as another exporter's variant:

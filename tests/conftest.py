@@ -14,6 +14,8 @@ import pytest
 from c_fmus import (
     COUNTER_C,
     COUNTER_XML,
+    ECHO_C,
+    ECHO_XML,
     FEEDTHROUGH_C,
     FEEDTHROUGH_XML,
     SINK_C,
@@ -33,7 +35,7 @@ def fmu_dir(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def small_fmus(tmp_path_factory) -> dict:
-    """name -> path: counter, feedthrough (gain 1.5 from its resources), sink, and the
+    """name -> path: counter, feedthrough (gain 1.5 from its resources), sink, echo, and the
     counter's variants fixed, discard and once (c_fmus.counter_variant)."""
     folder = tmp_path_factory.mktemp("c_fmus")
     built = {
@@ -42,6 +44,7 @@ def small_fmus(tmp_path_factory) -> dict:
             folder, "feedthrough", FEEDTHROUGH_XML, FEEDTHROUGH_C, {"gain.txt": "1.5\n"}
         ),
         "sink": build_fmu(folder, "sink", SINK_XML, SINK_C),
+        "echo": build_fmu(folder, "echo", ECHO_XML, ECHO_C),
     }
     for kind in ("fixed", "discard", "once"):
         identifier, xml, c = counter_variant(kind)

@@ -472,6 +472,41 @@ connections: [counter.count -> sink.u]
     )
 
 
+@pytest.mark.parametrize("engine", ["python", "native"])
+def test_a_receiving_unit_shows_the_integers_and_booleans_it_was_given(
+    tmp_path, small_fmus, engine
+):
+    """The echo unit copies its Integer and Boolean inputs to outputs at each step: what the
+    loop set is seen. The counter counts 0, 3, ..., 18 (increment 3, limit 20) and is at its
+    limit from 18 on; Gauss-Seidel feeds echo the counter's output of the same communication
+    point. v holds int32's extremes: its scenario value -2**31, then 2**31 - 1 from the event
+    at t = 0.5 s, which acts on the step that starts there (seen from t = 0.6 s on)."""
+    from master.run import run_scenario
+
+    path = scenario(
+        tmp_path,
+        f"""
+name: echo
+stop_time: 1.0
+auto_connect: false
+units:
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.1, parameters: {{increment: 3, limit: 20}}}}
+  echo: {{fmu: {small_fmus["echo"]}, step: 0.1, inputs: {{v: -2147483648}}}}
+connections: [counter.count -> echo.u, counter.at_limit -> echo.flag]
+events:
+  - {{time: 0.5, set: echo.v, value: 2147483647}}
+""",
+    )
+    out = tmp_path / f"{engine}.mcap"
+    run_scenario(path, out, engine=engine, progress=False)
+    echo = decoded(out)["/echo"]
+    counts = [min(3 * k, 18) for k in range(11)]
+    assert [t for t, _ in echo] == [round(k * 1e8) for k in range(11)]
+    assert field(echo, "seen_u").tolist() == counts
+    assert field(echo, "seen_flag").tolist() == [c + 3 > 20 for c in counts]
+    assert field(echo, "seen_v").tolist() == [-(2**31)] * 6 + [2**31 - 1] * 5
+
+
 def test_boolean_and_string_inputs_from_the_command_line(tmp_path, cosim, small_fmus):
     path = scenario(
         tmp_path,

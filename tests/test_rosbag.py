@@ -18,7 +18,7 @@ from cosim.app.cli import twin_application
 from master.mcap_writer import McapWriter
 from master.rosbag2 import BagError, write_bag
 from master.run import run_scenario
-from master.steering import EventsChannel
+from master.steering import EventsChannel, read_events
 
 APP = twin_application()
 STOP = 0.05
@@ -116,6 +116,19 @@ def test_sequence_numbers_count_per_channel(recordings):
         numbers.setdefault(topic, []).append(sequence)
     for topic, sequence in numbers.items():
         assert sequence == list(range(1, len(sequence) + 1)), topic
+
+
+def test_events_from_a_log_epoch_recording_act_at_their_simulated_times(recordings, tmp_path):
+    """--events-from a run recorded with --log-epoch: its /events log times are the epoch
+    plus the simulated times (20 ms and 30 ms, as events_file wrote them); the replay applies
+    them at those simulated times, so it records what the run without an epoch recorded."""
+    plain_run, epoch_run = recordings
+    assert [(t, target, value) for t, target, value in read_events(epoch_run)] == [
+        (20_000_000, "mechanics.f_ext[1]", 40.0),
+        (30_000_000, "controller.kp[2]", 150.0),
+    ]
+    replay = record(tmp_path, "replay", events_from=epoch_run)
+    assert mcap_messages(replay) == mcap_messages(plain_run)
 
 
 def test_log_epoch_moves_every_log_time_and_stamp_only(recordings):
