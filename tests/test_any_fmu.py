@@ -18,7 +18,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
 from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 
-from c_fmus import COUNTER_C, COUNTER_XML, build_fmu
+from c_fmus import COUNTER_C, COUNTER_XML, FEEDTHROUGH_C, FEEDTHROUGH_XML, build_fmu
 from fmu_helpers import Driven
 from fmpy.fmi1 import FMICallException
 from cosim.app import locations
@@ -230,6 +230,65 @@ connections: [counter.count -> sink.u]
     code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
     assert set(decoded(tmp_path / "r.mcap")) == {"/counter"}
+
+
+def _auto_connect_fmus(folder) -> dict:
+    """Units whose outputs share names with inputs elsewhere (docs/scenarios.md, auto_connect):
+    ``maker``: the counter with its outputs renamed u (Integer) and v (Boolean); ``metres``:
+    the feedthrough with x_in in m; ``real_s`` / ``real_m``: the feedthrough with its input
+    renamed x_own and its output y renamed x_in, in s / in m."""
+    units = '<UnitDefinitions><Unit name="m"/><Unit name="s"/></UnitDefinitions>\n  '
+    maker = COUNTER_XML.replace('name="count"', 'name="u"').replace('name="at_limit"', 'name="v"')
+    through = FEEDTHROUGH_XML.replace("<TypeDefinitions>", units + "<TypeDefinitions>")
+    metres = through.replace('<Real start="0.25"/>', '<Real start="0.25" unit="m"/>')
+    real = through.replace('name="x_in"', 'name="x_own"').replace('name="y"', 'name="x_in"')
+    out = {"maker": build_fmu(folder / "maker", "counter", maker, COUNTER_C)}
+    out["metres"] = build_fmu(folder / "metres", "feedthrough", metres, FEEDTHROUGH_C)
+    for unit in ("s", "m"):
+        xml = real.replace(
+            'name="x_in" valueReference="1" causality="output" '
+            'variability="continuous">\n      <Real/>',
+            'name="x_in" valueReference="1" causality="output" '
+            f'variability="continuous">\n      <Real unit="{unit}"/>',
+        )
+        assert xml != real
+        out[f"real_{unit}"] = build_fmu(folder / f"real_{unit}", "feedthrough", xml, FEEDTHROUGH_C)
+    return out
+
+
+def test_auto_connect_joins_only_one_fitting_output_of_the_same_name(tmp_path, small_fmus):
+    """auto_connect drives a still-open input from the one output of its name elsewhere, of a
+    type that fits and in the same unit, inside the unit's group; never an input a listed
+    connection drives. Ambiguous (two makers of u), a Boolean v for an Integer input, an
+    x_in in s for one in m: left open."""
+    from master.scenario import load_scenario
+    from master.system import require_system
+
+    fmus = _auto_connect_fmus(tmp_path)
+
+    def links(units: str, connections: str = "[]") -> set[str]:
+        path = scenario(
+            tmp_path,
+            f"name: auto\nstop_time: 0.3\nunits:\n{units}connections: {connections}\n",
+            f"s{len(list(tmp_path.glob('s*.yaml')))}.yaml",
+        )
+        system = require_system(load_scenario(path), [])
+        return {f"{l.src_unit}.{l.src_var} -> {l.dst_unit}.{l.dst_var}" for l in system.links}
+
+    def unit(name, fmu, group=None):
+        extra = f", group: {group}" if group else ""
+        return f"  {name}: {{fmu: {fmus.get(fmu) or small_fmus[fmu]}, step: 0.1{extra}}}\n"
+
+    two_makers = unit("a", "maker") + unit("b", "maker") + unit("echo", "echo")
+    assert links(two_makers) == set()  # u ambiguous; v a Boolean, echo.v an Integer
+    assert links(unit("a", "maker") + unit("echo", "echo")) == {"a.u -> echo.u"}
+    grouped = unit("a", "maker", "left") + unit("b", "maker", "right")
+    assert links(grouped + unit("echo", "echo", "left")) == {"a.u -> echo.u"}
+    assert links(grouped + unit("echo", "echo", "right")) == {"b.u -> echo.u"}
+    # a listed connection: the same group's a.u would drive echo.u too, and is not made
+    assert links(grouped + unit("echo", "echo", "left"), "[b.u -> echo.u]") == {"b.u -> echo.u"}
+    assert links(unit("src", "real_s") + unit("dst", "metres")) == set()
+    assert links(unit("src", "real_m") + unit("dst", "metres")) == {"src.x_in -> dst.x_in"}
 
 
 def test_a_declared_fixed_step_must_be_the_step(tmp_path, cosim, small_fmus):

@@ -309,3 +309,56 @@ def test_base_step_and_decimation_survive_the_round_trip(fmu_dir, tmp_path):
     expected = _messages(from_yaml)
     assert sum(m[0] == "/mechanics" for m in expected) == 7  # t = 0, 5, ..., 30 ms
     assert _messages(from_ssp) == expected
+
+
+def _fmi_variables(fmu_bytes: bytes) -> dict[str, tuple[str, str, str | None]]:
+    """name -> (causality, type element, unit) of an FMU's modelDescription.xml, read here
+    with lxml (FMI 2.0: causality defaults to local, a Real's unit may come from its
+    declaredType's SimpleType)."""
+    import io
+
+    with zipfile.ZipFile(io.BytesIO(fmu_bytes)) as zf:
+        md = etree.fromstring(zf.read("modelDescription.xml"))
+    declared = {t.get("name"): t[0].get("unit") for t in md.iterfind("TypeDefinitions/SimpleType")}
+    out = {}
+    for v in md.iterfind("ModelVariables/ScalarVariable"):
+        typed = v[0]
+        unit = typed.get("unit") or declared.get(typed.get("declaredType"))
+        out[v.get("name")] = (v.get("causality", "local"), typed.tag, unit)
+    return out
+
+
+def test_every_connector_is_its_fmu_variable_with_causality_type_and_unit(fmu_dir, tmp_path):
+    """SSP 1.0 (SystemStructureDescription.xsd): a Connector's kind is the FMU variable's
+    causality, its type element (ssc:Real, ssc:Integer, ssc:Boolean) the variable's type, a
+    Real's unit attribute its unit, declared in ssd:Units. Checked for every connector of
+    twin_push against the modelDescription.xml files inside the archive; every input and
+    output of those (Real, Integer, Boolean) is a connector."""
+    from master.ssp import NS_SSC
+
+    archive = _export(SCENARIO_DIR / "twin_push.yaml", fmu_dir, tmp_path / "push.ssp")
+    ns = {"ssd": NS_SSD, "ssc": NS_SSC}
+    with zipfile.ZipFile(archive) as zf:
+        root = etree.fromstring(zf.read("SystemStructure.ssd"))
+        fmus = {
+            c.get("source"): zf.read(c.get("source")) for c in root.iter(f"{{{NS_SSD}}}Component")
+        }
+    declared_units = set(root.xpath("ssd:Units/ssc:Unit/@name", namespaces=ns))
+    checked = 0
+    for component in root.iter(f"{{{NS_SSD}}}Component"):
+        variables = _fmi_variables(fmus[component.get("source")])
+        connectors = component.findall(f"{{{NS_SSD}}}Connectors/{{{NS_SSD}}}Connector")
+        for connector in connectors:
+            causality, type_, unit = variables[connector.get("name")]
+            (element,) = connector
+            assert connector.get("kind") == causality, connector.get("name")
+            assert element.tag == f"{{{NS_SSC}}}{type_}", connector.get("name")
+            assert element.get("unit") == (unit if type_ == "Real" else None), connector.get("name")
+            assert element.get("unit") is None or element.get("unit") in declared_units
+            checked += 1
+        assert {c.get("name") for c in connectors} >= {
+            name
+            for name, (causality, type_, _) in variables.items()
+            if causality in ("input", "output") and type_ in ("Real", "Integer", "Boolean")
+        }
+    assert checked > 100
