@@ -19,6 +19,7 @@ from pathlib import Path
 from unittest import mock
 
 import pytest
+from lxml import etree
 
 from cosim.app.cli import main
 from cosim.app.locations import SCENARIO_DIR
@@ -356,3 +357,51 @@ def test_parameter_bindings_inline_or_of_the_standard_type(archive, work, capsys
         "application/x-ssp-parameter-set, got 'text/csv'",
         capsys,
     )
+
+
+def _bindings(archive: Path, out: Path, bindings: bytes) -> Path:
+    """The archive with mechanics' ParameterBinding replaced by ``bindings``."""
+    binding = (
+        b'<ssd:ParameterBinding type="application/x-ssp-parameter-set" '
+        b'source="resources/mechanics.ssv" />'
+    )
+    return _rewrite(archive, out, SSD, _replace(binding, bindings))
+
+
+def test_parameter_bindings_written_as_the_standard_allows(archive, work):
+    """SSP 1.0 (SystemStructureDescription.xsd, ParameterBinding): of several bindings the
+    later one takes priority for a parameter in both; ``prefix`` is prepended to every name of
+    its parameter set; the type attribute may be left out (its default is
+    application/x-ssp-parameter-set); source is a relative URI (xs:anyURI) resolved against
+    the SSD, ``./resources/...`` included; values in any lexical form of their XML Schema type
+    (xs:double ``2.5E1``, ``+.5``; xs:boolean ``0``; surrounding blanks collapsed)."""
+    from ruamel.yaml import YAML
+
+    later = (
+        b"<ssd:ParameterBinding prefix='f_'><ssd:ParameterValues>"
+        b"<ssv:ParameterSet xmlns:ssv='http://ssp-standard.org/SSP1/SystemStructureParameterValues' version='1.0' name='more'><ssv:Parameters>"
+        b"<ssv:Parameter name='ext[1]'><ssv:Real value=' 2.5E1 '/></ssv:Parameter>"
+        b"<ssv:Parameter name='ext[2]'><ssv:Real value='+.5'/></ssv:Parameter>"
+        b"</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>"
+        b"<ssd:ParameterBinding><ssd:ParameterValues>"
+        b"<ssv:ParameterSet xmlns:ssv='http://ssp-standard.org/SSP1/SystemStructureParameterValues' version='1.0' name='last'><ssv:Parameters>"
+        b"<ssv:Parameter name='armature'><ssv:Boolean value='0'/></ssv:Parameter>"
+        b"</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>"
+    )
+    three = _bindings(
+        archive,
+        work / "three.ssp",
+        b'<ssd:ParameterBinding source="./resources/mechanics.ssv" />' + later,
+    )
+    with zipfile.ZipFile(three) as zf:
+        ssd = etree.fromstring(zf.read(SSD))
+    schema = etree.XMLSchema(
+        etree.parse(str(ROOT / "tests/ssp1_schema/SystemStructureDescription.xsd"))
+    )
+    assert schema.validate(ssd), schema.error_log  # the standard's schema takes it
+    with temporary_folders():
+        first = YAML().load(translate(archive).path.read_text())["units"]["mechanics"]
+        mine = YAML().load(translate(three).path.read_text())["units"]["mechanics"]
+    assert first["parameters"]["armature"] is True
+    assert mine["parameters"] == {**first["parameters"], "armature": False}
+    assert mine["inputs"] == {**first["inputs"], "f_ext[1]": 25.0, "f_ext[2]": 0.5}
