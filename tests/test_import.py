@@ -185,3 +185,107 @@ def test_bad_csv_names_the_row(twin, tmp_path, capsys, defect, expected):
     assert code == 2, err
     assert expected in err, err
     assert "Traceback" not in err
+
+
+MULTI_ARRAY = """std_msgs/MultiArrayLayout layout
+float64[] data
+================================================================================
+MSG: std_msgs/MultiArrayLayout
+std_msgs/MultiArrayDimension[] dim
+uint32 data_offset
+================================================================================
+MSG: std_msgs/MultiArrayDimension
+string label
+uint32 size
+uint32 stride
+"""
+
+
+def _imported(out):
+    t, mech = read_unit_channel(out, "/mechanics")
+    return t, mech, read_unit_channel(out, "/drivetrain")[1], read_unit_channel(out, "/drives")[1]
+
+
+def test_a_bag_with_other_names_order_stamps_and_a_current_array(tmp_path):
+    """Another robot's bag: seven joints (a gripper among them) in another order than the six
+    named with --joints, zero header stamps (the log times count: 5 s on, every 10 ms),
+    positions, velocities and efforts in the joint states, and the currents as
+    std_msgs/msg/Float64MultiArray every 5 ms from 4.99 s. Joint k's values are k + t,
+    -k rad/s, 10 k N m; its current k (t - 5 s) A, linear, so the interpolation onto the
+    joint states' times is exact."""
+    from mcap_ros2.writer import Writer
+
+    order = ["gripper", "j6", "j2", "j4", "j1", "j5", "j3"]
+    k_of = {name: (int(name[1]) if name != "gripper" else 0) for name in order}
+    bag = tmp_path / "other.mcap"
+    with open(bag, "wb") as handle:
+        writer = Writer(handle)
+        states = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        array = writer.register_msgdef("std_msgs/msg/Float64MultiArray", MULTI_ARRAY)
+        for n in range(130):  # currents 4.99 .. 5.635 s
+            ns = 4_990_000_000 + 5_000_000 * n
+            current = [k * (ns * 1e-9 - 5.0) for k in range(1, 7)]
+            layout = {"dim": [], "data_offset": 0}
+            writer.write_message("/currents", array, {"layout": layout, "data": current}, ns, ns)
+        for n in range(50):  # joint states 5.0 .. 5.49 s
+            ns = 5_000_000_000 + 10_000_000 * n
+            t_s = ns * 1e-9
+            message = {
+                "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+                "name": order,
+                "position": [k_of[j] + t_s for j in order],
+                "velocity": [-k_of[j] for j in order],
+                "effort": [10.0 * k_of[j] for j in order],
+            }
+            writer.write_message("/joint_states", states, message, ns, ns)
+        writer.finish()
+    out = tmp_path / "other_import.mcap"
+    joints = "j1,j2,j3,j4,j5,j6"
+    argv = ["import", str(bag), "-o", str(out), "--joints", joints, "--current-topic", "/currents"]
+    assert main(argv) == 0
+    t, mech, drivetrain, drives = _imported(out)
+    t_abs = 5.0 + np.arange(50) * 0.01
+    k = np.arange(1, 7)
+    assert np.array_equal(t, np.round((t_abs - 5.0) * 1e9) / 1e9)
+    assert np.max(np.abs(mech["q"] - (k + t_abs[:, None]))) < 1e-12
+    assert np.array_equal(mech["qd"], np.broadcast_to(-k * 1.0, (50, 6)))
+    assert np.array_equal(drivetrain["tau_j"], np.broadcast_to(10.0 * k, (50, 6)))
+    assert np.max(np.abs(drives["i_q"] - k * (t_abs[:, None] - 5.0))) < 1e-12
+
+
+def test_a_parquet_table_by_a_mapping_file_in_other_units(tmp_path):
+    """A Parquet log whose columns come in another order than the joints, its time in us from
+    1 s on, angles in deg, speeds in deg/s, efforts in mN.m, currents in mA, named by a
+    mapping file: the recording holds SI values (rad, rad/s, N m, A) from t = 0."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    t_us = 1_000_000 + 2_000 * np.arange(40)
+    k = np.arange(1, 7)
+    deg = 10.0 * k + t_us[:, None] * 1e-6
+    columns = {}
+    for j in reversed(range(6)):  # joint 6 first
+        columns[f"a{j + 1}"] = deg[:, j]
+        columns[f"w{j + 1}"] = np.full(40, 90.0 * (j + 1))
+        columns[f"m{j + 1}"] = np.full(40, 500.0 * (j + 1))
+        columns[f"i{j + 1}"] = np.full(40, -250.0 * (j + 1))
+    columns["stamp"] = t_us
+    log = tmp_path / "log.parquet"
+    pq.write_table(pa.table(columns), log)
+    mapping = tmp_path / "map.yaml"
+    names = lambda prefix: "[" + ", ".join(f"{prefix}{j}" for j in range(1, 7)) + "]"  # noqa: E731
+    mapping.write_text(
+        "time: {column: stamp, unit: us}\n"
+        f"position: {{columns: {names('a')}, unit: deg}}\n"
+        f"velocity: {{columns: {names('w')}, unit: deg/s}}\n"
+        f"effort: {{columns: {names('m')}, unit: mN.m}}\n"
+        f"current: {{columns: {names('i')}, unit: mA}}\n"
+    )
+    out = tmp_path / "table.mcap"
+    assert main(["import", str(log), "--map", str(mapping), "-o", str(out)]) == 0
+    t, mech, drivetrain, drives = _imported(out)
+    assert np.max(np.abs(t - 0.002 * np.arange(40))) < 1e-12
+    assert np.max(np.abs(mech["q"] - np.deg2rad(deg))) < 1e-15
+    assert np.max(np.abs(mech["qd"] - k * np.pi / 2)) < 1e-15
+    assert np.max(np.abs(drivetrain["tau_j"] - 0.5 * k)) < 1e-15
+    assert np.max(np.abs(drives["i_q"] + 0.25 * k)) < 1e-15
