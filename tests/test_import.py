@@ -289,3 +289,25 @@ def test_a_parquet_table_by_a_mapping_file_in_other_units(tmp_path):
     assert np.max(np.abs(mech["qd"] - k * np.pi / 2)) < 1e-15
     assert np.max(np.abs(drivetrain["tau_j"] - 0.5 * k)) < 1e-15
     assert np.max(np.abs(drives["i_q"] + 0.25 * k)) < 1e-15
+
+
+def test_an_imported_log_exports_as_a_bag_that_rosbags_reads(tmp_path):
+    """An import is a recording like a run's: `cosim export --format rosbag2` makes a bag of
+    it, and rosbags' AnyReader decodes the joint angles the table held (in rad)."""
+    from rosbags.highlevel import AnyReader
+
+    log = tmp_path / "log.csv"
+    k = np.arange(1, 7)
+    with open(log, "w", newline="") as handle:
+        w = csv.writer(handle)
+        w.writerow(["t"] + [f"q{j}" for j in k])
+        for n in range(5):
+            w.writerow([repr(0.01 * n)] + [repr(float(0.1 * j + n)) for j in k])
+    out = tmp_path / "log.mcap"
+    assert (
+        main(["import", str(log), "--position", ",".join(f"q{j}" for j in k), "-o", str(out)]) == 0
+    )
+    assert main(["export", str(out), "--format", "rosbag2", "-o", str(tmp_path / "bag")]) == 0
+    with AnyReader([tmp_path / "bag"]) as reader:
+        q = [reader.deserialize(raw, c.msgtype).q for c, _, raw in reader.messages()]
+    assert np.max(np.abs(np.array(q) - (0.1 * k + np.arange(5)[:, None]))) < 1e-15

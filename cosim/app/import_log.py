@@ -396,7 +396,7 @@ def write_recording(signals: Signals, out: Path, command: str) -> list[str]:
     out.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(out) as partial, open(partial, "wb") as stream:
         writer = McapWriter(stream, compression="zstd", chunk_size=1 << 20)
-        writer.start(profile="", library="robot-cosim import")
+        writer.start(profile="ros2", library="robot-cosim import")  # ROS 2 tools read it
         writer.add_metadata(
             "scenario", {"name": out.stem, "imported_from": signals.source, "command": command}
         )
