@@ -262,3 +262,70 @@ def test_a_robot_file_that_would_not_load_is_not_written(identified_true, tmp_pa
         "robot.yaml",
         "robot_torque.png",
     ]
+
+
+def test_the_friction_speed_column_is_the_low_passed_encoder_speed(identified_true):
+    """The friction columns are built at the full rate from the encoders' speed and low-passed
+    like the torque (parallel filtering): the viscous column f_v's regressor is then the
+    low-passed central difference of the raw angles, which is the central difference of the
+    low-passed angles, ``Samples.qd``, computed the other way round (both operations linear,
+    the filter's edges dropped). The Coulomb column has the speed's sign on every row used."""
+    from cosim.identification.estimate import _Problem
+
+    _, identified = identified_true
+    samples, est = identified.samples, identified.estimate
+    problem = _Problem(load_robot(), identified.base, samples)
+    for j in range(6):
+        rows = problem.rows[j]
+        columns = problem.friction(j, est.w_brk[j])
+        speed = samples.qd[rows, j]
+        assert np.max(np.abs(columns[:, 2] - speed)) < 1e-9 * np.max(np.abs(speed)), j
+        assert np.all(np.sign(columns[:, 1]) == np.sign(speed)), j
+
+
+def test_standard_deviations_are_the_spread_under_correlated_noise(identified_true):
+    """The reported standard deviations against the spread they stand for: the excitation
+    run's torques plus AR(1) noise (correlation 0.5 between neighbouring samples, 20 times
+    the clean fit's residual) are identified once; at that fit's breakaway speeds and weights
+    the estimate is linear in the torque, so its spread over 300 further noise draws comes
+    from the normal equations (solved here, not by the estimate's code). For AR(1) noise the
+    Newey-West window of 9 lags recovers 87 % of the long-run variance (1 + 2 sum (1 - l/10)
+    0.5^l over l = 1..9 against (1 + 0.5) / (1 - 0.5)): reported / spread about 0.93; white
+    residuals' sandwich would give 0.58."""
+    from dataclasses import replace as with_
+
+    from scipy.signal import lfilter
+
+    from cosim.identification.estimate import _Problem, estimate
+
+    _, identified = identified_true
+    samples, base, prior = identified.samples, identified.base, load_robot()
+    K, rho = len(samples.t), 0.5
+    scale = 20.0 * identified.estimate.sigma
+    rng = np.random.default_rng(5)
+
+    def noise(draws):
+        white = rng.normal(size=(draws, K, 6)) * np.sqrt(1.0 - rho**2)
+        return lfilter([1.0], [1.0, -rho], white, axis=1) * scale
+
+    est = estimate(prior, base, with_(samples, tau=samples.tau + noise(1)[0]))
+    p = _Problem(prior, base, samples)
+    r = p.r
+    F = [p.friction(j, est.w_brk[j]) for j in range(6)]
+    A = np.zeros((r + 18, r + 18))
+    for j in range(6):
+        X = np.zeros((len(p.rows[j]), r + 18))
+        X[:, :r], X[:, r + 3 * j : r + 3 * j + 3] = p.Y[j], F[j]
+        A += X.T @ X / est.sigma[j] ** 2
+    thetas = []
+    for n in noise(300):
+        b = np.zeros(r + 18)
+        for j, rows in enumerate(p.rows):
+            b[:r] += p.Y[j].T @ n[rows, j] / est.sigma[j] ** 2
+            b[r + 3 * j : r + 3 * j + 3] += F[j].T @ n[rows, j] / est.sigma[j] ** 2
+        thetas.append(np.linalg.solve(A, b))
+    spread = np.std(thetas, axis=0)
+    reported = np.concatenate([est.beta_std, est.T_C_std, est.f_v_std])
+    truth = np.concatenate([spread[:r], spread[r + 1 :: 3], spread[r + 2 :: 3]])
+    ratio = reported / truth
+    assert 0.8 < np.median(ratio) < 1.1
