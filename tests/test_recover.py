@@ -19,12 +19,12 @@ SCHEMA = b"float64 x\n"
 PER_CHUNK = 10  # messages (of 16 bytes + record overhead) that fill one chunk
 
 
-START_NS = 123_000_000_000  # the first message's log time
+START_NS = 999_000_000_000  # the first log time: near 1000 s, the 9 digits shown reach 1 us
 
 
 def _stream(messages: int, finish: bool = False, run_metadata: bool = False) -> bytes:
     """A recording as the recorder writes one: profile ros2, start metadata, an attachment,
-    /a and /b interleaved (log time 1 ms apart from 123 s, publish time + 7 ns, sequence from
+    /a and /b interleaved (log time 1 ms apart from 999 s, publish time + 7 ns, sequence from
     1), /c without a schema (schema id 0) every fifth message; at the end, metadata named
     before and after "run" (``notes``, ``scenario``) and a run record if asked."""
     out = io.BytesIO()
@@ -99,7 +99,7 @@ def test_every_message_of_the_whole_chunks_comes_back_with_run_metadata(tmp_path
     run = metadata["run"]
     assert run["status"] == "failed" and "killed" in run["reason"]
     assert run["messages"] == str(len(got)) and float(run["simulated_s"]) == got[-1][4] / 1e9
-    last = got[-1][4]  # whole ms from 123 s: the reason's 9 digits show it exactly
+    last = got[-1][4]  # whole ms from 999 s: the reason shows it to 9 digits
     assert f"t = {last // 10**9}.{last % 10**9 // 10**6:03d} s" in run["reason"]
     assert "run.mcap.part" in run["reason"]
     assert run["reason"].endswith(f"(reading stopped at: {result.stopped_at})")
