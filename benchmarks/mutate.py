@@ -1,0 +1,268 @@
+"""Mutation testing of one module with cosmic-ray: which small changes of the code does no
+test notice? (A benchmark: not run by CI, not part of the README's test command.)
+
+The tool is cosmic-ray (PyPI ``cosmic-ray``), chosen over mutmut because it mutates by
+operators on the module's syntax tree and runs *any* test command per mutant, with a hard
+timeout per run and its results in a session database: the project's tests run as they do
+in CI (``python -m pytest`` on a chosen selection, building the FMUs from the mutated copy),
+a run that hangs is ended and counted, and a run cut short by the time budget can be
+continued. mutmut 3 instead imports the code from its own ``mutants/`` copy inside one
+pytest process, which the project's editable install (an import finder before the path)
+and its subprocess tests (``cosim`` runs, compiled FMUs) defeat.
+
+The repository's files are copied once into a temporary folder (``benchmarks/mutations.py``
+does the same); cosmic-ray mutates the module there, one mutant at a time, and runs the
+module's test selection (below: chosen to run in seconds) with ``PYTHONPATH`` at the copy.
+The selection must pass on the unmutated copy first. Printed: every surviving mutant (its
+diff), those listed as equivalent (with the reason) apart, and the counts: generated, run,
+killed, survived, equivalent, timed out, not run (sample or budget).
+
+    python benchmarks/mutate.py master/recover.py
+    python benchmarks/mutate.py master/steering.py --sample 80 --budget 900
+    python benchmarks/mutate.py --list
+    python benchmarks/mutate.py master/recover.py --report kept.sqlite   # print a kept session
+
+Needs ``pip install cosmic-ray`` (8.9 used). The machine is shared: one module at a time,
+each mutant's tests capped at ``--timeout`` s, the whole run at ``--budget`` s.
+Exit 0 when at most 10 % of the mutants run survive without being equivalent, 1 otherwise,
+2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mutations import ROOT, _env, copy_repository  # noqa: E402
+
+# module -> the tests that should notice a change of it (each selection runs in seconds)
+TESTS = {
+    "master/recover.py": ("tests/test_recover.py",),
+    "master/rosbag2.py": (
+        "tests/test_import.py::test_an_imported_log_exports_as_a_bag_that_rosbags_reads",
+        "tests/test_rosbag.py",
+    ),
+    "master/steering.py": (
+        "tests/test_ranges.py",
+        "tests/test_rosbag.py::test_events_from_a_log_epoch_recording_act_at_their_simulated_times",
+    ),
+    "master/ssp_export.py": (
+        "tests/test_ssp.py::test_every_connector_is_its_fmu_variable_with_causality_type_and_unit",
+        "tests/test_ssp.py::test_parameter_values_are_the_scenario_values",
+        "tests/test_ssp.py::test_enumeration_and_string_connectors_only_where_connected",
+    ),
+    "master/ssp_import.py": ("tests/test_ssp_input.py", "tests/test_ssp.py"),
+    "master/ssp_archive.py": ("tests/test_ssp_input.py",),
+    "master/system.py": ("tests/test_any_fmu.py", "tests/test_validation.py"),
+    "master/recorder.py": ("tests/test_recorder.py", "tests/test_any_fmu.py"),
+    "cosim/app/import_log.py": ("tests/test_import.py",),
+    "cosim/identification": ("tests/test_identify.py",),
+    "fmu_sources/user_unit.py": ("tests/test_user_unit.py", "tests/test_user_unit_checks.py"),
+}
+
+# (module, the mutant's new line, stripped) -> why no test can tell it from the original
+EQUIVALENT: dict[tuple[str, str], str] = {
+    (
+        "master/recover.py",
+        "fcntl.flock(stream.fileno(), fcntl.LOCK_SH ^ fcntl.LOCK_NB)",
+    ): "LOCK_SH and LOCK_NB are distinct bits (1, 4): | and ^ give the same flags",
+    (
+        "master/recover.py",
+        "fcntl.flock(stream.fileno(), fcntl.LOCK_SH + fcntl.LOCK_NB)",
+    ): "LOCK_SH and LOCK_NB are distinct bits (1, 4): | and + give the same flags",
+}
+
+
+def _run(cmd: list[str], copy: Path, timeout: float | None = None, **kw):
+    return subprocess.run(
+        cmd, cwd=copy, env=_env(copy), text=True, capture_output=True, timeout=timeout, **kw
+    )
+
+
+def _config(module: str, tests: tuple[str, ...], timeout_s: float) -> str:
+    command = f"{sys.executable} -m pytest -x -q --tb=no -p no:cacheprovider " + " ".join(tests)
+    return (
+        "[cosmic-ray]\n"
+        f'module-path = "{module}"\n'
+        f"timeout = {timeout_s}\n"
+        "excluded-modules = []\n"
+        f'test-command = "{command}"\n'
+        "[cosmic-ray.distributor]\n"
+        'name = "local"\n'
+    )
+
+
+def equivalent(module: str, operator: str, diff: str) -> str | None:
+    """Why a surviving mutant cannot be told from the original, or None: listed in EQUIVALENT,
+    or an operator swapped inside a ``def`` line's type annotations (``str | Path``): every
+    module has ``from __future__ import annotations``, so they are never evaluated."""
+    new = _new_line(diff)
+    if (module, new) in EQUIVALENT:
+        return EQUIVALENT[(module, new)]
+    if operator.startswith("core/ReplaceBinaryOperator_BitOr_") and new.startswith("def "):
+        return "an annotation's | (annotations are not evaluated)"
+    return None
+
+
+def _new_line(diff: str) -> str:
+    added = [
+        line[1:].strip()
+        for line in (diff or "").splitlines()
+        if line.startswith("+") and not line.startswith("+++")
+    ]
+    return added[0] if added else ""
+
+
+def _skip_all_but(session: Path, keep: int, seed: int) -> int:
+    """Mark all but ``keep`` randomly chosen mutants as skipped; returns how many skipped."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import WorkResult, WorkerOutcome
+
+    with use_db(str(session), WorkDB.Mode.open) as db:
+        jobs = sorted(item.job_id for item in db.pending_work_items)
+        random.Random(seed).shuffle(jobs)
+        skipped = jobs[keep:]
+        if skipped:
+            db.set_multiple_results(skipped, WorkResult(worker_outcome=WorkerOutcome.SKIPPED))
+    return len(skipped)
+
+
+def _results(session: Path):
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    with use_db(str(session), WorkDB.Mode.open) as db:
+        return db.num_work_items, list(db.completed_work_items)
+
+
+def report(module: str, session: Path) -> tuple[dict, list]:
+    from cosmic_ray.work_item import TestOutcome, WorkerOutcome
+
+    generated, done = _results(session)
+    counts = dict.fromkeys(
+        ("generated", "run", "killed", "survived", "equivalent", "timed out", "not run"), 0
+    )
+    counts["generated"] = generated
+    survivors = []
+    for item, result in done:
+        if result.worker_outcome == WorkerOutcome.SKIPPED:
+            continue
+        counts["run"] += 1
+        if result.test_outcome == TestOutcome.SURVIVED:
+            operator = item.mutations[0].operator_name
+            reason = equivalent(str(item.mutations[0].module_path), operator, result.diff)
+            if reason:
+                counts["equivalent"] += 1
+            else:
+                counts["survived"] += 1
+            survivors.append((item, result, reason))
+        else:
+            counts["killed"] += 1
+            if result.output == "timeout":
+                counts["timed out"] += 1
+    counts["not run"] = generated - counts["run"]
+    return counts, survivors
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("module", nargs="?", help="a module (or package folder) of TESTS")
+    parser.add_argument("--list", action="store_true", help="the modules and their tests")
+    parser.add_argument("--sample", type=int, help="run only this many mutants, drawn at random")
+    parser.add_argument("--seed", type=int, default=31, help="of the sample (default 31)")
+    parser.add_argument("--timeout", type=float, default=60.0, help="s per mutant's tests")
+    parser.add_argument("--budget", type=float, default=1800.0, help="s for all the mutants")
+    parser.add_argument("--keep", type=Path, help="copy the session database here")
+    parser.add_argument("--report", type=Path, help="print a kept session of MODULE, run nothing")
+    args = parser.parse_args(argv)
+    if args.list:
+        for module, tests in TESTS.items():
+            print(f"{module:28s} {' '.join(tests)}")
+        return 0
+    if args.module not in TESTS:
+        parser.error(f"module {args.module!r}: expected one of {', '.join(TESTS)} (see --list)")
+    if args.report:
+        if not args.report.is_file():
+            parser.error(f"--report {args.report}: no such file")
+        return _print(args.module, args.report)
+    tests = TESTS[args.module]
+    try:
+        import cosmic_ray  # noqa: F401
+    except ImportError:
+        parser.error("cosmic-ray is not installed: pip install cosmic-ray")
+
+    with tempfile.TemporaryDirectory(prefix="cosim_mutate_") as tmp:
+        copy = Path(tmp) / "repo"
+        copy_repository(ROOT, copy)
+        started = time.monotonic()
+        base = _run([sys.executable, "-m", "pytest", "-x", "-q", "--tb=short", *tests], copy)
+        print(
+            f"baseline: {' '.join(tests)}: exit {base.returncode} "
+            f"({time.monotonic() - started:.0f} s)",
+            flush=True,
+        )
+        if base.returncode != 0:
+            print(base.stdout[-3000:])
+            return 1
+        config, session = Path(tmp) / "cr.toml", Path(tmp) / "session.sqlite"
+        config.write_text(_config(args.module, tests, args.timeout))
+        init = _run(
+            [sys.executable, "-m", "cosmic_ray.cli", "init", str(config), str(session)], copy
+        )
+        if init.returncode != 0:
+            print(init.stdout, init.stderr)
+            return 1
+        if args.sample is not None:
+            _skip_all_but(session, args.sample, args.seed)
+        _execute(config, session, copy, args.budget)
+        if args.keep:
+            shutil.copy(session, args.keep)
+        return _print(args.module, session)
+
+
+def _execute(config: Path, session: Path, copy: Path, budget_s: float) -> None:
+    """cosmic-ray's exec in its own process group, ended with its tests at the budget."""
+    cmd = [sys.executable, "-m", "cosmic_ray.cli", "exec", str(config), str(session)]
+    proc = subprocess.Popen(
+        cmd, cwd=copy, env=_env(copy), stdout=subprocess.DEVNULL, start_new_session=True
+    )
+    try:
+        proc.wait(timeout=budget_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait()
+        print(f"budget of {budget_s:.0f} s spent: the rest not run", flush=True)
+
+
+def _print(module: str, session: Path) -> int:
+    counts, survivors = report(module, session)
+    for item, result, reason in survivors:
+        spec = item.mutations[0]
+        print(
+            f"\n{'EQUIVALENT' if reason else 'SURVIVED'} {spec.module_path}:"
+            f"{spec.start_pos[0]} {spec.operator_name} #{spec.occurrence}"
+            + (f" - {reason}" if reason else "")
+        )
+        print(
+            "\n".join(
+                line
+                for line in (result.diff or "").splitlines()
+                if line[:1] in "+-" and line[:3] not in ("+++", "---")
+            )
+        )
+    print(f"\n{module}: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    share = counts["survived"] / counts["run"] if counts["run"] else 0.0
+    print(f"surviving, not equivalent: {100 * share:.1f} % of the mutants run")
+    return 0 if share <= 0.10 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
