@@ -51,10 +51,7 @@ TESTS = {
         "tests/test_import.py::test_an_imported_log_exports_as_a_bag_that_rosbags_reads",
         "tests/test_rosbag.py",
     ),
-    "master/steering.py": (
-        "tests/test_ranges.py",
-        "tests/test_rosbag.py::test_events_from_a_log_epoch_recording_act_at_their_simulated_times",
-    ),
+    "master/steering.py": ("tests/test_steering.py", "tests/test_ranges.py"),
     "master/ssp_export.py": (
         "tests/test_ssp.py::test_every_connector_is_its_fmu_variable_with_causality_type_and_unit",
         "tests/test_ssp.py::test_parameter_values_are_the_scenario_values",

@@ -1,0 +1,172 @@
+"""Changes while a run goes (master/steering.py), fast, on the hand-written C units: what may
+be set and as which type, the /events message against mcap's own ROS 2 encoder and decoder
+(a second CDR implementation), and the replay's times."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from mcap_ros2.writer import Writer
+
+from master.scenario import load_scenario
+from master.steering import (
+    EVENT_SCHEMA,
+    EVENT_SCHEMA_NAME,
+    EventsFileError,
+    Replay,
+    check_change,
+    decode_event,
+    encode_event,
+    replay_from,
+    settable,
+)
+from master.system import require_system
+
+
+@pytest.fixture
+def system(tmp_path, small_fmus):
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        f"""
+name: steer
+stop_time: 1.0
+units:
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.1}}
+  through: {{fmu: {small_fmus["feedthrough"]}, step: 0.1, inputs: {{label_in: from yaml}}}}
+  echo: {{fmu: {small_fmus["echo"]}, step: 0.1}}
+connections: [counter.count -> echo.u]
+"""
+    )
+    return require_system(load_scenario(path), [])
+
+
+def test_what_may_be_set_and_its_start(system):
+    """The unconnected inputs (not echo.u, which the counter drives); none of the counter's
+    fixed parameters; each starting where the run starts it: the scenario's value, else the
+    FMU's start value (tests/c_fmus.py)."""
+    targets = settable(system)
+    assert set(targets) == {
+        "through.flag_in",
+        "through.label_in",
+        "through.mode_in",
+        "through.n_in",
+        "through.x_in",
+        "echo.v",
+        "echo.flag",
+    }
+    starts = {name: (t.type, t.kind, t.start) for name, t in targets.items()}
+    assert starts["through.label_in"] == ("String", "input", "from yaml")
+    assert starts["through.x_in"] == ("Real", "input", 0.25)
+    assert starts["through.n_in"] == ("Integer", "input", 7)
+    assert starts["through.mode_in"] == ("Enumeration", "input", 2)
+    assert starts["through.flag_in"] == ("Boolean", "input", True)
+    assert starts["echo.flag"] == ("Boolean", "input", False)
+
+
+@pytest.mark.parametrize(
+    "target, value, expected",
+    [
+        ("through.x_in", 2, 2.0),
+        ("through.x_in", -1.5e300, -1.5e300),
+        ("through.n_in", 3.0, 3),
+        ("through.n_in", -(2**31), -(2**31)),
+        ("through.mode_in", 3, 3),
+        ("through.flag_in", False, False),
+        ("through.label_in", 12, "12"),
+    ],
+)
+def test_a_change_is_of_the_variables_type(system, target, value, expected):
+    unit, var, got = check_change(settable(system), target, value)
+    assert (f"{unit}.{var}", got, type(got)) == (target, expected, type(expected))
+
+
+@pytest.mark.parametrize(
+    "target, value, message",
+    [
+        ("through.x_in", True, "through.x_in: expected a finite number, got True"),
+        ("through.x_in", "1", "through.x_in: expected a finite number, got '1'"),
+        ("through.x_in", math.inf, "through.x_in: expected a finite number, got inf"),
+        ("through.x_in", math.nan, "through.x_in: expected a finite number, got nan"),
+        ("through.n_in", 2.5, "through.n_in: expected an integer, got 2.5"),
+        ("through.n_in", True, "through.n_in: expected an integer, got True"),
+        ("through.n_in", "2", "through.n_in: expected an integer, got '2'"),
+        ("through.flag_in", 1, "through.flag_in: expected true or false, got 1"),
+        ("echo.u", 1, "'echo.u' cannot be set while running: expected an unconnected input"),
+        ("counter.limit", 1, "'counter.limit' cannot be set while running"),
+    ],
+)
+def test_a_change_of_another_type_is_refused_naming_it(system, target, value, message):
+    with pytest.raises(ValueError) as error:
+        check_change(settable(system), target, value)
+    assert str(error.value).startswith(message)
+
+
+VALUES = [1.5, -3, 0.1, 1e300, True, "a text", 2**40]
+
+
+@pytest.mark.parametrize("value", VALUES, ids=repr)
+def test_an_event_message_is_what_the_ros2_encoder_writes_and_reads(value):
+    """cosim/msg/Event as encode_event writes it is the message mcap's ROS 2 writer writes
+    from the same fields; its decoder reads encode_event's bytes back: the value as JSON
+    text, the number (NaN for a text)."""
+    number = math.nan if isinstance(value, str) else float(value)
+    fields = {"target": "unit.var[2]", "value": json.dumps(value), "number": number}
+    stream = io.BytesIO()
+    writer = Writer(stream)
+    schema = writer.register_msgdef(EVENT_SCHEMA_NAME, EVENT_SCHEMA)
+    writer.write_message("/events", schema, fields, log_time=1, publish_time=1)
+    writer.finish()
+    stream.seek(0)
+    ((_, _, message, decoded),) = make_reader(
+        stream, decoder_factories=[DecoderFactory()]
+    ).iter_decoded_messages()
+    ours = encode_event("unit.var[2]", value)
+    if isinstance(value, str):  # NaN's bits may differ: compare all but the number
+        assert ours[:-8] == message.data[:-8] and math.isnan(decoded.number)
+    else:
+        assert ours == message.data
+    assert decode_event(message.data) == ("unit.var[2]", value)
+    assert decoded.value == json.dumps(value) and decoded.target == "unit.var[2]"
+
+
+def test_the_replay_applies_each_change_at_its_time_only():
+    replay = Replay(
+        [
+            (200_000_000, "a", "x", 1.0),
+            (200_000_000, "b", "y", 2),
+            (500_000_000, "a", "x", 3.0),
+        ]
+    )
+    assert replay.change_times() == [200_000_000, 500_000_000]
+    assert replay.changes(200_000_000) == [("a", "x", 1.0), ("b", "y", 2)]
+    assert replay.changes(500_000_000) == [("a", "x", 3.0)]
+    assert replay.changes(300_000_000) == []
+
+
+def _events_file(path, events):
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        schema = writer.register_msgdef(EVENT_SCHEMA_NAME, EVENT_SCHEMA)
+        for t_ns, target, value in events:
+            fields = {"target": target, "value": json.dumps(value), "number": float(value)}
+            writer.write_message("/events", schema, fields, log_time=t_ns, publish_time=t_ns)
+        writer.finish()
+    return path
+
+
+def test_replay_from_a_file_checks_each_change_and_its_time(system, tmp_path):
+    good = _events_file(tmp_path / "good.mcap", [(300_000_000, "through.n_in", 5)])
+    assert replay_from(good, system).events == [(300_000_000, "through", "n_in", 5)]
+    off = _events_file(tmp_path / "off.mcap", [(250_000_000, "through.n_in", 5)])
+    with pytest.raises(EventsFileError, match=r"/events at t = 0\.25 s: not a base step"):
+        replay_from(off, system)
+    wrong = _events_file(tmp_path / "wrong.mcap", [(300_000_000, "through.n_in", 1.5)])
+    with pytest.raises(EventsFileError, match=r"t = 0\.3 s: through\.n_in: expected an integer"):
+        replay_from(wrong, system)
+    with pytest.raises(EventsFileError, match="cannot read"):
+        replay_from(tmp_path / "none.mcap", system)
