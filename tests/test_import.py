@@ -311,3 +311,134 @@ def test_an_imported_log_exports_as_a_bag_that_rosbags_reads(tmp_path):
     with AnyReader([tmp_path / "bag"]) as reader:
         q = [reader.deserialize(raw, c.msgtype).q for c, _, raw in reader.messages()]
     assert np.max(np.abs(np.array(q) - (0.1 * k + np.arange(5)[:, None]))) < 1e-15
+
+
+def _states_bag(path, states, extra=()):
+    """A bag of sensor_msgs/msg/JointState: ``states`` on /joint_states and ``extra`` on
+    /extra, each (log time ns, header stamp ns, names, values: positions or efforts)."""
+    from mcap_ros2.writer import Writer
+
+    with open(path, "wb") as handle:
+        writer = Writer(handle)
+        schema = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        for topic, rows, key in (
+            ("/joint_states", states, "position"),
+            ("/extra", extra, "effort"),
+        ):
+            for log_ns, stamp_ns, names, values in rows:
+                message = {
+                    "header": {
+                        "stamp": {"sec": stamp_ns // 10**9, "nanosec": stamp_ns % 10**9},
+                        "frame_id": "",
+                    },
+                    "name": names,
+                    "position": [],
+                    "velocity": [],
+                    "effort": [],
+                }
+                message[key] = list(values)
+                writer.write_message(topic, schema, message, log_ns, log_ns)
+        writer.finish()
+    return path
+
+
+JOINTS = [f"j{k}" for k in range(1, 7)]
+
+
+def _refused(argv, capsys) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    return err.strip()
+
+
+def test_bag_problems_name_the_message(tmp_path, capsys):
+    """Seven joints without --joints; a joint state at the time of the one before; efforts
+    on /extra that end before the joint states do: refused, naming the message (its number
+    among the bag's messages read) and the times."""
+    ms = 10**6
+    seven = ["gripper", *JOINTS]
+    bag = _states_bag(
+        tmp_path / "seven.mcap", [(k * ms + ms, 0, seven, [0.0] * 7) for k in range(3)]
+    )
+    err = _refused(["import", str(bag), "-o", str(tmp_path / "x.mcap")], capsys)
+    assert err == (
+        f"cosim import: {bag}: message 0: expected 6 joints, got 7 "
+        "(gripper, j1, j2, j3, j4, j5, j6); name them with --joints"
+    )
+    times = [1, 2, 3, 3, 4]  # ms: message 3 repeats message 2's time
+    bag = _states_bag(tmp_path / "same.mcap", [(t * ms, 0, JOINTS, [0.0] * 6) for t in times])
+    err = _refused(["import", str(bag), "-o", str(tmp_path / "x.mcap")], capsys)
+    assert err == (
+        f"cosim import: {bag}: message 3: time 0.003 s does not increase (previous message 0.003 s)"
+    )
+    states = [(t * ms, 0, JOINTS, [0.0] * 6) for t in range(1, 6)]
+    extra = [(t * ms, 0, JOINTS, [1.0] * 6) for t in range(0, 4)]
+    bag = _states_bag(tmp_path / "short.mcap", states, extra)
+    argv = ["import", str(bag), "-o", str(tmp_path / "x.mcap"), "--current-topic", "/extra"]
+    err = _refused(argv, capsys)
+    assert err == (
+        f"cosim import: {bag}: /extra covers 0 .. 0.003 s, the joint states 0.001 .. 0.005 s"
+    )
+    extra = [(t * ms, 0, JOINTS, [1.0] * 6) for t in range(2, 7)]  # starts late
+    bag = _states_bag(tmp_path / "late.mcap", states, extra)
+    argv[1] = str(bag)
+    err = _refused(argv, capsys)
+    assert err == (
+        f"cosim import: {bag}: /extra covers 0.002 .. 0.006 s, the joint states 0.001 .. 0.005 s"
+    )
+
+
+def test_efforts_on_a_second_topic_are_placed_by_their_header_stamps(tmp_path):
+    """Efforts logged 0.5 s late (their log times), stamped when measured: the stamps place
+    them (effort k ms at the joint state stamped k ms, k = 1..5)."""
+    ms = 10**6
+    states = [(k * ms, k * ms, JOINTS, [0.0] * 6) for k in range(1, 6)]
+    extra = [(k * ms + 500 * ms, k * ms, JOINTS, [float(k)] * 6) for k in range(1, 6)]
+    bag = _states_bag(tmp_path / "late_log.mcap", states, extra)
+    out = tmp_path / "x.mcap"
+    assert main(["import", str(bag), "-o", str(out), "--effort-topic", "/extra"]) == 0
+    drivetrain = read_unit_channel(out, "/drivetrain")[1]
+    assert drivetrain["tau_j"][:, 0].tolist() == [1.0, 2.0, 3.0, 4.0, 5.0]
+
+
+def _csv(path, times, first=None):
+    with open(path, "w", newline="") as handle:
+        w = csv.writer(handle)
+        w.writerow(["t", *JOINTS])
+        for k, t in enumerate(times):
+            w.writerow([repr(t)] + [repr(first[k] if first and k < len(first) else 0.0)] * 6)
+    return path
+
+
+def test_table_problems_name_the_row(tmp_path, capsys):
+    """Rows count from 1 after the header: a value that is not a number in row 2, a time
+    within a nanosecond of the row before, a time going back in the last row; an unreadable
+    Parquet file names the reader's reason."""
+    flags = ["--position", ",".join(JOINTS), "-o", str(tmp_path / "x.mcap")]
+    log = _csv(tmp_path / "nan.csv", [0.0, 0.1, 0.2], first=[0.0, float("nan")])
+    err = _refused(["import", str(log), *flags], capsys)
+    assert err == f"cosim import: {log}: row 2: column j1: value is not a finite number"
+    log = _csv(tmp_path / "close.csv", [0.0, 0.5, 0.5 + 4e-10, 1.0])
+    err = _refused(["import", str(log), *flags], capsys)
+    assert err == (
+        f"cosim import: {log}: row 3: time 0.5000000004 s is within a nanosecond of "
+        "the previous row's 0.5 s (a recording's times are whole nanoseconds)"
+    )
+    log = _csv(tmp_path / "back.csv", [0.0, 0.1, 0.2, 0.15])
+    err = _refused(["import", str(log), *flags], capsys)
+    assert err == f"cosim import: {log}: row 4: time 0.15 s does not increase (previous row 0.2 s)"
+    broken = tmp_path / "broken.parquet"
+    broken.write_bytes(b"not a parquet file")
+    err = _refused(["import", str(broken), *flags], capsys)
+    assert err == (
+        f"cosim import: {broken}: cannot read the table: Parquet magic bytes not found in "
+        "footer. Either the file is corrupted or this is not a parquet file."
+    )
+
+
+def test_without_o_the_recording_goes_to_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    log = _csv(tmp_path / "shift.csv", [0.0, 0.1, 0.2])
+    assert main(["import", str(log), "--position", ",".join(JOINTS)]) == 0
+    assert (tmp_path / "runs" / "shift.mcap").is_file()
