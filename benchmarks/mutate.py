@@ -21,6 +21,7 @@ killed, survived, equivalent, timed out, not run (sample or budget).
     python benchmarks/mutate.py master/steering.py --sample 80 --budget 900
     python benchmarks/mutate.py --list
     python benchmarks/mutate.py master/recover.py --report kept.sqlite   # print a kept session
+    python benchmarks/mutate.py cosim/app/import_log.py --same-as kept.sqlite  # its mutants again
 
 Needs ``pip install cosmic-ray`` (8.9 used). The machine is shared: one module at a time,
 each mutant's tests capped at ``--timeout`` s, the whole run at ``--budget`` s.
@@ -33,6 +34,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -76,6 +78,10 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "master/recover.py",
         "fcntl.flock(stream.fileno(), fcntl.LOCK_SH + fcntl.LOCK_NB)",
     ): "LOCK_SH and LOCK_NB are distinct bits (1, 4): | and + give the same flags",
+    (
+        "cosim/app/import_log.py",
+        'writer = McapWriter(stream, compression="zstd", chunk_size=1 | 20)',
+    ): "chunks of 21 bytes instead of 1 MiB: the same records and messages, in more chunks",
 }
 
 
@@ -102,32 +108,56 @@ def equivalent(module: str, operator: str, diff: str) -> str | None:
     """Why a surviving mutant cannot be told from the original, or None: listed in EQUIVALENT,
     or an operator swapped inside a ``def`` line's type annotations (``str | Path``): every
     module has ``from __future__ import annotations``, so they are never evaluated."""
-    new = _new_line(diff)
+    new, old = _changed_line(diff, "+"), _changed_line(diff, "-")
     if (module, new) in EQUIVALENT:
         return EQUIVALENT[(module, new)]
-    if operator.startswith("core/ReplaceBinaryOperator_BitOr_") and new.startswith("def "):
+    if operator.startswith("core/ReplaceBinaryOperator_BitOr_") and (
+        old.startswith("def ") or _ANNOTATED_PARAMETER.fullmatch(old)
+    ):
         return "an annotation's | (annotations are not evaluated)"
     return None
 
 
-def _new_line(diff: str) -> str:
-    added = [
+_ANNOTATED_PARAMETER = re.compile(r"\w+: [^=]*\|[^=]*,?")  # a signature's line `name: A | B,`
+
+
+def _changed_line(diff: str, sign: str) -> str:
+    """The first line the diff adds (``+``) or removes (``-``), stripped."""
+    lines = [
         line[1:].strip()
         for line in (diff or "").splitlines()
-        if line.startswith("+") and not line.startswith("+++")
+        if line.startswith(sign) and not line.startswith(sign * 3)
     ]
-    return added[0] if added else ""
+    return lines[0] if lines else ""
 
 
-def _skip_all_but(session: Path, keep: int, seed: int) -> int:
-    """Mark all but ``keep`` randomly chosen mutants as skipped; returns how many skipped."""
+def _key(item) -> tuple:
+    spec = item.mutations[0]
+    return str(spec.module_path), spec.operator_name, spec.occurrence
+
+
+def _run_keys(session: Path) -> set[tuple]:
+    """The mutants a kept session ran (not skipped)."""
+    from cosmic_ray.work_item import WorkerOutcome
+
+    _, done = _results(session)
+    return {_key(i) for i, r in done if r.worker_outcome != WorkerOutcome.SKIPPED}
+
+
+def _skip_all_but(session: Path, keep: int | None, seed: int, same_as: Path | None) -> int:
+    """Mark as skipped all mutants but ``keep`` drawn at random (seeded, in a fixed order)
+    or, with ``same_as``, all but those that kept session ran; returns how many skipped."""
     from cosmic_ray.work_db import WorkDB, use_db
     from cosmic_ray.work_item import WorkResult, WorkerOutcome
 
+    wanted = _run_keys(same_as) if same_as else None
     with use_db(str(session), WorkDB.Mode.open) as db:
-        jobs = sorted(item.job_id for item in db.pending_work_items)
-        random.Random(seed).shuffle(jobs)
-        skipped = jobs[keep:]
+        items = sorted(db.pending_work_items, key=_key)
+        if wanted is not None:
+            skipped = [i.job_id for i in items if _key(i) not in wanted]
+        else:
+            random.Random(seed).shuffle(items)
+            skipped = [i.job_id for i in items[keep:]]
         if skipped:
             db.set_multiple_results(skipped, WorkResult(worker_outcome=WorkerOutcome.SKIPPED))
     return len(skipped)
@@ -179,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget", type=float, default=1800.0, help="s for all the mutants")
     parser.add_argument("--keep", type=Path, help="copy the session database here")
     parser.add_argument("--report", type=Path, help="print a kept session of MODULE, run nothing")
+    parser.add_argument("--same-as", type=Path, help="run the mutants a kept session ran")
     args = parser.parse_args(argv)
     if args.list:
         for module, tests in TESTS.items():
@@ -217,8 +248,8 @@ def main(argv: list[str] | None = None) -> int:
         if init.returncode != 0:
             print(init.stdout, init.stderr)
             return 1
-        if args.sample is not None:
-            _skip_all_but(session, args.sample, args.seed)
+        if args.sample is not None or args.same_as:
+            _skip_all_but(session, args.sample, args.seed, args.same_as)
         _execute(config, session, copy, args.budget)
         if args.keep:
             shutil.copy(session, args.keep)
