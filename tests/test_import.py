@@ -425,9 +425,9 @@ def test_table_problems_name_the_row(tmp_path, capsys):
         f"cosim import: {log}: row 3: time 0.5000000004 s is within a nanosecond of "
         "the previous row's 0.5 s (a recording's times are whole nanoseconds)"
     )
-    log = _csv(tmp_path / "back.csv", [0.0, 0.1, 0.2, 0.15])
+    log = _csv(tmp_path / "back.csv", [0.0, 0.1, 0.2, 0.3, 0.25])  # an odd number of rows
     err = _refused(["import", str(log), *flags], capsys)
-    assert err == f"cosim import: {log}: row 4: time 0.15 s does not increase (previous row 0.2 s)"
+    assert err == f"cosim import: {log}: row 5: time 0.25 s does not increase (previous row 0.3 s)"
     broken = tmp_path / "broken.parquet"
     broken.write_bytes(b"not a parquet file")
     err = _refused(["import", str(broken), *flags], capsys)
