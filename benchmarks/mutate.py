@@ -82,6 +82,22 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "cosim/app/import_log.py",
         'writer = McapWriter(stream, compression="zstd", chunk_size=1 | 20)',
     ): "chunks of 21 bytes instead of 1 MiB: the same records and messages, in more chunks",
+    (
+        "master/steering.py",
+        'return pad + struct.pack("<I", len(data)) + data, offset + len(pad) % 4 + len(data)',
+    ): "each string's end 4 bytes short: the next string's padding (mod 4) and, after the two "
+    "strings, the number's (mod 8) are the same",
+    (
+        "master/steering.py",
+        'start = 0.0 if var.type >= "Real" else ""',
+    ): "a start of None is never reached: an input without a start value is refused at "
+    "validate unless the scenario gives one, and parameters have start values",
+    ("master/steering.py", "@dataclass(frozen=False)"): "no code changes or hashes a Settable",
+    (
+        "master/steering.py",
+        "topics=[EVENTS_TOPIC], log_time_order=True",
+    ): "the replay applies each change at its own time; mcap's time order keeps the file's "
+    "order among equal times, so the same changes are applied in the same order",
 }
 
 

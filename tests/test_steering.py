@@ -13,6 +13,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer
 
+from c_fmus import COUNTER_C, COUNTER_XML, build_fmu
+from master.mcap_writer import McapWriter
 from master.scenario import load_scenario
 from master.steering import (
     EVENT_SCHEMA,
@@ -30,13 +32,24 @@ from master.system import require_system
 
 @pytest.fixture
 def system(tmp_path, small_fmus):
+    """The counter with its increment a tunable calculatedParameter (not settable: FMI 2.0
+    lets a master set parameters and inputs, not what the FMU calculates), the feedthrough,
+    and echo with u connected."""
+    xml = COUNTER_XML.replace(
+        'name="increment" valueReference="1" causality="parameter" variability="fixed">\n'
+        '      <Integer start="1"/>',
+        'name="increment" valueReference="1" causality="calculatedParameter" '
+        'variability="tunable" initial="calculated">\n      <Integer/>',
+    )
+    assert xml != COUNTER_XML
+    counter = build_fmu(tmp_path / "calculated", "counter", xml, COUNTER_C)
     path = tmp_path / "s.yaml"
     path.write_text(
         f"""
 name: steer
 stop_time: 1.0
 units:
-  counter: {{fmu: {small_fmus["counter"]}, step: 0.1}}
+  counter: {{fmu: {counter}, step: 0.1}}
   through: {{fmu: {small_fmus["feedthrough"]}, step: 0.1, inputs: {{label_in: from yaml}}}}
   echo: {{fmu: {small_fmus["echo"]}, step: 0.1}}
 connections: [counter.count -> echo.u]
@@ -59,6 +72,7 @@ def test_what_may_be_set_and_its_start(system):
         "echo.v",
         "echo.flag",
     }
+    assert all(t.target == name for name, t in targets.items())
     starts = {name: (t.type, t.kind, t.start) for name, t in targets.items()}
     assert starts["through.label_in"] == ("String", "input", "from yaml")
     assert starts["through.x_in"] == ("Real", "input", 0.25)
@@ -106,16 +120,18 @@ def test_a_change_of_another_type_is_refused_naming_it(system, target, value, me
     assert str(error.value).startswith(message)
 
 
-VALUES = [1.5, -3, 0.1, 1e300, True, "a text", 2**40]
+VALUES = [1.5, -3, 0.1, 1e300, True, "a text", 2**40, "a longer text of 30 characters"]
+TARGETS = ["unit.var[2]", "through.x_in", "a.b", "a_unit_named_at_length.v"]  # paddings 0..3
 
 
+@pytest.mark.parametrize("target", TARGETS)
 @pytest.mark.parametrize("value", VALUES, ids=repr)
-def test_an_event_message_is_what_the_ros2_encoder_writes_and_reads(value):
+def test_an_event_message_is_what_the_ros2_encoder_writes_and_reads(value, target):
     """cosim/msg/Event as encode_event writes it is the message mcap's ROS 2 writer writes
     from the same fields; its decoder reads encode_event's bytes back: the value as JSON
     text, the number (NaN for a text)."""
     number = math.nan if isinstance(value, str) else float(value)
-    fields = {"target": "unit.var[2]", "value": json.dumps(value), "number": number}
+    fields = {"target": target, "value": json.dumps(value), "number": number}
     stream = io.BytesIO()
     writer = Writer(stream)
     schema = writer.register_msgdef(EVENT_SCHEMA_NAME, EVENT_SCHEMA)
@@ -125,13 +141,13 @@ def test_an_event_message_is_what_the_ros2_encoder_writes_and_reads(value):
     ((_, _, message, decoded),) = make_reader(
         stream, decoder_factories=[DecoderFactory()]
     ).iter_decoded_messages()
-    ours = encode_event("unit.var[2]", value)
+    ours = encode_event(target, value)
     if isinstance(value, str):  # NaN's bits may differ: compare all but the number
         assert ours[:-8] == message.data[:-8] and math.isnan(decoded.number)
     else:
         assert ours == message.data
-    assert decode_event(message.data) == ("unit.var[2]", value)
-    assert decoded.value == json.dumps(value) and decoded.target == "unit.var[2]"
+    assert decode_event(message.data) == (target, value)
+    assert decoded.value == json.dumps(value) and decoded.target == target
 
 
 def test_the_replay_applies_each_change_at_its_time_only():
@@ -160,13 +176,50 @@ def _events_file(path, events):
 
 
 def test_replay_from_a_file_checks_each_change_and_its_time(system, tmp_path):
-    good = _events_file(tmp_path / "good.mcap", [(300_000_000, "through.n_in", 5)])
-    assert replay_from(good, system).events == [(300_000_000, "through", "n_in", 5)]
+    first = [(0, "through.n_in", 4), (300_000_000, "through.n_in", 5)]
+    good = _events_file(tmp_path / "good.mcap", first)
+    assert replay_from(good, system).events == [
+        (0, "through", "n_in", 4),
+        (300_000_000, "through", "n_in", 5),
+    ]
     off = _events_file(tmp_path / "off.mcap", [(250_000_000, "through.n_in", 5)])
-    with pytest.raises(EventsFileError, match=r"/events at t = 0\.25 s: not a base step"):
+    with pytest.raises(
+        EventsFileError,
+        match=r"/events at t = 0\.25 s: not a base step of this scenario \(base step 0\.1 s\)",
+    ):
         replay_from(off, system)
+    early = tmp_path / "early.mcap"  # a run's epoch 1 s: log time 0.9 s is t = -0.1 s
+    with open(early, "wb") as stream:
+        writer = McapWriter(stream)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema(EVENT_SCHEMA_NAME, "ros2msg", EVENT_SCHEMA.encode())
+        channel = writer.register_channel("/events", "cdr", schema, {"log_epoch_ns": str(10**9)})
+        for t_ns in (1_000_000_000, 900_000_000):
+            data = encode_event("through.n_in", 5)
+            writer.add_message(channel, log_time=t_ns, data=data, publish_time=t_ns)
+        writer.finish()
+    with pytest.raises(EventsFileError, match=r"t = -0\.1 s: not a base step"):
+        replay_from(early, system)
     wrong = _events_file(tmp_path / "wrong.mcap", [(300_000_000, "through.n_in", 1.5)])
     with pytest.raises(EventsFileError, match=r"t = 0\.3 s: through\.n_in: expected an integer"):
         replay_from(wrong, system)
     with pytest.raises(EventsFileError, match="cannot read"):
         replay_from(tmp_path / "none.mcap", system)
+
+
+def test_an_events_file_with_a_target_that_is_not_utf8_is_refused(system, tmp_path):
+    """Bytes that are not UTF-8 in a message's target: a one-line error, not a traceback."""
+    from master.ros2msg import CDR_HEADER
+    from master.steering import EVENTS_TOPIC
+
+    path = tmp_path / "bad.mcap"
+    with open(path, "wb") as stream:
+        writer = McapWriter(stream)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema(EVENT_SCHEMA_NAME, "ros2msg", EVENT_SCHEMA.encode())
+        channel = writer.register_channel(EVENTS_TOPIC, "cdr", schema)
+        body = (3).to_bytes(4, "little") + b"\xff\xfe\0" + bytes(1) + (2).to_bytes(4, "little")
+        writer.add_message(channel, 0, CDR_HEADER + body + b"1\0" + bytes(10), 0)
+        writer.finish()
+    with pytest.raises(EventsFileError, match="not a readable recording with /events"):
+        replay_from(path, system)
