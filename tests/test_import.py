@@ -185,3 +185,260 @@ def test_bad_csv_names_the_row(twin, tmp_path, capsys, defect, expected):
     assert code == 2, err
     assert expected in err, err
     assert "Traceback" not in err
+
+
+MULTI_ARRAY = """std_msgs/MultiArrayLayout layout
+float64[] data
+================================================================================
+MSG: std_msgs/MultiArrayLayout
+std_msgs/MultiArrayDimension[] dim
+uint32 data_offset
+================================================================================
+MSG: std_msgs/MultiArrayDimension
+string label
+uint32 size
+uint32 stride
+"""
+
+
+def _imported(out):
+    t, mech = read_unit_channel(out, "/mechanics")
+    return t, mech, read_unit_channel(out, "/drivetrain")[1], read_unit_channel(out, "/drives")[1]
+
+
+def test_a_bag_with_other_names_order_stamps_and_a_current_array(tmp_path):
+    """Another robot's bag: seven joints (a gripper among them) in another order than the six
+    named with --joints, zero header stamps (the log times count: 5 s on, every 10 ms),
+    positions, velocities and efforts in the joint states, and the currents as
+    std_msgs/msg/Float64MultiArray every 5 ms from 4.99 s. Joint k's values are k + t,
+    -k rad/s, 10 k N m; its current k (t - 5 s) A, linear, so the interpolation onto the
+    joint states' times is exact."""
+    from mcap_ros2.writer import Writer
+
+    order = ["gripper", "j6", "j2", "j4", "j1", "j5", "j3"]
+    k_of = {name: (int(name[1]) if name != "gripper" else 0) for name in order}
+    bag = tmp_path / "other.mcap"
+    with open(bag, "wb") as handle:
+        writer = Writer(handle)
+        states = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        array = writer.register_msgdef("std_msgs/msg/Float64MultiArray", MULTI_ARRAY)
+        for n in range(130):  # currents 4.99 .. 5.635 s
+            ns = 4_990_000_000 + 5_000_000 * n
+            current = [k * (ns * 1e-9 - 5.0) for k in range(1, 7)]
+            layout = {"dim": [], "data_offset": 0}
+            writer.write_message("/currents", array, {"layout": layout, "data": current}, ns, ns)
+        for n in range(50):  # joint states 5.0 .. 5.49 s
+            ns = 5_000_000_000 + 10_000_000 * n
+            t_s = ns * 1e-9
+            message = {
+                "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+                "name": order,
+                "position": [k_of[j] + t_s for j in order],
+                "velocity": [-k_of[j] for j in order],
+                "effort": [10.0 * k_of[j] for j in order],
+            }
+            writer.write_message("/joint_states", states, message, ns, ns)
+        writer.finish()
+    out = tmp_path / "other_import.mcap"
+    joints = "j1,j2,j3,j4,j5,j6"
+    argv = ["import", str(bag), "-o", str(out), "--joints", joints, "--current-topic", "/currents"]
+    assert main(argv) == 0
+    t, mech, drivetrain, drives = _imported(out)
+    t_abs = 5.0 + np.arange(50) * 0.01
+    k = np.arange(1, 7)
+    assert np.array_equal(t, np.round((t_abs - 5.0) * 1e9) / 1e9)
+    assert np.max(np.abs(mech["q"] - (k + t_abs[:, None]))) < 1e-12
+    assert np.array_equal(mech["qd"], np.broadcast_to(-k * 1.0, (50, 6)))
+    assert np.array_equal(drivetrain["tau_j"], np.broadcast_to(10.0 * k, (50, 6)))
+    assert np.max(np.abs(drives["i_q"] - k * (t_abs[:, None] - 5.0))) < 1e-12
+
+
+def test_a_parquet_table_by_a_mapping_file_in_other_units(tmp_path):
+    """A Parquet log whose columns come in another order than the joints, its time in us from
+    1 s on, angles in deg, speeds in deg/s, efforts in mN.m, currents in mA, named by a
+    mapping file: the recording holds SI values (rad, rad/s, N m, A) from t = 0."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    t_us = 1_000_000 + 2_000 * np.arange(40)
+    k = np.arange(1, 7)
+    deg = 10.0 * k + t_us[:, None] * 1e-6
+    columns = {}
+    for j in reversed(range(6)):  # joint 6 first
+        columns[f"a{j + 1}"] = deg[:, j]
+        columns[f"w{j + 1}"] = np.full(40, 90.0 * (j + 1))
+        columns[f"m{j + 1}"] = np.full(40, 500.0 * (j + 1))
+        columns[f"i{j + 1}"] = np.full(40, -250.0 * (j + 1))
+    columns["stamp"] = t_us
+    log = tmp_path / "log.parquet"
+    pq.write_table(pa.table(columns), log)
+    mapping = tmp_path / "map.yaml"
+    names = lambda prefix: "[" + ", ".join(f"{prefix}{j}" for j in range(1, 7)) + "]"  # noqa: E731
+    mapping.write_text(
+        "time: {column: stamp, unit: us}\n"
+        f"position: {{columns: {names('a')}, unit: deg}}\n"
+        f"velocity: {{columns: {names('w')}, unit: deg/s}}\n"
+        f"effort: {{columns: {names('m')}, unit: mN.m}}\n"
+        f"current: {{columns: {names('i')}, unit: mA}}\n"
+    )
+    out = tmp_path / "table.mcap"
+    assert main(["import", str(log), "--map", str(mapping), "-o", str(out)]) == 0
+    t, mech, drivetrain, drives = _imported(out)
+    assert np.max(np.abs(t - 0.002 * np.arange(40))) < 1e-12
+    assert np.max(np.abs(mech["q"] - np.deg2rad(deg))) < 1e-15
+    assert np.max(np.abs(mech["qd"] - k * np.pi / 2)) < 1e-15
+    assert np.max(np.abs(drivetrain["tau_j"] - 0.5 * k)) < 1e-15
+    assert np.max(np.abs(drives["i_q"] + 0.25 * k)) < 1e-15
+
+
+def test_an_imported_log_exports_as_a_bag_that_rosbags_reads(tmp_path):
+    """An import is a recording like a run's: `cosim export --format rosbag2` makes a bag of
+    it, and rosbags' AnyReader decodes the joint angles the table held (in rad)."""
+    from rosbags.highlevel import AnyReader
+
+    log = tmp_path / "log.csv"
+    k = np.arange(1, 7)
+    with open(log, "w", newline="") as handle:
+        w = csv.writer(handle)
+        w.writerow(["t"] + [f"q{j}" for j in k])
+        for n in range(5):
+            w.writerow([repr(0.01 * n)] + [repr(float(0.1 * j + n)) for j in k])
+    out = tmp_path / "log.mcap"
+    assert (
+        main(["import", str(log), "--position", ",".join(f"q{j}" for j in k), "-o", str(out)]) == 0
+    )
+    assert main(["export", str(out), "--format", "rosbag2", "-o", str(tmp_path / "bag")]) == 0
+    with AnyReader([tmp_path / "bag"]) as reader:
+        q = [reader.deserialize(raw, c.msgtype).q for c, _, raw in reader.messages()]
+    assert np.max(np.abs(np.array(q) - (0.1 * k + np.arange(5)[:, None]))) < 1e-15
+
+
+def _states_bag(path, states, extra=()):
+    """A bag of sensor_msgs/msg/JointState: ``states`` on /joint_states and ``extra`` on
+    /extra, each (log time ns, header stamp ns, names, values: positions or efforts)."""
+    from mcap_ros2.writer import Writer
+
+    with open(path, "wb") as handle:
+        writer = Writer(handle)
+        schema = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        for topic, rows, key in (
+            ("/joint_states", states, "position"),
+            ("/extra", extra, "effort"),
+        ):
+            for log_ns, stamp_ns, names, values in rows:
+                message = {
+                    "header": {
+                        "stamp": {"sec": stamp_ns // 10**9, "nanosec": stamp_ns % 10**9},
+                        "frame_id": "",
+                    },
+                    "name": names,
+                    "position": [],
+                    "velocity": [],
+                    "effort": [],
+                }
+                message[key] = list(values)
+                writer.write_message(topic, schema, message, log_ns, log_ns)
+        writer.finish()
+    return path
+
+
+JOINTS = [f"j{k}" for k in range(1, 7)]
+
+
+def _refused(argv, capsys) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    return err.strip()
+
+
+def test_bag_problems_name_the_message(tmp_path, capsys):
+    """Seven joints without --joints; a joint state at the time of the one before; efforts
+    on /extra that end before the joint states do: refused, naming the message (its number
+    among the bag's messages read) and the times."""
+    ms = 10**6
+    seven = ["gripper", *JOINTS]
+    bag = _states_bag(
+        tmp_path / "seven.mcap", [(k * ms + ms, 0, seven, [0.0] * 7) for k in range(3)]
+    )
+    err = _refused(["import", str(bag), "-o", str(tmp_path / "x.mcap")], capsys)
+    assert err == (
+        f"cosim import: {bag}: message 0: expected 6 joints, got 7 "
+        "(gripper, j1, j2, j3, j4, j5, j6); name them with --joints"
+    )
+    times = [1, 2, 3, 3, 4]  # ms: message 3 repeats message 2's time
+    bag = _states_bag(tmp_path / "same.mcap", [(t * ms, 0, JOINTS, [0.0] * 6) for t in times])
+    err = _refused(["import", str(bag), "-o", str(tmp_path / "x.mcap")], capsys)
+    assert err == (
+        f"cosim import: {bag}: message 3: time 0.003 s does not increase (previous message 0.003 s)"
+    )
+    states = [(t * ms, 0, JOINTS, [0.0] * 6) for t in range(1, 6)]
+    extra = [(t * ms, 0, JOINTS, [1.0] * 6) for t in range(0, 4)]
+    bag = _states_bag(tmp_path / "short.mcap", states, extra)
+    argv = ["import", str(bag), "-o", str(tmp_path / "x.mcap"), "--current-topic", "/extra"]
+    err = _refused(argv, capsys)
+    assert err == (
+        f"cosim import: {bag}: /extra covers 0 .. 0.003 s, the joint states 0.001 .. 0.005 s"
+    )
+    extra = [(t * ms, 0, JOINTS, [1.0] * 6) for t in range(2, 7)]  # starts late
+    bag = _states_bag(tmp_path / "late.mcap", states, extra)
+    argv[1] = str(bag)
+    err = _refused(argv, capsys)
+    assert err == (
+        f"cosim import: {bag}: /extra covers 0.002 .. 0.006 s, the joint states 0.001 .. 0.005 s"
+    )
+
+
+def test_efforts_on_a_second_topic_are_placed_by_their_header_stamps(tmp_path):
+    """Efforts logged 0.5 s late (their log times), stamped when measured: the stamps place
+    them (effort k ms at the joint state stamped k ms, k = 1..5)."""
+    ms = 10**6
+    states = [(k * ms, k * ms, JOINTS, [0.0] * 6) for k in range(1, 6)]
+    extra = [(k * ms + 500 * ms, k * ms, JOINTS, [float(k)] * 6) for k in range(1, 6)]
+    bag = _states_bag(tmp_path / "late_log.mcap", states, extra)
+    out = tmp_path / "x.mcap"
+    assert main(["import", str(bag), "-o", str(out), "--effort-topic", "/extra"]) == 0
+    drivetrain = read_unit_channel(out, "/drivetrain")[1]
+    assert drivetrain["tau_j"][:, 0].tolist() == [1.0, 2.0, 3.0, 4.0, 5.0]
+
+
+def _csv(path, times, first=None):
+    with open(path, "w", newline="") as handle:
+        w = csv.writer(handle)
+        w.writerow(["t", *JOINTS])
+        for k, t in enumerate(times):
+            w.writerow([repr(t)] + [repr(first[k] if first and k < len(first) else 0.0)] * 6)
+    return path
+
+
+def test_table_problems_name_the_row(tmp_path, capsys):
+    """Rows count from 1 after the header: a value that is not a number in row 2, a time
+    within a nanosecond of the row before, a time going back in the last row; an unreadable
+    Parquet file names the reader's reason."""
+    flags = ["--position", ",".join(JOINTS), "-o", str(tmp_path / "x.mcap")]
+    log = _csv(tmp_path / "nan.csv", [0.0, 0.1, 0.2], first=[0.0, float("nan")])
+    err = _refused(["import", str(log), *flags], capsys)
+    assert err == f"cosim import: {log}: row 2: column j1: value is not a finite number"
+    log = _csv(tmp_path / "close.csv", [0.0, 0.5, 0.5 + 4e-10, 1.0])
+    err = _refused(["import", str(log), *flags], capsys)
+    assert err == (
+        f"cosim import: {log}: row 3: time 0.5000000004 s is within a nanosecond of "
+        "the previous row's 0.5 s (a recording's times are whole nanoseconds)"
+    )
+    log = _csv(tmp_path / "back.csv", [0.0, 0.1, 0.2, 0.3, 0.25])  # an odd number of rows
+    err = _refused(["import", str(log), *flags], capsys)
+    assert err == f"cosim import: {log}: row 5: time 0.25 s does not increase (previous row 0.3 s)"
+    broken = tmp_path / "broken.parquet"
+    broken.write_bytes(b"not a parquet file")
+    err = _refused(["import", str(broken), *flags], capsys)
+    assert err == (
+        f"cosim import: {broken}: cannot read the table: Parquet magic bytes not found in "
+        "footer. Either the file is corrupted or this is not a parquet file."
+    )
+
+
+def test_without_o_the_recording_goes_to_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    log = _csv(tmp_path / "shift.csv", [0.0, 0.1, 0.2])
+    assert main(["import", str(log), "--position", ",".join(JOINTS)]) == 0
+    assert (tmp_path / "runs" / "shift.mcap").is_file()
