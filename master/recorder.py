@@ -16,10 +16,18 @@
   ``.part`` file is locked (flock) from the recorder's creation, before the run starts, so a
   second run to the same file is refused at once instead of mixing two runs in one file; a
   ``.part`` left by a killed run holds no lock and is overwritten.
+- Off the stepping thread: a native batch is copied and handed to a writer thread
+  (:mod:`master.writer_thread`, a bounded queue of QUEUE_BATCHES batches), which encodes it,
+  the viewer's channels with it, and writes it (the chunks' compression runs on the writer's
+  own worker thread); changes (``/events``) follow the batches through the same queue. A
+  single output (the Python loop, the outputs at t = 0, a unit that ended the run) waits for
+  the queue to run empty and is written at once: the messages keep their order, and the file
+  is the one an inline recorder writes, byte for byte.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import fcntl
 import json
 import os
@@ -36,6 +44,7 @@ from master.fmu import STATUS_NAMES
 from master.mcap_writer import MESSAGE_HEAD_SIZE, McapWriter, message_record
 from master.observer import Observer
 from master.ros2msg import CDR_HEADER, TIME_DEFINITION, field_name
+from master.writer_thread import WriterThread
 
 ZSTD_LEVEL = -3  # of the chunks (see on_start)
 LOG_TOPIC = "/log"
@@ -123,8 +132,22 @@ def claim_partial(partial: Path):
     return os.fdopen(fd, "wb")
 
 
+def _copied(batch):
+    """A batch whose arrays are the recorder's own (the loop reuses its arrays)."""
+    return dataclasses.replace(
+        batch,
+        t_start_ns=batch.t_start_ns.copy(),
+        reported=batch.reported.copy(),
+        snapshots=batch.snapshots.copy(),
+    )
+
+
 class McapRecorder(Observer):
     """Observer that writes every unit's outputs to an MCAP file (claimed at creation)."""
+
+    # native batches waiting for the writer thread, at most (each at most the loop's
+    # Simulation.BATCH_BYTES of snapshots; a SIGKILL loses those in the queue)
+    QUEUE_BATCHES = 2
 
     def __init__(
         self,
@@ -150,6 +173,8 @@ class McapRecorder(Observer):
         self.logged: list = []  # (unit, LogRecord) of every FMU log message written
         self.messages = 0
         self.wall_start = datetime.now(timezone.utc)
+        self._queue: WriterThread | None = None  # the writer thread, from on_start
+        self.drain_s = 0.0  # wall time the run waited at its end for the queue to run empty
         self._stream = claim_partial(self.partial)
 
     @property
@@ -159,6 +184,9 @@ class McapRecorder(Observer):
     def discard(self) -> None:
         """Give up the recording: its .part file is removed (the run never started, or the
         file cannot be written, e.g. on a full disk, and would stay unreadable)."""
+        if self._queue is not None:
+            self._queue.close(cancel=True)
+            self._queue = None
         if self._writer is not None:
             self._writer.abandon()
             self._writer = None
@@ -235,8 +263,24 @@ class McapRecorder(Observer):
         self._count = {name: 0 for name in sim.units}
         if self.extra is not None:
             self.extra.on_start(sim, self._writer)
+        self._queue = WriterThread(self.QUEUE_BATCHES, name="cosim-recorder")
+
+    def drain(self) -> None:
+        """Wait until the writer thread has written every batch handed over; raises what
+        writing one raised (an OSError: the disk is full)."""
+        if self._queue is not None:
+            start = time.perf_counter()
+            try:
+                self._queue.drain()
+            finally:
+                self.drain_s += time.perf_counter() - start
 
     def on_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None:
+        if not self._queue.idle:  # after the batches before it, the writer thread idle
+            self._queue.drain()
+        self._write_output(unit, t_ns, outputs)
+
+    def _write_output(self, unit: str, t_ns: int, outputs: np.ndarray) -> None:
         count = self._count[unit]
         self._count[unit] = count + 1
         if self.extra is not None:
@@ -282,12 +326,16 @@ class McapRecorder(Observer):
                 self.logged.append((name, record))
 
     def on_batch(self, batch) -> None:
-        """A :class:`master.schedule.Batch`: the same messages, in the same order, as
-        ``on_output`` per output, encoded in numpy per unit and written in one go."""
+        """A :class:`master.schedule.Batch`, copied, for the writer thread."""
+        self._queue.put(self._write_batch, _copied(batch))
+
+    def _write_batch(self, batch) -> None:
+        """The same messages, in the same order, as ``on_output`` per output, encoded in
+        numpy per unit and written in one go (the writer thread)."""
         extra_batch = getattr(self.extra, "on_batch", None)
         if self.extra is not None and extra_batch is None:  # a hook that only knows on_output
             for unit, t_ns, outputs in batch.records():
-                self.on_output(unit, t_ns, outputs)
+                self._write_output(unit, t_ns, outputs)
             return
         n_units, n_rows = len(batch.order), len(batch.t_start_ns)
         extra = sorted(
@@ -392,6 +440,9 @@ class McapRecorder(Observer):
         pass
 
     def on_change(self, t_ns: int, unit: str, var: str, value) -> None:
+        self._queue.put(self._write_change, t_ns, unit, var, value)
+
+    def _write_change(self, t_ns: int, unit: str, var: str, value) -> None:
         from master.steering import EventsChannel
 
         if self._events is None:
@@ -402,6 +453,14 @@ class McapRecorder(Observer):
     def on_finish(self, sim, error: BaseException | None) -> None:
         if self._writer is None:
             return
+        try:
+            self.drain()
+        except OSError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a bug in writing a batch: the run failed
+            error = error or exc
+        self._queue.close()
+        self._queue = None
         self._write_logs()
         for name, notes in getattr(sim, "notes", {}).items():  # e.g. realtime statistics
             self._writer.add_metadata(name, notes)

@@ -47,11 +47,18 @@ class RunSummary:
     interrupt_pending: bool = False
     ended: str = ""  # a unit ended the simulation before the stop time: who, when (status ok)
     stopped_by: str | None = None  # --until-stopped: "by the user" (Ctrl-C) or "by SIGTERM"
+    # after the loop, the wait for the recorder's writer thread to write the batches queued
+    drain_s: float = 0.0
 
     @property
     def master_s(self) -> float:
         """The master's own share of the stepping loop: loop wall minus the units' doStep."""
         return self.wall_loop_s - sum(self.do_step_s.values())
+
+    @property
+    def wall_recorded_s(self) -> float:
+        """The loop and the wait after it until every step was written: a recorded run's time."""
+        return self.wall_loop_s + self.drain_s
 
     @property
     def real_time_factor(self) -> float:
@@ -391,19 +398,26 @@ def _run_hooks(system, speed, live, events_from):
     return hooks, pacer
 
 
-def _finish(sim, recorder, observers, units, error, pool=None) -> None:
+def _finish(sim, recorder, observers, units, error, pool=None):
     """Close the recording (with the run's status) and free the units (not those of an
     abandoned run: its stepping thread is still inside one), or give them back to ``pool``
     after a run without error. A recording that cannot be written (a full disk) is removed,
-    not left unreadable: SimulationError."""
+    not left unreadable: SimulationError. Returns the run's error: ``error``, or the one
+    writing its last batches raised (the recorder's writer thread)."""
     if sim is None:
         recorder.discard()
         for unit in units.values():
             unit.free()
-        return
+        return error
     try:
         if not recorder.started:  # failed before the first record: still write a file
             recorder.on_start(sim)
+        try:  # the batches still queued, before any observer ends (the live server sends them)
+            recorder.drain()
+        except OSError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - as if raised in the stepping thread
+            error = error or _unexpected(exc)
         for obs in observers:
             obs.on_finish(sim, error)
     except OSError as exc:
@@ -424,6 +438,7 @@ def _finish(sim, recorder, observers, units, error, pool=None) -> None:
                     unit.free()  # its client's session ended: nothing to keep
                 else:
                     pool.give(unit)
+    return error
 
 
 def run_scenario(
@@ -538,7 +553,7 @@ def run_scenario(
                 sim.notes["stopped"] = {"by": stopped_by, "t_s": repr(sim.t_ns / NS)}
         # Ctrl-C now would leave only a .part: finish first, and say it came
         with on_interrupt(lambda: late.append(True)):
-            _finish(sim, recorder, observers, units, error, pool)
+            error = _finish(sim, recorder, observers, units, error, pool)
     timing = sim.timing if sim is not None else None
     summary = RunSummary(
         scenario=scenario.model.name,
@@ -563,6 +578,7 @@ def run_scenario(
         },
         interrupt_pending=bool(late) and error is None,
         stopped_by=stopped_by,
+        drain_s=recorder.drain_s,
         ended=sim.end_reason if sim is not None and error is None else "",
     )
     if error is not None:
