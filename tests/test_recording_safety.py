@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -22,8 +23,9 @@ from tests.test_master import CHAIN, write
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _cosim_run(path, out, fmu_dir, *options: str):
-    script = (
+def _cosim_run(path, out, fmu_dir, *options: str, prelude: str = ""):
+    """``cosim run`` in a child process (``prelude``: Python run first, e.g. a patch)."""
+    script = prelude + (
         "import sys; from pathlib import Path; from cosim.app import cli, locations; "
         f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
         "locations.build_stale_fmus = lambda *_: []; "
@@ -192,6 +194,60 @@ def test_a_killed_runs_partial_file_is_recovered_up_to_its_last_whole_chunk(tmp_
     recovered = _messages(out, "/mechanics")
     last_s = recovered[-1][0] / 1e9
     assert 0.1 < last_s < 100.0
+    fresh = tmp_path / "fresh.mcap"
+    run_scenario(scenario, fresh, stop_time=round(last_s, 3), fmu_search=[fmu_dir], progress=False)
+    assert recovered == _messages(fresh, "/mechanics")
+
+
+# In the child: the writer thread takes 0.3 s per batch (a slow disk), so the stepping thread
+# fills the queue; each time it finds the queue full it prints the end of the batches handed over.
+SLOW_WRITER = """
+import sys, time
+import master.recorder as recorder
+write_batch, on_batch = recorder.McapRecorder._write_batch, recorder.McapRecorder.on_batch
+def slow_write(self, batch):
+    time.sleep(0.3)
+    write_batch(self, batch)
+def noting_on_batch(self, batch):
+    on_batch(self, batch)
+    if self._queue.full:
+        print('full', int(batch.t_start_ns[-1]) + 1_000_000, flush=True)
+recorder.McapRecorder._write_batch = slow_write
+recorder.McapRecorder.on_batch = noting_on_batch
+"""
+
+
+def test_a_run_killed_with_its_queue_full_is_recovered_up_to_what_was_written(tmp_path, fmu_dir):
+    """SIGKILL while the writer thread is behind, its queue full: the batches in the queue (and
+    the chunk being filled) are lost, everything written before is recovered, message for
+    message as a run that stops there."""
+    from cosim.app.cli import main
+    from master.run import run_scenario
+
+    scenario = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 1000.0"), "q.yaml")
+    out = tmp_path / "killed.mcap"
+    partial = out.with_name(out.name + ".part")
+    run = _cosim_run(scenario, out, fmu_dir, prelude=SLOW_WRITER)
+    lines: list[str] = []  # the child's stdout, read as it comes (it prints only "full" lines)
+
+    def read() -> None:
+        for line in run.stdout:
+            lines.append(line)
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    deadline = time.time() + 120
+    while not (lines and partial.exists() and partial.stat().st_size > 3_000_000):
+        assert time.time() < deadline and run.poll() is None, (lines, run.communicate())
+        time.sleep(0.05)
+    handed_ns = int(lines[-1].split()[1])
+    run.send_signal(signal.SIGKILL)
+    run.communicate(timeout=60)
+    reader.join(10)
+    assert main(["recover", str(partial)]) == EXIT_OK
+    recovered = _messages(out, "/mechanics")
+    last_s = recovered[-1][0] / 1e9
+    assert 0.1 < last_s and recovered[-1][0] < handed_ns  # the queue's batches were lost
     fresh = tmp_path / "fresh.mcap"
     run_scenario(scenario, fresh, stop_time=round(last_s, 3), fmu_search=[fmu_dir], progress=False)
     assert recovered == _messages(fresh, "/mechanics")
