@@ -23,14 +23,18 @@ each engine as equivalent as it allows:
   (SAP, first order).
 
 Timed: the wall time of the stepping loop alone (the twin: the master's loop of ``cosim run``,
-which also records every signal to MCAP; the peers: a Python loop of controller + engine step
-that keeps q of every step), the engines one after the other in each of ``--repeats`` rounds
+which also records every signal to MCAP, and the wait after it until the recorder's writer
+thread has written every step; the peers: a Python loop of controller + engine step that keeps
+q of every step), the engines one after the other in each of ``--repeats`` rounds
 (rotating which goes first), medians, and the ratios to MuJoCo's median (to the twin's
 without MuJoCo); of that, the
 plant's own steps (``mj_step``, ``AdvanceTo``, the mechanics' fmi2DoStep). Then, once, the
 trajectories with friction off (the law without its friction term): max |q - q_twin| per
 joint over the run, next to the tracking error, and with friction on the tracking error of
-each engine. The machine and the load average (before and after) are printed.
+each engine. The recorded run, the bare loop and the recording's cost per step (their
+difference) are printed side by side. The machine, the load average and the host's Python speed
+(``support.pyspeed``: a fixed pure-Python loop, us; larger is slower) before and after are
+printed, so that ratios from different hosts can be read.
 """
 
 from __future__ import annotations
@@ -53,6 +57,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from machine import CtrlCBetweenRuns, machine_info, run_main  # noqa: E402
 from master.observer import Observer  # noqa: E402
+from support.pyspeed import ROUNDS, python_speed_us  # noqa: E402
+
+PYSPEED = f"a fixed pure-Python loop of {ROUNDS} iterations, support/pyspeed.py"
 
 SCENARIO = "paper_ctc_model"
 STEP = 1e-3  # s: every unit's step and the controller's sample time in paper_ctc_model
@@ -147,7 +154,7 @@ def run_twin(work: Work, friction: bool, workdir: Path):
     _, fields = read_unit_channel(out, "/mechanics")
     _, ctl = read_unit_channel(out, "/controller")
     return (
-        summary.wall_loop_s,
+        summary.wall_recorded_s,  # the loop, and the wait until every step was written
         fields["q"],
         np.abs(ctl["err"]).max(axis=0),
         summary.do_step_s["mechanics"],
@@ -349,6 +356,18 @@ def available(engines: list[str]) -> list[str]:
     return found
 
 
+def recording_cost(recorded: list[float], bare: list[float], steps: int) -> str:
+    """The recorded run, the bare loop and the recording's cost per step, side by side
+    (medians; the ratio also as the median of the rounds' ratios)."""
+    rec, loop = statistics.median(recorded), statistics.median(bare)
+    rounds = statistics.median(r / b for r, b in zip(recorded, bare))
+    return (
+        f"recording every signal: cosim run {rec / steps * 1e6:.1f} us/step, bare loop "
+        f"{loop / steps * 1e6:.1f} us/step, recording {(rec - loop) / steps * 1e6:.1f} us/step; "
+        f"cosim run / bare loop {rec / loop:.3f} (rounds: {rounds:.3f})"
+    )
+
+
 def fmt(values) -> str:
     return " ".join(f"{v:9.2e}" for v in values)
 
@@ -391,6 +410,7 @@ def measure(args, ctrl_c: CtrlCBetweenRuns) -> int:
     versions.append(f"pinocchio {pinocchio.__version__}")
     print(f"machine: {machine_info(*versions)}")
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"Python speed before: {python_speed_us():.0f} us ({PYSPEED})")
     work = Work(args.stop_time)
     walls: dict[str, list[float]] = {e: [] for e in engines}
     plants: dict[str, list[float]] = {e: [] for e in engines}
@@ -405,6 +425,7 @@ def measure(args, ctrl_c: CtrlCBetweenRuns) -> int:
                 walls[engine].append(wall)
                 plants[engine].append(plant_s)
         print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        print(f"Python speed after:  {python_speed_us():.0f} us")
         print(
             f"\n{SCENARIO}: {args.stop_time:g} s at 1 ms, stepping-loop wall time, "
             f"median of {args.repeats} alternating rounds"
@@ -429,6 +450,8 @@ def measure(args, ctrl_c: CtrlCBetweenRuns) -> int:
                 f"{e} {statistics.median(plants[e]) / work.steps * 1e6:.1f}" for e in engines
             )
         )
+        if "twin-loop" in engines:
+            print(recording_cost(walls["twin"], walls["twin-loop"], work.steps))
         print(
             "rounds [s]: "
             + "; ".join(f"{e} " + " ".join(f"{w:.4f}" for w in walls[e]) for e in engines)

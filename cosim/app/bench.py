@@ -9,7 +9,10 @@ printed and written to JSON; no test asserts them.
    same for this process's CPU time (which other jobs on a shared machine hardly change).
 2. The full twin: paper_ctc_twin (averaged inverters) and twin_ctc_switching (switching
    inverters), real-time factor = simulated time / the master's stepping-loop wall time (the
-   run's own timing, :attr:`master.run.RunSummary.real_time_factor`), with each unit's share.
+   run's own timing, :attr:`master.run.RunSummary.real_time_factor`), with each unit's share;
+   beside it the recorded run (the loop and the wait until its recorder's writer thread has
+   written every step), the bare loop (the same units without the recorder, no observer
+   reading an output) and the recording's cost per step, runs alternated.
 3. The master's overhead: (a) the raw calls of :class:`master.fmu.FmuUnit` from Python (one
    batched fmi2SetReal, fmi2DoStep, one batched fmi2GetReal) on a trivial unit, the C drives
    FMU in ``ideal`` fidelity; (b) a scenario of that trivial unit alone, 10 kHz, run by the
@@ -101,22 +104,32 @@ def twin_real_time(
     with tempfile.TemporaryDirectory(prefix="cosim_bench_") as tmp:
         work = Path(workdir) if workdir else Path(tmp)
         for name in scenarios:
-            summaries = [
-                run_scenario(
-                    scenario_path(name),
-                    work / f"{name}.mcap",
-                    stop_time=stop_time,
-                    fmu_search=fmu_search(),
-                    progress=False,
+            summaries, bare = [], []
+            for _ in range(repeats):  # alternated: the load changes over the runs
+                summaries.append(
+                    run_scenario(
+                        scenario_path(name),
+                        work / f"{name}.mcap",
+                        stop_time=stop_time,
+                        fmu_search=fmu_search(),
+                        progress=False,
+                    )
                 )
-                for _ in range(repeats)
-            ]
+                bare.append(bare_loop_s(scenario_path(name), stop_time))
             loop = [s.wall_loop_s for s in summaries]
+            recorded = [s.wall_recorded_s for s in summaries]
             k = int(np.argsort(loop)[len(loop) // 2])  # the median run's breakdown
             s = summaries[k]
             base_steps = max(s.steps.values())
             rows.append(
                 {
+                    "wall_recorded_s": _median(recorded),
+                    "wall_recorded_runs_s": recorded,
+                    "wall_bare_s": _median(bare),
+                    "wall_bare_runs_s": bare,
+                    "recorded_us_per_step": _median(recorded) / base_steps * 1e6,
+                    "bare_us_per_step": _median(bare) / base_steps * 1e6,
+                    "recorded_over_bare": _median(recorded) / _median(bare),
                     "scenario": s.scenario,
                     "simulated_s": s.simulated_s,
                     "wall_loop_s": _median(loop),
@@ -131,6 +144,33 @@ def twin_real_time(
                 }
             )
     return rows
+
+
+def bare_loop_s(path: Path, stop_time: float | None = None) -> float:
+    """The stepping-loop wall time of a scenario's units without the recorder (no observer
+    reads an output: the loop fetches only the routed ones)."""
+    from cosim.app.locations import fmu_search
+    from master.fmu import FmuUnit
+    from master.observer import Observer
+    from master.scenario import load_scenario, to_ns
+    from master.schedule import Simulation
+    from master.system import require_system
+
+    class ReadsNothing(Observer):
+        def reads(self, sim):
+            return {}
+
+    overrides = [f"stop_time={stop_time!r}"] if stop_time is not None else []
+    scenario = load_scenario(path, overrides)
+    system = require_system(scenario, list(fmu_search()), [])
+    units = {name: FmuUnit(system.descriptions[name], name) for name in scenario.model.units}
+    sim = Simulation(system, units, [ReadsNothing()])
+    try:
+        sim.initialize(scenario.model.stop_time)
+        sim.run(to_ns(scenario.model.stop_time))
+        return sim.timing.wall_loop_s
+    finally:
+        sim.close()
 
 
 # ---- 3. the master's overhead -----------------------------------------------------------------
@@ -244,8 +284,11 @@ def bench(
 ) -> dict:
     from cosim.app.paper import machine_info
 
+    from support.pyspeed import python_speed_us
+
     say = progress or (lambda message: None)
     results = {"machine": machine_info(), "repeats": repeats, "quick": quick}
+    results["python_speed_us_before"] = python_speed_us()
     say("paper experiments (Tables 2-4) ...")
     results["paper"] = paper_timings(repeats, quick)
     say("full twin real-time factor ...")
@@ -253,9 +296,11 @@ def bench(
     say("master overhead ...")
     results["fmu_call"] = raw_call_overhead()
     results["master"] = master_overhead(stop_time=0.2 if quick else 1.0, repeats=repeats)
+    results["python_speed_us_after"] = python_speed_us()
     results["note"] = (
         "medians of the repeats; the paper's times are Simulink on a machine it "
-        "does not state; this machine's cores are shared, so times are noisy"
+        "does not state; this machine's cores are shared, so times are noisy; Python speed: "
+        "a fixed pure-Python loop (support/pyspeed.py), us, larger is slower"
     )
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
@@ -315,6 +360,27 @@ def print_bench(results: dict, console) -> None:
             units,
         )
     console.print(table)
+    table = Table(
+        title="Recording every signal: the recorded run (loop + the writer's end), the bare "
+        "loop (no recorder), the recording's cost"
+    )
+    for col in ("scenario", "cosim run [us/step]", "bare loop [us/step]", "recording [us/step]"):
+        table.add_column(col, justify="right")
+    table.add_column("run / bare", justify="right")
+    for r in results["twin"]:
+        table.add_row(
+            r["scenario"],
+            f"{r['recorded_us_per_step']:.1f}",
+            f"{r['bare_us_per_step']:.1f}",
+            f"{r['recorded_us_per_step'] - r['bare_us_per_step']:.1f}",
+            f"{r['recorded_over_bare']:.2f}",
+        )
+    console.print(table)
+    console.print(
+        f"Python speed (support/pyspeed.py, larger is slower): "
+        f"{results['python_speed_us_before']:.0f} us before, "
+        f"{results['python_speed_us_after']:.0f} us after"
+    )
     f = results["fmu_call"]
     console.print(
         f"FMU call path from Python (C drives FMU, ideal; {f['inputs']} inputs, "
