@@ -148,6 +148,7 @@ class McapRecorder(Observer):
     # native batches waiting for the writer thread, at most (each at most the loop's
     # Simulation.BATCH_BYTES of snapshots; a SIGKILL loses those in the queue)
     QUEUE_BATCHES = 2
+    TRIM_EVERY_S = 1.0  # the writer thread gives freed heap memory back at most this often
 
     def __init__(
         self,
@@ -263,7 +264,9 @@ class McapRecorder(Observer):
         self._count = {name: 0 for name in sim.units}
         if self.extra is not None:
             self.extra.on_start(sim, self._writer)
-        self._queue = WriterThread(self.QUEUE_BATCHES, name="cosim-recorder")
+        self._queue = WriterThread(
+            self.QUEUE_BATCHES, name="cosim-recorder", trim_every_s=self.TRIM_EVERY_S
+        )
 
     def drain(self) -> None:
         """Wait until the writer thread has written every batch handed over; raises what

@@ -5,13 +5,18 @@ The queue is bounded (``depth`` jobs): a caller that hands over faster than the 
 for room, so memory stays bounded and a slow disk slows the run rather than growing it. The
 first exception a job raises is kept, the jobs after it are skipped (they would follow a
 write that did not happen), and it is raised in the caller's thread by the next ``put`` or
-``drain`` - once.
+``drain`` - once. With ``trim_every_s``, the heap memory freed meanwhile is given back to the
+system at most that often, after a job (:mod:`support.memory`: without it the resident size
+of a long recorded run creeps up).
 """
 
 from __future__ import annotations
 
 import queue
 import threading
+import time
+
+from support.memory import release_free_memory
 
 _STOP = object()
 
@@ -21,11 +26,13 @@ class WriterThread:
 
     WAIT_S = 0.05  # a blocked put looks at the thread's fate this often
 
-    def __init__(self, depth: int, name: str = "cosim-writer"):
+    def __init__(self, depth: int, name: str = "cosim-writer", trim_every_s: float | None = None):
         self._jobs: queue.Queue = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
         self._failed = False  # a job raised: the rest are skipped
         self._handed = self._done = 0  # jobs handed over, jobs run (one thread writes each)
+        self._trim_every_s, self._next_trim = trim_every_s, time.monotonic()
+        self.trims = 0  # times the freed memory was given back
         self._thread = threading.Thread(target=self._work, name=name, daemon=True)
         self._thread.start()
 
@@ -38,12 +45,19 @@ class WriterThread:
                 if not self._failed:
                     job, args = item
                     job(*args)
+                    self._trim()
             except BaseException as exc:  # noqa: BLE001 - raised in the caller's thread
                 self._error, self._failed = exc, True
             finally:
                 if item is not _STOP:
                     self._done += 1
                 self._jobs.task_done()
+
+    def _trim(self) -> None:
+        if self._trim_every_s is not None and time.monotonic() >= self._next_trim:
+            self._next_trim = time.monotonic() + self._trim_every_s
+            if release_free_memory():
+                self.trims += 1
 
     @property
     def full(self) -> bool:
