@@ -109,6 +109,9 @@ GAMMA_ROS2 = 1.0 + 1.0 / np.sqrt(2.0)
 # sub-steps tried in one, fail the step (StepFailed) instead of running on
 MIN_SUBSTEP = 1e-12
 MAX_ADAPTIVE_SUBSTEPS = 10000
+# the error control's sub-steps reuse the arm's part of the Jacobian (d qdd/dq, d qdd/dqd,
+# M^-1) over at most this many accepted sub-steps (docs/architecture.md, Coupling)
+JACOBIAN_MAX_AGE = 8
 
 
 def _worst(scaled, rejected) -> str:
@@ -205,6 +208,11 @@ class Mechanics:
         self._f = np.zeros(12)
         self.dt_proposal = 0.0  # the error control's next sub-step (0: the whole step)
         self.substep_count = 0  # sub-steps tried under error control
+        self.derivative_count = 0  # of them, those that evaluated the ABA derivatives
+        # the arm's part of the Jacobian kept for them (d qdd/dq, d qdd/dqd, M^-1) and its
+        # age in accepted sub-steps
+        self.kept: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.kept_age = 0
 
     def generalized_wrench(self, q, f_ext) -> np.ndarray:
         """J(q)^T f_ext: joint torques of a flange wrench [force; moment] in base axes."""
@@ -228,11 +236,28 @@ class Mechanics:
         if u.has_wrench:
             tau = tau + self.generalized_wrench(q, u.f_ext)
         ddq_dq, ddq_dv, minv = pin.computeABADerivatives(self.model, self.data, q, qd, tau)
-        return (
-            self.data.ddq.copy(),
-            ddq_dq + minv * u.dtau_dq,
-            ddq_dv + minv * u.torque_slope_qd(qd),
-        )
+        self._arm_jacobian = (ddq_dq.copy(), ddq_dv.copy(), minv.copy())
+        return (self.data.ddq.copy(), *self._jacobian_blocks(qd, u, *self._arm_jacobian))
+
+    @staticmethod
+    def _jacobian_blocks(qd, u: Interface, ddq_dq, ddq_dv, minv):
+        """A_q, A_v: the arm's part and the interface's slopes at qd."""
+        return ddq_dq + minv * u.dtau_dq, ddq_dv + minv * u.torque_slope_qd(qd)
+
+    def _substep_start(self, q, qd, u: Interface, fresh: bool):
+        """a0, A_q, A_v at the start of an error-controlled sub-step and whether they were all
+        evaluated there: the arm's part of the Jacobian kept while it is younger than
+        JACOBIAN_MAX_AGE accepted sub-steps and not ``fresh`` (a0 then from one ABA, the
+        interface's slopes at this start). A W-method would keep its order with any Jacobian;
+        RODAS3 is first order in the kept part's error, h^2/6 (J_kept - J) f, and its embedded
+        solution, a W-method of order 2, is not: the estimate sees that error in full."""
+        if fresh or self.kept is None or self.kept_age >= JACOBIAN_MAX_AGE:
+            self.derivative_count += 1
+            a0, A_q, A_v = self._derivatives(q, qd, u)
+            self.kept, self.kept_age = self._arm_jacobian, 0
+            return a0, A_q, A_v, True
+        a0 = self.acceleration(q, qd, u)
+        return a0, *self._jacobian_blocks(qd, u, *self.kept), False
 
     @staticmethod
     def _solve_stage(A_q, A_v, gh, r_q, r_v):
@@ -276,6 +301,7 @@ class Mechanics:
         rejections = tried = 0
         scaled = None  # the scaled error estimate of the last sub-step
         rejected = None  # the scaled error estimate of the last rejected sub-step
+        fresh = False  # a0, A_q, A_v all evaluated at this sub-step's start
         while done < h:
             if tried == MAX_ADAPTIVE_SUBSTEPS:
                 raise StepFailed(
@@ -285,7 +311,10 @@ class Mechanics:
             tried += 1
             last = dt >= h - done
             this_dt = h - done if last else dt
-            a0, A_q, A_v = self._derivatives(q, qd, u)
+            if rejections == 0:
+                a0, A_q, A_v, fresh = self._substep_start(q, qd, u, False)
+            elif not fresh:  # rejected with the kept Jacobian: this start's own
+                a0, A_q, A_v, fresh = self._substep_start(q, qd, u, True)
             q1, qd1 = self._rosenbrock(RODAS3, q, qd, u, this_dt, a0, A_q, A_v)
             scale = tolerance * h * (1.0 + np.abs(np.concatenate([q, qd])))
             with np.errstate(over="ignore"):  # an estimate beyond any tolerance: inf
@@ -309,6 +338,7 @@ class Mechanics:
                     )
                 continue
             rejections = 0
+            self.kept_age += 1
             q, qd = q1, qd1
             done = h if last else done + this_dt
             if not last or this_dt == dt:

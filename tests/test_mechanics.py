@@ -109,3 +109,29 @@ def test_stiff_interface_is_damped_not_amplified(robot):
 
 def test_solvers_listed():
     assert SOLVERS[0] == "ros34pw2"
+
+
+@pytest.mark.parametrize("dt", [1e-3, 5e-4])
+def test_a_kept_jacobian_is_first_order_in_rodas3_and_its_estimate_sees_it(robot, dt):
+    """The error-controlled sub-steps keep the arm's part of the Jacobian over several
+    sub-steps (JACOBIAN_MAX_AGE). RODAS3 is not a W-method: with W = J + E its solution moves
+    by h^2 (1/2 - sum b_i alpha_i) E f = h^2/6 E f to leading order (sum b_i alpha_i = 1/3),
+    while its embedded solution is a W-method of order 2 (sum b^_i alpha_i = 1/2,
+    sum b^_i (gamma + sum_j gamma_ij) = 0) and moves by O(h^3): the error estimate, their
+    difference, carries the kept Jacobian's error in full, so the error control bounds it.
+    Non-stiff interface (h ||J|| << 1, the asymptotic regime): the O(h^3) rest measured at
+    0.26 % (main) and 0.55 % (embedded) of the shift at 1 ms, halving with h; bound 2 %."""
+    mech = Mechanics(robot)
+    u = _interface(mech, stiff=False, wrench=False)
+    a0, A_q, A_v = mech._derivatives(Q0, QD0, u)
+    rng = np.random.default_rng(3)
+    E_q, E_v = rng.normal(size=(6, 6)), rng.normal(size=(6, 6))  # an arm Jacobian's change
+    runs = []
+    for W_q, W_v in ((A_q, A_v), (A_q + E_q, A_v + E_v)):
+        q, qd = mech._rosenbrock(RODAS3, Q0, QD0, u, dt, a0, W_q, W_v)
+        runs.append((qd, qd - mech.last_error[6:]))  # main and embedded speeds
+    predicted = dt**2 / 6 * (E_q @ QD0 + E_v @ a0)
+    main_shift = runs[1][0] - runs[0][0]
+    embedded_shift = runs[1][1] - runs[0][1]
+    assert np.abs(main_shift - predicted).max() < 0.02 * np.abs(predicted).max()
+    assert np.abs(embedded_shift).max() < 0.02 * np.abs(predicted).max()

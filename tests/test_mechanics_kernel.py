@@ -190,12 +190,14 @@ def test_2000_step_trajectory_agrees(unzipped, tmp_path, case):
     moved = np.abs(plain.view("q") - Q0).max()
     print(
         f"{case}: state {worst_state:.1e}, outputs {worst_outputs:.1e}, qdd {worst_qdd:.1e}, "
-        f"moved {moved:.2f} rad, {plain.mech.substep_count} sub-steps"
+        f"moved {moved:.2f} rad, {plain.mech.substep_count} sub-steps, "
+        f"{plain.mech.derivative_count} with the ABA derivatives"
     )
     native.close()
     assert moved > 0.3  # it moved
-    if "law" in options:  # under error control
+    if "law" in options:  # under error control, the arm's Jacobian kept over sub-steps
         assert plain.mech.substep_count > 2000
+        assert plain.mech.derivative_count < plain.mech.substep_count / 2
     assert worst_state < TRAJECTORY
     assert worst_outputs < TRAJECTORY
     assert worst_qdd < TRAJECTORY

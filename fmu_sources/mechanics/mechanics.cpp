@@ -355,11 +355,42 @@ void Stepper::derivatives(const VectorXd &q_, const VectorXd &qd_)
     }
     arm_aba_derivatives(*arm, q_, qd_, tau, aba_d);
     a0 = aba_d.ddq;
-    A_q = aba_d.ddq_dq + aba_d.Minv * K.asDiagonal();
+    jacobian_blocks(aba_d.ddq_dq, aba_d.ddq_dv, aba_d.Minv);
+}
+
+/* A_q, A_v of the arm's part (d qdd/dq, d qdd/dqd, M^-1) and the interface's slopes: K, D
+ * and the law's T_f' where friction_at() last evaluated it */
+void Stepper::jacobian_blocks(Eigen::Ref<const MatrixXd> ddq_dq, Eigen::Ref<const MatrixXd> ddq_dv,
+                              Eigen::Ref<const MatrixXd> minv)
+{
+    A_q = ddq_dq + minv * K.asDiagonal();
     if (law.any)
-        A_v = aba_d.ddq_dv + aba_d.Minv * (D - df_law).asDiagonal();
+        A_v = ddq_dv + minv * (D - df_law).asDiagonal();
     else
-        A_v = aba_d.ddq_dv + aba_d.Minv * D.asDiagonal();
+        A_v = ddq_dv + minv * D.asDiagonal();
+}
+
+/* a0, A_q, A_v at the start (q_, qd_) of an error-controlled sub-step: the arm's part of the
+ * Jacobian kept in d while it is younger than JACOBIAN_MAX_AGE accepted sub-steps and not
+ * `fresh` (a0 from one ABA, the interface's slopes at this start), else evaluated here and
+ * kept. Whether it was evaluated here. */
+bool Stepper::start_substep(StepData &d, const VectorXd &q_, const VectorXd &qd_, bool fresh)
+{
+    using Matrix = Eigen::Map<MatrixXd>;
+    using ConstMatrix = Eigen::Map<const MatrixXd>;
+    if (fresh || d.kept_age < 0 || d.kept_age >= JACOBIAN_MAX_AGE) {
+        derivatives(q_, qd_);
+        Matrix(d.kept_ddq_dq, n, n) = aba_d.ddq_dq;
+        Matrix(d.kept_ddq_dv, n, n) = aba_d.ddq_dv;
+        Matrix(d.kept_minv, n, n) = aba_d.Minv;
+        d.kept_age = 0;
+        return true;
+    }
+    acceleration(q_, qd_);
+    a0 = a;
+    jacobian_blocks(ConstMatrix(d.kept_ddq_dq, n, n), ConstMatrix(d.kept_ddq_dv, n, n),
+                    ConstMatrix(d.kept_minv, n, n));
+    return false;
 }
 
 /* factorise S = I - gh A_v - gh^2 A_q; the first zero pivot, else -1 */
@@ -501,6 +532,7 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
     double dt = d.dt_proposal > 0.0 ? std::min(d.dt_proposal, h) : h;
     int rejections = 0;
     long tried = 0;
+    bool fresh = false;  // a0, A_q, A_v all evaluated at this sub-step's start
     rejected_value = -1.0;
     while (done < h) {
         if (tried == MAX_ADAPTIVE_SUBSTEPS) {
@@ -511,12 +543,14 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
         tried++;
         const bool last = dt >= h - done;
         const double this_dt = last ? h - done : dt;
-        if (rejections == 0) {  // after a rejection a0, A_q, A_v are those of this start
+        if (rejections == 0) {
             q_save = q_new;
             qd_save = qd_new;
-            derivatives(q_new, qd_new);
+            fresh = start_substep(d, q_new, qd_new, false);
             if (done == 0.0 && has_wrench) jtf_start = jtf;
-        }
+        } else if (!fresh) {  // rejected with the kept Jacobian: this start's own
+            fresh = start_substep(d, q_new, qd_new, true);
+        }  // (rejected with this start's own: a0, A_q, A_v as they are)
         if (const Eigen::Index pivot = rosenbrock(RODAS3_TABLEAU, q_new, qd_new, this_dt);
             pivot >= 0) {
             why = format("the stage matrix is singular (zero pivot at joint %d) at %.6g s into "
@@ -549,6 +583,7 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
             continue;
         }
         rejections = 0;
+        d.kept_age++;
         done = last ? h : done + this_dt;
         if (!last || this_dt == dt) dt = this_dt * factor;
     }
@@ -563,6 +598,7 @@ void Stepper::start(StepData &d, double *reals)
     d.w_joint = d.w_ext = 0.0;
     d.dt_proposal = 0.0;
     d.substep_count = 0;
+    d.kept_age = -1;
     read_interface(reals);
     store_interface(d);
     var(reals, VR_q_1, n) = q;
@@ -579,8 +615,7 @@ int Stepper::step(StepData &d, double *reals, double h, std::string &why)
     read_interface(reals);
     q_new = q;
     qd_new = qd;
-    const double dt_proposal = d.dt_proposal;
-    const long substep_count = d.substep_count;
+    const StepData before = d;
     int status = OK;
     if (law.any && solver == ROS34PW2 && tolerance > 0.0) {
         status = adaptive(d, h, why);
@@ -602,10 +637,7 @@ int Stepper::step(StepData &d, double *reals, double h, std::string &why)
         }
     }
     if (status == OK) status = finish(d, reals, h, why);
-    if (status != OK) {  // the data as they were (the counter too: a restored state repeats)
-        d.dt_proposal = dt_proposal;
-        d.substep_count = substep_count;
-    }
+    if (status != OK) d = before;  // the data as they were (a restored state repeats)
     return status;
 }
 

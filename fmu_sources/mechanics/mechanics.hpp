@@ -24,6 +24,9 @@ constexpr int N = 6;
  * sub-steps tried in one, fail the step */
 constexpr double MIN_SUBSTEP = 1e-12;
 constexpr int MAX_ADAPTIVE_SUBSTEPS = 10000;
+/* the error control's sub-steps reuse the arm's part of the Jacobian (d qdd/dq, d qdd/dqd,
+ * M^-1) over at most JACOBIAN_MAX_AGE accepted sub-steps (cosim/mechanics.py) */
+constexpr int JACOBIAN_MAX_AGE = 8;
 
 enum Solver { ROS34PW2 = 1, ROS2 = 2, LINEAR_IMPLICIT_EULER = 3 };  // the Enumeration's values
 enum Status { OK = 0, SINGULAR, NONFINITE, STEP_UNDERFLOW, TOO_MANY_SUBSTEPS };
@@ -39,6 +42,11 @@ struct StepData {
     double w_joint, w_ext;  // work of tau_j and of f_ext since the start, J
     double dt_proposal;     // the error control's next sub-step (0: the whole step), s
     long substep_count;     // sub-steps tried under error control since the start
+    // the arm's part of the Jacobian kept for the error control's sub-steps (column-major
+    // N x N: d qdd/dq, d qdd/dqd, M^-1 without the interface's slopes) and its age in
+    // accepted sub-steps (-1: none kept)
+    double kept_ddq_dq[N * N], kept_ddq_dv[N * N], kept_minv[N * N];
+    int kept_age;
 };
 
 /* The drivetrain's joint friction law T_f(w) (Eqs. 24-26, drivetrain_core.c's
@@ -94,6 +102,9 @@ class Stepper {
     void generalized_wrench(const VectorXd &q_);
     void acceleration(const VectorXd &q_, const VectorXd &qd_);
     void derivatives(const VectorXd &q_, const VectorXd &qd_);
+    void jacobian_blocks(Eigen::Ref<const MatrixXd> ddq_dq, Eigen::Ref<const MatrixXd> ddq_dv,
+                         Eigen::Ref<const MatrixXd> minv);
+    bool start_substep(StepData &d, const VectorXd &q_, const VectorXd &qd_, bool fresh);
     Eigen::Index factor(double gh);
     template <typename Out>
     void solve_stage(double gh, const VectorXd &rq, const VectorXd &rv, Out &&kq, Out &&kv);
