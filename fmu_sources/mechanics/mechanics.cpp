@@ -177,21 +177,15 @@ void FrictionLaw::eval(const VectorXd &w, VectorXd &tau, VectorXd &slope) const
 
 /* ---------------------------------------------------------------- LU -- */
 
-void SmallLU::resize(Eigen::Index n)
-{
-    lu = MatrixXd::Zero(n, n);
-    pivot.assign(static_cast<std::size_t>(n), 0);
-}
-
-Eigen::Index SmallLU::factor(const MatrixXd &a)
+Eigen::Index SmallLU::factor(const MatrixN &a)
 {
     lu = a;
-    const Eigen::Index n = lu.rows();
+    constexpr Eigen::Index n = N;
     for (Eigen::Index k = 0; k < n; k++) {
         Eigen::Index p = k;
         for (Eigen::Index i = k + 1; i < n; i++)
             if (std::abs(lu(i, k)) > std::abs(lu(p, k))) p = i;
-        pivot[static_cast<std::size_t>(k)] = p;
+        pivot[k] = p;
         if (lu(p, k) == 0.0) return k;
         if (p != k) lu.row(k).swap(lu.row(p));
         for (Eigen::Index i = k + 1; i < n; i++) {
@@ -202,10 +196,10 @@ Eigen::Index SmallLU::factor(const MatrixXd &a)
     return -1;
 }
 
-void SmallLU::solve(VectorXd &b) const
+void SmallLU::solve(VectorN &b) const
 {
-    const Eigen::Index n = lu.rows();
-    for (Eigen::Index k = 0; k < n; k++) std::swap(b[k], b[pivot[static_cast<std::size_t>(k)]]);
+    constexpr Eigen::Index n = N;
+    for (Eigen::Index k = 0; k < n; k++) std::swap(b[k], b[pivot[k]]);
     for (Eigen::Index i = 1; i < n; i++)
         for (Eigen::Index j = 0; j < i; j++) b[i] -= lu(i, j) * b[j];
     for (Eigen::Index i = n - 1; i >= 0; i--) {
@@ -219,11 +213,12 @@ void SmallLU::solve(VectorXd &b) const
 Stepper::Stepper(Arm *arm_, const StepData &d)
     : arm(arm_, arm_destroy), n(N), solver(d.solver), substeps(d.substeps), tolerance(d.tolerance)
 {
-    q = qd = tau_0 = K = D = tau = jtf = a = a0 = VectorXd::Zero(n);
-    y_q = y_v = w_q = w_v = r_q = r_v = rhs = q_new = qd_new = jtf_start = VectorXd::Zero(n);
-    A_q = A_v = S = MatrixXd::Zero(n, n);
-    lu.resize(n);
-    k_q = k_v = MatrixXd::Zero(n, 4);
+    q = qd = tau_0 = K = D = tau = jtf = a = VectorXd::Zero(n);
+    y_q = y_v = q_new = qd_new = jtf_start = VectorXd::Zero(n);
+    a0 = w_q = w_v = r_q = r_v = rhs = VectorN::Zero();
+    A_q = A_v = S = MatrixN::Zero();
+    lu = SmallLU{};
+    k_q = k_v = Eigen::Matrix<double, N, 4>::Zero();
     law.resize(n);
     f_law = df_law = law_w = q_save = qd_save = VectorXd::Zero(n);
     load_interface(d);
@@ -404,8 +399,8 @@ Eigen::Index Stepper::factor(double gh)
 
 /* (I - gh J_x) k = r for J_x = [[0, I], [A_q, A_v]]: k_v = S^-1 (r_v + gh A_q r_q),
  * k_q = r_q + gh k_v (the factorised S of the same gh) */
-template <typename Out>
-void Stepper::solve_stage(double gh, const VectorXd &rq, const VectorXd &rv, Out &&kq, Out &&kv)
+template <typename Q, typename V, typename Out>
+void Stepper::solve_stage(double gh, const Q &rq, const V &rv, Out &&kq, Out &&kv)
 {
     rhs.noalias() = A_q * rq;
     rhs = rv + gh * rhs;
@@ -447,7 +442,7 @@ Eigen::Index Stepper::rosenbrock(const Tableau &m, VectorXd &q_, VectorXd &qd_, 
 }
 
 /* (w_q, w_v) = sum_{j < count} c_j K_j */
-void Stepper::combine(const double *c, int count, VectorXd &wq, VectorXd &wv)
+void Stepper::combine(const double *c, int count, VectorN &wq, VectorN &wv)
 {
     wq = c[0] * k_q.col(0);
     wv = c[0] * k_v.col(0);

@@ -59,17 +59,21 @@ struct FrictionLaw {
     void eval(const VectorXd &w, VectorXd &tau, VectorXd &slope) const;
 };
 
+/* the step's own algebra in fixed sizes (N joints: no loops over run-time sizes); what goes
+ * to the arm (arm.hpp) stays VectorXd */
+using VectorN = Eigen::Matrix<double, N, 1>;
+using MatrixN = Eigen::Matrix<double, N, N>;
+
 /* LU factorisation with partial (row) pivoting of a small dense matrix, as LAPACK's dgetrf;
  * written out because Eigen's blocked LU costs more compile time than this whole step */
 struct SmallLU {
-    MatrixXd lu;
-    std::vector<Eigen::Index> pivot;
+    MatrixN lu;
+    Eigen::Index pivot[N];
 
-    void resize(Eigen::Index n);
     /* factorise a; the first zero pivot's index (a singular matrix), else -1 */
-    Eigen::Index factor(const MatrixXd &a);
+    Eigen::Index factor(const MatrixN &a);
     /* b := a^-1 b */
-    void solve(VectorXd &b) const;
+    void solve(VectorN &b) const;
 };
 
 struct Tableau;
@@ -106,10 +110,10 @@ class Stepper {
                          Eigen::Ref<const MatrixXd> minv);
     bool start_substep(StepData &d, const VectorXd &q_, const VectorXd &qd_, bool fresh);
     Eigen::Index factor(double gh);
-    template <typename Out>
-    void solve_stage(double gh, const VectorXd &rq, const VectorXd &rv, Out &&kq, Out &&kv);
+    template <typename Q, typename V, typename Out>
+    void solve_stage(double gh, const Q &rq, const V &rv, Out &&kq, Out &&kv);
     Eigen::Index rosenbrock(const Tableau &m, VectorXd &q_, VectorXd &qd_, double dt);
-    void combine(const double *c, int count, VectorXd &wq, VectorXd &wv);
+    void combine(const double *c, int count, VectorN &wq, VectorN &wv);
     Eigen::Index ros2(VectorXd &q_, VectorXd &qd_, double dt);
     Eigen::Index linear_implicit_euler(VectorXd &q_, VectorXd &qd_, double dt);
     double error_norm(const Tableau &m, const VectorXd &q_, const VectorXd &qd_, double tol);
@@ -137,11 +141,13 @@ class Stepper {
 
     // workspaces
     AbaDerivatives aba_d;
-    VectorXd tau, jtf, a, a0;
-    MatrixXd A_q, A_v, S;
+    VectorXd tau, jtf, a;
+    VectorN a0;
+    MatrixN A_q, A_v, S;
     SmallLU lu;
-    MatrixXd k_q, k_v;  // stage increments, one column per stage
-    VectorXd y_q, y_v, w_q, w_v, r_q, r_v, rhs, q_new, qd_new, jtf_start, q_save, qd_save;
+    Eigen::Matrix<double, N, 4> k_q, k_v;  // stage increments, one column per stage
+    VectorN w_q, w_v, r_q, r_v, rhs;
+    VectorXd y_q, y_v, q_new, qd_new, jtf_start, q_save, qd_save;
     Eigen::Index worst_index = 0;     // the error estimate's largest component (q then qd)
     double worst_value = 0.0;         // and its size relative to the tolerance
     Eigen::Index rejected_index = 0;  // the same of the last rejected sub-step of this step
