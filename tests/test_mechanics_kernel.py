@@ -143,6 +143,29 @@ def test_one_step_agrees_over_random_states_and_inputs(unzipped, tmp_path):
     assert worst_qdd < ONE_STEP
 
 
+def test_one_step_with_a_coulomb_viscous_law_agrees(unzipped, tmp_path):
+    """The friction law without a Stribeck peak (T_brk = T_C: the rigid drivetrain's
+    coulomb_viscous) in 50 error-controlled steps from random states, the speeds within a few
+    w_brk of zero (the tanh's bend): the native law takes the Coulomb + viscous curve (no peak
+    term, no exp), the numpy path the Stribeck curve with a zero peak; the state and the
+    outputs agree to rounding."""
+    rng = np.random.default_rng(1)
+    worst = 0.0
+    for _ in range(50):
+        law = (rng.uniform(0.5, 5.0), rng.uniform(0.01, 0.2), 0.0, rng.uniform(0.0, 0.1))
+        law = (law[0], law[1], law[0], law[3])  # T_C = T_brk
+        inputs = _held_torque_inputs(Q0, law=law)
+        parameters = {"q0": rng.uniform(-1, 1, 6), "qd0": rng.uniform(-3, 3, 6) * law[1]}
+        native, plain = _pair(unzipped, tmp_path, parameters, inputs)
+        native.step(1e-3)
+        plain.do_step(0.0, 1e-3)
+        (sa, oa), (sb, ob) = _state_and_outputs(native, plain)
+        worst = max(worst, _relative_difference(sb, sa), _relative_difference(ob, oa))
+        native.close()
+    print(f"Coulomb + viscous law, one step: {worst:.1e}")
+    assert worst < ONE_STEP
+
+
 PAYLOAD = {
     "payload_mass": 4.0,
     "payload_com": [0.0, 0.0, 0.05],

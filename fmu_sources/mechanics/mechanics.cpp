@@ -171,7 +171,10 @@ void FrictionLaw::eval(const VectorXd &w, VectorXd &tau, VectorXd &slope) const
             continue;
         }
         const Friction f = {T_brk[i], w_brk[i], T_C[i], f_v[i]};
-        friction_torque(FRICTION_STRIBECK, &f, w[i], &tau[i], &slope[i]);  // Eqs. 25-26
+        // Eqs. 25-26; without a Stribeck peak (T_brk = T_C) the Coulomb + viscous law of
+        // Eq. 24, the same bits: the peak's term is then 0 and adds nothing (no exp)
+        const int model = T_brk[i] == T_C[i] ? FRICTION_COULOMB_VISCOUS : FRICTION_STRIBECK;
+        friction_torque(model, &f, w[i], &tau[i], &slope[i]);
     }
 }
 
