@@ -6,8 +6,9 @@ tests/scenarios/wrist_stick_slip.yaml: the wrist alone commanded, breaking away 
 (the coupling of friction and mechanics is the only co-simulation error), all units at 1 ms.
 
 - With the friction law handed over (the drivetrain's friction_* outputs, evaluated inside the
-  mechanics' error-controlled RODAS3 sub-steps): max |q - q_ref| 9.8e-7 rad at 1 ms
-  (measured), held to 1e-4 rad (the issue's bound) and to 4x the measured value; with the
+  mechanics' error-controlled RODAS3 sub-steps): max |q - q_ref| 1.07e-6 rad at 1 ms
+  (measured; 9.8e-7 with a fresh Jacobian at every sub-step), held to 1e-4 rad (the issue's
+  bound) and to 4x the fresh-Jacobian value; with the
   error control switched off (a tolerance of 1e9: one sub-step per step) 1.3e-3 rad.
 - A master that ignores the friction-law variables (they stay at their start values, 0, so
   the mechanics integrates the drivetrain's linearisation alone: the coupling before): 1.96e-3
@@ -26,7 +27,7 @@ from cosim.app.verify import joint_error, run_cosim, without_friction_law
 
 SCENARIO = Path(__file__).resolve().parent / "scenarios" / "wrist_stick_slip.yaml"
 BOUND_RAD = 1e-4  # the issue's bound at 1 ms through the transition
-MEASURED_LAW_RAD = 9.8e-7  # joint 6, with the friction law, at 1 ms
+MEASURED_LAW_RAD = 9.8e-7  # joint 6, with the friction law, at 1 ms, a fresh Jacobian each sub-step
 MEASURED_LEGACY_RAD = 1.96e-3  # joint 6, without it, at 1 ms
 MEASURED_LEGACY_FINE_RAD = 2.4e-6  # joint 6, without it, at 0.1 ms
 
