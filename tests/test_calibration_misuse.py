@@ -324,7 +324,7 @@ def not_excitations(tmp_path_factory):
         (
             "model",
             "the data do not determine the parameters: the weighted regressor's condition "
-            "number 2856 times the relative torque misfit 0.00066 (joint 1) is 1.9, not "
+            "number 2905 times the relative torque misfit 0.00072 (joint 1) is 2.1, not "
             "below 1",
         ),
         (
