@@ -171,27 +171,24 @@ void FrictionLaw::eval(const VectorXd &w, VectorXd &tau, VectorXd &slope) const
             continue;
         }
         const Friction f = {T_brk[i], w_brk[i], T_C[i], f_v[i]};
-        friction_torque(FRICTION_STRIBECK, &f, w[i], &tau[i], &slope[i]);  // Eqs. 25-26
+        // Eqs. 25-26; without a Stribeck peak (T_brk = T_C) the Coulomb + viscous law of
+        // Eq. 24, the same bits: the peak's term is then 0 and adds nothing (no exp)
+        const int model = T_brk[i] == T_C[i] ? FRICTION_COULOMB_VISCOUS : FRICTION_STRIBECK;
+        friction_torque(model, &f, w[i], &tau[i], &slope[i]);
     }
 }
 
 /* ---------------------------------------------------------------- LU -- */
 
-void SmallLU::resize(Eigen::Index n)
-{
-    lu = MatrixXd::Zero(n, n);
-    pivot.assign(static_cast<std::size_t>(n), 0);
-}
-
-Eigen::Index SmallLU::factor(const MatrixXd &a)
+Eigen::Index SmallLU::factor(const MatrixN &a)
 {
     lu = a;
-    const Eigen::Index n = lu.rows();
+    constexpr Eigen::Index n = N;
     for (Eigen::Index k = 0; k < n; k++) {
         Eigen::Index p = k;
         for (Eigen::Index i = k + 1; i < n; i++)
             if (std::abs(lu(i, k)) > std::abs(lu(p, k))) p = i;
-        pivot[static_cast<std::size_t>(k)] = p;
+        pivot[k] = p;
         if (lu(p, k) == 0.0) return k;
         if (p != k) lu.row(k).swap(lu.row(p));
         for (Eigen::Index i = k + 1; i < n; i++) {
@@ -202,10 +199,10 @@ Eigen::Index SmallLU::factor(const MatrixXd &a)
     return -1;
 }
 
-void SmallLU::solve(VectorXd &b) const
+void SmallLU::solve(VectorN &b) const
 {
-    const Eigen::Index n = lu.rows();
-    for (Eigen::Index k = 0; k < n; k++) std::swap(b[k], b[pivot[static_cast<std::size_t>(k)]]);
+    constexpr Eigen::Index n = N;
+    for (Eigen::Index k = 0; k < n; k++) std::swap(b[k], b[pivot[k]]);
     for (Eigen::Index i = 1; i < n; i++)
         for (Eigen::Index j = 0; j < i; j++) b[i] -= lu(i, j) * b[j];
     for (Eigen::Index i = n - 1; i >= 0; i--) {
@@ -219,11 +216,12 @@ void SmallLU::solve(VectorXd &b) const
 Stepper::Stepper(Arm *arm_, const StepData &d)
     : arm(arm_, arm_destroy), n(N), solver(d.solver), substeps(d.substeps), tolerance(d.tolerance)
 {
-    q = qd = tau_0 = K = D = tau = jtf = a = a0 = VectorXd::Zero(n);
-    y_q = y_v = w_q = w_v = r_q = r_v = rhs = q_new = qd_new = jtf_start = VectorXd::Zero(n);
-    A_q = A_v = S = MatrixXd::Zero(n, n);
-    lu.resize(n);
-    k_q = k_v = MatrixXd::Zero(n, 4);
+    q = qd = tau_0 = K = D = tau = jtf = a = VectorXd::Zero(n);
+    y_q = y_v = q_new = qd_new = jtf_start = VectorXd::Zero(n);
+    a0 = w_q = w_v = r_q = r_v = rhs = VectorN::Zero();
+    A_q = A_v = S = MatrixN::Zero();
+    lu = SmallLU{};
+    k_q = k_v = Eigen::Matrix<double, N, 4>::Zero();
     law.resize(n);
     f_law = df_law = law_w = q_save = qd_save = VectorXd::Zero(n);
     load_interface(d);
@@ -355,11 +353,42 @@ void Stepper::derivatives(const VectorXd &q_, const VectorXd &qd_)
     }
     arm_aba_derivatives(*arm, q_, qd_, tau, aba_d);
     a0 = aba_d.ddq;
-    A_q = aba_d.ddq_dq + aba_d.Minv * K.asDiagonal();
+    jacobian_blocks(aba_d.ddq_dq, aba_d.ddq_dv, aba_d.Minv);
+}
+
+/* A_q, A_v of the arm's part (d qdd/dq, d qdd/dqd, M^-1) and the interface's slopes: K, D
+ * and the law's T_f' where friction_at() last evaluated it */
+void Stepper::jacobian_blocks(Eigen::Ref<const MatrixXd> ddq_dq, Eigen::Ref<const MatrixXd> ddq_dv,
+                              Eigen::Ref<const MatrixXd> minv)
+{
+    A_q = ddq_dq + minv * K.asDiagonal();
     if (law.any)
-        A_v = aba_d.ddq_dv + aba_d.Minv * (D - df_law).asDiagonal();
+        A_v = ddq_dv + minv * (D - df_law).asDiagonal();
     else
-        A_v = aba_d.ddq_dv + aba_d.Minv * D.asDiagonal();
+        A_v = ddq_dv + minv * D.asDiagonal();
+}
+
+/* a0, A_q, A_v at the start (q_, qd_) of an error-controlled sub-step: the arm's part of the
+ * Jacobian kept in d while it is younger than JACOBIAN_MAX_AGE accepted sub-steps and not
+ * `fresh` (a0 from one ABA, the interface's slopes at this start), else evaluated here and
+ * kept. Whether it was evaluated here. */
+bool Stepper::start_substep(StepData &d, const VectorXd &q_, const VectorXd &qd_, bool fresh)
+{
+    using Matrix = Eigen::Map<MatrixXd>;
+    using ConstMatrix = Eigen::Map<const MatrixXd>;
+    if (fresh || d.kept_age < 0 || d.kept_age >= JACOBIAN_MAX_AGE) {
+        derivatives(q_, qd_);
+        Matrix(d.kept_ddq_dq, n, n) = aba_d.ddq_dq;
+        Matrix(d.kept_ddq_dv, n, n) = aba_d.ddq_dv;
+        Matrix(d.kept_minv, n, n) = aba_d.Minv;
+        d.kept_age = 0;
+        return true;
+    }
+    acceleration(q_, qd_);
+    a0 = a;
+    jacobian_blocks(ConstMatrix(d.kept_ddq_dq, n, n), ConstMatrix(d.kept_ddq_dv, n, n),
+                    ConstMatrix(d.kept_minv, n, n));
+    return false;
 }
 
 /* factorise S = I - gh A_v - gh^2 A_q; the first zero pivot, else -1 */
@@ -373,8 +402,8 @@ Eigen::Index Stepper::factor(double gh)
 
 /* (I - gh J_x) k = r for J_x = [[0, I], [A_q, A_v]]: k_v = S^-1 (r_v + gh A_q r_q),
  * k_q = r_q + gh k_v (the factorised S of the same gh) */
-template <typename Out>
-void Stepper::solve_stage(double gh, const VectorXd &rq, const VectorXd &rv, Out &&kq, Out &&kv)
+template <typename Q, typename V, typename Out>
+void Stepper::solve_stage(double gh, const Q &rq, const V &rv, Out &&kq, Out &&kv)
 {
     rhs.noalias() = A_q * rq;
     rhs = rv + gh * rhs;
@@ -416,7 +445,7 @@ Eigen::Index Stepper::rosenbrock(const Tableau &m, VectorXd &q_, VectorXd &qd_, 
 }
 
 /* (w_q, w_v) = sum_{j < count} c_j K_j */
-void Stepper::combine(const double *c, int count, VectorXd &wq, VectorXd &wv)
+void Stepper::combine(const double *c, int count, VectorN &wq, VectorN &wv)
 {
     wq = c[0] * k_q.col(0);
     wv = c[0] * k_v.col(0);
@@ -501,6 +530,7 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
     double dt = d.dt_proposal > 0.0 ? std::min(d.dt_proposal, h) : h;
     int rejections = 0;
     long tried = 0;
+    bool fresh = false;  // a0, A_q, A_v all evaluated at this sub-step's start
     rejected_value = -1.0;
     while (done < h) {
         if (tried == MAX_ADAPTIVE_SUBSTEPS) {
@@ -511,12 +541,14 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
         tried++;
         const bool last = dt >= h - done;
         const double this_dt = last ? h - done : dt;
-        if (rejections == 0) {  // after a rejection a0, A_q, A_v are those of this start
+        if (rejections == 0) {
             q_save = q_new;
             qd_save = qd_new;
-            derivatives(q_new, qd_new);
+            fresh = start_substep(d, q_new, qd_new, false);
             if (done == 0.0 && has_wrench) jtf_start = jtf;
-        }
+        } else if (!fresh) {  // rejected with the kept Jacobian: this start's own
+            fresh = start_substep(d, q_new, qd_new, true);
+        }  // (rejected with this start's own: a0, A_q, A_v as they are)
         if (const Eigen::Index pivot = rosenbrock(RODAS3_TABLEAU, q_new, qd_new, this_dt);
             pivot >= 0) {
             why = format("the stage matrix is singular (zero pivot at joint %d) at %.6g s into "
@@ -549,6 +581,7 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
             continue;
         }
         rejections = 0;
+        d.kept_age++;
         done = last ? h : done + this_dt;
         if (!last || this_dt == dt) dt = this_dt * factor;
     }
@@ -563,6 +596,7 @@ void Stepper::start(StepData &d, double *reals)
     d.w_joint = d.w_ext = 0.0;
     d.dt_proposal = 0.0;
     d.substep_count = 0;
+    d.kept_age = -1;
     read_interface(reals);
     store_interface(d);
     var(reals, VR_q_1, n) = q;
@@ -579,8 +613,7 @@ int Stepper::step(StepData &d, double *reals, double h, std::string &why)
     read_interface(reals);
     q_new = q;
     qd_new = qd;
-    const double dt_proposal = d.dt_proposal;
-    const long substep_count = d.substep_count;
+    const StepData before = d;
     int status = OK;
     if (law.any && solver == ROS34PW2 && tolerance > 0.0) {
         status = adaptive(d, h, why);
@@ -602,10 +635,7 @@ int Stepper::step(StepData &d, double *reals, double h, std::string &why)
         }
     }
     if (status == OK) status = finish(d, reals, h, why);
-    if (status != OK) {  // the data as they were (the counter too: a restored state repeats)
-        d.dt_proposal = dt_proposal;
-        d.substep_count = substep_count;
-    }
+    if (status != OK) d = before;  // the data as they were (a restored state repeats)
     return status;
 }
 
