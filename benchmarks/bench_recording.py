@@ -6,8 +6,8 @@
   ``master.mcap_writer.McapWriter.add_records`` (the same file), 6 channels of float64 CDR
   messages of the twin's sizes, zstd chunks of 1 MiB, ``finish`` included;
 - /joint_states: ``mcap_ros2.writer.Writer.write_message`` (its encoder and mcap's
-  add_message) against ``master.viewer.JointStateEncoder`` and ``McapWriter.add_message``;
-- /tf poses: ``scipy.spatial.transform.Rotation`` against ``master.viewer.relative_poses``,
+  add_message) against ``master.viewer_messages.JointStateEncoder`` and ``McapWriter.add_message``;
+- /tf poses: ``scipy.spatial.transform.Rotation`` against ``master.viewer_messages.relative_poses``,
   7 frames of a chain, one instant and a batch of 25.
 
 Prints the machine first; medians of ``--repeats`` runs.
@@ -35,7 +35,11 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 from machine import machine_info, run_main  # noqa: E402
 from master.mcap_writer import McapWriter, message_record  # noqa: E402
 from master.recorder import CDR_HEADER  # noqa: E402
-from master.viewer import JOINT_STATE_SCHEMA, JointStateEncoder, relative_poses  # noqa: E402
+from master.viewer_messages import (  # noqa: E402
+    JOINT_STATE_SCHEMA,
+    JointStateEncoder,
+    relative_poses,
+)
 
 
 def median_s(fn, repeats: int) -> float:

@@ -177,7 +177,7 @@ def test_joint_states_are_the_recorded_signals(recording):
 
 
 def test_joint_state_encoder_writes_what_the_cdr_writer_writes():
-    from master.viewer import JointStateEncoder, encode_joint_state
+    from master.viewer_messages import JointStateEncoder, encode_joint_state
 
     rng = np.random.default_rng(3)
     for names, lengths in (
@@ -211,7 +211,7 @@ def _library_cdr(messages: list[tuple[str, str, dict]]) -> list[bytes]:
 def test_cdr_encoders_write_what_the_ros2_library_writes():
     """The hand-written CDR of /joint_states and /robot_description (kept: mcap-ros2-support's
     encoder is private, and ~7x slower per JointState) is byte for byte the library's."""
-    from master.viewer import (
+    from master.viewer_messages import (
         JOINT_STATE_SCHEMA,
         STRING_SCHEMA,
         JointStateEncoder,
@@ -270,7 +270,7 @@ def test_cdr_encoders_write_what_the_ros2_library_writes():
 def test_tf_message_encoder_writes_what_the_ros2_library_writes():
     """The hand-written CDR of /tf (tf2_msgs/msg/TFMessage) is byte for byte what
     mcap-ros2-support's writer makes of the same message."""
-    from master.viewer import TF_SCHEMA, TfMessageEncoder, encode_tf_message
+    from master.viewer_messages import TF_SCHEMA, TfMessageEncoder, encode_tf_message
 
     rng = np.random.default_rng(6)
     cases = []
@@ -325,7 +325,7 @@ def test_relative_poses_are_scipys_rotation_algebra():
     """parent_T_child by the hand-written quaternion algebra (kept: scipy's rounds differently
     in the last bit, which would change the /tf bytes) agrees with scipy's Rotation to a few
     ulps: q = q_parent^-1 q_child, p = R_parent^T (p_child - p_parent)."""
-    from master.viewer import relative_poses
+    from master.viewer_messages import relative_poses
 
     rng = np.random.default_rng(5)
     rows, n = 20, 5
