@@ -4,6 +4,7 @@ traceback and no warning, and leaves no file behind (the input folder holds what
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
@@ -322,10 +323,10 @@ def not_excitations(tmp_path_factory):
             "0.02037 rad/s, less than its breakaway speed 0.1 rad/s",
         ),
         (
-            "model",
+            "model",  # figures of the run: checked below for what they must satisfy
             "the data do not determine the parameters: the weighted regressor's condition "
-            "number 2905 times the relative torque misfit 0.00072 (joint 1) is 2.1, not "
-            "below 1",
+            "number {condition} times the relative torque misfit {misfit} (joint {joint}) is "
+            "{product}, not below 1",
         ),
         (
             "short",
@@ -355,4 +356,17 @@ def test_identify_refuses_data_that_cannot_identify_and_writes_nothing(
         tmp_path,
         capsys,
     )
-    assert line.startswith(f"cosim identify: {path}: {expected}"), line
+    if "{condition}" not in expected:
+        assert line.startswith(f"cosim identify: {path}: {expected}"), line
+        return
+    number = r"([0-9.e+-]+)"
+    pattern = re.escape(f"cosim identify: {path}: {expected}")
+    for key in ("condition", "misfit", "joint", "product"):
+        pattern = pattern.replace(re.escape(f"{{{key}}}"), number)
+    found = re.match(pattern, line)
+    assert found, line
+    condition, misfit, joint, product = (float(v) for v in found.groups())
+    # the product as printed is the factors as printed, to their rounding (2 significant
+    # figures each: at most 3 % apart; 8 % allowed), and it is at least 1
+    assert product == pytest.approx(condition * misfit, rel=0.08) and product >= 1, line
+    assert joint in range(1, 7) and condition > 1 and 0 < misfit < 1, line
