@@ -60,9 +60,9 @@ def test_a_partial_file_left_by_a_killed_run_is_taken_over(tmp_path):
 def test_two_runs_to_one_output(tmp_path, fmu_dir):
     long_run = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 30.0"), "long.yaml")
     out = tmp_path / "shared.mcap"
-    # paced to 5 s of wall time: longer than the second run takes to start on a busy machine,
-    # whatever the units' speed (unpaced it took 1.6 s, about what a start takes)
-    first = _cosim_run(long_run, out, fmu_dir, "--speed", "6")
+    # paced, until stopped: it holds the file however long the second run takes to start (on
+    # a loaded machine more than the 5 s a paced 30 s took: once in 20 runs it had finished)
+    first = _cosim_run(long_run, out, fmu_dir, "--speed", "1", "--until-stopped")
     deadline = time.time() + 60
     while not out.with_name(out.name + ".part").exists():
         assert time.time() < deadline and first.poll() is None, first.communicate()
@@ -72,12 +72,13 @@ def test_two_runs_to_one_output(tmp_path, fmu_dir):
     assert second.returncode == EXIT_USAGE, err
     assert f"-o: {out}: another run is writing this recording now" in err
     assert "Traceback" not in err
-    first.communicate(timeout=120)
-    assert first.returncode == EXIT_OK
+    first.send_signal(signal.SIGINT)  # the end of an --until-stopped run
+    _, err = first.communicate(timeout=120)
+    assert first.returncode == EXIT_OK, err
     _, metadata, _, _ = read_summary(out)  # whole, and the first run's
     assert metadata["run"]["status"] == "ok" and metadata["scenario"]["file"] == str(long_run)
     t, _ = read_unit_channel(out, "/mechanics")
-    assert t[-1] == pytest.approx(30.0)
+    assert t[-1] == pytest.approx(float(metadata["stopped"]["t_s"])) and t[-1] > 0
 
 
 class _BrokenChannels:
