@@ -63,16 +63,18 @@ def test_two_runs_to_one_output(tmp_path, fmu_dir):
     # paced, until stopped: it holds the file however long the second run takes to start (on
     # a loaded machine more than the 5 s a paced 30 s took: once in 20 runs it had finished)
     first = _cosim_run(long_run, out, fmu_dir, "--speed", "1", "--until-stopped")
-    deadline = time.time() + 60
-    while not out.with_name(out.name + ".part").exists():
-        assert time.time() < deadline and first.poll() is None, first.communicate()
-        time.sleep(0.02)
-    second = _cosim_run(write(tmp_path, CHAIN, "short.yaml"), out, fmu_dir)
-    _, err = second.communicate(timeout=60)
-    assert second.returncode == EXIT_USAGE, err
-    assert f"-o: {out}: another run is writing this recording now" in err
-    assert "Traceback" not in err
-    first.send_signal(signal.SIGINT)  # the end of an --until-stopped run
+    try:
+        deadline = time.time() + 60
+        while not out.with_name(out.name + ".part").exists():
+            assert time.time() < deadline and first.poll() is None, first.communicate()
+            time.sleep(0.02)
+        second = _cosim_run(write(tmp_path, CHAIN, "short.yaml"), out, fmu_dir)
+        _, err = second.communicate(timeout=60)
+        assert second.returncode == EXIT_USAGE, err
+        assert f"-o: {out}: another run is writing this recording now" in err
+        assert "Traceback" not in err
+    finally:
+        first.send_signal(signal.SIGINT)  # the end of an --until-stopped run
     _, err = first.communicate(timeout=120)
     assert first.returncode == EXIT_OK, err
     _, metadata, _, _ = read_summary(out)  # whole, and the first run's
