@@ -230,7 +230,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.list:
         for module, tests in TESTS.items():
             print(f"{module:28s} {' '.join(tests)}")
-        return 0
+        missing = [
+            path
+            for module, tests in TESTS.items()
+            for path in (module, *(t.split("::")[0] for t in tests))
+            if not (ROOT / path).exists()
+        ]
+        if missing:
+            print(f"no such file: {', '.join(missing)}", file=sys.stderr)
+        return 2 if missing else 0
     if args.module not in TESTS:
         parser.error(f"module {args.module!r}: expected one of {', '.join(TESTS)} (see --list)")
     if args.report:

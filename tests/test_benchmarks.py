@@ -41,6 +41,8 @@ TINY = {
     # 2.6 s of steps: past the packaged playback table's 2.5 s, as the default arguments are
     "bench_units.py": ["--steps", "1300", "--repeats", "2"],
     "mutations.py": ["--list"],
+    # cosmic-ray's runs take minutes per module: the modules and their tests (checked to exist)
+    "mutate.py": ["--list"],
     # a wheel takes minutes to build: its plan only (the CI's .ci/test_install.py installs one)
     "bench_install.py": ["--plan"],
     # the Reference FMUs are not at hand in the suite: the project's own ideal drives as FMI 3.0
