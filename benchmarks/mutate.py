@@ -58,6 +58,9 @@ TESTS = {
         "tests/test_ssp.py::test_every_connector_is_its_fmu_variable_with_causality_type_and_unit",
         "tests/test_ssp.py::test_parameter_values_are_the_scenario_values",
         "tests/test_ssp.py::test_enumeration_and_string_connectors_only_where_connected",
+        "tests/test_ssp.py::test_integers_beyond_xs_int_go_to_the_annotation_not_the_parameter_set",
+        "tests/test_ssp.py::test_every_xml_entry_of_the_archive_declares_itself",
+        "tests/test_ssp.py::test_base_step_and_decimation_survive_the_round_trip",
     ),
     "master/ssp_import.py": ("tests/test_ssp_input.py", "tests/test_ssp.py"),
     "master/ssp_archive.py": ("tests/test_ssp_input.py",),
@@ -98,6 +101,15 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "topics=[EVENTS_TOPIC], log_time_order=True",
     ): "the replay applies each change at its own time; mcap's time order keeps the file's "
     "order among equal times, so the same changes are applied in the same order",
+    (
+        "master/ssp_export.py",
+        'if type_ is "Enumeration":  # names an ssd:Enumerations entry (see _enumerations)',
+    ): "type_ is one of SSP_TYPE's literal values, and equal string literals are one object",
+    (
+        "master/ssp_export.py",
+        "{**unit.model_dump(exclude=IN_SSP_UNIT ^ unit.external_only_keys()), **extra}",
+    ): "the two key sets are disjoint (fmu, parameters, inputs; external and its keys): "
+    "^ is their union",
 }
 
 

@@ -362,3 +362,36 @@ def test_every_connector_is_its_fmu_variable_with_causality_type_and_unit(fmu_di
             if causality in ("input", "output") and type_ in ("Real", "Integer", "Boolean")
         }
     assert checked > 100
+
+
+def test_integers_beyond_xs_int_go_to_the_annotation_not_the_parameter_set():
+    """ssv:Integer is xs:int (SystemStructureParameterValues.xsd): -2**31 .. 2**31 - 1. An
+    FMI 3.0 Int64 value inside that range is an ssv:Integer, one beyond it is left out of the
+    parameter set (it goes to the robot-cosim annotation), whatever comes after it."""
+    from types import SimpleNamespace
+
+    from master.ssp_export import _parameter_set, ssv_holds
+
+    int64 = SimpleNamespace(type="Int64")
+    inside = [-(2**31), -(2**31) + 1, 0, 2**31 - 2, 2**31 - 1]
+    assert [ssv_holds(int64, v) for v in inside] == [True] * 5
+    assert [ssv_holds(int64, v) for v in (-(2**31) - 1, 2**31, 2**40)] == [False] * 3
+    values = {"a": 2**31, "b": 2**31 - 1, "c": -(2**31) - 1, "d": -(2**31)}
+    desc = SimpleNamespace(variables={name: int64 for name in values})
+    root = etree.fromstring(_parameter_set("u", values, desc))
+    ns = {"ssv": NS_SSV}
+    assert [
+        (p.get("name"), p.xpath("ssv:Integer/@value", namespaces=ns))
+        for p in root.xpath("//ssv:Parameter", namespaces=ns)
+    ] == [("b", ["2147483647"]), ("d", ["-2147483648"])]
+
+
+def test_every_xml_entry_of_the_archive_declares_itself(fmu_dir, tmp_path):
+    """The .ssd and .ssv entries start with the XML declaration naming UTF-8 (what other
+    tools' parsers are told the encoding by)."""
+    archive = _export(SCENARIO_DIR / "twin_push.yaml", fmu_dir, tmp_path / "push.ssp")
+    with zipfile.ZipFile(archive) as zf:
+        entries = [n for n in zf.namelist() if n.endswith((".ssd", ".ssv"))]
+        heads = {n: zf.read(n)[:38] for n in entries}
+    assert len(entries) > 1
+    assert set(heads.values()) == {b"<?xml version='1.0' encoding='UTF-8'?>"}
