@@ -23,24 +23,21 @@ unit): :func:`robot_values` turns it into these parameters before the run (cosim
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from cosim.robot import N_JOINTS, Inertial, Robot
-from fmu_sources.variables import Var, vector
+from fmu_sources.variable_file import variable_file
+from fmu_sources.variables import Var
 
 N = N_JOINTS
 ROBOT_FILE = "robot_file"  # the scenario-level name of a robot file for these parameters
 # the inertia tensor's six entries, in the parameters' order: (row, column) of the 3x3
 INERTIA_ENTRIES = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
-# physically meaningful ranges (the FMI min/max of the parameters)
-LENGTH_M = 10.0
-MASS_KG = 1e4
-INERTIA_KG_M2 = 1e4
-GRAVITY_M_S2 = 100.0
-GEAR_RATIO = (1e-3, 1e5)
-ROTOR_INERTIA_KG_M2 = 10.0
+# the table, its bounds among it (fmu_sources/variable_file.py)
+FILE = variable_file(Path(__file__).resolve().parent / "robot_parameters.yaml")
 
 
 def inertia_entries(tensor: np.ndarray) -> list[float]:
@@ -56,145 +53,23 @@ def inertia_tensor(entries) -> np.ndarray:
     return tensor
 
 
-def _body(prefix: str, what: str, inertial: Inertial, mass_min: float) -> list[Var]:
-    return [
-        Var(
-            f"{prefix}{what}_mass",
-            "parameter",
-            "fixed",
-            start=float(inertial.mass),
-            unit="kg",
-            min=mass_min,
-            max=MASS_KG,
-            description=f"{what.replace('_', ' ')} mass",
-        ),
-        *vector(
-            f"{prefix}{what}_com",
-            3,
-            "parameter",
-            variability="fixed",
-            start=[float(x) for x in inertial.com],
-            unit="m",
-            min=-LENGTH_M,
-            max=LENGTH_M,
-            description=f"{what.replace('_', ' ')} centre of mass (x, y, z)",
-        ),
-        *vector(
-            f"{prefix}{what}_inertia",
-            6,
-            "parameter",
-            variability="fixed",
-            start=inertia_entries(inertial.inertia),
-            unit="kg.m2",
-            min=-INERTIA_KG_M2,
-            max=INERTIA_KG_M2,
-            description=f"{what.replace('_', ' ')} inertia about its centre of mass "
-            "(xx, yy, zz, xy, xz, yz)",
-        ),
-    ]
-
-
 def robot_variables(robot: Robot, prefix: str = "", limits: bool = False) -> list[Var]:
     """The robot's parameters (see the module docstring), start values from ``robot``."""
-    angle = dict(unit="rad", min=-2 * np.pi, max=2 * np.pi)
-    length = dict(unit="m", min=-LENGTH_M, max=LENGTH_M)
-    v = [
-        *vector(
-            f"{prefix}dh_alpha",
-            N,
-            "parameter",
-            variability="fixed",
-            start=list(robot.alpha),
-            description="DH alpha[i-1]",
-            **angle,
-        ),
-        *vector(
-            f"{prefix}dh_a",
-            N,
-            "parameter",
-            variability="fixed",
-            start=list(robot.a),
-            description="DH a[i-1]",
-            **length,
-        ),
-        *vector(
-            f"{prefix}dh_d",
-            N,
-            "parameter",
-            variability="fixed",
-            start=list(robot.d),
-            description="DH d[i]",
-            **length,
-        ),
-        *vector(
-            f"{prefix}dh_theta_offset",
-            N,
-            "parameter",
-            variability="fixed",
-            start=list(robot.theta_offset),
-            description="DH joint angle offset",
-            **angle,
-        ),
-        *vector(
-            f"{prefix}gravity",
-            3,
-            "parameter",
-            variability="fixed",
-            start=list(robot.gravity),
-            unit="m/s2",
-            min=-GRAVITY_M_S2,
-            max=GRAVITY_M_S2,
-            description="gravity in the base frame (x, y, z)",
-        ),
-    ]
-    for k, link in enumerate(robot.links, start=1):
-        v += _body(prefix, f"link{k}", link, mass_min=0.0)
-    v += _body(prefix, "payload", robot.payload, mass_min=0.0)
-    v += [
-        *vector(
-            f"{prefix}n",
-            N,
-            "parameter",
-            variability="fixed",
-            start=list(robot.gear_ratio),
-            unit="1",
-            min=GEAR_RATIO[0],
-            max=GEAR_RATIO[1],
-            description="gear ratio theta_m / q (Eq. 27)",
-        ),
-        *vector(
-            f"{prefix}J_m",
-            N,
-            "parameter",
-            variability="fixed",
-            start=list(robot.motors.J_m),
-            unit="kg.m2",
-            min=0.0,
-            max=ROTOR_INERTIA_KG_M2,
-            description="rotor inertia (armature J_m n^2)",
-        ),
-    ]
+    table = dict(sources={"robot": robot}, prefix=prefix)
+    v = FILE.variables("arm", **table)
+    for what, inertial in [
+        *((f"link{k}", b) for k, b in enumerate(robot.links, 1)),
+        ("payload", robot.payload),
+    ]:
+        body = {
+            "mass": inertial.mass,
+            "com": inertial.com,
+            "inertia": inertia_entries(inertial.inertia),
+        }
+        v += FILE.variables("body", sources={"body": body}, fill={"body": what}, prefix=prefix)
+    v += FILE.variables("rotors", **table)
     if limits:
-        v += [
-            *vector(
-                f"{prefix}q_lower",
-                N,
-                "parameter",
-                variability="fixed",
-                start=list(robot.q_lower),
-                description="lower joint limit",
-                **angle,
-            ),
-            *vector(
-                f"{prefix}q_upper",
-                N,
-                "parameter",
-                variability="fixed",
-                start=list(robot.q_upper),
-                description="upper joint limit",
-                **angle,
-            ),
-        ]
+        v += FILE.variables("limits", **table)
     return v
 
 

@@ -3,10 +3,9 @@
 Sources in ``fmu_sources/drives/``: ``pmsm_core.c`` (the physics of :func:`cosim.pmsm.drive_step`
 ported to C: FOC current loops with delay compensation, SVPWM, averaged or switching inverter
 with dead time, exact integration of the dq model) and ``drives.c`` (its glue to the shared
-C front end ``native/fmi2_cunit.c``). The variables are
-:func:`fmu_sources.drives.table.motor_parameters` and :func:`fmu_sources.drives.table.signals`,
-the signals shared with the ``ideal_drives`` unit; ``fidelity`` is an Enumeration (ideal,
-averaged, switching).
+C front end ``native/fmi2_cunit.c``). The variables are the section ``drives`` of
+``variables.yaml`` (fmu_sources/variable_file.py), its signals shared with the ``ideal_drives``
+unit; ``fidelity`` is an Enumeration (ideal, averaged, switching).
 
 The drives are sampled at f_pwm on a PWM clock of their own that runs across the communication
 steps (drives.c): a step of any size completes the PWM periods that end inside it, each with
@@ -17,11 +16,24 @@ they are. Steps of whole periods (1e-4 s with the robot's 10 kHz) run exactly th
 
 from __future__ import annotations
 
-from fmu_sources.build import UnitSpec
-from fmu_sources.drives.table import motor_parameters, signals
+from pathlib import Path
+
+from cosim.robot import load_robot
+from fmu_sources.build import UnitSpec, default_robot_file
+from fmu_sources.variable_file import variable_file
 from fmu_sources.variables import Capabilities, Table
 
-TABLE = Table(tuple(motor_parameters() + signals()))
+# the variables of the drives and the ideal drives (sections drives, ideal_drives)
+FILE = variable_file(Path(__file__).resolve().parent / "variables.yaml")
+
+
+def table(section: str) -> Table:
+    """The table of ``section``, start values from the packaged robot file."""
+    robot = load_robot(default_robot_file())
+    return Table(tuple(FILE.variables(section, sources={"robot": robot})))
+
+
+TABLE = table("drives")
 C_SOURCES = ("drives/drives.c", "drives/pmsm_core.c")
 
 

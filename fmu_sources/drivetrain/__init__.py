@@ -21,7 +21,7 @@ friction data are parameters whose start values come from the packaged robot fil
 The FMUs that :func:`unit_spec` and :func:`elastic_unit_spec` build are pure C
 (``fmu_sources/drivetrain``: ``drivetrain_core.c`` ports cosim.drivetrain and cosim.friction,
 ``drivetrain_fmi.c`` is the glue to the shared C front end ``native/fmi2_cunit.c``,
-``rigid.c`` / ``elastic.c`` pick the unit) on the tables below (:data:`TABLE`,
+``rigid.c`` / ``elastic.c`` pick the unit) on the tables of ``variables.yaml`` (:data:`TABLE`,
 :data:`ELASTIC_TABLE`). The Python slaves of ``reference.py`` stay the readable reference on the
 same tables (:func:`python_unit_specs` packages them as FMUs for comparison).
 
@@ -34,316 +34,27 @@ reference.py ``_check_parameters``): the breakaway torque is not below the Coulo
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from cosim.friction import MODELS
 from cosim.robot import load_robot
 from fmu_sources.build import UnitSpec, default_robot_file
-from fmu_sources.robot_parameters import GEAR_RATIO, ROTOR_INERTIA_KG_M2
-from fmu_sources.signal_ranges import ANGLE_RAD, JOINT_SPEED_RAD_S, MOTOR_TORQUE_N_M, symmetric
-from fmu_sources.variables import Capabilities, Table, Var, vector
+from fmu_sources.variable_file import variable_file
+from fmu_sources.variables import Capabilities, Table
 
 N = 6
-# physically meaningful ranges of the parameters (their FMI min/max)
-EFFICIENCY = (0.01, 1.0)  # a gear that passes less than 1 % transmits nothing
-FRICTION_TORQUE_N_M = 1e5  # breakaway and Coulomb torques, joint side
-BREAKAWAY_SPEED_RAD_S = (1e-6, 1e3)
-VISCOUS_N_M_S = 1e5
-ROTOR_INERTIA_MIN_KG_M2 = 1e-9  # the elastic gear integrates the rotors: J_m > 0
-STIFFNESS_N_M_PER_RAD = (1.0, 1e10)
-DAMPING_N_M_S = 1e7
-SUBSTEPS = (1, 10000)
+# the tables (rigid, elastic) with the parameters' ranges (fmu_sources/variable_file.py)
+FILE = variable_file(Path(__file__).resolve().parent / "variables.yaml")
+FRICTION_TORQUE_N_M = FILE.bound("FRICTION_TORQUE_N_M")  # breakaway and Coulomb, joint side
 
 
-def _variables(elastic: bool) -> list[Var]:
-    robot = load_robot(default_robot_file())
-    fr = robot.friction
-    v = [
-        Var(
-            "friction_model",
-            "parameter",
-            "fixed",
-            type="Enumeration",
-            items=MODELS,
-            declared_type="FrictionModel",
-            start=fr.model,
-            description=f"one of {', '.join(MODELS)}",
-        ),
-        *vector(
-            "n",
-            N,
-            "parameter",
-            variability="fixed",
-            start=list(robot.gear_ratio),
-            unit="1",
-            min=GEAR_RATIO[0],
-            max=GEAR_RATIO[1],
-            description="gear ratio theta_m/q (Eq. 27)",
-        ),
-        *vector(
-            "eta",
-            N,
-            "parameter",
-            variability="fixed",
-            start=list(robot.gear_efficiency),
-            unit="1",
-            min=EFFICIENCY[0],
-            max=EFFICIENCY[1],
-            description="gear efficiency",
-        ),
-        *vector(
-            "T_brk",
-            N,
-            "parameter",
-            variability="tunable",
-            start=list(fr.T_brk),
-            unit="N.m",
-            min=0.0,
-            max=FRICTION_TORQUE_N_M,
-            description="breakaway friction torque (Eq. 25), >= T_C",
-        ),
-        *vector(
-            "w_brk",
-            N,
-            "parameter",
-            variability="tunable",
-            start=list(fr.w_brk),
-            unit="rad/s",
-            min=BREAKAWAY_SPEED_RAD_S[0],
-            max=BREAKAWAY_SPEED_RAD_S[1],
-            description="breakaway friction velocity (Eq. 26)",
-        ),
-        *vector(
-            "T_C",
-            N,
-            "parameter",
-            variability="tunable",
-            start=list(fr.T_C),
-            unit="N.m",
-            min=0.0,
-            max=FRICTION_TORQUE_N_M,
-            description="Coulomb friction torque (Eqs. 24-25)",
-        ),
-        *vector(
-            "f_v",
-            N,
-            "parameter",
-            variability="tunable",
-            start=list(fr.f_v),
-            unit="N.m.s/rad",
-            min=0.0,
-            max=VISCOUS_N_M_S,
-            description="viscous friction coefficient",
-        ),
-    ]
-    if elastic:
-        v += [
-            *vector(
-                "J_m",
-                N,
-                "parameter",
-                variability="fixed",
-                start=list(robot.motors.J_m),
-                unit="kg.m2",
-                min=ROTOR_INERTIA_MIN_KG_M2,
-                max=ROTOR_INERTIA_KG_M2,
-                description="rotor inertia",
-            ),
-            *vector(
-                "k",
-                N,
-                "parameter",
-                variability="fixed",
-                start=list(robot.k_gear),
-                unit="N.m/rad",
-                min=STIFFNESS_N_M_PER_RAD[0],
-                max=STIFFNESS_N_M_PER_RAD[1],
-                description="gear stiffness, joint side",
-            ),
-            *vector(
-                "d",
-                N,
-                "parameter",
-                variability="fixed",
-                start=list(robot.d_gear),
-                unit="N.m.s/rad",
-                min=0.0,
-                max=DAMPING_N_M_S,
-                description="gear damping, joint side",
-            ),
-            Var(
-                "substeps",
-                "parameter",
-                "fixed",
-                type="Integer",
-                start=10,
-                min=SUBSTEPS[0],
-                max=SUBSTEPS[1],
-                description="internal sub-steps of the rotor integration per step",
-            ),
-        ]
-    tau_deps = ("q[{i}]", "qd[{i}]") if elastic else ("tau_m[{i}]", "qd[{i}]")
-    motor_deps = () if elastic else ("q[{i}]",)
-    speed_deps = () if elastic else ("qd[{i}]",)
-    v += [
-        *vector(
-            "tau_m",
-            N,
-            "input",
-            unit="N.m",
-            **symmetric(MOTOR_TORQUE_N_M),
-            description="motor air-gap torque",
-        ),
-        *vector("q", N, "input", unit="rad", **symmetric(ANGLE_RAD), description="joint angle"),
-        *vector(
-            "qd",
-            N,
-            "input",
-            unit="rad/s",
-            **symmetric(JOINT_SPEED_RAD_S),
-            description="joint speed",
-        ),
-        *vector(
-            "tau_j", N, "output", unit="N.m", depends=tau_deps, description="torque on the joint"
-        ),
-        *vector("dtau_dq", N, "output", unit="N.m/rad", description="d tau_j / d q"),
-        *vector(
-            "dtau_dqd",
-            N,
-            "output",
-            unit="N.m.s/rad",
-            depends=speed_deps,
-            description="d tau_j / d qd",
-        ),
-        *vector(
-            "theta_m",
-            N,
-            "output",
-            unit="rad",
-            depends=motor_deps,
-            initial_depends=("q[{i}]",),
-            description="motor angle",
-        ),
-        *vector(
-            "omega_m",
-            N,
-            "output",
-            unit="rad/s",
-            depends=speed_deps,
-            initial_depends=("qd[{i}]",),
-            description="motor speed",
-        ),
-        *vector(
-            "tau_friction",
-            N,
-            "output",
-            unit="N.m",
-            depends=speed_deps,
-            initial_depends=("qd[{i}]",),
-            description="friction torque, joint side",
-        ),
-        Var(
-            "p_friction",
-            "output",
-            unit="W",
-            description="friction power loss",
-            depends=() if elastic else ("qd",),
-            initial_depends=("qd",),
-        ),
-        Var(
-            "e_rotor",
-            "output",
-            unit="J",
-            description="rotor kinetic energy (elastic only; "
-            "with the rigid gear the mechanics' armature holds it)",
-        ),
-        Var(
-            "e_spring",
-            "output",
-            unit="J",
-            description="energy stored in the gear spring",
-            initial_depends=("q",) if elastic else (),
-        ),
-        *friction_law_outputs(),
-        *linearisation_point_outputs(),
-    ]
-    return v
+def _table(variant: str) -> Table:
+    sources = {"robot": load_robot(default_robot_file()), "code": {"MODELS": MODELS}}
+    return Table(tuple(FILE.variables(sources=sources, variant=variant)))
 
 
-def linearisation_point_outputs() -> list[Var]:
-    """The joint state tau_j and its slopes were taken about (the q, qd inputs as they are),
-    for the mechanics to linearise about the same point (docs/architecture.md, Coupling):
-    under a Jacobi master it differs from the mechanics' state at its step's start."""
-    point = "the joint state tau_j and its slopes were taken about (for the mechanics)"
-    return [
-        *vector(
-            "q_lin",
-            N,
-            "output",
-            unit="rad",
-            depends=("q[{i}]",),
-            initial_depends=("q[{i}]",),
-            description=f"{point}: angle",
-        ),
-        *vector(
-            "qd_lin",
-            N,
-            "output",
-            unit="rad/s",
-            depends=("qd[{i}]",),
-            initial_depends=("qd[{i}]",),
-            description=f"{point}: speed",
-        ),
-        Var(
-            "lin_given",
-            "output",
-            unit="1",
-            depends=(),
-            initial_depends=(),
-            description="1: q_lin, qd_lin are handed over (the mechanics linearises about them)",
-        ),
-    ]
-
-
-def friction_law_outputs() -> list[Var]:
-    """The friction law inside tau_j, for the mechanics to evaluate within its step."""
-    law = "the friction law inside tau_j (for the mechanics)"
-    return [
-        *vector(
-            "friction_T_brk",
-            N,
-            "output",
-            unit="N.m",
-            depends=(),
-            description=f"{law}: breakaway torque (T_C for coulomb_viscous)",
-        ),
-        *vector(
-            "friction_w_brk",
-            N,
-            "output",
-            unit="rad/s",
-            depends=(),
-            description=f"{law}: breakaway speed; 0: none",
-        ),
-        *vector(
-            "friction_T_C",
-            N,
-            "output",
-            unit="N.m",
-            depends=(),
-            description=f"{law}: Coulomb torque",
-        ),
-        *vector(
-            "friction_f_v",
-            N,
-            "output",
-            unit="N.m.s/rad",
-            depends=(),
-            description=f"{law}: viscous coefficient",
-        ),
-    ]
-
-
-TABLE = Table(tuple(_variables(elastic=False)))  # the rigid drivetrain
-ELASTIC_TABLE = Table(tuple(_variables(elastic=True)))
+TABLE = _table("rigid")  # the rigid drivetrain
+ELASTIC_TABLE = _table("elastic")
 
 C_SOURCES_RIGID = ("drivetrain/rigid.c", "drivetrain/drivetrain_core.c")
 C_SOURCES_ELASTIC = ("drivetrain/elastic.c", "drivetrain/drivetrain_core.c")

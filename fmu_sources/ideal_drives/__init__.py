@@ -11,10 +11,10 @@ reference ``reference.py`` (IdealDrivesSlave) on the same table gives the same b
 from __future__ import annotations
 
 from fmu_sources.build import UnitSpec
-from fmu_sources.drives.table import peak_torque, signals, torque_constant
-from fmu_sources.variables import Capabilities, Table
+from fmu_sources.drives import table
+from fmu_sources.variables import Capabilities
 
-TABLE = Table(tuple(torque_constant() + peak_torque() + signals()))
+TABLE = table("ideal_drives")  # fmu_sources/drives/variables.yaml, the drives' signals
 C_SOURCES = ("ideal_drives/ideal_drives.c",)
 
 

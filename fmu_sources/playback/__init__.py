@@ -23,59 +23,19 @@ from __future__ import annotations
 from pathlib import Path
 
 from fmu_sources.build import UnitSpec
-from fmu_sources.variables import Capabilities, Table, Var, vector
+from fmu_sources.variable_file import variable_file
+from fmu_sources.variables import Capabilities, Table
 
 N = 6
-INTERPOLATIONS = ("hold", "linear")
 DEFAULT_TABLE = "table.csv"  # in resources/: the paper_ctc_twin run's controller.tau_m_ref
 DEFAULT_TABLE_SOURCE = Path(__file__).resolve().parent / "paper_ctc_twin_tau_m_ref.csv"
 # the bounds of a table (playback.c PLAYBACK_MAX_*): a file's bytes, its data rows, a field
 MAX_BYTES = 1 << 30
 MAX_ROWS = 1 << 22
 MAX_FIELD = 131072  # Python's csv.field_size_limit()
-
-
-def _variables() -> list[Var]:
-    return [
-        Var(
-            "file",
-            "parameter",
-            "fixed",
-            type="String",
-            start="",
-            description="CSV table: a time column (s) and the columns <signal>[1..6]; empty: "
-            "the packaged one (the Figure 16 run's tau_m_ref)",
-        ),
-        Var(
-            "signal",
-            "parameter",
-            "fixed",
-            type="String",
-            start="tau_m_ref",
-            description="base name of the six columns played back",
-        ),
-        Var(
-            "interpolation",
-            "parameter",
-            "fixed",
-            type="Enumeration",
-            items=INTERPOLATIONS,
-            declared_type="Interpolation",
-            start="hold",
-            description="hold (last sample at or before t) or linear",
-        ),
-        *vector(
-            "tau_m_ref",
-            N,
-            "output",
-            unit="N.m",
-            description="the played-back motor torque command at t (the controller's "
-            "output of the same name)",
-        ),
-    ]
-
-
-TABLE = Table(tuple(_variables()))
+# the variables (fmu_sources/variable_file.py)
+TABLE = Table(tuple(variable_file(Path(__file__).resolve().parent / "variables.yaml").variables()))
+INTERPOLATIONS = TABLE.by_name("interpolation").items
 C_SOURCES = ("playback/playback.c",)
 
 
