@@ -68,6 +68,31 @@ class UnitSpec:
     resource_libraries: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
 
+# the project's units: a 1 ms default step (s); the native ones handle any step size and get
+# and set their state (the C front end)
+PROJECT_STEP = 1e-3
+NATIVE_CAPABILITIES = Capabilities(can_handle_variable_step=True, can_get_and_set_state=True)
+
+
+def native_unit(name: str, table: Table, c_sources, description: str, **more) -> UnitSpec:
+    """One of the project's native units (C/C++ on the C front end)."""
+    return UnitSpec(
+        name,
+        table,
+        description,
+        c_sources=tuple(c_sources),
+        default_step=PROJECT_STEP,
+        capabilities=NATIVE_CAPABILITIES,
+        **more,
+    )
+
+
+def reference_unit(name: str, table: Table, slave: str, description: str, **more) -> UnitSpec:
+    """One of the project's Python reference slaves (``module:Class``) as a unit: the readable
+    reference the tests and benchmarks hold the native unit to."""
+    return UnitSpec(name, table, description, slave=slave, default_step=PROJECT_STEP, **more)
+
+
 def default_robot_file() -> Path:
     """The robot file packaged into the FMUs' resources."""
     from cosim.robot import default_robot_path

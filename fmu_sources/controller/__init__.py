@@ -25,10 +25,10 @@ from cosim.friction import MODELS
 from cosim.kinematics import ALL_BRANCHES
 from cosim.kinematics_compiled import SOURCE as KINEMATICS_SOURCE
 from cosim.robot import load_robot
-from fmu_sources.build import UnitSpec, default_robot_file
+from fmu_sources.build import UnitSpec, default_robot_file, native_unit
 from fmu_sources.robot_parameters import robot_variables
 from fmu_sources.variable_file import variable_file
-from fmu_sources.variables import Capabilities, Table, Var
+from fmu_sources.variables import Table, Var
 
 N = 6
 IK_NEAREST = "nearest"  # ik_branch: the solution nearest the previous sample's
@@ -40,6 +40,11 @@ SOURCES = (
     "controller/circle.cpp",
     "controller/laws.cpp",
     str(KINEMATICS_SOURCE),
+)
+DESCRIPTION = (  # the FMU's
+    "discrete joint controller: computed torque (Eq. 34), inverse-dynamics "
+    "feed-forward, PD+gravity or the Eq. 22 open-loop torques; Eq. 23, circle "
+    "or Fourier references; encoder quantisation and differenced speed"
 )
 # the default gains: the paper's computed-torque gains (Eq. 36)
 KP_1_S2, KD_1_S = KP_EQ36_1_S2, KD_EQ36_1_S
@@ -54,16 +59,9 @@ def ik_branch(item: str) -> tuple[str, str, str] | None:
 
 def _variables() -> list[Var]:
     robot = load_robot(default_robot_file())
-    code = dict(
-        MODES=MODES,
-        FRICTION_FEEDFORWARD=FRICTION_FEEDFORWARD,
-        MODELS=MODELS,
-        IK_BRANCHES=IK_BRANCHES,
-        IK_NEAREST=IK_NEAREST,
-        KP_1_S2=KP_1_S2,
-        KD_1_S=KD_1_S,
-        FOURIER_COEFFICIENTS=N * HARMONICS,
-    )
+    code = {"MODES": MODES, "FRICTION_FEEDFORWARD": FRICTION_FEEDFORWARD, "MODELS": MODELS}
+    code |= {"IK_BRANCHES": IK_BRANCHES, "IK_NEAREST": IK_NEAREST}
+    code |= {"KP_1_S2": KP_1_S2, "KD_1_S": KD_1_S, "FOURIER_COEFFICIENTS": N * HARMONICS}
     model = robot_variables(robot, prefix="model_", limits=True)
     return FILE.variables(
         sources={"robot": robot, "code": code}, inserts={"robot_parameters": model}
@@ -76,13 +74,4 @@ VELOCITY_SOURCES = TABLE.by_name("velocity_source").items
 
 
 def unit_spec() -> UnitSpec:
-    return UnitSpec(
-        name="controller",
-        table=TABLE,
-        c_sources=SOURCES,
-        description="discrete joint controller: computed torque (Eq. 34), inverse-dynamics "
-        "feed-forward, PD+gravity or the Eq. 22 open-loop torques; Eq. 23, circle "
-        "or Fourier references; encoder quantisation and differenced speed",
-        default_step=1e-3,
-        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
-    )
+    return native_unit("controller", TABLE, SOURCES, DESCRIPTION)

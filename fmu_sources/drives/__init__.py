@@ -19,9 +19,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from cosim.robot import load_robot
-from fmu_sources.build import UnitSpec, default_robot_file
+from fmu_sources.build import UnitSpec, default_robot_file, native_unit
 from fmu_sources.variable_file import variable_file
-from fmu_sources.variables import Capabilities, Table
+from fmu_sources.variables import Table
 
 # the variables of the drives and the ideal drives (sections drives, ideal_drives)
 FILE = variable_file(Path(__file__).resolve().parent / "variables.yaml")
@@ -35,16 +35,12 @@ def table(section: str) -> Table:
 
 TABLE = table("drives")
 C_SOURCES = ("drives/drives.c", "drives/pmsm_core.c")
+DESCRIPTION = (  # the FMU's
+    "six PMSM servo drives: FOC current loops (delay-compensated PI, "
+    "pole-zero cancellation), SVPWM inverter ideal / averaged / switching with "
+    "dead time, exact dq integration; pure C"
+)
 
 
 def unit_spec() -> UnitSpec:
-    return UnitSpec(
-        name="drives",
-        table=TABLE,
-        c_sources=C_SOURCES,
-        description="six PMSM servo drives: FOC current loops (delay-compensated PI, "
-        "pole-zero cancellation), SVPWM inverter ideal / averaged / switching with "
-        "dead time, exact dq integration; pure C",
-        default_step=1e-3,
-        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
-    )
+    return native_unit("drives", TABLE, C_SOURCES, DESCRIPTION)

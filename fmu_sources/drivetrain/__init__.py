@@ -38,9 +38,9 @@ from pathlib import Path
 
 from cosim.friction import MODELS
 from cosim.robot import load_robot
-from fmu_sources.build import UnitSpec, default_robot_file
+from fmu_sources.build import UnitSpec, default_robot_file, native_unit, reference_unit
 from fmu_sources.variable_file import variable_file
-from fmu_sources.variables import Capabilities, Table
+from fmu_sources.variables import Table
 
 N = 6
 # the tables (rigid, elastic) with the parameters' ranges (fmu_sources/variable_file.py)
@@ -62,50 +62,31 @@ C_SOURCES_ELASTIC = ("drivetrain/elastic.c", "drivetrain/drivetrain_core.c")
 
 def unit_spec() -> UnitSpec:
     """The rigid unit as a pure-C FMU (fmu_sources/drivetrain) on :data:`TABLE`."""
-    return UnitSpec(
-        name="drivetrain",
-        table=TABLE,
-        c_sources=C_SOURCES_RIGID,
-        description="rigid reduction gears with joint friction (none, Coulomb+viscous Eq. 24, "
-        "Stribeck Eqs. 25-26), torque slopes for implicit coupling; pure C",
-        default_step=1e-3,
-        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
+    description = (
+        "rigid reduction gears with joint friction (none, Coulomb+viscous Eq. 24, "
+        "Stribeck Eqs. 25-26), torque slopes for implicit coupling; pure C"
     )
+    return native_unit("drivetrain", TABLE, C_SOURCES_RIGID, description)
 
 
 def elastic_unit_spec() -> UnitSpec:
     """The elastic unit as a pure-C FMU (fmu_sources/drivetrain) on :data:`ELASTIC_TABLE`."""
-    return UnitSpec(
-        name="drivetrain_elastic",
-        table=ELASTIC_TABLE,
-        c_sources=C_SOURCES_ELASTIC,
-        description="elastic gears (spring + damper) with rotor inertia integrated inside and "
-        "joint friction, torque slopes for implicit coupling; pure C",
-        default_step=1e-3,
-        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
+    description = (
+        "elastic gears (spring + damper) with rotor inertia integrated inside and "
+        "joint friction, torque slopes for implicit coupling; pure C"
     )
+    return native_unit("drivetrain_elastic", ELASTIC_TABLE, C_SOURCES_ELASTIC, description)
 
 
 def python_unit_specs() -> list[UnitSpec]:
     """The Python slaves of reference.py as FMUs (the readable reference; tests and benchmarks
     compare the C units with them). Named ``drivetrain_py`` and ``drivetrain_elastic_py``."""
+    slaves = "fmu_sources.drivetrain.reference"
+    rigid = "rigid reduction gears with joint friction (Python reference)"
+    elastic = "elastic gears with rotor inertia and joint friction (Python reference)"
     return [
-        UnitSpec(
-            name="drivetrain_py",
-            table=TABLE,
-            slave="fmu_sources.drivetrain.reference:RigidSlave",
-            description="rigid reduction gears with joint friction (Python reference)",
-            default_step=1e-3,
-            capabilities=Capabilities(can_handle_variable_step=True),
-        ),
-        UnitSpec(
-            name="drivetrain_elastic_py",
-            table=ELASTIC_TABLE,
-            slave="fmu_sources.drivetrain.reference:ElasticSlave",
-            description="elastic gears with rotor inertia and joint friction (Python reference)",
-            default_step=1e-3,
-            capabilities=Capabilities(can_handle_variable_step=True),
-        ),
+        reference_unit("drivetrain_py", TABLE, f"{slaves}:RigidSlave", rigid),
+        reference_unit("drivetrain_elastic_py", ELASTIC_TABLE, f"{slaves}:ElasticSlave", elastic),
     ]
 
 

@@ -10,31 +10,20 @@ reference ``reference.py`` (IdealDrivesSlave) on the same table gives the same b
 
 from __future__ import annotations
 
-from fmu_sources.build import UnitSpec
+from fmu_sources.build import UnitSpec, native_unit, reference_unit
 from fmu_sources.drives import table
-from fmu_sources.variables import Capabilities
 
 TABLE = table("ideal_drives")  # fmu_sources/drives/variables.yaml, the drives' signals
 C_SOURCES = ("ideal_drives/ideal_drives.c",)
 
 
 def unit_spec() -> UnitSpec:
-    return UnitSpec(
-        name="ideal_drives",
-        table=TABLE,
-        c_sources=C_SOURCES,
-        description="ideal torque sources with the drives unit's signals; pure C",
-        default_step=1e-3,
-        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
-    )
+    description = "ideal torque sources with the drives unit's signals; pure C"
+    return native_unit("ideal_drives", TABLE, C_SOURCES, description)
 
 
 def python_unit_spec() -> UnitSpec:
     """The Python reference (reference.py) as an FMU, ``ideal_drives_py``, for the tests."""
-    return UnitSpec(
-        name="ideal_drives_py",
-        table=TABLE,
-        slave="fmu_sources.ideal_drives.reference:IdealDrivesSlave",
-        description="ideal torque sources with the drives unit's signals (Python reference)",
-        default_step=1e-3,
-    )
+    slave = "fmu_sources.ideal_drives.reference:IdealDrivesSlave"
+    description = "ideal torque sources with the drives unit's signals (Python reference)"
+    return reference_unit("ideal_drives_py", TABLE, slave, description)

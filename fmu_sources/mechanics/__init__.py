@@ -31,13 +31,12 @@ from pathlib import Path
 
 from cosim.robot import load_robot
 from cosim.urdf import to_urdf
-from fmu_sources.build import UnitSpec, default_robot_file
+from fmu_sources.build import UnitSpec, default_robot_file, native_unit
 from fmu_sources.robot_parameters import robot_variables
 from fmu_sources.variable_file import variable_file
-from fmu_sources.variables import Capabilities, Table, Var
+from fmu_sources.variables import Table, Var
 
 N = 6
-DEFAULT_STEP = 1e-3
 C_SOURCES = (
     "mechanics/mechanics.cpp",
     "mechanics/mechanics_fmi.cpp",
@@ -63,13 +62,9 @@ SOLVERS = TABLE.by_name("solver").items  # cosim.mechanics.SOLVERS
 
 
 def unit_spec() -> UnitSpec:
-    return UnitSpec(
-        name="mechanics",
-        table=TABLE,
-        c_sources=C_SOURCES,
-        description="6-DOF arm rigid-body dynamics (Pinocchio), implicit in the drivetrain's "
-        "torque slopes; native C++",
-        default_step=DEFAULT_STEP,
-        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
-        resource_texts={"robot.urdf": to_urdf(load_robot(default_robot_file()))},
+    description = (
+        "6-DOF arm rigid-body dynamics (Pinocchio), implicit in the drivetrain's "
+        "torque slopes; native C++"
     )
+    urdf = {"robot.urdf": to_urdf(load_robot(default_robot_file()))}
+    return native_unit("mechanics", TABLE, C_SOURCES, description, resource_texts=urdf)

@@ -22,9 +22,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fmu_sources.build import UnitSpec
+from fmu_sources.build import UnitSpec, native_unit, reference_unit
 from fmu_sources.variable_file import variable_file
-from fmu_sources.variables import Capabilities, Table
+from fmu_sources.variables import Table
 
 N = 6
 DEFAULT_TABLE = "table.csv"  # in resources/: the paper_ctc_twin run's controller.tau_m_ref
@@ -37,28 +37,18 @@ MAX_FIELD = 131072  # Python's csv.field_size_limit()
 TABLE = Table(tuple(variable_file(Path(__file__).resolve().parent / "variables.yaml").variables()))
 INTERPOLATIONS = TABLE.by_name("interpolation").items
 C_SOURCES = ("playback/playback.c",)
+TABLES = {DEFAULT_TABLE: DEFAULT_TABLE_SOURCE}  # resources/ of both FMUs
 
 
 def unit_spec() -> UnitSpec:
-    return UnitSpec(
-        name="playback",
-        table=TABLE,
-        c_sources=C_SOURCES,
-        description="recorded signals played back from a CSV table, held or "
-        "linearly interpolated; pure C",
-        default_step=1e-3,
-        capabilities=Capabilities(can_handle_variable_step=True, can_get_and_set_state=True),
-        resource_files={DEFAULT_TABLE: DEFAULT_TABLE_SOURCE},
+    description = "recorded signals played back from a CSV table, held or linearly interpolated"
+    return native_unit(
+        "playback", TABLE, C_SOURCES, f"{description}; pure C", resource_files=TABLES
     )
 
 
 def python_unit_spec() -> UnitSpec:
     """The Python reference (reference.py) as an FMU, ``playback_py``, for the tests."""
-    return UnitSpec(
-        name="playback_py",
-        table=TABLE,
-        slave="fmu_sources.playback.reference:PlaybackSlave",
-        description="recorded signals played back from a CSV table (Python reference)",
-        default_step=1e-3,
-        resource_files={DEFAULT_TABLE: DEFAULT_TABLE_SOURCE},
-    )
+    slave = "fmu_sources.playback.reference:PlaybackSlave"
+    description = "recorded signals played back from a CSV table (Python reference)"
+    return reference_unit("playback_py", TABLE, slave, description, resource_files=TABLES)
