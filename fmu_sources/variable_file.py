@@ -15,7 +15,7 @@ A file has named ``bounds`` and one or more named sections, each a list of rows 
         start: {robot: gear_ratio}
         unit: "1"
         range: robot_parameters.GEAR_RATIO
-        description: gear ratio theta_m/q (Eq. 27)
+        description: gear ratio theta_m/q
       - insert: robot_parameters   # the variables the caller hands in under this name
       - section: signals           # the rows of another section of the file
 

@@ -2,7 +2,7 @@
  * The drives unit, six PMSM servo drives in pure C, on the C units' FMI 2.0 front end
  * (native/fmi2_cunit.c): its parameter checks, initial outputs and step.
  *
- * The variables come from the generated header drives_vars.h (fmu_sources/drives/table.py);
+ * The variables come from the generated header drives_vars.h (fmu_sources/drives/variables.yaml);
  * the physics is pmsm_core.c (a port of cosim/pmsm.py).
  *
  * The drives are a sampled system: the FOC samples the currents, the encoder and the torque
