@@ -2,8 +2,9 @@
 
 A native unit reads no robot file: the arm's data are its parameters, whose start values come
 from the packaged robot file, so any FMI host sees and sets them (and a parameter set, .ssv,
-carries a calibrated robot). One table for both units, the controller's with the prefix
-``model_`` (its model of the arm may be detuned):
+carries a calibrated robot). One table for both units, ``robot_parameters.yaml``
+(fmu_sources/variable_file.py), the controller's with the prefix ``model_`` (its model of the
+arm may be detuned):
 
 - modified DH (Eq. 1, Table 1): ``dh_alpha[1..6]`` (alpha[i-1], rad), ``dh_a[1..6]``
   (a[i-1], m), ``dh_d[1..6]`` (d[i], m), ``dh_theta_offset[1..6]`` (rad);

@@ -124,7 +124,9 @@ class VariableFile:
         out: list[Var] = []
         for row in self.sections[section]:
             if "insert" in row:
-                out += (inserts or {})[row["insert"]]
+                if row["insert"] not in (inserts or {}):
+                    raise VariableError(f"{self.path}: insert {row['insert']}: not handed in")
+                out += inserts[row["insert"]]
             elif "section" in row:
                 out += self.variables(
                     row["section"],
@@ -186,7 +188,10 @@ class VariableFile:
             )
         result = sources[keys[0]]
         for part in str(value[keys[0]]).split("."):
-            result = result[part] if isinstance(result, Mapping) else getattr(result, part)
+            try:
+                result = result[part] if isinstance(result, Mapping) else getattr(result, part)
+            except (KeyError, AttributeError):
+                raise VariableError(f"{self.path}: {name}: {value!r}: no {part!r}") from None
         if value.get("from") == "deg":
             result = np.deg2rad(result)
         elif "from" in value:
