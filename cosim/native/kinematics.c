@@ -2,6 +2,7 @@
  * line by line the numpy reference cosim/kinematics.py (fk, ik_closed_form, ik); see its
  * docstrings for the derivation. Angles in rad, lengths in m, matrices row-major. */
 #include <math.h>
+#include <stddef.h>
 
 #include "kinematics.h"
 #include "spd_solve.h"
@@ -60,8 +61,9 @@ static void affine_mul(const double *A, const double *B, double *C)
     C[15] = 1.0;
 }
 
-/* flange pose 0T6 = 0T1 1T2 ... 5T6 (Eq. 2), T (16) */
-void cosim_fk(const cosim_arm *g, const double *q, double *T)
+/* the flange pose 0T6 = 0T1 1T2 ... 5T6 (Eq. 2) into T (16) and, unless z is NULL, frames
+ * 1..6 in the base frame: z[i], o[i] (axis, origin of frame i+1) */
+static void frames(const cosim_arm *g, const double *q, double z[NJ][3], double o[NJ][3], double *T)
 {
     double link[16], acc[16], tmp[16];
     for (int i = 0; i < NJ; i++) {
@@ -88,9 +90,16 @@ void cosim_fk(const cosim_arm *g, const double *q, double *T)
             affine_mul(acc, link, tmp);
             for (int k = 0; k < 16; k++) acc[k] = tmp[k];
         }
+        for (int k = 0; z && k < 3; k++) {
+            z[i][k] = acc[4 * k + 2];
+            o[i][k] = acc[4 * k + 3];
+        }
     }
     for (int k = 0; k < 16; k++) T[k] = acc[k];
 }
+
+/* flange pose 0T6 (Eq. 2), T (16) */
+void cosim_fk(const cosim_arm *g, const double *q, double *T) { frames(g, q, NULL, NULL, T); }
 
 static void rot_link(const cosim_arm *g, int i, double theta, double R[3][3])
 {
@@ -250,42 +259,6 @@ void cosim_ik_many(const cosim_arm *g, const double *T, const double *seed, long
 }
 
 /* ---- iterative IK (ik_iterative): damped least squares on the 6D pose error ---------------- */
-
-/* frames 1..6 in the base frame: z[i], o[i] (axis, origin of frame i+1) and the flange T */
-static void frames(const cosim_arm *g, const double *q, double z[NJ][3], double o[NJ][3], double *T)
-{
-    double link[16], acc[16], tmp[16];
-    for (int i = 0; i < NJ; i++) {
-        double theta = q[i] + g->theta_offset[i], ct = cos(theta), st = sin(theta);
-        double ca = g->cos_alpha[i], sa = g->sin_alpha[i];
-        double *L = (i == 0) ? acc : link;
-        L[0] = ct;
-        L[1] = -st;
-        L[2] = 0.0;
-        L[3] = g->a[i];
-        L[4] = st * ca;
-        L[5] = ct * ca;
-        L[6] = -sa;
-        L[7] = g->y_d[i];
-        L[8] = st * sa;
-        L[9] = ct * sa;
-        L[10] = ca;
-        L[11] = g->z_d[i];
-        L[12] = 0.0;
-        L[13] = 0.0;
-        L[14] = 0.0;
-        L[15] = 1.0;
-        if (i > 0) {
-            affine_mul(acc, link, tmp);
-            for (int k = 0; k < 16; k++) acc[k] = tmp[k];
-        }
-        for (int k = 0; k < 3; k++) {
-            z[i][k] = acc[4 * k + 2];
-            o[i][k] = acc[4 * k + 3];
-        }
-    }
-    for (int k = 0; k < 16; k++) T[k] = acc[k];
-}
 
 /* geometric Jacobian (6 x 6, row-major): column i = [z_i x (p - o_i); z_i] */
 static void jacobian_of(double z[NJ][3], double o[NJ][3], const double *T, double *J)
