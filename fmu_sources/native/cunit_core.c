@@ -328,14 +328,20 @@ fmi2Status cunit_set_reals(CUnitInstance *c, const char *fn, const fmi2ValueRefe
     return fmi2OK;
 }
 
-fmi2Status cunit_get_integers(CUnitInstance *c, const char *fn, const fmi2ValueReference vr[],
-                              size_t nvr, fmi2Integer value[])
-{
-    if (!fmi2_values_allowed(c, fn, ST_ANY, vr, value, nvr)) return fmi2Error;
-    if (!all_known(c, fn, "Integer", vr, nvr, c->unit->vars.n_integer)) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) value[i] = c->integers[vr[i]];
-    return fmi2OK;
-}
+/* cunit_get_integers, cunit_get_booleans, cunit_get_strings: each value `value_of` vr[i] */
+#define CORE_GET(suffix, type, kind, count, value_of)                                              \
+    fmi2Status cunit_get_##suffix(CUnitInstance *c, const char *fn, const fmi2ValueReference vr[], \
+                                  size_t nvr, type value[])                                        \
+    {                                                                                              \
+        if (!fmi2_values_allowed(c, fn, ST_ANY, vr, value, nvr)) return fmi2Error;                 \
+        if (!all_known(c, fn, kind, vr, nvr, c->unit->vars.count)) return fmi2Error;               \
+        for (size_t i = 0; i < nvr; i++) value[i] = value_of;                                      \
+        return fmi2OK;                                                                             \
+    }
+CORE_GET(integers, fmi2Integer, "Integer", n_integer, c->integers[vr[i]])
+CORE_GET(booleans, fmi2Boolean, "Boolean", n_boolean, c->booleans[vr[i]])
+CORE_GET(strings, fmi2String, "String", n_string, cunit_string(c, (int)vr[i]))
+#undef CORE_GET
 
 fmi2Status cunit_set_integers(CUnitInstance *c, const char *fn, const fmi2ValueReference vr[],
                               size_t nvr, const fmi2Integer value[])
@@ -354,15 +360,6 @@ fmi2Status cunit_set_integers(CUnitInstance *c, const char *fn, const fmi2ValueR
     return fmi2OK;
 }
 
-fmi2Status cunit_get_booleans(CUnitInstance *c, const char *fn, const fmi2ValueReference vr[],
-                              size_t nvr, fmi2Boolean value[])
-{
-    if (!fmi2_values_allowed(c, fn, ST_ANY, vr, value, nvr)) return fmi2Error;
-    if (!all_known(c, fn, "Boolean", vr, nvr, c->unit->vars.n_boolean)) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) value[i] = c->booleans[vr[i]];
-    return fmi2OK;
-}
-
 fmi2Status cunit_set_booleans(CUnitInstance *c, const char *fn, const fmi2ValueReference vr[],
                               size_t nvr, const fmi2Boolean value[])
 {
@@ -376,15 +373,6 @@ fmi2Status cunit_set_booleans(CUnitInstance *c, const char *fn, const fmi2ValueR
         if (c->booleans[vr[i]] != b && v->boolean_kind[vr[i]] != CUNIT_FIXED) c->core->stale = 1;
         c->booleans[vr[i]] = b;
     }
-    return fmi2OK;
-}
-
-fmi2Status cunit_get_strings(CUnitInstance *c, const char *fn, const fmi2ValueReference vr[],
-                             size_t nvr, fmi2String value[])
-{
-    if (!fmi2_values_allowed(c, fn, ST_ANY, vr, value, nvr)) return fmi2Error;
-    if (!all_known(c, fn, "String", vr, nvr, c->unit->vars.n_string)) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) value[i] = cunit_string(c, (int)vr[i]);
     return fmi2OK;
 }
 

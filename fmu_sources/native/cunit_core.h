@@ -34,30 +34,24 @@ FMI2_INTERNAL fmi2Status cunit_reset(CUnitInstance *c, const char *fn);
 /* a step from t over h (the calling sequence and the times checked) */
 FMI2_INTERNAL fmi2Status cunit_do_step(CUnitInstance *c, const char *fn, double t, double h);
 
-FMI2_INTERNAL fmi2Status cunit_get_reals(CUnitInstance *c, const char *fn,
-                                         const fmi2ValueReference vr[], size_t nvr,
-                                         fmi2Real value[]);
-FMI2_INTERNAL fmi2Status cunit_set_reals(CUnitInstance *c, const char *fn,
-                                         const fmi2ValueReference vr[], size_t nvr,
-                                         const fmi2Real value[]);
-FMI2_INTERNAL fmi2Status cunit_get_integers(CUnitInstance *c, const char *fn,
-                                            const fmi2ValueReference vr[], size_t nvr,
-                                            fmi2Integer value[]);
-FMI2_INTERNAL fmi2Status cunit_set_integers(CUnitInstance *c, const char *fn,
-                                            const fmi2ValueReference vr[], size_t nvr,
-                                            const fmi2Integer value[]);
-FMI2_INTERNAL fmi2Status cunit_get_booleans(CUnitInstance *c, const char *fn,
-                                            const fmi2ValueReference vr[], size_t nvr,
-                                            fmi2Boolean value[]);
-FMI2_INTERNAL fmi2Status cunit_set_booleans(CUnitInstance *c, const char *fn,
-                                            const fmi2ValueReference vr[], size_t nvr,
-                                            const fmi2Boolean value[]);
-FMI2_INTERNAL fmi2Status cunit_get_strings(CUnitInstance *c, const char *fn,
-                                           const fmi2ValueReference vr[], size_t nvr,
-                                           fmi2String value[]);
-FMI2_INTERNAL fmi2Status cunit_set_strings(CUnitInstance *c, const char *fn,
-                                           const fmi2ValueReference vr[], size_t nvr,
-                                           const fmi2String value[]);
+/* The value types the core moves, for its functions here and the front ends':
+ * X(the FMI 2.0 name, the core's suffix, the C type). */
+#define CUNIT_VALUE_TYPES(X)                                                                       \
+    X(Real, reals, fmi2Real)                                                                       \
+    X(Integer, integers, fmi2Integer)                                                              \
+    X(Boolean, booleans, fmi2Boolean)                                                              \
+    X(String, strings, fmi2String)
+
+/* cunit_get_reals, cunit_set_reals, ... cunit_set_strings */
+#define CUNIT_DECLARE_GET_SET(name, suffix, type)                                                  \
+    FMI2_INTERNAL fmi2Status cunit_get_##suffix(CUnitInstance *c, const char *fn,                  \
+                                                const fmi2ValueReference vr[], size_t nvr,         \
+                                                type value[]);                                     \
+    FMI2_INTERNAL fmi2Status cunit_set_##suffix(CUnitInstance *c, const char *fn,                  \
+                                                const fmi2ValueReference vr[], size_t nvr,         \
+                                                const type value[]);
+CUNIT_VALUE_TYPES(CUNIT_DECLARE_GET_SET)
+#undef CUNIT_DECLARE_GET_SET
 
 /* The FMU state: a copy of the instance's state block (into *s, allocated when NULL). */
 FMI2_INTERNAL fmi2Status cunit_get_state(CUnitInstance *c, const char *fn, void **s);

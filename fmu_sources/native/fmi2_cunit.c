@@ -57,52 +57,21 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
 
 /* --------------------------------------------------------------- variables -- */
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
-{
-    return cunit_get_reals(c, "fmi2GetReal", vr, nvr, value);
-}
-
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[])
-{
-    return cunit_set_reals(c, "fmi2SetReal", vr, nvr, value);
-}
-
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[])
-{
-    return cunit_get_integers(c, "fmi2GetInteger", vr, nvr, value);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
-{
-    return cunit_set_integers(c, "fmi2SetInteger", vr, nvr, value);
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[])
-{
-    return cunit_get_booleans(c, "fmi2GetBoolean", vr, nvr, value);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{
-    return cunit_set_booleans(c, "fmi2SetBoolean", vr, nvr, value);
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[])
-{
-    return cunit_get_strings(c, "fmi2GetString", vr, nvr, value);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[])
-{
-    return cunit_set_strings(c, "fmi2SetString", vr, nvr, value);
-}
+/* fmi2GetReal, fmi2SetReal, ... fmi2SetString on the core's functions of the type */
+#define FMI2_GET_SET(name, suffix, type)                                                           \
+    fmi2Status fmi2Get##name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,           \
+                             type value[])                                                         \
+    {                                                                                              \
+        return cunit_get_##suffix(c, "fmi2Get" #name, vr, nvr, value);                             \
+    }                                                                                              \
+                                                                                                   \
+    fmi2Status fmi2Set##name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,           \
+                             const type value[])                                                   \
+    {                                                                                              \
+        return cunit_set_##suffix(c, "fmi2Set" #name, vr, nvr, value);                             \
+    }
+CUNIT_VALUE_TYPES(FMI2_GET_SET)
+#undef FMI2_GET_SET
 
 /* ------------------------------------------------------------ FMU state -- */
 

@@ -350,6 +350,36 @@ static fmi3Status get_with_time(Instance *c, const char *fn, const fmi3ValueRefe
     return fmi3OK;
 }
 
+/* An FMI 3.0 accessor `function` of the table's type `t`: the statements after the comma run
+ * with `n` values at the instance's value references `c->index` (`fn` the function's name). */
+#define FMI3_ACCESSOR(function, type, t, ...)                                                      \
+    fmi3Status function(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,          \
+                        type values[], size_t nValues)                                             \
+    {                                                                                              \
+        Instance *c = instance;                                                                    \
+        const char *fn = #function;                                                                \
+        const long n = expand(c, fn, t, vr, nvr, nValues);                                         \
+        if (n < 0) return fmi3Error;                                                               \
+        __VA_ARGS__                                                                                \
+    }
+
+/* ... whose values pass to the core's `core` as they are (as its C type `core_type`) */
+#define DIRECT_ACCESSOR(function, type, t, core, core_type)                                        \
+    FMI3_ACCESSOR(                                                                                 \
+        function, type, t,                                                                         \
+        return (fmi3Status)core(instance, fn, c->index, (size_t)n, (core_type *)values);)
+
+/* ... a getter whose values come from the core's `core` (of C type `core_type`, through the
+ * instance's buffer), each `got[k]` converted by `convert` */
+#define CONVERTING_GETTER(function, type, t, core, core_type, convert)                             \
+    FMI3_ACCESSOR(                                                                                 \
+        function, type, t,                                                                         \
+        if (n && !values) return (fmi3Status)core(instance, fn, c->index, 1, NULL); /* logs */     \
+        core_type *got = c->values;                                                                \
+        const fmi2Status status = core(instance, fn, c->index, (size_t)n, got);                    \
+        for (long k = 0; status <= fmi2Warning && k < n; k++) values[k] = convert;                 \
+        return (fmi3Status)status;)
+
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Float64 values[], size_t nValues)
 {
@@ -361,51 +391,16 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     return (fmi3Status)cunit_get_reals(instance, "fmi3GetFloat64", c->index, (size_t)n, values);
 }
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues)
-{
-    Instance *c = instance;
-    const long n = expand(c, "fmi3SetFloat64", T_FLOAT64, vr, nvr, nValues);
-    if (n < 0) return fmi3Error;
-    return (fmi3Status)cunit_set_reals(instance, "fmi3SetFloat64", c->index, (size_t)n, values);
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                        fmi3Int32 values[], size_t nValues)
-{
-    Instance *c = instance;
-    const long n = expand(c, "fmi3GetInt32", T_INT32, vr, nvr, nValues);
-    if (n < 0) return fmi3Error;
-    return (fmi3Status)cunit_get_integers(instance, "fmi3GetInt32", c->index, (size_t)n,
-                                          (fmi2Integer *)values);
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                        const fmi3Int32 values[], size_t nValues)
-{
-    Instance *c = instance;
-    const long n = expand(c, "fmi3SetInt32", T_INT32, vr, nvr, nValues);
-    if (n < 0) return fmi3Error;
-    return (fmi3Status)cunit_set_integers(instance, "fmi3SetInt32", c->index, (size_t)n,
-                                          (const fmi2Integer *)values);
-}
+DIRECT_ACCESSOR(fmi3SetFloat64, const fmi3Float64, T_FLOAT64, cunit_set_reals, const fmi2Real)
+DIRECT_ACCESSOR(fmi3GetInt32, fmi3Int32, T_INT32, cunit_get_integers, fmi2Integer)
+DIRECT_ACCESSOR(fmi3SetInt32, const fmi3Int32, T_INT32, cunit_set_integers, const fmi2Integer)
+DIRECT_ACCESSOR(fmi3GetString, fmi3String, T_STRING, cunit_get_strings, fmi2String)
+DIRECT_ACCESSOR(fmi3SetString, const fmi3String, T_STRING, cunit_set_strings, const fmi2String)
 
 /* Enumerations move through fmi3Get/SetInt64; the table holds them as Integers. */
-fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                        fmi3Int64 values[], size_t nValues)
-{
-    Instance *c = instance;
-    const long n = expand(c, "fmi3GetInt64", T_ENUMERATION, vr, nvr, nValues);
-    if (n < 0) return fmi3Error;
-    if (n && !values)
-        return (fmi3Status)cunit_get_integers(instance, "fmi3GetInt64", c->index, 1,
-                                              NULL); /* logs it */
-    fmi2Integer *got = c->values;
-    const fmi2Status status =
-        cunit_get_integers(instance, "fmi3GetInt64", c->index, (size_t)n, got);
-    for (long k = 0; status <= fmi2Warning && k < n; k++) values[k] = got[k];
-    return (fmi3Status)status;
-}
+CONVERTING_GETTER(fmi3GetInt64, fmi3Int64, T_ENUMERATION, cunit_get_integers, fmi2Integer, got[k])
+CONVERTING_GETTER(fmi3GetBoolean, fmi3Boolean, T_BOOLEAN, cunit_get_booleans, fmi2Boolean,
+                  got[k] != fmi2False)
 
 fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Int64 values[], size_t nValues)
@@ -430,22 +425,6 @@ fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], si
     return (fmi3Status)cunit_set_integers(instance, fn, c->index, (size_t)n, narrow);
 }
 
-fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          fmi3Boolean values[], size_t nValues)
-{
-    Instance *c = instance;
-    const long n = expand(c, "fmi3GetBoolean", T_BOOLEAN, vr, nvr, nValues);
-    if (n < 0) return fmi3Error;
-    if (n && !values)
-        return (fmi3Status)cunit_get_booleans(instance, "fmi3GetBoolean", c->index, 1,
-                                              NULL); /* logs it */
-    fmi2Boolean *got = c->values;
-    const fmi2Status status =
-        cunit_get_booleans(instance, "fmi3GetBoolean", c->index, (size_t)n, got);
-    for (long k = 0; status <= fmi2Warning && k < n; k++) values[k] = got[k] != fmi2False;
-    return (fmi3Status)status;
-}
-
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Boolean values[], size_t nValues)
 {
@@ -457,24 +436,6 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     fmi2Boolean *wide = c->values;
     for (long k = 0; k < n; k++) wide[k] = values[k] ? fmi2True : fmi2False;
     return (fmi3Status)cunit_set_booleans(instance, "fmi3SetBoolean", c->index, (size_t)n, wide);
-}
-
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                         fmi3String values[], size_t nValues)
-{
-    Instance *c = instance;
-    const long n = expand(c, "fmi3GetString", T_STRING, vr, nvr, nValues);
-    if (n < 0) return fmi3Error;
-    return (fmi3Status)cunit_get_strings(instance, "fmi3GetString", c->index, (size_t)n, values);
-}
-
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                         const fmi3String values[], size_t nValues)
-{
-    Instance *c = instance;
-    const long n = expand(c, "fmi3SetString", T_STRING, vr, nvr, nValues);
-    if (n < 0) return fmi3Error;
-    return (fmi3Status)cunit_set_strings(instance, "fmi3SetString", c->index, (size_t)n, values);
 }
 
 /* The types of which the units have no variables. */
