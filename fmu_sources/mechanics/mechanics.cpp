@@ -237,16 +237,8 @@ void Stepper::load_interface(const StepData &d)
     D = Eigen::Map<const VectorXd>(d.D, n);
     f_ext = Eigen::Map<const Vector6d>(d.f_ext);
     has_wrench = (f_ext.array() != 0.0).any();
-    const Eigen::Map<const VectorXd> T_brk(d.T_brk, n), w_brk(d.w_brk, n), T_C(d.T_C, n),
-        f_v(d.f_v, n);
-    if (law.T_brk != T_brk || law.w_brk != w_brk || law.T_C != T_C || law.f_v != f_v) {
-        law.T_brk = T_brk;
-        law.w_brk = w_brk;
-        law.T_C = T_C;
-        law.f_v = f_v;
-        law.any = (law.w_brk.array() > 0.0).any();
-        law_fresh = false;
-    }
+    set_friction_law(ConstVector(d.T_brk, n), ConstVector(d.w_brk, n), ConstVector(d.T_C, n),
+                     ConstVector(d.f_v, n));
 }
 
 void Stepper::store_interface(StepData &d) const
@@ -290,13 +282,18 @@ void Stepper::read_interface(const double *reals)
     tau_0 = tau_j - K.cwiseProduct(q_lin) - D.cwiseProduct(qd_lin);
 }
 
-/* the law handed over for this step (a changed law drops the values evaluated with the
- * last one) */
+/* the law handed over for this step */
 void Stepper::read_friction_law(const double *reals)
 {
-    const auto T_brk = var(reals, VR_friction_T_brk_1, n),
-               w_brk = var(reals, VR_friction_w_brk_1, n);
-    const auto T_C = var(reals, VR_friction_T_C_1, n), f_v = var(reals, VR_friction_f_v_1, n);
+    set_friction_law(var(reals, VR_friction_T_brk_1, n), var(reals, VR_friction_w_brk_1, n),
+                     var(reals, VR_friction_T_C_1, n), var(reals, VR_friction_f_v_1, n));
+}
+
+/* the friction law (T_brk, w_brk, T_C, f_v) for the coming steps; a changed law drops the values
+ * evaluated with the last one */
+void Stepper::set_friction_law(const ConstVector &T_brk, const ConstVector &w_brk,
+                               const ConstVector &T_C, const ConstVector &f_v)
+{
     if (law.T_brk != T_brk || law.w_brk != w_brk || law.T_C != T_C || law.f_v != f_v) {
         law.T_brk = T_brk;
         law.w_brk = w_brk;

@@ -101,6 +101,9 @@ class Stepper {
     void store_interface(StepData &d) const;
     void read_interface(const double *reals);
     void read_friction_law(const double *reals);
+    using ConstVector = Eigen::Map<const VectorXd>;
+    void set_friction_law(const ConstVector &T_brk, const ConstVector &w_brk,
+                          const ConstVector &T_C, const ConstVector &f_v);
     void friction_at(const VectorXd &w);
     void torque(const VectorXd &q_, const VectorXd &qd_, VectorXd &out);
     void generalized_wrench(const VectorXd &q_);
