@@ -237,6 +237,24 @@ static int add_char(Reader *r, char ch)
     return 1;
 }
 
+/* A byte outside quotes in a field (or after its closing quote): a comma ends the field, a
+ * line end the record, any other byte is the field's (IN_FIELD); 0 when the reading stops. */
+static int unquoted(Reader *r, char ch)
+{
+    int ok;
+    if (ch == ',') {
+        ok = end_field(r);
+        r->state = START_FIELD;
+    } else if (ch == '\n' || ch == '\r') {
+        ok = end_field(r) && end_record(r);
+        r->state = START_RECORD;
+    } else {
+        ok = add_char(r, ch);
+        r->state = IN_FIELD;
+    }
+    return ok;
+}
+
 /* One byte of the file through the csv state machine (Python's _csv.c, excel dialect, not
  * strict); 0 when the reading stops (logged). */
 static int feed(Reader *r, char ch)
@@ -260,28 +278,13 @@ static int feed(Reader *r, char ch)
         /* fall through */
     case START_FIELD:
         r->field_len = 0;
-        if (ch == '"') {
+        if (ch == '"')
             r->state = IN_QUOTED;
-        } else if (ch == ',') {
-            ok = end_field(r);
-        } else if (ch == '\n' || ch == '\r') {
-            ok = end_field(r) && end_record(r);
-            r->state = START_RECORD;
-        } else {
-            ok = add_char(r, ch);
-            r->state = IN_FIELD;
-        }
+        else
+            ok = unquoted(r, ch);
         break;
     case IN_FIELD:
-        if (ch == ',') {
-            ok = end_field(r);
-            r->state = START_FIELD;
-        } else if (ch == '\n' || ch == '\r') {
-            ok = end_field(r) && end_record(r);
-            r->state = START_RECORD;
-        } else {
-            ok = add_char(r, ch);
-        }
+        ok = unquoted(r, ch);
         break;
     case IN_QUOTED:
         if (ch == '"')
@@ -293,15 +296,8 @@ static int feed(Reader *r, char ch)
         if (ch == '"') {
             ok = add_char(r, ch);
             r->state = IN_QUOTED;
-        } else if (ch == ',') {
-            ok = end_field(r);
-            r->state = START_FIELD;
-        } else if (ch == '\n' || ch == '\r') {
-            ok = end_field(r) && end_record(r);
-            r->state = START_RECORD;
         } else {
-            ok = add_char(r, ch);
-            r->state = IN_FIELD;
+            ok = unquoted(r, ch);
         }
         break;
     }
