@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
@@ -40,6 +40,19 @@ class _Strict(BaseModel):
 def _six(values: list[float]) -> list[float]:
     if len(values) != N_JOINTS:
         raise ValueError(f"expected {N_JOINTS} values (one per joint), got {len(values)}")
+    return values
+
+
+def _three(values: list[float]) -> list[float]:
+    if len(values) != 3:
+        raise ValueError(f"expected 3 values (x, y, z), got {len(values)}")
+    return values
+
+
+def _six_positive(values: list[float]) -> list[float]:
+    _six(values)
+    if min(values) <= 0:
+        raise ValueError(f"values must be > 0, got {values}")
     return values
 
 
@@ -78,40 +91,30 @@ class _InertialFile(_Strict):
     com: list[float]
     inertia: list[list[float]]
 
+    _may_be_absent: ClassVar[bool] = False  # mass 0 and a zero tensor allowed
+
     @field_validator("mass")
     @classmethod
     def _positive_mass(cls, mass: float) -> float:
-        if not mass > 0:
+        if cls._may_be_absent:
+            if mass < 0:
+                raise ValueError(f"payload mass must be >= 0 kg, got {mass}")
+        elif not mass > 0:
             raise ValueError(f"mass must be > 0 kg, got {mass}")
         return mass
 
-    @field_validator("com")
-    @classmethod
-    def _three(cls, com: list[float]) -> list[float]:
-        if len(com) != 3:
-            raise ValueError(f"expected 3 values (x, y, z), got {len(com)}")
-        return com
+    _three = field_validator("com")(_three)
 
     @field_validator("inertia")
     @classmethod
     def _tensor(cls, inertia: list[list[float]]) -> list[list[float]]:
-        return _check_inertia_tensor(inertia, allow_zero=False)
+        return _check_inertia_tensor(inertia, allow_zero=cls._may_be_absent)
 
 
 class _PayloadFile(_InertialFile):
     """A payload may be absent (mass 0, zero tensor)."""
 
-    @field_validator("mass")
-    @classmethod
-    def _positive_mass(cls, mass: float) -> float:
-        if mass < 0:
-            raise ValueError(f"payload mass must be >= 0 kg, got {mass}")
-        return mass
-
-    @field_validator("inertia")
-    @classmethod
-    def _tensor(cls, inertia: list[list[float]]) -> list[list[float]]:
-        return _check_inertia_tensor(inertia, allow_zero=True)
+    _may_be_absent: ClassVar[bool] = True
 
 
 class _LimitsFile(_Strict):
@@ -164,13 +167,7 @@ class _StiffnessFile(_Strict):
     stiffness: list[float]
     damping: list[float]
 
-    @field_validator("stiffness", "damping")
-    @classmethod
-    def _positive(cls, values: list[float]) -> list[float]:
-        _six(values)
-        if min(values) <= 0:
-            raise ValueError(f"values must be > 0, got {values}")
-        return values
+    _positive = field_validator("stiffness", "damping")(_six_positive)
 
 
 class _MotorsFile(_Strict):
@@ -185,14 +182,9 @@ class _MotorsFile(_Strict):
     peak_torque: list[float]
     max_speed_rpm: list[float]
 
-    @field_validator("model")
-    @classmethod
-    def _names(cls, values: list[str]) -> list[str]:
-        if len(values) != N_JOINTS:
-            raise ValueError(f"expected {N_JOINTS} values (one per joint), got {len(values)}")
-        return values
+    _names = field_validator("model")(_six)
 
-    @field_validator(
+    _positive = field_validator(
         "pole_pairs",
         "resistance",
         "inductance_d",
@@ -202,13 +194,7 @@ class _MotorsFile(_Strict):
         "rated_torque",
         "peak_torque",
         "max_speed_rpm",
-    )
-    @classmethod
-    def _positive(cls, values: list[float]) -> list[float]:
-        _six(values)
-        if min(values) <= 0:
-            raise ValueError(f"values must be > 0, got {values}")
-        return values
+    )(_six_positive)
 
 
 class _DriveFile(_Strict):
@@ -244,12 +230,7 @@ class _RobotFile(_Strict):
     drive: _DriveFile
     paper: dict = {}
 
-    @field_validator("gravity")
-    @classmethod
-    def _three(cls, values: list[float]) -> list[float]:
-        if len(values) != 3:
-            raise ValueError(f"expected 3 values (x, y, z), got {len(values)}")
-        return values
+    _three = field_validator("gravity")(_three)
 
     @field_validator("inertial")
     @classmethod
