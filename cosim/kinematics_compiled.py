@@ -21,7 +21,6 @@ The library is compiled on first use and cached (:mod:`support.toolchain`).
 from __future__ import annotations
 
 import ctypes
-import sys
 from functools import lru_cache
 from pathlib import Path
 
@@ -29,15 +28,7 @@ import numpy as np
 
 from cosim import kinematics as ref
 from cosim.robot import N_JOINTS, Robot
-from support.toolchain import (
-    C_FLAGS,
-    GLIBC_COMPAT,
-    PORTABLE_LINK,
-    SHARED_SUFFIX,
-    artifact,
-    c_compiler,
-    run_compiler,
-)
+from support.toolchain import C_FLAGS, shared_library
 
 SOURCE = Path(__file__).with_name("native") / "kinematics.c"
 HEADERS = (SOURCE.with_name("kinematics.h"), SOURCE.with_name("spd_solve.h"))  # it includes
@@ -67,31 +58,10 @@ class _Arm(ctypes.Structure):
     _fields_ += [(name, _D) for name in ("a0", "d1", "a1", "a2", "d6", "d_lat", "L", "phi")]
 
 
-def _command(output: Path) -> list[str]:
-    return [
-        c_compiler(),
-        *C_FLAGS,
-        str(SOURCE),
-        str(GLIBC_COMPAT),
-        "-o",
-        str(output),
-        "-lm",
-        *PORTABLE_LINK,
-    ]
-
-
 def build_library() -> Path:
     """The compiled kinematics (prebuilt in a wheel, else built once into the cache, keyed by
     source and compiler)."""
-    return artifact(
-        "cosim_kinematics",
-        SHARED_SUFFIX,
-        [*C_FLAGS, SOURCE.name, GLIBC_COMPAT.name, "-lm", *PORTABLE_LINK, sys.platform],
-        [SOURCE, *HEADERS, GLIBC_COMPAT],
-        lambda partial: run_compiler(_command(partial), [SOURCE]),
-        c_compiler,
-        subdir="kinematics",
-    )
+    return shared_library("cosim_kinematics", C_FLAGS, [SOURCE], HEADERS, subdir="kinematics")
 
 
 @lru_cache(maxsize=1)

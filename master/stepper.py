@@ -16,20 +16,11 @@ turns into the same errors the Python loop raises.
 from __future__ import annotations
 
 import ctypes
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from support.toolchain import (
-    GLIBC_COMPAT,
-    PORTABLE_LINK,
-    SHARED_SUFFIX,
-    ToolchainError,
-    artifact,
-    c_compiler,
-    run_compiler,
-)
+from support.toolchain import ToolchainError, shared_library
 
 SOURCE = Path(__file__).with_name("_stepper.c")
 RUN_OK, RUN_FAILED_CALL, RUN_NOT_FINITE, RUN_TERMINATED, RUN_EARLY_RETURN = 0, 1, 2, 3, 4
@@ -178,19 +169,6 @@ class StepperBuildError(ToolchainError):
 STEPPER_FLAGS = ("-O2", "-std=c11", "-D_POSIX_C_SOURCE=199309L", "-shared", "-fPIC")
 
 
-def _command(output: Path) -> list[str]:
-    return [
-        c_compiler(),
-        *STEPPER_FLAGS,
-        str(SOURCE),
-        str(GLIBC_COMPAT),
-        "-o",
-        str(output),
-        "-lm",
-        *PORTABLE_LINK,
-    ]
-
-
 def build_library() -> Path:
     """The compiled stepping loop: prebuilt in a wheel, else built on first use into the user's
     cache (keyed by the source, the command and the compiler, so an edited _stepper.c is
@@ -198,14 +176,7 @@ def build_library() -> Path:
     if not SOURCE.is_file():
         raise StepperBuildError(f"{SOURCE} is missing (an install without the package's C source)")
     try:
-        return artifact(
-            "cosim_stepper",
-            SHARED_SUFFIX,
-            [*STEPPER_FLAGS, SOURCE.name, GLIBC_COMPAT.name, "-lm", *PORTABLE_LINK, sys.platform],
-            [SOURCE, GLIBC_COMPAT],
-            lambda partial: run_compiler(_command(partial), [SOURCE]),
-            c_compiler,
-        )
+        return shared_library("cosim_stepper", STEPPER_FLAGS, [SOURCE])
     except ToolchainError as exc:
         raise StepperBuildError(f"the compiled stepping loop: {exc}") from None
 

@@ -262,3 +262,41 @@ def artifact(
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(path, target)
     return path
+
+
+def shared_library(
+    stem: str,
+    flags: Iterable[str],
+    sources: Iterable[Path],
+    headers: Iterable[Path] = (),
+    include_dirs: Iterable[Path] = (),
+    subdir: str = "",
+) -> Path:
+    """A portable shared library of the C ``sources`` (with GLIBC_COMPAT, -lm, PORTABLE_LINK)
+    compiled with ``flags``, by :func:`artifact` (keyed by the flags, the sources' names and
+    the contents of the sources and the ``headers`` they include; ``include_dirs`` are -I)."""
+    flags, sources = list(flags), list(sources)
+    command = [
+        *flags,
+        *(f"-I{folder}" for folder in include_dirs),
+        *map(str, sources),
+        str(GLIBC_COMPAT),
+    ]
+    return artifact(
+        stem,
+        SHARED_SUFFIX,
+        [
+            *flags,
+            *(s.name for s in sources),
+            GLIBC_COMPAT.name,
+            "-lm",
+            *PORTABLE_LINK,
+            sys.platform,
+        ],
+        [*sources, *headers, GLIBC_COMPAT],
+        lambda partial: run_compiler(
+            [c_compiler(), *command, "-o", str(partial), "-lm", *PORTABLE_LINK], sources
+        ),
+        c_compiler,
+        subdir=subdir,
+    )

@@ -22,7 +22,6 @@ modules: ``parameters(robot, armature, payload)`` -> handle, then ``forward_dyna
 from __future__ import annotations
 
 import ctypes
-import sys
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -30,15 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.robot import N_JOINTS, Robot
-from support.toolchain import (
-    C_FLAGS,
-    GLIBC_COMPAT,
-    PORTABLE_LINK,
-    SHARED_SUFFIX,
-    artifact,
-    c_compiler,
-    run_compiler,
-)
+from support.toolchain import C_FLAGS, artifact, shared_library
 
 NATIVE = Path(__file__).with_name("native")
 SHARED_NATIVE = Path(__file__).parents[1] / "native"  # spd_solve.h, shared with the kinematics
@@ -96,39 +87,16 @@ def generated_lagrange_source(robot: Robot, payload: bool = True) -> Path:
     )
 
 
-def _command(sources, output: Path) -> list[str]:
-    return [
-        c_compiler(),
-        *DYNAMICS_FLAGS,
-        f"-I{NATIVE}",
-        f"-I{SHARED_NATIVE}",
-        *map(str, sources),
-        str(GLIBC_COMPAT),
-        "-o",
-        str(output),
-        "-lm",
-        *PORTABLE_LINK,
-    ]
-
-
 def build_library(robot: Robot, payload: bool = True) -> Path:
     """The shared library of both methods for ``robot`` (compiled once, cached; prebuilt in a
     wheel for the packaged robot)."""
     sources = [*SOURCES, generated_lagrange_source(robot, payload)]
-    return artifact(
+    return shared_library(
         "cosim_dynamics",
-        SHARED_SUFFIX,
-        [
-            *DYNAMICS_FLAGS,
-            *(s.name for s in sources),
-            GLIBC_COMPAT.name,
-            "-lm",
-            *PORTABLE_LINK,
-            sys.platform,
-        ],
-        [*sources, *HEADERS, GLIBC_COMPAT],
-        lambda partial: run_compiler(_command(sources, partial), sources),
-        c_compiler,
+        DYNAMICS_FLAGS,
+        sources,
+        HEADERS,
+        include_dirs=(NATIVE, SHARED_NATIVE),
         subdir="dynamics",
     )
 
