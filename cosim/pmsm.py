@@ -585,6 +585,25 @@ def _check_state(state: DriveState, n: int):
             raise ValueError(f"state.{name}: expected shape ({n}, 2), got {shape}")
 
 
+def sample_foc(params: DriveParams, state: DriveState, i_dq, tau_m_ref, theta_m, theta_e, omega_e):
+    """Steps 1-2 of :func:`drive_step` at a PWM instant: the phase currents of the currents
+    i_dq (n, 2) A at the electrical angle theta_e, the encoder's reading of theta_m, then the
+    FOC (:func:`current_controller`, omega_e its speed) on ``state``'s controller state."""
+    i_abc_sample = dq_to_abc(i_dq, theta_e)
+    theta_e_hat = params.pole_pairs * encoder_angle(params, theta_m)
+    i_dq_meas = park(clarke(i_abc_sample), theta_e_hat)
+    return current_controller(
+        params,
+        state.integrator,
+        state.i_dq_model,
+        i_dq_meas,
+        state.v_ab_cmd,
+        current_reference(params, tau_m_ref),
+        theta_e_hat,
+        omega_e,
+    )
+
+
 def drive_step(
     params: DriveParams, state: DriveState, tau_m_ref, theta_m, omega_m, fidelity: str = "averaged"
 ) -> tuple[DriveState, DriveOutputs]:
@@ -610,19 +629,7 @@ def drive_step(
         return state, _ideal_outputs(params, tau_m_ref, theta_e, omega_e)
 
     # 1. sample at t_k: phase currents, encoder; 2. FOC -> command for the next period
-    i_abc_sample = dq_to_abc(state.i_dq, theta_e)
-    theta_e_hat = params.pole_pairs * encoder_angle(params, theta_m)
-    i_dq_meas = park(clarke(i_abc_sample), theta_e_hat)
-    ctrl = current_controller(
-        params,
-        state.integrator,
-        state.i_dq_model,
-        i_dq_meas,
-        state.v_ab_cmd,
-        current_reference(params, tau_m_ref),
-        theta_e_hat,
-        omega_e,
-    )
+    ctrl = sample_foc(params, state, state.i_dq, tau_m_ref, theta_m, theta_e, omega_e)
     # 3. the inverter applies the previous command while the motor runs through the period
     duty = svpwm_duty(params, state.v_ab_cmd)
     if fidelity == "averaged":

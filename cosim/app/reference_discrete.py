@@ -15,16 +15,7 @@ from cosim.control import (
     id_feedforward,
     pd_gravity,
 )
-from cosim.pmsm import (
-    DriveParams,
-    DriveState,
-    clarke,
-    current_controller,
-    current_reference,
-    dq_to_abc,
-    encoder_angle,
-    park,
-)
+from cosim.pmsm import DriveParams, DriveState, sample_foc
 from cosim.trajectory import CircleJointReference, eq22_torque, eq23_profile
 
 
@@ -90,19 +81,7 @@ def foc_sample(
     the solver)."""
     omega_e = params.pole_pairs * omega_m
     theta_e = params.pole_pairs * theta_m
-    i_abc_sample = dq_to_abc(i_dq, theta_e)
-    theta_e_hat = params.pole_pairs * encoder_angle(params, theta_m)
-    i_dq_meas = park(clarke(i_abc_sample), theta_e_hat)
-    ctrl = current_controller(
-        params,
-        state.integrator,
-        state.i_dq_model,
-        i_dq_meas,
-        state.v_ab_cmd,
-        current_reference(params, tau_m_ref),
-        theta_e_hat,
-        omega_e,
-    )
+    ctrl = sample_foc(params, state, i_dq, tau_m_ref, theta_m, theta_e, omega_e)
     return DriveState(
         np.asarray(i_dq, float).copy(), ctrl.integrator, ctrl.v_ab_next, ctrl.i_dq_model
     )
