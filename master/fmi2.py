@@ -165,10 +165,6 @@ class Fmi2Unit(InstanceEnd):
                     self.instance, "fmi2SetDebugLogging", 3, None, list(self.messages)
                 ) from None
 
-    @property
-    def instantiated(self) -> bool:
-        return self._component is not None
-
     def reset(self) -> None:
         """fmi2Reset: the instance is again as fmi2Instantiate left it (FMI 2.0, 4.2.4), so it
         can run another experiment without loading or instantiating the FMU again."""
@@ -364,15 +360,6 @@ class Fmi2Unit(InstanceEnd):
             self._call("fmi2SetString", self._str_in_vr, len(values), values)
 
     # ---- what the native stepping loop (master/stepper.py) is handed -----------------------
-
-    def raw_functions(self) -> dict:
-        """The ctypes functions of the FMU's binary (:func:`fmi2_functions`), by FMI name."""
-        return self._raw
-
-    def component_address(self) -> int:
-        if self._component is None:
-            raise RuntimeError(f"{self.instance}: not instantiated")
-        return int(self._component)
 
     def input_vrs(self):
         """The value references set_inputs sends (a ctypes unsigned int array)."""

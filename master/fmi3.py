@@ -262,10 +262,6 @@ class Fmi3Unit(InstanceEnd):
             names = (C.c_char_p * len(categories))(*[c.encode() for c in categories])
             self._call("fmi3SetDebugLogging", True, len(categories), names)
 
-    @property
-    def instantiated(self) -> bool:
-        return self._component is not None
-
     def reset(self) -> None:
         """fmi3Reset: the instance as fmi3InstantiateCoSimulation left it."""
         self.messages.clear()
@@ -677,14 +673,6 @@ class Fmi3Unit(InstanceEnd):
             self.raise_event_failure("grid", t, self.next_event_s)
 
     # ---- what the native stepping loop (master/stepper.py) is handed -----------------------
-
-    def raw_functions(self) -> dict:
-        return self._raw
-
-    def component_address(self) -> int:
-        if self._component is None:
-            raise RuntimeError(f"{self.instance}: not instantiated")
-        return int(self._component)
 
     def native_event_functions(self) -> tuple:
         """fmi3EnterEventMode, fmi3UpdateDiscreteStates, fmi3EnterStepMode."""

@@ -59,6 +59,20 @@ class InstanceEnd:
             shutil.rmtree(self._dir, ignore_errors=True)
             raise
 
+    @property
+    def instantiated(self) -> bool:
+        return self._component is not None
+
+    def raw_functions(self) -> dict:
+        """The ctypes functions of the FMU's binary (``fmi2_functions``,
+        ``fmi3_functions``), by FMI name: for the native stepping loop."""
+        return self._raw
+
+    def component_address(self) -> int:
+        if self._component is None:
+            raise RuntimeError(f"{self.instance}: not instantiated")
+        return int(self._component)
+
     def terminate(self) -> None:
         if self._component is not None:
             self._raw[f"{self.API}Terminate"](self._component)
