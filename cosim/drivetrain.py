@@ -61,6 +61,17 @@ class RigidOutput:
     tau_friction: np.ndarray  # joint-side friction torque, N*m
 
 
+def _gear_of(robot: Robot, friction_model: str | None) -> dict:
+    """What both gears take from the robot: ratio, efficiency and the joint-side friction (its
+    law ``friction_model``, else the robot file's)."""
+    return {
+        "n": robot.gear_ratio,
+        "eta": robot.gear_efficiency,
+        "friction": robot.friction,
+        "friction_model": friction_model or robot.friction.model,
+    }
+
+
 @dataclass(frozen=True)
 class RigidGear:
     """Per-joint data of the rigid transmission (arrays (6,)) and its joint-side friction."""
@@ -72,12 +83,7 @@ class RigidGear:
 
     @classmethod
     def from_robot(cls, robot: Robot, friction_model: str | None = None) -> "RigidGear":
-        return cls(
-            robot.gear_ratio,
-            robot.gear_efficiency,
-            robot.friction,
-            friction_model or robot.friction.model,
-        )
+        return cls(**_gear_of(robot, friction_model))
 
     def output(self, tau_m, q, qd) -> RigidOutput:
         """Rigid gear (the paper, Section 4.2): ``tau_j = eta n tau_m - T_f(qd)``,
@@ -158,13 +164,10 @@ class ElasticGear:
     @classmethod
     def from_robot(cls, robot: Robot, friction_model: str | None = None) -> "ElasticGear":
         return cls(
-            robot.gear_ratio,
-            robot.gear_efficiency,
-            robot.motors.J_m,
-            robot.k_gear,
-            robot.d_gear,
-            robot.friction,
-            friction_model or robot.friction.model,
+            **_gear_of(robot, friction_model),
+            J_m=robot.motors.J_m,
+            k=robot.k_gear,
+            d=robot.d_gear,
         )
 
     def joint_torque(self, theta_m, omega_m, q, qd):
