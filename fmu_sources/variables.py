@@ -581,22 +581,9 @@ def model_description(
             "providesDirectionalDerivative": "false",
         },
     )
-    used_units = sorted({v.unit for v in table.variables if v.unit})
-    if used_units:
-        units = SubElement(root, "UnitDefinitions")
-        for name in used_units:
-            unit = SubElement(units, "Unit", {"name": name})
-            SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+    unit_definitions(root, table)
     _type_definitions(root, table)
-    categories = SubElement(root, "LogCategories")
-    for name, text in (
-        ("logStatusError", "errors"),
-        ("logStatusWarning", "warnings"),
-        ("logEvents", "informational messages"),
-    ):
-        SubElement(categories, "Category", {"name": name, "description": text})
-    if default_step:
-        SubElement(root, "DefaultExperiment", {"stepSize": _format(float(default_step))})
+    log_categories_and_experiment(root, default_step)
     if tool_annotation is not None:
         SubElement(root, "VendorAnnotations").append(tool_annotation)
 
@@ -637,6 +624,31 @@ def model_description(
             SubElement(node, "Unknown", {"index": str(table.index(v.name)), "dependencies": deps})
     indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="unicode") + "\n"
+
+
+def unit_definitions(root: Element, table: Table) -> None:
+    """UnitDefinitions: the units the table's variables use, each with its SI base units (the
+    same element in FMI 2.0 and 3.0)."""
+    used_units = sorted({v.unit for v in table.variables if v.unit})
+    if used_units:
+        units = SubElement(root, "UnitDefinitions")
+        for name in used_units:
+            unit = SubElement(units, "Unit", {"name": name})
+            SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+
+
+def log_categories_and_experiment(root: Element, default_step: float | None) -> None:
+    """The log categories the front ends use and, with ``default_step``, the DefaultExperiment
+    (the same elements in FMI 2.0 and 3.0)."""
+    categories = SubElement(root, "LogCategories")
+    for name, text in (
+        ("logStatusError", "errors"),
+        ("logStatusWarning", "warnings"),
+        ("logEvents", "informational messages"),
+    ):
+        SubElement(categories, "Category", {"name": name, "description": text})
+    if default_step:
+        SubElement(root, "DefaultExperiment", {"stepSize": _format(float(default_step))})
 
 
 def _type_definitions(root: Element, table: Table) -> None:

@@ -19,11 +19,12 @@ from xml.etree.ElementTree import Element, SubElement, indent, tostring
 from fmu_sources.variables import (
     BASE_TYPE,
     NO_SPECIAL_CAPABILITIES,
-    UNITS,
     Capabilities,
     Table,
     Var,
     VariableError,
+    log_categories_and_experiment,
+    unit_definitions,
 )
 
 FMI3_TYPE = {
@@ -223,15 +224,7 @@ def model_description_fmi3(
             "hasEventMode": "true",
         },
     )
-    used_units = sorted({v.unit for v in table.variables if v.unit})
-    if used_units:
-        units = SubElement(root, "UnitDefinitions")
-        for name in used_units:
-            SubElement(
-                SubElement(units, "Unit", {"name": name}),
-                "BaseUnit",
-                {k: str(e) for k, e in UNITS[name].items()},
-            )
+    unit_definitions(root, table)
     enumerations = table.enumerations()
     if enumerations:
         definitions = SubElement(root, "TypeDefinitions")
@@ -239,15 +232,7 @@ def model_description_fmi3(
             enumeration = SubElement(definitions, "EnumerationType", {"name": name})
             for value, item in enumerate(items, start=1):
                 SubElement(enumeration, "Item", {"name": item, "value": str(value)})
-    categories = SubElement(root, "LogCategories")
-    for name, text in (
-        ("logStatusError", "errors"),
-        ("logStatusWarning", "warnings"),
-        ("logEvents", "informational messages"),
-    ):
-        SubElement(categories, "Category", {"name": name, "description": text})
-    if default_step:
-        SubElement(root, "DefaultExperiment", {"stepSize": _format(float(default_step))})
+    log_categories_and_experiment(root, default_step)
     model_variables = SubElement(root, "ModelVariables")
     SubElement(
         model_variables,
