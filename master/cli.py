@@ -53,27 +53,14 @@ class Application:
 
 def add_commands(commands, app: Application) -> None:
     """Add run/validate/inspect to an argparse subparsers object."""
-    run = commands.add_parser(
-        "run",
-        help="run a scenario, record every signal to MCAP",
-        description="Run a scenario. Exit codes: 0 ok, 1 the simulation "
-        "failed (the MCAP is still written), 2 bad scenario.",
-        epilog=app.epilog("run"),
-    )
+    run = _subcommand(commands, app, "run")
     run.add_argument(
         "scenario",
         nargs="?",
-        help=f"scenario YAML file or the name of a shipped one (default: {app.default_scenario})",
+        help=f"{SCENARIO_HELP} (default: {app.default_scenario})",
     )
     run.add_argument("-o", "--output", help="MCAP file (default: runs/<scenario name>.mcap)")
-    run.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="UNIT.NAME=VALUE",
-        help="override a parameter (repeatable)",
-    )
+    _add_overrides(run)
     run.add_argument("--stop-time", type=float, help="simulated seconds (overrides the file)")
     run.add_argument("--json", help="also write the run summary to this JSON file")
     run.add_argument(
@@ -132,18 +119,9 @@ def add_commands(commands, app: Application) -> None:
     )
     run.set_defaults(handler=lambda a: _on_archive(a, app, _run))
 
-    validate = commands.add_parser(
-        "validate",
-        help="check a scenario against its FMUs",
-        description="Report every problem of a scenario as "
-        "file:line: key: problem. Exit 0 when none, 2 "
-        "otherwise.",
-        epilog=app.epilog("validate"),
-    )
-    validate.add_argument("scenario", help="scenario YAML file or the name of a shipped one")
-    validate.add_argument(
-        "--set", dest="overrides", action="append", default=[], metavar="UNIT.NAME=VALUE"
-    )
+    validate = _subcommand(commands, app, "validate")
+    validate.add_argument("scenario", help=SCENARIO_HELP)
+    _add_overrides(validate)
     validate.add_argument(
         "--strict",
         action="store_true",
@@ -151,24 +129,72 @@ def add_commands(commands, app: Application) -> None:
     )
     validate.set_defaults(handler=lambda a: _on_archive(a, app, _validate))
 
-    inspect = commands.add_parser(
-        "inspect", help="describe an FMU or an MCAP recording", epilog=app.epilog("inspect")
-    )
+    inspect = _subcommand(commands, app, "inspect")
     inspect.add_argument("file", help="an .fmu or .mcap file")
     inspect.set_defaults(handler=_inspect)
 
-    ssp = commands.add_parser(
-        "export-ssp",
-        help="a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)",
-        description="Write the scenario as an SSP 1.0 archive: SystemStructure.ssd with its "
+    ssp = _subcommand(commands, app, "export-ssp")
+    ssp.add_argument("scenario", help=SCENARIO_HELP)
+    ssp.add_argument("-o", "--output", help="archive to write (default: <scenario name>.ssp)")
+    _add_overrides(ssp)
+    ssp.set_defaults(handler=lambda a: _on_archive(a, app, _export_ssp))
+
+    recover = _subcommand(commands, app, "recover")
+    recover.add_argument("partial", help="the .mcap.part file a killed run left")
+    recover.add_argument(
+        "-o", "--output", help="recording to write (default: the name without .part)"
+    )
+    recover.set_defaults(handler=_recover)
+
+
+SCENARIO_HELP = "scenario YAML file or the name of a shipped one"
+
+
+# the commands' help (in the list of commands) and description (atop their --help)
+_TEXTS = {
+    "run": (
+        "run a scenario, record every signal to MCAP",
+        "Run a scenario. Exit codes: 0 ok, 1 the simulation "
+        "failed (the MCAP is still written), 2 bad scenario.",
+    ),
+    "validate": (
+        "check a scenario against its FMUs",
+        "Report every problem of a scenario as "
+        "file:line: key: problem. Exit 0 when none, 2 "
+        "otherwise.",
+    ),
+    "inspect": (
+        "describe an FMU or an MCAP recording",
+        None,
+    ),
+    "export-ssp": (
+        "a scenario as an SSP 1.0 archive (SystemStructure.ssd + FMUs)",
+        "Write the scenario as an SSP 1.0 archive: SystemStructure.ssd with its "
         "components, connectors, connections and default experiment, parameter "
         "values as parameter sets (.ssv), the FMUs in resources/. `cosim run "
         "SYSTEM.ssp` runs it. Exit 0 ok, 2 bad scenario.",
-        epilog=app.epilog("export-ssp"),
+    ),
+    "recover": (
+        "a readable recording from the .part file of a killed run",
+        "Read the records of a killed run's <file>.mcap.part up to the first that "
+        "is incomplete, and write them as a finished recording with status failed. "
+        "Exit 0 ok, 2 nothing to recover.",
+    ),
+}
+
+
+def _subcommand(commands, app: Application, name: str):
+    """The parser of the command ``name``: its texts, its example line (``app.epilog``) at
+    the end of its --help."""
+    help_text, description = _TEXTS[name]
+    return commands.add_parser(
+        name, help=help_text, description=description, epilog=app.epilog(name)
     )
-    ssp.add_argument("scenario", help="scenario YAML file or the name of a shipped one")
-    ssp.add_argument("-o", "--output", help="archive to write (default: <scenario name>.ssp)")
-    ssp.add_argument(
+
+
+def _add_overrides(parser) -> None:
+    """--set UNIT.NAME=VALUE, repeatable, into ``args.overrides``."""
+    parser.add_argument(
         "--set",
         dest="overrides",
         action="append",
@@ -176,21 +202,6 @@ def add_commands(commands, app: Application) -> None:
         metavar="UNIT.NAME=VALUE",
         help="override a parameter (repeatable)",
     )
-    ssp.set_defaults(handler=lambda a: _on_archive(a, app, _export_ssp))
-
-    recover = commands.add_parser(
-        "recover",
-        help="a readable recording from the .part file of a killed run",
-        description="Read the records of a killed run's <file>.mcap.part up to the first that "
-        "is incomplete, and write them as a finished recording with status failed. "
-        "Exit 0 ok, 2 nothing to recover.",
-        epilog=app.epilog("recover"),
-    )
-    recover.add_argument("partial", help="the .mcap.part file a killed run left")
-    recover.add_argument(
-        "-o", "--output", help="recording to write (default: the name without .part)"
-    )
-    recover.set_defaults(handler=_recover)
 
 
 def _on_archive(args, app: Application, command) -> int:
@@ -227,6 +238,14 @@ def _scenario_path(args, app: Application) -> Path | None:
         return None
 
 
+def _prepared_scenario(args, app: Application) -> Path | None:
+    """:func:`_scenario_path`, made ready to run (``app.prepare_run``: e.g. its FMUs built)."""
+    path = _scenario_path(args, app)
+    if path is not None and app.prepare_run is not None:
+        app.prepare_run(path)
+    return path
+
+
 def archive_lifetime(path: Path | None):
     """Around a command on an SSP archive: its unpacked folders are removed however the
     command ends, SIGTERM included (master.ssp_archive.temporary_folders)."""
@@ -247,11 +266,9 @@ def _run(args, app: Application) -> int:
 
     from master.run import run_scenario
 
-    path = _scenario_path(args, app)
+    path = _prepared_scenario(args, app)
     if path is None:
         return EXIT_USAGE
-    if app.prepare_run is not None:
-        app.prepare_run(path)
     console = Console(stderr=False)
     speed = _speed(args)
     if speed is not None and not speed >= 0:
@@ -493,11 +510,9 @@ def _export_ssp(args, app: Application) -> int:
     from master.ssp import export_ssp
     from master.system import require_system
 
-    path = _scenario_path(args, app)
+    path = _prepared_scenario(args, app)
     if path is None:
         return EXIT_USAGE
-    if app.prepare_run is not None:
-        app.prepare_run(path)
     try:
         scenario = load_scenario(path, args.overrides)
     except ScenarioError as exc:
