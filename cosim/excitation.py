@@ -191,17 +191,28 @@ def check_limits(robot, limits: Limits, q_start: np.ndarray, w_f: float) -> None
             raise ExcitationError(f"joint(s) {_joints(bad)}: the {name} limit is not > 0")
     _check_frequency(robot, limits, w_f)
     hold = np.abs(inverse_dynamics(robot, q_start[None], np.zeros((1, N)), np.zeros((1, N)))[0])
-    over = hold > SHRUNK_USAGE * limits.tau_max
+    _check_torque(
+        hold,
+        limits,
+        "holding the start pose",
+        f": {100 * TORQUE_FRACTION:g} % of the motors' peak torque",
+        "no excitation from rest there stays inside it",
+    )
+    _check_friction(robot, limits)
+
+
+def _check_torque(torque, limits: Limits, what: str, limit_note: str, why: str) -> None:
+    """ExcitationError naming the joints whose |torque| ``what`` takes alone is above the torque
+    limit (shrunk by SHRUNK_USAGE), the torques and the limits, then ``why`` that is fatal."""
+    over = torque > SHRUNK_USAGE * limits.tau_max
     if over.any():
         raise ExcitationError(
-            f"joint(s) {_joints(over)}: holding the start pose takes "
-            + ", ".join(f"{h:.4g} N m" for h in hold[over])
+            f"joint(s) {_joints(over)}: {what} takes "
+            + ", ".join(f"{t:.4g} N m" for t in torque[over])
             + ", more than the torque limit ("
             + ", ".join(f"{m:.4g} N m" for m in limits.tau_max[over])
-            + f": {100 * TORQUE_FRACTION:g} % of the motors' peak torque): no excitation from rest "
-            "there stays inside it"
+            + f"{limit_note}): {why}"
         )
-    _check_friction(robot, limits)
 
 
 def _check_friction(robot, limits: Limits) -> None:
@@ -213,16 +224,13 @@ def _check_friction(robot, limits: Limits) -> None:
 
     v = 0.5 * SPAN_OF_W_BRK * robot.friction.w_brk
     friction = np.abs(friction_torque(robot.friction, v)[0])
-    over = friction > SHRUNK_USAGE * limits.tau_max
-    if over.any():
-        raise ExcitationError(
-            f"joint(s) {_joints(over)}: friction at half the breakaway speed takes "
-            + ", ".join(f"{f:.4g} N m" for f in friction[over])
-            + ", more than the torque limit ("
-            + ", ".join(f"{m:.4g} N m" for m in limits.tau_max[over])
-            + "): no excitation "
-            "inside it moves the joint enough to identify it"
-        )
+    _check_torque(
+        friction,
+        limits,
+        "friction at half the breakaway speed",
+        "",
+        "no excitation inside it moves the joint enough to identify it",
+    )
 
 
 @dataclass(frozen=True)
