@@ -148,6 +148,12 @@ def read_table(source: Path, mapping: Mapping) -> Signals:
     return signals
 
 
+def _first_not_after(t: np.ndarray) -> int | None:
+    """The index of the first time not after the one before it, or None."""
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    return int(bad[0]) + 1 if bad.size else None
+
+
 def check_times(source, t: np.ndarray, what: str, numbers=None) -> None:
     """Sample times (s) a recording can hold: at least MIN_SAMPLES, each at least 1 ns after
     the one before, spanning at most MAX_SPAN_S (``what`` and ``numbers``: how an error names
@@ -158,9 +164,8 @@ def check_times(source, t: np.ndarray, what: str, numbers=None) -> None:
             f"{source}: {len(t)} sample(s); a recording needs at least "
             f"{MIN_SAMPLES} (it has a step between samples)"
         )
-    bad = np.flatnonzero(np.diff(t) <= 0)
-    if bad.size:
-        k = bad[0] + 1
+    k = _first_not_after(t)
+    if k is not None:
         raise ImportError_(
             f"{source}: {what} {numbers[k]}: time {t[k]:.9g} s does not "
             f"increase (previous {what} {t[k - 1]:.9g} s)"
@@ -171,10 +176,8 @@ def check_times(source, t: np.ndarray, what: str, numbers=None) -> None:
             f"{source}: the times span {span:.6g} s; a recording holds at most "
             f"{MAX_SPAN_S:.6g} s (64-bit nanoseconds): is the time unit right?"
         )
-    t_ns = np.round((t - t[0]) * 1e9)
-    bad = np.flatnonzero(np.diff(t_ns) <= 0)
-    if bad.size:
-        k = bad[0] + 1
+    k = _first_not_after(np.round((t - t[0]) * 1e9))
+    if k is not None:
         raise ImportError_(
             f"{source}: {what} {numbers[k]}: time {t[k]:.12g} s is within a "
             f"nanosecond of the previous {what}'s {t[k - 1]:.12g} s (a recording's "
