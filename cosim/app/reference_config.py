@@ -238,13 +238,7 @@ def _controller_config(p: _UnitParameters) -> ControllerConfig:
     for name in ("fourier_a", "fourier_b"):  # the excitation's: unused by the others
         p.array(name)
     p.scalar("fourier_frequency")
-    model_friction = Friction(
-        p.choice("model_friction", MODELS),
-        p.array("model_T_brk"),
-        p.array("model_w_brk"),
-        p.array("model_T_C"),
-        p.array("model_f_v"),
-    )
+    model_friction = _friction(p, "model_friction", prefix="model_")
     config = ControllerConfig(
         robot=robot,
         mode=p.choice("mode", MODES),
@@ -269,6 +263,14 @@ def _controller_config(p: _UnitParameters) -> ControllerConfig:
     )
     p.check_all_read()
     return config
+
+
+def _friction(p: _UnitParameters, law: str, prefix: str = "") -> Friction:
+    """The friction of the parameters ``law`` (its model) and <prefix>T_brk, w_brk, T_C, f_v."""
+    return Friction(
+        p.choice(law, MODELS),
+        *(p.array(prefix + name) for name in ("T_brk", "w_brk", "T_C", "f_v")),
+    )
 
 
 def _drive_params(p: _UnitParameters) -> DriveParams:
@@ -312,13 +314,7 @@ def _drives_config(p: _UnitParameters, ideal_unit: bool) -> tuple[DriveParams, s
 
 
 def _drivetrain_config(p: _UnitParameters, elastic: bool) -> DrivetrainConfig:
-    friction = Friction(
-        p.choice("friction_model", MODELS),
-        p.array("T_brk"),
-        p.array("w_brk"),
-        p.array("T_C"),
-        p.array("f_v"),
-    )
+    friction = _friction(p, "friction_model")
     not_rigid = np.full(N, np.nan)
     config = DrivetrainConfig(
         elastic=elastic,
