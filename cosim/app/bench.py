@@ -309,73 +309,83 @@ def bench(
 
 
 def print_bench(results: dict, console) -> None:
-    from rich.table import Table
+    from cosim.app.tables import right_aligned
 
     m = results["machine"]
-    table = Table(
-        title=f"Wall times vs the paper's Tables 2-4, median of {results['repeats']} "
-        f"(here: {m['cpu']}, {m['cores']} cores, Python {m['python']})"
-    )
-    for col in (
-        "table",
-        "experiment",
-        "ours [s]",
-        "paper [s]",
-        "ours / paper",
-        "ours CPU [s]",
-        "CPU / paper",
-    ):
-        table.add_column(col, justify="right")
-    for r in results["paper"]:
-        table.add_row(
-            r["table"],
-            r["experiment"],
-            f"{r['ours_s']:.3g}",
-            f"{r['paper_s']:.2f}",
-            f"{r['ratio']:.2g}",
-            f"{r['ours_cpu_s']:.3g}",
-            f"{r['cpu_ratio']:.2g}",
+    console.print(
+        right_aligned(
+            f"Wall times vs the paper's Tables 2-4, median of {results['repeats']} "
+            f"(here: {m['cpu']}, {m['cores']} cores, Python {m['python']})",
+            (
+                "table",
+                "experiment",
+                "ours [s]",
+                "paper [s]",
+                "ours / paper",
+                "ours CPU [s]",
+                "CPU / paper",
+            ),
+            (
+                (
+                    r["table"],
+                    r["experiment"],
+                    f"{r['ours_s']:.3g}",
+                    f"{r['paper_s']:.2f}",
+                    f"{r['ratio']:.2g}",
+                    f"{r['ours_cpu_s']:.3g}",
+                    f"{r['cpu_ratio']:.2g}",
+                )
+                for r in results["paper"]
+            ),
         )
-    console.print(table)
-    table = Table(
-        title="The full twin: real-time factor (simulated time / stepping-loop wall time)"
     )
-    for col in (
-        "scenario",
-        "simulated [s]",
-        "loop wall [s]",
-        "real-time factor",
-        "master [us/step]",
-        "doStep per unit [s]",
-    ):
-        table.add_column(col, justify="right")
-    for r in results["twin"]:
-        units = ", ".join(f"{u} {s:.2f}" for u, s in r["do_step_s"].items())
-        table.add_row(
-            r["scenario"],
-            f"{r['simulated_s']:g}",
-            f"{r['wall_loop_s']:.2f}",
-            f"{r['real_time_factor']:.2f}x",
-            f"{r['master_us_per_step']:.1f}",
-            units,
+    console.print(
+        right_aligned(
+            "The full twin: real-time factor (simulated time / stepping-loop wall time)",
+            (
+                "scenario",
+                "simulated [s]",
+                "loop wall [s]",
+                "real-time factor",
+                "master [us/step]",
+                "doStep per unit [s]",
+            ),
+            (
+                (
+                    r["scenario"],
+                    f"{r['simulated_s']:g}",
+                    f"{r['wall_loop_s']:.2f}",
+                    f"{r['real_time_factor']:.2f}x",
+                    f"{r['master_us_per_step']:.1f}",
+                    ", ".join(f"{u} {s:.2f}" for u, s in r["do_step_s"].items()),
+                )
+                for r in results["twin"]
+            ),
         )
-    console.print(table)
-    table = Table(
-        title="Recording every signal: the recorded run (loop + the writer's end), the bare "
-        "loop (no recorder), the recording's cost"
     )
-    for col in ("scenario", "cosim run [us/step]", "bare loop [us/step]", "recording [us/step]"):
-        table.add_column(col, justify="right")
-    table.add_column("run / bare", justify="right")
-    for r in results["twin"]:
-        table.add_row(
-            r["scenario"],
-            f"{r['recorded_us_per_step']:.1f}",
-            f"{r['bare_us_per_step']:.1f}",
-            f"{r['recorded_us_per_step'] - r['bare_us_per_step']:.1f}",
-            f"{r['recorded_over_bare']:.2f}",
+    console.print(
+        right_aligned(
+            "Recording every signal: the recorded run (loop + the writer's end), the bare "
+            "loop (no recorder), the recording's cost",
+            (
+                "scenario",
+                "cosim run [us/step]",
+                "bare loop [us/step]",
+                "recording [us/step]",
+                "run / bare",
+            ),
+            (
+                (
+                    r["scenario"],
+                    f"{r['recorded_us_per_step']:.1f}",
+                    f"{r['bare_us_per_step']:.1f}",
+                    f"{r['recorded_us_per_step'] - r['bare_us_per_step']:.1f}",
+                    f"{r['recorded_over_bare']:.2f}",
+                )
+                for r in results["twin"]
+            ),
         )
-    console.print(table)
+    )
     console.print(
         f"Python speed (support/pyspeed.py, larger is slower): "
         f"{results['python_speed_us_before']:.0f} us before, "

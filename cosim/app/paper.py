@@ -290,40 +290,26 @@ def timing_table(robot: Robot, res: Results, s: Settings) -> list[dict]:
     it = next(r for r in res.circle["rows"][1:] if r["tol"] == min(s.circle_tolerances))
     rows.append(("Table 2", "circle, closed-form IK", cf, 1.0, paper["ik_closed_form"]))
     rows.append(("Table 2", "circle, iterative IK", it, 1.0, paper["ik_toolbox"]))
-    fd_rows = {r["method"]: r for r in res.forward["ideal"]["rows"]}  # the paper's case
-    fd_scale = 4.0 / res.forward["ideal"]["t_end"]
-    for method, key in (
-        ("newton_euler", "fd_newton_euler"),
-        ("lagrange", "fd_euler_lagrange"),
-        ("pinocchio", "fd_toolbox"),
+    for table, experiment, results, paper_horizon_s, prefix in (
+        ("Table 3", "Eq. 22 forward dynamics", res.forward["ideal"], 4.0, "fd"),  # the paper's case
+        ("Table 4", "inverse-dynamics control", res.inverse, 2.0, "id"),
     ):
-        if method in fd_rows:
-            rows.append(
-                (
-                    "Table 3",
-                    f"Eq. 22 forward dynamics, {METHOD_NAMES[method]}",
-                    fd_rows[method],
-                    fd_scale,
-                    paper[key],
+        by_method = {r["method"]: r for r in results["rows"]}
+        for method, key in (
+            ("newton_euler", f"{prefix}_newton_euler"),
+            ("lagrange", f"{prefix}_euler_lagrange"),
+            ("pinocchio", f"{prefix}_toolbox"),
+        ):
+            if method in by_method:
+                rows.append(
+                    (
+                        table,
+                        f"{experiment}, {METHOD_NAMES[method]}",
+                        by_method[method],
+                        paper_horizon_s / results["t_end"],
+                        paper[key],
+                    )
                 )
-            )
-    id_rows = {r["method"]: r for r in res.inverse["rows"]}
-    id_scale = 2.0 / res.inverse["t_end"]
-    for method, key in (
-        ("newton_euler", "id_newton_euler"),
-        ("lagrange", "id_euler_lagrange"),
-        ("pinocchio", "id_toolbox"),
-    ):
-        if method in id_rows:
-            rows.append(
-                (
-                    "Table 4",
-                    f"inverse-dynamics control, {METHOD_NAMES[method]}",
-                    id_rows[method],
-                    id_scale,
-                    paper[key],
-                )
-            )
     return [
         {
             "table": a,
@@ -383,97 +369,97 @@ def _fmt(x, spec=".2e") -> str:
 
 
 def print_results(res: Results, console) -> None:
-    from rich.table import Table
+    from cosim.app.tables import right_aligned
 
     c = res.circle
-    table = Table(
-        title=f"Section 2.4 - kinematic control of the circle ({c['samples']} samples, "
-        f"every {c['dt'] * 1e3:g} ms)"
-    )
-    for col in (
-        "solver",
-        "tol",
-        "flange error [m]",
-        "max |dqd| vs closed form [rad/s]",
-        "at t [s]",
-        "iterations",
-        "converged",
-        "us/solve",
-        "run [s]",
-    ):
-        table.add_column(col, justify="right")
-    for r in c["rows"]:
-        table.add_row(
-            r["solver"],
-            _fmt(r["tol"], ".0e"),
-            _fmt(r["flange_error_m"]),
-            _fmt(r["max_qd_jump"]),
-            _fmt(r["t_jump"], ".3f"),
-            r["iterations"],
-            str(r["converged"]),
-            _fmt(r["us_per_solve"], ".0f"),
-            _fmt(r["run_s"], ".2f"),
+    console.print(
+        right_aligned(
+            f"Section 2.4 - kinematic control of the circle ({c['samples']} samples, "
+            f"every {c['dt'] * 1e3:g} ms)",
+            (
+                "solver",
+                "tol",
+                "flange error [m]",
+                "max |dqd| vs closed form [rad/s]",
+                "at t [s]",
+                "iterations",
+                "converged",
+                "us/solve",
+                "run [s]",
+            ),
+            (
+                (
+                    r["solver"],
+                    _fmt(r["tol"], ".0e"),
+                    _fmt(r["flange_error_m"]),
+                    _fmt(r["max_qd_jump"]),
+                    _fmt(r["t_jump"], ".3f"),
+                    r["iterations"],
+                    str(r["converged"]),
+                    _fmt(r["us_per_solve"], ".0f"),
+                    _fmt(r["run_s"], ".2f"),
+                )
+                for r in c["rows"]
+            ),
         )
-    console.print(table)
+    )
 
     for key, title in (
         ("armature", "with rotor armature J_m n^2"),
         ("ideal", "ideal: no gears, no rotors (the paper's case)"),
     ):
         f = res.forward[key]
-        table = Table(
-            title=f"Section 3.3 - Eq. 22 forward dynamics, {title}: |q - q_pinocchio|, "
-            f"{f['t_end']:g} s, RK4 dt = {f['dt']:g} s (max wrist speed "
-            f"{f['max_wrist_speed']:.0f} rad/s)"
-        )
-        for col in (
-            "method",
-            "max [rad]",
-            "max over 0-1 s [rad]",
-            "> 1e-9 at [s]",
-            "> 1e-6 at [s]",
-            "> 1e-3 at [s]",
-            "run [s]",
-        ):
-            table.add_column(col, justify="right")
-        for r in f["rows"]:
-            table.add_row(
-                METHOD_NAMES[r["method"]],
-                _fmt(r["max_diff_rad"]),
-                _fmt(r["max_diff_first_s_rad"]),
-                _fmt(r["t_1e-9"], ".3f"),
-                _fmt(r["t_1e-6"], ".3f"),
-                _fmt(r["t_1e-3"], ".3f"),
-                _fmt(r["run_s"], ".2f"),
+        console.print(
+            right_aligned(
+                f"Section 3.3 - Eq. 22 forward dynamics, {title}: |q - q_pinocchio|, "
+                f"{f['t_end']:g} s, RK4 dt = {f['dt']:g} s (max wrist speed "
+                f"{f['max_wrist_speed']:.0f} rad/s)",
+                ("method", "max [rad]", "max over 0-1 s [rad]")
+                + tuple(f"> {bound} at [s]" for bound in ("1e-9", "1e-6", "1e-3"))
+                + ("run [s]",),
+                (
+                    (
+                        METHOD_NAMES[r["method"]],
+                        _fmt(r["max_diff_rad"]),
+                        _fmt(r["max_diff_first_s_rad"]),
+                        *(_fmt(r[f"t_{bound}"], ".3f") for bound in ("1e-9", "1e-6", "1e-3")),
+                        _fmt(r["run_s"], ".2f"),
+                    )
+                    for r in f["rows"]
+                ),
             )
-        console.print(table)
+        )
 
     i = res.inverse
-    table = Table(
-        title=f"Section 3.4 - inverse-dynamics control, Eq. 23 (10 deg), {i['t_end']:g} "
-        f"s, Pinocchio plant, RK4 dt = {i['dt']:g} s"
-    )
-    for col in ("inverse dynamics", "max |q - q_ref| [rad]", "run [s]"):
-        table.add_column(col, justify="right")
-    for r in i["rows"]:
-        table.add_row(METHOD_NAMES[r["method"]], _fmt(r["max_error_rad"]), _fmt(r["run_s"], ".2f"))
-    console.print(table)
-
-    table = Table(
-        title=f"Wall times vs the paper's Tables 2-4 (here: {res.machine['cpu']}, "
-        f"{res.machine['cores']} cores)"
-    )
-    for col in ("table", "experiment", "ours [s]", "paper [s]", "ours / paper"):
-        table.add_column(col, justify="right")
-    for r in res.timings["rows"]:
-        table.add_row(
-            r["table"],
-            r["experiment"],
-            _fmt(r["ours_s"], ".3g"),
-            _fmt(r["paper_s"], ".2f"),
-            _fmt(r["ratio"], ".2g"),
+    console.print(
+        right_aligned(
+            f"Section 3.4 - inverse-dynamics control, Eq. 23 (10 deg), {i['t_end']:g} "
+            f"s, Pinocchio plant, RK4 dt = {i['dt']:g} s",
+            ("inverse dynamics", "max |q - q_ref| [rad]", "run [s]"),
+            (
+                (METHOD_NAMES[r["method"]], _fmt(r["max_error_rad"]), _fmt(r["run_s"], ".2f"))
+                for r in i["rows"]
+            ),
         )
-    console.print(table)
+    )
+
+    console.print(
+        right_aligned(
+            f"Wall times vs the paper's Tables 2-4 (here: {res.machine['cpu']}, "
+            f"{res.machine['cores']} cores)",
+            ("table", "experiment", "ours [s]", "paper [s]", "ours / paper"),
+            (
+                (
+                    r["table"],
+                    r["experiment"],
+                    _fmt(r["ours_s"], ".3g"),
+                    _fmt(r["paper_s"], ".2f"),
+                    _fmt(r["ratio"], ".2g"),
+                )
+                for r in res.timings["rows"]
+            ),
+        )
+    )
 
 
 def run_paper(robot_path=None, json_path=None, quick: bool = False) -> int:
