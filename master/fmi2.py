@@ -13,7 +13,6 @@ function, the time and the FMU's own log messages.
 from __future__ import annotations
 
 import ctypes
-from collections import deque
 
 import numpy as np
 from fmpy.fmi2 import (
@@ -113,14 +112,7 @@ class Fmi2Unit(InstanceEnd):
     API = "fmi2"
 
     def __init__(self, description, instance: str, log_capacity: int = 50):
-        self.desc = description
-        self.instance = instance
-        self.messages: deque[str] = deque(maxlen=log_capacity)
-        self.log: list[LogRecord] = []  # every message, until an observer takes them
-        self.t = 0.0
-        # the unit's time when it logs (the native loop points it at its own copy of t)
-        self.time_source = lambda: self.t
-        self._unpack(description, instance, FMU2Slave)
+        self._open(description, instance, log_capacity, FMU2Slave)
         self._logger = fmi2CallbackLoggerTYPE(self._on_log)  # keep a reference: C holds it
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = self._logger

@@ -28,7 +28,6 @@ What differs from FMI 2.0, and how the master takes it:
 from __future__ import annotations
 
 import ctypes as C
-from collections import deque
 
 import numpy as np
 from fmpy.fmi3 import FMU3Slave
@@ -202,15 +201,9 @@ class Fmi3Unit(InstanceEnd):
     API = "fmi3"
 
     def __init__(self, description, instance: str, log_capacity: int = 50):
-        self.desc = description
-        self.instance = instance
-        self.messages: deque[str] = deque(maxlen=log_capacity)
-        self.log: list[LogRecord] = []
-        self.t = 0.0
-        self.time_source = lambda: self.t
+        self._open(description, instance, log_capacity, FMU3Slave)
         self.step_ns = 0  # the unit's communication step (master.schedule sets it)
         self.event_mode = bool(description.clocks)  # eventModeUsed
-        self._unpack(description, instance, FMU3Slave)
         self._raw = fmi3_functions(self._fmu.dll)
         self._component = None
         self._flags = [C.c_bool() for _ in range(5)]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +43,18 @@ class InstanceEnd:
     functions' prefix, "fmi2" or "fmi3")."""
 
     API = ""
+
+    def _open(self, description, instance: str, log_capacity: int, slave_class) -> None:
+        """What an instance starts with in both versions: its description, name, the last
+        ``log_capacity`` messages (for errors) and the log, its time, then :meth:`_unpack`."""
+        self.desc = description
+        self.instance = instance
+        self.messages: deque[str] = deque(maxlen=log_capacity)
+        self.log: list[LogRecord] = []  # every message, until an observer takes them
+        self.t = 0.0
+        # the unit's time when it logs (the native loop points it at its own copy of t)
+        self.time_source = lambda: self.t
+        self._unpack(description, instance, slave_class)
 
     def _unpack(self, description, instance: str, slave_class) -> None:
         """Unzip the FMU into its own temporary folder (``_dir``) and load its binary as
