@@ -225,14 +225,7 @@ def build_fmu(
             binary_bytes = python_binary or _python_binary(workdir).read_bytes()
         else:
             binary_bytes = _c_binary(spec, workdir).read_bytes()
-        args = dict(
-            table=spec.table,
-            model_name=spec.name,
-            model_identifier=spec.name,
-            description=spec.description,
-            capabilities=spec.capabilities,
-            default_step=spec.default_step,
-        )
+        args = _description_args(spec)
         resources = dict(spec.resource_texts)
         guid = _guid(spec, model_description(guid="-", **args), binary_bytes)
         if spec.slave:
@@ -262,6 +255,19 @@ def build_fmu(
     return target
 
 
+def _description_args(spec: UnitSpec) -> dict:
+    """What the unit's modelDescription is written from (FMI 2.0 and 3.0 alike), but its GUID
+    or instantiation token."""
+    return dict(
+        table=spec.table,
+        model_name=spec.name,
+        model_identifier=spec.name,
+        description=spec.description,
+        capabilities=spec.capabilities,
+        default_step=spec.default_step,
+    )
+
+
 def _build_fmi3(spec: UnitSpec, out_dir: Path) -> Path:
     """``out_dir/<name>_fmi3.fmu``: the native unit on the FMI 3.0 front end, its
     modelDescription from the same table (fmu_sources/variables_fmi3.py)."""
@@ -274,14 +280,7 @@ def _build_fmi3(spec: UnitSpec, out_dir: Path) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"fmu3_{spec.name}_") as tmp:
         binary_bytes = _c_binary(spec, Path(tmp), fmi=3).read_bytes()
-    args = dict(
-        table=spec.table,
-        model_name=spec.name,
-        model_identifier=spec.name,
-        description=spec.description,
-        capabilities=spec.capabilities,
-        default_step=spec.default_step,
-    )
+    args = _description_args(spec)
     token = _guid(spec, model_description_fmi3(**args), binary_bytes)
     members = {
         "modelDescription.xml": model_description_fmi3(instantiation_token=token, **args).encode(),
