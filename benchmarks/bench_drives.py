@@ -28,11 +28,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 from fmu_sources.build import build_fmu  # noqa: E402
 from fmu_sources.drives import unit_spec  # noqa: E402
-from machine import machine_info, run_main  # noqa: E402
+from machine import machine_info, run_main, started_fmu2  # noqa: E402
 from master.fmi2 import fmi2_functions  # noqa: E402
 
 N_AXES = 6
@@ -45,23 +44,7 @@ def vector_refs(refs: dict[str, int], base: str) -> list[int]:
 def run(fmu_dir: str, md, fidelity: str, duration: float, step: float) -> float:
     """Simulate ``duration`` s at communication step ``step``; returns the loop's wall time, s."""
     refs = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(
-        guid=md.guid,
-        unzipDirectory=fmu_dir,
-        modelIdentifier="drives",
-        instanceName=f"bench_{fidelity}",
-    )
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    items = {
-        i.name: int(i.value)
-        for v in md.modelVariables
-        if v.name == "fidelity"
-        for i in v.declaredType.items
-    }  # an Enumeration: by its item
-    fmu.setInteger([refs["fidelity"]], [items[fidelity]])
-    fmu.exitInitializationMode()
+    fmu = started_fmu2(fmu_dir, md, "drives", f"bench_{fidelity}", "fidelity", fidelity)
     raw, component = fmi2_functions(fmu.dll), fmu.component
     set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]
     inputs = (

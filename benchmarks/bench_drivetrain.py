@@ -29,11 +29,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 from fmu_sources import drivetrain  # noqa: E402
 from fmu_sources.build import build_fmu  # noqa: E402
-from machine import machine_info, run_main  # noqa: E402
+from machine import machine_info, run_main, started_fmu2  # noqa: E402
 from master.fmi2 import fmi2_functions  # noqa: E402
 
 N = 6
@@ -56,23 +55,9 @@ def run(fmu_dir: str, md, n_steps: int) -> tuple[float, float, float]:
     """Seconds per (set inputs + doStep + get outputs), per (set q, qd + get slopes) and per
     three fmi2GetReal calls of one value (the floor)."""
     refs = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(
-        guid=md.guid,
-        unzipDirectory=fmu_dir,
-        modelIdentifier=md.coSimulation.modelIdentifier,
-        instanceName="bench",
+    fmu = started_fmu2(
+        fmu_dir, md, md.coSimulation.modelIdentifier, "bench", "friction_model", "stribeck"
     )
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    items = {
-        i.name: int(i.value)
-        for v in md.modelVariables
-        if v.name == "friction_model"
-        for i in v.declaredType.items
-    }  # an Enumeration: by its item
-    fmu.setInteger([refs["friction_model"]], [items["stribeck"]])
-    fmu.exitInitializationMode()
     raw, component = fmi2_functions(fmu.dll), fmu.component
     set_real, get_real, do_step = raw["fmi2SetReal"], raw["fmi2GetReal"], raw["fmi2DoStep"]
     in_refs = vector_refs(refs, "tau_m", "q", "qd")

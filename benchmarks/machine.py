@@ -1,6 +1,6 @@
-"""The machine a benchmark runs on, for the first line of its report, and how a benchmark's
-``main`` is run (shared by the scripts in benchmarks/, which import it as ``machine``: a
-script's folder is on its sys.path)."""
+"""The machine a benchmark runs on, for the first line of its report, how a benchmark's
+``main`` is run and how an FMU under test is started (shared by the scripts in benchmarks/,
+which import it as ``machine``: a script's folder is on its sys.path)."""
 
 from __future__ import annotations
 
@@ -37,6 +37,30 @@ def machine_info(*extra: str) -> str:
             *extra,
         ]
     )
+
+
+def started_fmu2(
+    fmu_dir: str, md, model_identifier: str, instance: str, enumeration: str, item: str
+):
+    """fmpy's FMU2Slave of the FMU unzipped in ``fmu_dir`` (``md``: its model description),
+    instantiated and initialised with its Enumeration parameter ``enumeration`` set to the item
+    named ``item``."""
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=fmu_dir,
+        modelIdentifier=model_identifier,
+        instanceName=instance,
+    )
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    variable = next(v for v in md.modelVariables if v.name == enumeration)
+    items = {i.name: int(i.value) for i in variable.declaredType.items}  # by its item
+    fmu.setInteger([variable.valueReference], [items[item]])
+    fmu.exitInitializationMode()
+    return fmu
 
 
 def run_main(main) -> None:
