@@ -187,13 +187,19 @@ static void gather(Unit *u)
     for (int64_t k = 0; k < u->n_gather; ++k) u->inputs[u->gather_dst[k]] = *u->gather_src[k];
 }
 
+/* The run failed (RUN_*) at unit `unit`: 0, for the callers to return. */
+static int fail(Plan *p, int64_t unit, int failure)
+{
+    p->failure = failure;
+    p->failed_unit = (int32_t)unit;
+    return 0;
+}
+
 static int fail_call(Plan *p, int64_t unit, int call, int status)
 {
-    p->failure = RUN_FAILED_CALL;
-    p->failed_unit = (int32_t)unit;
     p->failed_call = call;
     p->failed_status = status;
-    return 0;
+    return fail(p, unit, RUN_FAILED_CALL);
 }
 
 /* Integers from the double buffer (exact: they came from an int), booleans as 0/1. */
@@ -212,6 +218,18 @@ static int get_ints(IntPart *part, void *component, double *buffer, int boolean)
     return status;
 }
 
+/* The Parts held as numbers of a C type: X(P_* tag, the type); Booleans and the 64-bit ones
+ * (their bits) apart. */
+#define NUMBER_PARTS(X)                                                                            \
+    X(P_FLOAT32, float)                                                                            \
+    X(P_INT8, int8_t)                                                                              \
+    X(P_UINT8, uint8_t)                                                                            \
+    X(P_INT16, int16_t)                                                                            \
+    X(P_UINT16, uint16_t)                                                                          \
+    X(P_INT32, int32_t)                                                                            \
+    X(P_UINT32, uint32_t)                                                                          \
+    X(P_ENUMERATION, int64_t)
+
 /* An FMI 3.0 Part's values from the double buffer (exact: they came from the type), and back. */
 static int set_part(Part *part, void *component, const double *buffer)
 {
@@ -219,30 +237,12 @@ static int set_part(Part *part, void *component, const double *buffer)
     for (int64_t k = 0; k < part->n; ++k) {
         const double x = buffer[at[k]];
         switch (part->type) {
-        case P_FLOAT32:
-            ((float *)part->values)[k] = (float)x;
-            break;
-        case P_INT8:
-            ((int8_t *)part->values)[k] = (int8_t)x;
-            break;
-        case P_UINT8:
-            ((uint8_t *)part->values)[k] = (uint8_t)x;
-            break;
-        case P_INT16:
-            ((int16_t *)part->values)[k] = (int16_t)x;
-            break;
-        case P_UINT16:
-            ((uint16_t *)part->values)[k] = (uint16_t)x;
-            break;
-        case P_INT32:
-            ((int32_t *)part->values)[k] = (int32_t)x;
-            break;
-        case P_UINT32:
-            ((uint32_t *)part->values)[k] = (uint32_t)x;
-            break;
-        case P_ENUMERATION:
-            ((int64_t *)part->values)[k] = (int64_t)x;
-            break;
+#define SET_CASE(tag, type)                                                                        \
+    case tag:                                                                                      \
+        ((type *)part->values)[k] = (type)x;                                                       \
+        break;
+            NUMBER_PARTS(SET_CASE)
+#undef SET_CASE
         case P_BOOLEAN:
             ((bool *)part->values)[k] = x != 0.0;
             break;
@@ -261,30 +261,12 @@ static int get_part(Part *part, void *component, double *buffer)
     const int64_t *at = part->positions;
     for (int64_t k = 0; k < part->n; ++k) {
         switch (part->type) {
-        case P_FLOAT32:
-            buffer[at[k]] = ((float *)part->values)[k];
-            break;
-        case P_INT8:
-            buffer[at[k]] = ((int8_t *)part->values)[k];
-            break;
-        case P_UINT8:
-            buffer[at[k]] = ((uint8_t *)part->values)[k];
-            break;
-        case P_INT16:
-            buffer[at[k]] = ((int16_t *)part->values)[k];
-            break;
-        case P_UINT16:
-            buffer[at[k]] = ((uint16_t *)part->values)[k];
-            break;
-        case P_INT32:
-            buffer[at[k]] = ((int32_t *)part->values)[k];
-            break;
-        case P_UINT32:
-            buffer[at[k]] = ((uint32_t *)part->values)[k];
-            break;
-        case P_ENUMERATION:
-            buffer[at[k]] = (double)((int64_t *)part->values)[k];
-            break;
+#define GET_CASE(tag, type)                                                                        \
+    case tag:                                                                                      \
+        buffer[at[k]] = (double)((type *)part->values)[k];                                         \
+        break;
+            NUMBER_PARTS(GET_CASE)
+#undef GET_CASE
         case P_BOOLEAN:
             buffer[at[k]] = ((bool *)part->values)[k] ? 1.0 : 0.0;
             break;
@@ -388,20 +370,14 @@ static int event_mode(Plan *p, int64_t i, int refresh, int *ended)
         if (status > 1) return fail_call(p, i, CALL_UPDATE_DISCRETE_STATES, status);
         if (terminate || !need) break;
     }
-    if (k == MAX_EVENT_ITERATIONS) {
-        p->failure = RUN_EVENT_ITERATIONS;
-        p->failed_unit = (int32_t)i;
-        return 0;
-    }
+    if (k == MAX_EVENT_ITERATIONS) return fail(p, i, RUN_EVENT_ITERATIONS);
     u->next_event_ns = -1;
     if (defined) {
         const double ns = next * 1e9;
         const int64_t rounded = llround(ns);
         if (fabs(ns - (double)rounded) > 1e-3 || rounded % u->step_ns) {
             u->ended_t = next;
-            p->failure = RUN_EVENT_OFF_GRID;
-            p->failed_unit = (int32_t)i;
-            return 0;
+            return fail(p, i, RUN_EVENT_OFF_GRID);
         }
         u->next_event_ns = rounded;
     }
@@ -435,9 +411,7 @@ static int step_unit(Plan *p, int64_t i, int64_t t_ns)
         if (status > 1) return fail_call(p, i, CALL_DO_STEP, status);
         if (early) { /* not allowed (earlyReturnAllowed = false) */
             u->ended_t = reached;
-            p->failure = RUN_EARLY_RETURN;
-            p->failed_unit = (int32_t)i;
-            return 0;
+            return fail(p, i, RUN_EARLY_RETURN);
         }
         if (terminate) {
             ended = 1;
