@@ -34,6 +34,16 @@ void cosim_inverse_dynamics_many(const cosim_model *m, int method, const double 
         cosim_inverse_dynamics(m, method, q + NJ * k, qd + NJ * k, qdd + NJ * k, tau + NJ * k);
 }
 
+/* An RK4 stage's state, h along the previous stage's slopes: x = q + h v, w = qd + h a. */
+static void rk4_stage(const double *q, const double *qd, double h, const double *v, const double *a,
+                      double *x, double *w)
+{
+    for (int i = 0; i < NJ; i++) {
+        w[i] = qd[i] + h * a[i];
+        x[i] = q[i] + h * v[i];
+    }
+}
+
 /* tau_samples (2 n_steps + 1, 6): tau(0), then per step k tau(k dt + dt/2), tau(k dt + dt).
  * Writes q_out, qd_out (n_steps / every + 1, 6). Returns 0, or 1 + the step whose mass
  * matrix was not positive definite. */
@@ -53,20 +63,11 @@ long cosim_rk4(const cosim_model *m, int method, const double *tau_samples, cons
         const double *tau_start = tau_samples + 2 * k * NJ;
         const double *tau_mid = tau_start + NJ, *tau_end = tau_start + 2 * NJ;
         if (cosim_forward_dynamics(m, method, q, qd, tau_start, a1)) return k + 1;
-        for (int i = 0; i < NJ; i++) {
-            v2[i] = qd[i] + half * a1[i];
-            x[i] = q[i] + half * qd[i];
-        }
+        rk4_stage(q, qd, half, qd, a1, x, v2);
         if (cosim_forward_dynamics(m, method, x, v2, tau_mid, a2)) return k + 1;
-        for (int i = 0; i < NJ; i++) {
-            v3[i] = qd[i] + half * a2[i];
-            x[i] = q[i] + half * v2[i];
-        }
+        rk4_stage(q, qd, half, v2, a2, x, v3);
         if (cosim_forward_dynamics(m, method, x, v3, tau_mid, a3)) return k + 1;
-        for (int i = 0; i < NJ; i++) {
-            v4[i] = qd[i] + dt * a3[i];
-            x[i] = q[i] + dt * v3[i];
-        }
+        rk4_stage(q, qd, dt, v3, a3, x, v4);
         if (cosim_forward_dynamics(m, method, x, v4, tau_end, a4)) return k + 1;
         for (int i = 0; i < NJ; i++) {
             q[i] = q[i] + sixth * (qd[i] + 2.0 * (v2[i] + v3[i]) + v4[i]);
