@@ -287,13 +287,19 @@ fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fm
     return fmi2OK;
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    (void)c;
-    (void)s;
-    (void)value;
-    return fmi2Discard;
-}
+/* A status of a type of which the front ends report none: fmi2Discard. */
+#define NO_STATUS(function, type)                                                                  \
+    fmi2Status function(fmi2Component c, const fmi2StatusKind s, type *value)                      \
+    {                                                                                              \
+        (void)c;                                                                                   \
+        (void)s;                                                                                   \
+        (void)value;                                                                               \
+        return fmi2Discard;                                                                        \
+    }
+NO_STATUS(fmi2GetIntegerStatus, fmi2Integer)
+NO_STATUS(fmi2GetStringStatus, fmi2String)
+#undef NO_STATUS
+
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     (void)c;
@@ -301,65 +307,24 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     *value = fmi2False;
     return fmi2OK;
 }
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    (void)c;
-    (void)s;
-    (void)value;
-    return fmi2Discard;
-}
 
 /* ------------------------------------------------------- not supported -- */
 
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n)
-{
-    (void)s;
-    (void)n;
-    return fmi2_unsupported(c, "fmi2SerializedFMUstateSize");
-}
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
-{
-    (void)s;
-    (void)b;
-    (void)n;
-    return fmi2_unsupported(c, "fmi2SerializeFMUstate");
-}
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
-{
-    (void)s;
-    (void)b;
-    (void)n;
-    return fmi2_unsupported(c, "fmi2DeSerializeFMUstate");
-}
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
-                                        const fmi2ValueReference z[], size_t nz,
-                                        const fmi2Real dv[], fmi2Real dz[])
-{
-    (void)u;
-    (void)nu;
-    (void)z;
-    (void)nz;
-    (void)dv;
-    (void)dz;
-    return fmi2_unsupported(c, "fmi2GetDirectionalDerivative");
-}
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[])
-{
-    (void)vr;
-    (void)nvr;
-    (void)order;
-    (void)value;
-    return fmi2_unsupported(c, "fmi2SetRealInputDerivatives");
-}
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[])
-{
-    (void)vr;
-    (void)nvr;
-    (void)order;
-    (void)value;
-    return fmi2_unsupported(c, "fmi2GetRealOutputDerivatives");
-}
+/* An FMI 2.0 function of the Co-Simulation API that the front ends do not support (the
+ * capability flags say so): logged, fmi2Error. */
+#define UNSUPPORTED(...) FMI_UNSUPPORTED(fmi2Status, fmi2Component, __VA_ARGS__)
+
+FMI_UNUSED_PARAMETERS_BEGIN
+UNSUPPORTED(fmi2SerializedFMUstateSize, fmi2FMUstate s, size_t *n)
+UNSUPPORTED(fmi2SerializeFMUstate, fmi2FMUstate s, fmi2Byte b[], size_t n)
+UNSUPPORTED(fmi2DeSerializeFMUstate, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
+UNSUPPORTED(fmi2GetDirectionalDerivative, const fmi2ValueReference u[], size_t nu,
+            const fmi2ValueReference z[], size_t nz, const fmi2Real dv[], fmi2Real dz[])
+UNSUPPORTED(fmi2SetRealInputDerivatives, const fmi2ValueReference vr[], size_t nvr,
+            const fmi2Integer order[], const fmi2Real value[])
+UNSUPPORTED(fmi2GetRealOutputDerivatives, const fmi2ValueReference vr[], size_t nvr,
+            const fmi2Integer order[], fmi2Real value[])
+FMI_UNUSED_PARAMETERS_END
+#undef UNSUPPORTED
 
 #endif /* CUNIT_FMI3 */

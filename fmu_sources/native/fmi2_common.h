@@ -114,6 +114,23 @@ FMI2_INTERNAL int fmi2_finite_real(fmi2Component c, const char *fn, const char *
 /* fmi2Error, logged: `fn` is not supported by this FMU. */
 FMI2_INTERNAL fmi2Status fmi2_unsupported(fmi2Component c, const char *fn);
 
+/* The definition of an FMI function NAME(instance, the parameters after NAME) that this FMU
+ * does not support, of the FMI version's `status` and `instance_type` (parameters unused:
+ * define them between FMI_UNUSED_PARAMETERS_BEGIN and _END). */
+#define FMI_UNSUPPORTED(status, instance_type, NAME, ...)                                          \
+    status NAME(instance_type instance, __VA_ARGS__)                                               \
+    {                                                                                              \
+        return (status)fmi2_unsupported(instance, #NAME);                                          \
+    }
+#if defined(__GNUC__)
+#define FMI_UNUSED_PARAMETERS_BEGIN                                                                \
+    _Pragma("GCC diagnostic push") _Pragma("GCC diagnostic ignored \"-Wunused-parameter\"")
+#define FMI_UNUSED_PARAMETERS_END _Pragma("GCC diagnostic pop")
+#else
+#define FMI_UNUSED_PARAMETERS_BEGIN
+#define FMI_UNUSED_PARAMETERS_END
+#endif
+
 #ifdef __cplusplus
 }
 #endif

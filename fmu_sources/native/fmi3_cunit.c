@@ -507,18 +507,11 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state)
 
 /* ------------------------------------------------------- not supported -- */
 
-#define UNSUPPORTED(NAME, ...)                                                                     \
-    fmi3Status NAME(fmi3Instance instance, __VA_ARGS__)                                            \
-    {                                                                                              \
-        return (fmi3Status)fmi2_unsupported(instance, #NAME);                                      \
-    }
+#define UNSUPPORTED(...) FMI_UNSUPPORTED(fmi3Status, fmi3Instance, __VA_ARGS__)
 #define UNSUPPORTED_0(NAME)                                                                        \
     fmi3Status NAME(fmi3Instance instance) { return (fmi3Status)fmi2_unsupported(instance, #NAME); }
 
-#if defined(__GNUC__)
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wunused-parameter"
-#endif
+FMI_UNUSED_PARAMETERS_BEGIN
 UNSUPPORTED(fmi3SerializedFMUStateSize, fmi3FMUState s, size_t *size)
 UNSUPPORTED(fmi3SerializeFMUState, fmi3FMUState s, fmi3Byte b[], size_t size)
 UNSUPPORTED(fmi3DeserializeFMUState, const fmi3Byte b[], size_t size, fmi3FMUState *s)
@@ -564,6 +557,4 @@ UNSUPPORTED(fmi3GetNumberOfContinuousStates, size_t *n)
 UNSUPPORTED(fmi3GetOutputDerivatives, const fmi3ValueReference vr[], size_t nvr,
             const fmi3Int32 orders[], fmi3Float64 values[], size_t n)
 UNSUPPORTED(fmi3ActivateModelPartition, fmi3ValueReference clock, fmi3Float64 time)
-#if defined(__GNUC__)
-#pragma GCC diagnostic pop
-#endif
+FMI_UNUSED_PARAMETERS_END
