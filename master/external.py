@@ -392,6 +392,17 @@ class ExternalUnit:
                 None,
             )
 
+    def _socket_error(self, exc: OSError, doing: str, t_ns: int | None):
+        """The error of a failed ``doing`` (sending, receiving): a refused datagram says the
+        client is gone."""
+        if isinstance(exc, ConnectionRefusedError):
+            return self._error(
+                "the client is gone: its host refuses the datagrams "
+                "(nothing listens at that port any more)",
+                t_ns,
+            )
+        return self._error(f"{doing} failed: {exc.strerror or exc}", t_ns)
+
     def _wait(self, timeout_s: float, refused_ok: bool = False, t_ns: int | None = None):
         """The next datagram within ``timeout_s`` as (bytes, kind, seq), None without one."""
         deadline = time.perf_counter() + timeout_s
@@ -406,18 +417,13 @@ class ExternalUnit:
                 size = self._sock.recv_into(self._receive)
             except socket.timeout:
                 continue
-            except ConnectionRefusedError:
-                if refused_ok:  # nothing listens yet: wait out the slot
+            except OSError as exc:
+                if refused_ok and isinstance(exc, ConnectionRefusedError):
+                    # nothing listens yet: wait out the slot
                     if self._cancel.wait(max(deadline - time.perf_counter(), 0.0)):
                         raise KeyboardInterrupt from None
                     return None
-                raise self._error(
-                    "the client is gone: its host refuses the datagrams "
-                    "(nothing listens at that port any more)",
-                    t_ns,
-                ) from None
-            except OSError as exc:
-                raise self._error(f"receiving failed: {exc.strerror or exc}", t_ns) from None
+                raise self._socket_error(exc, "receiving", t_ns) from None
             data = memoryview(self._receive)[:size]
             try:
                 kind, seq, _ = read_header(data)
@@ -433,14 +439,8 @@ class ExternalUnit:
         sent = time.perf_counter()
         try:
             self._sock.send(self._send)
-        except ConnectionRefusedError:
-            raise self._error(
-                "the client is gone: its host refuses the datagrams (nothing "
-                "listens at that port any more)",
-                t_ns,
-            ) from None
         except OSError as exc:
-            raise self._error(f"sending failed: {exc.strerror or exc}", t_ns) from None
+            raise self._socket_error(exc, "sending", t_ns) from None
         while True:
             answer = self._wait(timeout_s - (time.perf_counter() - sent), t_ns=t_ns)
             if answer is None:
