@@ -101,6 +101,18 @@ def _connector_type(parent: ET.Element, variable, desc) -> None:
     ET.SubElement(parent, q(NS_SSC, type_), attrs)
 
 
+def _named_elements(root: ET.Element, section: str, kind: str, found: dict) -> list:
+    """ssd:<section> with an ssc:<kind name="..."> per name of ``found`` (nothing when it is
+    empty): the (element, its value in ``found``) pairs, for their content."""
+    if not found:
+        return []
+    parent = ET.SubElement(root, q(NS_SSD, section))
+    return [
+        (ET.SubElement(parent, q(NS_SSC, kind), {"name": name}), value)
+        for name, value in found.items()
+    ]
+
+
 def _enumerations(root: ET.Element, system) -> None:
     """The FMUs' enumeration types that connectors name, with their items."""
     found = {}
@@ -111,11 +123,7 @@ def _enumerations(root: ET.Element, system) -> None:
             )
             if declared is not None and declared.items and declared.name not in found:
                 found[declared.name] = declared.items
-    if not found:
-        return
-    enumerations = ET.SubElement(root, q(NS_SSD, "Enumerations"))
-    for name, items in found.items():
-        enumeration = ET.SubElement(enumerations, q(NS_SSC, "Enumeration"), {"name": name})
+    for enumeration, items in _named_elements(root, "Enumerations", "Enumeration", found):
         for item in items:
             ET.SubElement(
                 enumeration, q(NS_SSC, "Item"), {"name": item.name, "value": str(int(item.value))}
@@ -175,11 +183,7 @@ def _units(root: ET.Element, system) -> None:
         for unit in desc.md.unitDefinitions:
             if unit.name in used and unit.name not in definitions:
                 definitions[unit.name] = unit.baseUnit
-    if not definitions:
-        return
-    units = ET.SubElement(root, q(NS_SSD, "Units"))
-    for name, base in definitions.items():
-        unit = ET.SubElement(units, q(NS_SSC, "Unit"), {"name": name})
+    for unit, base in _named_elements(root, "Units", "Unit", definitions):
         attrs = {}
         if base is not None:
             attrs = {k: str(getattr(base, k)) for k in _BASE_UNITS if getattr(base, k, 0)}
