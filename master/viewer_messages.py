@@ -163,21 +163,15 @@ def encode_string(text: str) -> bytes:
     return cdr.bytes()
 
 
-def _joint_state_cdr(
-    t_ns: int,
-    names: list[str],
-    position: np.ndarray,
-    velocity: np.ndarray,
-    effort: np.ndarray,
-    frame_id: str = "",
-) -> _Cdr:
+def _joint_state_cdr(t_ns: int, names: list[str], sequences, frame_id: str) -> _Cdr:
+    """JointState with ``sequences``: its position, velocity and effort arrays."""
     cdr = _Cdr()
     cdr.put("iI", t_ns // NS, t_ns % NS)
     cdr.string(frame_id)
     cdr.put("I", len(names))
     for name in names:
         cdr.string(name)
-    for values in (position, velocity, effort):
+    for values in sequences:
         cdr.float64_sequence(values)
     return cdr
 
@@ -191,7 +185,7 @@ def encode_joint_state(
     frame_id: str = "",
 ) -> bytes:
     """sensor_msgs/msg/JointState as CDR; stamp = t_ns (simulated time)."""
-    return _joint_state_cdr(t_ns, names, position, velocity, effort, frame_id).bytes()
+    return _joint_state_cdr(t_ns, names, (position, velocity, effort), frame_id).bytes()
 
 
 def _tf_message_cdr(
@@ -286,7 +280,7 @@ class JointStateEncoder:
     STAMP_AT = len(CDR_HEADER)  # int32 sec, uint32 nanosec first, aligned
 
     def __init__(self, names: list[str], lengths: tuple[int, int, int], frame_id: str = ""):
-        cdr = _joint_state_cdr(0, names, *(np.zeros(n) for n in lengths), frame_id=frame_id)
+        cdr = _joint_state_cdr(0, names, [np.zeros(n) for n in lengths], frame_id)
         self.template, self.lengths = cdr.bytes(), tuple(lengths)
         self.slots = [(at, n) for at, n in zip(cdr.sequences, [n for n in lengths if n])]
 
