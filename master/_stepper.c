@@ -283,36 +283,31 @@ static int fail_part(Plan *p, int64_t unit, int call, int64_t part, int status)
     return fail_call(p, unit, call, status);
 }
 
-static int set_inputs3(Plan *p, int64_t i)
+/* Unit i's Real inputs set (fmi2SetReal, fmi3SetFloat64): 1, or 0 on a failed call. */
+static int set_reals(Plan *p, int64_t i)
 {
     Unit *u = &p->units[i];
-    int status;
-    if (u->n_real_in) {
-        status = ((set3_fn)(void *)u->set_real)(u->component, u->in_vr, (size_t)u->n_real_in_vr,
-                                                u->inputs, (size_t)u->n_real_in);
-        if (status > 1) return fail_call(p, i, CALL_SET_REAL, status);
-    }
-    for (int64_t k = 0; k < u->n_in_parts; ++k)
-        if ((status = set_part(&u->in_parts[k], u->component, u->inputs)) > 1)
-            return fail_part(p, i, CALL_SET_PART, k, status);
-    return 1;
+    const int status =
+        u->fmi3 ? ((set3_fn)(void *)u->set_real)(u->component, u->in_vr, (size_t)u->n_real_in_vr,
+                                                 u->inputs, (size_t)u->n_real_in)
+                : u->set_real(u->component, u->in_vr, (size_t)u->n_real_in, u->inputs);
+    return status > 1 ? fail_call(p, i, CALL_SET_REAL, status) : 1;
 }
 
-static int get_outputs3(Plan *p, int64_t i)
+/* Unit i's Real outputs read (fmi2GetReal, fmi3GetFloat64) into its outputs, through
+ * read_values when read_pos places them: 1, or 0 on a failed call. */
+static int get_reals(Plan *p, int64_t i)
 {
     Unit *u = &p->units[i];
-    int status;
-    if (u->n_read) {
-        double *into = u->read_pos ? u->read_values : u->outputs;
-        status = ((get3_fn)(void *)u->get_real)(u->component, u->read_vr, (size_t)u->n_read, into,
-                                                (size_t)u->n_read_values);
-        if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
-        if (u->read_pos)
-            for (int64_t k = 0; k < u->n_read_values; ++k) u->outputs[u->read_pos[k]] = into[k];
-    }
-    for (int64_t k = 0; k < u->n_out_parts; ++k)
-        if ((status = get_part(&u->out_parts[k], u->component, u->outputs)) > 1)
-            return fail_part(p, i, CALL_GET_PART, k, status);
+    double *into = u->read_pos ? u->read_values : u->outputs;
+    const int64_t n = u->fmi3 ? u->n_read_values : u->n_read;
+    const int status =
+        u->fmi3 ? ((get3_fn)(void *)u->get_real)(u->component, u->read_vr, (size_t)u->n_read, into,
+                                                 (size_t)u->n_read_values)
+                : u->get_real(u->component, u->read_vr, (size_t)u->n_read, into);
+    if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
+    if (u->read_pos)
+        for (int64_t k = 0; k < n; ++k) u->outputs[u->read_pos[k]] = into[k];
     return 1;
 }
 
@@ -320,10 +315,12 @@ static int set_inputs(Plan *p, int64_t i)
 {
     Unit *u = &p->units[i];
     int status;
-    if (u->fmi3) return set_inputs3(p, i);
-    if (u->n_real_in) {
-        status = u->set_real(u->component, u->in_vr, (size_t)u->n_real_in, u->inputs);
-        if (status > 1) return fail_call(p, i, CALL_SET_REAL, status);
+    if (u->n_real_in && !set_reals(p, i)) return 0;
+    if (u->fmi3) { /* FMI 3.0: the other types by Part */
+        for (int64_t k = 0; k < u->n_in_parts; ++k)
+            if ((status = set_part(&u->in_parts[k], u->component, u->inputs)) > 1)
+                return fail_part(p, i, CALL_SET_PART, k, status);
+        return 1;
     }
     if (u->in_int.n && (status = set_ints(&u->in_int, u->component, u->inputs, 0)) > 1)
         return fail_call(p, i, CALL_SET_INTEGER, status);
@@ -336,13 +333,12 @@ static int get_outputs(Plan *p, int64_t i)
 {
     Unit *u = &p->units[i];
     int status;
-    if (u->fmi3) return get_outputs3(p, i);
-    if (u->n_read) {
-        double *into = u->read_pos ? u->read_values : u->outputs;
-        status = u->get_real(u->component, u->read_vr, (size_t)u->n_read, into);
-        if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
-        if (u->read_pos)
-            for (int64_t k = 0; k < u->n_read; ++k) u->outputs[u->read_pos[k]] = into[k];
+    if (u->n_read && !get_reals(p, i)) return 0;
+    if (u->fmi3) {
+        for (int64_t k = 0; k < u->n_out_parts; ++k)
+            if ((status = get_part(&u->out_parts[k], u->component, u->outputs)) > 1)
+                return fail_part(p, i, CALL_GET_PART, k, status);
+        return 1;
     }
     if (u->out_int.n && (status = get_ints(&u->out_int, u->component, u->outputs, 0)) > 1)
         return fail_call(p, i, CALL_GET_INTEGER, status);
