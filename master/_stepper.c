@@ -187,13 +187,19 @@ static void gather(Unit *u)
     for (int64_t k = 0; k < u->n_gather; ++k) u->inputs[u->gather_dst[k]] = *u->gather_src[k];
 }
 
+/* The run failed (RUN_*) at unit `unit`: 0, for the callers to return. */
+static int fail(Plan *p, int64_t unit, int failure)
+{
+    p->failure = failure;
+    p->failed_unit = (int32_t)unit;
+    return 0;
+}
+
 static int fail_call(Plan *p, int64_t unit, int call, int status)
 {
-    p->failure = RUN_FAILED_CALL;
-    p->failed_unit = (int32_t)unit;
     p->failed_call = call;
     p->failed_status = status;
-    return 0;
+    return fail(p, unit, RUN_FAILED_CALL);
 }
 
 /* Integers from the double buffer (exact: they came from an int), booleans as 0/1. */
@@ -212,6 +218,18 @@ static int get_ints(IntPart *part, void *component, double *buffer, int boolean)
     return status;
 }
 
+/* The Parts held as numbers of a C type: X(P_* tag, the type); Booleans and the 64-bit ones
+ * (their bits) apart. */
+#define NUMBER_PARTS(X)                                                                            \
+    X(P_FLOAT32, float)                                                                            \
+    X(P_INT8, int8_t)                                                                              \
+    X(P_UINT8, uint8_t)                                                                            \
+    X(P_INT16, int16_t)                                                                            \
+    X(P_UINT16, uint16_t)                                                                          \
+    X(P_INT32, int32_t)                                                                            \
+    X(P_UINT32, uint32_t)                                                                          \
+    X(P_ENUMERATION, int64_t)
+
 /* An FMI 3.0 Part's values from the double buffer (exact: they came from the type), and back. */
 static int set_part(Part *part, void *component, const double *buffer)
 {
@@ -219,30 +237,12 @@ static int set_part(Part *part, void *component, const double *buffer)
     for (int64_t k = 0; k < part->n; ++k) {
         const double x = buffer[at[k]];
         switch (part->type) {
-        case P_FLOAT32:
-            ((float *)part->values)[k] = (float)x;
-            break;
-        case P_INT8:
-            ((int8_t *)part->values)[k] = (int8_t)x;
-            break;
-        case P_UINT8:
-            ((uint8_t *)part->values)[k] = (uint8_t)x;
-            break;
-        case P_INT16:
-            ((int16_t *)part->values)[k] = (int16_t)x;
-            break;
-        case P_UINT16:
-            ((uint16_t *)part->values)[k] = (uint16_t)x;
-            break;
-        case P_INT32:
-            ((int32_t *)part->values)[k] = (int32_t)x;
-            break;
-        case P_UINT32:
-            ((uint32_t *)part->values)[k] = (uint32_t)x;
-            break;
-        case P_ENUMERATION:
-            ((int64_t *)part->values)[k] = (int64_t)x;
-            break;
+#define SET_CASE(tag, type)                                                                        \
+    case tag:                                                                                      \
+        ((type *)part->values)[k] = (type)x;                                                       \
+        break;
+            NUMBER_PARTS(SET_CASE)
+#undef SET_CASE
         case P_BOOLEAN:
             ((bool *)part->values)[k] = x != 0.0;
             break;
@@ -261,30 +261,12 @@ static int get_part(Part *part, void *component, double *buffer)
     const int64_t *at = part->positions;
     for (int64_t k = 0; k < part->n; ++k) {
         switch (part->type) {
-        case P_FLOAT32:
-            buffer[at[k]] = ((float *)part->values)[k];
-            break;
-        case P_INT8:
-            buffer[at[k]] = ((int8_t *)part->values)[k];
-            break;
-        case P_UINT8:
-            buffer[at[k]] = ((uint8_t *)part->values)[k];
-            break;
-        case P_INT16:
-            buffer[at[k]] = ((int16_t *)part->values)[k];
-            break;
-        case P_UINT16:
-            buffer[at[k]] = ((uint16_t *)part->values)[k];
-            break;
-        case P_INT32:
-            buffer[at[k]] = ((int32_t *)part->values)[k];
-            break;
-        case P_UINT32:
-            buffer[at[k]] = ((uint32_t *)part->values)[k];
-            break;
-        case P_ENUMERATION:
-            buffer[at[k]] = (double)((int64_t *)part->values)[k];
-            break;
+#define GET_CASE(tag, type)                                                                        \
+    case tag:                                                                                      \
+        buffer[at[k]] = (double)((type *)part->values)[k];                                         \
+        break;
+            NUMBER_PARTS(GET_CASE)
+#undef GET_CASE
         case P_BOOLEAN:
             buffer[at[k]] = ((bool *)part->values)[k] ? 1.0 : 0.0;
             break;
@@ -301,36 +283,31 @@ static int fail_part(Plan *p, int64_t unit, int call, int64_t part, int status)
     return fail_call(p, unit, call, status);
 }
 
-static int set_inputs3(Plan *p, int64_t i)
+/* Unit i's Real inputs set (fmi2SetReal, fmi3SetFloat64): 1, or 0 on a failed call. */
+static int set_reals(Plan *p, int64_t i)
 {
     Unit *u = &p->units[i];
-    int status;
-    if (u->n_real_in) {
-        status = ((set3_fn)(void *)u->set_real)(u->component, u->in_vr, (size_t)u->n_real_in_vr,
-                                                u->inputs, (size_t)u->n_real_in);
-        if (status > 1) return fail_call(p, i, CALL_SET_REAL, status);
-    }
-    for (int64_t k = 0; k < u->n_in_parts; ++k)
-        if ((status = set_part(&u->in_parts[k], u->component, u->inputs)) > 1)
-            return fail_part(p, i, CALL_SET_PART, k, status);
-    return 1;
+    const int status =
+        u->fmi3 ? ((set3_fn)(void *)u->set_real)(u->component, u->in_vr, (size_t)u->n_real_in_vr,
+                                                 u->inputs, (size_t)u->n_real_in)
+                : u->set_real(u->component, u->in_vr, (size_t)u->n_real_in, u->inputs);
+    return status > 1 ? fail_call(p, i, CALL_SET_REAL, status) : 1;
 }
 
-static int get_outputs3(Plan *p, int64_t i)
+/* Unit i's Real outputs read (fmi2GetReal, fmi3GetFloat64) into its outputs, through
+ * read_values when read_pos places them: 1, or 0 on a failed call. */
+static int get_reals(Plan *p, int64_t i)
 {
     Unit *u = &p->units[i];
-    int status;
-    if (u->n_read) {
-        double *into = u->read_pos ? u->read_values : u->outputs;
-        status = ((get3_fn)(void *)u->get_real)(u->component, u->read_vr, (size_t)u->n_read, into,
-                                                (size_t)u->n_read_values);
-        if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
-        if (u->read_pos)
-            for (int64_t k = 0; k < u->n_read_values; ++k) u->outputs[u->read_pos[k]] = into[k];
-    }
-    for (int64_t k = 0; k < u->n_out_parts; ++k)
-        if ((status = get_part(&u->out_parts[k], u->component, u->outputs)) > 1)
-            return fail_part(p, i, CALL_GET_PART, k, status);
+    double *into = u->read_pos ? u->read_values : u->outputs;
+    const int64_t n = u->fmi3 ? u->n_read_values : u->n_read;
+    const int status =
+        u->fmi3 ? ((get3_fn)(void *)u->get_real)(u->component, u->read_vr, (size_t)u->n_read, into,
+                                                 (size_t)u->n_read_values)
+                : u->get_real(u->component, u->read_vr, (size_t)u->n_read, into);
+    if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
+    if (u->read_pos)
+        for (int64_t k = 0; k < n; ++k) u->outputs[u->read_pos[k]] = into[k];
     return 1;
 }
 
@@ -338,10 +315,12 @@ static int set_inputs(Plan *p, int64_t i)
 {
     Unit *u = &p->units[i];
     int status;
-    if (u->fmi3) return set_inputs3(p, i);
-    if (u->n_real_in) {
-        status = u->set_real(u->component, u->in_vr, (size_t)u->n_real_in, u->inputs);
-        if (status > 1) return fail_call(p, i, CALL_SET_REAL, status);
+    if (u->n_real_in && !set_reals(p, i)) return 0;
+    if (u->fmi3) { /* FMI 3.0: the other types by Part */
+        for (int64_t k = 0; k < u->n_in_parts; ++k)
+            if ((status = set_part(&u->in_parts[k], u->component, u->inputs)) > 1)
+                return fail_part(p, i, CALL_SET_PART, k, status);
+        return 1;
     }
     if (u->in_int.n && (status = set_ints(&u->in_int, u->component, u->inputs, 0)) > 1)
         return fail_call(p, i, CALL_SET_INTEGER, status);
@@ -354,13 +333,12 @@ static int get_outputs(Plan *p, int64_t i)
 {
     Unit *u = &p->units[i];
     int status;
-    if (u->fmi3) return get_outputs3(p, i);
-    if (u->n_read) {
-        double *into = u->read_pos ? u->read_values : u->outputs;
-        status = u->get_real(u->component, u->read_vr, (size_t)u->n_read, into);
-        if (status > 1) return fail_call(p, i, CALL_GET_REAL, status);
-        if (u->read_pos)
-            for (int64_t k = 0; k < u->n_read; ++k) u->outputs[u->read_pos[k]] = into[k];
+    if (u->n_read && !get_reals(p, i)) return 0;
+    if (u->fmi3) {
+        for (int64_t k = 0; k < u->n_out_parts; ++k)
+            if ((status = get_part(&u->out_parts[k], u->component, u->outputs)) > 1)
+                return fail_part(p, i, CALL_GET_PART, k, status);
+        return 1;
     }
     if (u->out_int.n && (status = get_ints(&u->out_int, u->component, u->outputs, 0)) > 1)
         return fail_call(p, i, CALL_GET_INTEGER, status);
@@ -388,20 +366,14 @@ static int event_mode(Plan *p, int64_t i, int refresh, int *ended)
         if (status > 1) return fail_call(p, i, CALL_UPDATE_DISCRETE_STATES, status);
         if (terminate || !need) break;
     }
-    if (k == MAX_EVENT_ITERATIONS) {
-        p->failure = RUN_EVENT_ITERATIONS;
-        p->failed_unit = (int32_t)i;
-        return 0;
-    }
+    if (k == MAX_EVENT_ITERATIONS) return fail(p, i, RUN_EVENT_ITERATIONS);
     u->next_event_ns = -1;
     if (defined) {
         const double ns = next * 1e9;
         const int64_t rounded = llround(ns);
         if (fabs(ns - (double)rounded) > 1e-3 || rounded % u->step_ns) {
             u->ended_t = next;
-            p->failure = RUN_EVENT_OFF_GRID;
-            p->failed_unit = (int32_t)i;
-            return 0;
+            return fail(p, i, RUN_EVENT_OFF_GRID);
         }
         u->next_event_ns = rounded;
     }
@@ -435,9 +407,7 @@ static int step_unit(Plan *p, int64_t i, int64_t t_ns)
         if (status > 1) return fail_call(p, i, CALL_DO_STEP, status);
         if (early) { /* not allowed (earlyReturnAllowed = false) */
             u->ended_t = reached;
-            p->failure = RUN_EARLY_RETURN;
-            p->failed_unit = (int32_t)i;
-            return 0;
+            return fail(p, i, RUN_EARLY_RETURN);
         }
         if (terminate) {
             ended = 1;

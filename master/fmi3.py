@@ -28,7 +28,6 @@ What differs from FMI 2.0, and how the master takes it:
 from __future__ import annotations
 
 import ctypes as C
-from collections import deque
 
 import numpy as np
 from fmpy.fmi3 import FMU3Slave
@@ -202,15 +201,9 @@ class Fmi3Unit(InstanceEnd):
     API = "fmi3"
 
     def __init__(self, description, instance: str, log_capacity: int = 50):
-        self.desc = description
-        self.instance = instance
-        self.messages: deque[str] = deque(maxlen=log_capacity)
-        self.log: list[LogRecord] = []
-        self.t = 0.0
-        self.time_source = lambda: self.t
+        self._open(description, instance, log_capacity, FMU3Slave)
         self.step_ns = 0  # the unit's communication step (master.schedule sets it)
         self.event_mode = bool(description.clocks)  # eventModeUsed
-        self._unpack(description, instance, FMU3Slave)
         self._raw = fmi3_functions(self._fmu.dll)
         self._component = None
         self._flags = [C.c_bool() for _ in range(5)]
@@ -261,10 +254,6 @@ class Fmi3Unit(InstanceEnd):
         if categories:
             names = (C.c_char_p * len(categories))(*[c.encode() for c in categories])
             self._call("fmi3SetDebugLogging", True, len(categories), names)
-
-    @property
-    def instantiated(self) -> bool:
-        return self._component is not None
 
     def reset(self) -> None:
         """fmi3Reset: the instance as fmi3InstantiateCoSimulation left it."""
@@ -677,14 +666,6 @@ class Fmi3Unit(InstanceEnd):
             self.raise_event_failure("grid", t, self.next_event_s)
 
     # ---- what the native stepping loop (master/stepper.py) is handed -----------------------
-
-    def raw_functions(self) -> dict:
-        return self._raw
-
-    def component_address(self) -> int:
-        if self._component is None:
-            raise RuntimeError(f"{self.instance}: not instantiated")
-        return int(self._component)
 
     def native_event_functions(self) -> tuple:
         """fmi3EnterEventMode, fmi3UpdateDiscreteStates, fmi3EnterStepMode."""

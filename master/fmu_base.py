@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import shutil
 import tempfile
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +44,18 @@ class InstanceEnd:
 
     API = ""
 
+    def _open(self, description, instance: str, log_capacity: int, slave_class) -> None:
+        """What an instance starts with in both versions: its description, name, the last
+        ``log_capacity`` messages (for errors) and the log, its time, then :meth:`_unpack`."""
+        self.desc = description
+        self.instance = instance
+        self.messages: deque[str] = deque(maxlen=log_capacity)
+        self.log: list[LogRecord] = []  # every message, until an observer takes them
+        self.t = 0.0
+        # the unit's time when it logs (the native loop points it at its own copy of t)
+        self.time_source = lambda: self.t
+        self._unpack(description, instance, slave_class)
+
     def _unpack(self, description, instance: str, slave_class) -> None:
         """Unzip the FMU into its own temporary folder (``_dir``) and load its binary as
         fmpy's ``slave_class`` (``_fmu``); nothing is left behind if that fails."""
@@ -58,6 +71,20 @@ class InstanceEnd:
         except BaseException:  # also Ctrl-C: the caller never gets a unit to free
             shutil.rmtree(self._dir, ignore_errors=True)
             raise
+
+    @property
+    def instantiated(self) -> bool:
+        return self._component is not None
+
+    def raw_functions(self) -> dict:
+        """The ctypes functions of the FMU's binary (``fmi2_functions``,
+        ``fmi3_functions``), by FMI name: for the native stepping loop."""
+        return self._raw
+
+    def component_address(self) -> int:
+        if self._component is None:
+            raise RuntimeError(f"{self.instance}: not instantiated")
+        return int(self._component)
 
     def terminate(self) -> None:
         if self._component is not None:
