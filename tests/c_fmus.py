@@ -16,7 +16,7 @@ from pathlib import Path
 
 import fmpy
 
-HEADERS = Path(fmpy.__file__).parent / "c-code"  # the standard's fmi2Functions.h and types
+HEADERS = Path(fmpy.__file__).parent / "c-code"  # the standard's fmi2/fmi3 headers and types
 
 PRELUDE = r"""
 #include <stdio.h>
@@ -219,9 +219,33 @@ def build_fmu(
     """``folder/<identifier>.fmu`` from a modelDescription.xml text and the model's C part
     (defines, then the model functions; :data:`PRELUDE` goes between them at the line
     ``/* PRELUDE */``), compiled for this platform with the system's C compiler."""
+    return compile_fmu(
+        folder,
+        identifier,
+        model_description,
+        model_c.replace("/* PRELUDE */", PRELUDE),
+        fmpy.platform,
+        resources=resources,
+    )
+
+
+def compile_fmu(
+    folder: Path,
+    identifier: str,
+    model_description: str,
+    source_text: str,
+    platform: str,
+    defines: dict[str, str] | None = None,
+    libraries: tuple[str, ...] = (),
+    resources: dict[str, str] | None = None,
+) -> Path:
+    """``folder/<identifier>.fmu``: the C source ``source_text`` compiled with the system's C
+    compiler against the standard's headers (``defines``: -D, ``libraries``: -l) and zipped
+    with the model description, the library under ``binaries/<platform>``, the source and
+    ``resources`` (name -> text); shared by this module and tests/c_fmus3.py."""
     folder.mkdir(parents=True, exist_ok=True)
     source = folder / f"{identifier}.c"
-    source.write_text(model_c.replace("/* PRELUDE */", PRELUDE))
+    source.write_text(source_text)
     library = folder / f"{identifier}{fmpy.sharedLibraryExtension}"
     subprocess.run(
         [
@@ -235,16 +259,18 @@ def build_fmu(
             "-fPIC",
             "-I",
             str(HEADERS),
+            *[f"-D{k}={v}" for k, v in (defines or {}).items()],
             str(source),
             "-o",
             str(library),
+            *[f"-l{name}" for name in libraries],
         ],
         check=True,
     )
     fmu = folder / f"{identifier}.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("modelDescription.xml", model_description)
-        archive.write(library, f"binaries/{fmpy.platform}/{library.name}")
+        archive.write(library, f"binaries/{platform}/{library.name}")
         archive.write(source, f"sources/{source.name}")
         for name, text in (resources or {}).items():
             archive.writestr(f"resources/{name}", text)

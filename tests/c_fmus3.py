@@ -16,13 +16,12 @@ in full, as an exporter writes them; nothing is generated from a table of ours.
 
 from __future__ import annotations
 
-import subprocess
-import zipfile
 from pathlib import Path
 
 import fmpy
 
-HEADERS = Path(fmpy.__file__).parent / "c-code"  # the standard's fmi3Functions.h and types
+from c_fmus import compile_fmu
+
 PLATFORM = fmpy.platform_tuple  # x86_64-linux
 
 HEAD = r"""
@@ -471,36 +470,10 @@ def build_fmu3(
     """``folder/<identifier>.fmu`` from a modelDescription.xml text and the model's C part
     (its variables, then ``/* PRELUDE */`` where :data:`PRELUDE` goes, then the model
     functions), compiled for this platform with the system's C compiler (``defines``: -D)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    source = folder / f"{identifier}.c"
-    source.write_text(HEAD + model_c.replace("/* PRELUDE */", PRELUDE))
-    library = folder / f"{identifier}{fmpy.sharedLibraryExtension}"
-    subprocess.run(
-        [
-            "cc",
-            "-std=c99",
-            "-Wall",
-            "-Werror",
-            "-Wno-unused-parameter",
-            "-Wno-unused-function",
-            "-shared",
-            "-fPIC",
-            "-I",
-            str(HEADERS),
-            *[f"-D{k}={v}" for k, v in (defines or {}).items()],
-            str(source),
-            "-o",
-            str(library),
-            "-lm",
-        ],
-        check=True,
+    source = HEAD + model_c.replace("/* PRELUDE */", PRELUDE)
+    return compile_fmu(
+        folder, identifier, model_description, source, PLATFORM, defines, libraries=("m",)
     )
-    fmu = folder / f"{identifier}.fmu"
-    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
-        archive.writestr("modelDescription.xml", model_description)
-        archive.write(library, f"binaries/{PLATFORM}/{library.name}")
-        archive.write(source, f"sources/{source.name}")
-    return fmu
 
 
 # ---- the FMUs ----------------------------------------------------------------------------------
