@@ -12,6 +12,8 @@ import io
 
 import numpy as np
 
+from helpers_ros import FLOAT64_MULTI_ARRAY, JOINT_STATE
+
 N = 6
 NAMES = [f"joint_{k}" for k in range(1, N + 1)]
 ODD_CELLS = (
@@ -38,32 +40,6 @@ ODD_CELLS = (
 )
 TIME_UNITS = ("s", "ms", "us", "ns", "min", "", "S")
 POSITION_UNITS = ("rad", "deg", "grad", "", "DEG")
-JOINT_STATE = """std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
-FLOAT_ARRAY = """std_msgs/MultiArrayLayout layout
-float64[] data
-================================================================================
-MSG: std_msgs/MultiArrayLayout
-MultiArrayDimension[] dim
-uint32 data_offset
-================================================================================
-MSG: std_msgs/MultiArrayDimension
-string label
-uint32 size
-uint32 stride
-"""
 
 
 def _log(rng) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -244,7 +220,7 @@ def _bag(t, values, rng) -> tuple[bytes, list[str]]:
     out = io.BytesIO()
     writer = Writer(out)
     states = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
-    arrays = writer.register_msgdef("std_msgs/msg/Float64MultiArray", FLOAT_ARRAY)
+    arrays = writer.register_msgdef("std_msgs/msg/Float64MultiArray", FLOAT64_MULTI_ARRAY)
     args = []
     bad_row = int(rng.integers(len(t)))
     for k in range(len(t)):

@@ -11,24 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers_ros import JOINT_STATE
 from cosim.app.cli import EXIT_USAGE, main
 
 POSITION = ["--position", "q1,q2,q3,q4,q5,q6"]
 HEADER = "t,q1,q2,q3,q4,q5,q6\n"
-JOINT_STATE = """std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
 
 
 def refused(argv: list[str], folder: Path, capsys) -> str:

@@ -10,26 +10,12 @@ import csv
 import numpy as np
 import pytest
 
+from helpers_ros import FLOAT64_MULTI_ARRAY, JOINT_STATE
 from cosim.app.cli import main
 from cosim.app.locations import build_stale_fmus, fmu_search, SCENARIO_DIR
 from master.compare import compare_runs, read_run
 from master.mcap_info import read_unit_channel
 from master.run import run_scenario
-
-JOINT_STATE = """std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
 
 
 @pytest.fixture(scope="module")
@@ -187,20 +173,6 @@ def test_bad_csv_names_the_row(twin, tmp_path, capsys, defect, expected):
     assert "Traceback" not in err
 
 
-MULTI_ARRAY = """std_msgs/MultiArrayLayout layout
-float64[] data
-================================================================================
-MSG: std_msgs/MultiArrayLayout
-std_msgs/MultiArrayDimension[] dim
-uint32 data_offset
-================================================================================
-MSG: std_msgs/MultiArrayDimension
-string label
-uint32 size
-uint32 stride
-"""
-
-
 def _imported(out):
     t, mech = read_unit_channel(out, "/mechanics")
     return t, mech, read_unit_channel(out, "/drivetrain")[1], read_unit_channel(out, "/drives")[1]
@@ -221,7 +193,7 @@ def test_a_bag_with_other_names_order_stamps_and_a_current_array(tmp_path):
     with open(bag, "wb") as handle:
         writer = Writer(handle)
         states = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
-        array = writer.register_msgdef("std_msgs/msg/Float64MultiArray", MULTI_ARRAY)
+        array = writer.register_msgdef("std_msgs/msg/Float64MultiArray", FLOAT64_MULTI_ARRAY)
         for n in range(130):  # currents 4.99 .. 5.635 s
             ns = 4_990_000_000 + 5_000_000 * n
             current = [k * (ns * 1e-9 - 5.0) for k in range(1, 7)]
