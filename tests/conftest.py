@@ -5,9 +5,14 @@ into; a module that needs other FMUs beside them (a Python variant, a faulty uni
 own ``fmu_dir``, which takes precedence in that module.
 ``small_fmus``: the hand-written FMUs of tests/c_fmus.py (another exporter's units), for the
 master's generic behaviour without the robot's units.
+``cmaster``: tests/cmaster/fmi2_cmaster.c compiled, a second FMI 2.0 master that shares no code
+with fmpy or the project's master.
 """
 
 from __future__ import annotations
+
+import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -23,7 +28,8 @@ from c_fmus import (
     build_fmu,
     counter_variant,
 )
-from fmu_sources.build import build_all
+from fmu_sources.build import build_all, fmi_headers
+from support.toolchain import c_compiler
 
 
 @pytest.fixture(scope="session")
@@ -50,3 +56,23 @@ def small_fmus(tmp_path_factory) -> dict:
         identifier, xml, c = counter_variant(kind)
         built[kind] = build_fmu(folder, identifier, xml, c)
     return built
+
+
+@pytest.fixture(scope="session")
+def cmaster(tmp_path_factory) -> Path:
+    exe = tmp_path_factory.mktemp("cmaster") / "fmi2_cmaster"
+    subprocess.run(
+        [
+            c_compiler(),
+            "-O1",
+            "-std=c11",
+            f"-I{fmi_headers()}",
+            str(Path(__file__).parent / "cmaster" / "fmi2_cmaster.c"),
+            "-o",
+            str(exe),
+            "-ldl",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    return exe

@@ -22,6 +22,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from cosim.app.locations import SCENARIO_DIR
+from helpers_host import C_BASE_SYSTEM
 from fmu_sources.build import FMI3_PLATFORM, build_all, has_fmi3, project_units
 from master.fmi3 import FMI3_FUNCTIONS
 from master.fmu import FmuDescription
@@ -29,15 +30,6 @@ from master.run import run_scenario
 
 SCHEMA = Path(__file__).resolve().parent / "fmi3_schema" / "fmi3ModelDescription.xsd"
 NATIVE = sorted(spec.name for spec in project_units() if has_fmi3(spec))
-BASE_SYSTEM = {
-    "libc.so.6",
-    "libm.so.6",
-    "libpthread.so.0",
-    "libdl.so.2",
-    "librt.so.1",
-    "libgcc_s.so.1",
-    "ld-linux-x86-64.so.2",
-}
 TYPE_OF = {
     "Real": "Float64",
     "Integer": "Int32",
@@ -149,7 +141,7 @@ def test_the_binary_needs_only_the_base_system_and_exports_fmi3_only(fmus, unit,
     binary = tmp_path / f"{unit}.so"
     binary.write_bytes(data)
     needed = set(re.findall(r"\(NEEDED\)\s+Shared library: \[(.+?)\]", _elf(binary, "-d")))
-    assert needed <= BASE_SYSTEM, needed - BASE_SYSTEM
+    assert needed <= C_BASE_SYSTEM, needed - C_BASE_SYSTEM
     versions = {
         tuple(map(int, v.split(".")))
         for v in re.findall(r"@GLIBC_([0-9.]+)", _elf(binary, "--dyn-syms"))

@@ -20,22 +20,10 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from fmu_sources.build import build_fmu, fmi_headers, project_units
-from support.toolchain import c_compiler
+from helpers_host import BASE_SYSTEM
+from fmu_sources.build import build_fmu, project_units
 
-HERE = Path(__file__).parent
 UNITS = [spec.name for spec in project_units()]
-# what every Linux has (manylinux_2_28's libraries; libstdc++ and libgcc_s included)
-BASE_SYSTEM = {
-    "libc.so.6",
-    "libm.so.6",
-    "libpthread.so.0",
-    "libdl.so.2",
-    "librt.so.1",
-    "libstdc++.so.6",
-    "libgcc_s.so.1",
-    "ld-linux-x86-64.so.2",
-}
 # the newest symbol versions manylinux_2_28 allows (auditwheel's policy: glibc 2.28, gcc 8)
 NEWEST = {"GLIBC": (2, 28), "GLIBCXX": (3, 4, 24), "CXXABI": (1, 3, 11), "GCC": (7, 0, 0)}
 SIMULATED_S = 1.0  # of each FMU's default experiment
@@ -46,26 +34,6 @@ def shipped(tmp_path_factory) -> dict[str, Path]:
     """Every shipped FMU, built from the sources into a folder of its own."""
     out = tmp_path_factory.mktemp("shipped")
     return {spec.name: build_fmu(spec, out) for spec in project_units()}
-
-
-@pytest.fixture(scope="module")
-def cmaster(tmp_path_factory) -> Path:
-    exe = tmp_path_factory.mktemp("cmaster") / "fmi2_cmaster"
-    subprocess.run(
-        [
-            c_compiler(),
-            "-O1",
-            "-std=c11",
-            f"-I{fmi_headers()}",
-            str(HERE / "cmaster" / "fmi2_cmaster.c"),
-            "-o",
-            str(exe),
-            "-ldl",
-        ],
-        check=True,
-        capture_output=True,
-    )
-    return exe
 
 
 def _binaries(fmu: Path, into: Path) -> list[Path]:

@@ -10,35 +10,11 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pytest
 from fmpy import extract, read_model_description
 
 from fmu_helpers import Driven
 from fmu_sources import controller, drives, drivetrain, mechanics
-from fmu_sources.build import build_fmu, fmi_headers
-from support.toolchain import c_compiler
-
-HERE = Path(__file__).parent
-
-
-@pytest.fixture(scope="module")
-def cmaster(tmp_path_factory):
-    exe = tmp_path_factory.mktemp("cmaster") / "fmi2_cmaster"
-    subprocess.run(
-        [
-            c_compiler(),
-            "-O1",
-            "-std=c11",
-            f"-I{fmi_headers()}",
-            str(HERE / "cmaster" / "fmi2_cmaster.c"),
-            "-o",
-            str(exe),
-            "-ldl",
-        ],
-        check=True,
-        capture_output=True,
-    )
-    return exe
+from fmu_sources.build import build_fmu
 
 
 def _libpython() -> str:

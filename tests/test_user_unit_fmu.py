@@ -28,7 +28,6 @@ from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2Ca
 from fmpy.validation import validate_fmu
 
 from cosim.app.cli import main
-from fmu_sources.build import fmi_headers
 from support.toolchain import c_compiler
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -236,26 +235,6 @@ def test_the_model_description_says_which_python_and_packages(gain):
 
 
 # ---- in a C host -------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def cmaster(tmp_path_factory) -> Path:
-    exe = tmp_path_factory.mktemp("cmaster") / "fmi2_cmaster"
-    subprocess.run(
-        [
-            c_compiler(),
-            "-O1",
-            "-std=c11",
-            f"-I{fmi_headers()}",
-            str(ROOT / "tests" / "cmaster" / "fmi2_cmaster.c"),
-            "-o",
-            str(exe),
-            "-ldl",
-        ],
-        check=True,
-        capture_output=True,
-    )
-    return exe
 
 
 @pytest.fixture(scope="module")
