@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from helpers_ros import JOINT_STATE
+from helpers_runs import record_scenario
 from cosim.app.cli import EXIT_USAGE, main
 
 POSITION = ["--position", "q1,q2,q3,q4,q5,q6"]
@@ -279,26 +280,15 @@ def test_excitation_refuses_a_negative_seed(tmp_path, capsys):
 def not_excitations(tmp_path_factory):
     """Recordings that are no excitation: the twin's computed-torque move (its wrist sticks),
     the model's (one point-to-point move per joint), and 0.2 s of the twin."""
-    from cosim.app.locations import SCENARIO_DIR, build_stale_fmus, fmu_search
-    from master.run import run_scenario
-
-    build_stale_fmus()
     folder = tmp_path_factory.mktemp("runs")
-    runs = {}
-    for name, scenario, stop in (
-        ("twin", "paper_ctc_twin", None),
-        ("model", "paper_ctc_model", None),
-        ("short", "paper_ctc_twin", 0.2),
-    ):
-        runs[name] = folder / f"{name}.mcap"
-        run_scenario(
-            SCENARIO_DIR / f"{scenario}.yaml",
-            runs[name],
-            stop_time=stop,
-            fmu_search=fmu_search(),
-            progress=False,
+    return {
+        name: record_scenario(scenario, folder / f"{name}.mcap", stop)
+        for name, scenario, stop in (
+            ("twin", "paper_ctc_twin", None),
+            ("model", "paper_ctc_model", None),
+            ("short", "paper_ctc_twin", 0.2),
         )
-    return runs
+    }
 
 
 @pytest.mark.parametrize(

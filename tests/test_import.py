@@ -11,24 +11,15 @@ import numpy as np
 import pytest
 
 from helpers_ros import FLOAT64_MULTI_ARRAY, JOINT_STATE
+from helpers_runs import record_scenario
 from cosim.app.cli import main
-from cosim.app.locations import build_stale_fmus, fmu_search, SCENARIO_DIR
 from master.compare import compare_runs, read_run
 from master.mcap_info import read_unit_channel
-from master.run import run_scenario
 
 
 @pytest.fixture(scope="module")
 def twin(tmp_path_factory):
-    build_stale_fmus()
-    out = tmp_path_factory.mktemp("import") / "twin.mcap"
-    run_scenario(
-        SCENARIO_DIR / "paper_ctc_twin.yaml",
-        out,
-        stop_time=0.2,
-        fmu_search=fmu_search(),
-        progress=False,
-    )
+    out = record_scenario("paper_ctc_twin", tmp_path_factory.mktemp("import") / "twin.mcap", 0.2)
     t, mech = read_unit_channel(out, "/mechanics")
     _, drives = read_unit_channel(out, "/drives")
     return out, t, mech["q"], drives["i_q"]

@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 from rosbags.highlevel import AnyReader
 
+from helpers_runs import record_scenario
+
 from cosim.app.cli import EXIT_OK, EXIT_USAGE, main
-from cosim.app.locations import SCENARIO_DIR, build_stale_fmus, fmu_search
 from master.mcap_info import read_summary
-from master.run import run_scenario
 
 
 def _files(folder: Path) -> list[str]:
@@ -27,16 +27,7 @@ def _files(folder: Path) -> list[str]:
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     """paper_ctc_twin over 1 s: about 1.7 MB, so more than one 1 MB chunk."""
-    build_stale_fmus()
-    out = tmp_path_factory.mktemp("misuse") / "twin.mcap"
-    run_scenario(
-        SCENARIO_DIR / "paper_ctc_twin.yaml",
-        out,
-        stop_time=1.0,
-        fmu_search=fmu_search(),
-        progress=False,
-    )
-    return out
+    return record_scenario("paper_ctc_twin", tmp_path_factory.mktemp("misuse") / "twin.mcap", 1.0)
 
 
 @pytest.mark.parametrize("port", ["70000", "-1", "65536", "http"])
