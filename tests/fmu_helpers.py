@@ -7,8 +7,29 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+# the outputs of the drives units (fmu_sources/drives, fmu_sources/ideal_drives): the joint
+# vectors, then the scalar bus power and the energies
+DRIVE_OUTPUTS = (
+    "tau_m",
+    "i_d",
+    "i_q",
+    "v_d",
+    "v_q",
+    "i_a",
+    "i_b",
+    "i_c",
+    "duty_a",
+    "duty_b",
+    "duty_c",
+    "p_elec",
+    "p_copper",
+)
+DRIVE_ENERGY_OUTPUTS = ("p_dc", "e_dc", "e_copper", "e_mech")
 
 
 class Driven:
@@ -111,11 +132,80 @@ class Driven:
         self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=h)
         self.t += h
 
+    def restart(self, t0: float = 0.0) -> None:
+        """fmi2Reset, then the experiment from ``t0`` again: the instance as instantiated,
+        before Initialization Mode."""
+        self.fmu.reset()
+        self.t = t0
+        self.fmu.setupExperiment(startTime=t0)
+
+    def rewound(self, run) -> tuple:
+        """``run()`` from the FMU state now, then ``run()`` again after fmi2SetFMUstate back to
+        that state (and time): the two results."""
+        saved = self.fmu.getFMUState()
+        t_saved = self.t
+        first = run()
+        self.fmu.setFMUState(saved)
+        self.t = t_saved
+        again = run()
+        self.fmu.freeFMUState(saved)
+        return first, again
+
     def close(self) -> None:
         self.fmu.terminate()
         self.fmu.freeInstance()
         if self._owns_dir:
             shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def assert_same_records(first: list[dict], second: list[dict]) -> None:
+    """Two runs' records (one {output: values} a step) equal bit for bit, step by step."""
+    for one, two in zip(first, second):
+        for name in one:
+            assert np.array_equal(one[name], two[name]), name
+
+
+def expect_error(unit: Driven, call, *fragments: str, any_line: bool = False) -> None:
+    """``call()`` fails with fmi2Error, logging: its last line holds every fragment (with
+    ``any_line``: the lines it logged hold them, a unit that names each bad element)."""
+    logged = len(unit.messages)
+    with pytest.raises(FMICallException) as info:
+        call()
+    assert info.value.status == 3
+    lines = unit.messages[logged:]
+    assert lines, "no message logged"
+    text = "\n".join(lines) if any_line else lines[-1]
+    for fragment in fragments:
+        assert fragment in text, (fragment, lines)
+
+
+def expect_step_rules(unit: Driven, h: float) -> None:
+    """fmi2DoStep of a unit in Step Mode at t = 0 refuses a step of 0 or less and, after a step of
+    1 ms, a communication point that does not continue from the last one; from within
+    rounding of it (1e-13 relative) it takes a step ``h`` (``unit.t`` stays at 1 ms)."""
+    expect_error(unit, lambda: unit.fmu.doStep(0.0, 0.0), "step size", "> 0")
+    expect_error(unit, lambda: unit.fmu.doStep(0.0, -1e-3), "step size", "> 0")
+    unit.step(1e-3)
+    expect_error(
+        unit,
+        lambda: unit.fmu.doStep(0.0, 1e-3),
+        "communication point 0 does not continue from the last one (0.001",
+    )
+    unit.fmu.doStep(1e-3 * (1 + 1e-13), h)  # within rounding of the last point
+
+
+def built_unzipped(specs, out: Path) -> dict[str, tuple[Path, object, str]]:
+    """{name: (FMU path, model description, unzipped directory)}: each UnitSpec built into
+    ``out`` and extracted once beside it, for instances that share the copy."""
+    from fmu_sources.build import build_fmu
+
+    units = {}
+    for spec in specs:
+        path = build_fmu(spec, out)
+        directory = out / f"{spec.name}_unzipped"
+        extract(str(path), str(directory))
+        units[spec.name] = (path, read_model_description(str(path)), str(directory))
+    return units
 
 
 def build_fmus(out: Path, specs) -> Path:

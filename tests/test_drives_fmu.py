@@ -15,33 +15,24 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from cosim import pmsm
 from cosim.robot import load_robot
-from fmu_helpers import Driven
+from fmu_helpers import (
+    DRIVE_ENERGY_OUTPUTS,
+    DRIVE_OUTPUTS,
+    Driven,
+    assert_same_records,
+    expect_error,
+    expect_step_rules,
+)
 from fmu_sources.build import build_fmu
 from fmu_sources.drives import unit_spec
 
 N = 6
 T = 1.0 / load_robot().drive.f_pwm  # the PWM period, 1e-4 s
 SALIENT = (1, 4)  # axes (0-based) given L_q = 1.4 L_d
-OUTPUTS = (
-    "tau_m",
-    "i_d",
-    "i_q",
-    "v_d",
-    "v_q",
-    "i_a",
-    "i_b",
-    "i_c",
-    "duty_a",
-    "duty_b",
-    "duty_c",
-    "p_elec",
-    "p_copper",
-)
 
 
 @pytest.fixture(scope="module")
@@ -87,25 +78,14 @@ class Drives(Driven):
         )
 
     def outputs(self) -> dict[str, np.ndarray]:
-        out = {base: self.get(base) for base in OUTPUTS}
-        for name in ("p_dc", "e_dc", "e_copper", "e_mech"):
-            out[name] = self.get(name)
-        return out
+        return {name: self.get(name) for name in DRIVE_OUTPUTS + DRIVE_ENERGY_OUTPUTS}
 
 
 def fmu_reals(params: pmsm.DriveParams) -> dict:
-    return {
-        "R": params.R,
-        "L_d": params.L_d,
-        "L_q": params.L_q,
-        "psi": params.psi,
-        "pole_pairs": params.pole_pairs,
-        "tau_peak": params.tau_peak,
-        "v_dc": params.v_dc,
-        "f_pwm": params.f_pwm,
-        "dead_time": params.dead_time,
-        "bandwidth_hz": params.current_bandwidth_hz,
-    }
+    """The FMU's parameters from ``params`` (the same names but the bandwidth's)."""
+    same = ("R", "L_d", "L_q", "psi", "pole_pairs", "tau_peak", "v_dc", "f_pwm", "dead_time")
+    reals = {name: getattr(params, name) for name in same}
+    return reals | {"bandwidth_hz": params.current_bandwidth_hz}
 
 
 def scenario(params, n_steps: int, periods_per_step: int = 10):
@@ -192,7 +172,7 @@ def test_matches_reference_period_by_period_and_per_step(unzipped, fidelity):
     coarse.close()
 
     ref_each = [period_reference(out) for out in ref_periods]
-    for name in OUTPUTS + ("p_dc",):
+    for name in DRIVE_OUTPUTS + ("p_dc",):
         assert (
             relative_error([o[name] for o in fmu_periods], [r[name] for r in ref_each]) <= 1e-9
         ), name
@@ -529,15 +509,6 @@ def test_averaged_and_switching_start_at_rest(unzipped):
 # --------------------------------------------------------------------------------------------
 
 
-def expect_error(drives: Drives, call, *fragments: str) -> None:
-    with pytest.raises(FMICallException) as info:
-        call()
-    assert info.value.status == 3
-    assert drives.messages, "no message logged"
-    for fragment in fragments:
-        assert fragment in drives.messages[-1], (fragment, drives.messages[-1])
-
-
 OUT_OF_RANGE = [  # a value outside the table's range: refused on set, naming the bound
     ("R[2]", 0.0, "R[2] = 0: expected >= 9.9999999999999995e-07 (its min)"),
     ("L_d[1]", -1e-3, "L_d[1] = -0.001: expected >= 1.0000000000000001e-09 (its min)"),
@@ -672,21 +643,13 @@ def test_do_step_checks_sequence_and_step(unzipped):
     drives.fmu.enterInitializationMode()
     expect_error(drives, lambda: drives.fmu.doStep(0.0, 1e-3), "fmi2DoStep: illegal call sequence")
     drives.fmu.exitInitializationMode()
-    expect_error(drives, lambda: drives.fmu.doStep(0.0, 0.0), "step size", "> 0")
-    expect_error(drives, lambda: drives.fmu.doStep(0.0, -1e-3), "step size", "> 0")
     expect_error(
         drives,
         lambda: drives.fmu.doStep(0.0, 2e4 + 1e-4),
         "spans 200000001 PWM periods",
         "at most 100000000: take shorter steps",
     )
-    drives.step(1e-3)
-    expect_error(
-        drives,
-        lambda: drives.fmu.doStep(0.0, 1e-3),
-        "communication point 0 does not continue from the last one (0.001",
-    )
-    drives.fmu.doStep(1e-3 * (1 + 1e-13), 1e-4)  # within rounding of the last point
+    expect_step_rules(drives, 1e-4)
     expect_error(
         drives,
         drives.fmu.exitInitializationMode,
@@ -757,20 +720,9 @@ def test_fmu_state_and_reset_restore_the_run(unzipped):
     inputs = list(zip(tau, theta, omega))
     drives = Drives(unzipped, "state", "switching")
     run_steps([drives], inputs[:4])
-    saved = drives.fmu.getFMUState()
-    t_saved = drives.t
-    first = run_steps([drives], inputs[4:])[0]
-    drives.fmu.setFMUState(saved)
-    drives.t = t_saved
-    again = run_steps([drives], inputs[4:])[0]
-    drives.fmu.freeFMUState(saved)
-    for one, two in zip(first, again):
-        for name in one:
-            assert np.array_equal(one[name], two[name]), name
+    assert_same_records(*drives.rewound(lambda: run_steps([drives], inputs[4:])[0]))
 
-    drives.fmu.reset()
-    drives.t = 0.0
-    drives.fmu.setupExperiment(startTime=0.0)
+    drives.restart()
     drives.fmu.enterInitializationMode()
     drives.set("fidelity", "switching")
     drives.fmu.exitInitializationMode()
@@ -779,6 +731,4 @@ def test_fmu_state_and_reset_restore_the_run(unzipped):
     fresh = Drives(unzipped, "fresh", "switching")
     reference = run_steps([fresh], inputs)[0]
     fresh.close()
-    for one, two in zip(after_reset, reference):
-        for name in one:
-            assert np.array_equal(one[name], two[name]), name
+    assert_same_records(after_reset, reference)

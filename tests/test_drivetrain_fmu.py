@@ -15,16 +15,15 @@ import shutil
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
+from fmpy import extract
 from fmpy.validation import validate_fmu
 
 from cosim.drivetrain import ElasticGear, RigidGear, RotorState
 from cosim.friction import MODELS
 from cosim.robot import Friction
-from fmu_helpers import Driven
+from fmu_helpers import Driven, assert_same_records, built_unzipped, expect_step_rules
+from fmu_helpers import expect_error as expect_last_error
 from fmu_sources import drivetrain
-from fmu_sources.build import build_fmu
 
 N = 6
 OUTPUTS = ("tau_j", "dtau_dq", "dtau_dqd", "theta_m", "omega_m", "tau_friction")
@@ -36,14 +35,12 @@ def built(tmp_path_factory):
     """{name: (fmu path, model description, unzipped directory)} of the C units and the
     Python reference units."""
     out = tmp_path_factory.mktemp("drivetrain_fmus")
-    specs = drivetrain.unit_specs() + drivetrain.python_unit_specs()
-    units = {}
-    for spec in specs:
-        path = build_fmu(spec, out)
-        directory = out / f"{spec.name}_unzipped"
-        extract(str(path), str(directory))
-        units[spec.name] = (path, read_model_description(str(path)), str(directory))
-    return units
+    return built_unzipped(drivetrain.unit_specs() + drivetrain.python_unit_specs(), out)
+
+
+def expect_error(unit: Driven, call, *fragments: str) -> None:
+    """``call()`` fails with fmi2Error and the lines it logged hold every fragment."""
+    expect_last_error(unit, call, *fragments, any_line=True)
 
 
 class Unit(Driven):
@@ -426,16 +423,6 @@ def test_same_answers_as_the_python_slave_in_a_master_like_sequence(built, name)
 # --------------------------------------------------------------------------------------------
 
 
-def expect_error(unit: Unit, call, *fragments: str) -> None:
-    with pytest.raises(FMICallException) as info:
-        call()
-    assert info.value.status == 3
-    assert unit.messages, "no message logged"
-    text = "\n".join(unit.messages)
-    for fragment in fragments:
-        assert fragment in text, (fragment, unit.messages)
-
-
 OUT_OF_RANGE = [  # (unit, variable, value, what the C front end and the reference say)
     ("drivetrain", "n[2]", -50.0, "n[2] = -50: expected >= 0.001 (its min)"),
     ("drivetrain", "eta[3]", 1.5, "eta[3] = 1.5: expected <= 1 (its max)"),
@@ -624,15 +611,7 @@ def test_calls_out_of_sequence_and_what_cannot_be_set(built, name):
     expect_error(
         unit, lambda: unit.fmu.setReal([unit.vr["p_friction"]], [1.0]), "p_friction is an output"
     )
-    expect_error(unit, lambda: unit.fmu.doStep(0.0, 0.0), "step size", "> 0")
-    expect_error(unit, lambda: unit.fmu.doStep(0.0, -1e-3), "step size", "> 0")
-    unit.step(1e-3)
-    expect_error(
-        unit,
-        lambda: unit.fmu.doStep(0.0, 1e-3),
-        "communication point 0 does not continue from the last one (0.001",
-    )
-    unit.fmu.doStep(1e-3 * (1 + 1e-13), 1e-3)  # within rounding of the last point
+    expect_step_rules(unit, 1e-3)
     unit.fmu.terminate()
     expect_error(unit, lambda: unit.fmu.doStep(2e-3, 1e-3), "fmi2DoStep: illegal call sequence")
     unit.fmu.freeInstance()
@@ -669,34 +648,18 @@ def test_instances_fmu_state_and_reset(built, tmp_path):
     b = Unit(built, "drivetrain_elastic", "b", friction_model="stribeck")
     c = Unit({"copy": (path, md, str(other))}, "copy", "c", friction_model="none")
     ra, rb, rc = run_elastic([a, b, c], 30)
-    for one, two in zip(ra, rb):
-        for base in one:
-            assert np.array_equal(one[base], two[base]), base
+    assert_same_records(ra, rb)
     assert not np.allclose(ra[-1]["tau_friction"], rc[-1]["tau_friction"])
     c.close()
     c.fmu.freeLibrary()
     shutil.rmtree(other, ignore_errors=True)
 
-    saved = a.fmu.getFMUState()
-    t_saved = a.t
-    first = run_elastic([a], 20, start=30)[0]
-    a.fmu.setFMUState(saved)
-    a.t = t_saved
-    again = run_elastic([a], 20, start=30)[0]
-    a.fmu.freeFMUState(saved)
-    for one, two in zip(first, again):
-        for base in one:
-            assert np.array_equal(one[base], two[base]), base
+    assert_same_records(*a.rewound(lambda: run_elastic([a], 20, start=30)[0]))
 
-    a.fmu.reset()
-    a.t = 0.0
-    a.fmu.setupExperiment(startTime=0.0)
+    a.restart()
     a.set("friction_model", "stribeck")
     a.fmu.enterInitializationMode()
     a.fmu.exitInitializationMode()
-    after_reset = run_elastic([a], 30)[0]
-    for one, two in zip(after_reset, ra):
-        for base in one:
-            assert np.array_equal(one[base], two[base]), base
+    assert_same_records(run_elastic([a], 30)[0], ra)
     a.close()
     b.close()

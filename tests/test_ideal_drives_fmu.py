@@ -6,47 +6,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from fmu_helpers import Driven
+from fmu_helpers import DRIVE_ENERGY_OUTPUTS, DRIVE_OUTPUTS, Driven, built_unzipped
 from fmu_sources import ideal_drives
-from fmu_sources.build import build_fmu
 
 N = 6
-OUTPUTS = (
-    "tau_m",
-    "i_d",
-    "i_q",
-    "v_d",
-    "v_q",
-    "i_a",
-    "i_b",
-    "i_c",
-    "duty_a",
-    "duty_b",
-    "duty_c",
-    "p_elec",
-    "p_copper",
-    "p_dc",
-    "e_dc",
-    "e_copper",
-    "e_mech",
-)
+OUTPUTS = DRIVE_OUTPUTS + DRIVE_ENERGY_OUTPUTS
 
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    """{name: (model description, unzipped directory)} of the C unit and its reference."""
+    """{name: (path, model description, unzipped directory)} of the C unit and its reference."""
     out = tmp_path_factory.mktemp("ideal_drives")
-    units = {}
-    for spec in (ideal_drives.unit_spec(), ideal_drives.python_unit_spec()):
-        path = build_fmu(spec, out)
-        directory = out / f"{spec.name}_unzipped"
-        extract(str(path), str(directory))
-        units[spec.name] = (path, read_model_description(str(path)), str(directory))
-    return units
+    return built_unzipped((ideal_drives.unit_spec(), ideal_drives.python_unit_spec()), out)
 
 
 def unit(built, name, instance="unit", init=True):

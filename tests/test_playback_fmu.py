@@ -10,13 +10,11 @@ import time
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from fmu_helpers import Driven
+from fmu_helpers import Driven, built_unzipped
 from fmu_sources import playback
-from fmu_sources.build import build_fmu
 from fmu_sources.playback import MAX_BYTES, MAX_FIELD, MAX_ROWS, reference
 from fmu_sources.slave import FmuError
 
@@ -28,13 +26,7 @@ HEADER = "time," + ",".join(f"tau_m_ref[{k}]" for k in range(1, N + 1))
 def built(tmp_path_factory):
     """{name: (path, model description, unzipped directory)} of the C unit and its reference."""
     out = tmp_path_factory.mktemp("playback")
-    units = {}
-    for spec in (playback.unit_spec(), playback.python_unit_spec()):
-        path = build_fmu(spec, out)
-        directory = out / f"{spec.name}_unzipped"
-        extract(str(path), str(directory))
-        units[spec.name] = (path, read_model_description(str(path)), str(directory))
-    return units
+    return built_unzipped((playback.unit_spec(), playback.python_unit_spec()), out)
 
 
 def start(built, name: str, parameters: dict, instance: str = "unit") -> Driven:
