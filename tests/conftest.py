@@ -5,6 +5,8 @@ into; a module that needs other FMUs beside them (a Python variant, a faulty uni
 own ``fmu_dir``, which takes precedence in that module.
 ``small_fmus``: the hand-written FMUs of tests/c_fmus.py (another exporter's units), for the
 master's generic behaviour without the robot's units.
+``cosim``: the command line in the test's process, main(args) -> (exit code, stdout, stderr),
+with the twin's FMUs not built (for scenarios of other FMUs).
 ``cmaster``: tests/cmaster/fmi2_cmaster.c compiled, a second FMI 2.0 master that shares no code
 with fmpy or the project's master.
 """
@@ -76,3 +78,20 @@ def cmaster(tmp_path_factory) -> Path:
         capture_output=True,
     )
     return exe
+
+
+@pytest.fixture
+def cosim(monkeypatch, capsys):
+    """main(args) -> (exit code, stdout, stderr); the twin's FMUs are not built."""
+    from cosim.app import locations
+    from cosim.app.cli import main
+
+    monkeypatch.setattr(locations, "build_stale_fmus", lambda *_: [])
+
+    def run(*args):
+        code = main([str(a) for a in args])
+        out, err = capsys.readouterr()
+        assert "Traceback" not in err
+        return code, out, err
+
+    return run

@@ -15,50 +15,12 @@ import fmpy
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
-from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 
 from c_fmus import COUNTER_C, COUNTER_XML, FEEDTHROUGH_C, FEEDTHROUGH_XML, build_fmu
 from fmu_helpers import Driven
+from helpers_mcap import decoded, metadata, scenario
 from fmpy.fmi1 import FMICallException
-from cosim.app import locations
-from cosim.app.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, main
-
-
-@pytest.fixture
-def cosim(monkeypatch, capsys):
-    """main(args) -> (exit code, stdout, stderr); the twin's FMUs are not built."""
-    monkeypatch.setattr(locations, "build_stale_fmus", lambda *_: [])
-
-    def run(*args):
-        code = main([str(a) for a in args])
-        out, err = capsys.readouterr()
-        assert "Traceback" not in err
-        return code, out, err
-
-    return run
-
-
-def scenario(tmp_path, text: str, name: str = "s.yaml"):
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
-def decoded(path) -> dict[str, list[tuple[int, object]]]:
-    """topic -> [(log time, message)] of every message, decoded by the standard decoders
-    (any message they cannot decode raises)."""
-    out: dict[str, list] = {}
-    with open(path, "rb") as handle:
-        reader = make_reader(handle, decoder_factories=[Ros2Decoders(), ProtobufDecoders()])
-        for _, channel, message, value in reader.iter_decoded_messages(log_time_order=False):
-            out.setdefault(channel.topic, []).append((message.log_time, value))
-    return out
-
-
-def run_metadata(path) -> dict:
-    with open(path, "rb") as handle:
-        return {m.name: m.metadata for m in make_reader(handle).iter_metadata()}["run"]
+from cosim.app.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 
 
 def field(messages, name: str) -> np.ndarray:
@@ -342,7 +304,7 @@ units:
     assert "counter: fmi2DoStep returned fmi2Discard at t = 0.3 s" in err
     assert "cannot step past t = 0.35 s (asked for 0.4 s)" in err
     assert not (tmp_path / "r.mcap.part").exists()
-    run = run_metadata(tmp_path / "r.mcap")
+    run = metadata(tmp_path / "r.mcap")["run"]
     assert run["status"] == "failed" and "fmi2Discard" in run["reason"]
     assert run["failed_unit"] == "counter" and run["failed_time_s"] == "0.3"
     topics = decoded(tmp_path / "r.mcap")

@@ -31,8 +31,9 @@ from c_fmus3 import (
     build_fmu3,
     clock_variant,
 )
-from cosim.app import locations
-from cosim.app.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, main
+from helpers_mcap import decoded as decoded_by
+from helpers_mcap import metadata, scenario
+from cosim.app.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from master.run import run_scenario
 
 NUMERIC = ("f64", "f32", "i8", "u8", "i16", "u16", "i32", "u32", "i64", "u64", "bool", "enum")
@@ -90,39 +91,9 @@ def fmus(tmp_path_factory):
     }
 
 
-@pytest.fixture
-def cosim(monkeypatch, capsys):
-    """main(args) -> (exit code, stdout, stderr); the twin's FMUs are not built."""
-    monkeypatch.setattr(locations, "build_stale_fmus", lambda *_: [])
-
-    def run(*args):
-        code = main([str(a) for a in args])
-        out, err = capsys.readouterr()
-        assert "Traceback" not in err
-        return code, out, err
-
-    return run
-
-
-def scenario(tmp_path, text: str, name: str = "s.yaml"):
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
 def decoded(path) -> dict[str, list[tuple[int, object]]]:
     """topic -> [(log time, message)], decoded by mcap-ros2-support (raises if it cannot)."""
-    out: dict[str, list] = {}
-    with open(path, "rb") as handle:
-        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
-        for _, channel, message, value in reader.iter_decoded_messages(log_time_order=False):
-            out.setdefault(channel.topic, []).append((message.log_time, value))
-    return out
-
-
-def metadata(path) -> dict:
-    with open(path, "rb") as handle:
-        return {m.name: m.metadata for m in make_reader(handle).iter_metadata()}
+    return decoded_by(path, (DecoderFactory(),))
 
 
 def field(messages, name: str) -> list:

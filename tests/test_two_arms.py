@@ -9,25 +9,13 @@ import math
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
-from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 
+from helpers_mcap import decoded
 from cosim.app.locations import SCENARIO_DIR, build_stale_fmus, fmu_dir
 from master.run import run_scenario
 from master.viewer import urdf_joints
 
 STOP_S = 0.2
-
-
-def topics(path) -> dict[str, list]:
-    """topic -> [(log time, decoded message)], by the standard decoders."""
-    out: dict[str, list] = {}
-    with open(path, "rb") as handle:
-        reader = make_reader(handle, decoder_factories=[Ros2Decoders(), ProtobufDecoders()])
-        for _, channel, message, value in reader.iter_decoded_messages(log_time_order=False):
-            out.setdefault(channel.topic, []).append((message.log_time, value))
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +36,7 @@ def recordings(tmp_path_factory):
             fmu_search=[fmu_dir()],
             progress=False,
         )
-    return {label: topics(out / f"{label}.mcap") for label in runs}
+    return {label: decoded(out / f"{label}.mcap") for label in runs}
 
 
 @pytest.mark.parametrize("arm", ["left", "right"])
