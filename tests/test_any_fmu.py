@@ -27,6 +27,28 @@ def field(messages, name: str) -> np.ndarray:
     return np.array([getattr(value, name) for _, value in messages])
 
 
+def run_ok(cosim, path, out, *settings: str) -> dict:
+    """`cosim run path -o out --set setting ...` exits 0: the recording, decoded."""
+    code, _, err = cosim("run", path, "-o", out, *[w for s in settings for w in ("--set", s)])
+    assert code == EXIT_OK, err
+    return decoded(out)
+
+
+def counts_as_fmpy(tmp_path, cosim, name: str, fmu, unit: str, step: float) -> str:
+    """A scenario ``name`` of one counter ``unit`` (``fmu``) over 0.5 s at ``step`` runs and
+    records the counts fmpy computes; its text (the unit on line 5)."""
+    text = f"""
+name: {name}
+stop_time: 0.5
+units:
+  {unit}: {{fmu: {fmu}, step: {step}}}
+"""
+    topics = run_ok(cosim, scenario(tmp_path, text), tmp_path / "r.mcap")
+    reference = fmpy.simulate_fmu(str(fmu), stop_time=0.5, step_size=step, output_interval=step)
+    assert np.array_equal(field(topics[f"/{unit}"], "count"), reference["count"])
+    return text
+
+
 def test_integer_and_boolean_outputs_equal_fmpy_with_parameters_from_yaml_and_set(
     tmp_path, cosim, small_fmus
 ):
@@ -39,9 +61,7 @@ units:
   counter: {{fmu: {small_fmus["counter"]}, step: 0.1, parameters: {{limit: 20}}}}
 """,
     )
-    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set", "counter.increment=3")
-    assert code == EXIT_OK, err
-    topics = decoded(tmp_path / "r.mcap")
+    topics = run_ok(cosim, path, tmp_path / "r.mcap", "counter.increment=3")
     assert set(topics) == {"/counter"}
     reference = fmpy.simulate_fmu(
         str(small_fmus["counter"]),
@@ -94,18 +114,8 @@ events:
         "units.through.parameters.mode_in: expected an Enumeration item (off, slow, fast) "
         "or its value, got 'medium'"
     ) in err
-    code, _, err = cosim(
-        "run",
-        path,
-        "-o",
-        tmp_path / "r.mcap",
-        "--set",
-        "through.x_in=2.0",
-        "--set",
-        "through.mode_in=1",
-    )
-    assert code == EXIT_OK, err
-    through = decoded(tmp_path / "r.mcap")["/through"]
+    out = tmp_path / "r.mcap"
+    through = run_ok(cosim, path, out, "through.x_in=2.0", "through.mode_in=1")["/through"]
     times = np.array([t for t, _ in through]) / 1e9
     before, after = times < 0.55, times > 0.55  # the events act on the step from 0.5 s
     reference = fmpy.simulate_fmu(
@@ -145,9 +155,7 @@ connections:
   - a.y -> b.x_in
 """,
     )
-    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
-    assert code == EXIT_OK, err
-    topics = decoded(tmp_path / "r.mcap")
+    topics = run_ok(cosim, path, tmp_path / "r.mcap")
     count = fmpy.simulate_fmu(
         str(small_fmus["counter"]),
         stop_time=1.0,
@@ -189,9 +197,7 @@ units:
 connections: [counter.count -> sink.u]
 """,
     )
-    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
-    assert code == EXIT_OK, err
-    assert set(decoded(tmp_path / "r.mcap")) == {"/counter"}
+    assert set(run_ok(cosim, path, tmp_path / "r.mcap")) == {"/counter"}
 
 
 def _auto_connect_fmus(folder) -> dict:
@@ -254,20 +260,7 @@ def test_auto_connect_joins_only_one_fitting_output_of_the_same_name(tmp_path, s
 
 
 def test_a_declared_fixed_step_must_be_the_step(tmp_path, cosim, small_fmus):
-    text = f"""
-name: fixed
-stop_time: 0.5
-units:
-  counter: {{fmu: {small_fmus["fixed"]}, step: 0.05}}
-"""
-    code, _, err = cosim("run", scenario(tmp_path, text), "-o", tmp_path / "r.mcap")
-    assert code == EXIT_OK, err
-    reference = fmpy.simulate_fmu(
-        str(small_fmus["fixed"]), stop_time=0.5, step_size=0.05, output_interval=0.05
-    )
-    assert np.array_equal(
-        field(decoded(tmp_path / "r.mcap")["/counter"], "count"), reference["count"]
-    )
+    text = counts_as_fmpy(tmp_path, cosim, "fixed", small_fmus["fixed"], "counter", 0.05)
     unit = Driven(small_fmus["fixed"])
     with pytest.raises(FMICallException):  # the FMU itself refuses another step
         unit.step(0.1)
@@ -320,20 +313,7 @@ units:
 def test_an_fmu_instantiable_once_per_process_refuses_a_second_instance(
     tmp_path, cosim, small_fmus
 ):
-    one = f"""
-name: once
-stop_time: 0.5
-units:
-  first: {{fmu: {small_fmus["once"]}, step: 0.1}}
-"""
-    code, _, err = cosim("run", scenario(tmp_path, one), "-o", tmp_path / "r.mcap")
-    assert code == EXIT_OK, err
-    reference = fmpy.simulate_fmu(
-        str(small_fmus["once"]), stop_time=0.5, step_size=0.1, output_interval=0.1
-    )
-    assert np.array_equal(
-        field(decoded(tmp_path / "r.mcap")["/first"], "count"), reference["count"]
-    )
+    one = counts_as_fmpy(tmp_path, cosim, "once", small_fmus["once"], "first", 0.1)
     two = one + f"  second: {{fmu: {small_fmus['once']}, step: 0.1}}\n"
     code, _, err = cosim("validate", scenario(tmp_path, two, "two.yaml"))
     assert code == EXIT_USAGE
@@ -567,18 +547,8 @@ units:
   through: {{fmu: {small_fmus["feedthrough"]}, step: 0.1}}
 """,
     )
-    code, _, err = cosim(
-        "run",
-        path,
-        "-o",
-        tmp_path / "r.mcap",
-        "--set",
-        "through.flag_in=false",
-        "--set",
-        "through.label_in=from the command line",
-    )
-    assert code == EXIT_OK, err
-    through = decoded(tmp_path / "r.mcap")["/through"]
+    settings = ("through.flag_in=false", "through.label_in=from the command line")
+    through = run_ok(cosim, path, tmp_path / "r.mcap", *settings)["/through"]
     assert set(field(through, "label_out")) == {"got from the command line"}
     assert not field(through, "flag_out").any()  # its start value is true
     code, _, err = cosim("validate", path, "--set", "through.flag_in=1")
