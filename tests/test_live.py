@@ -44,6 +44,18 @@ def cosim(*args: str, **kwargs) -> subprocess.CompletedProcess:
     )
 
 
+def live_run(recording: Path, *options: str) -> subprocess.Popen:
+    """`cosim run paper_ctc_twin --live --port 0 <options> -o recording` started in the project
+    folder, stdout and stderr piped (text)."""
+    return subprocess.Popen(
+        [*COSIM, "run", "paper_ctc_twin", "--live", "--port", "0", *options, "-o", str(recording)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
 def messages(path: Path) -> list[tuple[str, int, int, int, bytes]]:
     """(topic, log time, publish time, sequence, data) of every message, in file order."""
     with open(path, "rb") as stream:
@@ -88,24 +100,7 @@ def live(tmp_path_factory):
     the table's 1e5 N); and the same scenario run unpaced without the change."""
     folder = tmp_path_factory.mktemp("live")
     recording = folder / "live.mcap"
-    process = subprocess.Popen(
-        [
-            *COSIM,
-            "run",
-            "paper_ctc_twin",
-            "--stop-time",
-            str(STOP_S),
-            "--live",
-            "--port",
-            "0",
-            "-o",
-            str(recording),
-        ],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    process = live_run(recording, "--stop-time", str(STOP_S))
     line = ""
     for _ in range(100):  # first lines: FMUs built before the run, if any were out of date
         line = process.stderr.readline()
@@ -258,24 +253,7 @@ def test_a_client_that_stops_reading_does_not_keep_the_run_alive(tmp_path):
 
     recording = tmp_path / "stalled.mcap"
     started = time.monotonic()
-    process = subprocess.Popen(
-        [
-            *COSIM,
-            "run",
-            "paper_ctc_twin",
-            "--stop-time",
-            str(STOP_S),
-            "--live",
-            "--port",
-            "0",
-            "-o",
-            str(recording),
-        ],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    process = live_run(recording, "--stop-time", str(STOP_S))
     try:
         url = None
         for _ in range(100):  # FMUs built before the run, if any were out of date
@@ -332,26 +310,7 @@ def test_live_rate_sets_each_channels_display_rate(tmp_path):
     """--live-rate 5: a viewer gets each unit's channel at most 5 times a second of log time
     (besides the first message and the last), the recording every sample (1 kHz)."""
     recording = tmp_path / "slow.mcap"
-    process = subprocess.Popen(
-        [
-            *COSIM,
-            "run",
-            "paper_ctc_twin",
-            "--stop-time",
-            "1",
-            "--live",
-            "--port",
-            "0",
-            "--live-rate",
-            "5",
-            "-o",
-            str(recording),
-        ],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    process = live_run(recording, "--stop-time", "1", "--live-rate", "5")
     url = re.search(r"ws://\S+", _stderr_until(process, "serving ws://")).group(0)
     received = connect_and_listen(url, timeout_s=60)
     _, stderr = process.communicate(timeout=60)
@@ -476,24 +435,7 @@ def test_wait_for_viewer_then_run_until_stopped(tmp_path):
     past its stop time (paper_ctc_twin: 2.5 s) until SIGINT, which ends it normally: exit 0,
     a finished recording with status ok and who stopped it."""
     recording = tmp_path / "until.mcap"
-    process = subprocess.Popen(
-        [
-            *COSIM,
-            "run",
-            "paper_ctc_twin",
-            "--live",
-            "--port",
-            "0",
-            "--wait-for-viewer",
-            "--until-stopped",
-            "-o",
-            str(recording),
-        ],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    process = live_run(recording, "--wait-for-viewer", "--until-stopped")
     text = _stderr_until(process, "the clock starts when a viewer subscribes")
     url = re.search(r"ws://\S+", text).group(0)
     time.sleep(1.5)  # listening, no viewer: the clock must not run
