@@ -144,41 +144,60 @@ def _problems(as_given: dict, validated: dict, ran: dict) -> list[str]:
     return bad
 
 
-def test_mutated_scenarios_end_cleanly(tmp_path, capsys):
-    """At least 300 cases within two minutes on this machine (about 0.1 s each)."""
-    from cosim.app.locations import build_stale_fmus
+def _three_commands(worker: Worker, path: Path, sets: list[str], out: Path) -> tuple:
+    """validate as given, then validate and run with the run's short stop time (what the run
+    checks): (validate's answer, the outcome to count, the problems)."""
+    short = [*sets, "--set", f"stop_time={RUN_STOP_S}"]
+    as_given = worker.ask(["validate", str(path), *sets], None)
+    validated = worker.ask(["validate", str(path), *short], None)
+    ran = worker.ask(["run", str(path), *short, "-o", str(out)], str(out))
+    outcome = f"validate {validated.get('code')}, run {ran.get('code')}"
+    return validated, outcome, _problems(as_given, validated, ran)
 
-    build_stale_fmus()  # the project's FMUs, once, before the clock starts
+
+def _sorted_counts(outcomes: collections.Counter) -> str:
+    return " " + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items()))
+
+
+def _fuzz(tmp_path, capsys, title: str, cases, check, summary=_sorted_counts) -> None:
+    """Every case through ``check(worker, case) -> (outcome, label, problems)`` on one worker;
+    prints ``title``, the wall time and ``summary(outcomes counted)``, and fails listing the
+    first ten cases that had problems."""
     worker = Worker(tmp_path)
     outcomes = collections.Counter()
     failures = []
     start = time.perf_counter()
     try:
-        for case in cases(SEED, N_CASES):
-            path = tmp_path / f"{case['name']}.yaml"
-            path.write_bytes(case["text"].encode("utf-8", "surrogateescape"))
-            sets = [a for o in case["overrides"] for a in ("--set", o)]
-            out = tmp_path / f"{case['name']}.mcap"
-            as_given = worker.ask(["validate", str(path), *sets], None)
-            short = [*sets, "--set", f"stop_time={RUN_STOP_S}"]  # what the run checks
-            validated = worker.ask(["validate", str(path), *short], None)
-            ran = worker.ask(["run", str(path), *short, "-o", str(out)], str(out))
-            problems = _problems(as_given, validated, ran)
+        for case in cases:
+            outcome, label, problems = check(worker, case)
             if problems:
-                failures.append((case["name"], case["overrides"], problems))
-            outcomes[f"validate {validated.get('code')}, run {ran.get('code')}"] += 1
-            out.unlink(missing_ok=True)
+                failures.append((label, problems))
+            outcomes[outcome] += 1
     finally:
         worker.close()
     wall = time.perf_counter() - start
     with capsys.disabled():
-        print(
-            f"\nfuzz: {N_CASES} cases (seed {SEED}) in {wall:.1f} s: "
-            + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items()))
-        )
-    assert not failures, "\n".join(
-        f"{name} {sets}: {'; '.join(p)}" for name, sets, p in failures[:10]
-    )
+        print(f"\n{title} in {wall:.1f} s:" + summary(outcomes))
+    assert not failures, "\n".join(f"{label}: {'; '.join(p)}" for label, p in failures[:10])
+
+
+def test_mutated_scenarios_end_cleanly(tmp_path, capsys):
+    """At least 300 cases within two minutes on this machine (about 0.1 s each)."""
+    from cosim.app.locations import build_stale_fmus
+
+    build_stale_fmus()  # the project's FMUs, once, before the clock starts
+
+    def check(worker, case):
+        path = tmp_path / f"{case['name']}.yaml"
+        path.write_bytes(case["text"].encode("utf-8", "surrogateescape"))
+        sets = [a for o in case["overrides"] for a in ("--set", o)]
+        out = tmp_path / f"{case['name']}.mcap"
+        _, outcome, problems = _three_commands(worker, path, sets, out)
+        out.unlink(missing_ok=True)
+        return outcome, f"{case['name']} {case['overrides']}", problems
+
+    title = f"fuzz: {N_CASES} cases (seed {SEED})"
+    _fuzz(tmp_path, capsys, title, cases(SEED, N_CASES), check)
 
 
 # the kinds of refusal a unit file's build ends with, for the summary (first that matches)
@@ -253,43 +272,25 @@ def _unit_problems(answer: dict, out: Path) -> list[str]:
 
 def test_mutated_unit_files_end_cleanly(tmp_path, capsys):
     """At least 50 unit files within a minute on this machine."""
-    worker = Worker(tmp_path)
-    outcomes = collections.Counter()
-    failures = []
-    start = time.perf_counter()
-    try:
-        for case in unit_cases(SEED, N_UNIT_CASES):
-            folder = tmp_path / case["name"]
-            folder.mkdir()
-            path = folder / "unit.py"
-            path.write_bytes(case["text"].encode("utf-8", "surrogateescape"))
-            out = folder / "out"
-            answer = worker.ask(["build", "--unit", str(path), "--out", str(out)], None)
-            problems = _unit_problems(answer, out)
-            if problems:
-                failures.append((case["name"], problems))
-            code = answer.get("code")
-            huge = re.search(r'vector\("\w+", (\d{4,})', case["text"])
-            outcomes[
-                f"exit {code}"
-                + (
-                    f" ({_refusal(answer['stderr'])})"
-                    if code == 2
-                    else " (a huge table)"
-                    if huge
-                    else ""
-                )
-            ] += 1
-            shutil.rmtree(folder)
-    finally:
-        worker.close()
-    wall = time.perf_counter() - start
-    with capsys.disabled():
-        print(
-            f"\nunit fuzz: {N_UNIT_CASES} cases (seed {SEED}) in {wall:.1f} s: "
-            + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items()))
+
+    def check(worker, case):
+        folder = tmp_path / case["name"]
+        folder.mkdir()
+        path = folder / "unit.py"
+        path.write_bytes(case["text"].encode("utf-8", "surrogateescape"))
+        out = folder / "out"
+        answer = worker.ask(["build", "--unit", str(path), "--out", str(out)], None)
+        problems = _unit_problems(answer, out)
+        code = answer.get("code")
+        huge = re.search(r'vector\("\w+", (\d{4,})', case["text"])
+        outcome = f"exit {code}" + (
+            f" ({_refusal(answer['stderr'])})" if code == 2 else " (a huge table)" if huge else ""
         )
-    assert not failures, "\n".join(f"{name}: {'; '.join(p)}" for name, p in failures[:10])
+        shutil.rmtree(folder)
+        return outcome, case["name"], problems
+
+    title = f"unit fuzz: {N_UNIT_CASES} cases (seed {SEED})"
+    _fuzz(tmp_path, capsys, title, unit_cases(SEED, N_UNIT_CASES), check)
 
 
 def _archives(folder: Path) -> dict[str, bytes]:
@@ -326,38 +327,25 @@ def test_damaged_archives_end_cleanly(tmp_path, capsys):
 
     build_stale_fmus()
     archives = _archives(tmp_path)
-    worker = Worker(tmp_path)
-    outcomes = collections.Counter()
     first_lines = collections.Counter()
-    failures = []
-    start = time.perf_counter()
-    try:
-        for case in ssp_cases(SEED, N_SSP_CASES, archives):
-            path = tmp_path / f"{case['name']}.ssp"
-            path.write_bytes(case["data"])
-            out = tmp_path / f"{case['name']}.mcap"
-            short = ["--set", f"stop_time={RUN_STOP_S}"]
-            as_given = worker.ask(["validate", str(path)], None)
-            validated = worker.ask(["validate", str(path), *short], None)
-            ran = worker.ask(["run", str(path), *short, "-o", str(out)], str(out))
-            problems = _problems(as_given, validated, ran)
-            if problems:
-                failures.append((case["name"], [], problems))
-            outcomes[f"validate {validated.get('code')}, run {ran.get('code')}"] += 1
-            if validated.get("code") == 2:
-                first_lines[_archive_refusal(validated["stderr"], path)] += 1
-            out.unlink(missing_ok=True)
-            path.unlink()
-    finally:
-        worker.close()
-    wall = time.perf_counter() - start
-    with capsys.disabled():
-        print(
-            f"\nfuzz: {N_SSP_CASES} damaged archives (seed {SEED}) in {wall:.1f} s: "
-            + ", ".join(f"{k}: {v}" for k, v in sorted(outcomes.items()))
-        )
-        print("  refused at: " + "; ".join(f"{k} ({v})" for k, v in first_lines.most_common(12)))
-    assert not failures, "\n".join(f"{name}: {'; '.join(p)}" for name, _, p in failures[:10])
+
+    def check(worker, case):
+        path = tmp_path / f"{case['name']}.ssp"
+        path.write_bytes(case["data"])
+        out = tmp_path / f"{case['name']}.mcap"
+        validated, outcome, problems = _three_commands(worker, path, [], out)
+        if validated.get("code") == 2:
+            first_lines[_archive_refusal(validated["stderr"], path)] += 1
+        out.unlink(missing_ok=True)
+        path.unlink()
+        return outcome, case["name"], problems
+
+    def summary(outcomes):
+        refused = "; ".join(f"{k} ({v})" for k, v in first_lines.most_common(12))
+        return _sorted_counts(outcomes) + "\n  refused at: " + refused
+
+    title = f"fuzz: {N_SSP_CASES} damaged archives (seed {SEED})"
+    _fuzz(tmp_path, capsys, title, ssp_cases(SEED, N_SSP_CASES, archives), check, summary)
 
 
 # ---- robot logs for `cosim import` ---------------------------------------------------------------
@@ -419,30 +407,19 @@ def test_damaged_robot_logs_import_cleanly(tmp_path, capsys):
     from fuzz_import_cases import cases as import_cases
 
     assert N_IMPORT_CASES >= 100 or "COSIM_FUZZ_IMPORT_CASES" in os.environ
-    worker = Worker(tmp_path)
-    outcomes = collections.Counter()
-    failures = []
-    start = time.perf_counter()
-    try:
-        for case in import_cases(SEED, N_IMPORT_CASES):
-            folder = tmp_path / case["name"]
-            folder.mkdir()
-            log = folder / f"log{case['suffix']}"
-            log.write_bytes(case["data"])
-            out = folder / "imported.mcap"
-            answer = worker.ask(["import", str(log), *case["args"], "-o", str(out)], None)
-            problems = _import_problems(answer, folder, log, out)
-            if problems:
-                failures.append((case["name"], case["args"], problems))
-            outcomes[_outcome(answer)] += 1
-    finally:
-        worker.close()
-    wall = time.perf_counter() - start
-    with capsys.disabled():
-        print(
-            f"\nimport fuzz: {N_IMPORT_CASES} cases (seed {SEED}) in {wall:.1f} s:\n  "
-            + "\n  ".join(f"{v:4d}  {k}" for k, v in outcomes.most_common())
-        )
-    assert not failures, "\n".join(
-        f"{name} {args}: {'; '.join(p)}" for name, args, p in failures[:10]
-    )
+
+    def check(worker, case):
+        folder = tmp_path / case["name"]
+        folder.mkdir()
+        log = folder / f"log{case['suffix']}"
+        log.write_bytes(case["data"])
+        out = folder / "imported.mcap"
+        answer = worker.ask(["import", str(log), *case["args"], "-o", str(out)], None)
+        problems = _import_problems(answer, folder, log, out)
+        return _outcome(answer), f"{case['name']} {case['args']}", problems
+
+    def summary(outcomes):
+        return "\n  " + "\n  ".join(f"{v:4d}  {k}" for k, v in outcomes.most_common())
+
+    title = f"import fuzz: {N_IMPORT_CASES} cases (seed {SEED})"
+    _fuzz(tmp_path, capsys, title, import_cases(SEED, N_IMPORT_CASES), check, summary)
