@@ -411,43 +411,19 @@ def test_ctrl_c_on_a_sweep_keeps_what_finished_and_the_rerun_completes_it(
     table equals an uninterrupted sweep's metric for metric."""
     import os
     import signal
-    import subprocess
-    import sys
     import time
 
     sweep = _write(tmp_path / "interrupted.yaml", INTERRUPTED.format(scenario=base))
     out = tmp_path / "out"
-    script = (
-        "import sys; from pathlib import Path; from cosim.app import cli, locations; "
-        f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
-        "locations.build_stale_fmus = lambda *_: []; "
-        "sys.exit(cli.main(sys.argv[1:]))"
-    )
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen(
-        [sys.executable, "-c", script, "sweep", str(sweep), "-o", str(out), *engine],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    deadline = time.time() + 120
-    while not list((out / "runs").glob("*.json")):
-        assert time.time() < deadline and proc.poll() is None, proc.communicate()
-        time.sleep(0.02)
+    proc = _sweep_process(sweep, out, fmu_dir, *engine)
+    _first_variant_stored(proc, out)
     sent = time.monotonic()
     os.killpg(proc.pid, signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     took = time.monotonic() - sent
     assert proc.returncode == 1 and "Traceback" not in stdout + stderr, stderr
     assert "interrupted" in stderr and took < 2.0, (took, stderr)
-    _, rows = read_results(out)
-    finished = {p.stem for p in (out / "runs").glob("*.json")}
-    assert len(rows) == 8 and 1 <= len(finished) < 8
-    for row in rows:
-        expected = ("ok", "") if row["key"] in finished else ("error", "interrupted")
-        assert (row["status"], row["reason"]) == expected, row
+    finished = _finished_ok_others_interrupted(out)
 
     rerun = run_sweep(sweep, out, serial=True, fmu_search=[fmu_dir], progress=False)
     fresh = run_sweep(sweep, tmp_path / "fresh", serial=True, fmu_search=[fmu_dir], progress=False)
@@ -560,6 +536,18 @@ def _sweep_process(sweep, out, fmu_dir, *engine):
     )
 
 
+def _finished_ok_others_interrupted(out) -> set[str]:
+    """The table of an interrupted sweep of 8 variants: those stored (some, not all) ok, the
+    others interrupted; the keys of those stored."""
+    _, rows = read_results(out)
+    finished = {p.stem for p in (out / "runs").glob("*.json")}
+    assert len(rows) == 8 and 1 <= len(finished) < 8
+    for row in rows:
+        expected = ("ok", "") if row["key"] in finished else ("error", "interrupted")
+        assert (row["status"], row["reason"]) == expected, row
+    return finished
+
+
 def _first_variant_stored(proc, out) -> None:
     import time
 
@@ -612,10 +600,5 @@ def test_sigterm_ends_a_sweep_as_ctrl_c_does(base, fmu_dir, tmp_path, engine):
     assert proc.returncode == 1 and "Traceback" not in stdout + stderr, stderr
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("cosim sweep: interrupted after "), stderr
-    _, rows = read_results(out)
-    finished = {p.stem for p in (out / "runs").glob("*.json")}
-    assert len(rows) == 8 and 1 <= len(finished) < 8
-    for row in rows:
-        expected = ("ok", "") if row["key"] in finished else ("error", "interrupted")
-        assert (row["status"], row["reason"]) == expected, row
+    _finished_ok_others_interrupted(out)
     assert not [p for p in out.rglob("*") if ".part" in p.name]
