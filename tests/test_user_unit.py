@@ -223,6 +223,17 @@ def test_every_type_through_fmpy_simulate(tmp_path):
         unit.close()
 
 
+def _run_stops(path, name: str, instance: str, match: str) -> None:
+    """The unit file ``path`` builds (`cosim build --unit`, into its folder) as ``name``.fmu; a
+    10 ms scenario of it as ``instance`` stops with a SimulationError matching ``match``."""
+    assert main(["build", "--unit", str(path)]) == 0
+    scenario = path.parent / f"{name}.yaml"
+    unit = f"{instance}: {{fmu: {name}.fmu, step: 1.0e-3}}"
+    scenario.write_text(f"name: {name}\nstop_time: 0.01\nunits: {{{unit}}}\n")
+    with pytest.raises(SimulationError, match=match):
+        run_scenario(scenario, path.parent / f"{name}.mcap", progress=False)
+
+
 def test_an_error_in_the_step_stops_the_run_with_its_message(tmp_path, fmu_dir):
     path = _unit_file(
         tmp_path,
@@ -238,13 +249,7 @@ def test_an_error_in_the_step_stops_the_run_with_its_message(tmp_path, fmu_dir):
                     raise FmuError(f"{self.instance_name}: gave up at t = {t:.3f} s")
         """,
     )
-    assert main(["build", "--unit", str(path)]) == 0
-    scenario = tmp_path / "broken.yaml"
-    scenario.write_text(
-        "name: broken\nstop_time: 0.01\nunits: {b: {fmu: broken.fmu, step: 1.0e-3}}\n"
-    )
-    with pytest.raises(SimulationError, match=r"b: gave up at t = 0\.005 s"):
-        run_scenario(scenario, tmp_path / "broken.mcap", progress=False)
+    _run_stops(path, "broken", "b", r"b: gave up at t = 0\.005 s")
 
 
 def test_a_non_finite_output_stops_the_run_naming_it(tmp_path):
@@ -261,13 +266,7 @@ def test_a_non_finite_output_stops_the_run_naming_it(tmp_path):
                 self["y"] = float("nan") if t >= 0.004 else t
         """,
     )
-    assert main(["build", "--unit", str(path)]) == 0
-    scenario = tmp_path / "diverging.yaml"
-    scenario.write_text(
-        "name: diverging\nstop_time: 0.01\nunits: {d: {fmu: diverging.fmu, step: 1.0e-3}}\n"
-    )
-    with pytest.raises(SimulationError, match=r"y = nan at t = 0\.005 s is not finite"):
-        run_scenario(scenario, tmp_path / "diverging.mcap", progress=False)
+    _run_stops(path, "diverging", "d", r"y = nan at t = 0\.005 s is not finite")
 
 
 @pytest.mark.parametrize(
