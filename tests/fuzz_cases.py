@@ -136,17 +136,32 @@ MUTATIONS = (
 )
 
 
+def seeded_mutants(rng, sources: dict, n: int, mutate):
+    """``n`` times (k, name, mutant): a source picked by ``rng`` with one or two mutations
+    ``mutate(value, rng)`` (None: it cannot be mutated again); the caller may draw from
+    ``rng`` between them, as the draws stay in one order for one seed."""
+    names = sorted(sources)
+    for k in range(n):
+        name = names[rng.integers(len(names))]
+        value = sources[name]
+        for _ in range(rng.integers(1, 3)):
+            mutant = mutate(value, rng)
+            if mutant is None:
+                break
+            value = mutant
+        yield k, name, value
+
+
+def _mutated(text: str, rng) -> str:
+    return MUTATIONS[rng.integers(len(MUTATIONS))](text, rng)
+
+
 def cases(seed: int, n: int) -> list[dict]:
     """``n`` cases: {name, text, overrides} from the shipped scenarios, reproducible by seed."""
     rng = np.random.default_rng(seed)
     sources = shipped()
-    names = sorted(sources)
     out = []
-    for k in range(n):
-        name = names[rng.integers(len(names))]
-        text = sources[name]
-        for _ in range(rng.integers(1, 3)):
-            text = MUTATIONS[rng.integers(len(MUTATIONS))](text, rng)
+    for k, name, text in seeded_mutants(rng, sources, n, _mutated):
         overrides = []
         if rng.random() < 0.4:  # and a --set or two
             for _ in range(rng.integers(1, 3)):

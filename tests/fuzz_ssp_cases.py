@@ -15,7 +15,7 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-from fuzz_cases import _cut_short, _double_line, _lose_line, _stray_character
+from fuzz_cases import _cut_short, _double_line, _lose_line, _stray_character, seeded_mutants
 
 # what a careless or hostile hand puts into an attribute
 ODD_ATTRIBUTES = (
@@ -162,15 +162,13 @@ def damage(data: bytes, rng) -> bytes:
 def ssp_cases(seed: int, n: int, archives: dict[str, bytes]) -> list[dict]:
     """``n`` cases {name, data} from the exported archives, reproducible by seed."""
     rng = np.random.default_rng(seed)
-    names = sorted(archives)
-    out = []
-    for k in range(n):
-        name = names[rng.integers(len(names))]
-        data = archives[name]
-        for _ in range(rng.integers(1, 3)):
-            try:
-                data = damage(data, rng)
-            except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError):
-                break  # the first damage left no zip to damage again
-        out.append({"name": f"{k:03d}_{name}", "data": data})
-    return out
+    mutants = seeded_mutants(rng, archives, n, _damaged)
+    return [{"name": f"{k:03d}_{name}", "data": data} for k, name, data in mutants]
+
+
+def _damaged(data: bytes, rng) -> bytes | None:
+    """``data`` with one more damage; None where the last damage left no zip to damage."""
+    try:
+        return damage(data, rng)
+    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError):
+        return None
