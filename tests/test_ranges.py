@@ -52,6 +52,15 @@ def line_of(text: str, needle: str) -> int:
     return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
 
 
+def refused_at(path, text: str, needle: str, message: str, capsys) -> str:
+    """`cosim validate path` exits 2 saying ``message`` at the line of ``text`` that holds
+    ``needle``; its stderr."""
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}:{line_of(text, needle)}: {message}" in err, err
+    return err
+
+
 def set_t_c(value: str):
     def edit(text: str) -> str:
         old = "    parameters: {friction_model: stribeck}"
@@ -91,12 +100,9 @@ def test_a_bound_changed_in_the_table_is_followed_everywhere(shipped, tmp_path, 
     initialized_slave(RigidSlave, "ref", tmp_path, {"T_C": 10.5}, {})
 
     path, text = scenario_with(tmp_path, set_t_c("[10.5, 6.0, 6.0, 1.2, 1.2, 0.3]"))
-    assert main(["validate", str(path)]) == 2  # drivetrain.fmu found next to the scenario
-    err = capsys.readouterr().err
-    assert (
-        f"{path}:{line_of(text, 'T_C:')}: units.drivetrain.parameters.T_C: 10.5 is above "
-        "its maximum 10"
-    ) in err, err
+    # drivetrain.fmu found next to the scenario
+    message = "units.drivetrain.parameters.T_C: 10.5 is above its maximum 10"
+    refused_at(path, text, "T_C:", message, capsys)
     (tmp_path / "drivetrain.fmu").unlink()
     assert main(["validate", str(path)]) == 0  # the shipped one
 
@@ -105,13 +111,8 @@ def test_an_out_of_range_value_is_reported_at_its_line(shipped, tmp_path, capsys
     """A Coulomb torque of 1e9 N m in a scenario, a --set gear efficiency of 0.1 % and an
     event's Coulomb torque of 1e30 N m: each one line naming the file, line and key."""
     path, text = scenario_with(tmp_path, set_t_c("1.0e9"))
-    assert main(["validate", str(path)]) == 2
-    err = capsys.readouterr().err
-    assert (
-        f"{path}:{line_of(text, 'T_C:')}: units.drivetrain.parameters.T_C: 1000000000.0 "
-        "is above its maximum 100000"
-    ) in err, err
-    assert "Traceback" not in err
+    message = "units.drivetrain.parameters.T_C: 1000000000.0 is above its maximum 100000"
+    assert "Traceback" not in refused_at(path, text, "T_C:", message, capsys)
     assert main(["validate", "paper_ctc_twin", "--set", "drivetrain.eta=0.001"]) == 2
     assert (
         "units.drivetrain.parameters.eta: 0.001 is below its minimum 0.01"
@@ -121,12 +122,8 @@ def test_an_out_of_range_value_is_reported_at_its_line(shipped, tmp_path, capsys
         tmp_path,
         lambda t: t + 'events:\n  - {time: 0.5, set: "drivetrain.T_C[1]", value: 1.0e30}\n',
     )
-    assert main(["validate", str(path)]) == 2
-    err = capsys.readouterr().err
-    assert (
-        f"{path}:{line_of(text, '1.0e30')}: events[0].value: drivetrain.T_C[1]: 1e+30 is "
-        "above its maximum 100000"
-    ) in err, err
+    message = "events[0].value: drivetrain.T_C[1]: 1e+30 is above its maximum 100000"
+    refused_at(path, text, "1.0e30", message, capsys)
 
 
 def test_a_live_or_replayed_change_outside_the_range_is_refused(shipped, tmp_path):

@@ -297,30 +297,22 @@ def test_plot_writes_the_papers_figure_and_the_drive_signals(runs, capsys, tmp_p
         plotted["paper_ctc_model_fig15_tracking_error.png"],
         [{f"e{j + 1} = q_ref - q": (t_c, ctrl["err"][:, j])} for j in joints],
     )
-    assert_lines(
-        plotted["paper_ctc_model_motor_currents.png"],
-        [
-            {
-                "i_q (torque-producing)": (t_d, drv["i_q"][:, j]),
-                "i_d (field)": (t_d, drv["i_d"][:, j]),
-            }
-            for j in joints
-        ],
-    )
-    assert_lines(
-        plotted["paper_ctc_model_motor_voltages.png"],
-        [{"v_q": (t_d, drv["v_q"][:, j]), "v_d": (t_d, drv["v_d"][:, j])} for j in joints],
-    )
-    assert_lines(
-        plotted["paper_ctc_model_motor_torques.png"],
-        [
-            {
-                "tau_m (air gap)": (t_d, drv["tau_m"][:, j]),
-                "tau_m_ref (command)": (t_c, ctrl["tau_m_ref"][:, j]),
-            }
-            for j in joints
-        ],
-    )
+    per_joint = {  # figure: {label: (times, the values of every joint)}, an axes per joint
+        "motor_currents": {
+            "i_q (torque-producing)": (t_d, drv["i_q"]),
+            "i_d (field)": (t_d, drv["i_d"]),
+        },
+        "motor_voltages": {"v_q": (t_d, drv["v_q"]), "v_d": (t_d, drv["v_d"])},
+        "motor_torques": {
+            "tau_m (air gap)": (t_d, drv["tau_m"]),
+            "tau_m_ref (command)": (t_c, ctrl["tau_m_ref"]),
+        },
+    }
+    for figure, curves in per_joint.items():
+        assert_lines(
+            plotted[f"paper_ctc_model_{figure}.png"],
+            [{label: (t, values[:, j]) for label, (t, values) in curves.items()} for j in joints],
+        )
     assert_lines(
         plotted["paper_ctc_model_power.png"],
         [

@@ -77,6 +77,17 @@ def _run_cmaster(
         shutil.rmtree(empty, ignore_errors=True)
 
 
+def _fmpy_rows(unit: Driven, steps: int, outputs: list[str]) -> np.ndarray:
+    """``outputs`` after each of ``steps`` steps of 1 ms through fmpy, a row a step (as the C
+    master's table without its time column); the unit closed after."""
+    rows = []
+    for _ in range(steps):
+        unit.step(1e-3)
+        rows.append([unit.get(n) for n in outputs])
+    unit.close()
+    return np.array(rows)
+
+
 def test_mechanics_in_a_c_master_matches_fmpy(cmaster, tmp_path):
     """The native mechanics in the C master without Python, in an empty environment: the
     same bits as through fmpy."""
@@ -84,14 +95,9 @@ def test_mechanics_in_a_c_master_matches_fmpy(cmaster, tmp_path):
     q0 = {f"q0[{i}]": 0.1 * i for i in range(1, 7)}
     outputs = [f"q[{i}]" for i in range(1, 7)] + ["e_pot"]
     table = _run_cmaster(cmaster, fmu, 200, 1e-3, outputs, q0, python=False)
-    unit = Driven(fmu, parameters=q0)
-    rows = []
-    for _ in range(200):
-        unit.step(1e-3)
-        rows.append(np.concatenate([unit.get("q"), [unit.get("e_pot")]]))
-    unit.close()
+    rows = _fmpy_rows(Driven(fmu, parameters=q0), 200, outputs)
     assert table.shape == (200, 8)
-    assert np.array_equal(table[:, 1:], np.array(rows))
+    assert np.array_equal(table[:, 1:], rows)
     assert np.abs(table[-1, 1:7] - table[0, 1:7]).max() > 1e-2  # it did move (it falls)
 
 
@@ -113,13 +119,8 @@ def test_c_drives_in_a_c_master_match_fmpy(cmaster, tmp_path):
     inputs = {"tau_m_ref[2]": 1.0, "omega_m[2]": 80.0, "tau_m_ref[5]": -0.3}
     outputs = ["i_q[2]", "tau_m[2]", "i_q[5]", "e_dc"]
     table = _run_cmaster(cmaster, fmu, 20, 1e-3, outputs, inputs, {"fidelity": "switching"})
-    unit = Driven(fmu, parameters={"fidelity": "switching", **inputs})
-    rows = []
-    for _ in range(20):
-        unit.step(1e-3)
-        rows.append([unit.get(n) for n in outputs])
-    unit.close()
-    assert np.array_equal(table[:, 1:], np.array(rows))
+    rows = _fmpy_rows(Driven(fmu, parameters={"fidelity": "switching", **inputs}), 20, outputs)
+    assert np.array_equal(table[:, 1:], rows)
     assert table[-1, 1] > 0.5  # the current rose towards tau / k_t
 
 
@@ -137,10 +138,5 @@ def test_the_controller_runs_in_a_c_master_without_python(cmaster, tmp_path):
         parameters={"kp[3]": 150.0},
         inputs={k: v for k, v in inputs.items() if k.startswith("q_meas")},
     )
-    rows = []
-    for _ in range(300):
-        unit.step(1e-3)
-        rows.append([unit.get(n) for n in outputs])
-    unit.close()
-    assert np.array_equal(table[:, 1:], np.array(rows))
+    assert np.array_equal(table[:, 1:], _fmpy_rows(unit, 300, outputs))
     assert np.ptp(table[:, 3]) > 0.01  # rad: q_ref[2] moved, the Eq. 23 reference ran
