@@ -22,18 +22,25 @@ def test_jobs_run_in_order_on_another_thread():
     writer.close()
 
 
-def test_a_full_queue_holds_the_caller_until_a_job_ends():
+def _busy(depth: int, ran: list, label: str) -> tuple[WriterThread, threading.Event]:
+    """A writer of queue ``depth`` running a first job that, once released, appends ``label``
+    to ``ran``; (the writer, the release)."""
     release, started = threading.Event(), threading.Event()
-    ran = []
 
     def blocking():
         started.set()
         release.wait(10)
-        ran.append("first")
+        ran.append(label)
 
-    writer = WriterThread(depth=1)
+    writer = WriterThread(depth=depth)
     writer.put(blocking)
-    assert started.wait(10)  # the first job runs; the next fills the queue's one place
+    assert started.wait(10)
+    return writer, release
+
+
+def test_a_full_queue_holds_the_caller_until_a_job_ends():
+    ran = []
+    writer, release = _busy(1, ran, "first")  # it runs; the next fills the queue's one place
     writer.put(ran.append, "second")
     assert writer.full and not writer.idle
     third = threading.Thread(target=writer.put, args=(ran.append, "third"))
@@ -68,17 +75,8 @@ def test_an_error_is_raised_once_in_the_caller_and_the_later_jobs_are_skipped():
 
 
 def test_close_with_cancel_skips_what_was_not_begun():
-    release, started = threading.Event(), threading.Event()
     ran = []
-
-    def blocking():
-        started.set()
-        release.wait(10)
-        ran.append("running")
-
-    writer = WriterThread(depth=2)
-    writer.put(blocking)
-    assert started.wait(10)
+    writer, release = _busy(2, ran, "running")
     writer.put(ran.append, "queued")
     closer = threading.Thread(target=writer.close, kwargs={"cancel": True})
     closer.start()
