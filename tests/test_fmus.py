@@ -65,6 +65,20 @@ def test_model_structure_declares_true_dependencies(fmus):
 # ---- mechanics -------------------------------------------------------------------------------
 
 
+def _held(model, data, x: np.ndarray, tau: np.ndarray, h: float, rtol: float) -> np.ndarray:
+    """The state (q, qd) ``x`` after ``h`` s of the pinocchio model's forward dynamics (ABA)
+    with ``tau`` held, by DOP853 (``rtol``, atol 1e-12)."""
+    sol = solve_ivp(
+        lambda _, s: np.concatenate([s[6:], pin.aba(model, data, s[:6], s[6:], tau)]),
+        (0.0, h),
+        x,
+        method="DOP853",
+        rtol=rtol,
+        atol=1e-12,
+    )
+    return sol.y[:, -1]
+
+
 def test_mechanics_matches_accurate_integration_of_held_torques(fmus, robot):
     """The paper_id torques (Eq. 23, 10 deg, 2 s, ideal robot) sampled every 1 ms and held:
     the FMU at its default step against DOP853 (rtol 1e-12) of the same held inputs."""
@@ -80,15 +94,7 @@ def test_mechanics_matches_accurate_integration_of_held_torques(fmus, robot):
         tau = pin.rnea(model, data, qr, qdr, qddr).copy()
         unit.set("tau_j", tau)
         unit.step(h)
-        sol = solve_ivp(
-            lambda _, s: np.concatenate([s[6:], pin.aba(model, data, s[:6], s[6:], tau)]),
-            (0.0, h),
-            x,
-            method="DOP853",
-            rtol=1e-12,
-            atol=1e-12,
-        )
-        x = sol.y[:, -1]
+        x = _held(model, data, x, tau, h, rtol=1e-12)
         worst = max(worst, float(np.abs(unit.get("q") - x[:6]).max()))
     unit.close()
     assert worst <= 1e-6
@@ -244,15 +250,7 @@ def _closed_loop(fmus, robot, Ts, payload=0.0, t_end=2.0):
             v = qdd_d + 100.0 * (q_d - x[:6]) + 20.0 * (qd_d - x[6:])
             by_hand = M @ v + pin.nonLinearEffects(model, data, x[:6], x[6:])
             torque_gap = max(torque_gap, float(np.abs(tau - by_hand).max()))
-        sol = solve_ivp(
-            lambda _, s: np.concatenate([s[6:], pin.aba(model, data, s[:6], s[6:], tau)]),
-            (0, Ts),
-            x,
-            method="DOP853",
-            rtol=1e-11,
-            atol=1e-12,
-        )
-        x = sol.y[:, -1]
+        x = _held(model, data, x, tau, Ts, rtol=1e-11)
     ctl.close()
     return worst, torque_gap
 

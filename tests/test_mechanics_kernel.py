@@ -291,9 +291,10 @@ def test_an_input_beyond_its_physical_range_is_refused(unzipped, name, value, bo
     native.close()
 
 
-def _discarded_in_time(native: Driven, deadline: float) -> str:
+def _discarded_in_time(native: Driven, deadline: float, starts: str, holds: str) -> None:
     """The next step is fmi2Discard, within ``deadline`` seconds, leaving the outputs as they
-    were and the instance in stepFailed; its message."""
+    were and the instance in stepFailed, with a message that starts with ``starts`` and holds
+    ``holds``; the instance closed after."""
     names = [n for n in native.vars if native.vars[n].causality == "output"]
     before = native.fmu.getReal([native.vr[n] for n in names])
     start = time.perf_counter()
@@ -307,7 +308,9 @@ def _discarded_in_time(native: Driven, deadline: float) -> str:
     assert native.fmu.getReal([native.vr[n] for n in names]) == before
     with pytest.raises(FMICallException):
         native.fmu.doStep(native.t, 1e-3)  # step failed: only gets, terminate, reset
-    return message
+    assert message.startswith(starts), message
+    assert holds in message, message
+    native.close()
 
 
 def test_a_step_that_cannot_meet_its_tolerance_is_discarded_in_time(unzipped, tmp_path):
@@ -317,13 +320,13 @@ def test_a_step_that_cannot_meet_its_tolerance_is_discarded_in_time(unzipped, tm
     the outputs as they were; the reference raises on the same step."""
     inputs = _held_torque_inputs(Q0, law=(30.0, 0.001, 20.0, 0.05))
     native, plain = _pair(unzipped, tmp_path, {"q0": Q0, "qd0": QD0, "tolerance": 1e-300}, inputs)
-    message = _discarded_in_time(native, deadline=0.5)
-    assert message.startswith(
-        "fmi2DoStep: the step from t = 0 s (h = 0.001 s) failed: the "
-        "error control asked for a sub-step of "
+    _discarded_in_time(
+        native,
+        0.5,
+        "fmi2DoStep: the step from t = 0 s (h = 0.001 s) failed: the error control asked for a "
+        "sub-step of ",
+        "below 1e-12 of the step, at 0 s into it (last rejected sub-step: joint ",
     )
-    assert "below 1e-12 of the step, at 0 s into it (last rejected sub-step: joint " in message
-    native.close()
     with pytest.raises(FmuError, match="below 1e-12 of the step, at 0 s into it"):
         plain.do_step(0.0, 1e-3)
 
@@ -352,13 +355,13 @@ def test_the_count_of_sub_steps_is_capped(unzipped):
     )
     for _ in range(422):
         native.step(1e-3)
-    message = _discarded_in_time(native, deadline=1.0)
-    assert message.startswith(
-        "fmi2DoStep: the step from t = 0.422 s (h = 0.001 s) failed: "
-        "10000 sub-steps reached only 0.000"
+    _discarded_in_time(
+        native,
+        1.0,
+        "fmi2DoStep: the step from t = 0.422 s (h = 0.001 s) failed: 10000 sub-steps reached "
+        "only 0.000",
+        "of the 0.001 s step (last rejected sub-step: joint ",
     )
-    assert "of the 0.001 s step (last rejected sub-step: joint " in message
-    native.close()
 
 
 @pytest.mark.parametrize(
