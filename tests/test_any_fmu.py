@@ -15,54 +15,38 @@ import fmpy
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
-from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 
 from c_fmus import COUNTER_C, COUNTER_XML, FEEDTHROUGH_C, FEEDTHROUGH_XML, build_fmu
 from fmu_helpers import Driven
+from helpers_mcap import decoded, metadata, scenario
 from fmpy.fmi1 import FMICallException
-from cosim.app import locations
-from cosim.app.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, main
-
-
-@pytest.fixture
-def cosim(monkeypatch, capsys):
-    """main(args) -> (exit code, stdout, stderr); the twin's FMUs are not built."""
-    monkeypatch.setattr(locations, "build_stale_fmus", lambda *_: [])
-
-    def run(*args):
-        code = main([str(a) for a in args])
-        out, err = capsys.readouterr()
-        assert "Traceback" not in err
-        return code, out, err
-
-    return run
-
-
-def scenario(tmp_path, text: str, name: str = "s.yaml"):
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
-def decoded(path) -> dict[str, list[tuple[int, object]]]:
-    """topic -> [(log time, message)] of every message, decoded by the standard decoders
-    (any message they cannot decode raises)."""
-    out: dict[str, list] = {}
-    with open(path, "rb") as handle:
-        reader = make_reader(handle, decoder_factories=[Ros2Decoders(), ProtobufDecoders()])
-        for _, channel, message, value in reader.iter_decoded_messages(log_time_order=False):
-            out.setdefault(channel.topic, []).append((message.log_time, value))
-    return out
-
-
-def run_metadata(path) -> dict:
-    with open(path, "rb") as handle:
-        return {m.name: m.metadata for m in make_reader(handle).iter_metadata()}["run"]
+from cosim.app.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 
 
 def field(messages, name: str) -> np.ndarray:
     return np.array([getattr(value, name) for _, value in messages])
+
+
+def run_ok(cosim, path, out, *settings: str) -> dict:
+    """`cosim run path -o out --set setting ...` exits 0: the recording, decoded."""
+    code, _, err = cosim("run", path, "-o", out, *[w for s in settings for w in ("--set", s)])
+    assert code == EXIT_OK, err
+    return decoded(out)
+
+
+def counts_as_fmpy(tmp_path, cosim, name: str, fmu, unit: str, step: float) -> str:
+    """A scenario ``name`` of one counter ``unit`` (``fmu``) over 0.5 s at ``step`` runs and
+    records the counts fmpy computes; its text (the unit on line 5)."""
+    text = f"""
+name: {name}
+stop_time: 0.5
+units:
+  {unit}: {{fmu: {fmu}, step: {step}}}
+"""
+    topics = run_ok(cosim, scenario(tmp_path, text), tmp_path / "r.mcap")
+    reference = fmpy.simulate_fmu(str(fmu), stop_time=0.5, step_size=step, output_interval=step)
+    assert np.array_equal(field(topics[f"/{unit}"], "count"), reference["count"])
+    return text
 
 
 def test_integer_and_boolean_outputs_equal_fmpy_with_parameters_from_yaml_and_set(
@@ -77,9 +61,7 @@ units:
   counter: {{fmu: {small_fmus["counter"]}, step: 0.1, parameters: {{limit: 20}}}}
 """,
     )
-    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap", "--set", "counter.increment=3")
-    assert code == EXIT_OK, err
-    topics = decoded(tmp_path / "r.mcap")
+    topics = run_ok(cosim, path, tmp_path / "r.mcap", "counter.increment=3")
     assert set(topics) == {"/counter"}
     reference = fmpy.simulate_fmu(
         str(small_fmus["counter"]),
@@ -132,18 +114,8 @@ events:
         "units.through.parameters.mode_in: expected an Enumeration item (off, slow, fast) "
         "or its value, got 'medium'"
     ) in err
-    code, _, err = cosim(
-        "run",
-        path,
-        "-o",
-        tmp_path / "r.mcap",
-        "--set",
-        "through.x_in=2.0",
-        "--set",
-        "through.mode_in=1",
-    )
-    assert code == EXIT_OK, err
-    through = decoded(tmp_path / "r.mcap")["/through"]
+    out = tmp_path / "r.mcap"
+    through = run_ok(cosim, path, out, "through.x_in=2.0", "through.mode_in=1")["/through"]
     times = np.array([t for t, _ in through]) / 1e9
     before, after = times < 0.55, times > 0.55  # the events act on the step from 0.5 s
     reference = fmpy.simulate_fmu(
@@ -183,9 +155,7 @@ connections:
   - a.y -> b.x_in
 """,
     )
-    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
-    assert code == EXIT_OK, err
-    topics = decoded(tmp_path / "r.mcap")
+    topics = run_ok(cosim, path, tmp_path / "r.mcap")
     count = fmpy.simulate_fmu(
         str(small_fmus["counter"]),
         stop_time=1.0,
@@ -227,9 +197,7 @@ units:
 connections: [counter.count -> sink.u]
 """,
     )
-    code, _, err = cosim("run", path, "-o", tmp_path / "r.mcap")
-    assert code == EXIT_OK, err
-    assert set(decoded(tmp_path / "r.mcap")) == {"/counter"}
+    assert set(run_ok(cosim, path, tmp_path / "r.mcap")) == {"/counter"}
 
 
 def _auto_connect_fmus(folder) -> dict:
@@ -292,20 +260,7 @@ def test_auto_connect_joins_only_one_fitting_output_of_the_same_name(tmp_path, s
 
 
 def test_a_declared_fixed_step_must_be_the_step(tmp_path, cosim, small_fmus):
-    text = f"""
-name: fixed
-stop_time: 0.5
-units:
-  counter: {{fmu: {small_fmus["fixed"]}, step: 0.05}}
-"""
-    code, _, err = cosim("run", scenario(tmp_path, text), "-o", tmp_path / "r.mcap")
-    assert code == EXIT_OK, err
-    reference = fmpy.simulate_fmu(
-        str(small_fmus["fixed"]), stop_time=0.5, step_size=0.05, output_interval=0.05
-    )
-    assert np.array_equal(
-        field(decoded(tmp_path / "r.mcap")["/counter"], "count"), reference["count"]
-    )
+    text = counts_as_fmpy(tmp_path, cosim, "fixed", small_fmus["fixed"], "counter", 0.05)
     unit = Driven(small_fmus["fixed"])
     with pytest.raises(FMICallException):  # the FMU itself refuses another step
         unit.step(0.1)
@@ -342,7 +297,7 @@ units:
     assert "counter: fmi2DoStep returned fmi2Discard at t = 0.3 s" in err
     assert "cannot step past t = 0.35 s (asked for 0.4 s)" in err
     assert not (tmp_path / "r.mcap.part").exists()
-    run = run_metadata(tmp_path / "r.mcap")
+    run = metadata(tmp_path / "r.mcap")["run"]
     assert run["status"] == "failed" and "fmi2Discard" in run["reason"]
     assert run["failed_unit"] == "counter" and run["failed_time_s"] == "0.3"
     topics = decoded(tmp_path / "r.mcap")
@@ -358,20 +313,7 @@ units:
 def test_an_fmu_instantiable_once_per_process_refuses_a_second_instance(
     tmp_path, cosim, small_fmus
 ):
-    one = f"""
-name: once
-stop_time: 0.5
-units:
-  first: {{fmu: {small_fmus["once"]}, step: 0.1}}
-"""
-    code, _, err = cosim("run", scenario(tmp_path, one), "-o", tmp_path / "r.mcap")
-    assert code == EXIT_OK, err
-    reference = fmpy.simulate_fmu(
-        str(small_fmus["once"]), stop_time=0.5, step_size=0.1, output_interval=0.1
-    )
-    assert np.array_equal(
-        field(decoded(tmp_path / "r.mcap")["/first"], "count"), reference["count"]
-    )
+    one = counts_as_fmpy(tmp_path, cosim, "once", small_fmus["once"], "first", 0.1)
     two = one + f"  second: {{fmu: {small_fmus['once']}, step: 0.1}}\n"
     code, _, err = cosim("validate", scenario(tmp_path, two, "two.yaml"))
     assert code == EXIT_USAGE
@@ -605,18 +547,8 @@ units:
   through: {{fmu: {small_fmus["feedthrough"]}, step: 0.1}}
 """,
     )
-    code, _, err = cosim(
-        "run",
-        path,
-        "-o",
-        tmp_path / "r.mcap",
-        "--set",
-        "through.flag_in=false",
-        "--set",
-        "through.label_in=from the command line",
-    )
-    assert code == EXIT_OK, err
-    through = decoded(tmp_path / "r.mcap")["/through"]
+    settings = ("through.flag_in=false", "through.label_in=from the command line")
+    through = run_ok(cosim, path, tmp_path / "r.mcap", *settings)["/through"]
     assert set(field(through, "label_out")) == {"got from the command line"}
     assert not field(through, "flag_out").any()  # its start value is true
     code, _, err = cosim("validate", path, "--set", "through.flag_in=1")
