@@ -13,6 +13,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Reader
+from ruamel.yaml import YAML
 
 from cosim.app.cli import twin_application
 from master.mcap_writer import McapWriter
@@ -172,3 +174,97 @@ def test_events_replayed_from_a_file_are_applied_and_recorded(recordings):
     w_ext = {t: m["w_ext"] for topic, t, _, m in messages if topic == "/mechanics"}
     assert all(w_ext[t] == 0.0 for t in w_ext if t <= 20_000_000)
     assert w_ext[21_000_000] != 0.0
+
+
+def test_a_bag_of_two_events_has_their_count_start_and_duration(tmp_path):
+    """The rosbag2 fields of a recording of two messages at 20 and 30 ms (events_file), each
+    derived by hand: 2 messages from 20 ms on, lasting 10 ms, in the bag and in its one file;
+    rosbags' Reader reads that range (its end 1 ns past the last message) and the count."""
+    recording = events_file(tmp_path / "events.mcap")
+    path = write_bag(recording, tmp_path / "bag")
+    info = YAML(typ="safe").load(path.read_text())["rosbag2_bagfile_information"]
+    span = {
+        "starting_time": {"nanoseconds_since_epoch": 20_000_000},
+        "duration": {"nanoseconds": 10_000_000},
+        "message_count": 2,
+    }
+    assert {key: info[key] for key in span} == span
+    assert info["files"] == [{"path": "events.mcap", **span}]
+    with Reader(path.parent) as reader:
+        assert (reader.start_time, reader.end_time) == (20_000_000, 30_000_001)
+        assert [(c.topic, c.msgcount) for c in reader.connections] == [("/events", 2)]
+
+
+def test_a_bag_goes_over_its_own_export_or_beside_its_recording_only(tmp_path):
+    """The folder may hold this recording's earlier export (its metadata.yaml and file) or the
+    recording alone (-o its own folder); with anything more, or with another file of the
+    same name, the export is refused and the folder left as it was."""
+    recording = events_file(tmp_path / "events.mcap")
+    bag = tmp_path / "bag"
+    write_bag(recording, bag)
+    write_bag(recording, bag)  # over its own earlier export
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    write_bag(events_file(alone / "events.mcap"), alone)
+    for folder in (bag, alone):
+        with Reader(folder) as reader:
+            assert reader.message_count == 2, folder
+    for name in ("a", "b", "c", "d", "notes.txt"):  # 7 entries, the first 5 named
+        (bag / name).write_text("mine\n")
+    other = tmp_path / "other"
+    other.mkdir()
+    events_file(other / "events.mcap")  # the same name, not this recording
+    for folder in (bag, other):
+        before = {p.name: p.read_bytes() for p in folder.iterdir()}
+        with pytest.raises(BagError, match="not an earlier export of events.mcap") as error:
+            write_bag(recording, folder)
+        shown = "a, b, c, d, events.mcap, ..." if folder == bag else "events.mcap"
+        assert f"not empty ({shown}) and" in str(error.value)
+        assert {p.name: p.read_bytes() for p in folder.iterdir()} == before, folder
+
+
+def plain_mcap(path: Path, schema_encoding: str | None, statistics: bool = True) -> Path:
+    """A ros2-profile MCAP of mcap's own writer: one CDR channel /x of one message, with a
+    schema of ``schema_encoding`` (None: no schema), with or without its statistics."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as stream:
+        writer = Writer(stream, use_statistics=statistics)
+        writer.start(profile="ros2", library="test")
+        schema_id = 0
+        if schema_encoding is not None:
+            schema_id = writer.register_schema("std_msgs/msg/Empty", schema_encoding, b"")
+        channel = writer.register_channel("/x", "cdr", schema_id)
+        writer.add_message(channel, log_time=1, data=b"\x00\x01\x00\x00", publish_time=1)
+        writer.finish()
+    return path
+
+
+def test_a_recording_without_statistics_or_a_ros2msg_schema_is_refused(tmp_path):
+    bag = tmp_path / "bag"
+    with pytest.raises(BagError, match="has no summary"):
+        write_bag(plain_mcap(tmp_path / "a.mcap", "ros2msg", statistics=False), bag)
+    for encoding in ("ros2idl", None):
+        with pytest.raises(BagError, match="channel /x is cdr without a ros2msg schema"):
+            write_bag(plain_mcap(tmp_path / "b.mcap", encoding), bag)
+    assert not bag.exists()
+
+
+def test_a_bag_of_no_messages_starts_at_0_and_lasts_0(tmp_path):
+    """rosbag2's fields for an empty recording (by hand): no messages, no time range."""
+    empty = tmp_path / "empty.mcap"
+    with open(empty, "wb") as stream:
+        writer = McapWriter(stream)
+        writer.start(profile="ros2", library="test")
+        writer.finish()
+    info = YAML(typ="safe").load(write_bag(empty, tmp_path / "bag").read_text())
+    info = info["rosbag2_bagfile_information"]
+    span = {
+        "starting_time": {"nanoseconds_since_epoch": 0},
+        "duration": {"nanoseconds": 0},
+        "message_count": 0,
+    }
+    assert {key: info[key] for key in span} == span
+    assert info["files"] == [{"path": "empty.mcap", **span}]
+    with Reader(tmp_path / "bag") as reader:
+        assert (reader.message_count, reader.duration, list(reader.connections)) == (0, 0, [])
