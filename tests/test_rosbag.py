@@ -223,9 +223,12 @@ def test_a_bag_goes_over_its_own_export_or_beside_its_recording_only(tmp_path):
         assert {p.name: p.read_bytes() for p in folder.iterdir()} == before, folder
 
 
-def plain_mcap(path: Path, schema_encoding: str | None, statistics: bool = True) -> Path:
-    """A ros2-profile MCAP of mcap's own writer: one CDR channel /x of one message, with a
-    schema of ``schema_encoding`` (None: no schema), with or without its statistics."""
+def plain_mcap(
+    path: Path, schema_encoding: str | None, statistics: bool = True, encoding: str = "cdr"
+) -> Path:
+    """A ros2-profile MCAP of mcap's own writer: one channel /x (messages ``encoding``) of one
+    message, with a schema of ``schema_encoding`` (None: no schema), with or without its
+    statistics."""
     from mcap.writer import Writer
 
     with open(path, "wb") as stream:
@@ -234,7 +237,7 @@ def plain_mcap(path: Path, schema_encoding: str | None, statistics: bool = True)
         schema_id = 0
         if schema_encoding is not None:
             schema_id = writer.register_schema("std_msgs/msg/Empty", schema_encoding, b"")
-        channel = writer.register_channel("/x", "cdr", schema_id)
+        channel = writer.register_channel("/x", encoding, schema_id)
         writer.add_message(channel, log_time=1, data=b"\x00\x01\x00\x00", publish_time=1)
         writer.finish()
     return path
@@ -247,6 +250,8 @@ def test_a_recording_without_statistics_or_a_ros2msg_schema_is_refused(tmp_path)
     for encoding in ("ros2idl", None):
         with pytest.raises(BagError, match="channel /x is cdr without a ros2msg schema"):
             write_bag(plain_mcap(tmp_path / "b.mcap", encoding), bag)
+    with pytest.raises(BagError, match="channel /x is json without a ros2msg schema"):
+        write_bag(plain_mcap(tmp_path / "c.mcap", "ros2msg", encoding="json"), bag)
     assert not bag.exists()
 
 
@@ -268,3 +273,42 @@ def test_a_bag_of_no_messages_starts_at_0_and_lasts_0(tmp_path):
     assert info["files"] == [{"path": "empty.mcap", **span}]
     with Reader(tmp_path / "bag") as reader:
         assert (reader.message_count, reader.duration, list(reader.connections)) == (0, 0, [])
+
+
+def test_another_bags_metadata_in_the_folder_is_left_alone(tmp_path):
+    """A folder holding only another bag's metadata.yaml (naming a.mcap) is no earlier export
+    of events.mcap: refused, the file unchanged (rosbag2 names a bag's files in it)."""
+    recording = events_file(tmp_path / "events.mcap")
+    folder = tmp_path / "bag"
+    folder.mkdir()
+    theirs = "rosbag2_bagfile_information:\n  version: 5\n  relative_file_paths: [a.mcap]\n"
+    (folder / "metadata.yaml").write_text(theirs)
+    with pytest.raises(BagError, match="not empty \\(metadata.yaml\\) and not an earlier"):
+        write_bag(recording, folder)
+    assert [p.name for p in folder.iterdir()] == ["metadata.yaml"]
+    assert (folder / "metadata.yaml").read_text() == theirs
+
+
+# the keys rosbag2's reader requires of a metadata.yaml from each version on
+# (rosbag2_storage/include/rosbag2_storage/yaml.hpp, convert<BagMetadata>::decode)
+ROSBAG2_REQUIRED_FROM = {
+    1: {"version", "storage_identifier", "relative_file_paths", "duration", "starting_time"},
+    2: {"message_count", "topics_with_message_count"},
+    3: {"compression_format", "compression_mode"},
+    5: {"files"},
+    6: {"custom_data"},
+    8: {"ros_distro"},
+}
+
+
+def test_the_bags_version_is_the_one_its_keys_are_of(tmp_path):
+    """The metadata declares the version whose keys it holds: every key rosbag2 requires up to
+    it, none it requires from a later one (a version 6 reader would want custom_data)."""
+    info = YAML(typ="safe").load(
+        write_bag(events_file(tmp_path / "e.mcap"), tmp_path / "b").read_text()
+    )
+    info = info["rosbag2_bagfile_information"]
+    held = [v for v, keys in ROSBAG2_REQUIRED_FROM.items() if keys <= info.keys()]
+    newest = max(v for v in held if all(u in held for u in ROSBAG2_REQUIRED_FROM if u <= v))
+    later = min(v for v in ROSBAG2_REQUIRED_FROM if v > newest)
+    assert newest <= info["version"] < later
