@@ -63,7 +63,7 @@ TESTS = {
         "tests/test_ssp.py::test_base_step_and_decimation_survive_the_round_trip",
     ),
     "master/ssp_import.py": ("tests/test_ssp_input.py", "tests/test_ssp.py"),
-    "master/ssp_archive.py": ("tests/test_ssp_input.py",),
+    "master/ssp_archive.py": ("tests/test_ssp_archive.py", "tests/test_ssp_input.py"),
     "master/system.py": ("tests/test_any_fmu.py", "tests/test_validation.py"),
     "master/recorder.py": ("tests/test_recorder.py", "tests/test_any_fmu.py"),
     "cosim/app/import_log.py": ("tests/test_import.py",),
@@ -110,6 +110,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "{**unit.model_dump(exclude=IN_SSP_UNIT ^ unit.external_only_keys()), **extra}",
     ): "the two key sets are disjoint (fmu, parameters, inputs; external and its keys): "
     "^ is their union",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min(2*20, left + 1))",
+    ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "
+    "size checked after each chunk as before",
 }
 
 
