@@ -200,7 +200,7 @@ MUTATIONS = (
     ),
     Mutation(
         "tf_parent_and_child_swapped",
-        "master/viewer.py",
+        "master/viewer_messages.py",
         "        cdr.string(parent)\n        cdr.string(child)\n",
         "        cdr.string(child)\n        cdr.string(parent)\n",
         _t("test_viewer.py", "test_tf_message_encoder_writes_what_the_ros2_library_writes"),
