@@ -13,7 +13,8 @@ on the unmutated copy: they must pass, or a kill would mean nothing.
     python benchmarks/mutations.py stribeck_c ...   # only these (by name)
     python benchmarks/mutations.py --list
 
-Exit 0 when every mutation is killed, 1 otherwise, 2 (before anything runs) when any
+Exit 0 when every mutation is killed, 1 otherwise, 2 (before anything runs, also with ``--list``,
+which the suite runs) when any
 mutation's ``old`` text does not occur exactly once in its file.
 """
 
@@ -534,9 +535,9 @@ MUTATIONS = (
     ),
     Mutation(
         "negative_gains_allowed",
-        "fmu_sources/controller/__init__.py",
-        "min=0.0,\n            max=1e7,",
-        "min=-1e7,\n            max=1e7,",
+        "fmu_sources/controller/variables.yaml",
+        "min: 0.0\n    max: 1.0e7",
+        "min: -1.0e7\n    max: 1.0e7",
         _t("test_controller_fmu.py", "test_values_outside_the_table_ranges_are_refused"),
     ),
     Mutation(
@@ -829,16 +830,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.list:
         for m in MUTATIONS:
             print(f"{m.name:40s} {m.file}")
-        return 0
-    unknown = [n for n in args.names if n not in by_name]
-    if unknown:
-        parser.error(f"unknown mutation(s) {', '.join(unknown)}; see --list")
-    chosen = [by_name[n] for n in args.names] if args.names else list(MUTATIONS)
+    else:
+        unknown = [n for n in args.names if n not in by_name]
+        if unknown:
+            parser.error(f"unknown mutation(s) {', '.join(unknown)}; see --list")
     problems = stale(ROOT)
     if problems:  # every mutation, not only the chosen: a stale one is a bug of this list
         print("\n".join(problems), file=sys.stderr)
         print(f"{len(problems)} stale mutation(s): retarget them first", file=sys.stderr)
         return 2
+    if args.list:
+        return 0
+    chosen = [by_name[n] for n in args.names] if args.names else list(MUTATIONS)
 
     with tempfile.TemporaryDirectory(prefix="cosim_mutations_") as tmp:
         copy = Path(tmp) / "repo"
