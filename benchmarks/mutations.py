@@ -13,9 +13,9 @@ on the unmutated copy: they must pass, or a kill would mean nothing.
     python benchmarks/mutations.py stribeck_c ...   # only these (by name)
     python benchmarks/mutations.py --list
 
-Exit 0 when every mutation is killed, 1 otherwise, 2 (before anything runs, also with ``--list``,
-which the suite runs) when any
-mutation's ``old`` text does not occur exactly once in its file.
+Exit 0 when every mutation is killed, 1 otherwise, 2 (before anything runs, and also with
+``--list``, which the suite runs) when any mutation's ``old`` text does not occur exactly once
+in its file.
 """
 
 from __future__ import annotations
