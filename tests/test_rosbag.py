@@ -176,20 +176,25 @@ def test_events_replayed_from_a_file_are_applied_and_recorded(recordings):
     assert w_ext[21_000_000] != 0.0
 
 
+def assert_bag_span(metadata: Path, file: str, start_ns: int, duration_ns: int, count: int):
+    """The bag's metadata.yaml gives the span and count, for the bag and for its one file."""
+    info = YAML(typ="safe").load(metadata.read_text())["rosbag2_bagfile_information"]
+    span = {
+        "starting_time": {"nanoseconds_since_epoch": start_ns},
+        "duration": {"nanoseconds": duration_ns},
+        "message_count": count,
+    }
+    assert {key: info[key] for key in span} == span
+    assert info["files"] == [{"path": file, **span}]
+
+
 def test_a_bag_of_two_events_has_their_count_start_and_duration(tmp_path):
     """The rosbag2 fields of a recording of two messages at 20 and 30 ms (events_file), each
     derived by hand: 2 messages from 20 ms on, lasting 10 ms, in the bag and in its one file;
     rosbags' Reader reads that range (its end 1 ns past the last message) and the count."""
     recording = events_file(tmp_path / "events.mcap")
     path = write_bag(recording, tmp_path / "bag")
-    info = YAML(typ="safe").load(path.read_text())["rosbag2_bagfile_information"]
-    span = {
-        "starting_time": {"nanoseconds_since_epoch": 20_000_000},
-        "duration": {"nanoseconds": 10_000_000},
-        "message_count": 2,
-    }
-    assert {key: info[key] for key in span} == span
-    assert info["files"] == [{"path": "events.mcap", **span}]
+    assert_bag_span(path, "events.mcap", start_ns=20_000_000, duration_ns=10_000_000, count=2)
     with Reader(path.parent) as reader:
         assert (reader.start_time, reader.end_time) == (20_000_000, 30_000_001)
         assert [(c.topic, c.msgcount) for c in reader.connections] == [("/events", 2)]
@@ -262,15 +267,7 @@ def test_a_bag_of_no_messages_starts_at_0_and_lasts_0(tmp_path):
         writer = McapWriter(stream)
         writer.start(profile="ros2", library="test")
         writer.finish()
-    info = YAML(typ="safe").load(write_bag(empty, tmp_path / "bag").read_text())
-    info = info["rosbag2_bagfile_information"]
-    span = {
-        "starting_time": {"nanoseconds_since_epoch": 0},
-        "duration": {"nanoseconds": 0},
-        "message_count": 0,
-    }
-    assert {key: info[key] for key in span} == span
-    assert info["files"] == [{"path": "empty.mcap", **span}]
+    assert_bag_span(write_bag(empty, tmp_path / "bag"), "empty.mcap", 0, 0, 0)
     with Reader(tmp_path / "bag") as reader:
         assert (reader.message_count, reader.duration, list(reader.connections)) == (0, 0, [])
 
