@@ -150,12 +150,17 @@ def test_log_epoch_moves_every_log_time_and_stamp_only(recordings):
         assert message_2 == message, topic  # the rest is the same run
 
 
-def test_a_recording_that_is_not_ros2_is_refused(tmp_path):
-    old = tmp_path / "old.mcap"
-    with open(old, "wb") as stream:
+def empty_mcap(path: Path, profile: str) -> Path:
+    """An MCAP of no channels and no messages, with this profile."""
+    with open(path, "wb") as stream:
         writer = McapWriter(stream)
-        writer.start(profile="", library="test")
+        writer.start(profile=profile, library="test")
         writer.finish()
+    return path
+
+
+def test_a_recording_that_is_not_ros2_is_refused(tmp_path):
+    old = empty_mcap(tmp_path / "old.mcap", profile="")
     with pytest.raises(BagError, match="profile ''"):
         write_bag(old, tmp_path / "bag")
     with pytest.raises(BagError, match="cannot read"):
@@ -262,11 +267,7 @@ def test_a_recording_without_statistics_or_a_ros2msg_schema_is_refused(tmp_path)
 
 def test_a_bag_of_no_messages_starts_at_0_and_lasts_0(tmp_path):
     """rosbag2's fields for an empty recording (by hand): no messages, no time range."""
-    empty = tmp_path / "empty.mcap"
-    with open(empty, "wb") as stream:
-        writer = McapWriter(stream)
-        writer.start(profile="ros2", library="test")
-        writer.finish()
+    empty = empty_mcap(tmp_path / "empty.mcap", profile="ros2")
     assert_bag_span(write_bag(empty, tmp_path / "bag"), "empty.mcap", 0, 0, 0)
     with Reader(tmp_path / "bag") as reader:
         assert (reader.message_count, reader.duration, list(reader.connections)) == (0, 0, [])
