@@ -67,7 +67,11 @@ TESTS = {
     "master/system.py": ("tests/test_any_fmu.py", "tests/test_validation.py"),
     "master/recorder.py": ("tests/test_recorder.py", "tests/test_any_fmu.py"),
     "cosim/app/import_log.py": ("tests/test_import.py",),
-    "cosim/identification": ("tests/test_identify.py",),
+    "cosim/identification": (  # tests/test_identify.py's simulated runs take minutes
+        "tests/test_identify_exact.py",
+        "tests/test_identify.py::test_newey_west_gives_the_long_run_variance_of_correlated_scores",
+        "tests/test_identify.py::test_inverse_dynamics_counts_the_rotor_inertia_once",
+    ),
     "fmu_sources/user_unit.py": ("tests/test_user_unit.py", "tests/test_user_unit_checks.py"),
 }
 

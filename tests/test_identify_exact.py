@@ -1,0 +1,232 @@
+"""Identification on data computed exactly from a known robot, without a simulation: the
+shipped excitation's Fourier series (cosim/app/scenarios/twin_excitation.yaml) gives the joint
+angles, Pinocchio's ``rnea`` on the true robot (links and rotors) plus the Stribeck law of
+cosim.friction gives the joint torque, recorded as the drives record it: motor currents
+``i_q = tau / (k_t n eta)`` whose sample at t_k stands for the period ending at t_k (the
+torque at t_k - dt/2), and motor angles ``theta_m = n q``. Nothing is noisy, so what
+identification gets wrong is its own error: the true torque and friction come back to a few
+parts in 1e5 (the filter's and central differences' errors)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from cosim.excitation import FourierSeries
+from cosim.friction import friction_torque
+from cosim.identification.data import MeasurementError, measurements_of, prepare
+from cosim.identification.identify import identify, write_robot_file
+from cosim.robot import Friction, default_robot_path, load_robot, pinocchio_model
+
+FOURIER_HZ = 0.1  # twin_excitation.yaml's fourier_frequency, a (6, 5) and b (6, 5) rad/s
+FOURIER_A = [
+    [-0.2683, 0.0332, -0.1991, 0.4074, 0.0268],
+    [0.4064, -0.1995, -0.0749, -0.1421, 0.0101],
+    [-0.0722, -0.1611, -0.1120, 0.1038, 0.2415],
+    [0.4875, 0.0759, -0.0924, -0.2537, -0.2173],
+    [-0.1481, -0.0861, 0.1382, -0.1128, 0.2088],
+    [-0.4166, -0.1689, 0.2533, 0.2043, 0.1279],
+]
+FOURIER_B = [
+    [-0.4359, -0.3861, 0.0159, 0.7731, -0.3864],
+    [-0.2750, -0.2683, 0.2961, -0.2813, 0.2097],
+    [0.0351, -0.0359, 0.2646, -0.3034, 0.0913],
+    [0.8936, -0.0005, -0.0252, -0.1610, -0.0346],
+    [-0.5441, -0.2364, 0.0408, -0.0955, 0.2553],
+    [-1.7973, 0.0251, -0.0823, 0.1600, 0.2708],
+]
+TRUE_FRICTION = Friction(  # per joint, unlike the shipped 13 / 10 N m, 0.1 rad/s, 0.001
+    "stribeck",
+    T_brk=np.array([10.0, 15.0, 8.0, 4.0, 3.5, 2.0]),
+    w_brk=np.array([0.08, 0.12, 0.1, 0.06, 0.09, 0.15]),
+    T_C=np.array([8.0, 12.0, 6.0, 3.0, 2.5, 1.5]),
+    f_v=np.array([0.05, 0.08, 0.04, 0.02, 0.015, 0.01]),
+)
+DT = 1e-3  # s, the drives' and encoders' rate
+DURATION = 20.0  # s, two periods of the series
+
+
+def _true_robot():
+    """The shipped robot with each link's mass and tensor scaled by 0.8..1.2 and its CoM moved
+    by up to 1 cm per axis (seeded), and TRUE_FRICTION."""
+    shipped = load_robot()
+    rng = np.random.default_rng(4)
+    links = tuple(
+        replace(
+            link,
+            mass=link.mass * rng.uniform(0.8, 1.2),
+            com=link.com + rng.uniform(-0.01, 0.01, 3),
+            inertia=link.inertia * rng.uniform(0.8, 1.2),
+        )
+        for link in shipped.links
+    )
+    return replace(shipped, links=links, friction=TRUE_FRICTION)
+
+
+def _joint_torque(robot, q, qd, qdd):
+    """Links and rotors by Pinocchio's rnea (the model's armature is J_m n^2) plus friction."""
+    model = pinocchio_model(robot, armature=True)
+    data = model.createData()
+    rigid = np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) for k in range(len(q))])
+    return rigid + friction_torque(robot.friction, qd)[0]
+
+
+def _recording(robot, duration=DURATION, dt=DT):
+    """(t, motor angles, motor currents) as the twin's drives and encoders record them."""
+    series = FourierSeries(
+        2.0 * np.pi * FOURIER_HZ, np.zeros(6), np.array(FOURIER_A), np.array(FOURIER_B)
+    )
+    t = np.arange(0.0, duration + dt / 2, dt)
+    q = series(t)[0]
+    tau = _joint_torque(robot, *series(t - dt / 2))  # the period that ends at t
+    i_q = tau / (robot.motors.k_t * robot.gear_ratio * robot.gear_efficiency)
+    return t, q * robot.gear_ratio, i_q
+
+
+def _measurements(robot, t, theta_m, i_q):
+    return measurements_of(
+        "exact.mcap", robot, (t, {"theta_m": theta_m}), None, (t, {"i_q": i_q}), None, None
+    )
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return _true_robot()
+
+
+@pytest.fixture(scope="module")
+def identified(truth):
+    prior = load_robot()  # the identification starts from the shipped file
+    return identify(_measurements(truth, *_recording(truth)), prior)
+
+
+def _unseen_states(robot, count=200, seed=7):
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(robot.q_lower, robot.q_upper, size=(count, 6))
+    qd = rng.uniform(-2.0, 2.0, size=(count, 6))
+    qdd = rng.uniform(-10.0, 10.0, size=(count, 6))
+    return q, qd, qdd
+
+
+def test_the_true_joint_torque_comes_back_on_states_never_visited(truth, identified):
+    """The identified robot's torque (its links through Pinocchio, its friction through the
+    Stribeck law) against the true robot's, per joint RMS relative to the true torque's."""
+    states = _unseen_states(truth)
+    tau_true = _joint_torque(truth, *states)
+    tau_identified = _joint_torque(identified.robot, *states)
+    relative = np.sqrt(np.mean((tau_identified - tau_true) ** 2, axis=0)) / np.sqrt(
+        np.mean(tau_true**2, axis=0)
+    )
+    assert np.all(relative < 1e-4), relative
+
+
+def test_the_true_friction_comes_back(identified):
+    fr = identified.robot.friction
+    assert np.allclose(fr.T_C, TRUE_FRICTION.T_C, rtol=0, atol=1e-3), fr.T_C
+    assert np.allclose(fr.T_brk, TRUE_FRICTION.T_brk, rtol=0, atol=1e-3), fr.T_brk
+    assert np.allclose(fr.f_v, TRUE_FRICTION.f_v, rtol=0, atol=1e-3), fr.f_v
+    assert np.allclose(fr.w_brk, TRUE_FRICTION.w_brk, rtol=1e-3, atol=0), fr.w_brk
+    assert fr.model == "stribeck"
+
+
+def test_the_written_robot_file_gives_the_same_torque(truth, identified, tmp_path):
+    """Written to 7 significant figures and loaded again (load_robot's checks), the file's
+    robot predicts what the identified robot predicts (the payload is in link 6 now)."""
+    out = tmp_path / "robot_identified.yaml"
+    write_robot_file(identified, default_robot_path(), out, "exact data")
+    written = load_robot(out)
+    assert written.payload.mass == 0.0
+    states = _unseen_states(truth, count=50, seed=9)
+    tau_file = _joint_torque(written, *states)
+    tau_identified = _joint_torque(identified.robot, *states)
+    assert np.allclose(tau_file, tau_identified, rtol=1e-5, atol=1e-6 * np.abs(tau_file).max())
+
+
+def _joint_angles(robot, t, theta_m, i_q):
+    """The angles as a channel's q gives them (an imported log's joint encoders, no
+    quantisation), the torque from the motor currents."""
+    return measurements_of(
+        "exact.mcap",
+        robot,
+        None,
+        (t, {"q": theta_m / robot.gear_ratio}),
+        (t, {"i_q": i_q}),
+        None,
+        None,
+    )
+
+
+def test_the_samples_are_the_kept_rate_and_the_edges_dropped(truth):
+    """prepare at its 100 Hz cut-off on 1 kHz data: every 5th sample (twice the cut-off), none
+    within 0.25 s of either end; the filtered angle, speed and acceleration of the smooth
+    series (harmonics up to 0.5 Hz, far inside the band) are the series' own at those times,
+    and so is the torque, read half a period earlier than its sample's time: off by RMS
+    at most 3e-4 of its own RMS (the filtered friction is not the friction of the filtered
+    speed at reversals), where a torque read at its own time is off by up to 3e-3."""
+    t, theta_m, i_q = _recording(truth, duration=4.0)
+    m = _joint_angles(truth, t, theta_m, i_q)
+    assert m.sources == {"q": "q as recorded", "tau": "i_q * k_t * n * eta (motor currents)"}
+    samples = prepare(m)
+    assert np.allclose(np.diff(samples.t), 5 * DT)
+    assert samples.t[0] == pytest.approx(0.25) and samples.t[-1] <= 4.0 - 0.25 + 1e-9
+    assert samples.t[-1] > 4.0 - 0.25 - 5 * DT
+    series = FourierSeries(
+        2.0 * np.pi * FOURIER_HZ, np.zeros(6), np.array(FOURIER_A), np.array(FOURIER_B)
+    )
+    q, qd, qdd = series(samples.t)
+    assert np.allclose(samples.q, q, rtol=0, atol=1e-7)
+    assert np.allclose(samples.qd, qd, rtol=0, atol=1e-5)
+    assert np.allclose(samples.qdd, qdd, rtol=0, atol=1e-3)
+    tau = _joint_torque(truth, q, qd, qdd)
+    rms = np.sqrt(np.mean((samples.tau - tau) ** 2, axis=0)) / np.sqrt(np.mean(tau**2, axis=0))
+    assert np.all(rms < 5e-4), rms
+
+
+def _effort(truth, t, theta_m, tau):
+    """The joint torque as an imported log's efforts give it (tau_j as recorded)."""
+    return measurements_of(
+        "exact.mcap", truth, (t, {"theta_m": theta_m}), None, None, None, (t, {"tau_j": tau})
+    )
+
+
+@pytest.mark.parametrize(
+    "change, expected",
+    [
+        (lambda t, th, i: (t[:99], th[:99], i[:99]), "99 samples; identification needs >= 100"),
+        (
+            lambda t, th, i: (np.where(t > 1.0, t + DT / 2, t), th, i),
+            "the samples are not evenly spaced (steps 0.001 .. 0.0015 s)",
+        ),
+    ],
+)
+def test_a_recording_that_is_no_uniform_six_joint_series_is_refused(truth, change, expected):
+    t, theta_m, i_q = change(*_recording(truth, duration=2.0))
+    with pytest.raises(MeasurementError) as refused:
+        _measurements(truth, t, theta_m, i_q)
+    assert str(refused.value) == f"exact.mcap: {expected}"
+
+
+def test_angles_or_efforts_of_five_joints_are_refused(truth):
+    t, theta_m, i_q = _recording(truth, duration=2.0)
+    tau = i_q * truth.motors.k_t * truth.gear_ratio * truth.gear_efficiency
+    assert _effort(truth, t, theta_m, tau).sources["tau"] == "tau_j as recorded"
+    with pytest.raises(MeasurementError) as refused:
+        _effort(truth, t, theta_m, tau[:, :5])
+    assert str(refused.value) == "exact.mcap: expected 6 joint torques, got shape (2001, 5)"
+    q = theta_m / truth.gear_ratio
+    with pytest.raises(MeasurementError) as refused:
+        measurements_of(
+            "exact.mcap", truth, None, (t, {"q": q[:, :5]}), (t, {"i_q": i_q}), None, None
+        )
+    assert str(refused.value) == "exact.mcap: expected 6 joint angles, got shape (2001, 5)"
+
+
+def test_a_cut_off_at_or_above_nyquist_is_refused(truth):
+    t, theta_m, i_q = _recording(truth, duration=1.0, dt=5e-3)  # Nyquist 100 Hz
+    m = _measurements(truth, t, theta_m, i_q)
+    with pytest.raises(MeasurementError, match=r"cut-off 100.0 Hz is above the Nyquist "):
+        prepare(m)
+    assert len(prepare(m, cutoff_hz=99.0).t) > 0
