@@ -230,3 +230,146 @@ def test_a_cut_off_at_or_above_nyquist_is_refused(truth):
     with pytest.raises(MeasurementError, match=r"cut-off 100.0 Hz is above the Nyquist "):
         prepare(m)
     assert len(prepare(m, cutoff_hz=99.0).t) > 0
+
+
+def test_standard_deviations_are_those_of_the_correlated_noise_added(truth):
+    """The exact samples' torque plus AR(1) noise (correlation 0.5 between neighbouring
+    samples, 1e-3 of each joint's RMS torque): at the estimate's breakaway speeds and weights
+    the estimate is linear in the torque, theta = A^-1 W^T e (W the weighted regressor), so
+    its covariance is A^-1 W^T C W A^-1 with the noise's own covariance C (s_j^2 0.5^|k-l|,
+    summed here to the lag where 0.5^l is 1e-9). Newey-West's 9 lags (for 3900 samples)
+    recover 1 + 2 sum (1 - l/10) 0.5^l (l = 1..9) = 2.61 of the long-run variance's
+    (1 + 0.5) / (1 - 0.5) = 3: reported / true about sqrt(0.87) = 0.93; the white residuals'
+    A^-1 alone would give sqrt(1/3) = 0.58."""
+    from scipy.signal import lfilter
+
+    from cosim.identification.estimate import _Problem, estimate
+    from cosim.identification.regressor import BaseParameters
+
+    prior = load_robot()
+    base = BaseParameters.of(prior)
+    samples = prepare(_measurements(truth, *_recording(truth)))
+    K, rho = len(samples.t), 0.5
+    scale = 1e-3 * np.sqrt(np.mean(samples.tau**2, axis=0))
+    white = np.random.default_rng(5).normal(size=(K, 6)) * np.sqrt(1.0 - rho**2)
+    noise = lfilter([1.0], [1.0, -rho], white, axis=0) * scale
+    est = estimate(prior, base, replace(samples, tau=samples.tau + noise))
+
+    p = _Problem(prior, base, samples)
+    r = p.r
+    A = np.zeros((r + 18, r + 18))
+    B = np.zeros((r + 18, r + 18))  # W^T C W
+    stacked = []
+    for j, rows in enumerate(p.rows):
+        W = np.zeros((K, r + 18))  # joint j's weighted rows on the whole grid (0 if unused)
+        W[rows, :r] = p.Y[j]
+        W[rows, r + 3 * j : r + 3 * j + 3] = p.friction(j, est.w_brk[j])
+        W /= est.sigma[j]
+        A += W.T @ W
+        V = W * scale[j] / est.sigma[j]  # the weighted noise's standard deviation
+        B += V.T @ V
+        for lag in range(1, 31):
+            G = V[lag:].T @ V[:-lag]
+            B += rho**lag * (G + G.T)
+        stacked.append(W[rows])
+    # the condition number reported: of the weighted regressor with unit-norm columns
+    stacked = np.vstack(stacked)
+    unit = stacked / np.linalg.norm(stacked, axis=0)
+    assert est.condition_number == pytest.approx(np.linalg.cond(unit), rel=1e-6)
+    A_inv = np.linalg.inv(A)
+    cov = A_inv @ B @ A_inv
+    std = np.sqrt(np.diag(cov))
+    T_brk_std = [
+        np.sqrt(cov[r + 3 * j : r + 3 * j + 2, r + 3 * j : r + 3 * j + 2].sum()) for j in range(6)
+    ]
+    reported = np.concatenate([est.beta_std, est.T_C_std, est.f_v_std, est.T_brk_std])
+    true = np.concatenate([std[:r], std[r + 1 :: 3], std[r + 2 :: 3], T_brk_std])
+    ratio = reported / true
+    assert 0.85 < np.median(ratio) < 1.0, np.median(ratio)
+    assert np.all((ratio > 0.7) & (ratio < 1.2)), ratio
+
+
+def test_the_friction_columns_times_the_friction_parameters_are_the_stribeck_law():
+    """regressor.friction_columns (the excitation design's conditioning) against
+    cosim.friction's law: rows sample after sample, joint j's three columns (T_brk - T_C, T_C,
+    f_v) at 3 j .. 3 j + 2, zero elsewhere."""
+    from cosim.identification.regressor import friction_columns
+
+    fr = TRUE_FRICTION
+    qd = np.random.default_rng(2).uniform(-1.0, 1.0, size=(40, 6))
+    columns = friction_columns(qd, fr.w_brk)
+    assert columns.shape == (40 * 6, 18)
+    theta = np.column_stack([fr.T_brk - fr.T_C, fr.T_C, fr.f_v]).ravel()
+    expected = friction_torque(fr, qd)[0]
+    assert np.allclose((columns @ theta).reshape(40, 6), expected, rtol=1e-12, atol=1e-12)
+    for j in range(6):
+        own = np.zeros(18, bool)
+        own[3 * j : 3 * j + 3] = True
+        assert np.all(columns[j::6, ~own] == 0.0), j
+        assert np.array_equal(columns[j::6, 3 * j + 2], qd[:, j]), j
+
+
+def test_the_drives_torque_estimate_gives_the_same_samples_as_the_currents(truth):
+    """tau_m = k_t i_q (the drives' estimate): the joint torque n eta tau_m of either source."""
+    t, theta_m, i_q = _recording(truth, duration=2.0)
+    from_currents = _measurements(truth, t, theta_m, i_q)
+    tau_m = i_q * truth.motors.k_t
+    from_estimate = measurements_of(
+        "exact.mcap", truth, (t, {"theta_m": theta_m}), None, None, (t, {"tau_m": tau_m}), None
+    )
+    assert from_estimate.sources["tau"] == "tau_m * n * eta (drive torque estimate)"
+    assert np.allclose(from_estimate.tau, from_currents.tau, rtol=1e-12, atol=1e-12)
+    assert np.allclose(from_estimate.q, from_currents.q, rtol=0, atol=0)
+
+
+def test_a_recording_too_short_for_the_unknowns_is_refused_with_what_it_needs(truth):
+    """0.2 s at 1 kHz: prepare drops 0.25 s at each end and leaves no sample; 36 base
+    parameters and 3 friction parameters per joint are 54 unknowns, at 200 samples/s (twice
+    the 100 Hz cut-off) 0.27 s, so 0.77 s with the edges."""
+    with pytest.raises(MeasurementError) as refused:
+        identify(_measurements(truth, *_recording(truth, duration=0.2)), load_robot(), "x.mcap")
+    assert str(refused.value) == (
+        "x.mcap: 0.2 s of data leave 0 samples after dropping 0.25 s at each end (the filter's "
+        "edges); identification has 54 unknowns and needs as many samples, 0.27 s at 200 "
+        "samples/s: record at least 0.77 s"
+    )
+
+
+def test_the_full_parameters_are_named_link_by_link_from_1():
+    """Pinocchio's dynamic-parameter order per link, links 1..6 (docs/calibration.md)."""
+    from cosim.identification.regressor import parameter_names
+
+    names = parameter_names()
+    assert len(names) == 60
+    assert names[:3] == ["m[1]", "mc_x[1]", "mc_y[1]"]
+    assert names[9] == "I_zz[1]" and names[10] == "m[2]" and names[-1] == "I_zz[6]"
+
+
+def test_base_parameters_known_exactly_keep_a_prior_that_meets_them():
+    """Standard deviations of 0 (base parameters known exactly) and a prior whose base
+    parameters they are: the consistent set is the prior itself (its residual is 0 from the
+    start), not a division by zero."""
+    from cosim.identification.consistent import consistent_parameters, is_consistent
+    from cosim.identification.regressor import BaseParameters, inertial_parameters
+
+    prior = load_robot()
+    base = BaseParameters.of(prior)
+    phi_prior = inertial_parameters(prior)
+    beta = base.E @ phi_prior
+    phi = consistent_parameters(base.E, beta, np.zeros_like(beta), phi_prior)
+    assert is_consistent(phi)
+    assert np.allclose(phi, phi_prior, rtol=1e-9, atol=1e-12)
+
+
+def test_an_estimate_of_a_joint_with_9_usable_samples_is_refused(truth):
+    """Three friction unknowns per joint need rows to spare: fewer than 10 usable samples of a
+    joint are refused by the estimate itself (identify's check_joints refuses them first)."""
+    from cosim.identification.estimate import estimate
+    from cosim.identification.regressor import BaseParameters
+
+    prior = load_robot()
+    samples = prepare(_measurements(truth, *_recording(truth, duration=4.0)))
+    resolved = samples.resolved.copy()
+    resolved[np.flatnonzero(resolved[:, 5])[9:], 5] = False  # joint 6: 9 samples left
+    with pytest.raises(ValueError, match="a joint barely moves in this recording"):
+        estimate(prior, BaseParameters.of(prior), replace(samples, resolved=resolved))
