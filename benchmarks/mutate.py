@@ -72,7 +72,16 @@ TESTS = {
         "tests/test_identify.py::test_newey_west_gives_the_long_run_variance_of_correlated_scores",
         "tests/test_identify.py::test_inverse_dynamics_counts_the_rotor_inertia_once",
     ),
-    "fmu_sources/user_unit.py": ("tests/test_user_unit.py", "tests/test_user_unit_checks.py"),
+    "fmu_sources/user_unit.py": (  # not the tutorial's FMU (its build alone takes 12 s)
+        "tests/test_user_unit_checks.py",
+        "tests/test_user_unit.py::test_every_type_through_fmpy_simulate",
+        "tests/test_user_unit.py::test_an_error_in_the_step_stops_the_run_with_its_message",
+        "tests/test_user_unit.py::test_a_non_finite_output_stops_the_run_naming_it",
+        "tests/test_user_unit.py::test_a_bad_unit_file_is_refused_with_its_line",
+        "tests/test_user_unit.py::test_direct_feedthrough_recomputes_outputs_on_a_get",
+        "tests/test_user_unit.py::test_a_unit_subclassing_one_imported_from_another_module_is_the_one_unit",
+        "tests/test_user_unit.py::test_reading_a_variable_the_unit_does_not_declare_stops_the_run_naming_it",
+    ),
 }
 
 # (module, the mutant's new line, stripped) -> why no test can tell it from the original

@@ -345,3 +345,62 @@ def test_direct_feedthrough_recomputes_outputs_on_a_get(tmp_path):
         assert [d.name for d in outputs[0].dependencies] == ["u"]
     finally:
         unit.close()
+
+
+def test_a_unit_subclassing_one_imported_from_another_module_is_the_one_unit(tmp_path):
+    """Only the classes the file itself defines count: a Unit subclass it imports (here from
+    a module named after "_cosim_user_unit_..." in sort order) is its base, not a second
+    unit."""
+    import sys
+
+    from fmu_sources.user_unit import load_unit
+
+    _unit_file(
+        tmp_path,
+        """
+        from fmu_sources.user_unit import Unit, Var
+
+        class Base(Unit):
+            name = "base"
+            variables = [Var("y", "output", unit="1")]
+
+            def step(self, t, h):
+                self["y"] = t
+        """,
+        name="zz_shared_units.py",
+    )
+    path = _unit_file(
+        tmp_path,
+        """
+        from fmu_sources.user_unit import Var
+        from zz_shared_units import Base
+
+        class Mine(Base):
+            name = "mine"
+            variables = [Var("y", "output", unit="1"), Var("k", "parameter", "fixed", start=2.0)]
+        """,
+    )
+    sys.path.insert(0, str(tmp_path))
+    try:
+        unit = load_unit(path)
+    finally:
+        sys.path.remove(str(tmp_path))
+        sys.modules.pop("zz_shared_units", None)
+    assert unit.__name__ == "Mine" and unit.name == "mine"
+
+
+def test_reading_a_variable_the_unit_does_not_declare_stops_the_run_naming_it(tmp_path, fmu_dir):
+    path = _unit_file(
+        tmp_path,
+        """
+        from fmu_sources.user_unit import Unit, Var
+
+        class Lost(Unit):
+            name = "lost"
+            variables = [Var("y", "output", unit="1")]
+
+            def step(self, t, h):
+                self["y"] = self["u"]
+        """,
+    )
+    _run_stops(path, "lost", "l", r"l: no variable 'u' in Lost")

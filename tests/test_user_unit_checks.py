@@ -205,6 +205,10 @@ BAD_UNITS = {
         HEAD + "    default_step = float('inf')\n    variables = [Var('y', 'output')]\n" + STEP,
         r"3: A: default_step = inf: expected a step > 0 s or None",
     ),
+    "zero default_step": (  # a step of 0 s would never advance the unit
+        HEAD + "    default_step = 0.0\n    variables = [Var('y', 'output')]\n" + STEP,
+        r"3: A: default_step = 0\.0: expected a step > 0 s or None",
+    ),
     "variables": (HEAD + "    variables = 5\n" + STEP, r"3: variables = 5: expected a list of Var"),
     "step": (
         HEAD + "    variables = [Var('y', 'output')]\n    step = 5\n",
