@@ -65,7 +65,11 @@ TESTS = {
     "master/ssp_import.py": ("tests/test_ssp_input.py", "tests/test_ssp.py"),
     "master/ssp_archive.py": ("tests/test_ssp_archive.py", "tests/test_ssp_input.py"),
     "master/system.py": ("tests/test_any_fmu.py", "tests/test_validation.py"),
-    "master/recorder.py": ("tests/test_recorder.py", "tests/test_any_fmu.py"),
+    "master/recorder.py": (
+        "tests/test_recorder.py",
+        "tests/test_any_fmu.py",
+        "tests/test_master.py::test_native_loop_records_what_the_python_loop_records",
+    ),
     "cosim/app/import_log.py": ("tests/test_import.py",),
     "cosim/identification": (  # tests/test_identify.py's simulated runs take minutes
         "tests/test_identify_exact.py",
@@ -128,6 +132,30 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "chunk = src.read(min(2*20, left + 1))",
     ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "
     "size checked after each chunk as before",
+    (
+        "fmu_sources/user_unit.py",
+        "first = elements[ -1] if elements else v",
+    ): "every element kept has the kind of the array's first (a mismatch is refused at once): "
+    "the last one's type, causality and variability are the first's",
+    (
+        "fmu_sources/user_unit.py",
+        'if level >= 0 and (name == "fmu_sources" or name.startswith("fmu_sources.")):',
+    ): "a unit's module is top-level (no package): a relative import (level > 0) fails with "
+    "the same ImportError whatever name it is given",
+    ("master/recorder.py", "if every != 1:"): "a decimation is an integer >= 1 (the "
+    "scenario's schema: ge=1): != 1 is > 1",
+    (
+        "master/recorder.py",
+        '("B", (LOG_LEVELS.get(status, 19),)),',
+    ): "the default is never taken: status is a value of STATUS_NAMES (or fmi2OK), each a key "
+    "of LOG_LEVELS",
+    ("master/recorder.py", "QUEUE_BATCHES = 1"): "the queue's bound only decides when the "
+    "stepping waits for the writer: the same records in the same order",
+    (
+        "master/recorder.py",
+        "regular = all(len(rows) > n_rows for rows in kept.values())",
+    ): "every batch then takes _any_records, which writes the same records in the same order "
+    "as _regular_records (its faster path when every unit has every row)",
 }
 
 

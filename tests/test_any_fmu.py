@@ -575,3 +575,23 @@ units:
         "s.yaml:5: units.counter.fmu: counter.fmu: outputs count and Count would both be "
         "the ROS 2 field 'count'"
     ) in err
+
+
+def test_the_recording_states_each_channel_step_and_the_time_simulated(tmp_path, cosim, small_fmus):
+    """A channel's metadata names its unit's step (s) and decimation as the scenario gives
+    them; the run's metadata the simulated time, the stop time for a run that ended there."""
+    path = scenario(
+        tmp_path,
+        f"""
+name: steps
+stop_time: 0.5
+units:
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.1, decimation: 2}}
+""",
+    )
+    run_ok(cosim, path, tmp_path / "r.mcap")
+    assert metadata(tmp_path / "r.mcap")["run"]["simulated_s"] == "0.5"
+    with open(tmp_path / "r.mcap", "rb") as stream:
+        channels = make_reader(stream).get_summary().channels.values()
+    (counter,) = [c for c in channels if c.topic == "/counter"]
+    assert (counter.metadata["step"], counter.metadata["decimation"]) == ("0.1", "2")
