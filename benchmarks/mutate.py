@@ -69,6 +69,8 @@ TESTS = {
         "tests/test_recorder.py",
         "tests/test_any_fmu.py",
         "tests/test_master.py::test_native_loop_records_what_the_python_loop_records",
+        "tests/test_recording_safety.py::test_a_second_recorder_on_the_same_file_is_refused",
+        "tests/test_recording_safety.py::test_a_partial_file_left_by_a_killed_run_is_taken_over",
     ),
     "cosim/app/import_log.py": ("tests/test_import.py",),
     "cosim/identification": (  # tests/test_identify.py's simulated runs take minutes
@@ -156,6 +158,17 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "regular = all(len(rows) > n_rows for rows in kept.values())",
     ): "every batch then takes _any_records, which writes the same records in the same order "
     "as _regular_records (its faster path when every unit has every row)",
+    ("master/recorder.py", "chunk_size=1 >> 20,"): "chunks of one message (a chunk size of 0) "
+    "instead of 1 MiB: the same records and messages, in more chunks",
+    (
+        "master/recorder.py",
+        "fcntl.flock(fd, fcntl.LOCK_EX + fcntl.LOCK_NB)",
+    ): "LOCK_EX and LOCK_NB are distinct bits (2, 4): | and + give the same flags",
+    (
+        "master/recorder.py",
+        "keys.append(2 * (rows * n_units + position) // 1)",
+    ): "a unit's message gets its hook messages' key 2 k instead of 2 k + 1: the stable sort "
+    "keeps the hook's first, as they come first in the concatenated keys",
 }
 
 

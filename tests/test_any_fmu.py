@@ -307,6 +307,7 @@ units:
     assert np.array_equal(field(topics["/counter"], "count"), reference["count"])
     ((t, log),) = topics["/log"]  # logged with the FMU's status even with logging off
     assert (t, log.level, log.name) == (300_000_000, 30, "counter")
+    assert (log.stamp.sec, log.stamp.nanosec) == (0, 300_000_000)  # the message's own time
     assert log.msg == "[logStatusError] cannot step past t = 0.35 s (asked for 0.4 s)"
 
 
