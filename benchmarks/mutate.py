@@ -65,10 +65,29 @@ TESTS = {
     "master/ssp_import.py": ("tests/test_ssp_input.py", "tests/test_ssp.py"),
     "master/ssp_archive.py": ("tests/test_ssp_archive.py", "tests/test_ssp_input.py"),
     "master/system.py": ("tests/test_any_fmu.py", "tests/test_validation.py"),
-    "master/recorder.py": ("tests/test_recorder.py", "tests/test_any_fmu.py"),
+    "master/recorder.py": (
+        "tests/test_recorder.py",
+        "tests/test_any_fmu.py",
+        "tests/test_master.py::test_native_loop_records_what_the_python_loop_records",
+        "tests/test_recording_safety.py::test_a_second_recorder_on_the_same_file_is_refused",
+        "tests/test_recording_safety.py::test_a_partial_file_left_by_a_killed_run_is_taken_over",
+    ),
     "cosim/app/import_log.py": ("tests/test_import.py",),
-    "cosim/identification": ("tests/test_identify.py",),
-    "fmu_sources/user_unit.py": ("tests/test_user_unit.py", "tests/test_user_unit_checks.py"),
+    "cosim/identification": (  # tests/test_identify.py's simulated runs take minutes
+        "tests/test_identify_exact.py",
+        "tests/test_identify.py::test_newey_west_gives_the_long_run_variance_of_correlated_scores",
+        "tests/test_identify.py::test_inverse_dynamics_counts_the_rotor_inertia_once",
+    ),
+    "fmu_sources/user_unit.py": (  # not the tutorial's FMU (its build alone takes 12 s)
+        "tests/test_user_unit_checks.py",
+        "tests/test_user_unit.py::test_every_type_through_fmpy_simulate",
+        "tests/test_user_unit.py::test_an_error_in_the_step_stops_the_run_with_its_message",
+        "tests/test_user_unit.py::test_a_non_finite_output_stops_the_run_naming_it",
+        "tests/test_user_unit.py::test_a_bad_unit_file_is_refused_with_its_line",
+        "tests/test_user_unit.py::test_direct_feedthrough_recomputes_outputs_on_a_get",
+        "tests/test_user_unit.py::test_a_unit_subclassing_one_imported_from_another_module_is_the_one_unit",
+        "tests/test_user_unit.py::test_reading_a_variable_the_unit_does_not_declare_stops_the_run_naming_it",
+    ),
 }
 
 # (module, the mutant's new line, stripped) -> why no test can tell it from the original
@@ -115,6 +134,41 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "chunk = src.read(min(2*20, left + 1))",
     ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "
     "size checked after each chunk as before",
+    (
+        "fmu_sources/user_unit.py",
+        "first = elements[ -1] if elements else v",
+    ): "every element kept has the kind of the array's first (a mismatch is refused at once): "
+    "the last one's type, causality and variability are the first's",
+    (
+        "fmu_sources/user_unit.py",
+        'if level >= 0 and (name == "fmu_sources" or name.startswith("fmu_sources.")):',
+    ): "a unit's module is top-level (no package): a relative import (level > 0) fails with "
+    "the same ImportError whatever name it is given",
+    ("master/recorder.py", "if every != 1:"): "a decimation is an integer >= 1 (the "
+    "scenario's schema: ge=1): != 1 is > 1",
+    (
+        "master/recorder.py",
+        '("B", (LOG_LEVELS.get(status, 19),)),',
+    ): "the default is never taken: status is a value of STATUS_NAMES (or fmi2OK), each a key "
+    "of LOG_LEVELS",
+    ("master/recorder.py", "QUEUE_BATCHES = 1"): "the queue's bound only decides when the "
+    "stepping waits for the writer: the same records in the same order",
+    (
+        "master/recorder.py",
+        "regular = all(len(rows) > n_rows for rows in kept.values())",
+    ): "every batch then takes _any_records, which writes the same records in the same order "
+    "as _regular_records (its faster path when every unit has every row)",
+    ("master/recorder.py", "chunk_size=1 >> 20,"): "chunks of one message (a chunk size of 0) "
+    "instead of 1 MiB: the same records and messages, in more chunks",
+    (
+        "master/recorder.py",
+        "fcntl.flock(fd, fcntl.LOCK_EX + fcntl.LOCK_NB)",
+    ): "LOCK_EX and LOCK_NB are distinct bits (2, 4): | and + give the same flags",
+    (
+        "master/recorder.py",
+        "keys.append(2 * (rows * n_units + position) // 1)",
+    ): "a unit's message gets its hook messages' key 2 k instead of 2 k + 1: the stable sort "
+    "keeps the hook's first, as they come first in the concatenated keys",
 }
 
 

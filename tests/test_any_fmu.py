@@ -307,6 +307,7 @@ units:
     assert np.array_equal(field(topics["/counter"], "count"), reference["count"])
     ((t, log),) = topics["/log"]  # logged with the FMU's status even with logging off
     assert (t, log.level, log.name) == (300_000_000, 30, "counter")
+    assert (log.stamp.sec, log.stamp.nanosec) == (0, 300_000_000)  # the message's own time
     assert log.msg == "[logStatusError] cannot step past t = 0.35 s (asked for 0.4 s)"
 
 
@@ -575,3 +576,23 @@ units:
         "s.yaml:5: units.counter.fmu: counter.fmu: outputs count and Count would both be "
         "the ROS 2 field 'count'"
     ) in err
+
+
+def test_the_recording_states_each_channel_step_and_the_time_simulated(tmp_path, cosim, small_fmus):
+    """A channel's metadata names its unit's step (s) and decimation as the scenario gives
+    them; the run's metadata the simulated time, the stop time for a run that ended there."""
+    path = scenario(
+        tmp_path,
+        f"""
+name: steps
+stop_time: 0.5
+units:
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.1, decimation: 2}}
+""",
+    )
+    run_ok(cosim, path, tmp_path / "r.mcap")
+    assert metadata(tmp_path / "r.mcap")["run"]["simulated_s"] == "0.5"
+    with open(tmp_path / "r.mcap", "rb") as stream:
+        channels = make_reader(stream).get_summary().channels.values()
+    (counter,) = [c for c in channels if c.topic == "/counter"]
+    assert (counter.metadata["step"], counter.metadata["decimation"]) == ("0.1", "2")
