@@ -12,7 +12,8 @@ set -euo pipefail
 oms_git=$1 third_git=$2 out=$3
 tag=v3.0.0
 mkdir -p "$out/src"
-git --git-dir="$oms_git" archive "$tag" | tar -x -C "$out/src"
+# without its testsuite (not built here; a mirror may lack its large reference results)
+git --git-dir="$oms_git" archive "$tag" -- . ":(exclude)testsuite" | tar -x -C "$out/src"
 pinned=$(git --git-dir="$oms_git" ls-tree "$tag" 3rdParty | awk '{print $3}')
 mkdir -p "$out/src/3rdParty"
 git --git-dir="$third_git" archive "$pinned" | tar -x -C "$out/src/3rdParty"

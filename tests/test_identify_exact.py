@@ -14,30 +14,25 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 import pytest
+from ruamel.yaml import YAML
 
+from cosim.app.locations import SCENARIO_DIR
 from cosim.excitation import FourierSeries
 from cosim.friction import friction_torque
 from cosim.identification.data import MeasurementError, measurements_of, prepare
 from cosim.identification.identify import identify, write_robot_file
 from cosim.robot import Friction, default_robot_path, load_robot, pinocchio_model
 
-FOURIER_HZ = 0.1  # twin_excitation.yaml's fourier_frequency, a (6, 5) and b (6, 5) rad/s
-FOURIER_A = [
-    [-0.2683, 0.0332, -0.1991, 0.4074, 0.0268],
-    [0.4064, -0.1995, -0.0749, -0.1421, 0.0101],
-    [-0.0722, -0.1611, -0.1120, 0.1038, 0.2415],
-    [0.4875, 0.0759, -0.0924, -0.2537, -0.2173],
-    [-0.1481, -0.0861, 0.1382, -0.1128, 0.2088],
-    [-0.4166, -0.1689, 0.2533, 0.2043, 0.1279],
-]
-FOURIER_B = [
-    [-0.4359, -0.3861, 0.0159, 0.7731, -0.3864],
-    [-0.2750, -0.2683, 0.2961, -0.2813, 0.2097],
-    [0.0351, -0.0359, 0.2646, -0.3034, 0.0913],
-    [0.8936, -0.0005, -0.0252, -0.1610, -0.0346],
-    [-0.5441, -0.2364, 0.0408, -0.0955, 0.2553],
-    [-1.7973, 0.0251, -0.0823, 0.1600, 0.2708],
-]
+
+def _shipped_excitation() -> FourierSeries:
+    """The Fourier series of the shipped excitation (twin_excitation.yaml's controller: its
+    frequency in Hz, a and b as six rows of five, in rad/s), about q = 0."""
+    scenario = YAML(typ="safe").load((SCENARIO_DIR / "twin_excitation.yaml").read_text())
+    p = scenario["units"]["controller"]["parameters"]
+    a, b = (np.reshape(p[key], (6, 5)) for key in ("fourier_a", "fourier_b"))
+    return FourierSeries(2.0 * np.pi * p["fourier_frequency"], np.zeros(6), a, b)
+
+
 TRUE_FRICTION = Friction(  # per joint, unlike the shipped 13 / 10 N m, 0.1 rad/s, 0.001
     "stribeck",
     T_brk=np.array([10.0, 15.0, 8.0, 4.0, 3.5, 2.0]),
@@ -76,9 +71,7 @@ def _joint_torque(robot, q, qd, qdd):
 
 def _recording(robot, duration=DURATION, dt=DT):
     """(t, motor angles, motor currents) as the twin's drives and encoders record them."""
-    series = FourierSeries(
-        2.0 * np.pi * FOURIER_HZ, np.zeros(6), np.array(FOURIER_A), np.array(FOURIER_B)
-    )
+    series = _shipped_excitation()
     t = np.arange(0.0, duration + dt / 2, dt)
     q = series(t)[0]
     tau = _joint_torque(robot, *series(t - dt / 2))  # the period that ends at t
@@ -173,9 +166,7 @@ def test_the_samples_are_the_kept_rate_and_the_edges_dropped(truth):
     assert np.allclose(np.diff(samples.t), 5 * DT)
     assert samples.t[0] == pytest.approx(0.25) and samples.t[-1] <= 4.0 - 0.25 + 1e-9
     assert samples.t[-1] > 4.0 - 0.25 - 5 * DT
-    series = FourierSeries(
-        2.0 * np.pi * FOURIER_HZ, np.zeros(6), np.array(FOURIER_A), np.array(FOURIER_B)
-    )
+    series = _shipped_excitation()
     q, qd, qdd = series(samples.t)
     assert np.allclose(samples.q, q, rtol=0, atol=1e-7)
     assert np.allclose(samples.qd, qd, rtol=0, atol=1e-5)
