@@ -88,10 +88,13 @@ def consistent_parameters(
     scale_prior = np.maximum(np.abs(phi_prior), 1e-4)
 
     def residual(theta):
-        phi = _phi_of(theta)
-        return np.concatenate(
-            [(E @ phi - beta) / scale_beta, PRIOR_WEIGHT * (phi - phi_prior) / scale_prior]
-        )
+        # a trial step far out overflows exp (a Cholesky diagonal): its residual is inf or NaN,
+        # which least_squares rejects as a step, so it is no error to warn about
+        with np.errstate(over="ignore", invalid="ignore"):
+            phi = _phi_of(theta)
+            return np.concatenate(
+                [(E @ phi - beta) / scale_beta, PRIOR_WEIGHT * (phi - phi_prior) / scale_prior]
+            )
 
     # in rounds, stopping when a round gains nothing measurable: least_squares' tolerances are
     # relative to the cost, and when the prior already meets the base parameters (a robot
