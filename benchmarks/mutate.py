@@ -62,7 +62,11 @@ TESTS = {
         "tests/test_ssp.py::test_every_xml_entry_of_the_archive_declares_itself",
         "tests/test_ssp.py::test_base_step_and_decimation_survive_the_round_trip",
     ),
-    "master/ssp_import.py": ("tests/test_ssp_input.py", "tests/test_ssp.py"),
+    "master/ssp_import.py": (
+        "tests/test_ssp_values.py",
+        "tests/test_ssp_input.py",
+        "tests/test_ssp.py",
+    ),
     "master/ssp_archive.py": ("tests/test_ssp_archive.py", "tests/test_ssp_input.py"),
     "master/system.py": ("tests/test_any_fmu.py", "tests/test_validation.py"),
     "master/recorder.py": ("tests/test_recorder.py", "tests/test_any_fmu.py"),

@@ -33,8 +33,9 @@ from master.ssp_names import (
 )
 from support.yamlsource import Problem
 
-_DOUBLE = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|-?INF|NaN")
-_INT = re.compile(r"[+-]?\d{1,10}")
+# XML Schema's digits are ASCII ones (\d would take any Unicode digit, which int() reads too)
+_DOUBLE = re.compile(r"[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?|-?INF|NaN")
+_INT = re.compile(r"[+-]?[0-9]{1,10}")
 _BOOLEAN = {"true": True, "1": True, "false": False, "0": False}
 MAX_JSON_DEPTH = 16  # the deepest the annotation's values go is 3 (a viewer's frames)
 
