@@ -32,9 +32,9 @@ Exit 0 when at most 10 % of the mutants run survive without being equivalent, 1 
 from __future__ import annotations
 
 import argparse
+import ast
 import os
 import random
-import re
 import shutil
 import signal
 import subprocess
@@ -115,6 +115,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "the two key sets are disjoint (fmu, parameters, inputs; external and its keys): "
     "^ is their union",
     (
+        "master/ssp_import.py",
+        "deepest, todo = -1, [(value, 1)]",
+    ): "the depth starts as max(deepest, 1): every value is at least 1 deep, so a start of -1 "
+    "or 0 gives the same depth",
+    (
         "master/ssp_archive.py",
         "chunk = src.read(min(2*20, left + 1))",
     ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "
@@ -143,19 +148,45 @@ def _config(module: str, tests: tuple[str, ...], timeout_s: float) -> str:
 
 def equivalent(module: str, operator: str, diff: str) -> str | None:
     """Why a surviving mutant cannot be told from the original, or None: listed in EQUIVALENT,
-    or an operator swapped inside a ``def`` line's type annotations (``str | Path``): every
-    module has ``from __future__ import annotations``, so they are never evaluated."""
+    or an operator swapped for the ``|`` of a type annotation (``str | Path`` of a signature,
+    ``self.x: int | None = ...``): every module has ``from __future__ import annotations``, so
+    they are never evaluated."""
     new, old = _changed_line(diff, "+"), _changed_line(diff, "-")
     if (module, new) in EQUIVALENT:
         return EQUIVALENT[(module, new)]
-    if operator.startswith("core/ReplaceBinaryOperator_BitOr_") and (
-        old.startswith("def ") or _ANNOTATED_PARAMETER.fullmatch(old)
-    ):
+    if operator.startswith("core/ReplaceBinaryOperator_BitOr_") and _bit_ors_all_annotations(old):
         return "an annotation's | (annotations are not evaluated)"
     return None
 
 
-_ANNOTATED_PARAMETER = re.compile(r"\w+: [^=]*\|[^=]*,?")  # a signature's line `name: A | B,`
+def _bit_ors_all_annotations(line: str) -> bool:
+    """Whether a line of code has a ``|`` and every one is inside a type annotation. The line
+    is read alone (an annotated assignment), as a signature's parameters, as a ``def`` line or
+    as the end of a signature (``) -> A | B:``)."""
+    for text in (
+        line,
+        f"def f({line.rstrip(',')}): pass",
+        f"{line}\n    pass",
+        f"def f(\n{line}\n    pass",
+    ):
+        try:
+            tree = ast.parse(text)
+        except SyntaxError:
+            continue
+        annotations = []
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.arg, ast.AnnAssign)) and node.annotation is not None:
+                annotations.append(node.annotation)
+            elif isinstance(node, ast.FunctionDef) and node.returns is not None:
+                annotations.append(node.returns)
+        inside = {id(n) for a in annotations for n in ast.walk(a) if _is_bit_or(n)}
+        every = {id(n) for n in ast.walk(tree) if _is_bit_or(n)}
+        return bool(every) and every == inside
+    return False
+
+
+def _is_bit_or(node) -> bool:
+    return isinstance(node, ast.BinOp) and isinstance(node.op, ast.BitOr)
 
 
 def _changed_line(diff: str, sign: str) -> str:

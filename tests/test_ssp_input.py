@@ -405,3 +405,28 @@ def test_parameter_bindings_written_as_the_standard_allows(archive, work):
     assert first["parameters"]["armature"] is True
     assert mine["parameters"] == {**first["parameters"], "armature": False}
     assert mine["inputs"] == {**first["inputs"], "f_ext[1]": 25.0, "f_ext[2]": 0.5}
+
+
+def test_the_archives_connections_are_all_it_has(archive, work):
+    """SSP 1.0: the SSD's Connections are the system's signal flow; none is inferred (the
+    scenario's auto_connect does not apply to an archive). A Connection taken out leaves its
+    input unconnected at its start value, though an output of the same name is there."""
+    from master.ssp_archive import temporary_folders
+    from master.system import Link, build_system
+
+    with zipfile.ZipFile(archive) as zf:
+        ssd = etree.fromstring(zf.read(SSD))
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
+    connections = ssd.findall(".//ssd:Connections/ssd:Connection", ns)
+    ends = ("startElement", "startConnector", "endElement", "endConnector")
+    removed = next(c for c in connections if c.get("startConnector") == c.get("endConnector"))
+    removed.getparent().remove(removed)
+    text = etree.tostring(ssd, xml_declaration=True, encoding="UTF-8")
+    damaged = _rewrite(archive, work / "fewer.ssp", SSD, lambda data: text)
+    with temporary_folders():
+        system, problems = build_system(load_scenario(damaged), [])
+    assert problems == []
+    kept = [Link(*(c.get(k) for k in ends)) for c in connections if c is not removed]
+    assert system.links == kept
+    input_name = removed.get("endConnector")
+    assert any(f"input {input_name} is not connected" in note.message for note in system.notes)

@@ -5,6 +5,7 @@ an xs:int or an xs:boolean; the import must take exactly those, with their value
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from lxml import etree
@@ -236,3 +237,81 @@ def test_a_component_of_another_type_is_refused_and_one_without_its_fmu_step_too
         translate(tmp_path / "hand.ssp")
     assert [p.key for p in error.value.problems] == ["Component 'a'"]
     assert "no communication step" in error.value.problems[0].message
+
+
+def test_a_bad_value_of_the_second_event_is_said_at_its_line_as_event_2(tmp_path):
+    """Events are numbered from 1 in the order of the file; a problem of one names its
+    number and its own line."""
+    system = (
+        '<ssd:System name="s"><ssd:Annotations><ssc:Annotation type="org.robot-cosim.scenario">'
+        "<cosim:Scenario>\n"
+        '<cosim:Event time="1" set=\'"a.k"\' value="3"/>\n'
+        '<cosim:Event time="two" set=\'"a.k"\' value="4"/>\n'
+        "</cosim:Scenario></ssc:Annotation></ssd:Annotations></ssd:System>\n"
+    )
+    text, data, problems, places = _ssd(tmp_path, system)
+    assert [(p.line, p.key) for p in problems] == [
+        (_line(text, '<cosim:Event time="two"'), "cosim:Event #2 @time")
+    ]
+    assert data["events"][0] == {"time": 1, "set": "a.k", "value": 3}
+    assert places("events[1]")[1:] == (_line(text, '<cosim:Event time="two"'), "cosim:Event #2")
+
+
+def test_every_component_without_a_step_is_refused_not_only_the_first(tmp_path):
+    """A component's step comes from the annotation or else its FMU's DefaultExperiment;
+    each component is looked at, also those after one that has its step."""
+    from master.ssp_archive import temporary_folders
+    from master.ssp_import import translate
+    from master.ssp_names import SspError
+
+    second = COMPONENT.replace('name="a"', 'name="b"')
+    system = (
+        f'<ssd:System name="s"><ssd:Elements>\n{COMPONENT}{second}</ssd:Elements>\n'
+        '<ssd:Annotations><ssc:Annotation type="org.robot-cosim.scenario"><cosim:Scenario>\n'
+        '<cosim:Unit name="a" step="0.01"/>\n'
+        "</cosim:Scenario></ssc:Annotation></ssd:Annotations></ssd:System>\n"
+    )
+    text, data, problems, _ = _ssd(tmp_path, system)
+    assert (
+        problems == [] and data["units"]["a"]["step"] == 0.01 and "step" not in data["units"]["b"]
+    )
+    with temporary_folders(), pytest.raises(SspError) as error:
+        translate(tmp_path / "hand.ssp")
+    assert [(p.line, p.key) for p in error.value.problems] == [
+        (_line(text, '<ssd:Component name="b"'), "Component 'b'")
+    ]
+    assert "no communication step" in error.value.problems[0].message
+
+
+def test_a_scenario_attribute_is_placed_at_the_scenario_element(tmp_path):
+    """The annotation's cosim:Scenario attributes are the scenario's top-level keys: a
+    problem with one (base_step) is said at that element's line and attribute. An
+    auto_connect there does not hold: the SSD's Connections are all the system has."""
+    system = (
+        '<ssd:System name="s"><ssd:Annotations><ssc:Annotation type="org.robot-cosim.scenario">'
+        '\n\n<cosim:Scenario base_step="0.001" auto_connect="true"/>\n'
+        "</ssc:Annotation></ssd:Annotations></ssd:System>\n"
+    )
+    text, data, problems, places = _ssd(tmp_path, system)
+    assert problems == [] and data["base_step"] == 0.001 and data["auto_connect"] is False
+    line = _line(text, "<cosim:Scenario")
+    assert places("base_step")[1:] == (line, "cosim:Scenario @base_step")
+    assert places("auto_connect")[1:] == (line, "System 's'")
+
+
+def test_only_the_scenario_files_problems_are_moved_to_the_archive():
+    """SourceMap: a problem the checks find in the translated scenario.yaml is said at the
+    archive's element; a problem of any other file is left as it is."""
+    from master.ssp_import import SourceMap
+    from support.yamlsource import Problem
+
+    places = SourceMap(Path("/data/arm.ssp"))
+    places.add("stop_time", "SystemStructure.ssd", 7, "DefaultExperiment @stopTime")
+    scenario = Path("/tmp/cosim_ssp_1/scenario.yaml")
+    for other in ("/tmp/cosim_ssp_1/a.yaml", "/tmp/cosim_ssp_1/z.yaml"):
+        problem = Problem(other, 3, "stop_time", "expected a number")
+        assert places.relocate(problem, scenario) == problem
+    moved = places.relocate(Problem(str(scenario), 3, "stop_time", "expected a number"), scenario)
+    assert moved == Problem(
+        "/data/arm.ssp:SystemStructure.ssd", 7, "DefaultExperiment @stopTime", "expected a number"
+    )
