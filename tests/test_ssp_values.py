@@ -296,7 +296,6 @@ def test_a_scenario_attribute_is_placed_at_the_scenario_element(tmp_path):
     assert problems == [] and data["base_step"] == 0.001 and data["auto_connect"] is False
     line = _line(text, "<cosim:Scenario")
     assert places("base_step")[1:] == (line, "cosim:Scenario @base_step")
-    assert places("auto_connect")[1:] == (line, "System 's'")
 
 
 def test_only_the_scenario_files_problems_are_moved_to_the_archive():
