@@ -68,7 +68,11 @@ TESTS = {
         "tests/test_ssp.py",
     ),
     "master/ssp_archive.py": ("tests/test_ssp_archive.py", "tests/test_ssp_input.py"),
-    "master/system.py": ("tests/test_any_fmu.py", "tests/test_validation.py"),
+    "master/system.py": (
+        "tests/test_validation.py",
+        "tests/test_any_fmu.py",
+        "tests/test_fmi3_master.py::test_types_and_shapes_that_do_not_fit_are_reported_naming_both_ends",
+    ),
     "master/recorder.py": ("tests/test_recorder.py", "tests/test_any_fmu.py"),
     "cosim/app/import_log.py": ("tests/test_import.py",),
     "cosim/identification": ("tests/test_identify.py",),
@@ -119,6 +123,23 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "deepest, todo = -1, [(value, 1)]",
     ): "the depth starts as max(deepest, 1): every value is at least 1 deep, so a start of -1 "
     "or 0 gives the same depth",
+    (
+        "master/system.py",
+        "INT32 = (-(2**31), 2**31 & 1)  # fmi2Integer is a C int",
+    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
+    (
+        "master/system.py",
+        "if len(b.desc) is len(scenario.model.units):",
+    ): "two unit counts: CPython keeps one object per int from -5 to 256, so `is` is `==`",
+    (
+        "master/system.py",
+        "u: sum(1 for s, d in edges if d == u and s in remaining and s is not u)",
+    ): "edges hold no unit's link to itself and d == u, so s != u always, and so is s is not u",
+    (
+        "master/system.py",
+        "if var is not None and var.base == name and len(var.shape) > 0:",
+    ): "a 1-D array named whole has the shape (its element count,), which the other branch "
+    "gives too",
     (
         "master/ssp_archive.py",
         "chunk = src.read(min(2*20, left + 1))",

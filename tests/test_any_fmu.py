@@ -259,6 +259,34 @@ def test_auto_connect_joins_only_one_fitting_output_of_the_same_name(tmp_path, s
     assert links(unit("src", "real_m") + unit("dst", "metres")) == {"src.x_in -> dst.x_in"}
 
 
+def test_the_step_order_puts_each_producer_before_its_consumers(tmp_path, small_fmus):
+    """Gauss-Seidel order (docs: producers before consumers), whatever order the scenario
+    lists the units in: counter.count drives sink.u, so counter steps first; units without
+    connections between them keep the scenario's order."""
+    from master.scenario import load_scenario
+    from master.system import require_system
+
+    def order(units: list[str], connections: str) -> list[str]:
+        listed = "".join(
+            f"  {name}: {{fmu: {small_fmus[name.rstrip('2')]}, step: 0.1}}\n" for name in units
+        )
+        path = scenario(
+            tmp_path,
+            f"name: order\nstop_time: 0.3\nunits:\n{listed}connections: {connections}\n",
+            f"o{len(list(tmp_path.glob('o*.yaml')))}.yaml",
+        )
+        return require_system(load_scenario(path), []).order
+
+    assert order(["sink", "counter"], "[counter.count -> sink.u]") == ["counter", "sink"]
+    assert order(
+        ["sink", "sink2", "counter"], "[counter.count -> sink2.u, counter.count -> sink.u]"
+    ) == [
+        "counter",
+        "sink",
+        "sink2",
+    ]
+
+
 def test_a_declared_fixed_step_must_be_the_step(tmp_path, cosim, small_fmus):
     text = counts_as_fmpy(tmp_path, cosim, "fixed", small_fmus["fixed"], "counter", 0.05)
     unit = Driven(small_fmus["fixed"])
@@ -358,6 +386,10 @@ units:
         "units.counter.log: no log category 'logNothing' in counter.fmu; it has "
         "logStatusError, logEvents"
     ) in err
+    two_unknown = text.replace("log: [logEvents]", "log: [logEvents, logNothing, logNeither]")
+    code, _, err = cosim("validate", scenario(tmp_path, two_unknown, "two.yaml"))
+    assert code == EXIT_USAGE
+    assert "no log category 'logNothing' in counter.fmu" in err  # the first unknown one
 
 
 def _edited(source, target, edit=None, binary=None):

@@ -47,6 +47,31 @@ CASES = {
         "stop_time: 0.0505",
         "stop_time: stop_time 0.0505 s is not a multiple of the base step 0.001 s",
     ),
+    "a step off the base step's grid": (
+        lambda t: t.replace("stop_time: 0.05", "stop_time: 0.05\nbase_step: 1.0e-3").replace(
+            "drivetrain: {fmu: drivetrain.fmu, step: 1.0e-3}",
+            "drivetrain: {fmu: drivetrain.fmu, step: 1.5e-3}",
+        ),
+        "step: 1.5e-3",
+        "units.drivetrain.step: step 0.0015 s is not an integer multiple of the base step 0.001 s",
+    ),
+    "an input's element of the wrong type": (
+        lambda t: t.replace(
+            "inputs: {f_ext: [0, 0, 0, 0, 0, 0]}", "inputs: {f_ext: [0, x, 0, 0, 0, 0]}"
+        ),
+        "f_ext: [0, x",
+        "units.mechanics.inputs.f_ext: f_ext[2]: expected a Real value, got 'x'",
+    ),
+    "a viewer of no unit": (
+        lambda t: t + "viewer: {unit: nowhere}\n",
+        "unit: nowhere",
+        "viewer.unit: no unit 'nowhere'",
+    ),
+    "the second viewer of no unit": (
+        lambda t: t + "viewer:\n  - {unit: mechanics, prefix: a}\n  - {unit: nowhere, prefix: b}\n",
+        "unit: nowhere",
+        "viewer[1].unit: no unit 'nowhere'",
+    ),
     "a parameter that is an output": (
         lambda t: t.replace(
             "parameters: {mode: computed_torque}", "parameters: {mode: computed_torque, err: 1.0}"
@@ -87,6 +112,30 @@ def test_each_system_problem_names_file_line_key(tmp_path, fmu_dir, case):  # no
         p == f"{path}:{line}: {expected}" or p.startswith(f"{path}:{line}: {expected}")
         for p in problems
     ), problems
+
+
+def test_a_base_step_whose_grid_holds_every_step_and_the_stop_time_is_no_problem(
+    tmp_path,
+    fmu_dir,  # noqa: F811
+):
+    """A given base step is checked, not refused: 1 ms steps and a 50 ms stop time are on
+    the 1 ms grid (and the 0.5 ms one)."""
+    for base in ("1.0e-3", "5.0e-4"):
+        text = CHAIN.replace("stop_time: 0.05", f"stop_time: 0.05\nbase_step: {base}")
+        assert problems_of(write(tmp_path, text), fmu_dir) == [], base
+
+
+def test_a_binary_value_is_hexadecimal_text():
+    """FMI 3.0 Binary start values are hexadecimal text (xs:hexBinary); "666f6f" is the bytes
+    of ASCII "foo" (f = 0x66, o = 0x6f), with or without 0x."""
+    from master.system import binary_value
+
+    assert binary_value("666f6f") == (b"foo", None)
+    assert binary_value("0x666F6F") == (b"foo", None)
+    assert binary_value(b"\x00\xff") == (b"\x00\xff", None)
+    for bad in ("xyz", "666", 5):
+        value, why = binary_value(bad)
+        assert value is None and "hexadecimal" in why, bad
 
 
 # A scenario with schema errors of every kind the schema knows (a top-level key, a unit's step,
