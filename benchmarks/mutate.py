@@ -32,9 +32,9 @@ Exit 0 when at most 10 % of the mutants run survive without being equivalent, 1 
 from __future__ import annotations
 
 import argparse
+import ast
 import os
 import random
-import re
 import shutil
 import signal
 import subprocess
@@ -62,9 +62,17 @@ TESTS = {
         "tests/test_ssp.py::test_every_xml_entry_of_the_archive_declares_itself",
         "tests/test_ssp.py::test_base_step_and_decimation_survive_the_round_trip",
     ),
-    "master/ssp_import.py": ("tests/test_ssp_input.py", "tests/test_ssp.py"),
+    "master/ssp_import.py": (
+        "tests/test_ssp_values.py",
+        "tests/test_ssp_input.py",
+        "tests/test_ssp.py",
+    ),
     "master/ssp_archive.py": ("tests/test_ssp_archive.py", "tests/test_ssp_input.py"),
-    "master/system.py": ("tests/test_any_fmu.py", "tests/test_validation.py"),
+    "master/system.py": (
+        "tests/test_validation.py",
+        "tests/test_any_fmu.py",
+        "tests/test_fmi3_master.py::test_types_and_shapes_that_do_not_fit_are_reported_naming_both_ends",
+    ),
     "master/recorder.py": (
         "tests/test_recorder.py",
         "tests/test_any_fmu.py",
@@ -130,6 +138,28 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "the two key sets are disjoint (fmu, parameters, inputs; external and its keys): "
     "^ is their union",
     (
+        "master/ssp_import.py",
+        "deepest, todo = -1, [(value, 1)]",
+    ): "the depth starts as max(deepest, 1): every value is at least 1 deep, so a start of -1 "
+    "or 0 gives the same depth",
+    (
+        "master/system.py",
+        "INT32 = (-(2**31), 2**31 & 1)  # fmi2Integer is a C int",
+    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
+    (
+        "master/system.py",
+        "if len(b.desc) is len(scenario.model.units):",
+    ): "two unit counts: CPython keeps one object per int from -5 to 256, so `is` is `==`",
+    (
+        "master/system.py",
+        "u: sum(1 for s, d in edges if d == u and s in remaining and s is not u)",
+    ): "edges hold no unit's link to itself and d == u, so s != u always, and so is s is not u",
+    (
+        "master/system.py",
+        "if var is not None and var.base == name and len(var.shape) > 0:",
+    ): "a 1-D array named whole has the shape (its element count,), which the other branch "
+    "gives too",
+    (
         "master/ssp_archive.py",
         "chunk = src.read(min(2*20, left + 1))",
     ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "
@@ -193,19 +223,45 @@ def _config(module: str, tests: tuple[str, ...], timeout_s: float) -> str:
 
 def equivalent(module: str, operator: str, diff: str) -> str | None:
     """Why a surviving mutant cannot be told from the original, or None: listed in EQUIVALENT,
-    or an operator swapped inside a ``def`` line's type annotations (``str | Path``): every
-    module has ``from __future__ import annotations``, so they are never evaluated."""
+    or an operator swapped for the ``|`` of a type annotation (``str | Path`` of a signature,
+    ``self.x: int | None = ...``): every module has ``from __future__ import annotations``, so
+    they are never evaluated."""
     new, old = _changed_line(diff, "+"), _changed_line(diff, "-")
     if (module, new) in EQUIVALENT:
         return EQUIVALENT[(module, new)]
-    if operator.startswith("core/ReplaceBinaryOperator_BitOr_") and (
-        old.startswith("def ") or _ANNOTATED_PARAMETER.fullmatch(old)
-    ):
+    if operator.startswith("core/ReplaceBinaryOperator_BitOr_") and _bit_ors_all_annotations(old):
         return "an annotation's | (annotations are not evaluated)"
     return None
 
 
-_ANNOTATED_PARAMETER = re.compile(r"\w+: [^=]*\|[^=]*,?")  # a signature's line `name: A | B,`
+def _bit_ors_all_annotations(line: str) -> bool:
+    """Whether a line of code has a ``|`` and every one is inside a type annotation. The line
+    is read alone (an annotated assignment), as a signature's parameters, as a ``def`` line or
+    as the end of a signature (``) -> A | B:``)."""
+    for text in (
+        line,
+        f"def f({line.rstrip(',')}): pass",
+        f"{line}\n    pass",
+        f"def f(\n{line}\n    pass",
+    ):
+        try:
+            tree = ast.parse(text)
+        except SyntaxError:
+            continue
+        annotations = []
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.arg, ast.AnnAssign)) and node.annotation is not None:
+                annotations.append(node.annotation)
+            elif isinstance(node, ast.FunctionDef) and node.returns is not None:
+                annotations.append(node.returns)
+        inside = {id(n) for a in annotations for n in ast.walk(a) if _is_bit_or(n)}
+        every = {id(n) for n in ast.walk(tree) if _is_bit_or(n)}
+        return bool(every) and every == inside
+    return False
+
+
+def _is_bit_or(node) -> bool:
+    return isinstance(node, ast.BinOp) and isinstance(node.op, ast.BitOr)
 
 
 def _changed_line(diff: str, sign: str) -> str:
