@@ -130,6 +130,27 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "the two key sets are disjoint (fmu, parameters, inputs; external and its keys): "
     "^ is their union",
     (
+        "master/ssp_export.py",
+        "variable = next((v for v in desc.md.modelVariables if v.name is name), None)",
+    ): "the name looked up is a Variable's fmi_name, which FmuDescription takes from the very "
+    "fmpy variable of desc.md (v.name, an array's base v.name): `is` finds the same one",
+    (
+        "master/ssp_export.py",
+        '_declared_type(desc, variable.fmi_name) if variable.type is not "Enumeration" else None',
+    ): "a variable's type is fmpy's string read from the XML, never the literal's object: "
+    "every declared type is looked up, and only an Enumeration's has items (FMI: a "
+    "declaredType is of its variable's own type)",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min(2%20, left + 1))",
+    ): "unpacked in chunks of 2 bytes, not 1 MiB: the same bytes written, and the declared "
+    "size checked after each chunk as before",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min(2**20, left + 2))",
+    ): "up to two bytes past the declared size read instead of one: an entry that unpacks to "
+    "more is refused the same, before that chunk is written",
+    (
         "master/ssp_archive.py",
         "chunk = src.read(min(2*20, left + 1))",
     ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "

@@ -254,7 +254,8 @@ def test_enumeration_and_string_connectors_only_where_connected(tmp_path, schema
     the FMU's items; the unconnected output and the valued Enumeration and String parameters
     have no connector (libcosim aborts on an Enumeration connector, OMSimulator refuses a
     String one), their values stay in the parameter set, the Enumeration's as ssv:Integer
-    with the item's value, beside the Real parameter's connector."""
+    with the item's value, beside the Real parameter's connector. A second instance of the
+    FMU, "idle" (named before "sel"), connected to nothing, has the valued Real one only."""
     from types import SimpleNamespace
 
     from master.fmu import FmuDescription
@@ -264,23 +265,28 @@ def test_enumeration_and_string_connectors_only_where_connected(tmp_path, schema
     fmu = tmp_path / "selector.fmu"
     with zipfile.ZipFile(fmu, "w") as zf:
         zf.writestr("modelDescription.xml", ENUM_MODEL)
+    unit = {"fmu": "selector.fmu", "step": 0.1}
     model = ScenarioModel.model_validate(
-        {"name": "enum", "stop_time": 1.0, "units": {"sel": {"fmu": "selector.fmu", "step": 0.1}}}
+        {"name": "enum", "stop_time": 1.0, "units": {"sel": unit, "idle": unit}}
     )
     link = SimpleNamespace(src_unit="sel", src_var="gear", dst_unit="sel", dst_var="gear_in")
     system = SimpleNamespace(
         scenario=SimpleNamespace(model=model),
         links=[link],
         base_ns=10**8,
-        descriptions={"sel": FmuDescription(fmu, runnable=False)},
-        parameters={"sel": {"mode": 2, "label": "y", "k": 3.0}},
-        input_values={"sel": {}},
+        descriptions={name: FmuDescription(fmu, runnable=False) for name in ("sel", "idle")},
+        parameters={"sel": {"mode": 2, "label": "y", "k": 3.0}, "idle": {"k": 2.0}},
+        input_values={"sel": {}, "idle": {}},
     )
-    ssd, sets = system_structure(system, {"sel": "selector.fmu"})
+    ssd, sets = system_structure(system, {"sel": "selector.fmu", "idle": "selector.fmu"})
     root = etree.fromstring(ssd)
     assert schemas[".ssd"].validate(root), schemas[".ssd"].error_log
     ns = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV}
-    assert root.xpath("//ssd:Connector/@name", namespaces=ns) == ["gear", "gear_in", "k"]
+    connectors = {
+        c.get("name"): c.xpath("ssd:Connectors/ssd:Connector/@name", namespaces=ns)
+        for c in root.xpath("//ssd:Component", namespaces=ns)
+    }
+    assert connectors == {"sel": ["gear", "gear_in", "k"], "idle": ["k"]}
     assert root.xpath("//ssd:Connector[@name='gear']/ssc:Enumeration/@name", namespaces=ns) == [
         "Gear"
     ]
@@ -303,6 +309,11 @@ def test_base_step_and_decimation_survive_the_round_trip(fmu_dir, tmp_path):
     model = load_scenario(scenario).model
     assert model.base_step == 5e-4 and model.units["mechanics"].decimation == 5
     archive = _export(scenario, fmu_dir, tmp_path / "decimated.ssp")
+    with zipfile.ZipFile(archive) as zf:
+        ssd = etree.fromstring(zf.read("SystemStructure.ssd"))
+    # what libcosim steps at: the OSP algorithm's baseStepSize, in seconds (the YAML's 5.0e-4)
+    steps = ssd.xpath("//osp:FixedStepAlgorithm/@baseStepSize", namespaces={"osp": NS_OSP})
+    assert [float(s) for s in steps] == [5e-4]
     from_yaml, from_ssp = tmp_path / "yaml.mcap", tmp_path / "ssp.mcap"
     run_scenario(scenario, from_yaml, stop_time=0.03, fmu_search=[fmu_dir], progress=False)
     run_scenario(archive, from_ssp, stop_time=0.03, progress=False)
@@ -328,12 +339,34 @@ def _fmi_variables(fmu_bytes: bytes) -> dict[str, tuple[str, str, str | None]]:
     return out
 
 
-def test_every_connector_is_its_fmu_variable_with_causality_type_and_unit(fmu_dir, tmp_path):
+def _fmi_base_units(fmu_bytes: bytes) -> dict[str, dict[str, float]]:
+    """unit name -> its BaseUnit's attributes that are not the default (an exponent of 0, a
+    factor of 1, an offset of 0: FMI 2.0, 2.2.2, as ssc:BaseUnit's), read here with lxml."""
+    import io
+
+    defaults = {"factor": 1.0, "offset": 0.0}
+    with zipfile.ZipFile(io.BytesIO(fmu_bytes)) as zf:
+        md = etree.fromstring(zf.read("modelDescription.xml"))
+    return {
+        unit.get("name"): {
+            k: float(v)
+            for base in unit.iterfind("BaseUnit")
+            for k, v in base.attrib.items()
+            if float(v) != defaults.get(k, 0.0)
+        }
+        for unit in md.iterfind("UnitDefinitions/Unit")
+    }
+
+
+def test_every_connector_is_its_fmu_variable_with_causality_type_and_unit(
+    fmu_dir, tmp_path, schemas
+):
     """SSP 1.0 (SystemStructureDescription.xsd): a Connector's kind is the FMU variable's
     causality, its type element (ssc:Real, ssc:Integer, ssc:Boolean) the variable's type, a
-    Real's unit attribute its unit, declared in ssd:Units. Checked for every connector of
-    twin_push against the modelDescription.xml files inside the archive; every input and
-    output of those (Real, Integer, Boolean) is a connector."""
+    Real's unit attribute its unit, declared in ssd:Units with the FMU's BaseUnit. Checked
+    for every connector of twin_push against the modelDescription.xml files inside the
+    archive; every input and output of those (Real, Integer, Boolean) is a connector; the
+    .ssd valid by the schema (an ssc:Integer or ssc:Boolean has no attribute)."""
     from master.ssp import NS_SSC
 
     archive = _export(SCENARIO_DIR / "twin_push.yaml", fmu_dir, tmp_path / "push.ssp")
@@ -343,7 +376,17 @@ def test_every_connector_is_its_fmu_variable_with_causality_type_and_unit(fmu_di
         fmus = {
             c.get("source"): zf.read(c.get("source")) for c in root.iter(f"{{{NS_SSD}}}Component")
         }
+    assert schemas[".ssd"].validate(root), schemas[".ssd"].error_log
     declared_units = set(root.xpath("ssd:Units/ssc:Unit/@name", namespaces=ns))
+    fmi_units = {}
+    for fmu in fmus.values():
+        fmi_units.update(_fmi_base_units(fmu))
+    ssp_units = {
+        unit.get("name"): {k: float(v) for k, v in unit.find(f"{{{NS_SSC}}}BaseUnit").items()}
+        for unit in root.xpath("ssd:Units/ssc:Unit", namespaces=ns)
+    }
+    assert ssp_units == {name: fmi_units[name] for name in ssp_units}
+    assert sum(bool(base) for base in ssp_units.values()) > 3  # units with SI exponents
     checked = 0
     for component in root.iter(f"{{{NS_SSD}}}Component"):
         variables = _fmi_variables(fmus[component.get("source")])

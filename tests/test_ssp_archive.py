@@ -131,6 +131,17 @@ def test_sigterm_handler_is_restored_after_the_block():
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+def test_a_folder_already_removed_leaves_the_block_ending_cleanly():
+    """The block's clean-up removes what is left: a folder the command removed itself (or
+    that vanished) is no error, and the folders after it are removed as well."""
+    import shutil
+
+    with temporary_folders():
+        gone, kept = new_folder(Path("gone.ssp")), new_folder(Path("kept.ssp"))
+        shutil.rmtree(gone)
+    assert not gone.exists() and not kept.exists()
+
+
 def test_a_zip_that_is_not_one_is_an_ssp_error(tmp_path):
     path = tmp_path / "no.ssp"
     path.write_bytes(b"PK\x03\x04 but nothing more")
