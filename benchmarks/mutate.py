@@ -71,6 +71,7 @@ TESTS = {
         "tests/test_master.py::test_native_loop_records_what_the_python_loop_records",
         "tests/test_recording_safety.py::test_a_second_recorder_on_the_same_file_is_refused",
         "tests/test_recording_safety.py::test_a_partial_file_left_by_a_killed_run_is_taken_over",
+        "tests/test_fmi3_master.py::test_every_channel_of_a_mixed_recording_decodes",
     ),
     "cosim/app/import_log.py": ("tests/test_import.py",),
     "cosim/identification": (  # tests/test_identify.py's simulated runs take minutes
@@ -179,6 +180,10 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "regular = all(len(rows) > n_rows for rows in kept.values())",
     ): "every batch then takes _any_records, which writes the same records in the same order "
     "as _regular_records (its faster path when every unit has every row)",
+    (
+        "master/recorder.py",
+        "flat, parts, done = memoryview(block.reshape(~1)), [], 0",
+    ): "numpy takes any negative size as the one unknown: reshape(-2) is reshape(-1)",
     ("master/recorder.py", "chunk_size=1 >> 20,"): "chunks of one message (a chunk size of 0) "
     "instead of 1 MiB: the same records and messages, in more chunks",
     (

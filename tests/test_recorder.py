@@ -161,3 +161,28 @@ def test_zstd_level_changes_the_chunks_not_the_messages():
         read = [(ch.topic, m.log_time, m.data) for _, ch, m in reader.iter_messages()]
         assert read == [(f"/c{c}", t, d) for c, t, d in smooth]
     assert len(files[19]) < len(files[None]) < len(files[-3])
+
+
+def test_a_log_message_stamps_the_seconds_and_nanoseconds_of_its_time():
+    """rcl_interfaces/msg/Log's stamp is a builtin_interfaces/Time: whole seconds and the
+    nanoseconds past them (0 .. 999999999), read back with rosbags' CDR reader."""
+    from types import SimpleNamespace
+
+    from rosbags.typesys import Stores, get_typestore
+
+    from master.recorder import encode_log
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    record = SimpleNamespace(status=1, category="logStatusWarning", message="slow")
+    stamps = {}
+    for t_ns in (300_000_000, 1_000_000_000, 1_500_000_000, 2_999_999_999, 86_400 * 10**9 + 7):
+        log = store.deserialize_cdr(encode_log(t_ns, "drive", record), "rcl_interfaces/msg/Log")
+        stamps[t_ns] = (log.stamp.sec, log.stamp.nanosec)
+        assert (log.level, log.name, log.msg) == (30, "drive", "[logStatusWarning] slow")
+    assert stamps == {
+        300_000_000: (0, 300_000_000),
+        1_000_000_000: (1, 0),
+        1_500_000_000: (1, 500_000_000),
+        2_999_999_999: (2, 999_999_999),
+        86_400 * 10**9 + 7: (86_400, 7),
+    }
