@@ -82,6 +82,7 @@ TESTS = {
     "fmu_sources/user_unit.py": (  # not the tutorial's FMU (its build alone takes 12 s)
         "tests/test_user_unit_checks.py",
         "tests/test_user_unit.py::test_every_type_through_fmpy_simulate",
+        "tests/test_user_unit.py::test_a_type_given_as_data_is_the_type_it_names",
         "tests/test_user_unit.py::test_an_error_in_the_step_stops_the_run_with_its_message",
         "tests/test_user_unit.py::test_a_non_finite_output_stops_the_run_naming_it",
         "tests/test_user_unit.py::test_a_bad_unit_file_is_refused_with_its_line",
@@ -166,6 +167,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         'if level >= 0 and (name == "fmu_sources" or name.startswith("fmu_sources.")):',
     ): "a unit's module is top-level (no package): a relative import (level > 0) fails with "
     "the same ImportError whatever name it is given",
+    (
+        "fmu_sources/user_unit.py",
+        "if elements and previous != elements[-1]:",
+    ): "a table's names are unique (a second is refused when the table is made) and Vars "
+    "compare by their name among their fields: two are equal only when they are one",
     ("master/recorder.py", "if every != 1:"): "a decimation is an integer >= 1 (the "
     "scenario's schema: ge=1): != 1 is > 1",
     (

@@ -223,6 +223,52 @@ def test_every_type_through_fmpy_simulate(tmp_path):
         unit.close()
 
 
+TYPED_FROM_DATA = """
+import json
+
+from fmu_sources.user_unit import Unit, Var
+
+# types read as data (a JSON table): strings equal to "Real", not the same objects
+TYPES = json.loads('{"u": "Real", "y": "Real", "n": "Integer"}')
+
+
+class Typed(Unit):
+    name = "typed"
+    default_step = 1e-3
+    variables = [
+        Var("u", "input", type=TYPES["u"], start=0.0),
+        Var("y", "output", type=TYPES["y"], initial_depends=("u",)),
+        Var("n", "output", type=TYPES["n"], initial_depends=()),
+    ]
+
+    def setup(self):
+        self["y"] = 2.0 * self["u"]
+        self["n"] = 0
+
+    def step(self, t, h):
+        self["y"] = 2.0 * self["u"]
+        self["n"] = self["n"] + 1
+"""
+
+
+def test_a_type_given_as_data_is_the_type_it_names(tmp_path):
+    """A Var's type is compared by value: a unit whose types come from a JSON table reads
+    and writes its Reals and Integers as one that writes them in the code (y = 2 u, n the
+    steps taken), through fmpy's simulate_fmu."""
+    assert main(["build", "--unit", str(_unit_file(tmp_path, TYPED_FROM_DATA))]) == 0
+    signal = np.array([(0.0, 1.5), (1.0, 1.5)], dtype=[("time", float), ("u", float)])
+    result = simulate_fmu(
+        str(tmp_path / "typed.fmu"),
+        stop_time=0.005,
+        step_size=1e-3,
+        output_interval=1e-3,
+        input=signal,
+        output=["y", "n"],
+    )
+    assert np.all(result["y"] == 3.0)
+    assert list(result["n"]) == list(np.round(result["time"] / 1e-3).astype(int))
+
+
 def _run_stops(path, name: str, instance: str, match: str) -> None:
     """The unit file ``path`` builds (`cosim build --unit`, into its folder) as ``name``.fmu; a
     10 ms scenario of it as ``instance`` stops with a SimulationError matching ``match``."""

@@ -49,6 +49,11 @@ BAD_UNITS = {
         r"6: p: variability 'continuous' for a Real parameter: expected "
         r"one of fixed, tunable",
     ),
+    # FMI 2.0 lets a local be fixed (a dependent parameter); a unit's locals change in step
+    "local variability": (
+        _table('Var("z", "local", "fixed", start=1.0)'),
+        r"6: z: variability 'fixed' for a local: expected continuous or discrete",
+    ),
     "initial": (
         _table('Var("p", "parameter", "fixed", start=1.0, initial="calculated")'),
         r"6: p: initial 'calculated' for a parameter of variability fixed: expected "
@@ -73,6 +78,11 @@ BAD_UNITS = {
     "twice": (
         _table('Var("u", "input", start=0.0)', 'Var("y", "output")', 'Var("y", "output")'),
         r"8: y: declared twice: expected each name once",
+    ),
+    # the name not written in the class: the message points at the class statement (line 4)
+    "twice by a constant": (
+        'Y = "y"\n' + _table('Var(Y, "output")', 'Var(Y, "output")'),
+        r"4: y: declared twice: expected each name once",
     ),
     "case": (
         _table('Var("Speed", "output")', 'Var("speed", "output")'),
