@@ -364,3 +364,45 @@ def test_an_estimate_of_a_joint_with_9_usable_samples_is_refused(truth):
     resolved[np.flatnonzero(resolved[:, 5])[9:], 5] = False  # joint 6: 9 samples left
     with pytest.raises(ValueError, match="a joint barely moves in this recording"):
         estimate(prior, BaseParameters.of(prior), replace(samples, resolved=resolved))
+
+
+def test_the_base_parameters_do_not_depend_on_the_regressor_s_scale(monkeypatch):
+    """Which columns of the regressor are independent is a property of its column space:
+    Y and 2**-30 Y (torques in other units; a power of two scales floating point exactly)
+    have the same base parameters and dependencies, and as many as numpy's SVD rank of Y."""
+    from cosim.identification import regressor as module
+
+    robot = load_robot()
+    base = module.BaseParameters.of(robot)
+    true_regressor = module.regressor
+    rng = np.random.default_rng(1)  # the states BaseParameters.of draws (its seed 1)
+    q = rng.uniform(robot.q_lower, robot.q_upper, size=(60, 6))
+    qd, qdd = rng.uniform(-3, 3, size=(2, 60, 6))
+    assert len(base.independent) == np.linalg.matrix_rank(true_regressor(robot, q, qd, qdd))
+    monkeypatch.setattr(module, "regressor", lambda *args: 2.0**-30 * true_regressor(*args))
+    scaled = module.BaseParameters.of(robot)
+    assert np.array_equal(scaled.independent, base.independent)
+    assert np.array_equal(scaled.dependent, base.dependent)
+    assert np.array_equal(scaled.K, base.K)
+
+
+def test_a_torque_channel_of_one_sample_is_held_without_a_warning(truth):
+    """One torque sample has no sample period to read it half a period early by: it is the
+    torque at every angle sample (np.interp holds a single point), and no numpy warning (a
+    mean of no differences) reaches the user."""
+    import warnings
+
+    t, theta_m, _ = _recording(truth, duration=2.0)
+    tau_j = np.array([[2.5, -1.0, 0.5, 0.25, -0.125, 4.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        measured = measurements_of(
+            "exact.mcap",
+            truth,
+            (t, {"theta_m": theta_m}),
+            None,
+            None,
+            None,
+            (t[:1], {"tau_j": tau_j}),
+        )
+    assert np.array_equal(measured.tau, np.repeat(tau_j, len(t), axis=0))
