@@ -79,6 +79,7 @@ TESTS = {
         "tests/test_master.py::test_native_loop_records_what_the_python_loop_records",
         "tests/test_recording_safety.py::test_a_second_recorder_on_the_same_file_is_refused",
         "tests/test_recording_safety.py::test_a_partial_file_left_by_a_killed_run_is_taken_over",
+        "tests/test_fmi3_master.py::test_every_channel_of_a_mixed_recording_decodes",
     ),
     "cosim/app/import_log.py": ("tests/test_import.py",),
     "cosim/identification": (  # tests/test_identify.py's simulated runs take minutes
@@ -89,6 +90,7 @@ TESTS = {
     "fmu_sources/user_unit.py": (  # not the tutorial's FMU (its build alone takes 12 s)
         "tests/test_user_unit_checks.py",
         "tests/test_user_unit.py::test_every_type_through_fmpy_simulate",
+        "tests/test_user_unit.py::test_a_type_given_as_data_is_the_type_it_names",
         "tests/test_user_unit.py::test_an_error_in_the_step_stops_the_run_with_its_message",
         "tests/test_user_unit.py::test_a_non_finite_output_stops_the_run_naming_it",
         "tests/test_user_unit.py::test_a_bad_unit_file_is_refused_with_its_line",
@@ -160,6 +162,27 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "a 1-D array named whole has the shape (its element count,), which the other branch "
     "gives too",
     (
+        "master/ssp_export.py",
+        "variable = next((v for v in desc.md.modelVariables if v.name is name), None)",
+    ): "the name looked up is a Variable's fmi_name, which FmuDescription takes from the very "
+    "fmpy variable of desc.md (v.name, an array's base v.name): `is` finds the same one",
+    (
+        "master/ssp_export.py",
+        '_declared_type(desc, variable.fmi_name) if variable.type is not "Enumeration" else None',
+    ): "a variable's type is fmpy's string read from the XML, never the literal's object: "
+    "every declared type is looked up, and only an Enumeration's has items (FMI: a "
+    "declaredType is of its variable's own type)",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min(2%20, left + 1))",
+    ): "unpacked in chunks of 2 bytes, not 1 MiB: the same bytes written, and the declared "
+    "size checked after each chunk as before",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min(2**20, left + 2))",
+    ): "up to two bytes past the declared size read instead of one: an entry that unpacks to "
+    "more is refused the same, before that chunk is written",
+    (
         "master/ssp_archive.py",
         "chunk = src.read(min(2*20, left + 1))",
     ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "
@@ -174,6 +197,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         'if level >= 0 and (name == "fmu_sources" or name.startswith("fmu_sources.")):',
     ): "a unit's module is top-level (no package): a relative import (level > 0) fails with "
     "the same ImportError whatever name it is given",
+    (
+        "fmu_sources/user_unit.py",
+        "if elements and previous != elements[-1]:",
+    ): "a table's names are unique (a second is refused when the table is made) and Vars "
+    "compare by their name among their fields: two are equal only when they are one",
     ("master/recorder.py", "if every != 1:"): "a decimation is an integer >= 1 (the "
     "scenario's schema: ge=1): != 1 is > 1",
     (
@@ -188,6 +216,10 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "regular = all(len(rows) > n_rows for rows in kept.values())",
     ): "every batch then takes _any_records, which writes the same records in the same order "
     "as _regular_records (its faster path when every unit has every row)",
+    (
+        "master/recorder.py",
+        "flat, parts, done = memoryview(block.reshape(~1)), [], 0",
+    ): "numpy takes any negative size as the one unknown: reshape(-2) is reshape(-1)",
     ("master/recorder.py", "chunk_size=1 >> 20,"): "chunks of one message (a chunk size of 0) "
     "instead of 1 MiB: the same records and messages, in more chunks",
     (
