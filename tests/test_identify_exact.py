@@ -9,6 +9,7 @@ parts in 1e5 (the filter's and central differences' errors)."""
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -386,23 +387,47 @@ def test_the_base_parameters_do_not_depend_on_the_regressor_s_scale(monkeypatch)
     assert np.array_equal(scaled.K, base.K)
 
 
-def test_a_torque_channel_of_one_sample_is_held_without_a_warning(truth):
-    """One torque sample has no sample period to read it half a period early by: it is the
-    torque at every angle sample (np.interp holds a single point), and no numpy warning (a
-    mean of no differences) reaches the user."""
+@pytest.mark.parametrize(
+    "kept, expected",
+    [
+        (slice(0, 1), "1 torque sample(s); a series needs two or more"),
+        (slice(0, 1001), "the torques cover 0 s to 1 s, the angles 0 s to 2 s"),
+        (slice(3, None), "the torques cover 0.003 s to 2 s, the angles 0 s to 2 s"),
+    ],
+)
+def test_torques_that_leave_out_angle_samples_are_refused(truth, kept, expected):
+    """np.interp holds the first or last torque over the times a torque series leaves out: a
+    series of one sample, or one that ends (starts) more than a period before (after) the angles
+    is refused with both spans (2 s of angles at 1 ms; the torques cut by hand), and no numpy
+    warning reaches the user on the way."""
     import warnings
 
-    t, theta_m, _ = _recording(truth, duration=2.0)
-    tau_j = np.array([[2.5, -1.0, 0.5, 0.25, -0.125, 4.0]])
-    with warnings.catch_warnings():
+    t, theta_m, i_q = _recording(truth, duration=2.0)
+    with warnings.catch_warnings(), pytest.raises(MeasurementError, match=re.escape(expected)):
         warnings.simplefilter("error")
+        measurements_of(
+            "exact.mcap",
+            truth,
+            (t, {"theta_m": theta_m}),
+            None,
+            (t[kept], {"i_q": i_q[kept]}),
+            None,
+            None,
+        )
+
+
+def test_torques_within_a_period_of_the_angles_ends_are_taken(truth):
+    """The drives' torque of the last period is sampled at the run's last time like the angles:
+    torques that end or start one sample inside the angles' span are still taken."""
+    t, theta_m, i_q = _recording(truth, duration=2.0)
+    for kept in (slice(0, -1), slice(1, None)):
         measured = measurements_of(
             "exact.mcap",
             truth,
             (t, {"theta_m": theta_m}),
             None,
+            (t[kept], {"i_q": i_q[kept]}),
             None,
             None,
-            (t[:1], {"tau_j": tau_j}),
         )
-    assert np.array_equal(measured.tau, np.repeat(tau_j, len(t), axis=0))
+        assert measured.tau.shape == (len(t), 6)
