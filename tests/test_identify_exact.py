@@ -80,9 +80,11 @@ def _recording(robot, duration=DURATION, dt=DT):
     return t, q * robot.gear_ratio, i_q
 
 
-def _measurements(robot, t, theta_m, i_q):
+def _measurements(robot, t, theta_m, i_q, torques_kept=slice(None)):
+    """The recording's measurements, of only the torque samples ``torques_kept``."""
+    t_tau, i_q = t[torques_kept], i_q[torques_kept]
     return measurements_of(
-        "exact.mcap", robot, (t, {"theta_m": theta_m}), None, (t, {"i_q": i_q}), None, None
+        "exact.mcap", robot, (t, {"theta_m": theta_m}), None, (t_tau, {"i_q": i_q}), None, None
     )
 
 
@@ -405,15 +407,7 @@ def test_torques_that_leave_out_angle_samples_are_refused(truth, kept, expected)
     t, theta_m, i_q = _recording(truth, duration=2.0)
     with warnings.catch_warnings(), pytest.raises(MeasurementError, match=re.escape(expected)):
         warnings.simplefilter("error")
-        measurements_of(
-            "exact.mcap",
-            truth,
-            (t, {"theta_m": theta_m}),
-            None,
-            (t[kept], {"i_q": i_q[kept]}),
-            None,
-            None,
-        )
+        _measurements(truth, t, theta_m, i_q, kept)
 
 
 def test_torques_within_a_period_of_the_angles_ends_are_taken(truth):
@@ -421,13 +415,5 @@ def test_torques_within_a_period_of_the_angles_ends_are_taken(truth):
     torques that end or start one sample inside the angles' span are still taken."""
     t, theta_m, i_q = _recording(truth, duration=2.0)
     for kept in (slice(0, -1), slice(1, None)):
-        measured = measurements_of(
-            "exact.mcap",
-            truth,
-            (t, {"theta_m": theta_m}),
-            None,
-            (t[kept], {"i_q": i_q[kept]}),
-            None,
-            None,
-        )
+        measured = _measurements(truth, t, theta_m, i_q, kept)
         assert measured.tau.shape == (len(t), 6)
