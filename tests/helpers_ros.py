@@ -32,3 +32,5 @@ string label
 uint32 size
 uint32 stride
 """
+
+INT32_MULTI_ARRAY = FLOAT64_MULTI_ARRAY.replace("float64[] data", "int32[] data")

@@ -10,7 +10,7 @@ import csv
 import numpy as np
 import pytest
 
-from helpers_ros import FLOAT64_MULTI_ARRAY, JOINT_STATE
+from helpers_ros import FLOAT64_MULTI_ARRAY, INT32_MULTI_ARRAY, JOINT_STATE
 from helpers_runs import record_scenario
 from cosim.app.cli import main
 from master.compare import compare_runs, read_run
@@ -363,6 +363,74 @@ def test_efforts_on_a_second_topic_are_placed_by_their_header_stamps(tmp_path):
     assert main(["import", str(bag), "-o", str(out), "--effort-topic", "/extra"]) == 0
     drivetrain = read_unit_channel(out, "/drivetrain")[1]
     assert drivetrain["tau_j"][:, 0].tolist() == [1.0, 2.0, 3.0, 4.0, 5.0]
+
+
+def test_joint_states_logged_with_a_growing_delay_are_placed_by_their_header_stamps(tmp_path):
+    """Joint states stamped every 10 ms from 1.5 s (header sec 1, nanosec 5e8 + 1e7 k),
+    logged k**2 ms after their stamps: the stamps give the times, 0, 10, .., 40 ms."""
+    ms = 10**6
+    states = [
+        (1500 * ms + 10 * k * ms + k * k * ms, 1500 * ms + 10 * k * ms, JOINTS, [0.0] * 6)
+        for k in range(5)
+    ]
+    bag = _states_bag(tmp_path / "delayed.mcap", states)
+    out = tmp_path / "x.mcap"
+    assert main(["import", str(bag), "-o", str(out)]) == 0
+    t = read_unit_channel(out, "/mechanics")[0]
+    assert np.array_equal(t, [0.0, 0.01, 0.02, 0.03, 0.04])
+
+
+def test_a_bag_of_more_joint_states_than_small_integers_is_read_whole(tmp_path):
+    """300 joint states (more than CPython's cached small ints, 256), joint j's angle j + n
+    mrad in message n: every message is read."""
+    ms = 10**6
+    states = [(n * ms + ms, 0, JOINTS, [j + 1e-3 * n for j in range(6)]) for n in range(300)]
+    bag = _states_bag(tmp_path / "long.mcap", states)
+    out = tmp_path / "x.mcap"
+    assert main(["import", str(bag), "-o", str(out)]) == 0
+    q = read_unit_channel(out, "/mechanics")[1]["q"]
+    expected = np.arange(6)[None, :] + 1e-3 * np.arange(300)[:, None]
+    assert q.shape == (300, 6) and np.max(np.abs(q - expected)) < 1e-12
+
+
+def test_a_current_topic_of_another_array_type_is_refused(tmp_path, capsys):
+    """Currents as std_msgs/msg/Int32MultiArray (whole numbers, not the Float64MultiArray
+    read): refused, naming the message and the two types read."""
+    from mcap_ros2.writer import Writer
+
+    ms = 10**6
+    bag = _states_bag(tmp_path / "ints.mcap", [(k * ms, 0, JOINTS, [0.0] * 6) for k in (1, 2)])
+    with open(bag, "wb") as handle:
+        writer = Writer(handle)
+        states = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        ints = writer.register_msgdef("std_msgs/msg/Int32MultiArray", INT32_MULTI_ARRAY)
+        for k in (1, 2):
+            header = {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""}
+            state = {
+                "header": header,
+                "name": JOINTS,
+                "position": [0.0] * 6,
+                "velocity": [],
+                "effort": [],
+            }
+            writer.write_message("/joint_states", states, state, k * ms, k * ms)
+            array = {"layout": {"dim": [], "data_offset": 0}, "data": [k] * 6}
+            writer.write_message("/currents", ints, array, k * ms, k * ms)
+        writer.finish()
+    argv = ["import", str(bag), "-o", str(tmp_path / "x.mcap"), "--current-topic", "/currents"]
+    err = _refused(argv, capsys)
+    assert err == (
+        f"cosim import: {bag}: message 1: type std_msgs/msg/Int32MultiArray, expected "
+        "sensor_msgs/msg/JointState or std_msgs/msg/Float64MultiArray"
+    )
+
+
+def test_a_file_named_mcap_that_is_not_one_is_refused(tmp_path, capsys):
+    """A CSV table saved as .mcap: mcap finds no magic bytes; refused in one line."""
+    bag = tmp_path / "table.mcap"
+    bag.write_text("stamp_ms,j1\n0,0.0\n")
+    err = _refused(["import", str(bag), "-o", str(tmp_path / "x.mcap")], capsys)
+    assert err.startswith(f"cosim import: {bag}: not a readable ROS 2 MCAP bag ("), err
 
 
 def _csv(path, times, first=None):
