@@ -173,6 +173,16 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     "every declared type is looked up, and only an Enumeration's has items (FMI: a "
     "declaredType is of its variable's own type)",
     (
+        "master/ssp_export.py",
+        '_declared_type(desc, variable.fmi_name) if variable.type <= "Enumeration" else None',
+    ): "the types before Enumeration (Binary, Boolean, Clock) have declared types too, but "
+    "without items (FMI: a declaredType is of its variable's own type): none is entered",
+    (
+        "master/ssp_export.py",
+        "attrs = {k: str(getattr(base, k)) for k in _BASE_UNITS if getattr(base, k, 1)}",
+    ): "base is fmpy's BaseUnit, which has every one of the eight exponents (default 0): "
+    "getattr's default is never taken",
+    (
         "master/ssp_archive.py",
         "chunk = src.read(min(2%20, left + 1))",
     ): "unpacked in chunks of 2 bytes, not 1 MiB: the same bytes written, and the declared "

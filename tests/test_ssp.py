@@ -222,6 +222,7 @@ ENUM_MODEL = """<?xml version="1.0" encoding="UTF-8"?>
   <CoSimulation modelIdentifier="selector"/>
   <TypeDefinitions>
     <SimpleType name="Gear"><Enumeration><Item name="park" value="1"/><Item name="drive" value="2"/></Enumeration></SimpleType>
+    <SimpleType name="Lamp"><Enumeration><Item name="off" value="0"/><Item name="on" value="1"/></Enumeration></SimpleType>
   </TypeDefinitions>
   <ModelVariables>
     <ScalarVariable name="gear" valueReference="0" causality="output" variability="discrete" initial="exact">
@@ -242,16 +243,22 @@ ENUM_MODEL = """<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="k" valueReference="5" causality="parameter" variability="fixed">
       <Real start="1"/>
     </ScalarVariable>
+    <ScalarVariable name="lamp" valueReference="6" causality="output" variability="discrete" initial="exact">
+      <Enumeration declaredType="Lamp" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="lamp_in" valueReference="7" causality="input" variability="discrete">
+      <Enumeration declaredType="Lamp" start="0"/>
+    </ScalarVariable>
   </ModelVariables>
-  <ModelStructure><Outputs><Unknown index="1" dependencies=""/><Unknown index="3" dependencies=""/></Outputs></ModelStructure>
+  <ModelStructure><Outputs><Unknown index="1" dependencies=""/><Unknown index="3" dependencies=""/><Unknown index="7" dependencies=""/></Outputs></ModelStructure>
 </fmiModelDescription>
 """
 
 
 def test_enumeration_and_string_connectors_only_where_connected(tmp_path, schemas):
     """An FMU's Enumeration variables (modelDescription only, written here): the connected
-    output and input are ssc:Enumeration connectors naming an ssd:Enumerations entry with
-    the FMU's items; the unconnected output and the valued Enumeration and String parameters
+    outputs and inputs (two of type Gear, two of Lamp) are ssc:Enumeration connectors each
+    naming its own type's ssd:Enumerations entry with the FMU's items; the unconnected output and the valued Enumeration and String parameters
     have no connector (libcosim aborts on an Enumeration connector, OMSimulator refuses a
     String one), their values stay in the parameter set, the Enumeration's as ssv:Integer
     with the item's value, beside the Real parameter's connector. A second instance of the
@@ -269,10 +276,13 @@ def test_enumeration_and_string_connectors_only_where_connected(tmp_path, schema
     model = ScenarioModel.model_validate(
         {"name": "enum", "stop_time": 1.0, "units": {"sel": unit, "idle": unit}}
     )
-    link = SimpleNamespace(src_unit="sel", src_var="gear", dst_unit="sel", dst_var="gear_in")
+    links = [
+        SimpleNamespace(src_unit="sel", src_var=name, dst_unit="sel", dst_var=f"{name}_in")
+        for name in ("gear", "lamp")
+    ]
     system = SimpleNamespace(
         scenario=SimpleNamespace(model=model),
-        links=[link],
+        links=links,
         base_ns=10**8,
         descriptions={name: FmuDescription(fmu, runnable=False) for name in ("sel", "idle")},
         parameters={"sel": {"mode": 2, "label": "y", "k": 3.0}, "idle": {"k": 2.0}},
@@ -286,12 +296,17 @@ def test_enumeration_and_string_connectors_only_where_connected(tmp_path, schema
         c.get("name"): c.xpath("ssd:Connectors/ssd:Connector/@name", namespaces=ns)
         for c in root.xpath("//ssd:Component", namespaces=ns)
     }
-    assert connectors == {"sel": ["gear", "gear_in", "k"], "idle": ["k"]}
-    assert root.xpath("//ssd:Connector[@name='gear']/ssc:Enumeration/@name", namespaces=ns) == [
-        "Gear"
-    ]
-    items = root.xpath("//ssd:Enumerations/ssc:Enumeration[@name='Gear']/ssc:Item", namespaces=ns)
-    assert [(i.get("name"), i.get("value")) for i in items] == [("park", "1"), ("drive", "2")]
+    assert connectors == {"sel": ["gear", "gear_in", "k", "lamp", "lamp_in"], "idle": ["k"]}
+    for connector, declared in (("gear", "Gear"), ("gear_in", "Gear"), ("lamp", "Lamp")):
+        path = f"//ssd:Connector[@name='{connector}']/ssc:Enumeration/@name"
+        assert root.xpath(path, namespaces=ns) == [declared]
+    for declared, expected in (
+        ("Gear", [("park", "1"), ("drive", "2")]),
+        ("Lamp", [("off", "0"), ("on", "1")]),
+    ):
+        path = f"//ssd:Enumerations/ssc:Enumeration[@name='{declared}']/ssc:Item"
+        items = root.xpath(path, namespaces=ns)
+        assert [(i.get("name"), i.get("value")) for i in items] == expected
     ssv = etree.fromstring(sets["resources/sel.ssv"])
     assert schemas[".ssv"].validate(ssv), schemas[".ssv"].error_log
     assert ssv.xpath("//ssv:Parameter[@name='mode']/ssv:Integer/@value", namespaces=ns) == ["2"]
