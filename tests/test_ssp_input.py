@@ -430,3 +430,23 @@ def test_the_archives_connections_are_all_it_has(archive, work):
     assert system.links == kept
     input_name = removed.get("endConnector")
     assert any(f"input {input_name} is not connected" in note.message for note in system.notes)
+
+
+# the namespaces of SSP 1.0 (SSP standard 1.0, chapter 5: ssd and ssv)
+SSD_NAMESPACE = b"http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSV_NAMESPACE = b"http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+
+
+def test_a_system_structure_in_another_namespace_is_refused(archive, work, capsys):
+    """The .ssd's elements in an SSP2 namespace (version still 1.0): not SSP 1.0."""
+    other = SSD_NAMESPACE.replace(b"SSP1", b"SSP2")
+    damaged = _rewrite(archive, work / "ns.ssp", SSD, _replace(SSD_NAMESPACE, other))
+    _refused(work, damaged, f"{SSD}:", "expected an SSP 1.0 SystemStructureDescription", capsys)
+
+
+def test_a_parameter_set_in_another_namespace_is_refused(archive, work, capsys):
+    """controller.ssv's elements in an SSP2 namespace (it sorts after SSP1's): refused."""
+    entry = "resources/controller.ssv"
+    other = SSV_NAMESPACE.replace(b"SSP1", b"SSP2")
+    damaged = _rewrite(archive, work / "ssv_ns.ssp", entry, _replace(SSV_NAMESPACE, other))
+    _refused(work, damaged, f"{entry}:", "expected an ssv:ParameterSet", capsys)
