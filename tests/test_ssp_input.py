@@ -432,7 +432,7 @@ def test_the_archives_connections_are_all_it_has(archive, work):
     assert any(f"input {input_name} is not connected" in note.message for note in system.notes)
 
 
-# the namespaces of SSP 1.0 (SSP standard 1.0, chapter 5: ssd and ssv)
+# the SSP 1.0 standard's namespace URIs of .ssd and .ssv files
 SSD_NAMESPACE = b"http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSV_NAMESPACE = b"http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 
