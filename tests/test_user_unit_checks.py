@@ -158,6 +158,10 @@ BAD_UNITS = {
         _table('Var("y[2]", "output")', 'Var("y[1]", "output")'),
         r"6: y\[2\]: expected y\[1\] next: an array's elements are declared in order",
     ),
+    "array gap": (
+        _table('Var("y[1]", "output")', 'Var("y[3]", "output")'),
+        r"7: y\[3\]: expected y\[2\] next: an array's elements are declared in order",
+    ),
     "array apart": (
         _table('Var("y[1]", "output")', 'Var("z", "output")', 'Var("y[2]", "output")'),
         r"8: y\[2\]: expected right after y\[1\]",
