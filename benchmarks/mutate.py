@@ -231,6 +231,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "keys.append(2 * (rows * n_units + position) // 1)",
     ): "a unit's message gets its hook messages' key 2 k instead of 2 k + 1: the stable sort "
     "keeps the hook's first, as they come first in the concatenated keys",
+    (
+        "master/recorder.py",
+        "keys.append(2 * (rows * n_units + position) ** 1)",
+    ): "x ** 1 is x: as // 1, a unit's message gets its hook messages' key 2 k, and the "
+    "stable sort keeps the hook's first",
 }
 
 
