@@ -355,20 +355,21 @@ def test_an_fmu_instantiable_once_per_process_refuses_a_second_instance(
 def test_log_categories_are_shown_and_stored(tmp_path, cosim, small_fmus):
     text = f"""
 name: log
-stop_time: 0.3
+stop_time: 1.5
 units:
-  counter: {{fmu: {small_fmus["counter"]}, step: 0.1, log: [logEvents]}}
+  counter: {{fmu: {small_fmus["counter"]}, step: 0.5, log: [logEvents]}}
 """
     code, _, err = cosim("run", scenario(tmp_path, text), "-o", tmp_path / "r.mcap")
     assert code == EXIT_OK, err
     lines = [line for line in err.splitlines() if line.startswith("FMU log: ")]
     assert lines == [
-        f"FMU log: t = {t:g} s counter fmi2OK [logEvents]: count = {k + 1} at t = {(k + 1) / 10:g}"
-        for k, t in enumerate([0, 0.1, 0.2])
+        f"FMU log: t = {t:g} s counter fmi2OK [logEvents]: count = {k + 1} at t = {(k + 1) / 2:g}"
+        for k, t in enumerate([0, 0.5, 1.0])
     ]
     log = decoded(tmp_path / "r.mcap")["/log"]
+    # each message at its step's start, to the nanosecond: 0, 0.5 s, 1 s
     assert [(t, m.msg, m.level) for t, m in log] == [
-        (k * 100_000_000, f"[logEvents] count = {k + 1} at t = {(k + 1) / 10:g}", 20)
+        (k * 500_000_000, f"[logEvents] count = {k + 1} at t = {(k + 1) / 2:g}", 20)
         for k in range(3)
     ]
     code, _, err = cosim(
