@@ -205,3 +205,17 @@ def test_schema_errors_do_not_hide_the_system_errors(tmp_path, fmu_dir):  # noqa
     }
     assert schema_keys <= {key for _, key, _ in reported}
     assert len(reported) == len(schema_keys) + 3  # nothing that follows from the drives left out
+
+
+def test_every_event_on_no_unit_is_reported_not_only_the_first(tmp_path, fmu_dir):  # noqa: F811
+    """Validation reports every problem at once: two events that name no unit are two."""
+    text = CHAIN + "events:\n  - {time: 0.01, set: nowhere, value: 1.0}\n"
+    text += "  - {time: 0.02, set: elsewhere, value: 2.0}\n"
+    path = write(tmp_path, text)
+    problems = problems_of(path, fmu_dir)
+    for index, target in enumerate(("nowhere", "elsewhere")):
+        expected = (
+            f"{path}:{line_of(text, target)}: events[{index}].set: expected 'unit.variable' "
+            f"of a unit in this scenario, got {target!r}"
+        )
+        assert expected in problems, problems
