@@ -130,8 +130,9 @@ def test_the_true_friction_comes_back(identified):
 
 def test_the_written_robot_file_gives_the_same_torque(truth, identified, tmp_path):
     """Written to 7 significant figures and loaded again (load_robot's checks), the file's
-    robot predicts what the identified robot predicts (the payload is in link 6 now)."""
-    out = tmp_path / "robot_identified.yaml"
+    robot predicts what the identified robot predicts (the payload is in link 6 now). The
+    file goes where it is asked to, folders that are not there yet made."""
+    out = tmp_path / "identified" / "robots" / "robot_identified.yaml"
     write_robot_file(identified, default_robot_path(), out, "exact data")
     written = load_robot(out)
     assert written.payload.mass == 0.0
