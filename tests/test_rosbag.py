@@ -163,6 +163,10 @@ def test_a_recording_that_is_not_ros2_is_refused(tmp_path):
     old = empty_mcap(tmp_path / "old.mcap", profile="")
     with pytest.raises(BagError, match="profile ''"):
         write_bag(old, tmp_path / "bag")
+    for profile in ("ros1", "ros2-draft"):  # only exactly "ros2", before or after it by name
+        other = empty_mcap(tmp_path / f"{profile}.mcap", profile=profile)
+        with pytest.raises(BagError, match=f"profile '{profile}'"):
+            write_bag(other, tmp_path / "bag")
     with pytest.raises(BagError, match="cannot read"):
         write_bag(tmp_path / "missing.mcap", tmp_path / "bag")
 
