@@ -150,6 +150,30 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
     (
         "master/system.py",
+        "INT32 = (-(2**31), 2**31 + 1)  # fmi2Integer is a C int",
+    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
+    (
+        "master/system.py",
+        "INT32 = (-(2**31), 2**31 ^ 1)  # fmi2Integer is a C int",
+    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
+    (
+        "master/system.py",
+        "INT32 = (-(2+31), 2**31 - 1)  # fmi2Integer is a C int",
+    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
+    (
+        "master/system.py",
+        "INT32 = (-(2&31), 2**31 - 1)  # fmi2Integer is a C int",
+    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
+    (
+        "master/system.py",
+        "INT32 = (-(2**31), 2&31 - 1)  # fmi2Integer is a C int",
+    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
+    (
+        "master/system.py",
+        "INT32 = (-(2**31), 1**31 - 1)  # fmi2Integer is a C int",
+    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
+    (
+        "master/system.py",
         "if len(b.desc) is len(scenario.model.units):",
     ): "two unit counts: CPython keeps one object per int from -5 to 256, so `is` is `==`",
     (
@@ -241,6 +265,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "keys.append(2 * (rows * n_units + position) // 1)",
     ): "a unit's message gets its hook messages' key 2 k instead of 2 k + 1: the stable sort "
     "keeps the hook's first, as they come first in the concatenated keys",
+    (
+        "master/recorder.py",
+        "keys.append(2 * (rows * n_units + position) ** 1)",
+    ): "x ** 1 is x: as // 1, a unit's message gets its hook messages' key 2 k, and the "
+    "stable sort keeps the hook's first",
 }
 
 
