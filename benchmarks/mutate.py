@@ -45,6 +45,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mutations import ROOT, _env, copy_repository  # noqa: E402
+from machine import run_main  # noqa: E402
 
 # module -> the tests that should notice a change of it (each selection runs in seconds)
 TESTS = {
@@ -487,9 +488,17 @@ def _execute(config: Path, session: Path, copy: Path, budget_s: float) -> None:
     try:
         proc.wait(timeout=budget_s)
     except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGTERM)
-        proc.wait()
+        _end(proc)
         print(f"budget of {budget_s:.0f} s spent: the rest not run", flush=True)
+    except KeyboardInterrupt:  # its own session did not see the Ctrl-C: end it before the
+        _end(proc)  # copy it works in is removed
+        raise
+
+
+def _end(proc: subprocess.Popen) -> None:
+    """cosmic-ray's process group ended (SIGTERM), and waited for."""
+    os.killpg(proc.pid, signal.SIGTERM)
+    proc.wait()
 
 
 def _print(module: str, session: Path) -> int:
@@ -515,4 +524,4 @@ def _print(module: str, session: Path) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_main(main)

@@ -30,6 +30,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from machine import run_main  # benchmarks/machine.py, beside this file
+
 ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 900
 
@@ -879,4 +881,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_main(main)
