@@ -27,6 +27,10 @@ from pathlib import Path
 
 import cosim
 from cosim.app import locations
+from cosim.robot import RobotFileError
+from master.run import terminate_as_interrupt  # loaded with the parser, with Ctrl-C held
+from support.atomic import output_error
+from support.toolchain import ToolchainError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # modules with add_commands(subparsers)
@@ -250,11 +254,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
     """Run one command (``argv``: default sys.argv[1:]; ``parser``: build_parser()'s, when the
     caller built it already)."""
-    from cosim.robot import RobotFileError
-    from master.run import terminate_as_interrupt
-    from support.atomic import output_error
-    from support.toolchain import ToolchainError
-
     parser = parser or build_parser()
     try:
         args = parser.parse_args(argv)
