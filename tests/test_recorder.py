@@ -186,3 +186,121 @@ def test_a_log_message_stamps_the_seconds_and_nanoseconds_of_its_time():
         2_999_999_999: (2, 999_999_999),
         86_400 * 10**9 + 7: (86_400, 7),
     }
+
+
+# ---- a recorded run, read back with mcap's reader -----------------------------------------
+
+
+class _StepHook:
+    """A recorder hook (as the viewer's channels) with one message per step of ``unit`` on
+    ``/hook``, stamped with that step's time: the recorder places a batch's hook messages
+    before the unit's own message of the same row (master.viewer, on_batch)."""
+
+    def __init__(self, unit: str):
+        self.unit, self.channel, self.writer, self.orders = unit, None, None, []
+
+    def on_start(self, sim, writer) -> None:
+        schema = writer.register_schema("std_msgs/msg/Empty", "ros2msg", b"")
+        self.channel = writer.register_channel("/hook", "cdr", schema)
+        self.writer = writer
+
+    def on_output(self, unit, t_ns, outputs) -> None:
+        if unit == self.unit:
+            self.writer.add_message(self.channel, log_time=t_ns, publish_time=t_ns, data=CDR_HEADER)
+
+    def on_batch(self, batch) -> list:
+        self.orders.append(batch.order)
+        rows = batch.rows_of(self.unit)
+        return [
+            (row, self.unit, self.channel, t_ns, CDR_HEADER)
+            for row, t_ns in zip(rows.tolist(), batch.times(self.unit, rows).tolist())
+        ]
+
+
+def _three_units(tmp_path, small_fmus) -> str:
+    path = tmp_path / "three.yaml"
+    path.write_text(
+        f"""
+name: three
+stop_time: 1.0
+auto_connect: false
+units:
+  a: {{fmu: {small_fmus["counter"]}, step: 0.1}}
+  b: {{fmu: {small_fmus["counter"]}, step: 0.1}}
+  echo: {{fmu: {small_fmus["echo"]}, step: 0.1}}
+connections: [a.count -> echo.u]
+"""
+    )
+    return path
+
+
+def _file_order(path) -> list[tuple[str, int]]:
+    with open(path, "rb") as stream:
+        reader = make_reader(stream)
+        return [(ch.topic, m.log_time) for _, ch, m in reader.iter_messages(log_time_order=False)]
+
+
+@pytest.mark.parametrize("hooked, position", [("b", 1), ("echo", 2)])
+def test_a_hook_s_messages_of_three_units_go_before_their_unit_s_in_time_order(
+    tmp_path, small_fmus, hooked, position
+):
+    """Three units stepping together (a unit count that is no power of two), a hook on the
+    second or third: in the file, every message's time is at least the one before it, and
+    each hook message comes right before its unit's message of the same time."""
+    from master.run import run_scenario
+
+    hook = _StepHook(hooked)
+    out = tmp_path / "r.mcap"
+    path = _three_units(tmp_path, small_fmus)
+    run_scenario(path, out, engine="native", progress=False, extra_channels=hook)
+    assert hook.orders  # the batched path was taken, with the unit where it was meant to be
+    assert all(order.index(hooked) == position for order in hook.orders)
+    order = _file_order(out)
+    times = [t for _, t in order]
+    assert times == sorted(times)
+    hooks = [k for k, (topic, _) in enumerate(order) if topic == "/hook"]
+    assert len(hooks) == 11  # t = 0 and the 10 steps
+    assert all(order[k + 1] == (f"/{hooked}", order[k][1]) for k in hooks)
+
+
+def test_the_drain_time_is_part_of_the_run_s_wall_time_after_the_loop(tmp_path, small_fmus):
+    """The summary's drain_s is the wall time the run waited after its stepping loop for the
+    recorder's writer thread (what `cosim bench` adds to the loop's for a recorded run): the
+    loop and the drain are parts of the run, whose time the test measures itself."""
+    import time
+
+    from master.run import run_scenario
+
+    path = _three_units(tmp_path, small_fmus)
+    started = time.perf_counter()
+    summary = run_scenario(path, tmp_path / "r.mcap", engine="native", progress=False)
+    measured_s = time.perf_counter() - started
+    assert summary.drain_s >= 0.0 and summary.wall_loop_s > 0.0
+    assert summary.wall_recorded_s == summary.wall_loop_s + summary.drain_s
+    assert summary.wall_recorded_s <= summary.wall_total_s <= measured_s
+
+
+def test_the_chunks_are_up_to_1_mib_compressed_by_zstd_at_level_minus_3(tmp_path, small_fmus):
+    """docs/architecture.md and docs/performance.md: zstd-compressed chunks of up to 1 MiB of
+    messages, at zstd's fast level -3. The file's Chunk records as mcap's reader reads them:
+    the run's few kB of messages in one zstd chunk, whose bytes are zstandard's compression
+    of its records at level -3 (at zstd's default level 3 they differ)."""
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    from master.run import run_scenario
+
+    out = tmp_path / "r.mcap"
+    run_scenario(_three_units(tmp_path, small_fmus), out, engine="native", progress=False)
+    with open(out, "rb") as stream:
+        chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert len(chunks) == 1
+    (chunk,) = chunks
+    assert chunk.compression == "zstd" and chunk.uncompressed_size < 1 << 20
+    records = zstandard.ZstdDecompressor().decompress(chunk.data)
+    assert len(records) == chunk.uncompressed_size
+    assert chunk.data == zstandard.ZstdCompressor(level=-3).compress(records)
+    assert chunk.data != zstandard.ZstdCompressor(level=3).compress(records)
+    with open(out, "rb") as stream:
+        assert sum(1 for _ in make_reader(stream).iter_messages()) == 33  # 11 per unit
