@@ -107,8 +107,14 @@ def _record_views(block: np.ndarray) -> list[memoryview]:
 
 
 def _field_units(description, fields: dict[str, list[str]]) -> dict[str, str]:
-    """field -> physical unit of its FMI variables ('' when none), for readers and plots."""
-    return {f: description.variables[names[0]].unit or "" for f, names in fields.items()}
+    """field -> the physical unit its FMI variables share, for readers and plots; '' when
+    they declare none, and when an array's elements declare different units (no one unit is
+    the field's)."""
+    declared = {
+        f: {description.variables[n].unit or "" for n in names} for f, names in fields.items()
+    }
+    # the one unit they share, or "" (none, or several)
+    return {f: {1: min(units)}.get(len(units), "") for f, units in declared.items()}
 
 
 class RecordingBusyError(RuntimeError):

@@ -304,3 +304,59 @@ def test_the_chunks_are_up_to_1_mib_compressed_by_zstd_at_level_minus_3(tmp_path
     assert chunk.data != zstandard.ZstdCompressor(level=3).compress(records)
     with open(out, "rb") as stream:
         assert sum(1 for _ in make_reader(stream).iter_messages()) == 33  # 11 per unit
+
+
+def _feedthrough_with_array(fmu, folder, second_unit: str):
+    """The feedthrough FMU with its Real outputs y and gain renamed x[1] (in m) and x[2] (in
+    ``second_unit``): one array field x of two elements."""
+    import zipfile
+
+    from c_fmus import FEEDTHROUGH_XML
+
+    units = '<UnitDefinitions><Unit name="m"/><Unit name="rad"/></UnitDefinitions>\n  '
+    xml = (
+        FEEDTHROUGH_XML.replace("<TypeDefinitions>", units + "<TypeDefinitions>")
+        .replace(
+            'name="y" valueReference="1" causality="output" variability="continuous">\n'
+            "      <Real/>",
+            'name="x[1]" valueReference="1" causality="output" variability="continuous">\n'
+            '      <Real unit="m"/>',
+        )
+        .replace(
+            'name="gain" valueReference="2" causality="output" variability="constant" '
+            'initial="exact">\n      <Real start="0"/>',
+            'name="x[2]" valueReference="2" causality="output" variability="constant" '
+            f'initial="exact">\n      <Real start="0" unit="{second_unit}"/>',
+        )
+    )
+    assert xml.count('name="x[') == 2
+    target = folder / f"x_{second_unit}.fmu"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(target, "w") as dst:
+        for name in src.namelist():
+            data = xml.encode() if name == "modelDescription.xml" else src.read(name)
+            dst.writestr(name, data)
+    return target
+
+
+@pytest.mark.parametrize("second_unit, expected", [("m", "m"), ("rad", "")])
+def test_an_array_field_has_the_unit_its_elements_share_or_none(
+    tmp_path, small_fmus, second_unit, expected
+):
+    """A channel's `units` metadata names a field's physical unit from the modelDescription:
+    x[1] and x[2] both in m make the field x in m; x[1] in m and x[2] in rad have no one
+    unit, and the field's is '' (unknown) rather than either element's."""
+    import json
+
+    from master.run import run_scenario
+
+    fmu = _feedthrough_with_array(small_fmus["feedthrough"], tmp_path, second_unit)
+    path = tmp_path / "array.yaml"
+    path.write_text(f"name: array\nstop_time: 0.2\nunits:\n  f: {{fmu: {fmu}, step: 0.1}}\n")
+    out = tmp_path / "r.mcap"
+    run_scenario(path, out, progress=False)
+    with open(out, "rb") as stream:
+        (channel,) = [
+            c for c in make_reader(stream).get_summary().channels.values() if c.topic == "/f"
+        ]
+    assert json.loads(channel.metadata["fields"])["x"] == ["x[1]", "x[2]"]
+    assert json.loads(channel.metadata["units"])["x"] == expected
