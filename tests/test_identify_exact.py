@@ -418,3 +418,42 @@ def test_torques_within_a_period_of_the_angles_ends_are_taken(truth):
     for kept in (slice(0, -1), slice(1, None)):
         measured = _measurements(truth, t, theta_m, i_q, kept)
         assert measured.tau.shape == (len(t), 6)
+
+
+def test_a_reversal_leaves_out_the_samples_within_two_cut_off_periods():
+    """A joint reversing at t = 1 s (q = cos(pi t), so qd = -pi sin(pi t)): its speed is
+    below MIN_SPEED = 0.02 rad/s where pi^2 |t - 1| < 0.02, at the 1 kHz samples 0.998 s to
+    1.002 s (pi sin(0.002 pi) = 0.0197; at 0.003 s 0.0296). Two periods of the 100 Hz
+    cut-off either side are 20 samples: the joint is unresolved from 0.978 s to 1.022 s, of
+    the kept samples (every 5th) 0.980 s to 1.020 s. The other joints move at 1 rad/s."""
+    from cosim.identification.data import Measurements
+
+    t = np.arange(0.0, 2.0 + DT / 2, DT)
+    q = np.column_stack([np.cos(np.pi * t)] + [t + k for k in range(5)])
+    samples = prepare(Measurements(t, q, np.zeros_like(q), {}))
+    unresolved = np.round(samples.t[~samples.resolved[:, 0]], 6)
+    assert unresolved.tolist() == np.round(np.arange(0.980, 1.0201, 0.005), 6).tolist()
+    assert samples.resolved[:, 1:].all()
+
+
+def test_the_rank_check_draws_speeds_and_accelerations_in_plus_minus_3(monkeypatch):
+    """BaseParameters.of takes its random states with qd and qdd in +-3 (rad/s, rad/s^2; its
+    docstring): which columns its pivoted QR keeps as independent depends on the states, so
+    the range is part of what the base parameters are (the excitation's condition number and
+    the report's names are of them). Of 60 x 6 uniform draws on [-3, 3], the largest is
+    below 2.8 with probability (5.8/6)^360 = 5e-6 (so is the smallest above -2.8); on the
+    mutated [-4, 3], none is below -3 with probability (6/7)^360 = 1e-24."""
+    from cosim.identification import regressor as module
+
+    seen = []
+    true_regressor = module.regressor
+
+    def recorded(robot, q, qd, qdd):
+        seen.append((qd, qdd))
+        return true_regressor(robot, q, qd, qdd)
+
+    monkeypatch.setattr(module, "regressor", recorded)
+    module.BaseParameters.of(load_robot())
+    ((qd, qdd),) = seen
+    for states in (qd, qdd):
+        assert -3.0 <= states.min() < -2.8 and 2.8 < states.max() <= 3.0
