@@ -113,8 +113,7 @@ def _field_units(description, fields: dict[str, list[str]]) -> dict[str, str]:
     declared = {
         f: {description.variables[n].unit or "" for n in names} for f, names in fields.items()
     }
-    # the one unit they share, or "" (none, or several)
-    return {f: {1: min(units)}.get(len(units), "") for f, units in declared.items()}
+    return {f: units.pop() if len(units) == 1 else "" for f, units in declared.items()}
 
 
 class RecordingBusyError(RuntimeError):
