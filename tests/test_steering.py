@@ -7,13 +7,16 @@ from __future__ import annotations
 import io
 import json
 import math
+from types import SimpleNamespace
 
 import pytest
+from fmpy import read_model_description
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer
 
 from c_fmus import COUNTER_C, COUNTER_XML, build_fmu
+from master.fmu import FmuDescription
 from master.mcap_writer import McapWriter
 from master.scenario import load_scenario
 from master.steering import (
@@ -80,6 +83,37 @@ def test_what_may_be_set_and_its_start(system):
     assert starts["through.mode_in"] == ("Enumeration", "input", 2)
     assert starts["through.flag_in"] == ("Boolean", "input", True)
     assert starts["echo.flag"] == ("Boolean", "input", False)
+
+
+def test_a_tunable_structural_parameter_is_not_settable_while_running(tmp_path):
+    """FMI 3.0, the causality attribute: "structuralParameter: The variable value can only be
+    changed in Configuration Mode or Reconfiguration Mode", and a tunable one's Reconfiguration
+    Mode "must be entered before and left afterwards": not by an event set in Step Mode. Only
+    the tunable parameter beside it is settable (a modelDescription read by the master, no
+    binary needed)."""
+    (tmp_path / "modelDescription.xml").write_text(
+        """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="Sizes" instantiationToken="{sizes}">
+  <CoSimulation modelIdentifier="sizes"/>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
+    <UInt64 name="n" valueReference="1" causality="structuralParameter" variability="tunable"
+        start="2" min="1" max="8"/>
+    <Float64 name="gain" valueReference="2" causality="parameter" variability="tunable"
+        start="1.5"/>
+    <Float64 name="y" valueReference="3" causality="output"/>
+  </ModelVariables>
+  <ModelStructure>
+    <Output valueReference="3"/>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+    )
+    md = read_model_description(str(tmp_path / "modelDescription.xml"), validate=False)
+    desc = FmuDescription(tmp_path / "sizes.fmu", runnable=False, md=md)
+    assert desc.variables["n"].causality == "structuralParameter"
+    system = SimpleNamespace(links=[], descriptions={"sizes": desc}, input_values={}, parameters={})
+    assert set(settable(system)) == {"sizes.gain"}
 
 
 @pytest.mark.parametrize(
