@@ -314,3 +314,45 @@ def test_the_bags_version_is_the_one_its_keys_are_of(tmp_path):
     newest = max(v for v in held if all(u in held for u in ROSBAG2_REQUIRED_FROM if u <= v))
     later = min(v for v in ROSBAG2_REQUIRED_FROM if v > newest)
     assert newest <= info["version"] < later
+
+
+def test_a_file_that_is_not_mcap_is_refused_as_such(tmp_path):
+    """The MCAP format opens with its magic bytes (0x89 "MCAP0" CR LF): a CSV log saved under
+    a .mcap name has none, and is refused as no readable MCAP file, no folder made."""
+    text = tmp_path / "log.mcap"
+    text.write_text("t,q1\n0.0,0.5\n")
+    with pytest.raises(BagError, match="log.mcap: not a readable MCAP file"):
+        write_bag(text, tmp_path / "bag")
+    assert not (tmp_path / "bag").exists()
+
+
+def test_a_metadata_yaml_that_is_not_utf8_is_no_earlier_export(tmp_path):
+    """YAML is UTF-8 (or UTF-16/32 with a byte order mark): a metadata.yaml in Latin-1 ("café",
+    its é the byte 0xE9) is no bag of this recording; refused as the folder's other files are,
+    and left as it was."""
+    recording = events_file(tmp_path / "events.mcap")
+    folder = tmp_path / "bag"
+    folder.mkdir()
+    theirs = "# café\nrosbag2_bagfile_information: {relative_file_paths: [events.mcap]}\n"
+    (folder / "metadata.yaml").write_bytes(theirs.encode("latin-1"))
+    with pytest.raises(BagError, match="not empty \\(metadata.yaml\\) and not an earlier"):
+        write_bag(recording, folder)
+    assert (folder / "metadata.yaml").read_bytes() == theirs.encode("latin-1")
+
+
+@pytest.mark.parametrize(
+    "names, shown",
+    [
+        ("abcde", "a, b, c, d, e"),  # five: all of them
+        ("abcdef", "a, b, c, d, e, ..."),  # six: the first five and more
+    ],
+)
+def test_a_refused_folder_shows_its_first_five_names(tmp_path, names, shown):
+    recording = events_file(tmp_path / "events.mcap")
+    folder = tmp_path / "bag"
+    folder.mkdir()
+    for name in names:
+        (folder / name).write_text("mine\n")
+    with pytest.raises(BagError) as error:
+        write_bag(recording, folder)
+    assert f"not empty ({shown}) and" in str(error.value)
