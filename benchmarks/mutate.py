@@ -98,6 +98,8 @@ TESTS = {
         "tests/test_user_unit.py::test_direct_feedthrough_recomputes_outputs_on_a_get",
         "tests/test_user_unit.py::test_a_unit_subclassing_one_imported_from_another_module_is_the_one_unit",
         "tests/test_user_unit.py::test_reading_a_variable_the_unit_does_not_declare_stops_the_run_naming_it",
+        "tests/test_user_unit.py::test_a_unit_file_compiles_with_its_own_future_statements_only",
+        "tests/test_user_unit.py::test_import_called_without_a_level_works_in_the_fmu",
     ),
 }
 

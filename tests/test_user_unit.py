@@ -450,3 +450,73 @@ def test_reading_a_variable_the_unit_does_not_declare_stops_the_run_naming_it(tm
         """,
     )
     _run_stops(path, "lost", "l", r"l: no variable 'u' in Lost")
+
+
+ANNOTATED = """
+from fmu_sources.user_unit import Unit, Var
+
+
+class Annotated(Unit):
+    name = "annotated"
+    gain: float = 2.0
+    variables = [Var("y", "output", unit="1")]
+
+    def step(self, t, h):
+        self["y"] = self.gain
+"""
+
+
+def test_a_unit_file_compiles_with_its_own_future_statements_only(tmp_path):
+    """The file is compiled as Python's import compiles a module: with the ``from __future__``
+    statements it has, not those of the code loading it (CPython's compile(): with
+    dont_inherit the flags "in the surrounding code are ignored"; user_unit.py itself has
+    ``from __future__ import annotations``). Its annotations are then evaluated, as when the
+    import system (importlib's own file loader) runs the same file."""
+    import importlib.util
+    import sys
+
+    from fmu_sources.user_unit import load_unit
+
+    path = _unit_file(tmp_path, ANNOTATED)
+    spec = importlib.util.spec_from_file_location("plain_import_of_unit", path)
+    imported = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = imported
+    try:
+        spec.loader.exec_module(imported)
+        unit = load_unit(path)
+    finally:
+        sys.modules.pop(spec.name)
+    assert imported.Annotated.__annotations__ == {"gain": float}
+    assert unit.__annotations__ == imported.Annotated.__annotations__
+
+
+def test_import_called_without_a_level_works_in_the_fmu(tmp_path):
+    """Inside the FMU the unit's ``__import__`` is the FMU's (fmu_sources taken from its own
+    copy); called as Python's builtin is documented, ``__import__(name, globals=None,
+    locals=None, fromlist=(), level=0)``, with no level given it imports absolutely: y =
+    hypot(3, 4) = 5 from math, and ``fmu_sources.variables`` is the FMU's copy, not a module
+    of that name (carried = 1)."""
+    path = _unit_file(
+        tmp_path,
+        """
+        from fmu_sources.user_unit import Unit, Var
+
+        class Importing(Unit):
+            name = "importing"
+            variables = [Var("y", "output", unit="1"), Var("carried", "output", unit="1")]
+
+            def step(self, t, h):
+                self["y"] = __import__("math").hypot(3.0, 4.0)
+                variables = __import__("fmu_sources.variables", fromlist=("UNITS",))
+                self["carried"] = float(variables.__name__ != "fmu_sources.variables")
+        """,
+    )
+    assert main(["build", "--unit", str(path)]) == 0
+    result = simulate_fmu(
+        str(tmp_path / "importing.fmu"),
+        stop_time=0.003,
+        step_size=1e-3,
+        output_interval=1e-3,
+        output=["y", "carried"],
+    )
+    assert list(result["y"][1:]) == [5.0] * 3 and list(result["carried"][1:]) == [1.0] * 3

@@ -84,6 +84,17 @@ BAD_UNITS = {
         'Y = "y"\n' + _table('Var(Y, "output")', 'Var(Y, "output")'),
         r"4: y: declared twice: expected each name once",
     ),
+    # one Var listed twice: its name's one string is the line of both declarations
+    "twice by repetition": (
+        HEAD + '    variables = [Var("y", "output")] * 2\n' + STEP,
+        r"5: y: declared twice: expected each name once",
+    ),
+    # the name written again later (in step): the declaration's line, not the later one
+    "name used later": (
+        HEAD + '    variables = [Var("y", "sideways")]\n'
+        "    def step(self, t, h):\n        setattr(self, 'y', 1.0)\n",
+        r"5: y: causality 'sideways': expected one of",
+    ),
     "case": (
         _table('Var("Speed", "output")', 'Var("speed", "output")'),
         r"7: speed: differs from Speed only in case: expected names that differ otherwise "
@@ -219,9 +230,19 @@ BAD_UNITS = {
         HEAD + "    default_step = float('inf')\n    variables = [Var('y', 'output')]\n" + STEP,
         r"3: A: default_step = inf: expected a step > 0 s or None",
     ),
+    "text default_step": (  # a number written as text is no step
+        HEAD + "    default_step = '0.1'\n    variables = [Var('y', 'output')]\n" + STEP,
+        r"3: A: default_step = '0\.1': expected a step > 0 s or None",
+    ),
     "zero default_step": (  # a step of 0 s would never advance the unit
         HEAD + "    default_step = 0.0\n    variables = [Var('y', 'output')]\n" + STEP,
         r"3: A: default_step = 0\.0: expected a step > 0 s or None",
+    ),
+    "two units": (  # a second Unit subclass in the file: which one is the FMU?
+        _table('Var("y", "output")')
+        + "class B(Unit):\n    name = 'b'\n    variables = [Var('z', 'output')]\n"
+        + STEP,
+        r" expected exactly one subclass of fmu_sources\.user_unit\.Unit, found A, B",
     ),
     "variables": (HEAD + "    variables = 5\n" + STEP, r"3: variables = 5: expected a list of Var"),
     "step": (
