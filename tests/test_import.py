@@ -473,3 +473,45 @@ def test_without_o_the_recording_goes_to_runs(tmp_path, monkeypatch):
     log = _csv(tmp_path / "shift.csv", [0.0, 0.1, 0.2])
     assert main(["import", str(log), "--position", ",".join(JOINTS)]) == 0
     assert (tmp_path / "runs" / "shift.mcap").is_file()
+
+
+def test_efforts_in_n_m_are_imported_unchanged(tmp_path):
+    """N.m (the default, and as --effort-unit N.m, N*m or Nm) is the recording's own unit of
+    drivetrain.tau_j: the efforts are the table's numbers; mN.m divides them by 1000."""
+    efforts = [f"e{k}" for k in range(1, 7)]
+    log = tmp_path / "efforts.csv"
+    with open(log, "w", newline="") as handle:
+        w = csv.writer(handle)
+        w.writerow(["t", *JOINTS, *efforts])
+        for k in range(3):
+            w.writerow([0.1 * k, *[0.0] * 6, *[1.5 * k - 2.0 + j for j in range(6)]])
+    expected = np.array([[1.5 * k - 2.0 + j for j in range(6)] for k in range(3)])
+    for unit, factor in ((None, 1.0), ("N.m", 1.0), ("N*m", 1.0), ("Nm", 1.0), ("mN.m", 1e-3)):
+        out = tmp_path / f"{unit or 'default'}.mcap".replace("*", "x")
+        flags = ["--position", ",".join(JOINTS), "--effort", ",".join(efforts), "-o", str(out)]
+        assert main(["import", str(log), *flags, *(["--effort-unit", unit] if unit else [])]) == 0
+        tau_j = read_unit_channel(out, "/drivetrain")[1]["tau_j"]
+        assert np.array_equal(tau_j, expected * factor), unit
+
+
+def _log_times_ns(path) -> list[int]:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        return [
+            m.log_time for _, c, m in make_reader(stream).iter_messages() if c.topic == "/mechanics"
+        ]
+
+
+def test_times_are_whole_nanoseconds_counted_from_the_first_sample(tmp_path, capsys):
+    """A recording's times are the samples' times from the first one, rounded to whole
+    nanoseconds: 0, 1.4, 1.6 and 10.2 ns are written 0, 1, 2 and 10 ns; 0, 0.6, 1.4 and 10.3 ns
+    are refused at the third sample, which rounds to the second's 1 ns (counted from the last
+    sample, 0.6 and 1.4 would round apart, to -10 and -9 ns)."""
+    flags = ["--position", ",".join(JOINTS), "--time-unit", "ns"]
+    log = _csv(tmp_path / "apart.csv", [0.0, 1.4, 1.6, 10.2])
+    assert main(["import", str(log), *flags, "-o", str(tmp_path / "apart.mcap")]) == 0
+    assert _log_times_ns(tmp_path / "apart.mcap") == [0, 1, 2, 10]
+    log = _csv(tmp_path / "close.csv", [0.0, 0.6, 1.4, 10.3])
+    err = _refused(["import", str(log), *flags, "-o", str(tmp_path / "close.mcap")], capsys)
+    assert f"{log}: row 3: time 1.4e-09 s is within a nanosecond of the previous row's" in err
