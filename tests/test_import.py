@@ -515,3 +515,23 @@ def test_times_are_whole_nanoseconds_counted_from_the_first_sample(tmp_path, cap
     log = _csv(tmp_path / "close.csv", [0.0, 0.6, 1.4, 10.3])
     err = _refused(["import", str(log), *flags, "-o", str(tmp_path / "close.mcap")], capsys)
     assert f"{log}: row 3: time 1.4e-09 s is within a nanosecond of the previous row's" in err
+
+
+def test_a_span_past_64_bit_nanoseconds_is_refused(tmp_path, capsys):
+    """2**63 - 1 ns is the longest span an int64 log time holds. 9223372036.854776 s, the
+    double nearest 2**63 ns, is 2**63 ns once multiplied by 1e9 (in double arithmetic, as the
+    writer does): refused in one line (it used to pass the check and fail in the writer with a
+    traceback). The double below it, 9223372036.854774 s, is 2**63 - 1024 ns: imported, its
+    last time within a microsecond of the table's exact value."""
+    from fractions import Fraction
+
+    flags = ["--position", ",".join(JOINTS)]
+    longest = float(np.nextafter(9223372036.854776, 0.0))
+    assert 9223372036.854776 * 1e9 == 2**63 and longest * 1e9 == 2**63 - 1024
+    log = _csv(tmp_path / "long.csv", [0.0, 9223372036.854776])
+    err = _refused(["import", str(log), *flags, "-o", str(tmp_path / "long.mcap")], capsys)
+    assert f"{log}: the times span 9.22337e+09 s; a recording holds at most" in err
+    log = _csv(tmp_path / "longest.csv", [0.0, longest])
+    assert main(["import", str(log), *flags, "-o", str(tmp_path / "longest.mcap")]) == 0
+    last = _log_times_ns(tmp_path / "longest.mcap")[-1]
+    assert abs(last - Fraction(longest) * 10**9) < 1000 and last < 2**63

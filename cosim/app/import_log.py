@@ -19,7 +19,7 @@ states' times (linear interpolation inside their span).
 
 Every input is checked before anything is written: a table's header (no column twice), at
 least MIN_SAMPLES samples, finite values, times that increase by at least a nanosecond (the
-recording's times are whole nanoseconds) and span at most MAX_SPAN_S (what 64-bit nanoseconds
+recording's times are whole nanoseconds) and span at most MAX_SPAN_NS (what 64-bit nanoseconds
 hold); a bag's JointState arrays as long as its names. The recording is written under a
 temporary name and renamed when whole (support.atomic): a failure leaves nothing.
 """
@@ -36,7 +36,7 @@ import numpy as np
 N = 6
 EXIT_OK, EXIT_USAGE = 0, 2
 MIN_SAMPLES = 2  # a recording's step is the spacing of its samples: one sample has none
-MAX_SPAN_S = (2**63 - 1) / 1e9  # log times are int64 nanoseconds: about 292 years
+MAX_SPAN_NS = 2**63 - 1  # log times are int64 nanoseconds: about 292 years
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 UNITS = {  # quantity -> unit -> factor to SI
     "position": {"rad": 1.0, "deg": np.pi / 180.0},
@@ -156,8 +156,8 @@ def _first_not_after(t: np.ndarray) -> int | None:
 
 def check_times(source, t: np.ndarray, what: str, numbers=None) -> None:
     """Sample times (s) a recording can hold: at least MIN_SAMPLES, each at least 1 ns after
-    the one before, spanning at most MAX_SPAN_S (``what`` and ``numbers``: how an error names
-    a sample, "row" and 1, 2, ... by default, or "message" and the messages' numbers)."""
+    the one before, spanning at most MAX_SPAN_NS ns (``what`` and ``numbers``: how an error
+    names a sample, "row" and 1, 2, ... by default, or "message" and the messages' numbers)."""
     numbers = range(1, len(t) + 1) if numbers is None else numbers
     if len(t) < MIN_SAMPLES:
         raise ImportError_(
@@ -170,11 +170,11 @@ def check_times(source, t: np.ndarray, what: str, numbers=None) -> None:
             f"{source}: {what} {numbers[k]}: time {t[k]:.9g} s does not "
             f"increase (previous {what} {t[k - 1]:.9g} s)"
         )
-    span = t[-1] - t[0]
-    if not span <= MAX_SPAN_S:
+    span = float(t[-1] - t[0])
+    if not span * 1e9 <= MAX_SPAN_NS:  # Python compares a float and an int exactly
         raise ImportError_(
             f"{source}: the times span {span:.6g} s; a recording holds at most "
-            f"{MAX_SPAN_S:.6g} s (64-bit nanoseconds): is the time unit right?"
+            f"{MAX_SPAN_NS / 1e9:.6g} s (64-bit nanoseconds): is the time unit right?"
         )
     k = _first_not_after(np.round((t - t[0]) * 1e9))
     if k is not None:
