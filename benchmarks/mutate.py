@@ -62,6 +62,7 @@ TESTS = {
         "tests/test_ssp.py::test_integers_beyond_xs_int_go_to_the_annotation_not_the_parameter_set",
         "tests/test_ssp.py::test_every_xml_entry_of_the_archive_declares_itself",
         "tests/test_ssp.py::test_base_step_and_decimation_survive_the_round_trip",
+        "tests/test_ssp.py::test_the_scenarios_events_survive_the_round_trip",
     ),
     "master/ssp_import.py": (
         "tests/test_ssp_values.py",
@@ -209,6 +210,19 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "attrs = {k: str(getattr(base, k)) for k in _BASE_UNITS if getattr(base, k, 1)}",
     ): "base is fmpy's BaseUnit, which has every one of the eight exponents (default 0): "
     "getattr's default is never taken",
+    (
+        "master/ssp_export.py",
+        'if type_ <= "Real" and variable.unit:',
+    ): "the types before Real (Binary, Boolean, Enumeration, Integer) have no unit: fmpy reads "
+    "a variable's unit for Real, Float32 and Float64 only, and the FMI 2.0 and 3.0 schemas "
+    "give no other type definition a unit attribute",
+    (
+        "master/ssp_export.py",
+        'variable.causality <= "parameter" and variable.name in values',
+    ): "the causalities before parameter (calculatedParameter, independent, input, local) "
+    "have no value but an input's: a scenario's value for any causality but parameter, "
+    "structuralParameter or input is refused (system.py's SETTABLE), and robot_file's are "
+    "the robot parameters",
     (
         "master/ssp_archive.py",
         "chunk = src.read(min(2%20, left + 1))",

@@ -453,3 +453,11 @@ def test_every_xml_entry_of_the_archive_declares_itself(fmu_dir, tmp_path):
         heads = {n: zf.read(n)[:38] for n in entries}
     assert len(entries) > 1
     assert set(heads.values()) == {b"<?xml version='1.0' encoding='UTF-8'?>"}
+
+
+def test_the_scenarios_events_survive_the_round_trip(fmu_dir, tmp_path):
+    """twin_push's two events (its YAML: a push of 50 N on mechanics.f_ext[1] at 1.0 s, taken
+    off at 1.2 s) are the events of the scenario read back from its archive."""
+    archive = _export(SCENARIO_DIR / "twin_push.yaml", fmu_dir, tmp_path / "push.ssp")
+    events = [(e.time, e.set, e.value) for e in load_scenario(archive).model.events]
+    assert events == [(1.0, "mechanics.f_ext[1]", 50.0), (1.2, "mechanics.f_ext[1]", 0.0)]
