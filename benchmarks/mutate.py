@@ -82,6 +82,8 @@ TESTS = {
         "tests/test_recording_safety.py::test_a_second_recorder_on_the_same_file_is_refused",
         "tests/test_recording_safety.py::test_a_partial_file_left_by_a_killed_run_is_taken_over",
         "tests/test_fmi3_master.py::test_every_channel_of_a_mixed_recording_decodes",
+        "tests/test_recorder.py::"
+        "test_a_bug_while_writing_a_batch_fails_the_run_with_a_readable_file_saying_why",
     ),
     "cosim/app/import_log.py": ("tests/test_import.py",),
     "cosim/identification": (  # tests/test_identify.py's simulated runs take minutes
@@ -255,6 +257,25 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     "compare by their name among their fields: two are equal only when they are one",
     ("master/recorder.py", "if every != 1:"): "a decimation is an integer >= 1 (the "
     "scenario's schema: ge=1): != 1 is > 1",
+    ("master/recorder.py", "if every > 0:"): "a decimation is an integer >= 1 (the "
+    "scenario's schema: ge=1), and decimating by 1 keeps every row (k % 1 == 0)",
+    (
+        "master/recorder.py",
+        "count, every = self._count[unit], self.decimation.get(unit, 0)",
+    ): "a unit without a decimation keeps every row either way: neither 0 nor 1 is > 1",
+    (
+        "master/recorder.py",
+        "self._queue.close(cancel=False)",
+    ): "run.py discards a recording before its start (no writer thread) or after an OSError: "
+    "from the thread's drain (its failed queue skips the jobs left anyway) or after it (none "
+    "is left): no job is pending for cancel to skip",
+    (
+        "master/recorder.py",
+        "except CosmicRayTestingException as exc:  # noqa: BLE001 - a bug in writing a batch: "
+        "the run failed",
+    ): "run.py's _finish drains the writer thread before any on_finish and takes a batch's "
+    "error as the run's; the thread raises an error once, so this drain has none left "
+    "(tests/test_recorder.py's broken hook: the run fails, its file readable and saying why)",
     (
         "master/recorder.py",
         '("B", (LOG_LEVELS.get(status, 19),)),',

@@ -360,3 +360,34 @@ def test_an_array_field_has_the_unit_its_elements_share_or_none(
         ]
     assert json.loads(channel.metadata["fields"])["x"] == ["x[1]", "x[2]"]
     assert json.loads(channel.metadata["units"])["x"] == expected
+
+
+class _BrokenHook(_StepHook):
+    """A hook with a bug: its second batch raises (in the recorder's writer thread)."""
+
+    def on_batch(self, batch) -> list:
+        if self.orders:
+            raise ZeroDivisionError("the hook's bug")
+        return super().on_batch(batch)
+
+
+def test_a_bug_while_writing_a_batch_fails_the_run_with_a_readable_file_saying_why(
+    tmp_path, small_fmus
+):
+    """The project's rule for a recorder that cannot write a batch for a reason other than
+    the disk: the run fails, and its recording is kept, readable by mcap's reader, its run
+    metadata "failed" with the error as the reason."""
+    from master.run import run_scenario
+    from master.schedule import SimulationError
+
+    hook = _BrokenHook("b")
+    out = tmp_path / "r.mcap"
+    path = _three_units(tmp_path, small_fmus)
+    path.write_text(path.read_text().replace("stop_time: 1.0", "stop_time: 30.0"))
+    with pytest.raises(SimulationError, match="the hook's bug"):
+        run_scenario(path, out, engine="native", progress=False, extra_channels=hook)
+    with open(out, "rb") as stream:
+        reader = make_reader(stream)
+        run = {m.name: m.metadata for m in reader.iter_metadata()}["run"]
+        assert any(True for _ in reader.iter_messages())
+    assert run["status"] == "failed" and "the hook's bug" in run["reason"]
