@@ -131,6 +131,9 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "a start of None is never reached: an input without a start value is refused at "
     "validate unless the scenario gives one, and parameters have start values",
     ("master/steering.py", "@dataclass(frozen=False)"): "no code changes or hashes a Settable",
+    ("cosim/identification/data.py", "@dataclass(frozen=False)"): "no code assigns to a "
+    "Measurements or a Samples, and none hashes one (their fields are numpy arrays: hashing "
+    "fails either way)",
     (
         "master/steering.py",
         "topics=[EVENTS_TOPIC], log_time_order=True",

@@ -457,3 +457,21 @@ def test_the_rank_check_draws_speeds_and_accelerations_in_plus_minus_3(monkeypat
     ((qd, qdd),) = seen
     for states in (qd, qdd):
         assert -3.0 <= states.min() < -2.8 and 2.8 < states.max() <= 3.0
+
+
+def test_the_condition_number_is_the_largest_over_the_smallest_singular_value(monkeypatch):
+    """cond(W) = s_max / s_min of W with unit-norm columns. By hand: unit columns (1, 0, 0),
+    (c, s, 0), (0, 0, 1) with c = 0.8, s = 0.6 have the Gram matrix [[1, c, 0], [c, 1, 0],
+    [0, 0, 1]], eigenvalues 1 + c, 1, 1 - c: singular values 3/sqrt(5), 1, 1/sqrt(5) and
+    cond 3 (the middle one would give 3/sqrt(5)). Given with the columns scaled by 0.5, 7 and
+    -2 (the scaling is undone), as the base columns of a regressor with no friction columns."""
+    from types import SimpleNamespace
+
+    from cosim.identification import regressor as module
+
+    W = np.array([[1.0, 0.8, 0.0], [0.0, 0.6, 0.0], [0.0, 0.0, 1.0]]) * [0.5, 7.0, -2.0]
+    monkeypatch.setattr(module, "regressor", lambda robot, q, qd, qdd: None)
+    monkeypatch.setattr(module, "friction_columns", lambda qd, w_brk: np.zeros((3, 0)))
+    base = SimpleNamespace(columns=lambda Y: W)
+    kappa = module.condition_number(base, None, None, None, None, w_brk=0.0)
+    assert kappa == pytest.approx(3.0, rel=1e-12)
