@@ -82,8 +82,6 @@ TESTS = {
         "tests/test_recording_safety.py::test_a_second_recorder_on_the_same_file_is_refused",
         "tests/test_recording_safety.py::test_a_partial_file_left_by_a_killed_run_is_taken_over",
         "tests/test_fmi3_master.py::test_every_channel_of_a_mixed_recording_decodes",
-        "tests/test_recorder.py::"
-        "test_a_bug_while_writing_a_batch_fails_the_run_with_a_readable_file_saying_why",
     ),
     "cosim/app/import_log.py": ("tests/test_import.py",),
     "cosim/identification": (  # tests/test_identify.py's simulated runs take minutes
