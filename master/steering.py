@@ -18,20 +18,24 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
+from master.fmi_types import FLOATS
 from master.manipulator import Manipulator
 from master.ros2msg import CDR_HEADER
-from master.system import range_problem
+from master.system import range_problem, value_type_problem
 
 EVENTS_TOPIC = "/events"
 EVENT_SCHEMA_NAME = "cosim/msg/Event"
 EVENT_SCHEMA = "string target\nstring value\nfloat64 number\n"
+# FMI 2.0's and FMI 3.0's integer types (master.fmi_types), Enumerations among them
+INTEGERS = ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32")
+INTEGERS += ("Int64", "UInt64")
 
 
 @dataclass(frozen=True)
 class Settable:
     unit: str
     var: str
-    type: str  # FMI type: Real, Integer, Boolean, String, Enumeration
+    type: str  # FMI type: FMI 2.0's Real, Integer, Boolean, String, Enumeration, or FMI 3.0's
     kind: str  # "input" or "parameter"
     start: object  # the value the run starts with
     variable: object = None  # the FMU's variable (master.fmu.Variable): its range
@@ -42,9 +46,9 @@ class Settable:
 
 
 def _typed(type_: str, text) -> object:
-    if type_ == "Real":
+    if type_ in FLOATS:
         return float(text)
-    if type_ in ("Integer", "Enumeration"):
+    if type_ in INTEGERS:
         return int(text)
     if type_ == "Boolean":
         return text if isinstance(text, bool) else str(text).lower() in ("1", "true")
@@ -67,7 +71,7 @@ def settable(system) -> dict[str, Settable]:
             else:
                 continue
             if start is None:
-                start = 0.0 if var.type == "Real" else ""
+                start = 0.0 if var.type in FLOATS else ""
             out[f"{unit}.{var.name}"] = Settable(
                 unit, var.name, var.type, kind, _typed(var.type, start), var
             )
@@ -83,7 +87,7 @@ def check_change(targets: dict[str, Settable], target: str, value) -> tuple[str,
             "input or a tunable parameter as unit.variable"
         )
     item = targets[target]
-    if item.type == "Real":
+    if item.type in FLOATS:
         if (
             isinstance(value, bool)
             or not isinstance(value, (int, float))
@@ -91,7 +95,7 @@ def check_change(targets: dict[str, Settable], target: str, value) -> tuple[str,
         ):
             raise ValueError(f"{target}: expected a finite number, got {value!r}")
         value = float(value)
-    elif item.type in ("Integer", "Enumeration"):
+    elif item.type in INTEGERS:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value):
             raise ValueError(f"{target}: expected an integer, got {value!r}")
         value = int(value)
@@ -100,9 +104,13 @@ def check_change(targets: dict[str, Settable], target: str, value) -> tuple[str,
             raise ValueError(f"{target}: expected true or false, got {value!r}")
     else:
         value = str(value)
-    problem = range_problem(item.variable, value) if item.variable is not None else None
-    if problem:
-        raise ValueError(f"{target}: {problem}")
+    variable = item.variable
+    if variable is not None:
+        problem = value_type_problem(item.type, value, variable.fmi) or range_problem(
+            variable, value
+        )
+        if problem:
+            raise ValueError(f"{target}: {problem}")
     return item.unit, item.var, value
 
 

@@ -85,12 +85,10 @@ def test_what_may_be_set_and_its_start(system):
     assert starts["echo.flag"] == ("Boolean", "input", False)
 
 
-def test_a_tunable_structural_parameter_is_not_settable_while_running(tmp_path):
-    """FMI 3.0, the causality attribute: "structuralParameter: The variable value can only be
-    changed in Configuration Mode or Reconfiguration Mode", and a tunable one's Reconfiguration
-    Mode "must be entered before and left afterwards": not by an event set in Step Mode. Only
-    the tunable parameter beside it is settable (a modelDescription read by the master, no
-    binary needed)."""
+@pytest.fixture
+def fmi3_system(tmp_path):
+    """An FMI 3.0 unit, its modelDescription only (read by the master, no binary needed): a
+    tunable structural parameter, a tunable Float64 parameter, an Int8 input, an output."""
     (tmp_path / "modelDescription.xml").write_text(
         """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" modelName="Sizes" instantiationToken="{sizes}">
@@ -101,10 +99,11 @@ def test_a_tunable_structural_parameter_is_not_settable_while_running(tmp_path):
         start="2" min="1" max="8"/>
     <Float64 name="gain" valueReference="2" causality="parameter" variability="tunable"
         start="1.5"/>
-    <Float64 name="y" valueReference="3" causality="output"/>
+    <Int8 name="k" valueReference="3" causality="input" start="-3"/>
+    <Float64 name="y" valueReference="4" causality="output"/>
   </ModelVariables>
   <ModelStructure>
-    <Output valueReference="3"/>
+    <Output valueReference="4"/>
   </ModelStructure>
 </fmiModelDescription>
 """
@@ -112,8 +111,33 @@ def test_a_tunable_structural_parameter_is_not_settable_while_running(tmp_path):
     md = read_model_description(str(tmp_path / "modelDescription.xml"), validate=False)
     desc = FmuDescription(tmp_path / "sizes.fmu", runnable=False, md=md)
     assert desc.variables["n"].causality == "structuralParameter"
-    system = SimpleNamespace(links=[], descriptions={"sizes": desc}, input_values={}, parameters={})
-    assert set(settable(system)) == {"sizes.gain"}
+    return SimpleNamespace(links=[], descriptions={"sizes": desc}, input_values={}, parameters={})
+
+
+def test_a_tunable_structural_parameter_is_not_settable_while_running(fmi3_system):
+    """FMI 3.0, the causality attribute: "structuralParameter: The variable value can only be
+    changed in Configuration Mode or Reconfiguration Mode", and a tunable one's Reconfiguration
+    Mode "must be entered before and left afterwards": not by an event set in Step Mode. The
+    tunable parameter and the input beside it are settable."""
+    assert set(settable(fmi3_system)) == {"sizes.gain", "sizes.k"}
+
+
+def test_fmi3_values_are_numbers_of_their_type_and_range(fmi3_system):
+    """A Float64 starts and changes as a float, an Int8 as an int, within FMI 3.0's Int8 range
+    (the standard's types table: -128 .. 127)."""
+    targets = settable(fmi3_system)
+    assert [(t.start, type(t.start)) for t in targets.values()] == [(1.5, float), (-3, int)]
+    assert check_change(targets, "sizes.gain", 2) == ("sizes", "gain", 2.0)
+    assert type(check_change(targets, "sizes.gain", 2)[2]) is float
+    assert check_change(targets, "sizes.k", -128.0) == ("sizes", "k", -128)
+    assert type(check_change(targets, "sizes.k", 127)[2]) is int
+    for value in (128, -129):
+        with pytest.raises(
+            ValueError, match=f"sizes.k: expected an Int8 value in \\[-128, 127\\], got {value}"
+        ):
+            check_change(targets, "sizes.k", value)
+    with pytest.raises(ValueError, match="sizes.gain: expected a finite number, got '2'"):
+        check_change(targets, "sizes.gain", "2")
 
 
 @pytest.mark.parametrize(
