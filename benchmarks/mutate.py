@@ -119,6 +119,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         'writer = McapWriter(stream, compression="zstd", chunk_size=1 | 20)',
     ): "chunks of 21 bytes instead of 1 MiB: the same records and messages, in more chunks",
     (
+        "cosim/app/import_log.py",
+        'f"{MAX_SPAN_NS / 999999999.0:.6g} s (64-bit nanoseconds): is the time unit right?"',
+    ): "the longest span as the message prints it, to 6 digits: 2**63 / 999999999 s and "
+    "2**63 / 1e9 s are both 9.22337e+09 s",
+    (
         "master/steering.py",
         'return pad + struct.pack("<I", len(data)) + data, offset + len(pad) % 4 + len(data)',
     ): "each string's end 4 bytes short: the next string's padding (mod 4) and, after the two "
