@@ -46,7 +46,7 @@ void arm_aba_derivatives(Arm &arm, const VectorXd &q, const VectorXd &qd, const 
  * base axes */
 void arm_wrench_torque(Arm &arm, const VectorXd &q, const Vector6d &f_ext, VectorXd &jtf);
 
-/* the outputs of a state: the DH frames' poses (poses[7 k..]: position, quaternion x y z w,
+/* the outputs of the state of the last arm_aba call: the DH frames' poses (poses[7 k..]: position, quaternion x y z w,
  * k = 0..5), the flange's position and rotation, the kinetic energy (rotors included) and
  * the potential energy */
 struct ArmPoses {
@@ -55,7 +55,7 @@ struct ArmPoses {
     Eigen::Matrix3d flange_rotation;
     double kinetic_energy, potential_energy;
 };
-void arm_poses_and_energies(Arm &arm, const VectorXd &q, const VectorXd &qd, ArmPoses &out);
+void arm_poses_and_energies(Arm &arm, ArmPoses &out);
 
 }  // namespace mechanics
 

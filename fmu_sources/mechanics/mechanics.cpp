@@ -670,7 +670,7 @@ void Stepper::publish_derived(const StepData &d, double *reals)
     var(reals, VR_qdd_1, n) = a;
     ArmPoses out{reals + VR_link1_pos_1, reals + VR_ee_pos_1, Eigen::Matrix3d::Identity(), 0.0,
                  0.0};
-    arm_poses_and_energies(*arm, q, qd, out);
+    arm_poses_and_energies(*arm, out);  // of acceleration(q, qd)'s ABA
     rotation_to_zyz(out.flange_rotation, reals + VR_ee_zyz_1);
     const double e_rotor = 0.5 * arm_armature(*arm).dot(qd.cwiseProduct(qd));  // Eq. 29
     reals[VR_e_kin] = out.kinetic_energy - e_rotor;
