@@ -314,3 +314,19 @@ def test_only_the_scenario_files_problems_are_moved_to_the_archive():
     assert moved == Problem(
         "/data/arm.ssp:SystemStructure.ssd", 7, "DefaultExperiment @stopTime", "expected a number"
     )
+
+
+def test_a_key_without_a_place_is_said_at_its_nearest_parents_even_of_one_letter():
+    """SourceMap: a dotted key (``a.b``, ``a[0].b``) with no place of its own is said at its
+    nearest parent's, however short the parent's name: ``a`` is the parent of ``a.b`` and of
+    ``a[0]``. Only a key with no placed parent at all is said at the .ssd."""
+    from master.ssp_import import SSD_NAME, SourceMap
+
+    places = SourceMap(Path("/data/arm.ssp"))
+    places.add("a", "SystemStructure.ssd", 4, "Component 'a'")
+    places.add("e[1]", "SystemStructure.ssd", 9, "cosim:Event #2")
+    entry = "/data/arm.ssp:SystemStructure.ssd"
+    assert places("a.parameters.k") == (entry, 4, "Component 'a' (parameters.k)")
+    assert places("a[0]") == (entry, 4, "Component 'a' ([0])")
+    assert places("e[1].value") == (entry, 9, "cosim:Event #2 (value)")
+    assert places("b.x") == (f"/data/arm.ssp:{SSD_NAME}", None, "b.x")
