@@ -212,3 +212,59 @@ def test_a_backslash_or_a_nul_names_no_entry(reference):
     backslash nor a NUL may stand in a URI (RFC 3986, section 2)."""
     name, why = member_name(reference)
     assert name is None and "expected a relative path inside the archive" in why
+
+
+@pytest.mark.parametrize(
+    "reference",
+    ["resources/drives.fmu?version=2", "//example.com/resources/drives.fmu", "//example.com"],
+)
+def test_a_query_or_an_authority_alone_makes_the_reference_a_uri_not_an_entry(reference):
+    """RFC 3986: a query (section 3.4, after "?") is no part of the path, and a reference
+    that starts with "//" is a network-path reference naming an authority (section 4.2):
+    either alone makes the reference name something outside the archive."""
+    name, why = member_name(reference)
+    assert name is None and why == f"expected a path inside the archive, got the URI {reference!r}"
+
+
+def _with_bad_crc(path: Path, data: bytes) -> Path:
+    """A one-entry archive whose stored CRC-32 (APPNOTE.TXT 4.4.7: offset 14 of the local
+    header, 16 of the central one) is not that of its data."""
+    raw = bytearray(_zip(path, {"resources/a.bin": data}).read_bytes())
+    for signature, offset in ((b"PK\x03\x04", 14), (b"PK\x01\x02", 16)):
+        raw[raw.index(signature) + offset] ^= 0xFF
+    path.write_bytes(bytes(raw))
+    return path
+
+
+def test_an_entry_whose_crc_is_wrong_is_a_clear_error_when_unpacked_or_read(tmp_path):
+    """APPNOTE.TXT 4.4.7: the CRC-32 is that of the uncompressed data; an entry whose data
+    does not have it is damaged, and says so as the archive's ValueError, not a zipfile one."""
+    archive = Archive(_with_bad_crc(tmp_path / "crc.ssp", b"x" * 1000))
+    try:
+        with pytest.raises(ValueError, match="cannot be unpacked: Bad CRC-32"):
+            archive.extract("resources/a.bin", tmp_path / "out")
+        with pytest.raises(ValueError, match="cannot be read: Bad CRC-32"):
+            archive.read("resources/a.bin")
+    finally:
+        archive.close()
+
+
+def test_sigterm_inside_the_block_calls_the_programs_own_ctrl_c_handler():
+    """Python's signal module: Ctrl-C calls the SIGINT handler; inside temporary_folders()
+    SIGTERM does the same, with SIGINT, so a program's own Ctrl-C handler runs. With SIGINT
+    ignored SIGTERM still ends the block (KeyboardInterrupt)."""
+    calls = []
+    before = signal.signal(signal.SIGINT, lambda signum, frame: calls.append(signum))
+    try:
+        try:
+            with temporary_folders():
+                signal.raise_signal(signal.SIGTERM)
+        except KeyboardInterrupt:
+            pytest.fail("SIGTERM raised KeyboardInterrupt instead of calling the SIGINT handler")
+        assert calls == [signal.SIGINT]
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        with pytest.raises(KeyboardInterrupt):
+            with temporary_folders():
+                signal.raise_signal(signal.SIGTERM)
+    finally:
+        signal.signal(signal.SIGINT, before)
