@@ -219,6 +219,12 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     "more is refused the same, before that chunk is written",
     (
         "master/ssp_archive.py",
+        "return f.read(limit ** 1)[:limit]",
+    ): "limit bytes read instead of limit + 1, cut to limit: the entry's size is at most "
+    "limit (checked before), zipfile's reader returns at most that size and checks the CRC "
+    "once it has returned it, so the same bytes or the same error",
+    (
+        "master/ssp_archive.py",
         "chunk = src.read(min(2*20, left + 1))",
     ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "
     "size checked after each chunk as before",
