@@ -219,3 +219,20 @@ def test_every_event_on_no_unit_is_reported_not_only_the_first(tmp_path, fmu_dir
             f"of a unit in this scenario, got {target!r}"
         )
         assert expected in problems, problems
+
+
+def test_every_bad_input_of_a_unit_is_reported_not_only_the_first(tmp_path, fmu_dir):  # noqa: F811
+    """Validation reports every problem at once: two inputs the FMU does not have are two
+    problems, each at its own key and line."""
+    text = CHAIN.replace(
+        "inputs: {f_ext: [0, 0, 0, 0, 0, 0]}",
+        "inputs:\n      f_ext: [0, 0, 0, 0, 0, 0]\n      nothing: 1.0\n      nada: 2.0",
+    )
+    path = write(tmp_path, text)
+    problems = problems_of(path, fmu_dir)
+    for name in ("nothing", "nada"):
+        expected = (
+            f"{path}:{line_of(text, name)}: units.mechanics.inputs.{name}: no variable "
+            f"{name!r} in mechanics.fmu"
+        )
+        assert expected in problems, problems
