@@ -379,6 +379,7 @@ units:
   two: {{fmu: {fmus["arrays"]}, step: 0.1}}
   c2: {{fmu: {fmus["counter2"]}, step: 0.1}}
   s: {{fmu: {fmus["sampler"]}, step: 0.1}}
+  one: {{fmu: {fmus["arrays"]}, step: 0.1, parameters: {{n: 1, gains: 1, u: 0.5}}}}
 connections:
   - t.i8_out -> t.i16_in
   - t.f32_out -> t.f64_in
@@ -387,6 +388,7 @@ connections:
   - arr.y -> two.u
   - t.u64_out -> t.i64_in
   - s.sample -> s.x
+  - t.f64_out -> one.u  # FMI 3.0: a variable with a <Dimension> is an array, even of one
 auto_connect: false
 """,
     )
@@ -400,6 +402,8 @@ auto_connect: false
         "connections[4]: arr.y has 4 elements but two.u has 3",
         "connections[5]: type mismatch: t.u64_out is UInt64, t.i64_in is Int64",
         "connections[6]: s.sample is a clock: connections of clocks are not supported",
+        "connections[7]: shape mismatch: t.f64_out is a scalar, one.u is 1; a connection "
+        "joins arrays of the same dimensions",
         "units.arr.parameters: gains: gains[2] is not given and has no start value; an "
         "FMI 3.0 array is set whole: give all 4 elements of gains",
         "units.arr: input u[1] is not connected and has no start value",
