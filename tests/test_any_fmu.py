@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from c_fmus import COUNTER_C, COUNTER_XML, FEEDTHROUGH_C, FEEDTHROUGH_XML, build_fmu
+from c_fmus import COUNTER_C, COUNTER_XML, FEEDTHROUGH_C, FEEDTHROUGH_XML, SINK_C, build_fmu
 from fmu_helpers import Driven
 from helpers_mcap import decoded, metadata, scenario
 from fmpy.fmi1 import FMICallException
@@ -629,3 +629,53 @@ units:
         channels = make_reader(stream).get_summary().channels.values()
     (counter,) = [c for c in channels if c.topic == "/counter"]
     assert (counter.metadata["step"], counter.metadata["decimation"]) == ("0.1", "2")
+
+
+def _vector_fmu(folder, n: int):
+    """An FMI 2.0 FMU of two Real vectors of ``n`` elements (FMI 2.0's structured naming,
+    section 2.2.9: y[1] .. y[n] and u[1] .. u[n]): outputs y, inputs u (start 0)."""
+    variables = [
+        f'    <ScalarVariable name="y[{k}]" valueReference="{k - 1}" causality="output" '
+        'variability="discrete" initial="exact">\n      <Real start="0"/>\n    </ScalarVariable>'
+        for k in range(1, n + 1)
+    ] + [
+        f'    <ScalarVariable name="u[{k}]" valueReference="{n + k - 1}" causality="input" '
+        'variability="discrete">\n      <Real start="0"/>\n    </ScalarVariable>'
+        for k in range(1, n + 1)
+    ]
+    outputs = "".join(f'<Unknown index="{k}" dependencies=""/>' for k in range(1, n + 1))
+    xml = f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Vectors" guid="{{0b5e0000-1111-4222-8333-000000000300}}"
+    variableNamingConvention="structured">
+  <CoSimulation modelIdentifier="sink"/>
+  <ModelVariables>
+{chr(10).join(variables)}
+  </ModelVariables>
+  <ModelStructure><Outputs>{outputs}</Outputs></ModelStructure>
+</fmiModelDescription>
+"""
+    c = SINK_C.replace(
+        "{0b5e0000-1111-4222-8333-444455556666}", "{0b5e0000-1111-4222-8333-000000000300}"
+    )
+    c = c.replace("#define N_REAL 0", f"#define N_REAL {2 * n}").replace(
+        "#define N_INT 1", "#define N_INT 0"
+    )
+    return build_fmu(folder, "sink", xml, c)
+
+
+def test_vectors_longer_than_256_elements_connect_element_by_element(tmp_path):
+    """Two vectors of 300 elements each (docs/scenarios.md: naming two arrays connects them
+    element by element, and the lengths must match): 300 links, y[k] -> u[k], no problem.
+    (300 is past CPython's cached small ints, -5 .. 256: equal counts, distinct objects.)"""
+    from master.scenario import load_scenario
+    from master.system import require_system
+
+    fmu = _vector_fmu(tmp_path / "vectors", 300)
+    path = scenario(
+        tmp_path,
+        f"name: long\nstop_time: 0.3\nunits:\n  a: {{fmu: {fmu}, step: 0.1}}\n"
+        f"  b: {{fmu: {fmu}, step: 0.1}}\nconnections: [a.y -> b.u]\n",
+    )
+    system = require_system(load_scenario(path), [])
+    links = {(l.src_unit, l.src_var, l.dst_unit, l.dst_var) for l in system.links}
+    assert links == {("a", f"y[{k}]", "b", f"u[{k}]") for k in range(1, 301)}
