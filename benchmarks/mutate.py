@@ -183,6 +183,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "edges hold no unit's link to itself and d == u, so s != u always, and so is s is not u",
     (
         "master/system.py",
+        "if p is not unit and (group[unit] is None or group[p] == group[unit])",
+    ): "a unit that is itself a producer of v.name was passed over just before (continue), so "
+    "p != unit always holds, and so does p is not unit (both are keys of self.desc)",
+    (
+        "master/system.py",
         "if var is not None and var.base == name and len(var.shape) > 0:",
     ): "a 1-D array named whole has the shape (its element count,), which the other branch "
     "gives too",
