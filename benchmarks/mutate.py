@@ -147,34 +147,6 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     "or 0 gives the same depth",
     (
         "master/system.py",
-        "INT32 = (-(2**31), 2**31 & 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2**31), 2**31 + 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2**31), 2**31 ^ 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2+31), 2**31 - 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2&31), 2**31 - 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2**31), 2&31 - 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2**31), 1**31 - 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
         "if len(b.desc) is len(scenario.model.units):",
     ): "two unit counts: CPython keeps one object per int from -5 to 256, so `is` is `==`",
     (

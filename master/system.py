@@ -108,7 +108,6 @@ def _parse_endpoint(text: str) -> tuple[str, str] | None:
     return (unit, var) if unit and var else None
 
 
-INT32 = (-(2**31), 2**31 - 1)  # fmi2Integer is a C int
 SETTABLE = ("parameter", "structuralParameter", "input")  # what a scenario gives values
 
 
