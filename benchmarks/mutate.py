@@ -147,40 +147,17 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     "or 0 gives the same depth",
     (
         "master/system.py",
-        "INT32 = (-(2**31), 2**31 & 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2**31), 2**31 + 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2**31), 2**31 ^ 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2+31), 2**31 - 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2&31), 2**31 - 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2**31), 2&31 - 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
-        "INT32 = (-(2**31), 1**31 - 1)  # fmi2Integer is a C int",
-    ): "system.py's INT32 is read nowhere (the value checks take the ranges from fmi_types)",
-    (
-        "master/system.py",
         "if len(b.desc) is len(scenario.model.units):",
     ): "two unit counts: CPython keeps one object per int from -5 to 256, so `is` is `==`",
     (
         "master/system.py",
         "u: sum(1 for s, d in edges if d == u and s in remaining and s is not u)",
     ): "edges hold no unit's link to itself and d == u, so s != u always, and so is s is not u",
+    (
+        "master/system.py",
+        "if p is not unit and (group[unit] is None or group[p] == group[unit])",
+    ): "a unit that is itself a producer of v.name was passed over just before (continue), so "
+    "p != unit always holds, and so does p is not unit (both are keys of self.desc)",
     (
         "master/system.py",
         "if var is not None and var.base == name and len(var.shape) > 0:",
@@ -217,6 +194,12 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "chunk = src.read(min(2**20, left + 2))",
     ): "up to two bytes past the declared size read instead of one: an entry that unpacks to "
     "more is refused the same, before that chunk is written",
+    (
+        "master/ssp_archive.py",
+        "return f.read(limit ** 1)[:limit]",
+    ): "limit bytes read instead of limit + 1, cut to limit: the entry's size is at most "
+    "limit (checked before), zipfile's reader returns at most that size and checks the CRC "
+    "once it has returned it, so the same bytes or the same error",
     (
         "master/ssp_archive.py",
         "chunk = src.read(min(2*20, left + 1))",
