@@ -134,6 +134,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "a start of None is never reached: an input without a start value is refused at "
     "validate unless the scenario gives one, and parameters have start values",
     ("master/steering.py", "@dataclass(frozen=False)"): "no code changes or hashes a Settable",
+    (
+        "master/steering.py",
+        'elif var.causality == "parameter" and var.variability >= "tunable":',
+    ): "tunable sorts last of FMI's variabilities (constant, continuous, discrete, fixed, "
+    "tunable): >= is ==",
     ("cosim/identification/data.py", "@dataclass(frozen=False)"): "no code assigns to a "
     "Measurements or a Samples, and none hashes one (their fields are numpy arrays: hashing "
     "fails either way)",
