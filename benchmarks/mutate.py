@@ -62,6 +62,7 @@ TESTS = {
         "tests/test_ssp.py::test_integers_beyond_xs_int_go_to_the_annotation_not_the_parameter_set",
         "tests/test_ssp.py::test_every_xml_entry_of_the_archive_declares_itself",
         "tests/test_ssp.py::test_base_step_and_decimation_survive_the_round_trip",
+        "tests/test_ssp.py::test_the_scenarios_events_survive_the_round_trip",
     ),
     "master/ssp_import.py": (
         "tests/test_ssp_values.py",
@@ -98,6 +99,8 @@ TESTS = {
         "tests/test_user_unit.py::test_direct_feedthrough_recomputes_outputs_on_a_get",
         "tests/test_user_unit.py::test_a_unit_subclassing_one_imported_from_another_module_is_the_one_unit",
         "tests/test_user_unit.py::test_reading_a_variable_the_unit_does_not_declare_stops_the_run_naming_it",
+        "tests/test_user_unit.py::test_a_unit_file_compiles_with_its_own_future_statements_only",
+        "tests/test_user_unit.py::test_import_called_without_a_level_works_in_the_fmu",
     ),
 }
 
@@ -116,6 +119,11 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         'writer = McapWriter(stream, compression="zstd", chunk_size=1 | 20)',
     ): "chunks of 21 bytes instead of 1 MiB: the same records and messages, in more chunks",
     (
+        "cosim/app/import_log.py",
+        'f"{MAX_SPAN_NS / 999999999.0:.6g} s (64-bit nanoseconds): is the time unit right?"',
+    ): "the longest span as the message prints it, to 6 digits: 2**63 / 999999999 s and "
+    "2**63 / 1e9 s are both 9.22337e+09 s",
+    (
         "master/steering.py",
         'return pad + struct.pack("<I", len(data)) + data, offset + len(pad) % 4 + len(data)',
     ): "each string's end 4 bytes short: the next string's padding (mod 4) and, after the two "
@@ -126,6 +134,14 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "a start of None is never reached: an input without a start value is refused at "
     "validate unless the scenario gives one, and parameters have start values",
     ("master/steering.py", "@dataclass(frozen=False)"): "no code changes or hashes a Settable",
+    (
+        "master/steering.py",
+        'elif var.causality == "parameter" and var.variability >= "tunable":',
+    ): "tunable sorts last of FMI's variabilities (constant, continuous, discrete, fixed, "
+    "tunable): >= is ==",
+    ("cosim/identification/data.py", "@dataclass(frozen=False)"): "no code assigns to a "
+    "Measurements or a Samples, and none hashes one (their fields are numpy arrays: hashing "
+    "fails either way)",
     (
         "master/steering.py",
         "topics=[EVENTS_TOPIC], log_time_order=True",
@@ -185,6 +201,19 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "base is fmpy's BaseUnit, which has every one of the eight exponents (default 0): "
     "getattr's default is never taken",
     (
+        "master/ssp_export.py",
+        'if type_ <= "Real" and variable.unit:',
+    ): "the types before Real (Binary, Boolean, Enumeration, Integer) have no unit: fmpy reads "
+    "a variable's unit for Real, Float32 and Float64 only, and the FMI 2.0 and 3.0 schemas "
+    "give no other type definition a unit attribute",
+    (
+        "master/ssp_export.py",
+        'variable.causality <= "parameter" and variable.name in values',
+    ): "the causalities before parameter (calculatedParameter, independent, input, local) "
+    "have no value but an input's: a scenario's value for any causality but parameter, "
+    "structuralParameter or input is refused (system.py's SETTABLE), and robot_file's are "
+    "the robot parameters",
+    (
         "master/ssp_archive.py",
         "chunk = src.read(min(2%20, left + 1))",
     ): "unpacked in chunks of 2 bytes, not 1 MiB: the same bytes written, and the declared "
@@ -222,6 +251,25 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     "compare by their name among their fields: two are equal only when they are one",
     ("master/recorder.py", "if every != 1:"): "a decimation is an integer >= 1 (the "
     "scenario's schema: ge=1): != 1 is > 1",
+    ("master/recorder.py", "if every > 0:"): "a decimation is an integer >= 1 (the "
+    "scenario's schema: ge=1), and decimating by 1 keeps every row (k % 1 == 0)",
+    (
+        "master/recorder.py",
+        "count, every = self._count[unit], self.decimation.get(unit, 0)",
+    ): "a unit without a decimation keeps every row either way: neither 0 nor 1 is > 1",
+    (
+        "master/recorder.py",
+        "self._queue.close(cancel=False)",
+    ): "run.py discards a recording before its start (no writer thread) or after an OSError: "
+    "from the thread's drain (its failed queue skips the jobs left anyway) or after it (none "
+    "is left): no job is pending for cancel to skip",
+    (
+        "master/recorder.py",
+        "except CosmicRayTestingException as exc:  # noqa: BLE001 - a bug in writing a batch: "
+        "the run failed",
+    ): "run.py's _finish drains the writer thread before any on_finish and takes a batch's "
+    "error as the run's; the thread raises an error once, so this drain has none left "
+    "(tests/test_recorder.py's broken hook: the run fails, its file readable and saying why)",
     (
         "master/recorder.py",
         '("B", (LOG_LEVELS.get(status, 19),)),',
