@@ -64,6 +64,9 @@ FMI3_TYPES = {
     "Clock": FmiType("Clock", "bool", 14, numeric=False, api="Clock"),
 }
 FLOATS = ("Real", "Float64", "Float32")
+# the types whose values are integers, FMI 2.0's and 3.0's (Enumerations among them)
+INTEGERS = ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32")
+INTEGERS += ("Int64", "UInt64")
 # FMI 2.0's types as FMI 3.0 names them: what a connection between the two compares
 SAME_AS = {"Real": "Float64", "Integer": "Int32"}
 # types an Enumeration connects to (besides another Enumeration): the integers whose

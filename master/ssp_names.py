@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from xml.etree import ElementTree as ET
 
+from master.fmi_types import FLOATS, INTEGERS
 from support.yamlsource import Problem
 
 NS_SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
@@ -24,14 +25,8 @@ TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")  # SSP
 # an FMI type as SSP 1.0 types a connector or a parameter value (FMI 3.0's numbers as Real or
 # Integer; a value SSP 1.0 cannot hold, an integer beyond 32 bits, goes to the annotation)
 SSP_TYPE = {
-    "Real": "Real",
-    "Float64": "Real",
-    "Float32": "Real",
-    "Integer": "Integer",
-    **{
-        t: "Integer"
-        for t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
-    },
+    **{t: "Real" for t in FLOATS},
+    **{t: "Integer" for t in INTEGERS if t != "Enumeration"},
     "Boolean": "Boolean",
     "String": "String",
     "Enumeration": "Enumeration",

@@ -18,7 +18,7 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-from master.fmi_types import FLOATS
+from master.fmi_types import FLOATS, INTEGERS
 from master.manipulator import Manipulator
 from master.ros2msg import CDR_HEADER
 from master.system import range_problem, value_type_problem
@@ -26,9 +26,6 @@ from master.system import range_problem, value_type_problem
 EVENTS_TOPIC = "/events"
 EVENT_SCHEMA_NAME = "cosim/msg/Event"
 EVENT_SCHEMA = "string target\nstring value\nfloat64 number\n"
-# FMI 2.0's and FMI 3.0's integer types (master.fmi_types), Enumerations among them
-INTEGERS = ("Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32")
-INTEGERS += ("Int64", "UInt64")
 
 
 @dataclass(frozen=True)
