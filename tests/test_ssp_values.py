@@ -330,3 +330,76 @@ def test_a_key_without_a_place_is_said_at_its_nearest_parents_even_of_one_letter
     assert places("a[0]") == (entry, 4, "Component 'a' ([0])")
     assert places("e[1].value") == (entry, 9, "cosim:Event #2 (value)")
     assert places("b.x") == (f"/data/arm.ssp:{SSD_NAME}", None, "b.x")
+
+
+def test_the_connections_are_placed_at_their_element_else_at_the_system(tmp_path):
+    """A problem with the connections as a whole is said at the ssd:Connections element, and
+    at the ssd:System when the system has none (SSP 1.0: Connections is optional)."""
+    system = (
+        '<ssd:System name="s">\n<ssd:Elements>\n'
+        f"{COMPONENT}</ssd:Elements>\n\n<ssd:Connections>\n"
+        '<ssd:Connection startElement="a" startConnector="y" endElement="a" endConnector="u"/>\n'
+        "</ssd:Connections>\n</ssd:System>\n"
+    )
+    text, _, _, places = _ssd(tmp_path, system)
+    assert places("connections")[1:] == (_line(text, "<ssd:Connections>"), "Connections")
+    text, _, _, places = _ssd(tmp_path, '\n<ssd:System name="s"/>\n')
+    assert places("connections")[1:] == (_line(text, '<ssd:System name="s"'), "Connections")
+
+
+def test_an_element_of_no_namespace_among_the_elements_is_refused_at_its_line(tmp_path):
+    """An element in no namespace (a "Component" written without the ssd prefix and without
+    a default namespace) is not an ssd:Component: a problem at its line naming it, not a
+    failure to read the file."""
+    system = (
+        '<ssd:System name="s"><ssd:Elements>\n'
+        f"{COMPONENT}"
+        '<Component name="bare" source="a.fmu"/>\n'
+        "</ssd:Elements></ssd:System>\n"
+    )
+    text, data, problems, _ = _ssd(tmp_path, system)
+    assert [(p.line, p.key) for p in problems] == [
+        (_line(text, '<Component name="bare"'), "Component 'bare'")
+    ]
+    assert list(data["units"]) == ["a"]
+
+
+def test_every_bad_parameter_of_a_set_is_said_not_only_the_first(tmp_path):
+    """Each parameter of a bound set is read: a nameless one does not hide the problem of
+    the next, each at its own line."""
+    parameters = (
+        '<ssv:Parameter><ssv:Real value="1"/></ssv:Parameter>\n'
+        '<ssv:Parameter name="k"><ssv:Real value="fast"/></ssv:Parameter>\n'
+    )
+    component = COMPONENT.replace(
+        '<ssv:Parameter name="k"><ssv:Real value="2.5"/></ssv:Parameter>\n', parameters
+    )
+    text, _, problems, _ = _ssd(
+        tmp_path, f'<ssd:System name="s"><ssd:Elements>\n{component}</ssd:Elements></ssd:System>\n'
+    )
+    assert [p.line for p in problems] == [
+        _line(text, "<ssv:Parameter><ssv:Real"),
+        _line(text, '<ssv:Real value="fast"'),
+    ]
+    assert "missing name" in problems[0].message
+
+
+def test_a_start_time_that_is_no_number_is_said_at_its_line(tmp_path):
+    """DefaultExperiment @startTime is an xs:double (SystemStructureCommon.xsd)."""
+    text, _, problems, _ = _ssd(
+        tmp_path,
+        '<ssd:System name="s"/>\n',
+        experiment='\n<ssd:DefaultExperiment startTime="soon" stopTime="1"/>\n',
+    )
+    assert [(p.line, p.key) for p in problems] == [
+        (_line(text, "<ssd:DefaultExperiment"), "DefaultExperiment @startTime")
+    ]
+
+
+def test_a_long_bad_json_value_is_quoted_by_its_first_60_characters():
+    """The message quotes the start of a bad annotation value, cut to 60 characters, so that
+    a long value does not flood the terminal."""
+    text = "[" + "1, " * 50 + "oops]"
+    with pytest.raises(ValueError) as error:
+        json_value(text)
+    assert repr(text[:60]) in str(error.value) and repr(text[:61]) not in str(error.value)
