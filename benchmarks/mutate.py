@@ -206,6 +206,35 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "
     "size checked after each chunk as before",
     (
+        "master/ssp_archive.py",
+        "chunk = src.read(min( 1**20, left + 1))",
+    ): "unpacked in chunks of 1 byte, not 1 MiB: the same bytes written, and the declared "
+    "size checked after each chunk as before",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min(2** 21, left + 1))",
+    ): "unpacked in chunks of 2 MiB, not 1 MiB: the same bytes written, and the declared "
+    "size checked after each chunk as before",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min(2**20, left ** 1))",
+    ): "the last read asks for the bytes left, not one more: zipfile's reader never returns "
+    "more than the declared size (it cuts the stream there and checks the CRC: a longer "
+    "stream is 'Bad CRC-32', tried on stored and deflated entries), so both end at the same "
+    "byte with the same error",
+    (
+        "master/ssp_archive.py",
+        "return f.read(limit // 1)[:limit]",
+    ): "limit bytes read instead of limit + 1, cut to limit: the entry's size is at most "
+    "limit (checked before), zipfile's reader returns at most that size and checks the CRC "
+    "once it has returned it, so the same bytes or the same error",
+    (
+        "master/ssp_archive.py",
+        "if info.flag_bits & 0:",
+    ): "zipfile refuses an encrypted entry itself (RuntimeError 'is encrypted, password "
+    "required for extraction'), which read and extract turn into a ValueError naming the "
+    "encryption too (tests/test_ssp_archive.py's encrypted entry passes either way)",
+    (
         "fmu_sources/user_unit.py",
         "first = elements[ -1] if elements else v",
     ): "every element kept has the kind of the array's first (a mismatch is refused at once): "

@@ -10,6 +10,7 @@ import struct
 import subprocess
 import sys
 import threading
+import tracemalloc
 import zipfile
 from pathlib import Path
 
@@ -268,3 +269,23 @@ def test_sigterm_inside_the_block_calls_the_programs_own_ctrl_c_handler():
                 signal.raise_signal(signal.SIGTERM)
     finally:
         signal.signal(signal.SIGINT, before)
+
+
+def test_an_entry_is_unpacked_in_chunks_not_held_in_memory_whole(tmp_path):
+    """extract streams an entry to its file: 32 MiB of zeros (deflated to 32 KiB) unpack
+    with a peak of Python memory (tracemalloc) far below the entry's size, which an archive
+    may declare up to MAX_ENTRY_BYTES."""
+    size = 32 << 20
+    path = tmp_path / "big.ssp"
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("big.bin", bytes(size))
+    archive = Archive(path)
+    tracemalloc.start()
+    try:
+        out = archive.extract("big.bin", tmp_path / "out")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+        archive.close()
+    assert out.stat().st_size == size
+    assert peak < size // 4, peak
