@@ -73,6 +73,7 @@ TESTS = {
         "tests/test_validation.py",
         "tests/test_any_fmu.py",
         "tests/test_fmi3_master.py::test_types_and_shapes_that_do_not_fit_are_reported_naming_both_ends",
+        "tests/test_fmi3_master.py::test_a_value_that_does_not_fit_its_fmi3_type_is_refused",
     ),
     "master/recorder.py": (
         "tests/test_recorder.py",
@@ -158,6 +159,10 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "if p is not unit and (group[unit] is None or group[p] == group[unit])",
     ): "a unit that is itself a producer of v.name was passed over just before (continue), so "
     "p != unit always holds, and so does p is not unit (both are keys of self.desc)",
+    (
+        "master/system.py",
+        "return (len(names),) if len(names) > 1 or name != names[ -1] else ()",
+    ): "the second test is reached only with one name, which is both names[0] and names[-1]",
     (
         "master/system.py",
         "if var is not None and var.base == name and len(var.shape) > 0:",

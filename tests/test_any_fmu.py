@@ -308,6 +308,22 @@ def test_a_declared_fixed_step_must_be_the_step(tmp_path, cosim, small_fmus):
     assert not (tmp_path / "x.mcap").exists()
 
 
+def test_a_fixed_step_after_a_unit_not_found_is_checked_too(tmp_path, cosim, small_fmus):
+    """Each unit's capability flags are checked, also those after a unit whose FMU is not
+    found: both problems are reported at once."""
+    text = f"""
+name: two
+stop_time: 0.5
+units:
+  lost: {{fmu: nowhere.fmu, step: 0.1}}
+  counter: {{fmu: {small_fmus["fixed"]}, step: 0.1}}
+"""
+    code, _, err = cosim("validate", scenario(tmp_path, text))
+    assert code == EXIT_USAGE
+    assert "units.lost.fmu: FMU 'nowhere.fmu' not found" in err, err
+    assert "units.counter.step: counter_fixed.fmu cannot change its communication step" in err
+
+
 def test_discard_from_do_step_ends_the_run_with_its_reason_and_a_finished_recording(
     tmp_path, cosim, small_fmus
 ):
