@@ -74,6 +74,7 @@ TESTS = {
         "tests/test_validation.py",
         "tests/test_any_fmu.py",
         "tests/test_fmi3_master.py::test_types_and_shapes_that_do_not_fit_are_reported_naming_both_ends",
+        "tests/test_fmi3_master.py::test_a_value_that_does_not_fit_its_fmi3_type_is_refused",
     ),
     "master/recorder.py": (
         "tests/test_recorder.py",
@@ -176,6 +177,10 @@ EQUIVALENT: dict[tuple[str, str], str] = {
     "p != unit always holds, and so does p is not unit (both are keys of self.desc)",
     (
         "master/system.py",
+        "return (len(names),) if len(names) > 1 or name != names[ -1] else ()",
+    ): "the second test is reached only with one name, which is both names[0] and names[-1]",
+    (
+        "master/system.py",
         "if var is not None and var.base == name and len(var.shape) > 0:",
     ): "a 1-D array named whole has the shape (its element count,), which the other branch "
     "gives too",
@@ -234,6 +239,35 @@ EQUIVALENT: dict[tuple[str, str], str] = {
         "chunk = src.read(min(2*20, left + 1))",
     ): "unpacked in chunks of 40 bytes, not 1 MiB: the same bytes written, and the declared "
     "size checked after each chunk as before",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min( 1**20, left + 1))",
+    ): "unpacked in chunks of 1 byte, not 1 MiB: the same bytes written, and the declared "
+    "size checked after each chunk as before",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min(2** 21, left + 1))",
+    ): "unpacked in chunks of 2 MiB, not 1 MiB: the same bytes written, and the declared "
+    "size checked after each chunk as before",
+    (
+        "master/ssp_archive.py",
+        "chunk = src.read(min(2**20, left ** 1))",
+    ): "the last read asks for the bytes left, not one more: zipfile's reader never returns "
+    "more than the declared size (it cuts the stream there and checks the CRC: a longer "
+    "stream is 'Bad CRC-32', tried on stored and deflated entries), so both end at the same "
+    "byte with the same error",
+    (
+        "master/ssp_archive.py",
+        "return f.read(limit // 1)[:limit]",
+    ): "limit bytes read instead of limit + 1, cut to limit: the entry's size is at most "
+    "limit (checked before), zipfile's reader returns at most that size and checks the CRC "
+    "once it has returned it, so the same bytes or the same error",
+    (
+        "master/ssp_archive.py",
+        "if info.flag_bits & 0:",
+    ): "zipfile refuses an encrypted entry itself (RuntimeError 'is encrypted, password "
+    "required for extraction'), which read and extract turn into a ValueError naming the "
+    "encryption too (tests/test_ssp_archive.py's encrypted entry passes either way)",
     (
         "fmu_sources/user_unit.py",
         "first = elements[ -1] if elements else v",
