@@ -185,15 +185,23 @@ def test_a_system_inside_the_system_is_refused_at_its_line(tmp_path):
     assert list(data["units"]) == ["a"]
 
 
-def test_a_default_experiment_without_stop_time_is_said_at_its_line(tmp_path):
-    text, _, problems, _ = _ssd(
-        tmp_path,
-        '<ssd:System name="s"/>\n',
-        experiment='\n\n<ssd:DefaultExperiment startTime="0"/>\n',
-    )
-    assert [(p.line, p.key) for p in problems] == [
-        (_line(text, "<ssd:DefaultExperiment"), "DefaultExperiment")
-    ]
+@pytest.mark.parametrize(
+    "experiment, key",
+    [
+        ('\n\n<ssd:DefaultExperiment startTime="0"/>\n', "DefaultExperiment"),
+        (
+            '\n<ssd:DefaultExperiment startTime="soon" stopTime="1"/>\n',
+            "DefaultExperiment @startTime",
+        ),
+    ],
+)
+def test_a_default_experiment_without_stop_time_or_a_bad_start_is_said_at_its_line(
+    tmp_path, experiment, key
+):
+    """DefaultExperiment's stopTime is the run's stop time, and its startTime an xs:double
+    (SystemStructureCommon.xsd): a missing one or one that is no number is said at its line."""
+    text, _, problems, _ = _ssd(tmp_path, '<ssd:System name="s"/>\n', experiment=experiment)
+    assert [(p.line, p.key) for p in problems] == [(_line(text, "<ssd:DefaultExperiment"), key)]
 
 
 def test_each_of_several_viewers_is_named_by_its_position(tmp_path):
@@ -382,18 +390,6 @@ def test_every_bad_parameter_of_a_set_is_said_not_only_the_first(tmp_path):
         _line(text, '<ssv:Real value="fast"'),
     ]
     assert "missing name" in problems[0].message
-
-
-def test_a_start_time_that_is_no_number_is_said_at_its_line(tmp_path):
-    """DefaultExperiment @startTime is an xs:double (SystemStructureCommon.xsd)."""
-    text, _, problems, _ = _ssd(
-        tmp_path,
-        '<ssd:System name="s"/>\n',
-        experiment='\n<ssd:DefaultExperiment startTime="soon" stopTime="1"/>\n',
-    )
-    assert [(p.line, p.key) for p in problems] == [
-        (_line(text, "<ssd:DefaultExperiment"), "DefaultExperiment @startTime")
-    ]
 
 
 def test_a_long_bad_json_value_is_quoted_by_its_first_60_characters():
