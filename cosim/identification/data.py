@@ -84,9 +84,10 @@ def measurements_of(
     return _aligned(path, t, np.asarray(q, float), t_tau, np.asarray(tau, float), sources)
 
 
-def _check_torques_cover_angles(path, t, t_tau) -> None:
-    """The torque samples span the angle samples' times, to within one torque period at each
-    end (np.interp would hold the first or last torque over any time they leave out)."""
+def _torque_period(path, t, t_tau) -> float:
+    """The torque samples' mean period (s), once they are checked to span the angle samples'
+    times to within one period at each end (np.interp would hold the first or last torque
+    over any time they leave out)."""
     if len(t_tau) < 2:
         raise MeasurementError(f"{path}: {len(t_tau)} torque sample(s); a series needs two or more")
     period = float(np.mean(np.diff(t_tau)))
@@ -96,6 +97,7 @@ def _check_torques_cover_angles(path, t, t_tau) -> None:
             f"{t[0]:.6g} s to {t[-1]:.6g} s: the torques must cover the angles' times (to "
             f"within one torque period, {period:.3g} s)"
         )
+    return period
 
 
 def _aligned(path, t, q, t_tau, tau, sources) -> Measurements:
@@ -104,10 +106,10 @@ def _aligned(path, t, q, t_tau, tau, sources) -> Measurements:
             raise MeasurementError(f"{path}: expected 6 joint {name}, got shape {x.shape}")
     if len(t) < 100:
         raise MeasurementError(f"{path}: {len(t)} samples; identification needs >= 100")
-    _check_torques_cover_angles(path, t, t_tau)
+    period = _torque_period(path, t, t_tau)
     # a torque sample stands for the period that ends at its time (the drives step before the
     # mechanics, which hold it over that period): it is read half a period earlier
-    t_tau = t_tau - TORQUE_LAG_PERIODS * float(np.mean(np.diff(t_tau)))
+    t_tau = t_tau - TORQUE_LAG_PERIODS * period
     tau = np.column_stack([np.interp(t, t_tau, tau[:, j]) for j in range(N)])
     dt = np.diff(t)
     if np.ptp(dt) > 1e-6 * dt.mean():
