@@ -363,16 +363,7 @@ fmi2Status do_step(CUnitInstance *c, double t, double h)
 extern "C" const CUnit CUNIT = {
     .vars = CONTROLLER_CUNIT_VARIABLES,
     .data_size = sizeof(Data),
-    .string_values = "no String variables",
-    .load_parameters = load_parameters,
-    .initialize = initialize,
-    .initial_outputs = initial_outputs,
-    .update_outputs = nullptr,
-    .check_tunable = nullptr,
-    .do_step = do_step,
+    CUNIT_CALLBACKS,
     .create = create,
     .destroy = destroy,
-    .lazy_outputs = nullptr,
-    .lazy_vrs = nullptr,
-    .n_lazy_vrs = 0,
 };

@@ -381,8 +381,5 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
 const CUnit CUNIT = {
     .vars = DRIVES_CUNIT_VARIABLES,
     .data_size = sizeof(Data),
-    .load_parameters = load_parameters,
-    .initialize = initialize,
-    .initial_outputs = initial_outputs,
-    .do_step = do_step,
+    CUNIT_CALLBACKS,
 };

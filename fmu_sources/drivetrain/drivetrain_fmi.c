@@ -317,10 +317,7 @@ static fmi2Status do_step(CUnitInstance *c, double t, double h)
 const CUnit CUNIT = {
     .vars = UNIT_CUNIT_VARIABLES,
     .data_size = sizeof(Data),
-    .load_parameters = load_parameters,
-    .initialize = initialize,
-    .initial_outputs = initial_outputs,
+    CUNIT_CALLBACKS,
     .update_outputs = publish,
     .check_tunable = check_friction,
-    .do_step = do_step,
 };

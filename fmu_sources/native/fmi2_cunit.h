@@ -93,11 +93,12 @@ typedef struct {
     unsigned char *lazy; /* [n_real]: 1 for the outputs lazy_outputs computes */
 } CUnitInstance;
 
-/* What a unit gives the front end. Every callback may log (fmi2_log, LOG_ERROR). */
+/* What a unit gives the front end. Every callback may log (fmi2_log, LOG_ERROR). A C++ unit's
+ * designated initializers follow this order; the optional members it leaves out are null. */
 struct CUnit {
     CUnitVariables vars;
     size_t data_size;          /* of the unit's own data (plain memory) */
-    const char *string_values; /* what its String variables accept, for messages */
+    const char *string_values; /* what its String variables accept, for messages (if any) */
     /* fmi2ExitInitializationMode: check the parameters, each problem logged; 1 if all hold */
     int (*load_parameters)(CUnitInstance *c);
     /* then, in Step Mode: the initial state and outputs (and a logEvents message) */
@@ -105,18 +106,18 @@ struct CUnit {
     /* fmi2GetReal in Initialization Mode: the initial outputs from the parameters and inputs
      * as they are (the InitialUnknowns) */
     void (*initial_outputs)(CUnitInstance *c);
-    /* fmi2GetReal in Step Mode after an input or tunable parameter changed: the outputs that
-     * depend on them directly (NULL: the outputs change only in steps) */
-    void (*update_outputs)(CUnitInstance *c);
-    /* fmi2SetReal of a tunable parameter in Step Mode: 1 if `reals`, the Reals as the call
-     * would leave them, pass the unit's checks, each problem logged (NULL: no checks) */
-    int (*check_tunable)(CUnitInstance *c, const char *fn, const double *reals);
     /* fmi2DoStep over [t, t + h), t and h checked: the state and outputs at t + h. fmi2OK;
      * fmi2Discard, logged, when the step cannot be completed as asked (a bounded loop did not
      * meet its tolerance: the instance then only answers gets, status queries, terminate and
      * reset); or fmi2Error, logged (with core->progress.state = ST_STEP_FAILED if the state
      * was lost) */
     fmi2Status (*do_step)(CUnitInstance *c, double t, double h);
+    /* fmi2GetReal in Step Mode after an input or tunable parameter changed: the outputs that
+     * depend on them directly (NULL: the outputs change only in steps) */
+    void (*update_outputs)(CUnitInstance *c);
+    /* fmi2SetReal of a tunable parameter in Step Mode: 1 if `reals`, the Reals as the call
+     * would leave them, pass the unit's checks, each problem logged (NULL: no checks) */
+    int (*check_tunable)(CUnitInstance *c, const char *fn, const double *reals);
     /* optional: the unit's object from the parameters as they are (after load_parameters,
      * and again after fmi2SetFMUstate); 1 ok, else 0 with the problem logged */
     int (*create)(CUnitInstance *c);
@@ -128,6 +129,13 @@ struct CUnit {
     const int *lazy_vrs;
     int n_lazy_vrs;
 };
+
+/* The four callbacks every unit has, when its source names them as the members:
+ *     const CUnit CUNIT = {.vars = ..., .data_size = ..., CUNIT_CALLBACKS, (optional ones)};
+ */
+#define CUNIT_CALLBACKS                                                                            \
+    .load_parameters = load_parameters, .initialize = initialize,                                  \
+    .initial_outputs = initial_outputs, .do_step = do_step
 
 /* The unit of this shared library, defined by its source. */
 FMI2_INTERNAL extern const CUnit CUNIT;

@@ -539,10 +539,7 @@ const CUnit CUNIT = {
     .vars = PLAYBACK_CUNIT_VARIABLES,
     .data_size = 0,
     .string_values = "a path, or a column name",
-    .load_parameters = load_parameters,
-    .initialize = initialize,
-    .initial_outputs = initial_outputs,
-    .do_step = do_step,
+    CUNIT_CALLBACKS,
     .create = create,
     .destroy = destroy,
 };
