@@ -21,6 +21,7 @@ For loops that call the dynamics many times, :func:`forward_dynamics_function` a
 
 from __future__ import annotations
 
+import functools
 from typing import Callable
 
 import numpy as np
@@ -75,77 +76,59 @@ def _handle(robot: Robot, method: str, armature: bool, payload: bool, compiled_c
     return _backend(method, compiled_code).parameters(robot, bool(armature), bool(payload))
 
 
+def _bound(function: str, robot: Robot, method: str, armature, payload, compiled_code):
+    """The backend's ``function`` ("inverse_dynamics", ...) of ``method`` with its first
+    argument, the model of ``robot``, bound: unchecked, a function of the joint vectors."""
+    backend = _backend(method, compiled_code)
+    model = _handle(robot, method, armature, payload, compiled_code)
+    return functools.partial(getattr(backend, function), model)
+
+
+def _checked(function: str, robot: Robot, options: tuple, **vectors) -> np.ndarray:
+    """The backend's ``function`` of the joint ``vectors`` (checked, by name in its order);
+    ``options``: (method, armature, payload, compiled)."""
+    bound = _bound(function, robot, *options)
+    return bound(*(_vector(name, value) for name, value in vectors.items()))
+
+
 def inverse_dynamics(
-    robot: Robot,
-    q,
-    qd,
-    qdd,
-    method: str = "pinocchio",
-    armature: bool = False,
-    payload: bool = True,
-    compiled: bool = False,
+    robot: Robot, q, qd, qdd, method="pinocchio", armature=False, payload=True, compiled=False
 ) -> np.ndarray:
     """Joint torques u = M θ̈ + c + g (6,) N*m for the state (q, qd, qdd) (Eq. 5 / Eq. 30)."""
-    backend = _backend(method, compiled)
-    h = _handle(robot, method, armature, payload, compiled)
-    return backend.inverse_dynamics(h, _vector("q", q), _vector("qd", qd), _vector("qdd", qdd))
+    options = (method, armature, payload, compiled)
+    return _checked("inverse_dynamics", robot, options, q=q, qd=qd, qdd=qdd)
 
 
 def forward_dynamics(
-    robot: Robot,
-    q,
-    qd,
-    tau,
-    method: str = "pinocchio",
-    armature: bool = False,
-    payload: bool = True,
-    compiled: bool = False,
+    robot: Robot, q, qd, tau, method="pinocchio", armature=False, payload=True, compiled=False
 ) -> np.ndarray:
     """Joint accelerations θ̈ = M⁻¹ (u - c - g) (6,) rad/s² for joint torques ``tau``."""
-    backend = _backend(method, compiled)
-    h = _handle(robot, method, armature, payload, compiled)
-    return backend.forward_dynamics(h, _vector("q", q), _vector("qd", qd), _vector("tau", tau))
+    options = (method, armature, payload, compiled)
+    return _checked("forward_dynamics", robot, options, q=q, qd=qd, tau=tau)
 
 
 def mass_matrix(
-    robot: Robot,
-    q,
-    method: str = "pinocchio",
-    armature: bool = False,
-    payload: bool = True,
-    compiled: bool = False,
+    robot: Robot, q, method="pinocchio", armature=False, payload=True, compiled=False
 ) -> np.ndarray:
     """Joint-space inertia matrix M(θ) (6, 6) kg*m² (+ B_m on the diagonal with armature)."""
-    backend = _backend(method, compiled)
-    return backend.mass_matrix(_handle(robot, method, armature, payload, compiled), _vector("q", q))
+    options = (method, armature, payload, compiled)
+    return _checked("mass_matrix", robot, options, q=q)
 
 
 def coriolis(
-    robot: Robot,
-    q,
-    qd,
-    method: str = "pinocchio",
-    armature: bool = False,
-    payload: bool = True,
-    compiled: bool = False,
+    robot: Robot, q, qd, method="pinocchio", armature=False, payload=True, compiled=False
 ) -> np.ndarray:
     """Coriolis and centrifugal torques c(θ, θ̇) (6,) N*m (Eq. 5; Eq. 15 for Lagrange)."""
-    backend = _backend(method, compiled)
-    h = _handle(robot, method, armature, payload, compiled)
-    return backend.coriolis(h, _vector("q", q), _vector("qd", qd))
+    options = (method, armature, payload, compiled)
+    return _checked("coriolis", robot, options, q=q, qd=qd)
 
 
 def gravity(
-    robot: Robot,
-    q,
-    method: str = "pinocchio",
-    armature: bool = False,
-    payload: bool = True,
-    compiled: bool = False,
+    robot: Robot, q, method="pinocchio", armature=False, payload=True, compiled=False
 ) -> np.ndarray:
     """Gravity torques g(θ) = ∇U (6,) N*m (Eq. 14)."""
-    backend = _backend(method, compiled)
-    return backend.gravity(_handle(robot, method, armature, payload, compiled), _vector("q", q))
+    options = (method, armature, payload, compiled)
+    return _checked("gravity", robot, options, q=q)
 
 
 def coriolis_matrix(robot: Robot, q, qd, payload: bool = True) -> np.ndarray:
@@ -167,29 +150,17 @@ def mass_matrix_derivative(robot: Robot, q, payload: bool = True) -> np.ndarray:
 
 
 def forward_dynamics_function(
-    robot: Robot,
-    method: str = "pinocchio",
-    armature: bool = False,
-    payload: bool = True,
-    compiled: bool = False,
+    robot: Robot, method="pinocchio", armature=False, payload=True, compiled=False
 ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
     """Unchecked ``f(q, qd, tau) -> qdd`` for inner loops (arrays must be float (6,))."""
-    backend = _backend(method, compiled)
-    h = _handle(robot, method, armature, payload, compiled)
-    return lambda q, qd, tau: backend.forward_dynamics(h, q, qd, tau)
+    return _bound("forward_dynamics", robot, method, armature, payload, compiled)
 
 
 def inverse_dynamics_function(
-    robot: Robot,
-    method: str = "pinocchio",
-    armature: bool = False,
-    payload: bool = True,
-    compiled: bool = False,
+    robot: Robot, method="pinocchio", armature=False, payload=True, compiled=False
 ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
     """Unchecked ``f(q, qd, qdd) -> tau`` for inner loops (arrays must be float (6,))."""
-    backend = _backend(method, compiled)
-    h = _handle(robot, method, armature, payload, compiled)
-    return lambda q, qd, qdd: backend.inverse_dynamics(h, q, qd, qdd)
+    return _bound("inverse_dynamics", robot, method, armature, payload, compiled)
 
 
 def compiled_handle(robot: Robot, method: str, armature: bool = False, payload: bool = True):
