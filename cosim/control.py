@@ -25,6 +25,7 @@ import pinocchio as pin
 
 from cosim.friction import friction_torque, friction_torque_libm
 from cosim.robot import Friction, Robot, pinocchio_model
+from cosim.trajectory import eq22_torque
 
 _LOWER = np.tril_indices(6, -1)
 MODES = ("computed_torque", "id_feedforward", "pd_gravity", "open_loop_torque")
@@ -108,6 +109,32 @@ def id_feedforward(model: ControllerModel, q_d, qd_d, qdd_d, friction: bool = Fa
 
 def pd_gravity(model: ControllerModel, gains: Gains, q, qd, q_d, qd_d) -> np.ndarray:
     return gains.kp * (q_d - q) + gains.kd * (qd_d - qd) + model.gravity(q)
+
+
+def joint_torque(
+    mode: str,
+    friction_feedforward: str,
+    model: ControllerModel,
+    gains: Gains,
+    t,
+    q,
+    qd,
+    reference,
+    open_loop,
+) -> np.ndarray:
+    """The joint torques (6,) N*m of the law ``mode`` (one of the above by name) at t from the
+    measured ``q``, ``qd`` and ``reference`` (q_d, qd_d, qdd_d); ``friction_feedforward``
+    "none", "measured" (at qd) or "reference" (at qd_d); ``open_loop``: Eq. 22's amplitude
+    (N*m) and period (s)."""
+    q_d, qd_d, qdd_d = reference
+    if mode == "open_loop_torque":
+        return eq22_torque(t, *open_loop)
+    if mode == "id_feedforward":
+        return id_feedforward(model, q_d, qd_d, qdd_d, friction=friction_feedforward != "none")
+    if mode == "pd_gravity":
+        return pd_gravity(model, gains, q, qd, q_d, qd_d)
+    speed = {"none": None, "measured": qd, "reference": qd_d}[friction_feedforward]
+    return computed_torque(model, gains, q, qd, q_d, qd_d, qdd_d, speed)
 
 
 class Encoder:

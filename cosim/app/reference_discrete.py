@@ -6,17 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.app.reference_config import ControllerConfig, N
-from cosim.control import (
-    ControllerModel,
-    DifferenceVelocity,
-    Encoder,
-    Gains,
-    computed_torque,
-    id_feedforward,
-    pd_gravity,
-)
+from cosim.control import ControllerModel, DifferenceVelocity, Encoder, Gains, joint_torque
 from cosim.pmsm import DriveParams, DriveState, sample_foc
-from cosim.trajectory import CircleJointReference, eq22_torque, eq23_profile
+from cosim.trajectory import CircleJointReference, eq23_profile
 
 
 class DiscreteController:
@@ -55,18 +47,17 @@ class DiscreteController:
         q_enc = self.encoder.joint_angle(q)
         qd_diff = self.velocity.update(q_enc)
         qd_used = np.asarray(qd, float).copy() if c.velocity_source == "measured" else qd_diff
-        q_d, qd_d, qdd_d = self.reference(t)
-        if c.mode == "open_loop_torque":
-            tau = eq22_torque(t, c.tau_amplitude, c.tau_period)
-        elif c.mode == "id_feedforward":
-            tau = id_feedforward(
-                self.model, q_d, qd_d, qdd_d, friction=c.friction_feedforward != "none"
-            )
-        elif c.mode == "pd_gravity":
-            tau = pd_gravity(self.model, self.gains, q_enc, qd_used, q_d, qd_d)
-        else:
-            speed = {"none": None, "measured": qd_used, "reference": qd_d}[c.friction_feedforward]
-            tau = computed_torque(self.model, self.gains, q_enc, qd_used, q_d, qd_d, qdd_d, speed)
+        tau = joint_torque(
+            c.mode,
+            c.friction_feedforward,
+            self.model,
+            self.gains,
+            t,
+            q_enc,
+            qd_used,
+            self.reference(t),
+            (c.tau_amplitude, c.tau_period),
+        )
         return tau / self.n  # Eq. 34's diag(1/n)
 
 

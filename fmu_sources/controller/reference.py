@@ -11,18 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.control import (
-    ControllerModel,
-    DifferenceVelocity,
-    Encoder,
-    Gains,
-    computed_torque,
-    id_feedforward,
-    pd_gravity,
-)
+from cosim.control import ControllerModel, DifferenceVelocity, Encoder, Gains, joint_torque
 from cosim.excitation import HARMONICS, FourierSeries
 from cosim.robot import Friction, load_robot
-from cosim.trajectory import Circle, CircleJointReference, eq22_torque, eq23_profile
+from cosim.trajectory import Circle, CircleJointReference, eq23_profile
 from fmu_sources.build import default_robot_file
 from fmu_sources.controller import N, TABLE, ik_branch
 from fmu_sources.robot_parameters import robot_from_values
@@ -138,7 +130,19 @@ class ControllerSlave(Slave):
         qd_diff = self.velocity.update(q)
         qd = self.view("qd_meas").copy() if self.velocity_source == "measured" else qd_diff
         q_d, qd_d, qdd_d = self._reference_at(self.reference, t)
-        tau = self._law(t, q, qd, q_d, qd_d, qdd_d)
+        open_loop = (self.real("tau_amplitude"), self.real("tau_period"))
+        # self.gains: views, tunable gains take effect at the next sample
+        tau = joint_torque(
+            self.mode,
+            self.friction_ff,
+            self.model,
+            self.gains,
+            t,
+            q,
+            qd,
+            (q_d, qd_d, qdd_d),
+            open_loop,
+        )
         self.view("tau_ref")[:] = tau
         self.view("tau_m_ref")[:] = tau / self.n  # Eq. 34's diag(1/n)
         self.view("q_ref")[:] = q_d
@@ -147,17 +151,6 @@ class ControllerSlave(Slave):
         self.view("err")[:] = q_d - q
         self.view("qd_est")[:] = qd
         self.next_sample = t + self.Ts
-
-    def _law(self, t, q, qd, q_d, qd_d, qdd_d) -> np.ndarray:
-        gains = self.gains  # views: tunable gains take effect at the next sample
-        if self.mode == "open_loop_torque":
-            return eq22_torque(t, self.real("tau_amplitude"), self.real("tau_period"))
-        if self.mode == "id_feedforward":
-            return id_feedforward(self.model, q_d, qd_d, qdd_d, friction=self.friction_ff != "none")
-        if self.mode == "pd_gravity":
-            return pd_gravity(self.model, gains, q, qd, q_d, qd_d)
-        speed = {"none": None, "measured": qd, "reference": qd_d}[self.friction_ff]
-        return computed_torque(self.model, gains, q, qd, q_d, qd_d, qdd_d, speed)
 
     def do_step(self, t: float, h: float) -> None:
         # samples fall at t0 + k*Ts; a step may cover several (or none) of them
