@@ -19,21 +19,12 @@ parameter sets in ``resources/``:
   ``org.robot-cosim.scenario`` (namespace NS_COSIM), values as JSON text.
 
 The modules: master/ssp_export.py writes an archive (and what other tools need of it),
-master/ssp_import.py reads one back into the scenario file the master runs, and
-master/ssp_archive.py reads the zip file itself, with limits, into temporary folders.
+master/ssp_import.py reads one back into the scenario file the master runs,
+master/ssp_archive.py reads the zip file itself, with limits, into temporary folders, and
+master/ssp_names.py holds the names they share (the namespaces, element types, SspError).
 """
 
 from master.ssp_archive import temporary_folders  # noqa: F401
 from master.ssp_export import export_ssp, system_structure  # noqa: F401
 from master.ssp_import import Translation, scenario_data, translate  # noqa: F401
-from master.ssp_names import (  # noqa: F401 (re-exported)
-    ANNOTATION,
-    FMU_TYPE,
-    NS_COSIM,
-    NS_SSC,
-    NS_SSD,
-    NS_SSV,
-    PARAMETER_SET_TYPE,
-    SSD_NAME,
-    SspError,
-)
+from master.ssp_names import NS_SSC, NS_SSD, NS_SSV, SspError  # noqa: F401 (re-exported)
