@@ -140,15 +140,9 @@ class Fmi2Unit(InstanceEnd):
     def instantiate(self, logging_on: bool = False, categories: list[str] = ()) -> None:
         """fmi2Instantiate; ``categories``: log categories to switch on (fmi2SetDebugLogging),
         ``logging_on`` without them: every category."""
-        try:
-            self._fmu.instantiate(
-                callbacks=self._callbacks, loggingOn=logging_on or bool(categories)
-            )
-        except Exception:
-            raise FmiCallError(
-                self.instance, "fmi2Instantiate", 3, None, list(self.messages)
-            ) from None
-        self._component = self._fmu.component
+        self._instantiate(
+            "fmi2Instantiate", callbacks=self._callbacks, loggingOn=logging_on or bool(categories)
+        )
         if categories:
             try:
                 self._fmu.setDebugLogging(True, list(categories))
@@ -238,29 +232,14 @@ class Fmi2Unit(InstanceEnd):
 
     # ---- batched Real I/O -----------------------------------------------------------------
 
-    def prepare_io(
-        self,
-        outputs: list[str],
-        inputs: list[str],
-        string_outputs: list[str] = (),
-        string_inputs: list[str] = (),
-    ) -> None:
-        """Fix which variables one get_outputs / set_inputs call moves (arrays allocated once).
-
-        ``outputs``, ``inputs``: numeric names in the order of :func:`numeric_order` (Reals,
-        then Integers/Enumerations, then Booleans), held as doubles in ``self.outputs`` and
-        ``self.inputs``; Integer and Boolean values are exact in a double. String names are
-        moved through ``self.string_outputs`` / ``self.string_inputs`` (lists of str)."""
+    def _prepare_io(self, outputs, inputs, string_outputs, string_inputs) -> None:
+        """FMI 2.0's part of :meth:`prepare_io`: the value references, the calls, the Integer
+        and Boolean values' moves (Reals, then Integers/Enumerations, then Booleans)."""
         types = self.desc.variables
         vr = lambda names: (ctypes.c_uint * len(names))(  # noqa: E731
             *[types[n].vr for n in names]
         )
-        self.output_names, self.input_names = list(outputs), list(inputs)
         self._out_vr, self._in_vr = vr(outputs), vr(inputs)
-        self._out = (ctypes.c_double * len(outputs))()
-        self._in = (ctypes.c_double * len(inputs))()
-        self.outputs = np.ctypeslib.as_array(self._out) if outputs else np.zeros(0)
-        self.inputs = np.ctypeslib.as_array(self._in) if inputs else np.zeros(0)
         self._get_real, self._set_real = self._raw["fmi2GetReal"], self._raw["fmi2SetReal"]
         self._do_step = self._raw["fmi2DoStep"]
         self.n_real_out = sum(types[n].type == "Real" for n in outputs)
@@ -269,16 +248,7 @@ class Fmi2Unit(InstanceEnd):
         self.read_outputs(None)
         self._other_out = _IntegerIo(self.outputs, [types[n] for n in outputs])
         self._other_in = _IntegerIo(self.inputs, [types[n] for n in inputs])
-        self.string_output_names = list(string_outputs)
-        self.string_input_names = list(string_inputs)
         self._str_out_vr, self._str_in_vr = vr(string_outputs), vr(string_inputs)
-        self.string_outputs = [""] * len(string_outputs)
-        self.string_inputs = [""] * len(string_inputs)
-
-    @property
-    def has_strings(self) -> bool:
-        """Whether it has String inputs or outputs (which the native loop does not move)."""
-        return bool(self.string_output_names or self.string_input_names)
 
     @property
     def native_ok(self) -> bool:

@@ -239,18 +239,13 @@ class Fmi3Unit(InstanceEnd):
     def instantiate(self, logging_on: bool = False, categories: list[str] = ()) -> None:
         """fmi3InstantiateCoSimulation (event mode when the FMU has input clocks, no early
         return); ``categories``: log categories to switch on (fmi3SetDebugLogging)."""
-        try:
-            self._fmu.instantiate(
-                loggingOn=logging_on or bool(categories),
-                eventModeUsed=self.event_mode,
-                earlyReturnAllowed=False,
-                logMessage=self._on_log,
-            )
-        except Exception:
-            raise FmiCallError(
-                self.instance, "fmi3InstantiateCoSimulation", 3, None, list(self.messages)
-            ) from None
-        self._component = self._fmu.component
+        self._instantiate(
+            "fmi3InstantiateCoSimulation",
+            loggingOn=logging_on or bool(categories),
+            eventModeUsed=self.event_mode,
+            earlyReturnAllowed=False,
+            logMessage=self._on_log,
+        )
         if categories:
             names = (C.c_char_p * len(categories))(*[c.encode() for c in categories])
             self._call("fmi3SetDebugLogging", True, len(categories), names)
@@ -362,30 +357,14 @@ class Fmi3Unit(InstanceEnd):
 
     # ---- batched I/O ----------------------------------------------------------------------
 
-    def prepare_io(
-        self,
-        outputs: list[str],
-        inputs: list[str],
-        string_outputs: list[str] = (),
-        string_inputs: list[str] = (),
-    ) -> None:
-        """As :meth:`master.fmi2.Fmi2Unit.prepare_io`: numeric scalars in buffer order
-        (master/fmu.py numeric_order), held as doubles in ``self.outputs``/``self.inputs``;
-        String and Binary scalars in ``self.string_outputs``/``self.string_inputs``."""
+    def _prepare_io(self, outputs, inputs, string_outputs, string_inputs) -> None:
+        """FMI 3.0's part of :meth:`prepare_io`: the groups of value references each call
+        moves, Binary values as bytes, the clocked variables (moved in Event Mode)."""
         variables = self.desc.variables
-        self.output_names, self.input_names = list(outputs), list(inputs)
-        self._out = (C.c_double * len(outputs))()
-        self._in = (C.c_double * len(inputs))()
-        self.outputs = np.ctypeslib.as_array(self._out) if outputs else np.zeros(0)
-        self.inputs = np.ctypeslib.as_array(self._in) if inputs else np.zeros(0)
         floats = ("Float64",)
         self.n_real_out = sum(variables[n].type in floats for n in outputs)
         self.n_real_in = sum(variables[n].type in floats for n in inputs)
         self.n_float_out = sum(variables[n].type in ("Float64", "Float32") for n in outputs)
-        self.string_output_names = list(string_outputs)
-        self.string_input_names = list(string_inputs)
-        self.string_outputs = [""] * len(string_outputs)
-        self.string_inputs = [""] * len(string_inputs)
         for values, names in (
             (self.string_outputs, string_outputs),
             (self.string_inputs, string_inputs),
@@ -408,11 +387,6 @@ class Fmi3Unit(InstanceEnd):
     def _io(self, names: list[str], keep) -> list[_Group]:
         kept = [(n, k) for k, n in enumerate(names) if keep(n)]
         return _groups(self.desc.variables, [n for n, _ in kept], [k for _, k in kept])
-
-    @property
-    def has_strings(self) -> bool:
-        """Whether it has String or Binary inputs or outputs (the native loop moves none)."""
-        return bool(self.string_output_names or self.string_input_names)
 
     @property
     def native_ok(self) -> bool:

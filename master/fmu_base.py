@@ -5,6 +5,7 @@ one scalar variable, the start values, the order of a unit's double buffer, the 
 
 from __future__ import annotations
 
+import ctypes
 import shutil
 import tempfile
 from collections import deque
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import fmpy
+import numpy as np
 
 from master.fmi_types import FLOATS, fmi_type, numeric_rank
 
@@ -38,9 +40,9 @@ def status_name(status: int, version: int = 2) -> str:
 
 
 class InstanceEnd:
-    """The start and end of an FMU instance, alike in FMI 2.0 and 3.0 (the units' ``_raw``
-    functions by name, ``_component``, fmpy's ``_fmu`` and the unzipped ``_dir``; ``API``: the
-    functions' prefix, "fmi2" or "fmi3")."""
+    """The start and end of an FMU instance and its I/O buffers, alike in FMI 2.0 and 3.0 (the
+    units' ``_raw`` functions by name, ``_component``, fmpy's ``_fmu`` and the unzipped
+    ``_dir``; ``API``: the functions' prefix, "fmi2" or "fmi3")."""
 
     API = ""
 
@@ -71,6 +73,46 @@ class InstanceEnd:
         except BaseException:  # also Ctrl-C: the caller never gets a unit to free
             shutil.rmtree(self._dir, ignore_errors=True)
             raise
+
+    def _instantiate(self, function: str, **options) -> None:
+        """fmpy's instantiate with ``options`` (``_component`` then set); FmiCallError naming
+        ``function`` (fmi2Instantiate, fmi3InstantiateCoSimulation) when it fails."""
+        try:
+            self._fmu.instantiate(**options)
+        except Exception:
+            raise FmiCallError(self.instance, function, 3, None, list(self.messages)) from None
+        self._component = self._fmu.component
+
+    def prepare_io(
+        self,
+        outputs: list[str],
+        inputs: list[str],
+        string_outputs: list[str] = (),
+        string_inputs: list[str] = (),
+    ) -> None:
+        """Fix which variables one get_outputs / set_inputs call moves (arrays allocated once).
+
+        ``outputs``, ``inputs``: numeric names in the order of :func:`numeric_order`, held as
+        doubles in ``self.outputs`` and ``self.inputs`` (an integer or Boolean value is exact
+        in a double); String (FMI 3.0: and Binary) names are moved through
+        ``self.string_outputs`` / ``self.string_inputs`` (lists). Then the version's own part,
+        ``_prepare_io`` (same arguments)."""
+        self.output_names, self.input_names = list(outputs), list(inputs)
+        self._out = (ctypes.c_double * len(outputs))()
+        self._in = (ctypes.c_double * len(inputs))()
+        self.outputs = np.ctypeslib.as_array(self._out) if outputs else np.zeros(0)
+        self.inputs = np.ctypeslib.as_array(self._in) if inputs else np.zeros(0)
+        self.string_output_names = list(string_outputs)
+        self.string_input_names = list(string_inputs)
+        self.string_outputs = [""] * len(string_outputs)
+        self.string_inputs = [""] * len(string_inputs)
+        self._prepare_io(outputs, inputs, string_outputs, string_inputs)
+
+    @property
+    def has_strings(self) -> bool:
+        """Whether it has String (FMI 3.0: or Binary) inputs or outputs (the native loop moves
+        none)."""
+        return bool(self.string_output_names or self.string_input_names)
 
     @property
     def instantiated(self) -> bool:
