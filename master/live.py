@@ -79,17 +79,10 @@ class _MirroredWriter:
         )
         return channel_id
 
-    def add_message(
-        self,
-        channel_id: int,
-        log_time: int,
-        data: bytes,
-        publish_time: int,
-        sequence: int | None = None,
-    ) -> None:
-        self._writer.add_message(
-            channel_id, log_time=log_time, data=data, publish_time=publish_time, sequence=sequence
-        )
+    def add_message(self, channel_id: int, log_time: int, data: bytes, **more) -> None:
+        """The writer's (``more``: its publish_time, sequence), and the message offered to the
+        server."""
+        self._writer.add_message(channel_id, log_time=log_time, data=data, **more)
         self._server.offer(channel_id, 1, bytes(data), log_time + self._writer.time_offset_ns)
 
     def add_records(self, channel_ids, times, sizes, data) -> None:
