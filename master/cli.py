@@ -53,12 +53,7 @@ class Application:
 
 def add_commands(commands, app: Application) -> None:
     """Add run/validate/inspect to an argparse subparsers object."""
-    run = _subcommand(commands, app, "run")
-    run.add_argument(
-        "scenario",
-        nargs="?",
-        help=f"{SCENARIO_HELP} (default: {app.default_scenario})",
-    )
+    run = _scenario_command(commands, app, "run", _run, optional=True)
     run.add_argument("-o", "--output", help="MCAP file (default: runs/<scenario name>.mcap)")
     _add_overrides(run)
     run.add_argument("--stop-time", type=float, help="simulated seconds (overrides the file)")
@@ -117,27 +112,22 @@ def add_commands(commands, app: Application) -> None:
         metavar="SECONDS|now",
         help="log times start at this Unix time instead of 0 (stamps too)",
     )
-    run.set_defaults(handler=lambda a: _on_archive(a, app, _run))
 
-    validate = _subcommand(commands, app, "validate")
-    validate.add_argument("scenario", help=SCENARIO_HELP)
+    validate = _scenario_command(commands, app, "validate", _validate)
     _add_overrides(validate)
     validate.add_argument(
         "--strict",
         action="store_true",
         help="treat notes (an unconnected input left at the FMU's start value) as problems",
     )
-    validate.set_defaults(handler=lambda a: _on_archive(a, app, _validate))
 
     inspect = _subcommand(commands, app, "inspect")
     inspect.add_argument("file", help="an .fmu or .mcap file")
     inspect.set_defaults(handler=_inspect)
 
-    ssp = _subcommand(commands, app, "export-ssp")
-    ssp.add_argument("scenario", help=SCENARIO_HELP)
+    ssp = _scenario_command(commands, app, "export-ssp", _export_ssp)
     ssp.add_argument("-o", "--output", help="archive to write (default: <scenario name>.ssp)")
     _add_overrides(ssp)
-    ssp.set_defaults(handler=lambda a: _on_archive(a, app, _export_ssp))
 
     recover = _subcommand(commands, app, "recover")
     recover.add_argument("partial", help="the .mcap.part file a killed run left")
@@ -190,6 +180,20 @@ def _subcommand(commands, app: Application, name: str):
     return commands.add_parser(
         name, help=help_text, description=description, epilog=app.epilog(name)
     )
+
+
+def _scenario_command(commands, app: Application, name: str, command, optional=False):
+    """The parser of ``name``, a command on a scenario: its first argument (``optional``: it
+    defaults to ``app.default_scenario``); ``command(args, app)`` handles it, inside
+    :func:`archive_lifetime` when the scenario is an SSP archive (:func:`_on_archive`)."""
+    parser = _subcommand(commands, app, name)
+    if optional:
+        default = f" (default: {app.default_scenario})"
+        parser.add_argument("scenario", nargs="?", help=SCENARIO_HELP + default)
+    else:
+        parser.add_argument("scenario", help=SCENARIO_HELP)
+    parser.set_defaults(handler=lambda args: _on_archive(args, app, command))
+    return parser
 
 
 def _add_overrides(parser) -> None:
