@@ -579,3 +579,295 @@ def counter_variant(kind: str) -> tuple[str, str, str]:
         )
         c = "#define ONLY_ONCE 1\n" + c
     return identifier, xml, c
+
+
+# ---- a small chain: regulator -> drive -> plant, with vectors and units --------------------------
+# Three units with Real vectors named as FMI 2.0's structured convention names arrays (x[1],
+# x[2]) and with units, for the master's checks of a scenario (connections of whole vectors,
+# units, element counts, parameters, inputs, events) without the robot's units: a PD
+# regulator (no direct feedthrough), a force-limited drive (direct feedthrough cmd -> force)
+# and two 1 kg masses on lines (no direct feedthrough).
+
+PLANT_XML = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Two masses" guid="{9a1b0c2d-5e6f-4a70-8b91-c2d3e4f50001}"
+    generationTool="hand-written" variableNamingConvention="structured">
+  <CoSimulation modelIdentifier="plant" canHandleVariableCommunicationStepSize="true"/>
+  <UnitDefinitions>
+    <Unit name="m"><BaseUnit m="1"/></Unit>
+    <Unit name="m/s"><BaseUnit m="1" s="-1"/></Unit>
+    <Unit name="m/s2"><BaseUnit m="1" s="-2"/></Unit>
+    <Unit name="N"><BaseUnit kg="1" m="1" s="-2"/></Unit>
+  </UnitDefinitions>
+  <ModelVariables>
+    <ScalarVariable name="x0[1]" valueReference="0" causality="parameter" variability="fixed">
+      <Real unit="m" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="x0[2]" valueReference="1" causality="parameter" variability="fixed">
+      <Real unit="m" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="force[1]" valueReference="2" causality="input" variability="continuous">
+      <Real unit="N" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="force[2]" valueReference="3" causality="input" variability="continuous">
+      <Real unit="N" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="f_ext[1]" valueReference="4" causality="input" variability="continuous">
+      <Real unit="N" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="f_ext[2]" valueReference="5" causality="input" variability="continuous">
+      <Real unit="N" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="x[1]" valueReference="6" causality="output" variability="continuous">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="x[2]" valueReference="7" causality="output" variability="continuous">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="v[1]" valueReference="8" causality="output" variability="continuous">
+      <Real unit="m/s"/>
+    </ScalarVariable>
+    <ScalarVariable name="v[2]" valueReference="9" causality="output" variability="continuous">
+      <Real unit="m/s"/>
+    </ScalarVariable>
+    <ScalarVariable name="a[1]" valueReference="10" causality="output" variability="continuous">
+      <Real unit="m/s2"/>
+    </ScalarVariable>
+    <ScalarVariable name="a[2]" valueReference="11" causality="output" variability="continuous">
+      <Real unit="m/s2"/>
+    </ScalarVariable>
+    <ScalarVariable name="span[1]" valueReference="12" causality="output" variability="continuous">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="span[2]" valueReference="13" causality="output" variability="continuous">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="span[3]" valueReference="14" causality="output" variability="continuous">
+      <Real unit="m"/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+      <Unknown index="7" dependencies=""/>
+      <Unknown index="8" dependencies=""/>
+      <Unknown index="9" dependencies=""/>
+      <Unknown index="10" dependencies=""/>
+      <Unknown index="11" dependencies=""/>
+      <Unknown index="12" dependencies=""/>
+      <Unknown index="13" dependencies=""/>
+      <Unknown index="14" dependencies=""/>
+      <Unknown index="15" dependencies=""/>
+    </Outputs>
+    <InitialUnknowns>
+      <Unknown index="7" dependencies="1"/>
+      <Unknown index="8" dependencies="2"/>
+      <Unknown index="9" dependencies=""/>
+      <Unknown index="10" dependencies=""/>
+      <Unknown index="11" dependencies="3 5"/>
+      <Unknown index="12" dependencies="4 6"/>
+      <Unknown index="13" dependencies="1"/>
+      <Unknown index="14" dependencies="2"/>
+      <Unknown index="15" dependencies="1 2"/>
+    </InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+PLANT_C = r"""
+#define GUID "{9a1b0c2d-5e6f-4a70-8b91-c2d3e4f50001}"
+#define N_REAL 15
+#define N_INT 0
+#define N_BOOL 0
+#define N_STR 0
+static const char *CATEGORIES[] = {"logAll"};
+/* PRELUDE */
+/* r: x0 0-1, force 2-3, f_ext 4-5, x 6-7, v 8-9, a 10-11, span 12-14; all start at 0 */
+static void model_start(Inst *m) {}
+static void model_outputs(Inst *m) {
+    m->r[12] = m->r[6];
+    m->r[13] = m->r[7];
+    m->r[14] = m->r[7] - m->r[6];
+}
+static fmi2Status model_step(Inst *m, double t, double h) {
+    int k;
+    for (k = 0; k < 2; ++k) { /* 1 kg each: a = force + f_ext, semi-implicit Euler */
+        m->r[10 + k] = m->r[2 + k] + m->r[4 + k];
+        if (t < 0) { /* exit initialization: at rest at x0 */
+            m->r[6 + k] = m->r[k];
+            m->r[8 + k] = 0.0;
+        } else {
+            m->r[8 + k] += m->r[10 + k] * h;
+            m->r[6 + k] += m->r[8 + k] * h;
+        }
+    }
+    model_outputs(m);
+    return fmi2OK;
+}
+"""
+
+REGULATOR_XML = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="PD regulator" guid="{9a1b0c2d-5e6f-4a70-8b91-c2d3e4f50002}"
+    generationTool="hand-written" variableNamingConvention="structured">
+  <CoSimulation modelIdentifier="regulator" canHandleVariableCommunicationStepSize="true"/>
+  <UnitDefinitions>
+    <Unit name="m"><BaseUnit m="1"/></Unit>
+    <Unit name="m/s"><BaseUnit m="1" s="-1"/></Unit>
+    <Unit name="N"><BaseUnit kg="1" m="1" s="-2"/></Unit>
+    <Unit name="N/m"><BaseUnit kg="1" s="-2"/></Unit>
+    <Unit name="N.s/m"><BaseUnit kg="1" s="-1"/></Unit>
+  </UnitDefinitions>
+  <TypeDefinitions>
+    <SimpleType name="Mode">
+      <Enumeration>
+        <Item name="p" value="1"/>
+        <Item name="pd" value="2"/>
+      </Enumeration>
+    </SimpleType>
+  </TypeDefinitions>
+  <ModelVariables>
+    <ScalarVariable name="mode" valueReference="0" causality="parameter" variability="fixed">
+      <Enumeration declaredType="Mode" start="2"/>
+    </ScalarVariable>
+    <ScalarVariable name="kp[1]" valueReference="0" causality="parameter" variability="tunable">
+      <Real unit="N/m" start="100" min="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="kp[2]" valueReference="1" causality="parameter" variability="tunable">
+      <Real unit="N/m" start="100" min="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="kd[1]" valueReference="2" causality="parameter" variability="tunable">
+      <Real unit="N.s/m" start="20" min="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="kd[2]" valueReference="3" causality="parameter" variability="tunable">
+      <Real unit="N.s/m" start="20" min="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="x_ref[1]" valueReference="4" causality="parameter" variability="tunable">
+      <Real unit="m" start="0.1"/>
+    </ScalarVariable>
+    <ScalarVariable name="x_ref[2]" valueReference="5" causality="parameter" variability="tunable">
+      <Real unit="m" start="-0.1"/>
+    </ScalarVariable>
+    <ScalarVariable name="x_meas[1]" valueReference="6" causality="input" variability="continuous">
+      <Real unit="m" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="x_meas[2]" valueReference="7" causality="input" variability="continuous">
+      <Real unit="m" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="v_meas[1]" valueReference="8" causality="input" variability="continuous">
+      <Real unit="m/s" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="v_meas[2]" valueReference="9" causality="input" variability="continuous">
+      <Real unit="m/s" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="cmd[1]" valueReference="10" causality="output" variability="continuous">
+      <Real unit="N"/>
+    </ScalarVariable>
+    <ScalarVariable name="cmd[2]" valueReference="11" causality="output" variability="continuous">
+      <Real unit="N"/>
+    </ScalarVariable>
+    <ScalarVariable name="err[1]" valueReference="12" causality="output" variability="continuous">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="err[2]" valueReference="13" causality="output" variability="continuous">
+      <Real unit="m"/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+      <Unknown index="12" dependencies=""/>
+      <Unknown index="13" dependencies=""/>
+      <Unknown index="14" dependencies=""/>
+      <Unknown index="15" dependencies=""/>
+    </Outputs>
+    <InitialUnknowns>
+      <Unknown index="12"/>
+      <Unknown index="13"/>
+      <Unknown index="14"/>
+      <Unknown index="15"/>
+    </InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+REGULATOR_C = r"""
+#define GUID "{9a1b0c2d-5e6f-4a70-8b91-c2d3e4f50002}"
+#define N_REAL 14
+#define N_INT 1
+#define N_BOOL 0
+#define N_STR 0
+static const char *CATEGORIES[] = {"logAll"};
+/* PRELUDE */
+/* i: mode (1 p, 2 pd); r: kp 0-1, kd 2-3, x_ref 4-5, x_meas 6-7, v_meas 8-9, cmd 10-11,
+   err 12-13 */
+static void model_start(Inst *m) {
+    m->i[0] = 2;
+    m->r[0] = m->r[1] = 100.0;
+    m->r[2] = m->r[3] = 20.0;
+    m->r[4] = 0.1;
+    m->r[5] = -0.1;
+}
+static void model_outputs(Inst *m) {}
+static fmi2Status model_step(Inst *m, double t, double h) {
+    int k; /* from the inputs at the step's start (sample and hold) */
+    for (k = 0; k < 2; ++k) {
+        m->r[12 + k] = m->r[4 + k] - m->r[6 + k];
+        m->r[10 + k] = m->r[k] * m->r[12 + k] - (m->i[0] == 2 ? m->r[2 + k] * m->r[8 + k] : 0.0);
+    }
+    return fmi2OK;
+}
+"""
+
+DRIVE_XML = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Force-limited drive" guid="{9a1b0c2d-5e6f-4a70-8b91-c2d3e4f50003}"
+    generationTool="hand-written" variableNamingConvention="structured">
+  <CoSimulation modelIdentifier="drive" canHandleVariableCommunicationStepSize="true"/>
+  <UnitDefinitions>
+    <Unit name="N"><BaseUnit kg="1" m="1" s="-2"/></Unit>
+  </UnitDefinitions>
+  <ModelVariables>
+    <ScalarVariable name="limit" valueReference="0" causality="parameter" variability="fixed">
+      <Real unit="N" start="50" min="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="cmd[1]" valueReference="1" causality="input" variability="continuous">
+      <Real unit="N" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="cmd[2]" valueReference="2" causality="input" variability="continuous">
+      <Real unit="N" start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="force[1]" valueReference="3" causality="output" variability="continuous">
+      <Real unit="N"/>
+    </ScalarVariable>
+    <ScalarVariable name="force[2]" valueReference="4" causality="output" variability="continuous">
+      <Real unit="N"/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+      <Unknown index="4" dependencies="2"/>
+      <Unknown index="5" dependencies="3"/>
+    </Outputs>
+    <InitialUnknowns>
+      <Unknown index="4" dependencies="2"/>
+      <Unknown index="5" dependencies="3"/>
+    </InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+DRIVE_C = r"""
+#define GUID "{9a1b0c2d-5e6f-4a70-8b91-c2d3e4f50003}"
+#define N_REAL 5
+#define N_INT 0
+#define N_BOOL 0
+#define N_STR 0
+static const char *CATEGORIES[] = {"logAll"};
+/* PRELUDE */
+/* r: limit 0, cmd 1-2, force 3-4: force = cmd clipped to [-limit, limit], at once */
+static void model_start(Inst *m) { m->r[0] = 50.0; }
+static void model_outputs(Inst *m) {
+    int k;
+    for (k = 0; k < 2; ++k) {
+        double f = m->r[1 + k];
+        m->r[3 + k] = f > m->r[0] ? m->r[0] : f < -m->r[0] ? -m->r[0] : f;
+    }
+}
+static fmi2Status model_step(Inst *m, double t, double h) {
+    model_outputs(m);
+    return fmi2OK;
+}
+"""

@@ -4,7 +4,7 @@
 into; a module that needs other FMUs beside them (a Python variant, a faulty unit) defines its
 own ``fmu_dir``, which takes precedence in that module.
 ``small_fmus``: the hand-written FMUs of tests/c_fmus.py (another exporter's units), for the
-master's generic behaviour without the robot's units.
+master's generic behaviour without the robot's units; ``small_fmu_dir``: their folder.
 ``cosim``: the command line in the test's process, main(args) -> (exit code, stdout, stderr),
 with the twin's FMUs not built (for scenarios of other FMUs).
 ``cmaster``: tests/cmaster/fmi2_cmaster.c compiled, a second FMI 2.0 master that shares no code
@@ -21,10 +21,16 @@ import pytest
 from c_fmus import (
     COUNTER_C,
     COUNTER_XML,
+    DRIVE_C,
+    DRIVE_XML,
     ECHO_C,
     ECHO_XML,
     FEEDTHROUGH_C,
     FEEDTHROUGH_XML,
+    PLANT_C,
+    PLANT_XML,
+    REGULATOR_C,
+    REGULATOR_XML,
     SINK_C,
     SINK_XML,
     build_fmu,
@@ -43,8 +49,9 @@ def fmu_dir(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def small_fmus(tmp_path_factory) -> dict:
-    """name -> path: counter, feedthrough (gain 1.5 from its resources), sink, echo, and the
-    counter's variants fixed, discard and once (c_fmus.counter_variant)."""
+    """name -> path: counter, feedthrough (gain 1.5 from its resources), sink, echo, the
+    counter's variants fixed, discard and once (c_fmus.counter_variant), and the small chain
+    regulator, drive and plant; all in one folder (``small_fmu_dir``)."""
     folder = tmp_path_factory.mktemp("c_fmus")
     built = {
         "counter": build_fmu(folder, "counter", COUNTER_XML, COUNTER_C),
@@ -53,11 +60,20 @@ def small_fmus(tmp_path_factory) -> dict:
         ),
         "sink": build_fmu(folder, "sink", SINK_XML, SINK_C),
         "echo": build_fmu(folder, "echo", ECHO_XML, ECHO_C),
+        "regulator": build_fmu(folder, "regulator", REGULATOR_XML, REGULATOR_C),
+        "drive": build_fmu(folder, "drive", DRIVE_XML, DRIVE_C),
+        "plant": build_fmu(folder, "plant", PLANT_XML, PLANT_C),
     }
     for kind in ("fixed", "discard", "once"):
         identifier, xml, c = counter_variant(kind)
         built[kind] = build_fmu(folder, identifier, xml, c)
     return built
+
+
+@pytest.fixture(scope="session")
+def small_fmu_dir(small_fmus) -> Path:
+    """The folder of the ``small_fmus``, to search for them by file name (plant.fmu)."""
+    return small_fmus["counter"].parent
 
 
 @pytest.fixture(scope="session")
