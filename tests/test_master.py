@@ -68,6 +68,27 @@ connections:
 """
 
 
+# The same shape on the small FMUs of tests/c_fmus.py (none of the robot's): a PD regulator,
+# a drive with direct feedthrough, a unit not connected to them (a counter) and a plant of two
+# masses, whose Real vectors x[1], x[2] have units; regulator.cmd -> drive.cmd -> plant.force
+# are connected by name (auto_connect).
+SMALL_CHAIN = """\
+name: chain
+stop_time: 0.05
+units:
+  regulator: {fmu: regulator.fmu, step: 1.0e-3, parameters: {mode: pd}}
+  drive: {fmu: drive.fmu, step: 1.0e-3}
+  clock: {fmu: counter.fmu, step: 1.0e-3}
+  plant:
+    fmu: plant.fmu
+    step: 1.0e-3
+    inputs: {f_ext: [0, 0]}
+connections:
+  - plant.x -> regulator.x_meas
+  - plant.v -> regulator.v_meas
+"""
+
+
 def write(tmp_path, text, name="scenario.yaml") -> Path:
     path = tmp_path / name
     path.write_text(text)
@@ -89,8 +110,8 @@ def line_of(text: str, needle: str) -> int:
     return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
 
 
-def test_valid_chain_has_no_problems(tmp_path, fmu_dir):
-    assert problems_of(write(tmp_path, CHAIN), fmu_dir) == []
+def test_valid_chain_has_no_problems(tmp_path, small_fmu_dir):
+    assert problems_of(write(tmp_path, SMALL_CHAIN), small_fmu_dir) == []
 
 
 @pytest.mark.parametrize(
@@ -104,94 +125,88 @@ def test_valid_chain_has_no_problems(tmp_path, fmu_dir):
         (
             lambda t: t.replace("step: 1.0e-3, parameters: {mode", "step: fast, parameters: {mode"),
             "step: fast",
-            "units.controller.step: Input should be a valid number",
+            "units.regulator.step: Input should be a valid number",
         ),
         (
-            lambda t: t.replace("ideal_drives.fmu", "missing_drives.fmu"),
-            "missing_drives",
-            "units.drives.fmu: FMU 'missing_drives.fmu' not found",
+            lambda t: t.replace("drive.fmu", "missing_drive.fmu"),
+            "missing_drive",
+            "units.drive.fmu: FMU 'missing_drive.fmu' not found",
         ),
         (
-            lambda t: t.replace(
-                "mechanics.qd -> controller.qd_meas", "mechanics.qdot -> controller.qd_meas"
-            ),
-            "mechanics.qdot",
-            "no variable 'qdot' in mechanics",
+            lambda t: t.replace("plant.v -> regulator.v_meas", "plant.vdot -> regulator.v_meas"),
+            "plant.vdot",
+            "no variable 'vdot' in plant",
         ),
         (
-            lambda t: t.replace(
-                "mechanics.qd -> controller.qd_meas", "controller.qd_meas -> mechanics.qd"
-            ),
-            "controller.qd_meas ->",
-            "controller.qd_meas[1] is an input; a connection goes from an output to an input",
+            lambda t: t.replace("plant.v -> regulator.v_meas", "regulator.v_meas -> plant.v"),
+            "regulator.v_meas ->",
+            "regulator.v_meas[1] is an input; a connection goes from an output to an input",
         ),
         (
-            lambda t: t.replace(
-                "mechanics.qd -> controller.qd_meas", "mechanics.qdd -> controller.qd_meas"
-            ),
-            "mechanics.qdd",
-            "unit mismatch: mechanics.qdd[1] is in rad/s2, controller.qd_meas[1] expects rad/s",
+            lambda t: t.replace("plant.v -> regulator.v_meas", "plant.a -> regulator.v_meas"),
+            "plant.a",
+            "unit mismatch: plant.a[1] is in m/s2, regulator.v_meas[1] expects m/s",
         ),
         (
-            lambda t: t.replace("  - mechanics.qd -> controller.qd_meas\n", ""),
-            "  controller:",
-            "input qd_meas[1] is not connected",
+            lambda t: t.replace("  - plant.v -> regulator.v_meas\n", ""),
+            "  regulator:",
+            "input v_meas[1] is not connected",
         ),
         (
-            lambda t: t.replace(
-                "parameters: {mode: computed_torque}", "parameters: {mdoe: computed_torque}"
-            ),
+            lambda t: t.replace("parameters: {mode: pd}", "parameters: {mdoe: pd}"),
             "mdoe",
-            "no variable 'mdoe' in controller.fmu",
+            "no variable 'mdoe' in regulator.fmu",
         ),
     ],
 )
-def test_each_validation_problem_names_file_line_key(tmp_path, fmu_dir, edit, needle, expected):
-    text = edit(CHAIN)
+def test_each_validation_problem_names_file_line_key(
+    tmp_path, small_fmu_dir, edit, needle, expected
+):
+    text = edit(SMALL_CHAIN)
     path = write(tmp_path, text)
-    problems = problems_of(path, fmu_dir, strict=True)
+    problems = problems_of(path, small_fmu_dir, strict=True)
     line = line_of(text, needle)
     assert any(p.startswith(f"{path}:{line}:") and expected in p for p in problems), problems
 
 
-def test_step_not_multiple_of_explicit_base_step(tmp_path, fmu_dir):
-    text = CHAIN.replace("stop_time: 0.05", "stop_time: 0.05\nbase_step: 1.0e-3").replace(
-        "drives: {fmu: ideal_drives.fmu, step: 1.0e-3}",
-        "drives: {fmu: ideal_drives.fmu, step: 2.5e-3}",
+def test_step_not_multiple_of_explicit_base_step(tmp_path, small_fmu_dir):
+    text = SMALL_CHAIN.replace("stop_time: 0.05", "stop_time: 0.05\nbase_step: 1.0e-3").replace(
+        "drive: {fmu: drive.fmu, step: 1.0e-3}", "drive: {fmu: drive.fmu, step: 2.5e-3}"
     )
     path = write(tmp_path, text)
     line = line_of(text, "step: 2.5e-3")
     assert any(
         p.startswith(
-            f"{path}:{line}: units.drives.step: step 0.0025 s is not an "
+            f"{path}:{line}: units.drive.step: step 0.0025 s is not an "
             "integer multiple of the base step 0.001 s"
         )
-        for p in problems_of(path, fmu_dir)
+        for p in problems_of(path, small_fmu_dir)
     )
 
 
-def test_all_problems_reported_at_once(tmp_path, fmu_dir):
-    text = CHAIN.replace(
-        "mechanics.qd -> controller.qd_meas", "mechanics.qdot -> controller.qd_meas"
-    ).replace("ideal_drives.fmu", "nope.fmu")
-    assert len(problems_of(write(tmp_path, text), fmu_dir)) >= 2
+def test_all_problems_reported_at_once(tmp_path, small_fmu_dir):
+    text = SMALL_CHAIN.replace(
+        "plant.v -> regulator.v_meas", "plant.vdot -> regulator.v_meas"
+    ).replace("drive.fmu", "nope.fmu")
+    assert len(problems_of(write(tmp_path, text), small_fmu_dir)) >= 2
 
 
-def test_algebraic_loop_names_units_and_variables(tmp_path, fmu_dir):
+def test_algebraic_loop_names_units_and_variables(tmp_path, small_fmu_dir):
+    """Two drives (force follows cmd at once: direct feedthrough) fed by each other."""
     text = """\
 name: loop
 stop_time: 0.01
 auto_connect: false
 units:
-  a: {fmu: drivetrain.fmu, step: 1.0e-3, inputs: {q: [0, 0, 0, 0, 0, 0], qd: [0, 0, 0, 0, 0, 0]}}
-  b: {fmu: drivetrain.fmu, step: 1.0e-3, inputs: {q: [0, 0, 0, 0, 0, 0], qd: [0, 0, 0, 0, 0, 0]}}
+  a: {fmu: drive.fmu, step: 1.0e-3}
+  b: {fmu: drive.fmu, step: 1.0e-3}
 connections:
-  - a.tau_j -> b.tau_m
-  - b.tau_j -> a.tau_m
+  - a.force -> b.cmd
+  - b.force -> a.cmd
 """
-    problems = problems_of(write(tmp_path, text), fmu_dir)
+    problems = problems_of(write(tmp_path, text), small_fmu_dir)
     loop = [p for p in problems if "algebraic loop" in p]
-    assert loop and "a, b" in loop[0] and "a.tau_j[1] -> b.tau_m[1]" in loop[0]
+    assert loop and "a, b" in loop[0] and "a.force[1] -> b.cmd[1]" in loop[0]
 
 
 # ---- running, recording, failures -------------------------------------------------------------
