@@ -33,21 +33,26 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def fmu_dir(fmu_dir, tmp_path_factory):
-    """The session's shipped FMUs (linked, not built again) beside a Python drivetrain and a
-    unit that fails on purpose."""
+    """The session's shipped FMUs (linked, not built again) beside a Python drivetrain."""
     out = tmp_path_factory.mktemp("fmus")
     for shipped in fmu_dir.glob("*.fmu"):
         (out / shipped.name).symlink_to(shipped)
-    for spec in (
-        drivetrain.python_unit_specs()[0],
-        UnitSpec(
-            "faulty",
-            faulty_slave.FaultySlave.table,
-            "fails on purpose",
-            slave="faulty_slave:FaultySlave",
-        ),
-    ):
-        build_fmu(spec, out)
+    build_fmu(drivetrain.python_unit_specs()[0], out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def faulty_dir(tmp_path_factory):
+    """A unit that fails on purpose (tests/faulty_slave.py, a Python FMU), alone: none of the
+    robot's FMUs."""
+    out = tmp_path_factory.mktemp("faulty")
+    spec = UnitSpec(
+        "faulty",
+        faulty_slave.FaultySlave.table,
+        "fails on purpose",
+        slave="faulty_slave:FaultySlave",
+    )
+    build_fmu(spec, out)
     return out
 
 
@@ -212,52 +217,57 @@ connections:
 # ---- running, recording, failures -------------------------------------------------------------
 
 
-def test_run_records_every_output_and_metadata(tmp_path, fmu_dir):
-    path = write(tmp_path, CHAIN)
+def test_run_records_every_output_and_metadata(tmp_path, small_fmu_dir):
+    path = write(tmp_path, SMALL_CHAIN)
     out = tmp_path / "chain.mcap"
-    summary = run_scenario(path, out, fmu_search=[fmu_dir], progress=False)
+    summary = run_scenario(path, out, fmu_search=[small_fmu_dir], progress=False)
     assert summary.simulated_s == pytest.approx(0.05) and out.exists()
     channels, metadata, attachments, (t0, t1) = read_summary(out)
     topics = {c.topic: c for c in channels}
-    assert set(topics) >= {"/controller", "/drives", "/drivetrain", "/mechanics"}
-    assert topics["/mechanics"].count == 51  # t = 0 and 50 steps
+    assert set(topics) >= {"/regulator", "/drive", "/clock", "/plant"}
+    assert topics["/plant"].count == 51  # t = 0 and 50 steps
     assert metadata["run"]["status"] == "ok" and "scenario" in metadata
     assert attachments[0][0] == "scenario.yaml"
     assert t0 == 0 and t1 == 50_000_000  # simulated time in ns
-    t, fields = read_unit_channel(out, "/mechanics")
-    assert fields["q"].shape == (51, 6) and np.all(np.diff(t) > 0)
+    t, fields = read_unit_channel(out, "/plant")
+    assert fields["x"].shape == (51, 2) and np.all(np.diff(t) > 0)
 
 
-def test_decimation(tmp_path, fmu_dir):
+def test_decimation(tmp_path, small_fmu_dir):
     """Decimation 5 keeps every 5th sample from t = 0: the full run's samples at 0, 5, ...,
     50 ms, value for value; the other units keep all theirs."""
-    text = CHAIN.replace(
+    text = SMALL_CHAIN.replace(
         "    step: 1.0e-3\n    inputs", "    step: 1.0e-3\n    decimation: 5\n    inputs"
     )
     out, full = tmp_path / "decimated.mcap", tmp_path / "full.mcap"
-    run_scenario(write(tmp_path, text), out, fmu_search=[fmu_dir], progress=False)
-    run_scenario(write(tmp_path, CHAIN, "full.yaml"), full, fmu_search=[fmu_dir], progress=False)
+    run_scenario(write(tmp_path, text), out, fmu_search=[small_fmu_dir], progress=False)
+    run_scenario(
+        write(tmp_path, SMALL_CHAIN, "full.yaml"), full, fmu_search=[small_fmu_dir], progress=False
+    )
     counts = {c.topic: c.count for c in read_summary(out)[0]}
-    assert counts["/mechanics"] == 11 and counts["/controller"] == 51
-    t, kept = read_unit_channel(out, "/mechanics")
-    t_full, every = read_unit_channel(full, "/mechanics")
-    assert np.array_equal(t, t_full[::5]) and np.array_equal(kept["q"], every["q"][::5])
+    assert counts["/plant"] == 11 and counts["/regulator"] == 51
+    t, kept = read_unit_channel(out, "/plant")
+    t_full, every = read_unit_channel(full, "/plant")
+    assert np.ptp(every["x"][:, 0]) > 0  # it moves
+    assert np.array_equal(t, t_full[::5]) and np.array_equal(kept["x"], every["x"][::5])
 
 
-def test_event_changes_the_motion_only_after_its_time(tmp_path, fmu_dir):
+def test_event_changes_the_motion_only_after_its_time(tmp_path, small_fmu_dir):
     base = tmp_path / "base.mcap"
-    run_scenario(write(tmp_path, CHAIN, "a.yaml"), base, fmu_search=[fmu_dir], progress=False)
+    search = [small_fmu_dir]
+    run_scenario(write(tmp_path, SMALL_CHAIN, "a.yaml"), base, fmu_search=search, progress=False)
     pushed = tmp_path / "pushed.mcap"
-    text = CHAIN + 'events:\n  - {time: 0.02, set: "mechanics.f_ext[3]", value: -200.0}\n'
-    run_scenario(write(tmp_path, text, "b.yaml"), pushed, fmu_search=[fmu_dir], progress=False)
-    t, a = read_unit_channel(base, "/mechanics")
-    _, b = read_unit_channel(pushed, "/mechanics")
+    text = SMALL_CHAIN + 'events:\n  - {time: 0.02, set: "plant.f_ext[1]", value: -200.0}\n'
+    run_scenario(write(tmp_path, text, "b.yaml"), pushed, fmu_search=search, progress=False)
+    t, a = read_unit_channel(base, "/plant")
+    _, b = read_unit_channel(pushed, "/plant")
     before = t <= 0.02 + 1e-12
-    assert np.array_equal(a["q"][before], b["q"][before])
-    # the step that starts at 0.02 s already feels the push: qdd at its end differs
+    assert np.array_equal(a["x"][before], b["x"][before])
+    # the step that starts at 0.02 s already feels the push: the acceleration at its end
+    # differs (by the 200 N on 1 kg)
     first = np.argmin(before)
     assert t[first] == pytest.approx(0.021)
-    assert np.abs(a["qdd"][first] - b["qdd"][first]).max() > 1.0
+    assert np.abs(a["a"][first] - b["a"][first]).max() > 1.0
 
 
 def _faulty_scenario(tmp_path, **params) -> Path:
@@ -280,11 +290,11 @@ units:
         ({"nan_time": 0.04}, "y = nan at t = 0.041 s is not finite"),  # the unit refuses it
     ],
 )
-def test_failed_run_leaves_readable_mcap_with_reason(tmp_path, fmu_dir, params, reason):
+def test_failed_run_leaves_readable_mcap_with_reason(tmp_path, faulty_dir, params, reason):
     out = tmp_path / "failed.mcap"
     with pytest.raises(SimulationError) as info:
         run_scenario(
-            _faulty_scenario(tmp_path, **params), out, fmu_search=[fmu_dir], progress=False
+            _faulty_scenario(tmp_path, **params), out, fmu_search=[faulty_dir], progress=False
         )
     assert reason in str(info.value) and info.value.unit == "f"
     channels, metadata, _, (_, t_end) = read_summary(out)
@@ -294,19 +304,20 @@ def test_failed_run_leaves_readable_mcap_with_reason(tmp_path, fmu_dir, params, 
     assert t[-1] <= 0.041 and np.allclose(fields["y"][1:10], 1.0 + t[1:10])  # what ran
 
 
-def test_ctrl_c_leaves_readable_mcap_and_exits_1(tmp_path, fmu_dir):
-    path = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: 100.0"))
+def test_ctrl_c_leaves_readable_mcap_and_exits_1(tmp_path, small_fmu_dir):
+    # 10^6 steps of 1 ms: far more than the small units run before the signal
+    path = write(tmp_path, SMALL_CHAIN.replace("stop_time: 0.05", "stop_time: 1000.0"))
     out = tmp_path / "interrupted.mcap"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "tests")]))
     script = (
         "import sys; from pathlib import Path; from cosim.app import cli, locations; "
-        f"locations.fmu_search = lambda: [Path('{fmu_dir}')]; "
+        f"locations.fmu_search = lambda: [Path('{small_fmu_dir}')]; "
         "locations.build_stale_fmus = lambda *_: []; "  # the test's FMUs, not the project's
         f"sys.exit(cli.main(['run', '{path}', '-o', '{out}']))"
     )
     proc = subprocess.Popen(
         [sys.executable, "-c", script],
-        cwd=fmu_dir.parent,
+        cwd=small_fmu_dir.parent,
         env=env,
         stderr=subprocess.PIPE,
         text=True,
@@ -321,7 +332,7 @@ def test_ctrl_c_leaves_readable_mcap_and_exits_1(tmp_path, fmu_dir):
     assert proc.returncode == EXIT_FAILED, err
     metadata = read_summary(out)[1]
     assert metadata["run"]["status"] == "failed" and "interrupted" in metadata["run"]["reason"]
-    assert 0 < float(metadata["run"]["simulated_s"]) < 100
+    assert 0 < float(metadata["run"]["simulated_s"]) < 1000
 
 
 # ---- the native stepping loop against the Python one ---------------------------------------
@@ -431,30 +442,50 @@ def test_native_loop_records_what_the_python_loop_records(
         assert summary.fmi_calls == reference.fmi_calls and summary.max_abs == reference.max_abs
 
 
-def test_native_loop_feeds_outputs_only_hooks_in_step_order(tmp_path, fmu_dir):
-    path = write(tmp_path, MULTIRATE.split("viewer:")[0])
+# SMALL_CHAIN multi-rate: the plant at 0.5 ms, the drive (direct feedthrough) at 2 ms recorded
+# every 3rd step, the others at 1 ms, and an event.
+SMALL_MULTIRATE = (
+    SMALL_CHAIN.replace(
+        "    fmu: plant.fmu\n    step: 1.0e-3", "    fmu: plant.fmu\n    step: 5.0e-4"
+    ).replace(
+        "drive: {fmu: drive.fmu, step: 1.0e-3}",
+        "drive: {fmu: drive.fmu, step: 2.0e-3, decimation: 3}",
+    )
+    + 'events:\n  - {time: 0.0125, set: "plant.f_ext[1]", value: -200.0}\n'
+)
+
+
+def test_native_loop_feeds_outputs_only_hooks_in_step_order(tmp_path, small_fmu_dir):
+    path = write(tmp_path, SMALL_MULTIRATE)
     seen, messages = {}, {}
     for engine in ("python", "native"):
         hook = _OutputsOnly()
         out = tmp_path / f"{engine}.mcap"
         run_scenario(
-            path, out, fmu_search=[fmu_dir], progress=False, engine=engine, extra_channels=hook
+            path,
+            out,
+            fmu_search=[small_fmu_dir],
+            progress=False,
+            engine=engine,
+            extra_channels=hook,
         )
         seen[engine], messages[engine] = hook.seen, _file_messages(out)
-    assert len(seen["python"]) == 1 + 50 + 1 + 100 + 1 + 50 + 1 + 25
+    # every step of every unit, decimated or not, and t = 0: regulator 1 ms, drive 2 ms, clock
+    # 1 ms, plant 0.5 ms over 50 ms
+    assert len(seen["python"]) == 1 + 50 + 1 + 25 + 1 + 50 + 1 + 100
     assert [(u, t) for u, t, _ in seen["native"]] == [(u, t) for u, t, _ in seen["python"]]
     assert all(np.array_equal(a, b) for (_, _, a), (_, _, b) in zip(seen["native"], seen["python"]))
     assert messages["native"] == messages["python"]
 
 
 @pytest.mark.parametrize("params", [{"error_time": 0.03}, {"nan_time": 0.04}])
-def test_native_loop_fails_where_the_python_loop_fails(tmp_path, fmu_dir, params):
+def test_native_loop_fails_where_the_python_loop_fails(tmp_path, faulty_dir, params):
     path = _faulty_scenario(tmp_path, **params)
     results = {}
     for engine in ("python", "native"):
         out = tmp_path / f"{engine}.mcap"
         with pytest.raises(SimulationError) as info:
-            run_scenario(path, out, fmu_search=[fmu_dir], progress=False, engine=engine)
+            run_scenario(path, out, fmu_search=[faulty_dir], progress=False, engine=engine)
         error = info.value
         results[engine] = (
             str(error),
@@ -501,10 +532,10 @@ def test_swap_a_unit_by_one_line(tmp_path, fmu_dir):
 # ---- CLI ---------------------------------------------------------------------------------------
 
 
-def test_cli_exit_codes(tmp_path, fmu_dir, capsys, monkeypatch):
+def test_cli_exit_codes(tmp_path, fmu_dir, faulty_dir, capsys, monkeypatch):
     from cosim.app import cli, locations
 
-    monkeypatch.setattr(locations, "fmu_search", lambda: [fmu_dir])
+    monkeypatch.setattr(locations, "fmu_search", lambda: [fmu_dir, faulty_dir])
     good = write(tmp_path, CHAIN, "good.yaml")
     assert cli.main(["validate", str(good)]) == EXIT_OK
     bad = write(tmp_path, CHAIN.replace("stop_time: 0.05", "stop_time: -1"), "bad.yaml")
