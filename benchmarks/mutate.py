@@ -79,7 +79,7 @@ TESTS = {
     "master/recorder.py": (
         "tests/test_recorder.py",
         "tests/test_any_fmu.py",
-        "tests/test_master.py::test_native_loop_records_what_the_python_loop_records",
+        "tests/test_master_robot.py::test_native_loop_records_what_the_python_loop_records",
         "tests/test_recording_safety.py::test_a_second_recorder_on_the_same_file_is_refused",
         "tests/test_recording_safety.py::test_a_partial_file_left_by_a_killed_run_is_taken_over",
         "tests/test_fmi3_master.py::test_every_channel_of_a_mixed_recording_decodes",

@@ -80,7 +80,7 @@ MUTATIONS = (
         "master/schedule.py",
         "stepped.append((name, unit, t_ns + h_ns))",
         "stepped.append((name, unit, t_ns))",
-        _t("test_master.py", "test_native_loop_records_what_the_python_loop_records"),
+        _t("test_master_robot.py", "test_native_loop_records_what_the_python_loop_records"),
     ),
     Mutation(
         "unit_mismatch_unchecked",
@@ -159,21 +159,21 @@ MUTATIONS = (
         "master/scenario.py",
         "    if ns < smallest_ns:\n",
         "    if False:\n",
-        _t("test_master.py", "test_cli_exit_codes"),
+        _t("test_master_robot.py", "test_cli_exit_codes"),
     ),
     Mutation(
         "summary_max_without_abs",
         "master/run.py",
         "largest = np.abs(batch.snapshots[:, batch.slices[unit].start + index][rows])",
         "largest = batch.snapshots[:, batch.slices[unit].start + index][rows]",
-        _t("test_master.py", "test_cli_exit_codes"),
+        _t("test_master_robot.py", "test_cli_exit_codes"),
     ),
     Mutation(
         "inspect_drops_units",
         "master/cli.py",
         'v.type,\n            v.unit or "",',
         'v.type,\n            "",',
-        _t("test_master.py", "test_cli_exit_codes"),
+        _t("test_master_robot.py", "test_cli_exit_codes"),
     ),
     # ---- the recorder -------------------------------------------------------------------------
     Mutation(
@@ -348,7 +348,7 @@ MUTATIONS = (
         "cosim/drivetrain.py",
         "tau_j = joint_torque_from_motor(self.n, tau_m, self.eta, omega_m) - tau_f",
         "tau_j = joint_torque_from_motor(self.n, tau_m, self.eta, omega_m) + tau_f",
-        _t("test_master.py", "test_swap_a_unit_by_one_line"),
+        _t("test_master_robot.py", "test_swap_a_unit_by_one_line"),
     ),
     # ---- the units' C and C++ code ------------------------------------------------------------
     Mutation(

@@ -5,6 +5,7 @@ into; a module that needs other FMUs beside them (a Python variant, a faulty uni
 own ``fmu_dir``, which takes precedence in that module.
 ``small_fmus``: the hand-written FMUs of tests/c_fmus.py (another exporter's units), for the
 master's generic behaviour without the robot's units; ``small_fmu_dir``: their folder.
+``faulty_dir``: a folder with faulty.fmu (tests/faulty_slave.py), a unit that fails on purpose.
 ``cosim``: the command line in the test's process, main(args) -> (exit code, stdout, stderr),
 with the twin's FMUs not built (for scenarios of other FMUs).
 ``cmaster``: tests/cmaster/fmi2_cmaster.c compiled, a second FMI 2.0 master that shares no code
@@ -36,8 +37,11 @@ from c_fmus import (
     build_fmu,
     counter_variant,
 )
-from fmu_sources.build import build_all, fmi_headers
+from fmu_sources.build import UnitSpec, build_all, fmi_headers
+from fmu_sources.build import build_fmu as build_unit_fmu
 from support.toolchain import c_compiler
+
+import faulty_slave
 
 
 @pytest.fixture(scope="session")
@@ -68,6 +72,21 @@ def small_fmus(tmp_path_factory) -> dict:
         identifier, xml, c = counter_variant(kind)
         built[kind] = build_fmu(folder, identifier, xml, c)
     return built
+
+
+@pytest.fixture(scope="session")
+def faulty_dir(tmp_path_factory) -> Path:
+    """A folder with faulty.fmu, a unit that fails on purpose (tests/faulty_slave.py, a
+    Python FMU), alone: none of the robot's FMUs."""
+    out = tmp_path_factory.mktemp("faulty")
+    spec = UnitSpec(
+        "faulty",
+        faulty_slave.FaultySlave.table,
+        "fails on purpose",
+        slave="faulty_slave:FaultySlave",
+    )
+    build_unit_fmu(spec, out)
+    return out
 
 
 @pytest.fixture(scope="session")

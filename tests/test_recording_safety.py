@@ -18,7 +18,8 @@ import pytest
 from cosim.app.cli import EXIT_OK, EXIT_USAGE
 from master.mcap_info import read_summary, read_unit_channel
 from master.recorder import McapRecorder, RecordingBusyError
-from tests.test_master import CHAIN, write
+from tests.test_master import write
+from tests.test_master_robot import CHAIN
 
 ROOT = Path(__file__).resolve().parents[1]
 

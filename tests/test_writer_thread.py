@@ -104,7 +104,8 @@ class _ThreadNames:
 
 def test_a_native_run_encodes_its_batches_on_the_writer_thread(tmp_path, fmu_dir):
     from master.run import run_scenario
-    from tests.test_master import CHAIN, write
+    from tests.test_master import write
+    from tests.test_master_robot import CHAIN
 
     hook = _ThreadNames()
     run_scenario(
