@@ -739,10 +739,10 @@ REGULATOR_XML = """<?xml version="1.0" encoding="UTF-8"?>
       <Real unit="N.s/m" start="20" min="0"/>
     </ScalarVariable>
     <ScalarVariable name="x_ref[1]" valueReference="4" causality="parameter" variability="tunable">
-      <Real unit="m" start="0.1"/>
+      <Real unit="m" start="0.1" min="-1" max="1"/>
     </ScalarVariable>
     <ScalarVariable name="x_ref[2]" valueReference="5" causality="parameter" variability="tunable">
-      <Real unit="m" start="-0.1"/>
+      <Real unit="m" start="-0.1" min="-1" max="1"/>
     </ScalarVariable>
     <ScalarVariable name="x_meas[1]" valueReference="6" causality="input" variability="continuous">
       <Real unit="m" start="0"/>

@@ -80,6 +80,16 @@ CASES = {
         "x0: 0.1",
         "units.plant.inputs.x0: x0[1] is not an input",
     ),
+    "a parameter below its minimum": (
+        lambda t: t.replace("parameters: {mode: pd}", "parameters: {mode: pd, kp: -1.0}"),
+        "kp: -1.0",
+        "units.regulator.parameters.kp: -1.0 is below its minimum 0",
+    ),
+    "an event's value above its maximum": (
+        _with_event(target='"regulator.x_ref[2]"', value="1.5"),
+        "value: 1.5",
+        "events[0].value: regulator.x_ref[2]: 1.5 is above its maximum 1",
+    ),
     "an input driven twice": (
         lambda t: t + "  - plant.x -> regulator.x_meas\n",
         "connections:",
