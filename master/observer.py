@@ -16,6 +16,11 @@ class Observer:
     observers were given, all from the thread that steps the units; ``sim`` is the
     :class:`master.schedule.Simulation`, ``batch`` a :class:`master.schedule.Batch`."""
 
+    # it does a batch's work on a thread of its own after on_batch returns (the recorder's
+    # writer thread): the native loop then ends a run in ever shorter batches, so that what
+    # is left to do after the last step is a short batch's work, not a long one's
+    works_behind = False
+
     def reads(self, sim) -> dict[str, list[str]] | None:
         """The outputs it looks at in the stepping loop, ``{unit: [output names]}`` (units
         left out: none of theirs); None: every output of every unit. The loop fetches only

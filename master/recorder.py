@@ -153,6 +153,7 @@ class McapRecorder(Observer):
     # native batches waiting for the writer thread, at most (each at most the loop's
     # Simulation.BATCH_BYTES of snapshots; a SIGKILL loses those in the queue)
     QUEUE_BATCHES = 2
+    works_behind = True  # the writer thread encodes a batch after on_batch returns
     TRIM_EVERY_S = 1.0  # the writer thread gives freed heap memory back at most this often
 
     def __init__(

@@ -237,6 +237,7 @@ class _GatedObserver(Observer):
 
     def __init__(self, observer: Observer, gate: _Gate):
         self._observer, self._gate = observer, gate
+        self.works_behind = observer.works_behind
 
     def reads(self, sim):
         return self._gate.call(self._observer.reads, sim)

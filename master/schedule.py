@@ -22,6 +22,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
+from sys import getswitchinterval, setswitchinterval
 import numpy as np
 
 from master.external import ExternalUnitError
@@ -128,6 +129,12 @@ class Simulation:
     ENGINES = ("auto", "native", "python")
     BATCH_WALL_S = 0.1  # a native batch aims at this much wall time (progress, Ctrl-C)
     BATCH_BYTES = 1 << 25  # at most this much snapshot memory per batch
+    # with an observer that works behind (Observer.works_behind): a batch holds at most half
+    # of the rows left to the stop time, down to TAPER_ROWS, and the loop runs with Python's
+    # thread switch interval at SWITCH_S, so that the stepping thread waits at most about
+    # that long for the GIL held by the observer's thread (Python's default: 5 ms)
+    TAPER_ROWS = 64
+    SWITCH_S = 2e-4
 
     def __init__(
         self,
@@ -467,9 +474,13 @@ class Simulation:
         stepper, base = self._stepper, self.system.base_ns
         event_times = self._event_times()
         batch_rows = min(16, stepper.max_rows)
+        taper = any(obs.works_behind for obs in self.observers)
         next_progress = self.t_ns + progress_every_ns if progress_every_ns else None
         clock = time.perf_counter
         t_ns = self.t_ns
+        switch_s = getswitchinterval()
+        if taper:
+            setswitchinterval(min(switch_s, self.SWITCH_S))
         try:
             while t_ns < t_stop_ns:
                 self._begin_step(t_ns, event_times)
@@ -479,6 +490,8 @@ class Simulation:
                     + ([next_progress] if next_progress else [])
                 )
                 n = min(batch_rows, -(-(limit - t_ns) // base))
+                if taper:
+                    n = min(n, max(self.TAPER_ROWS, -(-(t_stop_ns - t_ns) // (2 * base))))
                 t0 = clock()
                 rows = stepper.run(t_ns, n)
                 batch_rows = self._next_batch_rows(n, clock() - t0, stepper.max_rows)
@@ -508,6 +521,7 @@ class Simulation:
                         obs.on_progress(t_ns)
         finally:
             self.t_ns = t_ns
+            setswitchinterval(switch_s)
 
     def _next_batch_rows(self, rows: int, wall_s: float, max_rows: int) -> int:
         """Rows for the next batch: about BATCH_WALL_S of wall time, growing at most 4x."""
