@@ -510,3 +510,49 @@ def test_a_non_finite_output_is_an_error_naming_it(fmus, tmp_path, name, var, va
             unit.get(output)
     assert info.value.status == 3
     assert any(f"{output} = " in m and "is not finite" in m for m in unit.messages), unit.messages
+
+
+NATIVE = [s.name for s in SPECS if s.name != "drivetrain_py"]  # the C and C++ units
+
+
+@pytest.mark.parametrize("name", NATIVE)
+def test_an_unknown_value_reference_is_an_error_naming_it(fmus, name):
+    """fmi2SetReal and fmi2GetReal of a value reference the modelDescription does not give a
+    Real (one past the largest) return fmi2Error and say which, changing nothing, in
+    Initialization Mode and while stepping (beside an input, settable in both)."""
+    unit = Driven(fmus[name], init=False)
+    reals = [v for v in unit.md.modelVariables if v.type == "Real"]
+    unknown = max(v.valueReference for v in reals) + 1
+    known = next(v.valueReference for v in reals if v.causality == "input")
+    for enter in (unit.fmu.enterInitializationMode, unit.fmu.exitInitializationMode):
+        enter()
+        before = unit.fmu.getReal([known])
+        for call in (
+            lambda: unit.fmu.setReal([known, unknown], [before[0], 0.5]),
+            lambda: unit.fmu.getReal([known, unknown]),
+        ):
+            unit.messages.clear()
+            with pytest.raises(FMICallException) as info:
+                call()
+            assert info.value.status == 3
+            assert any(f"unknown value reference {unknown}" in m for m in unit.messages), (
+                unit.messages
+            )
+        assert unit.fmu.getReal([known]) == before
+
+
+def test_a_non_finite_input_without_bounds_is_refused(tmp_path):
+    """An input the table gives no min or max (here the C drivetrain's, taken out) still
+    refuses inf and NaN, naming it, and keeps its value."""
+    path = build_fmu(without_input_ranges(drivetrain.unit_spec()), tmp_path)
+    unit = Driven(path)
+    for value in (math.inf, -math.inf, math.nan):
+        unit.messages.clear()
+        with pytest.raises(FMICallException) as info:
+            unit.set("tau_m[2]", value)
+        assert info.value.status == 3
+        assert any(
+            f"tau_m[2] = {value:g}" in m and "expected a finite number" in m
+            for m in unit.messages
+        ), unit.messages
+        assert unit.get("tau_m[2]") == 0.0

@@ -286,7 +286,11 @@ fmi2Status cunit_get_reals(CUnitInstance *c, const char *fn, const fmi2ValueRefe
         u->update_outputs(c); /* direct feedthrough: the outputs follow the inputs just set */
         c->core->stale = 0;
     }
-    if (!all_known(c, fn, "Real", vr, nvr, u->vars.n_real)) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= (fmi2ValueReference)u->vars.n_real) { /* all_known says which */
+            all_known(c, fn, "Real", vr, nvr, u->vars.n_real);
+            return fmi2Error;
+        }
     for (size_t i = 0; c->core->lazy_pending && i < nvr; i++)
         if (c->lazy[vr[i]]) { /* the outputs the last step left out */
             u->lazy_outputs(c);
@@ -294,9 +298,30 @@ fmi2Status cunit_get_reals(CUnitInstance *c, const char *fn, const fmi2ValueRefe
         }
     for (size_t i = 0; i < nvr; i++) {
         value[i] = c->reals[vr[i]];
-        if (!fmi2_finite_output(c, u->vars.real_names[vr[i]], value[i])) return fmi2Error;
+        if (!isfinite(value[i]) && !fmi2_finite_output(c, u->vars.real_names[vr[i]], value[i]))
+            return fmi2Error;
     }
     return fmi2OK;
+}
+
+/* 1 if every vr[i] may be set to value[i] now with nothing to say: known, settable in this
+ * state, finite and inside its bounds (the loop's case, checked here without a call per value;
+ * else cunit_set_reals's checks say what is wrong); *tunable: one of them is tunable */
+static int reals_set_quietly(const CUnitInstance *c, const fmi2ValueReference vr[], size_t nvr,
+                             const fmi2Real value[], int *tunable)
+{
+    const CUnitVariables *v = &c->unit->vars;
+    const int state = c->core->progress.state;
+    for (size_t i = 0; i < nvr; i++) {
+        const fmi2ValueReference r = vr[i];
+        const double x = value[i];
+        if (r >= (fmi2ValueReference)v->n_real || !(settable_mask(v->real_kind[r]) & state) ||
+            !isfinite(x) || (v->real_min && !(x >= v->real_min[r])) ||
+            (v->real_max && !(x <= v->real_max[r])))
+            return 0;
+        *tunable |= v->real_kind[r] == CUNIT_TUNABLE;
+    }
+    return 1;
 }
 
 fmi2Status cunit_set_reals(CUnitInstance *c, const char *fn, const fmi2ValueReference vr[],
@@ -305,14 +330,14 @@ fmi2Status cunit_set_reals(CUnitInstance *c, const char *fn, const fmi2ValueRefe
     if (!fmi2_values_allowed(c, fn, ST_SETTABLE, vr, value, nvr)) return fmi2Error;
     const CUnitVariables *v = &c->unit->vars;
     int tunable = 0;
-    for (size_t i = 0; i < nvr; i++) { /* check all before changing any */
-        if (!settable(c, fn, "Real", vr[i], v->n_real, v->real_names, v->real_kind))
-            return fmi2Error;
-        if (!fmi2_finite_real(c, fn, v->real_names[vr[i]], value[i]) ||
-            !real_in_range(c, fn, (int)vr[i], value[i]))
-            return fmi2Error;
-        tunable |= v->real_kind[vr[i]] == CUNIT_TUNABLE;
-    }
+    if (!reals_set_quietly(c, vr, nvr, value, &tunable))
+        for (size_t i = 0; i < nvr; i++) { /* the first problem, said; none changed */
+            if (!settable(c, fn, "Real", vr[i], v->n_real, v->real_names, v->real_kind))
+                return fmi2Error;
+            if (!fmi2_finite_real(c, fn, v->real_names[vr[i]], value[i]) ||
+                !real_in_range(c, fn, (int)vr[i], value[i]))
+                return fmi2Error;
+        }
     if (tunable && c->core->progress.state == ST_STEP_COMPLETE && c->unit->check_tunable) {
         /* tunable parameters changed while stepping: the unit checks them as they will stand
          * after this call */
