@@ -552,7 +552,6 @@ def test_a_non_finite_input_without_bounds_is_refused(tmp_path):
             unit.set("tau_m[2]", value)
         assert info.value.status == 3
         assert any(
-            f"tau_m[2] = {value:g}" in m and "expected a finite number" in m
-            for m in unit.messages
+            f"tau_m[2] = {value:g}" in m and "expected a finite number" in m for m in unit.messages
         ), unit.messages
         assert unit.get("tau_m[2]") == 0.0
