@@ -83,9 +83,7 @@ def test_a_run_watched_from_behind_ends_in_short_batches(tmp_path, small_fmus):
     assert _each_at_most_half_of_what_is_left(behind.rows)
 
 
-def test_the_switch_interval_is_short_while_watched_from_behind_and_restored(
-    tmp_path, small_fmus
-):
+def test_the_switch_interval_is_short_while_watched_from_behind_and_restored(tmp_path, small_fmus):
     before = sys.getswitchinterval()
     behind, plain = _Batches(behind=True), _Batches(behind=False)
     _run(tmp_path, small_fmus, behind)
@@ -129,6 +127,4 @@ def test_the_recorder_works_behind_the_loop(tmp_path, small_fmus):
         extra_channels=hook,
     )
     assert sum(hook.rows) == STEPS
-    assert hook.rows[-1] <= Simulation.TAPER_ROWS and _each_at_most_half_of_what_is_left(
-        hook.rows
-    )
+    assert hook.rows[-1] <= Simulation.TAPER_ROWS and _each_at_most_half_of_what_is_left(hook.rows)
