@@ -69,7 +69,7 @@ def write_bag(path: Path, messages: list[dict]) -> Path:
         (
             "huge_time",
             HEADER + "0,1,2,3,4,5,6\n1e300,1,2,3,4,5,6\n",
-            "the times span 1e+300 s; a recording holds at most 9.22337e+09 s",
+            "the times span 1e+300 s; a recording holds at most 9223372036.854775807 s",
         ),
         (
             "sub_ns",

@@ -530,7 +530,11 @@ def test_a_span_past_64_bit_nanoseconds_is_refused(tmp_path, capsys):
     assert 9223372036.854776 * 1e9 == 2**63 and longest * 1e9 == 2**63 - 1024
     log = _csv(tmp_path / "long.csv", [0.0, 9223372036.854776])
     err = _refused(["import", str(log), *flags, "-o", str(tmp_path / "long.mcap")], capsys)
-    assert f"{log}: the times span 9.22337e+09 s; a recording holds at most" in err
+    # both numbers to the digit that tells them apart: the span as it was read, the limit exact
+    assert (
+        f"{log}: the times span 9223372036.854776 s; a recording holds at most "
+        "9223372036.854775807 s" in err
+    )
     log = _csv(tmp_path / "longest.csv", [0.0, longest])
     assert main(["import", str(log), *flags, "-o", str(tmp_path / "longest.mcap")]) == 0
     last = _log_times_ns(tmp_path / "longest.mcap")[-1]

@@ -173,8 +173,9 @@ def check_times(source, t: np.ndarray, what: str, numbers=None) -> None:
     span = float(t[-1] - t[0])
     if not span * 1e9 <= MAX_SPAN_NS:  # Python compares a float and an int exactly
         raise ImportError_(
-            f"{source}: the times span {span:.6g} s; a recording holds at most "
-            f"{MAX_SPAN_NS / 1e9:.6g} s (64-bit nanoseconds): is the time unit right?"
+            f"{source}: the times span {span!r} s; a recording holds at most "
+            f"{MAX_SPAN_NS // 10**9}.{MAX_SPAN_NS % 10**9:09d} s (64-bit nanoseconds): is the time "
+            "unit right?"
         )
     k = _first_not_after(np.round((t - t[0]) * 1e9))
     if k is not None:
