@@ -54,11 +54,15 @@ def _typed(type_: str, text) -> object:
 
 def settable(system) -> dict[str, Settable]:
     """``unit.var`` -> what a change may set: unconnected inputs and tunable parameters, with
-    the values the scenario starts them at."""
+    the values the scenario starts them at; not an FMI 3.0 Binary, whose bytes a change (a
+    number, true/false or text: the /events message) cannot carry. (Clocks are not variables
+    here: master.fmi3_variables keeps them apart.)"""
     fed = {(link.dst_unit, link.dst_var) for link in system.links}
     out = {}
     for unit, desc in system.descriptions.items():
         for var in desc.variables.values():
+            if var.type == "Binary":
+                continue
             if var.causality == "input" and (unit, var.name) not in fed:
                 kind = "input"
                 start = system.input_values.get(unit, {}).get(var.name, var.start)

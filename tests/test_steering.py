@@ -88,7 +88,8 @@ def test_what_may_be_set_and_its_start(system):
 @pytest.fixture
 def fmi3_system(tmp_path):
     """An FMI 3.0 unit, its modelDescription only (read by the master, no binary needed): a
-    tunable structural parameter, a tunable Float64 parameter, an Int8 input, an output."""
+    tunable structural parameter, a tunable Float64 parameter, an Int8 input, an output, a
+    Binary input."""
     (tmp_path / "modelDescription.xml").write_text(
         """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" modelName="Sizes" instantiationToken="{sizes}">
@@ -101,6 +102,7 @@ def fmi3_system(tmp_path):
         start="1.5"/>
     <Int8 name="k" valueReference="3" causality="input" start="-3"/>
     <Float64 name="y" valueReference="4" causality="output"/>
+    <Binary name="blob" valueReference="5" causality="input"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="4"/>
@@ -120,6 +122,15 @@ def test_a_tunable_structural_parameter_is_not_settable_while_running(fmi3_syste
     Mode "must be entered before and left afterwards": not by an event set in Step Mode. The
     tunable parameter and the input beside it are settable."""
     assert set(settable(fmi3_system)) == {"sizes.gain", "sizes.k"}
+
+
+def test_a_binary_input_is_not_settable_while_running(fmi3_system):
+    """A change is a number, true/false or text (the /events message's fields), not a
+    Binary's bytes: an unconnected Binary input is not offered, and a change of it is refused,
+    saying what may be set."""
+    assert fmi3_system.descriptions["sizes"].variables["blob"].causality == "input"
+    with pytest.raises(ValueError, match="cannot be set while running: expected an unconnected"):
+        check_change(settable(fmi3_system), "sizes.blob", "00ff")
 
 
 def test_fmi3_values_are_numbers_of_their_type_and_range(fmi3_system):
