@@ -22,7 +22,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
-from sys import getswitchinterval, setswitchinterval
+from contextlib import nullcontext
 import numpy as np
 
 from master.external import ExternalUnitError
@@ -30,6 +30,7 @@ from master.fmi_types import to_buffer
 from master.fmu import FmiCallError, FmuUnit, start_value
 from master.manipulator import Manipulator
 from master.observer import Observer
+from master.switch_interval import short_switch_interval
 from master.system import System
 
 NS = 1_000_000_000
@@ -478,50 +479,47 @@ class Simulation:
         next_progress = self.t_ns + progress_every_ns if progress_every_ns else None
         clock = time.perf_counter
         t_ns = self.t_ns
-        switch_s = getswitchinterval()
-        if taper:
-            setswitchinterval(min(switch_s, self.SWITCH_S))
-        try:
-            while t_ns < t_stop_ns:
-                self._begin_step(t_ns, event_times)
-                limit = min(
-                    [t_stop_ns]
-                    + [e for e in event_times if e > t_ns][:1]
-                    + ([next_progress] if next_progress else [])
-                )
-                n = min(batch_rows, -(-(limit - t_ns) // base))
-                if taper:
-                    n = min(n, max(self.TAPER_ROWS, -(-(t_stop_ns - t_ns) // (2 * base))))
-                t0 = clock()
-                rows = stepper.run(t_ns, n)
-                batch_rows = self._next_batch_rows(n, clock() - t0, stepper.max_rows)
-                self._account(stepper, rows)
-                if rows:
-                    self._deliver(
-                        Batch(
-                            t_ns + base * np.arange(rows, dtype=np.int64),
-                            stepper.reported[:rows].view(bool),
-                            stepper.snapshots[:rows],
-                            stepper.order,
-                            stepper.slices,
-                            self.system.steps_ns,
-                        )
+        with short_switch_interval(self.SWITCH_S) if taper else nullcontext():
+            try:
+                while t_ns < t_stop_ns:
+                    self._begin_step(t_ns, event_times)
+                    limit = min(
+                        [t_stop_ns]
+                        + [e for e in event_times if e > t_ns][:1]
+                        + ([next_progress] if next_progress else [])
                     )
-                t_ns += rows * base
+                    n = min(batch_rows, -(-(limit - t_ns) // base))
+                    if taper:
+                        n = min(n, max(self.TAPER_ROWS, -(-(t_stop_ns - t_ns) // (2 * base))))
+                    t0 = clock()
+                    rows = stepper.run(t_ns, n)
+                    batch_rows = self._next_batch_rows(n, clock() - t0, stepper.max_rows)
+                    self._account(stepper, rows)
+                    if rows:
+                        self._deliver(
+                            Batch(
+                                t_ns + base * np.arange(rows, dtype=np.int64),
+                                stepper.reported[:rows].view(bool),
+                                stepper.snapshots[:rows],
+                                stepper.order,
+                                stepper.slices,
+                                self.system.steps_ns,
+                            )
+                        )
+                    t_ns += rows * base
+                    self.t_ns = t_ns
+                    if stepper.failure == stepper.TERMINATED:
+                        self._deliver_ended(stepper)
+                        break
+                    if stepper.failure:
+                        self._raise_failure(stepper)
+                    if next_progress is None or t_ns >= next_progress:
+                        if next_progress is not None:
+                            next_progress += progress_every_ns
+                        for obs in self.observers:
+                            obs.on_progress(t_ns)
+            finally:
                 self.t_ns = t_ns
-                if stepper.failure == stepper.TERMINATED:
-                    self._deliver_ended(stepper)
-                    break
-                if stepper.failure:
-                    self._raise_failure(stepper)
-                if next_progress is None or t_ns >= next_progress:
-                    if next_progress is not None:
-                        next_progress += progress_every_ns
-                    for obs in self.observers:
-                        obs.on_progress(t_ns)
-        finally:
-            self.t_ns = t_ns
-            setswitchinterval(switch_s)
 
     def _next_batch_rows(self, rows: int, wall_s: float, max_rows: int) -> int:
         """Rows for the next batch: about BATCH_WALL_S of wall time, growing at most 4x."""

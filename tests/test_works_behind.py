@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 
 import pytest
 
@@ -53,6 +54,10 @@ def _scenario(tmp_path, small_fmus, fmu: str = "counter"):
 
 def _run(tmp_path, small_fmus, observer, fmu: str = "counter") -> None:
     system = require_system(load_scenario(_scenario(tmp_path, small_fmus, fmu)), [], [])
+    _simulate(system, observer)
+
+
+def _simulate(system, observer) -> None:
     units = {"count": FmuUnit(system.descriptions["count"], "count")}
     sim = Simulation(system, units, [observer], "native")
     try:
@@ -128,3 +133,44 @@ def test_the_recorder_works_behind_the_loop(tmp_path, small_fmus):
     )
     assert sum(hook.rows) == STEPS
     assert hook.rows[-1] <= Simulation.TAPER_ROWS and _each_at_most_half_of_what_is_left(hook.rows)
+
+
+class _Paced(_Batches):
+    """Waits at its ``at``-th batch for ``event`` (after setting ``started`` at its first)."""
+
+    def __init__(self, at: int, event: threading.Event):
+        super().__init__(behind=True)
+        self.at, self.event, self.started = at, event, threading.Event()
+
+    def on_batch(self, batch):
+        super().on_batch(batch)
+        self.started.set()
+        if len(self.rows) == self.at:
+            assert self.event.wait(30), "the other run did not get there"
+
+
+def test_two_runs_in_one_process_put_the_switch_interval_back(tmp_path, small_fmus):
+    """The interval is the process's: of two runs in threads, overlapping, the first to
+    start keeps the interval it found and the last to end puts it back (here the second: it
+    waits at its second batch until the first has ended)."""
+    before = sys.getswitchinterval()
+    system = require_system(load_scenario(_scenario(tmp_path, small_fmus)), [], [])
+    first_done = threading.Event()
+    second = _Paced(2, first_done)
+    first = _Paced(2, second.started)  # goes on once the second runs
+
+    def run_first():
+        _simulate(system, first)
+        first_done.set()
+
+    threads = [threading.Thread(target=run_first)]
+    threads.append(
+        threading.Thread(target=lambda: first.started.wait(30) and _simulate(system, second))
+    )
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(60)
+    assert sum(first.rows) == sum(second.rows) == STEPS
+    assert first.switch_us == second.switch_us == {_us(min(before, Simulation.SWITCH_S))}
+    assert sys.getswitchinterval() == before
