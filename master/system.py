@@ -111,6 +111,13 @@ def _parse_endpoint(text: str) -> tuple[str, str] | None:
 SETTABLE = ("parameter", "structuralParameter", "input")  # what a scenario gives values
 
 
+def _not_settable(scalar: str, var) -> str | None:
+    """Why a scenario's parameters cannot give ``var`` (named ``scalar``) a value, or None."""
+    if var.causality in SETTABLE:
+        return None
+    return f"{scalar} is {_article(var.causality)} {var.causality}, not a parameter"
+
+
 def typed_value(var, value) -> tuple[object, str | None]:
     """A scenario's value for the FMI variable ``var``: (the value to set, None), or (None,
     why it does not fit). An Enumeration also takes the name of one of its items, a Binary
@@ -284,9 +291,13 @@ class _Builder:
                     self.problem(loc, values)
                     continue
                 for scalar, v in values.items():  # what the unit's parameters say instead
-                    v, message = typed_value(desc.variables[scalar], v)
-                    if message is not None:
-                        self.problem(loc, f"{scalar}: {message}")
+                    var = desc.variables[scalar]
+                    problem = _not_settable(scalar, var)
+                    if problem is None:
+                        v, message = typed_value(var, v)
+                        problem = message and f"{scalar}: {message}"
+                    if problem:
+                        self.problem(loc, problem)
                         break
                     params[name][scalar] = v
             for key, value in given.items():
@@ -297,12 +308,8 @@ class _Builder:
                     continue
                 for scalar, v in expanded:  # one problem per key, not one per element
                     var = desc.variables[scalar]
-                    if var.causality not in SETTABLE:
-                        self.problem(
-                            loc,
-                            f"{scalar} is {_article(var.causality)} "
-                            f"{var.causality}, not a parameter",
-                        )
+                    if problem := _not_settable(scalar, var):
+                        self.problem(loc, problem)
                         break
                     v, message = typed_value(var, v)
                     if message is not None:

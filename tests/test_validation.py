@@ -232,3 +232,28 @@ def test_every_bad_input_of_a_unit_is_reported_not_only_the_first(tmp_path, smal
             f"{name!r} in plant.fmu"
         )
         assert expected in problems, problems
+
+
+def test_a_robot_file_gives_no_value_to_what_is_no_parameter(tmp_path):
+    """``robot_file`` stands for a unit's robot parameters (dh_alpha, link1_mass, ...). A unit
+    whose variables of those names are outputs (the small drive, its force[1], force[2]
+    renamed dh_alpha[1], dh_alpha[2]) gets that said at the robot_file's line, as a parameter
+    given by name would, instead of its outputs being set."""
+    import cosim.app  # noqa: F401 - registers robot_file (master.parameter_sources)
+    from c_fmus import DRIVE_C, DRIVE_XML, build_fmu
+    from fmu_sources.build import default_robot_file
+
+    xml = DRIVE_XML.replace('name="force[1]"', 'name="dh_alpha[1]"').replace(
+        'name="force[2]"', 'name="dh_alpha[2]"'
+    )
+    build_fmu(tmp_path, "drive", xml, DRIVE_C)
+    text = (
+        "name: arm\nstop_time: 0.01\nunits:\n"
+        "  arm:\n    fmu: drive.fmu\n    step: 1.0e-3\n"
+        f"    parameters: {{robot_file: {default_robot_file()}}}\n"
+    )
+    path = write(tmp_path, text)
+    assert problems_of(path, tmp_path) == [
+        f"{path}:{line_of(text, 'robot_file')}: units.arm.parameters.robot_file: "
+        "dh_alpha[1] is an output, not a parameter"
+    ]
