@@ -34,11 +34,9 @@ static int settable_mask(int kind)
     }
 }
 
-/* fmi2Error for setting a variable that cannot be set now; 1 if it may be set. */
-static int may_set(CUnitInstance *c, const char *fn, const char *name, int kind)
+/* Why a variable of this kind cannot be set in `state`, logged; 0. */
+static int cannot_set(CUnitInstance *c, const char *fn, const char *name, int kind, int state)
 {
-    const int state = c->core->progress.state;
-    if (settable_mask(kind) & state) return 1;
     if (kind == CUNIT_FIXED)
         LOG_ERROR(c,
                   "%s: %s is a fixed parameter: it can be set only before "
@@ -51,37 +49,51 @@ static int may_set(CUnitInstance *c, const char *fn, const char *name, int kind)
     return 0;
 }
 
+/* fmi2Error for setting a variable that cannot be set now; 1 if it may be set. (The checks
+ * here and below are inline, their messages out of line: a loop sets every input each step.) */
+static inline int may_set(CUnitInstance *c, const char *fn, const char *name, int kind)
+{
+    const int state = c->core->progress.state;
+    return (settable_mask(kind) & state) || cannot_set(c, fn, name, kind, state);
+}
+
 /* 1 if every vr[i] is one of the n variables of this type; else the first unknown one logged. */
 static int all_known(CUnitInstance *c, const char *fn, const char *type,
                      const fmi2ValueReference vr[], size_t nvr, int n)
 {
-    for (size_t i = 0; i < nvr; i++)
-        if (!fmi2_known_vr(c, fn, type, vr[i], (size_t)n)) return 0;
+    for (size_t i = 0; i < nvr; i++) /* fmi2_known_vr, a call, only to say which is unknown */
+        if (vr[i] >= (fmi2ValueReference)n) return fmi2_known_vr(c, fn, type, vr[i], (size_t)n);
     return 1;
 }
 
 /* 1 if vr is one of the n variables of this type (names, kinds by value reference) and may be
  * set now; else logged. */
-static int settable(CUnitInstance *c, const char *fn, const char *type, fmi2ValueReference vr,
-                    int n, const char *const *names, const int *kinds)
+static inline int settable(CUnitInstance *c, const char *fn, const char *type,
+                           fmi2ValueReference vr, int n, const char *const *names, const int *kinds)
 {
-    return fmi2_known_vr(c, fn, type, vr, (size_t)n) && may_set(c, fn, names[vr], kinds[vr]);
+    return (vr < (fmi2ValueReference)n || fmi2_known_vr(c, fn, type, vr, (size_t)n)) &&
+           may_set(c, fn, names[vr], kinds[vr]);
+}
+
+/* Which bound of Real vr `value` is outside, logged; 0. */
+static int out_of_range(CUnitInstance *c, const char *fn, int vr, double value, double low,
+                        double high)
+{
+    const char *name = c->unit->vars.real_names[vr];
+    if (value < low)
+        LOG_ERROR(c, "%s: %s = %.17g: expected >= %.17g (its min)", fn, name, value, low);
+    else
+        LOG_ERROR(c, "%s: %s = %.17g: expected <= %.17g (its max)", fn, name, value, high);
+    return 0;
 }
 
 /* 1 if `value` of Real `name` (value reference vr) is inside the table's bounds; else logged. */
-static int real_in_range(CUnitInstance *c, const char *fn, int vr, double value)
+static inline int real_in_range(CUnitInstance *c, const char *fn, int vr, double value)
 {
     const CUnitVariables *v = &c->unit->vars;
     const double low = v->real_min ? v->real_min[vr] : -INFINITY;
     const double high = v->real_max ? v->real_max[vr] : INFINITY;
-    if (value >= low && value <= high) return 1;
-    if (value < low)
-        LOG_ERROR(c, "%s: %s = %.17g: expected >= %.17g (its min)", fn, v->real_names[vr], value,
-                  low);
-    else
-        LOG_ERROR(c, "%s: %s = %.17g: expected <= %.17g (its max)", fn, v->real_names[vr], value,
-                  high);
-    return 0;
+    return (value >= low && value <= high) || out_of_range(c, fn, vr, value, low, high);
 }
 
 /* The same for an Integer or an Enumeration (whose bounds are its items' values). */
@@ -286,11 +298,7 @@ fmi2Status cunit_get_reals(CUnitInstance *c, const char *fn, const fmi2ValueRefe
         u->update_outputs(c); /* direct feedthrough: the outputs follow the inputs just set */
         c->core->stale = 0;
     }
-    for (size_t i = 0; i < nvr; i++)
-        if (vr[i] >= (fmi2ValueReference)u->vars.n_real) { /* all_known says which */
-            all_known(c, fn, "Real", vr, nvr, u->vars.n_real);
-            return fmi2Error;
-        }
+    if (!all_known(c, fn, "Real", vr, nvr, u->vars.n_real)) return fmi2Error;
     for (size_t i = 0; c->core->lazy_pending && i < nvr; i++)
         if (c->lazy[vr[i]]) { /* the outputs the last step left out */
             u->lazy_outputs(c);
@@ -304,40 +312,20 @@ fmi2Status cunit_get_reals(CUnitInstance *c, const char *fn, const fmi2ValueRefe
     return fmi2OK;
 }
 
-/* 1 if every vr[i] may be set to value[i] now with nothing to say: known, settable in this
- * state, finite and inside its bounds (the loop's case, checked here without a call per value;
- * else cunit_set_reals's checks say what is wrong); *tunable: one of them is tunable */
-static int reals_set_quietly(const CUnitInstance *c, const fmi2ValueReference vr[], size_t nvr,
-                             const fmi2Real value[], int *tunable)
-{
-    const CUnitVariables *v = &c->unit->vars;
-    const int state = c->core->progress.state;
-    for (size_t i = 0; i < nvr; i++) {
-        const fmi2ValueReference r = vr[i];
-        const double x = value[i];
-        if (r >= (fmi2ValueReference)v->n_real || !(settable_mask(v->real_kind[r]) & state) ||
-            !isfinite(x) || (v->real_min && !(x >= v->real_min[r])) ||
-            (v->real_max && !(x <= v->real_max[r])))
-            return 0;
-        *tunable |= v->real_kind[r] == CUNIT_TUNABLE;
-    }
-    return 1;
-}
-
 fmi2Status cunit_set_reals(CUnitInstance *c, const char *fn, const fmi2ValueReference vr[],
                            size_t nvr, const fmi2Real value[])
 {
     if (!fmi2_values_allowed(c, fn, ST_SETTABLE, vr, value, nvr)) return fmi2Error;
     const CUnitVariables *v = &c->unit->vars;
     int tunable = 0;
-    if (!reals_set_quietly(c, vr, nvr, value, &tunable))
-        for (size_t i = 0; i < nvr; i++) { /* the first problem, said; none changed */
-            if (!settable(c, fn, "Real", vr[i], v->n_real, v->real_names, v->real_kind))
-                return fmi2Error;
-            if (!fmi2_finite_real(c, fn, v->real_names[vr[i]], value[i]) ||
-                !real_in_range(c, fn, (int)vr[i], value[i]))
-                return fmi2Error;
-        }
+    for (size_t i = 0; i < nvr; i++) { /* check all before changing any */
+        if (!settable(c, fn, "Real", vr[i], v->n_real, v->real_names, v->real_kind))
+            return fmi2Error;
+        if (!(isfinite(value[i]) || fmi2_finite_real(c, fn, v->real_names[vr[i]], value[i])) ||
+            !real_in_range(c, fn, (int)vr[i], value[i]))
+            return fmi2Error;
+        tunable |= v->real_kind[vr[i]] == CUNIT_TUNABLE;
+    }
     if (tunable && c->core->progress.state == ST_STEP_COMPLETE && c->unit->check_tunable) {
         /* tunable parameters changed while stepping: the unit checks them as they will stand
          * after this call */
