@@ -260,9 +260,32 @@ def archive_lifetime(path: Path | None):
     return contextlib.nullcontext()
 
 
+def _command_line_scenario(args, app: Application, path_of):
+    """The scenario whose file ``path_of(args, app)`` gives (_scenario_path or
+    _prepared_scenario), loaded with the command line's ``--set`` overrides, and no problems;
+    or None and every problem of it (master.system.scenario_problems), none when there is no
+    file (``path_of`` printed why)."""
+    path = path_of(args, app)
+    if path is None:
+        return None, []
+    try:
+        return load_scenario(path, args.overrides), []
+    except ScenarioError as exc:
+        return None, scenario_problems(exc, app.fmu_search())
+
+
 def _print_problems(problems) -> None:
     for problem in problems:
         print(problem, file=sys.stderr)
+
+
+def _refuse_with_count(problems, scenario_name: str) -> int:
+    """EXIT_USAGE after printing the problems and how many there are in ``scenario_name``
+    (nothing when there are none: the reason was printed already)."""
+    if problems:
+        _print_problems(problems)
+        print(f"{len(problems)} problem(s) in {scenario_name}", file=sys.stderr)
+    return EXIT_USAGE
 
 
 def _run(args, app: Application) -> int:
@@ -487,25 +510,16 @@ def external_line(unit: str, ext: dict) -> str:
 
 
 def _validate(args, app: Application) -> int:
-    path = _scenario_path(args, app)
-    if path is None:
-        return EXIT_USAGE
-    try:
-        scenario = load_scenario(path, args.overrides)
-    except ScenarioError as exc:
-        problems = scenario_problems(exc, app.fmu_search())
-        _print_problems(problems)
-        print(f"{len(problems)} problem(s) in {args.scenario}", file=sys.stderr)
-        return EXIT_USAGE
+    scenario, problems = _command_line_scenario(args, app, _scenario_path)
+    if scenario is None:
+        return _refuse_with_count(problems, args.scenario)
     system, problems = build_system(scenario, app.fmu_search(), strict=args.strict)
     problems += app.check(scenario) if app.check is not None else []
     problems = list(dict.fromkeys(problems))  # the application's and the master's may meet
     for note in system.notes if system is not None else []:
         print(f"note: {note}", file=sys.stderr)
     if problems:
-        _print_problems(problems)
-        print(f"{len(problems)} problem(s) in {args.scenario}", file=sys.stderr)
-        return EXIT_USAGE
+        return _refuse_with_count(problems, args.scenario)
     print(f"{args.scenario}: ok ({len(scenario.model.units)} units)")
     return EXIT_OK
 
@@ -514,13 +528,9 @@ def _export_ssp(args, app: Application) -> int:
     from master.ssp import export_ssp
     from master.system import require_system
 
-    path = _prepared_scenario(args, app)
-    if path is None:
-        return EXIT_USAGE
-    try:
-        scenario = load_scenario(path, args.overrides)
-    except ScenarioError as exc:
-        _print_problems(scenario_problems(exc, app.fmu_search()))
+    scenario, problems = _command_line_scenario(args, app, _prepared_scenario)
+    if scenario is None:
+        _print_problems(problems)
         return EXIT_USAGE
     try:
         problems = app.check(scenario) if app.check is not None else []
