@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from lxml import etree
@@ -247,6 +248,61 @@ def test_the_fmu_state_repeats_a_step_bit_for_bit(fmus, tmp_path):
         unit.fmu.freeFMUState(state)
     finally:
         unit.close()
+
+
+def _ideal_drives_started(fmus: Path, folder: Path, fmi: int, on_instantiated, on_init_mode):
+    """ideal_drives' FMI ``fmi`` FMU instantiated with logging off, ``on_instantiated`` and
+    then ``on_init_mode`` (True, False or None: no call) given to its SetDebugLogging in the
+    states named, through Initialization Mode: the messages its logger got."""
+    name = "ideal_drives.fmu" if fmi == 2 else "ideal_drives_fmi3.fmu"
+    md = read_model_description(str(fmus / name))
+    extract(str(fmus / name), str(folder))
+    log: list[str] = []
+    if fmi == 2:
+        fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=str(folder),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="unit",
+        )
+        logger = fmi2CallbackLoggerTYPE(lambda env, n, status, c, m: log.append(m.decode()))
+        callbacks = fmi2CallbackFunctions(
+            logger=logger,
+            allocateMemory=defaultCallbacks.allocateMemory,
+            freeMemory=defaultCallbacks.freeMemory,
+        )
+        fmu.instantiate(callbacks=callbacks, loggingOn=False)
+        fmu.setupExperiment(startTime=0.0)
+    else:
+        fmu = FMU3Slave(
+            guid=md.instantiationToken,
+            unzipDirectory=str(folder),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="unit",
+        )
+        fmu.instantiate(loggingOn=False, logMessage=lambda e, s, c, m: log.append(m.decode()))
+    if on_instantiated is not None:
+        fmu.setDebugLogging(on_instantiated, [])
+    fmu.enterInitializationMode()
+    if on_init_mode is not None:
+        fmu.setDebugLogging(on_init_mode, [])
+    fmu.exitInitializationMode()
+    fmu.terminate()
+    fmu.freeInstance()
+    return log
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_set_debug_logging_switches_the_ok_messages_on_and_off(fmus, tmp_path, fmi):
+    """FMI 2.0 (2.1.5) and FMI 3.0: SetDebugLogging(loggingOn) switches debug logging on (true)
+    or off, in any state of the instance, Instantiated and Initialization Mode here (the
+    standards' state machines allow it in all): ideal_drives' one message of status OK, the
+    axes it drives at the end of Initialization Mode (logEvents), arrives only while on."""
+    started = _ideal_drives_started
+    axes = "ideal drives, 6 axes"
+    assert not any(axes in m for m in started(fmus, tmp_path / "off", fmi, None, None))
+    assert any(axes in m for m in started(fmus, tmp_path / "on", fmi, True, None))
+    assert not any(axes in m for m in started(fmus, tmp_path / "on_off", fmi, True, False))
 
 
 # ---- the same recordings -------------------------------------------------------------------------

@@ -247,6 +247,14 @@ fmi2Status fmi2_unsupported(fmi2Component c, const char *fn)
     return fmi2Error;
 }
 
+fmi2Status fmi2_set_debug_logging(fmi2Component component, const char *fn, int logging_on)
+{
+    Fmi2Instance *c = component;
+    if (!fmi2_allowed(c, fn, ST_ANY)) return fmi2Error;
+    c->logging_on = logging_on;
+    return fmi2OK;
+}
+
 #ifndef CUNIT_FMI3 /* an FMI 3.0 binary (native/fmi3_cunit.c) exports none of FMI 2.0's */
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -257,10 +265,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn, s
 {
     (void)n;
     (void)categories;
-    Fmi2Instance *c = component;
-    if (!fmi2_allowed(c, "fmi2SetDebugLogging", ST_ANY)) return fmi2Error;
-    c->logging_on = loggingOn;
-    return fmi2OK;
+    return fmi2_set_debug_logging(component, "fmi2SetDebugLogging", loggingOn);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)

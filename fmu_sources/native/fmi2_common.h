@@ -111,6 +111,11 @@ FMI2_INTERNAL int fmi2_finite_output(fmi2Component c, const char *name, fmi2Real
 FMI2_INTERNAL int fmi2_finite_real(fmi2Component c, const char *fn, const char *name,
                                    fmi2Real value);
 
+/* fmi2SetDebugLogging's work (fmi3SetDebugLogging's too), allowed in any state: the messages
+ * of status fmi2OK logged from now on if logging_on, else not (the categories are not told
+ * apart); fmi2OK, or fmi2Error logged as an illegal call of `fn`. */
+FMI2_INTERNAL fmi2Status fmi2_set_debug_logging(fmi2Component c, const char *fn, int logging_on);
+
 /* fmi2Error, logged: `fn` is not supported by this FMU. */
 FMI2_INTERNAL fmi2Status fmi2_unsupported(fmi2Component c, const char *fn);
 

@@ -171,10 +171,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
 {
     (void)nCategories;
     (void)categories;
-    Fmi2Instance *c = instance;
-    if (!fmi2_allowed(c, "fmi3SetDebugLogging", ST_ANY)) return fmi3Error;
-    c->logging_on = loggingOn;
-    return fmi3OK;
+    return (fmi3Status)fmi2_set_debug_logging(instance, "fmi3SetDebugLogging", loggingOn);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(
