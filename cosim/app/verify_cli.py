@@ -26,6 +26,16 @@ def _factors(text: str) -> tuple[int, ...]:
     return values
 
 
+def _add_results_file(command, default: str) -> None:
+    """--json FILE, the command's results file: ``default`` unless given, none for ''
+    (the handler passes ``args.json or None``)."""
+    command.add_argument(
+        "--json",
+        default=default,
+        help=f"results file (default: {default}; '' for none)",
+    )
+
+
 def add_commands(commands) -> None:
     """Add ``verify`` and ``bench`` to an argparse subparsers object."""
     from cosim.app.verify import FACTORS, SCENARIOS
@@ -62,11 +72,7 @@ def add_commands(commands) -> None:
         f"{','.join(map(str, FACTORS))}; 1 is always run)",
     )
     verify.add_argument("--rtol", type=float, default=1e-10, help="the reference's rtol")
-    verify.add_argument(
-        "--json",
-        default="runs/verify.json",
-        help="results file (default: runs/verify.json; '' for none)",
-    )
+    _add_results_file(verify, "runs/verify.json")
     verify.add_argument("--keep", metavar="DIR", help="keep the runs' MCAP files in DIR")
     verify.set_defaults(handler=_verify)
 
@@ -88,11 +94,7 @@ def add_commands(commands) -> None:
         help="the paper's experiments on shorter horizons (scaled up)",
     )
     bench.add_argument("--stop-time", type=float, help="horizon of the twin runs (s)")
-    bench.add_argument(
-        "--json",
-        default="runs/bench.json",
-        help="results file (default: runs/bench.json; '' for none)",
-    )
+    _add_results_file(bench, "runs/bench.json")
     bench.set_defaults(handler=_bench)
 
 
