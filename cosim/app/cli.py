@@ -28,11 +28,11 @@ from pathlib import Path
 import cosim
 from cosim.app import locations
 from cosim.robot import RobotFileError
+from master.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 from master.run import terminate_as_interrupt  # loaded with the parser, with Ctrl-C held
 from support.atomic import output_error
 from support.toolchain import ToolchainError
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 # modules with add_commands(subparsers)
 EXTENSIONS: tuple[str, ...] = (
     "cosim.app.replay_cli",

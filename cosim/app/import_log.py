@@ -33,8 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
+from master.cli import EXIT_OK, EXIT_USAGE
+
 N = 6
-EXIT_OK, EXIT_USAGE = 0, 2
 MIN_SAMPLES = 2  # a recording's step is the spacing of its samples: one sample has none
 MAX_SPAN_NS = 2**63 - 1  # log times are int64 nanoseconds: about 292 years
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}

@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-EXIT_OK, EXIT_USAGE = 0, 2
+from master.cli import EXIT_OK, EXIT_USAGE
 
 
 def add_commands(commands) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import sys
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+from master.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 
 
 def add_commands(commands) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+from master.cli import EXIT_USAGE
 
 
 def _factors(text: str) -> tuple[int, ...]:
