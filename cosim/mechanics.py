@@ -34,6 +34,15 @@ sticking joint's microsecond relaxation after its torque jumps does not show in 
 estimate, as it does in ROS34PW2's) whose size that embedded solution controls
 (``tolerance``), so the switches between sticking and sliding inside a communication step are
 resolved.
+
+A step ends with one evaluation at its end, with its interface (:meth:`Mechanics.evaluate_end`):
+qdd there is the step's output, and the next step starts from it. Eq. 5 is linear in the
+torque, qdd(tau') = qdd(tau) + M^-1 (tau' - tau) with M^-1 of q alone, so that start's f(x) is
+exact from one product. Equal sub-steps evaluate the ABA derivatives at the end, and the next
+start's Jacobian has the arm's d qdd/dq of the previous torque (d qdd/dqd and M^-1 do not
+depend on it; K and D are the new step's), which ROS34PW2 and ROS2, W-methods, keep their
+order with. The error control evaluates one ABA at the end, whose factors give M^-1, and
+its Jacobian where it uses it (RODAS3 is not a W-method).
 """
 
 from __future__ import annotations
@@ -213,28 +222,112 @@ class Mechanics:
         # age in accepted sub-steps
         self.kept: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.kept_age = 0
+        # the last end evaluation (evaluate_end): the state, the torque tau + J^T f_ext, qdd
+        # and whether the ABA derivatives were evaluated there (then kept, age 0), else the
+        # ABA's factors of M(q)
+        self.end: tuple | None = None
 
     def generalized_wrench(self, q, f_ext) -> np.ndarray:
         """J(q)^T f_ext: joint torques of a flange wrench [force; moment] in base axes."""
         J = pin.computeFrameJacobian(self.model, self.data, q, self.flange, pin.LOCAL_WORLD_ALIGNED)
         return J.T @ f_ext
 
-    def acceleration(self, q, qd, u: Interface) -> np.ndarray:
-        """qdd (6,) of Eq. 5 with the linearised interface torque."""
+    def _total_torque(self, q, qd, u: Interface) -> np.ndarray:
+        """tau(q, qd) + J(q)^T f_ext: the right-hand side's torque in Eq. 5."""
         tau = u.torque(q, qd)
         if u.has_wrench:
             tau = tau + self.generalized_wrench(q, u.f_ext)
+        return tau
+
+    def acceleration(self, q, qd, u: Interface) -> np.ndarray:
+        """qdd (6,) of Eq. 5 with the linearised interface torque."""
+        tau = self._total_torque(q, qd, u)
         # the WORLD convention, as the compiled kernel (mechanics.cpp): ~15 % faster
         return pin.aba(self.model, self.data, q, qd, tau, pin.Convention.WORLD).copy()
+
+    @staticmethod
+    def error_controlled(u: Interface, solver: str, tolerance: float) -> bool:
+        """Whether a step with this interface runs under error control (else equal sub-steps)."""
+        return u.law is not None and solver == "ros34pw2" and tolerance > 0
+
+    def begin(self, q, qd, u: Interface, solver: str = "ros34pw2", tolerance: float = 0.0):
+        """qdd at the start state, evaluated as a step's end for the first step to start
+        from (the kernel's Stepper::start)."""
+        self.kept = None
+        return self.evaluate_end(q, qd, u, self.error_controlled(u, solver, tolerance))
+
+    def evaluate_end(self, q, qd, u: Interface, error_controlled: bool) -> np.ndarray:
+        """qdd at the end (q, qd) of a step with its interface u, and what the next start
+        needs (the kernel's evaluate_end): for equal sub-steps (W-methods) the ABA
+        derivatives, kept with age 0; under error control one ABA (RODAS3, not a W-method,
+        evaluates its Jacobian at the torque it uses it with)."""
+        tau = self._total_torque(q, qd, u)
+        derivatives = not error_controlled
+        if derivatives:
+            self.derivative_count += 1
+            ddq_dq, ddq_dv, minv = pin.computeABADerivatives(self.model, self.data, q, qd, tau)
+            self.kept, self.kept_age = (ddq_dq.copy(), ddq_dv.copy(), minv.copy()), 0
+            ddq = self.data.ddq.copy()
+        else:
+            ddq = pin.aba(self.model, self.data, q, qd, tau, pin.Convention.WORLD).copy()
+        factors = None if derivatives else self._aba_factors()
+        self.end = (q.copy(), qd.copy(), tau, ddq, derivatives, factors)
+        return ddq
+
+    def _aba_factors(self):
+        """The articulated-body factors of M(q) the last ABA (WORLD convention) left, per
+        joint: its axis S, U D^-1 and D^-1 in world axes (the kernel's
+        arm_aba_keeping_factors)."""
+        joints = [self.data.joints[i] for i in range(1, self.model.njoints)]
+        u_dinv = np.column_stack([joint.UDinv for joint in joints])
+        return self.data.J.copy(), u_dinv, np.array([joint.Dinv[0, 0] for joint in joints])
+
+    def _minv_times(self, factors, x) -> np.ndarray:
+        """M(q)^-1 x from the ABA's factors: its second and third passes with x for the torque,
+        no velocity, no gravity (exact: the ABA is linear in the torque, its factors of q
+        alone; the kernel's arm_minv_times)."""
+        axis, u_dinv, d_inv = factors
+        parents, n = self.model.parents, self.model.njoints
+        force, accel = np.zeros((6, n)), np.zeros((6, n))
+        u, out = np.empty(n - 1), np.empty(n - 1)
+        for i in range(n - 1, 0, -1):  # the joint's force; its parent feels f + U D^-1 u
+            k = self.model.joints[i].idx_v
+            u[k] = x[k] - axis[:, k].dot(force[:, i])
+            if parents[i] > 0:
+                force[:, parents[i]] += force[:, i] + u_dinv[:, k] * u[k]
+        for i in range(1, n):  # qdd = D^-1 u - (U D^-1)^T a_parent, a = a_parent + S qdd
+            k = self.model.joints[i].idx_v
+            out[k] = d_inv[k] * u[k] - u_dinv[:, k].dot(accel[:, parents[i]])
+            accel[:, i] = accel[:, parents[i]] + axis[:, k] * out[k]
+        return out
+
+    def _acceleration_from_end(self, q, qd, u: Interface) -> np.ndarray:
+        """qdd at (q, qd) with u from the last end evaluation there: qdd + M^-1 (tau' - tau),
+        exact (Eq. 5 is linear in the torque)."""
+        _, _, tau_end, ddq, derivatives, factors = self.end
+        dtau = self._total_torque(q, qd, u) - tau_end
+        minv_dtau = self.kept[2] @ dtau if derivatives else self._minv_times(factors, dtau)
+        return ddq + minv_dtau
+
+    def _from_end(self, q, qd, u: Interface):
+        """a0, A_q, A_v at (q, qd) from the last end evaluation there, with the kept arm
+        Jacobian."""
+        return self._acceleration_from_end(q, qd, u), *self._jacobian_blocks(qd, u, *self.kept)
+
+    def _at_end(self, q, qd) -> bool:
+        """Whether the last end evaluation is at (q, qd)."""
+        return (
+            self.end is not None
+            and np.array_equal(self.end[0], q)
+            and np.array_equal(self.end[1], qd)
+        )
 
     def _derivatives(self, q, qd, u: Interface):
         """qdd and its Jacobian blocks d qdd/dq, d qdd/dqd including the interface slopes
         (J^T f_ext is held constant over a step: ROS34PW2, a W-method, keeps its order with
         this inexact Jacobian; RODAS3 is first order in that term, and its error control sees
         it)."""
-        tau = u.torque(q, qd)
-        if u.has_wrench:
-            tau = tau + self.generalized_wrench(q, u.f_ext)
+        tau = self._total_torque(q, qd, u)
         ddq_dq, ddq_dv, minv = pin.computeABADerivatives(self.model, self.data, q, qd, tau)
         self._arm_jacobian = (ddq_dq.copy(), ddq_dv.copy(), minv.copy())
         return (self.data.ddq.copy(), *self._jacobian_blocks(qd, u, *self._arm_jacobian))
@@ -311,7 +404,11 @@ class Mechanics:
             tried += 1
             last = dt >= h - done
             this_dt = h - done if last else dt
-            if rejections == 0:
+            kept_ok = self.kept is not None and self.kept_age < JACOBIAN_MAX_AGE
+            if rejections == 0 and done == 0.0 and kept_ok and self._at_end(q, qd):
+                a0, A_q, A_v = self._from_end(q, qd, u)
+                fresh = self.end[4]
+            elif rejections == 0:
                 a0, A_q, A_v, fresh = self._substep_start(q, qd, u, False)
             elif not fresh:  # rejected with the kept Jacobian: this start's own
                 a0, A_q, A_v, fresh = self._substep_start(q, qd, u, True)
@@ -360,12 +457,15 @@ class Mechanics:
         law, the default solver and ``tolerance`` > 0 - the mechanics unit's parameter: RODAS3
         sub-steps under error control to ``tolerance`` x ``h``);
         returns (q, qd, qdd at the end)."""
-        if u.law is not None and solver == "ros34pw2" and tolerance > 0:
+        if self.error_controlled(u, solver, tolerance):
             q, qd = self._adaptive(q, qd, u, h, tolerance)
-            return q, qd, self.acceleration(q, qd, u)
+            return q, qd, self.evaluate_end(q, qd, u, error_controlled=True)
         dt = h / substeps
-        for _ in range(substeps):
-            a0, A_q, A_v = self._derivatives(q, qd, u)
+        for s in range(substeps):
+            if s == 0 and self._at_end(q, qd) and self.end[4]:
+                a0, A_q, A_v = self._from_end(q, qd, u)
+            else:
+                a0, A_q, A_v = self._derivatives(q, qd, u)
             if solver == "ros34pw2":
                 q, qd = self._rosenbrock(ROS34PW2, q, qd, u, dt, a0, A_q, A_v)
                 continue
@@ -380,7 +480,7 @@ class Mechanics:
             k2_q, k2_v = self._solve_stage(A_q, A_v, gh, qd1 - 2.0 * k1_q, a1 - 2.0 * k1_v)
             q = q + dt * (1.5 * k1_q + 0.5 * k2_q)
             qd = qd + dt * (1.5 * k1_v + 0.5 * k2_v)
-        return q, qd, self.acceleration(q, qd, u)
+        return q, qd, self.evaluate_end(q, qd, u, error_controlled=False)
 
     # ---- outputs --------------------------------------------------------------------------
 

@@ -6,7 +6,7 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from cosim.mechanics import RODAS3, ROS34PW2, SOLVERS, Interface, Mechanics
+from cosim.mechanics import RODAS3, ROS34PW2, SOLVERS, FrictionLaw, Interface, Mechanics
 from cosim.robot import load_robot
 
 Q0 = np.array([0.1, -0.5, 0.4, 0.2, -0.6, 0.3])
@@ -135,3 +135,88 @@ def test_a_kept_jacobian_is_first_order_in_rodas3_and_its_estimate_sees_it(robot
     embedded_shift = runs[1][1] - runs[0][1]
     assert np.abs(main_shift - predicted).max() < 0.02 * np.abs(predicted).max()
     assert np.abs(embedded_shift).max() < 0.02 * np.abs(predicted).max()
+
+
+def _two_interfaces(mech, law=None):
+    """Two interfaces at (Q0, QD0) that differ in torque, slopes and wrench: a step's and the
+    next one's."""
+    g = pin.computeGeneralizedGravity(mech.model, mech.data, Q0)
+    first = Interface(
+        g + np.array([3, 2, 1, 0.5, 0.3, 0.1]),
+        np.full(6, -5.0),
+        np.full(6, -2.0),
+        np.array([0, 0, -10.0, 0, 0, 0.5]),
+        Q0,
+        QD0,
+        law,
+    )
+    second = Interface(
+        g + np.array([-4, 6, 2, -1, 0.8, -0.2]),
+        np.full(6, -50.0),
+        np.full(6, -20.0),
+        np.array([5.0, 0, -12.0, 0.2, 0, 0.4]),
+        Q0,
+        QD0,
+        law,
+    )
+    return first, second
+
+
+def test_m_inverse_from_the_aba_factors_is_pinocchios(robot):
+    """M(q)^-1 x from the factors an ABA leaves (its second and third passes, x for the
+    torque, no velocity, no gravity) against Pinocchio's computeMinverse times x, at random
+    states, with and without armature (whose M(q) is the worse conditioned): measured worst
+    relative difference 4.9e-16; bound 1e-14 (20x)."""
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for armature in (True, False):
+        mech = Mechanics(robot, armature=armature)
+        for _ in range(50):
+            q, qd, tau, x = (rng.uniform(-2, 2, 6) for _ in range(4))
+            pin.aba(mech.model, mech.data, q, qd, tau, pin.Convention.WORLD)
+            ours = mech._minv_times(mech._aba_factors(), x)
+            upper = pin.computeMinverse(mech.model, mech.model.createData(), q)
+            theirs = (np.triu(upper) + np.triu(upper, 1).T) @ x
+            worst = max(worst, np.abs(ours - theirs).max() / np.abs(theirs).max())
+    print(f"M^-1 x from the ABA's factors: {worst:.1e}")
+    assert worst < 1e-14
+
+
+@pytest.mark.parametrize("error_controlled", [False, True])
+def test_a_step_starts_from_the_last_end_exactly(robot, error_controlled):
+    """The next step's f(x) from the last step's end evaluation, qdd(tau) + M^-1 (tau' - tau)
+    (Eq. 5 is linear in the torque), against a fresh ABA at the new interface: the same to
+    rounding, whichever M^-1 gave it (the ABA derivatives' for equal sub-steps, the ABA's
+    factors under error control). Measured relative differences 3.0e-17 and 1.2e-16; bound
+    1e-14 (80x)."""
+    mech = Mechanics(robot)
+    law = FrictionLaw(*(np.full(6, v) for v in (3.0, 0.1, 2.0, 0.05)))
+    first, second = _two_interfaces(mech, law if error_controlled else None)
+    mech.begin(Q0, QD0, first, "ros34pw2", 1e-6 if error_controlled else 0.0)
+    assert mech.end[4] is not error_controlled  # derivatives for equal sub-steps only
+    a0 = mech._acceleration_from_end(Q0, QD0, second)
+    fresh = mech.acceleration(Q0, QD0, second)
+    assert np.abs(a0 - mech.acceleration(Q0, QD0, first)).max() > 1.0  # the torque moved it
+    difference = np.abs(a0 - fresh).max() / np.abs(fresh).max()
+    print(f"f(x) from the last end: {difference:.1e} of |qdd|")
+    assert difference < 1e-14
+
+
+@pytest.mark.parametrize("solver, order", [("ros34pw2", 3), ("ros2", 2)])
+def test_w_methods_keep_their_order_with_the_last_ends_jacobian(robot, solver, order):
+    """A step of equal sub-steps starts with the Jacobian of the last step's end, whose arm
+    part d qdd/dq is that of the previous torque: ROS34PW2 and ROS2 are W-methods, of their
+    order for any Jacobian. One step from (Q0, QD0) with the new interface, the Jacobian of
+    the previous one, against accurate integration: the local error falls as h^(order + 1)
+    (stiff slopes off: the classical order)."""
+    mech = Mechanics(robot)
+    first, second = _two_interfaces(mech)
+    second = Interface(second.tau_j, np.zeros(6), np.zeros(6), np.zeros(6), Q0, QD0)
+    errors = []
+    for h in (2e-3, 1e-3):
+        mech.begin(Q0, QD0, first, solver)
+        q, _, _ = mech.step(Q0, QD0, second, h, solver)
+        errors.append(np.abs(q - _reference(mech, second, h)).max())
+    ratio = errors[0] / errors[1]
+    print(f"{solver}: local errors {errors[0]:.2e}, {errors[1]:.2e}, ratio {ratio:.1f}")
+    assert 2 ** (order + 1) * 0.8 < ratio < 2 ** (order + 1) * 1.25

@@ -420,3 +420,40 @@ def test_lazy_outputs_are_those_of_the_step(unzipped, tmp_path):
         native.close()
     assert np.array_equal(runs["read late"], runs["read at once"])
     assert np.ptp(runs["read late"][:, names.index("qdd[2]")]) > 1.0  # it moved
+
+
+SWAY = np.array([10.0, 10.0, 5.0, 0.0, 0.0, 0.0])  # N m on the main axes
+
+
+@pytest.mark.parametrize("case", ["wrench", "friction law and wrench"])
+def test_reading_the_outputs_changes_no_bit_of_the_run(unzipped, tmp_path, case):
+    """Each step's end is evaluated whether its outputs are read or not, and the next step
+    starts from that evaluation (docs/architecture.md, Coupling): a run that reads every
+    output after each step, as `cosim run` records them, and one that reads only q and qd,
+    as the bare loop, take the same steps to the bit, with equal sub-steps ("wrench") and
+    under error control, the torque changing every step; read at the end, every output is
+    the same too."""
+    parameters, options = CASES[case]
+    inputs = _held_torque_inputs(Q0, **options)
+    runs = {}
+    for kind in ("every output", "q and qd"):
+        native = Driven(
+            None,
+            kind.replace(" ", "_"),
+            parameters={"q0": Q0, "qd0": QD0, **parameters},
+            inputs=inputs,
+            unzipped=unzipped,
+        )
+        outputs = [n for n in native.vars if native.vars[n].causality == "output"]
+        read = outputs if kind == "every output" else native.names("q") + native.names("qd")
+        states = []
+        for k in range(300):
+            native.set("tau_j", inputs["tau_j"] + SWAY * np.sin(0.02 * k))
+            native.step(1e-3)
+            states.append(native.fmu.getReal([native.vr[n] for n in read])[:12])
+        runs[kind] = (np.array(states), native.fmu.getReal([native.vr[n] for n in outputs]))
+        native.close()
+    (states_a, end_a), (states_b, end_b) = runs["every output"], runs["q and qd"]
+    assert np.array_equal(states_a, states_b)
+    assert np.array_equal(end_a, end_b)
+    assert np.ptp(states_a[:, 0]) > 0.05  # it moved

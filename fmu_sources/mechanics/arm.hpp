@@ -32,6 +32,13 @@ const VectorXd &arm_armature(const Arm &arm);
 
 /* arm_aba.cpp: qdd of M(q) qdd = tau - c(q, qd) - g(q) (Pinocchio's ABA, WORLD convention) */
 const VectorXd &arm_aba(Arm &arm, const VectorXd &q, const VectorXd &qd, const VectorXd &tau);
+/* the same qdd, keeping the articulated-body factors of M(q) for arm_minv_times (until the
+ * next call of this function: no other call overwrites them) */
+const VectorXd &arm_aba_keeping_factors(Arm &arm, const VectorXd &q, const VectorXd &qd,
+                                        const VectorXd &tau);
+/* out = M(q)^-1 x at the q of the last arm_aba_keeping_factors, from its factors (the ABA's
+ * second and third passes with x for the torque, no velocity, no gravity) */
+void arm_minv_times(Arm &arm, const VectorXd &x, VectorXd &out);
 
 /* arm_derivatives.cpp: qdd and its derivatives d qdd/dq, d qdd/dqd and M(q)^-1 (both
  * triangles), Pinocchio's analytical ABA derivatives */
@@ -46,7 +53,7 @@ void arm_aba_derivatives(Arm &arm, const VectorXd &q, const VectorXd &qd, const 
  * base axes */
 void arm_wrench_torque(Arm &arm, const VectorXd &q, const Vector6d &f_ext, VectorXd &jtf);
 
-/* the outputs of the state of the last arm_aba call: the DH frames' poses (poses[7 k..]: position, quaternion x y z w,
+/* the outputs of the state of the last arm_aba or arm_aba_derivatives call: the DH frames' poses (poses[7 k..]: position, quaternion x y z w,
  * k = 0..5), the flange's position and rotation, the kinetic energy (rotors included) and
  * the potential energy */
 struct ArmPoses {

@@ -21,8 +21,8 @@ void arm_wrench_torque(Arm &arm, const VectorXd &q, const Vector6d &f_ext, Vecto
 
 void arm_poses_and_energies(Arm &arm, ArmPoses &out)
 {
-    // the last arm_aba (WORLD convention) left each joint evaluated at its (q, qd) and the
-    // placements liMi and oMi; the bodies' velocities in their own axes follow as
+    // the last arm_aba (WORLD convention) or arm_aba_derivatives left each joint evaluated
+    // at its (q, qd) and the placements liMi and oMi; the bodies' velocities in their own axes follow as
     // forwardKinematics computes them, without evaluating the joints a second time
     const pinocchio::Model &model = arm.model;
     pinocchio::Data &data = arm.data;

@@ -27,6 +27,17 @@
  * sticking/sliding switches within a 1 ms step are resolved. Without a law the step is
  * `substeps` equal sub-steps of the solver.
  *
+ * The end of a step is evaluated once, with the step's interface (evaluate_end): qdd there is
+ * the step's output, and the next step starts from it. Eq. 5 is linear in the torque,
+ * qdd(tau') = qdd(tau) + M^-1 (tau' - tau) with M^-1 of q alone, so that start's f(x) is exact
+ * from one product. Equal sub-steps evaluate the ABA derivatives at the end, and their M^-1
+ * gives it; the next start's Jacobian then has the arm's d qdd/dq of the previous torque (d
+ * qdd/dqd and M^-1 do not depend on it; K and D are the new step's), which ROS34PW2 and ROS2,
+ * W-methods, keep their order with. The error control evaluates one ABA at the end, whose
+ * own factors give it (arm_minv_times), and keeps evaluating its Jacobian where it uses it:
+ * RODAS3 is not a W-method. A run that reads every output costs no ABA more than one that
+ * reads none, and computes the same bits (docs/architecture.md, Coupling).
+ *
  * Bounded: the fixed sub-steps are at most the substeps parameter's max; the error control
  * fails the step (STEP_UNDERFLOW, TOO_MANY_SUBSTEPS, naming the joint whose error estimate is
  * the worst) when it asks for a sub-step below MIN_SUBSTEP of the step or has tried
@@ -217,7 +228,7 @@ Stepper::Stepper(Arm *arm_, const StepData &d)
     : arm(arm_, arm_destroy), n(N), solver(d.solver), substeps(d.substeps), tolerance(d.tolerance)
 {
     q = qd = tau_0 = K = D = tau = jtf = a = VectorXd::Zero(n);
-    y_q = y_v = q_new = qd_new = jtf_start = VectorXd::Zero(n);
+    y_q = y_v = q_new = qd_new = jtf_start = end_q = end_qd = dtau = minv_dtau = VectorXd::Zero(n);
     a0 = w_q = w_v = r_q = r_v = rhs = VectorN::Zero();
     A_q = A_v = S = MatrixN::Zero();
     lu = SmallLU{};
@@ -353,6 +364,78 @@ void Stepper::derivatives(const VectorXd &q_, const VectorXd &qd_)
     jacobian_blocks(aba_d.ddq_dq, aba_d.ddq_dv, aba_d.Minv);
 }
 
+/* the arm's part of the Jacobian the last derivatives() left, kept in d with age 0 */
+void Stepper::keep_arm_jacobian(StepData &d) const
+{
+    using Matrix = Eigen::Map<MatrixXd>;
+    Matrix(d.kept_ddq_dq, n, n) = aba_d.ddq_dq;
+    Matrix(d.kept_ddq_dv, n, n) = aba_d.ddq_dv;
+    Matrix(d.kept_minv, n, n) = aba_d.Minv;
+    d.kept_age = 0;
+}
+
+/* whether the interface of this step takes equal sub-steps (not the error control) */
+bool Stepper::fixed_substeps() const { return !(law.any && solver == ROS34PW2 && tolerance > 0.0); }
+
+/* the end (q_, qd_) of a step with the torque tau + J^T f_ext there, evaluated once: qdd and
+ * what the next start needs. Equal sub-steps (W-methods) start with the ABA derivatives
+ * evaluated here (kept); the error control's RODAS3, not a W-method, evaluates them at the
+ * torque it uses them with, where its kept ones are due, and else starts from one ABA here,
+ * whose factors stay in the arm */
+void Stepper::evaluate_end(StepData &d, const VectorXd &q_, const VectorXd &qd_,
+                           const VectorXd &tau_total)
+{
+    if (fixed_substeps()) {
+        arm_aba_derivatives(*arm, q_, qd_, tau_total, aba_d);
+        keep_arm_jacobian(d);
+        Eigen::Map<VectorXd>(d.end_ddq, n) = aba_d.ddq;
+        d.end_kind = END_DERIVATIVES;
+        factors_at_end = false;
+    } else {
+        Eigen::Map<VectorXd>(d.end_ddq, n) = arm_aba_keeping_factors(*arm, q_, qd_, tau_total);
+        d.end_kind = END_ABA;
+        factors_at_end = true;
+    }
+    Eigen::Map<VectorXd>(d.end_tau, n) = tau_total;
+    end_q = q_;
+    end_qd = qd_;
+    workspace_at_end = true;
+}
+
+/* the arm's workspace and ABA factors at the end (q_, qd_) again, where they are gone (a step
+ * since, or fmi2SetFMUstate, which makes a new arm): the same ABA, the same bits */
+void Stepper::evaluate_end_again(const StepData &d, const VectorXd &q_, const VectorXd &qd_)
+{
+    dtau = ConstVector(d.end_tau, n);
+    arm_aba_keeping_factors(*arm, q_, qd_, dtau);
+    end_q = q_;
+    end_qd = qd_;
+    workspace_at_end = factors_at_end = true;
+}
+
+/* a0, A_q, A_v at the start (q_, qd_) of a step from the last step's end there: a0 = qdd +
+ * M^-1 (tau' - tau), exact (Eq. 5 is linear in the torque); the kept arm Jacobian, the
+ * interface's slopes this step's */
+void Stepper::start_from_end(const StepData &d, const VectorXd &q_, const VectorXd &qd_)
+{
+    using ConstMatrix = Eigen::Map<const MatrixXd>;
+    const bool at_end = end_q == q_ && end_qd == qd_;
+    if (d.end_kind == END_ABA && !(factors_at_end && at_end)) evaluate_end_again(d, q_, qd_);
+    torque(q_, qd_, tau);
+    if (has_wrench) {
+        generalized_wrench(q_);
+        tau += jtf;
+    }
+    dtau = tau - ConstVector(d.end_tau, n);
+    const ConstMatrix minv(d.kept_minv, n, n);
+    if (d.end_kind == END_DERIVATIVES)
+        minv_dtau.noalias() = minv * dtau;
+    else
+        arm_minv_times(*arm, dtau, minv_dtau);
+    a0 = ConstVector(d.end_ddq, n) + minv_dtau;
+    jacobian_blocks(ConstMatrix(d.kept_ddq_dq, n, n), ConstMatrix(d.kept_ddq_dv, n, n), minv);
+}
+
 /* A_q, A_v of the arm's part (d qdd/dq, d qdd/dqd, M^-1) and the interface's slopes: K, D
  * and the law's T_f' where friction_at() last evaluated it */
 void Stepper::jacobian_blocks(Eigen::Ref<const MatrixXd> ddq_dq, Eigen::Ref<const MatrixXd> ddq_dv,
@@ -371,14 +454,10 @@ void Stepper::jacobian_blocks(Eigen::Ref<const MatrixXd> ddq_dq, Eigen::Ref<cons
  * kept. Whether it was evaluated here. */
 bool Stepper::start_substep(StepData &d, const VectorXd &q_, const VectorXd &qd_, bool fresh)
 {
-    using Matrix = Eigen::Map<MatrixXd>;
     using ConstMatrix = Eigen::Map<const MatrixXd>;
     if (fresh || d.kept_age < 0 || d.kept_age >= JACOBIAN_MAX_AGE) {
         derivatives(q_, qd_);
-        Matrix(d.kept_ddq_dq, n, n) = aba_d.ddq_dq;
-        Matrix(d.kept_ddq_dv, n, n) = aba_d.ddq_dv;
-        Matrix(d.kept_minv, n, n) = aba_d.Minv;
-        d.kept_age = 0;
+        keep_arm_jacobian(d);
         return true;
     }
     acceleration(q_, qd_);
@@ -541,7 +620,13 @@ int Stepper::adaptive(StepData &d, double h, std::string &why)
         if (rejections == 0) {
             q_save = q_new;
             qd_save = qd_new;
-            fresh = start_substep(d, q_new, qd_new, false);
+            if (done == 0.0 && d.end_kind != END_NONE && d.kept_age >= 0 &&
+                d.kept_age < JACOBIAN_MAX_AGE) {  // from the last step's end
+                start_from_end(d, q_new, qd_new);
+                fresh = d.end_kind == END_DERIVATIVES;
+            } else {
+                fresh = start_substep(d, q_new, qd_new, false);
+            }
             if (done == 0.0 && has_wrench) jtf_start = jtf;
         } else if (!fresh) {  // rejected with the kept Jacobian: this start's own
             fresh = start_substep(d, q_new, qd_new, true);
@@ -596,6 +681,12 @@ void Stepper::start(StepData &d, double *reals)
     d.kept_age = -1;
     read_interface(reals);
     store_interface(d);
+    torque(q, qd, tau);
+    if (has_wrench) {
+        generalized_wrench(q);
+        tau += jtf;
+    }
+    evaluate_end(d, q, qd, tau);
     var(reals, VR_q_1, n) = q;
     var(reals, VR_qd_1, n) = qd;
     reals[VR_w_joint] = d.w_joint;
@@ -611,13 +702,17 @@ int Stepper::step(StepData &d, double *reals, double h, std::string &why)
     q_new = q;
     qd_new = qd;
     const StepData before = d;
+    workspace_at_end = false;  // the step's own evaluations overwrite the arm's workspace
     int status = OK;
     if (law.any && solver == ROS34PW2 && tolerance > 0.0) {
         status = adaptive(d, h, why);
     } else {
         const double dt = h / substeps;
         for (int s = 0; s < substeps && status == OK; s++) {
-            derivatives(q_new, qd_new);
+            if (s == 0 && d.end_kind == END_DERIVATIVES)
+                start_from_end(d, q_new, qd_new);
+            else
+                derivatives(q_new, qd_new);
             if (s == 0 && has_wrench) jtf_start = jtf;
             const Eigen::Index pivot = solver == ROS34PW2
                                            ? rosenbrock(ROS34PW2_TABLEAU, q_new, qd_new, dt)
@@ -650,7 +745,9 @@ int Stepper::finish(StepData &d, double *reals, double h, std::string &why)
     if (has_wrench) {
         generalized_wrench(q_new);  // jtf = J(q_new)^T f_ext
         d.w_ext += 0.5 * h * (jtf_start.dot(qd) + jtf.dot(qd_new));
+        tau += jtf;
     }
+    evaluate_end(d, q_new, qd_new, tau);
     q = q_new;
     qd = qd_new;
     store_interface(d);
@@ -663,14 +760,13 @@ int Stepper::finish(StepData &d, double *reals, double h, std::string &why)
 
 void Stepper::publish_derived(const StepData &d, double *reals)
 {
-    load_interface(d);
     q = var(reals, VR_q_1, n);
     qd = var(reals, VR_qd_1, n);
-    acceleration(q, qd);
-    var(reals, VR_qdd_1, n) = a;
+    if (!(workspace_at_end && end_q == q && end_qd == qd)) evaluate_end_again(d, q, qd);
+    var(reals, VR_qdd_1, n) = ConstVector(d.end_ddq, n);  // of the end's evaluation
     ArmPoses out{reals + VR_link1_pos_1, reals + VR_ee_pos_1, Eigen::Matrix3d::Identity(), 0.0,
                  0.0};
-    arm_poses_and_energies(*arm, out);  // of acceleration(q, qd)'s ABA
+    arm_poses_and_energies(*arm, out);  // of the last evaluation at (q, qd)
     rotation_to_zyz(out.flange_rotation, reals + VR_ee_zyz_1);
     const double e_rotor = 0.5 * arm_armature(*arm).dot(qd.cwiseProduct(qd));  // Eq. 29
     reals[VR_e_kin] = out.kinetic_energy - e_rotor;

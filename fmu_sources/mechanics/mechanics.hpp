@@ -47,7 +47,15 @@ struct StepData {
     // accepted sub-steps (-1: none kept)
     double kept_ddq_dq[N * N], kept_ddq_dv[N * N], kept_minv[N * N];
     int kept_age;
+    // the end of the last step, evaluated there once with that step's interface
+    // (Stepper::evaluate_end): the torque tau + J^T f_ext, qdd (the step's output) and what
+    // the next step starts from, end_kind: one ABA, whose factors give M^-1 x, or the ABA
+    // derivatives, kept above with age 0
+    double end_tau[N], end_ddq[N];
+    int end_kind;  // EndKind
 };
+
+enum EndKind { END_NONE = 0, END_ABA, END_DERIVATIVES };
 
 /* The drivetrain's joint friction law T_f(w) (Eqs. 24-26, drivetrain_core.c's
  * friction_torque; Coulomb + viscous is the case T_brk = T_C): value and slope per joint. */
@@ -93,7 +101,7 @@ class Stepper {
      * error status with `why` (the state, the data and the outputs left as they were) */
     int step(StepData &d, double *reals, double h, std::string &why);
     /* the outputs a step leaves out (qdd, the poses, the flange pose, the energies), at the
-     * state in `reals` with the interface of the last step (in d) */
+     * state in `reals`, of the end evaluation of the last step (in d) */
     void publish_derived(const StepData &d, double *reals);
 
   private:
@@ -109,6 +117,12 @@ class Stepper {
     void generalized_wrench(const VectorXd &q_);
     void acceleration(const VectorXd &q_, const VectorXd &qd_);
     void derivatives(const VectorXd &q_, const VectorXd &qd_);
+    void keep_arm_jacobian(StepData &d) const;
+    bool fixed_substeps() const;
+    void evaluate_end(StepData &d, const VectorXd &q_, const VectorXd &qd_,
+                      const VectorXd &tau_total);
+    void evaluate_end_again(const StepData &d, const VectorXd &q_, const VectorXd &qd_);
+    void start_from_end(const StepData &d, const VectorXd &q_, const VectorXd &qd_);
     void jacobian_blocks(Eigen::Ref<const MatrixXd> ddq_dq, Eigen::Ref<const MatrixXd> ddq_dv,
                          Eigen::Ref<const MatrixXd> minv);
     bool start_substep(StepData &d, const VectorXd &q_, const VectorXd &qd_, bool fresh);
@@ -144,6 +158,11 @@ class Stepper {
 
     // workspaces
     AbaDerivatives aba_d;
+    // the arm's workspace holds the joints, placements and velocities at (end_q, end_qd),
+    // left by evaluate_end and not overwritten since (the poses and energies read them);
+    // its ABA factors (arm_minv_times) are at that end
+    bool workspace_at_end = false, factors_at_end = false;
+    VectorXd end_q, end_qd, dtau, minv_dtau;
     VectorXd tau, jtf, a;
     VectorN a0;
     MatrixN A_q, A_v, S;

@@ -73,7 +73,8 @@ class MechanicsSlave(Slave):
         self.q = self.view("q0").copy()
         self.qd = self.view("qd0").copy()
         self.w_joint = self.w_ext = 0.0
-        self._publish(self.q, self.qd, self.mech.acceleration(self.q, self.qd, self._inputs()))
+        qdd = self.mech.begin(self.q, self.qd, self._inputs(), self.solver, self.tolerance)
+        self._publish(self.q, self.qd, qdd)
 
     def _inputs(self) -> Interface:
         # views, not copies: the inputs cannot change while a step runs
