@@ -380,11 +380,20 @@ bool Stepper::fixed_substeps() const { return !(law.any && solver == ROS34PW2 &&
 /* the end (q_, qd_) of a step with the torque tau + J^T f_ext there, evaluated once: qdd and
  * what the next start needs. Equal sub-steps (W-methods) start with the ABA derivatives
  * evaluated here (kept); the error control's RODAS3, not a W-method, evaluates them at the
- * torque it uses them with, where its kept ones are due, and else starts from one ABA here,
- * whose factors stay in the arm */
+ * torque it uses them with where its kept ones are due (this end's ABA is then deferred to
+ * the first read of an output: the same ABA, the same bits), and else starts from one ABA
+ * here, whose factors stay in the arm */
 void Stepper::evaluate_end(StepData &d, const VectorXd &q_, const VectorXd &qd_,
                            const VectorXd &tau_total)
 {
+    Eigen::Map<VectorXd>(d.end_tau, n) = tau_total;
+    end_q = q_;
+    end_qd = qd_;
+    if (!fixed_substeps() && (d.kept_age < 0 || d.kept_age >= JACOBIAN_MAX_AGE)) {
+        d.end_kind = END_DEFERRED;
+        workspace_at_end = factors_at_end = false;
+        return;
+    }
     if (fixed_substeps()) {
         arm_aba_derivatives(*arm, q_, qd_, tau_total, aba_d);
         keep_arm_jacobian(d);
@@ -396,18 +405,19 @@ void Stepper::evaluate_end(StepData &d, const VectorXd &q_, const VectorXd &qd_,
         d.end_kind = END_ABA;
         factors_at_end = true;
     }
-    Eigen::Map<VectorXd>(d.end_tau, n) = tau_total;
-    end_q = q_;
-    end_qd = qd_;
     workspace_at_end = true;
 }
 
 /* the arm's workspace and ABA factors at the end (q_, qd_) again, where they are gone (a step
  * since, or fmi2SetFMUstate, which makes a new arm): the same ABA, the same bits */
-void Stepper::evaluate_end_again(const StepData &d, const VectorXd &q_, const VectorXd &qd_)
+void Stepper::evaluate_end_again(StepData &d, const VectorXd &q_, const VectorXd &qd_)
 {
     dtau = ConstVector(d.end_tau, n);
-    arm_aba_keeping_factors(*arm, q_, qd_, dtau);
+    const VectorXd &qdd = arm_aba_keeping_factors(*arm, q_, qd_, dtau);
+    if (d.end_kind == END_DEFERRED) {  // evaluated now: what the step would have
+        Eigen::Map<VectorXd>(d.end_ddq, n) = qdd;
+        d.end_kind = END_ABA;
+    }
     end_q = q_;
     end_qd = qd_;
     workspace_at_end = factors_at_end = true;
@@ -416,7 +426,7 @@ void Stepper::evaluate_end_again(const StepData &d, const VectorXd &q_, const Ve
 /* a0, A_q, A_v at the start (q_, qd_) of a step from the last step's end there: a0 = qdd +
  * M^-1 (tau' - tau), exact (Eq. 5 is linear in the torque); the kept arm Jacobian, the
  * interface's slopes this step's */
-void Stepper::start_from_end(const StepData &d, const VectorXd &q_, const VectorXd &qd_)
+void Stepper::start_from_end(StepData &d, const VectorXd &q_, const VectorXd &qd_)
 {
     using ConstMatrix = Eigen::Map<const MatrixXd>;
     const bool at_end = end_q == q_ && end_qd == qd_;
@@ -758,7 +768,7 @@ int Stepper::finish(StepData &d, double *reals, double h, std::string &why)
     return OK;
 }
 
-void Stepper::publish_derived(const StepData &d, double *reals)
+void Stepper::publish_derived(StepData &d, double *reals)
 {
     q = var(reals, VR_q_1, n);
     qd = var(reals, VR_qd_1, n);

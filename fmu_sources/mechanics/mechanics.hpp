@@ -50,12 +50,15 @@ struct StepData {
     // the end of the last step, evaluated there once with that step's interface
     // (Stepper::evaluate_end): the torque tau + J^T f_ext, qdd (the step's output) and what
     // the next step starts from, end_kind: one ABA, whose factors give M^-1 x, or the ABA
-    // derivatives, kept above with age 0
+    // derivatives, kept above with age 0 (qdd not yet evaluated while END_DEFERRED)
     double end_tau[N], end_ddq[N];
     int end_kind;  // EndKind
 };
 
-enum EndKind { END_NONE = 0, END_ABA, END_DERIVATIVES };
+/* what the end evaluation left: nothing yet; one ABA (its factors in the arm); the ABA
+ * derivatives (kept); an ABA deferred until an output is read, for a next start that
+ * evaluates its own derivatives */
+enum EndKind { END_NONE = 0, END_ABA, END_DERIVATIVES, END_DEFERRED };
 
 /* The drivetrain's joint friction law T_f(w) (Eqs. 24-26, drivetrain_core.c's
  * friction_torque; Coulomb + viscous is the case T_brk = T_C): value and slope per joint. */
@@ -101,8 +104,9 @@ class Stepper {
      * error status with `why` (the state, the data and the outputs left as they were) */
     int step(StepData &d, double *reals, double h, std::string &why);
     /* the outputs a step leaves out (qdd, the poses, the flange pose, the energies), at the
-     * state in `reals`, of the end evaluation of the last step (in d) */
-    void publish_derived(const StepData &d, double *reals);
+     * state in `reals`, of the end evaluation of the last step (in d; a deferred one is
+     * evaluated now) */
+    void publish_derived(StepData &d, double *reals);
 
   private:
     void load_interface(const StepData &d);
@@ -121,8 +125,8 @@ class Stepper {
     bool fixed_substeps() const;
     void evaluate_end(StepData &d, const VectorXd &q_, const VectorXd &qd_,
                       const VectorXd &tau_total);
-    void evaluate_end_again(const StepData &d, const VectorXd &q_, const VectorXd &qd_);
-    void start_from_end(const StepData &d, const VectorXd &q_, const VectorXd &qd_);
+    void evaluate_end_again(StepData &d, const VectorXd &q_, const VectorXd &qd_);
+    void start_from_end(StepData &d, const VectorXd &q_, const VectorXd &qd_);
     void jacobian_blocks(Eigen::Ref<const MatrixXd> ddq_dq, Eigen::Ref<const MatrixXd> ddq_dv,
                          Eigen::Ref<const MatrixXd> minv);
     bool start_substep(StepData &d, const VectorXd &q_, const VectorXd &qd_, bool fresh);

@@ -8,8 +8,8 @@
  * proposal and counter), so fmi2Get/SetFMUstate copy it all; the Stepper (the Pinocchio model
  * and workspaces) is the unit's object, made from the parameters after
  * fmi2ExitInitializationMode and again after fmi2SetFMUstate.
- * qdd, the poses, the flange pose and the energies are lazy outputs: computed at the first
- * fmi2GetReal of one of them after a step, from the state and the interface of that step.
+ * qdd, the poses, the flange pose and the energies are lazy outputs: written at the first
+ * fmi2GetReal of one of them after a step, from that step's end evaluation (mechanics.cpp).
  */
 #include <cmath>
 #include <exception>
