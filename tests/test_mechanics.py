@@ -141,25 +141,22 @@ def _two_interfaces(mech, law=None):
     """Two interfaces at (Q0, QD0) that differ in torque, slopes and wrench: a step's and the
     next one's."""
     g = pin.computeGeneralizedGravity(mech.model, mech.data, Q0)
-    first = Interface(
-        g + np.array([3, 2, 1, 0.5, 0.3, 0.1]),
-        np.full(6, -5.0),
-        np.full(6, -2.0),
-        np.array([0, 0, -10.0, 0, 0, 0.5]),
-        Q0,
-        QD0,
-        law,
+
+    def interface(offset, slope_q, slope_qd, f_ext):
+        return Interface(
+            g + np.array(offset),
+            np.full(6, slope_q),
+            np.full(6, slope_qd),
+            np.array(f_ext),
+            Q0,
+            QD0,
+            law,
+        )
+
+    return (
+        interface([3, 2, 1, 0.5, 0.3, 0.1], -5.0, -2.0, [0, 0, -10.0, 0, 0, 0.5]),
+        interface([-4, 6, 2, -1, 0.8, -0.2], -50.0, -20.0, [5.0, 0, -12.0, 0.2, 0, 0.4]),
     )
-    second = Interface(
-        g + np.array([-4, 6, 2, -1, 0.8, -0.2]),
-        np.full(6, -50.0),
-        np.full(6, -20.0),
-        np.array([5.0, 0, -12.0, 0.2, 0, 0.4]),
-        Q0,
-        QD0,
-        law,
-    )
-    return first, second
 
 
 def test_m_inverse_from_the_aba_factors_is_pinocchios(robot):
