@@ -338,14 +338,21 @@ void Stepper::torque(const VectorXd &q_, const VectorXd &qd_, VectorXd &out)
 /* jtf = J(q)^T f_ext: joint torques of the flange wrench [force; moment] in base axes */
 void Stepper::generalized_wrench(const VectorXd &q_) { arm_wrench_torque(*arm, q_, f_ext, jtf); }
 
-/* a = qdd(q, qd) of Eq. 5 (leaves J^T f_ext at q in jtf when there is a wrench) */
-void Stepper::acceleration(const VectorXd &q_, const VectorXd &qd_)
+/* tau = tau(q, qd) + J(q)^T f_ext, the torque of Eq. 5 (leaves J^T f_ext at q in jtf when
+ * there is a wrench) */
+void Stepper::total_torque(const VectorXd &q_, const VectorXd &qd_)
 {
     torque(q_, qd_, tau);
     if (has_wrench) {
         generalized_wrench(q_);
         tau += jtf;
     }
+}
+
+/* a = qdd(q, qd) of Eq. 5 (leaves J^T f_ext at q in jtf when there is a wrench) */
+void Stepper::acceleration(const VectorXd &q_, const VectorXd &qd_)
+{
+    total_torque(q_, qd_);
     a = arm_aba(*arm, q_, qd_, tau);
 }
 
@@ -354,11 +361,7 @@ void Stepper::acceleration(const VectorXd &q_, const VectorXd &qd_)
  * is first order in that term, and its error control sees it) */
 void Stepper::derivatives(const VectorXd &q_, const VectorXd &qd_)
 {
-    torque(q_, qd_, tau);
-    if (has_wrench) {
-        generalized_wrench(q_);
-        tau += jtf;
-    }
+    total_torque(q_, qd_);
     arm_aba_derivatives(*arm, q_, qd_, tau, aba_d);
     a0 = aba_d.ddq;
     jacobian_blocks(aba_d.ddq_dq, aba_d.ddq_dv, aba_d.Minv);
@@ -389,12 +392,13 @@ void Stepper::evaluate_end(StepData &d, const VectorXd &q_, const VectorXd &qd_,
     Eigen::Map<VectorXd>(d.end_tau, n) = tau_total;
     end_q = q_;
     end_qd = qd_;
-    if (!fixed_substeps() && (d.kept_age < 0 || d.kept_age >= JACOBIAN_MAX_AGE)) {
+    const bool fixed = fixed_substeps();
+    if (!fixed && (d.kept_age < 0 || d.kept_age >= JACOBIAN_MAX_AGE)) {
         d.end_kind = END_DEFERRED;
         workspace_at_end = factors_at_end = false;
         return;
     }
-    if (fixed_substeps()) {
+    if (fixed) {
         arm_aba_derivatives(*arm, q_, qd_, tau_total, aba_d);
         keep_arm_jacobian(d);
         Eigen::Map<VectorXd>(d.end_ddq, n) = aba_d.ddq;
@@ -431,11 +435,7 @@ void Stepper::start_from_end(StepData &d, const VectorXd &q_, const VectorXd &qd
     using ConstMatrix = Eigen::Map<const MatrixXd>;
     const bool at_end = end_q == q_ && end_qd == qd_;
     if (d.end_kind == END_ABA && !(factors_at_end && at_end)) evaluate_end_again(d, q_, qd_);
-    torque(q_, qd_, tau);
-    if (has_wrench) {
-        generalized_wrench(q_);
-        tau += jtf;
-    }
+    total_torque(q_, qd_);
     dtau = tau - ConstVector(d.end_tau, n);
     const ConstMatrix minv(d.kept_minv, n, n);
     if (d.end_kind == END_DERIVATIVES)
@@ -691,11 +691,7 @@ void Stepper::start(StepData &d, double *reals)
     d.kept_age = -1;
     read_interface(reals);
     store_interface(d);
-    torque(q, qd, tau);
-    if (has_wrench) {
-        generalized_wrench(q);
-        tau += jtf;
-    }
+    total_torque(q, qd);
     evaluate_end(d, q, qd, tau);
     var(reals, VR_q_1, n) = q;
     var(reals, VR_qd_1, n) = qd;

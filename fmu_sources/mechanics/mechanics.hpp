@@ -119,6 +119,7 @@ class Stepper {
     void friction_at(const VectorXd &w);
     void torque(const VectorXd &q_, const VectorXd &qd_, VectorXd &out);
     void generalized_wrench(const VectorXd &q_);
+    void total_torque(const VectorXd &q_, const VectorXd &qd_);
     void acceleration(const VectorXd &q_, const VectorXd &qd_);
     void derivatives(const VectorXd &q_, const VectorXd &qd_);
     void keep_arm_jacobian(StepData &d) const;
